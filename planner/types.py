@@ -1,0 +1,261 @@
+"""Typed messages that cross the planner boundary.
+
+Frames and units everywhere in flowtrack: SI units, radians, and the local ENU world frame
+(x east, y north, z up, metres; z = 0 is the ground at the scenario origin).
+
+Angles inside the code follow the ENU mathematical convention: a course or yaw of 0 points
+east (+x) and grows counter-clockwise seen from above, so ``course_rad = atan2(v_north,
+v_east)``.  Compass headings (0 = north, clockwise) exist only in scenario files and in the
+JSBSim adapter; :func:`course_from_compass_deg` is the one conversion.
+
+The planner sees only what these messages carry: the UAV's own state, noisy position fixes of
+the target and of moving obstacles, and the geometry of obstacles it has been told about.  It
+never sees ground truth.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import Enum
+
+import numpy as np
+
+Vec3 = tuple[float, float, float]
+
+GRAVITY_MPS2 = 9.80665
+
+
+def course_from_compass_deg(heading_deg: float) -> float:
+    """ENU course angle (rad, from east, counter-clockwise) of a compass heading in degrees."""
+    return math.atan2(math.cos(math.radians(heading_deg)), math.sin(math.radians(heading_deg)))
+
+
+def compass_deg_from_course(course_rad: float) -> float:
+    """Compass heading in degrees [0, 360) of an ENU course angle."""
+    return math.degrees(math.pi / 2.0 - course_rad) % 360.0
+
+
+def wrap_pi(angle_rad: float) -> float:
+    """Wrap an angle to [-pi, pi)."""
+    return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
+
+
+class Shape(Enum):
+    """Obstacle shapes of the scenario contract."""
+
+    SPHERE = "sphere"
+    ELLIPSOID = "ellipsoid"
+    CYLINDER = "cylinder"
+    CONE = "cone"
+    BOX = "box"
+    SUPERELLIPSOID = "superellipsoid"
+
+
+@dataclass(frozen=True, slots=True)
+class ObstacleGeometry:
+    """The true shape of one obstacle, placed in the ENU world.
+
+    ``anchor_m`` is the obstacle's reference point: the centre for sphere, ellipsoid and
+    superellipsoid; the centre of the bottom face for cylinder, cone and box.  Moving
+    obstacles move their anchor; sensor fixes of a moving obstacle are fixes of its anchor.
+
+    Fields that a shape does not use keep their defaults:
+
+    - sphere: ``radius_m``
+    - ellipsoid: ``semi_axes_m`` (a, b, c along x, y, z)
+    - cylinder, cone: ``radius_m``, ``height_m`` (the cone's apex is ``height_m`` above the base)
+    - box: ``size_m`` (lx, ly, lz), ``yaw_rad`` (counter-clockwise about z; at 0 lx runs along x)
+    - superellipsoid: ``semi_axes_m``, ``exponents`` (p, q, r) of
+      Γ = (dx/a)^(2p) + (dy/b)^(2q) + (dz/c)^(2r)
+    """
+
+    shape: Shape
+    anchor_m: Vec3
+    radius_m: float = 0.0
+    height_m: float = 0.0
+    semi_axes_m: Vec3 = (0.0, 0.0, 0.0)
+    size_m: Vec3 = (0.0, 0.0, 0.0)
+    exponents: Vec3 = (1.0, 1.0, 1.0)
+    yaw_rad: float = 0.0
+
+    def moved_to(self, anchor_m: Vec3) -> "ObstacleGeometry":
+        """The same shape with its anchor at ``anchor_m``."""
+        return ObstacleGeometry(
+            self.shape, tuple(float(v) for v in anchor_m), self.radius_m, self.height_m,
+            self.semi_axes_m, self.size_m, self.exponents, self.yaw_rad,
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class KnownObstacle:
+    """What the planner is told about one obstacle.
+
+    Static obstacles: their geometry is known exactly.  Moving obstacles (``moving``): the
+    shape is known but its placement is not; the planner must estimate the anchor from fixes.
+    Pop-ups (``appear_s``): the planner must ignore the obstacle before ``appear_s`` and after
+    ``disappear_s``.
+    """
+
+    name: str
+    geometry: ObstacleGeometry
+    moving: bool = False
+    appear_s: float | None = None
+    disappear_s: float | None = None
+
+    def known_at(self, time_s: float) -> bool:
+        if self.appear_s is not None and time_s < self.appear_s:
+            return False
+        if self.disappear_s is not None and time_s >= self.disappear_s:
+            return False
+        return True
+
+
+@dataclass(frozen=True, slots=True)
+class Fix:
+    """One noisy position measurement (ENU, m) taken at ``time_s``."""
+
+    time_s: float
+    position_m: Vec3
+
+
+@dataclass(frozen=True, slots=True)
+class UavState:
+    """The UAV's own navigation state, as the planner and autopilot see it.
+
+    ``velocity_mps`` is the ground velocity (ENU).  ``course_rad`` and ``climb_rad`` are the
+    direction of the ground velocity; ``yaw_rad`` is where the nose points (ENU convention).
+    """
+
+    time_s: float
+    position_m: Vec3
+    velocity_mps: Vec3
+    airspeed_mps: float
+    course_rad: float
+    climb_rad: float
+    roll_rad: float = 0.0
+    pitch_rad: float = 0.0
+    yaw_rad: float = 0.0
+
+
+class Orbit(Enum):
+    CCW = "ccw"
+    CW = "cw"
+
+
+class Avoidance(Enum):
+    IFDS = "ifds"
+    NONE = "none"
+
+
+class MotionModel(Enum):
+    """Process model of the target/threat EKF."""
+
+    CONSTANT_VELOCITY = "cv"
+    COORDINATED_TURN = "ct"
+
+
+@dataclass(frozen=True, slots=True)
+class UavLimits:
+    """Flight envelope the planner must respect (all angles positive numbers)."""
+
+    speed_mps: float
+    max_bank_rad: float
+    max_climb_rad: float
+    max_dive_rad: float
+    min_altitude_m: float
+    max_altitude_m: float
+
+    @property
+    def max_turn_rate_rad_s(self) -> float:
+        """Turn rate of a level coordinated turn at ``max_bank_rad`` and ``speed_mps``."""
+        return GRAVITY_MPS2 * math.tan(self.max_bank_rad) / self.speed_mps
+
+
+@dataclass(frozen=True, slots=True)
+class PlannerConfig:
+    """Planner settings (the scenario's ``[planner]`` table).  Symbols refer to docs/method.md.
+
+    Attributes
+    ----------
+    standoff_radius_m : r_d, loiter circle radius.
+    standoff_height_m : h*, desired height above the target.
+    height_scale_m : H_s, height error at which the LGVF climb command reaches tanh(1) of its
+        maximum.
+    rho0, sigma0, theta_rad : IFDS reaction coefficients ρ0, σ0, θ (fixed, or the optimiser's start).
+    fix_noise_m : the sensor's per-axis fix noise, used as the EKF's R (floored at 0.1 m).
+    ekf_accel_noise_mps2 : σ_a, white-noise acceleration of the EKF process model.
+    """
+
+    standoff_radius_m: float
+    standoff_height_m: float
+    orbit: Orbit = Orbit.CCW
+    rate_hz: float = 10.0
+    avoidance: Avoidance = Avoidance.IFDS
+    optimize: bool = True
+    rho0: float = 1.0
+    sigma0: float = 1.0
+    theta_rad: float = 0.0
+    safety_margin_m: float = 10.0
+    height_scale_m: float = 40.0
+    fix_noise_m: float = 5.0
+    ekf_model: MotionModel = MotionModel.CONSTANT_VELOCITY
+    ekf_accel_noise_mps2: float = 0.5
+    sensing_range_m: float = 400.0
+    max_active_obstacles: int = 3
+    horizon_min_steps: int = 5
+    horizon_max_steps: int = 30
+    horizon_step_s: float = 0.5
+    pso_particles: int = 16
+    pso_iterations: int = 12
+    weight_track: float = 1.0
+    weight_avoid: float = 10.0
+    weight_altitude: float = 10.0
+    weight_smooth: float = 0.1
+
+
+@dataclass(frozen=True, slots=True)
+class ObstacleCoefficients:
+    """IFDS coefficients (ρ0, σ0, θ) in force for one obstacle during a planning cycle."""
+
+    name: str
+    rho0: float
+    sigma0: float
+    theta_rad: float
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class PlannerDiagnostics:
+    """What the planner believed and chose during one cycle (for metrics and recordings).
+
+    Arrays: ``target_position_cov_m2`` (3, 3); ``predicted_target_m`` (N, 3) ENU;
+    ``planned_path_m`` (M, 3) ENU, the rollout of the chosen coefficients (empty if none).
+    """
+
+    target_position_m: Vec3
+    target_velocity_mps: Vec3
+    target_position_cov_m2: np.ndarray
+    predicted_target_m: np.ndarray
+    planned_path_m: np.ndarray
+    lgvf_velocity_mps: Vec3
+    coefficients: tuple[ObstacleCoefficients, ...] = ()
+    horizon_steps: int = 0
+    obstacle_estimates_m: tuple[tuple[str, Vec3], ...] = ()
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Guidance:
+    """The planner's output for one cycle: what the autopilot (or point-mass) should fly.
+
+    ``velocity_mps`` is the desired ground velocity (ENU) with ‖·‖ = speed_mps;
+    ``course_rad``/``climb_rad`` its direction; ``course_rate_rad_s`` the feed-forward turn
+    rate (positive = counter-clockwise/left).
+    """
+
+    time_s: float
+    velocity_mps: Vec3
+    course_rad: float
+    climb_rad: float
+    course_rate_rad_s: float
+    speed_mps: float
+    diagnostics: PlannerDiagnostics | None = field(default=None)

@@ -1,0 +1,126 @@
+"""Results of a run: termination, metrics and histories (objects, not string-keyed dicts)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import Enum
+
+import numpy as np
+
+
+class Termination(Enum):
+    COMPLETED = "completed"
+    DIVERGED_NAN = "diverged-nan"
+    STALL = "stall"
+    DEPARTURE = "departure"
+    GROUND_IMPACT = "ground-impact"
+    ERROR = "error"
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class VehicleHistory:
+    """Samples at every vehicle tick.  Arrays have shape (N,) or (N, 3) (ENU, SI).
+
+    ``target_estimate_m`` holds the planner's latest target estimate at each tick.
+    ``attitude_rad`` columns are (roll, pitch, yaw) with yaw in the ENU convention.
+    """
+
+    time_s: np.ndarray
+    uav_position_m: np.ndarray
+    uav_velocity_mps: np.ndarray
+    airspeed_mps: np.ndarray
+    course_rad: np.ndarray
+    climb_rad: np.ndarray
+    attitude_rad: np.ndarray
+    target_position_m: np.ndarray
+    target_velocity_mps: np.ndarray
+    target_estimate_m: np.ndarray
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class PlannerHistory:
+    """One row per planning cycle.
+
+    ``coefficients`` has shape (N, K, 3): (ρ0, σ0, θ) per obstacle in ``obstacle_names`` order
+    (NaN where an obstacle was not active).  ``planned_paths_m`` and ``predicted_target_m`` are
+    lists of (M_i, 3) arrays, one per cycle.
+    """
+
+    time_s: np.ndarray
+    guidance_velocity_mps: np.ndarray
+    course_cmd_rad: np.ndarray
+    climb_cmd_rad: np.ndarray
+    course_rate_cmd_rad_s: np.ndarray
+    target_estimate_m: np.ndarray
+    target_cov_m2: np.ndarray
+    planner_ms: np.ndarray
+    horizon_steps: np.ndarray
+    coefficients: np.ndarray
+    obstacle_names: tuple[str, ...]
+    planned_paths_m: list
+    predicted_target_m: list
+
+
+@dataclass(frozen=True, slots=True)
+class Event:
+    time_s: float
+    kind: str  # "popup-appears", "popup-disappears", "collision", "saturation", "termination"
+    message: str
+
+
+@dataclass(frozen=True, slots=True)
+class Metrics:
+    """The contract's "metrics every run reports" (names are part of the contract)."""
+
+    collisions: int
+    min_clearance_m: float | None
+    min_clearance_by_obstacle_m: dict[str, float]
+    standoff_error_rms_m: float | None
+    standoff_error_max_m: float | None
+    height_error_rms_m: float | None
+    settle_time_s: float | None
+    path_length_m: float
+    target_estimate_rmse_m: float | None
+    planner_ms_mean: float
+    planner_ms_max: float
+    sim_time_s: float
+    wall_time_s: float
+    real_time_factor: float
+
+    def as_dict(self) -> dict:
+        return {name: getattr(self, name) for name in self.__slots__}
+
+
+@dataclass(frozen=True, slots=True)
+class ExpectationResult:
+    """One ``[expect]`` bound and whether the run met it."""
+
+    key: str
+    bound: float
+    value: float | None
+    passed: bool
+
+    def describe(self) -> str:
+        op = "==" if self.key == "collisions" else (">=" if self.key.startswith("min_") else "<=")
+        shown = "null" if self.value is None else f"{self.value:.4g}"
+        verdict = "ok" if self.passed else "FAILED"
+        return f"{self.key}: {shown} (bound {op} {self.bound:g}) {verdict}"
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class RunResult:
+    scenario_name: str
+    model: str
+    seed: int
+    termination: Termination
+    termination_message: str
+    metrics: Metrics
+    expectations: tuple[ExpectationResult, ...]
+    vehicle: VehicleHistory
+    planner: PlannerHistory
+    obstacle_clearance_m: dict[str, np.ndarray] = field(default_factory=dict)
+    events: tuple[Event, ...] = ()
+
+    @property
+    def passed(self) -> bool:
+        return self.termination is Termination.COMPLETED and all(e.passed for e in self.expectations)

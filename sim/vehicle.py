@@ -1,0 +1,59 @@
+"""The contract between the simulation loop and a vehicle model (point-mass or JSBSim).
+
+A vehicle advances in fixed ticks of ``1 / rate_hz`` seconds.  The loop hands it the latest
+guidance with :meth:`Vehicle.command` (at the planner rate) and calls :meth:`Vehicle.step`
+once per tick; the vehicle flies that guidance (the point-mass directly, a JSBSim aircraft
+through its autopilot) until the next command.  A vehicle that leaves controlled flight raises
+:class:`VehicleDiverged` from ``step``; the loop ends the run with that termination.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+from planner.types import Guidance, UavState, Vec3
+
+from .results import Termination
+
+
+@dataclass(frozen=True, slots=True)
+class InitialCondition:
+    """Where and how a vehicle starts (ENU; course in the ENU convention of planner.types)."""
+
+    position_m: Vec3
+    course_rad: float
+    speed_mps: float
+
+
+@dataclass(frozen=True, slots=True)
+class Environment:
+    """Air around the vehicle: steady wind (velocity of the air, ENU) and turbulence level."""
+
+    wind_mps: Vec3 = (0.0, 0.0, 0.0)
+    turbulence: str = "none"  # one of sim.scenario.Turbulence values; kept a str here to avoid a cycle
+
+
+class VehicleDiverged(Exception):
+    """The vehicle left controlled flight (NaN state, stall, departure, ground impact)."""
+
+    def __init__(self, termination: Termination, message: str):
+        super().__init__(message)
+        self.termination = termination
+        self.message = message
+
+
+class Vehicle(Protocol):
+    rate_hz: int
+
+    def state(self) -> UavState:
+        """Current state in SI/ENU."""
+
+    def command(self, guidance: Guidance) -> None:
+        """Set the guidance to follow until the next command."""
+
+    def step(self) -> None:
+        """Advance one tick; may raise VehicleDiverged."""
+
+    def telemetry(self) -> dict[str, float]:
+        """Extra per-tick signals worth recording (e.g. ``bank_cmd_rad``, ``throttle``)."""
