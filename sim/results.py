@@ -7,6 +7,8 @@ from enum import Enum
 
 import numpy as np
 
+from planner.types import ObstacleGeometry
+
 
 class Termination(Enum):
     COMPLETED = "completed"
@@ -59,6 +61,24 @@ class PlannerHistory:
     obstacle_names: tuple[str, ...]
     planned_paths_m: list
     predicted_target_m: list
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class ObstacleTrack:
+    """Ground truth of one obstacle over the run, sampled at the vehicle ticks.
+
+    ``anchor_m`` (N, 3): the true anchor (see planner.types.ObstacleGeometry) at each tick;
+    ``present`` (N,) bool: whether the obstacle exists (pop-ups exist from ``appear_s`` to
+    ``disappear_s``); ``clearance_m`` (N,): signed distance from the UAV to the true surface
+    (negative inside, NaN while absent).
+    """
+
+    name: str
+    geometry: ObstacleGeometry
+    moving: bool
+    anchor_m: np.ndarray
+    present: np.ndarray
+    clearance_m: np.ndarray
 
 
 @dataclass(frozen=True, slots=True)
@@ -118,7 +138,7 @@ class RunResult:
     expectations: tuple[ExpectationResult, ...]
     vehicle: VehicleHistory
     planner: PlannerHistory
-    obstacle_clearance_m: dict[str, np.ndarray] = field(default_factory=dict)
+    obstacles: tuple[ObstacleTrack, ...] = ()
     events: tuple[Event, ...] = ()
 
     @property
