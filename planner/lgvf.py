@@ -1,0 +1,305 @@
+"""Height-augmented 3-D Lyapunov guidance vector field (LGVF) for a moving target.
+
+This is Form B of ``shared/method.md`` §3.3 with the constant-speed rescaling of §3.2: the
+"original fluid" that IFDS later deforms.  The UAV flows onto a horizontal circle of radius
+r_d centred on the target, at height h* above it, always at speed V0.
+
+Construction (all in the ENU frame; see the symbols table)::
+
+    c, s  = x_r / r, y_r / r                                   (bearing of the UAV from the target)
+    ĝ_xy  = -[ c k1 + σ s k2 ;  s k1 - σ c k2 ],   k1 = (r² - r_d²)/(r² + r_d²),  k2 = 2 r r_d/(r² + r_d²)
+    s_z   = -tan γ_c · tanh(e / H_s),              e = z - (z_T + h*)
+    d     = [ĝ_xy ; s_z] / sqrt(1 + s_z²)          (unit; climb angle of d is bounded by γ_c)
+    α     = -(d·v_T) + sqrt((d·v_T)² + V0² - ‖v_T‖²)
+    u     = α d + v_T                               ⇒ ‖u‖ = V0 exactly
+
+ĝ_xy is the classic Lawrence/Frew LGVF direction (§3.1) divided by r, so k1² + k2² = 1 and it
+is a unit vector for every r > 0.  The relative velocity of the UAV with respect to a target
+moving at constant v_T is u - v_T = α d with α > 0, so the Lyapunov function
+
+    V_B = (r² - r_d²)² + C H_s² ln cosh(e / H_s)          (any C > 0)
+
+decreases along the flow for a *moving* target too, not only a stationary one:
+dV_B/dt = α/‖[ĝ; s_z]‖ · ( -4 r (r² - r_d²)² / (r² + r_d²) - C H_s tan γ_c tanh²(e/H_s) ) ≤ 0.
+
+Guards (method.md §9):
+
+- **r = 0** (pitfall 9; UAV straight above the target).  The bearing (c, s) is undefined there;
+  for r < ``R_EPS_M`` the kernel uses the direction of the target's horizontal velocity (so the
+  UAV breaks out ahead of the target), or east (+x) when the target is (nearly) stationary.
+  The kernel is a pure function, so "keep the previous heading" is left to the caller.
+  Off r = 0 exactly the formula above is finite for every r > 0 (no 1/r appears).
+- **Target as fast as or faster than the UAV** (pitfall 10).  ‖v_T‖ is clipped to
+  ``TARGET_SPEED_CLIP`` · V0 (0.9 V0), keeping its direction.  Chosen over the pure-pursuit
+  switch because clipping is continuous in v_T (the field does not jump when the estimate
+  crosses the threshold) and it keeps the circulating shape; then V0² - ‖v_T‖² ≥ 0.19 V0² > 0,
+  so α > 0 always.  Above the clip the UAV simply cannot hold the standoff; it follows the
+  target's direction while still being pulled toward the circle.
+- V0 ≤ 0 gives the zero vector; H_s is floored at ``H_S_FLOOR_M`` (e = 0, H_s = 0 would be 0/0).
+
+Symbols (method.md §3)
+----------------------
+===============  ==========  ==========================================================  ========
+kernel name      symbol      meaning                                                      unit
+===============  ==========  ==========================================================  ========
+px, py, pz       P           UAV position (ENU)                                           m
+tx, ty, tz       P_T         (estimated) target position (ENU)                            m
+tvx, tvy, tvz    v_T         (estimated) target velocity (ENU)                            m/s
+xr, yr, r        x_r, y_r, r horizontal position relative to the target, its norm         m
+r_d              r_d         standoff (loiter circle) radius                              m
+h_star           h*          desired height above the target: z_d = z_T + h*              m
+H_s              H_s         height scale of the tanh climb law (§3.3 Form B)             m
+tan_gamma_c      tan γ_c     tangent of the largest commanded climb/dive angle of d       --
+V0               V0          UAV (ground) speed, ‖u‖                                      m/s
+orbit_sign       σ           +1 counter-clockwise (Orbit.CCW), -1 clockwise (Orbit.CW)     --
+k1, k2           --          radial and circulating weights of the 2-D LGVF, k1²+k2² = 1  --
+e                z - z_d     height error                                                 m
+s_z              s_z         vertical slope of the unnormalised direction                 --
+d                d           unit direction of the field relative to the target           --
+alpha            α           speed of the UAV relative to the target, ‖u‖ = V0            m/s
+ux, uy, uz       u           guidance velocity (ENU)                                      m/s
+===============  ==========  ==========================================================  ========
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+
+import numpy as np
+from numba import njit
+
+from planner.types import Orbit
+
+__all__ = [
+    "R_EPS_M",
+    "TARGET_SPEED_CLIP",
+    "H_S_FLOOR_M",
+    "COURSE_RATE_STEP_S",
+    "lgvf_kernel",
+    "course_rate_kernel",
+    "lgvf_velocity",
+    "course_rate_feedforward",
+    "orbit_sign_of",
+    "bench",
+]
+
+R_EPS_M = 1e-6
+"""Below this horizontal distance to the target (m) the bearing is taken as undefined (pitfall 9)."""
+
+TARGET_SPEED_CLIP = 0.9
+"""‖v_T‖ is clipped to this fraction of V0 (pitfall 10)."""
+
+H_S_FLOOR_M = 1e-9
+"""Smallest height scale used (m): keeps e/H_s finite when the caller passes H_s = 0."""
+
+COURSE_RATE_STEP_S = 0.05
+"""Half-width of the central difference along the flow used for the course-rate feed-forward (s).
+At 20 m/s this is a 1 m step, small against r_d, so the truncation error is O((V0 δ / r_d)²)."""
+
+_V_EPS_MPS = 1e-9  # horizontal target speed below which its direction is not used as a fallback
+
+
+def orbit_sign_of(orbit: Orbit) -> float:
+    """σ of the kernel: +1.0 for :attr:`Orbit.CCW`, -1.0 for :attr:`Orbit.CW`."""
+    return 1.0 if orbit is Orbit.CCW else -1.0
+
+
+@njit(cache=True)
+def lgvf_kernel(px, py, pz, tx, ty, tz, tvx, tvy, tvz, r_d, h_star, H_s, tan_gamma_c, V0,
+                orbit_sign):
+    """LGVF guidance velocity u (Form B, moving target, constant speed V0).
+
+    Scalar arguments, symbols as in the module docstring.  Returns ``(ux, uy, uz)`` in m/s
+    (ENU) with ``hypot(ux, uy, uz) == V0`` to rounding, finite for all finite inputs.
+    """
+    if not (V0 > 0.0):
+        return 0.0, 0.0, 0.0
+
+    # Pitfall 10: clip the target speed so that alpha has a positive root.
+    vT2 = tvx * tvx + tvy * tvy + tvz * tvz
+    vT_max = TARGET_SPEED_CLIP * V0
+    if vT2 > vT_max * vT_max:
+        scale = vT_max / math.sqrt(vT2)
+        tvx *= scale
+        tvy *= scale
+        tvz *= scale
+        vT2 = tvx * tvx + tvy * tvy + tvz * tvz
+
+    xr = px - tx
+    yr = py - ty
+    r = math.sqrt(xr * xr + yr * yr)
+    if r > R_EPS_M:
+        c = xr / r
+        s = yr / r
+    else:
+        # Pitfall 9: bearing undefined straight above the target; deterministic fallback.
+        vh = math.sqrt(tvx * tvx + tvy * tvy)
+        if vh > _V_EPS_MPS:
+            c = tvx / vh
+            s = tvy / vh
+        else:
+            c = 1.0
+            s = 0.0
+
+    rd = abs(r_d)
+    den = r * r + rd * rd
+    if den > 0.0:
+        k1 = (r * r - rd * rd) / den
+        k2 = orbit_sign * 2.0 * r * rd / den
+    else:  # r = r_d = 0: no circle to fly, head out along the fallback bearing
+        k1 = 1.0
+        k2 = 0.0
+    gx = -(c * k1 + s * k2)
+    gy = -(s * k1 - c * k2)
+    # k1² + k2² = 1 already for |orbit_sign| = 1; renormalise so any sign magnitude is safe.
+    gn = math.sqrt(gx * gx + gy * gy)
+    gx /= gn
+    gy /= gn
+
+    e = pz - (tz + h_star)
+    hs = H_s if H_s > H_S_FLOOR_M else H_S_FLOOR_M
+    s_z = -abs(tan_gamma_c) * math.tanh(e / hs)
+    n = math.sqrt(1.0 + s_z * s_z)
+    dx = gx / n
+    dy = gy / n
+    dz = s_z / n
+
+    b = dx * tvx + dy * tvy + dz * tvz
+    q = V0 * V0 - vT2  # > 0 after the clip
+    root = math.sqrt(b * b + q)
+    # Two algebraically equal forms of -b + root; pick the one without cancellation.
+    if b > 0.0:
+        alpha = q / (b + root)
+    else:
+        alpha = root - b
+    return alpha * dx + tvx, alpha * dy + tvy, alpha * dz + tvz
+
+
+@njit(cache=True)
+def course_rate_kernel(px, py, pz, tx, ty, tz, tvx, tvy, tvz, r_d, h_star, H_s, tan_gamma_c, V0,
+                       orbit_sign, step_s):
+    """Rate of change of the field's course χ = atan2(u_y, u_x) along the flow (rad/s).
+
+    The UAV is moved along u and the target along v_T (its real predicted motion, unclipped)
+    by ±``step_s``; the course change between the two ends over 2·step_s is the central
+    difference of χ.  Positive = counter-clockwise (left turn), as ``Guidance.course_rate_rad_s``.
+    Returns 0 where the field has no horizontal component.
+    """
+    ux, uy, uz = lgvf_kernel(px, py, pz, tx, ty, tz, tvx, tvy, tvz, r_d, h_star, H_s,
+                             tan_gamma_c, V0, orbit_sign)
+    h = step_s
+    ax, ay, _ = lgvf_kernel(px - ux * h, py - uy * h, pz - uz * h,
+                            tx - tvx * h, ty - tvy * h, tz - tvz * h,
+                            tvx, tvy, tvz, r_d, h_star, H_s, tan_gamma_c, V0, orbit_sign)
+    bx, by, _ = lgvf_kernel(px + ux * h, py + uy * h, pz + uz * h,
+                            tx + tvx * h, ty + tvy * h, tz + tvz * h,
+                            tvx, tvy, tvz, r_d, h_star, H_s, tan_gamma_c, V0, orbit_sign)
+    cross = ax * by - ay * bx
+    dot = ax * bx + ay * by
+    if cross == 0.0 and dot == 0.0:
+        return 0.0
+    # atan2(cross, dot) is the wrapped course change from end a to end b.
+    return math.atan2(cross, dot) / (2.0 * h)
+
+
+def lgvf_velocity(position_m: Sequence[float], target_position_m: Sequence[float],
+                  target_velocity_mps: Sequence[float], standoff_radius_m: float,
+                  standoff_height_m: float, height_scale_m: float, max_climb_rad: float,
+                  speed_mps: float, orbit: Orbit) -> np.ndarray:
+    """Guidance velocity of the 3-D LGVF at one UAV position.
+
+    Parameters
+    ----------
+    position_m : (3,) UAV position, ENU, m.
+    target_position_m : (3,) estimated target position, ENU, m.
+    target_velocity_mps : (3,) estimated target velocity, ENU, m/s.
+    standoff_radius_m : r_d, m.
+    standoff_height_m : h*, height above the target, m.
+    height_scale_m : H_s, m.
+    max_climb_rad : γ_c, largest climb/dive angle the field commands relative to the target
+        (pass min(max climb, max dive)), rad.
+    speed_mps : V0, m/s.
+    orbit : loiter direction.
+
+    Returns
+    -------
+    (3,) float array, ENU, m/s, with norm ``speed_mps``.
+
+    Examples
+    --------
+    >>> u = lgvf_velocity((150.0, 0.0, 100.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0),
+    ...                   150.0, 100.0, 40.0, 0.26, 20.0, Orbit.CCW)
+    >>> [round(float(v), 9) + 0.0 for v in u]   # on the circle: due north, counter-clockwise
+    [0.0, 20.0, 0.0]
+    """
+    ux, uy, uz = lgvf_kernel(
+        float(position_m[0]), float(position_m[1]), float(position_m[2]),
+        float(target_position_m[0]), float(target_position_m[1]), float(target_position_m[2]),
+        float(target_velocity_mps[0]), float(target_velocity_mps[1]),
+        float(target_velocity_mps[2]),
+        float(standoff_radius_m), float(standoff_height_m), float(height_scale_m),
+        math.tan(max_climb_rad), float(speed_mps), orbit_sign_of(orbit))
+    return np.array((ux, uy, uz))
+
+
+def course_rate_feedforward(position_m: Sequence[float], target_position_m: Sequence[float],
+                            target_velocity_mps: Sequence[float], standoff_radius_m: float,
+                            standoff_height_m: float, height_scale_m: float,
+                            max_climb_rad: float, speed_mps: float, orbit: Orbit,
+                            step_s: float = COURSE_RATE_STEP_S) -> float:
+    """Course rate χ̇ (rad/s, + = counter-clockwise) of the LGVF along its own flow.
+
+    Same arguments as :func:`lgvf_velocity`; ``step_s`` is the half-width of the central
+    difference (s).  On the loiter circle of a stationary target this is σ·V0/r_d.  Near
+    r = 0 the field turns quickly (it reverses across the circle interior), so the value can
+    exceed the airframe's turn rate there: the autopilot must saturate it.
+    """
+    return course_rate_kernel(
+        float(position_m[0]), float(position_m[1]), float(position_m[2]),
+        float(target_position_m[0]), float(target_position_m[1]), float(target_position_m[2]),
+        float(target_velocity_mps[0]), float(target_velocity_mps[1]),
+        float(target_velocity_mps[2]),
+        float(standoff_radius_m), float(standoff_height_m), float(height_scale_m),
+        math.tan(max_climb_rad), float(speed_mps), orbit_sign_of(orbit), float(step_s))
+
+
+def bench(n_calls: int = 20000) -> dict[str, float]:
+    """Microseconds per call of the Python wrappers and of the kernel from Python (median of 5)."""
+    rng = np.random.default_rng(0)
+    pts = rng.uniform(-500.0, 500.0, (n_calls, 3))
+    tp, tv = (10.0, -5.0, 0.0), (3.0, 4.0, 0.0)
+    lgvf_velocity(pts[0], tp, tv, 150.0, 100.0, 40.0, 0.26, 20.0, Orbit.CCW)  # JIT warm-up
+    course_rate_feedforward(pts[0], tp, tv, 150.0, 100.0, 40.0, 0.26, 20.0, Orbit.CCW)
+
+    def timed(fn) -> float:
+        runs = []
+        for _ in range(5):
+            t0 = time.perf_counter()
+            fn()
+            runs.append((time.perf_counter() - t0) / n_calls * 1e6)
+        return float(np.median(runs))
+
+    def wrapper():
+        for p in pts:
+            lgvf_velocity(p, tp, tv, 150.0, 100.0, 40.0, 0.26, 20.0, Orbit.CCW)
+
+    def rate():
+        for p in pts:
+            course_rate_feedforward(p, tp, tv, 150.0, 100.0, 40.0, 0.26, 20.0, Orbit.CCW)
+
+    rows = [tuple(float(v) for v in p) for p in pts]
+
+    def kernel():
+        for x, y, z in rows:
+            lgvf_kernel(x, y, z, 10.0, -5.0, 0.0, 3.0, 4.0, 0.0, 150.0, 100.0, 40.0, 0.26,
+                        20.0, 1.0)
+
+    return {"lgvf_velocity_us": timed(wrapper), "course_rate_feedforward_us": timed(rate),
+            "lgvf_kernel_from_python_us": timed(kernel)}
+
+
+if __name__ == "__main__":
+    for name, value in bench().items():
+        print(f"{name}: {value:.2f}")

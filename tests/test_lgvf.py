@@ -1,0 +1,223 @@
+"""Properties of the 3-D LGVF (planner/lgvf.py): speed, convergence, direction, Lyapunov, guards."""
+
+from __future__ import annotations
+
+import doctest
+import math
+
+import numpy as np
+import pytest
+
+import planner.lgvf as lgvf_module
+from planner.lgvf import (
+    TARGET_SPEED_CLIP,
+    course_rate_feedforward,
+    lgvf_kernel,
+    lgvf_velocity,
+)
+from planner.types import Orbit
+
+R_D_M = 150.0
+H_STAR_M = 100.0
+H_S_M = 40.0
+GAMMA_C_RAD = math.radians(15.0)
+V0_MPS = 20.0
+
+SPEED_REL_TOL = 1e-12  # ‖u‖ = V0 is exact algebra; only rounding is allowed
+EULER_DT_S = 0.02  # test-local point mass, as in the brief
+STANDOFF_RMS_FRAC = 0.02  # brief: standoff error RMS after settling <= 2 % of r_d
+HEIGHT_RMS_M = 1.0  # brief: height error RMS after settling <= 1 m
+# dV/dt is a sum of non-positive terms; allow rounding relative to the size of the terms.
+LYAPUNOV_REL_TOL = 1e-12
+
+
+def field(p, tp=(0.0, 0.0, 0.0), tv=(0.0, 0.0, 0.0), orbit=Orbit.CCW, **kw):
+    args = dict(standoff_radius_m=R_D_M, standoff_height_m=H_STAR_M, height_scale_m=H_S_M,
+                max_climb_rad=GAMMA_C_RAD, speed_mps=V0_MPS, orbit=orbit)
+    args.update(kw)
+    return lgvf_velocity(p, tp, tv, **args)
+
+
+def fly(p0, orbit=Orbit.CCW, target_velocity=(0.0, 0.0, 0.0), duration_s=300.0):
+    """Euler point mass that follows the field exactly; returns positions relative to the target."""
+    n = int(round(duration_s / EULER_DT_S))
+    p = np.array(p0, dtype=float)
+    tp = np.zeros(3)
+    tv = np.asarray(target_velocity, dtype=float)
+    rel = np.empty((n, 3))
+    vel = np.empty((n, 3))
+    sign = 1.0 if orbit is Orbit.CCW else -1.0
+    tan_c = math.tan(GAMMA_C_RAD)
+    for k in range(n):
+        u = lgvf_kernel(p[0], p[1], p[2], tp[0], tp[1], tp[2], tv[0], tv[1], tv[2],
+                        R_D_M, H_STAR_M, H_S_M, tan_c, V0_MPS, sign)
+        rel[k] = p - tp
+        vel[k] = u
+        p = p + EULER_DT_S * np.asarray(u)
+        tp = tp + EULER_DT_S * tv
+    return rel, vel
+
+
+def random_states(rng, n):
+    """UAV positions inside/outside the circle, above/below h*, targets slow and fast."""
+    p = np.column_stack([
+        rng.uniform(-800, 800, n), rng.uniform(-800, 800, n), rng.uniform(-200, 600, n)])
+    tp = rng.uniform(-100, 100, (n, 3))
+    speed = rng.choice([0.0, 5.0, 15.0, 19.9, 20.0, 35.0], n)
+    direction = rng.normal(size=(n, 3))
+    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+    tv = direction * speed[:, None]
+    # a tenth of the samples exactly above the target (r = 0)
+    above = rng.random(n) < 0.1
+    p[above, :2] = tp[above, :2]
+    return p, tp, tv
+
+
+def test_docstring_examples_run():
+    result = doctest.testmod(lgvf_module)
+    assert result.failed == 0 and result.attempted > 0
+
+
+def test_speed_is_v0_everywhere():
+    rng = np.random.default_rng(1)
+    p, tp, tv = random_states(rng, 5000)
+    orbits = [Orbit.CCW, Orbit.CW]
+    for i in range(len(p)):
+        u = field(p[i], tp[i], tv[i], orbit=orbits[i % 2])
+        assert np.all(np.isfinite(u))
+        assert np.linalg.norm(u) == pytest.approx(V0_MPS, rel=SPEED_REL_TOL), (p[i], tp[i], tv[i])
+
+
+@pytest.mark.parametrize("tv", [(0.0, 0.0, 0.0), (6.0, -3.0, 0.0), (25.0, 0.0, 0.0),
+                                (20.0, 0.0, 0.0), (0.0, 0.0, 30.0), (1e300, 1e300, 0.0)])
+@pytest.mark.parametrize("orbit", [Orbit.CCW, Orbit.CW])
+def test_no_nan_at_r_zero_and_fast_targets(tv, orbit):
+    for p in [(0.0, 0.0, 100.0), (0.0, 0.0, 0.0), (0.0, 0.0, -50.0), (1e-12, -1e-12, 100.0),
+              (300.0, 0.0, 100.0)]:
+        u = field(p, (0.0, 0.0, 0.0), tv, orbit=orbit)
+        assert np.all(np.isfinite(u)), (p, tv, u)
+        assert np.linalg.norm(u) == pytest.approx(V0_MPS, rel=SPEED_REL_TOL)
+
+
+def test_r_zero_fallback_is_documented_direction():
+    # stationary target: straight out to the east; moving target: out along its ground track
+    u = field((0.0, 0.0, H_STAR_M))
+    assert u == pytest.approx((V0_MPS, 0.0, 0.0), abs=1e-12)
+    u = field((0.0, 0.0, H_STAR_M), tv=(0.0, 5.0, 0.0))
+    assert u[0] == pytest.approx(0.0, abs=1e-12) and u[1] == pytest.approx(V0_MPS, abs=1e-12)
+    # the fallback is the continuous limit of "straight out" approaching along that bearing
+    # (the circulating part there is V0·2r/r_d ≈ 3e-4 m/s at r = 1 mm)
+    near = field((1e-3, 0.0, H_STAR_M))
+    assert near == pytest.approx(field((0.0, 0.0, H_STAR_M)), abs=1e-3)
+
+
+def test_fast_target_is_clipped_continuously():
+    """Above the clip the field only depends on the direction of v_T (pitfall 10)."""
+    p = (220.0, -40.0, 130.0)
+    at_clip = field(p, tv=(TARGET_SPEED_CLIP * V0_MPS, 0.0, 0.0))
+    faster = field(p, tv=(3.0 * V0_MPS, 0.0, 0.0))
+    just_below = field(p, tv=(TARGET_SPEED_CLIP * V0_MPS * (1 - 1e-9), 0.0, 0.0))
+    assert faster == pytest.approx(at_clip, abs=1e-12)
+    assert just_below == pytest.approx(at_clip, abs=1e-6)
+
+
+@pytest.mark.parametrize("start", [
+    (20.0, 10.0, 40.0),      # inside the circle, below h*
+    (-600.0, 350.0, 260.0),  # outside, above h*
+    (0.0, 0.0, 100.0),       # straight above the target
+])
+@pytest.mark.parametrize("orbit", [Orbit.CCW, Orbit.CW])
+def test_converges_to_standoff_and_height(start, orbit):
+    rel, vel = fly(start, orbit)
+    settled = slice(len(rel) // 2, None)  # last 150 s of 300 s
+    r = np.hypot(rel[settled, 0], rel[settled, 1])
+    standoff_rms = math.sqrt(np.mean((r - R_D_M) ** 2))
+    height_rms = math.sqrt(np.mean((rel[settled, 2] - H_STAR_M) ** 2))
+    assert standoff_rms <= STANDOFF_RMS_FRAC * R_D_M, standoff_rms
+    assert height_rms <= HEIGHT_RMS_M, height_rms
+    # direction of circulation: sign of the vertical angular momentum about the target
+    h_z = rel[settled, 0] * vel[settled, 1] - rel[settled, 1] * vel[settled, 0]
+    if orbit is Orbit.CCW:
+        assert np.all(h_z > 0)
+    else:
+        assert np.all(h_z < 0)
+
+
+def test_converges_on_moving_target():
+    """Relative flow is α·d, so a constant-velocity target converges like a stationary one."""
+    rel, _ = fly((-500.0, 200.0, 300.0), target_velocity=(6.0, 2.0, 0.0))
+    settled = slice(len(rel) // 2, None)
+    r = np.hypot(rel[settled, 0], rel[settled, 1])
+    assert math.sqrt(np.mean((r - R_D_M) ** 2)) <= STANDOFF_RMS_FRAC * R_D_M
+    assert math.sqrt(np.mean((rel[settled, 2] - H_STAR_M) ** 2)) <= HEIGHT_RMS_M
+
+
+def lyapunov_rate(p, tp, tv, orbit):
+    """dV_B/dt along the relative flow u - v_T, and the magnitude of its terms (C = 1)."""
+    u = field(p, tp, tv, orbit=orbit)
+    xr, yr, zr = np.subtract(p, tp)
+    r2 = xr * xr + yr * yr
+    e = zr - H_STAR_M
+    grad = np.array([4 * (r2 - R_D_M**2) * xr, 4 * (r2 - R_D_M**2) * yr,
+                     H_S_M * math.tanh(e / H_S_M)])
+    terms = grad * (u - np.asarray(tv))
+    return float(terms.sum()), float(np.abs(terms).sum())
+
+
+@pytest.mark.parametrize("moving", [False, True])
+def test_lyapunov_derivative_non_positive(moving):
+    rng = np.random.default_rng(2)
+    p, tp, _ = random_states(rng, 3000)
+    tv = np.zeros(3)
+    for i in range(len(p)):
+        if moving:  # any constant velocity below the clip (the clip changes the relative flow)
+            tv = rng.uniform(-10, 10, 3)
+        rate, scale = lyapunov_rate(p[i], tp[i], tv, Orbit.CCW if i % 2 else Orbit.CW)
+        assert rate <= LYAPUNOV_REL_TOL * scale, (p[i], tp[i], tv, rate)
+
+
+def test_lyapunov_strictly_decreasing_off_the_limit_cycle():
+    rate, _ = lyapunov_rate((400.0, 0.0, 100.0), (0, 0, 0), (0, 0, 0), Orbit.CCW)
+    assert rate < 0
+    rate, _ = lyapunov_rate((150.0, 0.0, 160.0), (0, 0, 0), (0, 0, 0), Orbit.CCW)
+    assert rate < 0
+
+
+def test_climb_angle_bounded_for_stationary_target():
+    for z in (-1000.0, 0.0, 99.0, 101.0, 5000.0):
+        u = field((300.0, 100.0, z))
+        climb = math.atan2(u[2], math.hypot(u[0], u[1]))
+        assert abs(climb) <= GAMMA_C_RAD + 1e-12
+
+
+# Central-difference truncation at step 0.05 s on r_d = 150 m is ~ (V0 δ/r_d)²/6 ≈ 1e-5 relative.
+COURSE_RATE_REL_TOL = 1e-4
+
+
+@pytest.mark.parametrize("orbit, sign", [(Orbit.CCW, 1.0), (Orbit.CW, -1.0)])
+def test_course_rate_on_circle_is_v0_over_rd(orbit, sign):
+    for bearing in np.linspace(0, 2 * math.pi, 7):
+        p = (R_D_M * math.cos(bearing), R_D_M * math.sin(bearing), H_STAR_M)
+        rate = course_rate_feedforward(p, (0, 0, 0), (0, 0, 0), R_D_M, H_STAR_M, H_S_M,
+                                       GAMMA_C_RAD, V0_MPS, orbit)
+        assert rate == pytest.approx(sign * V0_MPS / R_D_M, rel=COURSE_RATE_REL_TOL)
+
+
+def test_course_rate_matches_course_change_along_flown_path():
+    """Off the circle, with a moving target: compare with the course history of a fine Euler flight."""
+    dt = 1e-4
+    p = np.array([-420.0, 130.0, 240.0])
+    tp = np.array([5.0, -3.0, 0.0])
+    tv = np.array([4.0, 3.0, 0.0])
+    courses = []
+    for k in range(2001):  # 0.2 s; the mean rate over it is the rate at its midpoint + O(T²)
+        if k == 1000:
+            predicted = course_rate_feedforward(p, tp, tv, R_D_M, H_STAR_M, H_S_M, GAMMA_C_RAD,
+                                                V0_MPS, Orbit.CCW)
+        u = field(p, tp, tv)
+        courses.append(math.atan2(u[1], u[0]))
+        p = p + dt * u
+        tp = tp + dt * tv
+    flown = (courses[-1] - courses[0]) / (dt * (len(courses) - 1))
+    assert abs(predicted) > 1e-3  # a case with a real turn
+    assert predicted == pytest.approx(flown, rel=COURSE_RATE_REL_TOL)
