@@ -121,7 +121,7 @@ class ExpectationResult:
     passed: bool
 
     def describe(self) -> str:
-        op = "==" if self.key == "collisions" else (">=" if self.key.startswith("min_") else "<=")
+        op = ">=" if self.key.startswith("min_") else "<="
         shown = "null" if self.value is None else f"{self.value:.4g}"
         verdict = "ok" if self.passed else "FAILED"
         return f"{self.key}: {shown} (bound {op} {self.bound:g}) {verdict}"

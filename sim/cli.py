@@ -1,0 +1,203 @@
+"""The ``flowtrack`` command line.
+
+    flowtrack run [SCENARIO] [--model NAME] [--seed N] [--set KEY=VALUE ...] [--out DIR] [--no-rrd | --rrd PATH]
+    flowtrack check SCENARIO...
+    flowtrack batch ... / report DIR / view RUN / bench [--json] / ablate
+
+A user mistake (bad scenario, bad override) prints one line naming the file, key and problem
+and exits with status 2; a failed ``[expect]`` bound exits with status 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+from pathlib import Path
+
+from .paths import DEFAULT_SCENARIO, PROJECT_ROOT
+from .results import RunResult
+from .scenario import ScenarioError, load_scenario
+
+EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+
+
+def _fmt(value) -> str:
+    if value is None:
+        return "null"
+    if isinstance(value, float):
+        if math.isinf(value):
+            return "inf"
+        return f"{value:.3f}" if abs(value) < 1e5 else f"{value:.4g}"
+    return str(value)
+
+
+def metrics_table(result: RunResult) -> str:
+    rows = []
+    for key, value in result.metrics.as_dict().items():
+        if isinstance(value, dict):
+            for name, v in value.items():
+                rows.append((f"  {key}[{name}]", _fmt(v)))
+            if not value:
+                rows.append((key, "{}"))
+        else:
+            rows.append((key, _fmt(value)))
+    width = max(len(k) for k, _ in rows)
+    lines = [f"scenario {result.scenario_name}  model {result.model}  seed {result.seed}  "
+             f"termination {result.termination.value}" +
+             (f" ({result.termination_message})" if result.termination_message else "")]
+    lines += [f"  {k.ljust(width)}  {v}" for k, v in rows]
+    if result.expectations:
+        lines.append("  expect:")
+        lines += [f"    {e.describe()}" for e in result.expectations]
+    return "\n".join(lines)
+
+
+def write_outputs(result: RunResult, out_dir: Path) -> None:
+    """metrics.json and trajectory.csv (named columns) in ``out_dir``."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    payload = {
+        "scenario": result.scenario_name, "model": result.model, "seed": result.seed,
+        "termination": result.termination.value, "termination_message": result.termination_message,
+        "metrics": result.metrics.as_dict(),
+        "expect": [{"key": e.key, "bound": e.bound, "value": e.value, "passed": e.passed}
+                   for e in result.expectations],
+        "passed": result.passed,
+    }
+    (out_dir / "metrics.json").write_text(json.dumps(payload, indent=2, allow_nan=False,
+                                                     default=_json_default) + "\n")
+    v = result.vehicle
+    columns = {"time_s": v.time_s}
+    for prefix, arr in (("uav", v.uav_position_m), ("uav_v", v.uav_velocity_mps),
+                        ("target", v.target_position_m), ("target_v", v.target_velocity_mps),
+                        ("estimate", v.target_estimate_m)):
+        unit = "m" if prefix in ("uav", "target", "estimate") else "mps"
+        for i, axis in enumerate("xyz"):
+            name = f"{prefix}_{axis}_{unit}" if unit == "m" else f"{prefix.split('_')[0]}_v{axis}_{unit}"
+            columns[name] = arr[:, i]
+    columns["airspeed_mps"] = v.airspeed_mps
+    columns["course_rad"] = v.course_rad
+    columns["climb_rad"] = v.climb_rad
+    for i, axis in enumerate(("roll", "pitch", "yaw")):
+        columns[f"{axis}_rad"] = v.attitude_rad[:, i]
+    for track in result.obstacles:
+        columns[f"clearance_{track.name}_m"] = track.clearance_m
+    names = list(columns)
+    with open(out_dir / "trajectory.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(names)
+        data = [columns[n] for n in names]
+        for i in range(len(v.time_s)):
+            w.writerow([f"{col[i]:.6g}" for col in data])
+
+
+def _json_default(value):
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    raise TypeError(type(value))
+
+
+def _parse_overrides(items: list[str]) -> dict:
+    from .batch import parse_override
+
+    out = {}
+    for item in items:
+        key, value = parse_override(item)
+        out[key] = value
+    return out
+
+
+def cmd_run(args) -> int:
+    path = Path(args.scenario) if args.scenario else DEFAULT_SCENARIO
+    scenario = load_scenario(path, overrides=_parse_overrides(args.set), model=args.model, seed=args.seed)
+    from .loop import run_scenario
+
+    result = run_scenario(scenario)
+    out_dir = Path(args.out) if args.out else Path("runs") / scenario.name
+    write_outputs(result, out_dir)
+    print(metrics_table(result))
+    print(f"  wrote {out_dir / 'metrics.json'} and {out_dir / 'trajectory.csv'}")
+    if not args.no_rrd:
+        from .recording import write_recording
+
+        rrd = Path(args.rrd) if args.rrd else out_dir / "run.rrd"
+        stats = write_recording(result, rrd, standoff_radius_m=scenario.planner.standoff_radius_m,
+                                standoff_height_m=scenario.planner.standoff_height_m)
+        print(f"  wrote {stats.path} ({stats.seconds:.2f} s); view it with: flowtrack view {rrd}")
+    return EXIT_OK if result.passed else EXIT_FAILED
+
+
+def cmd_check(args) -> int:
+    from .loop import run_scenario
+
+    scenarios = [load_scenario(p, model=args.model) for p in args.scenarios]  # all load before any runs
+    failed = 0
+    for scenario in scenarios:
+        result = run_scenario(scenario)
+        status = "PASS" if result.passed else "FAIL"
+        print(f"{status} {scenario.name} [{result.model}] termination {result.termination.value} "
+              f"({result.metrics.wall_time_s:.1f} s wall)")
+        for e in result.expectations:
+            print(f"    {e.describe()}")
+        if not result.expectations:
+            print("    (no [expect] bounds)")
+        failed += not result.passed
+    print(f"{len(scenarios) - failed} passed, {failed} failed")
+    return EXIT_FAILED if failed else EXIT_OK
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="flowtrack", description=(
+        "UAV target tracking and obstacle avoidance testbed (EKF + 3-D LGVF + IFDS with "
+        "receding-horizon optimisation), point-mass or 6-DOF JSBSim."))
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    run = sub.add_parser("run", help="fly one scenario and write its metrics, trajectory and recording",
+                         description="Fly one scenario headless; print its metrics; write metrics.json, "
+                                     "trajectory.csv and run.rrd into the output folder.")
+    run.add_argument("scenario", nargs="?", help=f"scenario TOML (default: {DEFAULT_SCENARIO.relative_to(PROJECT_ROOT)})")
+    run.add_argument("--model", help='fly this model instead of the file\'s uav.model ("point-mass", "aerosonde", "c172p", ...)')
+    run.add_argument("--seed", type=int, help="override the scenario seed")
+    run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                     help="override a scenario key, e.g. --set planner.rho0=1.5 (repeatable)")
+    run.add_argument("--out", help="output folder (default: runs/<scenario name>/)")
+    rrd = run.add_mutually_exclusive_group()
+    rrd.add_argument("--no-rrd", action="store_true", help="do not write the Rerun recording")
+    rrd.add_argument("--rrd", metavar="PATH", help="write the Rerun recording here instead of DIR/run.rrd")
+    run.set_defaults(func=cmd_run)
+
+    check = sub.add_parser("check", help="fly scenarios and check their [expect] bounds (exit 1 on a failure)",
+                           description="Fly each scenario and check its [expect] bounds; print each "
+                                       "metric, bound and value; exit 1 if any bound fails.")
+    check.add_argument("scenarios", nargs="+", metavar="SCENARIO")
+    check.add_argument("--model", help="fly this model instead of each file's uav.model")
+    check.set_defaults(func=cmd_check)
+
+    for module in ("recording", "batch", "bench", "ablation"):
+        try:
+            mod = __import__(f"sim.{module}", fromlist=["register_cli"])
+        except ImportError:
+            continue
+        register = getattr(mod, "register_cli", None)
+        if register is not None:
+            register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except ScenarioError as exc:
+        print(f"flowtrack: error: {exc.message}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("flowtrack: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

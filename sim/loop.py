@@ -1,0 +1,238 @@
+"""The multi-rate closed loop: truth, sensor, planner and vehicle on integer tick counts.
+
+Everything runs on the vehicle's tick (``uav.rate_hz``, 120 Hz by default).  The sensor fires
+every ``rate / sensor.rate_hz`` ticks and the planner every ``rate / planner.rate_hz`` ticks
+(the loader guarantees both are integers).  Time is always ``tick / rate``, never accumulated.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Callable
+
+import numpy as np
+
+from planner.planner import Planner
+from planner.types import GRAVITY_MPS2, Guidance, UavLimits
+
+from .clearance import count_entries, signed_distance
+from .metrics import compute_metrics, evaluate
+from .pointmass import PointMassVehicle
+from .results import Event, ObstacleTrack, PlannerHistory, RunResult, Termination, VehicleHistory
+from .scenario import POINT_MASS, Scenario
+from .sensor import PositionSensor
+from .vehicle import InitialCondition, Vehicle, VehicleDiverged
+from .world import ObstacleTruth, TargetTruth
+
+# Defaults of the point-mass model where the scenario gives no limit.
+POINT_MASS_DEFAULTS = {
+    "max_bank_deg": 30.0,
+    "max_climb_deg": 15.0,
+    "max_dive_deg": 15.0,
+    "min_altitude_m": 20.0,
+    "max_altitude_m": 3000.0,
+}
+
+
+def uav_limits(scenario: Scenario) -> UavLimits:
+    """The flight envelope: the scenario's limits, else the model's own defaults."""
+    uav = scenario.uav
+    if uav.model == POINT_MASS:
+        base = UavLimits(uav.speed_mps, math.radians(POINT_MASS_DEFAULTS["max_bank_deg"]),
+                         math.radians(POINT_MASS_DEFAULTS["max_climb_deg"]),
+                         math.radians(POINT_MASS_DEFAULTS["max_dive_deg"]),
+                         POINT_MASS_DEFAULTS["min_altitude_m"], POINT_MASS_DEFAULTS["max_altitude_m"])
+    else:
+        from .jsbsim_fdm import aircraft_limits
+
+        base = aircraft_limits(uav.model, uav.speed_mps)
+
+    def pick(value, default):
+        return default if value is None else value
+
+    return UavLimits(
+        speed_mps=uav.speed_mps,
+        max_bank_rad=pick(uav.max_bank_deg and math.radians(uav.max_bank_deg), base.max_bank_rad),
+        max_climb_rad=pick(uav.max_climb_deg and math.radians(uav.max_climb_deg), base.max_climb_rad),
+        max_dive_rad=pick(uav.max_dive_deg and math.radians(uav.max_dive_deg), base.max_dive_rad),
+        min_altitude_m=pick(uav.min_altitude_m, base.min_altitude_m),
+        max_altitude_m=pick(uav.max_altitude_m, base.max_altitude_m),
+    )
+
+
+def make_vehicle(scenario: Scenario, limits: UavLimits) -> Vehicle:
+    uav = scenario.uav
+    initial = InitialCondition(uav.position_m, uav.course_rad, uav.speed_mps)
+    if uav.model == POINT_MASS:
+        return PointMassVehicle(initial, limits, uav.rate_hz)
+    from .jsbsim_fdm import JsbsimVehicle
+
+    return JsbsimVehicle(uav.model, initial, scenario.environment, scenario.seed, limits, rate_hz=uav.rate_hz)
+
+
+class _Columns:
+    """Preallocated per-tick columns (no per-step allocation beyond the state objects)."""
+
+    def __init__(self, n: int):
+        self.time = np.zeros(n)
+        self.pos = np.zeros((n, 3))
+        self.vel = np.zeros((n, 3))
+        self.airspeed = np.zeros(n)
+        self.course = np.zeros(n)
+        self.climb = np.zeros(n)
+        self.att = np.zeros((n, 3))
+        self.tpos = np.zeros((n, 3))
+        self.tvel = np.zeros((n, 3))
+        self.est = np.full((n, 3), np.nan)
+
+
+def run_scenario(scenario: Scenario, *, progress: Callable[[float], None] | None = None) -> RunResult:
+    """Fly one scenario headless and return its :class:`RunResult`."""
+    wall0 = time.perf_counter()
+    rng = np.random.default_rng(scenario.seed)
+    limits = uav_limits(scenario)
+    vehicle = make_vehicle(scenario, limits)
+    rate = vehicle.rate_hz
+    planner_every = int(round(rate / scenario.planner.rate_hz))
+    sensor_every = int(round(rate / scenario.sensor.rate_hz))
+    n_ticks = int(math.floor(scenario.duration_s * rate + 1e-9)) + 1
+
+    target = TargetTruth(scenario.target, scenario.path)
+    obstacles = [ObstacleTruth(o) for o in scenario.obstacles]
+    moving = [o for o in obstacles if o.spec.moving]
+    sensor = PositionSensor(scenario.sensor.position_noise_m, rng)
+    planner = Planner(scenario.planner, limits, [o.spec.known() for o in obstacles])
+    names = tuple(o.spec.name for o in obstacles)
+
+    cols = _Columns(n_ticks)
+    p_rows: list[tuple] = []
+    events: list[Event] = []
+    for o in obstacles:
+        if o.spec.appear_s is not None and o.spec.appear_s <= scenario.duration_s:
+            events.append(Event(o.spec.appear_s, "popup-appears", f"{o.spec.name} appears"))
+        if o.spec.disappear_s is not None and o.spec.disappear_s <= scenario.duration_s:
+            events.append(Event(o.spec.disappear_s, "popup-disappears", f"{o.spec.name} disappears"))
+
+    termination, message = Termination.COMPLETED, ""
+    target_fix = None
+    obstacle_fixes: dict = {}
+    estimate = (math.nan, math.nan, math.nan)
+    saturated = False
+    last = n_ticks - 1
+    for k in range(n_ticks):
+        t = k / rate
+        tp, tv = target.state(t)
+        if k % sensor_every == 0:
+            target_fix = sensor.fix(t, tp)
+            obstacle_fixes = {o.spec.name: sensor.fix(t, o.anchor(t)) for o in moving}
+        state = vehicle.state()
+        if k % planner_every == 0:
+            c0 = time.perf_counter()
+            guidance = planner.update(t, state, target_fix, obstacle_fixes)
+            ms = (time.perf_counter() - c0) * 1e3
+            target_fix, obstacle_fixes = None, {}
+            vehicle.command(guidance)
+            p_rows.append((t, guidance, ms))
+            if guidance.diagnostics is not None:
+                estimate = guidance.diagnostics.target_position_m
+        cols.time[k] = t
+        cols.pos[k] = state.position_m
+        cols.vel[k] = state.velocity_mps
+        cols.airspeed[k] = state.airspeed_mps
+        cols.course[k] = state.course_rad
+        cols.climb[k] = state.climb_rad
+        cols.att[k] = (state.roll_rad, state.pitch_rad, state.yaw_rad)
+        cols.tpos[k] = tp
+        cols.tvel[k] = tv
+        cols.est[k] = estimate
+        if k == last:
+            break
+        try:
+            vehicle.step()
+        except VehicleDiverged as exc:
+            termination, message = exc.termination, exc.message
+            events.append(Event(t, "termination", f"{exc.termination.value}: {exc.message}"))
+            last = k
+            break
+        tel = vehicle.telemetry()
+        now_saturated = bool(tel.get("turn_saturated", 0.0) or tel.get("altitude_saturated", 0.0))
+        if now_saturated and not saturated:
+            which = [name for name in ("turn_saturated", "altitude_saturated") if tel.get(name)]
+            events.append(Event(t, "saturation", "limit saturated: " + ", ".join(which)))
+        saturated = now_saturated
+        if progress is not None and k % (rate * 10) == 0:
+            progress(t)
+
+    n = last + 1
+    vehicle_hist = VehicleHistory(cols.time[:n], cols.pos[:n], cols.vel[:n], cols.airspeed[:n],
+                                  cols.course[:n], cols.climb[:n], cols.att[:n], cols.tpos[:n],
+                                  cols.tvel[:n], cols.est[:n])
+    planner_hist = _planner_history(p_rows, names)
+    tracks, collisions = _obstacle_tracks(obstacles, vehicle_hist, events)
+    wall = time.perf_counter() - wall0
+    expect = scenario.expect
+    metrics = compute_metrics(vehicle_hist, planner_hist, tracks,
+                              standoff_radius_m=scenario.planner.standoff_radius_m,
+                              standoff_height_m=scenario.planner.standoff_height_m,
+                              settle_s=expect.settle_s, collisions=collisions, wall_time_s=wall)
+    expectations = evaluate(expect, metrics)
+    return RunResult(scenario.name, scenario.uav.model, scenario.seed, termination, message, metrics,
+                     expectations, vehicle_hist, planner_hist, tracks, tuple(sorted(events, key=lambda e: e.time_s)))
+
+
+def _planner_history(rows: list[tuple[float, Guidance, float]], names: tuple[str, ...]) -> PlannerHistory:
+    n = len(rows)
+    coeffs = np.full((n, len(names), 3), np.nan)
+    index = {name: i for i, name in enumerate(names)}
+    est = np.full((n, 3), np.nan)
+    cov = np.full((n, 3, 3), np.nan)
+    horizon = np.zeros(n, int)
+    paths, predicted = [], []
+    for r, (_, g, _) in enumerate(rows):
+        d = g.diagnostics
+        if d is None:
+            paths.append(np.zeros((0, 3)))
+            predicted.append(np.zeros((0, 3)))
+            continue
+        est[r] = d.target_position_m
+        cov[r] = d.target_position_cov_m2
+        horizon[r] = d.horizon_steps
+        for c in d.coefficients:
+            coeffs[r, index[c.name]] = (c.rho0, c.sigma0, c.theta_rad)
+        paths.append(d.planned_path_m)
+        predicted.append(d.predicted_target_m)
+    return PlannerHistory(
+        time_s=np.array([r[0] for r in rows]),
+        guidance_velocity_mps=np.array([r[1].velocity_mps for r in rows]).reshape(n, 3),
+        course_cmd_rad=np.array([r[1].course_rad for r in rows]),
+        climb_cmd_rad=np.array([r[1].climb_rad for r in rows]),
+        course_rate_cmd_rad_s=np.array([r[1].course_rate_rad_s for r in rows]),
+        target_estimate_m=est, target_cov_m2=cov,
+        planner_ms=np.array([r[2] for r in rows]),
+        horizon_steps=horizon, coefficients=coeffs, obstacle_names=names,
+        planned_paths_m=paths, predicted_target_m=predicted,
+    )
+
+
+def _obstacle_tracks(obstacles: list[ObstacleTruth], vehicle: VehicleHistory,
+                     events: list[Event]) -> tuple[tuple[ObstacleTrack, ...], int]:
+    """Exact clearance of the whole trajectory to every true surface (vectorised, after the run)."""
+    t = vehicle.time_s
+    tracks = []
+    collisions = 0
+    for o in obstacles:
+        anchors = o.anchors(t)
+        present = o.presence(t)
+        # Distance is shape-relative: move the points into the obstacle's frame at t = 0.
+        rel = vehicle.uav_position_m - (anchors - np.asarray(o.spec.geometry.anchor_m))
+        clearance = np.full(t.shape, np.nan)
+        if present.any():
+            clearance[present] = signed_distance(o.spec.geometry, rel[present])
+        entries = count_entries(np.where(present, clearance, np.inf), present)
+        if entries:
+            inside = np.flatnonzero(present & (clearance < 0))
+            events.append(Event(float(t[inside[0]]), "collision", f"entered {o.spec.name} ({entries}x)"))
+        collisions += entries
+        tracks.append(ObstacleTrack(o.spec.name, o.spec.geometry, o.spec.moving, anchors, present, clearance))
+    return tuple(tracks), collisions

@@ -1,0 +1,627 @@
+"""Scenario files: the one module that knows the TOML schema (format 1, docs/scenario-format.md).
+
+:func:`load_scenario` reads a file, applies command-line overrides to the raw table, validates
+every key and returns a frozen :class:`Scenario`.  Every user mistake raises
+:class:`ScenarioError` whose message names the file, the key path and what is wrong.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from enum import Enum
+from pathlib import Path
+from typing import Any, Mapping
+
+from planner.types import (
+    Avoidance,
+    KnownObstacle,
+    MotionModel,
+    ObstacleGeometry,
+    Orbit,
+    PlannerConfig,
+    Shape,
+    Vec3,
+    course_from_compass_deg,
+)
+
+from .paths import PROJECT_ROOT, model_exists
+from .vehicle import Environment
+
+FORMAT_VERSION = 1
+POINT_MASS = "point-mass"
+DEFAULT_VEHICLE_RATE_HZ = 120
+
+
+class ScenarioError(Exception):
+    """A user mistake in a scenario file or an override; the message is meant for the user."""
+
+    def __init__(self, message: str):
+        super().__init__(message)
+        self.message = message
+
+
+class Turbulence(Enum):
+    NONE = "none"
+    LIGHT = "light"
+    MODERATE = "moderate"
+    SEVERE = "severe"
+
+
+class TargetMotion(Enum):
+    WAYPOINTS = "waypoints"
+    LEGS = "legs"
+
+
+@dataclass(frozen=True, slots=True)
+class UavSpec:
+    model: str
+    position_m: Vec3
+    heading_deg: float
+    speed_mps: float
+    rate_hz: int = DEFAULT_VEHICLE_RATE_HZ
+    max_bank_deg: float | None = None
+    max_climb_deg: float | None = None
+    max_dive_deg: float | None = None
+    min_altitude_m: float | None = None
+    max_altitude_m: float | None = None
+
+    @property
+    def course_rad(self) -> float:
+        return course_from_compass_deg(self.heading_deg)
+
+
+@dataclass(frozen=True, slots=True)
+class TargetLeg:
+    duration_s: float
+    turn_rate_rad_s: float = 0.0
+    accel_mps2: float = 0.0
+    velocity_mps: Vec3 | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class TargetSpec:
+    motion: TargetMotion
+    position_m: Vec3
+    waypoints_m: tuple[Vec3, ...] = ()
+    speed_mps: float = 0.0
+    loop: bool = False
+    velocity_mps: Vec3 = (0.0, 0.0, 0.0)
+    legs: tuple[TargetLeg, ...] = ()
+
+
+@dataclass(frozen=True, slots=True)
+class SensorSpec:
+    rate_hz: float = 5.0
+    position_noise_m: float = 5.0
+
+
+@dataclass(frozen=True, slots=True)
+class ObstacleSpec:
+    name: str
+    geometry: ObstacleGeometry
+    velocity_mps: Vec3 | None = None
+    waypoints_m: tuple[Vec3, ...] = ()
+    speed_mps: float = 0.0
+    loop: bool = False
+    appear_s: float | None = None
+    disappear_s: float | None = None
+
+    @property
+    def moving(self) -> bool:
+        return self.velocity_mps is not None or bool(self.waypoints_m)
+
+    def known(self) -> KnownObstacle:
+        """What the planner is told: the shape, whether it moves, when it exists (not its motion)."""
+        return KnownObstacle(self.name, self.geometry, self.moving, self.appear_s, self.disappear_s)
+
+
+@dataclass(frozen=True, slots=True)
+class Expectations:
+    collisions: int | None = None
+    min_clearance_m: float | None = None
+    settle_s: float | None = None
+    standoff_error_rms_m: float | None = None
+    standoff_error_max_m: float | None = None
+    height_error_rms_m: float | None = None
+
+    def merged(self, other: "Expectations") -> "Expectations":
+        """These bounds with every bound that ``other`` sets taking precedence."""
+        values = {k: getattr(self, k) for k in self.__slots__}
+        values.update({k: getattr(other, k) for k in other.__slots__ if getattr(other, k) is not None})
+        return Expectations(**values)
+
+
+@dataclass(frozen=True, slots=True)
+class Scenario:
+    path: Path
+    name: str
+    description: str
+    duration_s: float
+    seed: int
+    uav: UavSpec
+    target: TargetSpec
+    sensor: SensorSpec
+    obstacles: tuple[ObstacleSpec, ...]
+    planner: PlannerConfig
+    environment: Environment
+    turbulence: Turbulence
+    expect_base: Expectations
+    expect_by_model: Mapping[str, Expectations] = field(default_factory=dict)
+
+    @property
+    def expect(self) -> Expectations:
+        """The bounds for the model this scenario flies (``[expect.<model>]`` overrides ``[expect]``)."""
+        extra = self.expect_by_model.get(self.uav.model)
+        return self.expect_base if extra is None else self.expect_base.merged(extra)
+
+
+# ----------------------------------------------------------------------------------------------
+# Reading and validating
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+class _Table:
+    """One TOML table being validated; remembers which keys were consumed."""
+
+    def __init__(self, file: Path, path: str, raw: Any):
+        self.file = file
+        self.path = path
+        if not isinstance(raw, dict):
+            self.fail(path, f"must be a table, got {_type_name(raw)}")
+        self.raw = raw
+        self.used: set[str] = set()
+
+    def key(self, name: str) -> str:
+        return f"{self.path}.{name}" if self.path else name
+
+    def fail(self, key_path: str, problem: str):
+        raise ScenarioError(f"{self.file}: {key_path or '(top level)'}: {problem}")
+
+    def has(self, name: str) -> bool:
+        return name in self.raw
+
+    def _get(self, name: str, required: bool):
+        self.used.add(name)
+        if name not in self.raw:
+            if required:
+                self.fail(self.key(name), "required key is missing")
+            return None
+        return self.raw[name]
+
+    def number(self, name: str, *, required: bool = False, default: float | None = None,
+               gt: float | None = None, ge: float | None = None, lt: float | None = None,
+               le: float | None = None) -> float | None:
+        value = self._get(name, required)
+        if value is None:
+            return default
+        return self.check_number(self.key(name), value, gt=gt, ge=ge, lt=lt, le=le)
+
+    def check_number(self, key_path: str, value: Any, *, gt=None, ge=None, lt=None, le=None) -> float:
+        if not _is_number(value):
+            self.fail(key_path, f"must be a number, got {_type_name(value)}")
+        value = float(value)
+        if not math.isfinite(value):
+            self.fail(key_path, f"must be finite, got {value}")
+        if gt is not None and not value > gt:
+            self.fail(key_path, f"must be > {gt:g}, got {value:g}")
+        if ge is not None and not value >= ge:
+            self.fail(key_path, f"must be >= {ge:g}, got {value:g}")
+        if lt is not None and not value < lt:
+            self.fail(key_path, f"must be < {lt:g}, got {value:g}")
+        if le is not None and not value <= le:
+            self.fail(key_path, f"must be <= {le:g}, got {value:g}")
+        return value
+
+    def integer(self, name: str, *, required: bool = False, default: int | None = None,
+                ge: int | None = None) -> int | None:
+        value = self._get(name, required)
+        if value is None:
+            return default
+        if not isinstance(value, int) or isinstance(value, bool):
+            self.fail(self.key(name), f"must be an integer, got {_type_name(value)}")
+        if ge is not None and value < ge:
+            self.fail(self.key(name), f"must be >= {ge}, got {value}")
+        return value
+
+    def string(self, name: str, *, required: bool = False, default: str | None = None) -> str | None:
+        value = self._get(name, required)
+        if value is None:
+            return default
+        if not isinstance(value, str):
+            self.fail(self.key(name), f"must be a string, got {_type_name(value)}")
+        return value
+
+    def boolean(self, name: str, *, default: bool) -> bool:
+        value = self._get(name, False)
+        if value is None:
+            return default
+        if not isinstance(value, bool):
+            self.fail(self.key(name), f"must be true or false, got {_type_name(value)}")
+        return value
+
+    def choice(self, name: str, enum: type[Enum], *, default: Enum | None = None,
+               required: bool = False):
+        value = self._get(name, required)
+        if value is None:
+            return default
+        allowed = [m.value for m in enum]
+        if not isinstance(value, str) or value not in allowed:
+            shown = f'"{value}"' if isinstance(value, str) else _type_name(value)
+            self.fail(self.key(name), f"must be one of {', '.join(repr(a) for a in allowed)}, got {shown}")
+        return enum(value)
+
+    def vec3(self, name: str, *, required: bool = False, default: Vec3 | None = None,
+             positive: bool = False) -> Vec3 | None:
+        value = self._get(name, required)
+        if value is None:
+            return default
+        return self.check_vec3(self.key(name), value, positive=positive)
+
+    def check_vec3(self, key_path: str, value: Any, *, positive: bool = False) -> Vec3:
+        if not isinstance(value, list) or len(value) != 3:
+            self.fail(key_path, f"must be an array of 3 numbers [x, y, z], got {_describe(value)}")
+        out = tuple(self.check_number(f"{key_path}[{i}]", v, gt=0.0 if positive else None)
+                    for i, v in enumerate(value))
+        return out  # type: ignore[return-value]
+
+    def vec3_list(self, name: str, *, required: bool = False) -> tuple[Vec3, ...]:
+        value = self._get(name, required)
+        if value is None:
+            return ()
+        if not isinstance(value, list) or not value:
+            self.fail(self.key(name), f"must be a non-empty array of [x, y, z] points, got {_describe(value)}")
+        return tuple(self.check_vec3(f"{self.key(name)}[{i}]", v) for i, v in enumerate(value))
+
+    def table(self, name: str, *, required: bool = False) -> "_Table | None":
+        value = self._get(name, required)
+        if value is None:
+            return None
+        return _Table(self.file, self.key(name), value)
+
+    def tables(self, name: str) -> list["_Table"]:
+        value = self._get(name, False)
+        if value is None:
+            return []
+        if not isinstance(value, list):
+            self.fail(self.key(name), f"must be an array of tables ([[{self.key(name)}]]), got {_type_name(value)}")
+        return [_Table(self.file, f"{self.key(name)}[{i}]", v) for i, v in enumerate(value)]
+
+    def done(self, ignore: tuple[str, ...] = ()) -> None:
+        unknown = [k for k in self.raw if k not in self.used and k not in ignore]
+        if unknown:
+            self.fail(self.key(unknown[0]), "unknown key")
+
+
+def _type_name(value: Any) -> str:
+    if isinstance(value, bool):
+        return "a boolean"
+    if isinstance(value, int):
+        return "an integer"
+    if isinstance(value, float):
+        return "a number"
+    if isinstance(value, str):
+        return "a string"
+    if isinstance(value, list):
+        return "an array"
+    if isinstance(value, dict):
+        return "a table"
+    return type(value).__name__
+
+
+def _describe(value: Any) -> str:
+    if isinstance(value, list):
+        return f"an array of {len(value)}"
+    return _type_name(value)
+
+
+def _divides(base_hz: int, rate_hz: float) -> bool:
+    ratio = base_hz / rate_hz
+    return abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1
+
+
+def _rates_that_divide(base_hz: int) -> str:
+    return ", ".join(str(d) for d in range(1, base_hz + 1) if base_hz % d == 0)
+
+
+def _uav(t: _Table) -> UavSpec:
+    model = t.string("model", required=True)
+    if model != POINT_MASS and not model_exists(model):
+        t.fail(t.key("model"), f'unknown model "{model}": not "{POINT_MASS}", not in '
+               f"{PROJECT_ROOT / 'aircraft'}, and not a stock JSBSim aircraft")
+    spec = UavSpec(
+        model=model,
+        position_m=t.vec3("position_m", required=True),
+        heading_deg=t.number("heading_deg", required=True),
+        speed_mps=t.number("speed_mps", required=True, gt=0.0),
+        rate_hz=t.integer("rate_hz", default=DEFAULT_VEHICLE_RATE_HZ, ge=1),
+        max_bank_deg=t.number("max_bank_deg", gt=0.0, lt=90.0),
+        max_climb_deg=t.number("max_climb_deg", gt=0.0, lt=90.0),
+        max_dive_deg=t.number("max_dive_deg", gt=0.0, lt=90.0),
+        min_altitude_m=t.number("min_altitude_m"),
+        max_altitude_m=t.number("max_altitude_m"),
+    )
+    if spec.min_altitude_m is not None and spec.max_altitude_m is not None \
+            and spec.min_altitude_m >= spec.max_altitude_m:
+        t.fail(t.key("max_altitude_m"), f"must be > min_altitude_m ({spec.min_altitude_m:g}), "
+               f"got {spec.max_altitude_m:g}")
+    t.done()
+    return spec
+
+
+def _target(t: _Table) -> TargetSpec:
+    position = t.vec3("position_m", required=True)
+    has_waypoints = t.has("waypoints_m")
+    has_velocity = t.has("velocity_mps")
+    if has_waypoints and has_velocity:
+        t.fail(t.key("velocity_mps"), "give either waypoints_m (with speed_mps) or velocity_mps "
+               "(with optional legs), not both")
+    if not has_waypoints and not has_velocity:
+        t.fail(t.key("velocity_mps"), "required key is missing (a target needs either waypoints_m "
+               "with speed_mps, or velocity_mps)")
+    if has_waypoints:
+        waypoints = t.vec3_list("waypoints_m", required=True)
+        speed = t.number("speed_mps", required=True, gt=0.0)
+        loop = t.boolean("loop", default=False)
+        if t.has("legs"):
+            t.fail(t.key("legs"), "legs belong to the velocity_mps form, not to waypoints_m")
+        t.done()
+        return TargetSpec(TargetMotion.WAYPOINTS, position, waypoints, speed, loop)
+    velocity = t.vec3("velocity_mps", required=True)
+    for k in ("speed_mps", "loop"):
+        if t.has(k):
+            t.fail(t.key(k), "belongs to the waypoints_m form, not to velocity_mps")
+    legs = []
+    for leg in t.tables("legs"):
+        legs.append(TargetLeg(
+            duration_s=leg.number("duration_s", required=True, gt=0.0),
+            turn_rate_rad_s=math.radians(leg.number("turn_rate_deg_s", default=0.0)),
+            accel_mps2=leg.number("accel_mps2", default=0.0),
+            velocity_mps=leg.vec3("velocity_mps"),
+        ))
+        leg.done()
+    t.done()
+    return TargetSpec(TargetMotion.LEGS, position, velocity_mps=velocity, legs=tuple(legs))
+
+
+_SHAPE_KEYS: dict[Shape, tuple[str, ...]] = {
+    Shape.SPHERE: ("center_m", "radius_m"),
+    Shape.ELLIPSOID: ("center_m", "semi_axes_m"),
+    Shape.CYLINDER: ("base_m", "radius_m", "height_m"),
+    Shape.CONE: ("base_m", "radius_m", "height_m"),
+    Shape.BOX: ("base_m", "size_m", "yaw_deg"),
+    Shape.SUPERELLIPSOID: ("center_m", "semi_axes_m", "exponents"),
+}
+_ALL_SHAPE_KEYS = {k for keys in _SHAPE_KEYS.values() for k in keys}
+
+
+def _obstacle(t: _Table) -> ObstacleSpec:
+    name = t.string("name", required=True)
+    shape = t.choice("shape", Shape, required=True)
+    for k in _ALL_SHAPE_KEYS - set(_SHAPE_KEYS[shape]):
+        if t.has(k):
+            t.fail(t.key(k), f'not a key of shape "{shape.value}" (it takes {", ".join(_SHAPE_KEYS[shape])})')
+    if shape in (Shape.SPHERE, Shape.ELLIPSOID, Shape.SUPERELLIPSOID):
+        anchor = t.vec3("center_m", required=True)
+    else:
+        anchor = t.vec3("base_m", required=True)
+    geometry_args: dict[str, Any] = {}
+    if shape in (Shape.SPHERE, Shape.CYLINDER, Shape.CONE):
+        geometry_args["radius_m"] = t.number("radius_m", required=True, gt=0.0)
+    if shape in (Shape.CYLINDER, Shape.CONE):
+        geometry_args["height_m"] = t.number("height_m", required=True, gt=0.0)
+    if shape in (Shape.ELLIPSOID, Shape.SUPERELLIPSOID):
+        geometry_args["semi_axes_m"] = t.vec3("semi_axes_m", required=True, positive=True)
+    if shape is Shape.SUPERELLIPSOID:
+        exps = t.vec3("exponents", required=True, positive=True)
+        for i, e in enumerate(exps):
+            if e < 0.5:
+                t.fail(f"{t.key('exponents')}[{i}]", f"must be >= 0.5 (a convex-enough surface), got {e:g}")
+        geometry_args["exponents"] = exps
+    if shape is Shape.BOX:
+        geometry_args["size_m"] = t.vec3("size_m", required=True, positive=True)
+        geometry_args["yaw_rad"] = math.radians(t.number("yaw_deg", default=0.0))
+    geometry = ObstacleGeometry(shape, anchor, **geometry_args)
+
+    velocity = t.vec3("velocity_mps")
+    waypoints = t.vec3_list("waypoints_m")
+    if velocity is not None and waypoints:
+        t.fail(t.key("waypoints_m"), "give either velocity_mps or waypoints_m (with speed_mps), not both")
+    speed = 0.0
+    loop = False
+    if waypoints:
+        speed = t.number("speed_mps", required=True, gt=0.0)
+        loop = t.boolean("loop", default=False)
+    else:
+        for k in ("speed_mps", "loop"):
+            if t.has(k):
+                t.fail(t.key(k), "only goes with waypoints_m")
+    appear = t.number("appear_s", ge=0.0)
+    disappear = t.number("disappear_s", ge=0.0)
+    if disappear is not None and appear is not None and disappear <= appear:
+        t.fail(t.key("disappear_s"), f"must be > appear_s ({appear:g}), got {disappear:g}")
+    t.done()
+    return ObstacleSpec(name, geometry, velocity, waypoints, speed, loop, appear, disappear)
+
+
+def _planner(t: _Table, sensor: SensorSpec) -> PlannerConfig:
+    d = PlannerConfig(standoff_radius_m=1.0, standoff_height_m=1.0)
+    cfg = PlannerConfig(
+        standoff_radius_m=t.number("standoff_radius_m", required=True, gt=0.0),
+        standoff_height_m=t.number("standoff_height_m", required=True, gt=0.0),
+        orbit=t.choice("orbit", Orbit, default=d.orbit),
+        rate_hz=t.number("rate_hz", default=d.rate_hz, gt=0.0),
+        avoidance=t.choice("avoidance", Avoidance, default=d.avoidance),
+        optimize=t.boolean("optimize", default=d.optimize),
+        rho0=t.number("rho0", default=d.rho0, gt=0.0),
+        sigma0=t.number("sigma0", default=d.sigma0, ge=0.0),
+        theta_rad=math.radians(t.number("theta_deg", default=math.degrees(d.theta_rad), ge=-180.0, le=180.0)),
+        safety_margin_m=t.number("safety_margin_m", default=d.safety_margin_m, ge=0.0),
+        height_scale_m=t.number("height_scale_m", default=d.height_scale_m, gt=0.0),
+        fix_noise_m=sensor.position_noise_m,
+        ekf_model=t.choice("ekf_model", MotionModel, default=d.ekf_model),
+        ekf_accel_noise_mps2=t.number("ekf_accel_noise_mps2", default=d.ekf_accel_noise_mps2, gt=0.0),
+        sensing_range_m=t.number("sensing_range_m", default=d.sensing_range_m, gt=0.0),
+        max_active_obstacles=t.integer("max_active_obstacles", default=d.max_active_obstacles, ge=1),
+        horizon_min_steps=t.integer("horizon_min_steps", default=d.horizon_min_steps, ge=1),
+        horizon_max_steps=t.integer("horizon_max_steps", default=d.horizon_max_steps, ge=1),
+        horizon_step_s=t.number("horizon_step_s", default=d.horizon_step_s, gt=0.0),
+        pso_particles=t.integer("pso_particles", default=d.pso_particles, ge=2),
+        pso_iterations=t.integer("pso_iterations", default=d.pso_iterations, ge=1),
+        weight_track=t.number("weight_track", default=d.weight_track, ge=0.0),
+        weight_avoid=t.number("weight_avoid", default=d.weight_avoid, ge=0.0),
+        weight_altitude=t.number("weight_altitude", default=d.weight_altitude, ge=0.0),
+        weight_smooth=t.number("weight_smooth", default=d.weight_smooth, ge=0.0),
+    )
+    if cfg.horizon_max_steps < cfg.horizon_min_steps:
+        t.fail(t.key("horizon_max_steps"), f"must be >= horizon_min_steps ({cfg.horizon_min_steps}), "
+               f"got {cfg.horizon_max_steps}")
+    t.done()
+    return cfg
+
+
+_EXPECT_KEYS = ("collisions", "min_clearance_m", "settle_s", "standoff_error_rms_m",
+                "standoff_error_max_m", "height_error_rms_m")
+
+
+def _expectations(t: _Table, allow_models: bool) -> tuple[Expectations, dict[str, Expectations]]:
+    exp = Expectations(
+        collisions=t.integer("collisions", ge=0),
+        min_clearance_m=t.number("min_clearance_m"),
+        settle_s=t.number("settle_s", ge=0.0),
+        standoff_error_rms_m=t.number("standoff_error_rms_m", ge=0.0),
+        standoff_error_max_m=t.number("standoff_error_max_m", ge=0.0),
+        height_error_rms_m=t.number("height_error_rms_m", ge=0.0),
+    )
+    by_model: dict[str, Expectations] = {}
+    for key, value in t.raw.items():
+        if key in _EXPECT_KEYS:
+            continue
+        if allow_models and isinstance(value, dict):
+            t.used.add(key)
+            sub, _ = _expectations(_Table(t.file, t.key(key), value), allow_models=False)
+            by_model[key] = sub
+    t.done()
+    return exp, by_model
+
+
+def _environment(t: _Table | None) -> tuple[Environment, Turbulence]:
+    if t is None:
+        return Environment(), Turbulence.NONE
+    wind = t.vec3("wind_mps", default=(0.0, 0.0, 0.0))
+    turbulence = t.choice("turbulence", Turbulence, default=Turbulence.NONE)
+    t.done()
+    return Environment(wind, turbulence.value), turbulence
+
+
+def parse_scenario(raw: dict, file: Path) -> Scenario:
+    """Validate a raw TOML table (already overridden) into a :class:`Scenario`."""
+    top = _Table(file, "", raw)
+    version = top.integer("format", required=True)
+    if version != FORMAT_VERSION:
+        top.fail("format", f"unsupported format {version}; this flowtrack reads format {FORMAT_VERSION}")
+    name = top.string("name", default=file.stem)
+    description = top.string("description", default="")
+    duration = top.number("duration_s", required=True, gt=0.0)
+    seed = top.integer("seed", default=0, ge=0)
+    uav = _uav(top.table("uav", required=True))
+    target = _target(top.table("target", required=True))
+    sensor_t = top.table("sensor")
+    if sensor_t is None:
+        sensor = SensorSpec()
+    else:
+        sensor = SensorSpec(sensor_t.number("rate_hz", default=5.0, gt=0.0),
+                            sensor_t.number("position_noise_m", default=5.0, ge=0.0))
+        sensor_t.done()
+    obstacles = tuple(_obstacle(o) for o in top.tables("obstacles"))
+    seen: dict[str, int] = {}
+    for i, o in enumerate(obstacles):
+        if o.name in seen:
+            top.fail(f"obstacles[{i}].name", f'"{o.name}" is already the name of obstacles[{seen[o.name]}]')
+        seen[o.name] = i
+    planner = _planner(top.table("planner", required=True), sensor)
+    environment, turbulence = _environment(top.table("environment"))
+    expect_t = top.table("expect")
+    expect, by_model = (Expectations(), {}) if expect_t is None else _expectations(expect_t, True)
+    top.done()
+
+    for key, rate in (("planner.rate_hz", planner.rate_hz), ("sensor.rate_hz", sensor.rate_hz)):
+        if not _divides(uav.rate_hz, rate):
+            top.fail(key, f"{rate:g} Hz does not divide the vehicle rate {uav.rate_hz} Hz "
+                     f"(uav.rate_hz); use one of {_rates_that_divide(uav.rate_hz)}")
+    scenario = Scenario(file, name, description, duration, seed, uav, target, sensor, obstacles,
+                        planner, environment, turbulence, expect, by_model)
+    # Build the truth once so motion that cannot be flown (e.g. accelerating a stopped target)
+    # is reported at load time, with its key.
+    from .world import TargetTruth
+
+    TargetTruth(scenario.target, file)
+    return scenario
+
+
+def apply_override(raw: dict, dotted_key: str, value: Any, file: Path) -> None:
+    """Set ``dotted_key`` (``planner.rho0``, ``obstacles[2].radius_m``) in the raw table."""
+    node: Any = raw
+    parts = dotted_key.split(".")
+    for depth, part in enumerate(parts):
+        index = None
+        if part.endswith("]") and "[" in part:
+            part, _, idx = part[:-1].partition("[")
+            try:
+                index = int(idx)
+            except ValueError:
+                raise ScenarioError(f"{file}: {dotted_key}: bad index [{idx}] in override") from None
+        last = depth == len(parts) - 1
+        if not part:
+            raise ScenarioError(f"{file}: {dotted_key}: empty key in override")
+        if index is None:
+            if last:
+                node[part] = value
+                return
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise ScenarioError(f"{file}: {dotted_key}: {part} is not a table")
+        else:
+            seq = node.get(part)
+            if not isinstance(seq, list) or not -len(seq) <= index < len(seq):
+                count = len(seq) if isinstance(seq, list) else 0
+                raise ScenarioError(f"{file}: {dotted_key}: {part} has {count} entries, no [{index}]")
+            if last:
+                seq[index] = value
+                return
+            node = seq[index]
+
+
+def load_scenario(path: str | Path, overrides: Mapping[str, Any] | None = None,
+                  model: str | None = None, seed: int | None = None) -> Scenario:
+    """Read, override and validate a scenario file.
+
+    Parameters
+    ----------
+    path : the TOML file.
+    overrides : dotted key paths (``planner.rho0``, ``obstacles[1].radius_m``) and values,
+        applied to the raw table before validation (so they obey the same rules).
+    model, seed : shorthands for the ``uav.model`` and ``seed`` overrides.
+    """
+    file = Path(path)
+    try:
+        text = file.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ScenarioError(f"{file}: no such scenario file") from None
+    except OSError as exc:
+        raise ScenarioError(f"{file}: cannot read: {exc.strerror}") from None
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{file}: not valid TOML: {exc}") from None
+    for key, value in (overrides or {}).items():
+        apply_override(raw, key, value, file)
+    if model is not None:
+        apply_override(raw, "uav.model", model, file)
+    if seed is not None:
+        apply_override(raw, "seed", seed, file)
+    return parse_scenario(raw, file)
