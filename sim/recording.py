@@ -125,6 +125,12 @@ def decimation_indices(time_s: np.ndarray, log_rate_hz: float) -> np.ndarray:
     return np.flatnonzero(np.diff(bins, prepend=bins[0] - 1) > 0)
 
 
+def _durations(time_s) -> np.ndarray:
+    """Seconds as nanosecond ``timedelta64``, rounded: Rerun truncates float seconds (2.05 s
+    would be stored as 2.049999999 s)."""
+    return np.round(np.asarray(time_s, dtype=float) * 1e9).astype(np.int64).astype("timedelta64[ns]")
+
+
 def _bin_min(values: np.ndarray, starts: np.ndarray) -> np.ndarray:
     """NaN-ignoring minimum of ``values`` over the bins that begin at ``starts``."""
     if starts.size == 0:
@@ -280,7 +286,7 @@ class _Writer:
         time_s = np.asarray(time_s, dtype=float)
         if time_s.size == 0:
             return
-        self.rec.send_columns(entity, indexes=[rr.TimeColumn(TIMELINE, duration=time_s)], columns=columns)
+        self.rec.send_columns(entity, indexes=[rr.TimeColumn(TIMELINE, duration=_durations(time_s))], columns=columns)
         self.rows[entity] = self.rows.get(entity, 0) + int(time_s.size)
 
     def scalars(self, entity: str, time_s: np.ndarray, values: np.ndarray, name: str, color=None) -> None:
@@ -433,11 +439,11 @@ def _write_obstacles(w: _Writer, result: RunResult, t_all: np.ndarray, idx: np.n
         # before the first appearance the entity has no data, so the viewer draws nothing.
         edges = np.diff(present.astype(np.int8), prepend=np.int8(0))
         for t_on in t_all[edges > 0]:
-            w.rec.set_time(TIMELINE, duration=float(t_on))
+            w.rec.set_time(TIMELINE, duration=_durations(t_on)[()])
             w.rec.log(f"{base}/shape", shape)
             w.rows[f"{base}/shape"] = w.rows.get(f"{base}/shape", 0) + 1
         for t_off in t_all[edges < 0]:
-            w.rec.set_time(TIMELINE, duration=float(t_off))
+            w.rec.set_time(TIMELINE, duration=_durations(t_off)[()])
             w.rec.log(f"{base}/shape", rr.Clear(recursive=False))
             w.rows[f"{base}/shape"] = w.rows.get(f"{base}/shape", 0) + 1
         w.rec.reset_time()

@@ -24,8 +24,8 @@ STANDOFF_RADIUS_M = 100.0
 STANDOFF_HEIGHT_M = 50.0
 POPUP_APPEAR_S = 7.5
 POPUP_DISAPPEAR_S = 15.0
-# Rerun stores durations as integer nanoseconds: times agree to the nanosecond rounding.
-TIME_TOL_S = 1e-8
+# Rerun stores durations as integer nanoseconds; the writer rounds to the nearest one.
+TIME_TOL_S = 1e-9
 # Tolerance for geometric checks on surfaces found by bisection (48 halvings of ~100 m).
 SURFACE_TOL = 1e-6
 
@@ -142,3 +142,293 @@ def written(tmp_path_factory):
     path = tmp_path_factory.mktemp("rec") / "run.rrd"
     stats = write(result, path)
     return result, path, stats, read_chunks(path)
+
+
+def scalar_values(chunks) -> tuple[np.ndarray, np.ndarray]:
+    """(times_s, values) of a Scalars entity, sorted by time."""
+    ts, vs = [], []
+    for c in chunks:
+        if c.is_static:
+            continue
+        rb = c.to_record_batch()
+        ts.append(rb.column(recording.TIMELINE).cast(pa.int64()).to_numpy() * 1e-9)
+        vs.append(np.asarray(rb.column("Scalars:scalars").to_pylist(), dtype=float)[:, 0])
+    t, v = np.concatenate(ts), np.concatenate(vs)
+    order = np.argsort(t)
+    return t[order], v[order]
+
+
+def expected_log_rows(n_ticks: int, vehicle_hz: int, log_rate_hz: float) -> int:
+    # Uniform ticks, log rate dividing the tick rate: one row every vehicle_hz / log_rate_hz ticks.
+    return math.ceil(n_ticks / (vehicle_hz / log_rate_hz))
+
+
+VEHICLE_RATE_ENTITIES = (
+    "/world/uav", "/world/target/true", "/world/obstacles/mover", "/plots/standoff_error_m",
+    "/plots/height_error_m", "/plots/airspeed_mps", "/plots/bank_deg", "/plots/course_error_deg",
+    "/plots/clearance_m/nearest", "/plots/clearance_m/sphere",
+)
+PLANNER_RATE_ENTITIES = (
+    "/world/target/estimate", "/world/target/estimate/covariance", "/world/target/predicted",
+    "/world/plan/path", "/world/plan/guidance", "/plots/planner_ms", "/plots/rho0/sphere",
+    "/plots/sigma0/sphere", "/plots/theta_deg/sphere",
+)
+
+
+def test_entity_paths_are_all_present(written):
+    result, _, stats, chunks = written
+    expected = {"/world", "/world/uav/body", "/world/trace/uav", "/world/trace/target", "/events",
+                *VEHICLE_RATE_ENTITIES, *PLANNER_RATE_ENTITIES}
+    for o in result.obstacles:
+        expected |= {f"/world/obstacles/{o.name}", f"/world/obstacles/{o.name}/shape", f"/plots/clearance_m/{o.name}"}
+    assert expected <= set(chunks), sorted(expected - set(chunks))
+    # The stats count exactly what is in the file.
+    assert {"/" + k for k in stats.rows_per_entity} == set(chunks)
+    for entity, cs in chunks.items():
+        assert stats.rows_per_entity[entity[1:]] == sum(c.num_rows for c in cs), entity
+
+
+def test_vehicle_rate_rows_match_ticks_at_log_rate(written):
+    result, _, _, chunks = written
+    n = result.vehicle.time_s.size
+    want = expected_log_rows(n, VEHICLE_HZ, 20.0)
+    assert want == 400
+    for entity in VEHICLE_RATE_ENTITIES:
+        assert temporal_rows(chunks[entity]) == want, entity
+        t = times_s(chunks[entity])
+        np.testing.assert_allclose(np.diff(t), 1.0 / 20.0, atol=TIME_TOL_S, err_msg=entity)
+
+
+def test_planner_rate_rows_are_one_per_cycle(written):
+    result, _, _, chunks = written
+    m = result.planner.time_s.size
+    for entity in PLANNER_RATE_ENTITIES:
+        assert temporal_rows(chunks[entity]) == m, entity
+        np.testing.assert_allclose(times_s(chunks[entity]), result.planner.time_s, atol=TIME_TOL_S, err_msg=entity)
+
+
+def test_other_log_rate_and_decimation_indices():
+    t = np.arange(1000) / 120.0
+    idx = recording.decimation_indices(t, 7.0)
+    # Independent reference: first tick of each 1/7 s bin, by a loop.
+    ref, last_bin = [], -1
+    for i, ti in enumerate(t):
+        b = int(math.floor(ti * 7.0 + 1e-9))
+        if b != last_bin:
+            ref.append(i)
+            last_bin = b
+    assert idx.tolist() == ref
+    assert recording.decimation_indices(t, 1000.0).tolist() == list(range(1000))
+    with pytest.raises(ValueError):
+        recording.decimation_indices(t, 0.0)
+
+
+def test_static_obstacles_are_static_and_the_mover_moves(written):
+    result, _, _, chunks = written
+    for name, _ in OBSTACLES:
+        for entity in (f"/world/obstacles/{name}", f"/world/obstacles/{name}/shape"):
+            assert all(c.is_static for c in chunks[entity]), entity
+    mover = chunks[f"/world/obstacles/{MOVING}"]
+    assert not any(c.is_static for c in mover)
+    tr = np.concatenate([np.asarray(c.to_record_batch().column("Transform3D:translation").to_pylist())[:, 0]
+                         for c in mover])
+    anchor = next(o for o in result.obstacles if o.name == MOVING).anchor_m
+    idx = recording.decimation_indices(result.vehicle.time_s, 20.0)
+    np.testing.assert_allclose(tr, anchor[idx], atol=1e-4)  # float32 translation in the file
+
+
+def test_popup_appears_at_its_time_and_is_cleared(written):
+    result, _, _, chunks = written
+    shape = chunks[f"/world/obstacles/{POPUP}/shape"]
+    assert not any(c.is_static for c in shape)
+    rows = []
+    for c in shape:
+        rb = c.to_record_batch()
+        t = rb.column(recording.TIMELINE).cast(pa.int64()).to_numpy() * 1e-9
+        for i, ti in enumerate(t):
+            rows.append((ti, "Cylinders3D:radii" in rb.schema.names and rb.column("Cylinders3D:radii")[i].is_valid,
+                         "Clear:is_recursive" in rb.schema.names))
+    rows.sort()
+    present_t = result.vehicle.time_s[next(o for o in result.obstacles if o.name == POPUP).present]
+    assert len(rows) == 2
+    (t_on, drawn, _), (t_off, _, cleared) = rows
+    assert drawn and cleared
+    assert abs(t_on - present_t[0]) < TIME_TOL_S
+    assert abs(t_on - POPUP_APPEAR_S) < TIME_TOL_S
+    assert abs(t_off - POPUP_DISAPPEAR_S) < TIME_TOL_S
+
+
+def test_blueprint_is_present_with_3d_view_and_plots(written):
+    _, path, _, _ = written
+    reader = RrdReader(path)
+    assert len(reader.recordings()) == 1
+    assert len(reader.blueprints()) == 1  # save(default_blueprint=...) only, no second store
+    kinds = []
+    for c in reader.stream(store=reader.blueprints()[0]):
+        rb = c.to_record_batch()
+        if "ViewBlueprint:class_identifier" in rb.schema.names:
+            kinds += [v[0] for v in rb.column("ViewBlueprint:class_identifier").to_pylist()]
+    assert "3D" in kinds and "TextLog" in kinds and kinds.count("TimeSeries") >= 5
+
+
+def test_no_log_time_or_tick_timelines(written):
+    _, _, _, chunks = written
+    names = {n for cs in chunks.values() for c in cs for n in c.timeline_names}
+    assert names == {recording.TIMELINE}
+
+
+def test_series_values_follow_their_definitions(written):
+    result, _, _, chunks = written
+    # The synthetic UAV flies exactly on the standoff circle, STANDOFF_HEIGHT_M above the target.
+    for entity in ("/plots/standoff_error_m", "/plots/height_error_m"):
+        _, v = scalar_values(chunks[entity])
+        assert np.max(np.abs(v)) < 1e-6, entity
+    # Course command = course + 0.05 rad at each cycle, held for 1/PLANNER_HZ s while the course
+    # turns at ω = 0.25 rad/s: the error (cmd − course) lies in [0.05 − ω/PLANNER_HZ, 0.05].
+    _, v = scalar_values(chunks["/plots/course_error_deg"])
+    omega = 25.0 / STANDOFF_RADIUS_M
+    assert np.all(v <= math.degrees(0.05) + 1e-6)
+    assert np.all(v >= math.degrees(0.05 - omega / PLANNER_HZ) - 1e-6)
+    _, bank = scalar_values(chunks["/plots/bank_deg"])
+    np.testing.assert_allclose(bank, 25.0, atol=1e-9)
+
+
+def test_clearance_keeps_the_worst_case_of_each_bin(written):
+    result, _, _, chunks = written
+    clear = np.vstack([o.clearance_m for o in result.obstacles])
+    true_min = np.nanmin(clear)
+    _, v = scalar_values(chunks["/plots/clearance_m/nearest"])
+    assert v.min() == pytest.approx(true_min, abs=1e-9)
+    _, popup = scalar_values(chunks[f"/plots/clearance_m/{POPUP}"])
+    assert popup.size == expected_log_rows(int((POPUP_DISAPPEAR_S - POPUP_APPEAR_S) * VEHICLE_HZ), VEHICLE_HZ, 20.0)
+
+
+def test_events_are_text_log_rows(written):
+    result, _, _, chunks = written
+    rb = chunks["/events"][0].to_record_batch()
+    texts = [v[0] for v in rb.column("TextLog:text").to_pylist()]
+    levels = [v[0] for v in rb.column("TextLog:level").to_pylist()]
+    assert len(texts) == len(result.events)
+    assert texts[0].startswith("[popup-appears]") and "WARN" in levels
+
+
+def test_same_input_gives_chunk_identical_recording(tmp_path):
+    result = make_result(duration_s=3.0)
+    a, b = tmp_path / "a.rrd", tmp_path / "b.rrd"
+    write(result, a)
+    write(result, b)
+
+    def content(path):
+        out = []
+        for c in RrdReader(path).stream():
+            rb = c.to_record_batch()
+            # Row ids and chunk ids are fresh TUIDs on every write: compare everything else.
+            rb = rb.drop_columns([rb.schema.names[0]]).replace_schema_metadata(None)
+            cols = {n: (col.cast(pa.int64()) if pa.types.is_duration(col.type) else col).to_pylist()
+                    for n, col in zip(rb.schema.names, rb.columns)}
+            out.append((c.entity_path, c.is_static, cols))
+        return sorted(out, key=lambda x: (x[0], x[1], repr(x[2])))
+
+    assert content(a) == content(b)
+    ra, rb_ = RrdReader(a).recordings()[0], RrdReader(b).recordings()[0]
+    assert ra.recording_id == rb_.recording_id == recording.recording_id_for(result)
+
+
+def test_recording_id_depends_on_scenario_model_and_seed():
+    a = make_result(duration_s=0.5)
+    b = make_result(duration_s=0.5, seed=8)
+    c = make_result(duration_s=0.5, scenario="other")
+    ids = {recording.recording_id_for(r) for r in (a, b, c)}
+    assert len(ids) == 3
+    assert recording.recording_id_for(a) == recording.recording_id_for(make_result(duration_s=1.0))
+
+
+# ---------------------------------------------------------------------------------------------
+# Geometry helpers
+# ---------------------------------------------------------------------------------------------
+
+def test_attitude_quaternions_follow_enu_flu_conventions():
+    from scipy.spatial.transform import Rotation
+
+    def body_axes(roll, pitch, yaw):
+        q = recording.attitude_quaternions_xyzw(np.array([[roll, pitch, yaw]]))
+        return Rotation.from_quat(q[0]).as_matrix()  # columns: body x (nose), y (left), z (up) in ENU
+
+    r = body_axes(0.0, 0.0, math.pi / 2.0)
+    np.testing.assert_allclose(r[:, 0], [0, 1, 0], atol=1e-12)  # yaw 90° ENU: nose north
+    r = body_axes(0.0, 0.3, 0.0)
+    assert r[2, 0] == pytest.approx(math.sin(0.3))  # positive pitch: nose up
+    r = body_axes(0.4, 0.0, 0.0)
+    assert -r[2, 1] == pytest.approx(-math.sin(0.4))  # positive roll: right wing (−y) down
+
+
+def test_covariance_ellipsoid_reproduces_the_covariance():
+    rng = np.random.default_rng(0)
+    a = rng.normal(size=(50, 3, 3))
+    cov = a @ np.swapaxes(a, 1, 2) + 0.1 * np.eye(3)
+    half, quat = recording.covariance_ellipsoids(cov, sigma=2.0)
+    from scipy.spatial.transform import Rotation
+    r = Rotation.from_quat(quat).as_matrix()
+    back = r @ (np.eye(3) * (half[:, None, :] / 2.0) ** 2) @ np.swapaxes(r, 1, 2)
+    np.testing.assert_allclose(back, cov, rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("exponents", [(1.0, 1.0, 1.0), (2.0, 2.0, 1.0), (3.0, 1.0, 2.0)])
+def test_superellipsoid_points_lie_on_the_surface(exponents):
+    axes = (25.0, 20.0, 30.0)
+    rng = np.random.default_rng(1)
+    d = rng.normal(size=(200, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    p = recording.superellipsoid_surface(axes, exponents, d)
+    gamma = np.sum((np.abs(p) / axes) ** (2.0 * np.asarray(exponents)), axis=1)
+    np.testing.assert_allclose(gamma, 1.0, atol=SURFACE_TOL)
+
+
+@pytest.mark.parametrize("name,geometry", OBSTACLES)
+def test_every_shape_has_a_drawing(name, geometry):
+    import rerun as rr
+    arch = recording.obstacle_archetype(geometry, (1, 2, 3))
+    kind = {Shape.SPHERE: rr.Ellipsoids3D, Shape.ELLIPSOID: rr.Ellipsoids3D, Shape.CYLINDER: rr.Cylinders3D,
+            Shape.CONE: rr.LineStrips3D, Shape.BOX: rr.Boxes3D, Shape.SUPERELLIPSOID: rr.LineStrips3D}[geometry.shape]
+    assert isinstance(arch, kind)
+
+
+# ---------------------------------------------------------------------------------------------
+# view / CLI
+# ---------------------------------------------------------------------------------------------
+
+def test_view_missing_file_returns_2(tmp_path, capsys):
+    assert recording.view(tmp_path / "nope.rrd") == 2
+    assert "no recording" in capsys.readouterr().err
+    assert recording.view(tmp_path) == 2  # a directory without run.rrd
+    assert "run.rrd" in capsys.readouterr().err
+
+
+def test_view_without_display_prints_how_to_view(written, monkeypatch, capsys):
+    _, path, _, _ = written
+    monkeypatch.setattr(recording.sys, "platform", "linux")
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    called = []
+    monkeypatch.setattr(recording.subprocess, "call", lambda *a, **k: called.append(a) or 0)
+    assert recording.view(path.parent) == 0  # run directory → its run.rrd
+    out = capsys.readouterr().out
+    assert f"rerun {path}" in out
+    assert not called
+
+
+def test_view_with_display_launches_the_viewer_on_run_rrd(written, monkeypatch):
+    _, path, _, _ = written
+    monkeypatch.setenv("DISPLAY", ":0")
+    called = []
+    monkeypatch.setattr(recording.subprocess, "call", lambda args: called.append(args) or 0)
+    assert recording.view(path.parent) == 0
+    assert called and called[0][-1] == str(path)
+
+
+def test_register_cli_adds_view_subcommand(tmp_path):
+    parser = argparse.ArgumentParser()
+    recording.register_cli(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(["view", str(tmp_path / "missing.rrd")])
+    assert args.target == tmp_path / "missing.rrd"
+    assert args.func(args) == 2
