@@ -42,6 +42,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
 from scipy.spatial.transform import Rotation
@@ -299,13 +300,22 @@ class _Writer:
 
 
 def _strips_column(paths: list, time_s: np.ndarray) -> tuple[np.ndarray, object]:
-    """One LineStrips3D row per cycle (empty row where the path has fewer than 2 points)."""
-    strips = [np.asarray(p, dtype=float).reshape(-1, 3) for p in paths]
-    lengths = np.array([1 if len(s) >= 2 else 0 for s in strips], dtype=np.int64)
+    """One LineStrips3D row per cycle (an empty row where the path has fewer than 2 points).
+
+    The Arrow array is built here in one piece: Rerun's own conversion goes strip by strip and
+    took 0.5 s for the 12 k strips of a 600 s run.
+    """
+    strips = [np.asarray(p, dtype=np.float32).reshape(-1, 3) for p in paths]
     kept = [s for s in strips if len(s) >= 2]
     if not kept:
         return np.zeros(0), None
-    return np.asarray(time_s, dtype=float), rr.LineStrips3D.columns(strips=kept).partition(lengths)
+    lengths = np.array([1 if len(s) >= 2 else 0 for s in strips], dtype=np.int64)
+    offsets = np.concatenate([[0], np.cumsum([len(s) for s in kept])]).astype(np.int32)
+    flat = pa.array(np.concatenate(kept).reshape(-1), type=pa.float32())
+    dtype = rr.components.LineStrip3DBatch._ARROW_DATATYPE
+    points = pa.FixedSizeListArray.from_arrays(flat, type=dtype.value_type)
+    array = pa.ListArray.from_arrays(pa.array(offsets, type=pa.int32()), points, type=dtype)
+    return np.asarray(time_s, dtype=float), rr.LineStrips3D.columns(strips=array).partition(lengths)
 
 
 def build_blueprint() -> rrb.Blueprint:

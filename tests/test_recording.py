@@ -432,3 +432,17 @@ def test_register_cli_adds_view_subcommand(tmp_path):
     args = parser.parse_args(["view", str(tmp_path / "missing.rrd")])
     assert args.target == tmp_path / "missing.rrd"
     assert args.func(args) == 2
+
+
+def test_planned_paths_round_trip(written):
+    result, _, _, chunks = written
+    rows = []
+    for c in chunks["/world/plan/path"]:
+        if c.is_static:
+            continue
+        rb = c.to_record_batch()
+        rows += rb.column("LineStrips3D:strips").to_pylist()
+    assert len(rows) == len(result.planner.planned_paths_m)
+    assert rows[0] == []  # the empty first plan is an empty row, not a degenerate strip
+    for k in (1, len(rows) // 2, len(rows) - 1):
+        np.testing.assert_allclose(np.asarray(rows[k][0]), result.planner.planned_paths_m[k], rtol=1e-6)  # float32
