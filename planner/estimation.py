@@ -1,0 +1,445 @@
+"""Target and threat estimation: an extended Kalman filter on irregular position fixes.
+
+One :class:`TargetTracker` follows one moving body (the target, or one moving obstacle) from
+noisy ENU position fixes, on filterpy's :class:`~filterpy.kalman.ExtendedKalmanFilter`, and
+predicts it over the planning horizon (method.md §2).
+
+State vector (the one place its ordering is written)::
+
+    X = [x, y, z, vx, vy, vz]          MotionModel.CONSTANT_VELOCITY   (6 states)
+    X = [x, y, z, vx, vy, vz, ω]       MotionModel.COORDINATED_TURN    (7 states)
+
+x, y, z: position, ENU, m; vx, vy, vz: velocity, ENU, m/s; ω: horizontal turn rate, rad/s,
+positive counter-clockwise.  Measurement Z = [x, y, z] (m), h(X) = H X with H = [I3 0].
+
+Motion models, over an interval T (s):
+
+- **CV**: X' = F X with F = [[I3, T I3], [0, I3]]; exact, so the EKF is the linear KF.
+- **CT** (method.md §2, variant 1, with ω estimated): with a = ωT,
+  x' = x + vx S - vy C,  y' = y + vx C + vy S,  vx' = vx cos a - vy sin a,
+  vy' = vx sin a + vy cos a,  z' = z + vz T,  vz' = vz,  ω' = ω,
+  where S = sin(a)/ω = T·sin(a)/a and C = (1 - cos a)/ω = T·(1 - cos a)/a.  F is the
+  Jacobian ∂X'/∂X evaluated at the prior state; it is set before every filterpy predict, and
+  ``predict_x`` is overridden with the non-linear X'.  sin(a)/a, (1 - cos a)/a and their
+  derivatives switch to Taylor series for |a| < ``SERIES_THRESHOLD`` so ω → 0 is exact
+  and division-free (CT then reduces to CV).
+
+Process noise.  Continuous white-noise acceleration per axis, Q_axis = q [[T³/3, T²/2],
+[T²/2, T]] with q = σ_a² · (1 s) (m²/s³): the velocity random-walks by σ_a m/s RMS per second
+whatever the fix rate.  The continuous form is used instead of filterpy's piecewise-constant
+``Q_discrete_white_noise`` because fixes arrive at irregular times: with it, predicting over
+T1 then T2 gives the same covariance as predicting over T1 + T2 (tested), so the estimate does
+not depend on how an interval is split.  CT adds a turn-rate random walk q_ω T, q_ω =
+σ_ω² · (1 s).  A ground target (``ground_target=True``) gets σ_a,z = ``GROUND_VERTICAL_NOISE_FRACTION``
+σ_a and a tight prior on vz, because it moves on the ground.
+
+Initialisation (first fix).  Position = the fix, P_pos = R: the exact posterior of one fix
+under a flat prior (method.md's 100 m² would be wrong whenever the fix noise is not 10 m).
+Velocity = 0 with σ = ``initial_speed_sigma_mps`` (10 m/s, a ground vehicle's speed, so the
+prior neither pins the velocity at zero nor lets the first two noisy fixes set it alone).  No
+two-point differencing: the filter with this prior is the same estimator, without a special case.
+ω = 0 with σ = ``initial_turn_rate_sigma_rad_s``.
+
+Fix times.  :meth:`TargetTracker.update` predicts from the last fix to the fix's own time, then
+updates.  A fix at the same time as the filter is an update without prediction; a fix older
+than the filter time is rejected (counted in ``rejected_fixes``): out-of-sequence measurements
+are not retrodicted.  CT predictions over long gaps are split into steps of at most
+``CT_MAX_STEP_S`` so that the covariance's linearisation stays local.
+
+Symbols
+-------
+=====  ===================================================  ===========
+name   meaning                                              unit
+=====  ===================================================  ===========
+x, P   state estimate (see ordering above) and covariance   SI
+F      state transition Jacobian ∂X'/∂X                     --
+Q      process noise covariance over T                      SI
+H      measurement matrix [I3 0]                            --
+R      fix noise covariance, fix_noise_m² I3                m²
+T      prediction interval                                  s
+σ_a    accel_noise_mps2, white-noise acceleration           m/s² (per √s)
+σ_ω    turn_rate_noise_rad_s2, turn-rate random walk        rad/s² (per √s)
+y, S   innovation Z - H x⁻ and its covariance H P⁻ Hᵀ + R   m, m²
+NIS    yᵀ S⁻¹ y (χ² with 3 dof when the filter is consistent)  --
+=====  ===================================================  ===========
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from filterpy.kalman import ExtendedKalmanFilter
+
+from planner.types import Fix, MotionModel, Vec3
+
+__all__ = [
+    "FIX_NOISE_FLOOR_M",
+    "GROUND_VERTICAL_NOISE_FRACTION",
+    "SERIES_THRESHOLD",
+    "CT_MAX_STEP_S",
+    "TargetEstimate",
+    "UpdateDiagnostics",
+    "TargetTracker",
+    "ct_transition",
+    "ct_jacobian",
+    "process_noise",
+    "bench",
+]
+
+FIX_NOISE_FLOOR_M = 0.1
+"""R is built from max(fix_noise_m, this) so that S stays invertible for a perfect sensor."""
+
+GROUND_VERTICAL_NOISE_FRACTION = 0.01
+"""σ_a,z / σ_a for a ground target: its height follows the terrain, not a manoeuvre."""
+
+GROUND_VERTICAL_SPEED_SIGMA_MPS = 0.1
+"""Prior σ of vz for a ground target."""
+
+SERIES_THRESHOLD = 1e-2
+"""|ωT| below which the CT coefficients use Taylor series (truncation < 3e-16 relative)."""
+
+CT_MAX_STEP_S = 1.0
+"""Longest single CT prediction step; longer intervals are split (the CV step is exact)."""
+
+_STALE_FIX_TOLERANCE_S = 1e-9  # fixes this much older than the filter count as simultaneous
+
+_H6 = np.hstack([np.eye(3), np.zeros((3, 3))])
+_H7 = np.hstack([np.eye(3), np.zeros((3, 4))])
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class TargetEstimate:
+    """The tracker's belief about the body at ``time_s`` (ENU).
+
+    ``position_cov_m2`` (3, 3) m², ``velocity_cov_m2ps2`` (3, 3) (m/s)²; ``turn_rate_rad_s`` is
+    ω for the CT model and 0.0 for CV.
+    """
+
+    time_s: float
+    position_m: Vec3
+    velocity_mps: Vec3
+    position_cov_m2: np.ndarray
+    velocity_cov_m2ps2: np.ndarray
+    turn_rate_rad_s: float = 0.0
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class UpdateDiagnostics:
+    """Innovation statistics of one fix: ``innovation_m`` (3,) m, ``innovation_cov_m2`` (3, 3)."""
+
+    time_s: float
+    innovation_m: np.ndarray
+    innovation_cov_m2: np.ndarray
+    mahalanobis: float
+    nis: float
+
+
+def _turn_terms(a: float) -> tuple[float, float, float, float]:
+    """sin(a)/a, (1 - cos a)/a and their derivatives with respect to a."""
+    if abs(a) < SERIES_THRESHOLD:
+        a2 = a * a
+        sa = 1.0 - a2 / 6.0 + a2 * a2 / 120.0
+        ca = a * (0.5 - a2 / 24.0 + a2 * a2 / 720.0)
+        dsa = a * (-1.0 / 3.0 + a2 / 30.0 - a2 * a2 / 840.0)
+        dca = 0.5 - a2 / 8.0 + a2 * a2 / 144.0
+        return sa, ca, dsa, dca
+    sin_a, cos_a = math.sin(a), math.cos(a)
+    return (sin_a / a, (1.0 - cos_a) / a, (a * cos_a - sin_a) / (a * a),
+            (a * sin_a - (1.0 - cos_a)) / (a * a))
+
+
+def ct_transition(x: np.ndarray, dt_s: float) -> np.ndarray:
+    """Coordinated-turn transition f(X) over ``dt_s`` for a 7-state X (ordering in module doc)."""
+    px, py, pz, vx, vy, vz, w = x
+    a = w * dt_s
+    sa, ca, _, _ = _turn_terms(a)
+    S, C = dt_s * sa, dt_s * ca
+    sin_a, cos_a = math.sin(a), math.cos(a)
+    return np.array([
+        px + vx * S - vy * C,
+        py + vx * C + vy * S,
+        pz + vz * dt_s,
+        vx * cos_a - vy * sin_a,
+        vx * sin_a + vy * cos_a,
+        vz,
+        w,
+    ])
+
+
+def ct_jacobian(x: np.ndarray, dt_s: float) -> np.ndarray:
+    """∂f/∂X (7, 7) of :func:`ct_transition` at X."""
+    _, _, _, vx, vy, _, w = x
+    T = dt_s
+    a = w * T
+    sa, ca, dsa, dca = _turn_terms(a)
+    S, C = T * sa, T * ca
+    S_w, C_w = T * T * dsa, T * T * dca  # d/dω of S and C
+    sin_a, cos_a = math.sin(a), math.cos(a)
+    F = np.eye(7)
+    F[0, 3], F[0, 4], F[0, 6] = S, -C, vx * S_w - vy * C_w
+    F[1, 3], F[1, 4], F[1, 6] = C, S, vx * C_w + vy * S_w
+    F[2, 5] = T
+    F[3, 3], F[3, 4], F[3, 6] = cos_a, -sin_a, T * (-vx * sin_a - vy * cos_a)
+    F[4, 3], F[4, 4], F[4, 6] = sin_a, cos_a, T * (vx * cos_a - vy * sin_a)
+    return F
+
+
+def _cv_jacobian(dt_s: float) -> np.ndarray:
+    F = np.eye(6)
+    F[0, 3] = F[1, 4] = F[2, 5] = dt_s
+    return F
+
+
+def process_noise(dt_s: float, accel_psd: np.ndarray, turn_rate_psd: float | None) -> np.ndarray:
+    """Continuous white-noise Q over ``dt_s``.
+
+    ``accel_psd`` (3,) q per axis (m²/s³); ``turn_rate_psd`` q_ω (rad²/s³) adds a 7th state.
+    """
+    T = dt_s
+    n = 6 if turn_rate_psd is None else 7
+    Q = np.zeros((n, n))
+    for i in range(3):
+        q = accel_psd[i]
+        Q[i, i] = q * T**3 / 3.0
+        Q[i, i + 3] = Q[i + 3, i] = q * T**2 / 2.0
+        Q[i + 3, i + 3] = q * T
+    if turn_rate_psd is not None:
+        Q[6, 6] = turn_rate_psd * T
+    return Q
+
+
+class _ModelEkf(ExtendedKalmanFilter):
+    """filterpy EKF whose state prediction is the tracker's (possibly non-linear) model."""
+
+    def __init__(self, dim_x: int, transition):
+        super().__init__(dim_x=dim_x, dim_z=3)
+        self._transition = transition
+        self.dt_s = 0.0
+
+    def predict_x(self, u=0):
+        self.x = self._transition(self.x, self.dt_s)
+
+
+class TargetTracker:
+    """EKF tracker of one body from irregular ENU position fixes (method.md §2).
+
+    Parameters
+    ----------
+    model : process model (CV: 6 states; CT: 7 states with the turn rate ω).
+    fix_noise_m : per-axis fix noise σ (m); R = max(σ, 0.1 m)² I3.
+    accel_noise_mps2 : σ_a, white-noise acceleration (m/s² per √s).
+    ground_target : the body moves on the ground (tiny vertical noise and vz prior).
+    turn_rate_noise_rad_s2 : σ_ω, turn-rate random walk of the CT model.
+    initial_speed_sigma_mps : prior σ of each velocity component at the first fix.
+    initial_turn_rate_sigma_rad_s : prior σ of ω at the first fix (CT).
+    max_turn_rate_rad_s : |ω| is clamped to this after each update (CT): ω is unobservable
+        while the body is (nearly) still, and its random walk must not grow without bound.
+
+    Examples
+    --------
+    >>> from planner.types import Fix, MotionModel
+    >>> trk = TargetTracker(MotionModel.CONSTANT_VELOCITY, fix_noise_m=1.0, accel_noise_mps2=0.5)
+    >>> for k in range(50):
+    ...     _ = trk.update(Fix(0.2 * k, (3.0 * 0.2 * k, 0.0, 0.0)))
+    >>> est = trk.estimate_at(10.0)
+    >>> round(est.position_m[0]), round(est.velocity_mps[0])
+    (30, 3)
+    """
+
+    def __init__(self, model: MotionModel, fix_noise_m: float, accel_noise_mps2: float,
+                 ground_target: bool = False, *, turn_rate_noise_rad_s2: float = 0.05,
+                 initial_speed_sigma_mps: float = 10.0,
+                 initial_turn_rate_sigma_rad_s: float = 0.2,
+                 max_turn_rate_rad_s: float = 1.0):
+        self.model = model
+        self.ground_target = ground_target
+        self.fix_noise_m = max(float(fix_noise_m), FIX_NOISE_FLOOR_M)
+        sigma_a = float(accel_noise_mps2)
+        sigma_az = sigma_a * GROUND_VERTICAL_NOISE_FRACTION if ground_target else sigma_a
+        self._accel_psd = np.array([sigma_a**2, sigma_a**2, sigma_az**2])  # × 1 s, see module doc
+        self._initial_speed_sigma_mps = float(initial_speed_sigma_mps)
+        self._max_turn_rate_rad_s = float(max_turn_rate_rad_s)
+        if model is MotionModel.COORDINATED_TURN:
+            self._dim_x = 7
+            self._turn_rate_psd: float | None = float(turn_rate_noise_rad_s2) ** 2
+            self._initial_turn_rate_sigma = float(initial_turn_rate_sigma_rad_s)
+            self._H = _H7
+            self._max_step_s = CT_MAX_STEP_S
+            transition = ct_transition
+        elif model is MotionModel.CONSTANT_VELOCITY:
+            self._dim_x = 6
+            self._turn_rate_psd = None
+            self._H = _H6
+            self._max_step_s = math.inf  # F is exact: one step is the same as many
+            transition = lambda x, dt_s: _cv_jacobian(dt_s) @ x  # noqa: E731
+        else:
+            raise ValueError(f"unknown motion model {model!r}")
+        self._transition = transition
+        self._ekf = _ModelEkf(self._dim_x, transition)
+        self._ekf.x = np.zeros(self._dim_x)
+        self._ekf.R = np.eye(3) * self.fix_noise_m**2
+        self._hjacobian = lambda x: self._H
+        self._hx = lambda x: self._H @ x
+        self.time_s: float | None = None
+        self.diagnostics: UpdateDiagnostics | None = None
+        self.updates = 0
+        self.rejected_fixes = 0
+
+    # -- model pieces shared by the filter and the side-effect-free prediction ------------
+    def _jacobian(self, x: np.ndarray, dt_s: float) -> np.ndarray:
+        if self._dim_x == 7:
+            return ct_jacobian(x, dt_s)
+        return _cv_jacobian(dt_s)
+
+    def _steps(self, dt_s: float) -> list[float]:
+        if dt_s <= self._max_step_s:
+            return [dt_s]
+        n = math.ceil(dt_s / self._max_step_s)
+        return [dt_s / n] * n
+
+    def _propagate(self, x: np.ndarray, P: np.ndarray, dt_s: float
+                   ) -> tuple[np.ndarray, np.ndarray]:
+        """(x, P) predicted over ``dt_s`` without touching the filter.
+
+        Backwards (dt_s < 0): the mean is run back through the model and P is transported
+        without process noise (there is no retrodiction of the noise).
+        """
+        if dt_s < 0.0:
+            F = self._jacobian(x, dt_s)
+            return self._transition(x, dt_s), F @ P @ F.T
+        for step in self._steps(dt_s):
+            F = self._jacobian(x, step)
+            x = self._transition(x, step)
+            P = F @ P @ F.T + process_noise(step, self._accel_psd, self._turn_rate_psd)
+        return x, P
+
+    # -- public API -----------------------------------------------------------------------
+    @property
+    def initialized(self) -> bool:
+        """True once the first fix has been received."""
+        return self.time_s is not None
+
+    @property
+    def state(self) -> np.ndarray:
+        """Copy of the filter state X at ``time_s`` (ordering in the module docstring)."""
+        return self._ekf.x.copy()
+
+    @property
+    def covariance(self) -> np.ndarray:
+        """Copy of the filter covariance P at ``time_s``."""
+        return self._ekf.P.copy()
+
+    def _initialize(self, fix: Fix) -> None:
+        x = np.zeros(self._dim_x)
+        x[:3] = fix.position_m
+        var = np.empty(self._dim_x)
+        var[:3] = self.fix_noise_m**2
+        var[3:6] = self._initial_speed_sigma_mps**2
+        if self.ground_target:
+            var[5] = GROUND_VERTICAL_SPEED_SIGMA_MPS**2
+        if self._dim_x == 7:
+            var[6] = self._initial_turn_rate_sigma**2
+        self._ekf.x = x
+        self._ekf.P = np.diag(var)
+        self.time_s = float(fix.time_s)
+
+    def update(self, fix: Fix) -> UpdateDiagnostics | None:
+        """Predict to ``fix.time_s`` and update with the fix.
+
+        Returns the innovation diagnostics (also kept in ``diagnostics``), or None when the fix
+        initialised the filter or was rejected as older than the filter time.
+        """
+        if self.time_s is None:
+            self._initialize(fix)
+            return None
+        dt_s = float(fix.time_s) - self.time_s
+        if dt_s < -_STALE_FIX_TOLERANCE_S:
+            self.rejected_fixes += 1
+            return None
+        ekf = self._ekf
+        if dt_s > 0.0:
+            for step in self._steps(dt_s):
+                ekf.F = self._jacobian(ekf.x, step)  # Jacobian at the prior state, then f
+                ekf.Q = process_noise(step, self._accel_psd, self._turn_rate_psd)
+                ekf.dt_s = step
+                ekf.predict()
+            self.time_s = float(fix.time_s)
+        ekf.update(np.asarray(fix.position_m, dtype=float), self._hjacobian, self._hx)
+        if self._dim_x == 7:
+            lim = self._max_turn_rate_rad_s
+            ekf.x[6] = min(max(ekf.x[6], -lim), lim)
+        y = ekf.y.copy()
+        nis = float(y @ ekf.SI @ y)
+        self.diagnostics = UpdateDiagnostics(self.time_s, y, ekf.S.copy(), math.sqrt(nis), nis)
+        self.updates += 1
+        return self.diagnostics
+
+    def _require_fix(self) -> None:
+        if self.time_s is None:
+            raise RuntimeError("TargetTracker has no fix yet: call update() first")
+
+    def estimate_at(self, time_s: float) -> TargetEstimate:
+        """The estimate predicted to ``time_s`` (s); the filter itself is not changed."""
+        self._require_fix()
+        x, P = self._propagate(self._ekf.x, self._ekf.P, float(time_s) - self.time_s)
+        return TargetEstimate(
+            float(time_s), (float(x[0]), float(x[1]), float(x[2])),
+            (float(x[3]), float(x[4]), float(x[5])), P[:3, :3].copy(), P[3:6, 3:6].copy(),
+            float(x[6]) if self._dim_x == 7 else 0.0)
+
+    def predict_path(self, time_s: float, horizon_steps: int, step_s: float,
+                     include_start: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """Mean positions and velocities over the planning horizon (no mutation).
+
+        Row j (j = 0..N-1) is the prediction at ``time_s + (j + 1)·step_s``, i.e. X̂_{k+j|k}
+        for j = 1..N of method.md §2.  With ``include_start`` an extra first row holds the
+        estimate at ``time_s`` itself, so the arrays have N + 1 rows.
+
+        Returns
+        -------
+        positions : (N, 3) or (N + 1, 3), ENU, m.
+        velocities : same shape, ENU, m/s.
+        """
+        self._require_fix()
+        x0 = self._ekf.x
+        dt0 = float(time_s) - self.time_s
+        first = 0 if include_start else 1
+        offsets = dt0 + step_s * np.arange(first, horizon_steps + 1)
+        # Both models are exact for constant parameters, so each row is one jump from the
+        # filter state (no accumulated stepping error, and no P: the horizon needs the mean).
+        rows = np.array([self._transition(x0, float(dt))[:6] for dt in offsets])
+        positions, velocities = rows[:, :3].copy(), rows[:, 3:6].copy()
+        return positions, velocities
+
+
+def bench(n_fixes: int = 2000) -> dict[str, float]:
+    """Microseconds per tracker update (CV, CT) and per 30-step predict_path (median of 5)."""
+    rng = np.random.default_rng(0)
+    times = np.cumsum(rng.uniform(0.05, 0.15, n_fixes))
+    positions = np.column_stack([10.0 * np.cos(0.1 * times), 10.0 * np.sin(0.1 * times),
+                                 np.zeros(n_fixes)]) * 10.0 + rng.normal(0, 5.0, (n_fixes, 3))
+    fixes = [Fix(float(t), tuple(float(v) for v in p)) for t, p in zip(times, positions)]
+    out: dict[str, float] = {}
+    for model in MotionModel:
+        runs, path_runs = [], []
+        for _ in range(5):
+            trk = TargetTracker(model, 5.0, 0.5, ground_target=True)
+            t0 = time.perf_counter()
+            for fix in fixes:
+                trk.update(fix)
+            runs.append((time.perf_counter() - t0) / n_fixes * 1e6)
+            t0 = time.perf_counter()
+            for _ in range(200):
+                trk.predict_path(trk.time_s, 30, 0.5)
+            path_runs.append((time.perf_counter() - t0) / 200 * 1e6)
+        out[f"update_{model.value}_us"] = float(np.median(runs))
+        out[f"predict_path30_{model.value}_us"] = float(np.median(path_runs))
+    return out
+
+
+if __name__ == "__main__":
+    for name, value in bench().items():
+        print(f"{name}: {value:.1f}")
