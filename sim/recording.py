@@ -21,7 +21,7 @@ Entity tree (all positions ENU, metres; see docs/recording.md for what each one 
     world/target/predicted          EKF-predicted target path of each planning cycle
     world/plan/path                 planned UAV path of each planning cycle
     world/plan/guidance             guidance velocity at the UAV (Arrows3D, planner rate)
-    plots/...                       Scalars time series (see ``_SERIES``)
+    plots/...                       Scalars time series (SeriesLines styling static)
     events                          TextLog of result.events
 
 Vehicle-rate data is decimated to ``log_rate_hz`` (the first tick of every ``1/log_rate_hz``
@@ -540,10 +540,11 @@ def view(target: Path) -> int:
     if not _has_display():
         print(f"No display here (neither DISPLAY nor WAYLAND_DISPLAY is set). To view this run:\n"
               f"  - on a machine with a display and rerun-sdk 0.41:  rerun {rrd}\n"
-              f"  - or copy it there first:  scp <this host>:{rrd.resolve()} . && rerun {rrd.name}\n"
-              f"  - or in a browser:  rerun --web-viewer {rrd}")
+              f"  - or copy it there first:  scp <this host>:{rrd.resolve()} . && rerun {rrd.name}")
         return 0
-    exe = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
+    # The viewer that ships with this interpreter's rerun-sdk first: it reads its own files.
+    sibling = Path(sys.executable).with_name("rerun")
+    exe = str(sibling) if sibling.is_file() else (shutil.which("rerun") or "rerun")
     return subprocess.call([exe, str(rrd)])
 
 
