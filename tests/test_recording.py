@@ -93,7 +93,8 @@ def make_result(duration_s: float = DURATION_S, vehicle_hz: int = VEHICLE_HZ, pl
     lead = np.linspace(0.0, 1.0, path_points)[:, None]
     planned = [uav[i] + lead * vel[i] * 5.0 for i in k]
     predicted = [tgt[i] + lead * np.array([2.0, 0.0, 0.0]) * 5.0 for i in k]
-    planned[0] = np.zeros((0, 3))  # the first cycle has no plan yet
+    if m:
+        planned[0] = np.zeros((0, 3))  # the first cycle has no plan yet
     plan = PlannerHistory(
         time_s=tp, guidance_velocity_mps=vel[k], course_cmd_rad=course[k] + 0.05, climb_cmd_rad=np.zeros(m),
         course_rate_cmd_rad_s=np.full(m, omega), target_estimate_m=tgt[k] + 1.0, target_cov_m2=cov,
@@ -446,3 +447,13 @@ def test_planned_paths_round_trip(written):
     assert rows[0] == []  # the empty first plan is an empty row, not a degenerate strip
     for k in (1, len(rows) // 2, len(rows) - 1):
         np.testing.assert_allclose(np.asarray(rows[k][0]), result.planner.planned_paths_m[k], rtol=1e-6)  # float32
+
+
+def test_run_that_ends_before_the_first_planning_cycle(tmp_path):
+    # 6 ticks at 120 Hz (0.05 s) and no planner row: a run that diverged at once still records.
+    result = make_result(duration_s=0.05)
+    assert result.planner.time_s.size == 0
+    chunks = read_chunks(write(result, tmp_path / "run.rrd").path)
+    assert temporal_rows(chunks["/world/uav"]) == 1
+    assert not any(e in chunks for e in PLANNER_RATE_ENTITIES)
+    assert "/plots/course_error_deg" not in chunks  # no command yet, so no error to plot
