@@ -269,3 +269,28 @@ def test_process_noise_ct_has_turn_rate_term():
     Q = process_noise(2.0, np.array([1.0, 1.0, 1.0]), 0.04)
     assert Q.shape == (7, 7) and Q[6, 6] == pytest.approx(0.08)
     assert Q[0, 3] == pytest.approx(2.0) and Q[0, 0] == pytest.approx(8.0 / 3.0)
+
+
+def test_turn_rate_is_clamped():
+    omega, radius = 0.3, 30.0
+    trk = TargetTracker(CT, fix_noise_m=0.5, accel_noise_mps2=0.5, ground_target=True,
+                        max_turn_rate_rad_s=0.1)
+    for t in np.arange(0.0, 20.0, 0.1):
+        trk.update(Fix(float(t), (radius * math.sin(omega * t),
+                                  radius * (1 - math.cos(omega * t)), 0.0)))
+        assert abs(trk.state[6]) <= 0.1
+    assert trk.state[6] == pytest.approx(0.1)
+
+
+def test_long_gap_ct_prediction_is_split():
+    """A 10 s gap is predicted in CT_MAX_STEP_S pieces: the same as predicting it step by step."""
+    trk = TargetTracker(CT, 2.0, 0.5)
+    trk.update(Fix(0.0, (0.0, 0.0, 0.0)))
+    trk.update(Fix(1.0, (8.0, 1.0, 0.0)))
+    trk.update(Fix(2.0, (15.0, 4.0, 0.0)))
+    x_gap, P_gap = trk._propagate(trk.state, trk.covariance, 10.0)
+    x, P = trk.state, trk.covariance
+    for _ in range(10):
+        x, P = trk._propagate(x, P, 1.0)
+    np.testing.assert_allclose(x_gap, x, atol=1e-9)
+    np.testing.assert_allclose(P_gap, P, atol=1e-9)

@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from numba import njit
 
 import planner.lgvf as lgvf_module
 from planner.lgvf import (
@@ -38,24 +39,31 @@ def field(p, tp=(0.0, 0.0, 0.0), tv=(0.0, 0.0, 0.0), orbit=Orbit.CCW, **kw):
     return lgvf_velocity(p, tp, tv, **args)
 
 
+@njit(cache=True)
+def _euler_flight(p0, tv, sign, tan_c, n):
+    """Jitted on purpose: the kernel must compose inside numba code, as in the planner's rollouts."""
+    p = p0.copy()
+    tp = np.zeros(3)
+    rel = np.empty((n, 3))
+    vel = np.empty((n, 3))
+    for k in range(n):
+        ux, uy, uz = lgvf_kernel(p[0], p[1], p[2], tp[0], tp[1], tp[2], tv[0], tv[1], tv[2],
+                                 R_D_M, H_STAR_M, H_S_M, tan_c, V0_MPS, sign)
+        rel[k] = p - tp
+        vel[k, 0], vel[k, 1], vel[k, 2] = ux, uy, uz
+        p[0] += EULER_DT_S * ux
+        p[1] += EULER_DT_S * uy
+        p[2] += EULER_DT_S * uz
+        tp += EULER_DT_S * tv
+    return rel, vel
+
+
 def fly(p0, orbit=Orbit.CCW, target_velocity=(0.0, 0.0, 0.0), duration_s=300.0):
     """Euler point mass that follows the field exactly; returns positions relative to the target."""
     n = int(round(duration_s / EULER_DT_S))
-    p = np.array(p0, dtype=float)
-    tp = np.zeros(3)
-    tv = np.asarray(target_velocity, dtype=float)
-    rel = np.empty((n, 3))
-    vel = np.empty((n, 3))
     sign = 1.0 if orbit is Orbit.CCW else -1.0
-    tan_c = math.tan(GAMMA_C_RAD)
-    for k in range(n):
-        u = lgvf_kernel(p[0], p[1], p[2], tp[0], tp[1], tp[2], tv[0], tv[1], tv[2],
-                        R_D_M, H_STAR_M, H_S_M, tan_c, V0_MPS, sign)
-        rel[k] = p - tp
-        vel[k] = u
-        p = p + EULER_DT_S * np.asarray(u)
-        tp = tp + EULER_DT_S * tv
-    return rel, vel
+    return _euler_flight(np.array(p0, dtype=float), np.array(target_velocity, dtype=float),
+                         sign, math.tan(GAMMA_C_RAD), n)
 
 
 def random_states(rng, n):
