@@ -125,6 +125,8 @@ class UavState:
 
     ``velocity_mps`` is the ground velocity (ENU).  ``course_rad`` and ``climb_rad`` are the
     direction of the ground velocity; ``yaw_rad`` is where the nose points (ENU convention).
+    ``roll_rad`` and ``pitch_rad`` keep the aerospace sense: positive roll lowers the right
+    wing (a right, clockwise turn), positive pitch raises the nose.
     """
 
     time_s: float

@@ -42,7 +42,8 @@ class PointMassVehicle:
         cg = math.cos(self.climb)
         v = (self.speed * cg * math.cos(self.course), self.speed * cg * math.sin(self.course),
              self.speed * math.sin(self.climb))
-        roll = math.atan(self.speed * self.course_rate / GRAVITY_MPS2)
+        # A left (counter-clockwise, positive-rate) turn banks the left wing down: negative roll.
+        roll = -math.atan(self.speed * self.course_rate / GRAVITY_MPS2)
         return UavState(self.ticks * self.dt, (self.x, self.y, self.z), v, self.speed,
                         self.course, self.climb, roll, self.climb, self.course)
 

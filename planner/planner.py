@@ -1,0 +1,155 @@
+"""The planner: fixes in, guidance out (method.md §7, one planning cycle per ``update``).
+
+Per cycle:
+
+1. update the target EKF (and one EKF per moving obstacle) with the new fixes;
+2. predict the target to the cycle time; compute the LGVF velocity u (the original fluid);
+3. if avoidance is on and obstacles are known at this time, deform u with IFDS (coefficients
+   fixed or chosen by the receding-horizon optimiser);
+4. turn the resulting direction into course, climb angle (inside the UAV's limits) and a
+   feed-forward course rate (a central difference of the course along the planned flow).
+
+The planner sees only fixes, the UAV's own state and the obstacles it was told about.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from .estimation import TargetTracker
+from .lgvf import lgvf_velocity
+from .types import (
+    Avoidance,
+    Fix,
+    Guidance,
+    KnownObstacle,
+    MotionModel,
+    PlannerConfig,
+    PlannerDiagnostics,
+    UavLimits,
+    UavState,
+    Vec3,
+    wrap_pi,
+)
+
+STALL_SPEED_FRACTION = 1e-3   # ‖ū‖ below this × V0: keep the previous direction (pitfall 1)
+FEEDFORWARD_STEP_S = 0.5      # look-ahead of the course-rate central difference
+PREDICTION_STEPS = 10         # target path shown in diagnostics: 10 × horizon_step_s ahead
+
+
+def _vec(v) -> Vec3:
+    return (float(v[0]), float(v[1]), float(v[2]))
+
+
+class Planner:
+    """One planner per run.
+
+    Parameters
+    ----------
+    config : the scenario's planner settings.
+    limits : the UAV's flight envelope.
+    obstacles : what the planner is told about each obstacle (not its motion).
+    """
+
+    def __init__(self, config: PlannerConfig, limits: UavLimits, obstacles: Sequence[KnownObstacle]):
+        self.config = config
+        self.limits = limits
+        self.obstacles = tuple(obstacles)
+        self.tracker = TargetTracker(config.ekf_model, config.fix_noise_m, config.ekf_accel_noise_mps2)
+        self.obstacle_trackers = {
+            o.name: TargetTracker(MotionModel.CONSTANT_VELOCITY, config.fix_noise_m, config.ekf_accel_noise_mps2)
+            for o in self.obstacles if o.moving
+        }
+        self.gamma_c = min(limits.max_climb_rad, limits.max_dive_rad)
+        self.avoid = None
+        if config.avoidance is Avoidance.IFDS and self.obstacles:
+            from .avoidance import Avoider
+
+            self.avoid = Avoider(config, limits, self.obstacles)
+        self._last_direction: np.ndarray | None = None
+        # Compile (or load from numba's cache) the kernels now, so no cycle pays for it.
+        self._field(np.array([1.0, 0.0, 0.0]), np.zeros(3), np.zeros(3))
+
+    def _field(self, position: np.ndarray, target_p: np.ndarray, target_v: np.ndarray) -> np.ndarray:
+        c = self.config
+        return lgvf_velocity(position, target_p, target_v, c.standoff_radius_m, c.standoff_height_m,
+                             c.height_scale_m, self.gamma_c, self.limits.speed_mps, c.orbit)
+
+    def update(self, time_s: float, uav: UavState, target_fix: Fix | None,
+               obstacle_fixes: Mapping[str, Fix]) -> Guidance:
+        c = self.config
+        if target_fix is not None:
+            self.tracker.update(target_fix)
+        for name, fix in obstacle_fixes.items():
+            tracker = self.obstacle_trackers.get(name)
+            if tracker is not None:
+                tracker.update(fix)
+        position = np.asarray(uav.position_m, float)
+        v0 = self.limits.speed_mps
+        if not self.tracker.initialized:
+            # No fix yet: hold course and height.
+            direction = np.array([math.cos(uav.course_rad), math.sin(uav.course_rad), 0.0])
+            return self._guidance(time_s, uav, direction * v0, 0.0, None)
+
+        est = self.tracker.estimate_at(time_s)
+        tp = np.asarray(est.position_m)
+        tv = np.asarray(est.velocity_mps)
+        u = self._field(position, tp, tv)
+        coefficients = ()
+        planned = np.zeros((0, 3))
+        horizon = 0
+        obstacle_estimates: tuple = ()
+        if self.avoid is not None:
+            plan = self.avoid.plan(time_s, uav, self.tracker, self.obstacle_trackers, u)
+            ubar = plan.velocity_mps
+            coefficients, planned, horizon = plan.coefficients, plan.planned_path_m, plan.horizon_steps
+            obstacle_estimates = plan.obstacle_estimates_m
+            ahead = self.avoid.velocity_at(position + ubar / max(np.linalg.norm(ubar), 1e-12) * v0 * FEEDFORWARD_STEP_S,
+                                           tp + tv * FEEDFORWARD_STEP_S, tv, time_s + FEEDFORWARD_STEP_S,
+                                           self._field)
+        else:
+            ubar = u
+            unit = u / v0
+            ahead = self._field(position + unit * v0 * FEEDFORWARD_STEP_S, tp + tv * FEEDFORWARD_STEP_S, tv)
+        course_rate = self._course_rate(ubar, ahead)
+        predicted, _ = self.tracker.predict_path(time_s, PREDICTION_STEPS, c.horizon_step_s)
+        diagnostics = PlannerDiagnostics(
+            target_position_m=est.position_m, target_velocity_mps=est.velocity_mps,
+            target_position_cov_m2=est.position_cov_m2, predicted_target_m=predicted,
+            planned_path_m=planned, lgvf_velocity_mps=_vec(u), coefficients=coefficients,
+            horizon_steps=horizon, obstacle_estimates_m=obstacle_estimates)
+        return self._guidance(time_s, uav, ubar, course_rate, diagnostics)
+
+    def _course_rate(self, now: np.ndarray, ahead: np.ndarray) -> float:
+        """Forward difference of the course along the flow, limited to the UAV's turn rate."""
+        if math.hypot(now[0], now[1]) < 1e-9 or math.hypot(ahead[0], ahead[1]) < 1e-9:
+            return 0.0
+        rate = wrap_pi(math.atan2(ahead[1], ahead[0]) - math.atan2(now[1], now[0])) / FEEDFORWARD_STEP_S
+        limit = self.limits.max_turn_rate_rad_s
+        return max(-limit, min(limit, rate))
+
+    def _guidance(self, time_s: float, uav: UavState, velocity: np.ndarray, course_rate: float,
+                  diagnostics: PlannerDiagnostics | None) -> Guidance:
+        v0 = self.limits.speed_mps
+        norm = float(np.linalg.norm(velocity))
+        if norm < STALL_SPEED_FRACTION * v0 or not math.isfinite(norm):
+            direction = self._last_direction if self._last_direction is not None else \
+                np.array([math.cos(uav.course_rad), math.sin(uav.course_rad), 0.0])
+        else:
+            direction = velocity / norm
+        self._last_direction = direction
+        course = math.atan2(direction[1], direction[0])
+        climb = math.atan2(direction[2], math.hypot(direction[0], direction[1]))
+        lim = self.limits
+        climb = max(-lim.max_dive_rad, min(lim.max_climb_rad, climb))
+        # Altitude band (method.md §5): never command flight out of [min, max].
+        if uav.position_m[2] <= lim.min_altitude_m:
+            climb = max(climb, 0.0)
+        if uav.position_m[2] >= lim.max_altitude_m:
+            climb = min(climb, 0.0)
+        cg = math.cos(climb)
+        out = (v0 * cg * math.cos(course), v0 * cg * math.sin(course), v0 * math.sin(climb))
+        return Guidance(time_s, out, course, climb, course_rate, v0, diagnostics)

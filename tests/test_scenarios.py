@@ -1,0 +1,23 @@
+"""Every scenario in scenarios/ is a regression test: it loads, flies headless with its own
+model, and meets its [expect] bounds.  A failure names the metric, the bound and the value."""
+
+import pytest
+
+from sim.loop import run_scenario
+from sim.results import Termination
+from sim.scenario import load_scenario
+
+from conftest import SCENARIOS
+
+ALL = sorted(SCENARIOS.glob("*.toml"))
+
+
+@pytest.mark.parametrize("path", ALL, ids=[p.stem for p in ALL])
+def test_scenario_meets_its_expectations(path):
+    scenario = load_scenario(path)
+    result = run_scenario(scenario)
+    assert result.termination is Termination.COMPLETED, \
+        f"{path.name}: run ended {result.termination.value}: {result.termination_message}"
+    assert result.expectations, f"{path.name} has no [expect] bounds, so it tests nothing"
+    failed = [e.describe() for e in result.expectations if not e.passed]
+    assert not failed, f"{path.name} [{result.model}]: " + "; ".join(failed)
