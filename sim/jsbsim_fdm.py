@@ -1,0 +1,546 @@
+"""The JSBSim adapter: the one module that imports ``jsbsim``.
+
+Everything JSBSim-specific stays here: feet and knots, the NED frame, geodetic latitude and
+longitude, compass angles (psi from north, clockwise), property strings.  Outside, a JSBSim
+aircraft is a :class:`sim.vehicle.Vehicle` in SI units and the ENU world frame of
+``planner.types`` (x east, y north, z up; z = 0 is the ground at the scenario origin, which is
+put at sea level with flat terrain).
+
+A :class:`JsbsimVehicle` loads the model (the project's ``aircraft/<name>/<name>.xml`` first,
+then the stock models shipped with the jsbsim wheel), places it at its initial condition,
+starts the engine, trims it, and flies the latest :class:`~planner.types.Guidance` through
+:class:`sim.autopilot.Autopilot`, whose gains come from ``aircraft/<name>/autopilot.toml``.
+
+One command reproduces the measured figures of docs/aircraft.md and the speed ratio::
+
+    .venv/bin/python -m sim.jsbsim_fdm envelope aerosonde
+    .venv/bin/python -m sim.jsbsim_fdm bench aerosonde
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import jsbsim
+import numpy as np
+
+from planner.types import GRAVITY_MPS2, Guidance, UavLimits, UavState, compass_deg_from_course, wrap_pi
+
+from .aircraft_data import AIRCRAFT_DIR, AircraftData, load_aircraft_data
+from .autopilot import Autopilot
+from .results import Termination
+from .vehicle import Environment, InitialCondition, VehicleDiverged
+
+M_PER_FT = 0.3048
+MPS_PER_KT = 0.514444
+STOCK_ROOT = Path(jsbsim.get_default_root_dir())
+DEFAULT_ORIGIN_LAT_DEG = 47.0
+DEFAULT_ORIGIN_LON_DEG = 8.0
+WGS84_A_M = 6378137.0
+WGS84_E2 = 6.69437999014e-3
+
+# Divergence criteria (shared by all aircraft; the stall figures are per aircraft).
+DEPARTURE_BANK_RAD = math.radians(80.0)
+DEPARTURE_PITCH_RAD = math.radians(60.0)
+DEPARTURE_PERSIST_S = 1.0      # a gust may flick the attitude past the limit for an instant
+STALL_ALPHA_PERSIST_S = 1.0
+STALL_SPEED_FRACTION = 0.7     # airspeed this far below the stall speed is a stall at once
+
+# MIL-F-8785C turbulence: JSBSim's severity index (probability of exceedance 1e-2, 1e-3,
+# 1e-5) and the wind at 20 ft that sets the low-altitude intensity (15, 30, 45 kt).
+_TURBULENCE = {
+    "none": (0, 0.0),
+    "light": (3, 15.0 * MPS_PER_KT / M_PER_FT),
+    "moderate": (4, 30.0 * MPS_PER_KT / M_PER_FT),
+    "severe": (6, 45.0 * MPS_PER_KT / M_PER_FT),
+}
+_TURB_TYPE_MILSPEC = 3
+
+
+class JsbsimModelError(RuntimeError):
+    """A JSBSim model could not be found or loaded (the message names it and where we looked)."""
+
+
+class _QuietLogger(jsbsim.FGLogger):
+    """Swallows JSBSim's banner and trim chatter; keeps warnings and errors for our messages."""
+
+    def __init__(self):
+        super().__init__()
+        self.level = jsbsim.LogLevel.BULK
+        self.records: list[str] = []
+        self._parts: list[str] = []
+
+    def set_level(self, level):
+        self.level = level
+        self._parts = []
+
+    def file_location(self, filename, line):
+        self._parts.append(f"{filename}:{line}: ")
+
+    def message(self, message):
+        self._parts.append(message)
+
+    def format(self, format):
+        pass
+
+    def flush(self):
+        if self.level >= jsbsim.LogLevel.WARN and self._parts:
+            self.records.append("".join(self._parts).strip())
+            del self.records[:-20]
+        self._parts = []
+
+
+_LOGGER: _QuietLogger | None = None
+
+
+def _quiet_logger() -> _QuietLogger:
+    global _LOGGER
+    if _LOGGER is None:
+        jsbsim.FGJSBBase().debug_lvl = 0
+        _LOGGER = _QuietLogger()
+    jsbsim.set_logger(_LOGGER)  # thread-local in JSBSim: set it on every use
+    return _LOGGER
+
+
+def _project_model_file(model: str) -> Path:
+    return AIRCRAFT_DIR / model / f"{model}.xml"
+
+
+def _stock_model_file(model: str) -> Path:
+    return STOCK_ROOT / "aircraft" / model / f"{model}.xml"
+
+
+def known_model(model: str) -> bool:
+    """Whether ``model`` is a project aircraft (``aircraft/<model>/<model>.xml``) or a stock one."""
+    if not model or "/" in model or "\\" in model or model.startswith("."):
+        return False
+    return _project_model_file(model).is_file() or _stock_model_file(model).is_file()
+
+
+def aircraft_limits(model: str, speed_mps: float | None = None) -> UavLimits:
+    """Default planner limits of ``model`` from ``aircraft/<model>/autopilot.toml``.
+
+    ``speed_mps`` (true airspeed) defaults to the aircraft's cruise speed.
+    """
+    env = load_aircraft_data(model).envelope
+    return UavLimits(
+        speed_mps=env.cruise_speed_mps if speed_mps is None else float(speed_mps),
+        max_bank_rad=env.max_bank_rad,
+        max_climb_rad=env.max_climb_rad,
+        max_dive_rad=env.max_dive_rad,
+        min_altitude_m=env.min_altitude_m,
+        max_altitude_m=env.max_altitude_m,
+    )
+
+
+def _geodetic_of_enu(origin_lat_deg: float, origin_lon_deg: float, east_m: float, north_m: float) -> tuple[float, float]:
+    """Latitude and longitude (deg) of a point ``east_m``/``north_m`` from the origin (WGS-84
+    radii of curvature at the origin; the error is far below a metre over scenario sizes)."""
+    lat = math.radians(origin_lat_deg)
+    s2 = math.sin(lat) ** 2
+    r_meridian = WGS84_A_M * (1.0 - WGS84_E2) / (1.0 - WGS84_E2 * s2) ** 1.5
+    r_normal = WGS84_A_M / math.sqrt(1.0 - WGS84_E2 * s2)
+    return (origin_lat_deg + math.degrees(north_m / r_meridian),
+            origin_lon_deg + math.degrees(east_m / (r_normal * math.cos(lat))))
+
+
+def _turbulence_key(turbulence) -> str:
+    key = getattr(turbulence, "value", turbulence)
+    key = str(key).lower()
+    if key not in _TURBULENCE:
+        raise ValueError(f"unknown turbulence {turbulence!r}: expected one of {', '.join(_TURBULENCE)}")
+    return key
+
+
+def _load_fdm(model: str, rate_hz: int) -> jsbsim.FGFDMExec:
+    """A fresh FGFDMExec with ``model`` loaded (project aircraft first, then stock)."""
+    logger = _quiet_logger()
+    logger.records.clear()
+    fdm = jsbsim.FGFDMExec(None)
+    project_file, stock_file = _project_model_file(model), _stock_model_file(model)
+    if project_file.is_file():
+        # keeps the wheel's engine/ and systems/ paths; the aircraft's own Engines/ comes first
+        fdm.set_aircraft_path(str(AIRCRAFT_DIR))
+    elif not stock_file.is_file():
+        raise JsbsimModelError(
+            f"JSBSim model '{model}' not found: looked for {project_file} and {stock_file}"
+        )
+    if not fdm.load_model(model):
+        detail = "; ".join(logger.records[-5:]) or "no message from JSBSim"
+        where = project_file if project_file.is_file() else stock_file
+        raise JsbsimModelError(f"JSBSim could not load model '{model}' from {where}: {detail}")
+    fdm.set_dt(1.0 / rate_hz)
+    return fdm
+
+
+def _trim(fdm: jsbsim.FGFDMExec, model: str) -> None:
+    """Full trim, falling back to a longitudinal one (the full trim also fights the tiny
+    Coriolis side force away from the equator, and can fail on it)."""
+    try:
+        fdm["simulation/do_simple_trim"] = 1
+        return
+    except jsbsim.TrimFailureError:
+        pass
+    fdm.run_ic()  # the failed trim can leave NaN behind
+    try:
+        fdm.do_trim(0)
+    except jsbsim.TrimFailureError as exc:
+        raise JsbsimModelError(
+            f"JSBSim model '{model}' does not trim at the initial condition "
+            f"(airspeed {fdm['ic/vt-kts'] * MPS_PER_KT:.1f} m/s, height {fdm['ic/h-sl-ft'] * M_PER_FT:.0f} m)"
+        ) from exc
+
+
+def _prepare(model: str, initial: InitialCondition, environment: Environment, seed: int, rate_hz: int,
+             origin_lat_deg: float, origin_lon_deg: float, trim: bool = True) -> jsbsim.FGFDMExec:
+    """Load, place, start, wind, trim, then switch the turbulence on."""
+    fdm = _load_fdm(model, rate_hz)
+    x0, y0, z0 = (float(v) for v in initial.position_m)
+    lat, lon = _geodetic_of_enu(origin_lat_deg, origin_lon_deg, x0, y0)
+    fdm["simulation/randomseed"] = int(seed)
+    fdm["atmosphere/randomseed"] = int(seed)
+    fdm["ic/terrain-elevation-ft"] = 0.0
+    fdm["ic/lat-geod-deg"] = lat
+    fdm["ic/long-gc-deg"] = lon
+    fdm["ic/h-sl-ft"] = z0 / M_PER_FT
+    fdm["ic/psi-true-deg"] = compass_deg_from_course(initial.course_rad)
+    fdm["ic/vt-kts"] = initial.speed_mps / MPS_PER_KT
+    fdm["ic/gamma-deg"] = 0.0
+    we, wn, wu = (float(v) for v in environment.wind_mps)
+    fdm["atmosphere/wind-north-fps"] = wn / M_PER_FT
+    fdm["atmosphere/wind-east-fps"] = we / M_PER_FT
+    fdm["atmosphere/wind-down-fps"] = -wu / M_PER_FT
+    severity, w20_fps = _TURBULENCE[_turbulence_key(environment.turbulence)]
+    fdm["atmosphere/turb-type"] = _TURB_TYPE_MILSPEC
+    fdm["atmosphere/turbulence/milspec/severity"] = 0
+    fdm["atmosphere/turbulence/milspec/windspeed_at_20ft_AGL-fps"] = 0.0
+    fdm["propulsion/set-running"] = -1  # before run_ic, or the trim cannot find thrust
+    if not fdm.run_ic():
+        raise JsbsimModelError(f"JSBSim model '{model}': run_ic failed at the initial condition")
+    if trim:
+        _trim(fdm, model)
+    fdm["atmosphere/turbulence/milspec/severity"] = severity
+    fdm["atmosphere/turbulence/milspec/windspeed_at_20ft_AGL-fps"] = w20_fps
+    return fdm
+
+
+class JsbsimVehicle:
+    """A JSBSim aircraft flown by :class:`sim.autopilot.Autopilot` (implements :class:`sim.vehicle.Vehicle`).
+
+    Parameters
+    ----------
+    model : project aircraft (``aircraft/<model>/``) or stock JSBSim model name.
+    initial : start position (ENU, m; z is the height above the origin's ground), course
+        (ENU, rad; the nose is pointed along it) and true airspeed (m/s).
+    environment : steady wind (velocity of the air, ENU, m/s) and turbulence level.
+    seed : seeds JSBSim's random generators (turbulence).
+    limits : bank and climb/dive limits the autopilot obeys.
+    rate_hz : FDM and inner-loop rate (Hz).
+    origin_lat_deg, origin_lon_deg : geodetic position of the ENU origin.
+
+    Raises
+    ------
+    JsbsimModelError : unknown model, failed load or no trim.
+    sim.aircraft_data.AircraftDataError : no or bad ``autopilot.toml``.
+    """
+
+    def __init__(self, model: str, initial: InitialCondition, environment: Environment, seed: int,
+                 limits: UavLimits, rate_hz: int = 120, origin_lat_deg: float = DEFAULT_ORIGIN_LAT_DEG,
+                 origin_lon_deg: float = DEFAULT_ORIGIN_LON_DEG):
+        self.model = model
+        self.rate_hz = int(rate_hz)
+        self.data: AircraftData = load_aircraft_data(model)
+        env = self.data.envelope
+        self._fdm = fdm = _prepare(model, initial, environment, seed, self.rate_hz, origin_lat_deg, origin_lon_deg)
+        self._x0_m, self._y0_m = float(initial.position_m[0]), float(initial.position_m[1])
+        self._dt_s = 1.0 / self.rate_hz
+        self._run = fdm.run
+        pm = fdm.get_property_manager()
+        get = lambda name: pm.get_node(name).get_double_value  # noqa: E731
+        put = lambda name: pm.get_node(name).set_double_value  # noqa: E731
+        # bound getters/setters of cached nodes: the per-step path does no string lookups
+        self._phi, self._theta, self._psi = get("attitude/phi-rad"), get("attitude/theta-rad"), get("attitude/psi-rad")
+        self._p, self._q, self._r = get("velocities/p-rad_sec"), get("velocities/q-rad_sec"), get("velocities/r-rad_sec")
+        self._beta, self._alpha = get("aero/beta-rad"), get("aero/alpha-rad")
+        self._vt = get("velocities/vtrue-fps")
+        self._vn, self._ve, self._vd = get("velocities/v-north-fps"), get("velocities/v-east-fps"), get("velocities/v-down-fps")
+        self._pn, self._pe = get("position/from-start-neu-n-ft"), get("position/from-start-neu-e-ft")
+        self._h_sl = get("position/h-sl-meters")
+        self._h_agl = get("position/h-agl-ft")
+        self._gear_fz = get("forces/fbz-gear-lbs")
+        self._sim_time = get("simulation/sim-time-sec")
+        self._set_elevator, self._set_aileron = put("fcs/elevator-cmd-norm"), put("fcs/aileron-cmd-norm")
+        self._set_rudder, self._set_throttle = put("fcs/rudder-cmd-norm"), put("fcs/throttle-cmd-norm")
+        self._get_throttle = get("fcs/throttle-cmd-norm")
+        self._throttle_nodes = [put(f"fcs/throttle-cmd-norm[{i}]")
+                                for i in range(1, int(fdm.get_propulsion().get_num_engines()))]
+        self._stall_alpha_rad = env.stall_alpha_rad
+        self._stall_speed_fps = STALL_SPEED_FRACTION * env.stall_speed_mps / M_PER_FT
+        self._min_speed_mps, self._max_speed_mps = env.min_speed_mps, env.max_speed_mps
+        self._persist_ticks = max(1, round(DEPARTURE_PERSIST_S * self.rate_hz / self.data.gains.outer_divisor))
+        self._stall_ticks = max(1, round(STALL_ALPHA_PERSIST_S * self.rate_hz / self.data.gains.outer_divisor))
+        self._departure_count = 0
+        self._stall_count = 0
+        trim_alpha = self._theta() - math.atan2(-self._vd(), math.hypot(self._vn(), self._ve()))
+        self.autopilot = Autopilot(
+            self.data.gains, self.rate_hz,
+            max_bank_rad=min(limits.max_bank_rad, env.max_bank_rad) if limits.max_bank_rad > 0 else env.max_bank_rad,
+            max_pitch_rad=env.max_pitch_rad, max_climb_rad=limits.max_climb_rad, max_dive_rad=limits.max_dive_rad,
+            trim_throttle=self._get_throttle(), trim_alpha_rad=trim_alpha,
+        )
+        self.autopilot.set_command(initial.course_rad, 0.0, 0.0, initial.speed_mps)
+        self._tick = 0
+        self._outer_divisor = self.data.gains.outer_divisor
+
+    # --- Vehicle protocol ---
+
+    def state(self) -> UavState:
+        vn, ve, vd = self._vn() * M_PER_FT, self._ve() * M_PER_FT, self._vd() * M_PER_FT
+        return UavState(
+            time_s=self._sim_time(),
+            position_m=(self._x0_m + self._pe() * M_PER_FT, self._y0_m + self._pn() * M_PER_FT, self._h_sl()),
+            velocity_mps=(ve, vn, -vd),
+            airspeed_mps=self._vt() * M_PER_FT,
+            course_rad=math.atan2(vn, ve),
+            climb_rad=math.atan2(-vd, math.hypot(vn, ve)),
+            roll_rad=self._phi(),
+            pitch_rad=self._theta(),
+            yaw_rad=wrap_pi(0.5 * math.pi - self._psi()),
+        )
+
+    def command(self, guidance: Guidance) -> None:
+        speed = min(max(guidance.speed_mps, self._min_speed_mps), self._max_speed_mps)
+        self.autopilot.set_command(guidance.course_rad, guidance.climb_rad, guidance.course_rate_rad_s, speed)
+
+    def step(self) -> None:
+        ap = self.autopilot
+        if self._tick % self._outer_divisor == 0:
+            self._check_and_update_outer()
+            self._set_throttle(ap.throttle_norm)
+            for set_throttle in self._throttle_nodes:
+                set_throttle(ap.throttle_norm)
+        ap.update_inner(self._phi(), self._theta(), self._p(), self._q(), self._r(), self._beta())
+        self._set_elevator(ap.elevator_norm)
+        self._set_aileron(ap.aileron_norm)
+        self._set_rudder(ap.rudder_norm)
+        self._run()
+        self._tick += 1
+
+    def telemetry(self) -> dict[str, float]:
+        ap = self.autopilot
+        return {
+            "bank_cmd_rad": ap.bank_cmd_rad,
+            "pitch_cmd_rad": ap.pitch_cmd_rad,
+            "throttle_norm": ap.throttle_norm,
+            "elevator_norm": ap.elevator_norm,
+            "aileron_norm": ap.aileron_norm,
+            "rudder_norm": ap.rudder_norm,
+            "alpha_rad": self._alpha(),
+            "beta_rad": self._beta(),
+        }
+
+    # --- internals ---
+
+    def _check_and_update_outer(self) -> None:
+        vt = self._vt()
+        phi, theta = self._phi(), self._theta()
+        h_agl = self._h_agl()
+        t = self._sim_time()
+        if vt != vt or phi != phi or theta != theta or h_agl != h_agl:
+            raise VehicleDiverged(Termination.DIVERGED_NAN, f"{self.model}: JSBSim state became NaN at t={t:.2f} s")
+        if h_agl <= 0.0 or self._gear_fz() != 0.0:
+            raise VehicleDiverged(Termination.GROUND_IMPACT,
+                                  f"{self.model}: hit the ground at t={t:.2f} s ({self._h_sl():.1f} m above the origin)")
+        if vt < self._stall_speed_fps:
+            raise VehicleDiverged(Termination.STALL,
+                                  f"{self.model}: airspeed {vt * M_PER_FT:.1f} m/s, far below the stall, at t={t:.2f} s")
+        alpha = self._alpha()
+        self._stall_count = self._stall_count + 1 if alpha > self._stall_alpha_rad else 0
+        if self._stall_count >= self._stall_ticks:
+            raise VehicleDiverged(Termination.STALL,
+                                  f"{self.model}: angle of attack {math.degrees(alpha):.0f} deg beyond the stall "
+                                  f"for {STALL_ALPHA_PERSIST_S:g} s at t={t:.2f} s")
+        departed = abs(phi) > DEPARTURE_BANK_RAD or abs(theta) > DEPARTURE_PITCH_RAD
+        self._departure_count = self._departure_count + 1 if departed else 0
+        if self._departure_count >= self._persist_ticks:
+            raise VehicleDiverged(Termination.DEPARTURE,
+                                  f"{self.model}: departed controlled flight at t={t:.2f} s "
+                                  f"(bank {math.degrees(phi):.0f} deg, pitch {math.degrees(theta):.0f} deg)")
+        vn, ve, vd = self._vn(), self._ve(), self._vd()
+        vg = math.hypot(vn, ve)
+        self.autopilot.update_outer(vt * M_PER_FT, vg * M_PER_FT, math.atan2(vn, ve), math.atan2(-vd, vg))
+
+
+# --- measurement and benchmark helpers (docs/aircraft.md, `flowtrack bench`) ---
+
+def _straight_and_level(model: str, speed_mps: float | None = None, height_m: float = 300.0) -> tuple[InitialCondition, Guidance]:
+    speed = load_aircraft_data(model).envelope.cruise_speed_mps if speed_mps is None else speed_mps
+    initial = InitialCondition(position_m=(0.0, 0.0, height_m), course_rad=0.0, speed_mps=speed)
+    guidance = Guidance(time_s=0.0, velocity_mps=(speed, 0.0, 0.0), course_rad=0.0, climb_rad=0.0,
+                        course_rate_rad_s=0.0, speed_mps=speed)
+    return initial, guidance
+
+
+def bench_bare_steps_per_s(model: str = "aerosonde", seconds: float = 20.0, rate_hz: int = 120) -> float:
+    """FDM steps per wall-clock second of the trimmed aircraft with no autopilot or planner,
+    flying ``seconds`` of simulated time."""
+    initial, _ = _straight_and_level(model)
+    fdm = _prepare(model, initial, Environment(), 0, rate_hz, DEFAULT_ORIGIN_LAT_DEG, DEFAULT_ORIGIN_LON_DEG)
+    run = fdm.run
+    n = int(seconds * rate_hz)
+    t0 = time.perf_counter()
+    for _ in range(n):
+        run()
+    return n / (time.perf_counter() - t0)
+
+
+def bench_closed_loop_steps_per_s(model: str = "aerosonde", seconds: float = 20.0, rate_hz: int = 120) -> float:
+    """Steps per wall-clock second of :class:`JsbsimVehicle` (autopilot inside), commanded at
+    10 Hz through a continuous 30 deg/s... turn: a course ramp at a quarter of the turn-rate limit."""
+    initial, guidance = _straight_and_level(model)
+    limits = aircraft_limits(model, initial.speed_mps)
+    vehicle = JsbsimVehicle(model, initial, Environment(), 0, limits, rate_hz)
+    rate = 0.25 * limits.max_turn_rate_rad_s
+    n = int(seconds * rate_hz)
+    per_command = rate_hz // 10
+    step, command = vehicle.step, vehicle.command
+    t0 = time.perf_counter()
+    for i in range(n):
+        if i % per_command == 0:
+            t = i / rate_hz
+            command(Guidance(t, guidance.velocity_mps, wrap_pi(rate * t), 0.0, rate, guidance.speed_mps))
+        step()
+    return n / (time.perf_counter() - t0)
+
+
+def closed_loop_share_of_bare(model: str = "aerosonde", seconds: float = 20.0, repeats: int = 3) -> float:
+    """Closed-loop steps/s over bare FDM steps/s (best of ``repeats`` each, to damp machine noise)."""
+    bare = max(bench_bare_steps_per_s(model, seconds) for _ in range(repeats))
+    closed = max(bench_closed_loop_steps_per_s(model, seconds) for _ in range(repeats))
+    return closed / bare
+
+
+@dataclass(frozen=True, slots=True)
+class TurnMeasurement:
+    bank_cmd_deg: float
+    speed_mps: float
+    radius_m: float
+    bank_flown_deg: float
+    height_change_m: float
+
+
+@dataclass(frozen=True, slots=True)
+class Envelope:
+    """Envelope of a JSBSim aircraft as measured by :func:`measure_envelope` (SI)."""
+
+    model: str
+    stall_speed_mps: float
+    stall_alpha_deg: float
+    cruise_speed_mps: float
+    cruise_throttle: float
+    cruise_alpha_deg: float
+    max_level_speed_mps: float
+    turns: tuple[TurnMeasurement, ...]
+
+
+def _trims_level(model: str, speed_mps: float, height_m: float) -> tuple[float, float] | None:
+    """(throttle, alpha_deg) of a 1-g level trim at ``speed_mps``, or None if it does not trim
+    with the throttle and elevator inside their travel."""
+    initial, _ = _straight_and_level(model, speed_mps, height_m)
+    try:
+        fdm = _prepare(model, initial, Environment(), 0, 120, 0.0, 0.0, trim=False)
+        fdm.do_trim(0)
+    except (JsbsimModelError, jsbsim.TrimFailureError):
+        return None
+    throttle, alpha = fdm["fcs/throttle-cmd-norm"], fdm["aero/alpha-deg"]
+    elevator = fdm["fcs/pitch-trim-cmd-norm"] + fdm["fcs/elevator-cmd-norm"]
+    if not (0.0 <= throttle <= 1.0 - 1e-6 and abs(elevator) < 1.0 - 1e-6) or alpha != alpha:
+        return None
+    return throttle, alpha
+
+
+def _bisect_speed(model: str, trims_at, lo: float, hi: float, height_m: float, tol_mps: float = 0.05) -> float:
+    """Boundary between a speed that trims (``trims_at``) and one that does not."""
+    good, bad = trims_at, (hi if trims_at == lo else lo)
+    while abs(bad - good) > tol_mps:
+        mid = 0.5 * (good + bad)
+        if _trims_level(model, mid, height_m) is not None:
+            good = mid
+        else:
+            bad = mid
+    return good
+
+
+def measure_turn(model: str, bank_deg: float, speed_mps: float | None = None, seconds: float = 60.0,
+                 height_m: float = 300.0) -> TurnMeasurement:
+    """Fly a steady turn: course ramped at the rate of a level turn at ``bank_deg`` (guidance at
+    10 Hz, with the feed-forward course rate), then fit a circle to the second half of the track."""
+    initial, guidance = _straight_and_level(model, speed_mps, height_m)
+    limits = aircraft_limits(model, initial.speed_mps)
+    limits = UavLimits(initial.speed_mps, math.radians(bank_deg) + math.radians(10.0), limits.max_climb_rad,
+                       limits.max_dive_rad, limits.min_altitude_m, limits.max_altitude_m)
+    vehicle = JsbsimVehicle(model, initial, Environment(), 0, limits)
+    rate = GRAVITY_MPS2 * math.tan(math.radians(bank_deg)) / initial.speed_mps
+    n = int(seconds * vehicle.rate_hz)
+    xy, banks = [], []
+    for i in range(n):
+        if i % (vehicle.rate_hz // 10) == 0:
+            t = i / vehicle.rate_hz
+            vehicle.command(Guidance(t, guidance.velocity_mps, wrap_pi(rate * t), 0.0, rate, initial.speed_mps))
+        vehicle.step()
+        if i >= n // 2:
+            s = vehicle.state()
+            xy.append(s.position_m[:2])
+            banks.append(s.roll_rad)
+    pts = np.asarray(xy)
+    # algebraic circle fit: x² + y² + D x + E y + F = 0
+    a = np.column_stack([pts[:, 0], pts[:, 1], np.ones(len(pts))])
+    d, e, f = np.linalg.lstsq(a, -(pts ** 2).sum(axis=1), rcond=None)[0]
+    radius = math.sqrt(d * d / 4 + e * e / 4 - f)
+    return TurnMeasurement(bank_deg, initial.speed_mps, radius, math.degrees(abs(float(np.mean(banks)))),
+                           vehicle.state().position_m[2] - height_m)
+
+
+def measure_envelope(model: str = "aerosonde", height_m: float = 300.0) -> Envelope:
+    """Stall speed (lowest 1-g level trim), max level speed (highest trim at full throttle or
+    less), the trim at cruise, and turn radii at 30 and 45 deg bank, all flown in JSBSim."""
+    cruise = load_aircraft_data(model).envelope.cruise_speed_mps
+    cruise_trim = _trims_level(model, cruise, height_m)
+    if cruise_trim is None:
+        raise JsbsimModelError(f"{model} does not trim at its cruise speed {cruise} m/s")
+    stall = _bisect_speed(model, cruise, 0.3 * cruise, cruise, height_m)
+    top = _bisect_speed(model, cruise, cruise, 4.0 * cruise, height_m)
+    stall_trim = _trims_level(model, stall, height_m)
+    turns = tuple(measure_turn(model, bank, cruise, height_m=height_m) for bank in (30.0, 45.0))
+    return Envelope(model, stall, stall_trim[1], cruise, cruise_trim[0], cruise_trim[1], top, turns)
+
+
+def _main(argv: list[str]) -> int:
+    usage = "usage: python -m sim.jsbsim_fdm envelope|bench [model]"
+    if not argv or argv[0] not in ("envelope", "bench"):
+        print(usage, file=sys.stderr)
+        return 2
+    model = argv[1] if len(argv) > 1 else "aerosonde"
+    if argv[0] == "envelope":
+        env = measure_envelope(model)
+        print(f"{model}: stall {env.stall_speed_mps:.1f} m/s (alpha {env.stall_alpha_deg:.1f} deg), "
+              f"cruise {env.cruise_speed_mps:.1f} m/s (throttle {env.cruise_throttle:.2f}, alpha {env.cruise_alpha_deg:.1f} deg), "
+              f"max level {env.max_level_speed_mps:.1f} m/s")
+        for turn in env.turns:
+            print(f"  turn at {turn.bank_cmd_deg:.0f} deg bank, {turn.speed_mps:.1f} m/s: radius {turn.radius_m:.1f} m "
+                  f"(bank flown {turn.bank_flown_deg:.1f} deg, ideal {turn.speed_mps ** 2 / (GRAVITY_MPS2 * math.tan(math.radians(turn.bank_cmd_deg))):.1f} m, "
+                  f"height change {turn.height_change_m:+.1f} m)")
+    else:
+        bare = max(bench_bare_steps_per_s(model) for _ in range(3))
+        closed = max(bench_closed_loop_steps_per_s(model) for _ in range(3))
+        print(f"{model}: bare {bare:,.0f} steps/s, closed loop {closed:,.0f} steps/s, "
+              f"closed_loop_share_of_bare {closed / bare:.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(_main(sys.argv[1:]))
