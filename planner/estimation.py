@@ -60,7 +60,7 @@ T      prediction interval                                  s
 σ_a    accel_noise_mps2, white-noise acceleration           m/s² (per √s)
 σ_ω    turn_rate_noise_rad_s2, turn-rate random walk        rad/s² (per √s)
 y, S   innovation Z - H x⁻ and its covariance H P⁻ Hᵀ + R   m, m²
-NIS    yᵀ S⁻¹ y (χ² with 3 dof when the filter is consistent)  --
+NIS    yᵀ S⁻¹ y, χ²(3 dof) when the filter is consistent    --
 =====  ===================================================  ===========
 """
 
@@ -193,6 +193,10 @@ def _cv_jacobian(dt_s: float) -> np.ndarray:
     return F
 
 
+def _cv_transition(x: np.ndarray, dt_s: float) -> np.ndarray:
+    return _cv_jacobian(dt_s) @ x
+
+
 def process_noise(dt_s: float, accel_psd: np.ndarray, turn_rate_psd: float | None) -> np.ndarray:
     """Continuous white-noise Q over ``dt_s``.
 
@@ -274,7 +278,7 @@ class TargetTracker:
             self._turn_rate_psd = None
             self._H = _H6
             self._max_step_s = math.inf  # F is exact: one step is the same as many
-            transition = lambda x, dt_s: _cv_jacobian(dt_s) @ x  # noqa: E731
+            transition = _cv_transition
         else:
             raise ValueError(f"unknown motion model {model!r}")
         self._transition = transition
@@ -419,8 +423,8 @@ def bench(n_fixes: int = 2000) -> dict[str, float]:
     """Microseconds per tracker update (CV, CT) and per 30-step predict_path (median of 5)."""
     rng = np.random.default_rng(0)
     times = np.cumsum(rng.uniform(0.05, 0.15, n_fixes))
-    positions = np.column_stack([10.0 * np.cos(0.1 * times), 10.0 * np.sin(0.1 * times),
-                                 np.zeros(n_fixes)]) * 10.0 + rng.normal(0, 5.0, (n_fixes, 3))
+    circle = np.column_stack([np.cos(0.1 * times), np.sin(0.1 * times), np.zeros(n_fixes)])
+    positions = 100.0 * circle + rng.normal(0, 5.0, (n_fixes, 3))  # 10 m/s on a 100 m circle
     fixes = [Fix(float(t), tuple(float(v) for v in p)) for t, p in zip(times, positions)]
     out: dict[str, float] = {}
     for model in MotionModel:
