@@ -219,7 +219,8 @@ def plot_against_grid(groups, grid_key: str, path: Path) -> bool:
     labels_all = sorted({r[col] for rs in groups.values() for r in rs}, key=lambda s: (_num(s), s))
     numeric = all(np.isfinite(_num(s)) for s in labels_all)
     for ax, metric in zip(np.atleast_1d(axes), GRID_METRICS):
-        for (s, m), rs in groups.items():
+        for color_index, ((s, m), rs) in enumerate(groups.items()):
+            color = f"C{color_index % 10}"
             xs_text = [r[col] for r in rs]
             x = np.array([_num(t) if numeric else labels_all.index(t) for t in xs_text], dtype=float)
             y = column(rs, metric)
@@ -227,10 +228,10 @@ def plot_against_grid(groups, grid_key: str, path: Path) -> bool:
             if not ok.any():
                 continue
             any_data = True
-            ax.plot(x[ok], y[ok], "o", alpha=0.35, markersize=4)
+            ax.plot(x[ok], y[ok], "o", color=color, alpha=0.35, markersize=4)
             ux = np.unique(x[ok])
             med = [np.median(y[ok][x[ok] == u]) for u in ux]
-            ax.plot(ux, med, "-", linewidth=1.5, label=f"{s} ({m}) median")
+            ax.plot(ux, med, "-", color=color, linewidth=1.5, label=f"{s} ({m}) median")
         ax.set_xlabel(grid_key)
         ax.set_ylabel(metric)
         if not numeric:
