@@ -402,8 +402,8 @@ _ALL_SHAPE_KEYS = {k for keys in _SHAPE_KEYS.values() for k in keys}
 def _obstacle(t: _Table) -> ObstacleSpec:
     name = t.string("name", required=True)
     shape = t.choice("shape", Shape, required=True)
-    for k in _ALL_SHAPE_KEYS - set(_SHAPE_KEYS[shape]):
-        if t.has(k):
+    for k in t.raw:  # file order: the message must not depend on set iteration order
+        if k in _ALL_SHAPE_KEYS and k not in _SHAPE_KEYS[shape]:
             t.fail(t.key(k), f'not a key of shape "{shape.value}" (it takes {", ".join(_SHAPE_KEYS[shape])})')
     if shape in (Shape.SPHERE, Shape.ELLIPSOID, Shape.SUPERELLIPSOID):
         anchor = t.vec3("center_m", required=True)
