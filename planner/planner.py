@@ -107,9 +107,9 @@ class Planner:
             ubar = plan.velocity_mps
             coefficients, planned, horizon = plan.coefficients, plan.planned_path_m, plan.horizon_steps
             obstacle_estimates = plan.obstacle_estimates_m
-            ahead = self.avoid.velocity_at(position + ubar / max(np.linalg.norm(ubar), 1e-12) * v0 * FEEDFORWARD_STEP_S,
-                                           tp + tv * FEEDFORWARD_STEP_S, tv, time_s + FEEDFORWARD_STEP_S,
-                                           self._field)
+            step = ubar / max(float(np.linalg.norm(ubar)), 1e-12) * v0 * FEEDFORWARD_STEP_S
+            ahead = self.avoid.velocity_at(position + step, tp + tv * FEEDFORWARD_STEP_S, tv,
+                                           FEEDFORWARD_STEP_S, self._field)
         else:
             ubar = u
             unit = u / v0

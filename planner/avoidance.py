@@ -1,0 +1,119 @@
+"""What the planner knows of obstacles, and the IFDS deformation of the LGVF flow (method.md §4).
+
+- Static obstacles: their geometry, inflated by ``safety_margin_m`` into an enclosing IFDS
+  surrogate (planner.surrogate), once.
+- Moving obstacles: the shape is known, the placement is not: each cycle the surrogate is put
+  at the EKF estimate of the anchor, moving with the estimated velocity (§4.7).  Until the
+  first fix arrives the obstacle is unknown to the planner.
+- Pop-ups: ignored before ``appear_s`` and from ``disappear_s`` on.
+
+An obstacle takes part in a cycle (is *active*) when it is known at that time and its
+surrogate lies within ``sensing_range_m`` of the UAV.  The coefficients (ρ0, σ0, θ) of the
+``max_active_obstacles`` nearest active obstacles are chosen by the receding-horizon
+optimiser when ``optimize`` is on; all others use the fixed coefficients of the scenario.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from .ifds import modulated_velocity
+from .surrogate import ObstaclePack, pack, surrogate_from_geometry
+from .types import KnownObstacle, ObstacleCoefficients, PlannerConfig, UavLimits, UavState, Vec3
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class AvoidancePlan:
+    """One cycle's avoidance decision.
+
+    ``velocity_mps`` (3,) ū; ``planned_path_m`` (M, 3) the rollout of the chosen coefficients
+    (empty when nothing was optimised); ``active`` (K,) bool in obstacle order.
+    """
+
+    velocity_mps: np.ndarray
+    coefficients: tuple[ObstacleCoefficients, ...]
+    planned_path_m: np.ndarray
+    horizon_steps: int
+    obstacle_estimates_m: tuple[tuple[str, Vec3], ...]
+    active: np.ndarray
+
+
+class Avoider:
+    def __init__(self, config: PlannerConfig, limits: UavLimits, obstacles: Sequence[KnownObstacle]):
+        self.config = config
+        self.limits = limits
+        self.obstacles = tuple(obstacles)
+        self.names = tuple(o.name for o in self.obstacles)
+        self.surrogates = [surrogate_from_geometry(o.geometry, config.safety_margin_m) for o in self.obstacles]
+        base = pack(self.surrogates)
+        self._static_pack = base
+        # Size of each surrogate, to measure range to its surface rather than to its centre.
+        self._extent_m = np.max(base.axes, axis=1)
+        self.default_coeffs = np.array([config.rho0, config.sigma0, config.theta_rad])
+        self.coeffs = np.tile(self.default_coeffs, (len(self.obstacles), 1))
+        self._pack = base
+        self._active = np.zeros(len(self.obstacles), bool)
+        self.optimizer = None
+        if config.optimize:
+            from .optimize import RecedingHorizonOptimizer
+
+            self.optimizer = RecedingHorizonOptimizer(config, limits)
+        # Compile (or load from numba's cache) the kernel now, so no cycle pays for it.
+        modulated_velocity(np.zeros(3), np.array([1.0, 0.0, 0.0]), np.ones(3), base.centers, base.axes,
+                           base.exps, base.yaw, base.velocities, self.coeffs, self._active)
+
+    def _situation(self, time_s: float, uav: UavState, trackers: Mapping) -> tuple[ObstaclePack, np.ndarray, tuple]:
+        """Surrogates placed where the planner believes the obstacles are, and the active mask."""
+        centers = self._static_pack.centers.copy()
+        velocities = self._static_pack.velocities.copy()
+        known = np.zeros(len(self.obstacles), bool)
+        estimates = []
+        for i, o in enumerate(self.obstacles):
+            if not o.known_at(time_s):
+                continue
+            if o.moving:
+                tracker = trackers.get(o.name)
+                if tracker is None or not tracker.initialized:
+                    continue
+                est = tracker.estimate_at(time_s)
+                centers[i] = est.position_m
+                velocities[i] = est.velocity_mps
+                estimates.append((o.name, est.position_m))
+            known[i] = True
+        p = np.asarray(uav.position_m)
+        distance = np.linalg.norm(centers - p[None, :], axis=1) - self._extent_m
+        active = known & (distance <= self.config.sensing_range_m)
+        situation = ObstaclePack(centers, self._static_pack.axes, self._static_pack.exps,
+                                 self._static_pack.yaw, velocities)
+        return situation, active, tuple(estimates)
+
+    def plan(self, time_s: float, uav: UavState, target_tracker, obstacle_trackers: Mapping,
+             u: np.ndarray) -> AvoidancePlan:
+        situation, active, estimates = self._situation(time_s, uav, obstacle_trackers)
+        coeffs = np.tile(self.default_coeffs, (len(self.obstacles), 1))
+        planned = np.zeros((0, 3))
+        horizon = 0
+        target = target_tracker.estimate_at(time_s)
+        if self.optimizer is not None and active.any():
+            choice = self.optimizer.choose(time_s, uav, target_tracker, situation, active, coeffs)
+            coeffs, planned, horizon = choice.coefficients, choice.planned_path_m, choice.horizon_steps
+        self._pack, self._active, self.coeffs = situation, active, coeffs
+        ubar = modulated_velocity(np.asarray(uav.position_m, float), u, np.asarray(target.position_m),
+                                  situation.centers, situation.axes, situation.exps, situation.yaw,
+                                  situation.velocities, coeffs, active)
+        chosen = tuple(ObstacleCoefficients(self.names[i], float(coeffs[i, 0]), float(coeffs[i, 1]),
+                                            float(coeffs[i, 2])) for i in np.flatnonzero(active))
+        return AvoidancePlan(ubar, chosen, planned, horizon, estimates, active)
+
+    def velocity_at(self, position: np.ndarray, target_p: np.ndarray, target_v: np.ndarray, dt_s: float,
+                    field) -> np.ndarray:
+        """ū a little ahead (for the course-rate feed-forward): same coefficients, moving
+        obstacles advanced by ``dt_s`` at their estimated velocity."""
+        s = self._pack
+        centers = s.centers + s.velocities * dt_s
+        u = field(position, target_p, target_v)
+        return modulated_velocity(position, u, target_p, centers, s.axes, s.exps, s.yaw, s.velocities,
+                                  self.coeffs, self._active)

@@ -1,0 +1,109 @@
+"""``flowtrack bench``: a fixed set of speed and cost measurements, as a table or one JSON object.
+
+Speed targets are shown here, never asserted as wall-clock bounds inside tests.  Keys:
+
+- ``planner_ms_mean``, ``planner_ms_p99``, ``planner_ms_max``: planner cycle time with
+  optimisation on, point-mass, the cluttered scenario (``scenarios/obstacle-field.toml``);
+- ``point_mass_rtf``: simulated seconds per wall second of that scenario, point-mass;
+- ``jsbsim_bare_steps_per_s``: the demo's aircraft stepped with no autopilot or planner;
+- ``closed_loop_rtf_6dof``: the demo in 6-DOF, no recording;
+- ``closed_loop_share_of_bare``: closed-loop FDM steps per second over bare FDM steps per
+  second, measured in the same process;
+- ``rrd_cost_share``: seconds to write the demo's recording over the seconds of its run;
+- ``batch_runs_per_s_1``, ``batch_runs_per_s_2``, ``batch_scaling_2_workers``,
+  ``peak_rss_mb_per_worker``: the batch engine (see sim/batch.py).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .paths import DEFAULT_SCENARIO, SCENARIOS_DIR
+
+CLUTTERED_SCENARIO = SCENARIOS_DIR / "obstacle-field.toml"
+
+
+def bench_planner(path: Path = CLUTTERED_SCENARIO) -> dict[str, float]:
+    from .loop import run_scenario
+    from .scenario import load_scenario
+
+    scenario = load_scenario(path, model="point-mass", overrides={"planner.optimize": True})
+    run_scenario(load_scenario(path, model="point-mass", overrides={"duration_s": 2.0}))  # JIT warm-up
+    result = run_scenario(scenario)
+    ms = result.planner.planner_ms
+    return {
+        "planner_ms_mean": float(np.mean(ms)),
+        "planner_ms_p99": float(np.percentile(ms, 99)),
+        "planner_ms_max": float(np.max(ms)),
+        "point_mass_rtf": result.metrics.real_time_factor,
+    }
+
+
+def bench_6dof(path: Path = DEFAULT_SCENARIO) -> dict[str, float]:
+    from .jsbsim_fdm import bench_bare_steps_per_s
+    from .loop import run_scenario
+    from .recording import write_recording
+    from .scenario import POINT_MASS, load_scenario
+
+    scenario = load_scenario(path)
+    out: dict[str, float] = {}
+    t0 = time.perf_counter()
+    result = run_scenario(scenario)
+    run_s = time.perf_counter() - t0
+    with tempfile.TemporaryDirectory() as tmp:
+        stats = write_recording(result, Path(tmp) / "run.rrd",
+                                standoff_radius_m=scenario.planner.standoff_radius_m,
+                                standoff_height_m=scenario.planner.standoff_height_m)
+    out["rrd_cost_share"] = stats.seconds / run_s
+    if scenario.uav.model != POINT_MASS:
+        bare = bench_bare_steps_per_s(scenario.uav.model)
+        closed = result.metrics.sim_time_s * scenario.uav.rate_hz / run_s
+        out["jsbsim_bare_steps_per_s"] = bare
+        out["closed_loop_rtf_6dof"] = result.metrics.sim_time_s / run_s
+        out["closed_loop_share_of_bare"] = closed / bare
+    return out
+
+
+def run_bench(parts: list[str]) -> dict[str, float]:
+    results: dict[str, float] = {}
+    if "planner" in parts:
+        results.update(bench_planner())
+    if "6dof" in parts:
+        results.update(bench_6dof())
+    if "batch" in parts:
+        from .batch import bench_batch
+
+        results.update(bench_batch())
+    return results
+
+
+PARTS = ("planner", "6dof", "batch")
+
+
+def cmd_bench(args) -> int:
+    parts = args.only or list(PARTS)
+    t0 = time.perf_counter()
+    results = run_bench(parts)
+    if args.json:
+        print(json.dumps(results, indent=2, sort_keys=True))
+    else:
+        width = max(len(k) for k in results)
+        for key in sorted(results):
+            print(f"{key.ljust(width)}  {results[key]:.4g}")
+        print(f"(measured in {time.perf_counter() - t0:.0f} s)", file=sys.stderr)
+    return 0
+
+
+def register_cli(subparsers) -> None:
+    p = subparsers.add_parser("bench", help="measure planner, 6-DOF, recording and batch speed",
+                              description=__doc__.split("\n\n")[0] + " See the module docstring of "
+                              "sim/bench.py for every key.")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--only", action="append", choices=PARTS, help="measure only this part (repeatable)")
+    p.set_defaults(func=cmd_bench)
