@@ -328,11 +328,15 @@ def _rates_that_divide(base_hz: int) -> str:
     return ", ".join(str(d) for d in range(1, base_hz + 1) if base_hz % d == 0)
 
 
+def _check_model(t: _Table, key_path: str, model: str) -> None:
+    if model != POINT_MASS and not model_exists(model):
+        t.fail(key_path, f'unknown model "{model}": not "{POINT_MASS}", not in '
+               f"{PROJECT_ROOT / 'aircraft'}, and not a stock JSBSim aircraft")
+
+
 def _uav(t: _Table) -> UavSpec:
     model = t.string("model", required=True)
-    if model != POINT_MASS and not model_exists(model):
-        t.fail(t.key("model"), f'unknown model "{model}": not "{POINT_MASS}", not in '
-               f"{PROJECT_ROOT / 'aircraft'}, and not a stock JSBSim aircraft")
+    _check_model(t, t.key("model"), model)
     spec = UavSpec(
         model=model,
         position_m=t.vec3("position_m", required=True),
@@ -502,6 +506,8 @@ def _expectations(t: _Table, allow_models: bool) -> tuple[Expectations, dict[str
         if key in _EXPECT_KEYS:
             continue
         if allow_models and isinstance(value, dict):
+            # A misspelt model would be a table of bounds that silently never applies.
+            _check_model(t, t.key(key), key)
             t.used.add(key)
             sub, _ = _expectations(_Table(t.file, t.key(key), value), allow_models=False)
             by_model[key] = sub
