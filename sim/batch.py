@@ -44,6 +44,7 @@ import tomllib
 import traceback
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -541,21 +542,28 @@ def _mp_context():
     return multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
 
 
-def _iter_pool(todo: Sequence[RunSpec], runner: Runner, workers: int, state: dict):
-    if workers == 0:  # in-process, serial: for debuggers and profilers
-        for spec in todo:
-            yield execute(spec, runner)
-        return
+#: Fresh pools started after a worker process died, before the remaining runs are isolated.
+POOL_RESTARTS = 1
+
+
+def _pool_pass(specs: Sequence[RunSpec], runner: Runner, workers: int, broken: list):
+    """Run ``specs`` on one pool; yields rows.  If the pool breaks, the unfinished specs go to ``broken``."""
     ex = ProcessPoolExecutor(max_workers=workers, mp_context=_mp_context(), initializer=_worker_init)
-    state["pool"] = ex
     finished = False
     try:
-        futures = [ex.submit(execute, spec, runner) for spec in todo]
+        futures = {ex.submit(execute, spec, runner): spec for spec in specs}
+        pending = set(futures)
         for fut in as_completed(futures):
-            yield fut.result()
+            try:
+                row = fut.result()
+            except BrokenProcessPool:
+                broken.extend(sorted((futures[f] for f in pending), key=lambda s: s.index))
+                break
+            pending.discard(fut)
+            yield row
         finished = True
     finally:
-        if not finished:
+        if not finished or broken:
             # A stopped batch must not wait for the runs in flight (they are redone on --resume):
             # terminate the workers.  ``_processes`` is private but stable since Python 3.2.
             procs = list((getattr(ex, "_processes", None) or {}).values())
@@ -564,6 +572,27 @@ def _iter_pool(todo: Sequence[RunSpec], runner: Runner, workers: int, state: dic
                 if proc.is_alive():
                     proc.terminate()
         ex.shutdown(wait=True)
+
+
+def _iter_pool(todo: Sequence[RunSpec], runner: Runner, workers: int, state: dict):
+    if workers == 0:  # in-process, serial: for debuggers and profilers
+        for spec in todo:
+            yield execute(spec, runner)
+        return
+    remaining = list(todo)
+    for _ in range(POOL_RESTARTS + 1):
+        broken: list[RunSpec] = []
+        yield from _pool_pass(remaining, runner, workers, broken)
+        if not broken:
+            return
+        remaining = broken
+    # A worker died again (a native crash or the OOM killer, not a Python exception): run what is
+    # left one per fresh process, so that only the run that kills its process gets an error row.
+    for spec in remaining:
+        broken = []
+        yield from _pool_pass([spec], runner, 1, broken)
+        if broken:
+            yield execute(spec, _raiser("the worker process died during this run (native crash or out of memory)"))
 
 
 def _iter_dask(todo: Sequence[RunSpec], runner: Runner, address: str, workers: int, state: dict):
