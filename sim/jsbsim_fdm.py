@@ -49,6 +49,7 @@ DEPARTURE_PITCH_RAD = math.radians(60.0)
 DEPARTURE_PERSIST_S = 1.0      # a gust may flick the attitude past the limit for an instant
 STALL_ALPHA_PERSIST_S = 1.0
 STALL_SPEED_FRACTION = 0.7     # airspeed this far below the stall speed is a stall at once
+STALL_ALPHA_JUMP_DEG = 2.0     # measure_envelope: a trim alpha leap this big for 0.1 m/s is the stall
 
 # MIL-F-8785C turbulence: JSBSim's severity index (probability of exceedance 1e-2, 1e-3,
 # 1e-5) and the wind at 20 ft that sets the low-altitude intensity (15, 30, 45 kt).
@@ -400,7 +401,7 @@ def bench_bare_steps_per_s(model: str = "aerosonde", seconds: float = 20.0, rate
 
 def bench_closed_loop_steps_per_s(model: str = "aerosonde", seconds: float = 20.0, rate_hz: int = 120) -> float:
     """Steps per wall-clock second of :class:`JsbsimVehicle` (autopilot inside), commanded at
-    10 Hz through a continuous 30 deg/s... turn: a course ramp at a quarter of the turn-rate limit."""
+    10 Hz with a course ramp at a quarter of the turn-rate limit (a gentle continuous turn)."""
     initial, guidance = _straight_and_level(model)
     limits = aircraft_limits(model, initial.speed_mps)
     vehicle = JsbsimVehicle(model, initial, Environment(), 0, limits, rate_hz)
@@ -447,12 +448,15 @@ class Envelope:
     turns: tuple[TurnMeasurement, ...]
 
 
-def _trims_level(model: str, speed_mps: float, height_m: float) -> tuple[float, float] | None:
+def _trims_level(model: str, speed_mps: float, height_m: float,
+                 alpha_guess_deg: float = 0.0) -> tuple[float, float] | None:
     """(throttle, alpha_deg) of a 1-g level trim at ``speed_mps``, or None if it does not trim
-    with the throttle and elevator inside their travel."""
+    with the throttle and elevator inside their travel.  The trim starts from ``alpha_guess_deg``."""
     initial, _ = _straight_and_level(model, speed_mps, height_m)
     try:
         fdm = _prepare(model, initial, Environment(), 0, 120, 0.0, 0.0, trim=False)
+        fdm["ic/alpha-deg"] = alpha_guess_deg
+        fdm.run_ic()
         fdm.do_trim(0)
     except (JsbsimModelError, jsbsim.TrimFailureError):
         return None
@@ -463,7 +467,24 @@ def _trims_level(model: str, speed_mps: float, height_m: float) -> tuple[float, 
     return throttle, alpha
 
 
-def _bisect_speed(model: str, trims_at, lo: float, hi: float, height_m: float, tol_mps: float = 0.05) -> float:
+def _stall_speed(model: str, cruise_mps: float, cruise_alpha_deg: float, height_m: float,
+                 step_mps: float = 0.1) -> tuple[float, float]:
+    """(speed, alpha_deg) of the slowest 1-g level trim on the attached-flow branch.
+
+    Walks down from cruise, each trim started from the previous alpha; past the lift peak
+    there is no attached-flow trim, and the trimmer either fails or jumps to the post-stall
+    branch (alpha leaps by degrees for a 0.1 m/s step), which ends the walk.
+    """
+    speed, alpha = cruise_mps, cruise_alpha_deg
+    while speed - step_mps > 0.0:
+        trim = _trims_level(model, speed - step_mps, height_m, alpha)
+        if trim is None or trim[1] - alpha > STALL_ALPHA_JUMP_DEG or trim[1] < alpha:
+            return speed, alpha
+        speed, alpha = speed - step_mps, trim[1]
+    return speed, alpha
+
+
+def _bisect_speed(model: str, trims_at: float, lo: float, hi: float, height_m: float, tol_mps: float = 0.05) -> float:
     """Boundary between a speed that trims (``trims_at``) and one that does not."""
     good, bad = trims_at, (hi if trims_at == lo else lo)
     while abs(bad - good) > tol_mps:
@@ -475,34 +496,83 @@ def _bisect_speed(model: str, trims_at, lo: float, hi: float, height_m: float, t
     return good
 
 
+@dataclass(frozen=True, slots=True, eq=False)
+class Flight:
+    """Samples of a flight at every vehicle tick (after the step): arrays (N,) or (N, 3), SI/ENU.
+
+    ``attitude_rad`` columns are (roll, pitch, yaw), yaw in the ENU convention.
+    """
+
+    time_s: np.ndarray
+    position_m: np.ndarray
+    velocity_mps: np.ndarray
+    airspeed_mps: np.ndarray
+    course_rad: np.ndarray
+    climb_rad: np.ndarray
+    attitude_rad: np.ndarray
+    bank_cmd_rad: np.ndarray
+
+
+def fly(vehicle: JsbsimVehicle, guidance_at, seconds: float, command_hz: int = 10) -> Flight:
+    """Fly ``vehicle`` for ``seconds``, commanding ``guidance_at(t_s) -> Guidance`` at
+    ``command_hz`` (the planner rate), and record every tick.  For tests and measurements."""
+    per_command = max(1, vehicle.rate_hz // command_hz)
+    n = int(round(seconds * vehicle.rate_hz))
+    rows = np.empty((n, 17))
+    t0 = vehicle.state().time_s
+    for i in range(n):
+        if i % per_command == 0:
+            vehicle.command(guidance_at(t0 + i / vehicle.rate_hz))
+        vehicle.step()
+        s = vehicle.state()
+        rows[i, 0] = s.time_s
+        rows[i, 1:4] = s.position_m
+        rows[i, 4:7] = s.velocity_mps
+        rows[i, 7:16] = (s.airspeed_mps, s.course_rad, s.climb_rad, s.roll_rad, s.pitch_rad, s.yaw_rad,
+                         vehicle.autopilot.bank_cmd_rad, 0.0, 0.0)
+    return Flight(rows[:, 0], rows[:, 1:4], rows[:, 4:7], rows[:, 7], rows[:, 8], rows[:, 9],
+                  rows[:, 10:13], rows[:, 13])
+
+
+def hold(course_rad: float, speed_mps: float, climb_rad: float = 0.0, course_rate_rad_s: float = 0.0):
+    """A guidance function for :func:`fly` that holds one command."""
+    velocity = (speed_mps * math.cos(course_rad), speed_mps * math.sin(course_rad), 0.0)
+    return lambda t: Guidance(t, velocity, course_rad, climb_rad, course_rate_rad_s, speed_mps)
+
+
+def ramp(course0_rad: float, rate_rad_s: float, speed_mps: float):
+    """A guidance function for :func:`fly`: course advancing at ``rate_rad_s`` (CCW +), with
+    that rate as feed-forward."""
+    def guidance(t: float) -> Guidance:
+        chi = wrap_pi(course0_rad + rate_rad_s * t)
+        return Guidance(t, (speed_mps * math.cos(chi), speed_mps * math.sin(chi), 0.0), chi, 0.0,
+                        rate_rad_s, speed_mps)
+    return guidance
+
+
+def fit_circle(xy_m: np.ndarray) -> tuple[float, float, float]:
+    """Least-squares circle (centre x, centre y, radius) through points ``xy_m`` (N, 2)."""
+    a = np.column_stack([xy_m[:, 0], xy_m[:, 1], np.ones(len(xy_m))])
+    d, e, f = np.linalg.lstsq(a, -(xy_m ** 2).sum(axis=1), rcond=None)[0]
+    return -d / 2.0, -e / 2.0, math.sqrt(d * d / 4.0 + e * e / 4.0 - f)
+
+
 def measure_turn(model: str, bank_deg: float, speed_mps: float | None = None, seconds: float = 60.0,
                  height_m: float = 300.0) -> TurnMeasurement:
     """Fly a steady turn: course ramped at the rate of a level turn at ``bank_deg`` (guidance at
     10 Hz, with the feed-forward course rate), then fit a circle to the second half of the track."""
-    initial, guidance = _straight_and_level(model, speed_mps, height_m)
-    limits = aircraft_limits(model, initial.speed_mps)
-    limits = UavLimits(initial.speed_mps, math.radians(bank_deg) + math.radians(10.0), limits.max_climb_rad,
-                       limits.max_dive_rad, limits.min_altitude_m, limits.max_altitude_m)
+    initial, _ = _straight_and_level(model, speed_mps, height_m)
+    base = aircraft_limits(model, initial.speed_mps)
+    limits = UavLimits(initial.speed_mps, math.radians(bank_deg + 10.0), base.max_climb_rad,
+                       base.max_dive_rad, base.min_altitude_m, base.max_altitude_m)
     vehicle = JsbsimVehicle(model, initial, Environment(), 0, limits)
     rate = GRAVITY_MPS2 * math.tan(math.radians(bank_deg)) / initial.speed_mps
-    n = int(seconds * vehicle.rate_hz)
-    xy, banks = [], []
-    for i in range(n):
-        if i % (vehicle.rate_hz // 10) == 0:
-            t = i / vehicle.rate_hz
-            vehicle.command(Guidance(t, guidance.velocity_mps, wrap_pi(rate * t), 0.0, rate, initial.speed_mps))
-        vehicle.step()
-        if i >= n // 2:
-            s = vehicle.state()
-            xy.append(s.position_m[:2])
-            banks.append(s.roll_rad)
-    pts = np.asarray(xy)
-    # algebraic circle fit: x² + y² + D x + E y + F = 0
-    a = np.column_stack([pts[:, 0], pts[:, 1], np.ones(len(pts))])
-    d, e, f = np.linalg.lstsq(a, -(pts ** 2).sum(axis=1), rcond=None)[0]
-    radius = math.sqrt(d * d / 4 + e * e / 4 - f)
-    return TurnMeasurement(bank_deg, initial.speed_mps, radius, math.degrees(abs(float(np.mean(banks)))),
-                           vehicle.state().position_m[2] - height_m)
+    flight = fly(vehicle, ramp(initial.course_rad, rate, initial.speed_mps), seconds)
+    half = len(flight.time_s) // 2
+    radius = fit_circle(flight.position_m[half:, :2])[2]
+    return TurnMeasurement(bank_deg, initial.speed_mps, radius,
+                           math.degrees(abs(float(np.mean(flight.attitude_rad[half:, 0])))),
+                           float(flight.position_m[-1, 2] - height_m))
 
 
 def measure_envelope(model: str = "aerosonde", height_m: float = 300.0) -> Envelope:
@@ -512,11 +582,10 @@ def measure_envelope(model: str = "aerosonde", height_m: float = 300.0) -> Envel
     cruise_trim = _trims_level(model, cruise, height_m)
     if cruise_trim is None:
         raise JsbsimModelError(f"{model} does not trim at its cruise speed {cruise} m/s")
-    stall = _bisect_speed(model, cruise, 0.3 * cruise, cruise, height_m)
+    stall, stall_alpha = _stall_speed(model, cruise, cruise_trim[1], height_m)
     top = _bisect_speed(model, cruise, cruise, 4.0 * cruise, height_m)
-    stall_trim = _trims_level(model, stall, height_m)
     turns = tuple(measure_turn(model, bank, cruise, height_m=height_m) for bank in (30.0, 45.0))
-    return Envelope(model, stall, stall_trim[1], cruise, cruise_trim[0], cruise_trim[1], top, turns)
+    return Envelope(model, stall, stall_alpha, cruise, cruise_trim[0], cruise_trim[1], top, turns)
 
 
 def _main(argv: list[str]) -> int:

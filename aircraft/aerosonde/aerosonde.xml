@@ -146,6 +146,9 @@
   </flight_control>
 
   <aerodynamics>
+    <!-- the trim brackets alpha inside these limits: up to the lift peak, so that the
+         bracket holds the attached-flow solution at every speed above the stall -->
+    <alphalimits unit="RAD"> <min> -0.35 </min> <max> 0.4120 </max> </alphalimits>
     <axis name="LIFT">
           <function name="aero/coefficient/CLalpha">
             <description>Lift with the book's stall blending</description>

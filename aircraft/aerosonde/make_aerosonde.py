@@ -74,6 +74,11 @@ def cd_alpha(alpha: float) -> float:
     return (1.0 - s) * polar + s * max(polar, 2.0 * math.sin(alpha) ** 2)
 
 
+def alpha_cl_max() -> float:
+    """Angle of attack of the lift peak (rad), to 0.001 rad."""
+    return max((i * 0.001 for i in range(0, 800)), key=cl_alpha)
+
+
 def alpha_grid() -> list[float]:
     coarse = [i * 0.05 for i in range(-20, 21)]                   # -1.0 .. 1.0 rad
     fine = [0.30 + i * 0.01 for i in range(31)]                   # the stall, 0.30 .. 0.60
@@ -243,6 +248,9 @@ def build() -> str:
   </flight_control>
 
   <aerodynamics>
+    <!-- the trim brackets alpha inside these limits: up to the lift peak, so that the
+         bracket holds the attached-flow solution at every speed above the stall -->
+    <alphalimits unit="RAD"> <min> -0.35 </min> <max> {alpha_cl_max():.4f} </max> </alphalimits>
     <axis name="LIFT">
 {lift}
     </axis>
