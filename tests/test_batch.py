@@ -91,6 +91,8 @@ def fake_runner(scenario_path: str, overrides: dict, model: str | None, seed: in
 
     data = tomllib.loads(Path(scenario_path).read_text())
     name = data.get("name", Path(scenario_path).stem)
+    if "crash" in name:
+        os.kill(os.getpid(), signal.SIGKILL)  # a native crash: the worker process dies
     if "boom" in name:
         raise RuntimeError(f"{name}: the planner blew up\nsecond line of the message")
     time.sleep(float(os.environ.get(FAKE_SLEEP_ENV, "0")))
@@ -415,6 +417,20 @@ def test_a_scenario_that_raises_is_a_row_and_the_others_finish(scenarios, tmp_pa
     assert "boom" in summary and "runs passed" in summary
 
 
+def test_a_run_that_kills_its_worker_is_a_row_and_the_others_finish(scenarios, tmp_path):
+    write_scenario(scenarios, "crash", seed=1)
+    plan = plan_batch([scenarios], seeds=2)
+    outcome = run_batch(plan, tmp_path / "out", workers=2, runner=fake_runner, progress=False)
+    assert outcome.complete
+    by_scenario = {}
+    for r in outcome.rows:
+        by_scenario.setdefault(r["scenario"], []).append(r)
+    assert [r["error"] for r in by_scenario["crash"]] == [
+        "RuntimeError: the worker process died during this run (native crash or out of memory)"
+    ] * 2
+    assert all(r["termination"] == "completed" for s in ("alpha", "beta") for r in by_scenario[s])
+
+
 def test_bad_override_is_a_usage_error(scenarios, tmp_path, capsys):
     args = Namespace(
         scenarios=[str(scenarios)], seeds=1, set=["planner.rho0"], grid=None, model=None, workers=1, dask=None,
@@ -437,3 +453,40 @@ def test_header_matches_documented_columns(scenarios, tmp_path):
         if not name.startswith(("grid.", "expect.")) or name == "expect_failed":
             assert f"`{name}`" in doc, f"column {name} is not documented in docs/batch.md"
     assert json.loads((tmp_path / "h" / "batch.json").read_text())["runs"] == 8
+
+
+def test_a_bad_scenario_key_stops_the_batch_before_any_run(scenarios, tmp_path, capsys):
+    args = Namespace(
+        scenarios=[str(scenarios)], seeds=1, set=["planner.no_such_key=1"], grid=None, model=None, workers=1,
+        dask=None, out=str(tmp_path / "o"), resume=False, runner=None, no_progress=True,
+    )
+    assert batch.batch_handler(args) == 2
+    err = capsys.readouterr().err
+    assert "alpha.toml" in err and "no_such_key" in err
+    assert not (tmp_path / "o").exists()
+
+
+# ----------------------------------------------------------------------------------------------
+# The real simulator
+# ----------------------------------------------------------------------------------------------
+#: Short real runs (about 0.3 s each plus the per-process JIT start): long enough for tracking metrics.
+REAL_DURATION_S = 6.0
+
+
+def test_real_simulator_batch_is_identical_on_one_and_two_workers(tmp_path):
+    d = tmp_path / "scen"
+    d.mkdir()
+    write_scenario(d, "real-a", seed=5, duration_s=REAL_DURATION_S)
+    write_scenario(d, "real-b", seed=9, duration_s=REAL_DURATION_S)
+    # 2 scenarios x 2 rho0 x 5 seeds = 20 runs, with the settle time early enough to get tracking metrics
+    plan = plan_batch([d], seeds=5, sets=[("expect.settle_s", 5.0), ("planner.optimize", False)], grid=[parse_grid("planner.rho0=0.5,2.0")])
+    assert len(plan.specs) == 20
+    one = run_batch(plan, tmp_path / "w1", workers=1, progress=False)
+    two = run_batch(plan, tmp_path / "w2", workers=2, progress=False)
+    assert [r["error"] for r in one.rows] == [""] * 20, one.rows[0]["error"]
+    assert comparable(read_rows(tmp_path / "w1" / "results.csv")) == comparable(read_rows(tmp_path / "w2" / "results.csv"))
+    # the seeds matter: within a (scenario, grid point), every seed gives another noise draw
+    groups = {}
+    for r in one.rows:
+        groups.setdefault((r["scenario"], r["grid.planner.rho0"]), set()).add(r["target_estimate_rmse_m"])
+    assert [len(v) for v in groups.values()] == [5] * 4
