@@ -192,7 +192,7 @@ def _trim(fdm: jsbsim.FGFDMExec, model: str) -> None:
     except jsbsim.TrimFailureError as exc:
         raise JsbsimModelError(
             f"JSBSim model '{model}' does not trim at the initial condition "
-            f"(airspeed {fdm['ic/vt-kts'] * MPS_PER_KT:.1f} m/s, height {fdm['ic/h-sl-ft'] * M_PER_FT:.0f} m)"
+            f"(airspeed {fdm['ic/vt-fps'] * M_PER_FT:.1f} m/s, height {fdm['ic/h-sl-ft'] * M_PER_FT:.0f} m)"
         ) from exc
 
 
@@ -209,12 +209,17 @@ def _prepare(model: str, initial: InitialCondition, environment: Environment, se
     fdm["ic/long-gc-deg"] = lon
     fdm["ic/h-sl-ft"] = z0 / M_PER_FT
     fdm["ic/psi-true-deg"] = compass_deg_from_course(initial.course_rad)
-    fdm["ic/vt-kts"] = initial.speed_mps / MPS_PER_KT
-    fdm["ic/gamma-deg"] = 0.0
     we, wn, wu = (float(v) for v in environment.wind_mps)
-    fdm["atmosphere/wind-north-fps"] = wn / M_PER_FT
-    fdm["atmosphere/wind-east-fps"] = we / M_PER_FT
-    fdm["atmosphere/wind-down-fps"] = -wu / M_PER_FT
+    # The IC holds its own (horizontal) wind; giving it the ground velocity = air velocity
+    # (level, along the nose, at the airspeed) + wind makes the trim start with zero sideslip
+    # at the commanded airspeed.  (Setting ic/vt-kts with a wind keeps a sideslip instead.)
+    # vw-dir is the compass direction the air moves TO.
+    fdm["ic/vw-mag-fps"] = math.hypot(we, wn) / M_PER_FT
+    fdm["ic/vw-dir-deg"] = math.degrees(math.atan2(we, wn)) % 360.0
+    speed = initial.speed_mps
+    fdm["ic/vn-fps"] = (speed * math.sin(initial.course_rad) + wn) / M_PER_FT
+    fdm["ic/ve-fps"] = (speed * math.cos(initial.course_rad) + we) / M_PER_FT
+    fdm["ic/vd-fps"] = -wu / M_PER_FT
     severity, w20_fps = _TURBULENCE[_turbulence_key(environment.turbulence)]
     fdm["atmosphere/turb-type"] = _TURB_TYPE_MILSPEC
     fdm["atmosphere/turbulence/milspec/severity"] = 0
@@ -224,6 +229,10 @@ def _prepare(model: str, initial: InitialCondition, environment: Environment, se
         raise JsbsimModelError(f"JSBSim model '{model}': run_ic failed at the initial condition")
     if trim:
         _trim(fdm, model)
+    # run_ic copies the IC's wind into the atmosphere; the vertical part only exists there
+    fdm["atmosphere/wind-north-fps"] = wn / M_PER_FT
+    fdm["atmosphere/wind-east-fps"] = we / M_PER_FT
+    fdm["atmosphere/wind-down-fps"] = -wu / M_PER_FT
     fdm["atmosphere/turbulence/milspec/severity"] = severity
     fdm["atmosphere/turbulence/milspec/windspeed_at_20ft_AGL-fps"] = w20_fps
     return fdm
@@ -254,6 +263,8 @@ class JsbsimVehicle:
                  origin_lon_deg: float = DEFAULT_ORIGIN_LON_DEG):
         self.model = model
         self.rate_hz = int(rate_hz)
+        if not known_model(model):  # before the gains, so a typo names the model, not a gains file
+            _load_fdm(model, self.rate_hz)
         self.data: AircraftData = load_aircraft_data(model)
         env = self.data.envelope
         self._fdm = fdm = _prepare(model, initial, environment, seed, self.rate_hz, origin_lat_deg, origin_lon_deg)
