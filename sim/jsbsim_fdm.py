@@ -300,7 +300,7 @@ class JsbsimVehicle:
         trim_alpha = self._theta() - math.atan2(-self._vd(), math.hypot(self._vn(), self._ve()))
         self.autopilot = Autopilot(
             self.data.gains, self.rate_hz,
-            max_bank_rad=min(limits.max_bank_rad, env.max_bank_rad) if limits.max_bank_rad > 0 else env.max_bank_rad,
+            max_bank_rad=limits.max_bank_rad,
             max_pitch_rad=env.max_pitch_rad, max_climb_rad=limits.max_climb_rad, max_dive_rad=limits.max_dive_rad,
             trim_throttle=self._get_throttle(), trim_alpha_rad=trim_alpha,
         )
