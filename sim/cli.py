@@ -11,11 +11,12 @@ and exits with status 2; a failed ``[expect]`` bound exits with status 1.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import math
 import sys
 from pathlib import Path
+
+import numpy as np
 
 from .paths import DEFAULT_SCENARIO, PROJECT_ROOT
 from .results import RunResult
@@ -85,12 +86,8 @@ def write_outputs(result: RunResult, out_dir: Path) -> None:
     for track in result.obstacles:
         columns[f"clearance_{track.name}_m"] = track.clearance_m
     names = list(columns)
-    with open(out_dir / "trajectory.csv", "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(names)
-        data = [columns[n] for n in names]
-        for i in range(len(v.time_s)):
-            w.writerow([f"{col[i]:.6g}" for col in data])
+    table = np.column_stack([columns[n] for n in names])
+    np.savetxt(out_dir / "trajectory.csv", table, delimiter=",", fmt="%.6g", header=",".join(names), comments="")
 
 
 def _json_default(value):
@@ -175,14 +172,10 @@ def build_parser() -> argparse.ArgumentParser:
     check.add_argument("--model", help="fly this model instead of each file's uav.model")
     check.set_defaults(func=cmd_check)
 
-    for module in ("recording", "batch", "bench", "ablation"):
-        try:
-            mod = __import__(f"sim.{module}", fromlist=["register_cli"])
-        except ImportError:
-            continue
-        register = getattr(mod, "register_cli", None)
-        if register is not None:
-            register(sub)
+    from . import batch, bench, recording
+
+    for module in (recording, batch, bench):
+        module.register_cli(sub)
     return parser
 
 
