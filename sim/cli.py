@@ -97,11 +97,14 @@ def _json_default(value):
 
 
 def _parse_overrides(items: list[str]) -> dict:
-    from .batch import parse_override
+    from .batch import BatchError, parse_override
 
     out = {}
     for item in items:
-        key, value = parse_override(item)
+        try:
+            key, value = parse_override(item)
+        except BatchError as exc:
+            raise ScenarioError(f"--set: {exc}") from None
         out[key] = value
     return out
 
@@ -127,9 +130,9 @@ def cmd_run(args) -> int:
 
 
 def cmd_check(args) -> int:
+    scenarios = [load_scenario(p, model=args.model) for p in args.scenarios]  # all load before any runs
     from .loop import run_scenario
 
-    scenarios = [load_scenario(p, model=args.model) for p in args.scenarios]  # all load before any runs
     failed = 0
     for scenario in scenarios:
         result = run_scenario(scenario)

@@ -107,3 +107,10 @@ def test_bad_override_is_a_user_error(tmp_path):
     assert proc.returncode == 2
     assert proc.stderr.strip() == f"flowtrack: error: {scenario}: planner.rho0: must be > 0, got -1"
     assert "Traceback" not in proc.stderr
+
+
+def test_malformed_set_is_a_user_error_not_a_traceback():
+    proc = flowtrack("run", "--set", "bad key=1", "--no-rrd")
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == ("flowtrack: error: --set: bad key 'bad key' in 'bad key=1': expected a dotted "
+                                   "key path such as planner.rho0 or obstacles[2].radius_m")
