@@ -446,7 +446,7 @@ class TurnMeasurement:
 
 
 @dataclass(frozen=True, slots=True)
-class Envelope:
+class MeasuredEnvelope:
     """Envelope of a JSBSim aircraft as measured by :func:`measure_envelope` (SI)."""
 
     model: str
@@ -529,7 +529,7 @@ def fly(vehicle: JsbsimVehicle, guidance_at, seconds: float, command_hz: int = 1
     ``command_hz`` (the planner rate), and record every tick.  For tests and measurements."""
     per_command = max(1, vehicle.rate_hz // command_hz)
     n = int(round(seconds * vehicle.rate_hz))
-    rows = np.empty((n, 17))
+    rows = np.empty((n, 14))
     t0 = vehicle.state().time_s
     for i in range(n):
         if i % per_command == 0:
@@ -539,8 +539,8 @@ def fly(vehicle: JsbsimVehicle, guidance_at, seconds: float, command_hz: int = 1
         rows[i, 0] = s.time_s
         rows[i, 1:4] = s.position_m
         rows[i, 4:7] = s.velocity_mps
-        rows[i, 7:16] = (s.airspeed_mps, s.course_rad, s.climb_rad, s.roll_rad, s.pitch_rad, s.yaw_rad,
-                         vehicle.autopilot.bank_cmd_rad, 0.0, 0.0)
+        rows[i, 7:14] = (s.airspeed_mps, s.course_rad, s.climb_rad, s.roll_rad, s.pitch_rad, s.yaw_rad,
+                         vehicle.autopilot.bank_cmd_rad)
     return Flight(rows[:, 0], rows[:, 1:4], rows[:, 4:7], rows[:, 7], rows[:, 8], rows[:, 9],
                   rows[:, 10:13], rows[:, 13])
 
@@ -586,7 +586,7 @@ def measure_turn(model: str, bank_deg: float, speed_mps: float | None = None, se
                            float(flight.position_m[-1, 2] - height_m))
 
 
-def measure_envelope(model: str = "aerosonde", height_m: float = 300.0) -> Envelope:
+def measure_envelope(model: str = "aerosonde", height_m: float = 300.0) -> MeasuredEnvelope:
     """Stall speed (lowest 1-g level trim), max level speed (highest trim at full throttle or
     less), the trim at cruise, and turn radii at 30 and 45 deg bank, all flown in JSBSim."""
     cruise = load_aircraft_data(model).envelope.cruise_speed_mps
@@ -596,7 +596,7 @@ def measure_envelope(model: str = "aerosonde", height_m: float = 300.0) -> Envel
     stall, stall_alpha = _stall_speed(model, cruise, cruise_trim[1], height_m)
     top = _bisect_speed(model, cruise, cruise, 4.0 * cruise, height_m)
     turns = tuple(measure_turn(model, bank, cruise, height_m=height_m) for bank in (30.0, 45.0))
-    return Envelope(model, stall, stall_alpha, cruise, cruise_trim[0], cruise_trim[1], top, turns)
+    return MeasuredEnvelope(model, stall, stall_alpha, cruise, cruise_trim[0], cruise_trim[1], top, turns)
 
 
 def _main(argv: list[str]) -> int:
