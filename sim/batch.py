@@ -474,9 +474,26 @@ def execute(spec: RunSpec, runner: Runner = run_from_file) -> dict[str, str]:
     return row
 
 
+#: Thread pools that would oversubscribe the cores when every core already runs one worker.
+_THREAD_ENV = ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def _one_thread_per_worker() -> None:
+    # Read by numba (prange kernels) and BLAS at import: set before the first run imports them.
+    # A value the user exported wins.
+    for var in _THREAD_ENV:
+        os.environ.setdefault(var, "1")
+
+
 def _worker_init() -> None:
+    _one_thread_per_worker()
     # Ctrl-C goes to the whole process group: let the parent decide, it terminates the workers.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _dask_execute(spec: RunSpec, runner: Runner) -> dict[str, str]:
+    _one_thread_per_worker()
+    return execute(spec, runner)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -536,10 +553,32 @@ def default_workers() -> int:
         return os.cpu_count() or 1
 
 
-def _mp_context():
+#: Imported once by the fork server, so that every worker forks with the simulator already imported
+#: (about 2.5 s of imports and numba cache loads per worker otherwise).
+FORKSERVER_PRELOAD = ("sim.batch", "sim.loop")
+
+
+def _mp_context(preload: Sequence[str] = FORKSERVER_PRELOAD):
     # fork is unsafe once threads exist (pytest plugins, Dask, tqdm's monitor): forkserver on POSIX.
-    methods = multiprocessing.get_all_start_methods()
-    return multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context("spawn")
+    import multiprocessing.forkserver as forkserver
+
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(list(preload))  # a preload that fails to import is skipped
+    # The server imports numba: give it the one-thread settings now (it inherits our environment),
+    # without changing this process's environment.
+    saved = {var: os.environ.get(var) for var in _THREAD_ENV}
+    try:
+        _one_thread_per_worker()
+        forkserver.ensure_running()
+    finally:
+        for var, value in saved.items():
+            if value is None:
+                os.environ.pop(var, None)
+            else:
+                os.environ[var] = value
+    return ctx
 
 
 #: Fresh pools started after a worker process died, before the remaining runs are isolated.
@@ -548,7 +587,9 @@ POOL_RESTARTS = 1
 
 def _pool_pass(specs: Sequence[RunSpec], runner: Runner, workers: int, broken: list):
     """Run ``specs`` on one pool; yields rows.  If the pool breaks, the unfinished specs go to ``broken``."""
-    ex = ProcessPoolExecutor(max_workers=workers, mp_context=_mp_context(), initializer=_worker_init)
+    # Preloading the simulator only pays for the simulator (the fork server starts once per process).
+    preload = FORKSERVER_PRELOAD if runner is run_from_file else ("sim.batch",)
+    ex = ProcessPoolExecutor(max_workers=workers, mp_context=_mp_context(preload), initializer=_worker_init)
     finished = False
     try:
         futures = {ex.submit(execute, spec, runner): spec for spec in specs}
@@ -614,7 +655,7 @@ def _iter_dask(todo: Sequence[RunSpec], runner: Runner, address: str, workers: i
     else:
         client = Client(address, timeout="20s")
     try:
-        futures = [client.submit(execute, spec, runner, pure=False) for spec in todo]
+        futures = [client.submit(_dask_execute, spec, runner, pure=False) for spec in todo]
         by_key = {f.key: spec for f, spec in zip(futures, todo)}
         for fut in dask_as_completed(futures):
             try:
@@ -899,6 +940,7 @@ height_m = 180.0
 [planner]
 standoff_radius_m = 150.0
 standoff_height_m = 100.0
+optimize = false
 """
 
 
@@ -916,13 +958,16 @@ def bench_batch(runs: int = 8, duration_s: float = 120.0, runner: Runner = run_f
         plan = plan_batch([scen], seeds=runs)
         warm = plan_batch([scen], seeds=1)
         run_batch(warm, Path(tmp) / "warm", workers=1, runner=runner, progress=False)
-        rates, rss, run_s = {}, [], []
+        rates, rss, run_s, busy = {}, [], {}, {}
         for n in (1, 2):
             t0 = time.perf_counter()
             outcome = run_batch(plan, Path(tmp) / f"w{n}", workers=n, runner=runner, progress=False)
-            rates[n] = len(outcome.rows) / (time.perf_counter() - t0)
+            elapsed = time.perf_counter() - t0
+            rates[n] = len(outcome.rows) / elapsed
             rss += [float(r["worker_rss_mb"]) for r in outcome.rows]
-            run_s += [float(r["run_wall_s"]) for r in outcome.rows]
+            walls = [float(r["run_wall_s"]) for r in outcome.rows]
+            run_s[n] = float(np.median(walls))
+            busy[n] = sum(walls) / (n * elapsed)
             errors = [r["error"] for r in outcome.rows if r["error"]]
             if errors:
                 raise RuntimeError(f"bench_batch: runs failed: {errors[0]}")
@@ -931,7 +976,12 @@ def bench_batch(runs: int = 8, duration_s: float = 120.0, runner: Runner = run_f
         "batch_runs_per_s_2": rates[2],
         "batch_scaling_2_workers": rates[2] / rates[1],
         "peak_rss_mb_per_worker": max(rss),
-        "batch_run_wall_s_median": float(np.median(run_s)),
+        # Diagnostics: a run slower with 2 workers than with 1 means the cores were shared (other
+        # load, or thread oversubscription); busy < 1 means engine overhead or idle workers.
+        "batch_run_wall_s_median_1": run_s[1],
+        "batch_run_wall_s_median_2": run_s[2],
+        "batch_worker_busy_fraction_1": busy[1],
+        "batch_worker_busy_fraction_2": busy[2],
     }
 
 
