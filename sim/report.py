@@ -237,7 +237,9 @@ def plot_against_grid(groups, grid_key: str, path: Path) -> bool:
         if not numeric:
             ax.set_xticks(range(len(labels_all)), labels_all, rotation=30, fontsize=7)
         ax.grid(alpha=0.3)
-    np.atleast_1d(axes)[0].legend(fontsize=7)
+    first = np.atleast_1d(axes)[0]
+    if first.get_legend_handles_labels()[0]:
+        first.legend(fontsize=7)
     fig.tight_layout()
     if any_data:
         fig.savefig(path)
