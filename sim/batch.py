@@ -285,41 +285,13 @@ def expand_scenarios(paths: Iterable[str | os.PathLike]) -> list[Path]:
     return [q.resolve() for q in out]
 
 
-def _set_dotted(data: dict, key: str, value: Any) -> None:
-    node: Any = data
-    parts = key.split(".")
-    for i, part in enumerate(parts):
-        m = re.match(r"^([^\[]+)(?:\[(\d+)\])?$", part)
-        name, idx = m.group(1), m.group(2)
-        last = i == len(parts) - 1
-        if idx is None:
-            if last:
-                node[name] = value
-            else:
-                node = node.setdefault(name, {})
-        else:
-            seq = node[name]
-            if last:
-                seq[int(idx)] = value
-            else:
-                node = seq[int(idx)]
-
-
 def describe_scenario(path: Path, overrides: dict[str, Any]) -> ScenarioIdentity:
-    """Name, seed and model of a scenario with ``overrides`` applied, validating it when the loader exists.
+    """Name, seed and model of a scenario with ``overrides`` applied (validated by the loader).
 
     Raises ``sim.scenario.ScenarioError`` for a bad scenario (the batch then does not start).
     """
-    try:
-        from sim.scenario import load_scenario
-    except ImportError:  # the loader is not there yet: read the raw TOML (no validation)
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
-        for key, value in overrides.items():
-            _set_dotted(data, key, value)
-        return ScenarioIdentity(
-            str(path), str(data.get("name", path.stem)), int(data.get("seed", 0)), str(data["uav"]["model"])
-        )
+    from sim.scenario import load_scenario
+
     scenario = load_scenario(path, overrides=dict(overrides))
     return ScenarioIdentity(str(path), scenario.name, int(scenario.seed), str(scenario.uav.model))
 

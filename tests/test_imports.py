@@ -34,7 +34,10 @@ def test_importing_the_planner_loads_none_of_them():
 
 
 def test_one_module_owns_each_outside_convention():
-    owners = {"jsbsim": {"jsbsim_fdm.py"}, "rerun": {"recording.py"}, "tomllib": {"scenario.py", "aircraft_data.py"}}
+    # tomllib: the scenario schema (scenario.py), the aircraft data schema (aircraft_data.py) and
+    # TOML literals of --set/--grid values (batch.py); nothing else reads TOML.
+    owners = {"jsbsim": {"jsbsim_fdm.py"}, "rerun": {"recording.py"},
+              "tomllib": {"scenario.py", "aircraft_data.py", "batch.py"}}
     for module, allowed in owners.items():
         users = {p.name for p in (ROOT / "sim").glob("*.py") if module in set(imported_modules(p))}
         assert users <= allowed, f"{module} imported by {sorted(users - allowed)}"
