@@ -1,0 +1,441 @@
+"""Interfered Fluid Dynamical System (IFDS): numba kernels for obstacle avoidance.
+
+The kernels modulate the *original fluid* u (the LGVF velocity, method.md §3) so that the
+flow cannot enter any obstacle surrogate Γ_i < 1 (method.md §4).  All kernels are
+``@njit(cache=True)`` scalar/array functions without Python objects, so the receding-horizon
+optimiser can call them inside jitted rollout loops.  Obstacles come as contiguous arrays
+(see :class:`planner.surrogate.ObstaclePack`); index i runs over obstacles.
+
+Symbols (method.md §4)
+----------------------
+=============  ==================  =====  ==============================================
+symbol         code                unit   meaning
+=============  ==================  =====  ==============================================
+P              ``p``               m      UAV position (3,), ENU
+u              ``u``               m/s    original fluid (LGVF velocity) at P (3,), ENU
+P_T            ``target_pos``      m      (predicted) target position, for d (§4.4)
+P_i            ``centers[i]``      m      surrogate centre (ENU); the base centre for
+                                          cylinder, cone and box surrogates
+a, b, c        ``axes[i]``         m      surrogate semi-axes (body frame, §4.2)
+p, q, r        ``exps[i]``         –      index exponents; Γ uses the powers 2p, 2q, 2r
+ψ_i            ``yaw[i]``          rad    surrogate yaw about z (CCW, ENU); body = R(-ψ)(P-P_i)
+v_i            ``velocities[i]``   m/s    obstacle velocity (§4.7), zero if static
+ρ0, σ0, θ      ``coeffs[i]``       –,–,rad reaction coefficients (§4.4, §4.3)
+Γ_i            ``gamma_``          –      Σ |d_k/a_k|^(2p_k) (§4.2); <1 inside, =1 on, >1 out
+n̂_i            ``n``               –      unit outward normal ∇Γ/‖∇Γ‖ (§4.3)
+t̂1, t̂2         ``t1``, ``t2``      –      unit tangent basis: t̂1 ∝ [n_y, -n_x, 0],
+                                          t̂2 = n̂ × t̂1 ∝ [n_x n_z, n_y n_z, -(n_x²+n_y²)]
+t(θ)           ``t``               –      cos θ t̂1 + sin θ t̂2 (normalised form of §4.3)
+d_i, d         ``d_i``, ``d``      m      ‖P - P_i‖ and ‖P - P_T‖
+R_i            ``R_i``             m      (a b c)^(1/3), the obstacle's length scale
+ρ_i, σ_i       ``rho``, ``sigma``  –      ρ0 exp(1 - R_i²/(d_i d)), same for σ (§4.4)
+w_i            ``w``               m/s    relative fluid u - v_i (§4.7)
+c_i            ``c``               –      n̂·w/‖w‖, cosine between normal and relative flow
+s(c)           ``s``               –      smooth activation (pitfall 6), see below
+ω_i, ω̃_i       ``omega``           –      obstacle weights and their normalisation (§4.6)
+ū              return value        m/s    modulated velocity
+=============  ==================  =====  ==============================================
+
+Design choices (the method leaves them open; method.md §9 pitfalls)
+-------------------------------------------------------------------
+* **Modulated relative flow** (§4.7).  For obstacle i, with w = u - v_i::
+
+      ū_i = v_i + w - s(c) (n̂·w) f̃ n̂ + s(c) (n̂·w) g t(θ),
+      f = Γ^(-1/ρ),  g = Γ^(-1/σ)   (both capped at GAIN_MAX inside the obstacle)
+
+  which is M_i w + v_i of §4.4 with M_i blended towards I by s.  ``ū = Σ ω̃_i ū_i``.
+* **Smooth activation with exact impenetrability** (pitfall 6).  A tanh blend
+  s = ½(1 - tanh(k c)) is below 1 for inward flow and then leaves an inward residual
+  (1 - s)(n̂·w) on the surface.  Here s is a C^∞ smooth step that is *exactly 1 for all
+  inward flow* (c ≤ 0), falls smoothly to exactly 0 at c = ACTIVATION_WIDTH, and is 0 beyond:
+  s(c) = 1 - β(c/δ), β(x) = e^(-1/x) / (e^(-1/x) + e^(-1/(1-x))).  On Γ_i = 1 the normal
+  part of ū_i - v_i is then exactly 0 for inward flow and (1 - s)(n̂·w) ≥ 0 for outward flow.
+  The field is C^∞ outside the obstacle (f ≤ 1 there).  Inside (f > 1) the normal gain for
+  outward flow is min(f, 1) (``f̃``) so that outward flow is never turned inward.
+* **Schedule units** (pitfall 7).  In metres d_i·d ≫ 1 and exp(1 - 1/(d_i d)) ≡ e.  Here the
+  distances are measured in units of the obstacle's own length scale R_i:
+  ρ_i = ρ0 exp(1 - R_i²/(d_i d)), clipped below at ρ0 e^(SCHEDULE_EXP_MIN) and at RHO_MIN.
+  So ρ_i ≈ e·ρ0 while the target is far from the obstacle (several R_i), and the reaction
+  relaxes (towards ρ0 and below) only when the target is within a few R_i of it, which is the
+  paper's intent "relax near the destination" in natural units.
+* **Weights** (pitfalls 3, 4).  x_i = max(Γ_i - 1, 0) and ω_i = Π_{j≠i} x_j/(x_i + x_j) (full
+  product).  This is the ε → 0 limit of Γ̃ = max(Γ, 1 + ε): if some x_i = 0 (on or inside a
+  surface) those obstacles share the weight equally and the others get 0, so on a single
+  surface its own ū_i is used exactly (impenetrability survives the weighting).  Every factor
+  lies in [0, 1] and the nearest obstacle's weight is ≥ 2^-(K-1): no 0/0, no overflow.
+* **Robust Γ and normal** (pitfall 8).  Γ and ∇Γ are built from logarithms of |d_k/a_k|
+  (no overflow for exponent 40 or huge distances; Γ capped at e^LOG_CLIP); absolute values
+  make fractional powers sign-safe.  The cone surrogate (exponent 2r = 1) is therefore the
+  paraboloid mirrored below its base (|dz|), never a negative Γ below the base.
+* **Tangent on the vertical axis** (pitfall 2).  If ‖n̂_xy‖ < AXIS_EPS, t̂1 is the horizontal
+  unit vector ∝ [w_y, -w_x, 0] (perpendicular to the horizontal relative flow), or [0, -1, 0]
+  if the flow is vertical too; it is then orthogonalised against n̂.
+* **Deflection sign** (§4.3).  For inward flow the tangential term pushes along -t(θ):
+  θ = 0 goes round horizontally (approaching a sphere along +x it turns towards -y),
+  θ = +π/2 goes over, θ = -π/2 under, θ = π round the other side.
+* At the exact centre of an obstacle (∇Γ = 0) the normal falls back to +z.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+# Largest gain Γ^(-1/ρ) inside an obstacle: bounds ‖ū‖ ≲ (2 + 2·GAIN_MAX)‖u‖ deep inside while
+# still pushing out strongly (f = 1 on the surface, so impenetrability is untouched).
+GAIN_MAX = 100.0
+# exp() argument limit: e^700 ≈ 1e304 leaves headroom for sums of three terms.
+LOG_CLIP = 700.0
+# Floors on ρ, σ: ρ0 → 0 would divide log Γ by zero.
+RHO_MIN = 1e-6
+# Lowest schedule exponent 1 - R²/(d_i d): keeps ρ_i ≥ ρ0·e^-3 when d_i·d → 0.
+SCHEDULE_EXP_MIN = -3.0
+# Width δ in c = n̂·ŵ over which the activation falls from 1 (tangent flow) to 0.
+ACTIVATION_WIDTH = 0.2
+# ‖n̂_xy‖ below which the horizontal tangent t̂1 is taken from the flow instead (pitfall 2).
+AXIS_EPS = 1e-9
+# Floors on semi-axes and exponents (degenerate input must not give log(0) or 0 powers).
+AXES_MIN = 1e-9
+EXP_MIN = 1e-6
+
+
+@njit(cache=True)
+def _body_offset(p, center, yaw):
+    """Offset P - P_i rotated into the obstacle body frame (rotation by -ψ about z)."""
+    dx = p[0] - center[0]
+    dy = p[1] - center[1]
+    dz = p[2] - center[2]
+    cy = math.cos(yaw)
+    sy = math.sin(yaw)
+    return cy * dx + sy * dy, -sy * dx + cy * dy, dz
+
+
+@njit(cache=True)
+def _log_term(d, a, e):
+    """log |d/a|^e, -inf for d = 0."""
+    ad = abs(d)
+    if ad == 0.0:
+        return -np.inf
+    return e * (math.log(ad) - math.log(max(a, AXES_MIN)))
+
+
+@njit(cache=True)
+def _gamma_normal(p, center, axes, exps, yaw):
+    """log Γ, Γ and the unit outward normal (world frame) of one surrogate.
+
+    Returns (log_gamma, gamma_, nx, ny, nz).
+    """
+    d0, d1, d2 = _body_offset(p, center, yaw)
+    e0 = 2.0 * max(exps[0], EXP_MIN)
+    e1 = 2.0 * max(exps[1], EXP_MIN)
+    e2 = 2.0 * max(exps[2], EXP_MIN)
+    L0 = _log_term(d0, axes[0], e0)
+    L1 = _log_term(d1, axes[1], e1)
+    L2 = _log_term(d2, axes[2], e2)
+    Lm = max(L0, max(L1, L2))
+    if Lm == -np.inf:
+        log_gamma = -np.inf
+    else:
+        log_gamma = Lm + math.log(math.exp(L0 - Lm) + math.exp(L1 - Lm) + math.exp(L2 - Lm))
+    gamma_ = math.exp(min(log_gamma, LOG_CLIP))
+    # ∂Γ/∂d_k = e_k |d_k/a_k|^e_k / d_k: log-magnitude log e_k + L_k - log|d_k|.
+    G0 = math.log(e0) + L0 - math.log(abs(d0)) if d0 != 0.0 else -np.inf
+    G1 = math.log(e1) + L1 - math.log(abs(d1)) if d1 != 0.0 else -np.inf
+    G2 = math.log(e2) + L2 - math.log(abs(d2)) if d2 != 0.0 else -np.inf
+    Gm = max(G0, max(G1, G2))
+    if Gm == -np.inf:
+        return log_gamma, gamma_, 0.0, 0.0, 1.0
+    nb0 = math.copysign(math.exp(G0 - Gm), d0) if d0 != 0.0 else 0.0
+    nb1 = math.copysign(math.exp(G1 - Gm), d1) if d1 != 0.0 else 0.0
+    nb2 = math.copysign(math.exp(G2 - Gm), d2) if d2 != 0.0 else 0.0
+    norm = math.sqrt(nb0 * nb0 + nb1 * nb1 + nb2 * nb2)
+    nb0 /= norm
+    nb1 /= norm
+    nb2 /= norm
+    cy = math.cos(yaw)
+    sy = math.sin(yaw)
+    return log_gamma, gamma_, cy * nb0 - sy * nb1, sy * nb0 + cy * nb1, nb2
+
+
+@njit(cache=True)
+def gamma(p, center, axes, exps, yaw):
+    """Surface function Γ of one superellipsoid surrogate (method.md §4.2).
+
+    Parameters
+    ----------
+    p : (3,) float, m, ENU — query point.
+    center : (3,) float, m, ENU — surrogate centre P_i.
+    axes : (3,) float, m — semi-axes (a, b, c) in the body frame.
+    exps : (3,) float — index exponents (p, q, r); the powers are 2p, 2q, 2r.
+    yaw : float, rad — body yaw about z.
+
+    Returns
+    -------
+    float — Γ ≥ 0 (capped at e^700): < 1 inside, 1 on the surface, > 1 outside.
+    """
+    return _gamma_normal(p, center, axes, exps, yaw)[1]
+
+
+@njit(cache=True)
+def gamma_normal(p, center, axes, exps, yaw):
+    """Γ and the unit outward normal n̂ = ∇Γ/‖∇Γ‖ (world frame, (3,)) of one surrogate."""
+    lg, g, nx, ny, nz = _gamma_normal(p, center, axes, exps, yaw)
+    n = np.empty(3)
+    n[0] = nx
+    n[1] = ny
+    n[2] = nz
+    return g, n
+
+
+@njit(cache=True)
+def _tangent(nx, ny, nz, wx, wy, theta):
+    """Unit tangent t(θ) = cos θ t̂1 + sin θ t̂2 for the unit normal n̂ (method.md §4.3)."""
+    nxy = math.sqrt(nx * nx + ny * ny)
+    if nxy >= AXIS_EPS:
+        t1x = ny / nxy
+        t1y = -nx / nxy
+        t1z = 0.0
+    else:
+        # Pitfall 2: on the vertical axis t̂1 ∝ [n_y, -n_x, 0] is 0/0; use the horizontal
+        # direction perpendicular to the horizontal relative flow (same handedness as t̂1).
+        wxy = math.sqrt(wx * wx + wy * wy)
+        if wxy > 0.0:
+            t1x = wy / wxy
+            t1y = -wx / wxy
+        else:
+            t1x = 0.0
+            t1y = -1.0
+        t1z = 0.0
+        dot = t1x * nx + t1y * ny
+        t1x -= dot * nx
+        t1y -= dot * ny
+        t1z -= dot * nz
+        tn = math.sqrt(t1x * t1x + t1y * t1y + t1z * t1z)
+        t1x /= tn
+        t1y /= tn
+        t1z /= tn
+    # t̂2 = n̂ × t̂1 (equals [n_x n_z, n_y n_z, -(n_x²+n_y²)]/‖n_xy‖ off the axis).
+    t2x = ny * t1z - nz * t1y
+    t2y = nz * t1x - nx * t1z
+    t2z = nx * t1y - ny * t1x
+    ct = math.cos(theta)
+    st = math.sin(theta)
+    return ct * t1x + st * t2x, ct * t1y + st * t2y, ct * t1z + st * t2z
+
+
+@njit(cache=True)
+def tangent_basis(n, u):
+    """Unit tangent basis (t̂1, t̂2) at unit normal ``n`` (3,); ``u`` (3,) m/s is the flow
+    used on the vertical axis (pitfall 2).  Returns two (3,) arrays."""
+    t1 = np.empty(3)
+    t2 = np.empty(3)
+    t1[0], t1[1], t1[2] = _tangent(n[0], n[1], n[2], u[0], u[1], 0.0)
+    t2[0], t2[1], t2[2] = _tangent(n[0], n[1], n[2], u[0], u[1], 0.5 * math.pi)
+    return t1, t2
+
+
+@njit(cache=True)
+def tangent(n, u, theta):
+    """Unit tangent t(θ) = cos θ t̂1 + sin θ t̂2, (3,)."""
+    t = np.empty(3)
+    t[0], t[1], t[2] = _tangent(n[0], n[1], n[2], u[0], u[1], theta)
+    return t
+
+
+@njit(cache=True)
+def _smooth_psi(x):
+    return math.exp(-1.0 / x) if x > 0.0 else 0.0
+
+
+@njit(cache=True)
+def activation(c):
+    """Smooth activation s(c), c = n̂·ŵ: exactly 1 for c ≤ 0, exactly 0 for c ≥ δ, C^∞."""
+    x = c / ACTIVATION_WIDTH
+    if x <= 0.0:
+        return 1.0
+    if x >= 1.0:
+        return 0.0
+    a = _smooth_psi(x)
+    b = _smooth_psi(1.0 - x)
+    return b / (a + b)
+
+
+@njit(cache=True)
+def scheduled_coefficient(c0, d_i, d, R_i):
+    """ρ_i (or σ_i) = c0·exp(1 - R_i²/(d_i d)), distances in units of R_i (pitfall 7)."""
+    prod = d_i * d
+    if prod > 0.0:
+        expo = max(1.0 - (R_i * R_i) / prod, SCHEDULE_EXP_MIN)
+    else:
+        expo = SCHEDULE_EXP_MIN
+    return max(c0 * math.exp(expo), RHO_MIN)
+
+
+@njit(cache=True)
+def _gain(log_gamma, rho):
+    """Γ^(-1/ρ), capped at GAIN_MAX (inside) and underflowing harmlessly to 0 (far away)."""
+    if log_gamma == -np.inf:
+        return GAIN_MAX
+    x = -log_gamma / rho
+    if not (x == x):  # NaN from inf/inf: treat as the surface value
+        x = 0.0
+    x = min(max(x, -LOG_CLIP), math.log(GAIN_MAX))
+    return math.exp(x)
+
+
+@njit(cache=True)
+def obstacle_weights(gammas, active, out):
+    """Normalised weights ω̃_i (method.md §4.6) into ``out`` (K,); inactive get 0.
+
+    ``gammas`` (K,) Γ_i, ``active`` (K,) bool.  See the module docstring for the ε → 0 form.
+    """
+    K = gammas.shape[0]
+    n_zero = 0
+    n_active = 0
+    for i in range(K):
+        out[i] = 0.0
+        if active[i]:
+            n_active += 1
+            if gammas[i] <= 1.0:
+                n_zero += 1
+    if n_active == 0:
+        return
+    if n_zero > 0:
+        for i in range(K):
+            if active[i] and gammas[i] <= 1.0:
+                out[i] = 1.0 / n_zero
+        return
+    total = 0.0
+    for i in range(K):
+        if not active[i]:
+            continue
+        xi = gammas[i] - 1.0
+        w = 1.0
+        for j in range(K):
+            if j == i or not active[j]:
+                continue
+            xj = gammas[j] - 1.0
+            w *= xj / (xi + xj)
+        out[i] = w
+        total += w
+    for i in range(K):
+        out[i] /= total
+
+
+@njit(cache=True)
+def _modulated_one(p, u, target_pos, center, axes, exps, yaw, vel, rho0, sigma0, theta,
+                   out):
+    """ū_i (into ``out`` (3,)) for obstacle i; returns Γ_i."""
+    log_g, g, nx, ny, nz = _gamma_normal(p, center, axes, exps, yaw)
+    wx = u[0] - vel[0]
+    wy = u[1] - vel[1]
+    wz = u[2] - vel[2]
+    wn = nx * wx + ny * wy + nz * wz
+    wnorm = math.sqrt(wx * wx + wy * wy + wz * wz)
+    c = wn / wnorm if wnorm > 0.0 else 0.0
+    s = activation(c)
+    if s == 0.0 or wn == 0.0:
+        out[0] = u[0]
+        out[1] = u[1]
+        out[2] = u[2]
+        return g
+    d_i = math.sqrt((p[0] - center[0]) ** 2 + (p[1] - center[1]) ** 2
+                    + (p[2] - center[2]) ** 2)
+    d = math.sqrt((p[0] - target_pos[0]) ** 2 + (p[1] - target_pos[1]) ** 2
+                  + (p[2] - target_pos[2]) ** 2)
+    R_i = (max(axes[0], AXES_MIN) * max(axes[1], AXES_MIN) * max(axes[2], AXES_MIN)) ** (1.0 / 3.0)
+    rho = scheduled_coefficient(rho0, d_i, d, R_i)
+    sigma = scheduled_coefficient(sigma0, d_i, d, R_i)
+    f = _gain(log_g, rho)
+    if wn > 0.0:
+        f = min(f, 1.0)
+    gt = _gain(log_g, sigma)
+    tx, ty, tz = _tangent(nx, ny, nz, wx, wy, theta)
+    kn = s * wn * f
+    kt = s * wn * gt
+    out[0] = vel[0] + wx - kn * nx + kt * tx
+    out[1] = vel[1] + wy - kn * ny + kt * ty
+    out[2] = vel[2] + wz - kn * nz + kt * tz
+    return g
+
+
+@njit(cache=True)
+def modulated_velocity(p, u, target_pos, centers, axes, exps, yaw, velocities, coeffs, active):
+    """IFDS modulated velocity ū at P (method.md §4.4-4.7).
+
+    Parameters
+    ----------
+    p : (3,) float, m, ENU — UAV position P.
+    u : (3,) float, m/s, ENU — original fluid (LGVF velocity) at P.
+    target_pos : (3,) float, m, ENU — (predicted) target position, gives d in the schedule.
+    centers : (K, 3) float, m, ENU — surrogate centres P_i (predicted, for moving ones).
+    axes : (K, 3) float, m — semi-axes (a, b, c).
+    exps : (K, 3) float — exponents (p, q, r).
+    yaw : (K,) float, rad — surrogate yaw.
+    velocities : (K, 3) float, m/s, ENU — obstacle velocities v_i (0 if static).
+    coeffs : (K, 3) float — (ρ0, σ0, θ [rad]) per obstacle.
+    active : (K,) bool — inactive obstacles are ignored.
+
+    Returns
+    -------
+    (3,) float, m/s, ENU — ū; equal to ``u`` when no obstacle is active.
+    """
+    K = centers.shape[0]
+    ubar = np.zeros(3)
+    n_active = 0
+    for i in range(K):
+        if active[i]:
+            n_active += 1
+    if n_active == 0:
+        ubar[0] = u[0]
+        ubar[1] = u[1]
+        ubar[2] = u[2]
+        return ubar
+    per = np.empty((K, 3))
+    gammas = np.empty(K)
+    omega = np.empty(K)
+    for i in range(K):
+        if active[i]:
+            gammas[i] = _modulated_one(p, u, target_pos, centers[i], axes[i], exps[i], yaw[i],
+                                       velocities[i], coeffs[i, 0], coeffs[i, 1], coeffs[i, 2],
+                                       per[i])
+        else:
+            gammas[i] = np.inf
+    obstacle_weights(gammas, active, omega)
+    for i in range(K):
+        if omega[i] != 0.0:
+            ubar[0] += omega[i] * per[i, 0]
+            ubar[1] += omega[i] * per[i, 1]
+            ubar[2] += omega[i] * per[i, 2]
+    return ubar
+
+
+def modulated_velocity_py(p, u, target_pos, pack, coeffs=None, active=None) -> np.ndarray:
+    """Python convenience wrapper of :func:`modulated_velocity` for an ``ObstaclePack``.
+
+    Parameters
+    ----------
+    p, u, target_pos : array-like (3,) — position (m), original fluid (m/s), target (m), ENU.
+    pack : planner.surrogate.ObstaclePack — the K obstacle surrogates.
+    coeffs : array-like (K, 3) or (3,), optional — (ρ0, σ0, θ); default (1, 1, 0) for all.
+    active : array-like (K,) bool, optional — default all active.
+
+    Returns
+    -------
+    np.ndarray (3,), m/s — ū.
+    """
+    K = pack.centers.shape[0]
+    if coeffs is None:
+        coeffs = np.tile(np.array([1.0, 1.0, 0.0]), (K, 1))
+    else:
+        coeffs = np.ascontiguousarray(np.broadcast_to(np.asarray(coeffs, float), (K, 3)))
+    if active is None:
+        active = np.ones(K, dtype=np.bool_)
+    else:
+        active = np.ascontiguousarray(active, dtype=np.bool_)
+    return modulated_velocity(
+        np.asarray(p, float), np.asarray(u, float), np.asarray(target_pos, float),
+        pack.centers, pack.axes, pack.exps, pack.yaw, pack.velocities, coeffs, active,
+    )
