@@ -175,9 +175,9 @@ def build_parser() -> argparse.ArgumentParser:
     check.add_argument("--model", help="fly this model instead of each file's uav.model")
     check.set_defaults(func=cmd_check)
 
-    from . import batch, bench, recording
+    from . import ablation, batch, bench, recording
 
-    for module in (recording, batch, bench):
+    for module in (recording, batch, bench, ablation):
         module.register_cli(sub)
     return parser
 

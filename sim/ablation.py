@@ -1,0 +1,165 @@
+"""``flowtrack ablate``: every obstacle scenario in three planner modes over many seeds.
+
+Modes (method.md §8.3 ablations i–iii):
+
+- ``lgvf``: pure LGVF, no avoidance (``planner.avoidance = "none"``);
+- ``ifds-fixed``: IFDS with the scenario's fixed coefficients (``planner.optimize = false``);
+- ``ifds-optimised``: IFDS with the receding-horizon optimisation (``planner.optimize = true``).
+
+Each mode is one batch (sim/batch.py) in ``DIR/<mode>/``, so an interrupted ablation resumes
+with ``--resume`` and loses nothing.  The table (``DIR/ablation.md`` and ``ablation.csv``)
+gives per scenario and mode: runs with a collision, total collisions, the minimum and mean over
+seeds of the minimum clearance, the mean standoff error RMS, the mean settle time (and how
+many runs never settled) and the planner's mean and max cycle time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .batch import BatchError, plan_batch, run_batch
+from .paths import SCENARIOS_DIR
+from .scenario import load_scenario
+
+MODES: dict[str, tuple[tuple[str, object], ...]] = {
+    "lgvf": (("planner.avoidance", "none"),),
+    "ifds-fixed": (("planner.avoidance", "ifds"), ("planner.optimize", False)),
+    "ifds-optimised": (("planner.avoidance", "ifds"), ("planner.optimize", True)),
+}
+
+
+def obstacle_scenarios(directory: Path = SCENARIOS_DIR) -> list[Path]:
+    """The scenario files that have at least one obstacle."""
+    return [p for p in sorted(directory.glob("*.toml")) if load_scenario(p).obstacles]
+
+
+@dataclass(frozen=True, slots=True)
+class AblationRow:
+    scenario: str
+    mode: str
+    runs: int
+    errors: int
+    runs_with_collision: int
+    collisions: int
+    min_clearance_m: float
+    mean_min_clearance_m: float
+    standoff_error_rms_m: float
+    settle_time_s: float
+    unsettled: int
+    planner_ms_mean: float
+    planner_ms_max: float
+
+
+def _f(row: dict, key: str) -> float:
+    text = row.get(key, "")
+    try:
+        return float(text)
+    except ValueError:
+        return math.nan
+
+
+def summarise(rows_by_mode: dict[str, list[dict]]) -> list[AblationRow]:
+    out = []
+    scenarios = sorted({r["scenario"] for rows in rows_by_mode.values() for r in rows})
+    for scenario in scenarios:
+        for mode, rows in rows_by_mode.items():
+            mine = [r for r in rows if r["scenario"] == scenario]
+            ok = [r for r in mine if not r.get("error")]
+            if not mine:
+                continue
+            coll = np.array([_f(r, "collisions") for r in ok])
+            clear = np.array([_f(r, "min_clearance_m") for r in ok])
+            settle = np.array([_f(r, "settle_time_s") for r in ok])
+            nan_mean = (lambda a: float(np.nanmean(a)) if np.isfinite(a).any() else math.nan)
+            out.append(AblationRow(
+                scenario, mode, len(mine), len(mine) - len(ok),
+                int(np.sum(coll > 0)), int(np.nansum(coll)),
+                float(np.nanmin(clear)) if np.isfinite(clear).any() else math.nan, nan_mean(clear),
+                nan_mean(np.array([_f(r, "standoff_error_rms_m") for r in ok])),
+                nan_mean(settle), int(np.sum(~np.isfinite(settle))),
+                nan_mean(np.array([_f(r, "planner_ms_mean") for r in ok])),
+                float(np.nanmax([_f(r, "planner_ms_max") for r in ok])) if ok else math.nan,
+            ))
+    return out
+
+
+HEADER = ("scenario", "mode", "runs", "runs with collision", "collisions", "min clearance m",
+          "mean min clearance m", "standoff RMS m", "settle s (mean)", "never settled", "planner ms mean",
+          "planner ms max")
+
+
+def _cells(r: AblationRow) -> list[str]:
+    def num(x, digits=1):
+        return "–" if not math.isfinite(x) else f"{x:.{digits}f}"
+
+    return [r.scenario, r.mode, str(r.runs) + (f" ({r.errors} errors)" if r.errors else ""),
+            str(r.runs_with_collision), str(r.collisions), num(r.min_clearance_m), num(r.mean_min_clearance_m),
+            num(r.standoff_error_rms_m), num(r.settle_time_s), str(r.unsettled), num(r.planner_ms_mean, 2),
+            num(r.planner_ms_max, 1)]
+
+
+def markdown_table(rows: list[AblationRow]) -> str:
+    lines = ["| " + " | ".join(HEADER) + " |", "|" + "---|" * len(HEADER)]
+    lines += ["| " + " | ".join(_cells(r)) + " |" for r in rows]
+    # The summary the issue asks for: means over the obstacle scenarios per mode.
+    lines.append("")
+    lines.append("| mode | scenarios | runs with collision | worst min clearance m | mean standoff RMS m | mean settle s |")
+    lines.append("|---|---|---|---|---|---|")
+    for mode in dict.fromkeys(r.mode for r in rows):
+        mine = [r for r in rows if r.mode == mode]
+        lines.append(f"| {mode} | {len(mine)} | {sum(r.runs_with_collision for r in mine)} | "
+                     f"{min(r.min_clearance_m for r in mine):.1f} | "
+                     f"{np.nanmean([r.standoff_error_rms_m for r in mine]):.1f} | "
+                     f"{np.nanmean([r.settle_time_s for r in mine]):.1f} |")
+    return "\n".join(lines) + "\n"
+
+
+def run_ablation(out_dir: Path, scenarios: list[Path], *, seeds: int, model: str | None, workers: int | None,
+                 dask: str | None, resume: bool, progress: bool = True) -> list[AblationRow]:
+    rows_by_mode = {}
+    for mode, sets in MODES.items():
+        plan = plan_batch(scenarios, seeds=seeds, sets=sets, models=(model,))
+        outcome = run_batch(plan, out_dir / mode, workers=workers, dask=dask, resume=resume, progress=progress)
+        rows_by_mode[mode] = outcome.rows
+    rows = summarise(rows_by_mode)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "ablation.md").write_text(markdown_table(rows))
+    with open(out_dir / "ablation.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow([f.name for f in AblationRow.__dataclass_fields__.values()])
+        for r in rows:
+            w.writerow([getattr(r, f) for f in AblationRow.__dataclass_fields__])
+    return rows
+
+
+def ablate_handler(args: argparse.Namespace) -> int:
+    scenarios = [Path(p) for p in args.scenarios] if args.scenarios else obstacle_scenarios()
+    try:
+        rows = run_ablation(Path(args.out), scenarios, seeds=args.seeds, model=args.model, workers=args.workers,
+                            dask=args.dask, resume=args.resume)
+    except BatchError as exc:
+        print(f"flowtrack ablate: error: {exc}")
+        return 2
+    print(markdown_table(rows))
+    print(f"wrote {Path(args.out) / 'ablation.md'} and ablation.csv")
+    return 0
+
+
+def register_cli(subparsers) -> None:
+    p = subparsers.add_parser("ablate", help="every obstacle scenario in three planner modes over many seeds",
+                              description=__doc__.split("\n\n")[0] + " Modes: lgvf (no avoidance), ifds-fixed, "
+                              "ifds-optimised; one batch per mode in DIR/<mode>/.")
+    p.add_argument("scenarios", nargs="*", help="scenario files (default: every scenario with obstacles)")
+    p.add_argument("--seeds", type=int, default=10, help="seeds per scenario and mode (default 10)")
+    p.add_argument("--model", default="point-mass", help="model to fly (default point-mass)")
+    p.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
+    p.add_argument("--dask", help="run on a Dask cluster (ADDRESS or 'local')")
+    p.add_argument("--out", default="runs/ablation", help="output folder (default runs/ablation)")
+    p.add_argument("--resume", action="store_true", help="skip runs already in DIR/<mode>/results.csv")
+    p.set_defaults(func=ablate_handler)
