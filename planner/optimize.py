@@ -1,0 +1,830 @@
+"""Varying receding-horizon optimisation of the IFDS reaction coefficients (method.md §6, §7).
+
+Once per planning cycle with at least one active obstacle the :class:`RecedingHorizonOptimizer`
+
+1. sets the horizon N_k from the encounter geometry (:func:`horizon_steps`);
+2. predicts the target over the horizon with its EKF and the obstacles as c + v t;
+3. rolls the UAV out from its current state for a batch of candidate coefficient sets
+   (numba kernel :func:`rollout`: LGVF → IFDS → turn-rate, climb/dive and altitude limits of
+   method.md §5, constant speed V0);
+4. scores every rollout (:func:`tracking_cost`, :func:`avoidance_cost`,
+   :func:`altitude_cost`, :func:`smoothness_cost`, weighted by the config);
+5. minimises the cost over (ρ0, σ0, θ) of the ``max_active_obstacles`` most relevant active
+   obstacles with a warm-started, deterministically seeded PSO (:func:`pso_minimize`).
+
+Symbols (method.md §5, §6)
+--------------------------
+=============  ====================  ======  ==============================================
+symbol         code                  unit    meaning
+=============  ====================  ======  ==============================================
+N_k            ``n_steps``           –       horizon length (steps of Δt) this cycle
+Δt             ``dt``                s       rollout step (``horizon_step_s``)
+V0             ``V0``                m/s     UAV speed
+P̃_j            ``path[j]``           m       rolled-out UAV position, j = 0..N (row 0 = now)
+ψ_j, γ_j       ``courses``/``climbs``rad     rolled-out course and climb angle
+Δψ_max         ``dpsi_max``          rad     turn per step, ω_max Δt
+γ_c+, γ_d-     ``gam_climb/gam_dive`` rad    climb and dive limits (both positive)
+H_min, H_max   ``h_min``/``h_max``   m       altitude band
+P̂_T, v̂_T       ``tpos``/``tvel``     m, m/s  predicted target at t_j = j Δt (row j)
+r_d, h*, H_s   ``r_d, h_star, H_s``  m       standoff radius, height above target, scale
+Γ_i            ``gammas[j, i]``      –       surface function of obstacle i at P̃_j
+Γ_safe,i       ``gamma_safe[i]``     –       Γ of the shell AVOID_SHELL_M outside the surrogate
+K_c            COLLISION_PENALTY     –       φ(Γ < 1)
+x              ``X[k]``              –       decision vector (ρ0, σ0, θ) per optimised obstacle
+=============  ====================  ======  ==============================================
+
+Design choices (the method leaves them open; numbers measured with the commands in the
+report and docs):
+
+* **Which obstacles are optimised.**  The default-coefficient rollout records each active
+  obstacle's *influence*, max_j ω̃_i ‖ū_i − u‖ / V0 (how much it bends the flow along the
+  path).  Obstacles below ``INFLUENCE_EPS`` cannot change the path, so their coefficients are
+  not decision variables; of the rest the ``max_active_obstacles`` with the largest influence
+  are.  If none is influential, nothing is optimised (the defaults are returned, no PSO).
+* **Γ_safe per obstacle.**  One Γ_safe for all shapes means very different distances (Γ = 1.3
+  is 18 m off a 130 m dome but 4 m off a box face with exponent 4), so Γ_safe,i is the Γ of the
+  surrogate scaled out by AVOID_SHELL_M along its smallest horizontal semi-axis:
+  (1 + δ/min(a, b))^(2 min(p, q)).
+* **Keeping the previous choice** (hysteresis).  PSO on a fresh random swarm each cycle can
+  hop between equally good optima (left vs right of an obstacle) and make the flight chatter.
+  Last cycle's optimum is a particle; it is kept unless the new best is lower by
+  HYSTERESIS_REL (relative) + HYSTERESIS_ABS, and only while it is not worse than the default.
+* **Never worse than the defaults on the rollout cost**: the default set is always a particle.
+* **Determinism**: the PSO's Generator is ``default_rng([seed, round(time_s·1000)])``: the same
+  inputs at the same time give the same choice, with no global RNG state.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit, prange
+
+from .ifds import _modulated_one, gamma as _gamma_of, obstacle_weights
+from .lgvf import lgvf_kernel, orbit_sign_of
+from .types import PlannerConfig, UavLimits, UavState
+
+__all__ = [
+    "COLLISION_PENALTY", "AVOID_SHELL_M", "RHO0_BOUNDS", "SIGMA0_BOUNDS", "THETA_BOUNDS",
+    "OptimizerChoice", "PsoResult", "RecedingHorizonOptimizer", "altitude_cost", "avoidance_cost",
+    "gamma_safe_of", "horizon_steps", "pso_minimize", "rollout", "smoothness_cost",
+    "tracking_cost", "bench",
+]
+
+COLLISION_PENALTY = 1e3
+"""K_c: φ(Γ) inside a surrogate (per step and obstacle), method.md §6."""
+
+AVOID_SHELL_M = 15.0
+"""δ: depth of the penalised shell outside each surrogate (m).  The surrogate already carries
+the safety margin, so this is clearance wanted *beyond* it (see Γ_safe in the docstring)."""
+
+ALTITUDE_MARGIN_M = 10.0
+"""The altitude term starts this far inside the band (m): rollouts are clipped to the band,
+so a penalty only at the limit itself would never fire (method.md §5 "do not press on")."""
+
+RHO0_BOUNDS = (0.1, 3.0)
+SIGMA0_BOUNDS = (0.05, 3.0)
+THETA_BOUNDS = (-math.pi, math.pi)
+
+INFLUENCE_EPS = 0.02
+"""An obstacle bending the default rollout's flow by less than 2 % of V0 is not optimised."""
+
+STALL_SPEED_FRACTION = 1e-3
+"""‖ū‖ below this × V0 keeps the previous direction in the rollout (as planner.planner)."""
+
+HYSTERESIS_REL = 0.02
+HYSTERESIS_ABS = 1e-3
+
+PSO_INERTIA = 0.729
+PSO_C1 = 1.494
+PSO_C2 = 1.494
+"""Clerc's constriction coefficients: converge in the ~12 iterations we can afford."""
+
+PSO_VMAX_FRACTION = 0.5
+"""Velocity clamp, fraction of each variable's range."""
+
+EARLY_STOP_TOL = 1e-3
+EARLY_STOP_PATIENCE = 2
+"""Stop when the best cost improved by < tol for this many iterations (and J_avoid = 0)."""
+
+DEFAULT_SEED = 20150937
+
+RELEVANCE_EPS = 0.005
+"""Obstacles bending the default/warm rollouts by less than 0.5 % of V0 are left out of the PSO
+rollouts (each costs ≈ 1 µs per step; they cannot change the cost)."""
+
+WORK_BUDGET = 5000
+"""Work units per optimisation, one unit = one rollout step of one obstacle or of the UAV
+itself (LGVF, limits, costs): bounds the PSO iterations so the slowest cycle stays inside the
+15 ms budget (measured ≈ 1–1.5 µs per unit on the 2-core machine)."""
+
+MIN_PSO_ITERATIONS = 2
+
+
+# --------------------------------------------------------------------------------------
+# Cost terms (method.md §6).  Path arrays hold row 0 = the current state (not scored).
+# --------------------------------------------------------------------------------------
+@njit(cache=True)
+def tracking_cost(path, tpos, n_steps, r_d, h_star, H_s):
+    """J_track: mean over j = 1..N of ((r_xy − r_d)/r_d)² + ((z − z_T − h*)/H_s)².
+
+    ``path`` (≥ N+1, 3) m ENU, ``tpos`` (≥ N+1, 3) m ENU, target at the same times.
+    """
+    if n_steps <= 0:
+        return 0.0
+    acc = 0.0
+    for j in range(1, n_steps + 1):
+        dx = path[j, 0] - tpos[j, 0]
+        dy = path[j, 1] - tpos[j, 1]
+        er = (math.sqrt(dx * dx + dy * dy) - r_d) / r_d
+        eh = (path[j, 2] - tpos[j, 2] - h_star) / H_s
+        acc += er * er + eh * eh
+    return acc / n_steps
+
+
+@njit(cache=True)
+def avoidance_cost(gammas, n_steps, n_obstacles, gamma_safe, collision_penalty):
+    """J_avoid = Σ_j Σ_i φ(Γ_i(P̃_j)), j = 1..N; ``gammas`` (≥ N+1, ≥ K), ``gamma_safe`` (K,).
+
+    φ = K_c for Γ < 1, ((Γ_safe − Γ)/(Γ_safe − 1))² for 1 ≤ Γ < Γ_safe, 0 beyond.
+    """
+    acc = 0.0
+    for j in range(1, n_steps + 1):
+        for i in range(n_obstacles):
+            g = gammas[j, i]
+            gs = gamma_safe[i]
+            if g < 1.0:
+                acc += collision_penalty
+            elif g < gs:
+                x = (gs - g) / (gs - 1.0)
+                acc += x * x
+    return acc
+
+
+@njit(cache=True)
+def altitude_cost(path, n_steps, h_min, h_max, H_s, margin):
+    """J_alt = Σ_j (max(0, H_min + m − z)² + max(0, z − H_max + m)²) / H_s², j = 1..N."""
+    acc = 0.0
+    lo = h_min + margin
+    hi = h_max - margin
+    for j in range(1, n_steps + 1):
+        z = path[j, 2]
+        if z < lo:
+            acc += (lo - z) ** 2
+        elif z > hi:
+            acc += (z - hi) ** 2
+    return acc / (H_s * H_s)
+
+
+@njit(cache=True)
+def smoothness_cost(courses, climbs, n_steps, dpsi_max, dgamma_max):
+    """J_smooth = mean over j = 1..N of (Δψ_j/Δψ_max)² + (Δγ_j/Δγ_max)², Δ from row j−1 to j."""
+    if n_steps <= 0:
+        return 0.0
+    acc = 0.0
+    for j in range(1, n_steps + 1):
+        dpsi = courses[j] - courses[j - 1]
+        dpsi = (dpsi + math.pi) % (2.0 * math.pi) - math.pi
+        dgam = climbs[j] - climbs[j - 1]
+        acc += (dpsi / dpsi_max) ** 2 + (dgam / dgamma_max) ** 2
+    return acc / n_steps
+
+
+# --------------------------------------------------------------------------------------
+# Rollout
+# --------------------------------------------------------------------------------------
+@njit(cache=True)
+def _modulate_into(p, u, tp, centers, axes, exps, yaw, vel, coeffs, active, per, gam, omega,
+                   out, influence, V0):
+    """ū of planner.ifds.modulated_velocity into ``out`` without allocating; Γ_i into ``gam``;
+    influence[i] = max(influence[i], ω̃_i ‖ū_i − u‖/V0)."""
+    K = centers.shape[0]
+    for i in range(K):
+        if active[i]:
+            gam[i] = _modulated_one(p, u, tp, centers[i], axes[i], exps[i], yaw[i], vel[i],
+                                    coeffs[i, 0], coeffs[i, 1], coeffs[i, 2], per[i])
+        else:
+            gam[i] = np.inf
+    obstacle_weights(gam, active, omega)
+    out[0] = 0.0
+    out[1] = 0.0
+    out[2] = 0.0
+    for i in range(K):
+        w = omega[i]
+        if w != 0.0:
+            out[0] += w * per[i, 0]
+            out[1] += w * per[i, 1]
+            out[2] += w * per[i, 2]
+            dx = per[i, 0] - u[0]
+            dy = per[i, 1] - u[1]
+            dz = per[i, 2] - u[2]
+            infl = w * math.sqrt(dx * dx + dy * dy + dz * dz) / V0
+            if infl > influence[i]:
+                influence[i] = infl
+
+
+@njit(cache=True)
+def rollout(p0, course0, climb0, n_steps, dt, V0, dpsi_max, gam_climb, gam_dive, h_min, h_max,
+            tpos, tvel, r_d, h_star, H_s, tan_gc, orbit_sign,
+            centers0, axes, exps, yaw, vel, coeffs, active,
+            path, courses, climbs, gammas, influence, centers, per, gam, omega, pvec, uvec, ubar):
+    """Fly the UAV N steps along the IFDS flow under its limits (method.md §5, §6).
+
+    Parameters
+    ----------
+    p0 : (3,) m ENU; course0, climb0 : rad — current state.
+    n_steps : N; dt : s; V0 : m/s; dpsi_max : rad per step; gam_climb, gam_dive : rad (> 0);
+    h_min, h_max : m — the altitude band.
+    tpos, tvel : (≥ N+1, 3) m, m/s ENU — predicted target at t_j = j·dt.
+    r_d, h_star, H_s, tan_gc, orbit_sign : LGVF parameters (planner.lgvf.lgvf_kernel).
+    centers0 (K, 3) m, axes (K, 3) m, exps (K, 3), yaw (K,), vel (K, 3) m/s, coeffs (K, 3),
+    active (K,) bool — obstacles now; centres move as c + v t.
+
+    Outputs (preallocated, rows 0..N written; row 0 = start): path (·, 3), courses (·),
+    climbs (·), gammas (·, K) Γ at P̃_j and t_j; influence (K,) (reset here).
+    Scratch: centers (K, 3), per (K, 3), gam (K,), omega (K,), pvec, uvec, ubar (3,).
+    """
+    K = centers0.shape[0]
+    for i in range(K):
+        influence[i] = 0.0
+    psi = course0
+    gmm = climb0
+    pvec[0] = p0[0]
+    pvec[1] = p0[1]
+    pvec[2] = p0[2]
+    step = V0 * dt
+    for j in range(n_steps + 1):
+        t = j * dt
+        for i in range(K):
+            centers[i, 0] = centers0[i, 0] + vel[i, 0] * t
+            centers[i, 1] = centers0[i, 1] + vel[i, 1] * t
+            centers[i, 2] = centers0[i, 2] + vel[i, 2] * t
+        path[j, 0] = pvec[0]
+        path[j, 1] = pvec[1]
+        path[j, 2] = pvec[2]
+        courses[j] = psi
+        climbs[j] = gmm
+        if j == n_steps:
+            # Last point: only Γ is needed for the cost.
+            for i in range(K):
+                gammas[j, i] = _gamma_of(pvec, centers[i], axes[i], exps[i], yaw[i]) if active[i] \
+                    else np.inf
+            break
+        ux, uy, uz = lgvf_kernel(pvec[0], pvec[1], pvec[2], tpos[j, 0], tpos[j, 1], tpos[j, 2],
+                                 tvel[j, 0], tvel[j, 1], tvel[j, 2], r_d, h_star, H_s, tan_gc,
+                                 V0, orbit_sign)
+        uvec[0] = ux
+        uvec[1] = uy
+        uvec[2] = uz
+        _modulate_into(pvec, uvec, tpos[j], centers, axes, exps, yaw, vel, coeffs, active, per,
+                       gam, omega, ubar, influence, V0)
+        for i in range(K):
+            gammas[j, i] = gam[i]
+        nrm = math.sqrt(ubar[0] ** 2 + ubar[1] ** 2 + ubar[2] ** 2)
+        if nrm >= STALL_SPEED_FRACTION * V0 and nrm == nrm:
+            psi_d = math.atan2(ubar[1], ubar[0])
+            gam_d = math.atan2(ubar[2], math.sqrt(ubar[0] ** 2 + ubar[1] ** 2))
+        else:
+            psi_d = psi
+            gam_d = gmm
+        dpsi = (psi_d - psi + math.pi) % (2.0 * math.pi) - math.pi
+        dpsi = min(max(dpsi, -dpsi_max), dpsi_max)
+        psi = psi + dpsi
+        psi = (psi + math.pi) % (2.0 * math.pi) - math.pi
+        gmm = min(max(gam_d, -gam_dive), gam_climb)
+        z = pvec[2]
+        if z + step * math.sin(gmm) < h_min:
+            gmm = min(gam_climb, math.asin(min(1.0, max(-1.0, (h_min - z) / step))))
+        elif z + step * math.sin(gmm) > h_max:
+            gmm = max(-gam_dive, math.asin(min(1.0, max(-1.0, (h_max - z) / step))))
+        cg = math.cos(gmm)
+        pvec[0] += step * cg * math.cos(psi)
+        pvec[1] += step * cg * math.sin(psi)
+        pvec[2] += step * math.sin(gmm)
+
+
+def _evaluate_batch_py(X, opt_idx, base_coeffs, p0, course0, climb0, n_steps, dt, V0, dpsi_max,
+                       gam_climb, gam_dive, h_min, h_max, tpos, tvel, r_d, h_star, H_s, tan_gc,
+                       orbit_sign, centers0, axes, exps, yaw, vel, active, gamma_safe,
+                       w_track, w_avoid, w_alt, w_smooth, dgamma_max,
+                       coeff_buf, path_buf, course_buf, climb_buf, gamma_buf, infl_buf,
+                       c_buf, per_buf, gam_buf, omega_buf, v3_buf, costs, avoid_parts):
+    """Rollout + cost for each row of X (P, 3·len(opt_idx)); one candidate per particle.
+
+    Per-particle scratch buffers are indexed by the particle so the loop can be a prange.
+    """
+    P = X.shape[0]
+    K = centers0.shape[0]
+    n_opt = opt_idx.shape[0]
+    for k in prange(P):
+        cf = coeff_buf[k]
+        for i in range(K):
+            cf[i, 0] = base_coeffs[i, 0]
+            cf[i, 1] = base_coeffs[i, 1]
+            cf[i, 2] = base_coeffs[i, 2]
+        for m in range(n_opt):
+            i = opt_idx[m]
+            cf[i, 0] = X[k, 3 * m]
+            cf[i, 1] = X[k, 3 * m + 1]
+            cf[i, 2] = X[k, 3 * m + 2]
+        rollout(p0, course0, climb0, n_steps, dt, V0, dpsi_max, gam_climb, gam_dive, h_min, h_max,
+                tpos, tvel, r_d, h_star, H_s, tan_gc, orbit_sign, centers0, axes, exps, yaw, vel,
+                cf, active, path_buf[k], course_buf[k], climb_buf[k], gamma_buf[k], infl_buf[k],
+                c_buf[k], per_buf[k], gam_buf[k], omega_buf[k], v3_buf[k, 0], v3_buf[k, 1],
+                v3_buf[k, 2])
+        ja = avoidance_cost(gamma_buf[k], n_steps, K, gamma_safe, COLLISION_PENALTY)
+        avoid_parts[k] = ja
+        costs[k] = (w_track * tracking_cost(path_buf[k], tpos, n_steps, r_d, h_star, H_s)
+                    + w_avoid * ja
+                    + w_alt * altitude_cost(path_buf[k], n_steps, h_min, h_max, H_s,
+                                            ALTITUDE_MARGIN_M)
+                    + w_smooth * smoothness_cost(course_buf[k], climb_buf[k], n_steps, dpsi_max,
+                                                 dgamma_max))
+
+
+_evaluate_batch_serial = njit(cache=True)(_evaluate_batch_py)
+_evaluate_batch_parallel = njit(cache=True, parallel=True)(_evaluate_batch_py)
+
+
+# --------------------------------------------------------------------------------------
+# Horizon rule (method.md §6)
+# --------------------------------------------------------------------------------------
+def horizon_steps(position_m: np.ndarray, velocity_mps: np.ndarray, centers_m: np.ndarray,
+                  velocities_mps: np.ndarray, extents_m: np.ndarray, dt_s: float, speed_mps: float,
+                  n_min: int, n_max: int, gap_m: float = AVOID_SHELL_M,
+                  moving_speed_mps: float = 0.5) -> int:
+    """N_k = clip(max_i N_i, N_min, N_max) over the given obstacles.
+
+    Static obstacle: N_i = ceil((‖P − P_i‖ + R*_i + δ) / (V0 Δt)), far enough to get past it.
+    Moving (‖v_i‖ > ``moving_speed_mps``) and closing: the time to get past the closest
+    approach, N_i = ceil((t_cpa + (R*_i + δ)/‖v_rel‖) / Δt), t_cpa = −p_rel·v_rel/‖v_rel‖²;
+    a moving obstacle that is opening uses the static rule.
+
+    Parameters
+    ----------
+    position_m, velocity_mps : (3,) UAV position (m) and velocity (m/s), ENU.
+    centers_m, velocities_mps : (K, 3) obstacle centres (m) and velocities (m/s), ENU.
+    extents_m : (K,) R*_i, the obstacle's largest horizontal semi-axis (m).
+    Returns 0 when K = 0 (nothing to plan for).
+    """
+    centers_m = np.asarray(centers_m, float).reshape(-1, 3)
+    if centers_m.shape[0] == 0:
+        return 0
+    p = np.asarray(position_m, float)
+    v = np.asarray(velocity_mps, float)
+    best = 0
+    for c, vi, R in zip(centers_m, np.asarray(velocities_mps, float).reshape(-1, 3),
+                        np.asarray(extents_m, float).ravel()):
+        p_rel = p - c
+        n_i = math.ceil((float(np.linalg.norm(p_rel)) + R + gap_m) / (speed_mps * dt_s))
+        if float(np.linalg.norm(vi)) > moving_speed_mps:
+            v_rel = v - vi
+            vv = float(v_rel @ v_rel)
+            if vv > 1e-12:
+                t_cpa = -float(p_rel @ v_rel) / vv
+                if t_cpa > 0.0:
+                    n_i = math.ceil((t_cpa + (R + gap_m) / math.sqrt(vv)) / dt_s)
+        best = max(best, n_i)
+    return int(min(max(best, n_min), n_max))
+
+
+def gamma_safe_of(axes: np.ndarray, exps: np.ndarray, shell_m: float = AVOID_SHELL_M) -> np.ndarray:
+    """Γ_safe,i = (1 + δ/min(a_i, b_i))^(2 min(p_i, q_i)), (K,): Γ of the shell δ outside."""
+    axes = np.asarray(axes, float).reshape(-1, 3)
+    exps = np.asarray(exps, float).reshape(-1, 3)
+    a = np.minimum(axes[:, 0], axes[:, 1])
+    e = 2.0 * np.minimum(exps[:, 0], exps[:, 1])
+    return (1.0 + shell_m / np.maximum(a, 1e-9)) ** e
+
+
+# --------------------------------------------------------------------------------------
+# PSO
+# --------------------------------------------------------------------------------------
+@dataclass(frozen=True, slots=True, eq=False)
+class PsoResult:
+    """Best point ``x`` (D,), its ``cost``, the ``evaluations`` made and ``iterations`` run."""
+
+    x: np.ndarray
+    cost: float
+    evaluations: int
+    iterations: int
+    seed_costs: np.ndarray
+
+
+def pso_minimize(cost_batch: Callable[[np.ndarray], np.ndarray], lower: np.ndarray,
+                 upper: np.ndarray, periodic: np.ndarray, n_particles: int, n_iterations: int,
+                 rng: np.random.Generator, seeds: np.ndarray | None = None,
+                 can_stop: Callable[[int], bool] | None = None,
+                 tol: float = EARLY_STOP_TOL, patience: int = EARLY_STOP_PATIENCE) -> PsoResult:
+    """Particle swarm minimisation of a batched cost (constriction PSO, Clerc & Kennedy).
+
+    Parameters
+    ----------
+    cost_batch : X (P, D) → costs (P,).
+    lower, upper : (D,) bounds; periodic (D,) bool: those variables wrap in [lower, upper).
+    n_particles, n_iterations : swarm size and iteration budget (iteration 0 = initial swarm).
+    rng : the only source of randomness.
+    seeds : (S, D) points placed as the first S particles (warm start, defaults).
+    can_stop : called with the index of the best particle of the last batch; early stop
+        (improvement < ``tol`` for ``patience`` iterations) only if it returns True.
+
+    Returns
+    -------
+    PsoResult; ``seed_costs`` (S,) the costs of the seed particles.
+    """
+    lower = np.asarray(lower, float)
+    upper = np.asarray(upper, float)
+    periodic = np.asarray(periodic, bool)
+    span = upper - lower
+    D = lower.shape[0]
+    P = int(n_particles)
+    x = np.empty((P, D))
+    # Latin hypercube for the random particles: every variable's range is covered evenly.
+    n_seed = 0 if seeds is None else min(len(seeds), P)
+    n_rand = P - n_seed
+    if n_rand > 0:
+        strata = (rng.permuted(np.tile(np.arange(n_rand), (D, 1)), axis=1).T
+                  + rng.random((n_rand, D))) / n_rand
+        x[n_seed:] = lower + strata * span
+    if n_seed:
+        x[:n_seed] = np.clip(np.asarray(seeds, float)[:n_seed], lower, upper)
+    vmax = PSO_VMAX_FRACTION * span
+    v = (rng.random((P, D)) - 0.5) * vmax
+    if n_seed:
+        v[:n_seed] = 0.0
+    cost = np.asarray(cost_batch(x), float).copy()
+    seed_costs = cost[:n_seed].copy()
+    evaluations = P
+    pbest = x.copy()
+    pcost = cost.copy()
+    g = int(np.argmin(pcost))
+    gbest, gcost = pbest[g].copy(), float(pcost[g])
+    stall = 0
+    it = 1
+    while it < n_iterations:
+        r1 = rng.random((P, D))
+        r2 = rng.random((P, D))
+        dp = pbest - x
+        dg = gbest[None, :] - x
+        if periodic.any():
+            half = 0.5 * span[periodic]
+            dp[:, periodic] = (dp[:, periodic] + half) % span[periodic] - half
+            dg[:, periodic] = (dg[:, periodic] + half) % span[periodic] - half
+        v = PSO_INERTIA * v + PSO_C1 * r1 * dp + PSO_C2 * r2 * dg
+        np.clip(v, -vmax, vmax, out=v)
+        x = x + v
+        if periodic.any():
+            x[:, periodic] = lower[periodic] + (x[:, periodic] - lower[periodic]) % span[periodic]
+        hit = ~periodic & ((x < lower) | (x > upper))
+        v[hit] = 0.0
+        np.clip(x, lower, upper, out=x)
+        cost = np.asarray(cost_batch(x), float)
+        evaluations += P
+        it += 1
+        better = cost < pcost
+        pbest[better] = x[better]
+        pcost[better] = cost[better]
+        g = int(np.argmin(pcost))
+        improvement = gcost - float(pcost[g])
+        if float(pcost[g]) < gcost:
+            gbest, gcost = pbest[g].copy(), float(pcost[g])
+        if improvement < tol:
+            stall += 1
+        else:
+            stall = 0
+        if stall >= patience and (can_stop is None or can_stop(int(np.argmin(cost)))):
+            break
+    return PsoResult(gbest, gcost, evaluations, it, seed_costs)
+
+
+# --------------------------------------------------------------------------------------
+# The optimiser
+# --------------------------------------------------------------------------------------
+@dataclass(frozen=True, slots=True, eq=False)
+class OptimizerChoice:
+    """One cycle's choice.
+
+    ``coefficients`` (K, 3) (ρ0, σ0, θ) for every obstacle (defaults where not optimised);
+    ``planned_path_m`` (N+1, 3) ENU m, the chosen rollout (row 0 = the UAV now);
+    ``horizon_steps`` N_k; ``optimised`` (K,) bool, whose coefficients were decision variables;
+    ``cost`` / ``default_cost`` the rollout cost of the choice and of the defaults;
+    ``evaluations`` rollouts run this cycle; ``iterations`` PSO iterations (0 = no PSO).
+    """
+
+    coefficients: np.ndarray
+    planned_path_m: np.ndarray
+    horizon_steps: int
+    optimised: np.ndarray
+    cost: float
+    default_cost: float
+    evaluations: int
+    iterations: int
+
+
+class RecedingHorizonOptimizer:
+    """Chooses (ρ0, σ0, θ) per obstacle each planning cycle (method.md §6).
+
+    Parameters
+    ----------
+    config : planner settings (horizon, PSO budget, weights, LGVF parameters).
+    limits : the UAV's flight envelope (V0, turn rate, climb/dive, altitude band).
+    seed : base seed of the per-cycle Generator.
+    parallel : evaluate the swarm with numba ``prange`` (2 threads); default serial, which
+        measured faster for 16 particles on 2 cores (thread hand-off per batch).
+    """
+
+    def __init__(self, config: PlannerConfig, limits: UavLimits, *, seed: int = DEFAULT_SEED,
+                 parallel: bool = False, reoptimize_period_s: float | None = None,
+                 work_budget: int = WORK_BUDGET):
+        self.config = config
+        self.limits = limits
+        self.seed = int(seed)
+        self._evaluate = _evaluate_batch_parallel if parallel else _evaluate_batch_serial
+        self.V0 = float(limits.speed_mps)
+        self.dt = float(config.horizon_step_s)
+        self.dpsi_max = limits.max_turn_rate_rad_s * self.dt
+        self.gam_climb = float(limits.max_climb_rad)
+        self.gam_dive = float(limits.max_dive_rad)
+        self.dgamma_max = self.gam_climb + self.gam_dive
+        self.tan_gc = math.tan(min(limits.max_climb_rad, limits.max_dive_rad))
+        self.orbit_sign = orbit_sign_of(config.orbit)
+        self.n_particles = max(int(config.pso_particles), 2)
+        self._last = None  # (K, 3) last chosen coefficients, per obstacle index
+        self._held: _Held | None = None
+        self.reoptimize_period_s = float(reoptimize_period_s if reoptimize_period_s is not None
+                                         else config.horizon_step_s)
+        self.work_budget = int(work_budget)
+        self._buffer_cache: dict[int, _Buffers] = {}
+        self._warm_up()
+
+    # -- buffers -------------------------------------------------------------------------
+    def _buffers(self, K: int) -> "_Buffers":
+        """Scratch for K active obstacles (cached per K: every array keeps one numba type)."""
+        buf = self._buffer_cache.get(K)
+        if buf is None:
+            buf = _Buffers(self.n_particles, int(self.config.horizon_max_steps) + 1, K)
+            self._buffer_cache[K] = buf
+        return buf
+
+    def _run(self, X, opt_idx, base, state, n_steps, tpos, tvel, sub):
+        """Evaluate candidates X (P', D) with P' ≤ n_particles; returns (costs, avoid) views."""
+        c = self.config
+        lim = self.limits
+        P = X.shape[0]
+        b = self._buffers(sub.centers.shape[0])
+        self._last_buffers = b
+        self._evaluate(
+            X, opt_idx, base, state[0], state[1], state[2], n_steps, self.dt, self.V0,
+            self.dpsi_max, self.gam_climb, self.gam_dive, lim.min_altitude_m, lim.max_altitude_m,
+            tpos, tvel, c.standoff_radius_m, c.standoff_height_m, c.height_scale_m, self.tan_gc,
+            self.orbit_sign, sub.centers, sub.axes, sub.exps, sub.yaw, sub.velocities, sub.active,
+            sub.gamma_safe, c.weight_track, c.weight_avoid, c.weight_altitude, c.weight_smooth,
+            self.dgamma_max, b.coeff[:P], b.path[:P], b.course[:P], b.climb[:P], b.gamma[:P],
+            b.infl[:P], b.c[:P], b.per[:P], b.gam[:P], b.omega[:P], b.v3[:P], b.costs[:P],
+            b.avoid[:P])
+        return b.costs[:P], b.avoid[:P]
+
+    def _warm_up(self) -> None:
+        """Compile (or load from numba's cache) every kernel so no cycle pays for it."""
+        sub = _Sub(np.array([[200.0, 0.0, 0.0]]), np.array([[40.0, 40.0, 150.0]]),
+                   np.ones((1, 3)), np.zeros(1), np.zeros((1, 3)))
+        n = 3
+        tpos = np.zeros((n + 1, 3))
+        tvel = np.zeros((n + 1, 3))
+        base = np.array([[1.0, 1.0, 0.0]])
+        X = np.tile(base.ravel(), (2, 1))
+        self._run(X, np.array([0], np.int64), base, (np.array([0.0, -150.0, 100.0]), 0.0, 0.0), n,
+                  tpos, tvel, sub)
+        self._run(X[:, :0], np.zeros(0, np.int64), base, (np.array([0.0, -150.0, 100.0]), 0.0, 0.0),
+                  n, tpos, tvel, sub)
+
+    # -- one cycle -----------------------------------------------------------------------
+    def choose(self, time_s: float, uav: UavState, target_tracker, situation, active: np.ndarray,
+               coeffs: np.ndarray) -> OptimizerChoice:
+        """Coefficients for this cycle (see the module docstring).
+
+        Parameters
+        ----------
+        time_s : s.  uav : the UAV's state.  target_tracker : planner.estimation.TargetTracker.
+        situation : planner.surrogate.ObstaclePack (K obstacles at their current estimates).
+        active : (K,) bool.  coeffs : (K, 3) default (ρ0, σ0, θ).
+        """
+        c = self.config
+        active = np.asarray(active, bool)
+        coeffs = np.asarray(coeffs, float)
+        K = active.shape[0]
+        out = coeffs.copy()
+        if self._last is None or self._last.shape != coeffs.shape:
+            self._last = coeffs.copy()
+            self._held = None
+        idx = np.flatnonzero(active)
+        if idx.size == 0:
+            self._held = None
+            return OptimizerChoice(out, np.zeros((0, 3)), 0, np.zeros(K, bool), 0.0, 0.0, 0, 0)
+        p0 = np.asarray(uav.position_m, float)
+        sub = _Sub.of(situation, idx)
+        n_steps = self._horizon(p0, uav, sub)
+        tpos, tvel = target_tracker.predict_path(time_s, n_steps, self.dt, include_start=True)
+        tpos = np.ascontiguousarray(tpos)
+        tvel = np.ascontiguousarray(tvel)
+        state = (p0, float(uav.course_rad), float(uav.climb_rad))
+        base_def = np.ascontiguousarray(coeffs[idx])
+
+        held = self._held
+        if (held is not None and time_s - held.time_s < self.reoptimize_period_s - 1e-9
+                and np.array_equal(held.active, active)):
+            # Re-plan only every reoptimize_period_s: between, the held choice is re-scored
+            # against the defaults on the current situation and kept while not worse.
+            opt_local = held.opt_local
+            X = np.stack([held.coefficients[idx][opt_local].ravel(), base_def[opt_local].ravel()])
+            costs, _ = self._run(X, held.r_opt, np.ascontiguousarray(base_def[held.keep]), state,
+                                 n_steps, tpos, tvel, sub.subset(held.keep))
+            held_cost, default_cost = float(costs[0]), float(costs[1])
+            if held_cost <= default_cost + HYSTERESIS_ABS:
+                path = self._last_buffers.path[0, : n_steps + 1].copy()
+                out[idx] = held.coefficients[idx]
+                optimised = np.zeros(K, bool)
+                optimised[idx[opt_local]] = True
+                return OptimizerChoice(out, path, n_steps, optimised, held_cost, default_cost, 2, 0)
+
+        none = np.zeros(0, np.int64)
+        base_warm = np.ascontiguousarray(self._last[idx])
+        # Default and warm candidates with every active obstacle; they measure influence.
+        costs, _ = self._run(np.zeros((1, 0)), none, base_def, state, n_steps, tpos, tvel, sub)
+        default_cost = float(costs[0])
+        influence = self._last_buffers.infl[0].copy()
+        default_path = self._last_buffers.path[0, : n_steps + 1].copy()
+        evaluations = 1
+        if not np.array_equal(base_warm, base_def):
+            self._run(np.zeros((1, 0)), none, base_warm, state, n_steps, tpos, tvel, sub)
+            evaluations += 1
+            influence = np.maximum(influence, self._last_buffers.infl[0])
+        order = np.argsort(-influence, kind="stable")
+        opt_local = np.sort(order[influence[order] >= INFLUENCE_EPS][: c.max_active_obstacles])
+        if opt_local.size == 0:
+            self._last[idx] = coeffs[idx]
+            self._held = None
+            return OptimizerChoice(out, default_path, n_steps, np.zeros(K, bool), default_cost,
+                                   default_cost, evaluations, 0)
+
+        # PSO rollouts carry only the obstacles that bend the flow at all (cost ∝ obstacles).
+        keep = np.flatnonzero(influence >= RELEVANCE_EPS)
+        keep = np.union1d(keep, opt_local)
+        rsub = sub.subset(keep)
+        r_opt = np.searchsorted(keep, opt_local).astype(np.int64)
+        r_base = np.ascontiguousarray(base_def[keep])
+        D = 3 * opt_local.size
+        lower = np.tile([RHO0_BOUNDS[0], SIGMA0_BOUNDS[0], THETA_BOUNDS[0]], opt_local.size)
+        upper = np.tile([RHO0_BOUNDS[1], SIGMA0_BOUNDS[1], THETA_BOUNDS[1]], opt_local.size)
+        periodic = np.tile([False, False, True], opt_local.size)
+        x_warm = base_warm[opt_local].ravel()
+        x_def = base_def[opt_local].ravel()
+        per_iteration = self.n_particles * max(n_steps, 1) * (keep.size + 1)
+        iterations = int(min(c.pso_iterations, max(MIN_PSO_ITERATIONS, self.work_budget // per_iteration)))
+        rng = np.random.default_rng([self.seed, int(round(time_s * 1000.0))])
+        avoid_best = {"v": np.inf}
+
+        def batch(X):
+            costs, avoid = self._run(np.ascontiguousarray(X), r_opt, r_base, state, n_steps,
+                                     tpos, tvel, rsub)
+            avoid_best["v"] = float(avoid[int(np.argmin(costs))])
+            return costs
+
+        res = pso_minimize(batch, lower, upper, periodic, self.n_particles, iterations, rng,
+                           seeds=np.stack([x_warm, x_def]),
+                           can_stop=lambda k: avoid_best["v"] == 0.0)
+        evaluations += res.evaluations
+        warm_cost, def_cost_pso = float(res.seed_costs[0]), float(res.seed_costs[1])
+        x = res.x
+        best_cost = res.cost
+        # Hysteresis: keep last cycle's optimum unless clearly beaten (and not worse than default).
+        if (warm_cost <= def_cost_pso
+                and warm_cost <= best_cost * (1.0 + HYSTERESIS_REL) + HYSTERESIS_ABS):
+            x, best_cost = x_warm, warm_cost
+        chosen = base_def.copy()
+        chosen[opt_local] = x.reshape(-1, 3)
+        chosen[:, 2] = (chosen[:, 2] + math.pi) % (2.0 * math.pi) - math.pi
+        out[idx] = chosen
+        self._last[idx] = chosen
+        self._last[~active] = coeffs[~active]
+        # The chosen rollout with every active obstacle (diagnostics, and the final guard).
+        costs, _ = self._run(np.zeros((1, 0)), none, np.ascontiguousarray(chosen), state, n_steps,
+                             tpos, tvel, sub)
+        evaluations += 1
+        if float(costs[0]) > default_cost:
+            # The reduced obstacle set misjudged it: the defaults are never worse.
+            out[idx] = base_def
+            self._last[idx] = base_def
+            self._held = None
+            return OptimizerChoice(out, default_path, n_steps, np.zeros(K, bool), default_cost,
+                                   default_cost, evaluations, res.iterations)
+        path = self._last_buffers.path[0, : n_steps + 1].copy()
+        optimised = np.zeros(K, bool)
+        optimised[idx[opt_local]] = True
+        self._held = _Held(float(time_s), active.copy(), out.copy(), opt_local, keep, r_opt)
+        return OptimizerChoice(out, path, n_steps, optimised, float(costs[0]), default_cost,
+                               evaluations, res.iterations)
+
+    def _horizon(self, p0: np.ndarray, uav: UavState, sub: "_Sub") -> int:
+        """N_k from the nearest ``max_active_obstacles`` (by distance to their extent)."""
+        c = self.config
+        extent = np.max(sub.axes[:, :2], axis=1)
+        dist = np.linalg.norm(sub.centers - p0[None, :], axis=1) - extent
+        near = np.argsort(dist, kind="stable")[: c.max_active_obstacles]
+        return horizon_steps(p0, np.asarray(uav.velocity_mps, float), sub.centers[near],
+                             sub.velocities[near], extent[near], self.dt, self.V0,
+                             c.horizon_min_steps, c.horizon_max_steps)
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class _Held:
+    """The last optimised choice: when, for which active set, and which were optimised."""
+
+    time_s: float
+    active: np.ndarray
+    coefficients: np.ndarray
+    opt_local: np.ndarray
+    keep: np.ndarray
+    r_opt: np.ndarray
+
+
+class _Buffers:
+    """Per-particle scratch of the batch evaluator (P particles, N+1 rows, K obstacles)."""
+
+    def __init__(self, P: int, N1: int, K: int):
+        self.coeff = np.zeros((P, K, 3))
+        self.path = np.zeros((P, N1, 3))
+        self.course = np.zeros((P, N1))
+        self.climb = np.zeros((P, N1))
+        self.gamma = np.zeros((P, N1, K))
+        self.infl = np.zeros((P, K))
+        self.c = np.zeros((P, K, 3))
+        self.per = np.zeros((P, K, 3))
+        self.gam = np.zeros((P, K))
+        self.omega = np.zeros((P, K))
+        self.v3 = np.zeros((P, 3, 3))
+        self.costs = np.zeros(P)
+        self.avoid = np.zeros(P)
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class _Sub:
+    """The active obstacles only, as contiguous arrays (the kernels loop over all rows)."""
+
+    centers: np.ndarray
+    axes: np.ndarray
+    exps: np.ndarray
+    yaw: np.ndarray
+    velocities: np.ndarray
+    active: np.ndarray = None  # type: ignore[assignment]
+    gamma_safe: np.ndarray = None  # type: ignore[assignment]
+
+    def __post_init__(self):
+        object.__setattr__(self, "active", np.ones(self.centers.shape[0], np.bool_))
+        object.__setattr__(self, "gamma_safe", gamma_safe_of(self.axes, self.exps))
+
+    @staticmethod
+    def of(pack, idx: np.ndarray) -> "_Sub":
+        return _Sub(np.ascontiguousarray(pack.centers[idx]), np.ascontiguousarray(pack.axes[idx]),
+                    np.ascontiguousarray(pack.exps[idx]), np.ascontiguousarray(pack.yaw[idx]),
+                    np.ascontiguousarray(pack.velocities[idx]))
+
+    def subset(self, keep: np.ndarray) -> "_Sub":
+        return _Sub.of(self, keep)
+
+
+def bench(n_cycles: int = 200) -> dict[str, float]:
+    """Milliseconds per ``choose`` on a synthetic 5-obstacle encounter (median of cycles)."""
+    import time
+
+    from .estimation import TargetTracker
+    from .surrogate import ObstaclePack
+    from .types import Fix, MotionModel
+
+    cfg = PlannerConfig(standoff_radius_m=150.0, standoff_height_m=100.0)
+    lim = UavLimits(20.0, math.radians(30), math.radians(15), math.radians(15), 20.0, 3000.0)
+    opt = RecedingHorizonOptimizer(cfg, lim)
+    trk = TargetTracker(MotionModel.CONSTANT_VELOCITY, 5.0, 0.5)
+    for k in range(20):
+        trk.update(Fix(0.2 * k, (1.0 * k, 0.0, 0.0)))
+    K = 5
+    centers = np.array([[150.0 * i - 300.0, 60.0 * (i % 2) - 30.0, 0.0] for i in range(K)])
+    situation = ObstaclePack(centers, np.tile([40.0, 40.0, 180.0], (K, 1)),
+                             np.tile([1.0, 1.0, 4.0], (K, 1)), np.zeros(K), np.zeros((K, 3)))
+    active = np.ones(K, bool)
+    coeffs = np.tile([1.0, 1.0, 0.0], (K, 1))
+    times = []
+    for k in range(n_cycles):
+        uav = UavState(4.0, (-500.0 + 2.0 * k, -40.0, 100.0), (20.0, 0.0, 0.0), 20.0, 0.0, 0.0)
+        t0 = time.perf_counter()
+        opt.choose(4.0 + 0.1 * k, uav, trk, situation, active, coeffs)
+        times.append((time.perf_counter() - t0) * 1e3)
+    return {"choose_ms_median": float(np.median(times)), "choose_ms_max": float(np.max(times))}
+
+
+if __name__ == "__main__":
+    for name, value in bench().items():
+        print(f"{name}: {value:.3f}")
