@@ -349,6 +349,35 @@ _evaluate_batch_serial = njit(cache=True)(_evaluate_batch_py)
 _evaluate_batch_parallel = njit(cache=True, parallel=True)(_evaluate_batch_py)
 
 
+def target_path(estimate, n_steps: int, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Predicted target positions and velocities at t_j = j·Δt, j = 0..N, ((N+1, 3) each, ENU).
+
+    Closed form of the tracker's own models from one estimate (method.md §2): constant
+    velocity, or the coordinated turn at the estimate's ω.  Equal to
+    ``TargetTracker.predict_path(..., include_start=True)`` (both are exact for constant
+    parameters) at a fraction of its cost (one filter prediction instead of N + 1).
+    """
+    t = dt_s * np.arange(n_steps + 1)
+    p = np.asarray(estimate.position_m, float)
+    v = np.asarray(estimate.velocity_mps, float)
+    w = float(estimate.turn_rate_rad_s)
+    pos = np.empty((n_steps + 1, 3))
+    vel = np.empty((n_steps + 1, 3))
+    wt = w * t
+    if abs(w) * dt_s * max(n_steps, 1) < 1e-9:
+        pos[:] = p[None, :] + t[:, None] * v[None, :]
+        vel[:] = v[None, :]
+        return pos, vel
+    s_, c_ = np.sin(wt), np.cos(wt)
+    pos[:, 0] = p[0] + (v[0] * s_ - v[1] * (1.0 - c_)) / w
+    pos[:, 1] = p[1] + (v[0] * (1.0 - c_) + v[1] * s_) / w
+    pos[:, 2] = p[2] + v[2] * t
+    vel[:, 0] = v[0] * c_ - v[1] * s_
+    vel[:, 1] = v[0] * s_ + v[1] * c_
+    vel[:, 2] = v[2]
+    return pos, vel
+
+
 # --------------------------------------------------------------------------------------
 # Horizon rule (method.md §6)
 # --------------------------------------------------------------------------------------
@@ -373,18 +402,18 @@ def horizon_steps(position_m: np.ndarray, velocity_mps: np.ndarray, centers_m: n
     centers_m = np.asarray(centers_m, float).reshape(-1, 3)
     if centers_m.shape[0] == 0:
         return 0
-    p = np.asarray(position_m, float)
-    v = np.asarray(velocity_mps, float)
+    px, py, pz = (float(x) for x in position_m)
+    vx, vy, vz = (float(x) for x in velocity_mps)
     best = 0
-    for c, vi, R in zip(centers_m, np.asarray(velocities_mps, float).reshape(-1, 3),
-                        np.asarray(extents_m, float).ravel()):
-        p_rel = p - c
-        n_i = math.ceil((float(np.linalg.norm(p_rel)) + R + gap_m) / (speed_mps * dt_s))
-        if float(np.linalg.norm(vi)) > moving_speed_mps:
-            v_rel = v - vi
-            vv = float(v_rel @ v_rel)
+    for c, vi, R in zip(centers_m.tolist(), np.asarray(velocities_mps, float).reshape(-1, 3).tolist(),
+                        np.asarray(extents_m, float).ravel().tolist()):
+        rx, ry, rz = px - c[0], py - c[1], pz - c[2]
+        n_i = math.ceil((math.sqrt(rx * rx + ry * ry + rz * rz) + R + gap_m) / (speed_mps * dt_s))
+        if math.sqrt(vi[0] ** 2 + vi[1] ** 2 + vi[2] ** 2) > moving_speed_mps:
+            wx, wy, wz = vx - vi[0], vy - vi[1], vz - vi[2]
+            vv = wx * wx + wy * wy + wz * wz
             if vv > 1e-12:
-                t_cpa = -float(p_rel @ v_rel) / vv
+                t_cpa = -(rx * wx + ry * wy + rz * wz) / vv
                 if t_cpa > 0.0:
                     n_i = math.ceil((t_cpa + (R + gap_m) / math.sqrt(vv)) / dt_s)
         best = max(best, n_i)
@@ -554,6 +583,8 @@ class RecedingHorizonOptimizer:
         self.n_particles = max(int(config.pso_particles), 2)
         self._last = None  # (K, 3) last chosen coefficients, per obstacle index
         self._held: _Held | None = None
+        self._gamma_safe_axes = None
+        self._gamma_safe_all = np.zeros(0)
         self.reoptimize_period_s = float(reoptimize_period_s if reoptimize_period_s is not None
                                          else config.horizon_step_s)
         self.work_budget = int(work_budget)
@@ -589,8 +620,9 @@ class RecedingHorizonOptimizer:
 
     def _warm_up(self) -> None:
         """Compile (or load from numba's cache) every kernel so no cycle pays for it."""
-        sub = _Sub(np.array([[200.0, 0.0, 0.0]]), np.array([[40.0, 40.0, 150.0]]),
-                   np.ones((1, 3)), np.zeros(1), np.zeros((1, 3)))
+        axes = np.array([[40.0, 40.0, 150.0]])
+        sub = _Sub(np.array([[200.0, 0.0, 0.0]]), axes, np.ones((1, 3)), np.zeros(1),
+                   np.zeros((1, 3)), gamma_safe_of(axes, np.ones((1, 3))), np.ones(1, np.bool_))
         n = 3
         tpos = np.zeros((n + 1, 3))
         tvel = np.zeros((n + 1, 3))
@@ -625,11 +657,12 @@ class RecedingHorizonOptimizer:
             self._held = None
             return OptimizerChoice(out, np.zeros((0, 3)), 0, np.zeros(K, bool), 0.0, 0.0, 0, 0)
         p0 = np.asarray(uav.position_m, float)
-        sub = _Sub.of(situation, idx)
+        if self._gamma_safe_axes is not situation.axes:
+            self._gamma_safe_all = gamma_safe_of(situation.axes, situation.exps)
+            self._gamma_safe_axes = situation.axes
+        sub = _Sub.of(situation, idx, self._gamma_safe_all)
         n_steps = self._horizon(p0, uav, sub)
-        tpos, tvel = target_tracker.predict_path(time_s, n_steps, self.dt, include_start=True)
-        tpos = np.ascontiguousarray(tpos)
-        tvel = np.ascontiguousarray(tvel)
+        tpos, tvel = target_path(target_tracker.estimate_at(time_s), n_steps, self.dt)
         state = (p0, float(uav.course_rad), float(uav.climb_rad))
         base_def = np.ascontiguousarray(coeffs[idx])
 
@@ -779,21 +812,18 @@ class _Sub:
     exps: np.ndarray
     yaw: np.ndarray
     velocities: np.ndarray
-    active: np.ndarray = None  # type: ignore[assignment]
-    gamma_safe: np.ndarray = None  # type: ignore[assignment]
-
-    def __post_init__(self):
-        object.__setattr__(self, "active", np.ones(self.centers.shape[0], np.bool_))
-        object.__setattr__(self, "gamma_safe", gamma_safe_of(self.axes, self.exps))
+    gamma_safe: np.ndarray
+    active: np.ndarray
 
     @staticmethod
-    def of(pack, idx: np.ndarray) -> "_Sub":
+    def of(pack, idx: np.ndarray, gamma_safe: np.ndarray) -> "_Sub":
         return _Sub(np.ascontiguousarray(pack.centers[idx]), np.ascontiguousarray(pack.axes[idx]),
                     np.ascontiguousarray(pack.exps[idx]), np.ascontiguousarray(pack.yaw[idx]),
-                    np.ascontiguousarray(pack.velocities[idx]))
+                    np.ascontiguousarray(pack.velocities[idx]),
+                    np.ascontiguousarray(gamma_safe[idx]), np.ones(len(idx), np.bool_))
 
     def subset(self, keep: np.ndarray) -> "_Sub":
-        return _Sub.of(self, keep)
+        return _Sub.of(self, keep, self.gamma_safe)
 
 
 def bench(n_cycles: int = 200) -> dict[str, float]:

@@ -1,0 +1,306 @@
+"""Receding-horizon optimiser (planner/optimize.py): cost terms, rollout limits, horizon rule,
+PSO, determinism, and the "nothing to optimise" paths."""
+
+import math
+
+import numpy as np
+import pytest
+
+from planner.estimation import TargetTracker
+from planner.ifds import gamma, modulated_velocity
+from planner.lgvf import lgvf_kernel
+from planner.optimize import (
+    COLLISION_PENALTY,
+    RecedingHorizonOptimizer,
+    _modulate_into,
+    altitude_cost,
+    avoidance_cost,
+    gamma_safe_of,
+    horizon_steps,
+    pso_minimize,
+    rollout,
+    smoothness_cost,
+    target_path,
+    tracking_cost,
+)
+from planner.surrogate import ObstaclePack
+from planner.types import Fix, MotionModel, PlannerConfig, UavLimits, UavState
+
+R_D = 150.0
+H_STAR = 100.0
+H_S = 40.0
+EXACT = 1e-12          # pure float arithmetic on hand-made inputs
+ANGLE_TOL = 1e-9       # turn/climb limits are enforced by clipping: only rounding may exceed them
+TOY_TOL = 0.05         # PSO on a smooth 2-D bowl: 16 x 30 evaluations land within 0.05 of the optimum
+
+LIMITS = UavLimits(20.0, math.radians(30.0), math.radians(15.0), math.radians(15.0), 20.0, 3000.0)
+CONFIG = PlannerConfig(standoff_radius_m=R_D, standoff_height_m=H_STAR, height_scale_m=H_S)
+
+
+def circle_path(n, z=H_STAR):
+    a = np.linspace(0.0, 1.0, n + 1)
+    return np.column_stack([R_D * np.cos(a), R_D * np.sin(a), np.full(n + 1, z)])
+
+
+# -- cost terms --------------------------------------------------------------------------
+def test_path_on_the_circle_has_zero_tracking_cost():
+    n = 10
+    assert tracking_cost(circle_path(n), np.zeros((n + 1, 3)), n, R_D, H_STAR, H_S) == pytest.approx(0.0, abs=EXACT)
+
+
+def test_tracking_cost_of_radial_and_height_errors():
+    n = 4
+    path = circle_path(n) * np.array([2.0, 2.0, 1.0])   # twice the radius: error r_d
+    path[:, 2] = H_STAR + H_S                            # one height scale too high
+    # each row: ((2 r_d - r_d)/r_d)^2 + (H_s/H_s)^2 = 2; row 0 (the start) is not scored
+    path[0] = (0.0, 0.0, 0.0)
+    assert tracking_cost(path, np.zeros((n + 1, 3)), n, R_D, H_STAR, H_S) == pytest.approx(2.0, abs=EXACT)
+
+
+def test_path_through_an_obstacle_gets_the_collision_penalty():
+    gammas = np.array([[0.5, 9.0], [0.9, 9.0], [5.0, 9.0]])  # row 0 not scored; row 1 inside
+    gs = np.array([1.5, 1.5])
+    assert avoidance_cost(gammas, 2, 2, gs, COLLISION_PENALTY) == pytest.approx(COLLISION_PENALTY)
+
+
+def test_avoidance_shell_penalty_and_clear_path():
+    gs = np.array([2.0])
+    shell = np.array([[1.0], [1.5], [1.0], [3.0]])
+    # ((2 - 1.5)/1)^2 + ((2 - 1)/1)^2 + 0 = 1.25
+    assert avoidance_cost(shell, 3, 1, gs, COLLISION_PENALTY) == pytest.approx(1.25, abs=EXACT)
+    assert avoidance_cost(np.full((4, 1), 2.5), 3, 1, gs, COLLISION_PENALTY) == 0.0
+
+
+def test_gamma_safe_is_the_shell_outside_a_sphere():
+    R, shell = 100.0, 15.0
+    gs = gamma_safe_of(np.array([[R, R, R]]), np.ones((1, 3)), shell)
+    assert gs[0] == pytest.approx(((R + shell) / R) ** 2, rel=EXACT)
+
+
+def test_altitude_term():
+    path = np.zeros((4, 3))
+    path[:, 2] = [0.0, 25.0, 200.0, 2995.0]
+    # band [20, 3000] with a 10 m margin: (30 - 25)^2 + 0 + (2995 - 2990)^2, over H_s^2
+    assert altitude_cost(path, 3, 20.0, 3000.0, H_S, 10.0) == pytest.approx(50.0 / H_S**2, abs=EXACT)
+    path[:, 2] = 200.0
+    assert altitude_cost(path, 3, 20.0, 3000.0, H_S, 10.0) == 0.0
+
+
+def test_smoothness_term():
+    courses = np.array([0.0, 0.1, 0.3, 0.3])
+    climbs = np.array([0.0, 0.0, 0.0, 0.2])
+    # ((0.1/0.1)^2 + (0.2/0.1)^2 + (0.2/0.2)^2) / 3
+    assert smoothness_cost(courses, climbs, 3, 0.1, 0.2) == pytest.approx(6.0 / 3.0, abs=EXACT)
+    # wrapping: a turn across ±π is a small turn
+    assert smoothness_cost(np.array([math.pi - 0.05, -math.pi + 0.05]), np.zeros(2), 1, 0.1, 1.0) \
+        == pytest.approx(1.0, rel=1e-9)
+
+
+# -- rollout -----------------------------------------------------------------------------
+def _rollout(p0, course0, n, centers, axes, exps, coeffs, tpos=None, tvel=None,
+             limits=LIMITS, dt=0.5, h_min=None, h_max=None):
+    K = centers.shape[0]
+    tpos = np.zeros((n + 1, 3)) if tpos is None else tpos
+    tvel = np.zeros((n + 1, 3)) if tvel is None else tvel
+    path = np.zeros((n + 1, 3))
+    courses = np.zeros(n + 1)
+    climbs = np.zeros(n + 1)
+    gammas = np.zeros((n + 1, K))
+    infl = np.zeros(K)
+    rollout(np.asarray(p0, float), course0, 0.0, n, dt, limits.speed_mps,
+            limits.max_turn_rate_rad_s * dt, limits.max_climb_rad, limits.max_dive_rad,
+            limits.min_altitude_m if h_min is None else h_min,
+            limits.max_altitude_m if h_max is None else h_max,
+            tpos, tvel, R_D, H_STAR, H_S, math.tan(limits.max_climb_rad), 1.0,
+            centers, axes, exps, np.zeros(K), np.zeros((K, 3)), coeffs, np.ones(K, np.bool_),
+            path, courses, climbs, gammas, infl, np.zeros((K, 3)), np.zeros((K, 3)), np.zeros(K),
+            np.zeros(K), np.zeros(3), np.zeros(3), np.zeros(3))
+    return path, courses, climbs, gammas, infl
+
+
+def test_rollout_obeys_turn_rate_climb_and_speed():
+    # Start far above and pointing away from the target: the field wants a U-turn and a dive.
+    n = 40
+    far = np.array([[5000.0, 5000.0, 0.0]])
+    path, courses, climbs, _, _ = _rollout((600.0, 0.0, 500.0), 0.0, n, far, np.full((1, 3), 10.0),
+                                           np.ones((1, 3)), np.array([[1.0, 1.0, 0.0]]))
+    dpsi = np.abs((np.diff(courses) + math.pi) % (2 * math.pi) - math.pi)
+    assert dpsi.max() <= LIMITS.max_turn_rate_rad_s * 0.5 + ANGLE_TOL
+    assert dpsi.max() == pytest.approx(LIMITS.max_turn_rate_rad_s * 0.5, rel=1e-9)  # saturated
+    assert climbs.min() >= -LIMITS.max_dive_rad - ANGLE_TOL
+    assert climbs.min() == pytest.approx(-LIMITS.max_dive_rad)                       # saturated
+    steps = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    np.testing.assert_allclose(steps, LIMITS.speed_mps * 0.5, rtol=1e-12)
+
+
+def test_rollout_keeps_the_altitude_band():
+    n = 30
+    far = np.array([[5000.0, 5000.0, 0.0]])
+    path, _, _, _, _ = _rollout((600.0, 0.0, 500.0), 0.0, n, far, np.full((1, 3), 10.0),
+                                np.ones((1, 3)), np.array([[1.0, 1.0, 0.0]]), h_min=450.0)
+    assert path[:, 2].min() >= 450.0 - 1e-9
+
+
+def test_rollout_flow_is_the_planner_flow():
+    """The allocation-free modulation equals planner.ifds.modulated_velocity."""
+    rng = np.random.default_rng(3)
+    K = 3
+    centers = rng.uniform(-200, 200, (K, 3))
+    axes = rng.uniform(20, 80, (K, 3))
+    exps = np.array([[1.0, 1.0, 1.0], [1.0, 1.0, 4.0], [2.0, 2.0, 2.0]])
+    yaw = rng.uniform(-1, 1, K)
+    vel = rng.uniform(-3, 3, (K, 3))
+    coeffs = np.column_stack([rng.uniform(0.2, 3, K), rng.uniform(0.2, 3, K), rng.uniform(-3, 3, K)])
+    active = np.ones(K, np.bool_)
+    for _ in range(50):
+        p = rng.uniform(-300, 300, 3)
+        u = np.array(lgvf_kernel(p[0], p[1], p[2], 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, R_D, H_STAR, H_S,
+                                 0.27, 20.0, 1.0))
+        out = np.zeros(3)
+        _modulate_into(p, u, np.zeros(3), centers, axes, exps, yaw, vel, coeffs, active,
+                       np.zeros((K, 3)), np.zeros(K), np.zeros(K), out, np.zeros(K), 20.0)
+        ref = modulated_velocity(p, u, np.zeros(3), centers, axes, exps, yaw, vel, coeffs, active)
+        np.testing.assert_allclose(out, ref, rtol=1e-12, atol=1e-12)
+
+
+def test_rollout_records_gamma_at_its_own_points():
+    """gammas[j] is Γ of each obstacle at path[j] (the avoidance cost scores the real path)."""
+    n = 25
+    centers = np.array([[200.0, 20.0, 0.0], [-100.0, 250.0, 0.0]])
+    axes = np.array([[50.0, 50.0, 200.0], [40.0, 60.0, 150.0]])
+    exps = np.array([[1.0, 1.0, 4.0], [2.0, 2.0, 2.0]])
+    path, _, _, gammas, infl = _rollout((-100.0, 0.0, H_STAR), 0.0, n, centers, axes, exps,
+                                        np.tile([1.0, 1.0, 0.0], (2, 1)))
+    for j in range(n + 1):
+        for i in range(2):
+            assert gammas[j, i] == pytest.approx(gamma(path[j], centers[i], axes[i], exps[i], 0.0),
+                                                 rel=1e-12)
+    assert gammas.min() > 1.0       # IFDS keeps the rollout outside both surrogates
+    assert infl[0] > infl[1] >= 0.0  # the obstacle in the way bends the flow most
+
+
+# -- horizon -----------------------------------------------------------------------------
+def test_horizon_static_obstacle_ahead():
+    # 200 m to the centre, R* = 40 m, gap 15 m: 255 m at 10 m per step -> 26 steps
+    n = horizon_steps(np.zeros(3), (20.0, 0.0, 0.0), np.array([[200.0, 0.0, 0.0]]), np.zeros((1, 3)),
+                      np.array([40.0]), 0.5, 20.0, 5, 30, gap_m=15.0)
+    assert n == 26
+
+
+def test_horizon_is_clipped():
+    args = (np.zeros(3), (20.0, 0.0, 0.0))
+    near = horizon_steps(*args, np.array([[5.0, 0.0, 0.0]]), np.zeros((1, 3)), np.array([1.0]),
+                         0.5, 20.0, 5, 30, gap_m=0.0)
+    far = horizon_steps(*args, np.array([[2000.0, 0.0, 0.0]]), np.zeros((1, 3)), np.array([1.0]),
+                        0.5, 20.0, 5, 30)
+    assert (near, far) == (5, 30)
+    assert horizon_steps(*args, np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), 0.5, 20.0, 5, 30) == 0
+
+
+def test_horizon_moving_threat_uses_closest_approach():
+    # Head-on threat 300 m ahead closing at 20 + 10 m/s: t_cpa = 10 s, + (40 + 15)/30 s to pass
+    n = horizon_steps(np.zeros(3), (20.0, 0.0, 0.0), np.array([[300.0, 0.0, 0.0]]),
+                      np.array([[-10.0, 0.0, 0.0]]), np.array([40.0]), 0.5, 20.0, 5, 60, gap_m=15.0)
+    assert n == math.ceil((10.0 + 55.0 / 30.0) / 0.5)
+    # the same obstacle static needs the distance rule: (300 + 55)/10
+    s = horizon_steps(np.zeros(3), (20.0, 0.0, 0.0), np.array([[300.0, 0.0, 0.0]]), np.zeros((1, 3)),
+                      np.array([40.0]), 0.5, 20.0, 5, 60, gap_m=15.0)
+    assert s == 36 and n < s
+
+
+# -- target prediction -------------------------------------------------------------------
+@pytest.mark.parametrize("model", list(MotionModel))
+def test_target_path_matches_the_tracker(model):
+    trk = TargetTracker(model, 2.0, 0.5)
+    for k in range(60):
+        t = 0.2 * k
+        trk.update(Fix(t, (50.0 * math.cos(0.05 * t), 50.0 * math.sin(0.05 * t), 0.0)))
+    pos, vel = target_path(trk.estimate_at(12.3), 20, 0.5)
+    ref_p, ref_v = trk.predict_path(12.3, 20, 0.5, include_start=True)
+    np.testing.assert_allclose(pos, ref_p, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(vel, ref_v, rtol=0, atol=1e-9)
+
+
+# -- PSO ---------------------------------------------------------------------------------
+def test_pso_finds_the_optimum_of_a_toy_cost():
+    opt = np.array([1.7, -2.5])
+
+    def bowl(X):
+        d = X - opt
+        d[:, 1] = (d[:, 1] + math.pi) % (2 * math.pi) - math.pi  # periodic second variable
+        return (d**2).sum(axis=1)
+
+    res = pso_minimize(bowl, np.array([0.1, -math.pi]), np.array([3.0, math.pi]),
+                       np.array([False, True]), 16, 30, np.random.default_rng(1), tol=0.0)
+    np.testing.assert_allclose(res.x, opt, atol=TOY_TOL)
+    assert res.evaluations == 16 * 30
+
+
+def test_pso_seed_particles_are_evaluated_and_never_beaten_by_worse():
+    def cost(X):
+        return np.abs(X[:, 0] - 0.5)
+
+    res = pso_minimize(cost, np.array([0.0]), np.array([1.0]), np.array([False]), 4, 1,
+                       np.random.default_rng(0), seeds=np.array([[0.5], [0.9]]))
+    assert res.cost == 0.0 and res.x[0] == 0.5
+    np.testing.assert_allclose(res.seed_costs, [0.0, 0.4])
+
+
+# -- the optimiser -----------------------------------------------------------------------
+def _encounter():
+    """UAV flying north-east towards a tower that stands on its way to the loiter circle."""
+    trk = TargetTracker(MotionModel.CONSTANT_VELOCITY, 2.0, 0.5)
+    for k in range(30):
+        trk.update(Fix(0.2 * k, (0.0, 0.0, 0.0)))
+    K = 3
+    centers = np.array([[-200.0, -160.0, 0.0], [900.0, 900.0, 0.0], [-150.0, 200.0, 0.0]])
+    pack = ObstaclePack(centers, np.tile([45.0, 45.0, 220.0], (K, 1)), np.tile([1.0, 1.0, 4.0], (K, 1)),
+                        np.zeros(K), np.zeros((K, 3)))
+    uav = UavState(6.0, (-420.0, -330.0, 100.0), (14.1, 14.1, 0.0), 20.0, math.radians(40.0), 0.0)
+    coeffs = np.tile([CONFIG.rho0, CONFIG.sigma0, CONFIG.theta_rad], (K, 1))
+    return trk, pack, uav, coeffs
+
+
+def test_same_seed_same_inputs_same_choice():
+    trk, pack, uav, coeffs = _encounter()
+    active = np.array([True, False, True])
+    a = RecedingHorizonOptimizer(CONFIG, LIMITS).choose(6.0, uav, trk, pack, active, coeffs)
+    b = RecedingHorizonOptimizer(CONFIG, LIMITS).choose(6.0, uav, trk, pack, active, coeffs)
+    assert a.iterations > 0, "the encounter must actually be optimised"
+    np.testing.assert_array_equal(a.coefficients, b.coefficients)
+    np.testing.assert_array_equal(a.planned_path_m, b.planned_path_m)
+    assert a.horizon_steps == b.horizon_steps
+
+
+def test_choice_is_never_worse_than_the_defaults_and_inactive_keep_them():
+    trk, pack, uav, coeffs = _encounter()
+    active = np.array([True, False, True])
+    ch = RecedingHorizonOptimizer(CONFIG, LIMITS).choose(6.0, uav, trk, pack, active, coeffs)
+    assert ch.cost <= ch.default_cost
+    np.testing.assert_array_equal(ch.coefficients[1], coeffs[1])
+    assert not ch.optimised[1]
+    assert ch.planned_path_m.shape == (ch.horizon_steps + 1, 3)
+    np.testing.assert_allclose(ch.planned_path_m[0], uav.position_m)
+    lo = np.array([0.1, 0.05, -math.pi])
+    hi = np.array([3.0, 3.0, math.pi])
+    assert np.all(ch.coefficients[ch.optimised] >= lo) and np.all(ch.coefficients[ch.optimised] <= hi)
+
+
+def test_no_active_obstacle_nothing_is_optimised():
+    trk, pack, uav, coeffs = _encounter()
+    ch = RecedingHorizonOptimizer(CONFIG, LIMITS).choose(6.0, uav, trk, pack, np.zeros(3, bool), coeffs)
+    np.testing.assert_array_equal(ch.coefficients, coeffs)
+    assert (ch.horizon_steps, ch.evaluations, ch.iterations) == (0, 0, 0)
+    assert ch.planned_path_m.shape == (0, 3)
+    assert not ch.optimised.any()
+
+
+def test_far_obstacle_without_influence_is_not_optimised():
+    trk, pack, uav, coeffs = _encounter()
+    # IFDS influence decays only as a power of Γ (1.3 km away it still bends the flow by ~8 %
+    # of V0, and is optimised); 60 km away it cannot bend the flow over the horizon.
+    pack.centers[1] = (60e3, 60e3, 0.0)
+    ch = RecedingHorizonOptimizer(CONFIG, LIMITS).choose(6.0, uav, trk, pack,
+                                                         np.array([False, True, False]), coeffs)
+    assert ch.iterations == 0 and not ch.optimised.any()
+    np.testing.assert_array_equal(ch.coefficients, coeffs)
