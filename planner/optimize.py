@@ -50,6 +50,16 @@ report and docs):
   Last cycle's optimum is a particle; it is kept unless the new best is lower by
   HYSTERESIS_REL (relative) + HYSTERESIS_ABS, and only while it is not worse than the default.
 * **Never worse than the defaults on the rollout cost**: the default set is always a particle.
+* **Real-time budget.**  One obstacle evaluation of the IFDS kernel costs ≈ 1 µs here (about
+  20 log/exp per call), so the nominal 16 × 12 × 30 × K rollouts would cost tens of ms.  Three
+  cuts keep the whole planner cycle at a mean ≈ 1.7 ms CPU on obstacle-field: (i) a full PSO
+  only every ``reoptimize_period_s`` (default one horizon step, 0.5 s) or when the active set
+  changes; between, the held choice and the defaults are re-scored (2 rollouts) on the new
+  situation and the held one is kept only while not worse; (ii) PSO rollouts carry only the
+  obstacles that bend the default/warm rollout by ≥ RELEVANCE_EPS; (iii) the PSO iterations
+  are capped by WORK_BUDGET work units (deterministic, never wall-clock) and stop early once
+  J_avoid = 0 and the best cost stalls.  ``prange`` over the 16 particles measured slower on
+  2 cores than the serial loop (thread hand-off per batch), so it is off by default.
 * **Determinism**: the PSO's Generator is ``default_rng([seed, round(time_s·1000)])``: the same
   inputs at the same time give the same choice, with no global RNG state.
 """
@@ -77,7 +87,7 @@ __all__ = [
 COLLISION_PENALTY = 1e3
 """K_c: φ(Γ) inside a surrogate (per step and obstacle), method.md §6."""
 
-AVOID_SHELL_M = 15.0
+AVOID_SHELL_M = 30.0
 """δ: depth of the penalised shell outside each surrogate (m).  The surrogate already carries
 the safety margin, so this is clearance wanted *beyond* it (see Γ_safe in the docstring)."""
 
@@ -116,7 +126,7 @@ RELEVANCE_EPS = 0.005
 """Obstacles bending the default/warm rollouts by less than 0.5 % of V0 are left out of the PSO
 rollouts (each costs ≈ 1 µs per step; they cannot change the cost)."""
 
-WORK_BUDGET = 5000
+WORK_BUDGET = 3000
 """Work units per optimisation, one unit = one rollout step of one obstacle or of the UAV
 itself (LGVF, limits, costs): bounds the PSO iterations so the slowest cycle stays inside the
 15 ms budget (measured ≈ 1–1.5 µs per unit on the 2-core machine)."""
