@@ -48,9 +48,11 @@ from planner.types import ObstacleGeometry, Shape, Vec3
 # directions, ≲ 1e-4 relative with the sample counts below) so that Γ ≤ 1 holds on all of D.
 SCALE_PAD = 1e-3
 # Directions sampled on the unit sphere for exposed points of D.
-N_DIRECTIONS = 6000
-# Rim samples of cylinders and cones (chord sag R(1 - cos(π/N)) ≈ 1e-5 R).
-N_RIM = 720
+N_DIRECTIONS = 3000
+# Newton iterations of the monotone log-space root finds (quadratic once close; 1e-15).
+NEWTON_ITERS = 14
+# Rim samples of cylinders and cones (chord sag R(1 - cos(π/N)) ≈ 4e-5 R).
+N_RIM = 360
 # Default cylinder z exponent r (method.md §4.2) and box exponent (all three axes).
 CYLINDER_R = 4.0
 BOX_P = 2.0
@@ -139,20 +141,18 @@ def superellipsoid_surface_points(axes, exps, n: int) -> np.ndarray:
     a = np.asarray(axes, float)
     e = 2.0 * np.asarray(exps, float)
     v = fibonacci_sphere(n)
-    # log Γ(ρ v) = logsumexp_k(e_k (log ρ + log|v_k/a_k|)) = 0, increasing in log ρ.
+    # log Γ(ρ v) = logsumexp_k(e_k (log ρ + log|v_k/a_k|)) = 0 is convex increasing in log ρ:
+    # Newton from the right (start where the largest term is 0) converges monotonically.
     with np.errstate(divide="ignore"):
         lv = np.log(np.abs(v) / a)
-    lo = np.full(n, -30.0)
-    hi = np.full(n, 30.0)
-    for _ in range(56):
-        mid = 0.5 * (lo + hi)
-        terms = e * (mid[:, None] + lv)
+    s = -lv.max(axis=1)
+    for _ in range(NEWTON_ITERS):
+        terms = e * (s[:, None] + lv)
         m = terms.max(axis=1)
-        lg = m + np.log(np.exp(terms - m[:, None]).sum(axis=1))
-        big = lg > 0.0
-        hi = np.where(big, mid, hi)
-        lo = np.where(big, lo, mid)
-    return v * np.exp(0.5 * (lo + hi))[:, None]
+        w = np.exp(terms - m[:, None])
+        sw = w.sum(axis=1)
+        s = s - (m + np.log(sw)) / ((w * e).sum(axis=1) / sw)
+    return v * np.exp(s)[:, None]
 
 
 def superellipsoid_unit_normals(points, axes, exps) -> np.ndarray:
@@ -212,17 +212,15 @@ def enclosure_scale(points, axes, exps) -> float:
     x = np.asarray(points, float)
     with np.errstate(divide="ignore"):
         lx = np.log(np.abs(x) / a)
-    lo = np.full(len(x), -20.0)
-    hi = np.full(len(x), 20.0)
-    for _ in range(56):
-        mid = 0.5 * (lo + hi)
-        terms = e * (lx - mid[:, None])
+    # logsumexp_k(e_k (lx_k - σ)) = 0, σ = log κ: convex decreasing, Newton from the left.
+    sig = lx.max(axis=1)
+    for _ in range(NEWTON_ITERS):
+        terms = e * (lx - sig[:, None])
         m = terms.max(axis=1)
-        lg = m + np.log(np.exp(terms - m[:, None]).sum(axis=1))
-        inside = lg <= 0.0
-        hi = np.where(inside, mid, hi)
-        lo = np.where(inside, lo, mid)
-    return float(np.exp(hi.max()))
+        w = np.exp(terms - m[:, None])
+        sw = w.sum(axis=1)
+        sig = sig + (m + np.log(sw)) / ((w * e).sum(axis=1) / sw)
+    return float(np.exp(sig.max()))
 
 
 def surrogate_from_geometry(geometry: ObstacleGeometry, safety_margin_m: float,
