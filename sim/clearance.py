@@ -7,11 +7,13 @@ against the planner's IFDS surrogate; it is negative inside.
 * cone (right circular, apex ``height_m`` above the base centre): closed form in the meridian
   half-plane: the distance to the solid of revolution equals the 2-D distance from (ρ, z) to
   its profile triangle, whose surface edges are the base and the slant (exact).
-* ellipsoid, superellipsoid: numerical projection.  A start point is the nearest of
-  N_SURFACE_SAMPLES surface samples (k-d tree); then damped projected-gradient steps
-  x ← Π(x + α (I - n̂n̂ᵀ)(y - x)) on the surface (Π: radial projection onto Γ = 1), keeping
-  the best point.  Every iterate lies on the surface, so |distance| is an upper bound that
-  converges to the exact value; measured error vs dense brute force < 1e-3 m (tests).
+* ellipsoid: Eberly's one-dimensional root (bisection), exact to rounding.
+* superellipsoid: numerical projection.  Start from the nearest of N_SURFACE_SAMPLES surface
+  samples (inside points also from their projections along each axis; powers ≤ 1 also measure
+  to the crease curve), then Newton steps on the Lagrange conditions with a damped
+  projected-gradient fallback, every iterate on the surface, best kept.  |distance| is thus an
+  upper bound that converges to the exact value; vs dense brute force it was never larger
+  (tests/test_clearance.py).
 """
 
 from __future__ import annotations
