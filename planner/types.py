@@ -210,7 +210,7 @@ class PlannerConfig:
     horizon_step_s: float = 0.5
     pso_particles: int = 16
     pso_iterations: int = 12
-    weight_track: float = 1.0
+    weight_track: float = 10.0
     weight_avoid: float = 10.0
     weight_altitude: float = 10.0
     weight_smooth: float = 0.1

@@ -7,6 +7,7 @@ every ``rate / sensor.rate_hz`` ticks and the planner every ``rate / planner.rat
 
 from __future__ import annotations
 
+import gc
 import math
 import time
 from typing import Callable
@@ -115,6 +116,11 @@ def run_scenario(scenario: Scenario, *, progress: Callable[[float], None] | None
             events.append(Event(o.spec.disappear_s, "popup-disappears", f"{o.spec.name} disappears"))
 
     termination, message = Termination.COMPLETED, ""
+    # Everything built so far (modules, JIT-compiled kernels, the aircraft) lives for the whole
+    # run: freeze it out of the collector so a full collection never scans it mid-flight.
+    # Measured: gen-2 passes of 90-105 ms landed inside planner cycles without this.
+    gc.collect()
+    gc.freeze()
     target_fix = None
     obstacle_fixes: dict = {}
     estimate = (math.nan, math.nan, math.nan)
@@ -164,6 +170,7 @@ def run_scenario(scenario: Scenario, *, progress: Callable[[float], None] | None
         if progress is not None and k % (rate * 10) == 0:
             progress(t)
 
+    gc.unfreeze()
     n = last + 1
     vehicle_hist = VehicleHistory(cols.time[:n], cols.pos[:n], cols.vel[:n], cols.airspeed[:n],
                                   cols.course[:n], cols.climb[:n], cols.att[:n], cols.tpos[:n],

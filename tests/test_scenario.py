@@ -103,7 +103,7 @@ def test_planner_defaults_are_the_planner_config_defaults(tmp_path):
     assert cfg.max_active_obstacles == 3
     assert (cfg.horizon_min_steps, cfg.horizon_max_steps, cfg.horizon_step_s) == (5, 30, 0.5)
     assert (cfg.pso_particles, cfg.pso_iterations) == (16, 12)
-    assert (cfg.weight_track, cfg.weight_avoid, cfg.weight_altitude, cfg.weight_smooth) == (1.0, 10.0, 10.0, 0.1)
+    assert (cfg.weight_track, cfg.weight_avoid, cfg.weight_altitude, cfg.weight_smooth) == (10.0, 10.0, 10.0, 0.1)
 
 
 def test_sensor_noise_reaches_the_planner_as_fix_noise(tmp_path):
