@@ -47,6 +47,9 @@ from planner.types import GRAVITY_MPS2
 from .aircraft_data import AutopilotGains, PidGains
 
 TWO_PI = 2.0 * math.pi
+SPEED_PRIORITY_DEADBAND_MPS = 2.0   # airspeed deficit tolerated before climb is traded for speed
+SPEED_PRIORITY_RAD_PER_MPS = 0.05   # climb angle given up per m/s of deficit beyond the deadband
+ALPHA_LIMIT_GAIN = 4.0              # nose-down elevator per rad of angle of attack beyond the limit
 
 
 class Pid:
@@ -94,13 +97,14 @@ class Autopilot:
 
     def __init__(self, gains: AutopilotGains, inner_rate_hz: float, *, max_bank_rad: float,
                  max_pitch_rad: float, max_climb_rad: float, max_dive_rad: float,
-                 trim_throttle: float, trim_alpha_rad: float):
+                 trim_throttle: float, trim_alpha_rad: float, max_alpha_rad: float = math.inf):
         dt_inner = 1.0 / inner_rate_hz
         dt_outer = gains.outer_divisor * dt_inner
         self.outer_divisor = gains.outer_divisor
         self.max_bank_rad = max_bank_rad
         self.max_climb_rad = max_climb_rad
         self.max_dive_rad = max_dive_rad
+        self.max_alpha_rad = max_alpha_rad
         self.roll_from_course = Pid(gains.roll_from_course, -max_bank_rad, max_bank_rad, dt_outer)
         # its bias is γ_c + trim α, so the output is the whole pitch command, clipped once
         self.trim_alpha_rad = trim_alpha_rad
@@ -147,18 +151,27 @@ class Autopilot:
         # course error > 0 means turn left, i.e. bank negative: feed the loop −e
         phi_c = rfc.update(-e_chi)
         self.bank_cmd_rad = phi_c
+        # Speed before height: with airspeed well below the command (a climbing turn at full
+        # throttle) give up climb angle, so the guidance can never fly the aircraft into a stall.
+        deficit = self.airspeed_cmd_mps - SPEED_PRIORITY_DEADBAND_MPS - airspeed_mps
+        climb_cmd = self.climb_cmd_rad
+        if deficit > 0.0:
+            climb_cmd = max(climb_cmd - SPEED_PRIORITY_RAD_PER_MPS * deficit, -self.max_dive_rad)
         pfp = self.pitch_from_flight_path
-        pfp.bias = self.climb_cmd_rad + self.trim_alpha_rad
-        self.pitch_cmd_rad = pfp.update(self.climb_cmd_rad - climb_rad)
+        pfp.bias = climb_cmd + self.trim_alpha_rad
+        self.pitch_cmd_rad = pfp.update(climb_cmd - climb_rad)
         self.throttle_norm = self.airspeed_from_throttle.update(self.airspeed_cmd_mps - airspeed_mps)
         self.q_turn_rad_s = GRAVITY_MPS2 / max(airspeed_mps, 1.0) * math.sin(phi_c) * math.tan(phi_c)
 
     def update_inner(self, roll_rad: float, pitch_rad: float, p_rad_s: float, q_rad_s: float,
-                     r_rad_s: float, beta_rad: float) -> None:
+                     r_rad_s: float, beta_rad: float, alpha_rad: float = 0.0) -> None:
         """Bank → aileron, pitch → elevator, sideslip and yaw rate → rudder (every tick)."""
         self.aileron_norm = self.aileron_from_roll.update(self.bank_cmd_rad - roll_rad, p_rad_s)
-        self.elevator_norm = -self.elevator_from_pitch.update(self.pitch_cmd_rad - pitch_rad,
-                                                              q_rad_s - self.q_turn_rad_s)
+        elevator = -self.elevator_from_pitch.update(self.pitch_cmd_rad - pitch_rad, q_rad_s - self.q_turn_rad_s)
+        if alpha_rad > self.max_alpha_rad:
+            # Angle-of-attack limiter: push the nose down (δe > 0) whatever the pitch loop asks.
+            elevator = min(1.0, elevator + ALPHA_LIMIT_GAIN * (alpha_rad - self.max_alpha_rad))
+        self.elevator_norm = elevator
         self.r_lowpass += (r_rad_s - self.r_lowpass) * self.washout_alpha
         # β > 0 (air from the right) needs the nose to the right: rudder < 0
         rudder = self.yaw_damper_gain * (r_rad_s - self.r_lowpass) - self.rudder_from_sideslip.update(beta_rad)

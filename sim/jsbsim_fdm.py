@@ -49,6 +49,7 @@ DEPARTURE_PITCH_RAD = math.radians(60.0)
 DEPARTURE_PERSIST_S = 1.0      # a gust may flick the attitude past the limit for an instant
 STALL_ALPHA_PERSIST_S = 1.0
 STALL_SPEED_FRACTION = 0.7     # airspeed this far below the stall speed is a stall at once
+ALPHA_PROTECTION_MARGIN_RAD = math.radians(8.0)  # the autopilot's alpha limiter acts this far below the stall
 STALL_ALPHA_JUMP_DEG = 2.0     # measure_envelope: a trim alpha leap this big for 0.1 m/s is the stall
 
 # MIL-F-8785C turbulence: JSBSim's severity index (probability of exceedance 1e-2, 1e-3,
@@ -303,6 +304,7 @@ class JsbsimVehicle:
             max_bank_rad=limits.max_bank_rad,
             max_pitch_rad=env.max_pitch_rad, max_climb_rad=limits.max_climb_rad, max_dive_rad=limits.max_dive_rad,
             trim_throttle=self._get_throttle(), trim_alpha_rad=trim_alpha,
+            max_alpha_rad=env.stall_alpha_rad - ALPHA_PROTECTION_MARGIN_RAD,
         )
         self.autopilot.set_command(initial.course_rad, 0.0, 0.0, initial.speed_mps)
         self._tick = 0
@@ -335,7 +337,7 @@ class JsbsimVehicle:
             self._set_throttle(ap.throttle_norm)
             for set_throttle in self._throttle_nodes:
                 set_throttle(ap.throttle_norm)
-        ap.update_inner(self._phi(), self._theta(), self._p(), self._q(), self._r(), self._beta())
+        ap.update_inner(self._phi(), self._theta(), self._p(), self._q(), self._r(), self._beta(), self._alpha())
         self._set_elevator(ap.elevator_norm)
         self._set_aileron(ap.aileron_norm)
         self._set_rudder(ap.rudder_norm)
