@@ -157,3 +157,38 @@ def test_c172p_flies_a_course_change():
     assert settle <= C172P_SETTLE_LIMIT_S, f"c172p settled in {settle:.1f} s"
     assert np.abs(flight.position_m[:, 2] - 500.0).max() <= 2 * HEIGHT_BAND_M
     assert np.abs(flight.airspeed_mps - limits.speed_mps).max() <= 2 * AIRSPEED_BAND_MPS
+
+
+def test_alpha_limiter_pushes_the_nose_down_beyond_the_limit():
+    """The limiter that stopped the 6-DOF popup-road stall (regression: scenarios/popup-road.toml
+    flies aerosonde): beyond max_alpha the elevator moves nose-down (δe > 0) by the limiter's gain."""
+    data = load_aircraft_data("aerosonde")
+    kwargs = dict(max_bank_rad=math.radians(45.0), max_pitch_rad=math.radians(30.0), max_climb_rad=0.2,
+                  max_dive_rad=0.2, trim_throttle=0.7, trim_alpha_rad=0.1)
+    limited = Autopilot(data.gains, 120.0, max_alpha_rad=math.radians(16.0), **kwargs)
+    free = Autopilot(data.gains, 120.0, **kwargs)
+    for ap in (limited, free):
+        ap.pitch_cmd_rad = math.radians(25.0)  # the pitch loop pulls hard (nose-up: δe < 0)
+        ap.update_inner(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, alpha_rad=math.radians(26.0))
+    from sim.autopilot import ALPHA_LIMIT_GAIN
+    assert free.elevator_norm < 0.0
+    assert limited.elevator_norm == pytest.approx(
+        min(1.0, free.elevator_norm + ALPHA_LIMIT_GAIN * math.radians(10.0)))
+    below = Autopilot(data.gains, 120.0, max_alpha_rad=math.radians(16.0), **kwargs)
+    below.pitch_cmd_rad = math.radians(25.0)
+    below.update_inner(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, alpha_rad=math.radians(10.0))
+    assert below.elevator_norm == pytest.approx(free.elevator_norm)
+
+
+def test_speed_priority_gives_up_climb_when_slow():
+    data = load_aircraft_data("aerosonde")
+    ap = Autopilot(data.gains, 120.0, max_bank_rad=0.8, max_pitch_rad=0.5, max_climb_rad=0.2, max_dive_rad=0.2,
+                   trim_throttle=0.7, trim_alpha_rad=0.1)
+    ap.set_command(0.0, 0.2, 0.0, 23.0)
+    ap.update_outer(23.0, 23.0, 0.0, 0.2)   # on speed, on climb: pitch command = bias
+    on_speed = ap.pitch_cmd_rad
+    slow = Autopilot(data.gains, 120.0, max_bank_rad=0.8, max_pitch_rad=0.5, max_climb_rad=0.2, max_dive_rad=0.2,
+                     trim_throttle=0.7, trim_alpha_rad=0.1)
+    slow.set_command(0.0, 0.2, 0.0, 23.0)
+    slow.update_outer(17.0, 17.0, 0.0, 0.2)  # 6 m/s slow: 4 m/s beyond the deadband
+    assert slow.pitch_cmd_rad < on_speed - 0.15  # 0.05 rad per m/s × 4, through the pitch loop
