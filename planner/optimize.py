@@ -87,7 +87,7 @@ __all__ = [
 COLLISION_PENALTY = 1e3
 """K_c: φ(Γ) inside a surrogate (per step and obstacle), method.md §6."""
 
-AVOID_SHELL_M = 30.0
+AVOID_SHELL_M = 35.0
 """δ: depth of the penalised shell outside each surrogate (m).  The surrogate already carries
 the safety margin, so this is clearance wanted *beyond* it (see Γ_safe in the docstring)."""
 
@@ -668,7 +668,7 @@ class RecedingHorizonOptimizer:
             return OptimizerChoice(out, np.zeros((0, 3)), 0, np.zeros(K, bool), 0.0, 0.0, 0, 0)
         p0 = np.asarray(uav.position_m, float)
         if self._gamma_safe_axes is not situation.axes:
-            self._gamma_safe_all = gamma_safe_of(situation.axes, situation.exps)
+            self._gamma_safe_all = gamma_safe_of(situation.axes, situation.exps, self.config.avoid_shell_m)
             self._gamma_safe_axes = situation.axes
         sub = _Sub.of(situation, idx, self._gamma_safe_all)
         n_steps = self._horizon(p0, uav, sub)
@@ -779,7 +779,7 @@ class RecedingHorizonOptimizer:
         near = np.argsort(dist, kind="stable")[: c.max_active_obstacles]
         return horizon_steps(p0, np.asarray(uav.velocity_mps, float), sub.centers[near],
                              sub.velocities[near], extent[near], self.dt, self.V0,
-                             c.horizon_min_steps, c.horizon_max_steps)
+                             c.horizon_min_steps, c.horizon_max_steps, c.avoid_shell_m)
 
 
 @dataclass(frozen=True, slots=True, eq=False)

@@ -187,6 +187,8 @@ class PlannerConfig:
     rho0, sigma0, theta_rad : IFDS reaction coefficients ρ0, σ0, θ (fixed, or the optimiser's start).
     fix_noise_m : the sensor's per-axis fix noise, used as the EKF's R (floored at 0.1 m).
     ekf_accel_noise_mps2 : σ_a, white-noise acceleration of the EKF process model.
+    avoid_shell_m : width of the shell outside each inflated obstacle in which the optimiser's
+        avoidance cost grows (Γ_safe); also the gap of its horizon rule.
     """
 
     standoff_radius_m: float
@@ -214,6 +216,7 @@ class PlannerConfig:
     weight_avoid: float = 10.0
     weight_altitude: float = 10.0
     weight_smooth: float = 0.1
+    avoid_shell_m: float = 35.0
 
 
 @dataclass(frozen=True, slots=True)

@@ -45,7 +45,7 @@ def test_planner_config_defaults_match_the_doc():
 
 
 def test_constants_match_the_doc():
-    assert optimize.COLLISION_PENALTY == 1e3 and optimize.AVOID_SHELL_M == 30.0
+    assert optimize.COLLISION_PENALTY == 1e3 and optimize.AVOID_SHELL_M == 35.0
     assert optimize.ALTITUDE_MARGIN_M == 10.0
     assert optimize.RHO0_BOUNDS == (0.1, 3.0) and optimize.SIGMA0_BOUNDS == (0.05, 3.0)
     assert optimize.THETA_BOUNDS == (-math.pi, math.pi)
