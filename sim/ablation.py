@@ -125,7 +125,10 @@ def run_ablation(out_dir: Path, scenarios: list[Path], *, seeds: int, model: str
     rows_by_mode = {}
     for mode, sets in MODES.items():
         plan = plan_batch(scenarios, seeds=seeds, sets=sets, models=(model,))
-        outcome = run_batch(plan, out_dir / mode, workers=workers, dask=dask, resume=resume, progress=progress)
+        mode_dir = out_dir / mode
+        # A mode that never started has nothing to resume: start it.
+        outcome = run_batch(plan, mode_dir, workers=workers, dask=dask,
+                            resume=resume and (mode_dir / "batch.json").exists(), progress=progress)
         rows_by_mode[mode] = outcome.rows
     rows = summarise(rows_by_mode)
     out_dir.mkdir(parents=True, exist_ok=True)
