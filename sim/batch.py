@@ -912,11 +912,11 @@ height_m = 180.0
 [planner]
 standoff_radius_m = 150.0
 standoff_height_m = 100.0
-optimize = false
+
 """
 
 
-def bench_batch(runs: int = 8, duration_s: float = 120.0, runner: Runner = run_from_file) -> dict:
+def bench_batch(runs: int = 16, duration_s: float = 120.0, runner: Runner = run_from_file) -> dict:
     """Throughput of the process pool with 1 and 2 workers on ``runs`` runs of a generated scenario.
 
     Includes pool start-up and result collection: the overhead a user pays.  A warm-up run first

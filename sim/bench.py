@@ -7,8 +7,11 @@ Speed targets are shown here, never asserted as wall-clock bounds inside tests. 
 - ``point_mass_rtf``: simulated seconds per wall second of that scenario, point-mass;
 - ``jsbsim_bare_steps_per_s``: the demo's aircraft stepped with no autopilot or planner;
 - ``closed_loop_rtf_6dof``: the demo in 6-DOF, no recording;
-- ``closed_loop_share_of_bare``: closed-loop FDM steps per second over bare FDM steps per
-  second, measured in the same process;
+- ``closed_loop_share_of_bare``: closed-loop FDM steps per second (the aircraft flying under
+  its autopilot loops at 120 Hz, guidance commanded at 10 Hz) over bare FDM steps per second,
+  measured in the same process;
+- ``demo_share_of_bare``: the same ratio for the whole demo loop, planner (with optimisation),
+  truth, sensor and histories included; the planner takes most of that time;
 - ``rrd_cost_share``: seconds to write the demo's recording over the seconds of its run;
 - ``batch_runs_per_s_1``, ``batch_runs_per_s_2``, ``batch_scaling_2_workers``,
   ``peak_rss_mb_per_worker``: the batch engine (see sim/batch.py).
@@ -46,13 +49,14 @@ def bench_planner(path: Path = CLUTTERED_SCENARIO) -> dict[str, float]:
 
 
 def bench_6dof(path: Path = DEFAULT_SCENARIO) -> dict[str, float]:
-    from .jsbsim_fdm import bench_bare_steps_per_s
+    from .jsbsim_fdm import bench_bare_steps_per_s, bench_closed_loop_steps_per_s
     from .loop import run_scenario
     from .recording import write_recording
     from .scenario import POINT_MASS, load_scenario
 
     scenario = load_scenario(path)
     out: dict[str, float] = {}
+    run_scenario(load_scenario(path, overrides={"duration_s": 2.0}))  # JIT and data warm-up
     t0 = time.perf_counter()
     result = run_scenario(scenario)
     run_s = time.perf_counter() - t0
@@ -62,11 +66,16 @@ def bench_6dof(path: Path = DEFAULT_SCENARIO) -> dict[str, float]:
                                 standoff_height_m=scenario.planner.standoff_height_m)
     out["rrd_cost_share"] = stats.seconds / run_s
     if scenario.uav.model != POINT_MASS:
-        bare = bench_bare_steps_per_s(scenario.uav.model)
-        closed = result.metrics.sim_time_s * scenario.uav.rate_hz / run_s
+        model = scenario.uav.model
+        bare = bench_bare_steps_per_s(model)
+        closed = bench_closed_loop_steps_per_s(model)
+        demo = result.metrics.sim_time_s * scenario.uav.rate_hz / run_s
         out["jsbsim_bare_steps_per_s"] = bare
-        out["closed_loop_rtf_6dof"] = result.metrics.sim_time_s / run_s
+        out["closed_loop_steps_per_s"] = closed
         out["closed_loop_share_of_bare"] = closed / bare
+        out["closed_loop_rtf_6dof"] = result.metrics.sim_time_s / run_s
+        out["demo_share_of_bare"] = demo / bare
+        out["demo_planner_share"] = float(result.planner.planner_ms.sum() / 1e3 / run_s)
     return out
 
 
