@@ -355,6 +355,9 @@ class JsbsimVehicle:
             "rudder_norm": ap.rudder_norm,
             "alpha_rad": self._alpha(),
             "beta_rad": self._beta(),
+            # The loop logs a "limit saturated" event when these become 1.
+            "turn_saturated": float(abs(ap.bank_cmd_rad) >= ap.max_bank_rad * (1.0 - 1e-6)),
+            "throttle_saturated": float(ap.throttle_norm >= 1.0 - 1e-9),
         }
 
     # --- internals ---

@@ -26,6 +26,8 @@ from .sensor import PositionSensor
 from .vehicle import InitialCondition, Vehicle, VehicleDiverged
 from .world import ObstacleTruth, TargetTruth
 
+SATURATION_KEYS = ("turn_saturated", "altitude_saturated", "throttle_saturated")
+
 # Defaults of the point-mass model where the scenario gives no limit.
 POINT_MASS_DEFAULTS = {
     "max_bank_deg": 30.0,
@@ -121,10 +123,38 @@ def run_scenario(scenario: Scenario, *, progress: Callable[[float], None] | None
     # Measured: gen-2 passes of 90-105 ms landed inside planner cycles without this.
     gc.collect()
     gc.freeze()
+    try:
+        termination, message, last = _fly(vehicle, planner, target, sensor, moving, cols, p_rows,
+                                          events, planner_every, sensor_every, n_ticks, progress)
+    finally:
+        gc.unfreeze()
+    n = last + 1
+    vehicle_hist = VehicleHistory(cols.time[:n], cols.pos[:n], cols.vel[:n], cols.airspeed[:n],
+                                  cols.course[:n], cols.climb[:n], cols.att[:n], cols.tpos[:n],
+                                  cols.tvel[:n], cols.est[:n])
+    planner_hist = _planner_history(p_rows, names)
+    tracks, collisions = _obstacle_tracks(obstacles, vehicle_hist, events)
+    wall = time.perf_counter() - wall0
+    expect = scenario.expect
+    metrics = compute_metrics(vehicle_hist, planner_hist, tracks,
+                              standoff_radius_m=scenario.planner.standoff_radius_m,
+                              standoff_height_m=scenario.planner.standoff_height_m,
+                              settle_s=expect.settle_s, collisions=collisions, wall_time_s=wall)
+    expectations = evaluate(expect, metrics)
+    return RunResult(scenario.name, scenario.uav.model, scenario.seed, termination, message, metrics,
+                     expectations, vehicle_hist, planner_hist, tracks, tuple(sorted(events, key=lambda e: e.time_s)))
+
+
+
+def _fly(vehicle, planner, target, sensor, moving, cols, p_rows, events, planner_every, sensor_every,
+         n_ticks, progress):
+    """The tick loop; fills ``cols``, ``p_rows`` and ``events``; returns (termination, message, last tick)."""
+    rate = vehicle.rate_hz
+    termination, message = Termination.COMPLETED, ""
     target_fix = None
     obstacle_fixes: dict = {}
     estimate = (math.nan, math.nan, math.nan)
-    saturated = False
+    saturated: tuple[str, ...] = ()
     last = n_ticks - 1
     for k in range(n_ticks):
         t = k / rate
@@ -161,31 +191,17 @@ def run_scenario(scenario: Scenario, *, progress: Callable[[float], None] | None
             events.append(Event(t, "termination", f"{exc.termination.value}: {exc.message}"))
             last = k
             break
-        tel = vehicle.telemetry()
-        now_saturated = bool(tel.get("turn_saturated", 0.0) or tel.get("altitude_saturated", 0.0))
-        if now_saturated and not saturated:
-            which = [name for name in ("turn_saturated", "altitude_saturated") if tel.get(name)]
-            events.append(Event(t, "saturation", "limit saturated: " + ", ".join(which)))
-        saturated = now_saturated
+        if k % planner_every == 0:
+            # Limits are looked at once per planning cycle, not every tick: an event needs no
+            # finer time than the guidance that caused it.
+            tel = vehicle.telemetry()
+            now = tuple(name for name in SATURATION_KEYS if tel.get(name))
+            if now and now != saturated:
+                events.append(Event(t, "saturation", "limit saturated: " + ", ".join(now)))
+            saturated = now
         if progress is not None and k % (rate * 10) == 0:
             progress(t)
-
-    gc.unfreeze()
-    n = last + 1
-    vehicle_hist = VehicleHistory(cols.time[:n], cols.pos[:n], cols.vel[:n], cols.airspeed[:n],
-                                  cols.course[:n], cols.climb[:n], cols.att[:n], cols.tpos[:n],
-                                  cols.tvel[:n], cols.est[:n])
-    planner_hist = _planner_history(p_rows, names)
-    tracks, collisions = _obstacle_tracks(obstacles, vehicle_hist, events)
-    wall = time.perf_counter() - wall0
-    expect = scenario.expect
-    metrics = compute_metrics(vehicle_hist, planner_hist, tracks,
-                              standoff_radius_m=scenario.planner.standoff_radius_m,
-                              standoff_height_m=scenario.planner.standoff_height_m,
-                              settle_s=expect.settle_s, collisions=collisions, wall_time_s=wall)
-    expectations = evaluate(expect, metrics)
-    return RunResult(scenario.name, scenario.uav.model, scenario.seed, termination, message, metrics,
-                     expectations, vehicle_hist, planner_hist, tracks, tuple(sorted(events, key=lambda e: e.time_s)))
+    return termination, message, last
 
 
 def _planner_history(rows: list[tuple[float, Guidance, float]], names: tuple[str, ...]) -> PlannerHistory:
