@@ -18,6 +18,7 @@ from sim.results import (
 )
 
 VEHICLE_HZ = 120
+ROOT_SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
 PLANNER_HZ = 10
 DURATION_S = 20.0
 STANDOFF_RADIUS_M = 100.0
@@ -457,3 +458,29 @@ def test_run_that_ends_before_the_first_planning_cycle(tmp_path):
     assert temporal_rows(chunks["/world/uav"]) == 1
     assert not any(e in chunks for e in PLANNER_RATE_ENTITIES)
     assert "/plots/course_error_deg" not in chunks  # no command yet, so no error to plot
+
+
+def test_a_real_run_records_every_entity_at_its_rate(tmp_path):
+    """The loop's own RunResult (not a fabricated one): a 20 s point-mass run with a pop-up and a
+    moving obstacle records the vehicle at the log rate and the planner once per cycle."""
+    from sim.loop import run_scenario
+    from sim.scenario import load_scenario
+
+    scenario = load_scenario(ROOT_SCENARIOS / "popup-road.toml", model="point-mass",
+                             overrides={"duration_s": 20.0, "obstacles[0].appear_s": 10.0})
+    result = run_scenario(scenario)
+    path = tmp_path / "run.rrd"
+    recording.write_recording(result, path, standoff_radius_m=150.0, standoff_height_m=100.0)
+    chunks = read_chunks(path)
+    ticks = result.vehicle.time_s.size
+    assert ticks == 20 * 120 + 1
+    for entity in ("/world/uav", "/world/target/true", "/plots/standoff_error_m", "/plots/height_error_m",
+                   "/plots/airspeed_mps", "/plots/bank_deg", "/plots/course_error_deg"):
+        assert temporal_rows(chunks[entity]) == expected_log_rows(ticks, 120.0, 20.0), entity
+    # Clearance exists only while the pop-up does: from 10 s to 20 s.
+    assert temporal_rows(chunks["/plots/clearance_m/sam-site"]) in (201, 202)
+    for entity in ("/world/target/estimate", "/world/target/estimate/covariance", "/world/target/predicted",
+                   "/world/plan/guidance", "/plots/planner_ms"):
+        assert temporal_rows(chunks[entity]) == result.planner.time_s.size == 20 * 10 + 1, entity
+    shape = times_s(chunks["/world/obstacles/sam-site/shape"])
+    assert shape.min() == pytest.approx(10.0, abs=1.0 / 120.0)
