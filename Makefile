@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test bench install clean
+.PHONY: run test bench install clean clean-jit
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -23,5 +23,10 @@ test: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/flowtrack bench
 
-clean:
+clean: clean-jit
 	rm -rf $(VENV) runs .pytest_cache
+
+# numba's on-disk cache does not notice when a kernel a cached kernel calls changes in another
+# module (the optimiser's rollout calls planner/ifds.py): after editing a kernel, drop the cache.
+clean-jit:
+	find planner sim -name '*.nbi' -delete -o -name '*.nbc' -delete
