@@ -719,7 +719,6 @@ class RecedingHorizonOptimizer:
         rsub = sub.subset(keep)
         r_opt = np.searchsorted(keep, opt_local).astype(np.int64)
         r_base = np.ascontiguousarray(base_def[keep])
-        D = 3 * opt_local.size
         lower = np.tile([RHO0_BOUNDS[0], SIGMA0_BOUNDS[0], THETA_BOUNDS[0]], opt_local.size)
         upper = np.tile([RHO0_BOUNDS[1], SIGMA0_BOUNDS[1], THETA_BOUNDS[1]], opt_local.size)
         periodic = np.tile([False, False, True], opt_local.size)

@@ -15,7 +15,7 @@ from typing import Callable
 import numpy as np
 
 from planner.planner import Planner
-from planner.types import GRAVITY_MPS2, Guidance, UavLimits
+from planner.types import Guidance, UavLimits
 
 from .clearance import count_entries, signed_distance
 from .metrics import compute_metrics, evaluate

@@ -484,6 +484,7 @@ def test_real_simulator_batch_is_identical_on_one_and_two_workers(tmp_path):
     one = run_batch(plan, tmp_path / "w1", workers=1, progress=False)
     two = run_batch(plan, tmp_path / "w2", workers=2, progress=False)
     assert [r["error"] for r in one.rows] == [""] * 20, one.rows[0]["error"]
+    assert [r["error"] for r in two.rows] == [""] * 20, two.rows[0]["error"]
     assert comparable(read_rows(tmp_path / "w1" / "results.csv")) == comparable(read_rows(tmp_path / "w2" / "results.csv"))
     # the seeds matter: within a (scenario, grid point), every seed gives another noise draw
     groups = {}

@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from conftest import ROOT, SCENARIOS
+from conftest import ROOT
 
 CONTRACT_METRICS = {
     "collisions", "min_clearance_m", "min_clearance_by_obstacle_m", "standoff_error_rms_m",

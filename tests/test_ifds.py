@@ -15,7 +15,7 @@ from numba import njit
 from planner import ifds
 from planner.ifds import gamma, gamma_normal, modulated_velocity, modulated_velocity_py
 from planner.surrogate import (
-    ObstaclePack, Surrogate, pack, superellipsoid_surface_points, surrogate_from_geometry,
+    Surrogate, pack, superellipsoid_surface_points, surrogate_from_geometry,
 )
 from planner.types import ObstacleGeometry, Shape
 from sim.clearance import signed_distance
