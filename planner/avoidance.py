@@ -90,18 +90,17 @@ class Avoider:
                                  self._static_pack.yaw, velocities)
         return situation, active, tuple(estimates)
 
-    def plan(self, time_s: float, uav: UavState, target_tracker, obstacle_trackers: Mapping,
-             u: np.ndarray) -> AvoidancePlan:
+    def plan(self, time_s: float, uav: UavState, target_tracker, target_position_m: np.ndarray,
+             obstacle_trackers: Mapping, u: np.ndarray) -> AvoidancePlan:
         situation, active, estimates = self._situation(time_s, uav, obstacle_trackers)
         coeffs = np.tile(self.default_coeffs, (len(self.obstacles), 1))
         planned = np.zeros((0, 3))
         horizon = 0
-        target = target_tracker.estimate_at(time_s)
         if self.optimizer is not None and active.any():
             choice = self.optimizer.choose(time_s, uav, target_tracker, situation, active, coeffs)
             coeffs, planned, horizon = choice.coefficients, choice.planned_path_m, choice.horizon_steps
         self._pack, self._active, self.coeffs = situation, active, coeffs
-        ubar = modulated_velocity(np.asarray(uav.position_m, float), u, np.asarray(target.position_m),
+        ubar = modulated_velocity(np.asarray(uav.position_m, float), u, target_position_m,
                                   situation.centers, situation.axes, situation.exps, situation.yaw,
                                   situation.velocities, coeffs, active)
         chosen = tuple(ObstacleCoefficients(self.names[i], float(coeffs[i, 0]), float(coeffs[i, 1]),

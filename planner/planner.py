@@ -103,7 +103,7 @@ class Planner:
         horizon = 0
         obstacle_estimates: tuple = ()
         if self.avoid is not None:
-            plan = self.avoid.plan(time_s, uav, self.tracker, self.obstacle_trackers, u)
+            plan = self.avoid.plan(time_s, uav, self.tracker, tp, self.obstacle_trackers, u)
             ubar = plan.velocity_mps
             coefficients, planned, horizon = plan.coefficients, plan.planned_path_m, plan.horizon_steps
             obstacle_estimates = plan.obstacle_estimates_m
