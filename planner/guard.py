@@ -1,0 +1,205 @@
+"""Turn-feasibility guard: keep a turn-limited UAV out of the IFDS surrogates (method.md §9.13).
+
+The IFDS flow is impenetrable (no streamline enters Γ_i < 1), but a fixed-wing UAV is not a
+fluid particle: it turns at most ω_max and climbs at most γ_c.  Where the flow bends faster
+than that (a small obstacle met late, a box edge, the near-stagnation region on the upstream
+face where the fixed tangent t(θ) pushes against the flow's own lean) the UAV overruns the
+streamline and can cut into the surrogate and through the safety margin.  Measured on the
+seeded Monte Carlo of ``tests/test_ifds.py`` (point-mass 20 m/s, 30° bank, fixed (2, 2, 0)):
+8 of 800 fields collide with the flow alone; with an unlimited turn rate only 1 does.
+
+The guard is a predictive check in the spirit of the receding-horizon optimiser, but it never
+changes the coefficients:
+
+1. roll the UAV out for ``horizon_s`` along the flow under its turn, climb and altitude limits
+   (the same vehicle model as :func:`planner.optimize.rollout`);
+2. if the rollout stays outside every active surrogate, follow the flow (no intervention);
+3. otherwise try escape manoeuvres: a full-rate turn to the left or right for τ seconds
+   (τ from ``ESCAPE_TURNS_S``), then the flow again for the rest of the horizon.  The shortest
+   τ whose rollout is clear wins (on a tie the larger margin, then the side turned last time);
+4. if nothing is clear, the candidate with the largest minimum margin wins.
+
+The margin of a rollout is min over its points and the active obstacles of
+log Γ_i / (2 max(p, q, r)_i), which is ≈ log(r/a) for a point at radius r of a surrogate of
+size a: > 0 outside, 0 on the surface, < 0 inside.
+
+Original fluid of the rollout
+-----------------------------
+``FLUID_LGVF`` (the planner): the LGVF of method.md §3 towards the predicted target rows
+``tpos[j]``, ``tvel[j]`` (t_j = j·dt).  ``FLUID_SINK`` (the classic IFDS setting, used by the
+Monte Carlo test): u = V0 (P_goal − P)/‖P_goal − P‖ with the goal in ``tpos[0]``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .ifds import _gamma_normal, modulated_velocity
+from .lgvf import lgvf_kernel
+
+FLUID_SINK = 0
+FLUID_LGVF = 1
+
+# Escape turns tried, s of full-rate turn before the flow takes over again.
+ESCAPE_TURNS_S = (1.0, 2.0, 3.0, 4.5, 6.0)
+# ‖ū‖ below this × V0 holds the heading (as in the planner and the optimiser).
+STALL_SPEED_FRACTION = 1e-3
+# Default look-ahead and rollout step.  8 s at 20 m/s is 160 m, more than the distance a
+# 30°-bank turn needs to swing the course by 90° (≈ 1.6 turn radii ≈ 110 m).
+HORIZON_S = 8.0
+STEP_S = 0.2
+
+
+@njit(cache=True)
+def _margin(p, centers, axes, exps, yaw, active):
+    """min_i log Γ_i / (2 max exponent_i) over the active obstacles (+inf if none)."""
+    m = np.inf
+    for i in range(centers.shape[0]):
+        if not active[i]:
+            continue
+        lg = _gamma_normal(p, centers[i], axes[i], exps[i], yaw[i])[0]
+        e = 2.0 * max(exps[i, 0], max(exps[i, 1], exps[i, 2]))
+        v = lg / e
+        if v < m:
+            m = v
+    return m
+
+
+@njit(cache=True)
+def rollout_margin(p0, course0, climb0, turn_sign, turn_steps, n_steps, dt, V0, dpsi_max,
+                   gam_climb, gam_dive, h_min, h_max, fluid, tpos, tvel, r_d, h_star, H_s,
+                   tan_gc, orbit_sign, centers0, axes, exps, yaw, vel, coeffs, active,
+                   centers, u):
+    """Minimum margin along one rollout (see the module docstring).
+
+    Parameters
+    ----------
+    p0 : (3,) m ENU; course0, climb0 : rad — the UAV now.
+    turn_sign : +1 (left, course increasing), -1 (right) or 0; turn_steps : steps of full-rate
+        turn before the flow is followed.
+    n_steps, dt : rollout length and step (s); V0 : m/s; dpsi_max : rad per step;
+    gam_climb, gam_dive : rad (> 0); h_min, h_max : m.
+    fluid : FLUID_SINK or FLUID_LGVF; tpos, tvel : (≥ n_steps + 1, 3) predicted target (or the
+        goal in row 0 for the sink); r_d, h_star, H_s, tan_gc, orbit_sign : LGVF parameters.
+    centers0, axes, exps, yaw, vel, coeffs, active : the obstacles now (centres move as c + v t).
+    centers (K, 3), u (3,) : scratch.
+
+    Returns
+    -------
+    float — the minimum margin over rows 1..n_steps (> 0: the rollout stays outside).
+    """
+    K = centers0.shape[0]
+    p = p0.copy()
+    psi = course0
+    gmm = climb0
+    step = V0 * dt
+    worst = np.inf
+    for j in range(n_steps):
+        t = j * dt
+        for i in range(K):
+            centers[i, 0] = centers0[i, 0] + vel[i, 0] * t
+            centers[i, 1] = centers0[i, 1] + vel[i, 1] * t
+            centers[i, 2] = centers0[i, 2] + vel[i, 2] * t
+        if fluid == FLUID_SINK:
+            g0 = tpos[0, 0] - p[0]
+            g1 = tpos[0, 1] - p[1]
+            g2 = tpos[0, 2] - p[2]
+            dist = math.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
+            if dist < step:
+                break  # reached the goal
+            u[0] = V0 * g0 / dist
+            u[1] = V0 * g1 / dist
+            u[2] = V0 * g2 / dist
+            tp = tpos[0]
+        else:
+            ux, uy, uz = lgvf_kernel(p[0], p[1], p[2], tpos[j, 0], tpos[j, 1], tpos[j, 2],
+                                     tvel[j, 0], tvel[j, 1], tvel[j, 2], r_d, h_star, H_s,
+                                     tan_gc, V0, orbit_sign)
+            u[0] = ux
+            u[1] = uy
+            u[2] = uz
+            tp = tpos[j]
+        ub = modulated_velocity(p, u, tp, centers, axes, exps, yaw, vel, coeffs, active)
+        nrm = math.sqrt(ub[0] ** 2 + ub[1] ** 2 + ub[2] ** 2)
+        if nrm >= STALL_SPEED_FRACTION * V0 and nrm == nrm:
+            psi_d = math.atan2(ub[1], ub[0])
+            gam_d = math.atan2(ub[2], math.sqrt(ub[0] ** 2 + ub[1] ** 2))
+        else:
+            psi_d = psi
+            gam_d = gmm
+        if j < turn_steps:
+            psi = psi + turn_sign * dpsi_max
+        else:
+            dpsi = (psi_d - psi + math.pi) % (2.0 * math.pi) - math.pi
+            psi = psi + min(max(dpsi, -dpsi_max), dpsi_max)
+        gmm = min(max(gam_d, -gam_dive), gam_climb)
+        z = p[2]
+        if z + step * math.sin(gmm) < h_min:
+            gmm = min(gam_climb, math.asin(min(1.0, max(-1.0, (h_min - z) / step))))
+        elif z + step * math.sin(gmm) > h_max:
+            gmm = max(-gam_dive, math.asin(min(1.0, max(-1.0, (h_max - z) / step))))
+        cg = math.cos(gmm)
+        p[0] += step * cg * math.cos(psi)
+        p[1] += step * cg * math.sin(psi)
+        p[2] += step * math.sin(gmm)
+        for i in range(K):
+            centers[i, 0] = centers0[i, 0] + vel[i, 0] * (t + dt)
+            centers[i, 1] = centers0[i, 1] + vel[i, 1] * (t + dt)
+            centers[i, 2] = centers0[i, 2] + vel[i, 2] * (t + dt)
+        m = _margin(p, centers, axes, exps, yaw, active)
+        if m < worst:
+            worst = m
+    return worst
+
+
+@njit(cache=True)
+def guard_choose(p0, course0, climb0, prev_sign, n_steps, dt, V0, dpsi_max, gam_climb,
+                 gam_dive, h_min, h_max, fluid, tpos, tvel, r_d, h_star, H_s, tan_gc,
+                 orbit_sign, centers0, axes, exps, yaw, vel, coeffs, active, escape_steps):
+    """Pick follow-the-flow or an escape turn (module docstring, steps 1-4).
+
+    ``prev_sign`` is the side of the last escape (0 if none); ``escape_steps`` (E,) int are the
+    turn lengths tried, in steps of ``dt``.  Other arguments as in :func:`rollout_margin`.
+
+    Returns
+    -------
+    (sign, turn_steps, flow_margin, chosen_margin) — sign 0 means follow the flow.
+    """
+    K = centers0.shape[0]
+    centers = np.empty((K, 3))
+    u = np.empty(3)
+    flow = rollout_margin(p0, course0, climb0, 0.0, 0, n_steps, dt, V0, dpsi_max, gam_climb,
+                          gam_dive, h_min, h_max, fluid, tpos, tvel, r_d, h_star, H_s, tan_gc,
+                          orbit_sign, centers0, axes, exps, yaw, vel, coeffs, active, centers, u)
+    if flow > 0.0:
+        return 0, 0, flow, flow
+    best_sign = 0
+    best_steps = 0
+    best = flow
+    first = 1.0 if prev_sign >= 0 else -1.0
+    for k in range(escape_steps.shape[0]):
+        n_turn = min(escape_steps[k], n_steps)
+        m_first = rollout_margin(p0, course0, climb0, first, n_turn, n_steps, dt, V0, dpsi_max,
+                                 gam_climb, gam_dive, h_min, h_max, fluid, tpos, tvel, r_d,
+                                 h_star, H_s, tan_gc, orbit_sign, centers0, axes, exps, yaw, vel,
+                                 coeffs, active, centers, u)
+        m_other = rollout_margin(p0, course0, climb0, -first, n_turn, n_steps, dt, V0, dpsi_max,
+                                 gam_climb, gam_dive, h_min, h_max, fluid, tpos, tvel, r_d,
+                                 h_star, H_s, tan_gc, orbit_sign, centers0, axes, exps, yaw, vel,
+                                 coeffs, active, centers, u)
+        # Hysteresis against left-right chatter: after an escape, its side wins whenever it is
+        # clear; otherwise (or with no previous escape) the larger margin wins.
+        if prev_sign != 0 and m_first > 0.0:
+            s, m = first, m_first
+        elif m_first >= m_other:
+            s, m = first, m_first
+        else:
+            s, m = -first, m_other
+        if m > best:
+            best, best_sign, best_steps = m, int(s), n_turn
+        if m > 0.0:
+            break  # shortest clear escape
+    return best_sign, best_steps, flow, best
