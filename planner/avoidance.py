@@ -15,12 +15,16 @@ optimiser when ``optimize`` is on; all others use the fixed coefficients of the 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
+from .guard import FLUID_LGVF, TurnGuard
 from .ifds import modulated_velocity
+from .lgvf import orbit_sign_of
+from .optimize import target_path
 from .surrogate import ObstaclePack, pack, surrogate_from_geometry
 from .types import KnownObstacle, ObstacleCoefficients, PlannerConfig, UavLimits, UavState, Vec3
 
@@ -30,7 +34,9 @@ class AvoidancePlan:
     """One cycle's avoidance decision.
 
     ``velocity_mps`` (3,) ū; ``planned_path_m`` (M, 3) the rollout of the chosen coefficients
-    (empty when nothing was optimised); ``active`` (K,) bool in obstacle order.
+    (empty when nothing was optimised); ``active`` (K,) bool in obstacle order;
+    ``escape_turn`` the turn-feasibility guard's decision: +1 full-rate left turn, -1 right,
+    0 follow ū (planner.guard).
     """
 
     velocity_mps: np.ndarray
@@ -39,6 +45,7 @@ class AvoidancePlan:
     horizon_steps: int
     obstacle_estimates_m: tuple[tuple[str, Vec3], ...]
     active: np.ndarray
+    escape_turn: int = 0
 
 
 class Avoider:
@@ -61,6 +68,10 @@ class Avoider:
             from .optimize import RecedingHorizonOptimizer
 
             self.optimizer = RecedingHorizonOptimizer(config, limits)
+        self.guard = TurnGuard(limits) if config.turn_guard else None
+        self._lgvf = (config.standoff_radius_m, config.standoff_height_m, config.height_scale_m,
+                      math.tan(min(limits.max_climb_rad, limits.max_dive_rad)),
+                      orbit_sign_of(config.orbit))
         # Compile (or load from numba's cache) the kernel now, so no cycle pays for it.
         modulated_velocity(np.zeros(3), np.array([1.0, 0.0, 0.0]), np.ones(3), base.centers, base.axes,
                            base.exps, base.yaw, base.velocities, self.coeffs, self._active)
@@ -103,9 +114,15 @@ class Avoider:
         ubar = modulated_velocity(np.asarray(uav.position_m, float), u, target_position_m,
                                   situation.centers, situation.axes, situation.exps, situation.yaw,
                                   situation.velocities, coeffs, active)
+        escape = 0
+        if self.guard is not None and active.any():
+            g = self.guard
+            tpos, tvel = target_path(target_tracker.estimate_at(time_s), g.n_steps, g.dt)
+            escape = g.check(uav.position_m, uav.course_rad, uav.climb_rad, FLUID_LGVF, tpos, tvel,
+                             self._lgvf, situation, coeffs, active).sign
         chosen = tuple(ObstacleCoefficients(self.names[i], float(coeffs[i, 0]), float(coeffs[i, 1]),
                                             float(coeffs[i, 2])) for i in np.flatnonzero(active))
-        return AvoidancePlan(ubar, chosen, planned, horizon, estimates, active)
+        return AvoidancePlan(ubar, chosen, planned, horizon, estimates, active, escape)
 
     def velocity_at(self, position: np.ndarray, target_p: np.ndarray, target_v: np.ndarray, dt_s: float,
                     field) -> np.ndarray:

@@ -11,11 +11,12 @@ seeded Monte Carlo of ``tests/test_ifds.py`` (point-mass 20 m/s, 30° bank, fixe
 The guard is a predictive check in the spirit of the receding-horizon optimiser, but it never
 changes the coefficients:
 
-1. roll the UAV out for ``horizon_s`` along the flow under its turn, climb and altitude limits
-   (the same vehicle model as :func:`planner.optimize.rollout`);
+1. roll the UAV out for the look-ahead (``HORIZON_T90``) along the flow under its turn, climb and altitude limits
+   (the same vehicle model as :func:`planner.optimize.rollout`), every planner cycle;
 2. if the rollout stays outside every active surrogate, follow the flow (no intervention);
+   when no surrogate is within reach of the look-ahead at all, no rollout is flown;
 3. otherwise try escape manoeuvres: a full-rate turn to the left or right for τ seconds
-   (τ from ``ESCAPE_TURNS_S``), then the flow again for the rest of the horizon.  The shortest
+   (τ from ``ESCAPE_T90``), then the flow again for the rest of the horizon.  The shortest
    τ whose rollout is clear wins (on a tie the larger margin, then the side turned last time);
 4. if nothing is clear, the candidate with the largest minimum margin wins.
 
@@ -33,24 +34,28 @@ Monte Carlo test): u = V0 (P_goal − P)/‖P_goal − P‖ with the goal in ``t
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
 
 from .ifds import _gamma_normal, modulated_velocity
 from .lgvf import lgvf_kernel
+from .types import UavLimits
 
 FLUID_SINK = 0
 FLUID_LGVF = 1
 
-# Escape turns tried, s of full-rate turn before the flow takes over again.
-ESCAPE_TURNS_S = (1.0, 2.0, 3.0, 4.5, 6.0)
+# Times are in units of T90 = (π/2)/ω_max, the time a full-rate turn takes to swing the course
+# by 90° (5.5 s at 20 m/s and 30° bank).  Look-ahead: 1.5 T90 (8.3 s, 167 m there), longer
+# than the 90° swing itself, so a threat is seen while a turn away is still possible.
+HORIZON_T90 = 1.5
+# Escape turns tried, in T90: full-rate turn for this long, then the flow again.
+ESCAPE_T90 = (0.2, 0.4, 0.6, 0.8, 1.1)
+# Rollout step, s (4 m at 20 m/s: well inside a 10 m safety margin).
+STEP_S = 0.2
 # ‖ū‖ below this × V0 holds the heading (as in the planner and the optimiser).
 STALL_SPEED_FRACTION = 1e-3
-# Default look-ahead and rollout step.  8 s at 20 m/s is 160 m, more than the distance a
-# 30°-bank turn needs to swing the course by 90° (≈ 1.6 turn radii ≈ 110 m).
-HORIZON_S = 8.0
-STEP_S = 0.2
 
 
 @njit(cache=True)
@@ -169,6 +174,23 @@ def guard_choose(p0, course0, climb0, prev_sign, n_steps, dt, V0, dpsi_max, gam_
     (sign, turn_steps, flow_margin, chosen_margin) — sign 0 means follow the flow.
     """
     K = centers0.shape[0]
+    # Nothing can be reached within the horizon: no rollout needed.  A surrogate lies within
+    # the box of its semi-axes, so its surface is at least ‖P − P_i‖ − ‖(a, b, c)‖ away.
+    reach = V0 * dt * (n_steps + 1)
+    near = False
+    for i in range(K):
+        if not active[i]:
+            continue
+        dx = p0[0] - centers0[i, 0]
+        dy = p0[1] - centers0[i, 1]
+        dz = p0[2] - centers0[i, 2]
+        size = math.sqrt(axes[i, 0] ** 2 + axes[i, 1] ** 2 + axes[i, 2] ** 2)
+        drift = math.sqrt(vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2) * dt * n_steps
+        if math.sqrt(dx * dx + dy * dy + dz * dz) - size - drift <= reach:
+            near = True
+            break
+    if not near:
+        return 0, 0, np.inf, np.inf
     centers = np.empty((K, 3))
     u = np.empty(3)
     flow = rollout_margin(p0, course0, climb0, 0.0, 0, n_steps, dt, V0, dpsi_max, gam_climb,
@@ -203,3 +225,52 @@ def guard_choose(p0, course0, climb0, prev_sign, n_steps, dt, V0, dpsi_max, gam_
         if m > 0.0:
             break  # shortest clear escape
     return best_sign, best_steps, flow, best
+
+
+@dataclass(frozen=True, slots=True)
+class GuardDecision:
+    """One cycle's guard decision: ``sign`` +1 turn left, -1 turn right at the full rate,
+    0 follow the flow; ``flow_margin`` and ``margin`` the rollout margins of the flow and of
+    the chosen manoeuvre (see the module docstring)."""
+
+    sign: int
+    flow_margin: float
+    margin: float
+
+
+class TurnGuard:
+    """The guard of one UAV (keeps the side of its last escape, for hysteresis).
+
+    Parameters
+    ----------
+    limits : the UAV's envelope (speed, turn rate from the bank limit, climb, altitude band).
+    """
+
+    def __init__(self, limits: UavLimits):
+        self.limits = limits
+        self.dt = STEP_S
+        t90 = 0.5 * math.pi / limits.max_turn_rate_rad_s
+        self.n_steps = max(1, int(round(HORIZON_T90 * t90 / STEP_S)))
+        self.escape_steps = np.array([max(1, int(round(f * t90 / STEP_S))) for f in ESCAPE_T90],
+                                     dtype=np.int64)
+        self.dpsi_max = limits.max_turn_rate_rad_s * STEP_S
+        self.prev_sign = 0
+
+    def check(self, position_m, course_rad: float, climb_rad: float, fluid: int,
+              tpos: np.ndarray, tvel: np.ndarray, lgvf: tuple[float, float, float, float, float],
+              pack, coeffs: np.ndarray, active: np.ndarray) -> GuardDecision:
+        """Decide this cycle.  ``tpos``/``tvel`` (n_steps + 1, 3) predicted target at
+        t_j = j·dt (``dt`` = :data:`STEP_S`), or the goal in row 0 for ``FLUID_SINK``;
+        ``lgvf`` = (r_d, h*, H_s, tan γ_c, orbit sign); ``pack`` the obstacle surrogates now."""
+        lim = self.limits
+        r_d, h_star, H_s, tan_gc, orbit_sign = lgvf
+        sign, _, flow, best = guard_choose(
+            np.asarray(position_m, float), float(course_rad), float(climb_rad), self.prev_sign,
+            self.n_steps, self.dt, float(lim.speed_mps), self.dpsi_max, float(lim.max_climb_rad),
+            float(lim.max_dive_rad), float(lim.min_altitude_m), float(lim.max_altitude_m), fluid,
+            tpos, tvel, float(r_d), float(h_star), float(H_s), float(tan_gc), float(orbit_sign),
+            pack.centers, pack.axes, pack.exps, pack.yaw, pack.velocities, coeffs,
+            np.ascontiguousarray(active, dtype=np.bool_), self.escape_steps)
+        if sign != 0:
+            self.prev_sign = int(sign)
+        return GuardDecision(int(sign), float(flow), float(best))

@@ -35,6 +35,9 @@ from .types import (
     wrap_pi,
 )
 
+# An escape turn commands the course this far ahead of the UAV's, on the turn's side: enough
+# to saturate the course loops at the full turn rate for a whole planner cycle.
+ESCAPE_LEAD_RAD = math.pi / 4
 STALL_SPEED_FRACTION = 1e-3   # ‖ū‖ below this × V0: keep the previous direction (pitfall 1)
 FEEDFORWARD_STEP_S = 0.5      # look-ahead of the course-rate central difference
 PREDICTION_STEPS = 10         # target path shown in diagnostics: 10 × horizon_step_s ahead
@@ -102,11 +105,13 @@ class Planner:
         planned = np.zeros((0, 3))
         horizon = 0
         obstacle_estimates: tuple = ()
+        escape = 0
         if self.avoid is not None:
             plan = self.avoid.plan(time_s, uav, self.tracker, tp, self.obstacle_trackers, u)
             ubar = plan.velocity_mps
             coefficients, planned, horizon = plan.coefficients, plan.planned_path_m, plan.horizon_steps
             obstacle_estimates = plan.obstacle_estimates_m
+            escape = plan.escape_turn
             step = ubar / max(float(np.linalg.norm(ubar)), 1e-12) * v0 * FEEDFORWARD_STEP_S
             ahead = self.avoid.velocity_at(position + step, tp + tv * FEEDFORWARD_STEP_S, tv,
                                            FEEDFORWARD_STEP_S, self._field)
@@ -120,8 +125,8 @@ class Planner:
             target_position_m=est.position_m, target_velocity_mps=est.velocity_mps,
             target_position_cov_m2=est.position_cov_m2, predicted_target_m=predicted,
             planned_path_m=planned, lgvf_velocity_mps=_vec(u), coefficients=coefficients,
-            horizon_steps=horizon, obstacle_estimates_m=obstacle_estimates)
-        return self._guidance(time_s, uav, ubar, course_rate, diagnostics)
+            horizon_steps=horizon, obstacle_estimates_m=obstacle_estimates, escape_turn=escape)
+        return self._guidance(time_s, uav, ubar, course_rate, diagnostics, escape)
 
     def _course_rate(self, now: np.ndarray, ahead: np.ndarray) -> float:
         """Forward difference of the course along the flow, limited to the UAV's turn rate."""
@@ -132,7 +137,10 @@ class Planner:
         return max(-limit, min(limit, rate))
 
     def _guidance(self, time_s: float, uav: UavState, velocity: np.ndarray, course_rate: float,
-                  diagnostics: PlannerDiagnostics | None) -> Guidance:
+                  diagnostics: PlannerDiagnostics | None, escape: int = 0) -> Guidance:
+        """Guidance along ``velocity``; ``escape`` ±1 (the turn guard) commands a full-rate
+        turn to the left/right instead: the course ESCAPE_LEAD_RAD ahead of the UAV's own on
+        that side, fed forward at the full turn rate, with the climb of ``velocity``."""
         v0 = self.limits.speed_mps
         norm = float(np.linalg.norm(velocity))
         if norm < STALL_SPEED_FRACTION * v0 or not math.isfinite(norm):
@@ -144,6 +152,9 @@ class Planner:
         course = math.atan2(direction[1], direction[0])
         climb = math.atan2(direction[2], math.hypot(direction[0], direction[1]))
         lim = self.limits
+        if escape != 0:
+            course = wrap_pi(uav.course_rad + escape * ESCAPE_LEAD_RAD)
+            course_rate = escape * lim.max_turn_rate_rad_s
         climb = max(-lim.max_dive_rad, min(lim.max_climb_rad, climb))
         # Altitude band (method.md §5): never command flight out of [min, max].
         if uav.position_m[2] <= lim.min_altitude_m:

@@ -189,6 +189,7 @@ class PlannerConfig:
     ekf_accel_noise_mps2 : σ_a, white-noise acceleration of the EKF process model.
     avoid_shell_m : width of the shell outside each inflated obstacle in which the optimiser's
         avoidance cost grows (Γ_safe); also the gap of its horizon rule.
+    turn_guard : run the turn-feasibility guard (planner.guard) after the IFDS each cycle.
     """
 
     standoff_radius_m: float
@@ -217,6 +218,7 @@ class PlannerConfig:
     weight_altitude: float = 10.0
     weight_smooth: float = 0.1
     avoid_shell_m: float = 35.0
+    turn_guard: bool = True
 
 
 @dataclass(frozen=True, slots=True)
@@ -246,6 +248,7 @@ class PlannerDiagnostics:
     coefficients: tuple[ObstacleCoefficients, ...] = ()
     horizon_steps: int = 0
     obstacle_estimates_m: tuple[tuple[str, Vec3], ...] = ()
+    escape_turn: int = 0
 
 
 @dataclass(frozen=True, slots=True, eq=False)

@@ -1,8 +1,10 @@
-"""``flowtrack ablate``: every obstacle scenario in three planner modes over many seeds.
+"""``flowtrack ablate``: every obstacle scenario in four planner modes over many seeds.
 
-Modes (method.md §8.3 ablations i–iii):
+Modes (method.md §8.3 ablations i–iii, plus the turn guard of docs/method.md §6.7):
 
 - ``lgvf``: pure LGVF, no avoidance (``planner.avoidance = "none"``);
+- ``ifds-flow``: IFDS with the scenario's fixed coefficients and no turn guard
+  (``planner.optimize = false``, ``planner.turn_guard = false``): the flow alone;
 - ``ifds-fixed``: IFDS with the scenario's fixed coefficients (``planner.optimize = false``);
 - ``ifds-optimised``: IFDS with the receding-horizon optimisation (``planner.optimize = true``).
 
@@ -29,6 +31,7 @@ from .scenario import load_scenario
 
 MODES: dict[str, tuple[tuple[str, object], ...]] = {
     "lgvf": (("planner.avoidance", "none"),),
+    "ifds-flow": (("planner.avoidance", "ifds"), ("planner.optimize", False), ("planner.turn_guard", False)),
     "ifds-fixed": (("planner.avoidance", "ifds"), ("planner.optimize", False)),
     "ifds-optimised": (("planner.avoidance", "ifds"), ("planner.optimize", True)),
 }
@@ -155,9 +158,9 @@ def ablate_handler(args: argparse.Namespace) -> int:
 
 
 def register_cli(subparsers) -> None:
-    p = subparsers.add_parser("ablate", help="every obstacle scenario in three planner modes over many seeds",
-                              description=__doc__.split("\n\n")[0] + " Modes: lgvf (no avoidance), ifds-fixed, "
-                              "ifds-optimised; one batch per mode in DIR/<mode>/.")
+    p = subparsers.add_parser("ablate", help="every obstacle scenario in four planner modes over many seeds",
+                              description=__doc__.split("\n\n")[0] + " Modes: lgvf (no avoidance), ifds-flow (fixed, "
+                              "no turn guard), ifds-fixed, ifds-optimised; one batch per mode in DIR/<mode>/.")
     p.add_argument("scenarios", nargs="*", help="scenario files (default: every scenario with obstacles)")
     p.add_argument("--seeds", type=int, default=10, help="seeds per scenario and mode (default 10)")
     p.add_argument("--model", default="point-mass", help="model to fly (default point-mass)")

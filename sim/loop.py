@@ -155,6 +155,7 @@ def _fly(vehicle, planner, target, sensor, moving, cols, p_rows, events, planner
     obstacle_fixes: dict = {}
     estimate = (math.nan, math.nan, math.nan)
     saturated: tuple[str, ...] = ()
+    escaping = 0
     last = n_ticks - 1
     for k in range(n_ticks):
         t = k / rate
@@ -172,6 +173,13 @@ def _fly(vehicle, planner, target, sensor, moving, cols, p_rows, events, planner
             p_rows.append((t, guidance, ms))
             if guidance.diagnostics is not None:
                 estimate = guidance.diagnostics.target_position_m
+                escape = guidance.diagnostics.escape_turn
+                if escape != escaping:
+                    if escape:
+                        side = "left" if escape > 0 else "right"
+                        events.append(Event(t, "turn_guard", f"escape turn to the {side}: the "
+                                            "avoidance flow would enter an inflated obstacle"))
+                    escaping = escape
         cols.time[k] = t
         cols.pos[k] = state.position_m
         cols.vel[k] = state.velocity_mps
@@ -211,6 +219,7 @@ def _planner_history(rows: list[tuple[float, Guidance, float]], names: tuple[str
     est = np.full((n, 3), np.nan)
     cov = np.full((n, 3, 3), np.nan)
     horizon = np.zeros(n, int)
+    escape = np.zeros(n, int)
     paths, predicted = [], []
     for r, (_, g, _) in enumerate(rows):
         d = g.diagnostics
@@ -221,6 +230,7 @@ def _planner_history(rows: list[tuple[float, Guidance, float]], names: tuple[str
         est[r] = d.target_position_m
         cov[r] = d.target_position_cov_m2
         horizon[r] = d.horizon_steps
+        escape[r] = d.escape_turn
         for c in d.coefficients:
             coeffs[r, index[c.name]] = (c.rho0, c.sigma0, c.theta_rad)
         paths.append(d.planned_path_m)
@@ -234,7 +244,7 @@ def _planner_history(rows: list[tuple[float, Guidance, float]], names: tuple[str
         target_estimate_m=est, target_cov_m2=cov,
         planner_ms=np.array([r[2] for r in rows]),
         horizon_steps=horizon, coefficients=coeffs, obstacle_names=names,
-        planned_paths_m=paths, predicted_target_m=predicted,
+        planned_paths_m=paths, predicted_target_m=predicted, escape_turn=escape,
     )
 
 

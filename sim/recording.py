@@ -80,6 +80,7 @@ _PLAN_COLOR = (80, 180, 240)
 _EVENT_LEVELS = {
     "collision": rr.TextLogLevel.ERROR,
     "saturation": rr.TextLogLevel.WARN,
+    "turn_guard": rr.TextLogLevel.WARN,
     "popup-appears": rr.TextLogLevel.INFO,
     "popup-disappears": rr.TextLogLevel.INFO,
 }
@@ -493,6 +494,9 @@ def _write_series(w: _Writer, result: RunResult, t_all, idx, standoff_radius_m, 
             w.scalars(f"plots/sigma0/{name}", tp, coeff[:, j, 1], f"σ0 {name}")
             w.scalars(f"plots/theta_deg/{name}", tp, np.degrees(coeff[:, j, 2]), f"θ {name} (deg)")
     w.scalars("plots/planner_ms", tp, np.asarray(plan.planner_ms, dtype=float), "planner (ms)")
+    if tp.size and plan.escape_turn is not None and np.any(plan.escape_turn):
+        w.scalars("plots/turn_guard", tp, np.asarray(plan.escape_turn, dtype=float),
+                  "escape turn (+1 left, -1 right)")
 
 
 def _write_events(w: _Writer, result: RunResult) -> None:

@@ -45,7 +45,8 @@ class PlannerHistory:
 
     ``coefficients`` has shape (N, K, 3): (ρ0, σ0, θ) per obstacle in ``obstacle_names`` order
     (NaN where an obstacle was not active).  ``planned_paths_m`` and ``predicted_target_m`` are
-    lists of (M_i, 3) arrays, one per cycle.
+    lists of (M_i, 3) arrays, one per cycle.  ``escape_turn`` (N,) int: the turn guard's
+    decision (+1 left, -1 right, 0 none; planner.guard).
     """
 
     time_s: np.ndarray
@@ -61,6 +62,7 @@ class PlannerHistory:
     obstacle_names: tuple[str, ...]
     planned_paths_m: list
     predicted_target_m: list
+    escape_turn: np.ndarray | None = None
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -84,7 +86,8 @@ class ObstacleTrack:
 @dataclass(frozen=True, slots=True)
 class Event:
     time_s: float
-    kind: str  # "popup-appears", "popup-disappears", "collision", "saturation", "termination"
+    kind: str  # "popup-appears", "popup-disappears", "collision", "saturation", "turn_guard",
+    #            "termination"
     message: str
 
 

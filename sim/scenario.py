@@ -481,6 +481,7 @@ def _planner(t: _Table, sensor: SensorSpec) -> PlannerConfig:
         weight_altitude=t.number("weight_altitude", default=d.weight_altitude, ge=0.0),
         weight_smooth=t.number("weight_smooth", default=d.weight_smooth, ge=0.0),
         avoid_shell_m=t.number("avoid_shell_m", default=d.avoid_shell_m, gt=0.0),
+        turn_guard=t.boolean("turn_guard", default=d.turn_guard),
     )
     if cfg.horizon_max_steps < cfg.horizon_min_steps:
         t.fail(t.key("horizon_max_steps"), f"must be >= horizon_min_steps ({cfg.horizon_min_steps}), "

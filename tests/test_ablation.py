@@ -32,8 +32,9 @@ def test_error_rows_are_counted_not_averaged():
     assert r.runs == 2 and r.errors == 1 and r.standoff_error_rms_m == 10.0
 
 
-def test_three_modes_and_every_obstacle_scenario():
-    assert list(MODES) == ["lgvf", "ifds-fixed", "ifds-optimised"]
+def test_four_modes_and_every_obstacle_scenario():
+    assert list(MODES) == ["lgvf", "ifds-flow", "ifds-fixed", "ifds-optimised"]
+    assert ("planner.turn_guard", False) in MODES["ifds-flow"]
     names = {p.stem for p in obstacle_scenarios()}
     assert {"circle-cutter", "obstacle-field", "moving-threat", "popup-road"} <= names
     assert "track-stationary" not in names

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from planner import estimation, ifds, lgvf, optimize
+from planner import estimation, guard, ifds, lgvf, optimize
 from planner import planner as planner_module
 from planner.planner import Planner
 from planner.surrogate import SCALE_PAD, surrogate_from_geometry
@@ -45,6 +45,9 @@ def test_planner_config_defaults_match_the_doc():
 
 
 def test_constants_match_the_doc():
+    assert (guard.HORIZON_T90, guard.ESCAPE_T90, guard.STEP_S) == (1.5, (0.2, 0.4, 0.6, 0.8, 1.1), 0.2)
+    assert planner_module.ESCAPE_LEAD_RAD == math.pi / 4
+    assert PlannerConfig(standoff_radius_m=150.0, standoff_height_m=100.0).turn_guard is True
     assert optimize.COLLISION_PENALTY == 1e3 and optimize.AVOID_SHELL_M == 35.0
     assert optimize.ALTITUDE_MARGIN_M == 10.0
     assert optimize.RHO0_BOUNDS == (0.1, 3.0) and optimize.SIGMA0_BOUNDS == (0.05, 3.0)

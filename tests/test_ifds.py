@@ -1,6 +1,7 @@
 """Property tests of the IFDS kernels (planner/ifds.py) and surrogates (planner/surrogate.py).
 
-Run ``.venv/bin/python tests/test_ifds.py`` for the speed bench and the Monte Carlo report.
+Run ``.venv/bin/python tests/test_ifds.py [SEED ...]`` for the speed bench and the Monte Carlo
+report (flow alone and with the turn guard, per seed).
 """
 
 from __future__ import annotations
@@ -13,11 +14,12 @@ import pytest
 from numba import njit
 
 from planner import ifds
+from planner.guard import FLUID_SINK, TurnGuard, guard_choose
 from planner.ifds import gamma, gamma_normal, modulated_velocity, modulated_velocity_py
 from planner.surrogate import (
     Surrogate, pack, superellipsoid_surface_points, surrogate_from_geometry,
 )
-from planner.types import ObstacleGeometry, Shape
+from planner.types import ObstacleGeometry, Shape, UavLimits
 from sim.clearance import signed_distance
 
 # Impenetrability is algebraically exact; what remains is rounding of O(10) flops on values of
@@ -304,28 +306,42 @@ def test_weights_are_a_partition_of_unity_and_favour_the_nearest():
 MC_FIELDS = 200
 MC_SPEED_MPS = 20.0
 MC_DT_S = 0.05
-MC_TURN_RATE = 9.80665 * math.tan(math.radians(30.0)) / MC_SPEED_MPS
+MC_BANK_RAD = math.radians(30.0)
+MC_TURN_RATE = 9.80665 * math.tan(MC_BANK_RAD) / MC_SPEED_MPS
 MC_GAMMA_MAX = math.radians(15.0)
 MC_COEFFS = (2.0, 2.0, 0.0)
-# Measured with these fixed coefficients (seed 2015): 2 of 200 fields collide (a box corner and
-# an ellipsoid next to a neighbour): the surrogate flow is impenetrable, but the turn-rate and
-# climb limited point mass cannot follow it (pitfalls 13, 16); (1, 1, 0) gave 7, (3, 3, 0) 1.
-# The goal is 0 (receding-horizon θ/ρ0, §6); this bound only pins a regression.
-MC_MAX_COLLIDING_FIELDS = 2
-# 3 of 200 fields time out (200 s) circling in a trap between close obstacles (pitfall 11).
+MC_LIMITS = UavLimits(MC_SPEED_MPS, MC_BANK_RAD, MC_GAMMA_MAX, MC_GAMMA_MAX, -1e9, 1e9)
+# The guard decides every planner cycle (0.2 s here, 5 Hz; the scenarios plan at 10 Hz).
+MC_GUARD_EVERY = 4
+# Measured with these fixed coefficients, seeds 2015, 7, 11, 3 (200 fields each): the flow
+# alone collides in 2, 2, 2, 2 fields (turn-rate limited overruns at box edges and near the
+# upstream stagnation region; one wedge between overlapping surrogates); with the turn guard
+# in 0, 0, 0, 0, the guard acting in 1-3 % of the fields.
+MC_MAX_GUARD_FIELD_FRACTION = 0.1
+# 1-3 of 200 fields time out (200 s) circling in a trap between close obstacles (pitfall 11).
 MC_MIN_REACHED_FRACTION = 0.98
 
 
 @njit(cache=True)
 def _fly(start, goal, centers, axes, exps, yaw, vels, coeffs, active, n_steps, dt, speed,
-         turn_rate, gamma_max):
+         turn_rate, gamma_max, guard_every, guard_steps, guard_dt, escape_steps):
+    """Point mass at constant speed following ū (turn-rate and climb limited).  Every
+    ``guard_every`` steps the turn guard (planner.guard, sink fluid towards ``goal``) may
+    replace ū by a full-rate escape turn; ``guard_every`` = 0 flies the flow alone.
+    Returns the path and the number of guard decisions that were escapes."""
     path = np.empty((n_steps + 1, 3))
     p = start.copy()
     d = goal - p
     psi = math.atan2(d[1], d[0])
     gam = 0.0
     u = np.empty(3)
+    tpos = np.empty((1, 3))
+    tpos[0] = goal
+    sign = 0
+    prev = 0
+    n_escapes = 0
     n_done = n_steps
+    step = turn_rate * dt
     for k in range(n_steps):
         path[k] = p
         d = goal - p
@@ -333,6 +349,14 @@ def _fly(start, goal, centers, axes, exps, yaw, vels, coeffs, active, n_steps, d
         if dist < 2.0 * speed * dt:
             n_done = k
             break
+        if guard_every > 0 and k % guard_every == 0:
+            sign = guard_choose(p, psi, gam, prev, guard_steps, guard_dt, speed,
+                                turn_rate * guard_dt, gamma_max, gamma_max, -1e9, 1e9,
+                                FLUID_SINK, tpos, tpos, 0.0, 0.0, 1.0, 0.0, 1.0, centers, axes,
+                                exps, yaw, vels, coeffs, active, escape_steps)[0]
+            if sign != 0:
+                prev = sign
+                n_escapes += 1
         for j in range(3):
             u[j] = speed * d[j] / dist
         ub = modulated_velocity(p, u, goal, centers, axes, exps, yaw, vels, coeffs, active)
@@ -341,14 +365,17 @@ def _fly(start, goal, centers, axes, exps, yaw, vels, coeffs, active, n_steps, d
             psi_d = math.atan2(ub[1], ub[0])
             gam_d = math.atan2(ub[2], math.sqrt(ub[0] ** 2 + ub[1] ** 2))
             dpsi = (psi_d - psi + math.pi) % (2.0 * math.pi) - math.pi
-            step = turn_rate * dt
-            psi += min(max(dpsi, -step), step)
             gam = min(max(gam_d, -gamma_max), gamma_max)
+        else:
+            dpsi = 0.0
+        if sign != 0:
+            dpsi = sign * step
+        psi += min(max(dpsi, -step), step)
         p[0] += speed * dt * math.cos(gam) * math.cos(psi)
         p[1] += speed * dt * math.cos(gam) * math.sin(psi)
         p[2] += speed * dt * math.sin(gam)
     path[n_done] = p
-    return path[: n_done + 1]
+    return path[: n_done + 1], n_escapes
 
 
 def _random_field(rng: np.random.Generator):
@@ -384,11 +411,14 @@ def _random_field(rng: np.random.Generator):
     return geoms, start, goal
 
 
-def run_monte_carlo(n_fields: int = MC_FIELDS, seed: int = 2015, coeffs=MC_COEFFS):
-    """Fly ``n_fields`` seeded fields; returns per-field minimum clearance (m), collision
-    counts and whether the goal was reached."""
+def run_monte_carlo(n_fields: int = MC_FIELDS, seed: int = 2015, coeffs=MC_COEFFS,
+                    guard: bool = True):
+    """Fly ``n_fields`` seeded fields (with or without the turn guard); returns per-field
+    minimum clearance (m), collision flags, whether the goal was reached and the number of
+    escape decisions of the guard."""
     rng = np.random.default_rng(seed)
-    clear, collisions, reached = [], [], []
+    tg = TurnGuard(MC_LIMITS)
+    clear, collisions, reached, escapes = [], [], [], []
     while len(clear) < n_fields:
         geoms, start, goal = _random_field(rng)
         surs = [surrogate_from_geometry(g, MARGIN_M) for g in geoms]
@@ -397,22 +427,27 @@ def run_monte_carlo(n_fields: int = MC_FIELDS, seed: int = 2015, coeffs=MC_COEFF
         if any(gamma(x, pk.centers[i], pk.axes[i], pk.exps[i], pk.yaw[i]) <= 1.0
                for x in (start, goal) for i in range(K)):
             continue  # start or goal inside a surrogate: not a valid field
-        path = _fly(start, goal, pk.centers, pk.axes, pk.exps, pk.yaw, pk.velocities,
-                    np.tile(np.asarray(coeffs, float), (K, 1)), np.ones(K, np.bool_),
-                    4000, MC_DT_S, MC_SPEED_MPS, MC_TURN_RATE, MC_GAMMA_MAX)
+        path, n_esc = _fly(start, goal, pk.centers, pk.axes, pk.exps, pk.yaw, pk.velocities,
+                           np.tile(np.asarray(coeffs, float), (K, 1)), np.ones(K, np.bool_),
+                           4000, MC_DT_S, MC_SPEED_MPS, MC_TURN_RATE, MC_GAMMA_MAX,
+                           MC_GUARD_EVERY if guard else 0, tg.n_steps, tg.dt, tg.escape_steps)
         sd = np.array([signed_distance(g, path) for g in geoms])
         clear.append(sd.min())
         collisions.append(int(np.sum(sd.min(axis=0) < 0.0) > 0))
         reached.append(np.linalg.norm(path[-1] - goal) < 2.5 * MC_SPEED_MPS * MC_DT_S)
-    return np.array(clear), np.array(collisions), np.array(reached)
+        escapes.append(n_esc)
+    return np.array(clear), np.array(collisions), np.array(reached), np.array(escapes)
 
 
 @pytest.mark.slow
 def test_monte_carlo_point_mass_collisions():
-    clear, collisions, reached = run_monte_carlo()
+    """Zero collisions over 200 random static fields with fixed coefficients, the guard on;
+    the flow does the avoiding (the guard acts in few fields) and the goal is reached."""
+    clear, collisions, reached, escapes = run_monte_carlo()
     assert len(clear) == MC_FIELDS
-    assert collisions.sum() <= MC_MAX_COLLIDING_FIELDS, (
+    assert collisions.sum() == 0, (
         f"collisions in {collisions.sum()} fields; min clearance {clear.min():.2f} m")
+    assert (escapes > 0).mean() <= MC_MAX_GUARD_FIELD_FRACTION, (escapes > 0).mean()
     assert reached.mean() >= MC_MIN_REACHED_FRACTION, reached.mean()
 
 
@@ -455,11 +490,21 @@ def _loop(p, u, tgt, centers, axes, exps, yaw, vels, coeffs, act, n):
     return acc
 
 
+def _report(seeds=(2015,)):
+    for seed in seeds:
+        for guard in (False, True):
+            t0 = time.perf_counter()
+            clear, col, reached, esc = run_monte_carlo(seed=seed, guard=guard)
+            print(f"Monte Carlo seed {seed}, guard {'on ' if guard else 'off'}: {len(clear)} "
+                  f"fields, colliding {col.sum()}, reached goal {reached.mean():.1%}, guard "
+                  f"acted in {(esc > 0).mean():.1%}; clearance min {clear.min():.2f} m, p5 "
+                  f"{np.percentile(clear, 5):.2f} m, median {np.median(clear):.2f} m "
+                  f"({time.perf_counter() - t0:.1f} s)", flush=True)
+
+
 if __name__ == "__main__":
+    # python tests/test_ifds.py [SEED ...]: the kernel benchmark and the Monte Carlo table.
+    import sys
+
     bench()
-    t0 = time.perf_counter()
-    clear, col, reached = run_monte_carlo()
-    print(f"Monte Carlo: {len(clear)} fields, collisions {col.sum()}, reached goal "
-          f"{reached.mean():.1%}, clearance min {clear.min():.2f} m, p5 "
-          f"{np.percentile(clear, 5):.2f} m, median {np.median(clear):.2f} m "
-          f"({time.perf_counter() - t0:.1f} s)")
+    _report(tuple(int(a) for a in sys.argv[1:]) or (2015,))

@@ -105,6 +105,7 @@ def test_planner_defaults_are_the_planner_config_defaults(tmp_path):
     assert (cfg.pso_particles, cfg.pso_iterations) == (16, 12)
     assert (cfg.weight_track, cfg.weight_avoid, cfg.weight_altitude, cfg.weight_smooth) == (10.0, 10.0, 10.0, 0.1)
     assert cfg.avoid_shell_m == 35.0
+    assert cfg.turn_guard is True
 
 
 def test_sensor_noise_reaches_the_planner_as_fix_noise(tmp_path):
@@ -120,7 +121,8 @@ def test_every_planner_key_is_read(tmp_path):
             'ekf_model = "ct"\nekf_accel_noise_mps2 = 1.5\nsensing_range_m = 900.0\n'
             'max_active_obstacles = 2\nhorizon_min_steps = 3\nhorizon_max_steps = 40\n'
             'horizon_step_s = 0.25\npso_particles = 30\npso_iterations = 20\nweight_track = 2.0\n'
-            'weight_avoid = 20.0\nweight_altitude = 5.0\nweight_smooth = 0.0\navoid_shell_m = 12.0\n')
+            'weight_avoid = 20.0\nweight_altitude = 5.0\nweight_smooth = 0.0\navoid_shell_m = 12.0\n'
+            'turn_guard = false\n')
     cfg = load_scenario(scenario_file(tmp_path, planner=PLANNER + keys)).planner
     assert cfg.orbit is Orbit.CW and cfg.rate_hz == 20.0 and cfg.avoidance is Avoidance.NONE
     assert cfg.optimize is False and (cfg.rho0, cfg.sigma0) == (2.0, 0.5)
@@ -132,6 +134,7 @@ def test_every_planner_key_is_read(tmp_path):
     assert (cfg.pso_particles, cfg.pso_iterations) == (30, 20)
     assert (cfg.weight_track, cfg.weight_avoid, cfg.weight_altitude, cfg.weight_smooth) == (2.0, 20.0, 5.0, 0.0)
     assert cfg.avoid_shell_m == 12.0
+    assert cfg.turn_guard is False
 
 
 def test_integers_are_accepted_where_floats_are_expected(tmp_path):
@@ -428,6 +431,7 @@ def test_unknown_expect_model_table(tmp_path):
     (dict(target='[target]\nposition_m = [0.0, 0.0, 0.0]\nwaypoints_m = [[1.0, 2.0, 3.0]]\nspeed_mps = 1.0\n'
                  'loop = "yes"\n'), "target.loop", "must be true or false, got a string"),
     (dict(planner=planner_with("optimize = 1")), "planner.optimize", "must be true or false, got an integer"),
+    (dict(planner=planner_with('turn_guard = "yes"')), "planner.turn_guard", "must be true or false, got a string"),
     (dict(planner=planner_with("max_active_obstacles = 2.0")), "planner.max_active_obstacles",
      "must be an integer, got a number"),
     (dict(planner=planner_with('orbit = 1')), "planner.orbit", "must be one of 'ccw', 'cw', got an integer"),

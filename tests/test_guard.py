@@ -1,0 +1,186 @@
+"""Tests of the turn-feasibility guard (planner/guard.py) and its use by the planner."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from planner.guard import FLUID_SINK, TurnGuard, guard_choose
+from planner.ifds import gamma, modulated_velocity
+from planner.planner import ESCAPE_LEAD_RAD, Planner
+from planner.surrogate import pack, surrogate_from_geometry
+from planner.types import (
+    Fix, KnownObstacle, ObstacleGeometry, PlannerConfig, Shape, UavLimits, UavState,
+)
+from sim.clearance import signed_distance
+from sim.loop import run_scenario
+from sim.scenario import load_scenario
+
+TOWER = Path(__file__).resolve().parents[1] / "scenarios" / "turn-guard-tower.toml"
+
+LIMITS = UavLimits(20.0, math.radians(30.0), math.radians(15.0), math.radians(15.0), -1e9, 1e9)
+COEFFS = (2.0, 2.0, 0.0)
+DT = 0.05
+
+# Field 79 of the seeded Monte Carlo in tests/test_ifds.py (seed 2015), where the flow alone
+# cuts into the wall (box) and through its 10 m margin: the wall lies behind a corner of the
+# flow bent by the two ellipsoids, and the 30°-bank point mass overruns the bend.
+FIELD_79 = (
+    ObstacleGeometry(Shape.ELLIPSOID, (1017.4107, -78.0527, 27.5300),
+                     semi_axes_m=(49.7385, 38.7030, 67.5530), yaw_rad=1.6208050),
+    ObstacleGeometry(Shape.ELLIPSOID, (913.1324, -48.0884, 26.4434),
+                     semi_axes_m=(32.2800, 28.7234, 42.8898), yaw_rad=0.0052867),
+    ObstacleGeometry(Shape.BOX, (721.7753, -108.7154, 0.0), size_m=(25.2005, 119.1848, 153.7135),
+                     yaw_rad=3.0506435),
+    ObstacleGeometry(Shape.CYLINDER, (274.1673, 149.0549, 0.0), radius_m=66.4011,
+                     height_m=114.3713),
+    ObstacleGeometry(Shape.SPHERE, (1156.2567, -56.8779, 17.8045), radius_m=24.3835),
+)
+START_79 = np.array([532.0081, -104.5631, 98.7164])
+COURSE_79, CLIMB_79 = 0.0033736, -0.0107799
+GOAL_79 = np.array([1500.0, -32.8120, 83.0558])
+
+
+def _field(geoms):
+    pk = pack([surrogate_from_geometry(g, 10.0) for g in geoms])
+    K = pk.size
+    return pk, np.tile(np.array(COEFFS), (K, 1)), np.ones(K, np.bool_)
+
+
+def _choose(pk, C, A, p, course, climb, goal, prev=0, guard=None):
+    g = guard or TurnGuard(LIMITS)
+    tpos = np.asarray(goal, float)[None, :]
+    return guard_choose(np.asarray(p, float), course, climb, prev, g.n_steps, g.dt, 20.0,
+                        g.dpsi_max, LIMITS.max_climb_rad, LIMITS.max_dive_rad, -1e9, 1e9,
+                        FLUID_SINK, tpos, tpos, 0.0, 0.0, 1.0, 0.0, 1.0, pk.centers, pk.axes,
+                        pk.exps, pk.yaw, pk.velocities, C, A, g.escape_steps)
+
+
+def _fly(pk, C, A, geoms, guard: bool, n=900):
+    """Point mass (30° bank, ±15° climb) following ū towards GOAL_79, the guard deciding every
+    0.2 s; returns the path."""
+    tg = TurnGuard(LIMITS)
+    w = LIMITS.max_turn_rate_rad_s
+    p, psi, gam, sign = START_79.copy(), COURSE_79, CLIMB_79, 0
+    path = []
+    for k in range(n):
+        path.append(p.copy())
+        if guard and k % 4 == 0:
+            sign = tg.check(p, psi, gam, FLUID_SINK, GOAL_79[None, :], GOAL_79[None, :],
+                            (0.0, 0.0, 1.0, 0.0, 1.0), pk, C, A).sign
+        d = GOAL_79 - p
+        u = 20.0 * d / np.linalg.norm(d)
+        ub = modulated_velocity(p, u, GOAL_79, pk.centers, pk.axes, pk.exps, pk.yaw,
+                                pk.velocities, C, A)
+        dpsi = (math.atan2(ub[1], ub[0]) - psi + math.pi) % (2 * math.pi) - math.pi
+        if sign:
+            dpsi = sign * w * DT
+        psi += max(-w * DT, min(w * DT, dpsi))
+        gam = max(-LIMITS.max_dive_rad, min(LIMITS.max_climb_rad,
+                                            math.atan2(ub[2], math.hypot(ub[0], ub[1]))))
+        p = p + 20.0 * DT * np.array([math.cos(gam) * math.cos(psi),
+                                      math.cos(gam) * math.sin(psi), math.sin(gam)])
+    return np.array(path)
+
+
+def test_horizon_and_escapes_scale_with_the_turn_rate():
+    g = TurnGuard(LIMITS)
+    t90 = 0.5 * math.pi / LIMITS.max_turn_rate_rad_s  # 5.55 s at 20 m/s, 30° bank
+    assert g.n_steps * g.dt == pytest.approx(1.5 * t90, abs=g.dt)
+    np.testing.assert_allclose(g.escape_steps * g.dt, np.array([0.2, 0.4, 0.6, 0.8, 1.1]) * t90,
+                               atol=g.dt)
+    slow = TurnGuard(UavLimits(20.0, math.radians(15.0), 0.2, 0.2, 0.0, 1e3))
+    assert slow.n_steps > g.n_steps  # a wider turn looks further ahead
+
+
+def test_guard_escapes_where_the_flow_overruns_the_wall():
+    pk, C, A = _field(FIELD_79)
+    sign, steps, flow, chosen = _choose(pk, C, A, START_79, COURSE_79, CLIMB_79, GOAL_79)
+    assert flow < 0.0            # following the flow at 30° bank enters a surrogate
+    assert sign != 0 and steps > 0
+    assert chosen > 0.0          # the escape it picked stays outside every surrogate
+
+    alone = _fly(pk, C, A, FIELD_79, guard=False)
+    guarded = _fly(pk, C, A, FIELD_79, guard=True)
+    wall = FIELD_79[2]
+    assert signed_distance(wall, alone).min() < 0.0        # collision without the guard
+    clear = min(signed_distance(g, guarded).min() for g in FIELD_79)
+    assert clear > 10.0 - 0.5                               # keeps (nearly) the whole margin
+    sur = [surrogate_from_geometry(g, 10.0) for g in FIELD_79]
+    inside = [gamma(p, np.array(s.center_m), np.array(s.semi_axes_m), np.array(s.exponents),
+                    s.yaw_rad) < 1.0 for p in guarded for s in sur]
+    assert not any(inside)
+    # and it still gets past the field towards the goal
+    assert guarded[-1, 0] > 1000.0
+
+
+def test_nothing_in_reach_needs_no_rollout():
+    pk, C, A = _field([ObstacleGeometry(Shape.SPHERE, (3000.0, 0.0, 100.0), radius_m=50.0)])
+    sign, steps, flow, chosen = _choose(pk, C, A, (0.0, 0.0, 100.0), 0.0, 0.0, (5000.0, 0, 100))
+    assert (sign, steps) == (0, 0) and flow == math.inf and chosen == math.inf
+
+
+def test_clear_flow_is_followed():
+    # A sphere well off to the side, within reach: the rollout is flown and is clear.
+    pk, C, A = _field([ObstacleGeometry(Shape.SPHERE, (120.0, 150.0, 100.0), radius_m=30.0)])
+    sign, steps, flow, chosen = _choose(pk, C, A, (0.0, 0.0, 100.0), 0.0, 0.0, (2000.0, 0, 100))
+    assert (sign, steps) == (0, 0)
+    assert 0.0 < flow < math.inf and chosen == flow
+
+
+def test_escape_side_keeps_the_previous_one_when_clear():
+    # No deflection at all (ρ0 tiny, σ0 = 0): the flow runs into the sphere ahead and both
+    # sides escape equally well; the previous side is kept.
+    pk, _, A = _field([ObstacleGeometry(Shape.SPHERE, (200.0, 0.0, 100.0), radius_m=30.0)])
+    C = np.array([[1e-3, 0.0, 0.0]])
+    for prev in (1, -1):
+        sign, steps, flow, chosen = _choose(pk, C, A, (0.0, 0.0, 100.0), 0.0, 0.0,
+                                            (2000.0, 0.0, 100.0), prev=prev)
+        assert flow < 0.0 < chosen
+        assert sign == prev
+
+
+def _planner(turn_guard: bool) -> Planner:
+    cfg = PlannerConfig(standoff_radius_m=150.0, standoff_height_m=100.0, optimize=False,
+                        rho0=0.05, sigma0=0.0, turn_guard=turn_guard, fix_noise_m=1.0)
+    lim = UavLimits(20.0, math.radians(30.0), math.radians(15.0), math.radians(15.0), 20.0,
+                    3000.0)
+    tower = ObstacleGeometry(Shape.CYLINDER, (0.0, 0.0, 0.0), radius_m=40.0, height_m=300.0)
+    p = Planner(cfg, lim, [KnownObstacle("tower", tower)])
+    for k in range(5):
+        p.tracker.update(Fix(0.2 * k, (1000.0, 0.0, 0.0)))
+    return p
+
+
+@pytest.mark.parametrize("turn_guard", [True, False])
+def test_planner_commands_the_escape_turn(turn_guard):
+    """A weak flow (ρ0 = 0.05, σ0 = 0) heading for a tower 150 m ahead: with the guard the
+    planner commands a full-rate turn, without it the flow's own course (≈ the LGVF's)."""
+    p = _planner(turn_guard)
+    uav = UavState(1.0, (-200.0, 5.0, 100.0), (20.0, 0.0, 0.0), 20.0, 0.0, 0.0)
+    g = p.update(1.0, uav, None, {})
+    rate = p.limits.max_turn_rate_rad_s
+    if turn_guard:
+        assert g.diagnostics.escape_turn in (1, -1)
+        assert g.course_rate_rad_s == pytest.approx(g.diagnostics.escape_turn * rate)
+        assert g.course_rad == pytest.approx(g.diagnostics.escape_turn * ESCAPE_LEAD_RAD)
+    else:
+        assert g.diagnostics.escape_turn == 0
+        u = g.diagnostics.lgvf_velocity_mps  # the weak flow barely bends the LGVF
+        assert abs(g.course_rate_rad_s) < 0.1 * rate
+        assert g.course_rad == pytest.approx(math.atan2(u[1], u[0]), abs=0.05)
+
+
+def test_turn_guard_tower_collides_without_the_guard_only():
+    """End to end (point-mass through the sim loop): the weak flow alone hits the tower; with
+    the guard the run is clear, its escape turns are in the planner history and the events."""
+    on = run_scenario(load_scenario(TOWER))
+    off = run_scenario(load_scenario(TOWER, {"planner.turn_guard": False}))
+    assert off.metrics.collisions >= 1 and off.metrics.min_clearance_m < 0.0
+    assert on.metrics.collisions == 0 and on.metrics.min_clearance_m > 10.0
+    assert np.any(on.planner.escape_turn != 0) and not np.any(off.planner.escape_turn != 0)
+    starts = [e for e in on.events if e.kind == "turn_guard"]
+    assert starts and "escape turn to the" in starts[0].message
