@@ -75,6 +75,8 @@ class Avoider:
         # Compile (or load from numba's cache) the kernel now, so no cycle pays for it.
         modulated_velocity(np.zeros(3), np.array([1.0, 0.0, 0.0]), np.ones(3), base.centers, base.axes,
                            base.exps, base.yaw, base.velocities, self.coeffs, self._active)
+        if self.guard is not None:
+            self.guard.warm_up(base, self.coeffs)
 
     def _situation(self, time_s: float, uav: UavState, trackers: Mapping) -> tuple[ObstaclePack, np.ndarray, tuple]:
         """Surrogates placed where the planner believes the obstacles are, and the active mask."""

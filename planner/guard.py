@@ -256,6 +256,20 @@ class TurnGuard:
         self.dpsi_max = limits.max_turn_rate_rad_s * STEP_S
         self.prev_sign = 0
 
+    def warm_up(self, pack, coeffs: np.ndarray) -> None:
+        """Compile (or load from numba's cache) the kernels now, so no cycle pays for it: one
+        decision next to the first obstacle, for both fluids."""
+        if pack.size == 0:
+            return
+        p = np.asarray(pack.centers[0], float) + np.array([0.0, 0.0, float(pack.axes[0, 2])]) * 1.5
+        rows = np.zeros((self.n_steps + 1, 3))
+        active = np.ones(pack.size, dtype=np.bool_)
+        prev = self.prev_sign
+        for fluid in (FLUID_SINK, FLUID_LGVF):
+            self.check(p, 0.0, 0.0, fluid, rows, rows, (100.0, 50.0, 40.0, 0.2, 1.0), pack, coeffs,
+                       active)
+        self.prev_sign = prev
+
     def check(self, position_m, course_rad: float, climb_rad: float, fluid: int,
               tpos: np.ndarray, tvel: np.ndarray, lgvf: tuple[float, float, float, float, float],
               pack, coeffs: np.ndarray, active: np.ndarray) -> GuardDecision:
