@@ -1,4 +1,4 @@
-"""Turn-feasibility guard: keep a turn-limited UAV out of the IFDS surrogates (method.md §9.13).
+"""Turn-feasibility guard: keep a turn-limited UAV out of the IFDS surrogates (method.md §6.7).
 
 The IFDS flow is impenetrable (no streamline enters Γ_i < 1), but a fixed-wing UAV is not a
 fluid particle: it turns at most ω_max and climbs at most γ_c.  Where the flow bends faster
@@ -11,13 +11,15 @@ seeded Monte Carlo of ``tests/test_ifds.py`` (point-mass 20 m/s, 30° bank, fixe
 The guard is a predictive check in the spirit of the receding-horizon optimiser, but it never
 changes the coefficients:
 
-1. roll the UAV out for the look-ahead (``HORIZON_T90``) along the flow under its turn, climb and altitude limits
-   (the same vehicle model as :func:`planner.optimize.rollout`), every planner cycle;
+1. every planner cycle, roll the UAV out for the look-ahead (``HORIZON_T90``) along the flow
+   under its turn, climb and altitude limits (the vehicle model of
+   :func:`planner.optimize.rollout`);
 2. if the rollout stays outside every active surrogate, follow the flow (no intervention);
    when no surrogate is within reach of the look-ahead at all, no rollout is flown;
 3. otherwise try escape manoeuvres: a full-rate turn to the left or right for τ seconds
    (τ from ``ESCAPE_T90``), then the flow again for the rest of the horizon.  The shortest
-   τ whose rollout is clear wins (on a tie the larger margin, then the side turned last time);
+   τ whose rollout is clear wins; of its two sides the one turned last time if it is clear
+   (hysteresis), else the one with the larger margin;
 4. if nothing is clear, the candidate with the largest minimum margin wins.
 
 The margin of a rollout is min over its points and the active obstacles of
