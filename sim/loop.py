@@ -68,7 +68,7 @@ def make_vehicle(scenario: Scenario, limits: UavLimits) -> Vehicle:
     uav = scenario.uav
     initial = InitialCondition(uav.position_m, uav.course_rad, uav.speed_mps)
     if uav.model == POINT_MASS:
-        return PointMassVehicle(initial, limits, uav.rate_hz)
+        return PointMassVehicle(initial, limits, uav.rate_hz, scenario.environment.wind_mps)
     from .jsbsim_fdm import JsbsimVehicle
 
     return JsbsimVehicle(uav.model, initial, scenario.environment, scenario.seed, limits, rate_hz=uav.rate_hz)

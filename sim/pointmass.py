@@ -3,8 +3,17 @@
 Per tick of ``1/rate_hz`` s the vehicle turns toward the commanded course (extrapolated with
 the commanded course rate between planner cycles) at no more than the turn rate that
 ``max_bank`` gives at V0, takes the commanded climb angle within the climb/dive limits, and
-never leaves the altitude band.  Position is advanced with the mid-step course (second order),
-which keeps the orbit's discretisation offset far below method.md pitfall 17's Euler figures.
+never leaves the altitude band.  Position is advanced with the mid-step heading (second
+order), which keeps the orbit's discretisation offset far below method.md pitfall 17's Euler
+figures.
+
+Steady wind (the scenario's ``environment.wind_mps``; turbulence is JSBSim's only) is flown as
+a kinematic air mass: V0 and the flight-path angle γ are relative to the air, the heading ψ is
+the direction of the air velocity, and the ground velocity is V0 [cos γ cos ψ, cos γ sin ψ,
+sin γ] + w.  To hold the commanded ground course χ_c the vehicle steers for the crab heading
+ψ_c = χ_c − asin(w⊥ / (V0 cos γ)), w⊥ = −w_x sin χ_c + w_y cos χ_c the crosswind (clipped at
+±90° when the wind is faster than the air speed across the course).  The bank limit bounds ψ̇.
+In still air ψ = χ and the model is exactly the still-air one.
 """
 
 from __future__ import annotations
@@ -20,15 +29,21 @@ CLIMB_GAIN_PER_S = 2.0    # flight-path angle error → flight-path rate
 
 
 class PointMassVehicle:
-    def __init__(self, initial: InitialCondition, limits: UavLimits, rate_hz: int):
+    """Kinematic UAV; ``wind_mps`` the steady wind (velocity of the air, ENU, m/s)."""
+
+    def __init__(self, initial: InitialCondition, limits: UavLimits, rate_hz: int,
+                 wind_mps=(0.0, 0.0, 0.0)):
         self.rate_hz = rate_hz
         self.dt = 1.0 / rate_hz
         self.limits = limits
         self.speed = limits.speed_mps
         self.x, self.y, self.z = (float(v) for v in initial.position_m)
-        self.course = initial.course_rad
+        self.wind = tuple(float(v) for v in wind_mps)
+        self.calm = self.wind == (0.0, 0.0, 0.0)
+        # Heading ψ (air velocity direction); the start course is the start ground course.
+        self.heading = self._crab_heading(initial.course_rad, 0.0)
         self.climb = 0.0
-        self.course_rate = 0.0
+        self.course_rate = 0.0  # heading rate ψ̇, rad/s
         self.ticks = 0
         self.max_rate = limits.max_turn_rate_rad_s
         self._guidance: Guidance | None = None
@@ -38,14 +53,28 @@ class PointMassVehicle:
     def command(self, guidance: Guidance) -> None:
         self._guidance = guidance
 
+    def _crab_heading(self, course: float, climb: float) -> float:
+        """Heading whose air velocity plus the wind points along ``course`` (ψ = χ in calm)."""
+        if self.calm:
+            return course
+        w_perp = -self.wind[0] * math.sin(course) + self.wind[1] * math.cos(course)
+        v_h = self.speed * math.cos(climb)
+        return wrap_pi(course - math.asin(max(-1.0, min(1.0, w_perp / v_h))))
+
     def state(self) -> UavState:
         cg = math.cos(self.climb)
-        v = (self.speed * cg * math.cos(self.course), self.speed * cg * math.sin(self.course),
-             self.speed * math.sin(self.climb))
+        v = (self.speed * cg * math.cos(self.heading) + self.wind[0],
+             self.speed * cg * math.sin(self.heading) + self.wind[1],
+             self.speed * math.sin(self.climb) + self.wind[2])
+        if self.calm:
+            course, climb = self.heading, self.climb
+        else:
+            course = math.atan2(v[1], v[0])
+            climb = math.atan2(v[2], math.hypot(v[0], v[1]))
         # A left (counter-clockwise, positive-rate) turn banks the left wing down: negative roll.
         roll = -math.atan(self.speed * self.course_rate / GRAVITY_MPS2)
         return UavState(self.ticks * self.dt, (self.x, self.y, self.z), v, self.speed,
-                        self.course, self.climb, roll, self.climb, self.course)
+                        course, climb, roll, self.climb, self.heading)
 
     def step(self) -> None:
         g = self._guidance
@@ -54,29 +83,31 @@ class PointMassVehicle:
         if g is not None:
             ahead = self.ticks * dt - g.time_s
             course_cmd = g.course_rad + g.course_rate_rad_s * ahead
-            rate = g.course_rate_rad_s + COURSE_GAIN_PER_S * wrap_pi(course_cmd - self.course)
+            heading_cmd = self._crab_heading(course_cmd, self.climb)
+            rate = g.course_rate_rad_s + COURSE_GAIN_PER_S * wrap_pi(heading_cmd - self.heading)
             self.saturated_turn = abs(rate) > self.max_rate
             self.course_rate = max(-self.max_rate, min(self.max_rate, rate))
             climb_cmd = max(-lim.max_dive_rad, min(lim.max_climb_rad, g.climb_rad))
             self.climb += max(-1.0, min(1.0, CLIMB_GAIN_PER_S * dt)) * (climb_cmd - self.climb)
         # Altitude band (method.md §5): never step out of [min, max].
         step_len = self.speed * dt
+        wx, wy, wz = self.wind
         climb = max(-lim.max_dive_rad, min(lim.max_climb_rad, self.climb))
-        z_next = self.z + step_len * math.sin(climb)
+        z_next = self.z + step_len * math.sin(climb) + wz * dt
         self.saturated_altitude = False
         if z_next < lim.min_altitude_m:
-            climb = min(lim.max_climb_rad, math.asin(max(-1.0, min(1.0, (lim.min_altitude_m - self.z) / step_len))))
+            climb = min(lim.max_climb_rad, math.asin(max(-1.0, min(1.0, (lim.min_altitude_m - self.z - wz * dt) / step_len))))
             self.saturated_altitude = True
         elif z_next > lim.max_altitude_m:
-            climb = max(-lim.max_dive_rad, math.asin(max(-1.0, min(1.0, (lim.max_altitude_m - self.z) / step_len))))
+            climb = max(-lim.max_dive_rad, math.asin(max(-1.0, min(1.0, (lim.max_altitude_m - self.z - wz * dt) / step_len))))
             self.saturated_altitude = True
         self.climb = climb
-        mid = self.course + 0.5 * self.course_rate * dt
+        mid = self.heading + 0.5 * self.course_rate * dt
         cg = math.cos(climb)
-        self.x += step_len * cg * math.cos(mid)
-        self.y += step_len * cg * math.sin(mid)
-        self.z += step_len * math.sin(climb)
-        self.course = wrap_pi(self.course + self.course_rate * dt)
+        self.x += step_len * cg * math.cos(mid) + wx * dt
+        self.y += step_len * cg * math.sin(mid) + wy * dt
+        self.z += step_len * math.sin(climb) + wz * dt
+        self.heading = wrap_pi(self.heading + self.course_rate * dt)
         self.ticks += 1
 
     def telemetry(self) -> dict[str, float]:

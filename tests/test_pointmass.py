@@ -4,6 +4,7 @@ the altitude band, constant speed."""
 import math
 
 import numpy as np
+import pytest
 
 from planner.types import GRAVITY_MPS2, Guidance, UavLimits
 from sim.pointmass import PointMassVehicle
@@ -58,3 +59,49 @@ def test_altitude_band_is_never_left():
 def test_time_comes_from_the_tick_count():
     states = fly(guidance(), 100.0)
     assert states[-1].time_s == 100.0 * RATE_HZ / RATE_HZ
+
+
+def fly_in_wind(command, seconds, wind, start_course=0.0):
+    v = PointMassVehicle(InitialCondition((0.0, 0.0, 100.0), start_course, 20.0), LIMITS, RATE_HZ,
+                         wind_mps=wind)
+    v.command(command)
+    states = []
+    for _ in range(int(seconds * RATE_HZ)):
+        v.step()
+        states.append(v.state())
+    return states
+
+
+def test_steady_wind_is_flown_with_a_crab_angle():
+    """A 5 m/s wind from the south (blowing north) across an eastbound course: the ground
+    track holds the commanded course, the nose points into the wind by asin(5/20), the ground
+    speed is √(20² − 5²) and the air speed stays 20."""
+    wind = (0.0, 5.0, 0.0)
+    states = fly_in_wind(guidance(course=0.0), 20.0, wind)
+    s = states[-1]
+    assert abs(s.course_rad) < 1e-6
+    assert s.yaw_rad == pytest.approx(-math.asin(5.0 / 20.0), abs=1e-6)
+    assert math.hypot(*s.velocity_mps[:2]) == pytest.approx(math.sqrt(20.0**2 - 5.0**2), rel=1e-9)
+    assert s.airspeed_mps == 20.0
+    # and it starts on course: the initial heading already crabs
+    assert abs(states[0].course_rad) < 1e-6
+
+
+def test_tailwind_and_vertical_wind_move_the_ground_track():
+    s = fly_in_wind(guidance(course=0.0), 10.0, (4.0, 0.0, 0.0))[-1]
+    assert s.position_m[0] == pytest.approx(24.0 * 10.0, rel=1e-3)
+    up = fly_in_wind(guidance(course=0.0), 10.0, (0.0, 0.0, 1.0))
+    assert up[-1].position_m[2] == pytest.approx(110.0, abs=1e-6)  # carried up at 1 m/s
+    assert up[-1].climb_rad == pytest.approx(math.atan2(1.0, 20.0), abs=1e-9)
+
+
+def test_altitude_band_holds_in_a_vertical_wind():
+    down = fly_in_wind(guidance(climb=-math.radians(10.0)), 60.0, (0.0, 0.0, -2.0))
+    assert min(s.position_m[2] for s in down) >= LIMITS.min_altitude_m - 1e-6
+
+
+def test_turn_rate_in_wind_is_the_bank_limited_heading_rate():
+    states = fly_in_wind(guidance(course=math.pi), 10.0, (3.0, 2.0, 0.0))
+    headings = np.unwrap([s.yaw_rad for s in states])
+    max_rate = GRAVITY_MPS2 * math.tan(LIMITS.max_bank_rad) / 20.0
+    assert np.max(np.abs(np.diff(headings) * RATE_HZ)) <= max_rate + ANGLE_TOL
