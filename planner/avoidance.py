@@ -68,7 +68,7 @@ class Avoider:
             from .optimize import RecedingHorizonOptimizer
 
             self.optimizer = RecedingHorizonOptimizer(config, limits)
-        self.guard = TurnGuard(limits) if config.turn_guard else None
+        self.guard = TurnGuard(limits, config.safety_margin_m) if config.turn_guard else None
         self._lgvf = (config.standoff_radius_m, config.standoff_height_m, config.height_scale_m,
                       math.tan(min(limits.max_climb_rad, limits.max_dive_rad)),
                       orbit_sign_of(config.orbit))

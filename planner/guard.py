@@ -23,8 +23,13 @@ changes the coefficients:
 4. if nothing is clear, the candidate with the largest minimum margin wins.
 
 The margin of a rollout is min over its points and the active obstacles of
-log Γ_i / (2 max(p, q, r)_i), which is ≈ log(r/a) for a point at radius r of a surrogate of
-size a: > 0 outside, 0 on the surface, < 0 inside.
+a_i log Γ_i / (2 max(p, q, r)_i), a_i the smallest semi-axis: ≈ a log(r/a) ≈ r − a metres for
+a point at radius r of a surrogate of size a; > 0 outside, 0 on the surface, < 0 inside.  A
+rollout is *clear* when its margin exceeds −GRAZE_FRACTION × the safety margin: grazing the
+inflated surrogate by less than a quarter of the margin that inflated it is not a threat (the
+vehicle model of the rollout is not the vehicle), and treating it as one made the guard escape
+needlessly (tower-and-dome with fixed coefficients: a 0.4 m graze of the surrogate set off an
+escape and a 40 s excursion from the circle).
 
 Original fluid of the rollout
 -----------------------------
@@ -58,18 +63,21 @@ ESCAPE_T90 = (0.2, 0.4, 0.6, 0.8, 1.1)
 STEP_S = 0.2
 # ‖ū‖ below this × V0 holds the heading (as in the planner and the optimiser).
 STALL_SPEED_FRACTION = 1e-3
+# A rollout grazing a surrogate by less than this fraction of the safety margin is clear.
+GRAZE_FRACTION = 0.25
 
 
 @njit(cache=True)
 def _margin(p, centers, axes, exps, yaw, active):
-    """min_i log Γ_i / (2 max exponent_i) over the active obstacles (+inf if none)."""
+    """min_i a_i log Γ_i / (2 max exponent_i) over the active obstacles (+inf if none), m;
+    a_i the smallest semi-axis."""
     m = np.inf
     for i in range(centers.shape[0]):
         if not active[i]:
             continue
         lg = _gamma_normal(p, centers[i], axes[i], exps[i], yaw[i])[0]
         e = 2.0 * max(exps[i, 0], max(exps[i, 1], exps[i, 2]))
-        v = lg / e
+        v = lg / e * min(axes[i, 0], min(axes[i, 1], axes[i, 2]))
         if v < m:
             m = v
     return m
@@ -165,11 +173,13 @@ def rollout_margin(p0, course0, climb0, turn_sign, turn_steps, n_steps, dt, V0, 
 @njit(cache=True)
 def guard_choose(p0, course0, climb0, prev_sign, n_steps, dt, V0, dpsi_max, gam_climb,
                  gam_dive, h_min, h_max, fluid, tpos, tvel, r_d, h_star, H_s, tan_gc,
-                 orbit_sign, centers0, axes, exps, yaw, vel, coeffs, active, escape_steps):
+                 orbit_sign, centers0, axes, exps, yaw, vel, coeffs, active, escape_steps,
+                 tolerance_m):
     """Pick follow-the-flow or an escape turn (module docstring, steps 1-4).
 
     ``prev_sign`` is the side of the last escape (0 if none); ``escape_steps`` (E,) int are the
-    turn lengths tried, in steps of ``dt``.  Other arguments as in :func:`rollout_margin`.
+    turn lengths tried, in steps of ``dt``; a rollout is clear when its margin exceeds
+    −``tolerance_m`` (m).  Other arguments as in :func:`rollout_margin`.
 
     Returns
     -------
@@ -198,7 +208,7 @@ def guard_choose(p0, course0, climb0, prev_sign, n_steps, dt, V0, dpsi_max, gam_
     flow = rollout_margin(p0, course0, climb0, 0.0, 0, n_steps, dt, V0, dpsi_max, gam_climb,
                           gam_dive, h_min, h_max, fluid, tpos, tvel, r_d, h_star, H_s, tan_gc,
                           orbit_sign, centers0, axes, exps, yaw, vel, coeffs, active, centers, u)
-    if flow > 0.0:
+    if flow > -tolerance_m:
         return 0, 0, flow, flow
     best_sign = 0
     best_steps = 0
@@ -216,7 +226,7 @@ def guard_choose(p0, course0, climb0, prev_sign, n_steps, dt, V0, dpsi_max, gam_
                                  coeffs, active, centers, u)
         # Hysteresis against left-right chatter: after an escape, its side wins whenever it is
         # clear; otherwise (or with no previous escape) the larger margin wins.
-        if prev_sign != 0 and m_first > 0.0:
+        if prev_sign != 0 and m_first > -tolerance_m:
             s, m = first, m_first
         elif m_first >= m_other:
             s, m = first, m_first
@@ -224,7 +234,7 @@ def guard_choose(p0, course0, climb0, prev_sign, n_steps, dt, V0, dpsi_max, gam_
             s, m = -first, m_other
         if m > best:
             best, best_sign, best_steps = m, int(s), n_turn
-        if m > 0.0:
+        if m > -tolerance_m:
             break  # shortest clear escape
     return best_sign, best_steps, flow, best
 
@@ -246,10 +256,13 @@ class TurnGuard:
     Parameters
     ----------
     limits : the UAV's envelope (speed, turn rate from the bank limit, climb, altitude band).
+    safety_margin_m : the margin the surrogates were inflated by; rollouts that graze them by
+        less than GRAZE_FRACTION of it count as clear.
     """
 
-    def __init__(self, limits: UavLimits):
+    def __init__(self, limits: UavLimits, safety_margin_m: float = 0.0):
         self.limits = limits
+        self.tolerance_m = GRAZE_FRACTION * float(safety_margin_m)
         self.dt = STEP_S
         t90 = 0.5 * math.pi / limits.max_turn_rate_rad_s
         self.n_steps = max(1, int(round(HORIZON_T90 * t90 / STEP_S)))
@@ -286,7 +299,7 @@ class TurnGuard:
             float(lim.max_dive_rad), float(lim.min_altitude_m), float(lim.max_altitude_m), fluid,
             tpos, tvel, float(r_d), float(h_star), float(H_s), float(tan_gc), float(orbit_sign),
             pack.centers, pack.axes, pack.exps, pack.yaw, pack.velocities, coeffs,
-            np.ascontiguousarray(active, dtype=np.bool_), self.escape_steps)
+            np.ascontiguousarray(active, dtype=np.bool_), self.escape_steps, self.tolerance_m)
         if sign != 0:
             self.prev_sign = int(sign)
         return GuardDecision(int(sign), float(flow), float(best))

@@ -46,6 +46,7 @@ def test_planner_config_defaults_match_the_doc():
 
 def test_constants_match_the_doc():
     assert (guard.HORIZON_T90, guard.ESCAPE_T90, guard.STEP_S) == (1.5, (0.2, 0.4, 0.6, 0.8, 1.1), 0.2)
+    assert guard.GRAZE_FRACTION == 0.25
     assert planner_module.ESCAPE_LEAD_RAD == math.pi / 4
     assert PlannerConfig(standoff_radius_m=150.0, standoff_height_m=100.0).turn_guard is True
     assert optimize.COLLISION_PENALTY == 1e3 and optimize.AVOID_SHELL_M == 35.0

@@ -51,18 +51,21 @@ def _field(geoms):
 
 
 def _choose(pk, C, A, p, course, climb, goal, prev=0, guard=None):
+    """guard_choose with no graze tolerance unless ``guard`` has one (the decision rule is what
+    these tests look at; the tolerance is measured by the Monte Carlo of tests/test_ifds.py)."""
     g = guard or TurnGuard(LIMITS)
     tpos = np.asarray(goal, float)[None, :]
     return guard_choose(np.asarray(p, float), course, climb, prev, g.n_steps, g.dt, 20.0,
                         g.dpsi_max, LIMITS.max_climb_rad, LIMITS.max_dive_rad, -1e9, 1e9,
                         FLUID_SINK, tpos, tpos, 0.0, 0.0, 1.0, 0.0, 1.0, pk.centers, pk.axes,
-                        pk.exps, pk.yaw, pk.velocities, C, A, g.escape_steps)
+                        pk.exps, pk.yaw, pk.velocities, C, A, g.escape_steps,
+                        g.tolerance_m)
 
 
-def _fly(pk, C, A, geoms, guard: bool, n=900):
-    """Point mass (30° bank, ±15° climb) following ū towards GOAL_79, the guard deciding every
-    0.2 s; returns the path."""
-    tg = TurnGuard(LIMITS)
+def _fly(pk, C, A, geoms, guard: bool, n=900, margin_m=0.0):
+    """Point mass (30° bank, ±15° climb) following ū towards GOAL_79, the guard (graze
+    tolerance from ``margin_m``) deciding every 0.2 s; returns the path."""
+    tg = TurnGuard(LIMITS, margin_m)
     w = LIMITS.max_turn_rate_rad_s
     p, psi, gam, sign = START_79.copy(), COURSE_79, CLIMB_79, 0
     path = []
@@ -115,6 +118,21 @@ def test_guard_escapes_where_the_flow_overruns_the_wall():
     assert not any(inside)
     # and it still gets past the field towards the goal
     assert guarded[-1, 0] > 1000.0
+    # With the planner's graze tolerance (a quarter of the 10 m margin) it escapes later but
+    # keeps at least the other three quarters.
+    tolerant = _fly(pk, C, A, FIELD_79, guard=True, margin_m=10.0)
+    assert min(signed_distance(g, tolerant).min() for g in FIELD_79) > 10.0 - 2.5
+    assert tolerant[-1, 0] > 1000.0
+
+
+def test_a_shallow_graze_is_tolerated():
+    """The same state as the wall case: the flow's rollout grazes a surrogate by well under a
+    quarter of a 10 m margin, so a guard with that margin does not escape yet (it does later,
+    when the graze deepens: the guarded flight below it would otherwise fail)."""
+    pk, C, A = _field(FIELD_79)
+    sign, _, flow, _ = _choose(pk, C, A, START_79, COURSE_79, CLIMB_79, GOAL_79,
+                               guard=TurnGuard(LIMITS, safety_margin_m=10.0))
+    assert -2.5 < flow < 0.0 and sign == 0
 
 
 def test_nothing_in_reach_needs_no_rollout():
@@ -157,10 +175,10 @@ def _planner(turn_guard: bool) -> Planner:
 
 @pytest.mark.parametrize("turn_guard", [True, False])
 def test_planner_commands_the_escape_turn(turn_guard):
-    """A weak flow (ρ0 = 0.05, σ0 = 0) heading for a tower 150 m ahead: with the guard the
+    """A weak flow (ρ0 = 0.05, σ0 = 0) heading for a tower 100 m ahead: with the guard the
     planner commands a full-rate turn, without it the flow's own course (≈ the LGVF's)."""
     p = _planner(turn_guard)
-    uav = UavState(1.0, (-200.0, 5.0, 100.0), (20.0, 0.0, 0.0), 20.0, 0.0, 0.0)
+    uav = UavState(1.0, (-150.0, 5.0, 100.0), (20.0, 0.0, 0.0), 20.0, 0.0, 0.0)
     g = p.update(1.0, uav, None, {})
     rate = p.limits.max_turn_rate_rad_s
     if turn_guard:
@@ -180,7 +198,8 @@ def test_turn_guard_tower_collides_without_the_guard_only():
     on = run_scenario(load_scenario(TOWER))
     off = run_scenario(load_scenario(TOWER, {"planner.turn_guard": False}))
     assert off.metrics.collisions >= 1 and off.metrics.min_clearance_m < 0.0
-    assert on.metrics.collisions == 0 and on.metrics.min_clearance_m > 10.0
+    # the guard tolerates grazing the 10 m margin by up to a quarter of it
+    assert on.metrics.collisions == 0 and on.metrics.min_clearance_m > 10.0 - 2.5
     assert np.any(on.planner.escape_turn != 0) and not np.any(off.planner.escape_turn != 0)
     starts = [e for e in on.events if e.kind == "turn_guard"]
     assert starts and "escape turn to the" in starts[0].message

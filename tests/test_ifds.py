@@ -324,7 +324,7 @@ MC_MIN_REACHED_FRACTION = 0.98
 
 @njit(cache=True)
 def _fly(start, goal, centers, axes, exps, yaw, vels, coeffs, active, n_steps, dt, speed,
-         turn_rate, gamma_max, guard_every, guard_steps, guard_dt, escape_steps):
+         turn_rate, gamma_max, guard_every, guard_steps, guard_dt, escape_steps, tolerance_m):
     """Point mass at constant speed following ū (turn-rate and climb limited).  Every
     ``guard_every`` steps the turn guard (planner.guard, sink fluid towards ``goal``) may
     replace ū by a full-rate escape turn; ``guard_every`` = 0 flies the flow alone.
@@ -353,7 +353,8 @@ def _fly(start, goal, centers, axes, exps, yaw, vels, coeffs, active, n_steps, d
             sign = guard_choose(p, psi, gam, prev, guard_steps, guard_dt, speed,
                                 turn_rate * guard_dt, gamma_max, gamma_max, -1e9, 1e9,
                                 FLUID_SINK, tpos, tpos, 0.0, 0.0, 1.0, 0.0, 1.0, centers, axes,
-                                exps, yaw, vels, coeffs, active, escape_steps)[0]
+                                exps, yaw, vels, coeffs, active, escape_steps,
+                                tolerance_m)[0]
             if sign != 0:
                 prev = sign
                 n_escapes += 1
@@ -417,7 +418,7 @@ def run_monte_carlo(n_fields: int = MC_FIELDS, seed: int = 2015, coeffs=MC_COEFF
     minimum clearance (m), collision flags, whether the goal was reached and the number of
     escape decisions of the guard."""
     rng = np.random.default_rng(seed)
-    tg = TurnGuard(MC_LIMITS)
+    tg = TurnGuard(MC_LIMITS, MARGIN_M)
     clear, collisions, reached, escapes = [], [], [], []
     while len(clear) < n_fields:
         geoms, start, goal = _random_field(rng)
@@ -430,7 +431,8 @@ def run_monte_carlo(n_fields: int = MC_FIELDS, seed: int = 2015, coeffs=MC_COEFF
         path, n_esc = _fly(start, goal, pk.centers, pk.axes, pk.exps, pk.yaw, pk.velocities,
                            np.tile(np.asarray(coeffs, float), (K, 1)), np.ones(K, np.bool_),
                            4000, MC_DT_S, MC_SPEED_MPS, MC_TURN_RATE, MC_GAMMA_MAX,
-                           MC_GUARD_EVERY if guard else 0, tg.n_steps, tg.dt, tg.escape_steps)
+                           MC_GUARD_EVERY if guard else 0, tg.n_steps, tg.dt, tg.escape_steps,
+                           tg.tolerance_m)
         sd = np.array([signed_distance(g, path) for g in geoms])
         clear.append(sd.min())
         collisions.append(int(np.sum(sd.min(axis=0) < 0.0) > 0))
