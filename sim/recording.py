@@ -338,6 +338,7 @@ def build_blueprint() -> rrb.Blueprint:
                     series("IFDS σ0", "plots/sigma0"),
                     series("IFDS θ", "plots/theta_deg"),
                     series("Planner ms", "plots/planner_ms"),
+                    series("Turn guard", "plots/turn_guard"),
                 ),
                 rrb.TextLogView(origin="events", name="Events"),
             ),

@@ -484,3 +484,25 @@ def test_a_real_run_records_every_entity_at_its_rate(tmp_path):
         assert temporal_rows(chunks[entity]) == result.planner.time_s.size == 20 * 10 + 1, entity
     shape = times_s(chunks["/world/obstacles/sam-site/shape"])
     assert shape.min() == pytest.approx(10.0, abs=1.0 / 120.0)
+
+
+def test_turn_guard_escapes_are_plotted_and_logged(tmp_path):
+    """turn-guard-tower (its guard escapes): plots/turn_guard holds the guard's decision once
+    per planning cycle, and each escape start is a warning in the event log."""
+    from sim.loop import run_scenario
+    from sim.scenario import load_scenario
+
+    result = run_scenario(load_scenario(ROOT_SCENARIOS / "turn-guard-tower.toml",
+                                        overrides={"duration_s": 60.0}))
+    path = tmp_path / "run.rrd"
+    recording.write_recording(result, path, standoff_radius_m=150.0, standoff_height_m=100.0)
+    chunks = read_chunks(path)
+    _, v = scalar_values(chunks["/plots/turn_guard"])
+    np.testing.assert_array_equal(v, result.planner.escape_turn.astype(float))
+    assert set(np.unique(v)) <= {-1.0, 0.0, 1.0} and np.any(v != 0.0)
+    rb = chunks["/events"][0].to_record_batch()
+    texts = [t[0] for t in rb.column("TextLog:text").to_pylist()]
+    levels = [lv[0] for lv in rb.column("TextLog:level").to_pylist()]
+    guard = [(t, lv) for t, lv in zip(texts, levels) if t.startswith("[turn_guard]")]
+    assert len(guard) == sum(e.kind == "turn_guard" for e in result.events) >= 1
+    assert all(lv == "WARN" for _, lv in guard)
