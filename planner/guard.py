@@ -12,8 +12,8 @@ The guard is a predictive check in the spirit of the receding-horizon optimiser,
 changes the coefficients:
 
 1. every planner cycle, roll the UAV out for the look-ahead (``HORIZON_T90``) along the flow
-   under its turn, climb and altitude limits (the vehicle model of
-   :func:`planner.optimize.rollout`);
+   under its turn, climb and altitude limits (:func:`planner.optimize.vehicle_step`, the
+   optimiser's own vehicle model);
 2. if the rollout stays outside every active surrogate, follow the flow (no intervention);
    when no surrogate is within reach of the look-ahead at all, no rollout is flown;
 3. otherwise try escape manoeuvres: a full-rate turn to the left or right for τ seconds
@@ -48,6 +48,7 @@ from numba import njit
 
 from .ifds import _gamma_normal, modulated_velocity
 from .lgvf import lgvf_kernel
+from .optimize import vehicle_step
 from .types import UavLimits
 
 FLUID_SINK = 0
@@ -61,8 +62,6 @@ HORIZON_T90 = 1.5
 ESCAPE_T90 = (0.2, 0.4, 0.6, 0.8, 1.1)
 # Rollout step, s (4 m at 20 m/s: well inside a 10 m safety margin).
 STEP_S = 0.2
-# ‖ū‖ below this × V0 holds the heading (as in the planner and the optimiser).
-STALL_SPEED_FRACTION = 1e-3
 # A rollout grazing a surrogate by less than this fraction of the safety margin is clear.
 GRAZE_FRACTION = 0.25
 
@@ -112,12 +111,11 @@ def rollout_margin(p0, course0, climb0, turn_sign, turn_steps, n_steps, dt, V0, 
     gmm = climb0
     step = V0 * dt
     worst = np.inf
+    for i in range(K):
+        for k in range(3):
+            centers[i, k] = centers0[i, k]
     for j in range(n_steps):
-        t = j * dt
-        for i in range(K):
-            centers[i, 0] = centers0[i, 0] + vel[i, 0] * t
-            centers[i, 1] = centers0[i, 1] + vel[i, 1] * t
-            centers[i, 2] = centers0[i, 2] + vel[i, 2] * t
+        # centers holds the obstacles at t_j = j·dt here, and at t_(j+1) after the step.
         if fluid == FLUID_SINK:
             g0 = tpos[0, 0] - p[0]
             g1 = tpos[0, 1] - p[1]
@@ -138,32 +136,12 @@ def rollout_margin(p0, course0, climb0, turn_sign, turn_steps, n_steps, dt, V0, 
             u[2] = uz
             tp = tpos[j]
         ub = modulated_velocity(p, u, tp, centers, axes, exps, yaw, vel, coeffs, active)
-        nrm = math.sqrt(ub[0] ** 2 + ub[1] ** 2 + ub[2] ** 2)
-        if nrm >= STALL_SPEED_FRACTION * V0 and nrm == nrm:
-            psi_d = math.atan2(ub[1], ub[0])
-            gam_d = math.atan2(ub[2], math.sqrt(ub[0] ** 2 + ub[1] ** 2))
-        else:
-            psi_d = psi
-            gam_d = gmm
-        if j < turn_steps:
-            psi = psi + turn_sign * dpsi_max
-        else:
-            dpsi = (psi_d - psi + math.pi) % (2.0 * math.pi) - math.pi
-            psi = psi + min(max(dpsi, -dpsi_max), dpsi_max)
-        gmm = min(max(gam_d, -gam_dive), gam_climb)
-        z = p[2]
-        if z + step * math.sin(gmm) < h_min:
-            gmm = min(gam_climb, math.asin(min(1.0, max(-1.0, (h_min - z) / step))))
-        elif z + step * math.sin(gmm) > h_max:
-            gmm = max(-gam_dive, math.asin(min(1.0, max(-1.0, (h_max - z) / step))))
-        cg = math.cos(gmm)
-        p[0] += step * cg * math.cos(psi)
-        p[1] += step * cg * math.sin(psi)
-        p[2] += step * math.sin(gmm)
+        psi, gmm = vehicle_step(p, psi, gmm, ub, turn_sign if j < turn_steps else 0.0, V0,
+                                dpsi_max, gam_climb, gam_dive, h_min, h_max, step)
+        t1 = (j + 1) * dt
         for i in range(K):
-            centers[i, 0] = centers0[i, 0] + vel[i, 0] * (t + dt)
-            centers[i, 1] = centers0[i, 1] + vel[i, 1] * (t + dt)
-            centers[i, 2] = centers0[i, 2] + vel[i, 2] * (t + dt)
+            for k in range(3):
+                centers[i, k] = centers0[i, k] + vel[i, k] * t1
         m = _margin(p, centers, axes, exps, yaw, active)
         if m < worst:
             worst = m

@@ -237,6 +237,43 @@ def _modulate_into(p, u, tp, centers, axes, exps, yaw, vel, coeffs, active, per,
 
 
 @njit(cache=True)
+def vehicle_step(pvec, psi, gmm, ubar, turn, V0, dpsi_max, gam_climb, gam_dive, h_min, h_max,
+                 step):
+    """One rollout step of the UAV model (method.md §5) along ``ubar`` (3,) m/s, in place on
+    ``pvec`` (3,) m; returns the new (course, climb) in rad.
+
+    ``turn`` 0 turns towards ū by at most ``dpsi_max``; ±1 turns by ±``dpsi_max`` whatever ū
+    (the turn guard's escapes).  A vanishing ū (below STALL_SPEED_FRACTION·V0) holds course and
+    climb.  The climb is clipped to [−γ_dive, γ_climb] and to the altitude band; ``step`` m.
+    """
+    nrm = math.sqrt(ubar[0] ** 2 + ubar[1] ** 2 + ubar[2] ** 2)
+    if nrm >= STALL_SPEED_FRACTION * V0 and nrm == nrm:
+        psi_d = math.atan2(ubar[1], ubar[0])
+        gam_d = math.atan2(ubar[2], math.sqrt(ubar[0] ** 2 + ubar[1] ** 2))
+    else:
+        psi_d = psi
+        gam_d = gmm
+    if turn != 0.0:
+        dpsi = turn * dpsi_max
+    else:
+        dpsi = (psi_d - psi + math.pi) % (2.0 * math.pi) - math.pi
+        dpsi = min(max(dpsi, -dpsi_max), dpsi_max)
+    psi = psi + dpsi
+    psi = (psi + math.pi) % (2.0 * math.pi) - math.pi
+    gmm = min(max(gam_d, -gam_dive), gam_climb)
+    z = pvec[2]
+    if z + step * math.sin(gmm) < h_min:
+        gmm = min(gam_climb, math.asin(min(1.0, max(-1.0, (h_min - z) / step))))
+    elif z + step * math.sin(gmm) > h_max:
+        gmm = max(-gam_dive, math.asin(min(1.0, max(-1.0, (h_max - z) / step))))
+    cg = math.cos(gmm)
+    pvec[0] += step * cg * math.cos(psi)
+    pvec[1] += step * cg * math.sin(psi)
+    pvec[2] += step * math.sin(gmm)
+    return psi, gmm
+
+
+@njit(cache=True)
 def rollout(p0, course0, climb0, n_steps, dt, V0, dpsi_max, gam_climb, gam_dive, h_min, h_max,
             tpos, tvel, r_d, h_star, H_s, tan_gc, orbit_sign,
             centers0, axes, exps, yaw, vel, coeffs, active,
@@ -293,27 +330,8 @@ def rollout(p0, course0, climb0, n_steps, dt, V0, dpsi_max, gam_climb, gam_dive,
                        gam, omega, ubar, influence, V0)
         for i in range(K):
             gammas[j, i] = gam[i]
-        nrm = math.sqrt(ubar[0] ** 2 + ubar[1] ** 2 + ubar[2] ** 2)
-        if nrm >= STALL_SPEED_FRACTION * V0 and nrm == nrm:
-            psi_d = math.atan2(ubar[1], ubar[0])
-            gam_d = math.atan2(ubar[2], math.sqrt(ubar[0] ** 2 + ubar[1] ** 2))
-        else:
-            psi_d = psi
-            gam_d = gmm
-        dpsi = (psi_d - psi + math.pi) % (2.0 * math.pi) - math.pi
-        dpsi = min(max(dpsi, -dpsi_max), dpsi_max)
-        psi = psi + dpsi
-        psi = (psi + math.pi) % (2.0 * math.pi) - math.pi
-        gmm = min(max(gam_d, -gam_dive), gam_climb)
-        z = pvec[2]
-        if z + step * math.sin(gmm) < h_min:
-            gmm = min(gam_climb, math.asin(min(1.0, max(-1.0, (h_min - z) / step))))
-        elif z + step * math.sin(gmm) > h_max:
-            gmm = max(-gam_dive, math.asin(min(1.0, max(-1.0, (h_max - z) / step))))
-        cg = math.cos(gmm)
-        pvec[0] += step * cg * math.cos(psi)
-        pvec[1] += step * cg * math.sin(psi)
-        pvec[2] += step * math.sin(gmm)
+        psi, gmm = vehicle_step(pvec, psi, gmm, ubar, 0.0, V0, dpsi_max, gam_climb, gam_dive,
+                                h_min, h_max, step)
 
 
 def _evaluate_batch_py(X, opt_idx, base_coeffs, p0, course0, climb0, n_steps, dt, V0, dpsi_max,
