@@ -21,12 +21,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .guard import FLUID_LGVF, TurnGuard
-from .ifds import modulated_velocity
-from .lgvf import orbit_sign_of
-from .optimize import target_path
-from .surrogate import ObstaclePack, pack, surrogate_from_geometry
-from .types import KnownObstacle, ObstacleCoefficients, PlannerConfig, UavLimits, UavState, Vec3
+from flowtrack.planner.guard import FLUID_LGVF, TurnGuard
+from flowtrack.planner.ifds import modulated_velocity
+from flowtrack.planner.lgvf import orbit_sign_of
+from flowtrack.planner.optimize import target_path
+from flowtrack.planner.surrogate import ObstaclePack, pack, surrogate_from_geometry
+from flowtrack.planner.types import KnownObstacle, ObstacleCoefficients, PlannerConfig, UavLimits, UavState, Vec3
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -65,7 +65,7 @@ class Avoider:
         self._active = np.zeros(len(self.obstacles), bool)
         self.optimizer = None
         if config.optimize:
-            from .optimize import RecedingHorizonOptimizer
+            from flowtrack.planner.optimize import RecedingHorizonOptimizer
 
             self.optimizer = RecedingHorizonOptimizer(config, limits)
         self.guard = TurnGuard(limits, config.safety_margin_m) if config.turn_guard else None

@@ -73,7 +73,7 @@ from dataclasses import dataclass
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
-from planner.types import Fix, MotionModel, Vec3
+from flowtrack.planner.types import Fix, MotionModel, Vec3
 
 __all__ = [
     "FIX_NOISE_FLOOR_M",
@@ -244,7 +244,7 @@ class TargetTracker:
 
     Examples
     --------
-    >>> from planner.types import Fix, MotionModel
+    >>> from flowtrack.planner.types import Fix, MotionModel
     >>> trk = TargetTracker(MotionModel.CONSTANT_VELOCITY, fix_noise_m=1.0, accel_noise_mps2=0.5)
     >>> for k in range(50):
     ...     _ = trk.update(Fix(0.2 * k, (3.0 * 0.2 * k, 0.0, 0.0)))

@@ -46,10 +46,10 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .ifds import _gamma_normal, modulated_velocity
-from .lgvf import lgvf_kernel
-from .optimize import vehicle_step
-from .types import UavLimits
+from flowtrack.planner.ifds import _gamma_normal, modulated_velocity
+from flowtrack.planner.lgvf import lgvf_kernel
+from flowtrack.planner.optimize import vehicle_step
+from flowtrack.planner.types import UavLimits
 
 FLUID_SINK = 0
 FLUID_LGVF = 1

@@ -70,7 +70,7 @@ from collections.abc import Sequence
 import numpy as np
 from numba import njit
 
-from planner.types import Orbit
+from flowtrack.planner.types import Orbit
 
 __all__ = [
     "R_EPS_M",

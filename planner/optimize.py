@@ -73,9 +73,9 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
-from .ifds import _modulated_one, gamma as _gamma_of, obstacle_weights
-from .lgvf import lgvf_kernel, orbit_sign_of
-from .types import PlannerConfig, UavLimits, UavState
+from flowtrack.planner.ifds import _modulated_one, gamma as _gamma_of, obstacle_weights
+from flowtrack.planner.lgvf import lgvf_kernel, orbit_sign_of
+from flowtrack.planner.types import PlannerConfig, UavLimits, UavState
 
 __all__ = [
     "COLLISION_PENALTY", "AVOID_SHELL_M", "RHO0_BOUNDS", "SIGMA0_BOUNDS", "THETA_BOUNDS",
@@ -857,9 +857,9 @@ def bench(n_cycles: int = 200) -> dict[str, float]:
     """Milliseconds per ``choose`` on a synthetic 5-obstacle encounter (median of cycles)."""
     import time
 
-    from .estimation import TargetTracker
-    from .surrogate import ObstaclePack
-    from .types import Fix, MotionModel
+    from flowtrack.planner.estimation import TargetTracker
+    from flowtrack.planner.surrogate import ObstaclePack
+    from flowtrack.planner.types import Fix, MotionModel
 
     cfg = PlannerConfig(standoff_radius_m=150.0, standoff_height_m=100.0)
     lim = UavLimits(20.0, math.radians(30), math.radians(15), math.radians(15), 20.0, 3000.0)

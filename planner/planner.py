@@ -19,9 +19,9 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from .estimation import TargetTracker
-from .lgvf import lgvf_velocity
-from .types import (
+from flowtrack.planner.estimation import TargetTracker
+from flowtrack.planner.lgvf import lgvf_velocity
+from flowtrack.planner.types import (
     Avoidance,
     Fix,
     Guidance,
@@ -69,7 +69,7 @@ class Planner:
         self.gamma_c = min(limits.max_climb_rad, limits.max_dive_rad)
         self.avoid = None
         if config.avoidance is Avoidance.IFDS and self.obstacles:
-            from .avoidance import Avoider
+            from flowtrack.planner.avoidance import Avoider
 
             self.avoid = Avoider(config, limits, self.obstacles)
         self._last_direction: np.ndarray | None = None

@@ -42,7 +42,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from planner.types import ObstacleGeometry, Shape, Vec3
+from flowtrack.planner.types import ObstacleGeometry, Shape, Vec3
 
 # Relative pad on κ: covers the sampling error of D's boundary (chord sag between sample
 # directions, ≲ 1e-4 relative with the sample counts below) so that Γ ≤ 1 holds on all of D.

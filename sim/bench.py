@@ -27,14 +27,14 @@ from pathlib import Path
 
 import numpy as np
 
-from .paths import DEFAULT_SCENARIO, SCENARIOS_DIR
+from flowtrack.sim.paths import DEFAULT_SCENARIO, SCENARIOS_DIR
 
 CLUTTERED_SCENARIO = SCENARIOS_DIR / "obstacle-field.toml"
 
 
 def bench_planner(path: Path = CLUTTERED_SCENARIO) -> dict[str, float]:
-    from .loop import run_scenario
-    from .scenario import load_scenario
+    from flowtrack.sim.loop import run_scenario
+    from flowtrack.sim.scenario import load_scenario
 
     scenario = load_scenario(path, model="point-mass", overrides={"planner.optimize": True})
     run_scenario(load_scenario(path, model="point-mass", overrides={"duration_s": 2.0}))  # JIT warm-up
@@ -49,10 +49,10 @@ def bench_planner(path: Path = CLUTTERED_SCENARIO) -> dict[str, float]:
 
 
 def bench_6dof(path: Path = DEFAULT_SCENARIO) -> dict[str, float]:
-    from .jsbsim_fdm import bench_bare_steps_per_s, bench_closed_loop_steps_per_s
-    from .loop import run_scenario
-    from .recording import write_recording
-    from .scenario import POINT_MASS, load_scenario
+    from flowtrack.sim.vehicles.jsbsim_fdm import bench_bare_steps_per_s, bench_closed_loop_steps_per_s
+    from flowtrack.sim.loop import run_scenario
+    from flowtrack.sim.recording import write_recording
+    from flowtrack.sim.scenario import POINT_MASS, load_scenario
 
     scenario = load_scenario(path)
     out: dict[str, float] = {}
@@ -86,7 +86,7 @@ def run_bench(parts: list[str]) -> dict[str, float]:
     if "6dof" in parts:
         results.update(bench_6dof())
     if "batch" in parts:
-        from .batch import bench_batch
+        from flowtrack.sim.batch.bench import bench_batch
 
         results.update(bench_batch())
     return results

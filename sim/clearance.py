@@ -23,8 +23,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from planner.surrogate import superellipsoid_surface_points
-from planner.types import ObstacleGeometry, Shape
+from flowtrack.planner.surrogate import superellipsoid_surface_points
+from flowtrack.planner.types import ObstacleGeometry, Shape
 
 # Surface samples that seed the projection of ellipsoids and superellipsoids.
 N_SURFACE_SAMPLES = 600

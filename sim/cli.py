@@ -18,9 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .paths import DEFAULT_SCENARIO, PROJECT_ROOT
-from .results import RunResult
-from .scenario import ScenarioError, load_scenario
+from flowtrack.sim.paths import DEFAULT_SCENARIO, PROJECT_ROOT
+from flowtrack.sim.results import RunResult
+from flowtrack.sim.scenario import ScenarioError, load_scenario
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 
@@ -97,13 +97,13 @@ def _json_default(value):
 
 
 def _parse_overrides(items: list[str]) -> dict:
-    from .batch import BatchError, parse_override
+    from flowtrack.sim.overrides import OverrideError, parse_override
 
     out = {}
     for item in items:
         try:
             key, value = parse_override(item)
-        except BatchError as exc:
+        except OverrideError as exc:
             raise ScenarioError(f"--set: {exc}") from None
         out[key] = value
     return out
@@ -112,7 +112,7 @@ def _parse_overrides(items: list[str]) -> dict:
 def cmd_run(args) -> int:
     path = Path(args.scenario) if args.scenario else DEFAULT_SCENARIO
     scenario = load_scenario(path, overrides=_parse_overrides(args.set), model=args.model, seed=args.seed)
-    from .loop import run_scenario
+    from flowtrack.sim.loop import run_scenario
 
     result = run_scenario(scenario)
     out_dir = Path(args.out) if args.out else Path("runs") / scenario.name
@@ -120,7 +120,7 @@ def cmd_run(args) -> int:
     print(metrics_table(result))
     print(f"  wrote {out_dir / 'metrics.json'} and {out_dir / 'trajectory.csv'}")
     if not args.no_rrd:
-        from .recording import write_recording
+        from flowtrack.sim.recording import write_recording
 
         rrd = Path(args.rrd) if args.rrd else out_dir / "run.rrd"
         stats = write_recording(result, rrd, standoff_radius_m=scenario.planner.standoff_radius_m,
@@ -131,7 +131,7 @@ def cmd_run(args) -> int:
 
 def cmd_check(args) -> int:
     scenarios = [load_scenario(p, model=args.model) for p in args.scenarios]  # all load before any runs
-    from .loop import run_scenario
+    from flowtrack.sim.loop import run_scenario
 
     failed = 0
     for scenario in scenarios:
@@ -175,9 +175,11 @@ def build_parser() -> argparse.ArgumentParser:
     check.add_argument("--model", help="fly this model instead of each file's uav.model")
     check.set_defaults(func=cmd_check)
 
-    from . import ablation, batch, bench, recording
+    from flowtrack.sim import bench, recording
+    from flowtrack.sim.batch import ablation, report
+    from flowtrack.sim.batch import cli as batch_cli
 
-    for module in (recording, batch, bench, ablation):
+    for module in (recording, batch_cli, report, bench, ablation):
         module.register_cli(sub)
     return parser
 

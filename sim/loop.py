@@ -14,17 +14,17 @@ from typing import Callable
 
 import numpy as np
 
-from planner.planner import Planner
-from planner.types import Guidance, UavLimits
+from flowtrack.planner.planner import Planner
+from flowtrack.planner.types import Guidance, UavLimits
 
-from .clearance import count_entries, signed_distance
-from .metrics import compute_metrics, evaluate
-from .pointmass import PointMassVehicle
-from .results import Event, ObstacleTrack, PlannerHistory, RunResult, Termination, VehicleHistory
-from .scenario import POINT_MASS, Scenario
-from .sensor import PositionSensor
-from .vehicle import InitialCondition, Vehicle, VehicleDiverged
-from .world import ObstacleTruth, TargetTruth
+from flowtrack.sim.clearance import count_entries, signed_distance
+from flowtrack.sim.metrics import compute_metrics, evaluate
+from flowtrack.sim.vehicles.pointmass import PointMassVehicle
+from flowtrack.sim.results import Event, ObstacleTrack, PlannerHistory, RunResult, Termination, VehicleHistory
+from flowtrack.sim.scenario_types import POINT_MASS, Scenario
+from flowtrack.sim.sensor import PositionSensor
+from flowtrack.sim.vehicles.base import InitialCondition, Vehicle, VehicleDiverged
+from flowtrack.sim.world import ObstacleTruth, TargetTruth
 
 SATURATION_KEYS = ("turn_saturated", "altitude_saturated", "throttle_saturated")
 
@@ -47,7 +47,7 @@ def uav_limits(scenario: Scenario) -> UavLimits:
                          math.radians(POINT_MASS_DEFAULTS["max_dive_deg"]),
                          POINT_MASS_DEFAULTS["min_altitude_m"], POINT_MASS_DEFAULTS["max_altitude_m"])
     else:
-        from .jsbsim_fdm import aircraft_limits
+        from flowtrack.sim.vehicles.jsbsim_fdm import aircraft_limits
 
         base = aircraft_limits(uav.model, uav.speed_mps)
 
@@ -69,7 +69,7 @@ def make_vehicle(scenario: Scenario, limits: UavLimits) -> Vehicle:
     initial = InitialCondition(uav.position_m, uav.course_rad, uav.speed_mps)
     if uav.model == POINT_MASS:
         return PointMassVehicle(initial, limits, uav.rate_hz, scenario.environment.wind_mps)
-    from .jsbsim_fdm import JsbsimVehicle
+    from flowtrack.sim.vehicles.jsbsim_fdm import JsbsimVehicle
 
     return JsbsimVehicle(uav.model, initial, scenario.environment, scenario.seed, limits, rate_hz=uav.rate_hz)
 

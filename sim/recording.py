@@ -47,9 +47,9 @@ import rerun as rr
 import rerun.blueprint as rrb
 from scipy.spatial.transform import Rotation
 
-from planner.types import ObstacleGeometry, Shape
+from flowtrack.planner.types import ObstacleGeometry, Shape
 
-from .results import RunResult, Termination
+from flowtrack.sim.results import RunResult, Termination
 
 APP_ID = "flowtrack"
 TIMELINE = "sim_time"

@@ -7,7 +7,7 @@ from enum import Enum
 
 import numpy as np
 
-from planner.types import ObstacleGeometry
+from flowtrack.planner.types import ObstacleGeometry
 
 
 class Termination(Enum):

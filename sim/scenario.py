@@ -14,7 +14,7 @@ from enum import Enum
 from pathlib import Path
 from typing import Any, Mapping
 
-from planner.types import (
+from flowtrack.planner.types import (
     Avoidance,
     KnownObstacle,
     MotionModel,
@@ -26,136 +26,23 @@ from planner.types import (
     course_from_compass_deg,
 )
 
-from .paths import PROJECT_ROOT, model_exists
-from .vehicle import Environment
-
-FORMAT_VERSION = 1
-POINT_MASS = "point-mass"
-DEFAULT_VEHICLE_RATE_HZ = 120
-
-
-class ScenarioError(Exception):
-    """A user mistake in a scenario file or an override; the message is meant for the user."""
-
-    def __init__(self, message: str):
-        super().__init__(message)
-        self.message = message
-
-
-class Turbulence(Enum):
-    NONE = "none"
-    LIGHT = "light"
-    MODERATE = "moderate"
-    SEVERE = "severe"
-
-
-class TargetMotion(Enum):
-    WAYPOINTS = "waypoints"
-    LEGS = "legs"
-
-
-@dataclass(frozen=True, slots=True)
-class UavSpec:
-    model: str
-    position_m: Vec3
-    heading_deg: float
-    speed_mps: float
-    rate_hz: int = DEFAULT_VEHICLE_RATE_HZ
-    max_bank_deg: float | None = None
-    max_climb_deg: float | None = None
-    max_dive_deg: float | None = None
-    min_altitude_m: float | None = None
-    max_altitude_m: float | None = None
-
-    @property
-    def course_rad(self) -> float:
-        return course_from_compass_deg(self.heading_deg)
-
-
-@dataclass(frozen=True, slots=True)
-class TargetLeg:
-    duration_s: float
-    turn_rate_rad_s: float = 0.0
-    accel_mps2: float = 0.0
-    velocity_mps: Vec3 | None = None
-
-
-@dataclass(frozen=True, slots=True)
-class TargetSpec:
-    motion: TargetMotion
-    position_m: Vec3
-    waypoints_m: tuple[Vec3, ...] = ()
-    speed_mps: float = 0.0
-    loop: bool = False
-    velocity_mps: Vec3 = (0.0, 0.0, 0.0)
-    legs: tuple[TargetLeg, ...] = ()
-
-
-@dataclass(frozen=True, slots=True)
-class SensorSpec:
-    rate_hz: float = 5.0
-    position_noise_m: float = 5.0
-
-
-@dataclass(frozen=True, slots=True)
-class ObstacleSpec:
-    name: str
-    geometry: ObstacleGeometry
-    velocity_mps: Vec3 | None = None
-    waypoints_m: tuple[Vec3, ...] = ()
-    speed_mps: float = 0.0
-    loop: bool = False
-    appear_s: float | None = None
-    disappear_s: float | None = None
-
-    @property
-    def moving(self) -> bool:
-        return self.velocity_mps is not None or bool(self.waypoints_m)
-
-    def known(self) -> KnownObstacle:
-        """What the planner is told: the shape, whether it moves, when it exists (not its motion)."""
-        return KnownObstacle(self.name, self.geometry, self.moving, self.appear_s, self.disappear_s)
-
-
-@dataclass(frozen=True, slots=True)
-class Expectations:
-    collisions: int | None = None
-    min_clearance_m: float | None = None
-    settle_s: float | None = None
-    standoff_error_rms_m: float | None = None
-    standoff_error_max_m: float | None = None
-    height_error_rms_m: float | None = None
-
-    def merged(self, other: "Expectations") -> "Expectations":
-        """These bounds with every bound that ``other`` sets taking precedence."""
-        values = {k: getattr(self, k) for k in self.__slots__}
-        values.update({k: getattr(other, k) for k in other.__slots__ if getattr(other, k) is not None})
-        return Expectations(**values)
-
-
-@dataclass(frozen=True, slots=True)
-class Scenario:
-    path: Path
-    name: str
-    description: str
-    duration_s: float
-    seed: int
-    uav: UavSpec
-    target: TargetSpec
-    sensor: SensorSpec
-    obstacles: tuple[ObstacleSpec, ...]
-    planner: PlannerConfig
-    environment: Environment
-    turbulence: Turbulence
-    expect_base: Expectations
-    expect_by_model: Mapping[str, Expectations] = field(default_factory=dict)
-
-    @property
-    def expect(self) -> Expectations:
-        """The bounds for the model this scenario flies (``[expect.<model>]`` overrides ``[expect]``)."""
-        extra = self.expect_by_model.get(self.uav.model)
-        return self.expect_base if extra is None else self.expect_base.merged(extra)
-
+from flowtrack.sim.overrides import apply_override
+from flowtrack.sim.paths import PROJECT_ROOT
+from flowtrack.sim.scenario_types import (
+    DEFAULT_VEHICLE_RATE_HZ,
+    FORMAT_VERSION,
+    POINT_MASS,
+    Expectations,
+    ObstacleSpec,
+    Scenario,
+    ScenarioError,
+    SensorSpec,
+    TargetLeg,
+    TargetMotion,
+    TargetSpec,
+    UavSpec,
+)
+from flowtrack.sim.vehicles.base import Environment, Turbulence
 
 # ----------------------------------------------------------------------------------------------
 # Reading and validating
@@ -326,6 +213,13 @@ def _divides(base_hz: int, rate_hz: float) -> bool:
 
 def _rates_that_divide(base_hz: int) -> str:
     return ", ".join(str(d) for d in range(1, base_hz + 1) if base_hz % d == 0)
+
+
+def model_exists(name: str) -> bool:
+    """A JSBSim aircraft of that name exists in the project's aircraft/ or the stock set."""
+    from flowtrack.sim.vehicles.jsbsim_fdm import known_model  # the JSBSim adapter owns where JSBSim looks
+
+    return known_model(name)
 
 
 def _check_model(t: _Table, key_path: str, model: str) -> None:
@@ -523,7 +417,7 @@ def _environment(t: _Table | None) -> tuple[Environment, Turbulence]:
     wind = t.vec3("wind_mps", default=(0.0, 0.0, 0.0))
     turbulence = t.choice("turbulence", Turbulence, default=Turbulence.NONE)
     t.done()
-    return Environment(wind, turbulence.value), turbulence
+    return Environment(wind, turbulence), turbulence
 
 
 def parse_scenario(raw: dict, file: Path) -> Scenario:
@@ -565,43 +459,10 @@ def parse_scenario(raw: dict, file: Path) -> Scenario:
                         planner, environment, turbulence, expect, by_model)
     # Build the truth once so motion that cannot be flown (e.g. accelerating a stopped target)
     # is reported at load time, with its key.
-    from .world import TargetTruth
+    from flowtrack.sim.world import TargetTruth
 
     TargetTruth(scenario.target, file)
     return scenario
-
-
-def apply_override(raw: dict, dotted_key: str, value: Any, file: Path) -> None:
-    """Set ``dotted_key`` (``planner.rho0``, ``obstacles[2].radius_m``) in the raw table."""
-    node: Any = raw
-    parts = dotted_key.split(".")
-    for depth, part in enumerate(parts):
-        index = None
-        if part.endswith("]") and "[" in part:
-            part, _, idx = part[:-1].partition("[")
-            try:
-                index = int(idx)
-            except ValueError:
-                raise ScenarioError(f"{file}: {dotted_key}: bad index [{idx}] in override") from None
-        last = depth == len(parts) - 1
-        if not part:
-            raise ScenarioError(f"{file}: {dotted_key}: empty key in override")
-        if index is None:
-            if last:
-                node[part] = value
-                return
-            node = node.setdefault(part, {})
-            if not isinstance(node, dict):
-                raise ScenarioError(f"{file}: {dotted_key}: {part} is not a table")
-        else:
-            seq = node.get(part)
-            if not isinstance(seq, list) or not -len(seq) <= index < len(seq):
-                count = len(seq) if isinstance(seq, list) else 0
-                raise ScenarioError(f"{file}: {dotted_key}: {part} has {count} entries, no [{index}]")
-            if last:
-                seq[index] = value
-                return
-            node = seq[index]
 
 
 def load_scenario(path: str | Path, overrides: Mapping[str, Any] | None = None,

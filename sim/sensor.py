@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner.types import Fix
+from flowtrack.planner.types import Fix
 
 
 class PositionSensor:

@@ -12,9 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
-from planner.types import Vec3
+from flowtrack.planner.types import Vec3
 
-from .scenario import ObstacleSpec, ScenarioError, TargetMotion, TargetSpec
+from flowtrack.sim.scenario_types import ObstacleSpec, ScenarioError, TargetMotion, TargetSpec
 
 _STOP_SPEED_MPS = 1e-9
 

@@ -2,7 +2,7 @@
 
 import math
 
-from sim.ablation import MODES, markdown_table, obstacle_scenarios, summarise
+from flowtrack.sim.batch.ablation import MODES, markdown_table, obstacle_scenarios, summarise
 
 
 def row(scenario, collisions, clearance, standoff, settle, ms=1.0, error=""):

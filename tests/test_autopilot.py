@@ -9,11 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from planner.types import GRAVITY_MPS2, wrap_pi
-from sim.aircraft_data import AircraftDataError, PidGains, load_aircraft_data, parse_aircraft_data
-from sim.autopilot import Autopilot, Pid
-from sim.jsbsim_fdm import JsbsimVehicle, aircraft_limits, fly, hold, ramp
-from sim.vehicle import Environment, InitialCondition
+from flowtrack.planner.types import GRAVITY_MPS2, wrap_pi
+from flowtrack.sim.vehicles.aircraft_data import AircraftDataError, PidGains, load_aircraft_data, parse_aircraft_data
+from flowtrack.sim.vehicles.autopilot import Autopilot, Pid
+from flowtrack.sim.vehicles.envelope import fly, hold, ramp
+from flowtrack.sim.vehicles.jsbsim_fdm import JsbsimVehicle, aircraft_limits
+from flowtrack.sim.vehicles.base import Environment, InitialCondition
 
 SETTLE_BAND_RAD = math.radians(2.0)       # "settled": course within 2 deg of the command, for good
 SETTLE_LIMIT_S = 12.0                     # brief: a 90 deg change at 30 deg bank settles in <= 12 s
@@ -170,7 +171,7 @@ def test_alpha_limiter_pushes_the_nose_down_beyond_the_limit():
     for ap in (limited, free):
         ap.pitch_cmd_rad = math.radians(25.0)  # the pitch loop pulls hard (nose-up: δe < 0)
         ap.update_inner(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, alpha_rad=math.radians(26.0))
-    from sim.autopilot import ALPHA_LIMIT_GAIN
+    from flowtrack.sim.vehicles.autopilot import ALPHA_LIMIT_GAIN
     assert free.elevator_norm < 0.0
     assert limited.elevator_norm == pytest.approx(
         min(1.0, free.elevator_norm + ALPHA_LIMIT_GAIN * math.radians(10.0)))

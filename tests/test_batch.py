@@ -18,20 +18,12 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from sim import batch
-from sim.batch import (
-    NONDETERMINISTIC_COLUMNS,
-    BatchError,
-    derive_seed,
-    format_value,
-    parse_grid,
-    parse_override,
-    parse_value,
-    plan_batch,
-    read_rows,
-    run_batch,
-)
-from sim.results import ExpectationResult, Metrics, RunResult, Termination
+from flowtrack.sim.batch import cli as batch_cli
+from flowtrack.sim.batch.engines import run_batch
+from flowtrack.sim.batch.plan import BatchError, derive_seed, describe_scenario, plan_batch
+from flowtrack.sim.batch.rows import NONDETERMINISTIC_COLUMNS, read_rows
+from flowtrack.sim.overrides import OverrideError, format_value, parse_grid, parse_override, parse_value
+from flowtrack.sim.results import ExpectationResult, Metrics, RunResult, Termination
 
 REPO = Path(__file__).resolve().parents[1]
 TESTS = Path(__file__).resolve().parent
@@ -158,7 +150,7 @@ def plan_for(scen_dir: Path, seeds: int = 3):
         [scen_dir],
         seeds=seeds,
         grid=[parse_grid("planner.rho0=0.5,2.0"), parse_grid("uav.speed_mps=18,24")],
-        describe=batch.describe_scenario,
+        describe=describe_scenario,
     )
 
 
@@ -185,7 +177,7 @@ def test_parse_override(text, expected):
 
 @pytest.mark.parametrize("text", ["planner.rho0", "=1", "planner..rho0=1", "obstacles[x].r=1", "a b=1"])
 def test_parse_override_rejects(text):
-    with pytest.raises(BatchError):
+    with pytest.raises(OverrideError):
         parse_override(text)
 
 
@@ -196,9 +188,9 @@ def test_parse_value_cannot_inject_keys():
 def test_parse_grid_splits_top_level_only():
     assert parse_grid("obstacles[0].center_m=[1,2,3],[4,5,6]") == ("obstacles[0].center_m", ([1, 2, 3], [4, 5, 6]))
     assert parse_grid("planner.orbit=ccw,cw") == ("planner.orbit", ("ccw", "cw"))
-    with pytest.raises(BatchError):
+    with pytest.raises(OverrideError):
         parse_grid("seed=1,2")
-    with pytest.raises(BatchError):
+    with pytest.raises(OverrideError):
         parse_grid("planner.rho0=")
 
 
@@ -334,7 +326,7 @@ def test_external_dask_scheduler_and_worker_equal_process_pool(scenarios, tmp_pa
 # ----------------------------------------------------------------------------------------------
 def _batch_cmd(scen_dir: Path, out: Path, *extra: str) -> list[str]:
     return [
-        PY, "-m", "sim.batch", "batch", str(scen_dir), "--seeds", "3",
+        PY, "-m", "flowtrack.sim.batch.cli", "batch", str(scen_dir), "--seeds", "3",
         "--grid", "planner.rho0=0.5,2.0", "--grid", "uav.speed_mps=18,24",
         "--runner", "test_batch:fake_runner", "--workers", "2", "--out", str(out), "--no-progress", *extra,
     ]
@@ -404,7 +396,7 @@ def test_a_scenario_that_raises_is_a_row_and_the_others_finish(scenarios, tmp_pa
         scenarios=[str(scenarios)], seeds=2, set=None, grid=None, model=None, workers=2, dask=None,
         out=str(tmp_path / "out"), resume=False, runner="test_batch:fake_runner", no_progress=True,
     )
-    assert batch.batch_handler(args) == 1
+    assert batch_cli.batch_handler(args) == 1
     rows = read_rows(tmp_path / "out" / "results.csv")
     assert len(rows) == 6
     boom = [r for r in rows if r["scenario"] == "boom"]
@@ -436,7 +428,7 @@ def test_bad_override_is_a_usage_error(scenarios, tmp_path, capsys):
         scenarios=[str(scenarios)], seeds=1, set=["planner.rho0"], grid=None, model=None, workers=1, dask=None,
         out=str(tmp_path / "o"), resume=False, runner=None, no_progress=True,
     )
-    assert batch.batch_handler(args) == 2
+    assert batch_cli.batch_handler(args) == 2
     assert "expected KEY=VALUE" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
 
@@ -460,7 +452,7 @@ def test_a_bad_scenario_key_stops_the_batch_before_any_run(scenarios, tmp_path, 
         scenarios=[str(scenarios)], seeds=1, set=["planner.no_such_key=1"], grid=None, model=None, workers=1,
         dask=None, out=str(tmp_path / "o"), resume=False, runner=None, no_progress=True,
     )
-    assert batch.batch_handler(args) == 2
+    assert batch_cli.batch_handler(args) == 2
     err = capsys.readouterr().err
     assert "alpha.toml" in err and "no_such_key" in err
     assert not (tmp_path / "o").exists()

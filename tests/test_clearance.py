@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from planner.surrogate import superellipsoid_surface_points
-from planner.types import ObstacleGeometry, Shape
-from sim.clearance import count_entries, signed_distance
+from flowtrack.planner.surrogate import superellipsoid_surface_points
+from flowtrack.planner.types import ObstacleGeometry, Shape
+from flowtrack.sim.clearance import count_entries, signed_distance
 
 # Dense reference samples are spaced ≈ SPACING_M apart, so the brute-force distance overshoots
 # the true one by at most ≈ SPACING_M/√2 (nearest sample off the foot point); the exact

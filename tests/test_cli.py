@@ -44,7 +44,7 @@ standoff_error_rms_m = {bound}
 
 
 def flowtrack(*args, cwd=ROOT):
-    return subprocess.run([sys.executable, "-m", "sim.cli", *args], capture_output=True, text=True, cwd=cwd,
+    return subprocess.run([sys.executable, "-m", "flowtrack.sim.cli", *args], capture_output=True, text=True, cwd=cwd,
                           timeout=300)
 
 

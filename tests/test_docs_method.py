@@ -11,12 +11,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from planner import estimation, guard, ifds, lgvf, optimize
-from planner import planner as planner_module
-from planner.planner import Planner
-from planner.surrogate import SCALE_PAD, surrogate_from_geometry
-from planner.types import ObstacleGeometry, Orbit, PlannerConfig, Shape, UavLimits
-from sim import metrics, pointmass
+from flowtrack.planner import estimation, guard, ifds, lgvf, optimize
+from flowtrack.planner import planner as planner_module
+from flowtrack.planner.planner import Planner
+from flowtrack.planner.surrogate import SCALE_PAD, surrogate_from_geometry
+from flowtrack.planner.types import ObstacleGeometry, Orbit, PlannerConfig, Shape, UavLimits
+from flowtrack.sim import metrics
+from flowtrack.sim.vehicles import pointmass
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "method.md"
 

@@ -7,7 +7,8 @@ import pytest
 
 from conftest import ROOT
 
-MODULES = sorted(f"{p.parent.name}.{p.stem}" for d in ("planner", "sim") for p in (ROOT / d).glob("*.py")
+MODULES = sorted("flowtrack." + ".".join(p.relative_to(ROOT).with_suffix("").parts)
+                 for d in ("planner", "sim") for p in (ROOT / d).rglob("*.py")
                  if p.stem != "__init__" and ">>> " in p.read_text())
 
 

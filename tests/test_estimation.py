@@ -8,15 +8,15 @@ import math
 import numpy as np
 import pytest
 
-import planner.estimation as estimation_module
-from planner.estimation import (
+import flowtrack.planner.estimation as estimation_module
+from flowtrack.planner.estimation import (
     SERIES_THRESHOLD,
     TargetTracker,
     ct_jacobian,
     ct_transition,
     process_noise,
 )
-from planner.types import Fix, MotionModel
+from flowtrack.planner.types import Fix, MotionModel
 
 CV = MotionModel.CONSTANT_VELOCITY
 CT = MotionModel.COORDINATED_TURN

@@ -8,16 +8,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from planner.guard import FLUID_SINK, TurnGuard, guard_choose
-from planner.ifds import gamma, modulated_velocity
-from planner.planner import ESCAPE_LEAD_RAD, Planner
-from planner.surrogate import pack, surrogate_from_geometry
-from planner.types import (
+from flowtrack.planner.guard import FLUID_SINK, TurnGuard, guard_choose
+from flowtrack.planner.ifds import gamma, modulated_velocity
+from flowtrack.planner.planner import ESCAPE_LEAD_RAD, Planner
+from flowtrack.planner.surrogate import pack, surrogate_from_geometry
+from flowtrack.planner.types import (
     Fix, KnownObstacle, ObstacleGeometry, PlannerConfig, Shape, UavLimits, UavState,
 )
-from sim.clearance import signed_distance
-from sim.loop import run_scenario
-from sim.scenario import load_scenario
+from flowtrack.sim.clearance import signed_distance
+from flowtrack.sim.loop import run_scenario
+from flowtrack.sim.scenario import load_scenario
 
 TOWER = Path(__file__).resolve().parents[1] / "scenarios" / "turn-guard-tower.toml"
 

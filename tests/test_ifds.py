@@ -13,14 +13,14 @@ import numpy as np
 import pytest
 from numba import njit
 
-from planner import ifds
-from planner.guard import FLUID_SINK, TurnGuard, guard_choose
-from planner.ifds import gamma, gamma_normal, modulated_velocity, modulated_velocity_py
-from planner.surrogate import (
+from flowtrack.planner import ifds
+from flowtrack.planner.guard import FLUID_SINK, TurnGuard, guard_choose
+from flowtrack.planner.ifds import gamma, gamma_normal, modulated_velocity, modulated_velocity_py
+from flowtrack.planner.surrogate import (
     Surrogate, pack, superellipsoid_surface_points, surrogate_from_geometry,
 )
-from planner.types import ObstacleGeometry, Shape, UavLimits
-from sim.clearance import signed_distance
+from flowtrack.planner.types import ObstacleGeometry, Shape, UavLimits
+from flowtrack.sim.clearance import signed_distance
 
 # Impenetrability is algebraically exact; what remains is rounding of O(10) flops on values of
 # size ‖u‖ (plus Γ = 1 ± 1e-15 amplified by 1/ρ ≤ 1/(0.05 e^-3) ≈ 400).

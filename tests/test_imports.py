@@ -1,43 +1,143 @@
-"""planner/ must stay pure numerics: it never imports sim, jsbsim or rerun (checked on source
-and at run time), and only the adapter modules import JSBSim and Rerun."""
+"""The architecture, checked on the source: the import graph of ``flowtrack.planner`` and
+``flowtrack.sim`` has no cycle (module-level or inside functions), ``planner/`` never imports the
+simulator, and each outside dependency is imported by the one module or package that owns it."""
 
 import ast
 import subprocess
 import sys
+from pathlib import Path
 
 from conftest import ROOT
 
-FORBIDDEN_IN_PLANNER = {"sim", "jsbsim", "rerun"}
+PACKAGES = ("planner", "sim")
 
 
-def imported_modules(path):
-    tree = ast.parse(path.read_text())
-    for node in ast.walk(tree):
+def module_name(path: Path) -> str:
+    """``sim/batch/plan.py`` -> ``flowtrack.sim.batch.plan``; ``sim/batch/__init__.py`` -> ``flowtrack.sim.batch``."""
+    parts = list(path.relative_to(ROOT).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(["flowtrack", *parts])
+
+
+def source_modules() -> dict[str, Path]:
+    return {module_name(p): p for pkg in PACKAGES for p in sorted((ROOT / pkg).rglob("*.py"))}
+
+
+def imports_of(path: Path, name: str, known: set[str]) -> set[str]:
+    """Every module ``path`` imports, anywhere in it, as absolute names (relative imports resolved;
+    ``from pkg import sub`` counts as importing the module ``pkg.sub`` when that is a module)."""
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    out: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
         if isinstance(node, ast.Import):
+            out.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")
+                base = base[: len(base) - (node.level - 1)]
+                mod = ".".join(base + ([node.module] if node.module else []))
+            else:
+                mod = node.module or ""
             for alias in node.names:
-                yield alias.name.split(".")[0]
-        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-            yield node.module.split(".")[0]
+                sub = f"{mod}.{alias.name}"
+                out.add(sub if sub in known else mod)
+    return out
 
 
-def test_planner_sources_never_import_sim_jsbsim_or_rerun():
-    bad = [(p.name, m) for p in (ROOT / "planner").glob("*.py") for m in imported_modules(p)
-           if m in FORBIDDEN_IN_PLANNER]
-    assert not bad, bad
+def import_graph() -> dict[str, set[str]]:
+    mods = source_modules()
+    known = set(mods)
+    return {name: {m for m in imports_of(path, name, known) if m in known and m != name} for name, path in mods.items()}
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """Strongly connected components with more than one module (Tarjan)."""
+    index, low, stack, on, found, counter = {}, {}, [], set(), [], [0]
+
+    def visit(v):
+        index[v] = low[v] = counter[0]
+        counter[0] += 1
+        stack.append(v)
+        on.add(v)
+        for w in graph[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                found.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return found
+
+
+def test_the_graph_sees_every_module_and_its_imports():
+    graph = import_graph()
+    assert "flowtrack.sim.loop" in graph and "flowtrack.planner.planner" in graph
+    # function-level imports count: the loop imports the JSBSim adapter only inside a function
+    assert "flowtrack.sim.vehicles.jsbsim_fdm" in graph["flowtrack.sim.loop"]
+
+
+def test_cycle_finder_finds_a_planted_cycle():
+    assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+    assert cycles({"a": {"b"}, "b": set()}) == []
+
+
+def test_no_import_cycles():
+    found = cycles(import_graph())
+    assert not found, f"import cycles: {found}"
+
+
+def external_users(dependency: str) -> set[str]:
+    mods = source_modules()
+    known = set(mods)
+    return {name for name, path in mods.items()
+            if any(m == dependency or m.startswith(dependency + ".") for m in imports_of(path, name, known))}
+
+
+def test_planner_sources_never_import_the_simulator_jsbsim_or_rerun():
+    for dependency in ("flowtrack.sim", "sim", "jsbsim", "rerun"):
+        users = {m for m in external_users(dependency) if m.startswith("flowtrack.planner")}
+        assert not users, f"{dependency} imported by {sorted(users)}"
 
 
 def test_importing_the_planner_loads_none_of_them():
-    code = ("import sys, planner.planner, planner.types; "
-            "print(sorted(m for m in sys.modules if m.split('.')[0] in {'sim', 'jsbsim', 'rerun'}))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True)
+    code = ("import sys, flowtrack.planner.planner, flowtrack.planner.types; "
+            "print(sorted(m for m in sys.modules if m.split('.')[0] in {'sim', 'jsbsim', 'rerun'} "
+            "or m.startswith('flowtrack.sim')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]", out.stdout
 
 
-def test_one_module_owns_each_outside_convention():
-    # tomllib: the scenario schema (scenario.py), the aircraft data schema (aircraft_data.py) and
-    # TOML literals of --set/--grid values (batch.py); nothing else reads TOML.
-    owners = {"jsbsim": {"jsbsim_fdm.py"}, "rerun": {"recording.py"},
-              "tomllib": {"scenario.py", "aircraft_data.py", "batch.py"}}
-    for module, allowed in owners.items():
-        users = {p.name for p in (ROOT / "sim").glob("*.py") if module in set(imported_modules(p))}
-        assert users <= allowed, f"{module} imported by {sorted(users - allowed)}"
+#: Each outside dependency and the modules (or packages, by prefix) allowed to import it.
+OWNERS = {
+    "jsbsim": ("flowtrack.sim.vehicles.jsbsim_fdm",),
+    "rerun": ("flowtrack.sim.recording",),
+    "pyarrow": ("flowtrack.sim.recording",),
+    # the scenario schema, the aircraft-data schema, and TOML literals of --set/--grid values
+    "tomllib": ("flowtrack.sim.scenario", "flowtrack.sim.vehicles.aircraft_data", "flowtrack.sim.overrides"),
+    "distributed": ("flowtrack.sim.batch.",),
+    "dask": ("flowtrack.sim.batch.",),
+    "matplotlib": ("flowtrack.sim.batch.",),
+    "tqdm": ("flowtrack.sim.batch.", "flowtrack.sim.progress"),
+    "filterpy": ("flowtrack.planner.estimation",),
+}
+
+
+def test_one_module_owns_each_outside_dependency():
+    for dependency, allowed in OWNERS.items():
+        users = external_users(dependency)
+        stray = {u for u in users if not any(u == a or (a.endswith(".") and u.startswith(a)) for a in allowed)}
+        assert not stray, f"{dependency} imported by {sorted(stray)}; only {allowed} may"

@@ -8,11 +8,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from sim.jsbsim_fdm import (
-    AIRCRAFT_DIR, STOCK_ROOT, JsbsimModelError, JsbsimVehicle, aircraft_limits, fly, hold, known_model,
+from flowtrack.sim.vehicles.envelope import fly, hold
+from flowtrack.sim.vehicles.jsbsim_fdm import (
+    AIRCRAFT_DIR, STOCK_ROOT, JsbsimModelError, JsbsimVehicle, aircraft_limits, known_model,
 )
-from sim.results import Termination
-from sim.vehicle import Environment, InitialCondition, VehicleDiverged
+from flowtrack.sim.results import Termination
+from flowtrack.sim.vehicles.base import Environment, InitialCondition, VehicleDiverged
 
 TRIM_HEIGHT_DRIFT_M = 0.5      # a good trim barely moves in 10 s of hands-off flight
 TRIM_SPEED_DRIFT_MPS = 0.2
@@ -55,7 +56,7 @@ def test_missing_model_gives_a_clear_error():
 
 
 def test_broken_model_file_names_jsbsim_complaint(tmp_path, monkeypatch):
-    import sim.jsbsim_fdm as fdm_module
+    import flowtrack.sim.vehicles.jsbsim_fdm as fdm_module
     (tmp_path / "broken").mkdir()
     (tmp_path / "broken" / "broken.xml").write_text('<?xml version="1.0"?>\n<fdm_config name="other"></fdm_config>\n')
     monkeypatch.setattr(fdm_module, "AIRCRAFT_DIR", tmp_path)

@@ -9,14 +9,14 @@ import numpy as np
 import pytest
 from numba import njit
 
-import planner.lgvf as lgvf_module
-from planner.lgvf import (
+import flowtrack.planner.lgvf as lgvf_module
+from flowtrack.planner.lgvf import (
     TARGET_SPEED_CLIP,
     course_rate_feedforward,
     lgvf_kernel,
     lgvf_velocity,
 )
-from planner.types import Orbit
+from flowtrack.planner.types import Orbit
 
 R_D_M = 150.0
 H_STAR_M = 100.0

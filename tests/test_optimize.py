@@ -6,10 +6,10 @@ import math
 import numpy as np
 import pytest
 
-from planner.estimation import TargetTracker
-from planner.ifds import gamma, modulated_velocity
-from planner.lgvf import lgvf_kernel
-from planner.optimize import (
+from flowtrack.planner.estimation import TargetTracker
+from flowtrack.planner.ifds import gamma, modulated_velocity
+from flowtrack.planner.lgvf import lgvf_kernel
+from flowtrack.planner.optimize import (
     COLLISION_PENALTY,
     RecedingHorizonOptimizer,
     _modulate_into,
@@ -23,8 +23,8 @@ from planner.optimize import (
     target_path,
     tracking_cost,
 )
-from planner.surrogate import ObstaclePack
-from planner.types import Fix, MotionModel, PlannerConfig, UavLimits, UavState
+from flowtrack.planner.surrogate import ObstaclePack
+from flowtrack.planner.types import Fix, MotionModel, PlannerConfig, UavLimits, UavState
 
 R_D = 150.0
 H_STAR = 100.0

@@ -11,9 +11,9 @@ import pyarrow as pa
 import pytest
 from rerun.chunk import RrdReader
 
-from planner.types import ObstacleGeometry, Shape
-from sim import recording
-from sim.results import (
+from flowtrack.planner.types import ObstacleGeometry, Shape
+from flowtrack.sim import recording
+from flowtrack.sim.results import (
     Event, Metrics, ObstacleTrack, PlannerHistory, RunResult, Termination, VehicleHistory,
 )
 
@@ -463,8 +463,8 @@ def test_run_that_ends_before_the_first_planning_cycle(tmp_path):
 def test_a_real_run_records_every_entity_at_its_rate(tmp_path):
     """The loop's own RunResult (not a fabricated one): a 20 s point-mass run with a pop-up and a
     moving obstacle records the vehicle at the log rate and the planner once per cycle."""
-    from sim.loop import run_scenario
-    from sim.scenario import load_scenario
+    from flowtrack.sim.loop import run_scenario
+    from flowtrack.sim.scenario import load_scenario
 
     scenario = load_scenario(ROOT_SCENARIOS / "popup-road.toml", model="point-mass",
                              overrides={"duration_s": 20.0, "obstacles[0].appear_s": 10.0})
@@ -489,8 +489,8 @@ def test_a_real_run_records_every_entity_at_its_rate(tmp_path):
 def test_turn_guard_escapes_are_plotted_and_logged(tmp_path):
     """turn-guard-tower (its guard escapes): plots/turn_guard holds the guard's decision once
     per planning cycle, and each escape start is a warning in the event log."""
-    from sim.loop import run_scenario
-    from sim.scenario import load_scenario
+    from flowtrack.sim.loop import run_scenario
+    from flowtrack.sim.scenario import load_scenario
 
     result = run_scenario(load_scenario(ROOT_SCENARIOS / "turn-guard-tower.toml",
                                         overrides={"duration_s": 60.0}))

@@ -9,8 +9,11 @@ from argparse import Namespace
 import numpy as np
 import pytest
 
-from sim import report
-from sim.batch import parse_grid, parse_override, plan_batch, read_rows, run_batch
+from flowtrack.sim.batch import report
+from flowtrack.sim.batch.engines import run_batch
+from flowtrack.sim.batch.plan import plan_batch
+from flowtrack.sim.batch.rows import read_rows
+from flowtrack.sim.overrides import parse_grid, parse_override
 from test_batch import fake_runner, write_scenario
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

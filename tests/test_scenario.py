@@ -14,9 +14,9 @@ from pathlib import Path
 
 import pytest
 
-from planner.types import Avoidance, MotionModel, Orbit, PlannerConfig, Shape
-from sim.paths import PROJECT_ROOT, SCENARIOS_DIR
-from sim.scenario import (
+from flowtrack.planner.types import Avoidance, MotionModel, Orbit, PlannerConfig, Shape
+from flowtrack.sim.paths import PROJECT_ROOT, SCENARIOS_DIR
+from flowtrack.sim.scenario import (
     DEFAULT_VEHICLE_RATE_HZ,
     Expectations,
     ScenarioError,
@@ -64,7 +64,7 @@ def planner_with(line: str) -> str:
 
 def needs_jsbsim_lookup():
     """Model-name checks ask the JSBSim adapter (sim/jsbsim_fdm.py) whether an aircraft exists."""
-    pytest.importorskip("sim.jsbsim_fdm", reason="sim/jsbsim_fdm.py (model lookup) is not in the tree yet")
+    pytest.importorskip("flowtrack.sim.vehicles.jsbsim_fdm", reason="sim/jsbsim_fdm.py (model lookup) is not in the tree yet")
 
 
 # ----------------------------------------------------------------------------------------------
@@ -780,7 +780,7 @@ def test_every_example_of_the_user_page_loads(tmp_path):
 def run_cli(*args: str) -> subprocess.CompletedProcess:
     python = PROJECT_ROOT / ".venv" / "bin" / "python"
     exe = str(python) if python.exists() else sys.executable
-    return subprocess.run([exe, "-m", "sim.cli", *args], cwd=PROJECT_ROOT, capture_output=True, text=True,
+    return subprocess.run([exe, "-m", "flowtrack.sim.cli", *args], cwd=PROJECT_ROOT, capture_output=True, text=True,
                           timeout=CLI_TIMEOUT_S)
 
 

@@ -3,9 +3,9 @@ model, and meets its [expect] bounds.  A failure names the metric, the bound and
 
 import pytest
 
-from sim.loop import run_scenario
-from sim.results import Termination
-from sim.scenario import load_scenario
+from flowtrack.sim.loop import run_scenario
+from flowtrack.sim.results import Termination
+from flowtrack.sim.scenario import load_scenario
 
 from conftest import SCENARIOS
 

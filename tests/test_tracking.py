@@ -2,8 +2,8 @@
 
 import pytest
 
-from sim.loop import run_scenario
-from sim.scenario import load_scenario
+from flowtrack.sim.loop import run_scenario
+from flowtrack.sim.scenario import load_scenario
 
 from conftest import SCENARIOS
 

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from planner.types import ObstacleGeometry, Shape
-from sim.scenario import ObstacleSpec, ScenarioError, TargetLeg, TargetMotion, TargetSpec
-from sim.world import ObstacleTruth, PolylinePath, TargetTruth
+from flowtrack.planner.types import ObstacleGeometry, Shape
+from flowtrack.sim.scenario import ObstacleSpec, ScenarioError, TargetLeg, TargetMotion, TargetSpec
+from flowtrack.sim.world import ObstacleTruth, PolylinePath, TargetTruth
 
 # Closed forms evaluated in float64: errors are rounding of numbers of size ~1e3 m.
 EXACT_TOL_M = 1e-9

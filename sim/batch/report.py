@@ -19,7 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from sim.batch import MANIFEST_FILE, RESULTS_FILE, format_value, read_rows
+from flowtrack.sim.batch.rows import MANIFEST_FILE, RESULTS_FILE, read_rows
+from flowtrack.sim.overrides import format_value
 
 #: Metrics summarised by percentiles, with the direction that is bad (for the worst-run ranking).
 SUMMARY_METRICS: tuple[str, ...] = (
@@ -343,7 +344,7 @@ def report_handler(args: argparse.Namespace) -> int:
     return 0
 
 
-def add_report_parser(subparsers) -> None:
+def register_cli(subparsers) -> None:
     p = subparsers.add_parser("report", help="write report.md (+ HTML, PNG plots) for a batch directory")
     p.add_argument("dir", metavar="DIR", help="a batch output directory (holding results.csv)")
     p.add_argument("--no-html", action="store_true", help="Markdown only")

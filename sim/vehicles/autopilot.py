@@ -42,9 +42,9 @@ from __future__ import annotations
 
 import math
 
-from planner.types import GRAVITY_MPS2
+from flowtrack.planner.types import GRAVITY_MPS2
 
-from .aircraft_data import AutopilotGains, PidGains
+from flowtrack.sim.vehicles.aircraft_data import AutopilotGains, PidGains
 
 TWO_PI = 2.0 * math.pi
 SPEED_PRIORITY_DEADBAND_MPS = 2.0   # airspeed deficit tolerated before climb is traded for speed

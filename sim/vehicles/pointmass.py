@@ -20,9 +20,9 @@ from __future__ import annotations
 
 import math
 
-from planner.types import GRAVITY_MPS2, Guidance, UavLimits, UavState, wrap_pi
+from flowtrack.planner.types import GRAVITY_MPS2, Guidance, UavLimits, UavState, wrap_pi
 
-from .vehicle import InitialCondition
+from flowtrack.sim.vehicles.base import InitialCondition
 
 COURSE_GAIN_PER_S = 2.0   # course error → turn rate; 0.5 s time constant, fast next to a 10 Hz planner
 CLIMB_GAIN_PER_S = 2.0    # flight-path angle error → flight-path rate

@@ -15,7 +15,8 @@ from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
-AIRCRAFT_DIR = Path(__file__).resolve().parent.parent / "aircraft"
+from flowtrack.sim.paths import AIRCRAFT_DIR
+
 
 
 class AircraftDataError(ValueError):

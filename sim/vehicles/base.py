@@ -10,11 +10,12 @@ through its autopilot) until the next command.  A vehicle that leaves controlled
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import Enum
 from typing import Protocol
 
-from planner.types import Guidance, UavState, Vec3
+from flowtrack.planner.types import Guidance, UavState, Vec3
 
-from .results import Termination
+from flowtrack.sim.results import Termination
 
 
 @dataclass(frozen=True, slots=True)
@@ -26,12 +27,19 @@ class InitialCondition:
     speed_mps: float
 
 
+class Turbulence(Enum):
+    NONE = "none"
+    LIGHT = "light"
+    MODERATE = "moderate"
+    SEVERE = "severe"
+
+
 @dataclass(frozen=True, slots=True)
 class Environment:
     """Air around the vehicle: steady wind (velocity of the air, ENU) and turbulence level."""
 
     wind_mps: Vec3 = (0.0, 0.0, 0.0)
-    turbulence: str = "none"  # one of sim.scenario.Turbulence values; kept a str here to avoid a cycle
+    turbulence: Turbulence = Turbulence.NONE
 
 
 class VehicleDiverged(Exception):

@@ -25,9 +25,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .batch import BatchError, plan_batch, run_batch
-from .paths import SCENARIOS_DIR
-from .scenario import load_scenario
+from flowtrack.sim.batch.engines import run_batch
+from flowtrack.sim.batch.plan import BatchError, plan_batch
+from flowtrack.sim.paths import SCENARIOS_DIR
+from flowtrack.sim.scenario import load_scenario
 
 MODES: dict[str, tuple[tuple[str, object], ...]] = {
     "lgvf": (("planner.avoidance", "none"),),

@@ -1,0 +1,389 @@
+"""Flying a planned batch: one run in a worker, the process pool and Dask engines, resume.
+
+Output
+------
+``DIR/results.csv`` gets one row per run as each run finishes, flushed row by row, so a killed
+batch loses only the runs in flight.  When every run of the batch is done the file is rewritten
+sorted by ``index`` (write to a temporary file, then an atomic rename): a finished batch's file
+is the same whatever the worker count, the engine or the completion order, except for the
+columns in :data:`~flowtrack.sim.batch.rows.NONDETERMINISTIC_COLUMNS`.  ``DIR/batch.json``
+records what the batch is; ``--resume`` refuses a directory whose batch differs.  Tracebacks of
+failed runs go to ``DIR/errors/<index>.txt``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import multiprocessing
+import os
+import resource
+import signal
+import sys
+import time
+import traceback
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from flowtrack.sim.overrides import format_value
+from flowtrack.sim.batch.plan import BatchError, BatchPlan, RunSpec
+from flowtrack.sim.batch.rows import (ERRORS_DIR, EXPECT_KEYS, MANIFEST_FILE, METRIC_COLUMNS, RESULTS_FILE, _cell, _repair_tail,
+                   _write_sorted, read_rows)
+
+#: A runner flies one run: ``runner(scenario_path, overrides, model, seed) -> sim.results.RunResult``.
+Runner = Callable[[str, dict, "str | None", int], Any]
+
+
+def run_from_file(scenario_path: str, overrides: dict, model: str | None, seed: int):
+    """The default runner: load the scenario in this process and fly it."""
+    from flowtrack.sim.loop import run_scenario
+    from flowtrack.sim.scenario import load_scenario
+
+    return run_scenario(load_scenario(scenario_path, overrides=overrides, model=model, seed=seed))
+
+
+def _one_line(text: str) -> str:
+    return " | ".join(line.strip() for line in str(text).splitlines() if line.strip())
+
+
+def _peak_rss_mb() -> float:
+    # ru_maxrss is in kilobytes on Linux (bytes on macOS).
+    scale = 1.0 / 1024.0 if sys.platform != "darwin" else 1.0 / (1024.0 * 1024.0)
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * scale
+
+
+def execute(spec: RunSpec, runner: Runner = run_from_file) -> dict[str, str]:
+    """Fly one run and return its results.csv row (all cells as text).
+
+    Never raises for a failing run: an exception becomes ``termination = error`` with the message in
+    ``error``; the traceback travels under the private key ``_traceback`` (not a CSV column).
+    """
+    t0 = time.perf_counter()
+    row: dict[str, str] = {
+        "index": str(spec.index),
+        "run_id": spec.run_id,
+        "scenario": spec.scenario_name,
+        "scenario_path": spec.scenario_path,
+        "seed_index": str(spec.seed_index),
+        "seed": str(spec.seed),
+        "model": spec.model_name,
+        "overrides": json.dumps(dict(spec.overrides), sort_keys=True),
+    }
+    for key, value in spec.grid:
+        row[f"grid.{key}"] = format_value(value)
+    try:
+        result = runner(spec.scenario_path, dict(spec.overrides), spec.model, spec.seed)
+        metrics = result.metrics.as_dict()
+        for name in METRIC_COLUMNS:
+            row[name] = _cell(metrics.get(name))
+        row["termination"] = result.termination.value
+        row["termination_message"] = _one_line(result.termination_message)
+        row["error"] = ""
+        by_key = {e.key: e for e in result.expectations}
+        for key in EXPECT_KEYS:
+            e = by_key.get(key)
+            row[f"expect.{key}"] = "" if e is None else ("pass" if e.passed else "fail")
+        row["expect_failed"] = ";".join(e.key for e in result.expectations if not e.passed)
+        row["passed"] = _cell(bool(result.passed))
+        row["model"] = str(result.model) or spec.model_name
+    except Exception as exc:  # a failing run is a row, and the batch goes on
+        row["termination"] = "error"
+        row["error"] = _one_line(f"{type(exc).__name__}: {exc}") or type(exc).__name__
+        row["passed"] = "false"
+        row["_traceback"] = traceback.format_exc()
+    row["run_wall_s"] = f"{time.perf_counter() - t0:.3f}"
+    row["worker_rss_mb"] = f"{_peak_rss_mb():.1f}"
+    return row
+
+
+#: Thread pools that would oversubscribe the cores when every core already runs one worker.
+_THREAD_ENV = ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def _one_thread_per_worker() -> None:
+    # Read by numba (prange kernels) and BLAS at import: set before the first run imports them.
+    # A value the user exported wins.
+    for var in _THREAD_ENV:
+        os.environ.setdefault(var, "1")
+
+
+def _worker_init() -> None:
+    _one_thread_per_worker()
+    # Ctrl-C goes to the whole process group: let the parent decide, it terminates the workers.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _dask_execute(spec: RunSpec, runner: Runner) -> dict[str, str]:
+    _one_thread_per_worker()
+    return execute(spec, runner)
+
+
+@dataclass(slots=True)
+class BatchOutcome:
+    out_dir: Path
+    rows: list[dict[str, str]]
+    ran: int
+    skipped: int
+    interrupted: bool
+    total: int
+
+    @property
+    def failed(self) -> list[dict[str, str]]:
+        return [r for r in self.rows if r.get("passed") != "true"]
+
+    @property
+    def complete(self) -> bool:
+        return not self.interrupted and len(self.rows) == self.total
+
+
+
+# ----------------------------------------------------------------------------------------------
+# Engines
+# ----------------------------------------------------------------------------------------------
+def default_workers() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:
+        return os.cpu_count() or 1
+
+
+#: Imported once by the fork server, so that every worker forks with the simulator already imported
+#: (about 2.5 s of imports and numba cache loads per worker otherwise).
+FORKSERVER_PRELOAD = ("flowtrack.sim.batch.engines", "flowtrack.sim.loop")
+
+
+def _mp_context(preload: Sequence[str] = FORKSERVER_PRELOAD):
+    # fork is unsafe once threads exist (pytest plugins, Dask, tqdm's monitor): forkserver on POSIX.
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context("spawn")
+    import multiprocessing.forkserver as forkserver
+
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(list(preload))  # a preload that fails to import is skipped
+    # The server imports numba: give it the one-thread settings now (it inherits our environment),
+    # without changing this process's environment.
+    saved = {var: os.environ.get(var) for var in _THREAD_ENV}
+    try:
+        _one_thread_per_worker()
+        forkserver.ensure_running()
+    finally:
+        for var, value in saved.items():
+            if value is None:
+                os.environ.pop(var, None)
+            else:
+                os.environ[var] = value
+    return ctx
+
+
+#: Fresh pools started after a worker process died, before the remaining runs are isolated.
+POOL_RESTARTS = 1
+
+
+def _pool_pass(specs: Sequence[RunSpec], runner: Runner, workers: int, broken: list):
+    """Run ``specs`` on one pool; yields rows.  If the pool breaks, the unfinished specs go to ``broken``."""
+    # Preloading the simulator only pays for the simulator (the fork server starts once per process).
+    preload = FORKSERVER_PRELOAD if runner is run_from_file else ("flowtrack.sim.batch.engines",)
+    ex = ProcessPoolExecutor(max_workers=workers, mp_context=_mp_context(preload), initializer=_worker_init)
+    finished = False
+    try:
+        futures = {ex.submit(execute, spec, runner): spec for spec in specs}
+        pending = set(futures)
+        for fut in as_completed(futures):
+            try:
+                row = fut.result()
+            except BrokenProcessPool:
+                broken.extend(sorted((futures[f] for f in pending), key=lambda s: s.index))
+                break
+            pending.discard(fut)
+            yield row
+        finished = True
+    finally:
+        if not finished or broken:
+            # A stopped batch must not wait for the runs in flight (they are redone on --resume):
+            # terminate the workers.  ``_processes`` is private but stable since Python 3.2.
+            procs = list((getattr(ex, "_processes", None) or {}).values())
+            ex.shutdown(wait=False, cancel_futures=True)
+            for proc in procs:
+                if proc.is_alive():
+                    proc.terminate()
+        ex.shutdown(wait=True)
+
+
+def _iter_pool(todo: Sequence[RunSpec], runner: Runner, workers: int, state: dict):
+    if workers == 0:  # in-process, serial: for debuggers and profilers
+        for spec in todo:
+            yield execute(spec, runner)
+        return
+    remaining = list(todo)
+    for _ in range(POOL_RESTARTS + 1):
+        broken: list[RunSpec] = []
+        yield from _pool_pass(remaining, runner, workers, broken)
+        if not broken:
+            return
+        remaining = broken
+    # A worker died again (a native crash or the OOM killer, not a Python exception): run what is
+    # left one per fresh process, so that only the run that kills its process gets an error row.
+    for spec in remaining:
+        broken = []
+        yield from _pool_pass([spec], runner, 1, broken)
+        if broken:
+            yield execute(spec, _raiser("the worker process died during this run (native crash or out of memory)"))
+
+
+def _iter_dask(todo: Sequence[RunSpec], runner: Runner, address: str, workers: int, state: dict):
+    import logging
+
+    from distributed import Client, LocalCluster
+    from distributed import as_completed as dask_as_completed
+
+    cluster = None
+    if address == "local":
+        cluster = LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            silence_logs=logging.WARNING,
+        )
+        client = Client(cluster)
+    else:
+        client = Client(address, timeout="20s")
+    try:
+        futures = [client.submit(_dask_execute, spec, runner, pure=False) for spec in todo]
+        by_key = {f.key: spec for f, spec in zip(futures, todo)}
+        for fut in dask_as_completed(futures):
+            try:
+                yield fut.result()
+            except Exception as exc:  # the worker died (KilledWorker) or the task could not be unpickled
+                spec = by_key[fut.key]
+                row = execute(spec, _raiser(f"{type(exc).__name__} on the Dask cluster: {exc}"))
+                yield row
+        futures = []
+    finally:
+        if futures:
+            client.cancel(futures)
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+class _raiser:
+    def __init__(self, message: str) -> None:
+        self.message = message
+
+    def __call__(self, *args):
+        raise RuntimeError(self.message)
+
+
+def run_batch(
+    plan: BatchPlan,
+    out_dir: str | os.PathLike,
+    *,
+    workers: int | None = None,
+    dask: str | None = None,
+    resume: bool = False,
+    runner: Runner = run_from_file,
+    progress: bool = True,
+) -> BatchOutcome:
+    """Run the batch, appending each finished run to ``out_dir/results.csv``.
+
+    Parameters
+    ----------
+    workers : processes (default: the usable cores); 0 runs in this process, serially.
+        With ``dask="local"`` it is the number of LocalCluster workers; ignored for a cluster address.
+    dask : None for the local process pool, ``"local"`` for a Dask LocalCluster, or a scheduler
+        address such as ``tcp://10.0.0.5:8786``.
+    resume : continue a batch in ``out_dir``; runs whose id is already in results.csv are skipped.
+    runner : flies one run (see :data:`Runner`); must be importable by the workers (module level).
+
+    A KeyboardInterrupt (or SIGTERM turned into one by :func:`handler`) stops the batch: the rows
+    written stay, the runs in flight are dropped, and ``interrupted`` is set.
+    """
+    out = Path(out_dir)
+    results = out / RESULTS_FILE
+    manifest_path = out / MANIFEST_FILE
+    columns = plan.columns
+    if resume:
+        if not manifest_path.exists():
+            raise BatchError(f"{out}: nothing to resume (no {MANIFEST_FILE})")
+        old = json.loads(manifest_path.read_text())
+        mine = {k: v for k, v in plan.manifest.items()}
+        mine = json.loads(json.dumps(mine))  # normalise tuples to lists like the stored file
+        if old != mine:
+            diff = sorted(k for k in set(old) | set(mine) if old.get(k) != mine.get(k))
+            raise BatchError(f"{out}: --resume with a different batch (differs in: {', '.join(diff)})")
+    elif results.exists():
+        raise BatchError(f"{out}: already holds {RESULTS_FILE}; use --resume or another --out")
+    out.mkdir(parents=True, exist_ok=True)
+    if not resume:
+        manifest_path.write_text(json.dumps(plan.manifest, indent=2) + "\n")
+
+    done_rows: list[dict[str, str]] = []
+    if results.exists():
+        _repair_tail(results)
+        header = next(csv.reader(open(results, newline="", encoding="utf-8")), None)
+        if header is not None and tuple(header) != columns:
+            raise BatchError(f"{results}: columns differ from this batch's; cannot resume")
+        planned = {s.run_id for s in plan.specs}
+        seen: set[str] = set()
+        for r in read_rows(results):
+            if r["run_id"] in planned and r["run_id"] not in seen:
+                seen.add(r["run_id"])
+                done_rows.append(r)
+    done_ids = {r["run_id"] for r in done_rows}
+    todo = [s for s in plan.specs if s.run_id not in done_ids]
+
+    new_file = not results.exists() or results.stat().st_size == 0
+    fh = open(results, "a", newline="", encoding="utf-8")
+    writer = csv.DictWriter(fh, fieldnames=list(columns), extrasaction="ignore", lineterminator="\n")
+    if new_file:
+        writer.writeheader()
+        fh.flush()
+    rows = list(done_rows)
+    interrupted = False
+    state: dict = {}
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(
+            total=len(plan.specs), initial=len(done_rows), unit="run", file=sys.stderr, dynamic_ncols=True, smoothing=0.1
+        )
+    n_failed = sum(r.get("passed") != "true" for r in done_rows)
+    try:
+        if todo:
+            n_workers = default_workers() if workers is None else int(workers)
+            if dask:
+                stream = _iter_dask(todo, runner, dask, max(n_workers, 1), state)
+            else:
+                stream = _iter_pool(todo, runner, n_workers, state)
+            try:
+                for row in stream:
+                    tb = row.pop("_traceback", None)
+                    if tb:
+                        (out / ERRORS_DIR).mkdir(exist_ok=True)
+                        (out / ERRORS_DIR / f"{row['index']}.txt").write_text(f"{row['run_id']}\n{tb}")
+                    writer.writerow(row)
+                    fh.flush()
+                    rows.append(row)
+                    n_failed += row.get("passed") != "true"
+                    if bar is not None:
+                        bar.update(1)
+                        bar.set_postfix(failed=n_failed, refresh=False)
+            finally:
+                stream.close()
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        fh.close()
+        if bar is not None:
+            bar.close()
+    outcome = BatchOutcome(out, rows, len(rows) - len(done_rows), len(done_rows), interrupted, len(plan.specs))
+    if outcome.complete:
+        _write_sorted(results, columns, rows)
+        outcome.rows = sorted(rows, key=lambda r: int(r["index"]))
+    return outcome

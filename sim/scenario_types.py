@@ -1,0 +1,136 @@
+"""The frozen types of a scenario, apart from how a file is read (:mod:`.scenario`).
+
+World truth, the loop and the metrics depend on these types only; only the loader knows the
+TOML schema.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import Enum
+from pathlib import Path
+from typing import Mapping
+
+from flowtrack.planner.types import KnownObstacle, ObstacleGeometry, PlannerConfig, Vec3, course_from_compass_deg
+
+from flowtrack.sim.vehicles.base import Environment, Turbulence
+
+FORMAT_VERSION = 1
+POINT_MASS = "point-mass"
+DEFAULT_VEHICLE_RATE_HZ = 120
+
+
+class ScenarioError(Exception):
+    """A user mistake in a scenario file or an override; the message is meant for the user."""
+
+    def __init__(self, message: str):
+        super().__init__(message)
+        self.message = message
+
+
+class TargetMotion(Enum):
+    WAYPOINTS = "waypoints"
+    LEGS = "legs"
+
+
+@dataclass(frozen=True, slots=True)
+class UavSpec:
+    model: str
+    position_m: Vec3
+    heading_deg: float
+    speed_mps: float
+    rate_hz: int = DEFAULT_VEHICLE_RATE_HZ
+    max_bank_deg: float | None = None
+    max_climb_deg: float | None = None
+    max_dive_deg: float | None = None
+    min_altitude_m: float | None = None
+    max_altitude_m: float | None = None
+
+    @property
+    def course_rad(self) -> float:
+        return course_from_compass_deg(self.heading_deg)
+
+
+@dataclass(frozen=True, slots=True)
+class TargetLeg:
+    duration_s: float
+    turn_rate_rad_s: float = 0.0
+    accel_mps2: float = 0.0
+    velocity_mps: Vec3 | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class TargetSpec:
+    motion: TargetMotion
+    position_m: Vec3
+    waypoints_m: tuple[Vec3, ...] = ()
+    speed_mps: float = 0.0
+    loop: bool = False
+    velocity_mps: Vec3 = (0.0, 0.0, 0.0)
+    legs: tuple[TargetLeg, ...] = ()
+
+
+@dataclass(frozen=True, slots=True)
+class SensorSpec:
+    rate_hz: float = 5.0
+    position_noise_m: float = 5.0
+
+
+@dataclass(frozen=True, slots=True)
+class ObstacleSpec:
+    name: str
+    geometry: ObstacleGeometry
+    velocity_mps: Vec3 | None = None
+    waypoints_m: tuple[Vec3, ...] = ()
+    speed_mps: float = 0.0
+    loop: bool = False
+    appear_s: float | None = None
+    disappear_s: float | None = None
+
+    @property
+    def moving(self) -> bool:
+        return self.velocity_mps is not None or bool(self.waypoints_m)
+
+    def known(self) -> KnownObstacle:
+        """What the planner is told: the shape, whether it moves, when it exists (not its motion)."""
+        return KnownObstacle(self.name, self.geometry, self.moving, self.appear_s, self.disappear_s)
+
+
+@dataclass(frozen=True, slots=True)
+class Expectations:
+    collisions: int | None = None
+    min_clearance_m: float | None = None
+    settle_s: float | None = None
+    standoff_error_rms_m: float | None = None
+    standoff_error_max_m: float | None = None
+    height_error_rms_m: float | None = None
+
+    def merged(self, other: "Expectations") -> "Expectations":
+        """These bounds with every bound that ``other`` sets taking precedence."""
+        values = {k: getattr(self, k) for k in self.__slots__}
+        values.update({k: getattr(other, k) for k in other.__slots__ if getattr(other, k) is not None})
+        return Expectations(**values)
+
+
+@dataclass(frozen=True, slots=True)
+class Scenario:
+    path: Path
+    name: str
+    description: str
+    duration_s: float
+    seed: int
+    uav: UavSpec
+    target: TargetSpec
+    sensor: SensorSpec
+    obstacles: tuple[ObstacleSpec, ...]
+    planner: PlannerConfig
+    environment: Environment
+    turbulence: Turbulence
+    expect_base: Expectations
+    expect_by_model: Mapping[str, Expectations] = field(default_factory=dict)
+
+    @property
+    def expect(self) -> Expectations:
+        """The bounds for the model this scenario flies (``[expect.<model>]`` overrides ``[expect]``)."""
+        extra = self.expect_by_model.get(self.uav.model)
+        return self.expect_base if extra is None else self.expect_base.merged(extra)
