@@ -1,16 +1,17 @@
-"""What the planner knows of obstacles, and the IFDS deformation of the LGVF flow (method.md §4).
+"""What the planner knows of obstacles, and the IFDS deformation of the LGVF flow (docs/method.md §4).
 
 - Static obstacles: their geometry, inflated by ``safety_margin_m`` into an enclosing IFDS
   surrogate (planner.surrogate), once.
 - Moving obstacles: the shape is known, the placement is not: each cycle the surrogate is put
-  at the EKF estimate of the anchor, moving with the estimated velocity (§4.7).  Until the
+  at the EKF estimate of the anchor, moving with the estimated velocity (docs/method.md §4.6).  Until the
   first fix arrives the obstacle is unknown to the planner.
 - Pop-ups: ignored before ``appear_s`` and from ``disappear_s`` on.
 
 An obstacle takes part in a cycle (is *active*) when it is known at that time and its
-surrogate lies within ``sensing_range_m`` of the UAV.  The coefficients (ρ0, σ0, θ) of the
-``max_active_obstacles`` nearest active obstacles are chosen by the receding-horizon
-optimiser when ``optimize`` is on; all others use the fixed coefficients of the scenario.
+surrogate lies within ``sensing_range_m`` of the UAV.  The coefficients (ρ0, σ0, θ) of up to
+``max_active_obstacles`` active obstacles, those with the largest influence on the flow along
+the default rollout (docs/method.md §6.2), are chosen by the receding-horizon optimiser when
+``optimize`` is on; all others use the fixed coefficients of the scenario.
 """
 
 from __future__ import annotations
@@ -21,12 +22,21 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flowtrack.planner.guard import FLUID_LGVF, TurnGuard
+from flowtrack.planner.guard import TurnGuard
 from flowtrack.planner.ifds import modulated_velocity
 from flowtrack.planner.lgvf import orbit_sign_of
 from flowtrack.planner.optimize import target_path
 from flowtrack.planner.surrogate import ObstaclePack, pack, surrogate_from_geometry
-from flowtrack.planner.types import KnownObstacle, ObstacleCoefficients, PlannerConfig, UavLimits, UavState, Vec3
+from flowtrack.planner.types import (
+    EscapeTurn,
+    Fluid,
+    KnownObstacle,
+    ObstacleCoefficients,
+    PlannerConfig,
+    UavLimits,
+    UavState,
+    Vec3,
+)
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -35,8 +45,7 @@ class AvoidancePlan:
 
     ``velocity_mps`` (3,) ū; ``planned_path_m`` (M, 3) the rollout of the chosen coefficients
     (empty when nothing was optimised); ``active`` (K,) bool in obstacle order;
-    ``escape_turn`` the turn-feasibility guard's decision: +1 full-rate left turn, -1 right,
-    0 follow ū (planner.guard).
+    ``escape_turn`` the turn-feasibility guard's decision (planner.guard).
     """
 
     velocity_mps: np.ndarray
@@ -45,7 +54,7 @@ class AvoidancePlan:
     horizon_steps: int
     obstacle_estimates_m: tuple[tuple[str, Vec3], ...]
     active: np.ndarray
-    escape_turn: int = 0
+    escape_turn: EscapeTurn = EscapeTurn.NONE
 
 
 class Avoider:
@@ -116,12 +125,12 @@ class Avoider:
         ubar = modulated_velocity(np.asarray(uav.position_m, float), u, target_position_m,
                                   situation.centers, situation.axes, situation.exps, situation.yaw,
                                   situation.velocities, coeffs, active)
-        escape = 0
+        escape = EscapeTurn.NONE
         if self.guard is not None and active.any():
             g = self.guard
             tpos, tvel = target_path(target_tracker.estimate_at(time_s), g.n_steps, g.dt)
-            escape = g.check(uav.position_m, uav.course_rad, uav.climb_rad, FLUID_LGVF, tpos, tvel,
-                             self._lgvf, situation, coeffs, active).sign
+            escape = g.check(uav.position_m, uav.course_rad, uav.climb_rad, Fluid.LGVF, tpos, tvel,
+                             self._lgvf, situation, coeffs, active).turn
         chosen = tuple(ObstacleCoefficients(self.names[i], float(coeffs[i, 0]), float(coeffs[i, 1]),
                                             float(coeffs[i, 2])) for i in np.flatnonzero(active))
         return AvoidancePlan(ubar, chosen, planned, horizon, estimates, active, escape)

@@ -2,7 +2,7 @@
 
 One :class:`TargetTracker` follows one moving body (the target, or one moving obstacle) from
 noisy ENU position fixes, on filterpy's :class:`~filterpy.kalman.ExtendedKalmanFilter`, and
-predicts it over the planning horizon (method.md §2).
+predicts it over the planning horizon (docs/method.md §2).
 
 State vector (the one place its ordering is written)::
 
@@ -15,7 +15,7 @@ positive counter-clockwise.  Measurement Z = [x, y, z] (m), h(X) = H X with H = 
 Motion models, over an interval T (s):
 
 - **CV**: X' = F X with F = [[I3, T I3], [0, I3]]; exact, so the EKF is the linear KF.
-- **CT** (method.md §2, variant 1, with ω estimated): with a = ωT,
+- **CT** (docs/method.md §2, coordinated turn with ω estimated): with a = ωT,
   x' = x + vx S - vy C,  y' = y + vx C + vy S,  vx' = vx cos a - vy sin a,
   vy' = vx sin a + vy cos a,  z' = z + vz T,  vz' = vz,  ω' = ω,
   where S = sin(a)/ω = T·sin(a)/a and C = (1 - cos a)/ω = T·(1 - cos a)/a.  F is the
@@ -34,7 +34,7 @@ not depend on how an interval is split.  CT adds a turn-rate random walk q_ω T,
 σ_a and a tight prior on vz, because it moves on the ground.
 
 Initialisation (first fix).  Position = the fix, P_pos = R: the exact posterior of one fix
-under a flat prior (method.md's 100 m² would be wrong whenever the fix noise is not 10 m).
+under a flat prior (a fixed 100 m² would be wrong whenever the fix noise is not 10 m).
 Velocity = 0 with σ = ``initial_speed_sigma_mps`` (10 m/s, a ground vehicle's speed, so the
 prior neither pins the velocity at zero nor lets the first two noisy fixes set it alone).  No
 two-point differencing: the filter with this prior is the same estimator, without a special case.
@@ -228,7 +228,7 @@ class _ModelEkf(ExtendedKalmanFilter):
 
 
 class TargetTracker:
-    """EKF tracker of one body from irregular ENU position fixes (method.md §2).
+    """EKF tracker of one body from irregular ENU position fixes (docs/method.md §2).
 
     Parameters
     ----------
@@ -399,7 +399,7 @@ class TargetTracker:
         """Mean positions and velocities over the planning horizon (no mutation).
 
         Row j (j = 0..N-1) is the prediction at ``time_s + (j + 1)·step_s``, i.e. X̂_{k+j|k}
-        for j = 1..N of method.md §2.  With ``include_start`` an extra first row holds the
+        for j = 1..N (docs/method.md §2).  With ``include_start`` an extra first row holds the
         estimate at ``time_s`` itself, so the arrays have N + 1 rows.
 
         Returns

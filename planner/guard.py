@@ -1,4 +1,4 @@
-"""Turn-feasibility guard: keep a turn-limited UAV out of the IFDS surrogates (method.md §6.7).
+"""Turn-feasibility guard: keep a turn-limited UAV out of the IFDS surrogates (docs/method.md §6.7).
 
 The IFDS flow is impenetrable (no streamline enters Γ_i < 1), but a fixed-wing UAV is not a
 fluid particle: it turns at most ω_max and climbs at most γ_c.  Where the flow bends faster
@@ -33,7 +33,7 @@ escape and a 40 s excursion from the circle).
 
 Original fluid of the rollout
 -----------------------------
-``FLUID_LGVF`` (the planner): the LGVF of method.md §3 towards the predicted target rows
+``FLUID_LGVF`` (the planner): the LGVF of docs/method.md §3 towards the predicted target rows
 ``tpos[j]``, ``tvel[j]`` (t_j = j·dt).  ``FLUID_SINK`` (the classic IFDS setting, used by the
 Monte Carlo test): u = V0 (P_goal − P)/‖P_goal − P‖ with the goal in ``tpos[0]``.
 """
@@ -49,10 +49,11 @@ from numba import njit
 from flowtrack.planner.ifds import _gamma_normal, modulated_velocity
 from flowtrack.planner.lgvf import lgvf_kernel
 from flowtrack.planner.optimize import vehicle_step
-from flowtrack.planner.types import UavLimits
+from flowtrack.planner.types import EscapeTurn, Fluid, UavLimits
 
-FLUID_SINK = 0
-FLUID_LGVF = 1
+# The kernels compare plain ints (numba freezes module globals): the values of planner.types.Fluid.
+FLUID_SINK = int(Fluid.SINK)
+FLUID_LGVF = int(Fluid.LGVF)
 
 # Times are in units of T90 = (π/2)/ω_max, the time a full-rate turn takes to swing the course
 # by 90° (5.5 s at 20 m/s and 30° bank).  Look-ahead: 1.5 T90 (8.3 s, 167 m there), longer
@@ -219,11 +220,11 @@ def guard_choose(p0, course0, climb0, prev_sign, n_steps, dt, V0, dpsi_max, gam_
 
 @dataclass(frozen=True, slots=True)
 class GuardDecision:
-    """One cycle's guard decision: ``sign`` +1 turn left, -1 turn right at the full rate,
-    0 follow the flow; ``flow_margin`` and ``margin`` the rollout margins of the flow and of
-    the chosen manoeuvre (see the module docstring)."""
+    """One cycle's guard decision: ``turn`` a full-rate escape turn or follow the flow;
+    ``flow_margin`` and ``margin`` the rollout margins of the flow and of the chosen manoeuvre
+    (see the module docstring)."""
 
-    sign: int
+    turn: EscapeTurn
     flow_margin: float
     margin: float
 
@@ -258,26 +259,26 @@ class TurnGuard:
         rows = np.zeros((self.n_steps + 1, 3))
         active = np.ones(pack.size, dtype=np.bool_)
         prev = self.prev_sign
-        for fluid in (FLUID_SINK, FLUID_LGVF):
+        for fluid in Fluid:
             self.check(p, 0.0, 0.0, fluid, rows, rows, (100.0, 50.0, 40.0, 0.2, 1.0), pack, coeffs,
                        active)
         self.prev_sign = prev
 
-    def check(self, position_m, course_rad: float, climb_rad: float, fluid: int,
+    def check(self, position_m, course_rad: float, climb_rad: float, fluid: Fluid,
               tpos: np.ndarray, tvel: np.ndarray, lgvf: tuple[float, float, float, float, float],
               pack, coeffs: np.ndarray, active: np.ndarray) -> GuardDecision:
         """Decide this cycle.  ``tpos``/``tvel`` (n_steps + 1, 3) predicted target at
-        t_j = j·dt (``dt`` = :data:`STEP_S`), or the goal in row 0 for ``FLUID_SINK``;
+        t_j = j·dt (``dt`` = :data:`STEP_S`), or the goal in row 0 for ``Fluid.SINK``;
         ``lgvf`` = (r_d, h*, H_s, tan γ_c, orbit sign); ``pack`` the obstacle surrogates now."""
         lim = self.limits
         r_d, h_star, H_s, tan_gc, orbit_sign = lgvf
         sign, _, flow, best = guard_choose(
             np.asarray(position_m, float), float(course_rad), float(climb_rad), self.prev_sign,
             self.n_steps, self.dt, float(lim.speed_mps), self.dpsi_max, float(lim.max_climb_rad),
-            float(lim.max_dive_rad), float(lim.min_altitude_m), float(lim.max_altitude_m), fluid,
+            float(lim.max_dive_rad), float(lim.min_altitude_m), float(lim.max_altitude_m), int(fluid),
             tpos, tvel, float(r_d), float(h_star), float(H_s), float(tan_gc), float(orbit_sign),
             pack.centers, pack.axes, pack.exps, pack.yaw, pack.velocities, coeffs,
             np.ascontiguousarray(active, dtype=np.bool_), self.escape_steps, self.tolerance_m)
         if sign != 0:
             self.prev_sign = int(sign)
-        return GuardDecision(int(sign), float(flow), float(best))
+        return GuardDecision(EscapeTurn(int(sign)), float(flow), float(best))

@@ -1,12 +1,12 @@
 """Interfered Fluid Dynamical System (IFDS): numba kernels for obstacle avoidance.
 
-The kernels modulate the *original fluid* u (the LGVF velocity, method.md §3) so that the
-flow cannot enter any obstacle surrogate Γ_i < 1 (method.md §4).  All kernels are
+The kernels modulate the *original fluid* u (the LGVF velocity, docs/method.md §3) so that the
+flow cannot enter any obstacle surrogate Γ_i < 1 (docs/method.md §4).  All kernels are
 ``@njit(cache=True)`` scalar/array functions without Python objects, so the receding-horizon
 optimiser can call them inside jitted rollout loops.  Obstacles come as contiguous arrays
 (see :class:`planner.surrogate.ObstaclePack`); index i runs over obstacles.
 
-Symbols (method.md §4)
+Symbols (docs/method.md §4)
 ----------------------
 =============  ==================  =====  ==============================================
 symbol         code                unit   meaning
@@ -16,35 +16,35 @@ u              ``u``               m/s    original fluid (LGVF velocity) at P (3
 P_T            ``target_pos``      m      (predicted) target position, for d (§4.4)
 P_i            ``centers[i]``      m      surrogate centre (ENU); the base centre for
                                           cylinder, cone and box surrogates
-a, b, c        ``axes[i]``         m      surrogate semi-axes (body frame, §4.2)
+a, b, c        ``axes[i]``         m      surrogate semi-axes (body frame, §4.1)
 p, q, r        ``exps[i]``         –      index exponents; Γ uses the powers 2p, 2q, 2r
 ψ_i            ``yaw[i]``          rad    surrogate yaw about z (CCW, ENU); body = R(-ψ)(P-P_i)
-v_i            ``velocities[i]``   m/s    obstacle velocity (§4.7), zero if static
-ρ0, σ0, θ      ``coeffs[i]``       –,–,rad reaction coefficients (§4.4, §4.3)
-Γ_i            ``gamma_``          –      Σ |d_k/a_k|^(2p_k) (§4.2); <1 inside, =1 on, >1 out
-n̂_i            ``n``               –      unit outward normal ∇Γ/‖∇Γ‖ (§4.3)
+v_i            ``velocities[i]``   m/s    obstacle velocity (§4.6), zero if static
+ρ0, σ0, θ      ``coeffs[i]``       –,–,rad reaction coefficients (§4.4, §4.2)
+Γ_i            ``gamma_``          –      Σ |d_k/a_k|^(2p_k) (§4.1); <1 inside, =1 on, >1 out
+n̂_i            ``n``               –      unit outward normal ∇Γ/‖∇Γ‖ (§4.2)
 t̂1, t̂2         ``t1``, ``t2``      –      unit tangent basis: t̂1 ∝ [n_y, -n_x, 0],
                                           t̂2 = n̂ × t̂1 ∝ [n_x n_z, n_y n_z, -(n_x²+n_y²)]
-t(θ)           ``t``               –      cos θ t̂1 + sin θ t̂2 (normalised form of §4.3)
+t(θ)           ``t``               –      cos θ t̂1 + sin θ t̂2 (normalised form, §4.2)
 d_i, d         ``d_i``, ``d``      m      ‖P - P_i‖ and ‖P - P_T‖
 R_i            ``R_i``             m      (a b c)^(1/3), the obstacle's length scale
 ρ_i, σ_i       ``rho``, ``sigma``  –      ρ0 exp(1 - R_i²/(d_i d)), same for σ (§4.4)
 w_i            ``w``               m/s    relative fluid u - v_i (§4.7)
 c_i            ``c``               –      n̂·w/‖w‖, cosine between normal and relative flow
-s(c)           ``s``               –      smooth activation (pitfall 6), see below
-ω_i, ω̃_i       ``omega``           –      obstacle weights and their normalisation (§4.6)
+s(c)           ``s``               –      smooth activation, see below
+ω_i, ω̃_i       ``omega``           –      obstacle weights and their normalisation (§4.5)
 ū              return value        m/s    modulated velocity
 =============  ==================  =====  ==============================================
 
-Design choices (the method leaves them open; method.md §9 pitfalls)
+Design choices (the method leaves them open; docs/method.md §4 marks them as ours)
 -------------------------------------------------------------------
-* **Modulated relative flow** (§4.7).  For obstacle i, with w = u - v_i::
+* **Modulated relative flow** (§4.6).  For obstacle i, with w = u - v_i::
 
       ū_i = v_i + w - s(c) (n̂·w) f̃ n̂ + s(c) (n̂·w) g t(θ),
       f = Γ^(-1/ρ),  g = Γ^(-1/σ)   (both capped at GAIN_MAX inside the obstacle)
 
-  which is M_i w + v_i of §4.4 with M_i blended towards I by s.  ``ū = Σ ω̃_i ū_i``.
-* **Smooth activation with exact impenetrability** (pitfall 6).  A tanh blend
+  which is M_i w + v_i of §4.3 with M_i blended towards I by s.  ``ū = Σ ω̃_i ū_i``.
+* **Smooth activation with exact impenetrability** (a hard switch M = I for outward flow kinks the field where the flow is tangent to a surface).  A tanh blend
   s = ½(1 - tanh(k c)) is below 1 for inward flow and then leaves an inward residual
   (1 - s)(n̂·w) on the surface.  Here s is a C^∞ smooth step that is *exactly 1 for all
   inward flow* (c ≤ 0), falls smoothly to exactly 0 at c = ACTIVATION_WIDTH, and is 0 beyond:
@@ -52,25 +52,25 @@ Design choices (the method leaves them open; method.md §9 pitfalls)
   part of ū_i - v_i is then exactly 0 for inward flow and (1 - s)(n̂·w) ≥ 0 for outward flow.
   The field is C^∞ outside the obstacle (f ≤ 1 there).  Inside (f > 1) the normal gain for
   outward flow is min(f, 1) (``f̃``) so that outward flow is never turned inward.
-* **Schedule units** (pitfall 7).  In metres d_i·d ≫ 1 and exp(1 - 1/(d_i d)) ≡ e.  Here the
+* **Schedule units** (§4.4).  In metres d_i·d ≫ 1 and exp(1 - 1/(d_i d)) ≡ e.  Here the
   distances are measured in units of the obstacle's own length scale R_i:
   ρ_i = ρ0 exp(1 - R_i²/(d_i d)), clipped below at ρ0 e^(SCHEDULE_EXP_MIN) and at RHO_MIN.
   So ρ_i ≈ e·ρ0 while the target is far from the obstacle (several R_i), and the reaction
   relaxes (towards ρ0 and below) only when the target is within a few R_i of it, which is the
   paper's intent "relax near the destination" in natural units.
-* **Weights** (pitfalls 3, 4).  x_i = max(Γ_i - 1, 0) and ω_i = Π_{j≠i} x_j/(x_i + x_j) (full
+* **Weights** (§4.5; robust where surfaces meet or overlap).  x_i = max(Γ_i - 1, 0) and ω_i = Π_{j≠i} x_j/(x_i + x_j) (full
   product).  This is the ε → 0 limit of Γ̃ = max(Γ, 1 + ε): if some x_i = 0 (on or inside a
   surface) those obstacles share the weight equally and the others get 0, so on a single
   surface its own ū_i is used exactly (impenetrability survives the weighting).  Every factor
   lies in [0, 1] and the nearest obstacle's weight is ≥ 2^-(K-1): no 0/0, no overflow.
-* **Robust Γ and normal** (pitfall 8).  Γ and ∇Γ are built from logarithms of |d_k/a_k|
+* **Robust Γ and normal** (no overflow for high exponents or far points).  Γ and ∇Γ are built from logarithms of |d_k/a_k|
   (no overflow for exponent 40 or huge distances; Γ capped at e^LOG_CLIP); absolute values
   make fractional powers sign-safe.  The cone surrogate (exponent 2r = 1) is therefore the
   paraboloid mirrored below its base (|dz|), never a negative Γ below the base.
-* **Tangent on the vertical axis** (pitfall 2).  If ‖n̂_xy‖ < AXIS_EPS, t̂1 is the horizontal
+* **Tangent on the vertical axis** (there n̂_x = n̂_y = 0 and t̂1 would be 0/0).  If ‖n̂_xy‖ < AXIS_EPS, t̂1 is the horizontal
   unit vector ∝ [w_y, -w_x, 0] (perpendicular to the horizontal relative flow), or [0, -1, 0]
   if the flow is vertical too; it is then orthogonalised against n̂.
-* **Deflection sign** (§4.3).  For inward flow the tangential term pushes along -t(θ):
+* **Deflection sign** (§4.2).  For inward flow the tangential term pushes along -t(θ):
   θ = 0 goes round horizontally (approaching a sphere along +x it turns towards -y),
   θ = +π/2 goes over, θ = -π/2 under, θ = π round the other side.
 * At the exact centre of an obstacle (∇Γ = 0) the normal falls back to +z.
@@ -94,7 +94,7 @@ RHO_MIN = 1e-6
 SCHEDULE_EXP_MIN = -3.0
 # Width δ in c = n̂·ŵ over which the activation falls from 1 (tangent flow) to 0.
 ACTIVATION_WIDTH = 0.2
-# ‖n̂_xy‖ below which the horizontal tangent t̂1 is taken from the flow instead (pitfall 2).
+# ‖n̂_xy‖ below which the horizontal tangent t̂1 is taken from the flow instead (on the axis it is 0/0).
 AXIS_EPS = 1e-9
 # Floors on semi-axes and exponents (degenerate input must not give log(0) or 0 powers).
 AXES_MIN = 1e-9
@@ -161,7 +161,7 @@ def _gamma_normal(p, center, axes, exps, yaw):
 
 @njit(cache=True)
 def gamma(p, center, axes, exps, yaw):
-    """Surface function Γ of one superellipsoid surrogate (method.md §4.2).
+    """Surface function Γ of one superellipsoid surrogate (docs/method.md §4.1).
 
     Parameters
     ----------
@@ -191,7 +191,7 @@ def gamma_normal(p, center, axes, exps, yaw):
 
 @njit(cache=True)
 def _tangent(nx, ny, nz, wx, wy, theta):
-    """Unit tangent t(θ) = cos θ t̂1 + sin θ t̂2 for the unit normal n̂ (method.md §4.3)."""
+    """Unit tangent t(θ) = cos θ t̂1 + sin θ t̂2 for the unit normal n̂ (docs/method.md §4.2)."""
     nxy = math.sqrt(nx * nx + ny * ny)
     if nxy >= AXIS_EPS:
         t1x = ny / nxy
@@ -228,7 +228,7 @@ def _tangent(nx, ny, nz, wx, wy, theta):
 @njit(cache=True)
 def tangent_basis(n, u):
     """Unit tangent basis (t̂1, t̂2) at unit normal ``n`` (3,); ``u`` (3,) m/s is the flow
-    used on the vertical axis (pitfall 2).  Returns two (3,) arrays."""
+    used on the vertical axis (where n̂_xy = 0).  Returns two (3,) arrays."""
     t1 = np.empty(3)
     t2 = np.empty(3)
     t1[0], t1[1], t1[2] = _tangent(n[0], n[1], n[2], u[0], u[1], 0.0)
@@ -264,7 +264,7 @@ def activation(c):
 
 @njit(cache=True)
 def scheduled_coefficient(c0, d_i, d, R_i):
-    """ρ_i (or σ_i) = c0·exp(1 - R_i²/(d_i d)), distances in units of R_i (pitfall 7)."""
+    """ρ_i (or σ_i) = c0·exp(1 - R_i²/(d_i d)), distances in units of R_i (in metres d_i·d ≫ 1 and the schedule would be constant; docs/method.md §4.4)."""
     prod = d_i * d
     if prod > 0.0:
         expo = max(1.0 - (R_i * R_i) / prod, SCHEDULE_EXP_MIN)
@@ -287,7 +287,7 @@ def _gain(log_gamma, rho):
 
 @njit(cache=True)
 def obstacle_weights(gammas, active, out):
-    """Normalised weights ω̃_i (method.md §4.6) into ``out`` (K,); inactive get 0.
+    """Normalised weights ω̃_i (docs/method.md §4.5) into ``out`` (K,); inactive get 0.
 
     ``gammas`` (K,) Γ_i, ``active`` (K,) bool.  See the module docstring for the ε → 0 form.
     """
@@ -363,7 +363,7 @@ def _modulated_one(p, u, target_pos, center, axes, exps, yaw, vel, rho0, sigma0,
 
 @njit(cache=True)
 def modulated_velocity(p, u, target_pos, centers, axes, exps, yaw, velocities, coeffs, active):
-    """IFDS modulated velocity ū at P (method.md §4.4-4.7).
+    """IFDS modulated velocity ū at P (docs/method.md §4.3-4.6).
 
     Parameters
     ----------

@@ -1,6 +1,6 @@
 """Height-augmented 3-D Lyapunov guidance vector field (LGVF) for a moving target.
 
-This is Form B of ``shared/method.md`` §3.3 with the constant-speed rescaling of §3.2: the
+This is the height-augmented field of docs/method.md §3 (Form B) with its constant-speed rescaling: the
 "original fluid" that IFDS later deforms.  The UAV flows onto a horizontal circle of radius
 r_d centred on the target, at height h* above it, always at speed V0.
 
@@ -13,7 +13,7 @@ Construction (all in the ENU frame; see the symbols table)::
     α     = -(d·v_T) + sqrt((d·v_T)² + V0² - ‖v_T‖²)
     u     = α d + v_T                               ⇒ ‖u‖ = V0 exactly
 
-ĝ_xy is the classic Lawrence/Frew LGVF direction (§3.1) divided by r, so k1² + k2² = 1 and it
+ĝ_xy is the classic Lawrence/Frew LGVF direction divided by r, so k1² + k2² = 1 and it
 is a unit vector for every r > 0.  The relative velocity of the UAV with respect to a target
 moving at constant v_T is u - v_T = α d with α > 0, so the Lyapunov function
 
@@ -22,14 +22,14 @@ moving at constant v_T is u - v_T = α d with α > 0, so the Lyapunov function
 decreases along the flow for a *moving* target too, not only a stationary one:
 dV_B/dt = α/‖[ĝ; s_z]‖ · ( -4 r (r² - r_d²)² / (r² + r_d²) - C H_s tan γ_c tanh²(e/H_s) ) ≤ 0.
 
-Guards (method.md §9):
+Guards (docs/method.md §3):
 
-- **r = 0** (pitfall 9; UAV straight above the target).  The bearing (c, s) is undefined there;
+- **r = 0** (UAV straight above the target).  The bearing (c, s) is undefined there;
   for r < ``R_EPS_M`` the kernel uses the direction of the target's horizontal velocity (so the
   UAV breaks out ahead of the target), or east (+x) when the target is (nearly) stationary.
   The kernel is a pure function, so "keep the previous heading" is left to the caller.
   Off r = 0 exactly the formula above is finite for every r > 0 (no 1/r appears).
-- **Target as fast as or faster than the UAV** (pitfall 10).  ‖v_T‖ is clipped to
+- **Target as fast as or faster than the UAV**.  ‖v_T‖ is clipped to
   ``TARGET_SPEED_CLIP`` · V0 (0.9 V0), keeping its direction.  Chosen over the pure-pursuit
   switch because clipping is continuous in v_T (the field does not jump when the estimate
   crosses the threshold) and it keeps the circulating shape; then V0² - ‖v_T‖² ≥ 0.19 V0² > 0,
@@ -37,7 +37,7 @@ Guards (method.md §9):
   target's direction while still being pulled toward the circle.
 - V0 ≤ 0 gives the zero vector; H_s is floored at ``H_S_FLOOR_M`` (e = 0, H_s = 0 would be 0/0).
 
-Symbols (method.md §3)
+Symbols (docs/method.md §3)
 ----------------------
 ===============  ==========  ==========================================================  ========
 kernel name      symbol      meaning                                                      unit
@@ -48,7 +48,7 @@ tvx, tvy, tvz    v_T         (estimated) target velocity (ENU)                  
 xr, yr, r        x_r, y_r, r horizontal position relative to the target, its norm         m
 r_d              r_d         standoff (loiter circle) radius                              m
 h_star           h*          desired height above the target: z_d = z_T + h*              m
-H_s              H_s         height scale of the tanh climb law (§3.3 Form B)             m
+H_s              H_s         height scale of the tanh climb law (Form B)                  m
 tan_gamma_c      tan γ_c     tangent of the largest commanded climb/dive angle of d       --
 V0               V0          UAV (ground) speed, ‖u‖                                      m/s
 orbit_sign       σ           +1 counter-clockwise (Orbit.CCW), -1 clockwise (Orbit.CW)     --
@@ -86,10 +86,10 @@ __all__ = [
 ]
 
 R_EPS_M = 1e-6
-"""Below this horizontal distance to the target (m) the bearing is taken as undefined (pitfall 9)."""
+"""Below this horizontal distance to the target (m) the bearing is taken as undefined."""
 
 TARGET_SPEED_CLIP = 0.9
-"""‖v_T‖ is clipped to this fraction of V0 (pitfall 10)."""
+"""‖v_T‖ is clipped to this fraction of V0 (otherwise a target as fast as the UAV leaves no solution for α)."""
 
 H_S_FLOOR_M = 1e-9
 """Smallest height scale used (m): keeps e/H_s finite when the caller passes H_s = 0."""

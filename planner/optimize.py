@@ -1,4 +1,4 @@
-"""Varying receding-horizon optimisation of the IFDS reaction coefficients (method.md §6, §7).
+"""Varying receding-horizon optimisation of the IFDS reaction coefficients (docs/method.md §6, §7).
 
 Once per planning cycle with at least one active obstacle the :class:`RecedingHorizonOptimizer`
 
@@ -6,13 +6,13 @@ Once per planning cycle with at least one active obstacle the :class:`RecedingHo
 2. predicts the target over the horizon with its EKF and the obstacles as c + v t;
 3. rolls the UAV out from its current state for a batch of candidate coefficient sets
    (numba kernel :func:`rollout`: LGVF → IFDS → turn-rate, climb/dive and altitude limits of
-   method.md §5, constant speed V0);
+   docs/method.md §5, constant speed V0);
 4. scores every rollout (:func:`tracking_cost`, :func:`avoidance_cost`,
    :func:`altitude_cost`, :func:`smoothness_cost`, weighted by the config);
 5. minimises the cost over (ρ0, σ0, θ) of the ``max_active_obstacles`` most relevant active
    obstacles with a warm-started, deterministically seeded PSO (:func:`pso_minimize`).
 
-Symbols (method.md §5, §6)
+Symbols (docs/method.md §5, §6)
 --------------------------
 =============  ====================  ======  ==============================================
 symbol         code                  unit    meaning
@@ -85,7 +85,7 @@ __all__ = [
 ]
 
 COLLISION_PENALTY = 1e3
-"""K_c: φ(Γ) inside a surrogate (per step and obstacle), method.md §6."""
+"""K_c: φ(Γ) inside a surrogate (per step and obstacle), docs/method.md §6.5."""
 
 AVOID_SHELL_M = 35.0
 """δ: depth of the penalised shell outside each surrogate (m).  The surrogate already carries
@@ -93,7 +93,7 @@ the safety margin, so this is clearance wanted *beyond* it (see Γ_safe in the d
 
 ALTITUDE_MARGIN_M = 10.0
 """The altitude term starts this far inside the band (m): rollouts are clipped to the band,
-so a penalty only at the limit itself would never fire (method.md §5 "do not press on")."""
+so a penalty only at the limit itself would never fire (docs/method.md §6.5)."""
 
 RHO0_BOUNDS = (0.1, 3.0)
 SIGMA0_BOUNDS = (0.05, 3.0)
@@ -135,7 +135,7 @@ MIN_PSO_ITERATIONS = 2
 
 
 # --------------------------------------------------------------------------------------
-# Cost terms (method.md §6).  Path arrays hold row 0 = the current state (not scored).
+# Cost terms (docs/method.md §6.5).  Path arrays hold row 0 = the current state (not scored).
 # --------------------------------------------------------------------------------------
 @njit(cache=True)
 def tracking_cost(path, tpos, n_steps, r_d, h_star, H_s):
@@ -239,7 +239,7 @@ def _modulate_into(p, u, tp, centers, axes, exps, yaw, vel, coeffs, active, per,
 @njit(cache=True)
 def vehicle_step(pvec, psi, gmm, ubar, turn, V0, dpsi_max, gam_climb, gam_dive, h_min, h_max,
                  step):
-    """One rollout step of the UAV model (method.md §5) along ``ubar`` (3,) m/s, in place on
+    """One rollout step of the UAV model (docs/method.md §6.4) along ``ubar`` (3,) m/s, in place on
     ``pvec`` (3,) m; returns the new (course, climb) in rad.
 
     ``turn`` 0 turns towards ū by at most ``dpsi_max``; ±1 turns by ±``dpsi_max`` whatever ū
@@ -278,7 +278,7 @@ def rollout(p0, course0, climb0, n_steps, dt, V0, dpsi_max, gam_climb, gam_dive,
             tpos, tvel, r_d, h_star, H_s, tan_gc, orbit_sign,
             centers0, axes, exps, yaw, vel, coeffs, active,
             path, courses, climbs, gammas, influence, centers, per, gam, omega, pvec, uvec, ubar):
-    """Fly the UAV N steps along the IFDS flow under its limits (method.md §5, §6).
+    """Fly the UAV N steps along the IFDS flow under its limits (docs/method.md §5, §6.4).
 
     Parameters
     ----------
@@ -380,7 +380,7 @@ _evaluate_batch_parallel = njit(cache=True, parallel=True)(_evaluate_batch_py)
 def target_path(estimate, n_steps: int, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
     """Predicted target positions and velocities at t_j = j·Δt, j = 0..N, ((N+1, 3) each, ENU).
 
-    Closed form of the tracker's own models from one estimate (method.md §2): constant
+    Closed form of the tracker's own models from one estimate (docs/method.md §2): constant
     velocity, or the coordinated turn at the estimate's ω.  Equal to
     ``TargetTracker.predict_path(..., include_start=True)`` (both are exact for constant
     parameters) at a fraction of its cost (one filter prediction instead of N + 1).
@@ -407,7 +407,7 @@ def target_path(estimate, n_steps: int, dt_s: float) -> tuple[np.ndarray, np.nda
 
 
 # --------------------------------------------------------------------------------------
-# Horizon rule (method.md §6)
+# Horizon rule (docs/method.md §6.3)
 # --------------------------------------------------------------------------------------
 def horizon_steps(position_m: np.ndarray, velocity_mps: np.ndarray, centers_m: np.ndarray,
                   velocities_mps: np.ndarray, extents_m: np.ndarray, dt_s: float, speed_mps: float,
@@ -582,7 +582,7 @@ class OptimizerChoice:
 
 
 class RecedingHorizonOptimizer:
-    """Chooses (ρ0, σ0, θ) per obstacle each planning cycle (method.md §6).
+    """Chooses (ρ0, σ0, θ) per obstacle each planning cycle (docs/method.md §6).
 
     Parameters
     ----------

@@ -1,4 +1,4 @@
-"""The planner: fixes in, guidance out (method.md §7, one planning cycle per ``update``).
+"""The planner: fixes in, guidance out (docs/method.md §7, one planning cycle per ``update``).
 
 Per cycle:
 
@@ -7,7 +7,7 @@ Per cycle:
 3. if avoidance is on and obstacles are known at this time, deform u with IFDS (coefficients
    fixed or chosen by the receding-horizon optimiser);
 4. turn the resulting direction into course, climb angle (inside the UAV's limits) and a
-   feed-forward course rate (a central difference of the course along the planned flow).
+   feed-forward course rate (a forward difference of the course along the planned flow).
 
 The planner sees only fixes, the UAV's own state and the obstacles it was told about.
 """
@@ -23,6 +23,7 @@ from flowtrack.planner.estimation import TargetTracker
 from flowtrack.planner.lgvf import lgvf_velocity
 from flowtrack.planner.types import (
     Avoidance,
+    EscapeTurn,
     Fix,
     Guidance,
     KnownObstacle,
@@ -38,8 +39,8 @@ from flowtrack.planner.types import (
 # An escape turn commands the course this far ahead of the UAV's, on the turn's side: enough
 # to saturate the course loops at the full turn rate for a whole planner cycle.
 ESCAPE_LEAD_RAD = math.pi / 4
-STALL_SPEED_FRACTION = 1e-3   # ‖ū‖ below this × V0: keep the previous direction (pitfall 1)
-FEEDFORWARD_STEP_S = 0.5      # look-ahead of the course-rate central difference
+STALL_SPEED_FRACTION = 1e-3   # ‖ū‖ below this × V0: keep the previous direction (near a stagnation point the flow's direction is noise)
+FEEDFORWARD_STEP_S = 0.5      # look-ahead of the course-rate forward difference
 PREDICTION_STEPS = 10         # target path shown in diagnostics: 10 × horizon_step_s ahead
 
 
@@ -105,7 +106,7 @@ class Planner:
         planned = np.zeros((0, 3))
         horizon = 0
         obstacle_estimates: tuple = ()
-        escape = 0
+        escape = EscapeTurn.NONE
         if self.avoid is not None:
             plan = self.avoid.plan(time_s, uav, self.tracker, tp, self.obstacle_trackers, u)
             ubar = plan.velocity_mps
@@ -137,8 +138,8 @@ class Planner:
         return max(-limit, min(limit, rate))
 
     def _guidance(self, time_s: float, uav: UavState, velocity: np.ndarray, course_rate: float,
-                  diagnostics: PlannerDiagnostics | None, escape: int = 0) -> Guidance:
-        """Guidance along ``velocity``; ``escape`` ±1 (the turn guard) commands a full-rate
+                  diagnostics: PlannerDiagnostics | None, escape: EscapeTurn = EscapeTurn.NONE) -> Guidance:
+        """Guidance along ``velocity``; ``escape`` (the turn guard) other than NONE commands a full-rate
         turn to the left/right instead: the course ESCAPE_LEAD_RAD ahead of the UAV's own on
         that side, fed forward at the full turn rate, with the climb of ``velocity``."""
         v0 = self.limits.speed_mps
@@ -152,11 +153,11 @@ class Planner:
         course = math.atan2(direction[1], direction[0])
         climb = math.atan2(direction[2], math.hypot(direction[0], direction[1]))
         lim = self.limits
-        if escape != 0:
+        if escape is not EscapeTurn.NONE:
             course = wrap_pi(uav.course_rad + escape * ESCAPE_LEAD_RAD)
             course_rate = escape * lim.max_turn_rate_rad_s
         climb = max(-lim.max_dive_rad, min(lim.max_climb_rad, climb))
-        # Altitude band (method.md §5): never command flight out of [min, max].
+        # Altitude band (docs/method.md §5): never command flight out of [min, max].
         if uav.position_m[2] <= lim.min_altitude_m:
             climb = max(climb, 0.0)
         if uav.position_m[2] >= lim.max_altitude_m:

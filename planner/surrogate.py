@@ -1,4 +1,4 @@
-"""IFDS superellipsoid surrogates of the true obstacle shapes (method.md §4.2, pitfalls 5, 15).
+"""IFDS superellipsoid surrogates of the true obstacle shapes (docs/method.md §4.1).
 
 A surrogate is Γ(P) = |dx/a|^(2p) + |dy/b|^(2q) + |dz/c|^(2r) in the obstacle body frame
 (dx, dy rotated by -yaw about z), with its centre at the geometry's anchor:
@@ -15,7 +15,7 @@ superellipsoid centre                    a+m, b+m, c+m          as given (yaw if
 ============== ========================= ===================== ==============================
 
 m is the safety margin.  Grown semi-axes alone do not enclose the true shape dilated by m
-(pitfall 15: a superellipsoid rounds off the box corners and cylinder rims).  So all three
+(a superellipsoid rounds off the box corners and cylinder rims).  So all three
 semi-axes are then scaled by one factor κ, the smallest that puts every point of the dilated
 shape D = shape ⊕ ball(m) inside Γ ≤ 1, times (1 + SCALE_PAD).  κ is computed numerically:
 
@@ -25,7 +25,7 @@ shape D = shape ⊕ ball(m) inside Γ ≤ 1, times (1 + SCALE_PAD).  κ is compu
   (box: a corner; cylinder: a rim point; cone: a rim point or the apex; smooth shapes: the
   surface point with normal u).  The flat parts of D lie in the convex hull of these.
 * For each such point x the factor κ(x) that puts x on the scaled surface solves
-  Σ_k |x_k/(κ a_k)|^(e_k) = 1 (bisection in log κ), and κ = max_x κ(x).
+  Σ_k |x_k/(κ a_k)|^(e_k) = 1 (Newton in log κ), and κ = max_x κ(x).
 
 Base-anchored shapes (cylinder, cone, box) are centred at the base, so their surrogates are
 mirror-symmetric about the base plane and reach as far below it as above (harmless for ground
@@ -53,7 +53,7 @@ N_DIRECTIONS = 3000
 NEWTON_ITERS = 14
 # Rim samples of cylinders and cones (chord sag R(1 - cos(π/N)) ≈ 4e-5 R).
 N_RIM = 360
-# Default cylinder z exponent r (method.md §4.2) and box exponent (all three axes).
+# Default cylinder z exponent r (docs/method.md §4.1) and box exponent (all three axes).
 CYLINDER_R = 4.0
 BOX_P = 2.0
 CONE_R = 0.5
@@ -61,7 +61,7 @@ CONE_R = 0.5
 
 @dataclass(frozen=True, slots=True)
 class Surrogate:
-    """One IFDS superellipsoid obstacle (method.md §4.2).
+    """One IFDS superellipsoid obstacle (docs/method.md §4.1).
 
     Attributes
     ----------

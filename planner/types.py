@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from enum import Enum
+from enum import Enum, IntEnum
 
 import numpy as np
 
@@ -231,6 +231,23 @@ class ObstacleCoefficients:
     theta_rad: float
 
 
+class EscapeTurn(IntEnum):
+    """The turn-feasibility guard's decision (docs/method.md §6.7).  The value is the turn's
+    sign: +1 a full-rate left (counter-clockwise) turn, -1 right, 0 follow the flow."""
+
+    NONE = 0
+    LEFT = 1
+    RIGHT = -1
+
+
+class Fluid(IntEnum):
+    """The original fluid a guard rollout follows: the LGVF towards the predicted target (the
+    planner) or a sink at a goal (the classic IFDS setting).  Kernels take ``int(fluid)``."""
+
+    SINK = 0
+    LGVF = 1
+
+
 @dataclass(frozen=True, slots=True, eq=False)
 class PlannerDiagnostics:
     """What the planner believed and chose during one cycle (for metrics and recordings).
@@ -248,7 +265,7 @@ class PlannerDiagnostics:
     coefficients: tuple[ObstacleCoefficients, ...] = ()
     horizon_steps: int = 0
     obstacle_estimates_m: tuple[tuple[str, Vec3], ...] = ()
-    escape_turn: int = 0
+    escape_turn: EscapeTurn = EscapeTurn.NONE
 
 
 @dataclass(frozen=True, slots=True, eq=False)

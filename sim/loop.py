@@ -15,18 +15,17 @@ from typing import Callable
 import numpy as np
 
 from flowtrack.planner.planner import Planner
-from flowtrack.planner.types import Guidance, UavLimits
+from flowtrack.planner.types import EscapeTurn, Guidance, UavLimits
 
 from flowtrack.sim.clearance import count_entries, signed_distance
 from flowtrack.sim.metrics import compute_metrics, evaluate
 from flowtrack.sim.vehicles.pointmass import PointMassVehicle
-from flowtrack.sim.results import Event, ObstacleTrack, PlannerHistory, RunResult, Termination, VehicleHistory
+from flowtrack.sim.results import Event, EventKind, ObstacleTrack, PlannerHistory, RunResult, Termination, VehicleHistory
 from flowtrack.sim.scenario_types import POINT_MASS, Scenario
 from flowtrack.sim.sensor import PositionSensor
 from flowtrack.sim.vehicles.base import InitialCondition, Vehicle, VehicleDiverged
 from flowtrack.sim.world import ObstacleTruth, TargetTruth
 
-SATURATION_KEYS = ("turn_saturated", "altitude_saturated", "throttle_saturated")
 
 # Defaults of the point-mass model where the scenario gives no limit.
 POINT_MASS_DEFAULTS = {
@@ -113,9 +112,9 @@ def run_scenario(scenario: Scenario, *, progress: Callable[[float], None] | None
     events: list[Event] = []
     for o in obstacles:
         if o.spec.appear_s is not None and o.spec.appear_s <= scenario.duration_s:
-            events.append(Event(o.spec.appear_s, "popup-appears", f"{o.spec.name} appears"))
+            events.append(Event(o.spec.appear_s, EventKind.POPUP_APPEARS, f"{o.spec.name} appears"))
         if o.spec.disappear_s is not None and o.spec.disappear_s <= scenario.duration_s:
-            events.append(Event(o.spec.disappear_s, "popup-disappears", f"{o.spec.name} disappears"))
+            events.append(Event(o.spec.disappear_s, EventKind.POPUP_DISAPPEARS, f"{o.spec.name} disappears"))
 
     termination, message = Termination.COMPLETED, ""
     # Everything built so far (modules, JIT-compiled kernels, the aircraft) lives for the whole
@@ -155,7 +154,7 @@ def _fly(vehicle, planner, target, sensor, moving, cols, p_rows, events, planner
     obstacle_fixes: dict = {}
     estimate = (math.nan, math.nan, math.nan)
     saturated: tuple[str, ...] = ()
-    escaping = 0
+    escaping = EscapeTurn.NONE
     last = n_ticks - 1
     for k in range(n_ticks):
         t = k / rate
@@ -174,10 +173,10 @@ def _fly(vehicle, planner, target, sensor, moving, cols, p_rows, events, planner
             if guidance.diagnostics is not None:
                 estimate = guidance.diagnostics.target_position_m
                 escape = guidance.diagnostics.escape_turn
-                if escape != escaping:
-                    if escape:
-                        side = "left" if escape > 0 else "right"
-                        events.append(Event(t, "turn_guard", f"escape turn to the {side}: the "
+                if escape is not escaping:
+                    if escape is not EscapeTurn.NONE:
+                        side = "left" if escape is EscapeTurn.LEFT else "right"
+                        events.append(Event(t, EventKind.TURN_GUARD, f"escape turn to the {side}: the "
                                             "avoidance flow would enter an inflated obstacle"))
                     escaping = escape
         cols.time[k] = t
@@ -196,16 +195,15 @@ def _fly(vehicle, planner, target, sensor, moving, cols, p_rows, events, planner
             vehicle.step()
         except VehicleDiverged as exc:
             termination, message = exc.termination, exc.message
-            events.append(Event(t, "termination", f"{exc.termination.value}: {exc.message}"))
+            events.append(Event(t, EventKind.TERMINATION, f"{exc.termination.value}: {exc.message}"))
             last = k
             break
         if k % planner_every == 0:
             # Limits are looked at once per planning cycle, not every tick: an event needs no
             # finer time than the guidance that caused it.
-            tel = vehicle.telemetry()
-            now = tuple(name for name in SATURATION_KEYS if tel.get(name))
+            now = vehicle.saturated_limits()
             if now and now != saturated:
-                events.append(Event(t, "saturation", "limit saturated: " + ", ".join(now)))
+                events.append(Event(t, EventKind.SATURATION, "limit saturated: " + ", ".join(x.value for x in now)))
             saturated = now
         if progress is not None and k % (rate * 10) == 0:
             progress(t)
@@ -265,7 +263,7 @@ def _obstacle_tracks(obstacles: list[ObstacleTruth], vehicle: VehicleHistory,
         entries = count_entries(np.where(present, clearance, np.inf), present)
         if entries:
             inside = np.flatnonzero(present & (clearance < 0))
-            events.append(Event(float(t[inside[0]]), "collision", f"entered {o.spec.name} ({entries}x)"))
+            events.append(Event(float(t[inside[0]]), EventKind.COLLISION, f"entered {o.spec.name} ({entries}x)"))
         collisions += entries
         tracks.append(ObstacleTrack(o.spec.name, o.spec.geometry, o.spec.moving, anchors, present, clearance))
     return tuple(tracks), collisions

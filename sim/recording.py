@@ -4,7 +4,7 @@ A finished :class:`sim.results.RunResult` is turned into one ``.rrd`` file that 
 3-D and over time on the ``sim_time`` timeline (a duration, seconds of simulated time).  Nothing
 is logged while the run is flying: the histories are already numpy arrays, so every temporal
 entity is written in one ``send_columns`` call at the end (a per-step ``rr.log`` would cost
-ten times a JSBSim step, see shared/dependency-notes.md).
+ten times a JSBSim step).
 
 Entity tree (all positions ENU, metres; see docs/recording.md for what each one shows)::
 
@@ -49,7 +49,7 @@ from scipy.spatial.transform import Rotation
 
 from flowtrack.planner.types import ObstacleGeometry, Shape
 
-from flowtrack.sim.results import RunResult, Termination
+from flowtrack.sim.results import EventKind, RunResult, Termination
 
 APP_ID = "flowtrack"
 TIMELINE = "sim_time"
@@ -78,11 +78,11 @@ _ESTIMATE_COLOR = (160, 60, 200)
 _PLAN_COLOR = (80, 180, 240)
 
 _EVENT_LEVELS = {
-    "collision": rr.TextLogLevel.ERROR,
-    "saturation": rr.TextLogLevel.WARN,
-    "turn_guard": rr.TextLogLevel.WARN,
-    "popup-appears": rr.TextLogLevel.INFO,
-    "popup-disappears": rr.TextLogLevel.INFO,
+    EventKind.COLLISION: rr.TextLogLevel.ERROR,
+    EventKind.SATURATION: rr.TextLogLevel.WARN,
+    EventKind.TURN_GUARD: rr.TextLogLevel.WARN,
+    EventKind.POPUP_APPEARS: rr.TextLogLevel.INFO,
+    EventKind.POPUP_DISAPPEARS: rr.TextLogLevel.INFO,
 }
 
 
@@ -507,11 +507,11 @@ def _write_events(w: _Writer, result: RunResult) -> None:
     levels = []
     for e in events:
         level = _EVENT_LEVELS.get(e.kind, rr.TextLogLevel.INFO)
-        if e.kind == "termination" and result.termination is not Termination.COMPLETED:
+        if e.kind is EventKind.TERMINATION and result.termination is not Termination.COMPLETED:
             level = rr.TextLogLevel.ERROR
         levels.append(level)
     w.columns("events", np.array([e.time_s for e in events]), rr.TextLog.columns(
-        text=[f"[{e.kind}] {e.message}" for e in events], level=levels))
+        text=[f"[{e.kind.value}] {e.message}" for e in events], level=levels))
 
 
 # --------------------------------------------------------------------------------------------

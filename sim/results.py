@@ -83,11 +83,21 @@ class ObstacleTrack:
     clearance_m: np.ndarray
 
 
+class EventKind(Enum):
+    """What happened at an :class:`Event` (the value is the tag shown in recordings)."""
+
+    POPUP_APPEARS = "popup-appears"
+    POPUP_DISAPPEARS = "popup-disappears"
+    COLLISION = "collision"
+    SATURATION = "saturation"
+    TURN_GUARD = "turn-guard"
+    TERMINATION = "termination"
+
+
 @dataclass(frozen=True, slots=True)
 class Event:
     time_s: float
-    kind: str  # "popup-appears", "popup-disappears", "collision", "saturation", "turn_guard",
-    #            "termination"
+    kind: EventKind
     message: str
 
 

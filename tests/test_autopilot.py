@@ -17,9 +17,9 @@ from flowtrack.sim.vehicles.jsbsim_fdm import JsbsimVehicle, aircraft_limits
 from flowtrack.sim.vehicles.base import Environment, InitialCondition
 
 SETTLE_BAND_RAD = math.radians(2.0)       # "settled": course within 2 deg of the command, for good
-SETTLE_LIMIT_S = 12.0                     # brief: a 90 deg change at 30 deg bank settles in <= 12 s
-HEIGHT_BAND_M = 5.0                       # brief: altitude within ±5 m through a 45 deg bank turn
-AIRSPEED_BAND_MPS = 1.5                   # brief: airspeed within ±1.5 m/s
+SETTLE_LIMIT_S = 12.0                     # acceptance: a 90 deg change at 30 deg bank settles in <= 12 s
+HEIGHT_BAND_M = 5.0                       # acceptance: altitude within ±5 m through a 45 deg bank turn
+AIRSPEED_BAND_MPS = 1.5                   # acceptance: airspeed within ±1.5 m/s
 BANK_OVERSHOOT_RAD = math.radians(3.0)    # the bank may exceed its limit briefly by this much
 C172P_SETTLE_LIMIT_S = 20.0               # 90 deg at 6.5 deg/s takes 14 s at the turn-rate limit alone
 

@@ -21,7 +21,7 @@ from flowtrack.planner.types import Fix, MotionModel
 CV = MotionModel.CONSTANT_VELOCITY
 CT = MotionModel.COORDINATED_TURN
 
-ORACLE_TOL = 1e-9  # brief: CV EKF equals a hand-written linear KF to 1e-9
+ORACLE_TOL = 1e-9  # acceptance: CV EKF equals a hand-written linear KF to 1e-9
 NOISELESS_TOL_M = 1e-6  # fix noise floored at 0.1 m; a CV track is still exact to rounding
 JACOBIAN_REL_TOL = 1e-6  # central differences with h = 1e-6 relative: error O(h²) + rounding
 

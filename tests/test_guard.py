@@ -13,10 +13,11 @@ from flowtrack.planner.ifds import gamma, modulated_velocity
 from flowtrack.planner.planner import ESCAPE_LEAD_RAD, Planner
 from flowtrack.planner.surrogate import pack, surrogate_from_geometry
 from flowtrack.planner.types import (
-    Fix, KnownObstacle, ObstacleGeometry, PlannerConfig, Shape, UavLimits, UavState,
+    Fix, Fluid, KnownObstacle, ObstacleGeometry, PlannerConfig, Shape, UavLimits, UavState,
 )
 from flowtrack.sim.clearance import signed_distance
 from flowtrack.sim.loop import run_scenario
+from flowtrack.sim.results import EventKind
 from flowtrack.sim.scenario import load_scenario
 
 TOWER = Path(__file__).resolve().parents[1] / "scenarios" / "turn-guard-tower.toml"
@@ -72,8 +73,8 @@ def _fly(pk, C, A, geoms, guard: bool, n=900, margin_m=0.0):
     for k in range(n):
         path.append(p.copy())
         if guard and k % 4 == 0:
-            sign = tg.check(p, psi, gam, FLUID_SINK, GOAL_79[None, :], GOAL_79[None, :],
-                            (0.0, 0.0, 1.0, 0.0, 1.0), pk, C, A).sign
+            sign = tg.check(p, psi, gam, Fluid.SINK, GOAL_79[None, :], GOAL_79[None, :],
+                            (0.0, 0.0, 1.0, 0.0, 1.0), pk, C, A).turn
         d = GOAL_79 - p
         u = 20.0 * d / np.linalg.norm(d)
         ub = modulated_velocity(p, u, GOAL_79, pk.centers, pk.axes, pk.exps, pk.yaw,
@@ -201,5 +202,5 @@ def test_turn_guard_tower_collides_without_the_guard_only():
     # the guard tolerates grazing the 10 m margin by up to a quarter of it
     assert on.metrics.collisions == 0 and on.metrics.min_clearance_m > 10.0 - 2.5
     assert np.any(on.planner.escape_turn != 0) and not np.any(off.planner.escape_turn != 0)
-    starts = [e for e in on.events if e.kind == "turn_guard"]
+    starts = [e for e in on.events if e.kind is EventKind.TURN_GUARD]
     assert starts and "escape turn to the" in starts[0].message

@@ -153,7 +153,7 @@ def test_impenetrable_with_neighbours(surrogates):
 
 def test_moving_obstacle_relative_normal_velocity(surrogates):
     """Moving obstacle: on its surface the normal component of ū - v_i is 0 for inward
-    relative flow and ≥ 0 otherwise (§4.7)."""
+    relative flow and ≥ 0 otherwise (docs/method.md §4.6)."""
     _, surs = surrogates
     rng = np.random.default_rng(13)
     for s in surs:
@@ -236,8 +236,8 @@ def test_surrogate_encloses_dilated_true_shape(surrogates):
         assert gam.max() <= 1.0 + ENCLOSURE_TOL, (g, s, gam.max())
 
 
-def test_enclosure_factors_match_pitfall_15():
-    """Grown axes alone leave box corners and cylinder rims outside (pitfall 15); the factor
+def test_enclosure_factors_cover_box_corners_and_cylinder_rims():
+    """Grown axes alone leave box corners and cylinder rims outside; the factor
     is 1 for a sphere and > 1.1 for boxes and cylinders."""
     sph = surrogate_from_geometry(ObstacleGeometry(Shape.SPHERE, (0, 0, 0), radius_m=50), 10)
     cyl = surrogate_from_geometry(
@@ -259,7 +259,7 @@ def test_deflection_directions():
                                 coeffs=[1.0, 1.0, 0.5 * math.pi])
     assert ub0[1] < -1.0 and abs(ub0[2]) < 1e-9
     assert ub1[2] > 1.0 and abs(ub1[1]) < 1e-9
-    # No stagnation head-on with σ0 = ρ0 (pitfall 1): ‖ū‖ ≥ ‖u‖/√2 along the approach line.
+    # No stagnation head-on with σ0 = ρ0: ‖ū‖ ≥ ‖u‖/√2 along the approach line.
     for x in np.linspace(-400, -50.0, 50):
         ub = modulated_velocity_py(np.array([x, 0, 0]), u, np.array([500.0, 0, 0]), pk)
         assert np.linalg.norm(ub) >= 20 / math.sqrt(2) - 1e-9
@@ -318,7 +318,7 @@ MC_GUARD_EVERY = 4
 # upstream stagnation region; one wedge between overlapping surrogates); with the turn guard
 # in 0, 0, 0, 0, the guard acting in 1-3 % of the fields.
 MC_MAX_GUARD_FIELD_FRACTION = 0.1
-# 1-3 of 200 fields time out (200 s) circling in a trap between close obstacles (pitfall 11).
+# 1-3 of 200 fields time out (200 s) circling in a trap between close obstacles (a near-stagnation saddle).
 MC_MIN_REACHED_FRACTION = 0.98
 
 
@@ -362,7 +362,7 @@ def _fly(start, goal, centers, axes, exps, yaw, vels, coeffs, active, n_steps, d
             u[j] = speed * d[j] / dist
         ub = modulated_velocity(p, u, goal, centers, axes, exps, yaw, vels, coeffs, active)
         sp = math.sqrt(ub[0] ** 2 + ub[1] ** 2 + ub[2] ** 2)
-        if sp > 1e-6 * speed:  # §4.8: hold the heading when ū vanishes
+        if sp > 1e-6 * speed:  # hold the heading when ū vanishes (as the planner does, docs/method.md §7)
             psi_d = math.atan2(ub[1], ub[0])
             gam_d = math.atan2(ub[2], math.sqrt(ub[0] ** 2 + ub[1] ** 2))
             dpsi = (psi_d - psi + math.pi) % (2.0 * math.pi) - math.pi

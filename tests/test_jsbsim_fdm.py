@@ -13,7 +13,7 @@ from flowtrack.sim.vehicles.jsbsim_fdm import (
     AIRCRAFT_DIR, STOCK_ROOT, JsbsimModelError, JsbsimVehicle, aircraft_limits, known_model,
 )
 from flowtrack.sim.results import Termination
-from flowtrack.sim.vehicles.base import Environment, InitialCondition, VehicleDiverged
+from flowtrack.sim.vehicles.base import Environment, InitialCondition, Turbulence, VehicleDiverged
 
 TRIM_HEIGHT_DRIFT_M = 0.5      # a good trim barely moves in 10 s of hands-off flight
 TRIM_SPEED_DRIFT_MPS = 0.2
@@ -40,7 +40,7 @@ def test_aerosonde_loads_trims_and_flies_hands_off_level():
     end = vehicle.state()
     assert abs(end.position_m[2] - 300.0) <= TRIM_HEIGHT_DRIFT_M
     assert abs(end.airspeed_mps - limits.speed_mps) <= TRIM_SPEED_DRIFT_MPS
-    assert 0.0 < vehicle.telemetry()["throttle_norm"] < 1.0
+    assert 0.0 < vehicle.autopilot.throttle_norm < 1.0
     assert end.time_s == pytest.approx(10.0)
 
 
@@ -109,7 +109,7 @@ def test_wind_adds_to_the_air_velocity():
 
 
 def _turbulent_track(seed: int) -> np.ndarray:
-    vehicle, limits = _vehicle(environment=Environment(turbulence="moderate"), seed=seed)
+    vehicle, limits = _vehicle(environment=Environment(turbulence=Turbulence.MODERATE), seed=seed)
     return fly(vehicle, hold(math.pi / 2, limits.speed_mps), 10.0).position_m
 
 

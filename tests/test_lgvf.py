@@ -25,9 +25,9 @@ GAMMA_C_RAD = math.radians(15.0)
 V0_MPS = 20.0
 
 SPEED_REL_TOL = 1e-12  # ‖u‖ = V0 is exact algebra; only rounding is allowed
-EULER_DT_S = 0.02  # test-local point mass, as in the brief
-STANDOFF_RMS_FRAC = 0.02  # brief: standoff error RMS after settling <= 2 % of r_d
-HEIGHT_RMS_M = 1.0  # brief: height error RMS after settling <= 1 m
+EULER_DT_S = 0.02  # test-local point mass: small enough that the Euler orbit offset is far below the bound
+STANDOFF_RMS_FRAC = 0.02  # acceptance: standoff error RMS after settling <= 2 % of r_d
+HEIGHT_RMS_M = 1.0  # acceptance: height error RMS after settling <= 1 m
 # dV/dt is a sum of non-positive terms; allow rounding relative to the size of the terms.
 LYAPUNOV_REL_TOL = 1e-12
 
@@ -120,7 +120,7 @@ def test_r_zero_fallback_is_documented_direction():
 
 
 def test_fast_target_is_clipped_continuously():
-    """Above the clip the field only depends on the direction of v_T (pitfall 10)."""
+    """Above the clip the field only depends on the direction of v_T (the fast-target clip)."""
     p = (220.0, -40.0, 130.0)
     at_clip = field(p, tv=(TARGET_SPEED_CLIP * V0_MPS, 0.0, 0.0))
     faster = field(p, tv=(3.0 * V0_MPS, 0.0, 0.0))

@@ -14,7 +14,7 @@ from rerun.chunk import RrdReader
 from flowtrack.planner.types import ObstacleGeometry, Shape
 from flowtrack.sim import recording
 from flowtrack.sim.results import (
-    Event, Metrics, ObstacleTrack, PlannerHistory, RunResult, Termination, VehicleHistory,
+    Event, EventKind, Metrics, ObstacleTrack, PlannerHistory, RunResult, Termination, VehicleHistory,
 )
 
 VEHICLE_HZ = 120
@@ -103,10 +103,10 @@ def make_result(duration_s: float = DURATION_S, vehicle_hz: int = VEHICLE_HZ, pl
         planned_paths_m=planned, predicted_target_m=predicted,
     )
     events = (
-        Event(POPUP_APPEAR_S, "popup-appears", f"{POPUP} appears"),
-        Event(POPUP_DISAPPEAR_S, "popup-disappears", f"{POPUP} disappears"),
-        Event(12.0, "saturation", "bank limit reached"),
-        Event(float(t[-1]), "termination", "completed"),
+        Event(POPUP_APPEAR_S, EventKind.POPUP_APPEARS, f"{POPUP} appears"),
+        Event(POPUP_DISAPPEAR_S, EventKind.POPUP_DISAPPEARS, f"{POPUP} disappears"),
+        Event(12.0, EventKind.SATURATION, "bank limit reached"),
+        Event(float(t[-1]), EventKind.TERMINATION, "completed"),
     )
     return RunResult(scenario, "point-mass", seed, Termination.COMPLETED, "", _metrics(duration_s), (), veh, plan,
                      tuple(tracks), events)
@@ -503,6 +503,6 @@ def test_turn_guard_escapes_are_plotted_and_logged(tmp_path):
     rb = chunks["/events"][0].to_record_batch()
     texts = [t[0] for t in rb.column("TextLog:text").to_pylist()]
     levels = [lv[0] for lv in rb.column("TextLog:level").to_pylist()]
-    guard = [(t, lv) for t, lv in zip(texts, levels) if t.startswith("[turn_guard]")]
-    assert len(guard) == sum(e.kind == "turn_guard" for e in result.events) >= 1
+    guard = [(t, lv) for t, lv in zip(texts, levels) if t.startswith("[turn-guard]")]
+    assert len(guard) == sum(e.kind is EventKind.TURN_GUARD for e in result.events) >= 1
     assert all(lv == "WARN" for _, lv in guard)

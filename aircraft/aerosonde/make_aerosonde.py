@@ -1,7 +1,7 @@
 """Write aerosonde.xml, the JSBSim model of the Aerosonde UAV, from the published data.
 
-Source: Beard & McLain, *Small Unmanned Aircraft* (2012), appendix E (the figures are copied in
-/work/shared/dependency-notes.md).  Run ``python aircraft/aerosonde/make_aerosonde.py`` to
+Source: Beard & McLain, *Small Unmanned Aircraft* (2012), appendix E (the figures are the constants
+below).  Run ``python aircraft/aerosonde/make_aerosonde.py`` to
 regenerate the XML after changing a number here; the XML is committed so JSBSim never needs
 this script.
 

@@ -1,6 +1,6 @@
 """``flowtrack ablate``: every obstacle scenario in four planner modes over many seeds.
 
-Modes (method.md §8.3 ablations i–iii, plus the turn guard of docs/method.md §6.7):
+Modes (pure LGVF, fixed IFDS coefficients with and without the turn guard of docs/method.md §6.7, and the optimised coefficients):
 
 - ``lgvf``: pure LGVF, no avoidance (``planner.avoidance = "none"``);
 - ``ifds-flow``: IFDS with the scenario's fixed coefficients and no turn guard

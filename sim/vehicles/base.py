@@ -42,6 +42,14 @@ class Environment:
     turbulence: Turbulence = Turbulence.NONE
 
 
+class Limit(Enum):
+    """A limit a vehicle can be held at (reported by :meth:`Vehicle.saturated_limits`)."""
+
+    TURN = "turn"
+    ALTITUDE = "altitude"
+    THROTTLE = "throttle"
+
+
 class VehicleDiverged(Exception):
     """The vehicle left controlled flight (NaN state, stall, departure, ground impact)."""
 
@@ -63,5 +71,5 @@ class Vehicle(Protocol):
     def step(self) -> None:
         """Advance one tick; may raise VehicleDiverged."""
 
-    def telemetry(self) -> dict[str, float]:
-        """Extra per-tick signals worth recording (e.g. ``bank_cmd_rad``, ``throttle``)."""
+    def saturated_limits(self) -> tuple[Limit, ...]:
+        """The limits the vehicle is held at now, in :class:`Limit` order (empty when none)."""

@@ -33,7 +33,7 @@ from flowtrack.planner.types import GRAVITY_MPS2, Guidance, UavLimits, UavState,
 from flowtrack.sim.vehicles.aircraft_data import AIRCRAFT_DIR, AircraftData, load_aircraft_data
 from flowtrack.sim.vehicles.autopilot import Autopilot
 from flowtrack.sim.results import Termination
-from flowtrack.sim.vehicles.base import Environment, InitialCondition, VehicleDiverged
+from flowtrack.sim.vehicles.base import Environment, InitialCondition, Limit, Turbulence, VehicleDiverged
 
 M_PER_FT = 0.3048
 MPS_PER_KT = 0.514444
@@ -55,10 +55,10 @@ STALL_ALPHA_JUMP_DEG = 2.0     # measure_envelope: a trim alpha leap this big fo
 # MIL-F-8785C turbulence: JSBSim's severity index (probability of exceedance 1e-2, 1e-3,
 # 1e-5) and the wind at 20 ft that sets the low-altitude intensity (15, 30, 45 kt).
 _TURBULENCE = {
-    "none": (0, 0.0),
-    "light": (3, 15.0 * MPS_PER_KT / M_PER_FT),
-    "moderate": (4, 30.0 * MPS_PER_KT / M_PER_FT),
-    "severe": (6, 45.0 * MPS_PER_KT / M_PER_FT),
+    Turbulence.NONE: (0, 0.0),
+    Turbulence.LIGHT: (3, 15.0 * MPS_PER_KT / M_PER_FT),
+    Turbulence.MODERATE: (4, 30.0 * MPS_PER_KT / M_PER_FT),
+    Turbulence.SEVERE: (6, 45.0 * MPS_PER_KT / M_PER_FT),
 }
 _TURB_TYPE_MILSPEC = 3
 
@@ -150,14 +150,6 @@ def _geodetic_of_enu(origin_lat_deg: float, origin_lon_deg: float, east_m: float
             origin_lon_deg + math.degrees(east_m / (r_normal * math.cos(lat))))
 
 
-def _turbulence_key(turbulence) -> str:
-    key = getattr(turbulence, "value", turbulence)
-    key = str(key).lower()
-    if key not in _TURBULENCE:
-        raise ValueError(f"unknown turbulence {turbulence!r}: expected one of {', '.join(_TURBULENCE)}")
-    return key
-
-
 def _load_fdm(model: str, rate_hz: int) -> jsbsim.FGFDMExec:
     """A fresh FGFDMExec with ``model`` loaded (project aircraft first, then stock)."""
     logger = _quiet_logger()
@@ -221,7 +213,7 @@ def _prepare(model: str, initial: InitialCondition, environment: Environment, se
     fdm["ic/vn-fps"] = (speed * math.sin(initial.course_rad) + wn) / M_PER_FT
     fdm["ic/ve-fps"] = (speed * math.cos(initial.course_rad) + we) / M_PER_FT
     fdm["ic/vd-fps"] = -wu / M_PER_FT
-    severity, w20_fps = _TURBULENCE[_turbulence_key(environment.turbulence)]
+    severity, w20_fps = _TURBULENCE[Turbulence(environment.turbulence)]
     fdm["atmosphere/turb-type"] = _TURB_TYPE_MILSPEC
     fdm["atmosphere/turbulence/milspec/severity"] = 0
     fdm["atmosphere/turbulence/milspec/windspeed_at_20ft_AGL-fps"] = 0.0
@@ -344,21 +336,13 @@ class JsbsimVehicle:
         self._run()
         self._tick += 1
 
-    def telemetry(self) -> dict[str, float]:
+    def saturated_limits(self) -> tuple[Limit, ...]:
+        # The autopilot's own commands are read as they are (``self.autopilot``); these are the
+        # limits the loop reports as events.
         ap = self.autopilot
-        return {
-            "bank_cmd_rad": ap.bank_cmd_rad,
-            "pitch_cmd_rad": ap.pitch_cmd_rad,
-            "throttle_norm": ap.throttle_norm,
-            "elevator_norm": ap.elevator_norm,
-            "aileron_norm": ap.aileron_norm,
-            "rudder_norm": ap.rudder_norm,
-            "alpha_rad": self._alpha(),
-            "beta_rad": self._beta(),
-            # The loop logs a "limit saturated" event when these become 1.
-            "turn_saturated": float(abs(ap.bank_cmd_rad) >= ap.max_bank_rad * (1.0 - 1e-6)),
-            "throttle_saturated": float(ap.throttle_norm >= 1.0 - 1e-9),
-        }
+        turn = abs(ap.bank_cmd_rad) >= ap.max_bank_rad * (1.0 - 1e-6)
+        throttle = ap.throttle_norm >= 1.0 - 1e-9
+        return ((Limit.TURN,) if turn else ()) + ((Limit.THROTTLE,) if throttle else ())
 
     # --- internals ---
 

@@ -1,11 +1,11 @@
-"""The seed paper's kinematic UAV (method.md §5): constant speed V0, limited turn and climb.
+"""The seed paper's kinematic UAV (docs/method.md §5): constant speed V0, limited turn and climb.
 
 Per tick of ``1/rate_hz`` s the vehicle turns toward the commanded course (extrapolated with
 the commanded course rate between planner cycles) at no more than the turn rate that
 ``max_bank`` gives at V0, takes the commanded climb angle within the climb/dive limits, and
 never leaves the altitude band.  Position is advanced with the mid-step heading (second
-order), which keeps the orbit's discretisation offset far below method.md pitfall 17's Euler
-figures.
+order), which keeps the orbit's discretisation offset far below that of explicit Euler steps
+(an Euler orbit settles outside r_d by an offset that grows with the step).
 
 Steady wind (the scenario's ``environment.wind_mps``; turbulence is JSBSim's only) is flown as
 a kinematic air mass: V0 and the flight-path angle γ are relative to the air, the heading ψ is
@@ -22,7 +22,7 @@ import math
 
 from flowtrack.planner.types import GRAVITY_MPS2, Guidance, UavLimits, UavState, wrap_pi
 
-from flowtrack.sim.vehicles.base import InitialCondition
+from flowtrack.sim.vehicles.base import InitialCondition, Limit
 
 COURSE_GAIN_PER_S = 2.0   # course error → turn rate; 0.5 s time constant, fast next to a 10 Hz planner
 CLIMB_GAIN_PER_S = 2.0    # flight-path angle error → flight-path rate
@@ -89,7 +89,7 @@ class PointMassVehicle:
             self.course_rate = max(-self.max_rate, min(self.max_rate, rate))
             climb_cmd = max(-lim.max_dive_rad, min(lim.max_climb_rad, g.climb_rad))
             self.climb += max(-1.0, min(1.0, CLIMB_GAIN_PER_S * dt)) * (climb_cmd - self.climb)
-        # Altitude band (method.md §5): never step out of [min, max].
+        # Altitude band (docs/method.md §5): never step out of [min, max].
         step_len = self.speed * dt
         wx, wy, wz = self.wind
         climb = max(-lim.max_dive_rad, min(lim.max_climb_rad, self.climb))
@@ -110,5 +110,5 @@ class PointMassVehicle:
         self.heading = wrap_pi(self.heading + self.course_rate * dt)
         self.ticks += 1
 
-    def telemetry(self) -> dict[str, float]:
-        return {"turn_saturated": float(self.saturated_turn), "altitude_saturated": float(self.saturated_altitude)}
+    def saturated_limits(self) -> tuple[Limit, ...]:
+        return ((Limit.TURN,) if self.saturated_turn else ()) + ((Limit.ALTITUDE,) if self.saturated_altitude else ())
