@@ -25,7 +25,7 @@ import numpy as np
 from flowtrack.planner.guard import TurnGuard
 from flowtrack.planner.ifds import modulated_velocity
 from flowtrack.planner.lgvf import orbit_sign_of
-from flowtrack.planner.optimize import target_path
+from flowtrack.planner.rollout import target_path
 from flowtrack.planner.surrogate import ObstaclePack, pack, surrogate_from_geometry
 from flowtrack.planner.types import (
     EscapeTurn,

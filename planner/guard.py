@@ -12,7 +12,7 @@ The guard is a predictive check in the spirit of the receding-horizon optimiser,
 changes the coefficients:
 
 1. every planner cycle, roll the UAV out for the look-ahead (``HORIZON_T90``) along the flow
-   under its turn, climb and altitude limits (:func:`planner.optimize.vehicle_step`, the
+   under its turn, climb and altitude limits (:func:`flowtrack.planner.rollout.vehicle_step`, the
    optimiser's own vehicle model);
 2. if the rollout stays outside every active surrogate, follow the flow (no intervention);
    when no surrogate is within reach of the look-ahead at all, no rollout is flown;
@@ -48,7 +48,7 @@ from numba import njit
 
 from flowtrack.planner.ifds import _gamma_normal, modulated_velocity
 from flowtrack.planner.lgvf import lgvf_kernel
-from flowtrack.planner.optimize import vehicle_step
+from flowtrack.planner.rollout import vehicle_step
 from flowtrack.planner.types import EscapeTurn, Fluid, UavLimits
 
 # The kernels compare plain ints (numba freezes module globals): the values of planner.types.Fluid.

@@ -9,15 +9,13 @@ import pytest
 from flowtrack.planner.estimation import TargetTracker
 from flowtrack.planner.ifds import gamma, modulated_velocity
 from flowtrack.planner.lgvf import lgvf_kernel
-from flowtrack.planner.optimize import (
+from flowtrack.planner.optimize import RecedingHorizonOptimizer, gamma_safe_of, horizon_steps
+from flowtrack.planner.pso import pso_minimize
+from flowtrack.planner.rollout import (
     COLLISION_PENALTY,
-    RecedingHorizonOptimizer,
     _modulate_into,
     altitude_cost,
     avoidance_cost,
-    gamma_safe_of,
-    horizon_steps,
-    pso_minimize,
     rollout,
     smoothness_cost,
     target_path,
