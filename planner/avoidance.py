@@ -1,7 +1,7 @@
 """What the planner knows of obstacles, and the IFDS deformation of the LGVF flow (docs/method.md §4).
 
 - Static obstacles: their geometry, inflated by ``safety_margin_m`` into an enclosing IFDS
-  surrogate (planner.surrogate), once.
+  surrogate (flowtrack.planner.surrogate), once.
 - Moving obstacles: the shape is known, the placement is not: each cycle the surrogate is put
   at the EKF estimate of the anchor, moving with the estimated velocity (docs/method.md §4.6).  Until the
   first fix arrives the obstacle is unknown to the planner.
@@ -45,7 +45,7 @@ class AvoidancePlan:
 
     ``velocity_mps`` (3,) ū; ``planned_path_m`` (M, 3) the rollout of the chosen coefficients
     (empty when nothing was optimised); ``active`` (K,) bool in obstacle order;
-    ``escape_turn`` the turn-feasibility guard's decision (planner.guard).
+    ``escape_turn`` the turn-feasibility guard's decision (flowtrack.planner.guard).
     """
 
     velocity_mps: np.ndarray

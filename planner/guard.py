@@ -51,7 +51,7 @@ from flowtrack.planner.lgvf import lgvf_kernel
 from flowtrack.planner.rollout import vehicle_step
 from flowtrack.planner.types import EscapeTurn, Fluid, UavLimits
 
-# The kernels compare plain ints (numba freezes module globals): the values of planner.types.Fluid.
+# The kernels compare plain ints (numba freezes module globals): the values of flowtrack.planner.types.Fluid.
 FLUID_SINK = int(Fluid.SINK)
 FLUID_LGVF = int(Fluid.LGVF)
 

@@ -289,8 +289,8 @@ class RecedingHorizonOptimizer:
 
         Parameters
         ----------
-        time_s : s.  uav : the UAV's state.  target_tracker : planner.estimation.TargetTracker.
-        situation : planner.surrogate.ObstaclePack (K obstacles at their current estimates).
+        time_s : s.  uav : the UAV's state.  target_tracker : flowtrack.planner.estimation.TargetTracker.
+        situation : flowtrack.planner.surrogate.ObstaclePack (K obstacles at their current estimates).
         active : (K,) bool.  coeffs : (K, 3) default (ρ0, σ0, θ).
         """
         c = self.config

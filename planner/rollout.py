@@ -23,7 +23,7 @@ ALTITUDE_MARGIN_M = 10.0
 so a penalty only at the limit itself would never fire (docs/method.md §6.5)."""
 
 STALL_SPEED_FRACTION = 1e-3
-"""‖ū‖ below this × V0 keeps the previous direction in the rollout (as planner.planner)."""
+"""‖ū‖ below this × V0 keeps the previous direction in the rollout (as flowtrack.planner.planner)."""
 
 
 # --------------------------------------------------------------------------------------
@@ -101,7 +101,7 @@ def smoothness_cost(courses, climbs, n_steps, dpsi_max, dgamma_max):
 @njit(cache=True)
 def _modulate_into(p, u, tp, centers, axes, exps, yaw, vel, coeffs, active, per, gam, omega,
                    out, influence, V0):
-    """ū of planner.ifds.modulated_velocity into ``out`` without allocating; Γ_i into ``gam``;
+    """ū of flowtrack.planner.ifds.modulated_velocity into ``out`` without allocating; Γ_i into ``gam``;
     influence[i] = max(influence[i], ω̃_i ‖ū_i − u‖/V0)."""
     K = centers.shape[0]
     for i in range(K):
@@ -178,7 +178,7 @@ def rollout(p0, course0, climb0, n_steps, dt, V0, dpsi_max, gam_climb, gam_dive,
     n_steps : N; dt : s; V0 : m/s; dpsi_max : rad per step; gam_climb, gam_dive : rad (> 0);
     h_min, h_max : m — the altitude band.
     tpos, tvel : (≥ N+1, 3) m, m/s ENU — predicted target at t_j = j·dt.
-    r_d, h_star, H_s, tan_gc, orbit_sign : LGVF parameters (planner.lgvf.lgvf_kernel).
+    r_d, h_star, H_s, tan_gc, orbit_sign : LGVF parameters (flowtrack.planner.lgvf.lgvf_kernel).
     centers0 (K, 3) m, axes (K, 3) m, exps (K, 3), yaw (K,), vel (K, 3) m/s, coeffs (K, 3),
     active (K,) bool — obstacles now; centres move as c + v t.
 

@@ -88,7 +88,7 @@ class Surrogate:
 
 @dataclass(frozen=True, slots=True, eq=False)
 class ObstaclePack:
-    """K surrogates as contiguous float64 arrays for the numba kernels of planner.ifds.
+    """K surrogates as contiguous float64 arrays for the numba kernels of flowtrack.planner.ifds.
 
     centers (K, 3) m ENU; axes (K, 3) m; exps (K, 3); yaw (K,) rad; velocities (K, 3) m/s.
     """
@@ -230,7 +230,7 @@ def surrogate_from_geometry(geometry: ObstacleGeometry, safety_margin_m: float,
 
     Parameters
     ----------
-    geometry : the true shape (planner.types.ObstacleGeometry).
+    geometry : the true shape (flowtrack.planner.types.ObstacleGeometry).
     safety_margin_m : m ≥ 0, clearance the surrogate must add around the true surface.
     velocity_mps : v_i, ENU m/s (moving obstacles).
     cylinder_r, box_p : exponents for the cylinder's z axis and the box's three axes (≥ 1

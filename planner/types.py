@@ -189,7 +189,7 @@ class PlannerConfig:
     ekf_accel_noise_mps2 : σ_a, white-noise acceleration of the EKF process model.
     avoid_shell_m : width of the shell outside each inflated obstacle in which the optimiser's
         avoidance cost grows (Γ_safe); also the gap of its horizon rule.
-    turn_guard : run the turn-feasibility guard (planner.guard) after the IFDS each cycle.
+    turn_guard : run the turn-feasibility guard (flowtrack.planner.guard) after the IFDS each cycle.
     """
 
     standoff_radius_m: float

@@ -14,7 +14,7 @@ Speed targets are shown here, never asserted as wall-clock bounds inside tests. 
   truth, sensor and histories included; the planner takes most of that time;
 - ``rrd_cost_share``: seconds to write the demo's recording over the seconds of its run;
 - ``batch_runs_per_s_1``, ``batch_runs_per_s_2``, ``batch_scaling_2_workers``,
-  ``peak_rss_mb_per_worker``: the batch engine (see sim/batch.py).
+  ``peak_rss_mb_per_worker``: the batch engine (see sim/batch/).
 """
 
 from __future__ import annotations
@@ -49,7 +49,7 @@ def bench_planner(path: Path = CLUTTERED_SCENARIO) -> dict[str, float]:
 
 
 def bench_6dof(path: Path = DEFAULT_SCENARIO) -> dict[str, float]:
-    from flowtrack.sim.vehicles.jsbsim_fdm import bench_bare_steps_per_s, bench_closed_loop_steps_per_s
+    from flowtrack.sim.vehicles.envelope import bench_bare_steps_per_s, bench_closed_loop_steps_per_s
     from flowtrack.sim.loop import run_scenario
     from flowtrack.sim.recording import write_recording
     from flowtrack.sim.scenario import POINT_MASS, load_scenario

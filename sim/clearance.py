@@ -1,6 +1,6 @@
 """Exact miss distance: signed Euclidean distance from points to an obstacle's TRUE surface.
 
-The distance is measured against the contract geometry (planner.types.ObstacleGeometry), never
+The distance is measured against the contract geometry (flowtrack.planner.types.ObstacleGeometry), never
 against the planner's IFDS surrogate; it is negative inside.
 
 * sphere, cylinder, box (with yaw): closed form (exact).

@@ -1,6 +1,6 @@
 """Rerun recordings of a run: the one module of flowtrack that imports ``rerun``.
 
-A finished :class:`sim.results.RunResult` is turned into one ``.rrd`` file that shows the run in
+A finished :class:`flowtrack.sim.results.RunResult` is turned into one ``.rrd`` file that shows the run in
 3-D and over time on the ``sim_time`` timeline (a duration, seconds of simulated time).  Nothing
 is logged while the run is flying: the histories are already numpy arrays, so every temporal
 entity is written in one ``send_columns`` call at the end (a per-step ``rr.log`` would cost

@@ -46,7 +46,7 @@ class PlannerHistory:
     ``coefficients`` has shape (N, K, 3): (ρ0, σ0, θ) per obstacle in ``obstacle_names`` order
     (NaN where an obstacle was not active).  ``planned_paths_m`` and ``predicted_target_m`` are
     lists of (M_i, 3) arrays, one per cycle.  ``escape_turn`` (N,) int: the turn guard's
-    decision (+1 left, -1 right, 0 none; planner.guard).
+    decision (+1 left, -1 right, 0 none; flowtrack.planner.guard).
     """
 
     time_s: np.ndarray
@@ -69,7 +69,7 @@ class PlannerHistory:
 class ObstacleTrack:
     """Ground truth of one obstacle over the run, sampled at the vehicle ticks.
 
-    ``anchor_m`` (N, 3): the true anchor (see planner.types.ObstacleGeometry) at each tick;
+    ``anchor_m`` (N, 3): the true anchor (see flowtrack.planner.types.ObstacleGeometry) at each tick;
     ``present`` (N,) bool: whether the obstacle exists (pop-ups exist from ``appear_s`` to
     ``disappear_s``); ``clearance_m`` (N,): signed distance from the UAV to the true surface
     (negative inside, NaN while absent).

@@ -1,6 +1,6 @@
 """World truth: where the target and the obstacles are at any time (exact, closed form).
 
-The planner never sees these objects; it sees fixes from :mod:`sim.sensor`.
+The planner never sees these objects; it sees fixes from :mod:`flowtrack.sim.sensor`.
 """
 
 from __future__ import annotations

@@ -326,7 +326,7 @@ MC_MIN_REACHED_FRACTION = 0.98
 def _fly(start, goal, centers, axes, exps, yaw, vels, coeffs, active, n_steps, dt, speed,
          turn_rate, gamma_max, guard_every, guard_steps, guard_dt, escape_steps, tolerance_m):
     """Point mass at constant speed following ū (turn-rate and climb limited).  Every
-    ``guard_every`` steps the turn guard (planner.guard, sink fluid towards ``goal``) may
+    ``guard_every`` steps the turn guard (flowtrack.planner.guard, sink fluid towards ``goal``) may
     replace ū by a full-rate escape turn; ``guard_every`` = 0 flies the flow alone.
     Returns the path and the number of guard decisions that were escapes."""
     path = np.empty((n_steps + 1, 3))

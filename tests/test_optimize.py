@@ -140,7 +140,7 @@ def test_rollout_keeps_the_altitude_band():
 
 
 def test_rollout_flow_is_the_planner_flow():
-    """The allocation-free modulation equals planner.ifds.modulated_velocity."""
+    """The allocation-free modulation equals flowtrack.planner.ifds.modulated_velocity."""
     rng = np.random.default_rng(3)
     K = 3
     centers = rng.uniform(-200, 200, (K, 3))

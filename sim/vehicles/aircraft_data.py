@@ -4,7 +4,7 @@ Every JSBSim aircraft the project flies (its own, such as ``aerosonde``, and sto
 as ``c172p``) has one such file.  Angles are written in degrees in the file (people edit it)
 and held in radians here.  Gains act on SI/radian errors and produce normalised surface
 commands (elevator > 0 nose down, aileron > 0 roll right, rudder > 0 nose left, throttle in
-[0, 1]); see :mod:`sim.autopilot`.
+[0, 1]); see :mod:`flowtrack.sim.vehicles.autopilot`.
 """
 
 from __future__ import annotations
@@ -51,7 +51,7 @@ class Envelope:
 
 @dataclass(frozen=True, slots=True)
 class AutopilotGains:
-    """Gains of the successive-loop-closure autopilot (loop names as in :mod:`sim.autopilot`).
+    """Gains of the successive-loop-closure autopilot (loop names as in :mod:`flowtrack.sim.vehicles.autopilot`).
 
     ``outer_divisor``: the outer loops (course, flight path, airspeed) run every
     ``outer_divisor``-th autopilot tick; ``yaw_damper_tau_s`` is the wash-out time constant.

@@ -1,6 +1,6 @@
 """Successive-loop-closure autopilot (Beard & McLain, *Small Unmanned Aircraft*, ch. 6).
 
-Pure SI/ENU: it never sees JSBSim.  The adapter (:mod:`sim.jsbsim_fdm`) feeds it measured
+Pure SI/ENU: it never sees JSBSim.  The adapter (:mod:`flowtrack.sim.vehicles.jsbsim_fdm`) feeds it measured
 signals and writes its outputs to the aircraft.  Loops, named ``<output>_from_<input>`` as in
 mavsim (each one a :class:`Pid` block)::
 

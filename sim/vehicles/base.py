@@ -20,7 +20,7 @@ from flowtrack.sim.results import Termination
 
 @dataclass(frozen=True, slots=True)
 class InitialCondition:
-    """Where and how a vehicle starts (ENU; course in the ENU convention of planner.types)."""
+    """Where and how a vehicle starts (ENU; course in the ENU convention of flowtrack.planner.types)."""
 
     position_m: Vec3
     course_rad: float

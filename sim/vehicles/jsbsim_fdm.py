@@ -2,19 +2,19 @@
 
 Everything JSBSim-specific stays here: feet and knots, the NED frame, geodetic latitude and
 longitude, compass angles (psi from north, clockwise), property strings.  Outside, a JSBSim
-aircraft is a :class:`sim.vehicle.Vehicle` in SI units and the ENU world frame of
+aircraft is a :class:`flowtrack.sim.vehicles.base.Vehicle` in SI units and the ENU world frame of
 ``planner.types`` (x east, y north, z up; z = 0 is the ground at the scenario origin, which is
 put at sea level with flat terrain).
 
 A :class:`JsbsimVehicle` loads the model (the project's ``aircraft/<name>/<name>.xml`` first,
 then the stock models shipped with the jsbsim wheel), places it at its initial condition,
-starts the engine, trims it, and flies the latest :class:`~planner.types.Guidance` through
-:class:`sim.autopilot.Autopilot`, whose gains come from ``aircraft/<name>/autopilot.toml``.
+starts the engine, trims it, and flies the latest :class:`~flowtrack.planner.types.Guidance` through
+:class:`flowtrack.sim.vehicles.autopilot.Autopilot`, whose gains come from ``aircraft/<name>/autopilot.toml``.
 
 One command reproduces the measured figures of docs/aircraft.md and the speed ratio::
 
-    .venv/bin/python -m sim.jsbsim_fdm envelope aerosonde
-    .venv/bin/python -m sim.jsbsim_fdm bench aerosonde
+    .venv/bin/python -m flowtrack.sim.vehicles.envelope envelope aerosonde
+    .venv/bin/python -m flowtrack.sim.vehicles.envelope bench aerosonde
 """
 
 from __future__ import annotations
@@ -232,7 +232,7 @@ def _prepare(model: str, initial: InitialCondition, environment: Environment, se
 
 
 class JsbsimVehicle:
-    """A JSBSim aircraft flown by :class:`sim.autopilot.Autopilot` (implements :class:`sim.vehicle.Vehicle`).
+    """A JSBSim aircraft flown by :class:`flowtrack.sim.vehicles.autopilot.Autopilot` (implements :class:`flowtrack.sim.vehicles.base.Vehicle`).
 
     Parameters
     ----------
