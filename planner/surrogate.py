@@ -137,10 +137,30 @@ def _rot_z(yaw: float) -> np.ndarray:
 
 def superellipsoid_surface_points(axes, exps, n: int) -> np.ndarray:
     """Points (n, 3) on Σ|x_k/a_k|^(2p_k) = 1 (body frame), by radial projection of
-    near-uniform directions (solves the radius in log space, so any exponents work)."""
+    near-uniform directions (:func:`superellipsoid_radial_points`)."""
+    return superellipsoid_radial_points(axes, exps, fibonacci_sphere(n))
+
+
+def superellipsoid_radial_points(axes, exps, directions) -> np.ndarray:
+    """The surface Σ|x_k/a_k|^(2p_k) = 1 along unit ``directions`` (M, 3) from the centre.
+
+    The one superellipsoid surface routine of flowtrack: the surrogates' enclosure, the
+    clearance solver's start samples and the recordings' wireframes all use it.  The radius is
+    solved in log space, so any exponents work (no overflow at high powers).
+
+    Parameters
+    ----------
+    axes : (3,) semi-axes (a, b, c), m, body frame.
+    exps : (3,) exponents (p, q, r) > 0.
+    directions : (M, 3) unit vectors, body frame.
+
+    Returns
+    -------
+    (M, 3) body-frame surface points, m.
+    """
     a = np.asarray(axes, float)
     e = 2.0 * np.asarray(exps, float)
-    v = fibonacci_sphere(n)
+    v = np.asarray(directions, float)
     # log Γ(ρ v) = logsumexp_k(e_k (log ρ + log|v_k/a_k|)) = 0 is convex increasing in log ρ:
     # Newton from the right (start where the largest term is 0) converges monotonically.
     with np.errstate(divide="ignore"):

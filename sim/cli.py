@@ -175,11 +175,11 @@ def build_parser() -> argparse.ArgumentParser:
     check.add_argument("--model", help="fly this model instead of each file's uav.model")
     check.set_defaults(func=cmd_check)
 
-    from flowtrack.sim import bench, recording
+    from flowtrack.sim import bench, view
     from flowtrack.sim.batch import ablation, report
     from flowtrack.sim.batch import cli as batch_cli
 
-    for module in (recording, batch_cli, report, bench, ablation):
+    for module in (view, batch_cli, report, bench, ablation):
         module.register_cli(sub)
     return parser
 

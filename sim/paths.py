@@ -8,3 +8,4 @@ PROJECT_ROOT = Path(__file__).resolve().parent.parent
 AIRCRAFT_DIR = PROJECT_ROOT / "aircraft"
 SCENARIOS_DIR = PROJECT_ROOT / "scenarios"
 DEFAULT_SCENARIO = SCENARIOS_DIR / "demo.toml"
+RUN_FILE_NAME = "run.rrd"  # a run directory's recording

@@ -31,11 +31,6 @@ is written at its own rate, one row per planning cycle.
 
 from __future__ import annotations
 
-import argparse
-import os
-import shutil
-import subprocess
-import sys
 import time
 import uuid
 from dataclasses import dataclass
@@ -47,13 +42,13 @@ import rerun as rr
 import rerun.blueprint as rrb
 from scipy.spatial.transform import Rotation
 
+from flowtrack.planner.surrogate import superellipsoid_radial_points
 from flowtrack.planner.types import ObstacleGeometry, Shape
 
 from flowtrack.sim.results import EventKind, RunResult, Termination
 
 APP_ID = "flowtrack"
 TIMELINE = "sim_time"
-RUN_FILE_NAME = "run.rrd"
 
 # Recording ids are uuid5 of this namespace and "<scenario>/<model>/<seed>": the same run
 # always gets the same id.  The model is part of the name because the viewer merges recordings
@@ -67,7 +62,6 @@ GUIDANCE_ARROW_S = 2.0  # arrow = guidance velocity × this many seconds (so ~50
 COVARIANCE_SIGMA = 3.0  # half-axes of the drawn covariance ellipsoid, in standard deviations
 WIREFRAME_SEGMENTS = 32  # points per circle of a wireframe
 SUPERELLIPSOID_LINES = 12  # meridians and parallels of a superellipsoid wireframe
-_BISECTION_STEPS = 48  # halves a bracket of [0, 2·max axis] to far below a millimetre
 
 _STATIC_COLOR = (200, 120, 60)
 _MOVING_COLOR = (220, 60, 60)
@@ -158,36 +152,6 @@ def _cone_strips(radius_m: float, height_m: float) -> list[np.ndarray]:
     return strips
 
 
-def superellipsoid_surface(
-    semi_axes_m: tuple[float, float, float], exponents: tuple[float, float, float], directions: np.ndarray
-) -> np.ndarray:
-    """Points of the surface Γ = (x/a)^(2p) + (y/b)^(2q) + (z/c)^(2r) = 1 along unit directions.
-
-    Parameters
-    ----------
-    semi_axes_m : (a, b, c), m.
-    exponents : (p, q, r) ≥ 0.5 (Γ is then monotonic along a ray from the centre).
-    directions : (..., 3) unit vectors from the centre.
-
-    Returns
-    -------
-    (..., 3) surface points relative to the centre, m.  Γ(s·u) grows monotonically in s, so a
-    bisection on s finds the crossing for unequal exponents, where no closed form exists.
-    """
-    axes = np.asarray(semi_axes_m, dtype=float)
-    expo = 2.0 * np.asarray(exponents, dtype=float)
-    u = np.abs(np.asarray(directions, dtype=float))
-    lo = np.zeros(u.shape[:-1])
-    hi = np.full(u.shape[:-1], 2.0 * float(axes.max()))
-    for _ in range(_BISECTION_STEPS):
-        mid = 0.5 * (lo + hi)
-        gamma = np.sum((mid[..., None] * u / axes) ** expo, axis=-1)
-        inside = gamma < 1.0
-        lo = np.where(inside, mid, lo)
-        hi = np.where(inside, hi, mid)
-    return 0.5 * (lo + hi)[..., None] * np.asarray(directions, dtype=float)
-
-
 def _superellipsoid_strips(geometry: ObstacleGeometry) -> list[np.ndarray]:
     n = SUPERELLIPSOID_LINES
     lon = np.linspace(0.0, 2.0 * np.pi, WIREFRAME_SEGMENTS + 1)
@@ -199,7 +163,7 @@ def _superellipsoid_strips(geometry: ObstacleGeometry) -> list[np.ndarray]:
         half = np.column_stack([np.cos(lat) * np.cos(lam), np.cos(lat) * np.sin(lam), np.sin(lat)])
         other = np.column_stack([np.cos(lat) * np.cos(lam + np.pi), np.cos(lat) * np.sin(lam + np.pi), np.sin(lat)])[::-1]
         rings.append(np.vstack([half, other]))
-    return [superellipsoid_surface(geometry.semi_axes_m, geometry.exponents, d) for d in rings]
+    return [superellipsoid_radial_points(geometry.semi_axes_m, geometry.exponents, d) for d in rings]
 
 
 def obstacle_archetype(geometry: ObstacleGeometry, color: tuple[int, int, int]):
@@ -517,72 +481,3 @@ def _write_events(w: _Writer, result: RunResult) -> None:
 # --------------------------------------------------------------------------------------------
 # Viewing and cost
 # --------------------------------------------------------------------------------------------
-
-def _has_display() -> bool:
-    if sys.platform in ("darwin", "win32"):
-        return True
-    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
-
-
-def resolve_recording(target: Path) -> Path:
-    """The ``.rrd`` of a run directory (its ``run.rrd``) or the file itself."""
-    target = Path(target)
-    return target / RUN_FILE_NAME if target.is_dir() else target
-
-
-def view(target: Path) -> int:
-    """Open the Rerun viewer on a run directory or an ``.rrd`` file.
-
-    Returns the viewer's exit code; 0 after printing how to view the file elsewhere when there
-    is no display; 2 when there is no recording at ``target``.
-    """
-    rrd = resolve_recording(target)
-    if not rrd.is_file():
-        where = f"{target} has no {RUN_FILE_NAME}" if Path(target).is_dir() else f"{rrd} does not exist"
-        print(f"flowtrack view: no recording: {where}. Record a run first (flowtrack run writes "
-              f"<run dir>/{RUN_FILE_NAME}).", file=sys.stderr)
-        return 2
-    if not _has_display():
-        print(f"No display here (neither DISPLAY nor WAYLAND_DISPLAY is set). To view this run:\n"
-              f"  - on a machine with a display and rerun-sdk 0.41:  rerun {rrd}\n"
-              f"  - or copy it there first:  scp <this host>:{rrd.resolve()} . && rerun {rrd.name}")
-        return 0
-    # The viewer that ships with this interpreter's rerun-sdk first: it reads its own files.
-    sibling = Path(sys.executable).with_name("rerun")
-    exe = str(sibling) if sibling.is_file() else (shutil.which("rerun") or "rerun")
-    return subprocess.call([exe, str(rrd)])
-
-
-def _view_handler(args: argparse.Namespace) -> int:
-    return view(args.target)
-
-
-def register_cli(subparsers) -> None:
-    """Add ``view RUN_DIR_OR_FILE`` to an ``argparse`` subparsers object."""
-    p = subparsers.add_parser("view", help="open the Rerun viewer on a run directory or .rrd file")
-    p.add_argument("target", metavar="RUN_DIR_OR_FILE", type=Path,
-                   help=f"a run directory (its {RUN_FILE_NAME} is opened) or an .rrd file")
-    p.set_defaults(func=_view_handler)
-
-
-def bench_recording_cost(
-    result: RunResult,
-    *,
-    log_rate_hz: float = 20.0,
-    standoff_radius_m: float = 100.0,
-    standoff_height_m: float = 50.0,
-    repeats: int = 3,
-    directory: Path | None = None,
-) -> float:
-    """Median wall seconds to write the recording of ``result`` (to a temporary file)."""
-    import tempfile
-
-    times = []
-    with tempfile.TemporaryDirectory(dir=directory) as tmp:
-        for i in range(max(1, repeats)):
-            out = Path(tmp) / f"bench_{i}.rrd"
-            t0 = time.perf_counter()
-            write_recording(result, out, log_rate_hz=log_rate_hz,
-                            standoff_radius_m=standoff_radius_m, standoff_height_m=standoff_height_m)
-            times.append(time.perf_counter() - t0)
-    return float(np.median(times))

@@ -11,8 +11,9 @@ import pyarrow as pa
 import pytest
 from rerun.chunk import RrdReader
 
+from flowtrack.planner.surrogate import superellipsoid_radial_points
 from flowtrack.planner.types import ObstacleGeometry, Shape
-from flowtrack.sim import recording
+from flowtrack.sim import recording, view
 from flowtrack.sim.results import (
     Event, EventKind, Metrics, ObstacleTrack, PlannerHistory, RunResult, Termination, VehicleHistory,
 )
@@ -381,8 +382,14 @@ def test_superellipsoid_points_lie_on_the_surface(exponents):
     rng = np.random.default_rng(1)
     d = rng.normal(size=(200, 3))
     d /= np.linalg.norm(d, axis=1, keepdims=True)
-    p = recording.superellipsoid_surface(axes, exponents, d)
+    p = superellipsoid_radial_points(axes, exponents, d)
     gamma = np.sum((np.abs(p) / axes) ** (2.0 * np.asarray(exponents)), axis=1)
+    np.testing.assert_allclose(gamma, 1.0, atol=SURFACE_TOL)
+    np.testing.assert_allclose(p / np.linalg.norm(p, axis=1, keepdims=True), d, atol=1e-12)  # radial
+    # the recording's wireframe is drawn with the same routine
+    geometry = ObstacleGeometry(Shape.SUPERELLIPSOID, (0.0, 0.0, 0.0), semi_axes_m=axes, exponents=exponents)
+    strips = np.vstack(recording._superellipsoid_strips(geometry))
+    gamma = np.sum((np.abs(strips) / axes) ** (2.0 * np.asarray(exponents)), axis=1)
     np.testing.assert_allclose(gamma, 1.0, atol=SURFACE_TOL)
 
 
@@ -400,20 +407,20 @@ def test_every_shape_has_a_drawing(name, geometry):
 # ---------------------------------------------------------------------------------------------
 
 def test_view_missing_file_returns_2(tmp_path, capsys):
-    assert recording.view(tmp_path / "nope.rrd") == 2
+    assert view.view(tmp_path / "nope.rrd") == 2
     assert "no recording" in capsys.readouterr().err
-    assert recording.view(tmp_path) == 2  # a directory without run.rrd
+    assert view.view(tmp_path) == 2  # a directory without run.rrd
     assert "run.rrd" in capsys.readouterr().err
 
 
 def test_view_without_display_prints_how_to_view(written, monkeypatch, capsys):
     _, path, _, _ = written
-    monkeypatch.setattr(recording.sys, "platform", "linux")
+    monkeypatch.setattr(view.sys, "platform", "linux")
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     called = []
-    monkeypatch.setattr(recording.subprocess, "call", lambda *a, **k: called.append(a) or 0)
-    assert recording.view(path.parent) == 0  # run directory → its run.rrd
+    monkeypatch.setattr(view.subprocess, "call", lambda *a, **k: called.append(a) or 0)
+    assert view.view(path.parent) == 0  # run directory → its run.rrd
     out = capsys.readouterr().out
     assert f"rerun {path}" in out
     assert not called
@@ -423,14 +430,14 @@ def test_view_with_display_launches_the_viewer_on_run_rrd(written, monkeypatch):
     _, path, _, _ = written
     monkeypatch.setenv("DISPLAY", ":0")
     called = []
-    monkeypatch.setattr(recording.subprocess, "call", lambda args: called.append(args) or 0)
-    assert recording.view(path.parent) == 0
+    monkeypatch.setattr(view.subprocess, "call", lambda args: called.append(args) or 0)
+    assert view.view(path.parent) == 0
     assert called and called[0][-1] == str(path)
 
 
 def test_register_cli_adds_view_subcommand(tmp_path):
     parser = argparse.ArgumentParser()
-    recording.register_cli(parser.add_subparsers(dest="command"))
+    view.register_cli(parser.add_subparsers(dest="command"))
     args = parser.parse_args(["view", str(tmp_path / "missing.rrd")])
     assert args.target == tmp_path / "missing.rrd"
     assert args.func(args) == 2
