@@ -5,7 +5,10 @@ If a test here fails after a deliberate code change, update docs/method.md (and 
 
 from __future__ import annotations
 
+import importlib
 import math
+import re
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +23,7 @@ from flowtrack.sim import metrics
 from flowtrack.sim.vehicles import pointmass
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "method.md"
+README = Path(__file__).resolve().parents[1] / "README.md"
 
 # κ is printed to 3 decimals in the doc; the pad and sampling move it by < 5e-4.
 KAPPA_ABS_TOL = 6e-4
@@ -35,40 +39,109 @@ def test_doc_exists_and_names_the_tags():
         assert needle in text
 
 
-def test_planner_config_defaults_match_the_doc():
+def table_rows(text: str, header: str) -> list[list[str]]:
+    """The body rows of the Markdown table whose header row starts with ``header``, as cells."""
+    lines = text.splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith(header))
+    rows = []
+    for line in lines[start + 2:]:
+        if not line.startswith("|"):
+            break
+        rows.append([c.strip() for c in line.strip().strip("|").split(" | ")])
+    return rows
+
+
+def doc_value(text: str):
+    """A value cell of the doc (Python literal syntax, with ``pi`` allowed)."""
+    return eval(text, {"__builtins__": {}}, {"pi": math.pi})  # noqa: S307 (our own doc)
+
+
+def test_table_parser_reads_a_table():
+    rows = table_rows("x\n| a | b |\n|---|---|\n| `k` | 1 |\n| `j` | pi / 2 |\nafter", "| a |")
+    assert rows == [["`k`", "1"], ["`j`", "pi / 2"]] and doc_value(rows[1][1]) == math.pi / 2
+
+
+CONSTANTS = table_rows(DOC.read_text(encoding="utf-8"), "| constant | value |")
+
+
+def test_the_constants_table_lists_the_tuning_constants():
+    names = {row[0].strip("`") for row in CONSTANTS}
+    assert len(CONSTANTS) >= 30
+    assert {"flowtrack.planner.optimize.WORK_BUDGET", "flowtrack.planner.guard.GRAZE_FRACTION",
+            "flowtrack.planner.pso.PSO_INERTIA"} <= names
+
+
+@pytest.mark.parametrize("row", CONSTANTS, ids=[r[0].strip("`") for r in CONSTANTS])
+def test_constants_table_matches_the_code(row):
+    """docs/method.md §10 states each constant's value; the code must have that value."""
+    module, _, name = row[0].strip("`").rpartition(".")
+    actual = getattr(importlib.import_module(module), name)
+    assert actual == pytest.approx(doc_value(row[1]), rel=1e-12), f"{row[0]}: doc {row[1]}, code {actual!r}"
+
+
+def readme_planner_keys():
+    """(key, default text) of every row of the README's planner-key table."""
+    rows = table_rows(README.read_text(encoding="utf-8"), "| key | default | meaning |")
+    out = []
+    for keys, defaults, _ in rows:
+        names = [k.strip().strip("`") for k in keys.split(",")]
+        values = [v.strip().strip("`") for v in defaults.split(",")] if defaults != "required" else [None] * len(names)
+        assert len(names) == len(values), f"README planner-key row {keys!r}: {len(values)} defaults"
+        out.extend(zip(names, values))
+    return out
+
+
+MINIMAL = """format = 1
+name = "doc-defaults"
+duration_s = 10.0
+[uav]
+model = "point-mass"
+position_m = [0.0, -300.0, 100.0]
+heading_deg = 90.0
+speed_mps = 20.0
+[target]
+position_m = [0.0, 0.0, 0.0]
+velocity_mps = [0.0, 0.0, 0.0]
+[planner]
+standoff_radius_m = 150.0
+standoff_height_m = 100.0
+"""
+
+
+def test_readme_planner_key_table_covers_the_config():
+    keys = {k for k, _ in readme_planner_keys()}
+    assert {"rho0", "weight_track", "turn_guard", "horizon_max_steps", "pso_particles"} <= keys
+
+
+@pytest.mark.parametrize("key, default", [kv for kv in readme_planner_keys() if kv[1] is not None])
+def test_readme_planner_defaults_are_the_loaders(tmp_path, key, default):
+    """Setting a key to the README's default changes nothing: the README states the real default."""
+    from flowtrack.sim.scenario import load_scenario
+
+    path = tmp_path / "s.toml"
+    path.write_text(MINIMAL)
+    implicit = load_scenario(path).planner
+    explicit = load_scenario(path, overrides={f"planner.{key}": tomllib.loads(f"v = {default}")["v"]}).planner
+    assert explicit == implicit, f"README says planner.{key} defaults to {default}"
+
+
+def test_symbol_table_defaults_match_the_config():
+    """The defaults column of docs/method.md §1 for the keys that are PlannerConfig fields."""
     c = PlannerConfig(standoff_radius_m=150.0, standoff_height_m=100.0)
-    assert (c.weight_track, c.weight_avoid, c.weight_altitude, c.weight_smooth) == (10.0, 10.0, 10.0, 0.1)
-    assert (c.rho0, c.sigma0, c.theta_rad) == (1.0, 1.0, 0.0)
-    assert (c.safety_margin_m, c.height_scale_m, c.sensing_range_m) == (10.0, 40.0, 400.0)
-    assert (c.max_active_obstacles, c.horizon_min_steps, c.horizon_max_steps) == (3, 5, 30)
-    assert (c.horizon_step_s, c.pso_particles, c.pso_iterations, c.rate_hz) == (0.5, 16, 12, 10.0)
-    assert c.orbit is Orbit.CCW and c.ekf_accel_noise_mps2 == 0.5
-
-
-def test_constants_match_the_doc():
-    assert (guard.HORIZON_T90, guard.ESCAPE_T90, guard.STEP_S) == (1.5, (0.2, 0.4, 0.6, 0.8, 1.1), 0.2)
-    assert guard.GRAZE_FRACTION == 0.25
-    assert planner_module.ESCAPE_LEAD_RAD == math.pi / 4
-    assert PlannerConfig(standoff_radius_m=150.0, standoff_height_m=100.0).turn_guard is True
-    assert optimize.COLLISION_PENALTY == 1e3 and optimize.AVOID_SHELL_M == 35.0
-    assert optimize.ALTITUDE_MARGIN_M == 10.0
-    assert optimize.RHO0_BOUNDS == (0.1, 3.0) and optimize.SIGMA0_BOUNDS == (0.05, 3.0)
-    assert optimize.THETA_BOUNDS == (-math.pi, math.pi)
-    assert (optimize.INFLUENCE_EPS, optimize.RELEVANCE_EPS) == (0.02, 0.005)
-    assert (optimize.PSO_INERTIA, optimize.PSO_C1, optimize.PSO_C2) == (0.729, 1.494, 1.494)
-    assert optimize.PSO_VMAX_FRACTION == 0.5 and optimize.WORK_BUDGET == 3000
-    assert (optimize.EARLY_STOP_TOL, optimize.EARLY_STOP_PATIENCE) == (1e-3, 2)
-    assert (optimize.HYSTERESIS_REL, optimize.HYSTERESIS_ABS) == (0.02, 1e-3)
-    assert optimize.MIN_PSO_ITERATIONS == 2 and optimize.DEFAULT_SEED == 20150937
-    assert ifds.ACTIVATION_WIDTH == 0.2 and ifds.GAIN_MAX == 100.0
-    assert ifds.SCHEDULE_EXP_MIN == -3.0
-    assert lgvf.TARGET_SPEED_CLIP == 0.9
-    assert estimation.SERIES_THRESHOLD == 1e-2 and estimation.CT_MAX_STEP_S == 1.0
-    assert estimation.FIX_NOISE_FLOOR_M == 0.1
-    assert planner_module.FEEDFORWARD_STEP_S == 0.5 and planner_module.STALL_SPEED_FRACTION == 1e-3
-    assert pointmass.COURSE_GAIN_PER_S == 2.0 and pointmass.CLIMB_GAIN_PER_S == 2.0
-    assert metrics.SETTLE_BAND_FRACTION == 0.10
-    assert SCALE_PAD == 1e-3
+    rows = table_rows(DOC.read_text(encoding="utf-8"), "| symbol | code | meaning | unit | default |")
+    checked = 0
+    for _, code, _, _, default in rows:
+        names = [n.strip("`") for n in code.split(", ")]
+        values = [v.strip() for v in default.split(",")]
+        if default in ("", "scenario") or len(names) != len(values) or not all(hasattr(c, n) for n in names):
+            continue
+        for n, v in zip(names, values):
+            actual = getattr(c, n)
+            actual = actual.name.lower() if hasattr(actual, "name") else actual
+            expected = v.lower() if not v.replace(".", "").isdigit() else float(v)
+            assert actual == expected, f"docs/method.md §1: {n} default {v}, code {actual!r}"
+            checked += 1
+    assert checked >= 5
 
 
 def test_planner_target_tracker_is_not_a_ground_target():
@@ -78,14 +151,34 @@ def test_planner_target_tracker_is_not_a_ground_target():
     assert p.tracker.ground_target is False
 
 
-@pytest.mark.parametrize("geometry, kappa", [
-    (ObstacleGeometry(Shape.SPHERE, (0, 0, 0), radius_m=50), 1.001),
-    (ObstacleGeometry(Shape.CYLINDER, (0, 0, 0), radius_m=40, height_m=180), 1.146),
-    (ObstacleGeometry(Shape.BOX, (0, 0, 0), size_m=(100, 60, 120)), 1.237),
-    (ObstacleGeometry(Shape.CONE, (0, 0, 0), radius_m=120, height_m=250), 1.003),
-    (ObstacleGeometry(Shape.ELLIPSOID, (0, 0, 0), semi_axes_m=(200, 50, 50)), 1.019),
-    (ObstacleGeometry(Shape.ELLIPSOID, (0, 0, 0), semi_axes_m=(60, 40, 50)), 1.004),
-])
+def kappa_rows():
+    """(geometry, κ) of the κ table of docs/method.md §4.1, parsed from its labels."""
+    out = []
+    for label, value in table_rows(DOC.read_text(encoding="utf-8"), "| shape (geometry) | κ |"):
+        nums = [float(x) for x in re.findall(r"[\d.]+", label)]
+        kappas = [float(x) for x in re.findall(r"\d\.\d{3}", value)]
+        shape = label.split()[0]
+        if shape == "sphere":
+            out.append((ObstacleGeometry(Shape.SPHERE, (0, 0, 0), radius_m=nums[0]), kappas[0]))
+        elif shape in ("cylinder", "cone"):
+            out.append((ObstacleGeometry(Shape(shape), (0, 0, 0), radius_m=nums[0], height_m=nums[1]), kappas[0]))
+        elif shape == "box":
+            out.append((ObstacleGeometry(Shape.BOX, (0, 0, 0), size_m=tuple(nums[:3])), kappas[0]))
+        elif shape == "ellipsoid":
+            out.append((ObstacleGeometry(Shape.ELLIPSOID, (0, 0, 0), semi_axes_m=tuple(nums[:3])), kappas[0]))
+            more = [float(x) for x in re.findall(r"[\d.]+", value.split("for", 1)[1])] if "for" in value else []
+            if len(more) == 3:
+                out.append((ObstacleGeometry(Shape.ELLIPSOID, (0, 0, 0), semi_axes_m=tuple(more)), kappas[1]))
+        else:
+            raise AssertionError(f"κ table row {label!r}: unknown shape")
+    return out
+
+
+def test_kappa_table_has_every_shape():
+    assert {g.shape for g, _ in kappa_rows()} >= {Shape.SPHERE, Shape.CYLINDER, Shape.BOX, Shape.CONE, Shape.ELLIPSOID}
+
+
+@pytest.mark.parametrize("geometry, kappa", kappa_rows())
 def test_kappa_table(geometry, kappa):
     assert surrogate_from_geometry(geometry, 10.0).scale == pytest.approx(kappa, abs=KAPPA_ABS_TOL)
 
