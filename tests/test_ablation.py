@@ -1,19 +1,29 @@
 """The ablation table is computed from batch rows correctly (hand-made rows, known answers)."""
 
+import itertools
 import math
 
 from flowtrack.sim.batch.ablation import MODES, markdown_table, obstacle_scenarios, summarise
+from flowtrack.sim.batch.rows import ResultRow
+from flowtrack.sim.results import Termination
+
+_index = itertools.count()
 
 
 def row(scenario, collisions, clearance, standoff, settle, ms=1.0, error=""):
-    return {"scenario": scenario, "collisions": str(collisions), "min_clearance_m": str(clearance),
-            "standoff_error_rms_m": str(standoff), "settle_time_s": settle, "planner_ms_mean": str(ms),
-            "planner_ms_max": str(ms * 3), "error": error}
+    """A hand-made results row; ``None`` is a metric the run did not report."""
+    i = next(_index)
+    return ResultRow(
+        index=i, run_id=f"{scenario}/seed={i}/point-mass", scenario=scenario, scenario_path=f"/s/{scenario}.toml",
+        seed_index=0, seed=i, model="point-mass", termination=Termination.ERROR if error else Termination.COMPLETED,
+        passed=not error, error=error, collisions=collisions, min_clearance_m=clearance, standoff_error_rms_m=standoff,
+        settle_time_s=settle, planner_ms_mean=None if error else ms, planner_ms_max=None if error else ms * 3,
+    )
 
 
 def test_summary_counts_collisions_and_averages_over_seeds():
-    rows = {"lgvf": [row("a", 2, -5.0, 10.0, "50"), row("a", 0, 4.0, 20.0, ""), row("a", 1, -1.0, 30.0, "70")],
-            "ifds-fixed": [row("a", 0, 12.0, 40.0, "80"), row("a", 0, 8.0, 60.0, "100", error="")]}
+    rows = {"lgvf": [row("a", 2, -5.0, 10.0, 50.0), row("a", 0, 4.0, 20.0, None), row("a", 1, -1.0, 30.0, 70.0)],
+            "ifds-fixed": [row("a", 0, 12.0, 40.0, 80.0), row("a", 0, 8.0, 60.0, 100.0, error="")]}
     out = {r.mode: r for r in summarise(rows)}
     lg = out["lgvf"]
     assert (lg.runs, lg.runs_with_collision, lg.collisions) == (3, 2, 3)
@@ -27,7 +37,7 @@ def test_summary_counts_collisions_and_averages_over_seeds():
 
 
 def test_error_rows_are_counted_not_averaged():
-    rows = {"lgvf": [row("a", 0, 5.0, 10.0, "1"), row("a", "", "", "", "", error="boom")]}
+    rows = {"lgvf": [row("a", 0, 5.0, 10.0, 1.0), row("a", None, None, None, None, error="boom")]}
     (r,) = summarise(rows)
     assert r.runs == 2 and r.errors == 1 and r.standoff_error_rms_m == 10.0
 

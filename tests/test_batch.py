@@ -21,7 +21,7 @@ from hypothesis import strategies as st
 from flowtrack.sim.batch import cli as batch_cli
 from flowtrack.sim.batch.engines import run_batch
 from flowtrack.sim.batch.plan import BatchError, derive_seed, describe_scenario, plan_batch
-from flowtrack.sim.batch.rows import NONDETERMINISTIC_COLUMNS, read_rows
+from flowtrack.sim.batch.rows import NONDETERMINISTIC_COLUMNS, ResultRow, ResultsError, read_rows
 from flowtrack.sim.overrides import OverrideError, format_value, parse_grid, parse_override, parse_value
 from flowtrack.sim.results import ExpectationResult, Metrics, RunResult, Termination
 
@@ -127,11 +127,11 @@ def fake_runner(scenario_path: str, overrides: dict, model: str | None, seed: in
     )
 
 
-def comparable(rows: list[dict[str, str]]) -> list[dict[str, str]]:
-    """Rows sorted by index without the clock-measured columns."""
+def comparable(rows: list[ResultRow]) -> list[dict[str, str]]:
+    """Rows sorted by index, as cells, without the clock-measured columns."""
     return [
-        {k: v for k, v in r.items() if k not in NONDETERMINISTIC_COLUMNS}
-        for r in sorted(rows, key=lambda r: int(r["index"]))
+        {k: v for k, v in r.to_cells().items() if k not in NONDETERMINISTIC_COLUMNS}
+        for r in sorted(rows, key=lambda r: r.index)
     ]
 
 
@@ -247,10 +247,10 @@ def test_two_workers_equal_one_worker_and_serial(scenarios, tmp_path):
     assert len(rows1) == 24
     assert comparable(rows1) == comparable(rows2) == comparable(out0.rows)
     # the finished file is sorted by index whatever the completion order
-    assert [int(r["index"]) for r in rows2] == list(range(24))
+    assert [r.index for r in rows2] == list(range(24))
     # the failing bound of beta (9 m) is visible per row
-    assert any(r["expect.min_clearance_m"] == "fail" for r in rows1)
-    assert all(r["passed"] == ("true" if not r["expect_failed"] else "false") for r in rows1)
+    assert any(r.expect.get("min_clearance_m") is False for r in rows1)
+    assert all(r.passed == (not r.expect_failed) for r in rows1)
 
 
 def test_dask_local_equals_process_pool(scenarios, tmp_path):
@@ -363,7 +363,7 @@ def test_killed_batch_resumes_with_every_run_exactly_once(scenarios, tmp_path, s
     assert done.returncode == 1, done.stderr  # beta fails its 9 m clearance bound in some runs
     assert f"({len(partial)} runs were already done" in done.stdout
     rows = read_rows(out / "results.csv")
-    ids = [r["run_id"] for r in rows]
+    ids = [r.run_id for r in rows]
     assert len(ids) == len(set(ids)) == 24
     ref = run_batch(plan_for(scenarios), tmp_path / "ref", workers=1, runner=fake_runner, progress=False)
     assert comparable(rows) == comparable(ref.rows)
@@ -378,7 +378,7 @@ def test_torn_last_line_is_dropped_and_rerun(scenarios, tmp_path):
     assert len(read_rows(out / "results.csv")) == 7
     again = run_batch(plan, out, workers=0, resume=True, runner=fake_runner, progress=False)
     assert (again.skipped, again.ran) == (7, 1)
-    assert [r["run_id"] for r in read_rows(out / "results.csv")] == [s.run_id for s in plan.specs]
+    assert [r.run_id for r in read_rows(out / "results.csv")] == [s.run_id for s in plan.specs]
 
 
 def test_resume_refuses_a_different_batch(scenarios, tmp_path):
@@ -399,12 +399,13 @@ def test_a_scenario_that_raises_is_a_row_and_the_others_finish(scenarios, tmp_pa
     assert batch_cli.batch_handler(args) == 1
     rows = read_rows(tmp_path / "out" / "results.csv")
     assert len(rows) == 6
-    boom = [r for r in rows if r["scenario"] == "boom"]
-    assert [r["termination"] for r in boom] == ["error", "error"]
-    assert boom[0]["error"] == "RuntimeError: boom: the planner blew up | second line of the message"
-    assert boom[0]["passed"] == "false" and boom[0]["min_clearance_m"] == ""
-    assert "Traceback" in (tmp_path / "out" / "errors" / f"{boom[0]['index']}.txt").read_text()
-    assert all(r["termination"] == "completed" for r in rows if r["scenario"] != "boom")
+    boom = [r for r in rows if r.scenario == "boom"]
+    assert [r.termination for r in boom] == [Termination.ERROR, Termination.ERROR]
+    assert boom[0].error == "RuntimeError: boom: the planner blew up | second line of the message"
+    assert boom[0].passed is False and boom[0].min_clearance_m is None and boom[0].collisions is None
+    assert boom[0].to_cells()["min_clearance_m"] == ""
+    assert "Traceback" in (tmp_path / "out" / "errors" / f"{boom[0].index}.txt").read_text()
+    assert all(r.termination is Termination.COMPLETED for r in rows if r.scenario != "boom")
     summary = capsys.readouterr().out
     assert "boom" in summary and "runs passed" in summary
 
@@ -416,11 +417,11 @@ def test_a_run_that_kills_its_worker_is_a_row_and_the_others_finish(scenarios, t
     assert outcome.complete
     by_scenario = {}
     for r in outcome.rows:
-        by_scenario.setdefault(r["scenario"], []).append(r)
-    assert [r["error"] for r in by_scenario["crash"]] == [
+        by_scenario.setdefault(r.scenario, []).append(r)
+    assert [r.error for r in by_scenario["crash"]] == [
         "RuntimeError: the worker process died during this run (native crash or out of memory)"
     ] * 2
-    assert all(r["termination"] == "completed" for s in ("alpha", "beta") for r in by_scenario[s])
+    assert all(r.completed for s in ("alpha", "beta") for r in by_scenario[s])
 
 
 def test_bad_override_is_a_usage_error(scenarios, tmp_path, capsys):
@@ -445,6 +446,84 @@ def test_header_matches_documented_columns(scenarios, tmp_path):
         if not name.startswith(("grid.", "expect.")) or name == "expect_failed":
             assert f"`{name}`" in doc, f"column {name} is not documented in docs/batch.md"
     assert json.loads((tmp_path / "h" / "batch.json").read_text())["runs"] == 8
+
+
+# ----------------------------------------------------------------------------------------------
+# The typed row: written and read back in one place
+# ----------------------------------------------------------------------------------------------
+def test_row_to_cells_to_row_is_the_same_row(scenarios, tmp_path):
+    write_scenario(scenarios, "boom", seed=1)  # an error row too: every metric None
+    plan = plan_for(scenarios, seeds=1)
+    outcome = run_batch(plan, tmp_path / "rt", workers=0, runner=fake_runner, progress=False)
+    assert {r.termination for r in outcome.rows} == {Termination.COMPLETED, Termination.ERROR}
+    for row in outcome.rows:
+        cells = row.to_cells()
+        assert tuple(cells) == plan.columns
+        assert ResultRow.from_cells(cells) == row
+    # what the file holds reads back to the rows the engine made
+    assert read_rows(tmp_path / "rt" / "results.csv") == outcome.rows
+    alpha = next(r for r in outcome.rows if r.scenario == "alpha")
+    assert isinstance(alpha.index, int) and isinstance(alpha.collisions, int)
+    assert isinstance(alpha.min_clearance_m, float) and alpha.min_clearance_by_obstacle_m == {"tower": alpha.min_clearance_m}
+    assert alpha.grid == (("planner.rho0", "0.5"), ("uav.speed_mps", "18"))
+    assert alpha.overrides == {"planner.rho0": 0.5, "uav.speed_mps": 18}
+    assert alpha.expect == {"collisions": alpha.collisions == 0, "min_clearance_m": alpha.min_clearance_m >= 5.0}
+
+
+def test_rewriting_a_results_file_gives_the_same_bytes(scenarios, tmp_path):
+    plan = plan_for(scenarios, seeds=2)
+    out = tmp_path / "bytes"
+    run_batch(plan, out, workers=0, runner=fake_runner, progress=False)
+    before = (out / "results.csv").read_bytes()
+    # resume of a complete batch: every row is read back, nothing runs, the file is rewritten
+    again = run_batch(plan, out, workers=0, resume=True, runner=fake_runner, progress=False)
+    assert (again.skipped, again.ran) == (16, 0)
+    assert (out / "results.csv").read_bytes() == before
+
+
+@pytest.mark.parametrize(
+    "column, garbage, problem",
+    [
+        ("index", "7x", "'7x' is not an integer"),
+        ("min_clearance_m", "far", "'far' is not a number"),
+        ("collisions", "1.5", "'1.5' is not an integer"),
+        ("passed", "yes", "'yes' is not one of 'true', 'false'"),
+        ("termination", "crashed", "'crashed' is not a termination"),
+        ("expect.min_clearance_m", "ok", "'ok' is not one of 'pass', 'fail', ''"),
+        ("min_clearance_by_obstacle_m", "[1]", "expected a JSON object"),
+    ],
+)
+def test_a_corrupt_cell_names_the_file_the_row_and_the_column(scenarios, tmp_path, column, garbage, problem):
+    plan = plan_for(scenarios, seeds=1)
+    out = tmp_path / "corrupt"
+    run_batch(plan, out, workers=0, runner=fake_runner, progress=False)
+    path = out / "results.csv"
+    with open(path, newline="") as fh:
+        table = list(csv.DictReader(fh))
+    table[2][column] = garbage  # the third data row: line 4 of the file
+    with open(path, "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(plan.columns), lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(table)
+    with pytest.raises(ResultsError) as info:
+        read_rows(path)
+    message = str(info.value)
+    assert "\n" not in message
+    assert message.startswith(f"{path}: line 4")
+    assert f"column {column!r}: {problem}" in message
+    if column != "run_id":
+        assert table[2]["run_id"] in message
+    # the commands that read the file say so in one line and exit 2
+    from flowtrack.sim.batch import report
+
+    assert report.report_handler(Namespace(dir=str(out), no_html=True)) == 2
+
+
+def test_a_results_file_with_a_missing_column_is_refused(tmp_path):
+    path = tmp_path / "results.csv"
+    path.write_text("index,run_id\n0,a/seed=1/point-mass\n")
+    with pytest.raises(ResultsError, match=r"line 2 \(run a/seed=1/point-mass\), column 'scenario': missing"):
+        read_rows(path)
 
 
 def test_a_bad_scenario_key_stops_the_batch_before_any_run(scenarios, tmp_path, capsys):
@@ -475,11 +554,11 @@ def test_real_simulator_batch_is_identical_on_one_and_two_workers(tmp_path):
     assert len(plan.specs) == 20
     one = run_batch(plan, tmp_path / "w1", workers=1, progress=False)
     two = run_batch(plan, tmp_path / "w2", workers=2, progress=False)
-    assert [r["error"] for r in one.rows] == [""] * 20, one.rows[0]["error"]
-    assert [r["error"] for r in two.rows] == [""] * 20, two.rows[0]["error"]
+    assert [r.error for r in one.rows] == [""] * 20, one.rows[0].error
+    assert [r.error for r in two.rows] == [""] * 20, two.rows[0].error
     assert comparable(read_rows(tmp_path / "w1" / "results.csv")) == comparable(read_rows(tmp_path / "w2" / "results.csv"))
     # the seeds matter: within a (scenario, grid point), every seed gives another noise draw
     groups = {}
     for r in one.rows:
-        groups.setdefault((r["scenario"], r["grid.planner.rho0"]), set()).add(r["target_estimate_rmse_m"])
+        groups.setdefault((r.scenario, r.grid_value("planner.rho0")), set()).add(r.target_estimate_rmse_m)
     assert [len(v) for v in groups.values()] == [5] * 4

@@ -14,6 +14,7 @@ from flowtrack.sim.batch.engines import run_batch
 from flowtrack.sim.batch.plan import plan_batch
 from flowtrack.sim.batch.rows import read_rows
 from flowtrack.sim.overrides import parse_grid, parse_override
+from flowtrack.sim.results import Termination
 from test_batch import fake_runner, write_scenario
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -49,12 +50,12 @@ def test_pass_rates_and_percentiles_match_the_csv(batch_dir):
     report.build_report(batch_dir)
     md = (batch_dir / "report.md").read_text()
     rows = read_rows(batch_dir / "results.csv")
-    n_pass = sum(r["passed"] == "true" for r in rows)
+    n_pass = sum(r.passed for r in rows)
     assert f"{len(rows)} of {len(rows)} runs done; {n_pass} passed" in md
-    alpha = [r for r in rows if r["scenario"] == "alpha"]
-    a_pass = sum(r["passed"] == "true" for r in alpha)
+    alpha = [r for r in rows if r.scenario == "alpha"]
+    a_pass = sum(r.passed for r in alpha)
     assert f"| alpha | point-mass | {len(alpha)} | {a_pass} | {100 * a_pass / len(alpha):.1f} % |" in md
-    clear = np.array([float(r["min_clearance_m"]) for r in alpha])
+    clear = np.array([r.min_clearance_m for r in alpha])
     expected = report.percentile_row(clear)
     assert expected[2] == f"{np.percentile(clear, 5):.4g}"
     assert "| min_clearance_m | " + " | ".join(expected) + " |" in md
@@ -64,27 +65,30 @@ def test_pass_rates_and_percentiles_match_the_csv(batch_dir):
 def test_worst_runs_come_first_with_commands_that_rerun_them(batch_dir):
     rows = read_rows(batch_dir / "results.csv")
     worst = sorted(rows, key=report.badness)
-    assert worst[0]["termination"] == "error"  # errors rank first
-    completed = [r for r in worst if r["termination"] == "completed"]
-    failing = [r for r in completed if r["expect_failed"]]
+    assert worst[0].termination is Termination.ERROR  # errors rank first
+    completed = [r for r in worst if r.completed]
+    failing = [r for r in completed if r.expect_failed]
     assert completed[: len(failing)] == failing  # then failed bounds
     passing = completed[len(failing):]
-    clear = [float(r["min_clearance_m"]) for r in passing]
+    clear = [r.min_clearance_m for r in passing]
     assert clear == sorted(clear)  # then least clearance
 
-    row = next(r for r in rows if r["grid.planner.optimize"] == "false" and r["seed_index"] == "2")
+    row = next(r for r in rows if r.grid_value("planner.optimize") == "false" and r.seed_index == 2)
     argv = shlex.split(report.rerun_command(row, "/tmp/x y"))
-    assert argv[:3] == ["flowtrack", "run", row["scenario_path"]]
-    assert argv[argv.index("--seed") + 1] == row["seed"]
+    assert argv[:3] == ["flowtrack", "run", row.scenario_path]
+    assert argv[argv.index("--seed") + 1] == str(row.seed)
     assert argv[argv.index("--model") + 1] == "point-mass"
     assert argv[argv.index("--out") + 1] == "/tmp/x y"
     sets = dict(parse_override(argv[i + 1]) for i, a in enumerate(argv) if a == "--set")
-    assert sets == json.loads(row["overrides"]) == {"planner.orbit": "cw", "planner.rho0": 2.0 if row["grid.planner.rho0"] == "2.0" else 0.5, "planner.optimize": False}
+    assert sets == json.loads(row.to_cells()["overrides"]) == row.overrides == {
+        "planner.orbit": "cw", "planner.rho0": 2.0 if row.grid_value("planner.rho0") == "2.0" else 0.5,
+        "planner.optimize": False,
+    }
 
     report.build_report(batch_dir)
     md = (batch_dir / "report.md").read_text()
-    assert "flowtrack view " + str(batch_dir / "worst" / worst[0]["index"]) in md
-    assert f"#{worst[0]['index']} {worst[0]['run_id']}" in md
+    assert "flowtrack view " + str(batch_dir / "worst" / str(worst[0].index)) in md
+    assert f"#{worst[0].index} {worst[0].run_id}" in md
 
 
 def test_report_of_an_empty_directory_is_an_error(tmp_path, capsys):

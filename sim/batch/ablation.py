@@ -27,6 +27,7 @@ import numpy as np
 
 from flowtrack.sim.batch.engines import run_batch
 from flowtrack.sim.batch.plan import BatchError, plan_batch
+from flowtrack.sim.batch.rows import ResultRow, ResultsError, column
 from flowtrack.sim.paths import SCENARIOS_DIR
 from flowtrack.sim.scenario import load_scenario
 
@@ -60,35 +61,28 @@ class AblationRow:
     planner_ms_max: float
 
 
-def _f(row: dict, key: str) -> float:
-    text = row.get(key, "")
-    try:
-        return float(text)
-    except ValueError:
-        return math.nan
-
-
-def summarise(rows_by_mode: dict[str, list[dict]]) -> list[AblationRow]:
+def summarise(rows_by_mode: dict[str, list[ResultRow]]) -> list[AblationRow]:
+    """Per scenario and mode, the numbers of the ablation table; rows of runs that raised are counted, not averaged."""
     out = []
-    scenarios = sorted({r["scenario"] for rows in rows_by_mode.values() for r in rows})
+    scenarios = sorted({r.scenario for rows in rows_by_mode.values() for r in rows})
     for scenario in scenarios:
         for mode, rows in rows_by_mode.items():
-            mine = [r for r in rows if r["scenario"] == scenario]
-            ok = [r for r in mine if not r.get("error")]
+            mine = [r for r in rows if r.scenario == scenario]
+            ok = [r for r in mine if not r.error]
             if not mine:
                 continue
-            coll = np.array([_f(r, "collisions") for r in ok])
-            clear = np.array([_f(r, "min_clearance_m") for r in ok])
-            settle = np.array([_f(r, "settle_time_s") for r in ok])
+            coll = column(ok, "collisions")
+            clear = column(ok, "min_clearance_m")
+            settle = column(ok, "settle_time_s")
             nan_mean = (lambda a: float(np.nanmean(a)) if np.isfinite(a).any() else math.nan)
             out.append(AblationRow(
                 scenario, mode, len(mine), len(mine) - len(ok),
                 int(np.sum(coll > 0)), int(np.nansum(coll)),
                 float(np.nanmin(clear)) if np.isfinite(clear).any() else math.nan, nan_mean(clear),
-                nan_mean(np.array([_f(r, "standoff_error_rms_m") for r in ok])),
+                nan_mean(column(ok, "standoff_error_rms_m")),
                 nan_mean(settle), int(np.sum(~np.isfinite(settle))),
-                nan_mean(np.array([_f(r, "planner_ms_mean") for r in ok])),
-                float(np.nanmax([_f(r, "planner_ms_max") for r in ok])) if ok else math.nan,
+                nan_mean(column(ok, "planner_ms_mean")),
+                float(np.nanmax(column(ok, "planner_ms_max"))) if ok else math.nan,
             ))
     return out
 
@@ -150,7 +144,7 @@ def ablate_handler(args: argparse.Namespace) -> int:
     try:
         rows = run_ablation(Path(args.out), scenarios, seeds=args.seeds, model=args.model, workers=args.workers,
                             dask=args.dask, resume=args.resume)
-    except BatchError as exc:
+    except (BatchError, ResultsError) as exc:
         print(f"flowtrack ablate: error: {exc}")
         return 2
     print(markdown_table(rows))

@@ -61,11 +61,11 @@ def bench_batch(runs: int = 16, duration_s: float = 120.0, runner: Runner = run_
             outcome = run_batch(plan, Path(tmp) / f"w{n}", workers=n, runner=runner, progress=False)
             elapsed = time.perf_counter() - t0
             rates[n] = len(outcome.rows) / elapsed
-            rss += [float(r["worker_rss_mb"]) for r in outcome.rows]
-            walls = [float(r["run_wall_s"]) for r in outcome.rows]
+            rss += [r.worker_rss_mb for r in outcome.rows]
+            walls = [r.run_wall_s for r in outcome.rows]
             run_s[n] = float(np.median(walls))
             busy[n] = sum(walls) / (n * elapsed)
-            errors = [r["error"] for r in outcome.rows if r["error"]]
+            errors = [r.error for r in outcome.rows if r.error]
             if errors:
                 raise RuntimeError(f"bench_batch: runs failed: {errors[0]}")
     return {

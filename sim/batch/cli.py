@@ -16,31 +16,29 @@ import numpy as np
 from flowtrack.sim.overrides import OverrideError, parse_grid, parse_override
 from flowtrack.sim.batch.engines import Runner, run_batch, run_from_file
 from flowtrack.sim.batch.plan import BatchError, plan_batch
-from flowtrack.sim.batch.rows import RESULTS_FILE
-
-def _floats(rows: list[dict[str, str]], key: str) -> np.ndarray:
-    vals = [float(r[key]) for r in rows if r.get(key) not in (None, "")]
-    return np.asarray(vals, dtype=float)
+from flowtrack.sim.batch.rows import RESULTS_FILE, ResultRow, ResultsError, column
 
 
-def summary_table(rows: list[dict[str, str]]) -> str:
+def summary_table(rows: list[ResultRow]) -> str:
     """A plain-text table: per scenario and model, runs, passed, failed, errors, clearance and standoff error."""
-    groups: dict[tuple[str, str], list[dict[str, str]]] = {}
+    groups: dict[tuple[str, str], list[ResultRow]] = {}
     for r in rows:
-        groups.setdefault((r["scenario"], r["model"]), []).append(r)
+        groups.setdefault((r.scenario, r.model), []).append(r)
     head = ("scenario", "model", "runs", "passed", "exp.failed", "errors", "min clear. m", "standoff rms p50 m")
     lines = [head]
     for (scen, model), rs in sorted(groups.items()):
-        clear = _floats(rs, "min_clearance_m")
-        sto = _floats(rs, "standoff_error_rms_m")
+        clear = column(rs, "min_clearance_m")
+        clear = clear[np.isfinite(clear)]
+        sto = column(rs, "standoff_error_rms_m")
+        sto = sto[np.isfinite(sto)]
         lines.append(
             (
                 scen,
                 model,
                 str(len(rs)),
-                str(sum(r["passed"] == "true" for r in rs)),
-                str(sum(bool(r.get("expect_failed")) for r in rs)),
-                str(sum(r["termination"] != "completed" for r in rs)),
+                str(sum(r.passed for r in rs)),
+                str(sum(bool(r.expect_failed) for r in rs)),
+                str(sum(not r.completed for r in rs)),
                 f"{clear.min():.1f}" if clear.size else "-",
                 f"{np.median(sto):.2f}" if sto.size else "-",
             )
@@ -90,7 +88,7 @@ def batch_handler(args: argparse.Namespace) -> int:
             )
         finally:
             signal.signal(signal.SIGTERM, previous)
-    except (BatchError, OverrideError) as exc:
+    except (BatchError, OverrideError, ResultsError) as exc:
         print(f"flowtrack batch: error: {exc}", file=sys.stderr)
         return 2
     if outcome.interrupted:

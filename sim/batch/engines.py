@@ -31,8 +31,10 @@ from typing import Any
 
 from flowtrack.sim.overrides import format_value
 from flowtrack.sim.batch.plan import BatchError, BatchPlan, RunSpec
-from flowtrack.sim.batch.rows import (ERRORS_DIR, EXPECT_KEYS, MANIFEST_FILE, METRIC_COLUMNS, RESULTS_FILE, _cell, _repair_tail,
-                   _write_sorted, read_rows)
+from flowtrack.sim.batch.rows import (ERRORS_DIR, EXPECT_KEYS, FLOAT_METRICS, MANIFEST_FILE, RESULTS_FILE,
+                                     RUN_WALL_DECIMALS, WORKER_RSS_DECIMALS, ResultRow, _repair_tail, _write_sorted,
+                                     read_rows)
+from flowtrack.sim.results import Termination
 
 #: A runner flies one run: ``runner(scenario_path, overrides, model, seed) -> sim.results.RunResult``.
 Runner = Callable[[str, dict, "str | None", int], Any]
@@ -56,48 +58,71 @@ def _peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * scale
 
 
-def execute(spec: RunSpec, runner: Runner = run_from_file) -> dict[str, str]:
-    """Fly one run and return its results.csv row (all cells as text).
+@dataclass(frozen=True, slots=True)
+class FinishedRun:
+    """What a worker sends back for one run: its row, and the traceback when the run raised.
+
+    The traceback is no column of results.csv: it goes to ``errors/<index>.txt``.
+    """
+
+    row: ResultRow
+    traceback: str = ""
+
+
+def execute(spec: RunSpec, runner: Runner = run_from_file) -> FinishedRun:
+    """Fly one run and return its results row.
 
     Never raises for a failing run: an exception becomes ``termination = error`` with the message in
-    ``error``; the traceback travels under the private key ``_traceback`` (not a CSV column).
+    ``error`` and the traceback in :attr:`FinishedRun.traceback`.
     """
     t0 = time.perf_counter()
-    row: dict[str, str] = {
-        "index": str(spec.index),
-        "run_id": spec.run_id,
-        "scenario": spec.scenario_name,
-        "scenario_path": spec.scenario_path,
-        "seed_index": str(spec.seed_index),
-        "seed": str(spec.seed),
-        "model": spec.model_name,
-        "overrides": json.dumps(dict(spec.overrides), sort_keys=True),
-    }
-    for key, value in spec.grid:
-        row[f"grid.{key}"] = format_value(value)
+    identity = dict(
+        index=spec.index,
+        run_id=spec.run_id,
+        scenario=spec.scenario_name,
+        scenario_path=spec.scenario_path,
+        seed_index=spec.seed_index,
+        seed=spec.seed,
+        grid=tuple((key, format_value(value)) for key, value in spec.grid),
+        # Through JSON and back: the row holds what the file holds (lists, not tuples).
+        overrides=json.loads(json.dumps(dict(spec.overrides), sort_keys=True)),
+    )
+    tb = ""
     try:
         result = runner(spec.scenario_path, dict(spec.overrides), spec.model, spec.seed)
-        metrics = result.metrics.as_dict()
-        for name in METRIC_COLUMNS:
-            row[name] = _cell(metrics.get(name))
-        row["termination"] = result.termination.value
-        row["termination_message"] = _one_line(result.termination_message)
-        row["error"] = ""
+        m = result.metrics
         by_key = {e.key: e for e in result.expectations}
-        for key in EXPECT_KEYS:
-            e = by_key.get(key)
-            row[f"expect.{key}"] = "" if e is None else ("pass" if e.passed else "fail")
-        row["expect_failed"] = ";".join(e.key for e in result.expectations if not e.passed)
-        row["passed"] = _cell(bool(result.passed))
-        row["model"] = str(result.model) or spec.model_name
+        fields: dict[str, Any] = dict(
+            model=str(result.model) or spec.model_name,
+            termination=result.termination,
+            termination_message=_one_line(result.termination_message),
+            passed=bool(result.passed),
+            collisions=None if m.collisions is None else int(m.collisions),
+            min_clearance_by_obstacle_m=(None if m.min_clearance_by_obstacle_m is None
+                                         else {str(k): float(v) for k, v in m.min_clearance_by_obstacle_m.items()}),
+            **{name: _float_or_none(getattr(m, name)) for name in FLOAT_METRICS},
+            expect={key: bool(by_key[key].passed) for key in EXPECT_KEYS if key in by_key},
+            expect_failed=tuple(e.key for e in result.expectations if not e.passed),
+        )
     except Exception as exc:  # a failing run is a row, and the batch goes on
-        row["termination"] = "error"
-        row["error"] = _one_line(f"{type(exc).__name__}: {exc}") or type(exc).__name__
-        row["passed"] = "false"
-        row["_traceback"] = traceback.format_exc()
-    row["run_wall_s"] = f"{time.perf_counter() - t0:.3f}"
-    row["worker_rss_mb"] = f"{_peak_rss_mb():.1f}"
-    return row
+        fields = dict(
+            model=spec.model_name,
+            termination=Termination.ERROR,
+            passed=False,
+            error=_one_line(f"{type(exc).__name__}: {exc}") or type(exc).__name__,
+        )
+        tb = traceback.format_exc()
+    row = ResultRow(
+        **identity,
+        **fields,
+        run_wall_s=round(time.perf_counter() - t0, RUN_WALL_DECIMALS),
+        worker_rss_mb=round(_peak_rss_mb(), WORKER_RSS_DECIMALS),
+    )
+    return FinishedRun(row, tb)
+
+
+def _float_or_none(value: Any) -> float | None:
+    return None if value is None else float(value)
 
 
 #: Thread pools that would oversubscribe the cores when every core already runs one worker.
@@ -117,7 +142,7 @@ def _worker_init() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-def _dask_execute(spec: RunSpec, runner: Runner) -> dict[str, str]:
+def _dask_execute(spec: RunSpec, runner: Runner) -> FinishedRun:
     _one_thread_per_worker()
     return execute(spec, runner)
 
@@ -125,15 +150,15 @@ def _dask_execute(spec: RunSpec, runner: Runner) -> dict[str, str]:
 @dataclass(slots=True)
 class BatchOutcome:
     out_dir: Path
-    rows: list[dict[str, str]]
+    rows: list[ResultRow]
     ran: int
     skipped: int
     interrupted: bool
     total: int
 
     @property
-    def failed(self) -> list[dict[str, str]]:
-        return [r for r in self.rows if r.get("passed") != "true"]
+    def failed(self) -> list[ResultRow]:
+        return [r for r in self.rows if not r.passed]
 
     @property
     def complete(self) -> bool:
@@ -184,7 +209,7 @@ POOL_RESTARTS = 1
 
 
 def _pool_pass(specs: Sequence[RunSpec], runner: Runner, workers: int, broken: list):
-    """Run ``specs`` on one pool; yields rows.  If the pool breaks, the unfinished specs go to ``broken``."""
+    """Run ``specs`` on one pool; yields :class:`FinishedRun`.  If the pool breaks, the unfinished specs go to ``broken``."""
     # Preloading the simulator only pays for the simulator (the fork server starts once per process).
     preload = FORKSERVER_PRELOAD if runner is run_from_file else ("flowtrack.sim.batch.engines",)
     ex = ProcessPoolExecutor(max_workers=workers, mp_context=_mp_context(preload), initializer=_worker_init)
@@ -194,12 +219,12 @@ def _pool_pass(specs: Sequence[RunSpec], runner: Runner, workers: int, broken: l
         pending = set(futures)
         for fut in as_completed(futures):
             try:
-                row = fut.result()
+                finished_run = fut.result()
             except BrokenProcessPool:
                 broken.extend(sorted((futures[f] for f in pending), key=lambda s: s.index))
                 break
             pending.discard(fut)
-            yield row
+            yield finished_run
         finished = True
     finally:
         if not finished or broken:
@@ -260,8 +285,7 @@ def _iter_dask(todo: Sequence[RunSpec], runner: Runner, address: str, workers: i
                 yield fut.result()
             except Exception as exc:  # the worker died (KilledWorker) or the task could not be unpickled
                 spec = by_key[fut.key]
-                row = execute(spec, _raiser(f"{type(exc).__name__} on the Dask cluster: {exc}"))
-                yield row
+                yield execute(spec, _raiser(f"{type(exc).__name__} on the Dask cluster: {exc}"))
         futures = []
     finally:
         if futures:
@@ -322,7 +346,7 @@ def run_batch(
     if not resume:
         manifest_path.write_text(json.dumps(plan.manifest, indent=2) + "\n")
 
-    done_rows: list[dict[str, str]] = []
+    done_rows: list[ResultRow] = []
     if results.exists():
         _repair_tail(results)
         header = next(csv.reader(open(results, newline="", encoding="utf-8")), None)
@@ -331,15 +355,15 @@ def run_batch(
         planned = {s.run_id for s in plan.specs}
         seen: set[str] = set()
         for r in read_rows(results):
-            if r["run_id"] in planned and r["run_id"] not in seen:
-                seen.add(r["run_id"])
+            if r.run_id in planned and r.run_id not in seen:
+                seen.add(r.run_id)
                 done_rows.append(r)
-    done_ids = {r["run_id"] for r in done_rows}
+    done_ids = {r.run_id for r in done_rows}
     todo = [s for s in plan.specs if s.run_id not in done_ids]
 
     new_file = not results.exists() or results.stat().st_size == 0
     fh = open(results, "a", newline="", encoding="utf-8")
-    writer = csv.DictWriter(fh, fieldnames=list(columns), extrasaction="ignore", lineterminator="\n")
+    writer = csv.DictWriter(fh, fieldnames=list(columns), lineterminator="\n")
     if new_file:
         writer.writeheader()
         fh.flush()
@@ -353,7 +377,7 @@ def run_batch(
         bar = tqdm(
             total=len(plan.specs), initial=len(done_rows), unit="run", file=sys.stderr, dynamic_ncols=True, smoothing=0.1
         )
-    n_failed = sum(r.get("passed") != "true" for r in done_rows)
+    n_failed = sum(not r.passed for r in done_rows)
     try:
         if todo:
             n_workers = default_workers() if workers is None else int(workers)
@@ -362,15 +386,15 @@ def run_batch(
             else:
                 stream = _iter_pool(todo, runner, n_workers, state)
             try:
-                for row in stream:
-                    tb = row.pop("_traceback", None)
-                    if tb:
+                for finished_run in stream:
+                    row = finished_run.row
+                    if finished_run.traceback:
                         (out / ERRORS_DIR).mkdir(exist_ok=True)
-                        (out / ERRORS_DIR / f"{row['index']}.txt").write_text(f"{row['run_id']}\n{tb}")
-                    writer.writerow(row)
+                        (out / ERRORS_DIR / f"{row.index}.txt").write_text(f"{row.run_id}\n{finished_run.traceback}")
+                    writer.writerow(row.to_cells())
                     fh.flush()
                     rows.append(row)
-                    n_failed += row.get("passed") != "true"
+                    n_failed += not row.passed
                     if bar is not None:
                         bar.update(1)
                         bar.set_postfix(failed=n_failed, refresh=False)
@@ -385,5 +409,5 @@ def run_batch(
     outcome = BatchOutcome(out, rows, len(rows) - len(done_rows), len(done_rows), interrupted, len(plan.specs))
     if outcome.complete:
         _write_sorted(results, columns, rows)
-        outcome.rows = sorted(rows, key=lambda r: int(r["index"]))
+        outcome.rows = sorted(rows, key=lambda r: r.index)
     return outcome

@@ -19,8 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from flowtrack.sim.batch.rows import MANIFEST_FILE, RESULTS_FILE, read_rows
-from flowtrack.sim.overrides import format_value
+from flowtrack.sim.batch.rows import MANIFEST_FILE, RESULTS_FILE, ResultRow, ResultsError, column, read_rows
+from flowtrack.sim.overrides import OverrideError, format_value, parse_value
 
 #: Metrics summarised by percentiles, with the direction that is bad (for the worst-run ranking).
 SUMMARY_METRICS: tuple[str, ...] = (
@@ -120,20 +120,6 @@ def to_html(blocks: list, title: str) -> str:
 # ----------------------------------------------------------------------------------------------
 # Numbers
 # ----------------------------------------------------------------------------------------------
-def _num(text: str | None) -> float:
-    if text in (None, ""):
-        return float("nan")
-    try:
-        return float(text)
-    except ValueError:
-        return float("nan")
-
-
-def column(rows: list[dict[str, str]], key: str) -> np.ndarray:
-    """A column as floats (NaN where empty), shape (len(rows),)."""
-    return np.array([_num(r.get(key)) for r in rows], dtype=float)
-
-
 def _fmt(x: float) -> str:
     return "-" if not np.isfinite(x) else f"{x:.4g}"
 
@@ -145,32 +131,30 @@ def percentile_row(values: np.ndarray) -> tuple[str, ...]:
     return (str(v.size), _fmt(v.min())) + tuple(_fmt(np.percentile(v, p)) for p in PERCENTILES) + (_fmt(v.max()),)
 
 
-def groups_of(rows: list[dict[str, str]]) -> dict[tuple[str, str], list[dict[str, str]]]:
-    out: dict[tuple[str, str], list[dict[str, str]]] = {}
+def groups_of(rows: list[ResultRow]) -> dict[tuple[str, str], list[ResultRow]]:
+    out: dict[tuple[str, str], list[ResultRow]] = {}
     for r in rows:
-        out.setdefault((r["scenario"], r["model"]), []).append(r)
+        out.setdefault((r.scenario, r.model), []).append(r)
     return dict(sorted(out.items()))
 
 
-def badness(row: dict[str, str]) -> tuple:
+def badness(row: ResultRow) -> tuple:
     """Sort key, worst first: errors/aborts, then failed expectations, then least clearance, then largest standoff error."""
-    errored = row.get("termination") != "completed"
-    n_failed = len([k for k in row.get("expect_failed", "").split(";") if k])
-    clear = _num(row.get("min_clearance_m"))
-    sto = _num(row.get("standoff_error_rms_m"))
+    clear = row.value("min_clearance_m")
+    sto = row.value("standoff_error_rms_m")
     return (
-        not errored,
-        -n_failed,
+        row.completed,
+        -len(row.expect_failed),
         clear if np.isfinite(clear) else np.inf,
         -sto if np.isfinite(sto) else np.inf,
-        int(row["index"]),
+        row.index,
     )
 
 
-def rerun_command(row: dict[str, str], view_dir: str | None = None) -> str:
+def rerun_command(row: ResultRow, view_dir: str | None = None) -> str:
     """``flowtrack run SCENARIO --seed N --model M --set K=V ...`` for one row of results.csv."""
-    args = ["flowtrack", "run", row["scenario_path"], "--seed", row["seed"], "--model", row["model"]]
-    for key, value in json.loads(row.get("overrides") or "{}").items():
+    args = ["flowtrack", "run", row.scenario_path, "--seed", str(row.seed), "--model", row.model]
+    for key, value in row.overrides.items():
         args += ["--set", f"{key}={format_value(value)}"]
     if view_dir:
         args += ["--out", view_dir]
@@ -212,18 +196,26 @@ def plot_distribution(groups, key: str, xlabel: str, path: Path) -> bool:
     return True
 
 
+def _grid_number(text: str) -> float:
+    """A grid value (TOML literal text) as a number for the x axis; NaN if it is no int or float."""
+    try:
+        value = parse_value(text)
+    except OverrideError:
+        return float("nan")
+    return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else float("nan")
+
+
 def plot_against_grid(groups, grid_key: str, path: Path) -> bool:
-    col = f"grid.{grid_key}"
     plt = _plt()
     fig, axes = plt.subplots(1, len(GRID_METRICS), figsize=(4.2 * len(GRID_METRICS), 3.4), dpi=100)
     any_data = False
-    labels_all = sorted({r[col] for rs in groups.values() for r in rs}, key=lambda s: (_num(s), s))
-    numeric = all(np.isfinite(_num(s)) for s in labels_all)
+    labels_all = sorted({r.grid_value(grid_key) for rs in groups.values() for r in rs}, key=lambda s: (_grid_number(s), s))
+    numeric = all(np.isfinite(_grid_number(s)) for s in labels_all)
     for ax, metric in zip(np.atleast_1d(axes), GRID_METRICS):
         for color_index, ((s, m), rs) in enumerate(groups.items()):
             color = f"C{color_index % 10}"
-            xs_text = [r[col] for r in rs]
-            x = np.array([_num(t) if numeric else labels_all.index(t) for t in xs_text], dtype=float)
+            xs_text = [r.grid_value(grid_key) for r in rs]
+            x = np.array([_grid_number(t) if numeric else labels_all.index(t) for t in xs_text], dtype=float)
             y = column(rs, metric)
             ok = np.isfinite(y)
             if not ok.any():
@@ -257,15 +249,15 @@ def build_report(batch_dir: str | Path, html_too: bool = True) -> Path:
     rows = read_rows(d / RESULTS_FILE)
     if not rows:
         raise FileNotFoundError(f"{d / RESULTS_FILE}: no results (is this a batch directory?)")
-    rows.sort(key=lambda r: int(r["index"]))
+    rows.sort(key=lambda r: r.index)
     manifest: dict[str, Any] = {}
     if (d / MANIFEST_FILE).exists():
         manifest = json.loads((d / MANIFEST_FILE).read_text())
-    grid_keys = [c[len("grid."):] for c in rows[0] if c.startswith("grid.")]
+    grid_keys = list(rows[0].grid_keys)
     groups = groups_of(rows)
     blocks: list = [Heading(1, f"Batch report: {d.name}")]
     total = manifest.get("runs", len(rows))
-    n_pass = sum(r["passed"] == "true" for r in rows)
+    n_pass = sum(r.passed for r in rows)
     blocks.append(
         Para(
             f"{len(rows)} of {total} runs done; {n_pass} passed ({100.0 * n_pass / len(rows):.1f} %). "
@@ -279,11 +271,11 @@ def build_report(batch_dir: str | Path, html_too: bool = True) -> Path:
     summary_rows = []
     for (s, m), rs in groups.items():
         n = len(rs)
-        passed = sum(r["passed"] == "true" for r in rs)
-        errors = sum(r["termination"] != "completed" for r in rs)
+        passed = sum(r.passed for r in rs)
+        errors = sum(not r.completed for r in rs)
         failed_keys: dict[str, int] = {}
         for r in rs:
-            for k in filter(None, r.get("expect_failed", "").split(";")):
+            for k in r.expect_failed:
                 failed_keys[k] = failed_keys.get(k, 0) + 1
         summary_rows.append(
             (s, m, str(n), str(passed), f"{100.0 * passed / n:.1f} %", str(errors),
@@ -315,15 +307,15 @@ def build_report(batch_dir: str | Path, html_too: bool = True) -> Path:
         Para("Ranked: errors and aborts first, then most failed bounds, then least clearance, then largest standoff error.")
     )
     for r in sorted(rows, key=badness)[:WORST_RUNS]:
-        why = r["error"] or r["termination_message"] or (f"failed: {r['expect_failed']}" if r["expect_failed"] else "passed")
-        blocks.append(Heading(3, f"#{r['index']} {r['run_id']}"))
+        why = r.error or r.termination_message or (f"failed: {';'.join(r.expect_failed)}" if r.expect_failed else "passed")
+        blocks.append(Heading(3, f"#{r.index} {r.run_id}"))
         blocks.append(
             Para(
-                f"termination {r['termination']}; {why}; min clearance {_fmt(_num(r.get('min_clearance_m')))} m; "
-                f"standoff error RMS {_fmt(_num(r.get('standoff_error_rms_m')))} m."
+                f"termination {r.termination.value}; {why}; min clearance {_fmt(r.value('min_clearance_m'))} m; "
+                f"standoff error RMS {_fmt(r.value('standoff_error_rms_m'))} m."
             )
         )
-        view_dir = str(d / "worst" / r["index"])
+        view_dir = str(d / "worst" / str(r.index))
         blocks.append(Code(rerun_command(r, view_dir) + "\nflowtrack view " + shlex.quote(view_dir)))
 
     md = d / "report.md"
@@ -334,10 +326,10 @@ def build_report(batch_dir: str | Path, html_too: bool = True) -> Path:
 
 
 def report_handler(args: argparse.Namespace) -> int:
-    """``flowtrack report DIR``: 0 on success, 2 when DIR holds no results."""
+    """``flowtrack report DIR``: 0 on success, 2 when DIR holds no results or a corrupt results.csv."""
     try:
         path = build_report(args.dir, html_too=not args.no_html)
-    except FileNotFoundError as exc:
+    except (FileNotFoundError, ResultsError) as exc:
         print(f"flowtrack report: error: {exc}", file=sys.stderr)
         return 2
     print(path)

@@ -1,13 +1,27 @@
-"""The results file of a batch: its columns, how a cell is written, and how rows are read back."""
+"""The results file of a batch: its columns, the typed row, and how a row is written and read back.
+
+One run of a batch is one :class:`ResultRow`.  :meth:`ResultRow.to_cells` writes it as the text
+cells of ``results.csv`` and :meth:`ResultRow.from_cells` reads such cells back; they are the only
+place where a cell is formatted or parsed, so the report, the ablation, the summary and
+``flowtrack compare`` see real types (``int``, ``float | None``, :class:`Termination`, ...).
+Writing a row read from a file gives the same text back, so a batch written by an earlier version
+resumes and its file is rewritten byte for byte.
+"""
 
 from __future__ import annotations
 
 import csv
 import json
+import math
 import os
-from collections.abc import Sequence
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+import numpy as np
+
+from flowtrack.sim.results import Termination
 
 RESULTS_FILE = "results.csv"
 MANIFEST_FILE = "batch.json"
@@ -31,6 +45,9 @@ METRIC_COLUMNS: tuple[str, ...] = (
     "real_time_factor",
 )
 
+#: The scalar metrics that are floats (all metric columns but ``collisions`` and the per-obstacle map).
+FLOAT_METRICS: tuple[str, ...] = tuple(m for m in METRIC_COLUMNS if m not in ("collisions", "min_clearance_by_obstacle_m"))
+
 #: The ``[expect]`` bounds of the contract; each gets an ``expect.<key>`` column (pass/fail/empty).
 EXPECT_KEYS: tuple[str, ...] = (
     "collisions",
@@ -45,6 +62,15 @@ NONDETERMINISTIC_COLUMNS: frozenset[str] = frozenset(
     {"wall_time_s", "real_time_factor", "planner_ms_mean", "planner_ms_max", "run_wall_s", "worker_rss_mb"}
 )
 
+#: Decimals of the two worker columns (a clock and the OS counter: more digits would be noise).
+RUN_WALL_DECIMALS = 3
+WORKER_RSS_DECIMALS = 1
+
+
+class ResultsError(ValueError):
+    """A results.csv that cannot be read: the message names the file, the row and the column."""
+
+
 def result_columns(grid_keys: Sequence[str]) -> tuple[str, ...]:
     """The header of results.csv for a batch with these grid keys (documented in docs/batch.md)."""
     return (
@@ -55,6 +81,10 @@ def result_columns(grid_keys: Sequence[str]) -> tuple[str, ...]:
         + tuple(f"expect.{k}" for k in EXPECT_KEYS)
         + ("expect_failed", "run_wall_s", "worker_rss_mb")
     )
+
+
+#: The columns every results.csv has, whatever its grid keys.
+_FIXED_COLUMNS = result_columns(())
 
 
 def _cell(value: Any) -> str:
@@ -69,14 +99,237 @@ def _cell(value: Any) -> str:
     return str(value)
 
 
-def read_rows(path: Path) -> list[dict[str, str]]:
-    """Rows of a results.csv; a torn last line (a batch killed mid-write) is dropped."""
+@dataclass(frozen=True, slots=True)
+class ResultRow:
+    """One run of a batch: one row of results.csv, with real types.
+
+    Metrics are None when the run reported none (a null metric, or every metric of a run that
+    raised).  ``grid`` holds this run's grid values as TOML literal text, in the batch's grid-key
+    order; ``overrides`` every override of the run (``--set`` and grid values).  ``expect`` maps
+    each contract bound the scenario sets (of :data:`EXPECT_KEYS`) to whether the run met it;
+    ``expect_failed`` lists every failed bound.  ``run_wall_s`` and ``worker_rss_mb`` are rounded
+    to the digits the file keeps.
+    """
+
+    index: int
+    run_id: str
+    scenario: str
+    scenario_path: str
+    seed_index: int
+    seed: int
+    model: str
+    termination: Termination
+    passed: bool
+    grid: tuple[tuple[str, str], ...] = ()
+    overrides: dict[str, Any] = field(default_factory=dict)
+    termination_message: str = ""
+    error: str = ""
+    collisions: int | None = None
+    min_clearance_m: float | None = None
+    min_clearance_by_obstacle_m: dict[str, float] | None = None
+    standoff_error_rms_m: float | None = None
+    standoff_error_max_m: float | None = None
+    height_error_rms_m: float | None = None
+    settle_time_s: float | None = None
+    path_length_m: float | None = None
+    target_estimate_rmse_m: float | None = None
+    planner_ms_mean: float | None = None
+    planner_ms_max: float | None = None
+    sim_time_s: float | None = None
+    wall_time_s: float | None = None
+    real_time_factor: float | None = None
+    expect: dict[str, bool] = field(default_factory=dict)
+    expect_failed: tuple[str, ...] = ()
+    run_wall_s: float | None = None
+    worker_rss_mb: float | None = None
+
+    # ------------------------------------------------------------------------------------------
+    @property
+    def completed(self) -> bool:
+        """The run flew to its end (not aborted, not raised)."""
+        return self.termination is Termination.COMPLETED
+
+    @property
+    def grid_keys(self) -> tuple[str, ...]:
+        return tuple(k for k, _ in self.grid)
+
+    def grid_value(self, key: str) -> str:
+        """This run's value of grid key ``key`` (TOML literal text); KeyError if it is no grid key."""
+        for k, v in self.grid:
+            if k == key:
+                return v
+        raise KeyError(key)
+
+    def value(self, name: str) -> float:
+        """Scalar metric ``name`` as a float, NaN when the run has no value for it."""
+        if name not in METRIC_COLUMNS or name == "min_clearance_by_obstacle_m":
+            raise KeyError(f"{name!r} is not a scalar metric column")
+        v = getattr(self, name)
+        return math.nan if v is None else float(v)
+
+    # ------------------------------------------------------------------------------------------
+    def to_cells(self) -> dict[str, str]:
+        """The cells of this row, keyed and ordered by :func:`result_columns` of its grid keys."""
+        cells: dict[str, str] = {
+            "index": str(self.index),
+            "run_id": self.run_id,
+            "scenario": self.scenario,
+            "scenario_path": self.scenario_path,
+            "seed_index": str(self.seed_index),
+            "seed": str(self.seed),
+            "model": self.model,
+        }
+        for key, text in self.grid:
+            cells[f"grid.{key}"] = text
+        cells["overrides"] = json.dumps(self.overrides, sort_keys=True)
+        cells["termination"] = self.termination.value
+        cells["termination_message"] = self.termination_message
+        cells["error"] = self.error
+        cells["passed"] = _cell(self.passed)
+        cells["collisions"] = _cell(self.collisions)
+        for name in METRIC_COLUMNS[1:]:
+            cells[name] = _cell(getattr(self, name))
+        for key in EXPECT_KEYS:
+            ok = self.expect.get(key)
+            cells[f"expect.{key}"] = "" if ok is None else ("pass" if ok else "fail")
+        cells["expect_failed"] = ";".join(self.expect_failed)
+        cells["run_wall_s"] = "" if self.run_wall_s is None else f"{self.run_wall_s:.{RUN_WALL_DECIMALS}f}"
+        cells["worker_rss_mb"] = "" if self.worker_rss_mb is None else f"{self.worker_rss_mb:.{WORKER_RSS_DECIMALS}f}"
+        return cells
+
+    @classmethod
+    def from_cells(cls, cells: Mapping[str, str | None], source: str | os.PathLike = "results.csv",
+                   line: int | None = None) -> ResultRow:
+        """Parse one row of results.csv (a ``csv.DictReader`` row).
+
+        Raises :class:`ResultsError` naming ``source``, the row (``line``: its line in the file)
+        and the column when a cell is missing or cannot be read as its type.
+        """
+        p = _CellParser(cells, source, line)
+        for name in _FIXED_COLUMNS:  # the first missing column in file order, not in parse order
+            p.text(name)
+        grid = tuple((c[len("grid."):], p.text(c)) for c in cells if c is not None and c.startswith("grid."))
+        expect: dict[str, bool] = {}
+        for key in EXPECT_KEYS:
+            ok = p.choice(f"expect.{key}", {"pass": True, "fail": False, "": None})
+            if ok is not None:
+                expect[key] = ok
+        return cls(
+            index=p.integer("index"),
+            run_id=p.text("run_id"),
+            scenario=p.text("scenario"),
+            scenario_path=p.text("scenario_path"),
+            seed_index=p.integer("seed_index"),
+            seed=p.integer("seed"),
+            model=p.text("model"),
+            grid=grid,
+            overrides=p.json_object("overrides", required=True),
+            termination=p.termination("termination"),
+            termination_message=p.text("termination_message"),
+            error=p.text("error"),
+            passed=p.choice("passed", {"true": True, "false": False}),
+            collisions=p.integer("collisions", optional=True),
+            min_clearance_by_obstacle_m=p.json_object("min_clearance_by_obstacle_m", required=False),
+            **{name: p.number(name) for name in FLOAT_METRICS},
+            expect=expect,
+            expect_failed=tuple(k for k in p.text("expect_failed").split(";") if k),
+            run_wall_s=p.number("run_wall_s"),
+            worker_rss_mb=p.number("worker_rss_mb"),
+        )
+
+
+class _CellParser:
+    """Reads typed cells of one CSV row; every failure names the file, the row and the column."""
+
+    def __init__(self, cells: Mapping[str, str | None], source: str | os.PathLike, line: int | None) -> None:
+        self.cells = cells
+        self.source = str(source)
+        self.line = line
+
+    def fail(self, column: str, problem: str) -> ResultsError:
+        where = f"line {self.line}" if self.line is not None else "row"
+        run = self.cells.get("run_id")
+        if run and column != "run_id":
+            where += f" (run {run})"
+        return ResultsError(f"{self.source}: {where}, column {column!r}: {problem}")
+
+    def text(self, column: str) -> str:
+        value = self.cells.get(column)
+        if value is None:
+            # csv.DictReader gives None for a column a short row lacks; a missing header is the same.
+            raise self.fail(column, "missing (short row or a results file of another format)")
+        return value
+
+    def integer(self, column: str, optional: bool = False) -> int | None:
+        text = self.text(column)
+        if text == "" and optional:
+            return None
+        try:
+            return int(text)
+        except ValueError:
+            raise self.fail(column, f"{text!r} is not an integer") from None
+
+    def number(self, column: str) -> float | None:
+        text = self.text(column)
+        if text == "":
+            return None
+        try:
+            return float(text)
+        except ValueError:
+            raise self.fail(column, f"{text!r} is not a number") from None
+
+    def choice(self, column: str, allowed: Mapping[str, Any]) -> Any:
+        text = self.text(column)
+        if text not in allowed:
+            shown = ", ".join(repr(k) for k in allowed)
+            raise self.fail(column, f"{text!r} is not one of {shown}")
+        return allowed[text]
+
+    def termination(self, column: str) -> Termination:
+        text = self.text(column)
+        try:
+            return Termination(text)
+        except ValueError:
+            shown = ", ".join(t.value for t in Termination)
+            raise self.fail(column, f"{text!r} is not a termination ({shown})") from None
+
+    def json_object(self, column: str, required: bool) -> dict | None:
+        text = self.text(column)
+        if text == "" and not required:
+            return None
+        try:
+            value = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise self.fail(column, f"not JSON ({exc.msg} at character {exc.pos})") from None
+        if not isinstance(value, dict):
+            raise self.fail(column, f"expected a JSON object, got {type(value).__name__}")
+        return value
+
+
+def column(rows: Iterable[ResultRow], name: str) -> np.ndarray:
+    """Scalar metric ``name`` of every row as floats (NaN where a row has no value), shape (len(rows),)."""
+    return np.array([r.value(name) for r in rows], dtype=float)
+
+
+def read_rows(path: str | os.PathLike) -> list[ResultRow]:
+    """Rows of a results.csv; a torn last line (a batch killed mid-write) is dropped.
+
+    A missing file gives no rows; a corrupt cell raises :class:`ResultsError` naming the file, the
+    line and the column.
+    """
+    path = Path(path)
     if not path.exists():
         return []
     text = path.read_text(encoding="utf-8")
     if text and not text.endswith("\n"):
         text = text[: text.rfind("\n") + 1]
-    return list(csv.DictReader(text.splitlines(keepends=True)))
+    reader = csv.DictReader(text.splitlines(keepends=True))
+    rows = []
+    for cells in reader:
+        if None in cells:
+            raise ResultsError(f"{path}: line {reader.line_num}: {len(cells[None])} more cells than the header has columns")
+        rows.append(ResultRow.from_cells(cells, source=path, line=reader.line_num))
+    return rows
 
 
 def _repair_tail(path: Path) -> None:
@@ -86,10 +339,10 @@ def _repair_tail(path: Path) -> None:
             fh.truncate(data.rfind(b"\n") + 1)
 
 
-def _write_sorted(path: Path, columns: Sequence[str], rows: list[dict[str, str]]) -> None:
+def _write_sorted(path: Path, columns: Sequence[str], rows: Iterable[ResultRow]) -> None:
     tmp = path.with_suffix(".csv.tmp")
     with open(tmp, "w", newline="", encoding="utf-8") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(columns), extrasaction="ignore", lineterminator="\n")
+        writer = csv.DictWriter(fh, fieldnames=list(columns), lineterminator="\n")
         writer.writeheader()
-        writer.writerows(sorted(rows, key=lambda r: int(r["index"])))
+        writer.writerows(r.to_cells() for r in sorted(rows, key=lambda r: r.index))
     os.replace(tmp, path)
