@@ -176,10 +176,10 @@ def build_parser() -> argparse.ArgumentParser:
     check.set_defaults(func=cmd_check)
 
     from flowtrack.sim import bench, recording
-    from flowtrack.sim.batch import ablation, report
+    from flowtrack.sim.batch import ablation, compare, report
     from flowtrack.sim.batch import cli as batch_cli
 
-    for module in (recording, batch_cli, report, bench, ablation):
+    for module in (recording, batch_cli, report, compare, bench, ablation):
         module.register_cli(sub)
     return parser
 

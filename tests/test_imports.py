@@ -126,8 +126,10 @@ OWNERS = {
     "jsbsim": ("flowtrack.sim.vehicles.jsbsim_fdm",),
     "rerun": ("flowtrack.sim.recording",),
     "pyarrow": ("flowtrack.sim.recording",),
-    # the scenario schema, the aircraft-data schema, and TOML literals of --set/--grid values
-    "tomllib": ("flowtrack.sim.scenario", "flowtrack.sim.vehicles.aircraft_data", "flowtrack.sim.overrides"),
+    # the scenario schema, the aircraft-data schema, TOML literals of --set/--grid values, and the
+    # pytest plugin telling scenario files from other TOML files
+    "tomllib": ("flowtrack.sim.scenario", "flowtrack.sim.vehicles.aircraft_data", "flowtrack.sim.overrides",
+                "flowtrack.sim.pytest_plugin"),
     "distributed": ("flowtrack.sim.batch.",),
     "dask": ("flowtrack.sim.batch.",),
     "matplotlib": ("flowtrack.sim.batch.",),
