@@ -87,6 +87,15 @@ FAMILIES: dict[str, Family] = {f.name: f for f in (
 )}
 
 
+def family_of(scenario_name: str) -> str | None:
+    """The family a generated scenario's name says it was drawn from (None for other names)."""
+    head, sep, index = scenario_name.rpartition("-")
+    fam, sep2, seed = head.rpartition("-s")
+    if sep and sep2 and index.isdigit() and seed.isdigit() and fam in FAMILIES:
+        return fam
+    return None
+
+
 def _rng(family: str, seed: int, index: int, attempt: int) -> np.random.Generator:
     return np.random.default_rng([zlib.crc32(family.encode()), int(seed), int(index), int(attempt)])
 

@@ -9,7 +9,6 @@ Plots use matplotlib's Agg backend (headless).
 from __future__ import annotations
 
 import argparse
-import html
 import json
 import shlex
 import sys
@@ -19,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from flowtrack.sim.batch.document import Code, Heading, Image, Para, Table, to_html, to_markdown
 from flowtrack.sim.batch.rows import MANIFEST_FILE, RESULTS_FILE, ResultRow, ResultsError, column, read_rows
 from flowtrack.sim.overrides import OverrideError, format_value, parse_value
 
@@ -38,83 +38,6 @@ PERCENTILES: tuple[int, ...] = (5, 50, 95)
 #: Metrics plotted against every grid key.
 GRID_METRICS: tuple[str, ...] = ("min_clearance_m", "standoff_error_rms_m", "height_error_rms_m")
 WORST_RUNS = 5
-
-
-# ----------------------------------------------------------------------------------------------
-# A tiny document model rendered to both Markdown and HTML
-# ----------------------------------------------------------------------------------------------
-@dataclass(frozen=True, slots=True)
-class Heading:
-    level: int
-    text: str
-
-
-@dataclass(frozen=True, slots=True)
-class Para:
-    text: str
-
-
-@dataclass(frozen=True, slots=True)
-class Table:
-    header: tuple[str, ...]
-    rows: tuple[tuple[str, ...], ...]
-
-
-@dataclass(frozen=True, slots=True)
-class Image:
-    path: str
-    alt: str
-
-
-@dataclass(frozen=True, slots=True)
-class Code:
-    text: str
-
-
-def to_markdown(blocks: list) -> str:
-    out: list[str] = []
-    for b in blocks:
-        if isinstance(b, Heading):
-            out.append("#" * b.level + " " + b.text)
-        elif isinstance(b, Para):
-            out.append(b.text)
-        elif isinstance(b, Table):
-            esc = lambda s: str(s).replace("|", "\\|")  # noqa: E731
-            out.append("| " + " | ".join(map(esc, b.header)) + " |")
-            out.append("|" + "|".join("---" for _ in b.header) + "|")
-            out.extend("| " + " | ".join(map(esc, r)) + " |" for r in b.rows)
-        elif isinstance(b, Image):
-            out.append(f"![{b.alt}]({b.path})")
-        elif isinstance(b, Code):
-            out.append("```\n" + b.text + "\n```")
-        out.append("")
-    return "\n".join(out)
-
-
-def to_html(blocks: list, title: str) -> str:
-    e = html.escape
-    out = [
-        "<!doctype html><html><head><meta charset='utf-8'>",
-        f"<title>{e(title)}</title>",
-        "<style>body{font-family:sans-serif;max-width:72em;margin:auto}table{border-collapse:collapse}"
-        "td,th{border:1px solid #ccc;padding:2px 6px;text-align:right}img{max-width:100%}"
-        "pre{background:#f4f4f4;padding:6px;overflow-x:auto}</style></head><body>",
-    ]
-    for b in blocks:
-        if isinstance(b, Heading):
-            out.append(f"<h{b.level}>{e(b.text)}</h{b.level}>")
-        elif isinstance(b, Para):
-            out.append(f"<p>{e(b.text)}</p>")
-        elif isinstance(b, Table):
-            out.append("<table><tr>" + "".join(f"<th>{e(h)}</th>" for h in b.header) + "</tr>")
-            out.extend("<tr>" + "".join(f"<td>{e(str(c))}</td>" for c in r) + "</tr>" for r in b.rows)
-            out.append("</table>")
-        elif isinstance(b, Image):
-            out.append(f"<p><img src='{e(b.path)}' alt='{e(b.alt)}'></p>")
-        elif isinstance(b, Code):
-            out.append(f"<pre>{e(b.text)}</pre>")
-    out.append("</body></html>")
-    return "\n".join(out)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -161,6 +84,94 @@ def rerun_command(row: ResultRow, view_dir: str | None = None) -> str:
     return " ".join(shlex.quote(a) for a in args)
 
 
+@dataclass(frozen=True, slots=True)
+class ScenarioFacts:
+    """What the report needs from a scenario file that results.csv does not hold."""
+
+    bounds: dict[str, float]        # [expect] bound per metric, for the model flown
+    duration_s: float
+    settle_s: float | None
+
+
+def scenario_facts(rows: list[ResultRow]) -> dict[tuple[str, str], ScenarioFacts | str]:
+    """Per (scenario, model): its bounds and timing, or why they could not be read (a string)."""
+    from flowtrack.sim.scenario import load_scenario
+    from flowtrack.sim.scenario_types import ScenarioError
+
+    out: dict[tuple[str, str], ScenarioFacts | str] = {}
+    for r in rows:
+        key = (r.scenario, r.model)
+        if key in out:
+            continue
+        try:
+            s = load_scenario(r.scenario_path, overrides=r.overrides, model=r.model)
+        except ScenarioError as exc:
+            out[key] = f"bounds not shown: {exc}"
+            continue
+        e = s.expect
+        bounds = {k: float(getattr(e, k)) for k in ("min_clearance_m", "standoff_error_rms_m", "standoff_error_max_m",
+                                                     "height_error_rms_m", "collisions") if getattr(e, k) is not None}
+        out[key] = ScenarioFacts(bounds, s.duration_s, e.settle_s)
+    return out
+
+
+def settle_warnings(facts: dict[tuple[str, str], ScenarioFacts | str]) -> list[str]:
+    """One warning per (scenario, model) whose run ends before its tracking window starts."""
+    return [f"{s} ({m}): duration_s {f.duration_s:g} s <= [expect] settle_s {f.settle_s:g} s: the standoff and "
+            f"height metrics have no settled samples" for (s, m), f in facts.items()
+            if isinstance(f, ScenarioFacts) and f.settle_s is not None and f.duration_s <= f.settle_s]
+
+
+def failure_text(row: ResultRow, facts: ScenarioFacts | str | None) -> str:
+    """``failed: standoff_error_rms_m 57.3 (bound <= 50)`` for each failed bound of a run."""
+    parts = []
+    for k in row.expect_failed:
+        value = row.value(k)
+        bound = facts.bounds.get(k) if isinstance(facts, ScenarioFacts) else None
+        op = ">=" if k.startswith("min_") else "<="
+        parts.append(f"{k} {_fmt(value)}" + (f" (bound {op} {bound:g})" if bound is not None else " (bound unknown)"))
+    return "failed: " + "; ".join(parts)
+
+
+def _by_family(rows: list[ResultRow]) -> dict[tuple[str, str], list[ResultRow]]:
+    from flowtrack.sim.generate import family_of
+
+    out: dict[tuple[str, str], list[ResultRow]] = {}
+    for r in rows:
+        fam = family_of(r.scenario)
+        if fam is not None:
+            out.setdefault((fam, r.model), []).append(r)
+    return dict(sorted(out.items()))
+
+
+def family_table(rows: list[ResultRow]) -> Table | None:
+    """Per family and model: collisions, diverged runs, clearance and settled-standoff percentiles,
+    settle rate; None when no row is a generated encounter."""
+    fams = _by_family(rows)
+    if not fams:
+        return None
+    out = []
+    for (fam, model), rs in fams.items():
+        coll = column(rs, "collisions")
+        clear = column(rs, "min_clearance_m")
+        settled = [r for r in rs if np.isfinite(r.value("settle_time_s"))]
+        sto = column(settled, "standoff_error_rms_m")
+        sto = sto[np.isfinite(sto)]
+        c = clear[np.isfinite(clear)]
+        out.append((fam, model, str(len(rs)), str(int(np.nansum(coll))), str(int(np.sum(coll > 0))),
+                    str(sum(not r.completed for r in rs)),
+                    *(_fmt(np.percentile(c, q)) if c.size else "-" for q in (0, 5, 50)),
+                    *(_fmt(np.percentile(sto, q)) if sto.size else "-" for q in (50, 90)),
+                    str(len(rs) - len(settled)), f"{100.0 * len(settled) / len(rs):.1f} %"))
+    return Table(("family", "model", "runs", "collisions", "runs with collision", "diverged/aborted",
+                  "min clearance min m", "p5 m", "p50 m", "settled standoff RMS p50 m", "p90 m",
+                  "never settled", "settle rate"), tuple(out))
+
+
+def worst_per_family(rows: list[ResultRow]) -> list[tuple[str, ResultRow]]:
+    return [(fam, sorted(rs, key=badness)[0]) for (fam, _), rs in _by_family(rows).items()]
+
+
 # ----------------------------------------------------------------------------------------------
 # Plots
 # ----------------------------------------------------------------------------------------------
@@ -173,27 +184,51 @@ def _plt():
     return plt
 
 
-def plot_distribution(groups, key: str, xlabel: str, path: Path) -> bool:
-    data = {f"{s} ({m})": column(rs, key) for (s, m), rs in groups.items()}
-    data = {k: v[np.isfinite(v)] for k, v in data.items()}
-    data = {k: v for k, v in data.items() if v.size}
+def plot_distribution(groups, key: str, xlabel: str, path: Path, title: str,
+                      facts: dict | None = None) -> tuple[bool, list[str]]:
+    """Histogram of ``key`` per (scenario, model), each scenario's bound as a dashed line.
+
+    Returns (written, notes): a note for every group left out of the plot, and why.
+    """
+    from matplotlib.ticker import MaxNLocator
+
+    notes: list[str] = []
+    data = {}
+    bounds = {}
+    for (s, m), rs in groups.items():
+        v = column(rs, key)
+        v = v[np.isfinite(v)]
+        if not v.size:
+            notes.append(f"{s} ({m}) is not in this plot: none of its {len(rs)} runs has a {key} value"
+                         + (" (no settled samples)" if "standoff" in key or "height" in key else ""))
+            continue
+        data[f"{s} ({m})"] = v
+        f = (facts or {}).get((s, m))
+        if hasattr(f, "bounds") and key in f.bounds:
+            bounds[f"{s} ({m})"] = f.bounds[key]
     if not data:
-        return False
+        return False, notes
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(7, 3.6), dpi=100)
-    allv = np.concatenate(list(data.values()))
+    fig, ax = plt.subplots(figsize=(7, 3.8), dpi=100)
+    allv = np.concatenate(list(data.values()) + [np.array(list(bounds.values()), float)])
     lo, hi = float(allv.min()), float(allv.max())
     bins = np.linspace(lo, hi if hi > lo else lo + 1.0, 25)
-    for label, v in data.items():
-        ax.hist(v, bins=bins, histtype="step", linewidth=1.5, label=f"{label}, n={v.size}")
+    for i, (label, v) in enumerate(data.items()):
+        color = f"C{i % 10}"
+        ax.hist(v, bins=bins, histtype="step", linewidth=1.5, color=color, label=f"{label}, n={v.size}")
+        if label in bounds:
+            ax.axvline(bounds[label], color=color, linestyle="--", linewidth=1.2,
+                       label=f"{label} bound {bounds[label]:g}")
+    ax.set_title(title)
     ax.set_xlabel(xlabel)
     ax.set_ylabel("runs")
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
-    return True
+    return True, notes
 
 
 def _grid_number(text: str) -> float:
@@ -225,6 +260,7 @@ def plot_against_grid(groups, grid_key: str, path: Path) -> bool:
             ux = np.unique(x[ok])
             med = [np.median(y[ok][x[ok] == u]) for u in ux]
             ax.plot(ux, med, "-", color=color, linewidth=1.5, label=f"{s} ({m}) median")
+        ax.set_title(f"{metric} against {grid_key}", fontsize=9)
         ax.set_xlabel(grid_key)
         ax.set_ylabel(metric)
         if not numeric:
@@ -243,8 +279,8 @@ def plot_against_grid(groups, grid_key: str, path: Path) -> bool:
 # ----------------------------------------------------------------------------------------------
 # The report
 # ----------------------------------------------------------------------------------------------
-def build_report(batch_dir: str | Path, html_too: bool = True) -> Path:
-    """Write ``report.md`` (and ``report.html``) and the PNG plots into ``batch_dir``; returns the .md path."""
+def build_report(batch_dir: str | Path, html_too: bool = True) -> "Report":
+    """Write ``report.md`` (and ``report.html``) and the PNG plots into ``batch_dir``; returns what it wrote."""
     d = Path(batch_dir)
     rows = read_rows(d / RESULTS_FILE)
     if not rows:
@@ -255,7 +291,11 @@ def build_report(batch_dir: str | Path, html_too: bool = True) -> Path:
         manifest = json.loads((d / MANIFEST_FILE).read_text())
     grid_keys = list(rows[0].grid_keys)
     groups = groups_of(rows)
+    facts = scenario_facts(rows)
+    written: list[Path] = []
     blocks: list = [Heading(1, f"Batch report: {d.name}")]
+    for w in settle_warnings(facts):
+        blocks.append(Para("Warning: " + w))
     total = manifest.get("runs", len(rows))
     n_pass = sum(r.passed for r in rows)
     blocks.append(
@@ -283,16 +323,32 @@ def build_report(batch_dir: str | Path, html_too: bool = True) -> Path:
         )
     blocks.append(Table(("scenario", "model", "runs", "passed", "pass rate", "errors/aborts", "failed bounds"), tuple(summary_rows)))
 
+    families = family_table(rows)
+    if families is not None:
+        blocks.append(Heading(2, "Per family (generated encounters)"))
+        blocks.append(Para("Settled standoff RMS is over the runs that settled (settle_time_s not null); "
+                           "the runs that never settled are counted in their own column."))
+        blocks.append(families)
+        for fam, r in worst_per_family(rows):
+            blocks.append(Para(f"Worst {fam} run: #{r.index} {r.run_id}: min clearance "
+                               f"{_fmt(r.value('min_clearance_m'))} m, termination {r.termination.value}."))
+            blocks.append(Code(rerun_command(r)))
+
     pct_head = ("metric", "n", "min") + tuple(f"p{p}" for p in PERCENTILES) + ("max",)
     for (s, m), rs in groups.items():
         blocks.append(Heading(3, f"{s} ({m}): metric percentiles over {len(rs)} runs"))
         blocks.append(Table(pct_head, tuple((k,) + percentile_row(column(rs, k)) for k in SUMMARY_METRICS)))
 
     blocks.append(Heading(2, "Distributions"))
-    if plot_distribution(groups, "min_clearance_m", "minimum clearance to any obstacle surface (m)", d / "clearance.png"):
-        blocks.append(Image("clearance.png", "minimum clearance distribution"))
-    if plot_distribution(groups, "standoff_error_rms_m", "standoff error RMS after settle (m)", d / "standoff_error.png"):
-        blocks.append(Image("standoff_error.png", "standoff error distribution"))
+    for key, xlabel, title, name in (
+        ("min_clearance_m", "minimum clearance to any obstacle surface (m)", "Minimum clearance per run", "clearance.png"),
+        ("standoff_error_rms_m", "standoff error RMS after settle_s (m)", "Standoff error RMS per run", "standoff_error.png"),
+    ):
+        drawn, notes = plot_distribution(groups, key, xlabel, d / name, title, facts)
+        if drawn:
+            blocks.append(Image(name, title))
+            written.append(d / name)
+        blocks.extend(Para("Note: " + n) for n in notes)
 
     if grid_keys:
         blocks.append(Heading(2, "Metrics against grid values"))
@@ -301,13 +357,14 @@ def build_report(batch_dir: str | Path, html_too: bool = True) -> Path:
             if plot_against_grid(groups, key, d / name):
                 blocks.append(Heading(3, key))
                 blocks.append(Image(name, f"metrics against {key}"))
+                written.append(d / name)
 
     blocks.append(Heading(2, f"Worst runs (up to {WORST_RUNS})"))
     blocks.append(
         Para("Ranked: errors and aborts first, then most failed bounds, then least clearance, then largest standoff error.")
     )
     for r in sorted(rows, key=badness)[:WORST_RUNS]:
-        why = r.error or r.termination_message or (f"failed: {';'.join(r.expect_failed)}" if r.expect_failed else "passed")
+        why = r.error or r.termination_message or (failure_text(r, facts.get((r.scenario, r.model))) if r.expect_failed else "passed")
         blocks.append(Heading(3, f"#{r.index} {r.run_id}"))
         blocks.append(
             Para(
@@ -320,19 +377,32 @@ def build_report(batch_dir: str | Path, html_too: bool = True) -> Path:
 
     md = d / "report.md"
     md.write_text(to_markdown(blocks), encoding="utf-8")
+    written.insert(0, md)
     if html_too:
         (d / "report.html").write_text(to_html(blocks, f"flowtrack batch {d.name}"), encoding="utf-8")
-    return md
+        written.insert(1, d / "report.html")
+    return Report(tuple(written), tuple(settle_warnings(facts)))
+
+
+@dataclass(frozen=True, slots=True)
+class Report:
+    """The files a report wrote (report.md first) and its warnings."""
+
+    files: tuple[Path, ...]
+    warnings: tuple[str, ...]
 
 
 def report_handler(args: argparse.Namespace) -> int:
     """``flowtrack report DIR``: 0 on success, 2 when DIR holds no results or a corrupt results.csv."""
     try:
-        path = build_report(args.dir, html_too=not args.no_html)
+        report = build_report(args.dir, html_too=not args.no_html)
     except (FileNotFoundError, ResultsError) as exc:
         print(f"flowtrack report: error: {exc}", file=sys.stderr)
         return 2
-    print(path)
+    for w in report.warnings:
+        print(f"flowtrack report: warning: {w}", file=sys.stderr)
+    for path in report.files:
+        print(f"wrote {path}")
     return 0
 
 
