@@ -4,8 +4,9 @@
     flowtrack check SCENARIO...
     flowtrack batch ... / report DIR / view RUN / bench [--json] / ablate
 
-A user mistake (bad scenario, bad override) prints one line naming the file, key and problem
-and exits with status 2; a failed ``[expect]`` bound exits with status 1.
+A user mistake (bad scenario, bad override, bad or missing ``aircraft/<name>/autopilot.toml``,
+an aircraft that does not trim at the scenario's initial condition) prints one line naming the
+file, key and problem and exits with status 2; a failed ``[expect]`` bound exits with status 1.
 """
 
 from __future__ import annotations
@@ -20,7 +21,8 @@ import numpy as np
 
 from flowtrack.sim.paths import DEFAULT_SCENARIO, PROJECT_ROOT
 from flowtrack.sim.results import RunResult
-from flowtrack.sim.scenario import ScenarioError, load_scenario
+from flowtrack.sim.scenario import Scenario, ScenarioError, load_scenario
+from flowtrack.sim.vehicles.aircraft_data import AircraftDataError
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 
@@ -109,12 +111,25 @@ def _parse_overrides(items: list[str]) -> dict:
     return out
 
 
+def _fly(scenario: Scenario) -> RunResult:
+    """Run one scenario; an aircraft that cannot start from the file's [uav] is a user error."""
+    from flowtrack.sim.loop import run_scenario
+
+    try:
+        return run_scenario(scenario)
+    except Exception as exc:
+        # Imported only here: the adapter loads JSBSim, which point-mass runs never need.
+        from flowtrack.sim.vehicles.jsbsim_fdm import JsbsimModelError
+
+        if isinstance(exc, JsbsimModelError):  # e.g. no trim at uav.speed_mps
+            raise ScenarioError(f"{scenario.path}: uav: {exc}") from None
+        raise
+
+
 def cmd_run(args) -> int:
     path = Path(args.scenario) if args.scenario else DEFAULT_SCENARIO
     scenario = load_scenario(path, overrides=_parse_overrides(args.set), model=args.model, seed=args.seed)
-    from flowtrack.sim.loop import run_scenario
-
-    result = run_scenario(scenario)
+    result = _fly(scenario)
     out_dir = Path(args.out) if args.out else Path("runs") / scenario.name
     write_outputs(result, out_dir)
     print(metrics_table(result))
@@ -131,11 +146,9 @@ def cmd_run(args) -> int:
 
 def cmd_check(args) -> int:
     scenarios = [load_scenario(p, model=args.model) for p in args.scenarios]  # all load before any runs
-    from flowtrack.sim.loop import run_scenario
-
     failed = 0
     for scenario in scenarios:
-        result = run_scenario(scenario)
+        result = _fly(scenario)
         status = "PASS" if result.passed else "FAIL"
         print(f"{status} {scenario.name} [{result.model}] termination {result.termination.value} "
               f"({result.metrics.wall_time_s:.1f} s wall)")
@@ -189,7 +202,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except ScenarioError as exc:
+    except (ScenarioError, AircraftDataError) as exc:
         print(f"flowtrack: error: {exc.message}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:

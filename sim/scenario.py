@@ -9,8 +9,6 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass, field
-from enum import Enum
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -22,7 +20,6 @@ from flowtrack.planner.types import (
     Orbit,
     PlannerConfig,
     Shape,
-    Vec3,
     course_from_compass_deg,
 )
 
@@ -42,168 +39,18 @@ from flowtrack.sim.scenario_types import (
     TargetSpec,
     UavSpec,
 )
+from flowtrack.sim.tomltable import TomlTable
+from flowtrack.sim.vehicles.aircraft_data import AircraftDataError, autopilot_file, load_aircraft_data
 from flowtrack.sim.vehicles.base import Environment, Turbulence
 
 # ----------------------------------------------------------------------------------------------
 # Reading and validating
 
 
-def _is_number(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
+class _Table(TomlTable):
+    """One scenario table being validated (its errors are :class:`ScenarioError`)."""
 
-
-class _Table:
-    """One TOML table being validated; remembers which keys were consumed."""
-
-    def __init__(self, file: Path, path: str, raw: Any):
-        self.file = file
-        self.path = path
-        if not isinstance(raw, dict):
-            self.fail(path, f"must be a table, got {_type_name(raw)}")
-        self.raw = raw
-        self.used: set[str] = set()
-
-    def key(self, name: str) -> str:
-        return f"{self.path}.{name}" if self.path else name
-
-    def fail(self, key_path: str, problem: str):
-        raise ScenarioError(f"{self.file}: {key_path or '(top level)'}: {problem}")
-
-    def has(self, name: str) -> bool:
-        return name in self.raw
-
-    def _get(self, name: str, required: bool):
-        self.used.add(name)
-        if name not in self.raw:
-            if required:
-                self.fail(self.key(name), "required key is missing")
-            return None
-        return self.raw[name]
-
-    def number(self, name: str, *, required: bool = False, default: float | None = None,
-               gt: float | None = None, ge: float | None = None, lt: float | None = None,
-               le: float | None = None) -> float | None:
-        value = self._get(name, required)
-        if value is None:
-            return default
-        return self.check_number(self.key(name), value, gt=gt, ge=ge, lt=lt, le=le)
-
-    def check_number(self, key_path: str, value: Any, *, gt=None, ge=None, lt=None, le=None) -> float:
-        if not _is_number(value):
-            self.fail(key_path, f"must be a number, got {_type_name(value)}")
-        value = float(value)
-        if not math.isfinite(value):
-            self.fail(key_path, f"must be finite, got {value}")
-        if gt is not None and not value > gt:
-            self.fail(key_path, f"must be > {gt:g}, got {value:g}")
-        if ge is not None and not value >= ge:
-            self.fail(key_path, f"must be >= {ge:g}, got {value:g}")
-        if lt is not None and not value < lt:
-            self.fail(key_path, f"must be < {lt:g}, got {value:g}")
-        if le is not None and not value <= le:
-            self.fail(key_path, f"must be <= {le:g}, got {value:g}")
-        return value
-
-    def integer(self, name: str, *, required: bool = False, default: int | None = None,
-                ge: int | None = None) -> int | None:
-        value = self._get(name, required)
-        if value is None:
-            return default
-        if not isinstance(value, int) or isinstance(value, bool):
-            self.fail(self.key(name), f"must be an integer, got {_type_name(value)}")
-        if ge is not None and value < ge:
-            self.fail(self.key(name), f"must be >= {ge}, got {value}")
-        return value
-
-    def string(self, name: str, *, required: bool = False, default: str | None = None) -> str | None:
-        value = self._get(name, required)
-        if value is None:
-            return default
-        if not isinstance(value, str):
-            self.fail(self.key(name), f"must be a string, got {_type_name(value)}")
-        return value
-
-    def boolean(self, name: str, *, default: bool) -> bool:
-        value = self._get(name, False)
-        if value is None:
-            return default
-        if not isinstance(value, bool):
-            self.fail(self.key(name), f"must be true or false, got {_type_name(value)}")
-        return value
-
-    def choice(self, name: str, enum: type[Enum], *, default: Enum | None = None,
-               required: bool = False):
-        value = self._get(name, required)
-        if value is None:
-            return default
-        allowed = [m.value for m in enum]
-        if not isinstance(value, str) or value not in allowed:
-            shown = f'"{value}"' if isinstance(value, str) else _type_name(value)
-            self.fail(self.key(name), f"must be one of {', '.join(repr(a) for a in allowed)}, got {shown}")
-        return enum(value)
-
-    def vec3(self, name: str, *, required: bool = False, default: Vec3 | None = None,
-             positive: bool = False) -> Vec3 | None:
-        value = self._get(name, required)
-        if value is None:
-            return default
-        return self.check_vec3(self.key(name), value, positive=positive)
-
-    def check_vec3(self, key_path: str, value: Any, *, positive: bool = False) -> Vec3:
-        if not isinstance(value, list) or len(value) != 3:
-            self.fail(key_path, f"must be an array of 3 numbers [x, y, z], got {_describe(value)}")
-        out = tuple(self.check_number(f"{key_path}[{i}]", v, gt=0.0 if positive else None)
-                    for i, v in enumerate(value))
-        return out  # type: ignore[return-value]
-
-    def vec3_list(self, name: str, *, required: bool = False) -> tuple[Vec3, ...]:
-        value = self._get(name, required)
-        if value is None:
-            return ()
-        if not isinstance(value, list) or not value:
-            self.fail(self.key(name), f"must be a non-empty array of [x, y, z] points, got {_describe(value)}")
-        return tuple(self.check_vec3(f"{self.key(name)}[{i}]", v) for i, v in enumerate(value))
-
-    def table(self, name: str, *, required: bool = False) -> "_Table | None":
-        value = self._get(name, required)
-        if value is None:
-            return None
-        return _Table(self.file, self.key(name), value)
-
-    def tables(self, name: str) -> list["_Table"]:
-        value = self._get(name, False)
-        if value is None:
-            return []
-        if not isinstance(value, list):
-            self.fail(self.key(name), f"must be an array of tables ([[{self.key(name)}]]), got {_type_name(value)}")
-        return [_Table(self.file, f"{self.key(name)}[{i}]", v) for i, v in enumerate(value)]
-
-    def done(self, ignore: tuple[str, ...] = ()) -> None:
-        unknown = [k for k in self.raw if k not in self.used and k not in ignore]
-        if unknown:
-            self.fail(self.key(unknown[0]), "unknown key")
-
-
-def _type_name(value: Any) -> str:
-    if isinstance(value, bool):
-        return "a boolean"
-    if isinstance(value, int):
-        return "an integer"
-    if isinstance(value, float):
-        return "a number"
-    if isinstance(value, str):
-        return "a string"
-    if isinstance(value, list):
-        return "an array"
-    if isinstance(value, dict):
-        return "a table"
-    return type(value).__name__
-
-
-def _describe(value: Any) -> str:
-    if isinstance(value, list):
-        return f"an array of {len(value)}"
-    return _type_name(value)
+    error = ScenarioError
 
 
 def _divides(base_hz: int, rate_hz: float) -> bool:
@@ -228,9 +75,24 @@ def _check_model(t: _Table, key_path: str, model: str) -> None:
                f"{PROJECT_ROOT / 'aircraft'}, and not a stock JSBSim aircraft")
 
 
+def _check_flyable(t: _Table, key_path: str, model: str) -> None:
+    """A JSBSim model flies only with its autopilot data: refuse it here, before any run starts."""
+    if model == POINT_MASS:
+        return
+    source = autopilot_file(model)
+    if not source.is_file():
+        t.fail(key_path, f'JSBSim model "{model}" has no autopilot data: expected {source} '
+               f"(gains and an envelope; see docs/aircraft.md)")
+    try:
+        load_aircraft_data(model)
+    except AircraftDataError as exc:  # its message names the aircraft file and key at fault
+        raise ScenarioError(str(exc)) from None
+
+
 def _uav(t: _Table) -> UavSpec:
     model = t.string("model", required=True)
     _check_model(t, t.key("model"), model)
+    _check_flyable(t, t.key("model"), model)
     spec = UavSpec(
         model=model,
         position_m=t.vec3("position_m", required=True),
@@ -483,6 +345,8 @@ def load_scenario(path: str | Path, overrides: Mapping[str, Any] | None = None,
         raise ScenarioError(f"{file}: no such scenario file") from None
     except OSError as exc:
         raise ScenarioError(f"{file}: cannot read: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{file}: not UTF-8 text: {exc.reason} at byte {exc.start}") from None
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

@@ -310,7 +310,7 @@ def test_override_can_supply_a_missing_required_key(tmp_path):
 
 def test_override_of_an_unknown_key_is_an_unknown_key(tmp_path):
     path = scenario_file(tmp_path)
-    assert error_of(path, overrides={"planner.rh0": 1.0}) == f"{path}: planner.rh0: unknown key"
+    assert error_of(path, overrides={"planner.rh0": 1.0}) == f"{path}: planner.rh0: unknown key; did you mean 'rho0'?"
 
 
 @pytest.mark.parametrize("key, problem", [
@@ -359,22 +359,25 @@ def test_invalid_toml(tmp_path, text, problem):
 # Conventions: unknown keys
 
 
-@pytest.mark.parametrize("sections, key", [
-    (dict(top=TOP + "colour = 1\n"), "colour"),
-    (dict(uav=uav_with("max_bank = 30.0")), "uav.max_bank"),
-    (dict(target=TARGET + "accel_mps2 = 1.0\n"), "target.accel_mps2"),
-    (dict(target=TARGET + "[[target.legs]]\nduration_s = 5.0\nturn_rate_deg = 2.0\n"), "target.legs[0].turn_rate_deg"),
-    (dict(planner=planner_with("rho = 1.0")), "planner.rho"),
-    (dict(extra="[sensor]\nnoise_m = 1.0\n"), "sensor.noise_m"),
-    (dict(extra=SPHERE + "colour = \"red\"\n"), "obstacles[0].colour"),
-    (dict(extra="[environment]\nwind = [1.0, 0.0, 0.0]\n"), "environment.wind"),
-    (dict(extra="[expect]\ncollision = 0\n"), "expect.collision"),
-    (dict(extra="[expect.point-mass]\nsettle = 10.0\n"), "expect.point-mass.settle"),
-    (dict(extra="[expect.point-mass.c172p]\nsettle_s = 10.0\n"), "expect.point-mass.c172p"),
+@pytest.mark.parametrize("sections, key, problem", [
+    (dict(top=TOP + "colour = 1\n"), "colour", "unknown key"),
+    (dict(uav=uav_with("max_bank = 30.0")), "uav.max_bank", "unknown key; did you mean 'max_bank_deg'?"),
+    (dict(target=TARGET + "accel_mps2 = 1.0\n"), "target.accel_mps2", "unknown key"),
+    (dict(target=TARGET + "[[target.legs]]\nduration_s = 5.0\nturn_rate_deg = 2.0\n"), "target.legs[0].turn_rate_deg",
+     "unknown key; did you mean 'turn_rate_deg_s'?"),
+    (dict(planner=planner_with("rho = 1.0")), "planner.rho", "unknown key; did you mean 'rho0'?"),
+    (dict(planner=planner_with("RHO0 = 1.0")), "planner.RHO0", "unknown key; did you mean 'rho0'?"),
+    (dict(extra="[sensor]\nnoise_m = 1.0\n"), "sensor.noise_m", "unknown key; did you mean 'position_noise_m'?"),
+    (dict(extra=SPHERE + "colour = \"red\"\n"), "obstacles[0].colour", "unknown key"),
+    (dict(extra="[environment]\nwind = [1.0, 0.0, 0.0]\n"), "environment.wind", "unknown key; did you mean 'wind_mps'?"),
+    (dict(extra="[expect]\ncollision = 0\n"), "expect.collision", "unknown key; did you mean 'collisions'?"),
+    (dict(extra="[expect.point-mass]\nsettle = 10.0\n"), "expect.point-mass.settle", "unknown key; did you mean 'settle_s'?"),
+    (dict(extra="[expect.point-mass.c172p]\nsettle_s = 10.0\n"), "expect.point-mass.c172p", "unknown table"),
+    (dict(extra="[planer]\nrho0 = 1.0\n"), "planer", "unknown table; did you mean 'planner'?"),
 ])
-def test_unknown_keys(tmp_path, sections, key):
+def test_unknown_keys(tmp_path, sections, key, problem):
     path = scenario_file(tmp_path, **sections)
-    assert error_of(path) == f"{path}: {key}: unknown key"
+    assert error_of(path) == f"{path}: {key}: {problem}"
 
 
 def test_unknown_expect_model_table(tmp_path):

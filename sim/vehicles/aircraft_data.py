@@ -5,6 +5,12 @@ as ``c172p``) has one such file.  Angles are written in degrees in the file (peo
 and held in radians here.  Gains act on SI/radian errors and produce normalised surface
 commands (elevator > 0 nose down, aileron > 0 roll right, rudder > 0 nose left, throttle in
 [0, 1]); see :mod:`flowtrack.sim.vehicles.autopilot`.
+
+The file is validated like a scenario (:mod:`flowtrack.sim.tomltable`): an unknown table or key
+is an error with the closest known name (a typo such as ``kI`` would otherwise be a gain of 0),
+and so is a missing key, a wrong type, a value out of range or an envelope out of order
+(stall < min <= cruise <= max speed).  Every gain is a finite number >= 0 (the autopilot
+applies each loop's sign), ``loops.outer_divisor`` an integer >= 1.
 """
 
 from __future__ import annotations
@@ -16,11 +22,15 @@ from functools import lru_cache
 from pathlib import Path
 
 from flowtrack.sim.paths import AIRCRAFT_DIR
-
+from flowtrack.sim.tomltable import TomlTable
 
 
 class AircraftDataError(ValueError):
-    """An autopilot.toml is missing, unreadable, or lacks a key (the message names file and key)."""
+    """An autopilot.toml is missing, unreadable or invalid; the one-line message names file and key."""
+
+    def __init__(self, message: str):
+        super().__init__(message)
+        self.message = message
 
 
 @dataclass(frozen=True, slots=True)
@@ -80,72 +90,119 @@ def autopilot_file(model: str) -> Path:
     return AIRCRAFT_DIR / model / "autopilot.toml"
 
 
-def _get(table: dict, key: str, where: str, source: Path):
-    if key not in table:
-        raise AircraftDataError(f"{source}: missing key '{where}{key}'")
-    value = table[key]
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise AircraftDataError(f"{source}: key '{where}{key}' must be a number, got {value!r}")
-    return float(value)
+class _Table(TomlTable):
+    """One table of an autopilot.toml being validated (its errors are :class:`AircraftDataError`)."""
+
+    error = AircraftDataError
 
 
-def _table(doc: dict, name: str, source: Path) -> dict:
-    table = doc.get(name)
-    if not isinstance(table, dict):
-        raise AircraftDataError(f"{source}: missing table [{name}]")
-    return table
+#: The six loops of :class:`AutopilotGains`, each a ``[<name>]`` table of kp (required), ki, kd.
+PID_LOOPS = ("airspeed_from_throttle", "pitch_from_flight_path", "elevator_from_pitch",
+             "roll_from_course", "aileron_from_roll", "rudder_from_sideslip")
 
 
-def _pid(doc: dict, name: str, source: Path) -> PidGains:
-    t = _table(doc, name, source)
-    kp = _get(t, "kp", f"{name}.", source)
-    ki = _get(t, "ki", f"{name}.", source) if "ki" in t else 0.0
-    kd = _get(t, "kd", f"{name}.", source) if "kd" in t else 0.0
-    return PidGains(kp, ki, kd)
+def _pid(top: _Table, name: str) -> PidGains:
+    # The autopilot applies each loop's sign itself (see the module docstring), so gains are >= 0.
+    t = top.table(name, required=True)
+    t.allow("kp", "ki", "kd")
+    gains = PidGains(kp=t.number("kp", required=True, ge=0.0),
+                     ki=t.number("ki", default=0.0, ge=0.0),
+                     kd=t.number("kd", default=0.0, ge=0.0))
+    t.done()
+    return gains
+
+
+def _angle_deg(t: _Table, name: str) -> float:
+    return math.radians(t.number(name, required=True, gt=0.0, lt=90.0))
+
+
+ENVELOPE_KEYS = ("cruise_speed_mps", "min_speed_mps", "max_speed_mps", "stall_speed_mps", "stall_alpha_deg",
+                 "max_bank_deg", "max_pitch_deg", "max_climb_deg", "max_dive_deg", "min_altitude_m",
+                 "max_altitude_m")
+
+
+def _envelope(t: _Table) -> Envelope:
+    t.allow(*ENVELOPE_KEYS)
+    speed = lambda name: t.number(name, required=True, gt=0.0)  # noqa: E731
+    env = Envelope(
+        cruise_speed_mps=speed("cruise_speed_mps"),
+        min_speed_mps=speed("min_speed_mps"),
+        max_speed_mps=speed("max_speed_mps"),
+        stall_speed_mps=speed("stall_speed_mps"),
+        stall_alpha_rad=_angle_deg(t, "stall_alpha_deg"),
+        max_bank_rad=_angle_deg(t, "max_bank_deg"),
+        max_pitch_rad=_angle_deg(t, "max_pitch_deg"),
+        max_climb_rad=_angle_deg(t, "max_climb_deg"),
+        max_dive_rad=_angle_deg(t, "max_dive_deg"),
+        min_altitude_m=t.number("min_altitude_m", required=True, ge=0.0),
+        max_altitude_m=t.number("max_altitude_m", required=True),
+    )
+    # stall < min <= cruise <= max: each pair reported on the key that breaks it.
+    for key, value, rule, bound_key, bound in (
+        ("min_speed_mps", env.min_speed_mps, ">", "stall_speed_mps", env.stall_speed_mps),
+        ("cruise_speed_mps", env.cruise_speed_mps, ">=", "min_speed_mps", env.min_speed_mps),
+        ("max_speed_mps", env.max_speed_mps, ">=", "cruise_speed_mps", env.cruise_speed_mps),
+        ("max_altitude_m", env.max_altitude_m, ">", "min_altitude_m", env.min_altitude_m),
+    ):
+        if not (value > bound if rule == ">" else value >= bound):
+            t.fail(t.key(key), f"must be {rule} {bound_key} ({bound:g}), got {value:g}")
+    t.done()
+    return env
 
 
 def parse_aircraft_data(name: str, text: str, source: Path) -> AircraftData:
-    """Parse the text of an autopilot.toml (``source`` is only used in error messages)."""
+    """Parse and validate the text of an autopilot.toml (``source`` is only used in error messages).
+
+    Raises
+    ------
+    AircraftDataError
+        One line ``<source>: <dotted.key>: <problem>`` for invalid TOML, an unknown table or key
+        (with the closest known name), a missing key, a wrong type or a value out of range.
+    """
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise AircraftDataError(f"{source}: not valid TOML: {exc}") from exc
-    env = _table(doc, "envelope", source)
-    e = lambda key: _get(env, key, "envelope.", source)  # noqa: E731
-    envelope = Envelope(
-        cruise_speed_mps=e("cruise_speed_mps"),
-        min_speed_mps=e("min_speed_mps"),
-        max_speed_mps=e("max_speed_mps"),
-        stall_speed_mps=e("stall_speed_mps"),
-        stall_alpha_rad=math.radians(e("stall_alpha_deg")),
-        max_bank_rad=math.radians(e("max_bank_deg")),
-        max_pitch_rad=math.radians(e("max_pitch_deg")),
-        max_climb_rad=math.radians(e("max_climb_deg")),
-        max_dive_rad=math.radians(e("max_dive_deg")),
-        min_altitude_m=e("min_altitude_m"),
-        max_altitude_m=e("max_altitude_m"),
-    )
-    if not envelope.stall_speed_mps < envelope.min_speed_mps <= envelope.cruise_speed_mps <= envelope.max_speed_mps:
-        raise AircraftDataError(
-            f"{source}: [envelope] needs stall_speed_mps < min_speed_mps <= cruise_speed_mps <= max_speed_mps"
-        )
-    yd = _table(doc, "yaw_damper", source)
-    loops = _table(doc, "loops", source)
-    divisor = _get(loops, "outer_divisor", "loops.", source)
-    if divisor < 1 or divisor != int(divisor):
-        raise AircraftDataError(f"{source}: key 'loops.outer_divisor' must be an integer >= 1, got {divisor:g}")
-    gains = AutopilotGains(
-        airspeed_from_throttle=_pid(doc, "airspeed_from_throttle", source),
-        pitch_from_flight_path=_pid(doc, "pitch_from_flight_path", source),
-        elevator_from_pitch=_pid(doc, "elevator_from_pitch", source),
-        roll_from_course=_pid(doc, "roll_from_course", source),
-        aileron_from_roll=_pid(doc, "aileron_from_roll", source),
-        rudder_from_sideslip=_pid(doc, "rudder_from_sideslip", source),
-        yaw_damper_gain=_get(yd, "gain", "yaw_damper.", source),
-        yaw_damper_tau_s=_get(yd, "tau_s", "yaw_damper.", source),
-        outer_divisor=int(divisor),
-    )
+        raise AircraftDataError(f"{source}: not valid TOML: {exc}") from None
+    top = _Table(source, "", doc)
+    top.allow("envelope", "loops", *PID_LOOPS, "yaw_damper")
+    envelope = _envelope(top.table("envelope", required=True))
+    loops = top.table("loops", required=True)
+    loops.allow("outer_divisor")
+    outer_divisor = loops.integer("outer_divisor", required=True, ge=1)
+    loops.done()
+    pids = {loop: _pid(top, loop) for loop in PID_LOOPS}
+    yd = top.table("yaw_damper", required=True)
+    yd.allow("gain", "tau_s")
+    yaw_damper_gain = yd.number("gain", required=True, ge=0.0)
+    yaw_damper_tau_s = yd.number("tau_s", required=True, gt=0.0)
+    yd.done()
+    top.done()
+    gains = AutopilotGains(**pids, yaw_damper_gain=yaw_damper_gain, yaw_damper_tau_s=yaw_damper_tau_s,
+                           outer_divisor=outer_divisor)
     return AircraftData(name, source, envelope, gains)
+
+
+def read_aircraft_data(name: str, source: Path) -> AircraftData:
+    """Read and validate the autopilot.toml at ``source`` (``name`` is the aircraft's).
+
+    Raises
+    ------
+    AircraftDataError
+        One line naming ``source``: it does not exist, cannot be read, is not UTF-8, or is invalid
+        (see :func:`parse_aircraft_data`).
+    """
+    try:
+        text = source.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise AircraftDataError(
+            f"no autopilot data for aircraft '{name}': expected {source} "
+            f"(every JSBSim model flown needs gains and an envelope there)"
+        ) from None
+    except OSError as exc:
+        raise AircraftDataError(f"{source}: cannot read: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise AircraftDataError(f"{source}: not UTF-8 text: {exc.reason} at byte {exc.start}") from None
+    return parse_aircraft_data(name, text, source)
 
 
 @lru_cache(maxsize=None)
@@ -155,12 +212,6 @@ def load_aircraft_data(model: str) -> AircraftData:
     Raises
     ------
     AircraftDataError
-        If the file does not exist, is not TOML, or lacks a table or key (the message names both).
+        If the file does not exist or is invalid (one line naming the file and the key).
     """
-    source = autopilot_file(model)
-    if not source.is_file():
-        raise AircraftDataError(
-            f"no autopilot data for aircraft '{model}': expected {source} "
-            f"(every JSBSim model flown needs gains and an envelope there)"
-        )
-    return parse_aircraft_data(model, source.read_text(), source)
+    return read_aircraft_data(model, autopilot_file(model))
