@@ -10,7 +10,14 @@ import numpy as np
 import pytest
 
 from flowtrack.planner.types import GRAVITY_MPS2, wrap_pi
-from flowtrack.sim.vehicles.aircraft_data import AircraftDataError, PidGains, load_aircraft_data, parse_aircraft_data
+from flowtrack.sim.paths import AIRCRAFT_DIR
+from flowtrack.sim.vehicles.aircraft_data import (
+    AircraftDataError,
+    PidGains,
+    load_aircraft_data,
+    parse_aircraft_data,
+    read_aircraft_data,
+)
 from flowtrack.sim.vehicles.autopilot import Autopilot, Pid
 from flowtrack.sim.vehicles.envelope import fly, hold, ramp
 from flowtrack.sim.vehicles.jsbsim_fdm import JsbsimVehicle, aircraft_limits
@@ -81,29 +88,194 @@ def test_climb_command_is_clipped_to_the_limits():
 
 
 # --- aircraft data ---
+#
+# Every rule of aircraft/<name>/autopilot.toml has a small bad file and the exact one-line message:
+# the file, the dotted key and the problem.
 
-def test_aircraft_data_names_file_and_missing_key(tmp_path: Path):
-    good = (Path(__file__).resolve().parent.parent / "aircraft" / "aerosonde" / "autopilot.toml").read_text()
-    bad = good.replace("kd = 0.9\n", "").replace("[elevator_from_pitch]\nkp = 3.0\n", "[elevator_from_pitch]\n")
+AEROSONDE_TOML = (Path(__file__).resolve().parent.parent / "aircraft" / "aerosonde" / "autopilot.toml").read_text()
+
+
+def aircraft_error(tmp_path: Path, text: str) -> tuple[Path, str]:
+    """The message parse_aircraft_data gives for ``text`` (which must be refused), and the file it names."""
     source = tmp_path / "autopilot.toml"
     with pytest.raises(AircraftDataError) as err:
-        parse_aircraft_data("x", bad, source)
-    assert str(err.value) == f"{source}: missing key 'elevator_from_pitch.kp'"
+        parse_aircraft_data("x", text, source)
+    assert str(err.value) == err.value.message and "\n" not in err.value.message
+    return source, err.value.message
 
 
-def test_aircraft_data_missing_table_and_wrong_type(tmp_path: Path):
+def edited(old: str, new: str) -> str:
+    assert AEROSONDE_TOML.count(old) == 1, f"{old!r} is not once in the aerosonde file"
+    return AEROSONDE_TOML.replace(old, new)
+
+
+def test_shipped_aircraft_data_loads_with_defaults_for_absent_ki_kd():
+    data = load_aircraft_data("aerosonde")
+    assert data.gains.elevator_from_pitch == PidGains(3.0, 1.0, 0.9)
+    assert data.gains.roll_from_course == PidGains(2.5, 0.1, 0.0)  # no kd in the file
+    assert data.gains.outer_divisor == 4 and isinstance(data.gains.outer_divisor, int)
+    assert data.envelope.max_bank_rad == pytest.approx(math.radians(45.0))
+    assert load_aircraft_data("c172p").gains.yaw_damper_gain == 0.5
+
+
+def test_a_misspelt_gain_is_refused_with_the_key_it_meant(tmp_path: Path):
+    # kI instead of ki used to be ignored: an integral gain of 0 without a word.
+    source, message = aircraft_error(tmp_path, edited("[elevator_from_pitch]\nkp = 3.0\nki = 1.0",
+                                                      "[elevator_from_pitch]\nkp = 3.0\nkI = 1.0"))
+    assert message == f"{source}: elevator_from_pitch.kI: unknown key; did you mean 'ki'?"
+
+
+def test_a_misspelt_kp_is_an_unknown_key_not_a_missing_one(tmp_path: Path):
+    source, message = aircraft_error(tmp_path, edited("[roll_from_course]\nkp = 2.5", "[roll_from_course]\nKp = 2.5"))
+    assert message == f"{source}: roll_from_course.Kp: unknown key; did you mean 'kp'?"
+
+
+def test_unknown_table_is_refused_with_the_table_it_meant(tmp_path: Path):
+    source, message = aircraft_error(tmp_path, edited("[yaw_damper]", "[yaw_dampr]"))
+    assert message == f"{source}: yaw_dampr: unknown table; did you mean 'yaw_damper'?"
+
+
+def test_unknown_table_without_a_close_name(tmp_path: Path):
+    source, message = aircraft_error(tmp_path, AEROSONDE_TOML + "\n[landing_gear]\nkp = 1.0\n")
+    assert message == f"{source}: landing_gear: unknown table"
+
+
+def test_unknown_envelope_key(tmp_path: Path):
+    source, message = aircraft_error(tmp_path, edited("max_bank_deg = 45.0", "max_bank = 45.0"))
+    assert message == f"{source}: envelope.max_bank: unknown key; did you mean 'max_bank_deg'?"
+
+
+def test_unknown_top_level_key(tmp_path: Path):
+    source, message = aircraft_error(tmp_path, 'name = "aerosonde"\n' + AEROSONDE_TOML)
+    assert message == f"{source}: name: unknown key"
+
+
+def test_kp_is_required(tmp_path: Path):
+    source, message = aircraft_error(tmp_path, edited("[elevator_from_pitch]\nkp = 3.0\n", "[elevator_from_pitch]\n"))
+    assert message == f"{source}: elevator_from_pitch.kp: required key is missing"
+
+
+@pytest.mark.parametrize("table", ["envelope", "loops", "airspeed_from_throttle", "yaw_damper"])
+def test_every_table_is_required(tmp_path: Path, table: str):
+    start = AEROSONDE_TOML.index(f"[{table}]")
+    end = AEROSONDE_TOML.find("\n[", start + 1)
+    text = AEROSONDE_TOML[:start] + (AEROSONDE_TOML[end + 1:] if end >= 0 else "")
+    source, message = aircraft_error(tmp_path, text)
+    assert message == f"{source}: {table}: required key is missing"
+
+
+@pytest.mark.parametrize("old, new, key", [
+    ("max_altitude_m = 3000.0\n", "", "envelope.max_altitude_m"),
+    ("outer_divisor = 4", "", "loops.outer_divisor"),
+    ("tau_s = 1.0", "", "yaw_damper.tau_s"),
+])
+def test_required_keys(tmp_path: Path, old: str, new: str, key: str):
+    source, message = aircraft_error(tmp_path, edited(old, new))
+    assert message == f"{source}: {key}: required key is missing"
+
+
+def test_a_table_must_be_a_table(tmp_path: Path):
+    source, message = aircraft_error(tmp_path, "loops = 4\n" + AEROSONDE_TOML.replace(
+        "[loops]\nouter_divisor = 4          # course, flight path and airspeed loops at 120/4 = 30 Hz\n", ""))
+    assert message == f"{source}: loops: must be a table, got an integer"
+
+
+@pytest.mark.parametrize("old, new, key, problem", [
+    ("max_bank_deg = 45.0", 'max_bank_deg = "45"', "envelope.max_bank_deg", "must be a number, got a string"),
+    ("kd = 0.9", "kd = true", "elevator_from_pitch.kd", "must be a number, got a boolean"),
+    ("gain = 0.3", "gain = [0.3]", "yaw_damper.gain", "must be a number, got an array"),
+    ("outer_divisor = 4 ", "outer_divisor = 4.0 ", "loops.outer_divisor", "must be an integer, got a number"),
+    ("outer_divisor = 4 ", 'outer_divisor = "4" ', "loops.outer_divisor", "must be an integer, got a string"),
+])
+def test_wrong_types(tmp_path: Path, old: str, new: str, key: str, problem: str):
+    source, message = aircraft_error(tmp_path, edited(old, new))
+    assert message == f"{source}: {key}: {problem}"
+
+
+@pytest.mark.parametrize("old, new, key, shown", [
+    ("kd = 0.9", "kd = inf", "elevator_from_pitch.kd", "inf"),
+    ("[airspeed_from_throttle]\nkp = 0.08", "[airspeed_from_throttle]\nkp = nan", "airspeed_from_throttle.kp", "nan"),
+    ("gain = 0.3", "gain = -inf", "yaw_damper.gain", "-inf"),
+    ("cruise_speed_mps = 23.0", "cruise_speed_mps = inf", "envelope.cruise_speed_mps", "inf"),
+])
+def test_gains_and_envelope_must_be_finite(tmp_path: Path, old: str, new: str, key: str, shown: str):
+    source, message = aircraft_error(tmp_path, edited(old, new))
+    assert message == f"{source}: {key}: must be finite, got {shown}"
+
+
+@pytest.mark.parametrize("old, new, key, problem", [
+    ("[rudder_from_sideslip]\nkp = 1.0", "[rudder_from_sideslip]\nkp = -1.0", "rudder_from_sideslip.kp",
+     "must be >= 0, got -1"),
+    ("kd = 0.9", "kd = -0.9", "elevator_from_pitch.kd", "must be >= 0, got -0.9"),
+    ("gain = 0.3", "gain = -0.3", "yaw_damper.gain", "must be >= 0, got -0.3"),
+    ("tau_s = 1.0", "tau_s = 0.0", "yaw_damper.tau_s", "must be > 0, got 0"),
+    ("outer_divisor = 4 ", "outer_divisor = 0 ", "loops.outer_divisor", "must be >= 1, got 0"),
+    ("stall_speed_mps = 15.4", "stall_speed_mps = 0.0", "envelope.stall_speed_mps", "must be > 0, got 0"),
+    ("max_bank_deg = 45.0", "max_bank_deg = 90.0", "envelope.max_bank_deg", "must be < 90, got 90"),
+    ("max_dive_deg = 12.0", "max_dive_deg = -12.0", "envelope.max_dive_deg", "must be > 0, got -12"),
+    ("stall_alpha_deg = 24.0", "stall_alpha_deg = 0.0", "envelope.stall_alpha_deg", "must be > 0, got 0"),
+    ("min_altitude_m = 20.0", "min_altitude_m = -5.0", "envelope.min_altitude_m", "must be >= 0, got -5"),
+])
+def test_values_out_of_range(tmp_path: Path, old: str, new: str, key: str, problem: str):
+    source, message = aircraft_error(tmp_path, edited(old, new))
+    assert message == f"{source}: {key}: {problem}"
+
+
+@pytest.mark.parametrize("old, new, key, problem", [
+    ("min_speed_mps = 18.0", "min_speed_mps = 15.4", "envelope.min_speed_mps",
+     "must be > stall_speed_mps (15.4), got 15.4"),
+    ("cruise_speed_mps = 23.0", "cruise_speed_mps = 17.0", "envelope.cruise_speed_mps",
+     "must be >= min_speed_mps (18), got 17"),
+    ("max_speed_mps = 30.0", "max_speed_mps = 22.0", "envelope.max_speed_mps",
+     "must be >= cruise_speed_mps (23), got 22"),
+    ("max_altitude_m = 3000.0", "max_altitude_m = 20.0", "envelope.max_altitude_m",
+     "must be > min_altitude_m (20), got 20"),
+])
+def test_envelope_out_of_order(tmp_path: Path, old: str, new: str, key: str, problem: str):
+    source, message = aircraft_error(tmp_path, edited(old, new))
+    assert message == f"{source}: {key}: {problem}"
+
+
+def test_envelope_edges_that_are_allowed(tmp_path: Path):
+    text = edited("cruise_speed_mps = 23.0", "cruise_speed_mps = 18.0").replace("max_speed_mps = 30.0",
+                                                                               "max_speed_mps = 18.0")
+    env = parse_aircraft_data("x", text, tmp_path / "autopilot.toml").envelope
+    assert env.min_speed_mps == env.cruise_speed_mps == env.max_speed_mps == 18.0
+
+
+def test_invalid_toml(tmp_path: Path):
+    source, message = aircraft_error(tmp_path, "[envelope\n")
+    assert message == f"{source}: not valid TOML: Expected ']' at the end of a table declaration (at line 1, column 10)"
+
+
+def test_non_utf8_file_is_one_line(tmp_path: Path):
     source = tmp_path / "autopilot.toml"
-    with pytest.raises(AircraftDataError, match=r"missing table \[envelope\]"):
-        parse_aircraft_data("x", "[loops]\nouter_divisor = 2\n", source)
-    good = (Path(__file__).resolve().parent.parent / "aircraft" / "aerosonde" / "autopilot.toml").read_text()
+    source.write_bytes(AEROSONDE_TOML.encode("utf-8").replace(b"# Autopilot", b"# \xe9 Autopilot"))
     with pytest.raises(AircraftDataError) as err:
-        parse_aircraft_data("x", good.replace("max_bank_deg = 45.0", 'max_bank_deg = "45"'), source)
-    assert str(err.value) == f"{source}: key 'envelope.max_bank_deg' must be a number, got '45'"
+        read_aircraft_data("x", source)
+    assert err.value.message == f"{source}: not UTF-8 text: invalid continuation byte at byte 2"
+
+
+def test_unreadable_file_is_one_line(tmp_path: Path):
+    source = tmp_path / "autopilot.toml"
+    source.mkdir()
+    with pytest.raises(AircraftDataError) as err:
+        read_aircraft_data("x", source)
+    assert err.value.message == f"{source}: cannot read: Is a directory"
+
+
+def test_read_aircraft_data_reads_a_good_file(tmp_path: Path):
+    source = tmp_path / "autopilot.toml"
+    source.write_text(AEROSONDE_TOML, encoding="utf-8")
+    assert read_aircraft_data("aerosonde", source).gains == load_aircraft_data("aerosonde").gains
 
 
 def test_missing_autopilot_file_names_the_expected_path():
-    with pytest.raises(AircraftDataError, match=r"no autopilot data for aircraft 'J3Cub': expected .*aircraft/J3Cub/autopilot.toml"):
+    with pytest.raises(AircraftDataError) as err:
         load_aircraft_data("J3Cub")
+    assert err.value.message == (
+        f"no autopilot data for aircraft 'J3Cub': expected {AIRCRAFT_DIR / 'J3Cub' / 'autopilot.toml'} "
+        f"(every JSBSim model flown needs gains and an envelope there)")
 
 
 # --- closed loop in JSBSim ---

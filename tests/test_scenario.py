@@ -345,6 +345,12 @@ def test_a_directory_is_not_a_scenario(tmp_path):
     assert error_of(tmp_path) == f"{tmp_path}: cannot read: Is a directory"
 
 
+def test_non_utf8_file(tmp_path):
+    path = tmp_path / "latin1.toml"
+    path.write_bytes(b'format = 1\nname = "caf\xe9"\n')
+    assert error_of(path) == f"{path}: not UTF-8 text: invalid continuation byte at byte 22"
+
+
 @pytest.mark.parametrize("text, problem", [
     ("format = 1\nduration_s = \n", "Invalid value (at line 2, column 14)"),
     ("format = 1\n[uav\n", "Expected ']' at the end of a table declaration (at line 2, column 5)"),
@@ -704,6 +710,31 @@ def test_unknown_model_name(tmp_path):
     path = scenario_file(tmp_path, uav=UAV.replace('"point-mass"', '"pointmass"'))
     assert error_of(path) == (f'{path}: uav.model: unknown model "pointmass": not "point-mass", not in '
                               f"{PROJECT_ROOT / 'aircraft'}, and not a stock JSBSim aircraft")
+
+
+def test_jsbsim_model_without_autopilot_data(tmp_path):
+    # f16 is a stock JSBSim aircraft, but nothing here says how to fly it.
+    needs_jsbsim_lookup()
+    path = scenario_file(tmp_path, uav=UAV.replace('"point-mass"', '"f16"'))
+    expected = (f'{path}: uav.model: JSBSim model "f16" has no autopilot data: expected '
+                f"{PROJECT_ROOT / 'aircraft' / 'f16' / 'autopilot.toml'} (gains and an envelope; see docs/aircraft.md)")
+    assert error_of(path) == expected
+    assert error_of(scenario_file(tmp_path), model="f16") == expected  # the same file, point-mass, --model f16
+
+
+def test_jsbsim_model_with_bad_autopilot_data_is_refused_at_load(tmp_path, monkeypatch):
+    needs_jsbsim_lookup()
+    from flowtrack.sim.vehicles import aircraft_data
+
+    aircraft = tmp_path / "aircraft"
+    (aircraft / "f16").mkdir(parents=True)
+    good = (PROJECT_ROOT / "aircraft" / "c172p" / "autopilot.toml").read_text(encoding="utf-8")
+    (aircraft / "f16" / "autopilot.toml").write_text(good.replace("[loops]", "[loop]"), encoding="utf-8")
+    monkeypatch.setattr(aircraft_data, "AIRCRAFT_DIR", aircraft)
+    aircraft_data.load_aircraft_data.cache_clear()
+    path = scenario_file(tmp_path)
+    assert error_of(path, model="f16") == (
+        f"{aircraft / 'f16' / 'autopilot.toml'}: loop: unknown table; did you mean 'loops'?")
 
 
 DIVISORS_120 = "1, 2, 3, 4, 5, 6, 8, 10, 12, 15, 20, 24, 30, 40, 60, 120"
