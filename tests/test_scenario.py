@@ -8,8 +8,6 @@ from __future__ import annotations
 
 import math
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -28,7 +26,6 @@ from flowtrack.sim.scenario import (
 # Angle conversions go through sin/cos/atan2 of degrees; only rounding is allowed.
 ANGLE_TOL_RAD = 1e-12
 DOC_PATH = PROJECT_ROOT / "docs" / "scenario-format.md"
-CLI_TIMEOUT_S = 120.0
 
 # The smallest valid scenario, in sections so a test can replace or extend one.
 TOP = 'format = 1\nduration_s = 60.0\n'
@@ -808,29 +805,39 @@ def test_every_example_of_the_user_page_loads(tmp_path):
 
 
 # ----------------------------------------------------------------------------------------------
-# The command line: one line on stderr, no traceback, exit status 2
+# The command line: one line on stderr, no traceback, exit status 2 (in this process; the console
+# script end to end is tests/test_cli.py's)
 
 
-def run_cli(*args: str) -> subprocess.CompletedProcess:
-    python = PROJECT_ROOT / ".venv" / "bin" / "python"
-    exe = str(python) if python.exists() else sys.executable
-    return subprocess.run([exe, "-m", "flowtrack.sim.cli", *args], cwd=PROJECT_ROOT, capture_output=True, text=True,
-                          timeout=CLI_TIMEOUT_S)
+@pytest.fixture
+def run_cli(capsys, monkeypatch, tmp_path):
+    """``flowtrack ARGS...`` through ``flowtrack.sim.cli.main``: (exit status, stdout, stderr)."""
+    from flowtrack.sim.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    capsys.readouterr()
+
+    def call(*args: str) -> tuple[int, str, str]:
+        code = main(list(args))
+        out, err = capsys.readouterr()
+        return code, out, err
+
+    return call
 
 
-def test_cli_reports_a_scenario_error_in_one_line(tmp_path):
+def test_cli_reports_a_scenario_error_in_one_line(tmp_path, run_cli):
     path = scenario_file(tmp_path, top="format = 1\nduration_s = -5.0\n", name="bad")
-    proc = run_cli("run", str(path), "--no-rrd", "--out", str(tmp_path / "out"))
-    assert proc.returncode == 2
-    assert proc.stderr == f"flowtrack: error: {path}: duration_s: must be > 0, got -5\n"
-    assert "Traceback" not in proc.stdout + proc.stderr
+    returncode, stdout, stderr = run_cli("run", str(path), "--no-rrd", "--out", str(tmp_path / "out"))
+    assert returncode == 2
+    assert stderr == f"flowtrack: error: {path}: duration_s: must be > 0, got -5\n"
+    assert "Traceback" not in stdout + stderr
     assert not (tmp_path / "out").exists()  # no run started
 
 
-def test_cli_reports_a_bad_seed_and_a_missing_file(tmp_path):
+def test_cli_reports_a_bad_seed_and_a_missing_file(tmp_path, run_cli):
     good = scenario_file(tmp_path)
-    proc = run_cli("run", str(good), "--seed", "-3", "--no-rrd", "--out", str(tmp_path / "out"))
-    assert (proc.returncode, proc.stderr) == (2, f"flowtrack: error: {good}: seed: must be >= 0, got -3\n")
+    returncode, _, stderr = run_cli("run", str(good), "--seed", "-3", "--no-rrd", "--out", str(tmp_path / "out"))
+    assert (returncode, stderr) == (2, f"flowtrack: error: {good}: seed: must be >= 0, got -3\n")
     missing = tmp_path / "missing.toml"
-    proc = run_cli("run", str(missing), "--no-rrd", "--out", str(tmp_path / "out"))
-    assert (proc.returncode, proc.stderr) == (2, f"flowtrack: error: {missing}: no such scenario file\n")
+    returncode, _, stderr = run_cli("run", str(missing), "--no-rrd", "--out", str(tmp_path / "out"))
+    assert (returncode, stderr) == (2, f"flowtrack: error: {missing}: no such scenario file\n")
