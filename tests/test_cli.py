@@ -257,3 +257,14 @@ def test_stock_jsbsim_model_flies_from_outside_the_checkout(tmp_path, flowtrack)
                      "--set", "duration_s=2", "--no-rrd", "--out", str(tmp_path / "o"))
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.startswith("scenario short  model c172p  seed 0  termination completed")
+
+
+def test_batch_refuses_a_model_that_cannot_fly_before_any_run(tmp_path, flowtrack):
+    scenario = short_scenario(tmp_path)
+    proc = flowtrack("batch", str(scenario), "--model", "point-mass,f16", "--workers", "0", "--out",
+                     str(tmp_path / "o"), "--no-progress")
+    assert proc.returncode == 2
+    assert proc.stderr == (f'flowtrack batch: error: {scenario}: uav.model: JSBSim model "f16" has no autopilot '
+                           f"data: expected {ROOT / 'aircraft' / 'f16' / 'autopilot.toml'} (gains and an envelope; "
+                           f"see docs/aircraft.md)\n")
+    assert not (tmp_path / "o").exists()

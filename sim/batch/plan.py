@@ -154,6 +154,8 @@ def plan_batch(
     for path in files:
         ident = describe(path, base_overrides)
         for model in models:
+            if model is not None and model != ident.model:
+                describe(path, {**base_overrides, "uav.model": model})  # a model that cannot fly stops the batch here
             for point in grid_points:
                 point_overrides = {**base_overrides, **dict(point)}
                 model_name = model or str(point_overrides.get("uav.model", ident.model))
