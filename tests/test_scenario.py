@@ -8,8 +8,6 @@ from __future__ import annotations
 
 import math
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -28,7 +26,6 @@ from flowtrack.sim.scenario import (
 # Angle conversions go through sin/cos/atan2 of degrees; only rounding is allowed.
 ANGLE_TOL_RAD = 1e-12
 DOC_PATH = PROJECT_ROOT / "docs" / "scenario-format.md"
-CLI_TIMEOUT_S = 120.0
 
 # The smallest valid scenario, in sections so a test can replace or extend one.
 TOP = 'format = 1\nduration_s = 60.0\n'
@@ -310,7 +307,7 @@ def test_override_can_supply_a_missing_required_key(tmp_path):
 
 def test_override_of_an_unknown_key_is_an_unknown_key(tmp_path):
     path = scenario_file(tmp_path)
-    assert error_of(path, overrides={"planner.rh0": 1.0}) == f"{path}: planner.rh0: unknown key"
+    assert error_of(path, overrides={"planner.rh0": 1.0}) == f"{path}: planner.rh0: unknown key; did you mean 'rho0'?"
 
 
 @pytest.mark.parametrize("key, problem", [
@@ -345,6 +342,12 @@ def test_a_directory_is_not_a_scenario(tmp_path):
     assert error_of(tmp_path) == f"{tmp_path}: cannot read: Is a directory"
 
 
+def test_non_utf8_file(tmp_path):
+    path = tmp_path / "latin1.toml"
+    path.write_bytes(b'format = 1\nname = "caf\xe9"\n')
+    assert error_of(path) == f"{path}: not UTF-8 text: invalid continuation byte at byte 22"
+
+
 @pytest.mark.parametrize("text, problem", [
     ("format = 1\nduration_s = \n", "Invalid value (at line 2, column 14)"),
     ("format = 1\n[uav\n", "Expected ']' at the end of a table declaration (at line 2, column 5)"),
@@ -359,22 +362,25 @@ def test_invalid_toml(tmp_path, text, problem):
 # Conventions: unknown keys
 
 
-@pytest.mark.parametrize("sections, key", [
-    (dict(top=TOP + "colour = 1\n"), "colour"),
-    (dict(uav=uav_with("max_bank = 30.0")), "uav.max_bank"),
-    (dict(target=TARGET + "accel_mps2 = 1.0\n"), "target.accel_mps2"),
-    (dict(target=TARGET + "[[target.legs]]\nduration_s = 5.0\nturn_rate_deg = 2.0\n"), "target.legs[0].turn_rate_deg"),
-    (dict(planner=planner_with("rho = 1.0")), "planner.rho"),
-    (dict(extra="[sensor]\nnoise_m = 1.0\n"), "sensor.noise_m"),
-    (dict(extra=SPHERE + "colour = \"red\"\n"), "obstacles[0].colour"),
-    (dict(extra="[environment]\nwind = [1.0, 0.0, 0.0]\n"), "environment.wind"),
-    (dict(extra="[expect]\ncollision = 0\n"), "expect.collision"),
-    (dict(extra="[expect.point-mass]\nsettle = 10.0\n"), "expect.point-mass.settle"),
-    (dict(extra="[expect.point-mass.c172p]\nsettle_s = 10.0\n"), "expect.point-mass.c172p"),
+@pytest.mark.parametrize("sections, key, problem", [
+    (dict(top=TOP + "colour = 1\n"), "colour", "unknown key"),
+    (dict(uav=uav_with("max_bank = 30.0")), "uav.max_bank", "unknown key; did you mean 'max_bank_deg'?"),
+    (dict(target=TARGET + "accel_mps2 = 1.0\n"), "target.accel_mps2", "unknown key"),
+    (dict(target=TARGET + "[[target.legs]]\nduration_s = 5.0\nturn_rate_deg = 2.0\n"), "target.legs[0].turn_rate_deg",
+     "unknown key; did you mean 'turn_rate_deg_s'?"),
+    (dict(planner=planner_with("rho = 1.0")), "planner.rho", "unknown key; did you mean 'rho0'?"),
+    (dict(planner=planner_with("RHO0 = 1.0")), "planner.RHO0", "unknown key; did you mean 'rho0'?"),
+    (dict(extra="[sensor]\nnoise_m = 1.0\n"), "sensor.noise_m", "unknown key; did you mean 'position_noise_m'?"),
+    (dict(extra=SPHERE + "colour = \"red\"\n"), "obstacles[0].colour", "unknown key"),
+    (dict(extra="[environment]\nwind = [1.0, 0.0, 0.0]\n"), "environment.wind", "unknown key; did you mean 'wind_mps'?"),
+    (dict(extra="[expect]\ncollision = 0\n"), "expect.collision", "unknown key; did you mean 'collisions'?"),
+    (dict(extra="[expect.point-mass]\nsettle = 10.0\n"), "expect.point-mass.settle", "unknown key; did you mean 'settle_s'?"),
+    (dict(extra="[expect.point-mass.c172p]\nsettle_s = 10.0\n"), "expect.point-mass.c172p", "unknown table"),
+    (dict(extra="[planer]\nrho0 = 1.0\n"), "planer", "unknown table; did you mean 'planner'?"),
 ])
-def test_unknown_keys(tmp_path, sections, key):
+def test_unknown_keys(tmp_path, sections, key, problem):
     path = scenario_file(tmp_path, **sections)
-    assert error_of(path) == f"{path}: {key}: unknown key"
+    assert error_of(path) == f"{path}: {key}: {problem}"
 
 
 def test_unknown_expect_model_table(tmp_path):
@@ -703,6 +709,31 @@ def test_unknown_model_name(tmp_path):
                               f"{PROJECT_ROOT / 'aircraft'}, and not a stock JSBSim aircraft")
 
 
+def test_jsbsim_model_without_autopilot_data(tmp_path):
+    # f16 is a stock JSBSim aircraft, but nothing here says how to fly it.
+    needs_jsbsim_lookup()
+    path = scenario_file(tmp_path, uav=UAV.replace('"point-mass"', '"f16"'))
+    expected = (f'{path}: uav.model: JSBSim model "f16" has no autopilot data: expected '
+                f"{PROJECT_ROOT / 'aircraft' / 'f16' / 'autopilot.toml'} (gains and an envelope; see docs/aircraft.md)")
+    assert error_of(path) == expected
+    assert error_of(scenario_file(tmp_path), model="f16") == expected  # the same file, point-mass, --model f16
+
+
+def test_jsbsim_model_with_bad_autopilot_data_is_refused_at_load(tmp_path, monkeypatch):
+    needs_jsbsim_lookup()
+    from flowtrack.sim.vehicles import aircraft_data
+
+    aircraft = tmp_path / "aircraft"
+    (aircraft / "f16").mkdir(parents=True)
+    good = (PROJECT_ROOT / "aircraft" / "c172p" / "autopilot.toml").read_text(encoding="utf-8")
+    (aircraft / "f16" / "autopilot.toml").write_text(good.replace("[loops]", "[loop]"), encoding="utf-8")
+    monkeypatch.setattr(aircraft_data, "AIRCRAFT_DIR", aircraft)
+    aircraft_data.load_aircraft_data.cache_clear()
+    path = scenario_file(tmp_path)
+    assert error_of(path, model="f16") == (
+        f"{aircraft / 'f16' / 'autopilot.toml'}: loop: unknown table; did you mean 'loops'?")
+
+
 DIVISORS_120 = "1, 2, 3, 4, 5, 6, 8, 10, 12, 15, 20, 24, 30, 40, 60, 120"
 
 
@@ -774,29 +805,39 @@ def test_every_example_of_the_user_page_loads(tmp_path):
 
 
 # ----------------------------------------------------------------------------------------------
-# The command line: one line on stderr, no traceback, exit status 2
+# The command line: one line on stderr, no traceback, exit status 2 (in this process; the console
+# script end to end is tests/test_cli.py's)
 
 
-def run_cli(*args: str) -> subprocess.CompletedProcess:
-    python = PROJECT_ROOT / ".venv" / "bin" / "python"
-    exe = str(python) if python.exists() else sys.executable
-    return subprocess.run([exe, "-m", "flowtrack.sim.cli", *args], cwd=PROJECT_ROOT, capture_output=True, text=True,
-                          timeout=CLI_TIMEOUT_S)
+@pytest.fixture
+def run_cli(capsys, monkeypatch, tmp_path):
+    """``flowtrack ARGS...`` through ``flowtrack.sim.cli.main``: (exit status, stdout, stderr)."""
+    from flowtrack.sim.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    capsys.readouterr()
+
+    def call(*args: str) -> tuple[int, str, str]:
+        code = main(list(args))
+        out, err = capsys.readouterr()
+        return code, out, err
+
+    return call
 
 
-def test_cli_reports_a_scenario_error_in_one_line(tmp_path):
+def test_cli_reports_a_scenario_error_in_one_line(tmp_path, run_cli):
     path = scenario_file(tmp_path, top="format = 1\nduration_s = -5.0\n", name="bad")
-    proc = run_cli("run", str(path), "--no-rrd", "--out", str(tmp_path / "out"))
-    assert proc.returncode == 2
-    assert proc.stderr == f"flowtrack: error: {path}: duration_s: must be > 0, got -5\n"
-    assert "Traceback" not in proc.stdout + proc.stderr
+    returncode, stdout, stderr = run_cli("run", str(path), "--no-rrd", "--out", str(tmp_path / "out"))
+    assert returncode == 2
+    assert stderr == f"flowtrack: error: {path}: duration_s: must be > 0, got -5\n"
+    assert "Traceback" not in stdout + stderr
     assert not (tmp_path / "out").exists()  # no run started
 
 
-def test_cli_reports_a_bad_seed_and_a_missing_file(tmp_path):
+def test_cli_reports_a_bad_seed_and_a_missing_file(tmp_path, run_cli):
     good = scenario_file(tmp_path)
-    proc = run_cli("run", str(good), "--seed", "-3", "--no-rrd", "--out", str(tmp_path / "out"))
-    assert (proc.returncode, proc.stderr) == (2, f"flowtrack: error: {good}: seed: must be >= 0, got -3\n")
+    returncode, _, stderr = run_cli("run", str(good), "--seed", "-3", "--no-rrd", "--out", str(tmp_path / "out"))
+    assert (returncode, stderr) == (2, f"flowtrack: error: {good}: seed: must be >= 0, got -3\n")
     missing = tmp_path / "missing.toml"
-    proc = run_cli("run", str(missing), "--no-rrd", "--out", str(tmp_path / "out"))
-    assert (proc.returncode, proc.stderr) == (2, f"flowtrack: error: {missing}: no such scenario file\n")
+    returncode, _, stderr = run_cli("run", str(missing), "--no-rrd", "--out", str(tmp_path / "out"))
+    assert (returncode, stderr) == (2, f"flowtrack: error: {missing}: no such scenario file\n")
