@@ -155,7 +155,9 @@ def test_e2e_report_writes_the_markdown_report(tmp_path, flowtrack):
                      "--no-progress").returncode == 0
     proc = installed_flowtrack("report", str(out), "--no-html")
     assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.strip() == str(out / "report.md")
+    wrote = [line.removeprefix("wrote ") for line in proc.stdout.splitlines()]
+    assert wrote[0] == str(out / "report.md") and str(out / "clearance.png") in wrote
+    assert all(Path(w).is_file() for w in wrote) and str(out / "standoff_error.png") in wrote
     md = (out / "report.md").read_text()
     assert md.startswith(f"# Batch report: {out.name}\n") and "2 of 2 runs done; 2 passed" in md
     assert "| short | point-mass | 2 | 2 | 100.0 % |" in md
