@@ -129,6 +129,8 @@ def _fly(scenario: Scenario) -> RunResult:
 def cmd_run(args) -> int:
     path = Path(args.scenario) if args.scenario else DEFAULT_SCENARIO
     scenario = load_scenario(path, overrides=_parse_overrides(args.set), model=args.model, seed=args.seed)
+    if scenario.settle_warning:
+        print(f"flowtrack run: warning: {scenario.settle_warning}", file=sys.stderr)
     result = _fly(scenario)
     out_dir = Path(args.out) if args.out else Path("runs") / scenario.name
     write_outputs(result, out_dir)
@@ -146,6 +148,9 @@ def cmd_run(args) -> int:
 
 def cmd_check(args) -> int:
     scenarios = [load_scenario(p, model=args.model) for p in args.scenarios]  # all load before any runs
+    for s in scenarios:
+        if s.settle_warning:
+            print(f"flowtrack check: warning: {s.settle_warning}", file=sys.stderr)
     failed = 0
     for scenario in scenarios:
         result = _fly(scenario)

@@ -130,6 +130,15 @@ class Scenario:
     expect_by_model: Mapping[str, Expectations] = field(default_factory=dict)
 
     @property
+    def settle_warning(self) -> str | None:
+        """Why the tracking metrics will be empty: the run ends at or before ``[expect] settle_s``."""
+        settle = self.expect.settle_s
+        if settle is not None and self.duration_s <= settle:
+            return (f"{self.path}: duration_s {self.duration_s:g} s <= [expect] settle_s {settle:g} s: "
+                    f"the standoff and height metrics will have no settled samples")
+        return None
+
+    @property
     def expect(self) -> Expectations:
         """The bounds for the model this scenario flies (``[expect.<model>]`` overrides ``[expect]``)."""
         extra = self.expect_by_model.get(self.uav.model)

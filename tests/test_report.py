@@ -94,3 +94,74 @@ def test_worst_runs_come_first_with_commands_that_rerun_them(batch_dir):
 def test_report_of_an_empty_directory_is_an_error(tmp_path, capsys):
     assert report.report_handler(Namespace(dir=str(tmp_path), no_html=True)) == 2
     assert "no results" in capsys.readouterr().err
+
+
+def test_failures_name_bound_and_value(tmp_path):
+    scen = tmp_path / "scen"
+    scen.mkdir()
+    write_scenario(scen, "beta", seed=7, min_clearance_m=9.0)
+    batch_dir = tmp_path / "out"
+    run_batch(plan_batch([scen], seeds=6), batch_dir, workers=0, runner=fake_runner, progress=False)
+    rep = report.build_report(batch_dir, html_too=False)
+    md = (batch_dir / "report.md").read_text()
+    rows = read_rows(batch_dir / "results.csv")
+    failed = [r for r in rows if "min_clearance_m" in r.expect_failed]
+    assert failed, "the fixture batch has runs that miss their clearance bound"
+    # every listed failure says value and bound, never just the key
+    assert "failed: min_clearance_m " in md and "(bound >= " in md
+    assert "failed: min_clearance_m;" not in md and not md.rstrip().endswith("failed: min_clearance_m")
+    assert rep.files[0] == batch_dir / "report.md" and all(p.is_file() for p in rep.files)
+
+
+def test_plots_have_titles_bounds_and_integer_count_axes(batch_dir, monkeypatch):
+    import matplotlib.axes
+
+    seen = {}
+    original = matplotlib.axes.Axes.axvline
+
+    def spy(self, x, *a, **k):
+        seen.setdefault(self.get_title() or "untitled", []).append(x)
+        return original(self, x, *a, **k)
+
+    monkeypatch.setattr(matplotlib.axes.Axes, "axvline", spy)
+    groups = report.groups_of(read_rows(batch_dir / "results.csv"))
+    facts = report.scenario_facts([r for rs in groups.values() for r in rs])
+    drawn, notes = report.plot_distribution(groups, "min_clearance_m", "m", batch_dir / "c.png", "Clearance", facts)
+    assert drawn
+    # alpha's bound is 5 m, beta's 9 m; boom has no values and gets a note
+    assert any(abs(x - 5.0) < 1e-12 for xs in seen.values() for x in xs)
+    assert any(abs(x - 9.0) < 1e-12 for xs in seen.values() for x in xs)
+    assert any("boom" in n and "not in this plot" in n for n in notes)
+
+
+def test_report_warns_when_the_run_ends_before_settle(tmp_path, capsys):
+    scen = tmp_path / "scen"
+    scen.mkdir()
+    p = write_scenario(scen, "short", seed=3, duration_s=8.0)
+    p.write_text(p.read_text() + "settle_s = 10.0\n")  # appended to [expect]
+    run_batch(plan_batch([scen], seeds=2), tmp_path / "out", workers=0, runner=fake_runner, progress=False)
+    assert report.report_handler(Namespace(dir=str(tmp_path / "out"), no_html=True)) == 0
+    err = capsys.readouterr().err
+    assert "warning: short (point-mass): duration_s 8 s <= [expect] settle_s 10 s" in err
+    assert "Warning: short (point-mass): duration_s 8 s" in (tmp_path / "out" / "report.md").read_text()
+
+
+def test_family_table_for_generated_encounters(tmp_path):
+    from flowtrack.sim.batch.report import family_table
+
+    scen = tmp_path / "scen"
+    scen.mkdir()
+    for name in ("turning-s0-0000", "turning-s0-0001", "popups-s0-0000", "alpha"):
+        write_scenario(scen, name, seed=3)
+    run_batch(plan_batch([scen], seeds=2), tmp_path / "out", workers=0, runner=fake_runner, progress=False)
+    rows = read_rows(tmp_path / "out" / "results.csv")
+    table = family_table(rows)
+    assert [r[0] for r in table.rows] == ["popups", "turning"]  # alpha is no generated family
+    turning = [r for r in rows if r.scenario.startswith("turning")]
+    row = dict(zip(table.header, table.rows[1]))
+    assert row["runs"] == str(len(turning)) == "4"
+    assert row["collisions"] == str(sum(r.collisions for r in turning))
+    settled = sum(r.settle_time_s is not None for r in turning)
+    assert row["settle rate"] == f"{100.0 * settled / 4:.1f} %" and row["never settled"] == str(4 - settled)
+    md = (report.build_report(tmp_path / "out", html_too=False).files[0]).read_text()
+    assert "## Per family (generated encounters)" in md and "Worst turning run" in md

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from flowtrack.sim.scenario_types import ScenarioError
 from flowtrack.sim.overrides import OverrideError, parse_grid, parse_override
 from flowtrack.sim.batch.engines import Runner, run_batch, run_from_file
 from flowtrack.sim.batch.plan import BatchError, plan_batch
@@ -68,16 +69,20 @@ def batch_handler(args: argparse.Namespace) -> int:
     try:
         sets = [parse_override(s) for s in args.set or []]
         grid = [parse_grid(g) for g in args.grid or []]
-        models: list[str | None] = [m.strip() for m in args.model.split(",") if m.strip()] if args.model else [None]
+        models: list[str | None] = [m.strip() for m in args.model.split(",") if m.strip()] if args.model is not None else [None]
+        if not models:
+            raise BatchError(f"--model {args.model!r}: names no model (give M or M1,M2,...)")
+        if args.workers is not None and args.workers < 0:
+            raise BatchError(f"--workers must be >= 0 (0 runs serially in this process), got {args.workers}")
         runner = _load_runner(args.runner) if args.runner else run_from_file
         if args.resume and not args.out:
             raise BatchError("--resume needs --out DIR (the batch to continue)")
         try:
             plan = plan_batch(args.scenarios, seeds=args.seeds, sets=sets, grid=grid, models=models)
-        except Exception as exc:
-            if type(exc).__name__ == "ScenarioError":  # the loader's message names file, key, problem
-                raise BatchError(str(exc)) from None
-            raise
+        except ScenarioError as exc:  # the loader's message names file, key, problem
+            raise BatchError(str(exc)) from None
+        for w in plan.warnings:
+            print(f"flowtrack batch: warning: {w}", file=sys.stderr)
         out = Path(args.out) if args.out else Path("runs") / time.strftime("batch-%Y%m%d-%H%M%S")
         previous = signal.signal(signal.SIGTERM, _sigterm_to_interrupt)
         try:

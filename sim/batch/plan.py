@@ -54,6 +54,7 @@ class ScenarioIdentity:
     name: str
     seed: int
     model: str
+    warning: str | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -81,6 +82,7 @@ class BatchPlan:
     specs: tuple[RunSpec, ...]
     grid_keys: tuple[str, ...]
     manifest: dict = field(hash=False)
+    warnings: tuple[str, ...] = ()
 
     @property
     def columns(self) -> tuple[str, ...]:
@@ -117,7 +119,8 @@ def describe_scenario(path: Path, overrides: dict[str, Any]) -> ScenarioIdentity
     from flowtrack.sim.scenario import load_scenario
 
     scenario = load_scenario(path, overrides=dict(overrides))
-    return ScenarioIdentity(str(path), scenario.name, int(scenario.seed), str(scenario.uav.model))
+    return ScenarioIdentity(str(path), scenario.name, int(scenario.seed), str(scenario.uav.model),
+                            scenario.settle_warning)
 
 
 def plan_batch(
@@ -151,14 +154,20 @@ def plan_batch(
         grid_points = [point + ((key, v),) for point in grid_points for v in values]
     specs: list[RunSpec] = []
     seen: set[str] = set()
+    warnings: list[str] = []
     for path in files:
-        ident = describe(path, base_overrides)
+        # Every model the batch flies is validated with it (the file's own model only when it is
+        # flown): a model that cannot fly stops the batch here, before any run.
+        idents = {m: describe(path, {**base_overrides, **({"uav.model": m} if m else {})}) for m in models}
+        ident = next(iter(idents.values()))
+        warnings.extend(w for w in {i.warning for i in idents.values()} if w)
+        for point_model in sorted({str(v) for k, v in (kv for p in grid_points for kv in p) if k == "uav.model"}):
+            if point_model not in {i.model for i in idents.values()}:
+                describe(path, {**base_overrides, "uav.model": point_model})
         for model in models:
-            if model is not None and model != ident.model:
-                describe(path, {**base_overrides, "uav.model": model})  # a model that cannot fly stops the batch here
             for point in grid_points:
                 point_overrides = {**base_overrides, **dict(point)}
-                model_name = model or str(point_overrides.get("uav.model", ident.model))
+                model_name = model or str(point_overrides.get("uav.model", idents[model].model))
                 for k in range(seeds):
                     seed = derive_seed(ident.seed, k)
                     run_id = make_run_id(ident.name, seed, point, model_name)
@@ -188,4 +197,4 @@ def plan_batch(
         "models": list(models),
         "runs": len(specs),
     }
-    return BatchPlan(tuple(specs), grid_keys, manifest)
+    return BatchPlan(tuple(specs), grid_keys, manifest, tuple(warnings))
