@@ -124,7 +124,8 @@ def cmd_run(args) -> int:
 
         rrd = Path(args.rrd) if args.rrd else out_dir / "run.rrd"
         stats = write_recording(result, rrd, standoff_radius_m=scenario.planner.standoff_radius_m,
-                                standoff_height_m=scenario.planner.standoff_height_m)
+                                standoff_height_m=scenario.planner.standoff_height_m,
+                                safety_margin_m=scenario.planner.safety_margin_m, expect=scenario.expect)
         print(f"  wrote {stats.path} ({stats.seconds:.2f} s); view it with: flowtrack view {rrd}")
     return EXIT_OK if result.passed else EXIT_FAILED
 

@@ -39,37 +39,36 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 import rerun as rr
-import rerun.blueprint as rrb
 from scipy.spatial.transform import Rotation
 
-from flowtrack.planner.surrogate import superellipsoid_radial_points
-from flowtrack.planner.types import ObstacleGeometry, Shape
-
+from flowtrack.sim import recording_layout as layout
+from flowtrack.sim.recording_layout import build_blueprint, merge_events
+# The drawings are part of this module's interface (tests and callers use recording.obstacle_archetype).
+from flowtrack.sim.recording_shapes import BODY_LENGTH_M, _airframe_strips, _superellipsoid_strips, obstacle_archetype  # noqa: F401
 from flowtrack.sim.results import EventKind, RunResult, Termination
+from flowtrack.sim.scenario_types import Expectations
 
 APP_ID = "flowtrack"
-TIMELINE = "sim_time"
+TIMELINE = layout.TIMELINE
 
 # Recording ids are uuid5 of this namespace and "<scenario>/<model>/<seed>": the same run
 # always gets the same id.  The model is part of the name because the viewer merges recordings
 # that share an id, and the same scenario and seed flown point-mass and JSBSim are two runs.
 _RECORDING_NAMESPACE = uuid.UUID("5f0c2a4e-8a63-4a5e-9d0b-2f6b7f1c3e11")
 
-# Drawing sizes.  The airframe is drawn far larger than a real 3 m UAV so that its attitude can
-# be read on a scene a kilometre across.
-BODY_LENGTH_M = 20.0
 GUIDANCE_ARROW_S = 2.0  # arrow = guidance velocity × this many seconds (so ~50 m at 25 m/s)
+CLEARANCE_VIEW_MIN_M = 200.0  # the clearance plot opens showing at least 0 … this
 COVARIANCE_SIGMA = 3.0  # half-axes of the drawn covariance ellipsoid, in standard deviations
-WIREFRAME_SEGMENTS = 32  # points per circle of a wireframe
-SUPERELLIPSOID_LINES = 12  # meridians and parallels of a superellipsoid wireframe
 
 _STATIC_COLOR = (200, 120, 60)
 _MOVING_COLOR = (220, 60, 60)
 _POPUP_COLOR = (230, 200, 40)
-_UAV_COLOR = (40, 120, 240)
-_TARGET_COLOR = (40, 200, 80)
-_ESTIMATE_COLOR = (160, 60, 200)
-_PLAN_COLOR = (80, 180, 240)
+_UAV_COLOR = (70, 150, 255)
+_BODY_COLOR = (255, 255, 255)  # the airframe stands out from its own trace
+_TARGET_COLOR = (60, 220, 100)
+_ESTIMATE_COLOR = (210, 120, 255)
+_PLAN_COLOR = (0, 230, 230)
+_FAINT_ALPHA = 70  # alpha of the static whole-run traces under the growing ones
 
 _EVENT_LEVELS = {
     EventKind.COLLISION: rr.TextLogLevel.ERROR,
@@ -138,70 +137,6 @@ def _bin_min(values: np.ndarray, starts: np.ndarray) -> np.ndarray:
 # Geometry
 # --------------------------------------------------------------------------------------------
 
-def _circle(radius_m: float, z_m: float, n: int = WIREFRAME_SEGMENTS) -> np.ndarray:
-    a = np.linspace(0.0, 2.0 * np.pi, n + 1)
-    return np.column_stack([radius_m * np.cos(a), radius_m * np.sin(a), np.full_like(a, z_m)])
-
-
-def _cone_strips(radius_m: float, height_m: float) -> list[np.ndarray]:
-    """Wireframe of a cone, base centre at the origin, apex at (0, 0, height)."""
-    strips = [_circle(radius_m * (1.0 - f), f * height_m) for f in (0.0, 0.25, 0.5, 0.75)]
-    apex = np.array([0.0, 0.0, height_m])
-    for a in np.linspace(0.0, 2.0 * np.pi, 12, endpoint=False):
-        strips.append(np.array([[radius_m * np.cos(a), radius_m * np.sin(a), 0.0], apex]))
-    return strips
-
-
-def _superellipsoid_strips(geometry: ObstacleGeometry) -> list[np.ndarray]:
-    n = SUPERELLIPSOID_LINES
-    lon = np.linspace(0.0, 2.0 * np.pi, WIREFRAME_SEGMENTS + 1)
-    lat = np.linspace(-np.pi / 2.0, np.pi / 2.0, WIREFRAME_SEGMENTS + 1)
-    rings = []
-    for phi in np.linspace(-np.pi / 2.0, np.pi / 2.0, n + 1)[1:-1]:  # parallels
-        rings.append(np.column_stack([np.cos(phi) * np.cos(lon), np.cos(phi) * np.sin(lon), np.full_like(lon, np.sin(phi))]))
-    for lam in np.linspace(0.0, np.pi, n // 2, endpoint=False):  # full meridian circles
-        half = np.column_stack([np.cos(lat) * np.cos(lam), np.cos(lat) * np.sin(lam), np.sin(lat)])
-        other = np.column_stack([np.cos(lat) * np.cos(lam + np.pi), np.cos(lat) * np.sin(lam + np.pi), np.sin(lat)])[::-1]
-        rings.append(np.vstack([half, other]))
-    return [superellipsoid_radial_points(geometry.semi_axes_m, geometry.exponents, d) for d in rings]
-
-
-def obstacle_archetype(geometry: ObstacleGeometry, color: tuple[int, int, int]):
-    """The Rerun archetype of one obstacle's true shape, relative to its anchor (ENU, m)."""
-    wire = rr.components.FillMode.MajorWireframe
-    if geometry.shape is Shape.SPHERE:
-        r = geometry.radius_m
-        return rr.Ellipsoids3D(half_sizes=[[r, r, r]], centers=[[0, 0, 0]], colors=[color], fill_mode=wire)
-    if geometry.shape is Shape.ELLIPSOID:
-        return rr.Ellipsoids3D(half_sizes=[geometry.semi_axes_m], centers=[[0, 0, 0]], colors=[color], fill_mode=wire)
-    if geometry.shape is Shape.CYLINDER:
-        h = geometry.height_m
-        return rr.Cylinders3D(lengths=[h], radii=[geometry.radius_m], centers=[[0, 0, h / 2.0]], colors=[color], fill_mode=wire)
-    if geometry.shape is Shape.CONE:
-        return rr.LineStrips3D(_cone_strips(geometry.radius_m, geometry.height_m), colors=[color])
-    if geometry.shape is Shape.BOX:
-        lx, ly, lz = geometry.size_m
-        return rr.Boxes3D(
-            half_sizes=[[lx / 2.0, ly / 2.0, lz / 2.0]], centers=[[0, 0, lz / 2.0]],
-            rotation_axis_angles=[rr.RotationAxisAngle(axis=[0, 0, 1], radians=geometry.yaw_rad)],
-            colors=[color], fill_mode=wire,
-        )
-    if geometry.shape is Shape.SUPERELLIPSOID:
-        return rr.LineStrips3D(_superellipsoid_strips(geometry), colors=[color])
-    raise ValueError(f"no drawing for obstacle shape {geometry.shape}")
-
-
-def _airframe_strips() -> list[np.ndarray]:
-    """Body axes x forward, y left, z up: fuselage, wing, tailplane and fin (fin shows 'up')."""
-    L = BODY_LENGTH_M
-    return [
-        np.array([[-0.5 * L, 0, 0], [0.5 * L, 0, 0]]),
-        np.array([[0.05 * L, -0.6 * L, 0], [0.05 * L, 0.6 * L, 0]]),
-        np.array([[-0.45 * L, -0.2 * L, 0], [-0.45 * L, 0.2 * L, 0]]),
-        np.array([[-0.45 * L, 0, 0], [-0.5 * L, 0, 0.25 * L]]),
-    ]
-
-
 def attitude_quaternions_xyzw(attitude_rad: np.ndarray) -> np.ndarray:
     """Body→ENU rotations of (roll, pitch, yaw) rows, as (x, y, z, w) quaternions.
 
@@ -255,12 +190,13 @@ class _Writer:
         self.rec.send_columns(entity, indexes=[rr.TimeColumn(TIMELINE, duration=_durations(time_s))], columns=columns)
         self.rows[entity] = self.rows.get(entity, 0) + int(time_s.size)
 
-    def scalars(self, entity: str, time_s: np.ndarray, values: np.ndarray, name: str, color=None) -> None:
+    def scalars(self, entity: str, time_s: np.ndarray, values: np.ndarray, name: str, color,
+                width: float = 1.5) -> None:
         values = np.asarray(values, dtype=float)
         keep = np.isfinite(values)
         if not keep.any():
             return
-        self.static(entity, rr.SeriesLines(names=[name], colors=None if color is None else [color]))
+        self.static(entity, rr.SeriesLines(names=[name], colors=[color], widths=[width]))
         self.columns(entity, np.asarray(time_s)[keep], rr.Scalars.columns(scalars=values[keep]))
 
 
@@ -283,35 +219,6 @@ def _strips_column(paths: list, time_s: np.ndarray) -> tuple[np.ndarray, object]
     return np.asarray(time_s, dtype=float), rr.LineStrips3D.columns(strips=array).partition(lengths)
 
 
-def build_blueprint() -> rrb.Blueprint:
-    """The default layout: the 3-D world on the left, time series and events on the right."""
-    def series(name: str, *entities: str) -> rrb.TimeSeriesView:
-        return rrb.TimeSeriesView(origin="plots", contents=[f"{e}/**" for e in entities], name=name)
-
-    return rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Spatial3DView(origin="world", name="World (ENU)"),
-            rrb.Vertical(
-                rrb.Tabs(
-                    series("Tracking", "plots/standoff_error_m", "plots/height_error_m"),
-                    series("Clearance", "plots/clearance_m"),
-                    series("Flight", "plots/airspeed_mps", "plots/bank_deg", "plots/course_error_deg"),
-                ),
-                rrb.Tabs(
-                    series("IFDS ρ0", "plots/rho0"),
-                    series("IFDS σ0", "plots/sigma0"),
-                    series("IFDS θ", "plots/theta_deg"),
-                    series("Planner ms", "plots/planner_ms"),
-                    series("Turn guard", "plots/turn_guard"),
-                ),
-                rrb.TextLogView(origin="events", name="Events"),
-            ),
-            column_shares=[3, 2],
-        ),
-        collapse_panels=False,
-    )
-
-
 def write_recording(
     result: RunResult,
     path: Path,
@@ -319,6 +226,8 @@ def write_recording(
     log_rate_hz: float = 20.0,
     standoff_radius_m: float,
     standoff_height_m: float,
+    safety_margin_m: float | None = None,
+    expect: Expectations | None = None,
 ) -> RecordingStats:
     """Write the recording of one run to ``path`` (an ``.rrd`` file; parents are created).
 
@@ -330,6 +239,10 @@ def write_recording(
         one row per planning cycle.
     standoff_radius_m, standoff_height_m : r_d and h* of the scenario's planner, for the
         standoff and height error series.
+    safety_margin_m : the planner's safety margin, drawn as a line on the clearance plot (none
+        when None).
+    expect : the scenario's ``[expect]`` bounds; those on clearance, standoff and height error
+        are drawn as lines on their plots (none when None).
 
     Returns
     -------
@@ -346,32 +259,43 @@ def write_recording(
     rec = rr.RecordingStream(APP_ID, recording_id=recording_id_for(result), send_properties=False)
     rec.set_log_time_enabled(False)
     rec.set_log_tick_enabled(False)
-    rec.save(path, default_blueprint=build_blueprint())
     w = _Writer(rec)
 
     w.static("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP)
     _write_obstacles(w, result, t_all, idx)
 
-    # UAV pose, trace and body.
+    # UAV pose, traces and body.
     uav_p = np.asarray(veh.uav_position_m, dtype=float)
     tgt_p = np.asarray(veh.target_position_m, dtype=float)
-    w.static("world/uav/body", rr.LineStrips3D(_airframe_strips(), colors=[_UAV_COLOR]))
+    w.static("world/uav/body", rr.LineStrips3D(_airframe_strips(), colors=[_BODY_COLOR], radii=[rr.Radius.ui_points(2.5)]))
     w.columns("world/uav", t, rr.Transform3D.columns(
         translation=uav_p[idx], quaternion=attitude_quaternions_xyzw(np.asarray(veh.attitude_rad)[idx])))
     if idx.size >= 2:
-        w.static("world/trace/uav", rr.LineStrips3D([uav_p[idx]], colors=[_UAV_COLOR]))
-        w.static("world/trace/target", rr.LineStrips3D([tgt_p[idx]], colors=[_TARGET_COLOR]))
+        for who, p, color in (("uav", uav_p[idx], _UAV_COLOR), ("target", tgt_p[idx], _TARGET_COLOR)):
+            # The whole path as a faint static layer, and the path flown so far as one segment
+            # per log tick that the blueprint shows up to the time cursor.
+            w.static(f"world/trace/{who}", rr.LineStrips3D([p], colors=[(*color, _FAINT_ALPHA)],
+                                                           radii=[rr.Radius.ui_points(1.0)]))
+            segments = [np.zeros((0, 3))] + [p[i - 1:i + 1] for i in range(1, len(p))]
+            times, column = _strips_column(segments, t)
+            w.columns(f"world/trace/{who}/flown", times, column)
+            w.static(f"world/trace/{who}/flown", rr.LineStrips3D.from_fields(
+                colors=[color], radii=[rr.Radius.ui_points(2.0)]))
+    w.columns("world/follow", t, rr.Transform3D.columns(translation=uav_p[idx]))
     w.columns("world/target/true", t, rr.Points3D.columns(positions=tgt_p[idx]))
-    w.static("world/target/true", rr.Points3D.from_fields(colors=[_TARGET_COLOR], radii=[3.0]))
+    w.static("world/target/true", rr.Points3D.from_fields(colors=[_TARGET_COLOR], radii=[rr.Radius.ui_points(6.0)]))
 
     # Planner-rate entities.
     tp = np.asarray(plan.time_s, dtype=float)
     if tp.size:
         est = np.asarray(plan.target_estimate_m, dtype=float)
         w.columns("world/target/estimate", tp, rr.Points3D.columns(positions=est))
-        w.static("world/target/estimate", rr.Points3D.from_fields(colors=[_ESTIMATE_COLOR], radii=[2.5]))
+        w.static("world/target/estimate", rr.Points3D.from_fields(colors=[_ESTIMATE_COLOR], radii=[rr.Radius.ui_points(5.0)]))
         half, quat = covariance_ellipsoids(np.asarray(plan.target_cov_m2))
-        w.columns("world/target/estimate/covariance", tp, rr.Ellipsoids3D.columns(half_sizes=half, quaternions=quat))
+        # The ellipsoid is centred on the estimate it belongs to (an Ellipsoids3D without a
+        # centre is drawn at the origin of its entity's frame, which here is the world origin).
+        w.columns("world/target/estimate/covariance", tp, rr.Ellipsoids3D.columns(
+            centers=est, half_sizes=half, quaternions=quat))
         w.static("world/target/estimate/covariance", rr.Ellipsoids3D.from_fields(
             colors=[_ESTIMATE_COLOR], fill_mode=rr.components.FillMode.MajorWireframe))
         for entity, paths, color in (("world/target/predicted", plan.predicted_target_m, _ESTIMATE_COLOR),
@@ -379,7 +303,7 @@ def write_recording(
             times, column = _strips_column(paths, tp)
             if column is not None:
                 w.columns(entity, times, column)
-                w.static(entity, rr.LineStrips3D.from_fields(colors=[color]))
+                w.static(entity, rr.LineStrips3D.from_fields(colors=[color], radii=[rr.Radius.ui_points(2.0)]))
         # Guidance arrows start where the UAV was at the cycle (the last tick at or before it).
         at = np.clip(np.searchsorted(t_all, tp, side="right") - 1, 0, max(t_all.size - 1, 0))
         if t_all.size:
@@ -387,9 +311,16 @@ def write_recording(
                 origins=uav_p[at], vectors=GUIDANCE_ARROW_S * np.asarray(plan.guidance_velocity_mps, dtype=float)))
             w.static("world/plan/guidance", rr.Arrows3D.from_fields(colors=[_PLAN_COLOR]))
 
-    _write_series(w, result, t_all, idx, standoff_radius_m, standoff_height_m)
+    nearest_min = _write_series(w, result, t_all, idx, standoff_radius_m, standoff_height_m)
+    _write_bounds(w, t, safety_margin_m, expect)
     _write_events(w, result)
 
+    # The data above waits in the stream's buffer until a sink is set; the blueprint is built
+    # from what was written, so that no view of it is empty.
+    rec.save(path, default_blueprint=build_blueprint(
+        w.rows, span_s=(float(t_all[0]), float(t_all[-1])) if t_all.size else None,
+        y_ranges=_initial_y_ranges(standoff_radius_m, safety_margin_m, expect, nearest_min),
+        overview_points_m=np.vstack([uav_p, tgt_p]) if t_all.size else None))
     rec.flush()
     rec.disconnect()
     return RecordingStats(path=path, rows_per_entity=dict(w.rows), seconds=time.perf_counter() - started)
@@ -425,16 +356,20 @@ def _write_obstacles(w: _Writer, result: RunResult, t_all: np.ndarray, idx: np.n
         w.rec.reset_time()
 
 
-def _write_series(w: _Writer, result: RunResult, t_all, idx, standoff_radius_m, standoff_height_m) -> None:
+def _write_series(w: _Writer, result: RunResult, t_all, idx, standoff_radius_m, standoff_height_m) -> float | None:
+    """Write the plots; returns the smallest logged nearest-obstacle clearance (None if none)."""
     veh, plan = result.vehicle, result.planner
     t = t_all[idx]
     uav_p = np.asarray(veh.uav_position_m, dtype=float)[idx]
     tgt_p = np.asarray(veh.target_position_m, dtype=float)[idx]
     horiz = np.hypot(uav_p[:, 0] - tgt_p[:, 0], uav_p[:, 1] - tgt_p[:, 1])
-    w.scalars("plots/standoff_error_m", t, horiz - standoff_radius_m, "standoff error (m)")
-    w.scalars("plots/height_error_m", t, (uav_p[:, 2] - tgt_p[:, 2]) - standoff_height_m, "height error (m)")
-    w.scalars("plots/airspeed_mps", t, np.asarray(veh.airspeed_mps, dtype=float)[idx], "airspeed (m/s)")
-    w.scalars("plots/bank_deg", t, np.degrees(np.asarray(veh.attitude_rad, dtype=float)[idx, 0]), "bank (deg)")
+    w.scalars("plots/standoff_error_m", t, horiz - standoff_radius_m, "standoff error (m)", layout.STANDOFF_COLOR)
+    w.scalars("plots/height_error_m", t, (uav_p[:, 2] - tgt_p[:, 2]) - standoff_height_m, "height error (m)",
+              layout.HEIGHT_COLOR)
+    w.scalars("plots/airspeed_mps", t, np.asarray(veh.airspeed_mps, dtype=float)[idx], "airspeed (m/s)",
+              layout.AIRSPEED_COLOR)
+    w.scalars("plots/bank_deg", t, np.degrees(np.asarray(veh.attitude_rad, dtype=float)[idx, 0]), "bank (°)",
+              layout.BANK_COLOR)
 
     tp = np.asarray(plan.time_s, dtype=float)
     if tp.size and t.size:
@@ -442,30 +377,81 @@ def _write_series(w: _Writer, result: RunResult, t_all, idx, standoff_radius_m, 
         k = np.searchsorted(tp, t, side="right") - 1
         cmd = np.where(k >= 0, np.asarray(plan.course_cmd_rad, dtype=float)[np.clip(k, 0, None)], np.nan)
         err = (cmd - np.asarray(veh.course_rad, dtype=float)[idx] + np.pi) % (2.0 * np.pi) - np.pi
-        w.scalars("plots/course_error_deg", t, np.degrees(err), "course cmd − course (deg)")
+        w.scalars("plots/course_error_deg", t, np.degrees(err), "course cmd − course (°)", layout.COURSE_COLOR)
 
+    color_of = {o.name: layout.obstacle_color(i) for i, o in enumerate(result.obstacles)}
     if result.obstacles and idx.size:
         clear = np.vstack([np.asarray(o.clearance_m, dtype=float) for o in result.obstacles])
         with np.errstate(invalid="ignore"):
             nearest = np.fmin.reduce(clear, axis=0)
-        w.scalars("plots/clearance_m/nearest", t, _bin_min(nearest, idx), "nearest (m)", (0, 0, 0))
+        w.scalars("plots/clearance_m/nearest", t, _bin_min(nearest, idx), "nearest (m)", layout.NEAREST_COLOR, 3.0)
         for o, row in zip(result.obstacles, clear):
-            w.scalars(f"plots/clearance_m/{o.name}", t, _bin_min(row, idx), f"{o.name} (m)")
+            w.scalars(f"plots/clearance_m/{o.name}", t, _bin_min(row, idx), f"{o.name} (m)", color_of[o.name])
 
     coeff = np.asarray(plan.coefficients, dtype=float)
     if tp.size and coeff.ndim == 3:
         for j, name in enumerate(plan.obstacle_names):
-            w.scalars(f"plots/rho0/{name}", tp, coeff[:, j, 0], f"ρ0 {name}")
-            w.scalars(f"plots/sigma0/{name}", tp, coeff[:, j, 1], f"σ0 {name}")
-            w.scalars(f"plots/theta_deg/{name}", tp, np.degrees(coeff[:, j, 2]), f"θ {name} (deg)")
-    w.scalars("plots/planner_ms", tp, np.asarray(plan.planner_ms, dtype=float), "planner (ms)")
+            color = color_of.get(name, layout.obstacle_color(j))
+            w.scalars(f"plots/rho0/{name}", tp, coeff[:, j, 0], f"ρ0 {name}", color)
+            w.scalars(f"plots/sigma0/{name}", tp, coeff[:, j, 1], f"σ0 {name}", color)
+            w.scalars(f"plots/theta_deg/{name}", tp, np.degrees(coeff[:, j, 2]), f"θ {name} (°)", color)
+    w.scalars("plots/planner_ms", tp, np.asarray(plan.planner_ms, dtype=float), "planner (ms)", layout.PLANNER_MS_COLOR)
     if tp.size and plan.escape_turn is not None and np.any(plan.escape_turn):
         w.scalars("plots/turn_guard", tp, np.asarray(plan.escape_turn, dtype=float),
-                  "escape turn (+1 left, -1 right)")
+                  "escape turn (+1 left, −1 right)", layout.TURN_GUARD_COLOR)
+    if result.obstacles and idx.size and np.isfinite(nearest).any():
+        return float(np.nanmin(nearest))
+    return None
+
+
+def _initial_y_ranges(standoff_radius_m: float, safety_margin_m: float | None, expect: Expectations | None,
+                      nearest_min_m: float | None) -> dict[str, tuple[float, float]]:
+    """Value ranges the clearance and standoff plots open with: near the bounds, where the run is
+    judged, rather than the kilometre-wide approach (the viewer zooms out on request)."""
+    limits = [b for b in (safety_margin_m, expect and expect.min_clearance_m) if b]
+    top = max([CLEARANCE_VIEW_MIN_M] + [4.0 * b for b in limits])
+    low = min(0.0, nearest_min_m if nearest_min_m is not None else 0.0)
+    ranges = {"plots/clearance_m": (low - 0.05 * top, top)}
+    standoff = [b for b in (expect and expect.standoff_error_rms_m, expect and expect.standoff_error_max_m) if b]
+    half = max([standoff_radius_m] + [2.0 * b for b in standoff])
+    ranges["plots/standoff_error_m"] = (-half, half)
+    return ranges
+
+
+def _write_bounds(w: _Writer, t: np.ndarray, safety_margin_m: float | None, expect: Expectations | None) -> None:
+    """Horizontal lines where a plot has a bound: the planner's safety margin and the
+    ``[expect]`` bounds.  Standoff and height bounds are on |error| after ``settle_s`` (as the
+    metrics score them), so they are drawn at ± the bound from that time."""
+    if t.size < 2:
+        return
+
+    def line(entity: str, value: float, name: str, color, start_s: float = float(t[0])) -> None:
+        if start_s < t[-1]:
+            w.scalars(entity, np.array([start_s, t[-1]]), np.array([value, value]), name, color, 1.0)
+
+    if "plots/clearance_m/nearest" in w.rows:
+        if safety_margin_m is not None:
+            line("plots/clearance_m/bounds/safety_margin", safety_margin_m, f"safety margin {safety_margin_m:g} m",
+                 layout.MARGIN_COLOR)
+        if expect is not None and expect.min_clearance_m is not None:
+            line("plots/clearance_m/bounds/expect_min", expect.min_clearance_m,
+                 f"[expect] min {expect.min_clearance_m:g} m", layout.BOUND_COLOR)
+    if expect is None:
+        return
+    scored_from = max(float(t[0]), expect.settle_s or 0.0)
+    for plot, key, label in (("standoff_error_m", "standoff_error_max_m", "max"),
+                             ("standoff_error_m", "standoff_error_rms_m", "rms"),
+                             ("height_error_m", "height_error_rms_m", "rms")):
+        bound = getattr(expect, key)
+        if bound is None or f"plots/{plot}" not in w.rows:
+            continue
+        for sign, side in ((1.0, "hi"), (-1.0, "lo")):
+            line(f"plots/{plot}/bounds/{label}_{side}", sign * bound, f"[expect] {label} ±{bound:g} m",
+                 layout.BOUND_COLOR if label == "rms" else layout.MARGIN_COLOR, scored_from)
 
 
 def _write_events(w: _Writer, result: RunResult) -> None:
-    events = sorted(result.events, key=lambda e: e.time_s)
+    events = merge_events(result.events)
     if not events:
         return
     levels = []
@@ -475,9 +461,5 @@ def _write_events(w: _Writer, result: RunResult) -> None:
             level = rr.TextLogLevel.ERROR
         levels.append(level)
     w.columns("events", np.array([e.time_s for e in events]), rr.TextLog.columns(
-        text=[f"[{e.kind.value}] {e.message}" for e in events], level=levels))
+        text=[e.text() for e in events], level=levels))
 
-
-# --------------------------------------------------------------------------------------------
-# Viewing and cost
-# --------------------------------------------------------------------------------------------

@@ -124,7 +124,7 @@ def test_importing_the_planner_loads_none_of_them():
 #: Each outside dependency and the modules (or packages, by prefix) allowed to import it.
 OWNERS = {
     "jsbsim": ("flowtrack.sim.vehicles.jsbsim_fdm",),
-    "rerun": ("flowtrack.sim.recording",),
+    "rerun": ("flowtrack.sim.recording", "flowtrack.sim.recording_layout", "flowtrack.sim.recording_shapes"),
     "pyarrow": ("flowtrack.sim.recording",),
     # the scenario schema, the aircraft-data schema, and TOML literals of --set/--grid values
     "tomllib": ("flowtrack.sim.scenario", "flowtrack.sim.vehicles.aircraft_data", "flowtrack.sim.overrides"),

@@ -13,7 +13,8 @@ from rerun.chunk import RrdReader
 
 from flowtrack.planner.surrogate import superellipsoid_radial_points
 from flowtrack.planner.types import ObstacleGeometry, Shape
-from flowtrack.sim import recording, view
+from flowtrack.sim import recording, recording_layout, view
+from flowtrack.sim.scenario_types import Expectations
 from flowtrack.sim.results import (
     Event, EventKind, Metrics, ObstacleTrack, PlannerHistory, RunResult, Termination, VehicleHistory,
 )
@@ -511,5 +512,202 @@ def test_turn_guard_escapes_are_plotted_and_logged(tmp_path):
     texts = [t[0] for t in rb.column("TextLog:text").to_pylist()]
     levels = [lv[0] for lv in rb.column("TextLog:level").to_pylist()]
     guard = [(t, lv) for t, lv in zip(texts, levels) if t.startswith("[turn-guard]")]
-    assert len(guard) == sum(e.kind is EventKind.TURN_GUARD for e in result.events) >= 1
+    merged = [m for m in recording_layout.merge_events(result.events) if m.kind is EventKind.TURN_GUARD]
+    assert len(guard) == len(merged) >= 1
+    assert sum(m.count for m in merged) == sum(e.kind is EventKind.TURN_GUARD for e in result.events)
     assert all(lv == "WARN" for _, lv in guard)
+    assert "Turn guard" in {name for _, name, _, _ in blueprint_views(path)}
+
+
+# --------------------------------------------------------------------------------------------
+# Readability: covariance placement, colours, bound lines, growing traces, events, no empty views
+# --------------------------------------------------------------------------------------------
+
+def blueprint_views(path: Path) -> list[tuple[str, str, str, list[str]]]:
+    """(kind, name, origin, content queries) of every view in the recording's blueprint."""
+    reader = RrdReader(path)
+    info: dict[str, dict] = {}
+    for c in reader.stream(store=reader.blueprints()[0]):
+        parts = c.entity_path.strip("/").split("/")
+        if parts[0] != "view":
+            continue
+        rb = c.to_record_batch()
+        entry = info.setdefault(parts[1], {"queries": []})
+        if "ViewBlueprint:class_identifier" in rb.schema.names:
+            entry["kind"] = rb.column("ViewBlueprint:class_identifier").to_pylist()[-1][0]
+            entry["name"] = rb.column("ViewBlueprint:display_name").to_pylist()[-1][0]
+            entry["origin"] = rb.column("ViewBlueprint:space_origin").to_pylist()[-1][0]
+        if "ViewContents:query" in rb.schema.names:
+            entry["queries"] += rb.column("ViewContents:query").to_pylist()[-1]
+    return [(v["kind"], v["name"], v["origin"], v["queries"]) for v in info.values()]
+
+
+def column_rows(chunks, column: str) -> tuple[np.ndarray, list]:
+    """(times_s, rows) of one component column of a temporal entity, sorted by time."""
+    ts, rows = [], []
+    for c in chunks:
+        if c.is_static:
+            continue
+        rb = c.to_record_batch()
+        ts += list(rb.column(recording.TIMELINE).cast(pa.int64()).to_numpy() * 1e-9)
+        rows += rb.column(column).to_pylist()
+    order = np.argsort(ts)
+    return np.asarray(ts)[order], [rows[i] for i in order]
+
+
+def test_covariance_ellipsoid_is_centred_on_the_estimate(written):
+    result, _, _, chunks = written
+    t_est, est = column_rows(chunks["/world/target/estimate"], "Points3D:positions")
+    t_cov, centres = column_rows(chunks["/world/target/estimate/covariance"], "Ellipsoids3D:centers")
+    np.testing.assert_allclose(t_cov, t_est, atol=TIME_TOL_S)
+    m = len(t_est)
+    for k in (0, m // 3, m // 2, m - 1):
+        np.testing.assert_allclose(centres[k][0], est[k][0], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(centres[k][0], result.planner.target_estimate_m[k], atol=1e-4)  # float32
+    # The synthetic target moves 2 m/s east: by the end the estimate is far from the origin,
+    # so a centre left at the origin would fail here.
+    assert np.linalg.norm(centres[-1][0]) > 30.0
+
+
+def _color_rgba(packed: int) -> tuple[int, int, int, int]:
+    return (packed >> 24) & 0xFF, (packed >> 16) & 0xFF, (packed >> 8) & 0xFF, packed & 0xFF
+
+
+@pytest.fixture(scope="module")
+def written_with_bounds(tmp_path_factory):
+    result = make_result()
+    path = tmp_path_factory.mktemp("rec") / "run.rrd"
+    expect = Expectations(min_clearance_m=15.0, settle_s=5.0, standoff_error_rms_m=30.0, height_error_rms_m=8.0)
+    write(result, path, safety_margin_m=10.0, expect=expect)
+    return result, path, expect, read_chunks(path)
+
+
+def test_every_series_has_a_visible_colour(written_with_bounds):
+    _, _, _, chunks = written_with_bounds
+    plots = [e for e in chunks if e.startswith("/plots/")]
+    assert len(plots) > 20
+    for entity in plots:
+        static = [c for c in chunks[entity] if c.is_static]
+        assert static, entity
+        rb = static[0].to_record_batch()
+        assert "SeriesLines:colors" in rb.schema.names, entity
+        rgba = _color_rgba(rb.column("SeriesLines:colors").to_pylist()[0][0])
+        # On the viewer's dark theme a colour darker than this cannot be told from the background.
+        assert recording_layout.luminance(rgba) > 0.15, (entity, rgba)
+        assert rgba[3] == 255, entity
+
+
+def test_luminance_orders_black_grey_white():
+    assert recording_layout.luminance((0, 0, 0)) == 0.0
+    assert recording_layout.luminance((255, 255, 255)) == pytest.approx(1.0)
+    assert 0.0 < recording_layout.luminance((40, 40, 40)) < 0.05
+
+
+def test_bound_lines_sit_at_the_margin_and_the_expect_bounds(written_with_bounds):
+    result, _, expect, chunks = written_with_bounds
+    t_end = result.vehicle.time_s[recording.decimation_indices(result.vehicle.time_s, 20.0)][-1]
+    cases = {
+        "/plots/clearance_m/bounds/safety_margin": (10.0, 0.0),
+        "/plots/clearance_m/bounds/expect_min": (15.0, 0.0),
+        "/plots/standoff_error_m/bounds/rms_hi": (30.0, expect.settle_s),
+        "/plots/standoff_error_m/bounds/rms_lo": (-30.0, expect.settle_s),
+        "/plots/height_error_m/bounds/rms_hi": (8.0, expect.settle_s),
+        "/plots/height_error_m/bounds/rms_lo": (-8.0, expect.settle_s),
+    }
+    for entity, (value, start) in cases.items():
+        t, v = scalar_values(chunks[entity])
+        np.testing.assert_allclose(v, value, err_msg=entity)
+        np.testing.assert_allclose(t, [start, t_end], atol=TIME_TOL_S, err_msg=entity)
+    # No bound that the scenario did not set.
+    assert "/plots/standoff_error_m/bounds/max_hi" not in chunks
+
+
+def test_without_bounds_no_bound_lines(written):
+    _, _, _, chunks = written
+    assert not [e for e in chunks if "/bounds/" in e]
+
+
+def test_flown_trace_grows_one_segment_per_log_tick(written):
+    result, path, _, chunks = written
+    idx = recording.decimation_indices(result.vehicle.time_s, 20.0)
+    p = result.vehicle.uav_position_m[idx]
+    t, rows = column_rows(chunks["/world/trace/uav/flown"], "LineStrips3D:strips")
+    np.testing.assert_allclose(t, result.vehicle.time_s[idx], atol=TIME_TOL_S)
+    assert rows[0] == []
+    for k in (1, len(rows) // 2, len(rows) - 1):
+        np.testing.assert_allclose(np.asarray(rows[k][0]), p[k - 1:k + 1], rtol=1e-6)
+    # The full path stays as a static layer, and the blueprint shows every flown segment up to
+    # the cursor (a visible time range override on the flown entity in the 3-D views).
+    assert all(c.is_static for c in chunks["/world/trace/uav"])
+    reader = RrdReader(path)
+    overrides = [c.entity_path for c in reader.stream(store=reader.blueprints()[0])
+                 if "VisibleTimeRanges:ranges" in c.to_record_batch().schema.names]
+    assert any(o.endswith("/overrides/world/trace/uav/flown/visualizers") for o in overrides)
+
+
+def test_follow_frame_is_the_uav_position_without_rotation(written):
+    result, _, _, chunks = written
+    idx = recording.decimation_indices(result.vehicle.time_s, 20.0)
+    _, tr = column_rows(chunks["/world/follow"], "Transform3D:translation")
+    np.testing.assert_allclose(np.asarray(tr)[:, 0], result.vehicle.uav_position_m[idx], atol=1e-4)
+    rb = next(c for c in chunks["/world/follow"] if not c.is_static).to_record_batch()
+    assert "Transform3D:quaternion" not in rb.schema.names
+
+
+def test_merge_events_turns_a_lasting_saturation_into_one_event():
+    per_cycle = [Event(10.0 + 0.1 * k, EventKind.SATURATION, "limit saturated: turn") for k in range(30)]
+    later = [Event(30.0, EventKind.SATURATION, "limit saturated: turn")]
+    other = [Event(11.0, EventKind.POPUP_APPEARS, "sam appears"),
+             Event(12.0, EventKind.SATURATION, "limit saturated: throttle")]
+    ends = [Event(40.0, EventKind.TERMINATION, "stall"), Event(40.0, EventKind.TERMINATION, "stall")]
+    merged = recording_layout.merge_events(list(reversed(per_cycle + later + other + ends)))
+    turn = [m for m in merged if m.message == "limit saturated: turn"]
+    assert [(m.time_s, m.count) for m in turn] == [(10.0, 30), (30.0, 1)]
+    assert turn[0].duration_s == pytest.approx(2.9)
+    assert turn[1].duration_s == 0.0
+    assert "30× over 2.9 s" in turn[0].text() and turn[1].text() == "[saturation] limit saturated: turn"
+    # Other kinds and other limits stay separate; terminations are never merged.
+    assert sum(m.kind is EventKind.SATURATION for m in merged) == 3
+    assert sum(m.kind is EventKind.TERMINATION for m in merged) == 2
+    assert [m.time_s for m in merged] == sorted(m.time_s for m in merged)
+    with pytest.raises(ValueError):
+        recording_layout.merge_events(per_cycle, gap_s=-1.0)
+
+
+def test_recorded_events_are_merged_with_their_duration(tmp_path):
+    base = make_result(duration_s=5.0)
+    sat = tuple(Event(1.0 + 0.1 * k, EventKind.SATURATION, "limit saturated: turn") for k in range(20))
+    result = RunResult(base.scenario_name, base.model, base.seed, base.termination, "", base.metrics, (),
+                       base.vehicle, base.planner, base.obstacles, sat)
+    chunks = read_chunks(write(result, tmp_path / "run.rrd").path)
+    t, texts = column_rows(chunks["/events"], "TextLog:text")
+    assert len(texts) == 1 and t[0] == pytest.approx(1.0)
+    assert texts[0][0] == "[saturation] limit saturated: turn (20× over 1.9 s)"
+
+
+def test_no_view_is_empty_and_the_idle_turn_guard_has_no_tab(written):
+    result, path, _, chunks = written
+    assert result.planner.escape_turn is None  # the guard never acted in this run
+    views = blueprint_views(path)
+    names = {name for _, name, _, _ in views}
+    assert "Turn guard" not in names
+    assert {"Follow UAV", "Whole run", "Standoff error (m)", "Height error (m)", "Clearance (m)", "Airspeed (m/s)",
+            "Bank (°)", "Course error (°)", "Events"} <= names
+    for kind, name, origin, queries in views:
+        assert queries, name
+        for q in queries:
+            prefix = "/" + q.replace("$origin", origin.strip("/")).strip("/").removesuffix("/**")
+            assert any(e == prefix or e.startswith(prefix + "/") for e in chunks), (name, q)
+
+
+def test_a_run_without_obstacles_has_no_clearance_or_ifds_views(tmp_path):
+    base = make_result(duration_s=3.0)
+    plan = base.planner
+    bare = PlannerHistory(**{**{f: getattr(plan, f) for f in plan.__slots__},
+                             "coefficients": np.zeros((plan.time_s.size, 0, 3)), "obstacle_names": ()})
+    result = RunResult(base.scenario_name, base.model, base.seed, base.termination, "", base.metrics, (),
+                       base.vehicle, bare, (), base.events)
+    path = write(result, tmp_path / "run.rrd").path
+    names = {name for _, name, _, _ in blueprint_views(path)}
+    assert "Clearance (m)" not in names and not any(n.startswith("IFDS") for n in names)
+    assert "Standoff error (m)" in names
