@@ -1,4 +1,7 @@
-"""Rerun recordings of a run: the one module of flowtrack that imports ``rerun``.
+"""Rerun recordings of a run: what is written (``recording_layout`` says how it is shown).
+
+With ``recording_layout`` and ``recording_shapes`` this is the only code of flowtrack that
+imports ``rerun``.
 
 A finished :class:`flowtrack.sim.results.RunResult` is turned into one ``.rrd`` file that shows the run in
 3-D and over time on the ``sim_time`` timeline (a duration, seconds of simulated time).  Nothing
@@ -14,15 +17,18 @@ Entity tree (all positions ENU, metres; see docs/recording.md for what each one 
                                     their appear time, cleared when they disappear)
     world/uav                       Transform3D: position and attitude (roll, pitch, yaw)
     world/uav/body                  small airframe wireframe in body axes (static)
-    world/trace/uav, …/target       the whole flown path of UAV and target (static line strips)
+    world/follow                    Transform3D: UAV position only (frame of the follow view)
+    world/trace/uav, …/target       the whole path of UAV and target (faint static line strips)
+    world/trace/uav/flown, …        one segment per log tick, shown up to the time cursor
     world/target/true               true target position
     world/target/estimate           EKF estimate (planner rate)
-    world/target/estimate/covariance  3-σ covariance ellipsoid of the EKF position
+    world/target/estimate/covariance  3-σ covariance ellipsoid of the EKF position, at the estimate
     world/target/predicted          EKF-predicted target path of each planning cycle
     world/plan/path                 planned UAV path of each planning cycle
     world/plan/guidance             guidance velocity at the UAV (Arrows3D, planner rate)
     plots/...                       Scalars time series (SeriesLines styling static)
-    events                          TextLog of result.events
+    plots/<plot>/bounds/...         bound lines: safety margin, [expect] bounds
+    events                          TextLog of result.events, runs of one event merged
 
 Vehicle-rate data is decimated to ``log_rate_hz`` (the first tick of every ``1/log_rate_hz``
 bin; clearance keeps the bin minimum so a near miss is never decimated away); planner-rate data
@@ -384,7 +390,7 @@ def _write_series(w: _Writer, result: RunResult, t_all, idx, standoff_radius_m, 
         clear = np.vstack([np.asarray(o.clearance_m, dtype=float) for o in result.obstacles])
         with np.errstate(invalid="ignore"):
             nearest = np.fmin.reduce(clear, axis=0)
-        w.scalars("plots/clearance_m/nearest", t, _bin_min(nearest, idx), "nearest (m)", layout.NEAREST_COLOR, 3.0)
+        w.scalars("plots/clearance_m/nearest", t, _bin_min(nearest, idx), "nearest (m)", layout.NEAREST_COLOR, 5.0)
         for o, row in zip(result.obstacles, clear):
             w.scalars(f"plots/clearance_m/{o.name}", t, _bin_min(row, idx), f"{o.name} (m)", color_of[o.name])
 
