@@ -124,7 +124,7 @@ def test_importing_the_planner_loads_none_of_them():
 #: Each outside dependency and the modules (or packages, by prefix) allowed to import it.
 OWNERS = {
     "jsbsim": ("flowtrack.sim.vehicles.jsbsim_fdm",),
-    "rerun": ("flowtrack.sim.recording",),
+    "rerun": ("flowtrack.sim.recording", "flowtrack.sim.recording_layout", "flowtrack.sim.recording_shapes"),
     "pyarrow": ("flowtrack.sim.recording",),
     # the scenario schema, the aircraft-data schema, TOML literals of --set/--grid values, and the
     # pytest plugin telling scenario files from other TOML files
