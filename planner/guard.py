@@ -42,14 +42,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
-from flowtrack.planner.ifds import _gamma_normal, modulated_velocity
+from flowtrack.planner.ifds_fast import gamma_normal_at, modulate_point, obstacle_at, obstacle_set
 from flowtrack.planner.lgvf import lgvf_kernel
 from flowtrack.planner.rollout import vehicle_step
-from flowtrack.planner.types import EscapeTurn, Fluid, UavLimits
+from flowtrack.planner.types import EscapeTurn, Fluid, LgvfParams, ObstacleSet, StepLimits, UavLimits
 
 # The kernels compare plain ints (numba freezes module globals): the values of flowtrack.planner.types.Fluid.
 FLUID_SINK = int(Fluid.SINK)
@@ -68,14 +69,17 @@ GRAZE_FRACTION = 0.25
 
 
 @njit(cache=True)
-def _margin(p, centers, axes, exps, yaw, active):
+def _margin(x, y, z, centers, obs):
     """min_i a_i log Γ_i / (2 max exponent_i) over the active obstacles (+inf if none), m;
-    a_i the smallest semi-axis."""
+    a_i the smallest semi-axis; obstacle i centred at ``centers[i]``."""
     m = np.inf
+    exps = obs.exps
+    axes = obs.axes
     for i in range(centers.shape[0]):
-        if not active[i]:
+        if not obs.active[i]:
             continue
-        lg = _gamma_normal(p, centers[i], axes[i], exps[i], yaw[i])[0]
+        lg = gamma_normal_at(x, y, z, obstacle_at(obs, i, centers[i, 0], centers[i, 1],
+                                                  centers[i, 2]))[0]
         e = 2.0 * max(exps[i, 0], max(exps[i, 1], exps[i, 2]))
         v = lg / e * min(axes[i, 0], min(axes[i, 1], axes[i, 2]))
         if v < m:
@@ -83,11 +87,32 @@ def _margin(p, centers, axes, exps, yaw, active):
     return m
 
 
+class GuardScratch(NamedTuple):
+    """Per-call scratch of the guard kernels for K obstacles: centres at t_j (K, 3), the
+    coefficients split as (K,) columns (ρ0, σ0, cos θ, sin θ), and ū_i, Γ_i, ω̃_i."""
+
+    centers: np.ndarray
+    rho0: np.ndarray
+    sigma0: np.ndarray
+    ct: np.ndarray
+    st: np.ndarray
+    per: np.ndarray
+    gam: np.ndarray
+    omega: np.ndarray
+
+
+def guard_scratch(coeffs: np.ndarray) -> GuardScratch:
+    """Scratch for the (K, 3) coefficients (ρ0, σ0, θ)."""
+    coeffs = np.asarray(coeffs, float).reshape(-1, 3)
+    K = coeffs.shape[0]
+    return GuardScratch(np.zeros((K, 3)), np.ascontiguousarray(coeffs[:, 0]),
+                        np.ascontiguousarray(coeffs[:, 1]), np.cos(coeffs[:, 2]),
+                        np.sin(coeffs[:, 2]), np.zeros((K, 3)), np.zeros(K), np.zeros(K))
+
+
 @njit(cache=True)
-def rollout_margin(p0, course0, climb0, turn_sign, turn_steps, n_steps, dt, V0, dpsi_max,
-                   gam_climb, gam_dive, h_min, h_max, fluid, tpos, tvel, r_d, h_star, H_s,
-                   tan_gc, orbit_sign, centers0, axes, exps, yaw, vel, coeffs, active,
-                   centers, u):
+def rollout_margin(p0, course0, climb0, turn_sign, turn_steps, n_steps, fluid, tpos, tvel, lim,
+                   lgvf, obs, s):
     """Minimum margin along one rollout (see the module docstring).
 
     Parameters
@@ -95,86 +120,90 @@ def rollout_margin(p0, course0, climb0, turn_sign, turn_steps, n_steps, dt, V0, 
     p0 : (3,) m ENU; course0, climb0 : rad — the UAV now.
     turn_sign : +1 (left, course increasing), -1 (right) or 0; turn_steps : steps of full-rate
         turn before the flow is followed.
-    n_steps, dt : rollout length and step (s); V0 : m/s; dpsi_max : rad per step;
-    gam_climb, gam_dive : rad (> 0); h_min, h_max : m.
+    n_steps : rollout length; lim : StepLimits (the step is lim.dt s).
     fluid : FLUID_SINK or FLUID_LGVF; tpos, tvel : (≥ n_steps + 1, 3) predicted target (or the
-        goal in row 0 for the sink); r_d, h_star, H_s, tan_gc, orbit_sign : LGVF parameters.
-    centers0, axes, exps, yaw, vel, coeffs, active : the obstacles now (centres move as c + v t).
-    centers (K, 3), u (3,) : scratch.
+        goal in row 0 for the sink); lgvf : LgvfParams.
+    obs : ObstacleSet, the obstacles now (centres move as c + v t); s : GuardScratch.
 
     Returns
     -------
     float — the minimum margin over rows 1..n_steps (> 0: the rollout stays outside).
     """
-    K = centers0.shape[0]
-    p = p0.copy()
+    K = obs.centers.shape[0]
+    x = p0[0]
+    y = p0[1]
+    z = p0[2]
     psi = course0
     gmm = climb0
+    V0 = lim.V0
+    dt = lim.dt
     step = V0 * dt
     worst = np.inf
+    centers = s.centers
     for i in range(K):
         for k in range(3):
-            centers[i, k] = centers0[i, k]
+            centers[i, k] = obs.centers[i, k]
     for j in range(n_steps):
         # centers holds the obstacles at t_j = j·dt here, and at t_(j+1) after the step.
         if fluid == FLUID_SINK:
-            g0 = tpos[0, 0] - p[0]
-            g1 = tpos[0, 1] - p[1]
-            g2 = tpos[0, 2] - p[2]
+            g0 = tpos[0, 0] - x
+            g1 = tpos[0, 1] - y
+            g2 = tpos[0, 2] - z
             dist = math.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
             if dist < step:
                 break  # reached the goal
-            u[0] = V0 * g0 / dist
-            u[1] = V0 * g1 / dist
-            u[2] = V0 * g2 / dist
-            tp = tpos[0]
+            ux = V0 * g0 / dist
+            uy = V0 * g1 / dist
+            uz = V0 * g2 / dist
+            r = 0
         else:
-            ux, uy, uz = lgvf_kernel(p[0], p[1], p[2], tpos[j, 0], tpos[j, 1], tpos[j, 2],
-                                     tvel[j, 0], tvel[j, 1], tvel[j, 2], r_d, h_star, H_s,
-                                     tan_gc, V0, orbit_sign)
-            u[0] = ux
-            u[1] = uy
-            u[2] = uz
-            tp = tpos[j]
-        ub = modulated_velocity(p, u, tp, centers, axes, exps, yaw, vel, coeffs, active)
-        psi, gmm = vehicle_step(p, psi, gmm, ub, turn_sign if j < turn_steps else 0.0, V0,
-                                dpsi_max, gam_climb, gam_dive, h_min, h_max, step)
+            ux, uy, uz = lgvf_kernel(x, y, z, tpos[j, 0], tpos[j, 1], tpos[j, 2],
+                                     tvel[j, 0], tvel[j, 1], tvel[j, 2], lgvf.r_d, lgvf.h_star,
+                                     lgvf.H_s, lgvf.tan_gc, V0, lgvf.orbit_sign)
+            r = j
+        bx, by, bz = modulate_point(x, y, z, ux, uy, uz, tpos[r, 0], tpos[r, 1], tpos[r, 2],
+                                    centers, obs, s.rho0, s.sigma0, s.ct, s.st, s.per, s.gam,
+                                    s.omega)
+        x, y, z, psi, gmm = vehicle_step(x, y, z, psi, gmm, bx, by, bz,
+                                         turn_sign if j < turn_steps else 0.0, lim)
         t1 = (j + 1) * dt
         for i in range(K):
             for k in range(3):
-                centers[i, k] = centers0[i, k] + vel[i, k] * t1
-        m = _margin(p, centers, axes, exps, yaw, active)
+                centers[i, k] = obs.centers[i, k] + obs.vel[i, k] * t1
+        m = _margin(x, y, z, centers, obs)
         if m < worst:
             worst = m
     return worst
 
 
 @njit(cache=True)
-def guard_choose(p0, course0, climb0, prev_sign, n_steps, dt, V0, dpsi_max, gam_climb,
-                 gam_dive, h_min, h_max, fluid, tpos, tvel, r_d, h_star, H_s, tan_gc,
-                 orbit_sign, centers0, axes, exps, yaw, vel, coeffs, active, escape_steps,
-                 tolerance_m):
+def guard_choose(p0, course0, climb0, prev_sign, n_steps, fluid, tpos, tvel, lim, lgvf, obs, s,
+                 escape_steps, tolerance_m):
     """Pick follow-the-flow or an escape turn (module docstring, steps 1-4).
 
     ``prev_sign`` is the side of the last escape (0 if none); ``escape_steps`` (E,) int are the
-    turn lengths tried, in steps of ``dt``; a rollout is clear when its margin exceeds
+    turn lengths tried, in steps of ``lim.dt``; a rollout is clear when its margin exceeds
     −``tolerance_m`` (m).  Other arguments as in :func:`rollout_margin`.
 
     Returns
     -------
     (sign, turn_steps, flow_margin, chosen_margin) — sign 0 means follow the flow.
     """
-    K = centers0.shape[0]
+    K = obs.centers.shape[0]
     # Nothing can be reached within the horizon: no rollout needed.  A surrogate lies within
     # the box of its semi-axes, so its surface is at least ‖P − P_i‖ − ‖(a, b, c)‖ away.
-    reach = V0 * dt * (n_steps + 1)
+    dt = lim.dt
+    reach = lim.V0 * dt * (n_steps + 1)
     near = False
+    c0 = obs.centers
+    axes = obs.axes
+    vel = obs.vel
     for i in range(K):
-        if not active[i]:
+        if not obs.active[i]:
             continue
-        dx = p0[0] - centers0[i, 0]
-        dy = p0[1] - centers0[i, 1]
-        dz = p0[2] - centers0[i, 2]
+        dx = p0[0] - c0[i, 0]
+        dy = p0[1] - c0[i, 1]
+        dz = p0[2] - c0[i, 2]
         size = math.sqrt(axes[i, 0] ** 2 + axes[i, 1] ** 2 + axes[i, 2] ** 2)
         drift = math.sqrt(vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2) * dt * n_steps
         if math.sqrt(dx * dx + dy * dy + dz * dz) - size - drift <= reach:
@@ -182,11 +211,8 @@ def guard_choose(p0, course0, climb0, prev_sign, n_steps, dt, V0, dpsi_max, gam_
             break
     if not near:
         return 0, 0, np.inf, np.inf
-    centers = np.empty((K, 3))
-    u = np.empty(3)
-    flow = rollout_margin(p0, course0, climb0, 0.0, 0, n_steps, dt, V0, dpsi_max, gam_climb,
-                          gam_dive, h_min, h_max, fluid, tpos, tvel, r_d, h_star, H_s, tan_gc,
-                          orbit_sign, centers0, axes, exps, yaw, vel, coeffs, active, centers, u)
+    flow = rollout_margin(p0, course0, climb0, 0.0, 0, n_steps, fluid, tpos, tvel, lim, lgvf, obs,
+                          s)
     if flow > -tolerance_m:
         return 0, 0, flow, flow
     best_sign = 0
@@ -195,24 +221,20 @@ def guard_choose(p0, course0, climb0, prev_sign, n_steps, dt, V0, dpsi_max, gam_
     first = 1.0 if prev_sign >= 0 else -1.0
     for k in range(escape_steps.shape[0]):
         n_turn = min(escape_steps[k], n_steps)
-        m_first = rollout_margin(p0, course0, climb0, first, n_turn, n_steps, dt, V0, dpsi_max,
-                                 gam_climb, gam_dive, h_min, h_max, fluid, tpos, tvel, r_d,
-                                 h_star, H_s, tan_gc, orbit_sign, centers0, axes, exps, yaw, vel,
-                                 coeffs, active, centers, u)
-        m_other = rollout_margin(p0, course0, climb0, -first, n_turn, n_steps, dt, V0, dpsi_max,
-                                 gam_climb, gam_dive, h_min, h_max, fluid, tpos, tvel, r_d,
-                                 h_star, H_s, tan_gc, orbit_sign, centers0, axes, exps, yaw, vel,
-                                 coeffs, active, centers, u)
+        m_first = rollout_margin(p0, course0, climb0, first, n_turn, n_steps, fluid, tpos, tvel,
+                                 lim, lgvf, obs, s)
+        m_other = rollout_margin(p0, course0, climb0, -first, n_turn, n_steps, fluid, tpos, tvel,
+                                 lim, lgvf, obs, s)
         # Hysteresis against left-right chatter: after an escape, its side wins whenever it is
         # clear; otherwise (or with no previous escape) the larger margin wins.
         if prev_sign != 0 and m_first > -tolerance_m:
-            s, m = first, m_first
+            s_, m = first, m_first
         elif m_first >= m_other:
-            s, m = first, m_first
+            s_, m = first, m_first
         else:
-            s, m = -first, m_other
+            s_, m = -first, m_other
         if m > best:
-            best, best_sign, best_steps = m, int(s), n_turn
+            best, best_sign, best_steps = m, int(s_), n_turn
         if m > -tolerance_m:
             break  # shortest clear escape
     return best_sign, best_steps, flow, best
@@ -248,7 +270,12 @@ class TurnGuard:
         self.escape_steps = np.array([max(1, int(round(f * t90 / STEP_S))) for f in ESCAPE_T90],
                                      dtype=np.int64)
         self.dpsi_max = limits.max_turn_rate_rad_s * STEP_S
+        self.step_limits = StepLimits(float(limits.speed_mps), STEP_S, float(self.dpsi_max),
+                                      float(limits.max_climb_rad), float(limits.max_dive_rad),
+                                      float(limits.min_altitude_m), float(limits.max_altitude_m))
         self.prev_sign = 0
+        self._static_key = None
+        self._static: ObstacleSet | None = None
 
     def warm_up(self, pack, coeffs: np.ndarray) -> None:
         """Compile (or load from numba's cache) the kernels now, so no cycle pays for it: one
@@ -270,15 +297,18 @@ class TurnGuard:
         """Decide this cycle.  ``tpos``/``tvel`` (n_steps + 1, 3) predicted target at
         t_j = j·dt (``dt`` = :data:`STEP_S`), or the goal in row 0 for ``Fluid.SINK``;
         ``lgvf`` = (r_d, h*, H_s, tan γ_c, orbit sign); ``pack`` the obstacle surrogates now."""
-        lim = self.limits
-        r_d, h_star, H_s, tan_gc, orbit_sign = lgvf
+        if self._static_key is not pack.axes:
+            self._static = obstacle_set(pack.centers, pack.axes, pack.exps, pack.yaw,
+                                        pack.velocities)
+            self._static_key = pack.axes
+        obs = self._static._replace(centers=np.ascontiguousarray(pack.centers, float),
+                                    vel=np.ascontiguousarray(pack.velocities, float),
+                                    active=np.ascontiguousarray(active, dtype=np.bool_))
         sign, _, flow, best = guard_choose(
             np.asarray(position_m, float), float(course_rad), float(climb_rad), self.prev_sign,
-            self.n_steps, self.dt, float(lim.speed_mps), self.dpsi_max, float(lim.max_climb_rad),
-            float(lim.max_dive_rad), float(lim.min_altitude_m), float(lim.max_altitude_m), int(fluid),
-            tpos, tvel, float(r_d), float(h_star), float(H_s), float(tan_gc), float(orbit_sign),
-            pack.centers, pack.axes, pack.exps, pack.yaw, pack.velocities, coeffs,
-            np.ascontiguousarray(active, dtype=np.bool_), self.escape_steps, self.tolerance_m)
+            self.n_steps, int(fluid), tpos, tvel, self.step_limits,
+            LgvfParams(*(float(v) for v in lgvf)), obs, guard_scratch(coeffs), self.escape_steps,
+            self.tolerance_m)
         if sign != 0:
             self.prev_sign = int(sign)
         return GuardDecision(EscapeTurn(int(sign)), float(flow), float(best))

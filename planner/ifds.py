@@ -128,12 +128,18 @@ def _gamma_normal(p, center, axes, exps, yaw):
     Returns (log_gamma, gamma_, nx, ny, nz).
     """
     d0, d1, d2 = _body_offset(p, center, yaw)
-    e0 = 2.0 * max(exps[0], EXP_MIN)
-    e1 = 2.0 * max(exps[1], EXP_MIN)
-    e2 = 2.0 * max(exps[2], EXP_MIN)
-    L0 = _log_term(d0, axes[0], e0)
-    L1 = _log_term(d1, axes[1], e1)
-    L2 = _log_term(d2, axes[2], e2)
+    return _gamma_normal_body(d0, d1, d2, axes[0], axes[1], axes[2],
+                              2.0 * max(exps[0], EXP_MIN), 2.0 * max(exps[1], EXP_MIN),
+                              2.0 * max(exps[2], EXP_MIN), math.cos(yaw), math.sin(yaw))
+
+
+@njit(cache=True)
+def _gamma_normal_body(d0, d1, d2, a0, a1, a2, e0, e1, e2, cy, sy):
+    """:func:`_gamma_normal` from the body-frame offset (d0, d1, d2), the semi-axes, the powers
+    e_k = 2 max(p_k, EXP_MIN) and cos ψ, sin ψ: the logarithmic form, robust for any power."""
+    L0 = _log_term(d0, a0, e0)
+    L1 = _log_term(d1, a1, e1)
+    L2 = _log_term(d2, a2, e2)
     Lm = max(L0, max(L1, L2))
     if Lm == -np.inf:
         log_gamma = -np.inf
@@ -154,8 +160,6 @@ def _gamma_normal(p, center, axes, exps, yaw):
     nb0 /= norm
     nb1 /= norm
     nb2 /= norm
-    cy = math.cos(yaw)
-    sy = math.sin(yaw)
     return log_gamma, gamma_, cy * nb0 - sy * nb1, sy * nb0 + cy * nb1, nb2
 
 
@@ -192,6 +196,12 @@ def gamma_normal(p, center, axes, exps, yaw):
 @njit(cache=True)
 def _tangent(nx, ny, nz, wx, wy, theta):
     """Unit tangent t(θ) = cos θ t̂1 + sin θ t̂2 for the unit normal n̂ (docs/method.md §4.2)."""
+    return _tangent_cs(nx, ny, nz, wx, wy, math.cos(theta), math.sin(theta))
+
+
+@njit(cache=True)
+def _tangent_cs(nx, ny, nz, wx, wy, ct, st):
+    """:func:`_tangent` with cos θ, sin θ given (the batched rollouts compute them once)."""
     nxy = math.sqrt(nx * nx + ny * ny)
     if nxy >= AXIS_EPS:
         t1x = ny / nxy
@@ -220,8 +230,6 @@ def _tangent(nx, ny, nz, wx, wy, theta):
     t2x = ny * t1z - nz * t1y
     t2y = nz * t1x - nx * t1z
     t2z = nx * t1y - ny * t1x
-    ct = math.cos(theta)
-    st = math.sin(theta)
     return ct * t1x + st * t2x, ct * t1y + st * t2y, ct * t1z + st * t2z
 
 

@@ -67,7 +67,8 @@ report and docs):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+import time
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -75,28 +76,26 @@ from flowtrack.planner.lgvf import orbit_sign_of
 from flowtrack.planner.pso import (  # noqa: F401  (re-exported: the optimiser's constants in one place)
     EARLY_STOP_PATIENCE, EARLY_STOP_TOL, PSO_C1, PSO_C2, PSO_INERTIA, PSO_VMAX_FRACTION, PsoResult, pso_minimize,
 )
+from flowtrack.planner.ifds_fast import obstacle_set
 from flowtrack.planner.rollout import (
     ALTITUDE_MARGIN_M,
     COLLISION_PENALTY,
     STALL_SPEED_FRACTION,
-    _evaluate_batch_parallel,
-    _evaluate_batch_py,
-    _evaluate_batch_serial,
     altitude_cost,
     avoidance_cost,
-    rollout,
+    evaluate_batch,
+    rollout_buffers,
     smoothness_cost,
     target_path,
     tracking_cost,
     vehicle_step,
 )
-from flowtrack.planner.types import PlannerConfig, UavLimits, UavState
+from flowtrack.planner.types import CostWeights, LgvfParams, ObstacleSet, PlannerConfig, StepLimits, UavLimits, UavState
 
 __all__ = [
     "COLLISION_PENALTY", "AVOID_SHELL_M", "RHO0_BOUNDS", "SIGMA0_BOUNDS", "THETA_BOUNDS",
     "OptimizerChoice", "PsoResult", "RecedingHorizonOptimizer", "altitude_cost", "avoidance_cost",
-    "gamma_safe_of", "horizon_steps", "pso_minimize", "rollout", "smoothness_cost",
-    "tracking_cost",
+    "gamma_safe_of", "horizon_steps", "pso_minimize", "smoothness_cost", "tracking_cost",
 ]
 
 AVOID_SHELL_M = 35.0
@@ -210,17 +209,18 @@ class RecedingHorizonOptimizer:
     config : planner settings (horizon, PSO budget, weights, LGVF parameters).
     limits : the UAV's flight envelope (V0, turn rate, climb/dive, altitude band).
     seed : base seed of the per-cycle Generator.
-    parallel : evaluate the swarm with numba ``prange`` (2 threads); default serial, which
-        measured faster for 16 particles on 2 cores (thread hand-off per batch).
+    kernel : "batched" (flowtrack.planner.rollout.evaluate_batch, all particles side by side)
+        or "reference" (flowtrack.planner._reference, one particle at a time: the kernel before
+        it, kept for tests and ``flowtrack bench``).
+    work_budget : work units per full optimisation (see WORK_BUDGET).
     """
 
     def __init__(self, config: PlannerConfig, limits: UavLimits, *, seed: int = DEFAULT_SEED,
-                 parallel: bool = False, reoptimize_period_s: float | None = None,
-                 work_budget: int = WORK_BUDGET):
+                 reoptimize_period_s: float | None = None, work_budget: int = WORK_BUDGET,
+                 kernel: str = "batched"):
         self.config = config
         self.limits = limits
         self.seed = int(seed)
-        self._evaluate = _evaluate_batch_parallel if parallel else _evaluate_batch_serial
         self.V0 = float(limits.speed_mps)
         self.dt = float(config.horizon_step_s)
         self.dpsi_max = limits.max_turn_rate_rad_s * self.dt
@@ -229,49 +229,49 @@ class RecedingHorizonOptimizer:
         self.dgamma_max = self.gam_climb + self.gam_dive
         self.tan_gc = math.tan(min(limits.max_climb_rad, limits.max_dive_rad))
         self.orbit_sign = orbit_sign_of(config.orbit)
+        self.step_limits = StepLimits(self.V0, self.dt, float(self.dpsi_max), self.gam_climb,
+                                      self.gam_dive, float(limits.min_altitude_m),
+                                      float(limits.max_altitude_m))
+        self.lgvf = LgvfParams(float(config.standoff_radius_m), float(config.standoff_height_m),
+                               float(config.height_scale_m), self.tan_gc, self.orbit_sign)
+        self.weights = CostWeights(float(config.weight_track), float(config.weight_avoid),
+                                   float(config.weight_altitude), float(config.weight_smooth),
+                                   self.dgamma_max)
         self.n_particles = max(int(config.pso_particles), 2)
         self._last = None  # (K, 3) last chosen coefficients, per obstacle index
         self._held: _Held | None = None
-        self._gamma_safe_axes = None
-        self._gamma_safe_all = np.zeros(0)
+        self._static_key = None
+        self._static: ObstacleSet | None = None
         self.reoptimize_period_s = float(reoptimize_period_s if reoptimize_period_s is not None
                                          else config.horizon_step_s)
         self.work_budget = int(work_budget)
-        self._buffer_cache: dict[int, _Buffers] = {}
+        if kernel == "batched":
+            self._kernel = _BatchedKernel(self)
+        elif kernel == "reference":
+            from flowtrack.planner._reference import ReferenceKernel
+
+            self._kernel = ReferenceKernel(self)
+        else:
+            raise ValueError(f"RecedingHorizonOptimizer: kernel must be 'batched' or 'reference', not {kernel!r}")
+        self.stats = KernelStats()
         self._warm_up()
+        self.stats = KernelStats()
 
-    # -- buffers -------------------------------------------------------------------------
-    def _buffers(self, K: int) -> "_Buffers":
-        """Scratch for K active obstacles (cached per K: every array keeps one numba type)."""
-        buf = self._buffer_cache.get(K)
-        if buf is None:
-            buf = _Buffers(self.n_particles, int(self.config.horizon_max_steps) + 1, K)
-            self._buffer_cache[K] = buf
-        return buf
-
-    def _run(self, X, opt_idx, base, state, n_steps, tpos, tvel, sub):
-        """Evaluate candidates X (P', D) with P' ≤ n_particles; returns (costs, avoid) views."""
-        c = self.config
-        lim = self.limits
-        P = X.shape[0]
-        b = self._buffers(sub.centers.shape[0])
-        self._last_buffers = b
-        self._evaluate(
-            X, opt_idx, base, state[0], state[1], state[2], n_steps, self.dt, self.V0,
-            self.dpsi_max, self.gam_climb, self.gam_dive, lim.min_altitude_m, lim.max_altitude_m,
-            tpos, tvel, c.standoff_radius_m, c.standoff_height_m, c.height_scale_m, self.tan_gc,
-            self.orbit_sign, sub.centers, sub.axes, sub.exps, sub.yaw, sub.velocities, sub.active,
-            sub.gamma_safe, c.weight_track, c.weight_avoid, c.weight_altitude, c.weight_smooth,
-            self.dgamma_max, b.coeff[:P], b.path[:P], b.course[:P], b.climb[:P], b.gamma[:P],
-            b.infl[:P], b.c[:P], b.per[:P], b.gam[:P], b.omega[:P], b.v3[:P], b.costs[:P],
-            b.avoid[:P])
-        return b.costs[:P], b.avoid[:P]
+    def _run(self, X, opt_idx, base, state, n_steps, tpos, tvel, sub: ObstacleSet):
+        """Evaluate candidates X (P', D) with P' ≤ n_particles; returns (costs, avoid) views.
+        The chosen kernel keeps particle 0's path and influence (``_kernel.path0``/``infl0``)."""
+        t0 = time.perf_counter()
+        out = self._kernel.run(X, opt_idx, base, state, n_steps, tpos, tvel, sub)
+        st = self.stats
+        st.kernel_s += time.perf_counter() - t0
+        st.obstacle_evals += X.shape[0] * n_steps * sub.centers.shape[0]
+        return out
 
     def _warm_up(self) -> None:
         """Compile (or load from numba's cache) every kernel so no cycle pays for it."""
         axes = np.array([[40.0, 40.0, 150.0]])
-        sub = _Sub(np.array([[200.0, 0.0, 0.0]]), axes, np.ones((1, 3)), np.zeros(1),
-                   np.zeros((1, 3)), gamma_safe_of(axes, np.ones((1, 3))), np.ones(1, np.bool_))
+        sub = obstacle_set(np.array([[200.0, 0.0, 0.0]]), axes, np.ones((1, 3)), np.zeros(1),
+                           np.zeros((1, 3)), gamma_safe_of(axes, np.ones((1, 3))))
         n = 3
         tpos = np.zeros((n + 1, 3))
         tvel = np.zeros((n + 1, 3))
@@ -281,6 +281,18 @@ class RecedingHorizonOptimizer:
                   tpos, tvel, sub)
         self._run(X[:, :0], np.zeros(0, np.int64), base, (np.array([0.0, -150.0, 100.0]), 0.0, 0.0),
                   n, tpos, tvel, sub)
+
+    def _obstacles(self, situation, idx: np.ndarray) -> ObstacleSet:
+        """The ObstacleSet of the active obstacles ``idx``; the static parts (axes, exponents,
+        yaw and what follows from them) are built once per obstacle pack."""
+        if self._static_key is not situation.axes:
+            gs = gamma_safe_of(situation.axes, situation.exps, self.config.avoid_shell_m)
+            self._static = obstacle_set(situation.centers, situation.axes, situation.exps,
+                                        situation.yaw, situation.velocities, gs)
+            self._static_key = situation.axes
+        full = self._static._replace(centers=np.ascontiguousarray(situation.centers, float),
+                                     vel=np.ascontiguousarray(situation.velocities, float))
+        return _subset(full, idx)
 
     # -- one cycle -----------------------------------------------------------------------
     def choose(self, time_s: float, uav: UavState, target_tracker, situation, active: np.ndarray,
@@ -306,10 +318,7 @@ class RecedingHorizonOptimizer:
             self._held = None
             return OptimizerChoice(out, np.zeros((0, 3)), 0, np.zeros(K, bool), 0.0, 0.0, 0, 0)
         p0 = np.asarray(uav.position_m, float)
-        if self._gamma_safe_axes is not situation.axes:
-            self._gamma_safe_all = gamma_safe_of(situation.axes, situation.exps, self.config.avoid_shell_m)
-            self._gamma_safe_axes = situation.axes
-        sub = _Sub.of(situation, idx, self._gamma_safe_all)
+        sub = self._obstacles(situation, idx)
         n_steps = self._horizon(p0, uav, sub)
         tpos, tvel = target_path(target_tracker.estimate_at(time_s), n_steps, self.dt)
         state = (p0, float(uav.course_rad), float(uav.climb_rad))
@@ -323,10 +332,10 @@ class RecedingHorizonOptimizer:
             opt_local = held.opt_local
             X = np.stack([held.coefficients[idx][opt_local].ravel(), base_def[opt_local].ravel()])
             costs, _ = self._run(X, held.r_opt, np.ascontiguousarray(base_def[held.keep]), state,
-                                 n_steps, tpos, tvel, sub.subset(held.keep))
+                                 n_steps, tpos, tvel, _subset(sub, held.keep))
             held_cost, default_cost = float(costs[0]), float(costs[1])
             if held_cost <= default_cost + HYSTERESIS_ABS:
-                path = self._last_buffers.path[0, : n_steps + 1].copy()
+                path = self._kernel.path0(n_steps)
                 out[idx] = held.coefficients[idx]
                 optimised = np.zeros(K, bool)
                 optimised[idx[opt_local]] = True
@@ -337,13 +346,13 @@ class RecedingHorizonOptimizer:
         # Default and warm candidates with every active obstacle; they measure influence.
         costs, _ = self._run(np.zeros((1, 0)), none, base_def, state, n_steps, tpos, tvel, sub)
         default_cost = float(costs[0])
-        influence = self._last_buffers.infl[0].copy()
-        default_path = self._last_buffers.path[0, : n_steps + 1].copy()
+        influence = self._kernel.infl0()
+        default_path = self._kernel.path0(n_steps)
         evaluations = 1
         if not np.array_equal(base_warm, base_def):
             self._run(np.zeros((1, 0)), none, base_warm, state, n_steps, tpos, tvel, sub)
             evaluations += 1
-            influence = np.maximum(influence, self._last_buffers.infl[0])
+            influence = np.maximum(influence, self._kernel.infl0())
         order = np.argsort(-influence, kind="stable")
         opt_local = np.sort(order[influence[order] >= INFLUENCE_EPS][: c.max_active_obstacles])
         if opt_local.size == 0:
@@ -355,7 +364,7 @@ class RecedingHorizonOptimizer:
         # PSO rollouts carry only the obstacles that bend the flow at all (cost ∝ obstacles).
         keep = np.flatnonzero(influence >= RELEVANCE_EPS)
         keep = np.union1d(keep, opt_local)
-        rsub = sub.subset(keep)
+        rsub = _subset(sub, keep)
         r_opt = np.searchsorted(keep, opt_local).astype(np.int64)
         r_base = np.ascontiguousarray(base_def[keep])
         lower = np.tile([RHO0_BOUNDS[0], SIGMA0_BOUNDS[0], THETA_BOUNDS[0]], opt_local.size)
@@ -400,23 +409,25 @@ class RecedingHorizonOptimizer:
             out[idx] = base_def
             self._last[idx] = base_def
             self._held = None
+            self.stats.full.append((evaluations, res.iterations))
             return OptimizerChoice(out, default_path, n_steps, np.zeros(K, bool), default_cost,
                                    default_cost, evaluations, res.iterations)
-        path = self._last_buffers.path[0, : n_steps + 1].copy()
+        path = self._kernel.path0(n_steps)
         optimised = np.zeros(K, bool)
         optimised[idx[opt_local]] = True
         self._held = _Held(float(time_s), active.copy(), out.copy(), opt_local, keep, r_opt)
+        self.stats.full.append((evaluations, res.iterations))
         return OptimizerChoice(out, path, n_steps, optimised, float(costs[0]), default_cost,
                                evaluations, res.iterations)
 
-    def _horizon(self, p0: np.ndarray, uav: UavState, sub: "_Sub") -> int:
+    def _horizon(self, p0: np.ndarray, uav: UavState, sub: ObstacleSet) -> int:
         """N_k from the nearest ``max_active_obstacles`` (by distance to their extent)."""
         c = self.config
         extent = np.max(sub.axes[:, :2], axis=1)
         dist = np.linalg.norm(sub.centers - p0[None, :], axis=1) - extent
         near = np.argsort(dist, kind="stable")[: c.max_active_obstacles]
         return horizon_steps(p0, np.asarray(uav.velocity_mps, float), sub.centers[near],
-                             sub.velocities[near], extent[near], self.dt, self.V0,
+                             sub.vel[near], extent[near], self.dt, self.V0,
                              c.horizon_min_steps, c.horizon_max_steps, c.avoid_shell_m)
 
 
@@ -432,43 +443,47 @@ class _Held:
     r_opt: np.ndarray
 
 
-class _Buffers:
-    """Per-particle scratch of the batch evaluator (P particles, N+1 rows, K obstacles)."""
+class _BatchedKernel:
+    """The batched rollout (flowtrack.planner.rollout.evaluate_batch) with its buffers, one set
+    per obstacle count K (every array keeps one numba type)."""
 
-    def __init__(self, P: int, N1: int, K: int):
-        self.coeff = np.zeros((P, K, 3))
-        self.path = np.zeros((P, N1, 3))
-        self.course = np.zeros((P, N1))
-        self.climb = np.zeros((P, N1))
-        self.gamma = np.zeros((P, N1, K))
-        self.infl = np.zeros((P, K))
-        self.c = np.zeros((P, K, 3))
-        self.per = np.zeros((P, K, 3))
-        self.gam = np.zeros((P, K))
-        self.omega = np.zeros((P, K))
-        self.v3 = np.zeros((P, 3, 3))
-        self.costs = np.zeros(P)
-        self.avoid = np.zeros(P)
+    def __init__(self, opt: "RecedingHorizonOptimizer"):
+        self.opt = opt
+        self._cache: dict[int, object] = {}
+        self._last = None
+
+    def run(self, X, opt_idx, base, state, n_steps, tpos, tvel, sub: ObstacleSet):
+        K = sub.centers.shape[0]
+        b = self._cache.get(K)
+        if b is None:
+            opt = self.opt
+            b = rollout_buffers(opt.n_particles, int(opt.config.horizon_max_steps) + 1, K)
+            self._cache[K] = b
+        self._last = b
+        o = self.opt
+        evaluate_batch(X, opt_idx, base, state[0], state[1], state[2], n_steps, tpos, tvel,
+                       o.step_limits, o.lgvf, o.weights, sub, b)
+        P = X.shape[0]
+        return b.costs[:P], b.avoid[:P]
+
+    def path0(self, n_steps: int) -> np.ndarray:
+        return self._last.path[0, : n_steps + 1].copy()
+
+    def infl0(self) -> np.ndarray:
+        return self._last.infl[0].copy()
 
 
-@dataclass(frozen=True, slots=True, eq=False)
-class _Sub:
-    """The active obstacles only, as contiguous arrays (the kernels loop over all rows)."""
+@dataclass(slots=True)
+class KernelStats:
+    """What the optimiser's kernel did since the last reset: seconds inside the batch kernel,
+    obstacle evaluations made there (particles × steps × obstacles), and (evaluations,
+    iterations) of every full optimisation (a cycle that ran the PSO)."""
 
-    centers: np.ndarray
-    axes: np.ndarray
-    exps: np.ndarray
-    yaw: np.ndarray
-    velocities: np.ndarray
-    gamma_safe: np.ndarray
-    active: np.ndarray
+    kernel_s: float = 0.0
+    obstacle_evals: int = 0
+    full: list = field(default_factory=list)
 
-    @staticmethod
-    def of(pack, idx: np.ndarray, gamma_safe: np.ndarray) -> "_Sub":
-        return _Sub(np.ascontiguousarray(pack.centers[idx]), np.ascontiguousarray(pack.axes[idx]),
-                    np.ascontiguousarray(pack.exps[idx]), np.ascontiguousarray(pack.yaw[idx]),
-                    np.ascontiguousarray(pack.velocities[idx]),
-                    np.ascontiguousarray(gamma_safe[idx]), np.ones(len(idx), np.bool_))
 
-    def subset(self, keep: np.ndarray) -> "_Sub":
-        return _Sub.of(self, keep, self.gamma_safe)
+def _subset(obs: ObstacleSet, idx: np.ndarray) -> ObstacleSet:
+    """The obstacles ``idx`` of ``obs`` as contiguous arrays (the kernels loop over all rows)."""
+    return ObstacleSet(*(np.ascontiguousarray(a[idx]) for a in obs))

@@ -9,10 +9,12 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-from numba import njit, prange
+from typing import NamedTuple
 
-from flowtrack.planner.ifds import _modulated_one, gamma as _gamma_of, obstacle_weights
+import numpy as np
+from numba import njit
+
+from flowtrack.planner.ifds_fast import gamma_normal_at, modulated_one_at, obstacle_at
 from flowtrack.planner.lgvf import lgvf_kernel
 
 COLLISION_PENALTY = 1e3
@@ -96,52 +98,24 @@ def smoothness_cost(courses, climbs, n_steps, dpsi_max, dgamma_max):
 
 
 # --------------------------------------------------------------------------------------
-# Rollout
+# Vehicle step (shared with flowtrack.planner.guard)
 # --------------------------------------------------------------------------------------
 @njit(cache=True)
-def _modulate_into(p, u, tp, centers, axes, exps, yaw, vel, coeffs, active, per, gam, omega,
-                   out, influence, V0):
-    """ū of flowtrack.planner.ifds.modulated_velocity into ``out`` without allocating; Γ_i into ``gam``;
-    influence[i] = max(influence[i], ω̃_i ‖ū_i − u‖/V0)."""
-    K = centers.shape[0]
-    for i in range(K):
-        if active[i]:
-            gam[i] = _modulated_one(p, u, tp, centers[i], axes[i], exps[i], yaw[i], vel[i],
-                                    coeffs[i, 0], coeffs[i, 1], coeffs[i, 2], per[i])
-        else:
-            gam[i] = np.inf
-    obstacle_weights(gam, active, omega)
-    out[0] = 0.0
-    out[1] = 0.0
-    out[2] = 0.0
-    for i in range(K):
-        w = omega[i]
-        if w != 0.0:
-            out[0] += w * per[i, 0]
-            out[1] += w * per[i, 1]
-            out[2] += w * per[i, 2]
-            dx = per[i, 0] - u[0]
-            dy = per[i, 1] - u[1]
-            dz = per[i, 2] - u[2]
-            infl = w * math.sqrt(dx * dx + dy * dy + dz * dz) / V0
-            if infl > influence[i]:
-                influence[i] = infl
+def vehicle_step(x, y, z, psi, gmm, bx, by, bz, turn, lim):
+    """One rollout step of the UAV model (docs/method.md §6.4) along ū = (bx, by, bz) m/s from
+    (x, y, z) m with course ``psi`` and climb ``gmm`` rad; returns the new (x, y, z, psi, gmm).
 
-
-@njit(cache=True)
-def vehicle_step(pvec, psi, gmm, ubar, turn, V0, dpsi_max, gam_climb, gam_dive, h_min, h_max,
-                 step):
-    """One rollout step of the UAV model (docs/method.md §6.4) along ``ubar`` (3,) m/s, in place on
-    ``pvec`` (3,) m; returns the new (course, climb) in rad.
-
-    ``turn`` 0 turns towards ū by at most ``dpsi_max``; ±1 turns by ±``dpsi_max`` whatever ū
-    (the turn guard's escapes).  A vanishing ū (below STALL_SPEED_FRACTION·V0) holds course and
-    climb.  The climb is clipped to [−γ_dive, γ_climb] and to the altitude band; ``step`` m.
+    ``lim`` (:class:`~flowtrack.planner.types.StepLimits`): the step is V0·dt m; ``turn`` 0
+    turns towards ū by at most Δψ_max; ±1 turns by ±Δψ_max whatever ū (the turn guard's
+    escapes).  A vanishing ū (below STALL_SPEED_FRACTION·V0) holds course and climb.  The climb
+    is clipped to [−γ_dive, γ_climb] and to the altitude band.
     """
-    nrm = math.sqrt(ubar[0] ** 2 + ubar[1] ** 2 + ubar[2] ** 2)
-    if nrm >= STALL_SPEED_FRACTION * V0 and nrm == nrm:
-        psi_d = math.atan2(ubar[1], ubar[0])
-        gam_d = math.atan2(ubar[2], math.sqrt(ubar[0] ** 2 + ubar[1] ** 2))
+    dpsi_max = lim.dpsi_max
+    step = lim.V0 * lim.dt
+    nrm = math.sqrt(bx ** 2 + by ** 2 + bz ** 2)
+    if nrm >= STALL_SPEED_FRACTION * lim.V0 and nrm == nrm:
+        psi_d = math.atan2(by, bx)
+        gam_d = math.atan2(bz, math.sqrt(bx ** 2 + by ** 2))
     else:
         psi_d = psi
         gam_d = gmm
@@ -152,121 +126,266 @@ def vehicle_step(pvec, psi, gmm, ubar, turn, V0, dpsi_max, gam_climb, gam_dive, 
         dpsi = min(max(dpsi, -dpsi_max), dpsi_max)
     psi = psi + dpsi
     psi = (psi + math.pi) % (2.0 * math.pi) - math.pi
+    gam_climb = lim.gam_climb
+    gam_dive = lim.gam_dive
     gmm = min(max(gam_d, -gam_dive), gam_climb)
-    z = pvec[2]
-    if z + step * math.sin(gmm) < h_min:
-        gmm = min(gam_climb, math.asin(min(1.0, max(-1.0, (h_min - z) / step))))
-    elif z + step * math.sin(gmm) > h_max:
-        gmm = max(-gam_dive, math.asin(min(1.0, max(-1.0, (h_max - z) / step))))
+    if z + step * math.sin(gmm) < lim.h_min:
+        gmm = min(gam_climb, math.asin(min(1.0, max(-1.0, (lim.h_min - z) / step))))
+    elif z + step * math.sin(gmm) > lim.h_max:
+        gmm = max(-gam_dive, math.asin(min(1.0, max(-1.0, (lim.h_max - z) / step))))
     cg = math.cos(gmm)
-    pvec[0] += step * cg * math.cos(psi)
-    pvec[1] += step * cg * math.sin(psi)
-    pvec[2] += step * math.sin(gmm)
-    return psi, gmm
+    return (x + step * cg * math.cos(psi), y + step * cg * math.sin(psi), z + step * math.sin(gmm),
+            psi, gmm)
+
+
+# --------------------------------------------------------------------------------------
+# Batched rollout: all particles side by side (docs/method.md §6.4)
+# --------------------------------------------------------------------------------------
+class RolloutBuffers(NamedTuple):
+    """Scratch and outputs of :func:`evaluate_batch` for P particles, N+1 rows, K obstacles.
+
+    Per-particle state lives in columns (P,) and per-obstacle terms in (K, P) arrays, so every
+    inner loop runs over particles on contiguous memory.  Outputs: ``path`` (P, N+1, 3) m,
+    ``course``/``climb`` (P, N+1) rad, ``gamma`` (P, N+1, K), ``infl`` (P, K), ``costs``,
+    ``avoid`` (P,) (J and its J_avoid part).
+    """
+
+    rho0: np.ndarray
+    sigma0: np.ndarray
+    ct: np.ndarray
+    st: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    z: np.ndarray
+    psi: np.ndarray
+    gmm: np.ndarray
+    ux: np.ndarray
+    uy: np.ndarray
+    uz: np.ndarray
+    perx: np.ndarray
+    pery: np.ndarray
+    perz: np.ndarray
+    gam: np.ndarray
+    omega: np.ndarray
+    centers: np.ndarray
+    track: np.ndarray
+    alt: np.ndarray
+    smooth: np.ndarray
+    path: np.ndarray
+    course: np.ndarray
+    climb: np.ndarray
+    gamma: np.ndarray
+    infl: np.ndarray
+    costs: np.ndarray
+    avoid: np.ndarray
+
+
+def rollout_buffers(P: int, N1: int, K: int) -> RolloutBuffers:
+    """Zeroed :class:`RolloutBuffers` (allocate once, reuse for every batch of ≤ P particles)."""
+    kp = [np.zeros((K, P)) for _ in range(4)]
+    cols = [np.zeros(P) for _ in range(8)]
+    per = [np.zeros((K, P)) for _ in range(5)]
+    return RolloutBuffers(*kp, *cols, *per, np.zeros((K, 3)), np.zeros(P), np.zeros(P),
+                          np.zeros(P), np.zeros((P, N1, 3)), np.zeros((P, N1)), np.zeros((P, N1)),
+                          np.zeros((P, N1, K)), np.zeros((P, K)), np.zeros(P), np.zeros(P))
 
 
 @njit(cache=True)
-def rollout(p0, course0, climb0, n_steps, dt, V0, dpsi_max, gam_climb, gam_dive, h_min, h_max,
-            tpos, tvel, r_d, h_star, H_s, tan_gc, orbit_sign,
-            centers0, axes, exps, yaw, vel, coeffs, active,
-            path, courses, climbs, gammas, influence, centers, per, gam, omega, pvec, uvec, ubar):
-    """Fly the UAV N steps along the IFDS flow under its limits (docs/method.md §5, §6.4).
+def evaluate_batch(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, lim, lgvf, w,
+                   obs, b):
+    """Rollout + cost (docs/method.md §6.4, §6.5) of each row of X, all particles side by side.
 
     Parameters
     ----------
-    p0 : (3,) m ENU; course0, climb0 : rad — current state.
-    n_steps : N; dt : s; V0 : m/s; dpsi_max : rad per step; gam_climb, gam_dive : rad (> 0);
-    h_min, h_max : m — the altitude band.
-    tpos, tvel : (≥ N+1, 3) m, m/s ENU — predicted target at t_j = j·dt.
-    r_d, h_star, H_s, tan_gc, orbit_sign : LGVF parameters (flowtrack.planner.lgvf.lgvf_kernel).
-    centers0 (K, 3) m, axes (K, 3) m, exps (K, 3), yaw (K,), vel (K, 3) m/s, coeffs (K, 3),
-    active (K,) bool — obstacles now; centres move as c + v t.
-
-    Outputs (preallocated, rows 0..N written; row 0 = start): path (·, 3), courses (·),
-    climbs (·), gammas (·, K) Γ at P̃_j and t_j; influence (K,) (reset here).
-    Scratch: centers (K, 3), per (K, 3), gam (K,), omega (K,), pvec, uvec, ubar (3,).
+    X : (P, 3·M) candidates: (ρ0, σ0, θ) of obstacles ``opt_idx`` (M,) int; the others keep
+        ``base`` (K, 3).  p0 (3,) m ENU, course0, climb0 rad: the UAV now; n_steps: N.
+    tpos, tvel : (≥ N+1, 3) predicted target at t_j = j·dt (m, m/s ENU).
+    lim : StepLimits; lgvf : LgvfParams; w : CostWeights; obs : ObstacleSet (centres move as
+        c + v t); b : RolloutBuffers with at least P columns (outputs in its first P).
     """
-    K = centers0.shape[0]
+    P = X.shape[0]
+    K = obs.centers.shape[0]
+    (rho0, sigma0, ct, st, x, y, z, psi, gmm, ux, uy, uz, perx, pery, perz, gam, omega, centers,
+     track, alt, smooth, path, course, climb, gamma, infl, costs, avoid) = b
+    active = obs.active
     for i in range(K):
-        influence[i] = 0.0
-    psi = course0
-    gmm = climb0
-    pvec[0] = p0[0]
-    pvec[1] = p0[1]
-    pvec[2] = p0[2]
-    step = V0 * dt
-    for j in range(n_steps + 1):
-        t = j * dt
+        for k in range(P):
+            rho0[i, k] = base[i, 0]
+            sigma0[i, k] = base[i, 1]
+            ct[i, k] = base[i, 2]
+    for m in range(opt_idx.shape[0]):
+        i = opt_idx[m]
+        for k in range(P):
+            rho0[i, k] = X[k, 3 * m]
+            sigma0[i, k] = X[k, 3 * m + 1]
+            ct[i, k] = X[k, 3 * m + 2]
+    for i in range(K):
+        for k in range(P):
+            th = ct[i, k]
+            ct[i, k] = math.cos(th)
+            st[i, k] = math.sin(th)
+    for k in range(P):
+        x[k] = p0[0]
+        y[k] = p0[1]
+        z[k] = p0[2]
+        psi[k] = course0
+        gmm[k] = climb0
+        track[k] = 0.0
+        alt[k] = 0.0
+        smooth[k] = 0.0
+        avoid[k] = 0.0
         for i in range(K):
-            centers[i, 0] = centers0[i, 0] + vel[i, 0] * t
-            centers[i, 1] = centers0[i, 1] + vel[i, 1] * t
-            centers[i, 2] = centers0[i, 2] + vel[i, 2] * t
-        path[j, 0] = pvec[0]
-        path[j, 1] = pvec[1]
-        path[j, 2] = pvec[2]
-        courses[j] = psi
-        climbs[j] = gmm
+            infl[k, i] = 0.0
+    V0 = lim.V0
+    lo = lim.h_min + ALTITUDE_MARGIN_M
+    hi = lim.h_max - ALTITUDE_MARGIN_M
+    for j in range(n_steps + 1):
+        t = j * lim.dt
+        for i in range(K):
+            for c in range(3):
+                centers[i, c] = obs.centers[i, c] + obs.vel[i, c] * t
+        tx = tpos[j, 0]
+        ty = tpos[j, 1]
+        tz = tpos[j, 2]
+        for k in range(P):
+            path[k, j, 0] = x[k]
+            path[k, j, 1] = y[k]
+            path[k, j, 2] = z[k]
+            course[k, j] = psi[k]
+            climb[k, j] = gmm[k]
+        if j > 0:
+            for k in range(P):
+                dx = x[k] - tx
+                dy = y[k] - ty
+                er = (math.sqrt(dx * dx + dy * dy) - lgvf.r_d) / lgvf.r_d
+                eh = (z[k] - tz - lgvf.h_star) / lgvf.H_s
+                track[k] += er * er + eh * eh
+                zk = z[k]
+                if zk < lo:
+                    alt[k] += (lo - zk) ** 2
+                elif zk > hi:
+                    alt[k] += (zk - hi) ** 2
+                dpsi = course[k, j] - course[k, j - 1]
+                dpsi = (dpsi + math.pi) % (2.0 * math.pi) - math.pi
+                dgam = climb[k, j] - climb[k, j - 1]
+                smooth[k] += (dpsi / lim.dpsi_max) ** 2 + (dgam / w.dgamma_max) ** 2
         if j == n_steps:
             # Last point: only Γ is needed for the cost.
             for i in range(K):
-                gammas[j, i] = _gamma_of(pvec, centers[i], axes[i], exps[i], yaw[i]) if active[i] \
-                    else np.inf
+                ob = obstacle_at(obs, i, centers[i, 0], centers[i, 1], centers[i, 2])
+                for k in range(P):
+                    gam[i, k] = (gamma_normal_at(x[k], y[k], z[k], ob)[1]
+                                   if active[i] else np.inf)
+        else:
+            for k in range(P):
+                u0, u1, u2 = lgvf_kernel(x[k], y[k], z[k], tx, ty, tz, tvel[j, 0],
+                                         tvel[j, 1], tvel[j, 2], lgvf.r_d, lgvf.h_star, lgvf.H_s,
+                                         lgvf.tan_gc, V0, lgvf.orbit_sign)
+                ux[k] = u0
+                uy[k] = u1
+                uz[k] = u2
+            for i in range(K):
+                if not active[i]:
+                    for k in range(P):
+                        gam[i, k] = np.inf
+                    continue
+                ob = obstacle_at(obs, i, centers[i, 0], centers[i, 1], centers[i, 2])
+                for k in range(P):
+                    g, ox, oy, oz = modulated_one_at(
+                        x[k], y[k], z[k], ux[k], uy[k], uz[k], tx, ty, tz, ob,
+                        rho0[i, k], sigma0[i, k], ct[i, k], st[i, k])
+                    gam[i, k] = g
+                    perx[i, k] = ox
+                    pery[i, k] = oy
+                    perz[i, k] = oz
+        for i in range(K):
+            gs = obs.gamma_safe[i]
+            for k in range(P):
+                g = gam[i, k]
+                gamma[k, j, i] = g
+                if j > 0:
+                    if g < 1.0:
+                        avoid[k] += COLLISION_PENALTY
+                    elif g < gs:
+                        xs = (gs - g) / (gs - 1.0)
+                        avoid[k] += xs * xs
+        if j == n_steps:
             break
-        ux, uy, uz = lgvf_kernel(pvec[0], pvec[1], pvec[2], tpos[j, 0], tpos[j, 1], tpos[j, 2],
-                                 tvel[j, 0], tvel[j, 1], tvel[j, 2], r_d, h_star, H_s, tan_gc,
-                                 V0, orbit_sign)
-        uvec[0] = ux
-        uvec[1] = uy
-        uvec[2] = uz
-        _modulate_into(pvec, uvec, tpos[j], centers, axes, exps, yaw, vel, coeffs, active, per,
-                       gam, omega, ubar, influence, V0)
+        for k in range(P):
+            _weights_column(gam, active, omega, k)
+            bx = 0.0
+            by = 0.0
+            bz = 0.0
+            for i in range(K):
+                wi = omega[i, k]
+                if wi != 0.0:
+                    bx += wi * perx[i, k]
+                    by += wi * pery[i, k]
+                    bz += wi * perz[i, k]
+                    dx = perx[i, k] - ux[k]
+                    dy = pery[i, k] - uy[k]
+                    dz = perz[i, k] - uz[k]
+                    bend = wi * math.sqrt(dx * dx + dy * dy + dz * dz) / V0
+                    if bend > infl[k, i]:
+                        infl[k, i] = bend
+            x[k], y[k], z[k], psi[k], gmm[k] = vehicle_step(
+                x[k], y[k], z[k], psi[k], gmm[k], bx, by, bz, 0.0, lim)
+    for k in range(P):
+        tr = track[k] / n_steps if n_steps > 0 else 0.0
+        sm = smooth[k] / n_steps if n_steps > 0 else 0.0
+        costs[k] = (w.track * tr + w.avoid * avoid[k]
+                    + w.alt * (alt[k] / (lgvf.H_s * lgvf.H_s)) + w.smooth * sm)
+
+
+@njit(cache=True)
+def _weights_column(gam, active, omega, k):
+    """flowtrack.planner.ifds.obstacle_weights for particle k of (K, P) columns."""
+    K = gam.shape[0]
+    n_zero = 0
+    n_active = 0
+    for i in range(K):
+        omega[i, k] = 0.0
+        if active[i]:
+            n_active += 1
+            if gam[i, k] <= 1.0:
+                n_zero += 1
+    if n_active == 0:
+        return
+    if n_zero > 0:
         for i in range(K):
-            gammas[j, i] = gam[i]
-        psi, gmm = vehicle_step(pvec, psi, gmm, ubar, 0.0, V0, dpsi_max, gam_climb, gam_dive,
-                                h_min, h_max, step)
+            if active[i] and gam[i, k] <= 1.0:
+                omega[i, k] = 1.0 / n_zero
+        return
+    total = 0.0
+    for i in range(K):
+        if not active[i]:
+            continue
+        xi = gam[i, k] - 1.0
+        w = 1.0
+        for j in range(K):
+            if j == i or not active[j]:
+                continue
+            xj = gam[j, k] - 1.0
+            w *= xj / (xi + xj)
+        omega[i, k] = w
+        total += w
+    for i in range(K):
+        omega[i, k] /= total
 
 
-def _evaluate_batch_py(X, opt_idx, base_coeffs, p0, course0, climb0, n_steps, dt, V0, dpsi_max,
-                       gam_climb, gam_dive, h_min, h_max, tpos, tvel, r_d, h_star, H_s, tan_gc,
-                       orbit_sign, centers0, axes, exps, yaw, vel, active, gamma_safe,
-                       w_track, w_avoid, w_alt, w_smooth, dgamma_max,
-                       coeff_buf, path_buf, course_buf, climb_buf, gamma_buf, infl_buf,
-                       c_buf, per_buf, gam_buf, omega_buf, v3_buf, costs, avoid_parts):
-    """Rollout + cost for each row of X (P, 3·len(opt_idx)); one candidate per particle.
+def rollout_one(p0, course0, climb0, n_steps, tpos, tvel, lim, lgvf, weights, obs, coeffs):
+    """One rollout of the (K, 3) coefficients ``coeffs`` (a convenience for tests and tools).
 
-    Per-particle scratch buffers are indexed by the particle so the loop can be a prange.
+    Returns (path (N+1, 3), courses (N+1,), climbs (N+1,), gammas (N+1, K), influence (K,),
+    cost).
     """
-    P = X.shape[0]
-    K = centers0.shape[0]
-    n_opt = opt_idx.shape[0]
-    for k in prange(P):
-        cf = coeff_buf[k]
-        for i in range(K):
-            cf[i, 0] = base_coeffs[i, 0]
-            cf[i, 1] = base_coeffs[i, 1]
-            cf[i, 2] = base_coeffs[i, 2]
-        for m in range(n_opt):
-            i = opt_idx[m]
-            cf[i, 0] = X[k, 3 * m]
-            cf[i, 1] = X[k, 3 * m + 1]
-            cf[i, 2] = X[k, 3 * m + 2]
-        rollout(p0, course0, climb0, n_steps, dt, V0, dpsi_max, gam_climb, gam_dive, h_min, h_max,
-                tpos, tvel, r_d, h_star, H_s, tan_gc, orbit_sign, centers0, axes, exps, yaw, vel,
-                cf, active, path_buf[k], course_buf[k], climb_buf[k], gamma_buf[k], infl_buf[k],
-                c_buf[k], per_buf[k], gam_buf[k], omega_buf[k], v3_buf[k, 0], v3_buf[k, 1],
-                v3_buf[k, 2])
-        ja = avoidance_cost(gamma_buf[k], n_steps, K, gamma_safe, COLLISION_PENALTY)
-        avoid_parts[k] = ja
-        costs[k] = (w_track * tracking_cost(path_buf[k], tpos, n_steps, r_d, h_star, H_s)
-                    + w_avoid * ja
-                    + w_alt * altitude_cost(path_buf[k], n_steps, h_min, h_max, H_s,
-                                            ALTITUDE_MARGIN_M)
-                    + w_smooth * smoothness_cost(course_buf[k], climb_buf[k], n_steps, dpsi_max,
-                                                 dgamma_max))
-
-
-_evaluate_batch_serial = njit(cache=True)(_evaluate_batch_py)
-_evaluate_batch_parallel = njit(cache=True, parallel=True)(_evaluate_batch_py)
+    K = obs.centers.shape[0]
+    b = rollout_buffers(1, n_steps + 1, K)
+    evaluate_batch(np.zeros((1, 0)), np.zeros(0, np.int64), np.ascontiguousarray(coeffs, float),
+                   np.asarray(p0, float), float(course0), float(climb0), int(n_steps), tpos, tvel,
+                   lim, lgvf, weights, obs, b)
+    return (b.path[0].copy(), b.course[0].copy(), b.climb[0].copy(), b.gamma[0].copy(),
+            b.infl[0].copy(), float(b.costs[0]))
 
 
 def target_path(estimate, n_steps: int, dt_s: float) -> tuple[np.ndarray, np.ndarray]:

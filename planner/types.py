@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from enum import Enum, IntEnum
+from typing import NamedTuple
 
 import numpy as np
 
@@ -284,3 +285,93 @@ class Guidance:
     course_rate_rad_s: float
     speed_mps: float
     diagnostics: PlannerDiagnostics | None = field(default=None)
+
+
+# --------------------------------------------------------------------------------------
+# Kernel parameters (numba-compatible named tuples: the rollout, guard and IFDS kernels take
+# these instead of long positional lists; docs/method.md §6.4, §6.7).
+# --------------------------------------------------------------------------------------
+class StepLimits(NamedTuple):
+    """The rollout's vehicle model: speed ``V0`` m/s, step ``dt`` s, turn per step
+    ``dpsi_max`` rad, climb/dive limits ``gam_climb``/``gam_dive`` rad (> 0), altitude band
+    ``h_min``..``h_max`` m."""
+
+    V0: float
+    dt: float
+    dpsi_max: float
+    gam_climb: float
+    gam_dive: float
+    h_min: float
+    h_max: float
+
+
+class LgvfParams(NamedTuple):
+    """LGVF parameters of flowtrack.planner.lgvf.lgvf_kernel: standoff radius ``r_d`` m, height
+    ``h_star`` m, scale ``H_s`` m, tan γ_c, orbit sign (+1 CCW)."""
+
+    r_d: float
+    h_star: float
+    H_s: float
+    tan_gc: float
+    orbit_sign: float
+
+
+class CostWeights(NamedTuple):
+    """Weights of the rollout cost (docs/method.md §6.5) and Δγ_max = γ_c + γ_d (rad)."""
+
+    track: float
+    avoid: float
+    alt: float
+    smooth: float
+    dgamma_max: float
+
+
+class ObstacleSet(NamedTuple):
+    """K obstacle surrogates as the batched kernels want them (build with
+    flowtrack.planner.ifds_fast.obstacle_set).
+
+    centers (K, 3) m ENU now (they move as c + v t); axes (K, 3) m floored at AXES_MIN;
+    exps (K, 3) index exponents; yaw, cos_yaw, sin_yaw (K,); vel (K, 3) m/s;
+    powers (K, 3) the Γ powers 2 max(p, EXP_MIN); ipow (K, 3) int the same as integers (−1 when
+    a power is not a small integer: that obstacle takes the logarithmic path); R (K,) m the
+    length scale (a b c)^(1/3); gamma_safe (K,); active (K,) bool.
+    """
+
+    centers: np.ndarray
+    axes: np.ndarray
+    exps: np.ndarray
+    yaw: np.ndarray
+    cos_yaw: np.ndarray
+    sin_yaw: np.ndarray
+    vel: np.ndarray
+    powers: np.ndarray
+    ipow: np.ndarray
+    R: np.ndarray
+    gamma_safe: np.ndarray
+    active: np.ndarray
+
+
+class ObstacleAt(NamedTuple):
+    """One surrogate of an ObstacleSet at one time, as scalars (what an evaluation reads; a
+    tuple of scalars crosses kernel calls with no reference counting): centre (cx, cy, cz) m,
+    cos ψ, sin ψ, semi-axes a0..a2 m, integer powers n0..n2 (−1: logarithmic path), powers
+    e0..e2, length scale R m, velocity (vx, vy, vz) m/s."""
+
+    cx: float
+    cy: float
+    cz: float
+    cos_yaw: float
+    sin_yaw: float
+    a0: float
+    a1: float
+    a2: float
+    n0: int
+    n1: int
+    n2: int
+    e0: float
+    e1: float
+    e2: float
+    R: float
+    vx: float
+    vy: float
+    vz: float

@@ -8,12 +8,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flowtrack.planner.guard import FLUID_SINK, TurnGuard, guard_choose
+from flowtrack.planner.guard import FLUID_SINK, TurnGuard, guard_choose, guard_scratch
+from flowtrack.planner.ifds_fast import obstacle_set
 from flowtrack.planner.ifds import gamma, modulated_velocity
 from flowtrack.planner.planner import ESCAPE_LEAD_RAD, Planner
 from flowtrack.planner.surrogate import pack, surrogate_from_geometry
 from flowtrack.planner.types import (
-    Fix, Fluid, KnownObstacle, ObstacleGeometry, PlannerConfig, Shape, UavLimits, UavState,
+    Fix, Fluid, KnownObstacle, LgvfParams, ObstacleGeometry, PlannerConfig, Shape, UavLimits,
+    UavState,
 )
 from flowtrack.sim.clearance import signed_distance
 from flowtrack.sim.loop import run_scenario
@@ -56,11 +58,10 @@ def _choose(pk, C, A, p, course, climb, goal, prev=0, guard=None):
     these tests look at; the tolerance is measured by the Monte Carlo of tests/test_ifds.py)."""
     g = guard or TurnGuard(LIMITS)
     tpos = np.asarray(goal, float)[None, :]
-    return guard_choose(np.asarray(p, float), course, climb, prev, g.n_steps, g.dt, 20.0,
-                        g.dpsi_max, LIMITS.max_climb_rad, LIMITS.max_dive_rad, -1e9, 1e9,
-                        FLUID_SINK, tpos, tpos, 0.0, 0.0, 1.0, 0.0, 1.0, pk.centers, pk.axes,
-                        pk.exps, pk.yaw, pk.velocities, C, A, g.escape_steps,
-                        g.tolerance_m)
+    obs = obstacle_set(pk.centers, pk.axes, pk.exps, pk.yaw, pk.velocities, active=A)
+    return guard_choose(np.asarray(p, float), course, climb, prev, g.n_steps, FLUID_SINK, tpos,
+                        tpos, g.step_limits, LgvfParams(0.0, 0.0, 1.0, 0.0, 1.0), obs,
+                        guard_scratch(C), g.escape_steps, g.tolerance_m)
 
 
 def _fly(pk, C, A, geoms, guard: bool, n=900, margin_m=0.0):

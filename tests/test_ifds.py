@@ -14,12 +14,13 @@ import pytest
 from numba import njit
 
 from flowtrack.planner import ifds
-from flowtrack.planner.guard import FLUID_SINK, TurnGuard, guard_choose
+from flowtrack.planner.guard import FLUID_SINK, TurnGuard, guard_choose, guard_scratch
+from flowtrack.planner.ifds_fast import obstacle_set
 from flowtrack.planner.ifds import gamma, gamma_normal, modulated_velocity, modulated_velocity_py
 from flowtrack.planner.surrogate import (
     Surrogate, pack, superellipsoid_surface_points, surrogate_from_geometry,
 )
-from flowtrack.planner.types import ObstacleGeometry, Shape, UavLimits
+from flowtrack.planner.types import LgvfParams, ObstacleGeometry, Shape, UavLimits
 from flowtrack.sim.clearance import signed_distance
 
 # Impenetrability is algebraically exact; what remains is rounding of O(10) flops on values of
@@ -311,6 +312,8 @@ MC_TURN_RATE = 9.80665 * math.tan(MC_BANK_RAD) / MC_SPEED_MPS
 MC_GAMMA_MAX = math.radians(15.0)
 MC_COEFFS = (2.0, 2.0, 0.0)
 MC_LIMITS = UavLimits(MC_SPEED_MPS, MC_BANK_RAD, MC_GAMMA_MAX, MC_GAMMA_MAX, -1e9, 1e9)
+# The sink fluid takes no LGVF parameters (its goal is tpos[0]).
+SINK_LGVF = LgvfParams(0.0, 0.0, 1.0, 0.0, 1.0)
 # The guard decides every planner cycle (0.2 s here, 5 Hz; the scenarios plan at 10 Hz).
 MC_GUARD_EVERY = 4
 # Measured with these fixed coefficients, seeds 2015, 7, 11, 3 (200 fields each): the flow
@@ -324,7 +327,8 @@ MC_MIN_REACHED_FRACTION = 0.98
 
 @njit(cache=True)
 def _fly(start, goal, centers, axes, exps, yaw, vels, coeffs, active, n_steps, dt, speed,
-         turn_rate, gamma_max, guard_every, guard_steps, guard_dt, escape_steps, tolerance_m):
+         turn_rate, gamma_max, guard_every, guard_steps, guard_lim, guard_lgvf, guard_obs,
+         guard_scratch, escape_steps, tolerance_m):
     """Point mass at constant speed following ū (turn-rate and climb limited).  Every
     ``guard_every`` steps the turn guard (flowtrack.planner.guard, sink fluid towards ``goal``) may
     replace ū by a full-rate escape turn; ``guard_every`` = 0 flies the flow alone.
@@ -350,10 +354,8 @@ def _fly(start, goal, centers, axes, exps, yaw, vels, coeffs, active, n_steps, d
             n_done = k
             break
         if guard_every > 0 and k % guard_every == 0:
-            sign = guard_choose(p, psi, gam, prev, guard_steps, guard_dt, speed,
-                                turn_rate * guard_dt, gamma_max, gamma_max, -1e9, 1e9,
-                                FLUID_SINK, tpos, tpos, 0.0, 0.0, 1.0, 0.0, 1.0, centers, axes,
-                                exps, yaw, vels, coeffs, active, escape_steps,
+            sign = guard_choose(p, psi, gam, prev, guard_steps, FLUID_SINK, tpos, tpos,
+                                guard_lim, guard_lgvf, guard_obs, guard_scratch, escape_steps,
                                 tolerance_m)[0]
             if sign != 0:
                 prev = sign
@@ -428,11 +430,13 @@ def run_monte_carlo(n_fields: int = MC_FIELDS, seed: int = 2015, coeffs=MC_COEFF
         if any(gamma(x, pk.centers[i], pk.axes[i], pk.exps[i], pk.yaw[i]) <= 1.0
                for x in (start, goal) for i in range(K)):
             continue  # start or goal inside a surrogate: not a valid field
+        C = np.tile(np.asarray(coeffs, float), (K, 1))
         path, n_esc = _fly(start, goal, pk.centers, pk.axes, pk.exps, pk.yaw, pk.velocities,
-                           np.tile(np.asarray(coeffs, float), (K, 1)), np.ones(K, np.bool_),
-                           4000, MC_DT_S, MC_SPEED_MPS, MC_TURN_RATE, MC_GAMMA_MAX,
-                           MC_GUARD_EVERY if guard else 0, tg.n_steps, tg.dt, tg.escape_steps,
-                           tg.tolerance_m)
+                           C, np.ones(K, np.bool_), 4000, MC_DT_S, MC_SPEED_MPS, MC_TURN_RATE,
+                           MC_GAMMA_MAX, MC_GUARD_EVERY if guard else 0, tg.n_steps,
+                           tg.step_limits, SINK_LGVF,
+                           obstacle_set(pk.centers, pk.axes, pk.exps, pk.yaw, pk.velocities),
+                           guard_scratch(C), tg.escape_steps, tg.tolerance_m)
         sd = np.array([signed_distance(g, path) for g in geoms])
         clear.append(sd.min())
         collisions.append(int(np.sum(sd.min(axis=0) < 0.0) > 0))

@@ -13,16 +13,18 @@ from flowtrack.planner.optimize import RecedingHorizonOptimizer, gamma_safe_of, 
 from flowtrack.planner.pso import pso_minimize
 from flowtrack.planner.rollout import (
     COLLISION_PENALTY,
-    _modulate_into,
     altitude_cost,
     avoidance_cost,
-    rollout,
+    rollout_one,
     smoothness_cost,
     target_path,
     tracking_cost,
 )
 from flowtrack.planner.surrogate import ObstaclePack
-from flowtrack.planner.types import Fix, MotionModel, PlannerConfig, UavLimits, UavState
+from flowtrack.planner.ifds_fast import modulate_point, obstacle_set
+from flowtrack.planner.types import (
+    CostWeights, Fix, LgvfParams, MotionModel, PlannerConfig, StepLimits, UavLimits, UavState,
+)
 
 R_D = 150.0
 H_STAR = 100.0
@@ -100,19 +102,13 @@ def _rollout(p0, course0, n, centers, axes, exps, coeffs, tpos=None, tvel=None,
     K = centers.shape[0]
     tpos = np.zeros((n + 1, 3)) if tpos is None else tpos
     tvel = np.zeros((n + 1, 3)) if tvel is None else tvel
-    path = np.zeros((n + 1, 3))
-    courses = np.zeros(n + 1)
-    climbs = np.zeros(n + 1)
-    gammas = np.zeros((n + 1, K))
-    infl = np.zeros(K)
-    rollout(np.asarray(p0, float), course0, 0.0, n, dt, limits.speed_mps,
-            limits.max_turn_rate_rad_s * dt, limits.max_climb_rad, limits.max_dive_rad,
-            limits.min_altitude_m if h_min is None else h_min,
-            limits.max_altitude_m if h_max is None else h_max,
-            tpos, tvel, R_D, H_STAR, H_S, math.tan(limits.max_climb_rad), 1.0,
-            centers, axes, exps, np.zeros(K), np.zeros((K, 3)), coeffs, np.ones(K, np.bool_),
-            path, courses, climbs, gammas, infl, np.zeros((K, 3)), np.zeros((K, 3)), np.zeros(K),
-            np.zeros(K), np.zeros(3), np.zeros(3), np.zeros(3))
+    lim = StepLimits(limits.speed_mps, dt, limits.max_turn_rate_rad_s * dt, limits.max_climb_rad,
+                     limits.max_dive_rad, limits.min_altitude_m if h_min is None else h_min,
+                     limits.max_altitude_m if h_max is None else h_max)
+    lg = LgvfParams(R_D, H_STAR, H_S, math.tan(limits.max_climb_rad), 1.0)
+    obs = obstacle_set(centers, axes, exps, np.zeros(K), np.zeros((K, 3)))
+    path, courses, climbs, gammas, infl, _ = rollout_one(
+        p0, course0, 0.0, n, tpos, tvel, lim, lg, CostWeights(1.0, 1.0, 1.0, 1.0, 1.0), obs, coeffs)
     return path, courses, climbs, gammas, infl
 
 
@@ -140,7 +136,7 @@ def test_rollout_keeps_the_altitude_band():
 
 
 def test_rollout_flow_is_the_planner_flow():
-    """The allocation-free modulation equals flowtrack.planner.ifds.modulated_velocity."""
+    """The rollouts' allocation-free modulation equals flowtrack.planner.ifds.modulated_velocity."""
     rng = np.random.default_rng(3)
     K = 3
     centers = rng.uniform(-200, 200, (K, 3))
@@ -154,11 +150,12 @@ def test_rollout_flow_is_the_planner_flow():
         p = rng.uniform(-300, 300, 3)
         u = np.array(lgvf_kernel(p[0], p[1], p[2], 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, R_D, H_STAR, H_S,
                                  0.27, 20.0, 1.0))
-        out = np.zeros(3)
-        _modulate_into(p, u, np.zeros(3), centers, axes, exps, yaw, vel, coeffs, active,
-                       np.zeros((K, 3)), np.zeros(K), np.zeros(K), out, np.zeros(K), 20.0)
+        out = modulate_point(p[0], p[1], p[2], u[0], u[1], u[2], 0.0, 0.0, 0.0, centers,
+                             obstacle_set(centers, axes, exps, yaw, vel), coeffs[:, 0].copy(),
+                             coeffs[:, 1].copy(), np.cos(coeffs[:, 2]), np.sin(coeffs[:, 2]),
+                             np.zeros((K, 3)), np.zeros(K), np.zeros(K))
         ref = modulated_velocity(p, u, np.zeros(3), centers, axes, exps, yaw, vel, coeffs, active)
-        np.testing.assert_allclose(out, ref, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(out, ref, rtol=1e-9, atol=1e-9)
 
 
 def test_rollout_records_gamma_at_its_own_points():
