@@ -23,7 +23,7 @@ from flowtrack.sim.vehicles.pointmass import PointMassVehicle
 from flowtrack.sim.results import Event, EventKind, ObstacleTrack, PlannerHistory, RunResult, Termination, VehicleHistory
 from flowtrack.sim.scenario_types import POINT_MASS, Scenario
 from flowtrack.sim.sensor import PositionSensor
-from flowtrack.sim.vehicles.base import InitialCondition, Vehicle, VehicleDiverged
+from flowtrack.sim.vehicles.base import InitialCondition, Limit, Vehicle, VehicleDiverged
 from flowtrack.sim.world import ObstacleTruth, TargetTruth
 
 
@@ -147,7 +147,12 @@ def run_scenario(scenario: Scenario, *, progress: Callable[[float], None] | None
 
 def _fly(vehicle, planner, target, sensor, moving, cols, p_rows, events, planner_every, sensor_every,
          n_ticks, progress):
-    """The tick loop; fills ``cols``, ``p_rows`` and ``events``; returns (termination, message, last tick)."""
+    """The tick loop; fills ``cols``, ``p_rows`` and ``events``; returns (termination, message, last tick).
+
+    Python runs only on the ticks where something happens (a fix or a planner cycle); the
+    vehicle flies the ticks in between with one ``advance`` call when it has one (the point
+    mass), else tick by tick.  The target's truth is computed for all ticks at once.
+    """
     rate = vehicle.rate_hz
     termination, message = Termination.COMPLETED, ""
     target_fix = None
@@ -156,14 +161,18 @@ def _fly(vehicle, planner, target, sensor, moving, cols, p_rows, events, planner
     saturated: tuple[str, ...] = ()
     escaping = EscapeTurn.NONE
     last = n_ticks - 1
-    for k in range(n_ticks):
+    times = np.arange(n_ticks) / rate
+    tp_all, tv_all = target.states(times)
+    advance = getattr(vehicle, "advance", None)
+    step_every = math.gcd(planner_every, sensor_every)
+    progress_every = rate * 10
+    for k in range(0, n_ticks, step_every):
         t = k / rate
-        tp, tv = target.state(t)
         if k % sensor_every == 0:
-            target_fix = sensor.fix(t, tp)
+            target_fix = sensor.fix(t, tp_all[k])
             obstacle_fixes = {o.spec.name: sensor.fix(t, o.anchor(t)) for o in moving}
-        state = vehicle.state()
         if k % planner_every == 0:
+            state = vehicle.state()
             c0 = time.perf_counter()
             guidance = planner.update(t, state, target_fix, obstacle_fixes)
             ms = (time.perf_counter() - c0) * 1e3
@@ -179,34 +188,59 @@ def _fly(vehicle, planner, target, sensor, moving, cols, p_rows, events, planner
                         events.append(Event(t, EventKind.TURN_GUARD, f"escape turn to the {side}: the "
                                             "avoidance flow would enter an inflated obstacle"))
                     escaping = escape
-        cols.time[k] = t
-        cols.pos[k] = state.position_m
-        cols.vel[k] = state.velocity_mps
-        cols.airspeed[k] = state.airspeed_mps
-        cols.course[k] = state.course_rad
-        cols.climb[k] = state.climb_rad
-        cols.att[k] = (state.roll_rad, state.pitch_rad, state.yaw_rad)
-        cols.tpos[k] = tp
-        cols.tvel[k] = tv
-        cols.est[k] = estimate
-        if k == last:
+        # Ticks k .. end-1 fly under this guidance (end = the next event tick, or past the last).
+        end = min(k + step_every, n_ticks)
+        cols.est[k:end] = estimate
+        if advance is not None:
+            # The last tick of the run is recorded but not stepped.
+            n = end - k + (0 if end == n_ticks else 1)
+            first_turn, first_alt = advance(n, k, cols.pos, cols.vel, cols.airspeed, cols.course,
+                                            cols.climb, cols.att)
+            if k % planner_every == 0 and k != last:
+                now = ((Limit.TURN,) if first_turn else ()) + ((Limit.ALTITUDE,) if first_alt else ())
+                if now and now != saturated:
+                    events.append(Event(t, EventKind.SATURATION, "limit saturated: " + ", ".join(x.value for x in now)))
+                saturated = now
+            if progress is not None:
+                for m in range(k, end):
+                    if m % progress_every == 0 and m != last:
+                        progress(m / rate)
+            continue
+        stop = False
+        for m in range(k, end):
+            state = vehicle.state()
+            cols.pos[m] = state.position_m
+            cols.vel[m] = state.velocity_mps
+            cols.airspeed[m] = state.airspeed_mps
+            cols.course[m] = state.course_rad
+            cols.climb[m] = state.climb_rad
+            cols.att[m] = (state.roll_rad, state.pitch_rad, state.yaw_rad)
+            if m == last:
+                stop = True
+                break
+            try:
+                vehicle.step()
+            except VehicleDiverged as exc:
+                termination, message = exc.termination, exc.message
+                events.append(Event(m / rate, EventKind.TERMINATION, f"{exc.termination.value}: {exc.message}"))
+                last = m
+                stop = True
+                break
+            if m % planner_every == 0:
+                # Limits are looked at once per planning cycle, not every tick: an event needs no
+                # finer time than the guidance that caused it.
+                now = vehicle.saturated_limits()
+                if now and now != saturated:
+                    events.append(Event(m / rate, EventKind.SATURATION, "limit saturated: " + ", ".join(x.value for x in now)))
+                saturated = now
+            if progress is not None and m % progress_every == 0:
+                progress(m / rate)
+        if stop:
             break
-        try:
-            vehicle.step()
-        except VehicleDiverged as exc:
-            termination, message = exc.termination, exc.message
-            events.append(Event(t, EventKind.TERMINATION, f"{exc.termination.value}: {exc.message}"))
-            last = k
-            break
-        if k % planner_every == 0:
-            # Limits are looked at once per planning cycle, not every tick: an event needs no
-            # finer time than the guidance that caused it.
-            now = vehicle.saturated_limits()
-            if now and now != saturated:
-                events.append(Event(t, EventKind.SATURATION, "limit saturated: " + ", ".join(x.value for x in now)))
-            saturated = now
-        if progress is not None and k % (rate * 10) == 0:
-            progress(t)
+    n = last + 1
+    cols.time[:n] = times[:n]
+    cols.tpos[:n] = tp_all[:n]
+    cols.tvel[:n] = tv_all[:n]
     return termination, message, last
 
 

@@ -52,6 +52,27 @@ class PolylinePath:
         along = s - self.cum[i]
         return self.points[i] + self.seg_dir[i] * along, self.seg_dir[i] * self.speed
 
+    def states(self, times_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`state` at many times at once: positions and velocities (N, 3), the same
+        arithmetic element by element."""
+        times_s = np.asarray(times_s, float)
+        n = times_s.shape[0]
+        if self.total_m <= 0.0:
+            return np.tile(self.points[0], (n, 1)), np.zeros((n, 3))
+        s = self.speed * times_s
+        stopped = np.zeros(n, bool)
+        if self.loop:
+            s = s % self.total_m
+        else:
+            stopped = s >= self.total_m
+        i = np.minimum(np.searchsorted(self.cum, s, side="right") - 1, len(self.seg_len) - 1)
+        along = s - self.cum[i]
+        pos = self.points[i] + self.seg_dir[i] * along[:, None]
+        vel = self.seg_dir[i] * self.speed
+        pos[stopped] = self.points[-1]
+        vel[stopped] = 0.0
+        return pos, vel
+
 
 @dataclass(frozen=True, slots=True)
 class _LegStart:
@@ -123,6 +144,16 @@ class TargetTruth:
             t += leg.duration_s
         self._legs.append(_LegStart(t, p, v, math.inf, 0.0, 0.0))
         self._starts = [leg.time_s for leg in self._legs]
+
+    def states(self, times_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """True positions and velocities (N, 3) at many times: closed form for all at once
+        along waypoints; leg by leg otherwise."""
+        if self._path is not None:
+            return self._path.states(times_s)
+        rows = [self.state(float(t)) for t in np.asarray(times_s, float)]
+        n = len(rows)
+        return (np.array([r[0] for r in rows]).reshape(n, 3),
+                np.array([r[1] for r in rows]).reshape(n, 3))
 
     def state(self, time_s: float) -> tuple[np.ndarray, np.ndarray]:
         """True (position_m, velocity_mps) at ``time_s`` (ENU)."""

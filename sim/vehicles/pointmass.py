@@ -20,6 +20,9 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+from numba import njit
+
 from flowtrack.planner.types import GRAVITY_MPS2, Guidance, UavLimits, UavState, wrap_pi
 
 from flowtrack.sim.vehicles.base import InitialCondition, Limit
@@ -110,5 +113,107 @@ class PointMassVehicle:
         self.heading = wrap_pi(self.heading + self.course_rate * dt)
         self.ticks += 1
 
+    def advance(self, n: int, k0: int, pos, vel, airspeed, course, climb, att) -> tuple[bool, bool]:
+        """Record the state of ticks k0..k0+n−1 into the history columns (rows k0..) and step
+        after each but the last: ``n`` − 1 steps under the current guidance, in one kernel,
+        the same arithmetic as :meth:`state` and :meth:`step` tick by tick.  Returns the
+        saturation flags (turn, altitude) after the first step (or the current ones if n = 1).
+        """
+        g = self._guidance
+        has = g is not None
+        lim = self.limits
+        w = self.wind
+        out = _advance(n, k0, self.ticks, self.dt, self.speed, self.x, self.y, self.z,
+                       self.heading, self.climb, self.course_rate, self.max_rate,
+                       lim.max_climb_rad, lim.max_dive_rad, lim.min_altitude_m, lim.max_altitude_m,
+                       w[0], w[1], w[2], self.calm, has, g.time_s if has else 0.0,
+                       g.course_rad if has else 0.0, g.course_rate_rad_s if has else 0.0,
+                       g.climb_rad if has else 0.0, self.saturated_turn, self.saturated_altitude,
+                       pos, vel, airspeed, course, climb, att)
+        (self.x, self.y, self.z, self.heading, self.climb, self.course_rate, self.saturated_turn,
+         self.saturated_altitude, first_turn, first_alt) = out
+        self.ticks += n - 1
+        return first_turn, first_alt
+
     def saturated_limits(self) -> tuple[Limit, ...]:
         return ((Limit.TURN,) if self.saturated_turn else ()) + ((Limit.ALTITUDE,) if self.saturated_altitude else ())
+
+
+@njit(cache=True)
+def _wrap(a):
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@njit(cache=True)
+def _crab(course, climb, speed, wx, wy, calm):
+    if calm:
+        return course
+    w_perp = -wx * math.sin(course) + wy * math.cos(course)
+    v_h = speed * math.cos(climb)
+    return _wrap(course - math.asin(max(-1.0, min(1.0, w_perp / v_h))))
+
+
+@njit(cache=True)
+def _advance(n, k0, ticks, dt, speed, x, y, z, heading, climb_s, course_rate, max_rate,
+             max_climb, max_dive, h_min, h_max, wx, wy, wz, calm, has_guidance, g_time, g_course,
+             g_rate, g_climb, sat_turn, sat_alt, pos, vel, airspeed, course, climb, att):
+    """:meth:`PointMassVehicle.state` and :meth:`PointMassVehicle.step` for n ticks (see
+    :meth:`PointMassVehicle.advance`)."""
+    first_turn = sat_turn
+    first_alt = sat_alt
+    for m in range(n):
+        r = k0 + m
+        cg = math.cos(climb_s)
+        vx = speed * cg * math.cos(heading) + wx
+        vy = speed * cg * math.sin(heading) + wy
+        vz = speed * math.sin(climb_s) + wz
+        if calm:
+            crs, clb = heading, climb_s
+        else:
+            crs = math.atan2(vy, vx)
+            clb = math.atan2(vz, math.hypot(vx, vy))
+        pos[r, 0] = x
+        pos[r, 1] = y
+        pos[r, 2] = z
+        vel[r, 0] = vx
+        vel[r, 1] = vy
+        vel[r, 2] = vz
+        airspeed[r] = speed
+        course[r] = crs
+        climb[r] = clb
+        att[r, 0] = -math.atan(speed * course_rate / GRAVITY_MPS2)
+        att[r, 1] = climb_s
+        att[r, 2] = heading
+        if m == n - 1:
+            break
+        if has_guidance:
+            ahead = ticks * dt - g_time
+            course_cmd = g_course + g_rate * ahead
+            heading_cmd = _crab(course_cmd, climb_s, speed, wx, wy, calm)
+            rate = g_rate + COURSE_GAIN_PER_S * _wrap(heading_cmd - heading)
+            sat_turn = abs(rate) > max_rate
+            course_rate = max(-max_rate, min(max_rate, rate))
+            climb_cmd = max(-max_dive, min(max_climb, g_climb))
+            climb_s += max(-1.0, min(1.0, CLIMB_GAIN_PER_S * dt)) * (climb_cmd - climb_s)
+        step_len = speed * dt
+        c = max(-max_dive, min(max_climb, climb_s))
+        z_next = z + step_len * math.sin(c) + wz * dt
+        sat_alt = False
+        if z_next < h_min:
+            c = min(max_climb, math.asin(max(-1.0, min(1.0, (h_min - z - wz * dt) / step_len))))
+            sat_alt = True
+        elif z_next > h_max:
+            c = max(-max_dive, math.asin(max(-1.0, min(1.0, (h_max - z - wz * dt) / step_len))))
+            sat_alt = True
+        climb_s = c
+        mid = heading + 0.5 * course_rate * dt
+        cg = math.cos(c)
+        x += step_len * cg * math.cos(mid) + wx * dt
+        y += step_len * cg * math.sin(mid) + wy * dt
+        z += step_len * math.sin(c) + wz * dt
+        heading = _wrap(heading + course_rate * dt)
+        ticks += 1
+        if m == 0:
+            first_turn = sat_turn
+            first_alt = sat_alt
+    return x, y, z, heading, climb_s, course_rate, sat_turn, sat_alt, first_turn, first_alt
