@@ -291,6 +291,7 @@ class TargetTracker:
         self.diagnostics: UpdateDiagnostics | None = None
         self.updates = 0
         self.rejected_fixes = 0
+        self._memo: tuple | None = None
 
     # -- model pieces shared by the filter and the side-effect-free prediction ------------
     def _jacobian(self, x: np.ndarray, dt_s: float) -> np.ndarray:
@@ -388,11 +389,18 @@ class TargetTracker:
     def estimate_at(self, time_s: float) -> TargetEstimate:
         """The estimate predicted to ``time_s`` (s); the filter itself is not changed."""
         self._require_fix()
+        # The planner asks for the same time several times a cycle (guidance, optimiser, guard):
+        # the prediction is a pure function of (time, filter state), so it is kept once made.
+        key = (float(time_s), self.time_s, self.updates)
+        if self._memo is not None and self._memo[0] == key:
+            return self._memo[1]
         x, P = self._propagate(self._ekf.x, self._ekf.P, float(time_s) - self.time_s)
-        return TargetEstimate(
+        est = TargetEstimate(
             float(time_s), (float(x[0]), float(x[1]), float(x[2])),
             (float(x[3]), float(x[4]), float(x[5])), P[:3, :3].copy(), P[3:6, 3:6].copy(),
             float(x[6]) if self._dim_x == 7 else 0.0)
+        self._memo = (key, est)
+        return est
 
     def predict_path(self, time_s: float, horizon_steps: int, step_s: float,
                      include_start: bool = False) -> tuple[np.ndarray, np.ndarray]:

@@ -5,6 +5,13 @@ Speed targets are shown here, never asserted as wall-clock bounds inside tests. 
 - ``planner_ms_mean``, ``planner_ms_p99``, ``planner_ms_max``: planner cycle time with
   optimisation on, point-mass, the cluttered scenario (``scenarios/obstacle-field.toml``);
 - ``point_mass_rtf``: simulated seconds per wall second of that scenario, point-mass;
+- ``ifds_ns_per_obstacle_eval``: seconds inside the optimiser's batched rollout kernel over
+  its obstacle evaluations (particles × steps × obstacles), amortised (LGVF, vehicle step,
+  costs and the call itself included), on that run; ``optimizer_evals_per_full_opt`` and
+  ``pso_iterations_median``: the median rollouts and PSO iterations of a full optimisation
+  (a cycle that ran the PSO); the same three with ``_reference``: the same scenario flown again
+  in the same process with the optimiser on the kernel it had before
+  (flowtrack.planner._reference), and ``ifds_speedup_over_reference`` their ratio;
 - ``jsbsim_bare_steps_per_s``: the demo's aircraft stepped with no autopilot or planner;
 - ``closed_loop_rtf_6dof``: the demo in 6-DOF, no recording;
 - ``closed_loop_share_of_bare``: closed-loop FDM steps per second (the aircraft flying under
@@ -33,18 +40,46 @@ CLUTTERED_SCENARIO = SCENARIOS_DIR / "obstacle-field.toml"
 
 
 def bench_planner(path: Path = CLUTTERED_SCENARIO) -> dict[str, float]:
+    from flowtrack.planner.optimize import RecedingHorizonOptimizer
     from flowtrack.sim.loop import run_scenario
     from flowtrack.sim.scenario import load_scenario
 
     scenario = load_scenario(path, model="point-mass", overrides={"planner.optimize": True})
     run_scenario(load_scenario(path, model="point-mass", overrides={"duration_s": 2.0}))  # JIT warm-up
-    result = run_scenario(scenario)
+    optimizers = []
+
+    def keep(planner):
+        optimizers.append(planner.avoid.optimizer)
+
+    result = run_scenario(scenario, on_planner=keep)
     ms = result.planner.planner_ms
-    return {
+    out = {
         "planner_ms_mean": float(np.mean(ms)),
         "planner_ms_p99": float(np.percentile(ms, 99)),
         "planner_ms_max": float(np.max(ms)),
         "point_mass_rtf": result.metrics.real_time_factor,
+        **_kernel_fields(optimizers[0].stats, ""),
+    }
+
+    def reference(planner):
+        # The same scenario with the optimiser on the one-particle-at-a-time reference kernel.
+        opt = planner.avoid.optimizer
+        planner.avoid.optimizer = RecedingHorizonOptimizer(opt.config, opt.limits, kernel="reference")
+        optimizers.append(planner.avoid.optimizer)
+
+    run_scenario(scenario, on_planner=reference)
+    out.update(_kernel_fields(optimizers[1].stats, "_reference"))
+    out["ifds_speedup_over_reference"] = (out["ifds_ns_per_obstacle_eval_reference"]
+                                          / out["ifds_ns_per_obstacle_eval"])
+    return out
+
+
+def _kernel_fields(stats, suffix: str) -> dict[str, float]:
+    full = np.array(stats.full, float).reshape(-1, 2)
+    return {
+        "ifds_ns_per_obstacle_eval" + suffix: stats.kernel_s / max(stats.obstacle_evals, 1) * 1e9,
+        "optimizer_evals_per_full_opt" + suffix: float(np.median(full[:, 0])) if len(full) else 0.0,
+        "pso_iterations_median" + suffix: float(np.median(full[:, 1])) if len(full) else 0.0,
     }
 
 

@@ -89,8 +89,13 @@ class _Columns:
         self.est = np.full((n, 3), np.nan)
 
 
-def run_scenario(scenario: Scenario, *, progress: Callable[[float], None] | None = None) -> RunResult:
-    """Fly one scenario headless and return its :class:`RunResult`."""
+def run_scenario(scenario: Scenario, *, progress: Callable[[float], None] | None = None,
+                 on_planner: Callable[[Planner], None] | None = None) -> RunResult:
+    """Fly one scenario headless and return its :class:`RunResult`.
+
+    ``on_planner`` is called with the run's planner before the first tick (measurement tools
+    read or swap its parts there).
+    """
     wall0 = time.perf_counter()
     rng = np.random.default_rng(scenario.seed)
     limits = uav_limits(scenario)
@@ -106,6 +111,8 @@ def run_scenario(scenario: Scenario, *, progress: Callable[[float], None] | None
     sensor = PositionSensor(scenario.sensor.position_noise_m, rng)
     planner = Planner(scenario.planner, limits, [o.spec.known() for o in obstacles])
     names = tuple(o.spec.name for o in obstacles)
+    if on_planner is not None:
+        on_planner(planner)
 
     cols = _Columns(n_ticks)
     p_rows: list[tuple] = []
@@ -119,8 +126,10 @@ def run_scenario(scenario: Scenario, *, progress: Callable[[float], None] | None
     termination, message = Termination.COMPLETED, ""
     # Everything built so far (modules, JIT-compiled kernels, the aircraft) lives for the whole
     # run: freeze it out of the collector so a full collection never scans it mid-flight.
-    # Measured: gen-2 passes of 90-105 ms landed inside planner cycles without this.
-    gc.collect()
+    # Measured: gen-2 passes of 90-105 ms landed inside planner cycles without this.  Only the
+    # young generations are collected first: a full pass costs ~0.1 s per run, and whatever
+    # old garbage is frozen with the rest goes back to the collector at unfreeze.
+    gc.collect(1)
     gc.freeze()
     try:
         termination, message, last = _fly(vehicle, planner, target, sensor, moving, cols, p_rows,
