@@ -294,3 +294,20 @@ def test_long_gap_ct_prediction_is_split():
         x, P = trk._propagate(x, P, 1.0)
     np.testing.assert_allclose(x_gap, x, atol=1e-9)
     np.testing.assert_allclose(P_gap, P, atol=1e-9)
+
+
+def test_estimate_at_is_kept_only_while_time_and_filter_are_the_same():
+    """Repeated estimate_at at one time returns the same estimate; a new fix or another time
+    gives a fresh prediction equal to one from an untouched tracker."""
+    a = TargetTracker(MotionModel.COORDINATED_TURN, 2.0, 0.5)
+    b = TargetTracker(MotionModel.COORDINATED_TURN, 2.0, 0.5)
+    for k in range(20):
+        fix = Fix(0.2 * k, (3.0 * k, 0.1 * k * k, 0.0))
+        a.update(fix)
+        b.update(fix)
+        e1 = a.estimate_at(0.2 * k + 0.05)
+        assert a.estimate_at(0.2 * k + 0.05) is e1
+        e2 = b.estimate_at(0.2 * k + 0.05)
+        assert e1.position_m == e2.position_m and e1.velocity_mps == e2.velocity_mps
+        np.testing.assert_array_equal(e1.position_cov_m2, e2.position_cov_m2)
+    assert a.estimate_at(5.0).time_s == 5.0

@@ -105,3 +105,34 @@ def test_turn_rate_in_wind_is_the_bank_limited_heading_rate():
     headings = np.unwrap([s.yaw_rad for s in states])
     max_rate = GRAVITY_MPS2 * math.tan(LIMITS.max_bank_rad) / 20.0
     assert np.max(np.abs(np.diff(headings) * RATE_HZ)) <= max_rate + ANGLE_TOL
+
+
+@pytest.mark.parametrize("wind", [(0.0, 0.0, 0.0), (4.0, -3.0, 0.5)])
+def test_advance_is_the_tick_by_tick_model(wind):
+    """advance(n) records and steps as state()/step() tick by tick (same arithmetic),
+    also across the altitude band and with a commanded turn and climb."""
+    cmds = [guidance(course=2.5, climb=0.3, rate=0.1), guidance(course=-1.0, climb=-0.2)]
+    a = PointMassVehicle(InitialCondition((0.0, 0.0, 199.0), 0.3, 20.0), LIMITS, RATE_HZ, wind)
+    b = PointMassVehicle(InitialCondition((0.0, 0.0, 199.0), 0.3, 20.0), LIMITS, RATE_HZ, wind)
+    n, seg = 600, 37
+    cols = [np.zeros((n + 1, 3)), np.zeros((n + 1, 3)), np.zeros(n + 1), np.zeros(n + 1),
+            np.zeros(n + 1), np.zeros((n + 1, 3))]
+    flags = []
+    for k0 in range(0, n, seg):
+        g = cmds[(k0 // seg) % 2]
+        a.command(g)
+        flags.append(a.advance(min(seg, n - k0) + 1, k0, *cols))
+        b.command(g)
+        for m in range(k0, min(k0 + seg, n)):
+            s = b.state()
+            assert cols[0][m].tolist() == list(s.position_m)
+            assert cols[1][m].tolist() == list(s.velocity_mps)
+            # In wind the recorded climb takes a hypot, which Python and the kernel round
+            # differently in the last bit; the state itself is bit for bit.
+            assert (cols[3][m], cols[4][m]) == pytest.approx((s.course_rad, s.climb_rad), rel=1e-14)
+            assert cols[5][m].tolist() == [s.roll_rad, s.pitch_rad, s.yaw_rad]
+            b.step()
+            if m == k0:
+                assert flags[-1] == (b.saturated_turn, b.saturated_altitude)
+    assert a.state() == b.state()
+    assert cols[0][:n, 2].max() == pytest.approx(LIMITS.max_altitude_m)  # the band clipped the climb

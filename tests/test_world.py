@@ -360,3 +360,17 @@ def test_moving_popup_moves_from_time_zero():
     truth = ObstacleTruth(sphere_spec(velocity_mps=(1.0, 0.0, 0.0), appear_s=30.0))
     assert not truth.present(29.0)
     np.testing.assert_allclose(truth.anchor(30.0), [330.0, 0.0, 0.0], atol=EXACT_TOL_M)
+
+
+@pytest.mark.parametrize("loop", [True, False])
+def test_states_at_many_times_equal_state_one_by_one(loop):
+    """The closed form for all ticks at once is :meth:`state` element by element (bit for bit)."""
+    spec = TargetSpec(TargetMotion.WAYPOINTS, (0.0, 0.0, 0.0), speed_mps=5.0,
+                      waypoints_m=((700.0, 0.0, 0.0), (700.0, 500.0, 0.0), (0.0, 500.0, 3.0)), loop=loop)
+    truth = TargetTruth(spec)
+    t = np.arange(0, 120 * 700) / 120.0
+    pos, vel = truth.states(t)
+    for k in range(0, t.size, 997):
+        p, v = truth.state(float(t[k]))
+        assert pos[k].tolist() == p.tolist() and vel[k].tolist() == v.tolist()
+    assert np.all(np.isfinite(pos))
