@@ -50,8 +50,9 @@ report and docs):
   Last cycle's optimum is a particle; it is kept unless the new best is lower by
   HYSTERESIS_REL (relative) + HYSTERESIS_ABS, and only while it is not worse than the default.
 * **Never worse than the defaults on the rollout cost**: the default set is always a particle.
-* **Real-time budget.**  One obstacle evaluation of the IFDS kernel costs ≈ 1 µs here (about
-  20 log/exp per call), so the nominal 16 × 12 × 30 × K rollouts would cost tens of ms.  Three
+* **Real-time budget.**  One obstacle evaluation cost ≈ 1 µs in the one-particle-at-a-time
+  kernel (about 20 log/exp per call; flowtrack.planner._reference) and about half that
+  amortised in the batched one (``flowtrack bench``), so the nominal 16 × 12 × 30 × K rollouts would cost tens of ms.  Three
   cuts keep the whole planner cycle at a mean ≈ 1.7 ms CPU on obstacle-field: (i) a full PSO
   only every ``reoptimize_period_s`` (default one horizon step, 0.5 s) or when the active set
   changes; between, the held choice and the defaults are re-scored (2 rollouts) on the new
@@ -59,7 +60,7 @@ report and docs):
   obstacles that bend the default/warm rollout by ≥ RELEVANCE_EPS; (iii) the PSO iterations
   are capped by WORK_BUDGET work units (deterministic, never wall-clock) and stop early once
   J_avoid = 0 and the best cost stalls.  ``prange`` over the 16 particles measured slower on
-  2 cores than the serial loop (thread hand-off per batch), so it is off by default.
+  2 cores than the serial loop (thread hand-off per batch), so the batch kernel is serial.
 * **Determinism**: the PSO's Generator is ``default_rng([seed, round(time_s·1000)])``: the same
   inputs at the same time give the same choice, with no global RNG state.
 """
