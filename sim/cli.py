@@ -14,12 +14,13 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from flowtrack.sim.paths import DEFAULT_SCENARIO, PROJECT_ROOT
+from flowtrack.sim.paths import AIRCRAFT_PATH_ENV, DEFAULT_SCENARIO, SCENARIO_PATH_ENV, resolve_scenario
 from flowtrack.sim.results import RunResult
 from flowtrack.sim.scenario import Scenario, ScenarioError, load_scenario
 from flowtrack.sim.vehicles.aircraft_data import AircraftDataError
@@ -127,7 +128,7 @@ def _fly(scenario: Scenario) -> RunResult:
 
 
 def cmd_run(args) -> int:
-    path = Path(args.scenario) if args.scenario else DEFAULT_SCENARIO
+    path = resolve_scenario(args.scenario) if args.scenario else DEFAULT_SCENARIO
     scenario = load_scenario(path, overrides=_parse_overrides(args.set), model=args.model, seed=args.seed)
     if scenario.settle_warning:
         print(f"flowtrack run: warning: {scenario.settle_warning}", file=sys.stderr)
@@ -148,7 +149,7 @@ def cmd_run(args) -> int:
 
 
 def cmd_check(args) -> int:
-    scenarios = [load_scenario(p, model=args.model) for p in args.scenarios]  # all load before any runs
+    scenarios = [load_scenario(resolve_scenario(p), model=args.model) for p in args.scenarios]  # all load before any runs
     for s in scenarios:
         if s.settle_warning:
             print(f"flowtrack check: warning: {s.settle_warning}", file=sys.stderr)
@@ -171,12 +172,18 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="flowtrack", description=(
         "UAV target tracking and obstacle avoidance testbed (EKF + 3-D LGVF + IFDS with "
         "receding-horizon optimisation), point-mass or 6-DOF JSBSim."))
+    parser.add_argument("--aircraft-path", metavar="DIR", action="append", default=[],
+                        help=f"also look for aircraft (<name>/<name>.xml, <name>/autopilot.toml) in DIR, before "
+                             f"the bundled ones (repeatable; adds to ${AIRCRAFT_PATH_ENV})")
+    parser.add_argument("--scenario-path", metavar="DIR", action="append", default=[],
+                        help=f"also look for scenarios given by name in DIR (repeatable; adds to ${SCENARIO_PATH_ENV})")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
     run = sub.add_parser("run", help="fly one scenario and write its metrics, trajectory and recording",
                          description="Fly one scenario headless; print its metrics; write metrics.json, "
                                      "trajectory.csv and run.rrd into the output folder.")
-    run.add_argument("scenario", nargs="?", help=f"scenario TOML (default: {DEFAULT_SCENARIO.relative_to(PROJECT_ROOT)})")
+    run.add_argument("scenario", nargs="?", help="scenario TOML file, or the name of a bundled one or one on "
+                     f"${SCENARIO_PATH_ENV} (default: the bundled demo)")
     run.add_argument("--model", help='fly this model instead of the file\'s uav.model ("point-mass", "aerosonde", "c172p", ...)')
     run.add_argument("--seed", type=int, help="override the scenario seed")
     run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
@@ -206,6 +213,11 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    # Through the environment, so batch workers (process pool, LocalCluster) see the same folders.
+    for option, variable in ((args.aircraft_path, AIRCRAFT_PATH_ENV), (args.scenario_path, SCENARIO_PATH_ENV)):
+        if option:
+            old = os.environ.get(variable)
+            os.environ[variable] = os.pathsep.join([str(Path(d).resolve()) for d in option] + ([old] if old else []))
     try:
         return args.func(args)
     except (ScenarioError, AircraftDataError) as exc:

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
-from flowtrack.sim.paths import AIRCRAFT_DIR
+from flowtrack.sim.paths import AIRCRAFT_DIR, find_aircraft_file
 from flowtrack.sim.tomltable import TomlTable
 
 
@@ -87,7 +87,7 @@ class AircraftData:
 
 
 def autopilot_file(model: str) -> Path:
-    return AIRCRAFT_DIR / model / "autopilot.toml"
+    return find_aircraft_file(model, "autopilot.toml", AIRCRAFT_DIR) or AIRCRAFT_DIR / model / "autopilot.toml"
 
 
 class _Table(TomlTable):

@@ -30,6 +30,7 @@ import numpy as np
 
 from flowtrack.planner.types import GRAVITY_MPS2, Guidance, UavLimits, UavState, compass_deg_from_course, wrap_pi
 
+from flowtrack.sim.paths import find_aircraft_file
 from flowtrack.sim.vehicles.aircraft_data import AIRCRAFT_DIR, AircraftData, load_aircraft_data
 from flowtrack.sim.vehicles.autopilot import Autopilot
 from flowtrack.sim.results import Termination
@@ -109,7 +110,7 @@ def _quiet_logger() -> _QuietLogger:
 
 
 def _project_model_file(model: str) -> Path:
-    return AIRCRAFT_DIR / model / f"{model}.xml"
+    return find_aircraft_file(model, f"{model}.xml", AIRCRAFT_DIR) or AIRCRAFT_DIR / model / f"{model}.xml"
 
 
 def _stock_model_file(model: str) -> Path:
@@ -158,7 +159,7 @@ def _load_fdm(model: str, rate_hz: int) -> jsbsim.FGFDMExec:
     project_file, stock_file = _project_model_file(model), _stock_model_file(model)
     if project_file.is_file():
         # keeps the wheel's engine/ and systems/ paths; the aircraft's own Engines/ comes first
-        fdm.set_aircraft_path(str(AIRCRAFT_DIR))
+        fdm.set_aircraft_path(str(project_file.parent.parent))
     elif not stock_file.is_file():
         raise JsbsimModelError(
             f"JSBSim model '{model}' not found: looked for {project_file} and {stock_file}"
