@@ -147,8 +147,10 @@ def cmd_bench(args) -> int:
 
 def register_cli(subparsers) -> None:
     p = subparsers.add_parser("bench", help="measure planner, 6-DOF, recording and batch speed",
-                              description=__doc__.split("\n\n")[0] + " See the module docstring of "
-                              "sim/bench.py for every key.")
+                              description="Measure the planner cycle time, the point-mass and 6-DOF real-time "
+                                          "factors, the cost of a recording and the batch engine's throughput, "
+                                          "and print them as a table (or one JSON object with --json). Takes "
+                                          "a few minutes; every key is described in the README's speed table.")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--only", action="append", choices=PARTS, help="measure only this part (repeatable)")
     p.set_defaults(func=cmd_bench)

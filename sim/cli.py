@@ -113,11 +113,14 @@ def _parse_overrides(items: list[str]) -> dict:
 
 
 def _fly(scenario: Scenario) -> RunResult:
-    """Run one scenario; an aircraft that cannot start from the file's [uav] is a user error."""
+    """Run one scenario (with a progress bar on a terminal); an aircraft that cannot start from
+    the file's [uav] is a user error."""
     from flowtrack.sim.loop import run_scenario
+    from flowtrack.sim.progress import run_progress
 
     try:
-        return run_scenario(scenario)
+        with run_progress(scenario.duration_s, f"{scenario.name} [{scenario.uav.model}]") as progress:
+            return run_scenario(scenario, progress=progress)
     except Exception as exc:
         # Imported only here: the adapter loads JSBSim, which point-mass runs never need.
         from flowtrack.sim.vehicles.jsbsim_fdm import JsbsimModelError

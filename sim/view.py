@@ -57,7 +57,10 @@ def _view_handler(args: argparse.Namespace) -> int:
 
 def register_cli(subparsers) -> None:
     """Add ``view RUN_DIR_OR_FILE`` to an ``argparse`` subparsers object."""
-    p = subparsers.add_parser("view", help="open the Rerun viewer on a run directory or .rrd file")
+    p = subparsers.add_parser("view", help="open the Rerun viewer on a run directory or .rrd file",
+                              description="Open a run's recording (RUN_DIR/run.rrd, or an .rrd file) in the Rerun "
+                                          "viewer that ships with rerun-sdk; without a display, say how to view it "
+                                          "elsewhere.")
     p.add_argument("target", metavar="RUN_DIR_OR_FILE", type=Path,
                    help=f"a run directory (its {RUN_FILE_NAME} is opened) or an .rrd file")
     p.set_defaults(func=_view_handler)

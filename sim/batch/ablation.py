@@ -154,8 +154,11 @@ def ablate_handler(args: argparse.Namespace) -> int:
 
 def register_cli(subparsers) -> None:
     p = subparsers.add_parser("ablate", help="every obstacle scenario in four planner modes over many seeds",
-                              description=__doc__.split("\n\n")[0] + " Modes: lgvf (no avoidance), ifds-flow (fixed, "
-                              "no turn guard), ifds-fixed, ifds-optimised; one batch per mode in DIR/<mode>/.")
+                              description="Fly every obstacle scenario in four planner modes over many seeds: "
+                                          "lgvf (no avoidance), ifds-flow (fixed coefficients, no turn guard), "
+                                          "ifds-fixed (fixed coefficients with the guard) and ifds-optimised "
+                                          "(the default). One batch per mode in DIR/<mode>/ (resumable); the "
+                                          "table goes to DIR/ablation.md and DIR/ablation.csv.")
     p.add_argument("scenarios", nargs="*", help="scenario files (default: every scenario with obstacles)")
     p.add_argument("--seeds", type=int, default=10, help="seeds per scenario and mode (default 10)")
     p.add_argument("--model", default="point-mass", help="model to fly (default point-mass)")
