@@ -143,3 +143,27 @@ def test_one_module_owns_each_outside_dependency():
         users = external_users(dependency)
         stray = {u for u in users if not any(u == a or (a.endswith(".") and u.startswith(a)) for a in allowed)}
         assert not stray, f"{dependency} imported by {sorted(stray)}; only {allowed} may"
+
+
+#: Import names of the third-party packages and the distribution that provides each.
+DISTRIBUTION_OF = {"jsbsim": "jsbsim", "numpy": "numpy", "scipy": "scipy", "filterpy": "filterpy",
+                   "rerun": "rerun-sdk", "pyarrow": "pyarrow", "numba": "numba", "distributed": "dask",
+                   "dask": "dask", "tqdm": "tqdm", "matplotlib": "matplotlib", "pytest": "pytest"}
+
+
+def test_every_imported_package_is_declared():
+    import re
+    import sys
+    import tomllib
+
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    declared = {re.split(r"[\[<>=!~ ]", d, maxsplit=1)[0].lower()
+                for d in project["dependencies"] + [x for xs in project["optional-dependencies"].values() for x in xs]}
+    mods = source_modules()
+    known = set(mods)
+    imported = {m.split(".")[0] for name, path in mods.items() for m in imports_of(path, name, known)}
+    third_party = {m for m in imported if m not in sys.stdlib_module_names and m != "flowtrack"}
+    unknown = third_party - set(DISTRIBUTION_OF)
+    assert not unknown, f"imported but not in DISTRIBUTION_OF (declare them in pyproject.toml): {sorted(unknown)}"
+    missing = {DISTRIBUTION_OF[m] for m in third_party} - declared
+    assert not missing, f"imported but not declared in pyproject.toml: {sorted(missing)}"
