@@ -258,19 +258,26 @@ def broken_rule(scenario) -> str | None:
     target = TargetTruth(scenario.target, scenario.path)
     ring = np.linspace(0.0, 2.0 * math.pi, CIRCLE_POINTS, endpoint=False)
     r_d, h = scenario.planner.standoff_radius_m, scenario.planner.standoff_height_m
-    for t in times:
-        tp = np.asarray(target.state(float(t))[0], float)
-        circle = np.column_stack([tp[0] + r_d * np.cos(ring), tp[1] + r_d * np.sin(ring), np.full(ring.size, tp[2] + h)])
-        blocked = np.zeros(ring.size, bool)
-        for o in truths:
-            if not o.present(float(t)):
-                continue
-            g = geometry_at(o, float(t))
-            blocked |= signed_distance(g, circle) < m
-            if signed_distance(g, (tp + np.array([0.0, 0.0, 1.0]))[None, :])[0] < TARGET_CLEARANCE_M:
-                return "target"
-        if blocked.mean() > MAX_BLOCKED_FRACTION:
-            return "circle"
+    tps = np.array([target.state(float(t))[0] for t in times], float)              # (T, 3)
+    circles = np.stack([tps[:, 0, None] + r_d * np.cos(ring), tps[:, 1, None] + r_d * np.sin(ring),
+                        np.repeat(tps[:, 2, None] + h, ring.size, axis=1)], axis=-1)  # (T, P, 3)
+    blocked = np.zeros(circles.shape[:2], bool)
+    lifted = tps + np.array([0.0, 0.0, 1.0])
+    for o in truths:
+        present = o.presence(times)
+        if not present.any():
+            continue
+        if o.spec.moving:  # one geometry per time
+            d_circle = np.stack([signed_distance(geometry_at(o, float(t)), circles[k]) for k, t in enumerate(times)])
+            d_target = np.array([signed_distance(geometry_at(o, float(t)), lifted[k:k + 1])[0] for k, t in enumerate(times)])
+        else:  # one geometry: every time in one call
+            d_circle = signed_distance(o.spec.geometry, circles.reshape(-1, 3)).reshape(circles.shape[:2])
+            d_target = signed_distance(o.spec.geometry, lifted)
+        if np.any(present & (d_target < TARGET_CLEARANCE_M)):
+            return "target"
+        blocked |= present[:, None] & (d_circle < m)
+    if np.any(blocked.mean(axis=1) > MAX_BLOCKED_FRACTION):
+        return "circle"
     course = math.radians(90.0 - scenario.uav.heading_deg)
     for o in truths:
         if o.spec.appear_s is not None:

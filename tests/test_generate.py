@@ -20,7 +20,7 @@ from flowtrack.sim.generate import (
 from flowtrack.sim.scenario import load_scenario, parse_scenario
 
 #: Draws per family checked by the fairness test (kept small: each draw runs the rules).
-DRAWS_PER_FAMILY = 4
+DRAWS_PER_FAMILY = 20
 
 
 @pytest.fixture(scope="module")
