@@ -18,9 +18,11 @@ speed, the larger of the two vehicle models' turn radii; m = the planner's safet
 2. ``gaps``: the horizontal gap between two static obstacles' footprints is either at least
    2·(R_turn + m) (the aircraft can turn through it) or they overlap by construction of no
    draw (overlapping footprints are rejected: their wedge is a trap no fixed-wing can leave);
-3. ``circle``: at every 5 s over the run, at most half of the loiter circle (r_d around the true
-   target at h* above it, 72 points) lies within m of an obstacle present then: the circle is
-   never blocked all round;
+3. ``circle``: at every 5 s over the run, no point of the loiter circle (r_d around the true
+   target at h* above it, 72 points) lies within m + 25 m of a static obstacle or pop-up present
+   then, and at most a quarter of it within m of a moving threat: a settled orbit always exists
+   (obstacles "on the circle" stand below it or beside it), and a threat blocks only part of it
+   while it crosses;
 4. ``target``: the target never drives into or under an obstacle (its position stays farther
    than 5 m from every obstacle present, at every 5 s);
 5. ``popup``: a pop-up appears when the UAV, flying its initial course straight, would still be
@@ -54,7 +56,8 @@ SETTLE_S = 120.0
 TURN_RADIUS_M = UAV_SPEED_MPS ** 2 / (GRAVITY_MPS2 * math.tan(math.radians(30.0)))
 CHECK_EVERY_S = 5.0
 CIRCLE_POINTS = 72
-MAX_BLOCKED_FRACTION = 0.5
+CIRCLE_CLEARANCE_M = 25.0
+MAX_THREAT_BLOCKED_FRACTION = 0.25
 TARGET_CLEARANCE_M = 5.0
 MAX_ATTEMPTS = 200
 SHAPES = ("sphere", "ellipsoid", "cylinder", "cone", "box", "superellipsoid")
@@ -261,7 +264,8 @@ def broken_rule(scenario) -> str | None:
     tps = np.array([target.state(float(t))[0] for t in times], float)              # (T, 3)
     circles = np.stack([tps[:, 0, None] + r_d * np.cos(ring), tps[:, 1, None] + r_d * np.sin(ring),
                         np.repeat(tps[:, 2, None] + h, ring.size, axis=1)], axis=-1)  # (T, P, 3)
-    blocked = np.zeros(circles.shape[:2], bool)
+    blocked = np.zeros(circles.shape[:2], bool)   # by moving threats
+    near = np.zeros(circles.shape[:2], bool)      # by static obstacles and pop-ups
     lifted = tps + np.array([0.0, 0.0, 1.0])
     for o in truths:
         present = o.presence(times)
@@ -275,8 +279,11 @@ def broken_rule(scenario) -> str | None:
             d_target = signed_distance(o.spec.geometry, lifted)
         if np.any(present & (d_target < TARGET_CLEARANCE_M)):
             return "target"
-        blocked |= present[:, None] & (d_circle < m)
-    if np.any(blocked.mean(axis=1) > MAX_BLOCKED_FRACTION):
+        if o.spec.moving:
+            blocked |= present[:, None] & (d_circle < m)
+        else:
+            near |= present[:, None] & (d_circle < m + CIRCLE_CLEARANCE_M)
+    if near.any() or np.any(blocked.mean(axis=1) > MAX_THREAT_BLOCKED_FRACTION):
         return "circle"
     course = math.radians(90.0 - scenario.uav.heading_deg)
     for o in truths:
