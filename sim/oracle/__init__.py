@@ -1,0 +1,1 @@
+"""The oracle: a clairvoyant offline bound on what the planner could have achieved."""
