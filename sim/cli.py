@@ -12,15 +12,13 @@ file, key and problem and exits with status 2; a failed ``[expect]`` bound exits
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import sys
 from pathlib import Path
 
-import numpy as np
-
 from flowtrack.sim.paths import AIRCRAFT_PATH_ENV, DEFAULT_SCENARIO, SCENARIO_PATH_ENV, resolve_scenario
+from flowtrack.sim.outputs import write_outputs  # noqa: F401  (flowtrack.sim.cli.write_outputs stays importable)
 from flowtrack.sim.results import RunResult
 from flowtrack.sim.scenario import Scenario, ScenarioError, load_scenario
 from flowtrack.sim.vehicles.aircraft_data import AircraftDataError
@@ -57,46 +55,6 @@ def metrics_table(result: RunResult) -> str:
         lines.append("  expect:")
         lines += [f"    {e.describe()}" for e in result.expectations]
     return "\n".join(lines)
-
-
-def write_outputs(result: RunResult, out_dir: Path) -> None:
-    """metrics.json and trajectory.csv (named columns) in ``out_dir``."""
-    out_dir.mkdir(parents=True, exist_ok=True)
-    payload = {
-        "scenario": result.scenario_name, "model": result.model, "seed": result.seed,
-        "termination": result.termination.value, "termination_message": result.termination_message,
-        "metrics": result.metrics.as_dict(),
-        "expect": [{"key": e.key, "bound": e.bound, "value": e.value, "passed": e.passed}
-                   for e in result.expectations],
-        "passed": result.passed,
-    }
-    (out_dir / "metrics.json").write_text(json.dumps(payload, indent=2, allow_nan=False,
-                                                     default=_json_default) + "\n")
-    v = result.vehicle
-    columns = {"time_s": v.time_s}
-    for prefix, arr in (("uav", v.uav_position_m), ("uav_v", v.uav_velocity_mps),
-                        ("target", v.target_position_m), ("target_v", v.target_velocity_mps),
-                        ("estimate", v.target_estimate_m)):
-        unit = "m" if prefix in ("uav", "target", "estimate") else "mps"
-        for i, axis in enumerate("xyz"):
-            name = f"{prefix}_{axis}_{unit}" if unit == "m" else f"{prefix.split('_')[0]}_v{axis}_{unit}"
-            columns[name] = arr[:, i]
-    columns["airspeed_mps"] = v.airspeed_mps
-    columns["course_rad"] = v.course_rad
-    columns["climb_rad"] = v.climb_rad
-    for i, axis in enumerate(("roll", "pitch", "yaw")):
-        columns[f"{axis}_rad"] = v.attitude_rad[:, i]
-    for track in result.obstacles:
-        columns[f"clearance_{track.name}_m"] = track.clearance_m
-    names = list(columns)
-    table = np.column_stack([columns[n] for n in names])
-    np.savetxt(out_dir / "trajectory.csv", table, delimiter=",", fmt="%.6g", header=",".join(names), comments="")
-
-
-def _json_default(value):
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    raise TypeError(type(value))
 
 
 def _parse_overrides(items: list[str]) -> dict:
@@ -205,10 +163,11 @@ def build_parser() -> argparse.ArgumentParser:
     check.set_defaults(func=cmd_check)
 
     from flowtrack.sim import bench, generate, view
+    from flowtrack.sim.oracle import command as oracle
     from flowtrack.sim.batch import ablation, compare, report
     from flowtrack.sim.batch import cli as batch_cli
 
-    for module in (view, batch_cli, report, compare, bench, ablation, generate):
+    for module in (view, batch_cli, report, compare, bench, ablation, generate, oracle):
         module.register_cli(sub)
     return parser
 

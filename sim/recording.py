@@ -74,6 +74,7 @@ _BODY_COLOR = (255, 255, 255)  # the airframe stands out from its own trace
 _TARGET_COLOR = (60, 220, 100)
 _ESTIMATE_COLOR = (210, 120, 255)
 _PLAN_COLOR = (0, 230, 230)
+_EXTRA_TRACE_COLOR = (170, 170, 170)
 _FAINT_ALPHA = 70  # alpha of the static whole-run traces under the growing ones
 
 _EVENT_LEVELS = {
@@ -234,6 +235,7 @@ def write_recording(
     standoff_height_m: float,
     safety_margin_m: float | None = None,
     expect: Expectations | None = None,
+    extra_traces: dict[str, np.ndarray] | None = None,
 ) -> RecordingStats:
     """Write the recording of one run to ``path`` (an ``.rrd`` file; parents are created).
 
@@ -249,6 +251,8 @@ def write_recording(
         when None).
     expect : the scenario's ``[expect]`` bounds; those on clearance, standoff and height error
         are drawn as lines on their plots (none when None).
+    extra_traces : more whole paths to draw beside the UAV's, name → (N, 3) positions at the
+        run's ticks, as static ``world/trace/<name>`` (the oracle draws the planner's path so).
 
     Returns
     -------
@@ -287,6 +291,10 @@ def write_recording(
             w.columns(f"world/trace/{who}/flown", times, column)
             w.static(f"world/trace/{who}/flown", rr.LineStrips3D.from_fields(
                 colors=[color], radii=[rr.Radius.ui_points(2.0)]))
+        for name, trace in (extra_traces or {}).items():
+            trace = np.asarray(trace, dtype=float)
+            w.static(f"world/trace/{name}", rr.LineStrips3D([trace[idx[idx < len(trace)]]], colors=[_EXTRA_TRACE_COLOR],
+                                                            radii=[rr.Radius.ui_points(1.5)]))
     w.columns("world/follow", t, rr.Transform3D.columns(translation=uav_p[idx]))
     w.columns("world/target/true", t, rr.Points3D.columns(positions=tgt_p[idx]))
     w.static("world/target/true", rr.Points3D.from_fields(colors=[_TARGET_COLOR], radii=[rr.Radius.ui_points(6.0)]))

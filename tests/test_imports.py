@@ -135,6 +135,7 @@ OWNERS = {
     "matplotlib": ("flowtrack.sim.batch.",),
     "tqdm": ("flowtrack.sim.batch.", "flowtrack.sim.progress"),
     "filterpy": ("flowtrack.planner.estimation",),
+    "casadi": ("flowtrack.sim.oracle.nlp",),
 }
 
 

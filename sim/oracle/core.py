@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import math
+import multiprocessing
 import time
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -23,7 +25,11 @@ NODE_DT_S = 0.5          # shooting interval (60 ticks at 120 Hz)
 # Extra clearance the nodes keep so that the path between nodes (10 m apart at 20 m/s) keeps
 # the safety margin: the sag of an arc against a curved surface over one interval.
 NODE_BUFFER_M = 1.0
-SOLVE_BUDGET_S = 50.0    # IPOPT wall limit per start guess
+SOLVE_BUDGET_S = 45.0    # IPOPT wall limit per start guess
+# Starts are solved in this many worker processes at once (the machine has 2 cores): three
+# starts then take at most two budgets of wall time.
+SOLVE_WORKERS = 2
+STARTS = ("pursuit", "circle", "flown")
 
 
 @dataclass(frozen=True, slots=True)
@@ -113,7 +119,7 @@ def _as_run(scenario: Scenario, pos, psi, rate_r, climb, solve_s: float) -> tupl
 
 def solve_oracle(scenario: Scenario, *, flown: RunResult | None = None, dt_s: float = NODE_DT_S,
                  buffer_m: float = NODE_BUFFER_M, budget_s: float = SOLVE_BUDGET_S,
-                 starts: tuple[str, ...] = ("flown", "circle")) -> OracleResult:
+                 starts: tuple[str, ...] = STARTS, workers: int = SOLVE_WORKERS) -> OracleResult:
     """Best replay-checked path of ``scenario``'s point-mass UAV with clairvoyant knowledge.
 
     Parameters
@@ -122,7 +128,10 @@ def solve_oracle(scenario: Scenario, *, flown: RunResult | None = None, dt_s: fl
     flown : the planner's flown point-mass run to start from (flown here when None).
     dt_s, buffer_m : shooting interval and the extra node clearance (see module constants).
     budget_s : IPOPT wall-time limit per start.
-    starts : which start guesses to solve from ("flown", "circle").
+    starts : which start guesses to solve from: "flown" (the flown path), "circle" (the
+        ideal loiter circle after the settle time, pushed out of the obstacles) and "pursuit"
+        (a flyable pursuit of that circle).
+    workers : processes that solve starts at once (1: in this process).
 
     Returns
     -------
@@ -140,16 +149,25 @@ def solve_oracle(scenario: Scenario, *, flown: RunResult | None = None, dt_s: fl
     start_guesses = {}
     if "flown" in starts:
         start_guesses["flown"] = (flown_states, flown_controls)
-    if "circle" in starts:
-        switch = min(scenario.expect.settle_s or 60.0, 60.0)
-        start_guesses["circle"] = guesses.circle_guess(pb, flown_states, node_t, switch,
-                                                       scenario.planner.orbit is Orbit.CCW, obstacles)
+    switch = min(scenario.expect.settle_s or 60.0, 60.0)
+    ccw = scenario.planner.orbit is Orbit.CCW
+    for name in ("circle", "pursuit"):
+        if name in starts:
+            start_guesses[name] = guesses.circle_guess(pb, flown_states, node_t, switch, ccw, obstacles,
+                                                       flyable=name == "pursuit")
     rate, speed, wind = scenario.uav.rate_hz, pb.speed_mps, pb.wind_mps
     results: list[tuple[Candidate, RunResult, float]] = []
-    total = 0.0
-    for name, (xs, us) in start_guesses.items():
-        sol = solve(pb, xs, us, max_wall_s=budget_s)
-        total += sol.solve_s
+    started = time.perf_counter()
+    names = list(start_guesses)
+    if workers > 1 and len(names) > 1:
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=min(workers, len(names)), mp_context=ctx) as pool:
+            futures = [pool.submit(solve, pb, *start_guesses[k], max_wall_s=budget_s) for k in names]
+            sols = [f.result() for f in futures]
+    else:
+        sols = [solve(pb, *start_guesses[k], max_wall_s=budget_s) for k in names]
+    total = time.perf_counter() - started
+    for name, sol in zip(names, sols):
         pos, psi, r, g = replay(pb.start_state, sol.controls, m, rate, n_ticks, speed, wind)
         nodes = np.minimum(np.arange(pb.n_intervals + 1) * m, n_ticks - 1)
         gap = float(np.max(np.linalg.norm(pos[nodes] - sol.states[:len(nodes), :3], axis=1)))

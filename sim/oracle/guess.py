@@ -12,8 +12,10 @@ from flowtrack.sim.oracle.nlp import Problem
 from flowtrack.sim.results import VehicleHistory
 from flowtrack.sim.world import ObstacleTruth
 
-PUSH_EXTRA_M = 3.0     # the pushed-out circle keeps this much more than the NLP's clearance
+PUSH_EXTRA_M = 10.0    # the pushed-out circle keeps this much more than the NLP's clearance
 PUSH_ITERS = 30
+LOOKAHEAD_S = 1.5      # the pursuit of the reference aims this far ahead along it
+CLIMB_TIME_S = 5.0     # ... and closes a height error over about this long
 
 
 def controls_from_states(pb: Problem, states: np.ndarray) -> np.ndarray:
@@ -32,12 +34,6 @@ def flown_guess(pb: Problem, flown: VehicleHistory, ticks_per_interval: int) -> 
     states = np.column_stack([flown.uav_position_m[idx], psi])
     states[0] = pb.start_state
     return states, controls_from_states(pb, states)
-
-
-def _headings_from_positions(pb: Problem, pos: np.ndarray, psi0: float) -> np.ndarray:
-    air = np.diff(pos[:, :2], axis=0) / pb.dt_s - np.asarray(pb.wind_mps[:2])
-    psi = np.unwrap(np.concatenate([[psi0], np.arctan2(air[:, 1], air[:, 0])]))
-    return psi[:len(pos)]
 
 
 def _push_out(pb: Problem, pos: np.ndarray, obstacles: list[ObstacleTruth], node_t: np.ndarray) -> np.ndarray:
@@ -65,13 +61,16 @@ def _push_out(pb: Problem, pos: np.ndarray, obstacles: list[ObstacleTruth], node
 
 
 def circle_guess(pb: Problem, flown_states: np.ndarray, node_t: np.ndarray, switch_s: float,
-                 counter_clockwise: bool, obstacles: list[ObstacleTruth]) -> tuple[np.ndarray, np.ndarray]:
+                 counter_clockwise: bool, obstacles: list[ObstacleTruth],
+                 flyable: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """The flown path until ``switch_s``, then the ideal loiter circle about the true target.
 
     On the circle the angular rate is the one at which the ground speed is V0 plus the wind
     (target velocity + tangential speed − wind has norm V0), the height is h* above the target,
     and the phase continues from where the flown path is at ``switch_s``.  The whole path is
-    then pushed out of every obstacle (horizontally, away from its anchor).
+    then pushed out of every obstacle (horizontally, away from its anchor).  With ``flyable``
+    the guess is the pursuit of that path (:func:`pursue`), else the path itself with the
+    headings of its chords.
     """
     k0 = int(min(max(round(switch_s / pb.dt_s), 1), pb.n_intervals))
     sign = 1.0 if counter_clockwise else -1.0
@@ -91,9 +90,45 @@ def circle_guess(pb: Problem, flown_states: np.ndarray, node_t: np.ndarray, swit
         disc = ut * ut - float(u @ u) + pb.speed_mps ** 2
         s = -ut + math.sqrt(max(disc, 0.0))
         theta += sign * s / r_d * pb.dt_s
-    pos = _push_out(pb, pos, obstacles, node_t)
+    ref = _push_out(pb, pos, obstacles, node_t)
+    if flyable:
+        return pursue(pb, ref, flown_states, k0)
+    air = np.diff(ref[k0 - 1:, :2], axis=0) / pb.dt_s - np.asarray(pb.wind_mps[:2])
     psi = flown_states[:, 3].copy()
-    psi[k0:] = _headings_from_positions(pb, pos[k0 - 1:], psi[k0 - 1])[1:]
-    states = np.column_stack([pos, psi])
+    psi[k0:] = np.unwrap(np.concatenate([[psi[k0 - 1]], np.arctan2(air[:, 1], air[:, 0])]))[1:]
+    states = np.column_stack([ref, psi])
     states[0] = pb.start_state
     return states, controls_from_states(pb, states)
+
+
+def pursue(pb: Problem, ref_m: np.ndarray, states_before: np.ndarray, k0: int) -> tuple[np.ndarray, np.ndarray]:
+    """A flyable path: ``states_before`` up to node ``k0``, then pure pursuit of ``ref_m``.
+
+    The pursuit aims at the reference LOOKAHEAD_S ahead, turns and climbs within the limits and
+    moves with the NLP's own step, so the guess has no dynamics defect after ``k0``.
+    """
+    n = pb.n_intervals
+    states = np.array(states_before[: n + 1], float)
+    controls = controls_from_states(pb, states)
+    ahead = max(1, int(round(LOOKAHEAD_S / pb.dt_s)))
+    wx, wy, wz = pb.wind_mps
+    for k in range(k0, n):
+        x, y, z, psi = states[k]
+        aim = ref_m[min(k + ahead, n)]
+        # Air heading that makes the ground track point at the aim point (crab for the wind).
+        bearing = math.atan2(aim[1] - y, aim[0] - x)
+        w_perp = -wx * math.sin(bearing) + wy * math.cos(bearing)
+        want = bearing - math.asin(max(-1.0, min(1.0, w_perp / pb.speed_mps)))
+        err = (want - psi + math.pi) % (2.0 * math.pi) - math.pi
+        r = max(-pb.max_turn_rate_rad_s, min(pb.max_turn_rate_rad_s, err / (2.0 * pb.dt_s)))
+        g = math.atan2(aim[2] - z, pb.speed_mps * CLIMB_TIME_S)
+        g = max(-pb.max_dive_rad, min(pb.max_climb_rad, g))
+        half = 0.5 * r * pb.dt_s
+        sinc = 1.0 - half ** 2 / 6.0 + half ** 4 / 120.0
+        vh = pb.speed_mps * math.cos(g) * pb.dt_s * sinc
+        z_next = min(max(z + (pb.speed_mps * math.sin(g) + wz) * pb.dt_s, pb.min_altitude_m), pb.max_altitude_m)
+        g = math.asin(max(-1.0, min(1.0, ((z_next - z) / pb.dt_s - wz) / pb.speed_mps)))
+        states[k + 1] = (x + vh * math.cos(psi + half) + wx * pb.dt_s,
+                         y + vh * math.sin(psi + half) + wy * pb.dt_s, z_next, psi + r * pb.dt_s)
+        controls[k] = (r, g)
+    return states, controls

@@ -32,6 +32,8 @@ from flowtrack.planner.types import ObstacleGeometry, Shape
 SMOOTH_M = 0.5          # δ of the smooth |q| and ε of the smooth max/relu, m
 SQRT_FLOOR_M2 = 1e-6    # keeps sqrt differentiable at 0; overestimates by ≤ 1e-3 m
 REGULARISER_M2 = 0.01   # weight of the mean squared normalised turn and climb commands
+# IPOPT works on scaled variables (positions in 100 m, heading in rad; defects likewise).
+STATE_SCALE = np.array([100.0, 100.0, 100.0, 1.0])
 
 
 @dataclass(frozen=True, slots=True)
@@ -98,7 +100,12 @@ def _orthogonal_outside(faces):
     s = SQRT_FLOOR_M2
     for a in faces:
         s = s + _relu_lower(a) ** 2
-    return ca.sqrt(s)
+    # Inside, the deepest face (a smooth min(max face, 0), never positive) keeps a gradient
+    # that points out, so a start inside the shape can leave it; outside it is ≈ 0 and ≤ 0.
+    deepest = faces[0]
+    for a in faces[1:]:
+        deepest = _max_lower(deepest, a)
+    return ca.sqrt(s) + 0.5 * (deepest - ca.sqrt(deepest * deepest + SMOOTH_M ** 2))
 
 
 # f ≥ c guarantees sd ≥ sqrt(c² − 3ε²/4) ≥ c − RELU_SLACK_M for c ≥ 5 m.
@@ -154,14 +161,15 @@ def _step(pb: Problem, x, u):
 
 
 def solve(pb: Problem, guess_states: np.ndarray, guess_controls: np.ndarray, *,
-          max_wall_s: float = 50.0, max_iter: int = 3000) -> Solution:
+          max_wall_s: float = 50.0, max_iter: int = 3000, print_level: int = 0) -> Solution:
     """Solve the NLP from a guess ((N+1, 4) states, (N, 2) controls) with IPOPT."""
     started = time.perf_counter()
     n = pb.n_intervals
-    X = ca.MX.sym("X", 4, n + 1)
+    Xs = ca.MX.sym("X", 4, n + 1)
+    X = ca.diag(STATE_SCALE) @ Xs
     U = ca.MX.sym("U", 2, n)
     xs, us, xn = ca.SX.sym("x", 4), ca.SX.sym("u", 2), ca.SX.sym("xn", 4)
-    defect = ca.Function("defect", [xs, us, xn], [_step(pb, xs, us) - xn])
+    defect = ca.Function("defect", [xs, us, xn], [(_step(pb, xs, us) - xn) / STATE_SCALE])
     tgt, w = ca.SX.sym("tgt", 3), ca.SX.sym("w")
     horiz = ca.sqrt((xs[0] - tgt[0]) ** 2 + (xs[1] - tgt[1]) ** 2 + 1e-4)
     track = ca.Function("track", [xs, tgt, w], [w * ((horiz - pb.standoff_radius_m) ** 2 +
@@ -182,26 +190,27 @@ def solve(pb: Problem, guess_states: np.ndarray, guess_controls: np.ndarray, *,
         g.append(ca.vec(f.map(idx.size)(X[:, idx.tolist()], ob.anchors_m[idx].T)))
         lbg.append(np.full(idx.size, pb.clearance_m + RELU_SLACK_M))
         ubg.append(np.full(idx.size, np.inf))
-    z = ca.vertcat(ca.vec(X), ca.vec(U))
+    z = ca.vertcat(ca.vec(Xs), ca.vec(U))
     big = 1e7
     lbx_x = np.tile([-big, -big, pb.min_altitude_m, -big], (n + 1, 1))
     ubx_x = np.tile([big, big, pb.max_altitude_m, big], (n + 1, 1))
     lbx_x[0], ubx_x[0] = pb.start_state, pb.start_state
     lbx_u = np.tile([-pb.max_turn_rate_rad_s, -pb.max_dive_rad], (n, 1))
     ubx_u = np.tile([pb.max_turn_rate_rad_s, pb.max_climb_rad], (n, 1))
-    lbx = np.concatenate([lbx_x.ravel(), lbx_u.ravel()])
-    ubx = np.concatenate([ubx_x.ravel(), ubx_u.ravel()])
-    x0 = np.concatenate([np.asarray(guess_states, float).ravel(), np.asarray(guess_controls, float).ravel()])
+    lbx = np.concatenate([(lbx_x / STATE_SCALE).ravel(), lbx_u.ravel()])
+    ubx = np.concatenate([(ubx_x / STATE_SCALE).ravel(), ubx_u.ravel()])
+    x0 = np.concatenate([(np.asarray(guess_states, float) / STATE_SCALE).ravel(),
+                         np.asarray(guess_controls, float).ravel()])
     x0 = np.clip(x0, lbx, ubx)
     opts = {"print_time": False, "ipopt": {
-        "print_level": 0, "max_iter": max_iter, "max_wall_time": max_wall_s, "tol": 1e-6,
+        "print_level": print_level, "max_iter": max_iter, "max_wall_time": max_wall_s, "tol": 1e-6,
         "constr_viol_tol": 1e-7, "acceptable_tol": 1e-4, "acceptable_constr_viol_tol": 1e-6,
         "mu_strategy": "adaptive", "sb": "yes"}}
     solver = ca.nlpsol("oracle", "ipopt", {"x": z, "f": J, "g": ca.vertcat(*g)}, opts)
     res = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=np.concatenate(lbg), ubg=np.concatenate(ubg))
     stats = solver.stats()
     sol = np.asarray(res["x"]).ravel()
-    states = sol[: 4 * (n + 1)].reshape(n + 1, 4)
+    states = sol[: 4 * (n + 1)].reshape(n + 1, 4) * STATE_SCALE
     controls = np.clip(sol[4 * (n + 1):].reshape(n, 2), lbx_u, ubx_u)
     return Solution(states, controls, float(res["f"]), str(stats.get("return_status", "?")),
                     int(stats.get("iter_count", -1)), time.perf_counter() - started)
