@@ -58,38 +58,48 @@ def _cache_key(path: Path, seed: int | None) -> str:
     return f"v{ORACLE_VERSION}:{Path(path).name}:{digest}:seed={seed}"
 
 
+def _read_cache(cache, key: str) -> dict | None:
+    if cache is None or not Path(cache).is_file():
+        return None
+    return json.loads(Path(cache).read_text()).get(key)
+
+
+def _write_cache(cache, key: str, res) -> None:
+    if cache is None:
+        return
+    store = json.loads(Path(cache).read_text()) if Path(cache).is_file() else {}
+    store[key] = {"oracle_m": res.run.metrics.standoff_error_rms_m, "solve_s": res.solve_s, "best": res.best}
+    Path(cache).parent.mkdir(parents=True, exist_ok=True)
+    Path(cache).write_text(json.dumps(store, indent=1) + "\n")
+
+
 def oracle_standoff_rms(scenario_path: str | Path, seed: int | None = None,
                         cache: str | Path | None = DEFAULT_CACHE) -> float:
     """The oracle's settled standoff error RMS (m) of a scenario flown point-mass.
 
     Results are cached in the JSON file ``cache`` (None: no cache) under the scenario file's
-    content hash, the seed and ORACLE_VERSION.  Raises :class:`OracleFailed` when no path
-    passes the replay check.
+    content hash, the seed and ORACLE_VERSION (``flowtrack oracle SCENARIO`` fills it too).
+    Raises :class:`OracleFailed` when no path passes the replay check.
     """
     path = Path(scenario_path)
-    key = _cache_key(path, seed)
-    store = {}
-    if cache is not None and Path(cache).is_file():
-        store = json.loads(Path(cache).read_text())
-        if key in store:
-            return float(store[key]["oracle_m"])
+    hit = _read_cache(cache, _cache_key(path, seed))
+    if hit is not None:
+        return float(hit["oracle_m"])
     from flowtrack.sim.oracle.core import solve_oracle
 
     res = solve_oracle(_load(path, seed))
     if res.run is None:
         raise OracleFailed(f"{path}: no oracle path passed the replay check")
-    value = float(res.run.metrics.standoff_error_rms_m)
-    if cache is not None:
-        store[key] = {"oracle_m": value, "solve_s": res.solve_s, "best": res.best}
-        Path(cache).parent.mkdir(parents=True, exist_ok=True)
-        Path(cache).write_text(json.dumps(store, indent=1) + "\n")
-    return value
+    _write_cache(cache, _cache_key(path, seed), res)
+    return float(res.run.metrics.standoff_error_rms_m)
 
 
-def planner_score(scenario_path: str | Path, seed: int | None = None) -> ScoreRow:
+def planner_score(scenario_path: str | Path, seed: int | None = None,
+                  cache: str | Path | None = DEFAULT_CACHE) -> ScoreRow:
     """Fixed and optimised planner against the oracle on one scenario (point-mass, one seed).
 
-    The oracle starts from the run of the scenario as configured (its ``planner.optimize``).
+    The oracle starts from the run of the scenario as configured (its ``planner.optimize``),
+    as ``flowtrack oracle SCENARIO`` does; a cached oracle result is used when there is one.
     """
     from flowtrack.sim.loop import run_scenario
     from flowtrack.sim.oracle.core import solve_oracle
@@ -97,11 +107,15 @@ def planner_score(scenario_path: str | Path, seed: int | None = None) -> ScoreRo
     path = Path(scenario_path)
     runs = {opt: run_scenario(_load(path, seed, opt)) for opt in (False, True)}
     scenario = _load(path, seed)
-    res = solve_oracle(scenario, flown=runs[scenario.planner.optimize])
-    if res.run is None:
-        raise OracleFailed(f"{path}: no oracle path passed the replay check")
+    hit = _read_cache(cache, _cache_key(path, seed))
+    if hit is None:
+        res = solve_oracle(scenario, flown=runs[scenario.planner.optimize])
+        if res.run is None:
+            raise OracleFailed(f"{path}: no oracle path passed the replay check")
+        _write_cache(cache, _cache_key(path, seed), res)
+        hit = {"oracle_m": res.run.metrics.standoff_error_rms_m, "solve_s": res.solve_s}
     return ScoreRow(scenario.name, runs[False].metrics.standoff_error_rms_m,
-                    runs[True].metrics.standoff_error_rms_m, res.run.metrics.standoff_error_rms_m, res.solve_s)
+                    runs[True].metrics.standoff_error_rms_m, float(hit["oracle_m"]), float(hit["solve_s"]))
 
 
 def score_table(rows: list[ScoreRow]) -> str:
@@ -160,6 +174,7 @@ def cmd_oracle(args) -> int:
               "\n".join(f"  {c.name}: {'; '.join(c.check.failures)}" for c in res.candidates))
         return EXIT_FAILED
     write_outputs(res.run, out_dir)
+    _write_cache(DEFAULT_CACHE, _cache_key(Path(args.scenario), args.seed), res)
     payload = json.loads((out_dir / "metrics.json").read_text())
     payload.update(summary)
     (out_dir / "metrics.json").write_text(json.dumps(payload, indent=2) + "\n")

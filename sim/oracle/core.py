@@ -25,11 +25,11 @@ NODE_DT_S = 0.5          # shooting interval (60 ticks at 120 Hz)
 # Extra clearance the nodes keep so that the path between nodes (10 m apart at 20 m/s) keeps
 # the safety margin: the sag of an arc against a curved surface over one interval.
 NODE_BUFFER_M = 1.0
-SOLVE_BUDGET_S = 45.0    # IPOPT wall limit per start guess
-# Starts are solved in this many worker processes at once (the machine has 2 cores): three
-# starts then take at most two budgets of wall time.
+SOLVE_BUDGET_S = 60.0    # IPOPT wall limit per start guess
+# Starts are solved in this many worker processes at once (the machine has 2 cores): the two
+# default starts take one budget of wall time.
 SOLVE_WORKERS = 2
-STARTS = ("pursuit", "circle", "flown")
+STARTS = ("pursuit", "flown")
 
 
 @dataclass(frozen=True, slots=True)

@@ -123,12 +123,19 @@ def pursue(pb: Problem, ref_m: np.ndarray, states_before: np.ndarray, k0: int) -
         r = max(-pb.max_turn_rate_rad_s, min(pb.max_turn_rate_rad_s, err / (2.0 * pb.dt_s)))
         g = math.atan2(aim[2] - z, pb.speed_mps * CLIMB_TIME_S)
         g = max(-pb.max_dive_rad, min(pb.max_climb_rad, g))
-        half = 0.5 * r * pb.dt_s
-        sinc = 1.0 - half ** 2 / 6.0 + half ** 4 / 120.0
-        vh = pb.speed_mps * math.cos(g) * pb.dt_s * sinc
         z_next = min(max(z + (pb.speed_mps * math.sin(g) + wz) * pb.dt_s, pb.min_altitude_m), pb.max_altitude_m)
         g = math.asin(max(-1.0, min(1.0, ((z_next - z) / pb.dt_s - wz) / pb.speed_mps)))
-        states[k + 1] = (x + vh * math.cos(psi + half) + wx * pb.dt_s,
-                         y + vh * math.sin(psi + half) + wy * pb.dt_s, z_next, psi + r * pb.dt_s)
+        states[k + 1] = arc_step(pb, states[k], (r, g), pb.dt_s)
         controls[k] = (r, g)
     return states, controls
+
+
+def arc_step(pb: Problem, state, control, dt_s: float) -> np.ndarray:
+    """The NLP's step (sim/oracle/nlp.py) in NumPy: constant heading rate and climb for dt_s."""
+    x, y, z, psi = state
+    r, g = control
+    half = 0.5 * r * dt_s
+    vh = pb.speed_mps * math.cos(g) * dt_s * (1.0 - half ** 2 / 6.0 + half ** 4 / 120.0)
+    wx, wy, wz = pb.wind_mps
+    return np.array([x + vh * math.cos(psi + half) + wx * dt_s, y + vh * math.sin(psi + half) + wy * dt_s,
+                     z + (pb.speed_mps * math.sin(g) + wz) * dt_s, psi + r * dt_s])

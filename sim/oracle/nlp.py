@@ -161,7 +161,8 @@ def _step(pb: Problem, x, u):
 
 
 def solve(pb: Problem, guess_states: np.ndarray, guess_controls: np.ndarray, *,
-          max_wall_s: float = 50.0, max_iter: int = 3000, print_level: int = 0) -> Solution:
+          max_wall_s: float = 50.0, max_iter: int = 3000, print_level: int = 0,
+          ipopt_options: dict | None = None) -> Solution:
     """Solve the NLP from a guess ((N+1, 4) states, (N, 2) controls) with IPOPT."""
     started = time.perf_counter()
     n = pb.n_intervals
@@ -205,7 +206,9 @@ def solve(pb: Problem, guess_states: np.ndarray, guess_controls: np.ndarray, *,
     opts = {"print_time": False, "ipopt": {
         "print_level": print_level, "max_iter": max_iter, "max_wall_time": max_wall_s, "tol": 1e-6,
         "constr_viol_tol": 1e-7, "acceptable_tol": 1e-4, "acceptable_constr_viol_tol": 1e-6,
-        "mu_strategy": "adaptive", "sb": "yes"}}
+        # Monotone barrier from a small μ: the start is a good path, and the adaptive rule
+        # took 3-6 times the iterations (circle-cutter: 1742 vs 278 from the same start).
+        "mu_strategy": "monotone", "mu_init": 1e-3, "sb": "yes", **(ipopt_options or {})}}
     solver = ca.nlpsol("oracle", "ipopt", {"x": z, "f": J, "g": ca.vertcat(*g)}, opts)
     res = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=np.concatenate(lbg), ubg=np.concatenate(ubg))
     stats = solver.stats()
