@@ -142,3 +142,22 @@ def test_replay_catches_planted_violations(tmp_path):
     assert any(f.startswith("altitude") for f in chk.failures)
     chk, _ = _straight(tmp_path, (0.0, 1.5 * limits.max_climb_rad))
     assert any(f.startswith("climb") for f in chk.failures)
+
+
+def test_command_writes_a_run_with_the_metric_names_and_kind_oracle(tmp_path, monkeypatch):
+    import json
+
+    from flowtrack.sim.cli import main
+
+    path = tmp_path / "oracle-test.toml"
+    path.write_text(SCENARIO.format(obstacle="", avoidance='avoidance = "none"'))
+    monkeypatch.chdir(tmp_path)  # the command's cache goes to ./runs/
+    assert main(["oracle", str(path), "--out", str(tmp_path / "out"), "--no-rrd"]) == 0
+    payload = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert payload["kind"] == "oracle" and payload["model"] == "oracle" and payload["solve_s"] > 0
+    assert payload["metrics"]["standoff_error_rms_m"] <= 1.0
+    assert {c["name"] for c in payload["candidates"]} == {"pursuit", "flown", "flown-path"}
+    header = (tmp_path / "out" / "trajectory.csv").read_text().splitlines()[0].split(",")
+    assert header[:4] == ["time_s", "uav_x_m", "uav_y_m", "uav_z_m"] and "yaw_rad" in header
+    cache = json.loads((tmp_path / "runs" / "oracle-cache.json").read_text())
+    assert [v["oracle_m"] for v in cache.values()] == [payload["metrics"]["standoff_error_rms_m"]]

@@ -118,13 +118,18 @@ def planner_score(scenario_path: str | Path, seed: int | None = None,
                     runs[True].metrics.standoff_error_rms_m, float(hit["oracle_m"]), float(hit["solve_s"]))
 
 
+def _ratio(value: float) -> str:
+    # An oracle error of millimetres (no conflict with the circle) makes the ratio meaningless.
+    return "> 1000" if value > 1000.0 else f"{value:.1f}"
+
+
 def score_table(rows: list[ScoreRow]) -> str:
     """The Markdown table of :func:`planner_score` rows."""
     lines = ["| scenario | fixed (m) | optimised (m) | oracle (m) | fixed ÷ oracle | optimised ÷ oracle | oracle solve (s) |",
              "|---|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
-        lines.append(f"| {r.scenario} | {r.fixed_m:.1f} | {r.optimised_m:.1f} | {r.oracle_m:.2f} | "
-                     f"{r.fixed_ratio:.1f} | {r.optimised_ratio:.1f} | {r.oracle_solve_s:.0f} |")
+        lines.append(f"| {r.scenario} | {r.fixed_m:.1f} | {r.optimised_m:.1f} | {r.oracle_m:.3g} | "
+                     f"{_ratio(r.fixed_ratio)} | {_ratio(r.optimised_ratio)} | {r.oracle_solve_s:.0f} |")
     return "\n".join(lines)
 
 
