@@ -131,7 +131,8 @@ def solve_oracle(scenario: Scenario, *, flown: RunResult | None = None, dt_s: fl
     starts : which start guesses to solve from: "flown" (the flown path), "circle" (the
         ideal loiter circle after the settle time, pushed out of the obstacles) and "pursuit"
         (a flyable pursuit of that circle).
-    workers : processes that solve starts at once (1: in this process).
+    workers : processes that solve starts at once (1: in this process).  They are spawned,
+        so a script calling this with workers > 1 needs the ``if __name__ == "__main__":`` guard.
 
     Returns
     -------
