@@ -163,7 +163,11 @@ def _step(pb: Problem, x, u):
 def solve(pb: Problem, guess_states: np.ndarray, guess_controls: np.ndarray, *,
           max_wall_s: float = 50.0, max_iter: int = 3000, print_level: int = 0,
           ipopt_options: dict | None = None) -> Solution:
-    """Solve the NLP from a guess ((N+1, 4) states, (N, 2) controls) with IPOPT."""
+    """Solve the NLP from a guess ((N+1, 4) states, (N, 2) controls) with IPOPT.
+
+    ``max_wall_s`` bounds IPOPT's wall time (the last iterate is returned; the replay decides
+    whether it is a feasible path); ``ipopt_options`` override the IPOPT options set here.
+    """
     started = time.perf_counter()
     n = pb.n_intervals
     Xs = ca.MX.sym("X", 4, n + 1)
