@@ -149,7 +149,8 @@ def test_one_module_owns_each_outside_dependency():
 #: Import names of the third-party packages and the distribution that provides each.
 DISTRIBUTION_OF = {"jsbsim": "jsbsim", "numpy": "numpy", "scipy": "scipy", "filterpy": "filterpy",
                    "rerun": "rerun-sdk", "pyarrow": "pyarrow", "numba": "numba", "distributed": "dask",
-                   "dask": "dask", "tqdm": "tqdm", "matplotlib": "matplotlib", "pytest": "pytest"}
+                   "dask": "dask", "tqdm": "tqdm", "matplotlib": "matplotlib", "pytest": "pytest",
+                   "casadi": "casadi"}
 
 
 def test_every_imported_package_is_declared():

@@ -169,7 +169,10 @@ def cmd_oracle(args) -> int:
     if not args.scenario:
         print("flowtrack oracle: error: give a SCENARIO or --table DIR", file=sys.stderr)
         return 2
-    scenario = _load(Path(args.scenario), args.seed)
+    from flowtrack.sim.paths import resolve_scenario
+
+    path = resolve_scenario(args.scenario)
+    scenario = _load(path, args.seed)
     res = solve_oracle(scenario)
     summary = _summary(res)
     out_dir = Path(args.out) if args.out else Path("runs") / f"{scenario.name}-oracle"
@@ -179,7 +182,7 @@ def cmd_oracle(args) -> int:
               "\n".join(f"  {c.name}: {'; '.join(c.check.failures)}" for c in res.candidates))
         return EXIT_FAILED
     write_outputs(res.run, out_dir)
-    _write_cache(DEFAULT_CACHE, _cache_key(Path(args.scenario), args.seed), res)
+    _write_cache(DEFAULT_CACHE, _cache_key(path, args.seed), res)
     payload = json.loads((out_dir / "metrics.json").read_text())
     payload.update(summary)
     (out_dir / "metrics.json").write_text(json.dumps(payload, indent=2) + "\n")
@@ -215,7 +218,7 @@ def register_cli(subparsers) -> None:
                     "target's and every obstacle's true motion (pop-ups included): a clairvoyant bound. "
                     "The path is replayed at the vehicle tick and checked against the exact clearance and "
                     "the limits; a path that fails is reported as failed, never as a bound.")
-    p.add_argument("scenario", nargs="?", help="scenario TOML")
+    p.add_argument("scenario", nargs="?", help="scenario TOML, or the name of a bundled one")
     p.add_argument("--seed", type=int, help="override the scenario seed (of the flown start guess)")
     p.add_argument("--out", help="output folder (default: runs/<scenario name>-oracle/)")
     p.add_argument("--json", action="store_true", help="print metrics.json to stdout")
