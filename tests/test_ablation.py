@@ -3,6 +3,8 @@
 import itertools
 import math
 
+import pytest
+
 from flowtrack.sim.batch.ablation import MODES, markdown_table, obstacle_scenarios, summarise
 from flowtrack.sim.batch.rows import ResultRow
 from flowtrack.sim.results import Termination
@@ -48,3 +50,13 @@ def test_four_modes_and_every_obstacle_scenario():
     names = {p.stem for p in obstacle_scenarios()}
     assert {"circle-cutter", "obstacle-field", "moving-threat", "popup-road"} <= names
     assert "track-stationary" not in names
+
+
+def test_standoff_over_oracle_column(tmp_path):
+    """The planner's score: mean settled standoff RMS ÷ the oracle's, per scenario, in the table."""
+    rows = {"ifds-fixed": [row("a", 0, 40.0, 30.0, 10.0), row("a", 0, 41.0, 50.0, 12.0)]}
+    table = summarise(rows, {"a": 8.0})
+    assert table[0].standoff_over_oracle == pytest.approx(40.0 / 8.0)
+    md = markdown_table(table)
+    assert "standoff RMS ÷ oracle" in md.splitlines()[0] and "| 5.0 |" in md
+    assert math.isnan(summarise(rows)[0].standoff_over_oracle)  # no oracle: no ratio

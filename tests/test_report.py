@@ -165,3 +165,14 @@ def test_family_table_for_generated_encounters(tmp_path):
     assert row["settle rate"] == f"{100.0 * settled / 4:.1f} %" and row["never settled"] == str(4 - settled)
     md = (report.build_report(tmp_path / "out", html_too=False).files[0]).read_text()
     assert "## Per family (generated encounters)" in md and "Worst turning run" in md
+
+
+def test_report_scores_the_planner_against_the_oracle(batch_dir, monkeypatch):
+    from flowtrack.sim.oracle import command
+
+    monkeypatch.setattr(command, "oracle_standoff_rms", lambda path, seed=None, cache=None: 2.0)
+    md = report.build_report(batch_dir, html_too=False, oracle=True).files[0].read_text()
+    assert "## The planner's score against the oracle" in md
+    alpha = [r.standoff_error_rms_m for r in read_rows(batch_dir / "results.csv") if r.scenario == "alpha"]
+    med = float(np.median(alpha))
+    assert f"| alpha | point-mass | {med:.4g} | 2 | {med / 2.0:.1f} |" in md

@@ -59,10 +59,31 @@ class AblationRow:
     unsettled: int
     planner_ms_mean: float
     planner_ms_max: float
+    oracle_m: float = math.nan   # the clairvoyant point-mass oracle's settled standoff RMS (flowtrack oracle)
+
+    @property
+    def standoff_over_oracle(self) -> float:
+        """The planner's score: its mean settled standoff RMS over the oracle's (NaN without an oracle)."""
+        return self.standoff_error_rms_m / self.oracle_m if self.oracle_m > 0.0 else math.nan
 
 
-def summarise(rows_by_mode: dict[str, list[ResultRow]]) -> list[AblationRow]:
-    """Per scenario and mode, the numbers of the ablation table; rows of runs that raised are counted, not averaged."""
+def oracle_values(rows: list[ResultRow]) -> dict[str, float]:
+    """The oracle's settled standoff RMS per scenario (file seed; cached by flowtrack oracle)."""
+    from flowtrack.sim.oracle.command import OracleFailed, oracle_standoff_rms
+
+    out: dict[str, float] = {}
+    for r in rows:
+        if r.scenario not in out:
+            try:
+                out[r.scenario] = oracle_standoff_rms(r.scenario_path)
+            except OracleFailed:
+                out[r.scenario] = math.nan
+    return out
+
+
+def summarise(rows_by_mode: dict[str, list[ResultRow]], oracle: dict[str, float] | None = None) -> list[AblationRow]:
+    """Per scenario and mode, the numbers of the ablation table; rows of runs that raised are counted, not averaged.
+    ``oracle``: the oracle's settled standoff RMS per scenario, for the "÷ oracle" column."""
     out = []
     scenarios = sorted({r.scenario for rows in rows_by_mode.values() for r in rows})
     for scenario in scenarios:
@@ -83,13 +104,14 @@ def summarise(rows_by_mode: dict[str, list[ResultRow]]) -> list[AblationRow]:
                 nan_mean(settle), int(np.sum(~np.isfinite(settle))),
                 nan_mean(column(ok, "planner_ms_mean")),
                 float(np.nanmax(column(ok, "planner_ms_max"))) if ok else math.nan,
+                (oracle or {}).get(scenario, math.nan),
             ))
     return out
 
 
 HEADER = ("scenario", "mode", "runs", "runs with collision", "collisions", "min clearance m",
           "mean min clearance m", "standoff RMS m", "settle s (mean)", "never settled", "planner ms mean",
-          "planner ms max")
+          "planner ms max", "standoff RMS ÷ oracle")
 
 
 def _cells(r: AblationRow) -> list[str]:
@@ -99,7 +121,12 @@ def _cells(r: AblationRow) -> list[str]:
     return [r.scenario, r.mode, str(r.runs) + (f" ({r.errors} errors)" if r.errors else ""),
             str(r.runs_with_collision), str(r.collisions), num(r.min_clearance_m), num(r.mean_min_clearance_m),
             num(r.standoff_error_rms_m), num(r.settle_time_s), str(r.unsettled), num(r.planner_ms_mean, 2),
-            num(r.planner_ms_max, 1)]
+            num(r.planner_ms_max, 1), _ratio(r.standoff_over_oracle)]
+
+
+def _ratio(x: float) -> str:
+    # An oracle error of millimetres (no conflict with the circle) makes the ratio meaningless.
+    return "–" if not math.isfinite(x) else ("> 1000" if x > 1000.0 else f"{x:.1f}")
 
 
 def markdown_table(rows: list[AblationRow]) -> str:
@@ -119,7 +146,7 @@ def markdown_table(rows: list[AblationRow]) -> str:
 
 
 def run_ablation(out_dir: Path, scenarios: list[Path], *, seeds: int, model: str | None, workers: int | None,
-                 dask: str | None, resume: bool, progress: bool = True) -> list[AblationRow]:
+                 dask: str | None, resume: bool, progress: bool = True, oracle: bool = False) -> list[AblationRow]:
     rows_by_mode = {}
     for mode, sets in MODES.items():
         plan = plan_batch(scenarios, seeds=seeds, sets=sets, models=(model,))
@@ -128,7 +155,8 @@ def run_ablation(out_dir: Path, scenarios: list[Path], *, seeds: int, model: str
         outcome = run_batch(plan, mode_dir, workers=workers, dask=dask,
                             resume=resume and (mode_dir / "batch.json").exists(), progress=progress)
         rows_by_mode[mode] = outcome.rows
-    rows = summarise(rows_by_mode)
+    all_rows = [r for rows in rows_by_mode.values() for r in rows]
+    rows = summarise(rows_by_mode, oracle_values(all_rows) if oracle else None)
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "ablation.md").write_text(markdown_table(rows))
     with open(out_dir / "ablation.csv", "w", newline="") as fh:
@@ -143,7 +171,7 @@ def ablate_handler(args: argparse.Namespace) -> int:
     scenarios = [Path(p) for p in args.scenarios] if args.scenarios else obstacle_scenarios()
     try:
         rows = run_ablation(Path(args.out), scenarios, seeds=args.seeds, model=args.model, workers=args.workers,
-                            dask=args.dask, resume=args.resume)
+                            dask=args.dask, resume=args.resume, oracle=args.oracle)
     except (BatchError, ResultsError) as exc:
         print(f"flowtrack ablate: error: {exc}")
         return 2
@@ -166,4 +194,7 @@ def register_cli(subparsers) -> None:
     p.add_argument("--dask", help="run on a Dask cluster (ADDRESS or 'local')")
     p.add_argument("--out", default="runs/ablation", help="output folder (default runs/ablation)")
     p.add_argument("--resume", action="store_true", help="skip runs already in DIR/<mode>/results.csv")
+    p.add_argument("--oracle", action="store_true",
+                   help="add the planner's score, settled standoff RMS ÷ the clairvoyant oracle's (flowtrack oracle; "
+                        "10-70 s per scenario the first time, then cached)")
     p.set_defaults(func=ablate_handler)

@@ -279,7 +279,7 @@ def plot_against_grid(groups, grid_key: str, path: Path) -> bool:
 # ----------------------------------------------------------------------------------------------
 # The report
 # ----------------------------------------------------------------------------------------------
-def build_report(batch_dir: str | Path, html_too: bool = True) -> "Report":
+def build_report(batch_dir: str | Path, html_too: bool = True, oracle: bool = False) -> "Report":
     """Write ``report.md`` (and ``report.html``) and the PNG plots into ``batch_dir``; returns what it wrote."""
     d = Path(batch_dir)
     rows = read_rows(d / RESULTS_FILE)
@@ -322,6 +322,21 @@ def build_report(batch_dir: str | Path, html_too: bool = True) -> "Report":
              ", ".join(f"{k} x{c}" for k, c in sorted(failed_keys.items())) or "-")
         )
     blocks.append(Table(("scenario", "model", "runs", "passed", "pass rate", "errors/aborts", "failed bounds"), tuple(summary_rows)))
+    if oracle:
+        from flowtrack.sim.batch.ablation import _ratio, oracle_values
+
+        values = oracle_values(rows)
+        blocks.append(Heading(2, "The planner's score against the oracle"))
+        blocks.append(Para("Settled standoff RMS (median over the runs) ÷ the clairvoyant point-mass oracle's "
+                           "(flowtrack oracle, file seed): how far the planner is from the best path possible."))
+        score_rows = []
+        for (s, m), rs in groups.items():
+            sto = column(rs, "standoff_error_rms_m")
+            med = float(np.median(sto[np.isfinite(sto)])) if np.isfinite(sto).any() else float("nan")
+            o = values.get(s, float("nan"))
+            score_rows.append((s, m, _fmt(med), _fmt(o), _ratio(med / o if o > 0 else float("nan"))))
+        blocks.append(Table(("scenario", "model", "standoff RMS p50 m", "oracle m", "standoff RMS ÷ oracle"),
+                            tuple(score_rows)))
 
     families = family_table(rows)
     if families is not None:
@@ -395,7 +410,7 @@ class Report:
 def report_handler(args: argparse.Namespace) -> int:
     """``flowtrack report DIR``: 0 on success, 2 when DIR holds no results or a corrupt results.csv."""
     try:
-        report = build_report(args.dir, html_too=not args.no_html)
+        report = build_report(args.dir, html_too=not args.no_html, oracle=getattr(args, "oracle", False))
     except (FileNotFoundError, ResultsError) as exc:
         print(f"flowtrack report: error: {exc}", file=sys.stderr)
         return 2
@@ -410,6 +425,8 @@ def register_cli(subparsers) -> None:
     p = subparsers.add_parser("report", help="write report.md (+ HTML, PNG plots) for a batch directory")
     p.add_argument("dir", metavar="DIR", help="a batch output directory (holding results.csv)")
     p.add_argument("--no-html", action="store_true", help="Markdown only")
+    p.add_argument("--oracle", action="store_true", help="add each scenario's settled standoff RMS ÷ the oracle's "
+                                                          "(flowtrack oracle; slow the first time, then cached)")
     p.set_defaults(func=report_handler)
 
 
