@@ -4,16 +4,21 @@
     flowtrack check SCENARIO...
     flowtrack batch ... / report DIR / view RUN / bench [--json] / ablate
 
-A user mistake (bad scenario, bad override, bad or missing ``aircraft/<name>/autopilot.toml``,
-an aircraft that does not trim at the scenario's initial condition) prints one line naming the
-file, key and problem and exits with status 2; a failed ``[expect]`` bound exits with status 1.
+Exit status: 0 every run passed; 1 a run failed (a failed ``[expect]`` bound, an early end such
+as ``diverged-nan``, or a metric that is not a finite number); 2 a user mistake (bad scenario,
+bad override, bad or missing ``aircraft/<name>/autopilot.toml``, an aircraft that does not trim at
+the scenario's initial condition, an output folder that cannot be written), reported in one line
+naming the file, key and problem; 130 interrupted.
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
+import io
 import json
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -25,6 +30,54 @@ from flowtrack.sim.scenario import Scenario, ScenarioError, load_scenario
 from flowtrack.sim.vehicles.aircraft_data import AircraftDataError
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+
+
+class OutputError(Exception):
+    """An output path that cannot be used or written; the message is meant for the user."""
+
+    def __init__(self, message: str):
+        super().__init__(message)
+        self.message = message
+
+
+def check_output_dir(path: Path, option: str = "--out") -> Path:
+    """Refuse an output folder that cannot be one: the filesystem root, an existing file, or a
+    path below a file.  Nothing is created here."""
+    resolved = Path(os.path.abspath(path))
+    if resolved == Path(resolved.anchor):
+        raise OutputError(f"{option} {path}: refusing to write into the filesystem root")
+    if resolved.exists() and not resolved.is_dir():
+        raise OutputError(f"{option} {path}: is an existing file, not a folder")
+    for parent in resolved.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise OutputError(f"{option} {path}: {parent} is a file, not a folder")
+            break
+    return path
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    """Write ``text`` to a temporary file next to ``path`` and rename it: a reader never sees a
+    torn file, and a failed write leaves the previous file."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        with open(tmp, "w", encoding="utf-8", newline="") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def _finite_or_none(value):
+    """JSON has no NaN or infinity: such a metric is written as null (as a missing one is)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _finite_or_none(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite_or_none(v) for v in value]
+    return value
 
 
 def _fmt(value) -> str:
@@ -55,22 +108,24 @@ def metrics_table(result: RunResult) -> str:
     if result.expectations:
         lines.append("  expect:")
         lines += [f"    {e.describe()}" for e in result.expectations]
+    bad = result.metrics.non_finite()
+    if bad:
+        lines.append(f"  not finite (the run cannot pass): {', '.join(bad)}")
     return "\n".join(lines)
 
 
 def write_outputs(result: RunResult, out_dir: Path) -> None:
     """metrics.json and trajectory.csv (named columns) in ``out_dir``."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    payload = {
+    payload = _finite_or_none({
         "scenario": result.scenario_name, "model": result.model, "seed": result.seed,
         "termination": result.termination.value, "termination_message": result.termination_message,
         "metrics": result.metrics.as_dict(),
         "expect": [{"key": e.key, "bound": e.bound, "value": e.value, "passed": e.passed}
                    for e in result.expectations],
         "passed": result.passed,
-    }
-    (out_dir / "metrics.json").write_text(json.dumps(payload, indent=2, allow_nan=False,
-                                                     default=_json_default) + "\n")
+    })
+    _atomic_write(out_dir / "metrics.json", json.dumps(payload, indent=2, allow_nan=False) + "\n")
     v = result.vehicle
     columns = {"time_s": v.time_s}
     for prefix, arr in (("uav", v.uav_position_m), ("uav_v", v.uav_velocity_mps),
@@ -89,13 +144,13 @@ def write_outputs(result: RunResult, out_dir: Path) -> None:
         columns[f"clearance_{track.name}_m"] = track.clearance_m
     names = list(columns)
     table = np.column_stack([columns[n] for n in names])
-    np.savetxt(out_dir / "trajectory.csv", table, delimiter=",", fmt="%.6g", header=",".join(names), comments="")
-
-
-def _json_default(value):
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    raise TypeError(type(value))
+    text = io.StringIO()
+    # The header goes through the csv module (a name that needed quoting would be quoted); the
+    # cells are numbers, which never need it.
+    csv.writer(text, lineterminator="\n").writerow(names)
+    row = ",".join(["%.6g"] * len(names)) + "\n"
+    text.writelines(row % tuple(r) for r in table)
+    _atomic_write(out_dir / "trajectory.csv", text.getvalue())
 
 
 def _parse_overrides(items: list[str]) -> dict:
@@ -131,18 +186,28 @@ def cmd_run(args) -> int:
     scenario = load_scenario(path, overrides=_parse_overrides(args.set), model=args.model, seed=args.seed)
     if scenario.settle_warning:
         print(f"flowtrack run: warning: {scenario.settle_warning}", file=sys.stderr)
+    out_dir = check_output_dir(Path(args.out) if args.out else Path("runs") / scenario.name)
+    rrd = None if args.no_rrd else Path(args.rrd) if args.rrd else out_dir / "run.rrd"
+    if rrd is not None:
+        if rrd.is_dir():
+            raise OutputError(f"--rrd {rrd}: is a folder, not a file")
+        check_output_dir(rrd.parent, "--rrd")
     result = _fly(scenario)
-    out_dir = Path(args.out) if args.out else Path("runs") / scenario.name
-    write_outputs(result, out_dir)
+    try:
+        write_outputs(result, out_dir)
+    except OSError as exc:
+        raise OutputError(f"{out_dir}: cannot write the run's files: {exc.strerror or exc}") from None
     print(metrics_table(result))
     print(f"  wrote {out_dir / 'metrics.json'} and {out_dir / 'trajectory.csv'}")
-    if not args.no_rrd:
+    if rrd is not None:
         from flowtrack.sim.recording import write_recording
 
-        rrd = Path(args.rrd) if args.rrd else out_dir / "run.rrd"
-        stats = write_recording(result, rrd, standoff_radius_m=scenario.planner.standoff_radius_m,
-                                standoff_height_m=scenario.planner.standoff_height_m,
-                                safety_margin_m=scenario.planner.safety_margin_m, expect=scenario.expect)
+        try:
+            stats = write_recording(result, rrd, standoff_radius_m=scenario.planner.standoff_radius_m,
+                                    standoff_height_m=scenario.planner.standoff_height_m,
+                                    safety_margin_m=scenario.planner.safety_margin_m, expect=scenario.expect)
+        except OSError as exc:
+            raise OutputError(f"{rrd}: cannot write the recording: {exc.strerror or exc}") from None
         print(f"  wrote {stats.path} ({stats.seconds:.2f} s); view it with: flowtrack view {rrd}")
     return EXIT_OK if result.passed else EXIT_FAILED
 
@@ -162,6 +227,9 @@ def cmd_check(args) -> int:
             print(f"    {e.describe()}")
         if not result.expectations:
             print("    (no [expect] bounds)")
+        bad = result.metrics.non_finite()
+        if bad:
+            print(f"    not finite (the run cannot pass): {', '.join(bad)}")
         failed += not result.passed
     print(f"{len(scenarios) - failed} passed, {failed} failed")
     return EXIT_FAILED if failed else EXIT_OK
@@ -208,7 +276,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except (ScenarioError, AircraftDataError) as exc:
+    except (ScenarioError, AircraftDataError, OutputError) as exc:
         print(f"flowtrack: error: {exc.message}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:

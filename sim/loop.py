@@ -21,46 +21,16 @@ from flowtrack.sim.clearance import count_entries, signed_distance
 from flowtrack.sim.metrics import compute_metrics, evaluate
 from flowtrack.sim.vehicles.pointmass import PointMassVehicle
 from flowtrack.sim.results import Event, EventKind, ObstacleTrack, PlannerHistory, RunResult, Termination, VehicleHistory
-from flowtrack.sim.scenario_types import POINT_MASS, Scenario
+from flowtrack.sim.scenario import uav_limits as limits_of_uav
+from flowtrack.sim.scenario_types import POINT_MASS, POINT_MASS_DEFAULTS, Scenario  # noqa: F401 (re-exported)
 from flowtrack.sim.sensor import PositionSensor
 from flowtrack.sim.vehicles.base import InitialCondition, Limit, Vehicle, VehicleDiverged
 from flowtrack.sim.world import ObstacleTruth, TargetTruth
 
 
-# Defaults of the point-mass model where the scenario gives no limit.
-POINT_MASS_DEFAULTS = {
-    "max_bank_deg": 30.0,
-    "max_climb_deg": 15.0,
-    "max_dive_deg": 15.0,
-    "min_altitude_m": 20.0,
-    "max_altitude_m": 3000.0,
-}
-
-
 def uav_limits(scenario: Scenario) -> UavLimits:
-    """The flight envelope: the scenario's limits, else the model's own defaults."""
-    uav = scenario.uav
-    if uav.model == POINT_MASS:
-        base = UavLimits(uav.speed_mps, math.radians(POINT_MASS_DEFAULTS["max_bank_deg"]),
-                         math.radians(POINT_MASS_DEFAULTS["max_climb_deg"]),
-                         math.radians(POINT_MASS_DEFAULTS["max_dive_deg"]),
-                         POINT_MASS_DEFAULTS["min_altitude_m"], POINT_MASS_DEFAULTS["max_altitude_m"])
-    else:
-        from flowtrack.sim.vehicles.jsbsim_fdm import aircraft_limits
-
-        base = aircraft_limits(uav.model, uav.speed_mps)
-
-    def pick(value, default):
-        return default if value is None else value
-
-    return UavLimits(
-        speed_mps=uav.speed_mps,
-        max_bank_rad=pick(uav.max_bank_deg and math.radians(uav.max_bank_deg), base.max_bank_rad),
-        max_climb_rad=pick(uav.max_climb_deg and math.radians(uav.max_climb_deg), base.max_climb_rad),
-        max_dive_rad=pick(uav.max_dive_deg and math.radians(uav.max_dive_deg), base.max_dive_rad),
-        min_altitude_m=pick(uav.min_altitude_m, base.min_altitude_m),
-        max_altitude_m=pick(uav.max_altitude_m, base.max_altitude_m),
-    )
+    """The flight envelope: the scenario's limits, else the model's own defaults (the loader's rule)."""
+    return limits_of_uav(scenario.uav)
 
 
 def make_vehicle(scenario: Scenario, limits: UavLimits) -> Vehicle:
@@ -182,6 +152,13 @@ def _fly(vehicle, planner, target, sensor, moving, cols, p_rows, events, planner
             obstacle_fixes = {o.spec.name: sensor.fix(t, o.anchor(t)) for o in moving}
         if k % planner_every == 0:
             state = vehicle.state()
+            if not _finite_state(state):
+                # A non-finite state cannot be flown on or measured: the run ends here, and the
+                # ticks up to the last finite one are kept.
+                termination, message = Termination.DIVERGED_NAN, f"non-finite vehicle state at t = {t:g} s"
+                events.append(Event(t, EventKind.TERMINATION, f"{termination.value}: {message}"))
+                last = max(k - 1, 0)
+                break
             c0 = time.perf_counter()
             guidance = planner.update(t, state, target_fix, obstacle_fixes)
             ms = (time.perf_counter() - c0) * 1e3
@@ -251,6 +228,11 @@ def _fly(vehicle, planner, target, sensor, moving, cols, p_rows, events, planner
     cols.tpos[:n] = tp_all[:n]
     cols.tvel[:n] = tv_all[:n]
     return termination, message, last
+
+
+def _finite_state(state) -> bool:
+    return (math.isfinite(state.position_m[0] + state.position_m[1] + state.position_m[2])
+            and math.isfinite(state.velocity_mps[0] + state.velocity_mps[1] + state.velocity_mps[2]))
 
 
 def _planner_history(rows: list[tuple[float, Guidance, float]], names: tuple[str, ...]) -> PlannerHistory:

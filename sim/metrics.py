@@ -45,9 +45,13 @@ def compute_metrics(vehicle: VehicleHistory, planner: PlannerHistory, obstacles:
     after = t >= (settle_s or 0.0)
     by_obstacle: dict[str, float] = {}
     for track in obstacles:
-        present = track.present & np.isfinite(track.clearance_m)
+        # Every tick the obstacle exists counts: a clearance that could not be computed there
+        # (NaN) makes the minimum NaN, and a UAV infinitely deep inside (-inf) is the minimum.
+        # Neither is dropped, so the metric can never look better than the flight was.
+        present = track.present
         if present.any():
-            by_obstacle[track.name] = float(np.min(track.clearance_m[present]))
+            values = track.clearance_m[present]
+            by_obstacle[track.name] = math.nan if np.isnan(values).any() else float(np.min(values))
     # Estimate error at each planning cycle against the truth at that tick.
     est_err = None
     if planner.time_s.size:
@@ -59,9 +63,10 @@ def compute_metrics(vehicle: VehicleHistory, planner: PlannerHistory, obstacles:
     sim_time = float(t[-1] - t[0]) if t.size > 1 else 0.0
     path = float(np.sum(np.linalg.norm(np.diff(vehicle.uav_position_m, axis=0), axis=1))) if t.size > 1 else 0.0
     ms = planner.planner_ms
+    clearances = list(by_obstacle.values())
     return Metrics(
         collisions=collisions,
-        min_clearance_m=min(by_obstacle.values()) if by_obstacle else None,
+        min_clearance_m=(math.nan if any(math.isnan(c) for c in clearances) else min(clearances)) if clearances else None,
         min_clearance_by_obstacle_m=by_obstacle,
         standoff_error_rms_m=_rms(standoff[after]),
         standoff_error_max_m=float(np.max(standoff[after])) if after.any() else None,
@@ -78,7 +83,7 @@ def compute_metrics(vehicle: VehicleHistory, planner: PlannerHistory, obstacles:
 
 
 def evaluate(expect: Expectations, metrics: Metrics) -> tuple[ExpectationResult, ...]:
-    """Check every bound that ``expect`` sets; a metric that is null fails its bound."""
+    """Check every bound that ``expect`` sets; a metric that is null or not finite fails its bound."""
     out = []
     for key in ("collisions", "min_clearance_m", "standoff_error_rms_m", "standoff_error_max_m",
                 "height_error_rms_m"):
@@ -86,7 +91,7 @@ def evaluate(expect: Expectations, metrics: Metrics) -> tuple[ExpectationResult,
         if bound is None:
             continue
         value = getattr(metrics, key)
-        if value is None:
+        if value is None or not math.isfinite(value):
             passed = False
         elif key == "min_clearance_m":
             passed = value >= bound

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from flowtrack.sim.scenario_types import ScenarioError
+from flowtrack.sim.tomltable import type_name
 
 _KEY_RE = re.compile(r"^[A-Za-z_][\w-]*(\[\d+\])?(\.[A-Za-z_][\w-]*(\[\d+\])?)*$")
 
@@ -126,8 +127,16 @@ def format_value(value: Any) -> str:
 
 
 def apply_override(raw: dict, dotted_key: str, value: Any, file: Path) -> None:
-    """Set ``dotted_key`` (``planner.rho0``, ``obstacles[2].radius_m``) in the raw table."""
+    """Set ``dotted_key`` (``planner.rho0``, ``obstacles[2].radius_m``) in the raw table.
+
+    Raises
+    ------
+    ScenarioError
+        A path that does not lead to a table: through a number (``uav.position_m[0].x``), into
+        a missing array entry, or with an empty or malformed part.
+    """
     node: Any = raw
+    walked: list[str] = []
     parts = dotted_key.split(".")
     for depth, part in enumerate(parts):
         index = None
@@ -140,13 +149,17 @@ def apply_override(raw: dict, dotted_key: str, value: Any, file: Path) -> None:
         last = depth == len(parts) - 1
         if not part:
             raise ScenarioError(f"{file}: {dotted_key}: empty key in override")
+        if not isinstance(node, dict):
+            # Only a table has keys: the path went through a number, a string or an array.
+            where = ".".join(walked)
+            raise ScenarioError(f"{file}: {dotted_key}: {where} is {type_name(node)}, not a table, "
+                                f"so it has no key {part!r}")
         if index is None:
             if last:
                 node[part] = value
                 return
             node = node.setdefault(part, {})
-            if not isinstance(node, dict):
-                raise ScenarioError(f"{file}: {dotted_key}: {part} is not a table")
+            walked.append(part)
         else:
             seq = node.get(part)
             if not isinstance(seq, list) or not -len(seq) <= index < len(seq):
@@ -156,3 +169,4 @@ def apply_override(raw: dict, dotted_key: str, value: Any, file: Path) -> None:
                 seq[index] = value
                 return
             node = seq[index]
+            walked.append(f"{part}[{index}]")

@@ -7,7 +7,9 @@ every key and returns a frozen :class:`Scenario`.  Every user mistake raises
 
 from __future__ import annotations
 
+import json
 import math
+import re
 import tomllib
 from pathlib import Path
 from typing import Any, Mapping
@@ -20,15 +22,18 @@ from flowtrack.planner.types import (
     Orbit,
     PlannerConfig,
     Shape,
+    UavLimits,
     course_from_compass_deg,
 )
 
 from flowtrack.sim.overrides import apply_override
 from flowtrack.sim.paths import PROJECT_ROOT
+from flowtrack.sim import scenario_types as L
 from flowtrack.sim.scenario_types import (
     DEFAULT_VEHICLE_RATE_HZ,
     FORMAT_VERSION,
     POINT_MASS,
+    POINT_MASS_DEFAULTS,
     Expectations,
     ObstacleSpec,
     Scenario,
@@ -53,13 +58,96 @@ class _Table(TomlTable):
     error = ScenarioError
 
 
+#: A scenario or obstacle name: one path component (never "", "." or ".."), no separator, no
+#: character a CSV header, a shell or a recording entity path would have to quote.
+NAME_PATTERN = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.+-]{0,63}")
+
+
 def _divides(base_hz: int, rate_hz: float) -> bool:
     ratio = base_hz / rate_hz
+    if not math.isfinite(ratio):
+        return False
     return abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1
 
 
 def _rates_that_divide(base_hz: int) -> str:
-    return ", ".join(str(d) for d in range(1, base_hz + 1) if base_hz % d == 0)
+    """The divisors of ``base_hz``, ascending (pairs up to its square root: fast for any rate)."""
+    small, large = [], []
+    d = 1
+    while d * d <= base_hz:
+        if base_hz % d == 0:
+            small.append(d)
+            if d * d != base_hz:
+                large.append(base_hz // d)
+        d += 1
+    return ", ".join(str(x) for x in small + large[::-1])
+
+
+def uav_limits(uav: UavSpec) -> UavLimits:
+    """The flight envelope: the scenario's limits, else the model's own defaults."""
+    if uav.model == POINT_MASS:
+        d = POINT_MASS_DEFAULTS
+        base = UavLimits(uav.speed_mps, math.radians(d["max_bank_deg"]), math.radians(d["max_climb_deg"]),
+                         math.radians(d["max_dive_deg"]), d["min_altitude_m"], d["max_altitude_m"])
+    else:
+        env = load_aircraft_data(uav.model).envelope
+        base = UavLimits(uav.speed_mps, env.max_bank_rad, env.max_climb_rad, env.max_dive_rad,
+                         env.min_altitude_m, env.max_altitude_m)
+
+    def pick(value, default):
+        return default if value is None else value
+
+    return UavLimits(
+        speed_mps=uav.speed_mps,
+        max_bank_rad=pick(uav.max_bank_deg and math.radians(uav.max_bank_deg), base.max_bank_rad),
+        max_climb_rad=pick(uav.max_climb_deg and math.radians(uav.max_climb_deg), base.max_climb_rad),
+        max_dive_rad=pick(uav.max_dive_deg and math.radians(uav.max_dive_deg), base.max_dive_rad),
+        min_altitude_m=pick(uav.min_altitude_m, base.min_altitude_m),
+        max_altitude_m=pick(uav.max_altitude_m, base.max_altitude_m),
+    )
+
+
+#: Bytes the run keeps per vehicle tick (the recorded columns, the target's truth, metric
+#: temporaries, the trajectory table) and per tick and obstacle (anchors, presence, clearance
+#: and its temporaries); generous round numbers, see :func:`run_memory_bytes`.
+BYTES_PER_TICK = 8 * 64
+BYTES_PER_TICK_PER_OBSTACLE = 8 * 24
+#: Bytes per planning cycle besides its look-ahead paths (the guidance row, estimate, covariance).
+BYTES_PER_CYCLE = 8 * 64
+#: Look-ahead rows (3 floats each) kept per planning cycle: the planned path and the predicted
+#: target path, each at most ``horizon_max_steps + 1`` rows.
+PATHS_PER_CYCLE = 2
+
+
+def guard_steps(limits: UavLimits) -> int:
+    """Steps of the turn guard's look-ahead (flowtrack.planner.guard: 1.5 x the time of a 90°
+    turn at 0.2 s steps); it grows as the turn rate shrinks."""
+    t90 = 0.5 * math.pi / limits.max_turn_rate_rad_s
+    return max(1, int(round(1.5 * t90 / 0.2)))
+
+
+def run_memory_bytes(duration_s: float, rate_hz: int, planner_rate_hz: float, n_obstacles: int,
+                     horizon_max_steps: int, guard_horizon_steps: int) -> float:
+    """Estimated peak memory of one run in bytes (a float: it may exceed any integer type).
+
+    Histories grow with ``duration_s x rate_hz`` ticks and ``duration_s x planner_rate_hz``
+    cycles; the turn guard's rollouts hold a few (steps, 3) arrays per obstacle.
+    """
+    ticks = duration_s * rate_hz + 1.0
+    cycles = duration_s * planner_rate_hz + 1.0
+    per_tick = BYTES_PER_TICK + BYTES_PER_TICK_PER_OBSTACLE * n_obstacles
+    per_cycle = BYTES_PER_CYCLE + PATHS_PER_CYCLE * 24.0 * (horizon_max_steps + 1)
+    guard = 8 * 24.0 * (guard_horizon_steps + 1) * (n_obstacles + 4)
+    return ticks * per_tick + cycles * per_cycle + guard
+
+
+def _size(nbytes: float) -> str:
+    if not math.isfinite(nbytes):
+        return "unbounded memory"
+    for unit, scale in (("TiB", 1024.0 ** 4), ("GiB", 1024.0 ** 3), ("MiB", 1024.0 ** 2)):
+        if nbytes >= scale:
+            return f"{nbytes / scale:.3g} {unit} of memory"
+    return f"{nbytes / 1024.0:.3g} KiB of memory"
 
 
 def model_exists(name: str) -> bool:
@@ -93,28 +181,49 @@ def _uav(t: _Table) -> UavSpec:
     model = t.string("model", required=True)
     _check_model(t, t.key("model"), model)
     _check_flyable(t, t.key("model"), model)
+    angle = dict(ge=L.MIN_ANGLE_LIMIT_DEG, le=L.MAX_ANGLE_LIMIT_DEG)
     spec = UavSpec(
         model=model,
-        position_m=t.vec3("position_m", required=True),
-        heading_deg=t.number("heading_deg", required=True),
-        speed_mps=t.number("speed_mps", required=True, gt=0.0),
-        rate_hz=t.integer("rate_hz", default=DEFAULT_VEHICLE_RATE_HZ, ge=1),
-        max_bank_deg=t.number("max_bank_deg", gt=0.0, lt=90.0),
-        max_climb_deg=t.number("max_climb_deg", gt=0.0, lt=90.0),
-        max_dive_deg=t.number("max_dive_deg", gt=0.0, lt=90.0),
-        min_altitude_m=t.number("min_altitude_m"),
-        max_altitude_m=t.number("max_altitude_m"),
+        position_m=t.vec3("position_m", required=True, limit=L.MAX_COORDINATE_M),
+        heading_deg=t.number("heading_deg", required=True, ge=-360.0, le=360.0),
+        speed_mps=t.number("speed_mps", required=True, ge=L.MIN_UAV_SPEED_MPS, le=L.MAX_SPEED_MPS),
+        rate_hz=t.integer("rate_hz", default=DEFAULT_VEHICLE_RATE_HZ, ge=1, le=L.MAX_VEHICLE_RATE_HZ),
+        max_bank_deg=t.number("max_bank_deg", **angle),
+        max_climb_deg=t.number("max_climb_deg", **angle),
+        max_dive_deg=t.number("max_dive_deg", **angle),
+        min_altitude_m=t.number("min_altitude_m", ge=-L.MAX_COORDINATE_M, le=L.MAX_COORDINATE_M),
+        max_altitude_m=t.number("max_altitude_m", ge=-L.MAX_COORDINATE_M, le=L.MAX_COORDINATE_M),
     )
     if spec.min_altitude_m is not None and spec.max_altitude_m is not None \
             and spec.min_altitude_m >= spec.max_altitude_m:
         t.fail(t.key("max_altitude_m"), f"must be > min_altitude_m ({spec.min_altitude_m:g}), "
                f"got {spec.max_altitude_m:g}")
     t.done()
+    # The band the UAV flies is the file's limits completed by the model's defaults: a minimum
+    # above the default maximum (or the reverse) would be silently flown as the default band.
+    limits = uav_limits(spec)
+    if not limits.min_altitude_m < limits.max_altitude_m:
+        which = "max_altitude_m" if spec.max_altitude_m is not None else "min_altitude_m"
+        lo = "" if spec.min_altitude_m is not None else f" ({model}'s default)"
+        hi = "" if spec.max_altitude_m is not None else f" ({model}'s default)"
+        t.fail(t.key(which), f"the altitude band is empty: min_altitude_m {limits.min_altitude_m:g}{lo} "
+               f"must be < max_altitude_m {limits.max_altitude_m:g}{hi}")
     return spec
 
 
+_SPEED = dict(gt=0.0, le=L.MAX_SPEED_MPS)
+
+
+def _velocity(t: _Table, name: str, *, required: bool = False):
+    """A velocity vector no faster than :data:`MAX_SPEED_MPS`."""
+    v = t.vec3(name, required=required, limit=L.MAX_SPEED_MPS)
+    if v is not None and math.hypot(*v) > L.MAX_SPEED_MPS:
+        t.fail(t.key(name), f"speed {math.hypot(*v):g} m/s is above the limit {L.MAX_SPEED_MPS:g} m/s")
+    return v
+
+
 def _target(t: _Table) -> TargetSpec:
-    position = t.vec3("position_m", required=True)
+    position = t.vec3("position_m", required=True, limit=L.MAX_COORDINATE_M)
     has_waypoints = t.has("waypoints_m")
     has_velocity = t.has("velocity_mps")
     if has_waypoints and has_velocity:
@@ -124,26 +233,35 @@ def _target(t: _Table) -> TargetSpec:
         t.fail(t.key("velocity_mps"), "required key is missing (a target needs either waypoints_m "
                "with speed_mps, or velocity_mps)")
     if has_waypoints:
-        waypoints = t.vec3_list("waypoints_m", required=True)
-        speed = t.number("speed_mps", required=True, gt=0.0)
+        waypoints = t.vec3_list("waypoints_m", required=True, limit=L.MAX_COORDINATE_M)
+        speed = t.number("speed_mps", required=True, **_SPEED)
         loop = t.boolean("loop", default=False)
         if t.has("legs"):
             t.fail(t.key("legs"), "legs belong to the velocity_mps form, not to waypoints_m")
         t.done()
         return TargetSpec(TargetMotion.WAYPOINTS, position, waypoints, speed, loop)
-    velocity = t.vec3("velocity_mps", required=True)
+    velocity = _velocity(t, "velocity_mps", required=True)
     for k in ("speed_mps", "loop"):
         if t.has(k):
             t.fail(t.key(k), "belongs to the waypoints_m form, not to velocity_mps")
     legs = []
+    speed = math.hypot(*velocity)
     for leg in t.tables("legs"):
         legs.append(TargetLeg(
-            duration_s=leg.number("duration_s", required=True, gt=0.0),
-            turn_rate_rad_s=math.radians(leg.number("turn_rate_deg_s", default=0.0)),
-            accel_mps2=leg.number("accel_mps2", default=0.0),
-            velocity_mps=leg.vec3("velocity_mps"),
+            duration_s=leg.number("duration_s", required=True, gt=0.0, le=L.MAX_TIME_S),
+            turn_rate_rad_s=math.radians(leg.number("turn_rate_deg_s", default=0.0, ge=-L.MAX_TURN_RATE_DEG_S,
+                                                    le=L.MAX_TURN_RATE_DEG_S)),
+            accel_mps2=leg.number("accel_mps2", default=0.0, ge=-L.MAX_ACCEL_MPS2, le=L.MAX_ACCEL_MPS2),
+            velocity_mps=_velocity(leg, "velocity_mps"),
         ))
         leg.done()
+        # The speed at the end of the leg (a braking target stops, it does not reverse).
+        if legs[-1].velocity_mps is not None:
+            speed = math.hypot(*legs[-1].velocity_mps)
+        speed = max(0.0, speed + legs[-1].accel_mps2 * legs[-1].duration_s)
+        if speed > L.MAX_SPEED_MPS:
+            leg.fail(leg.key("accel_mps2"), f"the target reaches {speed:g} m/s by the end of this leg, "
+                     f"above the limit {L.MAX_SPEED_MPS:g} m/s")
     t.done()
     return TargetSpec(TargetMotion.LEGS, position, velocity_mps=velocity, legs=tuple(legs))
 
@@ -160,48 +278,52 @@ _ALL_SHAPE_KEYS = {k for keys in _SHAPE_KEYS.values() for k in keys}
 
 
 def _obstacle(t: _Table) -> ObstacleSpec:
-    name = t.string("name", required=True)
+    name = t.identifier("name", NAME_PATTERN, L.NAME_RULE, required=True)
     shape = t.choice("shape", Shape, required=True)
     for k in t.raw:  # file order: the message must not depend on set iteration order
         if k in _ALL_SHAPE_KEYS and k not in _SHAPE_KEYS[shape]:
             t.fail(t.key(k), f'not a key of shape "{shape.value}" (it takes {", ".join(_SHAPE_KEYS[shape])})')
     if shape in (Shape.SPHERE, Shape.ELLIPSOID, Shape.SUPERELLIPSOID):
-        anchor = t.vec3("center_m", required=True)
+        anchor = t.vec3("center_m", required=True, limit=L.MAX_COORDINATE_M)
     else:
-        anchor = t.vec3("base_m", required=True)
+        anchor = t.vec3("base_m", required=True, limit=L.MAX_COORDINATE_M)
+    size = dict(gt=0.0, le=L.MAX_SIZE_M)
     geometry_args: dict[str, Any] = {}
     if shape in (Shape.SPHERE, Shape.CYLINDER, Shape.CONE):
-        geometry_args["radius_m"] = t.number("radius_m", required=True, gt=0.0)
+        geometry_args["radius_m"] = t.number("radius_m", required=True, **size)
     if shape in (Shape.CYLINDER, Shape.CONE):
-        geometry_args["height_m"] = t.number("height_m", required=True, gt=0.0)
+        geometry_args["height_m"] = t.number("height_m", required=True, **size)
     if shape in (Shape.ELLIPSOID, Shape.SUPERELLIPSOID):
-        geometry_args["semi_axes_m"] = t.vec3("semi_axes_m", required=True, positive=True)
+        geometry_args["semi_axes_m"] = t.vec3("semi_axes_m", required=True, positive=True, limit=L.MAX_SIZE_M)
     if shape is Shape.SUPERELLIPSOID:
         exps = t.vec3("exponents", required=True, positive=True)
         for i, e in enumerate(exps):
-            if e < 0.5:
-                t.fail(f"{t.key('exponents')}[{i}]", f"must be >= 0.5 (a convex-enough surface), got {e:g}")
+            if e < L.MIN_EXPONENT:
+                t.fail(f"{t.key('exponents')}[{i}]", f"must be >= {L.MIN_EXPONENT:g} (a convex-enough surface), got {e:g}")
+            if e > L.MAX_EXPONENT:
+                t.fail(f"{t.key('exponents')}[{i}]", f"must be <= {L.MAX_EXPONENT:g} (already a box to "
+                       f"the eye; larger overflows the surface function), got {e:g}")
         geometry_args["exponents"] = exps
     if shape is Shape.BOX:
-        geometry_args["size_m"] = t.vec3("size_m", required=True, positive=True)
-        geometry_args["yaw_rad"] = math.radians(t.number("yaw_deg", default=0.0))
+        geometry_args["size_m"] = t.vec3("size_m", required=True, positive=True, limit=L.MAX_SIZE_M)
+        geometry_args["yaw_rad"] = math.radians(t.number("yaw_deg", default=0.0, ge=-360.0, le=360.0))
     geometry = ObstacleGeometry(shape, anchor, **geometry_args)
 
-    velocity = t.vec3("velocity_mps")
-    waypoints = t.vec3_list("waypoints_m")
+    velocity = _velocity(t, "velocity_mps")
+    waypoints = t.vec3_list("waypoints_m", limit=L.MAX_COORDINATE_M)
     if velocity is not None and waypoints:
         t.fail(t.key("waypoints_m"), "give either velocity_mps or waypoints_m (with speed_mps), not both")
     speed = 0.0
     loop = False
     if waypoints:
-        speed = t.number("speed_mps", required=True, gt=0.0)
+        speed = t.number("speed_mps", required=True, **_SPEED)
         loop = t.boolean("loop", default=False)
     else:
         for k in ("speed_mps", "loop"):
             if t.has(k):
                 t.fail(t.key(k), "only goes with waypoints_m")
-    appear = t.number("appear_s", ge=0.0)
-    disappear = t.number("disappear_s", ge=0.0)
+    appear = t.number("appear_s", ge=0.0, le=L.MAX_TIME_S)
+    disappear = t.number("disappear_s", ge=0.0, le=L.MAX_TIME_S)
     if disappear is not None and appear is not None and disappear <= appear:
         t.fail(t.key("disappear_s"), f"must be > appear_s ({appear:g}), got {disappear:g}")
     t.done()
@@ -210,33 +332,40 @@ def _obstacle(t: _Table) -> ObstacleSpec:
 
 def _planner(t: _Table, sensor: SensorSpec) -> PlannerConfig:
     d = PlannerConfig(standoff_radius_m=1.0, standoff_height_m=1.0)
+    size = dict(gt=0.0, le=L.MAX_SIZE_M)
+    coefficient = dict(le=L.MAX_COEFFICIENT)
+    weight = dict(ge=0.0, le=L.MAX_WEIGHT)
     cfg = PlannerConfig(
-        standoff_radius_m=t.number("standoff_radius_m", required=True, gt=0.0),
-        standoff_height_m=t.number("standoff_height_m", required=True, gt=0.0),
+        standoff_radius_m=t.number("standoff_radius_m", required=True, **size),
+        standoff_height_m=t.number("standoff_height_m", required=True, **size),
         orbit=t.choice("orbit", Orbit, default=d.orbit),
-        rate_hz=t.number("rate_hz", default=d.rate_hz, gt=0.0),
+        rate_hz=t.number("rate_hz", default=d.rate_hz, ge=L.MIN_SUB_RATE_HZ, le=L.MAX_VEHICLE_RATE_HZ),
         avoidance=t.choice("avoidance", Avoidance, default=d.avoidance),
         optimize=t.boolean("optimize", default=d.optimize),
-        rho0=t.number("rho0", default=d.rho0, gt=0.0),
-        sigma0=t.number("sigma0", default=d.sigma0, ge=0.0),
+        rho0=t.number("rho0", default=d.rho0, gt=0.0, **coefficient),
+        sigma0=t.number("sigma0", default=d.sigma0, ge=0.0, **coefficient),
         theta_rad=math.radians(t.number("theta_deg", default=math.degrees(d.theta_rad), ge=-180.0, le=180.0)),
-        safety_margin_m=t.number("safety_margin_m", default=d.safety_margin_m, ge=0.0),
-        height_scale_m=t.number("height_scale_m", default=d.height_scale_m, gt=0.0),
+        safety_margin_m=t.number("safety_margin_m", default=d.safety_margin_m, ge=0.0, le=L.MAX_SIZE_M),
+        height_scale_m=t.number("height_scale_m", default=d.height_scale_m, ge=L.MIN_HEIGHT_SCALE_M,
+                                le=L.MAX_HEIGHT_SCALE_M),
         fix_noise_m=sensor.position_noise_m,
         ekf_model=t.choice("ekf_model", MotionModel, default=d.ekf_model),
-        ekf_accel_noise_mps2=t.number("ekf_accel_noise_mps2", default=d.ekf_accel_noise_mps2, gt=0.0),
-        sensing_range_m=t.number("sensing_range_m", default=d.sensing_range_m, gt=0.0),
-        max_active_obstacles=t.integer("max_active_obstacles", default=d.max_active_obstacles, ge=1),
-        horizon_min_steps=t.integer("horizon_min_steps", default=d.horizon_min_steps, ge=1),
-        horizon_max_steps=t.integer("horizon_max_steps", default=d.horizon_max_steps, ge=1),
-        horizon_step_s=t.number("horizon_step_s", default=d.horizon_step_s, gt=0.0),
-        pso_particles=t.integer("pso_particles", default=d.pso_particles, ge=2),
-        pso_iterations=t.integer("pso_iterations", default=d.pso_iterations, ge=1),
-        weight_track=t.number("weight_track", default=d.weight_track, ge=0.0),
-        weight_avoid=t.number("weight_avoid", default=d.weight_avoid, ge=0.0),
-        weight_altitude=t.number("weight_altitude", default=d.weight_altitude, ge=0.0),
-        weight_smooth=t.number("weight_smooth", default=d.weight_smooth, ge=0.0),
-        avoid_shell_m=t.number("avoid_shell_m", default=d.avoid_shell_m, gt=0.0),
+        ekf_accel_noise_mps2=t.number("ekf_accel_noise_mps2", default=d.ekf_accel_noise_mps2,
+                                      ge=L.MIN_ACCEL_NOISE_MPS2, le=L.MAX_ACCEL_NOISE_MPS2),
+        sensing_range_m=t.number("sensing_range_m", default=d.sensing_range_m, **size),
+        max_active_obstacles=t.integer("max_active_obstacles", default=d.max_active_obstacles, ge=1,
+                                       le=L.MAX_ACTIVE_OBSTACLES),
+        horizon_min_steps=t.integer("horizon_min_steps", default=d.horizon_min_steps, ge=1, le=L.MAX_HORIZON_STEPS),
+        horizon_max_steps=t.integer("horizon_max_steps", default=d.horizon_max_steps, ge=1, le=L.MAX_HORIZON_STEPS),
+        horizon_step_s=t.number("horizon_step_s", default=d.horizon_step_s, ge=L.MIN_HORIZON_STEP_S,
+                                le=L.MAX_HORIZON_STEP_S),
+        pso_particles=t.integer("pso_particles", default=d.pso_particles, ge=2, le=L.MAX_PSO_PARTICLES),
+        pso_iterations=t.integer("pso_iterations", default=d.pso_iterations, ge=1, le=L.MAX_PSO_ITERATIONS),
+        weight_track=t.number("weight_track", default=d.weight_track, **weight),
+        weight_avoid=t.number("weight_avoid", default=d.weight_avoid, **weight),
+        weight_altitude=t.number("weight_altitude", default=d.weight_altitude, **weight),
+        weight_smooth=t.number("weight_smooth", default=d.weight_smooth, **weight),
+        avoid_shell_m=t.number("avoid_shell_m", default=d.avoid_shell_m, **size),
         turn_guard=t.boolean("turn_guard", default=d.turn_guard),
     )
     if cfg.horizon_max_steps < cfg.horizon_min_steps:
@@ -276,7 +405,9 @@ def _expectations(t: _Table, allow_models: bool) -> tuple[Expectations, dict[str
 def _environment(t: _Table | None) -> tuple[Environment, Turbulence]:
     if t is None:
         return Environment(), Turbulence.NONE
-    wind = t.vec3("wind_mps", default=(0.0, 0.0, 0.0))
+    wind = t.vec3("wind_mps", default=(0.0, 0.0, 0.0), limit=L.MAX_WIND_MPS)
+    if math.hypot(*wind) > L.MAX_WIND_MPS:
+        t.fail(t.key("wind_mps"), f"wind speed {math.hypot(*wind):g} m/s is above the limit {L.MAX_WIND_MPS:g} m/s")
     turbulence = t.choice("turbulence", Turbulence, default=Turbulence.NONE)
     t.done()
     return Environment(wind, turbulence), turbulence
@@ -288,7 +419,12 @@ def parse_scenario(raw: dict, file: Path) -> Scenario:
     version = top.integer("format", required=True)
     if version != FORMAT_VERSION:
         top.fail("format", f"unsupported format {version}; this flowtrack reads format {FORMAT_VERSION}")
-    name = top.string("name", default=file.stem)
+    name = top.identifier("name", NAME_PATTERN, L.NAME_RULE)
+    if name is None:
+        name = file.stem
+        if not NAME_PATTERN.fullmatch(name):
+            top.fail("name", f"the file name gives the scenario name {json.dumps(name)}, which is not "
+                     f"allowed: {L.NAME_RULE}; set name = \"...\" in the file")
     description = top.string("description", default="")
     duration = top.number("duration_s", required=True, gt=0.0)
     seed = top.integer("seed", default=0, ge=0)
@@ -298,8 +434,8 @@ def parse_scenario(raw: dict, file: Path) -> Scenario:
     if sensor_t is None:
         sensor = SensorSpec()
     else:
-        sensor = SensorSpec(sensor_t.number("rate_hz", default=5.0, gt=0.0),
-                            sensor_t.number("position_noise_m", default=5.0, ge=0.0))
+        sensor = SensorSpec(sensor_t.number("rate_hz", default=5.0, ge=L.MIN_SUB_RATE_HZ, le=L.MAX_VEHICLE_RATE_HZ),
+                            sensor_t.number("position_noise_m", default=5.0, ge=0.0, le=L.MAX_NOISE_M))
         sensor_t.done()
     obstacles = tuple(_obstacle(o) for o in top.tables("obstacles"))
     seen: dict[str, int] = {}
@@ -317,6 +453,20 @@ def parse_scenario(raw: dict, file: Path) -> Scenario:
         if not _divides(uav.rate_hz, rate):
             top.fail(key, f"{rate:g} Hz does not divide the vehicle rate {uav.rate_hz} Hz "
                      f"(uav.rate_hz); use one of {_rates_that_divide(uav.rate_hz)}")
+    limits = uav_limits(uav)
+    need = run_memory_bytes(duration, uav.rate_hz, planner.rate_hz, len(obstacles), planner.horizon_max_steps,
+                            guard_steps(limits) if planner.turn_guard and obstacles else 0)
+    if need > L.MAX_RUN_MEMORY_BYTES:
+        # Name the key that makes the run big: the duration, unless the guard's look-ahead
+        # (a slow turn rate) alone is over the limit.
+        key = "duration_s"
+        fixed = run_memory_bytes(0.0, uav.rate_hz, planner.rate_hz, len(obstacles), planner.horizon_max_steps,
+                                 guard_steps(limits) if planner.turn_guard and obstacles else 0)
+        if fixed > L.MAX_RUN_MEMORY_BYTES:
+            key = "uav.max_bank_deg"
+        top.fail(key, f"the run would need about {_size(need)} ({duration:g} s at "
+                 f"{uav.rate_hz} Hz is {duration * uav.rate_hz:.3g} ticks); the limit is "
+                 f"{_size(L.MAX_RUN_MEMORY_BYTES)}: shorten duration_s or lower uav.rate_hz")
     scenario = Scenario(file, name, description, duration, seed, uav, target, sensor, obstacles,
                         planner, environment, turbulence, expect, by_model)
     # Build the truth once so motion that cannot be flown (e.g. accelerating a stopped target)

@@ -19,6 +19,46 @@ FORMAT_VERSION = 1
 POINT_MASS = "point-mass"
 DEFAULT_VEHICLE_RATE_HZ = 120
 
+# Documented ranges of the loader (docs/scenario-format.md, "Limits").  They are physical limits
+# of a scenario the simulator can fly honestly, not tuning advice: a value outside them used to
+# stall the loader, exhaust memory or overflow inside the planner.
+MAX_VEHICLE_RATE_HZ = 10_000
+MIN_SUB_RATE_HZ = 1e-3             # planner and sensor rates (one cycle every 1000 s at most)
+MAX_COORDINATE_M = 1e6             # every position component
+MAX_SIZE_M = 1e6                   # every length: sizes, standoff, ranges, margins
+MIN_UAV_SPEED_MPS, MAX_SPEED_MPS = 1.0, 200.0
+MAX_ACCEL_MPS2 = 100.0
+MAX_TURN_RATE_DEG_S = 360.0
+MIN_ANGLE_LIMIT_DEG, MAX_ANGLE_LIMIT_DEG = 1.0, 80.0   # bank, climb and dive limits
+MIN_EXPONENT, MAX_EXPONENT = 0.5, 20.0
+MAX_NOISE_M = 1e3
+MIN_ACCEL_NOISE_MPS2, MAX_ACCEL_NOISE_MPS2 = 1e-3, 1e3
+MAX_WIND_MPS = 100.0               # length of the wind vector
+MIN_HEIGHT_SCALE_M, MAX_HEIGHT_SCALE_M = 0.1, 1e4
+MAX_COEFFICIENT = 100.0            # rho0, sigma0
+MAX_WEIGHT = 1e6
+MIN_HORIZON_STEP_S, MAX_HORIZON_STEP_S = 1e-3, 10.0
+MAX_HORIZON_STEPS = 1000
+MAX_PSO_PARTICLES = 1000
+MAX_PSO_ITERATIONS = 1000
+MAX_ACTIVE_OBSTACLES = 100
+MAX_TIME_S = 1e7                   # appear_s, disappear_s, leg durations
+#: Estimated memory of one run (per-tick histories, planner rows, look-ahead buffers): a run
+#: above this is refused before it starts (sim.scenario.run_memory_bytes).
+MAX_RUN_MEMORY_BYTES = 4 * 1024 ** 3
+#: Scenario and obstacle names: one safe path component, also a safe CSV header and entity path.
+NAME_RULE = ("use 1 to 64 letters, digits, '_', '-', '.' or '+', starting with a letter, digit "
+             "or '_'")
+
+# Limits of the point-mass model where the scenario gives none.
+POINT_MASS_DEFAULTS = {
+    "max_bank_deg": 30.0,
+    "max_climb_deg": 15.0,
+    "max_dive_deg": 15.0,
+    "min_altitude_m": 20.0,
+    "max_altitude_m": 3000.0,
+}
+
 
 class ScenarioError(Exception):
     """A user mistake in a scenario file or an override; the message is meant for the user."""

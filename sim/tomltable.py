@@ -12,7 +12,9 @@ This module does not read or parse files (``tomllib`` stays with the loaders tha
 from __future__ import annotations
 
 import difflib
+import json
 import math
+import re
 from enum import Enum
 from pathlib import Path
 from typing import Any, Callable, ClassVar
@@ -118,7 +120,7 @@ class TomlTable:
         return value
 
     def integer(self, name: str, *, required: bool = False, default: int | None = None,
-                ge: int | None = None) -> int | None:
+                ge: int | None = None, le: int | None = None) -> int | None:
         value = self._get(name, required)
         if value is None:
             return default
@@ -126,6 +128,8 @@ class TomlTable:
             self.fail(self.key(name), f"must be an integer, got {type_name(value)}")
         if ge is not None and value < ge:
             self.fail(self.key(name), f"must be >= {ge}, got {value}")
+        if le is not None and value > le:
+            self.fail(self.key(name), f"must be <= {le}, got {value}")
         return value
 
     def string(self, name: str, *, required: bool = False, default: str | None = None) -> str | None:
@@ -134,6 +138,19 @@ class TomlTable:
             return default
         if not isinstance(value, str):
             self.fail(self.key(name), f"must be a string, got {type_name(value)}")
+        return value
+
+    def identifier(self, name: str, pattern: "re.Pattern[str]", rule: str, *, required: bool = False,
+                   default: str | None = None) -> str | None:
+        """A string matching ``pattern`` in full (``rule`` says in words what it allows)."""
+        value = self.string(name, required=required, default=default)
+        if value is not None:
+            self.check_identifier(self.key(name), value, pattern, rule)
+        return value
+
+    def check_identifier(self, key_path: str, value: str, pattern: "re.Pattern[str]", rule: str) -> str:
+        if not pattern.fullmatch(value):
+            self.fail(key_path, f"{json.dumps(value)} is not allowed: {rule}")
         return value
 
     def boolean(self, name: str, *, default: bool) -> bool:
@@ -156,26 +173,29 @@ class TomlTable:
         return enum(value)
 
     def vec3(self, name: str, *, required: bool = False, default: Vec3 | None = None,
-             positive: bool = False) -> Vec3 | None:
+             positive: bool = False, limit: float | None = None) -> Vec3 | None:
         value = self._get(name, required)
         if value is None:
             return default
-        return self.check_vec3(self.key(name), value, positive=positive)
+        return self.check_vec3(self.key(name), value, positive=positive, limit=limit)
 
-    def check_vec3(self, key_path: str, value: Any, *, positive: bool = False) -> Vec3:
+    def check_vec3(self, key_path: str, value: Any, *, positive: bool = False,
+                   limit: float | None = None) -> Vec3:
+        """Three finite numbers; ``positive``: each > 0; ``limit``: each within [-limit, limit]."""
         if not isinstance(value, list) or len(value) != 3:
             self.fail(key_path, f"must be an array of 3 numbers [x, y, z], got {describe(value)}")
-        out = tuple(self.check_number(f"{key_path}[{i}]", v, gt=0.0 if positive else None)
+        out = tuple(self.check_number(f"{key_path}[{i}]", v, gt=0.0 if positive else None,
+                                      ge=None if limit is None or positive else -limit, le=limit)
                     for i, v in enumerate(value))
         return out  # type: ignore[return-value]
 
-    def vec3_list(self, name: str, *, required: bool = False) -> tuple[Vec3, ...]:
+    def vec3_list(self, name: str, *, required: bool = False, limit: float | None = None) -> tuple[Vec3, ...]:
         value = self._get(name, required)
         if value is None:
             return ()
         if not isinstance(value, list) or not value:
             self.fail(self.key(name), f"must be a non-empty array of [x, y, z] points, got {describe(value)}")
-        return tuple(self.check_vec3(f"{self.key(name)}[{i}]", v) for i, v in enumerate(value))
+        return tuple(self.check_vec3(f"{self.key(name)}[{i}]", v, limit=limit) for i, v in enumerate(value))
 
     def child(self, path: str, raw: Any) -> "TomlTable":
         """A table below this one, validated by the same class (so it raises the same error)."""
