@@ -25,35 +25,11 @@ from pathlib import Path
 import numpy as np
 
 from flowtrack.sim.paths import DEFAULT_SCENARIO, PROJECT_ROOT
-from flowtrack.sim.results import RunResult
+from flowtrack.sim.results import OutputError, RunResult, check_output_dir
 from flowtrack.sim.scenario import Scenario, ScenarioError, load_scenario
 from flowtrack.sim.vehicles.aircraft_data import AircraftDataError
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
-
-
-class OutputError(Exception):
-    """An output path that cannot be used or written; the message is meant for the user."""
-
-    def __init__(self, message: str):
-        super().__init__(message)
-        self.message = message
-
-
-def check_output_dir(path: Path, option: str = "--out") -> Path:
-    """Refuse an output folder that cannot be one: the filesystem root, an existing file, or a
-    path below a file.  Nothing is created here."""
-    resolved = Path(os.path.abspath(path))
-    if resolved == Path(resolved.anchor):
-        raise OutputError(f"{option} {path}: refusing to write into the filesystem root")
-    if resolved.exists() and not resolved.is_dir():
-        raise OutputError(f"{option} {path}: is an existing file, not a folder")
-    for parent in resolved.parents:
-        if parent.exists():
-            if not parent.is_dir():
-                raise OutputError(f"{option} {path}: {parent} is a file, not a folder")
-            break
-    return path
 
 
 def _atomic_write(path: Path, text: str) -> None:

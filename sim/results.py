@@ -1,14 +1,41 @@
-"""Results of a run: termination, metrics and histories (objects, not string-keyed dicts)."""
+"""Results of a run: termination, metrics and histories (objects, not string-keyed dicts), and
+the check every command makes of the folder it will write them into."""
 
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
+from pathlib import Path
 from enum import Enum
 
 import numpy as np
 
 from flowtrack.planner.types import ObstacleGeometry
+
+
+class OutputError(Exception):
+    """An output path that cannot be used or written; the message is meant for the user."""
+
+    def __init__(self, message: str):
+        super().__init__(message)
+        self.message = message
+
+
+def check_output_dir(path: Path, option: str = "--out") -> Path:
+    """Refuse an output folder that cannot be one: the filesystem root, an existing file, or a
+    path below a file.  Nothing is created here."""
+    resolved = Path(os.path.abspath(path))
+    if resolved == Path(resolved.anchor):
+        raise OutputError(f"{option} {path}: refusing to write into the filesystem root")
+    if resolved.exists() and not resolved.is_dir():
+        raise OutputError(f"{option} {path}: is an existing file, not a folder")
+    for parent in resolved.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise OutputError(f"{option} {path}: {parent} is a file, not a folder")
+            break
+    return path
 
 
 class Termination(Enum):

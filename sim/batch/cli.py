@@ -18,6 +18,7 @@ from flowtrack.sim.overrides import OverrideError, parse_grid, parse_override
 from flowtrack.sim.batch.engines import Runner, run_batch, run_from_file
 from flowtrack.sim.batch.plan import BatchError, plan_batch
 from flowtrack.sim.batch.rows import RESULTS_FILE, ResultRow, ResultsError, column
+from flowtrack.sim.results import OutputError, check_output_dir
 
 
 def summary_table(rows: list[ResultRow]) -> str:
@@ -65,7 +66,9 @@ def _sigterm_to_interrupt(signum, frame):
 
 
 def batch_handler(args: argparse.Namespace) -> int:
-    """``flowtrack batch``: 0 when every run passed, 1 when a run failed or errored, 2 on a usage error, 130 when stopped."""
+    """``flowtrack batch``: 0 when every run passed, 1 when a run failed or errored, 2 on a usage error
+    (including an output folder that cannot be written or resumed, and an unreachable Dask
+    scheduler), 130 when stopped."""
     try:
         sets = [parse_override(s) for s in args.set or []]
         grid = [parse_grid(g) for g in args.grid or []]
@@ -83,7 +86,7 @@ def batch_handler(args: argparse.Namespace) -> int:
             raise BatchError(str(exc)) from None
         for w in plan.warnings:
             print(f"flowtrack batch: warning: {w}", file=sys.stderr)
-        out = Path(args.out) if args.out else Path("runs") / time.strftime("batch-%Y%m%d-%H%M%S")
+        out = check_output_dir(Path(args.out) if args.out else Path("runs") / time.strftime("batch-%Y%m%d-%H%M%S"))
         previous = signal.signal(signal.SIGTERM, _sigterm_to_interrupt)
         try:
             print(f"flowtrack batch: {len(plan.specs)} runs -> {out / RESULTS_FILE}", file=sys.stderr)
@@ -95,6 +98,13 @@ def batch_handler(args: argparse.Namespace) -> int:
             signal.signal(signal.SIGTERM, previous)
     except (BatchError, OverrideError, ResultsError) as exc:
         print(f"flowtrack batch: error: {exc}", file=sys.stderr)
+        return 2
+    except OutputError as exc:
+        print(f"flowtrack batch: error: {exc.message}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # the output folder or a file in it cannot be created or written
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"flowtrack batch: error: {where}cannot write: {exc.strerror or exc}", file=sys.stderr)
         return 2
     if outcome.interrupted:
         print(

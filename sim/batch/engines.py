@@ -32,8 +32,8 @@ from typing import Any
 from flowtrack.sim.overrides import format_value
 from flowtrack.sim.batch.plan import BatchError, BatchPlan, RunSpec
 from flowtrack.sim.batch.rows import (ERRORS_DIR, EXPECT_KEYS, FLOAT_METRICS, MANIFEST_FILE, RESULTS_FILE,
-                                     RUN_WALL_DECIMALS, WORKER_RSS_DECIMALS, ResultRow, _repair_tail, _write_sorted,
-                                     read_rows)
+                                     RUN_WALL_DECIMALS, WORKER_RSS_DECIMALS, ResultRow, _write_sorted,
+                                     scan_results, write_lines)
 from flowtrack.sim.results import Termination
 
 #: A runner flies one run: ``runner(scenario_path, overrides, model, seed) -> sim.results.RunResult``.
@@ -259,13 +259,17 @@ def _iter_pool(todo: Sequence[RunSpec], runner: Runner, workers: int, state: dic
             yield execute(spec, _raiser("the worker process died during this run (native crash or out of memory)"))
 
 
-def _iter_dask(todo: Sequence[RunSpec], runner: Runner, address: str, workers: int, state: dict):
+#: How long ``--dask ADDRESS`` waits for the scheduler before the batch is refused.
+DASK_CONNECT_TIMEOUT_S = 5
+
+
+def _connect_dask(address: str, workers: int):
+    """A Dask client (and the LocalCluster it owns, for ``"local"``); a scheduler that cannot be
+    reached or an address that is none is a :class:`BatchError`, before any file is written."""
     import logging
 
     from distributed import Client, LocalCluster
-    from distributed import as_completed as dask_as_completed
 
-    cluster = None
     if address == "local":
         cluster = LocalCluster(
             n_workers=workers,
@@ -274,9 +278,20 @@ def _iter_dask(todo: Sequence[RunSpec], runner: Runner, address: str, workers: i
             dashboard_address=None,
             silence_logs=logging.WARNING,
         )
-        client = Client(cluster)
-    else:
-        client = Client(address, timeout="20s")
+        return Client(cluster), cluster
+    try:
+        return Client(address, timeout=f"{DASK_CONNECT_TIMEOUT_S}s"), None
+    except Exception as exc:  # distributed raises OSError, ValueError, TimeoutError, ... by address kind
+        detail = _one_line(str(exc)) or type(exc).__name__
+        raise BatchError(f"--dask {address}: cannot reach a Dask scheduler there "
+                         f"({type(exc).__name__}: {detail}); give tcp://HOST:PORT or 'local'") from None
+
+
+def _iter_dask(todo: Sequence[RunSpec], runner: Runner, connection, state: dict):
+    from distributed import as_completed as dask_as_completed
+
+    client, cluster = connection
+    futures: list = []
     try:
         futures = [client.submit(_dask_execute, spec, runner, pure=False) for spec in todo]
         by_key = {f.key: spec for f, spec in zip(futures, todo)}
@@ -334,7 +349,7 @@ def run_batch(
     if resume:
         if not manifest_path.exists():
             raise BatchError(f"{out}: nothing to resume (no {MANIFEST_FILE})")
-        old = json.loads(manifest_path.read_text())
+        old = _read_manifest(manifest_path)
         mine = {k: v for k, v in plan.manifest.items()}
         mine = json.loads(json.dumps(mine))  # normalise tuples to lists like the stored file
         if old != mine:
@@ -342,22 +357,85 @@ def run_batch(
             raise BatchError(f"{out}: --resume with a different batch (differs in: {', '.join(diff)})")
     elif results.exists():
         raise BatchError(f"{out}: already holds {RESULTS_FILE}; use --resume or another --out")
+    elif manifest_path.exists():
+        # A batch whose results.csv is gone (or not written yet): writing here would replace its
+        # record of what it was.
+        raise BatchError(f"{out}: already holds {MANIFEST_FILE} (a batch without {RESULTS_FILE}); "
+                         f"use another --out")
+    connection = None
+    if dask and plan.specs:
+        n = default_workers() if workers is None else int(workers)
+        connection = _connect_dask(dask, max(n, 1))
+    try:
+        return _run(plan, out, results, manifest_path, columns, resume, workers, connection, runner, progress)
+    finally:
+        if connection is not None:
+            # Closed here unless the stream has run (it closes them itself); closing twice is harmless.
+            connection[0].close()
+            if connection[1] is not None:
+                connection[1].close()
+
+
+def _read_manifest(path: Path) -> dict:
+    try:
+        value = json.loads(path.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise BatchError(f"{path}: not a batch manifest (not JSON: {_one_line(str(exc))}); cannot resume") from None
+    if not isinstance(value, dict):
+        raise BatchError(f"{path}: not a batch manifest (a JSON {type(value).__name__}, not an object); cannot resume")
+    return value
+
+
+def _write_manifest(path: Path, manifest: dict) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(manifest, indent=2) + "\n", encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def _resume_rows(results: Path, columns: tuple[str, ...], plan: BatchPlan) -> list[ResultRow]:
+    """The finished runs of ``results`` that can be trusted; repairs the file (atomically) when
+    it drops anything, and says so on stderr."""
+    scanned = scan_results(results)
+    if scanned.header is None:
+        if b"\n" in results.read_bytes():
+            raise BatchError(f"{results}: its header is not readable (not UTF-8 CSV); cannot resume")
+        write_lines(results, columns, ())  # killed while writing the header: start the file again
+        return []
+    if scanned.header is not None and scanned.header != columns:
+        raise BatchError(f"{results}: columns differ from this batch's; cannot resume")
+    by_id = {s.run_id: s for s in plan.specs}
+    kept: list[tuple[str, ResultRow]] = []
+    dropped = list(scanned.dropped)
+    seen: set[str] = set()
+    for line, r in scanned.rows:
+        spec = by_id.get(r.run_id)
+        if spec is None:
+            dropped.append((-1, f"run {r.run_id!r} is not in this batch"))
+        elif r.run_id in seen:
+            dropped.append((-1, f"run {r.run_id!r} is there twice"))
+        elif (r.index, r.seed, r.seed_index, r.scenario_path) != (spec.index, spec.seed, spec.seed_index,
+                                                                   spec.scenario_path):
+            dropped.append((-1, f"run {r.run_id!r} has index/seed/path cells that are not this batch's"))
+        else:
+            seen.add(r.run_id)
+            kept.append((line, r))
+    if dropped:
+        where = "; ".join((f"line {n}: " if n > 0 else "") + why for n, why in dropped[:5])
+        more = f" (and {len(dropped) - 5} more)" if len(dropped) > 5 else ""
+        print(f"flowtrack batch: warning: {results}: dropped {len(dropped)} row(s) that cannot be trusted, "
+              f"their runs fly again: {where}{more}", file=sys.stderr)
+        write_lines(results, columns, (line for line, _ in kept))
+    return [r for _, r in kept]
+
+
+def _run(plan, out, results, manifest_path, columns, resume, workers, connection, runner, progress) -> BatchOutcome:
     out.mkdir(parents=True, exist_ok=True)
     if not resume:
-        manifest_path.write_text(json.dumps(plan.manifest, indent=2) + "\n")
+        _write_manifest(manifest_path, plan.manifest)
 
     done_rows: list[ResultRow] = []
     if results.exists():
-        _repair_tail(results)
-        header = next(csv.reader(open(results, newline="", encoding="utf-8")), None)
-        if header is not None and tuple(header) != columns:
-            raise BatchError(f"{results}: columns differ from this batch's; cannot resume")
-        planned = {s.run_id for s in plan.specs}
-        seen: set[str] = set()
-        for r in read_rows(results):
-            if r.run_id in planned and r.run_id not in seen:
-                seen.add(r.run_id)
-                done_rows.append(r)
+        done_rows = _resume_rows(results, columns, plan)
     done_ids = {r.run_id for r in done_rows}
     todo = [s for s in plan.specs if s.run_id not in done_ids]
 
@@ -381,8 +459,8 @@ def run_batch(
     try:
         if todo:
             n_workers = default_workers() if workers is None else int(workers)
-            if dask:
-                stream = _iter_dask(todo, runner, dask, max(n_workers, 1), state)
+            if connection is not None:
+                stream = _iter_dask(todo, runner, connection, state)
             else:
                 stream = _iter_pool(todo, runner, n_workers, state)
             try:

@@ -286,9 +286,7 @@ def build_report(batch_dir: str | Path, html_too: bool = True) -> "Report":
     if not rows:
         raise FileNotFoundError(f"{d / RESULTS_FILE}: no results (is this a batch directory?)")
     rows.sort(key=lambda r: r.index)
-    manifest: dict[str, Any] = {}
-    if (d / MANIFEST_FILE).exists():
-        manifest = json.loads((d / MANIFEST_FILE).read_text())
+    manifest = read_manifest(d / MANIFEST_FILE)
     grid_keys = list(rows[0].grid_keys)
     groups = groups_of(rows)
     facts = scenario_facts(rows)
@@ -384,6 +382,41 @@ def build_report(batch_dir: str | Path, html_too: bool = True) -> "Report":
     return Report(tuple(written), tuple(settle_warnings(facts)))
 
 
+def read_manifest(path: Path) -> dict[str, Any]:
+    """The batch.json a report shows (``runs``, ``seeds``, ``sets``), checked; {} when absent.
+
+    Raises :class:`ResultsError` naming the file and what is wrong with it.
+    """
+    if not path.exists():
+        return {}
+    try:
+        value = json.loads(path.read_bytes().decode("utf-8"))
+    except IsADirectoryError:
+        raise ResultsError(f"{path}: is a folder, not a batch manifest") from None
+    except OSError as exc:
+        raise ResultsError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ResultsError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    except json.JSONDecodeError as exc:
+        raise ResultsError(f"{path}: not JSON ({exc.msg} at character {exc.pos})") from None
+    if not isinstance(value, dict):
+        raise ResultsError(f"{path}: expected a JSON object, got {type(value).__name__}")
+    for key in ("runs", "seeds"):
+        v = value.get(key)
+        if v is not None and (not isinstance(v, int) or isinstance(v, bool) or v < 0):
+            raise ResultsError(f"{path}: {key!r} must be a whole number >= 0, got {json.dumps(v)}")
+    sets = value.get("sets", [])
+    if not isinstance(sets, list) or not all(isinstance(kv, list) and len(kv) == 2 and isinstance(kv[0], str)
+                                             for kv in sets):
+        raise ResultsError(f"{path}: 'sets' must be a list of [key, value] pairs")
+    for k, v in sets:
+        try:
+            format_value(v)
+        except OverrideError:
+            raise ResultsError(f"{path}: 'sets' value of {k!r} is no override value: {json.dumps(v)}") from None
+    return value
+
+
 @dataclass(frozen=True, slots=True)
 class Report:
     """The files a report wrote (report.md first) and its warnings."""
@@ -398,6 +431,10 @@ def report_handler(args: argparse.Namespace) -> int:
         report = build_report(args.dir, html_too=not args.no_html)
     except (FileNotFoundError, ResultsError) as exc:
         print(f"flowtrack report: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # the report or a plot cannot be written into DIR
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"flowtrack report: error: {where}cannot write: {exc.strerror or exc}", file=sys.stderr)
         return 2
     for w in report.warnings:
         print(f"flowtrack report: warning: {w}", file=sys.stderr)

@@ -223,7 +223,7 @@ class ResultRow:
             seed=p.integer("seed"),
             model=p.text("model"),
             grid=grid,
-            overrides=p.json_object("overrides", required=True),
+            overrides=p.overrides("overrides"),
             termination=p.termination("termination"),
             termination_message=p.text("termination_message"),
             error=p.text("error"),
@@ -232,7 +232,7 @@ class ResultRow:
             min_clearance_by_obstacle_m=p.json_object("min_clearance_by_obstacle_m", required=False),
             **{name: p.number(name) for name in FLOAT_METRICS},
             expect=expect,
-            expect_failed=tuple(k for k in p.text("expect_failed").split(";") if k),
+            expect_failed=p.key_list("expect_failed", EXPECT_KEYS),
             run_wall_s=p.number("run_wall_s"),
             worker_rss_mb=p.number("worker_rss_mb"),
         )
@@ -278,6 +278,30 @@ class _CellParser:
         except ValueError:
             raise self.fail(column, f"{text!r} is not a number") from None
 
+    def overrides(self, column: str) -> dict:
+        """A JSON object of override values: TOML has no null, so none may be null."""
+        value = self.json_object(column, required=True)
+
+        def has_null(v: Any) -> bool:
+            if isinstance(v, dict):
+                return any(has_null(x) for x in v.values())
+            if isinstance(v, list):
+                return any(has_null(x) for x in v)
+            return v is None
+
+        for key, v in value.items():
+            if has_null(v):
+                raise self.fail(column, f"the value of {key!r} holds a null, which no override can be")
+        return value
+
+    def key_list(self, column: str, allowed: Sequence[str]) -> tuple[str, ...]:
+        """``;``-separated names, each one of ``allowed`` (empty: none)."""
+        keys = tuple(k for k in self.text(column).split(";") if k)
+        for k in keys:
+            if k not in allowed:
+                raise self.fail(column, f"{k!r} is not a bound ({', '.join(allowed)})")
+        return keys
+
     def choice(self, column: str, allowed: Mapping[str, Any]) -> Any:
         text = self.text(column)
         if text not in allowed:
@@ -320,7 +344,17 @@ def read_rows(path: str | os.PathLike) -> list[ResultRow]:
     path = Path(path)
     if not path.exists():
         return []
-    text = path.read_text(encoding="utf-8")
+    if path.is_dir():
+        raise ResultsError(f"{path}: is a folder, not a results file")
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise ResultsError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data.count(b"\n", 0, exc.start) + 1
+        raise ResultsError(f"{path}: line {line}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     if text and not text.endswith("\n"):
         text = text[: text.rfind("\n") + 1]
     reader = csv.DictReader(text.splitlines(keepends=True))
@@ -330,6 +364,77 @@ def read_rows(path: str | os.PathLike) -> list[ResultRow]:
             raise ResultsError(f"{path}: line {reader.line_num}: {len(cells[None])} more cells than the header has columns")
         rows.append(ResultRow.from_cells(cells, source=path, line=reader.line_num))
     return rows
+
+
+@dataclass(frozen=True, slots=True)
+class ScannedResults:
+    """What :func:`scan_results` found in a results.csv: its header (None when it has none or
+    an unreadable one), the rows that read back exactly (each with its line of text), and the
+    lines it dropped, each with its number and why."""
+
+    header: tuple[str, ...] | None
+    rows: tuple[tuple[str, ResultRow], ...]
+    dropped: tuple[tuple[int, str], ...]
+
+
+def scan_results(path: str | os.PathLike) -> ScannedResults:
+    """Read a results.csv line by line for a resume, keeping only rows that can be trusted.
+
+    A row is kept when its line is complete (ends in a newline), is UTF-8, has one cell per
+    column, parses (:meth:`ResultRow.from_cells`) and writes back to exactly the same cells
+    (:meth:`ResultRow.to_cells`): a line torn inside a number (``12`` of ``123.4``), a garbage
+    cell or a row short of cells fails one of these and is dropped, so its run is flown again.
+    Every row of results.csv is one line (the writer keeps every cell on one line).
+    """
+    path = Path(path)
+    data = path.read_bytes()
+    lines = data.split(b"\n")
+    tail = lines.pop()  # after the last newline: b"" for a complete file, else a torn line
+    dropped: list[tuple[int, str]] = []
+    if tail:
+        dropped.append((len(lines) + 1, "torn (no newline at its end)"))
+    if not lines:
+        return ScannedResults(None, (), tuple(dropped))
+    try:
+        header = tuple(next(csv.reader([lines[0].decode("utf-8")])))
+    except (UnicodeDecodeError, StopIteration, csv.Error):
+        return ScannedResults(None, (), tuple(dropped))
+    kept: list[tuple[str, ResultRow]] = []
+    for number, raw in enumerate(lines[1:], start=2):
+        try:
+            line = raw.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            dropped.append((number, f"not UTF-8 ({exc.reason})"))
+            continue
+        try:
+            cells = next(csv.reader([line]), [])
+        except csv.Error as exc:
+            dropped.append((number, f"not CSV ({exc})"))
+            continue
+        if len(cells) != len(header):
+            dropped.append((number, f"{len(cells)} cells, the header has {len(header)}"))
+            continue
+        named = dict(zip(header, cells))
+        try:
+            row = ResultRow.from_cells(named, source=path, line=number)
+        except ResultsError as exc:
+            dropped.append((number, str(exc).split(": ", 1)[-1]))
+            continue
+        if row.to_cells() != named:
+            dropped.append((number, "does not read back as written (a torn or edited row)"))
+            continue
+        kept.append((line, row))
+    return ScannedResults(header, tuple(kept), tuple(dropped))
+
+
+def write_lines(path: Path, header: Sequence[str], lines: Iterable[str]) -> None:
+    """Rewrite ``path`` atomically with ``header`` and these row lines (each without its newline)."""
+    tmp = path.with_suffix(".csv.tmp")
+    with open(tmp, "w", newline="", encoding="utf-8") as fh:
+        csv.writer(fh, lineterminator="\n").writerow(header)
+        for line in lines:
+            fh.write(line + "\n")
+    os.replace(tmp, path)
 
 
 def _repair_tail(path: Path) -> None:
