@@ -189,14 +189,26 @@ def _trim(fdm: jsbsim.FGFDMExec, model: str) -> None:
         ) from exc
 
 
+#: JSBSim's seeds are double properties that JSBSim turns into an unsigned int: a 64-bit seed
+#: written there directly loses its high bits (and its low ones past 2^53).
+JSBSIM_SEED_BITS = 31
+
+
+def jsbsim_seed(seed: int) -> int:
+    """The seed JSBSim gets for a scenario ``seed`` (any integer >= 0): numpy's
+    ``SeedSequence(seed)`` folded to :data:`JSBSIM_SEED_BITS` bits.  A hash, not a truncation:
+    seeds that differ only in high bits (2^31, 2^32, 2^53 + 1, ...) get unrelated JSBSim seeds.
+    Distinct seeds collide with probability about 2^-31 per pair."""
+    state = np.random.SeedSequence(int(seed)).generate_state(1, np.uint32)
+    return int(state[0]) & ((1 << JSBSIM_SEED_BITS) - 1)
+
+
 def _prepare(model: str, initial: InitialCondition, environment: Environment, seed: int, rate_hz: int,
              origin_lat_deg: float, origin_lon_deg: float, trim: bool = True) -> jsbsim.FGFDMExec:
     """Load, place, start, wind, trim, then switch the turbulence on."""
     fdm = _load_fdm(model, rate_hz)
     x0, y0, z0 = (float(v) for v in initial.position_m)
     lat, lon = _geodetic_of_enu(origin_lat_deg, origin_lon_deg, x0, y0)
-    fdm["simulation/randomseed"] = int(seed)
-    fdm["atmosphere/randomseed"] = int(seed)
     fdm["ic/terrain-elevation-ft"] = 0.0
     fdm["ic/lat-geod-deg"] = lat
     fdm["ic/long-gc-deg"] = lon
@@ -226,6 +238,11 @@ def _prepare(model: str, initial: InitialCondition, environment: Environment, se
     fdm["atmosphere/wind-north-fps"] = wn / M_PER_FT
     fdm["atmosphere/wind-east-fps"] = we / M_PER_FT
     fdm["atmosphere/wind-down-fps"] = -wu / M_PER_FT
+    # Seeded after run_ic and the trim, just before the turbulence starts: the generators the
+    # seeds create are the ones the turbulence then draws from.
+    js = jsbsim_seed(seed)
+    fdm["simulation/randomseed"] = js
+    fdm["atmosphere/randomseed"] = js
     fdm["atmosphere/turbulence/milspec/severity"] = severity
     fdm["atmosphere/turbulence/milspec/windspeed_at_20ft_AGL-fps"] = w20_fps
     return fdm
