@@ -158,6 +158,10 @@ def model_exists(name: str) -> bool:
 
 
 def _check_model(t: _Table, key_path: str, model: str) -> None:
+    # A model name becomes a folder and file name (aircraft/<name>/<name>.xml): one safe path
+    # component, checked before the file system is asked about it.
+    t.check_identifier(key_path, model, NAME_PATTERN, "a model is \"point-mass\" or an aircraft name: "
+                       + L.NAME_RULE)
     if model != POINT_MASS and not model_exists(model):
         t.fail(key_path, f'unknown model "{model}": not "{POINT_MASS}", not in '
                f"{PROJECT_ROOT / 'aircraft'}, and not a stock JSBSim aircraft")
