@@ -157,7 +157,10 @@ def _fly(vehicle, planner, target, sensor, moving, cols, p_rows, events, planner
                 # ticks up to the last finite one are kept.
                 termination, message = Termination.DIVERGED_NAN, f"non-finite vehicle state at t = {t:g} s"
                 events.append(Event(t, EventKind.TERMINATION, f"{termination.value}: {message}"))
+                # The ticks flown since the last cycle may have gone non-finite already.
                 last = max(k - 1, 0)
+                while last > 0 and not (np.isfinite(cols.pos[last]).all() and np.isfinite(cols.vel[last]).all()):
+                    last -= 1
                 break
             c0 = time.perf_counter()
             guidance = planner.update(t, state, target_fix, obstacle_fixes)

@@ -93,7 +93,11 @@ def mutate(raw: dict, rng: random.Random, n: int | None = None) -> dict:
         if not paths:
             break
         path, value = rng.choice(paths)
-        if kind < 0.65:
+        if kind < 0.25 and isinstance(value, (int, float)) and not isinstance(value, bool):
+            # A plausible change (most of these load and fly): scaled, sign kept.
+            scaled = value * rng.uniform(0.3, 3.0)
+            _set(raw, path, int(scaled) if isinstance(value, int) else scaled)
+        elif kind < 0.65:
             _set(raw, path, hostile_value(rng, value))
         elif kind < 0.78:
             _delete(raw, path)
