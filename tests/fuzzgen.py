@@ -111,7 +111,7 @@ def mutate(raw: dict, rng: random.Random, n: int | None = None) -> dict:
                 continue
             if isinstance(target, dict):
                 target[rng.choice(("bogus", "rate", "nme", "Name", "x"))] = hostile_value(rng)
-        elif kind < 0.95 and raw.get("obstacles"):
+        elif kind < 0.95 and isinstance(raw.get("obstacles"), list) and raw["obstacles"]:
             raw["obstacles"].append(copy.deepcopy(rng.choice(raw["obstacles"])))
         else:
             _set(raw, path, rng.choice((1, "x", [], {})))
