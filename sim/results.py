@@ -18,6 +18,7 @@ class OutputError(Exception):
     """An output path that cannot be used or written; the message is meant for the user."""
 
     def __init__(self, message: str):
+        message = " ".join(str(message).splitlines())
         super().__init__(message)
         self.message = message
 

@@ -281,6 +281,15 @@ _SHAPE_KEYS: dict[Shape, tuple[str, ...]] = {
 _ALL_SHAPE_KEYS = {k for keys in _SHAPE_KEYS.values() for k in keys}
 
 
+def _sizes(t: _Table, name: str):
+    """Three lengths, each in [MIN_SIZE_M, MAX_SIZE_M] (a sliver of 1e-310 m divides by zero)."""
+    v = t.vec3(name, required=True, positive=True, limit=L.MAX_SIZE_M)
+    for i, x in enumerate(v):
+        if x < L.MIN_SIZE_M:
+            t.fail(f"{t.key(name)}[{i}]", f"must be >= {L.MIN_SIZE_M:g}, got {x:g}")
+    return v
+
+
 def _obstacle(t: _Table) -> ObstacleSpec:
     name = t.identifier("name", NAME_PATTERN, L.NAME_RULE, required=True)
     shape = t.choice("shape", Shape, required=True)
@@ -291,14 +300,14 @@ def _obstacle(t: _Table) -> ObstacleSpec:
         anchor = t.vec3("center_m", required=True, limit=L.MAX_COORDINATE_M)
     else:
         anchor = t.vec3("base_m", required=True, limit=L.MAX_COORDINATE_M)
-    size = dict(gt=0.0, le=L.MAX_SIZE_M)
+    size = dict(ge=L.MIN_SIZE_M, le=L.MAX_SIZE_M)
     geometry_args: dict[str, Any] = {}
     if shape in (Shape.SPHERE, Shape.CYLINDER, Shape.CONE):
         geometry_args["radius_m"] = t.number("radius_m", required=True, **size)
     if shape in (Shape.CYLINDER, Shape.CONE):
         geometry_args["height_m"] = t.number("height_m", required=True, **size)
     if shape in (Shape.ELLIPSOID, Shape.SUPERELLIPSOID):
-        geometry_args["semi_axes_m"] = t.vec3("semi_axes_m", required=True, positive=True, limit=L.MAX_SIZE_M)
+        geometry_args["semi_axes_m"] = _sizes(t, "semi_axes_m")
     if shape is Shape.SUPERELLIPSOID:
         exps = t.vec3("exponents", required=True, positive=True)
         for i, e in enumerate(exps):
@@ -309,7 +318,7 @@ def _obstacle(t: _Table) -> ObstacleSpec:
                        f"the eye; larger overflows the surface function), got {e:g}")
         geometry_args["exponents"] = exps
     if shape is Shape.BOX:
-        geometry_args["size_m"] = t.vec3("size_m", required=True, positive=True, limit=L.MAX_SIZE_M)
+        geometry_args["size_m"] = _sizes(t, "size_m")
         geometry_args["yaw_rad"] = math.radians(t.number("yaw_deg", default=0.0, ge=-360.0, le=360.0))
     geometry = ObstacleGeometry(shape, anchor, **geometry_args)
 
@@ -336,7 +345,7 @@ def _obstacle(t: _Table) -> ObstacleSpec:
 
 def _planner(t: _Table, sensor: SensorSpec) -> PlannerConfig:
     d = PlannerConfig(standoff_radius_m=1.0, standoff_height_m=1.0)
-    size = dict(gt=0.0, le=L.MAX_SIZE_M)
+    size = dict(ge=L.MIN_SIZE_M, le=L.MAX_SIZE_M)
     coefficient = dict(le=L.MAX_COEFFICIENT)
     weight = dict(ge=0.0, le=L.MAX_WEIGHT)
     cfg = PlannerConfig(

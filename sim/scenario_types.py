@@ -6,6 +6,8 @@ TOML schema.
 
 from __future__ import annotations
 
+import json
+import re
 from dataclasses import dataclass, field
 from enum import Enum
 from pathlib import Path
@@ -25,7 +27,7 @@ DEFAULT_VEHICLE_RATE_HZ = 120
 MAX_VEHICLE_RATE_HZ = 10_000
 MIN_SUB_RATE_HZ = 1e-3             # planner and sensor rates (one cycle every 1000 s at most)
 MAX_COORDINATE_M = 1e6             # every position component
-MAX_SIZE_M = 1e6                   # every length: sizes, standoff, ranges, margins
+MIN_SIZE_M, MAX_SIZE_M = 0.01, 1e6  # every length: sizes, standoff, ranges, margins
 MIN_UAV_SPEED_MPS, MAX_SPEED_MPS = 1.0, 200.0
 MAX_ACCEL_MPS2 = 100.0
 MAX_TURN_RATE_DEG_S = 360.0
@@ -60,10 +62,20 @@ POINT_MASS_DEFAULTS = {
 }
 
 
+_CONTROL = re.compile(r"[\x00-\x1f\x7f]")
+
+
+def one_line(text: str) -> str:
+    """``text`` with every control character escaped (``\\n``, ``\\x1b``): a value quoted from a
+    file or an override can never break an error message over lines."""
+    return _CONTROL.sub(lambda m: json.dumps(m.group())[1:-1], str(text))
+
+
 class ScenarioError(Exception):
-    """A user mistake in a scenario file or an override; the message is meant for the user."""
+    """A user mistake in a scenario file or an override; the message is meant for the user (one line)."""
 
     def __init__(self, message: str):
+        message = one_line(message)
         super().__init__(message)
         self.message = message
 

@@ -1,6 +1,6 @@
 """A fuzz campaign (not part of the test suite: minutes, not seconds).
 
-    .venv/bin/python tests/fuzz_campaign.py --files 2000 --sets 300 --seed 20240 [--workers 2]
+    .venv/bin/python tests/fuzz_campaign.py --files 2000 --sets 300 --seed 20240 [--workers 2] [--flight-s 2]
 
 Mutates the bundled scenarios (values, keys, tables, bytes) and draws random ``--set``
 arguments, then loads, flies (2 s of sim time at most) and writes each case as ``flowtrack run``
@@ -45,8 +45,8 @@ def make_cases(n_files: int, n_sets: int, seed: int) -> list[tuple[str, int, str
     return cases
 
 
-def run_case(args: tuple[str, int, str, int]) -> tuple[str, str, float]:
-    kind, i, stem, seed = args
+def run_case(args: tuple[str, int, str, int, float]) -> tuple[str, str, float]:
+    kind, i, stem, seed, flight_s = args
     rng = random.Random(f"{seed}-{kind}-{i}")
     source = fuzzgen.ROOT / "scenarios" / f"{stem}.toml"
     raw = fuzzgen.load_raw(source)
@@ -67,7 +67,7 @@ def run_case(args: tuple[str, int, str, int]) -> tuple[str, str, float]:
         label = f"{kind} {i} {stem} {sets}"
         signal.alarm(HANG_S)
         try:
-            outcome = fuzzgen.check_case(path, sets, tmp / "out")
+            outcome = fuzzgen.check_case(path, sets, tmp / "out", max_flight_s=flight_s)
         except _Hang:
             outcome = "BROKEN:hang"
             label += " " + path.read_text(errors="replace")[:400] if kind == "file" else ""
@@ -88,8 +88,9 @@ def main() -> int:
     p.add_argument("--sets", type=int, default=300)
     p.add_argument("--seed", type=int, default=20240)
     p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--flight-s", type=float, default=2.0, help="sim time flown per accepted case (at most)")
     a = p.parse_args()
-    cases = [(k, i, stem, a.seed) for k, i, stem in make_cases(a.files, a.sets, a.seed)]
+    cases = [(k, i, stem, a.seed, a.flight_s) for k, i, stem in make_cases(a.files, a.sets, a.seed)]
     counts: collections.Counter = collections.Counter()
     by_kind: collections.Counter = collections.Counter()
     examples: dict[str, list[str]] = collections.defaultdict(list)
@@ -104,6 +105,7 @@ def main() -> int:
             if outcome.startswith("BROKEN") and len(examples[outcome]) < 5:
                 examples[outcome].append(label)
     print(f"{len(cases)} cases ({a.files} files, {a.sets} --set cases), seed {a.seed}, {a.workers} workers, "
+          f"flights of at most {a.flight_s:g} s, "
           f"{time.perf_counter() - t0:.0f} s wall, slowest case {slowest:.1f} s")
     for outcome, n in sorted(counts.items()):
         print(f"  {outcome:28s} {n}")

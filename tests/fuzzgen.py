@@ -87,13 +87,13 @@ def mutate(raw: dict, rng: random.Random, n: int | None = None) -> dict:
     """A copy of ``raw`` with 1-3 mutations: a hostile value, a deleted key, an unknown key, a
     table replaced by a scalar, an obstacle duplicated."""
     raw = copy.deepcopy(raw)
-    for _ in range(n or rng.randint(1, 3)):
+    for _ in range(n or rng.choice((1, 1, 2, 3))):
         paths = leaves(raw)
         kind = rng.random()
         if not paths:
             break
         path, value = rng.choice(paths)
-        if kind < 0.25 and isinstance(value, (int, float)) and not isinstance(value, bool):
+        if kind < 0.35 and isinstance(value, (int, float)) and not isinstance(value, bool):
             # A plausible change (most of these load and fly): scaled, sign kept.
             scaled = value * rng.uniform(0.3, 3.0)
             _set(raw, path, int(scaled) if isinstance(value, int) else scaled)

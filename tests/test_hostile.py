@@ -111,6 +111,13 @@ def test_run_with_an_escaping_name_writes_nothing(scen, tmp_path, capsys, monkey
     assert not (tmp_path / "runs").exists() and not (tmp_path.parent.parent / "escaped").exists()
 
 
+@pytest.mark.parametrize("key, value", [("obstacles[0].shape", "a\nb"), ("planner.orbit", "l\r\x1b[2J"),
+                                        ('bogus\nkey', 1)])
+def test_a_quoted_value_with_control_characters_stays_on_one_line(scen, key, value):
+    message = error(scen, **{key: value})  # error() asserts the single line
+    assert "\\n" in message or "\\r" in message
+
+
 def test_a_model_name_is_no_path(scen):
     assert "uav.model" in error(scen, **{"uav.model": "../../etc/passwd"})
     assert "uav.model" in error(scen, **{"uav.model": "x" * 300})  # OSError: name too long, before
@@ -499,3 +506,10 @@ def test_distinct_seeds_give_distinct_jsbsim_turbulence(tmp_path):
     # The same seed is the same flight.
     v = run_scenario(load_scenario(p, seed=2 ** 53 + 1)).vehicle
     assert np.column_stack([v.uav_position_m, v.attitude_rad]).tobytes() == paths[2 ** 53 + 1]
+
+
+def test_a_denormal_obstacle_size_is_refused(scen):
+    # 1e-310 m semi-axes divided by zero in the turn guard's warm-up (found by the campaign).
+    extra = {"obstacles[0]": {"name": "s", "shape": "ellipsoid", "center_m": [0.0, 0.0, 40.0],
+                              "semi_axes_m": [50.0, 35.0, 1e-310]}}
+    assert error(scen, **extra) == f"{scen}: obstacles[0].semi_axes_m[2]: must be >= 0.01, got 1e-310"

@@ -294,8 +294,8 @@ def test_overrides_apply_before_validation(tmp_path):
     good = scenario_file(tmp_path / "override")
     from_file = error_of(bad)
     from_override = error_of(good, overrides={"planner.standoff_radius_m": -5.0})
-    assert from_file == f"{bad}: planner.standoff_radius_m: must be > 0, got -5"
-    assert from_override == f"{good}: planner.standoff_radius_m: must be > 0, got -5"
+    assert from_file == f"{bad}: planner.standoff_radius_m: must be >= 0.01, got -5"
+    assert from_override == f"{good}: planner.standoff_radius_m: must be >= 0.01, got -5"
     assert from_override.removeprefix(str(good)) == from_file.removeprefix(str(bad))
 
 
@@ -552,7 +552,7 @@ def test_non_finite_numbers(tmp_path, sections, key, shown):
     (dict(extra="[sensor]\nrate_hz = 0.0\n"), "sensor.rate_hz", "must be >= 0.001, got 0"),
     (dict(extra="[sensor]\nposition_noise_m = -1.0\n"), "sensor.position_noise_m", "must be >= 0, got -1"),
     (dict(planner=PLANNER.replace("standoff_height_m = 100.0", "standoff_height_m = 0.0")),
-     "planner.standoff_height_m", "must be > 0, got 0"),
+     "planner.standoff_height_m", "must be >= 0.01, got 0"),
     (dict(planner=planner_with("rate_hz = -10.0")), "planner.rate_hz", "must be >= 0.001, got -10"),
     (dict(planner=planner_with("theta_deg = 181.0")), "planner.theta_deg", "must be <= 180, got 181"),
     (dict(planner=planner_with("theta_deg = -180.5")), "planner.theta_deg", "must be >= -180, got -180.5"),
@@ -561,7 +561,7 @@ def test_non_finite_numbers(tmp_path, sections, key, shown):
     (dict(planner=planner_with("safety_margin_m = -1.0")), "planner.safety_margin_m", "must be >= 0, got -1"),
     (dict(planner=planner_with("height_scale_m = 0.0")), "planner.height_scale_m", "must be >= 0.1, got 0"),
     (dict(planner=planner_with("ekf_accel_noise_mps2 = 0.0")), "planner.ekf_accel_noise_mps2", "must be >= 0.001, got 0"),
-    (dict(planner=planner_with("sensing_range_m = 0.0")), "planner.sensing_range_m", "must be > 0, got 0"),
+    (dict(planner=planner_with("sensing_range_m = 0.0")), "planner.sensing_range_m", "must be >= 0.01, got 0"),
     (dict(planner=planner_with("max_active_obstacles = 0")), "planner.max_active_obstacles", "must be >= 1, got 0"),
     (dict(planner=planner_with("horizon_min_steps = 0")), "planner.horizon_min_steps", "must be >= 1, got 0"),
     (dict(planner=planner_with("horizon_min_steps = 10\nhorizon_max_steps = 9")), "planner.horizon_max_steps",
@@ -570,9 +570,9 @@ def test_non_finite_numbers(tmp_path, sections, key, shown):
     (dict(planner=planner_with("pso_particles = 1")), "planner.pso_particles", "must be >= 2, got 1"),
     (dict(planner=planner_with("pso_iterations = 0")), "planner.pso_iterations", "must be >= 1, got 0"),
     (dict(planner=planner_with("weight_avoid = -1.0")), "planner.weight_avoid", "must be >= 0, got -1"),
-    (dict(extra=SPHERE.replace("radius_m = 50.0", "radius_m = 0.0")), "obstacles[0].radius_m", "must be > 0, got 0"),
+    (dict(extra=SPHERE.replace("radius_m = 50.0", "radius_m = 0.0")), "obstacles[0].radius_m", "must be >= 0.01, got 0"),
     (dict(extra='[[obstacles]]\nname = "t"\nshape = "cylinder"\nbase_m = [0.0, 0.0, 0.0]\nradius_m = 5.0\n'
-                'height_m = -1.0\n'), "obstacles[0].height_m", "must be > 0, got -1"),
+                'height_m = -1.0\n'), "obstacles[0].height_m", "must be >= 0.01, got -1"),
     (dict(extra='[[obstacles]]\nname = "e"\nshape = "ellipsoid"\ncenter_m = [0.0, 0.0, 0.0]\n'
                 'semi_axes_m = [1.0, 0.0, 1.0]\n'), "obstacles[0].semi_axes_m[1]", "must be > 0, got 0"),
     (dict(extra='[[obstacles]]\nname = "b"\nshape = "box"\nbase_m = [0.0, 0.0, 0.0]\nsize_m = [1.0, 1.0, -2.0]\n'),

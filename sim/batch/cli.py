@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from flowtrack.sim.scenario_types import ScenarioError
+from flowtrack.sim.scenario_types import ScenarioError, one_line
 from flowtrack.sim.overrides import OverrideError, parse_grid, parse_override
 from flowtrack.sim.batch.engines import Runner, run_batch, run_from_file
 from flowtrack.sim.batch.plan import BatchError, plan_batch
@@ -97,7 +97,7 @@ def batch_handler(args: argparse.Namespace) -> int:
         finally:
             signal.signal(signal.SIGTERM, previous)
     except (BatchError, OverrideError, ResultsError) as exc:
-        print(f"flowtrack batch: error: {exc}", file=sys.stderr)
+        print(f"flowtrack batch: error: {one_line(str(exc))}", file=sys.stderr)
         return 2
     except OutputError as exc:
         print(f"flowtrack batch: error: {exc.message}", file=sys.stderr)

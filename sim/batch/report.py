@@ -21,6 +21,7 @@ import numpy as np
 from flowtrack.sim.batch.document import Code, Heading, Image, Para, Table, to_html, to_markdown
 from flowtrack.sim.batch.rows import MANIFEST_FILE, RESULTS_FILE, ResultRow, ResultsError, column, read_rows
 from flowtrack.sim.overrides import OverrideError, format_value, parse_value
+from flowtrack.sim.scenario_types import one_line
 
 #: Metrics summarised by percentiles, with the direction that is bad (for the worst-run ranking).
 SUMMARY_METRICS: tuple[str, ...] = (
@@ -430,7 +431,7 @@ def report_handler(args: argparse.Namespace) -> int:
     try:
         report = build_report(args.dir, html_too=not args.no_html)
     except (FileNotFoundError, ResultsError) as exc:
-        print(f"flowtrack report: error: {exc}", file=sys.stderr)
+        print(f"flowtrack report: error: {one_line(str(exc))}", file=sys.stderr)
         return 2
     except OSError as exc:  # the report or a plot cannot be written into DIR
         where = f"{exc.filename}: " if exc.filename else ""
