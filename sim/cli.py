@@ -4,9 +4,11 @@
     flowtrack check SCENARIO...
     flowtrack batch ... / report DIR / view RUN / bench [--json] / ablate
 
-A user mistake (bad scenario, bad override, bad or missing ``aircraft/<name>/autopilot.toml``,
-an aircraft that does not trim at the scenario's initial condition) prints one line naming the
-file, key and problem and exits with status 2; a failed ``[expect]`` bound exits with status 1.
+Exit status: 0 every run passed; 1 a run failed (a failed ``[expect]`` bound, an early end such
+as ``diverged-nan``, or a metric that is not a finite number); 2 a user mistake (bad scenario,
+bad override, bad or missing ``aircraft/<name>/autopilot.toml``, an aircraft that does not trim at
+the scenario's initial condition, an output folder that cannot be written), reported in one line
+naming the file, key and problem; 130 interrupted.
 """
 
 from __future__ import annotations
@@ -17,9 +19,9 @@ import os
 import sys
 from pathlib import Path
 
-from flowtrack.sim.paths import AIRCRAFT_PATH_ENV, DEFAULT_SCENARIO, SCENARIO_PATH_ENV, resolve_scenario
 from flowtrack.sim.outputs import write_outputs  # noqa: F401  (flowtrack.sim.cli.write_outputs stays importable)
-from flowtrack.sim.results import RunResult
+from flowtrack.sim.paths import AIRCRAFT_PATH_ENV, DEFAULT_SCENARIO, SCENARIO_PATH_ENV, resolve_scenario
+from flowtrack.sim.results import OutputError, RunResult, check_output_dir
 from flowtrack.sim.scenario import Scenario, ScenarioError, load_scenario
 from flowtrack.sim.vehicles.aircraft_data import AircraftDataError
 
@@ -54,6 +56,9 @@ def metrics_table(result: RunResult) -> str:
     if result.expectations:
         lines.append("  expect:")
         lines += [f"    {e.describe()}" for e in result.expectations]
+    bad = result.metrics.non_finite()
+    if bad:
+        lines.append(f"  not finite (the run cannot pass): {', '.join(bad)}")
     return "\n".join(lines)
 
 
@@ -93,18 +98,28 @@ def cmd_run(args) -> int:
     scenario = load_scenario(path, overrides=_parse_overrides(args.set), model=args.model, seed=args.seed)
     if scenario.settle_warning:
         print(f"flowtrack run: warning: {scenario.settle_warning}", file=sys.stderr)
+    out_dir = check_output_dir(Path(args.out) if args.out else Path("runs") / scenario.name)
+    rrd = None if args.no_rrd else Path(args.rrd) if args.rrd else out_dir / "run.rrd"
+    if rrd is not None:
+        if rrd.is_dir():
+            raise OutputError(f"--rrd {rrd}: is a folder, not a file")
+        check_output_dir(rrd.parent, "--rrd")
     result = _fly(scenario)
-    out_dir = Path(args.out) if args.out else Path("runs") / scenario.name
-    write_outputs(result, out_dir)
+    try:
+        write_outputs(result, out_dir)
+    except OSError as exc:
+        raise OutputError(f"{out_dir}: cannot write the run's files: {exc.strerror or exc}") from None
     print(metrics_table(result))
     print(f"  wrote {out_dir / 'metrics.json'} and {out_dir / 'trajectory.csv'}")
-    if not args.no_rrd:
+    if rrd is not None:
         from flowtrack.sim.recording import write_recording
 
-        rrd = Path(args.rrd) if args.rrd else out_dir / "run.rrd"
-        stats = write_recording(result, rrd, standoff_radius_m=scenario.planner.standoff_radius_m,
-                                standoff_height_m=scenario.planner.standoff_height_m,
-                                safety_margin_m=scenario.planner.safety_margin_m, expect=scenario.expect)
+        try:
+            stats = write_recording(result, rrd, standoff_radius_m=scenario.planner.standoff_radius_m,
+                                    standoff_height_m=scenario.planner.standoff_height_m,
+                                    safety_margin_m=scenario.planner.safety_margin_m, expect=scenario.expect)
+        except OSError as exc:
+            raise OutputError(f"{rrd}: cannot write the recording: {exc.strerror or exc}") from None
         print(f"  wrote {stats.path} ({stats.seconds:.2f} s); view it with: flowtrack view {rrd}")
     return EXIT_OK if result.passed else EXIT_FAILED
 
@@ -124,6 +139,9 @@ def cmd_check(args) -> int:
             print(f"    {e.describe()}")
         if not result.expectations:
             print("    (no [expect] bounds)")
+        bad = result.metrics.non_finite()
+        if bad:
+            print(f"    not finite (the run cannot pass): {', '.join(bad)}")
         failed += not result.passed
     print(f"{len(scenarios) - failed} passed, {failed} failed")
     return EXIT_FAILED if failed else EXIT_OK
@@ -182,7 +200,7 @@ def main(argv: list[str] | None = None) -> int:
             os.environ[variable] = os.pathsep.join([str(Path(d).resolve()) for d in option] + ([old] if old else []))
     try:
         return args.func(args)
-    except (ScenarioError, AircraftDataError) as exc:
+    except (ScenarioError, AircraftDataError, OutputError) as exc:
         print(f"flowtrack: error: {exc.message}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:

@@ -1,13 +1,42 @@
-"""Results of a run: termination, metrics and histories (objects, not string-keyed dicts)."""
+"""Results of a run: termination, metrics and histories (objects, not string-keyed dicts), and
+the check every command makes of the folder it will write them into."""
 
 from __future__ import annotations
 
+import math
+import os
 from dataclasses import dataclass
+from pathlib import Path
 from enum import Enum
 
 import numpy as np
 
 from flowtrack.planner.types import ObstacleGeometry
+
+
+class OutputError(Exception):
+    """An output path that cannot be used or written; the message is meant for the user."""
+
+    def __init__(self, message: str):
+        message = " ".join(str(message).splitlines())
+        super().__init__(message)
+        self.message = message
+
+
+def check_output_dir(path: Path, option: str = "--out") -> Path:
+    """Refuse an output folder that cannot be one: the filesystem root, an existing file, or a
+    path below a file.  Nothing is created here."""
+    resolved = Path(os.path.abspath(path))
+    if resolved == Path(resolved.anchor):
+        raise OutputError(f"{option} {path}: refusing to write into the filesystem root")
+    if resolved.exists() and not resolved.is_dir():
+        raise OutputError(f"{option} {path}: is an existing file, not a folder")
+    for parent in resolved.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise OutputError(f"{option} {path}: {parent} is a file, not a folder")
+            break
+    return path
 
 
 class Termination(Enum):
@@ -123,6 +152,24 @@ class Metrics:
     def as_dict(self) -> dict:
         return {name: getattr(self, name) for name in self.__slots__}
 
+    def non_finite(self) -> tuple[str, ...]:
+        """The flight metrics that have a value that is not a finite number (NaN or ±inf).
+
+        The clock metrics (``wall_time_s``, ``real_time_factor``, planner times) are not flight
+        metrics: a run that took no measurable time has an infinite real-time factor.
+        """
+        out = [name for name in _FLIGHT_METRICS
+               if getattr(self, name) is not None and not math.isfinite(getattr(self, name))]
+        out += [f"min_clearance_by_obstacle_m[{k}]" for k, v in self.min_clearance_by_obstacle_m.items()
+                if not math.isfinite(v)]
+        return tuple(out)
+
+
+#: The metrics that describe the flight (see :meth:`Metrics.non_finite`).
+_FLIGHT_METRICS = ("collisions", "min_clearance_m", "standoff_error_rms_m", "standoff_error_max_m",
+                   "height_error_rms_m", "settle_time_s", "path_length_m", "target_estimate_rmse_m",
+                   "sim_time_s")
+
 
 @dataclass(frozen=True, slots=True)
 class ExpectationResult:
@@ -156,4 +203,7 @@ class RunResult:
 
     @property
     def passed(self) -> bool:
-        return self.termination is Termination.COMPLETED and all(e.passed for e in self.expectations)
+        """Completed, every ``[expect]`` bound met, and every flight metric a finite number: a
+        NaN or infinite metric is no evidence that the run went well."""
+        return (self.termination is Termination.COMPLETED and all(e.passed for e in self.expectations)
+                and not self.metrics.non_finite())

@@ -6,6 +6,8 @@ TOML schema.
 
 from __future__ import annotations
 
+import json
+import re
 from dataclasses import dataclass, field
 from enum import Enum
 from pathlib import Path
@@ -19,11 +21,61 @@ FORMAT_VERSION = 1
 POINT_MASS = "point-mass"
 DEFAULT_VEHICLE_RATE_HZ = 120
 
+# Documented ranges of the loader (docs/scenario-format.md, "Limits").  They are physical limits
+# of a scenario the simulator can fly honestly, not tuning advice: a value outside them used to
+# stall the loader, exhaust memory or overflow inside the planner.
+MAX_VEHICLE_RATE_HZ = 10_000
+MIN_SUB_RATE_HZ = 1e-3             # planner and sensor rates (one cycle every 1000 s at most)
+MAX_COORDINATE_M = 1e6             # every position component
+MIN_SIZE_M, MAX_SIZE_M = 0.01, 1e6  # every length: sizes, standoff, ranges, margins
+MIN_UAV_SPEED_MPS, MAX_SPEED_MPS = 1.0, 200.0
+MAX_ACCEL_MPS2 = 100.0
+MAX_TURN_RATE_DEG_S = 360.0
+MIN_ANGLE_LIMIT_DEG, MAX_ANGLE_LIMIT_DEG = 1.0, 80.0   # bank, climb and dive limits
+MIN_EXPONENT, MAX_EXPONENT = 0.5, 20.0
+MAX_NOISE_M = 1e3
+MIN_ACCEL_NOISE_MPS2, MAX_ACCEL_NOISE_MPS2 = 1e-3, 1e3
+MAX_WIND_MPS = 100.0               # length of the wind vector
+MIN_HEIGHT_SCALE_M, MAX_HEIGHT_SCALE_M = 0.1, 1e4
+MAX_COEFFICIENT = 100.0            # rho0, sigma0
+MAX_WEIGHT = 1e6
+MIN_HORIZON_STEP_S, MAX_HORIZON_STEP_S = 1e-3, 10.0
+MAX_HORIZON_STEPS = 1000
+MAX_PSO_PARTICLES = 1000
+MAX_PSO_ITERATIONS = 1000
+MAX_ACTIVE_OBSTACLES = 100
+MAX_TIME_S = 1e7                   # appear_s, disappear_s, leg durations
+#: Estimated memory of one run (per-tick histories, planner rows, look-ahead buffers): a run
+#: above this is refused before it starts (sim.scenario.run_memory_bytes).
+MAX_RUN_MEMORY_BYTES = 4 * 1024 ** 3
+#: Scenario and obstacle names: one safe path component, also a safe CSV header and entity path.
+NAME_RULE = ("use 1 to 64 letters, digits, '_', '-', '.' or '+', starting with a letter, digit "
+             "or '_'")
+
+# Limits of the point-mass model where the scenario gives none.
+POINT_MASS_DEFAULTS = {
+    "max_bank_deg": 30.0,
+    "max_climb_deg": 15.0,
+    "max_dive_deg": 15.0,
+    "min_altitude_m": 20.0,
+    "max_altitude_m": 3000.0,
+}
+
+
+_CONTROL = re.compile(r"[\x00-\x1f\x7f]")
+
+
+def one_line(text: str) -> str:
+    """``text`` with every control character escaped (``\\n``, ``\\x1b``): a value quoted from a
+    file or an override can never break an error message over lines."""
+    return _CONTROL.sub(lambda m: json.dumps(m.group())[1:-1], str(text))
+
 
 class ScenarioError(Exception):
-    """A user mistake in a scenario file or an override; the message is meant for the user."""
+    """A user mistake in a scenario file or an override; the message is meant for the user (one line)."""
 
     def __init__(self, message: str):
+        message = one_line(message)
         super().__init__(message)
         self.message = message
 

@@ -294,8 +294,8 @@ def test_overrides_apply_before_validation(tmp_path):
     good = scenario_file(tmp_path / "override")
     from_file = error_of(bad)
     from_override = error_of(good, overrides={"planner.standoff_radius_m": -5.0})
-    assert from_file == f"{bad}: planner.standoff_radius_m: must be > 0, got -5"
-    assert from_override == f"{good}: planner.standoff_radius_m: must be > 0, got -5"
+    assert from_file == f"{bad}: planner.standoff_radius_m: must be >= 0.01, got -5"
+    assert from_override == f"{good}: planner.standoff_radius_m: must be >= 0.01, got -5"
     assert from_override.removeprefix(str(good)) == from_file.removeprefix(str(bad))
 
 
@@ -316,7 +316,12 @@ def test_override_of_an_unknown_key_is_an_unknown_key(tmp_path):
     ("target.legs[0].duration_s", "legs has 0 entries, no [0]"),
     ("obstacles[x].radius_m", "bad index [x] in override"),
     ("planner..rho0", "empty key in override"),
-    ("duration_s.seconds", "duration_s is not a table"),
+    ("duration_s.seconds", "duration_s is a number, not a table, so it has no key 'seconds'"),
+    # Through an array element that is a number (a traceback before: AttributeError/TypeError).
+    ("uav.position_m[0].x", "uav.position_m[0] is a number, not a table, so it has no key 'x'"),
+    ("uav.position_m[1].x.y", "uav.position_m[1] is a number, not a table, so it has no key 'x'"),
+    ("target.velocity_mps[0].x", "target.velocity_mps[0] is a number, not a table, so it has no key 'x'"),
+    ("obstacles[0].center_m[2].z", "obstacles[0].center_m[2] is a number, not a table, so it has no key 'z'"),
 ])
 def test_bad_override_paths(tmp_path, key, problem):
     path = scenario_file(tmp_path, extra=SPHERE)
@@ -530,12 +535,12 @@ def test_non_finite_numbers(tmp_path, sections, key, shown):
     (dict(top="format = 1\nduration_s = 0.0\n"), "duration_s", "must be > 0, got 0"),
     (dict(top="format = 1\nduration_s = -10\n"), "duration_s", "must be > 0, got -10"),
     (dict(top=TOP + "seed = -1\n"), "seed", "must be >= 0, got -1"),
-    (dict(uav=UAV.replace("speed_mps = 20.0", "speed_mps = 0.0")), "uav.speed_mps", "must be > 0, got 0"),
-    (dict(uav=UAV.replace("speed_mps = 20.0", "speed_mps = -3.5")), "uav.speed_mps", "must be > 0, got -3.5"),
-    (dict(uav=uav_with("max_bank_deg = 90.0")), "uav.max_bank_deg", "must be < 90, got 90"),
-    (dict(uav=uav_with("max_bank_deg = 0.0")), "uav.max_bank_deg", "must be > 0, got 0"),
-    (dict(uav=uav_with("max_climb_deg = 95.0")), "uav.max_climb_deg", "must be < 90, got 95"),
-    (dict(uav=uav_with("max_dive_deg = -10.0")), "uav.max_dive_deg", "must be > 0, got -10"),
+    (dict(uav=UAV.replace("speed_mps = 20.0", "speed_mps = 0.0")), "uav.speed_mps", "must be >= 1, got 0"),
+    (dict(uav=UAV.replace("speed_mps = 20.0", "speed_mps = -3.5")), "uav.speed_mps", "must be >= 1, got -3.5"),
+    (dict(uav=uav_with("max_bank_deg = 90.0")), "uav.max_bank_deg", "must be <= 80, got 90"),
+    (dict(uav=uav_with("max_bank_deg = 0.0")), "uav.max_bank_deg", "must be >= 1, got 0"),
+    (dict(uav=uav_with("max_climb_deg = 95.0")), "uav.max_climb_deg", "must be <= 80, got 95"),
+    (dict(uav=uav_with("max_dive_deg = -10.0")), "uav.max_dive_deg", "must be >= 1, got -10"),
     (dict(uav=uav_with("min_altitude_m = 500.0\nmax_altitude_m = 400.0")), "uav.max_altitude_m",
      "must be > min_altitude_m (500), got 400"),
     (dict(uav=uav_with("min_altitude_m = 500.0\nmax_altitude_m = 500.0")), "uav.max_altitude_m",
@@ -544,30 +549,30 @@ def test_non_finite_numbers(tmp_path, sections, key, shown):
     (dict(target=TARGET + "[[target.legs]]\nduration_s = 0.0\n"), "target.legs[0].duration_s", "must be > 0, got 0"),
     (dict(target='[target]\nposition_m = [0.0, 0.0, 0.0]\nwaypoints_m = [[1.0, 2.0, 3.0]]\nspeed_mps = 0.0\n'),
      "target.speed_mps", "must be > 0, got 0"),
-    (dict(extra="[sensor]\nrate_hz = 0.0\n"), "sensor.rate_hz", "must be > 0, got 0"),
+    (dict(extra="[sensor]\nrate_hz = 0.0\n"), "sensor.rate_hz", "must be >= 0.001, got 0"),
     (dict(extra="[sensor]\nposition_noise_m = -1.0\n"), "sensor.position_noise_m", "must be >= 0, got -1"),
     (dict(planner=PLANNER.replace("standoff_height_m = 100.0", "standoff_height_m = 0.0")),
-     "planner.standoff_height_m", "must be > 0, got 0"),
-    (dict(planner=planner_with("rate_hz = -10.0")), "planner.rate_hz", "must be > 0, got -10"),
+     "planner.standoff_height_m", "must be >= 0.01, got 0"),
+    (dict(planner=planner_with("rate_hz = -10.0")), "planner.rate_hz", "must be >= 0.001, got -10"),
     (dict(planner=planner_with("theta_deg = 181.0")), "planner.theta_deg", "must be <= 180, got 181"),
     (dict(planner=planner_with("theta_deg = -180.5")), "planner.theta_deg", "must be >= -180, got -180.5"),
     (dict(planner=planner_with("rho0 = 0.0")), "planner.rho0", "must be > 0, got 0"),
     (dict(planner=planner_with("sigma0 = -0.1")), "planner.sigma0", "must be >= 0, got -0.1"),
     (dict(planner=planner_with("safety_margin_m = -1.0")), "planner.safety_margin_m", "must be >= 0, got -1"),
-    (dict(planner=planner_with("height_scale_m = 0.0")), "planner.height_scale_m", "must be > 0, got 0"),
-    (dict(planner=planner_with("ekf_accel_noise_mps2 = 0.0")), "planner.ekf_accel_noise_mps2", "must be > 0, got 0"),
-    (dict(planner=planner_with("sensing_range_m = 0.0")), "planner.sensing_range_m", "must be > 0, got 0"),
+    (dict(planner=planner_with("height_scale_m = 0.0")), "planner.height_scale_m", "must be >= 0.1, got 0"),
+    (dict(planner=planner_with("ekf_accel_noise_mps2 = 0.0")), "planner.ekf_accel_noise_mps2", "must be >= 0.001, got 0"),
+    (dict(planner=planner_with("sensing_range_m = 0.0")), "planner.sensing_range_m", "must be >= 0.01, got 0"),
     (dict(planner=planner_with("max_active_obstacles = 0")), "planner.max_active_obstacles", "must be >= 1, got 0"),
     (dict(planner=planner_with("horizon_min_steps = 0")), "planner.horizon_min_steps", "must be >= 1, got 0"),
     (dict(planner=planner_with("horizon_min_steps = 10\nhorizon_max_steps = 9")), "planner.horizon_max_steps",
      "must be >= horizon_min_steps (10), got 9"),
-    (dict(planner=planner_with("horizon_step_s = 0.0")), "planner.horizon_step_s", "must be > 0, got 0"),
+    (dict(planner=planner_with("horizon_step_s = 0.0")), "planner.horizon_step_s", "must be >= 0.001, got 0"),
     (dict(planner=planner_with("pso_particles = 1")), "planner.pso_particles", "must be >= 2, got 1"),
     (dict(planner=planner_with("pso_iterations = 0")), "planner.pso_iterations", "must be >= 1, got 0"),
     (dict(planner=planner_with("weight_avoid = -1.0")), "planner.weight_avoid", "must be >= 0, got -1"),
-    (dict(extra=SPHERE.replace("radius_m = 50.0", "radius_m = 0.0")), "obstacles[0].radius_m", "must be > 0, got 0"),
+    (dict(extra=SPHERE.replace("radius_m = 50.0", "radius_m = 0.0")), "obstacles[0].radius_m", "must be >= 0.01, got 0"),
     (dict(extra='[[obstacles]]\nname = "t"\nshape = "cylinder"\nbase_m = [0.0, 0.0, 0.0]\nradius_m = 5.0\n'
-                'height_m = -1.0\n'), "obstacles[0].height_m", "must be > 0, got -1"),
+                'height_m = -1.0\n'), "obstacles[0].height_m", "must be >= 0.01, got -1"),
     (dict(extra='[[obstacles]]\nname = "e"\nshape = "ellipsoid"\ncenter_m = [0.0, 0.0, 0.0]\n'
                 'semi_axes_m = [1.0, 0.0, 1.0]\n'), "obstacles[0].semi_axes_m[1]", "must be > 0, got 0"),
     (dict(extra='[[obstacles]]\nname = "b"\nshape = "box"\nbase_m = [0.0, 0.0, 0.0]\nsize_m = [1.0, 1.0, -2.0]\n'),
