@@ -521,3 +521,10 @@ def load_scenario(path: str | Path, overrides: Mapping[str, Any] | None = None,
     if seed is not None:
         apply_override(raw, "seed", seed, file)
     return parse_scenario(raw, file)
+
+
+def obstacle_scenarios(directory: Path | None = None) -> list[Path]:
+    """The scenario files in ``directory`` (default: the bundled ones) that have at least one obstacle."""
+    from flowtrack.sim.paths import SCENARIOS_DIR
+
+    return [p for p in sorted((directory or SCENARIOS_DIR).glob("*.toml")) if load_scenario(p).obstacles]

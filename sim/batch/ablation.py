@@ -28,8 +28,7 @@ import numpy as np
 from flowtrack.sim.batch.engines import run_batch
 from flowtrack.sim.batch.plan import BatchError, plan_batch
 from flowtrack.sim.batch.rows import ResultRow, ResultsError, column
-from flowtrack.sim.paths import SCENARIOS_DIR
-from flowtrack.sim.scenario import load_scenario
+from flowtrack.sim.scenario import obstacle_scenarios  # noqa: F401  (flowtrack ablate's default set)
 
 MODES: dict[str, tuple[tuple[str, object], ...]] = {
     "lgvf": (("planner.avoidance", "none"),),
@@ -37,11 +36,6 @@ MODES: dict[str, tuple[tuple[str, object], ...]] = {
     "ifds-fixed": (("planner.avoidance", "ifds"), ("planner.optimize", False)),
     "ifds-optimised": (("planner.avoidance", "ifds"), ("planner.optimize", True)),
 }
-
-
-def obstacle_scenarios(directory: Path = SCENARIOS_DIR) -> list[Path]:
-    """The scenario files that have at least one obstacle."""
-    return [p for p in sorted(directory.glob("*.toml")) if load_scenario(p).obstacles]
 
 
 @dataclass(frozen=True, slots=True)

@@ -158,7 +158,7 @@ def _summary(res) -> dict:
 
 
 def cmd_oracle(args) -> int:
-    from flowtrack.sim.batch.ablation import obstacle_scenarios
+    from flowtrack.sim.scenario import obstacle_scenarios
     from flowtrack.sim.oracle.core import solve_oracle
     from flowtrack.sim.outputs import write_outputs
 
