@@ -13,6 +13,7 @@ from numba import njit, prange
 
 from flowtrack.planner.ifds import _modulated_one, gamma as _gamma_of, obstacle_weights
 from flowtrack.planner.lgvf import lgvf_kernel
+from flowtrack.planner.pso import pso_minimize
 from flowtrack.planner.rollout import (
     ALTITUDE_MARGIN_M, COLLISION_PENALTY, STALL_SPEED_FRACTION, altitude_cost, avoidance_cost,
     smoothness_cost, tracking_cost,
@@ -217,8 +218,9 @@ class ReferenceKernel:
         self._cache: dict[int, _Buffers] = {}
         self._last = None
 
-    def run(self, X, opt_idx, base, state, n_steps, tpos, tvel, sub):
+    def run(self, X, opt_idx, base, state, n_steps, tpos, tvel, packed):
         o = self.opt
+        sub = packed.as_set()
         c = o.config
         lim = o.limits
         K = sub.centers.shape[0]
@@ -229,7 +231,7 @@ class ReferenceKernel:
         self._last = b
         P = X.shape[0]
         _evaluate_batch_serial(
-            X, opt_idx, base, state[0], state[1], state[2], n_steps, o.dt, o.V0,
+            X, opt_idx, base, state[:3], state[3], state[4], n_steps, o.dt, o.V0,
             o.dpsi_max, o.gam_climb, o.gam_dive, lim.min_altitude_m, lim.max_altitude_m,
             tpos, tvel, c.standoff_radius_m, c.standoff_height_m, c.height_scale_m, o.tan_gc,
             o.orbit_sign, sub.centers, sub.axes, sub.exps, sub.yaw, sub.vel, sub.active,
@@ -238,6 +240,20 @@ class ReferenceKernel:
             b.infl[:P], b.c[:P], b.per[:P], b.gam[:P], b.omega[:P], b.v3[:P], b.costs[:P],
             b.avoid[:P])
         return b.costs[:P], b.avoid[:P]
+
+    def minimize(self, lower, upper, periodic, n_iterations, rng, seeds, opt_idx, base, state,
+                 n_steps, tpos, tvel, packed):
+        """flowtrack.planner.pso.pso_minimize over :meth:`run`, early stop once J_avoid = 0."""
+        avoid_best = {"v": np.inf}
+
+        def batch(X):
+            costs, avoid = self.run(np.ascontiguousarray(X), opt_idx, base, state, n_steps, tpos,
+                                    tvel, packed)
+            avoid_best["v"] = float(avoid[int(np.argmin(costs))])
+            return costs
+
+        return pso_minimize(batch, lower, upper, periodic, self.opt.n_particles, n_iterations,
+                            rng, seeds=seeds, can_stop=lambda k: avoid_best["v"] == 0.0)
 
     def path0(self, n_steps: int) -> np.ndarray:
         return self._last.path[0, : n_steps + 1].copy()

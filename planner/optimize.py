@@ -78,20 +78,19 @@ from flowtrack.planner.pso import (  # noqa: F401  (re-exported: the optimiser's
     EARLY_STOP_PATIENCE, EARLY_STOP_TOL, PSO_C1, PSO_C2, PSO_INERTIA, PSO_VMAX_FRACTION, PsoResult, pso_minimize,
 )
 from flowtrack.planner.ifds_fast import obstacle_set
+from flowtrack.planner.packed import PackedObstacles
 from flowtrack.planner.rollout import (
     ALTITUDE_MARGIN_M,
     COLLISION_PENALTY,
     STALL_SPEED_FRACTION,
     altitude_cost,
     avoidance_cost,
-    evaluate_batch,
-    rollout_buffers,
     smoothness_cost,
     target_path,
     tracking_cost,
     vehicle_step,
 )
-from flowtrack.planner.types import CostWeights, LgvfParams, ObstacleSet, PlannerConfig, StepLimits, UavLimits, UavState
+from flowtrack.planner.types import CostWeights, LgvfParams, PlannerConfig, StepLimits, UavLimits, UavState
 
 __all__ = [
     "COLLISION_PENALTY", "AVOID_SHELL_M", "RHO0_BOUNDS", "SIGMA0_BOUNDS", "THETA_BOUNDS",
@@ -242,12 +241,14 @@ class RecedingHorizonOptimizer:
         self._last = None  # (K, 3) last chosen coefficients, per obstacle index
         self._held: _Held | None = None
         self._static_key = None
-        self._static: ObstacleSet | None = None
+        self._static: PackedObstacles | None = None
         self.reoptimize_period_s = float(reoptimize_period_s if reoptimize_period_s is not None
                                          else config.horizon_step_s)
         self.work_budget = int(work_budget)
         if kernel == "batched":
-            self._kernel = _BatchedKernel(self)
+            from flowtrack.planner.pso_kernel import BatchedKernel
+
+            self._kernel = BatchedKernel(self)
         elif kernel == "reference":
             from flowtrack.planner._reference import ReferenceKernel
 
@@ -258,42 +259,62 @@ class RecedingHorizonOptimizer:
         self._warm_up()
         self.stats = KernelStats()
 
-    def _run(self, X, opt_idx, base, state, n_steps, tpos, tvel, sub: ObstacleSet):
+    def _run(self, X, opt_idx, base, state, n_steps, tpos, tvel, sub: PackedObstacles):
         """Evaluate candidates X (P', D) with P' ≤ n_particles; returns (costs, avoid) views.
-        The chosen kernel keeps particle 0's path and influence (``_kernel.path0``/``infl0``)."""
+        The chosen kernel keeps particle 0's path and influence (``_kernel.path0``/``infl0``).
+        ``state`` (5,) = (x, y, z, course, climb) of the UAV now."""
         t0 = time.perf_counter()
         out = self._kernel.run(X, opt_idx, base, state, n_steps, tpos, tvel, sub)
         st = self.stats
         st.kernel_s += time.perf_counter() - t0
-        st.obstacle_evals += X.shape[0] * n_steps * sub.centers.shape[0]
+        st.obstacle_evals += X.shape[0] * n_steps * sub.size
         return out
+
+    def _minimize(self, lower, upper, periodic, n_iterations, rng, seeds, opt_idx, base, state,
+                  n_steps, tpos, tvel, sub: PackedObstacles) -> PsoResult:
+        """The PSO over the rollout cost (flowtrack.planner.pso.pso_minimize; on the batched
+        kernel the whole swarm runs in one call, flowtrack.planner.pso_kernel)."""
+        t0 = time.perf_counter()
+        res = self._kernel.minimize(lower, upper, periodic, n_iterations, rng, seeds, opt_idx,
+                                    base, state, n_steps, tpos, tvel, sub)
+        st = self.stats
+        st.kernel_s += time.perf_counter() - t0
+        st.obstacle_evals += res.evaluations * n_steps * sub.size
+        return res
 
     def _warm_up(self) -> None:
         """Compile (or load from numba's cache) every kernel so no cycle pays for it."""
         axes = np.array([[40.0, 40.0, 150.0]])
-        sub = obstacle_set(np.array([[200.0, 0.0, 0.0]]), axes, np.ones((1, 3)), np.zeros(1),
-                           np.zeros((1, 3)), gamma_safe_of(axes, np.ones((1, 3))))
+        sub = PackedObstacles.of(obstacle_set(np.array([[200.0, 0.0, 0.0]]), axes, np.ones((1, 3)),
+                                              np.zeros(1), np.zeros((1, 3)),
+                                              gamma_safe_of(axes, np.ones((1, 3)))))
         n = 3
         tpos = np.zeros((n + 1, 3))
         tvel = np.zeros((n + 1, 3))
         base = np.array([[1.0, 1.0, 0.0]])
         X = np.tile(base.ravel(), (2, 1))
-        self._run(X, np.array([0], np.int64), base, (np.array([0.0, -150.0, 100.0]), 0.0, 0.0), n,
-                  tpos, tvel, sub)
-        self._run(X[:, :0], np.zeros(0, np.int64), base, (np.array([0.0, -150.0, 100.0]), 0.0, 0.0),
-                  n, tpos, tvel, sub)
+        state = np.array([0.0, -150.0, 100.0, 0.0, 0.0])
+        one = np.array([0], np.int64)
+        self._run(X, one, base, state, n, tpos, tvel, sub)
+        self._run(X[:, :0], np.zeros(0, np.int64), base, state, n, tpos, tvel, sub)
+        lower = np.array([RHO0_BOUNDS[0], SIGMA0_BOUNDS[0], THETA_BOUNDS[0]])
+        upper = np.array([RHO0_BOUNDS[1], SIGMA0_BOUNDS[1], THETA_BOUNDS[1]])
+        self._minimize(lower, upper, np.array([False, False, True]), 2, np.random.default_rng(0),
+                       X[:1], one, base, state, n, tpos, tvel, sub)
 
-    def _obstacles(self, situation, idx: np.ndarray) -> ObstacleSet:
-        """The ObstacleSet of the active obstacles ``idx``; the static parts (axes, exponents,
-        yaw and what follows from them) are built once per obstacle pack."""
+    def _obstacles(self, situation, idx: np.ndarray) -> PackedObstacles:
+        """The active obstacles ``idx`` at their current centres and velocities; the static
+        parts (axes, exponents, yaw and what follows from them) are built once per pack."""
         if self._static_key is not situation.axes:
             gs = gamma_safe_of(situation.axes, situation.exps, self.config.avoid_shell_m)
-            self._static = obstacle_set(situation.centers, situation.axes, situation.exps,
-                                        situation.yaw, situation.velocities, gs)
+            self._static = PackedObstacles.of(obstacle_set(
+                situation.centers, situation.axes, situation.exps, situation.yaw,
+                situation.velocities, gs))
             self._static_key = situation.axes
-        full = self._static._replace(centers=np.ascontiguousarray(situation.centers, float),
-                                     vel=np.ascontiguousarray(situation.velocities, float))
-        return _subset(full, idx)
+        sub = self._static.subset(idx)
+        sub.vecs[0] = situation.centers[idx]
+        sub.vecs[3] = situation.velocities[idx]
+        return sub
 
     # -- one cycle -----------------------------------------------------------------------
     def choose(self, time_s: float, uav: UavState, target_tracker, situation, active: np.ndarray,
@@ -322,7 +343,7 @@ class RecedingHorizonOptimizer:
         sub = self._obstacles(situation, idx)
         n_steps = self._horizon(p0, uav, sub)
         tpos, tvel = target_path(target_tracker.estimate_at(time_s), n_steps, self.dt)
-        state = (p0, float(uav.course_rad), float(uav.climb_rad))
+        state = np.array([p0[0], p0[1], p0[2], uav.course_rad, uav.climb_rad], float)
         base_def = np.ascontiguousarray(coeffs[idx])
 
         held = self._held
@@ -333,7 +354,7 @@ class RecedingHorizonOptimizer:
             opt_local = held.opt_local
             X = np.stack([held.coefficients[idx][opt_local].ravel(), base_def[opt_local].ravel()])
             costs, _ = self._run(X, held.r_opt, np.ascontiguousarray(base_def[held.keep]), state,
-                                 n_steps, tpos, tvel, _subset(sub, held.keep))
+                                 n_steps, tpos, tvel, sub.subset(held.keep))
             held_cost, default_cost = float(costs[0]), float(costs[1])
             if held_cost <= default_cost + HYSTERESIS_ABS:
                 path = self._kernel.path0(n_steps)
@@ -365,7 +386,7 @@ class RecedingHorizonOptimizer:
         # PSO rollouts carry only the obstacles that bend the flow at all (cost ∝ obstacles).
         keep = np.flatnonzero(influence >= RELEVANCE_EPS)
         keep = np.union1d(keep, opt_local)
-        rsub = _subset(sub, keep)
+        rsub = sub.subset(keep)
         r_opt = np.searchsorted(keep, opt_local).astype(np.int64)
         r_base = np.ascontiguousarray(base_def[keep])
         lower = np.tile([RHO0_BOUNDS[0], SIGMA0_BOUNDS[0], THETA_BOUNDS[0]], opt_local.size)
@@ -376,17 +397,8 @@ class RecedingHorizonOptimizer:
         per_iteration = self.n_particles * max(n_steps, 1) * (keep.size + 1)
         iterations = int(min(c.pso_iterations, max(MIN_PSO_ITERATIONS, self.work_budget // per_iteration)))
         rng = np.random.default_rng([self.seed, int(round(time_s * 1000.0))])
-        avoid_best = {"v": np.inf}
-
-        def batch(X):
-            costs, avoid = self._run(np.ascontiguousarray(X), r_opt, r_base, state, n_steps,
-                                     tpos, tvel, rsub)
-            avoid_best["v"] = float(avoid[int(np.argmin(costs))])
-            return costs
-
-        res = pso_minimize(batch, lower, upper, periodic, self.n_particles, iterations, rng,
-                           seeds=np.stack([x_warm, x_def]),
-                           can_stop=lambda k: avoid_best["v"] == 0.0)
+        res = self._minimize(lower, upper, periodic, iterations, rng, np.stack([x_warm, x_def]),
+                             r_opt, r_base, state, n_steps, tpos, tvel, rsub)
         evaluations += res.evaluations
         warm_cost, def_cost_pso = float(res.seed_costs[0]), float(res.seed_costs[1])
         x = res.x
@@ -421,7 +433,7 @@ class RecedingHorizonOptimizer:
         return OptimizerChoice(out, path, n_steps, optimised, float(costs[0]), default_cost,
                                evaluations, res.iterations)
 
-    def _horizon(self, p0: np.ndarray, uav: UavState, sub: ObstacleSet) -> int:
+    def _horizon(self, p0: np.ndarray, uav: UavState, sub: PackedObstacles) -> int:
         """N_k from the nearest ``max_active_obstacles`` (by distance to their extent)."""
         c = self.config
         extent = np.max(sub.axes[:, :2], axis=1)
@@ -444,36 +456,6 @@ class _Held:
     r_opt: np.ndarray
 
 
-class _BatchedKernel:
-    """The batched rollout (flowtrack.planner.rollout.evaluate_batch) with its buffers, one set
-    per obstacle count K (every array keeps one numba type)."""
-
-    def __init__(self, opt: "RecedingHorizonOptimizer"):
-        self.opt = opt
-        self._cache: dict[int, object] = {}
-        self._last = None
-
-    def run(self, X, opt_idx, base, state, n_steps, tpos, tvel, sub: ObstacleSet):
-        K = sub.centers.shape[0]
-        b = self._cache.get(K)
-        if b is None:
-            opt = self.opt
-            b = rollout_buffers(opt.n_particles, int(opt.config.horizon_max_steps) + 1, K)
-            self._cache[K] = b
-        self._last = b
-        o = self.opt
-        evaluate_batch(X, opt_idx, base, state[0], state[1], state[2], n_steps, tpos, tvel,
-                       o.step_limits, o.lgvf, o.weights, sub, b)
-        P = X.shape[0]
-        return b.costs[:P], b.avoid[:P]
-
-    def path0(self, n_steps: int) -> np.ndarray:
-        return self._last.path[0, : n_steps + 1].copy()
-
-    def infl0(self) -> np.ndarray:
-        return self._last.infl[0].copy()
-
-
 @dataclass(slots=True)
 class KernelStats:
     """What the optimiser's kernel did since the last reset: seconds inside the batch kernel,
@@ -483,8 +465,3 @@ class KernelStats:
     kernel_s: float = 0.0
     obstacle_evals: int = 0
     full: list = field(default_factory=list)
-
-
-def _subset(obs: ObstacleSet, idx: np.ndarray) -> ObstacleSet:
-    """The obstacles ``idx`` of ``obs`` as contiguous arrays (the kernels loop over all rows)."""
-    return ObstacleSet(*(np.ascontiguousarray(a[idx]) for a in obs))

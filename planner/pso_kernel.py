@@ -1,0 +1,205 @@
+"""The optimiser's entry kernels: one batched rollout, or a whole PSO, per call from Python
+(docs/method.md §6.6).
+
+:func:`evaluate_packed` is :func:`flowtrack.planner.rollout.evaluate_batch` on packed
+arguments (flowtrack.planner.packed).  :func:`pso_packed` is
+:func:`flowtrack.planner.pso.pso_minimize` with the rollout batch as its cost, in one kernel:
+the same arithmetic in the same order, the random numbers drawn up front from the same
+Generator in the same order (:func:`pso_start`), so both give the same result bit for bit
+(tested) while Python is entered once per optimisation instead of once per iteration.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from flowtrack.planner.packed import (
+    PackedBuffers, PackedObstacles, rollout_params, unpack_buffers, unpack_obstacles, unpack_params,
+)
+from flowtrack.planner.pso import (
+    EARLY_STOP_PATIENCE, EARLY_STOP_TOL, PSO_C1, PSO_C2, PSO_INERTIA, PSO_VMAX_FRACTION, PsoResult,
+)
+from flowtrack.planner.rollout import evaluate_batch
+
+
+@njit(cache=True)
+def evaluate_packed(X, opt_idx, base, state, n_steps, tpos, tvel, params, ovecs, oipow, oscal,
+                    oactive, kp, cols, centers, path, angles, gamma, infl):
+    """evaluate_batch of X (P, 3·M) with ``state`` = (x, y, z, course, climb), ``params`` a
+    flowtrack.planner.packed.rollout_params array, the obstacles and buffers packed."""
+    lim, lgvf, w = unpack_params(params)
+    obs = unpack_obstacles(ovecs, oipow, oscal, oactive)
+    b = unpack_buffers(kp, cols, centers, path, angles, gamma, infl)
+    evaluate_batch(X, opt_idx, base, state[0:3], state[3], state[4], n_steps, tpos, tvel, lim,
+                   lgvf, w, obs, b)
+
+
+def pso_start(lower: np.ndarray, upper: np.ndarray, n_particles: int, n_iterations: int,
+              rng: np.random.Generator, seeds: np.ndarray):
+    """Initial swarm and every random number of :func:`pso_packed`, drawn from ``rng`` in the
+    order :func:`flowtrack.planner.pso.pso_minimize` draws them.
+
+    Returns (x (P, D), v (P, D), rand (max(n_iterations − 1, 0), 2, P, D)): r1, r2 of each
+    iteration after the first.
+    """
+    span = upper - lower
+    D = lower.shape[0]
+    P = int(n_particles)
+    x = np.empty((P, D))
+    n_seed = min(len(seeds), P)
+    n_rand = P - n_seed
+    if n_rand > 0:
+        strata = (rng.permuted(np.tile(np.arange(n_rand), (D, 1)), axis=1).T
+                  + rng.random((n_rand, D))) / n_rand
+        x[n_seed:] = lower + strata * span
+    if n_seed:
+        x[:n_seed] = np.clip(np.asarray(seeds, float)[:n_seed], lower, upper)
+    vmax = PSO_VMAX_FRACTION * span
+    v = (rng.random((P, D)) - 0.5) * vmax
+    if n_seed:
+        v[:n_seed] = 0.0
+    # Generator.random fills in C order from one stream: one (I, 2, P, D) draw is the same
+    # numbers as 2·I successive (P, D) draws.
+    rand = rng.random((max(int(n_iterations) - 1, 0), 2, P, D))
+    return x, v, rand
+
+
+@njit(cache=True)
+def _argmin(a):
+    """np.argmin of a 1-D array (the first minimum; the first NaN if any)."""
+    best = 0
+    for k in range(a.shape[0]):
+        if a[k] != a[k]:
+            return k
+        if a[k] < a[best]:
+            best = k
+    return best
+
+
+@njit(cache=True)
+def pso_packed(x, v, rand, lower, upper, periodic, n_iterations, n_seed, stop_when_clear, out_x,
+               seed_costs, opt_idx, base, state, n_steps, tpos, tvel, params, ovecs, oipow, oscal,
+               oactive, kp, cols, centers, path, angles, gamma, infl):
+    """PSO over the rollout cost (flowtrack.planner.pso.pso_minimize, same order of operations).
+
+    ``x``, ``v`` (P, D) and ``rand`` from :func:`pso_start` (``x``, ``v`` are updated in place);
+    ``periodic`` (D,) bool; the early stop needs J_avoid = 0 at the last batch's best when
+    ``stop_when_clear``.  Writes the best point to ``out_x`` (D,) and the first ``n_seed``
+    costs to ``seed_costs``; the remaining arguments are those of :func:`evaluate_packed`.
+
+    Returns (best cost, evaluations, iterations).
+    """
+    lim, lgvf, w = unpack_params(params)
+    obs = unpack_obstacles(ovecs, oipow, oscal, oactive)
+    b = unpack_buffers(kp, cols, centers, path, angles, gamma, infl)
+    p0 = state[0:3]
+    P, D = x.shape
+    costs = b.costs
+    avoid = b.avoid
+    span = upper - lower
+    vmax = PSO_VMAX_FRACTION * span
+    evaluate_batch(x, opt_idx, base, p0, state[3], state[4], n_steps, tpos, tvel, lim, lgvf, w,
+                   obs, b)
+    for k in range(n_seed):
+        seed_costs[k] = costs[k]
+    evaluations = P
+    pbest = x.copy()
+    pcost = costs[:P].copy()
+    g = _argmin(pcost)
+    gbest = pbest[g].copy()
+    gcost = pcost[g]
+    stall = 0
+    it = 1
+    while it < n_iterations:
+        r = rand[it - 1]
+        for k in range(P):
+            for d in range(D):
+                dp = pbest[k, d] - x[k, d]
+                dg = gbest[d] - x[k, d]
+                if periodic[d]:
+                    half = 0.5 * span[d]
+                    dp = (dp + half) % span[d] - half
+                    dg = (dg + half) % span[d] - half
+                vk = PSO_INERTIA * v[k, d] + PSO_C1 * r[0, k, d] * dp + PSO_C2 * r[1, k, d] * dg
+                vk = min(max(vk, -vmax[d]), vmax[d])
+                xk = x[k, d] + vk
+                if periodic[d]:
+                    xk = lower[d] + (xk - lower[d]) % span[d]
+                elif xk < lower[d] or xk > upper[d]:
+                    vk = 0.0
+                v[k, d] = vk
+                x[k, d] = min(max(xk, lower[d]), upper[d])
+        evaluate_batch(x, opt_idx, base, p0, state[3], state[4], n_steps, tpos, tvel, lim, lgvf,
+                       w, obs, b)
+        evaluations += P
+        it += 1
+        for k in range(P):
+            if costs[k] < pcost[k]:
+                for d in range(D):
+                    pbest[k, d] = x[k, d]
+                pcost[k] = costs[k]
+        g = _argmin(pcost)
+        improvement = gcost - pcost[g]
+        if pcost[g] < gcost:
+            gbest = pbest[g].copy()
+            gcost = pcost[g]
+        if improvement < EARLY_STOP_TOL:
+            stall += 1
+        else:
+            stall = 0
+        if stall >= EARLY_STOP_PATIENCE and (not stop_when_clear or avoid[_argmin(costs[:P])] == 0.0):
+            break
+    for d in range(D):
+        out_x[d] = gbest[d]
+    return gcost, evaluations, it
+
+
+class BatchedKernel:
+    """The optimiser's evaluator on the batched kernels, with its buffers, one set per obstacle
+    count K (every array keeps one numba type).  ``state`` = (x, y, z, course, climb) (5,);
+    ``sub`` a :class:`~flowtrack.planner.packed.PackedObstacles`."""
+
+    def __init__(self, opt):
+        self.opt = opt
+        self._cache: dict[int, PackedBuffers] = {}
+        self._last: PackedBuffers | None = None
+        self.params = rollout_params(opt.step_limits, opt.lgvf, opt.weights)
+
+    def _buffers(self, K: int) -> PackedBuffers:
+        b = self._cache.get(K)
+        if b is None:
+            opt = self.opt
+            b = PackedBuffers(opt.n_particles, int(opt.config.horizon_max_steps) + 1, K)
+            self._cache[K] = b
+        self._last = b
+        return b
+
+    def run(self, X, opt_idx, base, state, n_steps, tpos, tvel, sub: PackedObstacles):
+        """Costs and J_avoid (P,) of the candidates X (P, 3·M) (views into the buffers)."""
+        b = self._buffers(sub.size)
+        evaluate_packed(X, opt_idx, base, state, n_steps, tpos, tvel, self.params, sub.vecs,
+                        sub.ipow, sub.scal, sub.active, *b.arrays)
+        P = X.shape[0]
+        return b.costs[:P], b.avoid[:P]
+
+    def minimize(self, lower, upper, periodic, n_iterations, rng, seeds, opt_idx, base, state,
+                 n_steps, tpos, tvel, sub: PackedObstacles) -> PsoResult:
+        """pso_minimize of the rollout cost, stopping early only once J_avoid = 0."""
+        b = self._buffers(sub.size)
+        x, v, rand = pso_start(lower, upper, self.opt.n_particles, n_iterations, rng, seeds)
+        out_x = np.empty(lower.shape[0])
+        seed_costs = np.empty(len(seeds))
+        cost, evaluations, it = pso_packed(
+            x, v, rand, lower, upper, periodic, n_iterations, len(seeds), True, out_x, seed_costs,
+            opt_idx, base, state, n_steps, tpos, tvel, self.params, sub.vecs, sub.ipow, sub.scal,
+            sub.active, *b.arrays)
+        # Particle 0 (the warm seed) keeps its own rollout only after the first batch; the
+        # optimiser re-runs the chosen set, so path0/infl0 are not read after a PSO.
+        return PsoResult(out_x, float(cost), int(evaluations), int(it), seed_costs)
+
+    def path0(self, n_steps: int) -> np.ndarray:
+        return self._last.path[0, : n_steps + 1].copy()
+
+    def infl0(self) -> np.ndarray:
+        return self._last.infl[0].copy()

@@ -1,0 +1,82 @@
+"""The packed entry kernels (planner/packed.py, planner/pso_kernel.py) against the unpacked
+ones: the same rollout costs, and the one-call PSO equal bit for bit to pso_minimize over the
+same rollouts."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from flowtrack.planner.ifds_fast import obstacle_set
+from flowtrack.planner.optimize import RHO0_BOUNDS, SIGMA0_BOUNDS, THETA_BOUNDS
+from flowtrack.planner.packed import PackedBuffers, PackedObstacles, rollout_params
+from flowtrack.planner.pso import pso_minimize
+from flowtrack.planner.pso_kernel import evaluate_packed, pso_packed, pso_start
+from flowtrack.planner.rollout import evaluate_batch, rollout_buffers
+from test_rollout_batch import _case
+
+
+def _packed_case(seed):
+    X, opt_idx, base, p0, c0, g0, n, tpos, tvel, lim, lg, w, obstacles = _case(seed)
+    obs = obstacle_set(*obstacles[:5], obstacles[5])
+    state = np.array([*p0, c0, g0])
+    return X, opt_idx, base, p0, c0, g0, state, n, tpos, tvel, lim, lg, w, obs
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_packed_rollout_equals_the_unpacked_one(seed):
+    X, opt_idx, base, p0, c0, g0, state, n, tpos, tvel, lim, lg, w, obs = _packed_case(seed)
+    P, K = X.shape[0], obs.centers.shape[0]
+    b = rollout_buffers(P, 31, K)
+    evaluate_batch(X, opt_idx, base, p0, c0, g0, n, tpos, tvel, lim, lg, w, obs, b)
+    pk = PackedObstacles.of(obs)
+    pb = PackedBuffers(P + 2, 31, K)
+    evaluate_packed(X, opt_idx, base, state, n, tpos, tvel, rollout_params(lim, lg, w), pk.vecs,
+                    pk.ipow, pk.scal, pk.active, *pb.arrays)
+    np.testing.assert_array_equal(pb.costs[:P], b.costs)
+    np.testing.assert_array_equal(pb.avoid[:P], b.avoid)
+    np.testing.assert_array_equal(pb.path[:P], b.path)
+    np.testing.assert_array_equal(pb.infl[:P], b.infl)
+    np.testing.assert_array_equal(pb.gamma[:P], b.gamma)
+
+
+@pytest.mark.parametrize("seed", range(12))
+@pytest.mark.parametrize("iterations", [2, 12])
+def test_one_call_pso_equals_pso_minimize(seed, iterations):
+    X, opt_idx, base, p0, c0, g0, state, n, tpos, tvel, lim, lg, w, obs = _packed_case(seed)
+    K, M = obs.centers.shape[0], opt_idx.shape[0]
+    if M == 0:
+        opt_idx = np.array([0], np.int64)
+        M = 1
+    P = 16
+    lower = np.tile([RHO0_BOUNDS[0], SIGMA0_BOUNDS[0], THETA_BOUNDS[0]], M)
+    upper = np.tile([RHO0_BOUNDS[1], SIGMA0_BOUNDS[1], THETA_BOUNDS[1]], M)
+    periodic = np.tile([False, False, True], M)
+    seeds = np.stack([base[opt_idx].ravel(), np.tile([1.0, 1.0, 0.0], M)])
+    b = rollout_buffers(P, 31, K)
+    last_avoid = {"v": np.inf}
+
+    def batch(Xc):
+        evaluate_batch(np.ascontiguousarray(Xc), opt_idx, base, p0, c0, g0, n, tpos, tvel, lim,
+                       lg, w, obs, b)
+        last_avoid["v"] = float(b.avoid[int(np.argmin(b.costs))])
+        return b.costs
+
+    ref = pso_minimize(batch, lower, upper, periodic, P, iterations,
+                       np.random.default_rng([seed, 7]), seeds=seeds,
+                       can_stop=lambda k: last_avoid["v"] == 0.0)
+    pk = PackedObstacles.of(obs)
+    pb = PackedBuffers(P, 31, K)
+    x, v, rand = pso_start(lower, upper, P, iterations, np.random.default_rng([seed, 7]), seeds)
+    out_x, seed_costs = np.empty(3 * M), np.empty(2)
+    cost, evaluations, it = pso_packed(
+        x, v, rand, lower, upper, periodic, iterations, 2, True, out_x, seed_costs, opt_idx, base,
+        state, n, tpos, tvel, rollout_params(lim, lg, w), pk.vecs, pk.ipow, pk.scal, pk.active,
+        *pb.arrays)
+    assert (evaluations, it) == (ref.evaluations, ref.iterations)
+    assert cost == ref.cost
+    np.testing.assert_array_equal(out_x, ref.x)
+    np.testing.assert_array_equal(seed_costs, ref.seed_costs)
+    assert math.isfinite(cost)
