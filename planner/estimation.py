@@ -1,8 +1,10 @@
 """Target and threat estimation: an extended Kalman filter on irregular position fixes.
 
 One :class:`TargetTracker` follows one moving body (the target, or one moving obstacle) from
-noisy ENU position fixes, on filterpy's :class:`~filterpy.kalman.ExtendedKalmanFilter`, and
-predicts it over the planning horizon (docs/method.md §2).
+noisy ENU position fixes and predicts it over the planning horizon (docs/method.md §2).  The
+filter is filterpy's :class:`~filterpy.kalman.ExtendedKalmanFilter` algorithm run in place on
+preallocated arrays (flowtrack.planner.ekf_kernel: no allocation per fix); filterpy itself,
+with the same models, is the reference (``reference=True``; tests: equal to 1e-9).
 
 State vector (the one place its ordering is written)::
 
@@ -73,6 +75,7 @@ from dataclasses import dataclass
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
+from flowtrack.planner import ekf_kernel
 from flowtrack.planner.types import Fix, MotionModel, Vec3
 
 __all__ = [
@@ -98,7 +101,7 @@ GROUND_VERTICAL_NOISE_FRACTION = 0.01
 GROUND_VERTICAL_SPEED_SIGMA_MPS = 0.1
 """Prior σ of vz for a ground target."""
 
-SERIES_THRESHOLD = 1e-2
+SERIES_THRESHOLD = ekf_kernel.SERIES_THRESHOLD
 """|ωT| below which the CT coefficients use Taylor series (truncation < 3e-16 relative)."""
 
 CT_MAX_STEP_S = 1.0
@@ -137,18 +140,7 @@ class UpdateDiagnostics:
     nis: float
 
 
-def _turn_terms(a: float) -> tuple[float, float, float, float]:
-    """sin(a)/a, (1 - cos a)/a and their derivatives with respect to a."""
-    if abs(a) < SERIES_THRESHOLD:
-        a2 = a * a
-        sa = 1.0 - a2 / 6.0 + a2 * a2 / 120.0
-        ca = a * (0.5 - a2 / 24.0 + a2 * a2 / 720.0)
-        dsa = a * (-1.0 / 3.0 + a2 / 30.0 - a2 * a2 / 840.0)
-        dca = 0.5 - a2 / 8.0 + a2 * a2 / 144.0
-        return sa, ca, dsa, dca
-    sin_a, cos_a = math.sin(a), math.cos(a)
-    return (sin_a / a, (1.0 - cos_a) / a, (a * cos_a - sin_a) / (a * a),
-            (a * sin_a - (1.0 - cos_a)) / (a * a))
+_turn_terms = ekf_kernel.turn_terms  # sin(a)/a, (1 - cos a)/a and their a-derivatives
 
 
 def ct_transition(x: np.ndarray, dt_s: float) -> np.ndarray:
@@ -241,6 +233,8 @@ class TargetTracker:
     initial_turn_rate_sigma_rad_s : prior σ of ω at the first fix (CT).
     max_turn_rate_rad_s : |ω| is clamped to this after each update (CT): ω is unobservable
         while the body is (nearly) still, and its random walk must not grow without bound.
+    reference : run filterpy's ExtendedKalmanFilter (the reference the in-place filter is
+        tested against) instead of flowtrack.planner.ekf_kernel.
 
     Examples
     --------
@@ -257,7 +251,7 @@ class TargetTracker:
                  ground_target: bool = False, *, turn_rate_noise_rad_s2: float = 0.05,
                  initial_speed_sigma_mps: float = 10.0,
                  initial_turn_rate_sigma_rad_s: float = 0.2,
-                 max_turn_rate_rad_s: float = 1.0):
+                 max_turn_rate_rad_s: float = 1.0, reference: bool = False):
         self.model = model
         self.ground_target = ground_target
         self.fix_noise_m = max(float(fix_noise_m), FIX_NOISE_FLOOR_M)
@@ -282,11 +276,22 @@ class TargetTracker:
         else:
             raise ValueError(f"unknown motion model {model!r}")
         self._transition = transition
-        self._ekf = _ModelEkf(self._dim_x, transition)
-        self._ekf.x = np.zeros(self._dim_x)
-        self._ekf.R = np.eye(3) * self.fix_noise_m**2
-        self._hjacobian = lambda x: self._H
-        self._hx = lambda x: self._H @ x
+        n = self._dim_x
+        self._ct = n == 7
+        self._turn_psd = 0.0 if self._turn_rate_psd is None else self._turn_rate_psd
+        self._R = np.eye(3) * self.fix_noise_m**2
+        self._ekf = None
+        if reference:
+            self._ekf = _ModelEkf(n, transition)
+            self._ekf.x = np.zeros(n)
+            self._ekf.R = self._R.copy()
+            self._hjacobian = lambda x: self._H
+            self._hx = lambda x: self._H @ x
+        # The filter (x, P), a predicted copy (xe, Pe) and every scratch array, made once.
+        self._x, self._xe, self._xs = np.zeros(n), np.zeros(n), np.zeros(n)
+        self._P, self._Pe, self._F, self._A, self._AP = (np.zeros((n, n)) for _ in range(5))
+        self._y, self._z = np.zeros(3), np.zeros(3)
+        self._S, self._SI, self._K = np.zeros((3, 3)), np.zeros((3, 3)), np.zeros((n, 3))
         self.time_s: float | None = None
         self.diagnostics: UpdateDiagnostics | None = None
         self.updates = 0
@@ -312,6 +317,14 @@ class TargetTracker:
         Backwards (dt_s < 0): the mean is run back through the model and P is transported
         without process noise (there is no retrodiction of the noise).
         """
+        if self._ekf is None:
+            xe, Pe = self._xe, self._Pe
+            xe[:] = x
+            Pe[:] = P
+            for step in ([dt_s] if dt_s < 0.0 else self._steps(dt_s)):
+                ekf_kernel.predict(xe, Pe, step, self._ct, self._accel_psd, self._turn_psd,
+                                   self._F, self._A, self._xs, dt_s >= 0.0)
+            return xe, Pe
         if dt_s < 0.0:
             F = self._jacobian(x, dt_s)
             return self._transition(x, dt_s), F @ P @ F.T
@@ -330,12 +343,12 @@ class TargetTracker:
     @property
     def state(self) -> np.ndarray:
         """Copy of the filter state X at ``time_s`` (ordering in the module docstring)."""
-        return self._ekf.x.copy()
+        return (self._x if self._ekf is None else self._ekf.x).copy()
 
     @property
     def covariance(self) -> np.ndarray:
         """Copy of the filter covariance P at ``time_s``."""
-        return self._ekf.P.copy()
+        return (self._P if self._ekf is None else self._ekf.P).copy()
 
     def _initialize(self, fix: Fix) -> None:
         x = np.zeros(self._dim_x)
@@ -347,8 +360,12 @@ class TargetTracker:
             var[5] = GROUND_VERTICAL_SPEED_SIGMA_MPS**2
         if self._dim_x == 7:
             var[6] = self._initial_turn_rate_sigma**2
-        self._ekf.x = x
-        self._ekf.P = np.diag(var)
+        if self._ekf is None:
+            self._x[:] = x
+            self._P[:] = np.diag(var)
+        else:
+            self._ekf.x = x
+            self._ekf.P = np.diag(var)
         self.time_s = float(fix.time_s)
 
     def update(self, fix: Fix) -> UpdateDiagnostics | None:
@@ -364,6 +381,8 @@ class TargetTracker:
         if dt_s < -_STALE_FIX_TOLERANCE_S:
             self.rejected_fixes += 1
             return None
+        if self._ekf is None:
+            return self._update_in_place(fix, dt_s)
         ekf = self._ekf
         if dt_s > 0.0:
             for step in self._steps(dt_s):
@@ -382,6 +401,24 @@ class TargetTracker:
         self.updates += 1
         return self.diagnostics
 
+    def _update_in_place(self, fix: Fix, dt_s: float) -> UpdateDiagnostics:
+        x, P = self._x, self._P
+        if dt_s > 0.0:
+            for step in self._steps(dt_s):
+                ekf_kernel.predict(x, P, step, self._ct, self._accel_psd, self._turn_psd, self._F,
+                                   self._A, self._xs, True)
+            self.time_s = float(fix.time_s)
+        self._z[:] = fix.position_m
+        nis = ekf_kernel.update(x, P, self._z, self._R, self._y, self._S, self._SI, self._K, self._A,
+                                self._AP)
+        if self._ct:
+            lim = self._max_turn_rate_rad_s
+            x[6] = min(max(x[6], -lim), lim)
+        self.diagnostics = UpdateDiagnostics(self.time_s, self._y.copy(), self._S.copy(),
+                                             math.sqrt(nis), nis)
+        self.updates += 1
+        return self.diagnostics
+
     def _require_fix(self) -> None:
         if self.time_s is None:
             raise RuntimeError("TargetTracker has no fix yet: call update() first")
@@ -394,7 +431,8 @@ class TargetTracker:
         key = (float(time_s), self.time_s, self.updates)
         if self._memo is not None and self._memo[0] == key:
             return self._memo[1]
-        x, P = self._propagate(self._ekf.x, self._ekf.P, float(time_s) - self.time_s)
+        pair = (self._x, self._P) if self._ekf is None else (self._ekf.x, self._ekf.P)
+        x, P = self._propagate(*pair, float(time_s) - self.time_s)
         est = TargetEstimate(
             float(time_s), (float(x[0]), float(x[1]), float(x[2])),
             (float(x[3]), float(x[4]), float(x[5])), P[:3, :3].copy(), P[3:6, 3:6].copy(),
@@ -416,9 +454,13 @@ class TargetTracker:
         velocities : same shape, ENU, m/s.
         """
         self._require_fix()
-        x0 = self._ekf.x
         dt0 = float(time_s) - self.time_s
         first = 0 if include_start else 1
+        if self._ekf is None:
+            rows = np.empty((horizon_steps + 1 - first, 6))
+            ekf_kernel.predict_rows(self._x, dt0, float(step_s), first, self._ct, self._xs, rows)
+            return rows[:, :3].copy(), rows[:, 3:6].copy()
+        x0 = self._ekf.x
         offsets = dt0 + step_s * np.arange(first, horizon_steps + 1)
         # Both models are exact for constant parameters, so each row is one jump from the
         # filter state (no accumulated stepping error, and no P: the horizon needs the mean).
