@@ -48,9 +48,10 @@ import numpy as np
 from numba import njit
 
 from flowtrack.planner.ifds_fast import gamma_normal_at, modulate_point, obstacle_at, obstacle_set
+from flowtrack.planner.packed import PackedObstacles, unpack_obstacles
 from flowtrack.planner.lgvf import lgvf_kernel
 from flowtrack.planner.rollout import vehicle_step
-from flowtrack.planner.types import EscapeTurn, Fluid, LgvfParams, ObstacleSet, StepLimits, UavLimits
+from flowtrack.planner.types import EscapeTurn, Fluid, LgvfParams, StepLimits, UavLimits
 
 # The kernels compare plain ints (numba freezes module globals): the values of flowtrack.planner.types.Fluid.
 FLUID_SINK = int(Fluid.SINK)
@@ -240,6 +241,27 @@ def guard_choose(p0, course0, climb0, prev_sign, n_steps, fluid, tpos, tvel, lim
     return best_sign, best_steps, flow, best
 
 
+@njit(cache=True)
+def guard_choose_packed(p0, course0, climb0, prev_sign, n_steps, fluid, tpos, tvel, params, ovecs,
+                        oipow, oscal, oactive, coeffs, s3, s1, escape_steps, tolerance_m):
+    """:func:`guard_choose` on packed arguments (plain arrays cross a kernel call ≈ 20× faster
+    than named tuples, flowtrack.planner.packed): ``params`` (12,) the StepLimits then the
+    LgvfParams fields; the obstacles as PackedObstacles arrays; ``coeffs`` (K, 3) (ρ0, σ0, θ);
+    scratch ``s3`` (2, K, 3) and ``s1`` (6, K)."""
+    p = params
+    lim = StepLimits(p[0], p[1], p[2], p[3], p[4], p[5], p[6])
+    lgvf = LgvfParams(p[7], p[8], p[9], p[10], p[11])
+    obs = unpack_obstacles(ovecs, oipow, oscal, oactive)
+    for i in range(coeffs.shape[0]):
+        s1[0, i] = coeffs[i, 0]
+        s1[1, i] = coeffs[i, 1]
+        s1[2, i] = math.cos(coeffs[i, 2])
+        s1[3, i] = math.sin(coeffs[i, 2])
+    s = GuardScratch(s3[0], s1[0], s1[1], s1[2], s1[3], s3[1], s1[4], s1[5])
+    return guard_choose(p0, course0, climb0, prev_sign, n_steps, fluid, tpos, tvel, lim, lgvf,
+                        obs, s, escape_steps, tolerance_m)
+
+
 @dataclass(frozen=True, slots=True)
 class GuardDecision:
     """One cycle's guard decision: ``turn`` a full-rate escape turn or follow the flow;
@@ -275,7 +297,10 @@ class TurnGuard:
                                       float(limits.min_altitude_m), float(limits.max_altitude_m))
         self.prev_sign = 0
         self._static_key = None
-        self._static: ObstacleSet | None = None
+        self._static: PackedObstacles | None = None
+        self._params = np.zeros(12)
+        self._params[:7] = self.step_limits
+        self._scratch: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     def warm_up(self, pack, coeffs: np.ndarray) -> None:
         """Compile (or load from numba's cache) the kernels now, so no cycle pays for it: one
@@ -298,17 +323,23 @@ class TurnGuard:
         t_j = j·dt (``dt`` = :data:`STEP_S`), or the goal in row 0 for ``Fluid.SINK``;
         ``lgvf`` = (r_d, h*, H_s, tan γ_c, orbit sign); ``pack`` the obstacle surrogates now."""
         if self._static_key is not pack.axes:
-            self._static = obstacle_set(pack.centers, pack.axes, pack.exps, pack.yaw,
-                                        pack.velocities)
+            self._static = PackedObstacles.of(obstacle_set(pack.centers, pack.axes, pack.exps,
+                                                           pack.yaw, pack.velocities))
             self._static_key = pack.axes
-        obs = self._static._replace(centers=np.ascontiguousarray(pack.centers, float),
-                                    vel=np.ascontiguousarray(pack.velocities, float),
-                                    active=np.ascontiguousarray(active, dtype=np.bool_))
-        sign, _, flow, best = guard_choose(
+        st = self._static
+        vecs = st.vecs.copy()
+        vecs[0] = pack.centers
+        vecs[3] = pack.velocities
+        K = vecs.shape[1]
+        scratch = self._scratch.get(K)
+        if scratch is None:
+            scratch = self._scratch[K] = (np.zeros((2, K, 3)), np.zeros((6, K)))
+        self._params[7:] = lgvf
+        sign, _, flow, best = guard_choose_packed(
             np.asarray(position_m, float), float(course_rad), float(climb_rad), self.prev_sign,
-            self.n_steps, int(fluid), tpos, tvel, self.step_limits,
-            LgvfParams(*(float(v) for v in lgvf)), obs, guard_scratch(coeffs), self.escape_steps,
-            self.tolerance_m)
+            self.n_steps, int(fluid), tpos, tvel, self._params, vecs, st.ipow, st.scal,
+            np.ascontiguousarray(active, dtype=np.bool_), np.ascontiguousarray(coeffs, float),
+            *scratch, self.escape_steps, self.tolerance_m)
         if sign != 0:
             self.prev_sign = int(sign)
         return GuardDecision(EscapeTurn(int(sign)), float(flow), float(best))

@@ -50,29 +50,29 @@ report and docs):
   Last cycle's optimum is a particle; it is kept unless the new best is lower by
   HYSTERESIS_REL (relative) + HYSTERESIS_ABS, and only while it is not worse than the default.
 * **Never worse than the defaults on the rollout cost**: the default set is always a particle.
-* **Real-time budget.**  One obstacle evaluation cost ≈ 1 µs in the one-particle-at-a-time
-  kernel (about 20 log/exp per call; flowtrack.planner._reference) and about half that
-  amortised in the batched one (``flowtrack bench``), so the nominal 16 × 12 × 30 × K rollouts would cost tens of ms.  Three
-  cuts keep the whole planner cycle at a mean ≈ 1.7 ms CPU on obstacle-field: (i) a full PSO
-  only every ``reoptimize_period_s`` (default one horizon step, 0.5 s) or when the active set
-  changes; between, the held choice and the defaults are re-scored (2 rollouts) on the new
-  situation and the held one is kept only while not worse; (ii) PSO rollouts carry only the
-  obstacles that bend the default/warm rollout by ≥ RELEVANCE_EPS; (iii) the PSO iterations
-  are capped by WORK_BUDGET work units (deterministic, never wall-clock) and stop early once
-  J_avoid = 0 and the best cost stalls.  ``prange`` over the 16 particles measured slower on
-  2 cores than the serial loop (thread hand-off per batch), so the batch kernel is serial.
+* **Real-time budget.**  The nominal 16 × 12 × 30 × K rollouts would cost tens of ms.  Three
+  cuts keep the cycle short (numbers: ``flowtrack bench``, docs/method.md §6.6): (i) a full
+  PSO only every ``reoptimize_period_s`` (default one horizon step, 0.5 s) or when the active
+  set changes; between, the held choice and the defaults are re-scored (2 rollouts) and the
+  held one is kept only while not worse; (ii) PSO rollouts carry only the obstacles that bend
+  the default/warm rollout by ≥ RELEVANCE_EPS; (iii) the PSO iterations are capped by
+  WORK_BUDGET work units (deterministic, never wall-clock) and stop early once J_avoid = 0 and
+  the best cost stalls.  The whole PSO is one kernel call (flowtrack.planner.pso_kernel);
+  ``prange`` over the particles measured slower on 2 cores than the serial loop.
 * **Determinism**: the PSO's Generator is ``default_rng([seed, round(time_s·1000)])``: the same
   inputs at the same time give the same choice, with no global RNG state.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from flowtrack.planner.horizon import AVOID_SHELL_M, _nearest_horizon, horizon_steps
 from flowtrack.planner.lgvf import orbit_sign_of
 from flowtrack.planner.pso import (  # noqa: F401  (re-exported: the optimiser's constants in one place)
     EARLY_STOP_PATIENCE, EARLY_STOP_TOL, PSO_C1, PSO_C2, PSO_INERTIA, PSO_VMAX_FRACTION, PsoResult, pso_minimize,
@@ -98,10 +98,6 @@ __all__ = [
     "gamma_safe_of", "horizon_steps", "pso_minimize", "smoothness_cost", "tracking_cost",
 ]
 
-AVOID_SHELL_M = 35.0
-"""δ: depth of the penalised shell outside each surrogate (m).  The surrogate already carries
-the safety margin, so this is clearance wanted *beyond* it (see Γ_safe in the docstring)."""
-
 RHO0_BOUNDS = (0.1, 3.0)
 SIGMA0_BOUNDS = (0.05, 3.0)
 THETA_BOUNDS = (-math.pi, math.pi)
@@ -124,48 +120,6 @@ itself (LGVF, limits, costs): bounds the PSO iterations so the slowest cycle sta
 15 ms budget (measured ≈ 1–1.5 µs per unit on the 2-core machine)."""
 
 MIN_PSO_ITERATIONS = 2
-
-
-# --------------------------------------------------------------------------------------
-# Horizon rule (docs/method.md §6.3)
-# --------------------------------------------------------------------------------------
-def horizon_steps(position_m: np.ndarray, velocity_mps: np.ndarray, centers_m: np.ndarray,
-                  velocities_mps: np.ndarray, extents_m: np.ndarray, dt_s: float, speed_mps: float,
-                  n_min: int, n_max: int, gap_m: float = AVOID_SHELL_M,
-                  moving_speed_mps: float = 0.5) -> int:
-    """N_k = clip(max_i N_i, N_min, N_max) over the given obstacles.
-
-    Static obstacle: N_i = ceil((‖P − P_i‖ + R*_i + δ) / (V0 Δt)), far enough to get past it.
-    Moving (‖v_i‖ > ``moving_speed_mps``) and closing: the time to get past the closest
-    approach, N_i = ceil((t_cpa + (R*_i + δ)/‖v_rel‖) / Δt), t_cpa = −p_rel·v_rel/‖v_rel‖²;
-    a moving obstacle that is opening uses the static rule.
-
-    Parameters
-    ----------
-    position_m, velocity_mps : (3,) UAV position (m) and velocity (m/s), ENU.
-    centers_m, velocities_mps : (K, 3) obstacle centres (m) and velocities (m/s), ENU.
-    extents_m : (K,) R*_i, the obstacle's largest horizontal semi-axis (m).
-    Returns 0 when K = 0 (nothing to plan for).
-    """
-    centers_m = np.asarray(centers_m, float).reshape(-1, 3)
-    if centers_m.shape[0] == 0:
-        return 0
-    px, py, pz = (float(x) for x in position_m)
-    vx, vy, vz = (float(x) for x in velocity_mps)
-    best = 0
-    for c, vi, R in zip(centers_m.tolist(), np.asarray(velocities_mps, float).reshape(-1, 3).tolist(),
-                        np.asarray(extents_m, float).ravel().tolist()):
-        rx, ry, rz = px - c[0], py - c[1], pz - c[2]
-        n_i = math.ceil((math.sqrt(rx * rx + ry * ry + rz * rz) + R + gap_m) / (speed_mps * dt_s))
-        if math.sqrt(vi[0] ** 2 + vi[1] ** 2 + vi[2] ** 2) > moving_speed_mps:
-            wx, wy, wz = vx - vi[0], vy - vi[1], vz - vi[2]
-            vv = wx * wx + wy * wy + wz * wz
-            if vv > 1e-12:
-                t_cpa = -(rx * wx + ry * wy + rz * wz) / vv
-                if t_cpa > 0.0:
-                    n_i = math.ceil((t_cpa + (R + gap_m) / math.sqrt(vv)) / dt_s)
-        best = max(best, n_i)
-    return int(min(max(best, n_min), n_max))
 
 
 def gamma_safe_of(axes: np.ndarray, exps: np.ndarray, shell_m: float = AVOID_SHELL_M) -> np.ndarray:
@@ -384,14 +338,13 @@ class RecedingHorizonOptimizer:
                                    default_cost, evaluations, 0)
 
         # PSO rollouts carry only the obstacles that bend the flow at all (cost ∝ obstacles).
-        keep = np.flatnonzero(influence >= RELEVANCE_EPS)
-        keep = np.union1d(keep, opt_local)
+        relevant = influence >= RELEVANCE_EPS
+        relevant[opt_local] = True
+        keep = np.flatnonzero(relevant)
         rsub = sub.subset(keep)
         r_opt = np.searchsorted(keep, opt_local).astype(np.int64)
         r_base = np.ascontiguousarray(base_def[keep])
-        lower = np.tile([RHO0_BOUNDS[0], SIGMA0_BOUNDS[0], THETA_BOUNDS[0]], opt_local.size)
-        upper = np.tile([RHO0_BOUNDS[1], SIGMA0_BOUNDS[1], THETA_BOUNDS[1]], opt_local.size)
-        periodic = np.tile([False, False, True], opt_local.size)
+        lower, upper, periodic = _bounds(opt_local.size)
         x_warm = base_warm[opt_local].ravel()
         x_def = base_def[opt_local].ravel()
         per_iteration = self.n_particles * max(n_steps, 1) * (keep.size + 1)
@@ -436,12 +389,18 @@ class RecedingHorizonOptimizer:
     def _horizon(self, p0: np.ndarray, uav: UavState, sub: PackedObstacles) -> int:
         """N_k from the nearest ``max_active_obstacles`` (by distance to their extent)."""
         c = self.config
-        extent = np.max(sub.axes[:, :2], axis=1)
-        dist = np.linalg.norm(sub.centers - p0[None, :], axis=1) - extent
-        near = np.argsort(dist, kind="stable")[: c.max_active_obstacles]
-        return horizon_steps(p0, np.asarray(uav.velocity_mps, float), sub.centers[near],
-                             sub.vel[near], extent[near], self.dt, self.V0,
-                             c.horizon_min_steps, c.horizon_max_steps, c.avoid_shell_m)
+        return int(_nearest_horizon(p0, np.asarray(uav.velocity_mps, float), sub.centers, sub.axes,
+                                    sub.vel, int(c.max_active_obstacles), self.dt, self.V0,
+                                    int(c.horizon_min_steps), int(c.horizon_max_steps),
+                                    float(c.avoid_shell_m)))
+
+
+@functools.cache
+def _bounds(m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """PSO bounds and periodic flags of m optimised obstacles (shared: never written)."""
+    return (np.tile([RHO0_BOUNDS[0], SIGMA0_BOUNDS[0], THETA_BOUNDS[0]], m),
+            np.tile([RHO0_BOUNDS[1], SIGMA0_BOUNDS[1], THETA_BOUNDS[1]], m),
+            np.tile([False, False, True], m))
 
 
 @dataclass(frozen=True, slots=True, eq=False)

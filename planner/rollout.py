@@ -396,22 +396,35 @@ def target_path(estimate, n_steps: int, dt_s: float) -> tuple[np.ndarray, np.nda
     ``TargetTracker.predict_path(..., include_start=True)`` (both are exact for constant
     parameters) at a fraction of its cost (one filter prediction instead of N + 1).
     """
-    t = dt_s * np.arange(n_steps + 1)
-    p = np.asarray(estimate.position_m, float)
-    v = np.asarray(estimate.velocity_mps, float)
-    w = float(estimate.turn_rate_rad_s)
     pos = np.empty((n_steps + 1, 3))
     vel = np.empty((n_steps + 1, 3))
-    wt = w * t
-    if abs(w) * dt_s * max(n_steps, 1) < 1e-9:
-        pos[:] = p[None, :] + t[:, None] * v[None, :]
-        vel[:] = v[None, :]
-        return pos, vel
-    s_, c_ = np.sin(wt), np.cos(wt)
-    pos[:, 0] = p[0] + (v[0] * s_ - v[1] * (1.0 - c_)) / w
-    pos[:, 1] = p[1] + (v[0] * (1.0 - c_) + v[1] * s_) / w
-    pos[:, 2] = p[2] + v[2] * t
-    vel[:, 0] = v[0] * c_ - v[1] * s_
-    vel[:, 1] = v[0] * s_ + v[1] * c_
-    vel[:, 2] = v[2]
+    p, v = estimate.position_m, estimate.velocity_mps
+    _target_rows(float(p[0]), float(p[1]), float(p[2]), float(v[0]), float(v[1]), float(v[2]),
+                 float(estimate.turn_rate_rad_s), float(dt_s), pos, vel)
     return pos, vel
+
+
+@njit(cache=True)
+def _target_rows(px, py, pz, vx, vy, vz, w, dt, pos, vel):
+    """Rows of :func:`target_path` into pos, vel (N+1, 3)."""
+    n1 = pos.shape[0]
+    straight = abs(w) * dt * max(n1 - 1, 1) < 1e-9
+    for j in range(n1):
+        t = dt * j
+        if straight:
+            pos[j, 0] = px + t * vx
+            pos[j, 1] = py + t * vy
+            pos[j, 2] = pz + t * vz
+            vel[j, 0] = vx
+            vel[j, 1] = vy
+            vel[j, 2] = vz
+            continue
+        wt = w * t
+        s_ = math.sin(wt)
+        c_ = math.cos(wt)
+        pos[j, 0] = px + (vx * s_ - vy * (1.0 - c_)) / w
+        pos[j, 1] = py + (vx * (1.0 - c_) + vy * s_) / w
+        pos[j, 2] = pz + vz * t
+        vel[j, 0] = vx * c_ - vy * s_
+        vel[j, 1] = vx * s_ + vy * c_
+        vel[j, 2] = vz
