@@ -14,6 +14,11 @@ their state in per-particle columns and allocate nothing:
   in the ObstacleSet; cos θ, sin θ of a candidate are computed once per rollout; the
   schedule's exp(1 − R²/(d_i d)) is shared by ρ_i and σ_i.
 
+* **No work that is not used.**  log Γ is taken only where a gain needs it (not where the
+  flow leaves the obstacle, s = 0, nor at a rollout's last point, where only Γ is scored);
+  powers 1 and 2 skip the squaring loop; angles are wrapped without fmod when already in
+  range (flowtrack.planner.rollout.wrap_angle).  All of these give the same bits.
+
 Worst case per evaluation: one log and three exp (two more inside the activation band), and
 five square roots, against about twenty transcendental calls in ifds.py.
 """
@@ -30,6 +35,9 @@ from flowtrack.planner.ifds import (
     _tangent_cs, activation, obstacle_weights,
 )
 from flowtrack.planner.types import ObstacleAt, ObstacleSet
+
+GAMMA_CLIP = math.exp(LOG_CLIP)
+"""Largest Γ the product path returns (beyond it, the logarithmic form)."""
 
 MAX_INT_POWER = 64
 """Largest power 2p taken as a product (higher or fractional powers use logarithms)."""
@@ -63,6 +71,11 @@ def obstacle_set(centers, axes, exps, yaw, velocities, gamma_safe=None, active=N
 @njit(cache=True)
 def _ipow(x, n):
     """x^n for an integer n ≥ 1 by squaring."""
+    # The two commonest powers (cone axis, ellipsoids) without the loop: the same products.
+    if n == 1:
+        return x
+    if n == 2:
+        return x * x
     r = 1.0
     b = x
     while n > 0:
@@ -86,6 +99,18 @@ def obstacle_at(obs, i, cx, cy, cz):
 def gamma_normal_at(x, y, z, ob):
     """(log Γ, Γ, n̂x, n̂y, n̂z) of the surrogate ``ob`` (:class:`ObstacleAt`) at (x, y, z);
     equal to flowtrack.planner.ifds._gamma_normal to rounding."""
+    lg, g, nx, ny, nz = gamma_normal_lazy(x, y, z, ob)
+    if lg != lg:
+        lg = math.log(g)
+    return lg, g, nx, ny, nz
+
+
+@njit(cache=True)
+def gamma_normal_lazy(x, y, z, ob):
+    """:func:`gamma_normal_at` with log Γ = NaN where it is log(Γ) of the returned Γ (the
+    product path): callers that need no gains (flow leaving the obstacle, the last rollout
+    point) skip the logarithm.  The product path's range test Γ ≤ e^LOG_CLIP is
+    log Γ ≤ LOG_CLIP but for Γ within one rounding of e^700 ≈ 1e304 (where both paths agree)."""
     dx = x - ob.cx
     dy = y - ob.cy
     dz = z - ob.cz
@@ -105,19 +130,17 @@ def gamma_normal_at(x, y, z, ob):
         t1 = _ipow(ad1 / ob.a1, n1)
         t2 = _ipow(ad2 / ob.a2, n2)
         g = t0 + t1 + t2
-        if g > 0.0 and g < math.inf:
-            lg = math.log(g)
-            if lg <= LOG_CLIP:
-                # ∂Γ/∂d_k = n_k Γ_k / d_k.
-                g0 = math.copysign(n0 * t0 / ad0, d0) if ad0 > 0.0 else 0.0
-                g1 = math.copysign(n1 * t1 / ad1, d1) if ad1 > 0.0 else 0.0
-                g2 = math.copysign(n2 * t2 / ad2, d2) if ad2 > 0.0 else 0.0
-                norm = math.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
-                if norm > 0.0 and norm < math.inf:
-                    nb0 = g0 / norm
-                    nb1 = g1 / norm
-                    nb2 = g2 / norm
-                    return lg, g, cyw * nb0 - syw * nb1, syw * nb0 + cyw * nb1, nb2
+        if g > 0.0 and g <= GAMMA_CLIP:
+            # ∂Γ/∂d_k = n_k Γ_k / d_k.
+            g0 = math.copysign(n0 * t0 / ad0, d0) if ad0 > 0.0 else 0.0
+            g1 = math.copysign(n1 * t1 / ad1, d1) if ad1 > 0.0 else 0.0
+            g2 = math.copysign(n2 * t2 / ad2, d2) if ad2 > 0.0 else 0.0
+            norm = math.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
+            if norm > 0.0 and norm < math.inf:
+                nb0 = g0 / norm
+                nb1 = g1 / norm
+                nb2 = g2 / norm
+                return math.nan, g, cyw * nb0 - syw * nb1, syw * nb0 + cyw * nb1, nb2
     return _gamma_normal_body(d0, d1, d2, ob.a0, ob.a1, ob.a2, ob.e0, ob.e1, ob.e2, cyw, syw)
 
 
@@ -126,7 +149,7 @@ def modulated_one_at(x, y, z, ux, uy, uz, tx, ty, tz, ob, rho0, sigma0, ct, st):
     """ū_i of the surrogate ``ob`` (:class:`ObstacleAt`) for the UAV at (x, y, z) with original
     fluid (ux, uy, uz) and target at (tx, ty, tz); ct, st = cos θ, sin θ.  Returns (Γ_i, ū_i)
     as four floats; flowtrack.planner.ifds._modulated_one to rounding."""
-    lg, g, nx, ny, nz = gamma_normal_at(x, y, z, ob)
+    lg, g, nx, ny, nz = gamma_normal_lazy(x, y, z, ob)
     vx = ob.vx
     vy = ob.vy
     vz = ob.vz
@@ -139,6 +162,8 @@ def modulated_one_at(x, y, z, ux, uy, uz, tx, ty, tz, ob, rho0, sigma0, ct, st):
     s = activation(c)
     if s == 0.0 or wn == 0.0:
         return g, ux, uy, uz
+    if lg != lg:
+        lg = math.log(g)
     cx = ob.cx
     cy = ob.cy
     cz = ob.cz

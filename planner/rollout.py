@@ -14,7 +14,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from flowtrack.planner.ifds_fast import gamma_normal_at, modulated_one_at, obstacle_at
+from flowtrack.planner.ifds_fast import gamma_normal_lazy, modulated_one_at, obstacle_at
 from flowtrack.planner.lgvf import lgvf_kernel
 
 COLLISION_PENALTY = 1e3
@@ -26,6 +26,16 @@ so a penalty only at the limit itself would never fire (docs/method.md §6.5).""
 
 STALL_SPEED_FRACTION = 1e-3
 """‖ū‖ below this × V0 keeps the previous direction in the rollout (as flowtrack.planner.planner)."""
+
+
+@njit(cache=True)
+def wrap_angle(a):
+    """(a + π) mod 2π − π (Python's float modulo), bit for bit, without the fmod call when a
+    is already in [−π, π): fmod of a value below its divisor is that value."""
+    y = a + math.pi
+    if y >= 0.0 and y < 2.0 * math.pi:
+        return y - math.pi
+    return y % (2.0 * math.pi) - math.pi
 
 
 # --------------------------------------------------------------------------------------
@@ -122,10 +132,10 @@ def vehicle_step(x, y, z, psi, gmm, bx, by, bz, turn, lim):
     if turn != 0.0:
         dpsi = turn * dpsi_max
     else:
-        dpsi = (psi_d - psi + math.pi) % (2.0 * math.pi) - math.pi
+        dpsi = wrap_angle(psi_d - psi)
         dpsi = min(max(dpsi, -dpsi_max), dpsi_max)
     psi = psi + dpsi
-    psi = (psi + math.pi) % (2.0 * math.pi) - math.pi
+    psi = wrap_angle(psi)
     gam_climb = lim.gam_climb
     gam_dive = lim.gam_dive
     gmm = min(max(gam_d, -gam_dive), gam_climb)
@@ -266,7 +276,7 @@ def evaluate_batch(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, l
                 elif zk > hi:
                     alt[k] += (zk - hi) ** 2
                 dpsi = course[k, j] - course[k, j - 1]
-                dpsi = (dpsi + math.pi) % (2.0 * math.pi) - math.pi
+                dpsi = wrap_angle(dpsi)
                 dgam = climb[k, j] - climb[k, j - 1]
                 smooth[k] += (dpsi / lim.dpsi_max) ** 2 + (dgam / w.dgamma_max) ** 2
         if j == n_steps:
@@ -274,7 +284,7 @@ def evaluate_batch(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, l
             for i in range(K):
                 ob = obstacle_at(obs, i, centers[i, 0], centers[i, 1], centers[i, 2])
                 for k in range(P):
-                    gam[i, k] = (gamma_normal_at(x[k], y[k], z[k], ob)[1]
+                    gam[i, k] = (gamma_normal_lazy(x[k], y[k], z[k], ob)[1]
                                    if active[i] else np.inf)
         else:
             for k in range(P):
