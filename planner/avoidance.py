@@ -26,7 +26,7 @@ from flowtrack.planner.guard import TurnGuard
 from flowtrack.planner.ifds import modulated_velocity
 from flowtrack.planner.lgvf import orbit_sign_of
 from flowtrack.planner.rollout import target_path
-from flowtrack.planner.surrogate import ObstaclePack, pack, surrogate_from_geometry
+from flowtrack.planner.surrogate import ObstaclePack, cached_surrogate, pack
 from flowtrack.planner.types import (
     EscapeTurn,
     Fluid,
@@ -63,7 +63,7 @@ class Avoider:
         self.limits = limits
         self.obstacles = tuple(obstacles)
         self.names = tuple(o.name for o in self.obstacles)
-        self.surrogates = [surrogate_from_geometry(o.geometry, config.safety_margin_m) for o in self.obstacles]
+        self.surrogates = [cached_surrogate(o.geometry, config.safety_margin_m) for o in self.obstacles]
         base = pack(self.surrogates)
         self._static_pack = base
         # Size of each surrogate, to measure range to its surface rather than to its centre.

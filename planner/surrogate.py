@@ -37,6 +37,7 @@ Measured enclosure factors κ are listed by :func:`surrogate_from_geometry`'s ``
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, replace
 
@@ -304,3 +305,11 @@ def surrogate_from_geometry(geometry: ObstacleGeometry, safety_margin_m: float,
         velocity_mps=tuple(float(v) for v in velocity_mps),
         scale=float(kappa),
     )
+
+
+@functools.lru_cache(maxsize=1024)
+def cached_surrogate(geometry: ObstacleGeometry, safety_margin_m: float) -> Surrogate:
+    """:func:`surrogate_from_geometry` (default exponents, no velocity), computed once per
+    process for each (geometry, margin): a batch worker or a benchmark flying the same
+    obstacles again gets the same (immutable) surrogate without the fit (≈ 25 ms each)."""
+    return surrogate_from_geometry(geometry, float(safety_margin_m))
