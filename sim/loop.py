@@ -173,6 +173,8 @@ def _fly(vehicle, planner, target, sensor, moving, cols, p_rows, events, planner
     times = np.arange(n_ticks) / rate
     tp_all, tv_all = target.states(times)
     advance = getattr(vehicle, "advance", None)
+    # A vehicle stepped tick by tick may write its state into the columns itself (no UavState).
+    record = getattr(vehicle, "record_state", None)
     step_every = math.gcd(planner_every, sensor_every)
     progress_every = rate * 10
     for k in range(0, n_ticks, step_every):
@@ -217,13 +219,16 @@ def _fly(vehicle, planner, target, sensor, moving, cols, p_rows, events, planner
             continue
         stop = False
         for m in range(k, end):
-            state = vehicle.state()
-            cols.pos[m] = state.position_m
-            cols.vel[m] = state.velocity_mps
-            cols.airspeed[m] = state.airspeed_mps
-            cols.course[m] = state.course_rad
-            cols.climb[m] = state.climb_rad
-            cols.att[m] = (state.roll_rad, state.pitch_rad, state.yaw_rad)
+            if record is not None:
+                record(m, cols.pos, cols.vel, cols.airspeed, cols.course, cols.climb, cols.att)
+            else:
+                state = vehicle.state()
+                cols.pos[m] = state.position_m
+                cols.vel[m] = state.velocity_mps
+                cols.airspeed[m] = state.airspeed_mps
+                cols.course[m] = state.course_rad
+                cols.climb[m] = state.climb_rad
+                cols.att[m] = (state.roll_rad, state.pitch_rad, state.yaw_rad)
             if m == last:
                 stop = True
                 break

@@ -119,6 +119,39 @@ def _leg_motion(p0: np.ndarray, v0: np.ndarray, omega: float, accel: float,
     return position, velocity
 
 
+def _leg_motion_many(p0: np.ndarray, v0: np.ndarray, omega: float, accel: float,
+                     tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_leg_motion` at many ``tau`` (n,) at once ((n, 3) each; the same formulas)."""
+    n = tau.shape[0]
+    s0 = float(np.linalg.norm(v0))
+    if s0 < _STOP_SPEED_MPS:
+        return np.tile(p0, (n, 1)), np.zeros((n, 3))
+    stopped = np.zeros(n, bool)
+    if accel < 0.0:
+        tau_stop = s0 / -accel
+        stopped = tau > tau_stop
+        tau = np.where(stopped, tau_stop, tau)
+    horizontal = math.hypot(v0[0], v0[1])
+    ch, sz = horizontal / s0, v0[2] / s0
+    phi0 = math.atan2(v0[1], v0[0]) if horizontal > 0 else 0.0
+    distance = s0 * tau + 0.5 * accel * tau * tau
+    if abs(omega) < 1e-12:
+        hx, hy = math.cos(phi0) * distance, math.sin(phi0) * distance
+    else:
+        e0 = complex(math.cos(phi0), math.sin(phi0))
+        et = np.cos(omega * tau) + 1j * np.sin(omega * tau)
+        iw = complex(0.0, omega)
+        integral = s0 * (et - 1.0) / iw + accel * (tau * et / iw - (et - 1.0) / (iw * iw))
+        h = e0 * integral
+        hx, hy = h.real, h.imag
+    speed = s0 + accel * tau
+    phi = phi0 + omega * tau
+    position = p0[None, :] + np.column_stack([ch * hx, ch * hy, sz * distance])
+    velocity = speed[:, None] * np.column_stack([ch * np.cos(phi), ch * np.sin(phi), np.full(n, sz)])
+    velocity[stopped] = 0.0
+    return position, velocity
+
+
 class TargetTruth:
     """The true target trajectory of a scenario, exact at any time."""
 
@@ -150,10 +183,17 @@ class TargetTruth:
         along waypoints; leg by leg otherwise."""
         if self._path is not None:
             return self._path.states(times_s)
-        rows = [self.state(float(t)) for t in np.asarray(times_s, float)]
-        n = len(rows)
-        return (np.array([r[0] for r in rows]).reshape(n, 3),
-                np.array([r[1] for r in rows]).reshape(n, 3))
+        t = np.asarray(times_s, float).reshape(-1)
+        pos = np.empty((t.shape[0], 3))
+        vel = np.empty((t.shape[0], 3))
+        leg_of = np.maximum(np.searchsorted(self._starts, t, side="right") - 1, 0)
+        for i in np.unique(leg_of):
+            leg = self._legs[i]
+            rows = leg_of == i
+            pos[rows], vel[rows] = _leg_motion_many(
+                leg.position_m, leg.velocity_mps, leg.turn_rate_rad_s, leg.accel_mps2,
+                np.maximum(t[rows] - leg.time_s, 0.0))
+        return pos, vel
 
     def state(self, time_s: float) -> tuple[np.ndarray, np.ndarray]:
         """True (position_m, velocity_mps) at ``time_s`` (ENU)."""

@@ -374,3 +374,20 @@ def test_states_at_many_times_equal_state_one_by_one(loop):
         p, v = truth.state(float(t[k]))
         assert pos[k].tolist() == p.tolist() and vel[k].tolist() == v.tolist()
     assert np.all(np.isfinite(pos))
+
+
+def test_many_times_at_once_equal_one_at_a_time():
+    """states() (vectorised per leg) equals state() tick by tick: turns, a decelerating stop,
+    a stationary leg and the open tail, to rounding."""
+    target = legs_target((0.0, 0.0, 0.0), (10.0, 2.0, 0.5),
+                         TargetLeg(20.0, turn_rate_rad_s=0.1),
+                         TargetLeg(15.0, accel_mps2=-2.0),
+                         TargetLeg(10.0, velocity_mps=(0.0, 0.0, 0.0)),
+                         TargetLeg(30.0, velocity_mps=(5.0, -3.0, 0.0), turn_rate_rad_s=-0.05,
+                                   accel_mps2=0.3))
+    t = np.concatenate([np.arange(0.0, 90.0, 1.0 / 12.0), [20.0, 35.0, 45.0, 75.0, 500.0]])
+    pos, vel = target.states(t)
+    for k, tk in enumerate(t):
+        p, v = target.state(float(tk))
+        np.testing.assert_allclose(pos[k], p, rtol=0, atol=EXACT_TOL_M)
+        np.testing.assert_allclose(vel[k], v, rtol=0, atol=EXACT_TOL_MPS)

@@ -318,6 +318,23 @@ class JsbsimVehicle:
             yaw_rad=wrap_pi(0.5 * math.pi - self._psi()),
         )
 
+    def record_state(self, m: int, pos, vel, airspeed, course, climb, att) -> None:
+        """:meth:`state` written into row ``m`` of the loop's history columns (pos, vel, att
+        (n, 3); airspeed, course, climb (n,)) without building a UavState: the per-tick path."""
+        vn, ve, vd = self._vn() * M_PER_FT, self._ve() * M_PER_FT, self._vd() * M_PER_FT
+        pos[m, 0] = self._x0_m + self._pe() * M_PER_FT
+        pos[m, 1] = self._y0_m + self._pn() * M_PER_FT
+        pos[m, 2] = self._h_sl()
+        vel[m, 0] = ve
+        vel[m, 1] = vn
+        vel[m, 2] = -vd
+        airspeed[m] = self._vt() * M_PER_FT
+        course[m] = math.atan2(vn, ve)
+        climb[m] = math.atan2(-vd, math.hypot(vn, ve))
+        att[m, 0] = self._phi()
+        att[m, 1] = self._theta()
+        att[m, 2] = wrap_pi(0.5 * math.pi - self._psi())
+
     def command(self, guidance: Guidance) -> None:
         speed = min(max(guidance.speed_mps, self._min_speed_mps), self._max_speed_mps)
         self.autopilot.set_command(guidance.course_rad, guidance.climb_rad, guidance.course_rate_rad_s, speed)
