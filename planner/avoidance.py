@@ -70,6 +70,10 @@ class Avoider:
         self._extent_m = np.max(base.axes, axis=1)
         self.default_coeffs = np.array([config.rho0, config.sigma0, config.theta_rad])
         self.coeffs = np.tile(self.default_coeffs, (len(self.obstacles), 1))
+        self._default_table = self.coeffs.copy()  # copied per cycle, never handed out
+        # Obstacles whose knowledge changes in time (moving, pop-ups): the rest are always known.
+        self._dynamic = [i for i, o in enumerate(self.obstacles)
+                         if o.moving or o.appear_s is not None or o.disappear_s is not None]
         self._pack = base
         self._active = np.zeros(len(self.obstacles), bool)
         self.optimizer = None
@@ -91,9 +95,11 @@ class Avoider:
         """Surrogates placed where the planner believes the obstacles are, and the active mask."""
         centers = self._static_pack.centers.copy()
         velocities = self._static_pack.velocities.copy()
-        known = np.zeros(len(self.obstacles), bool)
+        known = np.ones(len(self.obstacles), bool)
         estimates = []
-        for i, o in enumerate(self.obstacles):
+        for i in self._dynamic:
+            o = self.obstacles[i]
+            known[i] = False
             if not o.known_at(time_s):
                 continue
             if o.moving:
@@ -115,7 +121,7 @@ class Avoider:
     def plan(self, time_s: float, uav: UavState, target_tracker, target_position_m: np.ndarray,
              obstacle_trackers: Mapping, u: np.ndarray) -> AvoidancePlan:
         situation, active, estimates = self._situation(time_s, uav, obstacle_trackers)
-        coeffs = np.tile(self.default_coeffs, (len(self.obstacles), 1))
+        coeffs = self._default_table.copy()
         planned = np.zeros((0, 3))
         horizon = 0
         if self.optimizer is not None and active.any():
@@ -131,8 +137,9 @@ class Avoider:
             tpos, tvel = target_path(target_tracker.estimate_at(time_s), g.n_steps, g.dt)
             escape = g.check(uav.position_m, uav.course_rad, uav.climb_rad, Fluid.LGVF, tpos, tvel,
                              self._lgvf, situation, coeffs, active).turn
-        chosen = tuple(ObstacleCoefficients(self.names[i], float(coeffs[i, 0]), float(coeffs[i, 1]),
-                                            float(coeffs[i, 2])) for i in np.flatnonzero(active))
+        rows = coeffs.tolist()
+        names = self.names
+        chosen = tuple(ObstacleCoefficients(names[i], *rows[i]) for i in np.flatnonzero(active).tolist())
         return AvoidancePlan(ubar, chosen, planned, horizon, estimates, active, escape)
 
     def velocity_at(self, position: np.ndarray, target_p: np.ndarray, target_v: np.ndarray, dt_s: float,

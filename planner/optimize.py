@@ -302,13 +302,17 @@ class RecedingHorizonOptimizer:
 
         held = self._held
         if (held is not None and time_s - held.time_s < self.reoptimize_period_s - 1e-9
-                and np.array_equal(held.active, active)):
+                and active.tobytes() == held.active_key):
             # Re-plan only every reoptimize_period_s: between, the held choice is re-scored
             # against the defaults on the current situation and kept while not worse.
             opt_local = held.opt_local
-            X = np.stack([held.coefficients[idx][opt_local].ravel(), base_def[opt_local].ravel()])
-            costs, _ = self._run(X, held.r_opt, np.ascontiguousarray(base_def[held.keep]), state,
-                                 n_steps, tpos, tvel, sub.subset(held.keep))
+            if base_def.tobytes() == held.base_key:
+                X, base_keep = held.X, held.base_keep
+            else:
+                X = np.stack([held.coefficients[idx][opt_local].ravel(), base_def[opt_local].ravel()])
+                base_keep = np.ascontiguousarray(base_def[held.keep])
+            costs, _ = self._run(X, held.r_opt, base_keep, state, n_steps, tpos, tvel,
+                                 sub.subset(held.keep))
             held_cost, default_cost = float(costs[0]), float(costs[1])
             if held_cost <= default_cost + HYSTERESIS_ABS:
                 path = self._kernel.path0(n_steps)
@@ -381,7 +385,10 @@ class RecedingHorizonOptimizer:
         path = self._kernel.path0(n_steps)
         optimised = np.zeros(K, bool)
         optimised[idx[opt_local]] = True
-        self._held = _Held(float(time_s), active.copy(), out.copy(), opt_local, keep, r_opt)
+        self._held = _Held(float(time_s), active.tobytes(), out.copy(), opt_local, keep, r_opt,
+                           base_def.tobytes(),
+                           np.stack([out[idx][opt_local].ravel(), base_def[opt_local].ravel()]),
+                           np.ascontiguousarray(base_def[keep]))
         self.stats.full.append((evaluations, res.iterations))
         return OptimizerChoice(out, path, n_steps, optimised, float(costs[0]), default_cost,
                                evaluations, res.iterations)
@@ -408,11 +415,14 @@ class _Held:
     """The last optimised choice: when, for which active set, and which were optimised."""
 
     time_s: float
-    active: np.ndarray
+    active_key: bytes
     coefficients: np.ndarray
     opt_local: np.ndarray
     keep: np.ndarray
     r_opt: np.ndarray
+    base_key: bytes       # the defaults of the hold, and the two candidates re-scored on them
+    X: np.ndarray
+    base_keep: np.ndarray
 
 
 @dataclass(slots=True)
