@@ -213,6 +213,8 @@ class ReferenceKernel:
     """The optimiser's evaluator on the reference kernel (same interface as the batched one in
     flowtrack.planner.optimize)."""
 
+    one_call_pso = False  # the PSO runs in Python, one kernel call per batch
+
     def __init__(self, opt):
         self.opt = opt
         self._cache: dict[int, _Buffers] = {}
@@ -247,8 +249,8 @@ class ReferenceKernel:
         avoid_best = {"v": np.inf}
 
         def batch(X):
-            costs, avoid = self.run(np.ascontiguousarray(X), opt_idx, base, state, n_steps, tpos,
-                                    tvel, packed)
+            costs, avoid = self.opt._run(np.ascontiguousarray(X), opt_idx, base, state, n_steps,
+                                         tpos, tvel, packed)
             avoid_best["v"] = float(avoid[int(np.argmin(costs))])
             return costs
 

@@ -228,6 +228,9 @@ class RecedingHorizonOptimizer:
                   n_steps, tpos, tvel, sub: PackedObstacles) -> PsoResult:
         """The PSO over the rollout cost (flowtrack.planner.pso.pso_minimize; on the batched
         kernel the whole swarm runs in one call, flowtrack.planner.pso_kernel)."""
+        if not self._kernel.one_call_pso:  # the reference times each batch itself (_run)
+            return self._kernel.minimize(lower, upper, periodic, n_iterations, rng, seeds,
+                                         opt_idx, base, state, n_steps, tpos, tvel, sub)
         t0 = time.perf_counter()
         res = self._kernel.minimize(lower, upper, periodic, n_iterations, rng, seeds, opt_idx,
                                     base, state, n_steps, tpos, tvel, sub)

@@ -160,6 +160,8 @@ class BatchedKernel:
     count K (every array keeps one numba type).  ``state`` = (x, y, z, course, climb) (5,);
     ``sub`` a :class:`~flowtrack.planner.packed.PackedObstacles`."""
 
+    one_call_pso = True  # minimize() is one kernel call (timed as a whole by the optimiser)
+
     def __init__(self, opt):
         self.opt = opt
         self._cache: dict[int, PackedBuffers] = {}

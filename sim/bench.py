@@ -5,13 +5,15 @@ Speed targets are shown here, never asserted as wall-clock bounds inside tests. 
 - ``planner_ms_mean``, ``planner_ms_p99``, ``planner_ms_max``: planner cycle time with
   optimisation on, point-mass, the cluttered scenario (``scenarios/obstacle-field.toml``);
 - ``point_mass_rtf``: simulated seconds per wall second of that scenario, point-mass;
-- ``ifds_ns_per_obstacle_eval``: seconds inside the optimiser's batched rollout kernel over
-  its obstacle evaluations (particles × steps × obstacles), amortised (LGVF, vehicle step,
-  costs and the call itself included), on that run; ``optimizer_evals_per_full_opt`` and
+- ``ifds_ns_per_obstacle_eval``: seconds inside the optimiser's kernels (the batched rollouts,
+  and the PSO, which is one kernel call) over their obstacle evaluations (particles × steps ×
+  obstacles), amortised (LGVF, vehicle step, costs, the PSO's particle updates and the calls
+  themselves included), on that run; ``optimizer_evals_per_full_opt`` and
   ``pso_iterations_median``: the median rollouts and PSO iterations of a full optimisation
   (a cycle that ran the PSO); the same three with ``_reference``: the same scenario flown again
   in the same process with the optimiser on the kernel it had before
-  (flowtrack.planner._reference), and ``ifds_speedup_over_reference`` their ratio;
+  (flowtrack.planner._reference, one call per batch, the PSO in Python: only the batch calls
+  are timed), and ``ifds_speedup_over_reference`` their ratio;
 - ``jsbsim_bare_steps_per_s``: the demo's aircraft stepped with no autopilot or planner;
 - ``closed_loop_rtf_6dof``: the demo in 6-DOF, no recording;
 - ``closed_loop_share_of_bare``: closed-loop FDM steps per second (the aircraft flying under
