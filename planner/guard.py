@@ -47,7 +47,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from flowtrack.planner.ifds_fast import gamma_normal_at, modulate_point, obstacle_at, obstacle_set
+from flowtrack.planner.ifds_fast import log_gamma_at, modulate_point, obstacle_at, obstacle_set
 from flowtrack.planner.packed import PackedObstacles, unpack_obstacles
 from flowtrack.planner.lgvf import lgvf_kernel
 from flowtrack.planner.rollout import vehicle_step
@@ -79,8 +79,8 @@ def _margin(x, y, z, centers, obs):
     for i in range(centers.shape[0]):
         if not obs.active[i]:
             continue
-        lg = gamma_normal_at(x, y, z, obstacle_at(obs, i, centers[i, 0], centers[i, 1],
-                                                  centers[i, 2]))[0]
+        lg = log_gamma_at(x, y, z, obstacle_at(obs, i, centers[i, 0], centers[i, 1],
+                                               centers[i, 2]))
         e = 2.0 * max(exps[i, 0], max(exps[i, 1], exps[i, 2]))
         v = lg / e * min(axes[i, 0], min(axes[i, 1], axes[i, 2]))
         if v < m:

@@ -145,6 +145,39 @@ def gamma_normal_lazy(x, y, z, ob):
 
 
 @njit(cache=True)
+def log_gamma_at(x, y, z, ob):
+    """log Γ of :func:`gamma_normal_at` (the same bits) without forming the normal where the
+    product path holds (the turn guard's margin needs only log Γ)."""
+    dx = x - ob.cx
+    dy = y - ob.cy
+    cyw = ob.cos_yaw
+    syw = ob.sin_yaw
+    d0 = cyw * dx + syw * dy
+    d1 = -syw * dx + cyw * dy
+    d2 = z - ob.cz
+    n0 = ob.n0
+    n1 = ob.n1
+    n2 = ob.n2
+    if n0 > 0 and n1 > 0 and n2 > 0:
+        ad0 = abs(d0)
+        ad1 = abs(d1)
+        ad2 = abs(d2)
+        t0 = _ipow(ad0 / ob.a0, n0)
+        t1 = _ipow(ad1 / ob.a1, n1)
+        t2 = _ipow(ad2 / ob.a2, n2)
+        g = t0 + t1 + t2
+        if g > 0.0 and g <= GAMMA_CLIP:
+            # The same validity test as gamma_normal_lazy (a finite, non-zero gradient).
+            g0 = n0 * t0 / ad0 if ad0 > 0.0 else 0.0
+            g1 = n1 * t1 / ad1 if ad1 > 0.0 else 0.0
+            g2 = n2 * t2 / ad2 if ad2 > 0.0 else 0.0
+            norm = math.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
+            if norm > 0.0 and norm < math.inf:
+                return math.log(g)
+    return _gamma_normal_body(d0, d1, d2, ob.a0, ob.a1, ob.a2, ob.e0, ob.e1, ob.e2, cyw, syw)[0]
+
+
+@njit(cache=True)
 def modulated_one_at(x, y, z, ux, uy, uz, tx, ty, tz, ob, rho0, sigma0, ct, st):
     """ū_i of the surrogate ``ob`` (:class:`ObstacleAt`) for the UAV at (x, y, z) with original
     fluid (ux, uy, uz) and target at (tx, ty, tz); ct, st = cos θ, sin θ.  Returns (Γ_i, ū_i)

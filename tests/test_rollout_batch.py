@@ -131,3 +131,20 @@ def test_powers_beyond_the_product_range_take_the_log_path():
     g_ref, n_ref = ifds.gamma_normal(p, np.zeros(3), np.full(3, 10.0), np.full(3, 20.0), 0.0)
     assert g == g_ref and math.isfinite(lg)
     np.testing.assert_allclose(n, n_ref, rtol=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_log_gamma_alone_and_the_lazy_form_give_the_same_bits(seed):
+    """log_gamma_at and gamma_normal_lazy (planner/ifds_fast.py) skip work, not precision."""
+    from flowtrack.planner.ifds_fast import gamma_normal_lazy, log_gamma_at
+
+    rng = np.random.default_rng(seed)
+    obs = obstacle_set(*_random_obstacles(rng, 6))
+    for i in range(6):
+        ob = obstacle_at(obs, i, *obs.centers[i])
+        for p in rng.normal(0.0, 1.5, (40, 3)) * obs.axes[i] + obs.centers[i]:
+            full = gamma_normal_at(*p, ob)
+            lazy = gamma_normal_lazy(*p, ob)
+            assert log_gamma_at(*p, ob) == full[0]
+            assert lazy[1:] == full[1:]
+            assert (math.log(lazy[1]) if math.isnan(lazy[0]) else lazy[0]) == full[0]
