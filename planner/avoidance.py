@@ -112,7 +112,8 @@ class Avoider:
                 estimates.append((o.name, est.position_m))
             known[i] = True
         p = np.asarray(uav.position_m)
-        distance = np.linalg.norm(centers - p[None, :], axis=1) - self._extent_m
+        d = centers - p[None, :]
+        distance = np.sqrt((d * d).sum(axis=1)) - self._extent_m  # np.linalg.norm's own sum
         active = known & (distance <= self.config.sensing_range_m)
         situation = ObstaclePack(centers, self._static_pack.axes, self._static_pack.exps,
                                  self._static_pack.yaw, velocities)
