@@ -86,6 +86,7 @@ from flowtrack.planner.rollout import (
     altitude_cost,
     avoidance_cost,
     smoothness_cost,
+    _target_rows,
     target_path,
     tracking_cost,
     vehicle_step,
@@ -258,6 +259,11 @@ class RecedingHorizonOptimizer:
         upper = np.array([RHO0_BOUNDS[1], SIGMA0_BOUNDS[1], THETA_BOUNDS[1]])
         self._minimize(lower, upper, np.array([False, False, True]), 2, np.random.default_rng(0),
                        X[:1], one, base, state, n, tpos, tvel, sub)
+        # The per-cycle helpers too (target rows, horizon rule): the first active cycle may come
+        # long after the start.
+        _target_rows(0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.1, self.dt, tpos, tvel)
+        _nearest_horizon(state[:3], np.zeros(3), sub.centers, sub.axes, sub.vel, 1, self.dt,
+                         self.V0, 1, 2, 1.0)
 
     def _obstacles(self, situation, idx: np.ndarray) -> PackedObstacles:
         """The active obstacles ``idx`` at their current centres and velocities; the static
