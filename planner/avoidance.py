@@ -26,7 +26,7 @@ from flowtrack.planner.guard import TurnGuard
 from flowtrack.planner.ifds import modulated_velocity
 from flowtrack.planner.lgvf import orbit_sign_of
 from flowtrack.planner.rollout import target_path
-from flowtrack.planner.surrogate import ObstaclePack, pack, surrogate_from_geometry
+from flowtrack.planner.surrogate import ObstaclePack, cached_surrogate, pack
 from flowtrack.planner.types import (
     EscapeTurn,
     Fluid,
@@ -63,13 +63,17 @@ class Avoider:
         self.limits = limits
         self.obstacles = tuple(obstacles)
         self.names = tuple(o.name for o in self.obstacles)
-        self.surrogates = [surrogate_from_geometry(o.geometry, config.safety_margin_m) for o in self.obstacles]
+        self.surrogates = [cached_surrogate(o.geometry, config.safety_margin_m) for o in self.obstacles]
         base = pack(self.surrogates)
         self._static_pack = base
         # Size of each surrogate, to measure range to its surface rather than to its centre.
         self._extent_m = np.max(base.axes, axis=1)
         self.default_coeffs = np.array([config.rho0, config.sigma0, config.theta_rad])
         self.coeffs = np.tile(self.default_coeffs, (len(self.obstacles), 1))
+        self._default_table = self.coeffs.copy()  # copied per cycle, never handed out
+        # Obstacles whose knowledge changes in time (moving, pop-ups): the rest are always known.
+        self._dynamic = [i for i, o in enumerate(self.obstacles)
+                         if o.moving or o.appear_s is not None or o.disappear_s is not None]
         self._pack = base
         self._active = np.zeros(len(self.obstacles), bool)
         self.optimizer = None
@@ -91,9 +95,11 @@ class Avoider:
         """Surrogates placed where the planner believes the obstacles are, and the active mask."""
         centers = self._static_pack.centers.copy()
         velocities = self._static_pack.velocities.copy()
-        known = np.zeros(len(self.obstacles), bool)
+        known = np.ones(len(self.obstacles), bool)
         estimates = []
-        for i, o in enumerate(self.obstacles):
+        for i in self._dynamic:
+            o = self.obstacles[i]
+            known[i] = False
             if not o.known_at(time_s):
                 continue
             if o.moving:
@@ -106,7 +112,8 @@ class Avoider:
                 estimates.append((o.name, est.position_m))
             known[i] = True
         p = np.asarray(uav.position_m)
-        distance = np.linalg.norm(centers - p[None, :], axis=1) - self._extent_m
+        d = centers - p[None, :]
+        distance = np.sqrt((d * d).sum(axis=1)) - self._extent_m  # np.linalg.norm's own sum
         active = known & (distance <= self.config.sensing_range_m)
         situation = ObstaclePack(centers, self._static_pack.axes, self._static_pack.exps,
                                  self._static_pack.yaw, velocities)
@@ -115,7 +122,7 @@ class Avoider:
     def plan(self, time_s: float, uav: UavState, target_tracker, target_position_m: np.ndarray,
              obstacle_trackers: Mapping, u: np.ndarray) -> AvoidancePlan:
         situation, active, estimates = self._situation(time_s, uav, obstacle_trackers)
-        coeffs = np.tile(self.default_coeffs, (len(self.obstacles), 1))
+        coeffs = self._default_table.copy()
         planned = np.zeros((0, 3))
         horizon = 0
         if self.optimizer is not None and active.any():
@@ -131,8 +138,9 @@ class Avoider:
             tpos, tvel = target_path(target_tracker.estimate_at(time_s), g.n_steps, g.dt)
             escape = g.check(uav.position_m, uav.course_rad, uav.climb_rad, Fluid.LGVF, tpos, tvel,
                              self._lgvf, situation, coeffs, active).turn
-        chosen = tuple(ObstacleCoefficients(self.names[i], float(coeffs[i, 0]), float(coeffs[i, 1]),
-                                            float(coeffs[i, 2])) for i in np.flatnonzero(active))
+        rows = coeffs.tolist()
+        names = self.names
+        chosen = tuple(ObstacleCoefficients(names[i], *rows[i]) for i in np.flatnonzero(active).tolist())
         return AvoidancePlan(ubar, chosen, planned, horizon, estimates, active, escape)
 
     def velocity_at(self, position: np.ndarray, target_p: np.ndarray, target_v: np.ndarray, dt_s: float,

@@ -50,58 +50,54 @@ report and docs):
   Last cycle's optimum is a particle; it is kept unless the new best is lower by
   HYSTERESIS_REL (relative) + HYSTERESIS_ABS, and only while it is not worse than the default.
 * **Never worse than the defaults on the rollout cost**: the default set is always a particle.
-* **Real-time budget.**  One obstacle evaluation cost ≈ 1 µs in the one-particle-at-a-time
-  kernel (about 20 log/exp per call; flowtrack.planner._reference) and about half that
-  amortised in the batched one (``flowtrack bench``), so the nominal 16 × 12 × 30 × K rollouts would cost tens of ms.  Three
-  cuts keep the whole planner cycle at a mean ≈ 1.7 ms CPU on obstacle-field: (i) a full PSO
-  only every ``reoptimize_period_s`` (default one horizon step, 0.5 s) or when the active set
-  changes; between, the held choice and the defaults are re-scored (2 rollouts) on the new
-  situation and the held one is kept only while not worse; (ii) PSO rollouts carry only the
-  obstacles that bend the default/warm rollout by ≥ RELEVANCE_EPS; (iii) the PSO iterations
-  are capped by WORK_BUDGET work units (deterministic, never wall-clock) and stop early once
-  J_avoid = 0 and the best cost stalls.  ``prange`` over the 16 particles measured slower on
-  2 cores than the serial loop (thread hand-off per batch), so the batch kernel is serial.
+* **Real-time budget.**  The nominal 16 × 12 × 30 × K rollouts would cost tens of ms.  Three
+  cuts keep the cycle short (numbers: ``flowtrack bench``, docs/method.md §6.6): (i) a full
+  PSO only every ``reoptimize_period_s`` (default one horizon step, 0.5 s) or when the active
+  set changes; between, the held choice and the defaults are re-scored (2 rollouts) and the
+  held one is kept only while not worse; (ii) PSO rollouts carry only the obstacles that bend
+  the default/warm rollout by ≥ RELEVANCE_EPS; (iii) the PSO iterations are capped by
+  WORK_BUDGET work units (deterministic, never wall-clock) and stop early once J_avoid = 0 and
+  the best cost stalls.  The whole PSO is one kernel call (flowtrack.planner.pso_kernel);
+  ``prange`` over the particles measured slower on 2 cores than the serial loop.
 * **Determinism**: the PSO's Generator is ``default_rng([seed, round(time_s·1000)])``: the same
   inputs at the same time give the same choice, with no global RNG state.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from flowtrack.planner.horizon import AVOID_SHELL_M, _nearest_horizon, horizon_steps
 from flowtrack.planner.lgvf import orbit_sign_of
 from flowtrack.planner.pso import (  # noqa: F401  (re-exported: the optimiser's constants in one place)
     EARLY_STOP_PATIENCE, EARLY_STOP_TOL, PSO_C1, PSO_C2, PSO_INERTIA, PSO_VMAX_FRACTION, PsoResult, pso_minimize,
 )
 from flowtrack.planner.ifds_fast import obstacle_set
+from flowtrack.planner.packed import PackedObstacles
 from flowtrack.planner.rollout import (
     ALTITUDE_MARGIN_M,
     COLLISION_PENALTY,
     STALL_SPEED_FRACTION,
     altitude_cost,
     avoidance_cost,
-    evaluate_batch,
-    rollout_buffers,
     smoothness_cost,
+    _target_rows,
     target_path,
     tracking_cost,
     vehicle_step,
 )
-from flowtrack.planner.types import CostWeights, LgvfParams, ObstacleSet, PlannerConfig, StepLimits, UavLimits, UavState
+from flowtrack.planner.types import CostWeights, LgvfParams, PlannerConfig, StepLimits, UavLimits, UavState
 
 __all__ = [
     "COLLISION_PENALTY", "AVOID_SHELL_M", "RHO0_BOUNDS", "SIGMA0_BOUNDS", "THETA_BOUNDS",
     "OptimizerChoice", "PsoResult", "RecedingHorizonOptimizer", "altitude_cost", "avoidance_cost",
     "gamma_safe_of", "horizon_steps", "pso_minimize", "smoothness_cost", "tracking_cost",
 ]
-
-AVOID_SHELL_M = 35.0
-"""δ: depth of the penalised shell outside each surrogate (m).  The surrogate already carries
-the safety margin, so this is clearance wanted *beyond* it (see Γ_safe in the docstring)."""
 
 RHO0_BOUNDS = (0.1, 3.0)
 SIGMA0_BOUNDS = (0.05, 3.0)
@@ -125,48 +121,6 @@ itself (LGVF, limits, costs): bounds the PSO iterations so the slowest cycle sta
 15 ms budget (measured ≈ 1–1.5 µs per unit on the 2-core machine)."""
 
 MIN_PSO_ITERATIONS = 2
-
-
-# --------------------------------------------------------------------------------------
-# Horizon rule (docs/method.md §6.3)
-# --------------------------------------------------------------------------------------
-def horizon_steps(position_m: np.ndarray, velocity_mps: np.ndarray, centers_m: np.ndarray,
-                  velocities_mps: np.ndarray, extents_m: np.ndarray, dt_s: float, speed_mps: float,
-                  n_min: int, n_max: int, gap_m: float = AVOID_SHELL_M,
-                  moving_speed_mps: float = 0.5) -> int:
-    """N_k = clip(max_i N_i, N_min, N_max) over the given obstacles.
-
-    Static obstacle: N_i = ceil((‖P − P_i‖ + R*_i + δ) / (V0 Δt)), far enough to get past it.
-    Moving (‖v_i‖ > ``moving_speed_mps``) and closing: the time to get past the closest
-    approach, N_i = ceil((t_cpa + (R*_i + δ)/‖v_rel‖) / Δt), t_cpa = −p_rel·v_rel/‖v_rel‖²;
-    a moving obstacle that is opening uses the static rule.
-
-    Parameters
-    ----------
-    position_m, velocity_mps : (3,) UAV position (m) and velocity (m/s), ENU.
-    centers_m, velocities_mps : (K, 3) obstacle centres (m) and velocities (m/s), ENU.
-    extents_m : (K,) R*_i, the obstacle's largest horizontal semi-axis (m).
-    Returns 0 when K = 0 (nothing to plan for).
-    """
-    centers_m = np.asarray(centers_m, float).reshape(-1, 3)
-    if centers_m.shape[0] == 0:
-        return 0
-    px, py, pz = (float(x) for x in position_m)
-    vx, vy, vz = (float(x) for x in velocity_mps)
-    best = 0
-    for c, vi, R in zip(centers_m.tolist(), np.asarray(velocities_mps, float).reshape(-1, 3).tolist(),
-                        np.asarray(extents_m, float).ravel().tolist()):
-        rx, ry, rz = px - c[0], py - c[1], pz - c[2]
-        n_i = math.ceil((math.sqrt(rx * rx + ry * ry + rz * rz) + R + gap_m) / (speed_mps * dt_s))
-        if math.sqrt(vi[0] ** 2 + vi[1] ** 2 + vi[2] ** 2) > moving_speed_mps:
-            wx, wy, wz = vx - vi[0], vy - vi[1], vz - vi[2]
-            vv = wx * wx + wy * wy + wz * wz
-            if vv > 1e-12:
-                t_cpa = -(rx * wx + ry * wy + rz * wz) / vv
-                if t_cpa > 0.0:
-                    n_i = math.ceil((t_cpa + (R + gap_m) / math.sqrt(vv)) / dt_s)
-        best = max(best, n_i)
-    return int(min(max(best, n_min), n_max))
 
 
 def gamma_safe_of(axes: np.ndarray, exps: np.ndarray, shell_m: float = AVOID_SHELL_M) -> np.ndarray:
@@ -242,12 +196,14 @@ class RecedingHorizonOptimizer:
         self._last = None  # (K, 3) last chosen coefficients, per obstacle index
         self._held: _Held | None = None
         self._static_key = None
-        self._static: ObstacleSet | None = None
+        self._static: PackedObstacles | None = None
         self.reoptimize_period_s = float(reoptimize_period_s if reoptimize_period_s is not None
                                          else config.horizon_step_s)
         self.work_budget = int(work_budget)
         if kernel == "batched":
-            self._kernel = _BatchedKernel(self)
+            from flowtrack.planner.pso_kernel import BatchedKernel
+
+            self._kernel = BatchedKernel(self)
         elif kernel == "reference":
             from flowtrack.planner._reference import ReferenceKernel
 
@@ -258,42 +214,70 @@ class RecedingHorizonOptimizer:
         self._warm_up()
         self.stats = KernelStats()
 
-    def _run(self, X, opt_idx, base, state, n_steps, tpos, tvel, sub: ObstacleSet):
+    def _run(self, X, opt_idx, base, state, n_steps, tpos, tvel, sub: PackedObstacles):
         """Evaluate candidates X (P', D) with P' ≤ n_particles; returns (costs, avoid) views.
-        The chosen kernel keeps particle 0's path and influence (``_kernel.path0``/``infl0``)."""
+        The chosen kernel keeps particle 0's path and influence (``_kernel.path0``/``infl0``).
+        ``state`` (5,) = (x, y, z, course, climb) of the UAV now."""
         t0 = time.perf_counter()
         out = self._kernel.run(X, opt_idx, base, state, n_steps, tpos, tvel, sub)
         st = self.stats
         st.kernel_s += time.perf_counter() - t0
-        st.obstacle_evals += X.shape[0] * n_steps * sub.centers.shape[0]
+        st.obstacle_evals += X.shape[0] * n_steps * sub.size
         return out
+
+    def _minimize(self, lower, upper, periodic, n_iterations, rng, seeds, opt_idx, base, state,
+                  n_steps, tpos, tvel, sub: PackedObstacles) -> PsoResult:
+        """The PSO over the rollout cost (flowtrack.planner.pso.pso_minimize; on the batched
+        kernel the whole swarm runs in one call, flowtrack.planner.pso_kernel)."""
+        if not self._kernel.one_call_pso:  # the reference times each batch itself (_run)
+            return self._kernel.minimize(lower, upper, periodic, n_iterations, rng, seeds,
+                                         opt_idx, base, state, n_steps, tpos, tvel, sub)
+        t0 = time.perf_counter()
+        res = self._kernel.minimize(lower, upper, periodic, n_iterations, rng, seeds, opt_idx,
+                                    base, state, n_steps, tpos, tvel, sub)
+        st = self.stats
+        st.kernel_s += time.perf_counter() - t0
+        st.obstacle_evals += res.evaluations * n_steps * sub.size
+        return res
 
     def _warm_up(self) -> None:
         """Compile (or load from numba's cache) every kernel so no cycle pays for it."""
         axes = np.array([[40.0, 40.0, 150.0]])
-        sub = obstacle_set(np.array([[200.0, 0.0, 0.0]]), axes, np.ones((1, 3)), np.zeros(1),
-                           np.zeros((1, 3)), gamma_safe_of(axes, np.ones((1, 3))))
+        sub = PackedObstacles.of(obstacle_set(np.array([[200.0, 0.0, 0.0]]), axes, np.ones((1, 3)),
+                                              np.zeros(1), np.zeros((1, 3)),
+                                              gamma_safe_of(axes, np.ones((1, 3)))))
         n = 3
         tpos = np.zeros((n + 1, 3))
         tvel = np.zeros((n + 1, 3))
         base = np.array([[1.0, 1.0, 0.0]])
         X = np.tile(base.ravel(), (2, 1))
-        self._run(X, np.array([0], np.int64), base, (np.array([0.0, -150.0, 100.0]), 0.0, 0.0), n,
-                  tpos, tvel, sub)
-        self._run(X[:, :0], np.zeros(0, np.int64), base, (np.array([0.0, -150.0, 100.0]), 0.0, 0.0),
-                  n, tpos, tvel, sub)
+        state = np.array([0.0, -150.0, 100.0, 0.0, 0.0])
+        one = np.array([0], np.int64)
+        self._run(X, one, base, state, n, tpos, tvel, sub)
+        self._run(X[:, :0], np.zeros(0, np.int64), base, state, n, tpos, tvel, sub)
+        lower = np.array([RHO0_BOUNDS[0], SIGMA0_BOUNDS[0], THETA_BOUNDS[0]])
+        upper = np.array([RHO0_BOUNDS[1], SIGMA0_BOUNDS[1], THETA_BOUNDS[1]])
+        self._minimize(lower, upper, np.array([False, False, True]), 2, np.random.default_rng(0),
+                       X[:1], one, base, state, n, tpos, tvel, sub)
+        # The per-cycle helpers too (target rows, horizon rule): the first active cycle may come
+        # long after the start.
+        _target_rows(0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.1, self.dt, tpos, tvel)
+        _nearest_horizon(state[:3], np.zeros(3), sub.centers, sub.axes, sub.vel, 1, self.dt,
+                         self.V0, 1, 2, 1.0)
 
-    def _obstacles(self, situation, idx: np.ndarray) -> ObstacleSet:
-        """The ObstacleSet of the active obstacles ``idx``; the static parts (axes, exponents,
-        yaw and what follows from them) are built once per obstacle pack."""
+    def _obstacles(self, situation, idx: np.ndarray) -> PackedObstacles:
+        """The active obstacles ``idx`` at their current centres and velocities; the static
+        parts (axes, exponents, yaw and what follows from them) are built once per pack."""
         if self._static_key is not situation.axes:
             gs = gamma_safe_of(situation.axes, situation.exps, self.config.avoid_shell_m)
-            self._static = obstacle_set(situation.centers, situation.axes, situation.exps,
-                                        situation.yaw, situation.velocities, gs)
+            self._static = PackedObstacles.of(obstacle_set(
+                situation.centers, situation.axes, situation.exps, situation.yaw,
+                situation.velocities, gs))
             self._static_key = situation.axes
-        full = self._static._replace(centers=np.ascontiguousarray(situation.centers, float),
-                                     vel=np.ascontiguousarray(situation.velocities, float))
-        return _subset(full, idx)
+        sub = self._static.subset(idx)
+        sub.vecs[0] = situation.centers[idx]
+        sub.vecs[3] = situation.velocities[idx]
+        return sub
 
     # -- one cycle -----------------------------------------------------------------------
     def choose(self, time_s: float, uav: UavState, target_tracker, situation, active: np.ndarray,
@@ -322,18 +306,22 @@ class RecedingHorizonOptimizer:
         sub = self._obstacles(situation, idx)
         n_steps = self._horizon(p0, uav, sub)
         tpos, tvel = target_path(target_tracker.estimate_at(time_s), n_steps, self.dt)
-        state = (p0, float(uav.course_rad), float(uav.climb_rad))
+        state = np.array([p0[0], p0[1], p0[2], uav.course_rad, uav.climb_rad], float)
         base_def = np.ascontiguousarray(coeffs[idx])
 
         held = self._held
         if (held is not None and time_s - held.time_s < self.reoptimize_period_s - 1e-9
-                and np.array_equal(held.active, active)):
+                and active.tobytes() == held.active_key):
             # Re-plan only every reoptimize_period_s: between, the held choice is re-scored
             # against the defaults on the current situation and kept while not worse.
             opt_local = held.opt_local
-            X = np.stack([held.coefficients[idx][opt_local].ravel(), base_def[opt_local].ravel()])
-            costs, _ = self._run(X, held.r_opt, np.ascontiguousarray(base_def[held.keep]), state,
-                                 n_steps, tpos, tvel, _subset(sub, held.keep))
+            if base_def.tobytes() == held.base_key:
+                X, base_keep = held.X, held.base_keep
+            else:
+                X = np.stack([held.coefficients[idx][opt_local].ravel(), base_def[opt_local].ravel()])
+                base_keep = np.ascontiguousarray(base_def[held.keep])
+            costs, _ = self._run(X, held.r_opt, base_keep, state, n_steps, tpos, tvel,
+                                 sub.subset(held.keep))
             held_cost, default_cost = float(costs[0]), float(costs[1])
             if held_cost <= default_cost + HYSTERESIS_ABS:
                 path = self._kernel.path0(n_steps)
@@ -363,30 +351,20 @@ class RecedingHorizonOptimizer:
                                    default_cost, evaluations, 0)
 
         # PSO rollouts carry only the obstacles that bend the flow at all (cost ∝ obstacles).
-        keep = np.flatnonzero(influence >= RELEVANCE_EPS)
-        keep = np.union1d(keep, opt_local)
-        rsub = _subset(sub, keep)
+        relevant = influence >= RELEVANCE_EPS
+        relevant[opt_local] = True
+        keep = np.flatnonzero(relevant)
+        rsub = sub.subset(keep)
         r_opt = np.searchsorted(keep, opt_local).astype(np.int64)
         r_base = np.ascontiguousarray(base_def[keep])
-        lower = np.tile([RHO0_BOUNDS[0], SIGMA0_BOUNDS[0], THETA_BOUNDS[0]], opt_local.size)
-        upper = np.tile([RHO0_BOUNDS[1], SIGMA0_BOUNDS[1], THETA_BOUNDS[1]], opt_local.size)
-        periodic = np.tile([False, False, True], opt_local.size)
+        lower, upper, periodic = _bounds(opt_local.size)
         x_warm = base_warm[opt_local].ravel()
         x_def = base_def[opt_local].ravel()
         per_iteration = self.n_particles * max(n_steps, 1) * (keep.size + 1)
         iterations = int(min(c.pso_iterations, max(MIN_PSO_ITERATIONS, self.work_budget // per_iteration)))
         rng = np.random.default_rng([self.seed, int(round(time_s * 1000.0))])
-        avoid_best = {"v": np.inf}
-
-        def batch(X):
-            costs, avoid = self._run(np.ascontiguousarray(X), r_opt, r_base, state, n_steps,
-                                     tpos, tvel, rsub)
-            avoid_best["v"] = float(avoid[int(np.argmin(costs))])
-            return costs
-
-        res = pso_minimize(batch, lower, upper, periodic, self.n_particles, iterations, rng,
-                           seeds=np.stack([x_warm, x_def]),
-                           can_stop=lambda k: avoid_best["v"] == 0.0)
+        res = self._minimize(lower, upper, periodic, iterations, rng, np.stack([x_warm, x_def]),
+                             r_opt, r_base, state, n_steps, tpos, tvel, rsub)
         evaluations += res.evaluations
         warm_cost, def_cost_pso = float(res.seed_costs[0]), float(res.seed_costs[1])
         x = res.x
@@ -416,20 +394,29 @@ class RecedingHorizonOptimizer:
         path = self._kernel.path0(n_steps)
         optimised = np.zeros(K, bool)
         optimised[idx[opt_local]] = True
-        self._held = _Held(float(time_s), active.copy(), out.copy(), opt_local, keep, r_opt)
+        self._held = _Held(float(time_s), active.tobytes(), out.copy(), opt_local, keep, r_opt,
+                           base_def.tobytes(),
+                           np.stack([out[idx][opt_local].ravel(), base_def[opt_local].ravel()]),
+                           np.ascontiguousarray(base_def[keep]))
         self.stats.full.append((evaluations, res.iterations))
         return OptimizerChoice(out, path, n_steps, optimised, float(costs[0]), default_cost,
                                evaluations, res.iterations)
 
-    def _horizon(self, p0: np.ndarray, uav: UavState, sub: ObstacleSet) -> int:
+    def _horizon(self, p0: np.ndarray, uav: UavState, sub: PackedObstacles) -> int:
         """N_k from the nearest ``max_active_obstacles`` (by distance to their extent)."""
         c = self.config
-        extent = np.max(sub.axes[:, :2], axis=1)
-        dist = np.linalg.norm(sub.centers - p0[None, :], axis=1) - extent
-        near = np.argsort(dist, kind="stable")[: c.max_active_obstacles]
-        return horizon_steps(p0, np.asarray(uav.velocity_mps, float), sub.centers[near],
-                             sub.vel[near], extent[near], self.dt, self.V0,
-                             c.horizon_min_steps, c.horizon_max_steps, c.avoid_shell_m)
+        return int(_nearest_horizon(p0, np.asarray(uav.velocity_mps, float), sub.centers, sub.axes,
+                                    sub.vel, int(c.max_active_obstacles), self.dt, self.V0,
+                                    int(c.horizon_min_steps), int(c.horizon_max_steps),
+                                    float(c.avoid_shell_m)))
+
+
+@functools.cache
+def _bounds(m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """PSO bounds and periodic flags of m optimised obstacles (shared: never written)."""
+    return (np.tile([RHO0_BOUNDS[0], SIGMA0_BOUNDS[0], THETA_BOUNDS[0]], m),
+            np.tile([RHO0_BOUNDS[1], SIGMA0_BOUNDS[1], THETA_BOUNDS[1]], m),
+            np.tile([False, False, True], m))
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -437,41 +424,14 @@ class _Held:
     """The last optimised choice: when, for which active set, and which were optimised."""
 
     time_s: float
-    active: np.ndarray
+    active_key: bytes
     coefficients: np.ndarray
     opt_local: np.ndarray
     keep: np.ndarray
     r_opt: np.ndarray
-
-
-class _BatchedKernel:
-    """The batched rollout (flowtrack.planner.rollout.evaluate_batch) with its buffers, one set
-    per obstacle count K (every array keeps one numba type)."""
-
-    def __init__(self, opt: "RecedingHorizonOptimizer"):
-        self.opt = opt
-        self._cache: dict[int, object] = {}
-        self._last = None
-
-    def run(self, X, opt_idx, base, state, n_steps, tpos, tvel, sub: ObstacleSet):
-        K = sub.centers.shape[0]
-        b = self._cache.get(K)
-        if b is None:
-            opt = self.opt
-            b = rollout_buffers(opt.n_particles, int(opt.config.horizon_max_steps) + 1, K)
-            self._cache[K] = b
-        self._last = b
-        o = self.opt
-        evaluate_batch(X, opt_idx, base, state[0], state[1], state[2], n_steps, tpos, tvel,
-                       o.step_limits, o.lgvf, o.weights, sub, b)
-        P = X.shape[0]
-        return b.costs[:P], b.avoid[:P]
-
-    def path0(self, n_steps: int) -> np.ndarray:
-        return self._last.path[0, : n_steps + 1].copy()
-
-    def infl0(self) -> np.ndarray:
-        return self._last.infl[0].copy()
+    base_key: bytes       # the defaults of the hold, and the two candidates re-scored on them
+    X: np.ndarray
+    base_keep: np.ndarray
 
 
 @dataclass(slots=True)
@@ -483,8 +443,3 @@ class KernelStats:
     kernel_s: float = 0.0
     obstacle_evals: int = 0
     full: list = field(default_factory=list)
-
-
-def _subset(obs: ObstacleSet, idx: np.ndarray) -> ObstacleSet:
-    """The obstacles ``idx`` of ``obs`` as contiguous arrays (the kernels loop over all rows)."""
-    return ObstacleSet(*(np.ascontiguousarray(a[idx]) for a in obs))

@@ -14,7 +14,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from flowtrack.planner.ifds_fast import gamma_normal_at, modulated_one_at, obstacle_at
+from flowtrack.planner.ifds_fast import gamma_normal_lazy, modulated_one_at, obstacle_at
 from flowtrack.planner.lgvf import lgvf_kernel
 
 COLLISION_PENALTY = 1e3
@@ -26,6 +26,16 @@ so a penalty only at the limit itself would never fire (docs/method.md §6.5).""
 
 STALL_SPEED_FRACTION = 1e-3
 """‖ū‖ below this × V0 keeps the previous direction in the rollout (as flowtrack.planner.planner)."""
+
+
+@njit(cache=True)
+def wrap_angle(a):
+    """(a + π) mod 2π − π (Python's float modulo), bit for bit, without the fmod call when a
+    is already in [−π, π): fmod of a value below its divisor is that value."""
+    y = a + math.pi
+    if y >= 0.0 and y < 2.0 * math.pi:
+        return y - math.pi
+    return y % (2.0 * math.pi) - math.pi
 
 
 # --------------------------------------------------------------------------------------
@@ -122,10 +132,10 @@ def vehicle_step(x, y, z, psi, gmm, bx, by, bz, turn, lim):
     if turn != 0.0:
         dpsi = turn * dpsi_max
     else:
-        dpsi = (psi_d - psi + math.pi) % (2.0 * math.pi) - math.pi
+        dpsi = wrap_angle(psi_d - psi)
         dpsi = min(max(dpsi, -dpsi_max), dpsi_max)
     psi = psi + dpsi
-    psi = (psi + math.pi) % (2.0 * math.pi) - math.pi
+    psi = wrap_angle(psi)
     gam_climb = lim.gam_climb
     gam_dive = lim.gam_dive
     gmm = min(max(gam_d, -gam_dive), gam_climb)
@@ -266,7 +276,7 @@ def evaluate_batch(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, l
                 elif zk > hi:
                     alt[k] += (zk - hi) ** 2
                 dpsi = course[k, j] - course[k, j - 1]
-                dpsi = (dpsi + math.pi) % (2.0 * math.pi) - math.pi
+                dpsi = wrap_angle(dpsi)
                 dgam = climb[k, j] - climb[k, j - 1]
                 smooth[k] += (dpsi / lim.dpsi_max) ** 2 + (dgam / w.dgamma_max) ** 2
         if j == n_steps:
@@ -274,7 +284,7 @@ def evaluate_batch(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, l
             for i in range(K):
                 ob = obstacle_at(obs, i, centers[i, 0], centers[i, 1], centers[i, 2])
                 for k in range(P):
-                    gam[i, k] = (gamma_normal_at(x[k], y[k], z[k], ob)[1]
+                    gam[i, k] = (gamma_normal_lazy(x[k], y[k], z[k], ob)[1]
                                    if active[i] else np.inf)
         else:
             for k in range(P):
@@ -396,22 +406,35 @@ def target_path(estimate, n_steps: int, dt_s: float) -> tuple[np.ndarray, np.nda
     ``TargetTracker.predict_path(..., include_start=True)`` (both are exact for constant
     parameters) at a fraction of its cost (one filter prediction instead of N + 1).
     """
-    t = dt_s * np.arange(n_steps + 1)
-    p = np.asarray(estimate.position_m, float)
-    v = np.asarray(estimate.velocity_mps, float)
-    w = float(estimate.turn_rate_rad_s)
     pos = np.empty((n_steps + 1, 3))
     vel = np.empty((n_steps + 1, 3))
-    wt = w * t
-    if abs(w) * dt_s * max(n_steps, 1) < 1e-9:
-        pos[:] = p[None, :] + t[:, None] * v[None, :]
-        vel[:] = v[None, :]
-        return pos, vel
-    s_, c_ = np.sin(wt), np.cos(wt)
-    pos[:, 0] = p[0] + (v[0] * s_ - v[1] * (1.0 - c_)) / w
-    pos[:, 1] = p[1] + (v[0] * (1.0 - c_) + v[1] * s_) / w
-    pos[:, 2] = p[2] + v[2] * t
-    vel[:, 0] = v[0] * c_ - v[1] * s_
-    vel[:, 1] = v[0] * s_ + v[1] * c_
-    vel[:, 2] = v[2]
+    p, v = estimate.position_m, estimate.velocity_mps
+    _target_rows(float(p[0]), float(p[1]), float(p[2]), float(v[0]), float(v[1]), float(v[2]),
+                 float(estimate.turn_rate_rad_s), float(dt_s), pos, vel)
     return pos, vel
+
+
+@njit(cache=True)
+def _target_rows(px, py, pz, vx, vy, vz, w, dt, pos, vel):
+    """Rows of :func:`target_path` into pos, vel (N+1, 3)."""
+    n1 = pos.shape[0]
+    straight = abs(w) * dt * max(n1 - 1, 1) < 1e-9
+    for j in range(n1):
+        t = dt * j
+        if straight:
+            pos[j, 0] = px + t * vx
+            pos[j, 1] = py + t * vy
+            pos[j, 2] = pz + t * vz
+            vel[j, 0] = vx
+            vel[j, 1] = vy
+            vel[j, 2] = vz
+            continue
+        wt = w * t
+        s_ = math.sin(wt)
+        c_ = math.cos(wt)
+        pos[j, 0] = px + (vx * s_ - vy * (1.0 - c_)) / w
+        pos[j, 1] = py + (vx * (1.0 - c_) + vy * s_) / w
+        pos[j, 2] = pz + vz * t
+        vel[j, 0] = vx * c_ - vy * s_
+        vel[j, 1] = vx * s_ + vy * c_
+        vel[j, 2] = vz
