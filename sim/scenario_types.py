@@ -46,7 +46,7 @@ MAX_PSO_ITERATIONS = 1000
 MAX_ACTIVE_OBSTACLES = 100
 MAX_TIME_S = 1e7                   # appear_s, disappear_s, leg durations
 #: Estimated memory of one run (per-tick histories, planner rows, look-ahead buffers): a run
-#: above this is refused before it starts (sim.scenario.run_memory_bytes).
+#: above this is refused before it starts (flowtrack.sim.run_size.run_memory_bytes).
 MAX_RUN_MEMORY_BYTES = 4 * 1024 ** 3
 #: Scenario and obstacle names: one safe path component, also a safe CSV header and entity path.
 NAME_RULE = ("use 1 to 64 letters, digits, '_', '-', '.' or '+', starting with a letter, digit "
