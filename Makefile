@@ -18,7 +18,7 @@ run: $(STAMP)
 	$(BIN)/flowtrack run
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n 2
 
 bench: $(STAMP)
 	$(BIN)/flowtrack bench
