@@ -208,7 +208,7 @@ def _tangent_cs(nx, ny, nz, wx, wy, ct, st):
         t1y = -nx / nxy
         t1z = 0.0
     else:
-        # Pitfall 2: on the vertical axis t̂1 ∝ [n_y, -n_x, 0] is 0/0; use the horizontal
+        # On the vertical axis t̂1 ∝ [n_y, -n_x, 0] is 0/0; use the horizontal
         # direction perpendicular to the horizontal relative flow (same handedness as t̂1).
         wxy = math.sqrt(wx * wx + wy * wy)
         if wxy > 0.0:

@@ -117,7 +117,7 @@ def lgvf_kernel(px, py, pz, tx, ty, tz, tvx, tvy, tvz, r_d, h_star, H_s, tan_gam
     if not (V0 > 0.0):
         return 0.0, 0.0, 0.0
 
-    # Pitfall 10: clip the target speed so that alpha has a positive root.
+    # Clip the target speed so that alpha has a positive root.
     vT2 = tvx * tvx + tvy * tvy + tvz * tvz
     vT_max = TARGET_SPEED_CLIP * V0
     if vT2 > vT_max * vT_max:
@@ -134,7 +134,7 @@ def lgvf_kernel(px, py, pz, tx, ty, tz, tvx, tvy, tvz, r_d, h_star, H_s, tan_gam
         c = xr / r
         s = yr / r
     else:
-        # Pitfall 9: bearing undefined straight above the target; deterministic fallback.
+        # The bearing is undefined straight above the target; deterministic fallback.
         vh = math.sqrt(tvx * tvx + tvy * tvy)
         if vh > _V_EPS_MPS:
             c = tvx / vh

@@ -293,7 +293,7 @@ def test_weights_are_a_partition_of_unity_and_favour_the_nearest():
     np.testing.assert_allclose(out, [0.5, 0.5, 0.0, 0.0])
     ifds.obstacle_weights(np.array([1.0 + 1e-300, 1.0 + 1e-300, 5, 5]), act, out)
     assert np.all(np.isfinite(out)) and out.sum() == pytest.approx(1.0)
-    # Pitfall 4: the full product over j ≠ i, not only the first neighbour.
+    # The full product over j ≠ i, not only the first neighbour.
     g = np.array([2.0, 3.0, 5.0, 9.0])
     ifds.obstacle_weights(g, act, out)
     x = g - 1
