@@ -179,7 +179,7 @@ def _evaluate_batch_py(X, opt_idx, base_coeffs, p0, course0, climb0, n_steps, dt
                 v3_buf[k, 2])
         ja = avoidance_cost(gamma_buf[k], n_steps, K, gamma_safe, COLLISION_PENALTY)
         avoid_parts[k] = ja
-        costs[k] = (w_track * tracking_cost(path_buf[k], tpos, n_steps, r_d, h_star, H_s)
+        costs[k] = (w_track * tracking_cost(path_buf[k], tpos, n_steps, r_d, h_star)
                     + w_avoid * ja
                     + w_alt * altitude_cost(path_buf[k], n_steps, h_min, h_max, H_s,
                                             ALTITUDE_MARGIN_M)

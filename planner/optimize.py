@@ -2,7 +2,7 @@
 
 Once per planning cycle with at least one active obstacle the :class:`RecedingHorizonOptimizer`
 
-1. sets the horizon N_k from the encounter geometry (:func:`horizon_steps`);
+1. sets the horizon N_k from the encounter along the default rollout (:func:`encounter_horizon`);
 2. predicts the target over the horizon with its EKF and the obstacles as c + v t;
 3. rolls the UAV out from its current state for a batch of candidate coefficient sets
    (numba kernel :func:`rollout`: LGVF → IFDS → turn-rate, climb/dive and altitude limits of
@@ -65,6 +65,7 @@ report and docs):
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import time
@@ -72,7 +73,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from flowtrack.planner.horizon import AVOID_SHELL_M, _nearest_horizon, horizon_steps
+from flowtrack.planner.horizon import AVOID_SHELL_M, encounter_horizon
 from flowtrack.planner.lgvf import orbit_sign_of
 from flowtrack.planner.pso import (  # noqa: F401  (re-exported: the optimiser's constants in one place)
     EARLY_STOP_PATIENCE, EARLY_STOP_TOL, PSO_C1, PSO_C2, PSO_INERTIA, PSO_VMAX_FRACTION, PsoResult, pso_minimize,
@@ -91,12 +92,12 @@ from flowtrack.planner.rollout import (
     tracking_cost,
     vehicle_step,
 )
-from flowtrack.planner.types import CostWeights, LgvfParams, PlannerConfig, StepLimits, UavLimits, UavState
+from flowtrack.planner.types import CostWeights, HorizonMode, LgvfParams, PlannerConfig, StepLimits, UavLimits, UavState
 
 __all__ = [
     "COLLISION_PENALTY", "AVOID_SHELL_M", "RHO0_BOUNDS", "SIGMA0_BOUNDS", "THETA_BOUNDS",
     "OptimizerChoice", "PsoResult", "RecedingHorizonOptimizer", "altitude_cost", "avoidance_cost",
-    "gamma_safe_of", "horizon_steps", "pso_minimize", "smoothness_cost", "tracking_cost",
+    "encounter_horizon", "gamma_safe_of", "pso_minimize", "smoothness_cost", "tracking_cost",
 ]
 
 RHO0_BOUNDS = (0.1, 3.0)
@@ -115,12 +116,13 @@ RELEVANCE_EPS = 0.005
 """Obstacles bending the default/warm rollouts by less than 0.5 % of V0 are left out of the PSO
 rollouts (each costs ≈ 1 µs per step; they cannot change the cost)."""
 
-WORK_BUDGET = 3000
-"""Work units per optimisation, one unit = one rollout step of one obstacle or of the UAV
+WORK_BUDGET = next(f.default for f in dataclasses.fields(PlannerConfig) if f.name == "optimizer_work_budget")
+"""Default of the planner key ``optimizer_work_budget``: work units per optimisation, one unit = one rollout step of one obstacle or of the UAV
 itself (LGVF, limits, costs): bounds the PSO iterations so the slowest cycle stays inside the
 15 ms budget (measured ≈ 1–1.5 µs per unit on the 2-core machine)."""
 
 MIN_PSO_ITERATIONS = 2
+
 
 
 def gamma_safe_of(axes: np.ndarray, exps: np.ndarray, shell_m: float = AVOID_SHELL_M) -> np.ndarray:
@@ -167,11 +169,12 @@ class RecedingHorizonOptimizer:
     kernel : "batched" (flowtrack.planner.rollout.evaluate_batch, all particles side by side)
         or "reference" (flowtrack.planner._reference, one particle at a time: the kernel before
         it, kept for tests and ``flowtrack bench``).
-    work_budget : work units per full optimisation (see WORK_BUDGET).
+    work_budget : work units per full optimisation (default: the planner key
+        ``optimizer_work_budget``, see WORK_BUDGET).
     """
 
     def __init__(self, config: PlannerConfig, limits: UavLimits, *, seed: int = DEFAULT_SEED,
-                 reoptimize_period_s: float | None = None, work_budget: int = WORK_BUDGET,
+                 reoptimize_period_s: float | None = None, work_budget: int | None = None,
                  kernel: str = "batched"):
         self.config = config
         self.limits = limits
@@ -199,7 +202,7 @@ class RecedingHorizonOptimizer:
         self._static: PackedObstacles | None = None
         self.reoptimize_period_s = float(reoptimize_period_s if reoptimize_period_s is not None
                                          else config.horizon_step_s)
-        self.work_budget = int(work_budget)
+        self.work_budget = int(config.optimizer_work_budget if work_budget is None else work_budget)
         if kernel == "batched":
             from flowtrack.planner.pso_kernel import BatchedKernel
 
@@ -262,8 +265,8 @@ class RecedingHorizonOptimizer:
         # The per-cycle helpers too (target rows, horizon rule): the first active cycle may come
         # long after the start.
         _target_rows(0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.1, self.dt, tpos, tvel)
-        _nearest_horizon(state[:3], np.zeros(3), sub.centers, sub.axes, sub.vel, 1, self.dt,
-                         self.V0, 1, 2, 1.0)
+        encounter_horizon(np.zeros((n + 1, 3)), sub.centers, sub.vel, sub.axes, self.dt, self.V0,
+                          1, 2, 1.0)
 
     def _obstacles(self, situation, idx: np.ndarray) -> PackedObstacles:
         """The active obstacles ``idx`` at their current centres and velocities; the static
@@ -304,14 +307,16 @@ class RecedingHorizonOptimizer:
             return OptimizerChoice(out, np.zeros((0, 3)), 0, np.zeros(K, bool), 0.0, 0.0, 0, 0)
         p0 = np.asarray(uav.position_m, float)
         sub = self._obstacles(situation, idx)
-        n_steps = self._horizon(p0, uav, sub)
-        tpos, tvel = target_path(target_tracker.estimate_at(time_s), n_steps, self.dt)
+        n_max = int(c.horizon_max_steps)
+        tpos_max, tvel_max = target_path(target_tracker.estimate_at(time_s), n_max, self.dt)
         state = np.array([p0[0], p0[1], p0[2], uav.course_rad, uav.climb_rad], float)
         base_def = np.ascontiguousarray(coeffs[idx])
 
         held = self._held
         if (held is not None and time_s - held.time_s < self.reoptimize_period_s - 1e-9
                 and active.tobytes() == held.active_key):
+            n_steps = held.n_steps
+            tpos, tvel = tpos_max[: n_steps + 1], tvel_max[: n_steps + 1]
             # Re-plan only every reoptimize_period_s: between, the held choice is re-scored
             # against the defaults on the current situation and kept while not worse.
             opt_local = held.opt_local
@@ -331,6 +336,8 @@ class RecedingHorizonOptimizer:
                 return OptimizerChoice(out, path, n_steps, optimised, held_cost, default_cost, 2, 0)
 
         none = np.zeros(0, np.int64)
+        n_steps = self._horizon(state, tpos_max, tvel_max, sub, base_def)
+        tpos, tvel = tpos_max[: n_steps + 1], tvel_max[: n_steps + 1]
         base_warm = np.ascontiguousarray(self._last[idx])
         # Default and warm candidates with every active obstacle; they measure influence.
         costs, _ = self._run(np.zeros((1, 0)), none, base_def, state, n_steps, tpos, tvel, sub)
@@ -394,7 +401,7 @@ class RecedingHorizonOptimizer:
         path = self._kernel.path0(n_steps)
         optimised = np.zeros(K, bool)
         optimised[idx[opt_local]] = True
-        self._held = _Held(float(time_s), active.tobytes(), out.copy(), opt_local, keep, r_opt,
+        self._held = _Held(float(time_s), n_steps, active.tobytes(), out.copy(), opt_local, keep, r_opt,
                            base_def.tobytes(),
                            np.stack([out[idx][opt_local].ravel(), base_def[opt_local].ravel()]),
                            np.ascontiguousarray(base_def[keep]))
@@ -402,13 +409,19 @@ class RecedingHorizonOptimizer:
         return OptimizerChoice(out, path, n_steps, optimised, float(costs[0]), default_cost,
                                evaluations, res.iterations)
 
-    def _horizon(self, p0: np.ndarray, uav: UavState, sub: PackedObstacles) -> int:
-        """N_k from the nearest ``max_active_obstacles`` (by distance to their extent)."""
+    def _horizon(self, state: np.ndarray, tpos: np.ndarray, tvel: np.ndarray,
+                 sub: PackedObstacles, base_def: np.ndarray) -> int:
+        """N_k: N_max in HorizonMode.FIXED; else the encounter rule
+        (flowtrack.planner.horizon.encounter_horizon) on the default rollout over N_max."""
         c = self.config
-        return int(_nearest_horizon(p0, np.asarray(uav.velocity_mps, float), sub.centers, sub.axes,
-                                    sub.vel, int(c.max_active_obstacles), self.dt, self.V0,
-                                    int(c.horizon_min_steps), int(c.horizon_max_steps),
-                                    float(c.avoid_shell_m)))
+        n_max = int(c.horizon_max_steps)
+        if c.horizon_mode is HorizonMode.FIXED:
+            return n_max
+        self._run(np.zeros((1, 0)), np.zeros(0, np.int64), base_def, state, n_max, tpos, tvel, sub)
+        self.stats.horizon_rollouts += 1
+        return int(encounter_horizon(self._kernel.path0(n_max), sub.centers, sub.vel, sub.axes,
+                                     self.dt, self.V0, int(c.horizon_min_steps), n_max,
+                                     float(c.avoid_shell_m)))
 
 
 @functools.cache
@@ -424,6 +437,7 @@ class _Held:
     """The last optimised choice: when, for which active set, and which were optimised."""
 
     time_s: float
+    n_steps: int
     active_key: bytes
     coefficients: np.ndarray
     opt_local: np.ndarray
@@ -442,4 +456,5 @@ class KernelStats:
 
     kernel_s: float = 0.0
     obstacle_evals: int = 0
+    horizon_rollouts: int = 0
     full: list = field(default_factory=list)

@@ -42,8 +42,9 @@ def wrap_angle(a):
 # Cost terms (docs/method.md §6.5).  Path arrays hold row 0 = the current state (not scored).
 # --------------------------------------------------------------------------------------
 @njit(cache=True)
-def tracking_cost(path, tpos, n_steps, r_d, h_star, H_s):
-    """J_track: mean over j = 1..N of ((r_xy − r_d)/r_d)² + ((z − z_T − h*)/H_s)².
+def tracking_cost(path, tpos, n_steps, r_d, h_star):
+    """J_track: mean over j = 1..N of ((r_xy − r_d)² + (z − z_T − h*)²) / r_d²: the squared
+    distance to the desired circle, radial and vertical metres alike, relative to r_d.
 
     ``path`` (≥ N+1, 3) m ENU, ``tpos`` (≥ N+1, 3) m ENU, target at the same times.
     """
@@ -54,7 +55,7 @@ def tracking_cost(path, tpos, n_steps, r_d, h_star, H_s):
         dx = path[j, 0] - tpos[j, 0]
         dy = path[j, 1] - tpos[j, 1]
         er = (math.sqrt(dx * dx + dy * dy) - r_d) / r_d
-        eh = (path[j, 2] - tpos[j, 2] - h_star) / H_s
+        eh = (path[j, 2] - tpos[j, 2] - h_star) / r_d
         acc += er * er + eh * eh
     return acc / n_steps
 
@@ -268,7 +269,7 @@ def evaluate_batch(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, l
                 dx = x[k] - tx
                 dy = y[k] - ty
                 er = (math.sqrt(dx * dx + dy * dy) - lgvf.r_d) / lgvf.r_d
-                eh = (z[k] - tz - lgvf.h_star) / lgvf.H_s
+                eh = (z[k] - tz - lgvf.h_star) / lgvf.r_d
                 track[k] += er * er + eh * eh
                 zk = z[k]
                 if zk < lo:

@@ -151,6 +151,14 @@ class Avoidance(Enum):
     NONE = "none"
 
 
+class HorizonMode(Enum):
+    """How the optimiser sets its horizon N_k (docs/method.md §6.3): by the encounter rule, or
+    always N_max (the ablation's fixed horizon)."""
+
+    VARYING = "varying"
+    FIXED = "fixed"
+
+
 class MotionModel(Enum):
     """Process model of the target/threat EKF."""
 
@@ -190,6 +198,9 @@ class PlannerConfig:
     ekf_accel_noise_mps2 : σ_a, white-noise acceleration of the EKF process model.
     avoid_shell_m : width of the shell outside each inflated obstacle in which the optimiser's
         avoidance cost grows (Γ_safe); also the gap of its horizon rule.
+    optimizer_work_budget : work units (one rollout step of one obstacle or of the UAV) a full
+        optimisation may spend; bounds the PSO iterations (flowtrack.planner.optimize).
+    horizon_mode : the varying horizon rule, or N_max every cycle (HorizonMode).
     turn_guard : run the turn-feasibility guard (flowtrack.planner.guard) after the IFDS each cycle.
     """
 
@@ -214,11 +225,13 @@ class PlannerConfig:
     horizon_step_s: float = 0.5
     pso_particles: int = 16
     pso_iterations: int = 12
+    optimizer_work_budget: int = 3000
+    horizon_mode: HorizonMode = HorizonMode.VARYING
     weight_track: float = 10.0
     weight_avoid: float = 10.0
     weight_altitude: float = 10.0
     weight_smooth: float = 0.1
-    avoid_shell_m: float = 35.0
+    avoid_shell_m: float = 25.0
     turn_guard: bool = True
 
 

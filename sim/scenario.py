@@ -17,6 +17,7 @@ from typing import Any, Mapping
 from flowtrack.planner.types import (
     Avoidance,
     KnownObstacle,
+    HorizonMode,
     MotionModel,
     ObstacleGeometry,
     Orbit,
@@ -332,6 +333,9 @@ def _planner(t: _Table, sensor: SensorSpec) -> PlannerConfig:
                                 le=L.MAX_HORIZON_STEP_S),
         pso_particles=t.integer("pso_particles", default=d.pso_particles, ge=2, le=L.MAX_PSO_PARTICLES),
         pso_iterations=t.integer("pso_iterations", default=d.pso_iterations, ge=1, le=L.MAX_PSO_ITERATIONS),
+        optimizer_work_budget=t.integer("optimizer_work_budget", default=d.optimizer_work_budget, ge=1,
+                                        le=L.MAX_WORK_BUDGET),
+        horizon_mode=t.choice("horizon_mode", HorizonMode, default=d.horizon_mode),
         weight_track=t.number("weight_track", default=d.weight_track, **weight),
         weight_avoid=t.number("weight_avoid", default=d.weight_avoid, **weight),
         weight_altitude=t.number("weight_altitude", default=d.weight_altitude, **weight),

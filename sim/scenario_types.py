@@ -43,6 +43,7 @@ MIN_HORIZON_STEP_S, MAX_HORIZON_STEP_S = 1e-3, 10.0
 MAX_HORIZON_STEPS = 1000
 MAX_PSO_PARTICLES = 1000
 MAX_PSO_ITERATIONS = 1000
+MAX_WORK_BUDGET = 10_000_000
 MAX_ACTIVE_OBSTACLES = 100
 MAX_TIME_S = 1e7                   # appear_s, disappear_s, leg durations
 #: Estimated memory of one run (per-tick histories, planner rows, look-ahead buffers): a run

@@ -9,7 +9,7 @@ import pytest
 from flowtrack.planner.estimation import TargetTracker
 from flowtrack.planner.ifds import gamma, modulated_velocity
 from flowtrack.planner.lgvf import lgvf_kernel
-from flowtrack.planner.optimize import RecedingHorizonOptimizer, gamma_safe_of, horizon_steps
+from flowtrack.planner.optimize import RecedingHorizonOptimizer, encounter_horizon, gamma_safe_of
 from flowtrack.planner.pso import pso_minimize
 from flowtrack.planner.rollout import (
     COLLISION_PENALTY,
@@ -45,16 +45,17 @@ def circle_path(n, z=H_STAR):
 # -- cost terms --------------------------------------------------------------------------
 def test_path_on_the_circle_has_zero_tracking_cost():
     n = 10
-    assert tracking_cost(circle_path(n), np.zeros((n + 1, 3)), n, R_D, H_STAR, H_S) == pytest.approx(0.0, abs=EXACT)
+    assert tracking_cost(circle_path(n), np.zeros((n + 1, 3)), n, R_D, H_STAR) == pytest.approx(0.0, abs=EXACT)
 
 
 def test_tracking_cost_of_radial_and_height_errors():
     n = 4
     path = circle_path(n) * np.array([2.0, 2.0, 1.0])   # twice the radius: error r_d
-    path[:, 2] = H_STAR + H_S                            # one height scale too high
-    # each row: ((2 r_d - r_d)/r_d)^2 + (H_s/H_s)^2 = 2; row 0 (the start) is not scored
+    path[:, 2] = H_STAR + 0.5 * R_D                      # half a standoff radius too high
+    # each row: ((2 r_d - r_d)/r_d)^2 + (r_d/2 / r_d)^2 = 1.25: a metre of height error costs
+    # what a metre of radial error does; row 0 (the start) is not scored
     path[0] = (0.0, 0.0, 0.0)
-    assert tracking_cost(path, np.zeros((n + 1, 3)), n, R_D, H_STAR, H_S) == pytest.approx(2.0, abs=EXACT)
+    assert tracking_cost(path, np.zeros((n + 1, 3)), n, R_D, H_STAR) == pytest.approx(1.25, abs=EXACT)
 
 
 def test_path_through_an_obstacle_gets_the_collision_penalty():
@@ -175,32 +176,49 @@ def test_rollout_records_gamma_at_its_own_points():
 
 
 # -- horizon -----------------------------------------------------------------------------
-def test_horizon_static_obstacle_ahead():
-    # 200 m to the centre, R* = 40 m, gap 15 m: 255 m at 10 m per step -> 26 steps
-    n = horizon_steps(np.zeros(3), (20.0, 0.0, 0.0), np.array([[200.0, 0.0, 0.0]]), np.zeros((1, 3)),
-                      np.array([40.0]), 0.5, 20.0, 5, 30, gap_m=15.0)
-    assert n == 26
+def straight_path(n, speed=20.0, dt=0.5, z=100.0):
+    """(n+1, 3): east along y = 0 at height z, one row per step."""
+    return np.column_stack([speed * dt * np.arange(n + 1), np.zeros(n + 1), np.full(n + 1, z)])
 
 
-def test_horizon_is_clipped():
-    args = (np.zeros(3), (20.0, 0.0, 0.0))
-    near = horizon_steps(*args, np.array([[5.0, 0.0, 0.0]]), np.zeros((1, 3)), np.array([1.0]),
-                         0.5, 20.0, 5, 30, gap_m=0.0)
-    far = horizon_steps(*args, np.array([[2000.0, 0.0, 0.0]]), np.zeros((1, 3)), np.array([1.0]),
-                        0.5, 20.0, 5, 30)
-    assert (near, far) == (5, 30)
-    assert horizon_steps(*args, np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), 0.5, 20.0, 5, 30) == 0
+def encounter(path, centers, axes, vel=None, n_min=5, n_max=30, gap=15.0):
+    centers = np.asarray(centers, float).reshape(-1, 3)
+    vel = np.zeros_like(centers) if vel is None else np.asarray(vel, float).reshape(-1, 3)
+    return encounter_horizon(path, centers, vel, np.asarray(axes, float).reshape(-1, 3), 0.5, 20.0,
+                             n_min, n_max, gap)
 
 
-def test_horizon_moving_threat_uses_closest_approach():
-    # Head-on threat 300 m ahead closing at 20 + 10 m/s: t_cpa = 10 s, + (40 + 15)/30 s to pass
-    n = horizon_steps(np.zeros(3), (20.0, 0.0, 0.0), np.array([[300.0, 0.0, 0.0]]),
-                      np.array([[-10.0, 0.0, 0.0]]), np.array([40.0]), 0.5, 20.0, 5, 60, gap_m=15.0)
-    assert n == math.ceil((10.0 + 55.0 / 30.0) / 0.5)
-    # the same obstacle static needs the distance rule: (300 + 55)/10
-    s = horizon_steps(np.zeros(3), (20.0, 0.0, 0.0), np.array([[300.0, 0.0, 0.0]]), np.zeros((1, 3)),
-                      np.array([40.0]), 0.5, 20.0, 5, 60, gap_m=15.0)
-    assert s == 36 and n < s
+def test_horizon_runs_past_the_obstacle_the_path_meets():
+    # Tower 300 m ahead, 20 m beside the track, R* = 40 m: closest approach at step 30 (300 m);
+    # passing it needs (40 + 15)/10 -> 6 steps more
+    path = straight_path(60)
+    assert encounter(path, [[300.0, 20.0, 100.0]], [[40.0, 40.0, 150.0]], n_max=60) == 36
+    # the same tower 200 m ahead: 20 + 6
+    assert encounter(path, [[200.0, 20.0, 100.0]], [[40.0, 40.0, 150.0]], n_max=60) == 26
+
+
+def test_horizon_is_short_when_nothing_is_met_and_clipped_at_n_max():
+    path = straight_path(30)
+    # 200 m beside the track: beyond R* + gap = 55 m of it at every step -> N_min
+    assert encounter(path, [[150.0, 200.0, 100.0]], [[40.0, 40.0, 150.0]]) == 5
+    # met at the last row: N_max
+    assert encounter(path, [[300.0, 0.0, 100.0]], [[40.0, 40.0, 150.0]]) == 30
+    # below the path by more than its height + reach: not met
+    assert encounter(path, [[150.0, 0.0, -200.0]], [[40.0, 40.0, 50.0]]) == 5
+    # of two obstacles the later encounter sets the horizon
+    assert encounter(straight_path(60), [[100.0, 0.0, 100.0], [250.0, 30.0, 100.0]],
+                     [[20.0, 20.0, 150.0], [20.0, 20.0, 150.0]], n_max=60) == 25 + 4
+
+
+def test_horizon_of_a_moving_threat_follows_its_motion():
+    path = straight_path(60)
+    # Static 400 m ahead: met at step 40 (N = 40 + 6).  Head-on at 10 m/s it meets the UAV
+    # (closing at 30 m/s) after 400/30 = 13.3 s: step 27 (the nearest row), N = 27 + 6.
+    axes = [[40.0, 40.0, 150.0]]
+    assert encounter(path, [[400.0, 0.0, 100.0]], axes, n_max=60) == 46
+    assert encounter(path, [[400.0, 0.0, 100.0]], axes, vel=[[-10.0, 0.0, 0.0]], n_max=60) == 27 + 6
+    # moving away faster than the UAV: never met
+    assert encounter(path, [[400.0, 0.0, 100.0]], axes, vel=[[30.0, 0.0, 0.0]], n_max=60) == 5
 
 
 # -- target prediction -------------------------------------------------------------------

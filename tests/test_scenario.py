@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from flowtrack.planner.types import Avoidance, MotionModel, Orbit, PlannerConfig, Shape
+from flowtrack.planner.types import Avoidance, HorizonMode, MotionModel, Orbit, PlannerConfig, Shape
 from flowtrack.sim.paths import PROJECT_ROOT, SCENARIOS_DIR
 from flowtrack.sim.scenario import (
     DEFAULT_VEHICLE_RATE_HZ,
@@ -101,7 +101,8 @@ def test_planner_defaults_are_the_planner_config_defaults(tmp_path):
     assert (cfg.horizon_min_steps, cfg.horizon_max_steps, cfg.horizon_step_s) == (5, 30, 0.5)
     assert (cfg.pso_particles, cfg.pso_iterations) == (16, 12)
     assert (cfg.weight_track, cfg.weight_avoid, cfg.weight_altitude, cfg.weight_smooth) == (10.0, 10.0, 10.0, 0.1)
-    assert cfg.avoid_shell_m == 35.0
+    assert cfg.avoid_shell_m == 25.0
+    assert cfg.horizon_mode is HorizonMode.VARYING and cfg.optimizer_work_budget == 3000
     assert cfg.turn_guard is True
 
 
