@@ -93,6 +93,12 @@ class Avoider:
 
     def _situation(self, time_s: float, uav: UavState, trackers: Mapping) -> tuple[ObstaclePack, np.ndarray, tuple]:
         """Surrogates placed where the planner believes the obstacles are, and the active mask."""
+        if not self._dynamic:
+            # Nothing moves or pops up: the static pack is the situation (nobody writes to it).
+            p = np.asarray(uav.position_m)
+            d = self._static_pack.centers - p[None, :]
+            distance = np.sqrt((d * d).sum(axis=1)) - self._extent_m
+            return self._static_pack, distance <= self.config.sensing_range_m, ()
         centers = self._static_pack.centers.copy()
         velocities = self._static_pack.velocities.copy()
         known = np.ones(len(self.obstacles), bool)
@@ -140,7 +146,9 @@ class Avoider:
                              self._lgvf, situation, coeffs, active).turn
         rows = coeffs.tolist()
         names = self.names
-        chosen = tuple(ObstacleCoefficients(names[i], *rows[i]) for i in np.flatnonzero(active).tolist())
+        on = active.tolist()
+        chosen = tuple([ObstacleCoefficients(names[i], r[0], r[1], r[2])
+                        for i, r in enumerate(rows) if on[i]])
         return AvoidancePlan(ubar, chosen, planned, horizon, estimates, active, escape)
 
     def velocity_at(self, position: np.ndarray, target_p: np.ndarray, target_v: np.ndarray, dt_s: float,

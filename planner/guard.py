@@ -68,6 +68,8 @@ STEP_S = 0.2
 # A rollout grazing a surrogate by less than this fraction of the safety margin is clear.
 GRAZE_FRACTION = 0.25
 
+_TURNS = {int(t): t for t in EscapeTurn}  # the kernel's sign → EscapeTurn, without Enum lookup
+
 
 @njit(cache=True)
 def _margin(x, y, z, centers, obs):
@@ -178,6 +180,39 @@ def rollout_margin(p0, course0, climb0, turn_sign, turn_steps, n_steps, fluid, t
 
 
 @njit(cache=True)
+def _any_within_reach(p0, n_steps, lim, obs):
+    """Whether any active surrogate may be met by a rollout of n_steps from p0.
+
+    A surrogate lies within the box of its semi-axes (|d_k| ≤ a_k in its body frame, for any
+    exponents), so its surface is at least the distance from P to that box away: the
+    rollout covers at most V0·dt·(n_steps + 1) and an obstacle drifts at most ‖v‖·dt·n_steps.
+    The box is tighter than the sphere ‖(a, b, c)‖ around it for the tall towers and blocks
+    of a town, so fewer cycles fly a rollout that cannot meet anything (the decision, follow
+    the flow, is the same either way).
+    """
+    dt = lim.dt
+    reach = lim.V0 * dt * (n_steps + 1)
+    c0 = obs.centers
+    axes = obs.axes
+    vel = obs.vel
+    for i in range(c0.shape[0]):
+        if not obs.active[i]:
+            continue
+        dx = p0[0] - c0[i, 0]
+        dy = p0[1] - c0[i, 1]
+        cy = obs.cos_yaw[i]
+        sy = obs.sin_yaw[i]
+        q0 = max(abs(cy * dx + sy * dy) - axes[i, 0], 0.0)
+        q1 = max(abs(-sy * dx + cy * dy) - axes[i, 1], 0.0)
+        q2 = max(abs(p0[2] - c0[i, 2]) - axes[i, 2], 0.0)
+        drift = math.sqrt(vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2) * dt * n_steps
+        # The rounding of the rotation is far below the metre-scale slack of this bound.
+        if math.sqrt(q0 * q0 + q1 * q1 + q2 * q2) - drift <= reach:
+            return True
+    return False
+
+
+@njit(cache=True)
 def guard_choose(p0, course0, climb0, prev_sign, n_steps, fluid, tpos, tvel, lim, lgvf, obs, s,
                  escape_steps, tolerance_m):
     """Pick follow-the-flow or an escape turn (module docstring, steps 1-4).
@@ -190,27 +225,7 @@ def guard_choose(p0, course0, climb0, prev_sign, n_steps, fluid, tpos, tvel, lim
     -------
     (sign, turn_steps, flow_margin, chosen_margin) — sign 0 means follow the flow.
     """
-    K = obs.centers.shape[0]
-    # Nothing can be reached within the horizon: no rollout needed.  A surrogate lies within
-    # the box of its semi-axes, so its surface is at least ‖P − P_i‖ − ‖(a, b, c)‖ away.
-    dt = lim.dt
-    reach = lim.V0 * dt * (n_steps + 1)
-    near = False
-    c0 = obs.centers
-    axes = obs.axes
-    vel = obs.vel
-    for i in range(K):
-        if not obs.active[i]:
-            continue
-        dx = p0[0] - c0[i, 0]
-        dy = p0[1] - c0[i, 1]
-        dz = p0[2] - c0[i, 2]
-        size = math.sqrt(axes[i, 0] ** 2 + axes[i, 1] ** 2 + axes[i, 2] ** 2)
-        drift = math.sqrt(vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2) * dt * n_steps
-        if math.sqrt(dx * dx + dy * dy + dz * dz) - size - drift <= reach:
-            near = True
-            break
-    if not near:
+    if not _any_within_reach(p0, n_steps, lim, obs):
         return 0, 0, np.inf, np.inf
     flow = rollout_margin(p0, course0, climb0, 0.0, 0, n_steps, fluid, tpos, tvel, lim, lgvf, obs,
                           s)
@@ -300,7 +315,8 @@ class TurnGuard:
         self._static: PackedObstacles | None = None
         self._params = np.zeros(12)
         self._params[:7] = self.step_limits
-        self._scratch: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._vecs: np.ndarray | None = None
+        self._scratch: tuple[np.ndarray, np.ndarray] | None = None
 
     def warm_up(self, pack, coeffs: np.ndarray) -> None:
         """Compile (or load from numba's cache) the kernels now, so no cycle pays for it: one
@@ -323,23 +339,26 @@ class TurnGuard:
         t_j = j·dt (``dt`` = :data:`STEP_S`), or the goal in row 0 for ``Fluid.SINK``;
         ``lgvf`` = (r_d, h*, H_s, tan γ_c, orbit sign); ``pack`` the obstacle surrogates now."""
         if self._static_key is not pack.axes:
-            self._static = PackedObstacles.of(obstacle_set(pack.centers, pack.axes, pack.exps,
-                                                           pack.yaw, pack.velocities))
+            st = PackedObstacles.of(obstacle_set(pack.centers, pack.axes, pack.exps, pack.yaw,
+                                                 pack.velocities))
+            K = st.size
+            # The kernel's own copy of the arrays: the static rows once, the centres and
+            # velocities written in place each cycle (no allocation per cycle).
+            self._static = st
+            self._vecs = st.vecs.copy()
+            self._scratch = (np.zeros((2, K, 3)), np.zeros((6, K)))
             self._static_key = pack.axes
         st = self._static
-        vecs = st.vecs.copy()
+        vecs = self._vecs
         vecs[0] = pack.centers
         vecs[3] = pack.velocities
-        K = vecs.shape[1]
-        scratch = self._scratch.get(K)
-        if scratch is None:
-            scratch = self._scratch[K] = (np.zeros((2, K, 3)), np.zeros((6, K)))
         self._params[7:] = lgvf
+        s3, s1 = self._scratch
         sign, _, flow, best = guard_choose_packed(
             np.asarray(position_m, float), float(course_rad), float(climb_rad), self.prev_sign,
             self.n_steps, int(fluid), tpos, tvel, self._params, vecs, st.ipow, st.scal,
             np.ascontiguousarray(active, dtype=np.bool_), np.ascontiguousarray(coeffs, float),
-            *scratch, self.escape_steps, self.tolerance_m)
+            s3, s1, self.escape_steps, self.tolerance_m)
         if sign != 0:
             self.prev_sign = int(sign)
-        return GuardDecision(EscapeTurn(int(sign)), float(flow), float(best))
+        return GuardDecision(_TURNS[sign], float(flow), float(best))

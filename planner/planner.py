@@ -44,6 +44,11 @@ FEEDFORWARD_STEP_S = 0.5      # look-ahead of the course-rate forward difference
 PREDICTION_STEPS = 10         # target path shown in diagnostics: 10 × horizon_step_s ahead
 
 
+def _norm(v: np.ndarray) -> float:
+    """np.linalg.norm of a (3,) float array (the same sqrt(v·v)) without its Python overhead."""
+    return math.sqrt(float(v.dot(v)))
+
+
 def _vec(v) -> Vec3:
     return (float(v[0]), float(v[1]), float(v[2]))
 
@@ -113,7 +118,7 @@ class Planner:
             coefficients, planned, horizon = plan.coefficients, plan.planned_path_m, plan.horizon_steps
             obstacle_estimates = plan.obstacle_estimates_m
             escape = plan.escape_turn
-            step = ubar / max(float(np.linalg.norm(ubar)), 1e-12) * v0 * FEEDFORWARD_STEP_S
+            step = ubar / max(_norm(ubar), 1e-12) * v0 * FEEDFORWARD_STEP_S
             ahead = self.avoid.velocity_at(position + step, tp + tv * FEEDFORWARD_STEP_S, tv,
                                            FEEDFORWARD_STEP_S, self._field)
         else:
@@ -143,7 +148,7 @@ class Planner:
         turn to the left/right instead: the course ESCAPE_LEAD_RAD ahead of the UAV's own on
         that side, fed forward at the full turn rate, with the climb of ``velocity``."""
         v0 = self.limits.speed_mps
-        norm = float(np.linalg.norm(velocity))
+        norm = _norm(velocity)
         if norm < STALL_SPEED_FRACTION * v0 or not math.isfinite(norm):
             direction = self._last_direction if self._last_direction is not None else \
                 np.array([math.cos(uav.course_rad), math.sin(uav.course_rad), 0.0])
