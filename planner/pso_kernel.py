@@ -49,19 +49,24 @@ def pso_start(lower: np.ndarray, upper: np.ndarray, n_particles: int, n_iteratio
     x = np.empty((P, D))
     n_seed = min(len(seeds), P)
     n_rand = P - n_seed
+    perm = rng.permuted(np.tile(np.arange(n_rand), (D, 1)), axis=1).T if n_rand > 0 else None
+    # Generator.random fills in C order from one stream: one draw split into the strata
+    # jitter (n_rand, D), the velocities (P, D) and r1, r2 of every later iteration
+    # (I − 1, 2, P, D) is the same numbers as those successive draws, for one call's cost.
+    n_it = max(int(n_iterations) - 1, 0)
+    a = n_rand * D
+    b = a + P * D
+    flat = rng.random(b + n_it * 2 * P * D)
     if n_rand > 0:
-        strata = (rng.permuted(np.tile(np.arange(n_rand), (D, 1)), axis=1).T
-                  + rng.random((n_rand, D))) / n_rand
+        strata = (perm + flat[:a].reshape(n_rand, D)) / n_rand
         x[n_seed:] = lower + strata * span
     if n_seed:
         x[:n_seed] = np.clip(np.asarray(seeds, float)[:n_seed], lower, upper)
     vmax = PSO_VMAX_FRACTION * span
-    v = (rng.random((P, D)) - 0.5) * vmax
+    v = (flat[a:b].reshape(P, D) - 0.5) * vmax
     if n_seed:
         v[:n_seed] = 0.0
-    # Generator.random fills in C order from one stream: one (I, 2, P, D) draw is the same
-    # numbers as 2·I successive (P, D) draws.
-    rand = rng.random((max(int(n_iterations) - 1, 0), 2, P, D))
+    rand = flat[b:].reshape(n_it, 2, P, D)
     return x, v, rand
 
 
