@@ -213,6 +213,9 @@ class RecedingHorizonOptimizer:
         self.stats = KernelStats()
         self._warm_up()
         self.stats = KernelStats()
+        # flowtrack optgap: a list here receives one flowtrack.planner.optgap.OptProblem per
+        # full optimisation (None: nothing recorded, nothing spent).
+        self.problem_log: list | None = None
 
     def _run(self, X, opt_idx, base, state, n_steps, tpos, tvel, sub: PackedObstacles):
         """Evaluate candidates X (P', D) with P' ≤ n_particles; returns (costs, avoid) views.
@@ -389,6 +392,10 @@ class RecedingHorizonOptimizer:
             self._last[idx] = base_def
             self._held = None
             self.stats.full.append((evaluations, res.iterations))
+            if self.problem_log is not None:  # flowtrack optgap (flowtrack.planner.optgap.capture)
+                self._log_problem(time_s, state, tpos, tvel, sub, n_steps, idx, opt_local, base_def,
+                                  lower, upper, periodic, out[idx], default_cost, default_cost,
+                                  evaluations, res.iterations)
             return OptimizerChoice(out, default_path, n_steps, np.zeros(K, bool), default_cost,
                                    default_cost, evaluations, res.iterations)
         path = self._kernel.path0(n_steps)
@@ -399,8 +406,18 @@ class RecedingHorizonOptimizer:
                            np.stack([out[idx][opt_local].ravel(), base_def[opt_local].ravel()]),
                            np.ascontiguousarray(base_def[keep]))
         self.stats.full.append((evaluations, res.iterations))
+        if self.problem_log is not None:  # flowtrack optgap (flowtrack.planner.optgap.capture)
+            self._log_problem(time_s, state, tpos, tvel, sub, n_steps, idx, opt_local, base_def,
+                              lower, upper, periodic, out[idx], float(costs[0]), default_cost,
+                              evaluations, res.iterations)
         return OptimizerChoice(out, path, n_steps, optimised, float(costs[0]), default_cost,
                                evaluations, res.iterations)
+
+    def _log_problem(self, *args) -> None:
+        """Append this full optimisation to ``problem_log`` (flowtrack.planner.optgap.capture)."""
+        from flowtrack.planner.optgap import capture
+
+        self.problem_log.append(capture(self, *args))
 
     def _horizon(self, p0: np.ndarray, uav: UavState, sub: PackedObstacles) -> int:
         """N_k from the nearest ``max_active_obstacles`` (by distance to their extent)."""

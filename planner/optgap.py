@@ -1,0 +1,292 @@
+"""How close the real-time optimiser gets to the best it could (docs/method.md §6, "Measuring
+convergence: flowtrack optgap").
+
+:class:`~flowtrack.planner.optimize.RecedingHorizonOptimizer` keeps, when its ``problem_log``
+is a list, one :class:`OptProblem` per full optimisation (a cycle that ran the PSO): everything
+needed to evaluate its cost again, and what the real-time search returned.  :func:`solve_offline`
+then minimises the same cost, on the same kernel, with a budget of at least 100 times the
+real-time one: a Latin-hypercube sample over the bounds (with the default and the real-time
+choice among the starts), then bounded Nelder-Mead from the best few starts.  J_best is the
+lowest cost of everything tried, so J_best ≤ J_default and J_best ≤ J_realtime.
+
+Attained fraction of one cycle: (J_default − J_realtime) / (J_default − J_best), and 1 when the
+defaults are already best (J_default − J_best ≤ GAP_REL_TOL·|J_default| + GAP_ABS_TOL).  The raw
+value is kept: it is negative if the real-time choice is worse than the defaults (which the
+optimiser's guards rule out); :func:`summarize` clips it to [0, 1].
+
+This module imports nothing from :mod:`flowtrack.planner.optimize` (the optimiser imports it
+when it records a problem): the bounds and the kernel parameters travel in the record.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from flowtrack.planner.packed import PackedBuffers, PackedObstacles, rollout_params
+from flowtrack.planner.pso_kernel import evaluate_packed
+
+__all__ = ["GAP_ABS_TOL", "GAP_REL_TOL", "MIN_OFFLINE_EVALUATIONS", "OFFLINE_FACTOR", "CycleGap",
+           "GapSummary", "OptProblem", "attained_fraction", "capture", "offline_budget",
+           "solve_offline", "summarize"]
+
+OFFLINE_FACTOR = 100
+"""The offline budget is this many times the real-time rollouts of the cycle ..."""
+MIN_OFFLINE_EVALUATIONS = 3000
+"""... and never fewer than this many rollouts."""
+START_SHARE = 0.5
+"""Share of the offline budget spent on the sample of starts; the rest refines the best few."""
+N_REFINED = 4
+"""Starts refined locally (the best of the sample, distinct)."""
+BATCH = 256
+"""Candidates per kernel call."""
+GAP_REL_TOL = 1e-9
+GAP_ABS_TOL = 1e-9
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class OptProblem:
+    """One full optimisation of the real-time optimiser, as it saw it.
+
+    ``state`` (5,) (x, y, z m ENU, course, climb rad) of the UAV; ``tpos``/``tvel`` (N+1, 3)
+    the predicted target rows; ``obstacles`` the active obstacles (a copy); ``n_steps`` N_k;
+    ``active_idx`` (A,) their indices in the planner's obstacle list; ``opt_local`` (M,) the
+    rows of ``obstacles`` whose (ρ0, σ0, θ) are decision variables; ``lower``/``upper``/
+    ``periodic`` (3M,) the bounds; ``defaults`` (A, 3) the default coefficients; ``params`` the
+    kernel's limits, LGVF and weights (flowtrack.planner.packed.rollout_params);
+    ``x_realtime`` (3M,) what the real-time search returned for the decision variables and
+    ``cost_realtime`` its cost on the full active set; ``cost_default`` that of the defaults;
+    ``evaluations``/``iterations`` the rollouts and PSO iterations of the cycle.
+    """
+
+    time_s: float
+    state: np.ndarray
+    tpos: np.ndarray
+    tvel: np.ndarray
+    obstacles: PackedObstacles
+    n_steps: int
+    active_idx: np.ndarray
+    opt_local: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    periodic: np.ndarray
+    defaults: np.ndarray
+    params: np.ndarray
+    x_realtime: np.ndarray
+    cost_realtime: float
+    cost_default: float
+    evaluations: int
+    iterations: int
+
+    @property
+    def x_default(self) -> np.ndarray:
+        """(3M,) the defaults of the decision variables."""
+        return self.defaults[self.opt_local].ravel()
+
+
+def capture(opt, time_s, state, tpos, tvel, sub: PackedObstacles, n_steps, idx, opt_local, defaults,
+            lower, upper, periodic, returned, cost, default_cost, evaluations, iterations) -> OptProblem:
+    """The record of one full optimisation of ``opt`` (a RecedingHorizonOptimizer): copies of
+    everything, so later cycles cannot change it.  ``returned`` (A, 3) the coefficients the
+    cycle returned for the active obstacles, ``cost`` their cost on the full active set."""
+    opt_local = np.array(opt_local, np.int64)
+    obstacles = PackedObstacles(sub.vecs.copy(), sub.ipow.copy(), sub.scal.copy(), sub.active.copy())
+    return OptProblem(
+        float(time_s), np.array(state, float), np.array(tpos[: n_steps + 1], float),
+        np.array(tvel[: n_steps + 1], float), obstacles, int(n_steps), np.array(idx, np.int64),
+        opt_local, np.array(lower, float), np.array(upper, float), np.array(periodic, bool),
+        np.array(defaults, float), rollout_params(opt.step_limits, opt.lgvf, opt.weights),
+        np.asarray(returned, float)[opt_local].ravel().copy(), float(cost), float(default_cost),
+        int(evaluations), int(iterations))
+
+
+class _Evaluator:
+    """The rollout cost of candidates X (P, 3M) for one problem, in batches of BATCH, counting
+    rollouts and keeping the best point seen.  ``limit``: raise _BudgetSpent past this many."""
+
+    def __init__(self, p: OptProblem, limit: int):
+        self.p = p
+        self.limit = int(limit)
+        self.count = 0
+        self.best_cost = math.inf
+        self.best_x = None
+        self._buf = PackedBuffers(BATCH, p.n_steps + 1, p.obstacles.size)
+        self._base = np.ascontiguousarray(p.defaults)
+
+    def __call__(self, X: np.ndarray) -> np.ndarray:
+        p = self.p
+        X = np.ascontiguousarray(np.atleast_2d(np.asarray(X, float)))
+        if self.count + X.shape[0] > self.limit:
+            raise _BudgetSpent
+        out = np.empty(X.shape[0])
+        o = p.obstacles
+        for a in range(0, X.shape[0], BATCH):
+            chunk = X[a: a + BATCH]
+            evaluate_packed(chunk, p.opt_local, self._base, p.state, p.n_steps, p.tpos, p.tvel,
+                            p.params, o.vecs, o.ipow, o.scal, o.active, *self._buf.arrays)
+            out[a: a + chunk.shape[0]] = self._buf.costs[: chunk.shape[0]]
+        self.count += X.shape[0]
+        k = int(np.argmin(out))
+        if out[k] < self.best_cost:
+            self.best_cost = float(out[k])
+            self.best_x = X[k].copy()
+        return out
+
+
+class _BudgetSpent(Exception):
+    pass
+
+
+def offline_budget(p: OptProblem) -> int:
+    """Rollouts of the offline solve: max(OFFLINE_FACTOR × the cycle's, MIN_OFFLINE_EVALUATIONS)."""
+    return max(OFFLINE_FACTOR * int(p.evaluations), MIN_OFFLINE_EVALUATIONS)
+
+
+def _latin_hypercube(rng: np.random.Generator, n: int, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    D = lower.shape[0]
+    strata = (rng.permuted(np.tile(np.arange(n), (D, 1)), axis=1).T + rng.random((n, D))) / n
+    return lower + strata * (upper - lower)
+
+
+def _wrap(x: np.ndarray, p: OptProblem) -> np.ndarray:
+    """θ back into [lower, upper) (the cost sees only cos θ, sin θ)."""
+    x = np.array(x, float)
+    span = p.upper - p.lower
+    per = p.periodic
+    x[per] = p.lower[per] + (x[per] - p.lower[per]) % span[per]
+    return x
+
+
+@dataclass(frozen=True, slots=True)
+class CycleGap:
+    """One cycle's offline solve: costs of the defaults, of the real-time choice (both
+    re-evaluated offline) and the best found; rollouts real-time and offline; seconds (wall
+    and this thread's CPU) of the solve; the raw attained fraction."""
+
+    time_s: float
+    n_steps: int
+    n_obstacles: int
+    n_variables: int
+    cost_default: float
+    cost_realtime: float
+    cost_best: float
+    evaluations_realtime: int
+    evaluations_offline: int
+    solve_wall_s: float
+    solve_cpu_s: float
+    attained_fraction: float
+    x_best: tuple[float, ...]
+
+
+def attained_fraction(cost_default: float, cost_realtime: float, cost_best: float) -> float:
+    """(J_default − J_realtime) / (J_default − J_best), 1 when the defaults are already best
+    (within GAP_REL_TOL relative + GAP_ABS_TOL); not clipped."""
+    gap = cost_default - cost_best
+    if gap <= GAP_REL_TOL * abs(cost_default) + GAP_ABS_TOL:
+        return 1.0
+    return (cost_default - cost_realtime) / gap
+
+
+def solve_offline(p: OptProblem, seed: int = 0, budget: int | None = None) -> CycleGap:
+    """Minimise the problem's rollout cost with ``budget`` rollouts (default
+    :func:`offline_budget`): a Latin-hypercube sample (START_SHARE of the budget, the default
+    and the real-time choice first), then bounded Nelder-Mead (θ unbounded: the cost is
+    periodic in it) from the N_REFINED best distinct starts, sharing the rest equally.
+    Deterministic for a given ``seed``."""
+    from scipy.optimize import Bounds, minimize
+
+    budget = offline_budget(p) if budget is None else int(budget)
+    w0, c0 = time.perf_counter(), time.thread_time()
+    ev = _Evaluator(p, budget)
+    rng = np.random.default_rng([int(seed), int(round(p.time_s * 1000.0))])
+    fixed = np.stack([p.x_default, p.x_realtime])
+    cost_default, cost_realtime = (float(c) for c in ev(fixed))
+    n_start = max(int(START_SHARE * budget) - 2, 0)
+    starts = _latin_hypercube(rng, n_start, p.lower, p.upper)
+    X = np.concatenate([fixed, starts])
+    costs = np.concatenate([[cost_default, cost_realtime], ev(starts)])
+    order = np.argsort(costs, kind="stable")
+    picked: list[int] = []
+    for k in order:
+        if len(picked) == N_REFINED:
+            break
+        if all(not np.allclose(X[k], X[j], rtol=0.0, atol=1e-9) for j in picked):
+            picked.append(int(k))
+    lo = np.where(p.periodic, -np.inf, p.lower)
+    hi = np.where(p.periodic, np.inf, p.upper)
+    bounds = Bounds(lo, hi)
+    for n, k in enumerate(picked):
+        share = (budget - ev.count) // (len(picked) - n)
+        if share <= p.lower.shape[0] + 1:
+            break
+        stop = ev.count + share
+
+        def f(x, stop=stop):
+            if ev.count >= stop:
+                raise _BudgetSpent
+            return float(ev(x[None, :])[0])
+
+        D = p.lower.shape[0]
+        # An initial simplex of 10 % of each range: the default simplex (5 % of x) is tiny for
+        # ρ0 near its lower bound and degenerate for θ = 0.
+        simplex = np.tile(X[k], (D + 1, 1))
+        step = 0.1 * (p.upper - p.lower)
+        for d in range(D):
+            simplex[d + 1, d] += step[d] if X[k, d] + step[d] <= hi[d] else -step[d]
+        try:
+            minimize(f, X[k], method="Nelder-Mead", bounds=bounds,
+                     options={"maxfev": share, "initial_simplex": simplex, "xatol": 1e-6,
+                              "fatol": 1e-12})
+        except _BudgetSpent:
+            pass
+    x_best = _wrap(ev.best_x, p)
+    cost_best = min(ev.best_cost, cost_default, cost_realtime)
+    return CycleGap(p.time_s, p.n_steps, p.obstacles.size, p.lower.shape[0], cost_default,
+                    cost_realtime, cost_best, p.evaluations, ev.count, time.perf_counter() - w0,
+                    time.thread_time() - c0, attained_fraction(cost_default, cost_realtime, cost_best),
+                    tuple(float(v) for v in x_best))
+
+
+@dataclass(frozen=True, slots=True)
+class GapSummary:
+    """Over the cycles: attained fraction (clipped to [0, 1]) median, 10th percentile and the
+    share ≥ 0.9; cycles whose raw fraction was below 0 (real-time worse than the defaults);
+    rollouts; mean costs; offline solve seconds (wall, CPU)."""
+
+    cycles: int
+    attained_fraction_median: float | None
+    attained_fraction_p10: float | None
+    share_attained_ge_0_9: float | None
+    cycles_realtime_worse_than_default: int
+    realtime_evaluations: int
+    offline_evaluations: int
+    offline_over_realtime_evaluations: float | None
+    mean_cost_default: float | None
+    mean_cost_realtime: float | None
+    mean_cost_best: float | None
+    offline_solve_wall_s: float
+    offline_solve_cpu_s: float
+
+    def as_dict(self) -> dict:
+        return {f: getattr(self, f) for f in self.__slots__}
+
+
+def summarize(gaps: list[CycleGap]) -> GapSummary:
+    """The summary of :func:`solve_offline` results; None for the statistics of 0 cycles."""
+    n = len(gaps)
+    rt = sum(g.evaluations_realtime for g in gaps)
+    off = sum(g.evaluations_offline for g in gaps)
+    wall = float(sum(g.solve_wall_s for g in gaps))
+    cpu = float(sum(g.solve_cpu_s for g in gaps))
+    if n == 0:
+        return GapSummary(0, None, None, None, 0, 0, 0, None, None, None, None, wall, cpu)
+    raw = np.array([g.attained_fraction for g in gaps])
+    frac = np.clip(raw, 0.0, 1.0)
+    return GapSummary(
+        n, float(np.median(frac)), float(np.percentile(frac, 10)), float(np.mean(frac >= 0.9)),
+        int(np.sum(raw < 0.0)), rt, off, off / rt if rt else None,
+        float(np.mean([g.cost_default for g in gaps])), float(np.mean([g.cost_realtime for g in gaps])),
+        float(np.mean([g.cost_best for g in gaps])), wall, cpu)
