@@ -107,8 +107,9 @@ class _Evaluator:
     """The rollout cost of candidates X (P, 3M) for one problem, in batches of BATCH, counting
     rollouts and keeping the best point seen.  ``limit``: raise _BudgetSpent past this many."""
 
-    def __init__(self, p: OptProblem, limit: int):
+    def __init__(self, p: OptProblem, limit: int, cost=None):
         self.p = p
+        self.cost = cost
         self.limit = int(limit)
         self.count = 0
         self.best_cost = math.inf
@@ -123,7 +124,9 @@ class _Evaluator:
             raise _BudgetSpent
         out = np.empty(X.shape[0])
         o = p.obstacles
-        for a in range(0, X.shape[0], BATCH):
+        if self.cost is not None:
+            out[:] = self.cost(X.copy())
+        for a in range(0, X.shape[0] if self.cost is None else 0, BATCH):
             chunk = X[a: a + BATCH]
             evaluate_packed(chunk, p.opt_local, self._base, p.state, p.n_steps, p.tpos, p.tvel,
                             p.params, o.vecs, o.ipow, o.scal, o.active, *self._buf.arrays)
@@ -190,38 +193,47 @@ def attained_fraction(cost_default: float, cost_realtime: float, cost_best: floa
     return (cost_default - cost_realtime) / gap
 
 
-def solve_offline(p: OptProblem, seed: int = 0, budget: int | None = None) -> CycleGap:
+def solve_offline(p: OptProblem, seed: int = 0, budget: int | None = None, cost=None,
+                  starts: np.ndarray | None = None) -> CycleGap:
     """Minimise the problem's rollout cost with ``budget`` rollouts (default
     :func:`offline_budget`): a Latin-hypercube sample (START_SHARE of the budget, the default
     and the real-time choice first), then bounded Nelder-Mead (θ unbounded: the cost is
-    periodic in it) from the N_REFINED best distinct starts, sharing the rest equally.
-    Deterministic for a given ``seed``."""
+    periodic in it) from the best distinct starts in order, the first N_REFINED sharing the
+    rest equally and any a converged search leaves going to the next; exactly ``budget``
+    rollouts in all.
+    Deterministic for a given ``seed``.
+
+    ``cost`` (tests): a function of X (P, 3M) → (P,) instead of the rollout cost; ``starts``
+    (S, 3M): these starts instead of the Latin-hypercube sample.
+    """
     from scipy.optimize import Bounds, minimize
 
     budget = offline_budget(p) if budget is None else int(budget)
     w0, c0 = time.perf_counter(), time.thread_time()
-    ev = _Evaluator(p, budget)
+    ev = _Evaluator(p, budget, cost)
     rng = np.random.default_rng([int(seed), int(round(p.time_s * 1000.0))])
     fixed = np.stack([p.x_default, p.x_realtime])
     cost_default, cost_realtime = (float(c) for c in ev(fixed))
-    n_start = max(int(START_SHARE * budget) - 2, 0)
-    starts = _latin_hypercube(rng, n_start, p.lower, p.upper)
+    if starts is None:
+        starts = _latin_hypercube(rng, max(int(START_SHARE * budget) - 2, 0), p.lower, p.upper)
     X = np.concatenate([fixed, starts])
     costs = np.concatenate([[cost_default, cost_realtime], ev(starts)])
     order = np.argsort(costs, kind="stable")
-    picked: list[int] = []
-    for k in order:
-        if len(picked) == N_REFINED:
-            break
-        if all(not np.allclose(X[k], X[j], rtol=0.0, atol=1e-9) for j in picked):
-            picked.append(int(k))
     lo = np.where(p.periodic, -np.inf, p.lower)
     hi = np.where(p.periodic, np.inf, p.upper)
     bounds = Bounds(lo, hi)
-    for n, k in enumerate(picked):
-        share = (budget - ev.count) // (len(picked) - n)
-        if share <= p.lower.shape[0] + 1:
+    D = p.lower.shape[0]
+    picked: list[int] = []
+    for k in order:
+        remaining = budget - ev.count
+        if remaining < D + 2:
             break
+        if any(np.allclose(X[k], X[j], rtol=0.0, atol=1e-9) for j in picked):
+            continue
+        picked.append(int(k))
+        # The N_REFINED best share the rest equally; a search that converges early leaves its
+        # share to the next starts, so the whole budget is spent.
+        share = remaining // max(N_REFINED - len(picked) + 1, 1)
         stop = ev.count + share
 
         def f(x, stop=stop):
@@ -229,7 +241,6 @@ def solve_offline(p: OptProblem, seed: int = 0, budget: int | None = None) -> Cy
                 raise _BudgetSpent
             return float(ev(x[None, :])[0])
 
-        D = p.lower.shape[0]
         # An initial simplex of 10 % of each range: the default simplex (5 % of x) is tiny for
         # ρ0 near its lower bound and degenerate for θ = 0.
         simplex = np.tile(X[k], (D + 1, 1))
@@ -242,6 +253,8 @@ def solve_offline(p: OptProblem, seed: int = 0, budget: int | None = None) -> Cy
                               "fatol": 1e-12})
         except _BudgetSpent:
             pass
+    if budget > ev.count:  # the last few rollouts, too few for a simplex: more samples
+        ev(_latin_hypercube(rng, budget - ev.count, p.lower, p.upper))
     x_best = _wrap(ev.best_x, p)
     cost_best = min(ev.best_cost, cost_default, cost_realtime)
     return CycleGap(p.time_s, p.n_steps, p.obstacles.size, p.lower.shape[0], cost_default,

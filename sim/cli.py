@@ -2,7 +2,7 @@
 
     flowtrack run [SCENARIO] [--model NAME] [--seed N] [--set KEY=VALUE ...] [--out DIR] [--no-rrd | --rrd PATH]
     flowtrack check SCENARIO...
-    flowtrack batch ... / report DIR / view RUN / bench [--json] / ablate
+    flowtrack batch ... / report DIR / view RUN / bench [--json] / ablate / optgap SCENARIO
 
 Exit status: 0 every run passed; 1 a run failed (a failed ``[expect]`` bound, an early end such
 as ``diverged-nan``, or a metric that is not a finite number); 2 a user mistake (bad scenario,
@@ -180,12 +180,12 @@ def build_parser() -> argparse.ArgumentParser:
     check.add_argument("--model", help="fly this model instead of each file's uav.model")
     check.set_defaults(func=cmd_check)
 
-    from flowtrack.sim import bench, generate, view
+    from flowtrack.sim import bench, generate, optgap, view
     from flowtrack.sim.oracle import command as oracle
     from flowtrack.sim.batch import ablation, compare, report
     from flowtrack.sim.batch import cli as batch_cli
 
-    for module in (view, batch_cli, report, compare, bench, ablation, generate, oracle):
+    for module in (view, batch_cli, report, compare, bench, ablation, generate, oracle, optgap):
         module.register_cli(sub)
     return parser
 

@@ -1,0 +1,159 @@
+"""``flowtrack optgap``: how close the real-time optimiser gets to the best it could, on one
+scenario (docs/method.md §6, "Measuring convergence: flowtrack optgap").
+
+    flowtrack optgap SCENARIO [--model M] [--seed N] [--set KEY=VALUE ...] [--json] [--out FILE]
+
+The scenario is flown once (point-mass unless ``--model``) with ``planner.optimize`` on (a
+``--set planner.optimize=false`` wins) and the optimiser recording every full optimisation
+(flowtrack.planner.optgap.OptProblem); each is then solved offline
+(flowtrack.planner.optgap.solve_offline, seeded by the run's seed) and the attained fractions
+summarised.  A scenario with no obstacles, or whose planner builds no optimiser, is not flown:
+the result is 0 cycles, said so in the table (the JSON has ``cycles`` 0 and a ``note``), exit 0.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import sys
+import time
+from pathlib import Path
+
+from flowtrack.planner.types import Avoidance
+from flowtrack.sim.results import OutputError
+from flowtrack.sim.scenario import ScenarioError
+from flowtrack.sim.scenario_types import POINT_MASS
+
+CSV_FIELDS = ("time_s", "n_steps", "n_obstacles", "n_variables", "cost_default", "cost_realtime",
+              "cost_best", "attained_fraction", "evaluations_realtime", "evaluations_offline",
+              "solve_wall_s", "solve_cpu_s", "x_best")
+
+
+def _overrides(items: list[str]) -> dict:
+    from flowtrack.sim.overrides import OverrideError, parse_override
+
+    out = {"planner.optimize": True}
+    for item in items:
+        try:
+            key, value = parse_override(item)
+        except OverrideError as exc:
+            raise ScenarioError(f"--set: {exc}") from None
+        out[key] = value
+    return out
+
+
+def optgap(scenario, *, progress=None) -> dict:
+    """Fly ``scenario`` recording the optimiser's problems, solve each offline; returns the
+    JSON object of the command (``per_cycle``: the flowtrack.planner.optgap.CycleGap list)."""
+    from flowtrack.planner.optgap import solve_offline, summarize
+    from flowtrack.sim.loop import run_scenario
+
+    head = {"scenario": scenario.name, "model": scenario.uav.model, "seed": scenario.seed}
+    note = None
+    if not scenario.obstacles:
+        note = "no obstacles: the optimiser never runs"
+    elif not (scenario.planner.optimize and scenario.planner.avoidance is Avoidance.IFDS):
+        note = "the planner builds no optimiser (planner.optimize off or planner.avoidance not ifds)"
+    if note is not None:
+        return {**head, **summarize([]).as_dict(), "run_wall_s": 0.0, "note": note, "per_cycle": []}
+    optimizers = []
+
+    def record(planner):
+        opt = planner.avoid.optimizer
+        opt.problem_log = []
+        optimizers.append(opt)
+
+    t0 = time.perf_counter()
+    run_scenario(scenario, on_planner=record)
+    run_wall = time.perf_counter() - t0
+    opt = optimizers[0]
+    problems = opt.problem_log
+    if len(problems) != len(opt.stats.full):  # a capture hook missing from a return path
+        raise RuntimeError(f"optgap: {len(problems)} problems recorded, {len(opt.stats.full)} full optimisations")
+    gaps = []
+    for k, p in enumerate(problems):
+        gaps.append(solve_offline(p, seed=scenario.seed))
+        if progress is not None:
+            progress(k + 1, len(problems))
+    out = {**head, **summarize(gaps).as_dict(), "run_wall_s": run_wall,
+           "note": None if gaps else "no full optimisation in this run", "per_cycle": gaps}
+    return out
+
+
+def write_csv(gaps, path: Path) -> None:
+    with open(path, "w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(CSV_FIELDS)
+        for g in gaps:
+            w.writerow([" ".join(f"{v:.9g}" for v in g.x_best) if f == "x_best" else
+                        (f"{getattr(g, f):.12g}" if isinstance(getattr(g, f), float) else getattr(g, f))
+                        for f in CSV_FIELDS])
+
+
+def _table(res: dict) -> str:
+    lines = [f"optgap {res['scenario']}  model {res['model']}  seed {res['seed']}"]
+    if res["note"]:
+        lines.append(f"  {res['note']}: 0 cycles")
+    keys = [k for k in res if k not in ("scenario", "model", "seed", "note", "per_cycle")]
+    width = max(len(k) for k in keys)
+    for k in keys:
+        v = res[k]
+        lines.append(f"  {k.ljust(width)}  {'-' if v is None else f'{v:.4g}' if isinstance(v, float) else v}")
+    lines.append("  (attained fraction = (J_default - J_realtime) / (J_default - J_best), per full "
+                 "optimisation, clipped to [0, 1] for the summary)")
+    return "\n".join(lines)
+
+
+def cmd_optgap(args) -> int:
+    from flowtrack.sim.paths import resolve_scenario
+    from flowtrack.sim.scenario import load_scenario
+
+    path = resolve_scenario(args.scenario)
+    scenario = load_scenario(path, overrides=_overrides(args.set), model=args.model or POINT_MASS,
+                             seed=args.seed)
+    out = Path(args.out) if args.out else None
+    if out is not None and (out.is_dir() or not out.parent.is_dir()):
+        raise OutputError(f"--out {out}: " + ("is a folder, not a file" if out.is_dir() else
+                                              f"folder {out.parent} does not exist"))
+    show = None
+    if not args.json and sys.stderr.isatty():
+        def show(k, n):
+            print(f"\rsolving {k}/{n}", end="" if k < n else "\n", file=sys.stderr, flush=True)
+    try:
+        res = optgap(scenario, progress=show)
+    except Exception as exc:
+        from flowtrack.sim.vehicles.jsbsim_fdm import JsbsimModelError
+
+        if isinstance(exc, JsbsimModelError):
+            raise ScenarioError(f"{scenario.path}: uav: {exc}") from None
+        raise
+    gaps = res.pop("per_cycle")
+    if out is not None:
+        try:
+            write_csv(gaps, out)
+        except OSError as exc:
+            raise OutputError(f"--out {out}: cannot write: {exc.strerror or exc}") from None
+    if args.json:
+        print(json.dumps(res, indent=2))
+    else:
+        print(_table(res))
+        if out is not None:
+            print(f"  wrote {out}")
+    return 0
+
+
+def register_cli(subparsers) -> None:
+    p = subparsers.add_parser(
+        "optgap", help="how close the real-time optimiser gets to the best it could",
+        description="Fly one scenario (point-mass unless --model) recording every full optimisation "
+                    "of the real-time optimiser, solve each again offline with at least 100x its "
+                    "rollouts, and print the attained fraction (J_default - J_realtime) / "
+                    "(J_default - J_best): median, 10th percentile, share >= 0.9, costs and budgets.")
+    p.add_argument("scenario", metavar="SCENARIO", help="scenario TOML file or the name of a bundled one")
+    p.add_argument("--model", help=f'fly this model (default "{POINT_MASS}")')
+    p.add_argument("--seed", type=int, help="override the scenario seed (also seeds the offline solve)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scenario key (repeatable)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--out", metavar="FILE", help="write the per-cycle CSV here")
+    p.set_defaults(func=cmd_optgap)
