@@ -59,7 +59,10 @@ class OptProblem:
     kernel's limits, LGVF and weights (flowtrack.planner.packed.rollout_params);
     ``x_realtime`` (3M,) what the real-time search returned for the decision variables and
     ``cost_realtime`` its cost on the full active set; ``cost_default`` that of the defaults;
-    ``evaluations``/``iterations`` the rollouts and PSO iterations of the cycle.
+    ``evaluations``/``iterations`` the rollouts and PSO iterations of the cycle;
+    ``guard_rejected`` whether the final check on the full set (docs/method.md §6.6) replaced
+    the search's pick ``x_searched`` (cost ``cost_searched``) by the defaults (otherwise they
+    are the returned choice).
     """
 
     time_s: float
@@ -80,6 +83,9 @@ class OptProblem:
     cost_default: float
     evaluations: int
     iterations: int
+    x_searched: np.ndarray
+    cost_searched: float
+    guard_rejected: bool
 
     @property
     def x_default(self) -> np.ndarray:
@@ -88,19 +94,24 @@ class OptProblem:
 
 
 def capture(opt, time_s, state, tpos, tvel, sub: PackedObstacles, n_steps, idx, opt_local, defaults,
-            lower, upper, periodic, returned, cost, default_cost, evaluations, iterations) -> OptProblem:
+            lower, upper, periodic, returned, cost, default_cost, evaluations, iterations,
+            searched=None, searched_cost=None) -> OptProblem:
     """The record of one full optimisation of ``opt`` (a RecedingHorizonOptimizer): copies of
     everything, so later cycles cannot change it.  ``returned`` (A, 3) the coefficients the
-    cycle returned for the active obstacles, ``cost`` their cost on the full active set."""
+    cycle returned for the active obstacles, ``cost`` their cost on the full active set;
+    ``searched``, ``searched_cost`` the search's pick when the final check rejected it."""
     opt_local = np.array(opt_local, np.int64)
+    x_returned = np.asarray(returned, float)[opt_local].ravel().copy()
+    rejected = searched is not None
     obstacles = PackedObstacles(sub.vecs.copy(), sub.ipow.copy(), sub.scal.copy(), sub.active.copy())
     return OptProblem(
         float(time_s), np.array(state, float), np.array(tpos[: n_steps + 1], float),
         np.array(tvel[: n_steps + 1], float), obstacles, int(n_steps), np.array(idx, np.int64),
         opt_local, np.array(lower, float), np.array(upper, float), np.array(periodic, bool),
         np.array(defaults, float), rollout_params(opt.step_limits, opt.lgvf, opt.weights),
-        np.asarray(returned, float)[opt_local].ravel().copy(), float(cost), float(default_cost),
-        int(evaluations), int(iterations))
+        x_returned, float(cost), float(default_cost), int(evaluations), int(iterations),
+        np.asarray(searched, float)[opt_local].ravel().copy() if rejected else x_returned,
+        float(searched_cost) if rejected else float(cost), rejected)
 
 
 class _Evaluator:
@@ -181,6 +192,7 @@ class CycleGap:
     solve_wall_s: float
     solve_cpu_s: float
     attained_fraction: float
+    guard_rejected: bool
     x_best: tuple[float, ...]
 
 
@@ -197,7 +209,7 @@ def solve_offline(p: OptProblem, seed: int = 0, budget: int | None = None, cost=
                   starts: np.ndarray | None = None) -> CycleGap:
     """Minimise the problem's rollout cost with ``budget`` rollouts (default
     :func:`offline_budget`): a Latin-hypercube sample (START_SHARE of the budget, the default
-    and the real-time choice first), then bounded Nelder-Mead (θ unbounded: the cost is
+    and the real-time choice first, and the search's pick if the final check rejected it), then bounded Nelder-Mead (θ unbounded: the cost is
     periodic in it) from the best distinct starts in order, the first N_REFINED sharing the
     rest equally and any a converged search leaves going to the next; exactly ``budget``
     rollouts in all.
@@ -212,12 +224,13 @@ def solve_offline(p: OptProblem, seed: int = 0, budget: int | None = None, cost=
     w0, c0 = time.perf_counter(), time.thread_time()
     ev = _Evaluator(p, budget, cost)
     rng = np.random.default_rng([int(seed), int(round(p.time_s * 1000.0))])
-    fixed = np.stack([p.x_default, p.x_realtime])
-    cost_default, cost_realtime = (float(c) for c in ev(fixed))
+    fixed = np.stack([p.x_default, p.x_realtime, p.x_searched])
+    fixed_costs = ev(fixed)
+    cost_default, cost_realtime = float(fixed_costs[0]), float(fixed_costs[1])
     if starts is None:
-        starts = _latin_hypercube(rng, max(int(START_SHARE * budget) - 2, 0), p.lower, p.upper)
+        starts = _latin_hypercube(rng, max(int(START_SHARE * budget) - 3, 0), p.lower, p.upper)
     X = np.concatenate([fixed, starts])
-    costs = np.concatenate([[cost_default, cost_realtime], ev(starts)])
+    costs = np.concatenate([fixed_costs, ev(starts)])
     order = np.argsort(costs, kind="stable")
     lo = np.where(p.periodic, -np.inf, p.lower)
     hi = np.where(p.periodic, np.inf, p.upper)
@@ -260,20 +273,22 @@ def solve_offline(p: OptProblem, seed: int = 0, budget: int | None = None, cost=
     return CycleGap(p.time_s, p.n_steps, p.obstacles.size, p.lower.shape[0], cost_default,
                     cost_realtime, cost_best, p.evaluations, ev.count, time.perf_counter() - w0,
                     time.thread_time() - c0, attained_fraction(cost_default, cost_realtime, cost_best),
-                    tuple(float(v) for v in x_best))
+                    p.guard_rejected, tuple(float(v) for v in x_best))
 
 
 @dataclass(frozen=True, slots=True)
 class GapSummary:
     """Over the cycles: attained fraction (clipped to [0, 1]) median, 10th percentile and the
-    share ≥ 0.9; cycles whose raw fraction was below 0 (real-time worse than the defaults);
-    rollouts; mean costs; offline solve seconds (wall, CPU)."""
+    share ≥ 0.9; cycles whose raw fraction was below 0 (real-time worse than the defaults), and
+    whose search pick the final check replaced by the defaults; rollouts; mean costs; offline
+    solve seconds (wall, CPU)."""
 
     cycles: int
     attained_fraction_median: float | None
     attained_fraction_p10: float | None
     share_attained_ge_0_9: float | None
     cycles_realtime_worse_than_default: int
+    cycles_guard_rejected: int
     realtime_evaluations: int
     offline_evaluations: int
     offline_over_realtime_evaluations: float | None
@@ -295,11 +310,11 @@ def summarize(gaps: list[CycleGap]) -> GapSummary:
     wall = float(sum(g.solve_wall_s for g in gaps))
     cpu = float(sum(g.solve_cpu_s for g in gaps))
     if n == 0:
-        return GapSummary(0, None, None, None, 0, 0, 0, None, None, None, None, wall, cpu)
+        return GapSummary(0, None, None, None, 0, 0, 0, 0, None, None, None, None, wall, cpu)
     raw = np.array([g.attained_fraction for g in gaps])
     frac = np.clip(raw, 0.0, 1.0)
     return GapSummary(
         n, float(np.median(frac)), float(np.percentile(frac, 10)), float(np.mean(frac >= 0.9)),
-        int(np.sum(raw < 0.0)), rt, off, off / rt if rt else None,
+        int(np.sum(raw < 0.0)), sum(g.guard_rejected for g in gaps), rt, off, off / rt if rt else None,
         float(np.mean([g.cost_default for g in gaps])), float(np.mean([g.cost_realtime for g in gaps])),
         float(np.mean([g.cost_best for g in gaps])), wall, cpu)

@@ -395,7 +395,7 @@ class RecedingHorizonOptimizer:
             if self.problem_log is not None:  # flowtrack optgap (flowtrack.planner.optgap.capture)
                 self._log_problem(time_s, state, tpos, tvel, sub, n_steps, idx, opt_local, base_def,
                                   lower, upper, periodic, out[idx], default_cost, default_cost,
-                                  evaluations, res.iterations)
+                                  evaluations, res.iterations, chosen, float(costs[0]))
             return OptimizerChoice(out, default_path, n_steps, np.zeros(K, bool), default_cost,
                                    default_cost, evaluations, res.iterations)
         path = self._kernel.path0(n_steps)

@@ -25,7 +25,7 @@ from flowtrack.sim.scenario import ScenarioError
 from flowtrack.sim.scenario_types import POINT_MASS
 
 CSV_FIELDS = ("time_s", "n_steps", "n_obstacles", "n_variables", "cost_default", "cost_realtime",
-              "cost_best", "attained_fraction", "evaluations_realtime", "evaluations_offline",
+              "cost_best", "attained_fraction", "guard_rejected", "evaluations_realtime", "evaluations_offline",
               "solve_wall_s", "solve_cpu_s", "x_best")
 
 

@@ -64,6 +64,10 @@ def test_one_record_per_full_optimisation_holding_what_choose_returned(flown):
         np.testing.assert_array_equal(p.x_realtime, choice.coefficients[idx][p.opt_local].ravel())
         assert p.cost_realtime == choice.cost and p.cost_default == choice.default_cost
         assert p.evaluations == choice.evaluations
+        if p.guard_rejected:  # the search's pick lost to the defaults on the full set
+            assert p.cost_searched > p.cost_default == p.cost_realtime
+        else:
+            np.testing.assert_array_equal(p.x_searched, p.x_realtime)
 
 
 def test_records_are_copies_and_the_offline_kernel_reproduces_their_costs(flown):
@@ -89,7 +93,7 @@ def test_offline_solve_is_deterministic_and_beats_a_dense_grid_on_one_obstacle(f
     s = np.linspace(p.lower[1], p.upper[1], 30)
     t = np.linspace(-math.pi, math.pi, 36, endpoint=False)
     grid = np.stack(np.meshgrid(r, s, t, indexing="ij"), axis=-1).reshape(-1, 3)
-    grid_best = solve_offline(p, seed=0, budget=len(grid) + 2, cost=None, starts=grid).cost_best
+    grid_best = solve_offline(p, seed=0, budget=len(grid) + 3, cost=None, starts=grid).cost_best
     assert a.cost_best <= grid_best + 1e-9 * abs(grid_best)
 
 
@@ -98,7 +102,7 @@ def six_variables(p):
     planted cost only: the kernel is not called)."""
     return dataclasses.replace(p, opt_local=np.zeros(2, np.int64), lower=np.tile(p.lower, 2),
                                upper=np.tile(p.upper, 2), periodic=np.tile(p.periodic, 2),
-                               x_realtime=np.tile(p.x_realtime, 2))
+                               x_realtime=np.tile(p.x_realtime, 2), x_searched=np.tile(p.x_searched, 2))
 
 
 def planted(problem, x_star, decoy):
@@ -132,9 +136,10 @@ def test_attained_fraction_is_1_at_the_best_and_0_at_the_default(flown):
     p = six_variables(opt.problem_log[0])
     x_star = np.array([0.4, 2.2, 1.0, 2.6, 0.3, -2.0])
     cost = planted(p, x_star, decoy=x_star + 1.0)
-    at_best = solve_offline(dataclasses.replace(p, x_realtime=x_star.copy()), seed=2, cost=cost)
+    at_best = solve_offline(dataclasses.replace(p, x_realtime=x_star.copy(), x_searched=x_star.copy()), seed=2, cost=cost)
     assert at_best.attained_fraction == 1.0 and at_best.cost_best == 0.0
-    at_default = solve_offline(dataclasses.replace(p, x_realtime=p.x_default.copy()), seed=2, cost=cost)
+    at_default = solve_offline(dataclasses.replace(p, x_realtime=p.x_default.copy(), x_searched=p.x_default.copy()),
+                               seed=2, cost=cost)
     assert at_default.cost_realtime == at_default.cost_default > at_default.cost_best
     assert at_default.attained_fraction == 0.0
 
