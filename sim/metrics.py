@@ -64,6 +64,7 @@ def compute_metrics(vehicle: VehicleHistory, planner: PlannerHistory, obstacles:
     path = float(np.sum(np.linalg.norm(np.diff(vehicle.uav_position_m, axis=0), axis=1))) if t.size > 1 else 0.0
     ms = planner.planner_ms
     clearances = list(by_obstacle.values())
+    settled_at = settle_time_s(t, standoff, SETTLE_BAND_FRACTION * standoff_radius_m) if t.size else None
     return Metrics(
         collisions=collisions,
         min_clearance_m=(math.nan if any(math.isnan(c) for c in clearances) else min(clearances)) if clearances else None,
@@ -71,7 +72,7 @@ def compute_metrics(vehicle: VehicleHistory, planner: PlannerHistory, obstacles:
         standoff_error_rms_m=_rms(standoff[after]),
         standoff_error_max_m=float(np.max(standoff[after])) if after.any() else None,
         height_error_rms_m=_rms(height[after]),
-        settle_time_s=settle_time_s(t, standoff, SETTLE_BAND_FRACTION * standoff_radius_m) if t.size else None,
+        settle_time_s=settled_at,
         path_length_m=path,
         target_estimate_rmse_m=est_err,
         planner_ms_mean=float(np.mean(ms)) if ms.size else 0.0,
@@ -79,6 +80,8 @@ def compute_metrics(vehicle: VehicleHistory, planner: PlannerHistory, obstacles:
         sim_time_s=sim_time,
         wall_time_s=wall_time_s,
         real_time_factor=sim_time / wall_time_s if wall_time_s > 0 else math.inf,
+        # The run's own settling, not the scenario's settle_s: the tracking the ablation compares.
+        standoff_error_rms_settled_m=None if settled_at is None else _rms(standoff[t >= settled_at]),
     )
 
 

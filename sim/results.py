@@ -148,6 +148,9 @@ class Metrics:
     sim_time_s: float
     wall_time_s: float
     real_time_factor: float
+    #: Standoff error RMS over the ticks from ``settle_time_s`` on (None when the run never settled).
+    #: Last and with a default, so a Metrics built by name without it stays valid.
+    standoff_error_rms_settled_m: float | None = None
 
     def as_dict(self) -> dict:
         return {name: getattr(self, name) for name in self.__slots__}
@@ -167,7 +170,7 @@ class Metrics:
 
 #: The metrics that describe the flight (see :meth:`Metrics.non_finite`).
 _FLIGHT_METRICS = ("collisions", "min_clearance_m", "standoff_error_rms_m", "standoff_error_max_m",
-                   "height_error_rms_m", "settle_time_s", "path_length_m", "target_estimate_rmse_m",
+                   "height_error_rms_m", "settle_time_s", "standoff_error_rms_settled_m", "path_length_m", "target_estimate_rmse_m",
                    "sim_time_s")
 
 

@@ -1,64 +1,221 @@
-"""``flowtrack ablate``: every obstacle scenario in four planner modes over many seeds.
+"""``flowtrack ablate``: the obstacle scenarios in several planner modes over many seeds, with evidence.
 
-Modes (pure LGVF, fixed IFDS coefficients with and without the turn guard of docs/method.md §6.7, and the optimised coefficients):
+Modes (each a set of ``--set`` overrides applied to every scenario, after the user's own ``--set``):
 
-- ``lgvf``: pure LGVF, no avoidance (``planner.avoidance = "none"``);
-- ``ifds-flow``: IFDS with the scenario's fixed coefficients and no turn guard
-  (``planner.optimize = false``, ``planner.turn_guard = false``): the flow alone;
-- ``ifds-fixed``: IFDS with the scenario's fixed coefficients (``planner.optimize = false``);
-- ``ifds-optimised``: IFDS with the receding-horizon optimisation (``planner.optimize = true``).
+- ``none``: pure LGVF, no avoidance (``planner.avoidance = "none"``);
+- ``fixed``: IFDS with the scenario's fixed coefficients (``planner.optimize = false``);
+- ``optimised``: IFDS with the receding-horizon optimisation (``planner.optimize = true``);
+- ``fixed-horizon``: ``optimised`` with a fixed horizon (``planner.horizon_mode = "fixed"``);
+- ``2d-lgvf``: ``optimised`` with the planar LGVF (``planner.lgvf_mode = "2d"``);
+- ``ifds-flow`` (not run by default): ``fixed`` without the turn guard (``planner.turn_guard = false``).
 
-Each mode is one batch (flowtrack.sim.batch) in ``DIR/<mode>/``, so an interrupted ablation resumes
-with ``--resume`` and loses nothing.  The table (``DIR/ablation.md`` and ``ablation.csv``)
-gives per scenario and mode: runs with a collision, total collisions, the minimum and mean over
-seeds of the minimum clearance, the mean standoff error RMS, the mean settle time (and how
-many runs never settled) and the planner's mean and max cycle time.
+Every mode flies the same seeds of each scenario (flowtrack.sim.batch.plan derives them from the
+scenario's own seed and the seed index only), so the runs of two modes pair by (scenario, seed).
+
+Each mode is one batch in ``DIR/<mode>/``, so an interrupted ablation resumes with ``--resume``
+and loses nothing.  Per scenario, mode and metric the ablation gives the mean with a 95 %
+percentile-bootstrap interval; for optimised against fixed (and against fixed-horizon and
+2d-lgvf when they were flown) the mean paired difference with its interval and a two-sided
+Wilcoxon signed-rank p-value, per scenario and pooled over (scenario, seed) pairs.  Tracking is
+``standoff_error_rms_settled_m``: the standoff error RMS from the run's own settle time on, so a
+run that never settled has none; such runs are counted, never silently dropped.
+
+Outputs: ``DIR/ablation.md`` (Markdown, headed by the command and the git commit),
+``DIR/ablation.csv`` (every number, one per line) and ``DIR/ablation.json`` (the p-values).
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
+import json
 import math
+import shlex
+import subprocess
+import sys
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from flowtrack.sim.batch.compare import BOOTSTRAP_RESAMPLES, BOOTSTRAP_SEED, CONFIDENCE, bootstrap_ci, wilcoxon_p
 from flowtrack.sim.batch.engines import run_batch
-from flowtrack.sim.batch.plan import BatchError, plan_batch
-from flowtrack.sim.batch.rows import ResultRow, ResultsError, column
-from flowtrack.sim.scenario import obstacle_scenarios  # noqa: F401  (flowtrack ablate's default set)
-
-MODES: dict[str, tuple[tuple[str, object], ...]] = {
-    "lgvf": (("planner.avoidance", "none"),),
-    "ifds-flow": (("planner.avoidance", "ifds"), ("planner.optimize", False), ("planner.turn_guard", False)),
-    "ifds-fixed": (("planner.avoidance", "ifds"), ("planner.optimize", False)),
-    "ifds-optimised": (("planner.avoidance", "ifds"), ("planner.optimize", True)),
-}
+from flowtrack.sim.batch.plan import BatchError, BatchPlan, plan_batch
+from flowtrack.sim.batch.rows import MANIFEST_FILE, RESULTS_FILE, ResultRow, ResultsError
+from flowtrack.sim.overrides import OverrideError, parse_override
+from flowtrack.sim.results import Termination
+from flowtrack.sim.scenario import obstacle_scenarios
+from flowtrack.sim.scenario_types import ScenarioError, one_line
 
 
 @dataclass(frozen=True, slots=True)
+class Mode:
+    """One planner mode of the ablation: the overrides it applies and what it means."""
+
+    name: str
+    sets: tuple[tuple[str, object], ...]
+    about: str
+
+    @property
+    def planner_fields(self) -> tuple[str, ...]:
+        """The PlannerConfig fields this mode sets (``planner.x`` keys)."""
+        return tuple(k.split(".", 1)[1] for k, _ in self.sets if k.startswith("planner."))
+
+
+_OPT = (("planner.avoidance", "ifds"), ("planner.optimize", True))
+
+MODES: dict[str, Mode] = {m.name: m for m in (
+    Mode("none", (("planner.avoidance", "none"),), "pure LGVF, no avoidance"),
+    Mode("fixed", (("planner.avoidance", "ifds"), ("planner.optimize", False)),
+         "IFDS with the scenario's fixed coefficients"),
+    Mode("optimised", _OPT, "IFDS with the receding-horizon optimisation"),
+    Mode("fixed-horizon", _OPT + (("planner.horizon_mode", "fixed"),), "optimised, fixed horizon"),
+    Mode("2d-lgvf", _OPT + (("planner.lgvf_mode", "2d"),), "optimised, planar LGVF"),
+    Mode("ifds-flow", (("planner.avoidance", "ifds"), ("planner.optimize", False), ("planner.turn_guard", False)),
+         "fixed coefficients without the turn guard: the flow alone"),
+)}
+
+#: The modes flown without ``--modes``.
+DEFAULT_MODES: tuple[str, ...] = ("none", "fixed", "optimised", "fixed-horizon", "2d-lgvf")
+
+#: The paired comparisons (first, second): Δ = first − second, run when both modes were flown.
+COMPARISONS: tuple[tuple[str, str], ...] = (("optimised", "fixed"), ("optimised", "fixed-horizon"),
+                                            ("optimised", "2d-lgvf"))
+
+DEFAULT_SEEDS = 20
+POOLED = "all scenarios"
+
+
+@dataclass(frozen=True, slots=True)
+class Metric:
+    key: str          # results.csv column
+    label: str        # Markdown header
+    digits: int
+    in_table: bool = True
+
+
+METRICS: tuple[Metric, ...] = (
+    Metric("standoff_error_rms_settled_m", "settled standoff RMS m", 2),
+    Metric("min_clearance_m", "min clearance m", 1),
+    Metric("collisions", "collisions per run", 2),
+    Metric("settle_time_s", "settle time s", 1),
+    Metric("planner_ms_mean", "planner ms mean", 2),
+    Metric("planner_ms_max", "planner ms max", 1),
+    # The contract's RMS from [expect] settle_s: the oracle's measure (the "÷ oracle" column).
+    Metric("standoff_error_rms_m", "standoff RMS after settle_s m", 1, in_table=False),
+)
+#: Metrics measured only on runs that settled (NaN otherwise).
+SETTLED_ONLY = frozenset({"standoff_error_rms_settled_m", "settle_time_s"})
+
+
+def select_modes(text: str | None) -> tuple[str, ...]:
+    """The modes of ``--modes a,b,...`` (None: :data:`DEFAULT_MODES`); BatchError for an unknown one."""
+    if text is None:
+        return DEFAULT_MODES
+    names = tuple(dict.fromkeys(n.strip() for n in text.split(",") if n.strip()))
+    if not names:
+        raise BatchError(f"--modes {text!r}: names no mode (known: {', '.join(MODES)})")
+    unknown = [n for n in names if n not in MODES]
+    if unknown:
+        raise BatchError(f"--modes: unknown mode {', '.join(map(repr, unknown))} (known: {', '.join(MODES)})")
+    return names
+
+
+def check_modes_supported(modes: Sequence[str]) -> None:
+    """BatchError when a mode sets a planner key this flowtrack's PlannerConfig does not have."""
+    from flowtrack.planner.types import PlannerConfig
+
+    have = {f.name for f in dataclasses.fields(PlannerConfig)}
+    for name in modes:
+        missing = [f for f in MODES[name].planner_fields if f not in have]
+        if missing:
+            keys = ", ".join(f"planner.{f}" for f in missing)
+            raise BatchError(f"mode {name!r} needs {keys}, which this version's planner does not have; "
+                             f"leave it out of --modes")
+
+
+# ----------------------------------------------------------------------------------------------
+# Statistics
+# ----------------------------------------------------------------------------------------------
+@dataclass(frozen=True, slots=True)
+class Estimate:
+    """The mean of ``n`` values with its percentile-bootstrap interval (NaN when n = 0)."""
+
+    n: int
+    mean: float
+    lo: float
+    hi: float
+
+
+def estimate(values: np.ndarray) -> Estimate:
+    """Mean and 95 % percentile-bootstrap interval of the finite entries of ``values``."""
+    x = np.asarray(values, dtype=float)
+    x = x[np.isfinite(x)]
+    if x.size == 0:
+        return Estimate(0, math.nan, math.nan, math.nan)
+    lo, hi = bootstrap_ci(x)
+    return Estimate(int(x.size), float(x.mean()), lo, hi)
+
+
+@dataclass(frozen=True, slots=True)
+class PairedTest:
+    """``first`` against ``second`` on one metric over the pairs where both values are finite.
+
+    ``diff`` is the mean of first − second with its interval; ``p`` the two-sided Wilcoxon
+    signed-rank p-value (1 when every difference is zero: ``all_zero``; NaN without pairs).
+    """
+
+    scenario: str
+    first: str
+    second: str
+    metric: str
+    pairs: int
+    diff: Estimate
+    p: float
+    all_zero: bool
+
+
+def paired_test(scenario: str, first: str, second: str, metric: str, a: np.ndarray, b: np.ndarray) -> PairedTest:
+    """Paired comparison of ``a`` (first mode) and ``b`` (second), entries paired by position."""
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    both = np.isfinite(a) & np.isfinite(b)
+    d = a[both] - b[both]
+    if d.size == 0:
+        return PairedTest(scenario, first, second, metric, 0, estimate(d), math.nan, False)
+    all_zero = not np.any(d != 0.0)
+    return PairedTest(scenario, first, second, metric, int(d.size), estimate(d), wilcoxon_p(d), all_zero)
+
+
+# ----------------------------------------------------------------------------------------------
+# The summary
+# ----------------------------------------------------------------------------------------------
+@dataclass(frozen=True, slots=True)
 class AblationRow:
+    """One scenario (or :data:`POOLED`) in one mode: counts and a mean with interval per metric."""
+
     scenario: str
     mode: str
     runs: int
-    errors: int
+    errors: int             # runs that raised: no metrics, counted here and nowhere else
+    aborted: int            # runs that ended early (stall, departure, ...): their metrics count
+    unsettled: int          # runs with metrics that never settled
     runs_with_collision: int
-    collisions: int
-    min_clearance_m: float
-    mean_min_clearance_m: float
-    standoff_error_rms_m: float
-    settle_time_s: float
-    unsettled: int
-    planner_ms_mean: float
-    planner_ms_max: float
+    worst_min_clearance_m: float
+    estimates: dict[str, Estimate]
     oracle_m: float = math.nan   # the clairvoyant point-mass oracle's settled standoff RMS (flowtrack oracle)
 
     @property
+    def measured(self) -> int:
+        """Runs that have metrics (all but the ones that raised)."""
+        return self.runs - self.errors
+
+    @property
     def standoff_over_oracle(self) -> float:
-        """The planner's score: its mean settled standoff RMS over the oracle's (NaN without an oracle)."""
-        return self.standoff_error_rms_m / self.oracle_m if self.oracle_m > 0.0 else math.nan
+        """Mean standoff RMS after settle_s over the oracle's (the same measure); NaN without an oracle."""
+        return self.estimates["standoff_error_rms_m"].mean / self.oracle_m if self.oracle_m > 0.0 else math.nan
 
 
 def oracle_values(rows: list[ResultRow]) -> dict[str, float]:
@@ -75,47 +232,76 @@ def oracle_values(rows: list[ResultRow]) -> dict[str, float]:
     return out
 
 
+def _values(rows: Sequence[ResultRow], key: str) -> np.ndarray:
+    return np.array([math.nan if r.error else r.value(key) for r in rows], dtype=float)
+
+
+def summarise_rows(scenario: str, mode: str, rows: Sequence[ResultRow], oracle_m: float = math.nan) -> AblationRow:
+    ok = [r for r in rows if not r.error]
+    clear = _values(ok, "min_clearance_m")
+    coll = _values(ok, "collisions")
+    return AblationRow(
+        scenario, mode, len(rows), len(rows) - len(ok),
+        sum(r.termination is not Termination.COMPLETED for r in ok),
+        int(np.sum(~np.isfinite(_values(ok, "settle_time_s")))),
+        int(np.sum(coll > 0)),
+        float(np.nanmin(clear)) if np.isfinite(clear).any() else math.nan,
+        {m.key: estimate(_values(ok, m.key)) for m in METRICS},
+        oracle_m,
+    )
+
+
 def summarise(rows_by_mode: dict[str, list[ResultRow]], oracle: dict[str, float] | None = None) -> list[AblationRow]:
-    """Per scenario and mode, the numbers of the ablation table; rows of runs that raised are counted, not averaged.
-    ``oracle``: the oracle's settled standoff RMS per scenario, for the "÷ oracle" column."""
-    out = []
+    """Per scenario and mode, then per mode pooled over every scenario (:data:`POOLED`)."""
     scenarios = sorted({r.scenario for rows in rows_by_mode.values() for r in rows})
+    out = []
     for scenario in scenarios:
         for mode, rows in rows_by_mode.items():
             mine = [r for r in rows if r.scenario == scenario]
-            ok = [r for r in mine if not r.error]
-            if not mine:
-                continue
-            coll = column(ok, "collisions")
-            clear = column(ok, "min_clearance_m")
-            settle = column(ok, "settle_time_s")
-            nan_mean = (lambda a: float(np.nanmean(a)) if np.isfinite(a).any() else math.nan)
-            out.append(AblationRow(
-                scenario, mode, len(mine), len(mine) - len(ok),
-                int(np.sum(coll > 0)), int(np.nansum(coll)),
-                float(np.nanmin(clear)) if np.isfinite(clear).any() else math.nan, nan_mean(clear),
-                nan_mean(column(ok, "standoff_error_rms_m")),
-                nan_mean(settle), int(np.sum(~np.isfinite(settle))),
-                nan_mean(column(ok, "planner_ms_mean")),
-                float(np.nanmax(column(ok, "planner_ms_max"))) if ok else math.nan,
-                (oracle or {}).get(scenario, math.nan),
-            ))
+            if mine:
+                out.append(summarise_rows(scenario, mode, mine, (oracle or {}).get(scenario, math.nan)))
+    if len(scenarios) > 1:
+        out += [summarise_rows(POOLED, mode, rows) for mode, rows in rows_by_mode.items() if rows]
     return out
 
 
-HEADER = ("scenario", "mode", "runs", "runs with collision", "collisions", "min clearance m",
-          "mean min clearance m", "standoff RMS m", "settle s (mean)", "never settled", "planner ms mean",
-          "planner ms max", "standoff RMS ÷ oracle")
+def _paired_arrays(first: list[ResultRow], second: list[ResultRow], key: str,
+                   scenario: str | None) -> tuple[np.ndarray, np.ndarray]:
+    """Values of both modes paired by (scenario, seed); a run missing in one mode has no pair."""
+    def by_key(rows):
+        return {(r.scenario, r.seed): r for r in rows if scenario is None or r.scenario == scenario}
+
+    a, b = by_key(first), by_key(second)
+    common = sorted(set(a) & set(b))
+    return _values([a[k] for k in common], key), _values([b[k] for k in common], key)
 
 
-def _cells(r: AblationRow) -> list[str]:
-    def num(x, digits=1):
-        return "–" if not math.isfinite(x) else f"{x:.{digits}f}"
+def compare_modes(rows_by_mode: dict[str, list[ResultRow]]) -> list[PairedTest]:
+    """Every comparison of :data:`COMPARISONS` whose two modes were flown: per scenario and pooled."""
+    out = []
+    scenarios = sorted({r.scenario for rows in rows_by_mode.values() for r in rows})
+    for first, second in COMPARISONS:
+        if first not in rows_by_mode or second not in rows_by_mode:
+            continue
+        for scenario in scenarios + ([POOLED] if len(scenarios) > 1 else []):
+            which = None if scenario == POOLED else scenario
+            for m in METRICS:
+                a, b = _paired_arrays(rows_by_mode[first], rows_by_mode[second], m.key, which)
+                out.append(paired_test(scenario, first, second, m.key, a, b))
+    return out
 
-    return [r.scenario, r.mode, str(r.runs) + (f" ({r.errors} errors)" if r.errors else ""),
-            str(r.runs_with_collision), str(r.collisions), num(r.min_clearance_m), num(r.mean_min_clearance_m),
-            num(r.standoff_error_rms_m), num(r.settle_time_s), str(r.unsettled), num(r.planner_ms_mean, 2),
-            num(r.planner_ms_max, 1), _ratio(r.standoff_over_oracle)]
+
+# ----------------------------------------------------------------------------------------------
+# Output
+# ----------------------------------------------------------------------------------------------
+def _num(x: float, digits: int) -> str:
+    return "–" if not math.isfinite(x) else f"{x:.{digits}f}"
+
+
+def _interval(e: Estimate, digits: int) -> str:
+    if e.n == 0:
+        return "–"
+    return f"{_num(e.mean, digits)} [{_num(e.lo, digits)}, {_num(e.hi, digits)}]"
 
 
 def _ratio(x: float) -> str:
@@ -123,72 +309,301 @@ def _ratio(x: float) -> str:
     return "–" if not math.isfinite(x) else ("> 1000" if x > 1000.0 else f"{x:.1f}")
 
 
-def markdown_table(rows: list[AblationRow]) -> str:
-    lines = ["| " + " | ".join(HEADER) + " |", "|" + "---|" * len(HEADER)]
-    lines += ["| " + " | ".join(_cells(r)) + " |" for r in rows]
-    # The summary over the obstacle scenarios: means per mode.
-    lines.append("")
-    lines.append("| mode | scenarios | runs with collision | worst min clearance m | mean standoff RMS m | mean settle s |")
-    lines.append("|---|---|---|---|---|---|")
-    for mode in dict.fromkeys(r.mode for r in rows):
-        mine = [r for r in rows if r.mode == mode]
-        lines.append(f"| {mode} | {len(mine)} | {sum(r.runs_with_collision for r in mine)} | "
-                     f"{min(r.min_clearance_m for r in mine):.1f} | "
-                     f"{np.nanmean([r.standoff_error_rms_m for r in mine]):.1f} | "
-                     f"{np.nanmean([r.settle_time_s for r in mine]):.1f} |")
+def format_p(p: float) -> str:
+    if not math.isfinite(p):
+        return "–"
+    return f"{p:.3f}" if p >= 0.001 else f"{p:.1e}"
+
+
+def _mode_cells(r: AblationRow, with_oracle: bool) -> list[str]:
+    runs = str(r.runs)
+    extra = [f"{r.errors} raised"] * bool(r.errors) + [f"{r.aborted} ended early"] * bool(r.aborted)
+    if extra:
+        runs += f" ({', '.join(extra)})"
+    cells = [r.scenario, r.mode, runs, f"{r.unsettled}/{r.measured}"]
+    for m in METRICS:
+        if not m.in_table:
+            continue
+        e = r.estimates[m.key]
+        cell = _interval(e, m.digits)
+        # Say over how many runs a mean is whenever that is not every run with metrics.
+        if m.key in SETTLED_ONLY or e.n != r.measured:
+            cell += f" (n = {e.n})"
+        cells.append(cell)
+        if m.key == "min_clearance_m":
+            cells.append(_num(r.worst_min_clearance_m, 1))
+        if m.key == "collisions":
+            cells.append(f"{r.runs_with_collision}/{r.measured}")
+    if with_oracle:
+        cells.append(_ratio(r.standoff_over_oracle))
+    return cells
+
+
+def _mode_header(with_oracle: bool) -> list[str]:
+    head = ["scenario", "mode", "runs", "unsettled"]
+    for m in METRICS:
+        if not m.in_table:
+            continue
+        head.append(m.label)
+        if m.key == "min_clearance_m":
+            head.append("worst min clearance m")
+        if m.key == "collisions":
+            head.append("runs with collision")
+    if with_oracle:
+        head.append("standoff RMS after settle_s ÷ oracle")
+    return head
+
+
+def _test_cell(t: PairedTest, digits: int) -> str:
+    if t.pairs == 0:
+        return "no pairs"
+    if t.all_zero:
+        return f"Δ 0, p = 1 (all {t.pairs} differences zero)"
+    return f"Δ {_interval(t.diff, digits)}, p = {format_p(t.p)} ({t.pairs} pairs)"
+
+
+def _table(head: Sequence[str], body: Sequence[Sequence[str]]) -> list[str]:
+    return (["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+            + ["| " + " | ".join(cells) + " |" for cells in body])
+
+
+def markdown_table(rows: list[AblationRow], tests: list[PairedTest] = (), *, command: str = "",
+                   commit: str = "") -> str:
+    """The ablation in Markdown: a header line, the per-mode table, the paired tests and notes."""
+    lines = []
+    if command or commit:
+        lines += [f"Made by `{command}` at commit `{commit}`.", ""]
+    with_oracle = any(math.isfinite(r.oracle_m) for r in rows)
+    lines += _table(_mode_header(with_oracle), [_mode_cells(r, with_oracle) for r in rows])
+    shown = [m for m in METRICS if m.in_table]
+    if tests:
+        lines.append("")
+        body = []
+        keyed = {(t.scenario, t.first, t.second, t.metric): t for t in tests}
+        for scenario, first, second in dict.fromkeys((t.scenario, t.first, t.second) for t in tests):
+            body.append([scenario, f"{first} − {second}"]
+                        + [_test_cell(keyed[(scenario, first, second, m.key)], m.digits) for m in shown])
+        lines += _table(["scenario", "paired difference"] + [m.label for m in shown], body)
+    lines += ["", _NOTES]
     return "\n".join(lines) + "\n"
 
 
-def run_ablation(out_dir: Path, scenarios: list[Path], *, seeds: int, model: str | None, workers: int | None,
-                 dask: str | None, resume: bool, progress: bool = True, oracle: bool = False) -> list[AblationRow]:
-    rows_by_mode = {}
-    for mode, sets in MODES.items():
-        plan = plan_batch(scenarios, seeds=seeds, sets=sets, models=(model,))
-        mode_dir = out_dir / mode
+_NOTES = (
+    f"Each cell is the mean over the seeds with its {100 * CONFIDENCE:.0f} % percentile-bootstrap interval "
+    f"({BOOTSTRAP_RESAMPLES} resamples, generator seed {BOOTSTRAP_SEED}). Every mode flies the same seeds, so "
+    "the runs pair by (scenario, seed). \"settled standoff RMS\" is the standoff error RMS from each run's "
+    "own settle time (the error stays within 10 % of r_d from then to the end) and \"settle time\" that "
+    "time: both are over the runs that settled, whose number is n; \"unsettled\" counts the others over the "
+    "runs with metrics. Runs that raised have no metrics and are counted in \"runs\" only; runs that ended "
+    "early count with the metrics they have. \"all scenarios\" pools every (scenario, seed). A paired row "
+    "gives the mean of first − second over the pairs where both have the metric, its interval and the "
+    "two-sided Wilcoxon signed-rank p-value (p = 1 when every difference is zero). Planner times are wall "
+    "clock and depend on the machine's load."
+)
+
+
+def csv_records(rows: list[AblationRow], tests: list[PairedTest]) -> list[dict[str, object]]:
+    """Every number of the ablation, one per record (the lines of ablation.csv)."""
+    out: list[dict[str, object]] = []
+
+    def rec(kind, scenario, mode, metric, n, value, lo=math.nan, hi=math.nan, p=math.nan, note=""):
+        out.append(dict(kind=kind, scenario=scenario, mode=mode, metric=metric, n=n, value=value,
+                        ci_low=lo, ci_high=hi, p_value=p, note=note))
+
+    for r in rows:
+        for name in ("runs", "errors", "aborted", "unsettled", "runs_with_collision"):
+            rec("count", r.scenario, r.mode, name, r.runs, getattr(r, name))
+        rec("worst", r.scenario, r.mode, "min_clearance_m", r.measured, r.worst_min_clearance_m)
+        for m in METRICS:
+            e = r.estimates[m.key]
+            rec("mean", r.scenario, r.mode, m.key, e.n, e.mean, e.lo, e.hi,
+                note="over the runs that settled" if m.key in SETTLED_ONLY else "")
+        if math.isfinite(r.oracle_m):
+            rec("oracle", r.scenario, r.mode, "oracle_standoff_rms_m", 1, r.oracle_m)
+            rec("oracle", r.scenario, r.mode, "standoff_over_oracle", r.measured, r.standoff_over_oracle)
+    for t in tests:
+        rec("paired", t.scenario, f"{t.first} - {t.second}", t.metric, t.pairs, t.diff.mean, t.diff.lo,
+            t.diff.hi, t.p, note="all differences zero" if t.all_zero else ("no pairs" if t.pairs == 0 else ""))
+    return out
+
+
+def _finite_or_none(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+def json_document(rows: list[AblationRow], tests: list[PairedTest], *, command: str, commit: str,
+                  modes: Sequence[str], seeds: int) -> dict:
+    """The ablation for scripts: per comparison, metric and scenario (and pooled) the paired test."""
+    comparisons: dict[str, dict] = {}
+    for t in tests:
+        name = f"{t.first} vs {t.second}"
+        comparisons.setdefault(name, {}).setdefault(t.metric, {})[t.scenario] = {
+            "p": _finite_or_none(t.p), "pairs": t.pairs, "mean_diff": _finite_or_none(t.diff.mean),
+            "ci": [_finite_or_none(t.diff.lo), _finite_or_none(t.diff.hi)], "all_zero": t.all_zero,
+        }
+    summary = [{
+        "scenario": r.scenario, "mode": r.mode, "runs": r.runs, "errors": r.errors, "aborted": r.aborted,
+        "unsettled": r.unsettled, "runs_with_collision": r.runs_with_collision,
+        "worst_min_clearance_m": _finite_or_none(r.worst_min_clearance_m),
+        "metrics": {k: {"n": e.n, "mean": _finite_or_none(e.mean), "ci": [_finite_or_none(e.lo), _finite_or_none(e.hi)]}
+                    for k, e in r.estimates.items()},
+    } for r in rows]
+    return {"command": command, "commit": commit, "modes": list(modes), "seeds": seeds,
+            "confidence": CONFIDENCE, "bootstrap_resamples": BOOTSTRAP_RESAMPLES,
+            "comparisons": comparisons, "summary": summary}
+
+
+def git_commit() -> str:
+    """Short hash of the checkout this code runs from, ``+dirty`` with uncommitted changes to
+    tracked files; ``unknown`` outside a git checkout."""
+    root = Path(__file__).resolve().parents[2]
+    try:
+        head = subprocess.run(["git", "-C", str(root), "rev-parse", "--short", "HEAD"], capture_output=True,
+                              text=True, timeout=10)
+        if head.returncode != 0:
+            return "unknown"
+        status = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+                                capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    dirty = status.returncode != 0 or bool(status.stdout.strip())
+    return head.stdout.strip() + ("+dirty" if dirty else "")
+
+
+# ----------------------------------------------------------------------------------------------
+# Running
+# ----------------------------------------------------------------------------------------------
+@dataclass(frozen=True, slots=True)
+class AblationOutcome:
+    rows: list[AblationRow]
+    tests: list[PairedTest]
+    failed: list[tuple[str, ResultRow]]   # (mode, row) of every run that raised
+    interrupted: bool = False
+
+
+def plan_modes(scenarios: Sequence[Path], modes: Sequence[str], *, seeds: int, sets: Sequence[tuple[str, object]],
+               model: str | None) -> dict[str, BatchPlan]:
+    """One batch plan per mode; every scenario is loaded with every mode before anything flies."""
+    check_modes_supported(modes)
+    mode_keys = {k for name in modes for k, _ in MODES[name].sets}
+    clash = sorted(k for k, _ in sets if k in mode_keys)
+    if clash:
+        raise BatchError(f"--set {', '.join(clash)}: set by the modes themselves; an ablation cannot override it")
+    try:
+        return {name: plan_batch(scenarios, seeds=seeds, sets=tuple(sets) + MODES[name].sets, models=(model,))
+                for name in modes}
+    except ScenarioError as exc:
+        raise BatchError(str(exc)) from None
+
+
+def run_ablation(out_dir: Path, scenarios: list[Path], *, seeds: int = DEFAULT_SEEDS, model: str | None = "point-mass",
+                 modes: Sequence[str] = DEFAULT_MODES, sets: Sequence[tuple[str, object]] = (),
+                 workers: int | None = None, dask: str | None = None, resume: bool = False, progress: bool = True,
+                 oracle: bool = False, command: str = "", commit: str | None = None) -> AblationOutcome:
+    """Fly every mode (one batch each in ``out_dir/<mode>/``) and write the three outputs.
+
+    A run that raises is a row like any other (reported in ``failed``); the others go on.  An
+    interrupted batch stops the ablation with ``interrupted`` set and writes nothing.
+    """
+    commit = git_commit() if commit is None else commit
+    plans = plan_modes(scenarios, modes, seeds=seeds, sets=sets, model=model)
+    if not resume:
+        for name in modes:
+            for f in (RESULTS_FILE, MANIFEST_FILE):
+                if (out_dir / name / f).exists():
+                    raise BatchError(f"{out_dir / name}: already holds {f}; use --resume or another --out")
+    rows_by_mode: dict[str, list[ResultRow]] = {}
+    failed: list[tuple[str, ResultRow]] = []
+    for name, plan in plans.items():
+        mode_dir = out_dir / name
+        if progress:
+            print(f"flowtrack ablate: mode {name}: {len(plan.specs)} runs -> {mode_dir / RESULTS_FILE}",
+                  file=sys.stderr)
         # A mode that never started has nothing to resume: start it.
         outcome = run_batch(plan, mode_dir, workers=workers, dask=dask,
-                            resume=resume and (mode_dir / "batch.json").exists(), progress=progress)
-        rows_by_mode[mode] = outcome.rows
+                            resume=resume and (mode_dir / MANIFEST_FILE).exists(), progress=progress)
+        if outcome.interrupted:
+            return AblationOutcome([], [], failed, interrupted=True)
+        rows_by_mode[name] = outcome.rows
+        failed += [(name, r) for r in outcome.rows if r.error]
     all_rows = [r for rows in rows_by_mode.values() for r in rows]
     rows = summarise(rows_by_mode, oracle_values(all_rows) if oracle else None)
+    tests = compare_modes(rows_by_mode)
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "ablation.md").write_text(markdown_table(rows))
-    with open(out_dir / "ablation.csv", "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow([f.name for f in AblationRow.__dataclass_fields__.values()])
-        for r in rows:
-            w.writerow([getattr(r, f) for f in AblationRow.__dataclass_fields__])
-    return rows
+    (out_dir / "ablation.md").write_text(markdown_table(rows, tests, command=command, commit=commit), encoding="utf-8")
+    records = csv_records(rows, tests)
+    with open(out_dir / "ablation.csv", "w", newline="", encoding="utf-8") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(records[0]) if records else ["kind"], lineterminator="\n")
+        w.writeheader()
+        w.writerows({k: (repr(v) if isinstance(v, float) else v) for k, v in rec.items()} for rec in records)
+    doc = json_document(rows, tests, command=command, commit=commit, modes=modes, seeds=seeds)
+    (out_dir / "ablation.json").write_text(json.dumps(doc, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+    return AblationOutcome(rows, tests, failed)
+
+
+def command_line(args: argparse.Namespace, modes: Sequence[str]) -> str:
+    """The command that makes this table, every option that changes a number spelled out."""
+    parts = ["flowtrack", "ablate", *args.scenarios, "--modes", ",".join(modes), "--seeds", str(args.seeds),
+             "--model", args.model]
+    for s in args.set or []:
+        parts += ["--set", s]
+    if args.oracle:
+        parts.append("--oracle")
+    parts += ["--out", args.out]
+    return shlex.join(parts)
 
 
 def ablate_handler(args: argparse.Namespace) -> int:
-    scenarios = [Path(p) for p in args.scenarios] if args.scenarios else obstacle_scenarios()
+    """``flowtrack ablate``: 0 when every run flew, 1 when a run raised, 2 on a usage error, 130 when stopped."""
+    out = Path(args.out)
     try:
-        rows = run_ablation(Path(args.out), scenarios, seeds=args.seeds, model=args.model, workers=args.workers,
-                            dask=args.dask, resume=args.resume, oracle=args.oracle)
-    except (BatchError, ResultsError) as exc:
-        print(f"flowtrack ablate: error: {exc}")
+        modes = select_modes(args.modes)
+        sets = [parse_override(s) for s in args.set or []]
+        if args.seeds < 1:
+            raise BatchError(f"--seeds must be >= 1, got {args.seeds}")
+        scenarios = [Path(p) for p in args.scenarios] if args.scenarios else obstacle_scenarios()
+        outcome = run_ablation(out, scenarios, seeds=args.seeds, model=args.model, modes=modes, sets=sets,
+                               workers=args.workers, dask=args.dask, resume=args.resume, oracle=args.oracle,
+                               progress=not args.no_progress, command=command_line(args, modes))
+    except (BatchError, ResultsError, OverrideError) as exc:
+        print(f"flowtrack ablate: error: {one_line(str(exc))}", file=sys.stderr)
         return 2
-    print(markdown_table(rows))
-    print(f"wrote {Path(args.out) / 'ablation.md'} and ablation.csv")
-    return 0
+    if outcome.interrupted:
+        print(f"flowtrack ablate: stopped; continue with: {command_line(args, modes)} --resume", file=sys.stderr)
+        return 130
+    print((out / "ablation.md").read_text(encoding="utf-8"))
+    for mode, r in outcome.failed:
+        print(f"flowtrack ablate: mode {mode}: run {r.run_id} raised: {r.error} "
+              f"(traceback in {out / mode / 'errors' / f'{r.index}.txt'})", file=sys.stderr)
+    print(f"wrote {out / 'ablation.md'}, ablation.csv and ablation.json")
+    return 1 if outcome.failed else 0
 
 
 def register_cli(subparsers) -> None:
-    p = subparsers.add_parser("ablate", help="every obstacle scenario in four planner modes over many seeds",
-                              description="Fly every obstacle scenario in four planner modes over many seeds: "
-                                          "lgvf (no avoidance), ifds-flow (fixed coefficients, no turn guard), "
-                                          "ifds-fixed (fixed coefficients with the guard) and ifds-optimised "
-                                          "(the default). One batch per mode in DIR/<mode>/ (resumable); the "
-                                          "table goes to DIR/ablation.md and DIR/ablation.csv.")
+    known = "; ".join(f"{m.name}: {m.about}" for m in MODES.values())
+    p = subparsers.add_parser(
+        "ablate", help="the obstacle scenarios in several planner modes over many seeds, with intervals and p-values",
+        description="Fly every obstacle scenario in several planner modes over the same seeds and tabulate, per "
+                    "scenario and mode, each metric's mean with a 95 % bootstrap interval, and optimised against "
+                    "fixed (fixed-horizon, 2d-lgvf) as paired Wilcoxon tests. One batch per mode in DIR/<mode>/ "
+                    "(resumable); the table goes to DIR/ablation.md, every number to DIR/ablation.csv and the "
+                    f"p-values to DIR/ablation.json. Modes: {known}.")
     p.add_argument("scenarios", nargs="*", help="scenario files (default: every scenario with obstacles)")
-    p.add_argument("--seeds", type=int, default=10, help="seeds per scenario and mode (default 10)")
+    p.add_argument("--modes", metavar="M1,M2,...",
+                   help=f"modes to fly (default {','.join(DEFAULT_MODES)}; also: "
+                        f"{','.join(m for m in MODES if m not in DEFAULT_MODES)})")
+    p.add_argument("--seeds", type=int, default=DEFAULT_SEEDS,
+                   help=f"seeds per scenario and mode, the same in every mode (default {DEFAULT_SEEDS})")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a scenario key in every run of every mode (repeatable; not a key a mode sets)")
     p.add_argument("--model", default="point-mass", help="model to fly (default point-mass)")
-    p.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
+    p.add_argument("--workers", type=int, help="local worker processes (default: one per core; 0 = serial)")
     p.add_argument("--dask", help="run on a Dask cluster (ADDRESS or 'local')")
     p.add_argument("--out", default="runs/ablation", help="output folder (default runs/ablation)")
     p.add_argument("--resume", action="store_true", help="skip runs already in DIR/<mode>/results.csv")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.add_argument("--oracle", action="store_true",
-                   help="add the planner's score, settled standoff RMS ÷ the clairvoyant oracle's (flowtrack oracle; "
-                        "10-70 s per scenario the first time, then cached)")
+                   help="add the planner's score, standoff RMS after settle_s ÷ the clairvoyant oracle's (flowtrack "
+                        "oracle; 10-70 s per scenario the first time, then cached)")
     p.set_defaults(func=ablate_handler)
+

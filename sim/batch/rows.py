@@ -27,7 +27,8 @@ RESULTS_FILE = "results.csv"
 MANIFEST_FILE = "batch.json"
 ERRORS_DIR = "errors"
 
-#: Metric columns, in the order of the contract (sim.results.Metrics).
+#: Metric columns, in the order of the contract (sim.results.Metrics), but the settled standoff
+#: RMS (the contract's last metric) beside the settle time it is measured from.
 METRIC_COLUMNS: tuple[str, ...] = (
     "collisions",
     "min_clearance_m",
@@ -36,6 +37,7 @@ METRIC_COLUMNS: tuple[str, ...] = (
     "standoff_error_max_m",
     "height_error_rms_m",
     "settle_time_s",
+    "standoff_error_rms_settled_m",
     "path_length_m",
     "target_estimate_rmse_m",
     "planner_ms_mean",
@@ -131,6 +133,7 @@ class ResultRow:
     standoff_error_max_m: float | None = None
     height_error_rms_m: float | None = None
     settle_time_s: float | None = None
+    standoff_error_rms_settled_m: float | None = None
     path_length_m: float | None = None
     target_estimate_rmse_m: float | None = None
     planner_ms_mean: float | None = None
