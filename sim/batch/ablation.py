@@ -41,7 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from flowtrack.sim.batch.compare import BOOTSTRAP_RESAMPLES, BOOTSTRAP_SEED, CONFIDENCE, bootstrap_ci, wilcoxon_p
-from flowtrack.sim.batch.engines import run_batch
+from flowtrack.sim.batch.engines import Runner, run_batch, run_from_file
 from flowtrack.sim.batch.plan import BatchError, BatchPlan, plan_batch
 from flowtrack.sim.batch.rows import MANIFEST_FILE, RESULTS_FILE, ResultRow, ResultsError
 from flowtrack.sim.overrides import OverrideError, parse_override
@@ -499,8 +499,11 @@ def plan_modes(scenarios: Sequence[Path], modes: Sequence[str], *, seeds: int, s
 def run_ablation(out_dir: Path, scenarios: list[Path], *, seeds: int = DEFAULT_SEEDS, model: str | None = "point-mass",
                  modes: Sequence[str] = DEFAULT_MODES, sets: Sequence[tuple[str, object]] = (),
                  workers: int | None = None, dask: str | None = None, resume: bool = False, progress: bool = True,
-                 oracle: bool = False, command: str = "", commit: str | None = None) -> AblationOutcome:
+                 oracle: bool = False, command: str = "", commit: str | None = None,
+                 runner: Runner = run_from_file) -> AblationOutcome:
     """Fly every mode (one batch each in ``out_dir/<mode>/``) and write the three outputs.
+
+    ``runner`` flies one run (flowtrack.sim.batch.engines.Runner; tests put a failing one here).
 
     A run that raises is a row like any other (reported in ``failed``); the others go on.  An
     interrupted batch stops the ablation with ``interrupted`` set and writes nothing.
@@ -521,7 +524,8 @@ def run_ablation(out_dir: Path, scenarios: list[Path], *, seeds: int = DEFAULT_S
                   file=sys.stderr)
         # A mode that never started has nothing to resume: start it.
         outcome = run_batch(plan, mode_dir, workers=workers, dask=dask,
-                            resume=resume and (mode_dir / MANIFEST_FILE).exists(), progress=progress)
+                            resume=resume and (mode_dir / MANIFEST_FILE).exists(), progress=progress,
+                            runner=runner)
         if outcome.interrupted:
             return AblationOutcome([], [], failed, interrupted=True)
         rows_by_mode[name] = outcome.rows
