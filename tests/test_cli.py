@@ -20,7 +20,7 @@ E2E_TIMEOUT_S = 300
 
 CONTRACT_METRICS = {
     "collisions", "min_clearance_m", "min_clearance_by_obstacle_m", "standoff_error_rms_m",
-    "standoff_error_max_m", "height_error_rms_m", "settle_time_s", "path_length_m",
+    "standoff_error_max_m", "height_error_rms_m", "settle_time_s", "standoff_error_rms_settled_m", "path_length_m",
     "target_estimate_rmse_m", "planner_ms_mean", "planner_ms_max", "sim_time_s", "wall_time_s",
     "real_time_factor",
 }

@@ -34,7 +34,6 @@ import argparse
 import json
 import math
 import sys
-import warnings
 from dataclasses import dataclass
 from dataclasses import fields as dataclass_fields
 from enum import Enum
@@ -43,6 +42,8 @@ from pathlib import Path
 import numpy as np
 
 from flowtrack.sim.batch.rows import RESULTS_FILE, ResultRow, ResultsError, read_rows
+# Re-exported: flowtrack.sim.batch.compare.bootstrap_ci etc. were defined here first.
+from flowtrack.sim.batch.stats import BOOTSTRAP_RESAMPLES, BOOTSTRAP_SEED, CONFIDENCE, bootstrap_ci, wilcoxon_p  # noqa: F401
 
 
 class Direction(Enum):
@@ -87,10 +88,6 @@ METRICS: tuple[MetricRule, ...] = (
 )
 
 DEFAULT_ALPHA = 0.05
-CONFIDENCE = 0.95
-BOOTSTRAP_RESAMPLES = 10_000
-#: Fixed, so that a comparison gives the same interval every time it is run.
-BOOTSTRAP_SEED = 20_240_601
 #: Below this many non-zero differences a two-sided Wilcoxon test cannot reach p < 0.05.
 MIN_PAIRS_FOR_WILCOXON = 6
 
@@ -163,26 +160,7 @@ class Comparison:
 # ----------------------------------------------------------------------------------------------
 # Statistics
 # ----------------------------------------------------------------------------------------------
-def bootstrap_ci(diffs: np.ndarray, confidence: float = CONFIDENCE, resamples: int = BOOTSTRAP_RESAMPLES,
-                 seed: int = BOOTSTRAP_SEED) -> tuple[float, float]:
-    """Percentile bootstrap interval of the mean of ``diffs`` (n,), resampling pairs; deterministic."""
-    rng = np.random.default_rng(seed)
-    idx = rng.integers(0, diffs.size, size=(resamples, diffs.size))
-    means = diffs[idx].mean(axis=1)
-    tail = 100.0 * (1.0 - confidence) / 2.0
-    return float(np.percentile(means, tail)), float(np.percentile(means, 100.0 - tail))
-
-
-def wilcoxon_p(diffs: np.ndarray) -> float:
-    """Two-sided Wilcoxon signed-rank p-value of paired differences; 1 when all are zero."""
-    if not np.any(diffs != 0.0):
-        return 1.0
-    from scipy.stats import wilcoxon
-
-    with warnings.catch_warnings():
-        # scipy warns when it falls back from the exact to the normal distribution (ties, zeros).
-        warnings.simplefilter("ignore")
-        return float(wilcoxon(diffs).pvalue)
+# bootstrap_ci and wilcoxon_p: flowtrack.sim.batch.stats (shared with flowtrack ablate).
 
 
 def _worse_by(rule: MetricRule, mean_diff: float) -> float:
