@@ -397,7 +397,8 @@ _NOTES = (
     "runs with metrics. Runs that raised have no metrics and are counted in \"runs\" only; runs that ended "
     "early count with the metrics they have. \"all scenarios\" pools every (scenario, seed). A paired row "
     "gives the mean of first − second over the pairs where both have the metric, its interval and the "
-    "two-sided Wilcoxon signed-rank p-value (p = 1 when every difference is zero). Planner times are wall "
+    "two-sided Wilcoxon signed-rank p-value (p = 1 when every difference is zero; with fewer than 6 "
+    "non-zero differences no p-value can fall below 0.05). Planner times are wall "
     "clock and depend on the machine's load."
 )
 
@@ -510,6 +511,8 @@ def run_ablation(out_dir: Path, scenarios: list[Path], *, seeds: int = DEFAULT_S
     """
     commit = git_commit() if commit is None else commit
     plans = plan_modes(scenarios, modes, seeds=seeds, sets=sets, model=model)
+    for w in dict.fromkeys(w for plan in plans.values() for w in plan.warnings):
+        print(f"flowtrack ablate: warning: {w}", file=sys.stderr)
     if not resume:
         for name in modes:
             for f in (RESULTS_FILE, MANIFEST_FILE):
