@@ -123,7 +123,8 @@ def test_offline_solver_finds_the_planted_minimum_across_the_theta_seam(flown):
     p = six_variables(opt.problem_log[0])
     x_star = np.array([0.4, 2.2, math.pi - 0.01, 2.6, 0.3, -math.pi + 0.02])
     cost = planted(p, x_star, decoy=p.x_default + 0.05)
-    g = solve_offline(p, seed=1, cost=cost)
+    # a fixed budget: the default one follows the recorded cycle's real-time evaluations
+    g = solve_offline(p, seed=1, cost=cost, budget=3000)
     assert g.cost_best < 1e-8
     d = np.asarray(g.x_best) - x_star
     d[p.periodic] = (d[p.periodic] + math.pi) % (2 * math.pi) - math.pi
