@@ -48,7 +48,8 @@ report and docs):
 * **Keeping the previous choice** (hysteresis).  PSO on a fresh random swarm each cycle can
   hop between equally good optima (left vs right of an obstacle) and make the flight chatter.
   Last cycle's optimum is a particle; it is kept unless the new best is lower by
-  HYSTERESIS_REL (relative) + HYSTERESIS_ABS, and only while it is not worse than the default.
+  HYSTERESIS_SHARE of the improvement over the defaults + HYSTERESIS_ABS, and only while it is
+  not worse than the default.
 * **Never worse than the defaults on the rollout cost**: the default set is always a particle.
 * **Real-time budget.**  The nominal 16 × 12 × 30 × K rollouts would cost tens of ms.  Three
   cuts keep the cycle short (numbers: ``flowtrack bench``, docs/method.md §6.6): (i) a full
@@ -107,7 +108,11 @@ THETA_BOUNDS = (-math.pi, math.pi)
 INFLUENCE_EPS = 0.02
 """An obstacle bending the default rollout's flow by less than 2 % of V0 is not optimised."""
 
-HYSTERESIS_REL = 0.02
+HYSTERESIS_SHARE = 0.05
+"""Last cycle's optimum is kept unless the new best improves on it by more than this share of
+the whole improvement over the defaults (J_warm − J_best > 0.05 (J_default − J_best) + abs):
+a relative-to-J rule kept the warm start (often the defaults themselves) where the search had
+found most of the possible gain, which is a few per cent of J."""
 HYSTERESIS_ABS = 1e-3
 
 DEFAULT_SEED = 20150937
@@ -122,6 +127,9 @@ itself (LGVF, limits, costs): bounds the PSO iterations so the slowest cycle sta
 15 ms budget (measured ≈ 1–1.5 µs per unit on the 2-core machine)."""
 
 MIN_PSO_ITERATIONS = 2
+
+REFINE_STEP = 0.05
+"""First step of the compass search after the swarm, as a fraction of each variable's range."""
 
 
 
@@ -377,11 +385,13 @@ class RecedingHorizonOptimizer:
                              r_opt, r_base, state, n_steps, tpos, tvel, rsub)
         evaluations += res.evaluations
         warm_cost, def_cost_pso = float(res.seed_costs[0]), float(res.seed_costs[1])
-        x = res.x
-        best_cost = res.cost
+        x, best_cost, n_refine = self._refine(np.array(res.x, float), float(res.cost), lower, upper,
+                                              periodic, int(c.optimizer_refine_iterations), r_opt,
+                                              r_base, state, n_steps, tpos, tvel, rsub)
+        evaluations += n_refine
         # Hysteresis: keep last cycle's optimum unless clearly beaten (and not worse than default).
         if (warm_cost <= def_cost_pso
-                and warm_cost <= best_cost * (1.0 + HYSTERESIS_REL) + HYSTERESIS_ABS):
+                and warm_cost - best_cost <= HYSTERESIS_SHARE * (def_cost_pso - best_cost) + HYSTERESIS_ABS):
             x, best_cost = x_warm, warm_cost
         chosen = base_def.copy()
         chosen[opt_local] = x.reshape(-1, 3)
@@ -425,6 +435,38 @@ class RecedingHorizonOptimizer:
         from flowtrack.planner.optgap import capture
 
         self.problem_log.append(capture(self, *args))
+
+    def _refine(self, x, f, lower, upper, periodic, iterations, opt_idx, base, state, n_steps,
+                tpos, tvel, sub: PackedObstacles) -> tuple[np.ndarray, float, int]:
+        """Compass search from the swarm's best: each iteration scores x ± s_d e_d for every
+        variable d in one kernel call, moves to the best if it is lower, else halves s; s
+        starts at REFINE_STEP of each variable's range (θ wraps, the others are clipped).
+        Returns (x, cost, rollouts).  The swarm finds the basin; this takes it to the bottom,
+        which the swarm's last iterations approach only slowly (``flowtrack optgap``)."""
+        D = x.size
+        if iterations <= 0 or D == 0:
+            return x, f, 0
+        step = REFINE_STEP * (upper - lower)
+        rows = np.arange(D)
+        cand = np.empty((2 * D, D))
+        evaluations = 0
+        for _ in range(iterations):
+            cand[:] = x
+            cand[2 * rows, rows] += step
+            cand[2 * rows + 1, rows] -= step
+            cand[:, periodic] = (cand[:, periodic] + math.pi) % (2.0 * math.pi) - math.pi
+            np.clip(cand, np.where(periodic, -np.inf, lower), np.where(periodic, np.inf, upper), out=cand)
+            costs = np.empty(2 * D)
+            for a in range(0, 2 * D, self.n_particles):
+                b = min(a + self.n_particles, 2 * D)
+                costs[a:b] = self._run(cand[a:b], opt_idx, base, state, n_steps, tpos, tvel, sub)[0]
+            evaluations += 2 * D
+            k = int(np.argmin(costs))
+            if costs[k] < f:
+                x, f = cand[k].copy(), float(costs[k])
+            else:
+                step = 0.5 * step
+        return x, f, evaluations
 
     def _horizon(self, state: np.ndarray, tpos: np.ndarray, tvel: np.ndarray,
                  sub: PackedObstacles, base_def: np.ndarray) -> int:

@@ -200,6 +200,8 @@ class PlannerConfig:
         avoidance cost grows (Γ_safe); also the gap of its horizon rule.
     optimizer_work_budget : work units (one rollout step of one obstacle or of the UAV) a full
         optimisation may spend; bounds the PSO iterations (flowtrack.planner.optimize).
+    optimizer_refine_iterations : iterations of the compass search that refines the swarm's best
+        (each scores 2 per decision variable rollouts; 0 = none).
     horizon_mode : the varying horizon rule, or N_max every cycle (HorizonMode).
     turn_guard : run the turn-feasibility guard (flowtrack.planner.guard) after the IFDS each cycle.
     """
@@ -226,6 +228,7 @@ class PlannerConfig:
     pso_particles: int = 16
     pso_iterations: int = 12
     optimizer_work_budget: int = 3000
+    optimizer_refine_iterations: int = 8
     horizon_mode: HorizonMode = HorizonMode.VARYING
     weight_track: float = 10.0
     weight_avoid: float = 10.0

@@ -317,3 +317,55 @@ def test_far_obstacle_without_influence_is_not_optimised():
                                                          np.array([False, True, False]), coeffs)
     assert ch.iterations == 0 and not ch.optimised.any()
     np.testing.assert_array_equal(ch.coefficients, coeffs)
+
+
+# -- compass refinement ------------------------------------------------------------------
+class _Bowl(RecedingHorizonOptimizer):
+    """The optimiser with its rollout cost replaced by a bowl (θ periodic), counting calls."""
+
+    def __init__(self, x_star):
+        self.x_star = np.asarray(x_star, float)
+        self.calls = []
+        super().__init__(CONFIG, LIMITS)
+        self.x_star = np.asarray(x_star, float)
+
+    def _run(self, X, *args):
+        self.calls.append(X.shape[0])
+        if X.shape[1] != self.x_star.size:  # the constructor's warm-up
+            return np.zeros(X.shape[0]), np.zeros(X.shape[0])
+        d = X - self.x_star
+        d[:, 2::3] = 2.0 * np.sin(0.5 * d[:, 2::3])
+        return (d * d).sum(axis=1), np.zeros(X.shape[0])
+
+
+def _bounds_of(m):
+    lo = np.tile([0.1, 0.05, -math.pi], m)
+    hi = np.tile([3.0, 3.0, math.pi], m)
+    return lo, hi, np.tile([False, False, True], m)
+
+
+def test_compass_refinement_descends_to_the_bottom_of_the_basin():
+    x_star = [0.7, 1.9, math.pi - 0.05, 2.2, 0.4, -1.0]   # θ near the seam
+    opt = _Bowl(x_star)
+    lo, hi, per = _bounds_of(2)
+    x0 = np.array([1.0, 1.6, -math.pi + 0.1, 2.0, 0.6, -0.8])
+    f0 = float(opt._run(x0[None])[0][0])
+    opt.calls.clear()
+    x, f, n = opt._refine(x0, f0, lo, hi, per, 30, None, None, None, 5, None, None, None)
+    assert f < 1e-4 * f0
+    d = x - np.asarray(x_star)
+    d[2::3] = (d[2::3] + math.pi) % (2 * math.pi) - math.pi
+    assert np.max(np.abs(d)) < 0.01
+    # 2 rollouts per variable and iteration, in batches of at most pso_particles
+    assert n == 30 * 12 and sum(opt.calls) == n and max(opt.calls) <= CONFIG.pso_particles
+
+
+def test_compass_refinement_stays_in_bounds_and_never_climbs():
+    opt = _Bowl([5.0, -1.0, 0.0])              # the minimum lies outside the box
+    lo, hi, per = _bounds_of(1)
+    x0 = np.array([2.9, 0.1, 0.5])
+    f0 = float(opt._run(x0[None])[0][0])
+    x, f, _ = opt._refine(x0, f0, lo, hi, per, 20, None, None, None, 5, None, None, None)
+    assert f <= f0 and np.all(x >= lo) and np.all(x <= hi)
+    assert x[0] == pytest.approx(3.0) and x[1] == pytest.approx(0.05)
+    assert opt._refine(x0, f0, lo, hi, per, 0, None, None, None, 5, None, None, None) == (x0, f0, 0)
