@@ -9,18 +9,51 @@ Construction (all in the ENU frame; see the symbols table)::
     c, s  = x_r / r, y_r / r                                   (bearing of the UAV from the target)
     ĝ_xy  = -[ c k1 + σ s k2 ;  s k1 - σ c k2 ],   k1 = (r² - r_d²)/(r² + r_d²),  k2 = 2 r r_d/(r² + r_d²)
     s_z   = -tan γ_c · tanh(e / H_s),              e = z - (z_T + h*)
-    d     = [ĝ_xy ; s_z] / sqrt(1 + s_z²)          (unit; climb angle of d is bounded by γ_c)
+    d     = [ĝ_xy ; s_z] / sqrt(1 + s_z²)          (unit; climb of d *relative to the target* ≤ γ_c)
     α     = -(d·v_T) + sqrt((d·v_T)² + V0² - ‖v_T‖²)
     u     = α d + v_T                               ⇒ ‖u‖ = V0 exactly
 
 ĝ_xy is the classic Lawrence/Frew LGVF direction divided by r, so k1² + k2² = 1 and it
-is a unit vector for every r > 0.  The relative velocity of the UAV with respect to a target
-moving at constant v_T is u - v_T = α d with α > 0, so the Lyapunov function
+is a unit vector for every r > 0.
 
-    V_B = (r² - r_d²)² + C H_s² ln cosh(e / H_s)          (any C > 0)
+**Climb limit over the ground.**  d's climb is bounded, but u = α d + v_T is the *ground*
+velocity, and a moving target tilts it: a target running against d_xy shortens u's
+horizontal part (up to 4.5° over γ_c at 6 m/s, 12.7° at 17 m/s with γ_c = 15°, V0 = 20 m/s), a
+climbing target adds to u_z.  A vehicle that clips the climb no longer follows u.  So where
+|u_z| > tan γ_c ‖u_xy‖ the kernel replaces u by the limit-climb field (T = ±tan γ_c the sign
+of u_z, v_xy, v_z the horizontal and vertical parts of the clipped v_T)::
 
-decreases along the flow for a *moving* target too, not only a stationary one:
-dV_B/dt = α/‖[ĝ; s_z]‖ · ( -4 r (r² - r_d²)² / (r² + r_d²) - C H_s tan γ_c tanh²(e/H_s) ) ≤ 0.
+    H     = V0 / sqrt(1 + T²) = V0 cos γ_c          (horizontal ground speed at climb T)
+    w_z   = T H - v_z,  set to 0 if w_z · e > 0     (relative climb, never away from e = 0)
+    u_z   = v_z + w_z,  H_u = sqrt(V0² - u_z²)      (H_u = H unless w_z was set to 0)
+    A     = -(ĝ·v_xy) + sqrt((ĝ·v_xy)² + H_u² - ‖v_xy‖²)    (> 0 as ‖v_xy‖ < H ≤ H_u)
+    u     = [A ĝ + v_xy ; u_z]                       ⇒ ‖u‖ = V0, |u_z| ≤ tan γ_c ‖u_xy‖
+
+Its ground climb is at the limit (or below it, |v_z|/H_u, when w_z was zeroed; |v_z| ≤ V0 sin γ_c
+after the clip makes that ≤ γ_c).  At the switch |u_z| = V0 sin γ_c the two forms agree (the
+old relative velocity α d has horizontal part (α/‖[ĝ; s_z]‖) ĝ, the positive root A, and
+vertical part T H - v_z), so u is continuous.  For a stationary target u = V0 d never
+exceeds γ_c and nothing changes.
+
+**Lyapunov argument.**  For a target moving at constant v_T (the clipped one) the relative
+velocity is u - v_T.  With
+
+    V_B = (r² - r_d²)² + C H_s² ln cosh(e / H_s)          (any C > 0),
+
+ĝ·(c, s) = -k1 and ṙ = (c, s)·(u_xy - v_xy), ė = u_z - v_z, so
+
+    dV_B/dt = -4 r (r² - r_d²) k1 · a_h + C H_s tanh(e/H_s) · w_z,
+
+with a_h the (positive) coefficient of ĝ in u_xy - v_xy and w_z = u_z - v_z:
+
+- regular form: a_h = α/‖[ĝ; s_z]‖, w_z = α s_z/‖[ĝ; s_z]‖, so
+  dV_B/dt = α/‖[ĝ; s_z]‖ · ( -4 r (r² - r_d²)² / (r² + r_d²) - C H_s tan γ_c tanh²(e/H_s) ) ≤ 0;
+- limit-climb form: a_h = A > 0 gives the same radial term, -4 A r (r² - r_d²)²/(r² + r_d²) ≤ 0,
+  and w_z · e ≤ 0 (by the clamp) makes the height term ≤ 0.
+
+So V_B never increases along the flow, for a moving target too, not only a stationary one,
+and the UAV can fly the flow (its ground climb is within γ_c).  The limit-climb form trades
+the height term's strict decrease for feasibility where the target outruns the UAV's climb.
 
 Guards (docs/method.md §3):
 
@@ -30,7 +63,10 @@ Guards (docs/method.md §3):
   The kernel is a pure function, so "keep the previous heading" is left to the caller.
   Off r = 0 exactly the formula above is finite for every r > 0 (no 1/r appears).
 - **Target as fast as or faster than the UAV**.  ‖v_T‖ is clipped to
-  ``TARGET_SPEED_CLIP`` · V0 (0.9 V0), keeping its direction.  Chosen over the pure-pursuit
+  min(``TARGET_SPEED_CLIP``, ``CLIMB_SPEED_CLIP`` cos γ_c) · V0 (0.9 V0 for γ_c ≤ 18.7°),
+  keeping its direction, and then |v_T,z| to ``CLIMB_SPEED_CLIP`` · V0 sin γ_c (a target
+  climbing faster than the UAV can at γ_c cannot be followed; the limit-climb form needs
+  ‖v_xy‖ < V0 cos γ_c and |v_z| ≤ V0 sin γ_c).  Chosen over the pure-pursuit
   switch because clipping is continuous in v_T (the field does not jump when the estimate
   crosses the threshold) and it keeps the circulating shape; then V0² - ‖v_T‖² ≥ 0.19 V0² > 0,
   so α > 0 always.  Above the clip the UAV simply cannot hold the standoff; it follows the
@@ -49,7 +85,7 @@ xr, yr, r        x_r, y_r, r horizontal position relative to the target, its nor
 r_d              r_d         standoff (loiter circle) radius                              m
 h_star           h*          desired height above the target: z_d = z_T + h*              m
 H_s              H_s         height scale of the tanh climb law (Form B)                  m
-tan_gamma_c      tan γ_c     tangent of the largest commanded climb/dive angle of d       --
+tan_gamma_c      tan γ_c     tangent of the largest climb/dive angle of u over the ground  --
 V0               V0          UAV (ground) speed, ‖u‖                                      m/s
 orbit_sign       σ           +1 counter-clockwise (Orbit.CCW), -1 clockwise (Orbit.CW)     --
 k1, k2           --          radial and circulating weights of the 2-D LGVF, k1²+k2² = 1  --
@@ -75,6 +111,7 @@ from flowtrack.planner.types import Orbit
 __all__ = [
     "R_EPS_M",
     "TARGET_SPEED_CLIP",
+    "CLIMB_SPEED_CLIP",
     "H_S_FLOOR_M",
     "COURSE_RATE_STEP_S",
     "lgvf_kernel",
@@ -90,6 +127,10 @@ R_EPS_M = 1e-6
 
 TARGET_SPEED_CLIP = 0.9
 """‖v_T‖ is clipped to this fraction of V0 (otherwise a target as fast as the UAV leaves no solution for α)."""
+
+CLIMB_SPEED_CLIP = 0.95
+"""‖v_T‖ is also clipped to this × V0 cos γ_c, and |v_T,z| to this × V0 sin γ_c: the speeds at
+which the UAV can still keep pace over the ground at the climb limit γ_c."""
 
 H_S_FLOOR_M = 1e-9
 """Smallest height scale used (m): keeps e/H_s finite when the caller passes H_s = 0."""
@@ -107,25 +148,45 @@ def orbit_sign_of(orbit: Orbit) -> float:
 
 
 @njit(cache=True)
+def _horizontal(gx, gy, vx, vy, H):
+    """A ĝ + v_h with A > 0 the root of ‖A ĝ + v_h‖ = H (needs ‖v_h‖ < H, ‖ĝ‖ = 1)."""
+    b = gx * vx + gy * vy
+    q = H * H - (vx * vx + vy * vy)
+    root = math.sqrt(b * b + q)
+    # Two algebraically equal forms of -b + root; pick the one without cancellation.
+    if b > 0.0:
+        A = q / (b + root)
+    else:
+        A = root - b
+    return A * gx + vx, A * gy + vy
+
+
+@njit(cache=True)
 def lgvf_kernel(px, py, pz, tx, ty, tz, tvx, tvy, tvz, r_d, h_star, H_s, tan_gamma_c, V0,
                 orbit_sign):
-    """LGVF guidance velocity u (Form B, moving target, constant speed V0).
+    """LGVF guidance velocity u (Form B, moving target, constant speed V0, ground climb ≤ γ_c).
 
-    Scalar arguments, symbols as in the module docstring.  Returns ``(ux, uy, uz)`` in m/s
-    (ENU) with ``hypot(ux, uy, uz) == V0`` to rounding, finite for all finite inputs.
+    Scalar arguments, symbols as in the module docstring.  Returns ``(ux, uy, uz)`` in m/s (ENU) with
+    ``hypot(ux, uy, uz) == V0`` to rounding, finite for all finite inputs.
     """
     if not (V0 > 0.0):
         return 0.0, 0.0, 0.0
 
-    # Clip the target speed so that alpha has a positive root.
+    tg = abs(tan_gamma_c)
+    cos_gc = 1.0 / math.sqrt(1.0 + tg * tg)
+    sin_gc = tg * cos_gc
+    # Clip the target speed so that every root below is positive (module docstring, Guards).
     vT2 = tvx * tvx + tvy * tvy + tvz * tvz
-    vT_max = TARGET_SPEED_CLIP * V0
+    vT_max = min(TARGET_SPEED_CLIP, CLIMB_SPEED_CLIP * cos_gc) * V0
     if vT2 > vT_max * vT_max:
         scale = vT_max / math.sqrt(vT2)
         tvx *= scale
         tvy *= scale
         tvz *= scale
-        vT2 = tvx * tvx + tvy * tvy + tvz * tvz
+    vz_max = CLIMB_SPEED_CLIP * sin_gc * V0
+    if abs(tvz) > vz_max:
+        tvz = math.copysign(vz_max, tvz)
+    vT2 = tvx * tvx + tvy * tvy + tvz * tvz
 
     xr = px - tx
     yr = py - ty
@@ -160,7 +221,8 @@ def lgvf_kernel(px, py, pz, tx, ty, tz, tvx, tvy, tvz, r_d, h_star, H_s, tan_gam
 
     e = pz - (tz + h_star)
     hs = H_s if H_s > H_S_FLOOR_M else H_S_FLOOR_M
-    s_z = -abs(tan_gamma_c) * math.tanh(e / hs)
+
+    s_z = -tg * math.tanh(e / hs)
     n = math.sqrt(1.0 + s_z * s_z)
     dx = gx / n
     dy = gy / n
@@ -169,12 +231,24 @@ def lgvf_kernel(px, py, pz, tx, ty, tz, tvx, tvy, tvz, r_d, h_star, H_s, tan_gam
     b = dx * tvx + dy * tvy + dz * tvz
     q = V0 * V0 - vT2  # > 0 after the clip
     root = math.sqrt(b * b + q)
-    # Two algebraically equal forms of -b + root; pick the one without cancellation.
     if b > 0.0:
         alpha = q / (b + root)
     else:
         alpha = root - b
-    return alpha * dx + tvx, alpha * dy + tvy, alpha * dz + tvz
+    ux = alpha * dx + tvx
+    uy = alpha * dy + tvy
+    uz = alpha * dz + tvz
+    if uz * uz <= tg * tg * (ux * ux + uy * uy):
+        return ux, uy, uz
+    # The ground climb of u exceeds γ_c (a climbing target, or one whose horizontal motion
+    # flattens u's horizontal part): fly the limit climb instead, keeping the relative
+    # horizontal velocity along +ĝ and the relative vertical velocity towards e = 0.
+    w_z = math.copysign(sin_gc * V0, uz) - tvz
+    if w_z * e > 0.0:
+        w_z = 0.0
+    uz = tvz + w_z
+    ux, uy = _horizontal(gx, gy, tvx, tvy, math.sqrt(max(V0 * V0 - uz * uz, 0.0)))
+    return ux, uy, uz
 
 
 @njit(cache=True)

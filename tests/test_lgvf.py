@@ -11,6 +11,7 @@ from numba import njit
 
 import flowtrack.planner.lgvf as lgvf_module
 from flowtrack.planner.lgvf import (
+    CLIMB_SPEED_CLIP,
     TARGET_SPEED_CLIP,
     course_rate_feedforward,
     lgvf_kernel,
@@ -178,8 +179,8 @@ def test_lyapunov_derivative_non_positive(moving):
     p, tp, _ = random_states(rng, 3000)
     tv = np.zeros(3)
     for i in range(len(p)):
-        if moving:  # any constant velocity below the clip (the clip changes the relative flow)
-            tv = rng.uniform(-10, 10, 3)
+        if moving:  # any constant velocity below the clips (a clip changes the relative flow)
+            tv = np.append(rng.uniform(-10, 10, 2), rng.uniform(-4.5, 4.5))
         rate, scale = lyapunov_rate(p[i], tp[i], tv, Orbit.CCW if i % 2 else Orbit.CW)
         assert rate <= LYAPUNOV_REL_TOL * scale, (p[i], tp[i], tv, rate)
 
@@ -229,3 +230,118 @@ def test_course_rate_matches_course_change_along_flown_path():
     flown = (courses[-1] - courses[0]) / (dt * (len(courses) - 1))
     assert abs(predicted) > 1e-3  # a case with a real turn
     assert predicted == pytest.approx(flown, rel=COURSE_RATE_REL_TOL)
+
+
+# --- the climb limit over the ground (moving targets) -----------------------------------------
+CLIMB_ABS_TOL_RAD = 1e-9
+
+
+def ground_climb(u):
+    return math.atan2(u[2], math.hypot(u[0], u[1]))
+
+
+def target_velocities(rng, n):
+    """Constant target velocities up to the clips: horizontal up to 0.9 V0 (the speed clip
+    for γ_c = 15°), vertical up to 0.95 V0 sin γ_c, and a tenth far beyond both."""
+    speed = rng.uniform(0.0, TARGET_SPEED_CLIP * V0_MPS, n)
+    ang = rng.uniform(-math.pi, math.pi, n)
+    vz_max = CLIMB_SPEED_CLIP * V0_MPS * math.sin(GAMMA_C_RAD)
+    tv = np.column_stack([speed * np.cos(ang), speed * np.sin(ang), rng.uniform(-vz_max, vz_max, n)])
+    # keep ‖v_T‖ itself inside the clip (the Lyapunov test needs the unclipped velocity)
+    norm = np.linalg.norm(tv, axis=1)
+    over = norm > TARGET_SPEED_CLIP * V0_MPS
+    tv[over] *= (TARGET_SPEED_CLIP * V0_MPS / norm[over])[:, None]
+    far = rng.random(n) < 0.1
+    tv[far] *= 4.0
+    return tv, ~far
+
+
+def old_field(p, tp, tv, orbit_sign=1.0):
+    """The field before the ground-climb limit (u = α d + v_T), written out for the oracle."""
+    xr, yr = p[0] - tp[0], p[1] - tp[1]
+    r = math.hypot(xr, yr)
+    c, s = (xr / r, yr / r) if r > 1e-6 else (1.0, 0.0)
+    k1 = (r * r - R_D_M**2) / (r * r + R_D_M**2)
+    k2 = orbit_sign * 2 * r * R_D_M / (r * r + R_D_M**2)
+    g = np.array([-(c * k1 + s * k2), -(s * k1 - c * k2)])
+    g /= np.linalg.norm(g)
+    s_z = -math.tan(GAMMA_C_RAD) * math.tanh((p[2] - tp[2] - H_STAR_M) / H_S_M)
+    d = np.array([g[0], g[1], s_z]) / math.sqrt(1 + s_z * s_z)
+    tv = np.asarray(tv, float)
+    b = d @ tv
+    alpha = -b + math.sqrt(b * b + V0_MPS**2 - tv @ tv)
+    return alpha * d + tv
+
+
+def test_old_field_exceeds_the_climb_limit_for_a_moving_target():
+    """The problem the limit-climb form fixes: u = α d + v_T climbs steeper than γ_c."""
+    rng = np.random.default_rng(5)
+    p, tp, _ = random_states(rng, 2000)
+    worst = max(ground_climb(old_field(p[i], tp[i], (17.0, 0.0, 0.0))) for i in range(len(p)))
+    assert worst > GAMMA_C_RAD + math.radians(5.0)
+
+
+def test_ground_climb_within_limit_and_speed_v0_for_moving_targets():
+    rng = np.random.default_rng(11)
+    p, tp, _ = random_states(rng, 4000)
+    tv, _ = target_velocities(rng, len(p))
+    limited = 0
+    for i in range(len(p)):
+        u = field(p[i], tp[i], tv[i], orbit=Orbit.CCW if i % 2 else Orbit.CW)
+        assert abs(ground_climb(u)) <= GAMMA_C_RAD + CLIMB_ABS_TOL_RAD, (p[i], tp[i], tv[i])
+        assert np.linalg.norm(u) == pytest.approx(V0_MPS, rel=SPEED_REL_TOL)
+        limited += abs(ground_climb(u)) >= GAMMA_C_RAD - 1e-12
+    assert limited > 200  # the limit-climb form is exercised, not only the regular one
+
+
+def test_lyapunov_non_positive_where_the_climb_is_limited():
+    """dV_B/dt ≤ 0 for targets at constant velocity, in both forms; each term on its own."""
+    rng = np.random.default_rng(12)
+    p, tp, _ = random_states(rng, 4000)
+    tv, inside_clip = target_velocities(rng, len(p))
+    limited = 0
+    for i in np.flatnonzero(inside_clip):
+        u = field(p[i], tp[i], tv[i])
+        xr, yr, zr = np.subtract(p[i], tp[i])
+        r2 = xr * xr + yr * yr
+        rel = u - tv[i]
+        radial = 4 * (r2 - R_D_M**2) * (xr * rel[0] + yr * rel[1])
+        height = H_S_M * math.tanh((zr - H_STAR_M) / H_S_M) * rel[2]
+        assert radial <= 1e-12 * (abs(radial) + 1.0) and height <= 1e-12, (p[i], tp[i], tv[i])
+        limited += abs(ground_climb(u)) >= GAMMA_C_RAD - 1e-12
+    assert limited > 200
+
+
+def test_lyapunov_decreases_along_a_flight_after_a_climbing_moving_target():
+    """A point mass following u after a target at 15 m/s climbing at 4 m/s: V_B never grows and
+    the ground climb never exceeds γ_c."""
+    tv = np.array([12.0, -9.0, 4.0])
+    rel, vel = fly((-300.0, 250.0, 20.0), target_velocity=tv, duration_s=200.0)
+    r2 = rel[:, 0] ** 2 + rel[:, 1] ** 2
+    e = rel[:, 2] - H_STAR_M
+    V = (r2 - R_D_M**2) ** 2 + 1e6 * H_S_M**2 * np.log(np.cosh(e / H_S_M))
+    climbs = np.arctan2(vel[:, 2], np.hypot(vel[:, 0], vel[:, 1]))
+    assert climbs.max() <= GAMMA_C_RAD + CLIMB_ABS_TOL_RAD
+    assert climbs.max() >= GAMMA_C_RAD - 1e-9  # the climb limit was flown
+    # Euler steps follow the flow to O(dt²): V_B may rise by rounding-size amounts only
+    assert np.all(np.diff(V) <= 1e-6 * V[:-1] + 1e-6)
+    assert V[-1] < 1e-3 * V[0]
+
+
+def test_stationary_target_unchanged():
+    rng = np.random.default_rng(13)
+    p, tp, _ = random_states(rng, 2000)
+    for i in range(len(p)):
+        sign = 1.0 if i % 2 else -1.0
+        u = field(p[i], tp[i], (0.0, 0.0, 0.0), orbit=Orbit.CCW if sign > 0 else Orbit.CW)
+        assert np.max(np.abs(u - old_field(p[i], tp[i], (0.0, 0.0, 0.0), sign))) <= 1e-12
+
+
+def test_limit_climb_form_is_continuous_at_the_switch():
+    """Sweeping the target speed through the switch moves u by O(step), with no jump."""
+    p, tp = (420.0, -60.0, 20.0), (0.0, 0.0, 0.0)  # far below h*: d climbs at ~γ_c
+    speeds = np.linspace(0.0, 17.0, 3401)
+    us = np.array([field(p, tp, (v, 0.0, 0.0)) for v in speeds])  # towards the UAV
+    climbs = np.array([ground_climb(u) for u in us])
+    assert climbs.min() < GAMMA_C_RAD - 1e-3 and climbs.max() == pytest.approx(GAMMA_C_RAD, abs=1e-12)
+    assert np.max(np.linalg.norm(np.diff(us, axis=0), axis=1)) < 0.02
