@@ -84,7 +84,7 @@ class Avoider:
         self.guard = TurnGuard(limits, config.safety_margin_m) if config.turn_guard else None
         self._lgvf = (config.standoff_radius_m, config.standoff_height_m, config.height_scale_m,
                       math.tan(min(limits.max_climb_rad, limits.max_dive_rad)),
-                      orbit_sign_of(config.orbit))
+                      orbit_sign_of(config.orbit), config.lgvf_mode.code)
         # Compile (or load from numba's cache) the kernel now, so no cycle pays for it.
         modulated_velocity(np.zeros(3), np.array([1.0, 0.0, 0.0]), np.ones(3), base.centers, base.axes,
                            base.exps, base.yaw, base.velocities, self.coeffs, self._active)

@@ -160,7 +160,7 @@ def rollout_margin(p0, course0, climb0, turn_sign, turn_steps, n_steps, fluid, t
         else:
             ux, uy, uz = lgvf_kernel(x, y, z, tpos[j, 0], tpos[j, 1], tpos[j, 2],
                                      tvel[j, 0], tvel[j, 1], tvel[j, 2], lgvf.r_d, lgvf.h_star,
-                                     lgvf.H_s, lgvf.tan_gc, V0, lgvf.orbit_sign)
+                                     lgvf.H_s, lgvf.tan_gc, V0, lgvf.orbit_sign, lgvf.mode)
             r = j
         bx, by, bz = modulate_point(x, y, z, ux, uy, uz, tpos[r, 0], tpos[r, 1], tpos[r, 2],
                                     centers, obs, s.rho0, s.sigma0, s.ct, s.st, s.per, s.gam,
@@ -245,12 +245,12 @@ def guard_choose(p0, course0, climb0, prev_sign, n_steps, fluid, tpos, tvel, lim
 def guard_choose_packed(p0, course0, climb0, prev_sign, n_steps, fluid, tpos, tvel, params, ovecs,
                         oipow, oscal, oactive, coeffs, s3, s1, escape_steps, tolerance_m):
     """:func:`guard_choose` on packed arguments (plain arrays cross a kernel call ≈ 20× faster
-    than named tuples, flowtrack.planner.packed): ``params`` (12,) the StepLimits then the
+    than named tuples, flowtrack.planner.packed): ``params`` (13,) the StepLimits then the
     LgvfParams fields; the obstacles as PackedObstacles arrays; ``coeffs`` (K, 3) (ρ0, σ0, θ);
     scratch ``s3`` (2, K, 3) and ``s1`` (6, K)."""
     p = params
     lim = StepLimits(p[0], p[1], p[2], p[3], p[4], p[5], p[6])
-    lgvf = LgvfParams(p[7], p[8], p[9], p[10], p[11])
+    lgvf = LgvfParams(p[7], p[8], p[9], p[10], p[11], int(p[12]))
     obs = unpack_obstacles(ovecs, oipow, oscal, oactive)
     for i in range(coeffs.shape[0]):
         s1[0, i] = coeffs[i, 0]
@@ -298,7 +298,7 @@ class TurnGuard:
         self.prev_sign = 0
         self._static_key = None
         self._static: PackedObstacles | None = None
-        self._params = np.zeros(12)
+        self._params = np.zeros(13)
         self._params[:7] = self.step_limits
         self._scratch: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
@@ -312,16 +312,17 @@ class TurnGuard:
         active = np.ones(pack.size, dtype=np.bool_)
         prev = self.prev_sign
         for fluid in Fluid:
-            self.check(p, 0.0, 0.0, fluid, rows, rows, (100.0, 50.0, 40.0, 0.2, 1.0), pack, coeffs,
+            self.check(p, 0.0, 0.0, fluid, rows, rows, (100.0, 50.0, 40.0, 0.2, 1.0, 0), pack, coeffs,
                        active)
         self.prev_sign = prev
 
     def check(self, position_m, course_rad: float, climb_rad: float, fluid: Fluid,
-              tpos: np.ndarray, tvel: np.ndarray, lgvf: tuple[float, float, float, float, float],
+              tpos: np.ndarray, tvel: np.ndarray, lgvf: tuple[float, float, float, float, float, int],
               pack, coeffs: np.ndarray, active: np.ndarray) -> GuardDecision:
         """Decide this cycle.  ``tpos``/``tvel`` (n_steps + 1, 3) predicted target at
         t_j = j·dt (``dt`` = :data:`STEP_S`), or the goal in row 0 for ``Fluid.SINK``;
-        ``lgvf`` = (r_d, h*, H_s, tan γ_c, orbit sign); ``pack`` the obstacle surrogates now."""
+        ``lgvf`` = (r_d, h*, H_s, tan γ_c, orbit sign, LgvfMode.code); ``pack`` the obstacle
+        surrogates now."""
         if self._static_key is not pack.axes:
             self._static = PackedObstacles.of(obstacle_set(pack.centers, pack.axes, pack.exps,
                                                            pack.yaw, pack.velocities))

@@ -55,6 +55,17 @@ So V_B never increases along the flow, for a moving target too, not only a stati
 and the UAV can fly the flow (its ground climb is within γ_c).  The limit-climb form trades
 the height term's strict decrease for feasibility where the target outruns the UAV's climb.
 
+**2-D mode** (``mode = MODE_2D``, planner key ``lgvf_mode = "2d"``, docs/method.md §3.1).  The
+classic planar field steers the course and a separate altitude law sets the climb over the
+ground::
+
+    γ     = -γ_c · clip(e / H_s, -1, 1)                 (saturating linear altitude law)
+    u_xy  = A ĝ + v_xy,  ‖u_xy‖ = V0 cos γ              (A > 0 the root, as in the limit-climb form)
+    u_z   = V0 sin γ                                     ⇒ ‖u‖ = V0, ground climb = γ
+
+The radial Lyapunov term is the same, -4 A r (r² - r_d²)²/(r² + r_d²) ≤ 0; the height holds
+for a target at constant height (ė = V0 sin γ has the sign of -e) but lags a climbing one.
+
 Guards (docs/method.md §3):
 
 - **r = 0** (UAV straight above the target).  The bearing (c, s) is undefined there;
@@ -106,7 +117,7 @@ from collections.abc import Sequence
 import numpy as np
 from numba import njit
 
-from flowtrack.planner.types import Orbit
+from flowtrack.planner.types import LgvfMode, Orbit
 
 __all__ = [
     "R_EPS_M",
@@ -114,6 +125,8 @@ __all__ = [
     "CLIMB_SPEED_CLIP",
     "H_S_FLOOR_M",
     "COURSE_RATE_STEP_S",
+    "MODE_3D",
+    "MODE_2D",
     "lgvf_kernel",
     "course_rate_kernel",
     "lgvf_velocity",
@@ -139,6 +152,12 @@ COURSE_RATE_STEP_S = 0.05
 """Half-width of the central difference along the flow used for the course-rate feed-forward (s).
 At 20 m/s this is a 1 m step, small against r_d, so the truncation error is O((V0 δ / r_d)²)."""
 
+MODE_3D = LgvfMode.THREE_D.code
+"""``mode`` of the kernels: the height-augmented 3-D field (Form B)."""
+
+MODE_2D = LgvfMode.TWO_D.code
+"""``mode`` of the kernels: the planar field with the saturating altitude law (§3.1)."""
+
 _V_EPS_MPS = 1e-9  # horizontal target speed below which its direction is not used as a fallback
 
 
@@ -163,10 +182,11 @@ def _horizontal(gx, gy, vx, vy, H):
 
 @njit(cache=True)
 def lgvf_kernel(px, py, pz, tx, ty, tz, tvx, tvy, tvz, r_d, h_star, H_s, tan_gamma_c, V0,
-                orbit_sign):
-    """LGVF guidance velocity u (Form B, moving target, constant speed V0, ground climb ≤ γ_c).
+                orbit_sign, mode=MODE_3D):
+    """LGVF guidance velocity u (moving target, constant speed V0, ground climb ≤ γ_c).
 
-    Scalar arguments, symbols as in the module docstring.  Returns ``(ux, uy, uz)`` in m/s (ENU) with
+    Scalar arguments, symbols as in the module docstring; ``mode`` is :data:`MODE_3D` (Form B)
+    or :data:`MODE_2D` (planar field and altitude law).  Returns ``(ux, uy, uz)`` in m/s (ENU) with
     ``hypot(ux, uy, uz) == V0`` to rounding, finite for all finite inputs.
     """
     if not (V0 > 0.0):
@@ -222,6 +242,12 @@ def lgvf_kernel(px, py, pz, tx, ty, tz, tvx, tvy, tvz, r_d, h_star, H_s, tan_gam
     e = pz - (tz + h_star)
     hs = H_s if H_s > H_S_FLOOR_M else H_S_FLOOR_M
 
+    if mode == MODE_2D:
+        # The planar field steers the course; the climb is the altitude law's, over the ground.
+        gam = -math.atan(tg) * min(1.0, max(-1.0, e / hs))
+        ux, uy = _horizontal(gx, gy, tvx, tvy, V0 * math.cos(gam))
+        return ux, uy, V0 * math.sin(gam)
+
     s_z = -tg * math.tanh(e / hs)
     n = math.sqrt(1.0 + s_z * s_z)
     dx = gx / n
@@ -253,7 +279,7 @@ def lgvf_kernel(px, py, pz, tx, ty, tz, tvx, tvy, tvz, r_d, h_star, H_s, tan_gam
 
 @njit(cache=True)
 def course_rate_kernel(px, py, pz, tx, ty, tz, tvx, tvy, tvz, r_d, h_star, H_s, tan_gamma_c, V0,
-                       orbit_sign, step_s):
+                       orbit_sign, step_s, mode=MODE_3D):
     """Rate of change of the field's course χ = atan2(u_y, u_x) along the flow (rad/s).
 
     The UAV is moved along u and the target along v_T (its real predicted motion, unclipped)
@@ -262,14 +288,14 @@ def course_rate_kernel(px, py, pz, tx, ty, tz, tvx, tvy, tvz, r_d, h_star, H_s, 
     Returns 0 where the field has no horizontal component.
     """
     ux, uy, uz = lgvf_kernel(px, py, pz, tx, ty, tz, tvx, tvy, tvz, r_d, h_star, H_s,
-                             tan_gamma_c, V0, orbit_sign)
+                             tan_gamma_c, V0, orbit_sign, mode)
     h = step_s
     ax, ay, _ = lgvf_kernel(px - ux * h, py - uy * h, pz - uz * h,
                             tx - tvx * h, ty - tvy * h, tz - tvz * h,
-                            tvx, tvy, tvz, r_d, h_star, H_s, tan_gamma_c, V0, orbit_sign)
+                            tvx, tvy, tvz, r_d, h_star, H_s, tan_gamma_c, V0, orbit_sign, mode)
     bx, by, _ = lgvf_kernel(px + ux * h, py + uy * h, pz + uz * h,
                             tx + tvx * h, ty + tvy * h, tz + tvz * h,
-                            tvx, tvy, tvz, r_d, h_star, H_s, tan_gamma_c, V0, orbit_sign)
+                            tvx, tvy, tvz, r_d, h_star, H_s, tan_gamma_c, V0, orbit_sign, mode)
     cross = ax * by - ay * bx
     dot = ax * bx + ay * by
     if cross == 0.0 and dot == 0.0:
@@ -281,8 +307,9 @@ def course_rate_kernel(px, py, pz, tx, ty, tz, tvx, tvy, tvz, r_d, h_star, H_s, 
 def lgvf_velocity(position_m: Sequence[float], target_position_m: Sequence[float],
                   target_velocity_mps: Sequence[float], standoff_radius_m: float,
                   standoff_height_m: float, height_scale_m: float, max_climb_rad: float,
-                  speed_mps: float, orbit: Orbit) -> np.ndarray:
-    """Guidance velocity of the 3-D LGVF at one UAV position.
+                  speed_mps: float, orbit: Orbit,
+                  mode: LgvfMode = LgvfMode.THREE_D) -> np.ndarray:
+    """Guidance velocity of the LGVF at one UAV position.
 
     Parameters
     ----------
@@ -296,6 +323,7 @@ def lgvf_velocity(position_m: Sequence[float], target_position_m: Sequence[float
         (pass min(max climb, max dive)), rad.
     speed_mps : V0, m/s.
     orbit : loiter direction.
+    mode : the 3-D field or the planar field with the altitude law.
 
     Returns
     -------
@@ -314,7 +342,7 @@ def lgvf_velocity(position_m: Sequence[float], target_position_m: Sequence[float
         float(target_velocity_mps[0]), float(target_velocity_mps[1]),
         float(target_velocity_mps[2]),
         float(standoff_radius_m), float(standoff_height_m), float(height_scale_m),
-        math.tan(max_climb_rad), float(speed_mps), orbit_sign_of(orbit))
+        math.tan(max_climb_rad), float(speed_mps), orbit_sign_of(orbit), mode.code)
     return np.array((ux, uy, uz))
 
 
@@ -322,10 +350,11 @@ def course_rate_feedforward(position_m: Sequence[float], target_position_m: Sequ
                             target_velocity_mps: Sequence[float], standoff_radius_m: float,
                             standoff_height_m: float, height_scale_m: float,
                             max_climb_rad: float, speed_mps: float, orbit: Orbit,
-                            step_s: float = COURSE_RATE_STEP_S) -> float:
+                            step_s: float = COURSE_RATE_STEP_S,
+                            mode: LgvfMode = LgvfMode.THREE_D) -> float:
     """Course rate χ̇ (rad/s, + = counter-clockwise) of the LGVF along its own flow.
 
-    Same arguments as :func:`lgvf_velocity`; ``step_s`` is the half-width of the central
+    Same arguments as :func:`lgvf_velocity` (``mode`` too); ``step_s`` is the half-width of the central
     difference (s).  On the loiter circle of a stationary target this is σ·V0/r_d.  Near
     r = 0 the field turns quickly (it reverses across the circle interior), so the value can
     exceed the airframe's turn rate there: the autopilot must saturate it.
@@ -336,7 +365,7 @@ def course_rate_feedforward(position_m: Sequence[float], target_position_m: Sequ
         float(target_velocity_mps[0]), float(target_velocity_mps[1]),
         float(target_velocity_mps[2]),
         float(standoff_radius_m), float(standoff_height_m), float(height_scale_m),
-        math.tan(max_climb_rad), float(speed_mps), orbit_sign_of(orbit), float(step_s))
+        math.tan(max_climb_rad), float(speed_mps), orbit_sign_of(orbit), float(step_s), mode.code)
 
 
 def bench(n_calls: int = 20000) -> dict[str, float]:

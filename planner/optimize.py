@@ -188,7 +188,8 @@ class RecedingHorizonOptimizer:
                                       self.gam_dive, float(limits.min_altitude_m),
                                       float(limits.max_altitude_m))
         self.lgvf = LgvfParams(float(config.standoff_radius_m), float(config.standoff_height_m),
-                               float(config.height_scale_m), self.tan_gc, self.orbit_sign)
+                               float(config.height_scale_m), self.tan_gc, self.orbit_sign,
+                               config.lgvf_mode.code)
         self.weights = CostWeights(float(config.weight_track), float(config.weight_avoid),
                                    float(config.weight_altitude), float(config.weight_smooth),
                                    self.dgamma_max)

@@ -142,5 +142,5 @@ def rollout_params(lim: StepLimits, lgvf: LgvfParams, weights: CostWeights) -> n
 def unpack_params(p):
     """(StepLimits, LgvfParams, CostWeights) of a :func:`rollout_params` array."""
     return (StepLimits(p[0], p[1], p[2], p[3], p[4], p[5], p[6]),
-            LgvfParams(p[7], p[8], p[9], p[10], p[11]),
-            CostWeights(p[12], p[13], p[14], p[15], p[16]))
+            LgvfParams(p[7], p[8], p[9], p[10], p[11], int(p[12])),
+            CostWeights(p[13], p[14], p[15], p[16], p[17]))

@@ -80,7 +80,8 @@ class Planner:
     def _field(self, position: np.ndarray, target_p: np.ndarray, target_v: np.ndarray) -> np.ndarray:
         c = self.config
         return lgvf_velocity(position, target_p, target_v, c.standoff_radius_m, c.standoff_height_m,
-                             c.height_scale_m, self.gamma_c, self.limits.speed_mps, c.orbit)
+                             c.height_scale_m, self.gamma_c, self.limits.speed_mps, c.orbit,
+                             c.lgvf_mode)
 
     def update(self, time_s: float, uav: UavState, target_fix: Fix | None,
                obstacle_fixes: Mapping[str, Fix]) -> Guidance:

@@ -290,7 +290,7 @@ def evaluate_batch(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, l
             for k in range(P):
                 u0, u1, u2 = lgvf_kernel(x[k], y[k], z[k], tx, ty, tz, tvel[j, 0],
                                          tvel[j, 1], tvel[j, 2], lgvf.r_d, lgvf.h_star, lgvf.H_s,
-                                         lgvf.tan_gc, V0, lgvf.orbit_sign)
+                                         lgvf.tan_gc, V0, lgvf.orbit_sign, lgvf.mode)
                 ux[k] = u0
                 uy[k] = u1
                 uz[k] = u2

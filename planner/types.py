@@ -146,6 +146,20 @@ class Orbit(Enum):
     CW = "cw"
 
 
+class LgvfMode(Enum):
+    """The LGVF of docs/method.md §3: ``"3d"`` the height-augmented field (Form B), ``"2d"`` the
+    planar Lawrence/Frew field with a separate saturating altitude law.  Kernels take
+    :attr:`code` (the ``mode`` field of :class:`LgvfParams`)."""
+
+    THREE_D = "3d"
+    TWO_D = "2d"
+
+    @property
+    def code(self) -> int:
+        """The integer the kernels compare (numba freezes module globals, not Enums)."""
+        return 0 if self is LgvfMode.THREE_D else 1
+
+
 class Avoidance(Enum):
     IFDS = "ifds"
     NONE = "none"
@@ -191,6 +205,8 @@ class PlannerConfig:
     avoid_shell_m : width of the shell outside each inflated obstacle in which the optimiser's
         avoidance cost grows (Γ_safe); also the gap of its horizon rule.
     turn_guard : run the turn-feasibility guard (flowtrack.planner.guard) after the IFDS each cycle.
+    lgvf_mode : the original fluid: the 3-D field (default) or the planar field with an
+        altitude law (docs/method.md §3.1).
     """
 
     standoff_radius_m: float
@@ -220,6 +236,7 @@ class PlannerConfig:
     weight_smooth: float = 0.1
     avoid_shell_m: float = 35.0
     turn_guard: bool = True
+    lgvf_mode: LgvfMode = LgvfMode.THREE_D
 
 
 @dataclass(frozen=True, slots=True)
@@ -307,13 +324,14 @@ class StepLimits(NamedTuple):
 
 class LgvfParams(NamedTuple):
     """LGVF parameters of flowtrack.planner.lgvf.lgvf_kernel: standoff radius ``r_d`` m, height
-    ``h_star`` m, scale ``H_s`` m, tan γ_c, orbit sign (+1 CCW)."""
+    ``h_star`` m, scale ``H_s`` m, tan γ_c, orbit sign (+1 CCW), ``mode`` (LgvfMode.code)."""
 
     r_d: float
     h_star: float
     H_s: float
     tan_gc: float
     orbit_sign: float
+    mode: int = 0
 
 
 class CostWeights(NamedTuple):

@@ -17,6 +17,7 @@ from typing import Any, Mapping
 from flowtrack.planner.types import (
     Avoidance,
     KnownObstacle,
+    LgvfMode,
     MotionModel,
     ObstacleGeometry,
     Orbit,
@@ -338,6 +339,7 @@ def _planner(t: _Table, sensor: SensorSpec) -> PlannerConfig:
         weight_smooth=t.number("weight_smooth", default=d.weight_smooth, **weight),
         avoid_shell_m=t.number("avoid_shell_m", default=d.avoid_shell_m, **size),
         turn_guard=t.boolean("turn_guard", default=d.turn_guard),
+        lgvf_mode=t.choice("lgvf_mode", LgvfMode, default=d.lgvf_mode),
     )
     if cfg.horizon_max_steps < cfg.horizon_min_steps:
         t.fail(t.key("horizon_max_steps"), f"must be >= horizon_min_steps ({cfg.horizon_min_steps}), "

@@ -75,7 +75,7 @@ def _fly(pk, C, A, geoms, guard: bool, n=900, margin_m=0.0):
         path.append(p.copy())
         if guard and k % 4 == 0:
             sign = tg.check(p, psi, gam, Fluid.SINK, GOAL_79[None, :], GOAL_79[None, :],
-                            (0.0, 0.0, 1.0, 0.0, 1.0), pk, C, A).turn
+                            (0.0, 0.0, 1.0, 0.0, 1.0, 0), pk, C, A).turn
         d = GOAL_79 - p
         u = 20.0 * d / np.linalg.norm(d)
         ub = modulated_velocity(p, u, GOAL_79, pk.centers, pk.axes, pk.exps, pk.yaw,

@@ -17,7 +17,7 @@ from flowtrack.planner.lgvf import (
     lgvf_kernel,
     lgvf_velocity,
 )
-from flowtrack.planner.types import Orbit
+from flowtrack.planner.types import LgvfMode, Orbit
 
 R_D_M = 150.0
 H_STAR_M = 100.0
@@ -345,3 +345,54 @@ def test_limit_climb_form_is_continuous_at_the_switch():
     climbs = np.array([ground_climb(u) for u in us])
     assert climbs.min() < GAMMA_C_RAD - 1e-3 and climbs.max() == pytest.approx(GAMMA_C_RAD, abs=1e-12)
     assert np.max(np.linalg.norm(np.diff(us, axis=0), axis=1)) < 0.02
+
+
+# --- the 2-D mode: planar field and altitude law --------------------------------------------------
+def planar_direction(p, tp, orbit_sign=1.0):
+    """ĝ of the Lawrence/Frew field, written out (unit, horizontal)."""
+    xr, yr = p[0] - tp[0], p[1] - tp[1]
+    r = math.hypot(xr, yr)
+    c, s = xr / r, yr / r
+    k1 = (r * r - R_D_M**2) / (r * r + R_D_M**2)
+    k2 = orbit_sign * 2 * r * R_D_M / (r * r + R_D_M**2)
+    return np.array([-(c * k1 + s * k2), -(s * k1 - c * k2)])
+
+
+def test_2d_mode_climb_is_the_altitude_law_and_speed_v0():
+    rng = np.random.default_rng(21)
+    p, tp, _ = random_states(rng, 3000)
+    tv, _ = target_velocities(rng, len(p))
+    for i in range(len(p)):
+        u = field(p[i], tp[i], tv[i], mode=LgvfMode.TWO_D)
+        e = p[i][2] - tp[i][2] - H_STAR_M
+        law = -GAMMA_C_RAD * min(1.0, max(-1.0, e / H_S_M))
+        assert ground_climb(u) == pytest.approx(law, abs=1e-12), (p[i], tp[i], tv[i])
+        assert np.linalg.norm(u) == pytest.approx(V0_MPS, rel=SPEED_REL_TOL)
+
+
+def test_2d_mode_horizontal_direction_is_the_planar_field():
+    rng = np.random.default_rng(22)
+    p, tp, _ = random_states(rng, 2000)
+    p[:, :2] += 1.0  # off r = 0, where the bearing is the fallback's
+    tv, inside = target_velocities(rng, len(p))
+    tv[:, 2] = 0.0
+    for i in range(len(p)):
+        sign = 1.0 if i % 2 else -1.0
+        orbit = Orbit.CCW if sign > 0 else Orbit.CW
+        g = planar_direction(p[i], tp[i], sign)
+        still = field(p[i], tp[i], (0.0, 0.0, 0.0), orbit=orbit, mode=LgvfMode.TWO_D)
+        assert still[:2] / np.linalg.norm(still[:2]) == pytest.approx(g, abs=1e-12)
+        if inside[i]:  # moving target: the relative horizontal velocity is a positive multiple of ĝ
+            rel = field(p[i], tp[i], tv[i], orbit=orbit, mode=LgvfMode.TWO_D)[:2] - tv[i][:2]
+            assert rel @ g > 0.0
+            assert abs(rel[0] * g[1] - rel[1] * g[0]) <= 1e-9 * np.linalg.norm(rel)
+
+
+def test_2d_mode_differs_from_3d_only_by_the_height_law():
+    """On the circle at h* both modes fly the same velocity; off h* the climbs differ."""
+    on = (R_D_M, 0.0, H_STAR_M)
+    assert field(on, mode=LgvfMode.TWO_D) == pytest.approx(field(on), abs=1e-12)
+    below = (R_D_M, 0.0, H_STAR_M - 20.0)
+    u2, u3 = field(below, mode=LgvfMode.TWO_D), field(below)
+    assert ground_climb(u2) == pytest.approx(0.5 * GAMMA_C_RAD, abs=1e-12)
+    assert ground_climb(u3) == pytest.approx(math.atan(math.tan(GAMMA_C_RAD) * math.tanh(0.5)), abs=1e-12)

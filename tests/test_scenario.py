@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from flowtrack.planner.types import Avoidance, MotionModel, Orbit, PlannerConfig, Shape
+from flowtrack.planner.types import Avoidance, LgvfMode, MotionModel, Orbit, PlannerConfig, Shape
 from flowtrack.sim.paths import PROJECT_ROOT, SCENARIOS_DIR
 from flowtrack.sim.scenario import (
     DEFAULT_VEHICLE_RATE_HZ,
@@ -119,7 +119,7 @@ def test_every_planner_key_is_read(tmp_path):
             'max_active_obstacles = 2\nhorizon_min_steps = 3\nhorizon_max_steps = 40\n'
             'horizon_step_s = 0.25\npso_particles = 30\npso_iterations = 20\nweight_track = 2.0\n'
             'weight_avoid = 20.0\nweight_altitude = 5.0\nweight_smooth = 0.0\navoid_shell_m = 12.0\n'
-            'turn_guard = false\n')
+            'turn_guard = false\nlgvf_mode = "2d"\n')
     cfg = load_scenario(scenario_file(tmp_path, planner=PLANNER + keys)).planner
     assert cfg.orbit is Orbit.CW and cfg.rate_hz == 20.0 and cfg.avoidance is Avoidance.NONE
     assert cfg.optimize is False and (cfg.rho0, cfg.sigma0) == (2.0, 0.5)
@@ -132,6 +132,7 @@ def test_every_planner_key_is_read(tmp_path):
     assert (cfg.weight_track, cfg.weight_avoid, cfg.weight_altitude, cfg.weight_smooth) == (2.0, 20.0, 5.0, 0.0)
     assert cfg.avoid_shell_m == 12.0
     assert cfg.turn_guard is False
+    assert cfg.lgvf_mode is LgvfMode.TWO_D
 
 
 def test_integers_are_accepted_where_floats_are_expected(tmp_path):
@@ -697,6 +698,8 @@ def test_obstacle_waypoint_keys_without_waypoints(tmp_path, key):
     (dict(planner=planner_with('avoidance = "apf"')), "planner.avoidance", "'ifds', 'none'", '"apf"'),
     (dict(planner=planner_with('avoidance = false')), "planner.avoidance", "'ifds', 'none'", "a boolean"),
     (dict(planner=planner_with('ekf_model = "imm"')), "planner.ekf_model", "'cv', 'ct'", '"imm"'),
+    (dict(planner=planner_with('lgvf_mode = "3D"')), "planner.lgvf_mode", "'3d', '2d'", '"3D"'),
+    (dict(planner=planner_with('lgvf_mode = 2')), "planner.lgvf_mode", "'3d', '2d'", "an integer"),
     (dict(extra='[environment]\nturbulence = "strong"\n'), "environment.turbulence",
      "'none', 'light', 'moderate', 'severe'", '"strong"'),
     (dict(extra=SPHERE.replace('"sphere"', '"pyramid"')), "obstacles[0].shape",
