@@ -22,10 +22,28 @@ changes the coefficients:
    (hysteresis), else the one with the larger margin;
 4. if nothing is clear, the candidate with the largest minimum margin wins.
 
-The margin of a rollout is min over its points and the active obstacles of
-a_i log Γ_i / (2 max(p, q, r)_i), a_i the smallest semi-axis: ≈ a log(r/a) ≈ r − a metres for
-a point at radius r of a surrogate of size a; > 0 outside, 0 on the surface, < 0 inside.  A
-rollout is *clear* when its margin exceeds −GRAZE_FRACTION × the safety margin: grazing the
+The margin of a rollout is min over its points and the active obstacles of a lower bound of
+the signed Euclidean distance to surrogate i (metres, > 0 outside, 0 on the surface, < 0
+inside), for every shape: in the body frame (centre c = 0, yaw removed) with powers
+e_k = 2p_k ≥ 1 the set K = {Γ ≤ 1} is convex.  Let μ be its gauge at P, the λ with
+Γ(P/λ) = 1 (one monotone 1-D equation in log λ, Newton; μ = Γ^(1/e) for one power), S = P/μ
+the surface point on the ray from the centre, g a subgradient of Γ at S (∇Γ; 0 in a
+coordinate where S_k = 0) and n̂ = g/‖g‖.  Then
+
+    margin = (μ − 1) · n̂·S,      n̂·S = Σ_k e_k Γ_k(S) / ‖g‖ > 0.
+
+Proof.  Convexity gives Γ(X) ≥ Γ(S) + g·(X − S) = 1 + g·(X − S), so K lies in the half-space
+H = {X : n̂·(X − S) ≤ 0}.  Outside (μ > 1): dist(P, K) ≥ dist(P, H) = n̂·(P − S) = (μ − 1) n̂·S.
+Inside (μ < 1): the complement of K contains that of H, so the depth of P is at most
+dist(P, ∂H) = n̂·(S − P) = (1 − μ) n̂·S, i.e. signed distance ≥ (μ − 1) n̂·S.  On the surface
+both are 0.  As n̂·S ≥ r_in (the largest ball about the centre inside K) and ≤ ‖S‖, this is
+never weaker than r_in(μ − 1) outside nor than the radial depth (1 − μ)‖P‖/μ inside, and it is
+exact to first order at the wall (P → S).  Powers below 1 (not built by flowtrack's
+surrogates; a user superellipsoid has p ≥ 0.5) are raised to 1: that set contains K, and a
+larger set has a smaller signed distance, so the bound still holds.  At the centre the margin
+is −min a_k (the nearest axis end).
+
+A rollout is *clear* when its margin exceeds −GRAZE_FRACTION × the safety margin: grazing the
 inflated surrogate by less than a quarter of the margin that inflated it is not a threat (the
 vehicle model of the rollout is not the vehicle), and treating it as one made the guard escape
 needlessly (tower-and-dome with fixed coefficients: a 0.4 m graze of the surrogate set off an
@@ -47,7 +65,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from flowtrack.planner.ifds_fast import log_gamma_at, modulate_point, obstacle_at, obstacle_set
+from flowtrack.planner.ifds_fast import modulate_point, obstacle_set
 from flowtrack.planner.packed import PackedObstacles, unpack_obstacles
 from flowtrack.planner.lgvf import lgvf_kernel
 from flowtrack.planner.rollout import vehicle_step
@@ -69,20 +87,81 @@ STEP_S = 0.2
 GRAZE_FRACTION = 0.25
 
 
+# Newton steps of the gauge solve at most (it converges monotonically, quadratically near the
+# root; 6-10 steps reach the tolerance from the start point for powers up to 40).
+GAUGE_MAX_ITERS = 60
+GAUGE_TOL = 1e-13
+
+
+@njit(cache=True)
+def _log_ratio(d, a):
+    """log(|d|/a), -inf for d = 0."""
+    return math.log(abs(d) / a) if d != 0.0 else -math.inf
+
+
+@njit(cache=True)
+def _support_term(L, s, e, a):
+    """(e t, g) of one axis at the radial surface point S = d/μ, log μ = s: t = |S/a|^e its Γ
+    term, g = e |S|^(e-1)/a^e the magnitude of ∂Γ/∂S (0 on the axis plane: a subgradient)."""
+    if L == -math.inf:
+        return 0.0, 0.0
+    r = L - s  # log(|S|/a) ≤ 0 at the root
+    return e * math.exp(e * r), e * math.exp((e - 1.0) * r) / a
+
+
+@njit(cache=True)
+def surface_margin(d0, d1, d2, a0, a1, a2, e0, e1, e2):
+    """Lower bound of the signed distance (m, < 0 inside) from body-frame offset (d0, d1, d2)
+    to the surrogate Σ |d_k/a_k|^(e_k) ≤ 1 (powers e_k): (μ - 1) n̂(S)·S, see the module
+    docstring.  Powers below 1 are raised to 1 (a convex superset: still a lower bound)."""
+    e0 = max(e0, 1.0)
+    e1 = max(e1, 1.0)
+    e2 = max(e2, 1.0)
+    L0 = _log_ratio(d0, a0)
+    L1 = _log_ratio(d1, a1)
+    L2 = _log_ratio(d2, a2)
+    s = max(L0, max(L1, L2))
+    if s == -math.inf:  # at the centre: the nearest axis end is min a away
+        return -min(a0, min(a1, a2))
+    # log μ solves logsumexp_k(e_k (L_k - s)) = 0: convex decreasing in s, f(max L) ≥ 0, so
+    # Newton from there stays left of the root and converges monotonically.
+    for _ in range(GAUGE_MAX_ITERS):
+        t0 = e0 * (L0 - s)
+        t1 = e1 * (L1 - s)
+        t2 = e2 * (L2 - s)
+        m = max(t0, max(t1, t2))
+        w0 = math.exp(t0 - m)
+        w1 = math.exp(t1 - m)
+        w2 = math.exp(t2 - m)
+        sw = w0 + w1 + w2
+        step = (m + math.log(sw)) * sw / (e0 * w0 + e1 * w1 + e2 * w2)
+        s += step
+        if abs(step) <= GAUGE_TOL * max(1.0, abs(s)):
+            break
+    et0, g0 = _support_term(L0, s, e0, a0)
+    et1, g1 = _support_term(L1, s, e1, a1)
+    et2, g2 = _support_term(L2, s, e2, a2)
+    # n̂·S = ∇Γ(S)·S / ‖∇Γ(S)‖ = Σ e_k t_k / ‖g‖: the support value h of the tangent plane at S.
+    h = (et0 + et1 + et2) / math.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
+    return (math.exp(s) - 1.0) * h
+
+
 @njit(cache=True)
 def _margin(x, y, z, centers, obs):
-    """min_i a_i log Γ_i / (2 max exponent_i) over the active obstacles (+inf if none), m;
-    a_i the smallest semi-axis; obstacle i centred at ``centers[i]``."""
+    """min over the active obstacles of :func:`surface_margin` (+inf if none), m; obstacle i
+    centred at ``centers[i]``."""
     m = np.inf
-    exps = obs.exps
     axes = obs.axes
+    pw = obs.powers
     for i in range(centers.shape[0]):
         if not obs.active[i]:
             continue
-        lg = log_gamma_at(x, y, z, obstacle_at(obs, i, centers[i, 0], centers[i, 1],
-                                               centers[i, 2]))
-        e = 2.0 * max(exps[i, 0], max(exps[i, 1], exps[i, 2]))
-        v = lg / e * min(axes[i, 0], min(axes[i, 1], axes[i, 2]))
+        dx = x - centers[i, 0]
+        dy = y - centers[i, 1]
+        cyw = obs.cos_yaw[i]
+        syw = obs.sin_yaw[i]
+        v = surface_margin(cyw * dx + syw * dy, -syw * dx + cyw * dy, z - centers[i, 2],
+                           axes[i, 0], axes[i, 1], axes[i, 2], pw[i, 0], pw[i, 1], pw[i, 2])
         if v < m:
             m = v
     return m
