@@ -35,7 +35,7 @@ LYAPUNOV_REL_TOL = 1e-5
 def test_doc_exists_and_names_the_tags():
     text = DOC.read_text(encoding="utf-8")
     assert "**paper**" in text and "**ours**" in text
-    for needle in ("weight_track", "κ", "Γ_safe", "t_cpa", "settle_time_s"):
+    for needle in ("weight_track", "κ", "Γ_safe", "encounter_horizon", "settle_time_s"):
         assert needle in text
 
 
