@@ -190,18 +190,12 @@ def test_every_mode_flies_the_same_seeds():
 
 @pytest.mark.parametrize("mode, key", [("fixed-horizon", "horizon_mode"), ("2d-lgvf", "lgvf_mode")])
 def test_new_planner_modes_load(mode, key):
-    if key not in PLANNER_FIELDS:
-        pytest.skip(f"PlannerConfig has no {key} yet")
     (plan,) = plan_modes([TINY[0]], (mode,), seeds=1, sets=[], model="point-mass").values()
     assert dict(plan.specs[0].overrides)[f"planner.{key}"] == dict(MODES[mode].sets)[f"planner.{key}"]
 
 
-def test_a_mode_the_planner_lacks_is_a_clear_error():
-    missing = [m for m in MODES.values() if any(f not in PLANNER_FIELDS for f in m.planner_fields)]
-    if not missing:
-        pytest.skip("this planner has every mode's keys")
-    with pytest.raises(BatchError, match=f"mode '{missing[0].name}' needs planner\\."):
-        plan_modes([TINY[0]], (missing[0].name,), seeds=1, sets=[], model="point-mass")
+def test_every_mode_sets_only_planner_keys_that_exist():
+    assert all(set(m.planner_fields) <= PLANNER_FIELDS for m in MODES.values())
 
 
 # ----------------------------------------------------------------------------------------------

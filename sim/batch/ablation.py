@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import dataclasses
 import json
 import math
 import shlex
@@ -121,19 +120,6 @@ def select_modes(text: str | None) -> tuple[str, ...]:
     if unknown:
         raise BatchError(f"--modes: unknown mode {', '.join(map(repr, unknown))} (known: {', '.join(MODES)})")
     return names
-
-
-def check_modes_supported(modes: Sequence[str]) -> None:
-    """BatchError when a mode sets a planner key this flowtrack's PlannerConfig does not have."""
-    from flowtrack.planner.types import PlannerConfig
-
-    have = {f.name for f in dataclasses.fields(PlannerConfig)}
-    for name in modes:
-        missing = [f for f in MODES[name].planner_fields if f not in have]
-        if missing:
-            keys = ", ".join(f"planner.{f}" for f in missing)
-            raise BatchError(f"mode {name!r} needs {keys}, which this version's planner does not have; "
-                             f"leave it out of --modes")
 
 
 # ----------------------------------------------------------------------------------------------
@@ -485,7 +471,6 @@ class AblationOutcome:
 def plan_modes(scenarios: Sequence[Path], modes: Sequence[str], *, seeds: int, sets: Sequence[tuple[str, object]],
                model: str | None) -> dict[str, BatchPlan]:
     """One batch plan per mode; every scenario is loaded with every mode before anything flies."""
-    check_modes_supported(modes)
     mode_keys = {k for name in modes for k, _ in MODES[name].sets}
     clash = sorted(k for k, _ in sets if k in mode_keys)
     if clash:
