@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flowtrack.planner.packed import PackedBuffers, PackedObstacles, rollout_params
+from flowtrack.planner.pso import latin_hypercube
 from flowtrack.planner.pso_kernel import evaluate_packed
 
 __all__ = ["GAP_ABS_TOL", "GAP_REL_TOL", "MIN_OFFLINE_EVALUATIONS", "OFFLINE_FACTOR", "CycleGap",
@@ -159,12 +160,6 @@ def offline_budget(p: OptProblem) -> int:
     return max(OFFLINE_FACTOR * int(p.evaluations), MIN_OFFLINE_EVALUATIONS)
 
 
-def _latin_hypercube(rng: np.random.Generator, n: int, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
-    D = lower.shape[0]
-    strata = (rng.permuted(np.tile(np.arange(n), (D, 1)), axis=1).T + rng.random((n, D))) / n
-    return lower + strata * (upper - lower)
-
-
 def _wrap(x: np.ndarray, p: OptProblem) -> np.ndarray:
     """θ back into [lower, upper) (the cost sees only cos θ, sin θ)."""
     x = np.array(x, float)
@@ -228,7 +223,7 @@ def solve_offline(p: OptProblem, seed: int = 0, budget: int | None = None, cost=
     fixed_costs = ev(fixed)
     cost_default, cost_realtime = float(fixed_costs[0]), float(fixed_costs[1])
     if starts is None:
-        starts = _latin_hypercube(rng, max(int(START_SHARE * budget) - 3, 0), p.lower, p.upper)
+        starts = latin_hypercube(rng, max(int(START_SHARE * budget) - 3, 0), p.lower, p.upper)
     X = np.concatenate([fixed, starts])
     costs = np.concatenate([fixed_costs, ev(starts)])
     order = np.argsort(costs, kind="stable")
@@ -267,7 +262,7 @@ def solve_offline(p: OptProblem, seed: int = 0, budget: int | None = None, cost=
         except _BudgetSpent:
             pass
     if budget > ev.count:  # the last few rollouts, too few for a simplex: more samples
-        ev(_latin_hypercube(rng, budget - ev.count, p.lower, p.upper))
+        ev(latin_hypercube(rng, budget - ev.count, p.lower, p.upper))
     x_best = _wrap(ev.best_x, p)
     cost_best = min(ev.best_cost, cost_default, cost_realtime)
     return CycleGap(p.time_s, p.n_steps, p.obstacles.size, p.lower.shape[0], cost_default,

@@ -53,8 +53,8 @@ report and docs):
 * **Never worse than the defaults on the rollout cost**: the default set is always a particle.
 * **Real-time budget.**  The nominal 16 × 12 × 30 × K rollouts would cost tens of ms.  Three
   cuts keep the cycle short (numbers: ``flowtrack bench``, docs/method.md §6.6): (i) a full
-  PSO only every ``reoptimize_period_s`` (default one horizon step, 0.5 s) or when the active
-  set changes; between, the held choice and the defaults are re-scored (2 rollouts) and the
+  PSO only every ``reoptimize_period_s`` (the planner key ``optimizer_period_s``) or when
+  the active set changes; between, the held choice and the defaults are re-scored (2 rollouts) and the
   held one is kept only while not worse; (ii) PSO rollouts carry only the obstacles that bend
   the default/warm rollout by ≥ RELEVANCE_EPS; (iii) the PSO iterations are capped by
   WORK_BUDGET work units (deterministic, never wall-clock) and stop early once J_avoid = 0 and
@@ -77,7 +77,8 @@ import numpy as np
 from flowtrack.planner.horizon import AVOID_SHELL_M, encounter_horizon
 from flowtrack.planner.lgvf import orbit_sign_of
 from flowtrack.planner.pso import (  # noqa: F401  (re-exported: the optimiser's constants in one place)
-    EARLY_STOP_PATIENCE, EARLY_STOP_TOL, PSO_C1, PSO_C2, PSO_INERTIA, PSO_VMAX_FRACTION, PsoResult, pso_minimize,
+    EARLY_STOP_PATIENCE, EARLY_STOP_TOL, PSO_C1, PSO_C2, PSO_INERTIA, PSO_VMAX_FRACTION, PsoResult, latin_hypercube,
+    pso_minimize,
 )
 from flowtrack.planner.ifds_fast import obstacle_set
 from flowtrack.planner.packed import PackedObstacles
@@ -128,7 +129,13 @@ itself (LGVF, limits, costs): bounds the PSO iterations so the slowest cycle sta
 
 MIN_PSO_ITERATIONS = 2
 
+SCREEN_SAMPLES = 48
+SCREEN_SEEDS = 4
 REFINE_STEP = 0.05
+REFINE_STARTS = 3
+REFINE_BUDGET_FACTOR = 12
+"""A full optimisation (swarm and refinement) spends at most this many times the swarm's work
+budget, plus one refinement iteration of the swarm's best."""
 """First step of the compass search after the swarm, as a fraction of each variable's range."""
 
 
@@ -210,7 +217,7 @@ class RecedingHorizonOptimizer:
         self._static_key = None
         self._static: PackedObstacles | None = None
         self.reoptimize_period_s = float(reoptimize_period_s if reoptimize_period_s is not None
-                                         else config.horizon_step_s)
+                                         else config.optimizer_period_s)
         self.work_budget = int(config.optimizer_work_budget if work_budget is None else work_budget)
         if kernel == "batched":
             from flowtrack.planner.pso_kernel import BatchedKernel
@@ -382,13 +389,24 @@ class RecedingHorizonOptimizer:
         per_iteration = self.n_particles * max(n_steps, 1) * (keep.size + 1)
         iterations = int(min(c.pso_iterations, max(MIN_PSO_ITERATIONS, self.work_budget // per_iteration)))
         rng = np.random.default_rng([self.seed, int(round(time_s * 1000.0))])
-        res = self._minimize(lower, upper, periodic, iterations, rng, np.stack([x_warm, x_def]),
-                             r_opt, r_base, state, n_steps, tpos, tvel, rsub)
+        seeds, n_screen = self._screen(np.stack([x_warm, x_def]), lower, upper, rng, r_opt, r_base,
+                                       state, n_steps, tpos, tvel, rsub)
+        evaluations += n_screen
+        res = self._minimize(lower, upper, periodic, iterations, rng, seeds, r_opt, r_base, state,
+                             n_steps, tpos, tvel, rsub)
         evaluations += res.evaluations
         warm_cost, def_cost_pso = float(res.seed_costs[0]), float(res.seed_costs[1])
-        x, best_cost, n_refine = self._refine(np.array(res.x, float), float(res.cost), lower, upper,
-                                              periodic, int(c.optimizer_refine_iterations), r_opt,
-                                              r_base, state, n_steps, tpos, tvel, rsub)
+        X0, f0 = _refine_starts(res)
+        # The refinement's iterations are capped by what is left of the budget (at least one
+        # per start, so a large problem still gets a step), its starts by what one iteration costs.
+        per_rollout = max(n_steps, 1) * (keep.size + 1)
+        left = max(self.work_budget * REFINE_BUDGET_FACTOR - res.evaluations * per_rollout, 0)
+        per_start = _compass_directions(X0.shape[1]).shape[0] * per_rollout
+        n_starts = int(min(X0.shape[0], max(1, left // per_start)))
+        refine_iterations = int(min(c.optimizer_refine_iterations, max(1, left // (n_starts * per_start))))
+        x, best_cost, n_refine = self._refine(X0[:n_starts], f0[:n_starts], lower, upper, periodic,
+                                              refine_iterations, r_opt, r_base, state, n_steps, tpos,
+                                              tvel, rsub)
         evaluations += n_refine
         # Hysteresis: keep last cycle's optimum unless clearly beaten (and not worse than default).
         if (warm_cost <= def_cost_pso
@@ -437,37 +455,63 @@ class RecedingHorizonOptimizer:
 
         self.problem_log.append(capture(self, *args))
 
-    def _refine(self, x, f, lower, upper, periodic, iterations, opt_idx, base, state, n_steps,
+    def _screen(self, seeds, lower, upper, rng, opt_idx, base, state, n_steps, tpos, tvel,
+                sub: PackedObstacles) -> tuple[np.ndarray, int]:
+        """Seeds of the swarm: ``seeds`` (warm, defaults) and the SCREEN_SEEDS best of a
+        Latin hypercube of SCREEN_SAMPLES points.  A swarm of 16 starting points and a few
+        iterations misses narrow basins (σ0 ≈ 0.25 beside a tower, ``flowtrack optgap``); a
+        wider first look is cheap next to the iterations it would take."""
+        if SCREEN_SAMPLES <= 0:
+            return seeds, 0
+        X = latin_hypercube(rng, SCREEN_SAMPLES, lower, upper)
+        costs = np.empty(SCREEN_SAMPLES)
+        for a in range(0, SCREEN_SAMPLES, self.n_particles):
+            b = min(a + self.n_particles, SCREEN_SAMPLES)
+            costs[a:b] = self._run(X[a:b], opt_idx, base, state, n_steps, tpos, tvel, sub)[0]
+        best = np.argsort(costs, kind="stable")[:SCREEN_SEEDS]
+        return np.concatenate([seeds, X[best]]), SCREEN_SAMPLES
+
+    def _refine(self, X0, f0, lower, upper, periodic, iterations, opt_idx, base, state, n_steps,
                 tpos, tvel, sub: PackedObstacles) -> tuple[np.ndarray, float, int]:
-        """Compass search from the swarm's best: each iteration scores x ± s_d e_d for every
-        variable d in one kernel call, moves to the best if it is lower, else halves s; s
-        starts at REFINE_STEP of each variable's range (θ wraps, the others are clipped).
-        Returns (x, cost, rollouts).  The swarm finds the basin; this takes it to the bottom,
-        which the swarm's last iterations approach only slowly (``flowtrack optgap``)."""
-        D = x.size
+        """Compass search from each start X0 (S, D) with costs f0 (S,): each iteration scores
+        x + s ⊙ u for every direction u of :func:`_compass_directions` and every start (in kernel calls of at most
+        ``n_particles`` candidates), moves a start to its best candidate if that is lower, else
+        halves its steps; s starts at REFINE_STEP of each variable's range (θ wraps, the others
+        are clipped).  Returns (best x, its cost, rollouts).  The swarm finds the basins; this
+        takes them to the bottom, which the swarm's last iterations approach only slowly
+        (``flowtrack optgap``)."""
+        X = np.array(X0, float).reshape(-1, np.shape(X0)[-1])
+        f = np.array(f0, float).reshape(-1)
+        S, D = X.shape
         if iterations <= 0 or D == 0:
-            return x, f, 0
-        step = REFINE_STEP * (upper - lower)
-        rows = np.arange(D)
-        cand = np.empty((2 * D, D))
+            k = int(np.argmin(f))
+            return X[k], float(f[k]), 0
+        steps = np.tile(REFINE_STEP * (upper - lower), (S, 1))
+        dirs = _compass_directions(D)
+        M = dirs.shape[0]
+        lo = np.where(periodic, -np.inf, lower)
+        hi = np.where(periodic, np.inf, upper)
+        cand = np.empty((S, M, D))
+        costs = np.empty(S * M)
+        flat = cand.reshape(S * M, D)
         evaluations = 0
         for _ in range(iterations):
-            cand[:] = x
-            cand[2 * rows, rows] += step
-            cand[2 * rows + 1, rows] -= step
-            cand[:, periodic] = (cand[:, periodic] + math.pi) % (2.0 * math.pi) - math.pi
-            np.clip(cand, np.where(periodic, -np.inf, lower), np.where(periodic, np.inf, upper), out=cand)
-            costs = np.empty(2 * D)
-            for a in range(0, 2 * D, self.n_particles):
-                b = min(a + self.n_particles, 2 * D)
-                costs[a:b] = self._run(cand[a:b], opt_idx, base, state, n_steps, tpos, tvel, sub)[0]
-            evaluations += 2 * D
-            k = int(np.argmin(costs))
-            if costs[k] < f:
-                x, f = cand[k].copy(), float(costs[k])
-            else:
-                step = 0.5 * step
-        return x, f, evaluations
+            np.multiply(dirs[None, :, :], steps[:, None, :], out=cand)
+            cand += X[:, None, :]
+            flat[:, periodic] = (flat[:, periodic] + math.pi) % (2.0 * math.pi) - math.pi
+            np.clip(flat, lo, hi, out=flat)
+            for a in range(0, S * M, self.n_particles):
+                b = min(a + self.n_particles, S * M)
+                costs[a:b] = self._run(flat[a:b], opt_idx, base, state, n_steps, tpos, tvel, sub)[0]
+            evaluations += S * M
+            per = costs.reshape(S, M)
+            k = np.argmin(per, axis=1)
+            better = per[np.arange(S), k] < f
+            X[better] = cand[np.flatnonzero(better), k[better]]
+            f[better] = per[better, k[better]]
+            steps[~better] *= 0.5
+        k = int(np.argmin(f))
+        return X[k].copy(), float(f[k]), evaluations
 
     def _horizon(self, state: np.ndarray, tpos: np.ndarray, tvel: np.ndarray,
                  sub: PackedObstacles, base_def: np.ndarray) -> int:
@@ -482,6 +526,48 @@ class RecedingHorizonOptimizer:
         return int(encounter_horizon(self._kernel.path0(n_max), sub.centers, sub.vel, sub.axes,
                                      self.dt, self.V0, int(c.horizon_min_steps), n_max,
                                      float(c.avoid_shell_m)))
+
+
+@functools.cache
+def _compass_directions(D: int) -> np.ndarray:
+    """(M, D) moves of the compass search in units of each variable's step: ±e_d for every
+    variable, and per obstacle ±(e_ρ − e_σ), ±(e_ρ + e_σ).  ρ0 and σ0 trade off (more
+    repulsion with less tangential flow bends the path alike), so the cost has curved valleys
+    across the axes that moves along the axes alone descend only in tiny steps (a tower on the
+    loiter circle, ``flowtrack optgap``)."""
+    rows = [s * np.eye(D)[d] for d in range(D) for s in (1.0, -1.0)]
+    for o in range(D // 3):
+        for a, b in ((1.0, -1.0), (-1.0, 1.0), (1.0, 1.0), (-1.0, -1.0)):
+            u = np.zeros(D)
+            u[3 * o], u[3 * o + 1] = a, b
+            rows.append(u)
+    out = np.array(rows)
+    out.setflags(write=False)
+    return out
+
+
+def _refine_starts(res: PsoResult) -> tuple[np.ndarray, np.ndarray]:
+    """Starts of the refinement, at most REFINE_STARTS: the swarm's best; the warm start's
+    personal best (particle 0: last cycle's optimum, moved by the swarm), which follows its
+    basin from cycle to cycle; and the best particle whose coefficients turn the other way
+    round some optimised obstacle (θ on the other side of ±π/2).  The cost often has one basin
+    on each side, a few per cent apart, and a swarm of a few iterations picks the wrong one
+    about as often as not (``flowtrack optgap``)."""
+    x = np.asarray(res.x, float)
+    X, f = [x], [float(res.cost)]
+    if res.pbest is None:
+        return np.stack(X), np.array(f)
+    if REFINE_STARTS >= 2 and not np.allclose(res.pbest[0], x, rtol=0.0, atol=1e-9):
+        X.append(res.pbest[0])
+        f.append(float(res.pcost[0]))
+    side = np.abs(res.pbest[:, 2::3]) > 0.5 * math.pi
+    other = np.any(side != (np.abs(x[2::3]) > 0.5 * math.pi), axis=1)
+    other[0] = False
+    if len(X) < REFINE_STARTS and other.any():
+        k = np.flatnonzero(other)[int(np.argmin(res.pcost[other]))]
+        X.append(res.pbest[k])
+        f.append(float(res.pcost[k]))
+    return np.stack(X), np.array(f)
 
 
 @functools.cache

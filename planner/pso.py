@@ -25,13 +25,23 @@ EARLY_STOP_PATIENCE = 2
 # --------------------------------------------------------------------------------------
 @dataclass(frozen=True, slots=True, eq=False)
 class PsoResult:
-    """Best point ``x`` (D,), its ``cost``, the ``evaluations`` made and ``iterations`` run."""
+    """Best point ``x`` (D,), its ``cost``, the ``evaluations`` made and ``iterations`` run;
+    the seeds' first costs; every particle's best point ``pbest`` (P, D) and cost ``pcost``."""
 
     x: np.ndarray
     cost: float
     evaluations: int
     iterations: int
     seed_costs: np.ndarray
+    pbest: np.ndarray | None = None
+    pcost: np.ndarray | None = None
+
+
+def latin_hypercube(rng: np.random.Generator, n: int, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """(n, D) points, one in each of n strata of every variable's range [lower, upper]."""
+    D = lower.shape[0]
+    strata = (rng.permuted(np.tile(np.arange(n), (D, 1)), axis=1).T + rng.random((n, D))) / n
+    return lower + strata * (upper - lower)
 
 
 def pso_minimize(cost_batch: Callable[[np.ndarray], np.ndarray], lower: np.ndarray,
@@ -117,4 +127,4 @@ def pso_minimize(cost_batch: Callable[[np.ndarray], np.ndarray], lower: np.ndarr
             stall = 0
         if stall >= patience and (can_stop is None or can_stop(int(np.argmin(cost)))):
             break
-    return PsoResult(gbest, gcost, evaluations, it, seed_costs)
+    return PsoResult(gbest, gcost, evaluations, it, seed_costs, pbest, pcost)

@@ -84,14 +84,15 @@ def _argmin(a):
 
 @njit(cache=True)
 def pso_packed(x, v, rand, lower, upper, periodic, n_iterations, n_seed, stop_when_clear, out_x,
-               seed_costs, opt_idx, base, state, n_steps, tpos, tvel, params, ovecs, oipow, oscal,
+               seed_costs, out_pbest, out_pcost, opt_idx, base, state, n_steps, tpos, tvel, params, ovecs, oipow, oscal,
                oactive, kp, cols, centers, path, angles, gamma, infl):
     """PSO over the rollout cost (flowtrack.planner.pso.pso_minimize, same order of operations).
 
     ``x``, ``v`` (P, D) and ``rand`` from :func:`pso_start` (``x``, ``v`` are updated in place);
     ``periodic`` (D,) bool; the early stop needs J_avoid = 0 at the last batch's best when
     ``stop_when_clear``.  Writes the best point to ``out_x`` (D,) and the first ``n_seed``
-    costs to ``seed_costs``; the remaining arguments are those of :func:`evaluate_packed`.
+    costs to ``seed_costs`` and every particle's best point and cost to ``out_pbest`` (P, D),
+    ``out_pcost`` (P,); the remaining arguments are those of :func:`evaluate_packed`.
 
     Returns (best cost, evaluations, iterations).
     """
@@ -157,6 +158,10 @@ def pso_packed(x, v, rand, lower, upper, periodic, n_iterations, n_seed, stop_wh
             break
     for d in range(D):
         out_x[d] = gbest[d]
+    for k in range(P):
+        out_pcost[k] = pcost[k]
+        for d in range(D):
+            out_pbest[k, d] = pbest[k, d]
     return gcost, evaluations, it
 
 
@@ -197,13 +202,15 @@ class BatchedKernel:
         x, v, rand = pso_start(lower, upper, self.opt.n_particles, n_iterations, rng, seeds)
         out_x = np.empty(lower.shape[0])
         seed_costs = np.empty(len(seeds))
+        pbest = np.empty_like(x)
+        pcost = np.empty(x.shape[0])
         cost, evaluations, it = pso_packed(
             x, v, rand, lower, upper, periodic, n_iterations, len(seeds), True, out_x, seed_costs,
-            opt_idx, base, state, n_steps, tpos, tvel, self.params, sub.vecs, sub.ipow, sub.scal,
+            pbest, pcost, opt_idx, base, state, n_steps, tpos, tvel, self.params, sub.vecs, sub.ipow, sub.scal,
             sub.active, *b.arrays)
         # Particle 0 (the warm seed) keeps its own rollout only after the first batch; the
         # optimiser re-runs the chosen set, so path0/infl0 are not read after a PSO.
-        return PsoResult(out_x, float(cost), int(evaluations), int(it), seed_costs)
+        return PsoResult(out_x, float(cost), int(evaluations), int(it), seed_costs, pbest, pcost)
 
     def path0(self, n_steps: int) -> np.ndarray:
         return self._last.path[0, : n_steps + 1].copy()

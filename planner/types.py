@@ -216,6 +216,8 @@ class PlannerConfig:
         optimisation may spend; bounds the PSO iterations (flowtrack.planner.optimize).
     optimizer_refine_iterations : iterations of the compass search that refines the swarm's best
         (each scores 2 per decision variable rollouts; 0 = none).
+    optimizer_period_s : a full optimisation at most this often (s) while the active set stays
+        the same; between, the held choice is re-scored against the defaults.
     horizon_mode : the varying horizon rule, or N_max every cycle (HorizonMode).
     turn_guard : run the turn-feasibility guard (flowtrack.planner.guard) after the IFDS each cycle.
     lgvf_mode : the original fluid: the 3-D field (default) or the planar field with an
@@ -245,6 +247,7 @@ class PlannerConfig:
     pso_iterations: int = 12
     optimizer_work_budget: int = 3000
     optimizer_refine_iterations: int = 8
+    optimizer_period_s: float = 1.0
     horizon_mode: HorizonMode = HorizonMode.VARYING
     weight_track: float = 10.0
     weight_avoid: float = 10.0

@@ -339,6 +339,8 @@ def _planner(t: _Table, sensor: SensorSpec) -> PlannerConfig:
         optimizer_refine_iterations=t.integer("optimizer_refine_iterations",
                                               default=d.optimizer_refine_iterations, ge=0,
                                               le=L.MAX_PSO_ITERATIONS),
+        optimizer_period_s=t.number("optimizer_period_s", default=d.optimizer_period_s,
+                                    ge=L.MIN_HORIZON_STEP_S, le=L.MAX_HORIZON_STEP_S),
         horizon_mode=t.choice("horizon_mode", HorizonMode, default=d.horizon_mode),
         weight_track=t.number("weight_track", default=d.weight_track, **weight),
         weight_avoid=t.number("weight_avoid", default=d.weight_avoid, **weight),

@@ -351,13 +351,14 @@ def test_compass_refinement_descends_to_the_bottom_of_the_basin():
     x0 = np.array([1.0, 1.6, -math.pi + 0.1, 2.0, 0.6, -0.8])
     f0 = float(opt._run(x0[None])[0][0])
     opt.calls.clear()
-    x, f, n = opt._refine(x0, f0, lo, hi, per, 30, None, None, None, 5, None, None, None)
+    x, f, n = opt._refine(x0[None], [f0], lo, hi, per, 30, None, None, None, 5, None, None, None)
     assert f < 1e-4 * f0
     d = x - np.asarray(x_star)
     d[2::3] = (d[2::3] + math.pi) % (2 * math.pi) - math.pi
     assert np.max(np.abs(d)) < 0.01
-    # 2 rollouts per variable and iteration, in batches of at most pso_particles
-    assert n == 30 * 12 and sum(opt.calls) == n and max(opt.calls) <= CONFIG.pso_particles
+    # 2 axis moves per variable and 4 diagonal (ρ0, σ0) moves per obstacle, in batches of at
+    # most pso_particles
+    assert n == 30 * (12 + 8) and sum(opt.calls) == n and max(opt.calls) <= CONFIG.pso_particles
 
 
 def test_compass_refinement_stays_in_bounds_and_never_climbs():
@@ -365,7 +366,54 @@ def test_compass_refinement_stays_in_bounds_and_never_climbs():
     lo, hi, per = _bounds_of(1)
     x0 = np.array([2.9, 0.1, 0.5])
     f0 = float(opt._run(x0[None])[0][0])
-    x, f, _ = opt._refine(x0, f0, lo, hi, per, 20, None, None, None, 5, None, None, None)
+    x, f, _ = opt._refine(x0[None], [f0], lo, hi, per, 20, None, None, None, 5, None, None, None)
     assert f <= f0 and np.all(x >= lo) and np.all(x <= hi)
     assert x[0] == pytest.approx(3.0) and x[1] == pytest.approx(0.05)
-    assert opt._refine(x0, f0, lo, hi, per, 0, None, None, None, 5, None, None, None) == (x0, f0, 0)
+    x, f, n = opt._refine(x0[None], [f0], lo, hi, per, 0, None, None, None, 5, None, None, None)
+    assert (x.tolist(), f, n) == (x0.tolist(), f0, 0)
+
+
+class _TwoBasins(_Bowl):
+    """A bowl at x_star (θ near 0) and a shallower one at θ = π (0.1 higher at its bottom)."""
+
+    def _run(self, X, *args):
+        if X.shape[1] != self.x_star.size:
+            return np.zeros(X.shape[0]), np.zeros(X.shape[0])
+        self.calls.append(X.shape[0])
+        near, _ = _Bowl._run(self, X)
+        self.calls.pop()
+        far = X.copy()
+        far[:, 2] = far[:, 2] - math.pi
+        d = far - np.array([2.5, 0.5, 0.0])
+        d[:, 2] = 2.0 * np.sin(0.5 * d[:, 2])
+        return np.minimum(near, 0.1 + (d * d).sum(axis=1)), np.zeros(X.shape[0])
+
+
+def test_refinement_from_both_sides_finds_the_deeper_basin():
+    opt = _TwoBasins([1.2, 0.8, 0.1])
+    lo, hi, per = _bounds_of(1)
+    in_far = np.array([2.4, 0.6, math.pi - 0.2])      # the swarm's best, in the shallow basin
+    in_near = np.array([1.0, 1.0, 0.4])               # a particle on the other side
+    f = opt._run(np.stack([in_far, in_near]))[0]
+    assert f[0] < f[1]                                 # the swarm would refine the wrong one
+    x1, f1, _ = opt._refine(in_far[None], f[:1], lo, hi, per, 12, None, None, None, 5, None, None, None)
+    assert 0.1 <= f1 < f[0]                            # alone it stays in its basin
+    x2, f2, n = opt._refine(np.stack([in_far, in_near]), f, lo, hi, per, 12, None, None, None, 5,
+                            None, None, None)
+    assert f2 < 1e-3 and n == 12 * 2 * (6 + 4)
+
+
+def test_refinement_starts_the_best_the_warm_and_the_best_turning_the_other_way():
+    from flowtrack.planner.optimize import PsoResult, _refine_starts
+
+    pbest = np.array([[1.5, 1.0, 0.2], [1.0, 1.0, 0.1], [1.0, 1.0, 3.0], [2.0, 1.0, -2.9],
+                      [1.0, 2.0, 0.3]])
+    pcost = np.array([1.2, 1.0, 3.0, 2.0, 1.5])
+    X, f = _refine_starts(PsoResult(pbest[1], 1.0, 80, 4, np.zeros(2), pbest, pcost))
+    np.testing.assert_array_equal(X, pbest[[1, 0, 3]])
+    np.testing.assert_array_equal(f, [1.0, 1.2, 2.0])
+    # the warm start is the best and nothing turns the other way: one start
+    same_side = pbest.copy()
+    same_side[:, 2] = 0.2
+    X, f = _refine_starts(PsoResult(same_side[0], 1.2, 80, 4, np.zeros(2), same_side, pcost))
+    assert X.shape == (1, 3)

@@ -71,12 +71,15 @@ def test_one_call_pso_equals_pso_minimize(seed, iterations):
     pb = PackedBuffers(P, 31, K)
     x, v, rand = pso_start(lower, upper, P, iterations, np.random.default_rng([seed, 7]), seeds)
     out_x, seed_costs = np.empty(3 * M), np.empty(2)
+    pbest, pcost = np.empty((P, 3 * M)), np.empty(P)
     cost, evaluations, it = pso_packed(
-        x, v, rand, lower, upper, periodic, iterations, 2, True, out_x, seed_costs, opt_idx, base,
+        x, v, rand, lower, upper, periodic, iterations, 2, True, out_x, seed_costs, pbest, pcost, opt_idx, base,
         state, n, tpos, tvel, rollout_params(lim, lg, w), pk.vecs, pk.ipow, pk.scal, pk.active,
         *pb.arrays)
     assert (evaluations, it) == (ref.evaluations, ref.iterations)
     assert cost == ref.cost
     np.testing.assert_array_equal(out_x, ref.x)
     np.testing.assert_array_equal(seed_costs, ref.seed_costs)
+    np.testing.assert_array_equal(pbest, ref.pbest)
+    np.testing.assert_array_equal(pcost, ref.pcost)
     assert math.isfinite(cost)
