@@ -10,7 +10,9 @@ Once per planning cycle with at least one active obstacle the :class:`RecedingHo
 4. scores every rollout (:func:`tracking_cost`, :func:`avoidance_cost`,
    :func:`altitude_cost`, :func:`smoothness_cost`, weighted by the config);
 5. minimises the cost over (ρ0, σ0, θ) of the ``max_active_obstacles`` most relevant active
-   obstacles with a warm-started, deterministically seeded PSO (:func:`pso_minimize`).
+   obstacles: a Latin-hypercube screen seeds a warm-started, deterministically seeded PSO
+   (:func:`pso_minimize`), whose best, warm and other-side particles a compass search refines
+   (docs/method.md §6.6; its convergence is measured by ``flowtrack optgap``).
 
 Symbols (docs/method.md §5, §6)
 --------------------------
@@ -55,10 +57,11 @@ report and docs):
   cuts keep the cycle short (numbers: ``flowtrack bench``, docs/method.md §6.6): (i) a full
   PSO only every ``reoptimize_period_s`` (the planner key ``optimizer_period_s``) or when
   the active set changes; between, the held choice and the defaults are re-scored (2 rollouts) and the
-  held one is kept only while not worse; (ii) PSO rollouts carry only the obstacles that bend
-  the default/warm rollout by ≥ RELEVANCE_EPS; (iii) the PSO iterations are capped by
-  WORK_BUDGET work units (deterministic, never wall-clock) and stop early once J_avoid = 0 and
-  the best cost stalls.  The whole PSO is one kernel call (flowtrack.planner.pso_kernel);
+  held one is kept only while not worse, re-scored carrying only the obstacles that bent the
+  default/warm rollout by ≥ RELEVANCE_EPS (the search itself carries every active obstacle); (iii) the PSO iterations are capped by
+  ``optimizer_work_budget`` work units (deterministic, never wall-clock) and stop early once
+  J_avoid = 0 and the best cost stalls; screen, swarm and refinement together spend at most
+  REFINE_BUDGET_FACTOR budgets (plus one refinement iteration).  The whole PSO is one kernel call (flowtrack.planner.pso_kernel);
   ``prange`` over the particles measured slower on 2 cores than the serial loop.
 * **Determinism**: the PSO's Generator is ``default_rng([seed, round(time_s·1000)])``: the same
   inputs at the same time give the same choice, with no global RNG state.
@@ -119,8 +122,8 @@ HYSTERESIS_ABS = 1e-3
 DEFAULT_SEED = 20150937
 
 RELEVANCE_EPS = 0.005
-"""Obstacles bending the default/warm rollouts by less than 0.5 % of V0 are left out of the PSO
-rollouts (each costs ≈ 1 µs per step; they cannot change the cost)."""
+"""Obstacles bending the default/warm rollouts by less than 0.5 % of V0 are left out of the
+re-scoring of a held choice between full optimisations (the search carries them all)."""
 
 WORK_BUDGET = next(f.default for f in dataclasses.fields(PlannerConfig) if f.name == "optimizer_work_budget")
 """Default of the planner key ``optimizer_work_budget``: work units per optimisation, one unit = one rollout step of one obstacle or of the UAV
@@ -129,11 +132,11 @@ itself (LGVF, limits, costs): bounds the PSO iterations so the slowest cycle sta
 
 MIN_PSO_ITERATIONS = 2
 
-SCREEN_SAMPLES = 48
+SCREEN_SAMPLES = 32
 SCREEN_SEEDS = 4
-REFINE_STEP = 0.05
+REFINE_STEP = 0.25
 REFINE_STARTS = 3
-REFINE_BUDGET_FACTOR = 12
+REFINE_BUDGET_FACTOR = 6
 """A full optimisation (swarm and refinement) spends at most this many times the swarm's work
 budget, plus one refinement iteration of the swarm's best."""
 """First step of the compass search after the swarm, as a fraction of each variable's range."""
@@ -377,16 +380,19 @@ class RecedingHorizonOptimizer:
                                    default_cost, evaluations, 0)
 
         # PSO rollouts carry only the obstacles that bend the flow at all (cost ∝ obstacles).
+        # The search carries every active obstacle: a candidate that swings wide meets obstacles
+        # the default and warm rollouts never came near (a reduced set chose paths into them on
+        # demo, ``flowtrack optgap``).  The held choice is re-scored on the relevant ones only.
         relevant = influence >= RELEVANCE_EPS
         relevant[opt_local] = True
         keep = np.flatnonzero(relevant)
-        rsub = sub.subset(keep)
-        r_opt = np.searchsorted(keep, opt_local).astype(np.int64)
-        r_base = np.ascontiguousarray(base_def[keep])
+        rsub = sub
+        r_opt = opt_local.astype(np.int64)
+        r_base = base_def
         lower, upper, periodic = _bounds(opt_local.size)
         x_warm = base_warm[opt_local].ravel()
         x_def = base_def[opt_local].ravel()
-        per_iteration = self.n_particles * max(n_steps, 1) * (keep.size + 1)
+        per_iteration = self.n_particles * max(n_steps, 1) * (sub.size + 1)
         iterations = int(min(c.pso_iterations, max(MIN_PSO_ITERATIONS, self.work_budget // per_iteration)))
         rng = np.random.default_rng([self.seed, int(round(time_s * 1000.0))])
         seeds, n_screen = self._screen(np.stack([x_warm, x_def]), lower, upper, rng, r_opt, r_base,
@@ -399,8 +405,8 @@ class RecedingHorizonOptimizer:
         X0, f0 = _refine_starts(res)
         # The refinement's iterations are capped by what is left of the budget (at least one
         # per start, so a large problem still gets a step), its starts by what one iteration costs.
-        per_rollout = max(n_steps, 1) * (keep.size + 1)
-        left = max(self.work_budget * REFINE_BUDGET_FACTOR - res.evaluations * per_rollout, 0)
+        per_rollout = max(n_steps, 1) * (sub.size + 1)
+        left = max(self.work_budget * REFINE_BUDGET_FACTOR - (res.evaluations + n_screen) * per_rollout, 0)
         per_start = _compass_directions(X0.shape[1]).shape[0] * per_rollout
         n_starts = int(min(X0.shape[0], max(1, left // per_start)))
         refine_iterations = int(min(c.optimizer_refine_iterations, max(1, left // (n_starts * per_start))))
@@ -412,16 +418,12 @@ class RecedingHorizonOptimizer:
         if (warm_cost <= def_cost_pso
                 and warm_cost - best_cost <= HYSTERESIS_SHARE * (def_cost_pso - best_cost) + HYSTERESIS_ABS):
             x, best_cost = x_warm, warm_cost
-        chosen = base_def.copy()
-        chosen[opt_local] = x.reshape(-1, 3)
-        chosen[:, 2] = (chosen[:, 2] + math.pi) % (2.0 * math.pi) - math.pi
+        chosen = _with(base_def, opt_local, x)
+        # The chosen rollout with every active obstacle (diagnostics, and the final guard).
+        costs, _ = self._run(np.zeros((1, 0)), none, chosen, state, n_steps, tpos, tvel, sub)
+        evaluations += 1
         out[idx] = chosen
         self._last[idx] = chosen
-        self._last[~active] = coeffs[~active]
-        # The chosen rollout with every active obstacle (diagnostics, and the final guard).
-        costs, _ = self._run(np.zeros((1, 0)), none, np.ascontiguousarray(chosen), state, n_steps,
-                             tpos, tvel, sub)
-        evaluations += 1
         if float(costs[0]) > default_cost:
             # The reduced obstacle set misjudged it: the defaults are never worse.
             out[idx] = base_def
@@ -437,7 +439,8 @@ class RecedingHorizonOptimizer:
         path = self._kernel.path0(n_steps)
         optimised = np.zeros(K, bool)
         optimised[idx[opt_local]] = True
-        self._held = _Held(float(time_s), n_steps, active.tobytes(), out.copy(), opt_local, keep, r_opt,
+        self._held = _Held(float(time_s), n_steps, active.tobytes(), out.copy(), opt_local, keep,
+                           np.searchsorted(keep, opt_local).astype(np.int64),
                            base_def.tobytes(),
                            np.stack([out[idx][opt_local].ravel(), base_def[opt_local].ravel()]),
                            np.ascontiguousarray(base_def[keep]))
@@ -458,18 +461,21 @@ class RecedingHorizonOptimizer:
     def _screen(self, seeds, lower, upper, rng, opt_idx, base, state, n_steps, tpos, tvel,
                 sub: PackedObstacles) -> tuple[np.ndarray, int]:
         """Seeds of the swarm: ``seeds`` (warm, defaults) and the SCREEN_SEEDS best of a
-        Latin hypercube of SCREEN_SAMPLES points.  A swarm of 16 starting points and a few
+        Latin hypercube of SCREEN_SAMPLES points and the bound corners of every optimised
+        obstacle (:func:`_corners`).  A swarm of 16 starting points and a few
         iterations misses narrow basins (σ0 ≈ 0.25 beside a tower, ``flowtrack optgap``); a
         wider first look is cheap next to the iterations it would take."""
         if SCREEN_SAMPLES <= 0:
             return seeds, 0
-        X = latin_hypercube(rng, SCREEN_SAMPLES, lower, upper)
-        costs = np.empty(SCREEN_SAMPLES)
-        for a in range(0, SCREEN_SAMPLES, self.n_particles):
-            b = min(a + self.n_particles, SCREEN_SAMPLES)
+        X = np.concatenate([_corners(seeds[0], lower, upper),
+                            latin_hypercube(rng, SCREEN_SAMPLES, lower, upper)])
+        n = X.shape[0]
+        costs = np.empty(n)
+        for a in range(0, n, self.n_particles):
+            b = min(a + self.n_particles, n)
             costs[a:b] = self._run(X[a:b], opt_idx, base, state, n_steps, tpos, tvel, sub)[0]
         best = np.argsort(costs, kind="stable")[:SCREEN_SEEDS]
-        return np.concatenate([seeds, X[best]]), SCREEN_SAMPLES
+        return np.concatenate([seeds, X[best]]), n
 
     def _refine(self, X0, f0, lower, upper, periodic, iterations, opt_idx, base, state, n_steps,
                 tpos, tvel, sub: PackedObstacles) -> tuple[np.ndarray, float, int]:
@@ -526,6 +532,31 @@ class RecedingHorizonOptimizer:
         return int(encounter_horizon(self._kernel.path0(n_max), sub.centers, sub.vel, sub.axes,
                                      self.dt, self.V0, int(c.horizon_min_steps), n_max,
                                      float(c.avoid_shell_m)))
+
+
+def _with(base: np.ndarray, opt_local: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``base`` (K, 3) with the rows ``opt_local`` set to x (3M,), θ wrapped to [−π, π)."""
+    chosen = base.copy()
+    chosen[opt_local] = np.asarray(x, float).reshape(-1, 3)
+    chosen[:, 2] = (chosen[:, 2] + math.pi) % (2.0 * math.pi) - math.pi
+    return np.ascontiguousarray(chosen)
+
+
+def _corners(x: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """(8 M, 3 M): x with one obstacle's (ρ0, σ0) at each corner of their bounds and θ at 0 or
+    π.  The offline optimum sits on a bound of ρ0 or σ0 in most cycles where the real-time
+    search fell short (``flowtrack optgap`` on circle-cutter and demo), a corner that a
+    Latin hypercube of a few dozen points rarely comes near."""
+    M = x.size // 3
+    out = np.tile(np.asarray(x, float), (8 * M, 1))
+    r = 0
+    for o in range(M):
+        for rho in (lower[3 * o], upper[3 * o]):
+            for sigma in (lower[3 * o + 1], upper[3 * o + 1]):
+                for theta in (0.0, -math.pi):
+                    out[r, 3 * o: 3 * o + 3] = (rho, sigma, theta)
+                    r += 1
+    return out
 
 
 @functools.cache

@@ -417,3 +417,32 @@ def test_refinement_starts_the_best_the_warm_and_the_best_turning_the_other_way(
     same_side[:, 2] = 0.2
     X, f = _refine_starts(PsoResult(same_side[0], 1.2, 80, 4, np.zeros(2), same_side, pcost))
     assert X.shape == (1, 3)
+
+
+def test_screen_seeds_the_swarm_with_the_best_of_a_latin_hypercube():
+    from flowtrack.planner.optimize import SCREEN_SAMPLES, SCREEN_SEEDS
+
+    opt = _Bowl([2.6, 0.3, 2.0])
+    lo, hi, _ = _bounds_of(1)
+    given = np.array([[1.0, 1.0, 0.0], [1.2, 0.9, 0.1]])
+    seeds, n = opt._screen(given, lo, hi, np.random.default_rng(3), None, None, None, 5, None, None, None)
+    assert n == SCREEN_SAMPLES + 8 and seeds.shape == (2 + SCREEN_SEEDS, 3)   # + the 8 corners
+    np.testing.assert_array_equal(seeds[:2], given)
+    f = opt._run(seeds)[0]
+    # the screened seeds are better than the given ones and sorted, and every screened point is
+    # inside the bounds
+    assert np.all(f[2:] < f[:2].min()) and np.all(np.diff(f[2:]) >= 0)
+    assert np.all(seeds >= lo) and np.all(seeds <= hi)
+
+
+def test_corners_put_one_obstacle_at_a_time_on_its_bounds():
+    from flowtrack.planner.optimize import _corners
+
+    lo, hi, _ = _bounds_of(2)
+    x = np.array([1.0, 1.0, 0.5, 2.0, 0.5, -1.0])
+    c = _corners(x, lo, hi)
+    assert c.shape == (16, 6)
+    np.testing.assert_array_equal(c[:8, 3:], np.tile(x[3:], (8, 1)))   # the other one kept
+    np.testing.assert_array_equal(c[8:, :3], np.tile(x[:3], (8, 1)))
+    assert {tuple(r) for r in c[:8, :3]} == {(a, b, t) for a in (0.1, 3.0) for b in (0.05, 3.0)
+                                              for t in (0.0, -math.pi)}
