@@ -117,7 +117,7 @@ HYSTERESIS_SHARE = 0.05
 the whole improvement over the defaults (J_warm − J_best > 0.05 (J_default − J_best) + abs):
 a relative-to-J rule kept the warm start (often the defaults themselves) where the search had
 found most of the possible gain, which is a few per cent of J."""
-HYSTERESIS_ABS = 1e-3
+HYSTERESIS_ABS = 1e-5
 
 DEFAULT_SEED = 20150937
 
@@ -136,7 +136,7 @@ SCREEN_SAMPLES = 32
 SCREEN_SEEDS = 4
 REFINE_STEP = 0.25
 REFINE_STARTS = 3
-REFINE_BUDGET_FACTOR = 6
+REFINE_BUDGET_FACTOR = 8
 """A full optimisation (swarm and refinement) spends at most this many times the swarm's work
 budget, plus one refinement iteration of the swarm's best."""
 """First step of the compass search after the swarm, as a fraction of each variable's range."""

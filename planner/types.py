@@ -246,7 +246,7 @@ class PlannerConfig:
     pso_particles: int = 16
     pso_iterations: int = 12
     optimizer_work_budget: int = 3000
-    optimizer_refine_iterations: int = 8
+    optimizer_refine_iterations: int = 12
     optimizer_period_s: float = 1.0
     horizon_mode: HorizonMode = HorizonMode.VARYING
     weight_track: float = 10.0

@@ -97,13 +97,13 @@ class Metric:
 
 METRICS: tuple[Metric, ...] = (
     Metric("standoff_error_rms_settled_m", "settled standoff RMS m", 2),
+    # The contract's RMS from [expect] settle_s (every run, settled or not; the oracle's measure).
+    Metric("standoff_error_rms_m", "standoff RMS after settle_s m", 1),
     Metric("min_clearance_m", "min clearance m", 1),
     Metric("collisions", "collisions per run", 2),
     Metric("settle_time_s", "settle time s", 1),
     Metric("planner_ms_mean", "planner ms mean", 2),
     Metric("planner_ms_max", "planner ms max", 1),
-    # The contract's RMS from [expect] settle_s: the oracle's measure (the "÷ oracle" column).
-    Metric("standoff_error_rms_m", "standoff RMS after settle_s m", 1, in_table=False),
 )
 #: Metrics measured only on runs that settled (NaN otherwise).
 SETTLED_ONLY = frozenset({"standoff_error_rms_settled_m", "settle_time_s"})
