@@ -247,7 +247,7 @@ class PlannerConfig:
     pso_iterations: int = 12
     optimizer_work_budget: int = 3000
     optimizer_refine_iterations: int = 12
-    optimizer_period_s: float = 1.0
+    optimizer_period_s: float = 1.5
     horizon_mode: HorizonMode = HorizonMode.VARYING
     weight_track: float = 10.0
     weight_avoid: float = 10.0

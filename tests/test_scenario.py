@@ -103,7 +103,7 @@ def test_planner_defaults_are_the_planner_config_defaults(tmp_path):
     assert (cfg.weight_track, cfg.weight_avoid, cfg.weight_altitude, cfg.weight_smooth) == (10.0, 10.0, 10.0, 0.1)
     assert cfg.avoid_shell_m == 25.0
     assert cfg.horizon_mode is HorizonMode.VARYING and cfg.optimizer_work_budget == 3000
-    assert (cfg.optimizer_refine_iterations, cfg.optimizer_period_s) == (12, 1.0)
+    assert (cfg.optimizer_refine_iterations, cfg.optimizer_period_s) == (12, 1.5)
     assert cfg.turn_guard is True
 
 
