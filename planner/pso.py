@@ -10,7 +10,8 @@ import numpy as np
 PSO_INERTIA = 0.729
 PSO_C1 = 1.494
 PSO_C2 = 1.494
-"""Clerc's constriction coefficients: converge in the ~12 iterations we can afford."""
+"""Clerc's constriction coefficients (the swarm contracts; the compass refinement of
+flowtrack.planner.optimize takes its best to the bottom of the basin)."""
 
 PSO_VMAX_FRACTION = 0.5
 """Velocity clamp, fraction of each variable's range."""

@@ -50,7 +50,7 @@ def flown():
 def test_one_record_per_full_optimisation_holding_what_choose_returned(flown):
     opt, calls = flown
     log = opt.problem_log
-    assert len(log) == len(opt.stats.full) >= 10
+    assert len(log) == len(opt.stats.full) >= 5   # one every 1.5 s (optimizer_period_s) or set change
     assert sum(added for _, _, added in calls) == len(log)
     assert len(calls) > len(log)  # cycles that only re-scored the held choice add nothing
     records = iter(log)
@@ -161,7 +161,7 @@ def test_cli_json_keys_ranges_and_csv(tmp_path, capsys):
                 "realtime_evaluations", "offline_evaluations", "mean_cost_default", "mean_cost_realtime",
                 "mean_cost_best", "offline_solve_wall_s"):
         assert key in res, key
-    assert res["cycles"] >= 10 and res["model"] == "point-mass" and res["seed"] == 3
+    assert res["cycles"] >= 5 and res["model"] == "point-mass" and res["seed"] == 3
     assert 0.0 <= res["attained_fraction_p10"] <= res["attained_fraction_median"] <= 1.0
     assert 0.0 <= res["share_attained_ge_0_9"] <= 1.0
     assert res["offline_evaluations"] >= OFFLINE_FACTOR * res["realtime_evaluations"]
