@@ -63,16 +63,9 @@ def metrics_table(result: RunResult) -> str:
 
 
 def _parse_overrides(items: list[str]) -> dict:
-    from flowtrack.sim.overrides import OverrideError, parse_override
+    from flowtrack.sim.overrides import parse_set_items
 
-    out = {}
-    for item in items:
-        try:
-            key, value = parse_override(item)
-        except OverrideError as exc:
-            raise ScenarioError(f"--set: {exc}") from None
-        out[key] = value
-    return out
+    return parse_set_items(items)
 
 
 def _fly(scenario: Scenario) -> RunResult:

@@ -30,16 +30,9 @@ CSV_FIELDS = ("time_s", "n_steps", "n_obstacles", "n_variables", "cost_default",
 
 
 def _overrides(items: list[str]) -> dict:
-    from flowtrack.sim.overrides import OverrideError, parse_override
+    from flowtrack.sim.overrides import parse_set_items
 
-    out = {"planner.optimize": True}
-    for item in items:
-        try:
-            key, value = parse_override(item)
-        except OverrideError as exc:
-            raise ScenarioError(f"--set: {exc}") from None
-        out[key] = value
-    return out
+    return parse_set_items(items, {"planner.optimize": True})
 
 
 def optgap(scenario, *, progress=None) -> dict:

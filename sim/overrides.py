@@ -65,6 +65,19 @@ def parse_override(text: str) -> tuple[str, Any]:
     return _check_key(key.strip(), text), parse_value(value)
 
 
+def parse_set_items(items: list[str] | None, defaults: dict | None = None) -> dict:
+    """The ``--set KEY=VALUE`` items of a command as an overrides dict (``defaults`` first, the
+    items win); a bad item is a ScenarioError naming ``--set``."""
+    out = dict(defaults or {})
+    for item in items or ():
+        try:
+            key, value = parse_override(item)
+        except OverrideError as exc:
+            raise ScenarioError(f"--set: {exc}") from None
+        out[key] = value
+    return out
+
+
 def split_top_level(text: str, sep: str = ",") -> list[str]:
     """Split on ``sep`` outside brackets, braces and quotes: ``"[1,2],[3,4]"`` -> ``["[1,2]", "[3,4]"]``."""
     parts, depth, quote, start = [], 0, "", 0
