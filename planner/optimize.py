@@ -379,7 +379,6 @@ class RecedingHorizonOptimizer:
             return OptimizerChoice(out, default_path, n_steps, np.zeros(K, bool), default_cost,
                                    default_cost, evaluations, 0)
 
-        # PSO rollouts carry only the obstacles that bend the flow at all (cost ∝ obstacles).
         # The search carries every active obstacle: a candidate that swings wide meets obstacles
         # the default and warm rollouts never came near (a reduced set chose paths into them on
         # demo, ``flowtrack optgap``).  The held choice is re-scored on the relevant ones only.
@@ -403,8 +402,8 @@ class RecedingHorizonOptimizer:
         evaluations += res.evaluations
         warm_cost, def_cost_pso = float(res.seed_costs[0]), float(res.seed_costs[1])
         X0, f0 = _refine_starts(res)
-        # The refinement's iterations are capped by what is left of the budget (at least one
-        # per start, so a large problem still gets a step), its starts by what one iteration costs.
+        # The refinement's starts and then its iterations are cut to what is left of the budget
+        # (at least one iteration from the swarm's best, so a large problem still gets a step).
         per_rollout = max(n_steps, 1) * (sub.size + 1)
         left = max(self.work_budget * REFINE_BUDGET_FACTOR - (res.evaluations + n_screen) * per_rollout, 0)
         per_start = _compass_directions(X0.shape[1]).shape[0] * per_rollout
@@ -425,7 +424,7 @@ class RecedingHorizonOptimizer:
         out[idx] = chosen
         self._last[idx] = chosen
         if float(costs[0]) > default_cost:
-            # The reduced obstacle set misjudged it: the defaults are never worse.
+            # Never worse than the defaults (a guard: the search scores on this same set).
             out[idx] = base_def
             self._last[idx] = base_def
             self._held = None
