@@ -358,12 +358,14 @@ class RecedingHorizonOptimizer:
                 return OptimizerChoice(out, path, n_steps, optimised, held_cost, default_cost, 2, 0)
 
         none = np.zeros(0, np.int64)
-        n_steps = self._horizon(state, tpos_max, tvel_max, sub, base_def)
+        n_steps, default_cost = self._horizon(state, tpos_max, tvel_max, sub, base_def)
         tpos, tvel = tpos_max[: n_steps + 1], tvel_max[: n_steps + 1]
         base_warm = np.ascontiguousarray(self._last[idx])
-        # Default and warm candidates with every active obstacle; they measure influence.
-        costs, _ = self._run(np.zeros((1, 0)), none, base_def, state, n_steps, tpos, tvel, sub)
-        default_cost = float(costs[0])
+        # Default and warm candidates with every active obstacle; they measure influence.  The
+        # horizon rule's rollout is the default one when N_k = N_max: it is not flown twice.
+        if default_cost is None:
+            costs, _ = self._run(np.zeros((1, 0)), none, base_def, state, n_steps, tpos, tvel, sub)
+            default_cost = float(costs[0])
         influence = self._kernel.infl0()
         default_path = self._kernel.path0(n_steps)
         evaluations = 1
@@ -385,20 +387,18 @@ class RecedingHorizonOptimizer:
         relevant = influence >= RELEVANCE_EPS
         relevant[opt_local] = True
         keep = np.flatnonzero(relevant)
-        rsub = sub
-        r_opt = opt_local.astype(np.int64)
-        r_base = base_def
+        opt_idx = opt_local.astype(np.int64)
         lower, upper, periodic = _bounds(opt_local.size)
         x_warm = base_warm[opt_local].ravel()
         x_def = base_def[opt_local].ravel()
         per_iteration = self.n_particles * max(n_steps, 1) * (sub.size + 1)
         iterations = int(min(c.pso_iterations, max(MIN_PSO_ITERATIONS, self.work_budget // per_iteration)))
         rng = np.random.default_rng([self.seed, int(round(time_s * 1000.0))])
-        seeds, n_screen = self._screen(np.stack([x_warm, x_def]), lower, upper, rng, r_opt, r_base,
-                                       state, n_steps, tpos, tvel, rsub)
+        seeds, n_screen = self._screen(np.stack([x_warm, x_def]), lower, upper, rng, opt_idx,
+                                       base_def, state, n_steps, tpos, tvel, sub)
         evaluations += n_screen
-        res = self._minimize(lower, upper, periodic, iterations, rng, seeds, r_opt, r_base, state,
-                             n_steps, tpos, tvel, rsub)
+        res = self._minimize(lower, upper, periodic, iterations, rng, seeds, opt_idx, base_def,
+                             state, n_steps, tpos, tvel, sub)
         evaluations += res.evaluations
         warm_cost, def_cost_pso = float(res.seed_costs[0]), float(res.seed_costs[1])
         X0, f0 = _refine_starts(res)
@@ -410,8 +410,8 @@ class RecedingHorizonOptimizer:
         n_starts = int(min(X0.shape[0], max(1, left // per_start)))
         refine_iterations = int(min(c.optimizer_refine_iterations, max(1, left // (n_starts * per_start))))
         x, best_cost, n_refine = self._refine(X0[:n_starts], f0[:n_starts], lower, upper, periodic,
-                                              refine_iterations, r_opt, r_base, state, n_steps, tpos,
-                                              tvel, rsub)
+                                              refine_iterations, opt_idx, base_def, state, n_steps,
+                                              tpos, tvel, sub)
         evaluations += n_refine
         # Hysteresis: keep last cycle's optimum unless clearly beaten (and not worse than default).
         if (warm_cost <= def_cost_pso
@@ -519,18 +519,21 @@ class RecedingHorizonOptimizer:
         return X[k].copy(), float(f[k]), evaluations
 
     def _horizon(self, state: np.ndarray, tpos: np.ndarray, tvel: np.ndarray,
-                 sub: PackedObstacles, base_def: np.ndarray) -> int:
-        """N_k: N_max in HorizonMode.FIXED; else the encounter rule
+                 sub: PackedObstacles, base_def: np.ndarray) -> tuple[int, float | None]:
+        """(N_k, the default rollout's cost if it was flown over exactly N_k steps, else None).
+        N_max in HorizonMode.FIXED; else the encounter rule
         (flowtrack.planner.horizon.encounter_horizon) on the default rollout over N_max."""
         c = self.config
         n_max = int(c.horizon_max_steps)
         if c.horizon_mode is HorizonMode.FIXED:
-            return n_max
-        self._run(np.zeros((1, 0)), np.zeros(0, np.int64), base_def, state, n_max, tpos, tvel, sub)
-        self.stats.horizon_rollouts += 1
-        return int(encounter_horizon(self._kernel.path0(n_max), sub.centers, sub.vel, sub.axes,
-                                     self.dt, self.V0, int(c.horizon_min_steps), n_max,
-                                     float(c.avoid_shell_m)))
+            return n_max, None
+        costs, _ = self._run(np.zeros((1, 0)), np.zeros(0, np.int64), base_def, state, n_max, tpos,
+                             tvel, sub)
+        cost = float(costs[0])
+        n = int(encounter_horizon(self._kernel.path0(n_max), sub.centers, sub.vel, sub.axes,
+                                  self.dt, self.V0, int(c.horizon_min_steps), n_max,
+                                  float(c.avoid_shell_m)))
+        return n, (cost if n == n_max else None)
 
 
 def _with(base: np.ndarray, opt_local: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -632,5 +635,4 @@ class KernelStats:
 
     kernel_s: float = 0.0
     obstacle_evals: int = 0
-    horizon_rollouts: int = 0
     full: list = field(default_factory=list)
