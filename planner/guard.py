@@ -148,11 +148,34 @@ def surface_margin(d0, d1, d2, a0, a1, a2, e0, e1, e2):
     return (math.exp(s) - 1.0) * h
 
 
+MARGIN_SKIP_SLACK_M = 1e-6
+"""An obstacle is skipped at a point only when its cheap lower bound exceeds the minimum so far
+by more than this (far above the gauge solve's rounding): the minimum is the same bits."""
+
+
 @njit(cache=True)
-def _margin(x, y, z, centers, obs):
-    """min over the active obstacles of :func:`surface_margin` (+inf if none), m; obstacle i
-    centred at ``centers[i]``."""
-    m = np.inf
+def margin_floor(d0, d1, d2, a0, a1, a2):
+    """A lower bound of :func:`surface_margin` for any powers (m; −inf inside the box
+    |d_k| ≤ a_k): (q − 1) r_× with q = max_k |d_k|/a_k and r_× = 1/√(Σ a_k⁻²) (see
+    :func:`_margin`).  No transcendental call."""
+    q = max(abs(d0) / a0, max(abs(d1) / a1, abs(d2) / a2))
+    if q <= 1.0:
+        return -math.inf
+    return (q - 1.0) / math.sqrt(1.0 / (a0 * a0) + 1.0 / (a1 * a1) + 1.0 / (a2 * a2))
+
+
+@njit(cache=True)
+def _margin(x, y, z, centers, obs, below=np.inf):
+    """min(``below``, min over the active obstacles of :func:`surface_margin`) (+inf if none),
+    m; obstacle i centred at ``centers[i]``.
+
+    An obstacle whose margin cannot be below the minimum so far is not solved for: with the
+    powers raised to ≥ 1 the set lies in the box |d_k| ≤ a_k, so its gauge is μ ≥ q =
+    max_k |d_k|/a_k, and it contains the cross-polytope Σ |d_k|/a_k ≤ 1, so n̂·S ≥ r_× =
+    1/√(Σ a_k⁻²); for q > 1 the margin (μ − 1) n̂·S ≥ (q − 1) r_× (module docstring).  This
+    changes no result (the minimum of the rest is the same minimum) and saves the Newton solve
+    for every obstacle that is clearly farther than the nearest one."""
+    m = below
     axes = obs.axes
     pw = obs.powers
     for i in range(centers.shape[0]):
@@ -162,8 +185,15 @@ def _margin(x, y, z, centers, obs):
         dy = y - centers[i, 1]
         cyw = obs.cos_yaw[i]
         syw = obs.sin_yaw[i]
-        v = surface_margin(cyw * dx + syw * dy, -syw * dx + cyw * dy, z - centers[i, 2],
-                           axes[i, 0], axes[i, 1], axes[i, 2], pw[i, 0], pw[i, 1], pw[i, 2])
+        d0 = cyw * dx + syw * dy
+        d1 = -syw * dx + cyw * dy
+        d2 = z - centers[i, 2]
+        a0 = axes[i, 0]
+        a1 = axes[i, 1]
+        a2 = axes[i, 2]
+        if m < math.inf and margin_floor(d0, d1, d2, a0, a1, a2) > m + MARGIN_SKIP_SLACK_M * (1.0 + abs(m)):
+            continue
+        v = surface_margin(d0, d1, d2, a0, a1, a2, pw[i, 0], pw[i, 1], pw[i, 2])
         if v < m:
             m = v
     return m
@@ -252,9 +282,7 @@ def rollout_margin(p0, course0, climb0, turn_sign, turn_steps, n_steps, fluid, t
         for i in range(K):
             for k in range(3):
                 centers[i, k] = obs.centers[i, k] + obs.vel[i, k] * t1
-        m = _margin(x, y, z, centers, obs)
-        if m < worst:
-            worst = m
+        worst = _margin(x, y, z, centers, obs, worst)
     return worst
 
 

@@ -10,7 +10,7 @@ import zlib
 import numpy as np
 import pytest
 
-from flowtrack.planner.guard import _margin, surface_margin
+from flowtrack.planner.guard import _margin, margin_floor, surface_margin
 from flowtrack.planner.ifds_fast import obstacle_set
 from flowtrack.planner.surrogate import superellipsoid_surface_points, superellipsoid_unit_normals
 from flowtrack.planner.surrogate import surrogate_from_geometry
@@ -109,3 +109,49 @@ def test_single_power_margin_is_the_gauge_closed_form():
         m = surface_margin(d[0], d[1], d[2], 50.0, 50.0, 50.0, 2.0, 2.0, 2.0)
         assert m == pytest.approx(np.linalg.norm(d) - 50.0, abs=1e-9)
     assert surface_margin(0.0, 0.0, 0.0, 30.0, 20.0, 40.0, 2.0, 4.0, 8.0) == -20.0
+
+
+def _surrogates():
+    return [surrogate_from_geometry(g, SAFETY_MARGIN_M) for g in GEOMETRIES.values()]
+
+
+def _body(s, p):
+    c, sn = math.cos(s.yaw_rad), math.sin(s.yaw_rad)
+    d = np.asarray(p, float) - np.asarray(s.center_m)
+    return c * d[0] + sn * d[1], -sn * d[0] + c * d[1], d[2]
+
+
+def test_margin_floor_is_below_the_margin_of_every_shape():
+    """The floor the guard uses to skip far obstacles is below the margin itself everywhere."""
+    rng = np.random.default_rng(11)
+    checked = 0
+    for s in _surrogates():
+        a, e = s.semi_axes_m, [2.0 * x for x in s.exponents]
+        for p in sample_points(s, rng, 400):
+            d = _body(s, p)
+            floor = margin_floor(*d, *a)
+            m = surface_margin(*d, *a, *e)
+            assert floor <= m + 1e-9 * (1.0 + abs(m)), (s, p)
+            checked += floor > -math.inf
+    assert checked > 500  # the floor is finite (a skip is possible) for many of the points
+
+
+def test_margin_with_a_running_minimum_is_the_same_minimum():
+    """_margin(..., below) skips obstacles by the floor: it must return exactly
+    min(below, every obstacle's margin), bit for bit, for every shape at once."""
+    ss = _surrogates()
+    obs = obstacle_set(np.array([s.center_m for s in ss]), np.array([s.semi_axes_m for s in ss]),
+                       np.array([s.exponents for s in ss]), np.array([s.yaw_rad for s in ss]),
+                       np.zeros((len(ss), 3)))
+    rng = np.random.default_rng(5)
+    pts = np.concatenate([sample_points(s, rng, 100) for s in ss])
+    skipped = 0
+    for p in pts:
+        each = [surface_margin(*_body(s, p), *s.semi_axes_m, *[2.0 * x for x in s.exponents])
+                for s in ss]
+        full = _margin(p[0], p[1], p[2], obs.centers, obs)
+        assert full == min(each)
+        for below in (min(each) - 1.0, min(each), min(each) + 0.5, sorted(each)[1], 1e6):
+            assert _margin(p[0], p[1], p[2], obs.centers, obs, below) == min(below, min(each))
+            skipped += sum(margin_floor(*_body(s, p), *s.semi_axes_m) > below + 1e-6 for s in ss)
+    assert skipped > 1000
