@@ -59,6 +59,7 @@ Monte Carlo test): u = V0 (P_goal − P)/‖P_goal − P‖ with the goal in ``t
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -418,6 +419,7 @@ class TurnGuard:
                                       float(limits.max_climb_rad), float(limits.max_dive_rad),
                                       float(limits.min_altitude_m), float(limits.max_altitude_m))
         self.prev_sign = 0
+        self.seconds = 0.0  # wall time inside check() (flowtrack bench: guard_us_per_cycle)
         self._static_key = None
         self._static: PackedObstacles | None = None
         self._params = np.zeros(13)
@@ -438,6 +440,7 @@ class TurnGuard:
             self.check(p, 0.0, 0.0, fluid, rows, rows, (100.0, 50.0, 40.0, 0.2, 1.0, 0), pack, coeffs,
                        active)
         self.prev_sign = prev
+        self.seconds = 0.0
 
     def check(self, position_m, course_rad: float, climb_rad: float, fluid: Fluid,
               tpos: np.ndarray, tvel: np.ndarray, lgvf: tuple[float, float, float, float, float, int],
@@ -446,6 +449,7 @@ class TurnGuard:
         t_j = j·dt (``dt`` = :data:`STEP_S`), or the goal in row 0 for ``Fluid.SINK``;
         ``lgvf`` = (r_d, h*, H_s, tan γ_c, orbit sign, LgvfMode.code); ``pack`` the obstacle
         surrogates now."""
+        t0 = time.perf_counter()
         if self._static_key is not pack.axes:
             st = PackedObstacles.of(obstacle_set(pack.centers, pack.axes, pack.exps, pack.yaw,
                                                  pack.velocities))
@@ -469,4 +473,5 @@ class TurnGuard:
             s3, s1, self.escape_steps, self.tolerance_m)
         if sign != 0:
             self.prev_sign = int(sign)
+        self.seconds += time.perf_counter() - t0
         return GuardDecision(_TURNS[sign], float(flow), float(best))

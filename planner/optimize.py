@@ -133,13 +133,23 @@ itself (LGVF, limits, costs): bounds the PSO iterations so the slowest cycle sta
 MIN_PSO_ITERATIONS = 2
 
 SCREEN_SAMPLES = 32
-SCREEN_SEEDS = 4
+SCREEN_SEEDS = 8
+"""The swarm's particles seeded from the best of the screen (besides the warm start and the
+defaults): with 4, circle-cutter's search kept one basin too often (``flowtrack optgap``)."""
+EDGE_SIGMA_FRACTIONS = (1 / 6, 2 / 6, 3 / 6, 4 / 6, 5 / 6)
+"""Screen points on the ρ0 = max edge: σ0 at these fractions of its range (:func:`_fixed_points`) ..."""
+EDGE_RHO_FRACTIONS = (1 / 6, 2 / 6, 3 / 6)
+"""... on the σ0 = max edge: ρ0 at these fractions of its range ..."""
+VALLEY_SIGMAS = (0.2, 0.4)
+VALLEY_RHO_FRACTIONS = (1 / 6, 2 / 6, 3 / 6, 4 / 6)
+"""... and, with θ = 0 only, σ0 at VALLEY_SIGMAS and ρ0 at these fractions of its range: the
+narrow valley of small tangential gain beside a tower on the loiter circle."""
 REFINE_STEP = 0.25
+"""First step of the compass search after the swarm, as a fraction of each variable's range."""
 REFINE_STARTS = 3
 REFINE_BUDGET_FACTOR = 8
 """A full optimisation (swarm and refinement) spends at most this many times the swarm's work
 budget, plus one refinement iteration of the swarm's best."""
-"""First step of the compass search after the swarm, as a fraction of each variable's range."""
 
 
 
@@ -460,13 +470,13 @@ class RecedingHorizonOptimizer:
     def _screen(self, seeds, lower, upper, rng, opt_idx, base, state, n_steps, tpos, tvel,
                 sub: PackedObstacles) -> tuple[np.ndarray, int]:
         """Seeds of the swarm: ``seeds`` (warm, defaults) and the SCREEN_SEEDS best of a
-        Latin hypercube of SCREEN_SAMPLES points and the bound corners of every optimised
-        obstacle (:func:`_corners`).  A swarm of 16 starting points and a few
+        Latin hypercube of SCREEN_SAMPLES points and the fixed points of every optimised
+        obstacle (:func:`_fixed_points`).  A swarm of 16 starting points and a few
         iterations misses narrow basins (σ0 ≈ 0.25 beside a tower, ``flowtrack optgap``); a
         wider first look is cheap next to the iterations it would take."""
         if SCREEN_SAMPLES <= 0:
             return seeds, 0
-        X = np.concatenate([_corners(seeds[0], lower, upper),
+        X = np.concatenate([_fixed_points(seeds[0], lower, upper),
                             latin_hypercube(rng, SCREEN_SAMPLES, lower, upper)])
         n = X.shape[0]
         costs = np.empty(n)
@@ -544,21 +554,31 @@ def _with(base: np.ndarray, opt_local: np.ndarray, x: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(chosen)
 
 
-def _corners(x: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
-    """(8 M, 3 M): x with one obstacle's (ρ0, σ0) at each corner of their bounds and θ at 0 or
-    π.  The offline optimum sits on a bound of ρ0 or σ0 in most cycles where the real-time
-    search fell short (``flowtrack optgap`` on circle-cutter and demo), a corner that a
-    Latin hypercube of a few dozen points rarely comes near."""
+def _fixed_points(x: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """(32 M, 3 M): x with one obstacle's (ρ0, σ0) at a time moved to the screen's fixed points:
+    the 4 corners of their bounds, EDGE_SIGMA_FRACTIONS of σ0 on the ρ0 = max edge and
+    EDGE_RHO_FRACTIONS of ρ0 on the σ0 = max edge, each with θ at 0 and −π; and, with θ = 0,
+    the valley points VALLEY_SIGMAS × VALLEY_RHO_FRACTIONS.  Where the real-time search fell
+    short, the offline optimum sat on a bound of ρ0 or σ0 in most cycles (circle-cutter: often
+    ρ0 = max, θ near ±π; moving-threat: σ0 = max, ρ0 ≈ 0.5, θ near ±π) or in a narrow valley at
+    σ0 ≈ 0.2–0.45, θ ≈ 0 (circle-cutter, ``flowtrack optgap``): places that a Latin hypercube
+    of a few dozen points rarely comes near."""
     M = x.size // 3
-    out = np.tile(np.asarray(x, float), (8 * M, 1))
-    r = 0
+    rows = []
     for o in range(M):
-        for rho in (lower[3 * o], upper[3 * o]):
-            for sigma in (lower[3 * o + 1], upper[3 * o + 1]):
-                for theta in (0.0, -math.pi):
-                    out[r, 3 * o: 3 * o + 3] = (rho, sigma, theta)
-                    r += 1
-    return out
+        lo_r, hi_r = lower[3 * o], upper[3 * o]
+        lo_s, hi_s = lower[3 * o + 1], upper[3 * o + 1]
+        pairs = [(rho, sigma) for rho in (lo_r, hi_r) for sigma in (lo_s, hi_s)]
+        pairs += [(hi_r, lo_s + f * (hi_s - lo_s)) for f in EDGE_SIGMA_FRACTIONS]
+        pairs += [(lo_r + f * (hi_r - lo_r), hi_s) for f in EDGE_RHO_FRACTIONS]
+        points = [(rho, sigma, theta) for rho, sigma in pairs for theta in (0.0, -math.pi)]
+        points += [(lo_r + f * (hi_r - lo_r), sigma, 0.0) for sigma in VALLEY_SIGMAS
+                   for f in VALLEY_RHO_FRACTIONS]
+        for point in points:
+            r = np.array(x, float)
+            r[3 * o: 3 * o + 3] = point
+            rows.append(r)
+    return np.array(rows).reshape(-1, x.size)
 
 
 @functools.cache

@@ -5,6 +5,8 @@ Speed targets are shown here, never asserted as wall-clock bounds inside tests. 
 - ``planner_ms_mean``, ``planner_ms_p99``, ``planner_ms_max``: planner cycle time with
   optimisation on, point-mass, the cluttered scenario (``scenarios/obstacle-field.toml``);
 - ``point_mass_rtf``: simulated seconds per wall second of that scenario, point-mass;
+- ``guard_us_per_cycle``: the turn guard's share of the planner cycle there (its seconds
+  inside ``TurnGuard.check`` over the planner cycles, µs);
 - ``ifds_ns_per_obstacle_eval``: seconds inside the optimiser's kernels (the batched rollouts,
   and the PSO, which is one kernel call) over their obstacle evaluations (particles × steps ×
   obstacles), amortised (LGVF, vehicle step, costs, the PSO's particle updates and the calls
@@ -49,14 +51,17 @@ def bench_planner(path: Path = CLUTTERED_SCENARIO) -> dict[str, float]:
     scenario = load_scenario(path, model="point-mass", overrides={"planner.optimize": True})
     run_scenario(load_scenario(path, model="point-mass", overrides={"duration_s": 2.0}))  # JIT warm-up
     optimizers = []
+    guards = []
 
     def keep(planner):
         optimizers.append(planner.avoid.optimizer)
+        guards.append(planner.avoid.guard)
 
     result = run_scenario(scenario, on_planner=keep)
     ms = result.planner.planner_ms
     out = {
         "planner_ms_mean": float(np.mean(ms)),
+        "guard_us_per_cycle": (guards[0].seconds / len(ms) * 1e6) if guards[0] is not None else 0.0,
         "planner_ms_p99": float(np.percentile(ms, 99)),
         "planner_ms_max": float(np.max(ms)),
         "point_mass_rtf": result.metrics.real_time_factor,

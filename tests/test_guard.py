@@ -205,3 +205,18 @@ def test_turn_guard_tower_collides_without_the_guard_only():
     assert np.any(on.planner.escape_turn != 0) and not np.any(off.planner.escape_turn != 0)
     starts = [e for e in on.events if e.kind is EventKind.TURN_GUARD]
     assert starts and "escape turn to the" in starts[0].message
+
+
+def test_guard_counts_its_own_seconds_and_warm_up_does_not():
+    pk, C, A = _field(FIELD_79)
+    tg = TurnGuard(LIMITS, 10.0)
+    tg.warm_up(pk, C)
+    assert tg.seconds == 0.0
+    for _ in range(3):
+        tg.check(START_79, COURSE_79, CLIMB_79, Fluid.SINK, GOAL_79[None, :], GOAL_79[None, :],
+                 (0.0, 0.0, 1.0, 0.0, 1.0, 0), pk, C, A)
+    after_three = tg.seconds
+    assert after_three > 0.0
+    tg.check(START_79, COURSE_79, CLIMB_79, Fluid.SINK, GOAL_79[None, :], GOAL_79[None, :],
+             (0.0, 0.0, 1.0, 0.0, 1.0, 0), pk, C, A)
+    assert tg.seconds > after_three

@@ -426,7 +426,7 @@ def test_screen_seeds_the_swarm_with_the_best_of_a_latin_hypercube():
     lo, hi, _ = _bounds_of(1)
     given = np.array([[1.0, 1.0, 0.0], [1.2, 0.9, 0.1]])
     seeds, n = opt._screen(given, lo, hi, np.random.default_rng(3), None, None, None, 5, None, None, None)
-    assert n == SCREEN_SAMPLES + 8 and seeds.shape == (2 + SCREEN_SEEDS, 3)   # + the 8 corners
+    assert n == SCREEN_SAMPLES + 32 and seeds.shape == (2 + SCREEN_SEEDS, 3)   # + the fixed points
     np.testing.assert_array_equal(seeds[:2], given)
     f = opt._run(seeds)[0]
     # the screened seeds are better than the given ones and sorted, and every screened point is
@@ -436,13 +436,23 @@ def test_screen_seeds_the_swarm_with_the_best_of_a_latin_hypercube():
 
 
 def test_corners_put_one_obstacle_at_a_time_on_its_bounds():
-    from flowtrack.planner.optimize import _corners
+    from flowtrack.planner.optimize import (
+        EDGE_RHO_FRACTIONS, EDGE_SIGMA_FRACTIONS, VALLEY_RHO_FRACTIONS, VALLEY_SIGMAS, _fixed_points,
+    )
 
     lo, hi, _ = _bounds_of(2)
     x = np.array([1.0, 1.0, 0.5, 2.0, 0.5, -1.0])
-    c = _corners(x, lo, hi)
-    assert c.shape == (16, 6)
-    np.testing.assert_array_equal(c[:8, 3:], np.tile(x[3:], (8, 1)))   # the other one kept
-    np.testing.assert_array_equal(c[8:, :3], np.tile(x[:3], (8, 1)))
-    assert {tuple(r) for r in c[:8, :3]} == {(a, b, t) for a in (0.1, 3.0) for b in (0.05, 3.0)
-                                              for t in (0.0, -math.pi)}
+    c = _fixed_points(x, lo, hi)
+    n = 32
+    assert c.shape == (2 * n, 6)
+    np.testing.assert_array_equal(c[:n, 3:], np.tile(x[3:], (n, 1)))   # the other one kept
+    np.testing.assert_array_equal(c[n:, :3], np.tile(x[:3], (n, 1)))
+    both = (0.0, -math.pi)
+    corners = {(a, b, t) for a in (0.1, 3.0) for b in (0.05, 3.0) for t in both}
+    rho_max = {(3.0, 0.05 + f * 2.95, t) for f in EDGE_SIGMA_FRACTIONS for t in both}
+    sigma_max = {(0.1 + f * 2.9, 3.0, t) for f in EDGE_RHO_FRACTIONS for t in both}
+    valley = {(0.1 + f * 2.9, s, 0.0) for f in VALLEY_RHO_FRACTIONS for s in VALLEY_SIGMAS}
+    want = corners | rho_max | sigma_max | valley
+    assert len(want) == n
+    assert {tuple(r) for r in c[:n, :3]} == want
+    assert {tuple(r) for r in c[n:, 3:]} == want
