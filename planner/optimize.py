@@ -144,6 +144,12 @@ VALLEY_SIGMAS = (0.2, 0.4)
 VALLEY_RHO_FRACTIONS = (1 / 6, 2 / 6, 3 / 6, 4 / 6)
 """... and, with θ = 0 only, σ0 at VALLEY_SIGMAS and ρ0 at these fractions of its range: the
 narrow valley of small tangential gain beside a tower on the loiter circle."""
+FIXED_POINTS_PER_OBSTACLE = (2 * (4 + len(EDGE_SIGMA_FRACTIONS) + len(EDGE_RHO_FRACTIONS))
+                             + len(VALLEY_SIGMAS) * len(VALLEY_RHO_FRACTIONS))
+"""32: the screen's fixed points of one optimised obstacle (:func:`_fixed_points`)."""
+FIXED_POINTS_FIT = 1.5
+"""The screen's fixed points beyond the corners are scored while the least a full optimisation
+then flies stays within this many of its budgets (:meth:`RecedingHorizonOptimizer._fixed_points_fit`)."""
 REFINE_STEP = 0.25
 """First step of the compass search after the swarm, as a fraction of each variable's range."""
 REFINE_STARTS = 3
@@ -404,8 +410,11 @@ class RecedingHorizonOptimizer:
         per_iteration = self.n_particles * max(n_steps, 1) * (sub.size + 1)
         iterations = int(min(c.pso_iterations, max(MIN_PSO_ITERATIONS, self.work_budget // per_iteration)))
         rng = np.random.default_rng([self.seed, int(round(time_s * 1000.0))])
-        seeds, n_screen = self._screen(np.stack([x_warm, x_def]), lower, upper, rng, opt_idx,
-                                       base_def, state, n_steps, tpos, tvel, sub)
+        per_rollout = max(n_steps, 1) * (sub.size + 1)
+        budget_rollouts = self.work_budget * REFINE_BUDGET_FACTOR // per_rollout
+        seeds, n_screen = self._screen(np.stack([x_warm, x_def]), lower, upper, rng,
+                                       budget_rollouts, opt_idx, base_def, state, n_steps, tpos,
+                                       tvel, sub)
         evaluations += n_screen
         res = self._minimize(lower, upper, periodic, iterations, rng, seeds, opt_idx, base_def,
                              state, n_steps, tpos, tvel, sub)
@@ -414,7 +423,6 @@ class RecedingHorizonOptimizer:
         X0, f0 = _refine_starts(res)
         # The refinement's starts and then its iterations are cut to what is left of the budget
         # (at least one iteration from the swarm's best, so a large problem still gets a step).
-        per_rollout = max(n_steps, 1) * (sub.size + 1)
         left = max(self.work_budget * REFINE_BUDGET_FACTOR - (res.evaluations + n_screen) * per_rollout, 0)
         per_start = _compass_directions(X0.shape[1]).shape[0] * per_rollout
         n_starts = int(min(X0.shape[0], max(1, left // per_start)))
@@ -467,16 +475,20 @@ class RecedingHorizonOptimizer:
 
         self.problem_log.append(capture(self, *args))
 
-    def _screen(self, seeds, lower, upper, rng, opt_idx, base, state, n_steps, tpos, tvel,
-                sub: PackedObstacles) -> tuple[np.ndarray, int]:
+    def _screen(self, seeds, lower, upper, rng, budget_rollouts, opt_idx, base, state, n_steps,
+                tpos, tvel, sub: PackedObstacles) -> tuple[np.ndarray, int]:
         """Seeds of the swarm: ``seeds`` (warm, defaults) and the SCREEN_SEEDS best of a
         Latin hypercube of SCREEN_SAMPLES points and the fixed points of every optimised
-        obstacle (:func:`_fixed_points`).  A swarm of 16 starting points and a few
-        iterations misses narrow basins (σ0 ≈ 0.25 beside a tower, ``flowtrack optgap``); a
-        wider first look is cheap next to the iterations it would take."""
+        obstacle (:func:`_fixed_points`; beyond the corners only when they fit in the
+        ``budget_rollouts`` of a full optimisation, :meth:`_fixed_points_fit`).  A swarm
+        of 16 starting points and a few iterations misses narrow basins (σ0 ≈ 0.25 beside a
+        tower, ``flowtrack optgap``); a wider first look is cheap next to the iterations it
+        would take."""
         if SCREEN_SAMPLES <= 0:
             return seeds, 0
-        X = np.concatenate([_fixed_points(seeds[0], lower, upper),
+        M = seeds.shape[1] // 3
+        full = self._fixed_points_fit(M, budget_rollouts)
+        X = np.concatenate([_fixed_points(seeds[0], lower, upper, full),
                             latin_hypercube(rng, SCREEN_SAMPLES, lower, upper)])
         n = X.shape[0]
         costs = np.empty(n)
@@ -485,6 +497,19 @@ class RecedingHorizonOptimizer:
             costs[a:b] = self._run(X[a:b], opt_idx, base, state, n_steps, tpos, tvel, sub)[0]
         best = np.argsort(costs, kind="stable")[:SCREEN_SEEDS]
         return np.concatenate([seeds, X[best]]), n
+
+    def _fixed_points_fit(self, M: int, budget_rollouts: int) -> bool:
+        """Whether the screen may score every fixed point of its M optimised obstacles (else the
+        corners only): only if the least a full optimisation then flies (the default and warm
+        rollouts, the whole screen, the swarm's MIN_PSO_ITERATIONS and one refinement
+        iteration from one start) stays within FIXED_POINTS_FIT of its budget of
+        ``budget_rollouts``.  A lone tower affords them many times over; ten obstacles with
+        three optimised do not, and the points would take those cycles, already the slowest,
+        further past their budget (``flowtrack bench``: a worst cycle of 6.7–8.1 ms with them
+        in every cycle, 4.5–4.8 ms with this rule)."""
+        least = (2 + SCREEN_SAMPLES + FIXED_POINTS_PER_OBSTACLE * M
+                 + self.n_particles * (MIN_PSO_ITERATIONS + 1) + _compass_directions(3 * M).shape[0])
+        return least <= FIXED_POINTS_FIT * budget_rollouts
 
     def _refine(self, X0, f0, lower, upper, periodic, iterations, opt_idx, base, state, n_steps,
                 tpos, tvel, sub: PackedObstacles) -> tuple[np.ndarray, float, int]:
@@ -554,9 +579,9 @@ def _with(base: np.ndarray, opt_local: np.ndarray, x: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(chosen)
 
 
-def _fixed_points(x: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
-    """(32 M, 3 M): x with one obstacle's (ρ0, σ0) at a time moved to the screen's fixed points:
-    the 4 corners of their bounds, EDGE_SIGMA_FRACTIONS of σ0 on the ρ0 = max edge and
+def _fixed_points(x: np.ndarray, lower: np.ndarray, upper: np.ndarray, full: bool = True) -> np.ndarray:
+    """(32 M, 3 M), or (8 M, 3 M) with ``full`` false (the corners only): x with one obstacle's
+    (ρ0, σ0) at a time moved to the screen's fixed points: the 4 corners of their bounds, EDGE_SIGMA_FRACTIONS of σ0 on the ρ0 = max edge and
     EDGE_RHO_FRACTIONS of ρ0 on the σ0 = max edge, each with θ at 0 and −π; and, with θ = 0,
     the valley points VALLEY_SIGMAS × VALLEY_RHO_FRACTIONS.  Where the real-time search fell
     short, the offline optimum sat on a bound of ρ0 or σ0 in most cycles (circle-cutter: often
@@ -569,11 +594,13 @@ def _fixed_points(x: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.nda
         lo_r, hi_r = lower[3 * o], upper[3 * o]
         lo_s, hi_s = lower[3 * o + 1], upper[3 * o + 1]
         pairs = [(rho, sigma) for rho in (lo_r, hi_r) for sigma in (lo_s, hi_s)]
-        pairs += [(hi_r, lo_s + f * (hi_s - lo_s)) for f in EDGE_SIGMA_FRACTIONS]
-        pairs += [(lo_r + f * (hi_r - lo_r), hi_s) for f in EDGE_RHO_FRACTIONS]
+        if full:
+            pairs += [(hi_r, lo_s + f * (hi_s - lo_s)) for f in EDGE_SIGMA_FRACTIONS]
+            pairs += [(lo_r + f * (hi_r - lo_r), hi_s) for f in EDGE_RHO_FRACTIONS]
         points = [(rho, sigma, theta) for rho, sigma in pairs for theta in (0.0, -math.pi)]
-        points += [(lo_r + f * (hi_r - lo_r), sigma, 0.0) for sigma in VALLEY_SIGMAS
-                   for f in VALLEY_RHO_FRACTIONS]
+        if full:
+            points += [(lo_r + f * (hi_r - lo_r), sigma, 0.0) for sigma in VALLEY_SIGMAS
+                       for f in VALLEY_RHO_FRACTIONS]
         for point in points:
             r = np.array(x, float)
             r[3 * o: 3 * o + 3] = point

@@ -425,7 +425,8 @@ def test_screen_seeds_the_swarm_with_the_best_of_a_latin_hypercube():
     opt = _Bowl([2.6, 0.3, 2.0])
     lo, hi, _ = _bounds_of(1)
     given = np.array([[1.0, 1.0, 0.0], [1.2, 0.9, 0.1]])
-    seeds, n = opt._screen(given, lo, hi, np.random.default_rng(3), None, None, None, 5, None, None, None)
+    seeds, n = opt._screen(given, lo, hi, np.random.default_rng(3), 10_000, None, None, None, 5,
+                           None, None, None)
     assert n == SCREEN_SAMPLES + 32 and seeds.shape == (2 + SCREEN_SEEDS, 3)   # + the fixed points
     np.testing.assert_array_equal(seeds[:2], given)
     f = opt._run(seeds)[0]
@@ -435,13 +436,31 @@ def test_screen_seeds_the_swarm_with_the_best_of_a_latin_hypercube():
     assert np.all(seeds >= lo) and np.all(seeds <= hi)
 
 
-def test_corners_put_one_obstacle_at_a_time_on_its_bounds():
+def test_screen_scores_only_the_corners_when_the_budget_is_small():
+    from flowtrack.planner.optimize import FIXED_POINTS_FIT, MIN_PSO_ITERATIONS, SCREEN_SAMPLES
+
+    opt = _Bowl([2.6, 0.3, 2.0, 1.0, 1.0, 0.0])
+    lo, hi, _ = _bounds_of(2)
+    given = np.array([[1.0, 1.0, 0.0, 1.0, 1.0, 0.0], [1.2, 0.9, 0.1, 1.0, 1.0, 0.0]])
+    # default + warm, the screen, the swarm's least iterations, one refinement iteration (20 moves)
+    least = 2 + SCREEN_SAMPLES + 2 * 32 + opt.n_particles * (MIN_PSO_ITERATIONS + 1) + 20
+    enough = math.ceil(least / FIXED_POINTS_FIT)
+    for budget, fixed in ((enough, 64), (enough - 1, 16)):
+        opt.calls.clear()
+        _, n = opt._screen(given, lo, hi, np.random.default_rng(3), budget, None, None, None, 5,
+                           None, None, None)
+        assert n == SCREEN_SAMPLES + fixed and sum(opt.calls) == n
+
+
+def test_fixed_points_move_one_obstacle_at_a_time():
     from flowtrack.planner.optimize import (
         EDGE_RHO_FRACTIONS, EDGE_SIGMA_FRACTIONS, VALLEY_RHO_FRACTIONS, VALLEY_SIGMAS, _fixed_points,
     )
 
     lo, hi, _ = _bounds_of(2)
     x = np.array([1.0, 1.0, 0.5, 2.0, 0.5, -1.0])
+    corners_only = _fixed_points(x, lo, hi, full=False)
+    assert corners_only.shape == (16, 6)
     c = _fixed_points(x, lo, hi)
     n = 32
     assert c.shape == (2 * n, 6)
@@ -456,3 +475,4 @@ def test_corners_put_one_obstacle_at_a_time_on_its_bounds():
     assert len(want) == n
     assert {tuple(r) for r in c[:n, :3]} == want
     assert {tuple(r) for r in c[n:, 3:]} == want
+    assert {tuple(r) for r in corners_only[:8, :3]} == corners
