@@ -98,13 +98,21 @@ def run_scenario(scenario: Scenario, *, progress: Callable[[float], None] | None
     # run: freeze it out of the collector so a full collection never scans it mid-flight.
     # Measured: gen-2 passes of 90-105 ms landed inside planner cycles without this.  Only the
     # young generations are collected first: a full pass costs ~0.1 s per run, and whatever
-    # old garbage is frozen with the rest goes back to the collector at unfreeze.
+    # old garbage is frozen with the rest goes back to the collector at unfreeze.  Automatic
+    # collection is off for the flight itself: its young-generation passes (0.1-1.7 ms each,
+    # six gen-1 passes in a 300 s run of obstacle-field) landed inside planner cycles, and a
+    # flight makes almost no cyclic garbage (those passes freed 7 objects in that run).  The
+    # collector's state is restored after the flight, and it then collects as usual.
     gc.collect(1)
     gc.freeze()
+    was_enabled = gc.isenabled()
+    gc.disable()
     try:
         termination, message, last = _fly(vehicle, planner, target, sensor, moving, cols, p_rows,
                                           events, planner_every, sensor_every, n_ticks, progress)
     finally:
+        if was_enabled:
+            gc.enable()
         gc.unfreeze()
     n = last + 1
     vehicle_hist = VehicleHistory(cols.time[:n], cols.pos[:n], cols.vel[:n], cols.airspeed[:n],

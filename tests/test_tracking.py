@@ -41,3 +41,30 @@ def test_same_seed_same_metrics_and_seed_matters():
     keys = ["standoff_error_rms_m", "height_error_rms_m", "target_estimate_rmse_m", "path_length_m"]
     assert [getattr(a, k) for k in keys] == [getattr(b, k) for k in keys]
     assert a.target_estimate_rmse_m != c.target_estimate_rmse_m
+
+
+@pytest.mark.parametrize("enabled", [True, False])
+def test_the_collector_is_off_in_flight_and_restored_after(enabled):
+    """run_scenario switches automatic garbage collection off for the flight (its passes landed
+    inside planner cycles) and leaves the collector as it found it."""
+    import gc
+
+    path = SCENARIOS / "track-stationary.toml"
+    seen = []
+
+    def look(planner):
+        update = planner.update
+
+        def spy(*args):
+            seen.append(gc.isenabled())
+            return update(*args)
+
+        planner.update = spy
+
+    (gc.enable if enabled else gc.disable)()
+    try:
+        run_scenario(load_scenario(path, overrides={"duration_s": 3.0}), on_planner=look)
+        assert gc.isenabled() is enabled
+    finally:
+        gc.enable()
+    assert seen and not any(seen)
