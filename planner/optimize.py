@@ -323,6 +323,21 @@ class RecedingHorizonOptimizer:
     # -- one cycle -----------------------------------------------------------------------
     def choose(self, time_s: float, uav: UavState, target_tracker, situation, active: np.ndarray,
                coeffs: np.ndarray) -> OptimizerChoice:
+        """Coefficients for this cycle: :meth:`_choose`, timed into ``stats`` (``choose_s``,
+        and ``full_s`` when it ran a full optimisation; flowtrack bench)."""
+        st = self.stats
+        n_full = len(st.full)
+        t0 = time.perf_counter()
+        out = self._choose(time_s, uav, target_tracker, situation, active, coeffs)
+        dt = time.perf_counter() - t0
+        st = self.stats
+        st.choose_s += dt
+        if len(st.full) > n_full:
+            st.full_s += dt
+        return out
+
+    def _choose(self, time_s: float, uav: UavState, target_tracker, situation, active: np.ndarray,
+                coeffs: np.ndarray) -> OptimizerChoice:
         """Coefficients for this cycle (see the module docstring).
 
         Parameters
@@ -683,3 +698,5 @@ class KernelStats:
     kernel_s: float = 0.0
     obstacle_evals: int = 0
     full: list = field(default_factory=list)
+    choose_s: float = 0.0    # wall time inside choose(), every cycle
+    full_s: float = 0.0      # ... of it, in the cycles that ran a full optimisation

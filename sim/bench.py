@@ -6,7 +6,11 @@ Speed targets are shown here, never asserted as wall-clock bounds inside tests. 
   optimisation on, point-mass, the cluttered scenario (``scenarios/obstacle-field.toml``);
 - ``point_mass_rtf``: simulated seconds per wall second of that scenario, point-mass;
 - ``guard_us_per_cycle``: the turn guard's share of the planner cycle there (its seconds
-  inside ``TurnGuard.check`` over the planner cycles, µs);
+  inside ``TurnGuard.check`` over the planner cycles, µs); ``optimizer_us_per_cycle`` the
+  optimiser's (``RecedingHorizonOptimizer.choose``), ``full_opt_ms_mean`` the mean of its
+  cycles that ran a full optimisation, ``optimizer_kernel_share`` the share of the optimiser's
+  time spent inside its kernels, and ``planner_other_us_per_cycle`` the rest of the cycle
+  (EKF, LGVF, the flow at the UAV, diagnostics: Python);
 - ``ifds_ns_per_obstacle_eval``: seconds inside the optimiser's kernels (the batched rollouts,
   and the PSO, which is one kernel call) over their obstacle evaluations (particles × steps ×
   obstacles), amortised (LGVF, vehicle step, costs, the PSO's particle updates and the calls
@@ -62,11 +66,14 @@ def bench_planner(path: Path = CLUTTERED_SCENARIO) -> dict[str, float]:
     out = {
         "planner_ms_mean": float(np.mean(ms)),
         "guard_us_per_cycle": (guards[0].seconds / len(ms) * 1e6) if guards[0] is not None else 0.0,
+        **_breakdown(optimizers[0].stats, len(ms)),
         "planner_ms_p99": float(np.percentile(ms, 99)),
         "planner_ms_max": float(np.max(ms)),
         "point_mass_rtf": result.metrics.real_time_factor,
         **_kernel_fields(optimizers[0].stats, ""),
     }
+    out["planner_other_us_per_cycle"] = (out["planner_ms_mean"] * 1e3 - out["guard_us_per_cycle"]
+                                         - out["optimizer_us_per_cycle"])
 
     def reference(planner):
         # The same scenario with the optimiser on the one-particle-at-a-time reference kernel.
@@ -79,6 +86,16 @@ def bench_planner(path: Path = CLUTTERED_SCENARIO) -> dict[str, float]:
     out["ifds_speedup_over_reference"] = (out["ifds_ns_per_obstacle_eval_reference"]
                                           / out["ifds_ns_per_obstacle_eval"])
     return out
+
+
+def _breakdown(stats, cycles: int) -> dict[str, float]:
+    """Where the optimiser's part of the planner cycle goes (one run)."""
+    n_full = len(stats.full)
+    return {
+        "optimizer_us_per_cycle": stats.choose_s / max(cycles, 1) * 1e6,
+        "full_opt_ms_mean": stats.full_s / n_full * 1e3 if n_full else 0.0,
+        "optimizer_kernel_share": stats.kernel_s / stats.choose_s if stats.choose_s > 0 else 0.0,
+    }
 
 
 def _kernel_fields(stats, suffix: str) -> dict[str, float]:

@@ -2,6 +2,7 @@
 PSO, determinism, and the "nothing to optimise" paths."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -476,3 +477,18 @@ def test_fixed_points_move_one_obstacle_at_a_time():
     assert {tuple(r) for r in c[:n, :3]} == want
     assert {tuple(r) for r in c[n:, 3:]} == want
     assert {tuple(r) for r in corners_only[:8, :3]} == corners
+
+
+def test_stats_time_every_cycle_and_the_full_optimisations_inside_the_planner_cycle():
+    from flowtrack.sim.loop import run_scenario
+    from flowtrack.sim.scenario import load_scenario
+
+    scenario = load_scenario(Path(__file__).resolve().parents[1] / "scenarios" / "circle-cutter.toml",
+                             model="point-mass", overrides={"duration_s": 20.0})
+    opts = []
+    result = run_scenario(scenario, on_planner=lambda p: opts.append(p.avoid.optimizer))
+    st = opts[0].stats
+    assert len(st.full) >= 2
+    assert 0.0 < st.kernel_s < st.choose_s
+    assert 0.0 < st.full_s < st.choose_s
+    assert st.choose_s <= result.planner.planner_ms.sum() / 1e3
