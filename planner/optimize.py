@@ -325,8 +325,7 @@ class RecedingHorizonOptimizer:
                coeffs: np.ndarray) -> OptimizerChoice:
         """Coefficients for this cycle: :meth:`_choose`, timed into ``stats`` (``choose_s``,
         and ``full_s`` when it ran a full optimisation; flowtrack bench)."""
-        st = self.stats
-        n_full = len(st.full)
+        n_full = len(self.stats.full)
         t0 = time.perf_counter()
         out = self._choose(time_s, uav, target_tracker, situation, active, coeffs)
         dt = time.perf_counter() - t0
@@ -521,7 +520,8 @@ class RecedingHorizonOptimizer:
         ``budget_rollouts``.  A lone tower affords them many times over; ten obstacles with
         three optimised do not, and the points would take those cycles, already the slowest,
         further past their budget (``flowtrack bench``: a worst cycle of 6.7–8.1 ms with them
-        in every cycle, 4.5–4.8 ms with this rule)."""
+        in every cycle; with this rule the slowest cycle, 3 of 10 obstacles optimised, takes
+        4.4–4.6 ms)."""
         least = (2 + SCREEN_SAMPLES + FIXED_POINTS_PER_OBSTACLE * M
                  + self.n_particles * (MIN_PSO_ITERATIONS + 1) + _compass_directions(3 * M).shape[0])
         return least <= FIXED_POINTS_FIT * budget_rollouts
@@ -596,8 +596,9 @@ def _with(base: np.ndarray, opt_local: np.ndarray, x: np.ndarray) -> np.ndarray:
 
 def _fixed_points(x: np.ndarray, lower: np.ndarray, upper: np.ndarray, full: bool = True) -> np.ndarray:
     """(32 M, 3 M), or (8 M, 3 M) with ``full`` false (the corners only): x with one obstacle's
-    (ρ0, σ0) at a time moved to the screen's fixed points: the 4 corners of their bounds, EDGE_SIGMA_FRACTIONS of σ0 on the ρ0 = max edge and
-    EDGE_RHO_FRACTIONS of ρ0 on the σ0 = max edge, each with θ at 0 and −π; and, with θ = 0,
+    (ρ0, σ0) at a time moved to the screen's fixed points: the 4 corners of their bounds,
+    EDGE_SIGMA_FRACTIONS of σ0 on the ρ0 = max edge and EDGE_RHO_FRACTIONS of ρ0 on the
+    σ0 = max edge, each with θ at 0 and −π; and, with θ = 0,
     the valley points VALLEY_SIGMAS × VALLEY_RHO_FRACTIONS.  Where the real-time search fell
     short, the offline optimum sat on a bound of ρ0 or σ0 in most cycles (circle-cutter: often
     ρ0 = max, θ near ±π; moving-threat: σ0 = max, ρ0 ≈ 0.5, θ near ±π) or in a narrow valley at
