@@ -173,7 +173,8 @@ def _wrap(x: np.ndarray, p: OptProblem) -> np.ndarray:
 class CycleGap:
     """One cycle's offline solve: costs of the defaults, of the real-time choice (both
     re-evaluated offline) and the best found; rollouts real-time and offline; seconds (wall
-    and this thread's CPU) of the solve; the raw attained fraction."""
+    and this thread's CPU) of the solve; the raw attained fraction; the decision variables
+    of the best point and of the real-time choice (θ wrapped)."""
 
     time_s: float
     n_steps: int
@@ -189,6 +190,7 @@ class CycleGap:
     attained_fraction: float
     guard_rejected: bool
     x_best: tuple[float, ...]
+    x_realtime: tuple[float, ...] = ()
 
 
 def attained_fraction(cost_default: float, cost_realtime: float, cost_best: float) -> float:
@@ -268,7 +270,8 @@ def solve_offline(p: OptProblem, seed: int = 0, budget: int | None = None, cost=
     return CycleGap(p.time_s, p.n_steps, p.obstacles.size, p.lower.shape[0], cost_default,
                     cost_realtime, cost_best, p.evaluations, ev.count, time.perf_counter() - w0,
                     time.thread_time() - c0, attained_fraction(cost_default, cost_realtime, cost_best),
-                    p.guard_rejected, tuple(float(v) for v in x_best))
+                    p.guard_rejected, tuple(float(v) for v in x_best),
+                    tuple(float(v) for v in p.x_realtime))
 
 
 @dataclass(frozen=True, slots=True)

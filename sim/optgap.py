@@ -26,7 +26,8 @@ from flowtrack.sim.scenario_types import POINT_MASS
 
 CSV_FIELDS = ("time_s", "n_steps", "n_obstacles", "n_variables", "cost_default", "cost_realtime",
               "cost_best", "attained_fraction", "guard_rejected", "evaluations_realtime", "evaluations_offline",
-              "solve_wall_s", "solve_cpu_s", "x_best")
+              "solve_wall_s", "solve_cpu_s", "x_best", "x_realtime")
+VECTOR_FIELDS = ("x_best", "x_realtime")  # (ρ0, σ0, θ) per optimised obstacle, space-separated
 
 
 def _overrides(items: list[str]) -> dict:
@@ -78,7 +79,7 @@ def write_csv(gaps, path: Path) -> None:
         w = csv.writer(fh)
         w.writerow(CSV_FIELDS)
         for g in gaps:
-            w.writerow([" ".join(f"{v:.9g}" for v in g.x_best) if f == "x_best" else
+            w.writerow([" ".join(f"{v:.9g}" for v in getattr(g, f)) if f in VECTOR_FIELDS else
                         (f"{getattr(g, f):.12g}" if isinstance(getattr(g, f), float) else getattr(g, f))
                         for f in CSV_FIELDS])
 

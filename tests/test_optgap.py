@@ -139,6 +139,7 @@ def test_attained_fraction_is_1_at_the_best_and_0_at_the_default(flown):
     cost = planted(p, x_star, decoy=x_star + 1.0)
     at_best = solve_offline(dataclasses.replace(p, x_realtime=x_star.copy(), x_searched=x_star.copy()), seed=2, cost=cost)
     assert at_best.attained_fraction == 1.0 and at_best.cost_best == 0.0
+    assert at_best.x_realtime == tuple(x_star)   # the record carries the real-time choice
     at_default = solve_offline(dataclasses.replace(p, x_realtime=p.x_default.copy(), x_searched=p.x_default.copy()),
                                seed=2, cost=cost)
     assert at_default.cost_realtime == at_default.cost_default > at_default.cost_best
@@ -170,6 +171,11 @@ def test_cli_json_keys_ranges_and_csv(tmp_path, capsys):
     rows = list(csv.DictReader(out.open()))
     assert len(rows) == res["cycles"]
     assert all(float(r["cost_best"]) <= float(r["cost_realtime"]) for r in rows)
+    for r in rows:  # (ρ0, σ0, θ) of every optimised obstacle, for the best point and the choice
+        for key in ("x_best", "x_realtime"):
+            x = np.array(r[key].split(), float)
+            assert x.size == int(r["n_variables"]) and x.size % 3 == 0, key
+            assert np.all(np.abs(x[2::3]) <= math.pi + 1e-9), key
 
 
 def test_cli_scenario_without_obstacles_is_0_cycles_exit_0(capsys):
