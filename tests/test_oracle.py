@@ -161,3 +161,22 @@ def test_command_writes_a_run_with_the_metric_names_and_kind_oracle(tmp_path, mo
     assert header[:4] == ["time_s", "uav_x_m", "uav_y_m", "uav_z_m"] and "yaw_rad" in header
     cache = json.loads((tmp_path / "runs" / "oracle-cache.json").read_text())
     assert [v["oracle_m"] for v in cache.values()] == [payload["metrics"]["standoff_error_rms_m"]]
+
+
+def test_cache_key_belongs_to_the_scenario_the_seed_and_the_code(tmp_path, monkeypatch):
+    """The oracle starts from a flight of the planner: a result cached by other code is not
+    reused (and the key changes with the scenario file and the seed as before)."""
+    from flowtrack.sim.oracle import command
+
+    path = tmp_path / "s.toml"
+    path.write_text("a = 1\n")
+    key = command._cache_key(path, 3)
+    assert key == command._cache_key(path, 3)
+    assert key != command._cache_key(path, 4)
+    assert command.code_digest() in key and len(command.code_digest()) == 16
+    path.write_text("a = 2\n")
+    assert command._cache_key(path, 3) != key
+    path.write_text("a = 1\n")
+    assert command._cache_key(path, 3) == key
+    monkeypatch.setattr(command, "code_digest", lambda: "0123456789abcdef")
+    assert command._cache_key(path, 3) != key

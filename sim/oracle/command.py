@@ -9,6 +9,7 @@ casadi is imported only when a command runs (through sim.oracle.core).
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import math
@@ -53,9 +54,22 @@ def _load(path: Path, seed: int | None, optimize: bool | None = None):
     return load_scenario(path, overrides=overrides, model=POINT_MASS, seed=seed)
 
 
+@functools.cache
+def code_digest() -> str:
+    """A digest of every source file of flowtrack's planner and simulator: the oracle starts
+    from a flight of the planner, so a cached result belongs to the code that made it."""
+    root = Path(__file__).resolve().parents[2]
+    h = hashlib.sha256()
+    for sub in ("planner", "sim"):
+        for f in sorted((root / sub).rglob("*.py")):
+            h.update(str(f.relative_to(root)).encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
 def _cache_key(path: Path, seed: int | None) -> str:
     digest = hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
-    return f"v{ORACLE_VERSION}:{Path(path).name}:{digest}:seed={seed}"
+    return f"v{ORACLE_VERSION}:{Path(path).name}:{digest}:seed={seed}:code={code_digest()}"
 
 
 def _read_cache(cache, key: str) -> dict | None:
@@ -78,7 +92,8 @@ def oracle_standoff_rms(scenario_path: str | Path, seed: int | None = None,
     """The oracle's settled standoff error RMS (m) of a scenario flown point-mass.
 
     Results are cached in the JSON file ``cache`` (None: no cache) under the scenario file's
-    content hash, the seed and ORACLE_VERSION (``flowtrack oracle SCENARIO`` fills it too).
+    content hash, the seed, ORACLE_VERSION and :func:`code_digest` (``flowtrack oracle
+    SCENARIO`` fills it too).
     Raises :class:`OracleFailed` when no path passes the replay check.
     """
     path = Path(scenario_path)
