@@ -4,6 +4,8 @@ Speed targets are shown here, never asserted as wall-clock bounds inside tests. 
 
 - ``planner_ms_mean``, ``planner_ms_p99``, ``planner_ms_max``: planner cycle time with
   optimisation on, point-mass, the cluttered scenario (``scenarios/obstacle-field.toml``);
+  ``planner_ms_max_at_s`` the simulated time of the slowest cycle (the same cycle from run to
+  run when the planner's own work sets the maximum, another when the machine does);
 - ``point_mass_rtf``: simulated seconds per wall second of that scenario, point-mass;
 - ``guard_us_per_cycle``: the turn guard's share of the planner cycle there (its seconds
   inside ``TurnGuard.check`` over the planner cycles, µs); ``optimizer_us_per_cycle`` the
@@ -69,6 +71,7 @@ def bench_planner(path: Path = CLUTTERED_SCENARIO) -> dict[str, float]:
         **_breakdown(optimizers[0].stats, len(ms)),
         "planner_ms_p99": float(np.percentile(ms, 99)),
         "planner_ms_max": float(np.max(ms)),
+        "planner_ms_max_at_s": float(result.planner.time_s[int(np.argmax(ms))]),
         "point_mass_rtf": result.metrics.real_time_factor,
         **_kernel_fields(optimizers[0].stats, ""),
     }
