@@ -521,7 +521,7 @@ class RecedingHorizonOptimizer:
         three optimised do not, and the points would take those cycles, already the slowest,
         further past their budget (``flowtrack bench``: a worst cycle of 6.7–8.1 ms with them
         in every cycle; with this rule the slowest cycle, 3 of 10 obstacles optimised, takes
-        4.4–4.6 ms)."""
+        about 4.4 ms, README speed table)."""
         least = (2 + SCREEN_SAMPLES + FIXED_POINTS_PER_OBSTACLE * M
                  + self.n_particles * (MIN_PSO_ITERATIONS + 1) + _compass_directions(3 * M).shape[0])
         return least <= FIXED_POINTS_FIT * budget_rollouts
