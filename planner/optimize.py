@@ -605,23 +605,31 @@ def _fixed_points(x: np.ndarray, lower: np.ndarray, upper: np.ndarray, full: boo
     σ0 ≈ 0.2–0.45, θ ≈ 0 (circle-cutter, ``flowtrack optgap``): places that a Latin hypercube
     of a few dozen points rarely comes near."""
     M = x.size // 3
-    rows = []
+    blocks = []
     for o in range(M):
-        lo_r, hi_r = lower[3 * o], upper[3 * o]
-        lo_s, hi_s = lower[3 * o + 1], upper[3 * o + 1]
-        pairs = [(rho, sigma) for rho in (lo_r, hi_r) for sigma in (lo_s, hi_s)]
-        if full:
-            pairs += [(hi_r, lo_s + f * (hi_s - lo_s)) for f in EDGE_SIGMA_FRACTIONS]
-            pairs += [(lo_r + f * (hi_r - lo_r), hi_s) for f in EDGE_RHO_FRACTIONS]
-        points = [(rho, sigma, theta) for rho, sigma in pairs for theta in (0.0, -math.pi)]
-        if full:
-            points += [(lo_r + f * (hi_r - lo_r), sigma, 0.0) for sigma in VALLEY_SIGMAS
-                       for f in VALLEY_RHO_FRACTIONS]
-        for point in points:
-            r = np.array(x, float)
-            r[3 * o: 3 * o + 3] = point
-            rows.append(r)
-    return np.array(rows).reshape(-1, x.size)
+        pts = _obstacle_points(float(lower[3 * o]), float(upper[3 * o]), float(lower[3 * o + 1]),
+                               float(upper[3 * o + 1]), bool(full))
+        block = np.tile(np.asarray(x, float), (pts.shape[0], 1))
+        block[:, 3 * o: 3 * o + 3] = pts
+        blocks.append(block)
+    return np.concatenate(blocks).reshape(-1, x.size)
+
+
+@functools.cache
+def _obstacle_points(lo_r: float, hi_r: float, lo_s: float, hi_s: float, full: bool) -> np.ndarray:
+    """(32, 3), or (8, 3) without ``full``: one obstacle's fixed (ρ0, σ0, θ) of
+    :func:`_fixed_points` for these bounds (shared: never written)."""
+    pairs = [(rho, sigma) for rho in (lo_r, hi_r) for sigma in (lo_s, hi_s)]
+    if full:
+        pairs += [(hi_r, lo_s + f * (hi_s - lo_s)) for f in EDGE_SIGMA_FRACTIONS]
+        pairs += [(lo_r + f * (hi_r - lo_r), hi_s) for f in EDGE_RHO_FRACTIONS]
+    points = [(rho, sigma, theta) for rho, sigma in pairs for theta in (0.0, -math.pi)]
+    if full:
+        points += [(lo_r + f * (hi_r - lo_r), sigma, 0.0) for sigma in VALLEY_SIGMAS
+                   for f in VALLEY_RHO_FRACTIONS]
+    out = np.array(points, float)
+    out.setflags(write=False)
+    return out
 
 
 @functools.cache
