@@ -165,7 +165,7 @@ def margin_floor(d0, d1, d2, a0, a1, a2):
     return (q - 1.0) / math.sqrt(1.0 / (a0 * a0) + 1.0 / (a1 * a1) + 1.0 / (a2 * a2))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _margin(x, y, z, centers, obs, below=np.inf):
     """min(``below``, min over the active obstacles of :func:`surface_margin`) (+inf if none),
     m; obstacle i centred at ``centers[i]``.

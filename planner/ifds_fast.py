@@ -221,7 +221,7 @@ def modulated_one_at(x, y, z, ux, uy, uz, tx, ty, tz, ob, rho0, sigma0, ct, st):
     return g, vx + wx - kn * nx + kt * tnx, vy + wy - kn * ny + kt * tny, vz + wz - kn * nz + kt * tnz
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def modulate_point(x, y, z, ux, uy, uz, tx, ty, tz, centers, obs, rho0, sigma0, ct, st,
                    per, gam, omega):
     """ū at one point over all obstacles (flowtrack.planner.ifds.modulated_velocity to rounding),

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flowtrack.planner.packed import PackedBuffers, PackedObstacles, rollout_params
+from flowtrack.planner.packed import PackedBuffers, PackedObstacles, kernel_threads, rollout_params
 from flowtrack.planner.pso import latin_hypercube
 from flowtrack.planner.pso_kernel import evaluate_packed
 
@@ -126,7 +126,7 @@ class _Evaluator:
         self.count = 0
         self.best_cost = math.inf
         self.best_x = None
-        self._buf = PackedBuffers(BATCH, p.n_steps + 1, p.obstacles.size)
+        self._buf = PackedBuffers(BATCH, p.n_steps + 1, p.obstacles.size, kernel_threads())
         self._base = np.ascontiguousarray(p.defaults)
 
     def __call__(self, X: np.ndarray) -> np.ndarray:

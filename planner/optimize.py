@@ -255,6 +255,12 @@ class RecedingHorizonOptimizer:
         # full optimisation (None: nothing recorded, nothing spent).
         self.problem_log: list | None = None
 
+    @property
+    def kernel_threads(self) -> int:
+        """Threads each batch of rollouts is split over (flowtrack.planner.packed.kernel_threads;
+        1 on the reference kernel).  The costs, and so every choice, do not depend on it."""
+        return int(getattr(self._kernel, "chunks", 1))
+
     def _run(self, X, opt_idx, base, state, n_steps, tpos, tvel, sub: PackedObstacles):
         """Evaluate candidates X (P', D) with P' ≤ n_particles; returns (costs, avoid) views.
         The chosen kernel keeps particle 0's path and influence (``_kernel.path0``/``infl0``).

@@ -12,10 +12,13 @@ names stay at the Python level: :class:`PackedObstacles`, :class:`PackedBuffers`
 
 from __future__ import annotations
 
-import numpy as np
-from numba import njit
+import threading
 
-from flowtrack.planner.rollout import RolloutBuffers
+import numba
+import numpy as np
+from numba import njit, prange
+
+from flowtrack.planner.rollout import RolloutBuffers, evaluate_batch
 from flowtrack.planner.types import CostWeights, LgvfParams, ObstacleSet, StepLimits
 
 # ObstacleSet fields in the packed arrays: vecs[v] (K, 3) and scal[s] (K,).
@@ -98,39 +101,104 @@ def unpack_obstacles(vecs, ipow, scal, active):
 
 class PackedBuffers:
     """:class:`~flowtrack.planner.rollout.RolloutBuffers` for P particles, N+1 rows, K
-    obstacles as seven arrays: ``kp`` (9, K, P) in the order of BUF_KP, ``cols`` (13, P) in
-    the order of BUF_COLS, ``centers`` (K, 3), ``path`` (P, N+1, 3), ``angles`` (2, P, N+1)
-    (course, climb), ``gamma`` (P, N+1, K), ``infl`` (P, K)."""
+    obstacles, in C chunks of Pc = ⌈P/C⌉ particles (one chunk per kernel thread,
+    :func:`kernel_threads`), as eight arrays: ``kp`` (C, 9, K, Pc) in the order of BUF_KP,
+    ``cols`` (C, 13, Pc) in the order of BUF_COLS, ``centers`` (C, K, 3), ``path``
+    (C, Pc, N+1, 3), ``angles`` (C, 2, Pc, N+1) (course, climb), ``gamma`` (C, Pc, N+1, K),
+    ``infl`` (C, Pc, K), and ``out`` (2, P): the costs J and J_avoid of the whole batch.
+    Particle 0 of a batch is always particle 0 of chunk 0 (``path0``, ``infl0``)."""
 
-    __slots__ = ("kp", "cols", "centers", "path", "angles", "gamma", "infl", "arrays")
+    __slots__ = ("kp", "cols", "centers", "path", "angles", "gamma", "infl", "out", "arrays")
 
-    def __init__(self, P: int, N1: int, K: int):
-        self.kp = np.zeros((len(BUF_KP), K, P))
-        self.cols = np.zeros((len(BUF_COLS), P))
-        self.centers = np.zeros((K, 3))
-        self.path = np.zeros((P, N1, 3))
-        self.angles = np.zeros((len(BUF_ANGLES), P, N1))
-        self.gamma = np.zeros((P, N1, K))
-        self.infl = np.zeros((P, K))
+    def __init__(self, P: int, N1: int, K: int, chunks: int = 1):
+        C = max(1, min(int(chunks), int(P)))
+        Pc = -(-int(P) // C)
+        self.kp = np.zeros((C, len(BUF_KP), K, Pc))
+        self.cols = np.zeros((C, len(BUF_COLS), Pc))
+        self.centers = np.zeros((C, K, 3))
+        self.path = np.zeros((C, Pc, N1, 3))
+        self.angles = np.zeros((C, len(BUF_ANGLES), Pc, N1))
+        self.gamma = np.zeros((C, Pc, N1, K))
+        self.infl = np.zeros((C, Pc, K))
+        self.out = np.zeros((2, int(P)))
         self.arrays = (self.kp, self.cols, self.centers, self.path, self.angles, self.gamma,
-                       self.infl)
+                       self.infl, self.out)
+
+    @property
+    def chunks(self) -> int:
+        return self.kp.shape[0]
 
     @property
     def costs(self) -> np.ndarray:
-        return self.cols[BUF_COLS.index("costs")]
+        return self.out[0]
 
     @property
     def avoid(self) -> np.ndarray:
-        return self.cols[BUF_COLS.index("avoid")]
+        return self.out[1]
+
+    @property
+    def path0(self) -> np.ndarray:
+        """(N+1, 3) the path of particle 0 of the last batch."""
+        return self.path[0, 0]
+
+    @property
+    def infl0(self) -> np.ndarray:
+        """(K,) the influence of particle 0 of the last batch."""
+        return self.infl[0, 0]
+
+
+MAX_KERNEL_THREADS = 4
+"""Most chunks a batch of rollouts is split into (the PSO's 16 particles: 4 per thread)."""
+
+
+def kernel_threads() -> int:
+    """Chunks per batch of rollouts: numba's thread count (NUMBA_NUM_THREADS; the batch engine
+    sets 1 per worker process), at most MAX_KERNEL_THREADS, and 1 off the main thread (a
+    thread pool's tasks, e.g. a Dask worker's, must not share numba's thread pool).  Every
+    particle's rollout is computed alone, so the costs are the same bits on any count."""
+    if threading.current_thread() is not threading.main_thread():
+        return 1
+    return max(1, min(numba.get_num_threads(), MAX_KERNEL_THREADS))
 
 
 @njit(cache=True)
 def unpack_buffers(kp, cols, centers, path, angles, gamma, infl):
-    """The RolloutBuffers of :class:`PackedBuffers` arrays, inside a kernel."""
+    """The RolloutBuffers of one chunk of :class:`PackedBuffers` arrays (``kp[c]``, ...),
+    inside a kernel."""
     return RolloutBuffers(kp[0], kp[1], kp[2], kp[3], cols[0], cols[1], cols[2], cols[3],
                           cols[4], cols[5], cols[6], cols[7], kp[4], kp[5], kp[6], kp[7], kp[8],
                           centers, cols[8], cols[9], cols[10], path, angles[0], angles[1], gamma,
                           infl, cols[11], cols[12])
+
+
+@njit(cache=True, parallel=True)
+def evaluate_chunks(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, lim, lgvf, w,
+                    obs, kp, cols, centers, path, angles, gamma, infl, out):
+    """:func:`~flowtrack.planner.rollout.evaluate_batch` of X (P, 3·M), its rows split evenly
+    over the chunks of the :class:`PackedBuffers` arrays, one thread per chunk; the costs go to
+    ``out`` (2, P).  Each particle's rollout reads only its own row and columns, so the costs
+    are those of one batch, bit for bit, however the rows are split."""
+    P = X.shape[0]
+    used = min(kp.shape[0], P)
+    if used <= 1:
+        b = unpack_buffers(kp[0], cols[0], centers[0], path[0], angles[0], gamma[0], infl[0])
+        evaluate_batch(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, lim, lgvf, w,
+                       obs, b)
+        for k in range(P):
+            out[0, k] = b.costs[k]
+            out[1, k] = b.avoid[k]
+        return
+    h = (P + used - 1) // used
+    for c in prange(used):
+        k0 = c * h
+        k1 = min(P, k0 + h)
+        if k1 > k0:
+            bc = unpack_buffers(kp[c], cols[c], centers[c], path[c], angles[c], gamma[c], infl[c])
+            evaluate_batch(X[k0:k1], opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, lim,
+                           lgvf, w, obs, bc)
+            for k in range(k1 - k0):
+                out[0, k0 + k] = bc.costs[k]
+                out[1, k0 + k] = bc.avoid[k]
 
 
 def rollout_params(lim: StepLimits, lgvf: LgvfParams, weights: CostWeights) -> np.ndarray:

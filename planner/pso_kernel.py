@@ -15,24 +15,24 @@ import numpy as np
 from numba import njit
 
 from flowtrack.planner.packed import (
-    PackedBuffers, PackedObstacles, rollout_params, unpack_buffers, unpack_obstacles, unpack_params,
+    PackedBuffers, PackedObstacles, evaluate_chunks, kernel_threads, rollout_params,
+    unpack_obstacles, unpack_params,
 )
 from flowtrack.planner.pso import (
     EARLY_STOP_PATIENCE, EARLY_STOP_TOL, PSO_C1, PSO_C2, PSO_INERTIA, PSO_VMAX_FRACTION, PsoResult,
 )
-from flowtrack.planner.rollout import evaluate_batch
 
 
 @njit(cache=True)
 def evaluate_packed(X, opt_idx, base, state, n_steps, tpos, tvel, params, ovecs, oipow, oscal,
-                    oactive, kp, cols, centers, path, angles, gamma, infl):
+                    oactive, kp, cols, centers, path, angles, gamma, infl, out):
     """evaluate_batch of X (P, 3·M) with ``state`` = (x, y, z, course, climb), ``params`` a
-    flowtrack.planner.packed.rollout_params array, the obstacles and buffers packed."""
+    flowtrack.planner.packed.rollout_params array, the obstacles and buffers packed (the
+    costs in ``out``, the rows split over the buffers' chunks: flowtrack.planner.packed)."""
     lim, lgvf, w = unpack_params(params)
     obs = unpack_obstacles(ovecs, oipow, oscal, oactive)
-    b = unpack_buffers(kp, cols, centers, path, angles, gamma, infl)
-    evaluate_batch(X, opt_idx, base, state[0:3], state[3], state[4], n_steps, tpos, tvel, lim,
-                   lgvf, w, obs, b)
+    evaluate_chunks(X, opt_idx, base, state[0:3], state[3], state[4], n_steps, tpos, tvel, lim,
+                    lgvf, w, obs, kp, cols, centers, path, angles, gamma, infl, out)
 
 
 def pso_start(lower: np.ndarray, upper: np.ndarray, n_particles: int, n_iterations: int,
@@ -85,7 +85,7 @@ def _argmin(a):
 @njit(cache=True)
 def pso_packed(x, v, rand, lower, upper, periodic, n_iterations, n_seed, stop_when_clear, out_x,
                seed_costs, out_pbest, out_pcost, opt_idx, base, state, n_steps, tpos, tvel, params, ovecs, oipow, oscal,
-               oactive, kp, cols, centers, path, angles, gamma, infl):
+               oactive, kp, cols, centers, path, angles, gamma, infl, out):
     """PSO over the rollout cost (flowtrack.planner.pso.pso_minimize, same order of operations).
 
     ``x``, ``v`` (P, D) and ``rand`` from :func:`pso_start` (``x``, ``v`` are updated in place);
@@ -98,15 +98,14 @@ def pso_packed(x, v, rand, lower, upper, periodic, n_iterations, n_seed, stop_wh
     """
     lim, lgvf, w = unpack_params(params)
     obs = unpack_obstacles(ovecs, oipow, oscal, oactive)
-    b = unpack_buffers(kp, cols, centers, path, angles, gamma, infl)
     p0 = state[0:3]
     P, D = x.shape
-    costs = b.costs
-    avoid = b.avoid
+    costs = out[0]
+    avoid = out[1]
     span = upper - lower
     vmax = PSO_VMAX_FRACTION * span
-    evaluate_batch(x, opt_idx, base, p0, state[3], state[4], n_steps, tpos, tvel, lim, lgvf, w,
-                   obs, b)
+    evaluate_chunks(x, opt_idx, base, p0, state[3], state[4], n_steps, tpos, tvel, lim, lgvf, w,
+                    obs, kp, cols, centers, path, angles, gamma, infl, out)
     for k in range(n_seed):
         seed_costs[k] = costs[k]
     evaluations = P
@@ -136,8 +135,8 @@ def pso_packed(x, v, rand, lower, upper, periodic, n_iterations, n_seed, stop_wh
                     vk = 0.0
                 v[k, d] = vk
                 x[k, d] = min(max(xk, lower[d]), upper[d])
-        evaluate_batch(x, opt_idx, base, p0, state[3], state[4], n_steps, tpos, tvel, lim, lgvf,
-                       w, obs, b)
+        evaluate_chunks(x, opt_idx, base, p0, state[3], state[4], n_steps, tpos, tvel, lim, lgvf,
+                        w, obs, kp, cols, centers, path, angles, gamma, infl, out)
         evaluations += P
         it += 1
         for k in range(P):
@@ -177,12 +176,15 @@ class BatchedKernel:
         self._cache: dict[int, PackedBuffers] = {}
         self._last: PackedBuffers | None = None
         self.params = rollout_params(opt.step_limits, opt.lgvf, opt.weights)
+        # Chunks per batch, fixed for the optimiser's life (the costs do not depend on it).
+        self.chunks = kernel_threads()
 
     def _buffers(self, K: int) -> PackedBuffers:
         b = self._cache.get(K)
         if b is None:
             opt = self.opt
-            b = PackedBuffers(opt.n_particles, int(opt.config.horizon_max_steps) + 1, K)
+            b = PackedBuffers(opt.n_particles, int(opt.config.horizon_max_steps) + 1, K,
+                              self.chunks)
             self._cache[K] = b
         self._last = b
         return b
@@ -213,7 +215,7 @@ class BatchedKernel:
         return PsoResult(out_x, float(cost), int(evaluations), int(it), seed_costs, pbest, pcost)
 
     def path0(self, n_steps: int) -> np.ndarray:
-        return self._last.path[0, : n_steps + 1].copy()
+        return self._last.path0[: n_steps + 1].copy()
 
     def infl0(self) -> np.ndarray:
-        return self._last.infl[0].copy()
+        return self._last.infl0.copy()

@@ -348,7 +348,7 @@ def evaluate_batch(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, l
                     + w.alt * (alt[k] / (lgvf.H_s * lgvf.H_s)) + w.smooth * sm)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _weights_column(gam, active, omega, k):
     """flowtrack.planner.ifds.obstacle_weights for particle k of (K, P) columns."""
     K = gam.shape[0]

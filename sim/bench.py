@@ -13,6 +13,12 @@ Speed targets are shown here, never asserted as wall-clock bounds inside tests. 
   cycles that ran a full optimisation, ``optimizer_kernel_share`` the share of the optimiser's
   time spent inside its kernels, and ``planner_other_us_per_cycle`` the rest of the cycle
   (EKF, LGVF, the flow at the UAV, diagnostics: Python);
+- ``kernel_threads``: the threads the optimiser's batches of rollouts are split over
+  (flowtrack.planner.packed.kernel_threads: numba's thread count, NUMBA_NUM_THREADS, at most
+  4; the costs are the same bits on any count); ``planner_ms_mean_1_thread``,
+  ``planner_ms_p99_1_thread``, ``full_opt_ms_mean_1_thread`` and
+  ``ifds_ns_per_obstacle_eval_1_thread``: the same run again in the same process with
+  numba's threads set to 1;
 - ``ifds_ns_per_obstacle_eval``: seconds inside the optimiser's kernels (the batched rollouts,
   and the PSO, which is one kernel call) over their obstacle evaluations (particles × steps ×
   obstacles), amortised (LGVF, vehicle step, costs, the PSO's particle updates and the calls
@@ -73,10 +79,26 @@ def bench_planner(path: Path = CLUTTERED_SCENARIO) -> dict[str, float]:
         "planner_ms_max": float(np.max(ms)),
         "planner_ms_max_at_s": float(result.planner.time_s[int(np.argmax(ms))]),
         "point_mass_rtf": result.metrics.real_time_factor,
+        "kernel_threads": float(optimizers[0].kernel_threads),
         **_kernel_fields(optimizers[0].stats, ""),
     }
     out["planner_other_us_per_cycle"] = (out["planner_ms_mean"] * 1e3 - out["guard_us_per_cycle"]
                                          - out["optimizer_us_per_cycle"])
+
+    # The same run with the batches on one thread (the costs are the same bits on any count).
+    import numba
+
+    before = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        one = run_scenario(scenario, on_planner=keep)
+    finally:
+        numba.set_num_threads(before)
+    ms1 = one.planner.planner_ms
+    out["planner_ms_mean_1_thread"] = float(np.mean(ms1))
+    out["planner_ms_p99_1_thread"] = float(np.percentile(ms1, 99))
+    out["full_opt_ms_mean_1_thread"] = _breakdown(optimizers[-1].stats, len(ms1))["full_opt_ms_mean"]
+    out["ifds_ns_per_obstacle_eval_1_thread"] = _kernel_fields(optimizers[-1].stats, "")["ifds_ns_per_obstacle_eval"]
 
     def reference(planner):
         # The same scenario with the optimiser on the one-particle-at-a-time reference kernel.
@@ -85,7 +107,7 @@ def bench_planner(path: Path = CLUTTERED_SCENARIO) -> dict[str, float]:
         optimizers.append(planner.avoid.optimizer)
 
     run_scenario(scenario, on_planner=reference)
-    out.update(_kernel_fields(optimizers[1].stats, "_reference"))
+    out.update(_kernel_fields(optimizers[-1].stats, "_reference"))
     out["ifds_speedup_over_reference"] = (out["ifds_ns_per_obstacle_eval_reference"]
                                           / out["ifds_ns_per_obstacle_eval"])
     return out

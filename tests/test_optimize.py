@@ -2,8 +2,10 @@
 PSO, determinism, and the "nothing to optimise" paths."""
 
 import math
+import threading
 from pathlib import Path
 
+import numba
 import numpy as np
 import pytest
 
@@ -11,6 +13,7 @@ from flowtrack.planner.estimation import TargetTracker
 from flowtrack.planner.ifds import gamma, modulated_velocity
 from flowtrack.planner.lgvf import lgvf_kernel
 from flowtrack.planner.optimize import RecedingHorizonOptimizer, encounter_horizon, gamma_safe_of
+from flowtrack.planner.packed import MAX_KERNEL_THREADS
 from flowtrack.planner.pso import pso_minimize
 from flowtrack.planner.rollout import (
     COLLISION_PENALTY,
@@ -284,6 +287,41 @@ def test_same_seed_same_inputs_same_choice():
     np.testing.assert_array_equal(a.coefficients, b.coefficients)
     np.testing.assert_array_equal(a.planned_path_m, b.planned_path_m)
     assert a.horizon_steps == b.horizon_steps
+
+
+@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs numba's thread pool of >= 2")
+def test_the_choice_is_the_same_bits_on_one_thread_or_two():
+    # The batches of rollouts are split over numba's threads (flowtrack.planner.packed): each
+    # particle's rollout is computed alone, so a whole optimisation (screen, swarm, refinement,
+    # hysteresis) must choose the same bits on any thread count.
+    trk, pack, uav, coeffs = _encounter()
+    active = np.array([True, False, True])
+    two = RecedingHorizonOptimizer(CONFIG, LIMITS)
+    before = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        one = RecedingHorizonOptimizer(CONFIG, LIMITS)
+    finally:
+        numba.set_num_threads(before)
+    assert (one.kernel_threads, two.kernel_threads) == (1, min(before, MAX_KERNEL_THREADS))
+    assert two.kernel_threads >= 2
+    for t in (6.0, 6.1, 6.2, 7.5):  # a full optimisation, held cycles, and another full one
+        a = one.choose(t, uav, trk, pack, active, coeffs)
+        b = two.choose(t, uav, trk, pack, active, coeffs)
+        assert a.iterations == b.iterations and a.evaluations == b.evaluations
+        np.testing.assert_array_equal(a.coefficients, b.coefficients)
+        np.testing.assert_array_equal(a.planned_path_m, b.planned_path_m)
+        assert (a.cost, a.default_cost) == (b.cost, b.default_cost)
+    assert one.stats.full == two.stats.full and len(two.stats.full) >= 2
+
+
+def test_an_optimiser_made_off_the_main_thread_keeps_to_one():
+    # A thread pool's task (a Dask worker's, say) must not share numba's thread pool.
+    out = []
+    t = threading.Thread(target=lambda: out.append(RecedingHorizonOptimizer(CONFIG, LIMITS).kernel_threads))
+    t.start()
+    t.join()
+    assert out == [1]
 
 
 def test_choice_is_never_worse_than_the_defaults_and_inactive_keep_them():

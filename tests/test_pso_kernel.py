@@ -25,26 +25,39 @@ def _packed_case(seed):
     return X, opt_idx, base, p0, c0, g0, state, n, tpos, tvel, lim, lg, w, obs
 
 
+def _rows(chunked: np.ndarray, P: int) -> np.ndarray:
+    """Rows 0..P−1 of a (C, Pc, ...) buffer whose batch of P was split evenly over C' ≤ C chunks."""
+    used = min(chunked.shape[0], P)
+    h = -(-P // used)
+    return np.concatenate([chunked[c, : min(P, (c + 1) * h) - c * h] for c in range(used)])
+
+
+@pytest.mark.parametrize("chunks", [1, 2, 3])
 @pytest.mark.parametrize("seed", range(20))
-def test_packed_rollout_equals_the_unpacked_one(seed):
+def test_packed_rollout_equals_the_unpacked_one(seed, chunks):
+    # Split over 1, 2 or 3 threads' chunks, every particle's rollout is the same bits.
     X, opt_idx, base, p0, c0, g0, state, n, tpos, tvel, lim, lg, w, obs = _packed_case(seed)
     P, K = X.shape[0], obs.centers.shape[0]
     b = rollout_buffers(P, 31, K)
     evaluate_batch(X, opt_idx, base, p0, c0, g0, n, tpos, tvel, lim, lg, w, obs, b)
     pk = PackedObstacles.of(obs)
-    pb = PackedBuffers(P + 2, 31, K)
+    pb = PackedBuffers(P + 2, 31, K, chunks)
+    assert pb.chunks == chunks
     evaluate_packed(X, opt_idx, base, state, n, tpos, tvel, rollout_params(lim, lg, w), pk.vecs,
                     pk.ipow, pk.scal, pk.active, *pb.arrays)
     np.testing.assert_array_equal(pb.costs[:P], b.costs)
     np.testing.assert_array_equal(pb.avoid[:P], b.avoid)
-    np.testing.assert_array_equal(pb.path[:P], b.path)
-    np.testing.assert_array_equal(pb.infl[:P], b.infl)
-    np.testing.assert_array_equal(pb.gamma[:P], b.gamma)
+    np.testing.assert_array_equal(_rows(pb.path, P), b.path)
+    np.testing.assert_array_equal(_rows(pb.infl, P), b.infl)
+    np.testing.assert_array_equal(_rows(pb.gamma, P), b.gamma)
+    np.testing.assert_array_equal(pb.path0, b.path[0])
+    np.testing.assert_array_equal(pb.infl0, b.infl[0])
 
 
+@pytest.mark.parametrize("chunks", [1, 2])
 @pytest.mark.parametrize("seed", range(12))
 @pytest.mark.parametrize("iterations", [2, 12])
-def test_one_call_pso_equals_pso_minimize(seed, iterations):
+def test_one_call_pso_equals_pso_minimize(seed, iterations, chunks):
     X, opt_idx, base, p0, c0, g0, state, n, tpos, tvel, lim, lg, w, obs = _packed_case(seed)
     K, M = obs.centers.shape[0], opt_idx.shape[0]
     if M == 0:
@@ -68,7 +81,7 @@ def test_one_call_pso_equals_pso_minimize(seed, iterations):
                        np.random.default_rng([seed, 7]), seeds=seeds,
                        can_stop=lambda k: last_avoid["v"] == 0.0)
     pk = PackedObstacles.of(obs)
-    pb = PackedBuffers(P, 31, K)
+    pb = PackedBuffers(P, 31, K, chunks)
     x, v, rand = pso_start(lower, upper, P, iterations, np.random.default_rng([seed, 7]), seeds)
     out_x, seed_costs = np.empty(3 * M), np.empty(2)
     pbest, pcost = np.empty((P, 3 * M)), np.empty(P)
