@@ -66,7 +66,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from flowtrack.planner.ifds_fast import modulate_point, obstacle_set
+from flowtrack.planner.ifds_fast import modulate_point_arrays, obstacle_set
 from flowtrack.planner.packed import PackedObstacles, unpack_obstacles
 from flowtrack.planner.lgvf import lgvf_kernel
 from flowtrack.planner.rollout import vehicle_step
@@ -165,7 +165,7 @@ def margin_floor(d0, d1, d2, a0, a1, a2):
     return (q - 1.0) / math.sqrt(1.0 / (a0 * a0) + 1.0 / (a1 * a1) + 1.0 / (a2 * a2))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _margin(x, y, z, centers, obs, below=np.inf):
     """min(``below``, min over the active obstacles of :func:`surface_margin`) (+inf if none),
     m; obstacle i centred at ``centers[i]``.
@@ -176,16 +176,21 @@ def _margin(x, y, z, centers, obs, below=np.inf):
     1/√(Σ a_k⁻²); for q > 1 the margin (μ − 1) n̂·S ≥ (q − 1) r_× (module docstring).  This
     changes no result (the minimum of the rest is the same minimum) and saves the Newton solve
     for every obstacle that is clearly farther than the nearest one."""
+    return _margin_of(x, y, z, centers, obs.active, obs.axes, obs.powers, obs.cos_yaw,
+                      obs.sin_yaw, below)
+
+
+@njit(cache=True)
+def _margin_of(x, y, z, centers, active, axes, pw, cos_yaw, sin_yaw, below):
+    """:func:`_margin` on the obstacle arrays themselves (the rollout's loop)."""
     m = below
-    axes = obs.axes
-    pw = obs.powers
     for i in range(centers.shape[0]):
-        if not obs.active[i]:
+        if not active[i]:
             continue
         dx = x - centers[i, 0]
         dy = y - centers[i, 1]
-        cyw = obs.cos_yaw[i]
-        syw = obs.sin_yaw[i]
+        cyw = cos_yaw[i]
+        syw = sin_yaw[i]
         d0 = cyw * dx + syw * dy
         d1 = -syw * dx + cyw * dy
         d2 = z - centers[i, 2]
@@ -252,10 +257,28 @@ def rollout_margin(p0, course0, climb0, turn_sign, turn_steps, n_steps, fluid, t
     dt = lim.dt
     step = V0 * dt
     worst = np.inf
+    # Every array read once here: a named tuple handed to a call inside the loop costs a
+    # reference count per array per step (docs/method.md §6.6, "Kernel calls").
+    c0 = obs.centers
+    vel = obs.vel
+    active = obs.active
+    axes = obs.axes
+    ipow = obs.ipow
+    powers = obs.powers
+    cos_yaw = obs.cos_yaw
+    sin_yaw = obs.sin_yaw
+    R = obs.R
     centers = s.centers
+    rho0 = s.rho0
+    sigma0 = s.sigma0
+    ct = s.ct
+    st = s.st
+    per = s.per
+    gam = s.gam
+    omega = s.omega
     for i in range(K):
         for k in range(3):
-            centers[i, k] = obs.centers[i, k]
+            centers[i, k] = c0[i, k]
     for j in range(n_steps):
         # centers holds the obstacles at t_j = j·dt here, and at t_(j+1) after the step.
         if fluid == FLUID_SINK:
@@ -274,16 +297,17 @@ def rollout_margin(p0, course0, climb0, turn_sign, turn_steps, n_steps, fluid, t
                                      tvel[j, 0], tvel[j, 1], tvel[j, 2], lgvf.r_d, lgvf.h_star,
                                      lgvf.H_s, lgvf.tan_gc, V0, lgvf.orbit_sign, lgvf.mode)
             r = j
-        bx, by, bz = modulate_point(x, y, z, ux, uy, uz, tpos[r, 0], tpos[r, 1], tpos[r, 2],
-                                    centers, obs, s.rho0, s.sigma0, s.ct, s.st, s.per, s.gam,
-                                    s.omega)
+        bx, by, bz = modulate_point_arrays(x, y, z, ux, uy, uz, tpos[r, 0], tpos[r, 1],
+                                           tpos[r, 2], centers, active, cos_yaw, sin_yaw, axes,
+                                           ipow, powers, R, vel, rho0, sigma0, ct, st, per, gam,
+                                           omega)
         x, y, z, psi, gmm = vehicle_step(x, y, z, psi, gmm, bx, by, bz,
                                          turn_sign if j < turn_steps else 0.0, lim)
         t1 = (j + 1) * dt
         for i in range(K):
             for k in range(3):
-                centers[i, k] = obs.centers[i, k] + obs.vel[i, k] * t1
-        worst = _margin(x, y, z, centers, obs, worst)
+                centers[i, k] = c0[i, k] + vel[i, k] * t1
+        worst = _margin_of(x, y, z, centers, active, axes, powers, cos_yaw, sin_yaw, worst)
     return worst
 
 

@@ -221,18 +221,32 @@ def modulated_one_at(x, y, z, ux, uy, uz, tx, ty, tz, ob, rho0, sigma0, ct, st):
     return g, vx + wx - kn * nx + kt * tnx, vy + wy - kn * ny + kt * tny, vz + wz - kn * nz + kt * tnz
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def modulate_point(x, y, z, ux, uy, uz, tx, ty, tz, centers, obs, rho0, sigma0, ct, st,
                    per, gam, omega):
     """ū at one point over all obstacles (flowtrack.planner.ifds.modulated_velocity to rounding),
     obstacles centred at ``centers`` (K, 3); coefficients per obstacle (K,) each.  Scratch
     ``per`` (K, 3), ``gam`` and ``omega`` (K,).  Returns (ūx, ūy, ūz)."""
+    return modulate_point_arrays(x, y, z, ux, uy, uz, tx, ty, tz, centers, obs.active,
+                                 obs.cos_yaw, obs.sin_yaw, obs.axes, obs.ipow, obs.powers, obs.R,
+                                 obs.vel, rho0, sigma0, ct, st, per, gam, omega)
+
+
+@njit(cache=True)
+def modulate_point_arrays(x, y, z, ux, uy, uz, tx, ty, tz, centers, active, cos_yaw, sin_yaw,
+                          axes, ipow, powers, R, vel, rho0, sigma0, ct, st, per, gam, omega):
+    """:func:`modulate_point` on the ObstacleSet's arrays themselves (a loop that calls it
+    every step reads them once: a named tuple handed to a call costs a reference count per
+    array per call)."""
     K = centers.shape[0]
     n_active = 0
     for i in range(K):
-        if obs.active[i]:
+        if active[i]:
             n_active += 1
-            ob = obstacle_at(obs, i, centers[i, 0], centers[i, 1], centers[i, 2])
+            ob = ObstacleAt(centers[i, 0], centers[i, 1], centers[i, 2], cos_yaw[i], sin_yaw[i],
+                            axes[i, 0], axes[i, 1], axes[i, 2], ipow[i, 0], ipow[i, 1],
+                            ipow[i, 2], powers[i, 0], powers[i, 1], powers[i, 2], R[i],
+                            vel[i, 0], vel[i, 1], vel[i, 2])
             g, ox, oy, oz = modulated_one_at(x, y, z, ux, uy, uz, tx, ty, tz, ob, rho0[i],
                                              sigma0[i], ct[i], st[i])
             gam[i] = g
@@ -243,7 +257,7 @@ def modulate_point(x, y, z, ux, uy, uz, tx, ty, tz, centers, obs, rho0, sigma0, 
             gam[i] = np.inf
     if n_active == 0:
         return ux, uy, uz
-    obstacle_weights(gam, obs.active, omega)
+    obstacle_weights(gam, active, omega)
     bx = 0.0
     by = 0.0
     bz = 0.0

@@ -18,7 +18,7 @@ import numba
 import numpy as np
 from numba import njit, prange
 
-from flowtrack.planner.rollout import RolloutBuffers, evaluate_batch
+from flowtrack.planner.rollout import N_WORK, RolloutBuffers, evaluate_batch
 from flowtrack.planner.types import CostWeights, LgvfParams, ObstacleSet, StepLimits
 
 # ObstacleSet fields in the packed arrays: vecs[v] (K, 3) and scal[s] (K,).
@@ -105,10 +105,12 @@ class PackedBuffers:
     :func:`kernel_threads`), as eight arrays: ``kp`` (C, 9, K, Pc) in the order of BUF_KP,
     ``cols`` (C, 13, Pc) in the order of BUF_COLS, ``centers`` (C, K, 3), ``path``
     (C, Pc, N+1, 3), ``angles`` (C, 2, Pc, N+1) (course, climb), ``gamma`` (C, Pc, N+1, K),
-    ``infl`` (C, Pc, K), and ``out`` (2, P): the costs J and J_avoid of the whole batch.
+    ``infl`` (C, Pc, K), ``work`` (C, N_WORK, Pc) (the staged evaluation's columns), and
+    ``out`` (2, P): the costs J and J_avoid of the whole batch.
     Particle 0 of a batch is always particle 0 of chunk 0 (``path0``, ``infl0``)."""
 
-    __slots__ = ("kp", "cols", "centers", "path", "angles", "gamma", "infl", "out", "arrays")
+    __slots__ = ("kp", "cols", "centers", "path", "angles", "gamma", "infl", "work", "out",
+                 "arrays")
 
     def __init__(self, P: int, N1: int, K: int, chunks: int = 1):
         C = max(1, min(int(chunks), int(P)))
@@ -120,9 +122,10 @@ class PackedBuffers:
         self.angles = np.zeros((C, len(BUF_ANGLES), Pc, N1))
         self.gamma = np.zeros((C, Pc, N1, K))
         self.infl = np.zeros((C, Pc, K))
+        self.work = np.zeros((C, N_WORK, Pc))
         self.out = np.zeros((2, int(P)))
         self.arrays = (self.kp, self.cols, self.centers, self.path, self.angles, self.gamma,
-                       self.infl, self.out)
+                       self.infl, self.work, self.out)
 
     @property
     def chunks(self) -> int:
@@ -150,6 +153,12 @@ class PackedBuffers:
 MAX_KERNEL_THREADS = 4
 """Most chunks a batch of rollouts is split into (the PSO's 16 particles: 4 per thread)."""
 
+MIN_CHUNK_PARTICLES = 2
+"""Fewest particles per chunk: a batch of P goes to min(chunks, P // 2) threads.  Waking a
+second thread costs more than one rollout saves (the held re-score, P = 2: 32.7 µs split,
+28.1 µs on one thread; P = 4: 53 against 84 µs; P = 16: 145 against 241 µs; obstacle-field,
+2-core machine)."""
+
 
 def kernel_threads() -> int:
     """Chunks per batch of rollouts: numba's thread count (NUMBA_NUM_THREADS; the batch engine
@@ -162,26 +171,28 @@ def kernel_threads() -> int:
 
 
 @njit(cache=True)
-def unpack_buffers(kp, cols, centers, path, angles, gamma, infl):
+def unpack_buffers(kp, cols, centers, path, angles, gamma, infl, work):
     """The RolloutBuffers of one chunk of :class:`PackedBuffers` arrays (``kp[c]``, ...),
     inside a kernel."""
     return RolloutBuffers(kp[0], kp[1], kp[2], kp[3], cols[0], cols[1], cols[2], cols[3],
                           cols[4], cols[5], cols[6], cols[7], kp[4], kp[5], kp[6], kp[7], kp[8],
                           centers, cols[8], cols[9], cols[10], path, angles[0], angles[1], gamma,
-                          infl, cols[11], cols[12])
+                          infl, cols[11], cols[12], work)
 
 
 @njit(cache=True, parallel=True)
 def evaluate_chunks(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, lim, lgvf, w,
-                    obs, kp, cols, centers, path, angles, gamma, infl, out):
+                    obs, kp, cols, centers, path, angles, gamma, infl, work, out):
     """:func:`~flowtrack.planner.rollout.evaluate_batch` of X (P, 3·M), its rows split evenly
-    over the chunks of the :class:`PackedBuffers` arrays, one thread per chunk; the costs go to
+    over min(C, P // MIN_CHUNK_PARTICLES) chunks of the :class:`PackedBuffers` arrays (all in
+    chunk 0 when that is 1), one thread per chunk; the costs go to
     ``out`` (2, P).  Each particle's rollout reads only its own row and columns, so the costs
     are those of one batch, bit for bit, however the rows are split."""
     P = X.shape[0]
-    used = min(kp.shape[0], P)
+    used = min(kp.shape[0], P // MIN_CHUNK_PARTICLES)
     if used <= 1:
-        b = unpack_buffers(kp[0], cols[0], centers[0], path[0], angles[0], gamma[0], infl[0])
+        b = unpack_buffers(kp[0], cols[0], centers[0], path[0], angles[0], gamma[0], infl[0],
+                           work[0])
         evaluate_batch(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, lim, lgvf, w,
                        obs, b)
         for k in range(P):
@@ -193,7 +204,8 @@ def evaluate_chunks(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, 
         k0 = c * h
         k1 = min(P, k0 + h)
         if k1 > k0:
-            bc = unpack_buffers(kp[c], cols[c], centers[c], path[c], angles[c], gamma[c], infl[c])
+            bc = unpack_buffers(kp[c], cols[c], centers[c], path[c], angles[c], gamma[c], infl[c],
+                                work[c])
             evaluate_batch(X[k0:k1], opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, lim,
                            lgvf, w, obs, bc)
             for k in range(k1 - k0):

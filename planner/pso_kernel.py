@@ -25,14 +25,14 @@ from flowtrack.planner.pso import (
 
 @njit(cache=True)
 def evaluate_packed(X, opt_idx, base, state, n_steps, tpos, tvel, params, ovecs, oipow, oscal,
-                    oactive, kp, cols, centers, path, angles, gamma, infl, out):
+                    oactive, kp, cols, centers, path, angles, gamma, infl, work, out):
     """evaluate_batch of X (P, 3·M) with ``state`` = (x, y, z, course, climb), ``params`` a
     flowtrack.planner.packed.rollout_params array, the obstacles and buffers packed (the
     costs in ``out``, the rows split over the buffers' chunks: flowtrack.planner.packed)."""
     lim, lgvf, w = unpack_params(params)
     obs = unpack_obstacles(ovecs, oipow, oscal, oactive)
     evaluate_chunks(X, opt_idx, base, state[0:3], state[3], state[4], n_steps, tpos, tvel, lim,
-                    lgvf, w, obs, kp, cols, centers, path, angles, gamma, infl, out)
+                    lgvf, w, obs, kp, cols, centers, path, angles, gamma, infl, work, out)
 
 
 def pso_start(lower: np.ndarray, upper: np.ndarray, n_particles: int, n_iterations: int,
@@ -85,7 +85,7 @@ def _argmin(a):
 @njit(cache=True)
 def pso_packed(x, v, rand, lower, upper, periodic, n_iterations, n_seed, stop_when_clear, out_x,
                seed_costs, out_pbest, out_pcost, opt_idx, base, state, n_steps, tpos, tvel, params, ovecs, oipow, oscal,
-               oactive, kp, cols, centers, path, angles, gamma, infl, out):
+               oactive, kp, cols, centers, path, angles, gamma, infl, work, out):
     """PSO over the rollout cost (flowtrack.planner.pso.pso_minimize, same order of operations).
 
     ``x``, ``v`` (P, D) and ``rand`` from :func:`pso_start` (``x``, ``v`` are updated in place);
@@ -105,7 +105,7 @@ def pso_packed(x, v, rand, lower, upper, periodic, n_iterations, n_seed, stop_wh
     span = upper - lower
     vmax = PSO_VMAX_FRACTION * span
     evaluate_chunks(x, opt_idx, base, p0, state[3], state[4], n_steps, tpos, tvel, lim, lgvf, w,
-                    obs, kp, cols, centers, path, angles, gamma, infl, out)
+                    obs, kp, cols, centers, path, angles, gamma, infl, work, out)
     for k in range(n_seed):
         seed_costs[k] = costs[k]
     evaluations = P
@@ -136,7 +136,7 @@ def pso_packed(x, v, rand, lower, upper, periodic, n_iterations, n_seed, stop_wh
                 v[k, d] = vk
                 x[k, d] = min(max(xk, lower[d]), upper[d])
         evaluate_chunks(x, opt_idx, base, p0, state[3], state[4], n_steps, tpos, tvel, lim, lgvf,
-                        w, obs, kp, cols, centers, path, angles, gamma, infl, out)
+                        w, obs, kp, cols, centers, path, angles, gamma, infl, work, out)
         evaluations += P
         it += 1
         for k in range(P):

@@ -14,7 +14,10 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from flowtrack.planner.ifds_fast import gamma_normal_lazy, modulated_one_at, obstacle_at
+from flowtrack.planner.ifds import ACTIVATION_WIDTH, AXIS_EPS, RHO_MIN, SCHEDULE_EXP_MIN, _gain
+from flowtrack.planner.ifds_fast import (
+    GAMMA_CLIP, MAX_INT_POWER, gamma_normal_lazy, modulated_one_at, obstacle_at,
+)
 from flowtrack.planner.lgvf import lgvf_kernel
 
 COLLISION_PENALTY = 1e3
@@ -153,7 +156,8 @@ def vehicle_step(x, y, z, psi, gmm, bx, by, bz, turn, lim):
 # Batched rollout: all particles side by side (docs/method.md §6.4)
 # --------------------------------------------------------------------------------------
 class RolloutBuffers(NamedTuple):
-    """Scratch and outputs of :func:`evaluate_batch` for P particles, N+1 rows, K obstacles.
+    """Scratch and outputs of :func:`evaluate_batch` for P particles, N+1 rows, K obstacles
+    (``work`` (N_WORK, P): the staged evaluation's columns, rows W_*).
 
     Per-particle state lives in columns (P,) and per-obstacle terms in (K, P) arrays, so every
     inner loop runs over particles on contiguous memory.  Outputs: ``path`` (P, N+1, 3) m,
@@ -189,6 +193,27 @@ class RolloutBuffers(NamedTuple):
     infl: np.ndarray
     costs: np.ndarray
     avoid: np.ndarray
+    work: np.ndarray
+
+
+# Rows of RolloutBuffers.work (N_WORK, P): the staged obstacle evaluation's columns.
+(W_NX, W_NY, W_NZ, W_WX, W_WY, W_WZ, W_WN, W_CAT, W_EXPO, W_TX, W_TY, W_TZ, W_F, W_GT, W_W,
+ W_TOT, W_NZERO, W_BX, W_BY, W_BZ, W_BEND) = range(21)
+N_WORK = 21
+
+IPOW_BITS = MAX_INT_POWER.bit_length()
+"""Bits of the largest integer power taken as a product (the unrolled _ipow)."""
+
+STAGED_MIN_PARTICLES = 6
+"""Fewest particles evaluate_batch runs in stages (single thread, obstacle-field, the planner's
+own batches: 16 particles 170 µs staged against 241 µs one by one, 8: 95 against 111 µs, 4: 104
+against 84 µs, 1: 80 against 30 µs)."""
+
+# Categories of one particle against one obstacle in a step (row W_CAT).
+CAT_LEAVING = 0.0  # the flow leaves the surrogate (s = 0), or meets it head-on at wn = 0: ū_i = u
+CAT_INWARD = 2.0   # s = 1 on the product path: the gains (one log, three exp)
+CAT_SCALAR = 3.0   # the rest (activation band, logarithmic path, the vertical axis):
+                   # flowtrack.planner.ifds_fast.modulated_one_at itself
 
 
 def rollout_buffers(P: int, N1: int, K: int) -> RolloutBuffers:
@@ -198,13 +223,22 @@ def rollout_buffers(P: int, N1: int, K: int) -> RolloutBuffers:
     per = [np.zeros((K, P)) for _ in range(5)]
     return RolloutBuffers(*kp, *cols, *per, np.zeros((K, 3)), np.zeros(P), np.zeros(P),
                           np.zeros(P), np.zeros((P, N1, 3)), np.zeros((P, N1)), np.zeros((P, N1)),
-                          np.zeros((P, N1, K)), np.zeros((P, K)), np.zeros(P), np.zeros(P))
+                          np.zeros((P, N1, K)), np.zeros((P, K)), np.zeros(P), np.zeros(P),
+                          np.zeros((N_WORK, P)))
 
 
 @njit(cache=True)
 def evaluate_batch(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, lim, lgvf, w,
                    obs, b):
     """Rollout + cost (docs/method.md §6.4, §6.5) of each row of X, all particles side by side.
+
+    Each obstacle's evaluation of a step runs in stages over the particles
+    (:func:`_modulated_columns`, :func:`_weights_columns`, :func:`_blend_columns`): loops
+    without calls, which the compiler vectorises, and scalar loops only for the logarithms and
+    exponentials and the rare cases.  Every particle gets the same operations in the same order
+    as in :func:`evaluate_batch_scalar`, so the same bits.  A batch of fewer than
+    STAGED_MIN_PARTICLES takes evaluate_batch_scalar: the stages' fixed cost per loop (the
+    vector loops' alias checks and remainders) outweighs what they save on so few.
 
     Parameters
     ----------
@@ -214,10 +248,41 @@ def evaluate_batch(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, l
     lim : StepLimits; lgvf : LgvfParams; w : CostWeights; obs : ObstacleSet (centres move as
         c + v t); b : RolloutBuffers with at least P columns (outputs in its first P).
     """
+    if X.shape[0] < STAGED_MIN_PARTICLES:
+        evaluate_batch_scalar(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, lim,
+                              lgvf, w, obs, b)
+    else:
+        evaluate_batch_staged(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, lim,
+                              lgvf, w, obs, b)
+
+
+@njit(cache=True)
+def evaluate_batch_staged(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, lim,
+                          lgvf, w, obs, b):
+    """:func:`evaluate_batch` in stages over the particles, whatever their number."""
+    _evaluate(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, lim, lgvf, w, obs, b,
+              True)
+
+
+@njit(cache=True)
+def evaluate_batch_scalar(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, lim,
+                          lgvf, w, obs, b):
+    """:func:`evaluate_batch` one particle after another through each obstacle
+    (modulated_one_at, _weights_column), as the kernel was before its stages: their reference
+    (both give the same bits, tested)."""
+    _evaluate(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, lim, lgvf, w, obs, b,
+              False)
+
+
+@njit(cache=True)
+def _evaluate(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, lim, lgvf, w, obs, b,
+              staged):
+    """The rollouts of :func:`evaluate_batch`; ``staged`` chooses how each step's obstacles are
+    evaluated (the same operations per particle either way)."""
     P = X.shape[0]
     K = obs.centers.shape[0]
     (rho0, sigma0, ct, st, x, y, z, psi, gmm, ux, uy, uz, perx, pery, perz, gam, omega, centers,
-     track, alt, smooth, path, course, climb, gamma, infl, costs, avoid) = b
+     track, alt, smooth, path, course, climb, gamma, infl, costs, avoid, wk) = b
     active = obs.active
     for i in range(K):
         for k in range(P):
@@ -283,10 +348,16 @@ def evaluate_batch(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, l
         if j == n_steps:
             # Last point: only Γ is needed for the cost.
             for i in range(K):
+                if not active[i]:
+                    for k in range(P):
+                        gam[i, k] = np.inf
+                    continue
                 ob = obstacle_at(obs, i, centers[i, 0], centers[i, 1], centers[i, 2])
-                for k in range(P):
-                    gam[i, k] = (gamma_normal_lazy(x[k], y[k], z[k], ob)[1]
-                                   if active[i] else np.inf)
+                if staged:
+                    _gamma_columns(P, x, y, z, ob, gam, i, wk)
+                else:
+                    for k in range(P):
+                        gam[i, k] = gamma_normal_lazy(x[k], y[k], z[k], ob)[1]
         else:
             for k in range(P):
                 u0, u1, u2 = lgvf_kernel(x[k], y[k], z[k], tx, ty, tz, tvel[j, 0],
@@ -301,6 +372,10 @@ def evaluate_batch(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, l
                         gam[i, k] = np.inf
                     continue
                 ob = obstacle_at(obs, i, centers[i, 0], centers[i, 1], centers[i, 2])
+                if staged:
+                    _modulated_columns(P, i, x, y, z, ux, uy, uz, tx, ty, tz, ob, rho0, sigma0,
+                                       ct, st, gam, perx, pery, perz, wk)
+                    continue
                 for k in range(P):
                     g, ox, oy, oz = modulated_one_at(
                         x[k], y[k], z[k], ux[k], uy[k], uz[k], tx, ty, tz, ob,
@@ -322,6 +397,14 @@ def evaluate_batch(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, l
                         avoid[k] += xs * xs
         if j == n_steps:
             break
+        if staged:
+            _weights_columns(P, gam, active, omega, wk)
+            _blend_columns(P, omega, perx, pery, perz, ux, uy, uz, V0, infl, wk)
+            for k in range(P):
+                x[k], y[k], z[k], psi[k], gmm[k] = vehicle_step(
+                    x[k], y[k], z[k], psi[k], gmm[k], wk[W_BX, k], wk[W_BY, k], wk[W_BZ, k],
+                    0.0, lim)
+            continue
         for k in range(P):
             _weights_column(gam, active, omega, k)
             bx = 0.0
@@ -346,6 +429,275 @@ def evaluate_batch(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, l
         sm = smooth[k] / n_steps if n_steps > 0 else 0.0
         costs[k] = (w.track * tr + w.avoid * avoid[k]
                     + w.alt * (alt[k] / (lgvf.H_s * lgvf.H_s)) + w.smooth * sm)
+
+
+
+# --------------------------------------------------------------------------------------
+# Staged obstacle evaluation over the particles (the same operations per particle as
+# flowtrack.planner.ifds_fast.modulated_one_at and _weights_column, so the same bits).
+# error_model="numpy": no divide-by-zero branch per division, so the loops vectorise; every
+# division by zero they might meet lies in a lane whose result is not selected.
+# --------------------------------------------------------------------------------------
+@njit(cache=True, error_model="numpy")
+def _ipow_unrolled(x, n):
+    """_ipow(x, n) for 1 ≤ n ≤ MAX_INT_POWER (= 64), branch-free: the same products in the same
+    order, and a product by 1.0 (exact) for each bit of n that is 0, so the same bits."""
+    b = x
+    r = 1.0 * (b if n & 1 else 1.0)
+    b = b * b
+    r = r * (b if n & 2 else 1.0)
+    b = b * b
+    r = r * (b if n & 4 else 1.0)
+    b = b * b
+    r = r * (b if n & 8 else 1.0)
+    b = b * b
+    r = r * (b if n & 16 else 1.0)
+    b = b * b
+    r = r * (b if n & 32 else 1.0)
+    b = b * b
+    return r * (b if n & 64 else 1.0)
+
+
+@njit(cache=True, error_model="numpy")
+def _gamma_normal_columns(P, x, y, z, ob, gam, i, wk):
+    """Γ and n̂ of the surrogate ``ob`` at particle k < P by gamma_normal_lazy's product path,
+    into gam[i, k] (NaN where that path does not hold) and rows W_NX..W_NZ; returns how many
+    particles it did not hold for.  The loop is written out (a call inside it keeps the
+    compiler from vectorising it)."""
+    cx = ob.cx
+    cy = ob.cy
+    cz = ob.cz
+    cyw = ob.cos_yaw
+    syw = ob.sin_yaw
+    a0 = ob.a0
+    a1 = ob.a1
+    a2 = ob.a2
+    n0 = ob.n0
+    n1 = ob.n1
+    n2 = ob.n2
+    f0 = float(n0)
+    f1 = float(n1)
+    f2 = float(n2)
+    product = n0 > 0 and n1 > 0 and n2 > 0
+    n_other = 0
+    for k in range(P):
+        dx = x[k] - cx
+        dy = y[k] - cy
+        dz = z[k] - cz
+        d0 = cyw * dx + syw * dy
+        d1 = -syw * dx + cyw * dy
+        d2 = dz
+        ad0 = abs(d0)
+        ad1 = abs(d1)
+        ad2 = abs(d2)
+        t0 = _ipow_unrolled(ad0 / a0, n0)
+        t1 = _ipow_unrolled(ad1 / a1, n1)
+        t2 = _ipow_unrolled(ad2 / a2, n2)
+        g = t0 + t1 + t2
+        g0 = math.copysign(f0 * t0 / ad0, d0) if ad0 > 0.0 else 0.0
+        g1 = math.copysign(f1 * t1 / ad1, d1) if ad1 > 0.0 else 0.0
+        g2 = math.copysign(f2 * t2 / ad2, d2) if ad2 > 0.0 else 0.0
+        norm = math.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
+        ok = product & (g > 0.0) & (g <= GAMMA_CLIP) & (norm > 0.0) & (norm < math.inf)
+        nb0 = g0 / norm
+        nb1 = g1 / norm
+        nb2 = g2 / norm
+        gam[i, k] = g if ok else math.nan
+        wk[W_NX, k] = cyw * nb0 - syw * nb1
+        wk[W_NY, k] = syw * nb0 + cyw * nb1
+        wk[W_NZ, k] = nb2
+        n_other += 0 if ok else 1
+    return n_other
+
+
+@njit(cache=True, error_model="numpy")
+def _gamma_columns(P, x, y, z, ob, gam, i, wk):
+    """gam[i, k] ← Γ of the surrogate ``ob`` at particle k < P (gamma_normal_lazy's Γ: the
+    product path in one vector loop, the rest one by one)."""
+    if _gamma_normal_columns(P, x, y, z, ob, gam, i, wk) > 0:
+        for k in range(P):
+            if gam[i, k] != gam[i, k]:
+                gam[i, k] = gamma_normal_lazy(x[k], y[k], z[k], ob)[1]
+
+
+@njit(cache=True, error_model="numpy")
+def _modulated_columns(P, i, x, y, z, ux, uy, uz, tx, ty, tz, ob, rho0, sigma0, ct, st, gam,
+                       perx, pery, perz, wk):
+    """Γ_i and ū_i of obstacle i (``ob``) at the particles k < P into gam[i], perx[i].. (K, P):
+    flowtrack.planner.ifds_fast.modulated_one_at for each particle, the same operations in the
+    same order.  Vector loops (each writing few rows: more would cost the compiler's overlap
+    checks its vectorising) do all but the logarithm and exponentials; a scalar loop those
+    (inward flow only); and the rare particles (activation band, logarithmic path, the
+    vertical axis) take modulated_one_at itself."""
+    vx = ob.vx
+    vy = ob.vy
+    vz = ob.vz
+    cx = ob.cx
+    cy = ob.cy
+    cz = ob.cz
+    R_i = ob.R
+    # 1. Γ and n̂ by gamma_normal_lazy's product path (NaN in gam where it does not hold).
+    _gamma_normal_columns(P, x, y, z, ob, gam, i, wk)
+    # 2. The category of each particle, and the schedule's exponent for the inward ones.
+    n_inward = 0
+    n_scalar = 0
+    for k in range(P):
+        nx = wk[W_NX, k]
+        ny = wk[W_NY, k]
+        nz = wk[W_NZ, k]
+        wx = ux[k] - vx
+        wy = uy[k] - vy
+        wz = uz[k] - vz
+        wn = nx * wx + ny * wy + nz * wz
+        wnorm = math.sqrt(wx * wx + wy * wy + wz * wz)
+        c = wn / wnorm if wnorm > 0.0 else 0.0
+        xa = c / ACTIVATION_WIDTH
+        nxy = math.sqrt(nx * nx + ny * ny)
+        ok = gam[i, k] == gam[i, k]
+        inward = ok & (xa <= 0.0) & (wn != 0.0) & (nxy >= AXIS_EPS)
+        leaving = ok & ((xa >= 1.0) | ((xa <= 0.0) & (wn == 0.0)))
+        cat = CAT_INWARD if inward else (CAT_LEAVING if leaving else CAT_SCALAR)
+        n_inward += 1 if inward else 0
+        n_scalar += 1 if cat == CAT_SCALAR else 0
+        d_i = math.sqrt((x[k] - cx) ** 2 + (y[k] - cy) ** 2 + (z[k] - cz) ** 2)
+        d = math.sqrt((x[k] - tx) ** 2 + (y[k] - ty) ** 2 + (z[k] - tz) ** 2)
+        prod = d_i * d
+        wk[W_EXPO, k] = (max(1.0 - (R_i * R_i) / prod, SCHEDULE_EXP_MIN) if prod > 0.0
+                         else SCHEDULE_EXP_MIN)
+        wk[W_CAT, k] = cat
+        wk[W_WN, k] = wn
+    # 3. The gains of the inward particles (one log, three exp: scalar).
+    if n_inward > 0:
+        for k in range(P):
+            if wk[W_CAT, k] == CAT_INWARD:
+                lg = math.log(gam[i, k])
+                sched = math.exp(wk[W_EXPO, k])
+                rho = max(rho0[i, k] * sched, RHO_MIN)
+                sigma = max(sigma0[i, k] * sched, RHO_MIN)
+                f = _gain(lg, rho)
+                if wk[W_WN, k] > 0.0:
+                    f = min(f, 1.0)
+                wk[W_F, k] = f
+                wk[W_GT, k] = _gain(lg, sigma)
+    # 4. ū_i: modulated where inward, the fluid itself elsewhere (modulated_one_at returns u
+    # where the flow leaves, not v + w).
+    for k in range(P):
+        inward = wk[W_CAT, k] == CAT_INWARD
+        nx = wk[W_NX, k]
+        ny = wk[W_NY, k]
+        nz = wk[W_NZ, k]
+        uxk = ux[k]
+        uyk = uy[k]
+        uzk = uz[k]
+        wx = uxk - vx
+        wy = uyk - vy
+        wz = uzk - vz
+        wn = wk[W_WN, k]
+        nxy = math.sqrt(nx * nx + ny * ny)
+        t1x = ny / nxy
+        t1y = -nx / nxy
+        t1z = 0.0
+        t2x = ny * t1z - nz * t1y
+        t2y = nz * t1x - nx * t1z
+        t2z = nx * t1y - ny * t1x
+        ck = ct[i, k]
+        sk = st[i, k]
+        tnx = ck * t1x + sk * t2x
+        tny = ck * t1y + sk * t2y
+        tnz = ck * t1z + sk * t2z
+        s = 1.0
+        kn = s * wn * wk[W_F, k]
+        kt = s * wn * wk[W_GT, k]
+        perx[i, k] = vx + wx - kn * nx + kt * tnx if inward else uxk
+        pery[i, k] = vy + wy - kn * ny + kt * tny if inward else uyk
+        perz[i, k] = vz + wz - kn * nz + kt * tnz if inward else uzk
+    # 5. The rest, one by one.
+    if n_scalar > 0:
+        for k in range(P):
+            if wk[W_CAT, k] == CAT_SCALAR:
+                g, ox, oy, oz = modulated_one_at(x[k], y[k], z[k], ux[k], uy[k], uz[k], tx, ty,
+                                                 tz, ob, rho0[i, k], sigma0[i, k], ct[i, k],
+                                                 st[i, k])
+                gam[i, k] = g
+                perx[i, k] = ox
+                pery[i, k] = oy
+                perz[i, k] = oz
+
+
+@njit(cache=True, error_model="numpy")
+def _weights_columns(P, gam, active, omega, wk):
+    """_weights_column for every particle k < P, in stages over the particles (the particles
+    inside a surrogate, Γ ≤ 1, take _weights_column itself)."""
+    K = gam.shape[0]
+    n_active = 0
+    for i in range(K):
+        if active[i]:
+            n_active += 1
+        for k in range(P):
+            omega[i, k] = 0.0
+    if n_active == 0:
+        return
+    n_inside = 0
+    for k in range(P):
+        wk[W_NZERO, k] = 0.0
+        wk[W_TOT, k] = 0.0
+    for i in range(K):
+        if active[i]:
+            for k in range(P):
+                inside = gam[i, k] <= 1.0
+                wk[W_NZERO, k] += 1.0 if inside else 0.0
+                n_inside += 1 if inside else 0
+    for i in range(K):
+        if not active[i]:
+            continue
+        for k in range(P):
+            wk[W_W, k] = 1.0
+        for j in range(K):
+            if j == i or not active[j]:
+                continue
+            for k in range(P):
+                xi = gam[i, k] - 1.0
+                xj = gam[j, k] - 1.0
+                wk[W_W, k] *= xj / (xi + xj)
+        for k in range(P):
+            omega[i, k] = wk[W_W, k]
+            wk[W_TOT, k] += wk[W_W, k]
+    for i in range(K):
+        for k in range(P):
+            omega[i, k] /= wk[W_TOT, k]
+    if n_inside > 0:
+        for k in range(P):
+            if wk[W_NZERO, k] > 0.0:
+                _weights_column(gam, active, omega, k)
+
+
+@njit(cache=True, error_model="numpy")
+def _blend_columns(P, omega, perx, pery, perz, ux, uy, uz, V0, infl, wk):
+    """ū = Σ_i ω̃_i ū_i into rows W_BX..W_BZ and the influence (P, K) of each obstacle, for
+    k < P: the blend loop of evaluate_batch_scalar, the obstacles in the same order."""
+    K = omega.shape[0]
+    for k in range(P):
+        wk[W_BX, k] = 0.0
+        wk[W_BY, k] = 0.0
+        wk[W_BZ, k] = 0.0
+    for i in range(K):
+        for k in range(P):
+            wi = omega[i, k]
+            used = wi != 0.0
+            px = perx[i, k]
+            py = pery[i, k]
+            pz = perz[i, k]
+            wk[W_BX, k] = wk[W_BX, k] + wi * px if used else wk[W_BX, k]
+            wk[W_BY, k] = wk[W_BY, k] + wi * py if used else wk[W_BY, k]
+            wk[W_BZ, k] = wk[W_BZ, k] + wi * pz if used else wk[W_BZ, k]
+            dx = px - ux[k]
+            dy = py - uy[k]
+            dz = pz - uz[k]
+            bend = wi * math.sqrt(dx * dx + dy * dy + dz * dz) / V0
+            wk[W_BEND, k] = bend if used else -1.0
+        for k in range(P):
+            if wk[W_BEND, k] > infl[k, i]:
+                infl[k, i] = wk[W_BEND, k]
 
 
 @njit(cache=True, inline="always")

@@ -11,7 +11,7 @@ import pytest
 
 from flowtrack.planner.ifds_fast import obstacle_set
 from flowtrack.planner.optimize import RHO0_BOUNDS, SIGMA0_BOUNDS, THETA_BOUNDS
-from flowtrack.planner.packed import PackedBuffers, PackedObstacles, rollout_params
+from flowtrack.planner.packed import MIN_CHUNK_PARTICLES, PackedBuffers, PackedObstacles, rollout_params
 from flowtrack.planner.pso import pso_minimize
 from flowtrack.planner.pso_kernel import evaluate_packed, pso_packed, pso_start
 from flowtrack.planner.rollout import evaluate_batch, rollout_buffers
@@ -26,8 +26,9 @@ def _packed_case(seed):
 
 
 def _rows(chunked: np.ndarray, P: int) -> np.ndarray:
-    """Rows 0..P−1 of a (C, Pc, ...) buffer whose batch of P was split evenly over C' ≤ C chunks."""
-    used = min(chunked.shape[0], P)
+    """Rows 0..P−1 of a (C, Pc, ...) buffer whose batch of P was split evenly over
+    min(C, P // MIN_CHUNK_PARTICLES) chunks (all in chunk 0 when that is below 2)."""
+    used = max(1, min(chunked.shape[0], P // MIN_CHUNK_PARTICLES))
     h = -(-P // used)
     return np.concatenate([chunked[c, : min(P, (c + 1) * h) - c * h] for c in range(used)])
 

@@ -148,3 +148,32 @@ def test_log_gamma_alone_and_the_lazy_form_give_the_same_bits(seed):
             assert log_gamma_at(*p, ob) == full[0]
             assert lazy[1:] == full[1:]
             assert (math.log(lazy[1]) if math.isnan(lazy[0]) else lazy[0]) == full[0]
+
+
+@pytest.mark.parametrize("seed", range(120))
+def test_staged_rollout_gives_the_bits_of_the_scalar_one(seed):
+    """evaluate_batch_staged (the obstacle evaluation in stages over the particles,
+    planner/rollout.py; evaluate_batch takes it from STAGED_MIN_PARTICLES on) against
+    evaluate_batch_scalar (one particle after another through modulated_one_at and
+    _weights_column): the same operations per particle, so every output the same bits.  Half
+    the cases start next to (or inside) a surrogate, so that the activation band, the inside
+    weights and the logarithmic path are met, not only the far field."""
+    from flowtrack.planner.rollout import evaluate_batch_scalar, evaluate_batch_staged
+
+    X, opt_idx, base, p0, c0, g0, n, tpos, tvel, lim, lg, w, obstacles = _case(seed)
+    rng = np.random.default_rng(5000 + seed)
+    if seed % 2:
+        i = int(rng.integers(obstacles[0].shape[0]))
+        p0 = obstacles[0][i] + obstacles[1][i] * rng.uniform(0.7, 1.3) * rng.normal(size=3) / math.sqrt(3)
+    obs = obstacle_set(*obstacles[:5], obstacles[5])
+    P, K = X.shape[0], obs.centers.shape[0]
+    a = rollout_buffers(P + 2, 31, K)
+    b = rollout_buffers(P, 31, K)
+    evaluate_batch_staged(X, opt_idx, base, p0, c0, g0, n, tpos, tvel, lim, lg, w, obs, a)
+    evaluate_batch_scalar(X, opt_idx, base, p0, c0, g0, n, tpos, tvel, lim, lg, w, obs, b)
+    for name in ("costs", "avoid", "track", "alt", "smooth"):
+        np.testing.assert_array_equal(getattr(a, name)[:P], getattr(b, name), err_msg=name)
+    np.testing.assert_array_equal(a.path[:P, : n + 1], b.path[:, : n + 1])
+    np.testing.assert_array_equal(a.course[:P, : n + 1], b.course[:, : n + 1])
+    np.testing.assert_array_equal(a.gamma[:P, : n + 1], b.gamma[:, : n + 1])
+    np.testing.assert_array_equal(a.infl[:P], b.infl)
