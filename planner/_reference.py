@@ -215,6 +215,10 @@ class ReferenceKernel:
 
     one_call_pso = False  # the PSO runs in Python, one kernel call per batch
 
+    @property
+    def max_batch(self) -> int:
+        return self.opt.n_particles  # its buffers hold one swarm
+
     def __init__(self, opt):
         self.opt = opt
         self._cache: dict[int, _Buffers] = {}

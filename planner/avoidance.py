@@ -131,7 +131,8 @@ class Avoider:
         coeffs = self._default_table.copy()
         planned = np.zeros((0, 3))
         horizon = 0
-        if self.optimizer is not None and active.any():
+        any_active = bool(active.any())
+        if self.optimizer is not None and any_active:
             choice = self.optimizer.choose(time_s, uav, target_tracker, situation, active, coeffs)
             coeffs, planned, horizon = choice.coefficients, choice.planned_path_m, choice.horizon_steps
         self._pack, self._active, self.coeffs = situation, active, coeffs
@@ -139,7 +140,7 @@ class Avoider:
                                   situation.centers, situation.axes, situation.exps, situation.yaw,
                                   situation.velocities, coeffs, active)
         escape = EscapeTurn.NONE
-        if self.guard is not None and active.any():
+        if self.guard is not None and any_active:
             g = self.guard
             tpos, tvel = target_path(target_tracker.estimate_at(time_s), g.n_steps, g.dt)
             escape = g.check(uav.position_m, uav.course_rad, uav.climb_rad, Fluid.LGVF, tpos, tvel,

@@ -262,7 +262,8 @@ class RecedingHorizonOptimizer:
         return int(getattr(self._kernel, "chunks", 1))
 
     def _run(self, X, opt_idx, base, state, n_steps, tpos, tvel, sub: PackedObstacles):
-        """Evaluate candidates X (P', D) with P' ≤ n_particles; returns (costs, avoid) views.
+        """Evaluate candidates X (P', D) with P' ≤ the kernel's ``max_batch``; returns (costs,
+        avoid) views.
         The chosen kernel keeps particle 0's path and influence (``_kernel.path0``/``infl0``).
         ``state`` (5,) = (x, y, z, course, climb) of the UAV now."""
         t0 = time.perf_counter()
@@ -364,7 +365,6 @@ class RecedingHorizonOptimizer:
             self._held = None
             return OptimizerChoice(out, np.zeros((0, 3)), 0, np.zeros(K, bool), 0.0, 0.0, 0, 0)
         p0 = np.asarray(uav.position_m, float)
-        sub = self._obstacles(situation, idx)
         n_max = int(c.horizon_max_steps)
         tpos_max, tvel_max = target_path(target_tracker.estimate_at(time_s), n_max, self.dt)
         state = np.array([p0[0], p0[1], p0[2], uav.course_rad, uav.climb_rad], float)
@@ -383,8 +383,10 @@ class RecedingHorizonOptimizer:
             else:
                 X = np.stack([held.coefficients[idx][opt_local].ravel(), base_def[opt_local].ravel()])
                 base_keep = np.ascontiguousarray(base_def[held.keep])
+            # The kept obstacles straight from the situation (the same rows as the subset of
+            # all active ones, without building that first).
             costs, _ = self._run(X, held.r_opt, base_keep, state, n_steps, tpos, tvel,
-                                 sub.subset(held.keep))
+                                 self._obstacles(situation, idx[held.keep]))
             held_cost, default_cost = float(costs[0]), float(costs[1])
             if held_cost <= default_cost + HYSTERESIS_ABS:
                 path = self._kernel.path0(n_steps)
@@ -393,6 +395,7 @@ class RecedingHorizonOptimizer:
                 optimised[idx[opt_local]] = True
                 return OptimizerChoice(out, path, n_steps, optimised, held_cost, default_cost, 2, 0)
 
+        sub = self._obstacles(situation, idx)
         none = np.zeros(0, np.int64)
         n_steps, default_cost = self._horizon(state, tpos_max, tvel_max, sub, base_def)
         tpos, tvel = tpos_max[: n_steps + 1], tvel_max[: n_steps + 1]
@@ -512,8 +515,9 @@ class RecedingHorizonOptimizer:
                             latin_hypercube(rng, SCREEN_SAMPLES, lower, upper)])
         n = X.shape[0]
         costs = np.empty(n)
-        for a in range(0, n, self.n_particles):
-            b = min(a + self.n_particles, n)
+        step = self._kernel.max_batch
+        for a in range(0, n, step):
+            b = min(a + step, n)
             costs[a:b] = self._run(X[a:b], opt_idx, base, state, n_steps, tpos, tvel, sub)[0]
         best = np.argsort(costs, kind="stable")[:SCREEN_SEEDS]
         return np.concatenate([seeds, X[best]]), n
@@ -536,7 +540,7 @@ class RecedingHorizonOptimizer:
                 tpos, tvel, sub: PackedObstacles) -> tuple[np.ndarray, float, int]:
         """Compass search from each start X0 (S, D) with costs f0 (S,): each iteration scores
         x + s ⊙ u for every direction u of :func:`_compass_directions` and every start (in kernel calls of at most
-        ``n_particles`` candidates), moves a start to its best candidate if that is lower, else
+        the kernel's ``max_batch`` candidates), moves a start to its best candidate if that is lower, else
         halves its steps; s starts at REFINE_STEP of each variable's range (θ wraps, the others
         are clipped).  Returns (best x, its cost, rollouts).  The swarm finds the basins; this
         takes them to the bottom, which the swarm's last iterations approach only slowly
@@ -561,8 +565,9 @@ class RecedingHorizonOptimizer:
             cand += X[:, None, :]
             flat[:, periodic] = (flat[:, periodic] + math.pi) % (2.0 * math.pi) - math.pi
             np.clip(flat, lo, hi, out=flat)
-            for a in range(0, S * M, self.n_particles):
-                b = min(a + self.n_particles, S * M)
+            step = self._kernel.max_batch
+            for a in range(0, S * M, step):
+                b = min(a + step, S * M)
                 costs[a:b] = self._run(flat[a:b], opt_idx, base, state, n_steps, tpos, tvel, sub)[0]
             evaluations += S * M
             per = costs.reshape(S, M)
@@ -667,7 +672,9 @@ def _refine_starts(res: PsoResult) -> tuple[np.ndarray, np.ndarray]:
     X, f = [x], [float(res.cost)]
     if res.pbest is None:
         return np.stack(X), np.array(f)
-    if REFINE_STARTS >= 2 and not np.allclose(res.pbest[0], x, rtol=0.0, atol=1e-9):
+    # |a − b| ≤ 1e-9 everywhere (np.allclose with rtol = 0 on these finite points, at a
+    # tenth of its cost).
+    if REFINE_STARTS >= 2 and not bool((np.abs(res.pbest[0] - x) <= 1e-9).all()):
         X.append(res.pbest[0])
         f.append(float(res.pcost[0]))
     side = np.abs(res.pbest[:, 2::3]) > 0.5 * math.pi

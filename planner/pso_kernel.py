@@ -164,12 +164,21 @@ def pso_packed(x, v, rand, lower, upper, periodic, n_iterations, n_seed, stop_wh
     return gcost, evaluations, it
 
 
+MAX_BATCH = 128
+"""Most candidates one call of :meth:`BatchedKernel.run` takes (the screen, 2 + 32 fixed points
+per optimised obstacle and a Latin hypercube, and a refinement iteration go in one call each,
+not in calls of one swarm's size: fewer Python round trips, and each thread's share of the
+batch long enough for the staged kernel; the costs do not depend on how candidates are
+batched)."""
+
+
 class BatchedKernel:
     """The optimiser's evaluator on the batched kernels, with its buffers, one set per obstacle
     count K (every array keeps one numba type).  ``state`` = (x, y, z, course, climb) (5,);
     ``sub`` a :class:`~flowtrack.planner.packed.PackedObstacles`."""
 
     one_call_pso = True  # minimize() is one kernel call (timed as a whole by the optimiser)
+    max_batch = MAX_BATCH
 
     def __init__(self, opt):
         self.opt = opt
@@ -183,8 +192,8 @@ class BatchedKernel:
         b = self._cache.get(K)
         if b is None:
             opt = self.opt
-            b = PackedBuffers(opt.n_particles, int(opt.config.horizon_max_steps) + 1, K,
-                              self.chunks)
+            b = PackedBuffers(max(opt.n_particles, self.max_batch),
+                              int(opt.config.horizon_max_steps) + 1, K, self.chunks)
             self._cache[K] = b
         self._last = b
         return b

@@ -291,9 +291,10 @@ def test_same_seed_same_inputs_same_choice():
 
 @pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs numba's thread pool of >= 2")
 def test_the_choice_is_the_same_bits_on_one_thread_or_two():
-    # The batches of rollouts are split over numba's threads (flowtrack.planner.packed): each
-    # particle's rollout is computed alone, so a whole optimisation (screen, swarm, refinement,
-    # hysteresis) must choose the same bits on any thread count.
+    # The batches of rollouts are split over numba's threads (flowtrack.planner.packed) and
+    # sized by MAX_BATCH: each particle's rollout is computed alone, so a whole optimisation
+    # (screen, swarm, refinement, hysteresis) must choose the same bits on any thread count
+    # and any batching.
     trk, pack, uav, coeffs = _encounter()
     active = np.array([True, False, True])
     two = RecedingHorizonOptimizer(CONFIG, LIMITS)
@@ -305,6 +306,9 @@ def test_the_choice_is_the_same_bits_on_one_thread_or_two():
         numba.set_num_threads(before)
     assert (one.kernel_threads, two.kernel_threads) == (1, min(before, MAX_KERNEL_THREADS))
     assert two.kernel_threads >= 2
+    # And batched as one swarm at a time (the screen and each refinement iteration in calls
+    # of 16, as before MAX_BATCH) against all in one call.
+    one._kernel.max_batch = CONFIG.pso_particles
     for t in (6.0, 6.1, 6.2, 7.5):  # a full optimisation, held cycles, and another full one
         a = one.choose(t, uav, trk, pack, active, coeffs)
         b = two.choose(t, uav, trk, pack, active, coeffs)
@@ -395,9 +399,10 @@ def test_compass_refinement_descends_to_the_bottom_of_the_basin():
     d = x - np.asarray(x_star)
     d[2::3] = (d[2::3] + math.pi) % (2 * math.pi) - math.pi
     assert np.max(np.abs(d)) < 0.01
-    # 2 axis moves per variable and 4 diagonal (ρ0, σ0) moves per obstacle, in batches of at
-    # most pso_particles
-    assert n == 30 * (12 + 8) and sum(opt.calls) == n and max(opt.calls) <= CONFIG.pso_particles
+    # 2 axis moves per variable and 4 diagonal (ρ0, σ0) moves per obstacle, each iteration in
+    # one batch (at most the kernel's max_batch)
+    assert n == 30 * (12 + 8) and sum(opt.calls) == n
+    assert opt.calls == [12 + 8] * 30 and max(opt.calls) <= opt._kernel.max_batch
 
 
 def test_compass_refinement_stays_in_bounds_and_never_climbs():
