@@ -184,12 +184,18 @@ def unpack_buffers(kp, cols, centers, path, angles, gamma, infl, work):
 def evaluate_chunks(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, lim, lgvf, w,
                     obs, kp, cols, centers, path, angles, gamma, infl, work, out):
     """:func:`~flowtrack.planner.rollout.evaluate_batch` of X (P, 3·M), its rows split evenly
-    over min(C, P // MIN_CHUNK_PARTICLES) chunks of the :class:`PackedBuffers` arrays (all in
-    chunk 0 when that is 1), one thread per chunk; the costs go to
+    over min(C, P // MIN_CHUNK_PARTICLES) chunks of the :class:`PackedBuffers` arrays, or as
+    many as the rows need if more (all in chunk 0 when that is 1), one thread per chunk; the
+    costs go to
     ``out`` (2, P).  Each particle's rollout reads only its own row and columns, so the costs
     are those of one batch, bit for bit, however the rows are split."""
     P = X.shape[0]
-    used = min(kp.shape[0], P // MIN_CHUNK_PARTICLES)
+    C = kp.shape[0]
+    Pc = kp.shape[3]
+    if P > C * Pc:
+        raise ValueError("evaluate_chunks: more candidates than the buffers hold")
+    # min(C, P // MIN_CHUNK_PARTICLES) threads, but never fewer chunks than the rows need.
+    used = max(min(C, P // MIN_CHUNK_PARTICLES), (P + Pc - 1) // Pc)
     if used <= 1:
         b = unpack_buffers(kp[0], cols[0], centers[0], path[0], angles[0], gamma[0], infl[0],
                            work[0])

@@ -28,22 +28,26 @@ def _packed_case(seed):
 def _rows(chunked: np.ndarray, P: int) -> np.ndarray:
     """Rows 0..P−1 of a (C, Pc, ...) buffer whose batch of P was split evenly over
     min(C, P // MIN_CHUNK_PARTICLES) chunks (all in chunk 0 when that is below 2)."""
-    used = max(1, min(chunked.shape[0], P // MIN_CHUNK_PARTICLES))
+    C, Pc = chunked.shape[0], chunked.shape[1]
+    used = max(1, min(C, P // MIN_CHUNK_PARTICLES), -(-P // Pc))
     h = -(-P // used)
     return np.concatenate([chunked[c, : min(P, (c + 1) * h) - c * h] for c in range(used)])
 
 
+@pytest.mark.parametrize("spare", [0, 2])
 @pytest.mark.parametrize("chunks", [1, 2, 3])
 @pytest.mark.parametrize("seed", range(20))
-def test_packed_rollout_equals_the_unpacked_one(seed, chunks):
-    # Split over 1, 2 or 3 threads' chunks, every particle's rollout is the same bits.
+def test_packed_rollout_equals_the_unpacked_one(seed, chunks, spare):
+    # Split over 1, 2 or 3 threads' chunks, every particle's rollout is the same bits; with
+    # buffers just large enough (spare = 0) a batch too small for the threads still takes as
+    # many chunks as its rows need (a chunk holds only ⌈capacity / chunks⌉).
     X, opt_idx, base, p0, c0, g0, state, n, tpos, tvel, lim, lg, w, obs = _packed_case(seed)
     P, K = X.shape[0], obs.centers.shape[0]
     b = rollout_buffers(P, 31, K)
     evaluate_batch(X, opt_idx, base, p0, c0, g0, n, tpos, tvel, lim, lg, w, obs, b)
     pk = PackedObstacles.of(obs)
-    pb = PackedBuffers(P + 2, 31, K, chunks)
-    assert pb.chunks == chunks
+    pb = PackedBuffers(P + spare, 31, K, chunks)
+    assert pb.chunks == min(chunks, P + spare)
     evaluate_packed(X, opt_idx, base, state, n, tpos, tvel, rollout_params(lim, lg, w), pk.vecs,
                     pk.ipow, pk.scal, pk.active, *pb.arrays)
     np.testing.assert_array_equal(pb.costs[:P], b.costs)
@@ -53,6 +57,17 @@ def test_packed_rollout_equals_the_unpacked_one(seed, chunks):
     np.testing.assert_array_equal(_rows(pb.gamma, P), b.gamma)
     np.testing.assert_array_equal(pb.path0, b.path[0])
     np.testing.assert_array_equal(pb.infl0, b.infl[0])
+
+
+def test_a_batch_larger_than_the_buffers_is_refused():
+    X, opt_idx, base, p0, c0, g0, state, n, tpos, tvel, lim, lg, w, obs = _packed_case(3)
+    P, K = X.shape[0], obs.centers.shape[0]
+    pk = PackedObstacles.of(obs)
+    pb = PackedBuffers(P - 1, 31, K, 2) if P > 1 else PackedBuffers(1, 31, K)
+    X = X if P > 1 else np.vstack([X, X])
+    with pytest.raises(ValueError, match="more candidates than the buffers hold"):
+        evaluate_packed(X, opt_idx, base, state, n, tpos, tvel, rollout_params(lim, lg, w),
+                        pk.vecs, pk.ipow, pk.scal, pk.active, *pb.arrays)
 
 
 @pytest.mark.parametrize("chunks", [1, 2])
