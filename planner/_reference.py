@@ -214,6 +214,7 @@ class ReferenceKernel:
     flowtrack.planner.optimize)."""
 
     one_call_pso = False  # the PSO runs in Python, one kernel call per batch
+    one_call_search = False  # the screen and the refinement too
 
     @property
     def max_batch(self) -> int:

@@ -85,6 +85,7 @@ from flowtrack.planner.pso import (  # noqa: F401  (re-exported: the optimiser's
 )
 from flowtrack.planner.ifds_fast import obstacle_set
 from flowtrack.planner.packed import PackedObstacles
+from flowtrack.planner.pso_kernel import pso_start
 from flowtrack.planner.rollout import (
     ALTITUDE_MARGIN_M,
     COLLISION_PENALTY,
@@ -307,6 +308,9 @@ class RecedingHorizonOptimizer:
         upper = np.array([RHO0_BOUNDS[1], SIGMA0_BOUNDS[1], THETA_BOUNDS[1]])
         self._minimize(lower, upper, np.array([False, False, True]), 2, np.random.default_rng(0),
                        X[:1], one, base, state, n, tpos, tvel, sub)
+        if self._kernel.one_call_search:
+            self._search(X, lower, upper, np.array([False, False, True]), 2,
+                         np.random.default_rng(0), 1000, 4, one, base, state, n, tpos, tvel, sub)
         # The per-cycle helpers too (target rows, horizon rule): the first active cycle may come
         # long after the start.
         _target_rows(0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.1, self.dt, tpos, tvel)
@@ -435,25 +439,34 @@ class RecedingHorizonOptimizer:
         rng = np.random.default_rng([self.seed, int(round(time_s * 1000.0))])
         per_rollout = max(n_steps, 1) * (sub.size + 1)
         budget_rollouts = self.work_budget * REFINE_BUDGET_FACTOR // per_rollout
-        seeds, n_screen = self._screen(np.stack([x_warm, x_def]), lower, upper, rng,
-                                       budget_rollouts, opt_idx, base_def, state, n_steps, tpos,
-                                       tvel, sub)
-        evaluations += n_screen
-        res = self._minimize(lower, upper, periodic, iterations, rng, seeds, opt_idx, base_def,
-                             state, n_steps, tpos, tvel, sub)
-        evaluations += res.evaluations
-        warm_cost, def_cost_pso = float(res.seed_costs[0]), float(res.seed_costs[1])
-        X0, f0 = _refine_starts(res)
-        # The refinement's starts and then its iterations are cut to what is left of the budget
-        # (at least one iteration from the swarm's best, so a large problem still gets a step).
-        left = max(self.work_budget * REFINE_BUDGET_FACTOR - (res.evaluations + n_screen) * per_rollout, 0)
-        per_start = _compass_directions(X0.shape[1]).shape[0] * per_rollout
-        n_starts = int(min(X0.shape[0], max(1, left // per_start)))
-        refine_iterations = int(min(c.optimizer_refine_iterations, max(1, left // (n_starts * per_start))))
-        x, best_cost, n_refine = self._refine(X0[:n_starts], f0[:n_starts], lower, upper, periodic,
-                                              refine_iterations, opt_idx, base_def, state, n_steps,
-                                              tpos, tvel, sub)
-        evaluations += n_refine
+        seeds0 = np.stack([x_warm, x_def])
+        if self._kernel.one_call_search and SCREEN_SAMPLES > 0:
+            (x, best_cost, n_screen, n_swarm, swarm_iterations, n_refine, warm_cost,
+             def_cost_pso) = self._search(seeds0, lower, upper, periodic, iterations, rng,
+                                          budget_rollouts, per_rollout, opt_idx, base_def,
+                                          state, n_steps, tpos, tvel, sub)
+            evaluations += n_screen + n_swarm + n_refine
+        else:
+            seeds, n_screen = self._screen(np.stack([x_warm, x_def]), lower, upper, rng,
+                                           budget_rollouts, opt_idx, base_def, state, n_steps, tpos,
+                                           tvel, sub)
+            evaluations += n_screen
+            res = self._minimize(lower, upper, periodic, iterations, rng, seeds, opt_idx, base_def,
+                                 state, n_steps, tpos, tvel, sub)
+            evaluations += res.evaluations
+            warm_cost, def_cost_pso = float(res.seed_costs[0]), float(res.seed_costs[1])
+            X0, f0 = _refine_starts(res)
+            # The refinement's starts and then its iterations are cut to what is left of the budget
+            # (at least one iteration from the swarm's best, so a large problem still gets a step).
+            left = max(self.work_budget * REFINE_BUDGET_FACTOR - (res.evaluations + n_screen) * per_rollout, 0)
+            per_start = _compass_directions(X0.shape[1]).shape[0] * per_rollout
+            n_starts = int(min(X0.shape[0], max(1, left // per_start)))
+            refine_iterations = int(min(c.optimizer_refine_iterations, max(1, left // (n_starts * per_start))))
+            x, best_cost, n_refine = self._refine(X0[:n_starts], f0[:n_starts], lower, upper, periodic,
+                                                  refine_iterations, opt_idx, base_def, state, n_steps,
+                                                  tpos, tvel, sub)
+            evaluations += n_refine
+            swarm_iterations = res.iterations
         # Hysteresis: keep last cycle's optimum unless clearly beaten (and not worse than default).
         if (warm_cost <= def_cost_pso
                 and warm_cost - best_cost <= HYSTERESIS_SHARE * (def_cost_pso - best_cost) + HYSTERESIS_ABS):
@@ -469,13 +482,13 @@ class RecedingHorizonOptimizer:
             out[idx] = base_def
             self._last[idx] = base_def
             self._held = None
-            self.stats.full.append((evaluations, res.iterations))
+            self.stats.full.append((evaluations, swarm_iterations))
             if self.problem_log is not None:  # flowtrack optgap (flowtrack.planner.optgap.capture)
                 self._log_problem(time_s, state, tpos, tvel, sub, n_steps, idx, opt_local, base_def,
                                   lower, upper, periodic, out[idx], default_cost, default_cost,
-                                  evaluations, res.iterations, chosen, float(costs[0]))
+                                  evaluations, swarm_iterations, chosen, float(costs[0]))
             return OptimizerChoice(out, default_path, n_steps, np.zeros(K, bool), default_cost,
-                                   default_cost, evaluations, res.iterations)
+                                   default_cost, evaluations, swarm_iterations)
         path = self._kernel.path0(n_steps)
         optimised = np.zeros(K, bool)
         optimised[idx[opt_local]] = True
@@ -484,19 +497,44 @@ class RecedingHorizonOptimizer:
                            base_def.tobytes(),
                            np.stack([out[idx][opt_local].ravel(), base_def[opt_local].ravel()]),
                            np.ascontiguousarray(base_def[keep]))
-        self.stats.full.append((evaluations, res.iterations))
+        self.stats.full.append((evaluations, swarm_iterations))
         if self.problem_log is not None:  # flowtrack optgap (flowtrack.planner.optgap.capture)
             self._log_problem(time_s, state, tpos, tvel, sub, n_steps, idx, opt_local, base_def,
                               lower, upper, periodic, out[idx], float(costs[0]), default_cost,
-                              evaluations, res.iterations)
+                              evaluations, swarm_iterations)
         return OptimizerChoice(out, path, n_steps, optimised, float(costs[0]), default_cost,
-                               evaluations, res.iterations)
+                               evaluations, swarm_iterations)
 
     def _log_problem(self, *args) -> None:
         """Append this full optimisation to ``problem_log`` (flowtrack.planner.optgap.capture)."""
         from flowtrack.planner.optgap import capture
 
         self.problem_log.append(capture(self, *args))
+
+    def _search(self, seeds0, lower, upper, periodic, iterations, rng, budget_rollouts,
+                per_rollout, opt_idx, base, state, n_steps, tpos, tvel, sub: PackedObstacles):
+        """:meth:`_screen`, :meth:`_minimize`, :func:`_refine_starts` and :meth:`_refine` in one
+        kernel call (flowtrack.planner.pso_kernel.search_packed): the screen's points and every
+        random number are drawn here first, in the order those draw them, so both give the same
+        choice bit for bit (tested).  Returns (x, cost, screened, swarm evaluations, swarm
+        iterations, refinement rollouts, warm cost, default cost)."""
+        M = seeds0.shape[1] // 3
+        full = self._fixed_points_fit(M, budget_rollouts)
+        X = np.concatenate([_fixed_points(seeds0[0], lower, upper, full),
+                            latin_hypercube(rng, SCREEN_SAMPLES, lower, upper)])
+        n_seed = 2 + min(SCREEN_SEEDS, X.shape[0])
+        x, v, rand = pso_start(lower, upper, self.n_particles, iterations, rng,
+                               np.zeros((n_seed, lower.size)))
+        t0 = time.perf_counter()
+        out = self._kernel.search(
+            X, seeds0, SCREEN_SEEDS, x, v, rand, lower, upper, periodic, iterations,
+            _compass_directions(lower.size), self.work_budget * REFINE_BUDGET_FACTOR, per_rollout,
+            int(self.config.optimizer_refine_iterations), REFINE_STARTS, REFINE_STEP, opt_idx,
+            base, state, n_steps, tpos, tvel, sub)
+        st = self.stats
+        st.kernel_s += time.perf_counter() - t0
+        st.obstacle_evals += (out[2] + out[3] + out[5]) * n_steps * sub.size
+        return out
 
     def _screen(self, seeds, lower, upper, rng, budget_rollouts, opt_idx, base, state, n_steps,
                 tpos, tvel, sub: PackedObstacles) -> tuple[np.ndarray, int]:

@@ -11,6 +11,8 @@ Generator in the same order (:func:`pso_start`), so both give the same result bi
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -178,6 +180,7 @@ class BatchedKernel:
     ``sub`` a :class:`~flowtrack.planner.packed.PackedObstacles`."""
 
     one_call_pso = True  # minimize() is one kernel call (timed as a whole by the optimiser)
+    one_call_search = True  # search(): the screen, the swarm and the refinement in one call
     max_batch = MAX_BATCH
 
     def __init__(self, opt):
@@ -223,8 +226,178 @@ class BatchedKernel:
         # optimiser re-runs the chosen set, so path0/infl0 are not read after a PSO.
         return PsoResult(out_x, float(cost), int(evaluations), int(it), seed_costs, pbest, pcost)
 
+    def search(self, X_screen, seeds0, n_screen_seeds, x, v, rand, lower, upper, periodic,
+               n_iterations, dirs, refine_budget, per_rollout, max_refine_iterations,
+               refine_starts, refine_step, opt_idx, base, state, n_steps, tpos, tvel,
+               sub: PackedObstacles):
+        """:func:`search_packed` on this kernel's buffers: (best x, best cost, screened, swarm
+        evaluations, swarm iterations, refinement rollouts, warm cost, default cost)."""
+        b = self._buffers(sub.size)
+        out_x = np.empty(lower.shape[0])
+        seed_costs = np.empty(2)
+        cost, n_screen, n_pso, iterations, n_refine = search_packed(
+            X_screen, seeds0, n_screen_seeds, x, v, rand, lower, upper, periodic, n_iterations,
+            dirs, refine_budget, per_rollout, max_refine_iterations, refine_starts, refine_step,
+            out_x, seed_costs, opt_idx, base, state, n_steps, tpos, tvel, self.params, sub.vecs,
+            sub.ipow, sub.scal, sub.active, *b.arrays)
+        return (out_x, float(cost), int(n_screen), int(n_pso), int(iterations), int(n_refine),
+                float(seed_costs[0]), float(seed_costs[1]))
+
     def path0(self, n_steps: int) -> np.ndarray:
         return self._last.path0[: n_steps + 1].copy()
 
     def infl0(self) -> np.ndarray:
         return self._last.infl0.copy()
+
+
+# --------------------------------------------------------------------------------------
+# The whole search of a full optimisation in one call: screen, swarm, refinement
+# (flowtrack.planner.optimize: _screen, _minimize, _refine_starts, _refine, the same
+# arithmetic in the same order; the random numbers drawn by the caller up front, in the order
+# those draw them).
+# --------------------------------------------------------------------------------------
+REFINE_STARTS_MAX = 3
+"""Rows of the refinement's starts the kernel holds (flowtrack.planner.optimize.REFINE_STARTS)."""
+
+
+@njit(cache=True)
+def _refine_starts_into(gbest, gcost, pbest, pcost, refine_starts, X0, f0):
+    """flowtrack.planner.optimize._refine_starts into X0 (≥ 3, D), f0; returns the count."""
+    P, D = pbest.shape
+    X0[0, :] = gbest
+    f0[0] = gcost
+    n = 1
+    if refine_starts >= 2:
+        same = True
+        for d in range(D):
+            if not (abs(pbest[0, d] - gbest[d]) <= 1e-9):
+                same = False
+        if not same:
+            X0[n, :] = pbest[0]
+            f0[n] = pcost[0]
+            n += 1
+    if n < refine_starts:
+        best = -1
+        for k in range(1, P):
+            other = False
+            for o in range(D // 3):
+                if (abs(pbest[k, 3 * o + 2]) > 0.5 * math.pi) != (abs(gbest[3 * o + 2]) > 0.5 * math.pi):
+                    other = True
+            if other:
+                # np.argmin over the others: the first minimum (the first NaN if any).
+                if best < 0 or pcost[best] != pcost[best]:
+                    if best < 0:
+                        best = k
+                elif pcost[k] != pcost[k] or pcost[k] < pcost[best]:
+                    best = k
+        if best >= 0:
+            X0[n, :] = pbest[best]
+            f0[n] = pcost[best]
+            n += 1
+    return n
+
+
+@njit(cache=True)
+def search_packed(X_screen, seeds0, n_screen_seeds, x, v, rand, lower, upper, periodic,
+                  n_iterations, dirs, refine_budget, per_rollout, max_refine_iterations,
+                  refine_starts, refine_step, out_x, seed_costs, opt_idx, base, state, n_steps,
+                  tpos, tvel, params, ovecs, oipow, oscal, oactive, kp, cols, centers, path,
+                  angles, gamma, infl, work, out):
+    """The screen, the swarm and the compass refinement of one full optimisation.
+
+    ``X_screen`` (n, D) the screen's points (fixed points, then the Latin hypercube);
+    ``seeds0`` (2, D) the warm and default candidates; the best ``n_screen_seeds`` screened
+    points follow them as the swarm's seeds.  ``x``, ``v``, ``rand`` from
+    :func:`pso_start` (its first rows are overwritten by the seeds, as pso_start would write
+    them); ``dirs`` the compass directions (flowtrack.planner.optimize._compass_directions);
+    ``refine_budget`` work units of the whole search (WORK_BUDGET × REFINE_BUDGET_FACTOR),
+    ``per_rollout`` those of one rollout.  Writes the refined best point to ``out_x`` and the
+    warm and default costs to ``seed_costs`` (2,).
+
+    Returns (best cost, screened, swarm evaluations, swarm iterations, refinement rollouts).
+    """
+    lim, lgvf, w = unpack_params(params)
+    obs = unpack_obstacles(ovecs, oipow, oscal, oactive)
+    p0 = state[0:3]
+    n, D = X_screen.shape
+    cap = kp.shape[0] * kp.shape[3]
+    # Screen (optimize._screen): in batches the buffers hold (the costs do not depend on it).
+    costs = np.empty(n)
+    for a in range(0, n, cap):
+        b = min(a + cap, n)
+        evaluate_chunks(X_screen[a:b], opt_idx, base, p0, state[3], state[4], n_steps, tpos,
+                        tvel, lim, lgvf, w, obs, kp, cols, centers, path, angles, gamma, infl,
+                        work, out)
+        for k in range(b - a):
+            costs[a + k] = out[0, k]
+    order = np.argsort(costs, kind="mergesort")
+    n_best = min(n_screen_seeds, n)
+    n_seed = min(2 + n_best, x.shape[0])
+    # pso_start's seeded rows: the seeds clipped to the bounds (velocities already 0).
+    for k in range(n_seed):
+        for d in range(D):
+            s_ = seeds0[k, d] if k < 2 else X_screen[order[k - 2], d]
+            x[k, d] = min(max(s_, lower[d]), upper[d])
+    P = x.shape[0]
+    sc = np.empty(n_seed)
+    pbest = np.empty((P, D))
+    pcost = np.empty(P)
+    gbest = np.empty(D)
+    gcost, evaluations, iterations = pso_packed(
+        x, v, rand, lower, upper, periodic, n_iterations, n_seed, True, gbest, sc, pbest, pcost,
+        opt_idx, base, state, n_steps, tpos, tvel, params, ovecs, oipow, oscal, oactive, kp, cols,
+        centers, path, angles, gamma, infl, work, out)
+    seed_costs[0] = sc[0]
+    seed_costs[1] = sc[1]
+    # Refinement starts and budget (optimize._choose, _refine_starts).
+    X0 = np.empty((REFINE_STARTS_MAX, D))
+    f0 = np.empty(REFINE_STARTS_MAX)
+    n_x0 = _refine_starts_into(gbest, gcost, pbest, pcost, refine_starts, X0, f0)
+    left = max(refine_budget - (evaluations + n) * per_rollout, 0)
+    M = dirs.shape[0]
+    per_start = M * per_rollout
+    S = min(n_x0, max(1, left // per_start))
+    iters = min(max_refine_iterations, max(1, left // (S * per_start)))
+    # Compass search (optimize._refine).
+    X = X0[:S].copy()
+    f = f0[:S].copy()
+    steps = np.empty((S, D))
+    for s_ in range(S):
+        for d in range(D):
+            steps[s_, d] = refine_step * (upper[d] - lower[d])
+    cand = np.empty((S * M, D))
+    rc = np.empty(S * M)
+    refined = 0
+    for _ in range(iters):
+        for s_ in range(S):
+            for m in range(M):
+                r = s_ * M + m
+                for d in range(D):
+                    c = dirs[m, d] * steps[s_, d]
+                    c += X[s_, d]
+                    if periodic[d]:
+                        c = (c + math.pi) % (2.0 * math.pi) - math.pi
+                    else:
+                        c = min(max(c, lower[d]), upper[d])
+                    cand[r, d] = c
+        for a in range(0, S * M, cap):
+            b = min(a + cap, S * M)
+            evaluate_chunks(cand[a:b], opt_idx, base, p0, state[3], state[4], n_steps, tpos,
+                            tvel, lim, lgvf, w, obs, kp, cols, centers, path, angles, gamma,
+                            infl, work, out)
+            for k in range(b - a):
+                rc[a + k] = out[0, k]
+        refined += S * M
+        for s_ in range(S):
+            km = _argmin(rc[s_ * M: (s_ + 1) * M])
+            if rc[s_ * M + km] < f[s_]:
+                for d in range(D):
+                    X[s_, d] = cand[s_ * M + km, d]
+                f[s_] = rc[s_ * M + km]
+            else:
+                for d in range(D):
+                    steps[s_, d] *= 0.5
+    kb = _argmin(f)
+    for d in range(D):
+        out_x[d] = X[kb, d]
+    return f[kb], n, evaluations, iterations, refined

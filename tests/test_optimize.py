@@ -535,3 +535,28 @@ def test_stats_time_every_cycle_and_the_full_optimisations_inside_the_planner_cy
     assert 0.0 < st.kernel_s < st.choose_s
     assert 0.0 < st.full_s < st.choose_s
     assert st.choose_s <= result.planner.planner_ms.sum() / 1e3
+
+
+@pytest.mark.parametrize("name", ["obstacle-field", "circle-cutter", "moving-threat"])
+def test_the_one_call_search_chooses_the_bits_of_the_python_search(name, monkeypatch):
+    # flowtrack.planner.pso_kernel.search_packed runs the screen, the swarm and the compass
+    # refinement in one kernel call; the optimiser's Python methods (_screen, _minimize,
+    # _refine_starts, _refine) are its reference: the same flight, cycle for cycle.
+    from flowtrack.planner.pso_kernel import BatchedKernel
+    from flowtrack.sim.loop import run_scenario
+    from flowtrack.sim.paths import SCENARIOS_DIR
+    from flowtrack.sim.scenario import load_scenario
+
+    sc = load_scenario(SCENARIOS_DIR / f"{name}.toml", model="point-mass",
+                       overrides={"planner.optimize": True, "duration_s": 60.0})
+    flights = {}
+    for one_call in (True, False):
+        monkeypatch.setattr(BatchedKernel, "one_call_search", one_call)
+        opts = []
+        r = run_scenario(sc, on_planner=lambda pl: opts.append(pl.avoid.optimizer))
+        flights[one_call] = (r, opts[0].stats.full)
+    (a, fa), (b, fb) = flights[True], flights[False]
+    assert len(fa) > 5 and fa == fb, "the same rollouts and swarm iterations in every full optimisation"
+    np.testing.assert_array_equal(a.vehicle.uav_position_m, b.vehicle.uav_position_m)
+    np.testing.assert_array_equal(a.planner.coefficients, b.planner.coefficients)
+    np.testing.assert_array_equal(a.planner.horizon_steps, b.planner.horizon_steps)
