@@ -387,10 +387,15 @@ class RecedingHorizonOptimizer:
             else:
                 X = np.stack([held.coefficients[idx][opt_local].ravel(), base_def[opt_local].ravel()])
                 base_keep = np.ascontiguousarray(base_def[held.keep])
-            # The kept obstacles straight from the situation (the same rows as the subset of
-            # all active ones, without building that first).
-            costs, _ = self._run(X, held.r_opt, base_keep, state, n_steps, tpos, tvel,
-                                 self._obstacles(situation, idx[held.keep]))
+            # The kept obstacles: built at the full optimisation, their centres and velocities
+            # refreshed from the situation (the same rows as the subset of all active ones).
+            sub_keep = held.sub_keep
+            if self._static_key is situation.axes:
+                sub_keep.vecs[0] = situation.centers[held.keep_idx]
+                sub_keep.vecs[3] = situation.velocities[held.keep_idx]
+            else:
+                sub_keep = self._obstacles(situation, held.keep_idx)
+            costs, _ = self._run(X, held.r_opt, base_keep, state, n_steps, tpos, tvel, sub_keep)
             held_cost, default_cost = float(costs[0]), float(costs[1])
             if held_cost <= default_cost + HYSTERESIS_ABS:
                 path = self._kernel.path0(n_steps)
@@ -496,7 +501,8 @@ class RecedingHorizonOptimizer:
                            np.searchsorted(keep, opt_local).astype(np.int64),
                            base_def.tobytes(),
                            np.stack([out[idx][opt_local].ravel(), base_def[opt_local].ravel()]),
-                           np.ascontiguousarray(base_def[keep]))
+                           np.ascontiguousarray(base_def[keep]), idx[keep],
+                           self._obstacles(situation, idx[keep]))
         self.stats.full.append((evaluations, swarm_iterations))
         if self.problem_log is not None:  # flowtrack optgap (flowtrack.planner.optgap.capture)
             self._log_problem(time_s, state, tpos, tvel, sub, n_steps, idx, opt_local, base_def,
@@ -747,6 +753,8 @@ class _Held:
     base_key: bytes       # the defaults of the hold, and the two candidates re-scored on them
     X: np.ndarray
     base_keep: np.ndarray
+    keep_idx: np.ndarray  # the kept obstacles' indices in the situation, and the kept set
+    sub_keep: PackedObstacles  # (its centres and velocities rewritten every held cycle)
 
 
 @dataclass(slots=True)
