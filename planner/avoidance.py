@@ -71,6 +71,8 @@ class Avoider:
         self.default_coeffs = np.array([config.rho0, config.sigma0, config.theta_rad])
         self.coeffs = np.tile(self.default_coeffs, (len(self.obstacles), 1))
         self._default_table = self.coeffs.copy()  # copied per cycle, never handed out
+        self._chosen_key: bytes | None = None
+        self._chosen: tuple = ()
         # Obstacles whose knowledge changes in time (moving, pop-ups): the rest are always known.
         self._dynamic = [i for i, o in enumerate(self.obstacles)
                          if o.moving or o.appear_s is not None or o.disappear_s is not None]
@@ -145,12 +147,16 @@ class Avoider:
             tpos, tvel = target_path(target_tracker.estimate_at(time_s), g.n_steps, g.dt)
             escape = g.check(uav.position_m, uav.course_rad, uav.climb_rad, Fluid.LGVF, tpos, tvel,
                              self._lgvf, situation, coeffs, active).turn
-        rows = coeffs.tolist()
-        names = self.names
-        on = active.tolist()
-        chosen = tuple([ObstacleCoefficients(names[i], r[0], r[1], r[2])
-                        for i, r in enumerate(rows) if on[i]])
-        return AvoidancePlan(ubar, chosen, planned, horizon, estimates, active, escape)
+        # The coefficients in force, as immutable records; held cycles repeat the last ones.
+        key = coeffs.tobytes() + active.tobytes()
+        if key != self._chosen_key:
+            rows = coeffs.tolist()
+            names = self.names
+            on = active.tolist()
+            self._chosen = tuple([ObstacleCoefficients(names[i], r[0], r[1], r[2])
+                                  for i, r in enumerate(rows) if on[i]])
+            self._chosen_key = key
+        return AvoidancePlan(ubar, self._chosen, planned, horizon, estimates, active, escape)
 
     def velocity_at(self, position: np.ndarray, target_p: np.ndarray, target_v: np.ndarray, dt_s: float,
                     field) -> np.ndarray:

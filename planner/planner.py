@@ -20,7 +20,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from flowtrack.planner.estimation import TargetTracker
-from flowtrack.planner.lgvf import lgvf_velocity
+from flowtrack.planner.lgvf import lgvf_kernel, orbit_sign_of
 from flowtrack.planner.types import (
     Avoidance,
     EscapeTurn,
@@ -79,14 +79,22 @@ class Planner:
 
             self.avoid = Avoider(config, limits, self.obstacles)
         self._last_direction: np.ndarray | None = None
+        # lgvf_velocity's constant arguments, as it converts them (it is called twice a cycle).
+        self._lgvf_args = (float(config.standoff_radius_m), float(config.standoff_height_m),
+                           float(config.height_scale_m), math.tan(self.gamma_c),
+                           float(limits.speed_mps), orbit_sign_of(config.orbit),
+                           config.lgvf_mode.code)
         # Compile (or load from numba's cache) the kernels now, so no cycle pays for it.
         self._field(np.array([1.0, 0.0, 0.0]), np.zeros(3), np.zeros(3))
 
     def _field(self, position: np.ndarray, target_p: np.ndarray, target_v: np.ndarray) -> np.ndarray:
-        c = self.config
-        return lgvf_velocity(position, target_p, target_v, c.standoff_radius_m, c.standoff_height_m,
-                             c.height_scale_m, self.gamma_c, self.limits.speed_mps, c.orbit,
-                             c.lgvf_mode)
+        """flowtrack.planner.lgvf.lgvf_velocity with this planner's settings (the same call of
+        its kernel, the settings converted once)."""
+        ux, uy, uz = lgvf_kernel(float(position[0]), float(position[1]), float(position[2]),
+                                 float(target_p[0]), float(target_p[1]), float(target_p[2]),
+                                 float(target_v[0]), float(target_v[1]), float(target_v[2]),
+                                 *self._lgvf_args)
+        return np.array((ux, uy, uz))
 
     def update(self, time_s: float, uav: UavState, target_fix: Fix | None,
                obstacle_fixes: Mapping[str, Fix]) -> Guidance:
