@@ -258,7 +258,7 @@ def rollout_margin(p0, course0, climb0, turn_sign, turn_steps, n_steps, fluid, t
     step = V0 * dt
     worst = np.inf
     # Every array read once here: a named tuple handed to a call inside the loop costs a
-    # reference count per array per step (docs/method.md §6.6, "Kernel calls").
+    # reference count per array per step (docs/method.md §6.7).
     c0 = obs.centers
     vel = obs.vel
     active = obs.active
