@@ -192,7 +192,7 @@ def evaluate_chunks(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, 
     P = X.shape[0]
     C = kp.shape[0]
     Pc = kp.shape[3]
-    if P > C * Pc:
+    if P > out.shape[1]:  # the buffers' capacity (C·Pc can exceed it by up to C − 1 rows)
         raise ValueError("evaluate_chunks: more candidates than the buffers hold")
     # min(C, P // MIN_CHUNK_PARTICLES) threads, but never fewer chunks than the rows need.
     used = max(min(C, P // MIN_CHUNK_PARTICLES), (P + Pc - 1) // Pc)

@@ -320,7 +320,7 @@ def search_packed(X_screen, seeds0, n_screen_seeds, x, v, rand, lower, upper, pe
     obs = unpack_obstacles(ovecs, oipow, oscal, oactive)
     p0 = state[0:3]
     n, D = X_screen.shape
-    cap = kp.shape[0] * kp.shape[3]
+    cap = out.shape[1]  # the buffers' capacity
     # Screen (optimize._screen): in batches the buffers hold (the costs do not depend on it).
     costs = np.empty(n)
     for a in range(0, n, cap):

@@ -537,8 +537,11 @@ def test_stats_time_every_cycle_and_the_full_optimisations_inside_the_planner_cy
     assert st.choose_s <= result.planner.planner_ms.sum() / 1e3
 
 
-@pytest.mark.parametrize("name", ["obstacle-field", "circle-cutter", "moving-threat"])
-def test_the_one_call_search_chooses_the_bits_of_the_python_search(name, monkeypatch):
+@pytest.mark.parametrize("name, extra", [("obstacle-field", {}), ("circle-cutter", {}),
+                                         ("moving-threat", {}),
+                                         # 5 optimised: a screen of 192 points, over MAX_BATCH
+                                         ("obstacle-field", {"planner.max_active_obstacles": 5})])
+def test_the_one_call_search_chooses_the_bits_of_the_python_search(name, extra, monkeypatch):
     # flowtrack.planner.pso_kernel.search_packed runs the screen, the swarm and the compass
     # refinement in one kernel call; the optimiser's Python methods (_screen, _minimize,
     # _refine_starts, _refine) are its reference: the same flight, cycle for cycle.
@@ -548,7 +551,7 @@ def test_the_one_call_search_chooses_the_bits_of_the_python_search(name, monkeyp
     from flowtrack.sim.scenario import load_scenario
 
     sc = load_scenario(SCENARIOS_DIR / f"{name}.toml", model="point-mass",
-                       overrides={"planner.optimize": True, "duration_s": 60.0})
+                       overrides={"planner.optimize": True, "duration_s": 60.0, **extra})
     flights = {}
     for one_call in (True, False):
         monkeypatch.setattr(BatchedKernel, "one_call_search", one_call)

@@ -59,12 +59,14 @@ def test_packed_rollout_equals_the_unpacked_one(seed, chunks, spare):
     np.testing.assert_array_equal(pb.infl0, b.infl[0])
 
 
-def test_a_batch_larger_than_the_buffers_is_refused():
+@pytest.mark.parametrize("chunks", [1, 2, 3])
+def test_a_batch_larger_than_the_buffers_is_refused(chunks):
+    # Capacity 4 on 3 chunks holds 3 × 2 rows in its chunks but 4 costs: 5 is refused.
     X, opt_idx, base, p0, c0, g0, state, n, tpos, tvel, lim, lg, w, obs = _packed_case(3)
-    P, K = X.shape[0], obs.centers.shape[0]
+    K = obs.centers.shape[0]
+    X = np.ascontiguousarray(np.resize(X, (5, X.shape[1])))
     pk = PackedObstacles.of(obs)
-    pb = PackedBuffers(P - 1, 31, K, 2) if P > 1 else PackedBuffers(1, 31, K)
-    X = X if P > 1 else np.vstack([X, X])
+    pb = PackedBuffers(4, 31, K, chunks)
     with pytest.raises(ValueError, match="more candidates than the buffers hold"):
         evaluate_packed(X, opt_idx, base, state, n, tpos, tvel, rollout_params(lim, lg, w),
                         pk.vecs, pk.ipow, pk.scal, pk.active, *pb.arrays)
