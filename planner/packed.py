@@ -12,6 +12,8 @@ names stay at the Python level: :class:`PackedObstacles`, :class:`PackedBuffers`
 
 from __future__ import annotations
 
+import functools
+import importlib
 import threading
 
 import numba
@@ -162,12 +164,30 @@ second thread costs more than one rollout saves (the held re-score, P = 2: 32.7 
 
 def kernel_threads() -> int:
     """Chunks per batch of rollouts: numba's thread count (NUMBA_NUM_THREADS; the batch engine
-    sets 1 per worker process), at most MAX_KERNEL_THREADS, and 1 off the main thread (a
-    thread pool's tasks, e.g. a Dask worker's, must not share numba's thread pool).  Every
-    particle's rollout is computed alone, so the costs are the same bits on any count."""
-    if threading.current_thread() is not threading.main_thread():
+    sets 1 per worker process), at most MAX_KERNEL_THREADS; 1 off the main thread (a thread
+    pool's tasks, e.g. a Dask worker's, must not share numba's thread pool), and 1 without an
+    OpenMP or TBB threading layer (numba's fallback, the workqueue, costs about 0.1 ms per
+    parallel launch, more than a batch takes).  Every particle's rollout is computed alone, so
+    the costs are the same bits on any count."""
+    if threading.current_thread() is not threading.main_thread() or not _fast_threading_layer():
         return 1
     return max(1, min(numba.get_num_threads(), MAX_KERNEL_THREADS))
+
+
+@functools.cache
+def _fast_threading_layer() -> bool:
+    """Whether numba will launch parallel regions on OpenMP or TBB (not its workqueue)."""
+    layer = str(numba.config.THREADING_LAYER).lower()
+    if layer == "workqueue":
+        return False
+    wanted = {"omp": ("omppool",), "tbb": ("tbbpool",)}.get(layer, ("tbbpool", "omppool"))
+    for name in wanted:
+        try:
+            importlib.import_module(f"numba.np.ufunc.{name}")
+            return True
+        except Exception:  # not built or its runtime library missing
+            continue
+    return False
 
 
 @njit(cache=True)

@@ -319,6 +319,13 @@ def test_the_choice_is_the_same_bits_on_one_thread_or_two():
     assert one.stats.full == two.stats.full and len(two.stats.full) >= 2
 
 
+def test_without_a_fast_threading_layer_the_batches_keep_to_one_thread(monkeypatch):
+    import flowtrack.planner.packed as packed
+
+    monkeypatch.setattr(packed, "_fast_threading_layer", lambda: False)
+    assert RecedingHorizonOptimizer(CONFIG, LIMITS).kernel_threads == 1
+
+
 def test_an_optimiser_made_off_the_main_thread_keeps_to_one():
     # A thread pool's task (a Dask worker's, say) must not share numba's thread pool.
     out = []
