@@ -197,9 +197,9 @@ class RolloutBuffers(NamedTuple):
 
 
 # Rows of RolloutBuffers.work (N_WORK, P): the staged obstacle evaluation's columns.
-(W_NX, W_NY, W_NZ, W_WX, W_WY, W_WZ, W_WN, W_CAT, W_EXPO, W_TX, W_TY, W_TZ, W_F, W_GT, W_W,
- W_TOT, W_NZERO, W_BX, W_BY, W_BZ, W_BEND) = range(21)
-N_WORK = 21
+(W_NX, W_NY, W_NZ, W_WN, W_CAT, W_EXPO, W_F, W_GT, W_W, W_TOT, W_NZERO, W_BX, W_BY, W_BZ,
+ W_BEND) = range(15)
+N_WORK = 15
 
 IPOW_BITS = MAX_INT_POWER.bit_length()
 """Bits of the largest integer power taken as a product (the unrolled _ipow)."""
