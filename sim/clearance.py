@@ -45,20 +45,6 @@ def _body_points(geometry: ObstacleGeometry, points_m: np.ndarray) -> np.ndarray
     return np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1], d[:, 2]])
 
 
-def _sd_box_centered(q_abs_minus_half: np.ndarray) -> np.ndarray:
-    """Signed distance to an axis-aligned box from q = |p| - half (N, k)."""
-    outside = np.linalg.norm(np.maximum(q_abs_minus_half, 0.0), axis=1)
-    inside = np.minimum(q_abs_minus_half.max(axis=1), 0.0)
-    return outside + inside
-
-
-def _segment_distance(px, pz, ax, az, bx, bz):
-    """2-D distance from points (px, pz) to the segment A-B."""
-    vx, vz = bx - ax, bz - az
-    t = np.clip(((px - ax) * vx + (pz - az) * vz) / (vx * vx + vz * vz), 0.0, 1.0)
-    return np.hypot(px - ax - t * vx, pz - az - t * vz)
-
-
 @njit(cache=True)
 def _radial_project(x0, x1, x2, a0, a1, a2, e0, e1, e2):
     """Scale (x0, x1, x2) radially onto Σ|x_k/a_k|^e_k = 1 (Newton in log-radius)."""
@@ -232,20 +218,24 @@ def _ellipsoid_distance(y, axes, out):
     """|distance| from body points y (N, 3) to the ellipsoid Σ(x_k/a_k)² = 1 (Eberly's
     root of g(s) = Σ (r_k z_k/(s + r_k))² - 1, r_k = (a_k/a_min)², z_k = y_k/a_k, by
     bisection; exact to rounding).  A zero coordinate is nudged by ELLIPSOID_NUDGE_M, which
-    moves the distance by less than that and removes Eberly's special cases."""
+    moves the distance by less than that and removes Eberly's special cases.  Scalars only
+    (no array per point)."""
     a_min = min(axes[0], min(axes[1], axes[2]))
+    r0 = (axes[0] / a_min) ** 2
+    r1 = (axes[1] / a_min) ** 2
+    r2 = (axes[2] / a_min) ** 2
     for i in prange(y.shape[0]):
-        yy = np.empty(3)
-        z = np.empty(3)
-        r = np.empty(3)
-        for k in range(3):
-            yy[k] = max(abs(y[i, k]), ELLIPSOID_NUDGE_M)
-            z[k] = yy[k] / axes[k]
-            r[k] = (axes[k] / a_min) ** 2
+        y0 = max(abs(y[i, 0]), ELLIPSOID_NUDGE_M)
+        y1 = max(abs(y[i, 1]), ELLIPSOID_NUDGE_M)
+        y2 = max(abs(y[i, 2]), ELLIPSOID_NUDGE_M)
+        z0 = y0 / axes[0]
+        z1 = y1 / axes[1]
+        z2 = y2 / axes[2]
         lo = -1.0
-        for k in range(3):
-            lo = max(lo, -r[k] + r[k] * z[k])
-        hi = -1.0 + math.sqrt((r[0] * z[0]) ** 2 + (r[1] * z[1]) ** 2 + (r[2] * z[2]) ** 2)
+        lo = max(lo, -r0 + r0 * z0)
+        lo = max(lo, -r1 + r1 * z1)
+        lo = max(lo, -r2 + r2 * z2)
+        hi = -1.0 + math.sqrt((r0 * z0) ** 2 + (r1 * z1) ** 2 + (r2 * z2) ** 2)
         hi = max(hi, lo)
         s = 0.5 * (lo + hi)
         for _ in range(200):
@@ -253,8 +243,9 @@ def _ellipsoid_distance(y, axes, out):
             if s == lo or s == hi:
                 break
             g = -1.0
-            for k in range(3):
-                g += (r[k] * z[k] / (s + r[k])) ** 2
+            g += (r0 * z0 / (s + r0)) ** 2
+            g += (r1 * z1 / (s + r1)) ** 2
+            g += (r2 * z2 / (s + r2)) ** 2
             if g > 0.0:
                 lo = s
             elif g < 0.0:
@@ -262,9 +253,12 @@ def _ellipsoid_distance(y, axes, out):
             else:
                 break
         d2 = 0.0
-        for k in range(3):
-            xk = r[k] * yy[k] / (s + r[k])
-            d2 += (yy[k] - xk) ** 2
+        x0 = r0 * y0 / (s + r0)
+        d2 += (y0 - x0) ** 2
+        x1 = r1 * y1 / (s + r1)
+        d2 += (y1 - x1) ** 2
+        x2 = r2 * y2 / (s + r2)
+        d2 += (y2 - x2) ** 2
         out[i] = math.sqrt(d2)
 
 
@@ -292,6 +286,72 @@ def _superellipsoid_sd(body: np.ndarray, axes, exps) -> np.ndarray:
     return np.where(_log_gamma(body, axes, exps) < 0.0, -dist, dist)
 
 
+SD_SPHERE, SD_BOX, SD_CYLINDER, SD_CONE = 0, 1, 2, 3
+"""Shape codes of :func:`_closed_form_sd`."""
+
+
+@njit(cache=True)
+def _segment_distance_1(px, pz, ax, az, bx, bz):
+    """2-D distance from (px, pz) to the segment A-B (the same operations as numpy's
+    elementwise form: t clipped to [0, 1], then hypot)."""
+    vx = bx - ax
+    vz = bz - az
+    t = min(max(((px - ax) * vx + (pz - az) * vz) / (vx * vx + vz * vz), 0.0), 1.0)
+    return math.hypot(px - ax - t * vx, pz - az - t * vz)
+
+
+@njit(cache=True)
+def _closed_form_sd(kind, pts, anchor, yawed, c, s, p0, p1, p2, out):
+    """Signed distance of points (N, 3) to a sphere (p0 = radius), box (p0..p2 = size),
+    cylinder (p0 = radius, p1 = height) or cone (p0 = radius, p1 = height) anchored at
+    ``anchor``, yaw (cos c, sin s) applied when ``yawed`` (not for the sphere): one pass over
+    the points with no temporary arrays.  Each point takes the operations of the elementwise
+    numpy form, in its order (sums of squares left to right, as np.linalg.norm reduces
+    them), so the distances are the same bits (tests/test_clearance.py)."""
+    for i in range(pts.shape[0]):
+        d0 = pts[i, 0] - anchor[0]
+        d1 = pts[i, 1] - anchor[1]
+        d2 = pts[i, 2] - anchor[2]
+        if kind == SD_SPHERE:
+            out[i] = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2) - p0
+            continue
+        if yawed:
+            b0 = c * d0 + s * d1
+            b1 = -s * d0 + c * d1
+        else:
+            b0 = d0
+            b1 = d1
+        b2 = d2
+        if kind == SD_BOX:
+            h0 = 0.5 * p0
+            h1 = 0.5 * p1
+            h2 = 0.5 * p2
+            q0 = abs(b0 - 0.0) - h0
+            q1 = abs(b1 - 0.0) - h1
+            q2 = abs(b2 - h2) - h2
+            m0 = max(q0, 0.0)
+            m1 = max(q1, 0.0)
+            m2 = max(q2, 0.0)
+            out[i] = math.sqrt(m0 * m0 + m1 * m1 + m2 * m2) + min(max(q0, max(q1, q2)), 0.0)
+        elif kind == SD_CYLINDER:
+            rho = math.hypot(b0, b1)
+            zc = b2 - 0.5 * p1
+            q0 = rho - p0
+            q1 = abs(zc) - 0.5 * p1
+            m0 = max(q0, 0.0)
+            m1 = max(q1, 0.0)
+            out[i] = math.sqrt(m0 * m0 + m1 * m1) + min(max(q0, q1), 0.0)
+        else:
+            R = p0
+            h = p1
+            rho = math.hypot(b0, b1)
+            z = b2
+            d = min(_segment_distance_1(rho, z, 0.0, 0.0, R, 0.0),
+                    _segment_distance_1(rho, z, R, 0.0, 0.0, h))
+            inside = (z > 0.0) and (z < h) and (rho < R * (1.0 - z / h))
+            out[i] = -d if inside else d
+
+
 def signed_distance(geometry: ObstacleGeometry, points_m: np.ndarray) -> np.ndarray:
     """Signed Euclidean distance from points to the obstacle's true surface.
 
@@ -308,32 +368,29 @@ def signed_distance(geometry: ObstacleGeometry, points_m: np.ndarray) -> np.ndar
     if pts.shape[0] == 0:
         return np.empty(0)
     shape = geometry.shape
-    if shape is Shape.SPHERE:
-        return np.linalg.norm(pts - np.asarray(geometry.anchor_m, float), axis=1) - geometry.radius_m
+    if shape in _CLOSED_FORM:
+        if shape is Shape.SPHERE:
+            p = (geometry.radius_m, 0.0, 0.0)
+        elif shape is Shape.BOX:
+            p = tuple(float(v) for v in geometry.size_m)
+        else:
+            p = (geometry.radius_m, geometry.height_m, 0.0)
+        out = np.empty(pts.shape[0])
+        yaw = float(geometry.yaw_rad)
+        _closed_form_sd(_CLOSED_FORM[shape], np.ascontiguousarray(pts),
+                        np.asarray(geometry.anchor_m, float), yaw != 0.0, math.cos(yaw),
+                        math.sin(yaw), float(p[0]), float(p[1]), float(p[2]), out)
+        return out
     body = _body_points(geometry, pts)
-    if shape is Shape.BOX:
-        half = 0.5 * np.asarray(geometry.size_m, float)
-        body = body - np.array([0.0, 0.0, half[2]])
-        return _sd_box_centered(np.abs(body) - half)
-    if shape is Shape.CYLINDER:
-        rho = np.hypot(body[:, 0], body[:, 1])
-        zc = body[:, 2] - 0.5 * geometry.height_m
-        q = np.column_stack([rho - geometry.radius_m, np.abs(zc) - 0.5 * geometry.height_m])
-        return _sd_box_centered(q)
-    if shape is Shape.CONE:
-        R, h = geometry.radius_m, geometry.height_m
-        rho = np.hypot(body[:, 0], body[:, 1])
-        z = body[:, 2]
-        d_base = _segment_distance(rho, z, 0.0, 0.0, R, 0.0)
-        d_slant = _segment_distance(rho, z, R, 0.0, 0.0, h)
-        d = np.minimum(d_base, d_slant)
-        inside = (z > 0.0) & (z < h) & (rho < R * (1.0 - z / h))
-        return np.where(inside, -d, d)
     if shape is Shape.ELLIPSOID:
         return _superellipsoid_sd(body, geometry.semi_axes_m, (1.0, 1.0, 1.0))
     if shape is Shape.SUPERELLIPSOID:
         return _superellipsoid_sd(body, geometry.semi_axes_m, geometry.exponents)
     raise ValueError(f"unknown shape {shape}")  # pragma: no cover
+
+
+_CLOSED_FORM = {Shape.SPHERE: SD_SPHERE, Shape.BOX: SD_BOX, Shape.CYLINDER: SD_CYLINDER,
+                Shape.CONE: SD_CONE}
 
 
 def count_entries(distance: np.ndarray, present: np.ndarray) -> int:

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from numba import njit
 from scipy.spatial import cKDTree
 
 from flowtrack.planner.surrogate import superellipsoid_surface_points
@@ -155,3 +156,115 @@ def test_count_entries():
     assert count_entries(np.array([-1.0, -1.0, -1.0, 2.0]), np.array([0, 0, 1, 1], bool)) == 1
     assert count_entries(np.array([1.0, 0.0, 1.0]), np.ones(3, bool)) == 0  # touching ≠ entering
     assert count_entries(np.array([]), np.array([], bool)) == 0
+
+
+# -- the kernels are the elementwise numpy forms they replaced, bit for bit ---------------------
+def _numpy_body(g, pts):
+    d = pts - np.asarray(g.anchor_m, float)
+    if g.yaw_rad == 0.0:
+        return d
+    c, s = math.cos(g.yaw_rad), math.sin(g.yaw_rad)
+    return np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1], d[:, 2]])
+
+
+def _numpy_box(q):
+    return np.linalg.norm(np.maximum(q, 0.0), axis=1) + np.minimum(q.max(axis=1), 0.0)
+
+
+def _numpy_segment(px, pz, ax, az, bx, bz):
+    vx, vz = bx - ax, bz - az
+    t = np.clip(((px - ax) * vx + (pz - az) * vz) / (vx * vx + vz * vz), 0.0, 1.0)
+    return np.hypot(px - ax - t * vx, pz - az - t * vz)
+
+
+def _numpy_signed_distance(g, pts):
+    """The closed forms as numpy expressions over all points (the form before the kernel)."""
+    if g.shape is Shape.SPHERE:
+        return np.linalg.norm(pts - np.asarray(g.anchor_m, float), axis=1) - g.radius_m
+    body = _numpy_body(g, pts)
+    if g.shape is Shape.BOX:
+        half = 0.5 * np.asarray(g.size_m, float)
+        body = body - np.array([0.0, 0.0, half[2]])
+        return _numpy_box(np.abs(body) - half)
+    rho = np.hypot(body[:, 0], body[:, 1])
+    if g.shape is Shape.CYLINDER:
+        zc = body[:, 2] - 0.5 * g.height_m
+        return _numpy_box(np.column_stack([rho - g.radius_m, np.abs(zc) - 0.5 * g.height_m]))
+    R, h, z = g.radius_m, g.height_m, body[:, 2]
+    d = np.minimum(_numpy_segment(rho, z, 0.0, 0.0, R, 0.0), _numpy_segment(rho, z, R, 0.0, 0.0, h))
+    return np.where((z > 0.0) & (z < h) & (rho < R * (1.0 - z / h)), -d, d)
+
+
+@njit(cache=True)
+def _array_ellipsoid(y, axes, out):
+    """Eberly's bisection with three arrays per point, as sim/clearance.py had it."""
+    a_min = min(axes[0], min(axes[1], axes[2]))
+    for i in range(y.shape[0]):
+        yy = np.empty(3)
+        z = np.empty(3)
+        r = np.empty(3)
+        for k in range(3):
+            yy[k] = max(abs(y[i, k]), 1e-9)
+            z[k] = yy[k] / axes[k]
+            r[k] = (axes[k] / a_min) ** 2
+        lo = -1.0
+        for k in range(3):
+            lo = max(lo, -r[k] + r[k] * z[k])
+        hi = -1.0 + math.sqrt((r[0] * z[0]) ** 2 + (r[1] * z[1]) ** 2 + (r[2] * z[2]) ** 2)
+        hi = max(hi, lo)
+        s = 0.5 * (lo + hi)
+        for _ in range(200):
+            s = 0.5 * (lo + hi)
+            if s == lo or s == hi:
+                break
+            g = -1.0
+            for k in range(3):
+                g += (r[k] * z[k] / (s + r[k])) ** 2
+            if g > 0.0:
+                lo = s
+            elif g < 0.0:
+                hi = s
+            else:
+                break
+        d2 = 0.0
+        for k in range(3):
+            xk = r[k] * yy[k] / (s + r[k])
+            d2 += (yy[k] - xk) ** 2
+        out[i] = math.sqrt(d2)
+
+
+CLOSED_FORMS = [
+    ObstacleGeometry(Shape.SPHERE, (12.0, -7.0, 40.0), radius_m=33.3),
+    ObstacleGeometry(Shape.BOX, (5.0, 9.0, 0.0), size_m=(60.0, 140.0, 90.0)),
+    ObstacleGeometry(Shape.BOX, (-40.0, 100.0, 0.0), size_m=(61.7, 13.0, 212.0), yaw_rad=-0.4),
+    ObstacleGeometry(Shape.CYLINDER, (50.0, 20.0, 0.0), radius_m=45.0, height_m=200.0),
+    ObstacleGeometry(Shape.CYLINDER, (-5.0, 2.0, 10.0), radius_m=12.5, height_m=80.0, yaw_rad=1.1),
+    ObstacleGeometry(Shape.CONE, (-80.0, 0.0, 0.0), radius_m=70.0, height_m=120.0),
+    ObstacleGeometry(Shape.CONE, (30.0, -60.0, 5.0), radius_m=40.0, height_m=95.0, yaw_rad=2.5),
+]
+
+
+@pytest.mark.parametrize("g", CLOSED_FORMS, ids=lambda g: f"{g.shape.value}-{g.yaw_rad}")
+def test_closed_form_kernel_is_the_numpy_form_bit_for_bit(g):
+    rng = np.random.default_rng(17)
+    anchor = np.asarray(g.anchor_m, float)
+    pts = np.concatenate([anchor + rng.uniform(-300.0, 300.0, (20000, 3)),
+                          anchor + rng.normal(0.0, 40.0, (20000, 3)),
+                          anchor + rng.normal(0.0, 1e-3, (200, 3))])
+    d = signed_distance(g, pts)
+    assert np.array_equal(d, _numpy_signed_distance(g, pts))
+    assert (d < 0).sum() > 100 and (d > 0).sum() > 100
+
+
+def test_ellipsoid_kernel_is_the_array_form_bit_for_bit():
+    from flowtrack.sim.clearance import _ellipsoid_distance
+
+    axes = np.array([90.0, 35.0, 50.0])
+    rng = np.random.default_rng(3)
+    y = np.concatenate([rng.uniform(-300.0, 300.0, (3000, 3)), rng.normal(0.0, 40.0, (3000, 3)),
+                        np.array([[0.0, 0.0, 0.0], [0.0, 10.0, 0.0], [90.0, 0.0, 0.0]])])
+    out = np.empty(len(y))
+    ref = np.empty(len(y))
+    _ellipsoid_distance(y, axes, out)
+    _array_ellipsoid(y, axes, ref)
+    assert np.array_equal(out, ref)
