@@ -92,6 +92,8 @@ class Avoider:
                            base.exps, base.yaw, base.velocities, self.coeffs, self._active)
         if self.guard is not None:
             self.guard.warm_up(base, self.coeffs)
+            if self.optimizer is not None:
+                self.optimizer.warm_up_beside(self.guard.warm_up_job(base))
 
     def _situation(self, time_s: float, uav: UavState, trackers: Mapping) -> tuple[ObstaclePack, np.ndarray, tuple]:
         """Surrogates placed where the planner believes the obstacles are, and the active mask."""
@@ -134,19 +136,25 @@ class Avoider:
         planned = np.zeros((0, 3))
         horizon = 0
         any_active = bool(active.any())
+        job = None
+        if self.guard is not None and any_active:
+            # The guard's problem is known before the coefficients: the optimiser may decide it
+            # beside its last rollout (RecedingHorizonOptimizer.choose).
+            g = self.guard
+            tpos, tvel = target_path(target_tracker.estimate_at(time_s), g.n_steps, g.dt)
+            job = g.prepare(uav.position_m, uav.course_rad, uav.climb_rad, Fluid.LGVF, tpos, tvel,
+                            self._lgvf, situation, active)
         if self.optimizer is not None and any_active:
-            choice = self.optimizer.choose(time_s, uav, target_tracker, situation, active, coeffs)
+            choice = self.optimizer.choose(time_s, uav, target_tracker, situation, active, coeffs,
+                                           beside=job)
             coeffs, planned, horizon = choice.coefficients, choice.planned_path_m, choice.horizon_steps
         self._pack, self._active, self.coeffs = situation, active, coeffs
         ubar = modulated_velocity(np.asarray(uav.position_m, float), u, target_position_m,
                                   situation.centers, situation.axes, situation.exps, situation.yaw,
                                   situation.velocities, coeffs, active)
         escape = EscapeTurn.NONE
-        if self.guard is not None and any_active:
-            g = self.guard
-            tpos, tvel = target_path(target_tracker.estimate_at(time_s), g.n_steps, g.dt)
-            escape = g.check(uav.position_m, uav.course_rad, uav.climb_rad, Fluid.LGVF, tpos, tvel,
-                             self._lgvf, situation, coeffs, active).turn
+        if job is not None:
+            escape = self.guard.decide(job, coeffs).turn
         # The coefficients in force, as immutable records; held cycles repeat the last ones.
         key = coeffs.tobytes() + active.tobytes()
         if key != self._chosen_key:

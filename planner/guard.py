@@ -181,9 +181,10 @@ def _margin(x, y, z, centers, obs, below=np.inf):
 
 
 @njit(cache=True)
-def _margin_of(x, y, z, centers, active, axes, pw, cos_yaw, sin_yaw, below):
+def _margin_of(x, y, z, centers, active, axes, pw, cos_yaw, sin_yaw, below, cut=np.inf):
     """:func:`_margin` on the obstacle arrays themselves (the rollout's loop)."""
     m = below
+    skipped = np.inf
     for i in range(centers.shape[0]):
         if not active[i]:
             continue
@@ -197,12 +198,17 @@ def _margin_of(x, y, z, centers, active, axes, pw, cos_yaw, sin_yaw, below):
         a0 = axes[i, 0]
         a1 = axes[i, 1]
         a2 = axes[i, 2]
-        if m < math.inf and margin_floor(d0, d1, d2, a0, a1, a2) > m + MARGIN_SKIP_SLACK_M * (1.0 + abs(m)):
-            continue
+        th = min(m, cut)
+        if th < math.inf:
+            fl = margin_floor(d0, d1, d2, a0, a1, a2)
+            if fl > th + MARGIN_SKIP_SLACK_M * (1.0 + abs(th)):
+                if fl < skipped:
+                    skipped = fl
+                continue
         v = surface_margin(d0, d1, d2, a0, a1, a2, pw[i, 0], pw[i, 1], pw[i, 2])
         if v < m:
             m = v
-    return m
+    return min(m, skipped)
 
 
 class GuardScratch(NamedTuple):
@@ -230,7 +236,7 @@ def guard_scratch(coeffs: np.ndarray) -> GuardScratch:
 
 @njit(cache=True)
 def rollout_margin(p0, course0, climb0, turn_sign, turn_steps, n_steps, fluid, tpos, tvel, lim,
-                   lgvf, obs, s):
+                   lgvf, obs, s, cut=np.inf):
     """Minimum margin along one rollout (see the module docstring).
 
     Parameters
@@ -242,10 +248,15 @@ def rollout_margin(p0, course0, climb0, turn_sign, turn_steps, n_steps, fluid, t
     fluid : FLUID_SINK or FLUID_LGVF; tpos, tvel : (≥ n_steps + 1, 3) predicted target (or the
         goal in row 0 for the sink); lgvf : LgvfParams.
     obs : ObstacleSet, the obstacles now (centres move as c + v t); s : GuardScratch.
+    cut : m; where an obstacle's floor (:func:`margin_floor`) at a point is above both the
+        minimum so far and ``cut``, its margin is not solved for (default +inf: never).
 
     Returns
     -------
-    float — the minimum margin over rows 1..n_steps (> 0: the rollout stays outside).
+    float — the minimum margin over rows 1..n_steps (> 0: the rollout stays outside), exactly
+    when it is at most ``cut``; above ``cut``, a lower bound of it that is above ``cut`` (the
+    least floor of the obstacles skipped, if below the rest).  So a test ``margin > cut`` is
+    the same decision either way.
     """
     K = obs.centers.shape[0]
     x = p0[0]
@@ -307,7 +318,7 @@ def rollout_margin(p0, course0, climb0, turn_sign, turn_steps, n_steps, fluid, t
         for i in range(K):
             for k in range(3):
                 centers[i, k] = c0[i, k] + vel[i, k] * t1
-        worst = _margin_of(x, y, z, centers, active, axes, powers, cos_yaw, sin_yaw, worst)
+        worst = _margin_of(x, y, z, centers, active, axes, powers, cos_yaw, sin_yaw, worst, cut)
     return worst
 
 
@@ -355,12 +366,17 @@ def guard_choose(p0, course0, climb0, prev_sign, n_steps, fluid, tpos, tvel, lim
 
     Returns
     -------
-    (sign, turn_steps, flow_margin, chosen_margin) — sign 0 means follow the flow.
+    (sign, turn_steps, flow_margin, chosen_margin) — sign 0 means follow the flow; a clear
+    flow's margin is a lower bound above −``tolerance_m`` (:func:`rollout_margin` with that cut),
+    every other margin exact.
     """
     if not _any_within_reach(p0, n_steps, lim, obs):
         return 0, 0, np.inf, np.inf
+    # The flow's rollout needs only its decision unless it fails (then its margin is exact):
+    # no gauge solve where the floor already clears the tolerance.  The escapes' margins are
+    # compared with each other, so they are exact.
     flow = rollout_margin(p0, course0, climb0, 0.0, 0, n_steps, fluid, tpos, tvel, lim, lgvf, obs,
-                          s)
+                          s, -tolerance_m)
     if flow > -tolerance_m:
         return 0, 0, flow, flow
     best_sign = 0
@@ -389,12 +405,13 @@ def guard_choose(p0, course0, climb0, prev_sign, n_steps, fluid, tpos, tvel, lim
 
 
 @njit(cache=True)
-def guard_choose_packed(p0, course0, climb0, prev_sign, n_steps, fluid, tpos, tvel, params, ovecs,
-                        oipow, oscal, oactive, coeffs, s3, s1, escape_steps, tolerance_m):
+def guard_choose_packed(cycle, tpos, tvel, params, ovecs, oipow, oscal, oactive, coeffs, s3, s1,
+                        escape_steps):
     """:func:`guard_choose` on packed arguments (plain arrays cross a kernel call ≈ 20× faster
-    than named tuples, flowtrack.planner.packed): ``params`` (13,) the StepLimits then the
-    LgvfParams fields; the obstacles as PackedObstacles arrays; ``coeffs`` (K, 3) (ρ0, σ0, θ);
-    scratch ``s3`` (2, K, 3) and ``s1`` (6, K)."""
+    than named tuples, flowtrack.planner.packed): ``cycle`` (GUARD_CYCLE,) this cycle's
+    scalars in the order of GUARD_CYCLE; ``params`` (13,) the StepLimits then the LgvfParams
+    fields; the obstacles as PackedObstacles arrays; ``coeffs`` (K, 3) (ρ0, σ0, θ); scratch
+    ``s3`` (2, K, 3) and ``s1`` (6, K)."""
     p = params
     lim = StepLimits(p[0], p[1], p[2], p[3], p[4], p[5], p[6])
     lgvf = LgvfParams(p[7], p[8], p[9], p[10], p[11], int(p[12]))
@@ -405,15 +422,36 @@ def guard_choose_packed(p0, course0, climb0, prev_sign, n_steps, fluid, tpos, tv
         s1[2, i] = math.cos(coeffs[i, 2])
         s1[3, i] = math.sin(coeffs[i, 2])
     s = GuardScratch(s3[0], s1[0], s1[1], s1[2], s1[3], s3[1], s1[4], s1[5])
-    return guard_choose(p0, course0, climb0, prev_sign, n_steps, fluid, tpos, tvel, lim, lgvf,
-                        obs, s, escape_steps, tolerance_m)
+    return guard_choose(cycle[0:3], cycle[3], cycle[4], int(cycle[5]), int(cycle[6]),
+                        int(cycle[7]), tpos, tvel, lim, lgvf, obs, s, escape_steps, cycle[8])
+
+
+GUARD_CYCLE = ("x", "y", "z", "course", "climb", "prev_sign", "n_steps", "fluid", "tolerance_m")
+"""The per-cycle scalars of :func:`guard_choose_packed`, in order (one float array)."""
+
+
+class GuardJob:
+    """One cycle's guard problem but for the coefficients (:meth:`TurnGuard.prepare`): the
+    arguments of :func:`guard_choose_packed` as ``head`` (before ``coeffs``) and ``tail``
+    (after).  A kernel that runs the guard beside other work (flowtrack.planner.pso_kernel.
+    evaluate_beside_guard) writes (sign, turn steps, flow margin, chosen margin) into
+    ``result`` and sets ``key`` to the bytes of the coefficients it used."""
+
+    __slots__ = ("head", "tail", "result", "key")
+
+    def __init__(self, head: tuple, tail: tuple):
+        self.head = head
+        self.tail = tail
+        self.result = np.zeros(4)
+        self.key: bytes | None = None
 
 
 @dataclass(frozen=True, slots=True)
 class GuardDecision:
     """One cycle's guard decision: ``turn`` a full-rate escape turn or follow the flow;
     ``flow_margin`` and ``margin`` the rollout margins of the flow and of the chosen manoeuvre
-    (see the module docstring)."""
+    (see the module docstring; when the flow is clear, a lower bound of its margin that clears
+    the tolerance, :func:`guard_choose`)."""
 
     turn: EscapeTurn
     flow_margin: float
@@ -443,13 +481,28 @@ class TurnGuard:
                                       float(limits.max_climb_rad), float(limits.max_dive_rad),
                                       float(limits.min_altitude_m), float(limits.max_altitude_m))
         self.prev_sign = 0
-        self.seconds = 0.0  # wall time inside check() (flowtrack bench: guard_us_per_cycle)
+        self.seconds = 0.0  # wall time inside prepare() and decide() (flowtrack bench: guard_us_per_cycle)
+        self.decisions = 0  # decide() calls
+        self.beside = 0  # of them, taken from a kernel that ran the guard beside other work
         self._static_key = None
         self._static: PackedObstacles | None = None
         self._params = np.zeros(13)
         self._params[:7] = self.step_limits
         self._vecs: np.ndarray | None = None
         self._scratch: tuple[np.ndarray, np.ndarray] | None = None
+
+    def warm_up_job(self, pack) -> GuardJob | None:
+        """A job of the kind :meth:`warm_up` decides (for another kernel's warm-up; the guard's
+        state is kept), or None without obstacles."""
+        if pack.size == 0:
+            return None
+        p = np.asarray(pack.centers[0], float) + np.array([0.0, 0.0, float(pack.axes[0, 2])]) * 1.5
+        rows = np.zeros((self.n_steps + 1, 3))
+        seconds = self.seconds
+        job = self.prepare(p, 0.0, 0.0, Fluid.LGVF, rows, rows, (100.0, 50.0, 40.0, 0.2, 1.0, 0),
+                           pack, np.ones(pack.size, dtype=np.bool_))
+        self.seconds = seconds
+        return job
 
     def warm_up(self, pack, coeffs: np.ndarray) -> None:
         """Compile (or load from numba's cache) the kernels now, so no cycle pays for it: one
@@ -465,14 +518,14 @@ class TurnGuard:
                        active)
         self.prev_sign = prev
         self.seconds = 0.0
+        self.decisions = 0
+        self.beside = 0
 
-    def check(self, position_m, course_rad: float, climb_rad: float, fluid: Fluid,
-              tpos: np.ndarray, tvel: np.ndarray, lgvf: tuple[float, float, float, float, float, int],
-              pack, coeffs: np.ndarray, active: np.ndarray) -> GuardDecision:
-        """Decide this cycle.  ``tpos``/``tvel`` (n_steps + 1, 3) predicted target at
-        t_j = j·dt (``dt`` = :data:`STEP_S`), or the goal in row 0 for ``Fluid.SINK``;
-        ``lgvf`` = (r_d, h*, H_s, tan γ_c, orbit sign, LgvfMode.code); ``pack`` the obstacle
-        surrogates now."""
+    def prepare(self, position_m, course_rad: float, climb_rad: float, fluid: Fluid,
+                tpos: np.ndarray, tvel: np.ndarray,
+                lgvf: tuple[float, float, float, float, float, int], pack,
+                active: np.ndarray) -> GuardJob:
+        """This cycle's problem, all but the coefficients (arguments as in :meth:`check`)."""
         t0 = time.perf_counter()
         if self._static_key is not pack.axes:
             st = PackedObstacles.of(obstacle_set(pack.centers, pack.axes, pack.exps, pack.yaw,
@@ -490,12 +543,39 @@ class TurnGuard:
         vecs[3] = pack.velocities
         self._params[7:] = lgvf
         s3, s1 = self._scratch
-        sign, _, flow, best = guard_choose_packed(
-            np.asarray(position_m, float), float(course_rad), float(climb_rad), self.prev_sign,
-            self.n_steps, int(fluid), tpos, tvel, self._params, vecs, st.ipow, st.scal,
-            np.ascontiguousarray(active, dtype=np.bool_), np.ascontiguousarray(coeffs, float),
-            s3, s1, self.escape_steps, self.tolerance_m)
+        p = position_m
+        cycle = np.array((p[0], p[1], p[2], course_rad, climb_rad, self.prev_sign, self.n_steps,
+                          int(fluid), self.tolerance_m), float)
+        job = GuardJob((cycle, tpos, tvel, self._params, vecs, st.ipow, st.scal,
+                        np.ascontiguousarray(active, dtype=np.bool_)),
+                       (s3, s1, self.escape_steps))
+        self.seconds += time.perf_counter() - t0
+        return job
+
+    def decide(self, job: GuardJob, coeffs: np.ndarray) -> GuardDecision:
+        """The decision of ``job`` for the (K, 3) coefficients ``coeffs``: the result a kernel
+        already computed beside other work when it was for these coefficients, else the
+        guard's kernel now."""
+        t0 = time.perf_counter()
+        coeffs = np.ascontiguousarray(coeffs, float)
+        if job.key is not None and job.key == coeffs.tobytes():
+            r = job.result
+            sign, flow, best = int(r[0]), float(r[2]), float(r[3])
+            self.beside += 1
+        else:
+            sign, _, flow, best = guard_choose_packed(*job.head, coeffs, *job.tail)
         if sign != 0:
             self.prev_sign = int(sign)
+        self.decisions += 1
         self.seconds += time.perf_counter() - t0
         return GuardDecision(_TURNS[sign], float(flow), float(best))
+
+    def check(self, position_m, course_rad: float, climb_rad: float, fluid: Fluid,
+              tpos: np.ndarray, tvel: np.ndarray, lgvf: tuple[float, float, float, float, float, int],
+              pack, coeffs: np.ndarray, active: np.ndarray) -> GuardDecision:
+        """Decide this cycle.  ``tpos``/``tvel`` (n_steps + 1, 3) predicted target at
+        t_j = j·dt (``dt`` = :data:`STEP_S`), or the goal in row 0 for ``Fluid.SINK``;
+        ``lgvf`` = (r_d, h*, H_s, tan γ_c, orbit sign, LgvfMode.code); ``pack`` the obstacle
+        surrogates now."""
+        return self.decide(self.prepare(position_m, course_rad, climb_rad, fluid, tpos, tvel,
+                                        lgvf, pack, active), coeffs)

@@ -249,6 +249,7 @@ class RecedingHorizonOptimizer:
             self._kernel = ReferenceKernel(self)
         else:
             raise ValueError(f"RecedingHorizonOptimizer: kernel must be 'batched' or 'reference', not {kernel!r}")
+        self._kernel_beside = bool(getattr(self._kernel, "runs_beside", False))
         self.stats = KernelStats()
         self._warm_up()
         self.stats = KernelStats()
@@ -274,6 +275,19 @@ class RecedingHorizonOptimizer:
         st.obstacle_evals += X.shape[0] * n_steps * sub.size
         return out
 
+    def _run_beside(self, X, opt_idx, base, state, n_steps, tpos, tvel, sub: PackedObstacles,
+                    job, coeffs):
+        """:meth:`_run` with the turn guard's ``job`` decided for ``coeffs`` on another thread
+        (flowtrack.planner.pso_kernel.BatchedKernel.run_beside).  Timed into ``beside_s``, not
+        ``kernel_s``: the call lasts as long as the longer of the two."""
+        t0 = time.perf_counter()
+        out = self._kernel.run_beside(X, opt_idx, base, state, n_steps, tpos, tvel, sub, job,
+                                      coeffs)
+        st = self.stats
+        st.beside_s += time.perf_counter() - t0
+        st.beside_calls += 1
+        return out
+
     def _minimize(self, lower, upper, periodic, n_iterations, rng, seeds, opt_idx, base, state,
                   n_steps, tpos, tvel, sub: PackedObstacles) -> PsoResult:
         """The PSO over the rollout cost (flowtrack.planner.pso.pso_minimize; on the batched
@@ -289,12 +303,17 @@ class RecedingHorizonOptimizer:
         st.obstacle_evals += res.evaluations * n_steps * sub.size
         return res
 
+    @staticmethod
+    def _warm_up_obstacle() -> PackedObstacles:
+        """One tower: the obstacle of the warm-up problems."""
+        axes = np.array([[40.0, 40.0, 150.0]])
+        return PackedObstacles.of(obstacle_set(np.array([[200.0, 0.0, 0.0]]), axes, np.ones((1, 3)),
+                                               np.zeros(1), np.zeros((1, 3)),
+                                               gamma_safe_of(axes, np.ones((1, 3)))))
+
     def _warm_up(self) -> None:
         """Compile (or load from numba's cache) every kernel so no cycle pays for it."""
-        axes = np.array([[40.0, 40.0, 150.0]])
-        sub = PackedObstacles.of(obstacle_set(np.array([[200.0, 0.0, 0.0]]), axes, np.ones((1, 3)),
-                                              np.zeros(1), np.zeros((1, 3)),
-                                              gamma_safe_of(axes, np.ones((1, 3)))))
+        sub = self._warm_up_obstacle()
         n = 3
         tpos = np.zeros((n + 1, 3))
         tvel = np.zeros((n + 1, 3))
@@ -317,6 +336,25 @@ class RecedingHorizonOptimizer:
         encounter_horizon(np.zeros((n + 1, 3)), sub.centers, sub.vel, sub.axes, self.dt, self.V0,
                           1, 2, 1.0)
 
+    def warm_up_beside(self, job) -> None:
+        """Compile (or load) the kernel that runs the turn guard's ``job`` beside a rollout
+        (:meth:`choose`'s ``beside``), so no cycle pays for it; nothing without two kernel
+        threads or a job."""
+        if job is None or not self._kernel_beside:
+            return
+        sub = self._warm_up_obstacle()
+        n = 3
+        rows = np.zeros((n + 1, 3))
+        base = np.array([[1.0, 1.0, 0.0]])
+        K = job.head[4].shape[1]
+        coeffs = np.tile(base, (K, 1))
+        state = np.array([0.0, -150.0, 100.0, 0.0, 0.0])
+        self._run_beside(np.tile(base.ravel(), (2, 1)), np.array([0], np.int64), base, state, n,
+                         rows, rows, sub, job, coeffs)
+        self._run_beside(np.zeros((1, 0)), np.zeros(0, np.int64), base, state, n, rows, rows, sub,
+                         job, coeffs)
+        self.stats = KernelStats()
+
     def _obstacles(self, situation, idx: np.ndarray) -> PackedObstacles:
         """The active obstacles ``idx`` at their current centres and velocities; the static
         parts (axes, exponents, yaw and what follows from them) are built once per pack."""
@@ -333,12 +371,19 @@ class RecedingHorizonOptimizer:
 
     # -- one cycle -----------------------------------------------------------------------
     def choose(self, time_s: float, uav: UavState, target_tracker, situation, active: np.ndarray,
-               coeffs: np.ndarray) -> OptimizerChoice:
+               coeffs: np.ndarray, beside=None) -> OptimizerChoice:
         """Coefficients for this cycle: :meth:`_choose`, timed into ``stats`` (``choose_s``,
-        and ``full_s`` when it ran a full optimisation; flowtrack bench)."""
+        and ``full_s`` when it ran a full optimisation; flowtrack bench).
+
+        ``beside``: this cycle's turn-guard problem (flowtrack.planner.guard.GuardJob), or
+        None.  With two or more kernel threads the cycle's last rollout, the one that confirms
+        the coefficients (the held choice's re-score, or the chosen candidate's rollout), is
+        run with the guard deciding for those coefficients on another thread; the planner
+        takes that decision when the coefficients stand (TurnGuard.decide)."""
         n_full = len(self.stats.full)
         t0 = time.perf_counter()
-        out = self._choose(time_s, uav, target_tracker, situation, active, coeffs)
+        out = self._choose(time_s, uav, target_tracker, situation, active, coeffs,
+                           beside if self._kernel_beside else None)
         dt = time.perf_counter() - t0
         st = self.stats
         st.choose_s += dt
@@ -347,7 +392,7 @@ class RecedingHorizonOptimizer:
         return out
 
     def _choose(self, time_s: float, uav: UavState, target_tracker, situation, active: np.ndarray,
-                coeffs: np.ndarray) -> OptimizerChoice:
+                coeffs: np.ndarray, beside=None) -> OptimizerChoice:
         """Coefficients for this cycle (see the module docstring).
 
         Parameters
@@ -395,7 +440,14 @@ class RecedingHorizonOptimizer:
                 sub_keep.vecs[3] = situation.velocities[held.keep_idx]
             else:
                 sub_keep = self._obstacles(situation, held.keep_idx)
-            costs, _ = self._run(X, held.r_opt, base_keep, state, n_steps, tpos, tvel, sub_keep)
+            if beside is None:
+                costs, _ = self._run(X, held.r_opt, base_keep, state, n_steps, tpos, tvel,
+                                     sub_keep)
+            else:
+                kept = out.copy()
+                kept[idx] = held.coefficients[idx]
+                costs, _ = self._run_beside(X, held.r_opt, base_keep, state, n_steps, tpos, tvel,
+                                            sub_keep, beside, kept)
             held_cost, default_cost = float(costs[0]), float(costs[1])
             if held_cost <= default_cost + HYSTERESIS_ABS:
                 path = self._kernel.path0(n_steps)
@@ -478,7 +530,13 @@ class RecedingHorizonOptimizer:
             x, best_cost = x_warm, warm_cost
         chosen = _with(base_def, opt_local, x)
         # The chosen rollout with every active obstacle (diagnostics, and the final guard).
-        costs, _ = self._run(np.zeros((1, 0)), none, chosen, state, n_steps, tpos, tvel, sub)
+        if beside is None:
+            costs, _ = self._run(np.zeros((1, 0)), none, chosen, state, n_steps, tpos, tvel, sub)
+        else:
+            final = out.copy()
+            final[idx] = chosen
+            costs, _ = self._run_beside(np.zeros((1, 0)), none, chosen, state, n_steps, tpos,
+                                        tvel, sub, beside, final)
         evaluations += 1
         out[idx] = chosen
         self._last[idx] = chosen
@@ -768,3 +826,5 @@ class KernelStats:
     full: list = field(default_factory=list)
     choose_s: float = 0.0    # wall time inside choose(), every cycle
     full_s: float = 0.0      # ... of it, in the cycles that ran a full optimisation
+    beside_s: float = 0.0    # seconds in calls that also decided the turn guard (not in kernel_s)
+    beside_calls: int = 0    # those calls (their rollouts are not in obstacle_evals)

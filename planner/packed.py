@@ -200,6 +200,21 @@ def unpack_buffers(kp, cols, centers, path, angles, gamma, infl, work):
                           infl, cols[11], cols[12], work)
 
 
+@njit(cache=True)
+def evaluate_chunk0(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, lim, lgvf, w,
+                    obs, kp, cols, centers, path, angles, gamma, infl, work, out):
+    """:func:`evaluate_chunks` of a batch that fits chunk 0 (P ≤ Pc), on the calling thread."""
+    P = X.shape[0]
+    if P > kp.shape[3]:
+        raise ValueError("evaluate_chunk0: more candidates than a chunk holds")
+    b = unpack_buffers(kp[0], cols[0], centers[0], path[0], angles[0], gamma[0], infl[0], work[0])
+    evaluate_batch(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, lim, lgvf, w, obs,
+                   b)
+    for k in range(P):
+        out[0, k] = b.costs[k]
+        out[1, k] = b.avoid[k]
+
+
 @njit(cache=True, parallel=True)
 def evaluate_chunks(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, lim, lgvf, w,
                     obs, kp, cols, centers, path, angles, gamma, infl, work, out):
@@ -217,13 +232,8 @@ def evaluate_chunks(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, 
     # min(C, P // MIN_CHUNK_PARTICLES) threads, but never fewer chunks than the rows need.
     used = max(min(C, P // MIN_CHUNK_PARTICLES), (P + Pc - 1) // Pc)
     if used <= 1:
-        b = unpack_buffers(kp[0], cols[0], centers[0], path[0], angles[0], gamma[0], infl[0],
-                           work[0])
-        evaluate_batch(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, lim, lgvf, w,
-                       obs, b)
-        for k in range(P):
-            out[0, k] = b.costs[k]
-            out[1, k] = b.avoid[k]
+        evaluate_chunk0(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, lim, lgvf, w,
+                        obs, kp, cols, centers, path, angles, gamma, infl, work, out)
         return
     h = (P + used - 1) // used
     for c in prange(used):

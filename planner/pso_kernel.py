@@ -14,11 +14,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
+from flowtrack.planner.guard import GuardJob, guard_choose_packed
 from flowtrack.planner.packed import (
-    PackedBuffers, PackedObstacles, evaluate_chunks, kernel_threads, rollout_params,
-    unpack_obstacles, unpack_params,
+    PackedBuffers, PackedObstacles, evaluate_chunk0, evaluate_chunks, kernel_threads,
+    rollout_params, unpack_obstacles, unpack_params,
 )
 from flowtrack.planner.pso import (
     EARLY_STOP_PATIENCE, EARLY_STOP_TOL, PSO_C1, PSO_C2, PSO_INERTIA, PSO_VMAX_FRACTION, PsoResult,
@@ -35,6 +36,33 @@ def evaluate_packed(X, opt_idx, base, state, n_steps, tpos, tvel, params, ovecs,
     obs = unpack_obstacles(ovecs, oipow, oscal, oactive)
     evaluate_chunks(X, opt_idx, base, state[0:3], state[3], state[4], n_steps, tpos, tvel, lim,
                     lgvf, w, obs, kp, cols, centers, path, angles, gamma, infl, work, out)
+
+
+@njit(cache=True, parallel=True)
+def evaluate_beside_guard(X, opt_idx, base, state, n_steps, tpos, tvel, params, ovecs, oipow,
+                          oscal, oactive, kp, cols, centers, path, angles, gamma, infl, work,
+                          out, g_cycle, g_tpos, g_tvel, g_params, g_vecs, g_ipow, g_scal,
+                          g_active, g_coeffs, g_s3, g_s1, g_escape, g_result):
+    """:func:`evaluate_packed` of a batch that fits chunk 0 on one thread, and the turn guard's
+    decision (flowtrack.planner.guard.guard_choose_packed, the ``g_*`` arguments) on another,
+    at the same time; the guard's (sign, turn steps, flow margin, chosen margin) go to
+    ``g_result``.  Each is the computation it is alone, so both give the same bits as when
+    called one after the other."""
+    for task in prange(2):
+        if task == 0:
+            lim, lgvf, w = unpack_params(params)
+            obs = unpack_obstacles(ovecs, oipow, oscal, oactive)
+            evaluate_chunk0(X, opt_idx, base, state[0:3], state[3], state[4], n_steps, tpos,
+                            tvel, lim, lgvf, w, obs, kp, cols, centers, path, angles, gamma,
+                            infl, work, out)
+        else:
+            sign, steps, flow, best = guard_choose_packed(g_cycle, g_tpos, g_tvel, g_params,
+                                                          g_vecs, g_ipow, g_scal, g_active,
+                                                          g_coeffs, g_s3, g_s1, g_escape)
+            g_result[0] = sign
+            g_result[1] = steps
+            g_result[2] = flow
+            g_result[3] = best
 
 
 def pso_start(lower: np.ndarray, upper: np.ndarray, n_particles: int, n_iterations: int,
@@ -206,6 +234,26 @@ class BatchedKernel:
         b = self._buffers(sub.size)
         evaluate_packed(X, opt_idx, base, state, n_steps, tpos, tvel, self.params, sub.vecs,
                         sub.ipow, sub.scal, sub.active, *b.arrays)
+        P = X.shape[0]
+        return b.costs[:P], b.avoid[:P]
+
+    @property
+    def runs_beside(self) -> bool:
+        """Whether :meth:`run_beside` may be used: with at least two kernel threads (on one it
+        would only add a parallel launch)."""
+        return self.chunks > 1
+
+    def run_beside(self, X, opt_idx, base, state, n_steps, tpos, tvel, sub: PackedObstacles,
+                   job: GuardJob, coeffs: np.ndarray):
+        """:meth:`run` of at most one chunk's candidates, with the turn guard's ``job`` for the
+        (K, 3) ``coeffs`` decided beside it (:func:`evaluate_beside_guard`); sets
+        ``job.result`` and ``job.key``."""
+        b = self._buffers(sub.size)
+        coeffs = np.ascontiguousarray(coeffs, float)
+        evaluate_beside_guard(X, opt_idx, base, state, n_steps, tpos, tvel, self.params,
+                              sub.vecs, sub.ipow, sub.scal, sub.active, *b.arrays, *job.head,
+                              coeffs, *job.tail, job.result)
+        job.key = coeffs.tobytes()
         P = X.shape[0]
         return b.costs[:P], b.avoid[:P]
 

@@ -8,11 +8,14 @@ Speed targets are shown here, never asserted as wall-clock bounds inside tests. 
   run when the planner's own work sets the maximum, another when the machine does);
 - ``point_mass_rtf``: simulated seconds per wall second of that scenario, point-mass;
 - ``guard_us_per_cycle``: the turn guard's share of the planner cycle there (its seconds
-  inside ``TurnGuard.check`` over the planner cycles, µs); ``optimizer_us_per_cycle`` the
-  optimiser's (``RecedingHorizonOptimizer.choose``), ``full_opt_ms_mean`` the mean of its
-  cycles that ran a full optimisation, ``optimizer_kernel_share`` the share of the optimiser's
-  time spent inside its kernels, and ``planner_other_us_per_cycle`` the rest of the cycle
-  (EKF, LGVF, the flow at the UAV, diagnostics: Python);
+  inside ``TurnGuard.prepare`` and ``TurnGuard.decide`` over the planner cycles, µs);
+  ``guard_beside_share`` the share of its decisions computed beside the optimiser's last
+  rollout of the cycle (on another kernel thread, inside ``choose``: their time is in the
+  optimiser's share, not the guard's); ``optimizer_us_per_cycle`` the optimiser's
+  (``RecedingHorizonOptimizer.choose``), ``full_opt_ms_mean`` the mean of its cycles that ran
+  a full optimisation, ``optimizer_kernel_share`` the share of the optimiser's time spent
+  inside its kernels (those beside the guard included), and ``planner_other_us_per_cycle``
+  the rest of the cycle (EKF, LGVF, the flow at the UAV, diagnostics: Python);
 - ``kernel_threads``: the threads the optimiser's batches of rollouts are split over
   (flowtrack.planner.packed.kernel_threads: numba's thread count, NUMBA_NUM_THREADS, at most
   4; the costs are the same bits on any count); ``planner_ms_mean_1_thread``,
@@ -22,7 +25,8 @@ Speed targets are shown here, never asserted as wall-clock bounds inside tests. 
 - ``ifds_ns_per_obstacle_eval``: seconds inside the optimiser's kernels (the batched rollouts,
   and the PSO, which is one kernel call) over their obstacle evaluations (particles × steps ×
   obstacles), amortised (LGVF, vehicle step, costs, the PSO's particle updates and the calls
-  themselves included), on that run; ``optimizer_evals_per_full_opt`` and
+  themselves included), on that run; the calls that also decide the turn guard are left out
+  of both sums (they last as long as the guard's rollout); ``optimizer_evals_per_full_opt`` and
   ``pso_iterations_median``: the median rollouts and PSO iterations of a full optimisation
   (a cycle that ran the PSO); the same three with ``_reference``: the same scenario flown again
   in the same process with the optimiser on the kernel it had before
@@ -77,6 +81,7 @@ def bench_planner(path: Path = CLUTTERED_SCENARIO) -> dict[str, float]:
     out = {
         "planner_ms_mean": float(np.mean(ms)),
         "guard_us_per_cycle": (guards[0].seconds / len(ms) * 1e6) if guards[0] is not None else 0.0,
+        "guard_beside_share": (guards[0].beside / max(guards[0].decisions, 1)) if guards[0] is not None else 0.0,
         **_breakdown(optimizers[0].stats, len(ms)),
         "planner_ms_p99": float(np.percentile(ms, 99)),
         "planner_ms_max": float(np.max(ms)),
@@ -122,7 +127,8 @@ def _breakdown(stats, cycles: int) -> dict[str, float]:
     return {
         "optimizer_us_per_cycle": stats.choose_s / max(cycles, 1) * 1e6,
         "full_opt_ms_mean": stats.full_s / n_full * 1e3 if n_full else 0.0,
-        "optimizer_kernel_share": stats.kernel_s / stats.choose_s if stats.choose_s > 0 else 0.0,
+        "optimizer_kernel_share": ((stats.kernel_s + stats.beside_s) / stats.choose_s
+                                   if stats.choose_s > 0 else 0.0),
     }
 
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flowtrack.planner.guard import FLUID_SINK, TurnGuard, guard_choose, guard_scratch
+from flowtrack.planner.guard import FLUID_SINK, TurnGuard, guard_choose, guard_scratch, rollout_margin
 from flowtrack.planner.ifds_fast import obstacle_set
 from flowtrack.planner.ifds import gamma, modulated_velocity
 from flowtrack.planner.planner import ESCAPE_LEAD_RAD, Planner
@@ -220,3 +220,95 @@ def test_guard_counts_its_own_seconds_and_warm_up_does_not():
     tg.check(START_79, COURSE_79, CLIMB_79, Fluid.SINK, GOAL_79[None, :], GOAL_79[None, :],
              (0.0, 0.0, 1.0, 0.0, 1.0, 0), pk, C, A)
     assert tg.seconds > after_three
+
+
+def test_flow_rollout_with_a_cut_keeps_every_decision():
+    """rollout_margin(..., cut = −tolerance) (the guard's flow rollout) solves only where a
+    point may be within the cut: it returns the exact minimum whenever that is at most the cut,
+    and otherwise a lower bound of it above the cut, so the guard decides the same."""
+    pk, C, A = _field(FIELD_79)
+    g = TurnGuard(LIMITS, 10.0)
+    obs = obstacle_set(pk.centers, pk.axes, pk.exps, pk.yaw, pk.velocities, active=A)
+    tpos = GOAL_79[None, :]
+    lg = LgvfParams(0.0, 0.0, 1.0, 0.0, 1.0)
+    rng = np.random.default_rng(79)
+    path = _fly(pk, C, A, FIELD_79, guard=False, n=600)
+    cut = -g.tolerance_m
+    below = above = 0
+    for k in range(0, len(path), 3):
+        p = path[k] + rng.normal(0.0, 15.0, 3)
+        course = COURSE_79 + rng.normal(0.0, 0.6)
+        s = guard_scratch(C)
+        exact = rollout_margin(p, course, 0.0, 0.0, 0, g.n_steps, FLUID_SINK, tpos, tpos,
+                               g.step_limits, lg, obs, s)
+        lazy = rollout_margin(p, course, 0.0, 0.0, 0, g.n_steps, FLUID_SINK, tpos, tpos,
+                              g.step_limits, lg, obs, s, cut)
+        if exact <= cut:
+            assert lazy == exact
+            below += 1
+        else:
+            assert cut < lazy <= exact
+            above += 1
+    assert below >= 10 and above >= 10
+
+
+@pytest.mark.parametrize("name, seconds, share", [("obstacle-field", 60.0, 0.9),
+                                                   ("moving-threat", 90.0, 0.2)])
+def test_the_guard_decided_beside_the_optimisers_last_rollout_flies_the_same_flight(
+        name, seconds, share, monkeypatch):
+    """With two kernel threads the optimiser runs the guard's rollout beside its last rollout
+    (flowtrack.planner.pso_kernel.evaluate_beside_guard); the planner takes that decision when
+    the coefficients stand.  The flight is the one of the guard deciding on its own, bit for
+    bit, and the beside decisions are the ones taken (forced on, so on any thread count)."""
+    from flowtrack.planner.pso_kernel import BatchedKernel
+    from flowtrack.sim.paths import SCENARIOS_DIR
+
+    sc = load_scenario(SCENARIOS_DIR / f"{name}.toml", model="point-mass",
+                       overrides={"planner.optimize": True, "duration_s": seconds})
+    flights, guards = {}, {}
+    for beside in (True, False):
+        monkeypatch.setattr(BatchedKernel, "runs_beside", property(lambda self, b=beside: b))
+        r = run_scenario(sc, on_planner=lambda p, b=beside: guards.__setitem__(b, p.avoid.guard))
+        flights[beside] = r
+    on, off = flights[True], flights[False]
+    assert np.array_equal(on.vehicle.uav_position_m, off.vehicle.uav_position_m)
+    assert np.array_equal(on.planner.escape_turn, off.planner.escape_turn)
+    assert np.array_equal(on.planner.coefficients, off.planner.coefficients, equal_nan=True)
+    assert guards[False].beside == 0
+    assert guards[True].decisions == guards[False].decisions > 100
+    # Decisions are taken from beside in the cycles that optimise (not where nothing was
+    # worth optimising, nor where the coefficients fell back to the defaults after it).
+    assert guards[True].beside >= share * guards[True].decisions
+
+
+def test_the_beside_kernel_decides_an_escape_as_the_guard_alone():
+    """evaluate_beside_guard on a problem that escapes (FIELD_79): the guard's result and the
+    rollout's costs are those of each kernel called alone."""
+    from flowtrack.planner.guard import guard_choose_packed
+    from flowtrack.planner.optimize import RecedingHorizonOptimizer, gamma_safe_of
+    from flowtrack.planner.packed import PackedObstacles
+
+    pk, C, A = _field(FIELD_79)
+    g = TurnGuard(LIMITS)
+    rows = np.tile(GOAL_79, (g.n_steps + 1, 1))
+    job = g.prepare(START_79, COURSE_79, CLIMB_79, Fluid.SINK, rows, rows,
+                    (0.0, 0.0, 1.0, 0.0, 1.0, 0), pk, A)
+    alone = guard_choose_packed(*job.head, np.ascontiguousarray(C), *job.tail)
+    assert alone[0] != 0 and alone[2] < 0.0  # an escape, from a failing flow
+    opt = RecedingHorizonOptimizer(PlannerConfig(150.0, 100.0), LIMITS)
+    sub = PackedObstacles.of(obstacle_set(pk.centers, pk.axes, pk.exps, pk.yaw, pk.velocities,
+                                          gamma_safe_of(pk.axes, pk.exps)))
+    n = 12
+    tpos = np.tile(GOAL_79, (n + 1, 1))
+    tvel = np.zeros((n + 1, 3))
+    state = np.array([*START_79, COURSE_79, CLIMB_79])
+    base = np.ascontiguousarray(C)
+    X = np.array([[1.0, 0.5, 0.3], [3.0, 1.5, -2.0]])
+    opt_idx = np.array([2], np.int64)
+    costs_alone = opt._kernel.run(X, opt_idx, base, state, n, tpos, tvel, sub)[0].copy()
+    costs = opt._kernel.run_beside(X, opt_idx, base, state, n, tpos, tvel, sub, job, C)[0]
+    assert np.array_equal(costs, costs_alone)
+    assert tuple(job.result) == tuple(float(v) for v in alone)
+    assert job.key == np.ascontiguousarray(C, float).tobytes()
+    decision = g.decide(job, C)
+    assert g.beside == 1 and int(decision.turn) == alone[0] and g.prev_sign == alone[0]

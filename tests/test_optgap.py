@@ -35,9 +35,9 @@ def flown():
         choose = opt.choose
         calls = kept["calls"] = []
 
-        def watched(time_s, uav, tracker, situation, active, coeffs):
+        def watched(time_s, uav, tracker, situation, active, coeffs, beside=None):
             before = len(opt.problem_log)
-            choice = choose(time_s, uav, tracker, situation, active, coeffs)
+            choice = choose(time_s, uav, tracker, situation, active, coeffs, beside=beside)
             calls.append((choice, np.flatnonzero(active), len(opt.problem_log) - before))
             return choice
 
