@@ -64,7 +64,8 @@ report and docs):
   REFINE_BUDGET_FACTOR budgets (plus one refinement iteration).  The whole PSO is one kernel call (flowtrack.planner.pso_kernel);
   ``prange`` over the particles measured slower on 2 cores than the serial loop.
 * **Determinism**: the PSO's Generator is ``default_rng([seed, round(time_s·1000)])``: the same
-  inputs at the same time give the same choice, with no global RNG state.
+  inputs at the same time give the same choice, with no global RNG state.  (One Generator is
+  reseeded into that state, flowtrack.planner.seeding: the same numbers for less time.)
 """
 
 from __future__ import annotations
@@ -79,6 +80,7 @@ import numpy as np
 
 from flowtrack.planner.horizon import AVOID_SHELL_M, encounter_horizon
 from flowtrack.planner.lgvf import orbit_sign_of
+from flowtrack.planner.seeding import ReseededGenerator
 from flowtrack.planner.pso import (  # noqa: F401  (re-exported: the optimiser's constants in one place)
     EARLY_STOP_PATIENCE, EARLY_STOP_TOL, PSO_C1, PSO_C2, PSO_INERTIA, PSO_VMAX_FRACTION, PsoResult, latin_hypercube,
     pso_minimize,
@@ -250,6 +252,7 @@ class RecedingHorizonOptimizer:
         else:
             raise ValueError(f"RecedingHorizonOptimizer: kernel must be 'batched' or 'reference', not {kernel!r}")
         self._kernel_beside = bool(getattr(self._kernel, "runs_beside", False))
+        self._rng = ReseededGenerator()
         self.stats = KernelStats()
         self._warm_up()
         self.stats = KernelStats()
@@ -493,7 +496,7 @@ class RecedingHorizonOptimizer:
         x_def = base_def[opt_local].ravel()
         per_iteration = self.n_particles * max(n_steps, 1) * (sub.size + 1)
         iterations = int(min(c.pso_iterations, max(MIN_PSO_ITERATIONS, self.work_budget // per_iteration)))
-        rng = np.random.default_rng([self.seed, int(round(time_s * 1000.0))])
+        rng = self._rng.seeded((self.seed, int(round(time_s * 1000.0))))  # default_rng's state
         per_rollout = max(n_steps, 1) * (sub.size + 1)
         budget_rollouts = self.work_budget * REFINE_BUDGET_FACTOR // per_rollout
         seeds0 = np.stack([x_warm, x_def])
@@ -717,15 +720,29 @@ def _fixed_points(x: np.ndarray, lower: np.ndarray, upper: np.ndarray, full: boo
     ρ0 = max, θ near ±π; moving-threat: σ0 = max, ρ0 ≈ 0.5, θ near ±π) or in a narrow valley at
     σ0 ≈ 0.2–0.45, θ ≈ 0 (circle-cutter, ``flowtrack optgap``): places that a Latin hypercube
     of a few dozen points rarely comes near."""
-    M = x.size // 3
-    blocks = []
+    template, mask = _fixed_point_template(tuple(float(v) for v in lower),
+                                           tuple(float(v) for v in upper), bool(full))
+    return np.where(mask, template, np.asarray(x, float).reshape(1, -1))
+
+
+@functools.cache
+def _fixed_point_template(lower: tuple, upper: tuple, full: bool) -> tuple[np.ndarray, np.ndarray]:
+    """(points, mask) of :func:`_fixed_points` for these bounds: the fixed values in their
+    block of rows and columns (mask true), x everywhere else (shared: never written)."""
+    M = len(lower) // 3
+    blocks, masks = [], []
     for o in range(M):
-        pts = _obstacle_points(float(lower[3 * o]), float(upper[3 * o]), float(lower[3 * o + 1]),
-                               float(upper[3 * o + 1]), bool(full))
-        block = np.tile(np.asarray(x, float), (pts.shape[0], 1))
+        pts = _obstacle_points(lower[3 * o], upper[3 * o], lower[3 * o + 1], upper[3 * o + 1], full)
+        block = np.zeros((pts.shape[0], 3 * M))
         block[:, 3 * o: 3 * o + 3] = pts
+        m = np.zeros(block.shape, bool)
+        m[:, 3 * o: 3 * o + 3] = True
         blocks.append(block)
-    return np.concatenate(blocks).reshape(-1, x.size)
+        masks.append(m)
+    template, mask = np.concatenate(blocks), np.concatenate(masks)
+    template.setflags(write=False)
+    mask.setflags(write=False)
+    return template, mask
 
 
 @functools.cache
