@@ -213,90 +213,53 @@ def _project_superellipsoid(y, samples, axes, e, n_iter, out):
         out[i] = best
 
 
-ELLIPSOID_LANES = 4
-"""Points bisected side by side in :func:`_ellipsoid_distance` (independent chains of
-divisions the processor overlaps; each point's arithmetic is unchanged)."""
-
-
 @njit(cache=True, parallel=True)
 def _ellipsoid_distance(y, axes, out):
     """|distance| from body points y (N, 3) to the ellipsoid Σ(x_k/a_k)² = 1 (Eberly's
     root of g(s) = Σ (r_k z_k/(s + r_k))² - 1, r_k = (a_k/a_min)², z_k = y_k/a_k, by
     bisection; exact to rounding).  A zero coordinate is nudged by ELLIPSOID_NUDGE_M, which
-    moves the distance by less than that and removes Eberly's special cases.  ELLIPSOID_LANES
-    points are bisected side by side, each with the operations it would have alone."""
+    moves the distance by less than that and removes Eberly's special cases.  Scalars only
+    (no array per point)."""
     a_min = min(axes[0], min(axes[1], axes[2]))
     r0 = (axes[0] / a_min) ** 2
     r1 = (axes[1] / a_min) ** 2
     r2 = (axes[2] / a_min) ** 2
-    L = ELLIPSOID_LANES
-    n_groups = (y.shape[0] + L - 1) // L
-    for grp in prange(n_groups):
-        i0 = grp * L
-        n = min(L, y.shape[0] - i0)
-        z = np.empty((L, 3))
-        yy = np.empty((L, 3))
-        lo = np.empty(L)
-        hi = np.empty(L)
-        s = np.empty(L)
-        busy = np.zeros(L, np.bool_)
-        for l in range(n):
-            y0 = max(abs(y[i0 + l, 0]), ELLIPSOID_NUDGE_M)
-            y1 = max(abs(y[i0 + l, 1]), ELLIPSOID_NUDGE_M)
-            y2 = max(abs(y[i0 + l, 2]), ELLIPSOID_NUDGE_M)
-            yy[l, 0] = y0
-            yy[l, 1] = y1
-            yy[l, 2] = y2
-            z0 = y0 / axes[0]
-            z1 = y1 / axes[1]
-            z2 = y2 / axes[2]
-            z[l, 0] = z0
-            z[l, 1] = z1
-            z[l, 2] = z2
-            low = -1.0
-            low = max(low, -r0 + r0 * z0)
-            low = max(low, -r1 + r1 * z1)
-            low = max(low, -r2 + r2 * z2)
-            high = -1.0 + math.sqrt((r0 * z0) ** 2 + (r1 * z1) ** 2 + (r2 * z2) ** 2)
-            high = max(high, low)
-            lo[l] = low
-            hi[l] = high
-            s[l] = 0.5 * (low + high)
-            busy[l] = True
+    for i in prange(y.shape[0]):
+        y0 = max(abs(y[i, 0]), ELLIPSOID_NUDGE_M)
+        y1 = max(abs(y[i, 1]), ELLIPSOID_NUDGE_M)
+        y2 = max(abs(y[i, 2]), ELLIPSOID_NUDGE_M)
+        z0 = y0 / axes[0]
+        z1 = y1 / axes[1]
+        z2 = y2 / axes[2]
+        lo = -1.0
+        lo = max(lo, -r0 + r0 * z0)
+        lo = max(lo, -r1 + r1 * z1)
+        lo = max(lo, -r2 + r2 * z2)
+        hi = -1.0 + math.sqrt((r0 * z0) ** 2 + (r1 * z1) ** 2 + (r2 * z2) ** 2)
+        hi = max(hi, lo)
+        s = 0.5 * (lo + hi)
         for _ in range(200):
-            any_busy = False
-            for l in range(n):
-                if not busy[l]:
-                    continue
-                sl = 0.5 * (lo[l] + hi[l])
-                s[l] = sl
-                if sl == lo[l] or sl == hi[l]:
-                    busy[l] = False
-                    continue
-                g = -1.0
-                g += (r0 * z[l, 0] / (sl + r0)) ** 2
-                g += (r1 * z[l, 1] / (sl + r1)) ** 2
-                g += (r2 * z[l, 2] / (sl + r2)) ** 2
-                if g > 0.0:
-                    lo[l] = sl
-                elif g < 0.0:
-                    hi[l] = sl
-                else:
-                    busy[l] = False
-                    continue
-                any_busy = True
-            if not any_busy:
+            s = 0.5 * (lo + hi)
+            if s == lo or s == hi:
                 break
-        for l in range(n):
-            sl = s[l]
-            d2 = 0.0
-            x0 = r0 * yy[l, 0] / (sl + r0)
-            d2 += (yy[l, 0] - x0) ** 2
-            x1 = r1 * yy[l, 1] / (sl + r1)
-            d2 += (yy[l, 1] - x1) ** 2
-            x2 = r2 * yy[l, 2] / (sl + r2)
-            d2 += (yy[l, 2] - x2) ** 2
-            out[i0 + l] = math.sqrt(d2)
+            g = -1.0
+            g += (r0 * z0 / (s + r0)) ** 2
+            g += (r1 * z1 / (s + r1)) ** 2
+            g += (r2 * z2 / (s + r2)) ** 2
+            if g > 0.0:
+                lo = s
+            elif g < 0.0:
+                hi = s
+            else:
+                break
+        d2 = 0.0
+        x0 = r0 * y0 / (s + r0)
+        d2 += (y0 - x0) ** 2
+        x1 = r1 * y1 / (s + r1)
+        d2 += (y1 - x1) ** 2
+        x2 = r2 * y2 / (s + r2)
+        d2 += (y2 - x2) ** 2
+        out[i] = math.sqrt(d2)
 
 
 def _log_gamma(body: np.ndarray, axes, exps) -> np.ndarray:
