@@ -21,6 +21,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from flowtrack.planner.guard import TurnGuard
 from flowtrack.planner.ifds import modulated_velocity
@@ -37,6 +38,18 @@ from flowtrack.planner.types import (
     UavState,
     Vec3,
 )
+
+
+@njit(cache=True)
+def within_range(centers, x, y, z, extent, range_m, out):
+    """out[i] = ‖centers[i] − (x, y, z)‖ − extent[i] ≤ range_m: the obstacles within sensing
+    range of the UAV, their surface measured by their largest semi-axis (the sum of squares
+    left to right, as numpy reduces a row of three)."""
+    for i in range(centers.shape[0]):
+        dx = centers[i, 0] - x
+        dy = centers[i, 1] - y
+        dz = centers[i, 2] - z
+        out[i] = math.sqrt(dx * dx + dy * dy + dz * dz) - extent[i] <= range_m
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -87,7 +100,8 @@ class Avoider:
         self._lgvf = (config.standoff_radius_m, config.standoff_height_m, config.height_scale_m,
                       math.tan(min(limits.max_climb_rad, limits.max_dive_rad)),
                       orbit_sign_of(config.orbit), config.lgvf_mode.code)
-        # Compile (or load from numba's cache) the kernel now, so no cycle pays for it.
+        # Compile (or load from numba's cache) the kernels now, so no cycle pays for them.
+        within_range(base.centers, 0.0, 0.0, 0.0, self._extent_m, 1.0, self._active.copy())
         modulated_velocity(np.zeros(3), np.array([1.0, 0.0, 0.0]), np.ones(3), base.centers, base.axes,
                            base.exps, base.yaw, base.velocities, self.coeffs, self._active)
         if self.guard is not None:
@@ -99,10 +113,11 @@ class Avoider:
         """Surrogates placed where the planner believes the obstacles are, and the active mask."""
         if not self._dynamic:
             # Nothing moves or pops up: the static pack is the situation (nobody writes to it).
-            p = np.asarray(uav.position_m)
-            d = self._static_pack.centers - p[None, :]
-            distance = np.sqrt((d * d).sum(axis=1)) - self._extent_m
-            return self._static_pack, distance <= self.config.sensing_range_m, ()
+            active = np.empty(len(self.obstacles), np.bool_)
+            p = uav.position_m
+            within_range(self._static_pack.centers, float(p[0]), float(p[1]), float(p[2]),
+                         self._extent_m, float(self.config.sensing_range_m), active)
+            return self._static_pack, active, ()
         centers = self._static_pack.centers.copy()
         velocities = self._static_pack.velocities.copy()
         known = np.ones(len(self.obstacles), bool)
@@ -121,10 +136,11 @@ class Avoider:
                 velocities[i] = est.velocity_mps
                 estimates.append((o.name, est.position_m))
             known[i] = True
-        p = np.asarray(uav.position_m)
-        d = centers - p[None, :]
-        distance = np.sqrt((d * d).sum(axis=1)) - self._extent_m  # np.linalg.norm's own sum
-        active = known & (distance <= self.config.sensing_range_m)
+        p = uav.position_m
+        active = np.empty(len(self.obstacles), np.bool_)
+        within_range(centers, float(p[0]), float(p[1]), float(p[2]), self._extent_m,
+                     float(self.config.sensing_range_m), active)
+        active &= known
         situation = ObstaclePack(centers, self._static_pack.axes, self._static_pack.exps,
                                  self._static_pack.yaw, velocities)
         return situation, active, tuple(estimates)

@@ -251,7 +251,9 @@ class RecedingHorizonOptimizer:
             self._kernel = ReferenceKernel(self)
         else:
             raise ValueError(f"RecedingHorizonOptimizer: kernel must be 'batched' or 'reference', not {kernel!r}")
-        self._kernel_beside = bool(getattr(self._kernel, "runs_beside", False))
+        # Whether choose() decides a turn-guard problem beside its last rollout (the batched
+        # kernel with two or more threads); may be set False (flowtrack bench compares).
+        self.guard_beside = bool(getattr(self._kernel, "runs_beside", False))
         self._rng = ReseededGenerator()
         self.stats = KernelStats()
         self._warm_up()
@@ -343,7 +345,7 @@ class RecedingHorizonOptimizer:
         """Compile (or load) the kernel that runs the turn guard's ``job`` beside a rollout
         (:meth:`choose`'s ``beside``), so no cycle pays for it; nothing without two kernel
         threads or a job."""
-        if job is None or not self._kernel_beside:
+        if job is None or not self.guard_beside:
             return
         sub = self._warm_up_obstacle()
         n = 3
@@ -386,7 +388,7 @@ class RecedingHorizonOptimizer:
         n_full = len(self.stats.full)
         t0 = time.perf_counter()
         out = self._choose(time_s, uav, target_tracker, situation, active, coeffs,
-                           beside if self._kernel_beside else None)
+                           beside if self.guard_beside else None)
         dt = time.perf_counter() - t0
         st = self.stats
         st.choose_s += dt
@@ -412,7 +414,7 @@ class RecedingHorizonOptimizer:
         if self._last is None or self._last.shape != coeffs.shape:
             self._last = coeffs.copy()
             self._held = None
-        idx = np.flatnonzero(active)
+        idx = np.nonzero(active)[0]  # np.flatnonzero of the 1-D mask, without its Python layers
         if idx.size == 0:
             self._held = None
             return OptimizerChoice(out, np.zeros((0, 3)), 0, np.zeros(K, bool), 0.0, 0.0, 0, 0)
@@ -454,7 +456,10 @@ class RecedingHorizonOptimizer:
             held_cost, default_cost = float(costs[0]), float(costs[1])
             if held_cost <= default_cost + HYSTERESIS_ABS:
                 path = self._kernel.path0(n_steps)
-                out[idx] = held.coefficients[idx]
+                if beside is None:
+                    out[idx] = held.coefficients[idx]
+                else:
+                    out = kept  # the same table, and the one the guard was decided for
                 optimised = np.zeros(K, bool)
                 optimised[idx[opt_local]] = True
                 return OptimizerChoice(out, path, n_steps, optimised, held_cost, default_cost, 2, 0)

@@ -16,6 +16,9 @@ Speed targets are shown here, never asserted as wall-clock bounds inside tests. 
   a full optimisation, ``optimizer_kernel_share`` the share of the optimiser's time spent
   inside its kernels (those beside the guard included), and ``planner_other_us_per_cycle``
   the rest of the cycle (EKF, LGVF, the flow at the UAV, diagnostics: Python);
+- ``planner_ms_median``, and ``planner_ms_mean_guard_alone`` / ``planner_ms_median_guard_alone``:
+  the median cycle, and the same run again in the same process with the turn guard deciding
+  on its own after the optimiser instead of beside its last rollout (the same flight);
 - ``kernel_threads``: the threads the optimiser's batches of rollouts are split over
   (flowtrack.planner.packed.kernel_threads: numba's thread count, NUMBA_NUM_THREADS, at most
   4; the costs are the same bits on any count); ``planner_ms_mean_1_thread``,
@@ -92,6 +95,17 @@ def bench_planner(path: Path = CLUTTERED_SCENARIO) -> dict[str, float]:
     }
     out["planner_other_us_per_cycle"] = (out["planner_ms_mean"] * 1e3 - out["guard_us_per_cycle"]
                                          - out["optimizer_us_per_cycle"])
+
+    out["planner_ms_median"] = float(np.median(ms))
+
+    # The same run with the guard deciding on its own, after the optimiser (the same flight).
+    def guard_alone(planner):
+        if planner.avoid.optimizer is not None:
+            planner.avoid.optimizer.guard_beside = False
+
+    alone = run_scenario(scenario, on_planner=guard_alone).planner.planner_ms
+    out["planner_ms_mean_guard_alone"] = float(np.mean(alone))
+    out["planner_ms_median_guard_alone"] = float(np.median(alone))
 
     # The same run with the batches on one thread (the costs are the same bits on any count).
     import numba
