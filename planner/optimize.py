@@ -335,8 +335,9 @@ class RecedingHorizonOptimizer:
         if self._kernel.one_call_search:
             self._search(X, lower, upper, np.array([False, False, True]), 2,
                          np.random.default_rng(0), 1000, 4, one, base, state, n, tpos, tvel, sub)
-        # The per-cycle helpers too (target rows, horizon rule): the first active cycle may come
-        # long after the start.
+        # The per-cycle helpers too (target rows, horizon rule, the generator's reseeding): the
+        # first active cycle may come long after the start.
+        self._rng.seeded((self.seed, 0))
         _target_rows(0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.1, self.dt, tpos, tvel)
         encounter_horizon(np.zeros((n + 1, 3)), sub.centers, sub.vel, sub.axes, self.dt, self.V0,
                           1, 2, 1.0)

@@ -84,8 +84,14 @@ class Planner:
                            float(config.height_scale_m), math.tan(self.gamma_c),
                            float(limits.speed_mps), orbit_sign_of(config.orbit),
                            config.lgvf_mode.code)
-        # Compile (or load from numba's cache) the kernels now, so no cycle pays for it.
+        # Compile (or load from numba's cache) the kernels now, so no cycle pays for it: the
+        # field, and the EKF's (a throwaway tracker of the same model through every call).
         self._field(np.array([1.0, 0.0, 0.0]), np.zeros(3), np.zeros(3))
+        scratch = TargetTracker(config.ekf_model, config.fix_noise_m, config.ekf_accel_noise_mps2)
+        scratch.update(Fix(0.0, (0.0, 0.0, 0.0)))
+        scratch.update(Fix(0.5, (1.0, 0.0, 0.0)))
+        scratch.estimate_at(0.7)
+        scratch.predict_path(0.7, 2, 0.5)
 
     def _field(self, position: np.ndarray, target_p: np.ndarray, target_v: np.ndarray) -> np.ndarray:
         """flowtrack.planner.lgvf.lgvf_velocity with this planner's settings (the same call of
