@@ -25,7 +25,7 @@ from numba import njit
 
 from flowtrack.planner.guard import TurnGuard
 from flowtrack.planner.ifds import modulated_velocity
-from flowtrack.planner.lgvf import orbit_sign_of
+from flowtrack.planner.lgvf import lgvf_kernel, orbit_sign_of
 from flowtrack.planner.rollout import target_path
 from flowtrack.planner.surrogate import ObstaclePack, cached_surrogate, pack
 from flowtrack.planner.types import (
@@ -50,6 +50,29 @@ def within_range(centers, x, y, z, extent, range_m, out):
         dy = centers[i, 1] - y
         dz = centers[i, 2] - z
         out[i] = math.sqrt(dx * dx + dy * dy + dz * dz) - extent[i] <= range_m
+
+
+@njit(cache=True)
+def flow_ahead(p, ubar, scale, tp, tv, dt, r_d, h_star, H_s, tan_gc, V0, orbit_sign, mode,
+               centers, axes, exps, yaw, velocities, coeffs, active):
+    """ū at p + ū/scale·V0·dt, the target at tp + tv·dt, the obstacles at c + v·dt: the LGVF
+    there (flowtrack.planner.lgvf.lgvf_kernel) deformed by IFDS
+    (flowtrack.planner.ifds.modulated_velocity), each coordinate by the operations of the
+    elementwise array form, in its order (the same bits).  Returns (ūx, ūy, ūz)."""
+    pos = np.empty(3)
+    tgt = np.empty(3)
+    for k in range(3):
+        pos[k] = p[k] + ubar[k] / scale * V0 * dt
+        tgt[k] = tp[k] + tv[k] * dt
+    ahead = np.empty_like(centers)
+    for i in range(centers.shape[0]):
+        for k in range(3):
+            ahead[i, k] = centers[i, k] + velocities[i, k] * dt
+    u = np.empty(3)
+    u[0], u[1], u[2] = lgvf_kernel(pos[0], pos[1], pos[2], tgt[0], tgt[1], tgt[2], tv[0], tv[1],
+                                   tv[2], r_d, h_star, H_s, tan_gc, V0, orbit_sign, mode)
+    ub = modulated_velocity(pos, u, tgt, ahead, axes, exps, yaw, velocities, coeffs, active)
+    return ub[0], ub[1], ub[2]
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -182,12 +205,14 @@ class Avoider:
             self._chosen_key = key
         return AvoidancePlan(ubar, self._chosen, planned, horizon, estimates, active, escape)
 
-    def velocity_at(self, position: np.ndarray, target_p: np.ndarray, target_v: np.ndarray, dt_s: float,
-                    field) -> np.ndarray:
-        """ū a little ahead (for the course-rate feed-forward): same coefficients, moving
-        obstacles advanced by ``dt_s`` at their estimated velocity."""
+    def velocity_ahead(self, position: np.ndarray, ubar: np.ndarray, scale: float,
+                       target_p: np.ndarray, target_v: np.ndarray, dt_s: float,
+                       lgvf_args: tuple) -> tuple[float, float, float]:
+        """ū a little ahead (for the course-rate feed-forward): at position + ū/scale·V0·dt_s,
+        the target advanced by dt_s at its velocity, the moving obstacles by dt_s at their
+        estimated velocity, this cycle's coefficients (:func:`flow_ahead`, one kernel call).
+        ``lgvf_args`` the LGVF's (r_d, h*, H_s, tan γ_c, V0, orbit sign, mode code)."""
         s = self._pack
-        centers = s.centers + s.velocities * dt_s
-        u = field(position, target_p, target_v)
-        return modulated_velocity(position, u, target_p, centers, s.axes, s.exps, s.yaw, s.velocities,
-                                  self.coeffs, self._active)
+        return flow_ahead(position, ubar, float(scale), target_p, target_v, float(dt_s),
+                          *lgvf_args, s.centers, s.axes, s.exps, s.yaw, s.velocities,
+                          self.coeffs, self._active)

@@ -87,6 +87,9 @@ class Planner:
         # Compile (or load from numba's cache) the kernels now, so no cycle pays for it: the
         # field, and the EKF's (a throwaway tracker of the same model through every call).
         self._field(np.array([1.0, 0.0, 0.0]), np.zeros(3), np.zeros(3))
+        if self.avoid is not None:
+            self.avoid.velocity_ahead(np.zeros(3), np.array([1.0, 0.0, 0.0]), 1.0, np.ones(3),
+                                      np.zeros(3), FEEDFORWARD_STEP_S, self._lgvf_args)
         scratch = TargetTracker(config.ekf_model, config.fix_noise_m, config.ekf_accel_noise_mps2)
         scratch.update(Fix(0.0, (0.0, 0.0, 0.0)))
         scratch.update(Fix(0.5, (1.0, 0.0, 0.0)))
@@ -133,9 +136,8 @@ class Planner:
             coefficients, planned, horizon = plan.coefficients, plan.planned_path_m, plan.horizon_steps
             obstacle_estimates = plan.obstacle_estimates_m
             escape = plan.escape_turn
-            step = ubar / max(_norm(ubar), 1e-12) * v0 * FEEDFORWARD_STEP_S
-            ahead = self.avoid.velocity_at(position + step, tp + tv * FEEDFORWARD_STEP_S, tv,
-                                           FEEDFORWARD_STEP_S, self._field)
+            ahead = self.avoid.velocity_ahead(position, ubar, max(_norm(ubar), 1e-12), tp, tv,
+                                              FEEDFORWARD_STEP_S, self._lgvf_args)
         else:
             ubar = u
             unit = u / v0
