@@ -2,9 +2,9 @@
 
 The optimiser draws from a new Generator every full optimisation (docs/method.md §6.6,
 "Determinism"): ``default_rng([seed, round(time_s·1000)])``.  Building one costs a
-SeedSequence (its entropy pool hashed in Cython), a PCG64 and a Generator: about 8 µs in a
-tight loop, but 40–45 µs inside a flight, where the code is no longer in the caches.  The same
-state is computed here by numpy's own algorithm (numpy/random/bit_generator.pyx: the pool of
+SeedSequence (its entropy pool hashed in Cython), a PCG64 and a Generator, several times more
+inside a flight than in a tight loop, where their code stays in the caches.  The same state is
+computed here by numpy's own algorithm (numpy/random/bit_generator.pyx: the pool of
 4 words, ``hashmix``, ``mix`` and ``generate_state``; numpy/random/src/pcg64: the seeding of
 PCG64) in one small kernel, and written into a Generator kept for reuse, so every number it
 then draws is the one ``default_rng`` would draw (tests/test_seeding.py, over thousands of
