@@ -114,3 +114,18 @@ def test_one_call_pso_equals_pso_minimize(seed, iterations, chunks):
     np.testing.assert_array_equal(pbest, ref.pbest)
     np.testing.assert_array_equal(pcost, ref.pcost)
     assert math.isfinite(cost)
+
+
+def test_a_batch_larger_than_chunk_zero_is_refused_on_one_thread():
+    # evaluate_chunk0 (the rollout beside the turn guard) runs on chunk 0 alone: capacity 4 on
+    # 2 chunks holds 2 rows there, so 3 are refused.
+    from flowtrack.planner.packed import evaluate_chunk0
+
+    X, opt_idx, base, p0, c0, g0, state, n, tpos, tvel, lim, lg, w, obs = _packed_case(3)
+    K = obs.centers.shape[0]
+    X = np.ascontiguousarray(np.resize(X, (3, X.shape[1])))
+    pb = PackedBuffers(4, 31, K, 2)
+    with pytest.raises(ValueError, match="^evaluate_chunk0: more candidates than a chunk holds$"):
+        evaluate_chunk0(X, opt_idx, base, p0, c0, g0, n, tpos, tvel, lim, lg, w, obs, *pb.arrays)
+    evaluate_chunk0(X[:2], opt_idx, base, p0, c0, g0, n, tpos, tvel, lim, lg, w, obs, *pb.arrays)
+    assert np.isfinite(pb.costs[:2]).all()

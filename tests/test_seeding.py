@@ -36,5 +36,5 @@ def test_reseeded_generator_draws_what_default_rng_draws(kind):
 
 def test_entropy_words_and_refusal():
     assert entropy_words([0, 5, 2**32 + 3]) == [0, 5, 3, 1]
-    with pytest.raises(ValueError, match="non-negative"):
+    with pytest.raises(ValueError, match="^seeding: entropy must be non-negative, not -1$"):
         entropy_words([-1])
