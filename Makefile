@@ -27,6 +27,6 @@ clean: clean-jit
 	rm -rf $(VENV) runs .pytest_cache
 
 # numba's on-disk cache does not notice when a kernel a cached kernel calls changes in another
-# module (the optimiser's rollout calls planner/ifds.py): after editing a kernel, drop the cache.
+# module (the optimiser's rollout calls planner/avoidance/ifds.py): after editing a kernel, drop the cache.
 clean-jit:
 	find planner sim -name '*.nbi' -delete -o -name '*.nbc' -delete

@@ -213,13 +213,13 @@ class PlannerConfig:
     avoid_shell_m : width of the shell outside each inflated obstacle in which the optimiser's
         avoidance cost grows (Γ_safe); also the gap of its horizon rule.
     optimizer_work_budget : work units (one rollout step of one obstacle or of the UAV) a full
-        optimisation may spend; bounds the PSO iterations (flowtrack.planner.optimize).
+        optimisation may spend; bounds the PSO iterations (flowtrack.planner.optimize.optimizer).
     optimizer_refine_iterations : iterations of the compass search that refines the swarm's best
         (each scores 2 per decision variable rollouts; 0 = none).
     optimizer_period_s : a full optimisation at most this often (s) while the active set stays
         the same; between, the held choice is re-scored against the defaults.
     horizon_mode : the varying horizon rule, or N_max every cycle (HorizonMode).
-    turn_guard : run the turn-feasibility guard (flowtrack.planner.guard) after the IFDS each cycle.
+    turn_guard : run the turn-feasibility guard (flowtrack.planner.avoidance.guard) after the IFDS each cycle.
     lgvf_mode : the original fluid: the 3-D field (default) or the planar field with an
         altitude law (docs/method.md §3.1).
     """
@@ -342,7 +342,7 @@ class StepLimits(NamedTuple):
 
 
 class LgvfParams(NamedTuple):
-    """LGVF parameters of flowtrack.planner.lgvf.lgvf_kernel: standoff radius ``r_d`` m, height
+    """LGVF parameters of flowtrack.planner.guidance.lgvf.lgvf_kernel: standoff radius ``r_d`` m, height
     ``h_star`` m, scale ``H_s`` m, tan γ_c, orbit sign (+1 CCW), ``mode`` (LgvfMode.code)."""
 
     r_d: float
@@ -365,7 +365,7 @@ class CostWeights(NamedTuple):
 
 class ObstacleSet(NamedTuple):
     """K obstacle surrogates as the batched kernels want them (build with
-    flowtrack.planner.ifds_fast.obstacle_set).
+    flowtrack.planner.avoidance.ifds_fast.obstacle_set).
 
     centers (K, 3) m ENU now (they move as c + v t); axes (K, 3) m floored at AXES_MIN;
     exps (K, 3) index exponents; yaw, cos_yaw, sin_yaw (K,); vel (K, 3) m/s;

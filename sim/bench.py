@@ -20,7 +20,7 @@ Speed targets are shown here, never asserted as wall-clock bounds inside tests. 
   the median cycle, and the same run again in the same process with the turn guard deciding
   on its own after the optimiser instead of beside its last rollout (the same flight);
 - ``kernel_threads``: the threads the optimiser's batches of rollouts are split over
-  (flowtrack.planner.packed.kernel_threads: numba's thread count, NUMBA_NUM_THREADS, at most
+  (flowtrack.planner.optimize.packed.kernel_threads: numba's thread count, NUMBA_NUM_THREADS, at most
   4; the costs are the same bits on any count); ``planner_ms_mean_1_thread``,
   ``planner_ms_p99_1_thread``, ``full_opt_ms_mean_1_thread`` and
   ``ifds_ns_per_obstacle_eval_1_thread``: the same run again in the same process with
@@ -33,7 +33,7 @@ Speed targets are shown here, never asserted as wall-clock bounds inside tests. 
   ``pso_iterations_median``: the median rollouts and PSO iterations of a full optimisation
   (a cycle that ran the PSO); the same three with ``_reference``: the same scenario flown again
   in the same process with the optimiser on the kernel it had before
-  (flowtrack.planner._reference, one call per batch, the PSO in Python: only the batch calls
+  (flowtrack.planner.optimize.reference, one call per batch, the PSO in Python: only the batch calls
   are timed), and ``ifds_speedup_over_reference`` their ratio;
 - ``kernel_us_scalar_P{n}``, ``kernel_us_staged_P{n}``, ``kernel_us_P{n}``,
   ``kernel_costs_identical``: the rollout kernel batch by batch on one real problem
@@ -66,7 +66,7 @@ CLUTTERED_SCENARIO = SCENARIOS_DIR / "obstacle-field.toml"
 
 
 def bench_planner(path: Path = CLUTTERED_SCENARIO) -> dict[str, float]:
-    from flowtrack.planner.optimize import RecedingHorizonOptimizer
+    from flowtrack.planner.optimize.optimizer import RecedingHorizonOptimizer
     from flowtrack.sim.loop import run_scenario
     from flowtrack.sim.scenario import load_scenario
 
@@ -200,9 +200,9 @@ def bench_kernels(path: Path = CLUTTERED_SCENARIO) -> dict[str, float]:
     ``kernel_costs_identical`` 1 when all of them gave the same costs bit for bit."""
     import numba
 
-    from flowtrack.planner.packed import PackedBuffers, kernel_threads
-    from flowtrack.planner.pso_kernel import MAX_BATCH, evaluate_packed
-    from flowtrack.planner.rollout import (
+    from flowtrack.planner.optimize.packed import PackedBuffers, kernel_threads
+    from flowtrack.planner.optimize.pso_kernel import MAX_BATCH, evaluate_packed
+    from flowtrack.planner.optimize.rollout import (
         evaluate_batch_scalar, evaluate_batch_staged, rollout_buffers,
     )
     from flowtrack.sim.loop import run_scenario

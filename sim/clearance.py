@@ -23,7 +23,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from flowtrack.planner.surrogate import superellipsoid_surface_points
+from flowtrack.planner.avoidance.surrogate import superellipsoid_surface_points
 from flowtrack.planner.types import ObstacleGeometry, Shape
 
 # Surface samples that seed the projection of ellipsoids and superellipsoids.

@@ -14,7 +14,7 @@ from typing import Callable
 
 import numpy as np
 
-from flowtrack.planner.planner import Planner
+from flowtrack.planner.interface import GuidancePlanner, build_planner
 from flowtrack.planner.types import EscapeTurn, Guidance, UavLimits
 
 from flowtrack.sim.clearance import count_entries, signed_distance
@@ -60,7 +60,7 @@ class _Columns:
 
 
 def run_scenario(scenario: Scenario, *, progress: Callable[[float], None] | None = None,
-                 on_planner: Callable[[Planner], None] | None = None) -> RunResult:
+                 on_planner: Callable[[GuidancePlanner], None] | None = None) -> RunResult:
     """Fly one scenario headless and return its :class:`RunResult`.
 
     ``on_planner`` is called with the run's planner before the first tick (measurement tools
@@ -79,7 +79,7 @@ def run_scenario(scenario: Scenario, *, progress: Callable[[float], None] | None
     obstacles = [ObstacleTruth(o) for o in scenario.obstacles]
     moving = [o for o in obstacles if o.spec.moving]
     sensor = PositionSensor(scenario.sensor.position_noise_m, rng)
-    planner = Planner(scenario.planner, limits, [o.spec.known() for o in obstacles])
+    planner = build_planner(scenario.planner, limits, [o.spec.known() for o in obstacles])
     names = tuple(o.spec.name for o in obstacles)
     if on_planner is not None:
         on_planner(planner)

@@ -5,8 +5,8 @@ scenario (docs/method.md §6, "Measuring convergence: flowtrack optgap").
 
 The scenario is flown once (point-mass unless ``--model``) with ``planner.optimize`` on (a
 ``--set planner.optimize=false`` wins) and the optimiser recording every full optimisation
-(flowtrack.planner.optgap.OptProblem); each is then solved offline
-(flowtrack.planner.optgap.solve_offline, seeded by the run's seed) and the attained fractions
+(flowtrack.planner.optimize.optgap.OptProblem); each is then solved offline
+(flowtrack.planner.optimize.optgap.solve_offline, seeded by the run's seed) and the attained fractions
 summarised.  A scenario with no obstacles, or whose planner builds no optimiser, is not flown:
 the result is 0 cycles, said so in the table (the JSON has ``cycles`` 0 and a ``note``), exit 0.
 """
@@ -38,8 +38,8 @@ def _overrides(items: list[str]) -> dict:
 
 def optgap(scenario, *, progress=None) -> dict:
     """Fly ``scenario`` recording the optimiser's problems, solve each offline; returns the
-    JSON object of the command (``per_cycle``: the flowtrack.planner.optgap.CycleGap list)."""
-    from flowtrack.planner.optgap import solve_offline, summarize
+    JSON object of the command (``per_cycle``: the flowtrack.planner.optimize.optgap.CycleGap list)."""
+    from flowtrack.planner.optimize.optgap import solve_offline, summarize
     from flowtrack.sim.loop import run_scenario
 
     head = {"scenario": scenario.name, "model": scenario.uav.model, "seed": scenario.seed}

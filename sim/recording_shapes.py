@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import rerun as rr
 
-from flowtrack.planner.surrogate import superellipsoid_radial_points
+from flowtrack.planner.avoidance.surrogate import superellipsoid_radial_points
 from flowtrack.planner.types import ObstacleGeometry, Shape
 
 # The airframe is drawn far larger than a real 3 m UAV so that its attitude can be read on a

@@ -75,7 +75,7 @@ class PlannerHistory:
     ``coefficients`` has shape (N, K, 3): (ρ0, σ0, θ) per obstacle in ``obstacle_names`` order
     (NaN where an obstacle was not active).  ``planned_paths_m`` and ``predicted_target_m`` are
     lists of (M_i, 3) arrays, one per cycle.  ``escape_turn`` (N,) int: the turn guard's
-    decision (+1 left, -1 right, 0 none; flowtrack.planner.guard).
+    decision (+1 left, -1 right, 0 none; flowtrack.planner.avoidance.guard).
     """
 
     time_s: np.ndarray

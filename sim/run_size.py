@@ -20,7 +20,7 @@ PATHS_PER_CYCLE = 2
 
 
 def guard_steps(limits: UavLimits) -> int:
-    """Steps of the turn guard's look-ahead (flowtrack.planner.guard: 1.5 x the time of a 90°
+    """Steps of the turn guard's look-ahead (flowtrack.planner.avoidance.guard: 1.5 x the time of a 90°
     turn at 0.2 s steps); it grows as the turn rate shrinks."""
     t90 = 0.5 * math.pi / limits.max_turn_rate_rad_s
     return max(1, int(round(1.5 * t90 / 0.2)))

@@ -1,4 +1,4 @@
-"""planner/avoidance.py: which obstacles are active."""
+"""planner/avoidance/avoider.py: which obstacles are active."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 def test_within_range_is_the_numpy_range_test():
     """planner/avoidance.within_range (the active mask's range test) is the numpy expression
     it replaced, on every point: ‖c − p‖ − extent ≤ range."""
-    from flowtrack.planner.avoidance import within_range
+    from flowtrack.planner.avoidance.avoider import within_range
 
     rng = np.random.default_rng(8)
     centers = rng.uniform(-2000.0, 2000.0, (40, 3))
@@ -33,9 +33,9 @@ def test_flow_ahead_is_the_array_form():
     """flow_ahead (the course-rate feed-forward's ū ahead, one kernel) is the numpy form the
     planner computed it with, bit for bit: the step down ū, the target and the obstacles
     advanced, the LGVF there and its IFDS deformation."""
-    from flowtrack.planner.avoidance import flow_ahead
-    from flowtrack.planner.ifds import modulated_velocity
-    from flowtrack.planner.lgvf import lgvf_kernel
+    from flowtrack.planner.avoidance.avoider import flow_ahead
+    from flowtrack.planner.avoidance.ifds import modulated_velocity
+    from flowtrack.planner.guidance.lgvf import lgvf_kernel
 
     rng = np.random.default_rng(21)
     K = 6

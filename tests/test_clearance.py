@@ -9,7 +9,7 @@ import pytest
 from numba import njit
 from scipy.spatial import cKDTree
 
-from flowtrack.planner.surrogate import superellipsoid_surface_points
+from flowtrack.planner.avoidance.surrogate import superellipsoid_surface_points
 from flowtrack.planner.types import ObstacleGeometry, Shape
 from flowtrack.sim.clearance import count_entries, signed_distance
 

@@ -14,10 +14,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flowtrack.planner import estimation, guard, ifds, lgvf, optimize
-from flowtrack.planner import planner as planner_module
-from flowtrack.planner.planner import Planner
-from flowtrack.planner.surrogate import SCALE_PAD, surrogate_from_geometry
+from flowtrack.planner.estimation import tracker as estimation
+from flowtrack.planner.avoidance import guard
+from flowtrack.planner.avoidance import ifds
+from flowtrack.planner.guidance import lgvf
+from flowtrack.planner.optimize import optimizer as optimize
+from flowtrack.planner import lgvf_ifds as planner_module
+from flowtrack.planner.lgvf_ifds import LgvfIfdsPlanner
+from flowtrack.planner.avoidance.surrogate import SCALE_PAD, surrogate_from_geometry
 from flowtrack.planner.types import ObstacleGeometry, Orbit, PlannerConfig, Shape, UavLimits
 from flowtrack.sim import metrics
 from flowtrack.sim.vehicles import pointmass
@@ -67,8 +71,8 @@ CONSTANTS = table_rows(DOC.read_text(encoding="utf-8"), "| constant | value |")
 def test_the_constants_table_lists_the_tuning_constants():
     names = {row[0].strip("`") for row in CONSTANTS}
     assert len(CONSTANTS) >= 30
-    assert {"flowtrack.planner.optimize.WORK_BUDGET", "flowtrack.planner.guard.GRAZE_FRACTION",
-            "flowtrack.planner.pso.PSO_INERTIA"} <= names
+    assert {"flowtrack.planner.optimize.optimizer.WORK_BUDGET", "flowtrack.planner.avoidance.guard.GRAZE_FRACTION",
+            "flowtrack.planner.optimize.pso.PSO_INERTIA"} <= names
 
 
 @pytest.mark.parametrize("row", CONSTANTS, ids=[r[0].strip("`") for r in CONSTANTS])
@@ -147,7 +151,7 @@ def test_symbol_table_defaults_match_the_config():
 def test_planner_target_tracker_is_not_a_ground_target():
     """The doc says the planner does not enable the tracker's ground-target option."""
     lim = UavLimits(20.0, math.radians(30), math.radians(15), math.radians(15), 20.0, 3000.0)
-    p = Planner(PlannerConfig(standoff_radius_m=150.0, standoff_height_m=100.0), lim, [])
+    p = LgvfIfdsPlanner(PlannerConfig(standoff_radius_m=150.0, standoff_height_m=100.0), lim, [])
     assert p.tracker.ground_target is False
 
 

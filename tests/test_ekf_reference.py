@@ -1,4 +1,4 @@
-"""The in-place EKF (planner/ekf_kernel.py) against filterpy's ExtendedKalmanFilter with the
+"""The in-place EKF (planner/estimation/ekf_kernel.py) against filterpy's ExtendedKalmanFilter with the
 same models (TargetTracker(reference=True)): equal to 1e-9 on random irregular fix sequences,
 CV and CT, including stale fixes, simultaneous fixes and long CT gaps."""
 
@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from flowtrack.planner.estimation import TargetTracker
+from flowtrack.planner.estimation.tracker import TargetTracker
 from flowtrack.planner.types import Fix, MotionModel
 
 TOL = 1e-9

@@ -1,4 +1,4 @@
-"""TargetTracker (planner/estimation.py): oracle, exactness, Jacobian, CT vs CV, irregular fixes."""
+"""TargetTracker (planner/estimation/tracker.py): oracle, exactness, Jacobian, CT vs CV, irregular fixes."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-import flowtrack.planner.estimation as estimation_module
-from flowtrack.planner.estimation import (
+import flowtrack.planner.estimation.tracker as estimation_module
+from flowtrack.planner.estimation.tracker import (
     SERIES_THRESHOLD,
     TargetTracker,
     ct_jacobian,

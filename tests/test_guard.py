@@ -1,4 +1,4 @@
-"""Tests of the turn-feasibility guard (planner/guard.py) and its use by the planner."""
+"""Tests of the turn-feasibility guard (planner/avoidance/guard.py) and its use by the planner."""
 
 from __future__ import annotations
 
@@ -8,11 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flowtrack.planner.guard import FLUID_SINK, TurnGuard, guard_choose, guard_scratch, rollout_margin
-from flowtrack.planner.ifds_fast import obstacle_set
-from flowtrack.planner.ifds import gamma, modulated_velocity
-from flowtrack.planner.planner import ESCAPE_LEAD_RAD, Planner
-from flowtrack.planner.surrogate import pack, surrogate_from_geometry
+from flowtrack.planner.avoidance.guard import FLUID_SINK, TurnGuard, guard_choose, guard_scratch, rollout_margin
+from flowtrack.planner.avoidance.ifds_fast import obstacle_set
+from flowtrack.planner.avoidance.ifds import gamma, modulated_velocity
+from flowtrack.planner.lgvf_ifds import ESCAPE_LEAD_RAD, LgvfIfdsPlanner
+from flowtrack.planner.avoidance.surrogate import pack, surrogate_from_geometry
 from flowtrack.planner.types import (
     Fix, Fluid, KnownObstacle, LgvfParams, ObstacleGeometry, PlannerConfig, Shape, UavLimits,
     UavState,
@@ -163,13 +163,13 @@ def test_escape_side_keeps_the_previous_one_when_clear():
         assert sign == prev
 
 
-def _planner(turn_guard: bool) -> Planner:
+def _planner(turn_guard: bool) -> LgvfIfdsPlanner:
     cfg = PlannerConfig(standoff_radius_m=150.0, standoff_height_m=100.0, optimize=False,
                         rho0=0.05, sigma0=0.0, turn_guard=turn_guard, fix_noise_m=1.0)
     lim = UavLimits(20.0, math.radians(30.0), math.radians(15.0), math.radians(15.0), 20.0,
                     3000.0)
     tower = ObstacleGeometry(Shape.CYLINDER, (0.0, 0.0, 0.0), radius_m=40.0, height_m=300.0)
-    p = Planner(cfg, lim, [KnownObstacle("tower", tower)])
+    p = LgvfIfdsPlanner(cfg, lim, [KnownObstacle("tower", tower)])
     for k in range(5):
         p.tracker.update(Fix(0.2 * k, (1000.0, 0.0, 0.0)))
     return p
@@ -257,10 +257,10 @@ def test_flow_rollout_with_a_cut_keeps_every_decision():
 def test_the_guard_decided_beside_the_optimisers_last_rollout_flies_the_same_flight(
         name, seconds, share, monkeypatch):
     """With two kernel threads the optimiser runs the guard's rollout beside its last rollout
-    (flowtrack.planner.pso_kernel.evaluate_beside_guard); the planner takes that decision when
+    (flowtrack.planner.optimize.pso_kernel.evaluate_beside_guard); the planner takes that decision when
     the coefficients stand.  The flight is the one of the guard deciding on its own, bit for
     bit, and the beside decisions are the ones taken (forced on, so on any thread count)."""
-    from flowtrack.planner.pso_kernel import BatchedKernel
+    from flowtrack.planner.optimize.pso_kernel import BatchedKernel
     from flowtrack.sim.paths import SCENARIOS_DIR
 
     sc = load_scenario(SCENARIOS_DIR / f"{name}.toml", model="point-mass",
@@ -284,9 +284,9 @@ def test_the_guard_decided_beside_the_optimisers_last_rollout_flies_the_same_fli
 def test_the_beside_kernel_decides_an_escape_as_the_guard_alone():
     """evaluate_beside_guard on a problem that escapes (FIELD_79): the guard's result and the
     rollout's costs are those of each kernel called alone."""
-    from flowtrack.planner.guard import guard_choose_packed
-    from flowtrack.planner.optimize import RecedingHorizonOptimizer, gamma_safe_of
-    from flowtrack.planner.packed import PackedObstacles
+    from flowtrack.planner.avoidance.guard import guard_choose_packed
+    from flowtrack.planner.optimize.optimizer import RecedingHorizonOptimizer, gamma_safe_of
+    from flowtrack.planner.optimize.packed import PackedObstacles
 
     pk, C, A = _field(FIELD_79)
     g = TurnGuard(LIMITS)

@@ -1,4 +1,4 @@
-"""The turn guard's margin (planner/guard.py, docs/method.md §6.7) is a lower bound of the signed
+"""The turn guard's margin (planner/avoidance/guard.py, docs/method.md §6.7) is a lower bound of the signed
 Euclidean distance to the surrogate, for every surrogate shape the planner builds, and close to
 it at the wall."""
 
@@ -10,10 +10,10 @@ import zlib
 import numpy as np
 import pytest
 
-from flowtrack.planner.guard import _margin, margin_floor, surface_margin
-from flowtrack.planner.ifds_fast import obstacle_set
-from flowtrack.planner.surrogate import superellipsoid_surface_points, superellipsoid_unit_normals
-from flowtrack.planner.surrogate import surrogate_from_geometry
+from flowtrack.planner.avoidance.guard import _margin, margin_floor, surface_margin
+from flowtrack.planner.avoidance.ifds_fast import obstacle_set
+from flowtrack.planner.avoidance.surrogate import superellipsoid_surface_points, superellipsoid_unit_normals
+from flowtrack.planner.avoidance.surrogate import surrogate_from_geometry
 from flowtrack.planner.types import ObstacleGeometry, Shape
 from flowtrack.sim.clearance import signed_distance
 

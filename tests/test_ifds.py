@@ -1,4 +1,4 @@
-"""Property tests of the IFDS kernels (planner/ifds.py) and surrogates (planner/surrogate.py).
+"""Property tests of the IFDS kernels (planner/avoidance/ifds.py) and surrogates (planner/avoidance/surrogate.py).
 
 Run ``.venv/bin/python tests/test_ifds.py [SEED ...]`` for the speed bench and the Monte Carlo
 report (flow alone and with the turn guard, per seed).
@@ -13,11 +13,11 @@ import numpy as np
 import pytest
 from numba import njit
 
-from flowtrack.planner import ifds
-from flowtrack.planner.guard import FLUID_SINK, TurnGuard, guard_choose, guard_scratch
-from flowtrack.planner.ifds_fast import obstacle_set
-from flowtrack.planner.ifds import gamma, gamma_normal, modulated_velocity, modulated_velocity_py
-from flowtrack.planner.surrogate import (
+from flowtrack.planner.avoidance import ifds
+from flowtrack.planner.avoidance.guard import FLUID_SINK, TurnGuard, guard_choose, guard_scratch
+from flowtrack.planner.avoidance.ifds_fast import obstacle_set
+from flowtrack.planner.avoidance.ifds import gamma, gamma_normal, modulated_velocity, modulated_velocity_py
+from flowtrack.planner.avoidance.surrogate import (
     Surrogate, pack, superellipsoid_surface_points, surrogate_from_geometry,
 )
 from flowtrack.planner.types import LgvfParams, ObstacleGeometry, Shape, UavLimits
@@ -330,7 +330,7 @@ def _fly(start, goal, centers, axes, exps, yaw, vels, coeffs, active, n_steps, d
          turn_rate, gamma_max, guard_every, guard_steps, guard_lim, guard_lgvf, guard_obs,
          guard_scratch, escape_steps, tolerance_m):
     """Point mass at constant speed following ū (turn-rate and climb limited).  Every
-    ``guard_every`` steps the turn guard (flowtrack.planner.guard, sink fluid towards ``goal``) may
+    ``guard_every`` steps the turn guard (flowtrack.planner.avoidance.guard, sink fluid towards ``goal``) may
     replace ū by a full-rate escape turn; ``guard_every`` = 0 flies the flow alone.
     Returns the path and the number of guard decisions that were escapes."""
     path = np.empty((n_steps + 1, 3))

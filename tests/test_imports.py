@@ -85,7 +85,7 @@ def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
 
 def test_the_graph_sees_every_module_and_its_imports():
     graph = import_graph()
-    assert "flowtrack.sim.loop" in graph and "flowtrack.planner.planner" in graph
+    assert "flowtrack.sim.loop" in graph and "flowtrack.planner.lgvf_ifds" in graph
     # function-level imports count: the loop imports the JSBSim adapter only inside a function
     assert "flowtrack.sim.vehicles.jsbsim_fdm" in graph["flowtrack.sim.loop"]
 
@@ -114,7 +114,7 @@ def test_planner_sources_never_import_the_simulator_jsbsim_or_rerun():
 
 
 def test_importing_the_planner_loads_none_of_them():
-    code = ("import sys, flowtrack.planner.planner, flowtrack.planner.types; "
+    code = ("import sys, flowtrack.planner.lgvf_ifds, flowtrack.planner.types; "
             "print(sorted(m for m in sys.modules if m.split('.')[0] in {'sim', 'jsbsim', 'rerun'} "
             "or m.startswith('flowtrack.sim')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
@@ -134,7 +134,7 @@ OWNERS = {
     "dask": ("flowtrack.sim.batch.",),
     "matplotlib": ("flowtrack.sim.batch.",),
     "tqdm": ("flowtrack.sim.batch.", "flowtrack.sim.progress"),
-    "filterpy": ("flowtrack.planner.estimation",),
+    "filterpy": ("flowtrack.planner.estimation.tracker",),
     "casadi": ("flowtrack.sim.oracle.nlp",),
 }
 

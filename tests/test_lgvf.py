@@ -1,4 +1,4 @@
-"""Properties of the 3-D LGVF (planner/lgvf.py): speed, convergence, direction, Lyapunov, guards."""
+"""Properties of the 3-D LGVF (planner/guidance/lgvf.py): speed, convergence, direction, Lyapunov, guards."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from numba import njit
 
-import flowtrack.planner.lgvf as lgvf_module
-from flowtrack.planner.lgvf import (
+import flowtrack.planner.guidance.lgvf as lgvf_module
+from flowtrack.planner.guidance.lgvf import (
     CLIMB_SPEED_CLIP,
     TARGET_SPEED_CLIP,
     course_rate_feedforward,

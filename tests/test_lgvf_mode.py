@@ -8,11 +8,11 @@ import math
 import numpy as np
 import pytest
 
-from flowtrack.planner.guard import TurnGuard
-from flowtrack.planner.lgvf import MODE_2D, MODE_3D, lgvf_velocity
-from flowtrack.planner.packed import rollout_params, unpack_params
-from flowtrack.planner.planner import Planner
-from flowtrack.planner.surrogate import pack, surrogate_from_geometry
+from flowtrack.planner.avoidance.guard import TurnGuard
+from flowtrack.planner.guidance.lgvf import MODE_2D, MODE_3D, lgvf_velocity
+from flowtrack.planner.optimize.packed import rollout_params, unpack_params
+from flowtrack.planner.lgvf_ifds import LgvfIfdsPlanner
+from flowtrack.planner.avoidance.surrogate import pack, surrogate_from_geometry
 from flowtrack.planner.types import (
     CostWeights, Fix, Fluid, LgvfMode, LgvfParams, ObstacleGeometry, PlannerConfig, Shape,
     StepLimits, UavLimits, UavState,
@@ -64,7 +64,7 @@ def test_guard_rollout_flies_the_mode():
 
 def test_planner_without_obstacles_commands_the_2d_field():
     cfg = PlannerConfig(150.0, 100.0, lgvf_mode=LgvfMode.TWO_D, optimize=False)
-    planner = Planner(cfg, LIMITS, [])
+    planner = LgvfIfdsPlanner(cfg, LIMITS, [])
     uav = UavState(0.0, (400.0, 0.0, 50.0), (0.0, 20.0, 0.0), 20.0, math.pi / 2, 0.0)
     g = planner.update(0.0, uav, Fix(0.0, (0.0, 0.0, 0.0)), {})
     u = lgvf_velocity((400.0, 0.0, 50.0), g.diagnostics.target_position_m,

@@ -1,4 +1,4 @@
-"""``flowtrack optgap`` (planner/optgap.py, sim/optgap.py): the optimiser's problem capture, the
+"""``flowtrack optgap`` (planner/optimize/optgap.py, sim/optgap.py): the optimiser's problem capture, the
 offline solver on a planted problem and on the real cost, the attained fraction, the command."""
 
 import csv
@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from flowtrack.planner.optgap import (
+from flowtrack.planner.optimize.optgap import (
     MIN_OFFLINE_EVALUATIONS, OFFLINE_FACTOR, attained_fraction, offline_budget, solve_offline, summarize,
 )
 from flowtrack.sim.cli import main

@@ -1,4 +1,4 @@
-"""Receding-horizon optimiser (planner/optimize.py): cost terms, rollout limits, horizon rule,
+"""Receding-horizon optimiser (planner/optimize/optimizer.py): cost terms, rollout limits, horizon rule,
 PSO, determinism, and the "nothing to optimise" paths."""
 
 import math
@@ -9,13 +9,13 @@ import numba
 import numpy as np
 import pytest
 
-from flowtrack.planner.estimation import TargetTracker
-from flowtrack.planner.ifds import gamma, modulated_velocity
-from flowtrack.planner.lgvf import lgvf_kernel
-from flowtrack.planner.optimize import RecedingHorizonOptimizer, encounter_horizon, gamma_safe_of
-from flowtrack.planner.packed import MAX_KERNEL_THREADS
-from flowtrack.planner.pso import pso_minimize
-from flowtrack.planner.rollout import (
+from flowtrack.planner.estimation.tracker import TargetTracker
+from flowtrack.planner.avoidance.ifds import gamma, modulated_velocity
+from flowtrack.planner.guidance.lgvf import lgvf_kernel
+from flowtrack.planner.optimize.optimizer import RecedingHorizonOptimizer, encounter_horizon, gamma_safe_of
+from flowtrack.planner.optimize.packed import MAX_KERNEL_THREADS
+from flowtrack.planner.optimize.pso import pso_minimize
+from flowtrack.planner.optimize.rollout import (
     COLLISION_PENALTY,
     altitude_cost,
     avoidance_cost,
@@ -24,8 +24,8 @@ from flowtrack.planner.rollout import (
     target_path,
     tracking_cost,
 )
-from flowtrack.planner.surrogate import ObstaclePack
-from flowtrack.planner.ifds_fast import modulate_point, obstacle_set
+from flowtrack.planner.avoidance.surrogate import ObstaclePack
+from flowtrack.planner.avoidance.ifds_fast import modulate_point, obstacle_set
 from flowtrack.planner.types import (
     CostWeights, Fix, LgvfParams, MotionModel, PlannerConfig, StepLimits, UavLimits, UavState,
 )
@@ -141,7 +141,7 @@ def test_rollout_keeps_the_altitude_band():
 
 
 def test_rollout_flow_is_the_planner_flow():
-    """The rollouts' allocation-free modulation equals flowtrack.planner.ifds.modulated_velocity."""
+    """The rollouts' allocation-free modulation equals flowtrack.planner.avoidance.ifds.modulated_velocity."""
     rng = np.random.default_rng(3)
     K = 3
     centers = rng.uniform(-200, 200, (K, 3))
@@ -291,7 +291,7 @@ def test_same_seed_same_inputs_same_choice():
 
 @pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs numba's thread pool of >= 2")
 def test_the_choice_is_the_same_bits_on_one_thread_or_two():
-    # The batches of rollouts are split over numba's threads (flowtrack.planner.packed) and
+    # The batches of rollouts are split over numba's threads (flowtrack.planner.optimize.packed) and
     # sized by MAX_BATCH: each particle's rollout is computed alone, so a whole optimisation
     # (screen, swarm, refinement, hysteresis) must choose the same bits on any thread count
     # and any batching.
@@ -320,7 +320,7 @@ def test_the_choice_is_the_same_bits_on_one_thread_or_two():
 
 
 def test_without_a_fast_threading_layer_the_batches_keep_to_one_thread(monkeypatch):
-    import flowtrack.planner.packed as packed
+    import flowtrack.planner.optimize.packed as packed
 
     monkeypatch.setattr(packed, "_fast_threading_layer", lambda: False)
     assert RecedingHorizonOptimizer(CONFIG, LIMITS).kernel_threads == 1
@@ -455,7 +455,7 @@ def test_refinement_from_both_sides_finds_the_deeper_basin():
 
 
 def test_refinement_starts_the_best_the_warm_and_the_best_turning_the_other_way():
-    from flowtrack.planner.optimize import PsoResult, _refine_starts
+    from flowtrack.planner.optimize.optimizer import PsoResult, _refine_starts
 
     pbest = np.array([[1.5, 1.0, 0.2], [1.0, 1.0, 0.1], [1.0, 1.0, 3.0], [2.0, 1.0, -2.9],
                       [1.0, 2.0, 0.3]])
@@ -471,7 +471,7 @@ def test_refinement_starts_the_best_the_warm_and_the_best_turning_the_other_way(
 
 
 def test_screen_seeds_the_swarm_with_the_best_of_a_latin_hypercube():
-    from flowtrack.planner.optimize import SCREEN_SAMPLES, SCREEN_SEEDS
+    from flowtrack.planner.optimize.optimizer import SCREEN_SAMPLES, SCREEN_SEEDS
 
     opt = _Bowl([2.6, 0.3, 2.0])
     lo, hi, _ = _bounds_of(1)
@@ -488,7 +488,7 @@ def test_screen_seeds_the_swarm_with_the_best_of_a_latin_hypercube():
 
 
 def test_screen_scores_only_the_corners_when_the_budget_is_small():
-    from flowtrack.planner.optimize import FIXED_POINTS_FIT, MIN_PSO_ITERATIONS, SCREEN_SAMPLES
+    from flowtrack.planner.optimize.optimizer import FIXED_POINTS_FIT, MIN_PSO_ITERATIONS, SCREEN_SAMPLES
 
     opt = _Bowl([2.6, 0.3, 2.0, 1.0, 1.0, 0.0])
     lo, hi, _ = _bounds_of(2)
@@ -504,7 +504,7 @@ def test_screen_scores_only_the_corners_when_the_budget_is_small():
 
 
 def test_fixed_points_move_one_obstacle_at_a_time():
-    from flowtrack.planner.optimize import (
+    from flowtrack.planner.optimize.optimizer import (
         EDGE_RHO_FRACTIONS, EDGE_SIGMA_FRACTIONS, VALLEY_RHO_FRACTIONS, VALLEY_SIGMAS, _fixed_points,
     )
 
@@ -549,10 +549,10 @@ def test_stats_time_every_cycle_and_the_full_optimisations_inside_the_planner_cy
                                          # 5 optimised: a screen of 192 points, over MAX_BATCH
                                          ("obstacle-field", {"planner.max_active_obstacles": 5})])
 def test_the_one_call_search_chooses_the_bits_of_the_python_search(name, extra, monkeypatch):
-    # flowtrack.planner.pso_kernel.search_packed runs the screen, the swarm and the compass
+    # flowtrack.planner.optimize.pso_kernel.search_packed runs the screen, the swarm and the compass
     # refinement in one kernel call; the optimiser's Python methods (_screen, _minimize,
     # _refine_starts, _refine) are its reference: the same flight, cycle for cycle.
-    from flowtrack.planner.pso_kernel import BatchedKernel
+    from flowtrack.planner.optimize.pso_kernel import BatchedKernel
     from flowtrack.sim.loop import run_scenario
     from flowtrack.sim.paths import SCENARIOS_DIR
     from flowtrack.sim.scenario import load_scenario

@@ -1,4 +1,4 @@
-"""The packed entry kernels (planner/packed.py, planner/pso_kernel.py) against the unpacked
+"""The packed entry kernels (planner/optimize/packed.py, planner/optimize/pso_kernel.py) against the unpacked
 ones: the same rollout costs, and the one-call PSO equal bit for bit to pso_minimize over the
 same rollouts."""
 
@@ -9,12 +9,12 @@ import math
 import numpy as np
 import pytest
 
-from flowtrack.planner.ifds_fast import obstacle_set
-from flowtrack.planner.optimize import RHO0_BOUNDS, SIGMA0_BOUNDS, THETA_BOUNDS
-from flowtrack.planner.packed import MIN_CHUNK_PARTICLES, PackedBuffers, PackedObstacles, rollout_params
-from flowtrack.planner.pso import pso_minimize
-from flowtrack.planner.pso_kernel import evaluate_packed, pso_packed, pso_start
-from flowtrack.planner.rollout import evaluate_batch, rollout_buffers
+from flowtrack.planner.avoidance.ifds_fast import obstacle_set
+from flowtrack.planner.optimize.optimizer import RHO0_BOUNDS, SIGMA0_BOUNDS, THETA_BOUNDS
+from flowtrack.planner.optimize.packed import MIN_CHUNK_PARTICLES, PackedBuffers, PackedObstacles, rollout_params
+from flowtrack.planner.optimize.pso import pso_minimize
+from flowtrack.planner.optimize.pso_kernel import evaluate_packed, pso_packed, pso_start
+from flowtrack.planner.optimize.rollout import evaluate_batch, rollout_buffers
 from test_rollout_batch import _case
 
 
@@ -119,7 +119,7 @@ def test_one_call_pso_equals_pso_minimize(seed, iterations, chunks):
 def test_a_batch_larger_than_chunk_zero_is_refused_on_one_thread():
     # evaluate_chunk0 (the rollout beside the turn guard) runs on chunk 0 alone: capacity 4 on
     # 2 chunks holds 2 rows there, so 3 are refused.
-    from flowtrack.planner.packed import evaluate_chunk0
+    from flowtrack.planner.optimize.packed import evaluate_chunk0
 
     X, opt_idx, base, p0, c0, g0, state, n, tpos, tvel, lim, lg, w, obs = _packed_case(3)
     K = obs.centers.shape[0]

@@ -11,7 +11,7 @@ import pyarrow as pa
 import pytest
 from rerun.chunk import RrdReader
 
-from flowtrack.planner.surrogate import superellipsoid_radial_points
+from flowtrack.planner.avoidance.surrogate import superellipsoid_radial_points
 from flowtrack.planner.types import ObstacleGeometry, Shape
 from flowtrack.sim import recording, recording_layout, view
 from flowtrack.sim.scenario_types import Expectations

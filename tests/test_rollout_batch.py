@@ -1,5 +1,5 @@
-"""The batched rollout kernel (planner/rollout.py) against the one-particle-at-a-time reference
-(planner/_reference.py) and the IFDS kernels of planner/ifds.py: the same flow to 1e-9."""
+"""The batched rollout kernel (planner/optimize/rollout.py) against the one-particle-at-a-time reference
+(planner/optimize/reference.py) and the IFDS kernels of planner/avoidance/ifds.py: the same flow to 1e-9."""
 
 from __future__ import annotations
 
@@ -8,10 +8,11 @@ import math
 import numpy as np
 import pytest
 
-from flowtrack.planner import _reference, ifds
-from flowtrack.planner.ifds_fast import gamma_normal_at, modulate_point, obstacle_at, obstacle_set
-from flowtrack.planner.optimize import gamma_safe_of
-from flowtrack.planner.rollout import evaluate_batch, rollout_buffers
+from flowtrack.planner.optimize import reference as _reference
+from flowtrack.planner.avoidance import ifds
+from flowtrack.planner.avoidance.ifds_fast import gamma_normal_at, modulate_point, obstacle_at, obstacle_set
+from flowtrack.planner.optimize.optimizer import gamma_safe_of
+from flowtrack.planner.optimize.rollout import evaluate_batch, rollout_buffers
 from flowtrack.planner.types import CostWeights, LgvfParams, StepLimits
 
 # Exponent sets of the surrogates flowtrack builds (sphere, cylinder, cone, box) and one
@@ -90,7 +91,7 @@ def test_batched_rollout_matches_the_reference(seed):
 @pytest.mark.parametrize("seed", range(20))
 def test_pointwise_flow_matches_ifds(seed):
     """Γ, n̂ and ū at random points (near, on, inside and far from the surfaces) equal
-    planner/ifds.py's logarithmic kernels to 1e-9."""
+    planner/avoidance/ifds.py's logarithmic kernels to 1e-9."""
     rng = np.random.default_rng(1000 + seed)
     K = int(rng.integers(1, 6))
     centers, axes, exps, yaw, vel = _random_obstacles(rng, K)
@@ -135,8 +136,8 @@ def test_powers_beyond_the_product_range_take_the_log_path():
 
 @pytest.mark.parametrize("seed", range(10))
 def test_log_gamma_alone_and_the_lazy_form_give_the_same_bits(seed):
-    """log_gamma_at and gamma_normal_lazy (planner/ifds_fast.py) skip work, not precision."""
-    from flowtrack.planner.ifds_fast import gamma_normal_lazy, log_gamma_at
+    """log_gamma_at and gamma_normal_lazy (planner/avoidance/ifds_fast.py) skip work, not precision."""
+    from flowtrack.planner.avoidance.ifds_fast import gamma_normal_lazy, log_gamma_at
 
     rng = np.random.default_rng(seed)
     obs = obstacle_set(*_random_obstacles(rng, 6))
@@ -153,12 +154,12 @@ def test_log_gamma_alone_and_the_lazy_form_give_the_same_bits(seed):
 @pytest.mark.parametrize("seed", range(120))
 def test_staged_rollout_gives_the_bits_of_the_scalar_one(seed):
     """evaluate_batch_staged (the obstacle evaluation in stages over the particles,
-    planner/rollout.py; evaluate_batch takes it from STAGED_MIN_PARTICLES on) against
+    planner/optimize/rollout.py; evaluate_batch takes it from STAGED_MIN_PARTICLES on) against
     evaluate_batch_scalar (one particle after another through modulated_one_at and
     _weights_column): the same operations per particle, so every output the same bits.  Half
     the cases start next to (or inside) a surrogate, so that the activation band, the inside
     weights and the logarithmic path are met, not only the far field."""
-    from flowtrack.planner.rollout import evaluate_batch_scalar, evaluate_batch_staged
+    from flowtrack.planner.optimize.rollout import evaluate_batch_scalar, evaluate_batch_staged
 
     X, opt_idx, base, p0, c0, g0, n, tpos, tvel, lim, lg, w, obstacles = _case(seed)
     rng = np.random.default_rng(5000 + seed)

@@ -1,13 +1,13 @@
-"""planner/seeding.py: a reseeded Generator is in the state np.random.default_rng starts in."""
+"""planner/optimize/seeding.py: a reseeded Generator is in the state np.random.default_rng starts in."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from flowtrack.planner.pso import latin_hypercube
-from flowtrack.planner.pso_kernel import pso_start
-from flowtrack.planner.seeding import ReseededGenerator, entropy_words
+from flowtrack.planner.optimize.pso import latin_hypercube
+from flowtrack.planner.optimize.pso_kernel import pso_start
+from flowtrack.planner.optimize.seeding import ReseededGenerator, entropy_words
 
 
 def _draws(g):

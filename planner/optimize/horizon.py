@@ -9,7 +9,7 @@ from numba import njit
 
 AVOID_SHELL_M = 25.0
 """δ: depth of the penalised shell outside each surrogate (m).  The surrogate already carries
-the safety margin, so this is clearance wanted *beyond* it (Γ_safe in flowtrack.planner.optimize,
+the safety margin, so this is clearance wanted *beyond* it (Γ_safe in flowtrack.planner.optimize.optimizer,
 which re-exports it); also the gap of the horizon rule."""
 
 

@@ -11,7 +11,7 @@ PSO_INERTIA = 0.729
 PSO_C1 = 1.494
 PSO_C2 = 1.494
 """Clerc's constriction coefficients (the swarm contracts; the compass refinement of
-flowtrack.planner.optimize takes its best to the bottom of the basin)."""
+flowtrack.planner.optimize.optimizer takes its best to the bottom of the basin)."""
 
 PSO_VMAX_FRACTION = 0.5
 """Velocity clamp, fraction of each variable's range."""

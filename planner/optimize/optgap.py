@@ -1,7 +1,7 @@
 """How close the real-time optimiser gets to the best it could (docs/method.md §6, "Measuring
 convergence: flowtrack optgap").
 
-:class:`~flowtrack.planner.optimize.RecedingHorizonOptimizer` keeps, when its ``problem_log``
+:class:`~flowtrack.planner.optimize.optimizer.RecedingHorizonOptimizer` keeps, when its ``problem_log``
 is a list, one :class:`OptProblem` per full optimisation (a cycle that ran the PSO): everything
 needed to evaluate its cost again, and what the real-time search returned.  :func:`solve_offline`
 then minimises the same cost, on the same kernel, with a budget of at least 100 times the
@@ -14,7 +14,7 @@ defaults are already best (J_default − J_best ≤ GAP_REL_TOL·|J_default| + G
 value is kept: it is negative if the real-time choice is worse than the defaults (which the
 optimiser's guards rule out); :func:`summarize` clips it to [0, 1].
 
-This module imports nothing from :mod:`flowtrack.planner.optimize` (the optimiser imports it
+This module imports nothing from :mod:`flowtrack.planner.optimize.optimizer` (the optimiser imports it
 when it records a problem): the bounds and the kernel parameters travel in the record.
 """
 
@@ -26,9 +26,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flowtrack.planner.packed import PackedBuffers, PackedObstacles, kernel_threads, rollout_params
-from flowtrack.planner.pso import latin_hypercube
-from flowtrack.planner.pso_kernel import evaluate_packed
+from flowtrack.planner.optimize.packed import PackedBuffers, PackedObstacles, kernel_threads, rollout_params
+from flowtrack.planner.optimize.pso import latin_hypercube
+from flowtrack.planner.optimize.pso_kernel import evaluate_packed
 
 __all__ = ["GAP_ABS_TOL", "GAP_REL_TOL", "MIN_OFFLINE_EVALUATIONS", "OFFLINE_FACTOR", "CycleGap",
            "GapSummary", "OptProblem", "attained_fraction", "capture", "offline_budget",
@@ -57,7 +57,7 @@ class OptProblem:
     ``active_idx`` (A,) their indices in the planner's obstacle list; ``opt_local`` (M,) the
     rows of ``obstacles`` whose (ρ0, σ0, θ) are decision variables; ``lower``/``upper``/
     ``periodic`` (3M,) the bounds; ``defaults`` (A, 3) the default coefficients; ``params`` the
-    kernel's limits, LGVF and weights (flowtrack.planner.packed.rollout_params);
+    kernel's limits, LGVF and weights (flowtrack.planner.optimize.packed.rollout_params);
     ``x_realtime`` (3M,) what the real-time search returned for the decision variables and
     ``cost_realtime`` its cost on the full active set; ``cost_default`` that of the defaults;
     ``evaluations``/``iterations`` the rollouts and PSO iterations of the cycle;

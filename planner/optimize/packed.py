@@ -3,7 +3,7 @@
 numba checks the type of every argument of a call from Python: a plain array or float takes
 ≈ 0.2 µs, but a tuple is typed element by element in Python (≈ 4 µs for the 12-array
 :class:`~flowtrack.planner.types.ObstacleSet`, ≈ 6 µs for the 28-array
-:class:`~flowtrack.planner.rollout.RolloutBuffers`).  So the entry kernels called from Python
+:class:`~flowtrack.planner.optimize.rollout.RolloutBuffers`).  So the entry kernels called from Python
 take their data packed into a few arrays, and rebuild the named tuples inside numba (free
 there: views of the packed arrays, of the same numba types as the unpacked arrays).  The
 names stay at the Python level: :class:`PackedObstacles`, :class:`PackedBuffers` and
@@ -20,7 +20,7 @@ import numba
 import numpy as np
 from numba import njit, prange
 
-from flowtrack.planner.rollout import N_WORK, RolloutBuffers, evaluate_batch
+from flowtrack.planner.optimize.rollout import N_WORK, RolloutBuffers, evaluate_batch
 from flowtrack.planner.types import CostWeights, LgvfParams, ObstacleSet, StepLimits
 
 # ObstacleSet fields in the packed arrays: vecs[v] (K, 3) and scal[s] (K,).
@@ -102,7 +102,7 @@ def unpack_obstacles(vecs, ipow, scal, active):
 
 
 class PackedBuffers:
-    """:class:`~flowtrack.planner.rollout.RolloutBuffers` for P particles, N+1 rows, K
+    """:class:`~flowtrack.planner.optimize.rollout.RolloutBuffers` for P particles, N+1 rows, K
     obstacles, in C chunks of Pc = ⌈P/C⌉ particles (one chunk per kernel thread,
     :func:`kernel_threads`), as eight arrays: ``kp`` (C, 9, K, Pc) in the order of BUF_KP,
     ``cols`` (C, 13, Pc) in the order of BUF_COLS, ``centers`` (C, K, 3), ``path``
@@ -218,7 +218,7 @@ def evaluate_chunk0(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, 
 @njit(cache=True, parallel=True)
 def evaluate_chunks(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, lim, lgvf, w,
                     obs, kp, cols, centers, path, angles, gamma, infl, work, out):
-    """:func:`~flowtrack.planner.rollout.evaluate_batch` of X (P, 3·M), its rows split evenly
+    """:func:`~flowtrack.planner.optimize.rollout.evaluate_batch` of X (P, 3·M), its rows split evenly
     over min(C, P // MIN_CHUNK_PARTICLES) chunks of the :class:`PackedBuffers` arrays, or as
     many as the rows need if more (all in chunk 0 when that is 1), one thread per chunk; the
     costs go to

@@ -1,7 +1,7 @@
 """What the planner knows of obstacles, and the IFDS deformation of the LGVF flow (docs/method.md §4).
 
 - Static obstacles: their geometry, inflated by ``safety_margin_m`` into an enclosing IFDS
-  surrogate (flowtrack.planner.surrogate), once.
+  surrogate (flowtrack.planner.avoidance.surrogate), once.
 - Moving obstacles: the shape is known, the placement is not: each cycle the surrogate is put
   at the EKF estimate of the anchor, moving with the estimated velocity (docs/method.md §4.6).  Until the
   first fix arrives the obstacle is unknown to the planner.
@@ -23,11 +23,11 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from flowtrack.planner.guard import TurnGuard
-from flowtrack.planner.ifds import modulated_velocity
-from flowtrack.planner.lgvf import lgvf_kernel, orbit_sign_of
-from flowtrack.planner.rollout import target_path
-from flowtrack.planner.surrogate import ObstaclePack, cached_surrogate, pack
+from flowtrack.planner.avoidance.guard import TurnGuard
+from flowtrack.planner.avoidance.ifds import modulated_velocity
+from flowtrack.planner.guidance.lgvf import lgvf_kernel, orbit_sign_of
+from flowtrack.planner.optimize.rollout import target_path
+from flowtrack.planner.avoidance.surrogate import ObstaclePack, cached_surrogate, pack
 from flowtrack.planner.types import (
     EscapeTurn,
     Fluid,
@@ -56,8 +56,8 @@ def within_range(centers, x, y, z, extent, range_m, out):
 def flow_ahead(p, ubar, scale, tp, tv, dt, r_d, h_star, H_s, tan_gc, V0, orbit_sign, mode,
                centers, axes, exps, yaw, velocities, coeffs, active):
     """ū at p + ū/scale·V0·dt, the target at tp + tv·dt, the obstacles at c + v·dt: the LGVF
-    there (flowtrack.planner.lgvf.lgvf_kernel) deformed by IFDS
-    (flowtrack.planner.ifds.modulated_velocity), each coordinate by the operations of the
+    there (flowtrack.planner.guidance.lgvf.lgvf_kernel) deformed by IFDS
+    (flowtrack.planner.avoidance.ifds.modulated_velocity), each coordinate by the operations of the
     elementwise array form, in its order (the same bits).  Returns (ūx, ūy, ūz)."""
     pos = np.empty(3)
     tgt = np.empty(3)
@@ -81,7 +81,7 @@ class AvoidancePlan:
 
     ``velocity_mps`` (3,) ū; ``planned_path_m`` (M, 3) the rollout of the chosen coefficients
     (empty when nothing was optimised); ``active`` (K,) bool in obstacle order;
-    ``escape_turn`` the turn-feasibility guard's decision (flowtrack.planner.guard).
+    ``escape_turn`` the turn-feasibility guard's decision (flowtrack.planner.avoidance.guard).
     """
 
     velocity_mps: np.ndarray
@@ -116,7 +116,7 @@ class Avoider:
         self._active = np.zeros(len(self.obstacles), bool)
         self.optimizer = None
         if config.optimize:
-            from flowtrack.planner.optimize import RecedingHorizonOptimizer
+            from flowtrack.planner.optimize.optimizer import RecedingHorizonOptimizer
 
             self.optimizer = RecedingHorizonOptimizer(config, limits)
         self.guard = TurnGuard(limits, config.safety_margin_m) if config.turn_guard else None

@@ -1,7 +1,7 @@
 """Rollouts of the receding-horizon optimiser: the UAV flown N steps along the IFDS flow under
 its limits, and the cost of each rollout (docs/method.md §6.4, §6.5).
 
-Symbols and design choices are those of :mod:`flowtrack.planner.optimize`.  ``vehicle_step`` is
+Symbols and design choices are those of :mod:`flowtrack.planner.optimize.optimizer`.  ``vehicle_step`` is
 the one vehicle step shared by these rollouts and the turn-feasibility guard.
 """
 
@@ -14,11 +14,11 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from flowtrack.planner.ifds import ACTIVATION_WIDTH, AXIS_EPS, RHO_MIN, SCHEDULE_EXP_MIN, _gain
-from flowtrack.planner.ifds_fast import (
+from flowtrack.planner.avoidance.ifds import ACTIVATION_WIDTH, AXIS_EPS, RHO_MIN, SCHEDULE_EXP_MIN, _gain
+from flowtrack.planner.avoidance.ifds_fast import (
     GAMMA_CLIP, MAX_INT_POWER, gamma_normal_lazy, modulated_one_at, obstacle_at,
 )
-from flowtrack.planner.lgvf import lgvf_kernel
+from flowtrack.planner.guidance.lgvf import lgvf_kernel
 
 COLLISION_PENALTY = 1e3
 """K_c: φ(Γ) inside a surrogate (per step and obstacle), docs/method.md §6.5."""
@@ -28,7 +28,7 @@ ALTITUDE_MARGIN_M = 10.0
 so a penalty only at the limit itself would never fire (docs/method.md §6.5)."""
 
 STALL_SPEED_FRACTION = 1e-3
-"""‖ū‖ below this × V0 keeps the previous direction in the rollout (as flowtrack.planner.planner)."""
+"""‖ū‖ below this × V0 keeps the previous direction in the rollout (as flowtrack.planner.lgvf_ifds)."""
 
 
 @njit(cache=True)
@@ -112,7 +112,7 @@ def smoothness_cost(courses, climbs, n_steps, dpsi_max, dgamma_max):
 
 
 # --------------------------------------------------------------------------------------
-# Vehicle step (shared with flowtrack.planner.guard)
+# Vehicle step (shared with flowtrack.planner.avoidance.guard)
 # --------------------------------------------------------------------------------------
 @njit(cache=True)
 def vehicle_step(x, y, z, psi, gmm, bx, by, bz, turn, lim):
@@ -213,7 +213,7 @@ against 84 µs, 1: 80 against 30 µs)."""
 CAT_LEAVING = 0.0  # the flow leaves the surrogate (s = 0), or meets it head-on at wn = 0: ū_i = u
 CAT_INWARD = 2.0   # s = 1 on the product path: the gains (one log, three exp)
 CAT_SCALAR = 3.0   # the rest (activation band, logarithmic path, the vertical axis):
-                   # flowtrack.planner.ifds_fast.modulated_one_at itself
+                   # flowtrack.planner.avoidance.ifds_fast.modulated_one_at itself
 
 
 def rollout_buffers(P: int, N1: int, K: int) -> RolloutBuffers:
@@ -434,7 +434,7 @@ def _evaluate(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, lim, l
 
 # --------------------------------------------------------------------------------------
 # Staged obstacle evaluation over the particles (the same operations per particle as
-# flowtrack.planner.ifds_fast.modulated_one_at and _weights_column, so the same bits).
+# flowtrack.planner.avoidance.ifds_fast.modulated_one_at and _weights_column, so the same bits).
 # error_model="numpy": no divide-by-zero branch per division, so the loops vectorise; every
 # division by zero they might meet lies in a lane whose result is not selected.
 # --------------------------------------------------------------------------------------
@@ -524,7 +524,7 @@ def _gamma_columns(P, x, y, z, ob, gam, i, wk):
 def _modulated_columns(P, i, x, y, z, ux, uy, uz, tx, ty, tz, ob, rho0, sigma0, ct, st, gam,
                        perx, pery, perz, wk):
     """Γ_i and ū_i of obstacle i (``ob``) at the particles k < P into gam[i], perx[i].. (K, P):
-    flowtrack.planner.ifds_fast.modulated_one_at for each particle, the same operations in the
+    flowtrack.planner.avoidance.ifds_fast.modulated_one_at for each particle, the same operations in the
     same order.  Vector loops (each writing few rows: more would cost the compiler's overlap
     checks its vectorising) do all but the logarithm and exponentials; a scalar loop those
     (inward flow only); and the rare particles (activation band, logarithmic path, the
@@ -702,7 +702,7 @@ def _blend_columns(P, omega, perx, pery, perz, ux, uy, uz, V0, infl, wk):
 
 @njit(cache=True, inline="always")
 def _weights_column(gam, active, omega, k):
-    """flowtrack.planner.ifds.obstacle_weights for particle k of (K, P) columns."""
+    """flowtrack.planner.avoidance.ifds.obstacle_weights for particle k of (K, P) columns."""
     K = gam.shape[0]
     n_zero = 0
     n_active = 0

@@ -1,4 +1,4 @@
-"""Allocation-free EKF steps of flowtrack.planner.estimation (docs/method.md §2).
+"""Allocation-free EKF steps of flowtrack.planner.estimation.tracker (docs/method.md §2).
 
 The same filter as filterpy's ``ExtendedKalmanFilter`` with the tracker's models (predict:
 X' = f(X), P' = F P Fᵀ + Q with F the Jacobian at the prior state; update: S = H P Hᵀ + R,
@@ -6,7 +6,7 @@ K = P Hᵀ S⁻¹, X += K y, Joseph form P = (I − K H) P (I − K H)ᵀ + K R 
 H = [I3 0] and run in place on preallocated arrays: no array is created per fix.  filterpy
 stays the reference (tests: equal to 1e-9 on random fix sequences, CV and CT).
 
-State ordering and formulas: flowtrack.planner.estimation's module docstring.  ``ct`` selects
+State ordering and formulas: flowtrack.planner.estimation.tracker's module docstring.  ``ct`` selects
 the coordinated-turn model (7 states) over constant velocity (6).
 """
 
@@ -17,7 +17,7 @@ import math
 from numba import njit
 
 SERIES_THRESHOLD = 1e-2
-"""|ωT| below which the CT coefficients use Taylor series (as in flowtrack.planner.estimation)."""
+"""|ωT| below which the CT coefficients use Taylor series (as in flowtrack.planner.estimation.tracker)."""
 
 
 @njit(cache=True)

@@ -1,5 +1,5 @@
-"""The optimiser's batch evaluation as it was before the batched kernel (planner/rollout.py):
-one particle at a time, the logarithmic IFDS kernel of planner/ifds.py, 44 positional
+"""The optimiser's batch evaluation as it was before the batched kernel (planner/optimize/rollout.py):
+one particle at a time, the logarithmic IFDS kernel of planner/avoidance/ifds.py, 44 positional
 arguments.  Kept as the reference the fast kernel is tested against (to 1e-9) and measured
 against by ``flowtrack bench`` (the ``*_reference`` fields); not used in flight.
 """
@@ -11,10 +11,10 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from flowtrack.planner.ifds import _modulated_one, gamma as _gamma_of, obstacle_weights
-from flowtrack.planner.lgvf import lgvf_kernel
-from flowtrack.planner.pso import pso_minimize
-from flowtrack.planner.rollout import (
+from flowtrack.planner.avoidance.ifds import _modulated_one, gamma as _gamma_of, obstacle_weights
+from flowtrack.planner.guidance.lgvf import lgvf_kernel
+from flowtrack.planner.optimize.pso import pso_minimize
+from flowtrack.planner.optimize.rollout import (
     ALTITUDE_MARGIN_M, COLLISION_PENALTY, STALL_SPEED_FRACTION, altitude_cost, avoidance_cost,
     smoothness_cost, tracking_cost,
 )
@@ -23,7 +23,7 @@ from flowtrack.planner.rollout import (
 @njit(cache=True)
 def _modulate_into(p, u, tp, centers, axes, exps, yaw, vel, coeffs, active, per, gam, omega,
                    out, influence, V0):
-    """ū of flowtrack.planner.ifds.modulated_velocity into ``out`` without allocating; Γ_i into ``gam``;
+    """ū of flowtrack.planner.avoidance.ifds.modulated_velocity into ``out`` without allocating; Γ_i into ``gam``;
     influence[i] = max(influence[i], ω̃_i ‖ū_i − u‖/V0)."""
     K = centers.shape[0]
     for i in range(K):
@@ -100,7 +100,7 @@ def rollout(p0, course0, climb0, n_steps, dt, V0, dpsi_max, gam_climb, gam_dive,
     n_steps : N; dt : s; V0 : m/s; dpsi_max : rad per step; gam_climb, gam_dive : rad (> 0);
     h_min, h_max : m — the altitude band.
     tpos, tvel : (≥ N+1, 3) m, m/s ENU — predicted target at t_j = j·dt.
-    r_d, h_star, H_s, tan_gc, orbit_sign : LGVF parameters (flowtrack.planner.lgvf.lgvf_kernel).
+    r_d, h_star, H_s, tan_gc, orbit_sign : LGVF parameters (flowtrack.planner.guidance.lgvf.lgvf_kernel).
     centers0 (K, 3) m, axes (K, 3) m, exps (K, 3), yaw (K,), vel (K, 3) m/s, coeffs (K, 3),
     active (K,) bool — obstacles now; centres move as c + v t.
 
@@ -211,7 +211,7 @@ class _Buffers:
 
 class ReferenceKernel:
     """The optimiser's evaluator on the reference kernel (same interface as the batched one in
-    flowtrack.planner.optimize)."""
+    flowtrack.planner.optimize.optimizer)."""
 
     one_call_pso = False  # the PSO runs in Python, one kernel call per batch
     one_call_search = False  # the screen and the refinement too
@@ -250,7 +250,7 @@ class ReferenceKernel:
 
     def minimize(self, lower, upper, periodic, n_iterations, rng, seeds, opt_idx, base, state,
                  n_steps, tpos, tvel, packed):
-        """flowtrack.planner.pso.pso_minimize over :meth:`run`, early stop once J_avoid = 0."""
+        """flowtrack.planner.optimize.pso.pso_minimize over :meth:`run`, early stop once J_avoid = 0."""
         avoid_best = {"v": np.inf}
 
         def batch(X):

@@ -1,6 +1,6 @@
 """IFDS evaluations for the batched rollouts and the turn guard (docs/method.md §4, §6.4).
 
-The same flow as :mod:`flowtrack.planner.ifds` (same formulas, same design choices), evaluated
+The same flow as :mod:`flowtrack.planner.avoidance.ifds` (same formulas, same design choices), evaluated
 from scalars on an :class:`~flowtrack.planner.types.ObstacleSet` so that the rollouts can keep
 their state in per-particle columns and allocate nothing:
 
@@ -17,7 +17,7 @@ their state in per-particle columns and allocate nothing:
 * **No work that is not used.**  log Γ is taken only where a gain needs it (not where the
   flow leaves the obstacle, s = 0, nor at a rollout's last point, where only Γ is scored);
   powers 1 and 2 skip the squaring loop; angles are wrapped without fmod when already in
-  range (flowtrack.planner.rollout.wrap_angle).  All of these give the same bits.
+  range (flowtrack.planner.optimize.rollout.wrap_angle).  All of these give the same bits.
 
 Worst case per evaluation: one log and three exp (two more inside the activation band), and
 five square roots, against about twenty transcendental calls in ifds.py.
@@ -30,7 +30,7 @@ import math
 import numpy as np
 from numba import njit
 
-from flowtrack.planner.ifds import (
+from flowtrack.planner.avoidance.ifds import (
     AXES_MIN, EXP_MIN, LOG_CLIP, RHO_MIN, SCHEDULE_EXP_MIN, _gain, _gamma_normal_body,
     _tangent_cs, activation, obstacle_weights,
 )
@@ -98,7 +98,7 @@ def obstacle_at(obs, i, cx, cy, cz):
 @njit(cache=True)
 def gamma_normal_at(x, y, z, ob):
     """(log Γ, Γ, n̂x, n̂y, n̂z) of the surrogate ``ob`` (:class:`ObstacleAt`) at (x, y, z);
-    equal to flowtrack.planner.ifds._gamma_normal to rounding."""
+    equal to flowtrack.planner.avoidance.ifds._gamma_normal to rounding."""
     lg, g, nx, ny, nz = gamma_normal_lazy(x, y, z, ob)
     if lg != lg:
         lg = math.log(g)
@@ -181,7 +181,7 @@ def log_gamma_at(x, y, z, ob):
 def modulated_one_at(x, y, z, ux, uy, uz, tx, ty, tz, ob, rho0, sigma0, ct, st):
     """ū_i of the surrogate ``ob`` (:class:`ObstacleAt`) for the UAV at (x, y, z) with original
     fluid (ux, uy, uz) and target at (tx, ty, tz); ct, st = cos θ, sin θ.  Returns (Γ_i, ū_i)
-    as four floats; flowtrack.planner.ifds._modulated_one to rounding."""
+    as four floats; flowtrack.planner.avoidance.ifds._modulated_one to rounding."""
     lg, g, nx, ny, nz = gamma_normal_lazy(x, y, z, ob)
     vx = ob.vx
     vy = ob.vy
@@ -224,7 +224,7 @@ def modulated_one_at(x, y, z, ux, uy, uz, tx, ty, tz, ob, rho0, sigma0, ct, st):
 @njit(cache=True)
 def modulate_point(x, y, z, ux, uy, uz, tx, ty, tz, centers, obs, rho0, sigma0, ct, st,
                    per, gam, omega):
-    """ū at one point over all obstacles (flowtrack.planner.ifds.modulated_velocity to rounding),
+    """ū at one point over all obstacles (flowtrack.planner.avoidance.ifds.modulated_velocity to rounding),
     obstacles centred at ``centers`` (K, 3); coefficients per obstacle (K,) each.  Scratch
     ``per`` (K, 3), ``gam`` and ``omega`` (K,).  Returns (ūx, ūy, ūz)."""
     return modulate_point_arrays(x, y, z, ux, uy, uz, tx, ty, tz, centers, obs.active,

@@ -426,7 +426,7 @@ def modulated_velocity_py(p, u, target_pos, pack, coeffs=None, active=None) -> n
     Parameters
     ----------
     p, u, target_pos : array-like (3,) — position (m), original fluid (m/s), target (m), ENU.
-    pack : flowtrack.planner.surrogate.ObstaclePack — the K obstacle surrogates.
+    pack : flowtrack.planner.avoidance.surrogate.ObstaclePack — the K obstacle surrogates.
     coeffs : array-like (K, 3) or (3,), optional — (ρ0, σ0, θ); default (1, 1, 0) for all.
     active : array-like (K,) bool, optional — default all active.
 

@@ -19,8 +19,8 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from flowtrack.planner.estimation import TargetTracker
-from flowtrack.planner.lgvf import lgvf_kernel, orbit_sign_of
+from flowtrack.planner.estimation.tracker import TargetTracker
+from flowtrack.planner.guidance.lgvf import lgvf_kernel, orbit_sign_of
 from flowtrack.planner.types import (
     Avoidance,
     EscapeTurn,
@@ -53,7 +53,7 @@ def _vec(v) -> Vec3:
     return (float(v[0]), float(v[1]), float(v[2]))
 
 
-class Planner:
+class LgvfIfdsPlanner:
     """One planner per run.
 
     Parameters
@@ -75,7 +75,7 @@ class Planner:
         self.gamma_c = min(limits.max_climb_rad, limits.max_dive_rad)
         self.avoid = None
         if config.avoidance is Avoidance.IFDS and self.obstacles:
-            from flowtrack.planner.avoidance import Avoider
+            from flowtrack.planner.avoidance.avoider import Avoider
 
             self.avoid = Avoider(config, limits, self.obstacles)
         self._last_direction: np.ndarray | None = None
@@ -97,7 +97,7 @@ class Planner:
         scratch.predict_path(0.7, 2, 0.5)
 
     def _field(self, position: np.ndarray, target_p: np.ndarray, target_v: np.ndarray) -> np.ndarray:
-        """flowtrack.planner.lgvf.lgvf_velocity with this planner's settings (the same call of
+        """flowtrack.planner.guidance.lgvf.lgvf_velocity with this planner's settings (the same call of
         its kernel, the settings converted once)."""
         ux, uy, uz = lgvf_kernel(float(position[0]), float(position[1]), float(position[2]),
                                  float(target_p[0]), float(target_p[1]), float(target_p[2]),

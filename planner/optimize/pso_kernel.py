@@ -1,9 +1,9 @@
 """The optimiser's entry kernels: one batched rollout, or a whole PSO, per call from Python
 (docs/method.md §6.6).
 
-:func:`evaluate_packed` is :func:`flowtrack.planner.rollout.evaluate_batch` on packed
-arguments (flowtrack.planner.packed).  :func:`pso_packed` is
-:func:`flowtrack.planner.pso.pso_minimize` with the rollout batch as its cost, in one kernel:
+:func:`evaluate_packed` is :func:`flowtrack.planner.optimize.rollout.evaluate_batch` on packed
+arguments (flowtrack.planner.optimize.packed).  :func:`pso_packed` is
+:func:`flowtrack.planner.optimize.pso.pso_minimize` with the rollout batch as its cost, in one kernel:
 the same arithmetic in the same order, the random numbers drawn up front from the same
 Generator in the same order (:func:`pso_start`), so both give the same result bit for bit
 (tested) while Python is entered once per optimisation instead of once per iteration.
@@ -16,12 +16,12 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from flowtrack.planner.guard import GuardJob, guard_choose_packed
-from flowtrack.planner.packed import (
+from flowtrack.planner.avoidance.guard import GuardJob, guard_choose_packed
+from flowtrack.planner.optimize.packed import (
     PackedBuffers, PackedObstacles, evaluate_chunk0, evaluate_chunks, kernel_threads,
     rollout_params, unpack_obstacles, unpack_params,
 )
-from flowtrack.planner.pso import (
+from flowtrack.planner.optimize.pso import (
     EARLY_STOP_PATIENCE, EARLY_STOP_TOL, PSO_C1, PSO_C2, PSO_INERTIA, PSO_VMAX_FRACTION, PsoResult,
 )
 
@@ -30,8 +30,8 @@ from flowtrack.planner.pso import (
 def evaluate_packed(X, opt_idx, base, state, n_steps, tpos, tvel, params, ovecs, oipow, oscal,
                     oactive, kp, cols, centers, path, angles, gamma, infl, work, out):
     """evaluate_batch of X (P, 3·M) with ``state`` = (x, y, z, course, climb), ``params`` a
-    flowtrack.planner.packed.rollout_params array, the obstacles and buffers packed (the
-    costs in ``out``, the rows split over the buffers' chunks: flowtrack.planner.packed)."""
+    flowtrack.planner.optimize.packed.rollout_params array, the obstacles and buffers packed (the
+    costs in ``out``, the rows split over the buffers' chunks: flowtrack.planner.optimize.packed)."""
     lim, lgvf, w = unpack_params(params)
     obs = unpack_obstacles(ovecs, oipow, oscal, oactive)
     evaluate_chunks(X, opt_idx, base, state[0:3], state[3], state[4], n_steps, tpos, tvel, lim,
@@ -44,7 +44,7 @@ def evaluate_beside_guard(X, opt_idx, base, state, n_steps, tpos, tvel, params, 
                           out, g_cycle, g_tpos, g_tvel, g_params, g_vecs, g_ipow, g_scal,
                           g_active, g_coeffs, g_s3, g_s1, g_escape, g_result):
     """:func:`evaluate_packed` of a batch that fits chunk 0 on one thread, and the turn guard's
-    decision (flowtrack.planner.guard.guard_choose_packed, the ``g_*`` arguments) on another,
+    decision (flowtrack.planner.avoidance.guard.guard_choose_packed, the ``g_*`` arguments) on another,
     at the same time; the guard's (sign, turn steps, flow margin, chosen margin) go to
     ``g_result``.  Each is the computation it is alone, so both give the same bits as when
     called one after the other."""
@@ -68,7 +68,7 @@ def evaluate_beside_guard(X, opt_idx, base, state, n_steps, tpos, tvel, params, 
 def pso_start(lower: np.ndarray, upper: np.ndarray, n_particles: int, n_iterations: int,
               rng: np.random.Generator, seeds: np.ndarray):
     """Initial swarm and every random number of :func:`pso_packed`, drawn from ``rng`` in the
-    order :func:`flowtrack.planner.pso.pso_minimize` draws them.
+    order :func:`flowtrack.planner.optimize.pso.pso_minimize` draws them.
 
     Returns (x (P, D), v (P, D), rand (max(n_iterations − 1, 0), 2, P, D)): r1, r2 of each
     iteration after the first.
@@ -116,7 +116,7 @@ def _argmin(a):
 def pso_packed(x, v, rand, lower, upper, periodic, n_iterations, n_seed, stop_when_clear, out_x,
                seed_costs, out_pbest, out_pcost, opt_idx, base, state, n_steps, tpos, tvel, params, ovecs, oipow, oscal,
                oactive, kp, cols, centers, path, angles, gamma, infl, work, out):
-    """PSO over the rollout cost (flowtrack.planner.pso.pso_minimize, same order of operations).
+    """PSO over the rollout cost (flowtrack.planner.optimize.pso.pso_minimize, same order of operations).
 
     ``x``, ``v`` (P, D) and ``rand`` from :func:`pso_start` (``x``, ``v`` are updated in place);
     ``periodic`` (D,) bool; the early stop needs J_avoid = 0 at the last batch's best when
@@ -205,7 +205,7 @@ batched)."""
 class BatchedKernel:
     """The optimiser's evaluator on the batched kernels, with its buffers, one set per obstacle
     count K (every array keeps one numba type).  ``state`` = (x, y, z, course, climb) (5,);
-    ``sub`` a :class:`~flowtrack.planner.packed.PackedObstacles`."""
+    ``sub`` a :class:`~flowtrack.planner.optimize.packed.PackedObstacles`."""
 
     one_call_pso = True  # minimize() is one kernel call (timed as a whole by the optimiser)
     one_call_search = True  # search(): the screen, the swarm and the refinement in one call
@@ -300,17 +300,17 @@ class BatchedKernel:
 
 # --------------------------------------------------------------------------------------
 # The whole search of a full optimisation in one call: screen, swarm, refinement
-# (flowtrack.planner.optimize: _screen, _minimize, _refine_starts, _refine, the same
+# (flowtrack.planner.optimize.optimizer: _screen, _minimize, _refine_starts, _refine, the same
 # arithmetic in the same order; the random numbers drawn by the caller up front, in the order
 # those draw them).
 # --------------------------------------------------------------------------------------
 REFINE_STARTS_MAX = 3
-"""Rows of the refinement's starts the kernel holds (flowtrack.planner.optimize.REFINE_STARTS)."""
+"""Rows of the refinement's starts the kernel holds (flowtrack.planner.optimize.optimizer.REFINE_STARTS)."""
 
 
 @njit(cache=True)
 def _refine_starts_into(gbest, gcost, pbest, pcost, refine_starts, X0, f0):
-    """flowtrack.planner.optimize._refine_starts into X0 (≥ 3, D), f0; returns the count."""
+    """flowtrack.planner.optimize.optimizer._refine_starts into X0 (≥ 3, D), f0; returns the count."""
     P, D = pbest.shape
     X0[0, :] = gbest
     f0[0] = gcost
@@ -357,7 +357,7 @@ def search_packed(X_screen, seeds0, n_screen_seeds, x, v, rand, lower, upper, pe
     ``seeds0`` (2, D) the warm and default candidates; the best ``n_screen_seeds`` screened
     points follow them as the swarm's seeds.  ``x``, ``v``, ``rand`` from
     :func:`pso_start` (its first rows are overwritten by the seeds, as pso_start would write
-    them); ``dirs`` the compass directions (flowtrack.planner.optimize._compass_directions);
+    them); ``dirs`` the compass directions (flowtrack.planner.optimize.optimizer._compass_directions);
     ``refine_budget`` work units of the whole search (WORK_BUDGET × REFINE_BUDGET_FACTOR),
     ``per_rollout`` those of one rollout.  Writes the refined best point to ``out_x`` and the
     warm and default costs to ``seed_costs`` (2,).

@@ -89,7 +89,7 @@ class Surrogate:
 
 @dataclass(frozen=True, slots=True, eq=False)
 class ObstaclePack:
-    """K surrogates as contiguous float64 arrays for the numba kernels of flowtrack.planner.ifds.
+    """K surrogates as contiguous float64 arrays for the numba kernels of flowtrack.planner.avoidance.ifds.
 
     centers (K, 3) m ENU; axes (K, 3) m; exps (K, 3); yaw (K,) rad; velocities (K, 3) m/s.
     """

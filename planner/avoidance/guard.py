@@ -12,7 +12,7 @@ The guard is a predictive check in the spirit of the receding-horizon optimiser,
 changes the coefficients:
 
 1. every planner cycle, roll the UAV out for the look-ahead (``HORIZON_T90``) along the flow
-   under its turn, climb and altitude limits (:func:`flowtrack.planner.rollout.vehicle_step`, the
+   under its turn, climb and altitude limits (:func:`flowtrack.planner.optimize.rollout.vehicle_step`, the
    optimiser's own vehicle model);
 2. if the rollout stays outside every active surrogate, follow the flow (no intervention);
    when no surrogate is within reach of the look-ahead at all, no rollout is flown;
@@ -66,10 +66,10 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from flowtrack.planner.ifds_fast import modulate_point_arrays, obstacle_set
-from flowtrack.planner.packed import PackedObstacles, unpack_obstacles
-from flowtrack.planner.lgvf import lgvf_kernel
-from flowtrack.planner.rollout import vehicle_step
+from flowtrack.planner.avoidance.ifds_fast import modulate_point_arrays, obstacle_set
+from flowtrack.planner.optimize.packed import PackedObstacles, unpack_obstacles
+from flowtrack.planner.guidance.lgvf import lgvf_kernel
+from flowtrack.planner.optimize.rollout import vehicle_step
 from flowtrack.planner.types import EscapeTurn, Fluid, LgvfParams, StepLimits, UavLimits
 
 # The kernels compare plain ints (numba freezes module globals): the values of flowtrack.planner.types.Fluid.
@@ -408,7 +408,7 @@ def guard_choose(p0, course0, climb0, prev_sign, n_steps, fluid, tpos, tvel, lim
 def guard_choose_packed(cycle, tpos, tvel, params, ovecs, oipow, oscal, oactive, coeffs, s3, s1,
                         escape_steps):
     """:func:`guard_choose` on packed arguments (plain arrays cross a kernel call ≈ 20× faster
-    than named tuples, flowtrack.planner.packed): ``cycle`` (GUARD_CYCLE,) this cycle's
+    than named tuples, flowtrack.planner.optimize.packed): ``cycle`` (GUARD_CYCLE,) this cycle's
     scalars in the order of GUARD_CYCLE; ``params`` (13,) the StepLimits then the LgvfParams
     fields; the obstacles as PackedObstacles arrays; ``coeffs`` (K, 3) (ρ0, σ0, θ); scratch
     ``s3`` (2, K, 3) and ``s1`` (6, K)."""
@@ -433,7 +433,7 @@ GUARD_CYCLE = ("x", "y", "z", "course", "climb", "prev_sign", "n_steps", "fluid"
 class GuardJob:
     """One cycle's guard problem but for the coefficients (:meth:`TurnGuard.prepare`): the
     arguments of :func:`guard_choose_packed` as ``head`` (before ``coeffs``) and ``tail``
-    (after).  A kernel that runs the guard beside other work (flowtrack.planner.pso_kernel.
+    (after).  A kernel that runs the guard beside other work (flowtrack.planner.optimize.pso_kernel.
     evaluate_beside_guard) writes (sign, turn steps, flow margin, chosen margin) into
     ``result`` and sets ``key`` to the bytes of the coefficients it used."""
 

@@ -3,7 +3,7 @@
 One :class:`TargetTracker` follows one moving body (the target, or one moving obstacle) from
 noisy ENU position fixes and predicts it over the planning horizon (docs/method.md §2).  The
 filter is filterpy's :class:`~filterpy.kalman.ExtendedKalmanFilter` algorithm run in place on
-preallocated arrays (flowtrack.planner.ekf_kernel: no allocation per fix); filterpy itself,
+preallocated arrays (flowtrack.planner.estimation.ekf_kernel: no allocation per fix); filterpy itself,
 with the same models, is the reference (``reference=True``; tests: equal to 1e-9).
 
 State vector (the one place its ordering is written)::
@@ -75,7 +75,7 @@ from dataclasses import dataclass
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
-from flowtrack.planner import ekf_kernel
+from flowtrack.planner.estimation import ekf_kernel
 from flowtrack.planner.types import Fix, MotionModel, Vec3
 
 __all__ = [
@@ -234,7 +234,7 @@ class TargetTracker:
     max_turn_rate_rad_s : |ω| is clamped to this after each update (CT): ω is unobservable
         while the body is (nearly) still, and its random walk must not grow without bound.
     reference : run filterpy's ExtendedKalmanFilter (the reference the in-place filter is
-        tested against) instead of flowtrack.planner.ekf_kernel.
+        tested against) instead of flowtrack.planner.estimation.ekf_kernel.
 
     Examples
     --------

@@ -61,11 +61,11 @@ report and docs):
   default/warm rollout by ≥ RELEVANCE_EPS (the search itself carries every active obstacle); (iii) the PSO iterations are capped by
   ``optimizer_work_budget`` work units (deterministic, never wall-clock) and stop early once
   J_avoid = 0 and the best cost stalls; screen, swarm and refinement together spend at most
-  REFINE_BUDGET_FACTOR budgets (plus one refinement iteration).  The whole PSO is one kernel call (flowtrack.planner.pso_kernel);
+  REFINE_BUDGET_FACTOR budgets (plus one refinement iteration).  The whole PSO is one kernel call (flowtrack.planner.optimize.pso_kernel);
   ``prange`` over the particles measured slower on 2 cores than the serial loop.
 * **Determinism**: the PSO's Generator is ``default_rng([seed, round(time_s·1000)])``: the same
   inputs at the same time give the same choice, with no global RNG state.  (One Generator is
-  reseeded into that state, flowtrack.planner.seeding: the same numbers for less time.)
+  reseeded into that state, flowtrack.planner.optimize.seeding: the same numbers for less time.)
 """
 
 from __future__ import annotations
@@ -78,17 +78,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from flowtrack.planner.horizon import AVOID_SHELL_M, encounter_horizon
-from flowtrack.planner.lgvf import orbit_sign_of
-from flowtrack.planner.seeding import ReseededGenerator
-from flowtrack.planner.pso import (  # noqa: F401  (re-exported: the optimiser's constants in one place)
+from flowtrack.planner.optimize.horizon import AVOID_SHELL_M, encounter_horizon
+from flowtrack.planner.guidance.lgvf import orbit_sign_of
+from flowtrack.planner.optimize.seeding import ReseededGenerator
+from flowtrack.planner.optimize.pso import (  # noqa: F401  (re-exported: the optimiser's constants in one place)
     EARLY_STOP_PATIENCE, EARLY_STOP_TOL, PSO_C1, PSO_C2, PSO_INERTIA, PSO_VMAX_FRACTION, PsoResult, latin_hypercube,
     pso_minimize,
 )
-from flowtrack.planner.ifds_fast import obstacle_set
-from flowtrack.planner.packed import PackedObstacles
-from flowtrack.planner.pso_kernel import pso_start
-from flowtrack.planner.rollout import (
+from flowtrack.planner.avoidance.ifds_fast import obstacle_set
+from flowtrack.planner.optimize.packed import PackedObstacles
+from flowtrack.planner.optimize.pso_kernel import pso_start
+from flowtrack.planner.optimize.rollout import (
     ALTITUDE_MARGIN_M,
     COLLISION_PENALTY,
     STALL_SPEED_FRACTION,
@@ -203,8 +203,8 @@ class RecedingHorizonOptimizer:
     config : planner settings (horizon, PSO budget, weights, LGVF parameters).
     limits : the UAV's flight envelope (V0, turn rate, climb/dive, altitude band).
     seed : base seed of the per-cycle Generator.
-    kernel : "batched" (flowtrack.planner.rollout.evaluate_batch, all particles side by side)
-        or "reference" (flowtrack.planner._reference, one particle at a time: the kernel before
+    kernel : "batched" (flowtrack.planner.optimize.rollout.evaluate_batch, all particles side by side)
+        or "reference" (flowtrack.planner.optimize.reference, one particle at a time: the kernel before
         it, kept for tests and ``flowtrack bench``).
     work_budget : work units per full optimisation (default: the planner key
         ``optimizer_work_budget``, see WORK_BUDGET).
@@ -242,11 +242,11 @@ class RecedingHorizonOptimizer:
                                          else config.optimizer_period_s)
         self.work_budget = int(config.optimizer_work_budget if work_budget is None else work_budget)
         if kernel == "batched":
-            from flowtrack.planner.pso_kernel import BatchedKernel
+            from flowtrack.planner.optimize.pso_kernel import BatchedKernel
 
             self._kernel = BatchedKernel(self)
         elif kernel == "reference":
-            from flowtrack.planner._reference import ReferenceKernel
+            from flowtrack.planner.optimize.reference import ReferenceKernel
 
             self._kernel = ReferenceKernel(self)
         else:
@@ -258,13 +258,13 @@ class RecedingHorizonOptimizer:
         self.stats = KernelStats()
         self._warm_up()
         self.stats = KernelStats()
-        # flowtrack optgap: a list here receives one flowtrack.planner.optgap.OptProblem per
+        # flowtrack optgap: a list here receives one flowtrack.planner.optimize.optgap.OptProblem per
         # full optimisation (None: nothing recorded, nothing spent).
         self.problem_log: list | None = None
 
     @property
     def kernel_threads(self) -> int:
-        """Threads each batch of rollouts is split over (flowtrack.planner.packed.kernel_threads;
+        """Threads each batch of rollouts is split over (flowtrack.planner.optimize.packed.kernel_threads;
         1 on the reference kernel).  The costs, and so every choice, do not depend on it."""
         return int(getattr(self._kernel, "chunks", 1))
 
@@ -283,7 +283,7 @@ class RecedingHorizonOptimizer:
     def _run_beside(self, X, opt_idx, base, state, n_steps, tpos, tvel, sub: PackedObstacles,
                     job, coeffs):
         """:meth:`_run` with the turn guard's ``job`` decided for ``coeffs`` on another thread
-        (flowtrack.planner.pso_kernel.BatchedKernel.run_beside).  Timed into ``beside_s``, not
+        (flowtrack.planner.optimize.pso_kernel.BatchedKernel.run_beside).  Timed into ``beside_s``, not
         ``kernel_s``: the call lasts as long as the longer of the two."""
         t0 = time.perf_counter()
         out = self._kernel.run_beside(X, opt_idx, base, state, n_steps, tpos, tvel, sub, job,
@@ -295,8 +295,8 @@ class RecedingHorizonOptimizer:
 
     def _minimize(self, lower, upper, periodic, n_iterations, rng, seeds, opt_idx, base, state,
                   n_steps, tpos, tvel, sub: PackedObstacles) -> PsoResult:
-        """The PSO over the rollout cost (flowtrack.planner.pso.pso_minimize; on the batched
-        kernel the whole swarm runs in one call, flowtrack.planner.pso_kernel)."""
+        """The PSO over the rollout cost (flowtrack.planner.optimize.pso.pso_minimize; on the batched
+        kernel the whole swarm runs in one call, flowtrack.planner.optimize.pso_kernel)."""
         if not self._kernel.one_call_pso:  # the reference times each batch itself (_run)
             return self._kernel.minimize(lower, upper, periodic, n_iterations, rng, seeds,
                                          opt_idx, base, state, n_steps, tpos, tvel, sub)
@@ -381,7 +381,7 @@ class RecedingHorizonOptimizer:
         """Coefficients for this cycle: :meth:`_choose`, timed into ``stats`` (``choose_s``,
         and ``full_s`` when it ran a full optimisation; flowtrack bench).
 
-        ``beside``: this cycle's turn-guard problem (flowtrack.planner.guard.GuardJob), or
+        ``beside``: this cycle's turn-guard problem (flowtrack.planner.avoidance.guard.GuardJob), or
         None.  With two or more kernel threads the cycle's last rollout, the one that confirms
         the coefficients (the held choice's re-score, or the chosen candidate's rollout), is
         run with the guard deciding for those coefficients on another thread; the planner
@@ -403,8 +403,8 @@ class RecedingHorizonOptimizer:
 
         Parameters
         ----------
-        time_s : s.  uav : the UAV's state.  target_tracker : flowtrack.planner.estimation.TargetTracker.
-        situation : flowtrack.planner.surrogate.ObstaclePack (K obstacles at their current estimates).
+        time_s : s.  uav : the UAV's state.  target_tracker : flowtrack.planner.estimation.tracker.TargetTracker.
+        situation : flowtrack.planner.avoidance.surrogate.ObstaclePack (K obstacles at their current estimates).
         active : (K,) bool.  coeffs : (K, 3) default (ρ0, σ0, θ).
         """
         c = self.config
@@ -555,7 +555,7 @@ class RecedingHorizonOptimizer:
             self._last[idx] = base_def
             self._held = None
             self.stats.full.append((evaluations, swarm_iterations))
-            if self.problem_log is not None:  # flowtrack optgap (flowtrack.planner.optgap.capture)
+            if self.problem_log is not None:  # flowtrack optgap (flowtrack.planner.optimize.optgap.capture)
                 self._log_problem(time_s, state, tpos, tvel, sub, n_steps, idx, opt_local, base_def,
                                   lower, upper, periodic, out[idx], default_cost, default_cost,
                                   evaluations, swarm_iterations, chosen, float(costs[0]))
@@ -571,7 +571,7 @@ class RecedingHorizonOptimizer:
                            np.ascontiguousarray(base_def[keep]), idx[keep],
                            self._obstacles(situation, idx[keep]))
         self.stats.full.append((evaluations, swarm_iterations))
-        if self.problem_log is not None:  # flowtrack optgap (flowtrack.planner.optgap.capture)
+        if self.problem_log is not None:  # flowtrack optgap (flowtrack.planner.optimize.optgap.capture)
             self._log_problem(time_s, state, tpos, tvel, sub, n_steps, idx, opt_local, base_def,
                               lower, upper, periodic, out[idx], float(costs[0]), default_cost,
                               evaluations, swarm_iterations)
@@ -579,15 +579,15 @@ class RecedingHorizonOptimizer:
                                evaluations, swarm_iterations)
 
     def _log_problem(self, *args) -> None:
-        """Append this full optimisation to ``problem_log`` (flowtrack.planner.optgap.capture)."""
-        from flowtrack.planner.optgap import capture
+        """Append this full optimisation to ``problem_log`` (flowtrack.planner.optimize.optgap.capture)."""
+        from flowtrack.planner.optimize.optgap import capture
 
         self.problem_log.append(capture(self, *args))
 
     def _search(self, seeds0, lower, upper, periodic, iterations, rng, budget_rollouts,
                 per_rollout, opt_idx, base, state, n_steps, tpos, tvel, sub: PackedObstacles):
         """:meth:`_screen`, :meth:`_minimize`, :func:`_refine_starts` and :meth:`_refine` in one
-        kernel call (flowtrack.planner.pso_kernel.search_packed): the screen's points and every
+        kernel call (flowtrack.planner.optimize.pso_kernel.search_packed): the screen's points and every
         random number are drawn here first, in the order those draw them, so both give the same
         choice bit for bit (tested).  Returns (x, cost, screened, swarm evaluations, swarm
         iterations, refinement rollouts, warm cost, default cost)."""
@@ -694,7 +694,7 @@ class RecedingHorizonOptimizer:
                  sub: PackedObstacles, base_def: np.ndarray) -> tuple[int, float | None]:
         """(N_k, the default rollout's cost if it was flown over exactly N_k steps, else None).
         N_max in HorizonMode.FIXED; else the encounter rule
-        (flowtrack.planner.horizon.encounter_horizon) on the default rollout over N_max."""
+        (flowtrack.planner.optimize.horizon.encounter_horizon) on the default rollout over N_max."""
         c = self.config
         n_max = int(c.horizon_max_steps)
         if c.horizon_mode is HorizonMode.FIXED:
