@@ -202,6 +202,7 @@ def bench_kernels(path: Path = CLUTTERED_SCENARIO) -> dict[str, float]:
 
     from flowtrack.planner.optimize.packed import PackedBuffers, kernel_threads
     from flowtrack.planner.optimize.pso_kernel import MAX_BATCH, evaluate_packed
+    from flowtrack.planner.optimize.records import RolloutProblem
     from flowtrack.planner.optimize.rollout import (
         evaluate_batch_scalar, evaluate_batch_staged, rollout_buffers,
     )
@@ -231,15 +232,15 @@ def bench_kernels(path: Path = CLUTTERED_SCENARIO) -> dict[str, float]:
         b = rollout_buffers(P, n + 1, K)
         pb = PackedBuffers(max(P, MAX_BATCH), n + 1, K, threads)  # as the optimiser's own
         o = p.obstacles
+        prob = RolloutProblem(state[:3], state[3], state[4], n, p.tpos, p.tvel, opt.step_limits,
+                              opt.lgvf, opt.weights, obs)
 
         def scalar():
-            evaluate_batch_scalar(X, p.opt_local, p.defaults, state[:3], state[3], state[4], n,
-                                  p.tpos, p.tvel, opt.step_limits, opt.lgvf, opt.weights, obs, b)
+            evaluate_batch_scalar(X, p.opt_local, p.defaults, prob, b)
             return b.costs.copy()
 
         def staged():
-            evaluate_batch_staged(X, p.opt_local, p.defaults, state[:3], state[3], state[4], n,
-                                  p.tpos, p.tvel, opt.step_limits, opt.lgvf, opt.weights, obs, b)
+            evaluate_batch_staged(X, p.opt_local, p.defaults, prob, b)
             return b.costs.copy()
 
         def planner_call():

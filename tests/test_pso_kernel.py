@@ -14,6 +14,7 @@ from flowtrack.planner.optimize.optimizer import RHO0_BOUNDS, SIGMA0_BOUNDS, THE
 from flowtrack.planner.optimize.packed import MIN_CHUNK_PARTICLES, PackedBuffers, PackedObstacles, rollout_params
 from flowtrack.planner.optimize.pso import pso_minimize
 from flowtrack.planner.optimize.pso_kernel import evaluate_packed, pso_packed, pso_start
+from flowtrack.planner.optimize.records import RolloutProblem
 from flowtrack.planner.optimize.rollout import evaluate_batch, rollout_buffers
 from test_rollout_batch import _case
 
@@ -44,7 +45,7 @@ def test_packed_rollout_equals_the_unpacked_one(seed, chunks, spare):
     X, opt_idx, base, p0, c0, g0, state, n, tpos, tvel, lim, lg, w, obs = _packed_case(seed)
     P, K = X.shape[0], obs.centers.shape[0]
     b = rollout_buffers(P, 31, K)
-    evaluate_batch(X, opt_idx, base, p0, c0, g0, n, tpos, tvel, lim, lg, w, obs, b)
+    evaluate_batch(X, opt_idx, base, RolloutProblem(p0, c0, g0, n, tpos, tvel, lim, lg, w, obs), b)
     pk = PackedObstacles.of(obs)
     pb = PackedBuffers(P + spare, 31, K, chunks)
     assert pb.chunks == min(chunks, P + spare)
@@ -90,8 +91,8 @@ def test_one_call_pso_equals_pso_minimize(seed, iterations, chunks):
     last_avoid = {"v": np.inf}
 
     def batch(Xc):
-        evaluate_batch(np.ascontiguousarray(Xc), opt_idx, base, p0, c0, g0, n, tpos, tvel, lim,
-                       lg, w, obs, b)
+        evaluate_batch(np.ascontiguousarray(Xc), opt_idx, base,
+                       RolloutProblem(p0, c0, g0, n, tpos, tvel, lim, lg, w, obs), b)
         last_avoid["v"] = float(b.avoid[int(np.argmin(b.costs))])
         return b.costs
 

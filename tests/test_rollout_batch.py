@@ -12,6 +12,7 @@ from flowtrack.planner.optimize import reference as _reference
 from flowtrack.planner.avoidance import ifds
 from flowtrack.planner.avoidance.ifds_fast import gamma_normal_at, modulate_point, obstacle_at, obstacle_set
 from flowtrack.planner.optimize.optimizer import gamma_safe_of
+from flowtrack.planner.optimize.records import RolloutProblem
 from flowtrack.planner.optimize.rollout import evaluate_batch, rollout_buffers
 from flowtrack.planner.types import CostWeights, LgvfParams, StepLimits
 
@@ -81,7 +82,7 @@ def test_batched_rollout_matches_the_reference(seed):
     obs = obstacle_set(*obstacles[:5], obstacles[5])
     P, K = X.shape[0], obs.centers.shape[0]
     b = rollout_buffers(P + 3, 31, K)  # larger buffers than needed: only the first P are used
-    evaluate_batch(X, opt_idx, base, p0, c0, g0, n, tpos, tvel, lim, lg, w, obs, b)
+    evaluate_batch(X, opt_idx, base, RolloutProblem(p0, c0, g0, n, tpos, tvel, lim, lg, w, obs), b)
     np.testing.assert_allclose(b.costs[:P], costs, rtol=REL_TOL, atol=1e-12)
     np.testing.assert_allclose(b.avoid[:P], avoid, rtol=REL_TOL, atol=1e-12)
     np.testing.assert_allclose(b.path[:P, : n + 1], path, rtol=REL_TOL, atol=1e-9)
@@ -170,8 +171,8 @@ def test_staged_rollout_gives_the_bits_of_the_scalar_one(seed):
     P, K = X.shape[0], obs.centers.shape[0]
     a = rollout_buffers(P + 2, 31, K)
     b = rollout_buffers(P, 31, K)
-    evaluate_batch_staged(X, opt_idx, base, p0, c0, g0, n, tpos, tvel, lim, lg, w, obs, a)
-    evaluate_batch_scalar(X, opt_idx, base, p0, c0, g0, n, tpos, tvel, lim, lg, w, obs, b)
+    evaluate_batch_staged(X, opt_idx, base, RolloutProblem(p0, c0, g0, n, tpos, tvel, lim, lg, w, obs), a)
+    evaluate_batch_scalar(X, opt_idx, base, RolloutProblem(p0, c0, g0, n, tpos, tvel, lim, lg, w, obs), b)
     for name in ("costs", "avoid", "track", "alt", "smooth"):
         np.testing.assert_array_equal(getattr(a, name)[:P], getattr(b, name), err_msg=name)
     np.testing.assert_array_equal(a.path[:P, : n + 1], b.path[:, : n + 1])

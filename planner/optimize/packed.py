@@ -20,6 +20,7 @@ import numba
 import numpy as np
 from numba import njit, prange
 
+from flowtrack.planner.optimize.records import RolloutProblem
 from flowtrack.planner.optimize.rollout import N_WORK, RolloutBuffers, evaluate_batch
 from flowtrack.planner.types import CostWeights, LgvfParams, ObstacleSet, StepLimits
 
@@ -208,8 +209,8 @@ def evaluate_chunk0(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, 
     if P > kp.shape[3]:
         raise ValueError("evaluate_chunk0: more candidates than a chunk holds")
     b = unpack_buffers(kp[0], cols[0], centers[0], path[0], angles[0], gamma[0], infl[0], work[0])
-    evaluate_batch(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, lim, lgvf, w, obs,
-                   b)
+    evaluate_batch(X, opt_idx, base, RolloutProblem(p0, course0, climb0, n_steps, tpos, tvel, lim,
+                                                    lgvf, w, obs), b)
     for k in range(P):
         out[0, k] = b.costs[k]
         out[1, k] = b.avoid[k]
@@ -236,14 +237,14 @@ def evaluate_chunks(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, 
                         obs, kp, cols, centers, path, angles, gamma, infl, work, out)
         return
     h = (P + used - 1) // used
+    prob = RolloutProblem(p0, course0, climb0, n_steps, tpos, tvel, lim, lgvf, w, obs)
     for c in prange(used):
         k0 = c * h
         k1 = min(P, k0 + h)
         if k1 > k0:
             bc = unpack_buffers(kp[c], cols[c], centers[c], path[c], angles[c], gamma[c], infl[c],
                                 work[c])
-            evaluate_batch(X[k0:k1], opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, lim,
-                           lgvf, w, obs, bc)
+            evaluate_batch(X[k0:k1], opt_idx, base, prob, bc)
             for k in range(k1 - k0):
                 out[0, k0 + k] = bc.costs[k]
                 out[1, k0 + k] = bc.avoid[k]

@@ -19,6 +19,7 @@ from flowtrack.planner.avoidance.ifds_fast import (
     GAMMA_CLIP, MAX_INT_POWER, gamma_normal_lazy, modulated_one_at, obstacle_at,
 )
 from flowtrack.planner.guidance.lgvf import lgvf_kernel
+from flowtrack.planner.optimize.records import RolloutProblem
 
 COLLISION_PENALTY = 1e3
 """K_c: φ(Γ) inside a surrogate (per step and obstacle), docs/method.md §6.5."""
@@ -228,8 +229,7 @@ def rollout_buffers(P: int, N1: int, K: int) -> RolloutBuffers:
 
 
 @njit(cache=True)
-def evaluate_batch(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, lim, lgvf, w,
-                   obs, b):
+def evaluate_batch(X, opt_idx, base, prob, b):
     """Rollout + cost (docs/method.md §6.4, §6.5) of each row of X, all particles side by side.
 
     Each obstacle's evaluation of a step runs in stages over the particles
@@ -249,36 +249,30 @@ def evaluate_batch(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, l
         c + v t); b : RolloutBuffers with at least P columns (outputs in its first P).
     """
     if X.shape[0] < STAGED_MIN_PARTICLES:
-        evaluate_batch_scalar(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, lim,
-                              lgvf, w, obs, b)
+        evaluate_batch_scalar(X, opt_idx, base, prob, b)
     else:
-        evaluate_batch_staged(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, lim,
-                              lgvf, w, obs, b)
+        evaluate_batch_staged(X, opt_idx, base, prob, b)
 
 
 @njit(cache=True)
-def evaluate_batch_staged(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, lim,
-                          lgvf, w, obs, b):
+def evaluate_batch_staged(X, opt_idx, base, prob, b):
     """:func:`evaluate_batch` in stages over the particles, whatever their number."""
-    _evaluate(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, lim, lgvf, w, obs, b,
-              True)
+    _evaluate(X, opt_idx, base, prob, b, True)
 
 
 @njit(cache=True)
-def evaluate_batch_scalar(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, lim,
-                          lgvf, w, obs, b):
+def evaluate_batch_scalar(X, opt_idx, base, prob, b):
     """:func:`evaluate_batch` one particle after another through each obstacle
     (modulated_one_at, _weights_column), as the kernel was before its stages: their reference
     (both give the same bits, tested)."""
-    _evaluate(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, lim, lgvf, w, obs, b,
-              False)
+    _evaluate(X, opt_idx, base, prob, b, False)
 
 
 @njit(cache=True)
-def _evaluate(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, lim, lgvf, w, obs, b,
-              staged):
+def _evaluate(X, opt_idx, base, prob, b, staged):
     """The rollouts of :func:`evaluate_batch`; ``staged`` chooses how each step's obstacles are
     evaluated (the same operations per particle either way)."""
+    p0, course0, climb0, n_steps, tpos, tvel, lim, lgvf, w, obs = prob
     P = X.shape[0]
     K = obs.centers.shape[0]
     (rho0, sigma0, ct, st, x, y, z, psi, gmm, ux, uy, uz, perx, pery, perz, gam, omega, centers,
@@ -744,9 +738,10 @@ def rollout_one(p0, course0, climb0, n_steps, tpos, tvel, lim, lgvf, weights, ob
     """
     K = obs.centers.shape[0]
     b = rollout_buffers(1, n_steps + 1, K)
+    prob = RolloutProblem(np.asarray(p0, float), float(course0), float(climb0), int(n_steps),
+                          tpos, tvel, lim, lgvf, weights, obs)
     evaluate_batch(np.zeros((1, 0)), np.zeros(0, np.int64), np.ascontiguousarray(coeffs, float),
-                   np.asarray(p0, float), float(course0), float(climb0), int(n_steps), tpos, tvel,
-                   lim, lgvf, weights, obs, b)
+                   prob, b)
     return (b.path[0].copy(), b.course[0].copy(), b.climb[0].copy(), b.gamma[0].copy(),
             b.infl[0].copy(), float(b.costs[0]))
 
