@@ -93,7 +93,9 @@ def test_a_batch_against_itself_is_unchanged_everywhere(batches, capsys, tmp_pat
     for s in data["scenarios"]:
         assert s["pairs"] == SEEDS
         for m in s["metrics"]:
-            assert m["mean_diff"] in (0.0, None) and m["verdict"] == "unchanged"
+            assert m["mean_diff"] in (0.0, None)
+            # "unchanged" only with pairs whose differences are all zero; no value at all is no evidence
+            assert m["verdict"] == ("unchanged" if m["pairs"] else "inconclusive"), m
             assert m["p_value"] in (1.0, None)
     assert data["files"] == [str(tmp_path / "compare.md")]  # nothing regressed: no plot
 
@@ -148,7 +150,7 @@ def test_unpaired_rows_are_listed(batches, capsys, tmp_path):
     assert dropped.run_id in (new / "compare.md").read_text()
 
 
-def test_with_few_pairs_only_new_collisions_fail_the_gate(batches, capsys, tmp_path):
+def test_with_few_pairs_a_consistent_loss_is_inconclusive_and_still_fails(batches, capsys, tmp_path):
     few = lambda r: r.scenario == "north-tower" and r.seed_index < 3  # noqa: E731
     base = _subset(batches / "ifds", tmp_path / "base", few)
     new = _subset(batches / "none", tmp_path / "new", few)
@@ -157,8 +159,11 @@ def test_with_few_pairs_only_new_collisions_fail_the_gate(batches, capsys, tmp_p
     (s,) = json.loads(out)["scenarios"]
     clearance = next(m for m in s["metrics"] if m["metric"] == "min_clearance_m")
     assert clearance["pairs"] == 3 and clearance["p_value"] == pytest.approx(0.25)  # 2 / 2**3
-    assert clearance["verdict"] == "unchanged"
+    assert clearance["verdict"] == "inconclusive" and clearance["every_pair_worse"]
+    assert clearance["why"].startswith("3 pairs: Wilcoxon cannot reach α = 0.05 below 6 pairs; every pair is worse")
     assert len(s["new_collisions"]) == 3 and s["verdict"] == "regressed"
+    assert any("min_clearance_m worse by more than 1 on every one of 3 pairs" in g
+               for g in json.loads(out)["gate_failures"])
 
 
 def test_a_run_that_no_longer_completes_fails_the_gate(batches, capsys, tmp_path):

@@ -7,17 +7,22 @@ of the change).  Per scenario (and model) and metric it reports the mean paired 
 numbers every time) and the two-sided Wilcoxon signed-rank p-value (``scipy.stats.wilcoxon``;
 p = 1 when every difference is zero).
 
-A metric *regressed* (or *improved*) in a scenario when its p-value is below ``--alpha`` and the
-mean difference is worse (better) than the metric's tolerance, :data:`METRICS`.  A scenario is
-*regressed* when a metric regressed, a paired run collides that did not in the base, or a run
-that completed in the base no longer completes; *improved* when nothing regressed and a metric
-improved, a base collision is gone or a base failure completes; *unchanged* otherwise.
+Each metric gets one verdict with its evidence (flowtrack.sim.batch.verdicts): *regressed* or
+*improved* (Wilcoxon p below ``--alpha`` and the mean difference beyond the metric's tolerance,
+:data:`METRICS`), *equivalent* (the ``1 - alpha`` t-interval of the mean difference inside
+±tolerance), *inconclusive* (neither; the line says why and about how many pairs would settle it),
+*unchanged* (every difference exactly zero) or *unpaired* (only one batch has the metric).  A
+scenario is *regressed* when a metric regressed, a paired run collides that did not in the base,
+or a run that completed in the base no longer completes; otherwise *inconclusive* when a metric is;
+otherwise *improved* when a metric improved, a base collision is gone or a base failure completes;
+otherwise *equivalent*, or *unchanged* when every metric is.
 
-Exit status: 1 when the gate fails: a paired run collides that did not in the base, a run that
-completed in the base errors or aborts, or a gate metric (minimum clearance, standoff error RMS)
-regressed; 0 otherwise; 2 when a directory holds no readable results.  With fewer than 6 pairs
-with a non-zero difference the two-sided Wilcoxon p-value cannot go below 0.0625 (2 / 2**5), so
-no metric can regress at alpha = 0.05: only new collisions and new failures can fail the gate.
+The gate fails (exit 1) on a new collision, a run that no longer completes, a gate metric (minimum
+clearance, standoff error RMS) that regressed, and a gate metric that is inconclusive with every
+pair worse by more than the tolerance (the consistent-regression rule: with n pairs a false alarm
+at most 2**-n under a symmetric null; docs/batch.md).  ``--strict`` also fails on any inconclusive
+gate metric.  Exit 2: a directory without readable results, no pair in common, fewer pairs than
+``--min-pairs``, an ``--alpha`` outside (0, 0.5).
 
 The tracking errors (standoff, height, settle time) are compared on the pairs where neither run
 collided (the count left out is reported): a base that tracked well by flying through an
@@ -32,29 +37,24 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from dataclasses import dataclass
-from dataclasses import fields as dataclass_fields
 from enum import Enum
 from pathlib import Path
 
 import numpy as np
 
+from flowtrack.sim.scenario_types import one_line
 from flowtrack.sim.batch.rows import RESULTS_FILE, ResultRow, ResultsError, read_rows
 # Re-exported: flowtrack.sim.batch.compare.bootstrap_ci etc. were defined here first.
 from flowtrack.sim.batch.stats import BOOTSTRAP_RESAMPLES, BOOTSTRAP_SEED, CONFIDENCE, bootstrap_ci, wilcoxon_p  # noqa: F401
+from flowtrack.sim.batch.stats import min_wilcoxon_pairs
+from flowtrack.sim.batch.verdicts import Verdict, judge
 
 
 class Direction(Enum):
     HIGHER_IS_BETTER = "higher"
     LOWER_IS_BETTER = "lower"
-
-
-class Verdict(Enum):
-    REGRESSED = "regressed"
-    IMPROVED = "improved"
-    UNCHANGED = "unchanged"
 
 
 @dataclass(frozen=True, slots=True)
@@ -89,7 +89,11 @@ METRICS: tuple[MetricRule, ...] = (
 
 DEFAULT_ALPHA = 0.05
 #: Below this many non-zero differences a two-sided Wilcoxon test cannot reach p < 0.05.
-MIN_PAIRS_FOR_WILCOXON = 6
+MIN_PAIRS_FOR_WILCOXON = min_wilcoxon_pairs(DEFAULT_ALPHA)
+
+
+class CompareError(ValueError):
+    """Input that cannot be compared (the message is one line for the user; exit 2)."""
 
 PairKey = tuple[str, str, int, tuple[tuple[str, str], ...]]
 
@@ -125,6 +129,9 @@ class MetricComparison:
     p_value: float | None
     tolerance: float
     verdict: Verdict
+    why: str = ""
+    every_pair_worse: bool = False
+    pairs_needed: int | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -151,6 +158,8 @@ class Comparison:
     only_base: tuple[str, ...]
     only_new: tuple[str, ...]
     gate_failures: tuple[str, ...]
+    strict: bool = False
+    notes: tuple[str, ...] = ()
 
     @property
     def passed(self) -> bool:
@@ -180,23 +189,15 @@ def compare_metric(rule: MetricRule, scenario: str, model: str, pairs: list[Pair
     missing_base = int(np.sum(~np.isfinite(base) & np.isfinite(new)))
     missing_new = int(np.sum(np.isfinite(base) & ~np.isfinite(new)))
     n = int(both.sum())
-    if n == 0:
-        return MetricComparison(scenario, model, rule.name, rule.direction, 0, excluded, missing_base, missing_new,
-                                None, None, None, None, None, None, rule.abs_tol, Verdict.UNCHANGED)
-    d = new[both] - base[both]
-    mean_base = float(base[both].mean())
-    mean_diff = float(d.mean())
-    lo, hi = bootstrap_ci(d)
-    p = wilcoxon_p(d)
-    tol = max(rule.abs_tol, rule.rel_tol * abs(mean_base))
-    worse = _worse_by(rule, mean_diff)
-    verdict = Verdict.UNCHANGED
-    if p < alpha and worse > tol:
-        verdict = Verdict.REGRESSED
-    elif p < alpha and -worse > tol:
-        verdict = Verdict.IMPROVED
-    return MetricComparison(scenario, model, rule.name, rule.direction, n, excluded, missing_base, missing_new, mean_base,
-                            float(new[both].mean()), mean_diff, lo, hi, p, tol, verdict)
+    mean_base = float(base[both].mean()) if n else None
+    tol = max(rule.abs_tol, rule.rel_tol * abs(mean_base)) if n else rule.abs_tol
+    why_none = (f"every pair has a collision ({excluded}); {rule.name} is compared on collision-free pairs"
+                if excluded and not pairs else "neither batch has a value")
+    j = judge(new[both] - base[both], higher_is_better=rule.direction is Direction.HIGHER_IS_BETTER,
+              tolerance=tol, alpha=alpha, missing_base=missing_base, missing_new=missing_new, why_none=why_none)
+    return MetricComparison(scenario, model, rule.name, rule.direction, n, excluded, missing_base, missing_new,
+                            mean_base, float(new[both].mean()) if n else None, j.mean_diff, j.ci_low, j.ci_high,
+                            j.p_value, tol, j.verdict, j.why, j.every_pair_worse, j.pairs_needed)
 
 
 def _collided(row: ResultRow) -> bool:
@@ -211,6 +212,8 @@ def compare_scenario(scenario: str, model: str, pairs: list[Pair], alpha: float)
     fixed = tuple(p.new.run_id for p in pairs if not p.base.completed and p.new.completed)
     regressed = [m for m in metrics if m.verdict is Verdict.REGRESSED]
     improved = [m for m in metrics if m.verdict is Verdict.IMPROVED]
+    # A metric without a single pair (every pair collided, or no run has it) is reported, but no evidence.
+    inconclusive = [m for m in metrics if m.verdict is Verdict.INCONCLUSIVE and m.pairs]
     reasons = []
     if new_coll:
         reasons.append(f"{len(new_coll)} paired runs collide that did not in the base")
@@ -219,30 +222,74 @@ def compare_scenario(scenario: str, model: str, pairs: list[Pair], alpha: float)
     reasons += [f"{m.metric} regressed: mean {m.mean_base:.4g} -> {m.mean_new:.4g} (p = {m.p_value:.3g})" for m in regressed]
     if reasons:
         verdict = Verdict.REGRESSED
+    elif inconclusive:
+        verdict = Verdict.INCONCLUSIVE
+        reasons += [f"{m.metric} inconclusive" + (" (worse on every pair)" if m.every_pair_worse else "")
+                    for m in inconclusive]
     elif improved or gone_coll or fixed:
         verdict = Verdict.IMPROVED
+    elif all(m.verdict in (Verdict.UNCHANGED, Verdict.UNPAIRED) or not m.pairs for m in metrics):
+        verdict = Verdict.UNCHANGED
+    else:
+        verdict = Verdict.EQUIVALENT
+    if verdict is not Verdict.REGRESSED:
         if gone_coll:
             reasons.append(f"{len(gone_coll)} base collisions are gone")
         if fixed:
             reasons.append(f"{len(fixed)} runs that failed in the base complete")
         reasons += [f"{m.metric} improved: mean {m.mean_base:.4g} -> {m.mean_new:.4g} (p = {m.p_value:.3g})"
                     for m in improved]
-    else:
-        verdict = Verdict.UNCHANGED
     return ScenarioComparison(scenario, model, len(pairs), verdict, metrics, new_coll, gone_coll, new_fail, fixed,
                               tuple(reasons), tuple(pairs))
 
 
-def _read(batch_dir: Path) -> list[ResultRow]:
-    rows = read_rows(batch_dir / RESULTS_FILE)
+def read_batch(batch_dir: Path) -> tuple[list[ResultRow], str | None]:
+    """The rows of a batch directory, and a note when its last row is torn (no line end: a batch
+    killed mid-write), which is left out: the rows before it are read."""
+    path = batch_dir / RESULTS_FILE
+    rows = read_rows(path)
     if not rows:
-        raise FileNotFoundError(f"{batch_dir / RESULTS_FILE}: no results (is this a batch directory?)")
-    return rows
+        raise CompareError(f"{path}: no results (is this a batch directory?)")
+    note = None
+    with open(path, "rb") as fh:
+        fh.seek(0, 2)
+        size = fh.tell()
+        fh.seek(max(0, size - 1))
+        if size and fh.read(1) != b"\n":
+            note = (f"{path}: the last row is torn (no line end); read up to its last complete row "
+                    f"({len(rows)} rows)")
+    return rows, note
 
 
-def compare_batches(base_dir: str | Path, new_dir: str | Path, alpha: float = DEFAULT_ALPHA) -> Comparison:
-    """Pair the rows of two batch directories and judge every scenario (see the module docstring)."""
-    base_rows, new_rows = _read(Path(base_dir)), _read(Path(new_dir))
+def gate_failures(sc: ScenarioComparison, strict: bool) -> list[str]:
+    """Why ``sc`` fails the gate (empty: it passes); see the module docstring."""
+    label = f"{sc.scenario} ({sc.model})"
+    out = [f"{label}: new collision in {rid}" for rid in sc.new_collisions]
+    out += [f"{label}: {rid} no longer completes" for rid in sc.new_failures]
+    rules = {r.name: r for r in METRICS}
+    for m in sc.metrics:
+        if not rules[m.metric].gate:
+            continue
+        if m.verdict is Verdict.REGRESSED:
+            out.append(f"{label}: {m.metric} regressed beyond {m.tolerance:.3g} (mean {m.mean_base:.4g} -> "
+                       f"{m.mean_new:.4g}, p = {m.p_value:.3g})")
+        elif m.verdict is Verdict.INCONCLUSIVE and m.every_pair_worse:
+            out.append(f"{label}: {m.metric} worse by more than {m.tolerance:.3g} on every one of {m.pairs} pairs "
+                       f"(consistent-regression rule; mean {m.mean_base:.4g} -> {m.mean_new:.4g}; about {m.pairs_needed} "
+                       f"pairs would reach alpha)")
+        elif m.verdict is Verdict.INCONCLUSIVE and strict:
+            out.append(f"{label}: {m.metric} inconclusive (--strict): {m.why}")
+    return out
+
+
+def compare_batches(base_dir: str | Path, new_dir: str | Path, alpha: float = DEFAULT_ALPHA, *,
+                    strict: bool = False, min_pairs: int = 1) -> Comparison:
+    """Pair the rows of two batch directories and judge every scenario (see the module docstring).
+
+    Raises :class:`CompareError` for input that cannot be judged (no results, no pair in common,
+    a scenario with fewer than ``min_pairs`` pairs).
+    """
+    (base_rows, base_note), (new_rows, new_note) = read_batch(Path(base_dir)), read_batch(Path(new_dir))
     base_by = {pair_key(r): r for r in base_rows}
     new_by = {pair_key(r): r for r in new_rows}
     groups: dict[tuple[str, str], list[Pair]] = {}
@@ -250,177 +297,35 @@ def compare_batches(base_dir: str | Path, new_dir: str | Path, alpha: float = DE
         b = base_by.get(pair_key(r))
         if b is not None:
             groups.setdefault((r.scenario, r.model), []).append(Pair(b, r))
+    if not groups:
+        raise CompareError(f"{base_dir} and {new_dir} have no run in common (pairs need the same scenario, "
+                           "model, seed and grid point)")
+    few = [f"{s} ({m}) has {len(p)}" for (s, m), p in sorted(groups.items()) if len(p) < min_pairs]
+    if few:
+        raise CompareError(f"--min-pairs {min_pairs}: refusing to judge: {', '.join(few)} pairs")
     only_base = tuple(r.run_id for r in sorted(base_rows, key=lambda r: r.index) if pair_key(r) not in new_by)
     only_new = tuple(r.run_id for r in sorted(new_rows, key=lambda r: r.index) if pair_key(r) not in base_by)
     scenarios = tuple(compare_scenario(s, m, pairs, alpha) for (s, m), pairs in sorted(groups.items()))
-    gate = []
-    for sc in scenarios:
-        label = f"{sc.scenario} ({sc.model})"
-        gate += [f"{label}: new collision in {rid}" for rid in sc.new_collisions]
-        gate += [f"{label}: {rid} no longer completes" for rid in sc.new_failures]
-        rules = {r.name: r for r in METRICS}
-        gate += [f"{label}: {m.metric} regressed beyond {m.tolerance:.3g} (mean {m.mean_base:.4g} -> {m.mean_new:.4g}, "
-                 f"p = {m.p_value:.3g})" for m in sc.metrics if m.verdict is Verdict.REGRESSED and rules[m.metric].gate]
-    return Comparison(str(base_dir), str(new_dir), alpha, scenarios, only_base, only_new, tuple(gate))
-
-
-# ----------------------------------------------------------------------------------------------
-# Output
-# ----------------------------------------------------------------------------------------------
-def _g(x: float | None, digits: int = 4) -> str:
-    return "-" if x is None or not math.isfinite(x) else f"{x:.{digits}g}"
-
-
-def to_markdown(c: Comparison, plots: dict[str, str]) -> str:
-    from flowtrack.sim.batch.report import Heading, Image, Para, Table
-    from flowtrack.sim.batch.report import to_markdown as render
-
-    n_pairs = sum(s.pairs for s in c.scenarios)
-    blocks: list = [Heading(1, "Batch comparison"),
-                    Para(f"Base `{c.base_dir}`, new `{c.new_dir}`: {n_pairs} paired runs in {len(c.scenarios)} "
-                         f"scenarios; alpha {c.alpha:g}; differences are new - base."),
-                    Heading(2, "Gate: " + ("passed" if c.passed else "FAILED"))]
-    if c.gate_failures:
-        blocks.append(Table(("why the gate failed",), tuple((g,) for g in c.gate_failures)))
-    else:
-        blocks.append(Para("No new collision, no run that stopped completing, no significant regression of "
-                           "min_clearance_m or standoff_error_rms_m."))
-    blocks.append(Heading(2, "Scenarios"))
-    blocks.append(Table(("scenario", "model", "pairs", "verdict", "why"),
-                        tuple((s.scenario, s.model, str(s.pairs), s.verdict.value, "; ".join(s.reasons) or "-")
-                              for s in c.scenarios)))
-    blocks.append(Heading(2, "Metrics"))
-    blocks.append(Table(
-        ("scenario", "metric", "better", "pairs", "mean base", "mean new", "mean diff", "95 % CI", "p (Wilcoxon)",
-         "tolerance", "left out: collision", "only base / only new has a value", "verdict"),
-        tuple((m.scenario, m.metric, m.direction.value, str(m.pairs), _g(m.mean_base), _g(m.mean_new), _g(m.mean_diff),
-               f"[{_g(m.ci_low)}, {_g(m.ci_high)}]", _g(m.p_value, 3), _g(m.tolerance, 3), str(m.excluded_for_collision),
-               f"{m.missing_new} / {m.missing_base}", m.verdict.value)
-              for s in c.scenarios for m in s.metrics)))
-    collisions = [(s.scenario, rid) for s in c.scenarios for rid in s.new_collisions]
-    if collisions:
-        blocks.append(Heading(2, "New collisions"))
-        blocks.append(Table(("scenario", "run"), tuple(collisions)))
-    failures = [(s.scenario, rid) for s in c.scenarios for rid in s.new_failures]
-    if failures:
-        blocks.append(Heading(2, "Runs that no longer complete"))
-        blocks.append(Table(("scenario", "run"), tuple(failures)))
-    blocks.append(Heading(2, "Unpaired runs"))
-    if c.only_base or c.only_new:
-        blocks.append(Table(("only in", "run"), tuple([("base", r) for r in c.only_base] + [("new", r) for r in c.only_new])))
-    else:
-        blocks.append(Para("None: every run of each batch has its pair in the other."))
-    if plots:
-        blocks.append(Heading(2, "Regressed metrics, run by run"))
-    for metric, name in plots.items():
-        blocks.append(Heading(3, f"{metric}: new against base, one dot per paired run"))
-        blocks.append(Image(name, f"{metric} paired"))
-    blocks.append(Para(
-        "A metric regresses (improves) when the Wilcoxon p-value is below alpha and the mean difference is worse "
-        "(better) than the tolerance: 1 m for min_clearance_m, 5 % of the base mean for the standoff, height and "
-        "settle-time errors, any change for collisions. The standoff, height and settle-time errors are compared on "
-        "the pairs where neither run collided. With fewer than 6 pairs with a non-zero difference the "
-        "two-sided p-value cannot go below 0.0625, so only new collisions and runs that stop completing can fail "
-        "the gate."))
-    return render(blocks)
-
-
-def plot_pairs(c: Comparison, metric: str, path: Path) -> None:
-    """New against base for every pair of ``metric`` (one colour per scenario), with the diagonal."""
-    from flowtrack.sim.batch.report import _plt
-
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(5.2, 5.0), dpi=100)
-    lo, hi = math.inf, -math.inf
-    for i, sc in enumerate(c.scenarios):
-        base = np.array([p.base.value(metric) for p in sc.pair_rows])
-        new = np.array([p.new.value(metric) for p in sc.pair_rows])
-        ok = np.isfinite(base) & np.isfinite(new)
-        if not ok.any():
-            continue
-        marker = "x" if sc.verdict is Verdict.REGRESSED else "o"
-        ax.plot(base[ok], new[ok], marker, color=f"C{i % 10}", label=f"{sc.scenario} ({sc.verdict.value})")
-        lo, hi = min(lo, base[ok].min(), new[ok].min()), max(hi, base[ok].max(), new[ok].max())
-    if math.isfinite(lo):
-        pad = 0.05 * (hi - lo) if hi > lo else 1.0
-        ax.plot([lo - pad, hi + pad], [lo - pad, hi + pad], "k--", linewidth=1, label="new = base")
-    ax.set_xlabel(f"{metric} (base)")
-    ax.set_ylabel(f"{metric} (new)")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-
-
-def write_outputs(c: Comparison, out_dir: Path) -> list[Path]:
-    """compare.md and one paired plot per regressed metric in ``out_dir``; returns the files written."""
-    out_dir.mkdir(parents=True, exist_ok=True)
-    regressed = sorted({m.metric for s in c.scenarios for m in s.metrics if m.verdict is Verdict.REGRESSED},
-                       key=[r.name for r in METRICS].index)
-    written: list[Path] = []
-    plots: dict[str, str] = {}
-    for metric in regressed:
-        name = f"compare-{metric}.png"
-        plot_pairs(c, metric, out_dir / name)
-        plots[metric] = name
-        written.append(out_dir / name)
-    md = out_dir / "compare.md"
-    md.write_text(to_markdown(c, plots), encoding="utf-8")
-    return [md, *written]
-
-
-def _plain(x):
-    if isinstance(x, Enum):
-        return x.value
-    if isinstance(x, tuple):
-        return [_plain(v) for v in x]
-    return x
-
-
-def to_json(c: Comparison) -> dict:
-    """The comparison as JSON-ready data (the paired rows themselves are left out)."""
-    def fields(obj, skip=()):
-        return {f.name: _plain(getattr(obj, f.name)) for f in dataclass_fields(obj) if f.name not in skip}
-
-    return {
-        **fields(c, skip=("scenarios",)),
-        "passed": c.passed,
-        "scenarios": [{**fields(s, skip=("metrics", "pair_rows")), "metrics": [fields(m) for m in s.metrics]}
-                      for s in c.scenarios],
-    }
-
-
-def text_summary(c: Comparison) -> str:
-    lines = []
-    width = max([len(f"{s.scenario} ({s.model})") for s in c.scenarios] + [8])
-    for s in c.scenarios:
-        label = f"{s.scenario} ({s.model})"
-        lines.append(f"{label.ljust(width)}  {s.verdict.value:<9}  {s.pairs} pairs  {'; '.join(s.reasons)}".rstrip())
-        for rid in s.new_collisions:
-            lines.append(f"    new collision: {rid}")
-    for rid in c.only_base:
-        lines.append(f"unpaired (only in base): {rid}")
-    for rid in c.only_new:
-        lines.append(f"unpaired (only in new): {rid}")
-    if c.passed:
-        lines.append("gate passed")
-    else:
-        lines.append("gate FAILED:")
-        lines += [f"  {g}" for g in c.gate_failures]
-    return "\n".join(lines)
+    gate = [g for sc in scenarios for g in gate_failures(sc, strict)]
+    notes = tuple(n for n in (base_note, new_note) if n)
+    return Comparison(str(base_dir), str(new_dir), alpha, scenarios, only_base, only_new, tuple(gate), strict, notes)
 
 
 def compare_handler(args: argparse.Namespace) -> int:
     """``flowtrack compare``: 0 when the gate passes, 1 when it fails, 2 for unreadable input."""
-    if not 0.0 < args.alpha < 1.0:
-        print(f"flowtrack compare: error: --alpha {args.alpha:g}: must be between 0 and 1", file=sys.stderr)
-        return 2
+    from flowtrack.sim.batch.compare_output import text_summary, to_json, write_outputs
+
     try:
-        c = compare_batches(args.base, args.new, alpha=args.alpha)
-    except (FileNotFoundError, ResultsError) as exc:
-        print(f"flowtrack compare: error: {exc}", file=sys.stderr)
+        if not 0.0 < args.alpha < 0.5:
+            raise CompareError(f"--alpha {args.alpha:g}: must lie strictly between 0 and 0.5")
+        if args.min_pairs < 1:
+            raise CompareError(f"--min-pairs {args.min_pairs}: must be at least 1")
+        c = compare_batches(args.base, args.new, alpha=args.alpha, strict=args.strict, min_pairs=args.min_pairs)
+    except (CompareError, ResultsError) as exc:
+        print(f"flowtrack compare: error: {one_line(str(exc))}", file=sys.stderr)
         return 2
+    for note in c.notes:
+        print(f"flowtrack compare: warning: {note}", file=sys.stderr)
     files = write_outputs(c, Path(args.out) if args.out else Path(args.new))
     if args.json:
         print(json.dumps({**to_json(c), "files": [str(f) for f in files]}, indent=2))
@@ -438,6 +343,9 @@ def register_cli(subparsers) -> None:
     p.add_argument("new", metavar="NEW", help="batch directory after the change")
     p.add_argument("--alpha", type=float, default=DEFAULT_ALPHA,
                    help=f"significance level of the Wilcoxon test (default {DEFAULT_ALPHA:g})")
+    p.add_argument("--strict", action="store_true", help="fail the gate on any inconclusive gate metric too")
+    p.add_argument("--min-pairs", type=int, default=1, metavar="N",
+                   help="refuse to judge (exit 2) a scenario with fewer than N pairs (default 1)")
     p.add_argument("--json", action="store_true", help="print the comparison as JSON")
     p.add_argument("--out", metavar="DIR", help="write compare.md and the plots here (default: NEW)")
     p.set_defaults(func=compare_handler)
