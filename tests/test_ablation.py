@@ -2,7 +2,6 @@
 hand-made rows with known answers, the settled-standoff metric, and one tiny real ablation."""
 
 import csv
-import dataclasses
 import itertools
 import json
 import math
@@ -11,7 +10,7 @@ import numpy as np
 import pytest
 
 from conftest import ROOT
-from flowtrack.planner.types import PlannerConfig
+from flowtrack.planner.config import PLANNER_KEYS
 from flowtrack.sim.batch import ablation
 from flowtrack.sim.batch.ablation import (COMPARISONS, DEFAULT_MODES, MODES, POOLED, compare_modes, estimate,
                                           markdown_table, obstacle_scenarios, paired_test, plan_modes, select_modes,
@@ -24,7 +23,6 @@ from flowtrack.sim.metrics import compute_metrics
 from flowtrack.sim.results import PlannerHistory, Termination, VehicleHistory
 
 _index = itertools.count()
-PLANNER_FIELDS = {f.name for f in dataclasses.fields(PlannerConfig)}
 TINY = [str(ROOT / "scenarios" / "tower-and-dome.toml"), str(ROOT / "scenarios" / "turn-guard-tower.toml")]
 
 
@@ -131,7 +129,27 @@ def test_all_zero_differences_say_so():
     rows = {"fixed": [row("a", s, settled=2.0, settle=10.0) for s in range(5)],
             "optimised": [row("a", s, settled=2.0, settle=10.0) for s in range(5)]}
     md = markdown_table(summarise(rows), compare_modes(rows))
-    assert "Δ 0, p = 1 (all 5 differences zero)" in md
+    assert "Δ 0, p = 1 (all 5 differences zero): unchanged" in md
+
+
+def test_paired_cells_carry_the_four_verdicts_with_evidence():
+    """optimised keeps 3 m more clearance on 20 seeds (improved), tracks within 0.01 m of fixed
+    (equivalent), and on 3 seeds of scenario b keeps 5 m less (inconclusive, with why)."""
+    rng = np.random.default_rng(3)
+    jitter = rng.normal(0.0, 0.01, size=20).tolist()
+    rows = {"fixed": [row("a", k, clearance=20.0, rms=10.0) for k in range(20)]
+            + [row("b", k, clearance=20.0) for k in range(3)],
+            "optimised": [row("a", k, clearance=23.0 + jitter[k], rms=10.0 + jitter[k]) for k in range(20)]
+            + [row("b", k, clearance=15.0 + 0.1 * k) for k in range(3)]}
+    tests = {(t.scenario, t.metric): t for t in compare_modes(rows)}
+    assert tests[("a", "min_clearance_m")].judgement.verdict.value == "improved"
+    assert tests[("a", "standoff_error_rms_m")].judgement.verdict.value == "equivalent"
+    b = tests[("b", "min_clearance_m")].judgement
+    assert b.verdict.value == "inconclusive" and b.every_pair_worse
+    md = markdown_table(summarise(rows), list(tests.values()))
+    assert "(20 pairs): improved" in md and "(20 pairs): equivalent" in md and "(3 pairs): inconclusive" in md
+    assert ("- b, optimised − fixed, min clearance m: **inconclusive**: 3 pairs: Wilcoxon cannot reach "
+            "α = 0.05 below 6 pairs; every pair is worse by more than the tolerance") in md
 
 
 def test_pooled_rows_and_tests_pair_by_scenario_and_seed():
@@ -195,7 +213,7 @@ def test_new_planner_modes_load(mode, key):
 
 
 def test_every_mode_sets_only_planner_keys_that_exist():
-    assert all(set(m.planner_fields) <= PLANNER_FIELDS for m in MODES.values())
+    assert all(set(m.planner_keys) <= set(PLANNER_KEYS) for m in MODES.values())
 
 
 # ----------------------------------------------------------------------------------------------

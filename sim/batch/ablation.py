@@ -31,7 +31,6 @@ import csv
 import json
 import math
 import shlex
-import subprocess
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -39,7 +38,11 @@ from pathlib import Path
 
 import numpy as np
 
-from flowtrack.sim.batch.stats import BOOTSTRAP_RESAMPLES, BOOTSTRAP_SEED, CONFIDENCE, bootstrap_ci, wilcoxon_p
+# The numbers and the tables live beside this module; their names are re-exported here.
+from flowtrack.sim.batch.ablation_stats import (METRICS, POOLED, SETTLED_ONLY, AblationRow, Estimate,  # noqa: F401
+                                                Metric, PairedTest, estimate, paired_test)
+from flowtrack.sim.batch.ablation_tables import (_ratio, csv_records, format_p, git_commit,  # noqa: F401
+                                                 json_document, markdown_table)
 from flowtrack.sim.batch.engines import Runner, run_batch, run_from_file
 from flowtrack.sim.batch.plan import BatchError, BatchPlan, plan_batch
 from flowtrack.sim.batch.rows import MANIFEST_FILE, RESULTS_FILE, ResultRow, ResultsError
@@ -58,8 +61,8 @@ class Mode:
     about: str
 
     @property
-    def planner_fields(self) -> tuple[str, ...]:
-        """The PlannerConfig fields this mode sets (``planner.x`` keys)."""
+    def planner_keys(self) -> tuple[str, ...]:
+        """The ``[planner]`` keys this mode sets (flowtrack.planner.config.PLANNER_KEYS)."""
         return tuple(k.split(".", 1)[1] for k, _ in self.sets if k.startswith("planner."))
 
 
@@ -84,29 +87,6 @@ COMPARISONS: tuple[tuple[str, str], ...] = (("optimised", "fixed"), ("optimised"
                                             ("optimised", "2d-lgvf"))
 
 DEFAULT_SEEDS = 20
-POOLED = "all scenarios"
-
-
-@dataclass(frozen=True, slots=True)
-class Metric:
-    key: str          # results.csv column
-    label: str        # Markdown header
-    digits: int
-    in_table: bool = True
-
-
-METRICS: tuple[Metric, ...] = (
-    Metric("standoff_error_rms_settled_m", "settled standoff RMS m", 2),
-    # The contract's RMS from [expect] settle_s (every run, settled or not; the oracle's measure).
-    Metric("standoff_error_rms_m", "standoff RMS after settle_s m", 1),
-    Metric("min_clearance_m", "min clearance m", 1),
-    Metric("collisions", "collisions per run", 2),
-    Metric("settle_time_s", "settle time s", 1),
-    Metric("planner_ms_mean", "planner ms mean", 2),
-    Metric("planner_ms_max", "planner ms max", 1),
-)
-#: Metrics measured only on runs that settled (NaN otherwise).
-SETTLED_ONLY = frozenset({"standoff_error_rms_settled_m", "settle_time_s"})
 
 
 def select_modes(text: str | None) -> tuple[str, ...]:
@@ -120,88 +100,6 @@ def select_modes(text: str | None) -> tuple[str, ...]:
     if unknown:
         raise BatchError(f"--modes: unknown mode {', '.join(map(repr, unknown))} (known: {', '.join(MODES)})")
     return names
-
-
-# ----------------------------------------------------------------------------------------------
-# Statistics
-# ----------------------------------------------------------------------------------------------
-@dataclass(frozen=True, slots=True)
-class Estimate:
-    """The mean of ``n`` values with its percentile-bootstrap interval (NaN when n = 0)."""
-
-    n: int
-    mean: float
-    lo: float
-    hi: float
-
-
-def estimate(values: np.ndarray) -> Estimate:
-    """Mean and 95 % percentile-bootstrap interval of the finite entries of ``values``."""
-    x = np.asarray(values, dtype=float)
-    x = x[np.isfinite(x)]
-    if x.size == 0:
-        return Estimate(0, math.nan, math.nan, math.nan)
-    lo, hi = bootstrap_ci(x)
-    return Estimate(int(x.size), float(x.mean()), lo, hi)
-
-
-@dataclass(frozen=True, slots=True)
-class PairedTest:
-    """``first`` against ``second`` on one metric over the pairs where both values are finite.
-
-    ``diff`` is the mean of first − second with its interval; ``p`` the two-sided Wilcoxon
-    signed-rank p-value (1 when every difference is zero: ``all_zero``; NaN without pairs).
-    """
-
-    scenario: str
-    first: str
-    second: str
-    metric: str
-    pairs: int
-    diff: Estimate
-    p: float
-    all_zero: bool
-
-
-def paired_test(scenario: str, first: str, second: str, metric: str, a: np.ndarray, b: np.ndarray) -> PairedTest:
-    """Paired comparison of ``a`` (first mode) and ``b`` (second), entries paired by position."""
-    a = np.asarray(a, dtype=float)
-    b = np.asarray(b, dtype=float)
-    both = np.isfinite(a) & np.isfinite(b)
-    d = a[both] - b[both]
-    if d.size == 0:
-        return PairedTest(scenario, first, second, metric, 0, estimate(d), math.nan, False)
-    all_zero = not np.any(d != 0.0)
-    return PairedTest(scenario, first, second, metric, int(d.size), estimate(d), wilcoxon_p(d), all_zero)
-
-
-# ----------------------------------------------------------------------------------------------
-# The summary
-# ----------------------------------------------------------------------------------------------
-@dataclass(frozen=True, slots=True)
-class AblationRow:
-    """One scenario (or :data:`POOLED`) in one mode: counts and a mean with interval per metric."""
-
-    scenario: str
-    mode: str
-    runs: int
-    errors: int             # runs that raised: no metrics, counted here and nowhere else
-    aborted: int            # runs that ended early (stall, departure, ...): their metrics count
-    unsettled: int          # runs with metrics that never settled
-    runs_with_collision: int
-    worst_min_clearance_m: float
-    estimates: dict[str, Estimate]
-    oracle_m: float = math.nan   # the clairvoyant point-mass oracle's settled standoff RMS (flowtrack oracle)
-
-    @property
-    def measured(self) -> int:
-        """Runs that have metrics (all but the ones that raised)."""
-        return self.runs - self.errors
-
-    @property
-    def standoff_over_oracle(self) -> float:
-        """Mean standoff RMS after settle_s over the oracle's (the same measure); NaN without an oracle."""
-        return self.estimates["standoff_error_rms_m"].mean / self.oracle_m if self.oracle_m > 0.0 else math.nan
 
 
 def oracle_values(rows: list[ResultRow]) -> dict[str, float]:
@@ -275,186 +173,6 @@ def compare_modes(rows_by_mode: dict[str, list[ResultRow]]) -> list[PairedTest]:
                 a, b = _paired_arrays(rows_by_mode[first], rows_by_mode[second], m.key, which)
                 out.append(paired_test(scenario, first, second, m.key, a, b))
     return out
-
-
-# ----------------------------------------------------------------------------------------------
-# Output
-# ----------------------------------------------------------------------------------------------
-def _num(x: float, digits: int) -> str:
-    return "–" if not math.isfinite(x) else f"{x:.{digits}f}"
-
-
-def _interval(e: Estimate, digits: int) -> str:
-    if e.n == 0:
-        return "–"
-    return f"{_num(e.mean, digits)} [{_num(e.lo, digits)}, {_num(e.hi, digits)}]"
-
-
-def _ratio(x: float) -> str:
-    # An oracle error of millimetres (no conflict with the circle) makes the ratio meaningless.
-    return "–" if not math.isfinite(x) else ("> 1000" if x > 1000.0 else f"{x:.1f}")
-
-
-def format_p(p: float) -> str:
-    if not math.isfinite(p):
-        return "–"
-    return f"{p:.3f}" if p >= 0.001 else f"{p:.1e}"
-
-
-def _mode_cells(r: AblationRow, with_oracle: bool) -> list[str]:
-    runs = str(r.runs)
-    extra = [f"{r.errors} raised"] * bool(r.errors) + [f"{r.aborted} ended early"] * bool(r.aborted)
-    if extra:
-        runs += f" ({', '.join(extra)})"
-    cells = [r.scenario, r.mode, runs, f"{r.unsettled}/{r.measured}"]
-    for m in METRICS:
-        if not m.in_table:
-            continue
-        e = r.estimates[m.key]
-        cell = _interval(e, m.digits)
-        # Say over how many runs a mean is whenever that is not every run with metrics.
-        if m.key in SETTLED_ONLY or e.n != r.measured:
-            cell += f" (n = {e.n})"
-        cells.append(cell)
-        if m.key == "min_clearance_m":
-            cells.append(_num(r.worst_min_clearance_m, 1))
-        if m.key == "collisions":
-            cells.append(f"{r.runs_with_collision}/{r.measured}")
-    if with_oracle:
-        cells.append(_ratio(r.standoff_over_oracle))
-    return cells
-
-
-def _mode_header(with_oracle: bool) -> list[str]:
-    head = ["scenario", "mode", "runs", "unsettled"]
-    for m in METRICS:
-        if not m.in_table:
-            continue
-        head.append(m.label)
-        if m.key == "min_clearance_m":
-            head.append("worst min clearance m")
-        if m.key == "collisions":
-            head.append("runs with collision")
-    if with_oracle:
-        head.append("standoff RMS after settle_s ÷ oracle")
-    return head
-
-
-def _test_cell(t: PairedTest, digits: int) -> str:
-    if t.pairs == 0:
-        return "no pairs"
-    if t.all_zero:
-        return f"Δ 0, p = 1 (all {t.pairs} differences zero)"
-    return f"Δ {_interval(t.diff, digits)}, p = {format_p(t.p)} ({t.pairs} pairs)"
-
-
-def _table(head: Sequence[str], body: Sequence[Sequence[str]]) -> list[str]:
-    return (["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-            + ["| " + " | ".join(cells) + " |" for cells in body])
-
-
-def markdown_table(rows: list[AblationRow], tests: list[PairedTest] = (), *, command: str = "",
-                   commit: str = "") -> str:
-    """The ablation in Markdown: a header line, the per-mode table, the paired tests and notes."""
-    lines = []
-    if command or commit:
-        lines += [f"Made by `{command}` at commit `{commit}`.", ""]
-    with_oracle = any(math.isfinite(r.oracle_m) for r in rows)
-    lines += _table(_mode_header(with_oracle), [_mode_cells(r, with_oracle) for r in rows])
-    shown = [m for m in METRICS if m.in_table]
-    if tests:
-        lines.append("")
-        body = []
-        keyed = {(t.scenario, t.first, t.second, t.metric): t for t in tests}
-        for scenario, first, second in dict.fromkeys((t.scenario, t.first, t.second) for t in tests):
-            body.append([scenario, f"{first} − {second}"]
-                        + [_test_cell(keyed[(scenario, first, second, m.key)], m.digits) for m in shown])
-        lines += _table(["scenario", "paired difference"] + [m.label for m in shown], body)
-    lines += ["", _NOTES]
-    return "\n".join(lines) + "\n"
-
-
-_NOTES = (
-    f"Each cell is the mean over the seeds with its {100 * CONFIDENCE:.0f} % percentile-bootstrap interval "
-    f"({BOOTSTRAP_RESAMPLES} resamples, generator seed {BOOTSTRAP_SEED}). Every mode flies the same seeds, so "
-    "the runs pair by (scenario, seed). \"settled standoff RMS\" is the standoff error RMS from each run's "
-    "own settle time (the error stays within 10 % of r_d from then to the end) and \"settle time\" that "
-    "time: both are over the runs that settled, whose number is n; \"unsettled\" counts the others over the "
-    "runs with metrics. Runs that raised have no metrics and are counted in \"runs\" only; runs that ended "
-    "early count with the metrics they have. \"all scenarios\" pools every (scenario, seed). A paired row "
-    "gives the mean of first − second over the pairs where both have the metric, its interval and the "
-    "two-sided Wilcoxon signed-rank p-value (p = 1 when every difference is zero; with fewer than 6 "
-    "non-zero differences no p-value can fall below 0.05). Planner times are wall "
-    "clock and depend on the machine's load."
-)
-
-
-def csv_records(rows: list[AblationRow], tests: list[PairedTest]) -> list[dict[str, object]]:
-    """Every number of the ablation, one per record (the lines of ablation.csv)."""
-    out: list[dict[str, object]] = []
-
-    def rec(kind, scenario, mode, metric, n, value, lo=math.nan, hi=math.nan, p=math.nan, note=""):
-        out.append(dict(kind=kind, scenario=scenario, mode=mode, metric=metric, n=n, value=value,
-                        ci_low=lo, ci_high=hi, p_value=p, note=note))
-
-    for r in rows:
-        for name in ("runs", "errors", "aborted", "unsettled", "runs_with_collision"):
-            rec("count", r.scenario, r.mode, name, r.runs, getattr(r, name))
-        rec("worst", r.scenario, r.mode, "min_clearance_m", r.measured, r.worst_min_clearance_m)
-        for m in METRICS:
-            e = r.estimates[m.key]
-            rec("mean", r.scenario, r.mode, m.key, e.n, e.mean, e.lo, e.hi,
-                note="over the runs that settled" if m.key in SETTLED_ONLY else "")
-        if math.isfinite(r.oracle_m):
-            rec("oracle", r.scenario, r.mode, "oracle_standoff_rms_m", 1, r.oracle_m)
-            rec("oracle", r.scenario, r.mode, "standoff_over_oracle", r.measured, r.standoff_over_oracle)
-    for t in tests:
-        rec("paired", t.scenario, f"{t.first} - {t.second}", t.metric, t.pairs, t.diff.mean, t.diff.lo,
-            t.diff.hi, t.p, note="all differences zero" if t.all_zero else ("no pairs" if t.pairs == 0 else ""))
-    return out
-
-
-def _finite_or_none(x: float) -> float | None:
-    return float(x) if math.isfinite(x) else None
-
-
-def json_document(rows: list[AblationRow], tests: list[PairedTest], *, command: str, commit: str,
-                  modes: Sequence[str], seeds: int) -> dict:
-    """The ablation for scripts: per comparison, metric and scenario (and pooled) the paired test."""
-    comparisons: dict[str, dict] = {}
-    for t in tests:
-        name = f"{t.first} vs {t.second}"
-        comparisons.setdefault(name, {}).setdefault(t.metric, {})[t.scenario] = {
-            "p": _finite_or_none(t.p), "pairs": t.pairs, "mean_diff": _finite_or_none(t.diff.mean),
-            "ci": [_finite_or_none(t.diff.lo), _finite_or_none(t.diff.hi)], "all_zero": t.all_zero,
-        }
-    summary = [{
-        "scenario": r.scenario, "mode": r.mode, "runs": r.runs, "errors": r.errors, "aborted": r.aborted,
-        "unsettled": r.unsettled, "runs_with_collision": r.runs_with_collision,
-        "worst_min_clearance_m": _finite_or_none(r.worst_min_clearance_m),
-        "metrics": {k: {"n": e.n, "mean": _finite_or_none(e.mean), "ci": [_finite_or_none(e.lo), _finite_or_none(e.hi)]}
-                    for k, e in r.estimates.items()},
-    } for r in rows]
-    return {"command": command, "commit": commit, "modes": list(modes), "seeds": seeds,
-            "confidence": CONFIDENCE, "bootstrap_resamples": BOOTSTRAP_RESAMPLES,
-            "comparisons": comparisons, "summary": summary}
-
-
-def git_commit() -> str:
-    """Short hash of the checkout this code runs from, ``+dirty`` with uncommitted changes to
-    tracked files; ``unknown`` outside a git checkout."""
-    root = Path(__file__).resolve().parents[2]
-    try:
-        head = subprocess.run(["git", "-C", str(root), "rev-parse", "--short", "HEAD"], capture_output=True,
-                              text=True, timeout=10)
-        if head.returncode != 0:
-            return "unknown"
-        status = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
-                                capture_output=True, text=True, timeout=10)
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-    dirty = status.returncode != 0 or bool(status.stdout.strip())
-    return head.stdout.strip() + ("+dirty" if dirty else "")
 
 
 # ----------------------------------------------------------------------------------------------
