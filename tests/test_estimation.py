@@ -107,12 +107,14 @@ def test_ct_prediction_exact_in_noiseless_limit_on_a_circle():
                         turn_rate_noise_rad_s2=0.0)
     for t in times:
         trk.update(Fix(float(t), tuple(circle(t))))
-    assert trk.estimate_at(trk.time_s).turn_rate_rad_s == pytest.approx(omega, abs=1e-5)
+    est = trk.estimate_at(trk.time_s)
+    assert est.turn_rate_rad_s == pytest.approx(omega, abs=1e-5)
+    # the filter's own speed estimate, against the circle's 8 m/s
+    assert math.hypot(est.velocity_mps[0], est.velocity_mps[1]) == pytest.approx(speed, rel=1e-3)
     pos, _ = trk.predict_path(trk.time_s, 10, 1.0)
     expect = np.array([circle(trk.time_s + j) for j in range(1, 11)])
     # residual comes from the filter's estimate of ω and v after 30 s, not from the model
     np.testing.assert_allclose(pos, expect, atol=0.05)
-    assert speed == pytest.approx(radius * omega)
 
 
 @pytest.mark.parametrize("omega", [0.3, -0.2, 1e-3, 1e-9, 0.0, SERIES_THRESHOLD / 2.0])
@@ -201,9 +203,10 @@ def test_irregular_fixes_and_step_split_invariance():
     np.testing.assert_allclose(x_split, x_direct, atol=1e-9)
     np.testing.assert_allclose(P_split, P_direct, atol=1e-9)
     # estimate_at does not mutate, and a later fix at that time starts from the same prior
+    before = (a.state.copy(), a.covariance.copy(), a.time_s)
     est = a.estimate_at(a.time_s + 7.3)
-    before = a.state
-    assert np.array_equal(a.state, before)
+    assert np.array_equal(a.state, before[0]) and np.array_equal(a.covariance, before[1])
+    assert a.time_s == before[2]
     np.testing.assert_allclose(est.position_m, x_direct[:3], atol=1e-12)
     np.testing.assert_allclose(est.position_cov_m2, P_direct[:3, :3], atol=1e-12)
 
@@ -271,15 +274,18 @@ def test_process_noise_ct_has_turn_rate_term():
     assert Q[0, 3] == pytest.approx(2.0) and Q[0, 0] == pytest.approx(8.0 / 3.0)
 
 
-def test_turn_rate_is_clamped():
+@pytest.mark.parametrize("reference", [False, True], ids=["kernel", "filterpy"])
+@pytest.mark.parametrize("turn", [1.0, -1.0], ids=["counter-clockwise", "clockwise"])
+def test_turn_rate_is_clamped(turn, reference):
+    """A 0.3 rad/s turn either way, the clamp at 0.1 rad/s: ω ends at +0.1 (left) or -0.1 (right)."""
     omega, radius = 0.3, 30.0
     trk = TargetTracker(CT, fix_noise_m=0.5, accel_noise_mps2=0.5, ground_target=True,
-                        max_turn_rate_rad_s=0.1)
+                        max_turn_rate_rad_s=0.1, reference=reference)
     for t in np.arange(0.0, 20.0, 0.1):
         trk.update(Fix(float(t), (radius * math.sin(omega * t),
-                                  radius * (1 - math.cos(omega * t)), 0.0)))
+                                  turn * radius * (1 - math.cos(omega * t)), 0.0)))
         assert abs(trk.state[6]) <= 0.1
-    assert trk.state[6] == pytest.approx(0.1)
+    assert trk.state[6] == pytest.approx(0.1 * turn)
 
 
 def test_long_gap_ct_prediction_is_split():

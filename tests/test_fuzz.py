@@ -38,7 +38,11 @@ def test_mutated_scenarios_keep_the_contract(source, tmp_path):
     for i in range(SETS_PER_SCENARIO):
         sets = [fuzzgen.random_set(raw, rng)]
         outcomes.append(fuzzgen.check_case(path, sets, tmp_path / f"set{i}", max_flight_s=FLIGHT_S))
-    assert len(outcomes) == MUTATIONS_PER_SCENARIO + SETS_PER_SCENARIO
+    # Every case ended in an answer of the contract, and the fixed seeds reach both answers here:
+    # a mutated file that is refused, and one that loads and flies.
+    kinds = {o.split(":")[0] for o in outcomes}
+    assert kinds <= {"refused", "passed", "failed"}, outcomes
+    assert "refused" in kinds and kinds & {"passed", "failed"}, outcomes
 
 
 def test_the_generator_exercises_both_answers(tmp_path):

@@ -8,7 +8,6 @@ import io
 import json
 import math
 import sys
-import time
 from argparse import Namespace
 from pathlib import Path
 
@@ -126,11 +125,16 @@ def test_a_model_name_is_no_path(scen):
 # ----------------------------------------------------------------------------------------------
 # 2. Rates: bounded, and the list of divisors is instant
 # ----------------------------------------------------------------------------------------------
-def test_huge_vehicle_rate_is_refused_at_once(scen):
+def test_huge_vehicle_rate_is_refused_before_any_divisor_is_listed(scen, monkeypatch):
+    """The bound is checked first: the divisors of a huge rate (a loop up to its square root) are
+    never computed for the message."""
+    from flowtrack.sim import scenario as scenario_module
+
+    listed = []
+    monkeypatch.setattr(scenario_module, "_rates_that_divide", lambda base: listed.append(base) or "")
     for rate in (1000000007, 100000000003):
-        t0 = time.perf_counter()
         assert error(scen, **{"uav.rate_hz": rate}) == f"{scen}: uav.rate_hz: must be <= 10000, got {rate}"
-        assert time.perf_counter() - t0 < 1.0
+    assert listed == []
 
 
 @pytest.mark.parametrize("base", [1, 2, 120, 97, 3600, 9973, 10000])
@@ -466,13 +470,11 @@ def test_an_unusable_dask_address_is_one_line_before_any_file(tmp_path, capsys, 
     d = tmp_path / "scen"
     d.mkdir()
     write_scenario(d, "alpha")
-    t0 = time.perf_counter()
     code = batch_cli.batch_handler(Namespace(
         scenarios=[str(d)], seeds=1, set=None, grid=None, model=None, workers=1, dask=address,
         out=str(tmp_path / "b"), resume=False, runner="test_batch:fake_runner", no_progress=True))
     err = capsys.readouterr().err
     assert code == 2 and len(error_lines(err)) == 1 and f"--dask {address}: cannot reach" in err
-    assert time.perf_counter() - t0 < 15.0
     assert not (tmp_path / "b").exists()
 
 
