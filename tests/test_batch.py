@@ -254,7 +254,7 @@ def test_two_workers_equal_one_worker_and_serial(scenarios, tmp_path):
 
 
 def test_dask_local_equals_process_pool(scenarios, tmp_path):
-    pytest.importorskip("distributed")
+    import distributed  # noqa: F401  (a declared dependency: a broken import fails here, never skips)
     plan = plan_for(scenarios, seeds=1)
     ref = run_batch(plan, tmp_path / "pool", workers=2, runner=fake_runner, progress=False)
     got = run_batch(plan, tmp_path / "dask", workers=2, dask="local", runner=fake_runner, progress=False)
@@ -276,7 +276,7 @@ def _env(**extra) -> dict:
 
 
 def test_external_dask_scheduler_and_worker_equal_process_pool(scenarios, tmp_path):
-    distributed = pytest.importorskip("distributed")
+    import distributed  # a declared dependency: a broken import fails here, never skips
     dask_bin = Path(PY).with_name("dask")
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"

@@ -27,7 +27,8 @@ LIMITS = UavLimits(20.0, math.radians(30.0), math.radians(15.0), math.radians(15
 
 def test_mode_codes_are_the_kernel_constants():
     assert (LgvfMode.THREE_D.code, LgvfMode.TWO_D.code) == (MODE_3D, MODE_2D)
-    assert MODE_3D != MODE_2D
+    # the file's words select the kernel's codes ("2d" is the planar field, "3d" the default)
+    assert (LgvfMode("3d").code, LgvfMode("2d").code) == (MODE_3D, MODE_2D)
     assert PlannerConfig(1.0, 1.0).lgvf_mode is LgvfMode.THREE_D
 
 

@@ -61,7 +61,7 @@ def planner_with(line: str) -> str:
 
 def needs_jsbsim_lookup():
     """Model-name checks ask the JSBSim adapter (sim/vehicles/jsbsim_fdm.py) whether an aircraft exists."""
-    pytest.importorskip("flowtrack.sim.vehicles.jsbsim_fdm", reason="sim/vehicles/jsbsim_fdm.py (model lookup) is not in the tree yet")
+    import flowtrack.sim.vehicles.jsbsim_fdm  # noqa: F401  (a declared part of the tree: a broken import fails)
 
 
 # ----------------------------------------------------------------------------------------------
