@@ -89,8 +89,10 @@ def _fly(scenario: Scenario) -> RunResult:
 def cmd_run(args) -> int:
     path = resolve_scenario(args.scenario) if args.scenario else DEFAULT_SCENARIO
     scenario = load_scenario(path, overrides=_parse_overrides(args.set), model=args.model, seed=args.seed)
-    if scenario.settle_warning:
-        print(f"flowtrack run: warning: {scenario.settle_warning}", file=sys.stderr)
+    from flowtrack.sim.flight_check import scenario_warnings
+
+    for warning in scenario_warnings(scenario):  # e.g. a circle tighter than the UAV can turn
+        print(f"flowtrack run: warning: {warning}", file=sys.stderr)
     out_dir = check_output_dir(Path(args.out) if args.out else Path("runs") / scenario.name)
     rrd = None if args.no_rrd else Path(args.rrd) if args.rrd else out_dir / "run.rrd"
     if rrd is not None:
@@ -119,9 +121,10 @@ def cmd_run(args) -> int:
 
 def cmd_check(args) -> int:
     scenarios = [load_scenario(resolve_scenario(p), model=args.model) for p in args.scenarios]  # all load before any runs
-    for s in scenarios:
-        if s.settle_warning:
-            print(f"flowtrack check: warning: {s.settle_warning}", file=sys.stderr)
+    from flowtrack.sim.flight_check import scenario_warnings
+
+    for warning in dict.fromkeys(w for s in scenarios for w in scenario_warnings(s)):
+        print(f"flowtrack check: warning: {warning}", file=sys.stderr)
     failed = 0
     for scenario in scenarios:
         result = _fly(scenario)

@@ -61,6 +61,10 @@ def closest(name: str, known: list[str]) -> str | None:
     return folded[match[0]] if match else None
 
 
+#: A TOML bare key; any other key name is shown quoted (``" "``, ``"a.b"``).
+BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
+
+
 class TomlTable:
     """One TOML table being validated; remembers which keys were asked for.
 
@@ -79,7 +83,10 @@ class TomlTable:
         self.used: set[str] = set()
 
     def key(self, name: str) -> str:
-        return f"{self.path}.{name}" if self.path else name
+        """The dotted path of key ``name`` as TOML writes it: a name that is not a bare key (blank,
+        a dot, a space, any character outside ``A-Za-z0-9_-``) is quoted, so it can be seen."""
+        shown = name if BARE_KEY.fullmatch(name) else json.dumps(name)
+        return f"{self.path}.{shown}" if self.path else shown
 
     def fail(self, key_path: str, problem: str):
         raise type(self).error(f"{self.file}: {key_path or '(top level)'}: {problem}")

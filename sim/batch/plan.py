@@ -54,7 +54,7 @@ class ScenarioIdentity:
     name: str
     seed: int
     model: str
-    warning: str | None = None
+    warnings: tuple[str, ...] = ()   # flowtrack.sim.flight_check.scenario_warnings
 
 
 @dataclass(frozen=True, slots=True)
@@ -119,8 +119,10 @@ def describe_scenario(path: Path, overrides: dict[str, Any]) -> ScenarioIdentity
     from flowtrack.sim.scenario import load_scenario
 
     scenario = load_scenario(path, overrides=dict(overrides))
+    from flowtrack.sim.flight_check import scenario_warnings
+
     return ScenarioIdentity(str(path), scenario.name, int(scenario.seed), str(scenario.uav.model),
-                            scenario.settle_warning)
+                            scenario_warnings(scenario))
 
 
 def plan_batch(
@@ -160,7 +162,7 @@ def plan_batch(
         # flown): a model that cannot fly stops the batch here, before any run.
         idents = {m: describe(path, {**base_overrides, **({"uav.model": m} if m else {})}) for m in models}
         ident = next(iter(idents.values()))
-        warnings.extend(w for w in {i.warning for i in idents.values()} if w)
+        warnings.extend(dict.fromkeys(w for i in idents.values() for w in i.warnings))
         for point_model in sorted({str(v) for k, v in (kv for p in grid_points for kv in p) if k == "uav.model"}):
             if point_model not in {i.model for i in idents.values()}:
                 describe(path, {**base_overrides, "uav.model": point_model})
