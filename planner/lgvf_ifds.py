@@ -20,7 +20,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from flowtrack.planner.estimation.tracker import TargetTracker
-from flowtrack.planner.guidance.lgvf import lgvf_kernel, orbit_sign_of
+from flowtrack.planner.guidance.lgvf import LgvfField, lgvf_kernel, orbit_sign_of
 from flowtrack.planner.types import (
     Avoidance,
     EscapeTurn,
@@ -100,9 +100,9 @@ class LgvfIfdsPlanner:
         """flowtrack.planner.guidance.lgvf.lgvf_velocity with this planner's settings (the same call of
         its kernel, the settings converted once)."""
         ux, uy, uz = lgvf_kernel(float(position[0]), float(position[1]), float(position[2]),
-                                 float(target_p[0]), float(target_p[1]), float(target_p[2]),
-                                 float(target_v[0]), float(target_v[1]), float(target_v[2]),
-                                 *self._lgvf_args)
+                                 (float(target_p[0]), float(target_p[1]), float(target_p[2]),
+                                  float(target_v[0]), float(target_v[1]), float(target_v[2])),
+                                 LgvfField(*self._lgvf_args))
         return np.array((ux, uy, uz))
 
     def update(self, time_s: float, uav: UavState, target_fix: Fix | None,

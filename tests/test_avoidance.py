@@ -35,7 +35,7 @@ def test_flow_ahead_is_the_array_form():
     advanced, the LGVF there and its IFDS deformation."""
     from flowtrack.planner.avoidance.avoider import flow_ahead
     from flowtrack.planner.avoidance.ifds import modulated_velocity
-    from flowtrack.planner.guidance.lgvf import lgvf_kernel
+    from flowtrack.planner.guidance.lgvf import LgvfField, lgvf_kernel
 
     rng = np.random.default_rng(21)
     K = 6
@@ -56,9 +56,9 @@ def test_flow_ahead_is_the_array_form():
         dt = 0.5
         pos = p + ubar / scale * args[4] * dt
         tgt = tp + tv * dt
-        u = np.array(lgvf_kernel(float(pos[0]), float(pos[1]), float(pos[2]), float(tgt[0]),
+        u = np.array(lgvf_kernel(float(pos[0]), float(pos[1]), float(pos[2]), (float(tgt[0]),
                                  float(tgt[1]), float(tgt[2]), float(tv[0]), float(tv[1]),
-                                 float(tv[2]), *args))
+                                 float(tv[2])), LgvfField(*args)))
         ref = modulated_velocity(pos, u, tgt, centers + vel * dt, axes, exps, yaw, vel, coeffs,
                                  active)
         got = flow_ahead(p, ubar, scale, tp, tv, dt, *args, centers, axes, exps, yaw, vel,

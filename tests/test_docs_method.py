@@ -17,6 +17,7 @@ import pytest
 from flowtrack.planner.estimation import tracker as estimation
 from flowtrack.planner.avoidance import guard
 from flowtrack.planner.avoidance import ifds
+from flowtrack.planner.guidance import field as lgvf_field
 from flowtrack.planner.guidance import lgvf
 from flowtrack.planner.optimize import optimizer as optimize
 from flowtrack.planner import lgvf_ifds as planner_module
@@ -201,7 +202,7 @@ def test_lyapunov_derivative_formula_of_section_3(p, tv):
     """dV/dt = α/√(1+s_z²)·(−4r(r²−r_d²)²/(r²+r_d²) − C H_s tanγ_c tanh²(e/H_s)), C = 1."""
     r_d, h_star, H_s, gc, V0 = 150.0, 100.0, 40.0, math.radians(15.0), 20.0
     tv = np.array(tv)
-    u = lgvf.lgvf_velocity(p, (0.0, 0.0, 0.0), tv, r_d, h_star, H_s, gc, V0, Orbit.CCW)
+    u = lgvf_field.lgvf_velocity(p, (0.0, 0.0, 0.0), tv, r_d, h_star, H_s, gc, V0, Orbit.CCW)
     rel0 = np.array(p) - np.array([0.0, 0.0, h_star])  # height error e in the z slot
     w = u - tv  # the relative velocity α d
     h = 1e-3

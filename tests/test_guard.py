@@ -8,7 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flowtrack.planner.avoidance.guard import FLUID_SINK, TurnGuard, guard_choose, guard_scratch, rollout_margin
+from flowtrack.planner.avoidance.guard import TurnGuard
+from flowtrack.planner.avoidance.guard_kernel import (
+    FLUID_SINK, GuardCycle, guard_choose, guard_scratch, rollout_margin,
+)
 from flowtrack.planner.avoidance.ifds_fast import obstacle_set
 from flowtrack.planner.avoidance.ifds import gamma, modulated_velocity
 from flowtrack.planner.lgvf_ifds import ESCAPE_LEAD_RAD, LgvfIfdsPlanner
@@ -59,9 +62,9 @@ def _choose(pk, C, A, p, course, climb, goal, prev=0, guard=None):
     g = guard or TurnGuard(LIMITS)
     tpos = np.asarray(goal, float)[None, :]
     obs = obstacle_set(pk.centers, pk.axes, pk.exps, pk.yaw, pk.velocities, active=A)
-    return guard_choose(np.asarray(p, float), course, climb, prev, g.n_steps, FLUID_SINK, tpos,
-                        tpos, g.step_limits, LgvfParams(0.0, 0.0, 1.0, 0.0, 1.0), obs,
-                        guard_scratch(C), g.escape_steps, g.tolerance_m)
+    cycle = GuardCycle.of(p, course, climb, prev, g.n_steps, FLUID_SINK, g.tolerance_m)
+    return guard_choose(cycle, tpos, tpos, g.step_limits, LgvfParams(0.0, 0.0, 1.0, 0.0, 1.0), obs,
+                        guard_scratch(C), g.escape_steps)
 
 
 def _fly(pk, C, A, geoms, guard: bool, n=900, margin_m=0.0):
@@ -239,10 +242,9 @@ def test_flow_rollout_with_a_cut_keeps_every_decision():
         p = path[k] + rng.normal(0.0, 15.0, 3)
         course = COURSE_79 + rng.normal(0.0, 0.6)
         s = guard_scratch(C)
-        exact = rollout_margin(p, course, 0.0, 0.0, 0, g.n_steps, FLUID_SINK, tpos, tpos,
-                               g.step_limits, lg, obs, s)
-        lazy = rollout_margin(p, course, 0.0, 0.0, 0, g.n_steps, FLUID_SINK, tpos, tpos,
-                              g.step_limits, lg, obs, s, cut)
+        cycle = GuardCycle.of(p, course, 0.0, 0, g.n_steps, FLUID_SINK, g.tolerance_m)
+        exact = rollout_margin(cycle, 0.0, 0, tpos, tpos, g.step_limits, lg, obs, s)
+        lazy = rollout_margin(cycle, 0.0, 0, tpos, tpos, g.step_limits, lg, obs, s, cut)
         if exact <= cut:
             assert lazy == exact
             below += 1

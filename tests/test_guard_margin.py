@@ -1,4 +1,4 @@
-"""The turn guard's margin (planner/avoidance/guard.py, docs/method.md §6.7) is a lower bound of the signed
+"""The turn guard's margin (planner/avoidance/margin.py, docs/method.md §6.7) is a lower bound of the signed
 Euclidean distance to the surrogate, for every surrogate shape the planner builds, and close to
 it at the wall."""
 
@@ -10,7 +10,7 @@ import zlib
 import numpy as np
 import pytest
 
-from flowtrack.planner.avoidance.guard import _margin, margin_floor, surface_margin
+from flowtrack.planner.avoidance.margin import margin_floor, margin_of_set, surface_margin
 from flowtrack.planner.avoidance.ifds_fast import obstacle_set
 from flowtrack.planner.avoidance.surrogate import superellipsoid_surface_points, superellipsoid_unit_normals
 from flowtrack.planner.avoidance.surrogate import surrogate_from_geometry
@@ -51,7 +51,7 @@ def surrogate_geometry(s):
 def margins(s, points):
     obs = obstacle_set(np.array([s.center_m]), np.array([s.semi_axes_m]), np.array([s.exponents]),
                        np.array([s.yaw_rad]), np.zeros((1, 3)))
-    return np.array([_margin(p[0], p[1], p[2], obs.centers, obs) for p in points])
+    return np.array([margin_of_set(p[0], p[1], p[2], obs.centers, obs) for p in points])
 
 
 def sample_points(s, rng, n):
@@ -137,7 +137,7 @@ def test_margin_floor_is_below_the_margin_of_every_shape():
 
 
 def test_margin_with_a_running_minimum_is_the_same_minimum():
-    """_margin(..., below) skips obstacles by the floor: it must return exactly
+    """margin_of_set(..., below) skips obstacles by the floor: it must return exactly
     min(below, every obstacle's margin), bit for bit, for every shape at once."""
     ss = _surrogates()
     obs = obstacle_set(np.array([s.center_m for s in ss]), np.array([s.semi_axes_m for s in ss]),
@@ -149,9 +149,9 @@ def test_margin_with_a_running_minimum_is_the_same_minimum():
     for p in pts:
         each = [surface_margin(*_body(s, p), *s.semi_axes_m, *[2.0 * x for x in s.exponents])
                 for s in ss]
-        full = _margin(p[0], p[1], p[2], obs.centers, obs)
+        full = margin_of_set(p[0], p[1], p[2], obs.centers, obs)
         assert full == min(each)
         for below in (min(each) - 1.0, min(each), min(each) + 0.5, sorted(each)[1], 1e6):
-            assert _margin(p[0], p[1], p[2], obs.centers, obs, below) == min(below, min(each))
+            assert margin_of_set(p[0], p[1], p[2], obs.centers, obs, below) == min(below, min(each))
             skipped += sum(margin_floor(*_body(s, p), *s.semi_axes_m) > below + 1e-6 for s in ss)
     assert skipped > 1000

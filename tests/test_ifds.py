@@ -14,7 +14,8 @@ import pytest
 from numba import njit
 
 from flowtrack.planner.avoidance import ifds
-from flowtrack.planner.avoidance.guard import FLUID_SINK, TurnGuard, guard_choose, guard_scratch
+from flowtrack.planner.avoidance.guard import TurnGuard
+from flowtrack.planner.avoidance.guard_kernel import FLUID_SINK, GuardCycle, guard_choose, guard_scratch
 from flowtrack.planner.avoidance.ifds_fast import obstacle_set
 from flowtrack.planner.avoidance.ifds import gamma, gamma_normal, modulated_velocity, modulated_velocity_py
 from flowtrack.planner.avoidance.surrogate import (
@@ -354,9 +355,9 @@ def _fly(start, goal, centers, axes, exps, yaw, vels, coeffs, active, n_steps, d
             n_done = k
             break
         if guard_every > 0 and k % guard_every == 0:
-            sign = guard_choose(p, psi, gam, prev, guard_steps, FLUID_SINK, tpos, tpos,
-                                guard_lim, guard_lgvf, guard_obs, guard_scratch, escape_steps,
-                                tolerance_m)[0]
+            sign = guard_choose(GuardCycle(p[0], p[1], p[2], psi, gam, prev, guard_steps, FLUID_SINK,
+                                           tolerance_m), tpos, tpos, guard_lim, guard_lgvf, guard_obs,
+                                guard_scratch, escape_steps)[0]
             if sign != 0:
                 prev = sign
                 n_escapes += 1

@@ -10,12 +10,13 @@ import pytest
 from numba import njit
 
 import flowtrack.planner.guidance.lgvf as lgvf_module
+from flowtrack.planner.guidance.field import course_rate_feedforward, lgvf_velocity
 from flowtrack.planner.guidance.lgvf import (
     CLIMB_SPEED_CLIP,
+    MODE_3D,
     TARGET_SPEED_CLIP,
-    course_rate_feedforward,
+    LgvfField,
     lgvf_kernel,
-    lgvf_velocity,
 )
 from flowtrack.planner.types import LgvfMode, Orbit
 
@@ -48,8 +49,8 @@ def _euler_flight(p0, tv, sign, tan_c, n):
     rel = np.empty((n, 3))
     vel = np.empty((n, 3))
     for k in range(n):
-        ux, uy, uz = lgvf_kernel(p[0], p[1], p[2], tp[0], tp[1], tp[2], tv[0], tv[1], tv[2],
-                                 R_D_M, H_STAR_M, H_S_M, tan_c, V0_MPS, sign)
+        ux, uy, uz = lgvf_kernel(p[0], p[1], p[2], (tp[0], tp[1], tp[2], tv[0], tv[1], tv[2]),
+                                 LgvfField(R_D_M, H_STAR_M, H_S_M, tan_c, V0_MPS, sign, MODE_3D))
         rel[k] = p - tp
         vel[k, 0], vel[k, 1], vel[k, 2] = ux, uy, uz
         p[0] += EULER_DT_S * ux

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from flowtrack.planner.avoidance.guard import TurnGuard
-from flowtrack.planner.guidance.lgvf import MODE_2D, MODE_3D, lgvf_velocity
+from flowtrack.planner.guidance.field import lgvf_velocity
+from flowtrack.planner.guidance.lgvf import MODE_2D, MODE_3D
 from flowtrack.planner.optimize.packed import rollout_params, unpack_params
 from flowtrack.planner.lgvf_ifds import LgvfIfdsPlanner
 from flowtrack.planner.avoidance.surrogate import pack, surrogate_from_geometry

@@ -11,7 +11,7 @@ import pytest
 
 from flowtrack.planner.estimation.tracker import TargetTracker
 from flowtrack.planner.avoidance.ifds import gamma, modulated_velocity
-from flowtrack.planner.guidance.lgvf import lgvf_kernel
+from flowtrack.planner.guidance.lgvf import MODE_3D, LgvfField, lgvf_kernel
 from flowtrack.planner.optimize.optimizer import RecedingHorizonOptimizer, encounter_horizon, gamma_safe_of
 from flowtrack.planner.optimize.packed import MAX_KERNEL_THREADS
 from flowtrack.planner.optimize.pso import pso_minimize
@@ -153,8 +153,8 @@ def test_rollout_flow_is_the_planner_flow():
     active = np.ones(K, np.bool_)
     for _ in range(50):
         p = rng.uniform(-300, 300, 3)
-        u = np.array(lgvf_kernel(p[0], p[1], p[2], 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, R_D, H_STAR, H_S,
-                                 0.27, 20.0, 1.0))
+        u = np.array(lgvf_kernel(p[0], p[1], p[2], (0.0, 0.0, 0.0, 1.0, 0.0, 0.0),
+                                 LgvfField(R_D, H_STAR, H_S, 0.27, 20.0, 1.0, MODE_3D)))
         out = modulate_point(p[0], p[1], p[2], u[0], u[1], u[2], 0.0, 0.0, 0.0, centers,
                              obstacle_set(centers, axes, exps, yaw, vel), coeffs[:, 0].copy(),
                              coeffs[:, 1].copy(), np.cos(coeffs[:, 2]), np.sin(coeffs[:, 2]),

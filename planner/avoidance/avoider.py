@@ -25,7 +25,7 @@ from numba import njit
 
 from flowtrack.planner.avoidance.guard import TurnGuard
 from flowtrack.planner.avoidance.ifds import modulated_velocity
-from flowtrack.planner.guidance.lgvf import lgvf_kernel, orbit_sign_of
+from flowtrack.planner.guidance.lgvf import LgvfField, lgvf_kernel, orbit_sign_of
 from flowtrack.planner.optimize.rollout import target_path
 from flowtrack.planner.avoidance.surrogate import ObstaclePack, cached_surrogate, pack
 from flowtrack.planner.types import (
@@ -69,8 +69,8 @@ def flow_ahead(p, ubar, scale, tp, tv, dt, r_d, h_star, H_s, tan_gc, V0, orbit_s
         for k in range(3):
             ahead[i, k] = centers[i, k] + velocities[i, k] * dt
     u = np.empty(3)
-    u[0], u[1], u[2] = lgvf_kernel(pos[0], pos[1], pos[2], tgt[0], tgt[1], tgt[2], tv[0], tv[1],
-                                   tv[2], r_d, h_star, H_s, tan_gc, V0, orbit_sign, mode)
+    u[0], u[1], u[2] = lgvf_kernel(pos[0], pos[1], pos[2], (tgt[0], tgt[1], tgt[2], tv[0], tv[1],
+                                   tv[2]), LgvfField(r_d, h_star, H_s, tan_gc, V0, orbit_sign, mode))
     ub = modulated_velocity(pos, u, tgt, ahead, axes, exps, yaw, velocities, coeffs, active)
     return ub[0], ub[1], ub[2]
 

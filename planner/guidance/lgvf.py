@@ -111,10 +111,8 @@ ux, uy, uz       u           guidance velocity (ENU)                            
 from __future__ import annotations
 
 import math
-import time
-from collections.abc import Sequence
+from typing import NamedTuple
 
-import numpy as np
 from numba import njit
 
 from flowtrack.planner.types import LgvfMode, Orbit
@@ -127,12 +125,11 @@ __all__ = [
     "COURSE_RATE_STEP_S",
     "MODE_3D",
     "MODE_2D",
+    "LgvfField",
+    "lgvf_field",
     "lgvf_kernel",
     "course_rate_kernel",
-    "lgvf_velocity",
-    "course_rate_feedforward",
     "orbit_sign_of",
-    "bench",
 ]
 
 R_EPS_M = 1e-6
@@ -166,6 +163,28 @@ def orbit_sign_of(orbit: Orbit) -> float:
     return 1.0 if orbit is Orbit.CCW else -1.0
 
 
+class LgvfField(NamedTuple):
+    """The field's settings as the kernels take them (symbols in the module docstring):
+    standoff radius ``r_d`` m, height ``h_star`` m above the target, height scale ``H_s`` m,
+    ``tan_gc`` = tan γ_c, the UAV's ground speed ``V0`` m/s, ``orbit_sign`` σ (+1 CCW, -1 CW)
+    and ``mode`` (:data:`MODE_3D` or :data:`MODE_2D`).  Every field is required (numba does
+    not apply a NamedTuple's defaults)."""
+
+    r_d: float
+    h_star: float
+    H_s: float
+    tan_gc: float
+    V0: float
+    orbit_sign: float
+    mode: int
+
+
+@njit(cache=True, inline="always")
+def lgvf_field(lgvf, V0):
+    """The :class:`LgvfField` of an LgvfParams ``lgvf`` (the rollouts' record) flown at ``V0`` m/s."""
+    return LgvfField(lgvf.r_d, lgvf.h_star, lgvf.H_s, lgvf.tan_gc, V0, lgvf.orbit_sign, lgvf.mode)
+
+
 @njit(cache=True)
 def _horizontal(gx, gy, vx, vy, H):
     """A ĝ + v_h with A > 0 the root of ‖A ĝ + v_h‖ = H (needs ‖v_h‖ < H, ‖ĝ‖ = 1)."""
@@ -181,14 +200,27 @@ def _horizontal(gx, gy, vx, vy, H):
 
 
 @njit(cache=True)
-def lgvf_kernel(px, py, pz, tx, ty, tz, tvx, tvy, tvz, r_d, h_star, H_s, tan_gamma_c, V0,
-                orbit_sign, mode=MODE_3D):
+def lgvf_kernel(px, py, pz, target, field):
     """LGVF guidance velocity u (moving target, constant speed V0, ground climb ≤ γ_c).
 
-    Scalar arguments, symbols as in the module docstring; ``mode`` is :data:`MODE_3D` (Form B)
-    or :data:`MODE_2D` (planar field and altitude law).  Returns ``(ux, uy, uz)`` in m/s (ENU) with
+    ``(px, py, pz)`` the UAV (m, ENU); ``target`` the tuple ``(tx, ty, tz, tvx, tvy, tvz)``, its
+    position (m) and velocity (m/s); ``field`` an :class:`LgvfField` (its ``mode``
+    :data:`MODE_3D`, Form B, or :data:`MODE_2D`, the planar field and altitude law).  Symbols
+    as in the module docstring.  Returns ``(ux, uy, uz)`` in m/s (ENU) with
     ``hypot(ux, uy, uz) == V0`` to rounding, finite for all finite inputs.
+
+    >>> f = LgvfField(150.0, 100.0, 40.0, 0.26, 20.0, 1.0, MODE_3D)
+    >>> [round(v, 9) + 0.0 for v in lgvf_kernel(150.0, 0.0, 100.0, (0.0,) * 6, f)]
+    [0.0, 20.0, 0.0]
     """
+    tx, ty, tz, tvx, tvy, tvz = target
+    r_d = field.r_d
+    h_star = field.h_star
+    H_s = field.H_s
+    tan_gamma_c = field.tan_gc
+    V0 = field.V0
+    orbit_sign = field.orbit_sign
+    mode = field.mode
     if not (V0 > 0.0):
         return 0.0, 0.0, 0.0
 
@@ -278,131 +310,25 @@ def lgvf_kernel(px, py, pz, tx, ty, tz, tvx, tvy, tvz, r_d, h_star, H_s, tan_gam
 
 
 @njit(cache=True)
-def course_rate_kernel(px, py, pz, tx, ty, tz, tvx, tvy, tvz, r_d, h_star, H_s, tan_gamma_c, V0,
-                       orbit_sign, step_s, mode=MODE_3D):
+def course_rate_kernel(px, py, pz, target, field, step_s):
     """Rate of change of the field's course χ = atan2(u_y, u_x) along the flow (rad/s).
 
-    The UAV is moved along u and the target along v_T (its real predicted motion, unclipped)
-    by ±``step_s``; the course change between the two ends over 2·step_s is the central
-    difference of χ.  Positive = counter-clockwise (left turn), as ``Guidance.course_rate_rad_s``.
-    Returns 0 where the field has no horizontal component.
+    Arguments as in :func:`lgvf_kernel`.  The UAV is moved along u and the target along v_T
+    (its real predicted motion, unclipped) by ±``step_s``; the course change between the two
+    ends over 2·step_s is the central difference of χ.  Positive = counter-clockwise (left
+    turn), as ``Guidance.course_rate_rad_s``.  Returns 0 where the field has no horizontal
+    component.
     """
-    ux, uy, uz = lgvf_kernel(px, py, pz, tx, ty, tz, tvx, tvy, tvz, r_d, h_star, H_s,
-                             tan_gamma_c, V0, orbit_sign, mode)
+    tx, ty, tz, tvx, tvy, tvz = target
+    ux, uy, uz = lgvf_kernel(px, py, pz, target, field)
     h = step_s
     ax, ay, _ = lgvf_kernel(px - ux * h, py - uy * h, pz - uz * h,
-                            tx - tvx * h, ty - tvy * h, tz - tvz * h,
-                            tvx, tvy, tvz, r_d, h_star, H_s, tan_gamma_c, V0, orbit_sign, mode)
+                            (tx - tvx * h, ty - tvy * h, tz - tvz * h, tvx, tvy, tvz), field)
     bx, by, _ = lgvf_kernel(px + ux * h, py + uy * h, pz + uz * h,
-                            tx + tvx * h, ty + tvy * h, tz + tvz * h,
-                            tvx, tvy, tvz, r_d, h_star, H_s, tan_gamma_c, V0, orbit_sign, mode)
+                            (tx + tvx * h, ty + tvy * h, tz + tvz * h, tvx, tvy, tvz), field)
     cross = ax * by - ay * bx
     dot = ax * bx + ay * by
     if cross == 0.0 and dot == 0.0:
         return 0.0
     # atan2(cross, dot) is the wrapped course change from end a to end b.
     return math.atan2(cross, dot) / (2.0 * h)
-
-
-def lgvf_velocity(position_m: Sequence[float], target_position_m: Sequence[float],
-                  target_velocity_mps: Sequence[float], standoff_radius_m: float,
-                  standoff_height_m: float, height_scale_m: float, max_climb_rad: float,
-                  speed_mps: float, orbit: Orbit,
-                  mode: LgvfMode = LgvfMode.THREE_D) -> np.ndarray:
-    """Guidance velocity of the LGVF at one UAV position.
-
-    Parameters
-    ----------
-    position_m : (3,) UAV position, ENU, m.
-    target_position_m : (3,) estimated target position, ENU, m.
-    target_velocity_mps : (3,) estimated target velocity, ENU, m/s.
-    standoff_radius_m : r_d, m.
-    standoff_height_m : h*, height above the target, m.
-    height_scale_m : H_s, m.
-    max_climb_rad : γ_c, largest climb/dive angle the field commands relative to the target
-        (pass min(max climb, max dive)), rad.
-    speed_mps : V0, m/s.
-    orbit : loiter direction.
-    mode : the 3-D field or the planar field with the altitude law.
-
-    Returns
-    -------
-    (3,) float array, ENU, m/s, with norm ``speed_mps``.
-
-    Examples
-    --------
-    >>> u = lgvf_velocity((150.0, 0.0, 100.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0),
-    ...                   150.0, 100.0, 40.0, 0.26, 20.0, Orbit.CCW)
-    >>> [round(float(v), 9) + 0.0 for v in u]   # on the circle: due north, counter-clockwise
-    [0.0, 20.0, 0.0]
-    """
-    ux, uy, uz = lgvf_kernel(
-        float(position_m[0]), float(position_m[1]), float(position_m[2]),
-        float(target_position_m[0]), float(target_position_m[1]), float(target_position_m[2]),
-        float(target_velocity_mps[0]), float(target_velocity_mps[1]),
-        float(target_velocity_mps[2]),
-        float(standoff_radius_m), float(standoff_height_m), float(height_scale_m),
-        math.tan(max_climb_rad), float(speed_mps), orbit_sign_of(orbit), mode.code)
-    return np.array((ux, uy, uz))
-
-
-def course_rate_feedforward(position_m: Sequence[float], target_position_m: Sequence[float],
-                            target_velocity_mps: Sequence[float], standoff_radius_m: float,
-                            standoff_height_m: float, height_scale_m: float,
-                            max_climb_rad: float, speed_mps: float, orbit: Orbit,
-                            step_s: float = COURSE_RATE_STEP_S,
-                            mode: LgvfMode = LgvfMode.THREE_D) -> float:
-    """Course rate χ̇ (rad/s, + = counter-clockwise) of the LGVF along its own flow.
-
-    Same arguments as :func:`lgvf_velocity` (``mode`` too); ``step_s`` is the half-width of the central
-    difference (s).  On the loiter circle of a stationary target this is σ·V0/r_d.  Near
-    r = 0 the field turns quickly (it reverses across the circle interior), so the value can
-    exceed the airframe's turn rate there: the autopilot must saturate it.
-    """
-    return course_rate_kernel(
-        float(position_m[0]), float(position_m[1]), float(position_m[2]),
-        float(target_position_m[0]), float(target_position_m[1]), float(target_position_m[2]),
-        float(target_velocity_mps[0]), float(target_velocity_mps[1]),
-        float(target_velocity_mps[2]),
-        float(standoff_radius_m), float(standoff_height_m), float(height_scale_m),
-        math.tan(max_climb_rad), float(speed_mps), orbit_sign_of(orbit), float(step_s), mode.code)
-
-
-def bench(n_calls: int = 20000) -> dict[str, float]:
-    """Microseconds per call of the Python wrappers and of the kernel from Python (median of 5)."""
-    rng = np.random.default_rng(0)
-    pts = rng.uniform(-500.0, 500.0, (n_calls, 3))
-    tp, tv = (10.0, -5.0, 0.0), (3.0, 4.0, 0.0)
-    lgvf_velocity(pts[0], tp, tv, 150.0, 100.0, 40.0, 0.26, 20.0, Orbit.CCW)  # JIT warm-up
-    course_rate_feedforward(pts[0], tp, tv, 150.0, 100.0, 40.0, 0.26, 20.0, Orbit.CCW)
-
-    def timed(fn) -> float:
-        runs = []
-        for _ in range(5):
-            t0 = time.perf_counter()
-            fn()
-            runs.append((time.perf_counter() - t0) / n_calls * 1e6)
-        return float(np.median(runs))
-
-    def wrapper():
-        for p in pts:
-            lgvf_velocity(p, tp, tv, 150.0, 100.0, 40.0, 0.26, 20.0, Orbit.CCW)
-
-    def rate():
-        for p in pts:
-            course_rate_feedforward(p, tp, tv, 150.0, 100.0, 40.0, 0.26, 20.0, Orbit.CCW)
-
-    rows = [tuple(float(v) for v in p) for p in pts]
-
-    def kernel():
-        for x, y, z in rows:
-            lgvf_kernel(x, y, z, 10.0, -5.0, 0.0, 3.0, 4.0, 0.0, 150.0, 100.0, 40.0, 0.26,
-                        20.0, 1.0)
-
-    return {"lgvf_velocity_us": timed(wrapper), "course_rate_feedforward_us": timed(rate),
-            "lgvf_kernel_from_python_us": timed(kernel)}
-
-
-if __name__ == "__main__":
-    for name, value in bench().items():
-        print(f"{name}: {value:.2f}")

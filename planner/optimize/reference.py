@@ -12,7 +12,7 @@ import numpy as np
 from numba import njit, prange
 
 from flowtrack.planner.avoidance.ifds import _modulated_one, gamma as _gamma_of, obstacle_weights
-from flowtrack.planner.guidance.lgvf import lgvf_kernel
+from flowtrack.planner.guidance.lgvf import MODE_3D, LgvfField, lgvf_kernel
 from flowtrack.planner.optimize.pso import pso_minimize
 from flowtrack.planner.optimize.rollout import (
     ALTITUDE_MARGIN_M, COLLISION_PENALTY, STALL_SPEED_FRACTION, altitude_cost, avoidance_cost,
@@ -134,9 +134,9 @@ def rollout(p0, course0, climb0, n_steps, dt, V0, dpsi_max, gam_climb, gam_dive,
                 gammas[j, i] = _gamma_of(pvec, centers[i], axes[i], exps[i], yaw[i]) if active[i] \
                     else np.inf
             break
-        ux, uy, uz = lgvf_kernel(pvec[0], pvec[1], pvec[2], tpos[j, 0], tpos[j, 1], tpos[j, 2],
-                                 tvel[j, 0], tvel[j, 1], tvel[j, 2], r_d, h_star, H_s, tan_gc,
-                                 V0, orbit_sign)
+        ux, uy, uz = lgvf_kernel(pvec[0], pvec[1], pvec[2], (tpos[j, 0], tpos[j, 1], tpos[j, 2],
+                                 tvel[j, 0], tvel[j, 1], tvel[j, 2]),
+                                 LgvfField(r_d, h_star, H_s, tan_gc, V0, orbit_sign, MODE_3D))
         uvec[0] = ux
         uvec[1] = uy
         uvec[2] = uz

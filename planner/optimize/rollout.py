@@ -18,7 +18,7 @@ from flowtrack.planner.avoidance.ifds import ACTIVATION_WIDTH, AXIS_EPS, RHO_MIN
 from flowtrack.planner.avoidance.ifds_fast import (
     GAMMA_CLIP, MAX_INT_POWER, gamma_normal_lazy, modulated_one_at, obstacle_at,
 )
-from flowtrack.planner.guidance.lgvf import lgvf_kernel
+from flowtrack.planner.guidance.lgvf import lgvf_field, lgvf_kernel
 from flowtrack.planner.optimize.records import RolloutProblem
 
 COLLISION_PENALTY = 1e3
@@ -354,9 +354,8 @@ def _evaluate(X, opt_idx, base, prob, b, staged):
                         gam[i, k] = gamma_normal_lazy(x[k], y[k], z[k], ob)[1]
         else:
             for k in range(P):
-                u0, u1, u2 = lgvf_kernel(x[k], y[k], z[k], tx, ty, tz, tvel[j, 0],
-                                         tvel[j, 1], tvel[j, 2], lgvf.r_d, lgvf.h_star, lgvf.H_s,
-                                         lgvf.tan_gc, V0, lgvf.orbit_sign, lgvf.mode)
+                u0, u1, u2 = lgvf_kernel(x[k], y[k], z[k], (tx, ty, tz, tvel[j, 0], tvel[j, 1],
+                                                             tvel[j, 2]), lgvf_field(lgvf, V0))
                 ux[k] = u0
                 uy[k] = u1
                 uz[k] = u2
