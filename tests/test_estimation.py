@@ -9,13 +9,8 @@ import numpy as np
 import pytest
 
 import flowtrack.planner.estimation.tracker as estimation_module
-from flowtrack.planner.estimation.tracker import (
-    SERIES_THRESHOLD,
-    TargetTracker,
-    ct_jacobian,
-    ct_transition,
-    process_noise,
-)
+from flowtrack.planner.estimation.models import ct_jacobian, ct_transition, process_noise
+from flowtrack.planner.estimation.tracker import SERIES_THRESHOLD, TargetTracker
 from flowtrack.planner.types import Fix, MotionModel
 
 CV = MotionModel.CONSTANT_VELOCITY

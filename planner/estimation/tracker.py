@@ -14,26 +14,12 @@ State vector (the one place its ordering is written)::
 x, y, z: position, ENU, m; vx, vy, vz: velocity, ENU, m/s; ω: horizontal turn rate, rad/s,
 positive counter-clockwise.  Measurement Z = [x, y, z] (m), h(X) = H X with H = [I3 0].
 
-Motion models, over an interval T (s):
+Motion models (CV: exact, so the EKF is the linear KF; CT: coordinated turn with ω estimated)
+and the process noise (continuous white-noise acceleration, so the estimate does not depend on
+how an interval is split): flowtrack.planner.estimation.models, formulas there.  A ground
+target (``ground_target=True``) gets σ_a,z = ``GROUND_VERTICAL_NOISE_FRACTION`` σ_a and a tight
+prior on vz, because it moves on the ground.
 
-- **CV**: X' = F X with F = [[I3, T I3], [0, I3]]; exact, so the EKF is the linear KF.
-- **CT** (docs/method.md §2, coordinated turn with ω estimated): with a = ωT,
-  x' = x + vx S - vy C,  y' = y + vx C + vy S,  vx' = vx cos a - vy sin a,
-  vy' = vx sin a + vy cos a,  z' = z + vz T,  vz' = vz,  ω' = ω,
-  where S = sin(a)/ω = T·sin(a)/a and C = (1 - cos a)/ω = T·(1 - cos a)/a.  F is the
-  Jacobian ∂X'/∂X evaluated at the prior state; it is set before every filterpy predict, and
-  ``predict_x`` is overridden with the non-linear X'.  sin(a)/a, (1 - cos a)/a and their
-  derivatives switch to Taylor series for |a| < ``SERIES_THRESHOLD`` so ω → 0 is exact
-  and division-free (CT then reduces to CV).
-
-Process noise.  Continuous white-noise acceleration per axis, Q_axis = q [[T³/3, T²/2],
-[T²/2, T]] with q = σ_a² · (1 s) (m²/s³): the velocity random-walks by σ_a m/s RMS per second
-whatever the fix rate.  The continuous form is used instead of filterpy's piecewise-constant
-``Q_discrete_white_noise`` because fixes arrive at irregular times: with it, predicting over
-T1 then T2 gives the same covariance as predicting over T1 + T2 (tested), so the estimate does
-not depend on how an interval is split.  CT adds a turn-rate random walk q_ω T, q_ω =
-σ_ω² · (1 s).  A ground target (``ground_target=True``) gets σ_a,z = ``GROUND_VERTICAL_NOISE_FRACTION``
-σ_a and a tight prior on vz, because it moves on the ground.
 
 Initialisation (first fix).  Position = the fix, P_pos = R: the exact posterior of one fix
 under a flat prior (a fixed 100 m² would be wrong whenever the fix noise is not 10 m).
@@ -69,13 +55,15 @@ NIS    yᵀ S⁻¹ y, χ²(3 dof) when the filter is consistent    --
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass
 
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
 from flowtrack.planner.estimation import ekf_kernel
+from flowtrack.planner.estimation.models import (
+    ct_jacobian, ct_transition, cv_jacobian, cv_transition, process_noise,
+)
 from flowtrack.planner.types import Fix, MotionModel, Vec3
 
 __all__ = [
@@ -86,10 +74,6 @@ __all__ = [
     "TargetEstimate",
     "UpdateDiagnostics",
     "TargetTracker",
-    "ct_transition",
-    "ct_jacobian",
-    "process_noise",
-    "bench",
 ]
 
 FIX_NOISE_FLOOR_M = 0.1
@@ -139,72 +123,6 @@ class UpdateDiagnostics:
     mahalanobis: float
     nis: float
 
-
-_turn_terms = ekf_kernel.turn_terms  # sin(a)/a, (1 - cos a)/a and their a-derivatives
-
-
-def ct_transition(x: np.ndarray, dt_s: float) -> np.ndarray:
-    """Coordinated-turn transition f(X) over ``dt_s`` for a 7-state X (ordering in module doc)."""
-    px, py, pz, vx, vy, vz, w = x
-    a = w * dt_s
-    sa, ca, _, _ = _turn_terms(a)
-    S, C = dt_s * sa, dt_s * ca
-    sin_a, cos_a = math.sin(a), math.cos(a)
-    return np.array([
-        px + vx * S - vy * C,
-        py + vx * C + vy * S,
-        pz + vz * dt_s,
-        vx * cos_a - vy * sin_a,
-        vx * sin_a + vy * cos_a,
-        vz,
-        w,
-    ])
-
-
-def ct_jacobian(x: np.ndarray, dt_s: float) -> np.ndarray:
-    """∂f/∂X (7, 7) of :func:`ct_transition` at X."""
-    _, _, _, vx, vy, _, w = x
-    T = dt_s
-    a = w * T
-    sa, ca, dsa, dca = _turn_terms(a)
-    S, C = T * sa, T * ca
-    S_w, C_w = T * T * dsa, T * T * dca  # d/dω of S and C
-    sin_a, cos_a = math.sin(a), math.cos(a)
-    F = np.eye(7)
-    F[0, 3], F[0, 4], F[0, 6] = S, -C, vx * S_w - vy * C_w
-    F[1, 3], F[1, 4], F[1, 6] = C, S, vx * C_w + vy * S_w
-    F[2, 5] = T
-    F[3, 3], F[3, 4], F[3, 6] = cos_a, -sin_a, T * (-vx * sin_a - vy * cos_a)
-    F[4, 3], F[4, 4], F[4, 6] = sin_a, cos_a, T * (vx * cos_a - vy * sin_a)
-    return F
-
-
-def _cv_jacobian(dt_s: float) -> np.ndarray:
-    F = np.eye(6)
-    F[0, 3] = F[1, 4] = F[2, 5] = dt_s
-    return F
-
-
-def _cv_transition(x: np.ndarray, dt_s: float) -> np.ndarray:
-    return _cv_jacobian(dt_s) @ x
-
-
-def process_noise(dt_s: float, accel_psd: np.ndarray, turn_rate_psd: float | None) -> np.ndarray:
-    """Continuous white-noise Q over ``dt_s``.
-
-    ``accel_psd`` (3,) q per axis (m²/s³); ``turn_rate_psd`` q_ω (rad²/s³) adds a 7th state.
-    """
-    T = dt_s
-    n = 6 if turn_rate_psd is None else 7
-    Q = np.zeros((n, n))
-    for i in range(3):
-        q = accel_psd[i]
-        Q[i, i] = q * T**3 / 3.0
-        Q[i, i + 3] = Q[i + 3, i] = q * T**2 / 2.0
-        Q[i + 3, i + 3] = q * T
-    if turn_rate_psd is not None:
-        Q[6, 6] = turn_rate_psd * T
-    return Q
 
 
 class _ModelEkf(ExtendedKalmanFilter):
@@ -272,7 +190,7 @@ class TargetTracker:
             self._turn_rate_psd = None
             self._H = _H6
             self._max_step_s = math.inf  # F is exact: one step is the same as many
-            transition = _cv_transition
+            transition = cv_transition
         else:
             raise ValueError(f"unknown motion model {model!r}")
         self._transition = transition
@@ -302,7 +220,7 @@ class TargetTracker:
     def _jacobian(self, x: np.ndarray, dt_s: float) -> np.ndarray:
         if self._dim_x == 7:
             return ct_jacobian(x, dt_s)
-        return _cv_jacobian(dt_s)
+        return cv_jacobian(dt_s)
 
     def _steps(self, dt_s: float) -> list[float]:
         if dt_s <= self._max_step_s:
@@ -467,33 +385,3 @@ class TargetTracker:
         rows = np.array([self._transition(x0, float(dt))[:6] for dt in offsets])
         positions, velocities = rows[:, :3].copy(), rows[:, 3:6].copy()
         return positions, velocities
-
-
-def bench(n_fixes: int = 2000) -> dict[str, float]:
-    """Microseconds per tracker update (CV, CT) and per 30-step predict_path (median of 5)."""
-    rng = np.random.default_rng(0)
-    times = np.cumsum(rng.uniform(0.05, 0.15, n_fixes))
-    circle = np.column_stack([np.cos(0.1 * times), np.sin(0.1 * times), np.zeros(n_fixes)])
-    positions = 100.0 * circle + rng.normal(0, 5.0, (n_fixes, 3))  # 10 m/s on a 100 m circle
-    fixes = [Fix(float(t), tuple(float(v) for v in p)) for t, p in zip(times, positions)]
-    out: dict[str, float] = {}
-    for model in MotionModel:
-        runs, path_runs = [], []
-        for _ in range(5):
-            trk = TargetTracker(model, 5.0, 0.5, ground_target=True)
-            t0 = time.perf_counter()
-            for fix in fixes:
-                trk.update(fix)
-            runs.append((time.perf_counter() - t0) / n_fixes * 1e6)
-            t0 = time.perf_counter()
-            for _ in range(200):
-                trk.predict_path(trk.time_s, 30, 0.5)
-            path_runs.append((time.perf_counter() - t0) / 200 * 1e6)
-        out[f"update_{model.value}_us"] = float(np.median(runs))
-        out[f"predict_path30_{model.value}_us"] = float(np.median(path_runs))
-    return out
-
-
-if __name__ == "__main__":
-    for name, value in bench().items():
-        print(f"{name}: {value:.1f}")
