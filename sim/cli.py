@@ -183,6 +183,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     for module in (view, batch_cli, report, compare, bench, ablation, generate, oracle, optgap):
         module.register_cli(sub)
+    from flowtrack.sim.search import cli as search_cli
+
+    search_cli.register_cli(sub)
     return parser
 
 
