@@ -10,13 +10,13 @@
 The public API is what this module names; the planner never imports the simulator.
 """
 
+from flowtrack.planner.config import PlannerConfig
 from flowtrack.planner.interface import PLANNER_KINDS, GuidancePlanner, build_planner, planner_class
 from flowtrack.planner.types import (
     Fix,
     Guidance,
     KnownObstacle,
     ObstacleGeometry,
-    PlannerConfig,
     PlannerDiagnostics,
     Shape,
     UavLimits,

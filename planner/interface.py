@@ -1,6 +1,6 @@
 """The planner interface: what the closed loop, the oracle, optgap and the bench need of a planner.
 
-A planner is built from the scenario's planner table (:class:`~flowtrack.planner.types.PlannerConfig`),
+A planner is built from the scenario's planner table (:class:`~flowtrack.planner.config.PlannerConfig`),
 the UAV's flight envelope and the obstacles it is told about; each planning cycle it is fed the
 new fixes and the UAV's own state, and returns a :class:`~flowtrack.planner.types.Guidance`
 (whose ``diagnostics`` are optional).  :func:`build_planner` is the one place a planner is
@@ -13,7 +13,8 @@ import importlib
 from collections.abc import Mapping, Sequence
 from typing import Protocol, runtime_checkable
 
-from flowtrack.planner.types import Fix, Guidance, KnownObstacle, PlannerConfig, UavLimits, UavState
+from flowtrack.planner.config import PlannerConfig
+from flowtrack.planner.types import Fix, Guidance, KnownObstacle, UavLimits, UavState
 
 
 @runtime_checkable

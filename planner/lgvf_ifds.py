@@ -21,6 +21,7 @@ import numpy as np
 
 from flowtrack.planner.estimation.tracker import TargetTracker
 from flowtrack.planner.guidance.lgvf import LgvfField, lgvf_kernel, orbit_sign_of
+from flowtrack.planner.config import PlannerConfig
 from flowtrack.planner.types import (
     Avoidance,
     EscapeTurn,
@@ -28,7 +29,6 @@ from flowtrack.planner.types import (
     Guidance,
     KnownObstacle,
     MotionModel,
-    PlannerConfig,
     PlannerDiagnostics,
     UavLimits,
     UavState,
@@ -74,7 +74,7 @@ class LgvfIfdsPlanner:
         }
         self.gamma_c = min(limits.max_climb_rad, limits.max_dive_rad)
         self.avoid = None
-        if config.avoidance is Avoidance.IFDS and self.obstacles:
+        if config.avoidance.law is Avoidance.IFDS and self.obstacles:
             from flowtrack.planner.avoidance.avoider import Avoider
 
             self.avoid = Avoider(config, limits, self.obstacles)

@@ -145,6 +145,11 @@ class Orbit(Enum):
     CCW = "ccw"
     CW = "cw"
 
+    @property
+    def sign(self) -> float:
+        """σ of the LGVF kernels: +1.0 counter-clockwise, -1.0 clockwise."""
+        return 1.0 if self is Orbit.CCW else -1.0
+
 
 class LgvfMode(Enum):
     """The LGVF of docs/method.md §3: ``"3d"`` the height-augmented field (Form B), ``"2d"`` the
@@ -195,67 +200,6 @@ class UavLimits:
     def max_turn_rate_rad_s(self) -> float:
         """Turn rate of a level coordinated turn at ``max_bank_rad`` and ``speed_mps``."""
         return GRAVITY_MPS2 * math.tan(self.max_bank_rad) / self.speed_mps
-
-
-@dataclass(frozen=True, slots=True)
-class PlannerConfig:
-    """Planner settings (the scenario's ``[planner]`` table).  Symbols refer to docs/method.md.
-
-    Attributes
-    ----------
-    standoff_radius_m : r_d, loiter circle radius.
-    standoff_height_m : h*, desired height above the target.
-    height_scale_m : H_s, height error at which the LGVF climb command reaches tanh(1) of its
-        maximum.
-    rho0, sigma0, theta_rad : IFDS reaction coefficients ρ0, σ0, θ (fixed, or the optimiser's start).
-    fix_noise_m : the sensor's per-axis fix noise, used as the EKF's R (floored at 0.1 m).
-    ekf_accel_noise_mps2 : σ_a, white-noise acceleration of the EKF process model.
-    avoid_shell_m : width of the shell outside each inflated obstacle in which the optimiser's
-        avoidance cost grows (Γ_safe); also the gap of its horizon rule.
-    optimizer_work_budget : work units (one rollout step of one obstacle or of the UAV) a full
-        optimisation may spend; bounds the PSO iterations (flowtrack.planner.optimize.optimizer).
-    optimizer_refine_iterations : iterations of the compass search that refines the swarm's best
-        (each scores 2 per decision variable rollouts; 0 = none).
-    optimizer_period_s : a full optimisation at most this often (s) while the active set stays
-        the same; between, the held choice is re-scored against the defaults.
-    horizon_mode : the varying horizon rule, or N_max every cycle (HorizonMode).
-    turn_guard : run the turn-feasibility guard (flowtrack.planner.avoidance.guard) after the IFDS each cycle.
-    lgvf_mode : the original fluid: the 3-D field (default) or the planar field with an
-        altitude law (docs/method.md §3.1).
-    """
-
-    standoff_radius_m: float
-    standoff_height_m: float
-    orbit: Orbit = Orbit.CCW
-    rate_hz: float = 10.0
-    avoidance: Avoidance = Avoidance.IFDS
-    optimize: bool = True
-    rho0: float = 1.0
-    sigma0: float = 1.0
-    theta_rad: float = 0.0
-    safety_margin_m: float = 10.0
-    height_scale_m: float = 40.0
-    fix_noise_m: float = 5.0
-    ekf_model: MotionModel = MotionModel.CONSTANT_VELOCITY
-    ekf_accel_noise_mps2: float = 0.5
-    sensing_range_m: float = 400.0
-    max_active_obstacles: int = 3
-    horizon_min_steps: int = 5
-    horizon_max_steps: int = 30
-    horizon_step_s: float = 0.5
-    pso_particles: int = 16
-    pso_iterations: int = 12
-    optimizer_work_budget: int = 3000
-    optimizer_refine_iterations: int = 12
-    optimizer_period_s: float = 1.5
-    horizon_mode: HorizonMode = HorizonMode.VARYING
-    weight_track: float = 10.0
-    weight_avoid: float = 10.0
-    weight_altitude: float = 10.0
-    weight_smooth: float = 0.1
-    avoid_shell_m: float = 25.0
-    turn_guard: bool = True
-    lgvf_mode: LgvfMode = LgvfMode.THREE_D
 
 
 @dataclass(frozen=True, slots=True)

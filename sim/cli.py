@@ -110,9 +110,9 @@ def cmd_run(args) -> int:
         from flowtrack.sim.recording import write_recording
 
         try:
-            stats = write_recording(result, rrd, standoff_radius_m=scenario.planner.standoff_radius_m,
-                                    standoff_height_m=scenario.planner.standoff_height_m,
-                                    safety_margin_m=scenario.planner.safety_margin_m, expect=scenario.expect)
+            stats = write_recording(result, rrd, standoff_radius_m=scenario.planner.tracking.standoff_radius_m,
+                                    standoff_height_m=scenario.planner.tracking.standoff_height_m,
+                                    safety_margin_m=scenario.planner.avoidance.safety_margin_m, expect=scenario.expect)
         except OSError as exc:
             raise OutputError(f"{rrd}: cannot write the recording: {exc.strerror or exc}") from None
         print(f"  wrote {stats.path} ({stats.seconds:.2f} s); view it with: flowtrack view {rrd}")
@@ -176,12 +176,12 @@ def build_parser() -> argparse.ArgumentParser:
     check.add_argument("--model", help="fly this model instead of each file's uav.model")
     check.set_defaults(func=cmd_check)
 
-    from flowtrack.sim import bench, generate, optgap, view
+    from flowtrack.sim import bench, config_cli, generate, optgap, view
     from flowtrack.sim.oracle import command as oracle
     from flowtrack.sim.batch import ablation, compare, report
     from flowtrack.sim.batch import cli as batch_cli
 
-    for module in (view, batch_cli, report, compare, bench, ablation, generate, oracle, optgap):
+    for module in (view, batch_cli, report, compare, bench, ablation, generate, oracle, optgap, config_cli):
         module.register_cli(sub)
     from flowtrack.sim.search import cli as search_cli
 

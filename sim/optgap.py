@@ -46,7 +46,7 @@ def optgap(scenario, *, progress=None) -> dict:
     note = None
     if not scenario.obstacles:
         note = "no obstacles: the optimiser never runs"
-    elif not (scenario.planner.optimize and scenario.planner.avoidance is Avoidance.IFDS):
+    elif not (scenario.planner.optimiser.enabled and scenario.planner.avoidance.law is Avoidance.IFDS):
         note = "the planner builds no optimiser (planner.optimize off or planner.avoidance not ifds)"
     if note is not None:
         return {**head, **summarize([]).as_dict(), "run_wall_s": 0.0, "note": note, "per_cycle": []}

@@ -14,15 +14,10 @@ import tomllib
 from pathlib import Path
 from typing import Any, Mapping
 
+from flowtrack.planner.config import PLANNER_KEYS, KeyField, PlannerConfig
 from flowtrack.planner.types import (
-    Avoidance,
     KnownObstacle,
-    HorizonMode,
-    LgvfMode,
-    MotionModel,
     ObstacleGeometry,
-    Orbit,
-    PlannerConfig,
     Shape,
     UavLimits,
     course_from_compass_deg,
@@ -303,58 +298,27 @@ def _obstacle(t: _Table) -> ObstacleSpec:
     return ObstacleSpec(name, geometry, velocity, waypoints, speed, loop, appear, disappear)
 
 
+def _planner_key(t: _Table, name: str, kf: KeyField) -> Any:
+    """One ``[planner]`` key, read and checked as its metadata says (its default if absent)."""
+    k, default = kf.key, kf.toml_default()
+    if k.kind == "number":
+        return t.number(name, required=k.required, default=default, gt=k.gt, ge=k.ge, lt=k.lt, le=k.le)
+    if k.kind == "integer":
+        return t.integer(name, required=k.required, default=default, ge=k.ge, le=k.le)
+    if k.kind == "boolean":
+        return t.boolean(name, default=default)
+    return t.choice(name, k.choices, default=default, required=k.required)
+
+
 def _planner(t: _Table, sensor: SensorSpec) -> PlannerConfig:
-    d = PlannerConfig(standoff_radius_m=1.0, standoff_height_m=1.0)
-    size = dict(ge=L.MIN_SIZE_M, le=L.MAX_SIZE_M)
-    coefficient = dict(le=L.MAX_COEFFICIENT)
-    weight = dict(ge=0.0, le=L.MAX_WEIGHT)
-    cfg = PlannerConfig(
-        standoff_radius_m=t.number("standoff_radius_m", required=True, **size),
-        standoff_height_m=t.number("standoff_height_m", required=True, **size),
-        orbit=t.choice("orbit", Orbit, default=d.orbit),
-        rate_hz=t.number("rate_hz", default=d.rate_hz, ge=L.MIN_SUB_RATE_HZ, le=L.MAX_VEHICLE_RATE_HZ),
-        avoidance=t.choice("avoidance", Avoidance, default=d.avoidance),
-        optimize=t.boolean("optimize", default=d.optimize),
-        rho0=t.number("rho0", default=d.rho0, gt=0.0, **coefficient),
-        sigma0=t.number("sigma0", default=d.sigma0, ge=0.0, **coefficient),
-        theta_rad=math.radians(t.number("theta_deg", default=math.degrees(d.theta_rad), ge=-180.0, le=180.0)),
-        safety_margin_m=t.number("safety_margin_m", default=d.safety_margin_m, ge=0.0, le=L.MAX_SIZE_M),
-        height_scale_m=t.number("height_scale_m", default=d.height_scale_m, ge=L.MIN_HEIGHT_SCALE_M,
-                                le=L.MAX_HEIGHT_SCALE_M),
-        fix_noise_m=sensor.position_noise_m,
-        ekf_model=t.choice("ekf_model", MotionModel, default=d.ekf_model),
-        ekf_accel_noise_mps2=t.number("ekf_accel_noise_mps2", default=d.ekf_accel_noise_mps2,
-                                      ge=L.MIN_ACCEL_NOISE_MPS2, le=L.MAX_ACCEL_NOISE_MPS2),
-        sensing_range_m=t.number("sensing_range_m", default=d.sensing_range_m, **size),
-        max_active_obstacles=t.integer("max_active_obstacles", default=d.max_active_obstacles, ge=1,
-                                       le=L.MAX_ACTIVE_OBSTACLES),
-        horizon_min_steps=t.integer("horizon_min_steps", default=d.horizon_min_steps, ge=1, le=L.MAX_HORIZON_STEPS),
-        horizon_max_steps=t.integer("horizon_max_steps", default=d.horizon_max_steps, ge=1, le=L.MAX_HORIZON_STEPS),
-        horizon_step_s=t.number("horizon_step_s", default=d.horizon_step_s, ge=L.MIN_HORIZON_STEP_S,
-                                le=L.MAX_HORIZON_STEP_S),
-        pso_particles=t.integer("pso_particles", default=d.pso_particles, ge=2, le=L.MAX_PSO_PARTICLES),
-        pso_iterations=t.integer("pso_iterations", default=d.pso_iterations, ge=1, le=L.MAX_PSO_ITERATIONS),
-        optimizer_work_budget=t.integer("optimizer_work_budget", default=d.optimizer_work_budget, ge=1,
-                                        le=L.MAX_WORK_BUDGET),
-        optimizer_refine_iterations=t.integer("optimizer_refine_iterations",
-                                              default=d.optimizer_refine_iterations, ge=0,
-                                              le=L.MAX_PSO_ITERATIONS),
-        optimizer_period_s=t.number("optimizer_period_s", default=d.optimizer_period_s,
-                                    ge=L.MIN_HORIZON_STEP_S, le=L.MAX_HORIZON_STEP_S),
-        horizon_mode=t.choice("horizon_mode", HorizonMode, default=d.horizon_mode),
-        weight_track=t.number("weight_track", default=d.weight_track, **weight),
-        weight_avoid=t.number("weight_avoid", default=d.weight_avoid, **weight),
-        weight_altitude=t.number("weight_altitude", default=d.weight_altitude, **weight),
-        weight_smooth=t.number("weight_smooth", default=d.weight_smooth, **weight),
-        avoid_shell_m=t.number("avoid_shell_m", default=d.avoid_shell_m, **size),
-        turn_guard=t.boolean("turn_guard", default=d.turn_guard),
-        lgvf_mode=t.choice("lgvf_mode", LgvfMode, default=d.lgvf_mode),
-    )
-    if cfg.horizon_max_steps < cfg.horizon_min_steps:
-        t.fail(t.key("horizon_max_steps"), f"must be >= horizon_min_steps ({cfg.horizon_min_steps}), "
-               f"got {cfg.horizon_max_steps}")
+    """The ``[planner]`` table: every key from its metadata (flowtrack.planner.config.PLANNER_KEYS)."""
+    values = {name: _planner_key(t, name, kf) for name, kf in PLANNER_KEYS.items()}
+    for name, kf in PLANNER_KEYS.items():
+        low = kf.key.at_least
+        if low is not None and values[name] < values[low]:
+            t.fail(t.key(name), f"must be >= {low} ({values[low]}), got {values[name]}")
     t.done()
-    return cfg
+    return PlannerConfig.from_keys(values, fix_noise_m=sensor.position_noise_m)
 
 
 _EXPECT_KEYS = ("collisions", "min_clearance_m", "settle_s", "standoff_error_rms_m",
@@ -431,19 +395,19 @@ def parse_scenario(raw: dict, file: Path) -> Scenario:
     expect, by_model = (Expectations(), {}) if expect_t is None else _expectations(expect_t, True)
     top.done()
 
-    for key, rate in (("planner.rate_hz", planner.rate_hz), ("sensor.rate_hz", sensor.rate_hz)):
+    for key, rate in (("planner.rate_hz", planner.tracking.rate_hz), ("sensor.rate_hz", sensor.rate_hz)):
         if not _divides(uav.rate_hz, rate):
             top.fail(key, f"{rate:g} Hz does not divide the vehicle rate {uav.rate_hz} Hz "
                      f"(uav.rate_hz); use one of {_rates_that_divide(uav.rate_hz)}")
     limits = uav_limits(uav)
-    need = run_memory_bytes(duration, uav.rate_hz, planner.rate_hz, len(obstacles), planner.horizon_max_steps,
-                            guard_steps(limits) if planner.turn_guard and obstacles else 0)
+    need = run_memory_bytes(duration, uav.rate_hz, planner.tracking.rate_hz, len(obstacles), planner.optimiser.horizon_max_steps,
+                            guard_steps(limits) if planner.guard.enabled and obstacles else 0)
     if need > L.MAX_RUN_MEMORY_BYTES:
         # Name the key that makes the run big: the duration, unless the guard's look-ahead
         # (a slow turn rate) alone is over the limit.
         key = "duration_s"
-        fixed = run_memory_bytes(0.0, uav.rate_hz, planner.rate_hz, len(obstacles), planner.horizon_max_steps,
-                                 guard_steps(limits) if planner.turn_guard and obstacles else 0)
+        fixed = run_memory_bytes(0.0, uav.rate_hz, planner.tracking.rate_hz, len(obstacles), planner.optimiser.horizon_max_steps,
+                                 guard_steps(limits) if planner.guard.enabled and obstacles else 0)
         if fixed > L.MAX_RUN_MEMORY_BYTES:
             key = "uav.max_bank_deg"
         top.fail(key, f"the run would need about {_size(need)} ({duration:g} s at "

@@ -13,7 +13,8 @@ from enum import Enum
 from pathlib import Path
 from typing import Mapping
 
-from flowtrack.planner.types import KnownObstacle, ObstacleGeometry, PlannerConfig, Vec3, course_from_compass_deg
+from flowtrack.planner.config import MAX_LENGTH_M, MAX_RATE_HZ, MIN_LENGTH_M, MIN_RATE_HZ, PlannerConfig
+from flowtrack.planner.types import KnownObstacle, ObstacleGeometry, Vec3, course_from_compass_deg
 
 from flowtrack.sim.vehicles.base import Environment, Turbulence
 
@@ -23,28 +24,19 @@ DEFAULT_VEHICLE_RATE_HZ = 120
 
 # Documented ranges of the loader (docs/scenario-format.md, "Limits").  They are physical limits
 # of a scenario the simulator can fly honestly, not tuning advice: a value outside them used to
-# stall the loader, exhaust memory or overflow inside the planner.
-MAX_VEHICLE_RATE_HZ = 10_000
-MIN_SUB_RATE_HZ = 1e-3             # planner and sensor rates (one cycle every 1000 s at most)
+# stall the loader, exhaust memory or overflow inside the planner.  The [planner] keys' ranges
+# are their metadata's (flowtrack.planner.config); the lengths and rates below are the same.
+MAX_VEHICLE_RATE_HZ = MAX_RATE_HZ
+MIN_SUB_RATE_HZ = MIN_RATE_HZ      # planner and sensor rates (one cycle every 1000 s at most)
 MAX_COORDINATE_M = 1e6             # every position component
-MIN_SIZE_M, MAX_SIZE_M = 0.01, 1e6  # every length: sizes, standoff, ranges, margins
+MIN_SIZE_M, MAX_SIZE_M = MIN_LENGTH_M, MAX_LENGTH_M  # every length: sizes, standoff, ranges, margins
 MIN_UAV_SPEED_MPS, MAX_SPEED_MPS = 1.0, 200.0
 MAX_ACCEL_MPS2 = 100.0
 MAX_TURN_RATE_DEG_S = 360.0
 MIN_ANGLE_LIMIT_DEG, MAX_ANGLE_LIMIT_DEG = 1.0, 80.0   # bank, climb and dive limits
 MIN_EXPONENT, MAX_EXPONENT = 0.5, 20.0
 MAX_NOISE_M = 1e3
-MIN_ACCEL_NOISE_MPS2, MAX_ACCEL_NOISE_MPS2 = 1e-3, 1e3
 MAX_WIND_MPS = 100.0               # length of the wind vector
-MIN_HEIGHT_SCALE_M, MAX_HEIGHT_SCALE_M = 0.1, 1e4
-MAX_COEFFICIENT = 100.0            # rho0, sigma0
-MAX_WEIGHT = 1e6
-MIN_HORIZON_STEP_S, MAX_HORIZON_STEP_S = 1e-3, 10.0
-MAX_HORIZON_STEPS = 1000
-MAX_PSO_PARTICLES = 1000
-MAX_PSO_ITERATIONS = 1000
-MAX_WORK_BUDGET = 10_000_000
-MAX_ACTIVE_OBSTACLES = 100
 MAX_TIME_S = 1e7                   # appear_s, disappear_s, leg durations
 #: Estimated memory of one run (per-tick histories, planner rows, look-ahead buffers): a run
 #: above this is refused before it starts (flowtrack.sim.run_size.run_memory_bytes).

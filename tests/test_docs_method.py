@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import importlib
 import math
+import operator
 import re
 import tomllib
 from pathlib import Path
@@ -23,12 +24,13 @@ from flowtrack.planner.optimize import optimizer as optimize
 from flowtrack.planner import lgvf_ifds as planner_module
 from flowtrack.planner.lgvf_ifds import LgvfIfdsPlanner
 from flowtrack.planner.avoidance.surrogate import SCALE_PAD, surrogate_from_geometry
-from flowtrack.planner.types import ObstacleGeometry, Orbit, PlannerConfig, Shape, UavLimits
+from flowtrack.planner.config import PlannerConfig
+from flowtrack.planner.types import ObstacleGeometry, Orbit, Shape, UavLimits
 from flowtrack.sim import metrics
 from flowtrack.sim.vehicles import pointmass
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "method.md"
-README = Path(__file__).resolve().parents[1] / "README.md"
+FORMAT = Path(__file__).resolve().parents[1] / "docs" / "scenario-format.md"
 
 # κ is printed to 3 decimals in the doc; the pad and sampling move it by < 5e-4.
 KAPPA_ABS_TOL = 6e-4
@@ -84,16 +86,10 @@ def test_constants_table_matches_the_code(row):
     assert actual == pytest.approx(doc_value(row[1]), rel=1e-12), f"{row[0]}: doc {row[1]}, code {actual!r}"
 
 
-def readme_planner_keys():
-    """(key, default text) of every row of the README's planner-key table."""
-    rows = table_rows(README.read_text(encoding="utf-8"), "| key | default | meaning |")
-    out = []
-    for keys, defaults, _ in rows:
-        names = [k.strip().strip("`") for k in keys.split(",")]
-        values = [v.strip().strip("`") for v in defaults.split(",")] if defaults != "required" else [None] * len(names)
-        assert len(names) == len(values), f"README planner-key row {keys!r}: {len(values)} defaults"
-        out.extend(zip(names, values))
-    return out
+def documented_planner_keys():
+    """(key, default text) of every row of docs/scenario-format.md's planner-key table (None: required)."""
+    rows = table_rows(FORMAT.read_text(encoding="utf-8"), "| key | block.field | type |")
+    return [(row[0].strip("`"), None if row[4] == "required" else row[4].strip("`")) for row in rows]
 
 
 MINIMAL = """format = 1
@@ -113,35 +109,42 @@ standoff_height_m = 100.0
 """
 
 
-def test_readme_planner_key_table_covers_the_config():
-    keys = {k for k, _ in readme_planner_keys()}
+def test_documented_planner_key_table_covers_the_config():
+    keys = {k for k, _ in documented_planner_keys()}
     assert {"rho0", "weight_track", "turn_guard", "horizon_max_steps", "pso_particles"} <= keys
 
 
-@pytest.mark.parametrize("key, default", [kv for kv in readme_planner_keys() if kv[1] is not None])
-def test_readme_planner_defaults_are_the_loaders(tmp_path, key, default):
-    """Setting a key to the README's default changes nothing: the README states the real default."""
+@pytest.mark.parametrize("key, default", [kv for kv in documented_planner_keys() if kv[1] is not None])
+def test_documented_planner_defaults_are_the_loaders(tmp_path, key, default):
+    """Setting a key to the documented default changes nothing: the docs state the real default."""
     from flowtrack.sim.scenario import load_scenario
 
     path = tmp_path / "s.toml"
     path.write_text(MINIMAL)
     implicit = load_scenario(path).planner
     explicit = load_scenario(path, overrides={f"planner.{key}": tomllib.loads(f"v = {default}")["v"]}).planner
-    assert explicit == implicit, f"README says planner.{key} defaults to {default}"
+    assert explicit == implicit, f"docs/scenario-format.md says planner.{key} defaults to {default}"
 
 
 def test_symbol_table_defaults_match_the_config():
-    """The defaults column of docs/method.md §1 for the keys that are PlannerConfig fields."""
-    c = PlannerConfig(standoff_radius_m=150.0, standoff_height_m=100.0)
+    """The defaults column of docs/method.md §1 for the PlannerConfig fields (``avoidance.rho0``)."""
+    c = PlannerConfig.from_keys(standoff_radius_m=150.0, standoff_height_m=100.0)
+
+    def field(name):
+        try:
+            return operator.attrgetter(name)(c)
+        except AttributeError:
+            return None
+
     rows = table_rows(DOC.read_text(encoding="utf-8"), "| symbol | code | meaning | unit | default |")
     checked = 0
     for _, code, _, _, default in rows:
         names = [n.strip("`") for n in code.split(", ")]
         values = [v.strip() for v in default.split(",")]
-        if default in ("", "scenario") or len(names) != len(values) or not all(hasattr(c, n) for n in names):
+        if default in ("", "scenario") or len(names) != len(values) or any(field(n) is None for n in names):
             continue
         for n, v in zip(names, values):
-            actual = getattr(c, n)
+            actual = field(n)
             actual = actual.name.lower() if hasattr(actual, "name") else actual
             expected = v.lower() if not v.replace(".", "").isdigit() else float(v)
             assert actual == expected, f"docs/method.md §1: {n} default {v}, code {actual!r}"
@@ -152,7 +155,7 @@ def test_symbol_table_defaults_match_the_config():
 def test_planner_target_tracker_is_not_a_ground_target():
     """The doc says the planner does not enable the tracker's ground-target option."""
     lim = UavLimits(20.0, math.radians(30), math.radians(15), math.radians(15), 20.0, 3000.0)
-    p = LgvfIfdsPlanner(PlannerConfig(standoff_radius_m=150.0, standoff_height_m=100.0), lim, [])
+    p = LgvfIfdsPlanner(PlannerConfig.from_keys(standoff_radius_m=150.0, standoff_height_m=100.0), lim, [])
     assert p.tracker.ground_target is False
 
 

@@ -16,8 +16,9 @@ from flowtrack.planner.avoidance.ifds_fast import obstacle_set
 from flowtrack.planner.avoidance.ifds import gamma, modulated_velocity
 from flowtrack.planner.lgvf_ifds import ESCAPE_LEAD_RAD, LgvfIfdsPlanner
 from flowtrack.planner.avoidance.surrogate import pack, surrogate_from_geometry
+from flowtrack.planner.config import PlannerConfig
 from flowtrack.planner.types import (
-    Fix, Fluid, KnownObstacle, LgvfParams, ObstacleGeometry, PlannerConfig, Shape, UavLimits,
+    Fix, Fluid, KnownObstacle, LgvfParams, ObstacleGeometry, Shape, UavLimits,
     UavState,
 )
 from flowtrack.sim.clearance import signed_distance
@@ -167,8 +168,8 @@ def test_escape_side_keeps_the_previous_one_when_clear():
 
 
 def _planner(turn_guard: bool) -> LgvfIfdsPlanner:
-    cfg = PlannerConfig(standoff_radius_m=150.0, standoff_height_m=100.0, optimize=False,
-                        rho0=0.05, sigma0=0.0, turn_guard=turn_guard, fix_noise_m=1.0)
+    cfg = PlannerConfig.from_keys(standoff_radius_m=150.0, standoff_height_m=100.0, optimize=False,
+                                  rho0=0.05, sigma0=0.0, turn_guard=turn_guard, fix_noise_m=1.0)
     lim = UavLimits(20.0, math.radians(30.0), math.radians(15.0), math.radians(15.0), 20.0,
                     3000.0)
     tower = ObstacleGeometry(Shape.CYLINDER, (0.0, 0.0, 0.0), radius_m=40.0, height_m=300.0)
@@ -297,7 +298,7 @@ def test_the_beside_kernel_decides_an_escape_as_the_guard_alone():
                     (0.0, 0.0, 1.0, 0.0, 1.0, 0), pk, A)
     alone = guard_choose_packed(*job.head, np.ascontiguousarray(C), *job.tail)
     assert alone[0] != 0 and alone[2] < 0.0  # an escape, from a failing flow
-    opt = RecedingHorizonOptimizer(PlannerConfig(150.0, 100.0), LIMITS)
+    opt = RecedingHorizonOptimizer(PlannerConfig.from_keys(standoff_radius_m=150.0, standoff_height_m=100.0), LIMITS)
     sub = PackedObstacles.of(obstacle_set(pk.centers, pk.axes, pk.exps, pk.yaw, pk.velocities,
                                           gamma_safe_of(pk.axes, pk.exps)))
     n = 12

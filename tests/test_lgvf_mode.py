@@ -14,8 +14,9 @@ from flowtrack.planner.guidance.lgvf import MODE_2D, MODE_3D
 from flowtrack.planner.optimize.packed import rollout_params, unpack_params
 from flowtrack.planner.lgvf_ifds import LgvfIfdsPlanner
 from flowtrack.planner.avoidance.surrogate import pack, surrogate_from_geometry
+from flowtrack.planner.config import PlannerConfig
 from flowtrack.planner.types import (
-    CostWeights, Fix, Fluid, LgvfMode, LgvfParams, ObstacleGeometry, PlannerConfig, Shape,
+    CostWeights, Fix, Fluid, LgvfMode, LgvfParams, ObstacleGeometry, Shape,
     StepLimits, UavLimits, UavState,
 )
 from flowtrack.sim.loop import run_scenario
@@ -30,7 +31,7 @@ def test_mode_codes_are_the_kernel_constants():
     assert (LgvfMode.THREE_D.code, LgvfMode.TWO_D.code) == (MODE_3D, MODE_2D)
     # the file's words select the kernel's codes ("2d" is the planar field, "3d" the default)
     assert (LgvfMode("3d").code, LgvfMode("2d").code) == (MODE_3D, MODE_2D)
-    assert PlannerConfig(1.0, 1.0).lgvf_mode is LgvfMode.THREE_D
+    assert PlannerConfig.from_keys(standoff_radius_m=1.0, standoff_height_m=1.0).tracking.lgvf_mode is LgvfMode.THREE_D
 
 
 @pytest.mark.parametrize("mode", [MODE_3D, MODE_2D])
@@ -65,7 +66,8 @@ def test_guard_rollout_flies_the_mode():
 
 
 def test_planner_without_obstacles_commands_the_2d_field():
-    cfg = PlannerConfig(150.0, 100.0, lgvf_mode=LgvfMode.TWO_D, optimize=False)
+    cfg = PlannerConfig.from_keys(standoff_radius_m=150.0, standoff_height_m=100.0, lgvf_mode="2d",
+                                  optimize=False)
     planner = LgvfIfdsPlanner(cfg, LIMITS, [])
     uav = UavState(0.0, (400.0, 0.0, 50.0), (0.0, 20.0, 0.0), 20.0, math.pi / 2, 0.0)
     g = planner.update(0.0, uav, Fix(0.0, (0.0, 0.0, 0.0)), {})

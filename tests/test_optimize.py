@@ -26,8 +26,9 @@ from flowtrack.planner.optimize.rollout import (
 )
 from flowtrack.planner.avoidance.surrogate import ObstaclePack
 from flowtrack.planner.avoidance.ifds_fast import modulate_point, obstacle_set
+from flowtrack.planner.config import PlannerConfig
 from flowtrack.planner.types import (
-    CostWeights, Fix, LgvfParams, MotionModel, PlannerConfig, StepLimits, UavLimits, UavState,
+    CostWeights, Fix, LgvfParams, MotionModel, StepLimits, UavLimits, UavState,
 )
 
 R_D = 150.0
@@ -38,7 +39,7 @@ ANGLE_TOL = 1e-9       # turn/climb limits are enforced by clipping: only roundi
 TOY_TOL = 0.05         # PSO on a smooth 2-D bowl: 16 x 30 evaluations land within 0.05 of the optimum
 
 LIMITS = UavLimits(20.0, math.radians(30.0), math.radians(15.0), math.radians(15.0), 20.0, 3000.0)
-CONFIG = PlannerConfig(standoff_radius_m=R_D, standoff_height_m=H_STAR, height_scale_m=H_S)
+CONFIG = PlannerConfig.from_keys(standoff_radius_m=R_D, standoff_height_m=H_STAR, height_scale_m=H_S)
 
 
 def circle_path(n, z=H_STAR):

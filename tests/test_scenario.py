@@ -12,7 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from flowtrack.planner.types import Avoidance, HorizonMode, LgvfMode, MotionModel, Orbit, PlannerConfig, Shape
+from flowtrack.planner.config import PlannerConfig
+from flowtrack.planner.types import Avoidance, HorizonMode, LgvfMode, MotionModel, Orbit, Shape
 from flowtrack.sim.paths import PROJECT_ROOT, SCENARIOS_DIR
 from flowtrack.sim.scenario import (
     DEFAULT_VEHICLE_RATE_HZ,
@@ -89,29 +90,30 @@ def test_minimal_file_loads_with_the_documented_defaults(tmp_path):
 
 def test_planner_defaults_are_the_planner_config_defaults(tmp_path):
     cfg = load_scenario(scenario_file(tmp_path)).planner
-    reference = PlannerConfig(standoff_radius_m=150.0, standoff_height_m=100.0)
+    reference = PlannerConfig.from_keys(standoff_radius_m=150.0, standoff_height_m=100.0)
     assert cfg == reference
     # The values the user page documents.
-    assert cfg.orbit is Orbit.CCW and cfg.rate_hz == 10.0 and cfg.avoidance is Avoidance.IFDS
-    assert cfg.optimize is True
-    assert (cfg.rho0, cfg.sigma0, cfg.theta_rad, cfg.safety_margin_m) == (1.0, 1.0, 0.0, 10.0)
-    assert cfg.height_scale_m == 40.0 and cfg.ekf_model is MotionModel.CONSTANT_VELOCITY
-    assert cfg.ekf_accel_noise_mps2 == 0.5 and cfg.sensing_range_m == 400.0
-    assert cfg.max_active_obstacles == 3
-    assert (cfg.horizon_min_steps, cfg.horizon_max_steps, cfg.horizon_step_s) == (5, 30, 0.5)
-    assert (cfg.pso_particles, cfg.pso_iterations) == (16, 12)
-    assert (cfg.weight_track, cfg.weight_avoid, cfg.weight_altitude, cfg.weight_smooth) == (10.0, 10.0, 10.0, 0.1)
-    assert cfg.avoid_shell_m == 25.0
-    assert cfg.horizon_mode is HorizonMode.VARYING and cfg.optimizer_work_budget == 3000
-    assert (cfg.optimizer_refine_iterations, cfg.optimizer_period_s) == (12, 1.5)
-    assert cfg.turn_guard is True
+    t, e, a, o = cfg.tracking, cfg.estimation, cfg.avoidance, cfg.optimiser
+    assert t.orbit is Orbit.CCW and t.rate_hz == 10.0 and a.law is Avoidance.IFDS
+    assert o.enabled is True
+    assert (a.rho0, a.sigma0, a.theta_rad, a.safety_margin_m) == (1.0, 1.0, 0.0, 10.0)
+    assert t.height_scale_m == 40.0 and e.ekf_model is MotionModel.CONSTANT_VELOCITY
+    assert e.ekf_accel_noise_mps2 == 0.5 and a.sensing_range_m == 400.0
+    assert o.max_active_obstacles == 3
+    assert (o.horizon_min_steps, o.horizon_max_steps, o.horizon_step_s) == (5, 30, 0.5)
+    assert (o.pso_particles, o.pso_iterations) == (16, 12)
+    assert (o.weight_track, o.weight_avoid, o.weight_altitude, o.weight_smooth) == (10.0, 10.0, 10.0, 0.1)
+    assert o.avoid_shell_m == 25.0
+    assert o.horizon_mode is HorizonMode.VARYING and o.work_budget == 3000
+    assert (o.refine_iterations, o.period_s) == (12, 1.5)
+    assert cfg.guard.enabled is True
 
 
 def test_sensor_noise_reaches_the_planner_as_fix_noise(tmp_path):
     path = scenario_file(tmp_path, extra="[sensor]\nposition_noise_m = 2.5\n")
     s = load_scenario(path)
     assert s.sensor.position_noise_m == 2.5 and s.sensor.rate_hz == 5.0
-    assert s.planner.fix_noise_m == 2.5
+    assert s.planner.estimation.fix_noise_m == 2.5
 
 
 def test_every_planner_key_is_read(tmp_path):
@@ -123,18 +125,19 @@ def test_every_planner_key_is_read(tmp_path):
             'weight_avoid = 20.0\nweight_altitude = 5.0\nweight_smooth = 0.0\navoid_shell_m = 12.0\n'
             'turn_guard = false\nlgvf_mode = "2d"\n')
     cfg = load_scenario(scenario_file(tmp_path, planner=PLANNER + keys)).planner
-    assert cfg.orbit is Orbit.CW and cfg.rate_hz == 20.0 and cfg.avoidance is Avoidance.NONE
-    assert cfg.optimize is False and (cfg.rho0, cfg.sigma0) == (2.0, 0.5)
-    assert abs(cfg.theta_rad - math.pi / 2) < ANGLE_TOL_RAD
-    assert cfg.safety_margin_m == 3.0 and cfg.height_scale_m == 80.0
-    assert cfg.ekf_model is MotionModel.COORDINATED_TURN and cfg.ekf_accel_noise_mps2 == 1.5
-    assert cfg.sensing_range_m == 900.0 and cfg.max_active_obstacles == 2
-    assert (cfg.horizon_min_steps, cfg.horizon_max_steps, cfg.horizon_step_s) == (3, 40, 0.25)
-    assert (cfg.pso_particles, cfg.pso_iterations) == (30, 20)
-    assert (cfg.weight_track, cfg.weight_avoid, cfg.weight_altitude, cfg.weight_smooth) == (2.0, 20.0, 5.0, 0.0)
-    assert cfg.avoid_shell_m == 12.0
-    assert cfg.turn_guard is False
-    assert cfg.lgvf_mode is LgvfMode.TWO_D
+    t, e, a, o = cfg.tracking, cfg.estimation, cfg.avoidance, cfg.optimiser
+    assert t.orbit is Orbit.CW and t.rate_hz == 20.0 and a.law is Avoidance.NONE
+    assert o.enabled is False and (a.rho0, a.sigma0) == (2.0, 0.5)
+    assert abs(a.theta_rad - math.pi / 2) < ANGLE_TOL_RAD
+    assert a.safety_margin_m == 3.0 and t.height_scale_m == 80.0
+    assert e.ekf_model is MotionModel.COORDINATED_TURN and e.ekf_accel_noise_mps2 == 1.5
+    assert a.sensing_range_m == 900.0 and o.max_active_obstacles == 2
+    assert (o.horizon_min_steps, o.horizon_max_steps, o.horizon_step_s) == (3, 40, 0.25)
+    assert (o.pso_particles, o.pso_iterations) == (30, 20)
+    assert (o.weight_track, o.weight_avoid, o.weight_altitude, o.weight_smooth) == (2.0, 20.0, 5.0, 0.0)
+    assert o.avoid_shell_m == 12.0
+    assert cfg.guard.enabled is False
+    assert t.lgvf_mode is LgvfMode.TWO_D
 
 
 def test_integers_are_accepted_where_floats_are_expected(tmp_path):
@@ -281,7 +284,7 @@ def test_overrides_set_nested_and_indexed_keys(tmp_path):
     path = scenario_file(tmp_path, extra=SPHERE)
     s = load_scenario(path, overrides={"planner.rho0": 2.5, "obstacles[0].radius_m": 70.0,
                                        "environment.wind_mps": [1.0, 2.0, 0.0], "name": "renamed"})
-    assert s.planner.rho0 == 2.5
+    assert s.planner.avoidance.rho0 == 2.5
     assert s.obstacles[0].geometry.radius_m == 70.0
     assert s.environment.wind_mps == (1.0, 2.0, 0.0)  # a missing table is created
     assert s.name == "renamed"
@@ -305,7 +308,7 @@ def test_overrides_apply_before_validation(tmp_path):
 def test_override_can_supply_a_missing_required_key(tmp_path):
     path = scenario_file(tmp_path, planner='[planner]\nstandoff_height_m = 100.0\n')
     assert error_of(path) == f"{path}: planner.standoff_radius_m: required key is missing"
-    assert load_scenario(path, overrides={"planner.standoff_radius_m": 120.0}).planner.standoff_radius_m == 120.0
+    assert load_scenario(path, overrides={"planner.standoff_radius_m": 120.0}).planner.tracking.standoff_radius_m == 120.0
 
 
 def test_override_of_an_unknown_key_is_an_unknown_key(tmp_path):
@@ -614,7 +617,7 @@ def test_ranges_are_inclusive_where_documented(tmp_path):
                          extra="[sensor]\nposition_noise_m = 0.0\n" + SPHERE + "appear_s = 0.0\n")
     s = load_scenario(path)
     assert s.sensor.position_noise_m == 0.0 and s.obstacles[0].appear_s == 0.0
-    assert abs(s.planner.theta_rad + math.pi) < ANGLE_TOL_RAD
+    assert abs(s.planner.avoidance.theta_rad + math.pi) < ANGLE_TOL_RAD
 
 
 # ----------------------------------------------------------------------------------------------
@@ -774,7 +777,7 @@ def test_rates_that_divide_load(tmp_path):
     path = scenario_file(tmp_path, uav=uav_with("rate_hz = 100"), planner=planner_with("rate_hz = 20.0"),
                          extra="[sensor]\nrate_hz = 0.5\n")
     s = load_scenario(path)
-    assert (s.uav.rate_hz, s.planner.rate_hz, s.sensor.rate_hz) == (100, 20.0, 0.5)
+    assert (s.uav.rate_hz, s.planner.tracking.rate_hz, s.sensor.rate_hz) == (100, 20.0, 0.5)
 
 
 def test_accelerating_a_stopped_target_is_a_load_error(tmp_path):

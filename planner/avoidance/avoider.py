@@ -28,12 +28,12 @@ from flowtrack.planner.avoidance.ifds import modulated_velocity
 from flowtrack.planner.guidance.lgvf import LgvfField, lgvf_kernel, orbit_sign_of
 from flowtrack.planner.optimize.rollout import target_path
 from flowtrack.planner.avoidance.surrogate import ObstaclePack, cached_surrogate, pack
+from flowtrack.planner.config import PlannerConfig
 from flowtrack.planner.types import (
     EscapeTurn,
     Fluid,
     KnownObstacle,
     ObstacleCoefficients,
-    PlannerConfig,
     UavLimits,
     UavState,
     Vec3,

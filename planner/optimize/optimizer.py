@@ -70,7 +70,6 @@ report and docs):
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import math
 import time
@@ -100,7 +99,8 @@ from flowtrack.planner.optimize.rollout import (
     tracking_cost,
     vehicle_step,
 )
-from flowtrack.planner.types import CostWeights, HorizonMode, LgvfParams, PlannerConfig, StepLimits, UavLimits, UavState
+from flowtrack.planner.config import PlannerConfig
+from flowtrack.planner.types import CostWeights, HorizonMode, LgvfParams, StepLimits, UavLimits, UavState
 
 __all__ = [
     "COLLISION_PENALTY", "AVOID_SHELL_M", "RHO0_BOUNDS", "SIGMA0_BOUNDS", "THETA_BOUNDS",
@@ -128,7 +128,7 @@ RELEVANCE_EPS = 0.005
 """Obstacles bending the default/warm rollouts by less than 0.5 % of V0 are left out of the
 re-scoring of a held choice between full optimisations (the search carries them all)."""
 
-WORK_BUDGET = next(f.default for f in dataclasses.fields(PlannerConfig) if f.name == "optimizer_work_budget")
+WORK_BUDGET = PlannerConfig.key_default("optimizer_work_budget")
 """Default of the planner key ``optimizer_work_budget``: work units per optimisation, one unit = one rollout step of one obstacle or of the UAV
 itself (LGVF, limits, costs): bounds the PSO iterations so the slowest cycle stays inside the
 15 ms budget (measured ≈ 1–1.5 µs per unit on the 2-core machine)."""
