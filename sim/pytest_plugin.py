@@ -43,6 +43,8 @@ MARKER = "flowtrack_scenario"
 #: Key under which the controller hands the asked-for paths to pytest-xdist workers.
 _WORKERINPUT_KEY = "flowtrack_scenario_roots"
 _ROOTS_KEY = pytest.StashKey[tuple[Path, ...]]()
+#: The session's config, for the report hook (it gets no config argument).
+_CONFIG: dict[str, pytest.Config] = {}
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:
@@ -51,6 +53,9 @@ def pytest_addoption(parser: pytest.Parser) -> None:
                     help="seeds per scenario and model (default 1: the file's own seed)")
     group.addoption("--flowtrack-models", default=None, metavar="M1,M2",
                     help="fly these uav.model values instead of each scenario's own")
+    group.addoption("--flowtrack-baseline", default=None, metavar="BATCH_DIR",
+                    help="pair each flight with this batch's run (scenario, model, seed) and print flowtrack "
+                         "compare's verdicts in the summary; the session fails when compare's gate fails")
     parser.addini(INI_OPTION, type="paths", default=[],
                   help="scenario files or folders collected when pytest runs without paths")
 
@@ -76,6 +81,7 @@ def _asked_roots(config: pytest.Config) -> tuple[Path, ...]:
 
 def pytest_configure(config: pytest.Config) -> None:
     config.addinivalue_line("markers", f"{MARKER}: a flowtrack scenario flown as a regression test")
+    _CONFIG["config"] = config
     if config.getoption("flowtrack_seeds") < 1:
         raise pytest.UsageError("--flowtrack-seeds must be >= 1")
     roots = _asked_roots(config)
@@ -164,6 +170,28 @@ class ScenarioFile(pytest.File):
                 yield item
 
 
+def pytest_runtest_logreport(report: pytest.TestReport) -> None:
+    config = _CONFIG.get("config")
+    if config is not None and config.getoption("flowtrack_baseline"):
+        from flowtrack.sim.plugin_baseline import collect
+
+        collect(config, report)
+
+
+def pytest_sessionfinish(session: pytest.Session) -> None:
+    if session.config.getoption("flowtrack_baseline"):
+        from flowtrack.sim.plugin_baseline import judge_session
+
+        judge_session(session, session.config.getoption("flowtrack_baseline"))
+
+
+def pytest_terminal_summary(terminalreporter, config: pytest.Config) -> None:
+    if config.getoption("flowtrack_baseline"):
+        from flowtrack.sim.plugin_baseline import summary
+
+        summary(terminalreporter, config)
+
+
 class ScenarioRunFailed(Exception):
     """A scenario run that did not complete or missed a bound; the message is the report."""
 
@@ -182,7 +210,12 @@ class ScenarioItem(pytest.Item):
         from flowtrack.sim.results import Termination
         from flowtrack.sim.scenario import load_scenario
 
-        result = run_scenario(load_scenario(self.path, model=self.model, seed=self.seed))
+        scenario = load_scenario(self.path, model=self.model, seed=self.seed)
+        result = run_scenario(scenario)
+        if self.config.getoption("flowtrack_baseline"):  # the summary's verdicts (flowtrack.sim.plugin_baseline)
+            from flowtrack.sim.plugin_baseline import ROW_PROPERTY, row_cells
+
+            self.user_properties.append((ROW_PROPERTY, row_cells(self, scenario.name, result)))
         problems = []
         if result.termination is not Termination.COMPLETED:
             problems.append(f"run ended {result.termination.value}: {result.termination_message}")

@@ -290,6 +290,16 @@ def compare_batches(base_dir: str | Path, new_dir: str | Path, alpha: float = DE
     a scenario with fewer than ``min_pairs`` pairs).
     """
     (base_rows, base_note), (new_rows, new_note) = read_batch(Path(base_dir)), read_batch(Path(new_dir))
+    notes = tuple(n for n in (base_note, new_note) if n)
+    return compare_rows(base_rows, new_rows, str(base_dir), str(new_dir), alpha, strict=strict, min_pairs=min_pairs,
+                        notes=notes)
+
+
+def compare_rows(base_rows: list[ResultRow], new_rows: list[ResultRow], base_label: str, new_label: str,
+                 alpha: float = DEFAULT_ALPHA, *, strict: bool = False, min_pairs: int = 1,
+                 notes: tuple[str, ...] = ()) -> Comparison:
+    """:func:`compare_batches` on rows already read (the pytest plugin's flights, for one)."""
+    base_dir, new_dir = base_label, new_label
     base_by = {pair_key(r): r for r in base_rows}
     new_by = {pair_key(r): r for r in new_rows}
     groups: dict[tuple[str, str], list[Pair]] = {}
@@ -307,8 +317,7 @@ def compare_batches(base_dir: str | Path, new_dir: str | Path, alpha: float = DE
     only_new = tuple(r.run_id for r in sorted(new_rows, key=lambda r: r.index) if pair_key(r) not in base_by)
     scenarios = tuple(compare_scenario(s, m, pairs, alpha) for (s, m), pairs in sorted(groups.items()))
     gate = [g for sc in scenarios for g in gate_failures(sc, strict)]
-    notes = tuple(n for n in (base_note, new_note) if n)
-    return Comparison(str(base_dir), str(new_dir), alpha, scenarios, only_base, only_new, tuple(gate), strict, notes)
+    return Comparison(base_dir, new_dir, alpha, scenarios, only_base, only_new, tuple(gate), strict, notes)
 
 
 def compare_handler(args: argparse.Namespace) -> int:
