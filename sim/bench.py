@@ -169,9 +169,9 @@ def bench_6dof(path: Path = DEFAULT_SCENARIO) -> dict[str, float]:
     run_s = time.perf_counter() - t0
     with tempfile.TemporaryDirectory() as tmp:
         stats = write_recording(result, Path(tmp) / "run.rrd",
-                                standoff_radius_m=scenario.planner.standoff_radius_m,
-                                standoff_height_m=scenario.planner.standoff_height_m,
-                                safety_margin_m=scenario.planner.safety_margin_m, expect=scenario.expect)
+                                standoff_radius_m=scenario.planner.tracking.standoff_radius_m,
+                                standoff_height_m=scenario.planner.tracking.standoff_height_m,
+                                safety_margin_m=scenario.planner.avoidance.safety_margin_m, expect=scenario.expect)
     out["rrd_cost_share"] = stats.seconds / run_s
     if scenario.uav.model != POINT_MASS:
         model = scenario.uav.model

@@ -22,8 +22,7 @@ def min_turn_radius_m(speed_mps: float, max_bank_rad: float) -> float:
 
 def _standoff_radius_m(scenario: Scenario) -> float:
     planner = scenario.planner
-    # The planner's settings are grouped (planner.tracking) in newer trees, flat in older ones.
-    return float(getattr(getattr(planner, "tracking", planner), "standoff_radius_m"))
+    return float(planner.tracking.standoff_radius_m)
 
 
 def turn_radius_warning(scenario: Scenario) -> str | None:

@@ -240,7 +240,7 @@ def broken_rule(scenario) -> str | None:
     """The first fairness rule (module docstring) the scenario breaks, or None."""
     from flowtrack.sim.world import ObstacleTruth, TargetTruth
 
-    m = scenario.planner.safety_margin_m
+    m = scenario.planner.avoidance.safety_margin_m
     start = np.asarray(scenario.uav.position_m, float)[None, :]
     truths = [ObstacleTruth(o) for o in scenario.obstacles]
     times = np.arange(0.0, scenario.duration_s + 1e-9, CHECK_EVERY_S)
@@ -260,7 +260,7 @@ def broken_rule(scenario) -> str | None:
                 return "gaps"
     target = TargetTruth(scenario.target, scenario.path)
     ring = np.linspace(0.0, 2.0 * math.pi, CIRCLE_POINTS, endpoint=False)
-    r_d, h = scenario.planner.standoff_radius_m, scenario.planner.standoff_height_m
+    r_d, h = scenario.planner.tracking.standoff_radius_m, scenario.planner.tracking.standoff_height_m
     tps = np.array([target.state(float(t))[0] for t in times], float)              # (T, 3)
     circles = np.stack([tps[:, 0, None] + r_d * np.cos(ring), tps[:, 1, None] + r_d * np.sin(ring),
                         np.repeat(tps[:, 2, None] + h, ring.size, axis=1)], axis=-1)  # (T, P, 3)

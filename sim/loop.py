@@ -71,7 +71,7 @@ def run_scenario(scenario: Scenario, *, progress: Callable[[float], None] | None
     limits = uav_limits(scenario)
     vehicle = make_vehicle(scenario, limits)
     rate = vehicle.rate_hz
-    planner_every = int(round(rate / scenario.planner.rate_hz))
+    planner_every = int(round(rate / scenario.planner.tracking.rate_hz))
     sensor_every = int(round(rate / scenario.sensor.rate_hz))
     n_ticks = int(math.floor(scenario.duration_s * rate + 1e-9)) + 1
 
@@ -123,8 +123,8 @@ def run_scenario(scenario: Scenario, *, progress: Callable[[float], None] | None
     wall = time.perf_counter() - wall0
     expect = scenario.expect
     metrics = compute_metrics(vehicle_hist, planner_hist, tracks,
-                              standoff_radius_m=scenario.planner.standoff_radius_m,
-                              standoff_height_m=scenario.planner.standoff_height_m,
+                              standoff_radius_m=scenario.planner.tracking.standoff_radius_m,
+                              standoff_height_m=scenario.planner.tracking.standoff_height_m,
                               settle_s=expect.settle_s, collisions=collisions, wall_time_s=wall)
     expectations = evaluate(expect, metrics)
     return RunResult(scenario.name, scenario.uav.model, scenario.seed, termination, message, metrics,

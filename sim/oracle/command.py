@@ -124,7 +124,7 @@ def planner_score(scenario_path: str | Path, seed: int | None = None,
     scenario = _load(path, seed)
     hit = _read_cache(cache, _cache_key(path, seed))
     if hit is None:
-        res = solve_oracle(scenario, flown=runs[scenario.planner.optimize])
+        res = solve_oracle(scenario, flown=runs[scenario.planner.optimiser.enabled])
         if res.run is None:
             raise OracleFailed(f"{path}: no oracle path passed the replay check")
         _write_cache(cache, _cache_key(path, seed), res)
@@ -204,8 +204,8 @@ def cmd_oracle(args) -> int:
     if not args.no_rrd:
         from flowtrack.sim.recording import write_recording
 
-        write_recording(res.run, out_dir / "run.rrd", standoff_radius_m=scenario.planner.standoff_radius_m,
-                        standoff_height_m=scenario.planner.standoff_height_m,
+        write_recording(res.run, out_dir / "run.rrd", standoff_radius_m=scenario.planner.tracking.standoff_radius_m,
+                        standoff_height_m=scenario.planner.tracking.standoff_height_m,
                         extra_traces={"flown": res.flown.vehicle.uav_position_m})
     if args.json:
         print(json.dumps(payload, indent=2))

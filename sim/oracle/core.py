@@ -64,8 +64,8 @@ def _objective(vehicle, scenario: Scenario) -> tuple[float, float | None]:
     t = vehicle.time_s
     after = t >= (scenario.expect.settle_s or 0.0)
     rel = vehicle.uav_position_m[after, :2] - vehicle.target_position_m[after, :2]
-    e = np.hypot(rel[:, 0], rel[:, 1]) - scenario.planner.standoff_radius_m
-    h = vehicle.uav_position_m[after, 2] - vehicle.target_position_m[after, 2] - scenario.planner.standoff_height_m
+    e = np.hypot(rel[:, 0], rel[:, 1]) - scenario.planner.tracking.standoff_radius_m
+    h = vehicle.uav_position_m[after, 2] - vehicle.target_position_m[after, 2] - scenario.planner.tracking.standoff_height_m
     if not after.any():
         return math.inf, None
     return float(np.mean(e * e + h * h)), float(np.sqrt(np.mean(e * e)))
@@ -94,8 +94,8 @@ def build_problem(scenario: Scenario, dt_s: float = NODE_DT_S, buffer_m: float =
         nodes.append(ObstacleNodes(ob.spec.name, ob.spec.geometry, ob.anchors(node_t), active))
     pb = Problem(dt, n, limits.speed_mps, tuple(scenario.environment.wind_mps), limits.max_turn_rate_rad_s,
                  limits.max_climb_rad, limits.max_dive_rad, limits.min_altitude_m, limits.max_altitude_m,
-                 start, tgt, weight, scenario.planner.standoff_radius_m, scenario.planner.standoff_height_m,
-                 scenario.planner.safety_margin_m + buffer_m, tuple(nodes))
+                 start, tgt, weight, scenario.planner.tracking.standoff_radius_m, scenario.planner.tracking.standoff_height_m,
+                 scenario.planner.avoidance.safety_margin_m + buffer_m, tuple(nodes))
     return pb, m, n_ticks
 
 
@@ -106,9 +106,9 @@ def _as_run(scenario: Scenario, pos, psi, rate_r, climb, solve_s: float) -> tupl
     wind = scenario.environment.wind_mps
     vehicle, planner, tracks, collisions, events = histories(
         pos, psi, rate_r, climb, scenario.uav.rate_hz, limits.speed_mps, wind, target, obstacles)
-    check = check_path(pos, scenario.uav.rate_hz, limits, wind, tracks, scenario.planner.safety_margin_m)
-    metrics = compute_metrics(vehicle, planner, tracks, standoff_radius_m=scenario.planner.standoff_radius_m,
-                              standoff_height_m=scenario.planner.standoff_height_m,
+    check = check_path(pos, scenario.uav.rate_hz, limits, wind, tracks, scenario.planner.avoidance.safety_margin_m)
+    metrics = compute_metrics(vehicle, planner, tracks, standoff_radius_m=scenario.planner.tracking.standoff_radius_m,
+                              standoff_height_m=scenario.planner.tracking.standoff_height_m,
                               settle_s=scenario.expect.settle_s, collisions=collisions, wall_time_s=solve_s)
     termination = Termination.COMPLETED if check.passed else Termination.ERROR
     message = "" if check.passed else "replay check failed: " + "; ".join(check.failures)
@@ -151,7 +151,7 @@ def solve_oracle(scenario: Scenario, *, flown: RunResult | None = None, dt_s: fl
     if "flown" in starts:
         start_guesses["flown"] = (flown_states, flown_controls)
     switch = min(scenario.expect.settle_s or 60.0, 60.0)
-    ccw = scenario.planner.orbit is Orbit.CCW
+    ccw = scenario.planner.tracking.orbit is Orbit.CCW
     for name in ("circle", "pursuit"):
         if name in starts:
             start_guesses[name] = guesses.circle_guess(pb, flown_states, node_t, switch, ccw, obstacles,
