@@ -176,3 +176,16 @@ def test_report_scores_the_planner_against_the_oracle(batch_dir, monkeypatch):
     alpha = [r.standoff_error_rms_m for r in read_rows(batch_dir / "results.csv") if r.scenario == "alpha"]
     med = float(np.median(alpha))
     assert f"| alpha | point-mass | {med:.4g} | 2 | {med / 2.0:.1f} |" in md
+
+
+def test_grid_points_get_compares_verdicts_against_the_first(batch_dir):
+    """The stand-in runner's clearance is 10 rho0 plus a draw of the seed: rho0 = 2 keeps exactly
+    15 m more on each of the 4 seeds (too few pairs to show it: inconclusive, with why); the
+    optimize key changes nothing in it (unchanged, every difference 0)."""
+    report.build_report(batch_dir)
+    md = (batch_dir / "report.md").read_text()
+    assert "## Grid points against the first, run by run" in md
+    assert ("| alpha | point-mass | planner.rho0=2.0, planner.optimize=true | min_clearance_m | 4 | 15 | inconclusive | "
+            "4 pairs: Wilcoxon cannot reach α = 0.05 below 6 pairs; every pair is better by more than the tolerance") in md
+    assert ("| alpha | point-mass | planner.rho0=0.5, planner.optimize=false | min_clearance_m | 4 | 0 | unchanged | "
+            "all 4 differences are exactly 0 |") in md

@@ -19,8 +19,10 @@ from typing import Any
 import numpy as np
 
 from flowtrack.sim.batch.document import Code, Heading, Image, Para, Table, to_html, to_markdown
+# The plots live beside this module; their names are re-exported here (compare, tests).
+from flowtrack.sim.batch.report_plots import GRID_METRICS, _plt, plot_against_grid, plot_distribution  # noqa: F401
 from flowtrack.sim.batch.rows import MANIFEST_FILE, RESULTS_FILE, ResultRow, ResultsError, column, read_rows
-from flowtrack.sim.overrides import OverrideError, format_value, parse_value
+from flowtrack.sim.overrides import OverrideError, format_value
 from flowtrack.sim.scenario_types import one_line
 
 #: Metrics summarised by percentiles, with the direction that is bad (for the worst-run ranking).
@@ -36,8 +38,6 @@ SUMMARY_METRICS: tuple[str, ...] = (
     "real_time_factor",
 )
 PERCENTILES: tuple[int, ...] = (5, 50, 95)
-#: Metrics plotted against every grid key.
-GRID_METRICS: tuple[str, ...] = ("min_clearance_m", "standoff_error_rms_m", "height_error_rms_m")
 WORST_RUNS = 5
 
 
@@ -173,113 +173,6 @@ def worst_per_family(rows: list[ResultRow]) -> list[tuple[str, ResultRow]]:
     return [(fam, sorted(rs, key=badness)[0]) for (fam, _), rs in _by_family(rows).items()]
 
 
-# ----------------------------------------------------------------------------------------------
-# Plots
-# ----------------------------------------------------------------------------------------------
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def plot_distribution(groups, key: str, xlabel: str, path: Path, title: str,
-                      facts: dict | None = None) -> tuple[bool, list[str]]:
-    """Histogram of ``key`` per (scenario, model), each scenario's bound as a dashed line.
-
-    Returns (written, notes): a note for every group left out of the plot, and why.
-    """
-    from matplotlib.ticker import MaxNLocator
-
-    notes: list[str] = []
-    data = {}
-    bounds = {}
-    for (s, m), rs in groups.items():
-        v = column(rs, key)
-        v = v[np.isfinite(v)]
-        if not v.size:
-            notes.append(f"{s} ({m}) is not in this plot: none of its {len(rs)} runs has a {key} value"
-                         + (" (no settled samples)" if "standoff" in key or "height" in key else ""))
-            continue
-        data[f"{s} ({m})"] = v
-        f = (facts or {}).get((s, m))
-        if hasattr(f, "bounds") and key in f.bounds:
-            bounds[f"{s} ({m})"] = f.bounds[key]
-    if not data:
-        return False, notes
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(7, 3.8), dpi=100)
-    allv = np.concatenate(list(data.values()) + [np.array(list(bounds.values()), float)])
-    lo, hi = float(allv.min()), float(allv.max())
-    bins = np.linspace(lo, hi if hi > lo else lo + 1.0, 25)
-    for i, (label, v) in enumerate(data.items()):
-        color = f"C{i % 10}"
-        ax.hist(v, bins=bins, histtype="step", linewidth=1.5, color=color, label=f"{label}, n={v.size}")
-        if label in bounds:
-            ax.axvline(bounds[label], color=color, linestyle="--", linewidth=1.2,
-                       label=f"{label} bound {bounds[label]:g}")
-    ax.set_title(title)
-    ax.set_xlabel(xlabel)
-    ax.set_ylabel("runs")
-    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return True, notes
-
-
-def _grid_number(text: str) -> float:
-    """A grid value (TOML literal text) as a number for the x axis; NaN if it is no int or float."""
-    try:
-        value = parse_value(text)
-    except OverrideError:
-        return float("nan")
-    return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else float("nan")
-
-
-def plot_against_grid(groups, grid_key: str, path: Path) -> bool:
-    plt = _plt()
-    fig, axes = plt.subplots(1, len(GRID_METRICS), figsize=(4.2 * len(GRID_METRICS), 3.4), dpi=100)
-    any_data = False
-    labels_all = sorted({r.grid_value(grid_key) for rs in groups.values() for r in rs}, key=lambda s: (_grid_number(s), s))
-    numeric = all(np.isfinite(_grid_number(s)) for s in labels_all)
-    for ax, metric in zip(np.atleast_1d(axes), GRID_METRICS):
-        for color_index, ((s, m), rs) in enumerate(groups.items()):
-            color = f"C{color_index % 10}"
-            xs_text = [r.grid_value(grid_key) for r in rs]
-            x = np.array([_grid_number(t) if numeric else labels_all.index(t) for t in xs_text], dtype=float)
-            y = column(rs, metric)
-            ok = np.isfinite(y)
-            if not ok.any():
-                continue
-            any_data = True
-            ax.plot(x[ok], y[ok], "o", color=color, alpha=0.35, markersize=4)
-            ux = np.unique(x[ok])
-            med = [np.median(y[ok][x[ok] == u]) for u in ux]
-            ax.plot(ux, med, "-", color=color, linewidth=1.5, label=f"{s} ({m}) median")
-        ax.set_title(f"{metric} against {grid_key}", fontsize=9)
-        ax.set_xlabel(grid_key)
-        ax.set_ylabel(metric)
-        if not numeric:
-            ax.set_xticks(range(len(labels_all)), labels_all, rotation=30, fontsize=7)
-        ax.grid(alpha=0.3)
-    first = np.atleast_1d(axes)[0]
-    if first.get_legend_handles_labels()[0]:
-        first.legend(fontsize=7)
-    fig.tight_layout()
-    if any_data:
-        fig.savefig(path)
-    plt.close(fig)
-    return any_data
-
-
-# ----------------------------------------------------------------------------------------------
-# The report
-# ----------------------------------------------------------------------------------------------
 def build_report(batch_dir: str | Path, html_too: bool = True, oracle: bool = False) -> "Report":
     """Write ``report.md`` (and ``report.html``) and the PNG plots into ``batch_dir``; returns what it wrote."""
     d = Path(batch_dir)
@@ -372,6 +265,12 @@ def build_report(batch_dir: str | Path, html_too: bool = True, oracle: bool = Fa
                 blocks.append(Heading(3, key))
                 blocks.append(Image(name, f"metrics against {key}"))
                 written.append(d / name)
+
+    if grid_keys:
+        from flowtrack.sim.batch.report_pairs import grid_verdicts
+
+        blocks.append(Heading(2, "Grid points against the first, run by run"))
+        blocks.extend(grid_verdicts(rows))
 
     blocks.append(Heading(2, f"Worst runs (up to {WORST_RUNS})"))
     blocks.append(
