@@ -79,6 +79,10 @@ class TrackingConfig:
             "from the height error; `\"2d\"` steers the course with the planar field and holds the "
             "height with a separate climb law (climb proportional to the height error over "
             "`height_scale_m`, saturating at the climb limit)")
+    feedforward_step_s: float = key(
+        "feedforward_step_s", 0.5, unit="s", ge=MIN_STEP_S, le=MAX_STEP_S,
+        doc="look-ahead of the course-rate feed-forward: the commanded turn rate is the change of the "
+            "flow's course over this step down the flow, divided by it (docs/method.md §7)")
 
 
 @dataclass(frozen=True, slots=True)
@@ -186,6 +190,40 @@ class OptimiserConfig:
         doc=_OPT + "width (m) of the shell outside each inflated obstacle in which the avoidance cost "
             "grows; wider keeps more clearance and tracks less closely (docs/method.md §6.5 has the "
             "sweep that chose 25 m). Also the gap of the horizon rule")
+    influence_min: float = key(
+        "optimizer_influence_min", 0.02, ge=0.0, le=1.0,
+        doc=_OPT + "an obstacle is optimised only if it bends the default (or last) rollout's flow by "
+            "at least this fraction of the UAV's speed (docs/method.md §6.2)")
+    relevance_min: float = key(
+        "optimizer_relevance_min", 0.005, ge=0.0, le=1.0,
+        doc=_OPT + "between full optimisations, obstacles bending the default and last rollouts by less "
+            "than this fraction of the UAV's speed are left out of the held choice's re-scoring (§6.2)")
+    hysteresis_share: float = key(
+        "optimizer_hysteresis_share", 0.05, ge=0.0, le=1.0,
+        doc=_OPT + "last cycle's optimum is kept unless the new best improves on it by more than this "
+            "share of the new best's gain over the defaults (§6.6)")
+    screen_samples: int = key(
+        "optimizer_screen_samples", 32, ge=0, le=MAX_COUNT,
+        doc=_OPT + "Latin-hypercube points scored before the swarm, besides each optimised obstacle's "
+            "fixed points; 0 turns the screen off (§6.6)")
+    screen_seeds: int = key(
+        "optimizer_screen_seeds", 8, ge=0, le=MAX_COUNT,
+        doc=_OPT + "the best this many screened points seed the swarm, besides the last optimum and the "
+            "defaults (§6.6)")
+    fixed_points_fit: float = key(
+        "optimizer_fixed_points_fit", 1.5, ge=0.0, le=MAX_WEIGHT,
+        doc=_OPT + "the screen's fixed points beyond the corners are scored only while the least a full "
+            "optimisation then flies stays within this many of its work budgets (§6.6)")
+    pso_min_iterations: int = key(
+        "pso_min_iterations", 2, ge=1, le=MAX_COUNT,
+        doc=_OPT + "fewest swarm iterations of a full optimisation, however small `optimizer_work_budget` (§6.6)")
+    refine_step: float = key(
+        "optimizer_refine_step", 0.25, gt=0.0, le=1.0,
+        doc=_OPT + "first step of the compass refinement, as a fraction of each variable's range (§6.6)")
+    budget_factor: int = key(
+        "optimizer_budget_factor", 8, ge=1, le=MAX_COUNT,
+        doc=_OPT + "a full optimisation (screen, swarm and refinement) spends at most this many times "
+            "`optimizer_work_budget`, plus one refinement iteration of the swarm's best (§6.6)")
 
 
 @dataclass(frozen=True, slots=True)
@@ -199,6 +237,10 @@ class GuardConfig:
             "limits would enter an inflated obstacle, command a full-rate escape turn instead (the "
             "shortest one that keeps clear). Works with fixed and optimised coefficients; `false` "
             "flies the avoidance flow alone")
+    escape_lead_rad: float = key(
+        "escape_lead_deg", math.pi / 4, gt=0.0, le=180.0, **_DEG,
+        doc="an escape turn commands the course this far ahead of the UAV's own on the turn's side "
+            "(enough to hold the course loops at the full turn rate through a planner cycle; §6.7)")
 
 
 #: The blocks of :class:`PlannerConfig`, in the order of the key table.

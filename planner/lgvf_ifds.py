@@ -38,9 +38,9 @@ from flowtrack.planner.types import (
 
 # An escape turn commands the course this far ahead of the UAV's, on the turn's side: enough
 # to saturate the course loops at the full turn rate for a whole planner cycle.
-ESCAPE_LEAD_RAD = math.pi / 4
+ESCAPE_LEAD_RAD = PlannerConfig.key_default("escape_lead_deg")  # rad: the planner key's default
 STALL_SPEED_FRACTION = 1e-3   # ‖ū‖ below this × V0: keep the previous direction (near a stagnation point the flow's direction is noise)
-FEEDFORWARD_STEP_S = 0.5      # look-ahead of the course-rate forward difference
+FEEDFORWARD_STEP_S = PlannerConfig.key_default("feedforward_step_s")  # the planner key's default: look-ahead of the course-rate forward difference
 PREDICTION_STEPS = 10         # target path shown in diagnostics: 10 × horizon_step_s ahead
 
 
@@ -67,9 +67,9 @@ class LgvfIfdsPlanner:
         self.config = config
         self.limits = limits
         self.obstacles = tuple(obstacles)
-        self.tracker = TargetTracker(config.ekf_model, config.fix_noise_m, config.ekf_accel_noise_mps2)
+        self.tracker = TargetTracker(config.estimation.ekf_model, config.estimation.fix_noise_m, config.estimation.ekf_accel_noise_mps2)
         self.obstacle_trackers = {
-            o.name: TargetTracker(MotionModel.CONSTANT_VELOCITY, config.fix_noise_m, config.ekf_accel_noise_mps2)
+            o.name: TargetTracker(MotionModel.CONSTANT_VELOCITY, config.estimation.fix_noise_m, config.estimation.ekf_accel_noise_mps2)
             for o in self.obstacles if o.moving
         }
         self.gamma_c = min(limits.max_climb_rad, limits.max_dive_rad)
@@ -80,17 +80,17 @@ class LgvfIfdsPlanner:
             self.avoid = Avoider(config, limits, self.obstacles)
         self._last_direction: np.ndarray | None = None
         # lgvf_velocity's constant arguments, as it converts them (it is called twice a cycle).
-        self._lgvf_args = (float(config.standoff_radius_m), float(config.standoff_height_m),
-                           float(config.height_scale_m), math.tan(self.gamma_c),
-                           float(limits.speed_mps), orbit_sign_of(config.orbit),
-                           config.lgvf_mode.code)
+        self._lgvf_args = (float(config.tracking.standoff_radius_m), float(config.tracking.standoff_height_m),
+                           float(config.tracking.height_scale_m), math.tan(self.gamma_c),
+                           float(limits.speed_mps), orbit_sign_of(config.tracking.orbit),
+                           config.tracking.lgvf_mode.code)
         # Compile (or load from numba's cache) the kernels now, so no cycle pays for it: the
         # field, and the EKF's (a throwaway tracker of the same model through every call).
         self._field(np.array([1.0, 0.0, 0.0]), np.zeros(3), np.zeros(3))
         if self.avoid is not None:
             self.avoid.velocity_ahead(np.zeros(3), np.array([1.0, 0.0, 0.0]), 1.0, np.ones(3),
-                                      np.zeros(3), FEEDFORWARD_STEP_S, self._lgvf_args)
-        scratch = TargetTracker(config.ekf_model, config.fix_noise_m, config.ekf_accel_noise_mps2)
+                                      np.zeros(3), self.config.tracking.feedforward_step_s, self._lgvf_args)
+        scratch = TargetTracker(config.estimation.ekf_model, config.estimation.fix_noise_m, config.estimation.ekf_accel_noise_mps2)
         scratch.update(Fix(0.0, (0.0, 0.0, 0.0)))
         scratch.update(Fix(0.5, (1.0, 0.0, 0.0)))
         scratch.estimate_at(0.7)
@@ -137,13 +137,13 @@ class LgvfIfdsPlanner:
             obstacle_estimates = plan.obstacle_estimates_m
             escape = plan.escape_turn
             ahead = self.avoid.velocity_ahead(position, ubar, max(_norm(ubar), 1e-12), tp, tv,
-                                              FEEDFORWARD_STEP_S, self._lgvf_args)
+                                              self.config.tracking.feedforward_step_s, self._lgvf_args)
         else:
             ubar = u
             unit = u / v0
-            ahead = self._field(position + unit * v0 * FEEDFORWARD_STEP_S, tp + tv * FEEDFORWARD_STEP_S, tv)
+            ahead = self._field(position + unit * v0 * c.tracking.feedforward_step_s, tp + tv * c.tracking.feedforward_step_s, tv)
         course_rate = self._course_rate(ubar, ahead)
-        predicted, _ = self.tracker.predict_path(time_s, PREDICTION_STEPS, c.horizon_step_s)
+        predicted, _ = self.tracker.predict_path(time_s, PREDICTION_STEPS, c.optimiser.horizon_step_s)
         diagnostics = PlannerDiagnostics(
             target_position_m=est.position_m, target_velocity_mps=est.velocity_mps,
             target_position_cov_m2=est.position_cov_m2, predicted_target_m=predicted,
@@ -155,7 +155,7 @@ class LgvfIfdsPlanner:
         """Forward difference of the course along the flow, limited to the UAV's turn rate."""
         if math.hypot(now[0], now[1]) < 1e-9 or math.hypot(ahead[0], ahead[1]) < 1e-9:
             return 0.0
-        rate = wrap_pi(math.atan2(ahead[1], ahead[0]) - math.atan2(now[1], now[0])) / FEEDFORWARD_STEP_S
+        rate = wrap_pi(math.atan2(ahead[1], ahead[0]) - math.atan2(now[1], now[0])) / self.config.tracking.feedforward_step_s
         limit = self.limits.max_turn_rate_rad_s
         return max(-limit, min(limit, rate))
 
@@ -176,7 +176,7 @@ class LgvfIfdsPlanner:
         climb = math.atan2(direction[2], math.hypot(direction[0], direction[1]))
         lim = self.limits
         if escape is not EscapeTurn.NONE:
-            course = wrap_pi(uav.course_rad + escape * ESCAPE_LEAD_RAD)
+            course = wrap_pi(uav.course_rad + escape * self.config.guard.escape_lead_rad)
             course_rate = escape * lim.max_turn_rate_rad_s
         climb = max(-lim.max_dive_rad, min(lim.max_climb_rad, climb))
         # Altitude band (docs/method.md §5): never command flight out of [min, max].

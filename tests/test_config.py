@@ -7,6 +7,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import numpy as np
 import pytest
 
 from conftest import ROOT
@@ -227,3 +228,63 @@ def test_records_are_what_the_kernels_take():
     assert r.step == (20.0, 0.25, LIMITS.max_turn_rate_rad_s * 0.25, math.radians(15.0), math.radians(12.0),
                       20.0, 3000.0)
     assert r.weights == (10.0, 10.0, 10.0, 0.5, math.radians(15.0) + math.radians(12.0))
+
+
+# ----------------------------------------------------------------------------------------------
+# The tunables that became keys are read from the configuration, not from the module constants
+
+
+def _course_rate(cfg, monkeypatch=None):
+    from flowtrack.planner.lgvf_ifds import LgvfIfdsPlanner
+    from flowtrack.planner.types import Fix, UavState
+
+    planner = LgvfIfdsPlanner(cfg, LIMITS, [])
+    uav = UavState(0.0, (300.0, 40.0, 100.0), (0.0, 20.0, 0.0), 20.0, math.pi / 2, 0.0)
+    planner.update(0.0, uav, Fix(0.0, (0.0, 0.0, 0.0)), {})
+    return planner.update(0.5, uav, Fix(0.5, (1.0, 0.0, 0.0)), {}).course_rate_rad_s
+
+
+def test_the_feedforward_step_is_the_keys(monkeypatch):
+    from flowtrack.planner import lgvf_ifds
+
+    base = PlannerConfig.from_keys(standoff_radius_m=150.0, standoff_height_m=100.0)
+    default = _course_rate(base)
+    assert _course_rate(base.with_keys(feedforward_step_s=0.5)) == default
+    assert _course_rate(base.with_keys(feedforward_step_s=3.0)) != default
+    monkeypatch.setattr(lgvf_ifds, "FEEDFORWARD_STEP_S", 3.0)  # the module's copy of the default is not read
+    assert _course_rate(base) == default
+
+
+def test_the_escape_lead_is_the_keys(monkeypatch):
+    from flowtrack.planner import lgvf_ifds
+    from flowtrack.planner.lgvf_ifds import LgvfIfdsPlanner
+    from flowtrack.planner.types import EscapeTurn, UavState
+
+    monkeypatch.setattr(lgvf_ifds, "ESCAPE_LEAD_RAD", 1.0)
+    uav = UavState(0.0, (300.0, 40.0, 100.0), (0.0, 20.0, 0.0), 20.0, 0.25, 0.0)
+    for lead_deg in (45.0, 30.0):
+        cfg = PlannerConfig.from_keys(standoff_radius_m=150.0, standoff_height_m=100.0, escape_lead_deg=lead_deg)
+        g = LgvfIfdsPlanner(cfg, LIMITS, [])._guidance(0.0, uav, np.array([20.0, 0.0, 0.0]), 0.0, None,
+                                                        EscapeTurn.RIGHT)
+        assert g.course_rad == pytest.approx(0.25 - math.radians(lead_deg), abs=1e-12)
+
+
+def test_the_screen_rule_reads_the_optimiser_keys(monkeypatch):
+    from types import SimpleNamespace
+
+    from flowtrack.planner.optimize import optimizer
+
+    def fits(cfg, budget_rollouts):
+        return optimizer.RecedingHorizonOptimizer._fixed_points_fit(
+            SimpleNamespace(config=cfg, n_particles=16), 1, budget_rollouts)
+
+    base = PlannerConfig.from_keys(standoff_radius_m=150.0, standoff_height_m=100.0)
+    # 2 + 32 screened + 32 fixed points + 16 x (2 + 1) swarm + 10 compass directions = 124 rollouts
+    assert fits(base, 83) and not fits(base, 82)  # 124 <= 1.5 x 83
+    strict = base.with_keys(optimizer_fixed_points_fit=1.0)
+    assert fits(strict, 124) and not fits(strict, 123)
+    lean = base.with_keys(optimizer_screen_samples=0, pso_min_iterations=1)  # 76 rollouts
+    assert fits(lean, 51) and not fits(lean, 50)
+    for name in ("SCREEN_SAMPLES", "MIN_PSO_ITERATIONS", "FIXED_POINTS_FIT"):
+        monkeypatch.setattr(optimizer, name, 10 ** 6)  # the module's copies of the defaults are not read
+    assert fits(base, 83) and not fits(base, 82)

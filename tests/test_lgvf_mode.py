@@ -73,7 +73,7 @@ def test_planner_without_obstacles_commands_the_2d_field():
     g = planner.update(0.0, uav, Fix(0.0, (0.0, 0.0, 0.0)), {})
     u = lgvf_velocity((400.0, 0.0, 50.0), g.diagnostics.target_position_m,
                       g.diagnostics.target_velocity_mps, 150.0, 100.0, 40.0,
-                      LIMITS.max_climb_rad, 20.0, cfg.orbit, LgvfMode.TWO_D)
+                      LIMITS.max_climb_rad, 20.0, cfg.tracking.orbit, LgvfMode.TWO_D)
     assert np.allclose(g.diagnostics.lgvf_velocity_mps, u, atol=1e-9)
     # 50 m below h*: the altitude law saturates at the climb limit (the 3-D field would not)
     assert g.climb_rad == pytest.approx(LIMITS.max_climb_rad, abs=1e-9)
@@ -86,7 +86,7 @@ def test_scenario_flown_in_2d_differs_from_3d():
         # the value as `--set planner.lgvf_mode=2d` gives it (unquoted)
         overrides = dict([parse_override(f"planner.lgvf_mode={mode}"), ("duration_s", 40.0)])
         sc = load_scenario(path, overrides=overrides)
-        assert sc.planner.lgvf_mode is LgvfMode(mode)
+        assert sc.planner.tracking.lgvf_mode is LgvfMode(mode)
         runs[mode] = run_scenario(sc)
     z3 = runs["3d"].vehicle.uav_position_m[:, 2]
     z2 = runs["2d"].vehicle.uav_position_m[:, 2]

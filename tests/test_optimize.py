@@ -275,7 +275,7 @@ def _encounter():
     pack = ObstaclePack(centers, np.tile([45.0, 45.0, 220.0], (K, 1)), np.tile([1.0, 1.0, 4.0], (K, 1)),
                         np.zeros(K), np.zeros((K, 3)))
     uav = UavState(6.0, (-420.0, -330.0, 100.0), (14.1, 14.1, 0.0), 20.0, math.radians(40.0), 0.0)
-    coeffs = np.tile([CONFIG.rho0, CONFIG.sigma0, CONFIG.theta_rad], (K, 1))
+    coeffs = np.tile([CONFIG.avoidance.rho0, CONFIG.avoidance.sigma0, CONFIG.avoidance.theta_rad], (K, 1))
     return trk, pack, uav, coeffs
 
 
@@ -309,7 +309,7 @@ def test_the_choice_is_the_same_bits_on_one_thread_or_two():
     assert two.kernel_threads >= 2
     # And batched as one swarm at a time (the screen and each refinement iteration in calls
     # of 16, as before MAX_BATCH) against all in one call.
-    one._kernel.max_batch = CONFIG.pso_particles
+    one._kernel.max_batch = CONFIG.optimiser.pso_particles
     for t in (6.0, 6.1, 6.2, 7.5):  # a full optimisation, held cycles, and another full one
         a = one.choose(t, uav, trk, pack, active, coeffs)
         b = two.choose(t, uav, trk, pack, active, coeffs)

@@ -78,7 +78,7 @@ def test_enclosing_obstacle_answer_is_bounded_by_hand_and_beats_the_flown_path(t
     assert res.run is not None
     rms = res.run.metrics.standoff_error_rms_m
     assert 40.0 <= rms <= 43.0
-    assert res.run.metrics.min_clearance_m >= scenario.planner.safety_margin_m - 1e-3
+    assert res.run.metrics.min_clearance_m >= scenario.planner.avoidance.safety_margin_m - 1e-3
     solved = next(c for c in res.candidates if c.name == "flown")
     as_flown = next(c for c in res.candidates if c.name == "flown-path")
     # Never worse than the flown path it started from (when that path is feasible, it is a
@@ -125,7 +125,7 @@ def _straight(tmp_path, controls_value, obstacle=""):
     _, _, tracks, _, _ = histories(pos, psi, r, g, scenario.uav.rate_hz, pb.speed_mps, pb.wind_mps,
                                    TargetTruth(scenario.target, scenario.path), obstacles)
     return check_path(pos, scenario.uav.rate_hz, uav_limits(scenario), pb.wind_mps, tracks,
-                      scenario.planner.safety_margin_m), scenario
+                      scenario.planner.avoidance.safety_margin_m), scenario
 
 
 def test_replay_catches_planted_violations(tmp_path):

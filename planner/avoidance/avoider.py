@@ -99,12 +99,12 @@ class Avoider:
         self.limits = limits
         self.obstacles = tuple(obstacles)
         self.names = tuple(o.name for o in self.obstacles)
-        self.surrogates = [cached_surrogate(o.geometry, config.safety_margin_m) for o in self.obstacles]
+        self.surrogates = [cached_surrogate(o.geometry, config.avoidance.safety_margin_m) for o in self.obstacles]
         base = pack(self.surrogates)
         self._static_pack = base
         # Size of each surrogate, to measure range to its surface rather than to its centre.
         self._extent_m = np.max(base.axes, axis=1)
-        self.default_coeffs = np.array([config.rho0, config.sigma0, config.theta_rad])
+        self.default_coeffs = np.array([config.avoidance.rho0, config.avoidance.sigma0, config.avoidance.theta_rad])
         self.coeffs = np.tile(self.default_coeffs, (len(self.obstacles), 1))
         self._default_table = self.coeffs.copy()  # copied per cycle, never handed out
         self._chosen_key: bytes | None = None
@@ -115,14 +115,14 @@ class Avoider:
         self._pack = base
         self._active = np.zeros(len(self.obstacles), bool)
         self.optimizer = None
-        if config.optimize:
+        if config.optimiser.enabled:
             from flowtrack.planner.optimize.optimizer import RecedingHorizonOptimizer
 
             self.optimizer = RecedingHorizonOptimizer(config, limits)
-        self.guard = TurnGuard(limits, config.safety_margin_m) if config.turn_guard else None
-        self._lgvf = (config.standoff_radius_m, config.standoff_height_m, config.height_scale_m,
+        self.guard = TurnGuard(limits, config.avoidance.safety_margin_m) if config.guard.enabled else None
+        self._lgvf = (config.tracking.standoff_radius_m, config.tracking.standoff_height_m, config.tracking.height_scale_m,
                       math.tan(min(limits.max_climb_rad, limits.max_dive_rad)),
-                      orbit_sign_of(config.orbit), config.lgvf_mode.code)
+                      orbit_sign_of(config.tracking.orbit), config.tracking.lgvf_mode.code)
         # Compile (or load from numba's cache) the kernels now, so no cycle pays for them.
         within_range(base.centers, 0.0, 0.0, 0.0, self._extent_m, 1.0, self._active.copy())
         modulated_velocity(np.zeros(3), np.array([1.0, 0.0, 0.0]), np.ones(3), base.centers, base.axes,
@@ -139,7 +139,7 @@ class Avoider:
             active = np.empty(len(self.obstacles), np.bool_)
             p = uav.position_m
             within_range(self._static_pack.centers, float(p[0]), float(p[1]), float(p[2]),
-                         self._extent_m, float(self.config.sensing_range_m), active)
+                         self._extent_m, float(self.config.avoidance.sensing_range_m), active)
             return self._static_pack, active, ()
         centers = self._static_pack.centers.copy()
         velocities = self._static_pack.velocities.copy()
@@ -162,7 +162,7 @@ class Avoider:
         p = uav.position_m
         active = np.empty(len(self.obstacles), np.bool_)
         within_range(centers, float(p[0]), float(p[1]), float(p[2]), self._extent_m,
-                     float(self.config.sensing_range_m), active)
+                     float(self.config.avoidance.sensing_range_m), active)
         active &= known
         situation = ObstaclePack(centers, self._static_pack.axes, self._static_pack.exps,
                                  self._static_pack.yaw, velocities)

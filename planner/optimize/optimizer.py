@@ -112,10 +112,10 @@ RHO0_BOUNDS = (0.1, 3.0)
 SIGMA0_BOUNDS = (0.05, 3.0)
 THETA_BOUNDS = (-math.pi, math.pi)
 
-INFLUENCE_EPS = 0.02
+INFLUENCE_EPS = PlannerConfig.key_default("optimizer_influence_min")  # the planner key's default
 """An obstacle bending the default rollout's flow by less than 2 % of V0 is not optimised."""
 
-HYSTERESIS_SHARE = 0.05
+HYSTERESIS_SHARE = PlannerConfig.key_default("optimizer_hysteresis_share")  # the planner key's default
 """Last cycle's optimum is kept unless the new best improves on it by more than this share of
 the whole improvement over the defaults (J_warm − J_best > 0.05 (J_default − J_best) + abs):
 a relative-to-J rule kept the warm start (often the defaults themselves) where the search had
@@ -124,7 +124,7 @@ HYSTERESIS_ABS = 1e-5
 
 DEFAULT_SEED = 20150937
 
-RELEVANCE_EPS = 0.005
+RELEVANCE_EPS = PlannerConfig.key_default("optimizer_relevance_min")  # the planner key's default
 """Obstacles bending the default/warm rollouts by less than 0.5 % of V0 are left out of the
 re-scoring of a held choice between full optimisations (the search carries them all)."""
 
@@ -133,10 +133,10 @@ WORK_BUDGET = PlannerConfig.key_default("optimizer_work_budget")
 itself (LGVF, limits, costs): bounds the PSO iterations so the slowest cycle stays inside the
 15 ms budget (measured ≈ 1–1.5 µs per unit on the 2-core machine)."""
 
-MIN_PSO_ITERATIONS = 2
+MIN_PSO_ITERATIONS = PlannerConfig.key_default("pso_min_iterations")  # the planner key's default
 
-SCREEN_SAMPLES = 32
-SCREEN_SEEDS = 8
+SCREEN_SAMPLES = PlannerConfig.key_default("optimizer_screen_samples")  # the planner key's default
+SCREEN_SEEDS = PlannerConfig.key_default("optimizer_screen_seeds")  # the planner key's default
 """The swarm's particles seeded from the best of the screen (besides the warm start and the
 defaults): with 4, circle-cutter's search kept one basin too often (``flowtrack optgap``)."""
 EDGE_SIGMA_FRACTIONS = (1 / 6, 2 / 6, 3 / 6, 4 / 6, 5 / 6)
@@ -150,13 +150,13 @@ narrow valley of small tangential gain beside a tower on the loiter circle."""
 FIXED_POINTS_PER_OBSTACLE = (2 * (4 + len(EDGE_SIGMA_FRACTIONS) + len(EDGE_RHO_FRACTIONS))
                              + len(VALLEY_SIGMAS) * len(VALLEY_RHO_FRACTIONS))
 """32: the screen's fixed points of one optimised obstacle (:func:`_fixed_points`)."""
-FIXED_POINTS_FIT = 1.5
+FIXED_POINTS_FIT = PlannerConfig.key_default("optimizer_fixed_points_fit")  # the planner key's default
 """The screen's fixed points beyond the corners are scored while the least a full optimisation
 then flies stays within this many of its budgets (:meth:`RecedingHorizonOptimizer._fixed_points_fit`)."""
-REFINE_STEP = 0.25
+REFINE_STEP = PlannerConfig.key_default("optimizer_refine_step")  # the planner key's default
 """First step of the compass search after the swarm, as a fraction of each variable's range."""
 REFINE_STARTS = 3
-REFINE_BUDGET_FACTOR = 8
+REFINE_BUDGET_FACTOR = PlannerConfig.key_default("optimizer_budget_factor")  # the planner key's default
 """A full optimisation (swarm and refinement) spends at most this many times the swarm's work
 budget, plus one refinement iteration of the swarm's best."""
 
@@ -217,30 +217,30 @@ class RecedingHorizonOptimizer:
         self.limits = limits
         self.seed = int(seed)
         self.V0 = float(limits.speed_mps)
-        self.dt = float(config.horizon_step_s)
+        self.dt = float(config.optimiser.horizon_step_s)
         self.dpsi_max = limits.max_turn_rate_rad_s * self.dt
         self.gam_climb = float(limits.max_climb_rad)
         self.gam_dive = float(limits.max_dive_rad)
         self.dgamma_max = self.gam_climb + self.gam_dive
         self.tan_gc = math.tan(min(limits.max_climb_rad, limits.max_dive_rad))
-        self.orbit_sign = orbit_sign_of(config.orbit)
+        self.orbit_sign = orbit_sign_of(config.tracking.orbit)
         self.step_limits = StepLimits(self.V0, self.dt, float(self.dpsi_max), self.gam_climb,
                                       self.gam_dive, float(limits.min_altitude_m),
                                       float(limits.max_altitude_m))
-        self.lgvf = LgvfParams(float(config.standoff_radius_m), float(config.standoff_height_m),
-                               float(config.height_scale_m), self.tan_gc, self.orbit_sign,
-                               config.lgvf_mode.code)
-        self.weights = CostWeights(float(config.weight_track), float(config.weight_avoid),
-                                   float(config.weight_altitude), float(config.weight_smooth),
+        self.lgvf = LgvfParams(float(config.tracking.standoff_radius_m), float(config.tracking.standoff_height_m),
+                               float(config.tracking.height_scale_m), self.tan_gc, self.orbit_sign,
+                               config.tracking.lgvf_mode.code)
+        self.weights = CostWeights(float(config.optimiser.weight_track), float(config.optimiser.weight_avoid),
+                                   float(config.optimiser.weight_altitude), float(config.optimiser.weight_smooth),
                                    self.dgamma_max)
-        self.n_particles = max(int(config.pso_particles), 2)
+        self.n_particles = max(int(config.optimiser.pso_particles), 2)
         self._last = None  # (K, 3) last chosen coefficients, per obstacle index
         self._held: _Held | None = None
         self._static_key = None
         self._static: PackedObstacles | None = None
         self.reoptimize_period_s = float(reoptimize_period_s if reoptimize_period_s is not None
-                                         else config.optimizer_period_s)
-        self.work_budget = int(config.optimizer_work_budget if work_budget is None else work_budget)
+                                         else config.optimiser.period_s)
+        self.work_budget = int(config.optimiser.work_budget if work_budget is None else work_budget)
         if kernel == "batched":
             from flowtrack.planner.optimize.pso_kernel import BatchedKernel
 
@@ -365,7 +365,7 @@ class RecedingHorizonOptimizer:
         """The active obstacles ``idx`` at their current centres and velocities; the static
         parts (axes, exponents, yaw and what follows from them) are built once per pack."""
         if self._static_key is not situation.axes:
-            gs = gamma_safe_of(situation.axes, situation.exps, self.config.avoid_shell_m)
+            gs = gamma_safe_of(situation.axes, situation.exps, self.config.optimiser.avoid_shell_m)
             self._static = PackedObstacles.of(obstacle_set(
                 situation.centers, situation.axes, situation.exps, situation.yaw,
                 situation.velocities, gs))
@@ -420,7 +420,7 @@ class RecedingHorizonOptimizer:
             self._held = None
             return OptimizerChoice(out, np.zeros((0, 3)), 0, np.zeros(K, bool), 0.0, 0.0, 0, 0)
         p0 = np.asarray(uav.position_m, float)
-        n_max = int(c.horizon_max_steps)
+        n_max = int(c.optimiser.horizon_max_steps)
         tpos_max, tvel_max = target_path(target_tracker.estimate_at(time_s), n_max, self.dt)
         state = np.array([p0[0], p0[1], p0[2], uav.course_rad, uav.climb_rad], float)
         base_def = np.ascontiguousarray(coeffs[idx])
@@ -483,7 +483,7 @@ class RecedingHorizonOptimizer:
             evaluations += 1
             influence = np.maximum(influence, self._kernel.infl0())
         order = np.argsort(-influence, kind="stable")
-        opt_local = np.sort(order[influence[order] >= INFLUENCE_EPS][: c.max_active_obstacles])
+        opt_local = np.sort(order[influence[order] >= c.optimiser.influence_min][: c.optimiser.max_active_obstacles])
         if opt_local.size == 0:
             self._last[idx] = coeffs[idx]
             self._held = None
@@ -493,7 +493,7 @@ class RecedingHorizonOptimizer:
         # The search carries every active obstacle: a candidate that swings wide meets obstacles
         # the default and warm rollouts never came near (a reduced set chose paths into them on
         # demo, ``flowtrack optgap``).  The held choice is re-scored on the relevant ones only.
-        relevant = influence >= RELEVANCE_EPS
+        relevant = influence >= c.optimiser.relevance_min
         relevant[opt_local] = True
         keep = np.flatnonzero(relevant)
         opt_idx = opt_local.astype(np.int64)
@@ -501,12 +501,12 @@ class RecedingHorizonOptimizer:
         x_warm = base_warm[opt_local].ravel()
         x_def = base_def[opt_local].ravel()
         per_iteration = self.n_particles * max(n_steps, 1) * (sub.size + 1)
-        iterations = int(min(c.pso_iterations, max(MIN_PSO_ITERATIONS, self.work_budget // per_iteration)))
+        iterations = int(min(c.optimiser.pso_iterations, max(c.optimiser.pso_min_iterations, self.work_budget // per_iteration)))
         rng = self._rng.seeded((self.seed, int(round(time_s * 1000.0))))  # default_rng's state
         per_rollout = max(n_steps, 1) * (sub.size + 1)
-        budget_rollouts = self.work_budget * REFINE_BUDGET_FACTOR // per_rollout
+        budget_rollouts = self.work_budget * c.optimiser.budget_factor // per_rollout
         seeds0 = np.stack([x_warm, x_def])
-        if self._kernel.one_call_search and SCREEN_SAMPLES > 0:
+        if self._kernel.one_call_search and c.optimiser.screen_samples > 0:
             (x, best_cost, n_screen, n_swarm, swarm_iterations, n_refine, warm_cost,
              def_cost_pso) = self._search(seeds0, lower, upper, periodic, iterations, rng,
                                           budget_rollouts, per_rollout, opt_idx, base_def,
@@ -524,10 +524,10 @@ class RecedingHorizonOptimizer:
             X0, f0 = _refine_starts(res)
             # The refinement's starts and then its iterations are cut to what is left of the budget
             # (at least one iteration from the swarm's best, so a large problem still gets a step).
-            left = max(self.work_budget * REFINE_BUDGET_FACTOR - (res.evaluations + n_screen) * per_rollout, 0)
+            left = max(self.work_budget * c.optimiser.budget_factor - (res.evaluations + n_screen) * per_rollout, 0)
             per_start = _compass_directions(X0.shape[1]).shape[0] * per_rollout
             n_starts = int(min(X0.shape[0], max(1, left // per_start)))
-            refine_iterations = int(min(c.optimizer_refine_iterations, max(1, left // (n_starts * per_start))))
+            refine_iterations = int(min(c.optimiser.refine_iterations, max(1, left // (n_starts * per_start))))
             x, best_cost, n_refine = self._refine(X0[:n_starts], f0[:n_starts], lower, upper, periodic,
                                                   refine_iterations, opt_idx, base_def, state, n_steps,
                                                   tpos, tvel, sub)
@@ -535,7 +535,7 @@ class RecedingHorizonOptimizer:
             swarm_iterations = res.iterations
         # Hysteresis: keep last cycle's optimum unless clearly beaten (and not worse than default).
         if (warm_cost <= def_cost_pso
-                and warm_cost - best_cost <= HYSTERESIS_SHARE * (def_cost_pso - best_cost) + HYSTERESIS_ABS):
+                and warm_cost - best_cost <= c.optimiser.hysteresis_share * (def_cost_pso - best_cost) + HYSTERESIS_ABS):
             x, best_cost = x_warm, warm_cost
         chosen = _with(base_def, opt_local, x)
         # The chosen rollout with every active obstacle (diagnostics, and the final guard).
@@ -594,15 +594,15 @@ class RecedingHorizonOptimizer:
         M = seeds0.shape[1] // 3
         full = self._fixed_points_fit(M, budget_rollouts)
         X = np.concatenate([_fixed_points(seeds0[0], lower, upper, full),
-                            latin_hypercube(rng, SCREEN_SAMPLES, lower, upper)])
-        n_seed = 2 + min(SCREEN_SEEDS, X.shape[0])
+                            latin_hypercube(rng, self.config.optimiser.screen_samples, lower, upper)])
+        n_seed = 2 + min(self.config.optimiser.screen_seeds, X.shape[0])
         x, v, rand = pso_start(lower, upper, self.n_particles, iterations, rng,
                                np.zeros((n_seed, lower.size)))
         t0 = time.perf_counter()
         out = self._kernel.search(
-            X, seeds0, SCREEN_SEEDS, x, v, rand, lower, upper, periodic, iterations,
-            _compass_directions(lower.size), self.work_budget * REFINE_BUDGET_FACTOR, per_rollout,
-            int(self.config.optimizer_refine_iterations), REFINE_STARTS, REFINE_STEP, opt_idx,
+            X, seeds0, self.config.optimiser.screen_seeds, x, v, rand, lower, upper, periodic, iterations,
+            _compass_directions(lower.size), self.work_budget * self.config.optimiser.budget_factor, per_rollout,
+            int(self.config.optimiser.refine_iterations), REFINE_STARTS, self.config.optimiser.refine_step, opt_idx,
             base, state, n_steps, tpos, tvel, sub)
         st = self.stats
         st.kernel_s += time.perf_counter() - t0
@@ -618,19 +618,19 @@ class RecedingHorizonOptimizer:
         of 16 starting points and a few iterations misses narrow basins (σ0 ≈ 0.25 beside a
         tower, ``flowtrack optgap``); a wider first look is cheap next to the iterations it
         would take."""
-        if SCREEN_SAMPLES <= 0:
+        if self.config.optimiser.screen_samples <= 0:
             return seeds, 0
         M = seeds.shape[1] // 3
         full = self._fixed_points_fit(M, budget_rollouts)
         X = np.concatenate([_fixed_points(seeds[0], lower, upper, full),
-                            latin_hypercube(rng, SCREEN_SAMPLES, lower, upper)])
+                            latin_hypercube(rng, self.config.optimiser.screen_samples, lower, upper)])
         n = X.shape[0]
         costs = np.empty(n)
         step = self._kernel.max_batch
         for a in range(0, n, step):
             b = min(a + step, n)
             costs[a:b] = self._run(X[a:b], opt_idx, base, state, n_steps, tpos, tvel, sub)[0]
-        best = np.argsort(costs, kind="stable")[:SCREEN_SEEDS]
+        best = np.argsort(costs, kind="stable")[:self.config.optimiser.screen_seeds]
         return np.concatenate([seeds, X[best]]), n
 
     def _fixed_points_fit(self, M: int, budget_rollouts: int) -> bool:
@@ -643,9 +643,9 @@ class RecedingHorizonOptimizer:
         further past their budget (``flowtrack bench``: a worst cycle of 6.7–8.1 ms with them
         in every cycle; with this rule the slowest cycle, 3 of 10 obstacles optimised, takes
         about 4.4 ms, README speed table)."""
-        least = (2 + SCREEN_SAMPLES + FIXED_POINTS_PER_OBSTACLE * M
-                 + self.n_particles * (MIN_PSO_ITERATIONS + 1) + _compass_directions(3 * M).shape[0])
-        return least <= FIXED_POINTS_FIT * budget_rollouts
+        least = (2 + self.config.optimiser.screen_samples + FIXED_POINTS_PER_OBSTACLE * M
+                 + self.n_particles * (self.config.optimiser.pso_min_iterations + 1) + _compass_directions(3 * M).shape[0])
+        return least <= self.config.optimiser.fixed_points_fit * budget_rollouts
 
     def _refine(self, X0, f0, lower, upper, periodic, iterations, opt_idx, base, state, n_steps,
                 tpos, tvel, sub: PackedObstacles) -> tuple[np.ndarray, float, int]:
@@ -662,7 +662,7 @@ class RecedingHorizonOptimizer:
         if iterations <= 0 or D == 0:
             k = int(np.argmin(f))
             return X[k], float(f[k]), 0
-        steps = np.tile(REFINE_STEP * (upper - lower), (S, 1))
+        steps = np.tile(self.config.optimiser.refine_step * (upper - lower), (S, 1))
         dirs = _compass_directions(D)
         M = dirs.shape[0]
         lo = np.where(periodic, -np.inf, lower)
@@ -696,15 +696,15 @@ class RecedingHorizonOptimizer:
         N_max in HorizonMode.FIXED; else the encounter rule
         (flowtrack.planner.optimize.horizon.encounter_horizon) on the default rollout over N_max."""
         c = self.config
-        n_max = int(c.horizon_max_steps)
-        if c.horizon_mode is HorizonMode.FIXED:
+        n_max = int(c.optimiser.horizon_max_steps)
+        if c.optimiser.horizon_mode is HorizonMode.FIXED:
             return n_max, None
         costs, _ = self._run(np.zeros((1, 0)), np.zeros(0, np.int64), base_def, state, n_max, tpos,
                              tvel, sub)
         cost = float(costs[0])
         n = int(encounter_horizon(self._kernel.path0(n_max), sub.centers, sub.vel, sub.axes,
-                                  self.dt, self.V0, int(c.horizon_min_steps), n_max,
-                                  float(c.avoid_shell_m)))
+                                  self.dt, self.V0, int(c.optimiser.horizon_min_steps), n_max,
+                                  float(c.optimiser.avoid_shell_m)))
         return n, (cost if n == n_max else None)
 
 

@@ -224,7 +224,7 @@ class BatchedKernel:
         if b is None:
             opt = self.opt
             b = PackedBuffers(max(opt.n_particles, self.max_batch),
-                              int(opt.config.horizon_max_steps) + 1, K, self.chunks)
+                              int(opt.config.optimiser.horizon_max_steps) + 1, K, self.chunks)
             self._cache[K] = b
         self._last = b
         return b
