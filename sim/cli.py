@@ -120,6 +120,10 @@ def cmd_run(args) -> int:
 
 
 def cmd_check(args) -> int:
+    if args.repeat != 1:  # flakiness: flowtrack.sim.search.flaky
+        from flowtrack.sim.search.cli import check_repeat_handler
+
+        return check_repeat_handler(args)
     scenarios = [load_scenario(resolve_scenario(p), model=args.model) for p in args.scenarios]  # all load before any runs
     from flowtrack.sim.flight_check import scenario_warnings
 
@@ -175,6 +179,9 @@ def build_parser() -> argparse.ArgumentParser:
     check.add_argument("scenarios", nargs="+", metavar="SCENARIO")
     check.add_argument("--model", help="fly this model instead of each file's uav.model")
     check.set_defaults(func=cmd_check)
+    from flowtrack.sim.search.cli import add_check_arguments
+
+    add_check_arguments(check)
 
     from flowtrack.sim import bench, config_cli, generate, optgap, view
     from flowtrack.sim.oracle import command as oracle

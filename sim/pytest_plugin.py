@@ -22,7 +22,10 @@ Options
 ``--flowtrack-seeds N``: seeds per scenario and model (default 1).  Seed 0 is the file's own
 ``seed``, seed k the batch's ``derive_seed(seed, k)`` (``flowtrack batch --seeds N`` flies the
 same seeds).  ``--flowtrack-models a,b``: fly these ``uav.model`` values instead of each file's
-own.  Items carry the marker ``flowtrack_scenario`` (``-m "not flowtrack_scenario"`` skips them).
+own.  ``--flowtrack-repeat N`` flies each item with N seeds drawn from its seed and judges each
+bound by its pass rate's Wilson interval against ``--flowtrack-pass-rate`` (an item whose interval
+straddles it is reported FLAKY; flowtrack.sim.search.flaky).  Items carry the marker
+``flowtrack_scenario`` (``-m "not flowtrack_scenario"`` skips them).
 The plugin works under pytest-xdist: the controller decides which paths were asked for and passes
 them to the workers.
 """
@@ -56,6 +59,13 @@ def pytest_addoption(parser: pytest.Parser) -> None:
     group.addoption("--flowtrack-baseline", default=None, metavar="BATCH_DIR",
                     help="pair each flight with this batch's run (scenario, model, seed) and print flowtrack "
                          "compare's verdicts in the summary; the session fails when compare's gate fails")
+    from flowtrack.sim.search.flaky import DEFAULT_PASS_RATE
+
+    group.addoption("--flowtrack-repeat", type=int, default=1, metavar="N",
+                    help="fly each item with N seeds from its seed; an item whose pass-rate interval (Wilson 95 %%) "
+                         "straddles --flowtrack-pass-rate is reported FLAKY")
+    group.addoption("--flowtrack-pass-rate", type=float, default=DEFAULT_PASS_RATE, metavar="P",
+                    help=f"with --flowtrack-repeat: the pass rate a bound must show (default {DEFAULT_PASS_RATE:g})")
     parser.addini(INI_OPTION, type="paths", default=[],
                   help="scenario files or folders collected when pytest runs without paths")
 
@@ -84,6 +94,12 @@ def pytest_configure(config: pytest.Config) -> None:
     _CONFIG["config"] = config
     if config.getoption("flowtrack_seeds") < 1:
         raise pytest.UsageError("--flowtrack-seeds must be >= 1")
+    if config.getoption("flowtrack_repeat") < 1:
+        raise pytest.UsageError("--flowtrack-repeat must be >= 1")
+    if config.getoption("flowtrack_repeat") > 1:
+        from flowtrack.sim.search.flaky import FlakyReport
+
+        config.pluginmanager.register(FlakyReport(), "flowtrack-flaky")
     roots = _asked_roots(config)
     config.stash[_ROOTS_KEY] = roots
     if getattr(config, "workerinput", None) is None and config.args_source is not pytest.Config.ArgsSource.ARGS:
@@ -210,6 +226,14 @@ class ScenarioItem(pytest.Item):
         from flowtrack.sim.results import Termination
         from flowtrack.sim.scenario import load_scenario
 
+        repeat = self.config.getoption("flowtrack_repeat")
+        if repeat > 1:  # flakiness: each bound's pass rate over the seeds (flowtrack.sim.search.flaky)
+            from flowtrack.sim.search.flaky import repeated_problems
+
+            problem = repeated_problems(self, repeat, self.config.getoption("flowtrack_pass_rate"))
+            if problem is not None:
+                raise ScenarioRunFailed(problem[1])
+            return
         scenario = load_scenario(self.path, model=self.model, seed=self.seed)
         result = run_scenario(scenario)
         if self.config.getoption("flowtrack_baseline"):  # the summary's verdicts (flowtrack.sim.plugin_baseline)

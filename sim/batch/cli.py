@@ -69,6 +69,10 @@ def batch_handler(args: argparse.Namespace) -> int:
     """``flowtrack batch``: 0 when every run passed, 1 when a run failed or errored, 2 on a usage error
     (including an output folder that cannot be written or resumed, and an unreachable Dask
     scheduler), 130 when stopped."""
+    if getattr(args, "triage", None) is not None:  # point-mass, then the worst in 6-DOF
+        from flowtrack.sim.search.triage import triage_handler
+
+        return triage_handler(args)
     try:
         sets = [parse_override(s) for s in args.set or []]
         grid = [parse_grid(g) for g in args.grid or []]
@@ -133,6 +137,9 @@ def add_batch_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--resume", action="store_true", help="continue the batch in --out DIR, skipping finished runs")
     p.add_argument("--runner", metavar="MODULE:FUNCTION", help="fly runs with this function instead of the simulator (testing)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    from flowtrack.sim.search.cli import add_batch_arguments as add_triage_arguments
+
+    add_triage_arguments(p)
 
 
 def register_cli(subparsers) -> None:

@@ -342,6 +342,11 @@ def compare_handler(args: argparse.Namespace) -> int:
         print(text_summary(c))
         for f in files:
             print(f"wrote {f}")
+    if getattr(args, "record", None) is not None:  # the worst regressed pairs, both flights in one .rrd
+        from flowtrack.sim.search.diff_recording import record_handler
+
+        if record_handler(c, args, Path(args.out) if args.out else Path(args.new)):
+            return 2
     return 0 if c.passed else 1
 
 
@@ -357,6 +362,9 @@ def register_cli(subparsers) -> None:
                    help="refuse to judge (exit 2) a scenario with fewer than N pairs (default 1)")
     p.add_argument("--json", action="store_true", help="print the comparison as JSON")
     p.add_argument("--out", metavar="DIR", help="write compare.md and the plots here (default: NEW)")
+    from flowtrack.sim.search.cli import add_compare_arguments
+
+    add_compare_arguments(p)
     p.set_defaults(func=compare_handler)
 
 

@@ -190,3 +190,12 @@ class FlakyReport:
         if report.when == "call" and report.failed and "FLAKY:" in str(report.longrepr).split("\n", 1)[0]:
             return "flaky", "~", "FLAKY"
         return None
+
+    @staticmethod
+    def pytest_terminal_summary(terminalreporter):
+        """The flaky items' reports (pytest lists only its own categories' failures)."""
+        reports = terminalreporter.stats.get("flaky", [])
+        if reports:
+            terminalreporter.write_sep("=", "FLAKY scenarios (pass or fail by chance)")
+            for report in reports:
+                terminalreporter.write_line(str(report.longrepr))
