@@ -80,16 +80,17 @@ class LgvfIfdsPlanner:
             self.avoid = Avoider(config, limits, self.obstacles)
         self._last_direction: np.ndarray | None = None
         # lgvf_velocity's constant arguments, as it converts them (it is called twice a cycle).
-        self._lgvf_args = (float(config.tracking.standoff_radius_m), float(config.tracking.standoff_height_m),
-                           float(config.tracking.height_scale_m), math.tan(self.gamma_c),
-                           float(limits.speed_mps), orbit_sign_of(config.tracking.orbit),
-                           config.tracking.lgvf_mode.code)
+        # The field's settings as its kernel takes them, converted once.
+        self._lgvf_field = LgvfField(float(config.tracking.standoff_radius_m),
+                                     float(config.tracking.standoff_height_m), float(config.tracking.height_scale_m),
+                                     math.tan(self.gamma_c), float(limits.speed_mps),
+                                     orbit_sign_of(config.tracking.orbit), config.tracking.lgvf_mode.code)
         # Compile (or load from numba's cache) the kernels now, so no cycle pays for it: the
         # field, and the EKF's (a throwaway tracker of the same model through every call).
         self._field(np.array([1.0, 0.0, 0.0]), np.zeros(3), np.zeros(3))
         if self.avoid is not None:
             self.avoid.velocity_ahead(np.zeros(3), np.array([1.0, 0.0, 0.0]), 1.0, np.ones(3),
-                                      np.zeros(3), self.config.tracking.feedforward_step_s, self._lgvf_args)
+                                      np.zeros(3), self.config.tracking.feedforward_step_s, self._lgvf_field)
         scratch = TargetTracker(config.estimation.ekf_model, config.estimation.fix_noise_m, config.estimation.ekf_accel_noise_mps2)
         scratch.update(Fix(0.0, (0.0, 0.0, 0.0)))
         scratch.update(Fix(0.5, (1.0, 0.0, 0.0)))
@@ -102,7 +103,7 @@ class LgvfIfdsPlanner:
         ux, uy, uz = lgvf_kernel(float(position[0]), float(position[1]), float(position[2]),
                                  (float(target_p[0]), float(target_p[1]), float(target_p[2]),
                                   float(target_v[0]), float(target_v[1]), float(target_v[2])),
-                                 LgvfField(*self._lgvf_args))
+                                 self._lgvf_field)
         return np.array((ux, uy, uz))
 
     def update(self, time_s: float, uav: UavState, target_fix: Fix | None,
@@ -137,7 +138,7 @@ class LgvfIfdsPlanner:
             obstacle_estimates = plan.obstacle_estimates_m
             escape = plan.escape_turn
             ahead = self.avoid.velocity_ahead(position, ubar, max(_norm(ubar), 1e-12), tp, tv,
-                                              self.config.tracking.feedforward_step_s, self._lgvf_args)
+                                              self.config.tracking.feedforward_step_s, self._lgvf_field)
         else:
             ubar = u
             unit = u / v0

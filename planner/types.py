@@ -309,7 +309,7 @@ class CostWeights(NamedTuple):
 
 class ObstacleSet(NamedTuple):
     """K obstacle surrogates as the batched kernels want them (build with
-    flowtrack.planner.avoidance.ifds_fast.obstacle_set).
+    flowtrack.planner.avoidance.obstacles.obstacle_set).
 
     centers (K, 3) m ENU now (they move as c + v t); axes (K, 3) m floored at AXES_MIN;
     exps (K, 3) index exponents; yaw, cos_yaw, sin_yaw (K,); vel (K, 3) m/s;

@@ -31,10 +31,7 @@ Speed targets are shown here, never asserted as wall-clock bounds inside tests. 
   themselves included), on that run; the calls that also decide the turn guard are left out
   of both sums (they last as long as the guard's rollout); ``optimizer_evals_per_full_opt`` and
   ``pso_iterations_median``: the median rollouts and PSO iterations of a full optimisation
-  (a cycle that ran the PSO); the same three with ``_reference``: the same scenario flown again
-  in the same process with the optimiser on the kernel it had before
-  (flowtrack.planner.optimize.reference, one call per batch, the PSO in Python: only the batch calls
-  are timed), and ``ifds_speedup_over_reference`` their ratio;
+  (a cycle that ran the PSO);
 - ``kernel_us_scalar_P{n}``, ``kernel_us_staged_P{n}``, ``kernel_us_P{n}``,
   ``kernel_costs_identical``: the rollout kernel batch by batch on one real problem
   (:func:`bench_kernels`);
@@ -122,16 +119,6 @@ def bench_planner(path: Path = CLUTTERED_SCENARIO) -> dict[str, float]:
     out["full_opt_ms_mean_1_thread"] = _breakdown(optimizers[-1].stats, len(ms1))["full_opt_ms_mean"]
     out["ifds_ns_per_obstacle_eval_1_thread"] = _kernel_fields(optimizers[-1].stats, "")["ifds_ns_per_obstacle_eval"]
 
-    def reference(planner):
-        # The same scenario with the optimiser on the one-particle-at-a-time reference kernel.
-        opt = planner.avoid.optimizer
-        planner.avoid.optimizer = RecedingHorizonOptimizer(opt.config, opt.limits, kernel="reference")
-        optimizers.append(planner.avoid.optimizer)
-
-    run_scenario(scenario, on_planner=reference)
-    out.update(_kernel_fields(optimizers[-1].stats, "_reference"))
-    out["ifds_speedup_over_reference"] = (out["ifds_ns_per_obstacle_eval_reference"]
-                                          / out["ifds_ns_per_obstacle_eval"])
     return out
 
 

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from conftest import flown_velocity
+
 
 def test_within_range_is_the_numpy_range_test():
     """planner/avoidance.within_range (the active mask's range test) is the numpy expression
@@ -34,7 +36,7 @@ def test_flow_ahead_is_the_array_form():
     planner computed it with, bit for bit: the step down ū, the target and the obstacles
     advanced, the LGVF there and its IFDS deformation."""
     from flowtrack.planner.avoidance.avoider import flow_ahead
-    from flowtrack.planner.avoidance.ifds import modulated_velocity
+    from flowtrack.planner.avoidance.obstacles import PackedObstacles, obstacle_set
     from flowtrack.planner.guidance.lgvf import LgvfField, lgvf_kernel
 
     rng = np.random.default_rng(21)
@@ -59,8 +61,9 @@ def test_flow_ahead_is_the_array_form():
         u = np.array(lgvf_kernel(float(pos[0]), float(pos[1]), float(pos[2]), (float(tgt[0]),
                                  float(tgt[1]), float(tgt[2]), float(tv[0]), float(tv[1]),
                                  float(tv[2])), LgvfField(*args)))
-        ref = modulated_velocity(pos, u, tgt, centers + vel * dt, axes, exps, yaw, vel, coeffs,
+        ref = flown_velocity(pos, u, tgt, centers + vel * dt, axes, exps, yaw, vel, coeffs,
                                  active)
-        got = flow_ahead(p, ubar, scale, tp, tv, dt, *args, centers, axes, exps, yaw, vel,
-                         coeffs, active)
+        packed = PackedObstacles.of(obstacle_set(centers, axes, exps, yaw, vel))
+        got = flow_ahead(p, ubar, scale, tp, tv, dt, LgvfField(*args), packed.vecs, packed.ipow,
+                         packed.scal, active, coeffs)
         assert tuple(ref) == got

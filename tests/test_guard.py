@@ -8,12 +8,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import flown_velocity
 from flowtrack.planner.avoidance.guard import TurnGuard
 from flowtrack.planner.avoidance.guard_kernel import (
     FLUID_SINK, GuardCycle, guard_choose, guard_scratch, rollout_margin,
 )
-from flowtrack.planner.avoidance.ifds_fast import obstacle_set
-from flowtrack.planner.avoidance.ifds import gamma, modulated_velocity
+from flowtrack.planner.avoidance.obstacles import obstacle_set
+from flowtrack.planner.avoidance.obstacles import gamma
 from flowtrack.planner.lgvf_ifds import ESCAPE_LEAD_RAD, LgvfIfdsPlanner
 from flowtrack.planner.avoidance.surrogate import pack, surrogate_from_geometry
 from flowtrack.planner.config import PlannerConfig
@@ -82,7 +83,7 @@ def _fly(pk, C, A, geoms, guard: bool, n=900, margin_m=0.0):
                             (0.0, 0.0, 1.0, 0.0, 1.0, 0), pk, C, A).turn
         d = GOAL_79 - p
         u = 20.0 * d / np.linalg.norm(d)
-        ub = modulated_velocity(p, u, GOAL_79, pk.centers, pk.axes, pk.exps, pk.yaw,
+        ub = flown_velocity(p, u, GOAL_79, pk.centers, pk.axes, pk.exps, pk.yaw,
                                 pk.velocities, C, A)
         dpsi = (math.atan2(ub[1], ub[0]) - psi + math.pi) % (2 * math.pi) - math.pi
         if sign:

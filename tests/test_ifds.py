@@ -13,11 +13,13 @@ import numpy as np
 import pytest
 from numba import njit
 
+from conftest import flown_velocity
 from flowtrack.planner.avoidance import ifds
 from flowtrack.planner.avoidance.guard import TurnGuard
 from flowtrack.planner.avoidance.guard_kernel import FLUID_SINK, GuardCycle, guard_choose, guard_scratch
-from flowtrack.planner.avoidance.ifds_fast import obstacle_set
-from flowtrack.planner.avoidance.ifds import gamma, gamma_normal, modulated_velocity, modulated_velocity_py
+from flowtrack.planner.avoidance.obstacles import PackedObstacles, obstacle_set
+from flowtrack.planner.avoidance.obstacles import gamma, gamma_normal
+from flowtrack.planner.avoidance.ifds import modulated_velocity, modulated_velocity_py
 from flowtrack.planner.avoidance.surrogate import (
     Surrogate, pack, superellipsoid_surface_points, surrogate_from_geometry,
 )
@@ -121,7 +123,7 @@ def test_impenetrable_on_every_surrogate_surface(surrogates):
         for p, u, c, tgt in zip(pts, us, coeffs, tgts):
             g, n = gamma_normal(p, pk.centers[0], pk.axes[0], pk.exps[0], pk.yaw[0])
             assert abs(g - 1.0) < 1e-12
-            ub = modulated_velocity(p, u, tgt, pk.centers, pk.axes, pk.exps, pk.yaw,
+            ub = flown_velocity(p, u, tgt, pk.centers, pk.axes, pk.exps, pk.yaw,
                                     pk.velocities, c[None, :], np.ones(1, np.bool_))
             un = float(n @ ub) / np.linalg.norm(u)
             assert un >= -NORMAL_TOL, (s, p, u, c, un)
@@ -147,7 +149,7 @@ def test_impenetrable_with_neighbours(surrogates):
             if min(others) <= 1.0:
                 continue  # inside a neighbour: the union's surface is elsewhere
             u = _random_units(rng, 1)[0] * 20
-            ub = modulated_velocity(p, u, np.zeros(3), pk.centers, pk.axes, pk.exps, pk.yaw,
+            ub = flown_velocity(p, u, np.zeros(3), pk.centers, pk.axes, pk.exps, pk.yaw,
                                     pk.velocities, _random_coeffs(rng, K), np.ones(K, np.bool_))
             _, n = gamma_normal(p, pk.centers[i], pk.axes[i], pk.exps[i], pk.yaw[i])
             assert n @ ub >= -NORMAL_TOL * 20
@@ -164,7 +166,7 @@ def test_moving_obstacle_relative_normal_velocity(surrogates):
         for p in _surface_points(s, 300, rng):
             u = _random_units(rng, 1)[0] * 20
             c = _random_coeffs(rng, 1)
-            ub = modulated_velocity(p, u, np.zeros(3), pk.centers, pk.axes, pk.exps, pk.yaw,
+            ub = flown_velocity(p, u, np.zeros(3), pk.centers, pk.axes, pk.exps, pk.yaw,
                                     pk.velocities, c, np.ones(1, np.bool_))
             _, n = gamma_normal(p, pk.centers[0], pk.axes[0], pk.exps[0], pk.yaw[0])
             w = u - v
@@ -175,10 +177,10 @@ def test_moving_obstacle_relative_normal_velocity(surrogates):
 
 
 @njit(cache=True)
-def _count_nonfinite(P, U, T, C, A, centers, axes, exps, yaw, vels):
+def _count_nonfinite(P, U, T, C, A, vecs, ipow, scal):
     bad = 0
     for k in range(P.shape[0]):
-        ub = modulated_velocity(P[k], U[k], T[k], centers, axes, exps, yaw, vels, C[k], A[k])
+        ub = modulated_velocity(P[k], U[k], T[k], vecs, ipow, scal, A[k], C[k])
         for j in range(3):
             if not np.isfinite(ub[j]):
                 bad += 1
@@ -210,8 +212,8 @@ def test_no_nan_or_inf_on_degenerate_states(surrogates):
                   rng.choice([0.0, 1e-12, 1.0, 1e12], (N, K)),
                   rng.uniform(-10, 10, (N, K))], axis=2)
     A = rng.random((N, K)) < 0.8
-    assert _count_nonfinite(P, U, T, C, A, pk.centers, pk.axes, pk.exps, pk.yaw,
-                            pk.velocities) == 0
+    packed = PackedObstacles.of(obstacle_set(pk.centers, pk.axes, pk.exps, pk.yaw, pk.velocities))
+    assert _count_nonfinite(P, U, T, C, A, packed.vecs, packed.ipow, packed.scal) == 0
 
 
 def test_surrogate_encloses_dilated_true_shape(surrogates):
@@ -269,10 +271,11 @@ def test_deflection_directions():
 
 def test_tangent_on_vertical_axis_is_horizontal_and_perpendicular_to_flow():
     n = np.array([0.0, 0.0, 1.0])
-    t1, t2 = ifds.tangent_basis(n, np.array([3.0, 4.0, -1.0]))
+    t1 = np.array(ifds._tangent_cs(0.0, 0.0, 1.0, 3.0, 4.0, 1.0, 0.0))  # θ = 0: t̂1
     np.testing.assert_allclose(t1, [0.8, -0.6, 0.0], atol=1e-12)
+    t2 = np.array(ifds._tangent_cs(0.0, 0.0, 1.0, 3.0, 4.0, 0.0, 1.0))  # θ = π/2: t̂2
     assert abs(t2 @ n) < 1e-12 and abs(np.linalg.norm(t2) - 1) < 1e-12
-    t = ifds.tangent(n, np.array([0.0, 0.0, -5.0]), 0.3)
+    t = np.array(ifds._tangent_cs(0.0, 0.0, 1.0, 0.0, 0.0, math.cos(0.3), math.sin(0.3)))
     assert np.all(np.isfinite(t)) and abs(np.linalg.norm(t) - 1) < 1e-12 and abs(t @ n) < 1e-12
 
 
@@ -327,13 +330,16 @@ MC_MIN_REACHED_FRACTION = 0.98
 
 
 @njit(cache=True)
-def _fly(start, goal, centers, axes, exps, yaw, vels, coeffs, active, n_steps, dt, speed,
-         turn_rate, gamma_max, guard_every, guard_steps, guard_lim, guard_lgvf, guard_obs,
-         guard_scratch, escape_steps, tolerance_m):
+def _fly(start, goal, flow, n_steps, dt, speed, turn_rate, gamma_max, guard, guard_every,
+         escape_steps, tolerance_m):
     """Point mass at constant speed following ū (turn-rate and climb limited).  Every
     ``guard_every`` steps the turn guard (flowtrack.planner.avoidance.guard, sink fluid towards ``goal``) may
-    replace ū by a full-rate escape turn; ``guard_every`` = 0 flies the flow alone.
+    replace ū by a full-rate escape turn; ``guard_every`` = 0 flies the flow alone.  ``flow`` =
+    (vecs, ipow, scal, active, coeffs): the obstacles packed (PackedObstacles) and their
+    coefficients; ``guard`` = (n_steps, StepLimits, LgvfParams, ObstacleSet, GuardScratch).
     Returns the path and the number of guard decisions that were escapes."""
+    vecs, ipow, scal, active, coeffs = flow
+    guard_steps, guard_lim, guard_lgvf, guard_obs, guard_scratch = guard
     path = np.empty((n_steps + 1, 3))
     p = start.copy()
     d = goal - p
@@ -363,7 +369,7 @@ def _fly(start, goal, centers, axes, exps, yaw, vels, coeffs, active, n_steps, d
                 n_escapes += 1
         for j in range(3):
             u[j] = speed * d[j] / dist
-        ub = modulated_velocity(p, u, goal, centers, axes, exps, yaw, vels, coeffs, active)
+        ub = modulated_velocity(p, u, goal, vecs, ipow, scal, active, coeffs)
         sp = math.sqrt(ub[0] ** 2 + ub[1] ** 2 + ub[2] ** 2)
         if sp > 1e-6 * speed:  # hold the heading when ū vanishes (as the planner does, docs/method.md §7)
             psi_d = math.atan2(ub[1], ub[0])
@@ -432,12 +438,12 @@ def run_monte_carlo(n_fields: int = MC_FIELDS, seed: int = 2015, coeffs=MC_COEFF
                for x in (start, goal) for i in range(K)):
             continue  # start or goal inside a surrogate: not a valid field
         C = np.tile(np.asarray(coeffs, float), (K, 1))
-        path, n_esc = _fly(start, goal, pk.centers, pk.axes, pk.exps, pk.yaw, pk.velocities,
-                           C, np.ones(K, np.bool_), 4000, MC_DT_S, MC_SPEED_MPS, MC_TURN_RATE,
-                           MC_GAMMA_MAX, MC_GUARD_EVERY if guard else 0, tg.n_steps,
-                           tg.step_limits, SINK_LGVF,
-                           obstacle_set(pk.centers, pk.axes, pk.exps, pk.yaw, pk.velocities),
-                           guard_scratch(C), tg.escape_steps, tg.tolerance_m)
+        obs = obstacle_set(pk.centers, pk.axes, pk.exps, pk.yaw, pk.velocities)
+        packed = PackedObstacles.of(obs)
+        path, n_esc = _fly(start, goal, (packed.vecs, packed.ipow, packed.scal, np.ones(K, np.bool_), C),
+                           4000, MC_DT_S, MC_SPEED_MPS, MC_TURN_RATE, MC_GAMMA_MAX,
+                           (tg.n_steps, tg.step_limits, SINK_LGVF, obs, guard_scratch(C)),
+                           MC_GUARD_EVERY if guard else 0, tg.escape_steps, tg.tolerance_m)
         sd = np.array([signed_distance(g, path) for g in geoms])
         clear.append(sd.min())
         collisions.append(int(np.sum(sd.min(axis=0) < 0.0) > 0))
@@ -468,32 +474,33 @@ def bench():
     p = np.array([10.0, 20.0, 60.0])
     u = np.array([20.0, 0.0, 0.0])
     tgt = np.array([800.0, 0, 0])
-    modulated_velocity(p, u, tgt, pk.centers, pk.axes, pk.exps, pk.yaw, pk.velocities, coeffs, act)
+    packed = PackedObstacles.of(obstacle_set(pk.centers, pk.axes, pk.exps, pk.yaw, pk.velocities))
+    vecs, ipow, scal = packed.vecs, packed.ipow, packed.scal
+    modulated_velocity(p, u, tgt, vecs, ipow, scal, act, coeffs)
     n = 200_000
     t = time.perf_counter()
     for _ in range(n):
-        modulated_velocity(p, u, tgt, pk.centers, pk.axes, pk.exps, pk.yaw, pk.velocities,
-                           coeffs, act)
+        modulated_velocity(p, u, tgt, vecs, ipow, scal, act, coeffs)
     py_us = (time.perf_counter() - t) / n * 1e6
     t = time.perf_counter()
     for _ in range(20_000):
         modulated_velocity_py(p, u, tgt, pk, coeffs, act)
     wrap_us = (time.perf_counter() - t) / 20_000 * 1e6
-    _loop(p, u, tgt, pk.centers, pk.axes, pk.exps, pk.yaw, pk.velocities, coeffs, act, 10)
+    _loop(p, u, tgt, vecs, ipow, scal, coeffs, act, 10)
     t = time.perf_counter()
-    _loop(p, u, tgt, pk.centers, pk.axes, pk.exps, pk.yaw, pk.velocities, coeffs, act, 1_000_000)
+    _loop(p, u, tgt, vecs, ipow, scal, coeffs, act, 1_000_000)
     jit_us = (time.perf_counter() - t) / 1_000_000 * 1e6
     print(f"modulated_velocity, 5 obstacles: {py_us:.2f} µs/call from Python (njit kernel), "
           f"{wrap_us:.2f} µs via modulated_velocity_py, {jit_us:.3f} µs/call in a jitted loop")
 
 
 @njit(cache=True)
-def _loop(p, u, tgt, centers, axes, exps, yaw, vels, coeffs, act, n):
+def _loop(p, u, tgt, vecs, ipow, scal, coeffs, act, n):
     acc = 0.0
     q = p.copy()
     for k in range(n):
         q[0] = p[0] + 1e-3 * (k % 1000)  # vary the state so the work is not hoisted
-        acc += modulated_velocity(q, u, tgt, centers, axes, exps, yaw, vels, coeffs, act)[1]
+        acc += modulated_velocity(q, u, tgt, vecs, ipow, scal, act, coeffs)[1]
     return acc
 
 

@@ -9,8 +9,9 @@ import numba
 import numpy as np
 import pytest
 
+from conftest import flown_velocity
 from flowtrack.planner.estimation.tracker import TargetTracker
-from flowtrack.planner.avoidance.ifds import gamma, modulated_velocity
+from flowtrack.planner.avoidance.obstacles import gamma
 from flowtrack.planner.guidance.lgvf import MODE_3D, LgvfField, lgvf_kernel
 from flowtrack.planner.optimize.optimizer import RecedingHorizonOptimizer, encounter_horizon, gamma_safe_of
 from flowtrack.planner.optimize.packed import MAX_KERNEL_THREADS
@@ -21,12 +22,13 @@ from flowtrack.planner.optimize.rollout import (
     avoidance_cost,
     rollout_one,
     smoothness_cost,
-    target_path,
     tracking_cost,
 )
 from flowtrack.planner.avoidance.surrogate import ObstaclePack
-from flowtrack.planner.avoidance.ifds_fast import modulate_point, obstacle_set
+from flowtrack.planner.avoidance.ifds import modulate_point
+from flowtrack.planner.avoidance.obstacles import obstacle_set
 from flowtrack.planner.config import PlannerConfig
+from flowtrack.planner.estimation.prediction import target_path
 from flowtrack.planner.types import (
     CostWeights, Fix, LgvfParams, MotionModel, StepLimits, UavLimits, UavState,
 )
@@ -156,12 +158,12 @@ def test_rollout_flow_is_the_planner_flow():
         p = rng.uniform(-300, 300, 3)
         u = np.array(lgvf_kernel(p[0], p[1], p[2], (0.0, 0.0, 0.0, 1.0, 0.0, 0.0),
                                  LgvfField(R_D, H_STAR, H_S, 0.27, 20.0, 1.0, MODE_3D)))
-        out = modulate_point(p[0], p[1], p[2], u[0], u[1], u[2], 0.0, 0.0, 0.0, centers,
-                             obstacle_set(centers, axes, exps, yaw, vel), coeffs[:, 0].copy(),
-                             coeffs[:, 1].copy(), np.cos(coeffs[:, 2]), np.sin(coeffs[:, 2]),
-                             np.zeros((K, 3)), np.zeros(K), np.zeros(K))
-        ref = modulated_velocity(p, u, np.zeros(3), centers, axes, exps, yaw, vel, coeffs, active)
-        np.testing.assert_allclose(out, ref, rtol=1e-9, atol=1e-9)
+        out = modulate_point(tuple(p), tuple(u), (0.0, 0.0, 0.0), centers,
+                             obstacle_set(centers, axes, exps, yaw, vel),
+                             (coeffs[:, 0].copy(), coeffs[:, 1].copy(), np.cos(coeffs[:, 2]),
+                              np.sin(coeffs[:, 2])), (np.zeros((K, 3)), np.zeros(K), np.zeros(K)))
+        ref = flown_velocity(p, u, np.zeros(3), centers, axes, exps, yaw, vel, coeffs, active)
+        assert out == tuple(ref)  # the same helpers in the same order: the same bits
 
 
 def test_rollout_records_gamma_at_its_own_points():

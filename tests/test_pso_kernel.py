@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from flowtrack.planner.avoidance.ifds_fast import obstacle_set
+from flowtrack.planner.avoidance.obstacles import obstacle_set
 from flowtrack.planner.optimize.optimizer import RHO0_BOUNDS, SIGMA0_BOUNDS, THETA_BOUNDS
 from flowtrack.planner.optimize.packed import MIN_CHUNK_PARTICLES, PackedBuffers, PackedObstacles, rollout_params
 from flowtrack.planner.optimize.pso import pso_minimize

@@ -1,5 +1,5 @@
 """The batched rollout kernel (planner/optimize/rollout.py) against the one-particle-at-a-time reference
-(planner/optimize/reference.py) and the IFDS kernels of planner/avoidance/ifds.py: the same flow to 1e-9."""
+(tests/reference/rollout_reference.py) and the logarithmic IFDS of tests/reference/ifds_log.py: the same flow to 1e-9."""
 
 from __future__ import annotations
 
@@ -8,9 +8,11 @@ import math
 import numpy as np
 import pytest
 
-from flowtrack.planner.optimize import reference as _reference
-from flowtrack.planner.avoidance import ifds
-from flowtrack.planner.avoidance.ifds_fast import gamma_normal_at, modulate_point, obstacle_at, obstacle_set
+from reference import rollout_reference as _reference
+from reference import ifds_log as ifds
+from flowtrack.planner.avoidance.gamma import gamma_normal_at
+from flowtrack.planner.avoidance.ifds import modulate_point
+from flowtrack.planner.avoidance.obstacles import obstacle_at, obstacle_set
 from flowtrack.planner.optimize.optimizer import gamma_safe_of
 from flowtrack.planner.optimize.records import RolloutProblem
 from flowtrack.planner.optimize.rollout import evaluate_batch, rollout_buffers
@@ -110,9 +112,9 @@ def test_pointwise_flow_matches_ifds(seed):
         assert g == pytest.approx(g_ref, rel=REL_TOL, abs=1e-300)
         np.testing.assert_allclose([nx, ny, nz], n_ref, rtol=REL_TOL, atol=1e-12)
         ref = ifds.modulated_velocity(p, u, tp, centers, axes, exps, yaw, vel, coeffs, np.ones(K, np.bool_))
-        got = modulate_point(p[0], p[1], p[2], u[0], u[1], u[2], tp[0], tp[1], tp[2], centers, obs,
-                             coeffs[:, 0].copy(), coeffs[:, 1].copy(), np.cos(coeffs[:, 2]),
-                             np.sin(coeffs[:, 2]), per, gam, omega)
+        got = modulate_point(tuple(p), tuple(u), tuple(tp), centers, obs,
+                             (coeffs[:, 0].copy(), coeffs[:, 1].copy(), np.cos(coeffs[:, 2]),
+                              np.sin(coeffs[:, 2])), (per, gam, omega))
         np.testing.assert_allclose(got, ref, rtol=REL_TOL, atol=1e-9)
 
 
@@ -137,8 +139,8 @@ def test_powers_beyond_the_product_range_take_the_log_path():
 
 @pytest.mark.parametrize("seed", range(10))
 def test_log_gamma_alone_and_the_lazy_form_give_the_same_bits(seed):
-    """log_gamma_at and gamma_normal_lazy (planner/avoidance/ifds_fast.py) skip work, not precision."""
-    from flowtrack.planner.avoidance.ifds_fast import gamma_normal_lazy, log_gamma_at
+    """log_gamma_at and gamma_normal_lazy (planner/avoidance/gamma.py) skip work, not precision."""
+    from flowtrack.planner.avoidance.gamma import gamma_normal_lazy, log_gamma_at
 
     rng = np.random.default_rng(seed)
     obs = obstacle_set(*_random_obstacles(rng, 6))

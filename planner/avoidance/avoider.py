@@ -25,8 +25,9 @@ from numba import njit
 
 from flowtrack.planner.avoidance.guard import TurnGuard
 from flowtrack.planner.avoidance.ifds import modulated_velocity
+from flowtrack.planner.avoidance.obstacles import PackedObstacles, obstacle_set
 from flowtrack.planner.guidance.lgvf import LgvfField, lgvf_kernel, orbit_sign_of
-from flowtrack.planner.optimize.rollout import target_path
+from flowtrack.planner.estimation.prediction import target_path
 from flowtrack.planner.avoidance.surrogate import ObstaclePack, cached_surrogate, pack
 from flowtrack.planner.config import PlannerConfig
 from flowtrack.planner.types import (
@@ -53,25 +54,25 @@ def within_range(centers, x, y, z, extent, range_m, out):
 
 
 @njit(cache=True)
-def flow_ahead(p, ubar, scale, tp, tv, dt, r_d, h_star, H_s, tan_gc, V0, orbit_sign, mode,
-               centers, axes, exps, yaw, velocities, coeffs, active):
+def flow_ahead(p, ubar, scale, tp, tv, dt, field, vecs, ipow, scal, active, coeffs):
     """ū at p + ū/scale·V0·dt, the target at tp + tv·dt, the obstacles at c + v·dt: the LGVF
-    there (flowtrack.planner.guidance.lgvf.lgvf_kernel) deformed by IFDS
-    (flowtrack.planner.avoidance.ifds.modulated_velocity), each coordinate by the operations of the
-    elementwise array form, in its order (the same bits).  Returns (ūx, ūy, ūz)."""
+    there (flowtrack.planner.guidance.lgvf.lgvf_kernel, ``field`` an LgvfField) deformed by the
+    flown IFDS (flowtrack.planner.avoidance.ifds.modulated_velocity) of the obstacles packed in
+    ``vecs``, ``ipow``, ``scal`` (PackedObstacles) with ``coeffs`` (K, 3).  Returns (ūx, ūy, ūz)."""
+    V0 = field.V0
     pos = np.empty(3)
     tgt = np.empty(3)
     for k in range(3):
         pos[k] = p[k] + ubar[k] / scale * V0 * dt
         tgt[k] = tp[k] + tv[k] * dt
-    ahead = np.empty_like(centers)
-    for i in range(centers.shape[0]):
+    ahead = vecs.copy()
+    for i in range(vecs.shape[1]):
         for k in range(3):
-            ahead[i, k] = centers[i, k] + velocities[i, k] * dt
+            ahead[0, i, k] = vecs[0, i, k] + vecs[3, i, k] * dt
     u = np.empty(3)
     u[0], u[1], u[2] = lgvf_kernel(pos[0], pos[1], pos[2], (tgt[0], tgt[1], tgt[2], tv[0], tv[1],
-                                   tv[2]), LgvfField(r_d, h_star, H_s, tan_gc, V0, orbit_sign, mode))
-    ub = modulated_velocity(pos, u, tgt, ahead, axes, exps, yaw, velocities, coeffs, active)
+                                   tv[2]), field)
+    ub = modulated_velocity(pos, u, tgt, ahead, ipow, scal, active, coeffs)
     return ub[0], ub[1], ub[2]
 
 
@@ -102,6 +103,11 @@ class Avoider:
         self.surrogates = [cached_surrogate(o.geometry, config.avoidance.safety_margin_m) for o in self.obstacles]
         base = pack(self.surrogates)
         self._static_pack = base
+        # The same surrogates as the flight's IFDS kernel takes them (the per-obstacle constants
+        # once; moving obstacles get their centres and velocities per cycle).
+        self._static_packed = PackedObstacles.of(obstacle_set(base.centers, base.axes, base.exps,
+                                                              base.yaw, base.velocities))
+        self._packed = self._static_packed
         # Size of each surrogate, to measure range to its surface rather than to its centre.
         self._extent_m = np.max(base.axes, axis=1)
         self.default_coeffs = np.array([config.avoidance.rho0, config.avoidance.sigma0, config.avoidance.theta_rad])
@@ -112,7 +118,6 @@ class Avoider:
         # Obstacles whose knowledge changes in time (moving, pop-ups): the rest are always known.
         self._dynamic = [i for i, o in enumerate(self.obstacles)
                          if o.moving or o.appear_s is not None or o.disappear_s is not None]
-        self._pack = base
         self._active = np.zeros(len(self.obstacles), bool)
         self.optimizer = None
         if config.optimiser.enabled:
@@ -125,14 +130,16 @@ class Avoider:
                       orbit_sign_of(config.tracking.orbit), config.tracking.lgvf_mode.code)
         # Compile (or load from numba's cache) the kernels now, so no cycle pays for them.
         within_range(base.centers, 0.0, 0.0, 0.0, self._extent_m, 1.0, self._active.copy())
-        modulated_velocity(np.zeros(3), np.array([1.0, 0.0, 0.0]), np.ones(3), base.centers, base.axes,
-                           base.exps, base.yaw, base.velocities, self.coeffs, self._active)
+        sp = self._static_packed
+        modulated_velocity(np.zeros(3), np.array([1.0, 0.0, 0.0]), np.ones(3), sp.vecs, sp.ipow,
+                           sp.scal, self._active, self.coeffs)
         if self.guard is not None:
             self.guard.warm_up(base, self.coeffs)
             if self.optimizer is not None:
                 self.optimizer.warm_up_beside(self.guard.warm_up_job(base))
 
-    def _situation(self, time_s: float, uav: UavState, trackers: Mapping) -> tuple[ObstaclePack, np.ndarray, tuple]:
+    def _situation(self, time_s: float, uav: UavState, trackers: Mapping
+                   ) -> tuple[ObstaclePack, PackedObstacles, np.ndarray, tuple]:
         """Surrogates placed where the planner believes the obstacles are, and the active mask."""
         if not self._dynamic:
             # Nothing moves or pops up: the static pack is the situation (nobody writes to it).
@@ -140,7 +147,7 @@ class Avoider:
             p = uav.position_m
             within_range(self._static_pack.centers, float(p[0]), float(p[1]), float(p[2]),
                          self._extent_m, float(self.config.avoidance.sensing_range_m), active)
-            return self._static_pack, active, ()
+            return self._static_pack, self._static_packed, active, ()
         centers = self._static_pack.centers.copy()
         velocities = self._static_pack.velocities.copy()
         known = np.ones(len(self.obstacles), bool)
@@ -166,11 +173,11 @@ class Avoider:
         active &= known
         situation = ObstaclePack(centers, self._static_pack.axes, self._static_pack.exps,
                                  self._static_pack.yaw, velocities)
-        return situation, active, tuple(estimates)
+        return situation, self._static_packed.moved(centers, velocities), active, tuple(estimates)
 
     def plan(self, time_s: float, uav: UavState, target_tracker, target_position_m: np.ndarray,
              obstacle_trackers: Mapping, u: np.ndarray) -> AvoidancePlan:
-        situation, active, estimates = self._situation(time_s, uav, obstacle_trackers)
+        situation, packed, active, estimates = self._situation(time_s, uav, obstacle_trackers)
         coeffs = self._default_table.copy()
         planned = np.zeros((0, 3))
         horizon = 0
@@ -187,10 +194,9 @@ class Avoider:
             choice = self.optimizer.choose(time_s, uav, target_tracker, situation, active, coeffs,
                                            beside=job)
             coeffs, planned, horizon = choice.coefficients, choice.planned_path_m, choice.horizon_steps
-        self._pack, self._active, self.coeffs = situation, active, coeffs
+        self._packed, self._active, self.coeffs = packed, active, coeffs
         ubar = modulated_velocity(np.asarray(uav.position_m, float), u, target_position_m,
-                                  situation.centers, situation.axes, situation.exps, situation.yaw,
-                                  situation.velocities, coeffs, active)
+                                  packed.vecs, packed.ipow, packed.scal, active, coeffs)
         escape = EscapeTurn.NONE
         if job is not None:
             escape = self.guard.decide(job, coeffs).turn
@@ -207,12 +213,11 @@ class Avoider:
 
     def velocity_ahead(self, position: np.ndarray, ubar: np.ndarray, scale: float,
                        target_p: np.ndarray, target_v: np.ndarray, dt_s: float,
-                       lgvf_args: tuple) -> tuple[float, float, float]:
+                       field) -> tuple[float, float, float]:
         """ū a little ahead (for the course-rate feed-forward): at position + ū/scale·V0·dt_s,
         the target advanced by dt_s at its velocity, the moving obstacles by dt_s at their
         estimated velocity, this cycle's coefficients (:func:`flow_ahead`, one kernel call).
-        ``lgvf_args`` the LGVF's (r_d, h*, H_s, tan γ_c, V0, orbit sign, mode code)."""
-        s = self._pack
-        return flow_ahead(position, ubar, float(scale), target_p, target_v, float(dt_s),
-                          *lgvf_args, s.centers, s.axes, s.exps, s.yaw, s.velocities,
-                          self.coeffs, self._active)
+        ``field`` the LGVF's LgvfField."""
+        s = self._packed
+        return flow_ahead(position, ubar, float(scale), target_p, target_v, float(dt_s), field,
+                          s.vecs, s.ipow, s.scal, self._active, self.coeffs)

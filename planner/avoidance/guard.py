@@ -46,7 +46,7 @@ import numpy as np
 from flowtrack.planner.avoidance.guard_kernel import (
     GUARD_PARAMS, LGVF_SLICE, LIMITS_SLICE, GuardCycle, guard_choose_packed,
 )
-from flowtrack.planner.avoidance.ifds_fast import obstacle_set
+from flowtrack.planner.avoidance.obstacles import obstacle_set
 from flowtrack.planner.optimize.packed import PackedObstacles
 from flowtrack.planner.types import EscapeTurn, Fluid, StepLimits, UavLimits
 

@@ -20,7 +20,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from flowtrack.planner.avoidance.ifds_fast import modulate_point_arrays
+from flowtrack.planner.avoidance.ifds import modulate_point
 from flowtrack.planner.avoidance.margin import margin_of_arrays
 from flowtrack.planner.guidance.lgvf import lgvf_field, lgvf_kernel
 from flowtrack.planner.optimize.packed import unpack_obstacles
@@ -172,10 +172,8 @@ def rollout_margin(cycle, turn_sign, turn_steps, tpos, tvel, lim, lgvf, obs, s, 
             ux, uy, uz = lgvf_kernel(x, y, z, (tpos[j, 0], tpos[j, 1], tpos[j, 2], tvel[j, 0],
                                                tvel[j, 1], tvel[j, 2]), field)
             r = j
-        bx, by, bz = modulate_point_arrays(x, y, z, ux, uy, uz, tpos[r, 0], tpos[r, 1],
-                                           tpos[r, 2], centers, active, cos_yaw, sin_yaw, axes,
-                                           ipow, powers, R, vel, rho0, sigma0, ct, st, per, gam,
-                                           omega)
+        bx, by, bz = modulate_point((x, y, z), (ux, uy, uz), (tpos[r, 0], tpos[r, 1], tpos[r, 2]),
+                                    centers, obs, (rho0, sigma0, ct, st), (per, gam, omega))
         x, y, z, psi, gmm = vehicle_step(x, y, z, psi, gmm, bx, by, bz,
                                          turn_sign if j < turn_steps else 0.0, lim)
         t1 = (j + 1) * dt

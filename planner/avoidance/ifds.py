@@ -3,8 +3,8 @@
 The kernels modulate the *original fluid* u (the LGVF velocity, docs/method.md §3) so that the
 flow cannot enter any obstacle surrogate Γ_i < 1 (docs/method.md §4).  All kernels are
 ``@njit(cache=True)`` scalar/array functions without Python objects, so the receding-horizon
-optimiser can call them inside jitted rollout loops.  Obstacles come as contiguous arrays
-(see :class:`planner.surrogate.ObstaclePack`); index i runs over obstacles.
+optimiser can call them inside jitted rollout loops.  Obstacles come as an :class:`~flowtrack.planner.types.ObstacleSet`
+(flowtrack.planner.avoidance.obstacles); index i runs over obstacles.
 
 Symbols (docs/method.md §4)
 ----------------------
@@ -63,10 +63,8 @@ Design choices (the method leaves them open; docs/method.md §4 marks them as ou
   surface) those obstacles share the weight equally and the others get 0, so on a single
   surface its own ū_i is used exactly (impenetrability survives the weighting).  Every factor
   lies in [0, 1] and the nearest obstacle's weight is ≥ 2^-(K-1): no 0/0, no overflow.
-* **Robust Γ and normal** (no overflow for high exponents or far points).  Γ and ∇Γ are built from logarithms of |d_k/a_k|
-  (no overflow for exponent 40 or huge distances; Γ capped at e^LOG_CLIP); absolute values
-  make fractional powers sign-safe.  The cone surrogate (exponent 2r = 1) is therefore the
-  paraboloid mirrored below its base (|dz|), never a negative Γ below the base.
+* **Γ and normal** from :mod:`flowtrack.planner.avoidance.gamma`: products for the integer
+  powers of every flowtrack surrogate, the logarithmic form (which cannot overflow) otherwise.
 * **Tangent on the vertical axis** (there n̂_x = n̂_y = 0 and t̂1 would be 0/0).  If ‖n̂_xy‖ < AXIS_EPS, t̂1 is the horizontal
   unit vector ∝ [w_y, -w_x, 0] (perpendicular to the horizontal relative flow), or [0, -1, 0]
   if the flow is vertical too; it is then orthogonalised against n̂.
@@ -74,6 +72,13 @@ Design choices (the method leaves them open; docs/method.md §4 marks them as ou
   θ = 0 goes round horizontally (approaching a sphere along +x it turns towards -y),
   θ = +π/2 goes over, θ = -π/2 under, θ = π round the other side.
 * At the exact centre of an obstacle (∇Γ = 0) the normal falls back to +z.
+
+**One formula.**  :func:`modulated_one_at` is ū_i, written once from the scalar helpers below
+(``inline="always"``: no call is left in a compiled loop).  The flight
+(:func:`modulated_velocity`), the course-rate feed-forward, the turn guard and the optimiser's
+rollouts, one particle at a time or in stages over the particles
+(flowtrack.planner.optimize.staged), all evaluate these helpers in the same order: the
+planner predicts exactly the velocity the UAV flies (tests/test_flight_prediction.py).
 """
 
 from __future__ import annotations
@@ -83,11 +88,13 @@ import math
 import numpy as np
 from numba import njit
 
+from flowtrack.planner.avoidance.gamma import LOG_CLIP, gamma_normal_lazy
+from flowtrack.planner.avoidance.obstacles import as_packed, unpack_obstacles
+from flowtrack.planner.types import ObstacleAt
+
 # Largest gain Γ^(-1/ρ) inside an obstacle: bounds ‖ū‖ ≲ (2 + 2·GAIN_MAX)‖u‖ deep inside while
 # still pushing out strongly (f = 1 on the surface, so impenetrability is untouched).
 GAIN_MAX = 100.0
-# exp() argument limit: e^700 ≈ 1e304 leaves headroom for sums of three terms.
-LOG_CLIP = 700.0
 # Floors on ρ, σ: ρ0 → 0 would divide log Γ by zero.
 RHO_MIN = 1e-6
 # Lowest schedule exponent 1 - R²/(d_i d): keeps ρ_i ≥ ρ0·e^-3 when d_i·d → 0.
@@ -96,163 +103,12 @@ SCHEDULE_EXP_MIN = -3.0
 ACTIVATION_WIDTH = 0.2
 # ‖n̂_xy‖ below which the horizontal tangent t̂1 is taken from the flow instead (on the axis it is 0/0).
 AXIS_EPS = 1e-9
-# Floors on semi-axes and exponents (degenerate input must not give log(0) or 0 powers).
-AXES_MIN = 1e-9
-EXP_MIN = 1e-6
+# log(GAIN_MAX), the gain's exponent cap.
+_LOG_GAIN_MAX = math.log(GAIN_MAX)
 
 
-@njit(cache=True)
-def _body_offset(p, center, yaw):
-    """Offset P - P_i rotated into the obstacle body frame (rotation by -ψ about z)."""
-    dx = p[0] - center[0]
-    dy = p[1] - center[1]
-    dz = p[2] - center[2]
-    cy = math.cos(yaw)
-    sy = math.sin(yaw)
-    return cy * dx + sy * dy, -sy * dx + cy * dy, dz
 
-
-@njit(cache=True)
-def _log_term(d, a, e):
-    """log |d/a|^e, -inf for d = 0."""
-    ad = abs(d)
-    if ad == 0.0:
-        return -np.inf
-    return e * (math.log(ad) - math.log(max(a, AXES_MIN)))
-
-
-@njit(cache=True)
-def _gamma_normal(p, center, axes, exps, yaw):
-    """log Γ, Γ and the unit outward normal (world frame) of one surrogate.
-
-    Returns (log_gamma, gamma_, nx, ny, nz).
-    """
-    d0, d1, d2 = _body_offset(p, center, yaw)
-    return _gamma_normal_body(d0, d1, d2, axes[0], axes[1], axes[2],
-                              2.0 * max(exps[0], EXP_MIN), 2.0 * max(exps[1], EXP_MIN),
-                              2.0 * max(exps[2], EXP_MIN), math.cos(yaw), math.sin(yaw))
-
-
-@njit(cache=True)
-def _gamma_normal_body(d0, d1, d2, a0, a1, a2, e0, e1, e2, cy, sy):
-    """:func:`_gamma_normal` from the body-frame offset (d0, d1, d2), the semi-axes, the powers
-    e_k = 2 max(p_k, EXP_MIN) and cos ψ, sin ψ: the logarithmic form, robust for any power."""
-    L0 = _log_term(d0, a0, e0)
-    L1 = _log_term(d1, a1, e1)
-    L2 = _log_term(d2, a2, e2)
-    Lm = max(L0, max(L1, L2))
-    if Lm == -np.inf:
-        log_gamma = -np.inf
-    else:
-        log_gamma = Lm + math.log(math.exp(L0 - Lm) + math.exp(L1 - Lm) + math.exp(L2 - Lm))
-    gamma_ = math.exp(min(log_gamma, LOG_CLIP))
-    # ∂Γ/∂d_k = e_k |d_k/a_k|^e_k / d_k: log-magnitude log e_k + L_k - log|d_k|.
-    G0 = math.log(e0) + L0 - math.log(abs(d0)) if d0 != 0.0 else -np.inf
-    G1 = math.log(e1) + L1 - math.log(abs(d1)) if d1 != 0.0 else -np.inf
-    G2 = math.log(e2) + L2 - math.log(abs(d2)) if d2 != 0.0 else -np.inf
-    Gm = max(G0, max(G1, G2))
-    if Gm == -np.inf:
-        return log_gamma, gamma_, 0.0, 0.0, 1.0
-    nb0 = math.copysign(math.exp(G0 - Gm), d0) if d0 != 0.0 else 0.0
-    nb1 = math.copysign(math.exp(G1 - Gm), d1) if d1 != 0.0 else 0.0
-    nb2 = math.copysign(math.exp(G2 - Gm), d2) if d2 != 0.0 else 0.0
-    norm = math.sqrt(nb0 * nb0 + nb1 * nb1 + nb2 * nb2)
-    nb0 /= norm
-    nb1 /= norm
-    nb2 /= norm
-    return log_gamma, gamma_, cy * nb0 - sy * nb1, sy * nb0 + cy * nb1, nb2
-
-
-@njit(cache=True)
-def gamma(p, center, axes, exps, yaw):
-    """Surface function Γ of one superellipsoid surrogate (docs/method.md §4.1).
-
-    Parameters
-    ----------
-    p : (3,) float, m, ENU — query point.
-    center : (3,) float, m, ENU — surrogate centre P_i.
-    axes : (3,) float, m — semi-axes (a, b, c) in the body frame.
-    exps : (3,) float — index exponents (p, q, r); the powers are 2p, 2q, 2r.
-    yaw : float, rad — body yaw about z.
-
-    Returns
-    -------
-    float — Γ ≥ 0 (capped at e^700): < 1 inside, 1 on the surface, > 1 outside.
-    """
-    return _gamma_normal(p, center, axes, exps, yaw)[1]
-
-
-@njit(cache=True)
-def gamma_normal(p, center, axes, exps, yaw):
-    """Γ and the unit outward normal n̂ = ∇Γ/‖∇Γ‖ (world frame, (3,)) of one surrogate."""
-    lg, g, nx, ny, nz = _gamma_normal(p, center, axes, exps, yaw)
-    n = np.empty(3)
-    n[0] = nx
-    n[1] = ny
-    n[2] = nz
-    return g, n
-
-
-@njit(cache=True)
-def _tangent(nx, ny, nz, wx, wy, theta):
-    """Unit tangent t(θ) = cos θ t̂1 + sin θ t̂2 for the unit normal n̂ (docs/method.md §4.2)."""
-    return _tangent_cs(nx, ny, nz, wx, wy, math.cos(theta), math.sin(theta))
-
-
-@njit(cache=True)
-def _tangent_cs(nx, ny, nz, wx, wy, ct, st):
-    """:func:`_tangent` with cos θ, sin θ given (the batched rollouts compute them once)."""
-    nxy = math.sqrt(nx * nx + ny * ny)
-    if nxy >= AXIS_EPS:
-        t1x = ny / nxy
-        t1y = -nx / nxy
-        t1z = 0.0
-    else:
-        # On the vertical axis t̂1 ∝ [n_y, -n_x, 0] is 0/0; use the horizontal
-        # direction perpendicular to the horizontal relative flow (same handedness as t̂1).
-        wxy = math.sqrt(wx * wx + wy * wy)
-        if wxy > 0.0:
-            t1x = wy / wxy
-            t1y = -wx / wxy
-        else:
-            t1x = 0.0
-            t1y = -1.0
-        t1z = 0.0
-        dot = t1x * nx + t1y * ny
-        t1x -= dot * nx
-        t1y -= dot * ny
-        t1z -= dot * nz
-        tn = math.sqrt(t1x * t1x + t1y * t1y + t1z * t1z)
-        t1x /= tn
-        t1y /= tn
-        t1z /= tn
-    # t̂2 = n̂ × t̂1 (equals [n_x n_z, n_y n_z, -(n_x²+n_y²)]/‖n_xy‖ off the axis).
-    t2x = ny * t1z - nz * t1y
-    t2y = nz * t1x - nx * t1z
-    t2z = nx * t1y - ny * t1x
-    return ct * t1x + st * t2x, ct * t1y + st * t2y, ct * t1z + st * t2z
-
-
-@njit(cache=True)
-def tangent_basis(n, u):
-    """Unit tangent basis (t̂1, t̂2) at unit normal ``n`` (3,); ``u`` (3,) m/s is the flow
-    used on the vertical axis (where n̂_xy = 0).  Returns two (3,) arrays."""
-    t1 = np.empty(3)
-    t2 = np.empty(3)
-    t1[0], t1[1], t1[2] = _tangent(n[0], n[1], n[2], u[0], u[1], 0.0)
-    t2[0], t2[1], t2[2] = _tangent(n[0], n[1], n[2], u[0], u[1], 0.5 * math.pi)
-    return t1, t2
-
-
-@njit(cache=True)
-def tangent(n, u, theta):
-    """Unit tangent t(θ) = cos θ t̂1 + sin θ t̂2, (3,)."""
-    t = np.empty(3)
-    t[0], t[1], t[2] = _tangent(n[0], n[1], n[2], u[0], u[1], theta)
-    return t
-
-
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _smooth_psi(x):
     return math.exp(-1.0 / x) if x > 0.0 else 0.0
 
@@ -270,15 +126,33 @@ def activation(c):
     return b / (a + b)
 
 
-@njit(cache=True)
-def scheduled_coefficient(c0, d_i, d, R_i):
-    """ρ_i (or σ_i) = c0·exp(1 - R_i²/(d_i d)), distances in units of R_i (in metres d_i·d ≫ 1 and the schedule would be constant; docs/method.md §4.4)."""
+@njit(cache=True, inline="always")
+def relative_flow(u, v, n):
+    """w = u − v_i, n̂·w and c = n̂·w/‖w‖ (0 for w = 0) for the fluid u, the obstacle's velocity
+    v_i and the unit normal n̂ (3-tuples).  Returns (wx, wy, wz, wn, c)."""
+    wx = u[0] - v[0]
+    wy = u[1] - v[1]
+    wz = u[2] - v[2]
+    wn = n[0] * wx + n[1] * wy + n[2] * wz
+    wnorm = math.sqrt(wx * wx + wy * wy + wz * wz)
+    c = wn / wnorm if wnorm > 0.0 else 0.0
+    return wx, wy, wz, wn, c
+
+
+@njit(cache=True, inline="always")
+def distance(a, b):
+    """‖a − b‖ of two 3-tuples (m)."""
+    return math.sqrt((a[0] - b[0]) ** 2 + (a[1] - b[1]) ** 2 + (a[2] - b[2]) ** 2)
+
+
+@njit(cache=True, inline="always")
+def schedule_exponent(d_i, d, R_i):
+    """1 − R_i²/(d_i d), floored at SCHEDULE_EXP_MIN (docs/method.md §4.4; distances in units of
+    the obstacle's length scale R_i, see the module docstring)."""
     prod = d_i * d
     if prod > 0.0:
-        expo = max(1.0 - (R_i * R_i) / prod, SCHEDULE_EXP_MIN)
-    else:
-        expo = SCHEDULE_EXP_MIN
-    return max(c0 * math.exp(expo), RHO_MIN)
+        return max(1.0 - (R_i * R_i) / prod, SCHEDULE_EXP_MIN)
+    return SCHEDULE_EXP_MIN
 
 
 @njit(cache=True)
@@ -289,8 +163,84 @@ def _gain(log_gamma, rho):
     x = -log_gamma / rho
     if not (x == x):  # NaN from inf/inf: treat as the surface value
         x = 0.0
-    x = min(max(x, -LOG_CLIP), math.log(GAIN_MAX))
+    x = min(max(x, -LOG_CLIP), _LOG_GAIN_MAX)
     return math.exp(x)
+
+
+@njit(cache=True, inline="always")
+def gains(log_gamma, expo, rho0, sigma0, wn):
+    """The normal and tangential gains (f̃, g) of one obstacle: ρ_i = ρ0 e^expo, σ_i likewise
+    (floored at RHO_MIN), f = Γ^(-1/ρ_i) capped at 1 for outward flow (wn > 0), g = Γ^(-1/σ_i)."""
+    sched = math.exp(expo)
+    rho = max(rho0 * sched, RHO_MIN)
+    sigma = max(sigma0 * sched, RHO_MIN)
+    f = _gain(log_gamma, rho)
+    if wn > 0.0:
+        f = min(f, 1.0)
+    return f, _gain(log_gamma, sigma)
+
+
+@njit(cache=True, inline="always")
+def tangent_from(t1x, t1y, t1z, n, ct, st):
+    """t(θ) = cos θ t̂1 + sin θ t̂2 with t̂2 = n̂ × t̂1, for the unit horizontal tangent t̂1 and the
+    unit normal ``n`` (3-tuple); ct, st = cos θ, sin θ."""
+    nx, ny, nz = n
+    t2x = ny * t1z - nz * t1y
+    t2y = nz * t1x - nx * t1z
+    t2z = nx * t1y - ny * t1x
+    return ct * t1x + st * t2x, ct * t1y + st * t2y, ct * t1z + st * t2z
+
+
+@njit(cache=True, inline="always")
+def _tangent_cs(nx, ny, nz, wx, wy, ct, st):
+    """Unit tangent t(θ) for the unit normal n̂ (docs/method.md §4.2); ct, st = cos θ, sin θ."""
+    nxy = math.sqrt(nx * nx + ny * ny)
+    if nxy >= AXIS_EPS:
+        return tangent_from(ny / nxy, -nx / nxy, 0.0, (nx, ny, nz), ct, st)
+    # On the vertical axis t̂1 ∝ [n_y, -n_x, 0] is 0/0; use the horizontal direction
+    # perpendicular to the horizontal relative flow (same handedness as t̂1).
+    wxy = math.sqrt(wx * wx + wy * wy)
+    if wxy > 0.0:
+        t1x = wy / wxy
+        t1y = -wx / wxy
+    else:
+        t1x = 0.0
+        t1y = -1.0
+    t1z = 0.0
+    dot = t1x * nx + t1y * ny
+    t1x -= dot * nx
+    t1y -= dot * ny
+    t1z -= dot * nz
+    tn = math.sqrt(t1x * t1x + t1y * t1y + t1z * t1z)
+    return tangent_from(t1x / tn, t1y / tn, t1z / tn, (nx, ny, nz), ct, st)
+
+
+@njit(cache=True, inline="always")
+def modulated(v, w, kn, kt, n, t):
+    """ū_i = v_i + w − kn n̂ + kt t(θ) (3-tuples; kn = s (n̂·w) f̃, kt = s (n̂·w) g)."""
+    return (v[0] + w[0] - kn * n[0] + kt * t[0], v[1] + w[1] - kn * n[1] + kt * t[1],
+            v[2] + w[2] - kn * n[2] + kt * t[2])
+
+
+@njit(cache=True)
+def modulated_one_at(p, u, tp, ob, k):
+    """ū_i of the surrogate ``ob`` (:class:`ObstacleAt`) for the UAV at ``p`` with the original
+    fluid ``u`` and the target at ``tp`` (3-tuples, m, m/s, m ENU); ``k`` = (ρ0, σ0, cos θ,
+    sin θ).  Returns (Γ_i, ūx, ūy, ūz): the one IFDS formula of flowtrack (module docstring)."""
+    lg, g, nx, ny, nz = gamma_normal_lazy(p[0], p[1], p[2], ob)
+    n = (nx, ny, nz)
+    v = (ob.vx, ob.vy, ob.vz)
+    wx, wy, wz, wn, c = relative_flow(u, v, n)
+    s = activation(c)
+    if s == 0.0 or wn == 0.0:
+        return g, u[0], u[1], u[2]
+    if lg != lg:
+        lg = math.log(g)
+    expo = schedule_exponent(distance(p, (ob.cx, ob.cy, ob.cz)), distance(p, tp), ob.R)
+    f, gt = gains(lg, expo, k[0], k[1], wn)
+    t = _tangent_cs(nx, ny, nz, wx, wy, k[2], k[3])
+    bx, by, bz = modulated(v, (wx, wy, wz), s * wn * f, s * wn * gt, n, t)
+    return g, bx, by, bz
 
 
 @njit(cache=True)
@@ -332,101 +282,99 @@ def obstacle_weights(gammas, active, out):
         out[i] /= total
 
 
-@njit(cache=True)
-def _modulated_one(p, u, target_pos, center, axes, exps, yaw, vel, rho0, sigma0, theta,
-                   out):
-    """ū_i (into ``out`` (3,)) for obstacle i; returns Γ_i."""
-    log_g, g, nx, ny, nz = _gamma_normal(p, center, axes, exps, yaw)
-    wx = u[0] - vel[0]
-    wy = u[1] - vel[1]
-    wz = u[2] - vel[2]
-    wn = nx * wx + ny * wy + nz * wz
-    wnorm = math.sqrt(wx * wx + wy * wy + wz * wz)
-    c = wn / wnorm if wnorm > 0.0 else 0.0
-    s = activation(c)
-    if s == 0.0 or wn == 0.0:
-        out[0] = u[0]
-        out[1] = u[1]
-        out[2] = u[2]
-        return g
-    d_i = math.sqrt((p[0] - center[0]) ** 2 + (p[1] - center[1]) ** 2
-                    + (p[2] - center[2]) ** 2)
-    d = math.sqrt((p[0] - target_pos[0]) ** 2 + (p[1] - target_pos[1]) ** 2
-                  + (p[2] - target_pos[2]) ** 2)
-    R_i = (max(axes[0], AXES_MIN) * max(axes[1], AXES_MIN) * max(axes[2], AXES_MIN)) ** (1.0 / 3.0)
-    rho = scheduled_coefficient(rho0, d_i, d, R_i)
-    sigma = scheduled_coefficient(sigma0, d_i, d, R_i)
-    f = _gain(log_g, rho)
-    if wn > 0.0:
-        f = min(f, 1.0)
-    gt = _gain(log_g, sigma)
-    tx, ty, tz = _tangent(nx, ny, nz, wx, wy, theta)
-    kn = s * wn * f
-    kt = s * wn * gt
-    out[0] = vel[0] + wx - kn * nx + kt * tx
-    out[1] = vel[1] + wy - kn * ny + kt * ty
-    out[2] = vel[2] + wz - kn * nz + kt * tz
-    return g
+@njit(cache=True, inline="always")
+def modulate_point(p, u, tp, centers, obs, coef, scratch):
+    """ū at ``p`` over all obstacles of ``obs`` (ObstacleSet) centred at ``centers`` (K, 3):
+    :func:`modulated_one_at` of each active one, blended by :func:`obstacle_weights` in obstacle
+    order.  ``coef`` = (ρ0, σ0, cos θ, sin θ), (K,) arrays; ``scratch`` = (per (K, 3), gam (K,),
+    omega (K,)).  Returns (ūx, ūy, ūz); u itself when no obstacle is active."""
+    rho0, sigma0, ct, st = coef
+    per, gam, omega = scratch
+    active = obs.active
+    K = centers.shape[0]
+    n_active = 0
+    for i in range(K):
+        if active[i]:
+            n_active += 1
+            ob = ObstacleAt(centers[i, 0], centers[i, 1], centers[i, 2], obs.cos_yaw[i],
+                            obs.sin_yaw[i], obs.axes[i, 0], obs.axes[i, 1], obs.axes[i, 2],
+                            obs.ipow[i, 0], obs.ipow[i, 1], obs.ipow[i, 2], obs.powers[i, 0],
+                            obs.powers[i, 1], obs.powers[i, 2], obs.R[i], obs.vel[i, 0],
+                            obs.vel[i, 1], obs.vel[i, 2])
+            g, ox, oy, oz = modulated_one_at(p, u, tp, ob, (rho0[i], sigma0[i], ct[i], st[i]))
+            gam[i] = g
+            per[i, 0] = ox
+            per[i, 1] = oy
+            per[i, 2] = oz
+        else:
+            gam[i] = np.inf
+    if n_active == 0:
+        return u[0], u[1], u[2]
+    obstacle_weights(gam, active, omega)
+    bx = 0.0
+    by = 0.0
+    bz = 0.0
+    for i in range(K):
+        w = omega[i]
+        if w != 0.0:
+            bx += w * per[i, 0]
+            by += w * per[i, 1]
+            bz += w * per[i, 2]
+    return bx, by, bz
+
+
+@njit(cache=True, inline="always")
+def coefficient_columns(coeffs):
+    """(ρ0, σ0, cos θ, sin θ) (K,) arrays of a (K, 3) (ρ0, σ0, θ) table."""
+    K = coeffs.shape[0]
+    rho0 = np.empty(K)
+    sigma0 = np.empty(K)
+    ct = np.empty(K)
+    st = np.empty(K)
+    for i in range(K):
+        rho0[i] = coeffs[i, 0]
+        sigma0[i] = coeffs[i, 1]
+        ct[i] = math.cos(coeffs[i, 2])
+        st[i] = math.sin(coeffs[i, 2])
+    return rho0, sigma0, ct, st
 
 
 @njit(cache=True)
-def modulated_velocity(p, u, target_pos, centers, axes, exps, yaw, velocities, coeffs, active):
-    """IFDS modulated velocity ū at P (docs/method.md §4.3-4.6).
+def modulated_velocity(p, u, tp, vecs, ipow, scal, active, coeffs):
+    """IFDS modulated velocity ū at P (docs/method.md §4.3-4.6): what the UAV flies.
 
     Parameters
     ----------
     p : (3,) float, m, ENU — UAV position P.
     u : (3,) float, m/s, ENU — original fluid (LGVF velocity) at P.
-    target_pos : (3,) float, m, ENU — (predicted) target position, gives d in the schedule.
-    centers : (K, 3) float, m, ENU — surrogate centres P_i (predicted, for moving ones).
-    axes : (K, 3) float, m — semi-axes (a, b, c).
-    exps : (K, 3) float — exponents (p, q, r).
-    yaw : (K,) float, rad — surrogate yaw.
-    velocities : (K, 3) float, m/s, ENU — obstacle velocities v_i (0 if static).
-    coeffs : (K, 3) float — (ρ0, σ0, θ [rad]) per obstacle.
+    tp : (3,) float, m, ENU — (predicted) target position, gives d in the schedule.
+    vecs, ipow, scal : the obstacles as :class:`~flowtrack.planner.avoidance.obstacles.PackedObstacles`
+        arrays (centres predicted, for moving ones).
     active : (K,) bool — inactive obstacles are ignored.
+    coeffs : (K, 3) float — (ρ0, σ0, θ [rad]) per obstacle.
 
     Returns
     -------
     (3,) float, m/s, ENU — ū; equal to ``u`` when no obstacle is active.
     """
-    K = centers.shape[0]
-    ubar = np.zeros(3)
-    n_active = 0
-    for i in range(K):
-        if active[i]:
-            n_active += 1
-    if n_active == 0:
-        ubar[0] = u[0]
-        ubar[1] = u[1]
-        ubar[2] = u[2]
-        return ubar
-    per = np.empty((K, 3))
-    gammas = np.empty(K)
-    omega = np.empty(K)
-    for i in range(K):
-        if active[i]:
-            gammas[i] = _modulated_one(p, u, target_pos, centers[i], axes[i], exps[i], yaw[i],
-                                       velocities[i], coeffs[i, 0], coeffs[i, 1], coeffs[i, 2],
-                                       per[i])
-        else:
-            gammas[i] = np.inf
-    obstacle_weights(gammas, active, omega)
-    for i in range(K):
-        if omega[i] != 0.0:
-            ubar[0] += omega[i] * per[i, 0]
-            ubar[1] += omega[i] * per[i, 1]
-            ubar[2] += omega[i] * per[i, 2]
-    return ubar
+    obs = unpack_obstacles(vecs, ipow, scal, active)
+    K = vecs.shape[1]
+    scratch = (np.empty((K, 3)), np.empty(K), np.empty(K))
+    out = np.empty(3)
+    out[0], out[1], out[2] = modulate_point((p[0], p[1], p[2]), (u[0], u[1], u[2]),
+                                            (tp[0], tp[1], tp[2]), vecs[0], obs,
+                                            coefficient_columns(coeffs), scratch)
+    return out
 
 
-def modulated_velocity_py(p, u, target_pos, pack, coeffs=None, active=None) -> np.ndarray:
-    """Python convenience wrapper of :func:`modulated_velocity` for an ``ObstaclePack``.
+def modulated_velocity_py(p, u, target_pos, obstacles, coeffs=None, active=None) -> np.ndarray:
+    """Python convenience wrapper of :func:`modulated_velocity`.
 
     Parameters
     ----------
     p, u, target_pos : array-like (3,) — position (m), original fluid (m/s), target (m), ENU.
-    pack : flowtrack.planner.avoidance.surrogate.ObstaclePack — the K obstacle surrogates.
+    obstacles : an ObstaclePack (flowtrack.planner.avoidance.surrogate), ObstacleSet or
+        PackedObstacles — the K obstacle surrogates.
     coeffs : array-like (K, 3) or (3,), optional — (ρ0, σ0, θ); default (1, 1, 0) for all.
     active : array-like (K,) bool, optional — default all active.
 
@@ -434,16 +382,14 @@ def modulated_velocity_py(p, u, target_pos, pack, coeffs=None, active=None) -> n
     -------
     np.ndarray (3,), m/s — ū.
     """
-    K = pack.centers.shape[0]
+    packed = as_packed(obstacles)
+    K = packed.size
     if coeffs is None:
         coeffs = np.tile(np.array([1.0, 1.0, 0.0]), (K, 1))
     else:
         coeffs = np.ascontiguousarray(np.broadcast_to(np.asarray(coeffs, float), (K, 3)))
-    if active is None:
-        active = np.ones(K, dtype=np.bool_)
-    else:
-        active = np.ascontiguousarray(active, dtype=np.bool_)
-    return modulated_velocity(
-        np.asarray(p, float), np.asarray(u, float), np.asarray(target_pos, float),
-        pack.centers, pack.axes, pack.exps, pack.yaw, pack.velocities, coeffs, active,
-    )
+    active = np.ones(K, np.bool_) if active is None else np.ascontiguousarray(active, np.bool_)
+    return modulated_velocity(np.asarray(p, float), np.asarray(u, float),
+                              np.asarray(target_pos, float), packed.vecs, packed.ipow,
+                              packed.scal, active, coeffs)
+

@@ -84,7 +84,7 @@ from flowtrack.planner.optimize.pso import (  # noqa: F401  (re-exported: the op
     EARLY_STOP_PATIENCE, EARLY_STOP_TOL, PSO_C1, PSO_C2, PSO_INERTIA, PSO_VMAX_FRACTION, PsoResult, latin_hypercube,
     pso_minimize,
 )
-from flowtrack.planner.avoidance.ifds_fast import obstacle_set
+from flowtrack.planner.avoidance.obstacles import obstacle_set
 from flowtrack.planner.optimize.packed import PackedObstacles
 from flowtrack.planner.optimize.pso_kernel import pso_start
 from flowtrack.planner.optimize.rollout import (
@@ -94,12 +94,11 @@ from flowtrack.planner.optimize.rollout import (
     altitude_cost,
     avoidance_cost,
     smoothness_cost,
-    _target_rows,
-    target_path,
     tracking_cost,
     vehicle_step,
 )
 from flowtrack.planner.config import PlannerConfig
+from flowtrack.planner.estimation.prediction import _target_rows, target_path
 from flowtrack.planner.types import CostWeights, HorizonMode, LgvfParams, StepLimits, UavLimits, UavState
 
 __all__ = [
@@ -203,9 +202,8 @@ class RecedingHorizonOptimizer:
     config : planner settings (horizon, PSO budget, weights, LGVF parameters).
     limits : the UAV's flight envelope (V0, turn rate, climb/dive, altitude band).
     seed : base seed of the per-cycle Generator.
-    kernel : "batched" (flowtrack.planner.optimize.rollout.evaluate_batch, all particles side by side)
-        or "reference" (flowtrack.planner.optimize.reference, one particle at a time: the kernel before
-        it, kept for tests and ``flowtrack bench``).
+    kernel : "batched" (flowtrack.planner.optimize.rollout.evaluate_batch, all particles side by
+        side), the one kernel backend the product ships.
     work_budget : work units per full optimisation (default: the planner key
         ``optimizer_work_budget``, see WORK_BUDGET).
     """
@@ -245,12 +243,8 @@ class RecedingHorizonOptimizer:
             from flowtrack.planner.optimize.pso_kernel import BatchedKernel
 
             self._kernel = BatchedKernel(self)
-        elif kernel == "reference":
-            from flowtrack.planner.optimize.reference import ReferenceKernel
-
-            self._kernel = ReferenceKernel(self)
         else:
-            raise ValueError(f"RecedingHorizonOptimizer: kernel must be 'batched' or 'reference', not {kernel!r}")
+            raise ValueError(f"RecedingHorizonOptimizer: kernel must be 'batched', not {kernel!r}")
         # Whether choose() decides a turn-guard problem beside its last rollout (the batched
         # kernel with two or more threads); may be set False (flowtrack bench compares).
         self.guard_beside = bool(getattr(self._kernel, "runs_beside", False))

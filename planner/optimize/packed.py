@@ -20,13 +20,12 @@ import numba
 import numpy as np
 from numba import njit, prange
 
+from flowtrack.planner.avoidance.obstacles import (  # noqa: F401  (moved: the obstacle containers live with the obstacles)
+    OBS_SCALARS, OBS_VECS, PackedObstacles, unpack_obstacles,
+)
 from flowtrack.planner.optimize.records import RolloutProblem
 from flowtrack.planner.optimize.rollout import N_WORK, RolloutBuffers, evaluate_batch
 from flowtrack.planner.types import CostWeights, LgvfParams, ObstacleSet, StepLimits
-
-# ObstacleSet fields in the packed arrays: vecs[v] (K, 3) and scal[s] (K,).
-OBS_VECS = ("centers", "axes", "exps", "vel", "powers")
-OBS_SCALARS = ("yaw", "cos_yaw", "sin_yaw", "R", "gamma_safe")
 
 # RolloutBuffers fields in the packed arrays: kp[i] (K, P), cols[i] (P,), angles[i] (P, N+1).
 BUF_KP = ("rho0", "sigma0", "ct", "st", "perx", "pery", "perz", "gam", "omega")
@@ -35,71 +34,6 @@ BUF_COLS = ("x", "y", "z", "psi", "gmm", "ux", "uy", "uz", "track", "alt", "smoo
 BUF_ANGLES = ("course", "climb")
 
 N_PARAMS = len(StepLimits._fields) + len(LgvfParams._fields) + len(CostWeights._fields)
-
-
-class PackedObstacles:
-    """An :class:`~flowtrack.planner.types.ObstacleSet` as four arrays.
-
-    ``vecs`` (5, K, 3): rows in the order of OBS_VECS (centres m, semi-axes m, exponents,
-    velocities m/s, Γ powers); ``ipow`` (K, 3) int; ``scal`` (5, K): OBS_SCALARS (yaw rad,
-    cos, sin, length scale R m, Γ_safe); ``active`` (K,) bool.
-    """
-
-    __slots__ = ("vecs", "ipow", "scal", "active")
-
-    def __init__(self, vecs: np.ndarray, ipow: np.ndarray, scal: np.ndarray, active: np.ndarray):
-        self.vecs = vecs
-        self.ipow = ipow
-        self.scal = scal
-        self.active = active
-
-    @classmethod
-    def of(cls, obs: ObstacleSet) -> "PackedObstacles":
-        vecs = np.ascontiguousarray(np.stack([getattr(obs, f) for f in OBS_VECS]), float)
-        scal = np.ascontiguousarray(np.stack([getattr(obs, f) for f in OBS_SCALARS]), float)
-        return cls(vecs, np.ascontiguousarray(obs.ipow, np.int64), scal,
-                   np.ascontiguousarray(obs.active, np.bool_))
-
-    @property
-    def size(self) -> int:
-        return self.vecs.shape[1]
-
-    def subset(self, idx: np.ndarray) -> "PackedObstacles":
-        """The obstacles ``idx`` (copies, contiguous)."""
-        return PackedObstacles(np.ascontiguousarray(self.vecs[:, idx]), self.ipow[idx],
-                               np.ascontiguousarray(self.scal[:, idx]), self.active[idx])
-
-    def moved(self, centers: np.ndarray, velocities: np.ndarray) -> "PackedObstacles":
-        """A copy with new centres and velocities (K, 3) (the static parts shared)."""
-        vecs = self.vecs.copy()
-        vecs[0] = centers
-        vecs[3] = velocities
-        return PackedObstacles(vecs, self.ipow, self.scal, self.active)
-
-    def as_set(self) -> ObstacleSet:
-        """The ObstacleSet view of these arrays."""
-        v, s = self.vecs, self.scal
-        return ObstacleSet(v[0], v[1], v[2], s[0], s[1], s[2], v[3], v[4], self.ipow, s[3], s[4],
-                           self.active)
-
-    @property
-    def centers(self) -> np.ndarray:
-        return self.vecs[0]
-
-    @property
-    def axes(self) -> np.ndarray:
-        return self.vecs[1]
-
-    @property
-    def vel(self) -> np.ndarray:
-        return self.vecs[3]
-
-
-@njit(cache=True)
-def unpack_obstacles(vecs, ipow, scal, active):
-    """The ObstacleSet of :class:`PackedObstacles` arrays, inside a kernel."""
-    return ObstacleSet(vecs[0], vecs[1], vecs[2], scal[0], scal[1], scal[2], vecs[3], vecs[4],
-                       ipow, scal[3], scal[4], active)
 
 
 class PackedBuffers:
@@ -237,13 +171,14 @@ def evaluate_chunks(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, 
                         obs, kp, cols, centers, path, angles, gamma, infl, work, out)
         return
     h = (P + used - 1) // used
-    prob = RolloutProblem(p0, course0, climb0, n_steps, tpos, tvel, lim, lgvf, w, obs)
     for c in prange(used):
         k0 = c * h
         k1 = min(P, k0 + h)
         if k1 > k0:
             bc = unpack_buffers(kp[c], cols[c], centers[c], path[c], angles[c], gamma[c], infl[c],
                                 work[c])
+            # Built inside the loop: a parallel loop's body cannot take a nested record.
+            prob = RolloutProblem(p0, course0, climb0, n_steps, tpos, tvel, lim, lgvf, w, obs)
             evaluate_batch(X[k0:k1], opt_idx, base, prob, bc)
             for k in range(k1 - k0):
                 out[0, k0 + k] = bc.costs[k]

@@ -8,6 +8,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from flowtrack.planner.optimize.staged import N_WORK
 from flowtrack.planner.types import CostWeights, LgvfParams, ObstacleSet, StepLimits
 
 
@@ -30,3 +31,55 @@ class RolloutProblem(NamedTuple):
     lgvf: LgvfParams
     w: CostWeights
     obs: ObstacleSet
+
+
+class RolloutBuffers(NamedTuple):
+    """Scratch and outputs of :func:`evaluate_batch` for P particles, N+1 rows, K obstacles
+    (``work`` (N_WORK, P): the staged evaluation's columns, rows W_*).
+
+    Per-particle state lives in columns (P,) and per-obstacle terms in (K, P) arrays, so every
+    inner loop runs over particles on contiguous memory.  Outputs: ``path`` (P, N+1, 3) m,
+    ``course``/``climb`` (P, N+1) rad, ``gamma`` (P, N+1, K), ``infl`` (P, K), ``costs``,
+    ``avoid`` (P,) (J and its J_avoid part).
+    """
+
+    rho0: np.ndarray
+    sigma0: np.ndarray
+    ct: np.ndarray
+    st: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    z: np.ndarray
+    psi: np.ndarray
+    gmm: np.ndarray
+    ux: np.ndarray
+    uy: np.ndarray
+    uz: np.ndarray
+    perx: np.ndarray
+    pery: np.ndarray
+    perz: np.ndarray
+    gam: np.ndarray
+    omega: np.ndarray
+    centers: np.ndarray
+    track: np.ndarray
+    alt: np.ndarray
+    smooth: np.ndarray
+    path: np.ndarray
+    course: np.ndarray
+    climb: np.ndarray
+    gamma: np.ndarray
+    infl: np.ndarray
+    costs: np.ndarray
+    avoid: np.ndarray
+    work: np.ndarray
+
+
+def rollout_buffers(P: int, N1: int, K: int) -> RolloutBuffers:
+    """Zeroed :class:`RolloutBuffers` (allocate once, reuse for every batch of ≤ P particles)."""
+    kp = [np.zeros((K, P)) for _ in range(4)]
+    cols = [np.zeros(P) for _ in range(8)]
+    per = [np.zeros((K, P)) for _ in range(5)]
+    return RolloutBuffers(*kp, *cols, *per, np.zeros((K, 3)), np.zeros(P), np.zeros(P),
+                          np.zeros(P), np.zeros((P, N1, 3)), np.zeros((P, N1)), np.zeros((P, N1)),
+                          np.zeros((P, N1, K)), np.zeros((P, K)), np.zeros(P), np.zeros(P),
+                          np.zeros((N_WORK, P)))

@@ -1,7 +1,7 @@
 """The optimiser's batch evaluation as it was before the batched kernel (planner/optimize/rollout.py):
-one particle at a time, the logarithmic IFDS kernel of planner/avoidance/ifds.py, 44 positional
-arguments.  Kept as the reference the fast kernel is tested against (to 1e-9) and measured
-against by ``flowtrack bench`` (the ``*_reference`` fields); not used in flight.
+one particle at a time, the logarithmic IFDS kernel (tests/reference/ifds_log.py), its own
+vehicle step and cost sums.  The reference the product's rollouts are tested against (to
+1e-9); used only by tests.
 """
 
 from __future__ import annotations
@@ -11,9 +11,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from flowtrack.planner.avoidance.ifds import _modulated_one, gamma as _gamma_of, obstacle_weights
+from reference.ifds_log import _modulated_one, gamma as _gamma_of, obstacle_weights
 from flowtrack.planner.guidance.lgvf import MODE_3D, LgvfField, lgvf_kernel
-from flowtrack.planner.optimize.pso import pso_minimize
 from flowtrack.planner.optimize.rollout import (
     ALTITUDE_MARGIN_M, COLLISION_PENALTY, STALL_SPEED_FRACTION, altitude_cost, avoidance_cost,
     smoothness_cost, tracking_cost,
@@ -188,82 +187,3 @@ def _evaluate_batch_py(X, opt_idx, base_coeffs, p0, course0, climb0, n_steps, dt
 
 
 _evaluate_batch_serial = njit(cache=True)(_evaluate_batch_py)
-
-
-class _Buffers:
-    """Per-particle scratch of the reference batch evaluator (P particles, N+1 rows, K obstacles)."""
-
-    def __init__(self, P: int, N1: int, K: int):
-        self.coeff = np.zeros((P, K, 3))
-        self.path = np.zeros((P, N1, 3))
-        self.course = np.zeros((P, N1))
-        self.climb = np.zeros((P, N1))
-        self.gamma = np.zeros((P, N1, K))
-        self.infl = np.zeros((P, K))
-        self.c = np.zeros((P, K, 3))
-        self.per = np.zeros((P, K, 3))
-        self.gam = np.zeros((P, K))
-        self.omega = np.zeros((P, K))
-        self.v3 = np.zeros((P, 3, 3))
-        self.costs = np.zeros(P)
-        self.avoid = np.zeros(P)
-
-
-class ReferenceKernel:
-    """The optimiser's evaluator on the reference kernel (same interface as the batched one in
-    flowtrack.planner.optimize.optimizer)."""
-
-    one_call_pso = False  # the PSO runs in Python, one kernel call per batch
-    one_call_search = False  # the screen and the refinement too
-
-    @property
-    def max_batch(self) -> int:
-        return self.opt.n_particles  # its buffers hold one swarm
-
-    def __init__(self, opt):
-        self.opt = opt
-        self._cache: dict[int, _Buffers] = {}
-        self._last = None
-
-    def run(self, X, opt_idx, base, state, n_steps, tpos, tvel, packed):
-        o = self.opt
-        sub = packed.as_set()
-        c = o.config
-        lim = o.limits
-        K = sub.centers.shape[0]
-        b = self._cache.get(K)
-        if b is None:
-            b = _Buffers(o.n_particles, int(c.horizon_max_steps) + 1, K)
-            self._cache[K] = b
-        self._last = b
-        P = X.shape[0]
-        _evaluate_batch_serial(
-            X, opt_idx, base, state[:3], state[3], state[4], n_steps, o.dt, o.V0,
-            o.dpsi_max, o.gam_climb, o.gam_dive, lim.min_altitude_m, lim.max_altitude_m,
-            tpos, tvel, c.standoff_radius_m, c.standoff_height_m, c.height_scale_m, o.tan_gc,
-            o.orbit_sign, sub.centers, sub.axes, sub.exps, sub.yaw, sub.vel, sub.active,
-            sub.gamma_safe, c.weight_track, c.weight_avoid, c.weight_altitude, c.weight_smooth,
-            o.dgamma_max, b.coeff[:P], b.path[:P], b.course[:P], b.climb[:P], b.gamma[:P],
-            b.infl[:P], b.c[:P], b.per[:P], b.gam[:P], b.omega[:P], b.v3[:P], b.costs[:P],
-            b.avoid[:P])
-        return b.costs[:P], b.avoid[:P]
-
-    def minimize(self, lower, upper, periodic, n_iterations, rng, seeds, opt_idx, base, state,
-                 n_steps, tpos, tvel, packed):
-        """flowtrack.planner.optimize.pso.pso_minimize over :meth:`run`, early stop once J_avoid = 0."""
-        avoid_best = {"v": np.inf}
-
-        def batch(X):
-            costs, avoid = self.opt._run(np.ascontiguousarray(X), opt_idx, base, state, n_steps,
-                                         tpos, tvel, packed)
-            avoid_best["v"] = float(avoid[int(np.argmin(costs))])
-            return costs
-
-        return pso_minimize(batch, lower, upper, periodic, self.opt.n_particles, n_iterations,
-                            rng, seeds=seeds, can_stop=lambda k: avoid_best["v"] == 0.0)
-
-    def path0(self, n_steps: int) -> np.ndarray:
-        return self._last.path[0, : n_steps + 1].copy()
-
-    def infl0(self) -> np.ndarray:
-        return self._last.infl[0].copy()

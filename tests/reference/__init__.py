@@ -1,0 +1,1 @@
+"""Slow, independent references of the planner's kernels, used only by the tests."""
