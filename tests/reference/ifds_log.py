@@ -13,22 +13,13 @@ import math
 import numpy as np
 from numba import njit
 
-# Largest gain Γ^(-1/ρ) inside an obstacle: bounds ‖ū‖ ≲ (2 + 2·GAIN_MAX)‖u‖ deep inside while
-# still pushing out strongly (f = 1 on the surface, so impenetrability is untouched).
-GAIN_MAX = 100.0
-# exp() argument limit: e^700 ≈ 1e304 leaves headroom for sums of three terms.
-LOG_CLIP = 700.0
-# Floors on ρ, σ: ρ0 → 0 would divide log Γ by zero.
-RHO_MIN = 1e-6
-# Lowest schedule exponent 1 - R²/(d_i d): keeps ρ_i ≥ ρ0·e^-3 when d_i·d → 0.
-SCHEDULE_EXP_MIN = -3.0
-# Width δ in c = n̂·ŵ over which the activation falls from 1 (tangent flow) to 0.
-ACTIVATION_WIDTH = 0.2
-# ‖n̂_xy‖ below which the horizontal tangent t̂1 is taken from the flow instead (on the axis it is 0/0).
-AXIS_EPS = 1e-9
-# Floors on semi-axes and exponents (degenerate input must not give log(0) or 0 powers).
-AXES_MIN = 1e-9
-EXP_MIN = 1e-6
+# The scalar pieces the product shares with this reference: the logarithmic Γ (the product's
+# fallback), the activation, the gains, the tangent and the weights.  What this module writes
+# again is the assembly: Γ from arrays, the schedule per coefficient, ū_i in its first form.
+from flowtrack.planner.avoidance.gamma import AXES_MIN, EXP_MIN, _gamma_normal_body  # noqa: F401
+from flowtrack.planner.avoidance.ifds import (  # noqa: F401
+    ACTIVATION_WIDTH, RHO_MIN, SCHEDULE_EXP_MIN, _gain, _tangent_cs, activation, obstacle_weights,
+)
 
 
 @njit(cache=True)
@@ -43,15 +34,6 @@ def _body_offset(p, center, yaw):
 
 
 @njit(cache=True)
-def _log_term(d, a, e):
-    """log |d/a|^e, -inf for d = 0."""
-    ad = abs(d)
-    if ad == 0.0:
-        return -np.inf
-    return e * (math.log(ad) - math.log(max(a, AXES_MIN)))
-
-
-@njit(cache=True)
 def _gamma_normal(p, center, axes, exps, yaw):
     """log Γ, Γ and the unit outward normal (world frame) of one surrogate.
 
@@ -61,36 +43,6 @@ def _gamma_normal(p, center, axes, exps, yaw):
     return _gamma_normal_body(d0, d1, d2, axes[0], axes[1], axes[2],
                               2.0 * max(exps[0], EXP_MIN), 2.0 * max(exps[1], EXP_MIN),
                               2.0 * max(exps[2], EXP_MIN), math.cos(yaw), math.sin(yaw))
-
-
-@njit(cache=True)
-def _gamma_normal_body(d0, d1, d2, a0, a1, a2, e0, e1, e2, cy, sy):
-    """:func:`_gamma_normal` from the body-frame offset (d0, d1, d2), the semi-axes, the powers
-    e_k = 2 max(p_k, EXP_MIN) and cos ψ, sin ψ: the logarithmic form, robust for any power."""
-    L0 = _log_term(d0, a0, e0)
-    L1 = _log_term(d1, a1, e1)
-    L2 = _log_term(d2, a2, e2)
-    Lm = max(L0, max(L1, L2))
-    if Lm == -np.inf:
-        log_gamma = -np.inf
-    else:
-        log_gamma = Lm + math.log(math.exp(L0 - Lm) + math.exp(L1 - Lm) + math.exp(L2 - Lm))
-    gamma_ = math.exp(min(log_gamma, LOG_CLIP))
-    # ∂Γ/∂d_k = e_k |d_k/a_k|^e_k / d_k: log-magnitude log e_k + L_k - log|d_k|.
-    G0 = math.log(e0) + L0 - math.log(abs(d0)) if d0 != 0.0 else -np.inf
-    G1 = math.log(e1) + L1 - math.log(abs(d1)) if d1 != 0.0 else -np.inf
-    G2 = math.log(e2) + L2 - math.log(abs(d2)) if d2 != 0.0 else -np.inf
-    Gm = max(G0, max(G1, G2))
-    if Gm == -np.inf:
-        return log_gamma, gamma_, 0.0, 0.0, 1.0
-    nb0 = math.copysign(math.exp(G0 - Gm), d0) if d0 != 0.0 else 0.0
-    nb1 = math.copysign(math.exp(G1 - Gm), d1) if d1 != 0.0 else 0.0
-    nb2 = math.copysign(math.exp(G2 - Gm), d2) if d2 != 0.0 else 0.0
-    norm = math.sqrt(nb0 * nb0 + nb1 * nb1 + nb2 * nb2)
-    nb0 /= norm
-    nb1 /= norm
-    nb2 /= norm
-    return log_gamma, gamma_, cy * nb0 - sy * nb1, sy * nb0 + cy * nb1, nb2
 
 
 @njit(cache=True)
@@ -130,40 +82,6 @@ def _tangent(nx, ny, nz, wx, wy, theta):
 
 
 @njit(cache=True)
-def _tangent_cs(nx, ny, nz, wx, wy, ct, st):
-    """:func:`_tangent` with cos θ, sin θ given (the batched rollouts compute them once)."""
-    nxy = math.sqrt(nx * nx + ny * ny)
-    if nxy >= AXIS_EPS:
-        t1x = ny / nxy
-        t1y = -nx / nxy
-        t1z = 0.0
-    else:
-        # On the vertical axis t̂1 ∝ [n_y, -n_x, 0] is 0/0; use the horizontal
-        # direction perpendicular to the horizontal relative flow (same handedness as t̂1).
-        wxy = math.sqrt(wx * wx + wy * wy)
-        if wxy > 0.0:
-            t1x = wy / wxy
-            t1y = -wx / wxy
-        else:
-            t1x = 0.0
-            t1y = -1.0
-        t1z = 0.0
-        dot = t1x * nx + t1y * ny
-        t1x -= dot * nx
-        t1y -= dot * ny
-        t1z -= dot * nz
-        tn = math.sqrt(t1x * t1x + t1y * t1y + t1z * t1z)
-        t1x /= tn
-        t1y /= tn
-        t1z /= tn
-    # t̂2 = n̂ × t̂1 (equals [n_x n_z, n_y n_z, -(n_x²+n_y²)]/‖n_xy‖ off the axis).
-    t2x = ny * t1z - nz * t1y
-    t2y = nz * t1x - nx * t1z
-    t2z = nx * t1y - ny * t1x
-    return ct * t1x + st * t2x, ct * t1y + st * t2y, ct * t1z + st * t2z
-
-
-@njit(cache=True)
 def tangent_basis(n, u):
     """Unit tangent basis (t̂1, t̂2) at unit normal ``n`` (3,); ``u`` (3,) m/s is the flow
     used on the vertical axis (where n̂_xy = 0).  Returns two (3,) arrays."""
@@ -183,24 +101,6 @@ def tangent(n, u, theta):
 
 
 @njit(cache=True)
-def _smooth_psi(x):
-    return math.exp(-1.0 / x) if x > 0.0 else 0.0
-
-
-@njit(cache=True)
-def activation(c):
-    """Smooth activation s(c), c = n̂·ŵ: exactly 1 for c ≤ 0, exactly 0 for c ≥ δ, C^∞."""
-    x = c / ACTIVATION_WIDTH
-    if x <= 0.0:
-        return 1.0
-    if x >= 1.0:
-        return 0.0
-    a = _smooth_psi(x)
-    b = _smooth_psi(1.0 - x)
-    return b / (a + b)
-
-
-@njit(cache=True)
 def scheduled_coefficient(c0, d_i, d, R_i):
     """ρ_i (or σ_i) = c0·exp(1 - R_i²/(d_i d)), distances in units of R_i (in metres d_i·d ≫ 1 and the schedule would be constant; docs/method.md §4.4)."""
     prod = d_i * d
@@ -209,57 +109,6 @@ def scheduled_coefficient(c0, d_i, d, R_i):
     else:
         expo = SCHEDULE_EXP_MIN
     return max(c0 * math.exp(expo), RHO_MIN)
-
-
-@njit(cache=True)
-def _gain(log_gamma, rho):
-    """Γ^(-1/ρ), capped at GAIN_MAX (inside) and underflowing harmlessly to 0 (far away)."""
-    if log_gamma == -np.inf:
-        return GAIN_MAX
-    x = -log_gamma / rho
-    if not (x == x):  # NaN from inf/inf: treat as the surface value
-        x = 0.0
-    x = min(max(x, -LOG_CLIP), math.log(GAIN_MAX))
-    return math.exp(x)
-
-
-@njit(cache=True)
-def obstacle_weights(gammas, active, out):
-    """Normalised weights ω̃_i (docs/method.md §4.5) into ``out`` (K,); inactive get 0.
-
-    ``gammas`` (K,) Γ_i, ``active`` (K,) bool.  See the module docstring for the ε → 0 form.
-    """
-    K = gammas.shape[0]
-    n_zero = 0
-    n_active = 0
-    for i in range(K):
-        out[i] = 0.0
-        if active[i]:
-            n_active += 1
-            if gammas[i] <= 1.0:
-                n_zero += 1
-    if n_active == 0:
-        return
-    if n_zero > 0:
-        for i in range(K):
-            if active[i] and gammas[i] <= 1.0:
-                out[i] = 1.0 / n_zero
-        return
-    total = 0.0
-    for i in range(K):
-        if not active[i]:
-            continue
-        xi = gammas[i] - 1.0
-        w = 1.0
-        for j in range(K):
-            if j == i or not active[j]:
-                continue
-            xj = gammas[j] - 1.0
-            w *= xj / (xi + xj)
-        out[i] = w
-        total += w
-    for i in range(K):
-        out[i] /= total
 
 
 @njit(cache=True)
