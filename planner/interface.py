@@ -9,9 +9,10 @@ constructed; LGVF-IFDS (:mod:`flowtrack.planner.lgvf_ifds`) is the first impleme
 
 from __future__ import annotations
 
-import importlib
+import math
+import numbers
 from collections.abc import Mapping, Sequence
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 from flowtrack.planner.config import PlannerConfig
 from flowtrack.planner.types import Fix, Guidance, KnownObstacle, UavLimits, UavState
@@ -37,25 +38,47 @@ class GuidancePlanner(Protocol):
         ...
 
 
-#: The planners flowtrack ships, by kind: "module:Class" (imported when first built).
-PLANNER_KINDS: dict[str, str] = {
-    "lgvf-ifds": "flowtrack.planner.lgvf_ifds:LgvfIfdsPlanner",
-}
-DEFAULT_KIND = "lgvf-ifds"
+#: The planners flowtrack ships, by kind (kept in flowtrack.planner.registry, which resolves kinds).
+from flowtrack.planner.registry import DEFAULT_KIND, PLANNER_KINDS, resolve  # noqa: E402
 
 
 def planner_class(kind: str = DEFAULT_KIND) -> type:
-    """The class of the planner ``kind`` (a key of :data:`PLANNER_KINDS`)."""
-    try:
-        target = PLANNER_KINDS[kind]
-    except KeyError:
-        raise ValueError(f"unknown planner kind {kind!r}; known: {', '.join(sorted(PLANNER_KINDS))}") from None
-    module, _, name = target.partition(":")
-    return getattr(importlib.import_module(module), name)
+    """The class of the planner ``kind``: a key of :data:`PLANNER_KINDS`, an installed
+    ``flowtrack.planners`` entry point or ``"package.module:Class"``
+    (:func:`flowtrack.planner.registry.resolve`; PlannerKindError, a ValueError, otherwise)."""
+    return resolve(kind).cls
 
 
 def build_planner(config: PlannerConfig, limits: UavLimits, obstacles: Sequence[KnownObstacle],
-                  kind: str = DEFAULT_KIND) -> GuidancePlanner:
+                  kind: str = DEFAULT_KIND, options: Any = None) -> GuidancePlanner:
     """The planner ``kind`` built for one run (the closed loop, the oracle, optgap and the bench
-    all build their planners here)."""
-    return planner_class(kind)(config, limits, tuple(obstacles))
+    all build their planners here); ``options`` its own keys' settings (its ``Options``; None: the
+    defaults of a planner that declares some)."""
+    cls = planner_class(kind)
+    if getattr(cls, "Options", None) is None:
+        return cls(config, limits, tuple(obstacles))
+    return cls(config, limits, tuple(obstacles), options=options if options is not None else cls.Options())
+
+
+#: Guidance fields that must be finite numbers.
+_SCALARS = ("time_s", "course_rad", "climb_rad", "course_rate_rad_s", "speed_mps")
+
+
+def guidance_problem(guidance: Any) -> str | None:
+    """Why ``guidance`` cannot be flown (not a Guidance, a non-finite or malformed field), or None."""
+    if not isinstance(guidance, Guidance):
+        return f"returned {type(guidance).__name__}, not a Guidance"
+    v = guidance.velocity_mps
+    try:
+        values = [float(x) for x in v]
+    except (TypeError, ValueError):
+        return f"Guidance.velocity_mps is {v!r}, not three numbers"
+    if len(values) != 3:
+        return f"Guidance.velocity_mps has {len(values)} components, not 3"
+    if not all(math.isfinite(x) for x in values):
+        return f"Guidance.velocity_mps is not finite: {tuple(values)}"
+    for name in _SCALARS:
+        x = getattr(guidance, name)
+        if isinstance(x, bool) or not isinstance(x, numbers.Real) or not math.isfinite(x):
+            return f"Guidance.{name} is {x!r}, not a finite number"
+    return None

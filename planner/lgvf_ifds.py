@@ -54,7 +54,7 @@ def _vec(v) -> Vec3:
 
 
 class LgvfIfdsPlanner:
-    """One planner per run.
+    """LGVF-IFDS, the paper's method: EKF, 3-D LGVF, IFDS with receding-horizon coefficients, turn guard.
 
     Parameters
     ----------

@@ -183,12 +183,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_check_arguments(check)
 
-    from flowtrack.sim import bench, config_cli, generate, optgap, view
+    from flowtrack.sim import bench, config_cli, generate, optgap, planners_cli, view
     from flowtrack.sim.oracle import command as oracle
     from flowtrack.sim.batch import ablation, compare, report
     from flowtrack.sim.batch import cli as batch_cli
 
-    for module in (view, batch_cli, report, compare, bench, ablation, generate, oracle, optgap, config_cli):
+    for module in (view, batch_cli, report, compare, bench, ablation, generate, oracle, optgap, config_cli,
+                   planners_cli):
         module.register_cli(sub)
     from flowtrack.sim.search import cli as search_cli
 

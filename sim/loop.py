@@ -14,7 +14,7 @@ from typing import Callable
 
 import numpy as np
 
-from flowtrack.planner.interface import GuidancePlanner, build_planner
+from flowtrack.planner.interface import GuidancePlanner, build_planner, guidance_problem
 from flowtrack.planner.types import EscapeTurn, Guidance, UavLimits
 
 from flowtrack.sim.clearance import count_entries, signed_distance
@@ -79,7 +79,8 @@ def run_scenario(scenario: Scenario, *, progress: Callable[[float], None] | None
     obstacles = [ObstacleTruth(o) for o in scenario.obstacles]
     moving = [o for o in obstacles if o.spec.moving]
     sensor = PositionSensor(scenario.sensor.position_noise_m, rng)
-    planner = build_planner(scenario.planner, limits, [o.spec.known() for o in obstacles])
+    planner = build_planner(scenario.planner, limits, [o.spec.known() for o in obstacles],
+                            kind=scenario.planner_kind, options=scenario.planner_options)
     names = tuple(o.spec.name for o in obstacles)
     if on_planner is not None:
         on_planner(planner)
@@ -108,8 +109,9 @@ def run_scenario(scenario: Scenario, *, progress: Callable[[float], None] | None
     was_enabled = gc.isenabled()
     gc.disable()
     try:
-        termination, message, last = _fly(vehicle, planner, target, sensor, moving, cols, p_rows,
-                                          events, planner_every, sensor_every, n_ticks, progress)
+        termination, message, last = _fly(vehicle, _Checked(planner, scenario.planner_kind), target, sensor,
+                                          moving, cols, p_rows, events, planner_every, sensor_every, n_ticks,
+                                          progress)
     finally:
         if was_enabled:
             gc.enable()
@@ -173,7 +175,15 @@ def _fly(vehicle, planner, target, sensor, moving, cols, p_rows, events, planner
                     last -= 1
                 break
             c0 = time.perf_counter()
-            guidance = planner.update(t, state, target_fix, obstacle_fixes)
+            try:
+                guidance = planner.update(t, state, target_fix, obstacle_fixes)
+            except PlannerFailed as exc:
+                # The run ends here with the state the planner was given as its last tick.
+                termination, message = Termination.PLANNER_ERROR, f"{exc} at t = {t:g} s"
+                events.append(Event(t, EventKind.TERMINATION, f"{termination.value}: {message}"))
+                _record_state(cols, k, state)
+                last = k
+                break
             ms = (time.perf_counter() - c0) * 1e3
             target_fix, obstacle_fixes = None, {}
             vehicle.command(guidance)
@@ -210,13 +220,7 @@ def _fly(vehicle, planner, target, sensor, moving, cols, p_rows, events, planner
             if record is not None:
                 record(m, cols.pos, cols.vel, cols.airspeed, cols.course, cols.climb, cols.att)
             else:
-                state = vehicle.state()
-                cols.pos[m] = state.position_m
-                cols.vel[m] = state.velocity_mps
-                cols.airspeed[m] = state.airspeed_mps
-                cols.course[m] = state.course_rad
-                cols.climb[m] = state.climb_rad
-                cols.att[m] = (state.roll_rad, state.pitch_rad, state.yaw_rad)
+                _record_state(cols, m, vehicle.state())
             if m == last:
                 stop = True
                 break
@@ -244,6 +248,39 @@ def _fly(vehicle, planner, target, sensor, moving, cols, p_rows, events, planner
     cols.tpos[:n] = tp_all[:n]
     cols.tvel[:n] = tv_all[:n]
     return termination, message, last
+
+
+class PlannerFailed(Exception):
+    """The planner raised or returned guidance that cannot be flown; the message is one line and
+    names the planner kind."""
+
+
+class _Checked:
+    """A planner whose every cycle is checked: an exception it raises, or a Guidance that
+    :func:`~flowtrack.planner.interface.guidance_problem` refuses, becomes :class:`PlannerFailed`."""
+
+    def __init__(self, planner: GuidancePlanner, kind: str):
+        self.planner, self.kind = planner, kind
+
+    def update(self, t, state, target_fix, obstacle_fixes) -> Guidance:
+        try:
+            guidance = self.planner.update(t, state, target_fix, obstacle_fixes)
+        except Exception as exc:
+            text = " ".join(str(exc).split())
+            raise PlannerFailed(f"planner {self.kind}: raised {type(exc).__name__}" + (f": {text}" if text else "")) from exc
+        problem = guidance_problem(guidance)
+        if problem is not None:
+            raise PlannerFailed(f"planner {self.kind}: {problem}")
+        return guidance
+
+
+def _record_state(cols: _Columns, k: int, state) -> None:
+    cols.pos[k] = state.position_m
+    cols.vel[k] = state.velocity_mps
+    cols.airspeed[k] = state.airspeed_mps
+    cols.course[k] = state.course_rad
+    cols.climb[k] = state.climb_rad
+    cols.att[k] = (state.roll_rad, state.pitch_rad, state.yaw_rad)
 
 
 def _finite_state(state) -> bool:

@@ -46,6 +46,8 @@ class Termination(Enum):
     DEPARTURE = "departure"
     GROUND_IMPACT = "ground-impact"
     ERROR = "error"
+    #: The planner raised, or returned guidance that cannot be flown (flowtrack.planner.interface.guidance_problem).
+    PLANNER_ERROR = "planner-error"
 
 
 @dataclass(frozen=True, slots=True, eq=False)

@@ -15,6 +15,8 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from flowtrack.planner.config import PLANNER_KEYS, KeyField, PlannerConfig
+from flowtrack.planner.interface import DEFAULT_KIND
+from flowtrack.planner.registry import PlannerKindError, resolve as resolve_planner
 from flowtrack.planner.types import (
     KnownObstacle,
     ObstacleGeometry,
@@ -42,7 +44,7 @@ from flowtrack.sim.scenario_types import (
     TargetSpec,
     UavSpec,
 )
-from flowtrack.sim.tomltable import TomlTable
+from flowtrack.sim.tomltable import TomlTable, closest
 from flowtrack.sim.vehicles.aircraft_data import AircraftDataError, autopilot_file, load_aircraft_data
 from flowtrack.sim.vehicles.base import Environment, Turbulence
 
@@ -310,15 +312,29 @@ def _planner_key(t: _Table, name: str, kf: KeyField) -> Any:
     return t.choice(name, k.choices, default=default, required=k.required)
 
 
-def _planner(t: _Table, sensor: SensorSpec) -> PlannerConfig:
-    """The ``[planner]`` table: every key from its metadata (flowtrack.planner.config.PLANNER_KEYS)."""
-    values = {name: _planner_key(t, name, kf) for name, kf in PLANNER_KEYS.items()}
-    for name, kf in PLANNER_KEYS.items():
+def _planner(t: _Table, sensor: SensorSpec) -> tuple[PlannerConfig, str, Any]:
+    """The ``[planner]`` table: ``kind`` (flowtrack.planner.registry), every key of flowtrack's
+    planner settings from its metadata (flowtrack.planner.config.PLANNER_KEYS) and the kind's own
+    keys from its ``Options``' metadata.  Returns (config, kind, options)."""
+    kind = t.string("kind", default=DEFAULT_KIND)
+    try:
+        resolved = resolve_planner(kind)
+    except PlannerKindError as exc:
+        t.fail(t.key("kind"), exc.message)
+    own = resolved.keys
+    values = {name: _planner_key(t, name, kf) for name, kf in {**PLANNER_KEYS, **own}.items()}
+    for name, kf in {**PLANNER_KEYS, **own}.items():
         low = kf.key.at_least
         if low is not None and values[name] < values[low]:
             t.fail(t.key(name), f"must be >= {low} ({values[low]}), got {values[name]}")
+    unknown = [k for k in t.raw if k not in t.used]
+    if unknown and not isinstance(t.raw[unknown[0]], dict) and closest(unknown[0], list(t.used)) is None:
+        declared = ", ".join(own) if own else "none"
+        t.fail(t.key(unknown[0]), f'not a key of planner kind "{kind}" (its own keys: {declared}; '
+               "and flowtrack's [planner] keys, docs/scenario-format.md)")
     t.done()
-    return PlannerConfig.from_keys(values, fix_noise_m=sensor.position_noise_m)
+    config = PlannerConfig.from_keys({k: values[k] for k in PLANNER_KEYS}, fix_noise_m=sensor.position_noise_m)
+    return config, kind, resolved.options({k: values[k] for k in own})
 
 
 _EXPECT_KEYS = ("collisions", "min_clearance_m", "settle_s", "standoff_error_rms_m",
@@ -389,7 +405,7 @@ def parse_scenario(raw: dict, file: Path) -> Scenario:
         if o.name in seen:
             top.fail(f"obstacles[{i}].name", f'"{o.name}" is already the name of obstacles[{seen[o.name]}]')
         seen[o.name] = i
-    planner = _planner(top.table("planner", required=True), sensor)
+    planner, planner_kind, planner_options = _planner(top.table("planner", required=True), sensor)
     environment, turbulence = _environment(top.table("environment"))
     expect_t = top.table("expect")
     expect, by_model = (Expectations(), {}) if expect_t is None else _expectations(expect_t, True)
@@ -414,7 +430,7 @@ def parse_scenario(raw: dict, file: Path) -> Scenario:
                  f"{uav.rate_hz} Hz is {duration * uav.rate_hz:.3g} ticks); the limit is "
                  f"{_size(L.MAX_RUN_MEMORY_BYTES)}: shorten duration_s or lower uav.rate_hz")
     scenario = Scenario(file, name, description, duration, seed, uav, target, sensor, obstacles,
-                        planner, environment, turbulence, expect, by_model)
+                        planner, environment, turbulence, expect, by_model, planner_kind, planner_options)
     # Build the truth once so motion that cannot be flown (e.g. accelerating a stopped target)
     # is reported at load time, with its key.
     from flowtrack.sim.world import TargetTruth

@@ -11,7 +11,7 @@ import re
 from dataclasses import dataclass, field
 from enum import Enum
 from pathlib import Path
-from typing import Mapping
+from typing import Any, Mapping
 
 from flowtrack.planner.config import MAX_LENGTH_M, MAX_RATE_HZ, MIN_LENGTH_M, MIN_RATE_HZ, PlannerConfig
 from flowtrack.planner.types import KnownObstacle, ObstacleGeometry, Vec3, course_from_compass_deg
@@ -173,6 +173,10 @@ class Scenario:
     turbulence: Turbulence
     expect_base: Expectations
     expect_by_model: Mapping[str, Expectations] = field(default_factory=dict)
+    #: The ``[planner] kind`` (flowtrack.planner.registry) and its own keys' settings (its
+    #: ``Options``; None for a kind that declares none).
+    planner_kind: str = "lgvf-ifds"
+    planner_options: Any = None
 
     @property
     def settle_warning(self) -> str | None:

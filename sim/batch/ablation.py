@@ -89,17 +89,38 @@ COMPARISONS: tuple[tuple[str, str], ...] = (("optimised", "fixed"), ("optimised"
 DEFAULT_SEEDS = 20
 
 
+def mode_of(name: str) -> Mode:
+    """The mode ``name``: one of :data:`MODES`, else a planner kind flown at its settings
+    (``planner.kind = name``; flowtrack.planner.registry); BatchError when it is neither."""
+    if name in MODES:
+        return MODES[name]
+    from flowtrack.planner.registry import PlannerKindError, resolve
+
+    try:
+        resolve(name)
+    except PlannerKindError as exc:
+        raise BatchError(f"--modes: unknown mode {name!r} (known: {', '.join(MODES)}; or a planner kind: "
+                         f"{exc.message})") from None
+    return Mode(name, (("planner.kind", name),), f"planner kind {name}")
+
+
 def select_modes(text: str | None) -> tuple[str, ...]:
-    """The modes of ``--modes a,b,...`` (None: :data:`DEFAULT_MODES`); BatchError for an unknown one."""
+    """The modes of ``--modes a,b,...`` (None: :data:`DEFAULT_MODES`): :data:`MODES` or planner
+    kinds; BatchError for one that is neither."""
     if text is None:
         return DEFAULT_MODES
     names = tuple(dict.fromkeys(n.strip() for n in text.split(",") if n.strip()))
     if not names:
         raise BatchError(f"--modes {text!r}: names no mode (known: {', '.join(MODES)})")
-    unknown = [n for n in names if n not in MODES]
-    if unknown:
-        raise BatchError(f"--modes: unknown mode {', '.join(map(repr, unknown))} (known: {', '.join(MODES)})")
+    for n in names:
+        mode_of(n)
     return names
+
+
+def comparisons(modes) -> list[tuple[str, str]]:
+    """:data:`COMPARISONS`, then optimised (lgvf-ifds as configured) against every planner-kind mode."""
+    kinds = [m for m in modes if m not in MODES]
+    return list(COMPARISONS) + [("optimised", k) for k in kinds]
 
 
 def oracle_values(rows: list[ResultRow]) -> dict[str, float]:
@@ -164,7 +185,7 @@ def compare_modes(rows_by_mode: dict[str, list[ResultRow]]) -> list[PairedTest]:
     """Every comparison of :data:`COMPARISONS` whose two modes were flown: per scenario and pooled."""
     out = []
     scenarios = sorted({r.scenario for rows in rows_by_mode.values() for r in rows})
-    for first, second in COMPARISONS:
+    for first, second in comparisons(rows_by_mode):
         if first not in rows_by_mode or second not in rows_by_mode:
             continue
         for scenario in scenarios + ([POOLED] if len(scenarios) > 1 else []):
@@ -189,12 +210,12 @@ class AblationOutcome:
 def plan_modes(scenarios: Sequence[Path], modes: Sequence[str], *, seeds: int, sets: Sequence[tuple[str, object]],
                model: str | None) -> dict[str, BatchPlan]:
     """One batch plan per mode; every scenario is loaded with every mode before anything flies."""
-    mode_keys = {k for name in modes for k, _ in MODES[name].sets}
+    mode_keys = {k for name in modes for k, _ in mode_of(name).sets}
     clash = sorted(k for k, _ in sets if k in mode_keys)
     if clash:
         raise BatchError(f"--set {', '.join(clash)}: set by the modes themselves; an ablation cannot override it")
     try:
-        return {name: plan_batch(scenarios, seeds=seeds, sets=tuple(sets) + MODES[name].sets, models=(model,))
+        return {name: plan_batch(scenarios, seeds=seeds, sets=tuple(sets) + mode_of(name).sets, models=(model,))
                 for name in modes}
     except ScenarioError as exc:
         raise BatchError(str(exc)) from None
@@ -301,7 +322,8 @@ def register_cli(subparsers) -> None:
     p.add_argument("scenarios", nargs="*", help="scenario files (default: every scenario with obstacles)")
     p.add_argument("--modes", metavar="M1,M2,...",
                    help=f"modes to fly (default {','.join(DEFAULT_MODES)}; also: "
-                        f"{','.join(m for m in MODES if m not in DEFAULT_MODES)})")
+                        f"{','.join(m for m in MODES if m not in DEFAULT_MODES)}; or any planner kind of "
+                        "flowtrack planners --list, flown at its settings)")
     p.add_argument("--seeds", type=int, default=DEFAULT_SEEDS,
                    help=f"seeds per scenario and mode, the same in every mode (default {DEFAULT_SEEDS})")
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
