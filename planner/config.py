@@ -291,14 +291,6 @@ class PlannerConfig:
     optimiser: OptimiserConfig = field(default_factory=OptimiserConfig)
     guard: GuardConfig = field(default_factory=GuardConfig)
 
-    def __getattr__(self, name: str) -> Any:
-        # Transitional: the flat fields of the configuration before its blocks (``config.rho0``),
-        # read-only, while the consumers move to ``config.avoidance.rho0``.  Removed when none is left.
-        kf = _FLAT.get(name)
-        if kf is None:
-            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
-        return getattr(getattr(self, kf.block), kf.field)
-
     @classmethod
     def from_keys(cls, keys: Mapping[str, Any] | None = None, /, **more: Any) -> "PlannerConfig":
         """A configuration from ``[planner]`` keys in their TOML units (``theta_deg`` in degrees),
@@ -358,12 +350,4 @@ def _key_field(name: str) -> KeyField:
     if kf is None:
         raise KeyError(f"{name!r} is not a planner key")
     return kf
-
-# Transitional (see PlannerConfig.__getattr__): the old flat names, which were the TOML keys but
-# for theta_rad and fix_noise_m; "avoidance" is now a block.
-_FLAT: dict[str, KeyField] = {
-    **{kf.field: kf for kf in key_fields() if kf.field not in ("enabled", "law")},
-    **{kf.key.name: kf for kf in key_fields() if kf.key.name and kf.key.to_field is None
-       and kf.key.name not in BLOCKS},
-}
 

@@ -12,7 +12,7 @@ import pytest
 
 from conftest import ROOT
 from flowtrack.planner import PlannerConfig
-from flowtrack.planner.config import BLOCKS, PLANNER_KEYS, key_fields
+from flowtrack.planner.config import BLOCKS, PLANNER_KEYS, AvoidanceConfig, key_fields
 from flowtrack.planner.config_table import BEGIN, END, replace_table, table
 from flowtrack.planner.types import Avoidance, UavLimits
 from flowtrack.sim.config_cli import config_command
@@ -91,6 +91,14 @@ def test_each_key_round_trips_through_its_field(name):
     changed = base.with_keys({name: value})
     assert changed.key_value(name) == value
     assert getattr(getattr(changed, kf.block), kf.field) == kf.field_value(value)
+
+
+def test_the_flat_fields_are_gone():
+    cfg = PlannerConfig.from_keys(standoff_radius_m=150.0, standoff_height_m=100.0)
+    for old in ("rho0", "optimize", "standoff_radius_m", "turn_guard", "horizon_step_s"):
+        with pytest.raises(AttributeError):
+            getattr(cfg, old)
+    assert isinstance(cfg.avoidance, AvoidanceConfig)  # "avoidance" is a block, not the law
 
 
 def test_degrees_keys_hold_radians():
@@ -174,6 +182,18 @@ def test_set_reaches_the_field(scenario):
     assert s.planner.avoidance.law is Avoidance.NONE and s.planner.optimiser.enabled is False
 
 
+def test_a_grid_over_a_key_loads_each_value(scenario):
+    from flowtrack.sim.batch.plan import plan_batch
+    from flowtrack.sim.overrides import parse_grid
+
+    plan = plan_batch([scenario], seeds=1, sets=[], grid=[parse_grid("planner.optimizer_screen_seeds=0,4,8")])
+    seeds = [load_scenario(scenario, overrides=dict(s.overrides)).planner.optimiser.screen_seeds for s in plan.specs]
+    assert seeds == [0, 4, 8]
+    bad = plan_batch([scenario], seeds=1, sets=[], grid=[parse_grid("planner.optimizer_screen_seeds=-1")])
+    assert error_of(scenario, **dict(bad.specs[0].overrides)) == \
+        f"{scenario}: planner.optimizer_screen_seeds: must be >= 0, got -1"
+
+
 def test_an_unknown_key_suggests_the_known_one(scenario):
     assert error_of(scenario, **{"planner.optimizer_perod_s": 1.0}) == \
         f"{scenario}: planner.optimizer_perod_s: unknown key; did you mean 'optimizer_period_s'?"
@@ -210,8 +230,13 @@ def test_the_check_fails_when_the_code_changes(monkeypatch):
 
 
 def test_every_key_is_a_row_of_the_table():
-    rows = [line for line in table().splitlines() if line.startswith("| `")]
-    assert [r.split(" | ")[0].strip("| `") for r in rows] == list(PLANNER_KEYS)
+    from flowtrack.planner.registry import builtin_kinds, resolve
+
+    lines = table().splitlines()
+    first = lines[2:lines.index("")]  # the [planner] table: kind, then every block's keys
+    assert [r.split(" | ")[0].strip("| `") for r in first] == ["kind", *PLANNER_KEYS]
+    own = [r.split(" | ")[0].strip("| `") for r in lines[lines.index(""):] if r.startswith("| `")]
+    assert own == [name for kind in builtin_kinds() for name in resolve(kind).keys]
 
 
 # ----------------------------------------------------------------------------------------------
