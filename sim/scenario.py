@@ -14,7 +14,7 @@ import tomllib
 from pathlib import Path
 from typing import Any, Mapping
 
-from flowtrack.planner.config import PLANNER_KEYS, KeyField, PlannerConfig
+from flowtrack.planner.config import BLOCKS, PLANNER_KEYS, KeyField, PlannerConfig
 from flowtrack.planner.interface import DEFAULT_KIND
 from flowtrack.planner.registry import PlannerKindError, resolve as resolve_planner
 from flowtrack.planner.types import (
@@ -312,10 +312,25 @@ def _planner_key(t: _Table, name: str, kf: KeyField) -> Any:
     return t.choice(name, k.choices, default=default, required=k.required)
 
 
+def _refuse_blocks(t: _Table) -> None:
+    """``[planner.optimiser]`` or ``--set planner.avoidance.rho0``: the configuration's blocks are
+    the code's grouping; the ``[planner]`` keys stay flat.  Names the flat key to write instead."""
+    for block in BLOCKS:
+        sub = t.raw.get(block)
+        if isinstance(sub, dict):
+            inner = t.child(t.key(block), sub)
+            name = next(iter(sub), None)
+            flat = next((k for k, kf in PLANNER_KEYS.items() if kf.block == block and kf.field == name), None)
+            hint = f"write planner.{flat}" if flat else "write its keys flat in [planner]"
+            t.fail(inner.key(name) if name is not None else t.key(block),
+                   f"the [planner] keys are flat ({block} is a block of the code, not of the file): {hint}")
+
+
 def _planner(t: _Table, sensor: SensorSpec) -> tuple[PlannerConfig, str, Any]:
     """The ``[planner]`` table: ``kind`` (flowtrack.planner.registry), every key of flowtrack's
     planner settings from its metadata (flowtrack.planner.config.PLANNER_KEYS) and the kind's own
     keys from its ``Options``' metadata.  Returns (config, kind, options)."""
+    _refuse_blocks(t)
     kind = t.string("kind", default=DEFAULT_KIND)
     try:
         resolved = resolve_planner(kind)

@@ -313,3 +313,28 @@ def test_the_screen_rule_reads_the_optimiser_keys(monkeypatch):
     for name in ("SCREEN_SAMPLES", "MIN_PSO_ITERATIONS", "FIXED_POINTS_FIT"):
         monkeypatch.setattr(optimizer, name, 10 ** 6)  # the module's copies of the defaults are not read
     assert fits(base, 83) and not fits(base, 82)
+
+
+def test_records_are_what_the_optimiser_builds():
+    from flowtrack.planner.optimize.optimizer import RecedingHorizonOptimizer
+
+    cfg = PlannerConfig.from_keys(standoff_radius_m=150.0, standoff_height_m=90.0, orbit="cw",
+                                  lgvf_mode="2d", horizon_step_s=0.25, weight_smooth=0.5)
+    opt, r = RecedingHorizonOptimizer(cfg, LIMITS), cfg.records(LIMITS)
+    assert (opt.lgvf, opt.step_limits, opt.weights) == (r.lgvf, r.step, r.weights)
+
+
+@pytest.mark.parametrize("path, flat", [("planner.avoidance.rho0", "planner.rho0"),
+                                        ("planner.optimiser.period_s", "planner.optimizer_period_s"),
+                                        ("planner.guard.enabled", "planner.turn_guard")])
+def test_a_block_path_names_the_flat_key(scenario, path, flat):
+    block = path.split(".")[1]
+    assert error_of(scenario, **{path: 1.0}) == (f"{scenario}: {path}: the [planner] keys are flat ({block} is a "
+                                                 f"block of the code, not of the file): write {flat}")
+
+
+def test_a_block_table_in_the_file_names_the_flat_key(tmp_path):
+    path = tmp_path / "blocks.toml"
+    path.write_text(SCENARIO + "\n[planner.tracking]\norbit = \"cw\"\n", encoding="utf-8")
+    assert error_of(path) == (f"{path}: planner.tracking.orbit: the [planner] keys are flat (tracking is a block "
+                              f"of the code, not of the file): write planner.orbit")
