@@ -17,8 +17,8 @@ from flowtrack.planner.types import Fix, Guidance, KnownObstacle, MotionModel, U
 
 #: Distance floor (m) of the repulsion and the look-ahead: inside the surrogate counts as this close.
 MIN_DISTANCE_M = 1.0
-#: Bisection steps of the radial distance (the ray parameter to 2^-40 of the centre distance).
-RADIAL_STEPS = 40
+#: Most Newton steps of the radial distance (quadratic near the root; 1e-13 in ln λ is met well before).
+NEWTON_STEPS = 30
 
 
 class Trackers:
@@ -85,39 +85,46 @@ class Surrogates:
 
 
 def body(s: Surrogate, p: np.ndarray) -> np.ndarray:
-    """``p`` in the surrogate's body frame, divided by its semi-axes."""
-    d = p - np.asarray(s.center_m)
+    """``p`` ((3,) or (N, 3)) in the surrogate's body frame, divided by its semi-axes."""
+    d = np.asarray(p, float) - np.asarray(s.center_m)
     c, sn = math.cos(s.yaw_rad), math.sin(s.yaw_rad)
-    return np.array((c * d[0] + sn * d[1], -sn * d[0] + c * d[1], d[2])) / np.asarray(s.semi_axes_m)
+    x, y = d[..., 0], d[..., 1]
+    return np.stack((c * x + sn * y, -sn * x + c * y, d[..., 2]), axis=-1) / np.asarray(s.semi_axes_m)
 
 
-def gamma_of(s: Surrogate, p: np.ndarray) -> float:
-    """Γ(p) = Σ_k |x_k|^(2 e_k) of the surrogate (Γ < 1 inside)."""
-    x = np.abs(body(s, p))
-    return float(np.sum(x ** (2.0 * np.asarray(s.exponents))))
+def gamma_of(s: Surrogate, p: np.ndarray) -> np.ndarray | float:
+    """Γ(p) = Σ_k |x_k|^(2 e_k) of the surrogate (Γ < 1 inside), at one point or (N, 3) points."""
+    return np.sum(np.abs(body(s, p)) ** (2.0 * np.asarray(s.exponents)), axis=-1)
+
+
+def beyond(s: Surrogate, p: np.ndarray, distance_m: float) -> bool:
+    """Whether ``p`` is surely farther than ``distance_m`` from the surrogate: it lies inside the box
+    |x_k| ≤ a_k (every power ≥ 1), so inside the ball of radius ‖a‖ about its centre."""
+    return float(np.linalg.norm(p - np.asarray(s.center_m))) - float(np.linalg.norm(s.semi_axes_m)) > distance_m
 
 
 def radial_distance(s: Surrogate, p: np.ndarray) -> float:
     """ρ: the distance from ``p`` to the surrogate's surface along the ray from its centre
-    (Γ(c + λ(p − c)) = 1 solved for λ by bisection; ρ = (1 − λ)‖p − c‖, negative inside).  ρ
-    is at least the Euclidean distance to the surface, and equal to it on a sphere."""
+    (Γ(c + λ(p − c)) = 1 solved for λ; ρ = (1 − λ)‖p − c‖, negative inside).  ρ is at least the
+    Euclidean distance to the surface, and equal to it on a sphere.
+
+    With t = ln λ, g(t) = ln Σ_k |x_k|^(e_k) e^(e_k t) is convex and increasing; Newton's method
+    from t0 = −ln max_k |x_k| (at or right of the root, as Σ ≥ its largest term) converges
+    monotonically."""
     x = np.abs(body(s, p))
-    powers = 2.0 * np.asarray(s.exponents)
     r = float(np.linalg.norm(p - np.asarray(s.center_m)))
-    if r == 0.0:
+    terms = [(float(e), math.log(float(xk))) for e, xk in zip(2.0 * np.asarray(s.exponents), x) if xk > 0.0]
+    if r == 0.0 or not terms:
         return -float(min(s.semi_axes_m))
-    lo, hi = 0.0, 1.0
-    if float(np.sum(x ** powers)) < 1.0:  # inside: the surface is beyond p along the ray
-        hi = 2.0
-        while float(np.sum((hi * x) ** powers)) < 1.0:
-            hi *= 2.0
-    for _ in range(RADIAL_STEPS):
-        mid = 0.5 * (lo + hi)
-        if float(np.sum((mid * x) ** powers)) < 1.0:
-            lo = mid
-        else:
-            hi = mid
-    return (1.0 - 0.5 * (lo + hi)) * r
+    t = -max(lx for _, lx in terms)
+    for _ in range(NEWTON_STEPS):
+        w = [math.exp(e * (t + lx)) for e, lx in terms]
+        total = sum(w)
+        g = math.log(total)
+        if abs(g) < 1e-13:
+            break
+        t -= g * total / sum(e * wk for (e, _), wk in zip(terms, w))
+    return (1.0 - math.exp(t)) * r
 
 
 def outward_normal(s: Surrogate, p: np.ndarray) -> np.ndarray:

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flowtrack.planner.baselines.common import Surrogates, Trackers, gamma_of, guidance, level_guidance
+from flowtrack.planner.baselines.common import Surrogates, Trackers, beyond, gamma_of, guidance, level_guidance
 from flowtrack.planner.config import PlannerConfig
 from flowtrack.planner.config_keys import key
 from flowtrack.planner.types import Fix, Guidance, KnownObstacle, UavLimits, UavState, wrap_pi
@@ -72,13 +72,16 @@ class L1AvoidPlanner:
         speed = float(np.linalg.norm(v))
         v = v / speed * self.limits.speed_mps if speed > 1e-9 else np.array(
             [math.cos(uav.course_rad), math.sin(uav.course_rad), 0.0]) * self.limits.speed_mps
-        placed = self.surrogates.at(time_s, self.trackers)
-        for k in range(1, LOOKAHEAD_SAMPLES + 1):
-            t = self.options.lookahead_s * k / LOOKAHEAD_SAMPLES
-            for ob in placed:
-                if gamma_of(ob.surrogate, p + (v - ob.velocity_mps) * t) < 1.0:
-                    return t, ob
-        return None
+        times = self.options.lookahead_s * np.arange(1, LOOKAHEAD_SAMPLES + 1) / LOOKAHEAD_SAMPLES
+        first = None
+        for ob in self.surrogates.at(time_s, self.trackers):
+            relative = v - ob.velocity_mps
+            if beyond(ob.surrogate, p, float(np.linalg.norm(relative)) * times[-1]):
+                continue
+            inside = np.flatnonzero(gamma_of(ob.surrogate, p + relative * times[:, None]) < 1.0)
+            if inside.size and (first is None or times[inside[0]] < first[0]):
+                first = (float(times[inside[0]]), ob)
+        return first
 
     def update(self, time_s: float, uav: UavState, target_fix: Fix | None,
                obstacle_fixes: Mapping[str, Fix]) -> Guidance:

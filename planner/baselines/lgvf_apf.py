@@ -20,8 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flowtrack.planner.baselines.common import (MIN_DISTANCE_M, Surrogates, Trackers, guidance, level_guidance,
-                                                outward_normal, radial_distance)
+from flowtrack.planner.baselines.common import (MIN_DISTANCE_M, Surrogates, Trackers, beyond, guidance,
+                                                level_guidance, outward_normal, radial_distance)
 from flowtrack.planner.config import PlannerConfig
 from flowtrack.planner.config_keys import key
 from flowtrack.planner.guidance.lgvf import LgvfField, lgvf_kernel, orbit_sign_of
@@ -38,8 +38,9 @@ class LgvfApfPlanner:
     class Options:
         gain: float = key("apf_gain", 1.0, ge=0.0, le=100.0,
                           doc="k: the repulsion at distance ρ is k V0 (ρ0/ρ − 1) along the outward normal")
-        influence_m: float = key("apf_influence_m", 80.0, unit="m", gt=0.0, le=1e5,
-                                 doc="ρ0: obstacles farther than this (to their inflated surrogate) do not repel")
+        influence_m: float = key("apf_influence_m", 150.0, unit="m", gt=0.0, le=1e5,
+                                 doc="ρ0: obstacles farther than this (to their inflated surrogate) do not repel; "
+                                     "about twice the 71 m turn radius at 20 m/s and 30° bank")
 
     def __init__(self, config: PlannerConfig, limits: UavLimits, obstacles: Sequence[KnownObstacle],
                  options: "LgvfApfPlanner.Options"):
@@ -62,6 +63,8 @@ class LgvfApfPlanner:
         v = self._lgvf(p, tp, tv)
         o, v0 = self.options, self.limits.speed_mps
         for ob in placed:
+            if beyond(ob.surrogate, p, o.influence_m):
+                continue
             rho = radial_distance(ob.surrogate, p)
             if rho >= o.influence_m:
                 continue
