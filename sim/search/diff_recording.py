@@ -16,7 +16,6 @@ faint) and ``.../trace/flown`` (one segment per log tick, shown up to the time c
 from __future__ import annotations
 
 import sys
-import tomllib
 import uuid
 from pathlib import Path
 
@@ -38,26 +37,26 @@ _NAMESPACE = uuid.UUID("0b5c7c52-3f8e-4f0f-9a3c-6a3f1d2e9b41")
 RECORD_DIR = "recordings"
 
 
-def _planner_value(row, key: str) -> float | None:
-    """A ``[planner]`` key of the row's scenario file with the row's overrides (the file format is the
-    stable contract here, not the planner's configuration object)."""
-    from flowtrack.sim.overrides import apply_override
+def _scenario(row):
+    from flowtrack.sim.scenario import load_scenario
 
-    raw = tomllib.loads(Path(row.scenario_path).read_text(encoding="utf-8"))
-    for k, v in row.overrides.items():
-        apply_override(raw, k, v, Path(row.scenario_path))
-    value = raw.get("planner", {}).get(key)
-    return None if value is None else float(value)
+    return load_scenario(row.scenario_path, overrides=row.overrides, model=row.model, seed=row.seed)
+
+
+def _planner_value(scenario, block: str, key: str) -> float:
+    """A planner setting, from its block (``config.tracking.standoff_radius_m``) or, in a flat
+    configuration, from the configuration itself."""
+    cfg = scenario.planner
+    part = getattr(cfg, block, None)
+    return float(getattr(part, key) if hasattr(part, key) else getattr(cfg, key))
 
 
 class _Obstacles:
     """The obstacle tracks of the scenario at the given ticks, as :func:`recording._write_obstacles` wants them."""
 
-    def __init__(self, row, time_s: np.ndarray, clearance: dict[str, np.ndarray]):
-        from flowtrack.sim.scenario import load_scenario
+    def __init__(self, scenario, time_s: np.ndarray, clearance: dict[str, np.ndarray]):
         from flowtrack.sim.world import ObstacleTruth
 
-        scenario = load_scenario(row.scenario_path, overrides=row.overrides, model=row.model, seed=row.seed)
         self.obstacles = []
         for spec in scenario.obstacles:
             truth = ObstacleTruth(spec)
@@ -65,7 +64,7 @@ class _Obstacles:
                                                 truth.presence(time_s), clearance.get(spec.name, np.full(time_s.shape, np.nan))))
 
 
-def _side(w: _Writer, f: Flight, color, r_d: float | None, h: float | None) -> None:
+def _side(w: _Writer, f: Flight, color, r_d: float, h: float) -> None:
     idx = decimation_indices(f.time_s, LOG_RATE_HZ)
     t, p = f.time_s[idx], f.uav_m[idx]
     base = f"world/{f.label}"
@@ -83,11 +82,9 @@ def _side(w: _Writer, f: Flight, color, r_d: float | None, h: float | None) -> N
         binned = np.fmin.reduceat(near, starts) if starts.size else near[:0]
     w.scalars(f"plots/clearance_m/{f.label}", t, binned, f"{f.label} nearest clearance (m)", color, 2.5)
     tgt = f.target_m[idx]
-    if r_d is not None:
-        horiz = np.hypot(p[:, 0] - tgt[:, 0], p[:, 1] - tgt[:, 1])
-        w.scalars(f"plots/standoff_error_m/{f.label}", t, horiz - r_d, f"{f.label} standoff error (m)", color, 2.0)
-    if h is not None:
-        w.scalars(f"plots/height_error_m/{f.label}", t, p[:, 2] - tgt[:, 2] - h, f"{f.label} height error (m)", color, 2.0)
+    horiz = np.hypot(p[:, 0] - tgt[:, 0], p[:, 1] - tgt[:, 1])
+    w.scalars(f"plots/standoff_error_m/{f.label}", t, horiz - r_d, f"{f.label} standoff error (m)", color, 2.0)
+    w.scalars(f"plots/height_error_m/{f.label}", t, p[:, 2] - tgt[:, 2] - h, f"{f.label} height error (m)", color, 2.0)
 
 
 def _events(f: Flight) -> list[tuple[float, str, object]]:
@@ -135,15 +132,18 @@ def write_pair(base: Flight, new: Flight, path: Path, why: str = "") -> Path:
     w.static("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP)
     longer = base if base.time_s.size >= new.time_s.size else new
     idx = decimation_indices(longer.time_s, LOG_RATE_HZ)
-    _write_obstacles(w, _Obstacles(base.row, longer.time_s, base.clearance_m), longer.time_s, idx)
+    scenarios = {f.label: _scenario(f.row) for f in (base, new)}
+    _write_obstacles(w, _Obstacles(scenarios["base"], longer.time_s, base.clearance_m), longer.time_s, idx)
     w.columns("world/target", longer.time_s[idx], rr.Points3D.columns(positions=longer.target_m[idx]))
     w.static("world/target", rr.Points3D.from_fields(colors=[TARGET_COLOR], radii=[rr.Radius.ui_points(6.0)]))
     for f, color in ((base, BASE_COLOR), (new, NEW_COLOR)):
-        _side(w, f, color, _planner_value(f.row, "standoff_radius_m"), _planner_value(f.row, "standoff_height_m"))
-    margin = _planner_value(base.row, "safety_margin_m")
+        sc = scenarios[f.label]
+        _side(w, f, color, _planner_value(sc, "tracking", "standoff_radius_m"),
+              _planner_value(sc, "tracking", "standoff_height_m"))
+    margin = _planner_value(scenarios["base"], "avoidance", "safety_margin_m")
     t_end = float(longer.time_s[-1])
-    w.scalars("plots/clearance_m/bound_safety_margin", np.array([0.0, t_end]), np.array([margin or 10.0] * 2),
-              f"safety margin {margin or 10.0:g} m", MARGIN_COLOR, 1.0)
+    w.scalars("plots/clearance_m/bound_safety_margin", np.array([0.0, t_end]), np.array([margin, margin]),
+              f"safety margin {margin:g} m", MARGIN_COLOR, 1.0)
     events = sorted([(0.0, f"{new.row.scenario} seed {new.row.seed} [{new.row.model}]: {why}", rr.TextLogLevel.WARN)]
                     + _events(base) + _events(new), key=lambda e: e[0])
     w.columns("events", np.array([e[0] for e in events]), rr.TextLog.columns(text=[e[1] for e in events],

@@ -232,8 +232,8 @@ def _handler(args: argparse.Namespace) -> int:
         print(f"flowtrack falsify: error: {exc.message}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        again = " ".join(shlex.quote(a) for a in sys.argv[1:] if a != "--resume")
-        print(f"flowtrack falsify: stopped; continue with: flowtrack {again} --resume", file=sys.stderr)
+        print(f"flowtrack falsify: stopped; continue with the same command and --resume "
+              f"(--out {shlex.quote(args.out)})", file=sys.stderr)
         return 130
     print(text_summary(out))
     return 1 if out.failed else 0
