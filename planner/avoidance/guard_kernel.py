@@ -139,11 +139,9 @@ def rollout_margin(cycle, turn_sign, turn_steps, tpos, tvel, lim, lgvf, obs, s, 
     vel = obs.vel
     active = obs.active
     axes = obs.axes
-    ipow = obs.ipow
     powers = obs.powers
     cos_yaw = obs.cos_yaw
     sin_yaw = obs.sin_yaw
-    R = obs.R
     centers = s.centers
     rho0 = s.rho0
     sigma0 = s.sigma0
