@@ -20,7 +20,7 @@ Speed targets are shown here, never asserted as wall-clock bounds inside tests. 
   the median cycle, and the same run again in the same process with the turn guard deciding
   on its own after the optimiser instead of beside its last rollout (the same flight);
 - ``kernel_threads``: the threads the optimiser's batches of rollouts are split over
-  (flowtrack.planner.optimize.packed.kernel_threads: numba's thread count, NUMBA_NUM_THREADS, at most
+  (flowtrack.planner.optimize.chunks.kernel_threads: numba's thread count, NUMBA_NUM_THREADS, at most
   4; the costs are the same bits on any count); ``planner_ms_mean_1_thread``,
   ``planner_ms_p99_1_thread``, ``full_opt_ms_mean_1_thread`` and
   ``ifds_ns_per_obstacle_eval_1_thread``: the same run again in the same process with
@@ -187,8 +187,9 @@ def bench_kernels(path: Path = CLUTTERED_SCENARIO) -> dict[str, float]:
     ``kernel_costs_identical`` 1 when all of them gave the same costs bit for bit."""
     import numba
 
-    from flowtrack.planner.optimize.packed import PackedBuffers, kernel_threads
-    from flowtrack.planner.optimize.pso_kernel import MAX_BATCH, evaluate_packed
+    from flowtrack.planner.optimize.batched import MAX_BATCH
+    from flowtrack.planner.optimize.chunks import evaluate_packed, kernel_threads
+    from flowtrack.planner.optimize.packed import PackedBuffers, pack_problem
     from flowtrack.planner.optimize.records import RolloutProblem
     from flowtrack.planner.optimize.rollout import (
         evaluate_batch_scalar, evaluate_batch_staged, rollout_buffers,
@@ -230,9 +231,10 @@ def bench_kernels(path: Path = CLUTTERED_SCENARIO) -> dict[str, float]:
             evaluate_batch_staged(X, p.opt_local, p.defaults, prob, b)
             return b.costs.copy()
 
+        packed = pack_problem(p.opt_local, p.defaults, state, n, p.tpos, p.tvel, p.params, o)
+
         def planner_call():
-            evaluate_packed(X, p.opt_local, p.defaults, state, n, p.tpos, p.tvel, p.params,
-                            o.vecs, o.ipow, o.scal, o.active, *pb.arrays)
+            evaluate_packed(X, packed, pb.data)
             return pb.costs[:P].copy()
 
         before = numba.get_num_threads()

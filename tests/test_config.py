@@ -295,13 +295,10 @@ def test_the_escape_lead_is_the_keys(monkeypatch):
 
 
 def test_the_screen_rule_reads_the_optimiser_keys(monkeypatch):
-    from types import SimpleNamespace
-
-    from flowtrack.planner.optimize import optimizer
+    from flowtrack.planner.optimize import search
 
     def fits(cfg, budget_rollouts):
-        return optimizer.RecedingHorizonOptimizer._fixed_points_fit(
-            SimpleNamespace(config=cfg, n_particles=16), 1, budget_rollouts)
+        return search.fixed_points_fit(1, budget_rollouts, 16, cfg.optimiser)
 
     base = PlannerConfig.from_keys(standoff_radius_m=150.0, standoff_height_m=100.0)
     # 2 + 32 screened + 32 fixed points + 16 x (2 + 1) swarm + 10 compass directions = 124 rollouts
@@ -311,7 +308,7 @@ def test_the_screen_rule_reads_the_optimiser_keys(monkeypatch):
     lean = base.with_keys(optimizer_screen_samples=0, pso_min_iterations=1)  # 76 rollouts
     assert fits(lean, 51) and not fits(lean, 50)
     for name in ("SCREEN_SAMPLES", "MIN_PSO_ITERATIONS", "FIXED_POINTS_FIT"):
-        monkeypatch.setattr(optimizer, name, 10 ** 6)  # the module's copies of the defaults are not read
+        monkeypatch.setattr(search, name, 10 ** 6)  # the module's copies of the defaults are not read
     assert fits(base, 83) and not fits(base, 82)
 
 

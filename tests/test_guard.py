@@ -261,10 +261,10 @@ def test_flow_rollout_with_a_cut_keeps_every_decision():
 def test_the_guard_decided_beside_the_optimisers_last_rollout_flies_the_same_flight(
         name, seconds, share, monkeypatch):
     """With two kernel threads the optimiser runs the guard's rollout beside its last rollout
-    (flowtrack.planner.optimize.pso_kernel.evaluate_beside_guard); the planner takes that decision when
+    (flowtrack.planner.optimize.beside.evaluate_beside_guard); the planner takes that decision when
     the coefficients stand.  The flight is the one of the guard deciding on its own, bit for
     bit, and the beside decisions are the ones taken (forced on, so on any thread count)."""
-    from flowtrack.planner.optimize.pso_kernel import BatchedKernel
+    from flowtrack.planner.optimize.batched import BatchedKernel
     from flowtrack.sim.paths import SCENARIOS_DIR
 
     sc = load_scenario(SCENARIOS_DIR / f"{name}.toml", model="point-mass",
@@ -289,6 +289,7 @@ def test_the_beside_kernel_decides_an_escape_as_the_guard_alone():
     """evaluate_beside_guard on a problem that escapes (FIELD_79): the guard's result and the
     rollout's costs are those of each kernel called alone."""
     from flowtrack.planner.avoidance.guard import guard_choose_packed
+    from flowtrack.planner.optimize.backend import Problem
     from flowtrack.planner.optimize.optimizer import RecedingHorizonOptimizer, gamma_safe_of
     from flowtrack.planner.optimize.packed import PackedObstacles
 
@@ -309,8 +310,9 @@ def test_the_beside_kernel_decides_an_escape_as_the_guard_alone():
     base = np.ascontiguousarray(C)
     X = np.array([[1.0, 0.5, 0.3], [3.0, 1.5, -2.0]])
     opt_idx = np.array([2], np.int64)
-    costs_alone = opt._kernel.run(X, opt_idx, base, state, n, tpos, tvel, sub)[0].copy()
-    costs = opt._kernel.run_beside(X, opt_idx, base, state, n, tpos, tvel, sub, job, C)[0]
+    prob = Problem(opt_idx, base, state, n, tpos, tvel, sub)
+    costs_alone = opt._kernel.run(X, prob)[0].copy()
+    costs = opt._kernel.run_beside(X, prob, job, C)[0]
     assert np.array_equal(costs, costs_alone)
     assert tuple(job.result) == tuple(float(v) for v in alone)
     assert job.key == np.ascontiguousarray(C, float).tobytes()

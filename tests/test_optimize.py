@@ -14,8 +14,15 @@ from flowtrack.planner.estimation.tracker import TargetTracker
 from flowtrack.planner.avoidance.obstacles import gamma
 from flowtrack.planner.guidance.lgvf import MODE_3D, LgvfField, lgvf_kernel
 from flowtrack.planner.optimize.optimizer import RecedingHorizonOptimizer, encounter_horizon, gamma_safe_of
-from flowtrack.planner.optimize.packed import MAX_KERNEL_THREADS
-from flowtrack.planner.optimize.pso import pso_minimize
+from flowtrack.planner.optimize.backend import RolloutBackend
+from flowtrack.planner.optimize.chunks import MAX_KERNEL_THREADS
+from flowtrack.planner.optimize.pso import PsoResult, pso_minimize
+from flowtrack.planner.optimize.pso_kernel import REFINE_STARTS_MAX, _refine_starts_into
+from flowtrack.planner.optimize.records import Bounds
+from flowtrack.planner.optimize.search import (
+    FIXED_POINTS_FIT, MIN_PSO_ITERATIONS, REFINE_STARTS, REFINE_STEP, SCREEN_SAMPLES, SCREEN_SEEDS,
+    Budget, search_start,
+)
 from flowtrack.planner.optimize.rollout import (
     COLLISION_PENALTY,
     altitude_cost,
@@ -32,6 +39,7 @@ from flowtrack.planner.estimation.prediction import target_path
 from flowtrack.planner.types import (
     CostWeights, Fix, LgvfParams, MotionModel, StepLimits, UavLimits, UavState,
 )
+from reference import search_reference
 
 R_D = 150.0
 H_STAR = 100.0
@@ -292,6 +300,61 @@ def test_same_seed_same_inputs_same_choice():
     assert a.horizon_steps == b.horizon_steps
 
 
+class _Recording:
+    """A rollout backend that hands every call to another and records it."""
+
+    def __init__(self, inner):
+        self.inner, self.calls = inner, []
+        self.threads, self.runs_beside = inner.threads, inner.runs_beside
+
+    def run(self, X, prob):
+        self.calls.append(("run", X.shape[0], prob.opt_idx.size, prob.n_steps))
+        return self.inner.run(X, prob)
+
+    def run_beside(self, X, prob, job, coeffs):
+        self.calls.append(("run_beside", X.shape[0], prob.opt_idx.size, prob.n_steps))
+        return self.inner.run_beside(X, prob, job, coeffs)
+
+    def search(self, start, prob):
+        self.calls.append(("search", start.screen.shape[0], prob.opt_idx.size, prob.n_steps))
+        return self.inner.search(start, prob)
+
+    def path0(self, n_steps):
+        return self.inner.path0(n_steps)
+
+    def infl0(self):
+        return self.inner.infl0()
+
+    def warm_up(self):
+        self.calls.append(("warm_up",))
+
+    def warm_up_beside(self, job):
+        self.calls.append(("warm_up_beside",))
+
+
+def test_the_optimiser_reaches_its_kernels_only_through_the_backend_protocol():
+    trk, pack, uav, coeffs = _encounter()
+    active = np.array([True, False, True])
+    planner = RecedingHorizonOptimizer(CONFIG, LIMITS)
+    rec = _Recording(planner._kernel)
+    assert isinstance(rec, RolloutBackend) and isinstance(planner._kernel, RolloutBackend)
+    opt = RecedingHorizonOptimizer(CONFIG, LIMITS, backend=rec)
+    assert rec.calls == [("warm_up",)] and opt.kernel_threads == planner.kernel_threads
+    a = opt.choose(6.0, uav, trk, pack, active, coeffs)
+    b = planner.choose(6.0, uav, trk, pack, active, coeffs)
+    np.testing.assert_array_equal(a.coefficients, b.coefficients)
+    np.testing.assert_array_equal(a.planned_path_m, b.planned_path_m)
+    # The horizon rule's default rollout over N_max, the warm one if it differs (not here: the
+    # first cycle), one search of the optimised obstacles and the chosen rollout over N_k.
+    n_max, n = CONFIG.optimiser.horizon_max_steps, a.horizon_steps
+    calls = rec.calls[1:]
+    assert calls[0] == ("run", 1, 0, n_max) and calls[-1] == ("run", 1, 0, n)
+    assert [c[0] for c in calls] == ["run"] * (len(calls) - 2) + ["search", "run"]
+    assert calls[-2][2] == a.optimised.sum() and calls[-2][3] == n
+    with pytest.raises(TypeError, match="^RecedingHorizonOptimizer: backend object is not a RolloutBackend$"):
+        RecedingHorizonOptimizer(CONFIG, LIMITS, backend=object())
+
+
 @pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs numba's thread pool of >= 2")
 def test_the_choice_is_the_same_bits_on_one_thread_or_two():
     # The batches of rollouts are split over numba's threads (flowtrack.planner.optimize.packed) and
@@ -323,9 +386,9 @@ def test_the_choice_is_the_same_bits_on_one_thread_or_two():
 
 
 def test_without_a_fast_threading_layer_the_batches_keep_to_one_thread(monkeypatch):
-    import flowtrack.planner.optimize.packed as packed
+    import flowtrack.planner.optimize.chunks as chunks
 
-    monkeypatch.setattr(packed, "_fast_threading_layer", lambda: False)
+    monkeypatch.setattr(chunks, "_fast_threading_layer", lambda: False)
     assert RecedingHorizonOptimizer(CONFIG, LIMITS).kernel_threads == 1
 
 
@@ -372,23 +435,31 @@ def test_far_obstacle_without_influence_is_not_optimised():
     np.testing.assert_array_equal(ch.coefficients, coeffs)
 
 
-# -- compass refinement ------------------------------------------------------------------
-class _Bowl(RecedingHorizonOptimizer):
-    """The optimiser with its rollout cost replaced by a bowl (θ periodic), counting calls."""
+# -- the search's steps (tests/reference/search_reference.py, the search kernel's reference) --
+class _Bowl:
+    """A rollout cost replaced by a bowl at x_star (θ periodic), counting the batches."""
 
     def __init__(self, x_star):
         self.x_star = np.asarray(x_star, float)
         self.calls = []
-        super().__init__(CONFIG, LIMITS)
-        self.x_star = np.asarray(x_star, float)
 
-    def _run(self, X, *args):
+    def __call__(self, X):
         self.calls.append(X.shape[0])
-        if X.shape[1] != self.x_star.size:  # the constructor's warm-up
-            return np.zeros(X.shape[0]), np.zeros(X.shape[0])
         d = X - self.x_star
         d[:, 2::3] = 2.0 * np.sin(0.5 * d[:, 2::3])
         return (d * d).sum(axis=1), np.zeros(X.shape[0])
+
+
+class _TwoBasins(_Bowl):
+    """A bowl at x_star (θ near 0) and a shallower one at θ = π (0.1 higher at its bottom)."""
+
+    def __call__(self, X):
+        near, _ = super().__call__(X)
+        far = X.copy()
+        far[:, 2] = far[:, 2] - math.pi
+        d = far - np.array([2.5, 0.5, 0.0])
+        d[:, 2] = 2.0 * np.sin(0.5 * d[:, 2])
+        return np.minimum(near, 0.1 + (d * d).sum(axis=1)), np.zeros(X.shape[0])
 
 
 def _bounds_of(m):
@@ -397,93 +468,93 @@ def _bounds_of(m):
     return lo, hi, np.tile([False, False, True], m)
 
 
+MAX_BATCH = 128
+
+
 def test_compass_refinement_descends_to_the_bottom_of_the_basin():
     x_star = [0.7, 1.9, math.pi - 0.05, 2.2, 0.4, -1.0]   # θ near the seam
-    opt = _Bowl(x_star)
-    lo, hi, per = _bounds_of(2)
+    run = _Bowl(x_star)
     x0 = np.array([1.0, 1.6, -math.pi + 0.1, 2.0, 0.6, -0.8])
-    f0 = float(opt._run(x0[None])[0][0])
-    opt.calls.clear()
-    x, f, n = opt._refine(x0[None], [f0], lo, hi, per, 30, None, None, None, 5, None, None, None)
+    f0 = float(run(x0[None])[0][0])
+    run.calls.clear()
+    x, f, n = search_reference.refine(run, x0[None], [f0], _bounds_of(2), 30, MAX_BATCH, REFINE_STEP)
     assert f < 1e-4 * f0
     d = x - np.asarray(x_star)
     d[2::3] = (d[2::3] + math.pi) % (2 * math.pi) - math.pi
     assert np.max(np.abs(d)) < 0.01
     # 2 axis moves per variable and 4 diagonal (ρ0, σ0) moves per obstacle, each iteration in
-    # one batch (at most the kernel's max_batch)
-    assert n == 30 * (12 + 8) and sum(opt.calls) == n
-    assert opt.calls == [12 + 8] * 30 and max(opt.calls) <= opt._kernel.max_batch
+    # one batch (at most max_batch)
+    assert n == 30 * (12 + 8) and sum(run.calls) == n
+    assert run.calls == [12 + 8] * 30
 
 
 def test_compass_refinement_stays_in_bounds_and_never_climbs():
-    opt = _Bowl([5.0, -1.0, 0.0])              # the minimum lies outside the box
+    run = _Bowl([5.0, -1.0, 0.0])              # the minimum lies outside the box
     lo, hi, per = _bounds_of(1)
     x0 = np.array([2.9, 0.1, 0.5])
-    f0 = float(opt._run(x0[None])[0][0])
-    x, f, _ = opt._refine(x0[None], [f0], lo, hi, per, 20, None, None, None, 5, None, None, None)
+    f0 = float(run(x0[None])[0][0])
+    x, f, _ = search_reference.refine(run, x0[None], [f0], (lo, hi, per), 20, MAX_BATCH, REFINE_STEP)
     assert f <= f0 and np.all(x >= lo) and np.all(x <= hi)
     assert x[0] == pytest.approx(3.0) and x[1] == pytest.approx(0.05)
-    x, f, n = opt._refine(x0[None], [f0], lo, hi, per, 0, None, None, None, 5, None, None, None)
+    x, f, n = search_reference.refine(run, x0[None], [f0], (lo, hi, per), 0, MAX_BATCH, REFINE_STEP)
     assert (x.tolist(), f, n) == (x0.tolist(), f0, 0)
 
 
-class _TwoBasins(_Bowl):
-    """A bowl at x_star (θ near 0) and a shallower one at θ = π (0.1 higher at its bottom)."""
-
-    def _run(self, X, *args):
-        if X.shape[1] != self.x_star.size:
-            return np.zeros(X.shape[0]), np.zeros(X.shape[0])
-        self.calls.append(X.shape[0])
-        near, _ = _Bowl._run(self, X)
-        self.calls.pop()
-        far = X.copy()
-        far[:, 2] = far[:, 2] - math.pi
-        d = far - np.array([2.5, 0.5, 0.0])
-        d[:, 2] = 2.0 * np.sin(0.5 * d[:, 2])
-        return np.minimum(near, 0.1 + (d * d).sum(axis=1)), np.zeros(X.shape[0])
-
-
 def test_refinement_from_both_sides_finds_the_deeper_basin():
-    opt = _TwoBasins([1.2, 0.8, 0.1])
-    lo, hi, per = _bounds_of(1)
+    run = _TwoBasins([1.2, 0.8, 0.1])
+    bounds = _bounds_of(1)
     in_far = np.array([2.4, 0.6, math.pi - 0.2])      # the swarm's best, in the shallow basin
     in_near = np.array([1.0, 1.0, 0.4])               # a particle on the other side
-    f = opt._run(np.stack([in_far, in_near]))[0]
+    f = run(np.stack([in_far, in_near]))[0]
     assert f[0] < f[1]                                 # the swarm would refine the wrong one
-    x1, f1, _ = opt._refine(in_far[None], f[:1], lo, hi, per, 12, None, None, None, 5, None, None, None)
+    x1, f1, _ = search_reference.refine(run, in_far[None], f[:1], bounds, 12, MAX_BATCH, REFINE_STEP)
     assert 0.1 <= f1 < f[0]                            # alone it stays in its basin
-    x2, f2, n = opt._refine(np.stack([in_far, in_near]), f, lo, hi, per, 12, None, None, None, 5,
-                            None, None, None)
+    x2, f2, n = search_reference.refine(run, np.stack([in_far, in_near]), f, bounds, 12, MAX_BATCH,
+                                        REFINE_STEP)
     assert f2 < 1e-3 and n == 12 * 2 * (6 + 4)
 
 
 def test_refinement_starts_the_best_the_warm_and_the_best_turning_the_other_way():
-    from flowtrack.planner.optimize.optimizer import PsoResult, _refine_starts
-
     pbest = np.array([[1.5, 1.0, 0.2], [1.0, 1.0, 0.1], [1.0, 1.0, 3.0], [2.0, 1.0, -2.9],
                       [1.0, 2.0, 0.3]])
     pcost = np.array([1.2, 1.0, 3.0, 2.0, 1.5])
-    X, f = _refine_starts(PsoResult(pbest[1], 1.0, 80, 4, np.zeros(2), pbest, pcost))
+    X, f = search_reference.refine_starts(PsoResult(pbest[1], 1.0, 80, 4, np.zeros(2), pbest, pcost))
     np.testing.assert_array_equal(X, pbest[[1, 0, 3]])
     np.testing.assert_array_equal(f, [1.0, 1.2, 2.0])
     # the warm start is the best and nothing turns the other way: one start
     same_side = pbest.copy()
     same_side[:, 2] = 0.2
-    X, f = _refine_starts(PsoResult(same_side[0], 1.2, 80, 4, np.zeros(2), same_side, pcost))
+    X, f = search_reference.refine_starts(PsoResult(same_side[0], 1.2, 80, 4, np.zeros(2), same_side, pcost))
     assert X.shape == (1, 3)
 
 
-def test_screen_seeds_the_swarm_with_the_best_of_a_latin_hypercube():
-    from flowtrack.planner.optimize.optimizer import SCREEN_SAMPLES, SCREEN_SEEDS
+def test_the_kernels_refinement_starts_are_the_references():
+    # pso_kernel._refine_starts_into against the reference on random swarms (NaN costs too).
+    rng = np.random.default_rng(5)
+    for trial in range(200):
+        P, M = int(rng.integers(2, 17)), int(rng.integers(1, 4))
+        pbest = rng.uniform(-math.pi, math.pi, (P, 3 * M))
+        pcost = rng.uniform(0.0, 2.0, P)
+        pcost[rng.random(P) < 0.1] = np.nan
+        g = int(rng.integers(0, P))
+        gbest = pbest[g].copy() if trial % 3 else pbest[0] + 1e-10
+        want_X, want_f = search_reference.refine_starts(PsoResult(gbest, 0.5, 0, 0, np.zeros(2), pbest, pcost))
+        X0, f0 = np.empty((REFINE_STARTS_MAX, 3 * M)), np.empty(REFINE_STARTS_MAX)
+        n = _refine_starts_into(gbest, 0.5, pbest, pcost, REFINE_STARTS, X0, f0)
+        np.testing.assert_array_equal(X0[:n], want_X)
+        np.testing.assert_array_equal(f0[:n], want_f)
 
-    opt = _Bowl([2.6, 0.3, 2.0])
-    lo, hi, _ = _bounds_of(1)
+
+def test_screen_seeds_the_swarm_with_the_best_of_a_latin_hypercube():
+    run = _Bowl([2.6, 0.3, 2.0])
+    lo, hi, per = _bounds_of(1)
     given = np.array([[1.0, 1.0, 0.0], [1.2, 0.9, 0.1]])
-    seeds, n = opt._screen(given, lo, hi, np.random.default_rng(3), 10_000, None, None, None, 5,
-                           None, None, None)
+    X = search_reference.screen_points(given, (lo, hi, per), 10_000, CONFIG.optimiser.pso_particles,
+                                       np.random.default_rng(3), CONFIG.optimiser)
+    seeds, n = search_reference.screen(run, given, X, MAX_BATCH, SCREEN_SEEDS)
     assert n == SCREEN_SAMPLES + 32 and seeds.shape == (2 + SCREEN_SEEDS, 3)   # + the fixed points
     np.testing.assert_array_equal(seeds[:2], given)
-    f = opt._run(seeds)[0]
+    f = run(seeds)[0]
     # the screened seeds are better than the given ones and sorted, and every screened point is
     # inside the bounds
     assert np.all(f[2:] < f[:2].min()) and np.all(np.diff(f[2:]) >= 0)
@@ -491,31 +562,30 @@ def test_screen_seeds_the_swarm_with_the_best_of_a_latin_hypercube():
 
 
 def test_screen_scores_only_the_corners_when_the_budget_is_small():
-    from flowtrack.planner.optimize.optimizer import FIXED_POINTS_FIT, MIN_PSO_ITERATIONS, SCREEN_SAMPLES
-
-    opt = _Bowl([2.6, 0.3, 2.0, 1.0, 1.0, 0.0])
-    lo, hi, _ = _bounds_of(2)
+    bounds = _bounds_of(2)
     given = np.array([[1.0, 1.0, 0.0, 1.0, 1.0, 0.0], [1.2, 0.9, 0.1, 1.0, 1.0, 0.0]])
+    P, o = CONFIG.optimiser.pso_particles, CONFIG.optimiser
     # default + warm, the screen, the swarm's least iterations, one refinement iteration (20 moves)
-    least = 2 + SCREEN_SAMPLES + 2 * 32 + opt.n_particles * (MIN_PSO_ITERATIONS + 1) + 20
+    least = 2 + SCREEN_SAMPLES + 2 * 32 + P * (MIN_PSO_ITERATIONS + 1) + 20
     enough = math.ceil(least / FIXED_POINTS_FIT)
     for budget, fixed in ((enough, 64), (enough - 1, 16)):
-        opt.calls.clear()
-        _, n = opt._screen(given, lo, hi, np.random.default_rng(3), budget, None, None, None, 5,
-                           None, None, None)
-        assert n == SCREEN_SAMPLES + fixed and sum(opt.calls) == n
+        X = search_reference.screen_points(given, bounds, budget, P, np.random.default_rng(3), o)
+        assert X.shape[0] == SCREEN_SAMPLES + fixed
+        start = search_start(given, Bounds(*bounds), Budget(3, 10, 10 * budget, budget),
+                             np.random.default_rng(3), P, o)
+        np.testing.assert_array_equal(start.screen, X)   # the kernel's screen: the same points
 
 
 def test_fixed_points_move_one_obstacle_at_a_time():
-    from flowtrack.planner.optimize.optimizer import (
-        EDGE_RHO_FRACTIONS, EDGE_SIGMA_FRACTIONS, VALLEY_RHO_FRACTIONS, VALLEY_SIGMAS, _fixed_points,
+    from flowtrack.planner.optimize.screen import (
+        EDGE_RHO_FRACTIONS, EDGE_SIGMA_FRACTIONS, VALLEY_RHO_FRACTIONS, VALLEY_SIGMAS, fixed_points,
     )
 
     lo, hi, _ = _bounds_of(2)
     x = np.array([1.0, 1.0, 0.5, 2.0, 0.5, -1.0])
-    corners_only = _fixed_points(x, lo, hi, full=False)
+    corners_only = fixed_points(x, lo, hi, full=False)
     assert corners_only.shape == (16, 6)
-    c = _fixed_points(x, lo, hi)
+    c = fixed_points(x, lo, hi)
     n = 32
     assert c.shape == (2 * n, 6)
     np.testing.assert_array_equal(c[:n, 3:], np.tile(x[3:], (n, 1)))   # the other one kept
@@ -553,18 +623,25 @@ def test_stats_time_every_cycle_and_the_full_optimisations_inside_the_planner_cy
                                          ("obstacle-field", {"planner.max_active_obstacles": 5})])
 def test_the_one_call_search_chooses_the_bits_of_the_python_search(name, extra, monkeypatch):
     # flowtrack.planner.optimize.pso_kernel.search_packed runs the screen, the swarm and the compass
-    # refinement in one kernel call; the optimiser's Python methods (_screen, _minimize,
-    # _refine_starts, _refine) are its reference: the same flight, cycle for cycle.
-    from flowtrack.planner.optimize.pso_kernel import BatchedKernel
+    # refinement in one kernel call; tests/reference/search_reference.py runs them step by step
+    # in Python over the same rollouts (pso_minimize for the swarm): the same flight, cycle for
+    # cycle.
     from flowtrack.sim.loop import run_scenario
     from flowtrack.sim.paths import SCENARIOS_DIR
     from flowtrack.sim.scenario import load_scenario
+
+    def python_search(self, x_warm, x_def, bounds, prob, time_s):
+        return search_reference.search(
+            lambda X: self._calls.run(X, prob), x_warm, x_def, bounds, prob.n_steps,
+            prob.sub.size, self.work_budget, self.n_particles, self.config.optimiser,
+            self._rng.seeded((self.seed, int(round(time_s * 1000.0)))), self._kernel.max_batch)
 
     sc = load_scenario(SCENARIOS_DIR / f"{name}.toml", model="point-mass",
                        overrides={"planner.optimize": True, "duration_s": 60.0, **extra})
     flights = {}
     for one_call in (True, False):
-        monkeypatch.setattr(BatchedKernel, "one_call_search", one_call)
+        if not one_call:
+            monkeypatch.setattr(RecedingHorizonOptimizer, "_search", python_search)
         opts = []
         r = run_scenario(sc, on_planner=lambda pl: opts.append(pl.avoid.optimizer))
         flights[one_call] = (r, opts[0].stats.full)

@@ -5,8 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from flowtrack.planner.optimize.pso import latin_hypercube
-from flowtrack.planner.optimize.pso_kernel import pso_start
+from flowtrack.planner.optimize.pso import latin_hypercube, pso_start
 from flowtrack.planner.optimize.seeding import ReseededGenerator, entropy_words
 
 

@@ -171,8 +171,7 @@ class Avoider:
         within_range(centers, float(p[0]), float(p[1]), float(p[2]), self._extent_m,
                      float(self.config.avoidance.sensing_range_m), active)
         active &= known
-        situation = ObstaclePack(centers, self._static_pack.axes, self._static_pack.exps,
-                                 self._static_pack.yaw, velocities)
+        situation = self._static_pack.moved(centers, velocities)
         return situation, self._static_packed.moved(centers, velocities), active, tuple(estimates)
 
     def plan(self, time_s: float, uav: UavState, target_tracker, target_position_m: np.ndarray,

@@ -161,7 +161,7 @@ class TurnGuard:
                 active: np.ndarray) -> GuardJob:
         """This cycle's problem, all but the coefficients (arguments as in :meth:`check`)."""
         t0 = time.perf_counter()
-        if self._static_key is not pack.axes:
+        if self._static_key != pack.shape_version:
             st = PackedObstacles.of(obstacle_set(pack.centers, pack.axes, pack.exps, pack.yaw,
                                                  pack.velocities))
             K = st.size
@@ -170,7 +170,7 @@ class TurnGuard:
             self._static = st
             self._vecs = st.vecs.copy()
             self._scratch = (np.zeros((2, K, 3)), np.zeros((6, K)))
-            self._static_key = pack.axes
+            self._static_key = pack.shape_version
         st = self._static
         vecs = self._vecs
         vecs[0] = pack.centers

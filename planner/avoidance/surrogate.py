@@ -38,8 +38,9 @@ Measured enclosure factors κ are listed by :func:`surrogate_from_geometry`'s ``
 from __future__ import annotations
 
 import functools
+import itertools
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -92,6 +93,9 @@ class ObstaclePack:
     """K surrogates as contiguous float64 arrays for the numba kernels of flowtrack.planner.avoidance.ifds.
 
     centers (K, 3) m ENU; axes (K, 3) m; exps (K, 3); yaw (K,) rad; velocities (K, 3) m/s.
+    ``shape_version`` names the static rows (axes, exps, yaw): every :func:`pack` gets a new one,
+    and a pack of the same shapes at other centres (:meth:`moved`) keeps it, so caches of what
+    follows from the shapes key on it (never on array identity).
     """
 
     centers: np.ndarray
@@ -99,10 +103,18 @@ class ObstaclePack:
     exps: np.ndarray
     yaw: np.ndarray
     velocities: np.ndarray
+    shape_version: int = field(default_factory=lambda: next(_SHAPE_VERSIONS))
+
+    def moved(self, centers: np.ndarray, velocities: np.ndarray) -> "ObstaclePack":
+        """The same shapes (and shape version) at other centres and velocities."""
+        return ObstaclePack(centers, self.axes, self.exps, self.yaw, velocities, self.shape_version)
 
     @property
     def size(self) -> int:
         return int(self.centers.shape[0])
+
+
+_SHAPE_VERSIONS = itertools.count(1)
 
 
 def pack(surrogates) -> ObstaclePack:

@@ -26,9 +26,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flowtrack.planner.optimize.packed import PackedBuffers, PackedObstacles, kernel_threads, rollout_params
+from flowtrack.planner.optimize.chunks import evaluate_packed, kernel_threads
+from flowtrack.planner.optimize.packed import PackedBuffers, PackedObstacles, pack_problem, rollout_params
 from flowtrack.planner.optimize.pso import latin_hypercube
-from flowtrack.planner.optimize.pso_kernel import evaluate_packed
 
 __all__ = ["GAP_ABS_TOL", "GAP_REL_TOL", "MIN_OFFLINE_EVALUATIONS", "OFFLINE_FACTOR", "CycleGap",
            "GapSummary", "OptProblem", "attained_fraction", "capture", "offline_budget",
@@ -94,14 +94,19 @@ class OptProblem:
         return self.defaults[self.opt_local].ravel()
 
 
-def capture(opt, time_s, state, tpos, tvel, sub: PackedObstacles, n_steps, idx, opt_local, defaults,
-            lower, upper, periodic, returned, cost, default_cost, evaluations, iterations,
+def capture(opt, time_s, prob, idx, bounds, returned, cost, default_cost, evaluations, iterations,
             searched=None, searched_cost=None) -> OptProblem:
     """The record of one full optimisation of ``opt`` (a RecedingHorizonOptimizer): copies of
-    everything, so later cycles cannot change it.  ``returned`` (A, 3) the coefficients the
-    cycle returned for the active obstacles, ``cost`` their cost on the full active set;
-    ``searched``, ``searched_cost`` the search's pick when the final check rejected it."""
-    opt_local = np.array(opt_local, np.int64)
+    everything, so later cycles cannot change it.  ``prob`` the search's problem
+    (flowtrack.planner.optimize.backend.Problem: the active obstacles, their defaults, the
+    optimised ones), ``idx`` the active obstacles' indices, ``bounds`` the search box;
+    ``returned`` (A, 3) the coefficients the cycle returned for the active obstacles, ``cost``
+    their cost on the full active set; ``searched``, ``searched_cost`` the search's pick when
+    the final check rejected it."""
+    state, tpos, tvel, sub, n_steps = prob.state, prob.tpos, prob.tvel, prob.sub, prob.n_steps
+    lower, upper, periodic = bounds
+    defaults = prob.base
+    opt_local = np.array(prob.opt_idx, np.int64)
     x_returned = np.asarray(returned, float)[opt_local].ravel().copy()
     rejected = searched is not None
     obstacles = PackedObstacles(sub.vecs.copy(), sub.ipow.copy(), sub.scal.copy(), sub.active.copy())
@@ -127,7 +132,8 @@ class _Evaluator:
         self.best_cost = math.inf
         self.best_x = None
         self._buf = PackedBuffers(BATCH, p.n_steps + 1, p.obstacles.size, kernel_threads())
-        self._base = np.ascontiguousarray(p.defaults)
+        self._problem = pack_problem(p.opt_local, np.ascontiguousarray(p.defaults), p.state,
+                                     p.n_steps, p.tpos, p.tvel, p.params, p.obstacles)
 
     def __call__(self, X: np.ndarray) -> np.ndarray:
         p = self.p
@@ -135,13 +141,11 @@ class _Evaluator:
         if self.count + X.shape[0] > self.limit:
             raise _BudgetSpent
         out = np.empty(X.shape[0])
-        o = p.obstacles
         if self.cost is not None:
             out[:] = self.cost(X.copy())
         for a in range(0, X.shape[0] if self.cost is None else 0, BATCH):
             chunk = X[a: a + BATCH]
-            evaluate_packed(chunk, p.opt_local, self._base, p.state, p.n_steps, p.tpos, p.tvel,
-                            p.params, o.vecs, o.ipow, o.scal, o.active, *self._buf.arrays)
+            evaluate_packed(chunk, self._problem, self._buf.data)
             out[a: a + chunk.shape[0]] = self._buf.costs[: chunk.shape[0]]
         self.count += X.shape[0]
         k = int(np.argmin(out))

@@ -1,31 +1,38 @@
-"""Kernel arguments as a few plain arrays (docs/method.md §6.6, "Kernel calls").
+"""The optimiser's kernel arguments as a few plain arrays and tuples (docs/method.md §6.6,
+"Kernel calls").
 
-numba checks the type of every argument of a call from Python: a plain array or float takes
-≈ 0.2 µs, but a tuple is typed element by element in Python (≈ 4 µs for the 12-array
-:class:`~flowtrack.planner.types.ObstacleSet`, ≈ 6 µs for the 28-array
-:class:`~flowtrack.planner.optimize.rollout.RolloutBuffers`).  So the entry kernels called from Python
-take their data packed into a few arrays, and rebuild the named tuples inside numba (free
-there: views of the packed arrays, of the same numba types as the unpacked arrays).  The
-names stay at the Python level: :class:`PackedObstacles`, :class:`PackedBuffers` and
-:func:`rollout_params` document the index of every field.
+numba checks the type of every argument of a call from Python: a plain array, number or plain
+tuple of them is typed in C (≈ 0.1 µs an array), but a named tuple is typed field by field in
+Python (≈ 4 µs for the 12-array :class:`~flowtrack.planner.types.ObstacleSet`, ≈ 6 µs for
+the 28-array :class:`~flowtrack.planner.optimize.records.RolloutBuffers`).  So the entry
+kernels called from Python take
+
+* the rollout problem as one plain tuple, :data:`PACKED_PROBLEM` (:func:`pack_problem`), its
+  limits, LGVF and weights as one float array (:func:`rollout_params`), its obstacles as the
+  four flowtrack.planner.avoidance.obstacles.PackedObstacles arrays;
+* the buffers of a batch as one float array (:class:`PackedBuffers`: a header of its
+  dimensions, then the nine :class:`Workspace` arrays);
+
+and rebuild the named tuples inside numba (:func:`unpack_problem`, :func:`workspace_of`: views
+of the packed arrays, of the same numba types as separate arrays, for nothing).  Every offset
+is derived from the NamedTuples' ``_fields`` at import (numba freezes module-level tuples as
+constants).
 """
 
 from __future__ import annotations
 
-import functools
-import importlib
-import threading
+from collections import namedtuple
+from typing import NamedTuple
 
-import numba
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
-from flowtrack.planner.avoidance.obstacles import (  # noqa: F401  (moved: the obstacle containers live with the obstacles)
+from flowtrack.planner.avoidance.obstacles import (  # noqa: F401  (the obstacle containers live with the obstacles)
     OBS_SCALARS, OBS_VECS, PackedObstacles, unpack_obstacles,
 )
-from flowtrack.planner.optimize.records import RolloutProblem
-from flowtrack.planner.optimize.rollout import N_WORK, RolloutBuffers, evaluate_batch
-from flowtrack.planner.types import CostWeights, LgvfParams, ObstacleSet, StepLimits
+from flowtrack.planner.optimize.records import RolloutBuffers, RolloutProblem
+from flowtrack.planner.optimize.staged import N_WORK
+from flowtrack.planner.types import CostWeights, LgvfParams, StepLimits
 
 # RolloutBuffers fields in the packed arrays: kp[i] (K, P), cols[i] (P,), angles[i] (P, N+1).
 BUF_KP = ("rho0", "sigma0", "ct", "st", "perx", "pery", "perz", "gam", "omega")
@@ -33,166 +40,238 @@ BUF_COLS = ("x", "y", "z", "psi", "gmm", "ux", "uy", "uz", "track", "alt", "smoo
             "avoid")
 BUF_ANGLES = ("course", "climb")
 
-N_PARAMS = len(StepLimits._fields) + len(LgvfParams._fields) + len(CostWeights._fields)
+
+def _index_record(name: str, fields: tuple) -> tuple:
+    """A named tuple whose every field holds its own position (numba freezes it)."""
+    return namedtuple(name, fields)(*range(len(fields)))
 
 
-class PackedBuffers:
-    """:class:`~flowtrack.planner.optimize.rollout.RolloutBuffers` for P particles, N+1 rows, K
-    obstacles, in C chunks of Pc = ⌈P/C⌉ particles (one chunk per kernel thread,
-    :func:`kernel_threads`), as eight arrays: ``kp`` (C, 9, K, Pc) in the order of BUF_KP,
-    ``cols`` (C, 13, Pc) in the order of BUF_COLS, ``centers`` (C, K, 3), ``path``
-    (C, Pc, N+1, 3), ``angles`` (C, 2, Pc, N+1) (course, climb), ``gamma`` (C, Pc, N+1, K),
-    ``infl`` (C, Pc, K), ``work`` (C, N_WORK, Pc) (the staged evaluation's columns), and
-    ``out`` (2, P): the costs J and J_avoid of the whole batch.
-    Particle 0 of a batch is always particle 0 of chunk 0 (``path0``, ``infl0``)."""
+_KP = _index_record("KpRows", BUF_KP)
+_COL = _index_record("ColRows", BUF_COLS)
+_ANG = _index_record("AngleRows", BUF_ANGLES)
 
-    __slots__ = ("kp", "cols", "centers", "path", "angles", "gamma", "infl", "work", "out",
-                 "arrays")
-
-    def __init__(self, P: int, N1: int, K: int, chunks: int = 1):
-        C = max(1, min(int(chunks), int(P)))
-        Pc = -(-int(P) // C)
-        self.kp = np.zeros((C, len(BUF_KP), K, Pc))
-        self.cols = np.zeros((C, len(BUF_COLS), Pc))
-        self.centers = np.zeros((C, K, 3))
-        self.path = np.zeros((C, Pc, N1, 3))
-        self.angles = np.zeros((C, len(BUF_ANGLES), Pc, N1))
-        self.gamma = np.zeros((C, Pc, N1, K))
-        self.infl = np.zeros((C, Pc, K))
-        self.work = np.zeros((C, N_WORK, Pc))
-        self.out = np.zeros((2, int(P)))
-        self.arrays = (self.kp, self.cols, self.centers, self.path, self.angles, self.gamma,
-                       self.infl, self.work, self.out)
-
-    @property
-    def chunks(self) -> int:
-        return self.kp.shape[0]
-
-    @property
-    def costs(self) -> np.ndarray:
-        return self.out[0]
-
-    @property
-    def avoid(self) -> np.ndarray:
-        return self.out[1]
-
-    @property
-    def path0(self) -> np.ndarray:
-        """(N+1, 3) the path of particle 0 of the last batch."""
-        return self.path[0, 0]
-
-    @property
-    def infl0(self) -> np.ndarray:
-        """(K,) the influence of particle 0 of the last batch."""
-        return self.infl[0, 0]
+# The params array: the StepLimits, LgvfParams and CostWeights fields in that order.
+PARAMS = StepLimits._fields + LgvfParams._fields + CostWeights._fields
+N_PARAMS = len(PARAMS)
+_LIM = StepLimits(*range(0, len(StepLimits._fields)))
+_LGVF = LgvfParams(*range(len(StepLimits._fields), len(StepLimits._fields) + len(LgvfParams._fields)))
+_W = CostWeights(*range(len(StepLimits._fields) + len(LgvfParams._fields), N_PARAMS))
 
 
-MAX_KERNEL_THREADS = 4
-"""Most chunks a batch of rollouts is split into (the PSO's 16 particles: 4 per thread)."""
-
-MIN_CHUNK_PARTICLES = 2
-"""Fewest particles per chunk: a batch of P goes to min(chunks, P // 2) threads.  Waking a
-second thread costs more than one rollout saves (the held re-score, P = 2: 32.7 µs split,
-28.1 µs on one thread; P = 4: 53 against 84 µs; P = 16: 145 against 241 µs; obstacle-field,
-2-core machine)."""
-
-
-def kernel_threads() -> int:
-    """Chunks per batch of rollouts: numba's thread count (NUMBA_NUM_THREADS; the batch engine
-    sets 1 per worker process), at most MAX_KERNEL_THREADS; 1 off the main thread (a thread
-    pool's tasks, e.g. a Dask worker's, must not share numba's thread pool), and 1 without an
-    OpenMP or TBB threading layer (numba's fallback, the workqueue, costs about 0.1 ms per
-    parallel launch, more than a batch takes).  Every particle's rollout is computed alone, so
-    the costs are the same bits on any count."""
-    if threading.current_thread() is not threading.main_thread() or not _fast_threading_layer():
-        return 1
-    return max(1, min(numba.get_num_threads(), MAX_KERNEL_THREADS))
-
-
-@functools.cache
-def _fast_threading_layer() -> bool:
-    """Whether numba will launch parallel regions on OpenMP or TBB (not its workqueue)."""
-    layer = str(numba.config.THREADING_LAYER).lower()
-    if layer == "workqueue":
-        return False
-    wanted = {"omp": ("omppool",), "tbb": ("tbbpool",)}.get(layer, ("tbbpool", "omppool"))
-    for name in wanted:
-        try:
-            importlib.import_module(f"numba.np.ufunc.{name}")
-            return True
-        except Exception:  # not built or its runtime library missing
-            continue
-    return False
-
-
-@njit(cache=True)
-def unpack_buffers(kp, cols, centers, path, angles, gamma, infl, work):
-    """The RolloutBuffers of one chunk of :class:`PackedBuffers` arrays (``kp[c]``, ...),
-    inside a kernel."""
-    return RolloutBuffers(kp[0], kp[1], kp[2], kp[3], cols[0], cols[1], cols[2], cols[3],
-                          cols[4], cols[5], cols[6], cols[7], kp[4], kp[5], kp[6], kp[7], kp[8],
-                          centers, cols[8], cols[9], cols[10], path, angles[0], angles[1], gamma,
-                          infl, cols[11], cols[12], work)
-
-
-@njit(cache=True)
-def evaluate_chunk0(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, lim, lgvf, w,
-                    obs, kp, cols, centers, path, angles, gamma, infl, work, out):
-    """:func:`evaluate_chunks` of a batch that fits chunk 0 (P ≤ Pc), on the calling thread."""
-    P = X.shape[0]
-    if P > kp.shape[3]:
-        raise ValueError("evaluate_chunk0: more candidates than a chunk holds")
-    b = unpack_buffers(kp[0], cols[0], centers[0], path[0], angles[0], gamma[0], infl[0], work[0])
-    evaluate_batch(X, opt_idx, base, RolloutProblem(p0, course0, climb0, n_steps, tpos, tvel, lim,
-                                                    lgvf, w, obs), b)
-    for k in range(P):
-        out[0, k] = b.costs[k]
-        out[1, k] = b.avoid[k]
-
-
-@njit(cache=True, parallel=True)
-def evaluate_chunks(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, lim, lgvf, w,
-                    obs, kp, cols, centers, path, angles, gamma, infl, work, out):
-    """:func:`~flowtrack.planner.optimize.rollout.evaluate_batch` of X (P, 3·M), its rows split evenly
-    over min(C, P // MIN_CHUNK_PARTICLES) chunks of the :class:`PackedBuffers` arrays, or as
-    many as the rows need if more (all in chunk 0 when that is 1), one thread per chunk; the
-    costs go to
-    ``out`` (2, P).  Each particle's rollout reads only its own row and columns, so the costs
-    are those of one batch, bit for bit, however the rows are split."""
-    P = X.shape[0]
-    C = kp.shape[0]
-    Pc = kp.shape[3]
-    if P > out.shape[1]:  # the buffers' capacity (C·Pc can exceed it by up to C − 1 rows)
-        raise ValueError("evaluate_chunks: more candidates than the buffers hold")
-    # min(C, P // MIN_CHUNK_PARTICLES) threads, but never fewer chunks than the rows need.
-    used = max(min(C, P // MIN_CHUNK_PARTICLES), (P + Pc - 1) // Pc)
-    if used <= 1:
-        evaluate_chunk0(X, opt_idx, base, p0, course0, climb0, n_steps, tpos, tvel, lim, lgvf, w,
-                        obs, kp, cols, centers, path, angles, gamma, infl, work, out)
-        return
-    h = (P + used - 1) // used
-    for c in prange(used):
-        k0 = c * h
-        k1 = min(P, k0 + h)
-        if k1 > k0:
-            bc = unpack_buffers(kp[c], cols[c], centers[c], path[c], angles[c], gamma[c], infl[c],
-                                work[c])
-            # Built inside the loop: a parallel loop's body cannot take a nested record.
-            prob = RolloutProblem(p0, course0, climb0, n_steps, tpos, tvel, lim, lgvf, w, obs)
-            evaluate_batch(X[k0:k1], opt_idx, base, prob, bc)
-            for k in range(k1 - k0):
-                out[0, k0 + k] = bc.costs[k]
-                out[1, k0 + k] = bc.avoid[k]
-
-
+# --------------------------------------------------------------------------------------
+# The problem
+# --------------------------------------------------------------------------------------
 def rollout_params(lim: StepLimits, lgvf: LgvfParams, weights: CostWeights) -> np.ndarray:
-    """(N_PARAMS,) float: the StepLimits, LgvfParams and CostWeights fields in that order."""
+    """(N_PARAMS,) float: the StepLimits, LgvfParams and CostWeights fields (PARAMS)."""
     return np.array([*lim, *lgvf, *weights], float)
 
 
 @njit(cache=True)
 def unpack_params(p):
     """(StepLimits, LgvfParams, CostWeights) of a :func:`rollout_params` array."""
-    return (StepLimits(p[0], p[1], p[2], p[3], p[4], p[5], p[6]),
-            LgvfParams(p[7], p[8], p[9], p[10], p[11], int(p[12])),
-            CostWeights(p[13], p[14], p[15], p[16], p[17]))
+    return (StepLimits(p[_LIM.V0], p[_LIM.dt], p[_LIM.dpsi_max], p[_LIM.gam_climb],
+                       p[_LIM.gam_dive], p[_LIM.h_min], p[_LIM.h_max]),
+            LgvfParams(p[_LGVF.r_d], p[_LGVF.h_star], p[_LGVF.H_s], p[_LGVF.tan_gc],
+                       p[_LGVF.orbit_sign], int(p[_LGVF.mode])),
+            CostWeights(p[_W.track], p[_W.avoid], p[_W.alt], p[_W.smooth], p[_W.dgamma_max]))
+
+
+class PackedProblem(NamedTuple):
+    """One rollout problem as the kernels pass it on (flat: arrays and a count, so it also
+    enters numba's parallel regions): candidates X (P, 3M) set the (ρ0, σ0, θ) of the
+    obstacles ``opt_idx`` (M,) int, the others keep ``base`` (K, 3); ``state`` (5,) = (x, y,
+    z m ENU, course, climb rad) the UAV now; ``n_steps`` N; ``tpos``, ``tvel`` (≥ N+1, 3) the
+    predicted target; ``params`` a :func:`rollout_params` array; the obstacles as
+    PackedObstacles arrays.  From Python it crosses as a plain tuple in this order
+    (:func:`pack_problem`; a named tuple is typed field by field in Python)."""
+
+    opt_idx: np.ndarray
+    base: np.ndarray
+    state: np.ndarray
+    n_steps: int
+    tpos: np.ndarray
+    tvel: np.ndarray
+    params: np.ndarray
+    vecs: np.ndarray
+    ipow: np.ndarray
+    scal: np.ndarray
+    active: np.ndarray
+
+
+PACKED_PROBLEM = PackedProblem._fields
+
+
+def pack_problem(opt_idx, base, state, n_steps, tpos, tvel, params, obstacles: PackedObstacles) -> tuple:
+    """The plain tuple (PACKED_PROBLEM order) of one rollout problem."""
+    return (opt_idx, base, state, int(n_steps), tpos, tvel, params, obstacles.vecs,
+            obstacles.ipow, obstacles.scal, obstacles.active)
+
+
+@njit(cache=True)
+def unpack_problem(t):
+    """The PackedProblem of a :func:`pack_problem` tuple, inside a kernel."""
+    return PackedProblem(t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], t[8], t[9], t[10])
+
+
+@njit(cache=True)
+def rollout_problem(pp):
+    """The RolloutProblem of a PackedProblem (its candidates aside), inside a kernel."""
+    lim, lgvf, w = unpack_params(pp.params)
+    return RolloutProblem(pp.state[0:3], pp.state[3], pp.state[4], pp.n_steps, pp.tpos, pp.tvel,
+                          lim, lgvf, w, unpack_obstacles(pp.vecs, pp.ipow, pp.scal, pp.active))
+
+
+# --------------------------------------------------------------------------------------
+# The buffers
+# --------------------------------------------------------------------------------------
+class Workspace(NamedTuple):
+    """The buffers of a batch of at most P candidates, N+1 rows, K obstacles, split into C
+    chunks of Pc particles (one chunk per kernel thread): ``kp`` (C, 9, K, Pc) in the order of
+    BUF_KP, ``cols`` (C, 13, Pc) in the order of BUF_COLS, ``centers`` (C, K, 3), ``path``
+    (C, Pc, N+1, 3), ``angles`` (C, 2, Pc, N+1) (course, climb), ``gamma`` (C, Pc, N+1, K),
+    ``infl`` (C, Pc, K), ``work`` (C, N_WORK, Pc) (the staged evaluation's columns), and ``out``
+    (2, P): the costs J and J_avoid of the whole batch.  Chunk c is one RolloutBuffers
+    (:func:`chunk_buffers`)."""
+
+    kp: np.ndarray
+    cols: np.ndarray
+    centers: np.ndarray
+    path: np.ndarray
+    angles: np.ndarray
+    gamma: np.ndarray
+    infl: np.ndarray
+    work: np.ndarray
+    out: np.ndarray
+
+
+class WorkspaceDims(NamedTuple):
+    """The header of a :class:`PackedBuffers` array: chunks C, particles per chunk Pc, rows
+    N+1, obstacles K, capacity P (floats, exact)."""
+
+    chunks: int
+    chunk_rows: int
+    rows: int
+    obstacles: int
+    capacity: int
+
+
+_DIM = WorkspaceDims(*range(len(WorkspaceDims._fields)))
+ALIGN = 8
+"""Every array of the packed buffers starts at a multiple of this many floats (64 bytes)."""
+HEADER = -(-len(WorkspaceDims._fields) // ALIGN) * ALIGN
+
+
+@njit(cache=True)
+def _shapes(C, Pc, N1, K, P):
+    """The shapes of the Workspace arrays, in its field order."""
+    return ((C, len(BUF_KP), K, Pc), (C, len(BUF_COLS), Pc), (C, K, 3), (C, Pc, N1, 3),
+            (C, len(BUF_ANGLES), Pc, N1), (C, Pc, N1, K), (C, Pc, K), (C, N_WORK, Pc), (2, P))
+
+
+@njit(cache=True)
+def _size(shape):
+    n = 1
+    for s in shape:
+        n *= s
+    return n
+
+
+@njit(cache=True)
+def _next(a, shape):
+    """The offset after an array of ``shape`` at offset ``a``, rounded up to ALIGN."""
+    return (a + _size(shape) + ALIGN - 1) // ALIGN * ALIGN
+
+
+@njit(cache=True)
+def _view(data, a, shape):
+    return data[a: a + _size(shape)].reshape(shape)
+
+
+@njit(cache=True)
+def _offsets(sh):
+    """The offsets of the Workspace arrays of shapes ``sh`` (in its field order), and the end."""
+    a0 = HEADER
+    a1 = _next(a0, sh[0])
+    a2 = _next(a1, sh[1])
+    a3 = _next(a2, sh[2])
+    a4 = _next(a3, sh[3])
+    a5 = _next(a4, sh[4])
+    a6 = _next(a5, sh[5])
+    a7 = _next(a6, sh[6])
+    a8 = _next(a7, sh[7])
+    return a0, a1, a2, a3, a4, a5, a6, a7, a8, _next(a8, sh[8])
+
+
+@njit(cache=True)
+def workspace_size(C, Pc, N1, K, P):
+    """Floats of a PackedBuffers array of these dimensions (header included)."""
+    return _offsets(_shapes(C, Pc, N1, K, P))[9]
+
+
+@njit(cache=True)
+def workspace_of(data):
+    """The Workspace of a :class:`PackedBuffers` array: views, in its field order."""
+    sh = _shapes(int(data[_DIM.chunks]), int(data[_DIM.chunk_rows]), int(data[_DIM.rows]),
+                 int(data[_DIM.obstacles]), int(data[_DIM.capacity]))
+    a = _offsets(sh)
+    return Workspace(_view(data, a[0], sh[0]), _view(data, a[1], sh[1]), _view(data, a[2], sh[2]),
+                     _view(data, a[3], sh[3]), _view(data, a[4], sh[4]), _view(data, a[5], sh[5]),
+                     _view(data, a[6], sh[6]), _view(data, a[7], sh[7]), _view(data, a[8], sh[8]))
+
+
+@njit(cache=True)
+def unpack_buffers(kp, cols, centers, path, angles, gamma, infl, work):
+    """The RolloutBuffers of one chunk's Workspace arrays (``kp[c]``, ``cols[c]``, ...)."""
+    return RolloutBuffers(kp[_KP.rho0], kp[_KP.sigma0], kp[_KP.ct], kp[_KP.st], cols[_COL.x],
+                          cols[_COL.y], cols[_COL.z], cols[_COL.psi], cols[_COL.gmm],
+                          cols[_COL.ux], cols[_COL.uy], cols[_COL.uz], kp[_KP.perx],
+                          kp[_KP.pery], kp[_KP.perz], kp[_KP.gam], kp[_KP.omega], centers,
+                          cols[_COL.track], cols[_COL.alt], cols[_COL.smooth], path,
+                          angles[_ANG.course], angles[_ANG.climb], gamma, infl, cols[_COL.costs],
+                          cols[_COL.avoid], work)
+
+
+@njit(cache=True)
+def chunk_buffers(ws, c):
+    """The RolloutBuffers of chunk ``c`` of a Workspace (views)."""
+    return unpack_buffers(ws.kp[c], ws.cols[c], ws.centers[c], ws.path[c], ws.angles[c],
+                          ws.gamma[c], ws.infl[c], ws.work[c])
+
+
+class PackedBuffers:
+    """A :class:`Workspace` for P particles, N+1 rows, K obstacles in C chunks of Pc = ⌈P/C⌉
+    particles (C ≤ P) as one float array ``data``: a header of HEADER floats (its
+    WorkspaceDims), then the Workspace arrays in their field order, each at a multiple of
+    ALIGN floats.  ``arrays`` is the Workspace of views into it.  Particle 0 of a batch is
+    always particle 0 of chunk 0 (``path0``, ``infl0``)."""
+
+    __slots__ = ("data", "arrays")
+
+    def __init__(self, P: int, N1: int, K: int, chunks: int = 1):
+        C = max(1, min(int(chunks), int(P)))
+        Pc = -(-int(P) // C)
+        self.data = np.zeros(workspace_size(C, Pc, int(N1), int(K), int(P)))
+        self.data[:len(WorkspaceDims._fields)] = WorkspaceDims(C, Pc, int(N1), int(K), int(P))
+        self.arrays = workspace_of(self.data)
+
+    @property
+    def chunks(self) -> int:
+        return self.arrays.kp.shape[0]
+
+    @property
+    def costs(self) -> np.ndarray:
+        return self.arrays.out[0]
+
+    @property
+    def avoid(self) -> np.ndarray:
+        return self.arrays.out[1]
+
+    @property
+    def path0(self) -> np.ndarray:
+        """(N+1, 3) the path of particle 0 of the last batch."""
+        return self.arrays.path[0, 0]
+
+    @property
+    def infl0(self) -> np.ndarray:
+        """(K,) the influence of particle 0 of the last batch."""
+        return self.arrays.infl[0, 0]

@@ -129,3 +129,39 @@ def pso_minimize(cost_batch: Callable[[np.ndarray], np.ndarray], lower: np.ndarr
         if stall >= patience and (can_stop is None or can_stop(int(np.argmin(cost)))):
             break
     return PsoResult(gbest, gcost, evaluations, it, seed_costs, pbest, pcost)
+
+
+def pso_start(lower: np.ndarray, upper: np.ndarray, n_particles: int, n_iterations: int,
+              rng: np.random.Generator, seeds: np.ndarray):
+    """Initial swarm and every random number of the search kernel's PSO
+    (flowtrack.planner.optimize.pso_kernel.pso_swarm), drawn from ``rng`` in the order
+    :func:`pso_minimize` draws them.
+
+    Returns (x (P, D), v (P, D), rand (max(n_iterations − 1, 0), 2, P, D)): r1, r2 of each
+    iteration after the first.
+    """
+    span = upper - lower
+    D = lower.shape[0]
+    P = int(n_particles)
+    x = np.empty((P, D))
+    n_seed = min(len(seeds), P)
+    n_rand = P - n_seed
+    perm = rng.permuted(np.tile(np.arange(n_rand), (D, 1)), axis=1).T if n_rand > 0 else None
+    # Generator.random fills in C order from one stream: one draw split into the strata
+    # jitter (n_rand, D), the velocities (P, D) and r1, r2 of every later iteration
+    # (I − 1, 2, P, D) is the same numbers as those successive draws, for one call's cost.
+    n_it = max(int(n_iterations) - 1, 0)
+    a = n_rand * D
+    b = a + P * D
+    flat = rng.random(b + n_it * 2 * P * D)
+    if n_rand > 0:
+        strata = (perm + flat[:a].reshape(n_rand, D)) / n_rand
+        x[n_seed:] = lower + strata * span
+    if n_seed:
+        x[:n_seed] = np.clip(np.asarray(seeds, float)[:n_seed], lower, upper)
+    vmax = PSO_VMAX_FRACTION * span
+    v = (flat[a:b].reshape(P, D) - 0.5) * vmax
+    if n_seed:
+        v[:n_seed] = 0.0
+    rand = flat[b:].reshape(n_it, 2, P, D)
+    return x, v, rand

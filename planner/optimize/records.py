@@ -83,3 +83,38 @@ def rollout_buffers(P: int, N1: int, K: int) -> RolloutBuffers:
                           np.zeros(P), np.zeros((P, N1, 3)), np.zeros((P, N1)), np.zeros((P, N1)),
                           np.zeros((P, N1, K)), np.zeros((P, K)), np.zeros(P), np.zeros(P),
                           np.zeros((N_WORK, P)))
+
+
+class Bounds(NamedTuple):
+    """The search box of D decision variables: ``lower``, ``upper`` (D,), and ``periodic`` (D,)
+    bool (those wrap in [lower, upper): θ)."""
+
+    lower: np.ndarray
+    upper: np.ndarray
+    periodic: np.ndarray
+
+
+class Swarm(NamedTuple):
+    """A PSO's initial swarm and every random number it draws (flowtrack.planner.optimize.pso.
+    pso_start): positions ``x`` and velocities ``v`` (P, D), updated in place by the kernel, and
+    ``rand`` (max(iterations − 1, 0), 2, P, D): r1, r2 of each iteration after the first."""
+
+    x: np.ndarray
+    v: np.ndarray
+    rand: np.ndarray
+
+
+class SearchSettings(NamedTuple):
+    """The scalars of one full optimisation's search (flowtrack.planner.optimize.search):
+    ``n_screen_seeds`` best screened points seed the swarm; ``n_iterations`` of the swarm;
+    ``refine_budget`` work units of the whole search, ``per_rollout`` those of one rollout;
+    ``max_refine_iterations`` of the compass refinement from at most ``refine_starts`` starts,
+    its first step ``refine_step`` of each variable's range."""
+
+    n_screen_seeds: int
+    n_iterations: int
+    refine_budget: int
+    per_rollout: int
+    max_refine_iterations: int
+    refine_starts: int
+    refine_step: float
