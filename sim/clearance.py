@@ -101,8 +101,12 @@ def _unit_normal(x0, x1, x2, a0, a1, a2, e0, e1, e2):
 
 
 @njit(cache=True)
-def _refine(y0, y1, y2, x0, x1, x2, a0, a1, a2, e0, e1, e2, n_iter):
-    """Local descent of |y - x| over surface points x from the surface point (x0, x1, x2)."""
+def _refine(y, x, shape, n_iter):
+    """Local descent of |y - x| over surface points x from the surface point ``x``; ``y`` and
+    ``x`` are (3,) tuples, ``shape`` = (a0, a1, a2, e0, e1, e2) the semi-axes and exponents."""
+    y0, y1, y2 = y
+    x0, x1, x2 = x
+    a0, a1, a2, e0, e1, e2 = shape
     best = math.sqrt((y0 - x0) ** 2 + (y1 - x1) ** 2 + (y2 - x2) ** 2)
     alpha = 1.0
     for _ in range(n_iter):
@@ -172,8 +176,9 @@ def _project_superellipsoid(y, samples, axes, e, n_iter, out):
             if dd < best2:
                 best2 = dd
                 j_best = j
-        best = _refine(y0, y1, y2, samples[j_best, 0], samples[j_best, 1], samples[j_best, 2],
-                       a0, a1, a2, e0, e1, e2, n_iter)
+        yv = (y0, y1, y2)
+        shape = (a0, a1, a2, e0, e1, e2)
+        best = _refine(yv, (samples[j_best, 0], samples[j_best, 1], samples[j_best, 2]), shape, n_iter)
         t0 = abs(y0 / a0) ** e0
         t1 = abs(y1 / a1) ** e1
         t2 = abs(y2 / a2) ** e2
@@ -181,13 +186,13 @@ def _project_superellipsoid(y, samples, axes, e, n_iter, out):
             for k in range(3):
                 if k == 0:
                     x0 = math.copysign(a0 * (1.0 - t1 - t2) ** (1.0 / e0), y0)
-                    d = _refine(y0, y1, y2, x0, y1, y2, a0, a1, a2, e0, e1, e2, n_iter)
+                    d = _refine(yv, (x0, y1, y2), shape, n_iter)
                 elif k == 1:
                     x1 = math.copysign(a1 * (1.0 - t0 - t2) ** (1.0 / e1), y1)
-                    d = _refine(y0, y1, y2, y0, x1, y2, a0, a1, a2, e0, e1, e2, n_iter)
+                    d = _refine(yv, (y0, x1, y2), shape, n_iter)
                 else:
                     x2 = math.copysign(a2 * (1.0 - t0 - t1) ** (1.0 / e2), y2)
-                    d = _refine(y0, y1, y2, y0, y1, x2, a0, a1, a2, e0, e1, e2, n_iter)
+                    d = _refine(yv, (y0, y1, x2), shape, n_iter)
                 best = min(best, d)
         # A power e_k <= 1 makes a crease on the plane x_k = 0 where local descent stalls:
         # also measure to the crease curve (the 2-D superellipse in the other two axes).
@@ -207,8 +212,8 @@ def _project_superellipsoid(y, samples, axes, e, n_iter, out):
                 q1 = 1e-9 if k == 0 else q1
             s0, s1, s2 = _radial_project(q0, q1, q2, b0, b1, b2, 2.0 if k == 0 else e0,
                                          2.0 if k == 1 else e1, 2.0 if k == 2 else e2)
-            d2 = _refine(q0, q1, q2, s0, s1, s2, b0, b1, b2, 2.0 if k == 0 else e0,
-                         2.0 if k == 1 else e1, 2.0 if k == 2 else e2, n_iter)
+            d2 = _refine((q0, q1, q2), (s0, s1, s2), (b0, b1, b2, 2.0 if k == 0 else e0,
+                         2.0 if k == 1 else e1, 2.0 if k == 2 else e2), n_iter)
             best = min(best, math.sqrt(yk * yk + d2 * d2))
         out[i] = best
 

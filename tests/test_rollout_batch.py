@@ -67,12 +67,11 @@ def _reference_batch(X, opt_idx, base, p0, c0, g0, n, tpos, tvel, lim, lg, w, ob
     costs, avoid = np.zeros(P), np.zeros(P)
     path, infl = np.zeros((P, N1, 3)), np.zeros((P, K))
     _reference._evaluate_batch_serial(
-        X, opt_idx, base, p0, c0, g0, n, lim.dt, lim.V0, lim.dpsi_max, lim.gam_climb,
-        lim.gam_dive, lim.h_min, lim.h_max, tpos, tvel, lg.r_d, lg.h_star, lg.H_s, lg.tan_gc,
-        lg.orbit_sign, centers, axes, exps, yaw, vel, np.ones(K, np.bool_), gs, w.track,
-        w.avoid, w.alt, w.smooth, w.dgamma_max, np.zeros((P, K, 3)), path, np.zeros((P, N1)),
-        np.zeros((P, N1)), np.zeros((P, N1, K)), infl, np.zeros((P, K, 3)),
-        np.zeros((P, K, 3)), np.zeros((P, K)), np.zeros((P, K)), np.zeros((P, 3, 3)), costs, avoid)
+        X, opt_idx, base, (p0, c0, g0), n, lim, (tpos, tvel), lg,
+        (centers, axes, exps, yaw, vel, np.ones(K, np.bool_), gs), w,
+        (np.zeros((P, K, 3)), path, np.zeros((P, N1)), np.zeros((P, N1)), np.zeros((P, N1, K)),
+         infl, np.zeros((P, K, 3)), np.zeros((P, K, 3)), np.zeros((P, K)), np.zeros((P, K)),
+         np.zeros((P, 3, 3))), (costs, avoid))
     return costs, avoid, path, infl
 
 

@@ -19,6 +19,7 @@ In still air ψ = χ and the model is exactly the still-air one.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -52,6 +53,10 @@ class PointMassVehicle:
         self._guidance: Guidance | None = None
         self.saturated_turn = False
         self.saturated_altitude = False
+        w = self.wind
+        self._constants = tuple(PmConstants(self.dt, self.speed, self.max_rate, limits.max_climb_rad,
+                                            limits.max_dive_rad, limits.min_altitude_m,
+                                            limits.max_altitude_m, w[0], w[1], w[2], self.calm))
 
     def command(self, guidance: Guidance) -> None:
         self._guidance = guidance
@@ -120,18 +125,16 @@ class PointMassVehicle:
         saturation flags (turn, altitude) after the first step (or the current ones if n = 1).
         """
         g = self._guidance
-        has = g is not None
-        lim = self.limits
-        w = self.wind
-        out = _advance(n, k0, self.ticks, self.dt, self.speed, self.x, self.y, self.z,
-                       self.heading, self.climb, self.course_rate, self.max_rate,
-                       lim.max_climb_rad, lim.max_dive_rad, lim.min_altitude_m, lim.max_altitude_m,
-                       w[0], w[1], w[2], self.calm, has, g.time_s if has else 0.0,
-                       g.course_rad if has else 0.0, g.course_rate_rad_s if has else 0.0,
-                       g.climb_rad if has else 0.0, self.saturated_turn, self.saturated_altitude,
-                       pos, vel, airspeed, course, climb, att)
-        (self.x, self.y, self.z, self.heading, self.climb, self.course_rate, self.saturated_turn,
-         self.saturated_altitude, first_turn, first_alt) = out
+        # Plain tuples in the records' field order: numba types a named tuple from Python field
+        # by field, a plain tuple of scalars in C.
+        cmd = ((True, g.time_s, g.course_rad, g.course_rate_rad_s, g.climb_rad)
+               if g is not None else (False, 0.0, 0.0, 0.0, 0.0))
+        state = (self.ticks, self.x, self.y, self.z, self.heading, self.climb,
+                 self.course_rate, self.saturated_turn, self.saturated_altitude)
+        out, first_turn, first_alt = _advance(n, k0, self._constants, state, cmd,
+                                              (pos, vel, airspeed, course, climb, att))
+        (_, self.x, self.y, self.z, self.heading, self.climb, self.course_rate, self.saturated_turn,
+         self.saturated_altitude) = out
         self.ticks += n - 1
         return first_turn, first_alt
 
@@ -153,12 +156,60 @@ def _crab(course, climb, speed, wx, wy, calm):
     return _wrap(course - math.asin(max(-1.0, min(1.0, w_perp / v_h))))
 
 
+class PmConstants(NamedTuple):
+    """What stays fixed over a flight: tick dt s, air speed m/s, turn-rate limit rad/s, climb and
+    dive limits rad, altitude band m, steady wind (ENU, m/s), and whether the air is calm."""
+
+    dt: float
+    speed: float
+    max_rate: float
+    max_climb: float
+    max_dive: float
+    h_min: float
+    h_max: float
+    wx: float
+    wy: float
+    wz: float
+    calm: bool
+
+
+class PmState(NamedTuple):
+    """The vehicle between ticks: tick count, position m ENU, heading ψ rad, flight-path angle γ
+    rad, heading rate rad/s, and the saturation flags (turn, altitude) of the last step."""
+
+    ticks: int
+    x: float
+    y: float
+    z: float
+    heading: float
+    climb: float
+    course_rate: float
+    sat_turn: bool
+    sat_alt: bool
+
+
+class PmCommand(NamedTuple):
+    """The guidance in force (``has`` False before the first): its time s, course rad, course
+    rate rad/s and climb rad."""
+
+    has: bool
+    time: float
+    course: float
+    rate: float
+    climb: float
+
+
 @njit(cache=True)
-def _advance(n, k0, ticks, dt, speed, x, y, z, heading, climb_s, course_rate, max_rate,
-             max_climb, max_dive, h_min, h_max, wx, wy, wz, calm, has_guidance, g_time, g_course,
-             g_rate, g_climb, sat_turn, sat_alt, pos, vel, airspeed, course, climb, att):
+def _advance(n, k0, const, state, cmd, cols):
     """:meth:`PointMassVehicle.state` and :meth:`PointMassVehicle.step` for n ticks (see
-    :meth:`PointMassVehicle.advance`)."""
+    :meth:`PointMassVehicle.advance`): ``const``, ``state`` and ``cmd`` tuples in the field order
+    of PmConstants, PmState and PmCommand, ``cols`` the history columns (pos, vel, airspeed,
+    course, climb, att).  Returns the state after the last step (PmState order) and the
+    saturation flags after the first."""
+    dt, speed, max_rate, max_climb, max_dive, h_min, h_max, wx, wy, wz, calm = const
+    ticks, x, y, z, heading, climb_s, course_rate, sat_turn, sat_alt = state
+    has_guidance, g_time, g_course, g_rate, g_climb = cmd
+    pos, vel, airspeed, course, climb, att = cols
     first_turn = sat_turn
     first_alt = sat_alt
     for m in range(n):
@@ -216,4 +267,4 @@ def _advance(n, k0, ticks, dt, speed, x, y, z, heading, climb_s, course_rate, ma
         if m == 0:
             first_turn = sat_turn
             first_alt = sat_alt
-    return x, y, z, heading, climb_s, course_rate, sat_turn, sat_alt, first_turn, first_alt
+    return (ticks, x, y, z, heading, climb_s, course_rate, sat_turn, sat_alt), first_turn, first_alt

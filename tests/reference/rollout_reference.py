@@ -20,10 +20,12 @@ from flowtrack.planner.optimize.rollout import (
 
 
 @njit(cache=True)
-def _modulate_into(p, u, tp, centers, axes, exps, yaw, vel, coeffs, active, per, gam, omega,
-                   out, influence, V0):
+def _modulate_into(p, u, tp, obs, coeffs, active, scratch, out, influence, V0):
     """ū of flowtrack.planner.avoidance.ifds.modulated_velocity into ``out`` without allocating; Γ_i into ``gam``;
-    influence[i] = max(influence[i], ω̃_i ‖ū_i − u‖/V0)."""
+    influence[i] = max(influence[i], ω̃_i ‖ū_i − u‖/V0).  ``obs`` = (centers, axes, exps, yaw,
+    vel) the obstacles at this step; ``scratch`` = (per (K, 3), gam (K,), omega (K,))."""
+    centers, axes, exps, yaw, vel = obs
+    per, gam, omega = scratch
     K = centers.shape[0]
     for i in range(K):
         if active[i]:
@@ -50,15 +52,16 @@ def _modulate_into(p, u, tp, centers, axes, exps, yaw, vel, coeffs, active, per,
 
 
 @njit(cache=True)
-def vehicle_step(pvec, psi, gmm, ubar, turn, V0, dpsi_max, gam_climb, gam_dive, h_min, h_max,
-                 step):
+def vehicle_step(pvec, psi, gmm, ubar, turn, lim, step):
     """One rollout step of the UAV model (docs/method.md §6.4) along ``ubar`` (3,) m/s, in place on
     ``pvec`` (3,) m; returns the new (course, climb) in rad.
 
     ``turn`` 0 turns towards ū by at most ``dpsi_max``; ±1 turns by ±``dpsi_max`` whatever ū
     (the turn guard's escapes).  A vanishing ū (below STALL_SPEED_FRACTION·V0) holds course and
-    climb.  The climb is clipped to [−γ_dive, γ_climb] and to the altitude band; ``step`` m.
+    climb.  The climb is clipped to [−γ_dive, γ_climb] and to the altitude band; ``lim`` a
+    StepLimits (its dt unused); ``step`` m.
     """
+    V0, dpsi_max, gam_climb, gam_dive, h_min, h_max = lim.V0, lim.dpsi_max, lim.gam_climb, lim.gam_dive, lim.h_min, lim.h_max
     nrm = math.sqrt(ubar[0] ** 2 + ubar[1] ** 2 + ubar[2] ** 2)
     if nrm >= STALL_SPEED_FRACTION * V0 and nrm == nrm:
         psi_d = math.atan2(ubar[1], ubar[0])
@@ -87,26 +90,30 @@ def vehicle_step(pvec, psi, gmm, ubar, turn, V0, dpsi_max, gam_climb, gam_dive, 
 
 
 @njit(cache=True)
-def rollout(p0, course0, climb0, n_steps, dt, V0, dpsi_max, gam_climb, gam_dive, h_min, h_max,
-            tpos, tvel, r_d, h_star, H_s, tan_gc, orbit_sign,
-            centers0, axes, exps, yaw, vel, coeffs, active,
-            path, courses, climbs, gammas, influence, centers, per, gam, omega, pvec, uvec, ubar):
+def rollout(state0, n_steps, lim, target, lgvf, obs, coeffs, active, out, scratch):
     """Fly the UAV N steps along the IFDS flow under its limits (docs/method.md §5, §6.4).
 
     Parameters
     ----------
-    p0 : (3,) m ENU; course0, climb0 : rad — current state.
-    n_steps : N; dt : s; V0 : m/s; dpsi_max : rad per step; gam_climb, gam_dive : rad (> 0);
-    h_min, h_max : m — the altitude band.
-    tpos, tvel : (≥ N+1, 3) m, m/s ENU — predicted target at t_j = j·dt.
-    r_d, h_star, H_s, tan_gc, orbit_sign : LGVF parameters (flowtrack.planner.guidance.lgvf.lgvf_kernel).
-    centers0 (K, 3) m, axes (K, 3) m, exps (K, 3), yaw (K,), vel (K, 3) m/s, coeffs (K, 3),
-    active (K,) bool — obstacles now; centres move as c + v t.
+    state0 : (p0 (3,) m ENU, course0 rad, climb0 rad) — current state.
+    n_steps : N; lim : StepLimits (V0 m/s, dt s, dpsi_max rad per step, gam_climb, gam_dive rad
+    > 0, the altitude band h_min, h_max m).
+    target : (tpos, tvel) (≥ N+1, 3) m, m/s ENU — predicted target at t_j = j·dt.
+    lgvf : LgvfParams (r_d, h_star, H_s, tan_gc, orbit_sign; flowtrack.planner.guidance.lgvf.lgvf_kernel).
+    obs : (centers0 (K, 3) m, axes (K, 3) m, exps (K, 3), yaw (K,), vel (K, 3) m/s);
+    coeffs (K, 3), active (K,) bool — obstacles now; centres move as c + v t.
 
-    Outputs (preallocated, rows 0..N written; row 0 = start): path (·, 3), courses (·),
-    climbs (·), gammas (·, K) Γ at P̃_j and t_j; influence (K,) (reset here).
-    Scratch: centers (K, 3), per (K, 3), gam (K,), omega (K,), pvec, uvec, ubar (3,).
+    out (preallocated, rows 0..N written; row 0 = start): (path (·, 3), courses (·), climbs
+    (·), gammas (·, K) Γ at P̃_j and t_j, influence (K,) (reset here)).
+    scratch: (centers (K, 3), per (K, 3), gam (K,), omega (K,), pvec, uvec, ubar (3,)).
     """
+    p0, course0, climb0 = state0
+    tpos, tvel = target
+    centers0, axes, exps, yaw, vel = obs
+    path, courses, climbs, gammas, influence = out
+    centers, per, gam, omega, pvec, uvec, ubar = scratch
+    V0, dt = lim.V0, lim.dt
+    r_d, h_star, H_s, tan_gc, orbit_sign = lgvf.r_d, lgvf.h_star, lgvf.H_s, lgvf.tan_gc, lgvf.orbit_sign
     K = centers0.shape[0]
     for i in range(K):
         influence[i] = 0.0
@@ -139,24 +146,31 @@ def rollout(p0, course0, climb0, n_steps, dt, V0, dpsi_max, gam_climb, gam_dive,
         uvec[0] = ux
         uvec[1] = uy
         uvec[2] = uz
-        _modulate_into(pvec, uvec, tpos[j], centers, axes, exps, yaw, vel, coeffs, active, per,
-                       gam, omega, ubar, influence, V0)
+        _modulate_into(pvec, uvec, tpos[j], (centers, axes, exps, yaw, vel), coeffs, active,
+                       (per, gam, omega), ubar, influence, V0)
         for i in range(K):
             gammas[j, i] = gam[i]
-        psi, gmm = vehicle_step(pvec, psi, gmm, ubar, 0.0, V0, dpsi_max, gam_climb, gam_dive,
-                                h_min, h_max, step)
+        psi, gmm = vehicle_step(pvec, psi, gmm, ubar, 0.0, lim, step)
 
 
-def _evaluate_batch_py(X, opt_idx, base_coeffs, p0, course0, climb0, n_steps, dt, V0, dpsi_max,
-                       gam_climb, gam_dive, h_min, h_max, tpos, tvel, r_d, h_star, H_s, tan_gc,
-                       orbit_sign, centers0, axes, exps, yaw, vel, active, gamma_safe,
-                       w_track, w_avoid, w_alt, w_smooth, dgamma_max,
-                       coeff_buf, path_buf, course_buf, climb_buf, gamma_buf, infl_buf,
-                       c_buf, per_buf, gam_buf, omega_buf, v3_buf, costs, avoid_parts):
+def _evaluate_batch_py(X, opt_idx, base_coeffs, state0, n_steps, lim, target, lgvf, obs, w,
+                       bufs, results):
     """Rollout + cost for each row of X (P, 3·len(opt_idx)); one candidate per particle.
 
-    Per-particle scratch buffers are indexed by the particle so the loop can be a prange.
+    ``state0``, ``lim``, ``target``, ``lgvf`` as in :func:`rollout`; ``obs`` = (centers0, axes,
+    exps, yaw, vel, active, gamma_safe); ``w`` a CostWeights; ``bufs`` = (coeff_buf, path_buf,
+    course_buf, climb_buf, gamma_buf, infl_buf, c_buf, per_buf, gam_buf, omega_buf, v3_buf),
+    per-particle scratch indexed by the particle so the loop can be a prange; ``results`` =
+    (costs, avoid_parts) (P,), written.
     """
+    centers0, axes, exps, yaw, vel, active, gamma_safe = obs
+    (coeff_buf, path_buf, course_buf, climb_buf, gamma_buf, infl_buf, c_buf, per_buf, gam_buf,
+     omega_buf, v3_buf) = bufs
+    costs, avoid_parts = results
+    tpos = target[0]
+    h_min, h_max, dpsi_max = lim.h_min, lim.h_max, lim.dpsi_max
+    r_d, h_star, H_s = lgvf.r_d, lgvf.h_star, lgvf.H_s
+    w_track, w_avoid, w_alt, w_smooth, dgamma_max = w.track, w.avoid, w.alt, w.smooth, w.dgamma_max
     P = X.shape[0]
     K = centers0.shape[0]
     n_opt = opt_idx.shape[0]
@@ -171,11 +185,10 @@ def _evaluate_batch_py(X, opt_idx, base_coeffs, p0, course0, climb0, n_steps, dt
             cf[i, 0] = X[k, 3 * m]
             cf[i, 1] = X[k, 3 * m + 1]
             cf[i, 2] = X[k, 3 * m + 2]
-        rollout(p0, course0, climb0, n_steps, dt, V0, dpsi_max, gam_climb, gam_dive, h_min, h_max,
-                tpos, tvel, r_d, h_star, H_s, tan_gc, orbit_sign, centers0, axes, exps, yaw, vel,
-                cf, active, path_buf[k], course_buf[k], climb_buf[k], gamma_buf[k], infl_buf[k],
-                c_buf[k], per_buf[k], gam_buf[k], omega_buf[k], v3_buf[k, 0], v3_buf[k, 1],
-                v3_buf[k, 2])
+        rollout(state0, n_steps, lim, target, lgvf, (centers0, axes, exps, yaw, vel), cf, active,
+                (path_buf[k], course_buf[k], climb_buf[k], gamma_buf[k], infl_buf[k]),
+                (c_buf[k], per_buf[k], gam_buf[k], omega_buf[k], v3_buf[k, 0], v3_buf[k, 1],
+                 v3_buf[k, 2]))
         ja = avoidance_cost(gamma_buf[k], n_steps, K, gamma_safe, COLLISION_PENALTY)
         avoid_parts[k] = ja
         costs[k] = (w_track * tracking_cost(path_buf[k], tpos, n_steps, r_d, h_star)
