@@ -56,8 +56,15 @@ def build_planner(config: PlannerConfig, limits: UavLimits, obstacles: Sequence[
     defaults of a planner that declares some)."""
     cls = planner_class(kind)
     if getattr(cls, "Options", None) is None:
-        return cls(config, limits, tuple(obstacles))
-    return cls(config, limits, tuple(obstacles), options=options if options is not None else cls.Options())
+        planner = cls(config, limits, tuple(obstacles))
+    else:
+        planner = cls(config, limits, tuple(obstacles), options=options if options is not None else cls.Options())
+    # The one place kernels are compiled (or loaded from numba's cache) before a flight: a
+    # planner's optional ``warm_up()``, so its first cycle costs what the others do.
+    warm_up = getattr(planner, "warm_up", None)
+    if callable(warm_up):
+        warm_up()
+    return planner
 
 
 #: Guidance fields that must be finite numbers.

@@ -19,7 +19,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from flowtrack.planner.estimation.tracker import TargetTracker
+from flowtrack.planner.estimation.tracker import TargetTracker, warm_up_tracker
 from flowtrack.planner.guidance.lgvf import LgvfField, lgvf_kernel, orbit_sign_of
 from flowtrack.planner.config import PlannerConfig
 from flowtrack.planner.types import (
@@ -85,17 +85,19 @@ class LgvfIfdsPlanner:
                                      float(config.tracking.standoff_height_m), float(config.tracking.height_scale_m),
                                      math.tan(self.gamma_c), float(limits.speed_mps),
                                      orbit_sign_of(config.tracking.orbit), config.tracking.lgvf_mode.code)
-        # Compile (or load from numba's cache) the kernels now, so no cycle pays for it: the
-        # field, and the EKF's (a throwaway tracker of the same model through every call).
+
+    def warm_up(self) -> None:
+        """Compile (or load from numba's cache) every kernel a flight calls, so no cycle pays for
+        it: the field, the EKF's (a throwaway tracker of the same model through every call), and
+        avoidance's with the turn guard's and the optimiser's.  flowtrack.planner.interface.
+        build_planner calls it once, after building the planner."""
         self._field(np.array([1.0, 0.0, 0.0]), np.zeros(3), np.zeros(3))
+        e = self.config.estimation
+        warm_up_tracker(e.ekf_model, e.fix_noise_m, e.ekf_accel_noise_mps2)
         if self.avoid is not None:
             self.avoid.velocity_ahead(np.zeros(3), np.array([1.0, 0.0, 0.0]), 1.0, np.ones(3),
                                       np.zeros(3), self.config.tracking.feedforward_step_s, self._lgvf_field)
-        scratch = TargetTracker(config.estimation.ekf_model, config.estimation.fix_noise_m, config.estimation.ekf_accel_noise_mps2)
-        scratch.update(Fix(0.0, (0.0, 0.0, 0.0)))
-        scratch.update(Fix(0.5, (1.0, 0.0, 0.0)))
-        scratch.estimate_at(0.7)
-        scratch.predict_path(0.7, 2, 0.5)
+            self.avoid.warm_up()
 
     def _field(self, position: np.ndarray, target_p: np.ndarray, target_v: np.ndarray) -> np.ndarray:
         """flowtrack.planner.guidance.lgvf.lgvf_velocity with this planner's settings (the same call of

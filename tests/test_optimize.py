@@ -339,7 +339,9 @@ def test_the_optimiser_reaches_its_kernels_only_through_the_backend_protocol():
     rec = _Recording(planner._kernel)
     assert isinstance(rec, RolloutBackend) and isinstance(planner._kernel, RolloutBackend)
     opt = RecedingHorizonOptimizer(CONFIG, LIMITS, backend=rec)
-    assert rec.calls == [("warm_up",)] and opt.kernel_threads == planner.kernel_threads
+    assert rec.calls == [] and opt.kernel_threads == planner.kernel_threads  # built, not compiled
+    opt.warm_up()
+    assert rec.calls == [("warm_up",)]
     a = opt.choose(6.0, uav, trk, pack, active, coeffs)
     b = planner.choose(6.0, uav, trk, pack, active, coeffs)
     np.testing.assert_array_equal(a.coefficients, b.coefficients)

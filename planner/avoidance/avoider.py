@@ -128,11 +128,17 @@ class Avoider:
         self._lgvf = (config.tracking.standoff_radius_m, config.tracking.standoff_height_m, config.tracking.height_scale_m,
                       math.tan(min(limits.max_climb_rad, limits.max_dive_rad)),
                       orbit_sign_of(config.tracking.orbit), config.tracking.lgvf_mode.code)
-        # Compile (or load from numba's cache) the kernels now, so no cycle pays for them.
+
+    def warm_up(self) -> None:
+        """Compile (or load from numba's cache) the kernels of avoidance, the turn guard's and
+        the optimiser's, so no cycle pays for them (LgvfIfdsPlanner.warm_up calls it)."""
+        base = self._static_pack
         within_range(base.centers, 0.0, 0.0, 0.0, self._extent_m, 1.0, self._active.copy())
         sp = self._static_packed
         modulated_velocity(np.zeros(3), np.array([1.0, 0.0, 0.0]), np.ones(3), sp.vecs, sp.ipow,
                            sp.scal, self._active, self.coeffs)
+        if self.optimizer is not None:
+            self.optimizer.warm_up()
         if self.guard is not None:
             self.guard.warm_up(base, self.coeffs)
             if self.optimizer is not None:

@@ -12,7 +12,7 @@ import numpy as np
 
 from flowtrack.planner.avoidance.surrogate import Surrogate, cached_surrogate
 from flowtrack.planner.config import PlannerConfig
-from flowtrack.planner.estimation.tracker import TargetEstimate, TargetTracker
+from flowtrack.planner.estimation.tracker import TargetEstimate, TargetTracker, warm_up_tracker
 from flowtrack.planner.types import Fix, Guidance, KnownObstacle, MotionModel, UavLimits, UavState
 
 #: Distance floor (m) of the repulsion and the look-ahead: inside the surrogate counts as this close.
@@ -30,11 +30,12 @@ class Trackers:
         self.target = TargetTracker(e.ekf_model, e.fix_noise_m, e.ekf_accel_noise_mps2)
         self.obstacles = {o.name: TargetTracker(MotionModel.CONSTANT_VELOCITY, e.fix_noise_m, e.ekf_accel_noise_mps2)
                           for o in obstacles if o.moving}
-        # Compile (or load from numba's cache) the EKF's kernels now, so no cycle pays for it.
-        scratch = TargetTracker(e.ekf_model, e.fix_noise_m, e.ekf_accel_noise_mps2)
-        scratch.update(Fix(0.0, (0.0, 0.0, 0.0)))
-        scratch.update(Fix(0.5, (1.0, 0.0, 0.0)))
-        scratch.estimate_at(0.7)
+        self._estimation = e
+
+    def warm_up(self) -> None:
+        """Compile (or load from numba's cache) the EKF's kernels, so no cycle pays for them."""
+        e = self._estimation
+        warm_up_tracker(e.ekf_model, e.fix_noise_m, e.ekf_accel_noise_mps2)
 
     def update(self, target_fix: Fix | None, obstacle_fixes: Mapping[str, Fix]) -> None:
         if target_fix is not None:

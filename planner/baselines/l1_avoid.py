@@ -65,6 +65,10 @@ class L1AvoidPlanner:
         self.surrogates = Surrogates(config, obstacles)
         self.l1_m = L1_DAMPING * options.period_s * limits.speed_mps / math.pi
 
+    def warm_up(self) -> None:
+        """Compile (or load) the EKF's kernels (flowtrack.planner.interface.build_planner calls it)."""
+        self.trackers.warm_up()
+
     def conflict(self, time_s: float, uav: UavState) -> tuple[float, object] | None:
         """(t_c, placed obstacle) of the first sample of the straight path ahead inside a surrogate."""
         p = np.asarray(uav.position_m, float)

@@ -54,6 +54,10 @@ class LgvfApfPlanner:
                                 t.lgvf_mode.code)
         self._last: np.ndarray | None = None
 
+    def warm_up(self) -> None:
+        """Compile (or load) the EKF's kernels (flowtrack.planner.interface.build_planner calls it)."""
+        self.trackers.warm_up()
+
     def _lgvf(self, p: np.ndarray, tp, tv) -> np.ndarray:
         target = (float(tp[0]), float(tp[1]), float(tp[2]), float(tv[0]), float(tv[1]), float(tv[2]))
         return np.array(lgvf_kernel(float(p[0]), float(p[1]), float(p[2]), target, self._field))

@@ -385,3 +385,13 @@ class TargetTracker:
         rows = np.array([self._transition(x0, float(dt))[:6] for dt in offsets])
         positions, velocities = rows[:, :3].copy(), rows[:, 3:6].copy()
         return positions, velocities
+
+
+def warm_up_tracker(model: MotionModel, fix_noise_m: float, accel_noise_mps2: float) -> None:
+    """Compile (or load from numba's cache) the EKF kernels of ``model``: a throwaway tracker
+    through every call a flight makes (update, estimate_at, predict_path)."""
+    scratch = TargetTracker(model, fix_noise_m, accel_noise_mps2)
+    scratch.update(Fix(0.0, (0.0, 0.0, 0.0)))
+    scratch.update(Fix(0.5, (1.0, 0.0, 0.0)))
+    scratch.estimate_at(0.7)
+    scratch.predict_path(0.7, 2, 0.5)

@@ -142,7 +142,6 @@ class RecedingHorizonOptimizer:
         # two or more threads); may be set False (flowtrack bench compares).
         self.guard_beside = bool(backend.runs_beside)
         self._rng = ReseededGenerator()
-        self._warm_up()
         # flowtrack optgap: a list here receives one flowtrack.planner.optimize.optgap.OptProblem per
         # full optimisation (None: nothing recorded, nothing spent).
         self.problem_log: list | None = None
@@ -158,7 +157,7 @@ class RecedingHorizonOptimizer:
         kernel_threads).  The costs, and so every choice, do not depend on it."""
         return int(self._kernel.threads)
 
-    def _warm_up(self) -> None:
+    def warm_up(self) -> None:
         """Compile (or load from numba's cache) every kernel so no cycle pays for it, the
         per-cycle helpers too (target rows, horizon rule, the generator's reseeding): the
         first active cycle may come long after the start."""
