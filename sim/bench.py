@@ -44,7 +44,11 @@ Speed targets are shown here, never asserted as wall-clock bounds inside tests. 
   truth, sensor and histories included; the planner takes most of that time;
 - ``rrd_cost_share``: seconds to write the demo's recording over the seconds of its run;
 - ``batch_runs_per_s_1``, ``batch_runs_per_s_2``, ``batch_scaling_2_workers``,
-  ``peak_rss_mb_per_worker``: the batch engine (see sim/batch/).
+  ``peak_rss_mb_per_worker``: the batch engine (see sim/batch/);
+- ``gym_steps_per_s_point_mass``, ``gym_steps_per_s_6dof``, ``gym_reset_ms_point_mass``,
+  ``gym_reset_ms_6dof``: the Gymnasium environment's steps per second and mean reset, on the demo
+  with actions from its seeded action space (:mod:`flowtrack.gym.bench`; needs the ``gym``
+  extra: left out of a full bench without it, an error with ``--only gym``).
 """
 
 from __future__ import annotations
@@ -283,14 +287,31 @@ def run_bench(parts: list[str]) -> dict[str, float]:
         from flowtrack.sim.batch.bench import bench_batch
 
         results.update(bench_batch())
+    if "gym" in parts:
+        from flowtrack.gym.bench import bench_gym
+
+        results.update(bench_gym())
     return results
 
 
-PARTS = ("planner", "kernels", "6dof", "batch")
+PARTS = ("planner", "kernels", "6dof", "batch", "gym")
+
+
+def _has_gymnasium() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("gymnasium") is not None
 
 
 def cmd_bench(args) -> int:
     parts = args.only or list(PARTS)
+    if "gym" in parts and not _has_gymnasium():
+        if args.only:
+            print("flowtrack bench: --only gym needs gymnasium: pip install 'flowtrack[gym]'", file=sys.stderr)
+            return 2
+        print("flowtrack bench: gymnasium is not installed, the gym part is left out (pip install 'flowtrack[gym]')",
+              file=sys.stderr)
+        parts = [p for p in parts if p != "gym"]
     t0 = time.perf_counter()
     results = run_bench(parts)
     if args.json:
@@ -304,11 +325,11 @@ def cmd_bench(args) -> int:
 
 
 def register_cli(subparsers) -> None:
-    p = subparsers.add_parser("bench", help="measure planner, 6-DOF, recording and batch speed",
+    p = subparsers.add_parser("bench", help="measure planner, 6-DOF, recording, batch and gym-env speed",
                               description="Measure the planner cycle time, the point-mass and 6-DOF real-time "
-                                          "factors, the cost of a recording and the batch engine's throughput, "
-                                          "and print them as a table (or one JSON object with --json). Takes "
-                                          "a few minutes; every key is described in the README's speed table.")
+                                          "factors, the cost of a recording, the batch engine's throughput and "
+                                          "the Gymnasium environment's steps per second, and print them as a table "
+                                          "(or one JSON object with --json). Takes a few minutes; every key is described in the README's speed table.")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--only", action="append", choices=PARTS, help="measure only this part (repeatable)")
     p.set_defaults(func=cmd_bench)

@@ -33,6 +33,12 @@ def uav_limits(scenario: Scenario) -> UavLimits:
     return limits_of_uav(scenario.uav)
 
 
+def tick_count(duration_s: float, rate_hz: float) -> int:
+    """The ticks of a run of ``duration_s`` at ``rate_hz``: 0 .. the last whole tick, both included
+    (the last tick's time is ``(tick_count - 1) / rate_hz``)."""
+    return int(math.floor(duration_s * rate_hz + 1e-9)) + 1
+
+
 def make_vehicle(scenario: Scenario, limits: UavLimits) -> Vehicle:
     uav = scenario.uav
     initial = InitialCondition(uav.position_m, uav.course_rad, uav.speed_mps)
@@ -60,11 +66,17 @@ class _Columns:
 
 
 def run_scenario(scenario: Scenario, *, progress: Callable[[float], None] | None = None,
-                 on_planner: Callable[[GuidancePlanner], None] | None = None) -> RunResult:
+                 on_planner: Callable[[GuidancePlanner], None] | None = None,
+                 make_planner: Callable[..., GuidancePlanner] | None = None,
+                 hold_gc: bool = True) -> RunResult:
     """Fly one scenario headless and return its :class:`RunResult`.
 
     ``on_planner`` is called with the run's planner before the first tick (measurement tools
-    read or swap its parts there).
+    read or swap its parts there).  ``make_planner(scenario, limits, known_obstacles)`` builds the
+    planner instead of the scenario's kind (the Gymnasium environment flies its agent so); its
+    ``update`` may raise :class:`StopFlight` to end the run early (termination ``stopped``).
+    ``hold_gc=False`` leaves the garbage collector alone during the flight (the collector is the
+    process's: a flight in a helper thread must not switch it off under its caller's code).
     """
     wall0 = time.perf_counter()
     rng = np.random.default_rng(scenario.seed)
@@ -73,14 +85,16 @@ def run_scenario(scenario: Scenario, *, progress: Callable[[float], None] | None
     rate = vehicle.rate_hz
     planner_every = int(round(rate / scenario.planner.tracking.rate_hz))
     sensor_every = int(round(rate / scenario.sensor.rate_hz))
-    n_ticks = int(math.floor(scenario.duration_s * rate + 1e-9)) + 1
+    n_ticks = tick_count(scenario.duration_s, rate)
 
     target = TargetTruth(scenario.target, scenario.path)
     obstacles = [ObstacleTruth(o) for o in scenario.obstacles]
     moving = [o for o in obstacles if o.spec.moving]
     sensor = PositionSensor(scenario.sensor.position_noise_m, rng)
-    planner = build_planner(scenario.planner, limits, [o.spec.known() for o in obstacles],
-                            kind=scenario.planner_kind, options=scenario.planner_options)
+    known = [o.spec.known() for o in obstacles]
+    planner = (make_planner(scenario, limits, known) if make_planner is not None else
+               build_planner(scenario.planner, limits, known, kind=scenario.planner_kind,
+                             options=scenario.planner_options))
     names = tuple(o.spec.name for o in obstacles)
     if on_planner is not None:
         on_planner(planner)
@@ -104,18 +118,21 @@ def run_scenario(scenario: Scenario, *, progress: Callable[[float], None] | None
     # six gen-1 passes in a 300 s run of obstacle-field) landed inside planner cycles, and a
     # flight makes almost no cyclic garbage (those passes freed 7 objects in that run).  The
     # collector's state is restored after the flight, and it then collects as usual.
-    gc.collect(1)
-    gc.freeze()
     was_enabled = gc.isenabled()
-    gc.disable()
+    if hold_gc:
+        gc.collect(1)
+        gc.freeze()
+        gc.disable()
     try:
-        termination, message, last = _fly(vehicle, _Checked(planner, scenario.planner_kind), target, sensor,
+        label = scenario.planner_kind if make_planner is None else getattr(planner, "label", "custom planner")
+        termination, message, last = _fly(vehicle, _Checked(planner, label), target, sensor,
                                           moving, cols, p_rows, events, planner_every, sensor_every, n_ticks,
                                           progress)
     finally:
-        if was_enabled:
-            gc.enable()
-        gc.unfreeze()
+        if hold_gc:
+            if was_enabled:
+                gc.enable()
+            gc.unfreeze()
     n = last + 1
     vehicle_hist = VehicleHistory(cols.time[:n], cols.pos[:n], cols.vel[:n], cols.airspeed[:n],
                                   cols.course[:n], cols.climb[:n], cols.att[:n], cols.tpos[:n],
@@ -177,9 +194,10 @@ def _fly(vehicle, planner, target, sensor, moving, cols, p_rows, events, planner
             c0 = time.perf_counter()
             try:
                 guidance = planner.update(t, state, target_fix, obstacle_fixes)
-            except PlannerFailed as exc:
+            except (PlannerFailed, StopFlight) as exc:
                 # The run ends here with the state the planner was given as its last tick.
-                termination, message = Termination.PLANNER_ERROR, f"{exc} at t = {t:g} s"
+                termination = Termination.STOPPED if isinstance(exc, StopFlight) else Termination.PLANNER_ERROR
+                message = f"{exc} at t = {t:g} s"
                 events.append(Event(t, EventKind.TERMINATION, f"{termination.value}: {message}"))
                 _record_state(cols, k, state)
                 last = k
@@ -255,6 +273,11 @@ class PlannerFailed(Exception):
     names the planner kind."""
 
 
+class StopFlight(Exception):
+    """Raised by a planner's ``update`` to end the run there (termination ``stopped``); the
+    message says why."""
+
+
 class _Checked:
     """A planner whose every cycle is checked: an exception it raises, or a Guidance that
     :func:`~flowtrack.planner.interface.guidance_problem` refuses, becomes :class:`PlannerFailed`."""
@@ -265,6 +288,8 @@ class _Checked:
     def update(self, t, state, target_fix, obstacle_fixes) -> Guidance:
         try:
             guidance = self.planner.update(t, state, target_fix, obstacle_fixes)
+        except StopFlight:
+            raise
         except Exception as exc:
             text = " ".join(str(exc).split())
             raise PlannerFailed(f"planner {self.kind}: raised {type(exc).__name__}" + (f": {text}" if text else "")) from exc

@@ -1,6 +1,7 @@
-"""The architecture, checked on the source: the import graph of ``flowtrack.planner`` and
-``flowtrack.sim`` has no cycle (module-level or inside functions), ``planner/`` never imports the
-simulator, and each outside dependency is imported by the one module or package that owns it."""
+"""The architecture, checked on the source: the import graph of ``flowtrack.planner``,
+``flowtrack.sim`` and ``flowtrack.gym`` has no cycle (module-level or inside functions),
+``planner/`` never imports the simulator, and each outside dependency is imported by the one
+module or package that owns it."""
 
 import ast
 import subprocess
@@ -9,7 +10,7 @@ from pathlib import Path
 
 from conftest import ROOT
 
-PACKAGES = ("planner", "sim")
+PACKAGES = ("planner", "sim", "gym")
 
 
 def module_name(path: Path) -> str:
@@ -136,6 +137,7 @@ OWNERS = {
     "tqdm": ("flowtrack.sim.batch.", "flowtrack.sim.progress"),
     "filterpy": ("flowtrack.planner.estimation.tracker",),
     "casadi": ("flowtrack.sim.oracle.nlp",),
+    "gymnasium": ("flowtrack.gym", "flowtrack.gym."),  # the optional gym extra: nothing outside flowtrack.gym needs it
 }
 
 
@@ -150,7 +152,7 @@ def test_one_module_owns_each_outside_dependency():
 DISTRIBUTION_OF = {"jsbsim": "jsbsim", "numpy": "numpy", "scipy": "scipy", "filterpy": "filterpy",
                    "rerun": "rerun-sdk", "pyarrow": "pyarrow", "numba": "numba", "distributed": "dask",
                    "dask": "dask", "tqdm": "tqdm", "matplotlib": "matplotlib", "pytest": "pytest",
-                   "casadi": "casadi"}
+                   "casadi": "casadi", "gymnasium": "gymnasium"}
 
 
 def test_every_imported_package_is_declared():
