@@ -39,6 +39,7 @@ class Observer:
     def __init__(self, config, obstacles, k: int, target: str):
         self.k, self.mode = k, target
         self.trackers = Trackers(config, obstacles)
+        self.trackers.warm_up()  # the EKF's kernels compiled (or loaded) now, not in the first step
         self.surrogates = Surrogates(config, obstacles)
         self.last_fix: Fix | None = None
 
