@@ -32,10 +32,11 @@ import argparse
 import math
 import re
 import sys
-import tomllib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+
+from flowtrack.sim.scenario import read_table
 
 MARGIN = 0.10          # of the worst seed's |value|
 STEP_M = 0.1           # rounding, outward
@@ -67,7 +68,7 @@ class Bound:
 
 
 def _tables(path: Path) -> tuple[str, dict, dict]:
-    raw = tomllib.loads(path.read_text(encoding="utf-8"))
+    raw = read_table(path)
     expect = raw.get("expect", {})
     return raw["uav"]["model"], {k: v for k, v in expect.items() if not isinstance(v, dict)}, \
         {k: v for k, v in expect.items() if isinstance(v, dict)}
@@ -110,7 +111,7 @@ def propose(files: Sequence[Path], rows_by_model: dict[str, list]) -> list[Bound
     out = []
     for f in files:
         for table, model, key, old in targets(f):
-            name = tomllib.loads(f.read_text(encoding="utf-8"))["name"]
+            name = read_table(f)["name"]
             mine = [r for r in rows_by_model.get(model, []) if r.scenario == name]
             values = [r.value(key) for r in mine]
             collided = sum(1 for r in mine if r.collisions)

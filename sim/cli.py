@@ -185,7 +185,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     from flowtrack.sim import bench, config_cli, generate, optgap, planners_cli, view
     from flowtrack.sim.oracle import command as oracle
-    from flowtrack.sim.batch import ablation, compare, report
+    from flowtrack.sim.batch import ablation, report
+    from flowtrack.sim.batch import compare_cli as compare
     from flowtrack.sim.batch import cli as batch_cli
 
     for module in (view, batch_cli, report, compare, bench, ablation, generate, oracle, optgap, config_cli,

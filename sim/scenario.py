@@ -466,6 +466,20 @@ def load_scenario(path: str | Path, overrides: Mapping[str, Any] | None = None,
     model, seed : shorthands for the ``uav.model`` and ``seed`` overrides.
     """
     file = Path(path)
+    raw = read_table(file)
+    for key, value in (overrides or {}).items():
+        apply_override(raw, key, value, file)
+    if model is not None:
+        apply_override(raw, "uav.model", model, file)
+    if seed is not None:
+        apply_override(raw, "seed", seed, file)
+    return parse_scenario(raw, file)
+
+
+def read_table(path: str | Path) -> dict:
+    """The raw TOML table of a scenario file, unvalidated (ScenarioError naming the file when it
+    cannot be read or is not TOML); the one place scenario files are parsed as TOML."""
+    file = Path(path)
     try:
         text = file.read_text(encoding="utf-8")
     except FileNotFoundError:
@@ -475,16 +489,9 @@ def load_scenario(path: str | Path, overrides: Mapping[str, Any] | None = None,
     except UnicodeDecodeError as exc:
         raise ScenarioError(f"{file}: not UTF-8 text: {exc.reason} at byte {exc.start}") from None
     try:
-        raw = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{file}: not valid TOML: {exc}") from None
-    for key, value in (overrides or {}).items():
-        apply_override(raw, key, value, file)
-    if model is not None:
-        apply_override(raw, "uav.model", model, file)
-    if seed is not None:
-        apply_override(raw, "seed", seed, file)
-    return parse_scenario(raw, file)
 
 
 def obstacle_scenarios(directory: Path | None = None) -> list[Path]:

@@ -125,7 +125,8 @@ def test_importing_the_planner_loads_none_of_them():
 #: Each outside dependency and the modules (or packages, by prefix) allowed to import it.
 OWNERS = {
     "jsbsim": ("flowtrack.sim.vehicles.jsbsim_fdm",),
-    "rerun": ("flowtrack.sim.recording", "flowtrack.sim.recording_layout", "flowtrack.sim.recording_shapes"),
+    "rerun": ("flowtrack.sim.recording", "flowtrack.sim.recording_layout", "flowtrack.sim.recording_shapes",
+              "flowtrack.sim.recording_diff"),
     "pyarrow": ("flowtrack.sim.recording",),
     # the scenario schema, the aircraft-data schema, TOML literals of --set/--grid values, and the
     # pytest plugin telling scenario files from other TOML files
@@ -137,6 +138,7 @@ OWNERS = {
     "tqdm": ("flowtrack.sim.batch.", "flowtrack.sim.progress"),
     "filterpy": ("flowtrack.planner.estimation.tracker",),
     "casadi": ("flowtrack.sim.oracle.nlp",),
+    "cma": ("flowtrack.sim.search.strategies",),
     "gymnasium": ("flowtrack.gym", "flowtrack.gym."),  # the optional gym extra: nothing outside flowtrack.gym needs it
 }
 
@@ -152,7 +154,7 @@ def test_one_module_owns_each_outside_dependency():
 DISTRIBUTION_OF = {"jsbsim": "jsbsim", "numpy": "numpy", "scipy": "scipy", "filterpy": "filterpy",
                    "rerun": "rerun-sdk", "pyarrow": "pyarrow", "numba": "numba", "distributed": "dask",
                    "dask": "dask", "tqdm": "tqdm", "matplotlib": "matplotlib", "pytest": "pytest",
-                   "casadi": "casadi", "gymnasium": "gymnasium"}
+                   "casadi": "casadi", "cma": "cma", "gymnasium": "gymnasium"}
 
 
 def test_every_imported_package_is_declared():

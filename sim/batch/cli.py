@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import importlib
 import shlex
 import signal
 import sys
@@ -15,8 +14,9 @@ import numpy as np
 
 from flowtrack.sim.scenario_types import ScenarioError, one_line
 from flowtrack.sim.overrides import OverrideError, parse_grid, parse_override
-from flowtrack.sim.batch.engines import Runner, run_batch, run_from_file
+from flowtrack.sim.batch.engines import run_batch, run_from_file
 from flowtrack.sim.batch.plan import BatchError, plan_batch
+from flowtrack.sim.batch.process import load_runner as _load_runner, sigterm_to_interrupt as _sigterm_to_interrupt
 from flowtrack.sim.batch.rows import RESULTS_FILE, ResultRow, ResultsError, column
 from flowtrack.sim.results import OutputError, check_output_dir
 
@@ -49,20 +49,6 @@ def summary_table(rows: list[ResultRow]) -> str:
     out = ["  ".join(c.ljust(w) if i < 2 else c.rjust(w) for i, (c, w) in enumerate(zip(line, widths))) for line in lines]
     out.insert(1, "  ".join("-" * w for w in widths))
     return "\n".join(out)
-
-
-def _load_runner(text: str) -> Runner:
-    module, _, name = text.partition(":")
-    if not name:
-        raise BatchError(f"--runner {text!r}: expected MODULE:FUNCTION")
-    try:
-        return getattr(importlib.import_module(module), name)
-    except (ImportError, AttributeError) as exc:
-        raise BatchError(f"--runner {text!r}: {exc}") from None
-
-
-def _sigterm_to_interrupt(signum, frame):
-    raise KeyboardInterrupt
 
 
 def batch_handler(args: argparse.Namespace) -> int:

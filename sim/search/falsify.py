@@ -41,11 +41,8 @@ from flowtrack.sim.generate import FAMILIES, to_toml
 from flowtrack.sim.overrides import OverrideError, parse_override
 from flowtrack.sim.scenario_types import POINT_MASS, ScenarioError, one_line
 from flowtrack.sim.search.ledger import CandidateRow, Ledger, atomic_write
-from flowtrack.sim.search.strategies import DEFAULT_SIGMA0, SearchError, Setup, make_search
+from flowtrack.sim.search.strategies import DEFAULT_SIGMA0, OBJECTIVES, SearchError, Setup, make_search
 
-#: objective name -> (metric column, sign): the score minimised is sign * metric.
-OBJECTIVES: dict[str, tuple[str, float]] = {"min_clearance": ("min_clearance_m", 1.0),
-                                             "standoff": ("standoff_error_rms_m", -1.0)}
 MISSING_SCORE = 1e6
 DEFAULT_CONFIRM = 5
 REQUEST_FILE = "falsify.json"
@@ -208,7 +205,7 @@ def _row(c, r: ResultRow, req: Request, cand_dir: Path) -> CandidateRow:
 # Command line
 # ----------------------------------------------------------------------------------------------
 def _handler(args: argparse.Namespace) -> int:
-    from flowtrack.sim.batch.cli import _sigterm_to_interrupt
+    from flowtrack.sim.batch.process import sigterm_to_interrupt as _sigterm_to_interrupt
     from flowtrack.sim.search.falsify_report import text_summary
 
     try:

@@ -14,6 +14,7 @@ from pathlib import Path
 
 from flowtrack.sim.batch.rows import ResultRow
 from flowtrack.sim.search.ledger import atomic_write
+from flowtrack.sim.search.strategies import OBJECTIVES
 
 SUMMARY_FILE = "summary.json"
 REPORT_FILE = "falsify.md"
@@ -34,8 +35,6 @@ def _facts(row) -> dict | None:
 
 
 def summary(out) -> dict:
-    from flowtrack.sim.search.falsify import OBJECTIVES
-
     req, ledger = out.req, out.ledger
     metric = OBJECTIVES[req.objective][0]
     ranked = ledger.ranked()

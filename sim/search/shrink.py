@@ -26,12 +26,12 @@ import argparse
 import json
 import math
 import sys
-import tomllib
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from flowtrack.sim.scenario_types import ScenarioError, one_line
+from flowtrack.sim.scenario import read_table
 from flowtrack.sim.search.ledger import atomic_write
 from flowtrack.sim.search.until import Until, UntilError, parse_until
 
@@ -230,7 +230,7 @@ def shrink(path: Path, until: Until, out_dir: Path, model: str | None = None, se
     from flowtrack.sim.scenario import load_scenario
 
     scenario = load_scenario(path, model=model, seed=seed)  # a bad file is a usage error, before any flight
-    raw = tomllib.loads(path.read_text(encoding="utf-8"))
+    raw = read_table(path)
     s = Shrinker(raw, path, until, model, seed if seed is not None else scenario.seed, log)
     s.pass_ = 0
     if not s.attempt(raw, "the input as given"):
@@ -271,7 +271,7 @@ def _handler(args: argparse.Namespace) -> int:
         print(f"flowtrack shrink: {args.file} does not fail: --until {json.dumps(until.text)} is false "
               f"({s.steps[0].values}); nothing to shrink", file=sys.stderr)
         return 1
-    first = tomllib.loads(Path(args.file).read_text(encoding="utf-8"))
+    first = read_table(args.file)
     print(f"shrunk {args.file}: obstacles {len(first.get('obstacles', []))} -> {len(s.raw.get('obstacles', []))}, "
           f"duration_s {first['duration_s']:g} -> {s.raw['duration_s']:g}, {len(s.steps)} flights")
     print(f"  wrote {minimal} and {Path(args.out) / 'steps.md'}")

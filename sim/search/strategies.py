@@ -26,6 +26,10 @@ import numpy as np
 from flowtrack.sim.generate import FAMILIES, MAX_ATTEMPTS, _rng, draw
 from flowtrack.sim.search.space import dimension, encounter, unfair_rule, with_overrides
 
+#: objective name -> (metric column, sign): the score minimised is sign * metric.
+OBJECTIVES: dict[str, tuple[str, float]] = {"min_clearance": ("min_clearance_m", 1.0),
+                                             "standoff": ("standoff_error_rms_m", -1.0)}
+
 STATE_FILE = "cma-state.pkl"
 #: The initial step of CMA-ES, as a share of the unit cube's side.
 DEFAULT_SIGMA0 = 0.2

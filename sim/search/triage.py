@@ -165,7 +165,7 @@ def write_report(t: Triage, out: Path) -> None:
 
 def triage_handler(args: argparse.Namespace) -> int:
     """``flowtrack batch ... --triage K`` (called by the batch command)."""
-    from flowtrack.sim.batch.cli import _load_runner
+    from flowtrack.sim.batch.process import load_runner as _load_runner
 
     out = Path(args.out or "runs")
     try:

@@ -5,7 +5,8 @@ the base trace in :data:`BASE_COLOR`, the new one in :data:`NEW_COLOR`, the obst
 shapes, moving ones moving, pop-ups from when they appear), the target, and the two runs'
 clearance, standoff and height error plotted over each other, with an event log that says what
 regressed and where a flight collides.  ``flowtrack view FILE`` opens it.  Which pairs, and how
-they are flown again: :mod:`.diff_flights`.
+they are flown again: :mod:`flowtrack.sim.search.diff_flights` (this module sits beside the
+run's recording, :mod:`flowtrack.sim.recording`, as the recording modules own rerun).
 
 Entities: ``world/obstacles/<name>`` (as in a run's recording), ``world/target``,
 ``world/{base,new}/uav`` (the position over time), ``world/{base,new}/trace`` (the whole path,
