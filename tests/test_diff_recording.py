@@ -9,6 +9,7 @@ from rerun.chunk import RrdReader
 from flowtrack.sim.batch.rows import read_rows
 from flowtrack.sim.cli import main
 from flowtrack.sim.recording import TIMELINE
+from flowtrack.sim.recording_diff import BASE_COLOR, NEW_COLOR
 from test_shrink import HEAD, TOWER
 
 
@@ -50,6 +51,22 @@ def test_the_recording_holds_both_traces_the_obstacle_the_target_and_both_runs_p
                    "/plots/standoff_error_m/base", "/plots/standoff_error_m/new", "/events"):
         assert entity in by_entity, entity
     assert all(TIMELINE in c.timeline_names for c in by_entity["/world/new/uav"] if not c.is_static)
+
+    def colors(entity: str) -> set[int]:
+        out = set()
+        for c in by_entity[entity]:
+            rb = c.to_record_batch()
+            for n in rb.schema.names:
+                if n.endswith(":colors"):
+                    out |= {int(v) for cell in rb.column(n).to_pylist() if cell for v in cell}
+        return out
+
+    # The base flight in one colour, the new one in another: the point, the flown trace and the plots.
+    rgba = lambda c: (c[0] << 24) | (c[1] << 16) | (c[2] << 8) | 255  # noqa: E731
+    for side, color in (("base", BASE_COLOR), ("new", NEW_COLOR)):
+        for entity in (f"/world/{side}/uav", f"/world/{side}/trace/flown", f"/plots/clearance_m/{side}"):
+            assert colors(entity) == {rgba(color)}, (entity, colors(entity))
+    assert BASE_COLOR != NEW_COLOR
     # The new flight's clearance plot goes below zero, the base one's does not.
     def lowest(entity: str) -> float:
         values = []
@@ -78,3 +95,40 @@ def test_record_below_one_is_exit_2(tmp_path, capsys):
     capsys.readouterr()
     assert main(["compare", str(tmp_path / "b"), str(tmp_path / "b"), "--record", "0", "--out", str(tmp_path / "c")]) == 2
     assert capsys.readouterr().err == "flowtrack compare: error: --record must be >= 1, got 0\n"
+
+
+def _row(index: int, clearance: float, standoff: float = 10.0, collisions: int = 0, completed: bool = True):
+    from flowtrack.sim.batch.rows import ResultRow
+    from flowtrack.sim.results import Termination
+
+    return ResultRow(index=index, run_id=f"r{index}", scenario=f"s{index}", scenario_path="s.toml", seed_index=0,
+                     seed=index, model="point-mass", passed=collisions == 0 and completed,
+                     termination=Termination.COMPLETED if completed else Termination.STALL,
+                     collisions=collisions, min_clearance_m=clearance, standoff_error_rms_m=standoff)
+
+
+def test_record_k_takes_the_k_worst_regressed_pairs_in_compares_order():
+    """New collisions first (most clearance lost first), then a run that no longer completes, then
+    clearance lost beyond 1 m, then standoff RMS risen beyond 5 %; pairs within those tolerances are
+    not regressions and are never recorded."""
+    from types import SimpleNamespace
+
+    from flowtrack.sim.batch.compare import Pair
+    from flowtrack.sim.search.diff_flights import worst_pairs
+
+    pairs = {
+        "within": Pair(_row(0, 20.0), _row(0, 19.5, standoff=10.4)),       # 0.5 m lost, 4 % rise: no regression
+        "better": Pair(_row(1, 20.0), _row(1, 30.0, standoff=5.0)),
+        "collide_small": Pair(_row(2, 12.0), _row(2, -1.0, collisions=1)),
+        "stalls": Pair(_row(3, 20.0), _row(3, 20.0, completed=False)),
+        "lost5": Pair(_row(4, 30.0), _row(4, 25.0)),
+        "collide_big": Pair(_row(5, 40.0), _row(5, -8.0, collisions=2)),
+        "standoff": Pair(_row(6, 30.0, standoff=10.0), _row(6, 30.0, standoff=11.0)),
+        "lost12": Pair(_row(7, 30.0), _row(7, 18.0)),
+        "both_collide": Pair(_row(8, -2.0, collisions=1), _row(8, -9.0, collisions=1)),  # lost 7 m, no new collision
+    }
+    comparison = SimpleNamespace(scenarios=[SimpleNamespace(pair_rows=tuple(pairs.values()))])
+    name = {id(p): k for k, p in pairs.items()}
+    order = [name[id(p)] for p in worst_pairs(comparison, 20)]
+    assert order == ["collide_big", "collide_small", "stalls", "lost12", "both_collide", "lost5", "standoff"]
+    assert [name[id(p)] for p in worst_pairs(comparison, 2)] == ["collide_big", "collide_small"]
