@@ -37,7 +37,8 @@ def test_a_nested_odd_key_is_quoted_in_its_path(tmp_path):
     text = TOWER.read_text().replace("[planner]\n", '[planner]\n" " = 2\n', 1)
     with pytest.raises(ScenarioError) as e:
         load_scenario(_file(tmp_path, text))
-    assert e.value.message == f'{tmp_path / "f.toml"}: planner." ": unknown key'
+    assert e.value.message == (f'{tmp_path / "f.toml"}: planner." ": not a key of planner kind "lgvf-ifds" '
+                               "(its own keys: none; and flowtrack's [planner] keys, docs/scenario-format.md)")
 
 
 def test_the_turn_radius_of_the_issue():
