@@ -125,8 +125,8 @@ class PointMassVehicle:
         saturation flags (turn, altitude) after the first step (or the current ones if n = 1).
         """
         g = self._guidance
-        # Plain tuples in the records' field order: numba types a named tuple from Python field
-        # by field, a plain tuple of scalars in C.
+        # Plain tuples in _advance's order: numba types a named tuple from Python field by
+        # field, a plain tuple of scalars in C.
         cmd = ((True, g.time_s, g.course_rad, g.course_rate_rad_s, g.climb_rad)
                if g is not None else (False, 0.0, 0.0, 0.0, 0.0))
         state = (self.ticks, self.x, self.y, self.z, self.heading, self.climb,
@@ -173,39 +173,15 @@ class PmConstants(NamedTuple):
     calm: bool
 
 
-class PmState(NamedTuple):
-    """The vehicle between ticks: tick count, position m ENU, heading ψ rad, flight-path angle γ
-    rad, heading rate rad/s, and the saturation flags (turn, altitude) of the last step."""
-
-    ticks: int
-    x: float
-    y: float
-    z: float
-    heading: float
-    climb: float
-    course_rate: float
-    sat_turn: bool
-    sat_alt: bool
-
-
-class PmCommand(NamedTuple):
-    """The guidance in force (``has`` False before the first): its time s, course rad, course
-    rate rad/s and climb rad."""
-
-    has: bool
-    time: float
-    course: float
-    rate: float
-    climb: float
-
-
 @njit(cache=True)
 def _advance(n, k0, const, state, cmd, cols):
     """:meth:`PointMassVehicle.state` and :meth:`PointMassVehicle.step` for n ticks (see
-    :meth:`PointMassVehicle.advance`): ``const``, ``state`` and ``cmd`` tuples in the field order
-    of PmConstants, PmState and PmCommand, ``cols`` the history columns (pos, vel, airspeed,
-    course, climb, att).  Returns the state after the last step (PmState order) and the
-    saturation flags after the first."""
+    :meth:`PointMassVehicle.advance`): ``const`` a tuple in PmConstants' field order; ``state``
+    (ticks, x, y, z m ENU, heading ψ rad, flight-path angle γ rad, heading rate rad/s, the
+    saturation flags turn and altitude of the last step); ``cmd`` (whether guidance is in
+    force, its time s, course rad, course rate rad/s, climb rad); ``cols`` the history columns
+    (pos, vel, airspeed, course, climb, att).  Returns the state after the last step (in
+    ``state``'s order) and the saturation flags after the first."""
     dt, speed, max_rate, max_climb, max_dive, h_min, h_max, wx, wy, wz, calm = const
     ticks, x, y, z, heading, climb_s, course_rate, sat_turn, sat_alt = state
     has_guidance, g_time, g_course, g_rate, g_climb = cmd
