@@ -10,6 +10,10 @@
 The public API is what this module names; the planner never imports the simulator.
 """
 
+from flowtrack.planner import jit_cache as _jit_cache
+
+_jit_cache.configure()  # before any kernel decorates: numba's cache folder keyed on the kernel sources
+
 from flowtrack.planner.config import PlannerConfig
 from flowtrack.planner.interface import PLANNER_KINDS, GuidancePlanner, build_planner, planner_class
 from flowtrack.planner.types import (

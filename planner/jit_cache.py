@@ -1,0 +1,89 @@
+"""Where numba's on-disk cache of flowtrack's kernels lives: one folder per version of the kernel
+sources, so a cached kernel is never stale.
+
+numba's own cache index notices a change in the file a cached function is defined in, but not a
+change in a kernel it calls from another module (the optimiser's rollout inlines the IFDS of
+planner/avoidance/ifds.py, for instance), so an edit of a callee used to leave callers' cached
+machine code in force until ``make clean-jit``.  Here every kernel's cache goes into
+
+    $FLOWTRACK_NUMBA_CACHE/<key>         (default ~/.cache/flowtrack/numba/<key>)
+
+where ``<key>`` is a SHA-256 over every source file that holds or feeds jitted code
+(:func:`kernel_sources`: planner/**/*.py, sim/clearance.py, sim/vehicles/pointmass.py), the numba
+version and the Python version.  Any edit of any of those files gives a new, empty folder, so
+the kernels compile afresh; the older folders stay for other checkouts (``make clean-jit``
+removes them all).
+
+:func:`configure` must run before the first ``@njit(cache=True)`` decorates: numba chooses a
+function's cache folder when it decorates.  flowtrack/planner/__init__.py and
+flowtrack/sim/__init__.py call it first thing, so every importer of a kernel (the CLI, batch
+process-pool and Dask workers, pytest-xdist workers, the tests' reference kernels) gets it; it
+also exports NUMBA_CACHE_DIR, so numba keeps it when it re-reads its environment.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import sys
+from pathlib import Path
+
+CACHE_ENV = "FLOWTRACK_NUMBA_CACHE"
+"""Environment variable: the folder the per-key cache folders go in (default ~/.cache/flowtrack/numba)."""
+
+PACKAGE_ROOT = Path(__file__).resolve().parent.parent
+"""The flowtrack package folder (the repository's top level in an editable install)."""
+
+SIM_KERNEL_FILES = ("sim/clearance.py", "sim/vehicles/pointmass.py")
+"""The modules outside planner/ that define jitted functions (tests/test_jit_cache.py checks the list)."""
+
+
+def kernel_sources(root: Path = PACKAGE_ROOT) -> list[Path]:
+    """Every source file whose text the compiled kernels depend on, in a fixed order."""
+    files = sorted((root / "planner").rglob("*.py"))
+    files += [root / name for name in SIM_KERNEL_FILES]
+    return [f for f in files if f.is_file()]
+
+
+def source_key(root: Path = PACKAGE_ROOT) -> str:
+    """A 16-hex-digit key of the kernel sources under ``root`` (their paths relative to it and
+    their bytes), numba's version and Python's version."""
+    import numba
+
+    h = hashlib.sha256(f"numba {numba.__version__} python {sys.version}\0".encode())
+    for f in kernel_sources(root):
+        h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes() + b"\0")
+    return h.hexdigest()[:16]
+
+
+def cache_root() -> Path:
+    """The folder holding one cache folder per key ($FLOWTRACK_NUMBA_CACHE or ~/.cache/flowtrack/numba)."""
+    env = os.environ.get(CACHE_ENV)
+    if env:
+        return Path(env).expanduser()
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    return (Path(xdg).expanduser() if xdg else Path.home() / ".cache") / "flowtrack" / "numba"
+
+
+def cache_dir(root: Path = PACKAGE_ROOT) -> Path:
+    """The cache folder of the kernels under ``root``: :func:`cache_root` / :func:`source_key`."""
+    return cache_root() / source_key(root)
+
+
+_configured: str | None = None
+
+
+def configure() -> str:
+    """Point numba's cache at :func:`cache_dir` (once per process; before any kernel decorates).
+
+    Returns the folder.  Sets ``numba.config.CACHE_DIR`` and exports ``NUMBA_CACHE_DIR`` (numba
+    re-reads its environment before each compile and when a NUMBA_ variable changes).
+    """
+    global _configured
+    if _configured is None:
+        import numba.core.config as numba_config
+
+        _configured = str(cache_dir())
+        os.environ["NUMBA_CACHE_DIR"] = _configured
+        numba_config.CACHE_DIR = _configured
+    return _configured
