@@ -193,8 +193,10 @@ def build_parser() -> argparse.ArgumentParser:
                    planners_cli):
         module.register_cli(sub)
     from flowtrack.sim.search import cli as search_cli
+    from flowtrack.sim.tools import results_page
 
     search_cli.register_cli(sub)
+    results_page.register_cli(sub)
     return parser
 
 
