@@ -481,6 +481,47 @@ def test_rewriting_a_results_file_gives_the_same_bytes(scenarios, tmp_path):
     assert (out / "results.csv").read_bytes() == before
 
 
+def _drop_column(path, name):
+    with open(path, newline="") as fh:
+        table = list(csv.reader(fh))
+    i = table[0].index(name)
+    with open(path, "w", newline="") as fh:
+        csv.writer(fh, lineterminator="\n").writerows([row[:i] + row[i + 1:] for row in table])
+
+
+def test_a_results_file_from_before_the_planner_column_resumes_in_its_own_columns(scenarios, tmp_path):
+    plan = plan_for(scenarios, seeds=2)
+    out = tmp_path / "old"
+    run_batch(plan, out, workers=0, runner=fake_runner, progress=False)
+    assert {r.planner for r in read_rows(out / "results.csv")} == {"lgvf-ifds"}
+    _drop_column(out / "results.csv", "planner")  # the file an earlier version wrote
+    before = (out / "results.csv").read_bytes()
+    again = run_batch(plan, out, workers=0, resume=True, runner=fake_runner, progress=False)
+    assert (again.skipped, again.ran) == (16, 0)
+    assert (out / "results.csv").read_bytes() == before
+    assert {r.planner for r in read_rows(out / "results.csv")} == {None}
+    # a half-done old file: the runs still to fly are written in the file's own columns
+    lines = before.decode().splitlines(keepends=True)
+    (out / "results.csv").write_text("".join(lines[:6]))
+    resumed = run_batch(plan, out, workers=0, resume=True, runner=fake_runner, progress=False)
+    assert (resumed.skipped, resumed.ran) == (5, 11)
+    with open(out / "results.csv", newline="") as fh:
+        table = list(csv.DictReader(fh))
+    assert list(table[0]) == next(csv.reader(lines[:1]))  # the file's own header, no planner
+    want = list(csv.DictReader(lines))
+    drop = NONDETERMINISTIC_COLUMNS
+    assert [{k: v for k, v in r.items() if k not in drop} for r in table] == \
+        [{k: v for k, v in r.items() if k not in drop} for r in want]
+
+
+def test_the_planner_column_names_the_kind_a_grid_flies(scenarios, tmp_path):
+    plan = plan_batch([scenarios], seeds=1, grid=[("planner.kind", ["lgvf-ifds", "lgvf-apf"])])
+    assert {s.planner for s in plan.specs} == {"lgvf-ifds", "lgvf-apf"}
+    outcome = run_batch(plan, tmp_path / "kinds", workers=0, runner=fake_runner, progress=False)
+    for row in outcome.rows:
+        assert row.planner == row.overrides["planner.kind"]
+
+
 @pytest.mark.parametrize(
     "column, garbage, problem",
     [

@@ -17,7 +17,7 @@ from conftest import ROOT
 from flowtrack.sim.batch import compare
 from flowtrack.sim.batch.engines import run_batch
 from flowtrack.sim.batch.plan import plan_batch
-from flowtrack.sim.batch.rows import RESULTS_FILE, _write_sorted, read_rows, result_columns
+from flowtrack.sim.batch.rows import RESULTS_FILE, write_sorted, read_rows, result_columns
 from flowtrack.sim.cli import main as flowtrack
 from flowtrack.sim.results import Termination
 
@@ -108,8 +108,8 @@ def test_ifds_to_no_avoidance_fails_and_names_collisions_and_clearance(batches, 
     for r in none_rows:
         assert f"new collision: {r.run_id}" in out
     for scenario in ("north-tower", "east-tower"):
-        assert re.search(rf"{scenario} \(point-mass\)\s+regressed\s+6 pairs\s+6 paired runs collide", out), out
-        assert re.search(rf"{scenario} \(point-mass\): min_clearance_m regressed beyond 1 \(mean [\d.]+ -> -[\d.]+, "
+        assert re.search(rf"{scenario} \(point-mass, lgvf-ifds\)\s+regressed\s+6 pairs\s+6 paired runs collide", out), out
+        assert re.search(rf"{scenario} \(point-mass, lgvf-ifds\): min_clearance_m regressed beyond 1 \(mean [\d.]+ -> -[\d.]+, "
                          rf"p = 0\.0312\)", out), out
     md = batches / "none" / "compare.md"
     plot = batches / "none" / "compare-min_clearance_m.png"
@@ -137,7 +137,7 @@ def test_no_avoidance_to_ifds_is_an_improvement(batches, capsys, tmp_path):
 def _subset(src: Path, dst: Path, keep) -> Path:
     rows = [r for r in read_rows(src / RESULTS_FILE) if keep(r)]
     dst.mkdir(parents=True, exist_ok=True)
-    _write_sorted(dst / RESULTS_FILE, result_columns(()), rows)
+    write_sorted(dst / RESULTS_FILE, result_columns(()), rows)
     return dst
 
 
@@ -173,10 +173,10 @@ def test_a_run_that_no_longer_completes_fails_the_gate(batches, capsys, tmp_path
                                                             "standoff_error_max_m", "height_error_rms_m",
                                                             "settle_time_s")})
     (tmp_path / "new").mkdir()
-    _write_sorted(tmp_path / "new" / RESULTS_FILE, result_columns(()), [broken, *rows[1:]])
+    write_sorted(tmp_path / "new" / RESULTS_FILE, result_columns(()), [broken, *rows[1:]])
     c = compare.compare_batches(batches / "ifds", tmp_path / "new")
     assert not c.passed
-    assert c.gate_failures == (f"{rows[0].scenario} (point-mass): {rows[0].run_id} no longer completes",)
+    assert c.gate_failures == (f"{rows[0].scenario} (point-mass, lgvf-ifds): {rows[0].run_id} no longer completes",)
     sc = next(s for s in c.scenarios if s.scenario == rows[0].scenario)
     clearance = next(m for m in sc.metrics if m.metric == "min_clearance_m")
     assert (clearance.pairs, clearance.missing_new, clearance.missing_base) == (SEEDS - 1, 1, 0)
@@ -228,8 +228,8 @@ def test_the_documented_gate_snippet_works_as_written(tmp_path, change, gate):
     out = subprocess.run(["bash", "-c", _snippet()], cwd=repo, env=env, capture_output=True, text=True, timeout=300)
     assert out.returncode == gate, out.stdout + out.stderr
     assert subprocess.run(["git", "branch", "--show-current"], cwd=repo, capture_output=True, text=True).stdout == "change\n"
-    assert "north-tower (point-mass)" in out.stdout
+    assert "north-tower (point-mass, lgvf-ifds)" in out.stdout
     assert ("gate FAILED" if gate else "gate passed") in out.stdout
     verdict = "regressed" if gate else "unchanged"  # rho0 = 1.0 is the default: the same flight
-    assert re.search(rf"north-tower \(point-mass\)\s+{verdict}\s+6 pairs", out.stdout), out.stdout
+    assert re.search(rf"north-tower \(point-mass, lgvf-ifds\)\s+{verdict}\s+6 pairs", out.stdout), out.stdout
     assert (repo / "runs" / "gate" / "new" / "compare.md").exists()

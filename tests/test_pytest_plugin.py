@@ -118,7 +118,7 @@ def test_a_baseline_batch_gives_compares_verdicts_and_its_gate(folder, tmp_path)
 
     from flowtrack.sim.batch.engines import run_batch
     from flowtrack.sim.batch.plan import plan_batch
-    from flowtrack.sim.batch.rows import RESULTS_FILE, _write_sorted, read_rows, result_columns
+    from flowtrack.sim.batch.rows import RESULTS_FILE, write_sorted, read_rows, result_columns
 
     (folder / "gamma.toml").unlink()
     base = tmp_path / "base"
@@ -127,16 +127,16 @@ def test_a_baseline_batch_gives_compares_verdicts_and_its_gate(folder, tmp_path)
     text = out.stdout + out.stderr
     assert out.returncode == 0, text
     assert "flowtrack verdicts against the baseline" in text and "gate passed" in text
-    assert re.search(r"alpha \(point-mass\)\s+unchanged\s+1 pairs", text), text
+    assert re.search(r"alpha \(point-mass, lgvf-ifds\)\s+unchanged\s+1 pairs", text), text
     better = tmp_path / "better"
     better.mkdir()
     rows = [dataclasses.replace(r, min_clearance_m=r.min_clearance_m + 10.0) if r.scenario == "alpha" else r
             for r in read_rows(base / RESULTS_FILE)]
-    _write_sorted(better / RESULTS_FILE, result_columns(()), rows)
+    write_sorted(better / RESULTS_FILE, result_columns(()), rows)
     out = pytest_in(folder.parent, "regress", "-q", "-n", "2", "--flowtrack-baseline", str(better))
     text = out.stdout + out.stderr
     assert out.returncode == 1, text
     assert re.search(r"\b2 passed\b", text) and "gate FAILED" in text, text
     assert ("min_clearance_m: inconclusive: 1 pairs: Wilcoxon cannot reach α = 0.05 below 6 pairs; every pair is "
             "worse by more than the tolerance") in text
-    assert "alpha (point-mass): min_clearance_m worse by more than 1 on every one of 1 pairs" in text
+    assert "alpha (point-mass, lgvf-ifds): min_clearance_m worse by more than 1 on every one of 1 pairs" in text

@@ -54,12 +54,12 @@ def test_pass_rates_and_percentiles_match_the_csv(batch_dir):
     assert f"{len(rows)} of {len(rows)} runs done; {n_pass} passed" in md
     alpha = [r for r in rows if r.scenario == "alpha"]
     a_pass = sum(r.passed for r in alpha)
-    assert f"| alpha | point-mass | {len(alpha)} | {a_pass} | {100 * a_pass / len(alpha):.1f} % |" in md
+    assert f"| alpha | point-mass | lgvf-ifds | {len(alpha)} | {a_pass} | {100 * a_pass / len(alpha):.1f} % |" in md
     clear = np.array([r.min_clearance_m for r in alpha])
     expected = report.percentile_row(clear)
     assert expected[2] == f"{np.percentile(clear, 5):.4g}"
     assert "| min_clearance_m | " + " | ".join(expected) + " |" in md
-    assert "| boom | point-mass | 16 | 0 | 0.0 % | 16 |" in md  # every boom run raised
+    assert "| boom | point-mass | lgvf-ifds | 16 | 0 | 0.0 % | 16 |" in md  # every boom run raised
 
 
 def test_worst_runs_come_first_with_commands_that_rerun_them(batch_dir):
@@ -175,7 +175,7 @@ def test_report_scores_the_planner_against_the_oracle(batch_dir, monkeypatch):
     assert "## The planner's score against the oracle" in md
     alpha = [r.standoff_error_rms_m for r in read_rows(batch_dir / "results.csv") if r.scenario == "alpha"]
     med = float(np.median(alpha))
-    assert f"| alpha | point-mass | {med:.4g} | 2 | {med / 2.0:.1f} |" in md
+    assert f"| alpha | point-mass | lgvf-ifds | {med:.4g} | 2 | {med / 2.0:.1f} |" in md
 
 
 def test_grid_points_get_compares_verdicts_against_the_first(batch_dir):
@@ -189,3 +189,16 @@ def test_grid_points_get_compares_verdicts_against_the_first(batch_dir):
             "4 pairs: Wilcoxon cannot reach α = 0.05 below 6 pairs; every pair is better by more than the tolerance") in md
     assert ("| alpha | point-mass | planner.rho0=0.5, planner.optimize=false | min_clearance_m | 4 | 0 | unchanged | "
             "all 4 differences are exactly 0 |") in md
+
+
+def test_the_report_labels_rows_by_planner_kind(tmp_path):
+    scen = tmp_path / "scen"
+    scen.mkdir()
+    write_scenario(scen, "alpha", seed=3)
+    plan = plan_batch([scen], seeds=2, grid=[parse_grid("planner.kind=lgvf-ifds,lgvf-apf")])
+    run_batch(plan, tmp_path / "out", workers=0, runner=fake_runner, progress=False)
+    md = report.build_report(tmp_path / "out", html_too=False).files[0].read_text()
+    assert "| scenario | model | planner | runs |" in md
+    for kind in ("lgvf-ifds", "lgvf-apf"):
+        assert f"| alpha | point-mass | {kind} | 2 |" in md
+        assert f"### alpha (point-mass, {kind}): metric percentiles over 2 runs" in md

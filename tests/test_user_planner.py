@@ -77,7 +77,7 @@ def test_batch_and_compare_against_lgvf_ifds(chase, tmp_path, capsys):
     code = main(["compare", str(dirs["lgvf-ifds"]), str(dirs["pursuit"])])
     text = capsys.readouterr().out
     assert code == 1
-    assert "chase (point-mass): standoff_error_rms_m worse by more than" in text
+    assert "chase (point-mass, lgvf-ifds -> pursuit): standoff_error_rms_m worse by more than" in text
     assert "on every one of 3 pairs" in text
 
 

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from flowtrack.sim.batch import compare
-from flowtrack.sim.batch.rows import RESULTS_FILE, ResultRow, _write_sorted, result_columns
+from flowtrack.sim.batch.rows import RESULTS_FILE, ResultRow, write_sorted, result_columns
 from flowtrack.sim.batch.stats import min_wilcoxon_pairs, pairs_needed
 from flowtrack.sim.batch.verdicts import Verdict, judge
 from flowtrack.sim.cli import main as flowtrack
@@ -35,7 +35,7 @@ def row(i: int, **metrics) -> ResultRow:
 
 def write_batch(d: Path, rows: list[ResultRow]) -> Path:
     d.mkdir(parents=True, exist_ok=True)
-    _write_sorted(d / RESULTS_FILE, result_columns(()), rows)
+    write_sorted(d / RESULTS_FILE, result_columns(()), rows)
     return d
 
 

@@ -144,6 +144,19 @@ class ScenarioComparison:
     reasons: tuple[str, ...]
     pair_rows: tuple[Pair, ...] = ()
 
+    @property
+    def planners(self) -> str:
+        """The planner kinds of the pairs: ``lgvf-ifds``, or ``lgvf-ifds -> my-planner`` when base
+        and new flew different kinds (``?`` for rows of a file from before the planner column)."""
+        base = ", ".join(sorted({p.base.planner_label for p in self.pair_rows})) or "?"
+        new = ", ".join(sorted({p.new.planner_label for p in self.pair_rows})) or "?"
+        return base if base == new else f"{base} -> {new}"
+
+    @property
+    def label(self) -> str:
+        """``scenario (model, planners)``: how every output names this scenario's comparison."""
+        return f"{self.scenario} ({self.model}, {self.planners})"
+
 
 @dataclass(frozen=True, slots=True)
 class Comparison:
@@ -259,7 +272,7 @@ def read_batch(batch_dir: Path) -> tuple[list[ResultRow], str | None]:
 
 def gate_failures(sc: ScenarioComparison, strict: bool) -> list[str]:
     """Why ``sc`` fails the gate (empty: it passes); see the module docstring."""
-    label = f"{sc.scenario} ({sc.model})"
+    label = sc.label
     out = [f"{label}: new collision in {rid}" for rid in sc.new_collisions]
     out += [f"{label}: {rid} no longer completes" for rid in sc.new_failures]
     rules = {r.name: r for r in METRICS}

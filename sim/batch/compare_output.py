@@ -38,8 +38,8 @@ def to_markdown(c: Comparison, plots: dict[str, str]) -> str:
                            "standoff_error_rms_m, and neither worse by more than its tolerance on every pair"
                            + (", and neither inconclusive (--strict)." if c.strict else ".")))
     blocks.append(Heading(2, "Scenarios"))
-    blocks.append(Table(("scenario", "model", "pairs", "verdict", "why"),
-                        tuple((s.scenario, s.model, str(s.pairs), s.verdict.value, "; ".join(s.reasons) or "-")
+    blocks.append(Table(("scenario", "model", "planner", "pairs", "verdict", "why"),
+                        tuple((s.scenario, s.model, s.planners, str(s.pairs), s.verdict.value, "; ".join(s.reasons) or "-")
                               for s in c.scenarios)))
     blocks.append(Heading(2, "Metrics"))
     blocks.append(Table(
@@ -149,16 +149,16 @@ def to_json(c: Comparison) -> dict:
     return {
         **fields(c, skip=("scenarios",)),
         "passed": c.passed,
-        "scenarios": [{**fields(s, skip=("metrics", "pair_rows")), "metrics": [fields(m) for m in s.metrics]}
+        "scenarios": [{**fields(s, skip=("metrics", "pair_rows")), "planners": s.planners, "metrics": [fields(m) for m in s.metrics]}
                       for s in c.scenarios],
     }
 
 
 def text_summary(c: Comparison) -> str:
     lines = []
-    width = max([len(f"{s.scenario} ({s.model})") for s in c.scenarios] + [8])
+    width = max([len(s.label) for s in c.scenarios] + [8])
     for s in c.scenarios:
-        label = f"{s.scenario} ({s.model})"
+        label = s.label
         lines.append(f"{label.ljust(width)}  {s.verdict.value:<9}  {s.pairs} pairs  {'; '.join(s.reasons)}".rstrip())
         for rid in s.new_collisions:
             lines.append(f"    new collision: {rid}")

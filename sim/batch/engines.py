@@ -32,8 +32,8 @@ from typing import Any
 from flowtrack.sim.overrides import format_value
 from flowtrack.sim.batch.plan import BatchError, BatchPlan, RunSpec
 from flowtrack.sim.batch.rows import (ERRORS_DIR, EXPECT_KEYS, FLOAT_METRICS, MANIFEST_FILE, RESULTS_FILE,
-                                     RUN_WALL_DECIMALS, WORKER_RSS_DECIMALS, ResultRow, _write_sorted,
-                                     scan_results, write_lines)
+                                     RUN_WALL_DECIMALS, WORKER_RSS_DECIMALS, ResultRow, write_sorted,
+                                     legacy_columns, scan_results, write_lines)
 from flowtrack.sim.results import Termination
 
 #: A runner flies one run: ``runner(scenario_path, overrides, model, seed) -> sim.results.RunResult``.
@@ -83,6 +83,7 @@ def execute(spec: RunSpec, runner: Runner = run_from_file) -> FinishedRun:
         scenario_path=spec.scenario_path,
         seed_index=spec.seed_index,
         seed=spec.seed,
+        planner=spec.planner,
         grid=tuple((key, format_value(value)) for key, value in spec.grid),
         # Through JSON and back: the row holds what the file holds (lists, not tuples).
         overrides=json.loads(json.dumps(dict(spec.overrides), sort_keys=True)),
@@ -401,7 +402,7 @@ def _resume_rows(results: Path, columns: tuple[str, ...], plan: BatchPlan) -> li
             raise BatchError(f"{results}: its header is not readable (not UTF-8 CSV); cannot resume")
         write_lines(results, columns, ())  # killed while writing the header: start the file again
         return []
-    if scanned.header is not None and scanned.header != columns:
+    if scanned.header is not None and scanned.header not in (columns, legacy_columns(columns)):
         raise BatchError(f"{results}: columns differ from this batch's; cannot resume")
     by_id = {s.run_id: s for s in plan.specs}
     kept: list[tuple[str, ResultRow]] = []
@@ -428,6 +429,13 @@ def _resume_rows(results: Path, columns: tuple[str, ...], plan: BatchPlan) -> li
     return [r for _, r in kept]
 
 
+def _file_columns(results: Path, columns: tuple[str, ...]) -> tuple[str, ...]:
+    """The columns to keep writing ``results`` in: an earlier version's file lacks the optional
+    columns, and is resumed and rewritten without them (byte for byte)."""
+    header = scan_results(results).header
+    return legacy_columns(columns) if header == legacy_columns(columns) != columns else columns
+
+
 def _run(plan, out, results, manifest_path, columns, resume, workers, connection, runner, progress) -> BatchOutcome:
     out.mkdir(parents=True, exist_ok=True)
     if not resume:
@@ -435,13 +443,14 @@ def _run(plan, out, results, manifest_path, columns, resume, workers, connection
 
     done_rows: list[ResultRow] = []
     if results.exists():
+        columns = _file_columns(results, columns)  # a file of an earlier version keeps its columns
         done_rows = _resume_rows(results, columns, plan)
     done_ids = {r.run_id for r in done_rows}
     todo = [s for s in plan.specs if s.run_id not in done_ids]
 
     new_file = not results.exists() or results.stat().st_size == 0
     fh = open(results, "a", newline="", encoding="utf-8")
-    writer = csv.DictWriter(fh, fieldnames=list(columns), lineterminator="\n")
+    writer = csv.DictWriter(fh, fieldnames=list(columns), lineterminator="\n", extrasaction="ignore")
     if new_file:
         writer.writeheader()
         fh.flush()
@@ -486,6 +495,6 @@ def _run(plan, out, results, manifest_path, columns, resume, workers, connection
             bar.close()
     outcome = BatchOutcome(out, rows, len(rows) - len(done_rows), len(done_rows), interrupted, len(plan.specs))
     if outcome.complete:
-        _write_sorted(results, columns, rows)
+        write_sorted(results, columns, rows)
         outcome.rows = sorted(rows, key=lambda r: r.index)
     return outcome

@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from flowtrack.planner.registry import DEFAULT_KIND
 from flowtrack.sim.overrides import format_value
 from flowtrack.sim.batch.rows import result_columns
 
@@ -55,6 +56,7 @@ class ScenarioIdentity:
     seed: int
     model: str
     warnings: tuple[str, ...] = ()   # flowtrack.sim.flight_check.scenario_warnings
+    planner: str = DEFAULT_KIND      # [planner] kind after the overrides
 
 
 @dataclass(frozen=True, slots=True)
@@ -75,6 +77,7 @@ class RunSpec:
     model_name: str
     overrides: tuple[tuple[str, Any], ...]
     grid: tuple[tuple[str, Any], ...]
+    planner: str = DEFAULT_KIND   # the planner kind this run flies (a grid value wins)
 
 
 @dataclass(frozen=True, slots=True)
@@ -122,7 +125,7 @@ def describe_scenario(path: Path, overrides: dict[str, Any]) -> ScenarioIdentity
     from flowtrack.sim.flight_check import scenario_warnings
 
     return ScenarioIdentity(str(path), scenario.name, int(scenario.seed), str(scenario.uav.model),
-                            scenario_warnings(scenario))
+                            scenario_warnings(scenario), str(scenario.planner_kind))
 
 
 def plan_batch(
@@ -188,6 +191,7 @@ def plan_batch(
                             model_name=model_name,
                             overrides=tuple(point_overrides.items()),
                             grid=point,
+                            planner=str(dict(point).get("planner.kind", idents[model].planner)),
                         )
                     )
     manifest = {

@@ -55,10 +55,11 @@ def percentile_row(values: np.ndarray) -> tuple[str, ...]:
     return (str(v.size), _fmt(v.min())) + tuple(_fmt(np.percentile(v, p)) for p in PERCENTILES) + (_fmt(v.max()),)
 
 
-def groups_of(rows: list[ResultRow]) -> dict[tuple[str, str], list[ResultRow]]:
-    out: dict[tuple[str, str], list[ResultRow]] = {}
+def groups_of(rows: list[ResultRow]) -> dict[tuple[str, str, str], list[ResultRow]]:
+    """The runs per (scenario, model, planner kind), sorted by that key."""
+    out: dict[tuple[str, str, str], list[ResultRow]] = {}
     for r in rows:
-        out.setdefault((r.scenario, r.model), []).append(r)
+        out.setdefault((r.scenario, r.model, r.planner_label), []).append(r)
     return dict(sorted(out.items()))
 
 
@@ -134,43 +135,43 @@ def failure_text(row: ResultRow, facts: ScenarioFacts | str | None) -> str:
     return "failed: " + "; ".join(parts)
 
 
-def _by_family(rows: list[ResultRow]) -> dict[tuple[str, str], list[ResultRow]]:
+def _by_family(rows: list[ResultRow]) -> dict[tuple[str, str, str], list[ResultRow]]:
     from flowtrack.sim.generate import family_of
 
-    out: dict[tuple[str, str], list[ResultRow]] = {}
+    out: dict[tuple[str, str, str], list[ResultRow]] = {}
     for r in rows:
         fam = family_of(r.scenario)
         if fam is not None:
-            out.setdefault((fam, r.model), []).append(r)
+            out.setdefault((fam, r.model, r.planner_label), []).append(r)
     return dict(sorted(out.items()))
 
 
 def family_table(rows: list[ResultRow]) -> Table | None:
-    """Per family and model: collisions, diverged runs, clearance and settled-standoff percentiles,
+    """Per family, model and planner: collisions, diverged runs, clearance and settled-standoff percentiles,
     settle rate; None when no row is a generated encounter."""
     fams = _by_family(rows)
     if not fams:
         return None
     out = []
-    for (fam, model), rs in fams.items():
+    for (fam, model, planner), rs in fams.items():
         coll = column(rs, "collisions")
         clear = column(rs, "min_clearance_m")
         settled = [r for r in rs if np.isfinite(r.value("settle_time_s"))]
         sto = column(settled, "standoff_error_rms_m")
         sto = sto[np.isfinite(sto)]
         c = clear[np.isfinite(clear)]
-        out.append((fam, model, str(len(rs)), str(int(np.nansum(coll))), str(int(np.sum(coll > 0))),
+        out.append((fam, model, planner, str(len(rs)), str(int(np.nansum(coll))), str(int(np.sum(coll > 0))),
                     str(sum(not r.completed for r in rs)),
                     *(_fmt(np.percentile(c, q)) if c.size else "-" for q in (0, 5, 50)),
                     *(_fmt(np.percentile(sto, q)) if sto.size else "-" for q in (50, 90)),
                     str(len(rs) - len(settled)), f"{100.0 * len(settled) / len(rs):.1f} %"))
-    return Table(("family", "model", "runs", "collisions", "runs with collision", "diverged/aborted",
+    return Table(("family", "model", "planner", "runs", "collisions", "runs with collision", "diverged/aborted",
                   "min clearance min m", "p5 m", "p50 m", "settled standoff RMS p50 m", "p90 m",
                   "never settled", "settle rate"), tuple(out))
 
 
 def worst_per_family(rows: list[ResultRow]) -> list[tuple[str, ResultRow]]:
-    return [(fam, sorted(rs, key=badness)[0]) for (fam, _), rs in _by_family(rows).items()]
+    return [(fam, sorted(rs, key=badness)[0]) for (fam, _, _), rs in _by_family(rows).items()]
 
 
 def build_report(batch_dir: str | Path, html_too: bool = True, oracle: bool = False) -> "Report":
@@ -201,7 +202,7 @@ def build_report(batch_dir: str | Path, html_too: bool = True, oracle: bool = Fa
 
     blocks.append(Heading(2, "Per scenario"))
     summary_rows = []
-    for (s, m), rs in groups.items():
+    for (s, m, p), rs in groups.items():
         n = len(rs)
         passed = sum(r.passed for r in rs)
         errors = sum(not r.completed for r in rs)
@@ -210,10 +211,10 @@ def build_report(batch_dir: str | Path, html_too: bool = True, oracle: bool = Fa
             for k in r.expect_failed:
                 failed_keys[k] = failed_keys.get(k, 0) + 1
         summary_rows.append(
-            (s, m, str(n), str(passed), f"{100.0 * passed / n:.1f} %", str(errors),
+            (s, m, p, str(n), str(passed), f"{100.0 * passed / n:.1f} %", str(errors),
              ", ".join(f"{k} x{c}" for k, c in sorted(failed_keys.items())) or "-")
         )
-    blocks.append(Table(("scenario", "model", "runs", "passed", "pass rate", "errors/aborts", "failed bounds"), tuple(summary_rows)))
+    blocks.append(Table(("scenario", "model", "planner", "runs", "passed", "pass rate", "errors/aborts", "failed bounds"), tuple(summary_rows)))
     if oracle:
         from flowtrack.sim.batch.ablation import _ratio, oracle_values
 
@@ -222,12 +223,12 @@ def build_report(batch_dir: str | Path, html_too: bool = True, oracle: bool = Fa
         blocks.append(Para("Settled standoff RMS (median over the runs) ÷ the clairvoyant point-mass oracle's "
                            "(flowtrack oracle, file seed): how far the planner is from the best path possible."))
         score_rows = []
-        for (s, m), rs in groups.items():
+        for (s, m, p), rs in groups.items():
             sto = column(rs, "standoff_error_rms_m")
             med = float(np.median(sto[np.isfinite(sto)])) if np.isfinite(sto).any() else float("nan")
             o = values.get(s, float("nan"))
-            score_rows.append((s, m, _fmt(med), _fmt(o), _ratio(med / o if o > 0 else float("nan"))))
-        blocks.append(Table(("scenario", "model", "standoff RMS p50 m", "oracle m", "standoff RMS ÷ oracle"),
+            score_rows.append((s, m, p, _fmt(med), _fmt(o), _ratio(med / o if o > 0 else float("nan"))))
+        blocks.append(Table(("scenario", "model", "planner", "standoff RMS p50 m", "oracle m", "standoff RMS ÷ oracle"),
                             tuple(score_rows)))
 
     families = family_table(rows)
@@ -237,13 +238,13 @@ def build_report(batch_dir: str | Path, html_too: bool = True, oracle: bool = Fa
                            "the runs that never settled are counted in their own column."))
         blocks.append(families)
         for fam, r in worst_per_family(rows):
-            blocks.append(Para(f"Worst {fam} run: #{r.index} {r.run_id}: min clearance "
+            blocks.append(Para(f"Worst {fam} run: #{r.index} {r.run_id} ({r.planner_label}): min clearance "
                                f"{_fmt(r.value('min_clearance_m'))} m, termination {r.termination.value}."))
             blocks.append(Code(rerun_command(r)))
 
     pct_head = ("metric", "n", "min") + tuple(f"p{p}" for p in PERCENTILES) + ("max",)
-    for (s, m), rs in groups.items():
-        blocks.append(Heading(3, f"{s} ({m}): metric percentiles over {len(rs)} runs"))
+    for (s, m, p), rs in groups.items():
+        blocks.append(Heading(3, f"{s} ({m}, {p}): metric percentiles over {len(rs)} runs"))
         blocks.append(Table(pct_head, tuple((k,) + percentile_row(column(rs, k)) for k in SUMMARY_METRICS)))
 
     blocks.append(Heading(2, "Distributions"))
@@ -278,7 +279,7 @@ def build_report(batch_dir: str | Path, html_too: bool = True, oracle: bool = Fa
     )
     for r in sorted(rows, key=badness)[:WORST_RUNS]:
         why = r.error or r.termination_message or (failure_text(r, facts.get((r.scenario, r.model))) if r.expect_failed else "passed")
-        blocks.append(Heading(3, f"#{r.index} {r.run_id}"))
+        blocks.append(Heading(3, f"#{r.index} {r.run_id} ({r.planner_label})"))
         blocks.append(
             Para(
                 f"termination {r.termination.value}; {why}; min clearance {_fmt(r.value('min_clearance_m'))} m; "

@@ -23,9 +23,15 @@ def _plt():
     return plt
 
 
+def group_label(groups, key: tuple[str, str, str]) -> str:
+    """``scenario (model)``, with the planner kind too when the groups fly more than one."""
+    s, m, p = key
+    return f"{s} ({m}, {p})" if len({k[2] for k in groups}) > 1 else f"{s} ({m})"
+
+
 def plot_distribution(groups, key: str, xlabel: str, path: Path, title: str,
                       facts: dict | None = None) -> tuple[bool, list[str]]:
-    """Histogram of ``key`` per (scenario, model), each scenario's bound as a dashed line.
+    """Histogram of ``key`` per (scenario, model, planner), each scenario's bound as a dashed line.
 
     Returns (written, notes): a note for every group left out of the plot, and why.
     """
@@ -34,17 +40,18 @@ def plot_distribution(groups, key: str, xlabel: str, path: Path, title: str,
     notes: list[str] = []
     data = {}
     bounds = {}
-    for (s, m), rs in groups.items():
+    for (s, m, p), rs in groups.items():
+        name = group_label(groups, (s, m, p))
         v = column(rs, key)
         v = v[np.isfinite(v)]
         if not v.size:
-            notes.append(f"{s} ({m}) is not in this plot: none of its {len(rs)} runs has a {key} value"
+            notes.append(f"{name} is not in this plot: none of its {len(rs)} runs has a {key} value"
                          + (" (no settled samples)" if "standoff" in key or "height" in key else ""))
             continue
-        data[f"{s} ({m})"] = v
+        data[name] = v
         f = (facts or {}).get((s, m))
         if hasattr(f, "bounds") and key in f.bounds:
-            bounds[f"{s} ({m})"] = f.bounds[key]
+            bounds[name] = f.bounds[key]
     if not data:
         return False, notes
     plt = _plt()
@@ -86,7 +93,7 @@ def plot_against_grid(groups, grid_key: str, path: Path) -> bool:
     labels_all = sorted({r.grid_value(grid_key) for rs in groups.values() for r in rs}, key=lambda s: (_grid_number(s), s))
     numeric = all(np.isfinite(_grid_number(s)) for s in labels_all)
     for ax, metric in zip(np.atleast_1d(axes), GRID_METRICS):
-        for color_index, ((s, m), rs) in enumerate(groups.items()):
+        for color_index, (group, rs) in enumerate(groups.items()):
             color = f"C{color_index % 10}"
             xs_text = [r.grid_value(grid_key) for r in rs]
             x = np.array([_grid_number(t) if numeric else labels_all.index(t) for t in xs_text], dtype=float)
@@ -98,7 +105,7 @@ def plot_against_grid(groups, grid_key: str, path: Path) -> bool:
             ax.plot(x[ok], y[ok], "o", color=color, alpha=0.35, markersize=4)
             ux = np.unique(x[ok])
             med = [np.median(y[ok][x[ok] == u]) for u in ux]
-            ax.plot(ux, med, "-", color=color, linewidth=1.5, label=f"{s} ({m}) median")
+            ax.plot(ux, med, "-", color=color, linewidth=1.5, label=f"{group_label(groups, group)} median")
         ax.set_title(f"{metric} against {grid_key}", fontsize=9)
         ax.set_xlabel(grid_key)
         ax.set_ylabel(metric)

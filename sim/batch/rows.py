@@ -5,7 +5,8 @@ cells of ``results.csv`` and :meth:`ResultRow.from_cells` reads such cells back;
 place where a cell is formatted or parsed, so the report, the ablation, the summary and
 ``flowtrack compare`` see real types (``int``, ``float | None``, :class:`Termination`, ...).
 Writing a row read from a file gives the same text back, so a batch written by an earlier version
-resumes and its file is rewritten byte for byte.
+resumes and its file is rewritten byte for byte (a file from before the ``planner`` column keeps
+its columns: :data:`OPTIONAL_COLUMNS`).
 """
 
 from __future__ import annotations
@@ -73,10 +74,15 @@ class ResultsError(ValueError):
     """A results.csv that cannot be read: the message names the file, the row and the column."""
 
 
+#: Columns a results file written by an earlier version lacks; such a file is resumed and
+#: rewritten in its own columns (its rows read back with ``planner = None``).
+OPTIONAL_COLUMNS: frozenset[str] = frozenset({"planner"})
+
+
 def result_columns(grid_keys: Sequence[str]) -> tuple[str, ...]:
     """The header of results.csv for a batch with these grid keys (documented in docs/batch.md)."""
     return (
-        ("index", "run_id", "scenario", "scenario_path", "seed_index", "seed", "model")
+        ("index", "run_id", "scenario", "scenario_path", "seed_index", "seed", "model", "planner")
         + tuple(f"grid.{k}" for k in grid_keys)
         + ("overrides", "termination", "termination_message", "error", "passed")
         + METRIC_COLUMNS
@@ -85,8 +91,13 @@ def result_columns(grid_keys: Sequence[str]) -> tuple[str, ...]:
     )
 
 
-#: The columns every results.csv has, whatever its grid keys.
-_FIXED_COLUMNS = result_columns(())
+#: The columns every results.csv has, whatever its grid keys and version.
+_FIXED_COLUMNS = tuple(c for c in result_columns(()) if c not in OPTIONAL_COLUMNS)
+
+
+def legacy_columns(columns: Sequence[str]) -> tuple[str, ...]:
+    """``columns`` as a results file of an earlier version has them (without :data:`OPTIONAL_COLUMNS`)."""
+    return tuple(c for c in columns if c not in OPTIONAL_COLUMNS)
 
 
 def _cell(value: Any) -> str:
@@ -110,7 +121,8 @@ class ResultRow:
     order; ``overrides`` every override of the run (``--set`` and grid values).  ``expect`` maps
     each contract bound the scenario sets (of :data:`EXPECT_KEYS`) to whether the run met it;
     ``expect_failed`` lists every failed bound.  ``run_wall_s`` and ``worker_rss_mb`` are rounded
-    to the digits the file keeps.
+    to the digits the file keeps.  ``planner`` is the planner kind flown (``[planner] kind`` after
+    the overrides), None for a row of a file written before that column existed.
     """
 
     index: int
@@ -122,6 +134,7 @@ class ResultRow:
     model: str
     termination: Termination
     passed: bool
+    planner: str | None = None
     grid: tuple[tuple[str, str], ...] = ()
     overrides: dict[str, Any] = field(default_factory=dict)
     termination_message: str = ""
@@ -153,6 +166,11 @@ class ResultRow:
         return self.termination is Termination.COMPLETED
 
     @property
+    def planner_label(self) -> str:
+        """The planner kind for tables: ``?`` for a row of a file from before the planner column."""
+        return self.planner if self.planner is not None else "?"
+
+    @property
     def grid_keys(self) -> tuple[str, ...]:
         return tuple(k for k, _ in self.grid)
 
@@ -182,6 +200,8 @@ class ResultRow:
             "seed": str(self.seed),
             "model": self.model,
         }
+        if self.planner is not None:
+            cells["planner"] = self.planner
         for key, text in self.grid:
             cells[f"grid.{key}"] = text
         cells["overrides"] = json.dumps(self.overrides, sort_keys=True)
@@ -225,6 +245,7 @@ class ResultRow:
             seed_index=p.integer("seed_index"),
             seed=p.integer("seed"),
             model=p.text("model"),
+            planner=cells.get("planner"),
             grid=grid,
             overrides=p.overrides("overrides"),
             termination=p.termination("termination"),
@@ -447,10 +468,12 @@ def _repair_tail(path: Path) -> None:
             fh.truncate(data.rfind(b"\n") + 1)
 
 
-def _write_sorted(path: Path, columns: Sequence[str], rows: Iterable[ResultRow]) -> None:
+def write_sorted(path: Path, columns: Sequence[str], rows: Iterable[ResultRow]) -> None:
+    """Rewrite ``path`` atomically with ``rows`` in index order, in ``columns`` (a cell of a
+    column the file does not have, an optional one, is left out)."""
     tmp = path.with_suffix(".csv.tmp")
     with open(tmp, "w", newline="", encoding="utf-8") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(columns), lineterminator="\n")
+        writer = csv.DictWriter(fh, fieldnames=list(columns), lineterminator="\n", extrasaction="ignore")
         writer.writeheader()
         writer.writerows(r.to_cells() for r in sorted(rows, key=lambda r: r.index))
     os.replace(tmp, path)
