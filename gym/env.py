@@ -1,6 +1,6 @@
 """``flowtrack/Track-v0``: one scenario as a Gymnasium environment, one step per planning cycle.
 
-The episode is the closed loop of ``flowtrack run`` (:func:`flowtrack.sim.loop.run_scenario`: the
+The episode is the closed loop of ``flowtrack run`` (:func:`flowtrack.sim.run.loop.run_scenario`: the
 same truth, sensor, vehicle, histories and metrics), flown in a helper thread whose planner is the
 agent (:mod:`flowtrack.gym.flight`).  docs/gym.md is the user's guide.
 
@@ -31,7 +31,7 @@ agent (:mod:`flowtrack.gym.flight`).  docs/gym.md is the user's guide.
   the cycle handed over to its action), ``termination``, ``termination_message``, ``passed``
   (the file's ``[expect]``), ``result`` (the RunResult) and, rendered, ``recording``.
 - ``render_mode="rerun"``: each episode that ends through ``step`` is written as the recording
-  ``flowtrack run`` writes (:func:`flowtrack.sim.recording.write_recording`) to ``recording_path``.
+  ``flowtrack run`` writes (:func:`flowtrack.sim.recording.writer.write_recording`) to ``recording_path``.
 """
 
 from __future__ import annotations
@@ -50,12 +50,12 @@ from flowtrack.gym.observation import TARGET_MODES, Observer, observation_space
 from flowtrack.planner.baselines.common import guidance as limited_guidance
 from flowtrack.planner.lgvf_ifds import PREDICTION_STEPS
 from flowtrack.planner.types import Guidance, PlannerDiagnostics, UavState, wrap_pi
-from flowtrack.sim.clearance import signed_distance
-from flowtrack.sim.loop import tick_count, uav_limits
-from flowtrack.sim.paths import resolve_scenario, scenario_dirs
-from flowtrack.sim.results import RunResult, Termination
-from flowtrack.sim.scenario import load_scenario
-from flowtrack.sim.world import ObstacleTruth, TargetTruth
+from flowtrack.sim.world.clearance import signed_distance
+from flowtrack.sim.run.loop import tick_count, uav_limits
+from flowtrack.sim.scenario.paths import resolve_scenario, scenario_dirs
+from flowtrack.sim.run.results import RunResult, Termination
+from flowtrack.sim.scenario.loader import load_scenario
+from flowtrack.sim.world.truth import ObstacleTruth, TargetTruth
 
 #: Subtracted from the reward of the step that terminates the episode (a collision, a diverged run).
 TERMINATION_PENALTY = 100.0
@@ -203,7 +203,7 @@ class TrackEnv(gymnasium.Env):
         return out
 
     def _record(self, result: RunResult) -> Path:
-        from flowtrack.sim.recording import write_recording
+        from flowtrack.sim.recording.writer import write_recording
 
         s = self.scenario
         path = Path(self.recording_template.format(scenario=s.name, model=s.uav.model, seed=s.seed,

@@ -1,6 +1,6 @@
 """One episode's closed loop in a helper thread, paused at every planning cycle.
 
-:class:`Flight` runs :func:`flowtrack.sim.loop.run_scenario` (the loop of ``flowtrack run``) in a
+:class:`Flight` runs :func:`flowtrack.sim.run.loop.run_scenario` (the loop of ``flowtrack run``) in a
 daemon thread whose planner is an :class:`_Agent`: each planning cycle the agent hands the cycle's
 inputs to the env's thread and waits for the guidance to fly.  The two threads never run at the
 same time; the protocol is one message each way per cycle.
@@ -11,7 +11,7 @@ It cannot hang:
   the loop's thread is gone without a word;
 - an exception in the loop's thread is sent to the env's thread and re-raised there;
 - :meth:`Flight.stop` (reset or close mid-episode, a collision, an interrupted wait) answers every
-  cycle still asked with :class:`~flowtrack.sim.loop.StopFlight`, so the run ends (termination
+  cycle still asked with :class:`~flowtrack.sim.run.loop.StopFlight`, so the run ends (termination
   ``stopped``) and the thread is joined;
 - the thread holds only the queues, not the env: an env dropped without ``close`` is collected,
   and its ``__del__`` stops the flight.
@@ -24,9 +24,9 @@ import threading
 from dataclasses import dataclass
 
 from flowtrack.planner.types import Fix, Guidance, UavState
-from flowtrack.sim.loop import StopFlight, run_scenario
-from flowtrack.sim.results import RunResult
-from flowtrack.sim.scenario_types import Scenario
+from flowtrack.sim.run.loop import StopFlight, run_scenario
+from flowtrack.sim.run.results import RunResult
+from flowtrack.sim.scenario.spec import Scenario
 
 #: Seconds between the env thread's looks at whether the loop's thread is still alive.
 POLL_S = 0.5

@@ -9,7 +9,7 @@ machine code in force until ``make clean-jit``.  Here every kernel's cache goes 
     $FLOWTRACK_NUMBA_CACHE/<key>         (default ~/.cache/flowtrack/numba/<key>)
 
 where ``<key>`` is a SHA-256 over every source file that holds or feeds jitted code
-(:func:`kernel_sources`: planner/**/*.py, sim/clearance.py, sim/vehicles/pointmass.py), the numba
+(:func:`kernel_sources`: planner/**/*.py, sim/world/clearance.py and closed_form.py, sim/vehicles/pointmass.py), the numba
 version and the Python version.  Any edit of any of those files gives a new, empty folder, so
 the kernels compile afresh; the older folders stay for other checkouts (``make clean-jit``
 removes them all).
@@ -34,7 +34,7 @@ CACHE_ENV = "FLOWTRACK_NUMBA_CACHE"
 PACKAGE_ROOT = Path(__file__).resolve().parent.parent
 """The flowtrack package folder (the repository's top level in an editable install)."""
 
-SIM_KERNEL_FILES = ("sim/clearance.py", "sim/vehicles/pointmass.py")
+SIM_KERNEL_FILES = ("sim/world/clearance.py", "sim/world/closed_form.py", "sim/vehicles/pointmass.py")
 """The modules outside planner/ that define jitted functions (tests/test_jit_cache.py checks the list)."""
 
 

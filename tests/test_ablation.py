@@ -18,9 +18,9 @@ from flowtrack.sim.batch.ablation import (COMPARISONS, DEFAULT_MODES, MODES, POO
 from flowtrack.sim.batch.engines import run_from_file
 from flowtrack.sim.batch.plan import BatchError
 from flowtrack.sim.batch.rows import ResultRow, read_rows
-from flowtrack.sim.cli import main
-from flowtrack.sim.metrics import compute_metrics
-from flowtrack.sim.results import PlannerHistory, Termination, VehicleHistory
+from flowtrack.sim.tools.cli import main
+from flowtrack.sim.run.metrics import compute_metrics
+from flowtrack.sim.run.results import PlannerHistory, Termination, VehicleHistory
 
 _index = itertools.count()
 TINY = [str(ROOT / "scenarios" / "tower-and-dome.toml"), str(ROOT / "scenarios" / "turn-guard-tower.toml")]
@@ -301,7 +301,7 @@ def test_end_to_end_two_tiny_scenarios(tmp_path, capsys):
 
 def test_a_failing_run_is_reported_and_the_others_go_on(tmp_path):
     from flowtrack.sim.batch.plan import derive_seed
-    from flowtrack.sim.scenario import load_scenario
+    from flowtrack.sim.scenario.loader import load_scenario
 
     _FAIL_SEED[0] = derive_seed(load_scenario(TINY[1]).seed, 1)
     outcome = ablation.run_ablation(tmp_path, TINY, seeds=2, modes=("fixed", "optimised"),

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from flowtrack.planner.types import GRAVITY_MPS2, wrap_pi
-from flowtrack.sim.paths import AIRCRAFT_DIR
+from flowtrack.sim.scenario.paths import AIRCRAFT_DIR
 from flowtrack.sim.vehicles.aircraft_data import (
     AircraftDataError,
     PidGains,
@@ -20,7 +20,8 @@ from flowtrack.sim.vehicles.aircraft_data import (
 )
 from flowtrack.sim.vehicles.autopilot import Autopilot, Pid
 from flowtrack.sim.vehicles.envelope import fly, hold, ramp
-from flowtrack.sim.vehicles.jsbsim_fdm import JsbsimVehicle, aircraft_limits
+from flowtrack.sim.vehicles.jsbsim_fdm import JsbsimVehicle
+from flowtrack.sim.vehicles.aircraft_data import aircraft_limits
 from flowtrack.sim.vehicles.base import Environment, InitialCondition
 
 SETTLE_BAND_RAD = math.radians(2.0)       # "settled": course within 2 deg of the command, for good

@@ -1,9 +1,9 @@
-"""python -m flowtrack.sim.bounds: the rule with known answers, and the rewrite of a file's bounds."""
+"""python -m flowtrack.sim.tools.bounds: the rule with known answers, and the rewrite of a file's bounds."""
 
 from __future__ import annotations
 
 from conftest import ROOT
-from flowtrack.sim.bounds import main, propose, rewrite, rule, targets
+from flowtrack.sim.tools.bounds import main, propose, rewrite, rule, targets
 from test_verdicts import row, write_batch
 
 DEMO = ROOT / "scenarios" / "demo.toml"

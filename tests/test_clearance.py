@@ -1,4 +1,4 @@
-"""Exact miss distance (sim/clearance.py) against brute-force dense sampling of true surfaces."""
+"""Exact miss distance (sim/world/clearance.py) against brute-force dense sampling of true surfaces."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from scipy.spatial import cKDTree
 
 from flowtrack.planner.avoidance.surrogate import superellipsoid_surface_points
 from flowtrack.planner.types import ObstacleGeometry, Shape
-from flowtrack.sim.clearance import count_entries, signed_distance
+from flowtrack.sim.world.clearance import count_entries, signed_distance
 
 # Dense reference samples are spaced ≈ SPACING_M apart, so the brute-force distance overshoots
 # the true one by at most ≈ SPACING_M/√2 (nearest sample off the foot point); the exact
@@ -197,7 +197,7 @@ def _numpy_signed_distance(g, pts):
 
 @njit(cache=True)
 def _array_ellipsoid(y, axes, out):
-    """Eberly's bisection with three arrays per point, as sim/clearance.py had it."""
+    """Eberly's bisection with three arrays per point, as sim/world/clearance.py had it."""
     a_min = min(axes[0], min(axes[1], axes[2]))
     for i in range(y.shape[0]):
         yy = np.empty(3)
@@ -257,7 +257,7 @@ def test_closed_form_kernel_is_the_numpy_form_bit_for_bit(g):
 
 
 def test_ellipsoid_kernel_is_the_array_form_bit_for_bit():
-    from flowtrack.sim.clearance import _ellipsoid_distance
+    from flowtrack.sim.world.clearance import _ellipsoid_distance
 
     axes = np.array([90.0, 35.0, 50.0])
     rng = np.random.default_rng(3)

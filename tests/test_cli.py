@@ -1,4 +1,4 @@
-"""The command line: ``flowtrack.sim.cli.main`` in this process, and each command once end to end
+"""The command line: ``flowtrack.sim.tools.cli.main`` in this process, and each command once end to end
 through the installed ``flowtrack`` console script, as a user runs it."""
 
 import csv
@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from conftest import ROOT
-from flowtrack.sim.cli import main
+from flowtrack.sim.tools.cli import main
 
 #: The console script ``pip install`` put beside this interpreter (.venv/bin/flowtrack).
 FLOWTRACK = Path(sys.executable).parent / "flowtrack"
@@ -160,7 +160,7 @@ def test_e2e_report_writes_the_markdown_report(tmp_path, flowtrack):
     assert all(Path(w).is_file() for w in wrote) and str(out / "standoff_error.png") in wrote
     md = (out / "report.md").read_text()
     assert md.startswith(f"# Batch report: {out.name}\n") and "2 of 2 runs done; 2 passed" in md
-    assert "| short | point-mass | 2 | 2 | 100.0 % |" in md
+    assert "| short | point-mass | lgvf-ifds | 2 | 2 | 100.0 % |" in md
 
 
 @pytest.mark.parametrize("command", ["bench", "ablate"])

@@ -18,8 +18,8 @@ from flowtrack.sim.batch import compare
 from flowtrack.sim.batch.engines import run_batch
 from flowtrack.sim.batch.plan import plan_batch
 from flowtrack.sim.batch.rows import RESULTS_FILE, write_sorted, read_rows, result_columns
-from flowtrack.sim.cli import main as flowtrack
-from flowtrack.sim.results import Termination
+from flowtrack.sim.tools.cli import main as flowtrack
+from flowtrack.sim.run.results import Termination
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 SEEDS = 6

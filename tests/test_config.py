@@ -15,8 +15,9 @@ from flowtrack.planner import PlannerConfig
 from flowtrack.planner.config import BLOCKS, PLANNER_KEYS, AvoidanceConfig, key_fields
 from flowtrack.planner.config_table import BEGIN, END, replace_table, table
 from flowtrack.planner.types import Avoidance, UavLimits
-from flowtrack.sim.config_cli import config_command
-from flowtrack.sim.scenario import ScenarioError, load_scenario
+from flowtrack.sim.tools.config_cli import config_command
+from flowtrack.sim.scenario.spec import ScenarioError
+from flowtrack.sim.scenario.loader import load_scenario
 
 FORMAT = ROOT / "docs" / "scenario-format.md"
 LIMITS = UavLimits(20.0, math.radians(30.0), math.radians(15.0), math.radians(12.0), 20.0, 3000.0)
@@ -184,7 +185,7 @@ def test_set_reaches_the_field(scenario):
 
 def test_a_grid_over_a_key_loads_each_value(scenario):
     from flowtrack.sim.batch.plan import plan_batch
-    from flowtrack.sim.overrides import parse_grid
+    from flowtrack.sim.scenario.overrides import parse_grid
 
     plan = plan_batch([scenario], seeds=1, sets=[], grid=[parse_grid("planner.optimizer_screen_seeds=0,4,8")])
     seeds = [load_scenario(scenario, overrides=dict(s.overrides)).planner.optimiser.screen_seeds for s in plan.specs]

@@ -7,9 +7,9 @@ import pytest
 from rerun.chunk import RrdReader
 
 from flowtrack.sim.batch.rows import read_rows
-from flowtrack.sim.cli import main
-from flowtrack.sim.recording import TIMELINE
-from flowtrack.sim.recording_diff import BASE_COLOR, NEW_COLOR
+from flowtrack.sim.tools.cli import main
+from flowtrack.sim.recording.writer import TIMELINE
+from flowtrack.sim.recording.diff import BASE_COLOR, NEW_COLOR
 from test_shrink import HEAD, TOWER
 
 
@@ -99,7 +99,7 @@ def test_record_below_one_is_exit_2(tmp_path, capsys):
 
 def _row(index: int, clearance: float, standoff: float = 10.0, collisions: int = 0, completed: bool = True):
     from flowtrack.sim.batch.rows import ResultRow
-    from flowtrack.sim.results import Termination
+    from flowtrack.sim.run.results import Termination
 
     return ResultRow(index=index, run_id=f"r{index}", scenario=f"s{index}", scenario_path="s.toml", seed_index=0,
                      seed=index, model="point-mass", passed=collisions == 0 and completed,

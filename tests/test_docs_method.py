@@ -26,7 +26,7 @@ from flowtrack.planner.lgvf_ifds import LgvfIfdsPlanner
 from flowtrack.planner.avoidance.surrogate import SCALE_PAD, surrogate_from_geometry
 from flowtrack.planner.config import PlannerConfig
 from flowtrack.planner.types import ObstacleGeometry, Orbit, Shape, UavLimits
-from flowtrack.sim import metrics
+from flowtrack.sim.run import metrics
 from flowtrack.sim.vehicles import pointmass
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "method.md"
@@ -117,7 +117,7 @@ def test_documented_planner_key_table_covers_the_config():
 @pytest.mark.parametrize("key, default", [kv for kv in documented_planner_keys() if kv[1] is not None])
 def test_documented_planner_defaults_are_the_loaders(tmp_path, key, default):
     """Setting a key to the documented default changes nothing: the docs state the real default."""
-    from flowtrack.sim.scenario import load_scenario
+    from flowtrack.sim.scenario.loader import load_scenario
 
     path = tmp_path / "s.toml"
     path.write_text(MINIMAL)

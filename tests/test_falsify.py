@@ -12,10 +12,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flowtrack.sim.cli import main
-from flowtrack.sim.generate import broken_rule
-from flowtrack.sim.results import Metrics, RunResult, Termination
-from flowtrack.sim.scenario import load_scenario
+from flowtrack.sim.tools.cli import main
+from flowtrack.sim.scenario.generate import broken_rule
+from flowtrack.sim.run.results import Metrics, RunResult, Termination
+from flowtrack.sim.scenario.loader import load_scenario
 from flowtrack.sim.search import falsify as F
 from flowtrack.sim.search.ledger import CANDIDATES_FILE
 from flowtrack.sim.search.space import dimension, encounter, layout

@@ -8,9 +8,9 @@ import re
 import pytest
 
 from flowtrack.sim.batch.plan import derive_seed
-from flowtrack.sim.cli import main
-from flowtrack.sim.loop import run_scenario
-from flowtrack.sim.scenario import load_scenario
+from flowtrack.sim.tools.cli import main
+from flowtrack.sim.run.loop import run_scenario
+from flowtrack.sim.scenario.loader import load_scenario
 from flowtrack.sim.search.flaky import judge, wilson
 from test_pytest_plugin import pytest_in
 from test_shrink import HEAD, TOWER

@@ -14,7 +14,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import fuzzgen  # noqa: E402
 
-from flowtrack.sim import cli  # noqa: E402
+from flowtrack.sim.tools import cli  # noqa: E402
 
 MUTATIONS_PER_SCENARIO = 20
 SETS_PER_SCENARIO = 6

@@ -22,10 +22,10 @@ from flowtrack.planner.types import (
     Fix, Fluid, KnownObstacle, LgvfParams, ObstacleGeometry, Shape, UavLimits,
     UavState,
 )
-from flowtrack.sim.clearance import signed_distance
-from flowtrack.sim.loop import run_scenario
-from flowtrack.sim.results import EventKind
-from flowtrack.sim.scenario import load_scenario
+from flowtrack.sim.world.clearance import signed_distance
+from flowtrack.sim.run.loop import run_scenario
+from flowtrack.sim.run.results import EventKind
+from flowtrack.sim.scenario.loader import load_scenario
 
 TOWER = Path(__file__).resolve().parents[1] / "scenarios" / "turn-guard-tower.toml"
 
@@ -265,7 +265,7 @@ def test_the_guard_decided_beside_the_optimisers_last_rollout_flies_the_same_fli
     the coefficients stand.  The flight is the one of the guard deciding on its own, bit for
     bit, and the beside decisions are the ones taken (forced on, so on any thread count)."""
     from flowtrack.planner.optimize.batched import BatchedKernel
-    from flowtrack.sim.paths import SCENARIOS_DIR
+    from flowtrack.sim.scenario.paths import SCENARIOS_DIR
 
     sc = load_scenario(SCENARIOS_DIR / f"{name}.toml", model="point-mass",
                        overrides={"planner.optimize": True, "duration_s": seconds})

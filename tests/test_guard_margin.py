@@ -15,7 +15,7 @@ from flowtrack.planner.avoidance.obstacles import obstacle_set
 from flowtrack.planner.avoidance.surrogate import superellipsoid_surface_points, superellipsoid_unit_normals
 from flowtrack.planner.avoidance.surrogate import surrogate_from_geometry
 from flowtrack.planner.types import ObstacleGeometry, Shape
-from flowtrack.sim.clearance import signed_distance
+from flowtrack.sim.world.clearance import signed_distance
 
 SAFETY_MARGIN_M = 10.0
 # The clearance solver's superellipsoid distance converges from above in |d|: allow its rounding.

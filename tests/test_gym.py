@@ -17,9 +17,9 @@ import flowtrack.gym  # noqa: F401 (registers the environments)
 from flowtrack.gym.env import TERMINATION_PENALTY, TrackEnv
 from flowtrack.planner.interface import build_planner
 from flowtrack.planner.types import wrap_pi
-from flowtrack.sim.loop import run_scenario
-from flowtrack.sim.scenario import load_scenario
-from flowtrack.sim.scenario_types import ScenarioError
+from flowtrack.sim.run.loop import run_scenario
+from flowtrack.sim.scenario.loader import load_scenario
+from flowtrack.sim.scenario.spec import ScenarioError
 
 #: Metrics that time the run or the planner (the agent, in the env): wall-clock, never equal.
 TIMING_METRICS = {"planner_ms_mean", "planner_ms_max", "wall_time_s", "real_time_factor"}

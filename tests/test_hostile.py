@@ -15,11 +15,12 @@ import numpy as np
 import pytest
 
 from flowtrack.planner.types import ObstacleGeometry, Shape
-from flowtrack.sim import cli
-from flowtrack.sim.metrics import compute_metrics, evaluate
-from flowtrack.sim.results import Metrics, ObstacleTrack, PlannerHistory, Termination, VehicleHistory
-from flowtrack.sim.scenario import _rates_that_divide, load_scenario
-from flowtrack.sim.scenario_types import Expectations, ScenarioError
+from flowtrack.sim.tools import cli
+from flowtrack.sim.run.metrics import compute_metrics, evaluate
+from flowtrack.sim.run.results import Metrics, ObstacleTrack, PlannerHistory, Termination, VehicleHistory
+from flowtrack.sim.scenario.sections import rates_that_divide
+from flowtrack.sim.scenario.loader import load_scenario
+from flowtrack.sim.scenario.spec import Expectations, ScenarioError
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from test_batch import fake_runner, plan_for, write_scenario  # noqa: E402
@@ -128,10 +129,10 @@ def test_a_model_name_is_no_path(scen):
 def test_huge_vehicle_rate_is_refused_before_any_divisor_is_listed(scen, monkeypatch):
     """The bound is checked first: the divisors of a huge rate (a loop up to its square root) are
     never computed for the message."""
-    from flowtrack.sim import scenario as scenario_module
+    from flowtrack.sim.scenario import loader as scenario_module
 
     listed = []
-    monkeypatch.setattr(scenario_module, "_rates_that_divide", lambda base: listed.append(base) or "")
+    monkeypatch.setattr(scenario_module, "rates_that_divide", lambda base: listed.append(base) or "")
     for rate in (1000000007, 100000000003):
         assert error(scen, **{"uav.rate_hz": rate}) == f"{scen}: uav.rate_hz: must be <= 10000, got {rate}"
     assert listed == []
@@ -139,7 +140,7 @@ def test_huge_vehicle_rate_is_refused_before_any_divisor_is_listed(scen, monkeyp
 
 @pytest.mark.parametrize("base", [1, 2, 120, 97, 3600, 9973, 10000])
 def test_rates_that_divide_are_the_divisors_in_order(base):
-    assert _rates_that_divide(base) == ", ".join(str(d) for d in range(1, base + 1) if base % d == 0)
+    assert rates_that_divide(base) == ", ".join(str(d) for d in range(1, base + 1) if base % d == 0)
 
 
 def test_divisor_message_at_the_largest_rate(scen):
@@ -293,7 +294,7 @@ class _GoesNan:
 
 
 def test_a_non_finite_vehicle_state_ends_the_run_as_diverged(scen, monkeypatch):
-    from flowtrack.sim import loop
+    from flowtrack.sim.run import loop
 
     real = loop.make_vehicle
     monkeypatch.setattr(loop, "make_vehicle", lambda s, lim: _GoesNan(real(s, lim), 1.0))
@@ -307,7 +308,7 @@ def test_a_non_finite_vehicle_state_ends_the_run_as_diverged(scen, monkeypatch):
 
 
 def test_check_says_fail_for_a_diverged_run(scen, monkeypatch, capsys):
-    from flowtrack.sim import loop
+    from flowtrack.sim.run import loop
 
     real = loop.make_vehicle
     monkeypatch.setattr(loop, "make_vehicle", lambda s, lim: _GoesNan(real(s, lim), 1.0))
@@ -316,7 +317,7 @@ def test_check_says_fail_for_a_diverged_run(scen, monkeypatch, capsys):
 
 
 def test_metrics_json_writes_a_non_finite_metric_as_null(scen, tmp_path, monkeypatch):
-    from flowtrack.sim import loop
+    from flowtrack.sim.run import loop
 
     result = loop.run_scenario(load_scenario(scen))
     bad = Metrics(**{**result.metrics.as_dict(), "min_clearance_m": -math.inf, "real_time_factor": math.inf})
@@ -335,7 +336,7 @@ def test_metrics_json_writes_a_non_finite_metric_as_null(scen, tmp_path, monkeyp
 def test_trajectory_header_is_written_with_csv_quoting(scen, tmp_path):
     from dataclasses import replace
 
-    from flowtrack.sim import loop
+    from flowtrack.sim.run import loop
 
     result = loop.run_scenario(load_scenario(scen))
     # The loader refuses such a name; the writer must still not be broken by one.
@@ -492,7 +493,7 @@ turbulence = "severe"
 
 
 def test_distinct_seeds_give_distinct_jsbsim_turbulence(tmp_path):
-    from flowtrack.sim.loop import run_scenario
+    from flowtrack.sim.run.loop import run_scenario
     from flowtrack.sim.vehicles.jsbsim_fdm import jsbsim_seed
 
     seeds = [0, 1, 2, 2 ** 31 - 1, 2 ** 31, 2 ** 32, 2 ** 53, 2 ** 53 + 1, 2 ** 62, 2 ** 63 - 1]

@@ -24,7 +24,7 @@ from flowtrack.planner.avoidance.surrogate import (
     Surrogate, pack, superellipsoid_surface_points, surrogate_from_geometry,
 )
 from flowtrack.planner.types import LgvfParams, ObstacleGeometry, Shape, UavLimits
-from flowtrack.sim.clearance import signed_distance
+from flowtrack.sim.world.clearance import signed_distance
 
 # Impenetrability is algebraically exact; what remains is rounding of O(10) flops on values of
 # size ‖u‖ (plus Γ = 1 ± 1e-15 amplified by 1/ρ ≤ 1/(0.05 e^-3) ≈ 400).

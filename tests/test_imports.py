@@ -86,9 +86,9 @@ def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
 
 def test_the_graph_sees_every_module_and_its_imports():
     graph = import_graph()
-    assert "flowtrack.sim.loop" in graph and "flowtrack.planner.lgvf_ifds" in graph
+    assert "flowtrack.sim.run.loop" in graph and "flowtrack.planner.lgvf_ifds" in graph
     # function-level imports count: the loop imports the JSBSim adapter only inside a function
-    assert "flowtrack.sim.vehicles.jsbsim_fdm" in graph["flowtrack.sim.loop"]
+    assert "flowtrack.sim.vehicles.jsbsim_fdm" in graph["flowtrack.sim.run.loop"]
 
 
 def test_cycle_finder_finds_a_planted_cycle():
@@ -125,17 +125,16 @@ def test_importing_the_planner_loads_none_of_them():
 #: Each outside dependency and the modules (or packages, by prefix) allowed to import it.
 OWNERS = {
     "jsbsim": ("flowtrack.sim.vehicles.jsbsim_fdm",),
-    "rerun": ("flowtrack.sim.recording", "flowtrack.sim.recording_layout", "flowtrack.sim.recording_shapes",
-              "flowtrack.sim.recording_diff"),
-    "pyarrow": ("flowtrack.sim.recording",),
+    "rerun": ("flowtrack.sim.recording.",),  # the recording package: writer, layout, series, stream, shapes, diff
+    "pyarrow": ("flowtrack.sim.recording.stream",),
     # the scenario schema, the aircraft-data schema, TOML literals of --set/--grid values, and the
     # pytest plugin telling scenario files from other TOML files
-    "tomllib": ("flowtrack.sim.scenario", "flowtrack.sim.vehicles.aircraft_data", "flowtrack.sim.overrides",
-                "flowtrack.sim.pytest_plugin"),
+    "tomllib": ("flowtrack.sim.scenario.loader", "flowtrack.sim.vehicles.aircraft_data", "flowtrack.sim.scenario.overrides",
+                "flowtrack.sim.tools.pytest_plugin"),
     "distributed": ("flowtrack.sim.batch.",),
     "dask": ("flowtrack.sim.batch.",),
     "matplotlib": ("flowtrack.sim.batch.",),
-    "tqdm": ("flowtrack.sim.batch.", "flowtrack.sim.progress"),
+    "tqdm": ("flowtrack.sim.batch.", "flowtrack.sim.run.progress"),
     "filterpy": ("flowtrack.planner.estimation.tracker",),
     "casadi": ("flowtrack.sim.oracle.nlp",),
     "cma": ("flowtrack.sim.search.strategies",),

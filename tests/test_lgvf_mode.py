@@ -19,10 +19,10 @@ from flowtrack.planner.types import (
     CostWeights, Fix, Fluid, LgvfMode, LgvfParams, ObstacleGeometry, Shape,
     StepLimits, UavLimits, UavState,
 )
-from flowtrack.sim.loop import run_scenario
-from flowtrack.sim.overrides import parse_override
-from flowtrack.sim.paths import SCENARIOS_DIR
-from flowtrack.sim.scenario import load_scenario
+from flowtrack.sim.run.loop import run_scenario
+from flowtrack.sim.scenario.overrides import parse_override
+from flowtrack.sim.scenario.paths import SCENARIOS_DIR
+from flowtrack.sim.scenario.loader import load_scenario
 
 LIMITS = UavLimits(20.0, math.radians(30.0), math.radians(15.0), math.radians(15.0), -1e9, 1e9)
 

@@ -1,4 +1,4 @@
-"""``flowtrack optgap`` (planner/optimize/optgap.py, sim/optgap.py): the optimiser's problem capture, the
+"""``flowtrack optgap`` (planner/optimize/optgap.py, sim/tools/optgap.py): the optimiser's problem capture, the
 offline solver on a planted problem and on the real cost, the attained fraction, the command."""
 
 import csv
@@ -12,10 +12,10 @@ import pytest
 from flowtrack.planner.optimize.optgap import (
     MIN_OFFLINE_EVALUATIONS, OFFLINE_FACTOR, attained_fraction, offline_budget, solve_offline, summarize,
 )
-from flowtrack.sim.cli import main
-from flowtrack.sim.loop import run_scenario
-from flowtrack.sim.paths import SCENARIOS_DIR
-from flowtrack.sim.scenario import load_scenario
+from flowtrack.sim.tools.cli import main
+from flowtrack.sim.run.loop import run_scenario
+from flowtrack.sim.scenario.paths import SCENARIOS_DIR
+from flowtrack.sim.scenario.loader import load_scenario
 
 SHORT = ["--set", "duration_s=30"]   # tower-and-dome: the first full optimisations start near 20 s
 

@@ -605,8 +605,8 @@ def test_fixed_points_move_one_obstacle_at_a_time():
 
 
 def test_stats_time_every_cycle_and_the_full_optimisations_inside_the_planner_cycle():
-    from flowtrack.sim.loop import run_scenario
-    from flowtrack.sim.scenario import load_scenario
+    from flowtrack.sim.run.loop import run_scenario
+    from flowtrack.sim.scenario.loader import load_scenario
 
     scenario = load_scenario(Path(__file__).resolve().parents[1] / "scenarios" / "circle-cutter.toml",
                              model="point-mass", overrides={"duration_s": 20.0})
@@ -628,9 +628,9 @@ def test_the_one_call_search_chooses_the_bits_of_the_python_search(name, extra, 
     # refinement in one kernel call; tests/reference/search_reference.py runs them step by step
     # in Python over the same rollouts (pso_minimize for the swarm): the same flight, cycle for
     # cycle.
-    from flowtrack.sim.loop import run_scenario
-    from flowtrack.sim.paths import SCENARIOS_DIR
-    from flowtrack.sim.scenario import load_scenario
+    from flowtrack.sim.run.loop import run_scenario
+    from flowtrack.sim.scenario.paths import SCENARIOS_DIR
+    from flowtrack.sim.scenario.loader import load_scenario
 
     def python_search(self, x_warm, x_def, bounds, prob, time_s):
         return search_reference.search(

@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 
 from flowtrack.planner.types import ObstacleGeometry, Shape
-from flowtrack.sim.clearance import signed_distance
-from flowtrack.sim.loop import run_scenario, uav_limits
+from flowtrack.sim.world.clearance import signed_distance
+from flowtrack.sim.run.loop import run_scenario, uav_limits
 from flowtrack.sim.oracle.core import build_problem, solve_oracle
 from flowtrack.sim.oracle.nlp import clearance_lower_bound
 from flowtrack.sim.oracle.replay import check_path, histories, replay
-from flowtrack.sim.scenario import load_scenario
-from flowtrack.sim.world import ObstacleTruth, TargetTruth
+from flowtrack.sim.scenario.loader import load_scenario
+from flowtrack.sim.world.truth import ObstacleTruth, TargetTruth
 
 SCENARIO = """format = 1
 name = "oracle-test"
@@ -147,7 +147,7 @@ def test_replay_catches_planted_violations(tmp_path):
 def test_command_writes_a_run_with_the_metric_names_and_kind_oracle(tmp_path, monkeypatch):
     import json
 
-    from flowtrack.sim.cli import main
+    from flowtrack.sim.tools.cli import main
 
     path = tmp_path / "oracle-test.toml"
     path.write_text(SCENARIO.format(obstacle="", avoidance='avoidance = "none"'))

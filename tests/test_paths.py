@@ -5,8 +5,8 @@ import shutil
 
 import pytest
 
-from flowtrack.sim import paths
-from flowtrack.sim.cli import main
+from flowtrack.sim.scenario import paths
+from flowtrack.sim.tools.cli import main
 from flowtrack.sim.vehicles import aircraft_data
 
 

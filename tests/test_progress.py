@@ -3,7 +3,7 @@
 import io
 import re
 
-from flowtrack.sim.progress import run_progress
+from flowtrack.sim.run.progress import run_progress
 
 
 class _Terminal(io.StringIO):

@@ -12,7 +12,8 @@ from pathlib import Path
 import pytest
 
 from flowtrack.sim.batch.plan import derive_seed
-from flowtrack.sim.scenario import ScenarioError, load_scenario
+from flowtrack.sim.scenario.spec import ScenarioError
+from flowtrack.sim.scenario.loader import load_scenario
 from test_batch import write_scenario
 
 BIN = Path(sys.executable).parent

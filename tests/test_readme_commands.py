@@ -8,9 +8,9 @@ import shlex
 import pytest
 
 from conftest import ROOT
-from flowtrack.sim.cli import _parse_overrides, build_parser
-from flowtrack.sim.paths import DEFAULT_SCENARIO, resolve_scenario
-from flowtrack.sim.scenario import load_scenario
+from flowtrack.sim.tools.cli import _parse_overrides, build_parser
+from flowtrack.sim.scenario.paths import DEFAULT_SCENARIO, resolve_scenario
+from flowtrack.sim.scenario.loader import load_scenario
 
 README = (ROOT / "README.md").read_text(encoding="utf-8")
 

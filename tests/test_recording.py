@@ -13,9 +13,11 @@ from rerun.chunk import RrdReader
 
 from flowtrack.planner.avoidance.surrogate import superellipsoid_radial_points
 from flowtrack.planner.types import ObstacleGeometry, Shape
-from flowtrack.sim import recording, recording_layout, view
-from flowtrack.sim.scenario_types import Expectations
-from flowtrack.sim.results import (
+from flowtrack.sim.recording import layout as recording_layout
+from flowtrack.sim.recording import view
+from flowtrack.sim.recording import writer as recording
+from flowtrack.sim.scenario.spec import Expectations
+from flowtrack.sim.run.results import (
     Event, EventKind, Metrics, ObstacleTrack, PlannerHistory, RunResult, Termination, VehicleHistory,
 )
 
@@ -389,7 +391,7 @@ def test_superellipsoid_points_lie_on_the_surface(exponents):
     np.testing.assert_allclose(p / np.linalg.norm(p, axis=1, keepdims=True), d, atol=1e-12)  # radial
     # the recording's wireframe is drawn with the same routine
     geometry = ObstacleGeometry(Shape.SUPERELLIPSOID, (0.0, 0.0, 0.0), semi_axes_m=axes, exponents=exponents)
-    strips = np.vstack(recording._superellipsoid_strips(geometry))
+    strips = np.vstack(recording.superellipsoid_strips(geometry))
     gamma = np.sum((np.abs(strips) / axes) ** (2.0 * np.asarray(exponents)), axis=1)
     np.testing.assert_allclose(gamma, 1.0, atol=SURFACE_TOL)
 
@@ -471,8 +473,8 @@ def test_run_that_ends_before_the_first_planning_cycle(tmp_path):
 def test_a_real_run_records_every_entity_at_its_rate(tmp_path):
     """The loop's own RunResult (not a fabricated one): a 20 s point-mass run with a pop-up and a
     moving obstacle records the vehicle at the log rate and the planner once per cycle."""
-    from flowtrack.sim.loop import run_scenario
-    from flowtrack.sim.scenario import load_scenario
+    from flowtrack.sim.run.loop import run_scenario
+    from flowtrack.sim.scenario.loader import load_scenario
 
     scenario = load_scenario(ROOT_SCENARIOS / "popup-road.toml", model="point-mass",
                              overrides={"duration_s": 20.0, "obstacles[0].appear_s": 10.0})
@@ -497,8 +499,8 @@ def test_a_real_run_records_every_entity_at_its_rate(tmp_path):
 def test_turn_guard_escapes_are_plotted_and_logged(tmp_path):
     """turn-guard-tower (its guard escapes): plots/turn_guard holds the guard's decision once
     per planning cycle, and each escape start is a warning in the event log."""
-    from flowtrack.sim.loop import run_scenario
-    from flowtrack.sim.scenario import load_scenario
+    from flowtrack.sim.run.loop import run_scenario
+    from flowtrack.sim.scenario.loader import load_scenario
 
     result = run_scenario(load_scenario(ROOT_SCENARIOS / "turn-guard-tower.toml",
                                         overrides={"duration_s": 60.0}))

@@ -1,4 +1,4 @@
-"""The scenario loader (sim/scenario.py) against the format contract and docs/scenario-format.md.
+"""The scenario loader (sim/scenario/loader.py) against the format contract and docs/scenario-format.md.
 
 Every validation has a small bad file and the exact message the user must see: the file, the
 key path and what is wrong.  Messages are compared whole, so a changed wording fails here first.
@@ -14,15 +14,10 @@ import pytest
 
 from flowtrack.planner.config import PlannerConfig
 from flowtrack.planner.types import Avoidance, HorizonMode, LgvfMode, MotionModel, Orbit, Shape
-from flowtrack.sim.paths import PROJECT_ROOT, SCENARIOS_DIR
-from flowtrack.sim.scenario import (
-    DEFAULT_VEHICLE_RATE_HZ,
-    Expectations,
-    ScenarioError,
-    TargetMotion,
-    Turbulence,
-    load_scenario,
-)
+from flowtrack.sim.scenario.paths import PROJECT_ROOT, SCENARIOS_DIR
+from flowtrack.sim.scenario.spec import DEFAULT_VEHICLE_RATE_HZ, Expectations, ScenarioError, TargetMotion
+from flowtrack.sim.vehicles.base import Turbulence
+from flowtrack.sim.scenario.loader import load_scenario
 
 # Angle conversions go through sin/cos/atan2 of degrees; only rounding is allowed.
 ANGLE_TOL_RAD = 1e-12
@@ -832,8 +827,8 @@ def test_every_example_of_the_user_page_loads(tmp_path):
 
 @pytest.fixture
 def run_cli(capsys, monkeypatch, tmp_path):
-    """``flowtrack ARGS...`` through ``flowtrack.sim.cli.main``: (exit status, stdout, stderr)."""
-    from flowtrack.sim.cli import main
+    """``flowtrack ARGS...`` through ``flowtrack.sim.tools.cli.main``: (exit status, stdout, stderr)."""
+    from flowtrack.sim.tools.cli import main
 
     monkeypatch.chdir(tmp_path)
     capsys.readouterr()

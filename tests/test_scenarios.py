@@ -1,6 +1,6 @@
 """Every scenario in scenarios/ is a regression test: it loads, flies headless with its own
 model, and meets its [expect] bounds.  Those runs are the flowtrack pytest plugin's items
-(sim/pytest_plugin.py, ini option ``flowtrack_scenarios = ["scenarios"]`` in pyproject.toml): a
+(sim/tools/pytest_plugin.py, ini option ``flowtrack_scenarios = ["scenarios"]`` in pyproject.toml): a
 failure names each failed bound (metric, bound, value) and the ``flowtrack run`` command that
 reproduces it.  ``pytest`` runs them with the suite; ``pytest scenarios/`` runs only them.
 The tests here check that the plugin really collects them, and the IFDS-against-LGVF comparison."""
@@ -9,8 +9,8 @@ import os
 import subprocess
 import sys
 
-from flowtrack.sim.loop import run_scenario
-from flowtrack.sim.scenario import load_scenario
+from flowtrack.sim.run.loop import run_scenario
+from flowtrack.sim.scenario.loader import load_scenario
 
 from conftest import ROOT, SCENARIOS
 

@@ -8,10 +8,10 @@ from pathlib import Path
 
 import pytest
 
-from flowtrack.sim.cli import main
-from flowtrack.sim.loop import run_scenario
-from flowtrack.sim.results import Metrics
-from flowtrack.sim.scenario import load_scenario
+from flowtrack.sim.tools.cli import main
+from flowtrack.sim.run.loop import run_scenario
+from flowtrack.sim.run.results import Metrics
+from flowtrack.sim.scenario.loader import load_scenario
 from flowtrack.sim.search.shrink import ddmin
 from flowtrack.sim.search.until import UntilError, parse_until
 

@@ -2,8 +2,8 @@
 
 import pytest
 
-from flowtrack.sim.loop import run_scenario
-from flowtrack.sim.scenario import load_scenario
+from flowtrack.sim.run.loop import run_scenario
+from flowtrack.sim.scenario.loader import load_scenario
 
 from conftest import SCENARIOS
 

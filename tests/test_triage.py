@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from scipy.stats import spearmanr
 
-from flowtrack.sim.cli import main
-from flowtrack.sim.results import ExpectationResult, Metrics, RunResult, Termination
+from flowtrack.sim.tools.cli import main
+from flowtrack.sim.run.results import ExpectationResult, Metrics, RunResult, Termination
 from test_batch import write_scenario
 
 #: Stand-in minimum clearance (m) of scenario s<i> point-mass and in 6-DOF; its bound is 5 m.

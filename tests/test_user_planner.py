@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from flowtrack.sim.cli import main
+from flowtrack.sim.tools.cli import main
 from test_planner_kinds import USER
 from test_pytest_plugin import pytest_in
 

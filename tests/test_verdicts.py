@@ -18,8 +18,8 @@ from flowtrack.sim.batch import compare
 from flowtrack.sim.batch.rows import RESULTS_FILE, ResultRow, write_sorted, result_columns
 from flowtrack.sim.batch.stats import min_wilcoxon_pairs, pairs_needed
 from flowtrack.sim.batch.verdicts import Verdict, judge
-from flowtrack.sim.cli import main as flowtrack
-from flowtrack.sim.results import Termination
+from flowtrack.sim.tools.cli import main as flowtrack
+from flowtrack.sim.run.results import Termination
 
 BASE_CLEARANCE = 40.0
 BASE_STANDOFF = 20.0   # standoff tolerance: 5 % of the base mean = 1 m

@@ -59,7 +59,7 @@ def _env():
 
 def test_the_wheel_imports_its_own_code_and_data(wheel_env):
     py, _, work, _ = wheel_env
-    code = ("import flowtrack.sim.paths as p, flowtrack.sim, importlib.metadata as m; "
+    code = ("import flowtrack.sim.scenario.paths as p, flowtrack.sim, importlib.metadata as m; "
             "print(flowtrack.sim.__file__); print(p.DEFAULT_SCENARIO.is_file(), (p.AIRCRAFT_DIR / 'aerosonde' / 'aerosonde.xml').is_file()); "
             "print(sorted({n for n, ds in m.packages_distributions().items() if 'flowtrack' in ds}))")
     out = subprocess.run([py, "-c", code], cwd=work, env=_env(), check=True, capture_output=True, text=True).stdout.split("\n")

@@ -1,4 +1,4 @@
-"""World truth (sim/world.py): the target and obstacle trajectories are exact at any time.
+"""World truth (sim/world/truth.py): the target and obstacle trajectories are exact at any time.
 
 Oracles: straight-line kinematics, the closed-form circle of a constant turn, and a fine
 numerical integration of the leg ODE  dv/dt = ω ẑ × v + a v/‖v‖  (speed stops at zero).
@@ -14,8 +14,8 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from flowtrack.planner.types import ObstacleGeometry, Shape
-from flowtrack.sim.scenario import ObstacleSpec, ScenarioError, TargetLeg, TargetMotion, TargetSpec
-from flowtrack.sim.world import ObstacleTruth, PolylinePath, TargetTruth
+from flowtrack.sim.scenario.spec import ObstacleSpec, ScenarioError, TargetLeg, TargetMotion, TargetSpec
+from flowtrack.sim.world.truth import ObstacleTruth, PolylinePath, TargetTruth
 
 # Closed forms evaluated in float64: errors are rounding of numbers of size ~1e3 m.
 EXACT_TOL_M = 1e-9

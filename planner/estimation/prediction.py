@@ -19,13 +19,13 @@ def target_path(estimate, n_steps: int, dt_s: float) -> tuple[np.ndarray, np.nda
     pos = np.empty((n_steps + 1, 3))
     vel = np.empty((n_steps + 1, 3))
     p, v = estimate.position_m, estimate.velocity_mps
-    _target_rows(float(p[0]), float(p[1]), float(p[2]), float(v[0]), float(v[1]), float(v[2]),
+    target_rows(float(p[0]), float(p[1]), float(p[2]), float(v[0]), float(v[1]), float(v[2]),
                  float(estimate.turn_rate_rad_s), float(dt_s), pos, vel)
     return pos, vel
 
 
 @njit(cache=True)
-def _target_rows(px, py, pz, vx, vy, vz, w, dt, pos, vel):
+def target_rows(px, py, pz, vx, vy, vz, w, dt, pos, vel):
     """Rows of :func:`target_path` into pos, vel (N+1, 3)."""
     n1 = pos.shape[0]
     straight = abs(w) * dt * max(n1 - 1, 1) < 1e-9

@@ -32,7 +32,7 @@ import time
 import numpy as np
 
 from flowtrack.planner.config import PlannerConfig
-from flowtrack.planner.estimation.prediction import _target_rows, target_path
+from flowtrack.planner.estimation.prediction import target_rows, target_path
 from flowtrack.planner.guidance.lgvf import orbit_sign_of
 from flowtrack.planner.optimize.backend import Problem, RolloutBackend
 from flowtrack.planner.optimize.choice import Cycle, OptimizerChoice, Selection
@@ -164,7 +164,7 @@ class RecedingHorizonOptimizer:
         self._kernel.warm_up()
         self._rng.seeded((self.seed, 0))
         rows = np.zeros((4, 3))
-        _target_rows(0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.1, self.dt, rows, rows.copy())
+        target_rows(0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.1, self.dt, rows, rows.copy())
         encounter_horizon(rows, rows[:1], rows[:1], rows[:1] + 1.0, self.dt, self.V0, 1, 2, 1.0)
 
     def warm_up_beside(self, job) -> None:

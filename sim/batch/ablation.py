@@ -41,15 +41,15 @@ import numpy as np
 # The numbers and the tables live beside this module; their names are re-exported here.
 from flowtrack.sim.batch.ablation_stats import (METRICS, POOLED, SETTLED_ONLY, AblationRow, Estimate,  # noqa: F401
                                                 Metric, PairedTest, estimate, paired_test)
-from flowtrack.sim.batch.ablation_tables import (_ratio, csv_records, format_p, git_commit,  # noqa: F401
+from flowtrack.sim.batch.ablation_tables import (ratio_text, csv_records, format_p, git_commit,  # noqa: F401
                                                  json_document, markdown_table)
 from flowtrack.sim.batch.engines import Runner, run_batch, run_from_file
 from flowtrack.sim.batch.plan import BatchError, BatchPlan, plan_batch
 from flowtrack.sim.batch.rows import MANIFEST_FILE, RESULTS_FILE, ResultRow, ResultsError
-from flowtrack.sim.overrides import OverrideError, parse_override
-from flowtrack.sim.results import Termination
-from flowtrack.sim.scenario import obstacle_scenarios
-from flowtrack.sim.scenario_types import ScenarioError, one_line
+from flowtrack.sim.scenario.overrides import OverrideError, parse_override
+from flowtrack.sim.run.results import Termination
+from flowtrack.sim.scenario.loader import obstacle_scenarios
+from flowtrack.sim.scenario.spec import ScenarioError, one_line
 
 
 @dataclass(frozen=True, slots=True)

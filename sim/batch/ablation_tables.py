@@ -22,7 +22,7 @@ def _interval(e: Estimate, digits: int) -> str:
     return f"{_num(e.mean, digits)} [{_num(e.lo, digits)}, {_num(e.hi, digits)}]"
 
 
-def _ratio(x: float) -> str:
+def ratio_text(x: float) -> str:
     # An oracle error of millimetres (no conflict with the circle) makes the ratio meaningless.
     return "–" if not math.isfinite(x) else ("> 1000" if x > 1000.0 else f"{x:.1f}")
 
@@ -53,7 +53,7 @@ def _mode_cells(r: AblationRow, with_oracle: bool) -> list[str]:
         if m.key == "collisions":
             cells.append(f"{r.runs_with_collision}/{r.measured}")
     if with_oracle:
-        cells.append(_ratio(r.standoff_over_oracle))
+        cells.append(ratio_text(r.standoff_over_oracle))
     return cells
 
 

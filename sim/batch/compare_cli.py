@@ -1,6 +1,6 @@
 """``flowtrack compare BASE NEW``: the command line of :mod:`flowtrack.sim.batch.compare` (the
 judgement), its outputs (:mod:`flowtrack.sim.batch.compare_output`) and ``--record``
-(:mod:`flowtrack.sim.recording_diff`)."""
+(:mod:`flowtrack.sim.recording.diff`)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from pathlib import Path
 from flowtrack.sim.batch import compare as _compare
 from flowtrack.sim.batch.compare import DEFAULT_ALPHA, CompareError, compare_batches
 from flowtrack.sim.batch.rows import ResultsError
-from flowtrack.sim.scenario_types import one_line
+from flowtrack.sim.scenario.spec import one_line
 
 
 def compare_handler(args: argparse.Namespace) -> int:
@@ -38,7 +38,7 @@ def compare_handler(args: argparse.Namespace) -> int:
         for f in files:
             print(f"wrote {f}")
     if getattr(args, "record", None) is not None:  # the worst regressed pairs, both flights in one .rrd
-        from flowtrack.sim.recording_diff import record_handler
+        from flowtrack.sim.recording.diff import record_handler
 
         if record_handler(c, args, Path(args.out) if args.out else Path(args.new)):
             return 2

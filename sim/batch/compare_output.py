@@ -90,9 +90,9 @@ def verdict_rules(alpha: float) -> str:
 
 def plot_pairs(c: Comparison, metric: str, path: Path) -> None:
     """New against base for every pair of ``metric`` (one colour per scenario), with the diagonal."""
-    from flowtrack.sim.batch.report import _plt
+    from flowtrack.sim.batch.report import pyplot
 
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(5.2, 5.0), dpi=100)
     lo, hi = math.inf, -math.inf
     for i, sc in enumerate(c.scenarios):

@@ -17,135 +17,19 @@ import csv
 import json
 import multiprocessing
 import os
-import resource
-import signal
 import sys
-import time
-import traceback
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
-from flowtrack.sim.overrides import format_value
 from flowtrack.sim.batch.plan import BatchError, BatchPlan, RunSpec
-from flowtrack.sim.batch.rows import (ERRORS_DIR, EXPECT_KEYS, FLOAT_METRICS, MANIFEST_FILE, RESULTS_FILE,
-                                     RUN_WALL_DECIMALS, WORKER_RSS_DECIMALS, ResultRow, write_sorted,
+from flowtrack.sim.batch.rows import (ERRORS_DIR, MANIFEST_FILE, RESULTS_FILE,
+                                     ResultRow, write_sorted,
                                      legacy_columns, scan_results, write_lines)
-from flowtrack.sim.results import Termination
-
-#: A runner flies one run: ``runner(scenario_path, overrides, model, seed) -> sim.results.RunResult``.
-Runner = Callable[[str, dict, "str | None", int], Any]
-
-
-def run_from_file(scenario_path: str, overrides: dict, model: str | None, seed: int):
-    """The default runner: load the scenario in this process and fly it."""
-    from flowtrack.sim.loop import run_scenario
-    from flowtrack.sim.scenario import load_scenario
-
-    return run_scenario(load_scenario(scenario_path, overrides=overrides, model=model, seed=seed))
-
-
-def _one_line(text: str) -> str:
-    return " | ".join(line.strip() for line in str(text).splitlines() if line.strip())
-
-
-def _peak_rss_mb() -> float:
-    # ru_maxrss is in kilobytes on Linux (bytes on macOS).
-    scale = 1.0 / 1024.0 if sys.platform != "darwin" else 1.0 / (1024.0 * 1024.0)
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * scale
-
-
-@dataclass(frozen=True, slots=True)
-class FinishedRun:
-    """What a worker sends back for one run: its row, and the traceback when the run raised.
-
-    The traceback is no column of results.csv: it goes to ``errors/<index>.txt``.
-    """
-
-    row: ResultRow
-    traceback: str = ""
-
-
-def execute(spec: RunSpec, runner: Runner = run_from_file) -> FinishedRun:
-    """Fly one run and return its results row.
-
-    Never raises for a failing run: an exception becomes ``termination = error`` with the message in
-    ``error`` and the traceback in :attr:`FinishedRun.traceback`.
-    """
-    t0 = time.perf_counter()
-    identity = dict(
-        index=spec.index,
-        run_id=spec.run_id,
-        scenario=spec.scenario_name,
-        scenario_path=spec.scenario_path,
-        seed_index=spec.seed_index,
-        seed=spec.seed,
-        planner=spec.planner,
-        grid=tuple((key, format_value(value)) for key, value in spec.grid),
-        # Through JSON and back: the row holds what the file holds (lists, not tuples).
-        overrides=json.loads(json.dumps(dict(spec.overrides), sort_keys=True)),
-    )
-    tb = ""
-    try:
-        result = runner(spec.scenario_path, dict(spec.overrides), spec.model, spec.seed)
-        m = result.metrics
-        by_key = {e.key: e for e in result.expectations}
-        fields: dict[str, Any] = dict(
-            model=str(result.model) or spec.model_name,
-            termination=result.termination,
-            termination_message=_one_line(result.termination_message),
-            passed=bool(result.passed),
-            collisions=None if m.collisions is None else int(m.collisions),
-            min_clearance_by_obstacle_m=(None if m.min_clearance_by_obstacle_m is None
-                                         else {str(k): float(v) for k, v in m.min_clearance_by_obstacle_m.items()}),
-            **{name: _float_or_none(getattr(m, name)) for name in FLOAT_METRICS},
-            expect={key: bool(by_key[key].passed) for key in EXPECT_KEYS if key in by_key},
-            expect_failed=tuple(e.key for e in result.expectations if not e.passed),
-        )
-    except Exception as exc:  # a failing run is a row, and the batch goes on
-        fields = dict(
-            model=spec.model_name,
-            termination=Termination.ERROR,
-            passed=False,
-            error=_one_line(f"{type(exc).__name__}: {exc}") or type(exc).__name__,
-        )
-        tb = traceback.format_exc()
-    row = ResultRow(
-        **identity,
-        **fields,
-        run_wall_s=round(time.perf_counter() - t0, RUN_WALL_DECIMALS),
-        worker_rss_mb=round(_peak_rss_mb(), WORKER_RSS_DECIMALS),
-    )
-    return FinishedRun(row, tb)
-
-
-def _float_or_none(value: Any) -> float | None:
-    return None if value is None else float(value)
-
-
-#: Thread pools that would oversubscribe the cores when every core already runs one worker.
-_THREAD_ENV = ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
-
-
-def _one_thread_per_worker() -> None:
-    # Read by numba (prange kernels) and BLAS at import: set before the first run imports them.
-    # A value the user exported wins.
-    for var in _THREAD_ENV:
-        os.environ.setdefault(var, "1")
-
-
-def _worker_init() -> None:
-    _one_thread_per_worker()
-    # Ctrl-C goes to the whole process group: let the parent decide, it terminates the workers.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
-def _dask_execute(spec: RunSpec, runner: Runner) -> FinishedRun:
-    _one_thread_per_worker()
-    return execute(spec, runner)
+from flowtrack.sim.batch.worker import (THREAD_ENV, Runner, dask_execute, execute, one_line, one_thread_per_worker,
+                                       run_from_file, worker_init)
 
 
 @dataclass(slots=True)
@@ -166,7 +50,6 @@ class BatchOutcome:
         return not self.interrupted and len(self.rows) == self.total
 
 
-
 # ----------------------------------------------------------------------------------------------
 # Engines
 # ----------------------------------------------------------------------------------------------
@@ -179,7 +62,7 @@ def default_workers() -> int:
 
 #: Imported once by the fork server, so that every worker forks with the simulator already imported
 #: (about 2.5 s of imports and numba cache loads per worker otherwise).
-FORKSERVER_PRELOAD = ("flowtrack.sim.batch.engines", "flowtrack.sim.loop")
+FORKSERVER_PRELOAD = ("flowtrack.sim.batch.engines", "flowtrack.sim.batch.worker", "flowtrack.sim.run.loop")
 
 
 def _mp_context(preload: Sequence[str] = FORKSERVER_PRELOAD):
@@ -192,9 +75,9 @@ def _mp_context(preload: Sequence[str] = FORKSERVER_PRELOAD):
     ctx.set_forkserver_preload(list(preload))  # a preload that fails to import is skipped
     # The server imports numba: give it the one-thread settings now (it inherits our environment),
     # without changing this process's environment.
-    saved = {var: os.environ.get(var) for var in _THREAD_ENV}
+    saved = {var: os.environ.get(var) for var in THREAD_ENV}
     try:
-        _one_thread_per_worker()
+        one_thread_per_worker()
         forkserver.ensure_running()
     finally:
         for var, value in saved.items():
@@ -213,7 +96,7 @@ def _pool_pass(specs: Sequence[RunSpec], runner: Runner, workers: int, broken: l
     """Run ``specs`` on one pool; yields :class:`FinishedRun`.  If the pool breaks, the unfinished specs go to ``broken``."""
     # Preloading the simulator only pays for the simulator (the fork server starts once per process).
     preload = FORKSERVER_PRELOAD if runner is run_from_file else ("flowtrack.sim.batch.engines",)
-    ex = ProcessPoolExecutor(max_workers=workers, mp_context=_mp_context(preload), initializer=_worker_init)
+    ex = ProcessPoolExecutor(max_workers=workers, mp_context=_mp_context(preload), initializer=worker_init)
     finished = False
     try:
         futures = {ex.submit(execute, spec, runner): spec for spec in specs}
@@ -283,7 +166,7 @@ def _connect_dask(address: str, workers: int):
     try:
         return Client(address, timeout=f"{DASK_CONNECT_TIMEOUT_S}s"), None
     except Exception as exc:  # distributed raises OSError, ValueError, TimeoutError, ... by address kind
-        detail = _one_line(str(exc)) or type(exc).__name__
+        detail = one_line(str(exc)) or type(exc).__name__
         raise BatchError(f"--dask {address}: cannot reach a Dask scheduler there "
                          f"({type(exc).__name__}: {detail}); give tcp://HOST:PORT or 'local'") from None
 
@@ -294,7 +177,7 @@ def _iter_dask(todo: Sequence[RunSpec], runner: Runner, connection, state: dict)
     client, cluster = connection
     futures: list = []
     try:
-        futures = [client.submit(_dask_execute, spec, runner, pure=False) for spec in todo]
+        futures = [client.submit(dask_execute, spec, runner, pure=False) for spec in todo]
         by_key = {f.key: spec for f, spec in zip(futures, todo)}
         for fut in dask_as_completed(futures):
             try:
@@ -381,7 +264,7 @@ def _read_manifest(path: Path) -> dict:
     try:
         value = json.loads(path.read_text(encoding="utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise BatchError(f"{path}: not a batch manifest (not JSON: {_one_line(str(exc))}); cannot resume") from None
+        raise BatchError(f"{path}: not a batch manifest (not JSON: {one_line(str(exc))}); cannot resume") from None
     if not isinstance(value, dict):
         raise BatchError(f"{path}: not a batch manifest (a JSON {type(value).__name__}, not an object); cannot resume")
     return value

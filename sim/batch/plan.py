@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from flowtrack.planner.registry import DEFAULT_KIND
-from flowtrack.sim.overrides import format_value
+from flowtrack.sim.scenario.overrides import format_value
 from flowtrack.sim.batch.rows import result_columns
 
 MANIFEST_FORMAT = 1
@@ -55,7 +55,7 @@ class ScenarioIdentity:
     name: str
     seed: int
     model: str
-    warnings: tuple[str, ...] = ()   # flowtrack.sim.flight_check.scenario_warnings
+    warnings: tuple[str, ...] = ()   # flowtrack.sim.scenario.flight_check.scenario_warnings
     planner: str = DEFAULT_KIND      # [planner] kind after the overrides
 
 
@@ -119,10 +119,10 @@ def describe_scenario(path: Path, overrides: dict[str, Any]) -> ScenarioIdentity
 
     Raises ``sim.scenario.ScenarioError`` for a bad scenario (the batch then does not start).
     """
-    from flowtrack.sim.scenario import load_scenario
+    from flowtrack.sim.scenario.loader import load_scenario
 
     scenario = load_scenario(path, overrides=dict(overrides))
-    from flowtrack.sim.flight_check import scenario_warnings
+    from flowtrack.sim.scenario.flight_check import scenario_warnings
 
     return ScenarioIdentity(str(path), scenario.name, int(scenario.seed), str(scenario.uav.model),
                             scenario_warnings(scenario), str(scenario.planner_kind))

@@ -20,10 +20,10 @@ import numpy as np
 
 from flowtrack.sim.batch.document import Code, Heading, Image, Para, Table, to_html, to_markdown
 # The plots live beside this module; their names are re-exported here (compare, tests).
-from flowtrack.sim.batch.report_plots import GRID_METRICS, _plt, plot_against_grid, plot_distribution  # noqa: F401
+from flowtrack.sim.batch.report_plots import GRID_METRICS, pyplot, plot_against_grid, plot_distribution  # noqa: F401
 from flowtrack.sim.batch.rows import MANIFEST_FILE, RESULTS_FILE, ResultRow, ResultsError, column, read_rows
-from flowtrack.sim.overrides import OverrideError, format_value
-from flowtrack.sim.scenario_types import one_line
+from flowtrack.sim.scenario.overrides import OverrideError, format_value
+from flowtrack.sim.scenario.spec import one_line
 
 #: Metrics summarised by percentiles, with the direction that is bad (for the worst-run ranking).
 SUMMARY_METRICS: tuple[str, ...] = (
@@ -97,8 +97,8 @@ class ScenarioFacts:
 
 def scenario_facts(rows: list[ResultRow]) -> dict[tuple[str, str], ScenarioFacts | str]:
     """Per (scenario, model): its bounds and timing, or why they could not be read (a string)."""
-    from flowtrack.sim.scenario import load_scenario
-    from flowtrack.sim.scenario_types import ScenarioError
+    from flowtrack.sim.scenario.loader import load_scenario
+    from flowtrack.sim.scenario.spec import ScenarioError
 
     out: dict[tuple[str, str], ScenarioFacts | str] = {}
     for r in rows:
@@ -136,7 +136,7 @@ def failure_text(row: ResultRow, facts: ScenarioFacts | str | None) -> str:
 
 
 def _by_family(rows: list[ResultRow]) -> dict[tuple[str, str, str], list[ResultRow]]:
-    from flowtrack.sim.generate import family_of
+    from flowtrack.sim.scenario.generate import family_of
 
     out: dict[tuple[str, str, str], list[ResultRow]] = {}
     for r in rows:
@@ -216,7 +216,7 @@ def build_report(batch_dir: str | Path, html_too: bool = True, oracle: bool = Fa
         )
     blocks.append(Table(("scenario", "model", "planner", "runs", "passed", "pass rate", "errors/aborts", "failed bounds"), tuple(summary_rows)))
     if oracle:
-        from flowtrack.sim.batch.ablation import _ratio, oracle_values
+        from flowtrack.sim.batch.ablation import ratio_text, oracle_values
 
         values = oracle_values(rows)
         blocks.append(Heading(2, "The planner's score against the oracle"))
@@ -227,7 +227,7 @@ def build_report(batch_dir: str | Path, html_too: bool = True, oracle: bool = Fa
             sto = column(rs, "standoff_error_rms_m")
             med = float(np.median(sto[np.isfinite(sto)])) if np.isfinite(sto).any() else float("nan")
             o = values.get(s, float("nan"))
-            score_rows.append((s, m, p, _fmt(med), _fmt(o), _ratio(med / o if o > 0 else float("nan"))))
+            score_rows.append((s, m, p, _fmt(med), _fmt(o), ratio_text(med / o if o > 0 else float("nan"))))
         blocks.append(Table(("scenario", "model", "planner", "standoff RMS p50 m", "oracle m", "standoff RMS ÷ oracle"),
                             tuple(score_rows)))
 

@@ -8,13 +8,13 @@ from pathlib import Path
 import numpy as np
 
 from flowtrack.sim.batch.rows import column
-from flowtrack.sim.overrides import OverrideError, parse_value
+from flowtrack.sim.scenario.overrides import OverrideError, parse_value
 
 #: Metrics plotted against every grid key.
 GRID_METRICS: tuple[str, ...] = ("min_clearance_m", "standoff_error_rms_m", "height_error_rms_m")
 
 
-def _plt():
+def pyplot():
     import matplotlib
 
     matplotlib.use("Agg")
@@ -54,7 +54,7 @@ def plot_distribution(groups, key: str, xlabel: str, path: Path, title: str,
             bounds[name] = f.bounds[key]
     if not data:
         return False, notes
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 3.8), dpi=100)
     allv = np.concatenate(list(data.values()) + [np.array(list(bounds.values()), float)])
     lo, hi = float(allv.min()), float(allv.max())
@@ -87,7 +87,7 @@ def _grid_number(text: str) -> float:
 
 
 def plot_against_grid(groups, grid_key: str, path: Path) -> bool:
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(1, len(GRID_METRICS), figsize=(4.2 * len(GRID_METRICS), 3.4), dpi=100)
     any_data = False
     labels_all = sorted({r.grid_value(grid_key) for rs in groups.values() for r in rs}, key=lambda s: (_grid_number(s), s))

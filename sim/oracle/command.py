@@ -17,7 +17,7 @@ import sys
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from flowtrack.sim.scenario_types import POINT_MASS
+from flowtrack.sim.scenario.spec import POINT_MASS
 
 ORACLE_VERSION = 1            # bump when the oracle's result may change: invalidates the cache
 DEFAULT_CACHE = Path("runs") / "oracle-cache.json"
@@ -48,7 +48,7 @@ class ScoreRow:
 
 
 def _load(path: Path, seed: int | None, optimize: bool | None = None):
-    from flowtrack.sim.scenario import load_scenario
+    from flowtrack.sim.scenario.loader import load_scenario
 
     overrides = {} if optimize is None else {"planner.optimize": optimize}
     return load_scenario(path, overrides=overrides, model=POINT_MASS, seed=seed)
@@ -116,7 +116,7 @@ def planner_score(scenario_path: str | Path, seed: int | None = None,
     The oracle starts from the run of the scenario as configured (its ``planner.optimize``),
     as ``flowtrack oracle SCENARIO`` does; a cached oracle result is used when there is one.
     """
-    from flowtrack.sim.loop import run_scenario
+    from flowtrack.sim.run.loop import run_scenario
     from flowtrack.sim.oracle.core import solve_oracle
 
     path = Path(scenario_path)
@@ -173,9 +173,9 @@ def _summary(res) -> dict:
 
 
 def cmd_oracle(args) -> int:
-    from flowtrack.sim.scenario import obstacle_scenarios
+    from flowtrack.sim.scenario.loader import obstacle_scenarios
     from flowtrack.sim.oracle.core import solve_oracle
-    from flowtrack.sim.outputs import write_outputs
+    from flowtrack.sim.run.outputs import write_outputs
 
     if args.table:
         rows = [planner_score(p, args.seed) for p in obstacle_scenarios(Path(args.table))]
@@ -184,7 +184,7 @@ def cmd_oracle(args) -> int:
     if not args.scenario:
         print("flowtrack oracle: error: give a SCENARIO or --table DIR", file=sys.stderr)
         return 2
-    from flowtrack.sim.paths import resolve_scenario
+    from flowtrack.sim.scenario.paths import resolve_scenario
 
     path = resolve_scenario(args.scenario)
     scenario = _load(path, args.seed)
@@ -202,7 +202,7 @@ def cmd_oracle(args) -> int:
     payload.update(summary)
     (out_dir / "metrics.json").write_text(json.dumps(payload, indent=2) + "\n")
     if not args.no_rrd:
-        from flowtrack.sim.recording import write_recording
+        from flowtrack.sim.recording.writer import write_recording
 
         write_recording(res.run, out_dir / "run.rrd", standoff_radius_m=scenario.planner.tracking.standoff_radius_m,
                         standoff_height_m=scenario.planner.tracking.standoff_height_m,

@@ -12,14 +12,14 @@ import numpy as np
 
 from flowtrack.planner.types import Orbit
 
-from flowtrack.sim.loop import make_vehicle, run_scenario, uav_limits
-from flowtrack.sim.metrics import compute_metrics, evaluate
+from flowtrack.sim.run.loop import make_vehicle, run_scenario, uav_limits
+from flowtrack.sim.run.metrics import compute_metrics, evaluate
 from flowtrack.sim.oracle import guess as guesses
 from flowtrack.sim.oracle.nlp import ObstacleNodes, Problem, solve
 from flowtrack.sim.oracle.replay import PathCheck, check_path, histories, replay
-from flowtrack.sim.results import RunResult, Termination
-from flowtrack.sim.scenario_types import POINT_MASS, Scenario
-from flowtrack.sim.world import ObstacleTruth, TargetTruth
+from flowtrack.sim.run.results import RunResult, Termination
+from flowtrack.sim.scenario.spec import POINT_MASS, Scenario
+from flowtrack.sim.world.truth import ObstacleTruth, TargetTruth
 
 NODE_DT_S = 0.5          # shooting interval (60 ticks at 120 Hz)
 # Extra clearance the nodes keep so that the path between nodes (10 m apart at 20 m/s) keeps

@@ -12,7 +12,7 @@ velocity = air velocity + steady wind) exactly, so the 120 Hz replay of the same
 (sim/oracle/replay.py) lands on the nodes.  sinc is its Taylor series to u⁴ (|u| < 0.1 here,
 error below 1e-10).
 
-Clearance uses smooth LOWER bounds of the exact signed distance of sim/clearance.py (so a
+Clearance uses smooth LOWER bounds of the exact signed distance of sim/world/clearance.py (so a
 path that satisfies them is clear of the true shape; proofs in the comments of each shape):
 the constraint ``lower_bound ≥ safety_margin + buffer`` at every node where the obstacle
 exists in the interval around the node.  The buffer covers the path between nodes.

@@ -4,7 +4,7 @@ Nothing here trusts the solver.  :func:`replay` integrates the controls (held pe
 from the start state with the point-mass vehicle's own step (sim/vehicles/pointmass.py:
 mid-step heading, ground velocity = air velocity + wind) at ``uav.rate_hz``.  :func:`check_path`
 then looks only at the resulting positions: turn rate and climb angle of the air velocity
-between ticks, airspeed, the altitude band, and the exact clearance of sim/clearance.py
+between ticks, airspeed, the altitude band, and the exact clearance of sim/world/clearance.py
 against every obstacle's true shape where and when it exists.  A path that fails any test is
 not a bound.
 """
@@ -18,9 +18,9 @@ import numpy as np
 
 from flowtrack.planner.types import GRAVITY_MPS2, UavLimits
 
-from flowtrack.sim.loop import _obstacle_tracks
-from flowtrack.sim.results import ObstacleTrack, PlannerHistory, VehicleHistory
-from flowtrack.sim.world import ObstacleTruth, TargetTruth
+from flowtrack.sim.run.loop import obstacle_tracks
+from flowtrack.sim.run.results import ObstacleTrack, PlannerHistory, VehicleHistory
+from flowtrack.sim.world.truth import ObstacleTruth, TargetTruth
 
 # Tolerances of the replay checks (stated in docs/method.md).
 TURN_RATE_TOL_RAD_S = 1e-6
@@ -140,5 +140,5 @@ def histories(position_m: np.ndarray, heading_rad: np.ndarray, rate_rad_s: np.nd
                              np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros(0), np.zeros(0, int),
                              np.zeros((0, len(names), 3)), names, [], [], np.zeros(0, int))
     events: list = []
-    tracks, collisions = _obstacle_tracks(obstacles, vehicle, events)
+    tracks, collisions = obstacle_tracks(obstacles, vehicle, events)
     return vehicle, planner, tracks, collisions, events

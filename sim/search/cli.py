@@ -27,7 +27,7 @@ def add_check_arguments(check: argparse.ArgumentParser) -> None:
 
 def check_repeat_handler(args: argparse.Namespace) -> int:
     """``flowtrack check --repeat N``: 0 every scenario passes, 1 one is flaky or fails, 2 usage."""
-    from flowtrack.sim.paths import resolve_scenario
+    from flowtrack.sim.scenario.paths import resolve_scenario
     from flowtrack.sim.search.flaky import check_repeat
 
     if args.repeat < 1:

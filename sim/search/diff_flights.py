@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from flowtrack.sim.batch.rows import ResultRow
-from flowtrack.sim.overrides import format_value
+from flowtrack.sim.scenario.overrides import format_value
 
 
 class RecordError(ValueError):
@@ -123,8 +123,8 @@ def _from_files(label: str, row: ResultRow, out_dir: Path) -> Flight:
 def fly(label: str, row: ResultRow, exe: str | None = None) -> Flight:
     """Fly ``row`` again (in this process, or with the ``flowtrack`` executable ``exe``)."""
     if exe is None:
-        from flowtrack.sim.loop import run_scenario
-        from flowtrack.sim.scenario import load_scenario
+        from flowtrack.sim.run.loop import run_scenario
+        from flowtrack.sim.scenario.loader import load_scenario
 
         flight = _from_result(label, row, run_scenario(load_scenario(row.scenario_path, overrides=row.overrides,
                                                                      model=row.model, seed=row.seed)))

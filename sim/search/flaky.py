@@ -117,7 +117,7 @@ def labels_for(scenario) -> dict[str, str]:
 
 
 def outcome_of_result(result) -> dict[str, bool]:
-    from flowtrack.sim.results import Termination
+    from flowtrack.sim.run.results import Termination
 
     return {COMPLETED: result.termination is Termination.COMPLETED, **{e.key: e.passed for e in result.expectations}}
 
@@ -134,7 +134,7 @@ def check_repeat(paths: Sequence[Path], repeat: int, model: str | None, threshol
     """Fly each scenario with ``repeat`` seeds and print its rates; 0 when all pass, 1 otherwise."""
     from flowtrack.sim.batch.engines import run_batch
     from flowtrack.sim.batch.plan import plan_batch
-    from flowtrack.sim.scenario import load_scenario
+    from flowtrack.sim.scenario.loader import load_scenario
 
     scenarios = [load_scenario(p, model=model) for p in paths]
     plan = plan_batch([str(p) for p in paths], seeds=repeat, models=[model])
@@ -168,8 +168,8 @@ def repeated_problems(item, repeat: int, threshold: float) -> tuple[str, str] | 
     """Fly ``item``'s scenario with ``repeat`` seeds from its seed; None when it passes, else
     (verdict, report)."""
     from flowtrack.sim.batch.plan import derive_seed
-    from flowtrack.sim.loop import run_scenario
-    from flowtrack.sim.scenario import load_scenario
+    from flowtrack.sim.run.loop import run_scenario
+    from flowtrack.sim.scenario.loader import load_scenario
 
     scenario = load_scenario(item.path, model=item.model)
     outcomes = [outcome_of_result(run_scenario(load_scenario(item.path, model=item.model, seed=derive_seed(item.seed, k))))

@@ -1,13 +1,13 @@
 """A family's encounters as points of the unit cube: the search space of ``flowtrack falsify``.
 
-The generator (:mod:`flowtrack.sim.generate`) draws an encounter by asking a random generator for
+The generator (:mod:`flowtrack.sim.scenario.generate`) draws an encounter by asking a random generator for
 numbers: positions, sizes, speeds, timings, which shape, how many obstacles.  Here the same
 drawing code is handed a :class:`UnitDraws` instead, which answers each request from one
 coordinate of a point ``u`` of ``[0, 1]^D`` through the inverse of the requested distribution
 (``uniform(a, b)`` -> ``a + (b - a) u``, ``integers(a, b)`` -> ``a + floor((b - a) u)``,
 ``choice(seq)`` -> ``seq[floor(len u)]``, ``normal(m, s)`` -> ``m + s Phi^-1(u)``).  So every
 point of the cube is an encounter of the family, within the family's own ranges, and a point
-whose encounter breaks a fairness rule (:func:`flowtrack.sim.generate.broken_rule`) is simply
+whose encounter breaks a fairness rule (:func:`flowtrack.sim.scenario.generate.broken_rule`) is simply
 not fair; the optimiser samples again (resampling infeasible points, as ``cma``'s
 ``ask_and_eval`` does).
 
@@ -32,8 +32,8 @@ from typing import Any
 
 import numpy as np
 
-from flowtrack.sim.generate import FAMILIES, GenerateError, broken_rule, draw
-from flowtrack.sim.overrides import apply_override
+from flowtrack.sim.scenario.generate import FAMILIES, GenerateError, broken_rule, draw
+from flowtrack.sim.scenario.overrides import apply_override
 
 #: A coordinate is kept this far inside (0, 1) before an inverse distribution is applied, so that a
 #: normal request stays within about 3.7 standard deviations and an index stays in range.
@@ -49,7 +49,7 @@ _DRAW = draw.__code__
 
 
 class UnitDraws:
-    """The random-generator methods :func:`flowtrack.sim.generate.draw` calls, answered from ``u``.
+    """The random-generator methods :func:`flowtrack.sim.scenario.generate.draw` calls, answered from ``u``.
 
     A request's key is its call path from ``draw`` down: at each level the function, the bytecode
     offset of the call and its occurrence within the calling frame (the n-th call of ``_shape``
@@ -159,6 +159,6 @@ def with_overrides(raw: dict, overrides: Mapping[str, Any] | None, file: Path) -
 
 def unfair_rule(raw: dict, file: Path) -> str | None:
     """The fairness rule the table breaks (None when it is a fair encounter)."""
-    from flowtrack.sim.scenario import parse_scenario
+    from flowtrack.sim.scenario.loader import parse_scenario
 
     return broken_rule(parse_scenario(json.loads(json.dumps(raw)), file))

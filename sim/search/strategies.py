@@ -23,7 +23,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from flowtrack.sim.generate import FAMILIES, MAX_ATTEMPTS, _rng, draw
+from flowtrack.sim.scenario.generate import FAMILIES, MAX_ATTEMPTS, encounter_rng, draw
 from flowtrack.sim.search.space import dimension, encounter, unfair_rule, with_overrides
 
 #: objective name -> (metric column, sign): the score minimised is sign * metric.
@@ -85,7 +85,7 @@ class RandomSearch:
             i = g * self.s.popsize + k
             name = self.s.name(self.tag, i)
             for attempt in range(MAX_ATTEMPTS):
-                raw = draw(FAMILIES[self.s.family], _rng(self.s.family, self.s.seed, i, attempt), name, self.s.seed + i)
+                raw = draw(FAMILIES[self.s.family], encounter_rng(self.s.family, self.s.seed, i, attempt), name, self.s.seed + i)
                 raw = with_overrides(raw, self.s.overrides, self.s.out_dir / f"{name}.toml")
                 if unfair_rule(raw, self.s.out_dir / f"{name}.toml") is None:
                     out.append(Candidate(i, name, g, raw, attempt + 1))

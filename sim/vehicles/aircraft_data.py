@@ -6,7 +6,7 @@ and held in radians here.  Gains act on SI/radian errors and produce normalised 
 commands (elevator > 0 nose down, aileron > 0 roll right, rudder > 0 nose left, throttle in
 [0, 1]); see :mod:`flowtrack.sim.vehicles.autopilot`.
 
-The file is validated like a scenario (:mod:`flowtrack.sim.tomltable`): an unknown table or key
+The file is validated like a scenario (:mod:`flowtrack.sim.scenario.tomltable`): an unknown table or key
 is an error with the closest known name (a typo such as ``kI`` would otherwise be a gain of 0),
 and so is a missing key, a wrong type, a value out of range or an envelope out of order
 (stall < min <= cruise <= max speed).  Every gain is a finite number >= 0 (the autopilot
@@ -21,8 +21,9 @@ from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
-from flowtrack.sim.paths import AIRCRAFT_DIR, find_aircraft_file
-from flowtrack.sim.tomltable import TomlTable
+from flowtrack.planner.types import UavLimits
+from flowtrack.sim.scenario.paths import AIRCRAFT_DIR, find_aircraft_file
+from flowtrack.sim.scenario.tomltable import TomlTable
 
 
 class AircraftDataError(ValueError):
@@ -215,3 +216,19 @@ def load_aircraft_data(model: str) -> AircraftData:
         If the file does not exist or is invalid (one line naming the file and the key).
     """
     return read_aircraft_data(model, autopilot_file(model))
+
+
+def aircraft_limits(model: str, speed_mps: float | None = None) -> UavLimits:
+    """Default planner limits of ``model`` from ``aircraft/<model>/autopilot.toml``.
+
+    ``speed_mps`` (true airspeed) defaults to the aircraft's cruise speed.
+    """
+    env = load_aircraft_data(model).envelope
+    return UavLimits(
+        speed_mps=env.cruise_speed_mps if speed_mps is None else float(speed_mps),
+        max_bank_rad=env.max_bank_rad,
+        max_climb_rad=env.max_climb_rad,
+        max_dive_rad=env.max_dive_rad,
+        min_altitude_m=env.min_altitude_m,
+        max_altitude_m=env.max_altitude_m,
+    )

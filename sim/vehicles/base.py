@@ -9,13 +9,14 @@ through its autopilot) until the next command.  A vehicle that leaves controlled
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from enum import Enum
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 from flowtrack.planner.types import Guidance, UavState, Vec3
 
-from flowtrack.sim.results import Termination
+from flowtrack.sim.run.results import Termination
 
 
 @dataclass(frozen=True, slots=True)
@@ -50,6 +51,15 @@ class Limit(Enum):
     THROTTLE = "throttle"
 
 
+# Divergence criteria (shared by all aircraft; the stall figures are per aircraft).
+DEPARTURE_BANK_RAD = math.radians(80.0)
+DEPARTURE_PITCH_RAD = math.radians(60.0)
+DEPARTURE_PERSIST_S = 1.0      # a gust may flick the attitude past the limit for an instant
+STALL_ALPHA_PERSIST_S = 1.0
+STALL_SPEED_FRACTION = 0.7     # airspeed this far below the stall speed is a stall at once
+ALPHA_PROTECTION_MARGIN_RAD = math.radians(8.0)  # the autopilot's alpha limiter acts this far below the stall
+
+
 class VehicleDiverged(Exception):
     """The vehicle left controlled flight (NaN state, stall, departure, ground impact)."""
 
@@ -73,3 +83,24 @@ class Vehicle(Protocol):
 
     def saturated_limits(self) -> tuple[Limit, ...]:
         """The limits the vehicle is held at now, in :class:`Limit` order (empty when none)."""
+
+
+# The fast paths a vehicle may offer the loop (flowtrack.sim.run.loop checks for them once per
+# run).  Each gives the same history, bit for bit, as state() and step() tick by tick.
+@runtime_checkable
+class BatchedVehicle(Vehicle, Protocol):
+    """A vehicle that steps many ticks in one call (the point-mass model: one kernel call)."""
+
+    def advance(self, n: int, k0: int, pos, vel, airspeed, course, climb, att) -> tuple[bool, bool]:
+        """Write the state of ticks k0..k0+n-1 into rows k0.. of the loop's history columns (pos,
+        vel, att (N, 3); airspeed, course, climb (N,)), stepping after each but the last under
+        the current guidance; returns the (turn, altitude) saturation flags after the first step."""
+
+
+@runtime_checkable
+class StateRecorder(Vehicle, Protocol):
+    """A vehicle stepped tick by tick that writes its state into the history columns itself,
+    without building a UavState (the JSBSim model)."""
+
+    def record_state(self, m: int, pos, vel, airspeed, course, climb, att) -> None:
+        """Write :meth:`Vehicle.state` into row ``m`` of the history columns."""

@@ -10,31 +10,25 @@ A :class:`JsbsimVehicle` loads the model (the project's ``aircraft/<name>/<name>
 then the stock models shipped with the jsbsim wheel), places it at its initial condition,
 starts the engine, trims it, and flies the latest :class:`~flowtrack.planner.types.Guidance` through
 :class:`flowtrack.sim.vehicles.autopilot.Autopilot`, whose gains come from ``aircraft/<name>/autopilot.toml``.
-
-One command reproduces the measured figures of docs/aircraft.md and the speed ratio::
-
-    .venv/bin/python -m flowtrack.sim.vehicles.envelope envelope aerosonde
-    .venv/bin/python -m flowtrack.sim.vehicles.envelope bench aerosonde
+The measured figures of docs/aircraft.md come from :mod:`flowtrack.sim.vehicles.envelope`.
 """
 
 from __future__ import annotations
 
 import math
-import sys
-import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import jsbsim
 import numpy as np
 
-from flowtrack.planner.types import GRAVITY_MPS2, Guidance, UavLimits, UavState, compass_deg_from_course, wrap_pi
+from flowtrack.planner.types import Guidance, UavLimits, UavState, compass_deg_from_course, wrap_pi
 
-from flowtrack.sim.paths import find_aircraft_file
+from flowtrack.sim.scenario.paths import find_aircraft_file
 from flowtrack.sim.vehicles.aircraft_data import AIRCRAFT_DIR, AircraftData, load_aircraft_data
 from flowtrack.sim.vehicles.autopilot import Autopilot
-from flowtrack.sim.results import Termination
-from flowtrack.sim.vehicles.base import Environment, InitialCondition, Limit, Turbulence, VehicleDiverged
+from flowtrack.sim.run.results import Termination
+from flowtrack.sim.vehicles.base import (ALPHA_PROTECTION_MARGIN_RAD, DEPARTURE_BANK_RAD, DEPARTURE_PERSIST_S, DEPARTURE_PITCH_RAD, STALL_ALPHA_PERSIST_S, STALL_SPEED_FRACTION,
+                                        Environment, InitialCondition, Limit, Turbulence, VehicleDiverged)
 
 M_PER_FT = 0.3048
 MPS_PER_KT = 0.514444
@@ -43,15 +37,6 @@ DEFAULT_ORIGIN_LAT_DEG = 47.0
 DEFAULT_ORIGIN_LON_DEG = 8.0
 WGS84_A_M = 6378137.0
 WGS84_E2 = 6.69437999014e-3
-
-# Divergence criteria (shared by all aircraft; the stall figures are per aircraft).
-DEPARTURE_BANK_RAD = math.radians(80.0)
-DEPARTURE_PITCH_RAD = math.radians(60.0)
-DEPARTURE_PERSIST_S = 1.0      # a gust may flick the attitude past the limit for an instant
-STALL_ALPHA_PERSIST_S = 1.0
-STALL_SPEED_FRACTION = 0.7     # airspeed this far below the stall speed is a stall at once
-ALPHA_PROTECTION_MARGIN_RAD = math.radians(8.0)  # the autopilot's alpha limiter acts this far below the stall
-STALL_ALPHA_JUMP_DEG = 2.0     # measure_envelope: a trim alpha leap this big for 0.1 m/s is the stall
 
 # MIL-F-8785C turbulence: JSBSim's severity index (probability of exceedance 1e-2, 1e-3,
 # 1e-5) and the wind at 20 ft that sets the low-altitude intensity (15, 30, 45 kt).
@@ -122,22 +107,6 @@ def known_model(model: str) -> bool:
     if not model or "/" in model or "\\" in model or model.startswith("."):
         return False
     return _project_model_file(model).is_file() or _stock_model_file(model).is_file()
-
-
-def aircraft_limits(model: str, speed_mps: float | None = None) -> UavLimits:
-    """Default planner limits of ``model`` from ``aircraft/<model>/autopilot.toml``.
-
-    ``speed_mps`` (true airspeed) defaults to the aircraft's cruise speed.
-    """
-    env = load_aircraft_data(model).envelope
-    return UavLimits(
-        speed_mps=env.cruise_speed_mps if speed_mps is None else float(speed_mps),
-        max_bank_rad=env.max_bank_rad,
-        max_climb_rad=env.max_climb_rad,
-        max_dive_rad=env.max_dive_rad,
-        min_altitude_m=env.min_altitude_m,
-        max_altitude_m=env.max_altitude_m,
-    )
 
 
 def _geodetic_of_enu(origin_lat_deg: float, origin_lon_deg: float, east_m: float, north_m: float) -> tuple[float, float]:

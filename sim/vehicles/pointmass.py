@@ -21,7 +21,6 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-import numpy as np
 from numba import njit
 
 from flowtrack.planner.types import GRAVITY_MPS2, Guidance, UavLimits, UavState, wrap_pi

@@ -48,7 +48,7 @@ class Termination(Enum):
     ERROR = "error"
     #: The planner raised, or returned guidance that cannot be flown (flowtrack.planner.interface.guidance_problem).
     PLANNER_ERROR = "planner-error"
-    #: Its caller ended the run (flowtrack.sim.loop.StopFlight: a Gymnasium episode that terminated).
+    #: Its caller ended the run (flowtrack.sim.run.loop.StopFlight: a Gymnasium episode that terminated).
     STOPPED = "stopped"
 
 

@@ -1,4 +1,4 @@
-"""The environment's step cost for ``flowtrack bench --only gym`` (:mod:`flowtrack.sim.bench`).
+"""The environment's step cost for ``flowtrack bench --only gym`` (:mod:`flowtrack.sim.tools.bench`).
 
 ``gym_steps_per_s_point_mass`` and ``gym_steps_per_s_6dof``: ``env.step`` calls per wall second
 of ``flowtrack/Track-v0`` and ``flowtrack/Track6dof-v0`` on the bundled demo, the actions drawn
@@ -16,7 +16,7 @@ from pathlib import Path
 import gymnasium
 
 import flowtrack.gym  # noqa: F401 (registers the environments)
-from flowtrack.sim.paths import DEFAULT_SCENARIO
+from flowtrack.sim.scenario.paths import DEFAULT_SCENARIO
 
 #: Steps measured per model (the demo's planner runs at 10 Hz: 120 s of flight).
 BENCH_STEPS = 1200

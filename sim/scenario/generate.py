@@ -44,8 +44,8 @@ from pathlib import Path
 import numpy as np
 
 from flowtrack.planner.types import GRAVITY_MPS2
-from flowtrack.sim.clearance import signed_distance
-from flowtrack.sim.overrides import format_value
+from flowtrack.sim.world.clearance import signed_distance
+from flowtrack.sim.scenario.toml_writer import to_toml
 
 UAV_SPEED_MPS = 20.0
 STANDOFF_RADIUS_M = 150.0
@@ -99,7 +99,7 @@ def family_of(scenario_name: str) -> str | None:
     return None
 
 
-def _rng(family: str, seed: int, index: int, attempt: int) -> np.random.Generator:
+def encounter_rng(family: str, seed: int, index: int, attempt: int) -> np.random.Generator:
     return np.random.default_rng([zlib.crc32(family.encode()), int(seed), int(index), int(attempt)])
 
 
@@ -238,7 +238,7 @@ def _extent_xy(geometry) -> float:
 
 def broken_rule(scenario) -> str | None:
     """The first fairness rule (module docstring) the scenario breaks, or None."""
-    from flowtrack.sim.world import ObstacleTruth, TargetTruth
+    from flowtrack.sim.world.truth import ObstacleTruth, TargetTruth
 
     m = scenario.planner.avoidance.safety_margin_m
     start = np.asarray(scenario.uav.position_m, float)[None, :]
@@ -302,39 +302,6 @@ def broken_rule(scenario) -> str | None:
     return None
 
 
-# ----------------------------------------------------------------------------------------------
-# Writing
-# ----------------------------------------------------------------------------------------------
-def _toml_value(value) -> str:
-    if isinstance(value, str):
-        return json.dumps(value)
-    if isinstance(value, list):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    return format_value(value)
-
-
-def to_toml(raw: dict) -> str:
-    """A scenario table as TOML text (scalars first, then tables, then arrays of tables)."""
-    lines: list[str] = []
-
-    def table(prefix: str, t: dict) -> None:
-        for k, v in t.items():
-            if not isinstance(v, (dict, list)) or (isinstance(v, list) and not (v and isinstance(v[0], dict))):
-                lines.append(f"{k} = {_toml_value(v)}")
-        for k, v in t.items():
-            if isinstance(v, dict):
-                lines.append(f"\n[{prefix}{k}]")
-                table(f"{prefix}{k}.", v)
-        for k, v in t.items():
-            if isinstance(v, list) and v and isinstance(v[0], dict):
-                for item in v:
-                    lines.append(f"\n[[{prefix}{k}]]")
-                    table(f"{prefix}{k}.", item)
-
-    table("", raw)
-    return "\n".join(lines) + "\n"
-
-
 @dataclass(frozen=True, slots=True)
 class Generated:
     files: tuple[Path, ...]
@@ -348,14 +315,14 @@ class Generated:
 
 def generate_one(family: str, seed: int, index: int, out_dir: Path | None = None) -> tuple[dict, int, dict[str, int]]:
     """Draw ``(family, seed, index)`` until it passes the rules: (raw table, draws, rejections by rule)."""
-    from flowtrack.sim.scenario import parse_scenario
+    from flowtrack.sim.scenario.loader import parse_scenario
 
     fam = FAMILIES[family]
     name = f"{family}-s{seed}-{index:04d}"
     path = (out_dir or Path(".")) / f"{name}.toml"
     rejected: dict[str, int] = {}
     for attempt in range(MAX_ATTEMPTS):
-        raw = draw(fam, _rng(family, seed, index, attempt), name, seed + index)
+        raw = draw(fam, encounter_rng(family, seed, index, attempt), name, seed + index)
         rule = broken_rule(parse_scenario(json.loads(json.dumps(raw)), path))
         if rule is None:
             return raw, attempt + 1, rejected

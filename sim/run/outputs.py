@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from flowtrack.sim.results import RunResult
+from flowtrack.sim.run.results import RunResult
 
 
 def _atomic_write(path: Path, text: str) -> None:

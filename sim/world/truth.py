@@ -1,6 +1,6 @@
 """World truth: where the target and the obstacles are at any time (exact, closed form).
 
-The planner never sees these objects; it sees fixes from :mod:`flowtrack.sim.sensor`.
+The planner never sees these objects; it sees fixes from :mod:`flowtrack.sim.world.sensor`.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import numpy as np
 
 from flowtrack.planner.types import Vec3
 
-from flowtrack.sim.scenario_types import ObstacleSpec, ScenarioError, TargetMotion, TargetSpec
+from flowtrack.sim.scenario.spec import ObstacleSpec, ScenarioError, TargetMotion, TargetSpec
 
 _STOP_SPEED_MPS = 1e-9
 

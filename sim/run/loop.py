@@ -17,15 +17,16 @@ import numpy as np
 from flowtrack.planner.interface import GuidancePlanner, build_planner, guidance_problem
 from flowtrack.planner.types import EscapeTurn, Guidance, UavLimits
 
-from flowtrack.sim.clearance import count_entries, signed_distance
-from flowtrack.sim.metrics import compute_metrics, evaluate
+from flowtrack.sim.world.clearance import count_entries, signed_distance
+from flowtrack.sim.run.metrics import compute_metrics, evaluate
 from flowtrack.sim.vehicles.pointmass import PointMassVehicle
-from flowtrack.sim.results import Event, EventKind, ObstacleTrack, PlannerHistory, RunResult, Termination, VehicleHistory
-from flowtrack.sim.scenario import uav_limits as limits_of_uav
-from flowtrack.sim.scenario_types import POINT_MASS, POINT_MASS_DEFAULTS, Scenario  # noqa: F401 (re-exported)
-from flowtrack.sim.sensor import PositionSensor
-from flowtrack.sim.vehicles.base import InitialCondition, Limit, Vehicle, VehicleDiverged
-from flowtrack.sim.world import ObstacleTruth, TargetTruth
+from flowtrack.sim.run.results import Event, EventKind, ObstacleTrack, PlannerHistory, RunResult, Termination, VehicleHistory
+from flowtrack.sim.scenario.sections import uav_limits as limits_of_uav
+from flowtrack.sim.scenario.spec import POINT_MASS, POINT_MASS_DEFAULTS, Scenario  # noqa: F401 (re-exported)
+from flowtrack.sim.world.sensor import PositionSensor
+from flowtrack.sim.vehicles.base import (BatchedVehicle, InitialCondition, Limit, StateRecorder, Vehicle,
+                                        VehicleDiverged)
+from flowtrack.sim.world.truth import ObstacleTruth, TargetTruth
 
 
 def uav_limits(scenario: Scenario) -> UavLimits:
@@ -138,7 +139,7 @@ def run_scenario(scenario: Scenario, *, progress: Callable[[float], None] | None
                                   cols.course[:n], cols.climb[:n], cols.att[:n], cols.tpos[:n],
                                   cols.tvel[:n], cols.est[:n])
     planner_hist = _planner_history(p_rows, names)
-    tracks, collisions = _obstacle_tracks(obstacles, vehicle_hist, events)
+    tracks, collisions = obstacle_tracks(obstacles, vehicle_hist, events)
     wall = time.perf_counter() - wall0
     expect = scenario.expect
     metrics = compute_metrics(vehicle_hist, planner_hist, tracks,
@@ -169,9 +170,10 @@ def _fly(vehicle, planner, target, sensor, moving, cols, p_rows, events, planner
     last = n_ticks - 1
     times = np.arange(n_ticks) / rate
     tp_all, tv_all = target.states(times)
-    advance = getattr(vehicle, "advance", None)
-    # A vehicle stepped tick by tick may write its state into the columns itself (no UavState).
-    record = getattr(vehicle, "record_state", None)
+    # The fast paths the vehicle declares (flowtrack.sim.vehicles.base): many ticks in one call,
+    # or tick by tick writing its state into the columns itself (no UavState).
+    advance = vehicle.advance if isinstance(vehicle, BatchedVehicle) else None
+    record = vehicle.record_state if isinstance(vehicle, StateRecorder) else None
     step_every = math.gcd(planner_every, sensor_every)
     progress_every = rate * 10
     for k in range(0, n_ticks, step_every):
@@ -349,7 +351,7 @@ def _planner_history(rows: list[tuple[float, Guidance, float]], names: tuple[str
     )
 
 
-def _obstacle_tracks(obstacles: list[ObstacleTruth], vehicle: VehicleHistory,
+def obstacle_tracks(obstacles: list[ObstacleTruth], vehicle: VehicleHistory,
                      events: list[Event]) -> tuple[tuple[ObstacleTrack, ...], int]:
     """Exact clearance of the whole trajectory to every true surface (vectorised, after the run)."""
     t = vehicle.time_s

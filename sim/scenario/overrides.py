@@ -15,8 +15,8 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
-from flowtrack.sim.scenario_types import ScenarioError
-from flowtrack.sim.tomltable import type_name
+from flowtrack.sim.scenario.spec import ScenarioError
+from flowtrack.sim.scenario.tomltable import type_name
 
 _KEY_RE = re.compile(r"^[A-Za-z_][\w-]*(\[\d+\])?(\.[A-Za-z_][\w-]*(\[\d+\])?)*$")
 

@@ -1,4 +1,4 @@
-"""Wireframe drawings of obstacles and of the airframe for :mod:`flowtrack.sim.recording`.
+"""Wireframe drawings of obstacles and of the airframe for :mod:`flowtrack.sim.recording.writer`.
 
 Obstacle shapes are relative to their anchor, the airframe is in body axes; metres.
 """
@@ -32,7 +32,7 @@ def _cone_strips(radius_m: float, height_m: float) -> list[np.ndarray]:
     return strips
 
 
-def _superellipsoid_strips(geometry: ObstacleGeometry) -> list[np.ndarray]:
+def superellipsoid_strips(geometry: ObstacleGeometry) -> list[np.ndarray]:
     n = SUPERELLIPSOID_LINES
     lon = np.linspace(0.0, 2.0 * np.pi, WIREFRAME_SEGMENTS + 1)
     lat = np.linspace(-np.pi / 2.0, np.pi / 2.0, WIREFRAME_SEGMENTS + 1)
@@ -67,11 +67,11 @@ def obstacle_archetype(geometry: ObstacleGeometry, color: tuple[int, int, int]):
             colors=[color], fill_mode=wire,
         )
     if geometry.shape is Shape.SUPERELLIPSOID:
-        return rr.LineStrips3D(_superellipsoid_strips(geometry), colors=[color])
+        return rr.LineStrips3D(superellipsoid_strips(geometry), colors=[color])
     raise ValueError(f"no drawing for obstacle shape {geometry.shape}")
 
 
-def _airframe_strips() -> list[np.ndarray]:
+def airframe_strips() -> list[np.ndarray]:
     """Body axes x forward, y left, z up: fuselage, wing, tailplane and fin (fin shows 'up')."""
     L = BODY_LENGTH_M
     return [

@@ -6,7 +6,7 @@ shapes, moving ones moving, pop-ups from when they appear), the target, and the 
 clearance, standoff and height error plotted over each other, with an event log that says what
 regressed and where a flight collides.  ``flowtrack view FILE`` opens it.  Which pairs, and how
 they are flown again: :mod:`flowtrack.sim.search.diff_flights` (this module sits beside the
-run's recording, :mod:`flowtrack.sim.recording`, as the recording modules own rerun).
+run's recording, :mod:`flowtrack.sim.recording.writer`, as the recording modules own rerun).
 
 Entities: ``world/obstacles/<name>`` (as in a run's recording), ``world/target``,
 ``world/{base,new}/uav`` (the position over time), ``world/{base,new}/trace`` (the whole path,
@@ -24,10 +24,11 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from flowtrack.sim.recording import (APP_ID, CLEARANCE_VIEW_MIN_M, TIMELINE, _strips_column, _write_obstacles, _Writer,
-                                     decimation_indices)
-from flowtrack.sim.recording_layout import MARGIN_COLOR, _series, overview_eye
-from flowtrack.sim.results import ObstacleTrack
+from flowtrack.sim.recording.writer import APP_ID, TIMELINE, write_obstacles, decimation_indices
+from flowtrack.sim.recording.series import CLEARANCE_VIEW_MIN_M
+from flowtrack.sim.recording.stream import strips_column, Writer
+from flowtrack.sim.recording.layout import MARGIN_COLOR, series_view, overview_eye
+from flowtrack.sim.run.results import ObstacleTrack
 from flowtrack.sim.search.diff_flights import Flight, RecordError, fly, worst_pairs
 
 BASE_COLOR = (70, 150, 255)     # blue
@@ -39,7 +40,7 @@ RECORD_DIR = "recordings"
 
 
 def _scenario(row):
-    from flowtrack.sim.scenario import load_scenario
+    from flowtrack.sim.scenario.loader import load_scenario
 
     return load_scenario(row.scenario_path, overrides=row.overrides, model=row.model, seed=row.seed)
 
@@ -53,10 +54,10 @@ def _planner_value(scenario, block: str, key: str) -> float:
 
 
 class _Obstacles:
-    """The obstacle tracks of the scenario at the given ticks, as :func:`recording._write_obstacles` wants them."""
+    """The obstacle tracks of the scenario at the given ticks, as :func:`recording.write_obstacles` wants them."""
 
     def __init__(self, scenario, time_s: np.ndarray, clearance: dict[str, np.ndarray]):
-        from flowtrack.sim.world import ObstacleTruth
+        from flowtrack.sim.world.truth import ObstacleTruth
 
         self.obstacles = []
         for spec in scenario.obstacles:
@@ -65,7 +66,7 @@ class _Obstacles:
                                                 truth.presence(time_s), clearance.get(spec.name, np.full(time_s.shape, np.nan))))
 
 
-def _side(w: _Writer, f: Flight, color, r_d: float, h: float) -> None:
+def _side(w: Writer, f: Flight, color, r_d: float, h: float) -> None:
     idx = decimation_indices(f.time_s, LOG_RATE_HZ)
     t, p = f.time_s[idx], f.uav_m[idx]
     base = f"world/{f.label}"
@@ -74,7 +75,7 @@ def _side(w: _Writer, f: Flight, color, r_d: float, h: float) -> None:
     if idx.size >= 2:
         w.static(f"{base}/trace", rr.LineStrips3D([p], colors=[(*color, 90)], radii=[rr.Radius.ui_points(1.0)]))
         segments = [np.zeros((0, 3))] + [p[i - 1:i + 1] for i in range(1, len(p))]
-        times, column = _strips_column(segments, t)
+        times, column = strips_column(segments, t)
         w.columns(f"{base}/trace/flown", times, column)
         w.static(f"{base}/trace/flown", rr.LineStrips3D.from_fields(colors=[color], radii=[rr.Radius.ui_points(2.5)]))
     near = f.nearest_m
@@ -113,10 +114,10 @@ def blueprint(written: set[str], points: np.ndarray, span_s: tuple[float, float]
     view = rrb.Spatial3DView(origin="world", name="Base (blue) and new (magenta)", overrides=overrides,
                              eye_controls=overview_eye(points))
     top = CLEARANCE_VIEW_MIN_M
-    plots = [v for v in (_series("Clearance to the nearest obstacle (m)", ["plots/clearance_m"], written, span_s,
+    plots = [v for v in (series_view("Clearance to the nearest obstacle (m)", ["plots/clearance_m"], written, span_s,
                                  (min(0.0, lowest_m) - 0.05 * top, top)),
-                         _series("Standoff error (m)", ["plots/standoff_error_m"], written, span_s),
-                         _series("Height error (m)", ["plots/height_error_m"], written, span_s)) if v is not None]
+                         series_view("Standoff error (m)", ["plots/standoff_error_m"], written, span_s),
+                         series_view("Height error (m)", ["plots/height_error_m"], written, span_s)) if v is not None]
     right = [*plots, rrb.TextLogView(origin="events", name="What differs")]
     return rrb.Blueprint(rrb.Horizontal(view, rrb.Vertical(*right), column_shares=[3, 2]),
                          rrb.BlueprintPanel(state="collapsed"), rrb.SelectionPanel(state="collapsed"),
@@ -129,12 +130,12 @@ def write_pair(base: Flight, new: Flight, path: Path, why: str = "") -> Path:
     rec = rr.RecordingStream(APP_ID, recording_id=rid, send_properties=False)
     rec.set_log_time_enabled(False)
     rec.set_log_tick_enabled(False)
-    w = _Writer(rec)
+    w = Writer(rec)
     w.static("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP)
     longer = base if base.time_s.size >= new.time_s.size else new
     idx = decimation_indices(longer.time_s, LOG_RATE_HZ)
     scenarios = {f.label: _scenario(f.row) for f in (base, new)}
-    _write_obstacles(w, _Obstacles(scenarios["base"], longer.time_s, base.clearance_m), longer.time_s, idx)
+    write_obstacles(w, _Obstacles(scenarios["base"], longer.time_s, base.clearance_m), longer.time_s, idx)
     w.columns("world/target", longer.time_s[idx], rr.Points3D.columns(positions=longer.target_m[idx]))
     w.static("world/target", rr.Points3D.from_fields(colors=[TARGET_COLOR], radii=[rr.Radius.ui_points(6.0)]))
     for f, color in ((base, BASE_COLOR), (new, NEW_COLOR)):

@@ -1,4 +1,4 @@
-"""The frozen types of a scenario, apart from how a file is read (:mod:`.scenario`).
+"""The frozen types of a scenario, apart from how a file is read (:mod:`.loader`).
 
 World truth, the loop and the metrics depend on these types only; only the loader knows the
 TOML schema.
@@ -39,7 +39,7 @@ MAX_NOISE_M = 1e3
 MAX_WIND_MPS = 100.0               # length of the wind vector
 MAX_TIME_S = 1e7                   # appear_s, disappear_s, leg durations
 #: Estimated memory of one run (per-tick histories, planner rows, look-ahead buffers): a run
-#: above this is refused before it starts (flowtrack.sim.run_size.run_memory_bytes).
+#: above this is refused before it starts (flowtrack.sim.scenario.run_size.run_memory_bytes).
 MAX_RUN_MEMORY_BYTES = 4 * 1024 ** 3
 #: Scenario and obstacle names: one safe path component, also a safe CSV header and entity path.
 NAME_RULE = ("use 1 to 64 letters, digits, '_', '-', '.' or '+', starting with a letter, digit "

@@ -1,5 +1,5 @@
 """How much memory a run needs, estimated before it starts from its duration, rates and sizes
-(the loader refuses a run above ``scenario_types.MAX_RUN_MEMORY_BYTES``, naming ``duration_s``)."""
+(the loader refuses a run above ``spec.MAX_RUN_MEMORY_BYTES``, naming ``duration_s``)."""
 
 from __future__ import annotations
 

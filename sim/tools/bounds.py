@@ -1,4 +1,4 @@
-"""``python -m flowtrack.sim.bounds``: set the ``[expect]`` bounds of scenario files by one rule.
+"""``python -m flowtrack.sim.tools.bounds``: set the ``[expect]`` bounds of scenario files by one rule.
 
 The rule (docs/scenario-format.md, "How the bundled bounds are set"): fly each file N seeds
 (seed 0 is the file's own seed, the others ``flowtrack batch --seeds N`` derives) with the model
@@ -19,8 +19,8 @@ new bounds as long as the flights stay the same.
 
 Usage::
 
-    python -m flowtrack.sim.bounds scenarios/ --seeds 20 --out runs/bounds          # print
-    python -m flowtrack.sim.bounds scenarios/ --seeds 20 --out runs/bounds --write  # and rewrite
+    python -m flowtrack.sim.tools.bounds scenarios/ --seeds 20 --out runs/bounds          # print
+    python -m flowtrack.sim.tools.bounds scenarios/ --seeds 20 --out runs/bounds --write  # and rewrite
 
 The flights are ordinary batches in ``OUT/<model>/`` (resumed when they are already there);
 ``--from DIR ...`` takes them from batches flown before (their first ``--seeds`` seeds).
@@ -36,7 +36,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from flowtrack.sim.scenario import read_table
+from flowtrack.sim.scenario.loader import read_table
 
 MARGIN = 0.10          # of the worst seed's |value|
 STEP_M = 0.1           # rounding, outward
@@ -147,7 +147,7 @@ def rewrite(path: Path, bounds: Sequence[Bound]) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m flowtrack.sim.bounds", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python -m flowtrack.sim.tools.bounds", description=__doc__.split("\n\n")[0])
     p.add_argument("scenarios", nargs="+", help="scenario files or folders")
     p.add_argument("--seeds", type=int, default=20, help="seeds per file (default 20; seed 0 is the file's)")
     p.add_argument("--out", default="runs/bounds", help="where the batches go (default runs/bounds)")

@@ -168,7 +168,8 @@ class ScenarioFile(pytest.File):
 
     def collect(self) -> Iterator[ScenarioItem]:
         from flowtrack.sim.batch.plan import derive_seed
-        from flowtrack.sim.scenario import ScenarioError, load_scenario
+        from flowtrack.sim.scenario.spec import ScenarioError
+        from flowtrack.sim.scenario.loader import load_scenario
 
         seeds = self.config.getoption("flowtrack_seeds")
         for model in _models(self.config):
@@ -189,21 +190,21 @@ class ScenarioFile(pytest.File):
 def pytest_runtest_logreport(report: pytest.TestReport) -> None:
     config = _CONFIG.get("config")
     if config is not None and config.getoption("flowtrack_baseline"):
-        from flowtrack.sim.plugin_baseline import collect
+        from flowtrack.sim.tools.plugin_baseline import collect
 
         collect(config, report)
 
 
 def pytest_sessionfinish(session: pytest.Session) -> None:
     if session.config.getoption("flowtrack_baseline"):
-        from flowtrack.sim.plugin_baseline import judge_session
+        from flowtrack.sim.tools.plugin_baseline import judge_session
 
         judge_session(session, session.config.getoption("flowtrack_baseline"))
 
 
 def pytest_terminal_summary(terminalreporter, config: pytest.Config) -> None:
     if config.getoption("flowtrack_baseline"):
-        from flowtrack.sim.plugin_baseline import summary
+        from flowtrack.sim.tools.plugin_baseline import summary
 
         summary(terminalreporter, config)
 
@@ -222,9 +223,9 @@ class ScenarioItem(pytest.Item):
         self.model_name = model_name
 
     def runtest(self) -> None:
-        from flowtrack.sim.loop import run_scenario
-        from flowtrack.sim.results import Termination
-        from flowtrack.sim.scenario import load_scenario
+        from flowtrack.sim.run.loop import run_scenario
+        from flowtrack.sim.run.results import Termination
+        from flowtrack.sim.scenario.loader import load_scenario
 
         repeat = self.config.getoption("flowtrack_repeat")
         if repeat > 1:  # flakiness: each bound's pass rate over the seeds (flowtrack.sim.search.flaky)
@@ -236,8 +237,8 @@ class ScenarioItem(pytest.Item):
             return
         scenario = load_scenario(self.path, model=self.model, seed=self.seed)
         result = run_scenario(scenario)
-        if self.config.getoption("flowtrack_baseline"):  # the summary's verdicts (flowtrack.sim.plugin_baseline)
-            from flowtrack.sim.plugin_baseline import ROW_PROPERTY, row_cells
+        if self.config.getoption("flowtrack_baseline"):  # the summary's verdicts (flowtrack.sim.tools.plugin_baseline)
+            from flowtrack.sim.tools.plugin_baseline import ROW_PROPERTY, row_cells
 
             self.user_properties.append((ROW_PROPERTY, row_cells(self, scenario.name, result)))
         problems = []

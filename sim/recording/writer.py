@@ -1,9 +1,10 @@
-"""Rerun recordings of a run: what is written (``recording_layout`` says how it is shown).
+"""Rerun recordings of a run: what is written (:mod:`.layout` says how it is shown, :mod:`.series`
+writes the time series, :mod:`.stream` holds the writer).
 
-With ``recording_layout`` and ``recording_shapes`` this is the only code of flowtrack that
+The modules of this package (flowtrack.sim.recording) are the only code of flowtrack that
 imports ``rerun``.
 
-A finished :class:`flowtrack.sim.results.RunResult` is turned into one ``.rrd`` file that shows the run in
+A finished :class:`flowtrack.sim.run.results.RunResult` is turned into one ``.rrd`` file that shows the run in
 3-D and over time on the ``sim_time`` timeline (a duration, seconds of simulated time).  Nothing
 is logged while the run is flying: the histories are already numpy arrays, so every temporal
 entity is written in one ``send_columns`` call at the end (a per-step ``rr.log`` would cost
@@ -43,16 +44,17 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import pyarrow as pa
 import rerun as rr
 from scipy.spatial.transform import Rotation
 
-from flowtrack.sim import recording_layout as layout
-from flowtrack.sim.recording_layout import build_blueprint, merge_events
+from flowtrack.sim.recording import layout
+from flowtrack.sim.recording.layout import build_blueprint
 # The drawings are part of this module's interface (tests and callers use recording.obstacle_archetype).
-from flowtrack.sim.recording_shapes import BODY_LENGTH_M, _airframe_strips, _superellipsoid_strips, obstacle_archetype  # noqa: F401
-from flowtrack.sim.results import EventKind, RunResult, Termination
-from flowtrack.sim.scenario_types import Expectations
+from flowtrack.sim.recording.shapes import BODY_LENGTH_M, airframe_strips, superellipsoid_strips, obstacle_archetype  # noqa: F401
+from flowtrack.sim.recording.series import initial_y_ranges, write_bounds, write_events, write_series
+from flowtrack.sim.recording.stream import Writer, durations, strips_column
+from flowtrack.sim.run.results import RunResult
+from flowtrack.sim.scenario.spec import Expectations
 
 APP_ID = "flowtrack"
 TIMELINE = layout.TIMELINE
@@ -63,7 +65,6 @@ TIMELINE = layout.TIMELINE
 _RECORDING_NAMESPACE = uuid.UUID("5f0c2a4e-8a63-4a5e-9d0b-2f6b7f1c3e11")
 
 GUIDANCE_ARROW_S = 2.0  # arrow = guidance velocity × this many seconds (so ~50 m at 25 m/s)
-CLEARANCE_VIEW_MIN_M = 200.0  # the clearance plot opens showing at least 0 … this
 COVARIANCE_SIGMA = 3.0  # half-axes of the drawn covariance ellipsoid, in standard deviations
 
 _STATIC_COLOR = (200, 120, 60)
@@ -76,14 +77,6 @@ _ESTIMATE_COLOR = (210, 120, 255)
 _PLAN_COLOR = (0, 230, 230)
 _EXTRA_TRACE_COLOR = (170, 170, 170)
 _FAINT_ALPHA = 70  # alpha of the static whole-run traces under the growing ones
-
-_EVENT_LEVELS = {
-    EventKind.COLLISION: rr.TextLogLevel.ERROR,
-    EventKind.SATURATION: rr.TextLogLevel.WARN,
-    EventKind.TURN_GUARD: rr.TextLogLevel.WARN,
-    EventKind.POPUP_APPEARS: rr.TextLogLevel.INFO,
-    EventKind.POPUP_DISAPPEARS: rr.TextLogLevel.INFO,
-}
 
 
 @dataclass(frozen=True, slots=True)
@@ -127,19 +120,6 @@ def decimation_indices(time_s: np.ndarray, log_rate_hz: float) -> np.ndarray:
     return np.flatnonzero(np.diff(bins, prepend=bins[0] - 1) > 0)
 
 
-def _durations(time_s) -> np.ndarray:
-    """Seconds as nanosecond ``timedelta64``, rounded: Rerun truncates float seconds (2.05 s
-    would be stored as 2.049999999 s)."""
-    return np.round(np.asarray(time_s, dtype=float) * 1e9).astype(np.int64).astype("timedelta64[ns]")
-
-
-def _bin_min(values: np.ndarray, starts: np.ndarray) -> np.ndarray:
-    """NaN-ignoring minimum of ``values`` over the bins that begin at ``starts``."""
-    if starts.size == 0:
-        return np.zeros(0)
-    return np.fmin.reduceat(values, starts)
-
-
 # --------------------------------------------------------------------------------------------
 # Geometry
 # --------------------------------------------------------------------------------------------
@@ -178,52 +158,6 @@ def covariance_ellipsoids(cov_m2: np.ndarray, sigma: float = COVARIANCE_SIGMA) -
 # --------------------------------------------------------------------------------------------
 # Writing
 # --------------------------------------------------------------------------------------------
-
-class _Writer:
-    """Accumulates what goes into one recording, then sends it (counts rows per entity)."""
-
-    def __init__(self, rec: rr.RecordingStream):
-        self.rec = rec
-        self.rows: dict[str, int] = {}
-
-    def static(self, entity: str, archetype) -> None:
-        self.rec.log(entity, archetype, static=True)
-        self.rows[entity] = self.rows.get(entity, 0) + 1
-
-    def columns(self, entity: str, time_s: np.ndarray, columns) -> None:
-        time_s = np.asarray(time_s, dtype=float)
-        if time_s.size == 0:
-            return
-        self.rec.send_columns(entity, indexes=[rr.TimeColumn(TIMELINE, duration=_durations(time_s))], columns=columns)
-        self.rows[entity] = self.rows.get(entity, 0) + int(time_s.size)
-
-    def scalars(self, entity: str, time_s: np.ndarray, values: np.ndarray, name: str, color,
-                width: float = 1.5) -> None:
-        values = np.asarray(values, dtype=float)
-        keep = np.isfinite(values)
-        if not keep.any():
-            return
-        self.static(entity, rr.SeriesLines(names=[name], colors=[color], widths=[width]))
-        self.columns(entity, np.asarray(time_s)[keep], rr.Scalars.columns(scalars=values[keep]))
-
-
-def _strips_column(paths: list, time_s: np.ndarray) -> tuple[np.ndarray, object]:
-    """One LineStrips3D row per cycle (an empty row where the path has fewer than 2 points).
-
-    The Arrow array is built here in one piece: Rerun's own conversion goes strip by strip and
-    took 0.5 s for the 12 k strips of a 600 s run.
-    """
-    strips = [np.asarray(p, dtype=np.float32).reshape(-1, 3) for p in paths]
-    kept = [s for s in strips if len(s) >= 2]
-    if not kept:
-        return np.zeros(0), None
-    lengths = np.array([1 if len(s) >= 2 else 0 for s in strips], dtype=np.int64)
-    offsets = np.concatenate([[0], np.cumsum([len(s) for s in kept])]).astype(np.int32)
-    flat = pa.array(np.concatenate(kept).reshape(-1), type=pa.float32())
-    dtype = rr.components.LineStrip3DBatch._ARROW_DATATYPE
-    points = pa.FixedSizeListArray.from_arrays(flat, type=dtype.value_type)
-    array = pa.ListArray.from_arrays(pa.array(offsets, type=pa.int32()), points, type=dtype)
-    return np.asarray(time_s, dtype=float), rr.LineStrips3D.columns(strips=array).partition(lengths)
 
 
 def write_recording(
@@ -269,15 +203,15 @@ def write_recording(
     rec = rr.RecordingStream(APP_ID, recording_id=recording_id_for(result), send_properties=False)
     rec.set_log_time_enabled(False)
     rec.set_log_tick_enabled(False)
-    w = _Writer(rec)
+    w = Writer(rec)
 
     w.static("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP)
-    _write_obstacles(w, result, t_all, idx)
+    write_obstacles(w, result, t_all, idx)
 
     # UAV pose, traces and body.
     uav_p = np.asarray(veh.uav_position_m, dtype=float)
     tgt_p = np.asarray(veh.target_position_m, dtype=float)
-    w.static("world/uav/body", rr.LineStrips3D(_airframe_strips(), colors=[_BODY_COLOR], radii=[rr.Radius.ui_points(2.5)]))
+    w.static("world/uav/body", rr.LineStrips3D(airframe_strips(), colors=[_BODY_COLOR], radii=[rr.Radius.ui_points(2.5)]))
     w.columns("world/uav", t, rr.Transform3D.columns(
         translation=uav_p[idx], quaternion=attitude_quaternions_xyzw(np.asarray(veh.attitude_rad)[idx])))
     if idx.size >= 2:
@@ -287,7 +221,7 @@ def write_recording(
             w.static(f"world/trace/{who}", rr.LineStrips3D([p], colors=[(*color, _FAINT_ALPHA)],
                                                            radii=[rr.Radius.ui_points(1.0)]))
             segments = [np.zeros((0, 3))] + [p[i - 1:i + 1] for i in range(1, len(p))]
-            times, column = _strips_column(segments, t)
+            times, column = strips_column(segments, t)
             w.columns(f"world/trace/{who}/flown", times, column)
             w.static(f"world/trace/{who}/flown", rr.LineStrips3D.from_fields(
                 colors=[color], radii=[rr.Radius.ui_points(2.0)]))
@@ -314,7 +248,7 @@ def write_recording(
             colors=[_ESTIMATE_COLOR], fill_mode=rr.components.FillMode.MajorWireframe))
         for entity, paths, color in (("world/target/predicted", plan.predicted_target_m, _ESTIMATE_COLOR),
                                      ("world/plan/path", plan.planned_paths_m, _PLAN_COLOR)):
-            times, column = _strips_column(paths, tp)
+            times, column = strips_column(paths, tp)
             if column is not None:
                 w.columns(entity, times, column)
                 w.static(entity, rr.LineStrips3D.from_fields(colors=[color], radii=[rr.Radius.ui_points(2.0)]))
@@ -325,22 +259,22 @@ def write_recording(
                 origins=uav_p[at], vectors=GUIDANCE_ARROW_S * np.asarray(plan.guidance_velocity_mps, dtype=float)))
             w.static("world/plan/guidance", rr.Arrows3D.from_fields(colors=[_PLAN_COLOR]))
 
-    nearest_min = _write_series(w, result, t_all, idx, standoff_radius_m, standoff_height_m)
-    _write_bounds(w, t, safety_margin_m, expect)
-    _write_events(w, result)
+    nearest_min = write_series(w, result, t_all, idx, standoff_radius_m, standoff_height_m)
+    write_bounds(w, t, safety_margin_m, expect)
+    write_events(w, result)
 
     # The data above waits in the stream's buffer until a sink is set; the blueprint is built
     # from what was written, so that no view of it is empty.
     rec.save(path, default_blueprint=build_blueprint(
         w.rows, span_s=(float(t_all[0]), float(t_all[-1])) if t_all.size else None,
-        y_ranges=_initial_y_ranges(standoff_radius_m, safety_margin_m, expect, nearest_min),
+        y_ranges=initial_y_ranges(standoff_radius_m, safety_margin_m, expect, nearest_min),
         overview_points_m=np.vstack([uav_p, tgt_p]) if t_all.size else None))
     rec.flush()
     rec.disconnect()
     return RecordingStats(path=path, rows_per_entity=dict(w.rows), seconds=time.perf_counter() - started)
 
 
-def _write_obstacles(w: _Writer, result: RunResult, t_all: np.ndarray, idx: np.ndarray) -> None:
+def write_obstacles(w: Writer, result: RunResult, t_all: np.ndarray, idx: np.ndarray) -> None:
     for track in result.obstacles:
         base = f"world/obstacles/{track.name}"
         present = np.asarray(track.present, dtype=bool)
@@ -360,120 +294,13 @@ def _write_obstacles(w: _Writer, result: RunResult, t_all: np.ndarray, idx: np.n
         # before the first appearance the entity has no data, so the viewer draws nothing.
         edges = np.diff(present.astype(np.int8), prepend=np.int8(0))
         for t_on in t_all[edges > 0]:
-            w.rec.set_time(TIMELINE, duration=_durations(t_on)[()])
+            w.rec.set_time(TIMELINE, duration=durations(t_on)[()])
             w.rec.log(f"{base}/shape", shape)
             w.rows[f"{base}/shape"] = w.rows.get(f"{base}/shape", 0) + 1
         for t_off in t_all[edges < 0]:
-            w.rec.set_time(TIMELINE, duration=_durations(t_off)[()])
+            w.rec.set_time(TIMELINE, duration=durations(t_off)[()])
             w.rec.log(f"{base}/shape", rr.Clear(recursive=False))
             w.rows[f"{base}/shape"] = w.rows.get(f"{base}/shape", 0) + 1
         w.rec.reset_time()
 
-
-def _write_series(w: _Writer, result: RunResult, t_all, idx, standoff_radius_m, standoff_height_m) -> float | None:
-    """Write the plots; returns the smallest logged nearest-obstacle clearance (None if none)."""
-    veh, plan = result.vehicle, result.planner
-    t = t_all[idx]
-    uav_p = np.asarray(veh.uav_position_m, dtype=float)[idx]
-    tgt_p = np.asarray(veh.target_position_m, dtype=float)[idx]
-    horiz = np.hypot(uav_p[:, 0] - tgt_p[:, 0], uav_p[:, 1] - tgt_p[:, 1])
-    w.scalars("plots/standoff_error_m", t, horiz - standoff_radius_m, "standoff error (m)", layout.STANDOFF_COLOR)
-    w.scalars("plots/height_error_m", t, (uav_p[:, 2] - tgt_p[:, 2]) - standoff_height_m, "height error (m)",
-              layout.HEIGHT_COLOR)
-    w.scalars("plots/airspeed_mps", t, np.asarray(veh.airspeed_mps, dtype=float)[idx], "airspeed (m/s)",
-              layout.AIRSPEED_COLOR)
-    w.scalars("plots/bank_deg", t, np.degrees(np.asarray(veh.attitude_rad, dtype=float)[idx, 0]), "bank (°)",
-              layout.BANK_COLOR)
-
-    tp = np.asarray(plan.time_s, dtype=float)
-    if tp.size and t.size:
-        # Zero-order hold of the course command, as the vehicle flies it; NaN before the first cycle.
-        k = np.searchsorted(tp, t, side="right") - 1
-        cmd = np.where(k >= 0, np.asarray(plan.course_cmd_rad, dtype=float)[np.clip(k, 0, None)], np.nan)
-        err = (cmd - np.asarray(veh.course_rad, dtype=float)[idx] + np.pi) % (2.0 * np.pi) - np.pi
-        w.scalars("plots/course_error_deg", t, np.degrees(err), "course cmd − course (°)", layout.COURSE_COLOR)
-
-    color_of = {o.name: layout.obstacle_color(i) for i, o in enumerate(result.obstacles)}
-    if result.obstacles and idx.size:
-        clear = np.vstack([np.asarray(o.clearance_m, dtype=float) for o in result.obstacles])
-        with np.errstate(invalid="ignore"):
-            nearest = np.fmin.reduce(clear, axis=0)
-        w.scalars("plots/clearance_m/nearest", t, _bin_min(nearest, idx), "nearest (m)", layout.NEAREST_COLOR, 5.0)
-        for o, row in zip(result.obstacles, clear):
-            w.scalars(f"plots/clearance_m/{o.name}", t, _bin_min(row, idx), f"{o.name} (m)", color_of[o.name])
-
-    coeff = np.asarray(plan.coefficients, dtype=float)
-    if tp.size and coeff.ndim == 3:
-        for j, name in enumerate(plan.obstacle_names):
-            color = color_of.get(name, layout.obstacle_color(j))
-            w.scalars(f"plots/rho0/{name}", tp, coeff[:, j, 0], f"ρ0 {name}", color)
-            w.scalars(f"plots/sigma0/{name}", tp, coeff[:, j, 1], f"σ0 {name}", color)
-            w.scalars(f"plots/theta_deg/{name}", tp, np.degrees(coeff[:, j, 2]), f"θ {name} (°)", color)
-    w.scalars("plots/planner_ms", tp, np.asarray(plan.planner_ms, dtype=float), "planner (ms)", layout.PLANNER_MS_COLOR)
-    if tp.size and plan.escape_turn is not None and np.any(plan.escape_turn):
-        w.scalars("plots/turn_guard", tp, np.asarray(plan.escape_turn, dtype=float),
-                  "escape turn (+1 left, −1 right)", layout.TURN_GUARD_COLOR)
-    if result.obstacles and idx.size and np.isfinite(nearest).any():
-        return float(np.nanmin(nearest))
-    return None
-
-
-def _initial_y_ranges(standoff_radius_m: float, safety_margin_m: float | None, expect: Expectations | None,
-                      nearest_min_m: float | None) -> dict[str, tuple[float, float]]:
-    """Value ranges the clearance and standoff plots open with: near the bounds, where the run is
-    judged, rather than the kilometre-wide approach (the viewer zooms out on request)."""
-    limits = [b for b in (safety_margin_m, expect and expect.min_clearance_m) if b]
-    top = max([CLEARANCE_VIEW_MIN_M] + [4.0 * b for b in limits])
-    low = min(0.0, nearest_min_m if nearest_min_m is not None else 0.0)
-    ranges = {"plots/clearance_m": (low - 0.05 * top, top)}
-    standoff = [b for b in (expect and expect.standoff_error_rms_m, expect and expect.standoff_error_max_m) if b]
-    half = max([standoff_radius_m] + [2.0 * b for b in standoff])
-    ranges["plots/standoff_error_m"] = (-half, half)
-    return ranges
-
-
-def _write_bounds(w: _Writer, t: np.ndarray, safety_margin_m: float | None, expect: Expectations | None) -> None:
-    """Horizontal lines where a plot has a bound: the planner's safety margin and the
-    ``[expect]`` bounds.  Standoff and height bounds are on |error| after ``settle_s`` (as the
-    metrics score them), so they are drawn at ± the bound from that time."""
-    if t.size < 2:
-        return
-
-    def line(entity: str, value: float, name: str, color, start_s: float = float(t[0])) -> None:
-        if start_s < t[-1]:
-            w.scalars(entity, np.array([start_s, t[-1]]), np.array([value, value]), name, color, 1.0)
-
-    if "plots/clearance_m/nearest" in w.rows:
-        if safety_margin_m is not None:
-            line("plots/clearance_m/bounds/safety_margin", safety_margin_m, f"safety margin {safety_margin_m:g} m",
-                 layout.MARGIN_COLOR)
-        if expect is not None and expect.min_clearance_m is not None:
-            line("plots/clearance_m/bounds/expect_min", expect.min_clearance_m,
-                 f"[expect] min {expect.min_clearance_m:g} m", layout.BOUND_COLOR)
-    if expect is None:
-        return
-    scored_from = max(float(t[0]), expect.settle_s or 0.0)
-    for plot, key, label in (("standoff_error_m", "standoff_error_max_m", "max"),
-                             ("standoff_error_m", "standoff_error_rms_m", "rms"),
-                             ("height_error_m", "height_error_rms_m", "rms")):
-        bound = getattr(expect, key)
-        if bound is None or f"plots/{plot}" not in w.rows:
-            continue
-        for sign, side in ((1.0, "hi"), (-1.0, "lo")):
-            line(f"plots/{plot}/bounds/{label}_{side}", sign * bound, f"[expect] {label} ±{bound:g} m",
-                 layout.BOUND_COLOR if label == "rms" else layout.MARGIN_COLOR, scored_from)
-
-
-def _write_events(w: _Writer, result: RunResult) -> None:
-    events = merge_events(result.events)
-    if not events:
-        return
-    levels = []
-    for e in events:
-        level = _EVENT_LEVELS.get(e.kind, rr.TextLogLevel.INFO)
-        if e.kind is EventKind.TERMINATION and result.termination is not Termination.COMPLETED:
-            level = rr.TextLogLevel.ERROR
-        levels.append(level)
-    w.columns("events", np.array([e.time_s for e in events]), rr.TextLog.columns(
-        text=[e.text() for e in events], level=levels))
 

@@ -47,7 +47,7 @@ Speed targets are shown here, never asserted as wall-clock bounds inside tests. 
   ``peak_rss_mb_per_worker``: the batch engine (see sim/batch/);
 - ``gym_steps_per_s_point_mass``, ``gym_steps_per_s_6dof``, ``gym_reset_ms_point_mass``,
   ``gym_reset_ms_6dof``: the Gymnasium environment's steps per second and mean reset, on the demo
-  with actions from its seeded action space (:mod:`flowtrack.gym.bench`; needs the ``gym``
+  with actions from its seeded action space (:mod:`flowtrack.gym.step_cost`; needs the ``gym``
   extra: left out of a full bench without it, an error with ``--only gym``).
 """
 
@@ -61,15 +61,15 @@ from pathlib import Path
 
 import numpy as np
 
-from flowtrack.sim.paths import DEFAULT_SCENARIO, SCENARIOS_DIR
+from flowtrack.sim.scenario.paths import DEFAULT_SCENARIO, SCENARIOS_DIR
 
 CLUTTERED_SCENARIO = SCENARIOS_DIR / "obstacle-field.toml"
 
 
 def bench_planner(path: Path = CLUTTERED_SCENARIO) -> dict[str, float]:
     from flowtrack.planner.optimize.optimizer import RecedingHorizonOptimizer
-    from flowtrack.sim.loop import run_scenario
-    from flowtrack.sim.scenario import load_scenario
+    from flowtrack.sim.run.loop import run_scenario
+    from flowtrack.sim.scenario.loader import load_scenario
 
     scenario = load_scenario(path, model="point-mass", overrides={"planner.optimize": True})
     run_scenario(load_scenario(path, model="point-mass", overrides={"duration_s": 2.0}))  # JIT warm-up
@@ -148,9 +148,10 @@ def _kernel_fields(stats, suffix: str) -> dict[str, float]:
 
 def bench_6dof(path: Path = DEFAULT_SCENARIO) -> dict[str, float]:
     from flowtrack.sim.vehicles.envelope import bench_bare_steps_per_s, bench_closed_loop_steps_per_s
-    from flowtrack.sim.loop import run_scenario
-    from flowtrack.sim.recording import write_recording
-    from flowtrack.sim.scenario import POINT_MASS, load_scenario
+    from flowtrack.sim.run.loop import run_scenario
+    from flowtrack.sim.recording.writer import write_recording
+    from flowtrack.sim.scenario.spec import POINT_MASS
+    from flowtrack.sim.scenario.loader import load_scenario
 
     scenario = load_scenario(path)
     out: dict[str, float] = {}
@@ -198,8 +199,8 @@ def bench_kernels(path: Path = CLUTTERED_SCENARIO) -> dict[str, float]:
     from flowtrack.planner.optimize.rollout import (
         evaluate_batch_scalar, evaluate_batch_staged, rollout_buffers,
     )
-    from flowtrack.sim.loop import run_scenario
-    from flowtrack.sim.scenario import load_scenario
+    from flowtrack.sim.run.loop import run_scenario
+    from flowtrack.sim.scenario.loader import load_scenario
 
     opts = []
 
@@ -284,11 +285,11 @@ def run_bench(parts: list[str]) -> dict[str, float]:
     if "6dof" in parts:
         results.update(bench_6dof())
     if "batch" in parts:
-        from flowtrack.sim.batch.bench import bench_batch
+        from flowtrack.sim.batch.throughput import bench_batch
 
         results.update(bench_batch())
     if "gym" in parts:
-        from flowtrack.gym.bench import bench_gym
+        from flowtrack.gym.step_cost import bench_gym
 
         results.update(bench_gym())
     return results

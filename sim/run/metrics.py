@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 
-from flowtrack.sim.results import ExpectationResult, Metrics, ObstacleTrack, PlannerHistory, VehicleHistory
-from flowtrack.sim.scenario_types import Expectations
+from flowtrack.sim.run.results import ExpectationResult, Metrics, ObstacleTrack, PlannerHistory, VehicleHistory
+from flowtrack.sim.scenario.spec import Expectations
 
 SETTLE_BAND_FRACTION = 0.10  # settle_time_s: standoff error stays within 10 % of r_d (contract)
 

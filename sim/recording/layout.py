@@ -1,6 +1,6 @@
 """Layout of a run's Rerun recording: the default blueprint, series colours, event merging.
 
-:mod:`flowtrack.sim.recording` writes the data; this module decides how it is shown.  The
+:mod:`flowtrack.sim.recording.writer` writes the data; this module decides how it is shown.  The
 blueprint is built from the entities that were actually written, so a view whose data is absent
 (no obstacles, a turn guard that never acted, a run that ended before the first planning cycle)
 is left out instead of showing up empty.
@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import rerun.blueprint as rrb
 
-from flowtrack.sim.results import Event, EventKind
+from flowtrack.sim.run.results import Event, EventKind
 
 TIMELINE = "sim_time"
 
@@ -112,7 +112,7 @@ def merge_events(events: Iterable[Event], gap_s: float = MERGE_GAP_S) -> list[Me
     return sorted(merged, key=lambda m: m.time_s)
 
 
-def _series(name: str, entities: Sequence[str], written: set[str],
+def series_view(name: str, entities: Sequence[str], written: set[str],
             span_s: tuple[float, float] | None, y_range: tuple[float, float] | None = None) -> rrb.TimeSeriesView | None:
     """A time series view of the written entities among ``entities`` (None when none was written),
     its time axis spanning ``span_s`` (the whole run) and its value axis ``y_range`` when given."""
@@ -186,20 +186,20 @@ def build_blueprint(written: Iterable[str], *, span_s: tuple[float, float] | Non
     overview = rrb.Spatial3DView(origin="world", name="Whole run", overrides=overrides,
                                  eye_controls=None if overview_points_m is None else overview_eye(overview_points_m))
     main = _tabs(
-        _stack("Tracking", [_series("Standoff error (m)", ["plots/standoff_error_m"], w, span,
+        _stack("Tracking", [series_view("Standoff error (m)", ["plots/standoff_error_m"], w, span,
                                                       y.get("plots/standoff_error_m")),
-                            _series("Height error (m)", ["plots/height_error_m"], w, span)]),
-        _series("Clearance (m)", ["plots/clearance_m"], w, span, y.get("plots/clearance_m")),
-        _stack("Flight", [_series("Airspeed (m/s)", ["plots/airspeed_mps"], w, span),
-                          _series("Bank (°)", ["plots/bank_deg"], w, span),
-                          _series("Course error (°)", ["plots/course_error_deg"], w, span)]),
+                            series_view("Height error (m)", ["plots/height_error_m"], w, span)]),
+        series_view("Clearance (m)", ["plots/clearance_m"], w, span, y.get("plots/clearance_m")),
+        _stack("Flight", [series_view("Airspeed (m/s)", ["plots/airspeed_mps"], w, span),
+                          series_view("Bank (°)", ["plots/bank_deg"], w, span),
+                          series_view("Course error (°)", ["plots/course_error_deg"], w, span)]),
     )
     planner = _tabs(
-        _series("IFDS ρ0", ["plots/rho0"], w, span),
-        _series("IFDS σ0", ["plots/sigma0"], w, span),
-        _series("IFDS θ (°)", ["plots/theta_deg"], w, span),
-        _series("Planner (ms)", ["plots/planner_ms"], w, span),
-        _series("Turn guard", ["plots/turn_guard"], w, span),
+        series_view("IFDS ρ0", ["plots/rho0"], w, span),
+        series_view("IFDS σ0", ["plots/sigma0"], w, span),
+        series_view("IFDS θ (°)", ["plots/theta_deg"], w, span),
+        series_view("Planner (ms)", ["plots/planner_ms"], w, span),
+        series_view("Turn guard", ["plots/turn_guard"], w, span),
     )
     events = None
     if "events" in w:

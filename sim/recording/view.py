@@ -1,7 +1,7 @@
 """``flowtrack view``: open a run's recording in the Rerun viewer (or say how, without a display).
 
 It starts the viewer binary that ships with rerun-sdk; it never imports ``rerun`` itself (only
-:mod:`flowtrack.sim.recording` does).
+:mod:`flowtrack.sim.recording.writer` does).
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from flowtrack.sim.paths import RUN_FILE_NAME
+from flowtrack.sim.scenario.paths import RUN_FILE_NAME
 
 
 def _has_display() -> bool:

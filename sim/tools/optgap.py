@@ -20,9 +20,9 @@ import time
 from pathlib import Path
 
 from flowtrack.planner.types import Avoidance
-from flowtrack.sim.results import OutputError
-from flowtrack.sim.scenario import ScenarioError
-from flowtrack.sim.scenario_types import POINT_MASS
+from flowtrack.sim.run.results import OutputError
+from flowtrack.sim.scenario.spec import ScenarioError
+from flowtrack.sim.scenario.spec import POINT_MASS
 
 CSV_FIELDS = ("time_s", "n_steps", "n_obstacles", "n_variables", "cost_default", "cost_realtime",
               "cost_best", "attained_fraction", "guard_rejected", "evaluations_realtime", "evaluations_offline",
@@ -31,7 +31,7 @@ VECTOR_FIELDS = ("x_best", "x_realtime")  # (ρ0, σ0, θ) per optimised obstacl
 
 
 def _overrides(items: list[str]) -> dict:
-    from flowtrack.sim.overrides import parse_set_items
+    from flowtrack.sim.scenario.overrides import parse_set_items
 
     return parse_set_items(items, {"planner.optimize": True})
 
@@ -40,7 +40,7 @@ def optgap(scenario, *, progress=None) -> dict:
     """Fly ``scenario`` recording the optimiser's problems, solve each offline; returns the
     JSON object of the command (``per_cycle``: the flowtrack.planner.optimize.optgap.CycleGap list)."""
     from flowtrack.planner.optimize.optgap import solve_offline, summarize
-    from flowtrack.sim.loop import run_scenario
+    from flowtrack.sim.run.loop import run_scenario
 
     head = {"scenario": scenario.name, "model": scenario.uav.model, "seed": scenario.seed}
     note = None
@@ -99,8 +99,8 @@ def _table(res: dict) -> str:
 
 
 def cmd_optgap(args) -> int:
-    from flowtrack.sim.paths import resolve_scenario
-    from flowtrack.sim.scenario import load_scenario
+    from flowtrack.sim.scenario.paths import resolve_scenario
+    from flowtrack.sim.scenario.loader import load_scenario
 
     path = resolve_scenario(args.scenario)
     scenario = load_scenario(path, overrides=_overrides(args.set), model=args.model or POINT_MASS,

@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 
 from flowtrack.planner.types import GRAVITY_MPS2
-from flowtrack.sim.scenario_types import Scenario
+from flowtrack.sim.scenario.spec import Scenario
 
 
 def min_turn_radius_m(speed_mps: float, max_bank_rad: float) -> float:
@@ -27,7 +27,7 @@ def _standoff_radius_m(scenario: Scenario) -> float:
 
 def turn_radius_warning(scenario: Scenario) -> str | None:
     """One line when ``standoff_radius_m`` is below the minimum turn radius, else None."""
-    from flowtrack.sim.scenario import uav_limits
+    from flowtrack.sim.scenario.sections import uav_limits
 
     limits = uav_limits(scenario.uav)
     turn = min_turn_radius_m(scenario.uav.speed_mps, limits.max_bank_rad)

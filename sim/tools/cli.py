@@ -19,10 +19,11 @@ import os
 import sys
 from pathlib import Path
 
-from flowtrack.sim.outputs import write_outputs  # noqa: F401  (flowtrack.sim.cli.write_outputs stays importable)
-from flowtrack.sim.paths import AIRCRAFT_PATH_ENV, DEFAULT_SCENARIO, SCENARIO_PATH_ENV, resolve_scenario
-from flowtrack.sim.results import OutputError, RunResult, check_output_dir
-from flowtrack.sim.scenario import Scenario, ScenarioError, load_scenario
+from flowtrack.sim.run.outputs import write_outputs  # noqa: F401  (flowtrack.sim.tools.cli.write_outputs stays importable)
+from flowtrack.sim.scenario.paths import AIRCRAFT_PATH_ENV, DEFAULT_SCENARIO, SCENARIO_PATH_ENV, resolve_scenario
+from flowtrack.sim.run.results import OutputError, RunResult, check_output_dir
+from flowtrack.sim.scenario.spec import Scenario, ScenarioError
+from flowtrack.sim.scenario.loader import load_scenario
 from flowtrack.sim.vehicles.aircraft_data import AircraftDataError
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
@@ -63,7 +64,7 @@ def metrics_table(result: RunResult) -> str:
 
 
 def _parse_overrides(items: list[str]) -> dict:
-    from flowtrack.sim.overrides import parse_set_items
+    from flowtrack.sim.scenario.overrides import parse_set_items
 
     return parse_set_items(items)
 
@@ -71,8 +72,8 @@ def _parse_overrides(items: list[str]) -> dict:
 def _fly(scenario: Scenario) -> RunResult:
     """Run one scenario (with a progress bar on a terminal); an aircraft that cannot start from
     the file's [uav] is a user error."""
-    from flowtrack.sim.loop import run_scenario
-    from flowtrack.sim.progress import run_progress
+    from flowtrack.sim.run.loop import run_scenario
+    from flowtrack.sim.run.progress import run_progress
 
     try:
         with run_progress(scenario.duration_s, f"{scenario.name} [{scenario.uav.model}]") as progress:
@@ -89,7 +90,7 @@ def _fly(scenario: Scenario) -> RunResult:
 def cmd_run(args) -> int:
     path = resolve_scenario(args.scenario) if args.scenario else DEFAULT_SCENARIO
     scenario = load_scenario(path, overrides=_parse_overrides(args.set), model=args.model, seed=args.seed)
-    from flowtrack.sim.flight_check import scenario_warnings
+    from flowtrack.sim.scenario.flight_check import scenario_warnings
 
     for warning in scenario_warnings(scenario):  # e.g. a circle tighter than the UAV can turn
         print(f"flowtrack run: warning: {warning}", file=sys.stderr)
@@ -107,7 +108,7 @@ def cmd_run(args) -> int:
     print(metrics_table(result))
     print(f"  wrote {out_dir / 'metrics.json'} and {out_dir / 'trajectory.csv'}")
     if rrd is not None:
-        from flowtrack.sim.recording import write_recording
+        from flowtrack.sim.recording.writer import write_recording
 
         try:
             stats = write_recording(result, rrd, standoff_radius_m=scenario.planner.tracking.standoff_radius_m,
@@ -125,7 +126,7 @@ def cmd_check(args) -> int:
 
         return check_repeat_handler(args)
     scenarios = [load_scenario(resolve_scenario(p), model=args.model) for p in args.scenarios]  # all load before any runs
-    from flowtrack.sim.flight_check import scenario_warnings
+    from flowtrack.sim.scenario.flight_check import scenario_warnings
 
     for warning in dict.fromkeys(w for s in scenarios for w in scenario_warnings(s)):
         print(f"flowtrack check: warning: {warning}", file=sys.stderr)
@@ -183,7 +184,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_check_arguments(check)
 
-    from flowtrack.sim import bench, config_cli, generate, optgap, planners_cli, view
+    from flowtrack.sim.recording import view
+    from flowtrack.sim.scenario import generate
+    from flowtrack.sim.tools import bench, config_cli, optgap, planners_cli
     from flowtrack.sim.oracle import command as oracle
     from flowtrack.sim.batch import ablation, report
     from flowtrack.sim.batch import compare_cli as compare
