@@ -4,12 +4,12 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test bench install clean clean-jit
+.PHONY: run test bench install docs docs-build clean clean-jit
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test,gym]'
+	$(BIN)/python -m pip install --quiet -e '.[test,gym,docs]'
 	touch $(STAMP)
 
 install: $(STAMP)
@@ -23,8 +23,23 @@ test: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/flowtrack bench
 
+# The docs site from docs/ and the docstrings (mkdocs.yml): served with live reload, or built
+# into site/ with every warning an error (as .ci/run does). griffe reads the API pages' source
+# statically and looks for a folder named flowtrack: pyproject.toml maps the package to the
+# repository root instead, so build/griffe/flowtrack/ links to the packages the pages document.
+GRIFFE_PATH := build/griffe/flowtrack
+
+$(GRIFFE_PATH):
+	mkdir -p $@ && ln -sfn ../../../planner ../../../sim ../../../gym $@/
+
+docs: $(STAMP) $(GRIFFE_PATH)
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs serve
+
+docs-build: $(STAMP) $(GRIFFE_PATH)
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --site-dir site
+
 clean: clean-jit
-	rm -rf $(VENV) runs .pytest_cache
+	rm -rf $(VENV) runs .pytest_cache site
 
 # numba's on-disk cache does not notice when a kernel a cached kernel calls changes in another
 # module (the optimiser's rollout calls planner/avoidance/ifds.py): after editing a kernel, drop the cache.
