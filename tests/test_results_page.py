@@ -74,3 +74,8 @@ def test_check_fails_when_the_page_is_edited_by_hand(tmp_path, capsys):
                     encoding="utf-8")
     assert results_page.main(["--check", "--root", str(root)]) == 1
     assert "docs/results.md: 2 lines differ" in capsys.readouterr().err
+
+
+def test_a_root_without_data_is_a_usage_error(tmp_path, capsys):
+    assert results_page.main(["--check", "--root", str(tmp_path)]) == 2
+    assert "is not a folder" in capsys.readouterr().err
