@@ -21,10 +21,17 @@ Speed targets are shown here, never asserted as wall-clock bounds inside tests. 
   on its own after the optimiser instead of beside its last rollout (the same flight);
 - ``kernel_threads``: the threads the optimiser's batches of rollouts are split over
   (flowtrack.planner.optimize.chunks.kernel_threads: numba's thread count, NUMBA_NUM_THREADS, at most
-  4; the costs are the same bits on any count); ``planner_ms_mean_1_thread``,
-  ``planner_ms_p99_1_thread``, ``full_opt_ms_mean_1_thread`` and
+  4; the costs are the same bits on any count); ``kernel_serial_share`` the share of the kernel
+  calls run on one thread all the same, the other cores being busy
+  (flowtrack.planner.optimize.cores); ``planner_ms_mean_1_thread``, ``planner_ms_p99_1_thread``,
+  ``planner_ms_max_1_thread``, ``full_opt_ms_mean_1_thread`` and
   ``ifds_ns_per_obstacle_eval_1_thread``: the same run again in the same process with
   numba's threads set to 1;
+- ``planner_ms_mean_loaded_1``, ``planner_ms_max_loaded_1``, ``planner_ms_p99_loaded_1``,
+  ``planner_ms_mean_1_thread_loaded_1``, ``planner_ms_max_1_thread_loaded_1`` and
+  ``kernel_serial_share_loaded_1``: those keys again, the two flights flown while one busy
+  process (flowtrack.sim.busy_load) shares the machine; with ``--load N`` (``--only planner``)
+  every planner key is measured under N busy processes instead (``bench_load_processes`` N);
 - ``ifds_ns_per_obstacle_eval``: seconds inside the optimiser's kernels (the batched rollouts,
   and the PSO, which is one kernel call) over their obstacle evaluations (particles × steps ×
   obstacles), amortised (LGVF, vehicle step, costs, the PSO's particle updates and the calls
@@ -42,6 +49,10 @@ Speed targets are shown here, never asserted as wall-clock bounds inside tests. 
   measured in the same process;
 - ``demo_share_of_bare``: the same ratio for the whole demo loop, planner (with optimisation),
   truth, sensor and histories included; the planner takes most of that time;
+- ratios of keys of the same run (planner and 6dof parts): ``planner_cycle_bare_steps`` the
+  planner cycle in bare JSBSim steps (planner_ms_mean × jsbsim_bare_steps_per_s / 1000),
+  ``point_mass_rtf_share_of_bare`` point_mass_rtf over bare JSBSim's real-time factor
+  (jsbsim_bare_steps_per_s / 120);
 - ``rrd_cost_share``: seconds to write the demo's recording over the seconds of its run;
 - ``batch_runs_per_s_1``, ``batch_runs_per_s_2``, ``batch_scaling_2_workers``,
   ``peak_rss_mb_per_worker``: the batch engine (see sim/batch/);
@@ -66,13 +77,38 @@ from flowtrack.sim.paths import DEFAULT_SCENARIO, SCENARIOS_DIR
 CLUTTERED_SCENARIO = SCENARIOS_DIR / "obstacle-field.toml"
 
 
-def bench_planner(path: Path = CLUTTERED_SCENARIO) -> dict[str, float]:
-    from flowtrack.planner.optimize.optimizer import RecedingHorizonOptimizer
+LOADED_KEYS = ("planner_ms_mean", "planner_ms_max", "planner_ms_p99", "planner_ms_mean_1_thread",
+               "planner_ms_max_1_thread", "kernel_serial_share")
+"""The planner keys a bench without ``--load`` also measures under one busy process (``_loaded_1``)."""
+
+
+def bench_planner(path: Path = CLUTTERED_SCENARIO, load: int = 0) -> dict[str, float]:
+    """The planner's keys (module docstring) with ``load`` busy processes on the machine
+    (flowtrack.sim.busy_load); without, also :data:`LOADED_KEYS` under one (``*_loaded_1``)."""
+    from flowtrack.sim.busy_load import busy_processes
     from flowtrack.sim.loop import run_scenario
     from flowtrack.sim.scenario import load_scenario
 
     scenario = load_scenario(path, model="point-mass", overrides={"planner.optimize": True})
     run_scenario(load_scenario(path, model="point-mass", overrides={"duration_s": 2.0}))  # JIT warm-up
+    with busy_processes(load):
+        out = _planner_flights(scenario, guard_alone=True)
+    if load:
+        out["bench_load_processes"] = float(load)
+        return out
+    with busy_processes(1):
+        loaded = _planner_flights(scenario, guard_alone=False)
+    out.update({f"{key}_loaded_1": loaded[key] for key in LOADED_KEYS})
+    return out
+
+
+def _planner_flights(scenario, guard_alone: bool) -> dict[str, float]:
+    """The planner's keys from flights of ``scenario`` in this process: as configured, with
+    the turn guard alone (``guard_alone``), and on one kernel thread."""
+    import numba
+
+    from flowtrack.sim.loop import run_scenario
+
     optimizers = []
     guards = []
 
@@ -82,6 +118,7 @@ def bench_planner(path: Path = CLUTTERED_SCENARIO) -> dict[str, float]:
 
     result = run_scenario(scenario, on_planner=keep)
     ms = result.planner.planner_ms
+    kernel = optimizers[0]._kernel
     out = {
         "planner_ms_mean": float(np.mean(ms)),
         "guard_us_per_cycle": (guards[0].seconds / len(ms) * 1e6) if guards[0] is not None else 0.0,
@@ -92,25 +129,23 @@ def bench_planner(path: Path = CLUTTERED_SCENARIO) -> dict[str, float]:
         "planner_ms_max_at_s": float(result.planner.time_s[int(np.argmax(ms))]),
         "point_mass_rtf": result.metrics.real_time_factor,
         "kernel_threads": float(optimizers[0].kernel_threads),
+        "kernel_serial_share": getattr(kernel, "serial_calls", 0) / max(getattr(kernel, "calls", 0), 1),
         **_kernel_fields(optimizers[0].stats, ""),
     }
     out["planner_other_us_per_cycle"] = (out["planner_ms_mean"] * 1e3 - out["guard_us_per_cycle"]
                                          - out["optimizer_us_per_cycle"])
-
     out["planner_ms_median"] = float(np.median(ms))
+    if guard_alone:
+        # The same run with the guard deciding on its own, after the optimiser (the same flight).
+        def alone(planner):
+            if planner.avoid.optimizer is not None:
+                planner.avoid.optimizer.guard_beside = False
 
-    # The same run with the guard deciding on its own, after the optimiser (the same flight).
-    def guard_alone(planner):
-        if planner.avoid.optimizer is not None:
-            planner.avoid.optimizer.guard_beside = False
-
-    alone = run_scenario(scenario, on_planner=guard_alone).planner.planner_ms
-    out["planner_ms_mean_guard_alone"] = float(np.mean(alone))
-    out["planner_ms_median_guard_alone"] = float(np.median(alone))
+        ms_alone = run_scenario(scenario, on_planner=alone).planner.planner_ms
+        out["planner_ms_mean_guard_alone"] = float(np.mean(ms_alone))
+        out["planner_ms_median_guard_alone"] = float(np.median(ms_alone))
 
     # The same run with the batches on one thread (the costs are the same bits on any count).
-    import numba
-
     before = numba.get_num_threads()
     numba.set_num_threads(1)
     try:
@@ -120,9 +155,9 @@ def bench_planner(path: Path = CLUTTERED_SCENARIO) -> dict[str, float]:
     ms1 = one.planner.planner_ms
     out["planner_ms_mean_1_thread"] = float(np.mean(ms1))
     out["planner_ms_p99_1_thread"] = float(np.percentile(ms1, 99))
+    out["planner_ms_max_1_thread"] = float(np.max(ms1))
     out["full_opt_ms_mean_1_thread"] = _breakdown(optimizers[-1].stats, len(ms1))["full_opt_ms_mean"]
     out["ifds_ns_per_obstacle_eval_1_thread"] = _kernel_fields(optimizers[-1].stats, "")["ifds_ns_per_obstacle_eval"]
-
     return out
 
 
@@ -275,10 +310,15 @@ def _median_call_us(fn, repeats: int = 7, min_s: float = 0.02) -> float:
     return float(np.median(per))
 
 
-def run_bench(parts: list[str]) -> dict[str, float]:
+BARE_RATE_HZ = 120.0
+"""The FDM rate of jsbsim_bare_steps_per_s (the demo aircraft's ``uav.rate_hz``): bare steps
+per second over it are bare JSBSim's real-time factor."""
+
+
+def run_bench(parts: list[str], load: int = 0) -> dict[str, float]:
     results: dict[str, float] = {}
     if "planner" in parts:
-        results.update(bench_planner())
+        results.update(bench_planner(load=load))
     if "kernels" in parts:
         results.update(bench_kernels())
     if "6dof" in parts:
@@ -291,7 +331,18 @@ def run_bench(parts: list[str]) -> dict[str, float]:
         from flowtrack.gym.bench import bench_gym
 
         results.update(bench_gym())
+    results.update(_ratios(results))
     return results
+
+
+def _ratios(r: dict[str, float]) -> dict[str, float]:
+    """Ratios of keys measured in the same run: the planner cycle in bare JSBSim steps and
+    the point-mass real-time factor over bare JSBSim's (when both parts ran)."""
+    if "planner_ms_mean" not in r or "jsbsim_bare_steps_per_s" not in r:
+        return {}
+    bare = r["jsbsim_bare_steps_per_s"]
+    return {"planner_cycle_bare_steps": r["planner_ms_mean"] * bare / 1000.0,
+            "point_mass_rtf_share_of_bare": r["point_mass_rtf"] / (bare / BARE_RATE_HZ)}
 
 
 PARTS = ("planner", "kernels", "6dof", "batch", "gym")
@@ -312,8 +363,15 @@ def cmd_bench(args) -> int:
         print("flowtrack bench: gymnasium is not installed, the gym part is left out (pip install 'flowtrack[gym]')",
               file=sys.stderr)
         parts = [p for p in parts if p != "gym"]
+    if args.load < 0:
+        print(f"flowtrack bench: --load must be a whole number >= 0, got {args.load}", file=sys.stderr)
+        return 2
+    if args.load and parts != ["planner"]:
+        print("flowtrack bench: --load measures the planner part only: use it with --only planner",
+              file=sys.stderr)
+        return 2
     t0 = time.perf_counter()
-    results = run_bench(parts)
+    results = run_bench(parts, load=args.load)
     if args.json:
         print(json.dumps(results, indent=2, sort_keys=True))
     else:
@@ -329,7 +387,11 @@ def register_cli(subparsers) -> None:
                               description="Measure the planner cycle time, the point-mass and 6-DOF real-time "
                                           "factors, the cost of a recording, the batch engine's throughput and "
                                           "the Gymnasium environment's steps per second, and print them as a table "
-                                          "(or one JSON object with --json). Takes a few minutes; every key is described in the README's speed table.")
+                                          "(or one JSON object with --json). Takes a few minutes; every key is described in "
+                                          "the docstring of flowtrack.sim.bench (and docs/results.md).")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--only", action="append", choices=PARTS, help="measure only this part (repeatable)")
+    p.add_argument("--load", type=int, default=0, metavar="N",
+                   help="with --only planner: measure the planner while N busy processes (pure CPU "
+                        "spinners the bench starts and stops) share the machine")
     p.set_defaults(func=cmd_bench)

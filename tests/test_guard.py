@@ -264,9 +264,12 @@ def test_the_guard_decided_beside_the_optimisers_last_rollout_flies_the_same_fli
     (flowtrack.planner.optimize.beside.evaluate_beside_guard); the planner takes that decision when
     the coefficients stand.  The flight is the one of the guard deciding on its own, bit for
     bit, and the beside decisions are the ones taken (forced on, so on any thread count)."""
+    from flowtrack.planner.optimize import cores
     from flowtrack.planner.optimize.batched import BatchedKernel
     from flowtrack.sim.paths import SCENARIOS_DIR
 
+    # The threads kept whatever the machine's load (flowtrack.planner.optimize.cores).
+    monkeypatch.setattr(cores, "_MONITOR", cores.Pinned(True))
     sc = load_scenario(SCENARIOS_DIR / f"{name}.toml", model="point-mass",
                        overrides={"planner.optimize": True, "duration_s": seconds})
     flights, guards = {}, {}
@@ -285,10 +288,14 @@ def test_the_guard_decided_beside_the_optimisers_last_rollout_flies_the_same_fli
     assert guards[True].beside >= share * guards[True].decisions
 
 
-def test_the_beside_kernel_decides_an_escape_as_the_guard_alone():
+@pytest.mark.parametrize("split", [True, False])
+def test_the_beside_kernel_decides_an_escape_as_the_guard_alone(split, monkeypatch):
     """evaluate_beside_guard on a problem that escapes (FIELD_79): the guard's result and the
-    rollout's costs are those of each kernel called alone."""
+    rollout's costs are those of each kernel called alone.  With the other cores busy
+    (flowtrack.planner.optimize.cores, pinned here) only the rollout runs, and the guard
+    decides on its own: the same costs and the same decision."""
     from flowtrack.planner.avoidance.guard import guard_choose_packed
+    from flowtrack.planner.optimize import cores
     from flowtrack.planner.optimize.backend import Problem
     from flowtrack.planner.optimize.optimizer import RecedingHorizonOptimizer, gamma_safe_of
     from flowtrack.planner.optimize.packed import PackedObstacles
@@ -312,9 +319,15 @@ def test_the_beside_kernel_decides_an_escape_as_the_guard_alone():
     opt_idx = np.array([2], np.int64)
     prob = Problem(opt_idx, base, state, n, tpos, tvel, sub)
     costs_alone = opt._kernel.run(X, prob)[0].copy()
+    monkeypatch.setattr(cores, "_MONITOR", cores.Pinned(split))
     costs = opt._kernel.run_beside(X, prob, job, C)[0]
     assert np.array_equal(costs, costs_alone)
-    assert tuple(job.result) == tuple(float(v) for v in alone)
-    assert job.key == np.ascontiguousarray(C, float).tobytes()
+    beside = split or opt.kernel_threads == 1  # one thread: the beside kernel, on it
+    if beside:
+        assert tuple(job.result) == tuple(float(v) for v in alone)
+        assert job.key == np.ascontiguousarray(C, float).tobytes()
+    else:
+        assert job.key is None
     decision = g.decide(job, C)
-    assert g.beside == 1 and int(decision.turn) == alone[0] and g.prev_sign == alone[0]
+    assert g.beside == int(beside) and int(decision.turn) == alone[0] and g.prev_sign == alone[0]
+    assert (float(decision.flow_margin), float(decision.margin)) == (float(alone[2]), float(alone[3]))

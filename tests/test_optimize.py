@@ -357,12 +357,27 @@ def test_the_optimiser_reaches_its_kernels_only_through_the_backend_protocol():
         RecedingHorizonOptimizer(CONFIG, LIMITS, backend=object())
 
 
+class _Alternating:
+    """A core monitor (flowtrack.planner.optimize.cores) that splits every other call."""
+
+    def __init__(self):
+        self.n = 0
+
+    def allows(self, threads):
+        self.n += 1
+        return self.n % 2 == 0
+
+
 @pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs numba's thread pool of >= 2")
-def test_the_choice_is_the_same_bits_on_one_thread_or_two():
+@pytest.mark.parametrize("monitor", ["split", "alternating"])
+def test_the_choice_is_the_same_bits_on_one_thread_or_two(monitor, monkeypatch):
     # The batches of rollouts are split over numba's threads (flowtrack.planner.optimize.packed) and
     # sized by MAX_BATCH: each particle's rollout is computed alone, so a whole optimisation
     # (screen, swarm, refinement, hysteresis) must choose the same bits on any thread count
-    # and any batching.
+    # and any batching; and so when the backend of two threads runs some calls on one
+    # because the machine is busy (flowtrack.planner.optimize.cores), here every other call.
+    from flowtrack.planner.optimize import cores
+
     trk, pack, uav, coeffs = _encounter()
     active = np.array([True, False, True])
     two = RecedingHorizonOptimizer(CONFIG, LIMITS)
@@ -377,6 +392,7 @@ def test_the_choice_is_the_same_bits_on_one_thread_or_two():
     # And batched as one swarm at a time (the screen and each refinement iteration in calls
     # of 16, as before MAX_BATCH) against all in one call.
     one._kernel.max_batch = CONFIG.optimiser.pso_particles
+    monkeypatch.setattr(cores, "_MONITOR", cores.Pinned(True) if monitor == "split" else _Alternating())
     for t in (6.0, 6.1, 6.2, 7.5):  # a full optimisation, held cycles, and another full one
         a = one.choose(t, uav, trk, pack, active, coeffs)
         b = two.choose(t, uav, trk, pack, active, coeffs)
@@ -385,6 +401,8 @@ def test_the_choice_is_the_same_bits_on_one_thread_or_two():
         np.testing.assert_array_equal(a.planned_path_m, b.planned_path_m)
         assert (a.cost, a.default_cost) == (b.cost, b.default_cost)
     assert one.stats.full == two.stats.full and len(two.stats.full) >= 2
+    k = two._kernel
+    assert k.calls >= 8 and k.serial_calls == (0 if monitor == "split" else (k.calls + 1) // 2)
 
 
 def test_without_a_fast_threading_layer_the_batches_keep_to_one_thread(monkeypatch):

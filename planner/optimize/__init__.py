@@ -7,7 +7,8 @@ compass directions, ``pso`` the particle swarm); ``horizon`` the horizon rule; `
 the rollouts and their cost; the kernels: ``chunks`` (a batch over the threads), ``pso_kernel``
 (the whole search in one call), ``beside`` (a rollout beside the turn guard), on the packed
 arguments of ``packed`` and the records of ``records``; ``backend`` the protocol the optimiser
-asks its kernels through, ``batched`` the planner's backend; ``stats`` the timers;
+asks its kernels through, ``batched`` the planner's backend (``cores`` whether its batches
+may use their threads now, the machine's load); ``stats`` the timers;
 ``seeding`` the per-cycle generator; ``optgap`` the measure of its convergence.
 
 Symbols (docs/method.md §5, §6)

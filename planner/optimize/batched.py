@@ -12,6 +12,7 @@ from flowtrack.planner.config import OptimiserConfig
 from flowtrack.planner.optimize.backend import Problem
 from flowtrack.planner.optimize.beside import evaluate_beside_guard
 from flowtrack.planner.optimize.chunks import evaluate_packed, kernel_threads
+from flowtrack.planner.optimize.cores import monitor
 from flowtrack.planner.optimize.packed import PackedBuffers, PackedObstacles, pack_problem
 from flowtrack.planner.optimize.pso_kernel import search_packed
 from flowtrack.planner.optimize.records import Bounds
@@ -38,18 +39,33 @@ class BatchedKernel:
         self.params = params
         self.n_particles = int(n_particles)
         self.rows = int(rows)
-        self._cache: dict[int, PackedBuffers] = {}
+        # Buffers by (K, chunks): split over ``threads`` chunks, or one (serial).
+        self._cache: dict[tuple[int, int], PackedBuffers] = {}
         self._last: PackedBuffers | None = None
         # Chunks per batch, fixed for the backend's life (the costs do not depend on it).
         self.threads = kernel_threads()
+        self.calls = 0         # calls of run, run_beside and search
+        self.serial_calls = 0  # ... of them on one thread because the other cores were busy
 
-    def _buffers(self, K: int) -> PackedBuffers:
-        b = self._cache.get(K)
+    def _buffers(self, K: int, split: bool = True) -> PackedBuffers:
+        C = self.threads if split else 1
+        b = self._cache.get((K, C))
         if b is None:
-            b = PackedBuffers(max(self.n_particles, self.max_batch), self.rows, K, self.threads)
-            self._cache[K] = b
+            b = PackedBuffers(max(self.n_particles, self.max_batch), self.rows, K, C)
+            self._cache[(K, C)] = b
         self._last = b
         return b
+
+    def _split(self) -> bool:
+        """Whether this call's batches are split over the threads (flowtrack.planner.optimize.
+        cores: not while other processes keep the other cores busy)."""
+        self.calls += 1
+        if self.threads <= 1:
+            return False
+        if monitor().allows(self.threads):
+            return True
+        self.serial_calls += 1
+        return False
 
     def _packed(self, p: Problem) -> tuple:
         return pack_problem(p.opt_idx, p.base, p.state, p.n_steps, p.tpos, p.tvel, self.params,
@@ -57,7 +73,10 @@ class BatchedKernel:
 
     def run(self, X, prob: Problem):
         """Costs and J_avoid (P,) of the candidates X (P, 3·M) (views into the buffers)."""
-        b = self._buffers(prob.sub.size)
+        return self._run(X, prob, self._split())
+
+    def _run(self, X, prob: Problem, split: bool):
+        b = self._buffers(prob.sub.size, split)
         evaluate_packed(X, self._packed(prob), b.data)
         P = X.shape[0]
         return b.costs[:P], b.avoid[:P]
@@ -71,7 +90,15 @@ class BatchedKernel:
     def run_beside(self, X, prob: Problem, job, coeffs: np.ndarray):
         """:meth:`run` of at most one chunk's candidates, with the turn guard's ``job`` for the
         (K, 3) ``coeffs`` decided beside it (flowtrack.planner.optimize.beside.
-        evaluate_beside_guard); sets ``job.result`` and ``job.key``."""
+        evaluate_beside_guard); sets ``job.result`` and ``job.key``.  While the other cores
+        are busy (:meth:`_split`) only the rollout runs, and the guard decides on its own
+        (``job.key`` None), the same bits."""
+        if self._split() or self.threads <= 1:
+            return self._beside(X, prob, job, coeffs)
+        job.key = None
+        return self._run(X, prob, False)
+
+    def _beside(self, X, prob: Problem, job, coeffs: np.ndarray):
         b = self._buffers(prob.sub.size)
         coeffs = np.ascontiguousarray(coeffs, float)
         evaluate_beside_guard(X, self._packed(prob), b.data, job.head, coeffs, job.tail,
@@ -82,7 +109,7 @@ class BatchedKernel:
 
     def search(self, start: SearchStart, prob: Problem) -> SearchOutcome:
         """flowtrack.planner.optimize.pso_kernel.search_packed on this backend's buffers."""
-        b = self._buffers(prob.sub.size)
+        b = self._buffers(prob.sub.size, self._split())
         out_x = np.empty(start.bounds.lower.shape[0])
         seed_costs = np.empty(2)
         cost, n_screen, n_pso, iterations, n_refine = search_packed(
@@ -102,8 +129,8 @@ class BatchedKernel:
         """Every kernel :meth:`run` and :meth:`search` call, on a small problem (one tower)."""
         prob = _warm_up_problem()
         X = np.tile(prob.base.ravel(), (2, 1))
-        self.run(X, prob.with_base(prob.base, np.array([0], np.int64)))
-        self.run(X[:, :0], prob)
+        self._run(X, prob.with_base(prob.base, np.array([0], np.int64)), True)
+        self._run(X[:, :0], prob, True)
         bounds = Bounds(np.array([0.1, 0.05, -np.pi]), np.array([3.0, 3.0, np.pi]),
                         np.array([False, False, True]))
         # A short search (two swarm iterations, one refinement): the kernel's types, not its work.
@@ -119,8 +146,8 @@ class BatchedKernel:
         prob = _warm_up_problem()
         coeffs = np.tile(prob.base, (job.head[4].shape[1], 1))
         X = np.tile(prob.base.ravel(), (2, 1))
-        self.run_beside(X, prob.with_base(prob.base, np.array([0], np.int64)), job, coeffs)
-        self.run_beside(X[:, :0], prob, job, coeffs)
+        self._beside(X, prob.with_base(prob.base, np.array([0], np.int64)), job, coeffs)
+        self._beside(X[:, :0], prob, job, coeffs)
 
 
 def _warm_up_problem() -> Problem:
