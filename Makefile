@@ -41,7 +41,9 @@ docs-build: $(STAMP) $(GRIFFE_PATH)
 clean: clean-jit
 	rm -rf $(VENV) runs .pytest_cache site
 
-# numba's on-disk cache does not notice when a kernel a cached kernel calls changes in another
-# module (the optimiser's rollout calls planner/avoidance/ifds.py): after editing a kernel, drop the cache.
+# numba's cache lives in $FLOWTRACK_NUMBA_CACHE (default ~/.cache/flowtrack/numba), one folder per
+# hash of the kernel sources (flowtrack/planner/jit_cache.py), so an edited kernel never loads stale
+# machine code; clean-jit removes every such folder (and the in-tree caches of older checkouts).
 clean-jit:
+	rm -rf "$${FLOWTRACK_NUMBA_CACHE:-$${XDG_CACHE_HOME:-$$HOME/.cache}/flowtrack/numba}"
 	find planner sim -name '*.nbi' -delete -o -name '*.nbc' -delete

@@ -193,10 +193,11 @@ def build_parser() -> argparse.ArgumentParser:
                    planners_cli):
         module.register_cli(sub)
     from flowtrack.sim.search import cli as search_cli
-    from flowtrack.sim.tools import results_page
+    from flowtrack.sim.tools import results_page, warmup
 
     search_cli.register_cli(sub)
     results_page.register_cli(sub)
+    warmup.register_cli(sub)
     return parser
 
 

@@ -1,0 +1,35 @@
+"""A Dask worker plugin that warms each worker's kernels once, when it joins a batch's cluster.
+
+A worker on a machine whose numba cache is cold compiles for a minute or more on its first run;
+with :class:`WarmupPlugin` registered (flowtrack.sim.batch.engines does so for ``--dask``) each
+worker runs flowtrack.sim.tools.warmup.warm_up (point-mass: the planner's kernels, the vehicle's,
+the metrics') before its first task, into its machine's cache folder (flowtrack.planner.jit_cache),
+and a worker whose cache is warm just loads them.  Workers that join later get it too.
+"""
+
+from __future__ import annotations
+
+from distributed.diagnostics.plugin import WorkerPlugin
+
+PLUGIN_NAME = "flowtrack-warmup"
+
+
+class WarmupPlugin(WorkerPlugin):
+    """Warm a worker's kernels in its setup (off its event loop, so it keeps answering the
+    scheduler during a cold compile); the worker's numba thread count is set first, as for its
+    tasks (flowtrack.sim.batch.engines._one_thread_per_worker)."""
+
+    name = PLUGIN_NAME
+
+    async def setup(self, worker) -> None:
+        import asyncio
+
+        await asyncio.get_running_loop().run_in_executor(None, _warm)
+
+
+def _warm() -> None:
+    from flowtrack.sim.batch.engines import _one_thread_per_worker
+    from flowtrack.sim.tools.warmup import warm_up
+
+    _one_thread_per_worker()
+    warm_up(models=("point-mass",))

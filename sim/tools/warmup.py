@@ -1,0 +1,89 @@
+"""``flowtrack warmup``: compile the kernels a run uses into numba's cache, before the first run.
+
+    flowtrack warmup                     # the demo's first seconds, point-mass and 6-DOF
+    flowtrack warmup --model point-mass  # one vehicle model only
+
+It flies the bundled demo (the default planner, LGVF-IFDS with its optimiser and turn guard,
+and the threat EKF) for :data:`WARMUP_DURATION_S` simulated seconds on each model: the planner's
+own warm-up (flowtrack.planner.interface.build_planner) compiles every kernel a cycle can call,
+the flight compiles the vehicle's and the metrics' (flowtrack.sim.clearance).  What it compiled
+goes to the cache folder of flowtrack.planner.jit_cache, so the next run (or batch worker,
+or test session) loads it in seconds.  :func:`warm_up` is also what a Dask worker runs once
+when it joins a batch (flowtrack.sim.batch.dask_warmup).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass
+
+WARMUP_DURATION_S = 2.0
+"""Simulated seconds flown per model: the first planner cycles (the kernels are warmed up before
+the first cycle; the metrics run after the flight)."""
+
+DEFAULT_MODELS = ("point-mass", None)
+"""The models warmed by default: point-mass and the demo's own (6-DOF JSBSim)."""
+
+
+@dataclass(frozen=True, slots=True)
+class WarmupReport:
+    """What :func:`warm_up` did: the cache folder, kernels compiled and loaded, seconds taken."""
+
+    cache_dir: str
+    compiled: int
+    loaded: int
+    seconds: float
+
+
+def _kernel_stats() -> tuple[int, int]:
+    """(cache misses, cache hits) summed over every numba dispatcher flowtrack has defined."""
+    from numba.core.registry import CPUDispatcher
+
+    misses = hits = 0
+    for name, module in list(sys.modules.items()):
+        if not name.startswith("flowtrack.") or module is None:
+            continue
+        for obj in vars(module).values():
+            if isinstance(obj, CPUDispatcher) and obj.__module__ == name:
+                misses += sum(obj.stats.cache_misses.values())
+                hits += sum(obj.stats.cache_hits.values())
+    return misses, hits
+
+
+def warm_up(models=DEFAULT_MODELS, duration_s: float = WARMUP_DURATION_S) -> WarmupReport:
+    """Fly the demo for ``duration_s`` on each of ``models`` (None: the file's own model)."""
+    from dataclasses import replace
+
+    from flowtrack.planner.jit_cache import configure
+    from flowtrack.sim.loop import run_scenario
+    from flowtrack.sim.paths import DEFAULT_SCENARIO
+    from flowtrack.sim.scenario import load_scenario
+
+    folder = configure()
+    t0 = time.perf_counter()
+    misses0, hits0 = _kernel_stats()
+    for model in models:
+        # Shortened after validation (the demo's [expect] settle time exceeds a warm-up's flight).
+        run_scenario(replace(load_scenario(DEFAULT_SCENARIO, model=model), duration_s=duration_s))
+    misses, hits = _kernel_stats()
+    return WarmupReport(folder, misses - misses0, hits - hits0, time.perf_counter() - t0)
+
+
+def warmup_command(models: list[str] | None) -> int:
+    report = warm_up(tuple(models) if models else DEFAULT_MODELS)
+    print(f"flowtrack warmup: {report.compiled} kernel specialisations compiled, {report.loaded} "
+          f"loaded from the cache, in {report.seconds:.1f} s; cache: {report.cache_dir}")
+    return 0
+
+
+def register_cli(subparsers) -> None:
+    p = subparsers.add_parser(
+        "warmup", help="compile the kernels a run uses into numba's cache (once per machine and kernel version)",
+        description="Fly the bundled demo for a few simulated seconds on point-mass and on its 6-DOF "
+                    "aircraft, so numba compiles every kernel the default planner, the vehicle models "
+                    "and the metrics use into its cache folder (keyed on the kernel sources); the "
+                    "next run loads them instead of compiling.")
+    p.add_argument("--model", action="append", metavar="NAME",
+                   help="warm this vehicle model only (repeatable; default: point-mass and the demo's own)")
+    p.set_defaults(func=lambda args: warmup_command(args.model))

@@ -1,0 +1,38 @@
+"""flowtrack warmup compiles what a run uses (flowtrack.sim.tools.warmup), and the cold/warm start
+measurement (flowtrack.sim.tools.coldstart) compiles from an empty cache, then loads."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import pytest
+
+from flowtrack.sim.loop import run_scenario
+from flowtrack.sim.paths import DEFAULT_SCENARIO
+from flowtrack.sim.scenario import load_scenario
+from flowtrack.sim.tools import warmup
+from flowtrack.sim.tools.coldstart import cold_warm_start
+
+
+def test_a_longer_flight_after_the_warmup_compiles_nothing_new():
+    warmup.warm_up(models=("point-mass",))
+    before = warmup._kernel_stats()
+    # 40 s: the demo's first encounter, full optimisations, the turn guard and the metrics.
+    run_scenario(replace(load_scenario(DEFAULT_SCENARIO, model="point-mass"), duration_s=40.0))
+    assert warmup._kernel_stats() == before, "the flight compiled a kernel the warm-up did not"
+
+
+def test_the_command_reports_the_cache_folder(capsys):
+    from flowtrack.planner.jit_cache import configure
+    from flowtrack.sim.cli import main
+
+    assert main(["warmup", "--model", "point-mass"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("flowtrack warmup: ") and out.rstrip().endswith(f"cache: {configure()}")
+
+
+@pytest.mark.slow
+def test_cold_start_compiles_and_warm_start_loads():
+    times = cold_warm_start(duration_s=1.0, model="point-mass")
+    assert times.cold_compiled > 0 and times.warm_compiled == 0 and times.warm_loaded > 0
+    assert times.cold_start_s > 0 and times.warm_start_s > 0
