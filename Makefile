@@ -4,12 +4,12 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test bench install clean clean-jit
+.PHONY: run test bench install docs docs-build clean clean-jit
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test,gym]'
+	$(BIN)/python -m pip install --quiet -e '.[test,gym,docs]'
 	touch $(STAMP)
 
 install: $(STAMP)
@@ -23,10 +23,27 @@ test: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/flowtrack bench
 
-clean: clean-jit
-	rm -rf $(VENV) runs .pytest_cache
+# The docs site from docs/ and the docstrings (mkdocs.yml): served with live reload, or built
+# into site/ with every warning an error (as .ci/run does). griffe reads the API pages' source
+# statically and looks for a folder named flowtrack: pyproject.toml maps the package to the
+# repository root instead, so build/griffe/flowtrack/ links to the packages the pages document.
+GRIFFE_PATH := build/griffe/flowtrack
 
-# numba's on-disk cache does not notice when a kernel a cached kernel calls changes in another
-# module (the optimiser's rollout calls planner/avoidance/ifds.py): after editing a kernel, drop the cache.
+$(GRIFFE_PATH):
+	mkdir -p $@ && ln -sfn ../../../planner ../../../sim ../../../gym $@/
+
+docs: $(STAMP) $(GRIFFE_PATH)
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs serve
+
+docs-build: $(STAMP) $(GRIFFE_PATH)
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --site-dir site
+
+clean: clean-jit
+	rm -rf $(VENV) runs .pytest_cache site
+
+# numba's cache lives in $FLOWTRACK_NUMBA_CACHE (default ~/.cache/flowtrack/numba), one folder per
+# hash of the kernel sources (flowtrack/planner/jit_cache.py), so an edited kernel never loads stale
+# machine code; clean-jit removes every such folder (and the in-tree caches of older checkouts).
 clean-jit:
+	rm -rf "$${FLOWTRACK_NUMBA_CACHE:-$${XDG_CACHE_HOME:-$$HOME/.cache}/flowtrack/numba}"
 	find planner sim -name '*.nbi' -delete -o -name '*.nbc' -delete
