@@ -4,12 +4,12 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test bench install docs docs-build clean clean-jit
+.PHONY: run test lint bench install docs docs-build clean clean-jit
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test,gym,docs]'
+	$(BIN)/python -m pip install --quiet -e '.[test,gym,docs,lint]'
 	touch $(STAMP)
 
 install: $(STAMP)
@@ -19,6 +19,10 @@ run: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q -n 2
+
+# ruff's linter with the rules of pyproject.toml ([tool.ruff]): pyflakes, pycodestyle, import order.
+lint: $(STAMP)
+	$(BIN)/ruff check --no-cache .
 
 bench: $(STAMP)
 	$(BIN)/flowtrack bench

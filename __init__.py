@@ -34,7 +34,20 @@ _API = {
     "known_kinds": "flowtrack.planner.registry",
 }
 
-__all__ = sorted(_API)
+__all__ = [
+    "GuidancePlanner",
+    "Metrics",
+    "RunResult",
+    "Scenario",
+    "ScenarioError",
+    "Termination",
+    "build_planner",
+    "known_kinds",
+    "load_scenario",
+    "resolve_scenario",
+    "run_scenario",
+]
+assert sorted(__all__) == sorted(_API)
 
 if TYPE_CHECKING:
     from flowtrack.planner.interface import GuidancePlanner, build_planner

@@ -50,11 +50,11 @@ from flowtrack.gym.observation import TARGET_MODES, Observer, observation_space
 from flowtrack.planner.baselines.common import guidance as limited_guidance
 from flowtrack.planner.lgvf_ifds import PREDICTION_STEPS
 from flowtrack.planner.types import Guidance, PlannerDiagnostics, UavState, wrap_pi
-from flowtrack.sim.world.clearance import signed_distance
 from flowtrack.sim.run.loop import tick_count, uav_limits
-from flowtrack.sim.scenario.paths import resolve_scenario, scenario_dirs
 from flowtrack.sim.run.results import RunResult, Termination
 from flowtrack.sim.scenario.loader import load_scenario
+from flowtrack.sim.scenario.paths import resolve_scenario, scenario_dirs
+from flowtrack.sim.world.clearance import signed_distance
 from flowtrack.sim.world.truth import ObstacleTruth, TargetTruth
 
 #: Subtracted from the reward of the step that terminates the episode (a collision, a diverged run).

@@ -15,7 +15,8 @@ from flowtrack.planner import jit_cache as _jit_cache
 _jit_cache.configure()  # before any kernel decorates: numba's cache folder keyed on the kernel sources
 
 from flowtrack.planner.config import PlannerConfig
-from flowtrack.planner.interface import PLANNER_KINDS, GuidancePlanner, build_planner, planner_class
+from flowtrack.planner.interface import GuidancePlanner, build_planner, planner_class
+from flowtrack.planner.registry import PLANNER_KINDS
 from flowtrack.planner.types import (
     Fix,
     Guidance,

@@ -26,7 +26,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Iterator, Mapping
 
-from flowtrack.planner.config_keys import Key, KeyField, key
+from flowtrack.planner.config_keys import KeyField, key
 from flowtrack.planner.types import (
     Avoidance,
     CostWeights,

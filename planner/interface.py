@@ -39,7 +39,7 @@ class GuidancePlanner(Protocol):
 
 
 #: The planners flowtrack ships, by kind (kept in flowtrack.planner.registry, which resolves kinds).
-from flowtrack.planner.registry import DEFAULT_KIND, PLANNER_KINDS, resolve  # noqa: E402
+from flowtrack.planner.registry import DEFAULT_KIND, resolve  # noqa: E402
 
 
 def planner_class(kind: str = DEFAULT_KIND) -> type:

@@ -19,9 +19,9 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from flowtrack.planner.config import PlannerConfig
 from flowtrack.planner.estimation.tracker import TargetTracker, warm_up_tracker
 from flowtrack.planner.guidance.lgvf import LgvfField, lgvf_kernel, orbit_sign_of
-from flowtrack.planner.config import PlannerConfig
 from flowtrack.planner.types import (
     Avoidance,
     EscapeTurn,

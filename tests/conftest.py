@@ -14,7 +14,6 @@ def flown_velocity(p, u, tp, centers, axes, exps, yaw, vel, coeffs, active=None)
     """ū the UAV flies (flowtrack.planner.avoidance.ifds.modulated_velocity) for K obstacles
     given as arrays: centres, semi-axes, exponents (K, 3), yaw (K,), velocities (K, 3),
     coefficients (K, 3) (ρ0, σ0, θ), the active mask (K,) (default all)."""
-    import numpy as np
 
     from flowtrack.planner.avoidance.ifds import modulated_velocity_py
     from flowtrack.planner.avoidance.obstacles import obstacle_set

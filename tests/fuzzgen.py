@@ -205,9 +205,9 @@ def check_case(path: Path, sets: list[str], out_dir: Path, max_flight_s: float =
     """Load, fly (at most ``max_flight_s`` of sim time) and write one case as ``flowtrack run``
     does; returns the outcome ("refused", "passed", "failed:<termination>") or raises
     :class:`ContractBroken` (any other exception is a traceback and propagates)."""
-    from flowtrack.sim.tools.cli import OutputError, _fly, _parse_overrides, metrics_table, write_outputs
     from flowtrack.sim.scenario.loader import load_scenario
     from flowtrack.sim.scenario.spec import ScenarioError
+    from flowtrack.sim.tools.cli import OutputError, _fly, _parse_overrides, metrics_table, write_outputs
     from flowtrack.sim.vehicles.aircraft_data import AircraftDataError
 
     try:

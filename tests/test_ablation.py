@@ -8,19 +8,30 @@ import math
 
 import numpy as np
 import pytest
-
 from conftest import ROOT
+
 from flowtrack.planner.config import PLANNER_KEYS
 from flowtrack.sim.batch import ablation
-from flowtrack.sim.batch.ablation import (COMPARISONS, DEFAULT_MODES, MODES, POOLED, compare_modes, estimate,
-                                          markdown_table, obstacle_scenarios, paired_test, plan_modes, select_modes,
-                                          summarise)
+from flowtrack.sim.batch.ablation import (
+    COMPARISONS,
+    DEFAULT_MODES,
+    MODES,
+    POOLED,
+    compare_modes,
+    estimate,
+    markdown_table,
+    obstacle_scenarios,
+    paired_test,
+    plan_modes,
+    select_modes,
+    summarise,
+)
 from flowtrack.sim.batch.engines import run_from_file
 from flowtrack.sim.batch.plan import BatchError
 from flowtrack.sim.batch.rows import ResultRow, read_rows
-from flowtrack.sim.tools.cli import main
 from flowtrack.sim.run.metrics import compute_metrics
 from flowtrack.sim.run.results import PlannerHistory, Termination, VehicleHistory
+from flowtrack.sim.tools.cli import main
 
 _index = itertools.count()
 TINY = [str(ROOT / "scenarios" / "tower-and-dome.toml"), str(ROOT / "scenarios" / "turn-guard-tower.toml")]

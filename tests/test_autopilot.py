@@ -14,15 +14,15 @@ from flowtrack.sim.scenario.paths import AIRCRAFT_DIR
 from flowtrack.sim.vehicles.aircraft_data import (
     AircraftDataError,
     PidGains,
+    aircraft_limits,
     load_aircraft_data,
     parse_aircraft_data,
     read_aircraft_data,
 )
 from flowtrack.sim.vehicles.autopilot import Autopilot, Pid
+from flowtrack.sim.vehicles.base import Environment, InitialCondition
 from flowtrack.sim.vehicles.envelope import fly, hold, ramp
 from flowtrack.sim.vehicles.jsbsim_fdm import JsbsimVehicle
-from flowtrack.sim.vehicles.aircraft_data import aircraft_limits
-from flowtrack.sim.vehicles.base import Environment, InitialCondition
 
 SETTLE_BAND_RAD = math.radians(2.0)       # "settled": course within 2 deg of the command, for good
 SETTLE_LIMIT_S = 12.0                     # acceptance: a 90 deg change at 30 deg bank settles in <= 12 s

@@ -10,12 +10,20 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flowtrack.planner import Fix, KnownObstacle, ObstacleGeometry, PlannerConfig, Shape, UavLimits, UavState, build_planner
+from flowtrack.planner import (
+    Fix,
+    KnownObstacle,
+    ObstacleGeometry,
+    PlannerConfig,
+    Shape,
+    UavLimits,
+    UavState,
+    build_planner,
+)
 from flowtrack.planner.avoidance.surrogate import Surrogate
 from flowtrack.planner.baselines.common import gamma_of, radial_distance
-from flowtrack.planner.baselines.l1_avoid import L1_DAMPING, LOOKAHEAD_SAMPLES, reference_point
+from flowtrack.planner.baselines.l1_avoid import L1_DAMPING, LOOKAHEAD_SAMPLES, L1AvoidPlanner, reference_point
 from flowtrack.planner.baselines.lgvf_apf import LgvfApfPlanner
-from flowtrack.planner.baselines.l1_avoid import L1AvoidPlanner
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "method.md"
 LIMITS = UavLimits(20.0, math.radians(30.0), math.radians(15.0), math.radians(15.0), 20.0, 3000.0)

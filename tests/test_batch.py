@@ -22,8 +22,8 @@ from flowtrack.sim.batch import cli as batch_cli
 from flowtrack.sim.batch.engines import run_batch
 from flowtrack.sim.batch.plan import BatchError, derive_seed, describe_scenario, plan_batch
 from flowtrack.sim.batch.rows import NONDETERMINISTIC_COLUMNS, ResultRow, ResultsError, read_rows
-from flowtrack.sim.scenario.overrides import OverrideError, format_value, parse_grid, parse_override, parse_value
 from flowtrack.sim.run.results import ExpectationResult, Metrics, RunResult, Termination
+from flowtrack.sim.scenario.overrides import OverrideError, format_value, parse_grid, parse_override, parse_value
 
 REPO = Path(__file__).resolve().parents[1]
 TESTS = Path(__file__).resolve().parent

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 from conftest import ROOT
-from flowtrack.sim.tools.bounds import main, propose, rewrite, rule, targets
 from test_verdicts import row, write_batch
+
+from flowtrack.sim.tools.bounds import main, propose, rewrite, rule, targets
 
 DEMO = ROOT / "scenarios" / "demo.toml"
 

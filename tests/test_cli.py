@@ -10,8 +10,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
-
 from conftest import ROOT
+
 from flowtrack.sim.tools.cli import main
 
 #: The console script ``pip install`` put beside this interpreter (.venv/bin/flowtrack).

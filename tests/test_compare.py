@@ -12,14 +12,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import ROOT
+
 from flowtrack.sim.batch import compare
 from flowtrack.sim.batch.engines import run_batch
 from flowtrack.sim.batch.plan import plan_batch
-from flowtrack.sim.batch.rows import RESULTS_FILE, write_sorted, read_rows, result_columns
-from flowtrack.sim.tools.cli import main as flowtrack
+from flowtrack.sim.batch.rows import RESULTS_FILE, read_rows, result_columns, write_sorted
 from flowtrack.sim.run.results import Termination
+from flowtrack.sim.tools.cli import main as flowtrack
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 SEEDS = 6

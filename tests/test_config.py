@@ -9,15 +9,15 @@ import math
 
 import numpy as np
 import pytest
-
 from conftest import ROOT
+
 from flowtrack.planner import PlannerConfig
 from flowtrack.planner.config import BLOCKS, PLANNER_KEYS, AvoidanceConfig, key_fields
 from flowtrack.planner.config_table import BEGIN, END, replace_table, table
 from flowtrack.planner.types import Avoidance, UavLimits
-from flowtrack.sim.tools.config_cli import config_command
-from flowtrack.sim.scenario.spec import ScenarioError
 from flowtrack.sim.scenario.loader import load_scenario
+from flowtrack.sim.scenario.spec import ScenarioError
+from flowtrack.sim.tools.config_cli import config_command
 
 FORMAT = ROOT / "docs" / "scenario-format.md"
 LIMITS = UavLimits(20.0, math.radians(30.0), math.radians(15.0), math.radians(12.0), 20.0, 3000.0)

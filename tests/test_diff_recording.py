@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from rerun.chunk import RrdReader
+from test_shrink import HEAD, TOWER
 
 from flowtrack.sim.batch.rows import read_rows
-from flowtrack.sim.tools.cli import main
-from flowtrack.sim.recording.writer import TIMELINE
 from flowtrack.sim.recording.diff import BASE_COLOR, NEW_COLOR
-from test_shrink import HEAD, TOWER
+from flowtrack.sim.recording.writer import TIMELINE
+from flowtrack.sim.tools.cli import main
 
 
 def test_the_recording_holds_both_traces_the_obstacle_the_target_and_both_runs_plots(tmp_path, capsys):

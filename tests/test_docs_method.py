@@ -15,19 +15,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flowtrack.planner.estimation import tracker as estimation
-from flowtrack.planner.avoidance import guard
-from flowtrack.planner.avoidance import ifds
-from flowtrack.planner.guidance import field as lgvf_field
-from flowtrack.planner.guidance import lgvf
-from flowtrack.planner.optimize import optimizer as optimize
-from flowtrack.planner import lgvf_ifds as planner_module
-from flowtrack.planner.lgvf_ifds import LgvfIfdsPlanner
-from flowtrack.planner.avoidance.surrogate import SCALE_PAD, surrogate_from_geometry
+from flowtrack.planner.avoidance.surrogate import surrogate_from_geometry
 from flowtrack.planner.config import PlannerConfig
+from flowtrack.planner.guidance import field as lgvf_field
+from flowtrack.planner.lgvf_ifds import LgvfIfdsPlanner
 from flowtrack.planner.types import ObstacleGeometry, Orbit, Shape, UavLimits
-from flowtrack.sim.run import metrics
-from flowtrack.sim.vehicles import pointmass
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "method.md"
 FORMAT = Path(__file__).resolve().parents[1] / "docs" / "scenario-format.md"

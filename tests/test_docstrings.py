@@ -4,7 +4,6 @@ import doctest
 import importlib
 
 import pytest
-
 from conftest import ROOT
 
 MODULES = sorted("flowtrack." + ".".join(p.relative_to(ROOT).with_suffix("").parts)

@@ -12,13 +12,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flowtrack.sim.tools.cli import main
-from flowtrack.sim.scenario.generate import broken_rule
 from flowtrack.sim.run.results import Metrics, RunResult, Termination
+from flowtrack.sim.scenario.generate import broken_rule
 from flowtrack.sim.scenario.loader import load_scenario
 from flowtrack.sim.search import falsify as F
 from flowtrack.sim.search.ledger import CANDIDATES_FILE
 from flowtrack.sim.search.space import dimension, encounter, layout
+from flowtrack.sim.tools.cli import main
 
 #: A weak planner: fixed default coefficients, no turn guard; short point-mass flights.
 WEAK = {"duration_s": 60, "planner.turn_guard": False, "planner.optimize": False}

@@ -6,14 +6,14 @@ import math
 import re
 
 import pytest
+from test_pytest_plugin import pytest_in
+from test_shrink import HEAD, TOWER
 
 from flowtrack.sim.batch.plan import derive_seed
-from flowtrack.sim.tools.cli import main
 from flowtrack.sim.run.loop import run_scenario
 from flowtrack.sim.scenario.loader import load_scenario
 from flowtrack.sim.search.flaky import judge, wilson
-from test_pytest_plugin import pytest_in
-from test_shrink import HEAD, TOWER
+from flowtrack.sim.tools.cli import main
 
 SEEDS = 6
 

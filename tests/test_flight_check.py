@@ -7,13 +7,13 @@ import math
 from argparse import Namespace
 
 import pytest
-
 from conftest import ROOT
+
 from flowtrack.sim.batch import cli as batch_cli
-from flowtrack.sim.tools.cli import main as flowtrack
 from flowtrack.sim.scenario.flight_check import min_turn_radius_m, scenario_warnings
 from flowtrack.sim.scenario.loader import load_scenario
 from flowtrack.sim.scenario.spec import ScenarioError
+from flowtrack.sim.tools.cli import main as flowtrack
 
 TOWER = ROOT / "scenarios" / "tower-and-dome.toml"
 

@@ -19,7 +19,9 @@ from flowtrack.planner.avoidance.surrogate import pack, surrogate_from_geometry
 from flowtrack.planner.guidance.lgvf import lgvf_field, lgvf_kernel
 from flowtrack.planner.optimize.records import RolloutProblem, rollout_buffers
 from flowtrack.planner.optimize.rollout import (
-    evaluate_batch_scalar, evaluate_batch_staged, vehicle_step,
+    evaluate_batch_scalar,
+    evaluate_batch_staged,
+    vehicle_step,
 )
 from flowtrack.planner.types import CostWeights, LgvfParams, ObstacleGeometry, Shape, StepLimits
 

@@ -6,11 +6,18 @@ import math
 import numpy as np
 import pytest
 
+from flowtrack.sim.scenario.generate import (
+    FAMILIES,
+    SAFETY_MARGIN_M,
+    TURN_RADIUS_M,
+    broken_rule,
+    generate,
+    generate_one,
+)
+from flowtrack.sim.scenario.loader import load_scenario, parse_scenario
+from flowtrack.sim.scenario.toml_writer import to_toml
 from flowtrack.sim.tools.cli import main
 from flowtrack.sim.world.clearance import signed_distance
-from flowtrack.sim.scenario.generate import FAMILIES, SAFETY_MARGIN_M, TURN_RADIUS_M, broken_rule, generate, generate_one
-from flowtrack.sim.scenario.toml_writer import to_toml
-from flowtrack.sim.scenario.loader import load_scenario, parse_scenario
 
 #: Draws per family checked by the fairness test (kept small: each draw runs the rules).
 DRAWS_PER_FAMILY = 20

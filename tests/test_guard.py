@@ -7,25 +7,34 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import flown_velocity
+
 from flowtrack.planner.avoidance.guard import TurnGuard
 from flowtrack.planner.avoidance.guard_kernel import (
-    FLUID_SINK, GuardCycle, guard_choose, guard_scratch, rollout_margin,
+    FLUID_SINK,
+    GuardCycle,
+    guard_choose,
+    guard_scratch,
+    rollout_margin,
 )
-from flowtrack.planner.avoidance.obstacles import obstacle_set
-from flowtrack.planner.avoidance.obstacles import gamma
-from flowtrack.planner.lgvf_ifds import ESCAPE_LEAD_RAD, LgvfIfdsPlanner
+from flowtrack.planner.avoidance.obstacles import gamma, obstacle_set
 from flowtrack.planner.avoidance.surrogate import pack, surrogate_from_geometry
 from flowtrack.planner.config import PlannerConfig
+from flowtrack.planner.lgvf_ifds import ESCAPE_LEAD_RAD, LgvfIfdsPlanner
 from flowtrack.planner.types import (
-    Fix, Fluid, KnownObstacle, LgvfParams, ObstacleGeometry, Shape, UavLimits,
+    Fix,
+    Fluid,
+    KnownObstacle,
+    LgvfParams,
+    ObstacleGeometry,
+    Shape,
+    UavLimits,
     UavState,
 )
-from flowtrack.sim.world.clearance import signed_distance
 from flowtrack.sim.run.loop import run_scenario
 from flowtrack.sim.run.results import EventKind
 from flowtrack.sim.scenario.loader import load_scenario
+from flowtrack.sim.world.clearance import signed_distance
 
 TOWER = Path(__file__).resolve().parents[1] / "scenarios" / "turn-guard-tower.toml"
 

@@ -12,8 +12,11 @@ import pytest
 
 from flowtrack.planner.avoidance.margin import margin_floor, margin_of_set, surface_margin
 from flowtrack.planner.avoidance.obstacles import obstacle_set
-from flowtrack.planner.avoidance.surrogate import superellipsoid_surface_points, superellipsoid_unit_normals
-from flowtrack.planner.avoidance.surrogate import surrogate_from_geometry
+from flowtrack.planner.avoidance.surrogate import (
+    superellipsoid_surface_points,
+    superellipsoid_unit_normals,
+    surrogate_from_geometry,
+)
 from flowtrack.planner.types import ObstacleGeometry, Shape
 from flowtrack.sim.world.clearance import signed_distance
 

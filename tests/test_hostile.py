@@ -15,12 +15,12 @@ import numpy as np
 import pytest
 
 from flowtrack.planner.types import ObstacleGeometry, Shape
-from flowtrack.sim.tools import cli
 from flowtrack.sim.run.metrics import compute_metrics, evaluate
 from flowtrack.sim.run.results import Metrics, ObstacleTrack, PlannerHistory, Termination, VehicleHistory
-from flowtrack.sim.scenario.sections import rates_that_divide
 from flowtrack.sim.scenario.loader import load_scenario
+from flowtrack.sim.scenario.sections import rates_that_divide
 from flowtrack.sim.scenario.spec import Expectations, ScenarioError
+from flowtrack.sim.tools import cli
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from test_batch import fake_runner, plan_for, write_scenario  # noqa: E402

@@ -8,12 +8,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from flowtrack.sim.vehicles.envelope import fly, hold
-from flowtrack.sim.scenario.paths import AIRCRAFT_DIR
-from flowtrack.sim.vehicles.jsbsim_fdm import STOCK_ROOT, JsbsimModelError, JsbsimVehicle, known_model
-from flowtrack.sim.vehicles.aircraft_data import aircraft_limits
 from flowtrack.sim.run.results import Termination
+from flowtrack.sim.scenario.paths import AIRCRAFT_DIR
+from flowtrack.sim.vehicles.aircraft_data import aircraft_limits
 from flowtrack.sim.vehicles.base import Environment, InitialCondition, Turbulence, VehicleDiverged
+from flowtrack.sim.vehicles.envelope import fly, hold
+from flowtrack.sim.vehicles.jsbsim_fdm import STOCK_ROOT, JsbsimModelError, JsbsimVehicle, known_model
 
 TRIM_HEIGHT_DRIFT_M = 0.5      # a good trim barely moves in 10 s of hands-off flight
 TRIM_SPEED_DRIFT_MPS = 0.2

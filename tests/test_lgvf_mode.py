@@ -9,20 +9,28 @@ import numpy as np
 import pytest
 
 from flowtrack.planner.avoidance.guard import TurnGuard
-from flowtrack.planner.guidance.field import lgvf_velocity
-from flowtrack.planner.guidance.lgvf import MODE_2D, MODE_3D
-from flowtrack.planner.optimize.packed import rollout_params, unpack_params
-from flowtrack.planner.lgvf_ifds import LgvfIfdsPlanner
 from flowtrack.planner.avoidance.surrogate import pack, surrogate_from_geometry
 from flowtrack.planner.config import PlannerConfig
+from flowtrack.planner.guidance.field import lgvf_velocity
+from flowtrack.planner.guidance.lgvf import MODE_2D, MODE_3D
+from flowtrack.planner.lgvf_ifds import LgvfIfdsPlanner
+from flowtrack.planner.optimize.packed import rollout_params, unpack_params
 from flowtrack.planner.types import (
-    CostWeights, Fix, Fluid, LgvfMode, LgvfParams, ObstacleGeometry, Shape,
-    StepLimits, UavLimits, UavState,
+    CostWeights,
+    Fix,
+    Fluid,
+    LgvfMode,
+    LgvfParams,
+    ObstacleGeometry,
+    Shape,
+    StepLimits,
+    UavLimits,
+    UavState,
 )
 from flowtrack.sim.run.loop import run_scenario
+from flowtrack.sim.scenario.loader import load_scenario
 from flowtrack.sim.scenario.overrides import parse_override
 from flowtrack.sim.scenario.paths import SCENARIOS_DIR
-from flowtrack.sim.scenario.loader import load_scenario
 
 LIMITS = UavLimits(20.0, math.radians(30.0), math.radians(15.0), math.radians(15.0), -1e9, 1e9)
 

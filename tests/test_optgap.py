@@ -10,12 +10,17 @@ import numpy as np
 import pytest
 
 from flowtrack.planner.optimize.optgap import (
-    MIN_OFFLINE_EVALUATIONS, OFFLINE_FACTOR, attained_fraction, offline_budget, solve_offline, summarize,
+    MIN_OFFLINE_EVALUATIONS,
+    OFFLINE_FACTOR,
+    attained_fraction,
+    offline_budget,
+    solve_offline,
+    summarize,
 )
-from flowtrack.sim.tools.cli import main
 from flowtrack.sim.run.loop import run_scenario
-from flowtrack.sim.scenario.paths import SCENARIOS_DIR
 from flowtrack.sim.scenario.loader import load_scenario
+from flowtrack.sim.scenario.paths import SCENARIOS_DIR
+from flowtrack.sim.tools.cli import main
 
 SHORT = ["--set", "duration_s=30"]   # tower-and-dome: the first full optimisations start near 20 s
 

@@ -8,21 +8,22 @@ from pathlib import Path
 import numba
 import numpy as np
 import pytest
-
 from conftest import flown_velocity
+from reference import search_reference
+
+from flowtrack.planner.avoidance.ifds import modulate_point
+from flowtrack.planner.avoidance.obstacles import gamma, obstacle_set
+from flowtrack.planner.avoidance.surrogate import ObstaclePack
+from flowtrack.planner.config import PlannerConfig
+from flowtrack.planner.estimation.prediction import target_path
 from flowtrack.planner.estimation.tracker import TargetTracker
-from flowtrack.planner.avoidance.obstacles import gamma
 from flowtrack.planner.guidance.lgvf import MODE_3D, LgvfField, lgvf_kernel
-from flowtrack.planner.optimize.optimizer import RecedingHorizonOptimizer, encounter_horizon, gamma_safe_of
 from flowtrack.planner.optimize.backend import RolloutBackend
 from flowtrack.planner.optimize.chunks import MAX_KERNEL_THREADS
+from flowtrack.planner.optimize.optimizer import RecedingHorizonOptimizer, encounter_horizon, gamma_safe_of
 from flowtrack.planner.optimize.pso import PsoResult, pso_minimize
 from flowtrack.planner.optimize.pso_kernel import REFINE_STARTS_MAX, _refine_starts_into
 from flowtrack.planner.optimize.records import Bounds
-from flowtrack.planner.optimize.search import (
-    FIXED_POINTS_FIT, MIN_PSO_ITERATIONS, REFINE_STARTS, REFINE_STEP, SCREEN_SAMPLES, SCREEN_SEEDS,
-    Budget, search_start,
-)
 from flowtrack.planner.optimize.rollout import (
     COLLISION_PENALTY,
     altitude_cost,
@@ -31,15 +32,25 @@ from flowtrack.planner.optimize.rollout import (
     smoothness_cost,
     tracking_cost,
 )
-from flowtrack.planner.avoidance.surrogate import ObstaclePack
-from flowtrack.planner.avoidance.ifds import modulate_point
-from flowtrack.planner.avoidance.obstacles import obstacle_set
-from flowtrack.planner.config import PlannerConfig
-from flowtrack.planner.estimation.prediction import target_path
-from flowtrack.planner.types import (
-    CostWeights, Fix, LgvfParams, MotionModel, StepLimits, UavLimits, UavState,
+from flowtrack.planner.optimize.search import (
+    FIXED_POINTS_FIT,
+    MIN_PSO_ITERATIONS,
+    REFINE_STARTS,
+    REFINE_STEP,
+    SCREEN_SAMPLES,
+    SCREEN_SEEDS,
+    Budget,
+    search_start,
 )
-from reference import search_reference
+from flowtrack.planner.types import (
+    CostWeights,
+    Fix,
+    LgvfParams,
+    MotionModel,
+    StepLimits,
+    UavLimits,
+    UavState,
+)
 
 R_D = 150.0
 H_STAR = 100.0
@@ -598,7 +609,11 @@ def test_screen_scores_only_the_corners_when_the_budget_is_small():
 
 def test_fixed_points_move_one_obstacle_at_a_time():
     from flowtrack.planner.optimize.screen import (
-        EDGE_RHO_FRACTIONS, EDGE_SIGMA_FRACTIONS, VALLEY_RHO_FRACTIONS, VALLEY_SIGMAS, fixed_points,
+        EDGE_RHO_FRACTIONS,
+        EDGE_SIGMA_FRACTIONS,
+        VALLEY_RHO_FRACTIONS,
+        VALLEY_SIGMAS,
+        fixed_points,
     )
 
     lo, hi, _ = _bounds_of(2)
@@ -647,8 +662,8 @@ def test_the_one_call_search_chooses_the_bits_of_the_python_search(name, extra, 
     # in Python over the same rollouts (pso_minimize for the swarm): the same flight, cycle for
     # cycle.
     from flowtrack.sim.run.loop import run_scenario
-    from flowtrack.sim.scenario.paths import SCENARIOS_DIR
     from flowtrack.sim.scenario.loader import load_scenario
+    from flowtrack.sim.scenario.paths import SCENARIOS_DIR
 
     def python_search(self, x_warm, x_def, bounds, prob, time_s):
         return search_reference.search(

@@ -1,18 +1,17 @@
 """The oracle (sim/oracle/): answers known by hand, and the independent replay check."""
 
-import math
 
 import casadi as ca
 import numpy as np
 import pytest
 
 from flowtrack.planner.types import ObstacleGeometry, Shape
-from flowtrack.sim.world.clearance import signed_distance
-from flowtrack.sim.run.loop import run_scenario, uav_limits
 from flowtrack.sim.oracle.core import build_problem, solve_oracle
 from flowtrack.sim.oracle.nlp import clearance_lower_bound
 from flowtrack.sim.oracle.replay import check_path, histories, replay
+from flowtrack.sim.run.loop import run_scenario, uav_limits
 from flowtrack.sim.scenario.loader import load_scenario
+from flowtrack.sim.world.clearance import signed_distance
 from flowtrack.sim.world.truth import ObstacleTruth, TargetTruth
 
 SCENARIO = """format = 1

@@ -13,11 +13,11 @@ from pathlib import Path
 
 import pytest
 
-from flowtrack.sim.tools.cli import main
 from flowtrack.sim.run.loop import run_scenario
 from flowtrack.sim.run.results import Termination
-from flowtrack.sim.scenario.spec import ScenarioError
 from flowtrack.sim.scenario.loader import load_scenario
+from flowtrack.sim.scenario.spec import ScenarioError
+from flowtrack.sim.tools.cli import main
 
 USER = Path(__file__).parent / "user_planner"
 BROKEN = "flowtrack_pursuit.broken"

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from flowtrack.planner.types import GRAVITY_MPS2, Guidance, UavLimits
-from flowtrack.sim.vehicles.pointmass import PointMassVehicle
 from flowtrack.sim.vehicles.base import InitialCondition
+from flowtrack.sim.vehicles.pointmass import PointMassVehicle
 
 LIMITS = UavLimits(speed_mps=20.0, max_bank_rad=math.radians(30.0), max_climb_rad=math.radians(15.0),
                    max_dive_rad=math.radians(10.0), min_altitude_m=50.0, max_altitude_m=200.0)

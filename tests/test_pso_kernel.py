@@ -9,20 +9,27 @@ import math
 
 import numpy as np
 import pytest
+from test_rollout_batch import _case
 
 from flowtrack.planner.avoidance.obstacles import obstacle_set
-from flowtrack.planner.optimize.optimizer import RHO0_BOUNDS, SIGMA0_BOUNDS, THETA_BOUNDS
 from flowtrack.planner.optimize.chunks import MIN_CHUNK_PARTICLES, evaluate_chunk0, evaluate_packed
+from flowtrack.planner.optimize.optimizer import RHO0_BOUNDS, SIGMA0_BOUNDS, THETA_BOUNDS
 from flowtrack.planner.optimize.packed import (
-    PARAMS, PackedBuffers, PackedObstacles, Workspace, pack_problem, rollout_params, unpack_params,
-    unpack_problem, workspace_of,
+    PARAMS,
+    PackedBuffers,
+    PackedObstacles,
+    Workspace,
+    pack_problem,
+    rollout_params,
+    unpack_params,
+    unpack_problem,
+    workspace_of,
 )
 from flowtrack.planner.optimize.pso import pso_minimize, pso_start
 from flowtrack.planner.optimize.pso_kernel import pso_packed
 from flowtrack.planner.optimize.records import RolloutProblem
 from flowtrack.planner.optimize.rollout import evaluate_batch, rollout_buffers
 from flowtrack.planner.types import CostWeights, LgvfParams, StepLimits
-from test_rollout_batch import _case
 
 
 def _packed_case(seed):

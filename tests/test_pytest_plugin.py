@@ -10,11 +10,11 @@ import sys
 from pathlib import Path
 
 import pytest
+from test_batch import write_scenario
 
 from flowtrack.sim.batch.plan import derive_seed
-from flowtrack.sim.scenario.spec import ScenarioError
 from flowtrack.sim.scenario.loader import load_scenario
-from test_batch import write_scenario
+from flowtrack.sim.scenario.spec import ScenarioError
 
 BIN = Path(sys.executable).parent
 TIMEOUT_S = 180
@@ -119,7 +119,7 @@ def test_a_baseline_batch_gives_compares_verdicts_and_its_gate(folder, tmp_path)
 
     from flowtrack.sim.batch.engines import run_batch
     from flowtrack.sim.batch.plan import plan_batch
-    from flowtrack.sim.batch.rows import RESULTS_FILE, write_sorted, read_rows, result_columns
+    from flowtrack.sim.batch.rows import RESULTS_FILE, read_rows, result_columns, write_sorted
 
     (folder / "gamma.toml").unlink()
     base = tmp_path / "base"

@@ -6,11 +6,11 @@ import re
 import shlex
 
 import pytest
-
 from conftest import ROOT
-from flowtrack.sim.tools.cli import _parse_overrides, build_parser
-from flowtrack.sim.scenario.paths import DEFAULT_SCENARIO, resolve_scenario
+
 from flowtrack.sim.scenario.loader import load_scenario
+from flowtrack.sim.scenario.paths import DEFAULT_SCENARIO, resolve_scenario
+from flowtrack.sim.tools.cli import _parse_overrides, build_parser
 
 README = (ROOT / "README.md").read_text(encoding="utf-8")
 

@@ -16,10 +16,17 @@ from flowtrack.planner.types import ObstacleGeometry, Shape
 from flowtrack.sim.recording import layout as recording_layout
 from flowtrack.sim.recording import view
 from flowtrack.sim.recording import writer as recording
-from flowtrack.sim.scenario.spec import Expectations
 from flowtrack.sim.run.results import (
-    Event, EventKind, Metrics, ObstacleTrack, PlannerHistory, RunResult, Termination, VehicleHistory,
+    Event,
+    EventKind,
+    Metrics,
+    ObstacleTrack,
+    PlannerHistory,
+    RunResult,
+    Termination,
+    VehicleHistory,
 )
+from flowtrack.sim.scenario.spec import Expectations
 
 VEHICLE_HZ = 120
 ROOT_SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"

@@ -8,14 +8,14 @@ from argparse import Namespace
 
 import numpy as np
 import pytest
+from test_batch import fake_runner, write_scenario
 
 from flowtrack.sim.batch import report
 from flowtrack.sim.batch.engines import run_batch
 from flowtrack.sim.batch.plan import plan_batch
 from flowtrack.sim.batch.rows import read_rows
-from flowtrack.sim.scenario.overrides import parse_grid, parse_override
 from flowtrack.sim.run.results import Termination
-from test_batch import fake_runner, write_scenario
+from flowtrack.sim.scenario.overrides import parse_grid, parse_override
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

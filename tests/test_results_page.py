@@ -6,6 +6,7 @@ import json
 import shutil
 
 from conftest import ROOT
+
 from flowtrack.sim.tools import results_page
 from flowtrack.sim.tools.results_page import BEGIN, DATA, END, PAGE, README
 

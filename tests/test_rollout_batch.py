@@ -7,9 +7,9 @@ import math
 
 import numpy as np
 import pytest
-
-from reference import rollout_reference as _reference
 from reference import ifds_log as ifds
+from reference import rollout_reference as _reference
+
 from flowtrack.planner.avoidance.gamma import gamma_normal_at
 from flowtrack.planner.avoidance.ifds import modulate_point
 from flowtrack.planner.avoidance.obstacles import obstacle_at, obstacle_set

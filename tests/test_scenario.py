@@ -14,10 +14,10 @@ import pytest
 
 from flowtrack.planner.config import PlannerConfig
 from flowtrack.planner.types import Avoidance, HorizonMode, LgvfMode, MotionModel, Orbit, Shape
+from flowtrack.sim.scenario.loader import load_scenario
 from flowtrack.sim.scenario.paths import PROJECT_ROOT, SCENARIOS_DIR
 from flowtrack.sim.scenario.spec import DEFAULT_VEHICLE_RATE_HZ, Expectations, ScenarioError, TargetMotion
 from flowtrack.sim.vehicles.base import Turbulence
-from flowtrack.sim.scenario.loader import load_scenario
 
 # Angle conversions go through sin/cos/atan2 of degrees; only rounding is allowed.
 ANGLE_TOL_RAD = 1e-12

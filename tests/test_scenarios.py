@@ -9,10 +9,10 @@ import os
 import subprocess
 import sys
 
+from conftest import ROOT, SCENARIOS
+
 from flowtrack.sim.run.loop import run_scenario
 from flowtrack.sim.scenario.loader import load_scenario
-
-from conftest import ROOT, SCENARIOS
 
 ALL = sorted(SCENARIOS.glob("*.toml"))
 

@@ -8,12 +8,12 @@ from pathlib import Path
 
 import pytest
 
-from flowtrack.sim.tools.cli import main
 from flowtrack.sim.run.loop import run_scenario
 from flowtrack.sim.run.results import Metrics
 from flowtrack.sim.scenario.loader import load_scenario
 from flowtrack.sim.search.shrink import ddmin
 from flowtrack.sim.search.until import UntilError, parse_until
+from flowtrack.sim.tools.cli import main
 
 # A tower on the inbound path that fixed, weak coefficients without the turn guard fly into (the
 # bundled turn-guard-tower with planner.turn_guard = false), among 20 spheres far off the path,

@@ -1,11 +1,10 @@
 """The walking skeleton's acceptance numbers: point-mass, stationary target."""
 
 import pytest
+from conftest import SCENARIOS
 
 from flowtrack.sim.run.loop import run_scenario
 from flowtrack.sim.scenario.loader import load_scenario
-
-from conftest import SCENARIOS
 
 R_D = 150.0
 NOISELESS_STANDOFF_FRACTION = 0.02   # issue 2: <= 2 % of r_d without fix noise

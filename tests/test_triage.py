@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 from scipy.stats import spearmanr
-
-from flowtrack.sim.tools.cli import main
-from flowtrack.sim.run.results import ExpectationResult, Metrics, RunResult, Termination
 from test_batch import write_scenario
+
+from flowtrack.sim.run.results import ExpectationResult, Metrics, RunResult, Termination
+from flowtrack.sim.tools.cli import main
 
 #: Stand-in minimum clearance (m) of scenario s<i> point-mass and in 6-DOF; its bound is 5 m.
 POINT_MASS = [-2.0, 3.0, 8.0, 1.0, 12.0, 20.0]

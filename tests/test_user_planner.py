@@ -11,10 +11,10 @@ import re
 from pathlib import Path
 
 import pytest
-
-from flowtrack.sim.tools.cli import main
 from test_planner_kinds import USER
 from test_pytest_plugin import pytest_in
+
+from flowtrack.sim.tools.cli import main
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "planners.md"
 CHASE = """format = 1

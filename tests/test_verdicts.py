@@ -15,11 +15,11 @@ import numpy as np
 import pytest
 
 from flowtrack.sim.batch import compare
-from flowtrack.sim.batch.rows import RESULTS_FILE, ResultRow, write_sorted, result_columns
+from flowtrack.sim.batch.rows import RESULTS_FILE, ResultRow, result_columns, write_sorted
 from flowtrack.sim.batch.stats import min_wilcoxon_pairs, pairs_needed
 from flowtrack.sim.batch.verdicts import Verdict, judge
-from flowtrack.sim.tools.cli import main as flowtrack
 from flowtrack.sim.run.results import Termination
+from flowtrack.sim.tools.cli import main as flowtrack
 
 BASE_CLEARANCE = 40.0
 BASE_STANDOFF = 20.0   # standoff tolerance: 5 % of the base mean = 1 m

@@ -8,7 +8,15 @@ import math
 
 import pytest
 
-from flowtrack.planner import GuidancePlanner, KnownObstacle, ObstacleGeometry, PlannerConfig, Shape, UavLimits, build_planner
+from flowtrack.planner import (
+    GuidancePlanner,
+    KnownObstacle,
+    ObstacleGeometry,
+    PlannerConfig,
+    Shape,
+    UavLimits,
+    build_planner,
+)
 from flowtrack.planner.avoidance.avoider import Avoider
 from flowtrack.planner.lgvf_ifds import LgvfIfdsPlanner
 from flowtrack.planner.optimize.optimizer import RecedingHorizonOptimizer

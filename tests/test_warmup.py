@@ -8,8 +8,8 @@ from dataclasses import replace
 import pytest
 
 from flowtrack.sim.run.loop import run_scenario
-from flowtrack.sim.scenario.paths import DEFAULT_SCENARIO
 from flowtrack.sim.scenario.loader import load_scenario
+from flowtrack.sim.scenario.paths import DEFAULT_SCENARIO
 from flowtrack.sim.tools import warmup
 from flowtrack.sim.tools.coldstart import cold_warm_start
 

@@ -21,7 +21,6 @@ import venv
 from pathlib import Path
 
 import pytest
-
 from conftest import ROOT
 
 #: Building, installing and the first numba compile in the new environment take about a minute.

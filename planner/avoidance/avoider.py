@@ -26,10 +26,10 @@ from numba import njit
 from flowtrack.planner.avoidance.guard import TurnGuard
 from flowtrack.planner.avoidance.ifds import modulated_velocity
 from flowtrack.planner.avoidance.obstacles import PackedObstacles, obstacle_set
-from flowtrack.planner.guidance.lgvf import LgvfField, lgvf_kernel, orbit_sign_of
-from flowtrack.planner.estimation.prediction import target_path
 from flowtrack.planner.avoidance.surrogate import ObstaclePack, cached_surrogate, pack
 from flowtrack.planner.config import PlannerConfig
+from flowtrack.planner.estimation.prediction import target_path
+from flowtrack.planner.guidance.lgvf import lgvf_kernel, orbit_sign_of
 from flowtrack.planner.types import (
     EscapeTurn,
     Fluid,

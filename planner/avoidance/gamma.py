@@ -23,8 +23,6 @@ import math
 import numpy as np
 from numba import njit
 
-from flowtrack.planner.types import ObstacleAt, ObstacleSet
-
 # exp() argument limit: e^700 ≈ 1e304 leaves headroom for sums of three terms.
 LOG_CLIP = 700.0
 # Floors on semi-axes and exponents (degenerate input must not give log(0) or 0 powers).

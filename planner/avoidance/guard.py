@@ -44,7 +44,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from flowtrack.planner.avoidance.guard_kernel import (
-    GUARD_PARAMS, LGVF_SLICE, LIMITS_SLICE, GuardCycle, guard_choose_packed,
+    GUARD_PARAMS,
+    LGVF_SLICE,
+    LIMITS_SLICE,
+    GuardCycle,
+    guard_choose_packed,
 )
 from flowtrack.planner.avoidance.obstacles import obstacle_set
 from flowtrack.planner.optimize.packed import PackedObstacles

@@ -20,8 +20,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flowtrack.planner.baselines.common import (MIN_DISTANCE_M, Surrogates, Trackers, beyond, guidance,
-                                                level_guidance, outward_normal, radial_distance)
+from flowtrack.planner.baselines.common import (
+    MIN_DISTANCE_M,
+    Surrogates,
+    Trackers,
+    beyond,
+    guidance,
+    level_guidance,
+    outward_normal,
+    radial_distance,
+)
 from flowtrack.planner.config import PlannerConfig
 from flowtrack.planner.config_keys import key
 from flowtrack.planner.guidance.lgvf import LgvfField, lgvf_kernel, orbit_sign_of

@@ -20,7 +20,6 @@ how an interval is split): flowtrack.planner.estimation.models, formulas there. 
 target (``ground_target=True``) gets σ_a,z = ``GROUND_VERTICAL_NOISE_FRACTION`` σ_a and a tight
 prior on vz, because it moves on the ground.
 
-
 Initialisation (first fix).  Position = the fix, P_pos = R: the exact posterior of one fix
 under a flat prior (a fixed 100 m² would be wrong whenever the fix noise is not 10 m).
 Velocity = 0 with σ = ``initial_speed_sigma_mps`` (10 m/s, a ground vehicle's speed, so the
@@ -62,7 +61,11 @@ from filterpy.kalman import ExtendedKalmanFilter
 
 from flowtrack.planner.estimation import ekf_kernel
 from flowtrack.planner.estimation.models import (
-    ct_jacobian, ct_transition, cv_jacobian, cv_transition, process_noise,
+    ct_jacobian,
+    ct_transition,
+    cv_jacobian,
+    cv_transition,
+    process_noise,
 )
 from flowtrack.planner.types import Fix, MotionModel, Vec3
 

@@ -12,7 +12,11 @@ from collections.abc import Sequence
 import numpy as np
 
 from flowtrack.planner.guidance.lgvf import (
-    COURSE_RATE_STEP_S, LgvfField, course_rate_kernel, lgvf_kernel, orbit_sign_of,
+    COURSE_RATE_STEP_S,
+    LgvfField,
+    course_rate_kernel,
+    lgvf_kernel,
+    orbit_sign_of,
 )
 from flowtrack.planner.types import LgvfMode, Orbit
 

@@ -136,7 +136,6 @@ class _Evaluator:
                                      p.n_steps, p.tpos, p.tvel, p.params, p.obstacles)
 
     def __call__(self, X: np.ndarray) -> np.ndarray:
-        p = self.p
         X = np.ascontiguousarray(np.atleast_2d(np.asarray(X, float)))
         if self.count + X.shape[0] > self.limit:
             raise _BudgetSpent

@@ -32,7 +32,7 @@ import time
 import numpy as np
 
 from flowtrack.planner.config import PlannerConfig
-from flowtrack.planner.estimation.prediction import target_rows, target_path
+from flowtrack.planner.estimation.prediction import target_path, target_rows
 from flowtrack.planner.guidance.lgvf import orbit_sign_of
 from flowtrack.planner.optimize.backend import Problem, RolloutBackend
 from flowtrack.planner.optimize.choice import Cycle, OptimizerChoice, Selection
@@ -42,7 +42,11 @@ from flowtrack.planner.optimize.packed import rollout_params
 from flowtrack.planner.optimize.pso import PsoResult, pso_minimize
 from flowtrack.planner.optimize.records import Bounds
 from flowtrack.planner.optimize.rollout import (
-    COLLISION_PENALTY, altitude_cost, avoidance_cost, smoothness_cost, tracking_cost,
+    COLLISION_PENALTY,
+    altitude_cost,
+    avoidance_cost,
+    smoothness_cost,
+    tracking_cost,
 )
 from flowtrack.planner.optimize.search import SearchOutcome, search_budget, search_start
 from flowtrack.planner.optimize.seeding import ReseededGenerator
@@ -51,10 +55,9 @@ from flowtrack.planner.optimize.stats import KernelStats, TimedBackend
 from flowtrack.planner.types import CostWeights, HorizonMode, LgvfParams, StepLimits, UavLimits, UavState
 
 __all__ = [  # the optimiser, and its cost and horizon rule in one place
-    "COLLISION_PENALTY", "AVOID_SHELL_M", "RHO0_BOUNDS", "SIGMA0_BOUNDS", "THETA_BOUNDS",
-    "OptimizerChoice", "PsoResult", "RecedingHorizonOptimizer", "altitude_cost", "avoidance_cost",
-    "encounter_horizon", "gamma_safe_of", "pso_minimize", "smoothness_cost", "tracking_cost",
-]
+    "COLLISION_PENALTY", "AVOID_SHELL_M", "RHO0_BOUNDS", "SIGMA0_BOUNDS", "THETA_BOUNDS", "OptimizerChoice", "PsoResult",
+    "RecedingHorizonOptimizer", "altitude_cost", "avoidance_cost", "encounter_horizon", "gamma_safe_of", "pso_minimize",
+    "smoothness_cost", "tracking_cost"]
 
 RHO0_BOUNDS = (0.1, 3.0)
 SIGMA0_BOUNDS = (0.05, 3.0)

@@ -28,7 +28,10 @@ import numpy as np
 from numba import njit
 
 from flowtrack.planner.avoidance.obstacles import (  # noqa: F401  (the obstacle containers live with the obstacles)
-    OBS_SCALARS, OBS_VECS, PackedObstacles, unpack_obstacles,
+    OBS_SCALARS,
+    OBS_VECS,
+    PackedObstacles,
+    unpack_obstacles,
 )
 from flowtrack.planner.optimize.records import RolloutBuffers, RolloutProblem
 from flowtrack.planner.optimize.staged import N_WORK

@@ -23,7 +23,12 @@ from numba import njit
 from flowtrack.planner.optimize.chunks import evaluate_chunks
 from flowtrack.planner.optimize.packed import unpack_problem, workspace_of
 from flowtrack.planner.optimize.pso import (
-    EARLY_STOP_PATIENCE, EARLY_STOP_TOL, PSO_C1, PSO_C2, PSO_INERTIA, PSO_VMAX_FRACTION,
+    EARLY_STOP_PATIENCE,
+    EARLY_STOP_TOL,
+    PSO_C1,
+    PSO_C2,
+    PSO_INERTIA,
+    PSO_VMAX_FRACTION,
 )
 from flowtrack.planner.optimize.records import Bounds, SearchSettings, Swarm
 

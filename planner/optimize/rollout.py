@@ -15,12 +15,19 @@ from numba import njit
 from flowtrack.planner.avoidance.gamma import gamma_normal_lazy
 from flowtrack.planner.avoidance.ifds import modulated_one_at
 from flowtrack.planner.avoidance.obstacles import obstacle_at
-from flowtrack.planner.optimize.staged import (
-    N_WORK, STAGED_MIN_PARTICLES, W_BX, W_BY, W_BZ, blend_columns, gamma_columns, modulated_columns,
-    weights_column, weights_columns,
-)
 from flowtrack.planner.guidance.lgvf import lgvf_field, lgvf_kernel
 from flowtrack.planner.optimize.records import RolloutBuffers, RolloutProblem, rollout_buffers  # noqa: F401
+from flowtrack.planner.optimize.staged import (
+    STAGED_MIN_PARTICLES,
+    W_BX,
+    W_BY,
+    W_BZ,
+    blend_columns,
+    gamma_columns,
+    modulated_columns,
+    weights_column,
+    weights_columns,
+)
 
 COLLISION_PENALTY = 1e3
 """K_c: φ(Γ) inside a surrogate (per step and obstacle), docs/method.md §6.5."""

@@ -13,11 +13,18 @@ import math
 
 from numba import njit
 
-from flowtrack.planner.avoidance.gamma import MAX_INT_POWER
-from flowtrack.planner.avoidance.gamma import GAMMA_CLIP, gamma_normal_lazy
+from flowtrack.planner.avoidance.gamma import GAMMA_CLIP, MAX_INT_POWER, gamma_normal_lazy
 from flowtrack.planner.avoidance.ifds import (
-    ACTIVATION_WIDTH, AXIS_EPS, distance, gains, modulated, modulated_one_at, obstacle_weights,
-    relative_flow, schedule_exponent, tangent_from,
+    ACTIVATION_WIDTH,
+    AXIS_EPS,
+    distance,
+    gains,
+    modulated,
+    modulated_one_at,
+    obstacle_weights,
+    relative_flow,
+    schedule_exponent,
+    tangent_from,
 )
 
 # Rows of RolloutBuffers.work (N_WORK, P): the staged obstacle evaluation's columns.

@@ -39,16 +39,31 @@ from pathlib import Path
 import numpy as np
 
 # The numbers and the tables live beside this module; their names are re-exported here.
-from flowtrack.sim.batch.ablation_stats import (METRICS, POOLED, SETTLED_ONLY, AblationRow, Estimate,  # noqa: F401
-                                                Metric, PairedTest, estimate, paired_test)
-from flowtrack.sim.batch.ablation_tables import (ratio_text, csv_records, format_p, git_commit,  # noqa: F401
-                                                 json_document, markdown_table)
+from flowtrack.sim.batch.ablation_stats import (  # noqa: F401
+    METRICS,
+    POOLED,
+    SETTLED_ONLY,
+    AblationRow,
+    Estimate,
+    Metric,
+    PairedTest,
+    estimate,
+    paired_test,
+)
+from flowtrack.sim.batch.ablation_tables import (  # noqa: F401
+    csv_records,
+    format_p,
+    git_commit,
+    json_document,
+    markdown_table,
+    ratio_text,
+)
 from flowtrack.sim.batch.engines import Runner, run_batch, run_from_file
 from flowtrack.sim.batch.plan import BatchError, BatchPlan, plan_batch
 from flowtrack.sim.batch.rows import MANIFEST_FILE, RESULTS_FILE, ResultRow, ResultsError
-from flowtrack.sim.scenario.overrides import OverrideError, parse_override
 from flowtrack.sim.run.results import Termination
 from flowtrack.sim.scenario.loader import obstacle_scenarios
+from flowtrack.sim.scenario.overrides import OverrideError, parse_override
 from flowtrack.sim.scenario.spec import ScenarioError, one_line
 
 

@@ -8,7 +8,7 @@ import subprocess
 from collections.abc import Sequence
 from pathlib import Path
 
-from flowtrack.sim.batch.ablation_stats import (METRICS, SETTLED_ONLY, AblationRow, Estimate, PairedTest)
+from flowtrack.sim.batch.ablation_stats import METRICS, SETTLED_ONLY, AblationRow, Estimate, PairedTest
 from flowtrack.sim.batch.stats import BOOTSTRAP_RESAMPLES, BOOTSTRAP_SEED, CONFIDENCE
 
 

@@ -12,13 +12,14 @@ from pathlib import Path
 
 import numpy as np
 
-from flowtrack.sim.scenario.spec import ScenarioError, one_line
-from flowtrack.sim.scenario.overrides import OverrideError, parse_grid, parse_override
 from flowtrack.sim.batch.engines import run_batch, run_from_file
 from flowtrack.sim.batch.plan import BatchError, plan_batch
-from flowtrack.sim.batch.process import load_runner as _load_runner, sigterm_to_interrupt as _sigterm_to_interrupt
+from flowtrack.sim.batch.process import load_runner as _load_runner
+from flowtrack.sim.batch.process import sigterm_to_interrupt as _sigterm_to_interrupt
 from flowtrack.sim.batch.rows import RESULTS_FILE, ResultRow, ResultsError, column
 from flowtrack.sim.run.results import OutputError, check_output_dir
+from flowtrack.sim.scenario.overrides import OverrideError, parse_grid, parse_override
+from flowtrack.sim.scenario.spec import ScenarioError, one_line
 
 
 def summary_table(rows: list[ResultRow]) -> str:

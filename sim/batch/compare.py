@@ -41,10 +41,17 @@ from pathlib import Path
 
 import numpy as np
 
-from flowtrack.sim.batch.rows import RESULTS_FILE, ResultRow, ResultsError, read_rows
+from flowtrack.sim.batch.rows import RESULTS_FILE, ResultRow, read_rows
+
 # Re-exported: flowtrack.sim.batch.compare.bootstrap_ci etc. were defined here first.
-from flowtrack.sim.batch.stats import BOOTSTRAP_RESAMPLES, BOOTSTRAP_SEED, CONFIDENCE, bootstrap_ci, wilcoxon_p  # noqa: F401
-from flowtrack.sim.batch.stats import min_wilcoxon_pairs
+from flowtrack.sim.batch.stats import (  # noqa: F401
+    BOOTSTRAP_RESAMPLES,
+    BOOTSTRAP_SEED,
+    CONFIDENCE,
+    bootstrap_ci,
+    min_wilcoxon_pairs,
+    wilcoxon_p,
+)
 from flowtrack.sim.batch.verdicts import Verdict, judge
 
 

@@ -16,6 +16,7 @@ import numpy as np
 from flowtrack.sim.batch.compare import METRICS, Comparison, Verdict
 from flowtrack.sim.batch.stats import min_wilcoxon_pairs
 
+
 def _g(x: float | None, digits: int = 4) -> str:
     return "-" if x is None or not math.isfinite(x) else f"{x:.{digits}g}"
 

@@ -2,13 +2,13 @@
 
 Output
 ------
-``DIR/results.csv`` gets one row per run as each run finishes, flushed row by row, so a killed
-batch loses only the runs in flight.  When every run of the batch is done the file is rewritten
-sorted by ``index`` (write to a temporary file, then an atomic rename): a finished batch's file
-is the same whatever the worker count, the engine or the completion order, except for the
-columns in :data:`~flowtrack.sim.batch.rows.NONDETERMINISTIC_COLUMNS`.  ``DIR/batch.json``
-records what the batch is; ``--resume`` refuses a directory whose batch differs.  Tracebacks of
-failed runs go to ``DIR/errors/<index>.txt``.
+``DIR/results.csv`` gets one row per run as each run finishes, flushed row by row, so a killed batch loses
+only the runs in flight. When every run of the batch is done the file is rewritten sorted by ``index`` (write
+to a temporary file, then an atomic rename): a finished batch's file is the same whatever the worker count,
+the engine or the completion order, except for the columns in
+:data:`~flowtrack.sim.batch.rows.NONDETERMINISTIC_COLUMNS`. ``DIR/batch.json`` records what the batch is;
+``--resume`` refuses a directory whose batch differs. Tracebacks of failed runs go to
+``DIR/errors/<index>.txt``.
 """
 
 from __future__ import annotations
@@ -24,12 +24,19 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 
+from flowtrack.sim.batch import worker
 from flowtrack.sim.batch.plan import BatchError, BatchPlan, RunSpec
-from flowtrack.sim.batch.rows import (ERRORS_DIR, MANIFEST_FILE, RESULTS_FILE,
-                                     ResultRow, write_sorted,
-                                     legacy_columns, scan_results, write_lines)
-from flowtrack.sim.batch.worker import (THREAD_ENV, Runner, dask_execute, execute, one_line, one_thread_per_worker,
-                                       run_from_file, worker_init)
+from flowtrack.sim.batch.rows import (
+    ERRORS_DIR,
+    MANIFEST_FILE,
+    RESULTS_FILE,
+    ResultRow,
+    legacy_columns,
+    scan_results,
+    write_lines,
+    write_sorted,
+)
+from flowtrack.sim.batch.worker import Runner, execute, run_from_file
 
 
 @dataclass(slots=True)
@@ -75,9 +82,9 @@ def _mp_context(preload: Sequence[str] = FORKSERVER_PRELOAD):
     ctx.set_forkserver_preload(list(preload))  # a preload that fails to import is skipped
     # The server imports numba: give it the one-thread settings now (it inherits our environment),
     # without changing this process's environment.
-    saved = {var: os.environ.get(var) for var in THREAD_ENV}
+    saved = {var: os.environ.get(var) for var in worker.THREAD_ENV}
     try:
-        one_thread_per_worker()
+        worker.one_thread_per_worker()
         forkserver.ensure_running()
     finally:
         for var, value in saved.items():
@@ -96,7 +103,7 @@ def _pool_pass(specs: Sequence[RunSpec], runner: Runner, workers: int, broken: l
     """Run ``specs`` on one pool; yields :class:`FinishedRun`.  If the pool breaks, the unfinished specs go to ``broken``."""
     # Preloading the simulator only pays for the simulator (the fork server starts once per process).
     preload = FORKSERVER_PRELOAD if runner is run_from_file else ("flowtrack.sim.batch.engines",)
-    ex = ProcessPoolExecutor(max_workers=workers, mp_context=_mp_context(preload), initializer=worker_init)
+    ex = ProcessPoolExecutor(max_workers=workers, mp_context=_mp_context(preload), initializer=worker.worker_init)
     finished = False
     try:
         futures = {ex.submit(execute, spec, runner): spec for spec in specs}
@@ -166,7 +173,7 @@ def _connect_dask(address: str, workers: int):
     try:
         return Client(address, timeout=f"{DASK_CONNECT_TIMEOUT_S}s"), None
     except Exception as exc:  # distributed raises OSError, ValueError, TimeoutError, ... by address kind
-        detail = one_line(str(exc)) or type(exc).__name__
+        detail = worker.one_line(str(exc)) or type(exc).__name__
         raise BatchError(f"--dask {address}: cannot reach a Dask scheduler there "
                          f"({type(exc).__name__}: {detail}); give tcp://HOST:PORT or 'local'") from None
 
@@ -181,7 +188,7 @@ def _iter_dask(todo: Sequence[RunSpec], runner: Runner, connection, state: dict)
             from flowtrack.sim.batch.dask_warmup import WarmupPlugin
 
             client.register_plugin(WarmupPlugin())
-        futures = [client.submit(dask_execute, spec, runner, pure=False) for spec in todo]
+        futures = [client.submit(worker.dask_execute, spec, runner, pure=False) for spec in todo]
         by_key = {f.key: spec for f, spec in zip(futures, todo)}
         for fut in dask_as_completed(futures):
             try:
@@ -268,7 +275,7 @@ def _read_manifest(path: Path) -> dict:
     try:
         value = json.loads(path.read_text(encoding="utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise BatchError(f"{path}: not a batch manifest (not JSON: {one_line(str(exc))}); cannot resume") from None
+        raise BatchError(f"{path}: not a batch manifest (not JSON: {worker.one_line(str(exc))}); cannot resume") from None
     if not isinstance(value, dict):
         raise BatchError(f"{path}: not a batch manifest (a JSON {type(value).__name__}, not an object); cannot resume")
     return value

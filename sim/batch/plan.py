@@ -26,8 +26,8 @@ from typing import Any
 import numpy as np
 
 from flowtrack.planner.registry import DEFAULT_KIND
-from flowtrack.sim.scenario.overrides import format_value
 from flowtrack.sim.batch.rows import result_columns
+from flowtrack.sim.scenario.overrides import format_value
 
 MANIFEST_FORMAT = 1
 

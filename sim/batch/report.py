@@ -19,8 +19,9 @@ from typing import Any
 import numpy as np
 
 from flowtrack.sim.batch.document import Code, Heading, Image, Para, Table, to_html, to_markdown
+
 # The plots live beside this module; their names are re-exported here (compare, tests).
-from flowtrack.sim.batch.report_plots import GRID_METRICS, pyplot, plot_against_grid, plot_distribution  # noqa: F401
+from flowtrack.sim.batch.report_plots import GRID_METRICS, plot_against_grid, plot_distribution, pyplot  # noqa: F401
 from flowtrack.sim.batch.rows import MANIFEST_FILE, RESULTS_FILE, ResultRow, ResultsError, column, read_rows
 from flowtrack.sim.scenario.overrides import OverrideError, format_value
 from flowtrack.sim.scenario.spec import one_line
@@ -216,7 +217,7 @@ def build_report(batch_dir: str | Path, html_too: bool = True, oracle: bool = Fa
         )
     blocks.append(Table(("scenario", "model", "planner", "runs", "passed", "pass rate", "errors/aborts", "failed bounds"), tuple(summary_rows)))
     if oracle:
-        from flowtrack.sim.batch.ablation import ratio_text, oracle_values
+        from flowtrack.sim.batch.ablation import oracle_values, ratio_text
 
         values = oracle_values(rows)
         blocks.append(Heading(2, "The planner's score against the oracle"))

@@ -47,7 +47,6 @@ def bench_batch(runs: int = 16, duration_s: float = 120.0, runner: Runner = run_
     Includes pool start-up and result collection: the overhead a user pays.  A warm-up run first
     fills JIT caches so both measurements see the same per-process start cost.
     """
-    import tempfile
 
     with tempfile.TemporaryDirectory(prefix="flowtrack-bench-") as tmp:
         scen = Path(tmp) / "bench-batch.toml"

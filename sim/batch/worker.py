@@ -15,11 +15,10 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from flowtrack.sim.scenario.overrides import format_value
 from flowtrack.sim.batch.plan import RunSpec
-from flowtrack.sim.batch.rows import (EXPECT_KEYS, FLOAT_METRICS, RUN_WALL_DECIMALS, WORKER_RSS_DECIMALS, ResultRow)
+from flowtrack.sim.batch.rows import EXPECT_KEYS, FLOAT_METRICS, RUN_WALL_DECIMALS, WORKER_RSS_DECIMALS, ResultRow
 from flowtrack.sim.run.results import Termination
-
+from flowtrack.sim.scenario.overrides import format_value
 
 #: A runner flies one run: ``runner(scenario_path, overrides, model, seed) -> sim.results.RunResult``.
 Runner = Callable[[str, dict, "str | None", int], Any]

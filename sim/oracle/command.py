@@ -116,8 +116,8 @@ def planner_score(scenario_path: str | Path, seed: int | None = None,
     The oracle starts from the run of the scenario as configured (its ``planner.optimize``),
     as ``flowtrack oracle SCENARIO`` does; a cached oracle result is used when there is one.
     """
-    from flowtrack.sim.run.loop import run_scenario
     from flowtrack.sim.oracle.core import solve_oracle
+    from flowtrack.sim.run.loop import run_scenario
 
     path = Path(scenario_path)
     runs = {opt: run_scenario(_load(path, seed, opt)) for opt in (False, True)}
@@ -173,9 +173,9 @@ def _summary(res) -> dict:
 
 
 def cmd_oracle(args) -> int:
-    from flowtrack.sim.scenario.loader import obstacle_scenarios
     from flowtrack.sim.oracle.core import solve_oracle
     from flowtrack.sim.run.outputs import write_outputs
+    from flowtrack.sim.scenario.loader import obstacle_scenarios
 
     if args.table:
         rows = [planner_score(p, args.seed) for p in obstacle_scenarios(Path(args.table))]

@@ -11,12 +11,11 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from flowtrack.planner.types import Orbit
-
-from flowtrack.sim.run.loop import make_vehicle, run_scenario, uav_limits
-from flowtrack.sim.run.metrics import compute_metrics, evaluate
 from flowtrack.sim.oracle import guess as guesses
 from flowtrack.sim.oracle.nlp import ObstacleNodes, Problem, solve
 from flowtrack.sim.oracle.replay import PathCheck, check_path, histories, replay
+from flowtrack.sim.run.loop import make_vehicle, run_scenario, uav_limits
+from flowtrack.sim.run.metrics import compute_metrics, evaluate
 from flowtrack.sim.run.results import RunResult, Termination
 from flowtrack.sim.scenario.spec import POINT_MASS, Scenario
 from flowtrack.sim.world.truth import ObstacleTruth, TargetTruth

@@ -7,9 +7,9 @@ import math
 
 import numpy as np
 
-from flowtrack.sim.world.clearance import signed_distance
 from flowtrack.sim.oracle.nlp import Problem
 from flowtrack.sim.run.results import VehicleHistory
+from flowtrack.sim.world.clearance import signed_distance
 from flowtrack.sim.world.truth import ObstacleTruth
 
 PUSH_EXTRA_M = 10.0    # the pushed-out circle keeps this much more than the NLP's clearance

@@ -24,10 +24,10 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from flowtrack.sim.recording.writer import APP_ID, TIMELINE, write_obstacles, decimation_indices
+from flowtrack.sim.recording.layout import MARGIN_COLOR, overview_eye, series_view
 from flowtrack.sim.recording.series import CLEARANCE_VIEW_MIN_M
-from flowtrack.sim.recording.stream import strips_column, Writer
-from flowtrack.sim.recording.layout import MARGIN_COLOR, series_view, overview_eye
+from flowtrack.sim.recording.stream import Writer, strips_column
+from flowtrack.sim.recording.writer import APP_ID, TIMELINE, decimation_indices, write_obstacles
 from flowtrack.sim.run.results import ObstacleTrack
 from flowtrack.sim.search.diff_flights import Flight, RecordError, fly, worst_pairs
 

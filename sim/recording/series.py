@@ -8,11 +8,11 @@ import rerun as rr
 
 from flowtrack.sim.recording import layout
 from flowtrack.sim.recording.layout import merge_events
+from flowtrack.sim.recording.stream import Writer
+
 # The drawings are part of this module's interface (tests and callers use recording.obstacle_archetype).
 from flowtrack.sim.run.results import EventKind, RunResult, Termination
 from flowtrack.sim.scenario.spec import Expectations
-from flowtrack.sim.recording.stream import Writer
-
 
 CLEARANCE_VIEW_MIN_M = 200.0  # the clearance plot opens showing at least 0 … this
 

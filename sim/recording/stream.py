@@ -8,6 +8,7 @@ import pyarrow as pa
 import rerun as rr
 
 from flowtrack.sim.recording.layout import TIMELINE
+
 # The drawings are part of this module's interface (tests and callers use recording.obstacle_archetype).
 
 

@@ -49,9 +49,10 @@ from scipy.spatial.transform import Rotation
 
 from flowtrack.sim.recording import layout
 from flowtrack.sim.recording.layout import build_blueprint
-# The drawings are part of this module's interface (tests and callers use recording.obstacle_archetype).
-from flowtrack.sim.recording.shapes import BODY_LENGTH_M, airframe_strips, superellipsoid_strips, obstacle_archetype  # noqa: F401
 from flowtrack.sim.recording.series import initial_y_ranges, write_bounds, write_events, write_series
+
+# The drawings are part of this module's interface (tests and callers use recording.obstacle_archetype).
+from flowtrack.sim.recording.shapes import BODY_LENGTH_M, airframe_strips, obstacle_archetype, superellipsoid_strips  # noqa: F401
 from flowtrack.sim.recording.stream import Writer, durations, strips_column
 from flowtrack.sim.run.results import RunResult
 from flowtrack.sim.scenario.spec import Expectations

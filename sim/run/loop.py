@@ -16,16 +16,22 @@ import numpy as np
 
 from flowtrack.planner.interface import GuidancePlanner, build_planner, guidance_problem
 from flowtrack.planner.types import EscapeTurn, Guidance, UavLimits
-
-from flowtrack.sim.world.clearance import count_entries, signed_distance
 from flowtrack.sim.run.metrics import compute_metrics, evaluate
-from flowtrack.sim.vehicles.pointmass import PointMassVehicle
-from flowtrack.sim.run.results import Event, EventKind, ObstacleTrack, PlannerHistory, RunResult, Termination, VehicleHistory
+from flowtrack.sim.run.results import (
+    Event,
+    EventKind,
+    ObstacleTrack,
+    PlannerHistory,
+    RunResult,
+    Termination,
+    VehicleHistory,
+)
 from flowtrack.sim.scenario.sections import uav_limits as limits_of_uav
 from flowtrack.sim.scenario.spec import POINT_MASS, POINT_MASS_DEFAULTS, Scenario  # noqa: F401 (re-exported)
+from flowtrack.sim.vehicles.base import BatchedVehicle, InitialCondition, Limit, StateRecorder, Vehicle, VehicleDiverged
+from flowtrack.sim.vehicles.pointmass import PointMassVehicle
+from flowtrack.sim.world.clearance import count_entries, signed_distance
 from flowtrack.sim.world.sensor import PositionSensor
-from flowtrack.sim.vehicles.base import (BatchedVehicle, InitialCondition, Limit, StateRecorder, Vehicle,
-                                        VehicleDiverged)
 from flowtrack.sim.world.truth import ObstacleTruth, TargetTruth
 
 

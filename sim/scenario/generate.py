@@ -44,8 +44,8 @@ from pathlib import Path
 import numpy as np
 
 from flowtrack.planner.types import GRAVITY_MPS2
-from flowtrack.sim.world.clearance import signed_distance
 from flowtrack.sim.scenario.toml_writer import to_toml
+from flowtrack.sim.world.clearance import signed_distance
 
 UAV_SPEED_MPS = 20.0
 STANDOFF_RADIUS_M = 150.0

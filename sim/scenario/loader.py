@@ -15,11 +15,23 @@ from typing import Any, Mapping
 
 from flowtrack.planner.config import BLOCKS, PLANNER_KEYS, KeyField, PlannerConfig
 from flowtrack.planner.interface import DEFAULT_KIND
-from flowtrack.planner.registry import PlannerKindError, resolve as resolve_planner
-
-from flowtrack.sim.scenario.overrides import apply_override
-from flowtrack.sim.scenario.run_size import guard_steps, run_memory_bytes, size_text as _size
+from flowtrack.planner.registry import PlannerKindError
+from flowtrack.planner.registry import resolve as resolve_planner
 from flowtrack.sim.scenario import spec as L
+from flowtrack.sim.scenario.overrides import apply_override
+from flowtrack.sim.scenario.run_size import guard_steps, run_memory_bytes
+from flowtrack.sim.scenario.run_size import size_text as _size
+from flowtrack.sim.scenario.sections import (
+    NAME_PATTERN,
+    ScenarioTable,
+    check_model,
+    divides,
+    rates_that_divide,
+    read_obstacle,
+    read_target,
+    read_uav,
+    uav_limits,
+)
 from flowtrack.sim.scenario.spec import (
     FORMAT_VERSION,
     Expectations,
@@ -27,8 +39,6 @@ from flowtrack.sim.scenario.spec import (
     ScenarioError,
     SensorSpec,
 )
-from flowtrack.sim.scenario.sections import (NAME_PATTERN, ScenarioTable, check_model, divides, rates_that_divide, read_obstacle,
-                                             read_target, read_uav, uav_limits)
 from flowtrack.sim.scenario.tomltable import closest
 from flowtrack.sim.vehicles.base import Environment, Turbulence
 

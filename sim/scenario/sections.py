@@ -16,9 +16,8 @@ from flowtrack.planner.types import (
     Shape,
     UavLimits,
 )
-
-from flowtrack.sim.scenario.paths import PROJECT_ROOT
 from flowtrack.sim.scenario import spec as L
+from flowtrack.sim.scenario.paths import PROJECT_ROOT
 from flowtrack.sim.scenario.spec import (
     DEFAULT_VEHICLE_RATE_HZ,
     POINT_MASS,
@@ -32,8 +31,6 @@ from flowtrack.sim.scenario.spec import (
 )
 from flowtrack.sim.scenario.tomltable import TomlTable
 from flowtrack.sim.vehicles.aircraft_data import AircraftDataError, autopilot_file, load_aircraft_data
-
-
 
 
 class ScenarioTable(TomlTable):

@@ -38,9 +38,9 @@ from flowtrack.sim.batch.engines import run_batch, run_from_file
 from flowtrack.sim.batch.plan import BatchError, plan_batch
 from flowtrack.sim.batch.rows import MANIFEST_FILE, ResultRow
 from flowtrack.sim.scenario.generate import FAMILIES
-from flowtrack.sim.scenario.toml_writer import to_toml
 from flowtrack.sim.scenario.overrides import OverrideError, parse_override
 from flowtrack.sim.scenario.spec import POINT_MASS, ScenarioError, one_line
+from flowtrack.sim.scenario.toml_writer import to_toml
 from flowtrack.sim.search.ledger import CandidateRow, Ledger, atomic_write
 from flowtrack.sim.search.strategies import DEFAULT_SIGMA0, OBJECTIVES, SearchError, Setup, make_search
 

@@ -30,8 +30,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from flowtrack.sim.scenario.spec import ScenarioError, one_line
 from flowtrack.sim.scenario.loader import read_table
+from flowtrack.sim.scenario.spec import ScenarioError, one_line
 from flowtrack.sim.search.ledger import atomic_write
 from flowtrack.sim.search.until import Until, UntilError, parse_until
 
@@ -226,8 +226,8 @@ def _minimal_name(name: str) -> str:
 def shrink(path: Path, until: Until, out_dir: Path, model: str | None = None, seed: int | None = None,
            log: Callable[[str], None] = lambda text: None) -> tuple[Shrinker, Path | None]:
     """Shrink the scenario at ``path``; (the shrinker, the minimal file or None when the input does not fail)."""
-    from flowtrack.sim.scenario.toml_writer import to_toml
     from flowtrack.sim.scenario.loader import load_scenario
+    from flowtrack.sim.scenario.toml_writer import to_toml
 
     scenario = load_scenario(path, model=model, seed=seed)  # a bad file is a usage error, before any flight
     raw = read_table(path)

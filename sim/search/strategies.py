@@ -23,7 +23,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from flowtrack.sim.scenario.generate import FAMILIES, MAX_ATTEMPTS, encounter_rng, draw
+from flowtrack.sim.scenario.generate import FAMILIES, MAX_ATTEMPTS, draw, encounter_rng
 from flowtrack.sim.search.space import dimension, encounter, unfair_rule, with_overrides
 
 #: objective name -> (metric column, sign): the score minimised is sign * metric.

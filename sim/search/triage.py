@@ -33,8 +33,8 @@ import numpy as np
 from flowtrack.sim.batch.plan import BatchError, BatchPlan, RunSpec, describe_scenario, make_run_id, plan_batch
 from flowtrack.sim.batch.report import badness
 from flowtrack.sim.batch.rows import MANIFEST_FILE, ResultRow, ResultsError
-from flowtrack.sim.scenario.overrides import OverrideError, parse_grid, parse_override
 from flowtrack.sim.run.results import OutputError, check_output_dir
+from flowtrack.sim.scenario.overrides import OverrideError, parse_grid, parse_override
 from flowtrack.sim.scenario.spec import POINT_MASS, ScenarioError, one_line
 from flowtrack.sim.search.ledger import atomic_write
 

@@ -85,10 +85,9 @@ LOADED_KEYS = ("planner_ms_mean", "planner_ms_max", "planner_ms_p99", "planner_m
 def bench_planner(path: Path = CLUTTERED_SCENARIO, load: int = 0) -> dict[str, float]:
     """The planner's keys (module docstring) with ``load`` busy processes on the machine
     (flowtrack.sim.tools.busy_load); without, also :data:`LOADED_KEYS` under one (``*_loaded_1``)."""
-    from flowtrack.planner.optimize.optimizer import RecedingHorizonOptimizer
-    from flowtrack.sim.tools.busy_load import busy_processes
     from flowtrack.sim.run.loop import run_scenario
     from flowtrack.sim.scenario.loader import load_scenario
+    from flowtrack.sim.tools.busy_load import busy_processes
 
     scenario = load_scenario(path, model="point-mass", overrides={"planner.optimize": True})
     run_scenario(load_scenario(path, model="point-mass", overrides={"duration_s": 2.0}))  # JIT warm-up
@@ -183,11 +182,11 @@ def _kernel_fields(stats, suffix: str) -> dict[str, float]:
 
 
 def bench_6dof(path: Path = DEFAULT_SCENARIO) -> dict[str, float]:
-    from flowtrack.sim.vehicles.envelope import bench_bare_steps_per_s, bench_closed_loop_steps_per_s
-    from flowtrack.sim.run.loop import run_scenario
     from flowtrack.sim.recording.writer import write_recording
-    from flowtrack.sim.scenario.spec import POINT_MASS
+    from flowtrack.sim.run.loop import run_scenario
     from flowtrack.sim.scenario.loader import load_scenario
+    from flowtrack.sim.scenario.spec import POINT_MASS
+    from flowtrack.sim.vehicles.envelope import bench_bare_steps_per_s, bench_closed_loop_steps_per_s
 
     scenario = load_scenario(path)
     out: dict[str, float] = {}
@@ -233,7 +232,9 @@ def bench_kernels(path: Path = CLUTTERED_SCENARIO) -> dict[str, float]:
     from flowtrack.planner.optimize.packed import PackedBuffers, pack_problem
     from flowtrack.planner.optimize.records import RolloutProblem
     from flowtrack.planner.optimize.rollout import (
-        evaluate_batch_scalar, evaluate_batch_staged, rollout_buffers,
+        evaluate_batch_scalar,
+        evaluate_batch_staged,
+        rollout_buffers,
     )
     from flowtrack.sim.run.loop import run_scenario
     from flowtrack.sim.scenario.loader import load_scenario

@@ -20,10 +20,10 @@ import sys
 from pathlib import Path
 
 from flowtrack.sim.run.outputs import write_outputs  # noqa: F401  (flowtrack.sim.tools.cli.write_outputs stays importable)
-from flowtrack.sim.scenario.paths import AIRCRAFT_PATH_ENV, DEFAULT_SCENARIO, SCENARIO_PATH_ENV, resolve_scenario
 from flowtrack.sim.run.results import OutputError, RunResult, check_output_dir
-from flowtrack.sim.scenario.spec import Scenario, ScenarioError
 from flowtrack.sim.scenario.loader import load_scenario
+from flowtrack.sim.scenario.paths import AIRCRAFT_PATH_ENV, DEFAULT_SCENARIO, SCENARIO_PATH_ENV, resolve_scenario
+from flowtrack.sim.scenario.spec import Scenario, ScenarioError
 from flowtrack.sim.vehicles.aircraft_data import AircraftDataError
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
@@ -184,13 +184,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_check_arguments(check)
 
+    from flowtrack.sim.batch import ablation, report
+    from flowtrack.sim.batch import cli as batch_cli
+    from flowtrack.sim.batch import compare_cli as compare
+    from flowtrack.sim.oracle import command as oracle
     from flowtrack.sim.recording import view
     from flowtrack.sim.scenario import generate
     from flowtrack.sim.tools import bench, config_cli, optgap, planners_cli
-    from flowtrack.sim.oracle import command as oracle
-    from flowtrack.sim.batch import ablation, report
-    from flowtrack.sim.batch import compare_cli as compare
-    from flowtrack.sim.batch import cli as batch_cli
 
     for module in (view, batch_cli, report, compare, bench, ablation, generate, oracle, optgap, config_cli,
                    planners_cli):

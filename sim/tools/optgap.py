@@ -21,8 +21,7 @@ from pathlib import Path
 
 from flowtrack.planner.types import Avoidance
 from flowtrack.sim.run.results import OutputError
-from flowtrack.sim.scenario.spec import ScenarioError
-from flowtrack.sim.scenario.spec import POINT_MASS
+from flowtrack.sim.scenario.spec import POINT_MASS, ScenarioError
 
 CSV_FIELDS = ("time_s", "n_steps", "n_obstacles", "n_variables", "cost_default", "cost_realtime",
               "cost_best", "attained_fraction", "guard_rejected", "evaluations_realtime", "evaluations_offline",
@@ -99,8 +98,8 @@ def _table(res: dict) -> str:
 
 
 def cmd_optgap(args) -> int:
-    from flowtrack.sim.scenario.paths import resolve_scenario
     from flowtrack.sim.scenario.loader import load_scenario
+    from flowtrack.sim.scenario.paths import resolve_scenario
 
     path = resolve_scenario(args.scenario)
     scenario = load_scenario(path, overrides=_overrides(args.set), model=args.model or POINT_MASS,

@@ -168,8 +168,8 @@ class ScenarioFile(pytest.File):
 
     def collect(self) -> Iterator[ScenarioItem]:
         from flowtrack.sim.batch.plan import derive_seed
-        from flowtrack.sim.scenario.spec import ScenarioError
         from flowtrack.sim.scenario.loader import load_scenario
+        from flowtrack.sim.scenario.spec import ScenarioError
 
         seeds = self.config.getoption("flowtrack_seeds")
         for model in _models(self.config):

@@ -57,8 +57,8 @@ def warm_up(models=DEFAULT_MODELS, duration_s: float = WARMUP_DURATION_S) -> War
 
     from flowtrack.planner.jit_cache import configure
     from flowtrack.sim.run.loop import run_scenario
-    from flowtrack.sim.scenario.paths import DEFAULT_SCENARIO
     from flowtrack.sim.scenario.loader import load_scenario
+    from flowtrack.sim.scenario.paths import DEFAULT_SCENARIO
 
     folder = configure()
     t0 = time.perf_counter()

@@ -43,7 +43,6 @@ from __future__ import annotations
 import math
 
 from flowtrack.planner.types import GRAVITY_MPS2
-
 from flowtrack.sim.vehicles.aircraft_data import AutopilotGains, PidGains
 
 TWO_PI = 2.0 * math.pi

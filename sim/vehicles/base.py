@@ -15,7 +15,6 @@ from enum import Enum
 from typing import Protocol, runtime_checkable
 
 from flowtrack.planner.types import Guidance, UavState, Vec3
-
 from flowtrack.sim.run.results import Termination
 
 

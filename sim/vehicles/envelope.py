@@ -19,11 +19,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from flowtrack.planner.types import GRAVITY_MPS2, Guidance, UavLimits, wrap_pi
-
-from flowtrack.sim.vehicles.aircraft_data import load_aircraft_data
+from flowtrack.sim.vehicles.aircraft_data import aircraft_limits, load_aircraft_data
 from flowtrack.sim.vehicles.base import Environment, InitialCondition
 from flowtrack.sim.vehicles.jsbsim_fdm import JsbsimModelError, JsbsimVehicle, bare_stepper, trim_level
-from flowtrack.sim.vehicles.aircraft_data import aircraft_limits
 
 STALL_ALPHA_JUMP_DEG = 2.0     # measure_envelope: a trim alpha leap this big for 0.1 m/s is the stall
 

@@ -10,7 +10,6 @@ A :class:`JsbsimVehicle` loads the model (the project's ``aircraft/<name>/<name>
 then the stock models shipped with the jsbsim wheel), places it at its initial condition,
 starts the engine, trims it, and flies the latest :class:`~flowtrack.planner.types.Guidance` through
 :class:`flowtrack.sim.vehicles.autopilot.Autopilot`, whose gains come from ``aircraft/<name>/autopilot.toml``.
-The measured figures of docs/aircraft.md come from :mod:`flowtrack.sim.vehicles.envelope`.
 """
 
 from __future__ import annotations
@@ -22,13 +21,12 @@ import jsbsim
 import numpy as np
 
 from flowtrack.planner.types import Guidance, UavLimits, UavState, compass_deg_from_course, wrap_pi
-
+from flowtrack.sim.run.results import Termination
 from flowtrack.sim.scenario.paths import find_aircraft_file
+from flowtrack.sim.vehicles import base  # the divergence criteria
 from flowtrack.sim.vehicles.aircraft_data import AIRCRAFT_DIR, AircraftData, load_aircraft_data
 from flowtrack.sim.vehicles.autopilot import Autopilot
-from flowtrack.sim.run.results import Termination
-from flowtrack.sim.vehicles.base import (ALPHA_PROTECTION_MARGIN_RAD, DEPARTURE_BANK_RAD, DEPARTURE_PERSIST_S, DEPARTURE_PITCH_RAD, STALL_ALPHA_PERSIST_S, STALL_SPEED_FRACTION,
-                                        Environment, InitialCondition, Limit, Turbulence, VehicleDiverged)
+from flowtrack.sim.vehicles.base import Environment, InitialCondition, Limit, Turbulence, VehicleDiverged
 
 M_PER_FT = 0.3048
 MPS_PER_KT = 0.514444
@@ -38,8 +36,7 @@ DEFAULT_ORIGIN_LON_DEG = 8.0
 WGS84_A_M = 6378137.0
 WGS84_E2 = 6.69437999014e-3
 
-# MIL-F-8785C turbulence: JSBSim's severity index (probability of exceedance 1e-2, 1e-3,
-# 1e-5) and the wind at 20 ft that sets the low-altitude intensity (15, 30, 45 kt).
+# MIL-F-8785C turbulence: JSBSim's severity index (exceedance 1e-2, 1e-3, 1e-5), wind at 20 ft (15, 30, 45 kt).
 _TURBULENCE = {
     Turbulence.NONE: (0, 0.0),
     Turbulence.LIGHT: (3, 15.0 * MPS_PER_KT / M_PER_FT),
@@ -271,10 +268,10 @@ class JsbsimVehicle:
         self._throttle_nodes = [put(f"fcs/throttle-cmd-norm[{i}]")
                                 for i in range(1, int(fdm.get_propulsion().get_num_engines()))]
         self._stall_alpha_rad = env.stall_alpha_rad
-        self._stall_speed_fps = STALL_SPEED_FRACTION * env.stall_speed_mps / M_PER_FT
+        self._stall_speed_fps = base.STALL_SPEED_FRACTION * env.stall_speed_mps / M_PER_FT
         self._min_speed_mps, self._max_speed_mps = env.min_speed_mps, env.max_speed_mps
-        self._persist_ticks = max(1, round(DEPARTURE_PERSIST_S * self.rate_hz / self.data.gains.outer_divisor))
-        self._stall_ticks = max(1, round(STALL_ALPHA_PERSIST_S * self.rate_hz / self.data.gains.outer_divisor))
+        self._persist_ticks = max(1, round(base.DEPARTURE_PERSIST_S * self.rate_hz / self.data.gains.outer_divisor))
+        self._stall_ticks = max(1, round(base.STALL_ALPHA_PERSIST_S * self.rate_hz / self.data.gains.outer_divisor))
         self._departure_count = 0
         self._stall_count = 0
         trim_alpha = self._theta() - math.atan2(-self._vd(), math.hypot(self._vn(), self._ve()))
@@ -283,7 +280,7 @@ class JsbsimVehicle:
             max_bank_rad=limits.max_bank_rad,
             max_pitch_rad=env.max_pitch_rad, max_climb_rad=limits.max_climb_rad, max_dive_rad=limits.max_dive_rad,
             trim_throttle=self._get_throttle(), trim_alpha_rad=trim_alpha,
-            max_alpha_rad=env.stall_alpha_rad - ALPHA_PROTECTION_MARGIN_RAD,
+            max_alpha_rad=env.stall_alpha_rad - base.ALPHA_PROTECTION_MARGIN_RAD,
         )
         self.autopilot.set_command(initial.course_rad, 0.0, 0.0, initial.speed_mps)
         self._tick = 0
@@ -368,8 +365,8 @@ class JsbsimVehicle:
         if self._stall_count >= self._stall_ticks:
             raise VehicleDiverged(Termination.STALL,
                                   f"{self.model}: angle of attack {math.degrees(alpha):.0f} deg beyond the stall "
-                                  f"for {STALL_ALPHA_PERSIST_S:g} s at t={t:.2f} s")
-        departed = abs(phi) > DEPARTURE_BANK_RAD or abs(theta) > DEPARTURE_PITCH_RAD
+                                  f"for {base.STALL_ALPHA_PERSIST_S:g} s at t={t:.2f} s")
+        departed = abs(phi) > base.DEPARTURE_BANK_RAD or abs(theta) > base.DEPARTURE_PITCH_RAD
         self._departure_count = self._departure_count + 1 if departed else 0
         if self._departure_count >= self._persist_ticks:
             raise VehicleDiverged(Termination.DEPARTURE,

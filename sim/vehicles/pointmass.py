@@ -24,7 +24,6 @@ from typing import NamedTuple
 from numba import njit
 
 from flowtrack.planner.types import GRAVITY_MPS2, Guidance, UavLimits, UavState, wrap_pi
-
 from flowtrack.sim.vehicles.base import InitialCondition, Limit
 
 COURSE_GAIN_PER_S = 2.0   # course error → turn rate; 0.5 s time constant, fast next to a 10 Hz planner

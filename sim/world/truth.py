@@ -13,7 +13,6 @@ from pathlib import Path
 import numpy as np
 
 from flowtrack.planner.types import Vec3
-
 from flowtrack.sim.scenario.spec import ObstacleSpec, ScenarioError, TargetMotion, TargetSpec
 
 _STOP_SPEED_MPS = 1e-9

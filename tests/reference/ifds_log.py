@@ -18,7 +18,13 @@ from numba import njit
 # again is the assembly: Γ from arrays, the schedule per coefficient, ū_i in its first form.
 from flowtrack.planner.avoidance.gamma import AXES_MIN, EXP_MIN, _gamma_normal_body  # noqa: F401
 from flowtrack.planner.avoidance.ifds import (  # noqa: F401
-    ACTIVATION_WIDTH, RHO_MIN, SCHEDULE_EXP_MIN, _gain, _tangent_cs, activation, obstacle_weights,
+    ACTIVATION_WIDTH,
+    RHO_MIN,
+    SCHEDULE_EXP_MIN,
+    _gain,
+    _tangent_cs,
+    activation,
+    obstacle_weights,
 )
 
 

@@ -11,12 +11,18 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from reference.ifds_log import _modulated_one, gamma as _gamma_of, obstacle_weights
 from flowtrack.planner.guidance.lgvf import MODE_3D, LgvfField, lgvf_kernel
 from flowtrack.planner.optimize.rollout import (
-    ALTITUDE_MARGIN_M, COLLISION_PENALTY, STALL_SPEED_FRACTION, altitude_cost, avoidance_cost,
-    smoothness_cost, tracking_cost,
+    ALTITUDE_MARGIN_M,
+    COLLISION_PENALTY,
+    STALL_SPEED_FRACTION,
+    altitude_cost,
+    avoidance_cost,
+    smoothness_cost,
+    tracking_cost,
 )
+from reference.ifds_log import _modulated_one, obstacle_weights
+from reference.ifds_log import gamma as _gamma_of
 
 
 @njit(cache=True)
