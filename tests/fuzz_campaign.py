@@ -24,7 +24,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import fuzzgen  # noqa: E402
+import fuzzgen
 
 HANG_S = 20
 

@@ -151,7 +151,7 @@ def test_unpaired_rows_are_listed(batches, capsys, tmp_path):
 
 
 def test_with_few_pairs_a_consistent_loss_is_inconclusive_and_still_fails(batches, capsys, tmp_path):
-    few = lambda r: r.scenario == "north-tower" and r.seed_index < 3  # noqa: E731
+    few = lambda r: r.scenario == "north-tower" and r.seed_index < 3
     base = _subset(batches / "ifds", tmp_path / "base", few)
     new = _subset(batches / "none", tmp_path / "new", few)
     code, out = run_compare(capsys, base, new, "--json")
@@ -216,7 +216,7 @@ def test_the_documented_gate_snippet_works_as_written(tmp_path, change, gate):
     env = dict(os.environ, PATH=os.pathsep.join([str(Path(sys.executable).parent), os.environ.get("PATH", "")]),
                GIT_AUTHOR_NAME="t", GIT_AUTHOR_EMAIL="t@example.org", GIT_COMMITTER_NAME="t",
                GIT_COMMITTER_EMAIL="t@example.org")
-    git = lambda *a: subprocess.run(["git", *a], cwd=repo, env=env, check=True, capture_output=True)  # noqa: E731
+    git = lambda *a: subprocess.run(["git", *a], cwd=repo, env=env, check=True, capture_output=True)
     (repo / ".gitignore").write_text("runs/\n")
     git("init", "-q", "-b", "main")
     git("add", ".")

@@ -62,7 +62,7 @@ def test_the_recording_holds_both_traces_the_obstacle_the_target_and_both_runs_p
         return out
 
     # The base flight in one colour, the new one in another: the point, the flown trace and the plots.
-    rgba = lambda c: (c[0] << 24) | (c[1] << 16) | (c[2] << 8) | 255  # noqa: E731
+    rgba = lambda c: (c[0] << 24) | (c[1] << 16) | (c[2] << 8) | 255
     for side, color in (("base", BASE_COLOR), ("new", NEW_COLOR)):
         for entity in (f"/world/{side}/uav", f"/world/{side}/trace/flown", f"/plots/clearance_m/{side}"):
             assert colors(entity) == {rgba(color)}, (entity, colors(entity))

@@ -52,7 +52,7 @@ def table_rows(text: str, header: str) -> list[list[str]]:
 
 def doc_value(text: str):
     """A value cell of the doc (Python literal syntax, with ``pi`` allowed)."""
-    return eval(text, {"__builtins__": {}}, {"pi": math.pi})  # noqa: S307 (our own doc)
+    return eval(text, {"__builtins__": {}}, {"pi": math.pi})
 
 
 def test_table_parser_reads_a_table():

@@ -12,9 +12,9 @@ from pathlib import Path
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-import fuzzgen  # noqa: E402
+import fuzzgen
 
-from flowtrack.sim.tools import cli  # noqa: E402
+from flowtrack.sim.tools import cli
 
 MUTATIONS_PER_SCENARIO = 20
 SETS_PER_SCENARIO = 6

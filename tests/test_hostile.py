@@ -23,13 +23,13 @@ from flowtrack.sim.scenario.spec import Expectations, ScenarioError
 from flowtrack.sim.tools import cli
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from test_batch import fake_runner, plan_for, write_scenario  # noqa: E402
+from test_batch import fake_runner, plan_for, write_scenario
 
-from flowtrack.sim.batch import cli as batch_cli  # noqa: E402
-from flowtrack.sim.batch import report  # noqa: E402
-from flowtrack.sim.batch.engines import run_batch  # noqa: E402
-from flowtrack.sim.batch.plan import BatchError  # noqa: E402
-from flowtrack.sim.batch.rows import read_rows  # noqa: E402
+from flowtrack.sim.batch import cli as batch_cli
+from flowtrack.sim.batch import report
+from flowtrack.sim.batch.engines import run_batch
+from flowtrack.sim.batch.plan import BatchError
+from flowtrack.sim.batch.rows import read_rows
 
 SCENARIO = """\
 format = 1

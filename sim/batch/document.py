@@ -42,7 +42,7 @@ def to_markdown(blocks: list) -> str:
         elif isinstance(b, Para):
             out.append(b.text)
         elif isinstance(b, Table):
-            esc = lambda s: str(s).replace("|", "\\|")  # noqa: E731
+            esc = lambda s: str(s).replace("|", "\\|")
             out.append("| " + " | ".join(map(esc, b.header)) + " |")
             out.append("|" + "|".join("---" for _ in b.header) + "|")
             out.extend("| " + " | ".join(map(esc, r)) + " |" for r in b.rows)

@@ -114,7 +114,7 @@ def _from_files(label: str, row: ResultRow, out_dir: Path) -> Flight:
         names = fh.readline().strip().split(",")
     data = np.loadtxt(out_dir / "trajectory.csv", delimiter=",", skiprows=1, ndmin=2)
     col = {n: data[:, i] for i, n in enumerate(names)}
-    xyz = lambda p: np.column_stack([col[f"{p}_{a}_m"] for a in "xyz"])  # noqa: E731
+    xyz = lambda p: np.column_stack([col[f"{p}_{a}_m"] for a in "xyz"])
     clear = {n[len("clearance_"):-len("_m")]: col[n] for n in names if n.startswith("clearance_")}
     return Flight(label, row, col["time_s"], xyz("uav"), xyz("target"), clear, meta["metrics"],
                   bool(meta["passed"]), str(meta["termination"]))

@@ -19,7 +19,7 @@ import os
 import sys
 from pathlib import Path
 
-from flowtrack.sim.run.outputs import write_outputs  # noqa: F401  (flowtrack.sim.tools.cli.write_outputs stays importable)
+from flowtrack.sim.run.outputs import write_outputs
 from flowtrack.sim.run.results import OutputError, RunResult, check_output_dir
 from flowtrack.sim.scenario.loader import load_scenario
 from flowtrack.sim.scenario.paths import AIRCRAFT_PATH_ENV, DEFAULT_SCENARIO, SCENARIO_PATH_ENV, resolve_scenario

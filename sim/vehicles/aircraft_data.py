@@ -124,7 +124,7 @@ ENVELOPE_KEYS = ("cruise_speed_mps", "min_speed_mps", "max_speed_mps", "stall_sp
 
 def _envelope(t: _Table) -> Envelope:
     t.allow(*ENVELOPE_KEYS)
-    speed = lambda name: t.number(name, required=True, gt=0.0)  # noqa: E731
+    speed = lambda name: t.number(name, required=True, gt=0.0)
     env = Envelope(
         cruise_speed_mps=speed("cruise_speed_mps"),
         min_speed_mps=speed("min_speed_mps"),

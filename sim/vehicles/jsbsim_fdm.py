@@ -249,8 +249,8 @@ class JsbsimVehicle:
         self._dt_s = 1.0 / self.rate_hz
         self._run = fdm.run
         pm = fdm.get_property_manager()
-        get = lambda name: pm.get_node(name).get_double_value  # noqa: E731
-        put = lambda name: pm.get_node(name).set_double_value  # noqa: E731
+        get = lambda name: pm.get_node(name).get_double_value
+        put = lambda name: pm.get_node(name).set_double_value
         # bound getters/setters of cached nodes: the per-step path does no string lookups
         self._phi, self._theta, self._psi = get("attitude/phi-rad"), get("attitude/theta-rad"), get("attitude/psi-rad")
         self._p, self._q, self._r = get("velocities/p-rad_sec"), get("velocities/q-rad_sec"), get("velocities/r-rad_sec")

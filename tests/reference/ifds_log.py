@@ -16,7 +16,7 @@ from numba import njit
 # The scalar pieces the product shares with this reference: the logarithmic Γ (the product's
 # fallback), the activation, the gains, the tangent and the weights.  What this module writes
 # again is the assembly: Γ from arrays, the schedule per coefficient, ū_i in its first form.
-from flowtrack.planner.avoidance.gamma import AXES_MIN, EXP_MIN, _gamma_normal_body  # noqa: F401
+from flowtrack.planner.avoidance.gamma import AXES_MIN, EXP_MIN, _gamma_normal_body
 from flowtrack.planner.avoidance.ifds import (  # noqa: F401
     ACTIVATION_WIDTH,
     RHO_MIN,
