@@ -3,7 +3,7 @@ metadata (:mod:`flowtrack.planner.config`): a key's row changes only by changing
 
 ``flowtrack config`` prints it, ``flowtrack config --write docs/scenario-format.md`` replaces the
 table between the file's markers, ``--check`` exits 1 when they differ (flowtrack.sim.tools.config_cli);
-tests/test_config.py runs the check.
+tests/planner/test_config.py runs the check.
 """
 
 from __future__ import annotations

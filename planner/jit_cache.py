@@ -35,7 +35,7 @@ PACKAGE_ROOT = Path(__file__).resolve().parent.parent
 """The flowtrack package folder (the repository's top level in an editable install)."""
 
 SIM_KERNEL_FILES = ("sim/world/clearance.py", "sim/world/closed_form.py", "sim/vehicles/pointmass.py")
-"""The modules outside planner/ that define jitted functions (tests/test_jit_cache.py checks the list)."""
+"""The modules outside planner/ that define jitted functions (tests/planner/test_jit_cache.py checks the list)."""
 
 
 def kernel_sources(root: Path = PACKAGE_ROOT) -> list[Path]:

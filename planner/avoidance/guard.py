@@ -5,7 +5,7 @@ fluid particle: it turns at most ω_max and climbs at most γ_c.  Where the flow
 than that (a small obstacle met late, a box edge, the near-stagnation region on the upstream
 face where the fixed tangent t(θ) pushes against the flow's own lean) the UAV overruns the
 streamline and can cut into the surrogate and through the safety margin.  Measured on the
-seeded Monte Carlo of ``tests/test_ifds.py`` (point-mass 20 m/s, 30° bank, fixed (2, 2, 0)):
+seeded Monte Carlo of ``tests/planner/test_ifds.py`` (point-mass 20 m/s, 30° bank, fixed (2, 2, 0)):
 8 of 800 fields collide with the flow alone; with an unlimited turn rate only 1 does.
 
 The guard is a predictive check in the spirit of the receding-horizon optimiser, but it never

@@ -78,7 +78,7 @@ Design choices (the method leaves them open; docs/method.md §4 marks them as ou
 (:func:`modulated_velocity`), the course-rate feed-forward, the turn guard and the optimiser's
 rollouts, one particle at a time or in stages over the particles
 (flowtrack.planner.optimize.staged), all evaluate these helpers in the same order: the
-planner predicts exactly the velocity the UAV flies (tests/test_flight_prediction.py).
+planner predicts exactly the velocity the UAV flies (tests/planner/test_flight_prediction.py).
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """What the receding-horizon optimiser asks of its rollout kernels (docs/method.md §6.6): the
 :class:`Problem` record of one rollout problem and the :class:`RolloutBackend` protocol.
 flowtrack.planner.optimize.batched.BatchedKernel is the planner's; a test may give the
-optimiser another (tests/test_optimize.py: a known cost)."""
+optimiser another (tests/planner/test_optimize.py: a known cost)."""
 
 from __future__ import annotations
 

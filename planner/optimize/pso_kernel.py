@@ -6,7 +6,7 @@ as its cost: the same arithmetic in the same order, the random numbers drawn up 
 same Generator in the same order (:func:`flowtrack.planner.optimize.pso.pso_start`), so both
 give the same result bit for bit (tested).  :func:`search_packed` runs the screen, that swarm
 and the compass refinement of one full optimisation, as the Python reference of them does
-(tests/reference/search_reference.py: the same arithmetic in the same order; the screen's
+(tests/support/reference/search_reference.py: the same arithmetic in the same order; the screen's
 points and the random numbers drawn by the caller, flowtrack.planner.optimize.search), while
 Python is entered once per optimisation.  The entry kernels called from Python take their
 arguments packed (flowtrack.planner.optimize.packed); the steps take records.
@@ -223,7 +223,7 @@ def _refine_plan(n_starts, spent, n_dirs, st):
 
 @njit(cache=True)
 def _compass(X, f, iters, dirs, bn, refine_step, pp, ws, out_x):
-    """Compass search (tests/reference/search_reference.py refine) from the starts X (S, D) with
+    """Compass search (tests/support/reference/search_reference.py refine) from the starts X (S, D) with
     costs f (S,), in place; writes the best point to ``out_x``.  Returns (its cost, rollouts)."""
     lower, upper, periodic = bn
     S, D = X.shape

@@ -117,7 +117,7 @@ class SearchOutcome(NamedTuple):
 def search_start(seeds: np.ndarray, bounds: Bounds, budget: Budget, rng: np.random.Generator,
                  n_particles: int, o: OptimiserConfig) -> SearchStart:
     """The screen's points and the swarm's random numbers, drawn from ``rng`` in the order the
-    search's Python reference draws them (tests/reference/search_reference.py: the Latin
+    search's Python reference draws them (tests/support/reference/search_reference.py: the Latin
     hypercube, then the PSO's), so both choose the same bits (tested).  No screen at all with
     ``o.screen_samples`` 0 (neither the fixed points nor the hypercube)."""
     lower, upper, _ = bounds

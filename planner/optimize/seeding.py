@@ -7,7 +7,7 @@ inside a flight than in a tight loop, where their code stays in the caches.  The
 computed here by numpy's own algorithm (numpy/random/bit_generator.pyx: the pool of
 4 words, ``hashmix``, ``mix`` and ``generate_state``; numpy/random/src/pcg64: the seeding of
 PCG64) in one small kernel, and written into a Generator kept for reuse, so every number it
-then draws is the one ``default_rng`` would draw (tests/test_seeding.py, over thousands of
+then draws is the one ``default_rng`` would draw (tests/planner/test_seeding.py, over thousands of
 seeds and every kind of draw the optimiser makes).
 """
 

@@ -13,7 +13,7 @@ against the planner's IFDS surrogate; it is negative inside.
   to the crease curve), then Newton steps on the Lagrange conditions with a damped
   projected-gradient fallback, every iterate on the surface, best kept.  |distance| is thus an
   upper bound that converges to the exact value; vs dense brute force it was never larger
-  (tests/test_clearance.py).
+  (tests/sim/test_clearance.py).
 """
 
 from __future__ import annotations

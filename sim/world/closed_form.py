@@ -1,6 +1,6 @@
 """Signed distance to a sphere, box, cylinder or cone in closed form: one jitted pass over the
 points, the same bits as the elementwise numpy form (:func:`flowtrack.sim.world.clearance.signed_distance`
-uses it for those shapes; tests/test_clearance.py)."""
+uses it for those shapes; tests/sim/test_clearance.py)."""
 
 from __future__ import annotations
 
@@ -29,7 +29,7 @@ def closed_form_sd(kind, pts, anchor, yawed, c, s, p0, p1, p2, out):
     ``anchor``, yaw (cos c, sin s) applied when ``yawed`` (not for the sphere): one pass over
     the points with no temporary arrays.  Each point takes the operations of the elementwise
     numpy form, in its order (sums of squares left to right, as np.linalg.norm reduces
-    them), so the distances are the same bits (tests/test_clearance.py)."""
+    them), so the distances are the same bits (tests/sim/test_clearance.py)."""
     for i in range(pts.shape[0]):
         d0 = pts[i, 0] - anchor[0]
         d1 = pts[i, 1] - anchor[1]

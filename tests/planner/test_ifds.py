@@ -1,6 +1,6 @@
 """Property tests of the IFDS kernels (planner/avoidance/ifds.py) and surrogates (planner/avoidance/surrogate.py).
 
-Run ``.venv/bin/python tests/test_ifds.py [SEED ...]`` for the speed bench and the Monte Carlo
+Run ``.venv/bin/python tests/planner/test_ifds.py [SEED ...]`` for the speed bench and the Monte Carlo
 report (flow alone and with the turn guard, per seed).
 """
 
@@ -519,7 +519,7 @@ def _report(seeds=(2015,)):
 
 
 if __name__ == "__main__":
-    # python tests/test_ifds.py [SEED ...]: the kernel benchmark and the Monte Carlo table.
+    # python tests/planner/test_ifds.py [SEED ...]: the kernel benchmark and the Monte Carlo table.
     import sys
 
     bench()

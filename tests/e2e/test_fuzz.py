@@ -1,18 +1,14 @@
 """Fuzz suite (fixed seeds, well under a minute): mutations of every bundled scenario and random
 ``--set`` paths through the loader and a short flight.  The contract: refused with one line
 (exit 2, no traceback), or flown to an honest result (a pass has only finite flight metrics).
-The long campaign is tests/fuzz_campaign.py."""
+The long campaign is tests/support/fuzz_campaign.py."""
 
 from __future__ import annotations
 
 import random
-import sys
-from pathlib import Path
 
-import pytest
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 import fuzzgen
+import pytest
 
 from flowtrack.sim.tools import cli
 

@@ -822,7 +822,7 @@ def test_every_example_of_the_user_page_loads(tmp_path):
 
 # ----------------------------------------------------------------------------------------------
 # The command line: one line on stderr, no traceback, exit status 2 (in this process; the console
-# script end to end is tests/test_cli.py's)
+# script end to end is tests/e2e/test_cli.py's)
 
 
 @pytest.fixture

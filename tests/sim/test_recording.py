@@ -29,7 +29,7 @@ from flowtrack.sim.run.results import (
 from flowtrack.sim.scenario.spec import Expectations
 
 VEHICLE_HZ = 120
-ROOT_SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
+ROOT_SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 PLANNER_HZ = 10
 DURATION_S = 20.0
 STANDOFF_RADIUS_M = 100.0

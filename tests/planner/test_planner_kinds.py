@@ -1,7 +1,7 @@
 """Planners by name (flowtrack.planner.registry): ``[planner] kind``, the ``flowtrack.planners``
 entry points, ``"package.module:Class"``, a kind's own keys, and a planner that fails mid-run.
 
-The user planner package lives in tests/user_planner (a ``flowtrack_pursuit`` module and its
+The user planner package lives in tests/support/user_planner (a ``flowtrack_pursuit`` module and its
 dist-info with the entry points ``pursuit`` and ``pursuit-missing``); each test puts that folder
 on the Python path.  Messages are compared whole.
 """
@@ -19,7 +19,7 @@ from flowtrack.sim.scenario.loader import load_scenario
 from flowtrack.sim.scenario.spec import ScenarioError
 from flowtrack.sim.tools.cli import main
 
-USER = Path(__file__).parent / "user_planner"
+USER = Path(__file__).resolve().parents[1] / "support" / "user_planner"
 BROKEN = "flowtrack_pursuit.broken"
 TOML = """format = 1
 duration_s = 3.0

@@ -1,4 +1,4 @@
-"""Planners that go wrong during a run (tests/test_planner_kinds.py)."""
+"""Planners that go wrong during a run (tests/planner/test_planner_kinds.py)."""
 
 import math
 

@@ -1,5 +1,5 @@
 """A planner written by a user (docs/planners.md), installed as an entry point by the tiny test
-package tests/user_planner (``flowtrack_pursuit`` and its dist-info), flown through ``run``,
+package tests/support/user_planner (``flowtrack_pursuit`` and its dist-info), flown through ``run``,
 ``batch``, the pytest plugin and ``compare`` against lgvf-ifds."""
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from test_pytest_plugin import pytest_in
 
 from flowtrack.sim.tools.cli import main
 
-DOC = Path(__file__).resolve().parents[1] / "docs" / "planners.md"
+DOC = Path(__file__).resolve().parents[2] / "docs" / "planners.md"
 CHASE = """format = 1
 name = "chase"
 duration_s = 60.0

@@ -93,7 +93,7 @@ def test_climb_command_is_clipped_to_the_limits():
 # Every rule of aircraft/<name>/autopilot.toml has a small bad file and the exact one-line message:
 # the file, the dotted key and the problem.
 
-AEROSONDE_TOML = (Path(__file__).resolve().parent.parent / "aircraft" / "aerosonde" / "autopilot.toml").read_text()
+AEROSONDE_TOML = (Path(__file__).resolve().parents[2] / "aircraft" / "aerosonde" / "autopilot.toml").read_text()
 
 
 def aircraft_error(tmp_path: Path, text: str) -> tuple[Path, str]:

@@ -21,8 +21,8 @@ from flowtrack.planner.guidance import field as lgvf_field
 from flowtrack.planner.lgvf_ifds import LgvfIfdsPlanner
 from flowtrack.planner.types import ObstacleGeometry, Orbit, Shape, UavLimits
 
-DOC = Path(__file__).resolve().parents[1] / "docs" / "method.md"
-FORMAT = Path(__file__).resolve().parents[1] / "docs" / "scenario-format.md"
+DOC = Path(__file__).resolve().parents[2] / "docs" / "method.md"
+FORMAT = Path(__file__).resolve().parents[2] / "docs" / "scenario-format.md"
 
 # κ is printed to 3 decimals in the doc; the pad and sampling move it by < 5e-4.
 KAPPA_ABS_TOL = 6e-4

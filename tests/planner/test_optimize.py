@@ -466,7 +466,7 @@ def test_far_obstacle_without_influence_is_not_optimised():
     np.testing.assert_array_equal(ch.coefficients, coeffs)
 
 
-# -- the search's steps (tests/reference/search_reference.py, the search kernel's reference) --
+# -- the search's steps (tests/support/reference/search_reference.py, the search kernel's reference) --
 class _Bowl:
     """A rollout cost replaced by a bowl at x_star (θ periodic), counting the batches."""
 
@@ -641,7 +641,7 @@ def test_stats_time_every_cycle_and_the_full_optimisations_inside_the_planner_cy
     from flowtrack.sim.run.loop import run_scenario
     from flowtrack.sim.scenario.loader import load_scenario
 
-    scenario = load_scenario(Path(__file__).resolve().parents[1] / "scenarios" / "circle-cutter.toml",
+    scenario = load_scenario(Path(__file__).resolve().parents[2] / "scenarios" / "circle-cutter.toml",
                              model="point-mass", overrides={"duration_s": 20.0})
     opts = []
     result = run_scenario(scenario, on_planner=lambda p: opts.append(p.avoid.optimizer))
@@ -658,7 +658,7 @@ def test_stats_time_every_cycle_and_the_full_optimisations_inside_the_planner_cy
                                          ("obstacle-field", {"planner.max_active_obstacles": 5})])
 def test_the_one_call_search_chooses_the_bits_of_the_python_search(name, extra, monkeypatch):
     # flowtrack.planner.optimize.pso_kernel.search_packed runs the screen, the swarm and the compass
-    # refinement in one kernel call; tests/reference/search_reference.py runs them step by step
+    # refinement in one kernel call; tests/support/reference/search_reference.py runs them step by step
     # in Python over the same rollouts (pso_minimize for the swarm): the same flight, cycle for
     # cycle.
     from flowtrack.sim.run.loop import run_scenario

@@ -25,7 +25,7 @@ from flowtrack.planner.baselines.common import gamma_of, radial_distance
 from flowtrack.planner.baselines.l1_avoid import L1_DAMPING, LOOKAHEAD_SAMPLES, L1AvoidPlanner, reference_point
 from flowtrack.planner.baselines.lgvf_apf import LgvfApfPlanner
 
-DOC = Path(__file__).resolve().parents[1] / "docs" / "method.md"
+DOC = Path(__file__).resolve().parents[2] / "docs" / "method.md"
 LIMITS = UavLimits(20.0, math.radians(30.0), math.radians(15.0), math.radians(15.0), 20.0, 3000.0)
 CONFIG = PlannerConfig.from_keys(standoff_radius_m=150.0, standoff_height_m=100.0, fix_noise_m=1.0)
 

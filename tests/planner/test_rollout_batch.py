@@ -1,5 +1,5 @@
 """The batched rollout kernel (planner/optimize/rollout.py) against the one-particle-at-a-time reference
-(tests/reference/rollout_reference.py) and the logarithmic IFDS of tests/reference/ifds_log.py: the same flow to 1e-9."""
+(tests/support/reference/rollout_reference.py) and the logarithmic IFDS of tests/support/reference/ifds_log.py: the same flow to 1e-9."""
 
 from __future__ import annotations
 

@@ -40,7 +40,7 @@ def test_every_scenario_is_collected_once_by_the_plain_pytest_run():
 
 
 def test_a_run_of_some_test_files_collects_no_scenario():
-    assert not [i for i in _collect("tests/test_ablation.py") if ".toml::" in i]
+    assert not [i for i in _collect("tests/batch/test_ablation.py") if ".toml::" in i]
 
 
 OBSTACLE_SCENARIOS = [p for p in ALL if load_scenario(p).obstacles]

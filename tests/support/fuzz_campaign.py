@@ -1,6 +1,6 @@
 """A fuzz campaign (not part of the test suite: minutes, not seconds).
 
-    .venv/bin/python tests/fuzz_campaign.py --files 2000 --sets 300 --seed 20240 [--workers 2] [--flight-s 2]
+    .venv/bin/python tests/support/fuzz_campaign.py --files 2000 --sets 300 --seed 20240 [--workers 2] [--flight-s 2]
 
 Mutates the bundled scenarios (values, keys, tables, bytes) and draws random ``--set``
 arguments, then loads, flies (2 s of sim time at most) and writes each case as ``flowtrack run``

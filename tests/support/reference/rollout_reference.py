@@ -1,5 +1,5 @@
 """The optimiser's batch evaluation as it was before the batched kernel (planner/optimize/rollout.py):
-one particle at a time, the logarithmic IFDS kernel (tests/reference/ifds_log.py), its own
+one particle at a time, the logarithmic IFDS kernel (tests/support/reference/ifds_log.py), its own
 vehicle step and cost sums.  The reference the product's rollouts are tested against (to
 1e-9); used only by tests.
 """

@@ -7,29 +7,25 @@ import csv
 import io
 import json
 import math
-import sys
 from argparse import Namespace
 from pathlib import Path
 
 import numpy as np
 import pytest
+from test_batch import fake_runner, plan_for, write_scenario
 
 from flowtrack.planner.types import ObstacleGeometry, Shape
+from flowtrack.sim.batch import cli as batch_cli
+from flowtrack.sim.batch import report
+from flowtrack.sim.batch.engines import run_batch
+from flowtrack.sim.batch.plan import BatchError
+from flowtrack.sim.batch.rows import read_rows
 from flowtrack.sim.run.metrics import compute_metrics, evaluate
 from flowtrack.sim.run.results import Metrics, ObstacleTrack, PlannerHistory, Termination, VehicleHistory
 from flowtrack.sim.scenario.loader import load_scenario
 from flowtrack.sim.scenario.sections import rates_that_divide
 from flowtrack.sim.scenario.spec import Expectations, ScenarioError
 from flowtrack.sim.tools import cli
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from test_batch import fake_runner, plan_for, write_scenario
-
-from flowtrack.sim.batch import cli as batch_cli
-from flowtrack.sim.batch import report
-from flowtrack.sim.batch.engines import run_batch
-from flowtrack.sim.batch.plan import BatchError
-from flowtrack.sim.batch.rows import read_rows
 
 SCENARIO = """\
 format = 1

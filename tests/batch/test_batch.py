@@ -25,7 +25,7 @@ from flowtrack.sim.batch.rows import NONDETERMINISTIC_COLUMNS, ResultRow, Result
 from flowtrack.sim.run.results import ExpectationResult, Metrics, RunResult, Termination
 from flowtrack.sim.scenario.overrides import OverrideError, format_value, parse_grid, parse_override, parse_value
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 TESTS = Path(__file__).resolve().parent
 PY = sys.executable
 #: Budget for a cluster or a subprocess batch to come up / finish; generous because CI machines are shared.

@@ -36,13 +36,13 @@ from flowtrack.sim.run.results import EventKind
 from flowtrack.sim.scenario.loader import load_scenario
 from flowtrack.sim.world.clearance import signed_distance
 
-TOWER = Path(__file__).resolve().parents[1] / "scenarios" / "turn-guard-tower.toml"
+TOWER = Path(__file__).resolve().parents[2] / "scenarios" / "turn-guard-tower.toml"
 
 LIMITS = UavLimits(20.0, math.radians(30.0), math.radians(15.0), math.radians(15.0), -1e9, 1e9)
 COEFFS = (2.0, 2.0, 0.0)
 DT = 0.05
 
-# Field 79 of the seeded Monte Carlo in tests/test_ifds.py (seed 2015), where the flow alone
+# Field 79 of the seeded Monte Carlo in tests/planner/test_ifds.py (seed 2015), where the flow alone
 # cuts into the wall (box) and through its 10 m margin: the wall lies behind a corner of the
 # flow bent by the two ellipsoids, and the 30°-bank point mass overruns the bend.
 FIELD_79 = (
@@ -69,7 +69,7 @@ def _field(geoms):
 
 def _choose(pk, C, A, p, course, climb, goal, prev=0, guard=None):
     """guard_choose with no graze tolerance unless ``guard`` has one (the decision rule is what
-    these tests look at; the tolerance is measured by the Monte Carlo of tests/test_ifds.py)."""
+    these tests look at; the tolerance is measured by the Monte Carlo of tests/planner/test_ifds.py)."""
     g = guard or TurnGuard(LIMITS)
     tpos = np.asarray(goal, float)[None, :]
     obs = obstacle_set(pk.centers, pk.axes, pk.exps, pk.yaw, pk.velocities, active=A)
