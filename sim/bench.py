@@ -29,9 +29,11 @@ Speed targets are shown here, never asserted as wall-clock bounds inside tests. 
   numba's threads set to 1;
 - ``planner_ms_mean_loaded_1``, ``planner_ms_max_loaded_1``, ``planner_ms_p99_loaded_1``,
   ``planner_ms_mean_1_thread_loaded_1``, ``planner_ms_max_1_thread_loaded_1`` and
-  ``kernel_serial_share_loaded_1``: those keys again, the two flights flown while one busy
-  process (flowtrack.sim.busy_load) shares the machine; with ``--load N`` (``--only planner``)
-  every planner key is measured under N busy processes instead (``bench_load_processes`` N);
+  ``kernel_serial_share_loaded_1``: those keys again while one busy process
+  (flowtrack.sim.busy_load) shares the machine, from four more flights (configured, one
+  thread, one thread, configured: a drift of the load cancels; each pair's cycles pooled);
+  ``--load N`` (``--only planner``) measures only these, under N busy processes
+  (``bench_load_processes`` N);
 - ``ifds_ns_per_obstacle_eval``: seconds inside the optimiser's kernels (the batched rollouts,
   and the PSO, which is one kernel call) over their obstacle evaluations (particles × steps ×
   obstacles), amortised (LGVF, vehicle step, costs, the PSO's particle updates and the calls
@@ -77,34 +79,29 @@ from flowtrack.sim.paths import DEFAULT_SCENARIO, SCENARIOS_DIR
 CLUTTERED_SCENARIO = SCENARIOS_DIR / "obstacle-field.toml"
 
 
-LOADED_KEYS = ("planner_ms_mean", "planner_ms_max", "planner_ms_p99", "planner_ms_mean_1_thread",
-               "planner_ms_max_1_thread", "kernel_serial_share")
-"""The planner keys a bench without ``--load`` also measures under one busy process (``_loaded_1``)."""
-
-
 def bench_planner(path: Path = CLUTTERED_SCENARIO, load: int = 0) -> dict[str, float]:
-    """The planner's keys (module docstring) with ``load`` busy processes on the machine
-    (flowtrack.sim.busy_load); without, also :data:`LOADED_KEYS` under one (``*_loaded_1``)."""
-    from flowtrack.sim.busy_load import busy_processes
+    """The planner's keys (module docstring); with ``load`` busy processes on the machine only
+    those of flowtrack.sim.busy_load.loaded_flights, under them; without, those also under one
+    busy process (``*_loaded_1``)."""
+    from flowtrack.sim.busy_load import busy_processes, loaded_flights
     from flowtrack.sim.loop import run_scenario
     from flowtrack.sim.scenario import load_scenario
 
     scenario = load_scenario(path, model="point-mass", overrides={"planner.optimize": True})
     run_scenario(load_scenario(path, model="point-mass", overrides={"duration_s": 2.0}))  # JIT warm-up
-    with busy_processes(load):
-        out = _planner_flights(scenario, guard_alone=True)
     if load:
-        out["bench_load_processes"] = float(load)
-        return out
+        with busy_processes(load):
+            return {**loaded_flights(scenario), "bench_load_processes": float(load)}
+    out = _planner_flights(scenario)
     with busy_processes(1):
-        loaded = _planner_flights(scenario, guard_alone=False)
-    out.update({f"{key}_loaded_1": loaded[key] for key in LOADED_KEYS})
+        out.update({f"{key}_loaded_1": v for key, v in loaded_flights(scenario).items()
+                    if key != "kernel_threads"})
     return out
 
 
-def _planner_flights(scenario, guard_alone: bool) -> dict[str, float]:
+def _planner_flights(scenario) -> dict[str, float]:
     """The planner's keys from flights of ``scenario`` in this process: as configured, with
-    the turn guard alone (``guard_alone``), and on one kernel thread."""
+    the turn guard alone, and on one kernel thread."""
     import numba
 
     from flowtrack.sim.loop import run_scenario
@@ -135,15 +132,15 @@ def _planner_flights(scenario, guard_alone: bool) -> dict[str, float]:
     out["planner_other_us_per_cycle"] = (out["planner_ms_mean"] * 1e3 - out["guard_us_per_cycle"]
                                          - out["optimizer_us_per_cycle"])
     out["planner_ms_median"] = float(np.median(ms))
-    if guard_alone:
-        # The same run with the guard deciding on its own, after the optimiser (the same flight).
-        def alone(planner):
-            if planner.avoid.optimizer is not None:
-                planner.avoid.optimizer.guard_beside = False
 
-        ms_alone = run_scenario(scenario, on_planner=alone).planner.planner_ms
-        out["planner_ms_mean_guard_alone"] = float(np.mean(ms_alone))
-        out["planner_ms_median_guard_alone"] = float(np.median(ms_alone))
+    # The same run with the guard deciding on its own, after the optimiser (the same flight).
+    def alone(planner):
+        if planner.avoid.optimizer is not None:
+            planner.avoid.optimizer.guard_beside = False
+
+    ms_alone = run_scenario(scenario, on_planner=alone).planner.planner_ms
+    out["planner_ms_mean_guard_alone"] = float(np.mean(ms_alone))
+    out["planner_ms_median_guard_alone"] = float(np.median(ms_alone))
 
     # The same run with the batches on one thread (the costs are the same bits on any count).
     before = numba.get_num_threads()

@@ -1,8 +1,9 @@
-"""Busy processes for ``flowtrack bench --load N``: pure CPU spinners that share the machine
-while the planner is measured (issue 29: a real-time planner shares its computer with other
-work).  :func:`busy_processes` starts them, waits until each spins, and always stops them,
-on an error or Ctrl-C too; a spinner whose parent is gone (the bench killed) stops by itself
-within about a tenth of a second."""
+"""The planner measured while other work shares the machine (``flowtrack bench --load N`` and
+the ``*_loaded_1`` keys; issue 29: a real-time planner shares its computer with other work).
+:func:`busy_processes` starts pure CPU spinners, waits until each spins, and always stops
+them, on an error or Ctrl-C too (a spinner whose parent is gone, the bench killed, stops by
+itself within about a tenth of a second); :func:`loaded_flights` flies the planner's flights
+under them."""
 
 from __future__ import annotations
 
@@ -49,3 +50,36 @@ def busy_processes(n: int):
                 p.wait()
             if p.stdout is not None:
                 p.stdout.close()
+
+
+def loaded_flights(scenario) -> dict[str, float]:
+    """planner_ms_mean, _max, _p99 (as configured), planner_ms_mean_1_thread and _max_1_thread
+    (numba's threads set to 1) and kernel_serial_share from four flights of ``scenario`` in the
+    order configured, one thread, one thread, configured (a drift of the machine's load
+    cancels), the cycles of each pair pooled."""
+    import numba
+    import numpy as np
+
+    from flowtrack.sim.loop import run_scenario
+
+    ms: dict[bool, list] = {True: [], False: []}
+    kernels = []  # the configured flights' kernel backends (their serial calls)
+
+    def keep(planner):
+        kernels.append(planner.avoid.optimizer._kernel)
+
+    for configured in (True, False, False, True):
+        before = numba.get_num_threads()
+        if not configured:
+            numba.set_num_threads(1)
+        try:
+            r = run_scenario(scenario, on_planner=keep if configured else None)
+        finally:
+            numba.set_num_threads(before)
+        ms[configured].append(r.planner.planner_ms)
+    a, one = np.concatenate(ms[True]), np.concatenate(ms[False])
+    calls = sum(getattr(k, "calls", 0) for k in kernels)
+    return {"planner_ms_mean": float(np.mean(a)), "planner_ms_max": float(np.max(a)),
+            "planner_ms_p99": float(np.percentile(a, 99)), "planner_ms_mean_1_thread": float(np.mean(one)),
+            "planner_ms_max_1_thread": float(np.max(one)), "kernel_threads": float(kernels[0].threads),
+            "kernel_serial_share": sum(getattr(k, "serial_calls", 0) for k in kernels) / max(calls, 1)}

@@ -167,3 +167,23 @@ def test_bench_ratios_and_the_load_option(capsys):
     args = parser.parse_args(["bench", "--load", "1"])
     assert args.func(args) == 2  # the planner part only
     assert "use it with --only planner" in capsys.readouterr().err
+
+
+def test_loaded_flights_pool_two_flights_of_each_and_restore_numbas_threads():
+    import numba
+
+    from flowtrack.sim.busy_load import loaded_flights
+    from flowtrack.sim.paths import SCENARIOS_DIR
+    from flowtrack.sim.scenario import load_scenario
+
+    sc = load_scenario(SCENARIOS_DIR / "obstacle-field.toml", model="point-mass",
+                       overrides={"planner.optimize": True, "duration_s": 3.0})
+    before = numba.get_num_threads()
+    out = loaded_flights(sc)
+    assert numba.get_num_threads() == before
+    assert set(out) == {"planner_ms_mean", "planner_ms_max", "planner_ms_p99", "planner_ms_mean_1_thread",
+                        "planner_ms_max_1_thread", "kernel_threads", "kernel_serial_share"}
+    assert out["planner_ms_max"] >= out["planner_ms_p99"] >= 0.0 and out["planner_ms_max_1_thread"] > 0.0
+    from flowtrack.planner.optimize.chunks import kernel_threads
+
+    assert out["kernel_threads"] == kernel_threads() and 0.0 <= out["kernel_serial_share"] <= 1.0
