@@ -238,7 +238,7 @@ def guard_choose(cycle, tpos, tvel, lim, lgvf, obs, s, escape_steps):
     # The flow's rollout needs only its decision unless it fails (then its margin is exact):
     # no gauge solve where the floor already clears the tolerance.  The escapes' margins are
     # compared with each other, so they are exact.
-    flow = rollout_margin(cycle, 0.0, 0, tpos, tvel, lim, lgvf, obs, s, -tolerance_m)
+    flow = rollout_margin(cycle, 0.0, np.int64(0), tpos, tvel, lim, lgvf, obs, s, -tolerance_m)
     if flow > -tolerance_m:
         return 0, 0, flow, flow
     best_sign = 0
@@ -247,8 +247,8 @@ def guard_choose(cycle, tpos, tvel, lim, lgvf, obs, s, escape_steps):
     first = 1.0 if prev_sign >= 0 else -1.0
     for k in range(escape_steps.shape[0]):
         n_turn = min(escape_steps[k], n_steps)
-        m_first = rollout_margin(cycle, first, n_turn, tpos, tvel, lim, lgvf, obs, s)
-        m_other = rollout_margin(cycle, -first, n_turn, tpos, tvel, lim, lgvf, obs, s)
+        m_first = rollout_margin(cycle, first, n_turn, tpos, tvel, lim, lgvf, obs, s, np.inf)
+        m_other = rollout_margin(cycle, -first, n_turn, tpos, tvel, lim, lgvf, obs, s, np.inf)
         # Hysteresis against left-right chatter: after an escape, its side wins whenever it is
         # clear; otherwise (or with no previous escape) the larger margin wins.
         if prev_sign != 0 and m_first > -tolerance_m:

@@ -6,7 +6,7 @@ from __future__ import annotations
 from numba import njit, prange
 
 from flowtrack.planner.avoidance.guard_kernel import guard_choose_packed
-from flowtrack.planner.optimize.chunks import evaluate_chunk0
+from flowtrack.planner.optimize.chunks import check_chunk0, chunk0_unchecked
 from flowtrack.planner.optimize.packed import unpack_problem, workspace_of
 
 
@@ -18,9 +18,10 @@ def evaluate_beside_guard(X, problem, data, g_head, g_coeffs, g_tail, g_result):
     GuardJob.head), ``g_coeffs`` and ``g_tail`` (those after: GuardJob.tail)); the guard's
     (sign, turn steps, flow margin, chosen margin) go to ``g_result``.  Each is the
     computation it is alone, so both give the same bits as when called one after the other."""
+    check_chunk0(X, workspace_of(data))
     for task in prange(2):
         if task == 0:
-            evaluate_chunk0(X, unpack_problem(problem), workspace_of(data))
+            chunk0_unchecked(X, unpack_problem(problem), workspace_of(data))
         else:
             sign, steps, flow, best = guard_choose_packed(
                 g_head[0], g_head[1], g_head[2], g_head[3], g_head[4], g_head[5], g_head[6],

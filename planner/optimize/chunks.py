@@ -10,6 +10,7 @@ import importlib
 import threading
 
 import numba
+import numpy as np
 from numba import njit, prange
 
 from flowtrack.planner.optimize.packed import chunk_buffers, rollout_problem, unpack_problem, workspace_of
@@ -56,13 +57,26 @@ def _fast_threading_layer() -> bool:
 @njit(cache=True)
 def evaluate_chunk0(X, pp, ws):
     """:func:`evaluate_chunks` of a batch that fits chunk 0 (P ≤ Pc), on the calling thread."""
-    P = X.shape[0]
-    if P > ws.kp.shape[3]:
+    check_chunk0(X, ws)
+    chunk0_unchecked(X, pp, ws)
+
+
+@njit(cache=True, inline="always")
+def check_chunk0(X, ws):
+    """The refusal of a batch larger than chunk 0 (before a parallel region: a raise inside
+    one would keep it serial)."""
+    if X.shape[0] > ws.kp.shape[3]:
         raise ValueError("evaluate_chunk0: more candidates than a chunk holds")
-    b = chunk_buffers(ws, 0)
+
+
+@njit(cache=True, inline="always")
+def chunk0_unchecked(X, pp, ws):
+    """:func:`evaluate_chunk0` once :func:`check_chunk0` passed, inlined into its callers (one
+    compiled copy of the rollouts fewer: compile time)."""
+    b = chunk_buffers(ws, np.int64(0))  # int64 as in evaluate_chunks: one specialisation
     evaluate_batch(X, pp.opt_idx, pp.base, rollout_problem(pp), b)
     out = ws.out
-    for k in range(P):
+    for k in range(X.shape[0]):
         out[0, k] = b.costs[k]
         out[1, k] = b.avoid[k]
 
@@ -82,8 +96,8 @@ def evaluate_chunks(X, pp, ws):
         raise ValueError("evaluate_chunks: more candidates than the buffers hold")
     # min(C, P // MIN_CHUNK_PARTICLES) threads, but never fewer chunks than the rows need.
     used = max(min(C, P // MIN_CHUNK_PARTICLES), (P + Pc - 1) // Pc)
-    if used <= 1:
-        evaluate_chunk0(X, pp, ws)
+    if used <= 1:  # then P <= Pc: chunk 0 holds the batch
+        chunk0_unchecked(X, pp, ws)
         return
     h = (P + used - 1) // used
     out = ws.out  # (written through ``ws.out[...]`` inside the parallel region, the costs were lost)
@@ -91,7 +105,7 @@ def evaluate_chunks(X, pp, ws):
         k0 = c * h
         k1 = min(P, k0 + h)
         if k1 > k0:
-            bc = chunk_buffers(ws, c)
+            bc = chunk_buffers(ws, np.int64(c))
             evaluate_batch(X[k0:k1], pp.opt_idx, pp.base, rollout_problem(pp), bc)
             for k in range(k1 - k0):
                 out[0, k0 + k] = bc.costs[k]

@@ -168,7 +168,9 @@ def _shapes(C, Pc, N1, K, P):
             (C, len(BUF_ANGLES), Pc, N1), (C, Pc, N1, K), (C, Pc, K), (C, N_WORK, Pc), (2, P))
 
 
-@njit(cache=True)
+# _size, _next, _view and chunk_buffers are inlined into their callers: a specialisation per
+# array shape each, and tiny, so compiled apart they cost more to compile than to inline.
+@njit(cache=True, inline="always")
 def _size(shape):
     n = 1
     for s in shape:
@@ -176,13 +178,13 @@ def _size(shape):
     return n
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _next(a, shape):
     """The offset after an array of ``shape`` at offset ``a``, rounded up to ALIGN."""
     return (a + _size(shape) + ALIGN - 1) // ALIGN * ALIGN
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _view(data, a, shape):
     return data[a: a + _size(shape)].reshape(shape)
 
@@ -231,7 +233,7 @@ def unpack_buffers(kp, cols, centers, path, angles, gamma, infl, work):
                           cols[_COL.avoid], work)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def chunk_buffers(ws, c):
     """The RolloutBuffers of chunk ``c`` of a Workspace (views)."""
     return unpack_buffers(ws.kp[c], ws.cols[c], ws.centers[c], ws.path[c], ws.angles[c],

@@ -10,6 +10,10 @@ and the compass refinement of one full optimisation, as the Python reference of 
 points and the random numbers drawn by the caller, flowtrack.planner.optimize.search), while
 Python is entered once per optimisation.  The entry kernels called from Python take their
 arguments packed (flowtrack.planner.optimize.packed); the steps take records.
+
+The steps that call the rollouts (the screen, the swarm, the compass) are ``inline="always"``:
+numba re-optimises every kernel a compiled function calls inside it, so each step compiled
+apart cost one more optimisation of the whole rollout (cold compile time, issue 29).
 """
 
 from __future__ import annotations
@@ -53,7 +57,7 @@ def _argmin(a):
     return best
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def pso_swarm(sw, bn, n_iterations, n_seed, stop_when_clear, pp, ws, res):
     """PSO over the rollout cost (flowtrack.planner.optimize.pso.pso_minimize, same order of
     operations) of the Swarm ``sw`` (its ``x``, ``v`` updated in place) in the Bounds ``bn``;
@@ -143,7 +147,7 @@ def pso_packed(swarm, bounds, n_iterations, n_seed, stop_when_clear, problem, da
 # --------------------------------------------------------------------------------------
 # The steps of the search
 # --------------------------------------------------------------------------------------
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _screen_costs(X_screen, pp, ws):
     """Costs (n,) of the screen's points, in batches the buffers hold (the costs do not depend
     on it)."""
@@ -216,7 +220,7 @@ def _refine_plan(n_starts, spent, n_dirs, st):
     return S, iters
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _compass(X, f, iters, dirs, bn, refine_step, pp, ws, out_x):
     """Compass search (tests/reference/search_reference.py refine) from the starts X (S, D) with
     costs f (S,), in place; writes the best point to ``out_x``.  Returns (its cost, rollouts)."""

@@ -179,9 +179,11 @@ def vehicle_step(x, y, z, psi, gmm, bx, by, bz, turn, lim):
 
 
 # --------------------------------------------------------------------------------------
-# Batched rollout: all particles side by side (docs/method.md §6.4)
+# Batched rollout: all particles side by side (docs/method.md §6.4).  evaluate_batch and its two
+# one-line variants are inline="always": their callers call _evaluate directly, so the rollout is
+# not optimised once more per wrapper when they compile (cold compile time).
 # --------------------------------------------------------------------------------------
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def evaluate_batch(X, opt_idx, base, prob, b):
     """Rollout + cost (docs/method.md §6.4, §6.5) of each row of X, all particles side by side.
 
@@ -207,13 +209,13 @@ def evaluate_batch(X, opt_idx, base, prob, b):
         evaluate_batch_staged(X, opt_idx, base, prob, b)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def evaluate_batch_staged(X, opt_idx, base, prob, b):
     """:func:`evaluate_batch` in stages over the particles, whatever their number."""
     _evaluate(X, opt_idx, base, prob, b, True)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def evaluate_batch_scalar(X, opt_idx, base, prob, b):
     """:func:`evaluate_batch` one particle after another through each obstacle
     (modulated_one_at, _weights_column), as the kernel was before its stages: their reference
