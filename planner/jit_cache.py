@@ -11,8 +11,8 @@ machine code in force until ``make clean-jit``.  Here every kernel's cache goes 
 where ``<key>`` is a SHA-256 over every source file that holds or feeds jitted code
 (:func:`kernel_sources`: planner/**/*.py, sim/clearance.py, sim/vehicles/pointmass.py), the numba
 version and the Python version.  Any edit of any of those files gives a new, empty folder, so
-the kernels compile afresh; the older folders stay for other checkouts (``make clean-jit``
-removes them all).
+the kernels compile afresh; the older folders stay for other checkouts, until a new key finds
+them unused for :data:`PRUNE_AFTER_DAYS` days (``make clean-jit`` removes them all).
 
 :func:`configure` must run before the first ``@njit(cache=True)`` decorates: numba chooses a
 function's cache folder when it decorates.  flowtrack/planner/__init__.py and
@@ -25,7 +25,10 @@ from __future__ import annotations
 
 import hashlib
 import os
+import re
+import shutil
 import sys
+import time
 from pathlib import Path
 
 CACHE_ENV = "FLOWTRACK_NUMBA_CACHE"
@@ -36,6 +39,13 @@ PACKAGE_ROOT = Path(__file__).resolve().parent.parent
 
 SIM_KERNEL_FILES = ("sim/clearance.py", "sim/vehicles/pointmass.py")
 """The modules outside planner/ that define jitted functions (tests/test_jit_cache.py checks the list)."""
+
+
+PRUNE_AFTER_DAYS = 14
+"""A key's folder unused this long is removed when a new key's folder is made (each process
+marks its folder used; a folder is about 12 MB)."""
+
+_KEY = re.compile(r"[0-9a-f]{16}")
 
 
 def kernel_sources(root: Path = PACKAGE_ROOT) -> list[Path]:
@@ -83,7 +93,38 @@ def configure() -> str:
     if _configured is None:
         import numba.core.config as numba_config
 
-        _configured = str(cache_dir())
+        folder = cache_dir()
+        _mark_used(folder)
+        _configured = str(folder)
         os.environ["NUMBA_CACHE_DIR"] = _configured
         numba_config.CACHE_DIR = _configured
     return _configured
+
+
+def _mark_used(folder: Path) -> None:
+    """Create ``folder`` or mark it used now; a new one prunes its stale siblings."""
+    new = not folder.is_dir()
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        os.utime(folder)
+    except OSError:  # a read-only cache: numba falls back as it would for any unwritable folder
+        return
+    if new:
+        prune_stale(folder.parent, keep=folder.name)
+
+
+def prune_stale(root: Path, keep: str, days: float = PRUNE_AFTER_DAYS) -> list[str]:
+    """Remove the key folders under ``root`` (16 hex digits; nothing else) other than ``keep``
+    not marked used for ``days`` days.  Returns the names removed."""
+    cutoff = time.time() - days * 86400.0
+    removed = []
+    for entry in root.iterdir():
+        try:
+            stale = entry.name != keep and _KEY.fullmatch(entry.name) and entry.is_dir() \
+                and entry.stat().st_mtime < cutoff
+        except OSError:
+            continue
+        if stale:
+            shutil.rmtree(entry, ignore_errors=True)
+            removed.append(entry.name)
+    return removed

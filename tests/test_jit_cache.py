@@ -9,6 +9,7 @@ import re
 import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numba.core.config as numba_config
@@ -73,3 +74,14 @@ def test_a_fresh_process_writes_its_cache_there_even_with_numba_imported_first(t
     subprocess.run([sys.executable, "-c", code], env=env, check=True, timeout=300)
     written = [p.name for p in (tmp_path / jit_cache.source_key()).rglob("*.nbi")]
     assert any(name.startswith("ekf_kernel.turn_terms") for name in written), written
+
+
+def test_a_new_key_prunes_only_stale_key_folders(tmp_path):
+    old = time.time() - (jit_cache.PRUNE_AFTER_DAYS + 1) * 86400.0
+    for name in ("0123456789abcdef", "fedcba9876543210", "not-a-key-folder"):
+        (tmp_path / name).mkdir()
+        os.utime(tmp_path / name, (old, old))
+    (tmp_path / "00000000000000aa").mkdir()  # used recently
+    assert jit_cache.prune_stale(tmp_path, keep="fedcba9876543210") == ["0123456789abcdef"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["00000000000000aa", "fedcba9876543210",
+                                                          "not-a-key-folder"]
