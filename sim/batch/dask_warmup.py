@@ -28,8 +28,16 @@ class WarmupPlugin(WorkerPlugin):
 
 
 def _warm() -> None:
-    from flowtrack.sim.batch.worker import one_thread_per_worker
+    """The warm-up is an optimisation: when it fails the worker stays in the batch and compiles
+    on its first run instead (the reason goes to the worker's log, one line)."""
+    import logging
+
+    from flowtrack.sim.batch.worker import one_line, one_thread_per_worker
     from flowtrack.sim.tools.warmup import warm_up
 
     one_thread_per_worker()
-    warm_up(models=("point-mass",))
+    try:
+        warm_up(models=("point-mass",))
+    except Exception as exc:  # any failure: skip the warm-up, never the worker
+        logging.getLogger("flowtrack.dask_warmup").warning(
+            "flowtrack warm-up skipped on this worker: %s: %s", type(exc).__name__, one_line(str(exc)))

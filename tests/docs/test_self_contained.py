@@ -43,7 +43,7 @@ def test_the_patterns_catch_what_they_are_for():
 def test_no_reference_to_material_outside_the_tree():
     found = []
     for path in tracked_files():
-        if path == ROOT / "tests" / "test_self_contained.py":
+        if path == ROOT / "tests" / "docs" / "test_self_contained.py":
             continue  # this file spells out the patterns
         text = path.read_text(encoding="utf-8", errors="replace")
         for what, hit in offences(text):
