@@ -287,17 +287,19 @@ def _write_manifest(path: Path, manifest: dict) -> None:
     os.replace(tmp, path)
 
 
-def _resume_rows(results: Path, columns: tuple[str, ...], plan: BatchPlan) -> list[ResultRow]:
-    """The finished runs of ``results`` that can be trusted; repairs the file (atomically) when
-    it drops anything, and says so on stderr."""
+def _resume_rows(results: Path, columns: tuple[str, ...], plan: BatchPlan) -> tuple[tuple[str, ...], list[ResultRow]]:
+    """The columns to keep writing ``results`` in, and its finished runs that can be trusted;
+    repairs the file (atomically) when it drops anything, and says so on stderr.  A file of an
+    earlier version lacks the optional columns: it keeps its own, and is rewritten byte for byte."""
     scanned = scan_results(results)
     if scanned.header is None:
         if b"\n" in results.read_bytes():
             raise BatchError(f"{results}: its header is not readable (not UTF-8 CSV); cannot resume")
         write_lines(results, columns, ())  # killed while writing the header: start the file again
-        return []
-    if scanned.header is not None and scanned.header not in (columns, legacy_columns(columns)):
+        return columns, []
+    if scanned.header not in (columns, legacy_columns(columns)):
         raise BatchError(f"{results}: columns differ from this batch's; cannot resume")
+    columns = scanned.header
     by_id = {s.run_id: s for s in plan.specs}
     kept: list[tuple[str, ResultRow]] = []
     dropped = list(scanned.dropped)
@@ -320,14 +322,7 @@ def _resume_rows(results: Path, columns: tuple[str, ...], plan: BatchPlan) -> li
         print(f"flowtrack batch: warning: {results}: dropped {len(dropped)} row(s) that cannot be trusted, "
               f"their runs fly again: {where}{more}", file=sys.stderr)
         write_lines(results, columns, (line for line, _ in kept))
-    return [r for _, r in kept]
-
-
-def _file_columns(results: Path, columns: tuple[str, ...]) -> tuple[str, ...]:
-    """The columns to keep writing ``results`` in: an earlier version's file lacks the optional
-    columns, and is resumed and rewritten without them (byte for byte)."""
-    header = scan_results(results).header
-    return legacy_columns(columns) if header == legacy_columns(columns) != columns else columns
+    return columns, [r for _, r in kept]
 
 
 def _run(plan, out, results, manifest_path, columns, resume, workers, connection, runner, progress) -> BatchOutcome:
@@ -337,8 +332,7 @@ def _run(plan, out, results, manifest_path, columns, resume, workers, connection
 
     done_rows: list[ResultRow] = []
     if results.exists():
-        columns = _file_columns(results, columns)  # a file of an earlier version keeps its columns
-        done_rows = _resume_rows(results, columns, plan)
+        columns, done_rows = _resume_rows(results, columns, plan)
     done_ids = {r.run_id for r in done_rows}
     todo = [s for s in plan.specs if s.run_id not in done_ids]
 

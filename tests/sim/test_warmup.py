@@ -36,3 +36,19 @@ def test_cold_start_compiles_and_warm_start_loads():
     times = cold_warm_start(duration_s=1.0, model="point-mass")
     assert times.cold_compiled > 0 and times.warm_compiled == 0 and times.warm_loaded > 0
     assert times.cold_start_s > 0 and times.warm_start_s > 0
+
+
+def test_a_failing_dask_warm_up_is_logged_and_skipped_never_raised(monkeypatch, caplog):
+    import logging
+
+    from flowtrack.sim.batch import dask_warmup
+    from flowtrack.sim.tools import warmup
+
+    def broken(models):
+        raise RuntimeError("Cannot set NUMBA_NUM_THREADS\nto a different value")
+
+    monkeypatch.setattr(warmup, "warm_up", broken)
+    with caplog.at_level(logging.WARNING, logger="flowtrack.dask_warmup"):
+        dask_warmup._warm()  # returns: the worker stays in the batch
+    assert [r.getMessage() for r in caplog.records] == [
+        "flowtrack warm-up skipped on this worker: RuntimeError: Cannot set NUMBA_NUM_THREADS | to a different value"]
