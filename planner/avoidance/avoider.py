@@ -8,7 +8,9 @@
 - Pop-ups: ignored before ``appear_s`` and from ``disappear_s`` on.
 
 An obstacle takes part in a cycle (is *active*) when it is known at that time and its
-surrogate lies within ``sensing_range_m`` of the UAV.  The coefficients (ρ0, σ0, θ) of up to
+surrogate lies within ``sensing_range_m`` of the UAV.  A cycle looks only at the obstacles of
+its local set (flowtrack.planner.avoidance.nearby: those near the UAV, found through a grid),
+which holds every obstacle that can be active, in obstacle order.  The coefficients (ρ0, σ0, θ) of up to
 ``max_active_obstacles`` active obstacles, those with the largest influence on the flow along
 the default rollout (docs/method.md §6.2), are chosen by the receding-horizon optimiser when
 ``optimize`` is on; all others use the fixed coefficients of the scenario.
@@ -25,6 +27,7 @@ from numba import njit
 
 from flowtrack.planner.avoidance.guard import TurnGuard
 from flowtrack.planner.avoidance.ifds import modulated_velocity
+from flowtrack.planner.avoidance.nearby import LocalSet
 from flowtrack.planner.avoidance.obstacles import PackedObstacles, obstacle_set
 from flowtrack.planner.avoidance.surrogate import ObstaclePack, cached_surrogate, pack
 from flowtrack.planner.config import PlannerConfig
@@ -81,7 +84,8 @@ class AvoidancePlan:
     """One cycle's avoidance decision.
 
     ``velocity_mps`` (3,) ū; ``planned_path_m`` (M, 3) the rollout of the chosen coefficients
-    (empty when nothing was optimised); ``active`` (K,) bool in obstacle order;
+    (empty when nothing was optimised); ``active`` (L,) bool over the local set's obstacles
+    ``obstacle_ids`` (their indices in the planner's obstacle list, in order);
     ``escape_turn`` the turn-feasibility guard's decision (flowtrack.planner.avoidance.guard).
     """
 
@@ -92,6 +96,11 @@ class AvoidancePlan:
     obstacle_estimates_m: tuple[tuple[str, Vec3], ...]
     active: np.ndarray
     escape_turn: EscapeTurn = EscapeTurn.NONE
+    obstacle_ids: np.ndarray | None = None
+
+
+# The obstacles that stand for the local set before the first cycle (the kernels' warm-up).
+WARM_UP_OBSTACLES = 4
 
 
 class Avoider:
@@ -99,26 +108,23 @@ class Avoider:
         self.config = config
         self.limits = limits
         self.obstacles = tuple(obstacles)
-        self.names = tuple(o.name for o in self.obstacles)
         self.surrogates = [cached_surrogate(o.geometry, config.avoidance.safety_margin_m) for o in self.obstacles]
         base = pack(self.surrogates)
-        self._static_pack = base
+        self._all_pack = base
         # The same surrogates as the flight's IFDS kernel takes them (the per-obstacle constants
         # once; moving obstacles get their centres and velocities per cycle).
-        self._static_packed = PackedObstacles.of(obstacle_set(base.centers, base.axes, base.exps,
-                                                              base.yaw, base.velocities))
-        self._packed = self._static_packed
+        self._all_packed = PackedObstacles.of(obstacle_set(base.centers, base.axes, base.exps,
+                                                           base.yaw, base.velocities))
         # Size of each surrogate, to measure range to its surface rather than to its centre.
-        self._extent_m = np.max(base.axes, axis=1)
+        self._all_extent_m = np.max(base.axes, axis=1)
         self.default_coeffs = np.array([config.avoidance.rho0, config.avoidance.sigma0, config.avoidance.theta_rad])
-        self.coeffs = np.tile(self.default_coeffs, (len(self.obstacles), 1))
-        self._default_table = self.coeffs.copy()  # copied per cycle, never handed out
         self._chosen_key: bytes | None = None
         self._chosen: tuple = ()
         # Obstacles whose knowledge changes in time (moving, pop-ups): the rest are always known.
-        self._dynamic = [i for i, o in enumerate(self.obstacles)
-                         if o.moving or o.appear_s is not None or o.disappear_s is not None]
-        self._active = np.zeros(len(self.obstacles), bool)
+        dynamic = np.array([o.moving or o.appear_s is not None or o.disappear_s is not None
+                            for o in self.obstacles], bool).reshape(-1)
+        self._local = LocalSet(base.centers, self._all_extent_m, dynamic,
+                               config.avoidance.sensing_range_m)
         self.optimizer = None
         if config.optimiser.enabled:
             from flowtrack.planner.optimize.optimizer import RecedingHorizonOptimizer
@@ -128,6 +134,36 @@ class Avoider:
         self._lgvf = (config.tracking.standoff_radius_m, config.tracking.standoff_height_m, config.tracking.height_scale_m,
                       math.tan(min(limits.max_climb_rad, limits.max_dive_rad)),
                       orbit_sign_of(config.tracking.orbit), config.tracking.lgvf_mode.code)
+        # Until the first cycle, the first few obstacles stand for the local set (warm-up).
+        self._use(np.arange(min(len(self.obstacles), WARM_UP_OBSTACLES), dtype=np.int64))
+
+    def _use(self, ids: np.ndarray) -> None:
+        """Work on the obstacles ``ids`` (sorted) from now on: their packs, names and tables."""
+        self.ids = ids
+        a = self._all_pack
+        self._static_pack = ObstaclePack(a.centers[ids], a.axes[ids], a.exps[ids], a.yaw[ids],
+                                         a.velocities[ids])
+        self._static_packed = self._all_packed.subset(ids)
+        self._packed = self._static_packed
+        self._extent_m = np.ascontiguousarray(self._all_extent_m[ids])
+        self.names = tuple(self.obstacles[i].name for i in ids.tolist())
+        self.coeffs = np.tile(self.default_coeffs, (ids.size, 1))
+        self._default_table = self.coeffs.copy()  # copied per cycle, never handed out
+        self._dynamic = [j for j, i in enumerate(ids.tolist())
+                         if (o := self.obstacles[i]).moving or o.appear_s is not None or o.disappear_s is not None]
+        self._active = np.zeros(ids.size, bool)
+        self._chosen_key = None
+
+    def _relocate(self, position_m) -> None:
+        """Rebuild the local set around the UAV when it has moved far enough; the optimiser's
+        per-obstacle memory follows the obstacles (RecedingHorizonOptimizer.rebase)."""
+        old = self.ids
+        if not self._local.update(position_m):
+            return
+        new = self._local.ids
+        if self.optimizer is not None:
+            self.optimizer.rebase(old, new, len(self.obstacles), self.default_coeffs)
+        self._use(new)
 
     def warm_up(self) -> None:
         """Compile (or load from numba's cache) the kernels of avoidance, the turn guard's and
@@ -146,20 +182,22 @@ class Avoider:
 
     def _situation(self, time_s: float, uav: UavState, trackers: Mapping
                    ) -> tuple[ObstaclePack, PackedObstacles, np.ndarray, tuple]:
-        """Surrogates placed where the planner believes the obstacles are, and the active mask."""
+        """The local set's surrogates placed where the planner believes the obstacles are, and
+        the active mask over them."""
+        self._relocate(uav.position_m)
         if not self._dynamic:
             # Nothing moves or pops up: the static pack is the situation (nobody writes to it).
-            active = np.empty(len(self.obstacles), np.bool_)
+            active = np.empty(self.ids.size, np.bool_)
             p = uav.position_m
             within_range(self._static_pack.centers, float(p[0]), float(p[1]), float(p[2]),
                          self._extent_m, float(self.config.avoidance.sensing_range_m), active)
             return self._static_pack, self._static_packed, active, ()
         centers = self._static_pack.centers.copy()
         velocities = self._static_pack.velocities.copy()
-        known = np.ones(len(self.obstacles), bool)
+        known = np.ones(self.ids.size, bool)
         estimates = []
         for i in self._dynamic:
-            o = self.obstacles[i]
+            o = self.obstacles[int(self.ids[i])]
             known[i] = False
             if not o.known_at(time_s):
                 continue
@@ -173,7 +211,7 @@ class Avoider:
                 estimates.append((o.name, est.position_m))
             known[i] = True
         p = uav.position_m
-        active = np.empty(len(self.obstacles), np.bool_)
+        active = np.empty(self.ids.size, np.bool_)
         within_range(centers, float(p[0]), float(p[1]), float(p[2]), self._extent_m,
                      float(self.config.avoidance.sensing_range_m), active)
         active &= known
@@ -214,7 +252,7 @@ class Avoider:
             self._chosen = tuple([ObstacleCoefficients(names[i], r[0], r[1], r[2])
                                   for i, r in enumerate(rows) if on[i]])
             self._chosen_key = key
-        return AvoidancePlan(ubar, self._chosen, planned, horizon, estimates, active, escape)
+        return AvoidancePlan(ubar, self._chosen, planned, horizon, estimates, active, escape, self.ids)
 
     def velocity_ahead(self, position: np.ndarray, ubar: np.ndarray, scale: float,
                        target_p: np.ndarray, target_v: np.ndarray, dt_s: float,

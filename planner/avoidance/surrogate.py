@@ -39,22 +39,20 @@ from __future__ import annotations
 
 import functools
 import itertools
-import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+# The surface routines keep their import path here (clearance, recordings and tests use it).
+from flowtrack.planner.avoidance.superellipsoid import SCALE_PAD as SCALE_PAD
+from flowtrack.planner.avoidance.superellipsoid import enclosure_factor, shape_key
+from flowtrack.planner.avoidance.superellipsoid import enclosure_scale as enclosure_scale
+from flowtrack.planner.avoidance.superellipsoid import fibonacci_sphere as fibonacci_sphere
+from flowtrack.planner.avoidance.superellipsoid import superellipsoid_radial_points as superellipsoid_radial_points
+from flowtrack.planner.avoidance.superellipsoid import superellipsoid_surface_points as superellipsoid_surface_points
+from flowtrack.planner.avoidance.superellipsoid import superellipsoid_unit_normals as superellipsoid_unit_normals
 from flowtrack.planner.types import ObstacleGeometry, Shape, Vec3
 
-# Relative pad on κ: covers the sampling error of D's boundary (chord sag between sample
-# directions, ≲ 1e-4 relative with the sample counts below) so that Γ ≤ 1 holds on all of D.
-SCALE_PAD = 1e-3
-# Directions sampled on the unit sphere for exposed points of D.
-N_DIRECTIONS = 3000
-# Newton iterations of the monotone log-space root finds (quadratic once close; 1e-15).
-NEWTON_ITERS = 14
-# Rim samples of cylinders and cones (chord sag R(1 - cos(π/N)) ≈ 4e-5 R).
-N_RIM = 360
 # Default cylinder z exponent r (docs/method.md §4.1) and box exponent (all three axes).
 CYLINDER_R = 4.0
 BOX_P = 2.0
@@ -134,128 +132,6 @@ def pack(surrogates) -> ObstaclePack:
     )
 
 
-def fibonacci_sphere(n: int) -> np.ndarray:
-    """n near-uniform unit vectors (n, 3)."""
-    k = np.arange(n) + 0.5
-    z = 1.0 - 2.0 * k / n
-    r = np.sqrt(np.maximum(0.0, 1.0 - z * z))
-    phi = math.pi * (3.0 - math.sqrt(5.0)) * k
-    return np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
-
-
-def _rot_z(yaw: float) -> np.ndarray:
-    c, s = math.cos(yaw), math.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def superellipsoid_surface_points(axes, exps, n: int) -> np.ndarray:
-    """Points (n, 3) on Σ|x_k/a_k|^(2p_k) = 1 (body frame), by radial projection of
-    near-uniform directions (:func:`superellipsoid_radial_points`)."""
-    return superellipsoid_radial_points(axes, exps, fibonacci_sphere(n))
-
-
-def superellipsoid_radial_points(axes, exps, directions) -> np.ndarray:
-    """The surface Σ|x_k/a_k|^(2p_k) = 1 along unit ``directions`` (M, 3) from the centre.
-
-    The one superellipsoid surface routine of flowtrack: the surrogates' enclosure, the
-    clearance solver's start samples and the recordings' wireframes all use it.  The radius is
-    solved in log space, so any exponents work (no overflow at high powers).
-
-    Parameters
-    ----------
-    axes : (3,) semi-axes (a, b, c), m, body frame.
-    exps : (3,) exponents (p, q, r) > 0.
-    directions : (M, 3) unit vectors, body frame.
-
-    Returns
-    -------
-    (M, 3) body-frame surface points, m.
-    """
-    a = np.asarray(axes, float)
-    e = 2.0 * np.asarray(exps, float)
-    v = np.asarray(directions, float)
-    # log Γ(ρ v) = logsumexp_k(e_k (log ρ + log|v_k/a_k|)) = 0 is convex increasing in log ρ:
-    # Newton from the right (start where the largest term is 0) converges monotonically.
-    with np.errstate(divide="ignore"):
-        lv = np.log(np.abs(v) / a)
-    s = -lv.max(axis=1)
-    for _ in range(NEWTON_ITERS):
-        terms = e * (s[:, None] + lv)
-        m = terms.max(axis=1)
-        w = np.exp(terms - m[:, None])
-        sw = w.sum(axis=1)
-        s = s - (m + np.log(sw)) / ((w * e).sum(axis=1) / sw)
-    return v * np.exp(s)[:, None]
-
-
-def superellipsoid_unit_normals(points, axes, exps) -> np.ndarray:
-    """Unit outward normals ∇Γ/‖∇Γ‖ (n, 3) at body-frame points (n, 3)."""
-    a = np.asarray(axes, float)
-    e = 2.0 * np.asarray(exps, float)
-    x = np.asarray(points, float)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        lg = np.log(e / a) + (e - 1.0) * (np.log(np.abs(x)) - np.log(a))
-    lg = np.where(x == 0.0, -np.inf, lg)
-    m = lg.max(axis=1, keepdims=True)
-    n = np.sign(x) * np.exp(lg - m)
-    return n / np.linalg.norm(n, axis=1, keepdims=True)
-
-
-def _dilated_boundary_points(geometry: ObstacleGeometry, margin_m: float) -> np.ndarray:
-    """Exposed boundary points of the true shape dilated by ``margin_m`` (M, 3), expressed
-    relative to the anchor in the obstacle body frame (yaw removed)."""
-    u = fibonacci_sphere(N_DIRECTIONS)
-    u = np.vstack([u, np.eye(3), -np.eye(3),
-                   np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1)
-                             for sz in (-1, 1)]) / math.sqrt(3.0)])
-    shape = geometry.shape
-    if shape in (Shape.SPHERE, Shape.ELLIPSOID, Shape.SUPERELLIPSOID):
-        if shape is Shape.SPHERE:
-            axes = (geometry.radius_m,) * 3
-            exps = (1.0, 1.0, 1.0)
-        elif shape is Shape.ELLIPSOID:
-            axes, exps = geometry.semi_axes_m, (1.0, 1.0, 1.0)
-        else:
-            axes, exps = geometry.semi_axes_m, geometry.exponents
-        q = superellipsoid_surface_points(axes, exps, 2 * N_DIRECTIONS)
-        return q + margin_m * superellipsoid_unit_normals(q, axes, exps)
-    if shape is Shape.BOX:
-        hx, hy = 0.5 * geometry.size_m[0], 0.5 * geometry.size_m[1]
-        gens = np.array([[sx * hx, sy * hy, z] for sx in (-1, 1) for sy in (-1, 1)
-                         for z in (0.0, geometry.size_m[2])])
-    elif shape in (Shape.CYLINDER, Shape.CONE):
-        phi = np.linspace(0.0, 2.0 * math.pi, N_RIM, endpoint=False)
-        rim = np.column_stack([geometry.radius_m * np.cos(phi), geometry.radius_m * np.sin(phi),
-                               np.zeros(N_RIM)])
-        if shape is Shape.CYLINDER:
-            top = rim + np.array([0.0, 0.0, geometry.height_m])
-            gens = np.vstack([rim, top])
-        else:
-            gens = np.vstack([rim, [[0.0, 0.0, geometry.height_m]]])
-    else:  # pragma: no cover - Shape is closed
-        raise ValueError(f"unknown shape {shape}")
-    best = np.argmax(u @ gens.T, axis=1)
-    return gens[best] + margin_m * u
-
-
-def enclosure_scale(points, axes, exps) -> float:
-    """Smallest κ with Σ_k |x_k/(κ a_k)|^(2p_k) ≤ 1 for all ``points`` (M, 3) (body frame)."""
-    a = np.asarray(axes, float)
-    e = 2.0 * np.asarray(exps, float)
-    x = np.asarray(points, float)
-    with np.errstate(divide="ignore"):
-        lx = np.log(np.abs(x) / a)
-    # logsumexp_k(e_k (lx_k - σ)) = 0, σ = log κ: convex decreasing, Newton from the left.
-    sig = lx.max(axis=1)
-    for _ in range(NEWTON_ITERS):
-        terms = e * (lx - sig[:, None])
-        m = terms.max(axis=1)
-        w = np.exp(terms - m[:, None])
-        sw = w.sum(axis=1)
-        sig = sig + (m + np.log(sw)) / ((w * e).sum(axis=1) / sw)
-    return float(np.exp(sig.max()))
-
-
 def surrogate_from_geometry(geometry: ObstacleGeometry, safety_margin_m: float,
                             velocity_mps: Vec3 = (0.0, 0.0, 0.0), *,
                             cylinder_r: float = CYLINDER_R, box_p: float = BOX_P) -> Surrogate:
@@ -307,8 +183,8 @@ def surrogate_from_geometry(geometry: ObstacleGeometry, safety_margin_m: float,
     if m == 0.0 and shape is Shape.SPHERE:
         kappa = 1.0
     else:
-        pts = _dilated_boundary_points(geometry, m)
-        kappa = enclosure_scale(pts, axes, exps) * (1.0 + SCALE_PAD)
+        kappa = enclosure_factor(shape_key(geometry), m, tuple(float(v) for v in axes),
+                                 tuple(float(v) for v in exps))
     return Surrogate(
         center_m=tuple(float(v) for v in geometry.anchor_m),
         semi_axes_m=tuple(float(v) for v in axes * kappa),

@@ -5,7 +5,7 @@ not worse."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -65,3 +65,39 @@ class Held:
         n = self.n_steps
         return X, Problem(self.r_opt, base_keep, state, n, tpos_max[: n + 1], tvel_max[: n + 1],
                           sub_keep)
+
+    def rebased(self, old_ids: np.ndarray, new_ids: np.ndarray, default: np.ndarray) -> "Held | None":
+        """This hold over the situation's obstacles ``new_ids`` instead of ``old_ids`` (sorted
+        indices in the planner's obstacle list; RecedingHorizonOptimizer.rebase), or None when
+        one of its active obstacles is not among them (it could not hold: the active set now
+        lies within ``new_ids``).  Rows of obstacles that were not active hold ``default``, as
+        every held table does there."""
+        was = np.frombuffer(self.active_key, dtype=np.bool_)
+        ids = old_ids[was]
+        pos = np.searchsorted(new_ids, ids)
+        if pos.size and (pos[-1] >= new_ids.size or not np.array_equal(new_ids[pos], ids)):
+            return None
+        active = np.zeros(new_ids.size, np.bool_)
+        active[pos] = True
+        table = np.tile(np.asarray(default, float), (new_ids.size, 1))
+        table[pos] = self.coefficients[was]
+        keep_idx = np.searchsorted(new_ids, old_ids[self.keep_idx]).astype(self.keep_idx.dtype)
+        return replace(self, active_key=active.tobytes(), coefficients=table, keep_idx=keep_idx)
+
+
+def rebase(last, last_all, held, old_ids, new_ids, n_obstacles: int, default):
+    """The optimiser's memory when the situation's obstacles become the planner's obstacles
+    ``new_ids`` instead of ``old_ids`` (sorted indices into its ``n_obstacles``;
+    flowtrack.planner.avoidance.nearby): the last chosen coefficients ``last`` (K, 3) of each
+    obstacle (kept for all of them in ``last_all`` (N, 3)) and the held choice follow the
+    obstacles, so every choice is the one a situation of all obstacles would give.  ``default``
+    (3,) the default coefficients, those of every obstacle never chosen for.  Returns the new
+    (last, last_all, held)."""
+    if last is not None:
+        if last_all is None:
+            last_all = np.tile(np.asarray(default, float), (int(n_obstacles), 1))
+        last_all[old_ids] = last
+        last = last_all[new_ids].copy()
+    if held is not None:
+        held = held.rebased(old_ids, new_ids, default)
+    return last, last_all, held

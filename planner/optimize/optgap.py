@@ -112,12 +112,18 @@ def capture(opt, time_s, prob, idx, bounds, returned, cost, default_cost, evalua
     obstacles = PackedObstacles(sub.vecs.copy(), sub.ipow.copy(), sub.scal.copy(), sub.active.copy())
     return OptProblem(
         float(time_s), np.array(state, float), np.array(tpos[: n_steps + 1], float),
-        np.array(tvel[: n_steps + 1], float), obstacles, int(n_steps), np.array(idx, np.int64),
+        np.array(tvel[: n_steps + 1], float), obstacles, int(n_steps), _planner_ids(opt, idx),
         opt_local, np.array(lower, float), np.array(upper, float), np.array(periodic, bool),
         np.array(defaults, float), rollout_params(opt.step_limits, opt.lgvf, opt.weights),
         x_returned, float(cost), float(default_cost), int(evaluations), int(iterations),
         np.asarray(searched, float)[opt_local].ravel().copy() if rejected else x_returned,
         float(searched_cost) if rejected else float(cost), rejected)
+
+
+def _planner_ids(opt, idx) -> np.ndarray:
+    """The situation's obstacles ``idx`` as indices in the planner's obstacle list."""
+    idx = np.array(idx, np.int64)
+    return idx if opt.obstacle_ids is None else opt.obstacle_ids[idx]
 
 
 class _Evaluator:

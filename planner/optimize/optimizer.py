@@ -36,7 +36,7 @@ from flowtrack.planner.estimation.prediction import target_path, target_rows
 from flowtrack.planner.guidance.lgvf import orbit_sign_of
 from flowtrack.planner.optimize.backend import Problem, RolloutBackend
 from flowtrack.planner.optimize.choice import Cycle, OptimizerChoice, Selection
-from flowtrack.planner.optimize.hold import Held
+from flowtrack.planner.optimize.hold import Held, rebase
 from flowtrack.planner.optimize.horizon import AVOID_SHELL_M, encounter_horizon
 from flowtrack.planner.optimize.packed import rollout_params
 from flowtrack.planner.optimize.pso import PsoResult, pso_minimize
@@ -126,7 +126,9 @@ class RecedingHorizonOptimizer:
                                    float(config.optimiser.weight_altitude), float(config.optimiser.weight_smooth),
                                    self.dgamma_max)
         self.n_particles = max(int(config.optimiser.pso_particles), 2)
-        self._last = None  # (K, 3) last chosen coefficients, per obstacle index
+        self._last = None  # (K, 3) last chosen coefficients, per obstacle of the situation
+        self._last_all = None  # (N, 3) the same for all obstacles; obstacle_ids: the situation's
+        self.obstacle_ids: np.ndarray | None = None  # (K,) indices among them (None: all; rebase)
         self._held: Held | None = None
         self._obstacles = SituationObstacles(config.optimiser.avoid_shell_m)
         self.reoptimize_period_s = float(reoptimize_period_s if reoptimize_period_s is not None
@@ -176,6 +178,13 @@ class RecedingHorizonOptimizer:
         threads or a job."""
         if job is not None and self.guard_beside:
             self._kernel.warm_up_beside(job)
+
+    def rebase(self, old_ids: np.ndarray, new_ids: np.ndarray, n_obstacles: int, default: np.ndarray) -> None:
+        """The situation's obstacles become the planner's obstacles ``new_ids`` instead of
+        ``old_ids`` (flowtrack.planner.optimize.hold.rebase: what is kept per obstacle follows)."""
+        self._last, self._last_all, self._held = rebase(self._last, self._last_all, self._held, old_ids,
+                                                        new_ids, n_obstacles, default)
+        self.obstacle_ids = np.asarray(new_ids, np.int64)
 
     # -- one cycle -----------------------------------------------------------------------
     def choose(self, time_s: float, uav: UavState, target_tracker, situation, active: np.ndarray,

@@ -361,6 +361,9 @@ def _handler(args: argparse.Namespace) -> int:
         for f in FAMILIES.values():
             print(f"{f.name}: {f.description}")
         return 0
+    if args.family == "clutter":  # one town of buildings, not a family (flowtrack.sim.scenario.clutter)
+        from flowtrack.sim.scenario.clutter import write_clutter
+        return write_clutter(args)
     if not args.family or not args.out:
         print("flowtrack generate: error: give FAMILY (or 'all') and --out DIR, or --list", file=sys.stderr)
         return 2
@@ -382,11 +385,13 @@ def register_cli(subparsers) -> None:
                               description="Draw random, fair tracking encounters of a family and write each as an "
                                           "ordinary scenario file (fly one with `flowtrack run FILE`, all with "
                                           "`flowtrack batch DIR`).")
-    p.add_argument("family", nargs="?", help="a family name (see --list), or 'all'")
+    p.add_argument("family", nargs="?", help="a family name (see --list), or 'all', or 'clutter' (a town)")
     p.add_argument("--list", action="store_true", help="name the families, one a line")
     p.add_argument("--count", type=int, default=10, help="encounters per family (default 10)")
     p.add_argument("--seed", type=int, default=0, help="family seed (default 0)")
     p.add_argument("--out", metavar="DIR", help="output folder")
     p.add_argument("--model", help="uav.model of the files (default aerosonde)")
+    p.add_argument("--buildings", type=int, default=10000, help="clutter: buildings in the town (default 10000)")
+    p.add_argument("--within", type=float, metavar="M", help="clutter: only the buildings within M m of the road")
     p.set_defaults(func=_handler)
 

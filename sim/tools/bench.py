@@ -58,6 +58,8 @@ Speed targets are shown here, never asserted as wall-clock bounds inside tests. 
 - ``rrd_cost_share``: seconds to write the demo's recording over the seconds of its run;
 - ``batch_runs_per_s_1``, ``batch_runs_per_s_2``, ``batch_scaling_2_workers``,
   ``peak_rss_mb_per_worker``: the batch engine (see sim/batch/);
+- the clutter part's keys (set-up per obstacle by shape, the 10 000-building town):
+  flowtrack.sim.tools.bench_clutter;
 - ``gym_steps_per_s_point_mass``, ``gym_steps_per_s_6dof``, ``gym_reset_ms_point_mass``,
   ``gym_reset_ms_6dof``: the Gymnasium environment's steps per second and mean reset, on the demo
   with actions from its seeded action space (:mod:`flowtrack.gym.step_cost`; needs the ``gym``
@@ -327,6 +329,10 @@ def run_bench(parts: list[str], load: int = 0) -> dict[str, float]:
         from flowtrack.sim.batch.throughput import bench_batch
 
         results.update(bench_batch())
+    if "clutter" in parts:
+        from flowtrack.sim.tools.bench_clutter import bench_clutter
+
+        results.update(bench_clutter())
     if "gym" in parts:
         from flowtrack.gym.step_cost import bench_gym
 
@@ -345,7 +351,7 @@ def _ratios(r: dict[str, float]) -> dict[str, float]:
             "point_mass_rtf_share_of_bare": r["point_mass_rtf"] / (bare / BARE_RATE_HZ)}
 
 
-PARTS = ("planner", "kernels", "6dof", "batch", "gym")
+PARTS = ("planner", "kernels", "6dof", "batch", "clutter", "gym")
 
 
 def _has_gymnasium() -> bool:

@@ -222,9 +222,13 @@ class ObstacleTruth:
         return self._anchor0
 
     def anchors(self, times_s: np.ndarray) -> np.ndarray:
-        """Anchors (N, 3) at many times."""
+        """Anchors (N, 3) at many times (for an obstacle that never moves, a read-only view of
+        one row: a town of buildings keeps no copy per tick)."""
         if self._path is None:
-            v = np.zeros(3) if self._velocity is None else self._velocity
+            if self._velocity is None:
+                # anchor + t·0 as the moving form computes it, t >= 0 (so -0.0 becomes 0.0).
+                return np.broadcast_to(self._anchor0 + 0.0, (np.shape(times_s)[0], 3))
+            v = self._velocity
             return self._anchor0[None, :] + times_s[:, None] * v[None, :]
         return np.array([self._path.state(t)[0] for t in times_s])
 

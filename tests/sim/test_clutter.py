@@ -1,0 +1,47 @@
+"""The clutter town (sim/scenario/clutter.py): deterministic, fair to fly, and a flight over the
+whole town is the same bits as over its buildings near the target (the local set of
+planner/avoidance/nearby.py selects exactly the obstacles a scan of the map would)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from flowtrack.sim.run.loop import run_scenario
+from flowtrack.sim.scenario.clutter import NEAR_ROAD_M, ROAD_CLEAR_M, buildings, clutter_table
+from flowtrack.sim.scenario.loader import parse_scenario
+
+
+def _parse(raw):
+    return parse_scenario(json.loads(json.dumps(raw)), Path(f"{raw['name']}.toml"))
+
+
+def test_the_town_is_deterministic_and_its_footprints_keep_off_the_road_and_apart():
+    town = buildings(7, 2000)
+    assert town == buildings(7, 2000) and town != buildings(8, 2000)
+    assert len(town) == 2000 and len({b["name"] for b in town}) == 2000
+    xy = np.array([b["base_m"][:2] for b in town])
+    half = 0.5 * np.hypot(*np.array([b["size_m"][:2] for b in town]).T)
+    assert np.all(np.abs(xy[:, 1]) - half >= ROAD_CLEAR_M - 0.1)
+    heights = np.array([b["size_m"][2] for b in town])
+    assert np.all(heights[np.abs(xy[:, 1]) < NEAR_ROAD_M] <= 40.0)
+    # Circumcircles apart: no two footprints meet (checked on the nearest neighbours).
+    d = np.hypot(*(xy[:, None, :] - xy[None, :, :]).transpose(2, 0, 1))
+    np.fill_diagonal(d, np.inf)
+    assert np.all(d >= half[:, None] + half[None, :] - 0.2)
+
+
+def test_a_flight_over_the_town_is_the_flight_over_its_buildings_near_the_road():
+    full = _parse(clutter_table(3, 3000, duration_s=25.0))
+    near = _parse(clutter_table(3, 3000, within_m=1000.0, duration_s=25.0))
+    assert 0 < len(near.obstacles) < len(full.obstacles)
+    planners = []
+    a = run_scenario(full, on_planner=planners.append)
+    b = run_scenario(near)
+    assert planners[0].avoid._local.rebuilds >= 2
+    assert np.isfinite(b.planner.coefficients).any(), "no building was ever active: nothing was tested"
+    assert np.array_equal(a.vehicle.uav_position_m, b.vehicle.uav_position_m)
+    assert np.array_equal(a.planner.guidance_velocity_mps, b.planner.guidance_velocity_mps)
+    assert a.metrics.collisions == 0
