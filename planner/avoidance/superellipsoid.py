@@ -23,6 +23,10 @@ SCALE_PAD = 1e-3
 N_DIRECTIONS = 3000
 # Newton iterations of the monotone log-space root finds (quadratic once close; 1e-15).
 NEWTON_ITERS = 14
+# Newton steps on every point before the points that cannot give the largest κ are left out,
+# and the slack of that bound in log κ (far above the rounding of the steps, ~1e-15).
+SCREEN_ITERS = 2
+SCREEN_SLACK = 1e-9
 # Rim samples of cylinders and cones (chord sag R(1 - cos(π/N)) ≈ 4e-5 R).
 N_RIM = 360
 
@@ -174,19 +178,41 @@ def _dilated_boundary_points(geometry: ObstacleGeometry, margin_m: float) -> np.
     return _dilated_rows(geometry, margin_m).T
 
 
-def _enclosure_rows(x: np.ndarray, a: np.ndarray, e: np.ndarray) -> float:
-    """:func:`enclosure_scale` on rows (3, M)."""
-    with np.errstate(divide="ignore"):
-        lx = np.log(np.abs(x) / a)
+def _enclosure_sigma(lx: np.ndarray, e: np.ndarray, iters: int) -> np.ndarray:
+    """log κ(x) of each point, log|x_k/a_k| in rows ``lx`` (3, M), after ``iters`` Newton steps."""
     # logsumexp_k(e_k (lx_k - σ)) = 0, σ = log κ: convex decreasing, Newton from the left.
     sig = _max3(lx)
-    for _ in range(NEWTON_ITERS):
+    for _ in range(iters):
         terms = e * (lx - sig)
         m = _max3(terms)
         w = np.exp(terms - m)
         sw = _sum3(w)
         sig = sig + (m + np.log(sw)) / (_sum3(w * e) / sw)
-    return float(np.exp(sig.max()))
+    return sig
+
+
+def _screened(lx: np.ndarray, e: np.ndarray) -> np.ndarray:
+    """The columns of ``lx`` that may hold the largest κ.  After SCREEN_ITERS steps each point's
+    σ_j is below its root σ* (Newton from the left), and σ* ≤ σ_j + f(σ_j)/min_k e_k (f, the
+    logsumexp, is convex with slope at most -min_k e_k).  A point whose bound is below the
+    largest σ_j by more than SCREEN_SLACK cannot give the maximum after all NEWTON_ITERS steps
+    (their rounding is ~1e-15), so the maximum over the rest is the same bits."""
+    sig = _enclosure_sigma(lx, e, SCREEN_ITERS)
+    terms = e * (lx - sig)
+    m = _max3(terms)
+    f = m + np.log(_sum3(np.exp(terms - m)))
+    keep = sig + np.maximum(f, 0.0) / float(e.min()) >= sig.max() - SCREEN_SLACK
+    return lx if 4 * np.count_nonzero(keep) > keep.size else np.ascontiguousarray(lx[:, keep])
+
+
+def _enclosure_rows(x: np.ndarray, a: np.ndarray, e: np.ndarray, screen: bool = True) -> float:
+    """:func:`enclosure_scale` on rows (3, M); ``screen`` leaves out first the points that
+    cannot give the largest κ (:func:`_screened`), the same result."""
+    with np.errstate(divide="ignore"):
+        lx = np.log(np.abs(x) / a)
+    if screen:
+        lx = _screened(lx, e)
+    return float(np.exp(_enclosure_sigma(lx, e, NEWTON_ITERS).max()))
 
 
 def enclosure_scale(points, axes, exps) -> float:
@@ -205,7 +231,8 @@ def enclosure_factor(shape_key: tuple, margin_m: float, axes: tuple, exps: tuple
     geometry = ObstacleGeometry(shape, (0.0, 0.0, 0.0), radius_m=radius, height_m=height,
                                 semi_axes_m=semi, size_m=size, exponents=expo)
     pts = _dilated_rows(geometry, margin_m)
-    return _enclosure_rows(pts, _col(axes), 2.0 * _col(exps)) * (1.0 + SCALE_PAD)
+    # A sphere's points all give κ = 1 to rounding: nothing to leave out.
+    return _enclosure_rows(pts, _col(axes), 2.0 * _col(exps), screen=shape is not Shape.SPHERE) * (1.0 + SCALE_PAD)
 
 
 def shape_key(geometry: ObstacleGeometry) -> tuple:

@@ -119,16 +119,29 @@ def random_geometry(rng, shape):
 SHAPES = list(Shape)
 
 
+def grown_axes(g, m):
+    """The surrogate's semi-axes before κ (surrogate.py's table)."""
+    if g.shape is Shape.SPHERE:
+        return np.full(3, g.radius_m + m)
+    if g.shape in (Shape.ELLIPSOID, Shape.SUPERELLIPSOID):
+        return np.asarray(g.semi_axes_m, float) + m
+    if g.shape is Shape.BOX:
+        return np.array([0.5 * g.size_m[0] + m, 0.5 * g.size_m[1] + m, g.size_m[2] + m])
+    return np.array([g.radius_m + m, g.radius_m + m, g.height_m + m])
+
+
 def test_the_rows_form_gives_the_same_bits_as_the_reference():
+    """Every shape, margins from 0, through the fit's screening of the points that cannot give
+    the largest κ (superellipsoid._screened) and through enclosure_scale (no screening)."""
     rng = np.random.default_rng(2029)
     for shape in SHAPES:
-        for _ in range(6):
+        for _ in range(40 if shape is Shape.BOX else 10):
             g = random_geometry(rng, shape)
             margin = float(rng.choice([0.0, 2.5, 10.0, 37.0]))
             if g.shape is Shape.SPHERE and margin == 0.0:
                 continue  # κ = 1 without a fit
             s = surrogate_from_geometry(g, margin)
-            axes = np.asarray(s.semi_axes_m) / s.scale
+            axes = grown_axes(g, margin)
             ref = ref_enclosure_scale(ref_dilated(g, margin), axes, s.exponents) * (1.0 + SCALE_PAD)
             assert s.scale == ref, (g, margin)
             pts = se._dilated_boundary_points(g, margin)
@@ -176,3 +189,19 @@ def test_a_cached_fit_is_the_same_surrogate_as_a_fresh_one(shape):
     fresh = surrogate_from_geometry(g, 10.0)
     se.enclosure_factor.cache_clear()
     assert surrogate_from_geometry(g, 10.0) == fresh
+
+
+def test_screening_the_points_never_changes_the_largest_factor():
+    """Point clouds with near-ties at the top (the screen's bound must keep every point that may
+    give the maximum after all the Newton steps) and with zero coordinates."""
+    rng = np.random.default_rng(5)
+    for _ in range(30):
+        a = se._col(rng.uniform(1.0, 100.0, 3))
+        e = 2.0 * se._col(rng.choice([0.5, 1.0, 1.5, 2.0, 4.0], 3))
+        x = rng.normal(0.0, 60.0, (3, 4000))
+        top = np.argmax(np.max(np.abs(x) / a, axis=0))
+        x[:, :50] = x[:, [top]] * (1.0 - rng.uniform(0.0, 1e-12, 50))  # near-ties with the top point
+        cols = rng.choice(np.arange(50, 4000), 220, replace=False)
+        x[rng.integers(0, 3, 200), cols[:200]] = 0.0  # one zero coordinate
+        x[:2, cols[200:]] = 0.0  # points on the z axis
+        assert se._enclosure_rows(x, a, e, screen=True) == se._enclosure_rows(x, a, e, screen=False)
