@@ -66,6 +66,34 @@ def _col(v) -> np.ndarray:
     return np.asarray(v, float).reshape(3, 1)
 
 
+def _newton(step, x: np.ndarray, lv: np.ndarray, iters: int) -> np.ndarray:
+    """``iters`` steps x ← step(x, lv) of a Newton iteration per column (x (M,), lv (3, M)).  A
+    column that a step leaves unchanged (a fixed point: every later step gives it again) is set
+    aside, so the rest run on fewer columns: the same bits as every step on every column."""
+    out = x.copy()
+    idx = None  # the columns still moving (None: all)
+    for _ in range(iters):
+        new = step(x, lv)
+        moved = new != x
+        if idx is None:
+            out = new
+        else:
+            out[idx] = new
+        if moved.all():
+            x = new
+            continue
+        if idx is None:
+            out = new.copy()
+            idx = np.flatnonzero(moved)
+        else:
+            idx = idx[moved]
+        if idx.size == 0:
+            break
+        x = new[moved]
+        lv = np.ascontiguousarray(lv[:, moved])
+    return out
+
+
 def _radial_rows(a: np.ndarray, e: np.ndarray, v: np.ndarray) -> np.ndarray:
     """:func:`superellipsoid_radial_points` on rows: ``a``, ``e`` (3, 1) semi-axes and powers,
     ``v`` (3, M) unit directions; returns (3, M)."""
@@ -73,14 +101,15 @@ def _radial_rows(a: np.ndarray, e: np.ndarray, v: np.ndarray) -> np.ndarray:
     # Newton from the right (start where the largest term is 0) converges monotonically.
     with np.errstate(divide="ignore"):
         lv = np.log(np.abs(v) / a)
-    s = -_max3(lv)
-    for _ in range(NEWTON_ITERS):
+
+    def step(s, lv):
         terms = e * (s + lv)
         m = _max3(terms)
         w = np.exp(terms - m)
         sw = _sum3(w)
-        s = s - (m + np.log(sw)) / (_sum3(w * e) / sw)
-    return v * np.exp(s)
+        return s - (m + np.log(sw)) / (_sum3(w * e) / sw)
+
+    return v * np.exp(_newton(step, -_max3(lv), lv, NEWTON_ITERS))
 
 
 def superellipsoid_surface_points(axes, exps, n: int) -> np.ndarray:
@@ -180,15 +209,16 @@ def _dilated_boundary_points(geometry: ObstacleGeometry, margin_m: float) -> np.
 
 def _enclosure_sigma(lx: np.ndarray, e: np.ndarray, iters: int) -> np.ndarray:
     """log κ(x) of each point, log|x_k/a_k| in rows ``lx`` (3, M), after ``iters`` Newton steps."""
+
     # logsumexp_k(e_k (lx_k - σ)) = 0, σ = log κ: convex decreasing, Newton from the left.
-    sig = _max3(lx)
-    for _ in range(iters):
+    def step(sig, lx):
         terms = e * (lx - sig)
         m = _max3(terms)
         w = np.exp(terms - m)
         sw = _sum3(w)
-        sig = sig + (m + np.log(sw)) / (_sum3(w * e) / sw)
-    return sig
+        return sig + (m + np.log(sw)) / (_sum3(w * e) / sw)
+
+    return _newton(step, _max3(lx), lx, iters)
 
 
 def _screened(lx: np.ndarray, e: np.ndarray) -> np.ndarray:

@@ -68,7 +68,7 @@ def shape_obstacles(shape: str, count: int, seed: int = 0) -> list[dict]:
 def _table(obstacles: list[dict]) -> dict:
     return {"format": 1, "name": "setup", "duration_s": 1.0,
             "uav": {"model": "point-mass", "position_m": [-2000.0, 0.0, 100.0], "heading_deg": 0.0, "speed_mps": 20.0},
-            "target": {"position_m": [0.0, 0.0, 0.0]}, "planner": {"standoff_radius_m": 150.0, "standoff_height_m": 100.0},
+            "target": {"position_m": [0.0, 0.0, 0.0], "velocity_mps": [0.0, 0.0, 0.0]}, "planner": {"standoff_radius_m": 150.0, "standoff_height_m": 100.0},
             "obstacles": obstacles}
 
 

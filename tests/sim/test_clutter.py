@@ -8,6 +8,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from flowtrack.sim.run.loop import run_scenario
 from flowtrack.sim.scenario.clutter import NEAR_ROAD_M, ROAD_CLEAR_M, buildings, clutter_table
@@ -33,6 +34,7 @@ def test_the_town_is_deterministic_and_its_footprints_keep_off_the_road_and_apar
     assert np.all(d >= half[:, None] + half[None, :] - 0.2)
 
 
+@pytest.mark.slow
 def test_a_flight_over_the_town_is_the_flight_over_its_buildings_near_the_road():
     full = _parse(clutter_table(3, 3000, duration_s=25.0))
     near = _parse(clutter_table(3, 3000, within_m=1000.0, duration_s=25.0))
