@@ -47,3 +47,25 @@ def test_a_flight_over_the_town_is_the_flight_over_its_buildings_near_the_road()
     assert np.array_equal(a.vehicle.uav_position_m, b.vehicle.uav_position_m)
     assert np.array_equal(a.planner.guidance_velocity_mps, b.planner.guidance_velocity_mps)
     assert a.metrics.collisions == 0
+
+
+def test_generate_clutter_writes_a_town_that_loads(tmp_path):
+    from flowtrack.sim.scenario.loader import load_scenario
+    from flowtrack.sim.tools.cli import main
+
+    assert main(["generate", "clutter", "--seed", "5", "--buildings", "300", "--out", str(tmp_path)]) == 0
+    assert main(["generate", "clutter", "--seed", "5", "--buildings", "300", "--within", "1000",
+                 "--out", str(tmp_path)]) == 0
+    full = load_scenario(tmp_path / "clutter-s5-300.toml")
+    near = load_scenario(tmp_path / "clutter-s5-300-within-1000m.toml")
+    assert len(full.obstacles) == 300 and 0 < len(near.obstacles) < 300
+    assert {o.name for o in near.obstacles} <= {o.name for o in full.obstacles}
+    assert main(["generate", "clutter", "--buildings", "0", "--out", str(tmp_path)]) == 2
+
+
+def test_the_bench_set_up_catalogue_gives_every_shape():
+    from flowtrack.sim.tools.bench_clutter import SHAPE_SIZES, _table, shape_obstacles
+
+    for shape in SHAPE_SIZES:
+        scn = _parse(_table(shape_obstacles(shape, 30)))
+        assert {o.geometry.shape.value for o in scn.obstacles} == {shape}
