@@ -120,9 +120,11 @@ class LocalSet:
         dynamic = np.asarray(dynamic, bool)
         self._static_ids = np.flatnonzero(~dynamic)
         self._dynamic_ids = np.flatnonzero(dynamic)
-        self.grid = ObstacleGrid(np.asarray(centers, float)[self._static_ids],
-                                 np.asarray(extent, float)[self._static_ids],
-                                 max(self.range_m, MIN_HYSTERESIS_M))
+        self.grid = ObstacleGrid(
+            np.asarray(centers, float)[self._static_ids],
+            np.asarray(extent, float)[self._static_ids],
+            max(self.range_m, MIN_HYSTERESIS_M),
+        )
         self.ids: np.ndarray | None = None
         self.rebuilds = 0  # how often the set was built (flowtrack bench)
         self._ref = None

@@ -30,6 +30,7 @@ SCREEN_SLACK = 1e-9
 # Rim samples of cylinders and cones (chord sag R(1 - cos(π/N)) ≈ 4e-5 R).
 N_RIM = 360
 
+
 def fibonacci_sphere(n: int) -> np.ndarray:
     """n near-uniform unit vectors (n, 3) (a fresh array; the fit reuses its own copies)."""
     return _fibonacci_rows(n).T.copy()
@@ -165,9 +166,14 @@ def _smooth_axes_exps(geometry: ObstacleGeometry):
 @functools.lru_cache(maxsize=1)
 def _direction_rows() -> np.ndarray:
     """The directions of the exposed points of the non-smooth shapes (3, N_DIRECTIONS + 14)."""
-    u = np.vstack([fibonacci_sphere(N_DIRECTIONS), np.eye(3), -np.eye(3),
-                   np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1)
-                             for sz in (-1, 1)]) / math.sqrt(3.0)])
+    u = np.vstack(
+        [
+            fibonacci_sphere(N_DIRECTIONS),
+            np.eye(3),
+            -np.eye(3),
+            np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) / math.sqrt(3.0),
+        ]
+    )
     out = np.ascontiguousarray(u.T)
     out.flags.writeable = False
     return out
@@ -183,12 +189,10 @@ def _dilated_rows(geometry: ObstacleGeometry, margin_m: float) -> np.ndarray:
         return q + margin_m * _normal_rows(q, a, e)
     if shape is Shape.BOX:
         hx, hy = 0.5 * geometry.size_m[0], 0.5 * geometry.size_m[1]
-        gens = np.array([[sx * hx, sy * hy, z] for sx in (-1, 1) for sy in (-1, 1)
-                         for z in (0.0, geometry.size_m[2])])
+        gens = np.array([[sx * hx, sy * hy, z] for sx in (-1, 1) for sy in (-1, 1) for z in (0.0, geometry.size_m[2])])
     elif shape in (Shape.CYLINDER, Shape.CONE):
         phi = np.linspace(0.0, 2.0 * math.pi, N_RIM, endpoint=False)
-        rim = np.column_stack([geometry.radius_m * np.cos(phi), geometry.radius_m * np.sin(phi),
-                               np.zeros(N_RIM)])
+        rim = np.column_stack([geometry.radius_m * np.cos(phi), geometry.radius_m * np.sin(phi), np.zeros(N_RIM)])
         if shape is Shape.CYLINDER:
             top = rim + np.array([0.0, 0.0, geometry.height_m])
             gens = np.vstack([rim, top])
@@ -258,8 +262,9 @@ def enclosure_factor(shape_key: tuple, margin_m: float, axes: tuple, exps: tuple
     the yaw), the margin and the surrogate's grown semi-axes and exponents.  A map of many
     obstacles of a few sizes fits each size once."""
     shape, radius, height, semi, size, expo = shape_key
-    geometry = ObstacleGeometry(shape, (0.0, 0.0, 0.0), radius_m=radius, height_m=height,
-                                semi_axes_m=semi, size_m=size, exponents=expo)
+    geometry = ObstacleGeometry(
+        shape, (0.0, 0.0, 0.0), radius_m=radius, height_m=height, semi_axes_m=semi, size_m=size, exponents=expo
+    )
     pts = _dilated_rows(geometry, margin_m)
     # A sphere's points all give κ = 1 to rounding: nothing to leave out.
     return _enclosure_rows(pts, _col(axes), 2.0 * _col(exps), screen=shape is not Shape.SPHERE) * (1.0 + SCALE_PAD)
@@ -267,6 +272,11 @@ def enclosure_factor(shape_key: tuple, margin_m: float, axes: tuple, exps: tuple
 
 def shape_key(geometry: ObstacleGeometry) -> tuple:
     """What a fit depends on of ``geometry``: everything but its anchor and yaw."""
-    return (geometry.shape, float(geometry.radius_m), float(geometry.height_m),
-            tuple(float(v) for v in geometry.semi_axes_m), tuple(float(v) for v in geometry.size_m),
-            tuple(float(v) for v in geometry.exponents))
+    return (
+        geometry.shape,
+        float(geometry.radius_m),
+        float(geometry.height_m),
+        tuple(float(v) for v in geometry.semi_axes_m),
+        tuple(float(v) for v in geometry.size_m),
+        tuple(float(v) for v in geometry.exponents),
+    )

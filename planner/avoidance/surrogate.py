@@ -132,9 +132,14 @@ def pack(surrogates) -> ObstaclePack:
     )
 
 
-def surrogate_from_geometry(geometry: ObstacleGeometry, safety_margin_m: float,
-                            velocity_mps: Vec3 = (0.0, 0.0, 0.0), *,
-                            cylinder_r: float = CYLINDER_R, box_p: float = BOX_P) -> Surrogate:
+def surrogate_from_geometry(
+    geometry: ObstacleGeometry,
+    safety_margin_m: float,
+    velocity_mps: Vec3 = (0.0, 0.0, 0.0),
+    *,
+    cylinder_r: float = CYLINDER_R,
+    box_p: float = BOX_P,
+) -> Surrogate:
     """The IFDS surrogate of a true obstacle inflated by ``safety_margin_m`` (see module doc).
 
     Parameters
@@ -183,8 +188,7 @@ def surrogate_from_geometry(geometry: ObstacleGeometry, safety_margin_m: float,
     if m == 0.0 and shape is Shape.SPHERE:
         kappa = 1.0
     else:
-        kappa = enclosure_factor(shape_key(geometry), m, tuple(float(v) for v in axes),
-                                 tuple(float(v) for v in exps))
+        kappa = enclosure_factor(shape_key(geometry), m, tuple(float(v) for v in axes), tuple(float(v) for v in exps))
     return Surrogate(
         center_m=tuple(float(v) for v in geometry.anchor_m),
         semi_axes_m=tuple(float(v) for v in axes * kappa),

@@ -87,14 +87,26 @@ def buildings(seed: int = DEFAULT_SEED, count: int = DEFAULT_BUILDINGS) -> list[
     xy = xy + rng.uniform(-1.0, 1.0, (k, 2)) * slack[:, None]
     out = []
     for i in range(k):
-        out.append({"name": f"b{i:05d}", "shape": "box",
-                    "base_m": [round(float(xy[i, 0]), 1), round(float(xy[i, 1]), 1), 0.0],
-                    "size_m": [float(lx[i]), float(ly[i]), float(lz[i])], "yaw_deg": float(yaw[i])})
+        out.append(
+            {
+                "name": f"b{i:05d}",
+                "shape": "box",
+                "base_m": [round(float(xy[i, 0]), 1), round(float(xy[i, 1]), 1), 0.0],
+                "size_m": [float(lx[i]), float(ly[i]), float(lz[i])],
+                "yaw_deg": float(yaw[i]),
+            }
+        )
     return out
 
 
-def clutter_table(seed: int = DEFAULT_SEED, count: int = DEFAULT_BUILDINGS, *, within_m: float | None = None,
-                  duration_s: float = DURATION_S, model: str = "point-mass") -> dict:
+def clutter_table(
+    seed: int = DEFAULT_SEED,
+    count: int = DEFAULT_BUILDINGS,
+    *,
+    within_m: float | None = None,
+    duration_s: float = DURATION_S,
+    model: str = "point-mass",
+) -> dict:
     """The clutter scenario as a raw scenario table (docs/scenario-format.md): the town of
     :func:`buildings`, or only its buildings within ``within_m`` of the target's path."""
     obstacles = buildings(seed, count)
@@ -104,16 +116,23 @@ def clutter_table(seed: int = DEFAULT_SEED, count: int = DEFAULT_BUILDINGS, *, w
         obstacles = [o for o, k in zip(obstacles, keep.tolist()) if k]
     name = f"clutter-s{seed}-{count}" + ("" if within_m is None else f"-within-{within_m:g}m")
     return {
-        "format": 1, "name": name, "duration_s": float(duration_s), "seed": int(seed),
+        "format": 1,
+        "name": name,
+        "duration_s": float(duration_s),
+        "seed": int(seed),
         "description": f"{count} buildings over {2.0 * HALF_SIDE_M / 1000.0:g} km square around a "
-                       f"target driving east on a road (flowtrack.sim.scenario.clutter)"
-                       + ("" if within_m is None else f"; only the {len(obstacles)} within {within_m:g} m of its path"),
-        "uav": {"model": model, "position_m": [-300.0, -150.0, 100.0], "heading_deg": 0.0,
-                "speed_mps": 20.0, "rate_hz": UAV_RATE_HZ},
+        f"target driving east on a road (flowtrack.sim.scenario.clutter)"
+        + ("" if within_m is None else f"; only the {len(obstacles)} within {within_m:g} m of its path"),
+        "uav": {
+            "model": model,
+            "position_m": [-300.0, -150.0, 100.0],
+            "heading_deg": 0.0,
+            "speed_mps": 20.0,
+            "rate_hz": UAV_RATE_HZ,
+        },
         "target": {"position_m": [0.0, 0.0, 0.0], "velocity_mps": [TARGET_SPEED_MPS, 0.0, 0.0]},
         "sensor": {"rate_hz": 5.0, "position_noise_m": 5.0},
-        "planner": {"standoff_radius_m": 150.0, "standoff_height_m": 100.0, "rate_hz": 10.0,
-                    "safety_margin_m": 10.0},
+        "planner": {"standoff_radius_m": 150.0, "standoff_height_m": 100.0, "rate_hz": 10.0, "safety_margin_m": 10.0},
         "obstacles": obstacles,
     }
 
@@ -131,8 +150,9 @@ def write_clutter(args) -> int:
     if args.buildings < 1:
         print(f"flowtrack generate: error: --buildings must be >= 1, got {args.buildings}", file=sys.stderr)
         return 2
-    raw = clutter_table(args.seed or DEFAULT_SEED, args.buildings, within_m=args.within,
-                        model=args.model or "point-mass")
+    raw = clutter_table(
+        args.seed or DEFAULT_SEED, args.buildings, within_m=args.within, model=args.model or "point-mass"
+    )
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     path = out / f"{raw['name']}.toml"

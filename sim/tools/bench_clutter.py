@@ -55,8 +55,11 @@ def shape_obstacles(shape: str, count: int, seed: int = 0) -> list[dict]:
     out = []
     side = int(np.ceil(np.sqrt(count)))
     for i in range(count):
-        o = {"name": f"o{i:05d}", "shape": shape,
-             ANCHOR_KEY.get(shape, "base_m"): [500.0 * (i % side), 500.0 * (i // side), 0.0]}
+        o = {
+            "name": f"o{i:05d}",
+            "shape": shape,
+            ANCHOR_KEY.get(shape, "base_m"): [500.0 * (i % side), 500.0 * (i // side), 0.0],
+        }
         for key, lim in SHAPE_SIZES[shape].items():
             o[key] = _grid(rng, *lim) if isinstance(lim[0], float) else [_grid(rng, *r) for r in lim]
         if shape == "superellipsoid":
@@ -66,10 +69,15 @@ def shape_obstacles(shape: str, count: int, seed: int = 0) -> list[dict]:
 
 
 def _table(obstacles: list[dict]) -> dict:
-    return {"format": 1, "name": "setup", "duration_s": 1.0,
-            "uav": {"model": "point-mass", "position_m": [-2000.0, 0.0, 100.0], "heading_deg": 0.0, "speed_mps": 20.0},
-            "target": {"position_m": [0.0, 0.0, 0.0], "velocity_mps": [0.0, 0.0, 0.0]}, "planner": {"standoff_radius_m": 150.0, "standoff_height_m": 100.0},
-            "obstacles": obstacles}
+    return {
+        "format": 1,
+        "name": "setup",
+        "duration_s": 1.0,
+        "uav": {"model": "point-mass", "position_m": [-2000.0, 0.0, 100.0], "heading_deg": 0.0, "speed_mps": 20.0},
+        "target": {"position_m": [0.0, 0.0, 0.0], "velocity_mps": [0.0, 0.0, 0.0]},
+        "planner": {"standoff_radius_m": 150.0, "standoff_height_m": 100.0},
+        "obstacles": obstacles,
+    }
 
 
 def _clear_fit_caches() -> None:
@@ -133,8 +141,11 @@ def bench_town() -> dict[str, float]:
         planners.append(planner)
 
     result = run_scenario(full, on_planner=first_tick)
-    out = {"clutter_10k_setup_s": started[0] - t0, "clutter_10k_run_s": time.perf_counter() - t0,
-           "clutter_10k_buildings_1km": float(len(near_raw["obstacles"]))}
+    out = {
+        "clutter_10k_setup_s": started[0] - t0,
+        "clutter_10k_run_s": time.perf_counter() - t0,
+        "clutter_10k_buildings_1km": float(len(near_raw["obstacles"])),
+    }
     near = _parse(near_raw)
     runs = {"full": [result], "near": []}
     for which in ("near", "full", "near"):

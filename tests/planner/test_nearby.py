@@ -55,8 +55,9 @@ def test_the_local_set_holds_every_active_obstacle_on_a_random_walk():
         within_range(centers, p[0], p[1], p[2], extent, range_m, everywhere)
         ids = local.ids
         here = np.empty(ids.size, np.bool_)
-        within_range(np.ascontiguousarray(centers[ids]), p[0], p[1], p[2], np.ascontiguousarray(extent[ids]),
-                     range_m, here)
+        within_range(
+            np.ascontiguousarray(centers[ids]), p[0], p[1], p[2], np.ascontiguousarray(extent[ids]), range_m, here
+        )
         # The same active obstacles, in the same order; every dynamic one is in the set.
         assert np.array_equal(ids[here], np.flatnonzero(everywhere))
         assert np.isin(np.flatnonzero(dynamic), ids).all()

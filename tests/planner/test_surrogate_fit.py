@@ -55,9 +55,14 @@ def ref_unit_normals(points, axes, exps):
 
 def ref_dilated(geometry, margin_m):
     u = ref_fibonacci_sphere(N_DIRECTIONS)
-    u = np.vstack([u, np.eye(3), -np.eye(3),
-                   np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1)
-                             for sz in (-1, 1)]) / math.sqrt(3.0)])
+    u = np.vstack(
+        [
+            u,
+            np.eye(3),
+            -np.eye(3),
+            np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) / math.sqrt(3.0),
+        ]
+    )
     shape = geometry.shape
     if shape in (Shape.SPHERE, Shape.ELLIPSOID, Shape.SUPERELLIPSOID):
         if shape is Shape.SPHERE:
@@ -70,12 +75,10 @@ def ref_dilated(geometry, margin_m):
         return q + margin_m * ref_unit_normals(q, axes, exps)
     if shape is Shape.BOX:
         hx, hy = 0.5 * geometry.size_m[0], 0.5 * geometry.size_m[1]
-        gens = np.array([[sx * hx, sy * hy, z] for sx in (-1, 1) for sy in (-1, 1)
-                         for z in (0.0, geometry.size_m[2])])
+        gens = np.array([[sx * hx, sy * hy, z] for sx in (-1, 1) for sy in (-1, 1) for z in (0.0, geometry.size_m[2])])
     else:
         phi = np.linspace(0.0, 2.0 * math.pi, N_RIM, endpoint=False)
-        rim = np.column_stack([geometry.radius_m * np.cos(phi), geometry.radius_m * np.sin(phi),
-                               np.zeros(N_RIM)])
+        rim = np.column_stack([geometry.radius_m * np.cos(phi), geometry.radius_m * np.sin(phi), np.zeros(N_RIM)])
         if shape is Shape.CYLINDER:
             gens = np.vstack([rim, rim + np.array([0.0, 0.0, geometry.height_m])])
         else:
@@ -107,13 +110,19 @@ def random_geometry(rng, shape):
     if shape is Shape.SPHERE:
         return ObstacleGeometry(shape, anchor, radius_m=float(rng.uniform(2.0, 120.0)))
     if shape in (Shape.CYLINDER, Shape.CONE):
-        return ObstacleGeometry(shape, anchor, radius_m=float(rng.uniform(2.0, 80.0)),
-                                height_m=float(rng.uniform(5.0, 200.0)))
+        return ObstacleGeometry(
+            shape, anchor, radius_m=float(rng.uniform(2.0, 80.0)), height_m=float(rng.uniform(5.0, 200.0))
+        )
     if shape is Shape.BOX:
         return ObstacleGeometry(shape, anchor, size_m=tuple(rng.uniform(3.0, 150.0, 3)), yaw_rad=yaw)
     expo = (1.0, 1.0, 1.0) if shape is Shape.ELLIPSOID else tuple(rng.choice([0.5, 1.0, 1.5, 2.0, 3.0, 4.0], 3))
-    return ObstacleGeometry(shape, anchor, semi_axes_m=tuple(rng.uniform(2.0, 100.0, 3)),
-                            exponents=tuple(float(v) for v in expo), yaw_rad=yaw)
+    return ObstacleGeometry(
+        shape,
+        anchor,
+        semi_axes_m=tuple(rng.uniform(2.0, 100.0, 3)),
+        exponents=tuple(float(v) for v in expo),
+        yaw_rad=yaw,
+    )
 
 
 SHAPES = list(Shape)
@@ -157,10 +166,10 @@ def test_surface_points_and_normals_are_the_same_bits():
         dirs = rng.normal(size=(257, 3))
         dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
         dirs[:3] = np.eye(3)  # zero coordinates: log 0 = -inf paths
-        assert np.array_equal(se.superellipsoid_radial_points(axes, exps, dirs),
-                              ref_radial_points(axes, exps, dirs))
-        assert np.array_equal(se.superellipsoid_surface_points(axes, exps, 600),
-                              ref_radial_points(axes, exps, ref_fibonacci_sphere(600)))
+        assert np.array_equal(se.superellipsoid_radial_points(axes, exps, dirs), ref_radial_points(axes, exps, dirs))
+        assert np.array_equal(
+            se.superellipsoid_surface_points(axes, exps, 600), ref_radial_points(axes, exps, ref_fibonacci_sphere(600))
+        )
         q = ref_radial_points(axes, exps, dirs)
         assert np.array_equal(se.superellipsoid_unit_normals(q, axes, exps), ref_unit_normals(q, axes, exps))
     assert np.array_equal(se.fibonacci_sphere(999), ref_fibonacci_sphere(999))

@@ -54,8 +54,10 @@ def test_generate_clutter_writes_a_town_that_loads(tmp_path):
     from flowtrack.sim.tools.cli import main
 
     assert main(["generate", "clutter", "--seed", "5", "--buildings", "300", "--out", str(tmp_path)]) == 0
-    assert main(["generate", "clutter", "--seed", "5", "--buildings", "300", "--within", "1000",
-                 "--out", str(tmp_path)]) == 0
+    assert (
+        main(["generate", "clutter", "--seed", "5", "--buildings", "300", "--within", "1000", "--out", str(tmp_path)])
+        == 0
+    )
     full = load_scenario(tmp_path / "clutter-s5-300.toml")
     near = load_scenario(tmp_path / "clutter-s5-300-within-1000m.toml")
     assert len(full.obstacles) == 300 and 0 < len(near.obstacles) < 300
