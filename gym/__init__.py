@@ -20,5 +20,6 @@ __all__ = ["TrackEnv"]
 
 for _id, _model in (("flowtrack/Track-v0", "point-mass"), ("flowtrack/Track6dof-v0", "aerosonde")):
     if _id not in gymnasium.registry:
-        gymnasium.register(id=_id, entry_point="flowtrack.gym.env:TrackEnv", kwargs={"model": _model},
-                           disable_env_checker=False)
+        gymnasium.register(
+            id=_id, entry_point="flowtrack.gym.env:TrackEnv", kwargs={"model": _model}, disable_env_checker=False
+        )

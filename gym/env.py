@@ -73,10 +73,18 @@ class TrackEnv(gymnasium.Env):
 
     metadata = {"render_modes": ["rerun"], "render_fps": 10}
 
-    def __init__(self, scenario: str | Path = "tower-and-dome", *, model: str | None = None,
-                 target: str = "ekf", k_obstacles: int = 4, action: str = "guidance",
-                 overrides: dict[str, Any] | None = None, render_mode: str | None = None,
-                 recording_path: str | Path = DEFAULT_RECORDING):
+    def __init__(
+        self,
+        scenario: str | Path = "tower-and-dome",
+        *,
+        model: str | None = None,
+        target: str = "ekf",
+        k_obstacles: int = 4,
+        action: str = "guidance",
+        overrides: dict[str, Any] | None = None,
+        render_mode: str | None = None,
+        recording_path: str | Path = DEFAULT_RECORDING,
+    ):
         if render_mode not in (None, "rerun"):
             raise _bad("render_mode", f'must be None or "rerun", got {render_mode!r}')
         if action not in ACTIONS:
@@ -86,12 +94,17 @@ class TrackEnv(gymnasium.Env):
         if isinstance(k_obstacles, bool) or not isinstance(k_obstacles, (int, np.integer)) or k_obstacles < 1:
             raise _bad("k_obstacles", f"must be an integer of at least 1, got {k_obstacles!r}")
         if overrides is not None and not isinstance(overrides, dict):
-            raise _bad("overrides", f"must be a dict of scenario keys (as --set takes them), got {type(overrides).__name__}")
+            raise _bad(
+                "overrides", f"must be a dict of scenario keys (as --set takes them), got {type(overrides).__name__}"
+            )
         try:
             str(recording_path).format(scenario="s", model="m", seed=0, episode=0)
         except (KeyError, IndexError, ValueError) as exc:
-            raise _bad("recording_path", f"{recording_path!r} may name only {{scenario}}, {{model}}, {{seed}}, "
-                       f"{{episode}} ({type(exc).__name__}: {exc})") from None
+            raise _bad(
+                "recording_path",
+                f"{recording_path!r} may name only {{scenario}}, {{model}}, {{seed}}, "
+                f"{{episode}} ({type(exc).__name__}: {exc})",
+            ) from None
         self.path = _scenario_path(scenario)
         self.model, self.overrides, self.target_mode = model, dict(overrides or {}), target
         self.k, self.action_kind, self.render_mode = int(k_obstacles), action, render_mode
@@ -104,8 +117,11 @@ class TrackEnv(gymnasium.Env):
         lim = self.limits
         rate = lim.max_turn_rate_rad_s
         if action == "guidance":
-            self.action_space = spaces.Box(np.array([-math.pi, -lim.max_dive_rad, -rate]),
-                                           np.array([math.pi, lim.max_climb_rad, rate]), dtype=np.float64)
+            self.action_space = spaces.Box(
+                np.array([-math.pi, -lim.max_dive_rad, -rate]),
+                np.array([math.pi, lim.max_climb_rad, rate]),
+                dtype=np.float64,
+            )
         else:
             self.action_space = spaces.Box(-1.0, 1.0, (3,), dtype=np.float64)
         self.observation_space = observation_space(self.k)
@@ -133,8 +149,10 @@ class TrackEnv(gymnasium.Env):
         self._last_tick_s = (n_ticks - 1) / rate
         self._episodes += 1
         if not self._flight.running:
-            raise RuntimeError(f"{s.path}: the run ended before its first planning cycle "
-                               f"({self._flight.result.termination.value}: {self._flight.result.termination_message})")
+            raise RuntimeError(
+                f"{s.path}: the run ended before its first planning cycle "
+                f"({self._flight.result.termination.value}: {self._flight.result.termination_message})"
+            )
         self._ended = False
         obs = self._observe()
         info = self._info()
@@ -159,15 +177,23 @@ class TrackEnv(gymnasium.Env):
             # The run's last tick is a planning cycle: its command is recorded but never flown, so
             # the env answers it with the same action and the episode ends here.
             if flight.answer(self._guidance(action)):
-                raise RuntimeError(f"flowtrack.gym.TrackEnv: a planning cycle after the run's last tick "
-                                   f"({self._last_tick_s:g} s)")
+                raise RuntimeError(
+                    f"flowtrack.gym.TrackEnv: a planning cycle after the run's last tick ({self._last_tick_s:g} s)"
+                )
         # The run ended: the observation, reward and info of its last tick.
         result = flight.result
         uav = _last_state(result)
         reward, clearance, _ = self._reward(uav.time_s, np.asarray(uav.position_m))
         obs = self._observer.observe(uav.time_s, uav, None, {})
-        info = {"time_s": uav.time_s, "uav": uav, "target_fix": None, "obstacle_fixes": {},
-                "seed": self.seed_of_episode, "clearance_m": clearance, **self._finish(result)}
+        info = {
+            "time_s": uav.time_s,
+            "uav": uav,
+            "target_fix": None,
+            "obstacle_fixes": {},
+            "seed": self.seed_of_episode,
+            "clearance_m": clearance,
+            **self._finish(result),
+        }
         if result.termination is Termination.COMPLETED:
             return obs, reward, False, True, info
         return obs, reward - TERMINATION_PENALTY, True, False, info
@@ -196,8 +222,13 @@ class TrackEnv(gymnasium.Env):
 
     def _finish(self, result: RunResult) -> dict:
         self._ended = True
-        out = {"metrics": result.metrics.as_dict(), "termination": result.termination.value,
-               "termination_message": result.termination_message, "passed": result.passed, "result": result}
+        out = {
+            "metrics": result.metrics.as_dict(),
+            "termination": result.termination.value,
+            "termination_message": result.termination_message,
+            "passed": result.passed,
+            "result": result,
+        }
         if self.render_mode == "rerun":
             out["recording"] = self._record(result)
         return out
@@ -206,12 +237,18 @@ class TrackEnv(gymnasium.Env):
         from flowtrack.sim.recording.writer import write_recording
 
         s = self.scenario
-        path = Path(self.recording_template.format(scenario=s.name, model=s.uav.model, seed=s.seed,
-                                                   episode=self._episodes))
+        path = Path(
+            self.recording_template.format(scenario=s.name, model=s.uav.model, seed=s.seed, episode=self._episodes)
+        )
         path.parent.mkdir(parents=True, exist_ok=True)
-        write_recording(result, path, standoff_radius_m=s.planner.tracking.standoff_radius_m,
-                        standoff_height_m=s.planner.tracking.standoff_height_m,
-                        safety_margin_m=s.planner.avoidance.safety_margin_m, expect=s.expect)
+        write_recording(
+            result,
+            path,
+            standoff_radius_m=s.planner.tracking.standoff_radius_m,
+            standoff_height_m=s.planner.tracking.standoff_height_m,
+            safety_margin_m=s.planner.avoidance.safety_margin_m,
+            expect=s.expect,
+        )
         return path
 
     def _observe(self) -> dict:
@@ -220,8 +257,13 @@ class TrackEnv(gymnasium.Env):
 
     def _info(self) -> dict:
         c = self._flight.cycle
-        return {"time_s": c.time_s, "uav": c.uav, "target_fix": c.target_fix,
-                "obstacle_fixes": c.obstacle_fixes, "seed": self.seed_of_episode}
+        return {
+            "time_s": c.time_s,
+            "uav": c.uav,
+            "target_fix": c.target_fix,
+            "obstacle_fixes": c.obstacle_fixes,
+            "seed": self.seed_of_episode,
+        }
 
     def _guidance(self, action) -> Guidance:
         a = np.asarray(action, dtype=np.float64)
@@ -239,8 +281,15 @@ class TrackEnv(gymnasium.Env):
             else:
                 course, climb, rate = math.atan2(a[1], a[0]), math.atan2(a[2], math.hypot(a[0], a[1])), 0.0
         g = limited_guidance(c.time_s, c.uav, self.limits, course, climb, rate)
-        return Guidance(g.time_s, g.velocity_mps, g.course_rad, g.climb_rad, g.course_rate_rad_s,
-                        g.speed_mps, self._diagnostics(c.time_s))
+        return Guidance(
+            g.time_s,
+            g.velocity_mps,
+            g.course_rad,
+            g.climb_rad,
+            g.course_rate_rad_s,
+            g.speed_mps,
+            self._diagnostics(c.time_s),
+        )
 
     def _diagnostics(self, time_s: float) -> PlannerDiagnostics | None:
         """The env's EKF estimate (the one LGVF-IFDS holds, whatever the observation shows), for the
@@ -250,8 +299,9 @@ class TrackEnv(gymnasium.Env):
             return None
         tracker = self._observer.trackers.target
         predicted, _ = tracker.predict_path(time_s, PREDICTION_STEPS, self.scenario.planner.optimiser.horizon_step_s)
-        return PlannerDiagnostics(est.position_m, est.velocity_mps, est.position_cov_m2, predicted,
-                                  np.zeros((0, 3)), _NAN3)
+        return PlannerDiagnostics(
+            est.position_m, est.velocity_mps, est.position_cov_m2, predicted, np.zeros((0, 3)), _NAN3
+        )
 
     def _reward(self, t: float, p: np.ndarray) -> tuple[float, float, str | None]:
         """The reward at time ``t`` for the UAV at ``p`` (module docstring, without the termination
@@ -287,14 +337,24 @@ def _scenario_path(scenario: str | Path) -> Path:
     names = sorted({p.stem for d in scenario_dirs() if d.is_dir() for p in d.glob("*.toml")})
     close = difflib.get_close_matches(Path(scenario).stem, names, n=1)
     hint = f"; did you mean {close[0]!r}?" if close else ""
-    raise _bad("scenario", f"{str(scenario)!r} is neither a scenario file nor a scenario name{hint} "
-               f"(by name: {', '.join(names)})")
+    raise _bad(
+        "scenario",
+        f"{str(scenario)!r} is neither a scenario file nor a scenario name{hint} (by name: {', '.join(names)})",
+    )
 
 
 def _last_state(result: RunResult) -> UavState:
     """The UAV's state at the run's last tick (the end of an episode: no planning cycle there)."""
     v = result.vehicle
     roll, pitch, yaw = (float(x) for x in v.attitude_rad[-1])
-    return UavState(float(v.time_s[-1]), tuple(float(x) for x in v.uav_position_m[-1]),
-                    tuple(float(x) for x in v.uav_velocity_mps[-1]), float(v.airspeed_mps[-1]),
-                    float(v.course_rad[-1]), float(v.climb_rad[-1]), roll, pitch, yaw)
+    return UavState(
+        float(v.time_s[-1]),
+        tuple(float(x) for x in v.uav_position_m[-1]),
+        tuple(float(x) for x in v.uav_velocity_mps[-1]),
+        float(v.airspeed_mps[-1]),
+        float(v.course_rad[-1]),
+        float(v.climb_rad[-1]),
+        roll,
+        pitch,
+        yaw,
+    )

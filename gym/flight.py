@@ -61,8 +61,9 @@ class _Agent:
 
 def _run(scenario: Scenario, to_env: queue.Queue, to_loop: queue.Queue) -> None:
     try:
-        result = run_scenario(scenario, hold_gc=False,
-                              make_planner=lambda s, limits, known: _Agent(s, limits, to_env, to_loop))
+        result = run_scenario(
+            scenario, hold_gc=False, make_planner=lambda s, limits, known: _Agent(s, limits, to_env, to_loop)
+        )
         to_env.put(("done", result))
     except BaseException as exc:  # re-raised in the env's thread
         to_env.put(("error", exc))
@@ -77,7 +78,8 @@ class Flight:
         self.cycle: Cycle | None = None
         self.result: RunResult | None = None
         self._thread: threading.Thread | None = threading.Thread(
-            target=_run, args=(scenario, self._to_env, self._to_loop), daemon=True, name="flowtrack-gym-flight")
+            target=_run, args=(scenario, self._to_env, self._to_loop), daemon=True, name="flowtrack-gym-flight"
+        )
         self._thread.start()
         try:
             self._receive()

@@ -26,11 +26,13 @@ TARGET_MODES = ("fix", "ekf")
 
 def observation_space(k: int) -> spaces.Dict:
     inf = np.inf
-    return spaces.Dict({
-        "uav": spaces.Box(-inf, inf, (UAV_SIZE,), np.float64),
-        "target": spaces.Box(-inf, inf, (TARGET_SIZE,), np.float64),
-        "obstacles": spaces.Box(-inf, inf, (k, OBSTACLE_SIZE), np.float64),
-    })
+    return spaces.Dict(
+        {
+            "uav": spaces.Box(-inf, inf, (UAV_SIZE,), np.float64),
+            "target": spaces.Box(-inf, inf, (TARGET_SIZE,), np.float64),
+            "obstacles": spaces.Box(-inf, inf, (k, OBSTACLE_SIZE), np.float64),
+        }
+    )
 
 
 class Observer:

@@ -29,7 +29,17 @@ from flowtrack.planner.types import (
 )
 
 __all__ = [
-    "PLANNER_KINDS", "Fix", "Guidance", "GuidancePlanner", "KnownObstacle", "ObstacleGeometry",
-    "PlannerConfig", "PlannerDiagnostics", "Shape", "UavLimits", "UavState", "build_planner",
+    "PLANNER_KINDS",
+    "Fix",
+    "Guidance",
+    "GuidancePlanner",
+    "KnownObstacle",
+    "ObstacleGeometry",
+    "PlannerConfig",
+    "PlannerDiagnostics",
+    "Shape",
+    "UavLimits",
+    "UavState",
+    "build_planner",
     "planner_class",
 ]

@@ -49,8 +49,15 @@ def _kind_of(default: Any) -> tuple[str, type[Enum] | None]:
     return "number", None
 
 
-def key(name: str | None, default: Any = dataclasses.MISSING, *, unit: str = "–", doc: str,
-        kind: str | None = None, **rules: Any) -> Any:
+def key(
+    name: str | None,
+    default: Any = dataclasses.MISSING,
+    *,
+    unit: str = "–",
+    doc: str,
+    kind: str | None = None,
+    **rules: Any,
+) -> Any:
     """A dataclass field whose metadata is its :class:`Key` (``kind`` from the default's type)."""
     found, choices = _kind_of(default) if kind is None else (kind, None)
     spec = Key(name, found, unit, doc, choices=choices, required=default is dataclasses.MISSING, **rules)

@@ -12,8 +12,10 @@ from flowtrack.planner.config import BLOCKS, PLANNER_KEYS, key_fields
 from flowtrack.planner.config_keys import Key, KeyField
 from flowtrack.planner.registry import DEFAULT_KIND, ENTRY_POINT_GROUP, builtin_kinds, resolve
 
-BEGIN = ("<!-- planner-keys: generated from planner/config.py by "
-         "`flowtrack config --write docs/scenario-format.md`; do not edit by hand -->")
+BEGIN = (
+    "<!-- planner-keys: generated from planner/config.py by "
+    "`flowtrack config --write docs/scenario-format.md`; do not edit by hand -->"
+)
 END = "<!-- /planner-keys -->"
 
 
@@ -62,8 +64,7 @@ def default_text(kf: KeyField) -> str:
 
 def _row(name: str, path: str, kf: KeyField) -> str:
     k = kf.key
-    return (f"| `{name}` | `{path}` | {type_text(k)} | {k.unit} | {default_text(kf)} | {range_text(k)} | "
-            f"{k.doc} |")
+    return f"| `{name}` | `{path}` | {type_text(k)} | {k.unit} | {default_text(kf)} | {range_text(k)} | {k.doc} |"
 
 
 HEADER = ["| key | block.field | type | unit | default | range | meaning |", "|---|---|---|---|---|---|---|"]
@@ -75,23 +76,32 @@ def table() -> str:
     shipped = builtin_kinds()
     lines = list(HEADER)
     kinds = ", ".join(f'`"{k}"`' for k in shipped)
-    lines.append(f'| `kind` | – | string | – | `"{DEFAULT_KIND}"` | {kinds}, an installed `{ENTRY_POINT_GROUP}` '
-                 f'entry point, or `"package.module:Class"` | which planner flies; the keys below are '
-                 f"`{DEFAULT_KIND}`'s, another kind may add its own (`flowtrack planners --show KIND`) |")
+    lines.append(
+        f'| `kind` | – | string | – | `"{DEFAULT_KIND}"` | {kinds}, an installed `{ENTRY_POINT_GROUP}` '
+        f'entry point, or `"package.module:Class"` | which planner flies; the keys below are '
+        f"`{DEFAULT_KIND}`'s, another kind may add its own (`flowtrack planners --show KIND`) |"
+    )
     lines += [_row(name, kf.path, kf) for name, kf in PLANNER_KEYS.items()]
     lines.append("")
     for kf in key_fields():
         if kf.key.name is None:
-            lines.append(f"`{kf.path}` is not a `[planner]` key: it is `{kf.key.source}` "
-                         f"({kf.key.unit}; {kf.key.doc}).")
-    lines.append(f"In the code the keys are fields of `PlannerConfig`'s blocks "
-                 f"({', '.join(f'`{b}`' for b in BLOCKS)}): `config.avoidance.rho0`.")
+            lines.append(
+                f"`{kf.path}` is not a `[planner]` key: it is `{kf.key.source}` ({kf.key.unit}; {kf.key.doc})."
+            )
+    lines.append(
+        f"In the code the keys are fields of `PlannerConfig`'s blocks "
+        f"({', '.join(f'`{b}`' for b in BLOCKS)}): `config.avoidance.rho0`."
+    )
     for kind in shipped:
         own = resolve(kind).keys
         if kind == DEFAULT_KIND or not own:
             continue
-        lines += ["", f'The own keys of `kind = "{kind}"` (`{shipped[kind]}`; it reads the keys above too):',
-                  "", *HEADER]
+        lines += [
+            "",
+            f'The own keys of `kind = "{kind}"` (`{shipped[kind]}`; it reads the keys above too):',
+            "",
+            *HEADER,
+        ]
         lines += [_row(name, f"options.{kf.field}", kf) for name, kf in own.items()]
     return "\n".join(lines)
 
@@ -101,7 +111,7 @@ def replace_table(text: str, new_table: str) -> str:
     start, end = text.find(BEGIN), text.find(END)
     if start < 0 or end < start:
         raise ValueError(f"no planner-key markers ({BEGIN!r} ... {END!r})")
-    return text[:start + len(BEGIN)] + "\n" + new_table + "\n" + text[end:]
+    return text[: start + len(BEGIN)] + "\n" + new_table + "\n" + text[end:]
 
 
 def first_difference(a: str, b: str) -> str | None:

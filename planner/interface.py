@@ -31,8 +31,9 @@ class GuidancePlanner(Protocol):
     config: PlannerConfig
     limits: UavLimits
 
-    def update(self, time_s: float, uav: UavState, target_fix: Fix | None,
-               obstacle_fixes: Mapping[str, Fix]) -> Guidance:
+    def update(
+        self, time_s: float, uav: UavState, target_fix: Fix | None, obstacle_fixes: Mapping[str, Fix]
+    ) -> Guidance:
         """One planning cycle at ``time_s`` (s): the target's new fix (None when no fix arrived),
         the moving obstacles' fixes by obstacle name, and the UAV's own state."""
         ...
@@ -49,8 +50,13 @@ def planner_class(kind: str = DEFAULT_KIND) -> type:
     return resolve(kind).cls
 
 
-def build_planner(config: PlannerConfig, limits: UavLimits, obstacles: Sequence[KnownObstacle],
-                  kind: str = DEFAULT_KIND, options: Any = None) -> GuidancePlanner:
+def build_planner(
+    config: PlannerConfig,
+    limits: UavLimits,
+    obstacles: Sequence[KnownObstacle],
+    kind: str = DEFAULT_KIND,
+    options: Any = None,
+) -> GuidancePlanner:
     """The planner ``kind`` built for one run (the closed loop, the oracle, optgap and the bench
     all build their planners here); ``options`` its own keys' settings (its ``Options``; None: the
     defaults of a planner that declares some)."""

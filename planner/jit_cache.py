@@ -120,8 +120,9 @@ def prune_stale(root: Path, keep: str, days: float = PRUNE_AFTER_DAYS) -> list[s
     removed = []
     for entry in root.iterdir():
         try:
-            stale = entry.name != keep and _KEY.fullmatch(entry.name) and entry.is_dir() \
-                and entry.stat().st_mtime < cutoff
+            stale = (
+                entry.name != keep and _KEY.fullmatch(entry.name) and entry.is_dir() and entry.stat().st_mtime < cutoff
+            )
         except OSError:
             continue
         if stale:

@@ -39,9 +39,13 @@ from flowtrack.planner.types import (
 # An escape turn commands the course this far ahead of the UAV's, on the turn's side: enough
 # to saturate the course loops at the full turn rate for a whole planner cycle.
 ESCAPE_LEAD_RAD = PlannerConfig.key_default("escape_lead_deg")  # rad: the planner key's default
-STALL_SPEED_FRACTION = 1e-3   # ‖ū‖ below this × V0: keep the previous direction (near a stagnation point the flow's direction is noise)
-FEEDFORWARD_STEP_S = PlannerConfig.key_default("feedforward_step_s")  # the planner key's default: look-ahead of the course-rate forward difference
-PREDICTION_STEPS = 10         # target path shown in diagnostics: 10 × horizon_step_s ahead
+STALL_SPEED_FRACTION = (
+    1e-3  # ‖ū‖ below this × V0: keep the previous direction (near a stagnation point the flow's direction is noise)
+)
+FEEDFORWARD_STEP_S = PlannerConfig.key_default(
+    "feedforward_step_s"
+)  # the planner key's default: look-ahead of the course-rate forward difference
+PREDICTION_STEPS = 10  # target path shown in diagnostics: 10 × horizon_step_s ahead
 
 
 def _norm(v: np.ndarray) -> float:
@@ -67,10 +71,15 @@ class LgvfIfdsPlanner:
         self.config = config
         self.limits = limits
         self.obstacles = tuple(obstacles)
-        self.tracker = TargetTracker(config.estimation.ekf_model, config.estimation.fix_noise_m, config.estimation.ekf_accel_noise_mps2)
+        self.tracker = TargetTracker(
+            config.estimation.ekf_model, config.estimation.fix_noise_m, config.estimation.ekf_accel_noise_mps2
+        )
         self.obstacle_trackers = {
-            o.name: TargetTracker(MotionModel.CONSTANT_VELOCITY, config.estimation.fix_noise_m, config.estimation.ekf_accel_noise_mps2)
-            for o in self.obstacles if o.moving
+            o.name: TargetTracker(
+                MotionModel.CONSTANT_VELOCITY, config.estimation.fix_noise_m, config.estimation.ekf_accel_noise_mps2
+            )
+            for o in self.obstacles
+            if o.moving
         }
         self.gamma_c = min(limits.max_climb_rad, limits.max_dive_rad)
         self.avoid = None
@@ -81,10 +90,15 @@ class LgvfIfdsPlanner:
         self._last_direction: np.ndarray | None = None
         # lgvf_velocity's constant arguments, as it converts them (it is called twice a cycle).
         # The field's settings as its kernel takes them, converted once.
-        self._lgvf_field = LgvfField(float(config.tracking.standoff_radius_m),
-                                     float(config.tracking.standoff_height_m), float(config.tracking.height_scale_m),
-                                     math.tan(self.gamma_c), float(limits.speed_mps),
-                                     orbit_sign_of(config.tracking.orbit), config.tracking.lgvf_mode.code)
+        self._lgvf_field = LgvfField(
+            float(config.tracking.standoff_radius_m),
+            float(config.tracking.standoff_height_m),
+            float(config.tracking.height_scale_m),
+            math.tan(self.gamma_c),
+            float(limits.speed_mps),
+            orbit_sign_of(config.tracking.orbit),
+            config.tracking.lgvf_mode.code,
+        )
 
     def warm_up(self) -> None:
         """Compile (or load from numba's cache) every kernel a flight calls, so no cycle pays for
@@ -95,21 +109,39 @@ class LgvfIfdsPlanner:
         e = self.config.estimation
         warm_up_tracker(e.ekf_model, e.fix_noise_m, e.ekf_accel_noise_mps2)
         if self.avoid is not None:
-            self.avoid.velocity_ahead(np.zeros(3), np.array([1.0, 0.0, 0.0]), 1.0, np.ones(3),
-                                      np.zeros(3), self.config.tracking.feedforward_step_s, self._lgvf_field)
+            self.avoid.velocity_ahead(
+                np.zeros(3),
+                np.array([1.0, 0.0, 0.0]),
+                1.0,
+                np.ones(3),
+                np.zeros(3),
+                self.config.tracking.feedforward_step_s,
+                self._lgvf_field,
+            )
             self.avoid.warm_up()
 
     def _field(self, position: np.ndarray, target_p: np.ndarray, target_v: np.ndarray) -> np.ndarray:
         """flowtrack.planner.guidance.lgvf.lgvf_velocity with this planner's settings (the same call of
         its kernel, the settings converted once)."""
-        ux, uy, uz = lgvf_kernel(float(position[0]), float(position[1]), float(position[2]),
-                                 (float(target_p[0]), float(target_p[1]), float(target_p[2]),
-                                  float(target_v[0]), float(target_v[1]), float(target_v[2])),
-                                 self._lgvf_field)
+        ux, uy, uz = lgvf_kernel(
+            float(position[0]),
+            float(position[1]),
+            float(position[2]),
+            (
+                float(target_p[0]),
+                float(target_p[1]),
+                float(target_p[2]),
+                float(target_v[0]),
+                float(target_v[1]),
+                float(target_v[2]),
+            ),
+            self._lgvf_field,
+        )
         return np.array((ux, uy, uz))
 
-    def update(self, time_s: float, uav: UavState, target_fix: Fix | None,
-               obstacle_fixes: Mapping[str, Fix]) -> Guidance:
+    def update(
+        self, time_s: float, uav: UavState, target_fix: Fix | None, obstacle_fixes: Mapping[str, Fix]
+    ) -> Guidance:
         c = self.config
         if target_fix is not None:
             self.tracker.update(target_fix)
@@ -139,39 +171,68 @@ class LgvfIfdsPlanner:
             coefficients, planned, horizon = plan.coefficients, plan.planned_path_m, plan.horizon_steps
             obstacle_estimates = plan.obstacle_estimates_m
             escape = plan.escape_turn
-            ahead = self.avoid.velocity_ahead(position, ubar, max(_norm(ubar), 1e-12), tp, tv,
-                                              self.config.tracking.feedforward_step_s, self._lgvf_field)
+            ahead = self.avoid.velocity_ahead(
+                position,
+                ubar,
+                max(_norm(ubar), 1e-12),
+                tp,
+                tv,
+                self.config.tracking.feedforward_step_s,
+                self._lgvf_field,
+            )
         else:
             ubar = u
             unit = u / v0
-            ahead = self._field(position + unit * v0 * c.tracking.feedforward_step_s, tp + tv * c.tracking.feedforward_step_s, tv)
+            ahead = self._field(
+                position + unit * v0 * c.tracking.feedforward_step_s, tp + tv * c.tracking.feedforward_step_s, tv
+            )
         course_rate = self._course_rate(ubar, ahead)
         predicted, _ = self.tracker.predict_path(time_s, PREDICTION_STEPS, c.optimiser.horizon_step_s)
         diagnostics = PlannerDiagnostics(
-            target_position_m=est.position_m, target_velocity_mps=est.velocity_mps,
-            target_position_cov_m2=est.position_cov_m2, predicted_target_m=predicted,
-            planned_path_m=planned, lgvf_velocity_mps=_vec(u), coefficients=coefficients,
-            horizon_steps=horizon, obstacle_estimates_m=obstacle_estimates, escape_turn=escape)
+            target_position_m=est.position_m,
+            target_velocity_mps=est.velocity_mps,
+            target_position_cov_m2=est.position_cov_m2,
+            predicted_target_m=predicted,
+            planned_path_m=planned,
+            lgvf_velocity_mps=_vec(u),
+            coefficients=coefficients,
+            horizon_steps=horizon,
+            obstacle_estimates_m=obstacle_estimates,
+            escape_turn=escape,
+        )
         return self._guidance(time_s, uav, ubar, course_rate, diagnostics, escape)
 
     def _course_rate(self, now: np.ndarray, ahead: np.ndarray) -> float:
         """Forward difference of the course along the flow, limited to the UAV's turn rate."""
         if math.hypot(now[0], now[1]) < 1e-9 or math.hypot(ahead[0], ahead[1]) < 1e-9:
             return 0.0
-        rate = wrap_pi(math.atan2(ahead[1], ahead[0]) - math.atan2(now[1], now[0])) / self.config.tracking.feedforward_step_s
+        rate = (
+            wrap_pi(math.atan2(ahead[1], ahead[0]) - math.atan2(now[1], now[0]))
+            / self.config.tracking.feedforward_step_s
+        )
         limit = self.limits.max_turn_rate_rad_s
         return max(-limit, min(limit, rate))
 
-    def _guidance(self, time_s: float, uav: UavState, velocity: np.ndarray, course_rate: float,
-                  diagnostics: PlannerDiagnostics | None, escape: EscapeTurn = EscapeTurn.NONE) -> Guidance:
+    def _guidance(
+        self,
+        time_s: float,
+        uav: UavState,
+        velocity: np.ndarray,
+        course_rate: float,
+        diagnostics: PlannerDiagnostics | None,
+        escape: EscapeTurn = EscapeTurn.NONE,
+    ) -> Guidance:
         """Guidance along ``velocity``; ``escape`` (the turn guard) other than NONE commands a full-rate
         turn to the left/right instead: the course ESCAPE_LEAD_RAD ahead of the UAV's own on
         that side, fed forward at the full turn rate, with the climb of ``velocity``."""
         v0 = self.limits.speed_mps
         norm = _norm(velocity)
         if norm < STALL_SPEED_FRACTION * v0 or not math.isfinite(norm):
-            direction = self._last_direction if self._last_direction is not None else \
-                np.array([math.cos(uav.course_rad), math.sin(uav.course_rad), 0.0])
+            direction = (
+                self._last_direction
+                if self._last_direction is not None
+                else np.array([math.cos(uav.course_rad), math.sin(uav.course_rad), 0.0])
+            )
         else:
             direction = velocity / norm
         self._last_direction = direction

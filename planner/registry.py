@@ -66,8 +66,9 @@ class PlannerKind:
         options_cls = getattr(self.cls, "Options", None)
         if options_cls is None:
             return None
-        return options_cls(**{kf.field: kf.field_value(values[name]) for name, kf in self.keys.items()
-                              if name in values})
+        return options_cls(
+            **{kf.field: kf.field_value(values[name]) for name, kf in self.keys.items() if name in values}
+        )
 
     @property
     def summary(self) -> str:
@@ -118,19 +119,22 @@ def check_class(kind: str, cls: Any) -> None:
     ``planner.update(time_s, uav, target_fix, obstacle_fixes)``."""
     where = f'planner kind "{kind}"'
     if not isinstance(cls, type):
-        raise PlannerKindError(f"{where}: {getattr(cls, '__qualname__', type(cls).__name__)} is a "
-                               f"{type(cls).__name__}, not a class")
+        raise PlannerKindError(
+            f"{where}: {getattr(cls, '__qualname__', type(cls).__name__)} is a {type(cls).__name__}, not a class"
+        )
     name = f"{cls.__module__}.{cls.__qualname__}"
     update = getattr(cls, "update", None)
     if not callable(update):
-        raise PlannerKindError(f"{where}: {name} does not satisfy GuidancePlanner: it has no "
-                               f"update({', '.join(_UPDATE_ARGS)}) method")
+        raise PlannerKindError(
+            f"{where}: {name} does not satisfy GuidancePlanner: it has no update({', '.join(_UPDATE_ARGS)}) method"
+        )
     try:
         signature = inspect.signature(update)
         signature.bind(None, 0.0, None, None, {})
     except (TypeError, ValueError):
-        raise PlannerKindError(f"{where}: {name} does not satisfy GuidancePlanner: update must take "
-                               f"(self, {', '.join(_UPDATE_ARGS)})") from None
+        raise PlannerKindError(
+            f"{where}: {name} does not satisfy GuidancePlanner: update must take (self, {', '.join(_UPDATE_ARGS)})"
+        ) from None
     options = getattr(cls, "Options", None)
     try:
         if options is None:
@@ -139,8 +143,9 @@ def check_class(kind: str, cls: Any) -> None:
             inspect.signature(cls).bind(None, None, (), options=None)
     except (TypeError, ValueError):
         need = "(config, limits, obstacles" + (", options=...)" if options is not None else ")")
-        raise PlannerKindError(f"{where}: {name} does not satisfy GuidancePlanner: it must be built "
-                               f"as {name}{need}") from None
+        raise PlannerKindError(
+            f"{where}: {name} does not satisfy GuidancePlanner: it must be built as {name}{need}"
+        ) from None
 
 
 def own_keys(kind: str, cls: type) -> dict[str, KeyField]:
@@ -150,14 +155,17 @@ def own_keys(kind: str, cls: type) -> dict[str, KeyField]:
         return {}
     where = f'planner kind "{kind}"'
     if not dataclasses.is_dataclass(options):
-        raise PlannerKindError(f"{where}: {cls.__qualname__}.Options must be a dataclass of "
-                               f"flowtrack.planner.config_keys.key fields")
+        raise PlannerKindError(
+            f"{where}: {cls.__qualname__}.Options must be a dataclass of flowtrack.planner.config_keys.key fields"
+        )
     out: dict[str, KeyField] = {}
     for f in dataclasses.fields(options):
         spec = f.metadata.get("key")
         if spec is None or spec.name is None:
-            raise PlannerKindError(f"{where}: {cls.__qualname__}.Options.{f.name} is not declared with "
-                                   f"flowtrack.planner.config_keys.key(NAME, ...)")
+            raise PlannerKindError(
+                f"{where}: {cls.__qualname__}.Options.{f.name} is not declared with "
+                f"flowtrack.planner.config_keys.key(NAME, ...)"
+            )
         if spec.name in PLANNER_KEYS or spec.name == "kind":
             raise PlannerKindError(f"{where}: its key {spec.name!r} is already a [planner] key of flowtrack")
         out[spec.name] = KeyField("options", f.name, spec, f.default)
@@ -177,8 +185,9 @@ def resolve(kind: str) -> PlannerKind:
             try:
                 cls = eps[kind].load()
             except Exception as exc:
-                raise PlannerKindError(f'planner kind "{kind}" (entry point {target}): cannot load: '
-                                       f"{_one_line(exc)}") from None
+                raise PlannerKindError(
+                    f'planner kind "{kind}" (entry point {target}): cannot load: {_one_line(exc)}'
+                ) from None
         elif ":" in kind:
             origin, target = "path", kind
             cls = _load(kind, target)
@@ -186,7 +195,8 @@ def resolve(kind: str) -> PlannerKind:
             known = known_kinds()
             match = difflib.get_close_matches(kind, known, n=1, cutoff=0.6)
             hint = f'; did you mean "{match[0]}"?' if match else ""
-            raise PlannerKindError(f'unknown planner kind "{kind}"{hint} (installed: {", ".join(known)}; '
-                                   f'or give "package.module:Class")')
+            raise PlannerKindError(
+                f'unknown planner kind "{kind}"{hint} (installed: {", ".join(known)}; or give "package.module:Class")'
+            )
     check_class(kind, cls)
     return PlannerKind(kind, origin, target, cls, own_keys(kind, cls))

@@ -83,8 +83,14 @@ class ObstacleGeometry:
     def moved_to(self, anchor_m: Vec3) -> "ObstacleGeometry":
         """The same shape with its anchor at ``anchor_m``."""
         return ObstacleGeometry(
-            self.shape, tuple(float(v) for v in anchor_m), self.radius_m, self.height_m,
-            self.semi_axes_m, self.size_m, self.exponents, self.yaw_rad,
+            self.shape,
+            tuple(float(v) for v in anchor_m),
+            self.radius_m,
+            self.height_m,
+            self.semi_axes_m,
+            self.size_m,
+            self.exponents,
+            self.yaw_rad,
         )
 
 

@@ -28,5 +28,4 @@ def flown_velocity(p, u, tp, centers, axes, exps, yaw, vel, coeffs, active=None)
     from flowtrack.planner.avoidance.ifds import modulated_velocity_py
     from flowtrack.planner.avoidance.obstacles import obstacle_set
 
-    return modulated_velocity_py(p, u, tp, obstacle_set(centers, axes, exps, yaw, vel), coeffs,
-                                 active)
+    return modulated_velocity_py(p, u, tp, obstacle_set(centers, axes, exps, yaw, vel), coeffs, active)

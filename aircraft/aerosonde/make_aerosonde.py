@@ -80,26 +80,29 @@ def alpha_cl_max() -> float:
 
 
 def alpha_grid() -> list[float]:
-    coarse = [i * 0.05 for i in range(-20, 21)]                   # -1.0 .. 1.0 rad
-    fine = [0.30 + i * 0.01 for i in range(31)]                   # the stall, 0.30 .. 0.60
-    fine += [-0.60 + i * 0.01 for i in range(31)]                 # its mirror
+    coarse = [i * 0.05 for i in range(-20, 21)]  # -1.0 .. 1.0 rad
+    fine = [0.30 + i * 0.01 for i in range(31)]  # the stall, 0.30 .. 0.60
+    fine += [-0.60 + i * 0.01 for i in range(31)]  # its mirror
     return sorted({round(a, 4) for a in coarse + fine})
 
 
 def table(fn) -> str:
     rows = "\n".join(f"                  {a:8.4f}  {fn(a):9.5f}" for a in alpha_grid())
-    return ("<table>\n                <independentVar>aero/alpha-rad</independentVar>\n"
-            f"                <tableData>\n{rows}\n                </tableData>\n              </table>")
+    return (
+        "<table>\n                <independentVar>aero/alpha-rad</independentVar>\n"
+        f"                <tableData>\n{rows}\n                </tableData>\n              </table>"
+    )
 
 
-def coeff(name: str, description: str, factors: list[str], value: float | None = None,
-          tab: str | None = None) -> str:
+def coeff(name: str, description: str, factors: list[str], value: float | None = None, tab: str | None = None) -> str:
     props = "\n".join(f"              <property>{p}</property>" for p in factors)
     tail = f"\n              <value>{value:.6g}</value>" if value is not None else f"\n              {tab}"
-    return (f"          <function name=\"aero/coefficient/{name}\">\n"
-            f"            <description>{description}</description>\n"
-            f"            <product>\n{props}{tail}\n            </product>\n"
-            f"          </function>")
+    return (
+        f'          <function name="aero/coefficient/{name}">\n'
+        f"            <description>{description}</description>\n"
+        f"            <product>\n{props}{tail}\n            </product>\n"
+        f"          </function>"
+    )
 
 
 def contact(name: str, x: float, y: float, z: float) -> str:
@@ -132,37 +135,53 @@ def build() -> str:
     qS, qSb, qSc = "aero/qbar-area", ["aero/qbar-area", "metrics/bw-ft"], ["aero/qbar-area", "metrics/cbarw-ft"]
     half_rho_sp = 0.5 * S_PROP_M2 / M_PER_FT**2 * C_PROP  # ft²; times rho [slug/ft³] and fps² -> lbf
     k_fps = K_MOTOR_MPS / M_PER_FT
-    lift = "\n".join([
-        coeff("CLalpha", "Lift with the book's stall blending", [qS], tab=table(cl_alpha)),
-        coeff("CLde", "Lift due to elevator", [qS, "fcs/elevator-pos-rad"], CL_DE),
-    ])
+    lift = "\n".join(
+        [
+            coeff("CLalpha", "Lift with the book's stall blending", [qS], tab=table(cl_alpha)),
+            coeff("CLde", "Lift due to elevator", [qS, "fcs/elevator-pos-rad"], CL_DE),
+        ]
+    )
     drag = coeff("CDalpha", "Parabolic polar, flat plate past the stall", [qS], tab=table(cd_alpha))
-    side = "\n".join([
-        coeff("CYb", "Side force due to sideslip", [qS, "aero/beta-rad"], CY_B),
-        coeff("CYdr", "Side force due to rudder", [qS, "fcs/rudder-pos-rad"], CY_DR),
-    ])
-    roll = "\n".join([
-        coeff("Clb", "Roll moment due to sideslip", qSb + ["aero/beta-rad"], CL_B),
-        coeff("Clp", "Roll damping", qSb + ["aero/bi2vel", "velocities/p-aero-rad_sec"], CL_P),
-        coeff("Clr", "Roll moment due to yaw rate", qSb + ["aero/bi2vel", "velocities/r-aero-rad_sec"], CL_R),
-        coeff("Clda", "Roll moment due to aileron", qSb + ["fcs/aileron-pos-rad"], CL_DA),
-        coeff("Cldr", "Roll moment due to rudder", qSb + ["fcs/rudder-pos-rad"], CL_DR),
-    ])
-    pitch = "\n".join([
-        coeff("Cm0", "Pitch moment at zero alpha", qSc, CM0),
-        coeff("Cmalpha", "Pitch moment due to alpha", qSc + ["aero/alpha-rad"], CM_ALPHA),
-        coeff("Cmq", "Pitch damping", qSc + ["aero/ci2vel", "velocities/q-aero-rad_sec"], CM_Q),
-        coeff("Cmde", "Pitch moment due to elevator", qSc + ["fcs/elevator-pos-rad"], CM_DE),
-    ])
-    yaw = "\n".join([
-        coeff("Cnb", "Yaw moment due to sideslip", qSb + ["aero/beta-rad"], CN_B),
-        coeff("Cnp", "Yaw moment due to roll rate", qSb + ["aero/bi2vel", "velocities/p-aero-rad_sec"], CN_P),
-        coeff("Cnr", "Yaw damping", qSb + ["aero/bi2vel", "velocities/r-aero-rad_sec"], CN_R),
-        coeff("Cnda", "Yaw moment due to aileron", qSb + ["fcs/aileron-pos-rad"], CN_DA),
-        coeff("Cndr", "Yaw moment due to rudder", qSb + ["fcs/rudder-pos-rad"], CN_DR),
-    ])
-    contacts = "\n".join([contact("NOSE", -0.5, 0.0, -0.15), contact("LEFT_WING_TIP", 0.1, -1.45, 0.0),
-                          contact("RIGHT_WING_TIP", 0.1, 1.45, 0.0), contact("TAIL", 1.2, 0.0, -0.1)])
+    side = "\n".join(
+        [
+            coeff("CYb", "Side force due to sideslip", [qS, "aero/beta-rad"], CY_B),
+            coeff("CYdr", "Side force due to rudder", [qS, "fcs/rudder-pos-rad"], CY_DR),
+        ]
+    )
+    roll = "\n".join(
+        [
+            coeff("Clb", "Roll moment due to sideslip", qSb + ["aero/beta-rad"], CL_B),
+            coeff("Clp", "Roll damping", qSb + ["aero/bi2vel", "velocities/p-aero-rad_sec"], CL_P),
+            coeff("Clr", "Roll moment due to yaw rate", qSb + ["aero/bi2vel", "velocities/r-aero-rad_sec"], CL_R),
+            coeff("Clda", "Roll moment due to aileron", qSb + ["fcs/aileron-pos-rad"], CL_DA),
+            coeff("Cldr", "Roll moment due to rudder", qSb + ["fcs/rudder-pos-rad"], CL_DR),
+        ]
+    )
+    pitch = "\n".join(
+        [
+            coeff("Cm0", "Pitch moment at zero alpha", qSc, CM0),
+            coeff("Cmalpha", "Pitch moment due to alpha", qSc + ["aero/alpha-rad"], CM_ALPHA),
+            coeff("Cmq", "Pitch damping", qSc + ["aero/ci2vel", "velocities/q-aero-rad_sec"], CM_Q),
+            coeff("Cmde", "Pitch moment due to elevator", qSc + ["fcs/elevator-pos-rad"], CM_DE),
+        ]
+    )
+    yaw = "\n".join(
+        [
+            coeff("Cnb", "Yaw moment due to sideslip", qSb + ["aero/beta-rad"], CN_B),
+            coeff("Cnp", "Yaw moment due to roll rate", qSb + ["aero/bi2vel", "velocities/p-aero-rad_sec"], CN_P),
+            coeff("Cnr", "Yaw damping", qSb + ["aero/bi2vel", "velocities/r-aero-rad_sec"], CN_R),
+            coeff("Cnda", "Yaw moment due to aileron", qSb + ["fcs/aileron-pos-rad"], CN_DA),
+            coeff("Cndr", "Yaw moment due to rudder", qSb + ["fcs/rudder-pos-rad"], CN_DR),
+        ]
+    )
+    contacts = "\n".join(
+        [
+            contact("NOSE", -0.5, 0.0, -0.15),
+            contact("LEFT_WING_TIP", 0.1, -1.45, 0.0),
+            contact("RIGHT_WING_TIP", 0.1, 1.45, 0.0),
+            contact("TAIL", 1.2, 0.0, -0.1),
+        ]
+    )
     return f"""<?xml version="1.0"?>
 <!-- Generated by make_aerosonde.py from Beard & McLain, Small Unmanned Aircraft, app. E. Edit the script, not this file. -->
 <fdm_config name="aerosonde" version="2.0" release="ALPHA">

@@ -70,8 +70,7 @@ def flow_ahead(p, ubar, scale, tp, tv, dt, field, vecs, ipow, scal, active, coef
         for k in range(3):
             ahead[0, i, k] = vecs[0, i, k] + vecs[3, i, k] * dt
     u = np.empty(3)
-    u[0], u[1], u[2] = lgvf_kernel(pos[0], pos[1], pos[2], (tgt[0], tgt[1], tgt[2], tv[0], tv[1],
-                                   tv[2]), field)
+    u[0], u[1], u[2] = lgvf_kernel(pos[0], pos[1], pos[2], (tgt[0], tgt[1], tgt[2], tv[0], tv[1], tv[2]), field)
     ub = modulated_velocity(pos, u, tgt, ahead, ipow, scal, active, coeffs)
     return ub[0], ub[1], ub[2]
 
@@ -105,8 +104,9 @@ class Avoider:
         self._static_pack = base
         # The same surrogates as the flight's IFDS kernel takes them (the per-obstacle constants
         # once; moving obstacles get their centres and velocities per cycle).
-        self._static_packed = PackedObstacles.of(obstacle_set(base.centers, base.axes, base.exps,
-                                                              base.yaw, base.velocities))
+        self._static_packed = PackedObstacles.of(
+            obstacle_set(base.centers, base.axes, base.exps, base.yaw, base.velocities)
+        )
         self._packed = self._static_packed
         # Size of each surrogate, to measure range to its surface rather than to its centre.
         self._extent_m = np.max(base.axes, axis=1)
@@ -116,8 +116,9 @@ class Avoider:
         self._chosen_key: bytes | None = None
         self._chosen: tuple = ()
         # Obstacles whose knowledge changes in time (moving, pop-ups): the rest are always known.
-        self._dynamic = [i for i, o in enumerate(self.obstacles)
-                         if o.moving or o.appear_s is not None or o.disappear_s is not None]
+        self._dynamic = [
+            i for i, o in enumerate(self.obstacles) if o.moving or o.appear_s is not None or o.disappear_s is not None
+        ]
         self._active = np.zeros(len(self.obstacles), bool)
         self.optimizer = None
         if config.optimiser.enabled:
@@ -125,9 +126,14 @@ class Avoider:
 
             self.optimizer = RecedingHorizonOptimizer(config, limits)
         self.guard = TurnGuard(limits, config.avoidance.safety_margin_m) if config.guard.enabled else None
-        self._lgvf = (config.tracking.standoff_radius_m, config.tracking.standoff_height_m, config.tracking.height_scale_m,
-                      math.tan(min(limits.max_climb_rad, limits.max_dive_rad)),
-                      orbit_sign_of(config.tracking.orbit), config.tracking.lgvf_mode.code)
+        self._lgvf = (
+            config.tracking.standoff_radius_m,
+            config.tracking.standoff_height_m,
+            config.tracking.height_scale_m,
+            math.tan(min(limits.max_climb_rad, limits.max_dive_rad)),
+            orbit_sign_of(config.tracking.orbit),
+            config.tracking.lgvf_mode.code,
+        )
 
     def warm_up(self) -> None:
         """Compile (or load from numba's cache) the kernels of avoidance, the turn guard's and
@@ -135,8 +141,9 @@ class Avoider:
         base = self._static_pack
         within_range(base.centers, 0.0, 0.0, 0.0, self._extent_m, 1.0, self._active.copy())
         sp = self._static_packed
-        modulated_velocity(np.zeros(3), np.array([1.0, 0.0, 0.0]), np.ones(3), sp.vecs, sp.ipow,
-                           sp.scal, self._active, self.coeffs)
+        modulated_velocity(
+            np.zeros(3), np.array([1.0, 0.0, 0.0]), np.ones(3), sp.vecs, sp.ipow, sp.scal, self._active, self.coeffs
+        )
         if self.optimizer is not None:
             self.optimizer.warm_up()
         if self.guard is not None:
@@ -144,15 +151,23 @@ class Avoider:
             if self.optimizer is not None:
                 self.optimizer.warm_up_beside(self.guard.warm_up_job(base))
 
-    def _situation(self, time_s: float, uav: UavState, trackers: Mapping
-                   ) -> tuple[ObstaclePack, PackedObstacles, np.ndarray, tuple]:
+    def _situation(
+        self, time_s: float, uav: UavState, trackers: Mapping
+    ) -> tuple[ObstaclePack, PackedObstacles, np.ndarray, tuple]:
         """Surrogates placed where the planner believes the obstacles are, and the active mask."""
         if not self._dynamic:
             # Nothing moves or pops up: the static pack is the situation (nobody writes to it).
             active = np.empty(len(self.obstacles), np.bool_)
             p = uav.position_m
-            within_range(self._static_pack.centers, float(p[0]), float(p[1]), float(p[2]),
-                         self._extent_m, float(self.config.avoidance.sensing_range_m), active)
+            within_range(
+                self._static_pack.centers,
+                float(p[0]),
+                float(p[1]),
+                float(p[2]),
+                self._extent_m,
+                float(self.config.avoidance.sensing_range_m),
+                active,
+            )
             return self._static_pack, self._static_packed, active, ()
         centers = self._static_pack.centers.copy()
         velocities = self._static_pack.velocities.copy()
@@ -174,14 +189,28 @@ class Avoider:
             known[i] = True
         p = uav.position_m
         active = np.empty(len(self.obstacles), np.bool_)
-        within_range(centers, float(p[0]), float(p[1]), float(p[2]), self._extent_m,
-                     float(self.config.avoidance.sensing_range_m), active)
+        within_range(
+            centers,
+            float(p[0]),
+            float(p[1]),
+            float(p[2]),
+            self._extent_m,
+            float(self.config.avoidance.sensing_range_m),
+            active,
+        )
         active &= known
         situation = self._static_pack.moved(centers, velocities)
         return situation, self._static_packed.moved(centers, velocities), active, tuple(estimates)
 
-    def plan(self, time_s: float, uav: UavState, target_tracker, target_position_m: np.ndarray,
-             obstacle_trackers: Mapping, u: np.ndarray) -> AvoidancePlan:
+    def plan(
+        self,
+        time_s: float,
+        uav: UavState,
+        target_tracker,
+        target_position_m: np.ndarray,
+        obstacle_trackers: Mapping,
+        u: np.ndarray,
+    ) -> AvoidancePlan:
         situation, packed, active, estimates = self._situation(time_s, uav, obstacle_trackers)
         coeffs = self._default_table.copy()
         planned = np.zeros((0, 3))
@@ -193,15 +222,23 @@ class Avoider:
             # beside its last rollout (RecedingHorizonOptimizer.choose).
             g = self.guard
             tpos, tvel = target_path(target_tracker.estimate_at(time_s), g.n_steps, g.dt)
-            job = g.prepare(uav.position_m, uav.course_rad, uav.climb_rad, Fluid.LGVF, tpos, tvel,
-                            self._lgvf, situation, active)
+            job = g.prepare(
+                uav.position_m, uav.course_rad, uav.climb_rad, Fluid.LGVF, tpos, tvel, self._lgvf, situation, active
+            )
         if self.optimizer is not None and any_active:
-            choice = self.optimizer.choose(time_s, uav, target_tracker, situation, active, coeffs,
-                                           beside=job)
+            choice = self.optimizer.choose(time_s, uav, target_tracker, situation, active, coeffs, beside=job)
             coeffs, planned, horizon = choice.coefficients, choice.planned_path_m, choice.horizon_steps
         self._packed, self._active, self.coeffs = packed, active, coeffs
-        ubar = modulated_velocity(np.asarray(uav.position_m, float), u, target_position_m,
-                                  packed.vecs, packed.ipow, packed.scal, active, coeffs)
+        ubar = modulated_velocity(
+            np.asarray(uav.position_m, float),
+            u,
+            target_position_m,
+            packed.vecs,
+            packed.ipow,
+            packed.scal,
+            active,
+            coeffs,
+        )
         escape = EscapeTurn.NONE
         if job is not None:
             escape = self.guard.decide(job, coeffs).turn
@@ -211,18 +248,38 @@ class Avoider:
             rows = coeffs.tolist()
             names = self.names
             on = active.tolist()
-            self._chosen = tuple([ObstacleCoefficients(names[i], r[0], r[1], r[2])
-                                  for i, r in enumerate(rows) if on[i]])
+            self._chosen = tuple(
+                [ObstacleCoefficients(names[i], r[0], r[1], r[2]) for i, r in enumerate(rows) if on[i]]
+            )
             self._chosen_key = key
         return AvoidancePlan(ubar, self._chosen, planned, horizon, estimates, active, escape)
 
-    def velocity_ahead(self, position: np.ndarray, ubar: np.ndarray, scale: float,
-                       target_p: np.ndarray, target_v: np.ndarray, dt_s: float,
-                       field) -> tuple[float, float, float]:
+    def velocity_ahead(
+        self,
+        position: np.ndarray,
+        ubar: np.ndarray,
+        scale: float,
+        target_p: np.ndarray,
+        target_v: np.ndarray,
+        dt_s: float,
+        field,
+    ) -> tuple[float, float, float]:
         """ū a little ahead (for the course-rate feed-forward): at position + ū/scale·V0·dt_s,
         the target advanced by dt_s at its velocity, the moving obstacles by dt_s at their
         estimated velocity, this cycle's coefficients (:func:`flow_ahead`, one kernel call).
         ``field`` the LGVF's LgvfField."""
         s = self._packed
-        return flow_ahead(position, ubar, float(scale), target_p, target_v, float(dt_s), field,
-                          s.vecs, s.ipow, s.scal, self._active, self.coeffs)
+        return flow_ahead(
+            position,
+            ubar,
+            float(scale),
+            target_p,
+            target_v,
+            float(dt_s),
+            field,
+            s.vecs,
+            s.ipow,
+            s.scal,
+            self._active,
+            self.coeffs,
+        )

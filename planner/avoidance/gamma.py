@@ -173,6 +173,3 @@ def log_gamma_at(x, y, z, ob):
             if norm > 0.0 and norm < math.inf:
                 return math.log(g)
     return _gamma_normal_body(d0, d1, d2, ob.a0, ob.a1, ob.a2, ob.e0, ob.e1, ob.e2, cyw, syw)[0]
-
-
-

@@ -112,12 +112,17 @@ class TurnGuard:
         self.dt = STEP_S
         t90 = 0.5 * math.pi / limits.max_turn_rate_rad_s
         self.n_steps = max(1, int(round(HORIZON_T90 * t90 / STEP_S)))
-        self.escape_steps = np.array([max(1, int(round(f * t90 / STEP_S))) for f in ESCAPE_T90],
-                                     dtype=np.int64)
+        self.escape_steps = np.array([max(1, int(round(f * t90 / STEP_S))) for f in ESCAPE_T90], dtype=np.int64)
         self.dpsi_max = limits.max_turn_rate_rad_s * STEP_S
-        self.step_limits = StepLimits(float(limits.speed_mps), STEP_S, float(self.dpsi_max),
-                                      float(limits.max_climb_rad), float(limits.max_dive_rad),
-                                      float(limits.min_altitude_m), float(limits.max_altitude_m))
+        self.step_limits = StepLimits(
+            float(limits.speed_mps),
+            STEP_S,
+            float(self.dpsi_max),
+            float(limits.max_climb_rad),
+            float(limits.max_dive_rad),
+            float(limits.min_altitude_m),
+            float(limits.max_altitude_m),
+        )
         self.prev_sign = 0
         self.seconds = 0.0  # wall time inside prepare() and decide() (flowtrack bench: guard_us_per_cycle)
         self.decisions = 0  # decide() calls
@@ -137,8 +142,17 @@ class TurnGuard:
         p = np.asarray(pack.centers[0], float) + np.array([0.0, 0.0, float(pack.axes[0, 2])]) * 1.5
         rows = np.zeros((self.n_steps + 1, 3))
         seconds = self.seconds
-        job = self.prepare(p, 0.0, 0.0, Fluid.LGVF, rows, rows, (100.0, 50.0, 40.0, 0.2, 1.0, 0),
-                           pack, np.ones(pack.size, dtype=np.bool_))
+        job = self.prepare(
+            p,
+            0.0,
+            0.0,
+            Fluid.LGVF,
+            rows,
+            rows,
+            (100.0, 50.0, 40.0, 0.2, 1.0, 0),
+            pack,
+            np.ones(pack.size, dtype=np.bool_),
+        )
         self.seconds = seconds
         return job
 
@@ -152,22 +166,28 @@ class TurnGuard:
         active = np.ones(pack.size, dtype=np.bool_)
         prev = self.prev_sign
         for fluid in Fluid:
-            self.check(p, 0.0, 0.0, fluid, rows, rows, (100.0, 50.0, 40.0, 0.2, 1.0, 0), pack, coeffs,
-                       active)
+            self.check(p, 0.0, 0.0, fluid, rows, rows, (100.0, 50.0, 40.0, 0.2, 1.0, 0), pack, coeffs, active)
         self.prev_sign = prev
         self.seconds = 0.0
         self.decisions = 0
         self.beside = 0
 
-    def prepare(self, position_m, course_rad: float, climb_rad: float, fluid: Fluid,
-                tpos: np.ndarray, tvel: np.ndarray,
-                lgvf: tuple[float, float, float, float, float, int], pack,
-                active: np.ndarray) -> GuardJob:
+    def prepare(
+        self,
+        position_m,
+        course_rad: float,
+        climb_rad: float,
+        fluid: Fluid,
+        tpos: np.ndarray,
+        tvel: np.ndarray,
+        lgvf: tuple[float, float, float, float, float, int],
+        pack,
+        active: np.ndarray,
+    ) -> GuardJob:
         """This cycle's problem, all but the coefficients (arguments as in :meth:`check`)."""
         t0 = time.perf_counter()
         if self._static_key != pack.shape_version:
-            st = PackedObstacles.of(obstacle_set(pack.centers, pack.axes, pack.exps, pack.yaw,
-                                                 pack.velocities))
+            st = PackedObstacles.of(obstacle_set(pack.centers, pack.axes, pack.exps, pack.yaw, pack.velocities))
             K = st.size
             # The kernel's own copy of the arrays: the static rows once, the centres and
             # velocities written in place each cycle (no allocation per cycle).
@@ -182,12 +202,24 @@ class TurnGuard:
         self._params[LGVF_SLICE] = lgvf
         s3, s1 = self._scratch
         p = position_m
-        cycle = np.array(GuardCycle(x=p[0], y=p[1], z=p[2], course=course_rad, climb=climb_rad,
-                                    prev_sign=self.prev_sign, n_steps=self.n_steps,
-                                    fluid=int(fluid), tolerance_m=self.tolerance_m), float)
-        job = GuardJob((cycle, tpos, tvel, self._params, vecs, st.ipow, st.scal,
-                        np.ascontiguousarray(active, dtype=np.bool_)),
-                       (s3, s1, self.escape_steps))
+        cycle = np.array(
+            GuardCycle(
+                x=p[0],
+                y=p[1],
+                z=p[2],
+                course=course_rad,
+                climb=climb_rad,
+                prev_sign=self.prev_sign,
+                n_steps=self.n_steps,
+                fluid=int(fluid),
+                tolerance_m=self.tolerance_m,
+            ),
+            float,
+        )
+        job = GuardJob(
+            (cycle, tpos, tvel, self._params, vecs, st.ipow, st.scal, np.ascontiguousarray(active, dtype=np.bool_)),
+            (s3, s1, self.escape_steps),
+        )
         self.seconds += time.perf_counter() - t0
         return job
 
@@ -209,12 +241,23 @@ class TurnGuard:
         self.seconds += time.perf_counter() - t0
         return GuardDecision(_TURNS[sign], float(flow), float(best))
 
-    def check(self, position_m, course_rad: float, climb_rad: float, fluid: Fluid,
-              tpos: np.ndarray, tvel: np.ndarray, lgvf: tuple[float, float, float, float, float, int],
-              pack, coeffs: np.ndarray, active: np.ndarray) -> GuardDecision:
+    def check(
+        self,
+        position_m,
+        course_rad: float,
+        climb_rad: float,
+        fluid: Fluid,
+        tpos: np.ndarray,
+        tvel: np.ndarray,
+        lgvf: tuple[float, float, float, float, float, int],
+        pack,
+        coeffs: np.ndarray,
+        active: np.ndarray,
+    ) -> GuardDecision:
         """Decide this cycle.  ``tpos``/``tvel`` (n_steps + 1, 3) predicted target at
         t_j = j·dt (``dt`` = :data:`STEP_S`), or the goal in row 0 for ``Fluid.SINK``;
         ``lgvf`` = (r_d, h*, H_s, tan γ_c, orbit sign, LgvfMode.code); ``pack`` the obstacle
         surrogates now."""
-        return self.decide(self.prepare(position_m, course_rad, climb_rad, fluid, tpos, tvel,
-                                        lgvf, pack, active), coeffs)
+        return self.decide(
+            self.prepare(position_m, course_rad, climb_rad, fluid, tpos, tvel, lgvf, pack, active), coeffs
+        )

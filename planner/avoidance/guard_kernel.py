@@ -49,12 +49,19 @@ class GuardCycle(NamedTuple):
     tolerance_m: float
 
     @classmethod
-    def of(cls, position_m, course_rad, climb_rad, prev_sign, n_steps, fluid,
-           tolerance_m) -> GuardCycle:
+    def of(cls, position_m, course_rad, climb_rad, prev_sign, n_steps, fluid, tolerance_m) -> GuardCycle:
         """A cycle with each field of the type the kernels are compiled for."""
-        return cls(float(position_m[0]), float(position_m[1]), float(position_m[2]),
-                   float(course_rad), float(climb_rad), int(prev_sign), int(n_steps), int(fluid),
-                   float(tolerance_m))
+        return cls(
+            float(position_m[0]),
+            float(position_m[1]),
+            float(position_m[2]),
+            float(course_rad),
+            float(climb_rad),
+            int(prev_sign),
+            int(n_steps),
+            int(fluid),
+            float(tolerance_m),
+        )
 
 
 GUARD_CYCLE = GuardCycle._fields
@@ -93,9 +100,16 @@ def guard_scratch(coeffs: np.ndarray) -> GuardScratch:
     """Scratch for the (K, 3) coefficients (ρ0, σ0, θ)."""
     coeffs = np.asarray(coeffs, float).reshape(-1, 3)
     K = coeffs.shape[0]
-    return GuardScratch(np.zeros((K, 3)), np.ascontiguousarray(coeffs[:, 0]),
-                        np.ascontiguousarray(coeffs[:, 1]), np.cos(coeffs[:, 2]),
-                        np.sin(coeffs[:, 2]), np.zeros((K, 3)), np.zeros(K), np.zeros(K))
+    return GuardScratch(
+        np.zeros((K, 3)),
+        np.ascontiguousarray(coeffs[:, 0]),
+        np.ascontiguousarray(coeffs[:, 1]),
+        np.cos(coeffs[:, 2]),
+        np.sin(coeffs[:, 2]),
+        np.zeros((K, 3)),
+        np.zeros(K),
+        np.zeros(K),
+    )
 
 
 @njit(cache=True)
@@ -167,19 +181,25 @@ def rollout_margin(cycle, turn_sign, turn_steps, tpos, tvel, lim, lgvf, obs, s, 
             uz = V0 * g2 / dist
             r = 0
         else:
-            ux, uy, uz = lgvf_kernel(x, y, z, (tpos[j, 0], tpos[j, 1], tpos[j, 2], tvel[j, 0],
-                                               tvel[j, 1], tvel[j, 2]), field)
+            ux, uy, uz = lgvf_kernel(
+                x, y, z, (tpos[j, 0], tpos[j, 1], tpos[j, 2], tvel[j, 0], tvel[j, 1], tvel[j, 2]), field
+            )
             r = j
-        bx, by, bz = modulate_point((x, y, z), (ux, uy, uz), (tpos[r, 0], tpos[r, 1], tpos[r, 2]),
-                                    centers, obs, (rho0, sigma0, ct, st), (per, gam, omega))
-        x, y, z, psi, gmm = vehicle_step(x, y, z, psi, gmm, bx, by, bz,
-                                         turn_sign if j < turn_steps else 0.0, lim)
+        bx, by, bz = modulate_point(
+            (x, y, z),
+            (ux, uy, uz),
+            (tpos[r, 0], tpos[r, 1], tpos[r, 2]),
+            centers,
+            obs,
+            (rho0, sigma0, ct, st),
+            (per, gam, omega),
+        )
+        x, y, z, psi, gmm = vehicle_step(x, y, z, psi, gmm, bx, by, bz, turn_sign if j < turn_steps else 0.0, lim)
         t1 = (j + 1) * dt
         for i in range(K):
             for k in range(3):
                 centers[i, k] = c0[i, k] + vel[i, k] * t1
-        worst = margin_of_arrays(x, y, z, centers, active, axes, powers, cos_yaw, sin_yaw, worst,
-                                 cut)
+        worst = margin_of_arrays(x, y, z, centers, active, axes, powers, cos_yaw, sin_yaw, worst, cut)
     return worst
 
 
@@ -265,22 +285,31 @@ def guard_choose(cycle, tpos, tvel, lim, lgvf, obs, s, escape_steps):
 
 
 @njit(cache=True)
-def guard_choose_packed(cycle, tpos, tvel, params, ovecs, oipow, oscal, oactive, coeffs, s3, s1,
-                        escape_steps):
+def guard_choose_packed(cycle, tpos, tvel, params, ovecs, oipow, oscal, oactive, coeffs, s3, s1, escape_steps):
     """:func:`guard_choose` on packed arguments (plain arrays cross a kernel call ≈ 20× faster
     than named tuples, flowtrack.planner.optimize.packed): ``cycle`` (GUARD_CYCLE,) this cycle's
     scalars in the order of GUARD_CYCLE; ``params`` (GUARD_PARAMS,) the StepLimits then the
     LgvfParams fields; the obstacles as PackedObstacles arrays; ``coeffs`` (K, 3) (ρ0, σ0, θ);
     scratch ``s3`` (2, K, 3) and ``s1`` (6, K)."""
     p = params
-    lim = StepLimits(p[_LIM.V0], p[_LIM.dt], p[_LIM.dpsi_max], p[_LIM.gam_climb],
-                     p[_LIM.gam_dive], p[_LIM.h_min], p[_LIM.h_max])
-    lgvf = LgvfParams(p[_LGVF.r_d], p[_LGVF.h_star], p[_LGVF.H_s], p[_LGVF.tan_gc],
-                      p[_LGVF.orbit_sign], int(p[_LGVF.mode]))
+    lim = StepLimits(
+        p[_LIM.V0], p[_LIM.dt], p[_LIM.dpsi_max], p[_LIM.gam_climb], p[_LIM.gam_dive], p[_LIM.h_min], p[_LIM.h_max]
+    )
+    lgvf = LgvfParams(
+        p[_LGVF.r_d], p[_LGVF.h_star], p[_LGVF.H_s], p[_LGVF.tan_gc], p[_LGVF.orbit_sign], int(p[_LGVF.mode])
+    )
     c = cycle
-    cyc = GuardCycle(c[_CYCLE.x], c[_CYCLE.y], c[_CYCLE.z], c[_CYCLE.course], c[_CYCLE.climb],
-                     int(c[_CYCLE.prev_sign]), int(c[_CYCLE.n_steps]), int(c[_CYCLE.fluid]),
-                     c[_CYCLE.tolerance_m])
+    cyc = GuardCycle(
+        c[_CYCLE.x],
+        c[_CYCLE.y],
+        c[_CYCLE.z],
+        c[_CYCLE.course],
+        c[_CYCLE.climb],
+        int(c[_CYCLE.prev_sign]),
+        int(c[_CYCLE.n_steps]),
+        int(c[_CYCLE.fluid]),
+        c[_CYCLE.tolerance_m],
+    )
     obs = unpack_obstacles(ovecs, oipow, oscal, oactive)
     for i in range(coeffs.shape[0]):
         s1[0, i] = coeffs[i, 0]

@@ -107,7 +107,6 @@ AXIS_EPS = 1e-9
 _LOG_GAIN_MAX = math.log(GAIN_MAX)
 
 
-
 @njit(cache=True, inline="always")
 def _smooth_psi(x):
     return math.exp(-1.0 / x) if x > 0.0 else 0.0
@@ -218,8 +217,11 @@ def _tangent_cs(nx, ny, nz, wx, wy, ct, st):
 @njit(cache=True, inline="always")
 def modulated(v, w, kn, kt, n, t):
     """ū_i = v_i + w − kn n̂ + kt t(θ) (3-tuples; kn = s (n̂·w) f̃, kt = s (n̂·w) g)."""
-    return (v[0] + w[0] - kn * n[0] + kt * t[0], v[1] + w[1] - kn * n[1] + kt * t[1],
-            v[2] + w[2] - kn * n[2] + kt * t[2])
+    return (
+        v[0] + w[0] - kn * n[0] + kt * t[0],
+        v[1] + w[1] - kn * n[1] + kt * t[1],
+        v[2] + w[2] - kn * n[2] + kt * t[2],
+    )
 
 
 @njit(cache=True)
@@ -296,11 +298,26 @@ def modulate_point(p, u, tp, centers, obs, coef, scratch):
     for i in range(K):
         if active[i]:
             n_active += 1
-            ob = ObstacleAt(centers[i, 0], centers[i, 1], centers[i, 2], obs.cos_yaw[i],
-                            obs.sin_yaw[i], obs.axes[i, 0], obs.axes[i, 1], obs.axes[i, 2],
-                            obs.ipow[i, 0], obs.ipow[i, 1], obs.ipow[i, 2], obs.powers[i, 0],
-                            obs.powers[i, 1], obs.powers[i, 2], obs.R[i], obs.vel[i, 0],
-                            obs.vel[i, 1], obs.vel[i, 2])
+            ob = ObstacleAt(
+                centers[i, 0],
+                centers[i, 1],
+                centers[i, 2],
+                obs.cos_yaw[i],
+                obs.sin_yaw[i],
+                obs.axes[i, 0],
+                obs.axes[i, 1],
+                obs.axes[i, 2],
+                obs.ipow[i, 0],
+                obs.ipow[i, 1],
+                obs.ipow[i, 2],
+                obs.powers[i, 0],
+                obs.powers[i, 1],
+                obs.powers[i, 2],
+                obs.R[i],
+                obs.vel[i, 0],
+                obs.vel[i, 1],
+                obs.vel[i, 2],
+            )
             g, ox, oy, oz = modulated_one_at(p, u, tp, ob, (rho0[i], sigma0[i], ct[i], st[i]))
             gam[i] = g
             per[i, 0] = ox
@@ -361,9 +378,15 @@ def modulated_velocity(p, u, tp, vecs, ipow, scal, active, coeffs):
     K = vecs.shape[1]
     scratch = (np.empty((K, 3)), np.empty(K), np.empty(K))
     out = np.empty(3)
-    out[0], out[1], out[2] = modulate_point((p[0], p[1], p[2]), (u[0], u[1], u[2]),
-                                            (tp[0], tp[1], tp[2]), vecs[0], obs,
-                                            coefficient_columns(coeffs), scratch)
+    out[0], out[1], out[2] = modulate_point(
+        (p[0], p[1], p[2]),
+        (u[0], u[1], u[2]),
+        (tp[0], tp[1], tp[2]),
+        vecs[0],
+        obs,
+        coefficient_columns(coeffs),
+        scratch,
+    )
     return out
 
 
@@ -389,7 +412,13 @@ def modulated_velocity_py(p, u, target_pos, obstacles, coeffs=None, active=None)
     else:
         coeffs = np.ascontiguousarray(np.broadcast_to(np.asarray(coeffs, float), (K, 3)))
     active = np.ones(K, np.bool_) if active is None else np.ascontiguousarray(active, np.bool_)
-    return modulated_velocity(np.asarray(p, float), np.asarray(u, float),
-                              np.asarray(target_pos, float), packed.vecs, packed.ipow,
-                              packed.scal, active, coeffs)
-
+    return modulated_velocity(
+        np.asarray(p, float),
+        np.asarray(u, float),
+        np.asarray(target_pos, float),
+        packed.vecs,
+        packed.ipow,
+        packed.scal,
+        active,
+        coeffs,
+    )

@@ -115,8 +115,7 @@ def margin_of_set(x, y, z, centers, obs, below=np.inf):
     1/√(Σ a_k⁻²); for q > 1 the margin (μ − 1) n̂·S ≥ (q − 1) r_× (module docstring).  This
     changes no result (the minimum of the rest is the same minimum) and saves the Newton solve
     for every obstacle that is clearly farther than the nearest one."""
-    return margin_of_arrays(x, y, z, centers, obs.active, obs.axes, obs.powers, obs.cos_yaw,
-                            obs.sin_yaw, below)
+    return margin_of_arrays(x, y, z, centers, obs.active, obs.axes, obs.powers, obs.cos_yaw, obs.sin_yaw, below)
 
 
 @njit(cache=True)

@@ -15,6 +15,7 @@ from flowtrack.planner.types import ObstacleAt, ObstacleSet
 OBS_VECS = ("centers", "axes", "exps", "vel", "powers")
 OBS_SCALARS = ("yaw", "cos_yaw", "sin_yaw", "R", "gamma_safe")
 
+
 def obstacle_set(centers, axes, exps, yaw, velocities, gamma_safe=None, active=None) -> ObstacleSet:
     """An :class:`ObstacleSet` of K surrogates (contiguous float arrays, as the kernels want).
 
@@ -30,23 +31,49 @@ def obstacle_set(centers, axes, exps, yaw, velocities, gamma_safe=None, active=N
     yaw = np.ascontiguousarray(yaw, float).reshape(K)
     powers = 2.0 * np.maximum(exps, EXP_MIN)
     rounded = np.rint(powers)
-    ipow = np.where((rounded == powers) & (rounded >= 1) & (rounded <= MAX_INT_POWER),
-                    rounded, -1).astype(np.int64)
+    ipow = np.where((rounded == powers) & (rounded >= 1) & (rounded <= MAX_INT_POWER), rounded, -1).astype(np.int64)
     R = np.array([(a[0] * a[1] * a[2]) ** (1.0 / 3.0) for a in axes.tolist()]).reshape(K)
     gs = np.ones(K) if gamma_safe is None else np.ascontiguousarray(gamma_safe, float).reshape(K)
     act = np.ones(K, np.bool_) if active is None else np.ascontiguousarray(active, np.bool_)
-    return ObstacleSet(centers, axes, exps, yaw, np.cos(yaw), np.sin(yaw),
-                       np.ascontiguousarray(velocities, float).reshape(K, 3),
-                       np.ascontiguousarray(powers), ipow, R, gs, act)
+    return ObstacleSet(
+        centers,
+        axes,
+        exps,
+        yaw,
+        np.cos(yaw),
+        np.sin(yaw),
+        np.ascontiguousarray(velocities, float).reshape(K, 3),
+        np.ascontiguousarray(powers),
+        ipow,
+        R,
+        gs,
+        act,
+    )
 
 
 @njit(cache=True)
 def obstacle_at(obs, i, cx, cy, cz):
     """Obstacle i of ``obs`` centred at (cx, cy, cz) as an :class:`ObstacleAt`."""
-    return ObstacleAt(cx, cy, cz, obs.cos_yaw[i], obs.sin_yaw[i], obs.axes[i, 0], obs.axes[i, 1],
-                      obs.axes[i, 2], obs.ipow[i, 0], obs.ipow[i, 1], obs.ipow[i, 2],
-                      obs.powers[i, 0], obs.powers[i, 1], obs.powers[i, 2], obs.R[i],
-                      obs.vel[i, 0], obs.vel[i, 1], obs.vel[i, 2])
+    return ObstacleAt(
+        cx,
+        cy,
+        cz,
+        obs.cos_yaw[i],
+        obs.sin_yaw[i],
+        obs.axes[i, 0],
+        obs.axes[i, 1],
+        obs.axes[i, 2],
+        obs.ipow[i, 0],
+        obs.ipow[i, 1],
+        obs.ipow[i, 2],
+        obs.powers[i, 0],
+        obs.powers[i, 1],
+        obs.powers[i, 2],
+        obs.R[i],
+        obs.vel[i, 0],
+        obs.vel[i, 1],
+        obs.vel[i, 2],
+    )
 
 
 class PackedObstacles:
@@ -69,8 +96,7 @@ class PackedObstacles:
     def of(cls, obs: ObstacleSet) -> "PackedObstacles":
         vecs = np.ascontiguousarray(np.stack([getattr(obs, f) for f in OBS_VECS]), float)
         scal = np.ascontiguousarray(np.stack([getattr(obs, f) for f in OBS_SCALARS]), float)
-        return cls(vecs, np.ascontiguousarray(obs.ipow, np.int64), scal,
-                   np.ascontiguousarray(obs.active, np.bool_))
+        return cls(vecs, np.ascontiguousarray(obs.ipow, np.int64), scal, np.ascontiguousarray(obs.active, np.bool_))
 
     @property
     def size(self) -> int:
@@ -78,8 +104,12 @@ class PackedObstacles:
 
     def subset(self, idx: np.ndarray) -> "PackedObstacles":
         """The obstacles ``idx`` (copies, contiguous)."""
-        return PackedObstacles(np.ascontiguousarray(self.vecs[:, idx]), self.ipow[idx],
-                               np.ascontiguousarray(self.scal[:, idx]), self.active[idx])
+        return PackedObstacles(
+            np.ascontiguousarray(self.vecs[:, idx]),
+            self.ipow[idx],
+            np.ascontiguousarray(self.scal[:, idx]),
+            self.active[idx],
+        )
 
     def moved(self, centers: np.ndarray, velocities: np.ndarray) -> "PackedObstacles":
         """A copy with new centres and velocities (K, 3) (the static parts shared)."""
@@ -91,8 +121,7 @@ class PackedObstacles:
     def as_set(self) -> ObstacleSet:
         """The ObstacleSet view of these arrays."""
         v, s = self.vecs, self.scal
-        return ObstacleSet(v[0], v[1], v[2], s[0], s[1], s[2], v[3], v[4], self.ipow, s[3], s[4],
-                           self.active)
+        return ObstacleSet(v[0], v[1], v[2], s[0], s[1], s[2], v[3], v[4], self.ipow, s[3], s[4], self.active)
 
     @property
     def centers(self) -> np.ndarray:
@@ -110,8 +139,9 @@ class PackedObstacles:
 @njit(cache=True)
 def unpack_obstacles(vecs, ipow, scal, active):
     """The ObstacleSet of :class:`PackedObstacles` arrays, inside a kernel."""
-    return ObstacleSet(vecs[0], vecs[1], vecs[2], scal[0], scal[1], scal[2], vecs[3], vecs[4],
-                       ipow, scal[3], scal[4], active)
+    return ObstacleSet(
+        vecs[0], vecs[1], vecs[2], scal[0], scal[1], scal[2], vecs[3], vecs[4], ipow, scal[3], scal[4], active
+    )
 
 
 def gamma_normal(p, center, axes, exps, yaw):

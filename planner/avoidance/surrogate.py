@@ -205,9 +205,14 @@ def _dilated_boundary_points(geometry: ObstacleGeometry, margin_m: float) -> np.
     """Exposed boundary points of the true shape dilated by ``margin_m`` (M, 3), expressed
     relative to the anchor in the obstacle body frame (yaw removed)."""
     u = fibonacci_sphere(N_DIRECTIONS)
-    u = np.vstack([u, np.eye(3), -np.eye(3),
-                   np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1)
-                             for sz in (-1, 1)]) / math.sqrt(3.0)])
+    u = np.vstack(
+        [
+            u,
+            np.eye(3),
+            -np.eye(3),
+            np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) / math.sqrt(3.0),
+        ]
+    )
     shape = geometry.shape
     if shape in (Shape.SPHERE, Shape.ELLIPSOID, Shape.SUPERELLIPSOID):
         if shape is Shape.SPHERE:
@@ -221,12 +226,10 @@ def _dilated_boundary_points(geometry: ObstacleGeometry, margin_m: float) -> np.
         return q + margin_m * superellipsoid_unit_normals(q, axes, exps)
     if shape is Shape.BOX:
         hx, hy = 0.5 * geometry.size_m[0], 0.5 * geometry.size_m[1]
-        gens = np.array([[sx * hx, sy * hy, z] for sx in (-1, 1) for sy in (-1, 1)
-                         for z in (0.0, geometry.size_m[2])])
+        gens = np.array([[sx * hx, sy * hy, z] for sx in (-1, 1) for sy in (-1, 1) for z in (0.0, geometry.size_m[2])])
     elif shape in (Shape.CYLINDER, Shape.CONE):
         phi = np.linspace(0.0, 2.0 * math.pi, N_RIM, endpoint=False)
-        rim = np.column_stack([geometry.radius_m * np.cos(phi), geometry.radius_m * np.sin(phi),
-                               np.zeros(N_RIM)])
+        rim = np.column_stack([geometry.radius_m * np.cos(phi), geometry.radius_m * np.sin(phi), np.zeros(N_RIM)])
         if shape is Shape.CYLINDER:
             top = rim + np.array([0.0, 0.0, geometry.height_m])
             gens = np.vstack([rim, top])
@@ -256,9 +259,14 @@ def enclosure_scale(points, axes, exps) -> float:
     return float(np.exp(sig.max()))
 
 
-def surrogate_from_geometry(geometry: ObstacleGeometry, safety_margin_m: float,
-                            velocity_mps: Vec3 = (0.0, 0.0, 0.0), *,
-                            cylinder_r: float = CYLINDER_R, box_p: float = BOX_P) -> Surrogate:
+def surrogate_from_geometry(
+    geometry: ObstacleGeometry,
+    safety_margin_m: float,
+    velocity_mps: Vec3 = (0.0, 0.0, 0.0),
+    *,
+    cylinder_r: float = CYLINDER_R,
+    box_p: float = BOX_P,
+) -> Surrogate:
     """The IFDS surrogate of a true obstacle inflated by ``safety_margin_m`` (see module doc).
 
     Parameters

@@ -28,8 +28,11 @@ class Trackers:
     def __init__(self, config: PlannerConfig, obstacles: Sequence[KnownObstacle]):
         e = config.estimation
         self.target = TargetTracker(e.ekf_model, e.fix_noise_m, e.ekf_accel_noise_mps2)
-        self.obstacles = {o.name: TargetTracker(MotionModel.CONSTANT_VELOCITY, e.fix_noise_m, e.ekf_accel_noise_mps2)
-                          for o in obstacles if o.moving}
+        self.obstacles = {
+            o.name: TargetTracker(MotionModel.CONSTANT_VELOCITY, e.fix_noise_m, e.ekf_accel_noise_mps2)
+            for o in obstacles
+            if o.moving
+        }
         self._estimation = e
 
     def warm_up(self) -> None:
@@ -147,8 +150,9 @@ def level_guidance(time_s: float, uav: UavState, limits: UavLimits) -> Guidance:
     return guidance(time_s, uav, limits, uav.course_rad, 0.0, 0.0)
 
 
-def guidance(time_s: float, uav: UavState, limits: UavLimits, course: float, climb: float,
-             course_rate: float) -> Guidance:
+def guidance(
+    time_s: float, uav: UavState, limits: UavLimits, course: float, climb: float, course_rate: float
+) -> Guidance:
     """The Guidance of a course and climb at the UAV's speed: climb inside [-dive, climb] and
     never out of the altitude band, course rate inside ± the turn rate."""
     climb = max(-limits.max_dive_rad, min(limits.max_climb_rad, climb))
@@ -160,5 +164,11 @@ def guidance(time_s: float, uav: UavState, limits: UavLimits, course: float, cli
     course_rate = max(-rate_max, min(rate_max, course_rate))
     v = limits.speed_mps
     cg = math.cos(climb)
-    return Guidance(time_s, (v * cg * math.cos(course), v * cg * math.sin(course), v * math.sin(climb)),
-                    course, climb, course_rate, v)
+    return Guidance(
+        time_s,
+        (v * cg * math.cos(course), v * cg * math.sin(course), v * math.sin(climb)),
+        course,
+        climb,
+        course_rate,
+        v,
+    )

@@ -38,11 +38,11 @@ def reference_point(p: np.ndarray, centre: np.ndarray, r: float, l1: float, sign
     d_vec = p - centre
     d = max(float(np.hypot(*d_vec)), 1e-9)
     u = d_vec / d
-    if d > r + l1:   # beyond: the tangent point on the orbit's side
+    if d > r + l1:  # beyond: the tangent point on the orbit's side
         alpha = math.acos(r / d)
     elif d < r - l1:  # inside: l1 ahead along the circle
         alpha = l1 / r
-    else:            # the two circles meet: the meeting point ahead
+    else:  # the two circles meet: the meeting point ahead
         alpha = math.acos(max(-1.0, min(1.0, (d * d + r * r - l1 * l1) / (2.0 * d * r))))
     a = sign * alpha
     return centre + r * np.array((u[0] * math.cos(a) - u[1] * math.sin(a), u[0] * math.sin(a) + u[1] * math.cos(a)))
@@ -53,13 +53,30 @@ class L1AvoidPlanner:
 
     @dataclass(frozen=True, slots=True)
     class Options:
-        period_s: float = key("l1_period_s", 17.0, unit="s", gt=0.0, le=1000.0,
-                              doc="T: the L1 period (ArduPilot's NAVL1_PERIOD); L1 = ζ T V0 / π with ζ = 0.75")
-        lookahead_s: float = key("l1_lookahead_s", 8.0, unit="s", gt=0.0, le=1000.0,
-                                 doc="the straight path this far ahead is checked against the known obstacles")
+        period_s: float = key(
+            "l1_period_s",
+            17.0,
+            unit="s",
+            gt=0.0,
+            le=1000.0,
+            doc="T: the L1 period (ArduPilot's NAVL1_PERIOD); L1 = ζ T V0 / π with ζ = 0.75",
+        )
+        lookahead_s: float = key(
+            "l1_lookahead_s",
+            8.0,
+            unit="s",
+            gt=0.0,
+            le=1000.0,
+            doc="the straight path this far ahead is checked against the known obstacles",
+        )
 
-    def __init__(self, config: PlannerConfig, limits: UavLimits, obstacles: Sequence[KnownObstacle],
-                 options: "L1AvoidPlanner.Options"):
+    def __init__(
+        self,
+        config: PlannerConfig,
+        limits: UavLimits,
+        obstacles: Sequence[KnownObstacle],
+        options: "L1AvoidPlanner.Options",
+    ):
         self.config, self.limits, self.options = config, limits, options
         self.trackers = Trackers(config, obstacles)
         self.surrogates = Surrogates(config, obstacles)
@@ -74,8 +91,11 @@ class L1AvoidPlanner:
         p = np.asarray(uav.position_m, float)
         v = np.asarray(uav.velocity_mps, float)
         speed = float(np.linalg.norm(v))
-        v = v / speed * self.limits.speed_mps if speed > 1e-9 else np.array(
-            [math.cos(uav.course_rad), math.sin(uav.course_rad), 0.0]) * self.limits.speed_mps
+        v = (
+            v / speed * self.limits.speed_mps
+            if speed > 1e-9
+            else np.array([math.cos(uav.course_rad), math.sin(uav.course_rad), 0.0]) * self.limits.speed_mps
+        )
         times = self.options.lookahead_s * np.arange(1, LOOKAHEAD_SAMPLES + 1) / LOOKAHEAD_SAMPLES
         first = None
         for ob in self.surrogates.at(time_s, self.trackers):
@@ -87,16 +107,18 @@ class L1AvoidPlanner:
                 first = (float(times[inside[0]]), ob)
         return first
 
-    def update(self, time_s: float, uav: UavState, target_fix: Fix | None,
-               obstacle_fixes: Mapping[str, Fix]) -> Guidance:
+    def update(
+        self, time_s: float, uav: UavState, target_fix: Fix | None, obstacle_fixes: Mapping[str, Fix]
+    ) -> Guidance:
         self.trackers.update(target_fix, obstacle_fixes)
         est = self.trackers.target_at(time_s)
         lim, track = self.limits, self.config.tracking
         if est is None:
             return level_guidance(time_s, uav, lim)
         p = np.asarray(uav.position_m, float)
-        ref = reference_point(p[:2], np.asarray(est.position_m[:2]), track.standoff_radius_m, self.l1_m,
-                              track.orbit.sign)
+        ref = reference_point(
+            p[:2], np.asarray(est.position_m[:2]), track.standoff_radius_m, self.l1_m, track.orbit.sign
+        )
         course = math.atan2(ref[1] - p[1], ref[0] - p[0])
         eta = wrap_pi(course - uav.course_rad)
         rate = 2.0 * lim.speed_mps * math.sin(eta) / self.l1_m

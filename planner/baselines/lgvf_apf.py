@@ -44,22 +44,44 @@ class LgvfApfPlanner:
 
     @dataclass(frozen=True, slots=True)
     class Options:
-        gain: float = key("apf_gain", 1.0, ge=0.0, le=100.0,
-                          doc="k: the repulsion at distance ρ is k V0 (ρ0/ρ − 1) along the outward normal")
-        influence_m: float = key("apf_influence_m", 150.0, unit="m", gt=0.0, le=1e5,
-                                 doc="ρ0: obstacles farther than this (to their inflated surrogate) do not repel; "
-                                     "about twice the 71 m turn radius at 20 m/s and 30° bank")
+        gain: float = key(
+            "apf_gain",
+            1.0,
+            ge=0.0,
+            le=100.0,
+            doc="k: the repulsion at distance ρ is k V0 (ρ0/ρ − 1) along the outward normal",
+        )
+        influence_m: float = key(
+            "apf_influence_m",
+            150.0,
+            unit="m",
+            gt=0.0,
+            le=1e5,
+            doc="ρ0: obstacles farther than this (to their inflated surrogate) do not repel; "
+            "about twice the 71 m turn radius at 20 m/s and 30° bank",
+        )
 
-    def __init__(self, config: PlannerConfig, limits: UavLimits, obstacles: Sequence[KnownObstacle],
-                 options: "LgvfApfPlanner.Options"):
+    def __init__(
+        self,
+        config: PlannerConfig,
+        limits: UavLimits,
+        obstacles: Sequence[KnownObstacle],
+        options: "LgvfApfPlanner.Options",
+    ):
         self.config, self.limits, self.options = config, limits, options
         self.trackers = Trackers(config, obstacles)
         self.surrogates = Surrogates(config, obstacles)
         t = config.tracking
         gamma_c = min(limits.max_climb_rad, limits.max_dive_rad)
-        self._field = LgvfField(float(t.standoff_radius_m), float(t.standoff_height_m), float(t.height_scale_m),
-                                math.tan(gamma_c), float(limits.speed_mps), orbit_sign_of(t.orbit),
-                                t.lgvf_mode.code)
+        self._field = LgvfField(
+            float(t.standoff_radius_m),
+            float(t.standoff_height_m),
+            float(t.height_scale_m),
+            math.tan(gamma_c),
+            float(limits.speed_mps),
+            orbit_sign_of(t.orbit),
+            t.lgvf_mode.code,
+        )
         self._last: np.ndarray | None = None
 
     def warm_up(self) -> None:
@@ -84,8 +106,9 @@ class LgvfApfPlanner:
             v = v + o.gain * v0 * (o.influence_m / rho - 1.0) * outward_normal(ob.surrogate, p)
         return v
 
-    def update(self, time_s: float, uav: UavState, target_fix: Fix | None,
-               obstacle_fixes: Mapping[str, Fix]) -> Guidance:
+    def update(
+        self, time_s: float, uav: UavState, target_fix: Fix | None, obstacle_fixes: Mapping[str, Fix]
+    ) -> Guidance:
         self.trackers.update(target_fix, obstacle_fixes)
         est = self.trackers.target_at(time_s)
         if est is None:
@@ -96,7 +119,11 @@ class LgvfApfPlanner:
         v = self.velocity(time_s, p, tp, tv, placed)
         norm = float(np.linalg.norm(v))
         if norm < STALL_FRACTION * self.limits.speed_mps or not math.isfinite(norm):
-            v = self._last if self._last is not None else np.array([math.cos(uav.course_rad), math.sin(uav.course_rad), 0.0])
+            v = (
+                self._last
+                if self._last is not None
+                else np.array([math.cos(uav.course_rad), math.sin(uav.course_rad), 0.0])
+            )
         else:
             v = v / norm
         self._last = v

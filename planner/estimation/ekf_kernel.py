@@ -32,8 +32,7 @@ def turn_terms(a):
         return sa, ca, dsa, dca
     sin_a = math.sin(a)
     cos_a = math.cos(a)
-    return (sin_a / a, (1.0 - cos_a) / a, (a * cos_a - sin_a) / (a * a),
-            (a * sin_a - (1.0 - cos_a)) / (a * a))
+    return (sin_a / a, (1.0 - cos_a) / a, (a * cos_a - sin_a) / (a * a), (a * sin_a - (1.0 - cos_a)) / (a * a))
 
 
 @njit(cache=True)
@@ -106,9 +105,9 @@ def add_process_noise(P, dt, psd, turn_psd):
     T = dt
     for i in range(3):
         q = psd[i]
-        P[i, i] += q * T ** 3 / 3.0
-        P[i, i + 3] += q * T ** 2 / 2.0
-        P[i + 3, i] += q * T ** 2 / 2.0
+        P[i, i] += q * T**3 / 3.0
+        P[i, i + 3] += q * T**2 / 2.0
+        P[i + 3, i] += q * T**2 / 2.0
         P[i + 3, i + 3] += q * T
     if P.shape[0] == 7:
         P[6, 6] += turn_psd * T

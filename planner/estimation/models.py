@@ -45,15 +45,17 @@ def ct_transition(x: np.ndarray, dt_s: float) -> np.ndarray:
     sa, ca, _, _ = _turn_terms(a)
     S, C = dt_s * sa, dt_s * ca
     sin_a, cos_a = math.sin(a), math.cos(a)
-    return np.array([
-        px + vx * S - vy * C,
-        py + vx * C + vy * S,
-        pz + vz * dt_s,
-        vx * cos_a - vy * sin_a,
-        vx * sin_a + vy * cos_a,
-        vz,
-        w,
-    ])
+    return np.array(
+        [
+            px + vx * S - vy * C,
+            py + vx * C + vy * S,
+            pz + vz * dt_s,
+            vx * cos_a - vy * sin_a,
+            vx * sin_a + vy * cos_a,
+            vz,
+            w,
+        ]
+    )
 
 
 def ct_jacobian(x: np.ndarray, dt_s: float) -> np.ndarray:

@@ -19,8 +19,18 @@ def target_path(estimate, n_steps: int, dt_s: float) -> tuple[np.ndarray, np.nda
     pos = np.empty((n_steps + 1, 3))
     vel = np.empty((n_steps + 1, 3))
     p, v = estimate.position_m, estimate.velocity_mps
-    target_rows(float(p[0]), float(p[1]), float(p[2]), float(v[0]), float(v[1]), float(v[2]),
-                 float(estimate.turn_rate_rad_s), float(dt_s), pos, vel)
+    target_rows(
+        float(p[0]),
+        float(p[1]),
+        float(p[2]),
+        float(v[0]),
+        float(v[1]),
+        float(v[2]),
+        float(estimate.turn_rate_rad_s),
+        float(dt_s),
+        pos,
+        vel,
+    )
     return pos, vel
 
 

@@ -127,7 +127,6 @@ class UpdateDiagnostics:
     nis: float
 
 
-
 class _ModelEkf(ExtendedKalmanFilter):
     """filterpy EKF whose state prediction is the tracker's (possibly non-linear) model."""
 
@@ -168,11 +167,19 @@ class TargetTracker:
     (30, 3)
     """
 
-    def __init__(self, model: MotionModel, fix_noise_m: float, accel_noise_mps2: float,
-                 ground_target: bool = False, *, turn_rate_noise_rad_s2: float = 0.05,
-                 initial_speed_sigma_mps: float = 10.0,
-                 initial_turn_rate_sigma_rad_s: float = 0.2,
-                 max_turn_rate_rad_s: float = 1.0, reference: bool = False):
+    def __init__(
+        self,
+        model: MotionModel,
+        fix_noise_m: float,
+        accel_noise_mps2: float,
+        ground_target: bool = False,
+        *,
+        turn_rate_noise_rad_s2: float = 0.05,
+        initial_speed_sigma_mps: float = 10.0,
+        initial_turn_rate_sigma_rad_s: float = 0.2,
+        max_turn_rate_rad_s: float = 1.0,
+        reference: bool = False,
+    ):
         self.model = model
         self.ground_target = ground_target
         self.fix_noise_m = max(float(fix_noise_m), FIX_NOISE_FLOOR_M)
@@ -231,8 +238,7 @@ class TargetTracker:
         n = math.ceil(dt_s / self._max_step_s)
         return [dt_s / n] * n
 
-    def _propagate(self, x: np.ndarray, P: np.ndarray, dt_s: float
-                   ) -> tuple[np.ndarray, np.ndarray]:
+    def _propagate(self, x: np.ndarray, P: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
         """(x, P) predicted over ``dt_s`` without touching the filter.
 
         Backwards (dt_s < 0): the mean is run back through the model and P is transported
@@ -242,9 +248,10 @@ class TargetTracker:
             xe, Pe = self._xe, self._Pe
             xe[:] = x
             Pe[:] = P
-            for step in ([dt_s] if dt_s < 0.0 else self._steps(dt_s)):
-                ekf_kernel.predict(xe, Pe, step, self._ct, self._accel_psd, self._turn_psd,
-                                   self._F, self._A, self._xs, dt_s >= 0.0)
+            for step in [dt_s] if dt_s < 0.0 else self._steps(dt_s):
+                ekf_kernel.predict(
+                    xe, Pe, step, self._ct, self._accel_psd, self._turn_psd, self._F, self._A, self._xs, dt_s >= 0.0
+                )
             return xe, Pe
         if dt_s < 0.0:
             F = self._jacobian(x, dt_s)
@@ -326,17 +333,16 @@ class TargetTracker:
         x, P = self._x, self._P
         if dt_s > 0.0:
             for step in self._steps(dt_s):
-                ekf_kernel.predict(x, P, step, self._ct, self._accel_psd, self._turn_psd, self._F,
-                                   self._A, self._xs, True)
+                ekf_kernel.predict(
+                    x, P, step, self._ct, self._accel_psd, self._turn_psd, self._F, self._A, self._xs, True
+                )
             self.time_s = float(fix.time_s)
         self._z[:] = fix.position_m
-        nis = ekf_kernel.update(x, P, self._z, self._R, self._y, self._S, self._SI, self._K, self._A,
-                                self._AP)
+        nis = ekf_kernel.update(x, P, self._z, self._R, self._y, self._S, self._SI, self._K, self._A, self._AP)
         if self._ct:
             lim = self._max_turn_rate_rad_s
             x[6] = min(max(x[6], -lim), lim)
-        self.diagnostics = UpdateDiagnostics(self.time_s, self._y.copy(), self._S.copy(),
-                                             math.sqrt(nis), nis)
+        self.diagnostics = UpdateDiagnostics(self.time_s, self._y.copy(), self._S.copy(), math.sqrt(nis), nis)
         self.updates += 1
         return self.diagnostics
 
@@ -355,14 +361,19 @@ class TargetTracker:
         pair = (self._x, self._P) if self._ekf is None else (self._ekf.x, self._ekf.P)
         x, P = self._propagate(*pair, float(time_s) - self.time_s)
         est = TargetEstimate(
-            float(time_s), (float(x[0]), float(x[1]), float(x[2])),
-            (float(x[3]), float(x[4]), float(x[5])), P[:3, :3].copy(), P[3:6, 3:6].copy(),
-            float(x[6]) if self._dim_x == 7 else 0.0)
+            float(time_s),
+            (float(x[0]), float(x[1]), float(x[2])),
+            (float(x[3]), float(x[4]), float(x[5])),
+            P[:3, :3].copy(),
+            P[3:6, 3:6].copy(),
+            float(x[6]) if self._dim_x == 7 else 0.0,
+        )
         self._memo = (key, est)
         return est
 
-    def predict_path(self, time_s: float, horizon_steps: int, step_s: float,
-                     include_start: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    def predict_path(
+        self, time_s: float, horizon_steps: int, step_s: float, include_start: bool = False
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Mean positions and velocities over the planning horizon (no mutation).
 
         Row j (j = 0..N-1) is the prediction at ``time_s + (j + 1)·step_s``, i.e. X̂_{k+j|k}

@@ -44,8 +44,11 @@ def bench(n_calls: int = 20000) -> dict[str, float]:
         for x, y, z in rows:
             lgvf_kernel(x, y, z, target, field)
 
-    return {"lgvf_velocity_us": timed(wrapper), "course_rate_feedforward_us": timed(rate),
-            "lgvf_kernel_from_python_us": timed(kernel)}
+    return {
+        "lgvf_velocity_us": timed(wrapper),
+        "course_rate_feedforward_us": timed(rate),
+        "lgvf_kernel_from_python_us": timed(kernel),
+    }
 
 
 if __name__ == "__main__":

@@ -23,24 +23,51 @@ from flowtrack.planner.types import LgvfMode, Orbit
 __all__ = ["lgvf_velocity", "course_rate_feedforward"]
 
 
-def _kernel_args(position_m: Sequence[float], target_position_m: Sequence[float],
-                 target_velocity_mps: Sequence[float], standoff_radius_m: float,
-                 standoff_height_m: float, height_scale_m: float, max_climb_rad: float,
-                 speed_mps: float, orbit: Orbit, mode: LgvfMode) -> tuple:
+def _kernel_args(
+    position_m: Sequence[float],
+    target_position_m: Sequence[float],
+    target_velocity_mps: Sequence[float],
+    standoff_radius_m: float,
+    standoff_height_m: float,
+    height_scale_m: float,
+    max_climb_rad: float,
+    speed_mps: float,
+    orbit: Orbit,
+    mode: LgvfMode,
+) -> tuple:
     """(px, py, pz, target, field) of the kernels for the wrappers' arguments."""
-    target = (float(target_position_m[0]), float(target_position_m[1]), float(target_position_m[2]),
-              float(target_velocity_mps[0]), float(target_velocity_mps[1]),
-              float(target_velocity_mps[2]))
-    field = LgvfField(float(standoff_radius_m), float(standoff_height_m), float(height_scale_m),
-                      math.tan(max_climb_rad), float(speed_mps), orbit_sign_of(orbit), mode.code)
+    target = (
+        float(target_position_m[0]),
+        float(target_position_m[1]),
+        float(target_position_m[2]),
+        float(target_velocity_mps[0]),
+        float(target_velocity_mps[1]),
+        float(target_velocity_mps[2]),
+    )
+    field = LgvfField(
+        float(standoff_radius_m),
+        float(standoff_height_m),
+        float(height_scale_m),
+        math.tan(max_climb_rad),
+        float(speed_mps),
+        orbit_sign_of(orbit),
+        mode.code,
+    )
     return float(position_m[0]), float(position_m[1]), float(position_m[2]), target, field
 
 
-def lgvf_velocity(position_m: Sequence[float], target_position_m: Sequence[float],
-                  target_velocity_mps: Sequence[float], standoff_radius_m: float,
-                  standoff_height_m: float, height_scale_m: float, max_climb_rad: float,
-                  speed_mps: float, orbit: Orbit,
-                  mode: LgvfMode = LgvfMode.THREE_D) -> np.ndarray:
+def lgvf_velocity(
+    position_m: Sequence[float],
+    target_position_m: Sequence[float],
+    target_velocity_mps: Sequence[float],
+    standoff_radius_m: float,
+    standoff_height_m: float,
+    height_scale_m: float,
+    max_climb_rad: float,
+    speed_mps: float,
+    orbit: Orbit,
+    mode: LgvfMode = LgvfMode.THREE_D,
+) -> np.ndarray:
     """Guidance velocity of the LGVF at one UAV position.
 
     Parameters
@@ -68,18 +95,36 @@ def lgvf_velocity(position_m: Sequence[float], target_position_m: Sequence[float
     >>> [round(float(v), 9) + 0.0 for v in u]   # on the circle: due north, counter-clockwise
     [0.0, 20.0, 0.0]
     """
-    ux, uy, uz = lgvf_kernel(*_kernel_args(
-        position_m, target_position_m, target_velocity_mps, standoff_radius_m, standoff_height_m,
-        height_scale_m, max_climb_rad, speed_mps, orbit, mode))
+    ux, uy, uz = lgvf_kernel(
+        *_kernel_args(
+            position_m,
+            target_position_m,
+            target_velocity_mps,
+            standoff_radius_m,
+            standoff_height_m,
+            height_scale_m,
+            max_climb_rad,
+            speed_mps,
+            orbit,
+            mode,
+        )
+    )
     return np.array((ux, uy, uz))
 
 
-def course_rate_feedforward(position_m: Sequence[float], target_position_m: Sequence[float],
-                            target_velocity_mps: Sequence[float], standoff_radius_m: float,
-                            standoff_height_m: float, height_scale_m: float,
-                            max_climb_rad: float, speed_mps: float, orbit: Orbit,
-                            step_s: float = COURSE_RATE_STEP_S,
-                            mode: LgvfMode = LgvfMode.THREE_D) -> float:
+def course_rate_feedforward(
+    position_m: Sequence[float],
+    target_position_m: Sequence[float],
+    target_velocity_mps: Sequence[float],
+    standoff_radius_m: float,
+    standoff_height_m: float,
+    height_scale_m: float,
+    max_climb_rad: float,
+    speed_mps: float,
+    orbit: Orbit,
+    step_s: float = COURSE_RATE_STEP_S,
+    mode: LgvfMode = LgvfMode.THREE_D,
+) -> float:
     """Course rate χ̇ (rad/s, + = counter-clockwise) of the LGVF along its own flow.
 
     Same arguments as :func:`lgvf_velocity` (``mode`` too); ``step_s`` is the half-width of the central
@@ -87,6 +132,18 @@ def course_rate_feedforward(position_m: Sequence[float], target_position_m: Sequ
     r = 0 the field turns quickly (it reverses across the circle interior), so the value can
     exceed the airframe's turn rate there: the autopilot must saturate it.
     """
-    return course_rate_kernel(*_kernel_args(
-        position_m, target_position_m, target_velocity_mps, standoff_radius_m, standoff_height_m,
-        height_scale_m, max_climb_rad, speed_mps, orbit, mode), float(step_s))
+    return course_rate_kernel(
+        *_kernel_args(
+            position_m,
+            target_position_m,
+            target_velocity_mps,
+            standoff_radius_m,
+            standoff_height_m,
+            height_scale_m,
+            max_climb_rad,
+            speed_mps,
+            orbit,
+            mode,
+        ),
+        float(step_s),
+    )

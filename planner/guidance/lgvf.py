@@ -322,10 +322,12 @@ def course_rate_kernel(px, py, pz, target, field, step_s):
     tx, ty, tz, tvx, tvy, tvz = target
     ux, uy, uz = lgvf_kernel(px, py, pz, target, field)
     h = step_s
-    ax, ay, _ = lgvf_kernel(px - ux * h, py - uy * h, pz - uz * h,
-                            (tx - tvx * h, ty - tvy * h, tz - tvz * h, tvx, tvy, tvz), field)
-    bx, by, _ = lgvf_kernel(px + ux * h, py + uy * h, pz + uz * h,
-                            (tx + tvx * h, ty + tvy * h, tz + tvz * h, tvx, tvy, tvz), field)
+    ax, ay, _ = lgvf_kernel(
+        px - ux * h, py - uy * h, pz - uz * h, (tx - tvx * h, ty - tvy * h, tz - tvz * h, tvx, tvy, tvz), field
+    )
+    bx, by, _ = lgvf_kernel(
+        px + ux * h, py + uy * h, pz + uz * h, (tx + tvx * h, ty + tvy * h, tz + tvz * h, tvx, tvy, tvz), field
+    )
     cross = ax * by - ay * bx
     dot = ax * bx + ay * by
     if cross == 0.0 and dot == 0.0:

@@ -44,7 +44,7 @@ class BatchedKernel:
         self._last: PackedBuffers | None = None
         # Chunks per batch, fixed for the backend's life (the costs do not depend on it).
         self.threads = kernel_threads()
-        self.calls = 0         # calls of run, run_beside and search
+        self.calls = 0  # calls of run, run_beside and search
         self.serial_calls = 0  # ... of them on one thread because the other cores were busy
 
     def _buffers(self, K: int, split: bool = True) -> PackedBuffers:
@@ -68,8 +68,7 @@ class BatchedKernel:
         return False
 
     def _packed(self, p: Problem) -> tuple:
-        return pack_problem(p.opt_idx, p.base, p.state, p.n_steps, p.tpos, p.tvel, self.params,
-                            p.sub)
+        return pack_problem(p.opt_idx, p.base, p.state, p.n_steps, p.tpos, p.tvel, self.params, p.sub)
 
     def run(self, X, prob: Problem):
         """Costs and J_avoid (P,) of the candidates X (P, 3·M) (views into the buffers)."""
@@ -101,8 +100,7 @@ class BatchedKernel:
     def _beside(self, X, prob: Problem, job, coeffs: np.ndarray):
         b = self._buffers(prob.sub.size)
         coeffs = np.ascontiguousarray(coeffs, float)
-        evaluate_beside_guard(X, self._packed(prob), b.data, job.head, coeffs, job.tail,
-                              job.result)
+        evaluate_beside_guard(X, self._packed(prob), b.data, job.head, coeffs, job.tail, job.result)
         job.key = coeffs.tobytes()
         P = X.shape[0]
         return b.costs[:P], b.avoid[:P]
@@ -113,10 +111,26 @@ class BatchedKernel:
         out_x = np.empty(start.bounds.lower.shape[0])
         seed_costs = np.empty(2)
         cost, n_screen, n_pso, iterations, n_refine = search_packed(
-            start.screen, start.seeds, tuple(start.swarm), tuple(start.bounds),
-            tuple(start.settings), start.dirs, self._packed(prob), b.data, (out_x, seed_costs))
-        return SearchOutcome(out_x, float(cost), int(n_screen), int(n_pso), int(iterations),
-                             int(n_refine), float(seed_costs[0]), float(seed_costs[1]))
+            start.screen,
+            start.seeds,
+            tuple(start.swarm),
+            tuple(start.bounds),
+            tuple(start.settings),
+            start.dirs,
+            self._packed(prob),
+            b.data,
+            (out_x, seed_costs),
+        )
+        return SearchOutcome(
+            out_x,
+            float(cost),
+            int(n_screen),
+            int(n_pso),
+            int(iterations),
+            int(n_refine),
+            float(seed_costs[0]),
+            float(seed_costs[1]),
+        )
 
     def path0(self, n_steps: int) -> np.ndarray:
         return self._last.path0[: n_steps + 1].copy()
@@ -131,8 +145,7 @@ class BatchedKernel:
         X = np.tile(prob.base.ravel(), (2, 1))
         self._run(X, prob.with_base(prob.base, np.array([0], np.int64)), True)
         self._run(X[:, :0], prob, True)
-        bounds = Bounds(np.array([0.1, 0.05, -np.pi]), np.array([3.0, 3.0, np.pi]),
-                        np.array([False, False, True]))
+        bounds = Bounds(np.array([0.1, 0.05, -np.pi]), np.array([3.0, 3.0, np.pi]), np.array([False, False, True]))
         # A short search (two swarm iterations, one refinement): the kernel's types, not its work.
         o = replace(OptimiserConfig(), pso_iterations=2, refine_iterations=1)
         budget = search_budget(prob.n_steps, 1, 4 * self.n_particles, self.n_particles, o)
@@ -155,8 +168,17 @@ def _warm_up_problem() -> Problem:
     axes = np.array([[40.0, 40.0, 150.0]])
     exps = np.ones((1, 3))
     # Γ_safe as flowtrack.planner.optimize.optimizer.gamma_safe_of for a 25 m shell.
-    sub = PackedObstacles.of(obstacle_set(np.array([[200.0, 0.0, 0.0]]), axes, exps, np.zeros(1),
-                                          np.zeros((1, 3)), (1.0 + 25.0 / 40.0) ** 2 * np.ones(1)))
+    sub = PackedObstacles.of(
+        obstacle_set(
+            np.array([[200.0, 0.0, 0.0]]),
+            axes,
+            exps,
+            np.zeros(1),
+            np.zeros((1, 3)),
+            (1.0 + 25.0 / 40.0) ** 2 * np.ones(1),
+        )
+    )
     rows = np.zeros((4, 3))
-    return Problem(np.zeros(0, np.int64), np.array([[1.0, 1.0, 0.0]]),
-                   np.array([0.0, -150.0, 100.0, 0.0, 0.0]), 3, rows, rows, sub)
+    return Problem(
+        np.zeros(0, np.int64), np.array([[1.0, 1.0, 0.0]]), np.array([0.0, -150.0, 100.0, 0.0, 0.0]), 3, rows, rows, sub
+    )

@@ -24,8 +24,19 @@ def evaluate_beside_guard(X, problem, data, g_head, g_coeffs, g_tail, g_result):
             chunk0_unchecked(X, unpack_problem(problem), workspace_of(data))
         else:
             sign, steps, flow, best = guard_choose_packed(
-                g_head[0], g_head[1], g_head[2], g_head[3], g_head[4], g_head[5], g_head[6],
-                g_head[7], g_coeffs, g_tail[0], g_tail[1], g_tail[2])
+                g_head[0],
+                g_head[1],
+                g_head[2],
+                g_head[3],
+                g_head[4],
+                g_head[5],
+                g_head[6],
+                g_head[7],
+                g_coeffs,
+                g_tail[0],
+                g_tail[1],
+                g_tail[2],
+            )
             g_result[0] = sign
             g_result[1] = steps
             g_result[2] = flow

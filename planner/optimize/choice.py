@@ -48,15 +48,24 @@ class Cycle(NamedTuple):
     tvel_max: np.ndarray
     beside: object
 
-    def choice(self, path, n_steps, table, cost, default_cost, evaluations, iterations,
-               opt_local=None) -> OptimizerChoice:
+    def choice(
+        self, path, n_steps, table, cost, default_cost, evaluations, iterations, opt_local=None
+    ) -> OptimizerChoice:
         """The OptimizerChoice of the (K, 3) ``table`` (None: the defaults), ``opt_local`` the
         optimised among the active obstacles (None: none)."""
         optimised = np.zeros(self.active.shape[0], bool)
         if opt_local is not None:
             optimised[self.idx[opt_local]] = True
-        return OptimizerChoice(self.coeffs.copy() if table is None else table, path, n_steps,
-                               optimised, cost, default_cost, evaluations, iterations)
+        return OptimizerChoice(
+            self.coeffs.copy() if table is None else table,
+            path,
+            n_steps,
+            optimised,
+            cost,
+            default_cost,
+            evaluations,
+            iterations,
+        )
 
 
 class Selection(NamedTuple):

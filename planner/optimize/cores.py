@@ -59,8 +59,9 @@ class CoreMonitor:
     and ``read`` are injectable for tests (wall seconds, this process's CPU seconds, and
     (idle, total) ticks or None)."""
 
-    def __init__(self, clock=time.perf_counter, own_cpu=time.process_time, read=None,
-                 cpus: frozenset[int] | None = None):
+    def __init__(
+        self, clock=time.perf_counter, own_cpu=time.process_time, read=None, cpus: frozenset[int] | None = None
+    ):
         if cpus is None:
             cpus = frozenset(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else frozenset()
         self.cpus = cpus

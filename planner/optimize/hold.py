@@ -36,32 +36,55 @@ class Held:
     sub_keep: PackedObstacles
 
     @classmethod
-    def of(cls, time_s: float, n_steps: int, active: np.ndarray, out: np.ndarray, idx: np.ndarray,
-           opt_local: np.ndarray, keep: np.ndarray, base_def: np.ndarray,
-           sub_keep: PackedObstacles) -> "Held":
+    def of(
+        cls,
+        time_s: float,
+        n_steps: int,
+        active: np.ndarray,
+        out: np.ndarray,
+        idx: np.ndarray,
+        opt_local: np.ndarray,
+        keep: np.ndarray,
+        base_def: np.ndarray,
+        sub_keep: PackedObstacles,
+    ) -> "Held":
         """The hold of a full optimisation that chose the (K, 3) ``out`` for the active
         obstacles ``idx`` on their defaults ``base_def``; ``sub_keep`` the obstacles idx[keep]."""
-        return cls(float(time_s), n_steps, active.tobytes(), out.copy(), opt_local, keep,
-                   np.searchsorted(keep, opt_local).astype(np.int64), base_def.tobytes(),
-                   np.stack([out[idx][opt_local].ravel(), base_def[opt_local].ravel()]),
-                   np.ascontiguousarray(base_def[keep]), idx[keep], sub_keep)
+        return cls(
+            float(time_s),
+            n_steps,
+            active.tobytes(),
+            out.copy(),
+            opt_local,
+            keep,
+            np.searchsorted(keep, opt_local).astype(np.int64),
+            base_def.tobytes(),
+            np.stack([out[idx][opt_local].ravel(), base_def[opt_local].ravel()]),
+            np.ascontiguousarray(base_def[keep]),
+            idx[keep],
+            sub_keep,
+        )
 
     def holds(self, time_s: float, period_s: float, active: np.ndarray) -> bool:
         """Whether this choice is re-scored instead of a full optimisation: within
         ``period_s`` of it and for the same active set."""
         return time_s - self.time_s < period_s - 1e-9 and active.tobytes() == self.active_key
 
-    def rescore(self, idx: np.ndarray, base_def: np.ndarray, state: np.ndarray,
-                tpos_max: np.ndarray, tvel_max: np.ndarray,
-                sub_keep: PackedObstacles) -> tuple[np.ndarray, Problem]:
+    def rescore(
+        self,
+        idx: np.ndarray,
+        base_def: np.ndarray,
+        state: np.ndarray,
+        tpos_max: np.ndarray,
+        tvel_max: np.ndarray,
+        sub_keep: PackedObstacles,
+    ) -> tuple[np.ndarray, Problem]:
         """The candidates (held choice, defaults) (2, D) and their problem on the kept
         obstacles ``sub_keep`` (refreshed by the caller), for the defaults ``base_def`` now."""
         if base_def.tobytes() == self.base_key:
             X, base_keep = self.X, self.base_keep
         else:
-            X = np.stack([self.coefficients[idx][self.opt_local].ravel(),
-                          base_def[self.opt_local].ravel()])
+            X = np.stack([self.coefficients[idx][self.opt_local].ravel(), base_def[self.opt_local].ravel()])
             base_keep = np.ascontiguousarray(base_def[self.keep])
         n = self.n_steps
-        return X, Problem(self.r_opt, base_keep, state, n, tpos_max[: n + 1], tvel_max[: n + 1],
-                          sub_keep)
+        return X, Problem(self.r_opt, base_keep, state, n, tpos_max[: n + 1], tvel_max[: n + 1], sub_keep)

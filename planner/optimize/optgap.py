@@ -30,9 +30,20 @@ from flowtrack.planner.optimize.chunks import evaluate_packed, kernel_threads
 from flowtrack.planner.optimize.packed import PackedBuffers, PackedObstacles, pack_problem, rollout_params
 from flowtrack.planner.optimize.pso import latin_hypercube
 
-__all__ = ["GAP_ABS_TOL", "GAP_REL_TOL", "MIN_OFFLINE_EVALUATIONS", "OFFLINE_FACTOR", "CycleGap",
-           "GapSummary", "OptProblem", "attained_fraction", "capture", "offline_budget",
-           "solve_offline", "summarize"]
+__all__ = [
+    "GAP_ABS_TOL",
+    "GAP_REL_TOL",
+    "MIN_OFFLINE_EVALUATIONS",
+    "OFFLINE_FACTOR",
+    "CycleGap",
+    "GapSummary",
+    "OptProblem",
+    "attained_fraction",
+    "capture",
+    "offline_budget",
+    "solve_offline",
+    "summarize",
+]
 
 OFFLINE_FACTOR = 100
 """The offline budget is this many times the real-time rollouts of the cycle ..."""
@@ -94,8 +105,20 @@ class OptProblem:
         return self.defaults[self.opt_local].ravel()
 
 
-def capture(opt, time_s, prob, idx, bounds, returned, cost, default_cost, evaluations, iterations,
-            searched=None, searched_cost=None) -> OptProblem:
+def capture(
+    opt,
+    time_s,
+    prob,
+    idx,
+    bounds,
+    returned,
+    cost,
+    default_cost,
+    evaluations,
+    iterations,
+    searched=None,
+    searched_cost=None,
+) -> OptProblem:
     """The record of one full optimisation of ``opt`` (a RecedingHorizonOptimizer): copies of
     everything, so later cycles cannot change it.  ``prob`` the search's problem
     (flowtrack.planner.optimize.backend.Problem: the active obstacles, their defaults, the
@@ -111,13 +134,28 @@ def capture(opt, time_s, prob, idx, bounds, returned, cost, default_cost, evalua
     rejected = searched is not None
     obstacles = PackedObstacles(sub.vecs.copy(), sub.ipow.copy(), sub.scal.copy(), sub.active.copy())
     return OptProblem(
-        float(time_s), np.array(state, float), np.array(tpos[: n_steps + 1], float),
-        np.array(tvel[: n_steps + 1], float), obstacles, int(n_steps), np.array(idx, np.int64),
-        opt_local, np.array(lower, float), np.array(upper, float), np.array(periodic, bool),
-        np.array(defaults, float), rollout_params(opt.step_limits, opt.lgvf, opt.weights),
-        x_returned, float(cost), float(default_cost), int(evaluations), int(iterations),
+        float(time_s),
+        np.array(state, float),
+        np.array(tpos[: n_steps + 1], float),
+        np.array(tvel[: n_steps + 1], float),
+        obstacles,
+        int(n_steps),
+        np.array(idx, np.int64),
+        opt_local,
+        np.array(lower, float),
+        np.array(upper, float),
+        np.array(periodic, bool),
+        np.array(defaults, float),
+        rollout_params(opt.step_limits, opt.lgvf, opt.weights),
+        x_returned,
+        float(cost),
+        float(default_cost),
+        int(evaluations),
+        int(iterations),
         np.asarray(searched, float)[opt_local].ravel().copy() if rejected else x_returned,
-        float(searched_cost) if rejected else float(cost), rejected)
+        float(searched_cost) if rejected else float(cost),
+        rejected,
+    )
 
 
 class _Evaluator:
@@ -132,8 +170,9 @@ class _Evaluator:
         self.best_cost = math.inf
         self.best_x = None
         self._buf = PackedBuffers(BATCH, p.n_steps + 1, p.obstacles.size, kernel_threads())
-        self._problem = pack_problem(p.opt_local, np.ascontiguousarray(p.defaults), p.state,
-                                     p.n_steps, p.tpos, p.tvel, p.params, p.obstacles)
+        self._problem = pack_problem(
+            p.opt_local, np.ascontiguousarray(p.defaults), p.state, p.n_steps, p.tpos, p.tvel, p.params, p.obstacles
+        )
 
     def __call__(self, X: np.ndarray) -> np.ndarray:
         X = np.ascontiguousarray(np.atleast_2d(np.asarray(X, float)))
@@ -143,9 +182,9 @@ class _Evaluator:
         if self.cost is not None:
             out[:] = self.cost(X.copy())
         for a in range(0, X.shape[0] if self.cost is None else 0, BATCH):
-            chunk = X[a: a + BATCH]
+            chunk = X[a : a + BATCH]
             evaluate_packed(chunk, self._problem, self._buf.data)
-            out[a: a + chunk.shape[0]] = self._buf.costs[: chunk.shape[0]]
+            out[a : a + chunk.shape[0]] = self._buf.costs[: chunk.shape[0]]
         self.count += X.shape[0]
         k = int(np.argmin(out))
         if out[k] < self.best_cost:
@@ -205,8 +244,9 @@ def attained_fraction(cost_default: float, cost_realtime: float, cost_best: floa
     return (cost_default - cost_realtime) / gap
 
 
-def solve_offline(p: OptProblem, seed: int = 0, budget: int | None = None, cost=None,
-                  starts: np.ndarray | None = None) -> CycleGap:
+def solve_offline(
+    p: OptProblem, seed: int = 0, budget: int | None = None, cost=None, starts: np.ndarray | None = None
+) -> CycleGap:
     """Minimise the problem's rollout cost with ``budget`` rollouts (default
     :func:`offline_budget`): a Latin-hypercube sample (START_SHARE of the budget, the default
     and the real-time choice first, and the search's pick if the final check rejected it), then bounded Nelder-Mead (θ unbounded: the cost is
@@ -261,20 +301,36 @@ def solve_offline(p: OptProblem, seed: int = 0, budget: int | None = None, cost=
         for d in range(D):
             simplex[d + 1, d] += step[d] if X[k, d] + step[d] <= hi[d] else -step[d]
         try:
-            minimize(f, X[k], method="Nelder-Mead", bounds=bounds,
-                     options={"maxfev": share, "initial_simplex": simplex, "xatol": 1e-6,
-                              "fatol": 1e-12})
+            minimize(
+                f,
+                X[k],
+                method="Nelder-Mead",
+                bounds=bounds,
+                options={"maxfev": share, "initial_simplex": simplex, "xatol": 1e-6, "fatol": 1e-12},
+            )
         except _BudgetSpent:
             pass
     if budget > ev.count:  # the last few rollouts, too few for a simplex: more samples
         ev(latin_hypercube(rng, budget - ev.count, p.lower, p.upper))
     x_best = _wrap(ev.best_x, p)
     cost_best = min(ev.best_cost, cost_default, cost_realtime)
-    return CycleGap(p.time_s, p.n_steps, p.obstacles.size, p.lower.shape[0], cost_default,
-                    cost_realtime, cost_best, p.evaluations, ev.count, time.perf_counter() - w0,
-                    time.thread_time() - c0, attained_fraction(cost_default, cost_realtime, cost_best),
-                    p.guard_rejected, tuple(float(v) for v in x_best),
-                    tuple(float(v) for v in p.x_realtime))
+    return CycleGap(
+        p.time_s,
+        p.n_steps,
+        p.obstacles.size,
+        p.lower.shape[0],
+        cost_default,
+        cost_realtime,
+        cost_best,
+        p.evaluations,
+        ev.count,
+        time.perf_counter() - w0,
+        time.thread_time() - c0,
+        attained_fraction(cost_default, cost_realtime, cost_best),
+        p.guard_rejected,
+        tuple(float(v) for v in x_best),
+        tuple(float(v) for v in p.x_realtime),
+    )
 
 
 @dataclass(frozen=True, slots=True)
@@ -315,7 +371,18 @@ def summarize(gaps: list[CycleGap]) -> GapSummary:
     raw = np.array([g.attained_fraction for g in gaps])
     frac = np.clip(raw, 0.0, 1.0)
     return GapSummary(
-        n, float(np.median(frac)), float(np.percentile(frac, 10)), float(np.mean(frac >= 0.9)),
-        int(np.sum(raw < 0.0)), sum(g.guard_rejected for g in gaps), rt, off, off / rt if rt else None,
-        float(np.mean([g.cost_default for g in gaps])), float(np.mean([g.cost_realtime for g in gaps])),
-        float(np.mean([g.cost_best for g in gaps])), wall, cpu)
+        n,
+        float(np.median(frac)),
+        float(np.percentile(frac, 10)),
+        float(np.mean(frac >= 0.9)),
+        int(np.sum(raw < 0.0)),
+        sum(g.guard_rejected for g in gaps),
+        rt,
+        off,
+        off / rt if rt else None,
+        float(np.mean([g.cost_default for g in gaps])),
+        float(np.mean([g.cost_realtime for g in gaps])),
+        float(np.mean([g.cost_best for g in gaps])),
+        wall,
+        cpu,
+    )

@@ -55,9 +55,22 @@ from flowtrack.planner.optimize.stats import KernelStats, TimedBackend
 from flowtrack.planner.types import CostWeights, HorizonMode, LgvfParams, StepLimits, UavLimits, UavState
 
 __all__ = [  # the optimiser, and its cost and horizon rule in one place
-    "COLLISION_PENALTY", "AVOID_SHELL_M", "RHO0_BOUNDS", "SIGMA0_BOUNDS", "THETA_BOUNDS", "OptimizerChoice", "PsoResult",
-    "RecedingHorizonOptimizer", "altitude_cost", "avoidance_cost", "encounter_horizon", "gamma_safe_of", "pso_minimize",
-    "smoothness_cost", "tracking_cost"]
+    "COLLISION_PENALTY",
+    "AVOID_SHELL_M",
+    "RHO0_BOUNDS",
+    "SIGMA0_BOUNDS",
+    "THETA_BOUNDS",
+    "OptimizerChoice",
+    "PsoResult",
+    "RecedingHorizonOptimizer",
+    "altitude_cost",
+    "avoidance_cost",
+    "encounter_horizon",
+    "gamma_safe_of",
+    "pso_minimize",
+    "smoothness_cost",
+    "tracking_cost",
+]
 
 RHO0_BOUNDS = (0.1, 3.0)
 SIGMA0_BOUNDS = (0.05, 3.0)
@@ -84,8 +97,8 @@ WORK_BUDGET = PlannerConfig.key_default("optimizer_work_budget")
 itself (LGVF, limits, costs): bounds the PSO iterations so the slowest cycle stays inside the
 15 ms budget (measured ≈ 1–1.5 µs per unit on the 2-core machine)."""
 
-_NONE = np.zeros(0, np.int64)   # no decision variable
-_NO_X = np.zeros((1, 0))        # one candidate without decision variables: its base itself
+_NONE = np.zeros(0, np.int64)  # no decision variable
+_NO_X = np.zeros((1, 0))  # one candidate without decision variables: its base itself
 
 
 class RecedingHorizonOptimizer:
@@ -102,9 +115,16 @@ class RecedingHorizonOptimizer:
         flowtrack.planner.optimize.batched.BatchedKernel, all particles side by side).
     """
 
-    def __init__(self, config: PlannerConfig, limits: UavLimits, *, seed: int = DEFAULT_SEED,
-                 reoptimize_period_s: float | None = None, work_budget: int | None = None,
-                 backend: RolloutBackend | None = None):
+    def __init__(
+        self,
+        config: PlannerConfig,
+        limits: UavLimits,
+        *,
+        seed: int = DEFAULT_SEED,
+        reoptimize_period_s: float | None = None,
+        work_budget: int | None = None,
+        backend: RolloutBackend | None = None,
+    ):
         self.config = config
         self.limits = limits
         self.seed = int(seed)
@@ -116,27 +136,46 @@ class RecedingHorizonOptimizer:
         self.dgamma_max = self.gam_climb + self.gam_dive
         self.tan_gc = math.tan(min(limits.max_climb_rad, limits.max_dive_rad))
         self.orbit_sign = orbit_sign_of(config.tracking.orbit)
-        self.step_limits = StepLimits(self.V0, self.dt, float(self.dpsi_max), self.gam_climb,
-                                      self.gam_dive, float(limits.min_altitude_m),
-                                      float(limits.max_altitude_m))
-        self.lgvf = LgvfParams(float(config.tracking.standoff_radius_m), float(config.tracking.standoff_height_m),
-                               float(config.tracking.height_scale_m), self.tan_gc, self.orbit_sign,
-                               config.tracking.lgvf_mode.code)
-        self.weights = CostWeights(float(config.optimiser.weight_track), float(config.optimiser.weight_avoid),
-                                   float(config.optimiser.weight_altitude), float(config.optimiser.weight_smooth),
-                                   self.dgamma_max)
+        self.step_limits = StepLimits(
+            self.V0,
+            self.dt,
+            float(self.dpsi_max),
+            self.gam_climb,
+            self.gam_dive,
+            float(limits.min_altitude_m),
+            float(limits.max_altitude_m),
+        )
+        self.lgvf = LgvfParams(
+            float(config.tracking.standoff_radius_m),
+            float(config.tracking.standoff_height_m),
+            float(config.tracking.height_scale_m),
+            self.tan_gc,
+            self.orbit_sign,
+            config.tracking.lgvf_mode.code,
+        )
+        self.weights = CostWeights(
+            float(config.optimiser.weight_track),
+            float(config.optimiser.weight_avoid),
+            float(config.optimiser.weight_altitude),
+            float(config.optimiser.weight_smooth),
+            self.dgamma_max,
+        )
         self.n_particles = max(int(config.optimiser.pso_particles), 2)
         self._last = None  # (K, 3) last chosen coefficients, per obstacle index
         self._held: Held | None = None
         self._obstacles = SituationObstacles(config.optimiser.avoid_shell_m)
-        self.reoptimize_period_s = float(reoptimize_period_s if reoptimize_period_s is not None
-                                         else config.optimiser.period_s)
+        self.reoptimize_period_s = float(
+            reoptimize_period_s if reoptimize_period_s is not None else config.optimiser.period_s
+        )
         self.work_budget = int(config.optimiser.work_budget if work_budget is None else work_budget)
         if backend is None:
             from flowtrack.planner.optimize.batched import BatchedKernel
 
-            backend = BatchedKernel(rollout_params(self.step_limits, self.lgvf, self.weights),
-                                    self.n_particles, int(config.optimiser.horizon_max_steps) + 1)
+            backend = BatchedKernel(
+                rollout_params(self.step_limits, self.lgvf, self.weights),
+                self.n_particles,
+                int(config.optimiser.horizon_max_steps) + 1,
+            )
         if not isinstance(backend, RolloutBackend):
             raise TypeError(f"RecedingHorizonOptimizer: backend {type(backend).__name__} is not a RolloutBackend")
         self._kernel = backend
@@ -178,8 +217,16 @@ class RecedingHorizonOptimizer:
             self._kernel.warm_up_beside(job)
 
     # -- one cycle -----------------------------------------------------------------------
-    def choose(self, time_s: float, uav: UavState, target_tracker, situation, active: np.ndarray,
-               coeffs: np.ndarray, beside=None) -> OptimizerChoice:
+    def choose(
+        self,
+        time_s: float,
+        uav: UavState,
+        target_tracker,
+        situation,
+        active: np.ndarray,
+        coeffs: np.ndarray,
+        beside=None,
+    ) -> OptimizerChoice:
         """Coefficients for this cycle: :meth:`_choose`, timed into ``stats`` (``choose_s``,
         and ``full_s`` when it ran a full optimisation; flowtrack bench).
 
@@ -190,8 +237,9 @@ class RecedingHorizonOptimizer:
         takes that decision when the coefficients stand (TurnGuard.decide)."""
         n_full = len(self.stats.full)
         t0 = time.perf_counter()
-        out = self._choose(time_s, uav, target_tracker, situation, active, coeffs,
-                           beside if self.guard_beside else None)
+        out = self._choose(
+            time_s, uav, target_tracker, situation, active, coeffs, beside if self.guard_beside else None
+        )
         dt = time.perf_counter() - t0
         st = self.stats
         st.choose_s += dt
@@ -199,8 +247,16 @@ class RecedingHorizonOptimizer:
             st.full_s += dt
         return out
 
-    def _choose(self, time_s: float, uav: UavState, target_tracker, situation, active: np.ndarray,
-                coeffs: np.ndarray, beside=None) -> OptimizerChoice:
+    def _choose(
+        self,
+        time_s: float,
+        uav: UavState,
+        target_tracker,
+        situation,
+        active: np.ndarray,
+        coeffs: np.ndarray,
+        beside=None,
+    ) -> OptimizerChoice:
         """Coefficients for this cycle (see the module docstring): the held choice while it
         holds, else a full optimisation: horizon and selection, search, hysteresis, acceptance.
 
@@ -212,8 +268,9 @@ class RecedingHorizonOptimizer:
         """
         cyc = self._cycle(time_s, uav, target_tracker, active, coeffs, beside)
         if cyc is None:
-            return OptimizerChoice(np.array(coeffs, float), np.zeros((0, 3)), 0,
-                                   np.zeros(np.shape(active)[0], bool), 0.0, 0.0, 0, 0)
+            return OptimizerChoice(
+                np.array(coeffs, float), np.zeros((0, 3)), 0, np.zeros(np.shape(active)[0], bool), 0.0, 0.0, 0, 0
+            )
         held = self._held
         if held is not None and held.holds(time_s, self.reoptimize_period_s, cyc.active):
             choice = self._hold(cyc, held, situation)
@@ -223,15 +280,24 @@ class RecedingHorizonOptimizer:
         if sel.opt_local.size == 0:  # nothing is worth optimising: the defaults, no search
             self._last[cyc.idx] = cyc.coeffs[cyc.idx]
             self._held = None
-            return cyc.choice(sel.default_path, sel.prob.n_steps, None, sel.default_cost,
-                              sel.default_cost, sel.evaluations, 0)
+            return cyc.choice(
+                sel.default_path, sel.prob.n_steps, None, sel.default_cost, sel.default_cost, sel.evaluations, 0
+            )
         bounds = _bounds(sel.opt_local.size)
         prob = sel.prob.with_base(cyc.base_def, sel.opt_local.astype(np.int64))
         x_warm = sel.base_warm[sel.opt_local].ravel()
         found = self._search(x_warm, cyc.base_def[sel.opt_local].ravel(), bounds, prob, time_s)
         x, _ = _hysteresis(found, x_warm, self.config.optimiser.hysteresis_share)
-        return self._accept(cyc, situation, sel, prob, bounds, _with(cyc.base_def, sel.opt_local, x),
-                            sel.evaluations + found.evaluations, found.swarm_iterations)
+        return self._accept(
+            cyc,
+            situation,
+            sel,
+            prob,
+            bounds,
+            _with(cyc.base_def, sel.opt_local, x),
+            sel.evaluations + found.evaluations,
+            found.swarm_iterations,
+        )
 
     def _cycle(self, time_s, uav, target_tracker, active, coeffs, beside) -> Cycle | None:
         """The cycle's inputs, or None without an active obstacle (then nothing is held)."""
@@ -245,11 +311,11 @@ class RecedingHorizonOptimizer:
             self._held = None
             return None
         p0 = np.asarray(uav.position_m, float)
-        tpos_max, tvel_max = target_path(target_tracker.estimate_at(time_s),
-                                         int(self.config.optimiser.horizon_max_steps), self.dt)
+        tpos_max, tvel_max = target_path(
+            target_tracker.estimate_at(time_s), int(self.config.optimiser.horizon_max_steps), self.dt
+        )
         state = np.array([p0[0], p0[1], p0[2], uav.course_rad, uav.climb_rad], float)
-        return Cycle(time_s, active, idx, coeffs, np.ascontiguousarray(coeffs[idx]), state,
-                     tpos_max, tvel_max, beside)
+        return Cycle(time_s, active, idx, coeffs, np.ascontiguousarray(coeffs[idx]), state, tpos_max, tvel_max, beside)
 
     def _confirm(self, X, prob: Problem, beside, coeffs: np.ndarray):
         """The cycle's last rollout, the one that confirms the (K, 3) ``coeffs``: with the turn
@@ -262,16 +328,16 @@ class RecedingHorizonOptimizer:
         """The held choice re-scored against the defaults on the current situation (the
         obstacles it kept, at their centres and velocities now); None if it is worse."""
         sub_keep = self._obstacles.refresh(held.sub_keep, situation, held.keep_idx)
-        X, prob = held.rescore(cyc.idx, cyc.base_def, cyc.state, cyc.tpos_max, cyc.tvel_max,
-                               sub_keep)
+        X, prob = held.rescore(cyc.idx, cyc.base_def, cyc.state, cyc.tpos_max, cyc.tvel_max, sub_keep)
         kept = cyc.coeffs.copy()
         kept[cyc.idx] = held.coefficients[cyc.idx]
         costs, _ = self._confirm(X, prob, cyc.beside, kept)
         held_cost, default_cost = float(costs[0]), float(costs[1])
         if held_cost > default_cost + HYSTERESIS_ABS:
             return None
-        return cyc.choice(self._kernel.path0(prob.n_steps), prob.n_steps, kept, held_cost,
-                          default_cost, 2, 0, held.opt_local)
+        return cyc.choice(
+            self._kernel.path0(prob.n_steps), prob.n_steps, kept, held_cost, default_cost, 2, 0, held.opt_local
+        )
 
     def _horizon(self, prob_max: Problem) -> tuple[int, float | None]:
         """(N_k, the default rollout's cost if it was flown over exactly N_k steps, else None).
@@ -284,9 +350,19 @@ class RecedingHorizonOptimizer:
         costs, _ = self._calls.run(_NO_X, prob_max)
         cost = float(costs[0])
         sub = prob_max.sub
-        n = int(encounter_horizon(self._kernel.path0(n_max), sub.centers, sub.vel, sub.axes,
-                                  self.dt, self.V0, int(c.horizon_min_steps), n_max,
-                                  float(c.avoid_shell_m)))
+        n = int(
+            encounter_horizon(
+                self._kernel.path0(n_max),
+                sub.centers,
+                sub.vel,
+                sub.axes,
+                self.dt,
+                self.V0,
+                int(c.horizon_min_steps),
+                n_max,
+                float(c.avoid_shell_m),
+            )
+        )
         return n, (cost if n == n_max else None)
 
     def _select(self, cyc: Cycle, sub) -> Selection:
@@ -297,10 +373,12 @@ class RecedingHorizonOptimizer:
         default one when N_k = N_max: it is not flown twice."""
         o = self.config.optimiser
         n_max = int(o.horizon_max_steps)
-        n_steps, default_cost = self._horizon(Problem(_NONE, cyc.base_def, cyc.state, n_max,
-                                                      cyc.tpos_max, cyc.tvel_max, sub))
-        prob = Problem(_NONE, cyc.base_def, cyc.state, n_steps, cyc.tpos_max[: n_steps + 1],
-                       cyc.tvel_max[: n_steps + 1], sub)
+        n_steps, default_cost = self._horizon(
+            Problem(_NONE, cyc.base_def, cyc.state, n_max, cyc.tpos_max, cyc.tvel_max, sub)
+        )
+        prob = Problem(
+            _NONE, cyc.base_def, cyc.state, n_steps, cyc.tpos_max[: n_steps + 1], cyc.tvel_max[: n_steps + 1], sub
+        )
         base_warm = np.ascontiguousarray(self._last[cyc.idx])
         if default_cost is None:
             costs, _ = self._calls.run(_NO_X, prob)
@@ -319,8 +397,7 @@ class RecedingHorizonOptimizer:
         # demo, ``flowtrack optgap``).  The held choice is re-scored on the relevant ones only.
         relevant = influence >= o.relevance_min
         relevant[opt_local] = True
-        return Selection(prob, base_warm, default_cost, default_path, evaluations, opt_local,
-                         np.flatnonzero(relevant))
+        return Selection(prob, base_warm, default_cost, default_path, evaluations, opt_local, np.flatnonzero(relevant))
 
     def _search(self, x_warm, x_def, bounds: Bounds, prob: Problem, time_s: float) -> SearchOutcome:
         """The screen, the swarm and the refinement of one full optimisation within its budget
@@ -332,8 +409,17 @@ class RecedingHorizonOptimizer:
         start = search_start(np.stack([x_warm, x_def]), bounds, budget, rng, self.n_particles, o)
         return self._calls.search(start, prob)
 
-    def _accept(self, cyc: Cycle, situation, sel: Selection, prob: Problem, bounds: Bounds,
-                chosen: np.ndarray, evaluations: int, iterations: int) -> OptimizerChoice:
+    def _accept(
+        self,
+        cyc: Cycle,
+        situation,
+        sel: Selection,
+        prob: Problem,
+        bounds: Bounds,
+        chosen: np.ndarray,
+        evaluations: int,
+        iterations: int,
+    ) -> OptimizerChoice:
         """The chosen (A, 3) coefficients' rollout with every active obstacle (diagnostics, and
         the final guard): kept, and held, unless worse than the defaults (a guard: the search
         scores on this same set)."""
@@ -348,19 +434,46 @@ class RecedingHorizonOptimizer:
             self._last[idx] = cyc.base_def
             self._held = None
             if self.problem_log is not None:  # flowtrack optgap (flowtrack.planner.optimize.optgap.capture)
-                self._log_problem(cyc.time_s, prob, idx, bounds, cyc.base_def, sel.default_cost,
-                                  sel.default_cost, evaluations, iterations, chosen, cost)
-            return cyc.choice(sel.default_path, prob.n_steps, None, sel.default_cost,
-                              sel.default_cost, evaluations, iterations)
+                self._log_problem(
+                    cyc.time_s,
+                    prob,
+                    idx,
+                    bounds,
+                    cyc.base_def,
+                    sel.default_cost,
+                    sel.default_cost,
+                    evaluations,
+                    iterations,
+                    chosen,
+                    cost,
+                )
+            return cyc.choice(
+                sel.default_path, prob.n_steps, None, sel.default_cost, sel.default_cost, evaluations, iterations
+            )
         self._last[idx] = chosen
-        self._held = Held.of(cyc.time_s, prob.n_steps, cyc.active, final, idx, sel.opt_local,
-                             sel.keep, cyc.base_def,
-                             self._obstacles.subset(situation, idx[sel.keep]))
+        self._held = Held.of(
+            cyc.time_s,
+            prob.n_steps,
+            cyc.active,
+            final,
+            idx,
+            sel.opt_local,
+            sel.keep,
+            cyc.base_def,
+            self._obstacles.subset(situation, idx[sel.keep]),
+        )
         if self.problem_log is not None:  # flowtrack optgap (flowtrack.planner.optimize.optgap.capture)
-            self._log_problem(cyc.time_s, prob, idx, bounds, chosen, cost, sel.default_cost,
-                              evaluations, iterations)
-        return cyc.choice(self._kernel.path0(prob.n_steps), prob.n_steps, final, cost,
-                          sel.default_cost, evaluations, iterations, sel.opt_local)
+            self._log_problem(cyc.time_s, prob, idx, bounds, chosen, cost, sel.default_cost, evaluations, iterations)
+        return cyc.choice(
+            self._kernel.path0(prob.n_steps),
+            prob.n_steps,
+            final,
+            cost,
+            sel.default_cost,
+            evaluations,
+            iterations,
+            sel.opt_local,
+        )
 
     def _log_problem(self, *args) -> None:
         """Append this full optimisation to ``problem_log`` (flowtrack.planner.optimize.optgap.capture)."""
@@ -394,7 +507,9 @@ def _bounds(m: int) -> Bounds:
     """The search box of m optimised obstacles (shared: never written)."""
     b = _BOUNDS.get(m)
     if b is None:
-        b = _BOUNDS[m] = Bounds(np.tile([RHO0_BOUNDS[0], SIGMA0_BOUNDS[0], THETA_BOUNDS[0]], m),
-                                np.tile([RHO0_BOUNDS[1], SIGMA0_BOUNDS[1], THETA_BOUNDS[1]], m),
-                                np.tile([False, False, True], m))
+        b = _BOUNDS[m] = Bounds(
+            np.tile([RHO0_BOUNDS[0], SIGMA0_BOUNDS[0], THETA_BOUNDS[0]], m),
+            np.tile([RHO0_BOUNDS[1], SIGMA0_BOUNDS[1], THETA_BOUNDS[1]], m),
+            np.tile([False, False, True], m),
+        )
     return b

@@ -39,8 +39,7 @@ from flowtrack.planner.types import CostWeights, LgvfParams, StepLimits
 
 # RolloutBuffers fields in the packed arrays: kp[i] (K, P), cols[i] (P,), angles[i] (P, N+1).
 BUF_KP = ("rho0", "sigma0", "ct", "st", "perx", "pery", "perz", "gam", "omega")
-BUF_COLS = ("x", "y", "z", "psi", "gmm", "ux", "uy", "uz", "track", "alt", "smooth", "costs",
-            "avoid")
+BUF_COLS = ("x", "y", "z", "psi", "gmm", "ux", "uy", "uz", "track", "alt", "smooth", "costs", "avoid")
 BUF_ANGLES = ("course", "climb")
 
 
@@ -72,11 +71,15 @@ def rollout_params(lim: StepLimits, lgvf: LgvfParams, weights: CostWeights) -> n
 @njit(cache=True)
 def unpack_params(p):
     """(StepLimits, LgvfParams, CostWeights) of a :func:`rollout_params` array."""
-    return (StepLimits(p[_LIM.V0], p[_LIM.dt], p[_LIM.dpsi_max], p[_LIM.gam_climb],
-                       p[_LIM.gam_dive], p[_LIM.h_min], p[_LIM.h_max]),
-            LgvfParams(p[_LGVF.r_d], p[_LGVF.h_star], p[_LGVF.H_s], p[_LGVF.tan_gc],
-                       p[_LGVF.orbit_sign], int(p[_LGVF.mode])),
-            CostWeights(p[_W.track], p[_W.avoid], p[_W.alt], p[_W.smooth], p[_W.dgamma_max]))
+    return (
+        StepLimits(
+            p[_LIM.V0], p[_LIM.dt], p[_LIM.dpsi_max], p[_LIM.gam_climb], p[_LIM.gam_dive], p[_LIM.h_min], p[_LIM.h_max]
+        ),
+        LgvfParams(
+            p[_LGVF.r_d], p[_LGVF.h_star], p[_LGVF.H_s], p[_LGVF.tan_gc], p[_LGVF.orbit_sign], int(p[_LGVF.mode])
+        ),
+        CostWeights(p[_W.track], p[_W.avoid], p[_W.alt], p[_W.smooth], p[_W.dgamma_max]),
+    )
 
 
 class PackedProblem(NamedTuple):
@@ -106,8 +109,19 @@ PACKED_PROBLEM = PackedProblem._fields
 
 def pack_problem(opt_idx, base, state, n_steps, tpos, tvel, params, obstacles: PackedObstacles) -> tuple:
     """The plain tuple (PACKED_PROBLEM order) of one rollout problem."""
-    return (opt_idx, base, state, int(n_steps), tpos, tvel, params, obstacles.vecs,
-            obstacles.ipow, obstacles.scal, obstacles.active)
+    return (
+        opt_idx,
+        base,
+        state,
+        int(n_steps),
+        tpos,
+        tvel,
+        params,
+        obstacles.vecs,
+        obstacles.ipow,
+        obstacles.scal,
+        obstacles.active,
+    )
 
 
 @njit(cache=True)
@@ -120,8 +134,18 @@ def unpack_problem(t):
 def rollout_problem(pp):
     """The RolloutProblem of a PackedProblem (its candidates aside), inside a kernel."""
     lim, lgvf, w = unpack_params(pp.params)
-    return RolloutProblem(pp.state[0:3], pp.state[3], pp.state[4], pp.n_steps, pp.tpos, pp.tvel,
-                          lim, lgvf, w, unpack_obstacles(pp.vecs, pp.ipow, pp.scal, pp.active))
+    return RolloutProblem(
+        pp.state[0:3],
+        pp.state[3],
+        pp.state[4],
+        pp.n_steps,
+        pp.tpos,
+        pp.tvel,
+        lim,
+        lgvf,
+        w,
+        unpack_obstacles(pp.vecs, pp.ipow, pp.scal, pp.active),
+    )
 
 
 # --------------------------------------------------------------------------------------
@@ -167,8 +191,17 @@ HEADER = -(-len(WorkspaceDims._fields) // ALIGN) * ALIGN
 @njit(cache=True)
 def _shapes(C, Pc, N1, K, P):
     """The shapes of the Workspace arrays, in its field order."""
-    return ((C, len(BUF_KP), K, Pc), (C, len(BUF_COLS), Pc), (C, K, 3), (C, Pc, N1, 3),
-            (C, len(BUF_ANGLES), Pc, N1), (C, Pc, N1, K), (C, Pc, K), (C, N_WORK, Pc), (2, P))
+    return (
+        (C, len(BUF_KP), K, Pc),
+        (C, len(BUF_COLS), Pc),
+        (C, K, 3),
+        (C, Pc, N1, 3),
+        (C, len(BUF_ANGLES), Pc, N1),
+        (C, Pc, N1, K),
+        (C, Pc, K),
+        (C, N_WORK, Pc),
+        (2, P),
+    )
 
 
 # _size, _next, _view and chunk_buffers are inlined into their callers: a specialisation per
@@ -189,7 +222,7 @@ def _next(a, shape):
 
 @njit(cache=True, inline="always")
 def _view(data, a, shape):
-    return data[a: a + _size(shape)].reshape(shape)
+    return data[a : a + _size(shape)].reshape(shape)
 
 
 @njit(cache=True)
@@ -216,31 +249,69 @@ def workspace_size(C, Pc, N1, K, P):
 @njit(cache=True)
 def workspace_of(data):
     """The Workspace of a :class:`PackedBuffers` array: views, in its field order."""
-    sh = _shapes(int(data[_DIM.chunks]), int(data[_DIM.chunk_rows]), int(data[_DIM.rows]),
-                 int(data[_DIM.obstacles]), int(data[_DIM.capacity]))
+    sh = _shapes(
+        int(data[_DIM.chunks]),
+        int(data[_DIM.chunk_rows]),
+        int(data[_DIM.rows]),
+        int(data[_DIM.obstacles]),
+        int(data[_DIM.capacity]),
+    )
     a = _offsets(sh)
-    return Workspace(_view(data, a[0], sh[0]), _view(data, a[1], sh[1]), _view(data, a[2], sh[2]),
-                     _view(data, a[3], sh[3]), _view(data, a[4], sh[4]), _view(data, a[5], sh[5]),
-                     _view(data, a[6], sh[6]), _view(data, a[7], sh[7]), _view(data, a[8], sh[8]))
+    return Workspace(
+        _view(data, a[0], sh[0]),
+        _view(data, a[1], sh[1]),
+        _view(data, a[2], sh[2]),
+        _view(data, a[3], sh[3]),
+        _view(data, a[4], sh[4]),
+        _view(data, a[5], sh[5]),
+        _view(data, a[6], sh[6]),
+        _view(data, a[7], sh[7]),
+        _view(data, a[8], sh[8]),
+    )
 
 
 @njit(cache=True)
 def unpack_buffers(kp, cols, centers, path, angles, gamma, infl, work):
     """The RolloutBuffers of one chunk's Workspace arrays (``kp[c]``, ``cols[c]``, ...)."""
-    return RolloutBuffers(kp[_KP.rho0], kp[_KP.sigma0], kp[_KP.ct], kp[_KP.st], cols[_COL.x],
-                          cols[_COL.y], cols[_COL.z], cols[_COL.psi], cols[_COL.gmm],
-                          cols[_COL.ux], cols[_COL.uy], cols[_COL.uz], kp[_KP.perx],
-                          kp[_KP.pery], kp[_KP.perz], kp[_KP.gam], kp[_KP.omega], centers,
-                          cols[_COL.track], cols[_COL.alt], cols[_COL.smooth], path,
-                          angles[_ANG.course], angles[_ANG.climb], gamma, infl, cols[_COL.costs],
-                          cols[_COL.avoid], work)
+    return RolloutBuffers(
+        kp[_KP.rho0],
+        kp[_KP.sigma0],
+        kp[_KP.ct],
+        kp[_KP.st],
+        cols[_COL.x],
+        cols[_COL.y],
+        cols[_COL.z],
+        cols[_COL.psi],
+        cols[_COL.gmm],
+        cols[_COL.ux],
+        cols[_COL.uy],
+        cols[_COL.uz],
+        kp[_KP.perx],
+        kp[_KP.pery],
+        kp[_KP.perz],
+        kp[_KP.gam],
+        kp[_KP.omega],
+        centers,
+        cols[_COL.track],
+        cols[_COL.alt],
+        cols[_COL.smooth],
+        path,
+        angles[_ANG.course],
+        angles[_ANG.climb],
+        gamma,
+        infl,
+        cols[_COL.costs],
+        cols[_COL.avoid],
+        work,
+    )
 
 
 @njit(cache=True, inline="always")
 def chunk_buffers(ws, c):
     """The RolloutBuffers of chunk ``c`` of a Workspace (views)."""
-    return unpack_buffers(ws.kp[c], ws.cols[c], ws.centers[c], ws.path[c], ws.angles[c],
-                          ws.gamma[c], ws.infl[c], ws.work[c])
+    return unpack_buffers(
+        ws.kp[c], ws.cols[c], ws.centers[c], ws.path[c], ws.angles[c], ws.gamma[c], ws.infl[c], ws.work[c]
+    )
 
 
 class PackedBuffers:
@@ -256,7 +327,7 @@ class PackedBuffers:
         C = max(1, min(int(chunks), int(P)))
         Pc = -(-int(P) // C)
         self.data = np.zeros(workspace_size(C, Pc, int(N1), int(K), int(P)))
-        self.data[:len(WorkspaceDims._fields)] = WorkspaceDims(C, Pc, int(N1), int(K), int(P))
+        self.data[: len(WorkspaceDims._fields)] = WorkspaceDims(C, Pc, int(N1), int(K), int(P))
         self.arrays = workspace_of(self.data)
 
     @property

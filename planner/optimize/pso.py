@@ -45,11 +45,19 @@ def latin_hypercube(rng: np.random.Generator, n: int, lower: np.ndarray, upper: 
     return lower + strata * (upper - lower)
 
 
-def pso_minimize(cost_batch: Callable[[np.ndarray], np.ndarray], lower: np.ndarray,
-                 upper: np.ndarray, periodic: np.ndarray, n_particles: int, n_iterations: int,
-                 rng: np.random.Generator, seeds: np.ndarray | None = None,
-                 can_stop: Callable[[int], bool] | None = None,
-                 tol: float = EARLY_STOP_TOL, patience: int = EARLY_STOP_PATIENCE) -> PsoResult:
+def pso_minimize(
+    cost_batch: Callable[[np.ndarray], np.ndarray],
+    lower: np.ndarray,
+    upper: np.ndarray,
+    periodic: np.ndarray,
+    n_particles: int,
+    n_iterations: int,
+    rng: np.random.Generator,
+    seeds: np.ndarray | None = None,
+    can_stop: Callable[[int], bool] | None = None,
+    tol: float = EARLY_STOP_TOL,
+    patience: int = EARLY_STOP_PATIENCE,
+) -> PsoResult:
     """Particle swarm minimisation of a batched cost (constriction PSO, Clerc & Kennedy).
 
     Parameters
@@ -77,8 +85,7 @@ def pso_minimize(cost_batch: Callable[[np.ndarray], np.ndarray], lower: np.ndarr
     n_seed = 0 if seeds is None else min(len(seeds), P)
     n_rand = P - n_seed
     if n_rand > 0:
-        strata = (rng.permuted(np.tile(np.arange(n_rand), (D, 1)), axis=1).T
-                  + rng.random((n_rand, D))) / n_rand
+        strata = (rng.permuted(np.tile(np.arange(n_rand), (D, 1)), axis=1).T + rng.random((n_rand, D))) / n_rand
         x[n_seed:] = lower + strata * span
     if n_seed:
         x[:n_seed] = np.clip(np.asarray(seeds, float)[:n_seed], lower, upper)
@@ -131,8 +138,14 @@ def pso_minimize(cost_batch: Callable[[np.ndarray], np.ndarray], lower: np.ndarr
     return PsoResult(gbest, gcost, evaluations, it, seed_costs, pbest, pcost)
 
 
-def pso_start(lower: np.ndarray, upper: np.ndarray, n_particles: int, n_iterations: int,
-              rng: np.random.Generator, seeds: np.ndarray):
+def pso_start(
+    lower: np.ndarray,
+    upper: np.ndarray,
+    n_particles: int,
+    n_iterations: int,
+    rng: np.random.Generator,
+    seeds: np.ndarray,
+):
     """Initial swarm and every random number of the search kernel's PSO
     (flowtrack.planner.optimize.pso_kernel.pso_swarm), drawn from ``rng`` in the order
     :func:`pso_minimize` draws them.

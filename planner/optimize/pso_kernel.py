@@ -144,9 +144,16 @@ def pso_packed(swarm, bounds, n_iterations, n_seed, stop_when_clear, problem, da
     order), ``bounds`` (lower, upper, periodic), ``problem`` a flowtrack.planner.optimize.packed.
     pack_problem tuple, ``data`` a PackedBuffers array, ``out`` the PsoOut arrays as a plain
     tuple.  Returns (best cost, evaluations, iterations)."""
-    return pso_swarm(Swarm(swarm[0], swarm[1], swarm[2]), Bounds(bounds[0], bounds[1], bounds[2]),
-                     n_iterations, n_seed, stop_when_clear, unpack_problem(problem),
-                     workspace_of(data), PsoOut(out[0], out[1], out[2], out[3]))
+    return pso_swarm(
+        Swarm(swarm[0], swarm[1], swarm[2]),
+        Bounds(bounds[0], bounds[1], bounds[2]),
+        n_iterations,
+        n_seed,
+        stop_when_clear,
+        unpack_problem(problem),
+        workspace_of(data),
+        PsoOut(out[0], out[1], out[2], out[3]),
+    )
 
 
 # --------------------------------------------------------------------------------------
@@ -259,7 +266,7 @@ def _compass(X, f, iters, dirs, bn, refine_step, pp, ws, out_x):
                 rc[a + k] = ws.out[0, k]
         refined += S * M
         for s_ in range(S):
-            km = _argmin(rc[s_ * M: (s_ + 1) * M])
+            km = _argmin(rc[s_ * M : (s_ + 1) * M])
             if rc[s_ * M + km] < f[s_]:
                 for d in range(D):
                     X[s_, d] = cand[s_ * M + km, d]
@@ -292,8 +299,7 @@ def search_packed(X_screen, seeds0, swarm, bounds, settings, dirs, problem, data
     ws = workspace_of(data)
     sw = Swarm(swarm[0], swarm[1], swarm[2])
     bn = Bounds(bounds[0], bounds[1], bounds[2])
-    st = SearchSettings(settings[0], settings[1], settings[2], settings[3], settings[4],
-                        settings[5], settings[6])
+    st = SearchSettings(settings[0], settings[1], settings[2], settings[3], settings[4], settings[5], settings[6])
     out_x, seed_costs = out
     n = X_screen.shape[0]
     costs = _screen_costs(X_screen, pp, ws)
@@ -302,14 +308,12 @@ def search_packed(X_screen, seeds0, swarm, bounds, settings, dirs, problem, data
     _seed_swarm(sw.x, seeds0, X_screen, order, n_seed, bn)
     P, D = sw.x.shape
     res = PsoOut(np.empty(D), np.empty(n_seed), np.empty((P, D)), np.empty(P))
-    gcost, evaluations, iterations = pso_swarm(sw, bn, st.n_iterations, n_seed, True, pp, ws,
-                                               res)
+    gcost, evaluations, iterations = pso_swarm(sw, bn, st.n_iterations, n_seed, True, pp, ws, res)
     seed_costs[0] = res.seed_costs[0]
     seed_costs[1] = res.seed_costs[1]
     X0 = np.empty((REFINE_STARTS_MAX, D))
     f0 = np.empty(REFINE_STARTS_MAX)
     n_x0 = _refine_starts_into(res.x, gcost, res.pbest, res.pcost, st.refine_starts, X0, f0)
     S, iters = _refine_plan(n_x0, evaluations + n, dirs.shape[0], st)
-    cost, refined = _compass(X0[:S].copy(), f0[:S].copy(), iters, dirs, bn, st.refine_step, pp,
-                             ws, out_x)
+    cost, refined = _compass(X0[:S].copy(), f0[:S].copy(), iters, dirs, bn, st.refine_step, pp, ws, out_x)
     return cost, n, evaluations, iterations, refined

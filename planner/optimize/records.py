@@ -79,10 +79,23 @@ def rollout_buffers(P: int, N1: int, K: int) -> RolloutBuffers:
     kp = [np.zeros((K, P)) for _ in range(4)]
     cols = [np.zeros(P) for _ in range(8)]
     per = [np.zeros((K, P)) for _ in range(5)]
-    return RolloutBuffers(*kp, *cols, *per, np.zeros((K, 3)), np.zeros(P), np.zeros(P),
-                          np.zeros(P), np.zeros((P, N1, 3)), np.zeros((P, N1)), np.zeros((P, N1)),
-                          np.zeros((P, N1, K)), np.zeros((P, K)), np.zeros(P), np.zeros(P),
-                          np.zeros((N_WORK, P)))
+    return RolloutBuffers(
+        *kp,
+        *cols,
+        *per,
+        np.zeros((K, 3)),
+        np.zeros(P),
+        np.zeros(P),
+        np.zeros(P),
+        np.zeros((P, N1, 3)),
+        np.zeros((P, N1)),
+        np.zeros((P, N1)),
+        np.zeros((P, N1, K)),
+        np.zeros((P, K)),
+        np.zeros(P),
+        np.zeros(P),
+        np.zeros((N_WORK, P)),
+    )
 
 
 class Bounds(NamedTuple):

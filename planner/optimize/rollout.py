@@ -103,8 +103,7 @@ def tracking_cost(path, tpos, n_steps, r_d, h_star):
         return 0.0
     acc = 0.0
     for j in range(1, n_steps + 1):
-        acc += track_term(path[j, 0], path[j, 1], path[j, 2], tpos[j, 0], tpos[j, 1], tpos[j, 2],
-                          r_d, h_star)
+        acc += track_term(path[j, 0], path[j, 1], path[j, 2], tpos[j, 0], tpos[j, 1], tpos[j, 2], r_d, h_star)
     return acc / n_steps
 
 
@@ -139,8 +138,7 @@ def smoothness_cost(courses, climbs, n_steps, dpsi_max, dgamma_max):
         return 0.0
     acc = 0.0
     for j in range(1, n_steps + 1):
-        acc += smooth_term(wrap_angle(courses[j] - courses[j - 1]), climbs[j] - climbs[j - 1],
-                           dpsi_max, dgamma_max)
+        acc += smooth_term(wrap_angle(courses[j] - courses[j - 1]), climbs[j] - climbs[j - 1], dpsi_max, dgamma_max)
     return acc / n_steps
 
 
@@ -159,10 +157,10 @@ def vehicle_step(x, y, z, psi, gmm, bx, by, bz, turn, lim):
     """
     dpsi_max = lim.dpsi_max
     step = lim.V0 * lim.dt
-    nrm = math.sqrt(bx ** 2 + by ** 2 + bz ** 2)
+    nrm = math.sqrt(bx**2 + by**2 + bz**2)
     if nrm >= STALL_SPEED_FRACTION * lim.V0 and nrm == nrm:
         psi_d = math.atan2(by, bx)
-        gam_d = math.atan2(bz, math.sqrt(bx ** 2 + by ** 2))
+        gam_d = math.atan2(bz, math.sqrt(bx**2 + by**2))
     else:
         psi_d = psi
         gam_d = gmm
@@ -181,8 +179,7 @@ def vehicle_step(x, y, z, psi, gmm, bx, by, bz, turn, lim):
     elif z + step * math.sin(gmm) > lim.h_max:
         gmm = max(-gam_dive, math.asin(min(1.0, max(-1.0, (lim.h_max - z) / step))))
     cg = math.cos(gmm)
-    return (x + step * cg * math.cos(psi), y + step * cg * math.sin(psi), z + step * math.sin(gmm),
-            psi, gmm)
+    return (x + step * cg * math.cos(psi), y + step * cg * math.sin(psi), z + step * math.sin(gmm), psi, gmm)
 
 
 # --------------------------------------------------------------------------------------
@@ -237,8 +234,37 @@ def _evaluate(X, opt_idx, base, prob, b, staged):
     p0, course0, climb0, n_steps, tpos, tvel, lim, lgvf, w, obs = prob
     P = X.shape[0]
     K = obs.centers.shape[0]
-    (rho0, sigma0, ct, st, x, y, z, psi, gmm, ux, uy, uz, perx, pery, perz, gam, omega, centers,
-     track, alt, smooth, path, course, climb, gamma, infl, costs, avoid, wk) = b
+    (
+        rho0,
+        sigma0,
+        ct,
+        st,
+        x,
+        y,
+        z,
+        psi,
+        gmm,
+        ux,
+        uy,
+        uz,
+        perx,
+        pery,
+        perz,
+        gam,
+        omega,
+        centers,
+        track,
+        alt,
+        smooth,
+        path,
+        course,
+        climb,
+        gamma,
+        infl,
+        costs,
+        avoid,
+        wk,
+    ) = b
     active = obs.active
     for i in range(K):
         for k in range(P):
@@ -289,9 +315,12 @@ def _evaluate(X, opt_idx, base, prob, b, staged):
             for k in range(P):
                 track[k] += track_term(x[k], y[k], z[k], tx, ty, tz, lgvf.r_d, lgvf.h_star)
                 alt[k] += alt_term(z[k], lo, hi)
-                smooth[k] += smooth_term(wrap_angle(course[k, j] - course[k, j - 1]),
-                                         climb[k, j] - climb[k, j - 1], lim.dpsi_max,
-                                         w.dgamma_max)
+                smooth[k] += smooth_term(
+                    wrap_angle(course[k, j] - course[k, j - 1]),
+                    climb[k, j] - climb[k, j - 1],
+                    lim.dpsi_max,
+                    w.dgamma_max,
+                )
         if j == n_steps:
             # Last point: only Γ is needed for the cost.
             for i in range(K):
@@ -307,8 +336,9 @@ def _evaluate(X, opt_idx, base, prob, b, staged):
                         gam[i, k] = gamma_normal_lazy(x[k], y[k], z[k], ob)[1]
         else:
             for k in range(P):
-                u0, u1, u2 = lgvf_kernel(x[k], y[k], z[k], (tx, ty, tz, tvel[j, 0], tvel[j, 1],
-                                                             tvel[j, 2]), lgvf_field(lgvf, V0))
+                u0, u1, u2 = lgvf_kernel(
+                    x[k], y[k], z[k], (tx, ty, tz, tvel[j, 0], tvel[j, 1], tvel[j, 2]), lgvf_field(lgvf, V0)
+                )
                 ux[k] = u0
                 uy[k] = u1
                 uz[k] = u2
@@ -319,13 +349,26 @@ def _evaluate(X, opt_idx, base, prob, b, staged):
                     continue
                 ob = obstacle_at(obs, i, centers[i, 0], centers[i, 1], centers[i, 2])
                 if staged:
-                    modulated_columns(P, i, (x, y, z), (ux, uy, uz), (tx, ty, tz), ob,
-                                      (rho0, sigma0, ct, st), (gam, perx, pery, perz), wk)
+                    modulated_columns(
+                        P,
+                        i,
+                        (x, y, z),
+                        (ux, uy, uz),
+                        (tx, ty, tz),
+                        ob,
+                        (rho0, sigma0, ct, st),
+                        (gam, perx, pery, perz),
+                        wk,
+                    )
                     continue
                 for k in range(P):
                     g, ox, oy, oz = modulated_one_at(
-                        (x[k], y[k], z[k]), (ux[k], uy[k], uz[k]), (tx, ty, tz), ob,
-                        (rho0[i, k], sigma0[i, k], ct[i, k], st[i, k]))
+                        (x[k], y[k], z[k]),
+                        (ux[k], uy[k], uz[k]),
+                        (tx, ty, tz),
+                        ob,
+                        (rho0[i, k], sigma0[i, k], ct[i, k], st[i, k]),
+                    )
                     gam[i, k] = g
                     perx[i, k] = ox
                     pery[i, k] = oy
@@ -344,8 +387,8 @@ def _evaluate(X, opt_idx, base, prob, b, staged):
             blend_columns(P, omega, perx, pery, perz, ux, uy, uz, V0, infl, wk)
             for k in range(P):
                 x[k], y[k], z[k], psi[k], gmm[k] = vehicle_step(
-                    x[k], y[k], z[k], psi[k], gmm[k], wk[W_BX, k], wk[W_BY, k], wk[W_BZ, k],
-                    0.0, lim)
+                    x[k], y[k], z[k], psi[k], gmm[k], wk[W_BX, k], wk[W_BY, k], wk[W_BZ, k], 0.0, lim
+                )
             continue
         for k in range(P):
             weights_column(gam, active, omega, k)
@@ -364,14 +407,11 @@ def _evaluate(X, opt_idx, base, prob, b, staged):
                     bend = wi * math.sqrt(dx * dx + dy * dy + dz * dz) / V0
                     if bend > infl[k, i]:
                         infl[k, i] = bend
-            x[k], y[k], z[k], psi[k], gmm[k] = vehicle_step(
-                x[k], y[k], z[k], psi[k], gmm[k], bx, by, bz, 0.0, lim)
+            x[k], y[k], z[k], psi[k], gmm[k] = vehicle_step(x[k], y[k], z[k], psi[k], gmm[k], bx, by, bz, 0.0, lim)
     for k in range(P):
         tr = track[k] / n_steps if n_steps > 0 else 0.0
         sm = smooth[k] / n_steps if n_steps > 0 else 0.0
-        costs[k] = (w.track * tr + w.avoid * avoid[k]
-                    + w.alt * (alt[k] / (lgvf.H_s * lgvf.H_s)) + w.smooth * sm)
-
+        costs[k] = w.track * tr + w.avoid * avoid[k] + w.alt * (alt[k] / (lgvf.H_s * lgvf.H_s)) + w.smooth * sm
 
 
 def rollout_one(p0, course0, climb0, n_steps, tpos, tvel, lim, lgvf, weights, obs, coeffs):
@@ -382,9 +422,15 @@ def rollout_one(p0, course0, climb0, n_steps, tpos, tvel, lim, lgvf, weights, ob
     """
     K = obs.centers.shape[0]
     b = rollout_buffers(1, n_steps + 1, K)
-    prob = RolloutProblem(np.asarray(p0, float), float(course0), float(climb0), int(n_steps),
-                          tpos, tvel, lim, lgvf, weights, obs)
-    evaluate_batch(np.zeros((1, 0)), np.zeros(0, np.int64), np.ascontiguousarray(coeffs, float),
-                   prob, b)
-    return (b.path[0].copy(), b.course[0].copy(), b.climb[0].copy(), b.gamma[0].copy(),
-            b.infl[0].copy(), float(b.costs[0]))
+    prob = RolloutProblem(
+        np.asarray(p0, float), float(course0), float(climb0), int(n_steps), tpos, tvel, lim, lgvf, weights, obs
+    )
+    evaluate_batch(np.zeros((1, 0)), np.zeros(0, np.int64), np.ascontiguousarray(coeffs, float), prob, b)
+    return (
+        b.path[0].copy(),
+        b.course[0].copy(),
+        b.climb[0].copy(),
+        b.gamma[0].copy(),
+        b.infl[0].copy(),
+        float(b.costs[0]),
+    )

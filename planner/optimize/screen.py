@@ -16,8 +16,9 @@ VALLEY_SIGMAS = (0.2, 0.4)
 VALLEY_RHO_FRACTIONS = (1 / 6, 2 / 6, 3 / 6, 4 / 6)
 """... and, with θ = 0 only, σ0 at VALLEY_SIGMAS and ρ0 at these fractions of its range: the
 narrow valley of small tangential gain beside a tower on the loiter circle."""
-FIXED_POINTS_PER_OBSTACLE = (2 * (4 + len(EDGE_SIGMA_FRACTIONS) + len(EDGE_RHO_FRACTIONS))
-                             + len(VALLEY_SIGMAS) * len(VALLEY_RHO_FRACTIONS))
+FIXED_POINTS_PER_OBSTACLE = 2 * (4 + len(EDGE_SIGMA_FRACTIONS) + len(EDGE_RHO_FRACTIONS)) + len(VALLEY_SIGMAS) * len(
+    VALLEY_RHO_FRACTIONS
+)
 """32: the screen's fixed points of one optimised obstacle (:func:`fixed_points`)."""
 
 
@@ -31,8 +32,7 @@ def fixed_points(x: np.ndarray, lower: np.ndarray, upper: np.ndarray, full: bool
     ρ0 = max, θ near ±π; moving-threat: σ0 = max, ρ0 ≈ 0.5, θ near ±π) or in a narrow valley at
     σ0 ≈ 0.2–0.45, θ ≈ 0 (circle-cutter, ``flowtrack optgap``): places that a Latin hypercube
     of a few dozen points rarely comes near."""
-    template, mask = _fixed_point_template(tuple(float(v) for v in lower),
-                                           tuple(float(v) for v in upper), bool(full))
+    template, mask = _fixed_point_template(tuple(float(v) for v in lower), tuple(float(v) for v in upper), bool(full))
     return np.where(mask, template, np.asarray(x, float).reshape(1, -1))
 
 
@@ -45,9 +45,9 @@ def _fixed_point_template(lower: tuple, upper: tuple, full: bool) -> tuple[np.nd
     for o in range(M):
         pts = _obstacle_points(lower[3 * o], upper[3 * o], lower[3 * o + 1], upper[3 * o + 1], full)
         block = np.zeros((pts.shape[0], 3 * M))
-        block[:, 3 * o: 3 * o + 3] = pts
+        block[:, 3 * o : 3 * o + 3] = pts
         m = np.zeros(block.shape, bool)
-        m[:, 3 * o: 3 * o + 3] = True
+        m[:, 3 * o : 3 * o + 3] = True
         blocks.append(block)
         masks.append(m)
     template, mask = np.concatenate(blocks), np.concatenate(masks)
@@ -66,8 +66,7 @@ def _obstacle_points(lo_r: float, hi_r: float, lo_s: float, hi_s: float, full: b
         pairs += [(lo_r + f * (hi_r - lo_r), hi_s) for f in EDGE_RHO_FRACTIONS]
     points = [(rho, sigma, theta) for rho, sigma in pairs for theta in (0.0, -math.pi)]
     if full:
-        points += [(lo_r + f * (hi_r - lo_r), sigma, 0.0) for sigma in VALLEY_SIGMAS
-                   for f in VALLEY_RHO_FRACTIONS]
+        points += [(lo_r + f * (hi_r - lo_r), sigma, 0.0) for sigma in VALLEY_SIGMAS for f in VALLEY_RHO_FRACTIONS]
     out = np.array(points, float)
     out.setflags(write=False)
     return out

@@ -53,15 +53,13 @@ class Budget(NamedTuple):
     budget_rollouts: int
 
 
-def search_budget(n_steps: int, n_obstacles: int, work_budget: int, n_particles: int,
-                  o: OptimiserConfig) -> Budget:
+def search_budget(n_steps: int, n_obstacles: int, work_budget: int, n_particles: int, o: OptimiserConfig) -> Budget:
     """The :class:`Budget` of a search over N = ``n_steps`` with K = ``n_obstacles`` carried:
     one unit is one rollout step of one obstacle or of the UAV itself; the swarm's iterations
     are cut to ``work_budget`` units (at least ``o.pso_min_iterations``, at most
     ``o.pso_iterations``), the whole search to ``o.budget_factor`` times that."""
     per_rollout = max(n_steps, 1) * (n_obstacles + 1)
-    iterations = int(min(o.pso_iterations, max(o.pso_min_iterations,
-                                               work_budget // (n_particles * per_rollout))))
+    iterations = int(min(o.pso_iterations, max(o.pso_min_iterations, work_budget // (n_particles * per_rollout))))
     refine_budget = work_budget * o.budget_factor
     return Budget(iterations, per_rollout, refine_budget, refine_budget // per_rollout)
 
@@ -76,8 +74,13 @@ def fixed_points_fit(M: int, budget_rollouts: int, n_particles: int, o: Optimise
     further past their budget (``flowtrack bench``: a worst cycle of 6.7–8.1 ms with them
     in every cycle; with this rule the slowest cycle, 3 of 10 obstacles optimised, takes
     about 4.4 ms, README speed table)."""
-    least = (2 + o.screen_samples + FIXED_POINTS_PER_OBSTACLE * M
-             + n_particles * (o.pso_min_iterations + 1) + compass_directions(3 * M).shape[0])
+    least = (
+        2
+        + o.screen_samples
+        + FIXED_POINTS_PER_OBSTACLE * M
+        + n_particles * (o.pso_min_iterations + 1)
+        + compass_directions(3 * M).shape[0]
+    )
     return least <= o.fixed_points_fit * budget_rollouts
 
 
@@ -114,8 +117,9 @@ class SearchOutcome(NamedTuple):
         return self.screened + self.swarm_evaluations + self.refined
 
 
-def search_start(seeds: np.ndarray, bounds: Bounds, budget: Budget, rng: np.random.Generator,
-                 n_particles: int, o: OptimiserConfig) -> SearchStart:
+def search_start(
+    seeds: np.ndarray, bounds: Bounds, budget: Budget, rng: np.random.Generator, n_particles: int, o: OptimiserConfig
+) -> SearchStart:
     """The screen's points and the swarm's random numbers, drawn from ``rng`` in the order the
     search's Python reference draws them (tests/support/reference/search_reference.py: the Latin
     hypercube, then the PSO's), so both choose the same bits (tested).  No screen at all with
@@ -123,14 +127,20 @@ def search_start(seeds: np.ndarray, bounds: Bounds, budget: Budget, rng: np.rand
     lower, upper, _ = bounds
     if o.screen_samples > 0:
         full = fixed_points_fit(seeds.shape[1] // 3, budget.budget_rollouts, n_particles, o)
-        X = np.concatenate([fixed_points(seeds[0], lower, upper, full),
-                            latin_hypercube(rng, o.screen_samples, lower, upper)])
+        X = np.concatenate(
+            [fixed_points(seeds[0], lower, upper, full), latin_hypercube(rng, o.screen_samples, lower, upper)]
+        )
     else:
         X = np.zeros((0, lower.size))
     n_seed = 2 + min(o.screen_seeds, X.shape[0])
-    swarm = pso_start(lower, upper, n_particles, budget.iterations, rng,
-                      np.zeros((n_seed, lower.size)))
-    settings = SearchSettings(int(o.screen_seeds), budget.iterations, budget.refine_budget,
-                              budget.per_rollout, int(o.refine_iterations), REFINE_STARTS,
-                              float(o.refine_step))
+    swarm = pso_start(lower, upper, n_particles, budget.iterations, rng, np.zeros((n_seed, lower.size)))
+    settings = SearchSettings(
+        int(o.screen_seeds),
+        budget.iterations,
+        budget.refine_budget,
+        budget.per_rollout,
+        int(o.refine_iterations),
+        REFINE_STARTS,
+        float(o.refine_step),
+    )
     return SearchStart(X, seeds, Swarm(*swarm), bounds, settings, compass_directions(lower.size))

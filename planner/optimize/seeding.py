@@ -110,6 +110,10 @@ class ReseededGenerator:
         state = inc  # 0·multiplier + inc
         state = (state + seed) & MASK128
         state = (state * PCG_MULTIPLIER_128 + inc) & MASK128
-        self._bitgen.state = {"bit_generator": "PCG64", "state": {"state": state, "inc": inc},
-                              "has_uint32": 0, "uinteger": 0}
+        self._bitgen.state = {
+            "bit_generator": "PCG64",
+            "state": {"state": state, "inc": inc},
+            "has_uint32": 0,
+            "uinteger": 0,
+        }
         return self._generator

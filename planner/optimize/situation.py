@@ -34,9 +34,9 @@ class SituationObstacles:
         """The obstacles ``idx`` now (a new pack)."""
         if self._key != situation.shape_version:
             gs = gamma_safe_of(situation.axes, situation.exps, self.shell_m)
-            self._static = PackedObstacles.of(obstacle_set(
-                situation.centers, situation.axes, situation.exps, situation.yaw,
-                situation.velocities, gs))
+            self._static = PackedObstacles.of(
+                obstacle_set(situation.centers, situation.axes, situation.exps, situation.yaw, situation.velocities, gs)
+            )
             self._key = situation.shape_version
         sub = self._static.subset(idx)
         sub.vecs[0] = situation.centers[idx]

@@ -28,8 +28,7 @@ from flowtrack.planner.avoidance.ifds import (
 )
 
 # Rows of RolloutBuffers.work (N_WORK, P): the staged obstacle evaluation's columns.
-(W_NX, W_NY, W_NZ, W_WN, W_CAT, W_EXPO, W_F, W_GT, W_W, W_TOT, W_NZERO, W_BX, W_BY, W_BZ,
- W_BEND) = range(15)
+(W_NX, W_NY, W_NZ, W_WN, W_CAT, W_EXPO, W_F, W_GT, W_W, W_TOT, W_NZERO, W_BX, W_BY, W_BZ, W_BEND) = range(15)
 N_WORK = 15
 
 IPOW_BITS = MAX_INT_POWER.bit_length()
@@ -42,10 +41,9 @@ against 84 µs, 1: 80 against 30 µs)."""
 
 # Categories of one particle against one obstacle in a step (row W_CAT).
 CAT_LEAVING = 0.0  # the flow leaves the surrogate (s = 0), or meets it head-on at wn = 0: ū_i = u
-CAT_INWARD = 2.0   # s = 1 on the product path: the gains (one log, three exp)
-CAT_SCALAR = 3.0   # the rest (activation band, logarithmic path, the vertical axis):
-                   # flowtrack.planner.avoidance.ifds.modulated_one_at itself
-
+CAT_INWARD = 2.0  # s = 1 on the product path: the gains (one log, three exp)
+CAT_SCALAR = 3.0  # the rest (activation band, logarithmic path, the vertical axis):
+# flowtrack.planner.avoidance.ifds.modulated_one_at itself
 
 
 @njit(cache=True, error_model="numpy")
@@ -171,8 +169,7 @@ def modulated_columns(P, i, pos, fluid, tp, ob, coef, out, wk):
     if n_inward > 0:
         for k in range(P):
             if wk[W_CAT, k] == CAT_INWARD:
-                f, gt = gains(math.log(gam[i, k]), wk[W_EXPO, k], rho0[i, k], sigma0[i, k],
-                              wk[W_WN, k])
+                f, gt = gains(math.log(gam[i, k]), wk[W_EXPO, k], rho0[i, k], sigma0[i, k], wk[W_WN, k])
                 wk[W_F, k] = f
                 wk[W_GT, k] = gt
     # 4. ū_i: modulated where inward (s = 1, off the vertical axis), the fluid itself elsewhere
@@ -194,8 +191,9 @@ def modulated_columns(P, i, pos, fluid, tp, ob, coef, out, wk):
     if n_scalar > 0:
         for k in range(P):
             if wk[W_CAT, k] == CAT_SCALAR:
-                g, ox, oy, oz = modulated_one_at((x[k], y[k], z[k]), (ux[k], uy[k], uz[k]), tp,
-                                                 ob, (rho0[i, k], sigma0[i, k], ct[i, k], st[i, k]))
+                g, ox, oy, oz = modulated_one_at(
+                    (x[k], y[k], z[k]), (ux[k], uy[k], uz[k]), tp, ob, (rho0[i, k], sigma0[i, k], ct[i, k], st[i, k])
+                )
                 gam[i, k] = g
                 perx[i, k] = ox
                 pery[i, k] = oy

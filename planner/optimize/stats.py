@@ -15,10 +15,10 @@ class KernelStats:
     kernel_s: float = 0.0
     obstacle_evals: int = 0
     full: list = field(default_factory=list)
-    choose_s: float = 0.0    # wall time inside choose(), every cycle
-    full_s: float = 0.0      # ... of it, in the cycles that ran a full optimisation
-    beside_s: float = 0.0    # seconds in calls that also decided the turn guard (not in kernel_s)
-    beside_calls: int = 0    # those calls (their rollouts are not in obstacle_evals)
+    choose_s: float = 0.0  # wall time inside choose(), every cycle
+    full_s: float = 0.0  # ... of it, in the cycles that ran a full optimisation
+    beside_s: float = 0.0  # seconds in calls that also decided the turn guard (not in kernel_s)
+    beside_calls: int = 0  # those calls (their rollouts are not in obstacle_evals)
 
 
 class TimedBackend:

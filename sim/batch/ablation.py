@@ -83,23 +83,35 @@ class Mode:
 
 _OPT = (("planner.avoidance", "ifds"), ("planner.optimize", True))
 
-MODES: dict[str, Mode] = {m.name: m for m in (
-    Mode("none", (("planner.avoidance", "none"),), "pure LGVF, no avoidance"),
-    Mode("fixed", (("planner.avoidance", "ifds"), ("planner.optimize", False)),
-         "IFDS with the scenario's fixed coefficients"),
-    Mode("optimised", _OPT, "IFDS with the receding-horizon optimisation"),
-    Mode("fixed-horizon", _OPT + (("planner.horizon_mode", "fixed"),), "optimised, fixed horizon"),
-    Mode("2d-lgvf", _OPT + (("planner.lgvf_mode", "2d"),), "optimised, planar LGVF"),
-    Mode("ifds-flow", (("planner.avoidance", "ifds"), ("planner.optimize", False), ("planner.turn_guard", False)),
-         "fixed coefficients without the turn guard: the flow alone"),
-)}
+MODES: dict[str, Mode] = {
+    m.name: m
+    for m in (
+        Mode("none", (("planner.avoidance", "none"),), "pure LGVF, no avoidance"),
+        Mode(
+            "fixed",
+            (("planner.avoidance", "ifds"), ("planner.optimize", False)),
+            "IFDS with the scenario's fixed coefficients",
+        ),
+        Mode("optimised", _OPT, "IFDS with the receding-horizon optimisation"),
+        Mode("fixed-horizon", _OPT + (("planner.horizon_mode", "fixed"),), "optimised, fixed horizon"),
+        Mode("2d-lgvf", _OPT + (("planner.lgvf_mode", "2d"),), "optimised, planar LGVF"),
+        Mode(
+            "ifds-flow",
+            (("planner.avoidance", "ifds"), ("planner.optimize", False), ("planner.turn_guard", False)),
+            "fixed coefficients without the turn guard: the flow alone",
+        ),
+    )
+}
 
 #: The modes flown without ``--modes``.
 DEFAULT_MODES: tuple[str, ...] = ("none", "fixed", "optimised", "fixed-horizon", "2d-lgvf")
 
 #: The paired comparisons (first, second): Δ = first − second, run when both modes were flown.
-COMPARISONS: tuple[tuple[str, str], ...] = (("optimised", "fixed"), ("optimised", "fixed-horizon"),
-                                            ("optimised", "2d-lgvf"))
+COMPARISONS: tuple[tuple[str, str], ...] = (
+    ("optimised", "fixed"),
+    ("optimised", "fixed-horizon"),
+    ("optimised", "2d-lgvf"),
+)
 
 DEFAULT_SEEDS = 20
 
@@ -114,8 +126,9 @@ def mode_of(name: str) -> Mode:
     try:
         resolve(name)
     except PlannerKindError as exc:
-        raise BatchError(f"--modes: unknown mode {name!r} (known: {', '.join(MODES)}; or a planner kind: "
-                         f"{exc.message})") from None
+        raise BatchError(
+            f"--modes: unknown mode {name!r} (known: {', '.join(MODES)}; or a planner kind: {exc.message})"
+        ) from None
     return Mode(name, (("planner.kind", name),), f"planner kind {name}")
 
 
@@ -161,7 +174,10 @@ def summarise_rows(scenario: str, mode: str, rows: Sequence[ResultRow], oracle_m
     clear = _values(ok, "min_clearance_m")
     coll = _values(ok, "collisions")
     return AblationRow(
-        scenario, mode, len(rows), len(rows) - len(ok),
+        scenario,
+        mode,
+        len(rows),
+        len(rows) - len(ok),
         sum(r.termination is not Termination.COMPLETED for r in ok),
         int(np.sum(~np.isfinite(_values(ok, "settle_time_s")))),
         int(np.sum(coll > 0)),
@@ -185,9 +201,11 @@ def summarise(rows_by_mode: dict[str, list[ResultRow]], oracle: dict[str, float]
     return out
 
 
-def _paired_arrays(first: list[ResultRow], second: list[ResultRow], key: str,
-                   scenario: str | None) -> tuple[np.ndarray, np.ndarray]:
+def _paired_arrays(
+    first: list[ResultRow], second: list[ResultRow], key: str, scenario: str | None
+) -> tuple[np.ndarray, np.ndarray]:
     """Values of both modes paired by (scenario, seed); a run missing in one mode has no pair."""
+
     def by_key(rows):
         return {(r.scenario, r.seed): r for r in rows if scenario is None or r.scenario == scenario}
 
@@ -218,29 +236,49 @@ def compare_modes(rows_by_mode: dict[str, list[ResultRow]]) -> list[PairedTest]:
 class AblationOutcome:
     rows: list[AblationRow]
     tests: list[PairedTest]
-    failed: list[tuple[str, ResultRow]]   # (mode, row) of every run that raised
+    failed: list[tuple[str, ResultRow]]  # (mode, row) of every run that raised
     interrupted: bool = False
 
 
-def plan_modes(scenarios: Sequence[Path], modes: Sequence[str], *, seeds: int, sets: Sequence[tuple[str, object]],
-               model: str | None) -> dict[str, BatchPlan]:
+def plan_modes(
+    scenarios: Sequence[Path],
+    modes: Sequence[str],
+    *,
+    seeds: int,
+    sets: Sequence[tuple[str, object]],
+    model: str | None,
+) -> dict[str, BatchPlan]:
     """One batch plan per mode; every scenario is loaded with every mode before anything flies."""
     mode_keys = {k for name in modes for k, _ in mode_of(name).sets}
     clash = sorted(k for k, _ in sets if k in mode_keys)
     if clash:
         raise BatchError(f"--set {', '.join(clash)}: set by the modes themselves; an ablation cannot override it")
     try:
-        return {name: plan_batch(scenarios, seeds=seeds, sets=tuple(sets) + mode_of(name).sets, models=(model,))
-                for name in modes}
+        return {
+            name: plan_batch(scenarios, seeds=seeds, sets=tuple(sets) + mode_of(name).sets, models=(model,))
+            for name in modes
+        }
     except ScenarioError as exc:
         raise BatchError(str(exc)) from None
 
 
-def run_ablation(out_dir: Path, scenarios: list[Path], *, seeds: int = DEFAULT_SEEDS, model: str | None = "point-mass",
-                 modes: Sequence[str] = DEFAULT_MODES, sets: Sequence[tuple[str, object]] = (),
-                 workers: int | None = None, dask: str | None = None, resume: bool = False, progress: bool = True,
-                 oracle: bool = False, command: str = "", commit: str | None = None,
-                 runner: Runner = run_from_file) -> AblationOutcome:
+def run_ablation(
+    out_dir: Path,
+    scenarios: list[Path],
+    *,
+    seeds: int = DEFAULT_SEEDS,
+    model: str | None = "point-mass",
+    modes: Sequence[str] = DEFAULT_MODES,
+    sets: Sequence[tuple[str, object]] = (),
+    workers: int | None = None,
+    dask: str | None = None,
+    resume: bool = False,
+    progress: bool = True,
+    oracle: bool = False,
+    command: str = "",
+    commit: str | None = None,
+    runner: Runner = run_from_file,
+) -> AblationOutcome:
     """Fly every mode (one batch each in ``out_dir/<mode>/``) and write the three outputs.
 
     ``runner`` flies one run (flowtrack.sim.batch.engines.Runner; tests put a failing one here).
@@ -262,12 +300,19 @@ def run_ablation(out_dir: Path, scenarios: list[Path], *, seeds: int = DEFAULT_S
     for name, plan in plans.items():
         mode_dir = out_dir / name
         if progress:
-            print(f"flowtrack ablate: mode {name}: {len(plan.specs)} runs -> {mode_dir / RESULTS_FILE}",
-                  file=sys.stderr)
+            print(
+                f"flowtrack ablate: mode {name}: {len(plan.specs)} runs -> {mode_dir / RESULTS_FILE}", file=sys.stderr
+            )
         # A mode that never started has nothing to resume: start it.
-        outcome = run_batch(plan, mode_dir, workers=workers, dask=dask,
-                            resume=resume and (mode_dir / MANIFEST_FILE).exists(), progress=progress,
-                            runner=runner)
+        outcome = run_batch(
+            plan,
+            mode_dir,
+            workers=workers,
+            dask=dask,
+            resume=resume and (mode_dir / MANIFEST_FILE).exists(),
+            progress=progress,
+            runner=runner,
+        )
         if outcome.interrupted:
             return AblationOutcome([], [], failed, interrupted=True)
         rows_by_mode[name] = outcome.rows
@@ -289,8 +334,17 @@ def run_ablation(out_dir: Path, scenarios: list[Path], *, seeds: int = DEFAULT_S
 
 def command_line(args: argparse.Namespace, modes: Sequence[str]) -> str:
     """The command that makes this table, every option that changes a number spelled out."""
-    parts = ["flowtrack", "ablate", *args.scenarios, "--modes", ",".join(modes), "--seeds", str(args.seeds),
-             "--model", args.model]
+    parts = [
+        "flowtrack",
+        "ablate",
+        *args.scenarios,
+        "--modes",
+        ",".join(modes),
+        "--seeds",
+        str(args.seeds),
+        "--model",
+        args.model,
+    ]
     for s in args.set or []:
         parts += ["--set", s]
     if args.oracle:
@@ -308,9 +362,20 @@ def ablate_handler(args: argparse.Namespace) -> int:
         if args.seeds < 1:
             raise BatchError(f"--seeds must be >= 1, got {args.seeds}")
         scenarios = [Path(p) for p in args.scenarios] if args.scenarios else obstacle_scenarios()
-        outcome = run_ablation(out, scenarios, seeds=args.seeds, model=args.model, modes=modes, sets=sets,
-                               workers=args.workers, dask=args.dask, resume=args.resume, oracle=args.oracle,
-                               progress=not args.no_progress, command=command_line(args, modes))
+        outcome = run_ablation(
+            out,
+            scenarios,
+            seeds=args.seeds,
+            model=args.model,
+            modes=modes,
+            sets=sets,
+            workers=args.workers,
+            dask=args.dask,
+            resume=args.resume,
+            oracle=args.oracle,
+            progress=not args.no_progress,
+            command=command_line(args, modes),
+        )
     except (BatchError, ResultsError, OverrideError) as exc:
         print(f"flowtrack ablate: error: {one_line(str(exc))}", file=sys.stderr)
         return 2
@@ -319,8 +384,11 @@ def ablate_handler(args: argparse.Namespace) -> int:
         return 130
     print((out / "ablation.md").read_text(encoding="utf-8"))
     for mode, r in outcome.failed:
-        print(f"flowtrack ablate: mode {mode}: run {r.run_id} raised: {r.error} "
-              f"(traceback in {out / mode / 'errors' / f'{r.index}.txt'})", file=sys.stderr)
+        print(
+            f"flowtrack ablate: mode {mode}: run {r.run_id} raised: {r.error} "
+            f"(traceback in {out / mode / 'errors' / f'{r.index}.txt'})",
+            file=sys.stderr,
+        )
     print(f"wrote {out / 'ablation.md'}, ablation.csv and ablation.json")
     return 1 if outcome.failed else 0
 
@@ -328,29 +396,44 @@ def ablate_handler(args: argparse.Namespace) -> int:
 def register_cli(subparsers) -> None:
     known = "; ".join(f"{m.name}: {m.about}" for m in MODES.values())
     p = subparsers.add_parser(
-        "ablate", help="the obstacle scenarios in several planner modes over many seeds, with intervals and p-values",
+        "ablate",
+        help="the obstacle scenarios in several planner modes over many seeds, with intervals and p-values",
         description="Fly every obstacle scenario in several planner modes over the same seeds and tabulate, per "
-                    "scenario and mode, each metric's mean with a 95 % bootstrap interval, and optimised against "
-                    "fixed (fixed-horizon, 2d-lgvf) as paired Wilcoxon tests. One batch per mode in DIR/<mode>/ "
-                    "(resumable); the table goes to DIR/ablation.md, every number to DIR/ablation.csv and the "
-                    f"p-values to DIR/ablation.json. Modes: {known}.")
+        "scenario and mode, each metric's mean with a 95 % bootstrap interval, and optimised against "
+        "fixed (fixed-horizon, 2d-lgvf) as paired Wilcoxon tests. One batch per mode in DIR/<mode>/ "
+        "(resumable); the table goes to DIR/ablation.md, every number to DIR/ablation.csv and the "
+        f"p-values to DIR/ablation.json. Modes: {known}.",
+    )
     p.add_argument("scenarios", nargs="*", help="scenario files (default: every scenario with obstacles)")
-    p.add_argument("--modes", metavar="M1,M2,...",
-                   help=f"modes to fly (default {','.join(DEFAULT_MODES)}; also: "
-                        f"{','.join(m for m in MODES if m not in DEFAULT_MODES)}; or any planner kind of "
-                        "flowtrack planners --list, flown at its settings)")
-    p.add_argument("--seeds", type=int, default=DEFAULT_SEEDS,
-                   help=f"seeds per scenario and mode, the same in every mode (default {DEFAULT_SEEDS})")
-    p.add_argument("--set", action="append", metavar="KEY=VALUE",
-                   help="override a scenario key in every run of every mode (repeatable; not a key a mode sets)")
+    p.add_argument(
+        "--modes",
+        metavar="M1,M2,...",
+        help=f"modes to fly (default {','.join(DEFAULT_MODES)}; also: "
+        f"{','.join(m for m in MODES if m not in DEFAULT_MODES)}; or any planner kind of "
+        "flowtrack planners --list, flown at its settings)",
+    )
+    p.add_argument(
+        "--seeds",
+        type=int,
+        default=DEFAULT_SEEDS,
+        help=f"seeds per scenario and mode, the same in every mode (default {DEFAULT_SEEDS})",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="override a scenario key in every run of every mode (repeatable; not a key a mode sets)",
+    )
     p.add_argument("--model", default="point-mass", help="model to fly (default point-mass)")
     p.add_argument("--workers", type=int, help="local worker processes (default: one per core; 0 = serial)")
     p.add_argument("--dask", help="run on a Dask cluster (ADDRESS or 'local')")
     p.add_argument("--out", default="runs/ablation", help="output folder (default runs/ablation)")
     p.add_argument("--resume", action="store_true", help="skip runs already in DIR/<mode>/results.csv")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
-    p.add_argument("--oracle", action="store_true",
-                   help="add the planner's score, standoff RMS after settle_s ÷ the clairvoyant oracle's (flowtrack "
-                        "oracle; 10-70 s per scenario the first time, then cached)")
+    p.add_argument(
+        "--oracle",
+        action="store_true",
+        help="add the planner's score, standoff RMS after settle_s ÷ the clairvoyant oracle's (flowtrack "
+        "oracle; 10-70 s per scenario the first time, then cached)",
+    )
     p.set_defaults(func=ablate_handler)
-

@@ -23,8 +23,8 @@ class Metric:
     tolerances: 1 m of clearance, 5 % of the second mode's mean for the rest, any change of the
     collision count)."""
 
-    key: str          # results.csv column
-    label: str        # Markdown header
+    key: str  # results.csv column
+    label: str  # Markdown header
     digits: int
     in_table: bool = True
     higher_is_better: bool = False
@@ -98,9 +98,15 @@ def paired_test(scenario: str, first: str, second: str, metric: str, a: np.ndarr
     d = a[both] - b[both]
     rule = next((m for m in METRICS if m.key == metric), Metric(metric, metric, 2))
     tol = max(rule.abs_tol, rule.rel_tol * abs(float(b[both].mean()))) if d.size else rule.abs_tol
-    j = judge(d, higher_is_better=rule.higher_is_better, tolerance=tol, alpha=ALPHA,
-              missing_base=int(np.sum(np.isfinite(a) & ~np.isfinite(b))),
-              missing_new=int(np.sum(~np.isfinite(a) & np.isfinite(b))), why_none="no pair has this metric")
+    j = judge(
+        d,
+        higher_is_better=rule.higher_is_better,
+        tolerance=tol,
+        alpha=ALPHA,
+        missing_base=int(np.sum(np.isfinite(a) & ~np.isfinite(b))),
+        missing_new=int(np.sum(~np.isfinite(a) & np.isfinite(b))),
+        why_none="no pair has this metric",
+    )
     if d.size == 0:
         return PairedTest(scenario, first, second, metric, 0, estimate(d), math.nan, False, j)
     all_zero = not np.any(d != 0.0)
@@ -117,13 +123,13 @@ class AblationRow:
     scenario: str
     mode: str
     runs: int
-    errors: int             # runs that raised: no metrics, counted here and nowhere else
-    aborted: int            # runs that ended early (stall, departure, ...): their metrics count
-    unsettled: int          # runs with metrics that never settled
+    errors: int  # runs that raised: no metrics, counted here and nowhere else
+    aborted: int  # runs that ended early (stall, departure, ...): their metrics count
+    unsettled: int  # runs with metrics that never settled
     runs_with_collision: int
     worst_min_clearance_m: float
     estimates: dict[str, Estimate]
-    oracle_m: float = math.nan   # the clairvoyant point-mass oracle's settled standoff RMS (flowtrack oracle)
+    oracle_m: float = math.nan  # the clairvoyant point-mass oracle's settled standoff RMS (flowtrack oracle)
 
     @property
     def measured(self) -> int:

@@ -47,7 +47,9 @@ def summary_table(rows: list[ResultRow]) -> str:
             )
         )
     widths = [max(len(line[i]) for line in lines) for i in range(len(head))]
-    out = ["  ".join(c.ljust(w) if i < 2 else c.rjust(w) for i, (c, w) in enumerate(zip(line, widths))) for line in lines]
+    out = [
+        "  ".join(c.ljust(w) if i < 2 else c.rjust(w) for i, (c, w) in enumerate(zip(line, widths))) for line in lines
+    ]
     out.insert(1, "  ".join("-" * w for w in widths))
     return "\n".join(out)
 
@@ -63,7 +65,9 @@ def batch_handler(args: argparse.Namespace) -> int:
     try:
         sets = [parse_override(s) for s in args.set or []]
         grid = [parse_grid(g) for g in args.grid or []]
-        models: list[str | None] = [m.strip() for m in args.model.split(",") if m.strip()] if args.model is not None else [None]
+        models: list[str | None] = (
+            [m.strip() for m in args.model.split(",") if m.strip()] if args.model is not None else [None]
+        )
         if not models:
             raise BatchError(f"--model {args.model!r}: names no model (give M or M1,M2,...)")
         if args.workers is not None and args.workers < 0:
@@ -82,7 +86,12 @@ def batch_handler(args: argparse.Namespace) -> int:
         try:
             print(f"flowtrack batch: {len(plan.specs)} runs -> {out / RESULTS_FILE}", file=sys.stderr)
             outcome = run_batch(
-                plan, out, workers=args.workers, dask=args.dask, resume=args.resume, runner=runner,
+                plan,
+                out,
+                workers=args.workers,
+                dask=args.dask,
+                resume=args.resume,
+                runner=runner,
                 progress=not args.no_progress,
             )
         finally:
@@ -114,15 +123,29 @@ def batch_handler(args: argparse.Namespace) -> int:
 
 def add_batch_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenarios", nargs="+", metavar="SCENARIO_OR_DIR", help="scenario TOML files or directories of them")
-    p.add_argument("--seeds", type=int, default=1, help="seeds per scenario and grid point (default 1: the scenario's seed)")
-    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario key in every run (repeatable)")
-    p.add_argument("--grid", action="append", metavar="KEY=V1,V2,...", help="sweep a key; several --grid give the cross product")
-    p.add_argument("--model", metavar="M[,M2...]", help="fly this uav.model instead of the scenario's (a list sweeps models)")
-    p.add_argument("--workers", type=int, default=None, help="processes (default: all cores); 0 = serial in this process")
-    p.add_argument("--dask", metavar="ADDRESS", help="run on a Dask cluster: a scheduler address, or 'local' for a LocalCluster")
+    p.add_argument(
+        "--seeds", type=int, default=1, help="seeds per scenario and grid point (default 1: the scenario's seed)"
+    )
+    p.add_argument(
+        "--set", action="append", metavar="KEY=VALUE", help="override a scenario key in every run (repeatable)"
+    )
+    p.add_argument(
+        "--grid", action="append", metavar="KEY=V1,V2,...", help="sweep a key; several --grid give the cross product"
+    )
+    p.add_argument(
+        "--model", metavar="M[,M2...]", help="fly this uav.model instead of the scenario's (a list sweeps models)"
+    )
+    p.add_argument(
+        "--workers", type=int, default=None, help="processes (default: all cores); 0 = serial in this process"
+    )
+    p.add_argument(
+        "--dask", metavar="ADDRESS", help="run on a Dask cluster: a scheduler address, or 'local' for a LocalCluster"
+    )
     p.add_argument("--out", metavar="DIR", help="output directory (default runs/batch-<timestamp>)")
     p.add_argument("--resume", action="store_true", help="continue the batch in --out DIR, skipping finished runs")
-    p.add_argument("--runner", metavar="MODULE:FUNCTION", help="fly runs with this function instead of the simulator (testing)")
+    p.add_argument(
+        "--runner", metavar="MODULE:FUNCTION", help="fly runs with this function instead of the simulator (testing)"
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     from flowtrack.sim.search.cli import add_batch_arguments as add_triage_arguments
 

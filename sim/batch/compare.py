@@ -98,6 +98,7 @@ MIN_PAIRS_FOR_WILCOXON = min_wilcoxon_pairs(DEFAULT_ALPHA)
 class CompareError(ValueError):
     """Input that cannot be compared (the message is one line for the user; exit 2)."""
 
+
 PairKey = tuple[str, str, int, tuple[tuple[str, str], ...]]
 
 
@@ -207,13 +208,41 @@ def compare_metric(rule: MetricRule, scenario: str, model: str, pairs: list[Pair
     n = int(both.sum())
     mean_base = float(base[both].mean()) if n else None
     tol = max(rule.abs_tol, rule.rel_tol * abs(mean_base)) if n else rule.abs_tol
-    why_none = (f"every pair has a collision ({excluded}); {rule.name} is compared on collision-free pairs"
-                if excluded and not pairs else "neither batch has a value")
-    j = judge(new[both] - base[both], higher_is_better=rule.direction is Direction.HIGHER_IS_BETTER,
-              tolerance=tol, alpha=alpha, missing_base=missing_base, missing_new=missing_new, why_none=why_none)
-    return MetricComparison(scenario, model, rule.name, rule.direction, n, excluded, missing_base, missing_new,
-                            mean_base, float(new[both].mean()) if n else None, j.mean_diff, j.ci_low, j.ci_high,
-                            j.p_value, tol, j.verdict, j.why, j.every_pair_worse, j.pairs_needed)
+    why_none = (
+        f"every pair has a collision ({excluded}); {rule.name} is compared on collision-free pairs"
+        if excluded and not pairs
+        else "neither batch has a value"
+    )
+    j = judge(
+        new[both] - base[both],
+        higher_is_better=rule.direction is Direction.HIGHER_IS_BETTER,
+        tolerance=tol,
+        alpha=alpha,
+        missing_base=missing_base,
+        missing_new=missing_new,
+        why_none=why_none,
+    )
+    return MetricComparison(
+        scenario,
+        model,
+        rule.name,
+        rule.direction,
+        n,
+        excluded,
+        missing_base,
+        missing_new,
+        mean_base,
+        float(new[both].mean()) if n else None,
+        j.mean_diff,
+        j.ci_low,
+        j.ci_high,
+        j.p_value,
+        tol,
+        j.verdict,
+        j.why,
+        j.every_pair_worse,
+        j.pairs_needed,
+    )
 
 
 def _collided(row: ResultRow) -> bool:
@@ -235,13 +264,16 @@ def compare_scenario(scenario: str, model: str, pairs: list[Pair], alpha: float)
         reasons.append(f"{len(new_coll)} paired runs collide that did not in the base")
     if new_fail:
         reasons.append(f"{len(new_fail)} runs that completed in the base no longer complete")
-    reasons += [f"{m.metric} regressed: mean {m.mean_base:.4g} -> {m.mean_new:.4g} (p = {m.p_value:.3g})" for m in regressed]
+    reasons += [
+        f"{m.metric} regressed: mean {m.mean_base:.4g} -> {m.mean_new:.4g} (p = {m.p_value:.3g})" for m in regressed
+    ]
     if reasons:
         verdict = Verdict.REGRESSED
     elif inconclusive:
         verdict = Verdict.INCONCLUSIVE
-        reasons += [f"{m.metric} inconclusive" + (" (worse on every pair)" if m.every_pair_worse else "")
-                    for m in inconclusive]
+        reasons += [
+            f"{m.metric} inconclusive" + (" (worse on every pair)" if m.every_pair_worse else "") for m in inconclusive
+        ]
     elif improved or gone_coll or fixed:
         verdict = Verdict.IMPROVED
     elif all(m.verdict in (Verdict.UNCHANGED, Verdict.UNPAIRED) or not m.pairs for m in metrics):
@@ -253,10 +285,22 @@ def compare_scenario(scenario: str, model: str, pairs: list[Pair], alpha: float)
             reasons.append(f"{len(gone_coll)} base collisions are gone")
         if fixed:
             reasons.append(f"{len(fixed)} runs that failed in the base complete")
-        reasons += [f"{m.metric} improved: mean {m.mean_base:.4g} -> {m.mean_new:.4g} (p = {m.p_value:.3g})"
-                    for m in improved]
-    return ScenarioComparison(scenario, model, len(pairs), verdict, metrics, new_coll, gone_coll, new_fail, fixed,
-                              tuple(reasons), tuple(pairs))
+        reasons += [
+            f"{m.metric} improved: mean {m.mean_base:.4g} -> {m.mean_new:.4g} (p = {m.p_value:.3g})" for m in improved
+        ]
+    return ScenarioComparison(
+        scenario,
+        model,
+        len(pairs),
+        verdict,
+        metrics,
+        new_coll,
+        gone_coll,
+        new_fail,
+        fixed,
+        tuple(reasons),
+        tuple(pairs),
+    )
 
 
 def read_batch(batch_dir: Path) -> tuple[list[ResultRow], str | None]:
@@ -272,8 +316,7 @@ def read_batch(batch_dir: Path) -> tuple[list[ResultRow], str | None]:
         size = fh.tell()
         fh.seek(max(0, size - 1))
         if size and fh.read(1) != b"\n":
-            note = (f"{path}: the last row is torn (no line end); read up to its last complete row "
-                    f"({len(rows)} rows)")
+            note = f"{path}: the last row is torn (no line end); read up to its last complete row ({len(rows)} rows)"
     return rows, note
 
 
@@ -287,19 +330,24 @@ def gate_failures(sc: ScenarioComparison, strict: bool) -> list[str]:
         if not rules[m.metric].gate:
             continue
         if m.verdict is Verdict.REGRESSED:
-            out.append(f"{label}: {m.metric} regressed beyond {m.tolerance:.3g} (mean {m.mean_base:.4g} -> "
-                       f"{m.mean_new:.4g}, p = {m.p_value:.3g})")
+            out.append(
+                f"{label}: {m.metric} regressed beyond {m.tolerance:.3g} (mean {m.mean_base:.4g} -> "
+                f"{m.mean_new:.4g}, p = {m.p_value:.3g})"
+            )
         elif m.verdict is Verdict.INCONCLUSIVE and m.every_pair_worse:
-            out.append(f"{label}: {m.metric} worse by more than {m.tolerance:.3g} on every one of {m.pairs} pairs "
-                       f"(consistent-regression rule; mean {m.mean_base:.4g} -> {m.mean_new:.4g}; about {m.pairs_needed} "
-                       f"pairs would reach alpha)")
+            out.append(
+                f"{label}: {m.metric} worse by more than {m.tolerance:.3g} on every one of {m.pairs} pairs "
+                f"(consistent-regression rule; mean {m.mean_base:.4g} -> {m.mean_new:.4g}; about {m.pairs_needed} "
+                f"pairs would reach alpha)"
+            )
         elif m.verdict is Verdict.INCONCLUSIVE and strict:
             out.append(f"{label}: {m.metric} inconclusive (--strict): {m.why}")
     return out
 
 
-def compare_batches(base_dir: str | Path, new_dir: str | Path, alpha: float = DEFAULT_ALPHA, *,
-                    strict: bool = False, min_pairs: int = 1) -> Comparison:
+def compare_batches(
+    base_dir: str | Path, new_dir: str | Path, alpha: float = DEFAULT_ALPHA, *, strict: bool = False, min_pairs: int = 1
+) -> Comparison:
     """Pair the rows of two batch directories and judge every scenario (see the module docstring).
 
     Raises :class:`CompareError` for input that cannot be judged (no results, no pair in common,
@@ -307,13 +355,22 @@ def compare_batches(base_dir: str | Path, new_dir: str | Path, alpha: float = DE
     """
     (base_rows, base_note), (new_rows, new_note) = read_batch(Path(base_dir)), read_batch(Path(new_dir))
     notes = tuple(n for n in (base_note, new_note) if n)
-    return compare_rows(base_rows, new_rows, str(base_dir), str(new_dir), alpha, strict=strict, min_pairs=min_pairs,
-                        notes=notes)
+    return compare_rows(
+        base_rows, new_rows, str(base_dir), str(new_dir), alpha, strict=strict, min_pairs=min_pairs, notes=notes
+    )
 
 
-def compare_rows(base_rows: list[ResultRow], new_rows: list[ResultRow], base_label: str, new_label: str,
-                 alpha: float = DEFAULT_ALPHA, *, strict: bool = False, min_pairs: int = 1,
-                 notes: tuple[str, ...] = ()) -> Comparison:
+def compare_rows(
+    base_rows: list[ResultRow],
+    new_rows: list[ResultRow],
+    base_label: str,
+    new_label: str,
+    alpha: float = DEFAULT_ALPHA,
+    *,
+    strict: bool = False,
+    min_pairs: int = 1,
+    notes: tuple[str, ...] = (),
+) -> Comparison:
     """:func:`compare_batches` on rows already read (the pytest plugin's flights, for one)."""
     base_dir, new_dir = base_label, new_label
     base_by = {pair_key(r): r for r in base_rows}
@@ -324,8 +381,9 @@ def compare_rows(base_rows: list[ResultRow], new_rows: list[ResultRow], base_lab
         if b is not None:
             groups.setdefault((r.scenario, r.model), []).append(Pair(b, r))
     if not groups:
-        raise CompareError(f"{base_dir} and {new_dir} have no run in common (pairs need the same scenario, "
-                           "model, seed and grid point)")
+        raise CompareError(
+            f"{base_dir} and {new_dir} have no run in common (pairs need the same scenario, model, seed and grid point)"
+        )
     few = [f"{s} ({m}) has {len(p)}" for (s, m), p in sorted(groups.items()) if len(p) < min_pairs]
     if few:
         raise CompareError(f"--min-pairs {min_pairs}: refusing to judge: {', '.join(few)} pairs")

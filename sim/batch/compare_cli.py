@@ -46,15 +46,27 @@ def compare_handler(args: argparse.Namespace) -> int:
 
 
 def register_cli(subparsers) -> None:
-    p = subparsers.add_parser("compare", help="pair the runs of two batches and gate on regressions (exit 1)",
-                              description=_compare.__doc__.split("\n\n")[0])
+    p = subparsers.add_parser(
+        "compare",
+        help="pair the runs of two batches and gate on regressions (exit 1)",
+        description=_compare.__doc__.split("\n\n")[0],
+    )
     p.add_argument("base", metavar="BASE", help="batch directory before the change")
     p.add_argument("new", metavar="NEW", help="batch directory after the change")
-    p.add_argument("--alpha", type=float, default=DEFAULT_ALPHA,
-                   help=f"significance level of the Wilcoxon test (default {DEFAULT_ALPHA:g})")
+    p.add_argument(
+        "--alpha",
+        type=float,
+        default=DEFAULT_ALPHA,
+        help=f"significance level of the Wilcoxon test (default {DEFAULT_ALPHA:g})",
+    )
     p.add_argument("--strict", action="store_true", help="fail the gate on any inconclusive gate metric too")
-    p.add_argument("--min-pairs", type=int, default=1, metavar="N",
-                   help="refuse to judge (exit 2) a scenario with fewer than N pairs (default 1)")
+    p.add_argument(
+        "--min-pairs",
+        type=int,
+        default=1,
+        metavar="N",
+        help="refuse to judge (exit 2) a scenario with fewer than N pairs (default 1)",
+    )
     p.add_argument("--json", action="store_true", help="print the comparison as JSON")
     p.add_argument("--out", metavar="DIR", help="write compare.md and the plots here (default: NEW)")
     from flowtrack.sim.search.cli import add_compare_arguments

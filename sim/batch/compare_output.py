@@ -27,29 +27,76 @@ def to_markdown(c: Comparison, plots: dict[str, str]) -> str:
 
     n_pairs = sum(s.pairs for s in c.scenarios)
     conf = f"{100 * (1 - c.alpha):g} %"
-    blocks: list = [Heading(1, "Batch comparison"),
-                    Para(f"Base `{c.base_dir}`, new `{c.new_dir}`: {n_pairs} paired runs in {len(c.scenarios)} "
-                         f"scenarios; alpha {c.alpha:g}; differences are new - base."),
-                    *[Para(f"Warning: {n}") for n in c.notes],
-                    Heading(2, "Gate: " + ("passed" if c.passed else "FAILED"))]
+    blocks: list = [
+        Heading(1, "Batch comparison"),
+        Para(
+            f"Base `{c.base_dir}`, new `{c.new_dir}`: {n_pairs} paired runs in {len(c.scenarios)} "
+            f"scenarios; alpha {c.alpha:g}; differences are new - base."
+        ),
+        *[Para(f"Warning: {n}") for n in c.notes],
+        Heading(2, "Gate: " + ("passed" if c.passed else "FAILED")),
+    ]
     if c.gate_failures:
         blocks.append(Table(("why the gate failed",), tuple((g,) for g in c.gate_failures)))
     else:
-        blocks.append(Para("No new collision, no run that stopped completing, no regression of min_clearance_m or "
-                           "standoff_error_rms_m, and neither worse by more than its tolerance on every pair"
-                           + (", and neither inconclusive (--strict)." if c.strict else ".")))
+        blocks.append(
+            Para(
+                "No new collision, no run that stopped completing, no regression of min_clearance_m or "
+                "standoff_error_rms_m, and neither worse by more than its tolerance on every pair"
+                + (", and neither inconclusive (--strict)." if c.strict else ".")
+            )
+        )
     blocks.append(Heading(2, "Scenarios"))
-    blocks.append(Table(("scenario", "model", "planner", "pairs", "verdict", "why"),
-                        tuple((s.scenario, s.model, s.planners, str(s.pairs), s.verdict.value, "; ".join(s.reasons) or "-")
-                              for s in c.scenarios)))
+    blocks.append(
+        Table(
+            ("scenario", "model", "planner", "pairs", "verdict", "why"),
+            tuple(
+                (s.scenario, s.model, s.planners, str(s.pairs), s.verdict.value, "; ".join(s.reasons) or "-")
+                for s in c.scenarios
+            ),
+        )
+    )
     blocks.append(Heading(2, "Metrics"))
-    blocks.append(Table(
-        ("scenario", "metric", "better", "pairs", "mean base", "mean new", "mean diff", f"{conf} t-interval",
-         "p (Wilcoxon)", "tolerance", "left out: collision", "only base / only new has a value", "verdict", "evidence"),
-        tuple((m.scenario, m.metric, m.direction.value, str(m.pairs), _g(m.mean_base), _g(m.mean_new), _g(m.mean_diff),
-               f"[{_g(m.ci_low)}, {_g(m.ci_high)}]", _g(m.p_value, 3), _g(m.tolerance, 3), str(m.excluded_for_collision),
-               f"{m.missing_new} / {m.missing_base}", m.verdict.value, m.why)
-              for s in c.scenarios for m in s.metrics)))
+    blocks.append(
+        Table(
+            (
+                "scenario",
+                "metric",
+                "better",
+                "pairs",
+                "mean base",
+                "mean new",
+                "mean diff",
+                f"{conf} t-interval",
+                "p (Wilcoxon)",
+                "tolerance",
+                "left out: collision",
+                "only base / only new has a value",
+                "verdict",
+                "evidence",
+            ),
+            tuple(
+                (
+                    m.scenario,
+                    m.metric,
+                    m.direction.value,
+                    str(m.pairs),
+                    _g(m.mean_base),
+                    _g(m.mean_new),
+                    _g(m.mean_diff),
+                    f"[{_g(m.ci_low)}, {_g(m.ci_high)}]",
+                    _g(m.p_value, 3),
+                    _g(m.tolerance, 3),
+                    str(m.excluded_for_collision),
+                    f"{m.missing_new} / {m.missing_base}",
+                    m.verdict.value,
+                    m.why,
+                )
+                for s in c.scenarios
+                for m in s.metrics
+            ),
+        )
+    )
     collisions = [(s.scenario, rid) for s in c.scenarios for rid in s.new_collisions]
     if collisions:
         blocks.append(Heading(2, "New collisions"))
@@ -60,7 +107,9 @@ def to_markdown(c: Comparison, plots: dict[str, str]) -> str:
         blocks.append(Table(("scenario", "run"), tuple(failures)))
     blocks.append(Heading(2, "Unpaired runs"))
     if c.only_base or c.only_new:
-        blocks.append(Table(("only in", "run"), tuple([("base", r) for r in c.only_base] + [("new", r) for r in c.only_new])))
+        blocks.append(
+            Table(("only in", "run"), tuple([("base", r) for r in c.only_base] + [("new", r) for r in c.only_new]))
+        )
     else:
         blocks.append(Para("None: every run of each batch has its pair in the other."))
     if plots:
@@ -75,18 +124,20 @@ def to_markdown(c: Comparison, plots: dict[str, str]) -> str:
 def verdict_rules(alpha: float) -> str:
     """The paragraph under compare.md: what each verdict means and when the gate fails."""
     conf = f"{100 * (1 - alpha):g} %"
-    return (f"Tolerances: 1 m for min_clearance_m, 5 % of the base mean for the standoff, height and settle-time "
-            f"errors, any change for collisions; the tracking errors are compared on the pairs where neither run "
-            f"collided. A metric regressed (improved) when the Wilcoxon p-value is below alpha = {alpha:g} and the "
-            f"mean difference is worse (better) than the tolerance; equivalent when the whole {conf} Student-t "
-            f"interval of the mean difference lies inside ±tolerance; unchanged only when every difference is "
-            f"exactly 0; unpaired when only one batch has the metric; inconclusive otherwise, with why and about "
-            f"how many pairs an effect of the observed size would need. Below {min_wilcoxon_pairs(alpha)} pairs with "
-            f"a non-zero difference the two-sided Wilcoxon p-value cannot fall below alpha. The gate fails on a new "
-            f"collision, a run that no longer completes, a regressed gate metric (min_clearance_m, "
-            f"standoff_error_rms_m), and a gate metric worse by more than its tolerance on every pair (the "
-            f"consistent-regression rule: a false alarm with n pairs at most 2^-n when the differences are "
-            f"symmetric about 0); --strict also fails on any inconclusive gate metric.")
+    return (
+        f"Tolerances: 1 m for min_clearance_m, 5 % of the base mean for the standoff, height and settle-time "
+        f"errors, any change for collisions; the tracking errors are compared on the pairs where neither run "
+        f"collided. A metric regressed (improved) when the Wilcoxon p-value is below alpha = {alpha:g} and the "
+        f"mean difference is worse (better) than the tolerance; equivalent when the whole {conf} Student-t "
+        f"interval of the mean difference lies inside ±tolerance; unchanged only when every difference is "
+        f"exactly 0; unpaired when only one batch has the metric; inconclusive otherwise, with why and about "
+        f"how many pairs an effect of the observed size would need. Below {min_wilcoxon_pairs(alpha)} pairs with "
+        f"a non-zero difference the two-sided Wilcoxon p-value cannot fall below alpha. The gate fails on a new "
+        f"collision, a run that no longer completes, a regressed gate metric (min_clearance_m, "
+        f"standoff_error_rms_m), and a gate metric worse by more than its tolerance on every pair (the "
+        f"consistent-regression rule: a false alarm with n pairs at most 2^-n when the differences are "
+        f"symmetric about 0); --strict also fails on any inconclusive gate metric."
+    )
 
 
 def plot_pairs(c: Comparison, metric: str, path: Path) -> None:
@@ -120,8 +171,10 @@ def plot_pairs(c: Comparison, metric: str, path: Path) -> None:
 def write_outputs(c: Comparison, out_dir: Path) -> list[Path]:
     """compare.md and one paired plot per regressed metric in ``out_dir``; returns the files written."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    regressed = sorted({m.metric for s in c.scenarios for m in s.metrics if m.verdict is Verdict.REGRESSED},
-                       key=[r.name for r in METRICS].index)
+    regressed = sorted(
+        {m.metric for s in c.scenarios for m in s.metrics if m.verdict is Verdict.REGRESSED},
+        key=[r.name for r in METRICS].index,
+    )
     written: list[Path] = []
     plots: dict[str, str] = {}
     for metric in regressed:
@@ -144,14 +197,21 @@ def _plain(x):
 
 def to_json(c: Comparison) -> dict:
     """The comparison as JSON-ready data (the paired rows themselves are left out)."""
+
     def fields(obj, skip=()):
         return {f.name: _plain(getattr(obj, f.name)) for f in dataclass_fields(obj) if f.name not in skip}
 
     return {
         **fields(c, skip=("scenarios",)),
         "passed": c.passed,
-        "scenarios": [{**fields(s, skip=("metrics", "pair_rows")), "planners": s.planners, "metrics": [fields(m) for m in s.metrics]}
-                      for s in c.scenarios],
+        "scenarios": [
+            {
+                **fields(s, skip=("metrics", "pair_rows")),
+                "planners": s.planners,
+                "metrics": [fields(m) for m in s.metrics],
+            }
+            for s in c.scenarios
+        ],
     }
 
 
@@ -178,5 +238,3 @@ def text_summary(c: Comparison) -> str:
         lines.append("gate FAILED:")
         lines += [f"  {g}" for g in c.gate_failures]
     return "\n".join(lines)
-
-

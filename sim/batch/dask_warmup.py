@@ -40,4 +40,5 @@ def _warm() -> None:
         warm_up(models=("point-mass",))
     except Exception as exc:  # any failure: skip the warm-up, never the worker
         logging.getLogger("flowtrack.dask_warmup").warning(
-            "flowtrack warm-up skipped on this worker: %s: %s", type(exc).__name__, one_line(str(exc)))
+            "flowtrack warm-up skipped on this worker: %s: %s", type(exc).__name__, one_line(str(exc))
+        )

@@ -78,5 +78,3 @@ def to_html(blocks: list, title: str) -> str:
             out.append(f"<pre>{e(b.text)}</pre>")
     out.append("</body></html>")
     return "\n".join(out)
-
-

@@ -174,8 +174,10 @@ def _connect_dask(address: str, workers: int):
         return Client(address, timeout=f"{DASK_CONNECT_TIMEOUT_S}s"), None
     except Exception as exc:  # distributed raises OSError, ValueError, TimeoutError, ... by address kind
         detail = worker.one_line(str(exc)) or type(exc).__name__
-        raise BatchError(f"--dask {address}: cannot reach a Dask scheduler there "
-                         f"({type(exc).__name__}: {detail}); give tcp://HOST:PORT or 'local'") from None
+        raise BatchError(
+            f"--dask {address}: cannot reach a Dask scheduler there "
+            f"({type(exc).__name__}: {detail}); give tcp://HOST:PORT or 'local'"
+        ) from None
 
 
 def _iter_dask(todo: Sequence[RunSpec], runner: Runner, connection, state: dict):
@@ -255,8 +257,7 @@ def run_batch(
     elif manifest_path.exists():
         # A batch whose results.csv is gone (or not written yet): writing here would replace its
         # record of what it was.
-        raise BatchError(f"{out}: already holds {MANIFEST_FILE} (a batch without {RESULTS_FILE}); "
-                         f"use another --out")
+        raise BatchError(f"{out}: already holds {MANIFEST_FILE} (a batch without {RESULTS_FILE}); use another --out")
     connection = None
     if dask and plan.specs:
         n = default_workers() if workers is None else int(workers)
@@ -275,7 +276,9 @@ def _read_manifest(path: Path) -> dict:
     try:
         value = json.loads(path.read_text(encoding="utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise BatchError(f"{path}: not a batch manifest (not JSON: {worker.one_line(str(exc))}); cannot resume") from None
+        raise BatchError(
+            f"{path}: not a batch manifest (not JSON: {worker.one_line(str(exc))}); cannot resume"
+        ) from None
     if not isinstance(value, dict):
         raise BatchError(f"{path}: not a batch manifest (a JSON {type(value).__name__}, not an object); cannot resume")
     return value
@@ -310,8 +313,12 @@ def _resume_rows(results: Path, columns: tuple[str, ...], plan: BatchPlan) -> tu
             dropped.append((-1, f"run {r.run_id!r} is not in this batch"))
         elif r.run_id in seen:
             dropped.append((-1, f"run {r.run_id!r} is there twice"))
-        elif (r.index, r.seed, r.seed_index, r.scenario_path) != (spec.index, spec.seed, spec.seed_index,
-                                                                   spec.scenario_path):
+        elif (r.index, r.seed, r.seed_index, r.scenario_path) != (
+            spec.index,
+            spec.seed,
+            spec.seed_index,
+            spec.scenario_path,
+        ):
             dropped.append((-1, f"run {r.run_id!r} has index/seed/path cells that are not this batch's"))
         else:
             seen.add(r.run_id)
@@ -319,8 +326,11 @@ def _resume_rows(results: Path, columns: tuple[str, ...], plan: BatchPlan) -> tu
     if dropped:
         where = "; ".join((f"line {n}: " if n > 0 else "") + why for n, why in dropped[:5])
         more = f" (and {len(dropped) - 5} more)" if len(dropped) > 5 else ""
-        print(f"flowtrack batch: warning: {results}: dropped {len(dropped)} row(s) that cannot be trusted, "
-              f"their runs fly again: {where}{more}", file=sys.stderr)
+        print(
+            f"flowtrack batch: warning: {results}: dropped {len(dropped)} row(s) that cannot be trusted, "
+            f"their runs fly again: {where}{more}",
+            file=sys.stderr,
+        )
         write_lines(results, columns, (line for line, _ in kept))
     return columns, [r for _, r in kept]
 
@@ -350,7 +360,12 @@ def _run(plan, out, results, manifest_path, columns, resume, workers, connection
         from tqdm import tqdm
 
         bar = tqdm(
-            total=len(plan.specs), initial=len(done_rows), unit="run", file=sys.stderr, dynamic_ncols=True, smoothing=0.1
+            total=len(plan.specs),
+            initial=len(done_rows),
+            unit="run",
+            file=sys.stderr,
+            dynamic_ncols=True,
+            smoothing=0.1,
         )
     n_failed = sum(not r.passed for r in done_rows)
     try:

@@ -55,8 +55,8 @@ class ScenarioIdentity:
     name: str
     seed: int
     model: str
-    warnings: tuple[str, ...] = ()   # flowtrack.sim.scenario.flight_check.scenario_warnings
-    planner: str = DEFAULT_KIND      # [planner] kind after the overrides
+    warnings: tuple[str, ...] = ()  # flowtrack.sim.scenario.flight_check.scenario_warnings
+    planner: str = DEFAULT_KIND  # [planner] kind after the overrides
 
 
 @dataclass(frozen=True, slots=True)
@@ -77,7 +77,7 @@ class RunSpec:
     model_name: str
     overrides: tuple[tuple[str, Any], ...]
     grid: tuple[tuple[str, Any], ...]
-    planner: str = DEFAULT_KIND   # the planner kind this run flies (a grid value wins)
+    planner: str = DEFAULT_KIND  # the planner kind this run flies (a grid value wins)
 
 
 @dataclass(frozen=True, slots=True)
@@ -124,8 +124,14 @@ def describe_scenario(path: Path, overrides: dict[str, Any]) -> ScenarioIdentity
     scenario = load_scenario(path, overrides=dict(overrides))
     from flowtrack.sim.scenario.flight_check import scenario_warnings
 
-    return ScenarioIdentity(str(path), scenario.name, int(scenario.seed), str(scenario.uav.model),
-                            scenario_warnings(scenario), str(scenario.planner_kind))
+    return ScenarioIdentity(
+        str(path),
+        scenario.name,
+        int(scenario.seed),
+        str(scenario.uav.model),
+        scenario_warnings(scenario),
+        str(scenario.planner_kind),
+    )
 
 
 def plan_batch(

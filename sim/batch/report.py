@@ -91,7 +91,7 @@ def rerun_command(row: ResultRow, view_dir: str | None = None) -> str:
 class ScenarioFacts:
     """What the report needs from a scenario file that results.csv does not hold."""
 
-    bounds: dict[str, float]        # [expect] bound per metric, for the model flown
+    bounds: dict[str, float]  # [expect] bound per metric, for the model flown
     duration_s: float
     settle_s: float | None
 
@@ -112,17 +112,29 @@ def scenario_facts(rows: list[ResultRow]) -> dict[tuple[str, str], ScenarioFacts
             out[key] = f"bounds not shown: {exc}"
             continue
         e = s.expect
-        bounds = {k: float(getattr(e, k)) for k in ("min_clearance_m", "standoff_error_rms_m", "standoff_error_max_m",
-                                                     "height_error_rms_m", "collisions") if getattr(e, k) is not None}
+        bounds = {
+            k: float(getattr(e, k))
+            for k in (
+                "min_clearance_m",
+                "standoff_error_rms_m",
+                "standoff_error_max_m",
+                "height_error_rms_m",
+                "collisions",
+            )
+            if getattr(e, k) is not None
+        }
         out[key] = ScenarioFacts(bounds, s.duration_s, e.settle_s)
     return out
 
 
 def settle_warnings(facts: dict[tuple[str, str], ScenarioFacts | str]) -> list[str]:
     """One warning per (scenario, model) whose run ends before its tracking window starts."""
-    return [f"{s} ({m}): duration_s {f.duration_s:g} s <= [expect] settle_s {f.settle_s:g} s: the standoff and "
-            f"height metrics have no settled samples" for (s, m), f in facts.items()
-            if isinstance(f, ScenarioFacts) and f.settle_s is not None and f.duration_s <= f.settle_s]
+    return [
+        f"{s} ({m}): duration_s {f.duration_s:g} s <= [expect] settle_s {f.settle_s:g} s: the standoff and "
+        f"height metrics have no settled samples"
+        for (s, m), f in facts.items()
+        if isinstance(f, ScenarioFacts) and f.settle_s is not None and f.duration_s <= f.settle_s
+    ]
 
 
 def failure_text(row: ResultRow, facts: ScenarioFacts | str | None) -> str:
@@ -161,14 +173,40 @@ def family_table(rows: list[ResultRow]) -> Table | None:
         sto = column(settled, "standoff_error_rms_m")
         sto = sto[np.isfinite(sto)]
         c = clear[np.isfinite(clear)]
-        out.append((fam, model, planner, str(len(rs)), str(int(np.nansum(coll))), str(int(np.sum(coll > 0))),
-                    str(sum(not r.completed for r in rs)),
-                    *(_fmt(np.percentile(c, q)) if c.size else "-" for q in (0, 5, 50)),
-                    *(_fmt(np.percentile(sto, q)) if sto.size else "-" for q in (50, 90)),
-                    str(len(rs) - len(settled)), f"{100.0 * len(settled) / len(rs):.1f} %"))
-    return Table(("family", "model", "planner", "runs", "collisions", "runs with collision", "diverged/aborted",
-                  "min clearance min m", "p5 m", "p50 m", "settled standoff RMS p50 m", "p90 m",
-                  "never settled", "settle rate"), tuple(out))
+        out.append(
+            (
+                fam,
+                model,
+                planner,
+                str(len(rs)),
+                str(int(np.nansum(coll))),
+                str(int(np.sum(coll > 0))),
+                str(sum(not r.completed for r in rs)),
+                *(_fmt(np.percentile(c, q)) if c.size else "-" for q in (0, 5, 50)),
+                *(_fmt(np.percentile(sto, q)) if sto.size else "-" for q in (50, 90)),
+                str(len(rs) - len(settled)),
+                f"{100.0 * len(settled) / len(rs):.1f} %",
+            )
+        )
+    return Table(
+        (
+            "family",
+            "model",
+            "planner",
+            "runs",
+            "collisions",
+            "runs with collision",
+            "diverged/aborted",
+            "min clearance min m",
+            "p5 m",
+            "p50 m",
+            "settled standoff RMS p50 m",
+            "p90 m",
+            "never settled",
+            "settle rate",
+        ),
+        tuple(out),
+    )
 
 
 def worst_per_family(rows: list[ResultRow]) -> list[tuple[str, ResultRow]]:
@@ -196,7 +234,11 @@ def build_report(batch_dir: str | Path, html_too: bool = True, oracle: bool = Fa
         Para(
             f"{len(rows)} of {total} runs done; {n_pass} passed ({100.0 * n_pass / len(rows):.1f} %). "
             f"Seeds per point: {manifest.get('seeds', '?')}. "
-            + (f"Overrides: {', '.join(f'{k}={format_value(v)}' for k, v in manifest.get('sets', []))}. " if manifest.get("sets") else "")
+            + (
+                f"Overrides: {', '.join(f'{k}={format_value(v)}' for k, v in manifest.get('sets', []))}. "
+                if manifest.get("sets")
+                else ""
+            )
             + (f"Grid: {', '.join(grid_keys)}." if grid_keys else "")
         )
     )
@@ -212,35 +254,64 @@ def build_report(batch_dir: str | Path, html_too: bool = True, oracle: bool = Fa
             for k in r.expect_failed:
                 failed_keys[k] = failed_keys.get(k, 0) + 1
         summary_rows.append(
-            (s, m, p, str(n), str(passed), f"{100.0 * passed / n:.1f} %", str(errors),
-             ", ".join(f"{k} x{c}" for k, c in sorted(failed_keys.items())) or "-")
+            (
+                s,
+                m,
+                p,
+                str(n),
+                str(passed),
+                f"{100.0 * passed / n:.1f} %",
+                str(errors),
+                ", ".join(f"{k} x{c}" for k, c in sorted(failed_keys.items())) or "-",
+            )
         )
-    blocks.append(Table(("scenario", "model", "planner", "runs", "passed", "pass rate", "errors/aborts", "failed bounds"), tuple(summary_rows)))
+    blocks.append(
+        Table(
+            ("scenario", "model", "planner", "runs", "passed", "pass rate", "errors/aborts", "failed bounds"),
+            tuple(summary_rows),
+        )
+    )
     if oracle:
         from flowtrack.sim.batch.ablation import oracle_values, ratio_text
 
         values = oracle_values(rows)
         blocks.append(Heading(2, "The planner's score against the oracle"))
-        blocks.append(Para("Settled standoff RMS (median over the runs) ÷ the clairvoyant point-mass oracle's "
-                           "(flowtrack oracle, file seed): how far the planner is from the best path possible."))
+        blocks.append(
+            Para(
+                "Settled standoff RMS (median over the runs) ÷ the clairvoyant point-mass oracle's "
+                "(flowtrack oracle, file seed): how far the planner is from the best path possible."
+            )
+        )
         score_rows = []
         for (s, m, p), rs in groups.items():
             sto = column(rs, "standoff_error_rms_m")
             med = float(np.median(sto[np.isfinite(sto)])) if np.isfinite(sto).any() else float("nan")
             o = values.get(s, float("nan"))
             score_rows.append((s, m, p, _fmt(med), _fmt(o), ratio_text(med / o if o > 0 else float("nan"))))
-        blocks.append(Table(("scenario", "model", "planner", "standoff RMS p50 m", "oracle m", "standoff RMS ÷ oracle"),
-                            tuple(score_rows)))
+        blocks.append(
+            Table(
+                ("scenario", "model", "planner", "standoff RMS p50 m", "oracle m", "standoff RMS ÷ oracle"),
+                tuple(score_rows),
+            )
+        )
 
     families = family_table(rows)
     if families is not None:
         blocks.append(Heading(2, "Per family (generated encounters)"))
-        blocks.append(Para("Settled standoff RMS is over the runs that settled (settle_time_s not null); "
-                           "the runs that never settled are counted in their own column."))
+        blocks.append(
+            Para(
+                "Settled standoff RMS is over the runs that settled (settle_time_s not null); "
+                "the runs that never settled are counted in their own column."
+            )
+        )
         blocks.append(families)
         for fam, r in worst_per_family(rows):
-            blocks.append(Para(f"Worst {fam} run: #{r.index} {r.run_id} ({r.planner_label}): min clearance "
-                               f"{_fmt(r.value('min_clearance_m'))} m, termination {r.termination.value}."))
+            blocks.append(
+                Para(
+                    f"Worst {fam} run: #{r.index} {r.run_id} ({r.planner_label}): min clearance "
+                    f"{_fmt(r.value('min_clearance_m'))} m, termination {r.termination.value}."
+                )
+            )
             blocks.append(Code(rerun_command(r)))
 
     pct_head = ("metric", "n", "min") + tuple(f"p{p}" for p in PERCENTILES) + ("max",)
@@ -250,8 +321,18 @@ def build_report(batch_dir: str | Path, html_too: bool = True, oracle: bool = Fa
 
     blocks.append(Heading(2, "Distributions"))
     for key, xlabel, title, name in (
-        ("min_clearance_m", "minimum clearance to any obstacle surface (m)", "Minimum clearance per run", "clearance.png"),
-        ("standoff_error_rms_m", "standoff error RMS after settle_s (m)", "Standoff error RMS per run", "standoff_error.png"),
+        (
+            "min_clearance_m",
+            "minimum clearance to any obstacle surface (m)",
+            "Minimum clearance per run",
+            "clearance.png",
+        ),
+        (
+            "standoff_error_rms_m",
+            "standoff error RMS after settle_s (m)",
+            "Standoff error RMS per run",
+            "standoff_error.png",
+        ),
     ):
         drawn, notes = plot_distribution(groups, key, xlabel, d / name, title, facts)
         if drawn:
@@ -276,10 +357,16 @@ def build_report(batch_dir: str | Path, html_too: bool = True, oracle: bool = Fa
 
     blocks.append(Heading(2, f"Worst runs (up to {WORST_RUNS})"))
     blocks.append(
-        Para("Ranked: errors and aborts first, then most failed bounds, then least clearance, then largest standoff error.")
+        Para(
+            "Ranked: errors and aborts first, then most failed bounds, then least clearance, then largest standoff error."
+        )
     )
     for r in sorted(rows, key=badness)[:WORST_RUNS]:
-        why = r.error or r.termination_message or (failure_text(r, facts.get((r.scenario, r.model))) if r.expect_failed else "passed")
+        why = (
+            r.error
+            or r.termination_message
+            or (failure_text(r, facts.get((r.scenario, r.model))) if r.expect_failed else "passed")
+        )
         blocks.append(Heading(3, f"#{r.index} {r.run_id} ({r.planner_label})"))
         blocks.append(
             Para(
@@ -323,8 +410,9 @@ def read_manifest(path: Path) -> dict[str, Any]:
         if v is not None and (not isinstance(v, int) or isinstance(v, bool) or v < 0):
             raise ResultsError(f"{path}: {key!r} must be a whole number >= 0, got {json.dumps(v)}")
     sets = value.get("sets", [])
-    if not isinstance(sets, list) or not all(isinstance(kv, list) and len(kv) == 2 and isinstance(kv[0], str)
-                                             for kv in sets):
+    if not isinstance(sets, list) or not all(
+        isinstance(kv, list) and len(kv) == 2 and isinstance(kv[0], str) for kv in sets
+    ):
         raise ResultsError(f"{path}: 'sets' must be a list of [key, value] pairs")
     for k, v in sets:
         try:
@@ -364,8 +452,12 @@ def register_cli(subparsers) -> None:
     p = subparsers.add_parser("report", help="write report.md (+ HTML, PNG plots) for a batch directory")
     p.add_argument("dir", metavar="DIR", help="a batch output directory (holding results.csv)")
     p.add_argument("--no-html", action="store_true", help="Markdown only")
-    p.add_argument("--oracle", action="store_true", help="add each scenario's settled standoff RMS ÷ the oracle's "
-                                                          "(flowtrack oracle; slow the first time, then cached)")
+    p.add_argument(
+        "--oracle",
+        action="store_true",
+        help="add each scenario's settled standoff RMS ÷ the oracle's "
+        "(flowtrack oracle; slow the first time, then cached)",
+    )
     p.set_defaults(func=report_handler)
 
 

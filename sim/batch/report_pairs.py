@@ -34,10 +34,13 @@ def grid_verdicts(rows: list[ResultRow], alpha: float = DEFAULT_ALPHA) -> list:
             for m in compare_scenario(scenario, model, pairs, alpha).metrics:
                 diff = "-" if m.mean_diff is None else f"{m.mean_diff:.4g}"
                 body.append((scenario, model, _point(point), m.metric, str(m.pairs), diff, m.verdict.value, m.why))
-    return [Para(f"Each grid point against the first ({_point(first)}), paired by scenario, model and seed; "
-                 f"differences are this point - the first; verdicts as flowtrack compare gives them (alpha "
-                 f"{alpha:g}; regressed/improved: Wilcoxon p < alpha beyond the tolerance; equivalent: the "
-                 f"{100 * (1 - alpha):g} % t-interval inside ±tolerance; unchanged only when every difference "
-                 f"is 0)."),
-            Table(("scenario", "model", "grid point", "metric", "pairs", "mean diff", "verdict", "evidence"),
-                  tuple(body))]
+    return [
+        Para(
+            f"Each grid point against the first ({_point(first)}), paired by scenario, model and seed; "
+            f"differences are this point - the first; verdicts as flowtrack compare gives them (alpha "
+            f"{alpha:g}; regressed/improved: Wilcoxon p < alpha beyond the tolerance; equivalent: the "
+            f"{100 * (1 - alpha):g} % t-interval inside ±tolerance; unchanged only when every difference "
+            f"is 0)."
+        ),
+        Table(("scenario", "model", "grid point", "metric", "pairs", "mean diff", "verdict", "evidence"), tuple(body)),
+    ]

@@ -29,8 +29,9 @@ def group_label(groups, key: tuple[str, str, str]) -> str:
     return f"{s} ({m}, {p})" if len({k[2] for k in groups}) > 1 else f"{s} ({m})"
 
 
-def plot_distribution(groups, key: str, xlabel: str, path: Path, title: str,
-                      facts: dict | None = None) -> tuple[bool, list[str]]:
+def plot_distribution(
+    groups, key: str, xlabel: str, path: Path, title: str, facts: dict | None = None
+) -> tuple[bool, list[str]]:
     """Histogram of ``key`` per (scenario, model, planner), each scenario's bound as a dashed line.
 
     Returns (written, notes): a note for every group left out of the plot, and why.
@@ -45,8 +46,10 @@ def plot_distribution(groups, key: str, xlabel: str, path: Path, title: str,
         v = column(rs, key)
         v = v[np.isfinite(v)]
         if not v.size:
-            notes.append(f"{name} is not in this plot: none of its {len(rs)} runs has a {key} value"
-                         + (" (no settled samples)" if "standoff" in key or "height" in key else ""))
+            notes.append(
+                f"{name} is not in this plot: none of its {len(rs)} runs has a {key} value"
+                + (" (no settled samples)" if "standoff" in key or "height" in key else "")
+            )
             continue
         data[name] = v
         f = (facts or {}).get((s, m))
@@ -63,8 +66,9 @@ def plot_distribution(groups, key: str, xlabel: str, path: Path, title: str,
         color = f"C{i % 10}"
         ax.hist(v, bins=bins, histtype="step", linewidth=1.5, color=color, label=f"{label}, n={v.size}")
         if label in bounds:
-            ax.axvline(bounds[label], color=color, linestyle="--", linewidth=1.2,
-                       label=f"{label} bound {bounds[label]:g}")
+            ax.axvline(
+                bounds[label], color=color, linestyle="--", linewidth=1.2, label=f"{label} bound {bounds[label]:g}"
+            )
     ax.set_title(title)
     ax.set_xlabel(xlabel)
     ax.set_ylabel("runs")
@@ -90,7 +94,9 @@ def plot_against_grid(groups, grid_key: str, path: Path) -> bool:
     plt = pyplot()
     fig, axes = plt.subplots(1, len(GRID_METRICS), figsize=(4.2 * len(GRID_METRICS), 3.4), dpi=100)
     any_data = False
-    labels_all = sorted({r.grid_value(grid_key) for rs in groups.values() for r in rs}, key=lambda s: (_grid_number(s), s))
+    labels_all = sorted(
+        {r.grid_value(grid_key) for rs in groups.values() for r in rs}, key=lambda s: (_grid_number(s), s)
+    )
     numeric = all(np.isfinite(_grid_number(s)) for s in labels_all)
     for ax, metric in zip(np.atleast_1d(axes), GRID_METRICS):
         for color_index, (group, rs) in enumerate(groups.items()):

@@ -50,7 +50,9 @@ METRIC_COLUMNS: tuple[str, ...] = (
 )
 
 #: The scalar metrics that are floats (all metric columns but ``collisions`` and the per-obstacle map).
-FLOAT_METRICS: tuple[str, ...] = tuple(m for m in METRIC_COLUMNS if m not in ("collisions", "min_clearance_by_obstacle_m"))
+FLOAT_METRICS: tuple[str, ...] = tuple(
+    m for m in METRIC_COLUMNS if m not in ("collisions", "min_clearance_by_obstacle_m")
+)
 
 #: The ``[expect]`` bounds of the contract; each gets an ``expect.<key>`` column (pass/fail/empty).
 EXPECT_KEYS: tuple[str, ...] = (
@@ -218,8 +220,9 @@ class ResultRow:
         return cells
 
     @classmethod
-    def from_cells(cls, cells: Mapping[str, str | None], source: str | os.PathLike = "results.csv",
-                   line: int | None = None) -> ResultRow:
+    def from_cells(
+        cls, cells: Mapping[str, str | None], source: str | os.PathLike = "results.csv", line: int | None = None
+    ) -> ResultRow:
         """Parse one row of results.csv (a ``csv.DictReader`` row).
 
         Raises :class:`ResultsError` naming ``source``, the row (``line``: its line in the file)
@@ -228,7 +231,7 @@ class ResultRow:
         p = CellParser(cells, source, line)
         for name in _FIXED_COLUMNS:  # the first missing column in file order, not in parse order
             p.text(name)
-        grid = tuple((c[len("grid."):], p.text(c)) for c in cells if c is not None and c.startswith("grid."))
+        grid = tuple((c[len("grid.") :], p.text(c)) for c in cells if c is not None and c.startswith("grid."))
         expect: dict[str, bool] = {}
         for key in EXPECT_KEYS:
             ok = p.choice(f"expect.{key}", {"pass": True, "fail": False, "": None})
@@ -290,7 +293,9 @@ def read_rows(path: str | os.PathLike) -> list[ResultRow]:
     rows = []
     for cells in reader:
         if None in cells:
-            raise ResultsError(f"{path}: line {reader.line_num}: {len(cells[None])} more cells than the header has columns")
+            raise ResultsError(
+                f"{path}: line {reader.line_num}: {len(cells[None])} more cells than the header has columns"
+            )
         rows.append(ResultRow.from_cells(cells, source=path, line=reader.line_num))
     return rows
 

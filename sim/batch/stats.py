@@ -23,8 +23,9 @@ POWER = 0.8
 WILCOXON_EFFICIENCY = 3.0 / math.pi
 
 
-def bootstrap_ci(diffs: np.ndarray, confidence: float = CONFIDENCE, resamples: int = BOOTSTRAP_RESAMPLES,
-                 seed: int = BOOTSTRAP_SEED) -> tuple[float, float]:
+def bootstrap_ci(
+    diffs: np.ndarray, confidence: float = CONFIDENCE, resamples: int = BOOTSTRAP_RESAMPLES, seed: int = BOOTSTRAP_SEED
+) -> tuple[float, float]:
     """Percentile bootstrap interval of the mean of ``diffs`` (n,), resampling pairs; deterministic."""
     rng = np.random.default_rng(seed)
     idx = rng.integers(0, diffs.size, size=(resamples, diffs.size))
@@ -49,7 +50,7 @@ def min_wilcoxon_pairs(alpha: float) -> int:
     """The fewest non-zero differences whose two-sided exact Wilcoxon p-value (at best 2 / 2**n,
     every sign alike) can fall below ``alpha``."""
     n = 1
-    while 2.0 * 0.5 ** n >= alpha:
+    while 2.0 * 0.5**n >= alpha:
         n += 1
     return n
 

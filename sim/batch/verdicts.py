@@ -49,7 +49,7 @@ class Judgement:
     why: str
     pairs: int
     mean_diff: float | None = None
-    ci_low: float | None = None      # the 1 - alpha Student-t interval of the mean difference
+    ci_low: float | None = None  # the 1 - alpha Student-t interval of the mean difference
     ci_high: float | None = None
     p_value: float | None = None
     every_pair_worse: bool = False
@@ -60,8 +60,16 @@ def _fmt(x: float) -> str:
     return f"{x:.4g}"
 
 
-def judge(diffs: np.ndarray, *, higher_is_better: bool, tolerance: float, alpha: float,
-          missing_base: int = 0, missing_new: int = 0, why_none: str = "") -> Judgement:
+def judge(
+    diffs: np.ndarray,
+    *,
+    higher_is_better: bool,
+    tolerance: float,
+    alpha: float,
+    missing_base: int = 0,
+    missing_new: int = 0,
+    why_none: str = "",
+) -> Judgement:
     """The verdict on paired differences ``new - base`` (finite entries; see the module docstring).
 
     ``missing_base`` / ``missing_new``: pairs where only one side has a value (for *unpaired*);
@@ -73,22 +81,31 @@ def judge(diffs: np.ndarray, *, higher_is_better: bool, tolerance: float, alpha:
     if n == 0:
         if missing_base or missing_new:
             side = "new" if missing_base else "base"
-            return Judgement(Verdict.UNPAIRED, f"only the {side} batch has this metric "
-                             f"({missing_base + missing_new} runs); no pair to compare", 0)
+            return Judgement(
+                Verdict.UNPAIRED,
+                f"only the {side} batch has this metric ({missing_base + missing_new} runs); no pair to compare",
+                0,
+            )
         return Judgement(Verdict.INCONCLUSIVE, f"0 pairs: {why_none or 'no pair has this metric'}", 0)
     mean = float(d.mean())
     if not np.any(d != 0.0):
         return Judgement(Verdict.UNCHANGED, f"all {n} differences are exactly 0", n, 0.0, 0.0, 0.0, 1.0)
     sign = -1.0 if higher_is_better else 1.0
-    worse = sign * d                      # positive: new is worse
+    worse = sign * d  # positive: new is worse
     mean_worse = sign * mean
     p = wilcoxon_p(d)
     lo, hi = t_interval(d, 1.0 - alpha) if n >= 2 else (-math.inf, math.inf)
     every_worse = bool(np.all(worse > tolerance))
     every_better = bool(np.all(-worse > tolerance))
     interval = f"{100 * (1 - alpha):g} % t-interval [{_fmt(lo)}, {_fmt(hi)}]"
-    common = dict(pairs=n, mean_diff=mean, ci_low=lo if n >= 2 else None, ci_high=hi if n >= 2 else None,
-                  p_value=p, every_pair_worse=every_worse)
+    common = dict(
+        pairs=n,
+        mean_diff=mean,
+        ci_low=lo if n >= 2 else None,
+        ci_high=hi if n >= 2 else None,
+        p_value=p,
+        every_pair_worse=every_worse,
+    )
     if p < alpha and abs(mean) > tolerance:
         verdict = Verdict.REGRESSED if mean_worse > 0 else Verdict.IMPROVED
         return Judgement(verdict, f"p = {p:.3g} < α = {alpha:g}, mean {_fmt(mean)} beyond ±{tol}", **common)

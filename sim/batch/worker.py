@@ -83,8 +83,11 @@ def execute(spec: RunSpec, runner: Runner = run_from_file) -> FinishedRun:
             termination_message=one_line(result.termination_message),
             passed=bool(result.passed),
             collisions=None if m.collisions is None else int(m.collisions),
-            min_clearance_by_obstacle_m=(None if m.min_clearance_by_obstacle_m is None
-                                         else {str(k): float(v) for k, v in m.min_clearance_by_obstacle_m.items()}),
+            min_clearance_by_obstacle_m=(
+                None
+                if m.min_clearance_by_obstacle_m is None
+                else {str(k): float(v) for k, v in m.min_clearance_by_obstacle_m.items()}
+            ),
             **{name: _float_or_none(getattr(m, name)) for name in FLOAT_METRICS},
             expect={key: bool(by_key[key].passed) for key in EXPECT_KEYS if key in by_key},
             expect_failed=tuple(e.key for e in result.expectations if not e.passed),

@@ -19,7 +19,7 @@ from pathlib import Path
 
 from flowtrack.sim.scenario.spec import POINT_MASS
 
-ORACLE_VERSION = 1            # bump when the oracle's result may change: invalidates the cache
+ORACLE_VERSION = 1  # bump when the oracle's result may change: invalidates the cache
 DEFAULT_CACHE = Path("runs") / "oracle-cache.json"
 EXIT_OK, EXIT_FAILED = 0, 1
 
@@ -87,8 +87,9 @@ def _write_cache(cache, key: str, res) -> None:
     Path(cache).write_text(json.dumps(store, indent=1) + "\n")
 
 
-def oracle_standoff_rms(scenario_path: str | Path, seed: int | None = None,
-                        cache: str | Path | None = DEFAULT_CACHE) -> float:
+def oracle_standoff_rms(
+    scenario_path: str | Path, seed: int | None = None, cache: str | Path | None = DEFAULT_CACHE
+) -> float:
     """The oracle's settled standoff error RMS (m) of a scenario flown point-mass.
 
     Results are cached in the JSON file ``cache`` (None: no cache) under the scenario file's
@@ -109,8 +110,9 @@ def oracle_standoff_rms(scenario_path: str | Path, seed: int | None = None,
     return float(res.run.metrics.standoff_error_rms_m)
 
 
-def planner_score(scenario_path: str | Path, seed: int | None = None,
-                  cache: str | Path | None = DEFAULT_CACHE) -> ScoreRow:
+def planner_score(
+    scenario_path: str | Path, seed: int | None = None, cache: str | Path | None = DEFAULT_CACHE
+) -> ScoreRow:
     """Fixed and optimised planner against the oracle on one scenario (point-mass, one seed).
 
     The oracle starts from the run of the scenario as configured (its ``planner.optimize``),
@@ -129,8 +131,13 @@ def planner_score(scenario_path: str | Path, seed: int | None = None,
             raise OracleFailed(f"{path}: no oracle path passed the replay check")
         _write_cache(cache, _cache_key(path, seed), res)
         hit = {"oracle_m": res.run.metrics.standoff_error_rms_m, "solve_s": res.solve_s}
-    return ScoreRow(scenario.name, runs[False].metrics.standoff_error_rms_m,
-                    runs[True].metrics.standoff_error_rms_m, float(hit["oracle_m"]), float(hit["solve_s"]))
+    return ScoreRow(
+        scenario.name,
+        runs[False].metrics.standoff_error_rms_m,
+        runs[True].metrics.standoff_error_rms_m,
+        float(hit["oracle_m"]),
+        float(hit["solve_s"]),
+    )
 
 
 def _ratio(value: float) -> str:
@@ -140,11 +147,15 @@ def _ratio(value: float) -> str:
 
 def score_table(rows: list[ScoreRow]) -> str:
     """The Markdown table of :func:`planner_score` rows."""
-    lines = ["| scenario | fixed (m) | optimised (m) | oracle (m) | fixed ÷ oracle | optimised ÷ oracle | oracle solve (s) |",
-             "|---|---:|---:|---:|---:|---:|---:|"]
+    lines = [
+        "| scenario | fixed (m) | optimised (m) | oracle (m) | fixed ÷ oracle | optimised ÷ oracle | oracle solve (s) |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
     for r in rows:
-        lines.append(f"| {r.scenario} | {r.fixed_m:.1f} | {r.optimised_m:.1f} | {r.oracle_m:.3g} | "
-                     f"{_ratio(r.fixed_ratio)} | {_ratio(r.optimised_ratio)} | {r.oracle_solve_s:.0f} |")
+        lines.append(
+            f"| {r.scenario} | {r.fixed_m:.1f} | {r.optimised_m:.1f} | {r.oracle_m:.3g} | "
+            f"{_ratio(r.fixed_ratio)} | {_ratio(r.optimised_ratio)} | {r.oracle_solve_s:.0f} |"
+        )
     return "\n".join(lines)
 
 
@@ -160,16 +171,23 @@ def _finite(value):
 
 
 def _summary(res) -> dict:
-    return _finite({
-        "kind": "oracle",
-        "solve_s": res.solve_s,
-        "best_start": res.best,
-        "max_node_gap_m": res.max_node_gap_m,
-        "flown_standoff_error_rms_m": res.flown.metrics.standoff_error_rms_m,
-        "candidates": [{**{k: v for k, v in asdict(c).items() if k != "check"},
-                        "replay_passed": c.check.passed,
-                        "replay": asdict(c.check)} for c in res.candidates],
-    })
+    return _finite(
+        {
+            "kind": "oracle",
+            "solve_s": res.solve_s,
+            "best_start": res.best,
+            "max_node_gap_m": res.max_node_gap_m,
+            "flown_standoff_error_rms_m": res.flown.metrics.standoff_error_rms_m,
+            "candidates": [
+                {
+                    **{k: v for k, v in asdict(c).items() if k != "check"},
+                    "replay_passed": c.check.passed,
+                    "replay": asdict(c.check),
+                }
+                for c in res.candidates
+            ],
+        }
+    )
 
 
 def cmd_oracle(args) -> int:
@@ -192,9 +210,12 @@ def cmd_oracle(args) -> int:
     summary = _summary(res)
     out_dir = Path(args.out) if args.out else Path("runs") / f"{scenario.name}-oracle"
     if res.run is None:
-        print(json.dumps(summary, indent=2) if args.json else
-              f"FAILED {scenario.name}: no candidate passed the replay check; no bound\n" +
-              "\n".join(f"  {c.name}: {'; '.join(c.check.failures)}" for c in res.candidates))
+        print(
+            json.dumps(summary, indent=2)
+            if args.json
+            else f"FAILED {scenario.name}: no candidate passed the replay check; no bound\n"
+            + "\n".join(f"  {c.name}: {'; '.join(c.check.failures)}" for c in res.candidates)
+        )
         return EXIT_FAILED
     write_outputs(res.run, out_dir)
     _write_cache(DEFAULT_CACHE, _cache_key(path, args.seed), res)
@@ -204,23 +225,34 @@ def cmd_oracle(args) -> int:
     if not args.no_rrd:
         from flowtrack.sim.recording.writer import write_recording
 
-        write_recording(res.run, out_dir / "run.rrd", standoff_radius_m=scenario.planner.tracking.standoff_radius_m,
-                        standoff_height_m=scenario.planner.tracking.standoff_height_m,
-                        extra_traces={"flown": res.flown.vehicle.uav_position_m})
+        write_recording(
+            res.run,
+            out_dir / "run.rrd",
+            standoff_radius_m=scenario.planner.tracking.standoff_radius_m,
+            standoff_height_m=scenario.planner.tracking.standoff_height_m,
+            extra_traces={"flown": res.flown.vehicle.uav_position_m},
+        )
     if args.json:
         print(json.dumps(payload, indent=2))
     else:
         m, f = res.run.metrics, res.flown.metrics
-        print(f"oracle {scenario.name} [point-mass, seed {scenario.seed}]: best start {res.best}, "
-              f"solve {res.solve_s:.1f} s, replay passed")
-        print(f"  settled standoff error RMS: oracle {m.standoff_error_rms_m:.3f} m, "
-              f"flown {f.standoff_error_rms_m:.3f} m")
-        print(f"  height error RMS: oracle {m.height_error_rms_m:.3f} m; min clearance "
-              f"{'n/a' if m.min_clearance_m is None else f'{m.min_clearance_m:.2f} m'}")
+        print(
+            f"oracle {scenario.name} [point-mass, seed {scenario.seed}]: best start {res.best}, "
+            f"solve {res.solve_s:.1f} s, replay passed"
+        )
+        print(
+            f"  settled standoff error RMS: oracle {m.standoff_error_rms_m:.3f} m, flown {f.standoff_error_rms_m:.3f} m"
+        )
+        print(
+            f"  height error RMS: oracle {m.height_error_rms_m:.3f} m; min clearance "
+            f"{'n/a' if m.min_clearance_m is None else f'{m.min_clearance_m:.2f} m'}"
+        )
         for c in res.candidates:
-            print(f"  start {c.name}: {c.status}, {c.iterations} iterations, {c.solve_s:.1f} s, "
-                  f"standoff RMS {c.standoff_rms_m if c.standoff_rms_m is None else round(c.standoff_rms_m, 3)} m, "
-                  f"replay {'ok' if c.check.passed else 'FAILED: ' + '; '.join(c.check.failures)}")
+            print(
+                f"  start {c.name}: {c.status}, {c.iterations} iterations, {c.solve_s:.1f} s, "
+                f"standoff RMS {c.standoff_rms_m if c.standoff_rms_m is None else round(c.standoff_rms_m, 3)} m, "
+                f"replay {'ok' if c.check.passed else 'FAILED: ' + '; '.join(c.check.failures)}"
+            )
         print(f"  wrote {out_dir / 'metrics.json'} and {out_dir / 'trajectory.csv'}")
     return EXIT_OK
 
@@ -228,17 +260,19 @@ def cmd_oracle(args) -> int:
 def register_cli(subparsers) -> None:
     """Add ``oracle`` to an ``argparse`` subparsers object."""
     p = subparsers.add_parser(
-        "oracle", help="clairvoyant best path of a scenario's point-mass UAV (an offline bound)",
+        "oracle",
+        help="clairvoyant best path of a scenario's point-mass UAV (an offline bound)",
         description="Solve for the best trajectory of the point-mass UAV with perfect knowledge of the "
-                    "target's and every obstacle's true motion (pop-ups included): a clairvoyant bound. "
-                    "The path is replayed at the vehicle tick and checked against the exact clearance and "
-                    "the limits; a path that fails is reported as failed, never as a bound.")
+        "target's and every obstacle's true motion (pop-ups included): a clairvoyant bound. "
+        "The path is replayed at the vehicle tick and checked against the exact clearance and "
+        "the limits; a path that fails is reported as failed, never as a bound.",
+    )
     p.add_argument("scenario", nargs="?", help="scenario TOML, or the name of a bundled one")
     p.add_argument("--seed", type=int, help="override the scenario seed (of the flown start guess)")
     p.add_argument("--out", help="output folder (default: runs/<scenario name>-oracle/)")
     p.add_argument("--json", action="store_true", help="print metrics.json to stdout")
     p.add_argument("--no-rrd", action="store_true", help="do not write the Rerun recording")
-    p.add_argument("--table", metavar="DIR", help="print the planner-vs-oracle Markdown table of every "
-                                                  "obstacle scenario in DIR")
+    p.add_argument(
+        "--table", metavar="DIR", help="print the planner-vs-oracle Markdown table of every obstacle scenario in DIR"
+    )
     p.set_defaults(func=cmd_oracle)
-

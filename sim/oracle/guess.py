@@ -12,10 +12,10 @@ from flowtrack.sim.run.results import VehicleHistory
 from flowtrack.sim.world.clearance import signed_distance
 from flowtrack.sim.world.truth import ObstacleTruth
 
-PUSH_EXTRA_M = 10.0    # the pushed-out circle keeps this much more than the NLP's clearance
+PUSH_EXTRA_M = 10.0  # the pushed-out circle keeps this much more than the NLP's clearance
 PUSH_ITERS = 30
-LOOKAHEAD_S = 1.5      # the pursuit of the reference aims this far ahead along it
-CLIMB_TIME_S = 5.0     # ... and closes a height error over about this long
+LOOKAHEAD_S = 1.5  # the pursuit of the reference aims this far ahead along it
+CLIMB_TIME_S = 5.0  # ... and closes a height error over about this long
 
 
 def controls_from_states(pb: Problem, states: np.ndarray) -> np.ndarray:
@@ -23,8 +23,9 @@ def controls_from_states(pb: Problem, states: np.ndarray) -> np.ndarray:
     r = np.diff(states[:, 3]) / pb.dt_s
     sin_g = (np.diff(states[:, 2]) / pb.dt_s - pb.wind_mps[2]) / pb.speed_mps
     g = np.arcsin(np.clip(sin_g, -1.0, 1.0))
-    return np.column_stack([np.clip(r, -pb.max_turn_rate_rad_s, pb.max_turn_rate_rad_s),
-                            np.clip(g, -pb.max_dive_rad, pb.max_climb_rad)])
+    return np.column_stack(
+        [np.clip(r, -pb.max_turn_rate_rad_s, pb.max_turn_rate_rad_s), np.clip(g, -pb.max_dive_rad, pb.max_climb_rad)]
+    )
 
 
 def flown_guess(pb: Problem, flown: VehicleHistory, ticks_per_interval: int) -> tuple[np.ndarray, np.ndarray]:
@@ -60,9 +61,15 @@ def _push_out(pb: Problem, pos: np.ndarray, obstacles: list[ObstacleTruth], node
     return pos
 
 
-def circle_guess(pb: Problem, flown_states: np.ndarray, node_t: np.ndarray, switch_s: float,
-                 counter_clockwise: bool, obstacles: list[ObstacleTruth],
-                 flyable: bool = False) -> tuple[np.ndarray, np.ndarray]:
+def circle_guess(
+    pb: Problem,
+    flown_states: np.ndarray,
+    node_t: np.ndarray,
+    switch_s: float,
+    counter_clockwise: bool,
+    obstacles: list[ObstacleTruth],
+    flyable: bool = False,
+) -> tuple[np.ndarray, np.ndarray]:
     """The flown path until ``switch_s``, then the ideal loiter circle about the true target.
 
     On the circle the angular rate is the one at which the ground speed is V0 plus the wind
@@ -87,13 +94,13 @@ def circle_guess(pb: Problem, flown_states: np.ndarray, node_t: np.ndarray, swit
         tangent = sign * np.array([-math.sin(theta), math.cos(theta)])
         u = tvel[k, :2] - w
         ut = float(u @ tangent)
-        disc = ut * ut - float(u @ u) + pb.speed_mps ** 2
+        disc = ut * ut - float(u @ u) + pb.speed_mps**2
         s = -ut + math.sqrt(max(disc, 0.0))
         theta += sign * s / r_d * pb.dt_s
     ref = _push_out(pb, pos, obstacles, node_t)
     if flyable:
         return pursue(pb, ref, flown_states, k0)
-    air = np.diff(ref[k0 - 1:, :2], axis=0) / pb.dt_s - np.asarray(pb.wind_mps[:2])
+    air = np.diff(ref[k0 - 1 :, :2], axis=0) / pb.dt_s - np.asarray(pb.wind_mps[:2])
     psi = flown_states[:, 3].copy()
     psi[k0:] = np.unwrap(np.concatenate([[psi[k0 - 1]], np.arctan2(air[:, 1], air[:, 0])]))[1:]
     states = np.column_stack([ref, psi])
@@ -135,7 +142,13 @@ def arc_step(pb: Problem, state, control, dt_s: float) -> np.ndarray:
     x, y, z, psi = state
     r, g = control
     half = 0.5 * r * dt_s
-    vh = pb.speed_mps * math.cos(g) * dt_s * (1.0 - half ** 2 / 6.0 + half ** 4 / 120.0)
+    vh = pb.speed_mps * math.cos(g) * dt_s * (1.0 - half**2 / 6.0 + half**4 / 120.0)
     wx, wy, wz = pb.wind_mps
-    return np.array([x + vh * math.cos(psi + half) + wx * dt_s, y + vh * math.sin(psi + half) + wy * dt_s,
-                     z + (pb.speed_mps * math.sin(g) + wz) * dt_s, psi + r * dt_s])
+    return np.array(
+        [
+            x + vh * math.cos(psi + half) + wx * dt_s,
+            y + vh * math.sin(psi + half) + wy * dt_s,
+            z + (pb.speed_mps * math.sin(g) + wz) * dt_s,
+            psi + r * dt_s,
+        ]
+    )

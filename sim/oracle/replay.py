@@ -47,8 +47,15 @@ class PathCheck:
         return not self.failures
 
 
-def replay(start_state: np.ndarray, controls: np.ndarray, ticks_per_interval: int, rate_hz: int,
-           n_ticks: int, speed_mps: float, wind_mps) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def replay(
+    start_state: np.ndarray,
+    controls: np.ndarray,
+    ticks_per_interval: int,
+    rate_hz: int,
+    n_ticks: int,
+    speed_mps: float,
+    wind_mps,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Positions (n_ticks, 3), heading, heading rate and climb angle (n_ticks,) of the controls.
 
     ``controls`` (N, 2) holds (heading rate, flight-path angle) per interval of
@@ -63,15 +70,25 @@ def replay(start_state: np.ndarray, controls: np.ndarray, ticks_per_interval: in
     mid = psi[:-1] + 0.5 * r * dt
     step_len = speed_mps * dt
     w = np.asarray(wind_mps, float)
-    d = np.column_stack([step_len * np.cos(g) * np.cos(mid) + w[0] * dt,
-                         step_len * np.cos(g) * np.sin(mid) + w[1] * dt,
-                         step_len * np.sin(g) + w[2] * dt])
+    d = np.column_stack(
+        [
+            step_len * np.cos(g) * np.cos(mid) + w[0] * dt,
+            step_len * np.cos(g) * np.sin(mid) + w[1] * dt,
+            step_len * np.sin(g) + w[2] * dt,
+        ]
+    )
     pos = np.asarray(start_state[:3], float) + np.vstack([np.zeros(3), np.cumsum(d, axis=0)])
     return pos, psi, np.append(r, r[-1] if steps else 0.0), np.append(g, g[-1] if steps else 0.0)
 
 
-def check_path(position_m: np.ndarray, rate_hz: int, limits: UavLimits, wind_mps,
-               tracks: tuple[ObstacleTrack, ...], safety_margin_m: float) -> PathCheck:
+def check_path(
+    position_m: np.ndarray,
+    rate_hz: int,
+    limits: UavLimits,
+    wind_mps,
+    tracks: tuple[ObstacleTrack, ...],
+    safety_margin_m: float,
+) -> PathCheck:
     """Test a path sampled at the vehicle tick against the point-mass limits and the clearance.
 
     Turn rate and climb are those of the air velocity (ground step / dt − wind) between ticks,
@@ -83,13 +100,13 @@ def check_path(position_m: np.ndarray, rate_hz: int, limits: UavLimits, wind_mps
     heading = np.unwrap(np.arctan2(air[:, 1], air[:, 0]))
     climb = np.arcsin(np.clip(air[:, 2] / np.maximum(speed, 1e-12), -1.0, 1.0))
     turn = np.abs(np.diff(heading)) / dt if heading.size > 1 else np.zeros(1)
-    margins = [float(np.min(t.clearance_m[t.present])) - safety_margin_m
-               for t in tracks if np.any(t.present)]
+    margins = [float(np.min(t.clearance_m[t.present])) - safety_margin_m for t in tracks if np.any(t.present)]
     chk = dict(
         max_turn_rate_rad_s=float(turn.max(initial=0.0)),
         max_climb_rad=float(climb.max(initial=-math.inf)),
         max_dive_rad=float(-climb.min(initial=math.inf)),
-        min_altitude_m=float(position_m[:, 2].min()), max_altitude_m=float(position_m[:, 2].max()),
+        min_altitude_m=float(position_m[:, 2].min()),
+        max_altitude_m=float(position_m[:, 2].max()),
         max_airspeed_error_mps=float(np.abs(speed - limits.speed_mps).max(initial=0.0)),
         min_margin_clearance_m=min(margins, default=math.inf),
     )
@@ -114,16 +131,28 @@ def check_path(position_m: np.ndarray, rate_hz: int, limits: UavLimits, wind_mps
     return PathCheck(**chk, failures=tuple(failures))
 
 
-def histories(position_m: np.ndarray, heading_rad: np.ndarray, rate_rad_s: np.ndarray,
-              climb_rad: np.ndarray, rate_hz: int, speed_mps: float, wind_mps,
-              target: TargetTruth, obstacles: list[ObstacleTruth]):
+def histories(
+    position_m: np.ndarray,
+    heading_rad: np.ndarray,
+    rate_rad_s: np.ndarray,
+    climb_rad: np.ndarray,
+    rate_hz: int,
+    speed_mps: float,
+    wind_mps,
+    target: TargetTruth,
+    obstacles: list[ObstacleTruth],
+):
     """VehicleHistory, an empty PlannerHistory and the exact obstacle tracks of a replayed path."""
     n = len(position_m)
     t = np.arange(n) / rate_hz
     w = np.asarray(wind_mps, float)
     cg = np.cos(climb_rad)
-    vel = np.column_stack([speed_mps * cg * np.cos(heading_rad), speed_mps * cg * np.sin(heading_rad),
-                           speed_mps * np.sin(climb_rad)]) + w
+    vel = (
+        np.column_stack(
+            [speed_mps * cg * np.cos(heading_rad), speed_mps * cg * np.sin(heading_rad), speed_mps * np.sin(climb_rad)]
+        )
+        + w
+    )
     course = np.arctan2(vel[:, 1], vel[:, 0])
     ground_climb = np.arctan2(vel[:, 2], np.hypot(vel[:, 0], vel[:, 1]))
     roll = -np.arctan(speed_mps * rate_rad_s / GRAVITY_MPS2)
@@ -132,12 +161,35 @@ def histories(position_m: np.ndarray, heading_rad: np.ndarray, rate_rad_s: np.nd
     tpos = np.array([s[0] for s in states])
     tvel = np.array([s[1] for s in states])
     # The oracle knows the truth: its "estimate" is the true target.
-    vehicle = VehicleHistory(t, position_m, vel, np.full(n, speed_mps), course, ground_climb,
-                             np.column_stack([roll, climb_rad, yaw]), tpos, tvel, tpos.copy())
+    vehicle = VehicleHistory(
+        t,
+        position_m,
+        vel,
+        np.full(n, speed_mps),
+        course,
+        ground_climb,
+        np.column_stack([roll, climb_rad, yaw]),
+        tpos,
+        tvel,
+        tpos.copy(),
+    )
     names = tuple(o.spec.name for o in obstacles)
-    planner = PlannerHistory(np.zeros(0), np.zeros((0, 3)), np.zeros(0), np.zeros(0), np.zeros(0),
-                             np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros(0), np.zeros(0, int),
-                             np.zeros((0, len(names), 3)), names, [], [], np.zeros(0, int))
+    planner = PlannerHistory(
+        np.zeros(0),
+        np.zeros((0, 3)),
+        np.zeros(0),
+        np.zeros(0),
+        np.zeros(0),
+        np.zeros((0, 3)),
+        np.zeros((0, 3, 3)),
+        np.zeros(0),
+        np.zeros(0, int),
+        np.zeros((0, len(names), 3)),
+        names,
+        [],
+        [],
+        np.zeros(0, int),
+    )
     events: list = []
     tracks, collisions = obstacle_tracks(obstacles, vehicle, events)
     return vehicle, planner, tracks, collisions, events

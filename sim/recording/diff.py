@@ -31,8 +31,8 @@ from flowtrack.sim.recording.writer import APP_ID, TIMELINE, decimation_indices,
 from flowtrack.sim.run.results import ObstacleTrack
 from flowtrack.sim.search.diff_flights import Flight, RecordError, fly, worst_pairs
 
-BASE_COLOR = (70, 150, 255)     # blue
-NEW_COLOR = (235, 70, 235)      # magenta (obstacles are orange, red and yellow)
+BASE_COLOR = (70, 150, 255)  # blue
+NEW_COLOR = (235, 70, 235)  # magenta (obstacles are orange, red and yellow)
 TARGET_COLOR = (60, 220, 100)
 LOG_RATE_HZ = 20.0
 _NAMESPACE = uuid.UUID("0b5c7c52-3f8e-4f0f-9a3c-6a3f1d2e9b41")
@@ -62,8 +62,16 @@ class _Obstacles:
         self.obstacles = []
         for spec in scenario.obstacles:
             truth = ObstacleTruth(spec)
-            self.obstacles.append(ObstacleTrack(spec.name, spec.geometry, spec.moving, truth.anchors(time_s),
-                                                truth.presence(time_s), clearance.get(spec.name, np.full(time_s.shape, np.nan))))
+            self.obstacles.append(
+                ObstacleTrack(
+                    spec.name,
+                    spec.geometry,
+                    spec.moving,
+                    truth.anchors(time_s),
+                    truth.presence(time_s),
+                    clearance.get(spec.name, np.full(time_s.shape, np.nan)),
+                )
+            )
 
 
 def _side(w: Writer, f: Flight, color, r_d: float, h: float) -> None:
@@ -74,7 +82,7 @@ def _side(w: Writer, f: Flight, color, r_d: float, h: float) -> None:
     w.static(f"{base}/uav", rr.Points3D.from_fields(colors=[color], radii=[rr.Radius.ui_points(7.0)]))
     if idx.size >= 2:
         w.static(f"{base}/trace", rr.LineStrips3D([p], colors=[(*color, 90)], radii=[rr.Radius.ui_points(1.0)]))
-        segments = [np.zeros((0, 3))] + [p[i - 1:i + 1] for i in range(1, len(p))]
+        segments = [np.zeros((0, 3))] + [p[i - 1 : i + 1] for i in range(1, len(p))]
         times, column = strips_column(segments, t)
         w.columns(f"{base}/trace/flown", times, column)
         w.static(f"{base}/trace/flown", rr.LineStrips3D.from_fields(colors=[color], radii=[rr.Radius.ui_points(2.5)]))
@@ -94,10 +102,15 @@ def _events(f: Flight) -> list[tuple[float, str, object]]:
     inside = np.flatnonzero(f.nearest_m < 0.0)
     if inside.size:
         out.append((float(f.time_s[inside[0]]), f"[{f.label}] enters an obstacle (collision)", rr.TextLogLevel.ERROR))
-    out.append((float(f.time_s[-1]), f"[{f.label}] {f.termination}: collisions {f.metrics.get('collisions')}, "
-                f"min clearance {_m(f.metrics.get('min_clearance_m'))}, standoff RMS "
-                f"{_m(f.metrics.get('standoff_error_rms_m'))}, {'passed' if f.passed else 'FAILED'}",
-                rr.TextLogLevel.INFO))
+    out.append(
+        (
+            float(f.time_s[-1]),
+            f"[{f.label}] {f.termination}: collisions {f.metrics.get('collisions')}, "
+            f"min clearance {_m(f.metrics.get('min_clearance_m'))}, standoff RMS "
+            f"{_m(f.metrics.get('standoff_error_rms_m'))}, {'passed' if f.passed else 'FAILED'}",
+            rr.TextLogLevel.INFO,
+        )
+    )
     out += [(0.0, note, rr.TextLogLevel.WARN) for note in f.notes]
     return out
 
@@ -108,20 +121,38 @@ def _m(x) -> str:
 
 def blueprint(written: set[str], points: np.ndarray, span_s: tuple[float, float], lowest_m: float) -> rrb.Blueprint:
     """The 3-D view of both flights beside the overlaid plots over the whole run and the event log."""
-    grow = rrb.VisibleTimeRanges(timeline=TIMELINE, start=rrb.TimeRangeBoundary.infinite(),
-                                 end=rrb.TimeRangeBoundary.cursor_relative(seconds=0.0))
+    grow = rrb.VisibleTimeRanges(
+        timeline=TIMELINE,
+        start=rrb.TimeRangeBoundary.infinite(),
+        end=rrb.TimeRangeBoundary.cursor_relative(seconds=0.0),
+    )
     overrides = {f"world/{s}/trace/flown": grow for s in ("base", "new") if f"world/{s}/trace/flown" in written}
-    view = rrb.Spatial3DView(origin="world", name="Base (blue) and new (magenta)", overrides=overrides,
-                             eye_controls=overview_eye(points))
+    view = rrb.Spatial3DView(
+        origin="world", name="Base (blue) and new (magenta)", overrides=overrides, eye_controls=overview_eye(points)
+    )
     top = CLEARANCE_VIEW_MIN_M
-    plots = [v for v in (series_view("Clearance to the nearest obstacle (m)", ["plots/clearance_m"], written, span_s,
-                                 (min(0.0, lowest_m) - 0.05 * top, top)),
-                         series_view("Standoff error (m)", ["plots/standoff_error_m"], written, span_s),
-                         series_view("Height error (m)", ["plots/height_error_m"], written, span_s)) if v is not None]
+    plots = [
+        v
+        for v in (
+            series_view(
+                "Clearance to the nearest obstacle (m)",
+                ["plots/clearance_m"],
+                written,
+                span_s,
+                (min(0.0, lowest_m) - 0.05 * top, top),
+            ),
+            series_view("Standoff error (m)", ["plots/standoff_error_m"], written, span_s),
+            series_view("Height error (m)", ["plots/height_error_m"], written, span_s),
+        )
+        if v is not None
+    ]
     right = [*plots, rrb.TextLogView(origin="events", name="What differs")]
-    return rrb.Blueprint(rrb.Horizontal(view, rrb.Vertical(*right), column_shares=[3, 2]),
-                         rrb.BlueprintPanel(state="collapsed"), rrb.SelectionPanel(state="collapsed"),
-                         rrb.TimePanel(state="collapsed", timeline=TIMELINE))
+    return rrb.Blueprint(
+        rrb.Horizontal(view, rrb.Vertical(*right), column_shares=[3, 2]),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(state="collapsed", timeline=TIMELINE),
+    )
 
 
 def write_pair(base: Flight, new: Flight, path: Path, why: str = "") -> Path:
@@ -140,28 +171,52 @@ def write_pair(base: Flight, new: Flight, path: Path, why: str = "") -> Path:
     w.static("world/target", rr.Points3D.from_fields(colors=[TARGET_COLOR], radii=[rr.Radius.ui_points(6.0)]))
     for f, color in ((base, BASE_COLOR), (new, NEW_COLOR)):
         sc = scenarios[f.label]
-        _side(w, f, color, _planner_value(sc, "tracking", "standoff_radius_m"),
-              _planner_value(sc, "tracking", "standoff_height_m"))
+        _side(
+            w,
+            f,
+            color,
+            _planner_value(sc, "tracking", "standoff_radius_m"),
+            _planner_value(sc, "tracking", "standoff_height_m"),
+        )
     margin = _planner_value(scenarios["base"], "avoidance", "safety_margin_m")
     t_end = float(longer.time_s[-1])
-    w.scalars("plots/clearance_m/bound_safety_margin", np.array([0.0, t_end]), np.array([margin, margin]),
-              f"safety margin {margin:g} m", MARGIN_COLOR, 1.0)
-    events = sorted([(0.0, f"{new.row.scenario} seed {new.row.seed} [{new.row.model}]: {why}", rr.TextLogLevel.WARN)]
-                    + _events(base) + _events(new), key=lambda e: e[0])
-    w.columns("events", np.array([e[0] for e in events]), rr.TextLog.columns(text=[e[1] for e in events],
-                                                                             level=[e[2] for e in events]))
+    w.scalars(
+        "plots/clearance_m/bound_safety_margin",
+        np.array([0.0, t_end]),
+        np.array([margin, margin]),
+        f"safety margin {margin:g} m",
+        MARGIN_COLOR,
+        1.0,
+    )
+    events = sorted(
+        [(0.0, f"{new.row.scenario} seed {new.row.seed} [{new.row.model}]: {why}", rr.TextLogLevel.WARN)]
+        + _events(base)
+        + _events(new),
+        key=lambda e: e[0],
+    )
+    w.columns(
+        "events",
+        np.array([e[0] for e in events]),
+        rr.TextLog.columns(text=[e[1] for e in events], level=[e[2] for e in events]),
+    )
     path.parent.mkdir(parents=True, exist_ok=True)
     lowest = float(np.nanmin(np.r_[base.nearest_m, new.nearest_m, 0.0]))
-    rec.save(path, default_blueprint=blueprint(set(w.rows), np.vstack([base.uav_m, new.uav_m, longer.target_m]),
-                                               (float(longer.time_s[0]), t_end), lowest))
+    rec.save(
+        path,
+        default_blueprint=blueprint(
+            set(w.rows), np.vstack([base.uav_m, new.uav_m, longer.target_m]), (float(longer.time_s[0]), t_end), lowest
+        ),
+    )
     rec.flush()
     rec.disconnect()
     return path
 
 
 def _why(base, new) -> str:
-    return (f"collisions {base.collisions} -> {new.collisions}, min clearance {_m(base.min_clearance_m)} -> "
-            f"{_m(new.min_clearance_m)}, standoff RMS {_m(base.standoff_error_rms_m)} -> {_m(new.standoff_error_rms_m)}")
+    return (
+        f"collisions {base.collisions} -> {new.collisions}, min clearance {_m(base.min_clearance_m)} -> "
+        f"{_m(new.min_clearance_m)}, standoff RMS {_m(base.standoff_error_rms_m)} -> {_m(new.standoff_error_rms_m)}"
+    )
 
 
 def record(comparison, k: int, out_dir: Path, base_exe: str | None = None, new_exe: str | None = None) -> list[Path]:

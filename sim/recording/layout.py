@@ -33,8 +33,14 @@ PLANNER_MS_COLOR = (150, 210, 255)
 TURN_GUARD_COLOR = (255, 205, 60)
 # One colour per obstacle, the same in every plot (clearance, ρ0, σ0, θ).
 OBSTACLE_PALETTE = (
-    (255, 150, 60), (90, 200, 255), (180, 230, 80), (230, 120, 255),
-    (255, 110, 130), (80, 230, 200), (255, 220, 90), (160, 170, 255),
+    (255, 150, 60),
+    (90, 200, 255),
+    (180, 230, 80),
+    (230, 120, 255),
+    (255, 110, 130),
+    (80, 230, 200),
+    (255, 220, 90),
+    (160, 170, 255),
 )
 
 # Consecutive events of one kind and message this close together are shown as one event that
@@ -112,8 +118,13 @@ def merge_events(events: Iterable[Event], gap_s: float = MERGE_GAP_S) -> list[Me
     return sorted(merged, key=lambda m: m.time_s)
 
 
-def series_view(name: str, entities: Sequence[str], written: set[str],
-            span_s: tuple[float, float] | None, y_range: tuple[float, float] | None = None) -> rrb.TimeSeriesView | None:
+def series_view(
+    name: str,
+    entities: Sequence[str],
+    written: set[str],
+    span_s: tuple[float, float] | None,
+    y_range: tuple[float, float] | None = None,
+) -> rrb.TimeSeriesView | None:
     """A time series view of the written entities among ``entities`` (None when none was written),
     its time axis spanning ``span_s`` (the whole run) and its value axis ``y_range`` when given."""
     have = [e for e in entities if any(w == e or w.startswith(e + "/") for w in written)]
@@ -121,11 +132,20 @@ def series_view(name: str, entities: Sequence[str], written: set[str],
         return None
     axis = None
     if span_s is not None and span_s[1] > span_s[0]:
-        axis = rrb.TimeAxis(view_range=rrb.TimeRange(start=rrb.TimeRangeBoundary.absolute(seconds=span_s[0]),
-                                                     end=rrb.TimeRangeBoundary.absolute(seconds=span_s[1])))
-    return rrb.TimeSeriesView(origin="/", contents=[f"{e}/**" for e in have], name=name, axis_x=axis,
-                              plot_legend=rrb.Corner2D.RightTop,
-                              axis_y=None if y_range is None else rrb.ScalarAxis(range=y_range))
+        axis = rrb.TimeAxis(
+            view_range=rrb.TimeRange(
+                start=rrb.TimeRangeBoundary.absolute(seconds=span_s[0]),
+                end=rrb.TimeRangeBoundary.absolute(seconds=span_s[1]),
+            )
+        )
+    return rrb.TimeSeriesView(
+        origin="/",
+        contents=[f"{e}/**" for e in have],
+        name=name,
+        axis_x=axis,
+        plot_legend=rrb.Corner2D.RightTop,
+        axis_y=None if y_range is None else rrb.ScalarAxis(range=y_range),
+    )
 
 
 def _stack(name: str, views: Sequence[rrb.TimeSeriesView | None]):
@@ -145,8 +165,9 @@ def _tabs(*tabs, **kw):
 
 def follow_eye() -> rrb.EyeControls3D:
     """An orbital eye FOLLOW_EYE_OFFSET_M from the origin of the ``world/follow`` frame (the UAV)."""
-    return rrb.EyeControls3D(kind=rrb.Eye3DKind.Orbital, position=FOLLOW_EYE_OFFSET_M,
-                             look_target=(0.0, 0.0, 0.0), eye_up=(0.0, 0.0, 1.0))
+    return rrb.EyeControls3D(
+        kind=rrb.Eye3DKind.Orbital, position=FOLLOW_EYE_OFFSET_M, look_target=(0.0, 0.0, 0.0), eye_up=(0.0, 0.0, 1.0)
+    )
 
 
 def overview_eye(points_m: np.ndarray) -> rrb.EyeControls3D:
@@ -156,13 +177,21 @@ def overview_eye(points_m: np.ndarray) -> rrb.EyeControls3D:
     centre = 0.5 * (lo + hi)
     size = max(float(np.linalg.norm(hi - lo)), 100.0)
     direction = np.array([-0.45, -0.75, 0.5])
-    return rrb.EyeControls3D(kind=rrb.Eye3DKind.Orbital, position=centre + 0.95 * size * direction / np.linalg.norm(direction),
-                             look_target=centre, eye_up=(0.0, 0.0, 1.0))
+    return rrb.EyeControls3D(
+        kind=rrb.Eye3DKind.Orbital,
+        position=centre + 0.95 * size * direction / np.linalg.norm(direction),
+        look_target=centre,
+        eye_up=(0.0, 0.0, 1.0),
+    )
 
 
-def build_blueprint(written: Iterable[str], *, span_s: tuple[float, float] | None = None,
-                    y_ranges: Mapping[str, tuple[float, float]] | None = None,
-                    overview_points_m: np.ndarray | None = None) -> rrb.Blueprint:
+def build_blueprint(
+    written: Iterable[str],
+    *,
+    span_s: tuple[float, float] | None = None,
+    y_ranges: Mapping[str, tuple[float, float]] | None = None,
+    overview_points_m: np.ndarray | None = None,
+) -> rrb.Blueprint:
     """The default layout of a recording whose entities are ``written`` (paths without leading '/').
 
     Left: a 3-D view that follows the UAV and a tab with the whole run framed.  Right: the
@@ -172,8 +201,11 @@ def build_blueprint(written: Iterable[str], *, span_s: tuple[float, float] | Non
     """
     w, span = set(written), span_s
     y = dict(y_ranges or {})
-    grow = rrb.VisibleTimeRanges(timeline=TIMELINE, start=rrb.TimeRangeBoundary.infinite(),
-                                 end=rrb.TimeRangeBoundary.cursor_relative(seconds=0.0))
+    grow = rrb.VisibleTimeRanges(
+        timeline=TIMELINE,
+        start=rrb.TimeRangeBoundary.infinite(),
+        end=rrb.TimeRangeBoundary.cursor_relative(seconds=0.0),
+    )
     # The flown traces are one segment per log tick; showing every segment up to the cursor
     # makes them grow as time is scrubbed.
     overrides = {f"world/trace/{who}/flown": grow for who in ("uav", "target") if f"world/trace/{who}/flown" in w}
@@ -181,18 +213,36 @@ def build_blueprint(written: Iterable[str], *, span_s: tuple[float, float] | Non
     # turn with it: an eye fixed in that frame rides along without rolling with the airframe.
     follow = None
     if "world/follow" in w:
-        follow = rrb.Spatial3DView(origin="world/follow", contents="/world/**", name="Follow UAV",
-                                   overrides=overrides, eye_controls=follow_eye())
-    overview = rrb.Spatial3DView(origin="world", name="Whole run", overrides=overrides,
-                                 eye_controls=None if overview_points_m is None else overview_eye(overview_points_m))
+        follow = rrb.Spatial3DView(
+            origin="world/follow",
+            contents="/world/**",
+            name="Follow UAV",
+            overrides=overrides,
+            eye_controls=follow_eye(),
+        )
+    overview = rrb.Spatial3DView(
+        origin="world",
+        name="Whole run",
+        overrides=overrides,
+        eye_controls=None if overview_points_m is None else overview_eye(overview_points_m),
+    )
     main = _tabs(
-        _stack("Tracking", [series_view("Standoff error (m)", ["plots/standoff_error_m"], w, span,
-                                                      y.get("plots/standoff_error_m")),
-                            series_view("Height error (m)", ["plots/height_error_m"], w, span)]),
+        _stack(
+            "Tracking",
+            [
+                series_view("Standoff error (m)", ["plots/standoff_error_m"], w, span, y.get("plots/standoff_error_m")),
+                series_view("Height error (m)", ["plots/height_error_m"], w, span),
+            ],
+        ),
         series_view("Clearance (m)", ["plots/clearance_m"], w, span, y.get("plots/clearance_m")),
-        _stack("Flight", [series_view("Airspeed (m/s)", ["plots/airspeed_mps"], w, span),
-                          series_view("Bank (°)", ["plots/bank_deg"], w, span),
-                          series_view("Course error (°)", ["plots/course_error_deg"], w, span)]),
+        _stack(
+            "Flight",
+            [
+                series_view("Airspeed (m/s)", ["plots/airspeed_mps"], w, span),
+                series_view("Bank (°)", ["plots/bank_deg"], w, span),
+                series_view("Course error (°)", ["plots/course_error_deg"], w, span),
+            ],
+        ),
     )
     planner = _tabs(
         series_view("IFDS ρ0", ["plots/rho0"], w, span),
@@ -203,14 +253,17 @@ def build_blueprint(written: Iterable[str], *, span_s: tuple[float, float] | Non
     )
     events = None
     if "events" in w:
-        events = rrb.TextLogView(origin="events", name="Events", columns=rrb.TextLogColumns(
-            timeline_columns=[TIMELINE], text_log_columns=["LogLevel", "Body"]))
+        events = rrb.TextLogView(
+            origin="events",
+            name="Events",
+            columns=rrb.TextLogColumns(timeline_columns=[TIMELINE], text_log_columns=["LogLevel", "Body"]),
+        )
     right = [(c, s) for c, s in ((main, 3.0), (planner, 2.0), (events, 1.5)) if c is not None]
     parts = [_tabs(follow, overview, name="3-D")]
     if right:
         parts.append(rrb.Vertical(*[c for c, _ in right], row_shares=[s for _, s in right]))
     return rrb.Blueprint(
-        rrb.Horizontal(*parts, column_shares=[3, 2][:len(parts)]),
+        rrb.Horizontal(*parts, column_shares=[3, 2][: len(parts)]),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
         rrb.TimePanel(state="collapsed", timeline=TIMELINE),

@@ -34,12 +34,23 @@ def write_series(w: Writer, result: RunResult, t_all, idx, standoff_radius_m, st
     tgt_p = np.asarray(veh.target_position_m, dtype=float)[idx]
     horiz = np.hypot(uav_p[:, 0] - tgt_p[:, 0], uav_p[:, 1] - tgt_p[:, 1])
     w.scalars("plots/standoff_error_m", t, horiz - standoff_radius_m, "standoff error (m)", layout.STANDOFF_COLOR)
-    w.scalars("plots/height_error_m", t, (uav_p[:, 2] - tgt_p[:, 2]) - standoff_height_m, "height error (m)",
-              layout.HEIGHT_COLOR)
-    w.scalars("plots/airspeed_mps", t, np.asarray(veh.airspeed_mps, dtype=float)[idx], "airspeed (m/s)",
-              layout.AIRSPEED_COLOR)
-    w.scalars("plots/bank_deg", t, np.degrees(np.asarray(veh.attitude_rad, dtype=float)[idx, 0]), "bank (°)",
-              layout.BANK_COLOR)
+    w.scalars(
+        "plots/height_error_m",
+        t,
+        (uav_p[:, 2] - tgt_p[:, 2]) - standoff_height_m,
+        "height error (m)",
+        layout.HEIGHT_COLOR,
+    )
+    w.scalars(
+        "plots/airspeed_mps", t, np.asarray(veh.airspeed_mps, dtype=float)[idx], "airspeed (m/s)", layout.AIRSPEED_COLOR
+    )
+    w.scalars(
+        "plots/bank_deg",
+        t,
+        np.degrees(np.asarray(veh.attitude_rad, dtype=float)[idx, 0]),
+        "bank (°)",
+        layout.BANK_COLOR,
+    )
 
     tp = np.asarray(plan.time_s, dtype=float)
     if tp.size and t.size:
@@ -67,15 +78,21 @@ def write_series(w: Writer, result: RunResult, t_all, idx, standoff_radius_m, st
             w.scalars(f"plots/theta_deg/{name}", tp, np.degrees(coeff[:, j, 2]), f"θ {name} (°)", color)
     w.scalars("plots/planner_ms", tp, np.asarray(plan.planner_ms, dtype=float), "planner (ms)", layout.PLANNER_MS_COLOR)
     if tp.size and plan.escape_turn is not None and np.any(plan.escape_turn):
-        w.scalars("plots/turn_guard", tp, np.asarray(plan.escape_turn, dtype=float),
-                  "escape turn (+1 left, −1 right)", layout.TURN_GUARD_COLOR)
+        w.scalars(
+            "plots/turn_guard",
+            tp,
+            np.asarray(plan.escape_turn, dtype=float),
+            "escape turn (+1 left, −1 right)",
+            layout.TURN_GUARD_COLOR,
+        )
     if result.obstacles and idx.size and np.isfinite(nearest).any():
         return float(np.nanmin(nearest))
     return None
 
 
-def initial_y_ranges(standoff_radius_m: float, safety_margin_m: float | None, expect: Expectations | None,
-                      nearest_min_m: float | None) -> dict[str, tuple[float, float]]:
+def initial_y_ranges(
+    standoff_radius_m: float, safety_margin_m: float | None, expect: Expectations | None, nearest_min_m: float | None
+) -> dict[str, tuple[float, float]]:
     """Value ranges the clearance and standoff plots open with: near the bounds, where the run is
     judged, rather than the kilometre-wide approach (the viewer zooms out on request)."""
     limits = [b for b in (safety_margin_m, expect and expect.min_clearance_m) if b]
@@ -101,23 +118,38 @@ def write_bounds(w: Writer, t: np.ndarray, safety_margin_m: float | None, expect
 
     if "plots/clearance_m/nearest" in w.rows:
         if safety_margin_m is not None:
-            line("plots/clearance_m/bounds/safety_margin", safety_margin_m, f"safety margin {safety_margin_m:g} m",
-                 layout.MARGIN_COLOR)
+            line(
+                "plots/clearance_m/bounds/safety_margin",
+                safety_margin_m,
+                f"safety margin {safety_margin_m:g} m",
+                layout.MARGIN_COLOR,
+            )
         if expect is not None and expect.min_clearance_m is not None:
-            line("plots/clearance_m/bounds/expect_min", expect.min_clearance_m,
-                 f"[expect] min {expect.min_clearance_m:g} m", layout.BOUND_COLOR)
+            line(
+                "plots/clearance_m/bounds/expect_min",
+                expect.min_clearance_m,
+                f"[expect] min {expect.min_clearance_m:g} m",
+                layout.BOUND_COLOR,
+            )
     if expect is None:
         return
     scored_from = max(float(t[0]), expect.settle_s or 0.0)
-    for plot, key, label in (("standoff_error_m", "standoff_error_max_m", "max"),
-                             ("standoff_error_m", "standoff_error_rms_m", "rms"),
-                             ("height_error_m", "height_error_rms_m", "rms")):
+    for plot, key, label in (
+        ("standoff_error_m", "standoff_error_max_m", "max"),
+        ("standoff_error_m", "standoff_error_rms_m", "rms"),
+        ("height_error_m", "height_error_rms_m", "rms"),
+    ):
         bound = getattr(expect, key)
         if bound is None or f"plots/{plot}" not in w.rows:
             continue
         for sign, side in ((1.0, "hi"), (-1.0, "lo")):
-            line(f"plots/{plot}/bounds/{label}_{side}", sign * bound, f"[expect] {label} ±{bound:g} m",
-                 layout.BOUND_COLOR if label == "rms" else layout.MARGIN_COLOR, scored_from)
+            line(
+                f"plots/{plot}/bounds/{label}_{side}",
+                sign * bound,
+                f"[expect] {label} ±{bound:g} m",
+                layout.BOUND_COLOR if label == "rms" else layout.MARGIN_COLOR,
+                scored_from,
+            )
 
 
 def write_events(w: Writer, result: RunResult) -> None:
@@ -130,8 +162,11 @@ def write_events(w: Writer, result: RunResult) -> None:
         if e.kind is EventKind.TERMINATION and result.termination is not Termination.COMPLETED:
             level = rr.TextLogLevel.ERROR
         levels.append(level)
-    w.columns("events", np.array([e.time_s for e in events]), rr.TextLog.columns(
-        text=[e.text() for e in events], level=levels))
+    w.columns(
+        "events",
+        np.array([e.time_s for e in events]),
+        rr.TextLog.columns(text=[e.text() for e in events], level=levels),
+    )
 
 
 def bin_min(values: np.ndarray, starts: np.ndarray) -> np.ndarray:

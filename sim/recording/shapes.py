@@ -38,10 +38,14 @@ def superellipsoid_strips(geometry: ObstacleGeometry) -> list[np.ndarray]:
     lat = np.linspace(-np.pi / 2.0, np.pi / 2.0, WIREFRAME_SEGMENTS + 1)
     rings = []
     for phi in np.linspace(-np.pi / 2.0, np.pi / 2.0, n + 1)[1:-1]:  # parallels
-        rings.append(np.column_stack([np.cos(phi) * np.cos(lon), np.cos(phi) * np.sin(lon), np.full_like(lon, np.sin(phi))]))
+        rings.append(
+            np.column_stack([np.cos(phi) * np.cos(lon), np.cos(phi) * np.sin(lon), np.full_like(lon, np.sin(phi))])
+        )
     for lam in np.linspace(0.0, np.pi, n // 2, endpoint=False):  # full meridian circles
         half = np.column_stack([np.cos(lat) * np.cos(lam), np.cos(lat) * np.sin(lam), np.sin(lat)])
-        other = np.column_stack([np.cos(lat) * np.cos(lam + np.pi), np.cos(lat) * np.sin(lam + np.pi), np.sin(lat)])[::-1]
+        other = np.column_stack([np.cos(lat) * np.cos(lam + np.pi), np.cos(lat) * np.sin(lam + np.pi), np.sin(lat)])[
+            ::-1
+        ]
         rings.append(np.vstack([half, other]))
     return [superellipsoid_radial_points(geometry.semi_axes_m, geometry.exponents, d) for d in rings]
 
@@ -56,15 +60,19 @@ def obstacle_archetype(geometry: ObstacleGeometry, color: tuple[int, int, int]):
         return rr.Ellipsoids3D(half_sizes=[geometry.semi_axes_m], centers=[[0, 0, 0]], colors=[color], fill_mode=wire)
     if geometry.shape is Shape.CYLINDER:
         h = geometry.height_m
-        return rr.Cylinders3D(lengths=[h], radii=[geometry.radius_m], centers=[[0, 0, h / 2.0]], colors=[color], fill_mode=wire)
+        return rr.Cylinders3D(
+            lengths=[h], radii=[geometry.radius_m], centers=[[0, 0, h / 2.0]], colors=[color], fill_mode=wire
+        )
     if geometry.shape is Shape.CONE:
         return rr.LineStrips3D(_cone_strips(geometry.radius_m, geometry.height_m), colors=[color])
     if geometry.shape is Shape.BOX:
         lx, ly, lz = geometry.size_m
         return rr.Boxes3D(
-            half_sizes=[[lx / 2.0, ly / 2.0, lz / 2.0]], centers=[[0, 0, lz / 2.0]],
+            half_sizes=[[lx / 2.0, ly / 2.0, lz / 2.0]],
+            centers=[[0, 0, lz / 2.0]],
             rotation_axis_angles=[rr.RotationAxisAngle(axis=[0, 0, 1], radians=geometry.yaw_rad)],
-            colors=[color], fill_mode=wire,
+            colors=[color],
+            fill_mode=wire,
         )
     if geometry.shape is Shape.SUPERELLIPSOID:
         return rr.LineStrips3D(superellipsoid_strips(geometry), colors=[color])

@@ -36,8 +36,9 @@ class Writer:
         self.rec.send_columns(entity, indexes=[rr.TimeColumn(TIMELINE, duration=durations(time_s))], columns=columns)
         self.rows[entity] = self.rows.get(entity, 0) + int(time_s.size)
 
-    def scalars(self, entity: str, time_s: np.ndarray, values: np.ndarray, name: str, color,
-                width: float = 1.5) -> None:
+    def scalars(
+        self, entity: str, time_s: np.ndarray, values: np.ndarray, name: str, color, width: float = 1.5
+    ) -> None:
         values = np.asarray(values, dtype=float)
         keep = np.isfinite(values)
         if not keep.any():

@@ -125,6 +125,7 @@ def decimation_indices(time_s: np.ndarray, log_rate_hz: float) -> np.ndarray:
 # Geometry
 # --------------------------------------------------------------------------------------------
 
+
 def attitude_quaternions_xyzw(attitude_rad: np.ndarray) -> np.ndarray:
     """Body→ENU rotations of (roll, pitch, yaw) rows, as (x, y, z, w) quaternions.
 
@@ -212,24 +213,39 @@ def write_recording(
     # UAV pose, traces and body.
     uav_p = np.asarray(veh.uav_position_m, dtype=float)
     tgt_p = np.asarray(veh.target_position_m, dtype=float)
-    w.static("world/uav/body", rr.LineStrips3D(airframe_strips(), colors=[_BODY_COLOR], radii=[rr.Radius.ui_points(2.5)]))
-    w.columns("world/uav", t, rr.Transform3D.columns(
-        translation=uav_p[idx], quaternion=attitude_quaternions_xyzw(np.asarray(veh.attitude_rad)[idx])))
+    w.static(
+        "world/uav/body", rr.LineStrips3D(airframe_strips(), colors=[_BODY_COLOR], radii=[rr.Radius.ui_points(2.5)])
+    )
+    w.columns(
+        "world/uav",
+        t,
+        rr.Transform3D.columns(
+            translation=uav_p[idx], quaternion=attitude_quaternions_xyzw(np.asarray(veh.attitude_rad)[idx])
+        ),
+    )
     if idx.size >= 2:
         for who, p, color in (("uav", uav_p[idx], _UAV_COLOR), ("target", tgt_p[idx], _TARGET_COLOR)):
             # The whole path as a faint static layer, and the path flown so far as one segment
             # per log tick that the blueprint shows up to the time cursor.
-            w.static(f"world/trace/{who}", rr.LineStrips3D([p], colors=[(*color, _FAINT_ALPHA)],
-                                                           radii=[rr.Radius.ui_points(1.0)]))
-            segments = [np.zeros((0, 3))] + [p[i - 1:i + 1] for i in range(1, len(p))]
+            w.static(
+                f"world/trace/{who}",
+                rr.LineStrips3D([p], colors=[(*color, _FAINT_ALPHA)], radii=[rr.Radius.ui_points(1.0)]),
+            )
+            segments = [np.zeros((0, 3))] + [p[i - 1 : i + 1] for i in range(1, len(p))]
             times, column = strips_column(segments, t)
             w.columns(f"world/trace/{who}/flown", times, column)
-            w.static(f"world/trace/{who}/flown", rr.LineStrips3D.from_fields(
-                colors=[color], radii=[rr.Radius.ui_points(2.0)]))
+            w.static(
+                f"world/trace/{who}/flown",
+                rr.LineStrips3D.from_fields(colors=[color], radii=[rr.Radius.ui_points(2.0)]),
+            )
         for name, trace in (extra_traces or {}).items():
             trace = np.asarray(trace, dtype=float)
-            w.static(f"world/trace/{name}", rr.LineStrips3D([trace[idx[idx < len(trace)]]], colors=[_EXTRA_TRACE_COLOR],
-                                                            radii=[rr.Radius.ui_points(1.5)]))
+            w.static(
+                f"world/trace/{name}",
+                rr.LineStrips3D(
+                    [trace[idx[idx < len(trace)]]], colors=[_EXTRA_TRACE_COLOR], radii=[rr.Radius.ui_points(1.5)]
+                ),
+            )
     w.columns("world/follow", t, rr.Transform3D.columns(translation=uav_p[idx]))
     w.columns("world/target/true", t, rr.Points3D.columns(positions=tgt_p[idx]))
     w.static("world/target/true", rr.Points3D.from_fields(colors=[_TARGET_COLOR], radii=[rr.Radius.ui_points(6.0)]))
@@ -239,16 +255,25 @@ def write_recording(
     if tp.size:
         est = np.asarray(plan.target_estimate_m, dtype=float)
         w.columns("world/target/estimate", tp, rr.Points3D.columns(positions=est))
-        w.static("world/target/estimate", rr.Points3D.from_fields(colors=[_ESTIMATE_COLOR], radii=[rr.Radius.ui_points(5.0)]))
+        w.static(
+            "world/target/estimate", rr.Points3D.from_fields(colors=[_ESTIMATE_COLOR], radii=[rr.Radius.ui_points(5.0)])
+        )
         half, quat = covariance_ellipsoids(np.asarray(plan.target_cov_m2))
         # The ellipsoid is centred on the estimate it belongs to (an Ellipsoids3D without a
         # centre is drawn at the origin of its entity's frame, which here is the world origin).
-        w.columns("world/target/estimate/covariance", tp, rr.Ellipsoids3D.columns(
-            centers=est, half_sizes=half, quaternions=quat))
-        w.static("world/target/estimate/covariance", rr.Ellipsoids3D.from_fields(
-            colors=[_ESTIMATE_COLOR], fill_mode=rr.components.FillMode.MajorWireframe))
-        for entity, paths, color in (("world/target/predicted", plan.predicted_target_m, _ESTIMATE_COLOR),
-                                     ("world/plan/path", plan.planned_paths_m, _PLAN_COLOR)):
+        w.columns(
+            "world/target/estimate/covariance",
+            tp,
+            rr.Ellipsoids3D.columns(centers=est, half_sizes=half, quaternions=quat),
+        )
+        w.static(
+            "world/target/estimate/covariance",
+            rr.Ellipsoids3D.from_fields(colors=[_ESTIMATE_COLOR], fill_mode=rr.components.FillMode.MajorWireframe),
+        )
+        for entity, paths, color in (
+            ("world/target/predicted", plan.predicted_target_m, _ESTIMATE_COLOR),
+            ("world/plan/path", plan.planned_paths_m, _PLAN_COLOR),
+        ):
             times, column = strips_column(paths, tp)
             if column is not None:
                 w.columns(entity, times, column)
@@ -256,8 +281,13 @@ def write_recording(
         # Guidance arrows start where the UAV was at the cycle (the last tick at or before it).
         at = np.clip(np.searchsorted(t_all, tp, side="right") - 1, 0, max(t_all.size - 1, 0))
         if t_all.size:
-            w.columns("world/plan/guidance", tp, rr.Arrows3D.columns(
-                origins=uav_p[at], vectors=GUIDANCE_ARROW_S * np.asarray(plan.guidance_velocity_mps, dtype=float)))
+            w.columns(
+                "world/plan/guidance",
+                tp,
+                rr.Arrows3D.columns(
+                    origins=uav_p[at], vectors=GUIDANCE_ARROW_S * np.asarray(plan.guidance_velocity_mps, dtype=float)
+                ),
+            )
             w.static("world/plan/guidance", rr.Arrows3D.from_fields(colors=[_PLAN_COLOR]))
 
     nearest_min = write_series(w, result, t_all, idx, standoff_radius_m, standoff_height_m)
@@ -266,10 +296,15 @@ def write_recording(
 
     # The data above waits in the stream's buffer until a sink is set; the blueprint is built
     # from what was written, so that no view of it is empty.
-    rec.save(path, default_blueprint=build_blueprint(
-        w.rows, span_s=(float(t_all[0]), float(t_all[-1])) if t_all.size else None,
-        y_ranges=initial_y_ranges(standoff_radius_m, safety_margin_m, expect, nearest_min),
-        overview_points_m=np.vstack([uav_p, tgt_p]) if t_all.size else None))
+    rec.save(
+        path,
+        default_blueprint=build_blueprint(
+            w.rows,
+            span_s=(float(t_all[0]), float(t_all[-1])) if t_all.size else None,
+            y_ranges=initial_y_ranges(standoff_radius_m, safety_margin_m, expect, nearest_min),
+            overview_points_m=np.vstack([uav_p, tgt_p]) if t_all.size else None,
+        ),
+    )
     rec.flush()
     rec.disconnect()
     return RecordingStats(path=path, rows_per_entity=dict(w.rows), seconds=time.perf_counter() - started)
@@ -303,5 +338,3 @@ def write_obstacles(w: Writer, result: RunResult, t_all: np.ndarray, idx: np.nda
             w.rec.log(f"{base}/shape", rr.Clear(recursive=False))
             w.rows[f"{base}/shape"] = w.rows.get(f"{base}/shape", 0) + 1
         w.rec.reset_time()
-
-

@@ -72,10 +72,14 @@ class _Columns:
         self.est = np.full((n, 3), np.nan)
 
 
-def run_scenario(scenario: Scenario, *, progress: Callable[[float], None] | None = None,
-                 on_planner: Callable[[GuidancePlanner], None] | None = None,
-                 make_planner: Callable[..., GuidancePlanner] | None = None,
-                 hold_gc: bool = True) -> RunResult:
+def run_scenario(
+    scenario: Scenario,
+    *,
+    progress: Callable[[float], None] | None = None,
+    on_planner: Callable[[GuidancePlanner], None] | None = None,
+    make_planner: Callable[..., GuidancePlanner] | None = None,
+    hold_gc: bool = True,
+) -> RunResult:
     """Fly one scenario headless and return its :class:`RunResult`.
 
     ``on_planner`` is called with the run's planner before the first tick (measurement tools
@@ -99,9 +103,13 @@ def run_scenario(scenario: Scenario, *, progress: Callable[[float], None] | None
     moving = [o for o in obstacles if o.spec.moving]
     sensor = PositionSensor(scenario.sensor.position_noise_m, rng)
     known = [o.spec.known() for o in obstacles]
-    planner = (make_planner(scenario, limits, known) if make_planner is not None else
-               build_planner(scenario.planner, limits, known, kind=scenario.planner_kind,
-                             options=scenario.planner_options))
+    planner = (
+        make_planner(scenario, limits, known)
+        if make_planner is not None
+        else build_planner(
+            scenario.planner, limits, known, kind=scenario.planner_kind, options=scenario.planner_options
+        )
+    )
     names = tuple(o.spec.name for o in obstacles)
     if on_planner is not None:
         on_planner(planner)
@@ -132,34 +140,71 @@ def run_scenario(scenario: Scenario, *, progress: Callable[[float], None] | None
         gc.disable()
     try:
         label = scenario.planner_kind if make_planner is None else getattr(planner, "label", "custom planner")
-        termination, message, last = _fly(vehicle, _Checked(planner, label), target, sensor,
-                                          moving, cols, p_rows, events, planner_every, sensor_every, n_ticks,
-                                          progress)
+        termination, message, last = _fly(
+            vehicle,
+            _Checked(planner, label),
+            target,
+            sensor,
+            moving,
+            cols,
+            p_rows,
+            events,
+            planner_every,
+            sensor_every,
+            n_ticks,
+            progress,
+        )
     finally:
         if hold_gc:
             if was_enabled:
                 gc.enable()
             gc.unfreeze()
     n = last + 1
-    vehicle_hist = VehicleHistory(cols.time[:n], cols.pos[:n], cols.vel[:n], cols.airspeed[:n],
-                                  cols.course[:n], cols.climb[:n], cols.att[:n], cols.tpos[:n],
-                                  cols.tvel[:n], cols.est[:n])
+    vehicle_hist = VehicleHistory(
+        cols.time[:n],
+        cols.pos[:n],
+        cols.vel[:n],
+        cols.airspeed[:n],
+        cols.course[:n],
+        cols.climb[:n],
+        cols.att[:n],
+        cols.tpos[:n],
+        cols.tvel[:n],
+        cols.est[:n],
+    )
     planner_hist = _planner_history(p_rows, names)
     tracks, collisions = obstacle_tracks(obstacles, vehicle_hist, events)
     wall = time.perf_counter() - wall0
     expect = scenario.expect
-    metrics = compute_metrics(vehicle_hist, planner_hist, tracks,
-                              standoff_radius_m=scenario.planner.tracking.standoff_radius_m,
-                              standoff_height_m=scenario.planner.tracking.standoff_height_m,
-                              settle_s=expect.settle_s, collisions=collisions, wall_time_s=wall)
+    metrics = compute_metrics(
+        vehicle_hist,
+        planner_hist,
+        tracks,
+        standoff_radius_m=scenario.planner.tracking.standoff_radius_m,
+        standoff_height_m=scenario.planner.tracking.standoff_height_m,
+        settle_s=expect.settle_s,
+        collisions=collisions,
+        wall_time_s=wall,
+    )
     expectations = evaluate(expect, metrics)
-    return RunResult(scenario.name, scenario.uav.model, scenario.seed, termination, message, metrics,
-                     expectations, vehicle_hist, planner_hist, tracks, tuple(sorted(events, key=lambda e: e.time_s)))
+    return RunResult(
+        scenario.name,
+        scenario.uav.model,
+        scenario.seed,
+        termination,
+        message,
+        metrics,
+        expectations,
+        vehicle_hist,
+        planner_hist,
+        tracks,
+        tuple(sorted(events, key=lambda e: e.time_s)),
+    )
 
 
-
-def _fly(vehicle, planner, target, sensor, moving, cols, p_rows, events, planner_every, sensor_every,
-         n_ticks, progress):
+def _fly(
+    vehicle, planner, target, sensor, moving, cols, p_rows, events, planner_every, sensor_every, n_ticks, progress
+):
     """The tick loop; fills ``cols``, ``p_rows`` and ``events``; returns (termination, message, last tick).
 
     Python runs only on the ticks where something happens (a fix or a planner cycle); the
@@ -220,8 +265,13 @@ def _fly(vehicle, planner, target, sensor, moving, cols, p_rows, events, planner
                 if escape is not escaping:
                     if escape is not EscapeTurn.NONE:
                         side = "left" if escape is EscapeTurn.LEFT else "right"
-                        events.append(Event(t, EventKind.TURN_GUARD, f"escape turn to the {side}: the "
-                                            "avoidance flow would enter an inflated obstacle"))
+                        events.append(
+                            Event(
+                                t,
+                                EventKind.TURN_GUARD,
+                                f"escape turn to the {side}: the avoidance flow would enter an inflated obstacle",
+                            )
+                        )
                     escaping = escape
         # Ticks k .. end-1 fly under this guidance (end = the next event tick, or past the last).
         end = min(k + step_every, n_ticks)
@@ -229,8 +279,7 @@ def _fly(vehicle, planner, target, sensor, moving, cols, p_rows, events, planner
         if advance is not None:
             # The last tick of the run is recorded but not stepped.
             n = end - k + (0 if end == n_ticks else 1)
-            first_turn, first_alt = advance(n, k, cols.pos, cols.vel, cols.airspeed, cols.course,
-                                            cols.climb, cols.att)
+            first_turn, first_alt = advance(n, k, cols.pos, cols.vel, cols.airspeed, cols.course, cols.climb, cols.att)
             if k % planner_every == 0 and k != last:
                 now = ((Limit.TURN,) if first_turn else ()) + ((Limit.ALTITUDE,) if first_alt else ())
                 if now and now != saturated:
@@ -263,7 +312,9 @@ def _fly(vehicle, planner, target, sensor, moving, cols, p_rows, events, planner
                 # finer time than the guidance that caused it.
                 now = vehicle.saturated_limits()
                 if now and now != saturated:
-                    events.append(Event(m / rate, EventKind.SATURATION, "limit saturated: " + ", ".join(x.value for x in now)))
+                    events.append(
+                        Event(m / rate, EventKind.SATURATION, "limit saturated: " + ", ".join(x.value for x in now))
+                    )
                 saturated = now
             if progress is not None and m % progress_every == 0:
                 progress(m / rate)
@@ -300,7 +351,9 @@ class _Checked:
             raise
         except Exception as exc:
             text = " ".join(str(exc).split())
-            raise PlannerFailed(f"planner {self.kind}: raised {type(exc).__name__}" + (f": {text}" if text else "")) from exc
+            raise PlannerFailed(
+                f"planner {self.kind}: raised {type(exc).__name__}" + (f": {text}" if text else "")
+            ) from exc
         problem = guidance_problem(guidance)
         if problem is not None:
             raise PlannerFailed(f"planner {self.kind}: {problem}")
@@ -317,8 +370,9 @@ def _record_state(cols: _Columns, k: int, state) -> None:
 
 
 def _finite_state(state) -> bool:
-    return (math.isfinite(state.position_m[0] + state.position_m[1] + state.position_m[2])
-            and math.isfinite(state.velocity_mps[0] + state.velocity_mps[1] + state.velocity_mps[2]))
+    return math.isfinite(state.position_m[0] + state.position_m[1] + state.position_m[2]) and math.isfinite(
+        state.velocity_mps[0] + state.velocity_mps[1] + state.velocity_mps[2]
+    )
 
 
 def _planner_history(rows: list[tuple[float, Guidance, float]], names: tuple[str, ...]) -> PlannerHistory:
@@ -350,15 +404,21 @@ def _planner_history(rows: list[tuple[float, Guidance, float]], names: tuple[str
         course_cmd_rad=np.array([r[1].course_rad for r in rows]),
         climb_cmd_rad=np.array([r[1].climb_rad for r in rows]),
         course_rate_cmd_rad_s=np.array([r[1].course_rate_rad_s for r in rows]),
-        target_estimate_m=est, target_cov_m2=cov,
+        target_estimate_m=est,
+        target_cov_m2=cov,
         planner_ms=np.array([r[2] for r in rows]),
-        horizon_steps=horizon, coefficients=coeffs, obstacle_names=names,
-        planned_paths_m=paths, predicted_target_m=predicted, escape_turn=escape,
+        horizon_steps=horizon,
+        coefficients=coeffs,
+        obstacle_names=names,
+        planned_paths_m=paths,
+        predicted_target_m=predicted,
+        escape_turn=escape,
     )
 
 
-def obstacle_tracks(obstacles: list[ObstacleTruth], vehicle: VehicleHistory,
-                     events: list[Event]) -> tuple[tuple[ObstacleTrack, ...], int]:
+def obstacle_tracks(
+    obstacles: list[ObstacleTruth], vehicle: VehicleHistory, events: list[Event]
+) -> tuple[tuple[ObstacleTrack, ...], int]:
     """Exact clearance of the whole trajectory to every true surface (vectorised, after the run)."""
     t = vehicle.time_s
     tracks = []

@@ -36,9 +36,17 @@ def _rms(x: np.ndarray) -> float | None:
     return float(np.sqrt(np.mean(x * x))) if x.size else None
 
 
-def compute_metrics(vehicle: VehicleHistory, planner: PlannerHistory, obstacles: tuple[ObstacleTrack, ...],
-                    *, standoff_radius_m: float, standoff_height_m: float, settle_s: float | None,
-                    collisions: int, wall_time_s: float) -> Metrics:
+def compute_metrics(
+    vehicle: VehicleHistory,
+    planner: PlannerHistory,
+    obstacles: tuple[ObstacleTrack, ...],
+    *,
+    standoff_radius_m: float,
+    standoff_height_m: float,
+    settle_s: float | None,
+    collisions: int,
+    wall_time_s: float,
+) -> Metrics:
     t = vehicle.time_s
     standoff = standoff_error_m(vehicle, standoff_radius_m)
     height = height_error_m(vehicle, standoff_height_m)
@@ -67,7 +75,9 @@ def compute_metrics(vehicle: VehicleHistory, planner: PlannerHistory, obstacles:
     settled_at = settle_time_s(t, standoff, SETTLE_BAND_FRACTION * standoff_radius_m) if t.size else None
     return Metrics(
         collisions=collisions,
-        min_clearance_m=(math.nan if any(math.isnan(c) for c in clearances) else min(clearances)) if clearances else None,
+        min_clearance_m=(math.nan if any(math.isnan(c) for c in clearances) else min(clearances))
+        if clearances
+        else None,
         min_clearance_by_obstacle_m=by_obstacle,
         standoff_error_rms_m=_rms(standoff[after]),
         standoff_error_max_m=float(np.max(standoff[after])) if after.any() else None,
@@ -88,8 +98,7 @@ def compute_metrics(vehicle: VehicleHistory, planner: PlannerHistory, obstacles:
 def evaluate(expect: Expectations, metrics: Metrics) -> tuple[ExpectationResult, ...]:
     """Check every bound that ``expect`` sets; a metric that is null or not finite fails its bound."""
     out = []
-    for key in ("collisions", "min_clearance_m", "standoff_error_rms_m", "standoff_error_max_m",
-                "height_error_rms_m"):
+    for key in ("collisions", "min_clearance_m", "standoff_error_rms_m", "standoff_error_max_m", "height_error_rms_m"):
         bound = getattr(expect, key)
         if bound is None:
             continue

@@ -41,20 +41,30 @@ def _finite_or_none(value):
 def write_outputs(result: RunResult, out_dir: Path) -> None:
     """metrics.json and trajectory.csv (named columns) in ``out_dir``."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    payload = _finite_or_none({
-        "scenario": result.scenario_name, "model": result.model, "seed": result.seed,
-        "termination": result.termination.value, "termination_message": result.termination_message,
-        "metrics": result.metrics.as_dict(),
-        "expect": [{"key": e.key, "bound": e.bound, "value": e.value, "passed": e.passed}
-                   for e in result.expectations],
-        "passed": result.passed,
-    })
+    payload = _finite_or_none(
+        {
+            "scenario": result.scenario_name,
+            "model": result.model,
+            "seed": result.seed,
+            "termination": result.termination.value,
+            "termination_message": result.termination_message,
+            "metrics": result.metrics.as_dict(),
+            "expect": [
+                {"key": e.key, "bound": e.bound, "value": e.value, "passed": e.passed} for e in result.expectations
+            ],
+            "passed": result.passed,
+        }
+    )
     _atomic_write(out_dir / "metrics.json", json.dumps(payload, indent=2, allow_nan=False) + "\n")
     v = result.vehicle
     columns = {"time_s": v.time_s}
-    for prefix, arr in (("uav", v.uav_position_m), ("uav_v", v.uav_velocity_mps),
-                        ("target", v.target_position_m), ("target_v", v.target_velocity_mps),
-                        ("estimate", v.target_estimate_m)):
+    for prefix, arr in (
+        ("uav", v.uav_position_m),
+        ("uav_v", v.uav_velocity_mps),
+        ("target", v.target_position_m),
+        ("target_v", v.target_velocity_mps),
+        ("estimate", v.target_estimate_m),
+    ):
         unit = "m" if prefix in ("uav", "target", "estimate") else "mps"
         for i, axis in enumerate("xyz"):
             name = f"{prefix}_{axis}_{unit}" if unit == "m" else f"{prefix.split('_')[0]}_v{axis}_{unit}"

@@ -17,8 +17,14 @@ def run_progress(duration_s: float, label: str, stream=None) -> Iterator[Callabl
         return
     from tqdm import tqdm
 
-    bar = tqdm(total=round(float(duration_s), 1), unit="sim s", desc=label, file=stream, dynamic_ncols=True,
-               bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.0f}/{total:.0f} sim s [{elapsed}<{remaining}]")
+    bar = tqdm(
+        total=round(float(duration_s), 1),
+        unit="sim s",
+        desc=label,
+        file=stream,
+        dynamic_ncols=True,
+        bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.0f}/{total:.0f} sim s [{elapsed}<{remaining}]",
+    )
     try:
         yield lambda t: bar.update(round(t - bar.n, 1))
         bar.update(round(bar.total - bar.n, 1))

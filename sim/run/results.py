@@ -165,17 +165,32 @@ class Metrics:
         The clock metrics (``wall_time_s``, ``real_time_factor``, planner times) are not flight
         metrics: a run that took no measurable time has an infinite real-time factor.
         """
-        out = [name for name in _FLIGHT_METRICS
-               if getattr(self, name) is not None and not math.isfinite(getattr(self, name))]
-        out += [f"min_clearance_by_obstacle_m[{k}]" for k, v in self.min_clearance_by_obstacle_m.items()
-                if not math.isfinite(v)]
+        out = [
+            name
+            for name in _FLIGHT_METRICS
+            if getattr(self, name) is not None and not math.isfinite(getattr(self, name))
+        ]
+        out += [
+            f"min_clearance_by_obstacle_m[{k}]"
+            for k, v in self.min_clearance_by_obstacle_m.items()
+            if not math.isfinite(v)
+        ]
         return tuple(out)
 
 
 #: The metrics that describe the flight (see :meth:`Metrics.non_finite`).
-_FLIGHT_METRICS = ("collisions", "min_clearance_m", "standoff_error_rms_m", "standoff_error_max_m",
-                   "height_error_rms_m", "settle_time_s", "standoff_error_rms_settled_m", "path_length_m", "target_estimate_rmse_m",
-                   "sim_time_s")
+_FLIGHT_METRICS = (
+    "collisions",
+    "min_clearance_m",
+    "standoff_error_rms_m",
+    "standoff_error_max_m",
+    "height_error_rms_m",
+    "settle_time_s",
+    "standoff_error_rms_settled_m",
+    "path_length_m",
+    "target_estimate_rmse_m",
+    "sim_time_s",
+)
 
 
 @dataclass(frozen=True, slots=True)
@@ -212,5 +227,8 @@ class RunResult:
     def passed(self) -> bool:
         """Completed, every ``[expect]`` bound met, and every flight metric a finite number: a
         NaN or infinite metric is no evidence that the run went well."""
-        return (self.termination is Termination.COMPLETED and all(e.passed for e in self.expectations)
-                and not self.metrics.non_finite())
+        return (
+            self.termination is Termination.COMPLETED
+            and all(e.passed for e in self.expectations)
+            and not self.metrics.non_finite()
+        )

@@ -17,7 +17,7 @@ from flowtrack.sim.scenario.spec import Scenario
 
 def min_turn_radius_m(speed_mps: float, max_bank_rad: float) -> float:
     """Radius of a level coordinated turn at ``speed_mps`` and bank ``max_bank_rad`` (m)."""
-    return speed_mps ** 2 / (GRAVITY_MPS2 * math.tan(max_bank_rad))
+    return speed_mps**2 / (GRAVITY_MPS2 * math.tan(max_bank_rad))
 
 
 def _standoff_radius_m(scenario: Scenario) -> float:
@@ -34,9 +34,11 @@ def turn_radius_warning(scenario: Scenario) -> str | None:
     standoff = _standoff_radius_m(scenario)
     if standoff >= turn:
         return None
-    return (f"{scenario.path}: planner.standoff_radius_m {standoff:g} m is below the minimum turn radius "
-            f"{turn:.0f} m of {scenario.uav.model} at uav.speed_mps {scenario.uav.speed_mps:g} and its "
-            f"{math.degrees(limits.max_bank_rad):g}° bank limit: the circle cannot be flown as asked")
+    return (
+        f"{scenario.path}: planner.standoff_radius_m {standoff:g} m is below the minimum turn radius "
+        f"{turn:.0f} m of {scenario.uav.model} at uav.speed_mps {scenario.uav.speed_mps:g} and its "
+        f"{math.degrees(limits.max_bank_rad):g}° bank limit: the circle cannot be flown as asked"
+    )
 
 
 def scenario_warnings(scenario: Scenario) -> tuple[str, ...]:

@@ -53,7 +53,7 @@ STANDOFF_HEIGHT_M = 100.0
 SAFETY_MARGIN_M = 10.0
 DURATION_S = 240.0
 SETTLE_S = 120.0
-TURN_RADIUS_M = UAV_SPEED_MPS ** 2 / (GRAVITY_MPS2 * math.tan(math.radians(30.0)))
+TURN_RADIUS_M = UAV_SPEED_MPS**2 / (GRAVITY_MPS2 * math.tan(math.radians(30.0)))
 CHECK_EVERY_S = 5.0
 CIRCLE_POINTS = 72
 CIRCLE_CLEARANCE_M = 25.0
@@ -71,23 +71,58 @@ class GenerateError(ValueError):
 class Family:
     name: str
     description: str
-    target: str                 # parked | straight | turning | waypoints | stop-and-go
-    n_static: tuple[int, int]   # how many static obstacles, inclusive range
+    target: str  # parked | straight | turning | waypoints | stop-and-go
+    n_static: tuple[int, int]  # how many static obstacles, inclusive range
     threats: int = 0
     popups: int = 0
     windy: bool = False
 
 
-FAMILIES: dict[str, Family] = {f.name: f for f in (
-    Family("parked-clutter", "a parked target among 2-5 static obstacles of every shape on and near its circle", "parked", (2, 5)),
-    Family("straight-road", "a target driving straight at up to half the UAV speed past static obstacles", "straight", (1, 4)),
-    Family("turning", "a target turning at a steady rate between straight legs, with static obstacles", "turning", (1, 3)),
-    Family("waypoint-loop", "a target looping through waypoints, with static obstacles", "waypoints", (1, 3)),
-    Family("stop-and-go", "a target that accelerates, stops, waits and drives on, with static obstacles", "stop-and-go", (1, 3)),
-    Family("crossing-threats", "one or two moving threats crossing the loiter circle of a slow target", "parked", (0, 2), threats=2),
-    Family("popups", "obstacles that pop up ahead of the UAV on its approach", "straight", (0, 2), popups=2),
-    Family("gusty", "steady wind up to 8 m/s and light to moderate turbulence, with static obstacles", "parked", (1, 3), windy=True),
-)}
+FAMILIES: dict[str, Family] = {
+    f.name: f
+    for f in (
+        Family(
+            "parked-clutter",
+            "a parked target among 2-5 static obstacles of every shape on and near its circle",
+            "parked",
+            (2, 5),
+        ),
+        Family(
+            "straight-road",
+            "a target driving straight at up to half the UAV speed past static obstacles",
+            "straight",
+            (1, 4),
+        ),
+        Family(
+            "turning",
+            "a target turning at a steady rate between straight legs, with static obstacles",
+            "turning",
+            (1, 3),
+        ),
+        Family("waypoint-loop", "a target looping through waypoints, with static obstacles", "waypoints", (1, 3)),
+        Family(
+            "stop-and-go",
+            "a target that accelerates, stops, waits and drives on, with static obstacles",
+            "stop-and-go",
+            (1, 3),
+        ),
+        Family(
+            "crossing-threats",
+            "one or two moving threats crossing the loiter circle of a slow target",
+            "parked",
+            (0, 2),
+            threats=2,
+        ),
+        Family("popups", "obstacles that pop up ahead of the UAV on its approach", "straight", (0, 2), popups=2),
+        Family(
+            "gusty",
+            "steady wind up to 8 m/s and light to moderate turbulence, with static obstacles",
+            "parked",
+            (1, 3),
+            windy=True,
+        ),
+    )
+}
 
 
 def family_of(scenario_name: str) -> str | None:
@@ -117,10 +152,15 @@ def _target(rng: np.random.Generator, kind: str) -> dict:
         return {"position_m": [0.0, 0.0, 0.0], "velocity_mps": vel}
     if kind == "turning":
         rate = float(rng.choice([-1.0, 1.0]) * rng.uniform(1.0, 4.0))
-        return {"position_m": [0.0, 0.0, 0.0], "velocity_mps": vel,
-                "legs": [{"duration_s": float(rng.uniform(20.0, 60.0))},
-                         {"duration_s": float(rng.uniform(20.0, 60.0)), "turn_rate_deg_s": rate},
-                         {"duration_s": DURATION_S}]}
+        return {
+            "position_m": [0.0, 0.0, 0.0],
+            "velocity_mps": vel,
+            "legs": [
+                {"duration_s": float(rng.uniform(20.0, 60.0))},
+                {"duration_s": float(rng.uniform(20.0, 60.0)), "turn_rate_deg_s": rate},
+                {"duration_s": DURATION_S},
+            ],
+        }
     if kind == "waypoints":
         n = int(rng.integers(3, 6))
         r = rng.uniform(150.0, 350.0)
@@ -130,12 +170,17 @@ def _target(rng: np.random.Generator, kind: str) -> dict:
     if kind == "stop-and-go":
         accel = float(rng.uniform(0.3, 1.0))
         t_stop = speed / accel
-        return {"position_m": [0.0, 0.0, 0.0], "velocity_mps": vel,
-                "legs": [{"duration_s": float(rng.uniform(30.0, 60.0))},
-                         {"duration_s": float(t_stop), "accel_mps2": -accel},
-                         {"duration_s": float(rng.uniform(20.0, 60.0)), "velocity_mps": [0.0, 0.0, 0.0]},
-                         {"duration_s": float(rng.uniform(10.0, 20.0)), "velocity_mps": vel},
-                         {"duration_s": DURATION_S}]}
+        return {
+            "position_m": [0.0, 0.0, 0.0],
+            "velocity_mps": vel,
+            "legs": [
+                {"duration_s": float(rng.uniform(30.0, 60.0))},
+                {"duration_s": float(t_stop), "accel_mps2": -accel},
+                {"duration_s": float(rng.uniform(20.0, 60.0)), "velocity_mps": [0.0, 0.0, 0.0]},
+                {"duration_s": float(rng.uniform(10.0, 20.0)), "velocity_mps": vel},
+                {"duration_s": DURATION_S},
+            ],
+        }
     raise GenerateError(f"unknown target motion {kind!r}")
 
 
@@ -150,14 +195,22 @@ def _shape(rng: np.random.Generator, anchor_xy: np.ndarray) -> dict:
     if shape in ("cylinder", "cone"):
         return {"shape": shape, "base_m": [x, y, 0.0], "radius_m": float(rng.uniform(15.0, 60.0)), "height_m": height}
     if shape == "box":
-        return {"shape": shape, "base_m": [x, y, 0.0], "size_m": [float(rng.uniform(20.0, 90.0)), float(rng.uniform(20.0, 90.0)), height],
-                "yaw_deg": yaw}
+        return {
+            "shape": shape,
+            "base_m": [x, y, 0.0],
+            "size_m": [float(rng.uniform(20.0, 90.0)), float(rng.uniform(20.0, 90.0)), height],
+            "yaw_deg": yaw,
+        }
     axes = [float(rng.uniform(20.0, 70.0)), float(rng.uniform(20.0, 70.0)), float(rng.uniform(30.0, 120.0))]
     center = [x, y, float(rng.uniform(0.0, 120.0))]
     if shape == "ellipsoid":
         return {"shape": shape, "center_m": center, "semi_axes_m": axes}
-    return {"shape": shape, "center_m": center, "semi_axes_m": axes,
-            "exponents": [float(rng.choice([1.0, 2.0])), float(rng.choice([1.0, 2.0])), float(rng.choice([1.0, 2.0, 3.0]))]}
+    return {
+        "shape": shape,
+        "center_m": center,
+        "semi_axes_m": axes,
+        "exponents": [float(rng.choice([1.0, 2.0])), float(rng.choice([1.0, 2.0])), float(rng.choice([1.0, 2.0, 3.0]))],
+    }
 
 
 def _place(rng: np.random.Generator, uav_xy: np.ndarray) -> np.ndarray:
@@ -178,16 +231,25 @@ def draw(family: Family, rng: np.random.Generator, name: str, seed: int) -> dict
     to_target = math.degrees(math.atan2(-uav_xy[0], -uav_xy[1])) % 360.0  # compass heading
     off_course = 15.0 if family.popups else 60.0  # pop-ups are placed on the approach it flies
     raw: dict = {
-        "format": 1, "name": name,
+        "format": 1,
+        "name": name,
         "description": f"generated: family {family.name} ({family.description})",
-        "duration_s": DURATION_S, "seed": int(seed),
-        "uav": {"model": "aerosonde", "position_m": [float(uav_xy[0]), float(uav_xy[1]), float(rng.uniform(90.0, 140.0))],
-                "heading_deg": float((to_target + rng.uniform(-off_course, off_course)) % 360.0), "speed_mps": UAV_SPEED_MPS},
+        "duration_s": DURATION_S,
+        "seed": int(seed),
+        "uav": {
+            "model": "aerosonde",
+            "position_m": [float(uav_xy[0]), float(uav_xy[1]), float(rng.uniform(90.0, 140.0))],
+            "heading_deg": float((to_target + rng.uniform(-off_course, off_course)) % 360.0),
+            "speed_mps": UAV_SPEED_MPS,
+        },
         "target": _target(rng, family.target),
         "sensor": {"rate_hz": 5.0, "position_noise_m": float(rng.uniform(2.0, 8.0))},
         "obstacles": [],
-        "planner": {"standoff_radius_m": STANDOFF_RADIUS_M, "standoff_height_m": STANDOFF_HEIGHT_M,
-                    "safety_margin_m": SAFETY_MARGIN_M},
+        "planner": {
+            "standoff_radius_m": STANDOFF_RADIUS_M,
+            "standoff_height_m": STANDOFF_HEIGHT_M,
+            "safety_margin_m": SAFETY_MARGIN_M,
+        },
         "expect": {"settle_s": SETTLE_S, "collisions": 0},
     }
     n_static = int(rng.integers(family.n_static[0], family.n_static[1] + 1))
@@ -198,29 +260,47 @@ def draw(family: Family, rng: np.random.Generator, name: str, seed: int) -> dict
         start = np.array([700.0 * math.cos(a), 700.0 * math.sin(a)])
         end = -start + rng.normal(0.0, 80.0, 2)
         z = float(rng.uniform(60.0, 140.0))
-        raw["obstacles"].append({"name": f"threat-{i}", "shape": "sphere", "center_m": [float(start[0]), float(start[1]), z],
-                                 "radius_m": float(rng.uniform(20.0, 45.0)),
-                                 "waypoints_m": [[float(end[0]), float(end[1]), z]],
-                                 "speed_mps": float(rng.uniform(0.2, 0.5) * UAV_SPEED_MPS), "loop": True})
+        raw["obstacles"].append(
+            {
+                "name": f"threat-{i}",
+                "shape": "sphere",
+                "center_m": [float(start[0]), float(start[1]), z],
+                "radius_m": float(rng.uniform(20.0, 45.0)),
+                "waypoints_m": [[float(end[0]), float(end[1]), z]],
+                "speed_mps": float(rng.uniform(0.2, 0.5) * UAV_SPEED_MPS),
+                "loop": True,
+            }
+        )
     for i in range(int(rng.integers(1, family.popups + 1)) if family.popups else 0):
         frac = rng.uniform(0.45, 0.75)
         xy = uav_xy * (1.0 - frac) + rng.normal(0.0, 40.0, 2)
         radius = float(rng.uniform(30.0, 80.0))
         nominal_s = frac * dist / UAV_SPEED_MPS  # when the straight approach passes it
         lead_s = (4.0 * TURN_RADIUS_M + SAFETY_MARGIN_M + radius + 60.0) / UAV_SPEED_MPS
-        raw["obstacles"].append({"name": f"popup-{i}", "shape": "cylinder", "base_m": [float(xy[0]), float(xy[1]), 0.0],
-                                 "radius_m": radius, "height_m": float(rng.uniform(150.0, 250.0)),
-                                 "appear_s": float(max(0.0, nominal_s - lead_s * rng.uniform(1.0, 1.4)))})
+        raw["obstacles"].append(
+            {
+                "name": f"popup-{i}",
+                "shape": "cylinder",
+                "base_m": [float(xy[0]), float(xy[1]), 0.0],
+                "radius_m": radius,
+                "height_m": float(rng.uniform(150.0, 250.0)),
+                "appear_s": float(max(0.0, nominal_s - lead_s * rng.uniform(1.0, 1.4))),
+            }
+        )
     if family.windy:
         speed = rng.uniform(2.0, 8.0)
         a = rng.uniform(0.0, 2.0 * math.pi)
-        raw["environment"] = {"wind_mps": [float(speed * math.cos(a)), float(speed * math.sin(a)), 0.0],
-                              "turbulence": str(rng.choice(["light", "moderate"]))}
+        raw["environment"] = {
+            "wind_mps": [float(speed * math.cos(a)), float(speed * math.sin(a)), 0.0],
+            "turbulence": str(rng.choice(["light", "moderate"])),
+        }
     elif rng.uniform() < 0.5:
         speed = rng.uniform(0.0, 4.0)
         a = rng.uniform(0.0, 2.0 * math.pi)
-        raw["environment"] = {"wind_mps": [float(speed * math.cos(a)), float(speed * math.sin(a)), 0.0],
-                              "turbulence": str(rng.choice(["none", "light"]))}
+        raw["environment"] = {
+            "wind_mps": [float(speed * math.cos(a)), float(speed * math.sin(a)), 0.0],
+            "turbulence": str(rng.choice(["none", "light"])),
+        }
     return raw
 
 
@@ -253,7 +333,7 @@ def broken_rule(scenario) -> str | None:
             return "start"
     static = [o for o in truths if not o.spec.moving and o.spec.appear_s is None]
     for i, a in enumerate(static):
-        for b in static[i + 1:]:
+        for b in static[i + 1 :]:
             centre = math.dist(a.spec.geometry.anchor_m[:2], b.spec.geometry.anchor_m[:2])
             gap = centre - _extent_xy(a.spec.geometry) - _extent_xy(b.spec.geometry)
             if gap < 2.0 * (TURN_RADIUS_M + m):
@@ -261,11 +341,17 @@ def broken_rule(scenario) -> str | None:
     target = TargetTruth(scenario.target, scenario.path)
     ring = np.linspace(0.0, 2.0 * math.pi, CIRCLE_POINTS, endpoint=False)
     r_d, h = scenario.planner.tracking.standoff_radius_m, scenario.planner.tracking.standoff_height_m
-    tps = np.array([target.state(float(t))[0] for t in times], float)              # (T, 3)
-    circles = np.stack([tps[:, 0, None] + r_d * np.cos(ring), tps[:, 1, None] + r_d * np.sin(ring),
-                        np.repeat(tps[:, 2, None] + h, ring.size, axis=1)], axis=-1)  # (T, P, 3)
-    blocked = np.zeros(circles.shape[:2], bool)   # by moving threats
-    near = np.zeros(circles.shape[:2], bool)      # by static obstacles and pop-ups
+    tps = np.array([target.state(float(t))[0] for t in times], float)  # (T, 3)
+    circles = np.stack(
+        [
+            tps[:, 0, None] + r_d * np.cos(ring),
+            tps[:, 1, None] + r_d * np.sin(ring),
+            np.repeat(tps[:, 2, None] + h, ring.size, axis=1),
+        ],
+        axis=-1,
+    )  # (T, P, 3)
+    blocked = np.zeros(circles.shape[:2], bool)  # by moving threats
+    near = np.zeros(circles.shape[:2], bool)  # by static obstacles and pop-ups
     lifted = tps + np.array([0.0, 0.0, 1.0])
     for o in truths:
         present = o.presence(times)
@@ -273,7 +359,9 @@ def broken_rule(scenario) -> str | None:
             continue
         if o.spec.moving:  # one geometry per time
             d_circle = np.stack([signed_distance(geometry_at(o, float(t)), circles[k]) for k, t in enumerate(times)])
-            d_target = np.array([signed_distance(geometry_at(o, float(t)), lifted[k:k + 1])[0] for k, t in enumerate(times)])
+            d_target = np.array(
+                [signed_distance(geometry_at(o, float(t)), lifted[k : k + 1])[0] for k, t in enumerate(times)]
+            )
         else:  # one geometry: every time in one call
             d_circle = signed_distance(o.spec.geometry, circles.reshape(-1, 3)).reshape(circles.shape[:2])
             d_target = signed_distance(o.spec.geometry, lifted)
@@ -350,8 +438,13 @@ def generate(family: str, count: int, seed: int, out_dir: Path, model: str | Non
         files.append(path)
     summary_path = out_dir / "generate.json"
     summary = json.loads(summary_path.read_text()) if summary_path.is_file() else {}
-    summary[family] = {"seed": seed, "count": count, "drawn": drawn, "rejected": rejected,
-                       "rejected_share": sum(rejected.values()) / drawn}
+    summary[family] = {
+        "seed": seed,
+        "count": count,
+        "drawn": drawn,
+        "rejected": rejected,
+        "rejected_share": sum(rejected.values()) / drawn,
+    }
     summary_path.write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n")
     return Generated(tuple(files), drawn, rejected)
 
@@ -368,9 +461,11 @@ def _handler(args: argparse.Namespace) -> int:
     try:
         for fam in families:
             g = generate(fam, args.count, args.seed, Path(args.out), args.model)
-            print(f"{fam}: wrote {len(g.files)} scenarios to {args.out} "
-                  f"({g.drawn} draws, {100.0 * g.rejected_share:.1f} % rejected: "
-                  f"{', '.join(f'{k} {v}' for k, v in sorted(g.rejected.items())) or 'none'})")
+            print(
+                f"{fam}: wrote {len(g.files)} scenarios to {args.out} "
+                f"({g.drawn} draws, {100.0 * g.rejected_share:.1f} % rejected: "
+                f"{', '.join(f'{k} {v}' for k, v in sorted(g.rejected.items())) or 'none'})"
+            )
     except GenerateError as exc:
         print(f"flowtrack generate: error: {exc}", file=sys.stderr)
         return 2
@@ -378,10 +473,13 @@ def _handler(args: argparse.Namespace) -> int:
 
 
 def register_cli(subparsers) -> None:
-    p = subparsers.add_parser("generate", help="write random tracking encounters of a family as scenario files",
-                              description="Draw random, fair tracking encounters of a family and write each as an "
-                                          "ordinary scenario file (fly one with `flowtrack run FILE`, all with "
-                                          "`flowtrack batch DIR`).")
+    p = subparsers.add_parser(
+        "generate",
+        help="write random tracking encounters of a family as scenario files",
+        description="Draw random, fair tracking encounters of a family and write each as an "
+        "ordinary scenario file (fly one with `flowtrack run FILE`, all with "
+        "`flowtrack batch DIR`).",
+    )
     p.add_argument("family", nargs="?", help="a family name (see --list), or 'all'")
     p.add_argument("--list", action="store_true", help="name the families, one a line")
     p.add_argument("--count", type=int, default=10, help="encounters per family (default 10)")
@@ -389,4 +487,3 @@ def register_cli(subparsers) -> None:
     p.add_argument("--out", metavar="DIR", help="output folder")
     p.add_argument("--model", help="uav.model of the files (default aerosonde)")
     p.set_defaults(func=_handler)
-

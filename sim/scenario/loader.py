@@ -68,8 +68,10 @@ def _refuse_blocks(t: ScenarioTable) -> None:
             name = next(iter(sub), None)
             flat = next((k for k, kf in PLANNER_KEYS.items() if kf.block == block and kf.field == name), None)
             hint = f"write planner.{flat}" if flat else "write its keys flat in [planner]"
-            t.fail(inner.key(name) if name is not None else t.key(block),
-                   f"the [planner] keys are flat ({block} is a block of the code, not of the file): {hint}")
+            t.fail(
+                inner.key(name) if name is not None else t.key(block),
+                f"the [planner] keys are flat ({block} is a block of the code, not of the file): {hint}",
+            )
 
 
 def _planner(t: ScenarioTable, sensor: SensorSpec) -> tuple[PlannerConfig, str, Any]:
@@ -91,15 +93,24 @@ def _planner(t: ScenarioTable, sensor: SensorSpec) -> tuple[PlannerConfig, str, 
     unknown = [k for k in t.raw if k not in t.used]
     if unknown and not isinstance(t.raw[unknown[0]], dict) and closest(unknown[0], list(t.used)) is None:
         declared = ", ".join(own) if own else "none"
-        t.fail(t.key(unknown[0]), f'not a key of planner kind "{kind}" (its own keys: {declared}; '
-               "and flowtrack's [planner] keys, docs/scenario-format.md)")
+        t.fail(
+            t.key(unknown[0]),
+            f'not a key of planner kind "{kind}" (its own keys: {declared}; '
+            "and flowtrack's [planner] keys, docs/scenario-format.md)",
+        )
     t.done()
     config = PlannerConfig.from_keys({k: values[k] for k in PLANNER_KEYS}, fix_noise_m=sensor.position_noise_m)
     return config, kind, resolved.options({k: values[k] for k in own})
 
 
-_EXPECT_KEYS = ("collisions", "min_clearance_m", "settle_s", "standoff_error_rms_m",
-                "standoff_error_max_m", "height_error_rms_m")
+_EXPECT_KEYS = (
+    "collisions",
+    "min_clearance_m",
+    "settle_s",
+    "standoff_error_rms_m",
+    "standoff_error_max_m",
+    "height_error_rms_m",
+)
 
 
 def _expectations(t: ScenarioTable, allow_models: bool) -> tuple[Expectations, dict[str, Expectations]]:
@@ -146,8 +157,11 @@ def parse_scenario(raw: dict, file: Path) -> Scenario:
     if name is None:
         name = file.stem
         if not NAME_PATTERN.fullmatch(name):
-            top.fail("name", f"the file name gives the scenario name {json.dumps(name)}, which is not "
-                     f"allowed: {L.NAME_RULE}; set name = \"...\" in the file")
+            top.fail(
+                "name",
+                f"the file name gives the scenario name {json.dumps(name)}, which is not "
+                f'allowed: {L.NAME_RULE}; set name = "..." in the file',
+            )
     description = top.string("description", default="")
     duration = top.number("duration_s", required=True, gt=0.0)
     seed = top.integer("seed", default=0, ge=0)
@@ -157,8 +171,10 @@ def parse_scenario(raw: dict, file: Path) -> Scenario:
     if sensor_t is None:
         sensor = SensorSpec()
     else:
-        sensor = SensorSpec(sensor_t.number("rate_hz", default=5.0, ge=L.MIN_SUB_RATE_HZ, le=L.MAX_VEHICLE_RATE_HZ),
-                            sensor_t.number("position_noise_m", default=5.0, ge=0.0, le=L.MAX_NOISE_M))
+        sensor = SensorSpec(
+            sensor_t.number("rate_hz", default=5.0, ge=L.MIN_SUB_RATE_HZ, le=L.MAX_VEHICLE_RATE_HZ),
+            sensor_t.number("position_noise_m", default=5.0, ge=0.0, le=L.MAX_NOISE_M),
+        )
         sensor_t.done()
     obstacles = tuple(read_obstacle(o) for o in top.tables("obstacles"))
     seen: dict[str, int] = {}
@@ -174,24 +190,58 @@ def parse_scenario(raw: dict, file: Path) -> Scenario:
 
     for key, rate in (("planner.rate_hz", planner.tracking.rate_hz), ("sensor.rate_hz", sensor.rate_hz)):
         if not divides(uav.rate_hz, rate):
-            top.fail(key, f"{rate:g} Hz does not divide the vehicle rate {uav.rate_hz} Hz "
-                     f"(uav.rate_hz); use one of {rates_that_divide(uav.rate_hz)}")
+            top.fail(
+                key,
+                f"{rate:g} Hz does not divide the vehicle rate {uav.rate_hz} Hz "
+                f"(uav.rate_hz); use one of {rates_that_divide(uav.rate_hz)}",
+            )
     limits = uav_limits(uav)
-    need = run_memory_bytes(duration, uav.rate_hz, planner.tracking.rate_hz, len(obstacles), planner.optimiser.horizon_max_steps,
-                            guard_steps(limits) if planner.guard.enabled and obstacles else 0)
+    need = run_memory_bytes(
+        duration,
+        uav.rate_hz,
+        planner.tracking.rate_hz,
+        len(obstacles),
+        planner.optimiser.horizon_max_steps,
+        guard_steps(limits) if planner.guard.enabled and obstacles else 0,
+    )
     if need > L.MAX_RUN_MEMORY_BYTES:
         # Name the key that makes the run big: the duration, unless the guard's look-ahead
         # (a slow turn rate) alone is over the limit.
         key = "duration_s"
-        fixed = run_memory_bytes(0.0, uav.rate_hz, planner.tracking.rate_hz, len(obstacles), planner.optimiser.horizon_max_steps,
-                                 guard_steps(limits) if planner.guard.enabled and obstacles else 0)
+        fixed = run_memory_bytes(
+            0.0,
+            uav.rate_hz,
+            planner.tracking.rate_hz,
+            len(obstacles),
+            planner.optimiser.horizon_max_steps,
+            guard_steps(limits) if planner.guard.enabled and obstacles else 0,
+        )
         if fixed > L.MAX_RUN_MEMORY_BYTES:
             key = "uav.max_bank_deg"
-        top.fail(key, f"the run would need about {_size(need)} ({duration:g} s at "
-                 f"{uav.rate_hz} Hz is {duration * uav.rate_hz:.3g} ticks); the limit is "
-                 f"{_size(L.MAX_RUN_MEMORY_BYTES)}: shorten duration_s or lower uav.rate_hz")
-    scenario = Scenario(file, name, description, duration, seed, uav, target, sensor, obstacles,
-                        planner, environment, turbulence, expect, by_model, planner_kind, planner_options)
+        top.fail(
+            key,
+            f"the run would need about {_size(need)} ({duration:g} s at "
+            f"{uav.rate_hz} Hz is {duration * uav.rate_hz:.3g} ticks); the limit is "
+            f"{_size(L.MAX_RUN_MEMORY_BYTES)}: shorten duration_s or lower uav.rate_hz",
+        )
+    scenario = Scenario(
+        file,
+        name,
+        description,
+        duration,
+        seed,
+        uav,
+        target,
+        sensor,
+        obstacles,
+        planner,
+        environment,
+        turbulence,
+        expect,
+        by_model,
+        planner_kind,
+        planner_options,
+    )
     # Build the truth once so motion that cannot be flown (e.g. accelerating a stopped target)
     # is reported at load time, with its key.
     from flowtrack.sim.world.truth import TargetTruth
@@ -200,8 +250,9 @@ def parse_scenario(raw: dict, file: Path) -> Scenario:
     return scenario
 
 
-def load_scenario(path: str | Path, overrides: Mapping[str, Any] | None = None,
-                  model: str | None = None, seed: int | None = None) -> Scenario:
+def load_scenario(
+    path: str | Path, overrides: Mapping[str, Any] | None = None, model: str | None = None, seed: int | None = None
+) -> Scenario:
     """Read, override and validate a scenario file.
 
     Parameters

@@ -134,7 +134,9 @@ def format_value(value: Any) -> str:
     if isinstance(value, (list, tuple)):
         return "[" + ", ".join(format_value(v) if not isinstance(v, str) else _toml_string(v) for v in value) + "]"
     if isinstance(value, dict):
-        inner = ", ".join(f"{k} = {format_value(v) if not isinstance(v, str) else _toml_string(v)}" for k, v in value.items())
+        inner = ", ".join(
+            f"{k} = {format_value(v) if not isinstance(v, str) else _toml_string(v)}" for k, v in value.items()
+        )
         return "{" + inner + "}"
     raise OverrideError(f"cannot format override value {value!r}")
 
@@ -165,8 +167,9 @@ def apply_override(raw: dict, dotted_key: str, value: Any, file: Path) -> None:
         if not isinstance(node, dict):
             # Only a table has keys: the path went through a number, a string or an array.
             where = ".".join(walked)
-            raise ScenarioError(f"{file}: {dotted_key}: {where} is {type_name(node)}, not a table, "
-                                f"so it has no key {part!r}")
+            raise ScenarioError(
+                f"{file}: {dotted_key}: {where} is {type_name(node)}, not a table, so it has no key {part!r}"
+            )
         if index is None:
             if last:
                 node[part] = value

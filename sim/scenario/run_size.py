@@ -26,8 +26,14 @@ def guard_steps(limits: UavLimits) -> int:
     return max(1, int(round(1.5 * t90 / 0.2)))
 
 
-def run_memory_bytes(duration_s: float, rate_hz: int, planner_rate_hz: float, n_obstacles: int,
-                     horizon_max_steps: int, guard_horizon_steps: int) -> float:
+def run_memory_bytes(
+    duration_s: float,
+    rate_hz: int,
+    planner_rate_hz: float,
+    n_obstacles: int,
+    horizon_max_steps: int,
+    guard_horizon_steps: int,
+) -> float:
     """Estimated peak memory of one run in bytes (a float: it may exceed any integer type).
 
     Histories grow with ``duration_s x rate_hz`` ticks and ``duration_s x planner_rate_hz``
@@ -45,7 +51,7 @@ def size_text(nbytes: float) -> str:
     """``3.2 GiB of memory``."""
     if not math.isfinite(nbytes):
         return "unbounded memory"
-    for unit, scale in (("TiB", 1024.0 ** 4), ("GiB", 1024.0 ** 3), ("MiB", 1024.0 ** 2)):
+    for unit, scale in (("TiB", 1024.0**4), ("GiB", 1024.0**3), ("MiB", 1024.0**2)):
         if nbytes >= scale:
             return f"{nbytes / scale:.3g} {unit} of memory"
     return f"{nbytes / 1024.0:.3g} KiB of memory"

@@ -68,12 +68,19 @@ def uav_limits(uav: UavSpec) -> UavLimits:
     """The flight envelope: the scenario's limits, else the model's own defaults."""
     if uav.model == POINT_MASS:
         d = POINT_MASS_DEFAULTS
-        base = UavLimits(uav.speed_mps, math.radians(d["max_bank_deg"]), math.radians(d["max_climb_deg"]),
-                         math.radians(d["max_dive_deg"]), d["min_altitude_m"], d["max_altitude_m"])
+        base = UavLimits(
+            uav.speed_mps,
+            math.radians(d["max_bank_deg"]),
+            math.radians(d["max_climb_deg"]),
+            math.radians(d["max_dive_deg"]),
+            d["min_altitude_m"],
+            d["max_altitude_m"],
+        )
     else:
         env = load_aircraft_data(uav.model).envelope
-        base = UavLimits(uav.speed_mps, env.max_bank_rad, env.max_climb_rad, env.max_dive_rad,
-                         env.min_altitude_m, env.max_altitude_m)
+        base = UavLimits(
+            uav.speed_mps, env.max_bank_rad, env.max_climb_rad, env.max_dive_rad, env.min_altitude_m, env.max_altitude_m
+        )
 
     def pick(value, default):
         return default if value is None else value
@@ -98,11 +105,13 @@ def model_exists(name: str) -> bool:
 def check_model(t: ScenarioTable, key_path: str, model: str) -> None:
     # A model name becomes a folder and file name (aircraft/<name>/<name>.xml): one safe path
     # component, checked before the file system is asked about it.
-    t.check_identifier(key_path, model, NAME_PATTERN, "a model is \"point-mass\" or an aircraft name: "
-                       + L.NAME_RULE)
+    t.check_identifier(key_path, model, NAME_PATTERN, 'a model is "point-mass" or an aircraft name: ' + L.NAME_RULE)
     if model != POINT_MASS and not model_exists(model):
-        t.fail(key_path, f'unknown model "{model}": not "{POINT_MASS}", not in '
-               f"{PROJECT_ROOT / 'aircraft'}, and not a stock JSBSim aircraft")
+        t.fail(
+            key_path,
+            f'unknown model "{model}": not "{POINT_MASS}", not in '
+            f"{PROJECT_ROOT / 'aircraft'}, and not a stock JSBSim aircraft",
+        )
 
 
 def _check_flyable(t: ScenarioTable, key_path: str, model: str) -> None:
@@ -111,8 +120,11 @@ def _check_flyable(t: ScenarioTable, key_path: str, model: str) -> None:
         return
     source = autopilot_file(model)
     if not source.is_file():
-        t.fail(key_path, f'JSBSim model "{model}" has no autopilot data: expected {source} '
-               f"(gains and an envelope; see docs/aircraft.md)")
+        t.fail(
+            key_path,
+            f'JSBSim model "{model}" has no autopilot data: expected {source} '
+            f"(gains and an envelope; see docs/aircraft.md)",
+        )
     try:
         load_aircraft_data(model)
     except AircraftDataError as exc:  # its message names the aircraft file and key at fault
@@ -136,10 +148,14 @@ def read_uav(t: ScenarioTable) -> UavSpec:
         min_altitude_m=t.number("min_altitude_m", ge=-L.MAX_COORDINATE_M, le=L.MAX_COORDINATE_M),
         max_altitude_m=t.number("max_altitude_m", ge=-L.MAX_COORDINATE_M, le=L.MAX_COORDINATE_M),
     )
-    if spec.min_altitude_m is not None and spec.max_altitude_m is not None \
-            and spec.min_altitude_m >= spec.max_altitude_m:
-        t.fail(t.key("max_altitude_m"), f"must be > min_altitude_m ({spec.min_altitude_m:g}), "
-               f"got {spec.max_altitude_m:g}")
+    if (
+        spec.min_altitude_m is not None
+        and spec.max_altitude_m is not None
+        and spec.min_altitude_m >= spec.max_altitude_m
+    ):
+        t.fail(
+            t.key("max_altitude_m"), f"must be > min_altitude_m ({spec.min_altitude_m:g}), got {spec.max_altitude_m:g}"
+        )
     t.done()
     # The band the UAV flies is the file's limits completed by the model's defaults: a minimum
     # above the default maximum (or the reverse) would be silently flown as the default band.
@@ -148,8 +164,11 @@ def read_uav(t: ScenarioTable) -> UavSpec:
         which = "max_altitude_m" if spec.max_altitude_m is not None else "min_altitude_m"
         lo = "" if spec.min_altitude_m is not None else f" ({model}'s default)"
         hi = "" if spec.max_altitude_m is not None else f" ({model}'s default)"
-        t.fail(t.key(which), f"the altitude band is empty: min_altitude_m {limits.min_altitude_m:g}{lo} "
-               f"must be < max_altitude_m {limits.max_altitude_m:g}{hi}")
+        t.fail(
+            t.key(which),
+            f"the altitude band is empty: min_altitude_m {limits.min_altitude_m:g}{lo} "
+            f"must be < max_altitude_m {limits.max_altitude_m:g}{hi}",
+        )
     return spec
 
 
@@ -169,11 +188,15 @@ def read_target(t: ScenarioTable) -> TargetSpec:
     has_waypoints = t.has("waypoints_m")
     has_velocity = t.has("velocity_mps")
     if has_waypoints and has_velocity:
-        t.fail(t.key("velocity_mps"), "give either waypoints_m (with speed_mps) or velocity_mps "
-               "(with optional legs), not both")
+        t.fail(
+            t.key("velocity_mps"),
+            "give either waypoints_m (with speed_mps) or velocity_mps (with optional legs), not both",
+        )
     if not has_waypoints and not has_velocity:
-        t.fail(t.key("velocity_mps"), "required key is missing (a target needs either waypoints_m "
-               "with speed_mps, or velocity_mps)")
+        t.fail(
+            t.key("velocity_mps"),
+            "required key is missing (a target needs either waypoints_m with speed_mps, or velocity_mps)",
+        )
     if has_waypoints:
         waypoints = t.vec3_list("waypoints_m", required=True, limit=L.MAX_COORDINATE_M)
         speed = t.number("speed_mps", required=True, **_SPEED)
@@ -189,21 +212,26 @@ def read_target(t: ScenarioTable) -> TargetSpec:
     legs = []
     speed = math.hypot(*velocity)
     for leg in t.tables("legs"):
-        legs.append(TargetLeg(
-            duration_s=leg.number("duration_s", required=True, gt=0.0, le=L.MAX_TIME_S),
-            turn_rate_rad_s=math.radians(leg.number("turn_rate_deg_s", default=0.0, ge=-L.MAX_TURN_RATE_DEG_S,
-                                                    le=L.MAX_TURN_RATE_DEG_S)),
-            accel_mps2=leg.number("accel_mps2", default=0.0, ge=-L.MAX_ACCEL_MPS2, le=L.MAX_ACCEL_MPS2),
-            velocity_mps=_velocity(leg, "velocity_mps"),
-        ))
+        legs.append(
+            TargetLeg(
+                duration_s=leg.number("duration_s", required=True, gt=0.0, le=L.MAX_TIME_S),
+                turn_rate_rad_s=math.radians(
+                    leg.number("turn_rate_deg_s", default=0.0, ge=-L.MAX_TURN_RATE_DEG_S, le=L.MAX_TURN_RATE_DEG_S)
+                ),
+                accel_mps2=leg.number("accel_mps2", default=0.0, ge=-L.MAX_ACCEL_MPS2, le=L.MAX_ACCEL_MPS2),
+                velocity_mps=_velocity(leg, "velocity_mps"),
+            )
+        )
         leg.done()
         # The speed at the end of the leg (a braking target stops, it does not reverse).
         if legs[-1].velocity_mps is not None:
             speed = math.hypot(*legs[-1].velocity_mps)
         speed = max(0.0, speed + legs[-1].accel_mps2 * legs[-1].duration_s)
         if speed > L.MAX_SPEED_MPS:
-            leg.fail(leg.key("accel_mps2"), f"the target reaches {speed:g} m/s by the end of this leg, "
-                     f"above the limit {L.MAX_SPEED_MPS:g} m/s")
+            leg.fail(
+                leg.key("accel_mps2"),
+                f"the target reaches {speed:g} m/s by the end of this leg, above the limit {L.MAX_SPEED_MPS:g} m/s",
+            )
     t.done()
     return TargetSpec(TargetMotion.LEGS, position, velocity_mps=velocity, legs=tuple(legs))
 
@@ -250,10 +278,15 @@ def read_obstacle(t: ScenarioTable) -> ObstacleSpec:
         exps = t.vec3("exponents", required=True, positive=True)
         for i, e in enumerate(exps):
             if e < L.MIN_EXPONENT:
-                t.fail(f"{t.key('exponents')}[{i}]", f"must be >= {L.MIN_EXPONENT:g} (a convex-enough surface), got {e:g}")
+                t.fail(
+                    f"{t.key('exponents')}[{i}]", f"must be >= {L.MIN_EXPONENT:g} (a convex-enough surface), got {e:g}"
+                )
             if e > L.MAX_EXPONENT:
-                t.fail(f"{t.key('exponents')}[{i}]", f"must be <= {L.MAX_EXPONENT:g} (already a box to "
-                       f"the eye; larger overflows the surface function), got {e:g}")
+                t.fail(
+                    f"{t.key('exponents')}[{i}]",
+                    f"must be <= {L.MAX_EXPONENT:g} (already a box to "
+                    f"the eye; larger overflows the surface function), got {e:g}",
+                )
         geometry_args["exponents"] = exps
     if shape is Shape.BOX:
         geometry_args["size_m"] = _sizes(t, "size_m")

@@ -26,23 +26,22 @@ DEFAULT_VEHICLE_RATE_HZ = 120
 # stall the loader, exhaust memory or overflow inside the planner.  The [planner] keys' ranges
 # are their metadata's (flowtrack.planner.config); the lengths and rates below are the same.
 MAX_VEHICLE_RATE_HZ = MAX_RATE_HZ
-MIN_SUB_RATE_HZ = MIN_RATE_HZ      # planner and sensor rates (one cycle every 1000 s at most)
-MAX_COORDINATE_M = 1e6             # every position component
+MIN_SUB_RATE_HZ = MIN_RATE_HZ  # planner and sensor rates (one cycle every 1000 s at most)
+MAX_COORDINATE_M = 1e6  # every position component
 MIN_SIZE_M, MAX_SIZE_M = MIN_LENGTH_M, MAX_LENGTH_M  # every length: sizes, standoff, ranges, margins
 MIN_UAV_SPEED_MPS, MAX_SPEED_MPS = 1.0, 200.0
 MAX_ACCEL_MPS2 = 100.0
 MAX_TURN_RATE_DEG_S = 360.0
-MIN_ANGLE_LIMIT_DEG, MAX_ANGLE_LIMIT_DEG = 1.0, 80.0   # bank, climb and dive limits
+MIN_ANGLE_LIMIT_DEG, MAX_ANGLE_LIMIT_DEG = 1.0, 80.0  # bank, climb and dive limits
 MIN_EXPONENT, MAX_EXPONENT = 0.5, 20.0
 MAX_NOISE_M = 1e3
-MAX_WIND_MPS = 100.0               # length of the wind vector
-MAX_TIME_S = 1e7                   # appear_s, disappear_s, leg durations
+MAX_WIND_MPS = 100.0  # length of the wind vector
+MAX_TIME_S = 1e7  # appear_s, disappear_s, leg durations
 #: Estimated memory of one run (per-tick histories, planner rows, look-ahead buffers): a run
 #: above this is refused before it starts (flowtrack.sim.scenario.run_size.run_memory_bytes).
-MAX_RUN_MEMORY_BYTES = 4 * 1024 ** 3
+MAX_RUN_MEMORY_BYTES = 4 * 1024**3
 #: Scenario and obstacle names: one safe path component, also a safe CSV header and entity path.
-NAME_RULE = ("use 1 to 64 letters, digits, '_', '-', '.' or '+', starting with a letter, digit "
-             "or '_'")
+NAME_RULE = "use 1 to 64 letters, digits, '_', '-', '.' or '+', starting with a letter, digit or '_'"
 
 # Limits of the point-mass model where the scenario gives none.
 POINT_MASS_DEFAULTS = {
@@ -182,8 +181,10 @@ class Scenario:
         """Why the tracking metrics will be empty: the run ends at or before ``[expect] settle_s``."""
         settle = self.expect.settle_s
         if settle is not None and self.duration_s <= settle:
-            return (f"{self.path}: duration_s {self.duration_s:g} s <= [expect] settle_s {settle:g} s: "
-                    f"the standoff and height metrics will have no settled samples")
+            return (
+                f"{self.path}: duration_s {self.duration_s:g} s <= [expect] settle_s {settle:g} s: "
+                f"the standoff and height metrics will have no settled samples"
+            )
         return None
 
     @property

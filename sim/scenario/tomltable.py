@@ -102,9 +102,17 @@ class TomlTable:
             return None
         return self.raw[name]
 
-    def number(self, name: str, *, required: bool = False, default: float | None = None,
-               gt: float | None = None, ge: float | None = None, lt: float | None = None,
-               le: float | None = None) -> float | None:
+    def number(
+        self,
+        name: str,
+        *,
+        required: bool = False,
+        default: float | None = None,
+        gt: float | None = None,
+        ge: float | None = None,
+        lt: float | None = None,
+        le: float | None = None,
+    ) -> float | None:
         value = self._get(name, required)
         if value is None:
             return default
@@ -126,8 +134,15 @@ class TomlTable:
             self.fail(key_path, f"must be <= {le:g}, got {value:g}")
         return value
 
-    def integer(self, name: str, *, required: bool = False, default: int | None = None,
-                ge: int | None = None, le: int | None = None) -> int | None:
+    def integer(
+        self,
+        name: str,
+        *,
+        required: bool = False,
+        default: int | None = None,
+        ge: int | None = None,
+        le: int | None = None,
+    ) -> int | None:
         value = self._get(name, required)
         if value is None:
             return default
@@ -147,8 +162,9 @@ class TomlTable:
             self.fail(self.key(name), f"must be a string, got {type_name(value)}")
         return value
 
-    def identifier(self, name: str, pattern: "re.Pattern[str]", rule: str, *, required: bool = False,
-                   default: str | None = None) -> str | None:
+    def identifier(
+        self, name: str, pattern: "re.Pattern[str]", rule: str, *, required: bool = False, default: str | None = None
+    ) -> str | None:
         """A string matching ``pattern`` in full (``rule`` says in words what it allows)."""
         value = self.string(name, required=required, default=default)
         if value is not None:
@@ -168,8 +184,7 @@ class TomlTable:
             self.fail(self.key(name), f"must be true or false, got {type_name(value)}")
         return value
 
-    def choice(self, name: str, enum: type[Enum], *, default: Enum | None = None,
-               required: bool = False):
+    def choice(self, name: str, enum: type[Enum], *, default: Enum | None = None, required: bool = False):
         value = self._get(name, required)
         if value is None:
             return default
@@ -179,21 +194,34 @@ class TomlTable:
             self.fail(self.key(name), f"must be one of {', '.join(repr(a) for a in allowed)}, got {shown}")
         return enum(value)
 
-    def vec3(self, name: str, *, required: bool = False, default: Vec3 | None = None,
-             positive: bool = False, limit: float | None = None) -> Vec3 | None:
+    def vec3(
+        self,
+        name: str,
+        *,
+        required: bool = False,
+        default: Vec3 | None = None,
+        positive: bool = False,
+        limit: float | None = None,
+    ) -> Vec3 | None:
         value = self._get(name, required)
         if value is None:
             return default
         return self.check_vec3(self.key(name), value, positive=positive, limit=limit)
 
-    def check_vec3(self, key_path: str, value: Any, *, positive: bool = False,
-                   limit: float | None = None) -> Vec3:
+    def check_vec3(self, key_path: str, value: Any, *, positive: bool = False, limit: float | None = None) -> Vec3:
         """Three finite numbers; ``positive``: each > 0; ``limit``: each within [-limit, limit]."""
         if not isinstance(value, list) or len(value) != 3:
             self.fail(key_path, f"must be an array of 3 numbers [x, y, z], got {describe(value)}")
-        out = tuple(self.check_number(f"{key_path}[{i}]", v, gt=0.0 if positive else None,
-                                      ge=None if limit is None or positive else -limit, le=limit)
-                    for i, v in enumerate(value))
+        out = tuple(
+            self.check_number(
+                f"{key_path}[{i}]",
+                v,
+                gt=0.0 if positive else None,
+                ge=None if limit is None or positive else -limit,
+                le=limit,
+            )
+            for i, v in enumerate(value)
+        )
         return out  # type: ignore[return-value]
 
     def vec3_list(self, name: str, *, required: bool = False, limit: float | None = None) -> tuple[Vec3, ...]:

@@ -52,7 +52,11 @@ def regression(base: ResultRow, new: ResultRow) -> tuple | None:
     lost = lost if math.isfinite(lost) else 0.0
     rise = new.value("standoff_error_rms_m") - base.value("standoff_error_rms_m")
     rise = rise if math.isfinite(rise) else 0.0
-    sto_tol = sto_rel * abs(base.value("standoff_error_rms_m")) if math.isfinite(base.value("standoff_error_rms_m")) else math.inf
+    sto_tol = (
+        sto_rel * abs(base.value("standoff_error_rms_m"))
+        if math.isfinite(base.value("standoff_error_rms_m"))
+        else math.inf
+    )
     if _collided(new) and not _collided(base):
         kind = 0
     elif base.completed and not new.completed:
@@ -102,10 +106,17 @@ class Flight:
 
 def _from_result(label: str, row: ResultRow, result) -> Flight:
     v = result.vehicle
-    return Flight(label, row, np.asarray(v.time_s, float), np.asarray(v.uav_position_m, float),
-                  np.asarray(v.target_position_m, float),
-                  {t.name: np.asarray(t.clearance_m, float) for t in result.obstacles},
-                  result.metrics.as_dict(), bool(result.passed), result.termination.value)
+    return Flight(
+        label,
+        row,
+        np.asarray(v.time_s, float),
+        np.asarray(v.uav_position_m, float),
+        np.asarray(v.target_position_m, float),
+        {t.name: np.asarray(t.clearance_m, float) for t in result.obstacles},
+        result.metrics.as_dict(),
+        bool(result.passed),
+        result.termination.value,
+    )
 
 
 def _from_files(label: str, row: ResultRow, out_dir: Path) -> Flight:
@@ -115,9 +126,18 @@ def _from_files(label: str, row: ResultRow, out_dir: Path) -> Flight:
     data = np.loadtxt(out_dir / "trajectory.csv", delimiter=",", skiprows=1, ndmin=2)
     col = {n: data[:, i] for i, n in enumerate(names)}
     xyz = lambda p: np.column_stack([col[f"{p}_{a}_m"] for a in "xyz"])
-    clear = {n[len("clearance_"):-len("_m")]: col[n] for n in names if n.startswith("clearance_")}
-    return Flight(label, row, col["time_s"], xyz("uav"), xyz("target"), clear, meta["metrics"],
-                  bool(meta["passed"]), str(meta["termination"]))
+    clear = {n[len("clearance_") : -len("_m")]: col[n] for n in names if n.startswith("clearance_")}
+    return Flight(
+        label,
+        row,
+        col["time_s"],
+        xyz("uav"),
+        xyz("target"),
+        clear,
+        meta["metrics"],
+        bool(meta["passed"]),
+        str(meta["termination"]),
+    )
 
 
 def fly(label: str, row: ResultRow, exe: str | None = None) -> Flight:
@@ -126,8 +146,11 @@ def fly(label: str, row: ResultRow, exe: str | None = None) -> Flight:
         from flowtrack.sim.run.loop import run_scenario
         from flowtrack.sim.scenario.loader import load_scenario
 
-        flight = _from_result(label, row, run_scenario(load_scenario(row.scenario_path, overrides=row.overrides,
-                                                                     model=row.model, seed=row.seed)))
+        flight = _from_result(
+            label,
+            row,
+            run_scenario(load_scenario(row.scenario_path, overrides=row.overrides, model=row.model, seed=row.seed)),
+        )
     else:
         args = [exe, "run", row.scenario_path, "--seed", str(row.seed), "--model", row.model, "--no-rrd"]
         for key, value in row.overrides.items():
@@ -148,8 +171,13 @@ def _check_reproduced(f: Flight) -> None:
         mine, theirs = f.metrics.get(key), getattr(f.row, key)
         if mine is None and theirs is None:
             continue
-        same = mine is not None and theirs is not None and math.isclose(float(mine), float(theirs), rel_tol=1e-6,
-                                                                         abs_tol=1e-3)
+        same = (
+            mine is not None
+            and theirs is not None
+            and math.isclose(float(mine), float(theirs), rel_tol=1e-6, abs_tol=1e-3)
+        )
         if not same:
-            f.notes.append(f"{f.label} {f.row.run_id} flown again gives {key} {mine}, its batch row {theirs}: "
-                           f"this is not the code that flew it (see --{f.label}-flowtrack)")
+            f.notes.append(
+                f"{f.label} {f.row.run_id} flown again gives {key} {mine}, its batch row {theirs}: "
+                f"this is not the code that flew it (see --{f.label}-flowtrack)"
+            )

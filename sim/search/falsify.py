@@ -74,8 +74,19 @@ class Request:
     runner: Any = None
 
     def manifest(self) -> dict:
-        keep = ("family", "budget", "seed", "objective", "search", "popsize", "sigma0", "confirm",
-                "screen_model", "confirm_model", "overrides")
+        keep = (
+            "family",
+            "budget",
+            "seed",
+            "objective",
+            "search",
+            "popsize",
+            "sigma0",
+            "confirm",
+            "screen_model",
+            "confirm_model",
+            "overrides",
+        )
         return json.loads(json.dumps({"format": 1, **{k: v for k, v in asdict(self).items() if k in keep}}))
 
 
@@ -86,8 +97,9 @@ def check(req: Request) -> Request:
     if req.budget < 1:
         raise FalsifyError(f"--budget must be >= 1, got {req.budget}")
     if req.objective not in OBJECTIVES:
-        raise FalsifyError(f"--objective {req.objective!r}: not a metric falsify can search; "
-                           f"give one of {', '.join(OBJECTIVES)}")
+        raise FalsifyError(
+            f"--objective {req.objective!r}: not a metric falsify can search; give one of {', '.join(OBJECTIVES)}"
+        )
     if req.search not in ("cma", "random"):
         raise FalsifyError(f"--search {req.search!r}: give cma or random")
     if req.confirm < 0:
@@ -115,9 +127,15 @@ def score_of(row: ResultRow, objective: str) -> float:
 def _fly(files: list[Path], batch_dir: Path, model: str | None, req: Request) -> dict[str, ResultRow]:
     """Fly ``files`` as one batch in ``batch_dir`` (resumed when it was started): rows by scenario name."""
     plan = plan_batch([str(f) for f in files], models=[model])
-    outcome = run_batch(plan, batch_dir, workers=req.workers, dask=req.dask,
-                        resume=(batch_dir / MANIFEST_FILE).is_file(), runner=req.runner or run_from_file,
-                        progress=False)
+    outcome = run_batch(
+        plan,
+        batch_dir,
+        workers=req.workers,
+        dask=req.dask,
+        resume=(batch_dir / MANIFEST_FILE).is_file(),
+        runner=req.runner or run_from_file,
+        progress=False,
+    )
     if outcome.interrupted:
         raise KeyboardInterrupt
     return {r.scenario: r for r in outcome.rows}
@@ -133,8 +151,9 @@ def _open(req: Request) -> None:
             raise FalsifyError(f"{path}: not a falsify request ({one_line(str(exc))}); cannot resume") from None
         if old != mine:
             diff = sorted(k for k in set(old) | set(mine) if old.get(k) != mine.get(k))
-            raise FalsifyError(f"{req.out}: holds another falsification (differs in: {', '.join(diff)}); "
-                               f"use another --out")
+            raise FalsifyError(
+                f"{req.out}: holds another falsification (differs in: {', '.join(diff)}); use another --out"
+            )
     else:
         req.out.mkdir(parents=True, exist_ok=True)
         atomic_write(path, json.dumps(mine, indent=2) + "\n")
@@ -150,7 +169,8 @@ class Outcome:
     @property
     def failed(self) -> bool:
         return any(not r.passed for r in self.screen_rows.values()) or any(
-            c is not None and not c.passed for _, c in self.confirmed)
+            c is not None and not c.passed for _, c in self.confirmed
+        )
 
 
 def falsify(req: Request, log=print) -> Outcome:
@@ -176,11 +196,14 @@ def falsify(req: Request, log=print) -> Outcome:
             rows = _fly(files, req.out / "screen" / f"g{g:04d}", req.screen_model, req)
             ledger.append([_row(c, rows[c.id], req, cand_dir) for c in cands])
         best = ledger.ranked()[0]
-        log(f"generation {g}: {len(ledger)}/{req.budget} screened; worst so far {req.objective} "
-            f"score {best.score:.3g} ({best.id})", file=sys.stderr)
+        log(
+            f"generation {g}: {len(ledger)}/{req.budget} screened; worst so far {req.objective} "
+            f"score {best.score:.3g} ({best.id})",
+            file=sys.stderr,
+        )
         search.tell(g, [ledger.rows[c.id].score for c in cands])
         g += 1
-    worst = ledger.ranked()[:req.confirm]
+    worst = ledger.ranked()[: req.confirm]
     confirmed: list[tuple[CandidateRow, ResultRow | None]] = [(w, None) for w in worst]
     if worst:
         rows = _fly([Path(w.file) for w in worst], req.out / "confirm", req.confirm_model, req)
@@ -197,9 +220,20 @@ def falsify(req: Request, log=print) -> Outcome:
 
 
 def _row(c, r: ResultRow, req: Request, cand_dir: Path) -> CandidateRow:
-    return CandidateRow(c.eval, c.id, c.generation, req.search, str((cand_dir / f"{c.id}.toml").resolve()), c.draws,
-                        r.model, r.termination.value, r.collisions, r.min_clearance_m, r.standoff_error_rms_m,
-                        score_of(r, req.objective))
+    return CandidateRow(
+        c.eval,
+        c.id,
+        c.generation,
+        req.search,
+        str((cand_dir / f"{c.id}.toml").resolve()),
+        c.draws,
+        r.model,
+        r.termination.value,
+        r.collisions,
+        r.min_clearance_m,
+        r.standoff_error_rms_m,
+        score_of(r, req.objective),
+    )
 
 
 # ----------------------------------------------------------------------------------------------
@@ -211,9 +245,22 @@ def _handler(args: argparse.Namespace) -> int:
 
     try:
         overrides = dict(parse_override(s) for s in args.set or [])
-        req = Request(args.family, args.budget, args.seed, args.objective, Path(args.out), args.search,
-                      args.popsize, args.sigma0, args.confirm, args.screen_model, args.confirm_model,
-                      overrides, args.workers, args.dask)
+        req = Request(
+            args.family,
+            args.budget,
+            args.seed,
+            args.objective,
+            Path(args.out),
+            args.search,
+            args.popsize,
+            args.sigma0,
+            args.confirm,
+            args.screen_model,
+            args.confirm_model,
+            overrides,
+            args.workers,
+            args.dask,
+        )
         if args.resume and not (req.out / REQUEST_FILE).is_file():
             raise FalsifyError(f"{req.out}: nothing to resume (no {REQUEST_FILE})")
         if not args.resume and (req.out / REQUEST_FILE).is_file():
@@ -230,31 +277,47 @@ def _handler(args: argparse.Namespace) -> int:
         print(f"flowtrack falsify: error: {exc.message}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"flowtrack falsify: stopped; continue with the same command and --resume "
-              f"(--out {shlex.quote(args.out)})", file=sys.stderr)
+        print(
+            f"flowtrack falsify: stopped; continue with the same command and --resume (--out {shlex.quote(args.out)})",
+            file=sys.stderr,
+        )
         return 130
     print(text_summary(out))
     return 1 if out.failed else 0
 
 
 def register_cli(subparsers) -> None:
-    p = subparsers.add_parser("falsify", help="search a family for the encounters worst for the planner (CMA-ES)",
-                              description="Search a generator family's parameters with CMA-ES for fair encounters "
-                                          "that minimise the objective; screen point-mass, confirm the worst in 6-DOF.")
+    p = subparsers.add_parser(
+        "falsify",
+        help="search a family for the encounters worst for the planner (CMA-ES)",
+        description="Search a generator family's parameters with CMA-ES for fair encounters "
+        "that minimise the objective; screen point-mass, confirm the worst in 6-DOF.",
+    )
     p.add_argument("family", help="a family of `flowtrack generate --list`")
     p.add_argument("--budget", type=int, required=True, help="candidates to screen (point-mass flights)")
     p.add_argument("--seed", type=int, default=0, help="search seed (default 0)")
     p.add_argument("--objective", default="min_clearance", help="min_clearance (default) or standoff")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--search", default="cma", help="cma (default) or random (the family's own draws: a baseline)")
-    p.add_argument("--confirm", type=int, default=DEFAULT_CONFIRM, metavar="K",
-                   help=f"fly the K worst again in 6-DOF (default {DEFAULT_CONFIRM}; 0: none)")
+    p.add_argument(
+        "--confirm",
+        type=int,
+        default=DEFAULT_CONFIRM,
+        metavar="K",
+        help=f"fly the K worst again in 6-DOF (default {DEFAULT_CONFIRM}; 0: none)",
+    )
     p.add_argument("--confirm-model", help="model of the confirmation (default: the file's, aerosonde)")
     p.add_argument("--screen-model", default=POINT_MASS, help="model of the screen (default point-mass)")
     p.add_argument("--popsize", type=int, help="candidates per generation (default cma's, 4 + 3 ln D)")
-    p.add_argument("--sigma0", type=float, default=DEFAULT_SIGMA0, help=f"CMA-ES initial step (default {DEFAULT_SIGMA0:g})")
-    p.add_argument("--set", action="append", metavar="KEY=VALUE",
-                   help="set a key in every candidate file, e.g. planner.turn_guard=false (repeatable)")
+    p.add_argument(
+        "--sigma0", type=float, default=DEFAULT_SIGMA0, help=f"CMA-ES initial step (default {DEFAULT_SIGMA0:g})"
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="set a key in every candidate file, e.g. planner.turn_guard=false (repeatable)",
+    )
     p.add_argument("--workers", type=int, help="processes (default: all cores); 0 = serial")
     p.add_argument("--dask", metavar="ADDRESS", help="run on a Dask cluster ('local' for a LocalCluster)")
     p.add_argument("--resume", action="store_true", help="continue the falsification in --out DIR")

@@ -38,12 +38,12 @@ def wilson(k: int, n: int, confidence: float = CONFIDENCE) -> tuple[float, float
 @dataclass(frozen=True, slots=True)
 class BoundRate:
     key: str
-    label: str       # "min_clearance_m >= 8", "completed"
+    label: str  # "min_clearance_m >= 8", "completed"
     passed: int
     runs: int
     low: float
     high: float
-    verdict: str     # passes | fails | flaky
+    verdict: str  # passes | fails | flaky
 
     @property
     def rate(self) -> float:
@@ -94,11 +94,14 @@ def explain(bounds: Sequence[BoundRate], threshold: float) -> str:
     """One sentence on why a scenario is flaky or fails, in its own words."""
     v = verdict(bounds)
     bad = [b for b in bounds if b.verdict != "passes"]
-    parts = "; ".join(f"{b.label} passed {b.passed} of {b.runs} seeds (Wilson 95 % [{b.low:.2f}, {b.high:.2f}])"
-                      for b in bad)
+    parts = "; ".join(
+        f"{b.label} passed {b.passed} of {b.runs} seeds (Wilson 95 % [{b.low:.2f}, {b.high:.2f}])" for b in bad
+    )
     if v == "flaky":
-        return (f"FLAKY: {parts}: the interval straddles the pass threshold {threshold:g}, so one seed passes "
-                f"or fails by chance")
+        return (
+            f"FLAKY: {parts}: the interval straddles the pass threshold {threshold:g}, so one seed passes "
+            f"or fails by chance"
+        )
     if v == "fails":
         return f"FAILS: {parts}: below the pass threshold {threshold:g}"
     return f"passes: every bound at or above the pass threshold {threshold:g}"
@@ -129,8 +132,9 @@ def outcome_of_row(row) -> dict[str, bool]:
 # ----------------------------------------------------------------------------------------------
 # flowtrack check --repeat N
 # ----------------------------------------------------------------------------------------------
-def check_repeat(paths: Sequence[Path], repeat: int, model: str | None, threshold: float,
-                 workers: int | None = None) -> int:
+def check_repeat(
+    paths: Sequence[Path], repeat: int, model: str | None, threshold: float, workers: int | None = None
+) -> int:
     """Fly each scenario with ``repeat`` seeds and print its rates; 0 when all pass, 1 otherwise."""
     from flowtrack.sim.batch.engines import run_batch
     from flowtrack.sim.batch.plan import plan_batch
@@ -147,8 +151,10 @@ def check_repeat(paths: Sequence[Path], repeat: int, model: str | None, threshol
         rows = [r for r in outcome.rows if r.scenario_path == str(Path(path).resolve())]
         bounds = rates([outcome_of_row(r) for r in rows], labels_for(scenario), threshold)
         v = verdict(bounds)
-        print(f"{v.upper() if v != 'passes' else 'PASS'} {scenario.name} [{scenario.uav.model}]: {len(rows)} seeds "
-              f"from the file's seed {scenario.seed} (pass threshold {threshold:g})")
+        print(
+            f"{v.upper() if v != 'passes' else 'PASS'} {scenario.name} [{scenario.uav.model}]: {len(rows)} seeds "
+            f"from the file's seed {scenario.seed} (pass threshold {threshold:g})"
+        )
         print("\n".join("    " + line for line in table(bounds, threshold)))
         if v != "passes":
             print(f"    {explain(bounds, threshold)}")
@@ -172,8 +178,10 @@ def repeated_problems(item, repeat: int, threshold: float) -> tuple[str, str] | 
     from flowtrack.sim.scenario.loader import load_scenario
 
     scenario = load_scenario(item.path, model=item.model)
-    outcomes = [outcome_of_result(run_scenario(load_scenario(item.path, model=item.model, seed=derive_seed(item.seed, k))))
-                for k in range(repeat)]
+    outcomes = [
+        outcome_of_result(run_scenario(load_scenario(item.path, model=item.model, seed=derive_seed(item.seed, k))))
+        for k in range(repeat)
+    ]
     bounds = rates(outcomes, labels_for(scenario), threshold)
     v = verdict(bounds)
     if v == "passes":

@@ -27,7 +27,7 @@ class CandidateRow:
     generation: int
     search: str
     file: str
-    draws: int               # draws of the family until this fair one (1: the first was fair)
+    draws: int  # draws of the family until this fair one (1: the first was fair)
     model: str
     termination: str
     collisions: int | None
@@ -50,11 +50,20 @@ class CandidateRow:
         score = float(cells["score"])  # type: ignore[arg-type]
         if not math.isfinite(score):
             raise ValueError("score is not finite")
-        return cls(int(cells["eval"]), str(cells["id"]), int(cells["generation"]),  # type: ignore[arg-type]
-                   str(cells["search"]), str(cells["file"]), int(cells["draws"]),  # type: ignore[arg-type]
-                   str(cells["model"]), str(cells["termination"]),
-                   None if not cells["collisions"] else int(cells["collisions"]),  # type: ignore[arg-type]
-                   opt_float("min_clearance_m"), opt_float("standoff_error_rms_m"), score)
+        return cls(
+            int(cells["eval"]),
+            str(cells["id"]),
+            int(cells["generation"]),  # type: ignore[arg-type]
+            str(cells["search"]),
+            str(cells["file"]),
+            int(cells["draws"]),  # type: ignore[arg-type]
+            str(cells["model"]),
+            str(cells["termination"]),
+            None if not cells["collisions"] else int(cells["collisions"]),  # type: ignore[arg-type]
+            opt_float("min_clearance_m"),
+            opt_float("standoff_error_rms_m"),
+            score,
+        )
 
 
 COLUMNS = tuple(f.name for f in fields(CandidateRow))
@@ -83,8 +92,9 @@ class Ledger:
         with open(self.path, newline="", encoding="utf-8") as fh:
             reader = csv.DictReader(fh)
             if tuple(reader.fieldnames or ()) != COLUMNS:
-                raise ValueError(f"{self.path}: columns differ from a falsification's ({', '.join(COLUMNS)}); "
-                                 f"cannot resume")
+                raise ValueError(
+                    f"{self.path}: columns differ from a falsification's ({', '.join(COLUMNS)}); cannot resume"
+                )
             for cells in reader:
                 try:
                     if None in cells or any(v is None for v in cells.values()):
@@ -98,8 +108,11 @@ class Ledger:
                     continue
                 self.rows[row.id] = row
         if dropped:
-            print(f"flowtrack falsify: warning: {self.path}: dropped {dropped} row(s) cut short or repeated; "
-                  f"their candidates are taken from their batch files or flown again", file=sys.stderr)
+            print(
+                f"flowtrack falsify: warning: {self.path}: dropped {dropped} row(s) cut short or repeated; "
+                f"their candidates are taken from their batch files or flown again",
+                file=sys.stderr,
+            )
             self._rewrite()
 
     def _rewrite(self) -> None:

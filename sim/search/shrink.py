@@ -96,8 +96,9 @@ class Shrinker:
         fails = result is not None and self.until.holds(result)
         values = "cannot be flown" if result is None else self.until.describe(result)
         self._seen[key] = fails
-        self.steps.append(Step(len(self.steps) + 1, self.pass_, action, fails, values,
-                               float(candidate.get("duration_s", 0.0))))
+        self.steps.append(
+            Step(len(self.steps) + 1, self.pass_, action, fails, values, float(candidate.get("duration_s", 0.0)))
+        )
         if fails:
             self.raw = candidate
             if len(self.steps) > 1:
@@ -128,8 +129,10 @@ class Shrinker:
         def fails(keep: list[int]) -> bool:
             names = [obs[i].get("name", str(i)) for i in keep]
             shown = ", ".join(names) if len(names) <= 4 else f"{', '.join(names[:4])}, ..."
-            return self.attempt({**self.raw, "obstacles": [obs[i] for i in keep]},
-                                f"obstacles: keep {len(keep)} of {len(obs)} ({shown})")
+            return self.attempt(
+                {**self.raw, "obstacles": [obs[i] for i in keep]},
+                f"obstacles: keep {len(keep)} of {len(obs)} ({shown})",
+            )
 
         kept = ddmin(list(range(len(obs))), fails)
         return len(kept) < len(obs)
@@ -143,10 +146,14 @@ class Shrinker:
             return True
         changed = False
         if env.get("turbulence", "none") != "none":
-            changed |= self.attempt({**self.raw, "environment": {**env, "turbulence": "none"}}, "environment: no turbulence")
+            changed |= self.attempt(
+                {**self.raw, "environment": {**env, "turbulence": "none"}}, "environment: no turbulence"
+            )
         env = self.raw["environment"]
         if any(env.get("wind_mps", [0.0, 0.0, 0.0])):
-            changed |= self.attempt({**self.raw, "environment": {**env, "wind_mps": [0.0, 0.0, 0.0]}}, "environment: no wind")
+            changed |= self.attempt(
+                {**self.raw, "environment": {**env, "wind_mps": [0.0, 0.0, 0.0]}}, "environment: no wind"
+            )
         return changed
 
     def target(self) -> bool:
@@ -154,15 +161,18 @@ class Shrinker:
         parked = {"position_m": t["position_m"], "velocity_mps": [0.0, 0.0, 0.0]}
         if t != parked and self.attempt({**self.raw, "target": parked}, "target: parked at its start"):
             return True
-        if t.get("legs") and self.attempt({**self.raw, "target": {k: v for k, v in t.items() if k != "legs"}},
-                                          "target: no legs (constant velocity)"):
+        if t.get("legs") and self.attempt(
+            {**self.raw, "target": {k: v for k, v in t.items() if k != "legs"}}, "target: no legs (constant velocity)"
+        ):
             return True
         points = list(t.get("waypoints_m", []))
         if len(points) > 2:
+
             def fails(keep: list[int]) -> bool:
                 return len(keep) >= 2 and self.attempt(
                     {**self.raw, "target": {**t, "waypoints_m": [points[i] for i in keep]}},
-                    f"target: keep {len(keep)} of {len(points)} waypoints")
+                    f"target: keep {len(keep)} of {len(points)} waypoints",
+                )
 
             return len(ddmin(list(range(len(points))), fails)) < len(points)
         return False
@@ -201,7 +211,7 @@ def ddmin(items: Sequence[int], fails: Callable[[list[int]], bool]) -> list[int]
     items, n = list(items), 2
     while len(items) >= 2:
         size = math.ceil(len(items) / n)
-        chunks = [items[i:i + size] for i in range(0, len(items), size)]
+        chunks = [items[i : i + size] for i in range(0, len(items), size)]
         for chunk in chunks:
             if fails(chunk):
                 items, n = chunk, 2
@@ -223,8 +233,14 @@ def _minimal_name(name: str) -> str:
     return f"{name[:60]}-min"
 
 
-def shrink(path: Path, until: Until, out_dir: Path, model: str | None = None, seed: int | None = None,
-           log: Callable[[str], None] = lambda text: None) -> tuple[Shrinker, Path | None]:
+def shrink(
+    path: Path,
+    until: Until,
+    out_dir: Path,
+    model: str | None = None,
+    seed: int | None = None,
+    log: Callable[[str], None] = lambda text: None,
+) -> tuple[Shrinker, Path | None]:
     """Shrink the scenario at ``path``; (the shrinker, the minimal file or None when the input does not fail)."""
     from flowtrack.sim.scenario.loader import load_scenario
     from flowtrack.sim.scenario.toml_writer import to_toml
@@ -243,15 +259,26 @@ def shrink(path: Path, until: Until, out_dir: Path, model: str | None = None, se
     final["seed"] = s.seed
     minimal = out_dir / f"{final['name']}.toml"
     kept = [st for st in s.steps if st.still_fails]
-    head = (f"# flowtrack shrink {path.name} --until {json.dumps(until.text)}: {len(s.steps)} flights, "
-            f"{len(kept) - 1} reductions kept (steps.md)\n")
+    head = (
+        f"# flowtrack shrink {path.name} --until {json.dumps(until.text)}: {len(s.steps)} flights, "
+        f"{len(kept) - 1} reductions kept (steps.md)\n"
+    )
     atomic_write(minimal, head + to_toml(final))
     atomic_write(out_dir / "steps.json", json.dumps([asdict(st) for st in s.steps], indent=2) + "\n")
-    lines = [f"# flowtrack shrink: {path.name}", "", f"Until `{until.text}`, model {scenario.uav.model}, seed {s.seed}: "
-             f"{len(s.steps)} flights, minimal file `{minimal.name}`.", "",
-             "| flight | pass | tried | still fails | values | duration s |", "|---|---|---|---|---|---|"]
-    lines += [f"| {st.flight} | {st.pass_} | {st.action} | {'yes' if st.still_fails else 'no'} | {st.values} | "
-              f"{st.duration_s:g} |" for st in s.steps]
+    lines = [
+        f"# flowtrack shrink: {path.name}",
+        "",
+        f"Until `{until.text}`, model {scenario.uav.model}, seed {s.seed}: "
+        f"{len(s.steps)} flights, minimal file `{minimal.name}`.",
+        "",
+        "| flight | pass | tried | still fails | values | duration s |",
+        "|---|---|---|---|---|---|",
+    ]
+    lines += [
+        f"| {st.flight} | {st.pass_} | {st.action} | {'yes' if st.still_fails else 'no'} | {st.values} | "
+        f"{st.duration_s:g} |"
+        for st in s.steps
+    ]
     atomic_write(out_dir / "steps.md", "\n".join(lines) + "\n")
     return s, minimal
 
@@ -259,8 +286,9 @@ def shrink(path: Path, until: Until, out_dir: Path, model: str | None = None, se
 def _handler(args: argparse.Namespace) -> int:
     try:
         until = parse_until(args.until)
-        s, minimal = shrink(Path(args.file), until, Path(args.out), args.model, args.seed,
-                            log=lambda text: print(text, file=sys.stderr))
+        s, minimal = shrink(
+            Path(args.file), until, Path(args.out), args.model, args.seed, log=lambda text: print(text, file=sys.stderr)
+        )
     except UntilError as exc:
         print(f"flowtrack shrink: error: {one_line(str(exc))}", file=sys.stderr)
         return 2
@@ -268,24 +296,36 @@ def _handler(args: argparse.Namespace) -> int:
         print(f"flowtrack shrink: error: {exc.message}", file=sys.stderr)
         return 2
     if minimal is None:
-        print(f"flowtrack shrink: {args.file} does not fail: --until {json.dumps(until.text)} is false "
-              f"({s.steps[0].values}); nothing to shrink", file=sys.stderr)
+        print(
+            f"flowtrack shrink: {args.file} does not fail: --until {json.dumps(until.text)} is false "
+            f"({s.steps[0].values}); nothing to shrink",
+            file=sys.stderr,
+        )
         return 1
     first = read_table(args.file)
-    print(f"shrunk {args.file}: obstacles {len(first.get('obstacles', []))} -> {len(s.raw.get('obstacles', []))}, "
-          f"duration_s {first['duration_s']:g} -> {s.raw['duration_s']:g}, {len(s.steps)} flights")
+    print(
+        f"shrunk {args.file}: obstacles {len(first.get('obstacles', []))} -> {len(s.raw.get('obstacles', []))}, "
+        f"duration_s {first['duration_s']:g} -> {s.raw['duration_s']:g}, {len(s.steps)} flights"
+    )
     print(f"  wrote {minimal} and {Path(args.out) / 'steps.md'}")
     return 0
 
 
 def register_cli(subparsers) -> None:
-    p = subparsers.add_parser("shrink", help="reduce a failing scenario to a minimal file that still fails",
-                              description="Reduce a failing scenario while the --until condition still holds: "
-                                          "shorter, fewer obstacles (delta debugging), no wind, a simpler target, "
-                                          "rounder numbers; write the minimal file and every step.")
+    p = subparsers.add_parser(
+        "shrink",
+        help="reduce a failing scenario to a minimal file that still fails",
+        description="Reduce a failing scenario while the --until condition still holds: "
+        "shorter, fewer obstacles (delta debugging), no wind, a simpler target, "
+        "rounder numbers; write the minimal file and every step.",
+    )
     p.add_argument("file", metavar="FILE", help="the failing scenario file")
-    p.add_argument("--until", required=True, metavar="CONDITION",
-                   help='what failing means, e.g. "collisions > 0" or "min_clearance_m < 5 and collisions == 0"')
+    p.add_argument(
+        "--until",
+        required=True,
+        metavar="CONDITION",
+        help='what failing means, e.g. "collisions > 0" or "min_clearance_m < 5 and collisions == 0"',
+    )
     p.add_argument("--model", help="fly this model instead of the file's uav.model")
     p.add_argument("--seed", type=int, help="fly this seed instead of the file's")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")

@@ -142,8 +142,9 @@ def dimension(family: str) -> int:
     return len(layout(family))
 
 
-def encounter(family: str, u: Sequence[float], name: str, seed: int,
-              overrides: Mapping[str, Any] | None = None) -> dict:
+def encounter(
+    family: str, u: Sequence[float], name: str, seed: int, overrides: Mapping[str, Any] | None = None
+) -> dict:
     """The raw scenario table of point ``u`` of ``family``, with ``overrides`` (dotted keys) set."""
     raw = draw(_family(family), UnitDraws(u, layout(family)), name, seed)  # type: ignore[arg-type]
     return with_overrides(raw, overrides, Path(f"{name}.toml"))

@@ -27,8 +27,10 @@ from flowtrack.sim.scenario.generate import FAMILIES, MAX_ATTEMPTS, draw, encoun
 from flowtrack.sim.search.space import dimension, encounter, unfair_rule, with_overrides
 
 #: objective name -> (metric column, sign): the score minimised is sign * metric.
-OBJECTIVES: dict[str, tuple[str, float]] = {"min_clearance": ("min_clearance_m", 1.0),
-                                             "standoff": ("standoff_error_rms_m", -1.0)}
+OBJECTIVES: dict[str, tuple[str, float]] = {
+    "min_clearance": ("min_clearance_m", 1.0),
+    "standoff": ("standoff_error_rms_m", -1.0),
+}
 
 STATE_FILE = "cma-state.pkl"
 #: The initial step of CMA-ES, as a share of the unit cube's side.
@@ -75,7 +77,9 @@ class RandomSearch:
 
     def start(self, done: set[str]) -> int:
         g = 0
-        while self.s.size(g) and all(self.s.name(self.tag, g * self.s.popsize + k) in done for k in range(self.s.size(g))):
+        while self.s.size(g) and all(
+            self.s.name(self.tag, g * self.s.popsize + k) in done for k in range(self.s.size(g))
+        ):
             g += 1
         return g
 
@@ -85,7 +89,12 @@ class RandomSearch:
             i = g * self.s.popsize + k
             name = self.s.name(self.tag, i)
             for attempt in range(MAX_ATTEMPTS):
-                raw = draw(FAMILIES[self.s.family], encounter_rng(self.s.family, self.s.seed, i, attempt), name, self.s.seed + i)
+                raw = draw(
+                    FAMILIES[self.s.family],
+                    encounter_rng(self.s.family, self.s.seed, i, attempt),
+                    name,
+                    self.s.seed + i,
+                )
                 raw = with_overrides(raw, self.s.overrides, self.s.out_dir / f"{name}.toml")
                 if unfair_rule(raw, self.s.out_dir / f"{name}.toml") is None:
                     out.append(Candidate(i, name, g, raw, attempt + 1))
@@ -124,7 +133,9 @@ class CmaSearch:
             state = pickle.loads(self.path.read_bytes())
             self.g, self.es, self.X, self.draws = state["generation"], state["es"], state["X"], state["draws"]
         except Exception as exc:  # a file that is not this program's pickle
-            raise SearchError(f"{self.path}: not a falsify search state ({type(exc).__name__}); cannot resume") from None
+            raise SearchError(
+                f"{self.path}: not a falsify search state ({type(exc).__name__}); cannot resume"
+            ) from None
 
     def start(self, done: set[str]) -> int:
         if self.path.is_file():
@@ -154,8 +165,9 @@ class CmaSearch:
             n = 1
             while self._fair(X[k], name) is None:
                 if n >= MAX_ATTEMPTS:
-                    raise SearchError(f"family {self.s.family}: no fair encounter in {MAX_ATTEMPTS} samples "
-                                      f"(generation {self.g})")
+                    raise SearchError(
+                        f"family {self.s.family}: no fair encounter in {MAX_ATTEMPTS} samples (generation {self.g})"
+                    )
                 X[k] = self._sample(1)[0]
                 n += 1
             draws.append(n)
@@ -170,8 +182,11 @@ class CmaSearch:
         for k in range(self.s.size(g)):
             i = g * self.s.popsize + k
             name = self.s.name(self.tag, i)
-            out.append(Candidate(i, name, g, encounter(self.s.family, self.X[k], name, self.s.seed, self.s.overrides),
-                                 self.draws[k]))
+            out.append(
+                Candidate(
+                    i, name, g, encounter(self.s.family, self.X[k], name, self.s.seed, self.s.overrides), self.draws[k]
+                )
+            )
         return out
 
     def tell(self, g: int, scores: list[float]) -> None:
@@ -183,9 +198,17 @@ class CmaSearch:
 
             x0 = self.X[int(np.argmin(scores))]
             # The sampler's own normal stream (not numpy's global one), pickled with the state.
-            self.es = cma.CMAEvolutionStrategy(x0, self.sigma0, {
-                "bounds": [0.0, 1.0], "popsize": self.s.popsize, "randn": self.es.randn, "seed": float("nan"),
-                "verbose": -9})
+            self.es = cma.CMAEvolutionStrategy(
+                x0,
+                self.sigma0,
+                {
+                    "bounds": [0.0, 1.0],
+                    "popsize": self.s.popsize,
+                    "randn": self.es.randn,
+                    "seed": float("nan"),
+                    "verbose": -9,
+                },
+            )
         else:
             self.es.tell(self.X, scores)
         self.g = g + 1

@@ -81,14 +81,39 @@ def confirm_plan(screen_plan: BatchPlan, worst: list[ResultRow], model: str) -> 
     specs = []
     for i, row in enumerate(worst):
         s = by_id[row.run_id]
-        specs.append(RunSpec(i, make_run_id(s.scenario_name, s.seed, s.grid, model), s.scenario_path,
-                             s.scenario_name, s.seed_index, s.seed, model, model, s.overrides, s.grid))
+        specs.append(
+            RunSpec(
+                i,
+                make_run_id(s.scenario_name, s.seed, s.grid, model),
+                s.scenario_path,
+                s.scenario_name,
+                s.seed_index,
+                s.seed,
+                model,
+                model,
+                s.overrides,
+                s.grid,
+            )
+        )
     manifest = {"format": 1, "triage_of": [r.run_id for r in worst], "model": model, "runs": len(specs)}
     return BatchPlan(tuple(specs), screen_plan.grid_keys, manifest)
 
 
-def triage(scenarios, out: Path, k: int, *, model: str = DEFAULT_MODEL, seeds: int = 1, sets=(), grid=(),
-           workers=None, dask=None, resume=False, runner=None, progress=True) -> Triage:
+def triage(
+    scenarios,
+    out: Path,
+    k: int,
+    *,
+    model: str = DEFAULT_MODEL,
+    seeds: int = 1,
+    sets=(),
+    grid=(),
+    workers=None,
+    dask=None,
+    resume=False,
+    runner=None,
+    progress=True,
+) -> Triage:
     from flowtrack.sim.batch.engines import run_batch, run_from_file
 
     if k < 1:
@@ -107,8 +132,12 @@ def triage(scenarios, out: Path, k: int, *, model: str = DEFAULT_MODEL, seeds: i
     if screen.interrupted:
         raise KeyboardInterrupt
     worst = sorted(screen.rows, key=badness)[:k]
-    six = run_batch(confirm_plan(screen_plan, worst, model), six_dir,
-                    resume=resume and (six_dir / MANIFEST_FILE).is_file(), **common)
+    six = run_batch(
+        confirm_plan(screen_plan, worst, model),
+        six_dir,
+        resume=resume and (six_dir / MANIFEST_FILE).is_file(),
+        **common,
+    )
     if six.interrupted:
         raise KeyboardInterrupt
     by_key = {(r.scenario, r.seed, r.grid): r for r in six.rows}
@@ -135,30 +164,48 @@ def _g(x: float | None) -> str:
 
 
 def to_markdown(t: Triage) -> str:
-    lines = ["# Triage across fidelities", "",
-             f"{len(t.screen)} runs flown point-mass; the {len(t.pairs)} worst flown again with {t.model}.", "",
-             "## Rank agreement (Spearman, over the confirmed pairs)", "",
-             "| metric | pairs | rho | p |", "|---|---|---|---|"]
+    lines = [
+        "# Triage across fidelities",
+        "",
+        f"{len(t.screen)} runs flown point-mass; the {len(t.pairs)} worst flown again with {t.model}.",
+        "",
+        "## Rank agreement (Spearman, over the confirmed pairs)",
+        "",
+        "| metric | pairs | rho | p |",
+        "|---|---|---|---|",
+    ]
     lines += [f"| {a.metric} | {a.pairs} | {_g(a.rho)} | {_g(a.p_value)} |" for a in t.agreement]
-    lines += ["", "## Pairs", "",
-              f"| run | point-mass clearance m | {t.model} clearance m | point-mass standoff RMS m | "
-              f"{t.model} standoff RMS m | point-mass | {t.model} |", "|---|---|---|---|---|---|---|"]
+    lines += [
+        "",
+        "## Pairs",
+        "",
+        f"| run | point-mass clearance m | {t.model} clearance m | point-mass standoff RMS m | "
+        f"{t.model} standoff RMS m | point-mass | {t.model} |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for p, s in t.pairs:
-        lines.append(f"| {p.scenario}/seed={p.seed} | {_g(p.min_clearance_m)} | {_g(s.min_clearance_m)} | "
-                     f"{_g(p.standoff_error_rms_m)} | {_g(s.standoff_error_rms_m)} | {_verdict(p)} | {_verdict(s)} |")
+        lines.append(
+            f"| {p.scenario}/seed={p.seed} | {_g(p.min_clearance_m)} | {_g(s.min_clearance_m)} | "
+            f"{_g(p.standoff_error_rms_m)} | {_g(s.standoff_error_rms_m)} | {_verdict(p)} | {_verdict(s)} |"
+        )
     lines += ["", "## Where the fidelities disagree about pass/fail", ""]
     if t.disagree:
-        lines += [f"- {p.scenario}/seed={p.seed}: point-mass {_verdict(p)}, {t.model} {_verdict(s)}"
-                  for p, s in t.disagree]
+        lines += [
+            f"- {p.scenario}/seed={p.seed}: point-mass {_verdict(p)}, {t.model} {_verdict(s)}" for p, s in t.disagree
+        ]
     else:
         lines.append("Nowhere: every confirmed pair has the same verdict in both.")
     return "\n".join(lines) + "\n"
 
 
 def write_report(t: Triage, out: Path) -> None:
-    data = {"model": t.model, "runs": len(t.screen), "confirmed": len(t.pairs),
-            "agreement": [asdict(a) for a in t.agreement],
-            "disagree": [{"run": p.run_id, "point_mass": _verdict(p), "six_dof": _verdict(s)} for p, s in t.disagree]}
+    data = {
+        "model": t.model,
+        "runs": len(t.screen),
+        "confirmed": len(t.pairs),
+        "agreement": [asdict(a) for a in t.agreement],
+        "disagree": [{"run": p.run_id, "point_mass": _verdict(p), "six_dof": _verdict(s)} for p, s in t.disagree],
+    }
     atomic_write(out / "triage.json", json.dumps(data, indent=2) + "\n")
     atomic_write(out / "triage.md", to_markdown(t))
 
@@ -172,10 +219,20 @@ def triage_handler(args: argparse.Namespace) -> int:
         if args.model is not None:
             raise BatchError("--triage flies point-mass and then --triage-model: give no --model")
         out = check_output_dir(Path(args.out) if args.out else Path("runs") / time.strftime("triage-%Y%m%d-%H%M%S"))
-        t = triage(args.scenarios, out, args.triage, model=args.triage_model, seeds=args.seeds,
-                   sets=[parse_override(s) for s in args.set or []], grid=[parse_grid(g) for g in args.grid or []],
-                   workers=args.workers, dask=args.dask, resume=args.resume,
-                   runner=_load_runner(args.runner) if args.runner else None, progress=not args.no_progress)
+        t = triage(
+            args.scenarios,
+            out,
+            args.triage,
+            model=args.triage_model,
+            seeds=args.seeds,
+            sets=[parse_override(s) for s in args.set or []],
+            grid=[parse_grid(g) for g in args.grid or []],
+            workers=args.workers,
+            dask=args.dask,
+            resume=args.resume,
+            runner=_load_runner(args.runner) if args.runner else None,
+            progress=not args.no_progress,
+        )
     except (BatchError, OverrideError, ResultsError) as exc:
         print(f"flowtrack batch: error: {one_line(str(exc))}", file=sys.stderr)
         return 2
@@ -183,10 +240,12 @@ def triage_handler(args: argparse.Namespace) -> int:
         print(f"flowtrack batch: error: {exc.message}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"flowtrack batch: stopped; continue with: flowtrack batch ... --triage {args.triage} "
-              f"--out {shlex.quote(str(out))} --resume", file=sys.stderr)
+        print(
+            f"flowtrack batch: stopped; continue with: flowtrack batch ... --triage {args.triage} "
+            f"--out {shlex.quote(str(out))} --resume",
+            file=sys.stderr,
+        )
         return 130
     print(to_markdown(t).split("## Pairs")[0].rstrip())
-    print(f"{len(t.disagree)} of {len(t.pairs)} confirmed runs disagree about pass/fail; "
-          f"report in {out / 'triage.md'}")
+    print(f"{len(t.disagree)} of {len(t.pairs)} confirmed runs disagree about pass/fail; report in {out / 'triage.md'}")
     return 1 if t.failed else 0

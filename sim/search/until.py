@@ -18,7 +18,9 @@ from flowtrack.sim.batch.rows import METRIC_COLUMNS
 
 METRICS = tuple(m for m in METRIC_COLUMNS if m != "min_clearance_by_obstacle_m")
 _OPS = {"<=": operator.le, ">=": operator.ge, "==": operator.eq, "!=": operator.ne, "<": operator.lt, ">": operator.gt}
-_TERM = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*(<=|>=|==|!=|<|>)\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*$")
+_TERM = re.compile(
+    r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*(<=|>=|==|!=|<|>)\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*$"
+)
 
 
 class UntilError(ValueError):
@@ -27,7 +29,7 @@ class UntilError(ValueError):
 
 @dataclass(frozen=True, slots=True)
 class Term:
-    metric: str      # a metric name, or "failed"
+    metric: str  # a metric name, or "failed"
     op: str = ""
     number: float = 0.0
 
@@ -49,7 +51,7 @@ class Term:
 @dataclass(frozen=True, slots=True)
 class Until:
     text: str
-    any_of: tuple[tuple[Term, ...], ...]   # or of ands
+    any_of: tuple[tuple[Term, ...], ...]  # or of ands
 
     def holds(self, result) -> bool:
         return any(all(t.holds(result) for t in group) for group in self.any_of)

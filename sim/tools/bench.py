@@ -94,8 +94,7 @@ def bench_planner(path: Path = CLUTTERED_SCENARIO, load: int = 0) -> dict[str, f
             return {**loaded_flights(scenario), "bench_load_processes": float(load)}
     out = _planner_flights(scenario)
     with busy_processes(1):
-        out.update({f"{key}_loaded_1": v for key, v in loaded_flights(scenario).items()
-                    if key != "kernel_threads"})
+        out.update({f"{key}_loaded_1": v for key, v in loaded_flights(scenario).items() if key != "kernel_threads"})
     return out
 
 
@@ -129,8 +128,9 @@ def _planner_flights(scenario) -> dict[str, float]:
         "kernel_serial_share": getattr(kernel, "serial_calls", 0) / max(getattr(kernel, "calls", 0), 1),
         **_kernel_fields(optimizers[0].stats, ""),
     }
-    out["planner_other_us_per_cycle"] = (out["planner_ms_mean"] * 1e3 - out["guard_us_per_cycle"]
-                                         - out["optimizer_us_per_cycle"])
+    out["planner_other_us_per_cycle"] = (
+        out["planner_ms_mean"] * 1e3 - out["guard_us_per_cycle"] - out["optimizer_us_per_cycle"]
+    )
     out["planner_ms_median"] = float(np.median(ms))
 
     # The same run with the guard deciding on its own, after the optimiser (the same flight).
@@ -164,8 +164,7 @@ def _breakdown(stats, cycles: int) -> dict[str, float]:
     return {
         "optimizer_us_per_cycle": stats.choose_s / max(cycles, 1) * 1e6,
         "full_opt_ms_mean": stats.full_s / n_full * 1e3 if n_full else 0.0,
-        "optimizer_kernel_share": ((stats.kernel_s + stats.beside_s) / stats.choose_s
-                                   if stats.choose_s > 0 else 0.0),
+        "optimizer_kernel_share": ((stats.kernel_s + stats.beside_s) / stats.choose_s if stats.choose_s > 0 else 0.0),
     }
 
 
@@ -192,10 +191,14 @@ def bench_6dof(path: Path = DEFAULT_SCENARIO) -> dict[str, float]:
     result = run_scenario(scenario)
     run_s = time.perf_counter() - t0
     with tempfile.TemporaryDirectory() as tmp:
-        stats = write_recording(result, Path(tmp) / "run.rrd",
-                                standoff_radius_m=scenario.planner.tracking.standoff_radius_m,
-                                standoff_height_m=scenario.planner.tracking.standoff_height_m,
-                                safety_margin_m=scenario.planner.avoidance.safety_margin_m, expect=scenario.expect)
+        stats = write_recording(
+            result,
+            Path(tmp) / "run.rrd",
+            standoff_radius_m=scenario.planner.tracking.standoff_radius_m,
+            standoff_height_m=scenario.planner.tracking.standoff_height_m,
+            safety_margin_m=scenario.planner.avoidance.safety_margin_m,
+            expect=scenario.expect,
+        )
     out["rrd_cost_share"] = stats.seconds / run_s
     if scenario.uav.model != POINT_MASS:
         model = scenario.uav.model
@@ -243,9 +246,10 @@ def bench_kernels(path: Path = CLUTTERED_SCENARIO) -> dict[str, float]:
         opt.problem_log = []
         opts.append(opt)
 
-    run_scenario(load_scenario(path, model="point-mass",
-                               overrides={"planner.optimize": True, "duration_s": 80.0}),
-                 on_planner=keep)
+    run_scenario(
+        load_scenario(path, model="point-mass", overrides={"planner.optimize": True, "duration_s": 80.0}),
+        on_planner=keep,
+    )
     opt = opts[0]
     p = max(opt.problem_log, key=lambda q: q.obstacles.size * q.n_steps)
     obs = p.obstacles.as_set()
@@ -259,8 +263,9 @@ def bench_kernels(path: Path = CLUTTERED_SCENARIO) -> dict[str, float]:
         b = rollout_buffers(P, n + 1, K)
         pb = PackedBuffers(max(P, MAX_BATCH), n + 1, K, threads)  # as the optimiser's own
         o = p.obstacles
-        prob = RolloutProblem(state[:3], state[3], state[4], n, p.tpos, p.tvel, opt.step_limits,
-                              opt.lgvf, opt.weights, obs)
+        prob = RolloutProblem(
+            state[:3], state[3], state[4], n, p.tpos, p.tvel, opt.step_limits, opt.lgvf, opt.weights, obs
+        )
 
         def scalar():
             evaluate_batch_scalar(X, p.opt_local, p.defaults, prob, b)
@@ -341,8 +346,10 @@ def _ratios(r: dict[str, float]) -> dict[str, float]:
     if "planner_ms_mean" not in r or "jsbsim_bare_steps_per_s" not in r:
         return {}
     bare = r["jsbsim_bare_steps_per_s"]
-    return {"planner_cycle_bare_steps": r["planner_ms_mean"] * bare / 1000.0,
-            "point_mass_rtf_share_of_bare": r["point_mass_rtf"] / (bare / BARE_RATE_HZ)}
+    return {
+        "planner_cycle_bare_steps": r["planner_ms_mean"] * bare / 1000.0,
+        "point_mass_rtf_share_of_bare": r["point_mass_rtf"] / (bare / BARE_RATE_HZ),
+    }
 
 
 PARTS = ("planner", "kernels", "6dof", "batch", "gym")
@@ -360,15 +367,16 @@ def cmd_bench(args) -> int:
         if args.only:
             print("flowtrack bench: --only gym needs gymnasium: pip install 'flowtrack[gym]'", file=sys.stderr)
             return 2
-        print("flowtrack bench: gymnasium is not installed, the gym part is left out (pip install 'flowtrack[gym]')",
-              file=sys.stderr)
+        print(
+            "flowtrack bench: gymnasium is not installed, the gym part is left out (pip install 'flowtrack[gym]')",
+            file=sys.stderr,
+        )
         parts = [p for p in parts if p != "gym"]
     if args.load < 0:
         print(f"flowtrack bench: --load must be a whole number >= 0, got {args.load}", file=sys.stderr)
         return 2
     if args.load and parts != ["planner"]:
-        print("flowtrack bench: --load measures the planner part only: use it with --only planner",
-              file=sys.stderr)
+        print("flowtrack bench: --load measures the planner part only: use it with --only planner", file=sys.stderr)
         return 2
     t0 = time.perf_counter()
     results = run_bench(parts, load=args.load)
@@ -383,15 +391,23 @@ def cmd_bench(args) -> int:
 
 
 def register_cli(subparsers) -> None:
-    p = subparsers.add_parser("bench", help="measure planner, 6-DOF, recording, batch and gym-env speed",
-                              description="Measure the planner cycle time, the point-mass and 6-DOF real-time "
-                                          "factors, the cost of a recording, the batch engine's throughput and "
-                                          "the Gymnasium environment's steps per second, and print them as a table "
-                                          "(or one JSON object with --json). Takes a few minutes; every key is described in "
-                                          "the docstring of flowtrack.sim.tools.bench (and docs/results.md).")
+    p = subparsers.add_parser(
+        "bench",
+        help="measure planner, 6-DOF, recording, batch and gym-env speed",
+        description="Measure the planner cycle time, the point-mass and 6-DOF real-time "
+        "factors, the cost of a recording, the batch engine's throughput and "
+        "the Gymnasium environment's steps per second, and print them as a table "
+        "(or one JSON object with --json). Takes a few minutes; every key is described in "
+        "the docstring of flowtrack.sim.tools.bench (and docs/results.md).",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--only", action="append", choices=PARTS, help="measure only this part (repeatable)")
-    p.add_argument("--load", type=int, default=0, metavar="N",
-                   help="with --only planner: measure the planner while N busy processes (pure CPU "
-                        "spinners the bench starts and stops) share the machine")
+    p.add_argument(
+        "--load",
+        type=int,
+        default=0,
+        metavar="N",
+        help="with --only planner: measure the planner while N busy processes (pure CPU "
+        "spinners the bench starts and stops) share the machine",
+    )
     p.set_defaults(func=cmd_bench)

@@ -38,8 +38,8 @@ from pathlib import Path
 
 from flowtrack.sim.scenario.loader import read_table
 
-MARGIN = 0.10          # of the worst seed's |value|
-STEP_M = 0.1           # rounding, outward
+MARGIN = 0.10  # of the worst seed's |value|
+STEP_M = 0.1  # rounding, outward
 UPPER = ("standoff_error_rms_m", "standoff_error_max_m", "height_error_rms_m")
 LOWER = ("min_clearance_m",)
 POINT_MASS = "point-mass"
@@ -57,8 +57,8 @@ def rule(key: str, worst: float) -> float:
 @dataclass(frozen=True, slots=True)
 class Bound:
     path: Path
-    table: str          # "expect" or "expect.<model>"
-    model: str          # the model whose flights set it
+    table: str  # "expect" or "expect.<model>"
+    model: str  # the model whose flights set it
     key: str
     old: float
     worst: float | None  # None: some seed has no value (or did not complete)
@@ -70,8 +70,11 @@ class Bound:
 def _tables(path: Path) -> tuple[str, dict, dict]:
     raw = read_table(path)
     expect = raw.get("expect", {})
-    return raw["uav"]["model"], {k: v for k, v in expect.items() if not isinstance(v, dict)}, \
-        {k: v for k, v in expect.items() if isinstance(v, dict)}
+    return (
+        raw["uav"]["model"],
+        {k: v for k, v in expect.items() if not isinstance(v, dict)},
+        {k: v for k, v in expect.items() if isinstance(v, dict)},
+    )
 
 
 def targets(path: Path) -> list[tuple[str, str, str, float]]:
@@ -152,8 +155,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--seeds", type=int, default=20, help="seeds per file (default 20; seed 0 is the file's)")
     p.add_argument("--out", default="runs/bounds", help="where the batches go (default runs/bounds)")
     p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
-    p.add_argument("--from", dest="batches", nargs="+", metavar="BATCH_DIR",
-                   help="take the flights from these batch folders instead of flying (rows by their model)")
+    p.add_argument(
+        "--from",
+        dest="batches",
+        nargs="+",
+        metavar="BATCH_DIR",
+        help="take the flights from these batch folders instead of flying (rows by their model)",
+    )
     p.add_argument("--write", action="store_true", help="rewrite the files' bounds (else only print them)")
     args = p.parse_args(argv)
     from flowtrack.sim.batch.plan import BatchError, expand_scenarios
@@ -180,7 +188,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     for b in bounds:
         worst = "-" if b.worst is None else f"{b.worst:.2f}"
         new = "-" if b.new is None else f"{b.new:.1f}"
-        print(f"| {b.path.name} | [{b.table}] | {b.model} | {b.key} | {b.seeds} | {worst} | {b.old:g} | {new} | {b.note} |")
+        print(
+            f"| {b.path.name} | [{b.table}] | {b.model} | {b.key} | {b.seeds} | {worst} | {b.old:g} | {new} | {b.note} |"
+        )
     if args.write:
         for f in files:
             mine = [b for b in bounds if b.path == f]

@@ -32,8 +32,11 @@ def busy_processes(n: int):
     procs: list[subprocess.Popen] = []
     try:
         for _ in range(n):
-            procs.append(subprocess.Popen([sys.executable, "-c", SPINNER, str(os.getpid())],
-                                          stdin=subprocess.DEVNULL, stdout=subprocess.PIPE))
+            procs.append(
+                subprocess.Popen(
+                    [sys.executable, "-c", SPINNER, str(os.getpid())], stdin=subprocess.DEVNULL, stdout=subprocess.PIPE
+                )
+            )
         for p in procs:
             if p.stdout.readline().strip() != b"spinning":
                 raise RuntimeError(f"busy_processes: spinner {p.pid} did not start")
@@ -79,7 +82,12 @@ def loaded_flights(scenario) -> dict[str, float]:
         ms[configured].append(r.planner.planner_ms)
     a, one = np.concatenate(ms[True]), np.concatenate(ms[False])
     calls = sum(getattr(k, "calls", 0) for k in kernels)
-    return {"planner_ms_mean": float(np.mean(a)), "planner_ms_max": float(np.max(a)),
-            "planner_ms_p99": float(np.percentile(a, 99)), "planner_ms_mean_1_thread": float(np.mean(one)),
-            "planner_ms_max_1_thread": float(np.max(one)), "kernel_threads": float(kernels[0].threads),
-            "kernel_serial_share": sum(getattr(k, "serial_calls", 0) for k in kernels) / max(calls, 1)}
+    return {
+        "planner_ms_mean": float(np.mean(a)),
+        "planner_ms_max": float(np.max(a)),
+        "planner_ms_p99": float(np.percentile(a, 99)),
+        "planner_ms_mean_1_thread": float(np.mean(one)),
+        "planner_ms_max_1_thread": float(np.max(one)),
+        "kernel_threads": float(kernels[0].threads),
+        "kernel_serial_share": sum(getattr(k, "serial_calls", 0) for k in kernels) / max(calls, 1),
+    }

@@ -50,9 +50,11 @@ def metrics_table(result: RunResult) -> str:
         else:
             rows.append((key, _fmt(value)))
     width = max(len(k) for k, _ in rows)
-    lines = [f"scenario {result.scenario_name}  model {result.model}  seed {result.seed}  "
-             f"termination {result.termination.value}" +
-             (f" ({result.termination_message})" if result.termination_message else "")]
+    lines = [
+        f"scenario {result.scenario_name}  model {result.model}  seed {result.seed}  "
+        f"termination {result.termination.value}"
+        + (f" ({result.termination_message})" if result.termination_message else "")
+    ]
     lines += [f"  {k.ljust(width)}  {v}" for k, v in rows]
     if result.expectations:
         lines.append("  expect:")
@@ -111,9 +113,14 @@ def cmd_run(args) -> int:
         from flowtrack.sim.recording.writer import write_recording
 
         try:
-            stats = write_recording(result, rrd, standoff_radius_m=scenario.planner.tracking.standoff_radius_m,
-                                    standoff_height_m=scenario.planner.tracking.standoff_height_m,
-                                    safety_margin_m=scenario.planner.avoidance.safety_margin_m, expect=scenario.expect)
+            stats = write_recording(
+                result,
+                rrd,
+                standoff_radius_m=scenario.planner.tracking.standoff_radius_m,
+                standoff_height_m=scenario.planner.tracking.standoff_height_m,
+                safety_margin_m=scenario.planner.avoidance.safety_margin_m,
+                expect=scenario.expect,
+            )
         except OSError as exc:
             raise OutputError(f"{rrd}: cannot write the recording: {exc.strerror or exc}") from None
         print(f"  wrote {stats.path} ({stats.seconds:.2f} s); view it with: flowtrack view {rrd}")
@@ -125,7 +132,9 @@ def cmd_check(args) -> int:
         from flowtrack.sim.search.cli import check_repeat_handler
 
         return check_repeat_handler(args)
-    scenarios = [load_scenario(resolve_scenario(p), model=args.model) for p in args.scenarios]  # all load before any runs
+    scenarios = [
+        load_scenario(resolve_scenario(p), model=args.model) for p in args.scenarios
+    ]  # all load before any runs
     from flowtrack.sim.scenario.flight_check import scenario_warnings
 
     for warning in dict.fromkeys(w for s in scenarios for w in scenario_warnings(s)):
@@ -134,8 +143,10 @@ def cmd_check(args) -> int:
     for scenario in scenarios:
         result = _fly(scenario)
         status = "PASS" if result.passed else "FAIL"
-        print(f"{status} {scenario.name} [{result.model}] termination {result.termination.value} "
-              f"({result.metrics.wall_time_s:.1f} s wall)")
+        print(
+            f"{status} {scenario.name} [{result.model}] termination {result.termination.value} "
+            f"({result.metrics.wall_time_s:.1f} s wall)"
+        )
         for e in result.expectations:
             print(f"    {e.describe()}")
         if not result.expectations:
@@ -149,34 +160,65 @@ def cmd_check(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="flowtrack", description=(
-        "UAV target tracking and obstacle avoidance testbed (EKF + 3-D LGVF + IFDS with "
-        "receding-horizon optimisation), point-mass or 6-DOF JSBSim."))
-    parser.add_argument("--aircraft-path", metavar="DIR", action="append", default=[],
-                        help=f"also look for aircraft (<name>/<name>.xml, <name>/autopilot.toml) in DIR, before "
-                             f"the bundled ones (repeatable; adds to ${AIRCRAFT_PATH_ENV})")
-    parser.add_argument("--scenario-path", metavar="DIR", action="append", default=[],
-                        help=f"also look for scenarios given by name in DIR (repeatable; adds to ${SCENARIO_PATH_ENV})")
+    parser = argparse.ArgumentParser(
+        prog="flowtrack",
+        description=(
+            "UAV target tracking and obstacle avoidance testbed (EKF + 3-D LGVF + IFDS with "
+            "receding-horizon optimisation), point-mass or 6-DOF JSBSim."
+        ),
+    )
+    parser.add_argument(
+        "--aircraft-path",
+        metavar="DIR",
+        action="append",
+        default=[],
+        help=f"also look for aircraft (<name>/<name>.xml, <name>/autopilot.toml) in DIR, before "
+        f"the bundled ones (repeatable; adds to ${AIRCRAFT_PATH_ENV})",
+    )
+    parser.add_argument(
+        "--scenario-path",
+        metavar="DIR",
+        action="append",
+        default=[],
+        help=f"also look for scenarios given by name in DIR (repeatable; adds to ${SCENARIO_PATH_ENV})",
+    )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
-    run = sub.add_parser("run", help="fly one scenario and write its metrics, trajectory and recording",
-                         description="Fly one scenario headless; print its metrics; write metrics.json, "
-                                     "trajectory.csv and run.rrd into the output folder.")
-    run.add_argument("scenario", nargs="?", help="scenario TOML file, or the name of a bundled one or one on "
-                     f"${SCENARIO_PATH_ENV} (default: the bundled demo)")
-    run.add_argument("--model", help='fly this model instead of the file\'s uav.model ("point-mass", "aerosonde", "c172p", ...)')
+    run = sub.add_parser(
+        "run",
+        help="fly one scenario and write its metrics, trajectory and recording",
+        description="Fly one scenario headless; print its metrics; write metrics.json, "
+        "trajectory.csv and run.rrd into the output folder.",
+    )
+    run.add_argument(
+        "scenario",
+        nargs="?",
+        help="scenario TOML file, or the name of a bundled one or one on "
+        f"${SCENARIO_PATH_ENV} (default: the bundled demo)",
+    )
+    run.add_argument(
+        "--model", help='fly this model instead of the file\'s uav.model ("point-mass", "aerosonde", "c172p", ...)'
+    )
     run.add_argument("--seed", type=int, help="override the scenario seed")
-    run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                     help="override a scenario key, e.g. --set planner.rho0=1.5 (repeatable)")
+    run.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a scenario key, e.g. --set planner.rho0=1.5 (repeatable)",
+    )
     run.add_argument("--out", help="output folder (default: runs/<scenario name>/)")
     rrd = run.add_mutually_exclusive_group()
     rrd.add_argument("--no-rrd", action="store_true", help="do not write the Rerun recording")
     rrd.add_argument("--rrd", metavar="PATH", help="write the Rerun recording here instead of DIR/run.rrd")
     run.set_defaults(func=cmd_run)
 
-    check = sub.add_parser("check", help="fly scenarios and check their [expect] bounds (exit 1 on a failure)",
-                           description="Fly each scenario and check its [expect] bounds; print each "
-                                       "metric, bound and value; exit 1 if any bound fails.")
+    check = sub.add_parser(
+        "check",
+        help="fly scenarios and check their [expect] bounds (exit 1 on a failure)",
+        description="Fly each scenario and check its [expect] bounds; print each "
+        "metric, bound and value; exit 1 if any bound fails.",
+    )
     check.add_argument("scenarios", nargs="+", metavar="SCENARIO")
     check.add_argument("--model", help="fly this model instead of each file's uav.model")
     check.set_defaults(func=cmd_check)
@@ -192,8 +234,19 @@ def build_parser() -> argparse.ArgumentParser:
     from flowtrack.sim.scenario import generate
     from flowtrack.sim.tools import bench, config_cli, optgap, planners_cli
 
-    for module in (view, batch_cli, report, compare, bench, ablation, generate, oracle, optgap, config_cli,
-                   planners_cli):
+    for module in (
+        view,
+        batch_cli,
+        report,
+        compare,
+        bench,
+        ablation,
+        generate,
+        oracle,
+        optgap,
+        config_cli,
+        planners_cli,
+    ):
         module.register_cli(sub)
     from flowtrack.sim.search import cli as search_cli
     from flowtrack.sim.tools import results_page, warmup

@@ -22,9 +22,11 @@ from dataclasses import asdict, dataclass
 START_DURATION_S = 2.0
 """Simulated seconds flown: the demo's first planner cycles (10 Hz planner: about 20)."""
 
-_CHILD = ("import json, sys; from flowtrack.sim.tools.warmup import warm_up; "
-          "r = warm_up(models=(None if sys.argv[2] == '-' else sys.argv[2],), duration_s=float(sys.argv[1])); "
-          "print(json.dumps({'compiled': r.compiled, 'loaded': r.loaded}))")
+_CHILD = (
+    "import json, sys; from flowtrack.sim.tools.warmup import warm_up; "
+    "r = warm_up(models=(None if sys.argv[2] == '-' else sys.argv[2],), duration_s=float(sys.argv[1])); "
+    "print(json.dumps({'compiled': r.compiled, 'loaded': r.loaded}))"
+)
 
 
 @dataclass(frozen=True, slots=True)
@@ -41,16 +43,22 @@ class StartTimes:
 
 def _timed_child(env: dict, duration_s: float, model: str | None, timeout_s: float) -> tuple[float, dict]:
     t0 = time.perf_counter()
-    done = subprocess.run([sys.executable, "-c", _CHILD, repr(duration_s), model or "-"], env=env,
-                          capture_output=True, text=True, timeout=timeout_s)
+    done = subprocess.run(
+        [sys.executable, "-c", _CHILD, repr(duration_s), model or "-"],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=timeout_s,
+    )
     seconds = time.perf_counter() - t0
     if done.returncode != 0:
         raise RuntimeError(f"cold/warm start child failed ({done.returncode}): {done.stderr.strip()[-2000:]}")
     return seconds, json.loads(done.stdout.strip().splitlines()[-1])
 
 
-def cold_warm_start(duration_s: float = START_DURATION_S, model: str | None = None,
-                    timeout_s: float = 1800.0) -> StartTimes:
+def cold_warm_start(
+    duration_s: float = START_DURATION_S, model: str | None = None, timeout_s: float = 1800.0
+) -> StartTimes:
     """Fly the demo's first ``duration_s`` seconds in a new process from an empty numba cache
     folder, then again from the folder it filled (``model`` None: the demo's own)."""
     from flowtrack.planner.jit_cache import CACHE_ENV

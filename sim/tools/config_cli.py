@@ -39,18 +39,23 @@ def config_command(write: str | None = None, check: str | None = None) -> int:
         return EXIT_OK
     where = first_difference(text, wanted)
     if where is not None:
-        print(f"flowtrack config: {path}: the planner-key table is not the code's ({where}); "
-              f"run flowtrack config --write {path}", file=sys.stderr)
+        print(
+            f"flowtrack config: {path}: the planner-key table is not the code's ({where}); "
+            f"run flowtrack config --write {path}",
+            file=sys.stderr,
+        )
         return EXIT_DIFFERS
     return EXIT_OK
 
 
 def register_cli(subparsers) -> None:
     p = subparsers.add_parser(
-        "config", help="the table of [planner] keys (key, block, type, unit, default, range, meaning)",
+        "config",
+        help="the table of [planner] keys (key, block, type, unit, default, range, meaning)",
         description="Print the table of [planner] keys generated from the planner's own metadata "
-                    "(flowtrack.planner.config), or write it into / check it against a Markdown "
-                    "file between its planner-keys markers (docs/scenario-format.md).")
+        "(flowtrack.planner.config), or write it into / check it against a Markdown "
+        "file between its planner-keys markers (docs/scenario-format.md).",
+    )
     group = p.add_mutually_exclusive_group()
     group.add_argument("--write", metavar="FILE", help="replace the table between FILE's markers")
     group.add_argument("--check", metavar="FILE", help="exit 1 if FILE's table is not the code's")

@@ -23,9 +23,23 @@ from flowtrack.planner.types import Avoidance
 from flowtrack.sim.run.results import OutputError
 from flowtrack.sim.scenario.spec import POINT_MASS, ScenarioError
 
-CSV_FIELDS = ("time_s", "n_steps", "n_obstacles", "n_variables", "cost_default", "cost_realtime",
-              "cost_best", "attained_fraction", "guard_rejected", "evaluations_realtime", "evaluations_offline",
-              "solve_wall_s", "solve_cpu_s", "x_best", "x_realtime")
+CSV_FIELDS = (
+    "time_s",
+    "n_steps",
+    "n_obstacles",
+    "n_variables",
+    "cost_default",
+    "cost_realtime",
+    "cost_best",
+    "attained_fraction",
+    "guard_rejected",
+    "evaluations_realtime",
+    "evaluations_offline",
+    "solve_wall_s",
+    "solve_cpu_s",
+    "x_best",
+    "x_realtime",
+)
 VECTOR_FIELDS = ("x_best", "x_realtime")  # (ρ0, σ0, θ) per optimised obstacle, space-separated
 
 
@@ -68,8 +82,13 @@ def optgap(scenario, *, progress=None) -> dict:
         gaps.append(solve_offline(p, seed=scenario.seed))
         if progress is not None:
             progress(k + 1, len(problems))
-    out = {**head, **summarize(gaps).as_dict(), "run_wall_s": run_wall,
-           "note": None if gaps else "no full optimisation in this run", "per_cycle": gaps}
+    out = {
+        **head,
+        **summarize(gaps).as_dict(),
+        "run_wall_s": run_wall,
+        "note": None if gaps else "no full optimisation in this run",
+        "per_cycle": gaps,
+    }
     return out
 
 
@@ -78,9 +97,14 @@ def write_csv(gaps, path: Path) -> None:
         w = csv.writer(fh)
         w.writerow(CSV_FIELDS)
         for g in gaps:
-            w.writerow([" ".join(f"{v:.9g}" for v in getattr(g, f)) if f in VECTOR_FIELDS else
-                        (f"{getattr(g, f):.12g}" if isinstance(getattr(g, f), float) else getattr(g, f))
-                        for f in CSV_FIELDS])
+            w.writerow(
+                [
+                    " ".join(f"{v:.9g}" for v in getattr(g, f))
+                    if f in VECTOR_FIELDS
+                    else (f"{getattr(g, f):.12g}" if isinstance(getattr(g, f), float) else getattr(g, f))
+                    for f in CSV_FIELDS
+                ]
+            )
 
 
 def _table(res: dict) -> str:
@@ -92,8 +116,10 @@ def _table(res: dict) -> str:
     for k in keys:
         v = res[k]
         lines.append(f"  {k.ljust(width)}  {'-' if v is None else f'{v:.4g}' if isinstance(v, float) else v}")
-    lines.append("  (attained fraction = (J_default - J_realtime) / (J_default - J_best), per full "
-                 "optimisation, clipped to [0, 1] for the summary)")
+    lines.append(
+        "  (attained fraction = (J_default - J_realtime) / (J_default - J_best), per full "
+        "optimisation, clipped to [0, 1] for the summary)"
+    )
     return "\n".join(lines)
 
 
@@ -102,16 +128,18 @@ def cmd_optgap(args) -> int:
     from flowtrack.sim.scenario.paths import resolve_scenario
 
     path = resolve_scenario(args.scenario)
-    scenario = load_scenario(path, overrides=_overrides(args.set), model=args.model or POINT_MASS,
-                             seed=args.seed)
+    scenario = load_scenario(path, overrides=_overrides(args.set), model=args.model or POINT_MASS, seed=args.seed)
     out = Path(args.out) if args.out else None
     if out is not None and (out.is_dir() or not out.parent.is_dir()):
-        raise OutputError(f"--out {out}: " + ("is a folder, not a file" if out.is_dir() else
-                                              f"folder {out.parent} does not exist"))
+        raise OutputError(
+            f"--out {out}: " + ("is a folder, not a file" if out.is_dir() else f"folder {out.parent} does not exist")
+        )
     show = None
     if not args.json and sys.stderr.isatty():
+
         def show(k, n):
             print(f"\rsolving {k}/{n}", end="" if k < n else "\n", file=sys.stderr, flush=True)
+
     try:
         res = optgap(scenario, progress=show)
     except Exception as exc:
@@ -137,16 +165,19 @@ def cmd_optgap(args) -> int:
 
 def register_cli(subparsers) -> None:
     p = subparsers.add_parser(
-        "optgap", help="how close the real-time optimiser gets to the best it could",
+        "optgap",
+        help="how close the real-time optimiser gets to the best it could",
         description="Fly one scenario (point-mass unless --model) recording every full optimisation "
-                    "of the real-time optimiser, solve each again offline with at least 100x its "
-                    "rollouts, and print the attained fraction (J_default - J_realtime) / "
-                    "(J_default - J_best): median, 10th percentile, share >= 0.9, costs and budgets.")
+        "of the real-time optimiser, solve each again offline with at least 100x its "
+        "rollouts, and print the attained fraction (J_default - J_realtime) / "
+        "(J_default - J_best): median, 10th percentile, share >= 0.9, costs and budgets.",
+    )
     p.add_argument("scenario", metavar="SCENARIO", help="scenario TOML file or the name of a bundled one")
     p.add_argument("--model", help=f'fly this model (default "{POINT_MASS}")')
     p.add_argument("--seed", type=int, help="override the scenario seed (also seeds the offline solve)")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a scenario key (repeatable)")
+    p.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", help="override a scenario key (repeatable)"
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--out", metavar="FILE", help="write the per-cycle CSV here")
     p.set_defaults(func=cmd_optgap)

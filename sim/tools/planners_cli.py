@@ -32,19 +32,23 @@ def planners_command(show: str | None = None) -> int:
             print(describe(resolve(name)))
         except PlannerKindError as exc:
             # A broken entry point is listed with why; an unknown --show is a usage error.
-            print(f"flowtrack: error: {exc.message}" if show else f"{name}  (cannot be flown: {exc.message})",
-                  file=sys.stderr if show else sys.stdout)
+            print(
+                f"flowtrack: error: {exc.message}" if show else f"{name}  (cannot be flown: {exc.message})",
+                file=sys.stderr if show else sys.stdout,
+            )
             status = EXIT_USAGE
     return status
 
 
 def register_cli(subparsers) -> None:
     p = subparsers.add_parser(
-        "planners", help="the planner kinds [planner] kind may name (shipped, entry points)",
+        "planners",
+        help="the planner kinds [planner] kind may name (shipped, entry points)",
         description="List the planner kinds: the ones flowtrack ships, then the installed "
-                    "'flowtrack.planners' entry points; any 'package.module:Class' on the Python "
-                    "path works too (--show it). Each line: kind, origin and class, its own "
-                    "[planner] keys with their defaults, and what it is.")
+        "'flowtrack.planners' entry points; any 'package.module:Class' on the Python "
+        "path works too (--show it). Each line: kind, origin and class, its own "
+        "[planner] keys with their defaults, and what it is.",
+    )
     group = p.add_mutually_exclusive_group()
     group.add_argument("--list", action="store_true", help="every installed kind (the default)")
     group.add_argument("--show", metavar="KIND", help="resolve one kind and describe it (exit 2 if it cannot be flown)")

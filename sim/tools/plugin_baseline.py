@@ -26,9 +26,18 @@ def row_cells(item: Any, name: str, result: Any) -> dict[str, str]:
     from flowtrack.sim.batch.engines import execute
     from flowtrack.sim.batch.plan import RunSpec, make_run_id
 
-    spec = RunSpec(index=0, run_id=make_run_id(name, item.seed, (), item.model_name), scenario_path=str(item.path),
-                   scenario_name=name, seed_index=0, seed=item.seed, model=item.model, model_name=item.model_name,
-                   overrides=(), grid=())
+    spec = RunSpec(
+        index=0,
+        run_id=make_run_id(name, item.seed, (), item.model_name),
+        scenario_path=str(item.path),
+        scenario_name=name,
+        seed_index=0,
+        seed=item.seed,
+        model=item.model,
+        model_name=item.model_name,
+        overrides=(),
+        grid=(),
+    )
     return execute(spec, runner=lambda *_: result).row.to_cells()
 
 

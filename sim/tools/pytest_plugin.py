@@ -52,22 +52,46 @@ _CONFIG: dict[str, pytest.Config] = {}
 
 def pytest_addoption(parser: pytest.Parser) -> None:
     group = parser.getgroup("flowtrack", "flowtrack scenario regression tests")
-    group.addoption("--flowtrack-seeds", type=int, default=1, metavar="N",
-                    help="seeds per scenario and model (default 1: the file's own seed)")
-    group.addoption("--flowtrack-models", default=None, metavar="M1,M2",
-                    help="fly these uav.model values instead of each scenario's own")
-    group.addoption("--flowtrack-baseline", default=None, metavar="BATCH_DIR",
-                    help="pair each flight with this batch's run (scenario, model, seed) and print flowtrack "
-                         "compare's verdicts in the summary; the session fails when compare's gate fails")
+    group.addoption(
+        "--flowtrack-seeds",
+        type=int,
+        default=1,
+        metavar="N",
+        help="seeds per scenario and model (default 1: the file's own seed)",
+    )
+    group.addoption(
+        "--flowtrack-models",
+        default=None,
+        metavar="M1,M2",
+        help="fly these uav.model values instead of each scenario's own",
+    )
+    group.addoption(
+        "--flowtrack-baseline",
+        default=None,
+        metavar="BATCH_DIR",
+        help="pair each flight with this batch's run (scenario, model, seed) and print flowtrack "
+        "compare's verdicts in the summary; the session fails when compare's gate fails",
+    )
     from flowtrack.sim.search.flaky import DEFAULT_PASS_RATE
 
-    group.addoption("--flowtrack-repeat", type=int, default=1, metavar="N",
-                    help="fly each item with N seeds from its seed; an item whose pass-rate interval (Wilson 95 %%) "
-                         "straddles --flowtrack-pass-rate is reported FLAKY")
-    group.addoption("--flowtrack-pass-rate", type=float, default=DEFAULT_PASS_RATE, metavar="P",
-                    help=f"with --flowtrack-repeat: the pass rate a bound must show (default {DEFAULT_PASS_RATE:g})")
-    parser.addini(INI_OPTION, type="paths", default=[],
-                  help="scenario files or folders collected when pytest runs without paths")
+    group.addoption(
+        "--flowtrack-repeat",
+        type=int,
+        default=1,
+        metavar="N",
+        help="fly each item with N seeds from its seed; an item whose pass-rate interval (Wilson 95 %%) "
+        "straddles --flowtrack-pass-rate is reported FLAKY",
+    )
+    group.addoption(
+        "--flowtrack-pass-rate",
+        type=float,
+        default=DEFAULT_PASS_RATE,
+        metavar="P",
+        help=f"with --flowtrack-repeat: the pass rate a bound must show (default {DEFAULT_PASS_RATE:g})",
+    )
+    parser.addini(
+        INI_OPTION, type="paths", default=[], help="scenario files or folders collected when pytest runs without paths"
+    )
 
 
 def _given_paths(config: pytest.Config) -> list[Path]:
@@ -181,8 +205,7 @@ class ScenarioFile(pytest.File):
             for k in range(seeds):
                 seed = derive_seed(scenario.seed, k)
                 name = f"{scenario.name}[{scenario.uav.model}-seed={seed}]"
-                item = ScenarioItem.from_parent(self, name=name, model=model, seed=seed,
-                                                model_name=scenario.uav.model)
+                item = ScenarioItem.from_parent(self, name=name, model=model, seed=seed, model_name=scenario.uav.model)
                 item.add_marker(MARKER)
                 yield item
 
@@ -249,10 +272,15 @@ class ScenarioItem(pytest.Item):
         failed = [e for e in result.expectations if not e.passed]
         problems += [e.describe() for e in failed]
         if problems:
-            head = (f"{self.path.name} [{result.model}, seed {self.seed}]: "
-                    f"{len(failed)} of {len(result.expectations)} bounds failed")
-            lines = [head, *(f"  {p}" for p in problems),
-                     f"re-run: {rerun_command(self.path, self.seed, self.model, self.config.invocation_params.dir)}"]
+            head = (
+                f"{self.path.name} [{result.model}, seed {self.seed}]: "
+                f"{len(failed)} of {len(result.expectations)} bounds failed"
+            )
+            lines = [
+                head,
+                *(f"  {p}" for p in problems),
+                f"re-run: {rerun_command(self.path, self.seed, self.model, self.config.invocation_params.dir)}",
+            ]
             raise ScenarioRunFailed("\n".join(lines))
 
     def repr_failure(self, excinfo: pytest.ExceptionInfo[BaseException], style=None) -> str:

@@ -80,8 +80,10 @@ def provenance(data: Path, name: str, link: str) -> str:
     """The line printed under a table: where its numbers come from."""
     m = meta(data, name)
     note = f" {m['note']}" if m.get("note") else ""
-    return (f"Data: [`docs/data/{name}`]({link}{name}), made by `{m['command']}` at commit "
-            f"`{m['commit']}` on {m['machine']}.{note}")
+    return (
+        f"Data: [`docs/data/{name}`]({link}{name}), made by `{m['command']}` at commit "
+        f"`{m['commit']}` on {m['machine']}.{note}"
+    )
 
 
 def _float(text: str) -> float:
@@ -98,9 +100,19 @@ def ablation(data: Path) -> tuple[list[AblationRow], list[PairedTest]]:
                 first, second = r["mode"].split(" - ")
                 verdict, _, why = r["note"].partition(": ")
                 est = Estimate(int(r["n"]), _float(r["value"]), _float(r["ci_low"]), _float(r["ci_high"]))
-                tests.append(PairedTest(r["scenario"], first, second, r["metric"], int(r["n"]), est,
-                                        _float(r["p_value"]), verdict == Verdict.UNCHANGED.value,
-                                        Judgement(Verdict(verdict), why, int(r["n"]))))
+                tests.append(
+                    PairedTest(
+                        r["scenario"],
+                        first,
+                        second,
+                        r["metric"],
+                        int(r["n"]),
+                        est,
+                        _float(r["p_value"]),
+                        verdict == Verdict.UNCHANGED.value,
+                        Judgement(Verdict(verdict), why, int(r["n"])),
+                    )
+                )
                 continue
             c = counts.setdefault((r["scenario"], r["mode"]), {"estimates": {}})
             if r["kind"] == "count":
@@ -108,13 +120,26 @@ def ablation(data: Path) -> tuple[list[AblationRow], list[PairedTest]]:
             elif r["kind"] == "worst":
                 c["worst"] = _float(r["value"])
             elif r["kind"] == "mean":
-                c["estimates"][r["metric"]] = Estimate(int(r["n"]), _float(r["value"]), _float(r["ci_low"]),
-                                                       _float(r["ci_high"]))
+                c["estimates"][r["metric"]] = Estimate(
+                    int(r["n"]), _float(r["value"]), _float(r["ci_low"]), _float(r["ci_high"])
+                )
             elif r["metric"] == "oracle_standoff_rms_m":
                 c["oracle"] = _float(r["value"])
-    rows = [AblationRow(s, m, c["runs"], c["errors"], c["aborted"], c["unsettled"], c["runs_with_collision"],
-                        c["worst"], c["estimates"], c.get("oracle", math.nan))
-            for (s, m), c in counts.items()]
+    rows = [
+        AblationRow(
+            s,
+            m,
+            c["runs"],
+            c["errors"],
+            c["aborted"],
+            c["unsettled"],
+            c["runs_with_collision"],
+            c["worst"],
+            c["estimates"],
+            c.get("oracle", math.nan),
+        )
+        for (s, m), c in counts.items()
+    ]
     return rows, tests
 
 
@@ -147,19 +172,49 @@ def headline_table(rows: list[AblationRow]) -> list[str]:
                 continue
             e = r.estimates
             settled = e["standoff_error_rms_settled_m"]
-            st = "– (none settled)" if settled.n == 0 else f"{settled.mean:.2f} ({r.measured - r.unsettled}/{r.measured})"
+            st = (
+                "– (none settled)"
+                if settled.n == 0
+                else f"{settled.mean:.2f} ({r.measured - r.unsettled}/{r.measured})"
+            )
             ratio = r.standoff_over_oracle
             rt = "–" if not math.isfinite(ratio) else ("> 1000" if ratio > 1000 else f"{ratio:.1f}")
-            body.append([s, label, f"{r.runs_with_collision}/{r.measured}",
-                         f"{e['min_clearance_m'].mean:.1f} ({r.worst_min_clearance_m:.1f})", st, rt,
-                         f"{e['planner_ms_mean'].mean:.2f}"])
+            body.append(
+                [
+                    s,
+                    label,
+                    f"{r.runs_with_collision}/{r.measured}",
+                    f"{e['min_clearance_m'].mean:.1f} ({r.worst_min_clearance_m:.1f})",
+                    st,
+                    rt,
+                    f"{e['planner_ms_mean'].mean:.2f}",
+                ]
+            )
         oracle = by.get((s, "optimised"))
         if oracle is not None and math.isfinite(oracle.oracle_m):
-            body.append([s, "oracle (file seed)", "0/1", "–", "–",
-                         f"its standoff RMS after settle_s: {oracle.oracle_m:.3g} m", "offline"])
-    return _table(["scenario", "planner", "runs with a collision", "min clearance m (worst)",
-                   "settled standoff RMS m (settled runs)", "standoff RMS after settle_s ÷ oracle's",
-                   "planner ms mean"], body)
+            body.append(
+                [
+                    s,
+                    "oracle (file seed)",
+                    "0/1",
+                    "–",
+                    "–",
+                    f"its standoff RMS after settle_s: {oracle.oracle_m:.3g} m",
+                    "offline",
+                ]
+            )
+    return _table(
+        [
+            "scenario",
+            "planner",
+            "runs with a collision",
+            "min clearance m (worst)",
+            "settled standoff RMS m (settled runs)",
+            "standoff RMS after settle_s ÷ oracle's",
+            "planner ms mean",
+        ],
+        body,
+    )
 
 
 def ablation_tables(rows: list[AblationRow], tests: list[PairedTest]) -> list[str]:
@@ -181,12 +236,39 @@ def every_scenario_table(data: Path) -> list[str]:
     body = []
     for r in sorted(rows, key=lambda r: r["scenario"]):
         verdict = "pass" if r["passed"] == "true" else "fail: " + r["expect_failed"]
-        body.append([r["scenario"], r["model"], r["collisions"], f("min_clearance_m", 1),
-                     f("standoff_error_rms_m", 2), f("standoff_error_max_m", 1), f("height_error_rms_m", 2),
-                     f("settle_time_s", 1), f("target_estimate_rmse_m", 2),
-                     f"{f('planner_ms_mean', 2)}/{f('planner_ms_max', 1)}", f("wall_time_s", 1), verdict])
-    return _table(["scenario", "model", "collisions", "min clearance m", "standoff RMS m", "standoff max m",
-                   "height RMS m", "settle s", "est. RMSE m", "planner ms mean/max", "wall s", "expect"], body)
+        body.append(
+            [
+                r["scenario"],
+                r["model"],
+                r["collisions"],
+                f("min_clearance_m", 1),
+                f("standoff_error_rms_m", 2),
+                f("standoff_error_max_m", 1),
+                f("height_error_rms_m", 2),
+                f("settle_time_s", 1),
+                f("target_estimate_rmse_m", 2),
+                f"{f('planner_ms_mean', 2)}/{f('planner_ms_max', 1)}",
+                f("wall_time_s", 1),
+                verdict,
+            ]
+        )
+    return _table(
+        [
+            "scenario",
+            "model",
+            "collisions",
+            "min clearance m",
+            "standoff RMS m",
+            "standoff max m",
+            "height RMS m",
+            "settle s",
+            "est. RMSE m",
+            "planner ms mean/max",
+            "wall s",
+            "expect",
+        ],
+        body,
+    )
 
 
 def oracle_table(data: Path) -> list[str]:
@@ -201,11 +283,30 @@ def oracle_table(data: Path) -> list[str]:
 def optgap_table(data: Path) -> list[str]:
     """The summaries of ``flowtrack optgap SCENARIO --json``, one per obstacle scenario."""
     runs = json.loads((data / "optgap.json").read_text(encoding="utf-8"))
-    body = [[name, str(d["cycles"]), f"{d['attained_fraction_median']:.3f}", f"{d['attained_fraction_p10']:.3f}",
-             f"{d['share_attained_ge_0_9']:.3f}", f"{d['realtime_evaluations'] / d['cycles']:.0f}",
-             f"{d['offline_solve_cpu_s']:.0f}"] for name, d in sorted(runs.items())]
-    return _table(["scenario", "full optimisations", "median", "p10", "share ≥ 0.9",
-                   "real-time rollouts per full optimisation", "offline solve CPU s"], body)
+    body = [
+        [
+            name,
+            str(d["cycles"]),
+            f"{d['attained_fraction_median']:.3f}",
+            f"{d['attained_fraction_p10']:.3f}",
+            f"{d['share_attained_ge_0_9']:.3f}",
+            f"{d['realtime_evaluations'] / d['cycles']:.0f}",
+            f"{d['offline_solve_cpu_s']:.0f}",
+        ]
+        for name, d in sorted(runs.items())
+    ]
+    return _table(
+        [
+            "scenario",
+            "full optimisations",
+            "median",
+            "p10",
+            "share ≥ 0.9",
+            "real-time rollouts per full optimisation",
+            "offline solve CPU s",
+        ],
+        body,
+    )
 
 
 def speed_table(data: Path) -> list[str]:
@@ -230,37 +331,66 @@ Planner and wall times are wall clock on the machine named, and depend on its lo
 """
 
 _SECTIONS = (
-    ("The planners against two baselines and the oracle", "ablation.csv", "headline",
-     "Every bundled obstacle scenario, point-mass, 20 seeds, the same seeds for every planner: `lgvf-ifds` "
-     "(the paper's method, mode `optimised` of the ablation), the baselines `lgvf-apf` and `l1-avoid` "
-     "(docs/planners.md, docs/method.md §12) and the clairvoyant oracle at the file's seed (docs/method.md "
-     "§11). \"settled\" counts the runs whose standoff error settled within 10 % of r_d. The README shows "
-     "this table too."),
-    ("Ablation: the planner modes, pooled", "ablation.csv", "ablation",
-     "The same `flowtrack ablate` run: every mode pooled over the obstacle scenarios, then the paired "
-     "differences, optimised − fixed per scenario and optimised against every other mode pooled, each "
-     "with its verdict (docs/batch.md). Every scenario in every mode, and the reasoning, are in "
-     "docs/method.md §6.9."),
-    ("Every scenario as it stands", "every-scenario.csv", "every",
-     "The seed-index-0 row of each bundled scenario: its own model and file seed, as `flowtrack check "
-     "scenarios/*.toml` flies it; standoff and height figures after the scenario's `settle_s`."),
-    ("Against the oracle, file seeds", "oracle-table.txt", "oracle",
-     "Settled standoff error RMS, point-mass, each obstacle scenario at its file seed: fixed coefficients, "
-     "optimised, and the oracle (the best path knowing the future, docs/method.md §11)."),
-    ("How close the real-time optimiser gets: optgap", "optgap.json", "optgap",
-     "Per full optimisation, the share of the achievable cost improvement the real-time search attains "
-     "against an offline solve with 100 times the rollouts (docs/method.md §6.8)."),
-    ("Speed", "bench.json", "speed",
-     "One `flowtrack bench --json` run (docs/method.md §6.6 for the kernels' batch sizes)."),
+    (
+        "The planners against two baselines and the oracle",
+        "ablation.csv",
+        "headline",
+        "Every bundled obstacle scenario, point-mass, 20 seeds, the same seeds for every planner: `lgvf-ifds` "
+        "(the paper's method, mode `optimised` of the ablation), the baselines `lgvf-apf` and `l1-avoid` "
+        "(docs/planners.md, docs/method.md §12) and the clairvoyant oracle at the file's seed (docs/method.md "
+        '§11). "settled" counts the runs whose standoff error settled within 10 % of r_d. The README shows '
+        "this table too.",
+    ),
+    (
+        "Ablation: the planner modes, pooled",
+        "ablation.csv",
+        "ablation",
+        "The same `flowtrack ablate` run: every mode pooled over the obstacle scenarios, then the paired "
+        "differences, optimised − fixed per scenario and optimised against every other mode pooled, each "
+        "with its verdict (docs/batch.md). Every scenario in every mode, and the reasoning, are in "
+        "docs/method.md §6.9.",
+    ),
+    (
+        "Every scenario as it stands",
+        "every-scenario.csv",
+        "every",
+        "The seed-index-0 row of each bundled scenario: its own model and file seed, as `flowtrack check "
+        "scenarios/*.toml` flies it; standoff and height figures after the scenario's `settle_s`.",
+    ),
+    (
+        "Against the oracle, file seeds",
+        "oracle-table.txt",
+        "oracle",
+        "Settled standoff error RMS, point-mass, each obstacle scenario at its file seed: fixed coefficients, "
+        "optimised, and the oracle (the best path knowing the future, docs/method.md §11).",
+    ),
+    (
+        "How close the real-time optimiser gets: optgap",
+        "optgap.json",
+        "optgap",
+        "Per full optimisation, the share of the achievable cost improvement the real-time search attains "
+        "against an offline solve with 100 times the rollouts (docs/method.md §6.8).",
+    ),
+    (
+        "Speed",
+        "bench.json",
+        "speed",
+        "One `flowtrack bench --json` run (docs/method.md §6.6 for the kernels' batch sizes).",
+    ),
 )
 
 
 def render_page(data: Path) -> str:
     """docs/results.md from the files in ``data``."""
     rows, tests = ablation(data)
-    tables = {"headline": lambda: headline_table(rows), "ablation": lambda: ablation_tables(rows, tests),
-              "every": lambda: every_scenario_table(data), "oracle": lambda: oracle_table(data),
-              "optgap": lambda: optgap_table(data), "speed": lambda: speed_table(data)}
+    tables = {
+        "headline": lambda: headline_table(rows),
+        "ablation": lambda: ablation_tables(rows, tests),
+        "every": lambda: every_scenario_table(data),
+        "oracle": lambda: oracle_table(data),
+        "optgap": lambda: optgap_table(data),
+        "speed": lambda: speed_table(data),
+    }
     out = [_INTRO]
     for title, name, key, text in _SECTIONS:
         out += [f"## {title}", "", text, "", provenance(data, name, "data/"), "", *tables[key](), ""]
@@ -280,8 +410,10 @@ def render_readme(readme: str, data: Path) -> str:
 def expected(root: Path) -> dict[Path, str]:
     """Each generated file under ``root`` and the text the data gives it."""
     data = root / DATA
-    return {root / PAGE: render_page(data),
-            root / README: render_readme((root / README).read_text(encoding="utf-8"), data)}
+    return {
+        root / PAGE: render_page(data),
+        root / README: render_readme((root / README).read_text(encoding="utf-8"), data),
+    }
 
 
 def differences(root: Path) -> list[str]:
@@ -291,19 +423,27 @@ def differences(root: Path) -> list[str]:
         have = path.read_text(encoding="utf-8") if path.is_file() else ""
         if have == text:
             continue
-        changed = [ln for ln in difflib.unified_diff(have.splitlines(), text.splitlines(), lineterm="", n=0)
-                   if ln[:1] in "+-" and not ln.startswith(("+++", "---"))]
+        changed = [
+            ln
+            for ln in difflib.unified_diff(have.splitlines(), text.splitlines(), lineterm="", n=0)
+            if ln[:1] in "+-" and not ln.startswith(("+++", "---"))
+        ]
         first = next((ln for ln in changed if ln.startswith("+")), changed[0] if changed else "")
-        out.append(f"{path.relative_to(root)}: {len(changed)} lines differ from docs/data "
-                   f"(first: {first[:100]!r}); run `flowtrack results`")
+        out.append(
+            f"{path.relative_to(root)}: {len(changed)} lines differ from docs/data "
+            f"(first: {first[:100]!r}); run `flowtrack results`"
+        )
     return out
 
 
 def cmd_results(args: argparse.Namespace) -> int:
     root = Path(args.root).resolve() if args.root else ROOT
     if not (root / DATA).is_dir():
-        print(f"flowtrack results: error: {root / DATA} is not a folder: run it in a checkout of flowtrack, "
-              "or give --root", file=sys.stderr)
+        print(
+            f"flowtrack results: error: {root / DATA} is not a folder: run it in a checkout of flowtrack, "
+            "or give --root",
+            file=sys.stderr,
+        )
         return EXIT_USAGE
     if args.check:
         bad = differences(root)

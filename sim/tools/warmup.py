@@ -72,18 +72,26 @@ def warm_up(models=DEFAULT_MODELS, duration_s: float = WARMUP_DURATION_S) -> War
 
 def warmup_command(models: list[str] | None) -> int:
     report = warm_up(tuple(models) if models else DEFAULT_MODELS)
-    print(f"flowtrack warmup: {report.compiled} kernel specialisations compiled, {report.loaded} "
-          f"loaded from the cache, in {report.seconds:.1f} s; cache: {report.cache_dir}")
+    print(
+        f"flowtrack warmup: {report.compiled} kernel specialisations compiled, {report.loaded} "
+        f"loaded from the cache, in {report.seconds:.1f} s; cache: {report.cache_dir}"
+    )
     return 0
 
 
 def register_cli(subparsers) -> None:
     p = subparsers.add_parser(
-        "warmup", help="compile the kernels a run uses into numba's cache (once per machine and kernel version)",
+        "warmup",
+        help="compile the kernels a run uses into numba's cache (once per machine and kernel version)",
         description="Fly the bundled demo for a few simulated seconds on point-mass and on its 6-DOF "
-                    "aircraft, so numba compiles every kernel the default planner, the vehicle models "
-                    "and the metrics use into its cache folder (keyed on the kernel sources); the "
-                    "next run loads them instead of compiling.")
-    p.add_argument("--model", action="append", metavar="NAME",
-                   help="warm this vehicle model only (repeatable; default: point-mass and the demo's own)")
+        "aircraft, so numba compiles every kernel the default planner, the vehicle models "
+        "and the metrics use into its cache folder (keyed on the kernel sources); the "
+        "next run loads them instead of compiling.",
+    )
+    p.add_argument(
+        "--model",
+        action="append",
+        metavar="NAME",
+        help="warm this vehicle model only (repeatable; default: point-mass and the demo's own)",
+    )
     p.set_defaults(func=lambda args: warmup_command(args.model))

@@ -98,17 +98,25 @@ class _Table(TomlTable):
 
 
 #: The six loops of :class:`AutopilotGains`, each a ``[<name>]`` table of kp (required), ki, kd.
-PID_LOOPS = ("airspeed_from_throttle", "pitch_from_flight_path", "elevator_from_pitch",
-             "roll_from_course", "aileron_from_roll", "rudder_from_sideslip")
+PID_LOOPS = (
+    "airspeed_from_throttle",
+    "pitch_from_flight_path",
+    "elevator_from_pitch",
+    "roll_from_course",
+    "aileron_from_roll",
+    "rudder_from_sideslip",
+)
 
 
 def _pid(top: _Table, name: str) -> PidGains:
     # The autopilot applies each loop's sign itself (see the module docstring), so gains are >= 0.
     t = top.table(name, required=True)
     t.allow("kp", "ki", "kd")
-    gains = PidGains(kp=t.number("kp", required=True, ge=0.0),
-                     ki=t.number("ki", default=0.0, ge=0.0),
-                     kd=t.number("kd", default=0.0, ge=0.0))
+    gains = PidGains(
+        kp=t.number("kp", required=True, ge=0.0),
+        ki=t.number("ki", default=0.0, ge=0.0),
+        kd=t.number("kd", default=0.0, ge=0.0),
+    )
     t.done()
     return gains
 
@@ -117,9 +125,19 @@ def _angle_deg(t: _Table, name: str) -> float:
     return math.radians(t.number(name, required=True, gt=0.0, lt=90.0))
 
 
-ENVELOPE_KEYS = ("cruise_speed_mps", "min_speed_mps", "max_speed_mps", "stall_speed_mps", "stall_alpha_deg",
-                 "max_bank_deg", "max_pitch_deg", "max_climb_deg", "max_dive_deg", "min_altitude_m",
-                 "max_altitude_m")
+ENVELOPE_KEYS = (
+    "cruise_speed_mps",
+    "min_speed_mps",
+    "max_speed_mps",
+    "stall_speed_mps",
+    "stall_alpha_deg",
+    "max_bank_deg",
+    "max_pitch_deg",
+    "max_climb_deg",
+    "max_dive_deg",
+    "min_altitude_m",
+    "max_altitude_m",
+)
 
 
 def _envelope(t: _Table) -> Envelope:
@@ -178,8 +196,9 @@ def parse_aircraft_data(name: str, text: str, source: Path) -> AircraftData:
     yaw_damper_tau_s = yd.number("tau_s", required=True, gt=0.0)
     yd.done()
     top.done()
-    gains = AutopilotGains(**pids, yaw_damper_gain=yaw_damper_gain, yaw_damper_tau_s=yaw_damper_tau_s,
-                           outer_divisor=outer_divisor)
+    gains = AutopilotGains(
+        **pids, yaw_damper_gain=yaw_damper_gain, yaw_damper_tau_s=yaw_damper_tau_s, outer_divisor=outer_divisor
+    )
     return AircraftData(name, source, envelope, gains)
 
 

@@ -46,9 +46,9 @@ from flowtrack.planner.types import GRAVITY_MPS2
 from flowtrack.sim.vehicles.aircraft_data import AutopilotGains, PidGains
 
 TWO_PI = 2.0 * math.pi
-SPEED_PRIORITY_DEADBAND_MPS = 2.0   # airspeed deficit tolerated before climb is traded for speed
-SPEED_PRIORITY_RAD_PER_MPS = 0.05   # climb angle given up per m/s of deficit beyond the deadband
-ALPHA_LIMIT_GAIN = 4.0              # nose-down elevator per rad of angle of attack beyond the limit
+SPEED_PRIORITY_DEADBAND_MPS = 2.0  # airspeed deficit tolerated before climb is traded for speed
+SPEED_PRIORITY_RAD_PER_MPS = 0.05  # climb angle given up per m/s of deficit beyond the deadband
+ALPHA_LIMIT_GAIN = 4.0  # nose-down elevator per rad of angle of attack beyond the limit
 
 
 class Pid:
@@ -94,9 +94,19 @@ class Autopilot:
         airspeed and flight-path loops so that the first tick is already in trim.
     """
 
-    def __init__(self, gains: AutopilotGains, inner_rate_hz: float, *, max_bank_rad: float,
-                 max_pitch_rad: float, max_climb_rad: float, max_dive_rad: float,
-                 trim_throttle: float, trim_alpha_rad: float, max_alpha_rad: float = math.inf):
+    def __init__(
+        self,
+        gains: AutopilotGains,
+        inner_rate_hz: float,
+        *,
+        max_bank_rad: float,
+        max_pitch_rad: float,
+        max_climb_rad: float,
+        max_dive_rad: float,
+        trim_throttle: float,
+        trim_alpha_rad: float,
+        max_alpha_rad: float = math.inf,
+    ):
         dt_inner = 1.0 / inner_rate_hz
         dt_outer = gains.outer_divisor * dt_inner
         self.outer_divisor = gains.outer_divisor
@@ -107,8 +117,9 @@ class Autopilot:
         self.roll_from_course = Pid(gains.roll_from_course, -max_bank_rad, max_bank_rad, dt_outer)
         # its bias is γ_c + trim α, so the output is the whole pitch command, clipped once
         self.trim_alpha_rad = trim_alpha_rad
-        self.pitch_from_flight_path = Pid(gains.pitch_from_flight_path, -max_pitch_rad, max_pitch_rad,
-                                          dt_outer, bias=trim_alpha_rad)
+        self.pitch_from_flight_path = Pid(
+            gains.pitch_from_flight_path, -max_pitch_rad, max_pitch_rad, dt_outer, bias=trim_alpha_rad
+        )
         self.airspeed_from_throttle = Pid(gains.airspeed_from_throttle, 0.0, 1.0, dt_outer, bias=trim_throttle)
         self.aileron_from_roll = Pid(gains.aileron_from_roll, -1.0, 1.0, dt_inner)
         # elevator_from_pitch works in "nose-up" sense; its output is negated into δe
@@ -131,8 +142,7 @@ class Autopilot:
         self.rudder_norm = 0.0
         self.throttle_norm = trim_throttle
 
-    def set_command(self, course_rad: float, climb_rad: float, course_rate_rad_s: float,
-                    airspeed_mps: float) -> None:
+    def set_command(self, course_rad: float, climb_rad: float, course_rate_rad_s: float, airspeed_mps: float) -> None:
         """New targets: course (ENU, rad), flight-path angle (rad, clipped to the limits),
         feed-forward course rate (rad/s, CCW +) and true airspeed (m/s)."""
         self.course_cmd_rad = course_rad
@@ -140,8 +150,7 @@ class Autopilot:
         self.course_rate_cmd_rad_s = course_rate_rad_s
         self.airspeed_cmd_mps = airspeed_mps
 
-    def update_outer(self, airspeed_mps: float, ground_speed_mps: float, course_rad: float,
-                     climb_rad: float) -> None:
+    def update_outer(self, airspeed_mps: float, ground_speed_mps: float, course_rad: float, climb_rad: float) -> None:
         """Course → bank, flight path → pitch, airspeed → throttle (call at the outer rate)."""
         e_chi = (self.course_cmd_rad - course_rad + math.pi) % TWO_PI - math.pi
         phi_ff = -math.atan(ground_speed_mps * self.course_rate_cmd_rad_s / GRAVITY_MPS2)
@@ -162,8 +171,16 @@ class Autopilot:
         self.throttle_norm = self.airspeed_from_throttle.update(self.airspeed_cmd_mps - airspeed_mps)
         self.q_turn_rad_s = GRAVITY_MPS2 / max(airspeed_mps, 1.0) * math.sin(phi_c) * math.tan(phi_c)
 
-    def update_inner(self, roll_rad: float, pitch_rad: float, p_rad_s: float, q_rad_s: float,
-                     r_rad_s: float, beta_rad: float, alpha_rad: float = 0.0) -> None:
+    def update_inner(
+        self,
+        roll_rad: float,
+        pitch_rad: float,
+        p_rad_s: float,
+        q_rad_s: float,
+        r_rad_s: float,
+        beta_rad: float,
+        alpha_rad: float = 0.0,
+    ) -> None:
         """Bank → aileron, pitch → elevator, sideslip and yaw rate → rudder (every tick)."""
         self.aileron_norm = self.aileron_from_roll.update(self.bank_cmd_rad - roll_rad, p_rad_s)
         elevator = -self.elevator_from_pitch.update(self.pitch_cmd_rad - pitch_rad, q_rad_s - self.q_turn_rad_s)

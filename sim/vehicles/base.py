@@ -53,9 +53,9 @@ class Limit(Enum):
 # Divergence criteria (shared by all aircraft; the stall figures are per aircraft).
 DEPARTURE_BANK_RAD = math.radians(80.0)
 DEPARTURE_PITCH_RAD = math.radians(60.0)
-DEPARTURE_PERSIST_S = 1.0      # a gust may flick the attitude past the limit for an instant
+DEPARTURE_PERSIST_S = 1.0  # a gust may flick the attitude past the limit for an instant
 STALL_ALPHA_PERSIST_S = 1.0
-STALL_SPEED_FRACTION = 0.7     # airspeed this far below the stall speed is a stall at once
+STALL_SPEED_FRACTION = 0.7  # airspeed this far below the stall speed is a stall at once
 ALPHA_PROTECTION_MARGIN_RAD = math.radians(8.0)  # the autopilot's alpha limiter acts this far below the stall
 
 

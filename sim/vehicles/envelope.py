@@ -23,14 +23,22 @@ from flowtrack.sim.vehicles.aircraft_data import aircraft_limits, load_aircraft_
 from flowtrack.sim.vehicles.base import Environment, InitialCondition
 from flowtrack.sim.vehicles.jsbsim_fdm import JsbsimModelError, JsbsimVehicle, bare_stepper, trim_level
 
-STALL_ALPHA_JUMP_DEG = 2.0     # measure_envelope: a trim alpha leap this big for 0.1 m/s is the stall
+STALL_ALPHA_JUMP_DEG = 2.0  # measure_envelope: a trim alpha leap this big for 0.1 m/s is the stall
 
 
-def _straight_and_level(model: str, speed_mps: float | None = None, height_m: float = 300.0) -> tuple[InitialCondition, Guidance]:
+def _straight_and_level(
+    model: str, speed_mps: float | None = None, height_m: float = 300.0
+) -> tuple[InitialCondition, Guidance]:
     speed = load_aircraft_data(model).envelope.cruise_speed_mps if speed_mps is None else speed_mps
     initial = InitialCondition(position_m=(0.0, 0.0, height_m), course_rad=0.0, speed_mps=speed)
-    guidance = Guidance(time_s=0.0, velocity_mps=(speed, 0.0, 0.0), course_rad=0.0, climb_rad=0.0,
-                        course_rate_rad_s=0.0, speed_mps=speed)
+    guidance = Guidance(
+        time_s=0.0,
+        velocity_mps=(speed, 0.0, 0.0),
+        course_rad=0.0,
+        climb_rad=0.0,
+        course_rate_rad_s=0.0,
+        speed_mps=speed,
+    )
     return initial, guidance
 
 
@@ -95,16 +103,18 @@ class MeasuredEnvelope:
     turns: tuple[TurnMeasurement, ...]
 
 
-def _trims_level(model: str, speed_mps: float, height_m: float,
-                 alpha_guess_deg: float = 0.0) -> tuple[float, float] | None:
+def _trims_level(
+    model: str, speed_mps: float, height_m: float, alpha_guess_deg: float = 0.0
+) -> tuple[float, float] | None:
     """(throttle, alpha_deg) of a 1-g level trim at ``speed_mps``, or None if it does not trim
     with the throttle and elevator inside their travel.  The trim starts from ``alpha_guess_deg``."""
     initial, _ = _straight_and_level(model, speed_mps, height_m)
     return trim_level(model, initial, alpha_guess_deg)
 
 
-def _stall_speed(model: str, cruise_mps: float, cruise_alpha_deg: float, height_m: float,
-                 step_mps: float = 0.1) -> tuple[float, float]:
+def _stall_speed(
+    model: str, cruise_mps: float, cruise_alpha_deg: float, height_m: float, step_mps: float = 0.1
+) -> tuple[float, float]:
     """(speed, alpha_deg) of the slowest 1-g level trim on the attached-flow branch.
 
     Walks down from cruise, each trim started from the previous alpha; past the lift peak
@@ -164,10 +174,18 @@ def fly(vehicle: JsbsimVehicle, guidance_at, seconds: float, command_hz: int = 1
         rows[i, 0] = s.time_s
         rows[i, 1:4] = s.position_m
         rows[i, 4:7] = s.velocity_mps
-        rows[i, 7:14] = (s.airspeed_mps, s.course_rad, s.climb_rad, s.roll_rad, s.pitch_rad, s.yaw_rad,
-                         vehicle.autopilot.bank_cmd_rad)
-    return Flight(rows[:, 0], rows[:, 1:4], rows[:, 4:7], rows[:, 7], rows[:, 8], rows[:, 9],
-                  rows[:, 10:13], rows[:, 13])
+        rows[i, 7:14] = (
+            s.airspeed_mps,
+            s.course_rad,
+            s.climb_rad,
+            s.roll_rad,
+            s.pitch_rad,
+            s.yaw_rad,
+            vehicle.autopilot.bank_cmd_rad,
+        )
+    return Flight(
+        rows[:, 0], rows[:, 1:4], rows[:, 4:7], rows[:, 7], rows[:, 8], rows[:, 9], rows[:, 10:13], rows[:, 13]
+    )
 
 
 def hold(course_rad: float, speed_mps: float, climb_rad: float = 0.0, course_rate_rad_s: float = 0.0):
@@ -179,36 +197,48 @@ def hold(course_rad: float, speed_mps: float, climb_rad: float = 0.0, course_rat
 def ramp(course0_rad: float, rate_rad_s: float, speed_mps: float):
     """A guidance function for :func:`fly`: course advancing at ``rate_rad_s`` (CCW +), with
     that rate as feed-forward."""
+
     def guidance(t: float) -> Guidance:
         chi = wrap_pi(course0_rad + rate_rad_s * t)
-        return Guidance(t, (speed_mps * math.cos(chi), speed_mps * math.sin(chi), 0.0), chi, 0.0,
-                        rate_rad_s, speed_mps)
+        return Guidance(t, (speed_mps * math.cos(chi), speed_mps * math.sin(chi), 0.0), chi, 0.0, rate_rad_s, speed_mps)
+
     return guidance
 
 
 def fit_circle(xy_m: np.ndarray) -> tuple[float, float, float]:
     """Least-squares circle (centre x, centre y, radius) through points ``xy_m`` (N, 2)."""
     a = np.column_stack([xy_m[:, 0], xy_m[:, 1], np.ones(len(xy_m))])
-    d, e, f = np.linalg.lstsq(a, -(xy_m ** 2).sum(axis=1), rcond=None)[0]
+    d, e, f = np.linalg.lstsq(a, -(xy_m**2).sum(axis=1), rcond=None)[0]
     return -d / 2.0, -e / 2.0, math.sqrt(d * d / 4.0 + e * e / 4.0 - f)
 
 
-def measure_turn(model: str, bank_deg: float, speed_mps: float | None = None, seconds: float = 60.0,
-                 height_m: float = 300.0) -> TurnMeasurement:
+def measure_turn(
+    model: str, bank_deg: float, speed_mps: float | None = None, seconds: float = 60.0, height_m: float = 300.0
+) -> TurnMeasurement:
     """Fly a steady turn: course ramped at the rate of a level turn at ``bank_deg`` (guidance at
     10 Hz, with the feed-forward course rate), then fit a circle to the second half of the track."""
     initial, _ = _straight_and_level(model, speed_mps, height_m)
     base = aircraft_limits(model, initial.speed_mps)
-    limits = UavLimits(initial.speed_mps, math.radians(bank_deg + 10.0), base.max_climb_rad,
-                       base.max_dive_rad, base.min_altitude_m, base.max_altitude_m)
+    limits = UavLimits(
+        initial.speed_mps,
+        math.radians(bank_deg + 10.0),
+        base.max_climb_rad,
+        base.max_dive_rad,
+        base.min_altitude_m,
+        base.max_altitude_m,
+    )
     vehicle = JsbsimVehicle(model, initial, Environment(), 0, limits)
     rate = GRAVITY_MPS2 * math.tan(math.radians(bank_deg)) / initial.speed_mps
     flight = fly(vehicle, ramp(initial.course_rad, rate, initial.speed_mps), seconds)
     half = len(flight.time_s) // 2
     radius = fit_circle(flight.position_m[half:, :2])[2]
-    return TurnMeasurement(bank_deg, initial.speed_mps, radius,
-                           math.degrees(abs(float(np.mean(flight.attitude_rad[half:, 0])))),
-                           float(flight.position_m[-1, 2] - height_m))
+    return TurnMeasurement(
+        bank_deg,
+        initial.speed_mps,
+        radius,
+        math.degrees(abs(float(np.mean(flight.attitude_rad[half:, 0])))),
+        float(flight.position_m[-1, 2] - height_m),
+    )
 
 
 def measure_envelope(model: str = "aerosonde", height_m: float = 300.0) -> MeasuredEnvelope:
@@ -232,18 +262,24 @@ def _main(argv: list[str]) -> int:
     model = argv[1] if len(argv) > 1 else "aerosonde"
     if argv[0] == "envelope":
         env = measure_envelope(model)
-        print(f"{model}: stall {env.stall_speed_mps:.1f} m/s (alpha {env.stall_alpha_deg:.1f} deg), "
-              f"cruise {env.cruise_speed_mps:.1f} m/s (throttle {env.cruise_throttle:.2f}, alpha {env.cruise_alpha_deg:.1f} deg), "
-              f"max level {env.max_level_speed_mps:.1f} m/s")
+        print(
+            f"{model}: stall {env.stall_speed_mps:.1f} m/s (alpha {env.stall_alpha_deg:.1f} deg), "
+            f"cruise {env.cruise_speed_mps:.1f} m/s (throttle {env.cruise_throttle:.2f}, alpha {env.cruise_alpha_deg:.1f} deg), "
+            f"max level {env.max_level_speed_mps:.1f} m/s"
+        )
         for turn in env.turns:
-            print(f"  turn at {turn.bank_cmd_deg:.0f} deg bank, {turn.speed_mps:.1f} m/s: radius {turn.radius_m:.1f} m "
-                  f"(bank flown {turn.bank_flown_deg:.1f} deg, ideal {turn.speed_mps ** 2 / (GRAVITY_MPS2 * math.tan(math.radians(turn.bank_cmd_deg))):.1f} m, "
-                  f"height change {turn.height_change_m:+.1f} m)")
+            print(
+                f"  turn at {turn.bank_cmd_deg:.0f} deg bank, {turn.speed_mps:.1f} m/s: radius {turn.radius_m:.1f} m "
+                f"(bank flown {turn.bank_flown_deg:.1f} deg, ideal {turn.speed_mps**2 / (GRAVITY_MPS2 * math.tan(math.radians(turn.bank_cmd_deg))):.1f} m, "
+                f"height change {turn.height_change_m:+.1f} m)"
+            )
     else:
         bare = max(bench_bare_steps_per_s(model) for _ in range(3))
         closed = max(bench_closed_loop_steps_per_s(model) for _ in range(3))
-        print(f"{model}: bare {bare:,.0f} steps/s, closed loop {closed:,.0f} steps/s, "
-              f"closed_loop_share_of_bare {closed / bare:.2f}")
+        print(
+            f"{model}: bare {bare:,.0f} steps/s, closed loop {closed:,.0f} steps/s, "
+            f"closed_loop_share_of_bare {closed / bare:.2f}"
+        )
     return 0
 
 

@@ -106,15 +106,19 @@ def known_model(model: str) -> bool:
     return _project_model_file(model).is_file() or _stock_model_file(model).is_file()
 
 
-def _geodetic_of_enu(origin_lat_deg: float, origin_lon_deg: float, east_m: float, north_m: float) -> tuple[float, float]:
+def _geodetic_of_enu(
+    origin_lat_deg: float, origin_lon_deg: float, east_m: float, north_m: float
+) -> tuple[float, float]:
     """Latitude and longitude (deg) of a point ``east_m``/``north_m`` from the origin (WGS-84
     radii of curvature at the origin; the error is far below a metre over scenario sizes)."""
     lat = math.radians(origin_lat_deg)
     s2 = math.sin(lat) ** 2
     r_meridian = WGS84_A_M * (1.0 - WGS84_E2) / (1.0 - WGS84_E2 * s2) ** 1.5
     r_normal = WGS84_A_M / math.sqrt(1.0 - WGS84_E2 * s2)
-    return (origin_lat_deg + math.degrees(north_m / r_meridian),
-            origin_lon_deg + math.degrees(east_m / (r_normal * math.cos(lat))))
+    return (
+        origin_lat_deg + math.degrees(north_m / r_meridian),
+        origin_lon_deg + math.degrees(east_m / (r_normal * math.cos(lat))),
+    )
 
 
 def _load_fdm(model: str, rate_hz: int) -> jsbsim.FGFDMExec:
@@ -127,9 +131,7 @@ def _load_fdm(model: str, rate_hz: int) -> jsbsim.FGFDMExec:
         # keeps the wheel's engine/ and systems/ paths; the aircraft's own Engines/ comes first
         fdm.set_aircraft_path(str(project_file.parent.parent))
     elif not stock_file.is_file():
-        raise JsbsimModelError(
-            f"JSBSim model '{model}' not found: looked for {project_file} and {stock_file}"
-        )
+        raise JsbsimModelError(f"JSBSim model '{model}' not found: looked for {project_file} and {stock_file}")
     if not fdm.load_model(model):
         detail = "; ".join(logger.records[-5:]) or "no message from JSBSim"
         where = project_file if project_file.is_file() else stock_file
@@ -170,8 +172,16 @@ def jsbsim_seed(seed: int) -> int:
     return int(state[0]) & ((1 << JSBSIM_SEED_BITS) - 1)
 
 
-def _prepare(model: str, initial: InitialCondition, environment: Environment, seed: int, rate_hz: int,
-             origin_lat_deg: float, origin_lon_deg: float, trim: bool = True) -> jsbsim.FGFDMExec:
+def _prepare(
+    model: str,
+    initial: InitialCondition,
+    environment: Environment,
+    seed: int,
+    rate_hz: int,
+    origin_lat_deg: float,
+    origin_lon_deg: float,
+    trim: bool = True,
+) -> jsbsim.FGFDMExec:
     """Load, place, start, wind, trim, then switch the turbulence on."""
     fdm = _load_fdm(model, rate_hz)
     x0, y0, z0 = (float(v) for v in initial.position_m)
@@ -235,9 +245,17 @@ class JsbsimVehicle:
     sim.aircraft_data.AircraftDataError : no or bad ``autopilot.toml``.
     """
 
-    def __init__(self, model: str, initial: InitialCondition, environment: Environment, seed: int,
-                 limits: UavLimits, rate_hz: int = 120, origin_lat_deg: float = DEFAULT_ORIGIN_LAT_DEG,
-                 origin_lon_deg: float = DEFAULT_ORIGIN_LON_DEG):
+    def __init__(
+        self,
+        model: str,
+        initial: InitialCondition,
+        environment: Environment,
+        seed: int,
+        limits: UavLimits,
+        rate_hz: int = 120,
+        origin_lat_deg: float = DEFAULT_ORIGIN_LAT_DEG,
+        origin_lon_deg: float = DEFAULT_ORIGIN_LON_DEG,
+    ):
         self.model = model
         self.rate_hz = int(rate_hz)
         if not known_model(model):  # before the gains, so a typo names the model, not a gains file
@@ -253,10 +271,18 @@ class JsbsimVehicle:
         put = lambda name: pm.get_node(name).set_double_value
         # bound getters/setters of cached nodes: the per-step path does no string lookups
         self._phi, self._theta, self._psi = get("attitude/phi-rad"), get("attitude/theta-rad"), get("attitude/psi-rad")
-        self._p, self._q, self._r = get("velocities/p-rad_sec"), get("velocities/q-rad_sec"), get("velocities/r-rad_sec")
+        self._p, self._q, self._r = (
+            get("velocities/p-rad_sec"),
+            get("velocities/q-rad_sec"),
+            get("velocities/r-rad_sec"),
+        )
         self._beta, self._alpha = get("aero/beta-rad"), get("aero/alpha-rad")
         self._vt = get("velocities/vtrue-fps")
-        self._vn, self._ve, self._vd = get("velocities/v-north-fps"), get("velocities/v-east-fps"), get("velocities/v-down-fps")
+        self._vn, self._ve, self._vd = (
+            get("velocities/v-north-fps"),
+            get("velocities/v-east-fps"),
+            get("velocities/v-down-fps"),
+        )
         self._pn, self._pe = get("position/from-start-neu-n-ft"), get("position/from-start-neu-e-ft")
         self._h_sl = get("position/h-sl-meters")
         self._h_agl = get("position/h-agl-ft")
@@ -265,8 +291,9 @@ class JsbsimVehicle:
         self._set_elevator, self._set_aileron = put("fcs/elevator-cmd-norm"), put("fcs/aileron-cmd-norm")
         self._set_rudder, self._set_throttle = put("fcs/rudder-cmd-norm"), put("fcs/throttle-cmd-norm")
         self._get_throttle = get("fcs/throttle-cmd-norm")
-        self._throttle_nodes = [put(f"fcs/throttle-cmd-norm[{i}]")
-                                for i in range(1, int(fdm.get_propulsion().get_num_engines()))]
+        self._throttle_nodes = [
+            put(f"fcs/throttle-cmd-norm[{i}]") for i in range(1, int(fdm.get_propulsion().get_num_engines()))
+        ]
         self._stall_alpha_rad = env.stall_alpha_rad
         self._stall_speed_fps = base.STALL_SPEED_FRACTION * env.stall_speed_mps / M_PER_FT
         self._min_speed_mps, self._max_speed_mps = env.min_speed_mps, env.max_speed_mps
@@ -276,10 +303,14 @@ class JsbsimVehicle:
         self._stall_count = 0
         trim_alpha = self._theta() - math.atan2(-self._vd(), math.hypot(self._vn(), self._ve()))
         self.autopilot = Autopilot(
-            self.data.gains, self.rate_hz,
+            self.data.gains,
+            self.rate_hz,
             max_bank_rad=limits.max_bank_rad,
-            max_pitch_rad=env.max_pitch_rad, max_climb_rad=limits.max_climb_rad, max_dive_rad=limits.max_dive_rad,
-            trim_throttle=self._get_throttle(), trim_alpha_rad=trim_alpha,
+            max_pitch_rad=env.max_pitch_rad,
+            max_climb_rad=limits.max_climb_rad,
+            max_dive_rad=limits.max_dive_rad,
+            trim_throttle=self._get_throttle(),
+            trim_alpha_rad=trim_alpha,
             max_alpha_rad=env.stall_alpha_rad - base.ALPHA_PROTECTION_MARGIN_RAD,
         )
         self.autopilot.set_command(initial.course_rad, 0.0, 0.0, initial.speed_mps)
@@ -355,23 +386,31 @@ class JsbsimVehicle:
         if vt != vt or phi != phi or theta != theta or h_agl != h_agl:
             raise VehicleDiverged(Termination.DIVERGED_NAN, f"{self.model}: JSBSim state became NaN at t={t:.2f} s")
         if h_agl <= 0.0 or self._gear_fz() != 0.0:
-            raise VehicleDiverged(Termination.GROUND_IMPACT,
-                                  f"{self.model}: hit the ground at t={t:.2f} s ({self._h_sl():.1f} m above the origin)")
+            raise VehicleDiverged(
+                Termination.GROUND_IMPACT,
+                f"{self.model}: hit the ground at t={t:.2f} s ({self._h_sl():.1f} m above the origin)",
+            )
         if vt < self._stall_speed_fps:
-            raise VehicleDiverged(Termination.STALL,
-                                  f"{self.model}: airspeed {vt * M_PER_FT:.1f} m/s, far below the stall, at t={t:.2f} s")
+            raise VehicleDiverged(
+                Termination.STALL,
+                f"{self.model}: airspeed {vt * M_PER_FT:.1f} m/s, far below the stall, at t={t:.2f} s",
+            )
         alpha = self._alpha()
         self._stall_count = self._stall_count + 1 if alpha > self._stall_alpha_rad else 0
         if self._stall_count >= self._stall_ticks:
-            raise VehicleDiverged(Termination.STALL,
-                                  f"{self.model}: angle of attack {math.degrees(alpha):.0f} deg beyond the stall "
-                                  f"for {base.STALL_ALPHA_PERSIST_S:g} s at t={t:.2f} s")
+            raise VehicleDiverged(
+                Termination.STALL,
+                f"{self.model}: angle of attack {math.degrees(alpha):.0f} deg beyond the stall "
+                f"for {base.STALL_ALPHA_PERSIST_S:g} s at t={t:.2f} s",
+            )
         departed = abs(phi) > base.DEPARTURE_BANK_RAD or abs(theta) > base.DEPARTURE_PITCH_RAD
         self._departure_count = self._departure_count + 1 if departed else 0
         if self._departure_count >= self._persist_ticks:
-            raise VehicleDiverged(Termination.DEPARTURE,
-                                  f"{self.model}: departed controlled flight at t={t:.2f} s "
-                                  f"(bank {math.degrees(phi):.0f} deg, pitch {math.degrees(theta):.0f} deg)")
+            raise VehicleDiverged(
+                Termination.DEPARTURE,
+                f"{self.model}: departed controlled flight at t={t:.2f} s "
+                f"(bank {math.degrees(phi):.0f} deg, pitch {math.degrees(theta):.0f} deg)",
+            )
         vn, ve, vd = self._vn(), self._ve(), self._vd()
         vg = math.hypot(vn, ve)
         self.autopilot.update_outer(vt * M_PER_FT, vg * M_PER_FT, math.atan2(vn, ve), math.atan2(-vd, vg))

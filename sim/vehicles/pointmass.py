@@ -26,15 +26,14 @@ from numba import njit
 from flowtrack.planner.types import GRAVITY_MPS2, Guidance, UavLimits, UavState, wrap_pi
 from flowtrack.sim.vehicles.base import InitialCondition, Limit
 
-COURSE_GAIN_PER_S = 2.0   # course error → turn rate; 0.5 s time constant, fast next to a 10 Hz planner
-CLIMB_GAIN_PER_S = 2.0    # flight-path angle error → flight-path rate
+COURSE_GAIN_PER_S = 2.0  # course error → turn rate; 0.5 s time constant, fast next to a 10 Hz planner
+CLIMB_GAIN_PER_S = 2.0  # flight-path angle error → flight-path rate
 
 
 class PointMassVehicle:
     """Kinematic UAV; ``wind_mps`` the steady wind (velocity of the air, ENU, m/s)."""
 
-    def __init__(self, initial: InitialCondition, limits: UavLimits, rate_hz: int,
-                 wind_mps=(0.0, 0.0, 0.0)):
+    def __init__(self, initial: InitialCondition, limits: UavLimits, rate_hz: int, wind_mps=(0.0, 0.0, 0.0)):
         self.rate_hz = rate_hz
         self.dt = 1.0 / rate_hz
         self.limits = limits
@@ -52,9 +51,21 @@ class PointMassVehicle:
         self.saturated_turn = False
         self.saturated_altitude = False
         w = self.wind
-        self._constants = tuple(PmConstants(self.dt, self.speed, self.max_rate, limits.max_climb_rad,
-                                            limits.max_dive_rad, limits.min_altitude_m,
-                                            limits.max_altitude_m, w[0], w[1], w[2], self.calm))
+        self._constants = tuple(
+            PmConstants(
+                self.dt,
+                self.speed,
+                self.max_rate,
+                limits.max_climb_rad,
+                limits.max_dive_rad,
+                limits.min_altitude_m,
+                limits.max_altitude_m,
+                w[0],
+                w[1],
+                w[2],
+                self.calm,
+            )
+        )
 
     def command(self, guidance: Guidance) -> None:
         self._guidance = guidance
@@ -69,9 +80,11 @@ class PointMassVehicle:
 
     def state(self) -> UavState:
         cg = math.cos(self.climb)
-        v = (self.speed * cg * math.cos(self.heading) + self.wind[0],
-             self.speed * cg * math.sin(self.heading) + self.wind[1],
-             self.speed * math.sin(self.climb) + self.wind[2])
+        v = (
+            self.speed * cg * math.cos(self.heading) + self.wind[0],
+            self.speed * cg * math.sin(self.heading) + self.wind[1],
+            self.speed * math.sin(self.climb) + self.wind[2],
+        )
         if self.calm:
             course, climb = self.heading, self.climb
         else:
@@ -79,8 +92,9 @@ class PointMassVehicle:
             climb = math.atan2(v[2], math.hypot(v[0], v[1]))
         # A left (counter-clockwise, positive-rate) turn banks the left wing down: negative roll.
         roll = -math.atan(self.speed * self.course_rate / GRAVITY_MPS2)
-        return UavState(self.ticks * self.dt, (self.x, self.y, self.z), v, self.speed,
-                        course, climb, roll, self.climb, self.heading)
+        return UavState(
+            self.ticks * self.dt, (self.x, self.y, self.z), v, self.speed, course, climb, roll, self.climb, self.heading
+        )
 
     def step(self) -> None:
         g = self._guidance
@@ -102,10 +116,14 @@ class PointMassVehicle:
         z_next = self.z + step_len * math.sin(climb) + wz * dt
         self.saturated_altitude = False
         if z_next < lim.min_altitude_m:
-            climb = min(lim.max_climb_rad, math.asin(max(-1.0, min(1.0, (lim.min_altitude_m - self.z - wz * dt) / step_len))))
+            climb = min(
+                lim.max_climb_rad, math.asin(max(-1.0, min(1.0, (lim.min_altitude_m - self.z - wz * dt) / step_len)))
+            )
             self.saturated_altitude = True
         elif z_next > lim.max_altitude_m:
-            climb = max(-lim.max_dive_rad, math.asin(max(-1.0, min(1.0, (lim.max_altitude_m - self.z - wz * dt) / step_len))))
+            climb = max(
+                -lim.max_dive_rad, math.asin(max(-1.0, min(1.0, (lim.max_altitude_m - self.z - wz * dt) / step_len)))
+            )
             self.saturated_altitude = True
         self.climb = climb
         mid = self.heading + 0.5 * self.course_rate * dt
@@ -125,14 +143,36 @@ class PointMassVehicle:
         g = self._guidance
         # Plain tuples in _advance's order: numba types a named tuple from Python field by
         # field, a plain tuple of scalars in C.
-        cmd = ((True, g.time_s, g.course_rad, g.course_rate_rad_s, g.climb_rad)
-               if g is not None else (False, 0.0, 0.0, 0.0, 0.0))
-        state = (self.ticks, self.x, self.y, self.z, self.heading, self.climb,
-                 self.course_rate, self.saturated_turn, self.saturated_altitude)
-        out, first_turn, first_alt = _advance(n, k0, self._constants, state, cmd,
-                                              (pos, vel, airspeed, course, climb, att))
-        (_, self.x, self.y, self.z, self.heading, self.climb, self.course_rate, self.saturated_turn,
-         self.saturated_altitude) = out
+        cmd = (
+            (True, g.time_s, g.course_rad, g.course_rate_rad_s, g.climb_rad)
+            if g is not None
+            else (False, 0.0, 0.0, 0.0, 0.0)
+        )
+        state = (
+            self.ticks,
+            self.x,
+            self.y,
+            self.z,
+            self.heading,
+            self.climb,
+            self.course_rate,
+            self.saturated_turn,
+            self.saturated_altitude,
+        )
+        out, first_turn, first_alt = _advance(
+            n, k0, self._constants, state, cmd, (pos, vel, airspeed, course, climb, att)
+        )
+        (
+            _,
+            self.x,
+            self.y,
+            self.z,
+            self.heading,
+            self.climb,
+            self.course_rate,
+            self.saturated_turn,
+            self.saturated_altitude,
+        ) = out
         self.ticks += n - 1
         return first_turn, first_alt
 

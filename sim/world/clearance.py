@@ -130,9 +130,17 @@ def _refine(y, x, shape, n_iter):
             num = -(ga0 * f0 / D0 + ga1 * f1 / D1 + ga2 * f2 / D2)
             den = ga0 * ga0 / D0 + ga1 * ga1 / D1 + ga2 * ga2 / D2
             dl = num / den
-            c0, c1, c2 = _radial_project(x0 + (-f0 - ga0 * dl) / D0,
-                                         x1 + (-f1 - ga1 * dl) / D1,
-                                         x2 + (-f2 - ga2 * dl) / D2, a0, a1, a2, e0, e1, e2)
+            c0, c1, c2 = _radial_project(
+                x0 + (-f0 - ga0 * dl) / D0,
+                x1 + (-f1 - ga1 * dl) / D1,
+                x2 + (-f2 - ga2 * dl) / D2,
+                a0,
+                a1,
+                a2,
+                e0,
+                e1,
+                e2,
+            )
             dist = math.sqrt((y0 - c0) ** 2 + (y1 - c1) ** 2 + (y2 - c2) ** 2)
             if dist < best:
                 best = dist
@@ -143,8 +151,7 @@ def _refine(y, x, shape, n_iter):
             n0, n1, n2 = _unit_normal(x0, x1, x2, a0, a1, a2, e0, e1, e2)
             rn = r0 * n0 + r1 * n1 + r2 * n2
             g0, g1, g2 = r0 - rn * n0, r1 - rn * n1, r2 - rn * n2
-            c0, c1, c2 = _radial_project(x0 + alpha * g0, x1 + alpha * g1,
-                                         x2 + alpha * g2, a0, a1, a2, e0, e1, e2)
+            c0, c1, c2 = _radial_project(x0 + alpha * g0, x1 + alpha * g1, x2 + alpha * g2, a0, a1, a2, e0, e1, e2)
             dist = math.sqrt((y0 - c0) ** 2 + (y1 - c1) ** 2 + (y2 - c2) ** 2)
             if dist < best:
                 best = dist
@@ -211,10 +218,15 @@ def _project_superellipsoid(y, samples, axes, e, n_iter, out):
             if q0 == 0.0 and q1 == 0.0 and q2 == 0.0:
                 q0 = 1e-9 if k != 0 else 0.0
                 q1 = 1e-9 if k == 0 else q1
-            s0, s1, s2 = _radial_project(q0, q1, q2, b0, b1, b2, 2.0 if k == 0 else e0,
-                                         2.0 if k == 1 else e1, 2.0 if k == 2 else e2)
-            d2 = _refine((q0, q1, q2), (s0, s1, s2), (b0, b1, b2, 2.0 if k == 0 else e0,
-                         2.0 if k == 1 else e1, 2.0 if k == 2 else e2), n_iter)
+            s0, s1, s2 = _radial_project(
+                q0, q1, q2, b0, b1, b2, 2.0 if k == 0 else e0, 2.0 if k == 1 else e1, 2.0 if k == 2 else e2
+            )
+            d2 = _refine(
+                (q0, q1, q2),
+                (s0, s1, s2),
+                (b0, b1, b2, 2.0 if k == 0 else e0, 2.0 if k == 1 else e1, 2.0 if k == 2 else e2),
+                n_iter,
+            )
             best = min(best, math.sqrt(yk * yk + d2 * d2))
         out[i] = best
 
@@ -317,9 +329,18 @@ def signed_distance(geometry: ObstacleGeometry, points_m: np.ndarray) -> np.ndar
             p = (geometry.radius_m, geometry.height_m, 0.0)
         out = np.empty(pts.shape[0])
         yaw = float(geometry.yaw_rad)
-        closed_form_sd(_CLOSED_FORM[shape], np.ascontiguousarray(pts),
-                        np.asarray(geometry.anchor_m, float), yaw != 0.0, math.cos(yaw),
-                        math.sin(yaw), float(p[0]), float(p[1]), float(p[2]), out)
+        closed_form_sd(
+            _CLOSED_FORM[shape],
+            np.ascontiguousarray(pts),
+            np.asarray(geometry.anchor_m, float),
+            yaw != 0.0,
+            math.cos(yaw),
+            math.sin(yaw),
+            float(p[0]),
+            float(p[1]),
+            float(p[2]),
+            out,
+        )
         return out
     body = _body_points(geometry, pts)
     if shape is Shape.ELLIPSOID:
@@ -329,8 +350,7 @@ def signed_distance(geometry: ObstacleGeometry, points_m: np.ndarray) -> np.ndar
     raise ValueError(f"unknown shape {shape}")  # pragma: no cover
 
 
-_CLOSED_FORM = {Shape.SPHERE: SD_SPHERE, Shape.BOX: SD_BOX, Shape.CYLINDER: SD_CYLINDER,
-                Shape.CONE: SD_CONE}
+_CLOSED_FORM = {Shape.SPHERE: SD_SPHERE, Shape.BOX: SD_BOX, Shape.CYLINDER: SD_CYLINDER, Shape.CONE: SD_CONE}
 
 
 def count_entries(distance: np.ndarray, present: np.ndarray) -> int:

@@ -68,7 +68,6 @@ def closed_form_sd(kind, pts, anchor, yawed, c, s, p0, p1, p2, out):
             h = p1
             rho = math.hypot(b0, b1)
             z = b2
-            d = min(segment_distance_1(rho, z, 0.0, 0.0, R, 0.0),
-                    segment_distance_1(rho, z, R, 0.0, 0.0, h))
+            d = min(segment_distance_1(rho, z, 0.0, 0.0, R, 0.0), segment_distance_1(rho, z, R, 0.0, 0.0, h))
             inside = (z > 0.0) and (z < h) and (rho < R * (1.0 - z / h))
             out[i] = -d if inside else d

@@ -32,8 +32,7 @@ class PolylinePath:
         self.points = np.array(points)
         seg = np.diff(self.points, axis=0)
         self.seg_len = np.linalg.norm(seg, axis=1)
-        self.seg_dir = np.divide(seg, self.seg_len[:, None], out=np.zeros_like(seg),
-                                 where=self.seg_len[:, None] > 0)
+        self.seg_dir = np.divide(seg, self.seg_len[:, None], out=np.zeros_like(seg), where=self.seg_len[:, None] > 0)
         self.cum = np.concatenate([[0.0], np.cumsum(self.seg_len)])
         self.total_m = float(self.cum[-1])
         self.speed = speed_mps
@@ -83,8 +82,9 @@ class _LegStart:
     accel_mps2: float
 
 
-def _leg_motion(p0: np.ndarray, v0: np.ndarray, omega: float, accel: float,
-                tau: float) -> tuple[np.ndarray, np.ndarray]:
+def _leg_motion(
+    p0: np.ndarray, v0: np.ndarray, omega: float, accel: float, tau: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Position and velocity after ``tau`` s of a turn at ``omega`` (about +z) with ``accel``
     along the velocity, starting from (p0, v0).  Exact: the speed is s0 + a·t (held at zero
     once it reaches zero), the horizontal direction rotates at omega, the climb angle is kept.
@@ -118,8 +118,9 @@ def _leg_motion(p0: np.ndarray, v0: np.ndarray, omega: float, accel: float,
     return position, velocity
 
 
-def _leg_motion_many(p0: np.ndarray, v0: np.ndarray, omega: float, accel: float,
-                     tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _leg_motion_many(
+    p0: np.ndarray, v0: np.ndarray, omega: float, accel: float, tau: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """:func:`_leg_motion` at many ``tau`` (n,) at once ((n, 3) each; the same formulas)."""
     n = tau.shape[0]
     s0 = float(np.linalg.norm(v0))
@@ -168,9 +169,11 @@ class TargetTruth:
             if leg.velocity_mps is not None:
                 v = np.asarray(leg.velocity_mps, float)
             if leg.accel_mps2 > 0.0 and np.linalg.norm(v) < _STOP_SPEED_MPS:
-                raise ScenarioError(f"{file}: target.legs[{i}].accel_mps2: the target is stopped at the "
-                                    f"start of this leg, so acceleration along its velocity has no direction; "
-                                    f"set target.legs[{i}].velocity_mps")
+                raise ScenarioError(
+                    f"{file}: target.legs[{i}].accel_mps2: the target is stopped at the "
+                    f"start of this leg, so acceleration along its velocity has no direction; "
+                    f"set target.legs[{i}].velocity_mps"
+                )
             self._legs.append(_LegStart(t, p, v, leg.duration_s, leg.turn_rate_rad_s, leg.accel_mps2))
             p, v = _leg_motion(p, v, leg.turn_rate_rad_s, leg.accel_mps2, leg.duration_s)
             t += leg.duration_s
@@ -190,8 +193,12 @@ class TargetTruth:
             leg = self._legs[i]
             rows = leg_of == i
             pos[rows], vel[rows] = _leg_motion_many(
-                leg.position_m, leg.velocity_mps, leg.turn_rate_rad_s, leg.accel_mps2,
-                np.maximum(t[rows] - leg.time_s, 0.0))
+                leg.position_m,
+                leg.velocity_mps,
+                leg.turn_rate_rad_s,
+                leg.accel_mps2,
+                np.maximum(t[rows] - leg.time_s, 0.0),
+            )
         return pos, vel
 
     def state(self, time_s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -200,8 +207,9 @@ class TargetTruth:
             return self._path.state(time_s)
         i = max(bisect.bisect_right(self._starts, time_s) - 1, 0)
         leg = self._legs[i]
-        return _leg_motion(leg.position_m, leg.velocity_mps, leg.turn_rate_rad_s, leg.accel_mps2,
-                           max(time_s - leg.time_s, 0.0))
+        return _leg_motion(
+            leg.position_m, leg.velocity_mps, leg.turn_rate_rad_s, leg.accel_mps2, max(time_s - leg.time_s, 0.0)
+        )
 
 
 class ObstacleTruth:
@@ -210,8 +218,11 @@ class ObstacleTruth:
     def __init__(self, spec: ObstacleSpec):
         self.spec = spec
         self._anchor0 = np.asarray(spec.geometry.anchor_m, float)
-        self._path = (PolylinePath(spec.geometry.anchor_m, spec.waypoints_m, spec.speed_mps, spec.loop)
-                      if spec.waypoints_m else None)
+        self._path = (
+            PolylinePath(spec.geometry.anchor_m, spec.waypoints_m, spec.speed_mps, spec.loop)
+            if spec.waypoints_m
+            else None
+        )
         self._velocity = None if spec.velocity_mps is None else np.asarray(spec.velocity_mps, float)
 
     def anchor(self, time_s: float) -> np.ndarray:

@@ -41,12 +41,23 @@ def row(scenario, seed, collisions=0, clearance=10.0, settled=None, settle=None,
     """A hand-made results row; ``None`` is a metric the run did not report."""
     i = next(_index)
     return ResultRow(
-        index=i, run_id=f"{scenario}/seed={seed}/point-mass", scenario=scenario, scenario_path=f"/s/{scenario}.toml",
-        seed_index=seed, seed=seed, model="point-mass", termination=Termination.ERROR if error else Termination.COMPLETED,
-        passed=not error, error=error, collisions=None if error else collisions,
-        min_clearance_m=None if error else clearance, standoff_error_rms_m=None if error else rms,
-        standoff_error_rms_settled_m=settled, settle_time_s=settle,
-        planner_ms_mean=None if error else ms, planner_ms_max=None if error else ms * 3,
+        index=i,
+        run_id=f"{scenario}/seed={seed}/point-mass",
+        scenario=scenario,
+        scenario_path=f"/s/{scenario}.toml",
+        seed_index=seed,
+        seed=seed,
+        model="point-mass",
+        termination=Termination.ERROR if error else Termination.COMPLETED,
+        passed=not error,
+        error=error,
+        collisions=None if error else collisions,
+        min_clearance_m=None if error else clearance,
+        standoff_error_rms_m=None if error else rms,
+        standoff_error_rms_settled_m=settled,
+        settle_time_s=settle,
+        planner_ms_mean=None if error else ms,
+        planner_ms_max=None if error else ms * 3,
     )
 
 
@@ -100,10 +111,18 @@ def test_pairs_are_only_where_both_have_the_metric():
 # ----------------------------------------------------------------------------------------------
 def _hand_rows():
     return {
-        "fixed": [row("a", 0, settled=4.0, settle=50.0), row("a", 1, settled=None, settle=None, collisions=2, clearance=-3.0),
-                  row("a", 2, settled=6.0, settle=70.0), row("a", 3, error="RuntimeError: boom")],
-        "optimised": [row("a", 0, settled=3.0, settle=40.0), row("a", 1, settled=2.0, settle=45.0),
-                      row("a", 2, settled=None, settle=None), row("a", 3, settled=1.0, settle=30.0)],
+        "fixed": [
+            row("a", 0, settled=4.0, settle=50.0),
+            row("a", 1, settled=None, settle=None, collisions=2, clearance=-3.0),
+            row("a", 2, settled=6.0, settle=70.0),
+            row("a", 3, error="RuntimeError: boom"),
+        ],
+        "optimised": [
+            row("a", 0, settled=3.0, settle=40.0),
+            row("a", 1, settled=2.0, settle=45.0),
+            row("a", 2, settled=None, settle=None),
+            row("a", 3, settled=1.0, settle=30.0),
+        ],
     }
 
 
@@ -137,8 +156,10 @@ def test_settled_rms_wilcoxon_uses_pairs_where_both_settled():
 
 
 def test_all_zero_differences_say_so():
-    rows = {"fixed": [row("a", s, settled=2.0, settle=10.0) for s in range(5)],
-            "optimised": [row("a", s, settled=2.0, settle=10.0) for s in range(5)]}
+    rows = {
+        "fixed": [row("a", s, settled=2.0, settle=10.0) for s in range(5)],
+        "optimised": [row("a", s, settled=2.0, settle=10.0) for s in range(5)],
+    }
     md = markdown_table(summarise(rows), compare_modes(rows))
     assert "Δ 0, p = 1 (all 5 differences zero): unchanged" in md
 
@@ -148,10 +169,12 @@ def test_paired_cells_carry_the_four_verdicts_with_evidence():
     (equivalent), and on 3 seeds of scenario b keeps 5 m less (inconclusive, with why)."""
     rng = np.random.default_rng(3)
     jitter = rng.normal(0.0, 0.01, size=20).tolist()
-    rows = {"fixed": [row("a", k, clearance=20.0, rms=10.0) for k in range(20)]
-            + [row("b", k, clearance=20.0) for k in range(3)],
-            "optimised": [row("a", k, clearance=23.0 + jitter[k], rms=10.0 + jitter[k]) for k in range(20)]
-            + [row("b", k, clearance=15.0 + 0.1 * k) for k in range(3)]}
+    rows = {
+        "fixed": [row("a", k, clearance=20.0, rms=10.0) for k in range(20)]
+        + [row("b", k, clearance=20.0) for k in range(3)],
+        "optimised": [row("a", k, clearance=23.0 + jitter[k], rms=10.0 + jitter[k]) for k in range(20)]
+        + [row("b", k, clearance=15.0 + 0.1 * k) for k in range(3)],
+    }
     tests = {(t.scenario, t.metric): t for t in compare_modes(rows)}
     assert tests[("a", "min_clearance_m")].judgement.verdict.value == "improved"
     assert tests[("a", "standoff_error_rms_m")].judgement.verdict.value == "equivalent"
@@ -159,13 +182,17 @@ def test_paired_cells_carry_the_four_verdicts_with_evidence():
     assert b.verdict.value == "inconclusive" and b.every_pair_worse
     md = markdown_table(summarise(rows), list(tests.values()))
     assert "(20 pairs): improved" in md and "(20 pairs): equivalent" in md and "(3 pairs): inconclusive" in md
-    assert ("- b, optimised − fixed, min clearance m: **inconclusive**: 3 pairs: Wilcoxon cannot reach "
-            "α = 0.05 below 6 pairs; every pair is worse by more than the tolerance") in md
+    assert (
+        "- b, optimised − fixed, min clearance m: **inconclusive**: 3 pairs: Wilcoxon cannot reach "
+        "α = 0.05 below 6 pairs; every pair is worse by more than the tolerance"
+    ) in md
 
 
 def test_pooled_rows_and_tests_pair_by_scenario_and_seed():
-    rows = {"fixed": [row(s, k, settled=5.0 + k, settle=10.0) for s in ("a", "b") for k in range(4)],
-            "optimised": [row(s, k, settled=4.0 + k, settle=10.0) for s in ("b", "a") for k in range(4)]}
+    rows = {
+        "fixed": [row(s, k, settled=5.0 + k, settle=10.0) for s in ("a", "b") for k in range(4)],
+        "optimised": [row(s, k, settled=4.0 + k, settle=10.0) for s in ("b", "a") for k in range(4)],
+    }
     pooled = {r.mode: r for r in summarise(rows) if r.scenario == POOLED}
     assert pooled["fixed"].runs == 8 and pooled["fixed"].estimates["standoff_error_rms_settled_m"].mean == 6.5
     t = next(t for t in compare_modes(rows) if t.scenario == POOLED and t.metric == "standoff_error_rms_settled_m")
@@ -239,20 +266,51 @@ def _circle(n: int, radius: np.ndarray) -> VehicleHistory:
 
 def _no_planner() -> PlannerHistory:
     e = np.zeros((0, 3))
-    return PlannerHistory(np.zeros(0), e, np.zeros(0), np.zeros(0), np.zeros(0), e, np.zeros((0, 3, 3)),
-                          np.zeros(0), np.zeros(0, int), np.zeros((0, 0, 3)), (), [], [])
+    return PlannerHistory(
+        np.zeros(0),
+        e,
+        np.zeros(0),
+        np.zeros(0),
+        np.zeros(0),
+        e,
+        np.zeros((0, 3, 3)),
+        np.zeros(0),
+        np.zeros(0, int),
+        np.zeros((0, 0, 3)),
+        (),
+        [],
+        [],
+    )
 
 
 def test_settled_standoff_rms_is_from_the_runs_own_settle_time():
     # 100 m off the circle for 30 s, then 4 m off (inside the 10 % band of r_d = 150 m) to the end.
     radius = np.where(np.arange(100) < 30, 250.0, 154.0)
-    m = compute_metrics(_circle(100, radius), _no_planner(), (), standoff_radius_m=150.0, standoff_height_m=100.0,
-                        settle_s=10.0, collisions=0, wall_time_s=1.0)
+    m = compute_metrics(
+        _circle(100, radius),
+        _no_planner(),
+        (),
+        standoff_radius_m=150.0,
+        standoff_height_m=100.0,
+        settle_s=10.0,
+        collisions=0,
+        wall_time_s=1.0,
+    )
     assert m.settle_time_s == 30.0
     assert m.standoff_error_rms_settled_m == pytest.approx(4.0)
-    assert m.standoff_error_rms_m == pytest.approx(math.sqrt((20 * 100.0**2 + 70 * 4.0**2) / 90))  # the contract's RMS from settle_s = 10 s still sees the transient
-    never = compute_metrics(_circle(50, np.full(50, 250.0)), _no_planner(), (), standoff_radius_m=150.0,
-                            standoff_height_m=100.0, settle_s=None, collisions=0, wall_time_s=1.0)
+    assert m.standoff_error_rms_m == pytest.approx(
+        math.sqrt((20 * 100.0**2 + 70 * 4.0**2) / 90)
+    )  # the contract's RMS from settle_s = 10 s still sees the transient
+    never = compute_metrics(
+        _circle(50, np.full(50, 250.0)),
+        _no_planner(),
+        (),
+        standoff_radius_m=150.0,
+        standoff_height_m=100.0,
+        settle_s=None,
+        collisions=0,
+        wall_time_s=1.0,
+    )
     assert never.settle_time_s is None and never.standoff_error_rms_settled_m is None
 
 
@@ -271,8 +329,23 @@ _FAIL_SEED = [None]
 
 def test_end_to_end_two_tiny_scenarios(tmp_path, capsys):
     out = tmp_path / "abl"
-    argv = ["ablate", *TINY, "--modes", "none,fixed,optimised", "--seeds", "3", "--set", "duration_s=12",
-            "--set", "expect.settle_s=0", "--workers", "0", "--no-progress", "--out", str(out)]
+    argv = [
+        "ablate",
+        *TINY,
+        "--modes",
+        "none,fixed,optimised",
+        "--seeds",
+        "3",
+        "--set",
+        "duration_s=12",
+        "--set",
+        "expect.settle_s=0",
+        "--workers",
+        "0",
+        "--no-progress",
+        "--out",
+        str(out),
+    ]
     assert main(argv) == 0
     md = (out / "ablation.md").read_text()
     head = md.splitlines()[0]
@@ -315,9 +388,17 @@ def test_a_failing_run_is_reported_and_the_others_go_on(tmp_path):
     from flowtrack.sim.scenario.loader import load_scenario
 
     _FAIL_SEED[0] = derive_seed(load_scenario(TINY[1]).seed, 1)
-    outcome = ablation.run_ablation(tmp_path, TINY, seeds=2, modes=("fixed", "optimised"),
-                                    sets=[("duration_s", 8.0)], workers=0, progress=False, runner=failing_runner,
-                                    commit="test")
+    outcome = ablation.run_ablation(
+        tmp_path,
+        TINY,
+        seeds=2,
+        modes=("fixed", "optimised"),
+        sets=[("duration_s", 8.0)],
+        workers=0,
+        progress=False,
+        runner=failing_runner,
+        commit="test",
+    )
     assert [(m, r.seed) for m, r in outcome.failed] == [("fixed", _FAIL_SEED[0])]
     fx = next(r for r in outcome.rows if r.scenario == "turn-guard-tower" and r.mode == "fixed")
     assert (fx.runs, fx.errors, fx.measured) == (2, 1, 1)

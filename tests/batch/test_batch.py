@@ -255,6 +255,7 @@ def test_two_workers_equal_one_worker_and_serial(scenarios, tmp_path):
 
 def test_dask_local_equals_process_pool(scenarios, tmp_path):
     import distributed  # noqa: F401  (a declared dependency: a broken import fails here, never skips)
+
     plan = plan_for(scenarios, seeds=1)
     ref = run_batch(plan, tmp_path / "pool", workers=2, runner=fake_runner, progress=False)
     got = run_batch(plan, tmp_path / "dask", workers=2, dask="local", runner=fake_runner, progress=False)
@@ -277,6 +278,7 @@ def _env(**extra) -> dict:
 
 def test_external_dask_scheduler_and_worker_equal_process_pool(scenarios, tmp_path):
     import distributed  # a declared dependency: a broken import fails here, never skips
+
     dask_bin = Path(PY).with_name("dask")
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"
@@ -285,13 +287,19 @@ def test_external_dask_scheduler_and_worker_equal_process_pool(scenarios, tmp_pa
         procs.append(
             subprocess.Popen(
                 [str(dask_bin), "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
-                env=_env(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+                env=_env(),
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+                start_new_session=True,
             )
         )
         procs.append(
             subprocess.Popen(
                 [str(dask_bin), "worker", address, "--nworkers", "2", "--nthreads", "1", "--no-dashboard"],
-                env=_env(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+                env=_env(),
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+                start_new_session=True,
                 cwd=tmp_path,
             )
         )
@@ -326,9 +334,25 @@ def test_external_dask_scheduler_and_worker_equal_process_pool(scenarios, tmp_pa
 # ----------------------------------------------------------------------------------------------
 def _batch_cmd(scen_dir: Path, out: Path, *extra: str) -> list[str]:
     return [
-        PY, "-m", "flowtrack.sim.batch.cli", "batch", str(scen_dir), "--seeds", "3",
-        "--grid", "planner.rho0=0.5,2.0", "--grid", "uav.speed_mps=18,24",
-        "--runner", "test_batch:fake_runner", "--workers", "2", "--out", str(out), "--no-progress", *extra,
+        PY,
+        "-m",
+        "flowtrack.sim.batch.cli",
+        "batch",
+        str(scen_dir),
+        "--seeds",
+        "3",
+        "--grid",
+        "planner.rho0=0.5,2.0",
+        "--grid",
+        "uav.speed_mps=18,24",
+        "--runner",
+        "test_batch:fake_runner",
+        "--workers",
+        "2",
+        "--out",
+        str(out),
+        "--no-progress",
+        *extra,
     ]
 
 
@@ -336,8 +360,12 @@ def _batch_cmd(scen_dir: Path, out: Path, *extra: str) -> list[str]:
 def test_killed_batch_resumes_with_every_run_exactly_once(scenarios, tmp_path, sig):
     out = tmp_path / "killed"
     proc = subprocess.Popen(
-        _batch_cmd(scenarios, out), env=_env(**{FAKE_SLEEP_ENV: "0.1"}), cwd=REPO,
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True,
+        _batch_cmd(scenarios, out),
+        env=_env(**{FAKE_SLEEP_ENV: "0.1"}),
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
     )
     deadline = time.monotonic() + SUBPROCESS_TIMEOUT_S
     try:
@@ -357,7 +385,11 @@ def test_killed_batch_resumes_with_every_run_exactly_once(scenarios, tmp_path, s
         assert proc.returncode == 130
 
     done = subprocess.run(
-        _batch_cmd(scenarios, out, "--resume"), env=_env(), cwd=REPO, capture_output=True, text=True,
+        _batch_cmd(scenarios, out, "--resume"),
+        env=_env(),
+        cwd=REPO,
+        capture_output=True,
+        text=True,
         timeout=SUBPROCESS_TIMEOUT_S,
     )
     assert done.returncode == 1, done.stderr  # beta fails its 9 m clearance bound in some runs
@@ -393,8 +425,17 @@ def test_resume_refuses_a_different_batch(scenarios, tmp_path):
 def test_a_scenario_that_raises_is_a_row_and_the_others_finish(scenarios, tmp_path, capsys):
     write_scenario(scenarios, "boom", seed=1)
     args = Namespace(
-        scenarios=[str(scenarios)], seeds=2, set=None, grid=None, model=None, workers=2, dask=None,
-        out=str(tmp_path / "out"), resume=False, runner="test_batch:fake_runner", no_progress=True,
+        scenarios=[str(scenarios)],
+        seeds=2,
+        set=None,
+        grid=None,
+        model=None,
+        workers=2,
+        dask=None,
+        out=str(tmp_path / "out"),
+        resume=False,
+        runner="test_batch:fake_runner",
+        no_progress=True,
     )
     assert batch_cli.batch_handler(args) == 1
     rows = read_rows(tmp_path / "out" / "results.csv")
@@ -426,8 +467,17 @@ def test_a_run_that_kills_its_worker_is_a_row_and_the_others_finish(scenarios, t
 
 def test_bad_override_is_a_usage_error(scenarios, tmp_path, capsys):
     args = Namespace(
-        scenarios=[str(scenarios)], seeds=1, set=["planner.rho0"], grid=None, model=None, workers=1, dask=None,
-        out=str(tmp_path / "o"), resume=False, runner=None, no_progress=True,
+        scenarios=[str(scenarios)],
+        seeds=1,
+        set=["planner.rho0"],
+        grid=None,
+        model=None,
+        workers=1,
+        dask=None,
+        out=str(tmp_path / "o"),
+        resume=False,
+        runner=None,
+        no_progress=True,
     )
     assert batch_cli.batch_handler(args) == 2
     assert "expected KEY=VALUE" in capsys.readouterr().err
@@ -464,7 +514,9 @@ def test_row_to_cells_to_row_is_the_same_row(scenarios, tmp_path):
     assert read_rows(tmp_path / "rt" / "results.csv") == outcome.rows
     alpha = next(r for r in outcome.rows if r.scenario == "alpha")
     assert isinstance(alpha.index, int) and isinstance(alpha.collisions, int)
-    assert isinstance(alpha.min_clearance_m, float) and alpha.min_clearance_by_obstacle_m == {"tower": alpha.min_clearance_m}
+    assert isinstance(alpha.min_clearance_m, float) and alpha.min_clearance_by_obstacle_m == {
+        "tower": alpha.min_clearance_m
+    }
     assert alpha.grid == (("planner.rho0", "0.5"), ("uav.speed_mps", "18"))
     assert alpha.overrides == {"planner.rho0": 0.5, "uav.speed_mps": 18}
     assert alpha.expect == {"collisions": alpha.collisions == 0, "min_clearance_m": alpha.min_clearance_m >= 5.0}
@@ -486,7 +538,7 @@ def _drop_column(path, name):
         table = list(csv.reader(fh))
     i = table[0].index(name)
     with open(path, "w", newline="") as fh:
-        csv.writer(fh, lineterminator="\n").writerows([row[:i] + row[i + 1:] for row in table])
+        csv.writer(fh, lineterminator="\n").writerows([row[:i] + row[i + 1 :] for row in table])
 
 
 def test_a_results_file_from_before_the_planner_column_resumes_in_its_own_columns(scenarios, tmp_path):
@@ -510,8 +562,9 @@ def test_a_results_file_from_before_the_planner_column_resumes_in_its_own_column
     assert list(table[0]) == next(csv.reader(lines[:1]))  # the file's own header, no planner
     want = list(csv.DictReader(lines))
     drop = NONDETERMINISTIC_COLUMNS
-    assert [{k: v for k, v in r.items() if k not in drop} for r in table] == \
-        [{k: v for k, v in r.items() if k not in drop} for r in want]
+    assert [{k: v for k, v in r.items() if k not in drop} for r in table] == [
+        {k: v for k, v in r.items() if k not in drop} for r in want
+    ]
 
 
 def test_the_planner_column_names_the_kind_a_grid_flies(scenarios, tmp_path):
@@ -569,8 +622,17 @@ def test_a_results_file_with_a_missing_column_is_refused(tmp_path):
 
 def test_a_bad_scenario_key_stops_the_batch_before_any_run(scenarios, tmp_path, capsys):
     args = Namespace(
-        scenarios=[str(scenarios)], seeds=1, set=["planner.no_such_key=1"], grid=None, model=None, workers=1,
-        dask=None, out=str(tmp_path / "o"), resume=False, runner=None, no_progress=True,
+        scenarios=[str(scenarios)],
+        seeds=1,
+        set=["planner.no_such_key=1"],
+        grid=None,
+        model=None,
+        workers=1,
+        dask=None,
+        out=str(tmp_path / "o"),
+        resume=False,
+        runner=None,
+        no_progress=True,
     )
     assert batch_cli.batch_handler(args) == 2
     err = capsys.readouterr().err
@@ -591,13 +653,20 @@ def test_real_simulator_batch_is_identical_on_one_and_two_workers(tmp_path):
     write_scenario(d, "real-a", seed=5, duration_s=REAL_DURATION_S)
     write_scenario(d, "real-b", seed=9, duration_s=REAL_DURATION_S)
     # 2 scenarios x 2 rho0 x 5 seeds = 20 runs, with the settle time early enough to get tracking metrics
-    plan = plan_batch([d], seeds=5, sets=[("expect.settle_s", 5.0), ("planner.optimize", False)], grid=[parse_grid("planner.rho0=0.5,2.0")])
+    plan = plan_batch(
+        [d],
+        seeds=5,
+        sets=[("expect.settle_s", 5.0), ("planner.optimize", False)],
+        grid=[parse_grid("planner.rho0=0.5,2.0")],
+    )
     assert len(plan.specs) == 20
     one = run_batch(plan, tmp_path / "w1", workers=1, progress=False)
     two = run_batch(plan, tmp_path / "w2", workers=2, progress=False)
     assert [r.error for r in one.rows] == [""] * 20, one.rows[0].error
     assert [r.error for r in two.rows] == [""] * 20, two.rows[0].error
-    assert comparable(read_rows(tmp_path / "w1" / "results.csv")) == comparable(read_rows(tmp_path / "w2" / "results.csv"))
+    assert comparable(read_rows(tmp_path / "w1" / "results.csv")) == comparable(
+        read_rows(tmp_path / "w2" / "results.csv")
+    )
     # the seeds matter: within a (scenario, grid point), every seed gives another noise draw
     groups = {}
     for r in one.rows:

@@ -63,8 +63,9 @@ min_clearance_m = 5.0
 def write_orbit_scenarios(d: Path, planner_extra: str = "") -> None:
     d.mkdir(parents=True, exist_ok=True)
     for name, seed, x, y in (("north-tower", 3, 0.0, 150.0), ("east-tower", 8, 150.0, 0.0)):
-        (d / f"{name}.toml").write_text(ORBIT_THROUGH_TOWER.format(name=name, seed=seed, x=x, y=y,
-                                                                   planner_extra=planner_extra))
+        (d / f"{name}.toml").write_text(
+            ORBIT_THROUGH_TOWER.format(name=name, seed=seed, x=x, y=y, planner_extra=planner_extra)
+        )
 
 
 @pytest.fixture(scope="module")
@@ -108,9 +109,14 @@ def test_ifds_to_no_avoidance_fails_and_names_collisions_and_clearance(batches, 
     for r in none_rows:
         assert f"new collision: {r.run_id}" in out
     for scenario in ("north-tower", "east-tower"):
-        assert re.search(rf"{scenario} \(point-mass, lgvf-ifds\)\s+regressed\s+6 pairs\s+6 paired runs collide", out), out
-        assert re.search(rf"{scenario} \(point-mass, lgvf-ifds\): min_clearance_m regressed beyond 1 \(mean [\d.]+ -> -[\d.]+, "
-                         rf"p = 0\.0312\)", out), out
+        assert re.search(rf"{scenario} \(point-mass, lgvf-ifds\)\s+regressed\s+6 pairs\s+6 paired runs collide", out), (
+            out
+        )
+        assert re.search(
+            rf"{scenario} \(point-mass, lgvf-ifds\): min_clearance_m regressed beyond 1 \(mean [\d.]+ -> -[\d.]+, "
+            rf"p = 0\.0312\)",
+            out,
+        ), out
     md = batches / "none" / "compare.md"
     plot = batches / "none" / "compare-min_clearance_m.png"
     assert f"wrote {md}" in out and f"wrote {plot}" in out
@@ -162,16 +168,30 @@ def test_with_few_pairs_a_consistent_loss_is_inconclusive_and_still_fails(batche
     assert clearance["verdict"] == "inconclusive" and clearance["every_pair_worse"]
     assert clearance["why"].startswith("3 pairs: Wilcoxon cannot reach α = 0.05 below 6 pairs; every pair is worse")
     assert len(s["new_collisions"]) == 3 and s["verdict"] == "regressed"
-    assert any("min_clearance_m worse by more than 1 on every one of 3 pairs" in g
-               for g in json.loads(out)["gate_failures"])
+    assert any(
+        "min_clearance_m worse by more than 1 on every one of 3 pairs" in g for g in json.loads(out)["gate_failures"]
+    )
 
 
 def test_a_run_that_no_longer_completes_fails_the_gate(batches, capsys, tmp_path):
     rows = read_rows(batches / "ifds" / RESULTS_FILE)
-    broken = dataclasses.replace(rows[0], termination=Termination.ERROR, passed=False, error="RuntimeError: boom",
-                                 **{name: None for name in ("collisions", "min_clearance_m", "standoff_error_rms_m",
-                                                            "standoff_error_max_m", "height_error_rms_m",
-                                                            "settle_time_s")})
+    broken = dataclasses.replace(
+        rows[0],
+        termination=Termination.ERROR,
+        passed=False,
+        error="RuntimeError: boom",
+        **{
+            name: None
+            for name in (
+                "collisions",
+                "min_clearance_m",
+                "standoff_error_rms_m",
+                "standoff_error_max_m",
+                "height_error_rms_m",
+                "settle_time_s",
+            )
+        },
+    )
     (tmp_path / "new").mkdir()
     write_sorted(tmp_path / "new" / RESULTS_FILE, result_columns(()), [broken, *rows[1:]])
     c = compare.compare_batches(batches / "ifds", tmp_path / "new")
@@ -204,8 +224,11 @@ def _snippet() -> str:
     return match.group(1)
 
 
-@pytest.mark.parametrize("change, gate", [('avoidance = "none"\n', 1), ('rho0 = 1.0\n', 0)],
-                         ids=["avoidance-off-fails", "same-flight-passes"])
+@pytest.mark.parametrize(
+    "change, gate",
+    [('avoidance = "none"\n', 1), ("rho0 = 1.0\n", 0)],
+    ids=["avoidance-off-fails", "same-flight-passes"],
+)
 def test_the_documented_gate_snippet_works_as_written(tmp_path, change, gate):
     """The docs' bash snippet in a git checkout: main flies IFDS; the change edits the scenarios."""
     repo = tmp_path / "repo"
@@ -213,9 +236,14 @@ def test_the_documented_gate_snippet_works_as_written(tmp_path, change, gate):
     for f in (repo / "scenarios").glob("*.toml"):  # one scenario keeps the test short
         if f.stem != "north-tower":
             f.unlink()
-    env = dict(os.environ, PATH=os.pathsep.join([str(Path(sys.executable).parent), os.environ.get("PATH", "")]),
-               GIT_AUTHOR_NAME="t", GIT_AUTHOR_EMAIL="t@example.org", GIT_COMMITTER_NAME="t",
-               GIT_COMMITTER_EMAIL="t@example.org")
+    env = dict(
+        os.environ,
+        PATH=os.pathsep.join([str(Path(sys.executable).parent), os.environ.get("PATH", "")]),
+        GIT_AUTHOR_NAME="t",
+        GIT_AUTHOR_EMAIL="t@example.org",
+        GIT_COMMITTER_NAME="t",
+        GIT_COMMITTER_EMAIL="t@example.org",
+    )
     git = lambda *a: subprocess.run(["git", *a], cwd=repo, env=env, check=True, capture_output=True)
     (repo / ".gitignore").write_text("runs/\n")
     git("init", "-q", "-b", "main")
@@ -227,7 +255,10 @@ def test_the_documented_gate_snippet_works_as_written(tmp_path, change, gate):
     git("commit", "-qam", "the change")
     out = subprocess.run(["bash", "-c", _snippet()], cwd=repo, env=env, capture_output=True, text=True, timeout=300)
     assert out.returncode == gate, out.stdout + out.stderr
-    assert subprocess.run(["git", "branch", "--show-current"], cwd=repo, capture_output=True, text=True).stdout == "change\n"
+    assert (
+        subprocess.run(["git", "branch", "--show-current"], cwd=repo, capture_output=True, text=True).stdout
+        == "change\n"
+    )
     assert "north-tower (point-mass, lgvf-ifds)" in out.stdout
     assert ("gate FAILED" if gate else "gate passed") in out.stdout
     verdict = "regressed" if gate else "unchanged"  # rho0 = 1.0 is the default: the same flight

@@ -31,18 +31,19 @@ def test_a_point_of_the_cube_is_an_encounter_of_the_family_and_always_the_same()
     u = np.random.default_rng(4).uniform(size=dimension("straight-road"))
     a = encounter("straight-road", u, "x", 3)
     assert a == encounter("straight-road", u, "x", 3)
-    assert a["target"]["velocity_mps"] != [0.0, 0.0, 0.0]          # the family's own target motion
-    assert 1 <= len(a["obstacles"]) <= 4                             # and its own obstacle count
+    assert a["target"]["velocity_mps"] != [0.0, 0.0, 0.0]  # the family's own target motion
+    assert 1 <= len(a["obstacles"]) <= 4  # and its own obstacle count
     speed = math.hypot(*a["target"]["velocity_mps"][:2])
-    assert 3.0 - 1e-9 <= speed <= 10.0 + 1e-9                        # 0.3 to 1 of half the UAV speed
+    assert 3.0 - 1e-9 <= speed <= 10.0 + 1e-9  # 0.3 to 1 of half the UAV speed
 
 
 def test_an_obstacles_coordinates_do_not_move_when_an_earlier_obstacle_changes_shape():
     """Each coordinate is one parameter: obstacle 1 keeps its place when obstacle 0's shape changes."""
     fam = "parked-clutter"
     slots = layout(fam)
-    shape0 = min((k for k in slots if len(k[0]) == 2 and k[0][1][0] == "_shape" and k[0][0][2] == 0),
-                 key=lambda k: k[0][1][1])  # the first request of the first _shape call: its shape
+    shape0 = min(
+        (k for k in slots if len(k[0]) == 2 and k[0][1][0] == "_shape" and k[0][0][2] == 0), key=lambda k: k[0][1][1]
+    )  # the first request of the first _shape call: its shape
     u = np.random.default_rng(0).uniform(size=len(slots))
     shapes, anchors = set(), set()
     for value in (0.05, 0.25, 0.45, 0.65, 0.85):
@@ -62,8 +63,19 @@ def test_falsify_finds_a_collision_that_random_draws_with_the_same_budget_miss(t
     the family's first 16 random draws keep more than 50 m."""
     found = {}
     for search in ("cma", "random"):
-        req = F.Request("gusty", 16, 1, "min_clearance", tmp_path / search, search=search, popsize=8,
-                        sigma0=0.1, confirm=0, overrides=WEAK, workers=0)
+        req = F.Request(
+            "gusty",
+            16,
+            1,
+            "min_clearance",
+            tmp_path / search,
+            search=search,
+            popsize=8,
+            sigma0=0.1,
+            confirm=0,
+            overrides=WEAK,
+            workers=0,
+        )
         out = F.falsify(req, log=lambda *a, **k: None)
         rows = list(out.ledger.rows.values())
         assert len(rows) == 16 and len({r.id for r in rows}) == 16
@@ -90,10 +102,22 @@ def geometry_runner(scenario_path: str, overrides: dict, model: str | None, seed
     start = np.array(raw["uav"]["position_m"][:2])
     gaps = [np.linalg.norm(np.array(o.get("center_m", o.get("base_m"))[:2]) - start) for o in raw["obstacles"]]
     clearance = float(min(gaps)) - 300.0 if gaps else None
-    metrics = Metrics(collisions=int(clearance is not None and clearance < 0), min_clearance_m=clearance,
-                      min_clearance_by_obstacle_m={}, standoff_error_rms_m=1.0, standoff_error_max_m=2.0,
-                      height_error_rms_m=1.0, settle_time_s=10.0, path_length_m=1.0, target_estimate_rmse_m=1.0,
-                      planner_ms_mean=0.1, planner_ms_max=0.1, sim_time_s=1.0, wall_time_s=0.01, real_time_factor=100.0)
+    metrics = Metrics(
+        collisions=int(clearance is not None and clearance < 0),
+        min_clearance_m=clearance,
+        min_clearance_by_obstacle_m={},
+        standoff_error_rms_m=1.0,
+        standoff_error_max_m=2.0,
+        height_error_rms_m=1.0,
+        settle_time_s=10.0,
+        path_length_m=1.0,
+        target_estimate_rmse_m=1.0,
+        planner_ms_mean=0.1,
+        planner_ms_max=0.1,
+        sim_time_s=1.0,
+        wall_time_s=0.01,
+        real_time_factor=100.0,
+    )
     return RunResult(raw["name"], model or "aerosonde", seed, Termination.COMPLETED, "", metrics, (), None, None)
 
 
@@ -101,8 +125,18 @@ INTERRUPT_AT = [0]
 
 
 def _request(out: Path, search: str = "cma") -> F.Request:
-    return F.Request("crossing-threats", 12, 3, "min_clearance", out, search=search, popsize=4, confirm=2,
-                     workers=0, runner=geometry_runner)
+    return F.Request(
+        "crossing-threats",
+        12,
+        3,
+        "min_clearance",
+        out,
+        search=search,
+        popsize=4,
+        confirm=2,
+        workers=0,
+        runner=geometry_runner,
+    )
 
 
 def _ledger(out: Path) -> list[tuple[str, float]]:
@@ -122,12 +156,12 @@ def test_an_interrupted_falsification_resumes_with_no_candidate_lost_or_counted_
     INTERRUPT_AT[0] = stop_at  # the stop_at-th flight is interrupted (Ctrl-C, SIGTERM)
     with pytest.raises(KeyboardInterrupt):
         F.falsify(_request(tmp_path / "cut"), log=lambda *a, **k: None)
-    flown_before = CALLS[:stop_at - 1]
+    flown_before = CALLS[: stop_at - 1]
     CALLS.clear()
     INTERRUPT_AT[0] = 0
     out = F.falsify(_request(tmp_path / "cut"), log=lambda *a, **k: None)
-    assert _ledger(tmp_path / "cut") == whole                         # the same candidates, the same scores
-    assert not set(CALLS[:-2]) & set(flown_before)                    # nothing screened twice
+    assert _ledger(tmp_path / "cut") == whole  # the same candidates, the same scores
+    assert not set(CALLS[:-2]) & set(flown_before)  # nothing screened twice
     assert sorted(CALLS[:-2] + flown_before) == sorted(i for i, _ in whole)  # and none lost
     assert [c.id for c, _ in out.confirmed] == [i for i, _ in sorted(whole, key=lambda r: r[1])[:2]]
 
@@ -163,14 +197,19 @@ def test_worst_files_carry_the_familys_bounds_and_both_fidelities_values(tmp_pat
 # ----------------------------------------------------------------------------------------------
 # Bad input: one line, exit 2
 # ----------------------------------------------------------------------------------------------
-@pytest.mark.parametrize("args, message", [
-    (["nope", "--budget", "5"], "unknown family 'nope'; `flowtrack generate --list` names them"),
-    (["gusty", "--budget", "0"], "--budget must be >= 1, got 0"),
-    (["gusty", "--budget", "4", "--objective", "speed"],
-     "--objective 'speed': not a metric falsify can search; give one of min_clearance, standoff"),
-    (["gusty", "--budget", "4", "--set", "planner.rho0"], "bad override 'planner.rho0': expected KEY=VALUE"),
-    (["gusty", "--budget", "4", "--resume"], "nothing to resume (no falsify.json)"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["nope", "--budget", "5"], "unknown family 'nope'; `flowtrack generate --list` names them"),
+        (["gusty", "--budget", "0"], "--budget must be >= 1, got 0"),
+        (
+            ["gusty", "--budget", "4", "--objective", "speed"],
+            "--objective 'speed': not a metric falsify can search; give one of min_clearance, standoff",
+        ),
+        (["gusty", "--budget", "4", "--set", "planner.rho0"], "bad override 'planner.rho0': expected KEY=VALUE"),
+        (["gusty", "--budget", "4", "--resume"], "nothing to resume (no falsify.json)"),
+    ],
+)
 def test_bad_requests_are_one_line_errors_with_exit_2(tmp_path, capsys, args, message):
     out = tmp_path / "f"
     assert main(["falsify", *args, "--out", str(out)]) == 2

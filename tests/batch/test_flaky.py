@@ -29,14 +29,17 @@ def test_wilson_is_the_score_interval():
         assert hi == pytest.approx(min(1.0, centre + half), abs=1e-9)
 
 
-@pytest.mark.parametrize("k, n, threshold, verdict", [
-    (20, 20, 0.8, "passes"),   # [0.84, 1.00] above 0.8
-    (6, 6, 0.8, "passes"),     # [0.61, 1.00] straddles, but every seed passed
-    (19, 20, 0.8, "flaky"),    # [0.76, 0.99] straddles with a failure seen
-    (3, 6, 0.5, "flaky"),
-    (10, 20, 0.8, "fails"),    # [0.30, 0.70] below 0.8
-    (0, 3, 0.1, "fails"),      # no seed passed
-])
+@pytest.mark.parametrize(
+    "k, n, threshold, verdict",
+    [
+        (20, 20, 0.8, "passes"),  # [0.84, 1.00] above 0.8
+        (6, 6, 0.8, "passes"),  # [0.61, 1.00] straddles, but every seed passed
+        (19, 20, 0.8, "flaky"),  # [0.76, 0.99] straddles with a failure seen
+        (3, 6, 0.5, "flaky"),
+        (10, 20, 0.8, "fails"),  # [0.30, 0.70] below 0.8
+        (0, 3, 0.1, "fails"),  # no seed passed
+    ],
+)
 def test_a_bound_passes_fails_or_is_flaky_by_its_interval(k, n, threshold, verdict):
     lo, hi = wilson(k, n)
     assert judge(k, n, lo, hi, threshold) == verdict
@@ -50,8 +53,10 @@ def split(tmp_path_factory):
     base = HEAD.format(duration_s=32.0, turn_guard="true").replace('name = "planted"', 'name = "split"') + TOWER
     src = d / "split.toml"
     src.write_text(base)
-    values = sorted((run_scenario(load_scenario(src, seed=derive_seed(5, k))).metrics.min_clearance_m
-                     for k in range(SEEDS)), reverse=True)
+    values = sorted(
+        (run_scenario(load_scenario(src, seed=derive_seed(5, k))).metrics.min_clearance_m for k in range(SEEDS)),
+        reverse=True,
+    )
     assert values[2] > values[3], values  # distinct around the split
     bound = 0.5 * (values[2] + values[3])
     src.write_text(base.replace("collisions = 0\n", f"collisions = 0\nmin_clearance_m = {bound!r}\n"))

@@ -24,8 +24,14 @@ def pytest_in(cwd: Path, *args: str) -> subprocess.CompletedProcess:
     """A fresh ``python -m pytest`` in ``cwd`` (the plugin comes in through its entry point)."""
     env = {k: v for k, v in os.environ.items() if not k.startswith("PYTEST_")}
     env["PATH"] = os.pathsep.join([str(BIN), env.get("PATH", "")])
-    return subprocess.run([sys.executable, "-m", "pytest", "-p", "no:cacheprovider", *args], cwd=cwd, env=env,
-                          capture_output=True, text=True, timeout=TIMEOUT_S)
+    return subprocess.run(
+        [sys.executable, "-m", "pytest", "-p", "no:cacheprovider", *args],
+        cwd=cwd,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=TIMEOUT_S,
+    )
 
 
 @pytest.fixture()
@@ -54,15 +60,22 @@ def test_a_folder_of_scenarios_gives_one_item_each_and_names_the_failed_bound(fo
     assert "settings.toml" not in text
     # the command reproduces the failure: exit 1, the same value
     env = dict(os.environ, PATH=os.pathsep.join([str(BIN), os.environ.get("PATH", "")]))
-    again = subprocess.run(shlex.split(rerun) + ["--no-rrd", "--out", str(folder / "rerun")], cwd=folder.parent,
-                           env=env, capture_output=True, text=True, timeout=TIMEOUT_S)
+    again = subprocess.run(
+        shlex.split(rerun) + ["--no-rrd", "--out", str(folder / "rerun")],
+        cwd=folder.parent,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=TIMEOUT_S,
+    )
     assert again.returncode == 1, again.stderr
     assert line.strip() in again.stdout
 
 
 def test_seeds_and_models_options(folder):
-    out = pytest_in(folder, "--collect-only", "-q", "--flowtrack-seeds", "3", "--flowtrack-models",
-                    "point-mass", "alpha.toml")
+    out = pytest_in(
+        folder, "--collect-only", "-q", "--flowtrack-seeds", "3", "--flowtrack-models", "point-mass", "alpha.toml"
+    )
     items = [ln for ln in out.stdout.splitlines() if "::" in ln]
     assert items == [f"alpha.toml::alpha[point-mass-seed={derive_seed(3, k)}]" for k in range(3)], out.stdout
     # a failing item with --flowtrack-models re-runs with --model
@@ -103,9 +116,14 @@ def test_toml_files_are_collected_only_when_asked(folder):
     (project / "pytest.ini").write_text("[pytest]\ntestpaths = test_plain.py regress\nflowtrack_scenarios = regress\n")
     ini = pytest_in(project, "--collect-only", "-q")
     items = [ln for ln in ini.stdout.splitlines() if "::" in ln]
-    assert sorted(items) == sorted(["test_plain.py::test_one", "regress/alpha.toml::alpha[point-mass-seed=3]",
-                                    "regress/beta.toml::beta[point-mass-seed=7]",
-                                    "regress/gamma.toml::gamma[point-mass-seed=11]"]), ini.stdout
+    assert sorted(items) == sorted(
+        [
+            "test_plain.py::test_one",
+            "regress/alpha.toml::alpha[point-mass-seed=3]",
+            "regress/beta.toml::beta[point-mass-seed=7]",
+            "regress/gamma.toml::gamma[point-mass-seed=11]",
+        ]
+    ), ini.stdout
     # paths given: only those, the ini option does not add the others
     given = pytest_in(project, "--collect-only", "-q", "test_plain.py")
     assert [ln for ln in given.stdout.splitlines() if "::" in ln] == ["test_plain.py::test_one"], given.stdout
@@ -131,13 +149,17 @@ def test_a_baseline_batch_gives_compares_verdicts_and_its_gate(folder, tmp_path)
     assert re.search(r"alpha \(point-mass, lgvf-ifds\)\s+unchanged\s+1 pairs", text), text
     better = tmp_path / "better"
     better.mkdir()
-    rows = [dataclasses.replace(r, min_clearance_m=r.min_clearance_m + 10.0) if r.scenario == "alpha" else r
-            for r in read_rows(base / RESULTS_FILE)]
+    rows = [
+        dataclasses.replace(r, min_clearance_m=r.min_clearance_m + 10.0) if r.scenario == "alpha" else r
+        for r in read_rows(base / RESULTS_FILE)
+    ]
     write_sorted(better / RESULTS_FILE, result_columns(()), rows)
     out = pytest_in(folder.parent, "regress", "-q", "-n", "2", "--flowtrack-baseline", str(better))
     text = out.stdout + out.stderr
     assert out.returncode == 1, text
     assert re.search(r"\b2 passed\b", text) and "gate FAILED" in text, text
-    assert ("min_clearance_m: inconclusive: 1 pairs: Wilcoxon cannot reach α = 0.05 below 6 pairs; every pair is "
-            "worse by more than the tolerance") in text
+    assert (
+        "min_clearance_m: inconclusive: 1 pairs: Wilcoxon cannot reach α = 0.05 below 6 pairs; every pair is "
+        "worse by more than the tolerance"
+    ) in text
     assert "alpha (point-mass, lgvf-ifds): min_clearance_m worse by more than 1 on every one of 1 pairs" in text

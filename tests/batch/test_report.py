@@ -29,7 +29,9 @@ def batch_dir(tmp_path_factory):
     write_scenario(scen, "beta", seed=7, min_clearance_m=9.0)
     write_scenario(scen, "boom", seed=1)
     plan = plan_batch(
-        [scen], seeds=4, sets=[("planner.orbit", "cw")],
+        [scen],
+        seeds=4,
+        sets=[("planner.orbit", "cw")],
         grid=[parse_grid("planner.rho0=0.5,2.0"), parse_grid("planner.optimize=true,false")],
     )
     run_batch(plan, d / "out", workers=0, runner=fake_runner, progress=False)
@@ -69,7 +71,7 @@ def test_worst_runs_come_first_with_commands_that_rerun_them(batch_dir):
     completed = [r for r in worst if r.completed]
     failing = [r for r in completed if r.expect_failed]
     assert completed[: len(failing)] == failing  # then failed bounds
-    passing = completed[len(failing):]
+    passing = completed[len(failing) :]
     clear = [r.min_clearance_m for r in passing]
     assert clear == sorted(clear)  # then least clearance
 
@@ -80,10 +82,16 @@ def test_worst_runs_come_first_with_commands_that_rerun_them(batch_dir):
     assert argv[argv.index("--model") + 1] == "point-mass"
     assert argv[argv.index("--out") + 1] == "/tmp/x y"
     sets = dict(parse_override(argv[i + 1]) for i, a in enumerate(argv) if a == "--set")
-    assert sets == json.loads(row.to_cells()["overrides"]) == row.overrides == {
-        "planner.orbit": "cw", "planner.rho0": 2.0 if row.grid_value("planner.rho0") == "2.0" else 0.5,
-        "planner.optimize": False,
-    }
+    assert (
+        sets
+        == json.loads(row.to_cells()["overrides"])
+        == row.overrides
+        == {
+            "planner.orbit": "cw",
+            "planner.rho0": 2.0 if row.grid_value("planner.rho0") == "2.0" else 0.5,
+            "planner.optimize": False,
+        }
+    )
 
     report.build_report(batch_dir)
     md = (batch_dir / "report.md").read_text()
@@ -185,10 +193,14 @@ def test_grid_points_get_compares_verdicts_against_the_first(batch_dir):
     report.build_report(batch_dir)
     md = (batch_dir / "report.md").read_text()
     assert "## Grid points against the first, run by run" in md
-    assert ("| alpha | point-mass | planner.rho0=2.0, planner.optimize=true | min_clearance_m | 4 | 15 | inconclusive | "
-            "4 pairs: Wilcoxon cannot reach α = 0.05 below 6 pairs; every pair is better by more than the tolerance") in md
-    assert ("| alpha | point-mass | planner.rho0=0.5, planner.optimize=false | min_clearance_m | 4 | 0 | unchanged | "
-            "all 4 differences are exactly 0 |") in md
+    assert (
+        "| alpha | point-mass | planner.rho0=2.0, planner.optimize=true | min_clearance_m | 4 | 15 | inconclusive | "
+        "4 pairs: Wilcoxon cannot reach α = 0.05 below 6 pairs; every pair is better by more than the tolerance"
+    ) in md
+    assert (
+        "| alpha | point-mass | planner.rho0=0.5, planner.optimize=false | min_clearance_m | 4 | 0 | unchanged | "
+        "all 4 differences are exactly 0 |"
+    ) in md
 
 
 def test_the_report_labels_rows_by_planner_kind(tmp_path):

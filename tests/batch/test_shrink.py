@@ -62,9 +62,11 @@ def planted(d: Path, turn_guard: bool = False, duration_s: float = 32.0) -> Path
         side = 1.0 if k < 10 else -1.0
         if k == 13:  # the cause sits among the distractors, not first
             text += TOWER
-        text += (f'\n[[obstacles]]\nname = "distractor-{k}"\nshape = "sphere"\n'
-                 f"center_m = [{-1200.0 + 180.0 * (k % 10):.1f}, {side * 900.0 + 37.3 * (k % 10):.1f}, 60.0]\n"
-                 f"radius_m = 25.0\n")
+        text += (
+            f'\n[[obstacles]]\nname = "distractor-{k}"\nshape = "sphere"\n'
+            f"center_m = [{-1200.0 + 180.0 * (k % 10):.1f}, {side * 900.0 + 37.3 * (k % 10):.1f}, 60.0]\n"
+            f"radius_m = 25.0\n"
+        )
     path = d / "planted.toml"
     path.write_text(text)
     return path
@@ -92,17 +94,21 @@ def test_an_input_that_does_not_fail_is_exit_1_saying_so(tmp_path, capsys):
     src = planted(tmp_path, turn_guard=True)
     assert main(["shrink", str(src), "--until", "collisions > 0", "--out", str(tmp_path / "out")]) == 1
     err = capsys.readouterr().err.strip().splitlines()[-1]
-    assert err == (f'flowtrack shrink: {src} does not fail: --until "collisions > 0" is false (collisions 0); '
-                   f"nothing to shrink")
+    assert err == (
+        f'flowtrack shrink: {src} does not fail: --until "collisions > 0" is false (collisions 0); nothing to shrink'
+    )
     assert not (tmp_path / "out").exists()
 
 
-@pytest.mark.parametrize("until, message", [
-    ("collisions >> 0", "cannot read 'collisions >> 0'"),
-    ("speed > 3", "'speed' is not a metric"),
-    ("", "empty"),
-    ("collisions > 0 and", "cannot read"),
-])
+@pytest.mark.parametrize(
+    "until, message",
+    [
+        ("collisions >> 0", "cannot read 'collisions >> 0'"),
+        ("speed > 3", "'speed' is not a metric"),
+        ("", "empty"),
+        ("collisions > 0 and", "cannot read"),
+    ],
+)
 def test_an_until_that_does_not_parse_is_one_line_exit_2(tmp_path, capsys, until, message):
     src = planted(tmp_path)
     assert main(["shrink", str(src), "--until", until, "--out", str(tmp_path / "out")]) == 2
@@ -121,10 +127,22 @@ def test_a_file_the_loader_refuses_is_exit_2(tmp_path, capsys):
 class _R:
     def __init__(self, passed: bool, **m):
         self.passed = passed
-        base = dict(collisions=0, min_clearance_m=None, min_clearance_by_obstacle_m={}, standoff_error_rms_m=None,
-                    standoff_error_max_m=None, height_error_rms_m=None, settle_time_s=None, path_length_m=0.0,
-                    target_estimate_rmse_m=None, planner_ms_mean=0.0, planner_ms_max=0.0, sim_time_s=0.0,
-                    wall_time_s=0.0, real_time_factor=1.0)
+        base = dict(
+            collisions=0,
+            min_clearance_m=None,
+            min_clearance_by_obstacle_m={},
+            standoff_error_rms_m=None,
+            standoff_error_max_m=None,
+            height_error_rms_m=None,
+            settle_time_s=None,
+            path_length_m=0.0,
+            target_estimate_rmse_m=None,
+            planner_ms_mean=0.0,
+            planner_ms_max=0.0,
+            sim_time_s=0.0,
+            wall_time_s=0.0,
+            real_time_factor=1.0,
+        )
         self.metrics = Metrics(**{**base, **m})
 
 

@@ -24,13 +24,27 @@ def fidelity_runner(scenario_path: str, overrides: dict, model: str | None, seed
     i = int(raw["name"][1:])
     clearance = (POINT_MASS if model == "point-mass" else SIX_DOF)[i]
     standoff = 10.0 + (i if model == "point-mass" else (5 - i) * 0.5 + i)
-    metrics = Metrics(collisions=int(clearance < 0), min_clearance_m=clearance, min_clearance_by_obstacle_m={},
-                      standoff_error_rms_m=standoff, standoff_error_max_m=standoff, height_error_rms_m=1.0,
-                      settle_time_s=10.0, path_length_m=1.0, target_estimate_rmse_m=1.0, planner_ms_mean=0.1,
-                      planner_ms_max=0.1, sim_time_s=8.0, wall_time_s=0.01, real_time_factor=100.0)
+    metrics = Metrics(
+        collisions=int(clearance < 0),
+        min_clearance_m=clearance,
+        min_clearance_by_obstacle_m={},
+        standoff_error_rms_m=standoff,
+        standoff_error_max_m=standoff,
+        height_error_rms_m=1.0,
+        settle_time_s=10.0,
+        path_length_m=1.0,
+        target_estimate_rmse_m=1.0,
+        planner_ms_mean=0.1,
+        planner_ms_max=0.1,
+        sim_time_s=8.0,
+        wall_time_s=0.01,
+        real_time_factor=100.0,
+    )
     bound = float(raw["expect"]["min_clearance_m"])
-    expect = (ExpectationResult("collisions", 0.0, float(metrics.collisions), metrics.collisions == 0),
-              ExpectationResult("min_clearance_m", bound, clearance, clearance >= bound))
+    expect = (
+        ExpectationResult("collisions", 0.0, float(metrics.collisions), metrics.collisions == 0),
+        ExpectationResult("min_clearance_m", bound, clearance, clearance >= bound),
+    )
     return RunResult(raw["name"], model, seed, Termination.COMPLETED, "", metrics, expect, None, None)
 
 
@@ -45,8 +59,21 @@ def folder(tmp_path):
 
 def test_triage_flies_the_k_worst_in_6dof_and_reports_rank_agreement_and_disagreements(folder, tmp_path, capsys):
     out = tmp_path / "tri"
-    code = main(["batch", str(folder), "--triage", "4", "--runner", "test_triage:fidelity_runner", "--workers", "0",
-                 "--out", str(out), "--no-progress"])
+    code = main(
+        [
+            "batch",
+            str(folder),
+            "--triage",
+            "4",
+            "--runner",
+            "test_triage:fidelity_runner",
+            "--workers",
+            "0",
+            "--out",
+            str(out),
+            "--no-progress",
+        ]
+    )
     assert code == 1  # runs fail their bounds
     data = json.loads((out / "triage.json").read_text())
     assert data["runs"] == 6 and data["confirmed"] == 4 and data["model"] == "aerosonde"
@@ -68,14 +95,32 @@ def test_triage_flies_the_k_worst_in_6dof_and_reports_rank_agreement_and_disagre
     assert "1 of 4 confirmed runs disagree about pass/fail" in capsys.readouterr().out
 
 
-@pytest.mark.parametrize("extra, message", [
-    (["--triage", "0"], "--triage must be >= 1, got 0"),
-    (["--triage", "2", "--model", "aerosonde"], "--triage flies point-mass and then --triage-model: give no --model"),
-    (["--triage", "2", "--triage-model", "point-mass"], "the confirmation is the 6-DOF fidelity"),
-])
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--triage", "0"], "--triage must be >= 1, got 0"),
+        (
+            ["--triage", "2", "--model", "aerosonde"],
+            "--triage flies point-mass and then --triage-model: give no --model",
+        ),
+        (["--triage", "2", "--triage-model", "point-mass"], "the confirmation is the 6-DOF fidelity"),
+    ],
+)
 def test_bad_triage_requests_are_one_line_exit_2(folder, tmp_path, capsys, extra, message):
-    code = main(["batch", str(folder), *extra, "--runner", "test_triage:fidelity_runner", "--workers", "0",
-                 "--out", str(tmp_path / "t"), "--no-progress"])
+    code = main(
+        [
+            "batch",
+            str(folder),
+            *extra,
+            "--runner",
+            "test_triage:fidelity_runner",
+            "--workers",
+            "0",
+            "--out",
+            str(tmp_path / "t"),
+            "--no-progress",
+        ]
+    )
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and message in err
 

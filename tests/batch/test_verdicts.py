@@ -22,15 +22,31 @@ from flowtrack.sim.run.results import Termination
 from flowtrack.sim.tools.cli import main as flowtrack
 
 BASE_CLEARANCE = 40.0
-BASE_STANDOFF = 20.0   # standoff tolerance: 5 % of the base mean = 1 m
+BASE_STANDOFF = 20.0  # standoff tolerance: 5 % of the base mean = 1 m
 
 
 def row(i: int, **metrics) -> ResultRow:
-    values = dict(collisions=0, min_clearance_m=BASE_CLEARANCE, standoff_error_rms_m=BASE_STANDOFF,
-                  standoff_error_max_m=40.0, height_error_rms_m=2.0, settle_time_s=50.0)
+    values = dict(
+        collisions=0,
+        min_clearance_m=BASE_CLEARANCE,
+        standoff_error_rms_m=BASE_STANDOFF,
+        standoff_error_max_m=40.0,
+        height_error_rms_m=2.0,
+        settle_time_s=50.0,
+    )
     values.update(metrics)
-    return ResultRow(index=i, run_id=f"s/seed={i}/point-mass", scenario="s", scenario_path="s.toml", seed_index=i,
-                     seed=i, model="point-mass", termination=Termination.COMPLETED, passed=True, **values)
+    return ResultRow(
+        index=i,
+        run_id=f"s/seed={i}/point-mass",
+        scenario="s",
+        scenario_path="s.toml",
+        seed_index=i,
+        seed=i,
+        model="point-mass",
+        termination=Termination.COMPLETED,
+        passed=True,
+        **values,
+    )
 
 
 def write_batch(d: Path, rows: list[ResultRow]) -> Path:
@@ -51,13 +67,18 @@ def pair_batches(tmp_path: Path, n: int, new_metrics, base_metrics=lambda i: {})
 
 
 def test_three_pairs_each_60_m_worse_are_inconclusive_and_fail_the_gate(tmp_path, capsys):
-    base, new = pair_batches(tmp_path, 3, lambda i: {"min_clearance_m": BASE_CLEARANCE - 60.0 + 0.1 * i},
-                             lambda i: {"min_clearance_m": BASE_CLEARANCE + 0.1 * i})
+    base, new = pair_batches(
+        tmp_path,
+        3,
+        lambda i: {"min_clearance_m": BASE_CLEARANCE - 60.0 + 0.1 * i},
+        lambda i: {"min_clearance_m": BASE_CLEARANCE + 0.1 * i},
+    )
     c = compare.compare_batches(base, new)
     m = metric(c, "min_clearance_m")
     assert m.verdict is Verdict.INCONCLUSIVE and m.every_pair_worse
-    assert m.why.startswith("3 pairs: Wilcoxon cannot reach α = 0.05 below 6 pairs; "
-                            "every pair is worse by more than the tolerance")
+    assert m.why.startswith(
+        "3 pairs: Wilcoxon cannot reach α = 0.05 below 6 pairs; every pair is worse by more than the tolerance"
+    )
     assert m.pairs_needed == 6 and "about 6 pairs would reach α = 0.05" in m.why
     assert not c.passed and "consistent-regression rule" in c.gate_failures[0]
     assert flowtrack(["compare", str(base), str(new)]) == 1
@@ -69,8 +90,12 @@ def test_three_pairs_each_60_m_worse_are_inconclusive_and_fail_the_gate(tmp_path
 def test_twenty_pairs_of_the_same_noise_are_equivalent(tmp_path):
     rng = np.random.default_rng(7)
     noise = rng.normal(0.0, 0.2, size=(2, 20)).tolist()
-    base, new = pair_batches(tmp_path, 20, lambda i: {"standoff_error_rms_m": BASE_STANDOFF + noise[1][i]},
-                             lambda i: {"standoff_error_rms_m": BASE_STANDOFF + noise[0][i]})
+    base, new = pair_batches(
+        tmp_path,
+        20,
+        lambda i: {"standoff_error_rms_m": BASE_STANDOFF + noise[1][i]},
+        lambda i: {"standoff_error_rms_m": BASE_STANDOFF + noise[0][i]},
+    )
     c = compare.compare_batches(base, new)
     m = metric(c, "standoff_error_rms_m")
     assert m.verdict is Verdict.EQUIVALENT, m.why
@@ -115,15 +140,23 @@ def test_a_metric_only_one_batch_has_is_unpaired(tmp_path, capsys):
 
 def test_a_regression_of_the_standoff_alone_fails_the_gate(tmp_path):
     """No collision, clearance identical: only standoff_error_rms_m doubles, on 6 pairs."""
-    base, new = pair_batches(tmp_path, 6, lambda i: {"standoff_error_rms_m": 2.0 * (BASE_STANDOFF + i)},
-                             lambda i: {"standoff_error_rms_m": BASE_STANDOFF + i})
+    base, new = pair_batches(
+        tmp_path,
+        6,
+        lambda i: {"standoff_error_rms_m": 2.0 * (BASE_STANDOFF + i)},
+        lambda i: {"standoff_error_rms_m": BASE_STANDOFF + i},
+    )
     c = compare.compare_batches(base, new)
     assert metric(c, "min_clearance_m").verdict is Verdict.UNCHANGED
     assert metric(c, "standoff_error_rms_m").verdict is Verdict.REGRESSED
     assert len(c.gate_failures) == 1 and "standoff_error_rms_m regressed" in c.gate_failures[0]
     # The same doubling on 3 pairs: inconclusive, and the consistent-regression rule still fails it.
-    base, new = pair_batches(tmp_path / "three", 3, lambda i: {"standoff_error_rms_m": 2.0 * (BASE_STANDOFF + i)},
-                             lambda i: {"standoff_error_rms_m": BASE_STANDOFF + i})
+    base, new = pair_batches(
+        tmp_path / "three",
+        3,
+        lambda i: {"standoff_error_rms_m": 2.0 * (BASE_STANDOFF + i)},
+        lambda i: {"standoff_error_rms_m": BASE_STANDOFF + i},
+    )
     c = compare.compare_batches(base, new)
     assert metric(c, "standoff_error_rms_m").verdict is Verdict.INCONCLUSIVE
     assert c.gate_failures and "standoff_error_rms_m worse by more than" in c.gate_failures[0]
@@ -139,13 +172,16 @@ def test_strict_fails_on_any_inconclusive_gate_metric(tmp_path):
     assert not strict.passed and "inconclusive (--strict)" in strict.gate_failures[0]
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--alpha", "0.5"], "--alpha 0.5: must lie strictly between 0 and 0.5"),
-    (["--alpha", "0"], "--alpha 0: must lie strictly between 0 and 0.5"),
-    (["--alpha", "nan"], "--alpha nan: must lie strictly between 0 and 0.5"),
-    (["--min-pairs", "0"], "--min-pairs 0: must be at least 1"),
-    (["--min-pairs", "4"], "--min-pairs 4: refusing to judge: s (point-mass) has 3 pairs"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--alpha", "0.5"], "--alpha 0.5: must lie strictly between 0 and 0.5"),
+        (["--alpha", "0"], "--alpha 0: must lie strictly between 0 and 0.5"),
+        (["--alpha", "nan"], "--alpha nan: must lie strictly between 0 and 0.5"),
+        (["--min-pairs", "0"], "--min-pairs 0: must be at least 1"),
+        (["--min-pairs", "4"], "--min-pairs 4: refusing to judge: s (point-mass) has 3 pairs"),
+    ],
+)
 def test_bad_options_are_one_line_usage_errors(tmp_path, capsys, args, message):
     base, new = pair_batches(tmp_path, 3, lambda i: {})
     assert flowtrack(["compare", str(base), str(new), *args]) == 2

@@ -19,16 +19,18 @@ def test_import_flowtrack_gives_the_public_api_without_the_simulator():
     import subprocess
     import sys
 
-    code = ("import sys, flowtrack\n"
-            "assert not any(m.startswith('flowtrack.sim') for m in sys.modules), 'import flowtrack imported sim'\n"
-            "from flowtrack.sim.run.loop import run_scenario\n"
-            "from flowtrack.sim.run.results import RunResult\n"
-            "from flowtrack.planner.interface import build_planner\n"
-            "assert flowtrack.run_scenario is run_scenario and flowtrack.RunResult is RunResult\n"
-            "assert flowtrack.build_planner is build_planner\n"
-            "assert all(getattr(flowtrack, n) is not None for n in flowtrack.__all__)\n"
-            "assert set(flowtrack.__all__) <= set(dir(flowtrack))\n"
-            "try:\n    flowtrack.nope\nexcept AttributeError as e:\n    print(e)\n")
+    code = (
+        "import sys, flowtrack\n"
+        "assert not any(m.startswith('flowtrack.sim') for m in sys.modules), 'import flowtrack imported sim'\n"
+        "from flowtrack.sim.run.loop import run_scenario\n"
+        "from flowtrack.sim.run.results import RunResult\n"
+        "from flowtrack.planner.interface import build_planner\n"
+        "assert flowtrack.run_scenario is run_scenario and flowtrack.RunResult is RunResult\n"
+        "assert flowtrack.build_planner is build_planner\n"
+        "assert all(getattr(flowtrack, n) is not None for n in flowtrack.__all__)\n"
+        "assert set(flowtrack.__all__) <= set(dir(flowtrack))\n"
+        "try:\n    flowtrack.nope\nexcept AttributeError as e:\n    print(e)\n"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd="/")
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "module 'flowtrack' has no attribute 'nope'"

@@ -43,7 +43,7 @@ def table_rows(text: str, header: str) -> list[list[str]]:
     lines = text.splitlines()
     start = next(i for i, line in enumerate(lines) if line.startswith(header))
     rows = []
-    for line in lines[start + 2:]:
+    for line in lines[start + 2 :]:
         if not line.startswith("|"):
             break
         rows.append([c.strip() for c in line.strip().strip("|").split(" | ")])
@@ -66,8 +66,11 @@ CONSTANTS = table_rows(DOC.read_text(encoding="utf-8"), "| constant | value |")
 def test_the_constants_table_lists_the_tuning_constants():
     names = {row[0].strip("`") for row in CONSTANTS}
     assert len(CONSTANTS) >= 30
-    assert {"flowtrack.planner.optimize.optimizer.WORK_BUDGET", "flowtrack.planner.avoidance.guard.GRAZE_FRACTION",
-            "flowtrack.planner.optimize.pso.PSO_INERTIA"} <= names
+    assert {
+        "flowtrack.planner.optimize.optimizer.WORK_BUDGET",
+        "flowtrack.planner.avoidance.guard.GRAZE_FRACTION",
+        "flowtrack.planner.optimize.pso.PSO_INERTIA",
+    } <= names
 
 
 @pytest.mark.parametrize("row", CONSTANTS, ids=[r[0].strip("`") for r in CONSTANTS])
@@ -188,11 +191,14 @@ def _V(rel, r_d, H_s, C=1.0):
     return (r2 - r_d**2) ** 2 + C * H_s**2 * math.log(math.cosh(rel[2] / H_s))
 
 
-@pytest.mark.parametrize("p, tv", [
-    ((400.0, -250.0, 180.0), (0.0, 0.0, 0.0)),
-    ((60.0, 30.0, 40.0), (5.0, -3.0, 0.0)),
-    ((-170.0, 90.0, 130.0), (-6.0, 2.0, 0.0)),
-])
+@pytest.mark.parametrize(
+    "p, tv",
+    [
+        ((400.0, -250.0, 180.0), (0.0, 0.0, 0.0)),
+        ((60.0, 30.0, 40.0), (5.0, -3.0, 0.0)),
+        ((-170.0, 90.0, 130.0), (-6.0, 2.0, 0.0)),
+    ],
+)
 def test_lyapunov_derivative_formula_of_section_3(p, tv):
     """dV/dt = α/√(1+s_z²)·(−4r(r²−r_d²)²/(r²+r_d²) − C H_s tanγ_c tanh²(e/H_s)), C = 1."""
     r_d, h_star, H_s, gc, V0 = 150.0, 100.0, 40.0, math.radians(15.0), 20.0
@@ -206,8 +212,10 @@ def test_lyapunov_derivative_formula_of_section_3(p, tv):
     e = rel0[2]
     s_z = -math.tan(gc) * math.tanh(e / H_s)
     alpha = float(np.linalg.norm(w))  # ‖α d‖ = α since d is a unit vector
-    analytic = alpha / math.sqrt(1 + s_z**2) * (
-        -4 * r * (r * r - r_d**2) ** 2 / (r * r + r_d**2)
-        - H_s * math.tan(gc) * math.tanh(e / H_s) ** 2)
+    analytic = (
+        alpha
+        / math.sqrt(1 + s_z**2)
+        * (-4 * r * (r * r - r_d**2) ** 2 / (r * r + r_d**2) - H_s * math.tan(gc) * math.tanh(e / H_s) ** 2)
+    )
     assert analytic <= 0.0
     assert numeric == pytest.approx(analytic, rel=LYAPUNOV_REL_TOL)

@@ -6,9 +6,12 @@ import importlib
 import pytest
 from conftest import ROOT
 
-MODULES = sorted("flowtrack." + ".".join(p.relative_to(ROOT).with_suffix("").parts)
-                 for d in ("planner", "sim") for p in (ROOT / d).rglob("*.py")
-                 if p.stem != "__init__" and ">>> " in p.read_text())
+MODULES = sorted(
+    "flowtrack." + ".".join(p.relative_to(ROOT).with_suffix("").parts)
+    for d in ("planner", "sim")
+    for p in (ROOT / d).rglob("*.py")
+    if p.stem != "__init__" and ">>> " in p.read_text()
+)
 
 
 def test_there_are_examples():

@@ -14,7 +14,8 @@ from flowtrack.sim.tools.results_page import BEGIN, DATA, END, PAGE, README
 def test_the_committed_page_and_readme_are_what_the_data_gives():
     for path, text in results_page.expected(ROOT).items():
         assert path.read_text(encoding="utf-8") == text, (
-            f"{path.relative_to(ROOT)} is not what docs/data gives: run `flowtrack results`")
+            f"{path.relative_to(ROOT)} is not what docs/data gives: run `flowtrack results`"
+        )
 
 
 def test_every_data_file_names_its_commit_machine_and_command():
@@ -49,8 +50,12 @@ def test_check_fails_when_a_number_of_the_data_changes(tmp_path, capsys):
     path = root / DATA / "ablation.csv"
     with open(path, newline="", encoding="utf-8") as f:
         rows = list(csv.DictReader(f))
-    hit = next(r for r in rows if (r["kind"], r["scenario"], r["mode"], r["metric"])
-               == ("mean", "all scenarios", "optimised", "planner_ms_mean"))
+    hit = next(
+        r
+        for r in rows
+        if (r["kind"], r["scenario"], r["mode"], r["metric"])
+        == ("mean", "all scenarios", "optimised", "planner_ms_mean")
+    )
     hit["value"] = str(float(hit["value"]) + 0.5)
     with open(path, "w", newline="", encoding="utf-8") as f:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
@@ -65,14 +70,17 @@ def test_check_fails_when_a_number_of_the_data_changes(tmp_path, capsys):
     assert results_page.main(["--root", str(root)]) == 0
     assert results_page.main(["--check", "--root", str(root)]) == 0
     assert "| all scenarios | lgvf-ifds | 0/180 | 35.3 (15.7) | 4.58 (146/180) | – | 0.87 |" in (
-        root / README).read_text(encoding="utf-8")
+        root / README
+    ).read_text(encoding="utf-8")
 
 
 def test_check_fails_when_the_page_is_edited_by_hand(tmp_path, capsys):
     root = _copy(tmp_path)
     page = root / PAGE
-    page.write_text(page.read_text(encoding="utf-8").replace("| demo | aerosonde | 0 |", "| demo | aerosonde | 1 |"),
-                    encoding="utf-8")
+    page.write_text(
+        page.read_text(encoding="utf-8").replace("| demo | aerosonde | 0 |", "| demo | aerosonde | 1 |"),
+        encoding="utf-8",
+    )
     assert results_page.main(["--check", "--root", str(root)]) == 1
     assert "docs/results.md: 2 lines differ" in capsys.readouterr().err
 

@@ -11,7 +11,10 @@ SUFFIXES = {".py", ".md", ".toml", ".txt", ".cfg", ".ini", ".xml", ".sh", ""}
 
 #: A reference to the team's folder beside the checkout, or to a build machine's home/work paths.
 FORBIDDEN = [
-    (re.compile(r"\.\./shared\b|\bshared/(method|style|dependency-notes|scenario-format)\b"), "the team's reference folder"),
+    (
+        re.compile(r"\.\./shared\b|\bshared/(method|style|dependency-notes|scenario-format)\b"),
+        "the team's reference folder",
+    ),
     (re.compile(r"(?<![\w.])/(work|root|home/\w+|Users/\w+|tmp/flowtrack)/"), "a machine path"),
     (re.compile(r"\bpitfalls? \d+", re.IGNORECASE), "a pitfall number of a reference users never see"),
 ]
@@ -33,9 +36,14 @@ def offences(text: str):
 
 def test_the_patterns_catch_what_they_are_for():
     # assembled from pieces so that this file itself holds no such reference
-    planted = "see " + "../" + "shared/method.md §4.2 and " + "/wo" + "rk/main/sim/x.py, pit" + "fall 15, Pit" + "fall 2"
-    assert {w for w, _ in offences(planted)} == {"the team's reference folder", "a machine path",
-                                                "a pitfall number of a reference users never see"}
+    planted = (
+        "see " + "../" + "shared/method.md §4.2 and " + "/wo" + "rk/main/sim/x.py, pit" + "fall 15, Pit" + "fall 2"
+    )
+    assert {w for w, _ in offences(planted)} == {
+        "the team's reference folder",
+        "a machine path",
+        "a pitfall number of a reference users never see",
+    }
     assert [w for w, _ in offences("# Pit" + "fall 9: bearing")] == ["a pitfall number of a reference users never see"]
     assert not list(offences("docs/method.md §4.1; a shared 2-core machine; runs/demo/run.rrd"))
 

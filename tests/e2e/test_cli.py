@@ -19,9 +19,20 @@ FLOWTRACK = Path(sys.executable).parent / "flowtrack"
 E2E_TIMEOUT_S = 300
 
 CONTRACT_METRICS = {
-    "collisions", "min_clearance_m", "min_clearance_by_obstacle_m", "standoff_error_rms_m",
-    "standoff_error_max_m", "height_error_rms_m", "settle_time_s", "standoff_error_rms_settled_m", "path_length_m",
-    "target_estimate_rmse_m", "planner_ms_mean", "planner_ms_max", "sim_time_s", "wall_time_s",
+    "collisions",
+    "min_clearance_m",
+    "min_clearance_by_obstacle_m",
+    "standoff_error_rms_m",
+    "standoff_error_max_m",
+    "height_error_rms_m",
+    "settle_time_s",
+    "standoff_error_rms_settled_m",
+    "path_length_m",
+    "target_estimate_rmse_m",
+    "planner_ms_mean",
+    "planner_ms_max",
+    "sim_time_s",
+    "wall_time_s",
     "real_time_factor",
 }
 
@@ -81,8 +92,9 @@ def flowtrack(capsys, monkeypatch, tmp_path):
 def installed_flowtrack(*args: str, cwd: Path = ROOT, env: dict | None = None) -> subprocess.CompletedProcess:
     """The console script in a subprocess: entry point, imports and exit status as installed."""
     assert FLOWTRACK.is_file(), f"no console script {FLOWTRACK}: is the package installed (make install)?"
-    return subprocess.run([str(FLOWTRACK), *args], capture_output=True, text=True, cwd=cwd, env=env,
-                          timeout=E2E_TIMEOUT_S)
+    return subprocess.run(
+        [str(FLOWTRACK), *args], capture_output=True, text=True, cwd=cwd, env=env, timeout=E2E_TIMEOUT_S
+    )
 
 
 def short_scenario(tmp_path: Path, bound: float = 1000.0, name: str = "short") -> Path:
@@ -109,8 +121,15 @@ def test_e2e_run_writes_metrics_trajectory_and_recording(tmp_path):
     with open(out / "trajectory.csv") as fh:
         rows = list(csv.DictReader(fh))
     assert len(rows) == 20 * 120 + 1  # every vehicle tick, t = 0 included
-    for column in ("time_s", "uav_x_m", "uav_vz_mps", "target_y_m", "target_vx_mps", "estimate_x_m",
-                   "clearance_post_m"):
+    for column in (
+        "time_s",
+        "uav_x_m",
+        "uav_vz_mps",
+        "target_y_m",
+        "target_vx_mps",
+        "estimate_x_m",
+        "clearance_post_m",
+    ):
         assert column in rows[0]
     assert float(rows[-1]["time_s"]) == pytest.approx(20.0)
     assert (out / "run.rrd").stat().st_size > 0
@@ -139,8 +158,9 @@ def test_e2e_view_without_a_display_says_how_to_view_the_recording(tmp_path, flo
 
 def test_e2e_batch_runs_every_seed_and_writes_results(tmp_path):
     out = tmp_path / "batch"
-    proc = installed_flowtrack("batch", str(short_scenario(tmp_path)), "--seeds", "2", "--workers", "0",
-                               "--out", str(out), "--no-progress")
+    proc = installed_flowtrack(
+        "batch", str(short_scenario(tmp_path)), "--seeds", "2", "--workers", "0", "--out", str(out), "--no-progress"
+    )
     assert proc.returncode == 0, proc.stderr
     assert f"2/2 runs passed; results in {out / 'results.csv'}" in proc.stdout
     with open(out / "results.csv") as fh:
@@ -151,8 +171,12 @@ def test_e2e_batch_runs_every_seed_and_writes_results(tmp_path):
 
 def test_e2e_report_writes_the_markdown_report(tmp_path, flowtrack):
     out = tmp_path / "batch"
-    assert flowtrack("batch", str(short_scenario(tmp_path)), "--seeds", "2", "--workers", "0", "--out", str(out),
-                     "--no-progress").returncode == 0
+    assert (
+        flowtrack(
+            "batch", str(short_scenario(tmp_path)), "--seeds", "2", "--workers", "0", "--out", str(out), "--no-progress"
+        ).returncode
+        == 0
+    )
     proc = installed_flowtrack("report", str(out), "--no-html")
     assert proc.returncode == 0, proc.stderr
     wrote = [line.removeprefix("wrote ") for line in proc.stdout.splitlines()]
@@ -190,8 +214,7 @@ def test_check_exits_0_when_every_bound_holds(tmp_path, flowtrack):
     assert "PASS short" in proc.stdout and "1 passed, 0 failed" in proc.stdout
 
 
-@pytest.mark.parametrize("command", [[], ["run"], ["check"], ["batch"], ["report"], ["view"], ["bench"],
-                                     ["ablate"]])
+@pytest.mark.parametrize("command", [[], ["run"], ["check"], ["batch"], ["report"], ["view"], ["bench"], ["ablate"]])
 def test_help_everywhere(command, flowtrack):
     proc = flowtrack(*command, "--help")
     assert proc.returncode == 0 and "usage: flowtrack" in proc.stdout
@@ -208,8 +231,10 @@ def test_bad_override_is_a_user_error(tmp_path, flowtrack):
 def test_malformed_set_is_a_user_error_not_a_traceback(flowtrack):
     proc = flowtrack("run", "--set", "bad key=1", "--no-rrd")
     assert proc.returncode == 2
-    assert proc.stderr.strip() == ("flowtrack: error: --set: bad key 'bad key' in 'bad key=1': expected a dotted "
-                                   "key path such as planner.rho0 or obstacles[2].radius_m")
+    assert proc.stderr.strip() == (
+        "flowtrack: error: --set: bad key 'bad key' in 'bad key=1': expected a dotted "
+        "key path such as planner.rho0 or obstacles[2].radius_m"
+    )
 
 
 # ----------------------------------------------------------------------------------------------
@@ -222,9 +247,11 @@ def test_jsbsim_model_without_autopilot_data_is_one_line(tmp_path, flowtrack, co
     out = ["--no-rrd", "--out", str(tmp_path / "o")] if command == "run" else []
     proc = flowtrack(command, str(scenario), "--model", "f16", *out)
     assert proc.returncode == 2
-    assert proc.stderr == (f'flowtrack: error: {scenario}: uav.model: JSBSim model "f16" has no autopilot data: '
-                           f"expected {ROOT / 'aircraft' / 'f16' / 'autopilot.toml'} (gains and an envelope; "
-                           f"see docs/aircraft.md)\n")
+    assert proc.stderr == (
+        f'flowtrack: error: {scenario}: uav.model: JSBSim model "f16" has no autopilot data: '
+        f"expected {ROOT / 'aircraft' / 'f16' / 'autopilot.toml'} (gains and an envelope; "
+        f"see docs/aircraft.md)\n"
+    )
     assert proc.stdout == "" and not (tmp_path / "o").exists()
 
 
@@ -238,8 +265,10 @@ def test_bad_autopilot_file_is_one_line(tmp_path, flowtrack, monkeypatch):
     monkeypatch.setattr(aircraft_data, "AIRCRAFT_DIR", aircraft)
     proc = flowtrack("run", str(short_scenario(tmp_path)), "--model", "f16", "--no-rrd", "--out", str(tmp_path / "o"))
     assert proc.returncode == 2
-    assert proc.stderr == (f"flowtrack: error: {aircraft / 'f16' / 'autopilot.toml'}: pitch_from_flight_path.kI: "
-                           f"unknown key; did you mean 'ki'?\n")
+    assert proc.stderr == (
+        f"flowtrack: error: {aircraft / 'f16' / 'autopilot.toml'}: pitch_from_flight_path.kI: "
+        f"unknown key; did you mean 'ki'?\n"
+    )
 
 
 @pytest.mark.parametrize("command", ["run", "check"])
@@ -249,24 +278,48 @@ def test_model_that_does_not_trim_is_one_line(tmp_path, flowtrack, command):
     out = ["--no-rrd", "--out", str(tmp_path / "o")] if command == "run" else []
     proc = flowtrack(command, str(scenario), "--model", "c172p", *out)
     assert proc.returncode == 2
-    assert proc.stderr == (f"flowtrack: error: {scenario}: uav: JSBSim model 'c172p' does not trim at the initial "
-                           f"condition (airspeed 20.0 m/s, height 100 m)\n")
+    assert proc.stderr == (
+        f"flowtrack: error: {scenario}: uav: JSBSim model 'c172p' does not trim at the initial "
+        f"condition (airspeed 20.0 m/s, height 100 m)\n"
+    )
     assert not (tmp_path / "o").exists()
 
 
 def test_stock_jsbsim_model_flies_from_outside_the_checkout(tmp_path, flowtrack):
-    proc = flowtrack("run", str(short_scenario(tmp_path)), "--model", "c172p", "--set", "uav.speed_mps=50",
-                     "--set", "duration_s=2", "--no-rrd", "--out", str(tmp_path / "o"))
+    proc = flowtrack(
+        "run",
+        str(short_scenario(tmp_path)),
+        "--model",
+        "c172p",
+        "--set",
+        "uav.speed_mps=50",
+        "--set",
+        "duration_s=2",
+        "--no-rrd",
+        "--out",
+        str(tmp_path / "o"),
+    )
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.startswith("scenario short  model c172p  seed 0  termination completed")
 
 
 def test_batch_refuses_a_model_that_cannot_fly_before_any_run(tmp_path, flowtrack):
     scenario = short_scenario(tmp_path)
-    proc = flowtrack("batch", str(scenario), "--model", "point-mass,f16", "--workers", "0", "--out",
-                     str(tmp_path / "o"), "--no-progress")
+    proc = flowtrack(
+        "batch",
+        str(scenario),
+        "--model",
+        "point-mass,f16",
+        "--workers",
+        "0",
+        "--out",
+        str(tmp_path / "o"),
+        "--no-progress",
+    )
     assert proc.returncode == 2
-    assert proc.stderr == (f'flowtrack batch: error: {scenario}: uav.model: JSBSim model "f16" has no autopilot '
-                           f"data: expected {ROOT / 'aircraft' / 'f16' / 'autopilot.toml'} (gains and an envelope; "
-                           f"see docs/aircraft.md)\n")
+    assert proc.stderr == (
+        f'flowtrack batch: error: {scenario}: uav.model: JSBSim model "f16" has no autopilot '
+        f"data: expected {ROOT / 'aircraft' / 'f16' / 'autopilot.toml'} (gains and an envelope; "
+        f"see docs/aircraft.md)\n"
+    )
     assert not (tmp_path / "o").exists()

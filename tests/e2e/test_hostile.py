@@ -107,8 +107,9 @@ def test_run_with_an_escaping_name_writes_nothing(scen, tmp_path, capsys, monkey
     assert not (tmp_path / "runs").exists() and not (tmp_path.parent.parent / "escaped").exists()
 
 
-@pytest.mark.parametrize("key, value", [("obstacles[0].shape", "a\nb"), ("planner.orbit", "l\r\x1b[2J"),
-                                        ('bogus\nkey', 1)])
+@pytest.mark.parametrize(
+    "key, value", [("obstacles[0].shape", "a\nb"), ("planner.orbit", "l\r\x1b[2J"), ("bogus\nkey", 1)]
+)
 def test_a_quoted_value_with_control_characters_stays_on_one_line(scen, key, value):
     message = error(scen, **{key: value})  # error() asserts the single line
     assert "\\n" in message or "\\r" in message
@@ -147,28 +148,54 @@ def test_divisor_message_at_the_largest_rate(scen):
 # ----------------------------------------------------------------------------------------------
 # 3. Values out of their documented range are one line naming the key
 # ----------------------------------------------------------------------------------------------
-@pytest.mark.parametrize("key, value", [
-    ("planner.rate_hz", 1e-310), ("sensor.rate_hz", 1e-310),
-    ("uav.speed_mps", 123456789.123), ("uav.speed_mps", 1e308), ("uav.speed_mps", 1e-3),
-    ("uav.max_bank_deg", 1e-10), ("uav.max_bank_deg", 1e-300), ("uav.heading_deg", 1e308),
-    ("planner.height_scale_m", 1e-300), ("planner.ekf_accel_noise_mps2", 1e308),
-    ("sensor.position_noise_m", 1e308), ("planner.standoff_height_m", 1e308),
-    ("planner.rho0", 1e308), ("planner.horizon_max_steps", 10 ** 9), ("planner.pso_particles", 10 ** 9),
-    ("uav.position_m", [1e308, 0.0, 100.0]), ("target.position_m", [-1e308, 0.0, 0.0]),
-    ("target.velocity_mps", [1e308, 0.0, 0.0]), ("target.velocity_mps", [150.0, 150.0, 0.0]),
-    ("environment.wind_mps", [1e308, 0.0, 0.0]), ("environment.wind_mps", [80.0, 80.0, 0.0]),
-    ("obstacles[0].radius_m", 1e308), ("obstacles[0].base_m", [1e308, 0.0, 0.0]),
-    ("obstacles[0].velocity_mps", [0.0, 1e308, 0.0]), ("obstacles[0].appear_s", 1e308),
-])
+@pytest.mark.parametrize(
+    "key, value",
+    [
+        ("planner.rate_hz", 1e-310),
+        ("sensor.rate_hz", 1e-310),
+        ("uav.speed_mps", 123456789.123),
+        ("uav.speed_mps", 1e308),
+        ("uav.speed_mps", 1e-3),
+        ("uav.max_bank_deg", 1e-10),
+        ("uav.max_bank_deg", 1e-300),
+        ("uav.heading_deg", 1e308),
+        ("planner.height_scale_m", 1e-300),
+        ("planner.ekf_accel_noise_mps2", 1e308),
+        ("sensor.position_noise_m", 1e308),
+        ("planner.standoff_height_m", 1e308),
+        ("planner.rho0", 1e308),
+        ("planner.horizon_max_steps", 10**9),
+        ("planner.pso_particles", 10**9),
+        ("uav.position_m", [1e308, 0.0, 100.0]),
+        ("target.position_m", [-1e308, 0.0, 0.0]),
+        ("target.velocity_mps", [1e308, 0.0, 0.0]),
+        ("target.velocity_mps", [150.0, 150.0, 0.0]),
+        ("environment.wind_mps", [1e308, 0.0, 0.0]),
+        ("environment.wind_mps", [80.0, 80.0, 0.0]),
+        ("obstacles[0].radius_m", 1e308),
+        ("obstacles[0].base_m", [1e308, 0.0, 0.0]),
+        ("obstacles[0].velocity_mps", [0.0, 1e308, 0.0]),
+        ("obstacles[0].appear_s", 1e308),
+    ],
+)
 def test_extreme_values_are_refused_with_their_key(scen, key, value):
     assert error(scen, **{key: value}).startswith(f"{scen}: {key}")
 
 
 def test_superellipsoid_exponents_are_bounded(scen):
-    extra = {"obstacles[0]": {"name": "s", "shape": "superellipsoid", "center_m": [0.0, 0.0, 0.0],
-                              "semi_axes_m": [10.0, 10.0, 10.0], "exponents": [1.0, 1e308, 1.0]}}
-    assert error(scen, **extra) == (f"{scen}: obstacles[0].exponents[1]: must be <= 20 (already a box to the eye; "
-                                    "larger overflows the surface function), got 1e+308")
+    extra = {
+        "obstacles[0]": {
+            "name": "s",
+            "shape": "superellipsoid",
+            "center_m": [0.0, 0.0, 0.0],
+            "semi_axes_m": [10.0, 10.0, 10.0],
+            "exponents": [1.0, 1e308, 1.0],
+        }
+    }
+    assert error(scen, **extra) == (
+        f"{scen}: obstacles[0].exponents[1]: must be <= 20 (already a box to the eye; "
+        "larger overflows the surface function), got 1e+308"
+    )
 
 
 def test_a_target_that_accelerates_past_the_speed_limit_is_refused(scen):
@@ -189,10 +216,13 @@ def test_memory_limit_counts_the_vehicle_rate(scen):
     assert "duration_s" in error(scen, duration_s=36000.0, **{"uav.rate_hz": 10000})
 
 
-@pytest.mark.parametrize("key, value, problem", [
-    ("uav.min_altitude_m", 5000.0, "min_altitude_m 5000 must be < max_altitude_m 3000 (point-mass's default)"),
-    ("uav.max_altitude_m", 10.0, "min_altitude_m 20 (point-mass's default) must be < max_altitude_m 10"),
-])
+@pytest.mark.parametrize(
+    "key, value, problem",
+    [
+        ("uav.min_altitude_m", 5000.0, "min_altitude_m 5000 must be < max_altitude_m 3000 (point-mass's default)"),
+        ("uav.max_altitude_m", 10.0, "min_altitude_m 20 (point-mass's default) must be < max_altitude_m 10"),
+    ],
+)
 def test_an_altitude_band_emptied_by_the_model_defaults_is_refused(scen, key, value, problem):
     assert error(scen, **{key: value}) == f"{scen}: {key}: the altitude band is empty: {problem}"
 
@@ -202,15 +232,37 @@ def test_an_altitude_band_of_a_jsbsim_model_uses_its_envelope(scen):
     assert "(aerosonde's default)" in message
 
 
-@pytest.mark.parametrize("item", ["uav.position_m[0].x=1", "target.waypoints_m[0].x=1", "uav.position_m[1].x.y=1",
-                                  "planner.rate_hz=1e-310", "duration_s=1e12", "duration_s=1e308",
-                                  "uav.max_bank_deg=1e-10", "uav.speed_mps=123456789.123"])
+@pytest.mark.parametrize(
+    "item",
+    [
+        "uav.position_m[0].x=1",
+        "target.waypoints_m[0].x=1",
+        "uav.position_m[1].x.y=1",
+        "planner.rate_hz=1e-310",
+        "duration_s=1e12",
+        "duration_s=1e308",
+        "uav.max_bank_deg=1e-10",
+        "uav.speed_mps=123456789.123",
+    ],
+)
 def test_run_and_batch_answer_bad_overrides_in_one_line(scen, tmp_path, capsys, item):
     code, _, err = run_cli(["run", str(scen), "--set", item, "--no-rrd", "--out", str(tmp_path / "o")], capsys)
     assert code == 2 and len(error_lines(err)) == 1 and "Traceback" not in err
-    code = batch_cli.batch_handler(Namespace(
-        scenarios=[str(scen)], seeds=1, set=[item], grid=None, model=None, workers=0, dask=None,
-        out=str(tmp_path / "b"), resume=False, runner=None, no_progress=True))
+    code = batch_cli.batch_handler(
+        Namespace(
+            scenarios=[str(scen)],
+            seeds=1,
+            set=[item],
+            grid=None,
+            model=None,
+            workers=0,
+            dask=None,
+            out=str(tmp_path / "b"),
+            resume=False,
+            runner=None,
+            no_progress=True,
+        )
+    )
     err = capsys.readouterr().err
     assert code == 2 and len(error_lines(err)) == 1
     assert not (tmp_path / "b").exists()
@@ -228,8 +280,21 @@ def _vehicle(n: int) -> VehicleHistory:
 
 def _planner() -> PlannerHistory:
     e = np.zeros((0, 3))
-    return PlannerHistory(np.zeros(0), e, np.zeros(0), np.zeros(0), np.zeros(0), e, np.zeros((0, 3, 3)),
-                          np.zeros(0), np.zeros(0, int), np.zeros((0, 0, 3)), (), [], [])
+    return PlannerHistory(
+        np.zeros(0),
+        e,
+        np.zeros(0),
+        np.zeros(0),
+        np.zeros(0),
+        e,
+        np.zeros((0, 3, 3)),
+        np.zeros(0),
+        np.zeros(0, int),
+        np.zeros((0, 0, 3)),
+        (),
+        [],
+        [],
+    )
 
 
 def _track(clearance: np.ndarray) -> ObstacleTrack:
@@ -242,8 +307,16 @@ def _track(clearance: np.ndarray) -> ObstacleTrack:
 def test_an_infinite_or_unknown_clearance_is_never_dropped_from_the_minimum(bad, expected):
     clearance = np.full(50, 900.0)
     clearance[10] = bad
-    m = compute_metrics(_vehicle(50), _planner(), (_track(clearance),), standoff_radius_m=150.0,
-                        standoff_height_m=100.0, settle_s=None, collisions=1, wall_time_s=1.0)
+    m = compute_metrics(
+        _vehicle(50),
+        _planner(),
+        (_track(clearance),),
+        standoff_radius_m=150.0,
+        standoff_height_m=100.0,
+        settle_s=None,
+        collisions=1,
+        wall_time_s=1.0,
+    )
     if expected is None:
         assert math.isnan(m.min_clearance_m)
     else:
@@ -254,8 +327,16 @@ def test_an_infinite_or_unknown_clearance_is_never_dropped_from_the_minimum(bad,
 
 
 def test_a_nan_metric_fails_its_bound():
-    m = compute_metrics(_vehicle(20), _planner(), (), standoff_radius_m=150.0, standoff_height_m=100.0,
-                        settle_s=None, collisions=0, wall_time_s=1.0)
+    m = compute_metrics(
+        _vehicle(20),
+        _planner(),
+        (),
+        standoff_radius_m=150.0,
+        standoff_height_m=100.0,
+        settle_s=None,
+        collisions=0,
+        wall_time_s=1.0,
+    )
     nan = Metrics(**{**m.as_dict(), "standoff_error_rms_m": math.nan})
     (result,) = evaluate(Expectations(standoff_error_rms_m=1e9), nan)
     assert not result.passed
@@ -351,9 +432,21 @@ def test_run_refuses_an_output_folder_that_cannot_be_one(scen, tmp_path, capsys,
     out = {"root": "/", "file": str(tmp_path / "f"), "under-file": str(tmp_path / "f" / "sub")}[where]
     code, _, err = run_cli(["run", str(scen), "--no-rrd", "--out", out], capsys)
     assert code == 2 and len(error_lines(err)) == 1 and err.count("\n") <= 2
-    code = batch_cli.batch_handler(Namespace(
-        scenarios=[str(scen)], seeds=1, set=None, grid=None, model=None, workers=0, dask=None,
-        out=out, resume=False, runner=None, no_progress=True))
+    code = batch_cli.batch_handler(
+        Namespace(
+            scenarios=[str(scen)],
+            seeds=1,
+            set=None,
+            grid=None,
+            model=None,
+            workers=0,
+            dask=None,
+            out=out,
+            resume=False,
+            runner=None,
+            no_progress=True,
+        )
+    )
     assert code == 2 and len(error_lines(capsys.readouterr().err)) == 1
 
 
@@ -371,9 +464,21 @@ def test_an_unwritable_batch_folder_is_one_line(tmp_path, capsys, monkeypatch):
     out.mkdir()
     (out / "results.csv").mkdir()  # results.csv cannot be opened for writing
     (out / "batch.json").write_text("{}")
-    code = batch_cli.batch_handler(Namespace(
-        scenarios=[str(d)], seeds=1, set=None, grid=None, model=None, workers=0, dask=None,
-        out=str(out), resume=True, runner="test_batch:fake_runner", no_progress=True))
+    code = batch_cli.batch_handler(
+        Namespace(
+            scenarios=[str(d)],
+            seeds=1,
+            set=None,
+            grid=None,
+            model=None,
+            workers=0,
+            dask=None,
+            out=str(out),
+            resume=True,
+            runner="test_batch:fake_runner",
+            no_progress=True,
+        )
+    )
     err = capsys.readouterr().err
     assert code == 2 and len(error_lines(err)) == 1 and "Traceback" not in err
 
@@ -400,7 +505,7 @@ def _damage_last_row(path: Path, how: str) -> None:
     elif how == "non-utf8":
         path.write_bytes(body + b"\n" + last[:5] + b"\xff" + last[6:] + b"\n")
     elif how == "garbage-index":
-        path.write_bytes(body + b"\n" + b"99" + last[last.index(b","):] + b"\n")
+        path.write_bytes(body + b"\n" + b"99" + last[last.index(b",") :] + b"\n")
 
 
 @pytest.mark.parametrize("how", ["torn-with-newline", "short", "non-utf8", "garbage-index"])
@@ -427,8 +532,20 @@ def test_a_folder_holding_batch_json_is_not_overwritten(batch_dir):
     assert (out / "batch.json").read_text() == before
 
 
-@pytest.mark.parametrize("manifest", [b"", b"[]", b"{", b'{"runs": "x"}', b'{"sets": 5}', b'{"sets": [[1]]}',
-                                      b"\xff", b'{"sets": [["a", null]]}', "folder"])
+@pytest.mark.parametrize(
+    "manifest",
+    [
+        b"",
+        b"[]",
+        b"{",
+        b'{"runs": "x"}',
+        b'{"sets": 5}',
+        b'{"sets": [[1]]}',
+        b"\xff",
+        b'{"sets": [["a", null]]}',
+        "folder",
+    ],
+)
 def test_report_on_a_corrupt_batch_json_is_one_line(batch_dir, capsys, manifest):
     _, out = batch_dir
     (out / "batch.json").unlink()
@@ -467,9 +584,21 @@ def test_an_unusable_dask_address_is_one_line_before_any_file(tmp_path, capsys, 
     d = tmp_path / "scen"
     d.mkdir()
     write_scenario(d, "alpha")
-    code = batch_cli.batch_handler(Namespace(
-        scenarios=[str(d)], seeds=1, set=None, grid=None, model=None, workers=1, dask=address,
-        out=str(tmp_path / "b"), resume=False, runner="test_batch:fake_runner", no_progress=True))
+    code = batch_cli.batch_handler(
+        Namespace(
+            scenarios=[str(d)],
+            seeds=1,
+            set=None,
+            grid=None,
+            model=None,
+            workers=1,
+            dask=address,
+            out=str(tmp_path / "b"),
+            resume=False,
+            runner="test_batch:fake_runner",
+            no_progress=True,
+        )
+    )
     err = capsys.readouterr().err
     assert code == 2 and len(error_lines(err)) == 1 and f"--dask {address}: cannot reach" in err
     assert not (tmp_path / "b").exists()
@@ -478,23 +607,27 @@ def test_an_unusable_dask_address_is_one_line_before_any_file(tmp_path, capsys, 
 # ----------------------------------------------------------------------------------------------
 # 6. JSBSim seeds
 # ----------------------------------------------------------------------------------------------
-TURBULENT = SCENARIO.replace('model = "point-mass"', 'model = "aerosonde"').replace(
-    "speed_mps = 20.0", "speed_mps = 23.0").replace("duration_s = 4.0", "duration_s = 1.0") + """
+TURBULENT = (
+    SCENARIO.replace('model = "point-mass"', 'model = "aerosonde"')
+    .replace("speed_mps = 20.0", "speed_mps = 23.0")
+    .replace("duration_s = 4.0", "duration_s = 1.0")
+    + """
 [sensor]
 position_noise_m = 0.0
 
 [environment]
 turbulence = "severe"
 """
+)
 
 
 def test_distinct_seeds_give_distinct_jsbsim_turbulence(tmp_path):
     from flowtrack.sim.run.loop import run_scenario
     from flowtrack.sim.vehicles.jsbsim_fdm import jsbsim_seed
 
-    seeds = [0, 1, 2, 2 ** 31 - 1, 2 ** 31, 2 ** 32, 2 ** 53, 2 ** 53 + 1, 2 ** 62, 2 ** 63 - 1]
+    seeds = [0, 1, 2, 2**31 - 1, 2**31, 2**32, 2**53, 2**53 + 1, 2**62, 2**63 - 1]
     assert len({jsbsim_seed(s) for s in seeds}) == len(seeds)
-    assert all(0 <= jsbsim_seed(s) < 2 ** 31 for s in seeds)
+    assert all(0 <= jsbsim_seed(s) < 2**31 for s in seeds)
     p = tmp_path / "turbulent.toml"
     p.write_text(TURBULENT)
     paths = {}
@@ -503,12 +636,18 @@ def test_distinct_seeds_give_distinct_jsbsim_turbulence(tmp_path):
         paths[s] = np.column_stack([v.uav_position_m, v.attitude_rad]).tobytes()
     assert len(set(paths.values())) == len(seeds)
     # The same seed is the same flight.
-    v = run_scenario(load_scenario(p, seed=2 ** 53 + 1)).vehicle
-    assert np.column_stack([v.uav_position_m, v.attitude_rad]).tobytes() == paths[2 ** 53 + 1]
+    v = run_scenario(load_scenario(p, seed=2**53 + 1)).vehicle
+    assert np.column_stack([v.uav_position_m, v.attitude_rad]).tobytes() == paths[2**53 + 1]
 
 
 def test_a_denormal_obstacle_size_is_refused(scen):
     # 1e-310 m semi-axes divided by zero in the turn guard's warm-up (found by the campaign).
-    extra = {"obstacles[0]": {"name": "s", "shape": "ellipsoid", "center_m": [0.0, 0.0, 40.0],
-                              "semi_axes_m": [50.0, 35.0, 1e-310]}}
+    extra = {
+        "obstacles[0]": {
+            "name": "s",
+            "shape": "ellipsoid",
+            "center_m": [0.0, 0.0, 40.0],
+            "semi_axes_m": [50.0, 35.0, 1e-310],
+        }
+    }
     assert error(scen, **extra) == f"{scen}: obstacles[0].semi_axes_m[2]: must be >= 0.01, got 1e-310"

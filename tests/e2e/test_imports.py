@@ -104,8 +104,11 @@ def test_no_import_cycles():
 def external_users(dependency: str) -> set[str]:
     mods = source_modules()
     known = set(mods)
-    return {name for name, path in mods.items()
-            if any(m == dependency or m.startswith(dependency + ".") for m in imports_of(path, name, known))}
+    return {
+        name
+        for name, path in mods.items()
+        if any(m == dependency or m.startswith(dependency + ".") for m in imports_of(path, name, known))
+    }
 
 
 def test_planner_sources_never_import_the_simulator_jsbsim_or_rerun():
@@ -115,9 +118,11 @@ def test_planner_sources_never_import_the_simulator_jsbsim_or_rerun():
 
 
 def test_importing_the_planner_loads_none_of_them():
-    code = ("import sys, flowtrack.planner.lgvf_ifds, flowtrack.planner.types; "
-            "print(sorted(m for m in sys.modules if m.split('.')[0] in {'sim', 'jsbsim', 'rerun'} "
-            "or m.startswith('flowtrack.sim')))")
+    code = (
+        "import sys, flowtrack.planner.lgvf_ifds, flowtrack.planner.types; "
+        "print(sorted(m for m in sys.modules if m.split('.')[0] in {'sim', 'jsbsim', 'rerun'} "
+        "or m.startswith('flowtrack.sim')))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]", out.stdout
 
@@ -129,8 +134,12 @@ OWNERS = {
     "pyarrow": ("flowtrack.sim.recording.stream",),
     # the scenario schema, the aircraft-data schema, TOML literals of --set/--grid values, and the
     # pytest plugin telling scenario files from other TOML files
-    "tomllib": ("flowtrack.sim.scenario.loader", "flowtrack.sim.vehicles.aircraft_data", "flowtrack.sim.scenario.overrides",
-                "flowtrack.sim.tools.pytest_plugin"),
+    "tomllib": (
+        "flowtrack.sim.scenario.loader",
+        "flowtrack.sim.vehicles.aircraft_data",
+        "flowtrack.sim.scenario.overrides",
+        "flowtrack.sim.tools.pytest_plugin",
+    ),
     "distributed": ("flowtrack.sim.batch.",),
     "dask": ("flowtrack.sim.batch.",),
     "matplotlib": ("flowtrack.sim.batch.",),
@@ -150,10 +159,23 @@ def test_one_module_owns_each_outside_dependency():
 
 
 #: Import names of the third-party packages and the distribution that provides each.
-DISTRIBUTION_OF = {"jsbsim": "jsbsim", "numpy": "numpy", "scipy": "scipy", "filterpy": "filterpy",
-                   "rerun": "rerun-sdk", "pyarrow": "pyarrow", "numba": "numba", "distributed": "dask",
-                   "dask": "dask", "tqdm": "tqdm", "matplotlib": "matplotlib", "pytest": "pytest",
-                   "casadi": "casadi", "cma": "cma", "gymnasium": "gymnasium"}
+DISTRIBUTION_OF = {
+    "jsbsim": "jsbsim",
+    "numpy": "numpy",
+    "scipy": "scipy",
+    "filterpy": "filterpy",
+    "rerun": "rerun-sdk",
+    "pyarrow": "pyarrow",
+    "numba": "numba",
+    "distributed": "dask",
+    "dask": "dask",
+    "tqdm": "tqdm",
+    "matplotlib": "matplotlib",
+    "pytest": "pytest",
+    "casadi": "casadi",
+    "cma": "cma",
+    "gymnasium": "gymnasium",
+}
 
 
 def test_every_imported_package_is_declared():
@@ -162,8 +184,10 @@ def test_every_imported_package_is_declared():
     import tomllib
 
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
-    declared = {re.split(r"[\[<>=!~ ]", d, maxsplit=1)[0].lower()
-                for d in project["dependencies"] + [x for xs in project["optional-dependencies"].values() for x in xs]}
+    declared = {
+        re.split(r"[\[<>=!~ ]", d, maxsplit=1)[0].lower()
+        for d in project["dependencies"] + [x for xs in project["optional-dependencies"].values() for x in xs]
+    }
     mods = source_modules()
     known = set(mods)
     imported = {m.split(".")[0] for name, path in mods.items() for m in imports_of(path, name, known)}

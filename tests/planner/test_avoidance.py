@@ -57,12 +57,18 @@ def test_flow_ahead_is_the_array_form():
         dt = 0.5
         pos = p + ubar / scale * args[4] * dt
         tgt = tp + tv * dt
-        u = np.array(lgvf_kernel(float(pos[0]), float(pos[1]), float(pos[2]), (float(tgt[0]),
-                                 float(tgt[1]), float(tgt[2]), float(tv[0]), float(tv[1]),
-                                 float(tv[2])), LgvfField(*args)))
-        ref = flown_velocity(pos, u, tgt, centers + vel * dt, axes, exps, yaw, vel, coeffs,
-                                 active)
+        u = np.array(
+            lgvf_kernel(
+                float(pos[0]),
+                float(pos[1]),
+                float(pos[2]),
+                (float(tgt[0]), float(tgt[1]), float(tgt[2]), float(tv[0]), float(tv[1]), float(tv[2])),
+                LgvfField(*args),
+            )
+        )
+        ref = flown_velocity(pos, u, tgt, centers + vel * dt, axes, exps, yaw, vel, coeffs, active)
         packed = PackedObstacles.of(obstacle_set(centers, axes, exps, yaw, vel))
-        got = flow_ahead(p, ubar, scale, tp, tv, dt, LgvfField(*args), packed.vecs, packed.ipow,
-                         packed.scal, active, coeffs)
+        got = flow_ahead(
+            p, ubar, scale, tp, tv, dt, LgvfField(*args), packed.vecs, packed.ipow, packed.scal, active, coeffs
+        )
         assert tuple(ref) == got

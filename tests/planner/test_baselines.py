@@ -86,7 +86,9 @@ def test_l1_climbs_over_a_low_dome_and_turns_away_from_a_tall_tower():
     assert over.climb_rad == pytest.approx(LIMITS.max_climb_rad) and over.course_rad == free.course_rad
     away = _fly(build_planner(CONFIG, LIMITS, [tower], kind="l1-avoid"), uav)
     # The tower's centre is to the right (south) of the UAV's course: it turns left, at the full rate.
-    assert away.course_rad == pytest.approx(math.pi / 2) and away.course_rate_rad_s == pytest.approx(LIMITS.max_turn_rate_rad_s)
+    assert away.course_rad == pytest.approx(math.pi / 2) and away.course_rate_rad_s == pytest.approx(
+        LIMITS.max_turn_rate_rad_s
+    )
 
 
 @pytest.mark.parametrize("kind", ["lgvf-apf", "l1-avoid"])
@@ -110,10 +112,17 @@ def test_guidance_inside_the_limits(kind):
 def test_docs_state_the_baselines_constants():
     text = DOC.read_text(encoding="utf-8").split("## 12. Baseline planners", 1)[1]
     rows = dict(re.findall(r"^\| [^|]+ \| `(\w+)` \| ([\d.]+)(?: m| s)? \|", text, re.M))
-    options = {**{f.metadata["key"].name: f.default for f in LgvfApfPlanner.Options.__dataclass_fields__.values()},
-               **{f.metadata["key"].name: f.default for f in L1AvoidPlanner.Options.__dataclass_fields__.values()}}
+    options = {
+        **{f.metadata["key"].name: f.default for f in LgvfApfPlanner.Options.__dataclass_fields__.values()},
+        **{f.metadata["key"].name: f.default for f in L1AvoidPlanner.Options.__dataclass_fields__.values()},
+    }
     from flowtrack.planner.baselines.common import MIN_DISTANCE_M
 
-    code = {**options, "MIN_DISTANCE_M": MIN_DISTANCE_M, "L1_DAMPING": L1_DAMPING, "LOOKAHEAD_SAMPLES": LOOKAHEAD_SAMPLES}
+    code = {
+        **options,
+        "MIN_DISTANCE_M": MIN_DISTANCE_M,
+        "L1_DAMPING": L1_DAMPING,
+        "LOOKAHEAD_SAMPLES": LOOKAHEAD_SAMPLES,
+    }
     assert set(rows) == set(code)
     assert {k: float(v) for k, v in rows.items()} == {k: float(v) for k, v in code.items()}

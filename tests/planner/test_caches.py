@@ -10,8 +10,9 @@ from flowtrack.planner.optimize.situation import SituationObstacles, gamma_safe_
 
 def _pack(axes):
     K = len(axes)
-    return ObstaclePack(np.zeros((K, 3)), np.array(axes, float), np.tile([1.0, 1.0, 2.0], (K, 1)),
-                        np.zeros(K), np.zeros((K, 3)))
+    return ObstaclePack(
+        np.zeros((K, 3)), np.array(axes, float), np.tile([1.0, 1.0, 2.0], (K, 1)), np.zeros(K), np.zeros((K, 3))
+    )
 
 
 def test_every_pack_has_its_own_version_and_moved_keeps_it():

@@ -143,8 +143,12 @@ def _outside(kf):
     return out
 
 
-NUMERIC = [(name, v, msg) for name, kf in PLANNER_KEYS.items() if kf.key.kind in ("number", "integer")
-           for v, msg in _outside(kf)]
+NUMERIC = [
+    (name, v, msg)
+    for name, kf in PLANNER_KEYS.items()
+    if kf.key.kind in ("number", "integer")
+    for v, msg in _outside(kf)
+]
 
 
 def test_every_numeric_key_has_a_range():
@@ -159,8 +163,10 @@ def test_out_of_range_is_one_line_naming_the_key(scenario, name, value, message)
 @pytest.mark.parametrize("name", [n for n, kf in PLANNER_KEYS.items() if kf.key.kind == "choice"])
 def test_a_choice_names_its_values(scenario, name):
     allowed = ", ".join(repr(m.value) for m in PLANNER_KEYS[name].key.choices)
-    assert error_of(scenario, **{f"planner.{name}": "nope"}) == \
-        f'{scenario}: planner.{name}: must be one of {allowed}, got "nope"'
+    assert (
+        error_of(scenario, **{f"planner.{name}": "nope"})
+        == f'{scenario}: planner.{name}: must be one of {allowed}, got "nope"'
+    )
 
 
 @pytest.mark.parametrize("name", [n for n, kf in PLANNER_KEYS.items() if kf.key.kind in ("boolean", "integer")])
@@ -172,13 +178,22 @@ def test_types_are_checked(scenario, name):
 
 
 def test_a_key_below_the_key_it_must_reach(scenario):
-    assert error_of(scenario, **{"planner.horizon_min_steps": 40}) == \
-        f"{scenario}: planner.horizon_max_steps: must be >= horizon_min_steps (40), got 30"
+    assert (
+        error_of(scenario, **{"planner.horizon_min_steps": 40})
+        == f"{scenario}: planner.horizon_max_steps: must be >= horizon_min_steps (40), got 30"
+    )
 
 
 def test_set_reaches_the_field(scenario):
-    s = load_scenario(scenario, overrides={"planner.rho0": 2.5, "planner.theta_deg": -90,
-                                           "planner.avoidance": "none", "planner.optimize": False})
+    s = load_scenario(
+        scenario,
+        overrides={
+            "planner.rho0": 2.5,
+            "planner.theta_deg": -90,
+            "planner.avoidance": "none",
+            "planner.optimize": False,
+        },
+    )
     assert s.planner.avoidance.rho0 == 2.5 and s.planner.avoidance.theta_rad == math.radians(-90.0)
     assert s.planner.avoidance.law is Avoidance.NONE and s.planner.optimiser.enabled is False
 
@@ -191,13 +206,17 @@ def test_a_grid_over_a_key_loads_each_value(scenario):
     seeds = [load_scenario(scenario, overrides=dict(s.overrides)).planner.optimiser.screen_seeds for s in plan.specs]
     assert seeds == [0, 4, 8]
     bad = plan_batch([scenario], seeds=1, sets=[], grid=[parse_grid("planner.optimizer_screen_seeds=-1")])
-    assert error_of(scenario, **dict(bad.specs[0].overrides)) == \
-        f"{scenario}: planner.optimizer_screen_seeds: must be >= 0, got -1"
+    assert (
+        error_of(scenario, **dict(bad.specs[0].overrides))
+        == f"{scenario}: planner.optimizer_screen_seeds: must be >= 0, got -1"
+    )
 
 
 def test_an_unknown_key_suggests_the_known_one(scenario):
-    assert error_of(scenario, **{"planner.optimizer_perod_s": 1.0}) == \
-        f"{scenario}: planner.optimizer_perod_s: unknown key; did you mean 'optimizer_period_s'?"
+    assert (
+        error_of(scenario, **{"planner.optimizer_perod_s": 1.0})
+        == f"{scenario}: planner.optimizer_perod_s: unknown key; did you mean 'optimizer_period_s'?"
+    )
 
 
 # ----------------------------------------------------------------------------------------------
@@ -234,9 +253,9 @@ def test_every_key_is_a_row_of_the_table():
     from flowtrack.planner.registry import builtin_kinds, resolve
 
     lines = table().splitlines()
-    first = lines[2:lines.index("")]  # the [planner] table: kind, then every block's keys
+    first = lines[2 : lines.index("")]  # the [planner] table: kind, then every block's keys
     assert [r.split(" | ")[0].strip("| `") for r in first] == ["kind", *PLANNER_KEYS]
-    own = [r.split(" | ")[0].strip("| `") for r in lines[lines.index(""):] if r.startswith("| `")]
+    own = [r.split(" | ")[0].strip("| `") for r in lines[lines.index("") :] if r.startswith("| `")]
     assert own == [name for kind in builtin_kinds() for name in resolve(kind).keys]
 
 
@@ -245,14 +264,27 @@ def test_every_key_is_a_row_of_the_table():
 
 
 def test_records_are_what_the_kernels_take():
-    cfg = PlannerConfig.from_keys(standoff_radius_m=150.0, standoff_height_m=90.0, orbit="cw",
-                                  lgvf_mode="2d", horizon_step_s=0.25, weight_smooth=0.5)
+    cfg = PlannerConfig.from_keys(
+        standoff_radius_m=150.0,
+        standoff_height_m=90.0,
+        orbit="cw",
+        lgvf_mode="2d",
+        horizon_step_s=0.25,
+        weight_smooth=0.5,
+    )
     r = cfg.records(LIMITS)
     assert r.gamma_c == math.radians(12.0) and r.tan_gc == math.tan(math.radians(12.0))
     assert r.orbit_sign == -1.0
     assert r.lgvf == (150.0, 90.0, 40.0, r.tan_gc, -1.0, 1)
-    assert r.step == (20.0, 0.25, LIMITS.max_turn_rate_rad_s * 0.25, math.radians(15.0), math.radians(12.0),
-                      20.0, 3000.0)
+    assert r.step == (
+        20.0,
+        0.25,
+        LIMITS.max_turn_rate_rad_s * 0.25,
+        math.radians(15.0),
+        math.radians(12.0),
+        20.0,
+        3000.0,
+    )
     assert r.weights == (10.0, 10.0, 10.0, 0.5, math.radians(15.0) + math.radians(12.0))
 
 
@@ -290,8 +322,9 @@ def test_the_escape_lead_is_the_keys(monkeypatch):
     uav = UavState(0.0, (300.0, 40.0, 100.0), (0.0, 20.0, 0.0), 20.0, 0.25, 0.0)
     for lead_deg in (45.0, 30.0):
         cfg = PlannerConfig.from_keys(standoff_radius_m=150.0, standoff_height_m=100.0, escape_lead_deg=lead_deg)
-        g = LgvfIfdsPlanner(cfg, LIMITS, [])._guidance(0.0, uav, np.array([20.0, 0.0, 0.0]), 0.0, None,
-                                                        EscapeTurn.RIGHT)
+        g = LgvfIfdsPlanner(cfg, LIMITS, [])._guidance(
+            0.0, uav, np.array([20.0, 0.0, 0.0]), 0.0, None, EscapeTurn.RIGHT
+        )
         assert g.course_rad == pytest.approx(0.25 - math.radians(lead_deg), abs=1e-12)
 
 
@@ -309,30 +342,45 @@ def test_the_screen_rule_reads_the_optimiser_keys(monkeypatch):
     lean = base.with_keys(optimizer_screen_samples=0, pso_min_iterations=1)  # 76 rollouts
     assert fits(lean, 51) and not fits(lean, 50)
     for name in ("SCREEN_SAMPLES", "MIN_PSO_ITERATIONS", "FIXED_POINTS_FIT"):
-        monkeypatch.setattr(search, name, 10 ** 6)  # the module's copies of the defaults are not read
+        monkeypatch.setattr(search, name, 10**6)  # the module's copies of the defaults are not read
     assert fits(base, 83) and not fits(base, 82)
 
 
 def test_records_are_what_the_optimiser_builds():
     from flowtrack.planner.optimize.optimizer import RecedingHorizonOptimizer
 
-    cfg = PlannerConfig.from_keys(standoff_radius_m=150.0, standoff_height_m=90.0, orbit="cw",
-                                  lgvf_mode="2d", horizon_step_s=0.25, weight_smooth=0.5)
+    cfg = PlannerConfig.from_keys(
+        standoff_radius_m=150.0,
+        standoff_height_m=90.0,
+        orbit="cw",
+        lgvf_mode="2d",
+        horizon_step_s=0.25,
+        weight_smooth=0.5,
+    )
     opt, r = RecedingHorizonOptimizer(cfg, LIMITS), cfg.records(LIMITS)
     assert (opt.lgvf, opt.step_limits, opt.weights) == (r.lgvf, r.step, r.weights)
 
 
-@pytest.mark.parametrize("path, flat", [("planner.avoidance.rho0", "planner.rho0"),
-                                        ("planner.optimiser.period_s", "planner.optimizer_period_s"),
-                                        ("planner.guard.enabled", "planner.turn_guard")])
+@pytest.mark.parametrize(
+    "path, flat",
+    [
+        ("planner.avoidance.rho0", "planner.rho0"),
+        ("planner.optimiser.period_s", "planner.optimizer_period_s"),
+        ("planner.guard.enabled", "planner.turn_guard"),
+    ],
+)
 def test_a_block_path_names_the_flat_key(scenario, path, flat):
     block = path.split(".")[1]
-    assert error_of(scenario, **{path: 1.0}) == (f"{scenario}: {path}: the [planner] keys are flat ({block} is a "
-                                                 f"block of the code, not of the file): write {flat}")
+    assert error_of(scenario, **{path: 1.0}) == (
+        f"{scenario}: {path}: the [planner] keys are flat ({block} is a "
+        f"block of the code, not of the file): write {flat}"
+    )
 
 
 def test_a_block_table_in_the_file_names_the_flat_key(tmp_path):
     path = tmp_path / "blocks.toml"
-    path.write_text(SCENARIO + "\n[planner.tracking]\norbit = \"cw\"\n", encoding="utf-8")
-    assert error_of(path) == (f"{path}: planner.tracking.orbit: the [planner] keys are flat (tracking is a block "
-                              f"of the code, not of the file): write planner.orbit")
+    path.write_text(SCENARIO + '\n[planner.tracking]\norbit = "cw"\n', encoding="utf-8")
+    assert error_of(path) == (
+        f"{path}: planner.tracking.orbit: the [planner] keys are flat (tracking is a block "
+        f"of the code, not of the file): write planner.orbit"
+    )

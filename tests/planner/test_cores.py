@@ -30,8 +30,9 @@ class _Machine:
         self.idle += round(ticks * max(0.0, 2.0 - self.own - self.other) / 2.0)
 
     def monitor(self) -> CoreMonitor:
-        return CoreMonitor(clock=lambda: self.t, own_cpu=lambda: self.cpu,
-                           read=lambda: (self.idle, self.total), cpus=frozenset({0, 1}))
+        return CoreMonitor(
+            clock=lambda: self.t, own_cpu=lambda: self.cpu, read=lambda: (self.idle, self.total), cpus=frozenset({0, 1})
+        )
 
 
 def _windows(m: _Machine, mon: CoreMonitor, n: int) -> list[bool]:
@@ -80,8 +81,7 @@ def test_its_own_threads_are_not_the_load():
 def test_one_thread_one_cpu_or_nothing_to_read():
     m = _Machine()
     assert not m.monitor().allows(1)
-    one_cpu = CoreMonitor(clock=lambda: m.t, own_cpu=lambda: m.cpu, read=lambda: (0, 1),
-                          cpus=frozenset({0}))
+    one_cpu = CoreMonitor(clock=lambda: m.t, own_cpu=lambda: m.cpu, read=lambda: (0, 1), cpus=frozenset({0}))
     assert not one_cpu.allows(2)
     blind = CoreMonitor(read=lambda: None, cpus=frozenset({0, 1}))  # no /proc/stat: as configured
     assert blind.allows(2) and blind.allows(4)
@@ -91,7 +91,7 @@ def test_one_thread_one_cpu_or_nothing_to_read():
 def test_the_proc_stat_reading_of_this_machine():
     idle, total = cores._read_stat(frozenset(os.sched_getaffinity(0)))
     assert 0 <= idle <= total and total > 0
-    assert cores._read_stat(frozenset({10 ** 6})) is None  # no such CPU: nothing to measure with
+    assert cores._read_stat(frozenset({10**6})) is None  # no such CPU: nothing to measure with
     assert isinstance(cores.monitor(), CoreMonitor) and cores.monitor() is cores.monitor()
 
 
@@ -131,11 +131,13 @@ def _state(pid: int) -> str:
 
 def test_a_spinner_whose_parent_died_stops_by_itself():
     # The bench killed (SIGKILL: no finally runs) must not leave a spinner behind.
-    code = ("from flowtrack.sim.tools.busy_load import busy_processes\n"
-            "import os, signal\n"
-            "with busy_processes(1) as p:\n"
-            "    print(p[0].pid, flush=True)\n"
-            "    os.kill(os.getpid(), signal.SIGKILL)\n")
+    code = (
+        "from flowtrack.sim.tools.busy_load import busy_processes\n"
+        "import os, signal\n"
+        "with busy_processes(1) as p:\n"
+        "    print(p[0].pid, flush=True)\n"
+        "    os.kill(os.getpid(), signal.SIGKILL)\n"
+    )
     parent = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert parent.returncode == -9
     pid = int(parent.stdout.split()[0])
@@ -154,8 +156,10 @@ def test_bench_ratios_and_the_load_option(capsys):
     from flowtrack.sim.tools import bench
 
     r = bench._ratios({"planner_ms_mean": 0.4, "point_mass_rtf": 250.0, "jsbsim_bare_steps_per_s": 120000.0})
-    assert r == {"planner_cycle_bare_steps": 0.4 * 120000.0 / 1000.0,
-                 "point_mass_rtf_share_of_bare": 250.0 / (120000.0 / 120.0)}
+    assert r == {
+        "planner_cycle_bare_steps": 0.4 * 120000.0 / 1000.0,
+        "point_mass_rtf_share_of_bare": 250.0 / (120000.0 / 120.0),
+    }
     assert bench._ratios({"planner_ms_mean": 0.4, "point_mass_rtf": 250.0}) == {}
     parser = argparse.ArgumentParser()
     bench.register_cli(parser.add_subparsers())
@@ -176,13 +180,23 @@ def test_loaded_flights_pool_two_flights_of_each_and_restore_numbas_threads():
     from flowtrack.sim.scenario.paths import SCENARIOS_DIR
     from flowtrack.sim.tools.busy_load import loaded_flights
 
-    sc = load_scenario(SCENARIOS_DIR / "obstacle-field.toml", model="point-mass",
-                       overrides={"planner.optimize": True, "duration_s": 3.0})
+    sc = load_scenario(
+        SCENARIOS_DIR / "obstacle-field.toml",
+        model="point-mass",
+        overrides={"planner.optimize": True, "duration_s": 3.0},
+    )
     before = numba.get_num_threads()
     out = loaded_flights(sc)
     assert numba.get_num_threads() == before
-    assert set(out) == {"planner_ms_mean", "planner_ms_max", "planner_ms_p99", "planner_ms_mean_1_thread",
-                        "planner_ms_max_1_thread", "kernel_threads", "kernel_serial_share"}
+    assert set(out) == {
+        "planner_ms_mean",
+        "planner_ms_max",
+        "planner_ms_p99",
+        "planner_ms_mean_1_thread",
+        "planner_ms_max_1_thread",
+        "kernel_threads",
+        "kernel_serial_share",
+    }
     assert out["planner_ms_max"] >= out["planner_ms_p99"] >= 0.0 and out["planner_ms_max_1_thread"] > 0.0
     from flowtrack.planner.optimize.chunks import kernel_threads
 

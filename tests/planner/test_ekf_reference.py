@@ -52,8 +52,7 @@ def test_in_place_ekf_equals_filterpy(model, ground, seed):
     assert fast.rejected_fixes == ref.rejected_fixes == 1
     for dt in (0.0, 0.4, 3.7, -0.2):
         e_fast, e_ref = fast.estimate_at(fast.time_s + dt), ref.estimate_at(ref.time_s + dt)
-        _close(np.array(e_fast.position_m + e_fast.velocity_mps),
-               np.array(e_ref.position_m + e_ref.velocity_mps))
+        _close(np.array(e_fast.position_m + e_fast.velocity_mps), np.array(e_ref.position_m + e_ref.velocity_mps))
         _close(e_fast.position_cov_m2, e_ref.position_cov_m2)
         _close(e_fast.velocity_cov_m2ps2, e_ref.velocity_cov_m2ps2)
         assert e_fast.turn_rate_rad_s == pytest.approx(e_ref.turn_rate_rad_s, rel=TOL, abs=TOL)

@@ -44,8 +44,7 @@ def hand_kf(fixes, sigma_r, sigma_a, v0_sigma):
         T = fix.time_s - t
         t = fix.time_s
         F = np.block([[np.eye(3), T * np.eye(3)], [np.zeros((3, 3)), np.eye(3)]])
-        Q = q * np.block([[T**3 / 3 * np.eye(3), T**2 / 2 * np.eye(3)],
-                          [T**2 / 2 * np.eye(3), T * np.eye(3)]])
+        Q = q * np.block([[T**3 / 3 * np.eye(3), T**2 / 2 * np.eye(3)], [T**2 / 2 * np.eye(3), T * np.eye(3)]])
         x = F @ x
         P = F @ P @ F.T + Q
         S = H @ P @ H.T + R
@@ -77,8 +76,7 @@ def test_cv_prediction_exact_in_noiseless_limit():
     p0, v = np.array([100.0, -50.0, 0.0]), np.array([7.0, -3.0, 0.0])
     times = np.arange(0.0, 10.0, 0.1)
     # a vague velocity prior: the default (σ 10 m/s around 0) would bias v by ~1e-6 m/s here
-    trk = TargetTracker(CV, fix_noise_m=0.0, accel_noise_mps2=0.0, ground_target=True,
-                        initial_speed_sigma_mps=1e3)
+    trk = TargetTracker(CV, fix_noise_m=0.0, accel_noise_mps2=0.0, ground_target=True, initial_speed_sigma_mps=1e3)
     for t in times:
         trk.update(Fix(float(t), tuple(p0 + v * t)))
     est = trk.estimate_at(15.0)
@@ -98,8 +96,7 @@ def test_ct_prediction_exact_in_noiseless_limit_on_a_circle():
     def circle(t):
         return np.array([radius * math.sin(omega * t), radius * (1 - math.cos(omega * t)), 0.0])
 
-    trk = TargetTracker(CT, fix_noise_m=0.0, accel_noise_mps2=0.0, ground_target=True,
-                        turn_rate_noise_rad_s2=0.0)
+    trk = TargetTracker(CT, fix_noise_m=0.0, accel_noise_mps2=0.0, ground_target=True, turn_rate_noise_rad_s2=0.0)
     for t in times:
         trk.update(Fix(float(t), tuple(circle(t))))
     est = trk.estimate_at(trk.time_s)
@@ -177,8 +174,7 @@ def test_ct_beats_cv_on_turning_target():
     ct = prediction_errors(CT)
     rms_cv, rms_ct = math.sqrt(np.mean(cv**2)), math.sqrt(np.mean(ct**2))
     p95_cv, p95_ct = np.percentile(cv, 95), np.percentile(ct, 95)
-    print(f"2 s-ahead error  CV: RMS {rms_cv:.2f} m, p95 {p95_cv:.2f} m;"
-          f"  CT: RMS {rms_ct:.2f} m, p95 {p95_ct:.2f} m")
+    print(f"2 s-ahead error  CV: RMS {rms_cv:.2f} m, p95 {p95_cv:.2f} m;  CT: RMS {rms_ct:.2f} m, p95 {p95_ct:.2f} m")
     assert rms_ct < rms_cv
     assert p95_ct < p95_cv
 
@@ -259,8 +255,7 @@ def test_no_estimate_before_first_fix():
 def test_fix_noise_floor_and_ground_prior():
     trk = TargetTracker(CV, 0.0, 0.5, ground_target=True)
     trk.update(Fix(0.0, (0.0, 0.0, 0.0)))
-    np.testing.assert_allclose(np.diag(trk.covariance),
-                               [0.01, 0.01, 0.01, 100.0, 100.0, 0.01])
+    np.testing.assert_allclose(np.diag(trk.covariance), [0.01, 0.01, 0.01, 100.0, 100.0, 0.01])
 
 
 def test_process_noise_ct_has_turn_rate_term():
@@ -274,11 +269,11 @@ def test_process_noise_ct_has_turn_rate_term():
 def test_turn_rate_is_clamped(turn, reference):
     """A 0.3 rad/s turn either way, the clamp at 0.1 rad/s: ω ends at +0.1 (left) or -0.1 (right)."""
     omega, radius = 0.3, 30.0
-    trk = TargetTracker(CT, fix_noise_m=0.5, accel_noise_mps2=0.5, ground_target=True,
-                        max_turn_rate_rad_s=0.1, reference=reference)
+    trk = TargetTracker(
+        CT, fix_noise_m=0.5, accel_noise_mps2=0.5, ground_target=True, max_turn_rate_rad_s=0.1, reference=reference
+    )
     for t in np.arange(0.0, 20.0, 0.1):
-        trk.update(Fix(float(t), (radius * math.sin(omega * t),
-                                  turn * radius * (1 - math.cos(omega * t)), 0.0)))
+        trk.update(Fix(float(t), (radius * math.sin(omega * t), turn * radius * (1 - math.cos(omega * t)), 0.0)))
         assert abs(trk.state[6]) <= 0.1
     assert trk.state[6] == pytest.approx(0.1 * turn)
 

@@ -46,14 +46,14 @@ DT = 0.05
 # cuts into the wall (box) and through its 10 m margin: the wall lies behind a corner of the
 # flow bent by the two ellipsoids, and the 30°-bank point mass overruns the bend.
 FIELD_79 = (
-    ObstacleGeometry(Shape.ELLIPSOID, (1017.4107, -78.0527, 27.5300),
-                     semi_axes_m=(49.7385, 38.7030, 67.5530), yaw_rad=1.6208050),
-    ObstacleGeometry(Shape.ELLIPSOID, (913.1324, -48.0884, 26.4434),
-                     semi_axes_m=(32.2800, 28.7234, 42.8898), yaw_rad=0.0052867),
-    ObstacleGeometry(Shape.BOX, (721.7753, -108.7154, 0.0), size_m=(25.2005, 119.1848, 153.7135),
-                     yaw_rad=3.0506435),
-    ObstacleGeometry(Shape.CYLINDER, (274.1673, 149.0549, 0.0), radius_m=66.4011,
-                     height_m=114.3713),
+    ObstacleGeometry(
+        Shape.ELLIPSOID, (1017.4107, -78.0527, 27.5300), semi_axes_m=(49.7385, 38.7030, 67.5530), yaw_rad=1.6208050
+    ),
+    ObstacleGeometry(
+        Shape.ELLIPSOID, (913.1324, -48.0884, 26.4434), semi_axes_m=(32.2800, 28.7234, 42.8898), yaw_rad=0.0052867
+    ),
+    ObstacleGeometry(Shape.BOX, (721.7753, -108.7154, 0.0), size_m=(25.2005, 119.1848, 153.7135), yaw_rad=3.0506435),
+    ObstacleGeometry(Shape.CYLINDER, (274.1673, 149.0549, 0.0), radius_m=66.4011, height_m=114.3713),
     ObstacleGeometry(Shape.SPHERE, (1156.2567, -56.8779, 17.8045), radius_m=24.3835),
 )
 START_79 = np.array([532.0081, -104.5631, 98.7164])
@@ -74,8 +74,9 @@ def _choose(pk, C, A, p, course, climb, goal, prev=0, guard=None):
     tpos = np.asarray(goal, float)[None, :]
     obs = obstacle_set(pk.centers, pk.axes, pk.exps, pk.yaw, pk.velocities, active=A)
     cycle = GuardCycle.of(p, course, climb, prev, g.n_steps, FLUID_SINK, g.tolerance_m)
-    return guard_choose(cycle, tpos, tpos, g.step_limits, LgvfParams(0.0, 0.0, 1.0, 0.0, 1.0), obs,
-                        guard_scratch(C), g.escape_steps)
+    return guard_choose(
+        cycle, tpos, tpos, g.step_limits, LgvfParams(0.0, 0.0, 1.0, 0.0, 1.0), obs, guard_scratch(C), g.escape_steps
+    )
 
 
 def _fly(pk, C, A, geoms, guard: bool, n=900, margin_m=0.0):
@@ -88,20 +89,18 @@ def _fly(pk, C, A, geoms, guard: bool, n=900, margin_m=0.0):
     for k in range(n):
         path.append(p.copy())
         if guard and k % 4 == 0:
-            sign = tg.check(p, psi, gam, Fluid.SINK, GOAL_79[None, :], GOAL_79[None, :],
-                            (0.0, 0.0, 1.0, 0.0, 1.0, 0), pk, C, A).turn
+            sign = tg.check(
+                p, psi, gam, Fluid.SINK, GOAL_79[None, :], GOAL_79[None, :], (0.0, 0.0, 1.0, 0.0, 1.0, 0), pk, C, A
+            ).turn
         d = GOAL_79 - p
         u = 20.0 * d / np.linalg.norm(d)
-        ub = flown_velocity(p, u, GOAL_79, pk.centers, pk.axes, pk.exps, pk.yaw,
-                                pk.velocities, C, A)
+        ub = flown_velocity(p, u, GOAL_79, pk.centers, pk.axes, pk.exps, pk.yaw, pk.velocities, C, A)
         dpsi = (math.atan2(ub[1], ub[0]) - psi + math.pi) % (2 * math.pi) - math.pi
         if sign:
             dpsi = sign * w * DT
         psi += max(-w * DT, min(w * DT, dpsi))
-        gam = max(-LIMITS.max_dive_rad, min(LIMITS.max_climb_rad,
-                                            math.atan2(ub[2], math.hypot(ub[0], ub[1]))))
-        p = p + 20.0 * DT * np.array([math.cos(gam) * math.cos(psi),
-                                      math.cos(gam) * math.sin(psi), math.sin(gam)])
+        gam = max(-LIMITS.max_dive_rad, min(LIMITS.max_climb_rad, math.atan2(ub[2], math.hypot(ub[0], ub[1]))))
+        p = p + 20.0 * DT * np.array([math.cos(gam) * math.cos(psi), math.cos(gam) * math.sin(psi), math.sin(gam)])
     return np.array(path)
 
 
@@ -109,8 +108,7 @@ def test_horizon_and_escapes_scale_with_the_turn_rate():
     g = TurnGuard(LIMITS)
     t90 = 0.5 * math.pi / LIMITS.max_turn_rate_rad_s  # 5.55 s at 20 m/s, 30° bank
     assert g.n_steps * g.dt == pytest.approx(1.5 * t90, abs=g.dt)
-    np.testing.assert_allclose(g.escape_steps * g.dt, np.array([0.2, 0.4, 0.6, 0.8, 1.1]) * t90,
-                               atol=g.dt)
+    np.testing.assert_allclose(g.escape_steps * g.dt, np.array([0.2, 0.4, 0.6, 0.8, 1.1]) * t90, atol=g.dt)
     slow = TurnGuard(UavLimits(20.0, math.radians(15.0), 0.2, 0.2, 0.0, 1e3))
     assert slow.n_steps > g.n_steps  # a wider turn looks further ahead
 
@@ -118,19 +116,22 @@ def test_horizon_and_escapes_scale_with_the_turn_rate():
 def test_guard_escapes_where_the_flow_overruns_the_wall():
     pk, C, A = _field(FIELD_79)
     sign, steps, flow, chosen = _choose(pk, C, A, START_79, COURSE_79, CLIMB_79, GOAL_79)
-    assert flow < 0.0            # following the flow at 30° bank enters a surrogate
+    assert flow < 0.0  # following the flow at 30° bank enters a surrogate
     assert sign != 0 and steps > 0
-    assert chosen > 0.0          # the escape it picked stays outside every surrogate
+    assert chosen > 0.0  # the escape it picked stays outside every surrogate
 
     alone = _fly(pk, C, A, FIELD_79, guard=False)
     guarded = _fly(pk, C, A, FIELD_79, guard=True)
     wall = FIELD_79[2]
-    assert signed_distance(wall, alone).min() < 0.0        # collision without the guard
+    assert signed_distance(wall, alone).min() < 0.0  # collision without the guard
     clear = min(signed_distance(g, guarded).min() for g in FIELD_79)
-    assert clear > 10.0 - 0.5                               # keeps (nearly) the whole margin
+    assert clear > 10.0 - 0.5  # keeps (nearly) the whole margin
     sur = [surrogate_from_geometry(g, 10.0) for g in FIELD_79]
-    inside = [gamma(p, np.array(s.center_m), np.array(s.semi_axes_m), np.array(s.exponents),
-                    s.yaw_rad) < 1.0 for p in guarded for s in sur]
+    inside = [
+        gamma(p, np.array(s.center_m), np.array(s.semi_axes_m), np.array(s.exponents), s.yaw_rad) < 1.0
+        for p in guarded
+        for s in sur
+    ]
     assert not any(inside)
     # and it still gets past the field towards the goal
     assert guarded[-1, 0] > 1000.0
@@ -146,8 +147,9 @@ def test_a_shallow_graze_is_tolerated():
     quarter of a 10 m margin, so a guard with that margin does not escape yet (it does later,
     when the graze deepens: the guarded flight below it would otherwise fail)."""
     pk, C, A = _field(FIELD_79)
-    sign, _, flow, _ = _choose(pk, C, A, START_79, COURSE_79, CLIMB_79, GOAL_79,
-                               guard=TurnGuard(LIMITS, safety_margin_m=10.0))
+    sign, _, flow, _ = _choose(
+        pk, C, A, START_79, COURSE_79, CLIMB_79, GOAL_79, guard=TurnGuard(LIMITS, safety_margin_m=10.0)
+    )
     assert -2.5 < flow < 0.0 and sign == 0
 
 
@@ -171,17 +173,22 @@ def test_escape_side_keeps_the_previous_one_when_clear():
     pk, _, A = _field([ObstacleGeometry(Shape.SPHERE, (200.0, 0.0, 100.0), radius_m=30.0)])
     C = np.array([[1e-3, 0.0, 0.0]])
     for prev in (1, -1):
-        sign, steps, flow, chosen = _choose(pk, C, A, (0.0, 0.0, 100.0), 0.0, 0.0,
-                                            (2000.0, 0.0, 100.0), prev=prev)
+        sign, steps, flow, chosen = _choose(pk, C, A, (0.0, 0.0, 100.0), 0.0, 0.0, (2000.0, 0.0, 100.0), prev=prev)
         assert flow < 0.0 < chosen
         assert sign == prev
 
 
 def _planner(turn_guard: bool) -> LgvfIfdsPlanner:
-    cfg = PlannerConfig.from_keys(standoff_radius_m=150.0, standoff_height_m=100.0, optimize=False,
-                                  rho0=0.05, sigma0=0.0, turn_guard=turn_guard, fix_noise_m=1.0)
-    lim = UavLimits(20.0, math.radians(30.0), math.radians(15.0), math.radians(15.0), 20.0,
-                    3000.0)
+    cfg = PlannerConfig.from_keys(
+        standoff_radius_m=150.0,
+        standoff_height_m=100.0,
+        optimize=False,
+        rho0=0.05,
+        sigma0=0.0,
+        turn_guard=turn_guard,
+        fix_noise_m=1.0,
+    )
+    lim = UavLimits(20.0, math.radians(30.0), math.radians(15.0), math.radians(15.0), 20.0, 3000.0)
     tower = ObstacleGeometry(Shape.CYLINDER, (0.0, 0.0, 0.0), radius_m=40.0, height_m=300.0)
     p = LgvfIfdsPlanner(cfg, lim, [KnownObstacle("tower", tower)])
     for k in range(5):
@@ -227,12 +234,32 @@ def test_guard_counts_its_own_seconds_and_warm_up_does_not():
     tg.warm_up(pk, C)
     assert tg.seconds == 0.0
     for _ in range(3):
-        tg.check(START_79, COURSE_79, CLIMB_79, Fluid.SINK, GOAL_79[None, :], GOAL_79[None, :],
-                 (0.0, 0.0, 1.0, 0.0, 1.0, 0), pk, C, A)
+        tg.check(
+            START_79,
+            COURSE_79,
+            CLIMB_79,
+            Fluid.SINK,
+            GOAL_79[None, :],
+            GOAL_79[None, :],
+            (0.0, 0.0, 1.0, 0.0, 1.0, 0),
+            pk,
+            C,
+            A,
+        )
     after_three = tg.seconds
     assert after_three > 0.0
-    tg.check(START_79, COURSE_79, CLIMB_79, Fluid.SINK, GOAL_79[None, :], GOAL_79[None, :],
-             (0.0, 0.0, 1.0, 0.0, 1.0, 0), pk, C, A)
+    tg.check(
+        START_79,
+        COURSE_79,
+        CLIMB_79,
+        Fluid.SINK,
+        GOAL_79[None, :],
+        GOAL_79[None, :],
+        (0.0, 0.0, 1.0, 0.0, 1.0, 0),
+        pk,
+        C,
+        A,
+    )
     assert tg.seconds > after_three
 
 
@@ -265,10 +292,8 @@ def test_flow_rollout_with_a_cut_keeps_every_decision():
     assert below >= 10 and above >= 10
 
 
-@pytest.mark.parametrize("name, seconds, share", [("obstacle-field", 60.0, 0.9),
-                                                   ("moving-threat", 90.0, 0.2)])
-def test_the_guard_decided_beside_the_optimisers_last_rollout_flies_the_same_flight(
-        name, seconds, share, monkeypatch):
+@pytest.mark.parametrize("name, seconds, share", [("obstacle-field", 60.0, 0.9), ("moving-threat", 90.0, 0.2)])
+def test_the_guard_decided_beside_the_optimisers_last_rollout_flies_the_same_flight(name, seconds, share, monkeypatch):
     """With two kernel threads the optimiser runs the guard's rollout beside its last rollout
     (flowtrack.planner.optimize.beside.evaluate_beside_guard); the planner takes that decision when
     the coefficients stand.  The flight is the one of the guard deciding on its own, bit for
@@ -279,8 +304,9 @@ def test_the_guard_decided_beside_the_optimisers_last_rollout_flies_the_same_fli
 
     # The threads kept whatever the machine's load (flowtrack.planner.optimize.cores).
     monkeypatch.setattr(cores, "_MONITOR", cores.Pinned(True))
-    sc = load_scenario(SCENARIOS_DIR / f"{name}.toml", model="point-mass",
-                       overrides={"planner.optimize": True, "duration_s": seconds})
+    sc = load_scenario(
+        SCENARIOS_DIR / f"{name}.toml", model="point-mass", overrides={"planner.optimize": True, "duration_s": seconds}
+    )
     flights, guards = {}, {}
     for beside in (True, False):
         monkeypatch.setattr(BatchedKernel, "runs_beside", property(lambda self, b=beside: b))
@@ -312,13 +338,13 @@ def test_the_beside_kernel_decides_an_escape_as_the_guard_alone(split, monkeypat
     pk, C, A = _field(FIELD_79)
     g = TurnGuard(LIMITS)
     rows = np.tile(GOAL_79, (g.n_steps + 1, 1))
-    job = g.prepare(START_79, COURSE_79, CLIMB_79, Fluid.SINK, rows, rows,
-                    (0.0, 0.0, 1.0, 0.0, 1.0, 0), pk, A)
+    job = g.prepare(START_79, COURSE_79, CLIMB_79, Fluid.SINK, rows, rows, (0.0, 0.0, 1.0, 0.0, 1.0, 0), pk, A)
     alone = guard_choose_packed(*job.head, np.ascontiguousarray(C), *job.tail)
     assert alone[0] != 0 and alone[2] < 0.0  # an escape, from a failing flow
     opt = RecedingHorizonOptimizer(PlannerConfig.from_keys(standoff_radius_m=150.0, standoff_height_m=100.0), LIMITS)
-    sub = PackedObstacles.of(obstacle_set(pk.centers, pk.axes, pk.exps, pk.yaw, pk.velocities,
-                                          gamma_safe_of(pk.axes, pk.exps)))
+    sub = PackedObstacles.of(
+        obstacle_set(pk.centers, pk.axes, pk.exps, pk.yaw, pk.velocities, gamma_safe_of(pk.axes, pk.exps))
+    )
     n = 12
     tpos = np.tile(GOAL_79, (n + 1, 1))
     tvel = np.zeros((n + 1, 3))

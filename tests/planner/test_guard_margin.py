@@ -27,17 +27,20 @@ NEAR_WALL_M = 5.0
 
 GEOMETRIES = {
     "sphere": ObstacleGeometry(Shape.SPHERE, (100.0, -50.0, 80.0), radius_m=40.0),
-    "ellipsoid": ObstacleGeometry(Shape.ELLIPSOID, (0.0, 0.0, 60.0), semi_axes_m=(90.0, 35.0, 50.0),
-                                  yaw_rad=0.7),
+    "ellipsoid": ObstacleGeometry(Shape.ELLIPSOID, (0.0, 0.0, 60.0), semi_axes_m=(90.0, 35.0, 50.0), yaw_rad=0.7),
     "cylinder": ObstacleGeometry(Shape.CYLINDER, (50.0, 20.0, 0.0), radius_m=45.0, height_m=200.0),
     "cone": ObstacleGeometry(Shape.CONE, (-80.0, 0.0, 0.0), radius_m=70.0, height_m=120.0),
     "box": ObstacleGeometry(Shape.BOX, (0.0, 100.0, 0.0), size_m=(60.0, 140.0, 90.0), yaw_rad=-0.4),
-    "superellipsoid": ObstacleGeometry(Shape.SUPERELLIPSOID, (20.0, 20.0, 100.0),
-                                       semi_axes_m=(60.0, 40.0, 80.0), exponents=(2.0, 2.0, 2.0),
-                                       yaw_rad=0.3),
-    "superellipsoid-mixed": ObstacleGeometry(Shape.SUPERELLIPSOID, (0.0, 0.0, 50.0),
-                                             semi_axes_m=(50.0, 70.0, 40.0),
-                                             exponents=(0.6, 3.0, 1.5)),
+    "superellipsoid": ObstacleGeometry(
+        Shape.SUPERELLIPSOID,
+        (20.0, 20.0, 100.0),
+        semi_axes_m=(60.0, 40.0, 80.0),
+        exponents=(2.0, 2.0, 2.0),
+        yaw_rad=0.3,
+    ),
+    "superellipsoid-mixed": ObstacleGeometry(
+        Shape.SUPERELLIPSOID, (0.0, 0.0, 50.0), semi_axes_m=(50.0, 70.0, 40.0), exponents=(0.6, 3.0, 1.5)
+    ),
 }
 # Within NEAR_WALL_M of the wall the bound is within this factor of the distance (measured
 # ≤ 1.07 on these samples; exact for the sphere); over all samples (out to 300 m) within FAR_FACTOR.
@@ -47,13 +50,19 @@ FAR_FACTOR = 3.0
 
 def surrogate_geometry(s):
     """The surrogate as a superellipsoid geometry, so that the clearance solver measures it."""
-    return ObstacleGeometry(Shape.SUPERELLIPSOID, s.center_m, semi_axes_m=s.semi_axes_m,
-                            exponents=s.exponents, yaw_rad=s.yaw_rad)
+    return ObstacleGeometry(
+        Shape.SUPERELLIPSOID, s.center_m, semi_axes_m=s.semi_axes_m, exponents=s.exponents, yaw_rad=s.yaw_rad
+    )
 
 
 def margins(s, points):
-    obs = obstacle_set(np.array([s.center_m]), np.array([s.semi_axes_m]), np.array([s.exponents]),
-                       np.array([s.yaw_rad]), np.zeros((1, 3)))
+    obs = obstacle_set(
+        np.array([s.center_m]),
+        np.array([s.semi_axes_m]),
+        np.array([s.exponents]),
+        np.array([s.yaw_rad]),
+        np.zeros((1, 3)),
+    )
     return np.array([margin_of_set(p[0], p[1], p[2], obs.centers, obs) for p in points])
 
 
@@ -95,8 +104,9 @@ def test_ten_metres_inside_a_cylinder_wall_reads_ten_metres():
     m = surface_margin(47.0, 0.0, 0.0, 57.0, 57.0, 218.0, 2.0, 2.0, 8.0)
     assert -10.0 - 1e-9 <= m <= -10.0 + 1e-9
     # higher on the wall the nearest surface point is not on the ray from the centre
-    geom = ObstacleGeometry(Shape.SUPERELLIPSOID, (0.0, 0.0, 0.0), semi_axes_m=(57.0, 57.0, 218.0),
-                            exponents=(1.0, 1.0, 4.0))
+    geom = ObstacleGeometry(
+        Shape.SUPERELLIPSOID, (0.0, 0.0, 0.0), semi_axes_m=(57.0, 57.0, 218.0), exponents=(1.0, 1.0, 4.0)
+    )
     for z in (50.0, 100.0, 150.0):
         sd = float(signed_distance(geom, np.array([[47.0, 0.0, z]]))[0])
         m = surface_margin(47.0, 0.0, z, 57.0, 57.0, 218.0, 2.0, 2.0, 8.0)
@@ -143,15 +153,18 @@ def test_margin_with_a_running_minimum_is_the_same_minimum():
     """margin_of_set(..., below) skips obstacles by the floor: it must return exactly
     min(below, every obstacle's margin), bit for bit, for every shape at once."""
     ss = _surrogates()
-    obs = obstacle_set(np.array([s.center_m for s in ss]), np.array([s.semi_axes_m for s in ss]),
-                       np.array([s.exponents for s in ss]), np.array([s.yaw_rad for s in ss]),
-                       np.zeros((len(ss), 3)))
+    obs = obstacle_set(
+        np.array([s.center_m for s in ss]),
+        np.array([s.semi_axes_m for s in ss]),
+        np.array([s.exponents for s in ss]),
+        np.array([s.yaw_rad for s in ss]),
+        np.zeros((len(ss), 3)),
+    )
     rng = np.random.default_rng(5)
     pts = np.concatenate([sample_points(s, rng, 100) for s in ss])
     skipped = 0
     for p in pts:
-        each = [surface_margin(*_body(s, p), *s.semi_axes_m, *[2.0 * x for x in s.exponents])
-                for s in ss]
+        each = [surface_margin(*_body(s, p), *s.semi_axes_m, *[2.0 * x for x in s.exponents]) for s in ss]
         full = margin_of_set(p[0], p[1], p[2], obs.centers, obs)
         assert full == min(each)
         for below in (min(each) - 1.0, min(each), min(each) + 0.5, sorted(each)[1], 1e6):

@@ -47,21 +47,25 @@ def _geometries(rng: np.random.Generator, n: int) -> list[ObstacleGeometry]:
         if shape is Shape.SPHERE:
             g = ObstacleGeometry(shape, anchor, radius_m=rng.uniform(10, 120))
         elif shape is Shape.ELLIPSOID:
-            g = ObstacleGeometry(shape, anchor, semi_axes_m=tuple(rng.uniform(10, 100, 3)),
-                                 yaw_rad=rng.uniform(-math.pi, math.pi))
+            g = ObstacleGeometry(
+                shape, anchor, semi_axes_m=tuple(rng.uniform(10, 100, 3)), yaw_rad=rng.uniform(-math.pi, math.pi)
+            )
         elif shape is Shape.CYLINDER:
-            g = ObstacleGeometry(shape, anchor, radius_m=rng.uniform(10, 80),
-                                 height_m=rng.uniform(30, 300))
+            g = ObstacleGeometry(shape, anchor, radius_m=rng.uniform(10, 80), height_m=rng.uniform(30, 300))
         elif shape is Shape.CONE:
-            g = ObstacleGeometry(shape, anchor, radius_m=rng.uniform(20, 150),
-                                 height_m=rng.uniform(30, 300))
+            g = ObstacleGeometry(shape, anchor, radius_m=rng.uniform(20, 150), height_m=rng.uniform(30, 300))
         elif shape is Shape.BOX:
-            g = ObstacleGeometry(shape, anchor, size_m=tuple(rng.uniform(20, 200, 3)),
-                                 yaw_rad=rng.uniform(-math.pi, math.pi))
+            g = ObstacleGeometry(
+                shape, anchor, size_m=tuple(rng.uniform(20, 200, 3)), yaw_rad=rng.uniform(-math.pi, math.pi)
+            )
         else:
-            g = ObstacleGeometry(shape, anchor, semi_axes_m=tuple(rng.uniform(10, 100, 3)),
-                                 exponents=tuple(rng.uniform(1.0, 4.0, 3)),
-                                 yaw_rad=rng.uniform(-math.pi, math.pi))
+            g = ObstacleGeometry(
+                shape,
+                anchor,
+                semi_axes_m=tuple(rng.uniform(10, 100, 3)),
+                exponents=tuple(rng.uniform(1.0, 4.0, 3)),
+                yaw_rad=rng.uniform(-math.pi, math.pi),
+            )
         out.append(g)
     return out
 
@@ -81,8 +85,7 @@ def _random_units(rng, n):
 
 
 def _random_coeffs(rng, k):
-    return np.column_stack([rng.uniform(0.05, 3.0, k), rng.uniform(0.05, 3.0, k),
-                            rng.uniform(-math.pi, math.pi, k)])
+    return np.column_stack([rng.uniform(0.05, 3.0, k), rng.uniform(0.05, 3.0, k), rng.uniform(-math.pi, math.pi, k)])
 
 
 @pytest.fixture(scope="module")
@@ -98,13 +101,13 @@ def test_no_obstacle_returns_u_unchanged():
     for _ in range(100):
         p, u, tgt = rng.normal(size=(3, 3)) * 100
         assert np.array_equal(modulated_velocity_py(p, u, tgt, empty), u)
-    sur = pack([surrogate_from_geometry(ObstacleGeometry(Shape.SPHERE, (0, 0, 0), radius_m=50),
-                                        5.0)])
+    sur = pack([surrogate_from_geometry(ObstacleGeometry(Shape.SPHERE, (0, 0, 0), radius_m=50), 5.0)])
     p, u = np.array([60.0, 1.0, 2.0]), np.array([-20.0, 0.0, 0.0])
     assert np.array_equal(modulated_velocity_py(p, u, p, sur, active=np.zeros(1, bool)), u)
     # Far away the modulation decays like Γ^(-1/ρ) ~ (R/r)^(2/(e ρ0)) (algebraic, not 0).
-    devs = [np.linalg.norm(modulated_velocity_py(np.array([r, 0, 0]), u, np.zeros(3), sur) - u)
-            for r in (1e3, 1e5, 1e7)]
+    devs = [
+        np.linalg.norm(modulated_velocity_py(np.array([r, 0, 0]), u, np.zeros(3), sur) - u) for r in (1e3, 1e5, 1e7)
+    ]
     assert devs[0] > devs[1] > devs[2] and devs[2] < 1e-3 * 20
 
 
@@ -125,8 +128,9 @@ def test_impenetrable_on_every_surrogate_surface(surrogates):
         for p, u, c, tgt in zip(pts, us, coeffs, tgts):
             g, n = gamma_normal(p, pk.centers[0], pk.axes[0], pk.exps[0], pk.yaw[0])
             assert abs(g - 1.0) < 1e-12
-            ub = flown_velocity(p, u, tgt, pk.centers, pk.axes, pk.exps, pk.yaw,
-                                    pk.velocities, c[None, :], np.ones(1, np.bool_))
+            ub = flown_velocity(
+                p, u, tgt, pk.centers, pk.axes, pk.exps, pk.yaw, pk.velocities, c[None, :], np.ones(1, np.bool_)
+            )
             un = float(n @ ub) / np.linalg.norm(u)
             assert un >= -NORMAL_TOL, (s, p, u, c, un)
             if n @ u <= 0.0:
@@ -146,13 +150,22 @@ def test_impenetrable_with_neighbours(surrogates):
     for i, s in enumerate(surs):
         pts = _surface_points(s, 200, rng)
         for p in pts:
-            others = [gamma(p, pk.centers[j], pk.axes[j], pk.exps[j], pk.yaw[j])
-                      for j in range(K) if j != i]
+            others = [gamma(p, pk.centers[j], pk.axes[j], pk.exps[j], pk.yaw[j]) for j in range(K) if j != i]
             if min(others) <= 1.0:
                 continue  # inside a neighbour: the union's surface is elsewhere
             u = _random_units(rng, 1)[0] * 20
-            ub = flown_velocity(p, u, np.zeros(3), pk.centers, pk.axes, pk.exps, pk.yaw,
-                                    pk.velocities, _random_coeffs(rng, K), np.ones(K, np.bool_))
+            ub = flown_velocity(
+                p,
+                u,
+                np.zeros(3),
+                pk.centers,
+                pk.axes,
+                pk.exps,
+                pk.yaw,
+                pk.velocities,
+                _random_coeffs(rng, K),
+                np.ones(K, np.bool_),
+            )
             _, n = gamma_normal(p, pk.centers[i], pk.axes[i], pk.exps[i], pk.yaw[i])
             assert n @ ub >= -NORMAL_TOL * 20
 
@@ -168,8 +181,9 @@ def test_moving_obstacle_relative_normal_velocity(surrogates):
         for p in _surface_points(s, 300, rng):
             u = _random_units(rng, 1)[0] * 20
             c = _random_coeffs(rng, 1)
-            ub = flown_velocity(p, u, np.zeros(3), pk.centers, pk.axes, pk.exps, pk.yaw,
-                                    pk.velocities, c, np.ones(1, np.bool_))
+            ub = flown_velocity(
+                p, u, np.zeros(3), pk.centers, pk.axes, pk.exps, pk.yaw, pk.velocities, c, np.ones(1, np.bool_)
+            )
             _, n = gamma_normal(p, pk.centers[0], pk.axes[0], pk.exps[0], pk.yaw[0])
             w = u - v
             rel = float(n @ (ub - v)) / np.linalg.norm(w)
@@ -202,17 +216,22 @@ def test_no_nan_or_inf_on_degenerate_states(surrogates):
     kind = np.arange(N) % 10
     c0 = pk.centers[rng.integers(K, size=N)]
     P = c0 + rng.normal(size=(N, 3)) * rng.choice([1e-6, 1.0, 30.0, 300.0], (N, 1))
-    P[kind == 0] = c0[kind == 0]                                        # at a centre
-    P[kind == 1, :2] = c0[kind == 1, :2]                                # on the vertical axis
-    P[kind == 2, 1:] = c0[kind == 2, 1:]                                # on a horizontal axis
-    P[kind == 3] = rng.normal(size=(np.sum(kind == 3), 3)) * 1e8         # huge distances
+    P[kind == 0] = c0[kind == 0]  # at a centre
+    P[kind == 1, :2] = c0[kind == 1, :2]  # on the vertical axis
+    P[kind == 2, 1:] = c0[kind == 2, 1:]  # on a horizontal axis
+    P[kind == 3] = rng.normal(size=(np.sum(kind == 3), 3)) * 1e8  # huge distances
     U = rng.normal(size=(N, 3)) * rng.choice([0.0, 1e-12, 20.0, 1e6], (N, 1))
-    U[kind == 4, :2] = 0.0                                              # vertical flow
+    U[kind == 4, :2] = 0.0  # vertical flow
     T = rng.normal(size=(N, 3)) * 300
-    T[kind == 5] = P[kind == 5]                                         # r = 0: target at P
-    C = np.stack([rng.choice([0.0, 1e-12, 1.0, 1e12], (N, K)),
-                  rng.choice([0.0, 1e-12, 1.0, 1e12], (N, K)),
-                  rng.uniform(-10, 10, (N, K))], axis=2)
+    T[kind == 5] = P[kind == 5]  # r = 0: target at P
+    C = np.stack(
+        [
+            rng.choice([0.0, 1e-12, 1.0, 1e12], (N, K)),
+            rng.choice([0.0, 1e-12, 1.0, 1e12], (N, K)),
+            rng.uniform(-10, 10, (N, K)),
+        ],
+        axis=2,
+    )
     A = rng.random((N, K)) < 0.8
     packed = PackedObstacles.of(obstacle_set(pk.centers, pk.axes, pk.exps, pk.yaw, pk.velocities))
     assert _count_nonfinite(P, U, T, C, A, packed.vecs, packed.ipow, packed.scal) == 0
@@ -246,10 +265,8 @@ def test_enclosure_factors_cover_box_corners_and_cylinder_rims():
     """Grown axes alone leave box corners and cylinder rims outside; the factor
     is 1 for a sphere and > 1.1 for boxes and cylinders."""
     sph = surrogate_from_geometry(ObstacleGeometry(Shape.SPHERE, (0, 0, 0), radius_m=50), 10)
-    cyl = surrogate_from_geometry(
-        ObstacleGeometry(Shape.CYLINDER, (0, 0, 0), radius_m=40, height_m=180), 10)
-    box = surrogate_from_geometry(
-        ObstacleGeometry(Shape.BOX, (0, 0, 0), size_m=(100, 60, 120)), 10)
+    cyl = surrogate_from_geometry(ObstacleGeometry(Shape.CYLINDER, (0, 0, 0), radius_m=40, height_m=180), 10)
+    box = surrogate_from_geometry(ObstacleGeometry(Shape.BOX, (0, 0, 0), size_m=(100, 60, 120)), 10)
     assert sph.scale == pytest.approx(1.0, abs=2e-3)
     assert 1.1 < cyl.scale < 1.3
     assert 1.15 < box.scale < 1.35
@@ -261,8 +278,7 @@ def test_deflection_directions():
     p = np.array([-60.0, 0.0, 0.0])
     u = np.array([20.0, 0.0, 0.0])
     ub0 = modulated_velocity_py(p, u, np.array([500.0, 0, 0]), pk, coeffs=[1.0, 1.0, 0.0])
-    ub1 = modulated_velocity_py(p, u, np.array([500.0, 0, 0]), pk,
-                                coeffs=[1.0, 1.0, 0.5 * math.pi])
+    ub1 = modulated_velocity_py(p, u, np.array([500.0, 0, 0]), pk, coeffs=[1.0, 1.0, 0.5 * math.pi])
     assert ub0[1] < -1.0 and abs(ub0[2]) < 1e-9
     assert ub1[2] > 1.0 and abs(ub1[1]) < 1e-9
     # No stagnation head-on with σ0 = ρ0: ‖ū‖ ≥ ‖u‖/√2 along the approach line.
@@ -332,8 +348,7 @@ MC_MIN_REACHED_FRACTION = 0.98
 
 
 @njit(cache=True)
-def _fly(start, goal, flow, n_steps, dt, speed, turn_rate, gamma_max, guard, guard_every,
-         escape_steps, tolerance_m):
+def _fly(start, goal, flow, n_steps, dt, speed, turn_rate, gamma_max, guard, guard_every, escape_steps, tolerance_m):
     """Point mass at constant speed following ū (turn-rate and climb limited).  Every
     ``guard_every`` steps the turn guard (flowtrack.planner.avoidance.guard, sink fluid towards ``goal``) may
     replace ū by a full-rate escape turn; ``guard_every`` = 0 flies the flow alone.  ``flow`` =
@@ -363,9 +378,16 @@ def _fly(start, goal, flow, n_steps, dt, speed, turn_rate, gamma_max, guard, gua
             n_done = k
             break
         if guard_every > 0 and k % guard_every == 0:
-            sign = guard_choose(GuardCycle(p[0], p[1], p[2], psi, gam, prev, guard_steps, FLUID_SINK,
-                                           tolerance_m), tpos, tpos, guard_lim, guard_lgvf, guard_obs,
-                                guard_scratch, escape_steps)[0]
+            sign = guard_choose(
+                GuardCycle(p[0], p[1], p[2], psi, gam, prev, guard_steps, FLUID_SINK, tolerance_m),
+                tpos,
+                tpos,
+                guard_lim,
+                guard_lgvf,
+                guard_obs,
+                guard_scratch,
+                escape_steps,
+            )[0]
             if sign != 0:
                 prev = sign
                 n_escapes += 1
@@ -399,32 +421,38 @@ def _random_field(rng: np.random.Generator):
         if shape is Shape.SPHERE:
             g = ObstacleGeometry(shape, (x, y, rng.uniform(0, 100)), radius_m=rng.uniform(20, 80))
         elif shape is Shape.ELLIPSOID:
-            g = ObstacleGeometry(shape, (x, y, rng.uniform(0, 100)),
-                                 semi_axes_m=tuple(rng.uniform(20, 80, 3)),
-                                 yaw_rad=rng.uniform(-math.pi, math.pi))
+            g = ObstacleGeometry(
+                shape,
+                (x, y, rng.uniform(0, 100)),
+                semi_axes_m=tuple(rng.uniform(20, 80, 3)),
+                yaw_rad=rng.uniform(-math.pi, math.pi),
+            )
         elif shape is Shape.CYLINDER:
-            g = ObstacleGeometry(shape, (x, y, 0.0), radius_m=rng.uniform(15, 70),
-                                 height_m=rng.uniform(80, 300))
+            g = ObstacleGeometry(shape, (x, y, 0.0), radius_m=rng.uniform(15, 70), height_m=rng.uniform(80, 300))
         elif shape is Shape.CONE:
-            g = ObstacleGeometry(shape, (x, y, 0.0), radius_m=rng.uniform(40, 150),
-                                 height_m=rng.uniform(80, 300))
+            g = ObstacleGeometry(shape, (x, y, 0.0), radius_m=rng.uniform(40, 150), height_m=rng.uniform(80, 300))
         elif shape is Shape.BOX:
-            g = ObstacleGeometry(shape, (x, y, 0.0), size_m=tuple(rng.uniform([20, 20, 80],
-                                                                              [120, 120, 250])),
-                                 yaw_rad=rng.uniform(-math.pi, math.pi))
+            g = ObstacleGeometry(
+                shape,
+                (x, y, 0.0),
+                size_m=tuple(rng.uniform([20, 20, 80], [120, 120, 250])),
+                yaw_rad=rng.uniform(-math.pi, math.pi),
+            )
         else:
-            g = ObstacleGeometry(shape, (x, y, rng.uniform(0, 100)),
-                                 semi_axes_m=tuple(rng.uniform(20, 70, 3)),
-                                 exponents=tuple(rng.uniform(1.0, 3.0, 3)),
-                                 yaw_rad=rng.uniform(-math.pi, math.pi))
+            g = ObstacleGeometry(
+                shape,
+                (x, y, rng.uniform(0, 100)),
+                semi_axes_m=tuple(rng.uniform(20, 70, 3)),
+                exponents=tuple(rng.uniform(1.0, 3.0, 3)),
+                yaw_rad=rng.uniform(-math.pi, math.pi),
+            )
         geoms.append(g)
     start = np.array([0.0, rng.uniform(-100, 100), rng.uniform(40, 150)])
     goal = np.array([1500.0, rng.uniform(-100, 100), rng.uniform(40, 150)])
     return geoms, start, goal
 
 
-def run_monte_carlo(n_fields: int = MC_FIELDS, seed: int = 2015, coeffs=MC_COEFFS,
-                    guard: bool = True):
+def run_monte_carlo(n_fields: int = MC_FIELDS, seed: int = 2015, coeffs=MC_COEFFS, guard: bool = True):
     """Fly ``n_fields`` seeded fields (with or without the turn guard); returns per-field
     minimum clearance (m), collision flags, whether the goal was reached and the number of
     escape decisions of the guard."""
@@ -436,16 +464,27 @@ def run_monte_carlo(n_fields: int = MC_FIELDS, seed: int = 2015, coeffs=MC_COEFF
         surs = [surrogate_from_geometry(g, MARGIN_M) for g in geoms]
         pk = pack(surs)
         K = pk.size
-        if any(gamma(x, pk.centers[i], pk.axes[i], pk.exps[i], pk.yaw[i]) <= 1.0
-               for x in (start, goal) for i in range(K)):
+        if any(
+            gamma(x, pk.centers[i], pk.axes[i], pk.exps[i], pk.yaw[i]) <= 1.0 for x in (start, goal) for i in range(K)
+        ):
             continue  # start or goal inside a surrogate: not a valid field
         C = np.tile(np.asarray(coeffs, float), (K, 1))
         obs = obstacle_set(pk.centers, pk.axes, pk.exps, pk.yaw, pk.velocities)
         packed = PackedObstacles.of(obs)
-        path, n_esc = _fly(start, goal, (packed.vecs, packed.ipow, packed.scal, np.ones(K, np.bool_), C),
-                           4000, MC_DT_S, MC_SPEED_MPS, MC_TURN_RATE, MC_GAMMA_MAX,
-                           (tg.n_steps, tg.step_limits, SINK_LGVF, obs, guard_scratch(C)),
-                           MC_GUARD_EVERY if guard else 0, tg.escape_steps, tg.tolerance_m)
+        path, n_esc = _fly(
+            start,
+            goal,
+            (packed.vecs, packed.ipow, packed.scal, np.ones(K, np.bool_), C),
+            4000,
+            MC_DT_S,
+            MC_SPEED_MPS,
+            MC_TURN_RATE,
+            MC_GAMMA_MAX,
+            (tg.n_steps, tg.step_limits, SINK_LGVF, obs, guard_scratch(C)),
+            MC_GUARD_EVERY if guard else 0,
+            tg.escape_steps,
+            tg.tolerance_m,
+        )
         sd = np.array([signed_distance(g, path) for g in geoms])
         clear.append(sd.min())
         collisions.append(int(np.sum(sd.min(axis=0) < 0.0) > 0))
@@ -460,8 +499,7 @@ def test_monte_carlo_point_mass_collisions():
     the flow does the avoiding (the guard acts in few fields) and the goal is reached."""
     clear, collisions, reached, escapes = run_monte_carlo()
     assert len(clear) == MC_FIELDS
-    assert collisions.sum() == 0, (
-        f"collisions in {collisions.sum()} fields; min clearance {clear.min():.2f} m")
+    assert collisions.sum() == 0, f"collisions in {collisions.sum()} fields; min clearance {clear.min():.2f} m"
     assert (escapes > 0).mean() <= MC_MAX_GUARD_FIELD_FRACTION, (escapes > 0).mean()
     assert reached.mean() >= MC_MIN_REACHED_FRACTION, reached.mean()
 
@@ -492,8 +530,10 @@ def bench():
     t = time.perf_counter()
     _loop(p, u, tgt, vecs, ipow, scal, coeffs, act, 1_000_000)
     jit_us = (time.perf_counter() - t) / 1_000_000 * 1e6
-    print(f"modulated_velocity, 5 obstacles: {py_us:.2f} µs/call from Python (njit kernel), "
-          f"{wrap_us:.2f} µs via modulated_velocity_py, {jit_us:.3f} µs/call in a jitted loop")
+    print(
+        f"modulated_velocity, 5 obstacles: {py_us:.2f} µs/call from Python (njit kernel), "
+        f"{wrap_us:.2f} µs via modulated_velocity_py, {jit_us:.3f} µs/call in a jitted loop"
+    )
 
 
 @njit(cache=True)
@@ -511,11 +551,14 @@ def _report(seeds=(2015,)):
         for guard in (False, True):
             t0 = time.perf_counter()
             clear, col, reached, esc = run_monte_carlo(seed=seed, guard=guard)
-            print(f"Monte Carlo seed {seed}, guard {'on ' if guard else 'off'}: {len(clear)} "
-                  f"fields, colliding {col.sum()}, reached goal {reached.mean():.1%}, guard "
-                  f"acted in {(esc > 0).mean():.1%}; clearance min {clear.min():.2f} m, p5 "
-                  f"{np.percentile(clear, 5):.2f} m, median {np.median(clear):.2f} m "
-                  f"({time.perf_counter() - t0:.1f} s)", flush=True)
+            print(
+                f"Monte Carlo seed {seed}, guard {'on ' if guard else 'off'}: {len(clear)} "
+                f"fields, colliding {col.sum()}, reached goal {reached.mean():.1%}, guard "
+                f"acted in {(esc > 0).mean():.1%}; clearance min {clear.min():.2f} m, p5 "
+                f"{np.percentile(clear, 5):.2f} m, median {np.median(clear):.2f} m "
+                f"({time.perf_counter() - t0:.1f} s)",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":

@@ -48,8 +48,12 @@ def test_cache_dir_under_the_root_the_variable_names(tmp_path, monkeypatch):
 
 def test_every_module_with_jitted_code_is_hashed():
     hashed = set(jit_cache.kernel_sources())
-    jitted = [f for d in ("planner", "sim", "gym") for f in (ROOT / d).rglob("*.py")
-              if re.search(r"^\s*@(numba\.)?(njit|jit|vectorize|guvectorize)\b", f.read_text(), re.M)]
+    jitted = [
+        f
+        for d in ("planner", "sim", "gym")
+        for f in (ROOT / d).rglob("*.py")
+        if re.search(r"^\s*@(numba\.)?(njit|jit|vectorize|guvectorize)\b", f.read_text(), re.M)
+    ]
     assert jitted, "no jitted module found: the scan is wrong"
     missing = [str(f.relative_to(ROOT)) for f in jitted if f not in hashed]
     assert not missing, f"jitted modules outside jit_cache.kernel_sources: {missing}"
@@ -67,10 +71,12 @@ def test_this_process_kernels_cache_in_the_keyed_folder():
 def test_a_fresh_process_writes_its_cache_there_even_with_numba_imported_first(tmp_path):
     env = dict(os.environ, **{jit_cache.CACHE_ENV: str(tmp_path)})
     env.pop("NUMBA_CACHE_DIR", None)
-    code = ("import numba\n"
-            "from flowtrack.planner.estimation.ekf_kernel import turn_terms\n"
-            "import numpy as np\n"
-            "turn_terms(0.1)\n")
+    code = (
+        "import numba\n"
+        "from flowtrack.planner.estimation.ekf_kernel import turn_terms\n"
+        "import numpy as np\n"
+        "turn_terms(0.1)\n"
+    )
     subprocess.run([sys.executable, "-c", code], env=env, check=True, timeout=300)
     written = [p.name for p in (tmp_path / jit_cache.source_key()).rglob("*.nbi")]
     assert any(name.startswith("ekf_kernel.turn_terms") for name in written), written
@@ -83,5 +89,4 @@ def test_a_new_key_prunes_only_stale_key_folders(tmp_path):
         os.utime(tmp_path / name, (old, old))
     (tmp_path / "00000000000000aa").mkdir()  # used recently
     assert jit_cache.prune_stale(tmp_path, keep="fedcba9876543210") == ["0123456789abcdef"]
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["00000000000000aa", "fedcba9876543210",
-                                                          "not-a-key-folder"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["00000000000000aa", "fedcba9876543210", "not-a-key-folder"]

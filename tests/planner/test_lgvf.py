@@ -35,8 +35,14 @@ LYAPUNOV_REL_TOL = 1e-12
 
 
 def field(p, tp=(0.0, 0.0, 0.0), tv=(0.0, 0.0, 0.0), orbit=Orbit.CCW, **kw):
-    args = dict(standoff_radius_m=R_D_M, standoff_height_m=H_STAR_M, height_scale_m=H_S_M,
-                max_climb_rad=GAMMA_C_RAD, speed_mps=V0_MPS, orbit=orbit)
+    args = dict(
+        standoff_radius_m=R_D_M,
+        standoff_height_m=H_STAR_M,
+        height_scale_m=H_S_M,
+        max_climb_rad=GAMMA_C_RAD,
+        speed_mps=V0_MPS,
+        orbit=orbit,
+    )
     args.update(kw)
     return lgvf_velocity(p, tp, tv, **args)
 
@@ -49,8 +55,13 @@ def _euler_flight(p0, tv, sign, tan_c, n):
     rel = np.empty((n, 3))
     vel = np.empty((n, 3))
     for k in range(n):
-        ux, uy, uz = lgvf_kernel(p[0], p[1], p[2], (tp[0], tp[1], tp[2], tv[0], tv[1], tv[2]),
-                                 LgvfField(R_D_M, H_STAR_M, H_S_M, tan_c, V0_MPS, sign, MODE_3D))
+        ux, uy, uz = lgvf_kernel(
+            p[0],
+            p[1],
+            p[2],
+            (tp[0], tp[1], tp[2], tv[0], tv[1], tv[2]),
+            LgvfField(R_D_M, H_STAR_M, H_S_M, tan_c, V0_MPS, sign, MODE_3D),
+        )
         rel[k] = p - tp
         vel[k, 0], vel[k, 1], vel[k, 2] = ux, uy, uz
         p[0] += EULER_DT_S * ux
@@ -64,14 +75,14 @@ def fly(p0, orbit=Orbit.CCW, target_velocity=(0.0, 0.0, 0.0), duration_s=300.0):
     """Euler point mass that follows the field exactly; returns positions relative to the target."""
     n = int(round(duration_s / EULER_DT_S))
     sign = 1.0 if orbit is Orbit.CCW else -1.0
-    return _euler_flight(np.array(p0, dtype=float), np.array(target_velocity, dtype=float),
-                         sign, math.tan(GAMMA_C_RAD), n)
+    return _euler_flight(
+        np.array(p0, dtype=float), np.array(target_velocity, dtype=float), sign, math.tan(GAMMA_C_RAD), n
+    )
 
 
 def random_states(rng, n):
     """UAV positions inside/outside the circle, above/below h*, targets slow and fast."""
-    p = np.column_stack([
-        rng.uniform(-800, 800, n), rng.uniform(-800, 800, n), rng.uniform(-200, 600, n)])
+    p = np.column_stack([rng.uniform(-800, 800, n), rng.uniform(-800, 800, n), rng.uniform(-200, 600, n)])
     tp = rng.uniform(-100, 100, (n, 3))
     speed = rng.choice([0.0, 5.0, 15.0, 19.9, 20.0, 35.0], n)
     direction = rng.normal(size=(n, 3))
@@ -98,12 +109,12 @@ def test_speed_is_v0_everywhere():
         assert np.linalg.norm(u) == pytest.approx(V0_MPS, rel=SPEED_REL_TOL), (p[i], tp[i], tv[i])
 
 
-@pytest.mark.parametrize("tv", [(0.0, 0.0, 0.0), (6.0, -3.0, 0.0), (25.0, 0.0, 0.0),
-                                (20.0, 0.0, 0.0), (0.0, 0.0, 30.0), (1e300, 1e300, 0.0)])
+@pytest.mark.parametrize(
+    "tv", [(0.0, 0.0, 0.0), (6.0, -3.0, 0.0), (25.0, 0.0, 0.0), (20.0, 0.0, 0.0), (0.0, 0.0, 30.0), (1e300, 1e300, 0.0)]
+)
 @pytest.mark.parametrize("orbit", [Orbit.CCW, Orbit.CW])
 def test_no_nan_at_r_zero_and_fast_targets(tv, orbit):
-    for p in [(0.0, 0.0, 100.0), (0.0, 0.0, 0.0), (0.0, 0.0, -50.0), (1e-12, -1e-12, 100.0),
-              (300.0, 0.0, 100.0)]:
+    for p in [(0.0, 0.0, 100.0), (0.0, 0.0, 0.0), (0.0, 0.0, -50.0), (1e-12, -1e-12, 100.0), (300.0, 0.0, 100.0)]:
         u = field(p, (0.0, 0.0, 0.0), tv, orbit=orbit)
         assert np.all(np.isfinite(u)), (p, tv, u)
         assert np.linalg.norm(u) == pytest.approx(V0_MPS, rel=SPEED_REL_TOL)
@@ -131,11 +142,14 @@ def test_fast_target_is_clipped_continuously():
     assert just_below == pytest.approx(at_clip, abs=1e-6)
 
 
-@pytest.mark.parametrize("start", [
-    (20.0, 10.0, 40.0),      # inside the circle, below h*
-    (-600.0, 350.0, 260.0),  # outside, above h*
-    (0.0, 0.0, 100.0),       # straight above the target
-])
+@pytest.mark.parametrize(
+    "start",
+    [
+        (20.0, 10.0, 40.0),  # inside the circle, below h*
+        (-600.0, 350.0, 260.0),  # outside, above h*
+        (0.0, 0.0, 100.0),  # straight above the target
+    ],
+)
 @pytest.mark.parametrize("orbit", [Orbit.CCW, Orbit.CW])
 def test_converges_to_standoff_and_height(start, orbit):
     rel, vel = fly(start, orbit)
@@ -168,8 +182,7 @@ def lyapunov_rate(p, tp, tv, orbit):
     xr, yr, zr = np.subtract(p, tp)
     r2 = xr * xr + yr * yr
     e = zr - H_STAR_M
-    grad = np.array([4 * (r2 - R_D_M**2) * xr, 4 * (r2 - R_D_M**2) * yr,
-                     H_S_M * math.tanh(e / H_S_M)])
+    grad = np.array([4 * (r2 - R_D_M**2) * xr, 4 * (r2 - R_D_M**2) * yr, H_S_M * math.tanh(e / H_S_M)])
     terms = grad * (u - np.asarray(tv))
     return float(terms.sum()), float(np.abs(terms).sum())
 
@@ -208,8 +221,7 @@ COURSE_RATE_REL_TOL = 1e-4
 def test_course_rate_on_circle_is_v0_over_rd(orbit, sign):
     for bearing in np.linspace(0, 2 * math.pi, 7):
         p = (R_D_M * math.cos(bearing), R_D_M * math.sin(bearing), H_STAR_M)
-        rate = course_rate_feedforward(p, (0, 0, 0), (0, 0, 0), R_D_M, H_STAR_M, H_S_M,
-                                       GAMMA_C_RAD, V0_MPS, orbit)
+        rate = course_rate_feedforward(p, (0, 0, 0), (0, 0, 0), R_D_M, H_STAR_M, H_S_M, GAMMA_C_RAD, V0_MPS, orbit)
         assert rate == pytest.approx(sign * V0_MPS / R_D_M, rel=COURSE_RATE_REL_TOL)
 
 
@@ -222,8 +234,7 @@ def test_course_rate_matches_course_change_along_flown_path():
     courses = []
     for k in range(2001):  # 0.2 s; the mean rate over it is the rate at its midpoint + O(T²)
         if k == 1000:
-            predicted = course_rate_feedforward(p, tp, tv, R_D_M, H_STAR_M, H_S_M, GAMMA_C_RAD,
-                                                V0_MPS, Orbit.CCW)
+            predicted = course_rate_feedforward(p, tp, tv, R_D_M, H_STAR_M, H_S_M, GAMMA_C_RAD, V0_MPS, Orbit.CCW)
         u = field(p, tp, tv)
         courses.append(math.atan2(u[1], u[0]))
         p = p + dt * u

@@ -55,8 +55,7 @@ def test_packed_parameters_keep_the_mode(mode):
 def test_guard_rollout_flies_the_mode():
     """Below h* the two modes climb differently, so the guard's flow rollout past a dome ahead
     and above ends at a different margin."""
-    dome = surrogate_from_geometry(ObstacleGeometry(Shape.SPHERE, (0.0, 120.0, 140.0),
-                                                    radius_m=50.0), 10.0)
+    dome = surrogate_from_geometry(ObstacleGeometry(Shape.SPHERE, (0.0, 120.0, 140.0), radius_m=50.0), 10.0)
     pk = pack([dome])
     guard = TurnGuard(LIMITS, 10.0)
     n = guard.n_steps + 1
@@ -66,22 +65,31 @@ def test_guard_rollout_flies_the_mode():
     margins = {}
     for mode in LgvfMode:
         lg = (150.0, 100.0, 40.0, math.tan(LIMITS.max_climb_rad), 1.0, mode.code)
-        d = guard.check(p, math.pi / 2, 0.0, Fluid.LGVF, tpos, tvel, lg, pk, np.array([[2.0, 2.0, 0.0]]),
-                        np.ones(1, bool))
+        d = guard.check(
+            p, math.pi / 2, 0.0, Fluid.LGVF, tpos, tvel, lg, pk, np.array([[2.0, 2.0, 0.0]]), np.ones(1, bool)
+        )
         margins[mode] = d.flow_margin
     assert all(math.isfinite(m) for m in margins.values())
     assert margins[LgvfMode.TWO_D] != pytest.approx(margins[LgvfMode.THREE_D], abs=1e-3)
 
 
 def test_planner_without_obstacles_commands_the_2d_field():
-    cfg = PlannerConfig.from_keys(standoff_radius_m=150.0, standoff_height_m=100.0, lgvf_mode="2d",
-                                  optimize=False)
+    cfg = PlannerConfig.from_keys(standoff_radius_m=150.0, standoff_height_m=100.0, lgvf_mode="2d", optimize=False)
     planner = LgvfIfdsPlanner(cfg, LIMITS, [])
     uav = UavState(0.0, (400.0, 0.0, 50.0), (0.0, 20.0, 0.0), 20.0, math.pi / 2, 0.0)
     g = planner.update(0.0, uav, Fix(0.0, (0.0, 0.0, 0.0)), {})
-    u = lgvf_velocity((400.0, 0.0, 50.0), g.diagnostics.target_position_m,
-                      g.diagnostics.target_velocity_mps, 150.0, 100.0, 40.0,
-                      LIMITS.max_climb_rad, 20.0, cfg.tracking.orbit, LgvfMode.TWO_D)
+    u = lgvf_velocity(
+        (400.0, 0.0, 50.0),
+        g.diagnostics.target_position_m,
+        g.diagnostics.target_velocity_mps,
+        150.0,
+        100.0,
+        40.0,
+        LIMITS.max_climb_rad,
+        20.0,
+        cfg.tracking.orbit,
+        LgvfMode.TWO_D,
+    )
     assert np.allclose(g.diagnostics.lgvf_velocity_mps, u, atol=1e-9)
     # 50 m below h*: the altitude law saturates at the climb limit (the 3-D field would not)
     assert g.climb_rad == pytest.approx(LIMITS.max_climb_rad, abs=1e-9)

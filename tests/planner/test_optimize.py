@@ -55,9 +55,9 @@ from flowtrack.planner.types import (
 R_D = 150.0
 H_STAR = 100.0
 H_S = 40.0
-EXACT = 1e-12          # pure float arithmetic on hand-made inputs
-ANGLE_TOL = 1e-9       # turn/climb limits are enforced by clipping: only rounding may exceed them
-TOY_TOL = 0.05         # PSO on a smooth 2-D bowl: 16 x 30 evaluations land within 0.05 of the optimum
+EXACT = 1e-12  # pure float arithmetic on hand-made inputs
+ANGLE_TOL = 1e-9  # turn/climb limits are enforced by clipping: only rounding may exceed them
+TOY_TOL = 0.05  # PSO on a smooth 2-D bowl: 16 x 30 evaluations land within 0.05 of the optimum
 
 LIMITS = UavLimits(20.0, math.radians(30.0), math.radians(15.0), math.radians(15.0), 20.0, 3000.0)
 CONFIG = PlannerConfig.from_keys(standoff_radius_m=R_D, standoff_height_m=H_STAR, height_scale_m=H_S)
@@ -76,8 +76,8 @@ def test_path_on_the_circle_has_zero_tracking_cost():
 
 def test_tracking_cost_of_radial_and_height_errors():
     n = 4
-    path = circle_path(n) * np.array([2.0, 2.0, 1.0])   # twice the radius: error r_d
-    path[:, 2] = H_STAR + 0.5 * R_D                      # half a standoff radius too high
+    path = circle_path(n) * np.array([2.0, 2.0, 1.0])  # twice the radius: error r_d
+    path[:, 2] = H_STAR + 0.5 * R_D  # half a standoff radius too high
     # each row: ((2 r_d - r_d)/r_d)^2 + (r_d/2 / r_d)^2 = 1.25: a metre of height error costs
     # what a metre of radial error does; row 0 (the start) is not scored
     path[0] = (0.0, 0.0, 0.0)
@@ -119,23 +119,32 @@ def test_smoothness_term():
     # ((0.1/0.1)^2 + (0.2/0.1)^2 + (0.2/0.2)^2) / 3
     assert smoothness_cost(courses, climbs, 3, 0.1, 0.2) == pytest.approx(6.0 / 3.0, abs=EXACT)
     # wrapping: a turn across ±π is a small turn
-    assert smoothness_cost(np.array([math.pi - 0.05, -math.pi + 0.05]), np.zeros(2), 1, 0.1, 1.0) \
-        == pytest.approx(1.0, rel=1e-9)
+    assert smoothness_cost(np.array([math.pi - 0.05, -math.pi + 0.05]), np.zeros(2), 1, 0.1, 1.0) == pytest.approx(
+        1.0, rel=1e-9
+    )
 
 
 # -- rollout -----------------------------------------------------------------------------
-def _rollout(p0, course0, n, centers, axes, exps, coeffs, tpos=None, tvel=None,
-             limits=LIMITS, dt=0.5, h_min=None, h_max=None):
+def _rollout(
+    p0, course0, n, centers, axes, exps, coeffs, tpos=None, tvel=None, limits=LIMITS, dt=0.5, h_min=None, h_max=None
+):
     K = centers.shape[0]
     tpos = np.zeros((n + 1, 3)) if tpos is None else tpos
     tvel = np.zeros((n + 1, 3)) if tvel is None else tvel
-    lim = StepLimits(limits.speed_mps, dt, limits.max_turn_rate_rad_s * dt, limits.max_climb_rad,
-                     limits.max_dive_rad, limits.min_altitude_m if h_min is None else h_min,
-                     limits.max_altitude_m if h_max is None else h_max)
+    lim = StepLimits(
+        limits.speed_mps,
+        dt,
+        limits.max_turn_rate_rad_s * dt,
+        limits.max_climb_rad,
+        limits.max_dive_rad,
+        limits.min_altitude_m if h_min is None else h_min,
+        limits.max_altitude_m if h_max is None else h_max,
+    )
     lg = LgvfParams(R_D, H_STAR, H_S, math.tan(limits.max_climb_rad), 1.0)
     obs = obstacle_set(centers, axes, exps, np.zeros(K), np.zeros((K, 3)))
     path, courses, climbs, gammas, infl, _ = rollout_one(
-        p0, course0, 0.0, n, tpos, tvel, lim, lg, CostWeights(1.0, 1.0, 1.0, 1.0, 1.0), obs, coeffs)
+        p0, course0, 0.0, n, tpos, tvel, lim, lg, CostWeights(1.0, 1.0, 1.0, 1.0, 1.0), obs, coeffs
+    )
     return path, courses, climbs, gammas, infl
 
 
@@ -143,13 +152,14 @@ def test_rollout_obeys_turn_rate_climb_and_speed():
     # Start far above and pointing away from the target: the field wants a U-turn and a dive.
     n = 40
     far = np.array([[5000.0, 5000.0, 0.0]])
-    path, courses, climbs, _, _ = _rollout((600.0, 0.0, 500.0), 0.0, n, far, np.full((1, 3), 10.0),
-                                           np.ones((1, 3)), np.array([[1.0, 1.0, 0.0]]))
+    path, courses, climbs, _, _ = _rollout(
+        (600.0, 0.0, 500.0), 0.0, n, far, np.full((1, 3), 10.0), np.ones((1, 3)), np.array([[1.0, 1.0, 0.0]])
+    )
     dpsi = np.abs((np.diff(courses) + math.pi) % (2 * math.pi) - math.pi)
     assert dpsi.max() <= LIMITS.max_turn_rate_rad_s * 0.5 + ANGLE_TOL
     assert dpsi.max() == pytest.approx(LIMITS.max_turn_rate_rad_s * 0.5, rel=1e-9)  # saturated
     assert climbs.min() >= -LIMITS.max_dive_rad - ANGLE_TOL
-    assert climbs.min() == pytest.approx(-LIMITS.max_dive_rad)                       # saturated
+    assert climbs.min() == pytest.approx(-LIMITS.max_dive_rad)  # saturated
     steps = np.linalg.norm(np.diff(path, axis=0), axis=1)
     np.testing.assert_allclose(steps, LIMITS.speed_mps * 0.5, rtol=1e-12)
 
@@ -157,8 +167,16 @@ def test_rollout_obeys_turn_rate_climb_and_speed():
 def test_rollout_keeps_the_altitude_band():
     n = 30
     far = np.array([[5000.0, 5000.0, 0.0]])
-    path, _, _, _, _ = _rollout((600.0, 0.0, 500.0), 0.0, n, far, np.full((1, 3), 10.0),
-                                np.ones((1, 3)), np.array([[1.0, 1.0, 0.0]]), h_min=450.0)
+    path, _, _, _, _ = _rollout(
+        (600.0, 0.0, 500.0),
+        0.0,
+        n,
+        far,
+        np.full((1, 3), 10.0),
+        np.ones((1, 3)),
+        np.array([[1.0, 1.0, 0.0]]),
+        h_min=450.0,
+    )
     assert path[:, 2].min() >= 450.0 - 1e-9
 
 
@@ -175,12 +193,20 @@ def test_rollout_flow_is_the_planner_flow():
     active = np.ones(K, np.bool_)
     for _ in range(50):
         p = rng.uniform(-300, 300, 3)
-        u = np.array(lgvf_kernel(p[0], p[1], p[2], (0.0, 0.0, 0.0, 1.0, 0.0, 0.0),
-                                 LgvfField(R_D, H_STAR, H_S, 0.27, 20.0, 1.0, MODE_3D)))
-        out = modulate_point(tuple(p), tuple(u), (0.0, 0.0, 0.0), centers,
-                             obstacle_set(centers, axes, exps, yaw, vel),
-                             (coeffs[:, 0].copy(), coeffs[:, 1].copy(), np.cos(coeffs[:, 2]),
-                              np.sin(coeffs[:, 2])), (np.zeros((K, 3)), np.zeros(K), np.zeros(K)))
+        u = np.array(
+            lgvf_kernel(
+                p[0], p[1], p[2], (0.0, 0.0, 0.0, 1.0, 0.0, 0.0), LgvfField(R_D, H_STAR, H_S, 0.27, 20.0, 1.0, MODE_3D)
+            )
+        )
+        out = modulate_point(
+            tuple(p),
+            tuple(u),
+            (0.0, 0.0, 0.0),
+            centers,
+            obstacle_set(centers, axes, exps, yaw, vel),
+            (coeffs[:, 0].copy(), coeffs[:, 1].copy(), np.cos(coeffs[:, 2]), np.sin(coeffs[:, 2])),
+            (np.zeros((K, 3)), np.zeros(K), np.zeros(K)),
+        )
         ref = flown_velocity(p, u, np.zeros(3), centers, axes, exps, yaw, vel, coeffs, active)
         assert out == tuple(ref)  # the same helpers in the same order: the same bits
 
@@ -191,13 +217,13 @@ def test_rollout_records_gamma_at_its_own_points():
     centers = np.array([[200.0, 20.0, 0.0], [-100.0, 250.0, 0.0]])
     axes = np.array([[50.0, 50.0, 200.0], [40.0, 60.0, 150.0]])
     exps = np.array([[1.0, 1.0, 4.0], [2.0, 2.0, 2.0]])
-    path, _, _, gammas, infl = _rollout((-100.0, 0.0, H_STAR), 0.0, n, centers, axes, exps,
-                                        np.tile([1.0, 1.0, 0.0], (2, 1)))
+    path, _, _, gammas, infl = _rollout(
+        (-100.0, 0.0, H_STAR), 0.0, n, centers, axes, exps, np.tile([1.0, 1.0, 0.0], (2, 1))
+    )
     for j in range(n + 1):
         for i in range(2):
-            assert gammas[j, i] == pytest.approx(gamma(path[j], centers[i], axes[i], exps[i], 0.0),
-                                                 rel=1e-12)
-    assert gammas.min() > 1.0       # IFDS keeps the rollout outside both surrogates
+            assert gammas[j, i] == pytest.approx(gamma(path[j], centers[i], axes[i], exps[i], 0.0), rel=1e-12)
+    assert gammas.min() > 1.0  # IFDS keeps the rollout outside both surrogates
     assert infl[0] > infl[1] >= 0.0  # the obstacle in the way bends the flow most
 
 
@@ -210,8 +236,7 @@ def straight_path(n, speed=20.0, dt=0.5, z=100.0):
 def encounter(path, centers, axes, vel=None, n_min=5, n_max=30, gap=15.0):
     centers = np.asarray(centers, float).reshape(-1, 3)
     vel = np.zeros_like(centers) if vel is None else np.asarray(vel, float).reshape(-1, 3)
-    return encounter_horizon(path, centers, vel, np.asarray(axes, float).reshape(-1, 3), 0.5, 20.0,
-                             n_min, n_max, gap)
+    return encounter_horizon(path, centers, vel, np.asarray(axes, float).reshape(-1, 3), 0.5, 20.0, n_min, n_max, gap)
 
 
 def test_horizon_runs_past_the_obstacle_the_path_meets():
@@ -232,8 +257,15 @@ def test_horizon_is_short_when_nothing_is_met_and_clipped_at_n_max():
     # below the path by more than its height + reach: not met
     assert encounter(path, [[150.0, 0.0, -200.0]], [[40.0, 40.0, 50.0]]) == 5
     # of two obstacles the later encounter sets the horizon
-    assert encounter(straight_path(60), [[100.0, 0.0, 100.0], [250.0, 30.0, 100.0]],
-                     [[20.0, 20.0, 150.0], [20.0, 20.0, 150.0]], n_max=60) == 25 + 4
+    assert (
+        encounter(
+            straight_path(60),
+            [[100.0, 0.0, 100.0], [250.0, 30.0, 100.0]],
+            [[20.0, 20.0, 150.0], [20.0, 20.0, 150.0]],
+            n_max=60,
+        )
+        == 25 + 4
+    )
 
 
 def test_horizon_of_a_moving_threat_follows_its_motion():
@@ -269,8 +301,16 @@ def test_pso_finds_the_optimum_of_a_toy_cost():
         d[:, 1] = (d[:, 1] + math.pi) % (2 * math.pi) - math.pi  # periodic second variable
         return (d**2).sum(axis=1)
 
-    res = pso_minimize(bowl, np.array([0.1, -math.pi]), np.array([3.0, math.pi]),
-                       np.array([False, True]), 16, 30, np.random.default_rng(1), tol=0.0)
+    res = pso_minimize(
+        bowl,
+        np.array([0.1, -math.pi]),
+        np.array([3.0, math.pi]),
+        np.array([False, True]),
+        16,
+        30,
+        np.random.default_rng(1),
+        tol=0.0,
+    )
     np.testing.assert_allclose(res.x, opt, atol=TOY_TOL)
     assert res.evaluations == 16 * 30
 
@@ -279,8 +319,16 @@ def test_pso_seed_particles_are_evaluated_and_never_beaten_by_worse():
     def cost(X):
         return np.abs(X[:, 0] - 0.5)
 
-    res = pso_minimize(cost, np.array([0.0]), np.array([1.0]), np.array([False]), 4, 1,
-                       np.random.default_rng(0), seeds=np.array([[0.5], [0.9]]))
+    res = pso_minimize(
+        cost,
+        np.array([0.0]),
+        np.array([1.0]),
+        np.array([False]),
+        4,
+        1,
+        np.random.default_rng(0),
+        seeds=np.array([[0.5], [0.9]]),
+    )
     assert res.cost == 0.0 and res.x[0] == 0.5
     np.testing.assert_allclose(res.seed_costs, [0.0, 0.4])
 
@@ -293,8 +341,9 @@ def _encounter():
         trk.update(Fix(0.2 * k, (0.0, 0.0, 0.0)))
     K = 3
     centers = np.array([[-200.0, -160.0, 0.0], [900.0, 900.0, 0.0], [-150.0, 200.0, 0.0]])
-    pack = ObstaclePack(centers, np.tile([45.0, 45.0, 220.0], (K, 1)), np.tile([1.0, 1.0, 4.0], (K, 1)),
-                        np.zeros(K), np.zeros((K, 3)))
+    pack = ObstaclePack(
+        centers, np.tile([45.0, 45.0, 220.0], (K, 1)), np.tile([1.0, 1.0, 4.0], (K, 1)), np.zeros(K), np.zeros((K, 3))
+    )
     uav = UavState(6.0, (-420.0, -330.0, 100.0), (14.1, 14.1, 0.0), 20.0, math.radians(40.0), 0.0)
     coeffs = np.tile([CONFIG.avoidance.rho0, CONFIG.avoidance.sigma0, CONFIG.avoidance.theta_rad], (K, 1))
     return trk, pack, uav, coeffs
@@ -460,8 +509,7 @@ def test_far_obstacle_without_influence_is_not_optimised():
     # IFDS influence decays only as a power of Γ (1.3 km away it still bends the flow by ~8 %
     # of V0, and is optimised); 60 km away it cannot bend the flow over the horizon.
     pack.centers[1] = (60e3, 60e3, 0.0)
-    ch = RecedingHorizonOptimizer(CONFIG, LIMITS).choose(6.0, uav, trk, pack,
-                                                         np.array([False, True, False]), coeffs)
+    ch = RecedingHorizonOptimizer(CONFIG, LIMITS).choose(6.0, uav, trk, pack, np.array([False, True, False]), coeffs)
     assert ch.iterations == 0 and not ch.optimised.any()
     np.testing.assert_array_equal(ch.coefficients, coeffs)
 
@@ -503,7 +551,7 @@ MAX_BATCH = 128
 
 
 def test_compass_refinement_descends_to_the_bottom_of_the_basin():
-    x_star = [0.7, 1.9, math.pi - 0.05, 2.2, 0.4, -1.0]   # θ near the seam
+    x_star = [0.7, 1.9, math.pi - 0.05, 2.2, 0.4, -1.0]  # θ near the seam
     run = _Bowl(x_star)
     x0 = np.array([1.0, 1.6, -math.pi + 0.1, 2.0, 0.6, -0.8])
     f0 = float(run(x0[None])[0][0])
@@ -520,7 +568,7 @@ def test_compass_refinement_descends_to_the_bottom_of_the_basin():
 
 
 def test_compass_refinement_stays_in_bounds_and_never_climbs():
-    run = _Bowl([5.0, -1.0, 0.0])              # the minimum lies outside the box
+    run = _Bowl([5.0, -1.0, 0.0])  # the minimum lies outside the box
     lo, hi, per = _bounds_of(1)
     x0 = np.array([2.9, 0.1, 0.5])
     f0 = float(run(x0[None])[0][0])
@@ -534,20 +582,18 @@ def test_compass_refinement_stays_in_bounds_and_never_climbs():
 def test_refinement_from_both_sides_finds_the_deeper_basin():
     run = _TwoBasins([1.2, 0.8, 0.1])
     bounds = _bounds_of(1)
-    in_far = np.array([2.4, 0.6, math.pi - 0.2])      # the swarm's best, in the shallow basin
-    in_near = np.array([1.0, 1.0, 0.4])               # a particle on the other side
+    in_far = np.array([2.4, 0.6, math.pi - 0.2])  # the swarm's best, in the shallow basin
+    in_near = np.array([1.0, 1.0, 0.4])  # a particle on the other side
     f = run(np.stack([in_far, in_near]))[0]
-    assert f[0] < f[1]                                 # the swarm would refine the wrong one
+    assert f[0] < f[1]  # the swarm would refine the wrong one
     x1, f1, _ = search_reference.refine(run, in_far[None], f[:1], bounds, 12, MAX_BATCH, REFINE_STEP)
-    assert 0.1 <= f1 < f[0]                            # alone it stays in its basin
-    x2, f2, n = search_reference.refine(run, np.stack([in_far, in_near]), f, bounds, 12, MAX_BATCH,
-                                        REFINE_STEP)
+    assert 0.1 <= f1 < f[0]  # alone it stays in its basin
+    x2, f2, n = search_reference.refine(run, np.stack([in_far, in_near]), f, bounds, 12, MAX_BATCH, REFINE_STEP)
     assert f2 < 1e-3 and n == 12 * 2 * (6 + 4)
 
 
 def test_refinement_starts_the_best_the_warm_and_the_best_turning_the_other_way():
-    pbest = np.array([[1.5, 1.0, 0.2], [1.0, 1.0, 0.1], [1.0, 1.0, 3.0], [2.0, 1.0, -2.9],
-                      [1.0, 2.0, 0.3]])
+    pbest = np.array([[1.5, 1.0, 0.2], [1.0, 1.0, 0.1], [1.0, 1.0, 3.0], [2.0, 1.0, -2.9], [1.0, 2.0, 0.3]])
     pcost = np.array([1.2, 1.0, 3.0, 2.0, 1.5])
     X, f = search_reference.refine_starts(PsoResult(pbest[1], 1.0, 80, 4, np.zeros(2), pbest, pcost))
     np.testing.assert_array_equal(X, pbest[[1, 0, 3]])
@@ -580,10 +626,11 @@ def test_screen_seeds_the_swarm_with_the_best_of_a_latin_hypercube():
     run = _Bowl([2.6, 0.3, 2.0])
     lo, hi, per = _bounds_of(1)
     given = np.array([[1.0, 1.0, 0.0], [1.2, 0.9, 0.1]])
-    X = search_reference.screen_points(given, (lo, hi, per), 10_000, CONFIG.optimiser.pso_particles,
-                                       np.random.default_rng(3), CONFIG.optimiser)
+    X = search_reference.screen_points(
+        given, (lo, hi, per), 10_000, CONFIG.optimiser.pso_particles, np.random.default_rng(3), CONFIG.optimiser
+    )
     seeds, n = search_reference.screen(run, given, X, MAX_BATCH, SCREEN_SEEDS)
-    assert n == SCREEN_SAMPLES + 32 and seeds.shape == (2 + SCREEN_SEEDS, 3)   # + the fixed points
+    assert n == SCREEN_SAMPLES + 32 and seeds.shape == (2 + SCREEN_SEEDS, 3)  # + the fixed points
     np.testing.assert_array_equal(seeds[:2], given)
     f = run(seeds)[0]
     # the screened seeds are better than the given ones and sorted, and every screened point is
@@ -602,9 +649,8 @@ def test_screen_scores_only_the_corners_when_the_budget_is_small():
     for budget, fixed in ((enough, 64), (enough - 1, 16)):
         X = search_reference.screen_points(given, bounds, budget, P, np.random.default_rng(3), o)
         assert X.shape[0] == SCREEN_SAMPLES + fixed
-        start = search_start(given, Bounds(*bounds), Budget(3, 10, 10 * budget, budget),
-                             np.random.default_rng(3), P, o)
-        np.testing.assert_array_equal(start.screen, X)   # the kernel's screen: the same points
+        start = search_start(given, Bounds(*bounds), Budget(3, 10, 10 * budget, budget), np.random.default_rng(3), P, o)
+        np.testing.assert_array_equal(start.screen, X)  # the kernel's screen: the same points
 
 
 def test_fixed_points_move_one_obstacle_at_a_time():
@@ -623,7 +669,7 @@ def test_fixed_points_move_one_obstacle_at_a_time():
     c = fixed_points(x, lo, hi)
     n = 32
     assert c.shape == (2 * n, 6)
-    np.testing.assert_array_equal(c[:n, 3:], np.tile(x[3:], (n, 1)))   # the other one kept
+    np.testing.assert_array_equal(c[:n, 3:], np.tile(x[3:], (n, 1)))  # the other one kept
     np.testing.assert_array_equal(c[n:, :3], np.tile(x[:3], (n, 1)))
     both = (0.0, -math.pi)
     corners = {(a, b, t) for a in (0.1, 3.0) for b in (0.05, 3.0) for t in both}
@@ -641,8 +687,11 @@ def test_stats_time_every_cycle_and_the_full_optimisations_inside_the_planner_cy
     from flowtrack.sim.run.loop import run_scenario
     from flowtrack.sim.scenario.loader import load_scenario
 
-    scenario = load_scenario(Path(__file__).resolve().parents[2] / "scenarios" / "circle-cutter.toml",
-                             model="point-mass", overrides={"duration_s": 20.0})
+    scenario = load_scenario(
+        Path(__file__).resolve().parents[2] / "scenarios" / "circle-cutter.toml",
+        model="point-mass",
+        overrides={"duration_s": 20.0},
+    )
     opts = []
     result = run_scenario(scenario, on_planner=lambda p: opts.append(p.avoid.optimizer))
     st = opts[0].stats
@@ -652,10 +701,16 @@ def test_stats_time_every_cycle_and_the_full_optimisations_inside_the_planner_cy
     assert st.choose_s <= result.planner.planner_ms.sum() / 1e3
 
 
-@pytest.mark.parametrize("name, extra", [("obstacle-field", {}), ("circle-cutter", {}),
-                                         ("moving-threat", {}),
-                                         # 5 optimised: a screen of 192 points, over MAX_BATCH
-                                         ("obstacle-field", {"planner.max_active_obstacles": 5})])
+@pytest.mark.parametrize(
+    "name, extra",
+    [
+        ("obstacle-field", {}),
+        ("circle-cutter", {}),
+        ("moving-threat", {}),
+        # 5 optimised: a screen of 192 points, over MAX_BATCH
+        ("obstacle-field", {"planner.max_active_obstacles": 5}),
+    ],
+)
 def test_the_one_call_search_chooses_the_bits_of_the_python_search(name, extra, monkeypatch):
     # flowtrack.planner.optimize.pso_kernel.search_packed runs the screen, the swarm and the compass
     # refinement in one kernel call; tests/support/reference/search_reference.py runs them step by step
@@ -667,12 +722,24 @@ def test_the_one_call_search_chooses_the_bits_of_the_python_search(name, extra, 
 
     def python_search(self, x_warm, x_def, bounds, prob, time_s):
         return search_reference.search(
-            lambda X: self._calls.run(X, prob), x_warm, x_def, bounds, prob.n_steps,
-            prob.sub.size, self.work_budget, self.n_particles, self.config.optimiser,
-            self._rng.seeded((self.seed, int(round(time_s * 1000.0)))), self._kernel.max_batch)
+            lambda X: self._calls.run(X, prob),
+            x_warm,
+            x_def,
+            bounds,
+            prob.n_steps,
+            prob.sub.size,
+            self.work_budget,
+            self.n_particles,
+            self.config.optimiser,
+            self._rng.seeded((self.seed, int(round(time_s * 1000.0)))),
+            self._kernel.max_batch,
+        )
 
-    sc = load_scenario(SCENARIOS_DIR / f"{name}.toml", model="point-mass",
-                       overrides={"planner.optimize": True, "duration_s": 60.0, **extra})
+    sc = load_scenario(
+        SCENARIOS_DIR / f"{name}.toml",
+        model="point-mass",
+        overrides={"planner.optimize": True, "duration_s": 60.0, **extra},
+    )
     flights = {}
     for one_call in (True, False):
         if not one_call:

@@ -40,8 +40,7 @@ def _packed_case(seed):
 
 
 def _problem(opt_idx, base, state, n, tpos, tvel, lim, lg, w, obs) -> tuple:
-    return pack_problem(opt_idx, base, state, n, tpos, tvel, rollout_params(lim, lg, w),
-                        PackedObstacles.of(obs))
+    return pack_problem(opt_idx, base, state, n, tpos, tvel, rollout_params(lim, lg, w), PackedObstacles.of(obs))
 
 
 def _rows(chunked: np.ndarray, P: int) -> np.ndarray:
@@ -105,22 +104,37 @@ def test_one_call_pso_equals_pso_minimize(seed, iterations, chunks):
     last_avoid = {"v": np.inf}
 
     def batch(Xc):
-        evaluate_batch(np.ascontiguousarray(Xc), opt_idx, base,
-                       RolloutProblem(p0, c0, g0, n, tpos, tvel, lim, lg, w, obs), b)
+        evaluate_batch(
+            np.ascontiguousarray(Xc), opt_idx, base, RolloutProblem(p0, c0, g0, n, tpos, tvel, lim, lg, w, obs), b
+        )
         last_avoid["v"] = float(b.avoid[int(np.argmin(b.costs))])
         return b.costs
 
-    ref = pso_minimize(batch, lower, upper, periodic, P, iterations,
-                       np.random.default_rng([seed, 7]), seeds=seeds,
-                       can_stop=lambda k: last_avoid["v"] == 0.0)
+    ref = pso_minimize(
+        batch,
+        lower,
+        upper,
+        periodic,
+        P,
+        iterations,
+        np.random.default_rng([seed, 7]),
+        seeds=seeds,
+        can_stop=lambda k: last_avoid["v"] == 0.0,
+    )
     pb = PackedBuffers(P, 31, K, chunks)
     swarm = pso_start(lower, upper, P, iterations, np.random.default_rng([seed, 7]), seeds)
     out_x, seed_costs = np.empty(3 * M), np.empty(2)
     pbest, pcost = np.empty((P, 3 * M)), np.empty(P)
     cost, evaluations, it = pso_packed(
-        swarm, (lower, upper, periodic), iterations, 2, True,
-        _problem(opt_idx, base, state, n, tpos, tvel, lim, lg, w, obs), pb.data,
-        (out_x, seed_costs, pbest, pcost))
+        swarm,
+        (lower, upper, periodic),
+        iterations,
+        2,
+        True,
+        _problem(opt_idx, base, state, n, tpos, tvel, lim, lg, w, obs),
+        pb.data,
+        (out_x, seed_costs, pbest, pcost),
+    )
     assert (evaluations, it) == (ref.evaluations, ref.iterations)
     assert cost == ref.cost
     np.testing.assert_array_equal(out_x, ref.x)
@@ -154,16 +168,24 @@ def test_the_packed_buffers_are_disjoint_views_of_one_array(P, N1, K, chunks):
     ws = pb.arrays
     again = workspace_of(pb.data)
     assert isinstance(ws, Workspace) and all(a.ctypes.data == b.ctypes.data for a, b in zip(ws, again))
-    assert [a.shape for a in ws] == [(C, 9, K, Pc), (C, 13, Pc), (C, K, 3), (C, Pc, N1, 3),
-                                     (C, 2, Pc, N1), (C, Pc, N1, K), (C, Pc, K), (C, 15, Pc),
-                                     (2, P)]
+    assert [a.shape for a in ws] == [
+        (C, 9, K, Pc),
+        (C, 13, Pc),
+        (C, K, 3),
+        (C, Pc, N1, 3),
+        (C, 2, Pc, N1),
+        (C, Pc, N1, K),
+        (C, Pc, K),
+        (C, 15, Pc),
+        (2, P),
+    ]
     base = pb.data.ctypes.data
     starts = [(a.ctypes.data - base) // 8 for a in ws]
     assert starts == sorted(starts) and all(s % 8 == 0 for s in starts)
     owner = np.zeros(pb.data.size, int)
     for k, a in enumerate(ws, 1):
         assert a.flags.c_contiguous and np.shares_memory(a, pb.data)
-        owner[starts[k - 1]: starts[k - 1] + a.size] += k
+        owner[starts[k - 1] : starts[k - 1] + a.size] += k
         a[...] = k
     assert set(np.unique(owner)) <= set(range(len(ws) + 1))  # no float in two arrays
     np.testing.assert_array_equal(pb.data[owner > 0], owner[owner > 0])

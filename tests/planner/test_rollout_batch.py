@@ -20,8 +20,14 @@ from flowtrack.planner.types import CostWeights, LgvfParams, StepLimits
 
 # Exponent sets of the surrogates flowtrack builds (sphere, cylinder, cone, box) and one
 # fractional set, which takes the logarithmic path.
-EXPONENT_SETS = [(1.0, 1.0, 1.0), (1.0, 1.0, 8.0), (1.0, 1.0, 0.5), (4.0, 4.0, 4.0),
-                 (20.0, 20.0, 20.0), (1.3, 1.7, 2.25)]
+EXPONENT_SETS = [
+    (1.0, 1.0, 1.0),
+    (1.0, 1.0, 8.0),
+    (1.0, 1.0, 0.5),
+    (4.0, 4.0, 4.0),
+    (20.0, 20.0, 20.0),
+    (1.3, 1.7, 2.25),
+]
 REL_TOL = 1e-9
 
 
@@ -54,11 +60,31 @@ def _case(seed):
     m = int(rng.integers(0, K + 1))
     opt_idx = np.sort(rng.choice(K, m, replace=False)).astype(np.int64)
     P = int(rng.integers(1, 17))
-    X = np.column_stack([np.column_stack([rng.uniform(0.1, 3, P), rng.uniform(0.05, 3, P),
-                                          rng.uniform(-math.pi, math.pi, P)]) for _ in range(m)]
-                        ) if m else np.zeros((P, 0))
-    return (X, opt_idx, base, p0, float(rng.uniform(-3, 3)), float(rng.uniform(-0.2, 0.2)), n,
-            tpos, tvel, lim, lg, w, (centers, axes, exps, yaw, vel, gs))
+    X = (
+        np.column_stack(
+            [
+                np.column_stack([rng.uniform(0.1, 3, P), rng.uniform(0.05, 3, P), rng.uniform(-math.pi, math.pi, P)])
+                for _ in range(m)
+            ]
+        )
+        if m
+        else np.zeros((P, 0))
+    )
+    return (
+        X,
+        opt_idx,
+        base,
+        p0,
+        float(rng.uniform(-3, 3)),
+        float(rng.uniform(-0.2, 0.2)),
+        n,
+        tpos,
+        tvel,
+        lim,
+        lg,
+        w,
+        (centers, axes, exps, yaw, vel, gs),
+    )
 
 
 def _reference_batch(X, opt_idx, base, p0, c0, g0, n, tpos, tvel, lim, lg, w, obstacles):
@@ -67,19 +93,38 @@ def _reference_batch(X, opt_idx, base, p0, c0, g0, n, tpos, tvel, lim, lg, w, ob
     costs, avoid = np.zeros(P), np.zeros(P)
     path, infl = np.zeros((P, N1, 3)), np.zeros((P, K))
     _reference._evaluate_batch_serial(
-        X, opt_idx, base, (p0, c0, g0), n, lim, (tpos, tvel), lg,
-        (centers, axes, exps, yaw, vel, np.ones(K, np.bool_), gs), w,
-        (np.zeros((P, K, 3)), path, np.zeros((P, N1)), np.zeros((P, N1)), np.zeros((P, N1, K)),
-         infl, np.zeros((P, K, 3)), np.zeros((P, K, 3)), np.zeros((P, K)), np.zeros((P, K)),
-         np.zeros((P, 3, 3))), (costs, avoid))
+        X,
+        opt_idx,
+        base,
+        (p0, c0, g0),
+        n,
+        lim,
+        (tpos, tvel),
+        lg,
+        (centers, axes, exps, yaw, vel, np.ones(K, np.bool_), gs),
+        w,
+        (
+            np.zeros((P, K, 3)),
+            path,
+            np.zeros((P, N1)),
+            np.zeros((P, N1)),
+            np.zeros((P, N1, K)),
+            infl,
+            np.zeros((P, K, 3)),
+            np.zeros((P, K, 3)),
+            np.zeros((P, K)),
+            np.zeros((P, K)),
+            np.zeros((P, 3, 3)),
+        ),
+        (costs, avoid),
+    )
     return costs, avoid, path, infl
 
 
 @pytest.mark.parametrize("seed", range(60))
 def test_batched_rollout_matches_the_reference(seed):
     X, opt_idx, base, p0, c0, g0, n, tpos, tvel, lim, lg, w, obstacles = _case(seed)
-    costs, avoid, path, infl = _reference_batch(X, opt_idx, base, p0, c0, g0, n, tpos, tvel, lim,
-                                                lg, w, obstacles)
+    costs, avoid, path, infl = _reference_batch(X, opt_idx, base, p0, c0, g0, n, tpos, tvel, lim, lg, w, obstacles)
     obs = obstacle_set(*obstacles[:5], obstacles[5])
     P, K = X.shape[0], obs.centers.shape[0]
     b = rollout_buffers(P + 3, 31, K)  # larger buffers than needed: only the first P are used
@@ -111,24 +156,28 @@ def test_pointwise_flow_matches_ifds(seed):
         assert g == pytest.approx(g_ref, rel=REL_TOL, abs=1e-300)
         np.testing.assert_allclose([nx, ny, nz], n_ref, rtol=REL_TOL, atol=1e-12)
         ref = ifds.modulated_velocity(p, u, tp, centers, axes, exps, yaw, vel, coeffs, np.ones(K, np.bool_))
-        got = modulate_point(tuple(p), tuple(u), tuple(tp), centers, obs,
-                             (coeffs[:, 0].copy(), coeffs[:, 1].copy(), np.cos(coeffs[:, 2]),
-                              np.sin(coeffs[:, 2])), (per, gam, omega))
+        got = modulate_point(
+            tuple(p),
+            tuple(u),
+            tuple(tp),
+            centers,
+            obs,
+            (coeffs[:, 0].copy(), coeffs[:, 1].copy(), np.cos(coeffs[:, 2]), np.sin(coeffs[:, 2])),
+            (per, gam, omega),
+        )
         np.testing.assert_allclose(got, ref, rtol=REL_TOL, atol=1e-9)
 
 
 def test_powers_beyond_the_product_range_take_the_log_path():
     """Power 80 far outside overflows as a product: the logarithmic form answers instead."""
-    obs = obstacle_set(np.zeros((1, 3)), np.full((1, 3), 10.0), np.full((1, 3), 40.0), np.zeros(1),
-                       np.zeros((1, 3)))
+    obs = obstacle_set(np.zeros((1, 3)), np.full((1, 3), 10.0), np.full((1, 3), 40.0), np.zeros(1), np.zeros((1, 3)))
     assert obs.ipow[0, 0] == -1
     p = np.array([1e5, 3e4, -2e4])
     lg, g, *n = gamma_normal_at(p[0], p[1], p[2], obstacle_at(obs, 0, 0.0, 0.0, 0.0))
     g_ref, n_ref = ifds.gamma_normal(p, np.zeros(3), np.full(3, 10.0), np.full(3, 40.0), 0.0)
     assert math.isfinite(lg) and g == g_ref
     np.testing.assert_allclose(n, n_ref, rtol=1e-12)
-    box = obstacle_set(np.zeros((1, 3)), np.full((1, 3), 10.0), np.full((1, 3), 20.0), np.zeros(1),
-                       np.zeros((1, 3)))
+    box = obstacle_set(np.zeros((1, 3)), np.full((1, 3), 10.0), np.full((1, 3), 20.0), np.zeros(1), np.zeros((1, 3)))
     assert box.ipow[0, 0] == 40
     lg, g, *n = gamma_normal_at(p[0], p[1], p[2], obstacle_at(box, 0, 0.0, 0.0, 0.0))  # 1e4^40 overflows
     g_ref, n_ref = ifds.gamma_normal(p, np.zeros(3), np.full(3, 10.0), np.full(3, 20.0), 0.0)

@@ -13,8 +13,17 @@ def _draws(g):
     lower, upper = np.array([0.1, 0.0, -np.pi]), np.array([4.0, 3.0, np.pi])
     lhs = latin_hypercube(g, 32, lower, upper)
     x, v, rand = pso_start(lower, upper, 16, 3, g, np.zeros((10, 3)))
-    return np.concatenate([lhs.ravel(), x.ravel(), v.ravel(), rand.ravel(), g.random(3),
-                           g.integers(0, 1000, 5).astype(float), g.normal(size=3)])
+    return np.concatenate(
+        [
+            lhs.ravel(),
+            x.ravel(),
+            v.ravel(),
+            rand.ravel(),
+            g.random(3),
+            g.integers(0, 1000, 5).astype(float),
+            g.normal(size=3),
+        ]
+    )
 
 
 @pytest.mark.parametrize("kind", ["optimiser", "wide", "long", "zeros"])

@@ -7,15 +7,16 @@ from flowtrack.sim.run.loop import run_scenario
 from flowtrack.sim.scenario.loader import load_scenario
 
 R_D = 150.0
-NOISELESS_STANDOFF_FRACTION = 0.02   # issue 2: <= 2 % of r_d without fix noise
-NOISY_STANDOFF_FRACTION = 0.05       # ... and <= 5 % with 5 m fix noise
-HEIGHT_RMS_M = 1.0                   # noiseless height error RMS bound
+NOISELESS_STANDOFF_FRACTION = 0.02  # issue 2: <= 2 % of r_d without fix noise
+NOISY_STANDOFF_FRACTION = 0.05  # ... and <= 5 % with 5 m fix noise
+HEIGHT_RMS_M = 1.0  # noiseless height error RMS bound
 STARTS = {"outside": [-700.0, -300.0, 80.0], "inside": [20.0, 10.0, 160.0], "over-target": [0.0, 0.0, 100.0]}
 
 
 def fly(start, noise):
-    scenario = load_scenario(SCENARIOS / "track-stationary.toml", overrides={
-        "uav.position_m": start, "sensor.position_noise_m": noise})
+    scenario = load_scenario(
+        SCENARIOS / "track-stationary.toml", overrides={"uav.position_m": start, "sensor.position_noise_m": noise}
+    )
     return run_scenario(scenario).metrics
 
 

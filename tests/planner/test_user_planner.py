@@ -67,8 +67,24 @@ def test_batch_and_compare_against_lgvf_ifds(chase, tmp_path, capsys):
     dirs = {}
     for kind in ("lgvf-ifds", "pursuit"):
         dirs[kind] = tmp_path / kind
-        assert main(["batch", str(chase), "--seeds", "3", "--set", f"planner.kind={kind}", "--workers", "0",
-                     "--out", str(dirs[kind]), "--no-progress"]) == 0
+        assert (
+            main(
+                [
+                    "batch",
+                    str(chase),
+                    "--seeds",
+                    "3",
+                    "--set",
+                    f"planner.kind={kind}",
+                    "--workers",
+                    "0",
+                    "--out",
+                    str(dirs[kind]),
+                    "--no-progress",
+                ]
+            )
+            == 0
+        )
     rows = list(csv.DictReader((dirs["pursuit"] / "results.csv").open()))
     assert [json.loads(r["overrides"])["planner.kind"] for r in rows] == ["pursuit"] * 3
     capsys.readouterr()

@@ -24,12 +24,12 @@ from flowtrack.sim.vehicles.base import Environment, InitialCondition
 from flowtrack.sim.vehicles.envelope import fly, hold, ramp
 from flowtrack.sim.vehicles.jsbsim_fdm import JsbsimVehicle
 
-SETTLE_BAND_RAD = math.radians(2.0)       # "settled": course within 2 deg of the command, for good
-SETTLE_LIMIT_S = 12.0                     # acceptance: a 90 deg change at 30 deg bank settles in <= 12 s
-HEIGHT_BAND_M = 5.0                       # acceptance: altitude within ±5 m through a 45 deg bank turn
-AIRSPEED_BAND_MPS = 1.5                   # acceptance: airspeed within ±1.5 m/s
-BANK_OVERSHOOT_RAD = math.radians(3.0)    # the bank may exceed its limit briefly by this much
-C172P_SETTLE_LIMIT_S = 20.0               # 90 deg at 6.5 deg/s takes 14 s at the turn-rate limit alone
+SETTLE_BAND_RAD = math.radians(2.0)  # "settled": course within 2 deg of the command, for good
+SETTLE_LIMIT_S = 12.0  # acceptance: a 90 deg change at 30 deg bank settles in <= 12 s
+HEIGHT_BAND_M = 5.0  # acceptance: altitude within ±5 m through a 45 deg bank turn
+AIRSPEED_BAND_MPS = 1.5  # acceptance: airspeed within ±1.5 m/s
+BANK_OVERSHOOT_RAD = math.radians(3.0)  # the bank may exceed its limit briefly by this much
+C172P_SETTLE_LIMIT_S = 20.0  # 90 deg at 6.5 deg/s takes 14 s at the turn-rate limit alone
 
 
 def _aerosonde(bank_deg: float, course_rad: float = math.pi / 2, height_m: float = 300.0):
@@ -45,6 +45,7 @@ def _settle_time_s(flight, command_rad: float, start_s: float) -> float:
 
 
 # --- blocks ---
+
 
 def test_pid_conditional_integration_freezes_the_integral_while_saturated():
     pid = Pid(PidGains(kp=1.0, ki=1.0), lo=-0.5, hi=0.5, dt_s=0.1)
@@ -67,9 +68,16 @@ def _bare_autopilot(**overrides) -> Autopilot:
     gains = load_aircraft_data("aerosonde").gains
     zero = PidGains(0.0)
     gains = replace(gains, roll_from_course=zero, **overrides)
-    return Autopilot(gains, 120, max_bank_rad=math.radians(45), max_pitch_rad=math.radians(30),
-                     max_climb_rad=math.radians(10), max_dive_rad=math.radians(10),
-                     trim_throttle=0.5, trim_alpha_rad=0.1)
+    return Autopilot(
+        gains,
+        120,
+        max_bank_rad=math.radians(45),
+        max_pitch_rad=math.radians(30),
+        max_climb_rad=math.radians(10),
+        max_dive_rad=math.radians(10),
+        trim_throttle=0.5,
+        trim_alpha_rad=0.1,
+    )
 
 
 def test_course_rate_feed_forward_banks_left_for_a_left_turn():
@@ -121,8 +129,9 @@ def test_shipped_aircraft_data_loads_with_defaults_for_absent_ki_kd():
 
 def test_a_misspelt_gain_is_refused_with_the_key_it_meant(tmp_path: Path):
     # kI instead of ki used to be ignored: an integral gain of 0 without a word.
-    source, message = aircraft_error(tmp_path, edited("[elevator_from_pitch]\nkp = 3.0\nki = 1.0",
-                                                      "[elevator_from_pitch]\nkp = 3.0\nkI = 1.0"))
+    source, message = aircraft_error(
+        tmp_path, edited("[elevator_from_pitch]\nkp = 3.0\nki = 1.0", "[elevator_from_pitch]\nkp = 3.0\nkI = 1.0")
+    )
     assert message == f"{source}: elevator_from_pitch.kI: unknown key; did you mean 'ki'?"
 
 
@@ -160,86 +169,132 @@ def test_kp_is_required(tmp_path: Path):
 def test_every_table_is_required(tmp_path: Path, table: str):
     start = AEROSONDE_TOML.index(f"[{table}]")
     end = AEROSONDE_TOML.find("\n[", start + 1)
-    text = AEROSONDE_TOML[:start] + (AEROSONDE_TOML[end + 1:] if end >= 0 else "")
+    text = AEROSONDE_TOML[:start] + (AEROSONDE_TOML[end + 1 :] if end >= 0 else "")
     source, message = aircraft_error(tmp_path, text)
     assert message == f"{source}: {table}: required key is missing"
 
 
-@pytest.mark.parametrize("old, new, key", [
-    ("max_altitude_m = 3000.0\n", "", "envelope.max_altitude_m"),
-    ("outer_divisor = 4", "", "loops.outer_divisor"),
-    ("tau_s = 1.0", "", "yaw_damper.tau_s"),
-])
+@pytest.mark.parametrize(
+    "old, new, key",
+    [
+        ("max_altitude_m = 3000.0\n", "", "envelope.max_altitude_m"),
+        ("outer_divisor = 4", "", "loops.outer_divisor"),
+        ("tau_s = 1.0", "", "yaw_damper.tau_s"),
+    ],
+)
 def test_required_keys(tmp_path: Path, old: str, new: str, key: str):
     source, message = aircraft_error(tmp_path, edited(old, new))
     assert message == f"{source}: {key}: required key is missing"
 
 
 def test_a_table_must_be_a_table(tmp_path: Path):
-    source, message = aircraft_error(tmp_path, "loops = 4\n" + AEROSONDE_TOML.replace(
-        "[loops]\nouter_divisor = 4          # course, flight path and airspeed loops at 120/4 = 30 Hz\n", ""))
+    source, message = aircraft_error(
+        tmp_path,
+        "loops = 4\n"
+        + AEROSONDE_TOML.replace(
+            "[loops]\nouter_divisor = 4          # course, flight path and airspeed loops at 120/4 = 30 Hz\n", ""
+        ),
+    )
     assert message == f"{source}: loops: must be a table, got an integer"
 
 
-@pytest.mark.parametrize("old, new, key, problem", [
-    ("max_bank_deg = 45.0", 'max_bank_deg = "45"', "envelope.max_bank_deg", "must be a number, got a string"),
-    ("kd = 0.9", "kd = true", "elevator_from_pitch.kd", "must be a number, got a boolean"),
-    ("gain = 0.3", "gain = [0.3]", "yaw_damper.gain", "must be a number, got an array"),
-    ("outer_divisor = 4 ", "outer_divisor = 4.0 ", "loops.outer_divisor", "must be an integer, got a number"),
-    ("outer_divisor = 4 ", 'outer_divisor = "4" ', "loops.outer_divisor", "must be an integer, got a string"),
-])
+@pytest.mark.parametrize(
+    "old, new, key, problem",
+    [
+        ("max_bank_deg = 45.0", 'max_bank_deg = "45"', "envelope.max_bank_deg", "must be a number, got a string"),
+        ("kd = 0.9", "kd = true", "elevator_from_pitch.kd", "must be a number, got a boolean"),
+        ("gain = 0.3", "gain = [0.3]", "yaw_damper.gain", "must be a number, got an array"),
+        ("outer_divisor = 4 ", "outer_divisor = 4.0 ", "loops.outer_divisor", "must be an integer, got a number"),
+        ("outer_divisor = 4 ", 'outer_divisor = "4" ', "loops.outer_divisor", "must be an integer, got a string"),
+    ],
+)
 def test_wrong_types(tmp_path: Path, old: str, new: str, key: str, problem: str):
     source, message = aircraft_error(tmp_path, edited(old, new))
     assert message == f"{source}: {key}: {problem}"
 
 
-@pytest.mark.parametrize("old, new, key, shown", [
-    ("kd = 0.9", "kd = inf", "elevator_from_pitch.kd", "inf"),
-    ("[airspeed_from_throttle]\nkp = 0.08", "[airspeed_from_throttle]\nkp = nan", "airspeed_from_throttle.kp", "nan"),
-    ("gain = 0.3", "gain = -inf", "yaw_damper.gain", "-inf"),
-    ("cruise_speed_mps = 23.0", "cruise_speed_mps = inf", "envelope.cruise_speed_mps", "inf"),
-])
+@pytest.mark.parametrize(
+    "old, new, key, shown",
+    [
+        ("kd = 0.9", "kd = inf", "elevator_from_pitch.kd", "inf"),
+        (
+            "[airspeed_from_throttle]\nkp = 0.08",
+            "[airspeed_from_throttle]\nkp = nan",
+            "airspeed_from_throttle.kp",
+            "nan",
+        ),
+        ("gain = 0.3", "gain = -inf", "yaw_damper.gain", "-inf"),
+        ("cruise_speed_mps = 23.0", "cruise_speed_mps = inf", "envelope.cruise_speed_mps", "inf"),
+    ],
+)
 def test_gains_and_envelope_must_be_finite(tmp_path: Path, old: str, new: str, key: str, shown: str):
     source, message = aircraft_error(tmp_path, edited(old, new))
     assert message == f"{source}: {key}: must be finite, got {shown}"
 
 
-@pytest.mark.parametrize("old, new, key, problem", [
-    ("[rudder_from_sideslip]\nkp = 1.0", "[rudder_from_sideslip]\nkp = -1.0", "rudder_from_sideslip.kp",
-     "must be >= 0, got -1"),
-    ("kd = 0.9", "kd = -0.9", "elevator_from_pitch.kd", "must be >= 0, got -0.9"),
-    ("gain = 0.3", "gain = -0.3", "yaw_damper.gain", "must be >= 0, got -0.3"),
-    ("tau_s = 1.0", "tau_s = 0.0", "yaw_damper.tau_s", "must be > 0, got 0"),
-    ("outer_divisor = 4 ", "outer_divisor = 0 ", "loops.outer_divisor", "must be >= 1, got 0"),
-    ("stall_speed_mps = 15.4", "stall_speed_mps = 0.0", "envelope.stall_speed_mps", "must be > 0, got 0"),
-    ("max_bank_deg = 45.0", "max_bank_deg = 90.0", "envelope.max_bank_deg", "must be < 90, got 90"),
-    ("max_dive_deg = 12.0", "max_dive_deg = -12.0", "envelope.max_dive_deg", "must be > 0, got -12"),
-    ("stall_alpha_deg = 24.0", "stall_alpha_deg = 0.0", "envelope.stall_alpha_deg", "must be > 0, got 0"),
-    ("min_altitude_m = 20.0", "min_altitude_m = -5.0", "envelope.min_altitude_m", "must be >= 0, got -5"),
-])
+@pytest.mark.parametrize(
+    "old, new, key, problem",
+    [
+        (
+            "[rudder_from_sideslip]\nkp = 1.0",
+            "[rudder_from_sideslip]\nkp = -1.0",
+            "rudder_from_sideslip.kp",
+            "must be >= 0, got -1",
+        ),
+        ("kd = 0.9", "kd = -0.9", "elevator_from_pitch.kd", "must be >= 0, got -0.9"),
+        ("gain = 0.3", "gain = -0.3", "yaw_damper.gain", "must be >= 0, got -0.3"),
+        ("tau_s = 1.0", "tau_s = 0.0", "yaw_damper.tau_s", "must be > 0, got 0"),
+        ("outer_divisor = 4 ", "outer_divisor = 0 ", "loops.outer_divisor", "must be >= 1, got 0"),
+        ("stall_speed_mps = 15.4", "stall_speed_mps = 0.0", "envelope.stall_speed_mps", "must be > 0, got 0"),
+        ("max_bank_deg = 45.0", "max_bank_deg = 90.0", "envelope.max_bank_deg", "must be < 90, got 90"),
+        ("max_dive_deg = 12.0", "max_dive_deg = -12.0", "envelope.max_dive_deg", "must be > 0, got -12"),
+        ("stall_alpha_deg = 24.0", "stall_alpha_deg = 0.0", "envelope.stall_alpha_deg", "must be > 0, got 0"),
+        ("min_altitude_m = 20.0", "min_altitude_m = -5.0", "envelope.min_altitude_m", "must be >= 0, got -5"),
+    ],
+)
 def test_values_out_of_range(tmp_path: Path, old: str, new: str, key: str, problem: str):
     source, message = aircraft_error(tmp_path, edited(old, new))
     assert message == f"{source}: {key}: {problem}"
 
 
-@pytest.mark.parametrize("old, new, key, problem", [
-    ("min_speed_mps = 18.0", "min_speed_mps = 15.4", "envelope.min_speed_mps",
-     "must be > stall_speed_mps (15.4), got 15.4"),
-    ("cruise_speed_mps = 23.0", "cruise_speed_mps = 17.0", "envelope.cruise_speed_mps",
-     "must be >= min_speed_mps (18), got 17"),
-    ("max_speed_mps = 30.0", "max_speed_mps = 22.0", "envelope.max_speed_mps",
-     "must be >= cruise_speed_mps (23), got 22"),
-    ("max_altitude_m = 3000.0", "max_altitude_m = 20.0", "envelope.max_altitude_m",
-     "must be > min_altitude_m (20), got 20"),
-])
+@pytest.mark.parametrize(
+    "old, new, key, problem",
+    [
+        (
+            "min_speed_mps = 18.0",
+            "min_speed_mps = 15.4",
+            "envelope.min_speed_mps",
+            "must be > stall_speed_mps (15.4), got 15.4",
+        ),
+        (
+            "cruise_speed_mps = 23.0",
+            "cruise_speed_mps = 17.0",
+            "envelope.cruise_speed_mps",
+            "must be >= min_speed_mps (18), got 17",
+        ),
+        (
+            "max_speed_mps = 30.0",
+            "max_speed_mps = 22.0",
+            "envelope.max_speed_mps",
+            "must be >= cruise_speed_mps (23), got 22",
+        ),
+        (
+            "max_altitude_m = 3000.0",
+            "max_altitude_m = 20.0",
+            "envelope.max_altitude_m",
+            "must be > min_altitude_m (20), got 20",
+        ),
+    ],
+)
 def test_envelope_out_of_order(tmp_path: Path, old: str, new: str, key: str, problem: str):
     source, message = aircraft_error(tmp_path, edited(old, new))
     assert message == f"{source}: {key}: {problem}"
 
 
 def test_envelope_edges_that_are_allowed(tmp_path: Path):
-    text = edited("cruise_speed_mps = 23.0", "cruise_speed_mps = 18.0").replace("max_speed_mps = 30.0",
-                                                                               "max_speed_mps = 18.0")
+    text = edited("cruise_speed_mps = 23.0", "cruise_speed_mps = 18.0").replace(
+        "max_speed_mps = 30.0", "max_speed_mps = 18.0"
+    )
     env = parse_aircraft_data("x", text, tmp_path / "autopilot.toml").envelope
     assert env.min_speed_mps == env.cruise_speed_mps == env.max_speed_mps == 18.0
 
@@ -276,10 +331,12 @@ def test_missing_autopilot_file_names_the_expected_path():
         load_aircraft_data("J3Cub")
     assert err.value.message == (
         f"no autopilot data for aircraft 'J3Cub': expected {AIRCRAFT_DIR / 'J3Cub' / 'autopilot.toml'} "
-        f"(every JSBSim model flown needs gains and an envelope there)")
+        f"(every JSBSim model flown needs gains and an envelope there)"
+    )
 
 
 # --- closed loop in JSBSim ---
+
 
 def test_course_change_90deg_settles_within_2deg_in_12s_at_30deg_bank():
     vehicle, limits = _aerosonde(30.0)
@@ -337,17 +394,23 @@ def test_alpha_limiter_pushes_the_nose_down_beyond_the_limit():
     """The limiter that stopped the 6-DOF popup-road stall (regression: scenarios/popup-road.toml
     flies aerosonde): beyond max_alpha the elevator moves nose-down (δe > 0) by the limiter's gain."""
     data = load_aircraft_data("aerosonde")
-    kwargs = dict(max_bank_rad=math.radians(45.0), max_pitch_rad=math.radians(30.0), max_climb_rad=0.2,
-                  max_dive_rad=0.2, trim_throttle=0.7, trim_alpha_rad=0.1)
+    kwargs = dict(
+        max_bank_rad=math.radians(45.0),
+        max_pitch_rad=math.radians(30.0),
+        max_climb_rad=0.2,
+        max_dive_rad=0.2,
+        trim_throttle=0.7,
+        trim_alpha_rad=0.1,
+    )
     limited = Autopilot(data.gains, 120.0, max_alpha_rad=math.radians(16.0), **kwargs)
     free = Autopilot(data.gains, 120.0, **kwargs)
     for ap in (limited, free):
         ap.pitch_cmd_rad = math.radians(25.0)  # the pitch loop pulls hard (nose-up: δe < 0)
         ap.update_inner(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, alpha_rad=math.radians(26.0))
     from flowtrack.sim.vehicles.autopilot import ALPHA_LIMIT_GAIN
+
     assert free.elevator_norm < 0.0
-    assert limited.elevator_norm == pytest.approx(
-        min(1.0, free.elevator_norm + ALPHA_LIMIT_GAIN * math.radians(10.0)))
+    assert limited.elevator_norm == pytest.approx(min(1.0, free.elevator_norm + ALPHA_LIMIT_GAIN * math.radians(10.0)))
     below = Autopilot(data.gains, 120.0, max_alpha_rad=math.radians(16.0), **kwargs)
     below.pitch_cmd_rad = math.radians(25.0)
     below.update_inner(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, alpha_rad=math.radians(10.0))
@@ -356,13 +419,29 @@ def test_alpha_limiter_pushes_the_nose_down_beyond_the_limit():
 
 def test_speed_priority_gives_up_climb_when_slow():
     data = load_aircraft_data("aerosonde")
-    ap = Autopilot(data.gains, 120.0, max_bank_rad=0.8, max_pitch_rad=0.5, max_climb_rad=0.2, max_dive_rad=0.2,
-                   trim_throttle=0.7, trim_alpha_rad=0.1)
+    ap = Autopilot(
+        data.gains,
+        120.0,
+        max_bank_rad=0.8,
+        max_pitch_rad=0.5,
+        max_climb_rad=0.2,
+        max_dive_rad=0.2,
+        trim_throttle=0.7,
+        trim_alpha_rad=0.1,
+    )
     ap.set_command(0.0, 0.2, 0.0, 23.0)
-    ap.update_outer(23.0, 23.0, 0.0, 0.2)   # on speed, on climb: pitch command = bias
+    ap.update_outer(23.0, 23.0, 0.0, 0.2)  # on speed, on climb: pitch command = bias
     on_speed = ap.pitch_cmd_rad
-    slow = Autopilot(data.gains, 120.0, max_bank_rad=0.8, max_pitch_rad=0.5, max_climb_rad=0.2, max_dive_rad=0.2,
-                     trim_throttle=0.7, trim_alpha_rad=0.1)
+    slow = Autopilot(
+        data.gains,
+        120.0,
+        max_bank_rad=0.8,
+        max_pitch_rad=0.5,
+        max_climb_rad=0.2,
+        max_dive_rad=0.2,
+        trim_throttle=0.7,
+        trim_alpha_rad=0.1,
+    )
     slow.set_command(0.0, 0.2, 0.0, 23.0)
     slow.update_outer(17.0, 17.0, 0.0, 0.2)  # 6 m/s slow: 4 m/s beyond the deadband
     assert slow.pitch_cmd_rad < on_speed - 0.15  # 0.05 rad per m/s × 4, through the pitch loop

@@ -30,22 +30,21 @@ def _dense_surface(g: ObstacleGeometry) -> np.ndarray:
     """Points ≈ SPACING_M apart on the true surface (ENU)."""
     anchor = np.asarray(g.anchor_m, float)
     if g.shape is Shape.SPHERE:
-        area = 4 * math.pi * g.radius_m ** 2
-        body = superellipsoid_surface_points((g.radius_m,) * 3, (1, 1, 1),
-                                             int(area / SPACING_M ** 2))
+        area = 4 * math.pi * g.radius_m**2
+        body = superellipsoid_surface_points((g.radius_m,) * 3, (1, 1, 1), int(area / SPACING_M**2))
         return body + anchor
     if g.shape in (Shape.CYLINDER, Shape.CONE):
         R, h = g.radius_m, g.height_m
         n_phi = int(2 * math.pi * R / SPACING_M)
         if g.shape is Shape.CYLINDER:
             phi, z = _grid(n_phi, int(h / SPACING_M))
-            side = np.column_stack([R * np.cos(2 * math.pi * phi), R * np.sin(2 * math.pi * phi),
-                                    h * z])
+            side = np.column_stack([R * np.cos(2 * math.pi * phi), R * np.sin(2 * math.pi * phi), h * z])
         else:
             slant = math.hypot(R, h)
             phi, s = _grid(n_phi, int(slant / SPACING_M))
-            side = np.column_stack([R * (1 - s) * np.cos(2 * math.pi * phi),
-                                    R * (1 - s) * np.sin(2 * math.pi * phi), h * s])
+            side = np.column_stack(
+                [R * (1 - s) * np.cos(2 * math.pi * phi), R * (1 - s) * np.sin(2 * math.pi * phi), h * s]
+            )
         xy = np.mgrid[-R:R:SPACING_M, -R:R:SPACING_M].reshape(2, -1).T
         disk = xy[np.hypot(xy[:, 0], xy[:, 1]) <= R]
         caps = [np.column_stack([disk, np.zeros(len(disk))])]
@@ -69,7 +68,7 @@ def _dense_surface(g: ObstacleGeometry) -> np.ndarray:
         exps = (1.0, 1.0, 1.0) if g.shape is Shape.ELLIPSOID else g.exponents
         ax = np.asarray(g.semi_axes_m)
         area = 4 * math.pi * (ax.prod() ** (2 / 3)) * 1.5
-        body = superellipsoid_surface_points(ax, exps, int(4 * area / SPACING_M ** 2))
+        body = superellipsoid_surface_points(ax, exps, int(4 * area / SPACING_M**2))
     c, s = math.cos(g.yaw_rad), math.sin(g.yaw_rad)
     rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     return body @ rot.T + anchor
@@ -100,10 +99,10 @@ GEOMETRIES = [
     ObstacleGeometry(Shape.CONE, (-3.0, 0.0, 1.0), radius_m=10.0, height_m=18.0),
     ObstacleGeometry(Shape.BOX, (2.0, 1.0, 0.0), size_m=(16.0, 9.0, 12.0), yaw_rad=0.6),
     ObstacleGeometry(Shape.ELLIPSOID, (0.0, 0.0, 5.0), semi_axes_m=(14.0, 8.0, 5.0), yaw_rad=-0.4),
-    ObstacleGeometry(Shape.SUPERELLIPSOID, (1.0, 2.0, 3.0), semi_axes_m=(10.0, 7.0, 12.0),
-                     exponents=(2.5, 1.5, 4.0), yaw_rad=0.3),
-    ObstacleGeometry(Shape.SUPERELLIPSOID, (0.0, 0.0, 0.0), semi_axes_m=(9.0, 9.0, 14.0),
-                     exponents=(1.0, 1.0, 0.5)),
+    ObstacleGeometry(
+        Shape.SUPERELLIPSOID, (1.0, 2.0, 3.0), semi_axes_m=(10.0, 7.0, 12.0), exponents=(2.5, 1.5, 4.0), yaw_rad=0.3
+    ),
+    ObstacleGeometry(Shape.SUPERELLIPSOID, (0.0, 0.0, 0.0), semi_axes_m=(9.0, 9.0, 14.0), exponents=(1.0, 1.0, 0.5)),
 ]
 
 
@@ -248,9 +247,13 @@ CLOSED_FORMS = [
 def test_closed_form_kernel_is_the_numpy_form_bit_for_bit(g):
     rng = np.random.default_rng(17)
     anchor = np.asarray(g.anchor_m, float)
-    pts = np.concatenate([anchor + rng.uniform(-300.0, 300.0, (20000, 3)),
-                          anchor + rng.normal(0.0, 40.0, (20000, 3)),
-                          anchor + rng.normal(0.0, 1e-3, (200, 3))])
+    pts = np.concatenate(
+        [
+            anchor + rng.uniform(-300.0, 300.0, (20000, 3)),
+            anchor + rng.normal(0.0, 40.0, (20000, 3)),
+            anchor + rng.normal(0.0, 1e-3, (200, 3)),
+        ]
+    )
     d = signed_distance(g, pts)
     assert np.array_equal(d, _numpy_signed_distance(g, pts))
     assert (d < 0).sum() > 100 and (d > 0).sum() > 100
@@ -261,8 +264,13 @@ def test_ellipsoid_kernel_is_the_array_form_bit_for_bit():
 
     axes = np.array([90.0, 35.0, 50.0])
     rng = np.random.default_rng(3)
-    y = np.concatenate([rng.uniform(-300.0, 300.0, (3000, 3)), rng.normal(0.0, 40.0, (3000, 3)),
-                        np.array([[0.0, 0.0, 0.0], [0.0, 10.0, 0.0], [90.0, 0.0, 0.0]])])
+    y = np.concatenate(
+        [
+            rng.uniform(-300.0, 300.0, (3000, 3)),
+            rng.normal(0.0, 40.0, (3000, 3)),
+            np.array([[0.0, 0.0, 0.0], [0.0, 10.0, 0.0], [90.0, 0.0, 0.0]]),
+        ]
+    )
     out = np.empty(len(y))
     ref = np.empty(len(y))
     _ellipsoid_distance(y, axes, out)

@@ -15,13 +15,16 @@ from flowtrack.sim.tools.cli import main
 
 def test_the_recording_holds_both_traces_the_obstacle_the_target_and_both_runs_plots(tmp_path, capsys):
     src = tmp_path / "tower.toml"
-    src.write_text(HEAD.format(duration_s=32.0, turn_guard="true").replace('name = "planted"', 'name = "tower"')
-                   + TOWER)
+    src.write_text(
+        HEAD.format(duration_s=32.0, turn_guard="true").replace('name = "planted"', 'name = "tower"') + TOWER
+    )
     common = ["--workers", "0", "--no-progress"]
     assert main(["batch", str(src), "--out", str(tmp_path / "base"), *common]) == 0
     assert main(["batch", str(src), "--set", "planner.turn_guard=false", "--out", str(tmp_path / "new"), *common]) == 1
     capsys.readouterr()
-    code = main(["compare", str(tmp_path / "base"), str(tmp_path / "new"), "--record", "3", "--out", str(tmp_path / "c")])
+    code = main(
+        ["compare", str(tmp_path / "base"), str(tmp_path / "new"), "--record", "3", "--out", str(tmp_path / "c")]
+    )
     assert code == 1  # the gate fails: a new collision
     files = sorted((tmp_path / "c" / "recordings").glob("*.rrd"))
     assert [f.name for f in files] == ["01-tower-seed5-point-mass.rrd"]  # one pair, one regressed
@@ -46,9 +49,19 @@ def test_the_recording_holds_both_traces_the_obstacle_the_target_and_both_runs_p
     # The traces part where the base turns away from the tower and the new flies on into it.
     gap = np.linalg.norm(base - new, axis=1)
     assert gap[0] < 1e-6 and gap.max() > 20.0
-    for entity in ("/world/base/trace", "/world/new/trace", "/world/base/trace/flown", "/world/new/trace/flown",
-                   "/world/obstacles/tower/shape", "/world/target", "/plots/clearance_m/base", "/plots/clearance_m/new",
-                   "/plots/standoff_error_m/base", "/plots/standoff_error_m/new", "/events"):
+    for entity in (
+        "/world/base/trace",
+        "/world/new/trace",
+        "/world/base/trace/flown",
+        "/world/new/trace/flown",
+        "/world/obstacles/tower/shape",
+        "/world/target",
+        "/plots/clearance_m/base",
+        "/plots/clearance_m/new",
+        "/plots/standoff_error_m/base",
+        "/plots/standoff_error_m/new",
+        "/events",
+    ):
         assert entity in by_entity, entity
     assert all(TIMELINE in c.timeline_names for c in by_entity["/world/new/uav"] if not c.is_static)
 
@@ -67,6 +80,7 @@ def test_the_recording_holds_both_traces_the_obstacle_the_target_and_both_runs_p
         for entity in (f"/world/{side}/uav", f"/world/{side}/trace/flown", f"/plots/clearance_m/{side}"):
             assert colors(entity) == {rgba(color)}, (entity, colors(entity))
     assert BASE_COLOR != NEW_COLOR
+
     # The new flight's clearance plot goes below zero, the base one's does not.
     def lowest(entity: str) -> float:
         values = []
@@ -80,8 +94,13 @@ def test_the_recording_holds_both_traces_the_obstacle_the_target_and_both_runs_p
     new_row = read_rows(tmp_path / "new" / "results.csv")[0]
     assert lowest("/plots/clearance_m/new") < 0.0 < lowest("/plots/clearance_m/base")
     assert lowest("/plots/clearance_m/new") == pytest.approx(new_row.min_clearance_m, abs=1e-3)
-    texts = [t for c in by_entity["/events"] for t in c.to_record_batch().column(
-        next(n for n in c.to_record_batch().schema.names if n.endswith("TextLog:text"))).to_pylist()]
+    texts = [
+        t
+        for c in by_entity["/events"]
+        for t in c.to_record_batch()
+        .column(next(n for n in c.to_record_batch().schema.names if n.endswith("TextLog:text")))
+        .to_pylist()
+    ]
     flat = [s for t in texts for s in (t if isinstance(t, list) else [t])]
     assert any("[new] enters an obstacle (collision)" in s for s in flat)
     assert any(s.startswith("tower seed 5 [point-mass]: collisions 0 -> 1") for s in flat)
@@ -93,7 +112,9 @@ def test_record_below_one_is_exit_2(tmp_path, capsys):
     src.write_text(HEAD.format(duration_s=4.0, turn_guard="true").replace('name = "planted"', 'name = "tower"') + TOWER)
     assert main(["batch", str(src), "--out", str(tmp_path / "b"), "--workers", "0", "--no-progress"]) in (0, 1)
     capsys.readouterr()
-    assert main(["compare", str(tmp_path / "b"), str(tmp_path / "b"), "--record", "0", "--out", str(tmp_path / "c")]) == 2
+    assert (
+        main(["compare", str(tmp_path / "b"), str(tmp_path / "b"), "--record", "0", "--out", str(tmp_path / "c")]) == 2
+    )
     assert capsys.readouterr().err == "flowtrack compare: error: --record must be >= 1, got 0\n"
 
 
@@ -101,10 +122,20 @@ def _row(index: int, clearance: float, standoff: float = 10.0, collisions: int =
     from flowtrack.sim.batch.rows import ResultRow
     from flowtrack.sim.run.results import Termination
 
-    return ResultRow(index=index, run_id=f"r{index}", scenario=f"s{index}", scenario_path="s.toml", seed_index=0,
-                     seed=index, model="point-mass", passed=collisions == 0 and completed,
-                     termination=Termination.COMPLETED if completed else Termination.STALL,
-                     collisions=collisions, min_clearance_m=clearance, standoff_error_rms_m=standoff)
+    return ResultRow(
+        index=index,
+        run_id=f"r{index}",
+        scenario=f"s{index}",
+        scenario_path="s.toml",
+        seed_index=0,
+        seed=index,
+        model="point-mass",
+        passed=collisions == 0 and completed,
+        termination=Termination.COMPLETED if completed else Termination.STALL,
+        collisions=collisions,
+        min_clearance_m=clearance,
+        standoff_error_rms_m=standoff,
+    )
 
 
 def test_record_k_takes_the_k_worst_regressed_pairs_in_compares_order():
@@ -117,7 +148,7 @@ def test_record_k_takes_the_k_worst_regressed_pairs_in_compares_order():
     from flowtrack.sim.search.diff_flights import worst_pairs
 
     pairs = {
-        "within": Pair(_row(0, 20.0), _row(0, 19.5, standoff=10.4)),       # 0.5 m lost, 4 % rise: no regression
+        "within": Pair(_row(0, 20.0), _row(0, 19.5, standoff=10.4)),  # 0.5 m lost, 4 % rise: no regression
         "better": Pair(_row(1, 20.0), _row(1, 30.0, standoff=5.0)),
         "collide_small": Pair(_row(2, 12.0), _row(2, -1.0, collisions=1)),
         "stalls": Pair(_row(3, 20.0), _row(3, 20.0, completed=False)),

@@ -74,33 +74,74 @@ def test_fairness_rules_hold_on_the_written_files(generated):
 
 
 def _raw(obstacles, **uav):
-    return {"format": 1, "name": "x", "duration_s": 60.0,
-            "uav": {"model": "point-mass", "position_m": [-800.0, 0.0, 100.0], "heading_deg": 90.0,
-                    "speed_mps": 20.0, **uav},
-            "target": {"position_m": [0.0, 0.0, 0.0], "velocity_mps": [0.0, 0.0, 0.0]},
-            "obstacles": obstacles,
-            "planner": {"standoff_radius_m": 150.0, "standoff_height_m": 100.0}}
+    return {
+        "format": 1,
+        "name": "x",
+        "duration_s": 60.0,
+        "uav": {
+            "model": "point-mass",
+            "position_m": [-800.0, 0.0, 100.0],
+            "heading_deg": 90.0,
+            "speed_mps": 20.0,
+            **uav,
+        },
+        "target": {"position_m": [0.0, 0.0, 0.0], "velocity_mps": [0.0, 0.0, 0.0]},
+        "obstacles": obstacles,
+        "planner": {"standoff_radius_m": 150.0, "standoff_height_m": 100.0},
+    }
 
 
-@pytest.mark.parametrize("obstacles, rule", [
-    ([{"name": "a", "shape": "sphere", "center_m": [-760.0, 0.0, 100.0], "radius_m": 20.0}], "start"),
-    ([{"name": "a", "shape": "cylinder", "base_m": [300.0, 300.0, 0.0], "radius_m": 30.0, "height_m": 100.0},
-      {"name": "b", "shape": "cylinder", "base_m": [380.0, 300.0, 0.0], "radius_m": 30.0, "height_m": 100.0}], "gaps"),
-    ([{"name": "a", "shape": "cylinder", "base_m": [0.0, 0.0, 0.0], "radius_m": 200.0, "height_m": 300.0}], "target"),
-    ([{"name": "a", "shape": "box", "base_m": [150.0, 0.0, 0.0], "size_m": [80.0, 400.0, 300.0]},
-      {"name": "b", "shape": "box", "base_m": [-150.0, 0.0, 0.0], "size_m": [80.0, 400.0, 300.0]}], "circle"),
-    ([{"name": "a", "shape": "sphere", "center_m": [-400.0, 0.0, 100.0], "radius_m": 40.0, "appear_s": 15.0}], "popup"),
-    ([{"name": "a", "shape": "sphere", "center_m": [400.0, 400.0, 100.0], "radius_m": 20.0,
-       "waypoints_m": [[-400.0, -400.0, 100.0]], "speed_mps": 15.0}], "threat"),
-])
+@pytest.mark.parametrize(
+    "obstacles, rule",
+    [
+        ([{"name": "a", "shape": "sphere", "center_m": [-760.0, 0.0, 100.0], "radius_m": 20.0}], "start"),
+        (
+            [
+                {"name": "a", "shape": "cylinder", "base_m": [300.0, 300.0, 0.0], "radius_m": 30.0, "height_m": 100.0},
+                {"name": "b", "shape": "cylinder", "base_m": [380.0, 300.0, 0.0], "radius_m": 30.0, "height_m": 100.0},
+            ],
+            "gaps",
+        ),
+        (
+            [{"name": "a", "shape": "cylinder", "base_m": [0.0, 0.0, 0.0], "radius_m": 200.0, "height_m": 300.0}],
+            "target",
+        ),
+        (
+            [
+                {"name": "a", "shape": "box", "base_m": [150.0, 0.0, 0.0], "size_m": [80.0, 400.0, 300.0]},
+                {"name": "b", "shape": "box", "base_m": [-150.0, 0.0, 0.0], "size_m": [80.0, 400.0, 300.0]},
+            ],
+            "circle",
+        ),
+        (
+            [{"name": "a", "shape": "sphere", "center_m": [-400.0, 0.0, 100.0], "radius_m": 40.0, "appear_s": 15.0}],
+            "popup",
+        ),
+        (
+            [
+                {
+                    "name": "a",
+                    "shape": "sphere",
+                    "center_m": [400.0, 400.0, 100.0],
+                    "radius_m": 20.0,
+                    "waypoints_m": [[-400.0, -400.0, 100.0]],
+                    "speed_mps": 15.0,
+                }
+            ],
+            "threat",
+        ),
+    ],
+)
 def test_each_rule_catches_an_unfair_draw(tmp_path, obstacles, rule):
     s = parse_scenario(_raw(obstacles), tmp_path / "x.toml")
     assert broken_rule(s) == rule
 
 
 def test_a_fair_draw_passes(tmp_path):
-    s = parse_scenario(_raw([{"name": "a", "shape": "cylinder", "base_m": [400.0, 300.0, 0.0], "radius_m": 30.0,
-                              "height_m": 100.0}]), tmp_path / "x.toml")
+    s = parse_scenario(
+        _raw([{"name": "a", "shape": "cylinder", "base_m": [400.0, 300.0, 0.0], "radius_m": 30.0, "height_m": 100.0}]),
+        tmp_path / "x.toml",
+    )
     assert broken_rule(s) is None
 
 

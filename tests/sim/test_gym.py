@@ -26,8 +26,9 @@ TIMING_METRICS = {"planner_ms_mean", "planner_ms_max", "wall_time_s", "real_time
 
 
 def make(scenario="tower-and-dome", duration_s=3.0, env_id="flowtrack/Track-v0", overrides=None, **kwargs):
-    return gymnasium.make(env_id, scenario=scenario, overrides={"duration_s": duration_s, **(overrides or {})},
-                          **kwargs)
+    return gymnasium.make(
+        env_id, scenario=scenario, overrides={"duration_s": duration_s, **(overrides or {})}, **kwargs
+    )
 
 
 def fly(env, seed, policy):
@@ -90,9 +91,14 @@ def test_reset_without_a_seed_draws_it_from_the_env_generator():
     env.close(), env2.close()
 
 
-@pytest.mark.parametrize("env_id, scenario, duration_s", [("flowtrack/Track-v0", "tower-and-dome", 30.0),
-                                                         ("flowtrack/Track-v0", "moving-threat", 30.0),
-                                                         ("flowtrack/Track6dof-v0", "tower-and-dome", 15.0)])
+@pytest.mark.parametrize(
+    "env_id, scenario, duration_s",
+    [
+        ("flowtrack/Track-v0", "tower-and-dome", 30.0),
+        ("flowtrack/Track-v0", "moving-threat", 30.0),
+        ("flowtrack/Track6dof-v0", "tower-and-dome", 15.0),
+    ],
+)
 def test_lgvf_ifds_as_a_policy_reproduces_flowtrack_run_exactly(env_id, scenario, duration_s):
     # Tolerance 0: the policy gets the planner's own inputs (info), the env flies its action as
     # the same Guidance (the same floating-point operations as LgvfIfdsPlanner's), and its EKF is
@@ -101,8 +107,9 @@ def test_lgvf_ifds_as_a_policy_reproduces_flowtrack_run_exactly(env_id, scenario
     env = gymnasium.make(env_id, scenario=scenario, overrides=overrides)
     _, info = env.reset(seed=seed)
     s = env.unwrapped.scenario
-    planner = build_planner(s.planner, env.unwrapped.limits, env.unwrapped.known_obstacles,
-                            kind=s.planner_kind, options=s.planner_options)
+    planner = build_planner(
+        s.planner, env.unwrapped.limits, env.unwrapped.known_obstacles, kind=s.planner_kind, options=s.planner_options
+    )
 
     def policy(obs, info):
         g = planner.update(info["time_s"], info["uav"], info["target_fix"], info["obstacle_fixes"])
@@ -154,8 +161,9 @@ def test_truncated_at_duration_s(duration_s, steps):
     clearance = min(t.clearance_m[-1] for t in result.obstacles)
     assert info["clearance_m"] == pytest.approx(clearance, abs=1e-9)
     margin = s.planner.avoidance.safety_margin_m
-    expected = (-abs(math.hypot(rel[0], rel[1]) - r_d) / r_d - abs(rel[2] - h) / r_d
-                - max(0.0, 1.0 - clearance / margin) ** 2)
+    expected = (
+        -abs(math.hypot(rel[0], rel[1]) - r_d) / r_d - abs(rel[2] - h) / r_d - max(0.0, 1.0 - clearance / margin) ** 2
+    )
     assert rewards[-1] == pytest.approx(expected, abs=1e-9)
     env.close()
 
@@ -204,16 +212,23 @@ def test_render_mode_rerun_writes_the_recording(tmp_path):
     env.close()
 
 
-@pytest.mark.parametrize("kwargs, error, match", [
-    ({"scenario": "tower-and-dom"}, ValueError, r"scenario: 'tower-and-dom' is neither .* did you mean 'tower-and-dome'"),
-    ({"scenario": "no/such/file.toml"}, ValueError, "neither a scenario file nor a scenario name"),
-    ({"action": "velocity"}, ValueError, r'action: must be "guidance" or "direction", got \'velocity\''),
-    ({"target": "truth"}, ValueError, "target: must be"),
-    ({"k_obstacles": 0}, ValueError, "k_obstacles: must be an integer of at least 1"),
-    ({"render_mode": "human"}, ValueError, "render_mode"),
-    ({"overrides": {"planner.nope": 1}}, ScenarioError, "planner.nope"),
-    ({"model": "nosuchplane"}, ScenarioError, "unknown model"),
-])
+@pytest.mark.parametrize(
+    "kwargs, error, match",
+    [
+        (
+            {"scenario": "tower-and-dom"},
+            ValueError,
+            r"scenario: 'tower-and-dom' is neither .* did you mean 'tower-and-dome'",
+        ),
+        ({"scenario": "no/such/file.toml"}, ValueError, "neither a scenario file nor a scenario name"),
+        ({"action": "velocity"}, ValueError, r'action: must be "guidance" or "direction", got \'velocity\''),
+        ({"target": "truth"}, ValueError, "target: must be"),
+        ({"k_obstacles": 0}, ValueError, "k_obstacles: must be an integer of at least 1"),
+        ({"render_mode": "human"}, ValueError, "render_mode"),
+        ({"overrides": {"planner.nope": 1}}, ScenarioError, "planner.nope"),
+        ({"model": "nosuchplane"}, ScenarioError, "unknown model"),
+    ],
+)
 def test_bad_arguments_are_clear_errors(kwargs, error, match):
     with warnings.catch_warnings(), pytest.raises(error, match=match):
         warnings.simplefilter("ignore", UserWarning)  # make()'s own warning of an unknown render mode

@@ -15,15 +15,22 @@ from flowtrack.sim.vehicles.base import Environment, InitialCondition, Turbulenc
 from flowtrack.sim.vehicles.envelope import fly, hold
 from flowtrack.sim.vehicles.jsbsim_fdm import STOCK_ROOT, JsbsimModelError, JsbsimVehicle, known_model
 
-TRIM_HEIGHT_DRIFT_M = 0.5      # a good trim barely moves in 10 s of hands-off flight
+TRIM_HEIGHT_DRIFT_M = 0.5  # a good trim barely moves in 10 s of hands-off flight
 TRIM_SPEED_DRIFT_MPS = 0.2
-TRACK_TOLERANCE_M = 1.0        # flat-earth local frame vs distance flown, over 10 s
-WIND_TOLERANCE_MPS = 0.05      # the first tick: ground velocity = air velocity + wind
+TRACK_TOLERANCE_M = 1.0  # flat-earth local frame vs distance flown, over 10 s
+WIND_TOLERANCE_MPS = 0.05  # the first tick: ground velocity = air velocity + wind
 CRAB_TOLERANCE_RAD = math.radians(0.5)
 
 
-def _vehicle(course_rad=math.pi / 2, height_m=300.0, environment=Environment(), seed=0, model="aerosonde",
-             position_xy=(0.0, 0.0), **limit_changes):
+def _vehicle(
+    course_rad=math.pi / 2,
+    height_m=300.0,
+    environment=Environment(),
+    seed=0,
+    model="aerosonde",
+    position_xy=(0.0, 0.0),
+    **limit_changes,
+):
     limits = replace(aircraft_limits(model), **limit_changes)
     initial = InitialCondition((*position_xy, height_m), course_rad, limits.speed_mps)
     return JsbsimVehicle(model, initial, environment, seed, limits), limits
@@ -57,6 +64,7 @@ def test_missing_model_gives_a_clear_error():
 
 def test_broken_model_file_names_jsbsim_complaint(tmp_path, monkeypatch):
     import flowtrack.sim.vehicles.jsbsim_fdm as fdm_module
+
     (tmp_path / "broken").mkdir()
     (tmp_path / "broken" / "broken.xml").write_text('<?xml version="1.0"?>\n<fdm_config name="other"></fdm_config>\n')
     monkeypatch.setattr(fdm_module, "AIRCRAFT_DIR", tmp_path)
@@ -75,8 +83,10 @@ def test_state_frame_horizontal(course_rad, axis):
     vehicle, limits = _vehicle(course_rad=course_rad, position_xy=(100.0, -50.0))
     flight = fly(vehicle, hold(course_rad, limits.speed_mps), 10.0)
     moved = flight.position_m[-1] - np.array([100.0, -50.0, 300.0])
-    distance = np.trapezoid(np.linalg.norm(flight.velocity_mps[:, :2], axis=1), flight.time_s) + \
-        np.linalg.norm(flight.velocity_mps[0, :2]) / vehicle.rate_hz
+    distance = (
+        np.trapezoid(np.linalg.norm(flight.velocity_mps[:, :2], axis=1), flight.time_s)
+        + np.linalg.norm(flight.velocity_mps[0, :2]) / vehicle.rate_hz
+    )
     assert moved[axis] == pytest.approx(distance, abs=TRACK_TOLERANCE_M)
     assert abs(moved[1 - axis]) <= TRACK_TOLERANCE_M
     assert flight.velocity_mps[-1, axis] == pytest.approx(limits.speed_mps, abs=0.2)
@@ -103,8 +113,9 @@ def test_wind_adds_to_the_air_velocity():
     flight = fly(vehicle, hold(math.pi / 2, limits.speed_mps), 30.0)
     air_north = math.sqrt(limits.speed_mps**2 - wind[0] ** 2)
     assert flight.course_rad[-1] == pytest.approx(math.pi / 2, abs=math.radians(1.0))
-    assert flight.attitude_rad[-1, 2] - math.pi / 2 == pytest.approx(math.asin(wind[0] / limits.speed_mps),
-                                                                      abs=CRAB_TOLERANCE_RAD + math.radians(1.0))
+    assert flight.attitude_rad[-1, 2] - math.pi / 2 == pytest.approx(
+        math.asin(wind[0] / limits.speed_mps), abs=CRAB_TOLERANCE_RAD + math.radians(1.0)
+    )
     assert flight.velocity_mps[-1, 1] == pytest.approx(air_north + wind[1], abs=0.3)
 
 

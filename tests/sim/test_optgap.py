@@ -22,15 +22,14 @@ from flowtrack.sim.scenario.loader import load_scenario
 from flowtrack.sim.scenario.paths import SCENARIOS_DIR
 from flowtrack.sim.tools.cli import main
 
-SHORT = ["--set", "duration_s=30"]   # tower-and-dome: the first full optimisations start near 20 s
+SHORT = ["--set", "duration_s=30"]  # tower-and-dome: the first full optimisations start near 20 s
 
 
 @pytest.fixture(scope="module")
 def flown():
     """tower-and-dome for 30 s, point-mass, recording problems; with every choose() result and
     how many records the call added."""
-    scenario = load_scenario(SCENARIOS_DIR / "tower-and-dome.toml", model="point-mass",
-                             overrides={"duration_s": 30.0})
+    scenario = load_scenario(SCENARIOS_DIR / "tower-and-dome.toml", model="point-mass", overrides={"duration_s": 30.0})
     kept = {}
 
     def record(planner):
@@ -55,7 +54,7 @@ def flown():
 def test_one_record_per_full_optimisation_holding_what_choose_returned(flown):
     opt, calls = flown
     log = opt.problem_log
-    assert len(log) == len(opt.stats.full) >= 5   # one every 1.5 s (optimizer_period_s) or set change
+    assert len(log) == len(opt.stats.full) >= 5  # one every 1.5 s (optimizer_period_s) or set change
     assert sum(added for _, _, added in calls) == len(log)
     assert len(calls) > len(log)  # cycles that only re-scored the held choice add nothing
     records = iter(log)
@@ -105,9 +104,15 @@ def test_offline_solve_is_deterministic_and_beats_a_dense_grid_on_one_obstacle(f
 def six_variables(p):
     """A recorded one-obstacle problem with two obstacles' worth of decision variables (for a
     planted cost only: the kernel is not called)."""
-    return dataclasses.replace(p, opt_local=np.zeros(2, np.int64), lower=np.tile(p.lower, 2),
-                               upper=np.tile(p.upper, 2), periodic=np.tile(p.periodic, 2),
-                               x_realtime=np.tile(p.x_realtime, 2), x_searched=np.tile(p.x_searched, 2))
+    return dataclasses.replace(
+        p,
+        opt_local=np.zeros(2, np.int64),
+        lower=np.tile(p.lower, 2),
+        upper=np.tile(p.upper, 2),
+        periodic=np.tile(p.periodic, 2),
+        x_realtime=np.tile(p.x_realtime, 2),
+        x_searched=np.tile(p.x_searched, 2),
+    )
 
 
 def planted(problem, x_star, decoy):
@@ -142,20 +147,23 @@ def test_attained_fraction_is_1_at_the_best_and_0_at_the_default(flown):
     p = six_variables(opt.problem_log[0])
     x_star = np.array([0.4, 2.2, 1.0, 2.6, 0.3, -2.0])
     cost = planted(p, x_star, decoy=x_star + 1.0)
-    at_best = solve_offline(dataclasses.replace(p, x_realtime=x_star.copy(), x_searched=x_star.copy()), seed=2, cost=cost)
+    at_best = solve_offline(
+        dataclasses.replace(p, x_realtime=x_star.copy(), x_searched=x_star.copy()), seed=2, cost=cost
+    )
     assert at_best.attained_fraction == 1.0 and at_best.cost_best == 0.0
-    assert at_best.x_realtime == tuple(x_star)   # the record carries the real-time choice
-    at_default = solve_offline(dataclasses.replace(p, x_realtime=p.x_default.copy(), x_searched=p.x_default.copy()),
-                               seed=2, cost=cost)
+    assert at_best.x_realtime == tuple(x_star)  # the record carries the real-time choice
+    at_default = solve_offline(
+        dataclasses.replace(p, x_realtime=p.x_default.copy(), x_searched=p.x_default.copy()), seed=2, cost=cost
+    )
     assert at_default.cost_realtime == at_default.cost_default > at_default.cost_best
     assert at_default.attained_fraction == 0.0
 
 
 def test_attained_fraction_rules_and_the_clipped_summary():
     assert attained_fraction(10.0, 6.0, 2.0) == 0.5
-    assert attained_fraction(10.0, 10.0, 10.0) == 1.0            # the defaults already best
-    assert attained_fraction(10.0, 10.0, 10.0 - 1e-12) == 1.0    # within the tolerance
-    assert attained_fraction(10.0, 12.0, 8.0) == -1.0            # raw: worse than the defaults
+    assert attained_fraction(10.0, 10.0, 10.0) == 1.0  # the defaults already best
+    assert attained_fraction(10.0, 10.0, 10.0 - 1e-12) == 1.0  # within the tolerance
+    assert attained_fraction(10.0, 12.0, 8.0) == -1.0  # raw: worse than the defaults
     assert summarize([]).cycles == 0 and summarize([]).attained_fraction_median is None
 
 
@@ -163,9 +171,18 @@ def test_cli_json_keys_ranges_and_csv(tmp_path, capsys):
     out = tmp_path / "gap.csv"
     assert main(["optgap", "tower-and-dome", *SHORT, "--json", "--out", str(out)]) == 0
     res = json.loads(capsys.readouterr().out)
-    for key in ("cycles", "attained_fraction_median", "attained_fraction_p10", "share_attained_ge_0_9",
-                "realtime_evaluations", "offline_evaluations", "mean_cost_default", "mean_cost_realtime",
-                "mean_cost_best", "offline_solve_wall_s"):
+    for key in (
+        "cycles",
+        "attained_fraction_median",
+        "attained_fraction_p10",
+        "share_attained_ge_0_9",
+        "realtime_evaluations",
+        "offline_evaluations",
+        "mean_cost_default",
+        "mean_cost_realtime",
+        "mean_cost_best",
+        "offline_solve_wall_s",
+    ):
         assert key in res, key
     assert res["cycles"] >= 5 and res["model"] == "point-mass" and res["seed"] == 3
     assert 0.0 <= res["attained_fraction_p10"] <= res["attained_fraction_median"] <= 1.0

@@ -1,6 +1,5 @@
 """The oracle (sim/oracle/): answers known by hand, and the independent replay check."""
 
-
 import casadi as ca
 import numpy as np
 import pytest
@@ -64,10 +63,10 @@ def test_without_obstacles_the_settled_standoff_error_is_near_zero(tmp_path):
     res = solve_oracle(_scenario(tmp_path), starts=("circle",), workers=1)
     assert res.run is not None and res.best == "circle"
     m = res.run.metrics
-    assert m.standoff_error_rms_m <= 1.0          # acceptance criterion
+    assert m.standoff_error_rms_m <= 1.0  # acceptance criterion
     assert m.height_error_rms_m <= 1.0
     assert all(c.check.passed for c in res.candidates)
-    assert res.max_node_gap_m < 0.05               # the 120 Hz replay lands on the NLP's nodes
+    assert res.max_node_gap_m < 0.05  # the 120 Hz replay lands on the NLP's nodes
 
 
 def test_enclosing_obstacle_answer_is_bounded_by_hand_and_beats_the_flown_path(tmp_path):
@@ -121,10 +120,20 @@ def _straight(tmp_path, controls_value, obstacle=""):
     controls = np.tile(controls_value, (pb.n_intervals, 1))
     pos, psi, r, g = replay(pb.start_state, controls, m, scenario.uav.rate_hz, n_ticks, pb.speed_mps, pb.wind_mps)
     obstacles = [ObstacleTruth(o) for o in scenario.obstacles]
-    _, _, tracks, _, _ = histories(pos, psi, r, g, scenario.uav.rate_hz, pb.speed_mps, pb.wind_mps,
-                                   TargetTruth(scenario.target, scenario.path), obstacles)
-    return check_path(pos, scenario.uav.rate_hz, uav_limits(scenario), pb.wind_mps, tracks,
-                      scenario.planner.avoidance.safety_margin_m), scenario
+    _, _, tracks, _, _ = histories(
+        pos,
+        psi,
+        r,
+        g,
+        scenario.uav.rate_hz,
+        pb.speed_mps,
+        pb.wind_mps,
+        TargetTruth(scenario.target, scenario.path),
+        obstacles,
+    )
+    return check_path(
+        pos, scenario.uav.rate_hz, uav_limits(scenario), pb.wind_mps, tracks, scenario.planner.avoidance.safety_margin_m
+    ), scenario
 
 
 def test_replay_catches_planted_violations(tmp_path):

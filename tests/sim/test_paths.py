@@ -43,10 +43,16 @@ def test_the_cli_path_options_set_the_environment(tmp_path, monkeypatch, capsys)
     assert f"{mine / 'bad.toml'}: duration_s: required key is missing" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--model", ","], "flowtrack batch: error: --model ',': names no model (give M or M1,M2,...)"),
-    (["--workers", "-1"], "flowtrack batch: error: --workers must be >= 0 (0 runs serially in this process), got -1"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--model", ","], "flowtrack batch: error: --model ',': names no model (give M or M1,M2,...)"),
+        (
+            ["--workers", "-1"],
+            "flowtrack batch: error: --workers must be >= 0 (0 runs serially in this process), got -1",
+        ),
+    ],
+)
 def test_batch_refuses_before_any_run(tmp_path, capsys, args, message):
     out = tmp_path / "out"
     assert main(["batch", str(paths.SCENARIOS_DIR / "track-road.toml"), "--out", str(out), *args]) == 2

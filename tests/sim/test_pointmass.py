@@ -10,8 +10,14 @@ from flowtrack.planner.types import GRAVITY_MPS2, Guidance, UavLimits
 from flowtrack.sim.vehicles.base import InitialCondition
 from flowtrack.sim.vehicles.pointmass import PointMassVehicle
 
-LIMITS = UavLimits(speed_mps=20.0, max_bank_rad=math.radians(30.0), max_climb_rad=math.radians(15.0),
-                   max_dive_rad=math.radians(10.0), min_altitude_m=50.0, max_altitude_m=200.0)
+LIMITS = UavLimits(
+    speed_mps=20.0,
+    max_bank_rad=math.radians(30.0),
+    max_climb_rad=math.radians(15.0),
+    max_dive_rad=math.radians(10.0),
+    min_altitude_m=50.0,
+    max_altitude_m=200.0,
+)
 RATE_HZ = 120
 ANGLE_TOL = 1e-9
 
@@ -62,8 +68,7 @@ def test_time_comes_from_the_tick_count():
 
 
 def fly_in_wind(command, seconds, wind, start_course=0.0):
-    v = PointMassVehicle(InitialCondition((0.0, 0.0, 100.0), start_course, 20.0), LIMITS, RATE_HZ,
-                         wind_mps=wind)
+    v = PointMassVehicle(InitialCondition((0.0, 0.0, 100.0), start_course, 20.0), LIMITS, RATE_HZ, wind_mps=wind)
     v.command(command)
     states = []
     for _ in range(int(seconds * RATE_HZ)):
@@ -115,8 +120,14 @@ def test_advance_is_the_tick_by_tick_model(wind):
     a = PointMassVehicle(InitialCondition((0.0, 0.0, 199.0), 0.3, 20.0), LIMITS, RATE_HZ, wind)
     b = PointMassVehicle(InitialCondition((0.0, 0.0, 199.0), 0.3, 20.0), LIMITS, RATE_HZ, wind)
     n, seg = 600, 37
-    cols = [np.zeros((n + 1, 3)), np.zeros((n + 1, 3)), np.zeros(n + 1), np.zeros(n + 1),
-            np.zeros(n + 1), np.zeros((n + 1, 3))]
+    cols = [
+        np.zeros((n + 1, 3)),
+        np.zeros((n + 1, 3)),
+        np.zeros(n + 1),
+        np.zeros(n + 1),
+        np.zeros(n + 1),
+        np.zeros((n + 1, 3)),
+    ]
     flags = []
     for k0 in range(0, n, seg):
         g = cmds[(k0 // seg) % 2]

@@ -44,10 +44,20 @@ SURFACE_TOL = 1e-6
 
 def _metrics(duration_s: float) -> Metrics:
     return Metrics(
-        collisions=0, min_clearance_m=None, min_clearance_by_obstacle_m={}, standoff_error_rms_m=None,
-        standoff_error_max_m=None, height_error_rms_m=None, settle_time_s=None, path_length_m=0.0,
-        target_estimate_rmse_m=None, planner_ms_mean=1.0, planner_ms_max=2.0, sim_time_s=duration_s,
-        wall_time_s=1.0, real_time_factor=duration_s,
+        collisions=0,
+        min_clearance_m=None,
+        min_clearance_by_obstacle_m={},
+        standoff_error_rms_m=None,
+        standoff_error_max_m=None,
+        height_error_rms_m=None,
+        settle_time_s=None,
+        path_length_m=0.0,
+        target_estimate_rmse_m=None,
+        planner_ms_mean=1.0,
+        planner_ms_max=2.0,
+        sim_time_s=duration_s,
+        wall_time_s=1.0,
+        real_time_factor=duration_s,
     )
 
 
@@ -57,15 +67,26 @@ OBSTACLES = (
     ("cylinder", ObstacleGeometry(Shape.CYLINDER, (0.0, 150.0, 0.0), radius_m=15.0, height_m=120.0)),
     ("cone", ObstacleGeometry(Shape.CONE, (0.0, -150.0, 0.0), radius_m=25.0, height_m=90.0)),
     ("box", ObstacleGeometry(Shape.BOX, (200.0, 200.0, 0.0), size_m=(40.0, 20.0, 80.0), yaw_rad=0.6)),
-    ("superellipsoid", ObstacleGeometry(Shape.SUPERELLIPSOID, (-200.0, -200.0, 60.0),
-                                        semi_axes_m=(25.0, 20.0, 30.0), exponents=(2.0, 2.0, 1.0))),
+    (
+        "superellipsoid",
+        ObstacleGeometry(
+            Shape.SUPERELLIPSOID, (-200.0, -200.0, 60.0), semi_axes_m=(25.0, 20.0, 30.0), exponents=(2.0, 2.0, 1.0)
+        ),
+    ),
 )
 MOVING = "mover"
 POPUP = "popup"
 
 
-def make_result(duration_s: float = DURATION_S, vehicle_hz: int = VEHICLE_HZ, planner_hz: int = PLANNER_HZ,
-                *, path_points: int = 20, scenario: str = "synthetic", seed: int = 7) -> RunResult:
+def make_result(
+    duration_s: float = DURATION_S,
+    vehicle_hz: int = VEHICLE_HZ,
+    planner_hz: int = PLANNER_HZ,
+    *,
+    path_points: int = 20,
+    scenario: str = "synthetic",
+    seed: int = 7,
+) -> RunResult:
     """A RunResult of a UAV circling a slowly moving target among one obstacle of each shape,
     one moving sphere and one pop-up cylinder (present from POPUP_APPEAR_S to POPUP_DISAPPEAR_S)."""
     n = int(round(duration_s * vehicle_hz))
@@ -78,8 +99,15 @@ def make_result(duration_s: float = DURATION_S, vehicle_hz: int = VEHICLE_HZ, pl
     course = np.arctan2(vel[:, 1], vel[:, 0])
     att = np.column_stack([np.full(n, math.radians(25.0)), np.full(n, 0.02), course])
     veh = VehicleHistory(
-        time_s=t, uav_position_m=uav, uav_velocity_mps=vel, airspeed_mps=np.full(n, 25.0), course_rad=course,
-        climb_rad=np.zeros(n), attitude_rad=att, target_position_m=tgt, target_velocity_mps=np.tile([2.0, 0, 0], (n, 1)),
+        time_s=t,
+        uav_position_m=uav,
+        uav_velocity_mps=vel,
+        airspeed_mps=np.full(n, 25.0),
+        course_rad=course,
+        climb_rad=np.zeros(n),
+        attitude_rad=att,
+        target_position_m=tgt,
+        target_velocity_mps=np.tile([2.0, 0, 0], (n, 1)),
         target_estimate_m=tgt + 1.0,
     )
 
@@ -88,8 +116,16 @@ def make_result(duration_s: float = DURATION_S, vehicle_hz: int = VEHICLE_HZ, pl
         d = np.linalg.norm(uav - np.asarray(g.anchor_m), axis=1) - 20.0
         tracks.append(ObstacleTrack(name, g, False, np.tile(g.anchor_m, (n, 1)), np.ones(n, bool), d))
     mover_anchor = np.column_stack([-100.0 + 3.0 * t, 50.0 * np.ones(n), 60.0 * np.ones(n)])
-    tracks.append(ObstacleTrack(MOVING, ObstacleGeometry(Shape.SPHERE, tuple(mover_anchor[0]), radius_m=10.0), True,
-                                mover_anchor, np.ones(n, bool), np.linalg.norm(uav - mover_anchor, axis=1) - 10.0))
+    tracks.append(
+        ObstacleTrack(
+            MOVING,
+            ObstacleGeometry(Shape.SPHERE, tuple(mover_anchor[0]), radius_m=10.0),
+            True,
+            mover_anchor,
+            np.ones(n, bool),
+            np.linalg.norm(uav - mover_anchor, axis=1) - 10.0,
+        )
+    )
     present = (t >= POPUP_APPEAR_S) & (t < POPUP_DISAPPEAR_S)
     g = ObstacleGeometry(Shape.CYLINDER, (50.0, -50.0, 0.0), radius_m=10.0, height_m=100.0)
     clear = np.where(present, np.hypot(uav[:, 0] - 50.0, uav[:, 1] + 50.0) - 10.0, np.nan)
@@ -108,10 +144,19 @@ def make_result(duration_s: float = DURATION_S, vehicle_hz: int = VEHICLE_HZ, pl
     if m:
         planned[0] = np.zeros((0, 3))  # the first cycle has no plan yet
     plan = PlannerHistory(
-        time_s=tp, guidance_velocity_mps=vel[k], course_cmd_rad=course[k] + 0.05, climb_cmd_rad=np.zeros(m),
-        course_rate_cmd_rad_s=np.full(m, omega), target_estimate_m=tgt[k] + 1.0, target_cov_m2=cov,
-        planner_ms=np.full(m, 3.0), horizon_steps=np.full(m, 10), coefficients=coeff, obstacle_names=names,
-        planned_paths_m=planned, predicted_target_m=predicted,
+        time_s=tp,
+        guidance_velocity_mps=vel[k],
+        course_cmd_rad=course[k] + 0.05,
+        climb_cmd_rad=np.zeros(m),
+        course_rate_cmd_rad_s=np.full(m, omega),
+        target_estimate_m=tgt[k] + 1.0,
+        target_cov_m2=cov,
+        planner_ms=np.full(m, 3.0),
+        horizon_steps=np.full(m, 10),
+        coefficients=coeff,
+        obstacle_names=names,
+        planned_paths_m=planned,
+        predicted_target_m=predicted,
     )
     events = (
         Event(POPUP_APPEAR_S, EventKind.POPUP_APPEARS, f"{POPUP} appears"),
@@ -119,13 +164,25 @@ def make_result(duration_s: float = DURATION_S, vehicle_hz: int = VEHICLE_HZ, pl
         Event(12.0, EventKind.SATURATION, "bank limit reached"),
         Event(float(t[-1]), EventKind.TERMINATION, "completed"),
     )
-    return RunResult(scenario, "point-mass", seed, Termination.COMPLETED, "", _metrics(duration_s), (), veh, plan,
-                     tuple(tracks), events)
+    return RunResult(
+        scenario,
+        "point-mass",
+        seed,
+        Termination.COMPLETED,
+        "",
+        _metrics(duration_s),
+        (),
+        veh,
+        plan,
+        tuple(tracks),
+        events,
+    )
 
 
 def write(result: RunResult, path: Path, **kw) -> recording.RecordingStats:
-    return recording.write_recording(result, path, standoff_radius_m=STANDOFF_RADIUS_M,
-                                     standoff_height_m=STANDOFF_HEIGHT_M, **kw)
+    return recording.write_recording(
+        result, path, standoff_radius_m=STANDOFF_RADIUS_M, standoff_height_m=STANDOFF_HEIGHT_M, **kw
+    )
 
 
 def read_chunks(path: Path) -> dict[str, list]:
@@ -177,21 +234,41 @@ def expected_log_rows(n_ticks: int, vehicle_hz: int, log_rate_hz: float) -> int:
 
 
 VEHICLE_RATE_ENTITIES = (
-    "/world/uav", "/world/target/true", "/world/obstacles/mover", "/plots/standoff_error_m",
-    "/plots/height_error_m", "/plots/airspeed_mps", "/plots/bank_deg", "/plots/course_error_deg",
-    "/plots/clearance_m/nearest", "/plots/clearance_m/sphere",
+    "/world/uav",
+    "/world/target/true",
+    "/world/obstacles/mover",
+    "/plots/standoff_error_m",
+    "/plots/height_error_m",
+    "/plots/airspeed_mps",
+    "/plots/bank_deg",
+    "/plots/course_error_deg",
+    "/plots/clearance_m/nearest",
+    "/plots/clearance_m/sphere",
 )
 PLANNER_RATE_ENTITIES = (
-    "/world/target/estimate", "/world/target/estimate/covariance", "/world/target/predicted",
-    "/world/plan/path", "/world/plan/guidance", "/plots/planner_ms", "/plots/rho0/sphere",
-    "/plots/sigma0/sphere", "/plots/theta_deg/sphere",
+    "/world/target/estimate",
+    "/world/target/estimate/covariance",
+    "/world/target/predicted",
+    "/world/plan/path",
+    "/world/plan/guidance",
+    "/plots/planner_ms",
+    "/plots/rho0/sphere",
+    "/plots/sigma0/sphere",
+    "/plots/theta_deg/sphere",
 )
 
 
 def test_entity_paths_are_all_present(written):
     result, _, stats, chunks = written
-    expected = {"/world", "/world/uav/body", "/world/trace/uav", "/world/trace/target", "/events",
-                *VEHICLE_RATE_ENTITIES, *PLANNER_RATE_ENTITIES}
+    expected = {
+        "/world",
+        "/world/uav/body",
+        "/world/trace/uav",
+        "/world/trace/target",
+        "/events",
+        *VEHICLE_RATE_ENTITIES,
+        *PLANNER_RATE_ENTITIES,
+    }
     for o in result.obstacles:
         expected |= {f"/world/obstacles/{o.name}", f"/world/obstacles/{o.name}/shape", f"/plots/clearance_m/{o.name}"}
     assert expected <= set(chunks), sorted(expected - set(chunks))
@@ -243,8 +320,9 @@ def test_static_obstacles_are_static_and_the_mover_moves(written):
             assert all(c.is_static for c in chunks[entity]), entity
     mover = chunks[f"/world/obstacles/{MOVING}"]
     assert not any(c.is_static for c in mover)
-    tr = np.concatenate([np.asarray(c.to_record_batch().column("Transform3D:translation").to_pylist())[:, 0]
-                         for c in mover])
+    tr = np.concatenate(
+        [np.asarray(c.to_record_batch().column("Transform3D:translation").to_pylist())[:, 0] for c in mover]
+    )
     anchor = next(o for o in result.obstacles if o.name == MOVING).anchor_m
     idx = recording.decimation_indices(result.vehicle.time_s, 20.0)
     np.testing.assert_allclose(tr, anchor[idx], atol=1e-4)  # float32 translation in the file
@@ -259,8 +337,13 @@ def test_popup_appears_at_its_time_and_is_cleared(written):
         rb = c.to_record_batch()
         t = rb.column(recording.TIMELINE).cast(pa.int64()).to_numpy() * 1e-9
         for i, ti in enumerate(t):
-            rows.append((ti, "Cylinders3D:radii" in rb.schema.names and rb.column("Cylinders3D:radii")[i].is_valid,
-                         "Clear:is_recursive" in rb.schema.names))
+            rows.append(
+                (
+                    ti,
+                    "Cylinders3D:radii" in rb.schema.names and rb.column("Cylinders3D:radii")[i].is_valid,
+                    "Clear:is_recursive" in rb.schema.names,
+                )
+            )
     rows.sort()
     present_t = result.vehicle.time_s[next(o for o in result.obstacles if o.name == POPUP).present]
     assert len(rows) == 2
@@ -337,8 +420,10 @@ def test_same_input_gives_chunk_identical_recording(tmp_path):
             rb = c.to_record_batch()
             # Row ids and chunk ids are fresh TUIDs on every write: compare everything else.
             rb = rb.drop_columns([rb.schema.names[0]]).replace_schema_metadata(None)
-            cols = {n: (col.cast(pa.int64()) if pa.types.is_duration(col.type) else col).to_pylist()
-                    for n, col in zip(rb.schema.names, rb.columns)}
+            cols = {
+                n: (col.cast(pa.int64()) if pa.types.is_duration(col.type) else col).to_pylist()
+                for n, col in zip(rb.schema.names, rb.columns)
+            }
             out.append((c.entity_path, c.is_static, cols))
         return sorted(out, key=lambda x: (x[0], x[1], repr(x[2])))
 
@@ -359,6 +444,7 @@ def test_recording_id_depends_on_scenario_model_and_seed():
 # ---------------------------------------------------------------------------------------------
 # Geometry helpers
 # ---------------------------------------------------------------------------------------------
+
 
 def test_attitude_quaternions_follow_enu_flu_conventions():
     from scipy.spatial.transform import Rotation
@@ -381,6 +467,7 @@ def test_covariance_ellipsoid_reproduces_the_covariance():
     cov = a @ np.swapaxes(a, 1, 2) + 0.1 * np.eye(3)
     half, quat = recording.covariance_ellipsoids(cov, sigma=2.0)
     from scipy.spatial.transform import Rotation
+
     r = Rotation.from_quat(quat).as_matrix()
     back = r @ (np.eye(3) * (half[:, None, :] / 2.0) ** 2) @ np.swapaxes(r, 1, 2)
     np.testing.assert_allclose(back, cov, rtol=1e-9, atol=1e-9)
@@ -406,15 +493,23 @@ def test_superellipsoid_points_lie_on_the_surface(exponents):
 @pytest.mark.parametrize("name,geometry", OBSTACLES)
 def test_every_shape_has_a_drawing(name, geometry):
     import rerun as rr
+
     arch = recording.obstacle_archetype(geometry, (1, 2, 3))
-    kind = {Shape.SPHERE: rr.Ellipsoids3D, Shape.ELLIPSOID: rr.Ellipsoids3D, Shape.CYLINDER: rr.Cylinders3D,
-            Shape.CONE: rr.LineStrips3D, Shape.BOX: rr.Boxes3D, Shape.SUPERELLIPSOID: rr.LineStrips3D}[geometry.shape]
+    kind = {
+        Shape.SPHERE: rr.Ellipsoids3D,
+        Shape.ELLIPSOID: rr.Ellipsoids3D,
+        Shape.CYLINDER: rr.Cylinders3D,
+        Shape.CONE: rr.LineStrips3D,
+        Shape.BOX: rr.Boxes3D,
+        Shape.SUPERELLIPSOID: rr.LineStrips3D,
+    }[geometry.shape]
     assert isinstance(arch, kind)
 
 
 # ---------------------------------------------------------------------------------------------
 # view / CLI
 # ---------------------------------------------------------------------------------------------
+
 
 def test_view_missing_file_returns_2(tmp_path, capsys):
     assert view.view(tmp_path / "nope.rrd") == 2
@@ -483,21 +578,36 @@ def test_a_real_run_records_every_entity_at_its_rate(tmp_path):
     from flowtrack.sim.run.loop import run_scenario
     from flowtrack.sim.scenario.loader import load_scenario
 
-    scenario = load_scenario(ROOT_SCENARIOS / "popup-road.toml", model="point-mass",
-                             overrides={"duration_s": 20.0, "obstacles[0].appear_s": 10.0})
+    scenario = load_scenario(
+        ROOT_SCENARIOS / "popup-road.toml",
+        model="point-mass",
+        overrides={"duration_s": 20.0, "obstacles[0].appear_s": 10.0},
+    )
     result = run_scenario(scenario)
     path = tmp_path / "run.rrd"
     recording.write_recording(result, path, standoff_radius_m=150.0, standoff_height_m=100.0)
     chunks = read_chunks(path)
     ticks = result.vehicle.time_s.size
     assert ticks == 20 * 120 + 1
-    for entity in ("/world/uav", "/world/target/true", "/plots/standoff_error_m", "/plots/height_error_m",
-                   "/plots/airspeed_mps", "/plots/bank_deg", "/plots/course_error_deg"):
+    for entity in (
+        "/world/uav",
+        "/world/target/true",
+        "/plots/standoff_error_m",
+        "/plots/height_error_m",
+        "/plots/airspeed_mps",
+        "/plots/bank_deg",
+        "/plots/course_error_deg",
+    ):
         assert temporal_rows(chunks[entity]) == expected_log_rows(ticks, 120.0, 20.0), entity
     # Clearance exists only while the pop-up does: from 10 s to 20 s.
     assert temporal_rows(chunks["/plots/clearance_m/sam-site"]) in (201, 202)
-    for entity in ("/world/target/estimate", "/world/target/estimate/covariance", "/world/target/predicted",
-                   "/world/plan/guidance", "/plots/planner_ms"):
+    for entity in (
+        "/world/target/estimate",
+        "/world/target/estimate/covariance",
+        "/world/target/predicted",
+        "/world/plan/guidance",
+        "/plots/planner_ms",
+    ):
         assert temporal_rows(chunks[entity]) == result.planner.time_s.size == 20 * 10 + 1, entity
     shape = times_s(chunks["/world/obstacles/sam-site/shape"])
     assert shape.min() == pytest.approx(10.0, abs=1.0 / 120.0)
@@ -509,8 +619,7 @@ def test_turn_guard_escapes_are_plotted_and_logged(tmp_path):
     from flowtrack.sim.run.loop import run_scenario
     from flowtrack.sim.scenario.loader import load_scenario
 
-    result = run_scenario(load_scenario(ROOT_SCENARIOS / "turn-guard-tower.toml",
-                                        overrides={"duration_s": 60.0}))
+    result = run_scenario(load_scenario(ROOT_SCENARIOS / "turn-guard-tower.toml", overrides={"duration_s": 60.0}))
     path = tmp_path / "run.rrd"
     recording.write_recording(result, path, standoff_radius_m=150.0, standoff_height_m=100.0)
     chunks = read_chunks(path)
@@ -531,6 +640,7 @@ def test_turn_guard_escapes_are_plotted_and_logged(tmp_path):
 # --------------------------------------------------------------------------------------------
 # Readability: covariance placement, colours, bound lines, growing traces, events, no empty views
 # --------------------------------------------------------------------------------------------
+
 
 def blueprint_views(path: Path) -> list[tuple[str, str, str, list[str]]]:
     """(kind, name, origin, content queries) of every view in the recording's blueprint."""
@@ -644,13 +754,16 @@ def test_flown_trace_grows_one_segment_per_log_tick(written):
     np.testing.assert_allclose(t, result.vehicle.time_s[idx], atol=TIME_TOL_S)
     assert rows[0] == []
     for k in (1, len(rows) // 2, len(rows) - 1):
-        np.testing.assert_allclose(np.asarray(rows[k][0]), p[k - 1:k + 1], rtol=1e-6)
+        np.testing.assert_allclose(np.asarray(rows[k][0]), p[k - 1 : k + 1], rtol=1e-6)
     # The full path stays as a static layer, and the blueprint shows every flown segment up to
     # the cursor (a visible time range override on the flown entity in the 3-D views).
     assert all(c.is_static for c in chunks["/world/trace/uav"])
     reader = RrdReader(path)
-    overrides = [c.entity_path for c in reader.stream(store=reader.blueprints()[0])
-                 if "VisibleTimeRanges:ranges" in c.to_record_batch().schema.names]
+    overrides = [
+        c.entity_path
+        for c in reader.stream(store=reader.blueprints()[0])
+        if "VisibleTimeRanges:ranges" in c.to_record_batch().schema.names
+    ]
     assert any(o.endswith("/overrides/world/trace/uav/flown/visualizers") for o in overrides)
 
 
@@ -666,8 +779,10 @@ def test_follow_frame_is_the_uav_position_without_rotation(written):
 def test_merge_events_turns_a_lasting_saturation_into_one_event():
     per_cycle = [Event(10.0 + 0.1 * k, EventKind.SATURATION, "limit saturated: turn") for k in range(30)]
     later = [Event(30.0, EventKind.SATURATION, "limit saturated: turn")]
-    other = [Event(11.0, EventKind.POPUP_APPEARS, "sam appears"),
-             Event(12.0, EventKind.SATURATION, "limit saturated: throttle")]
+    other = [
+        Event(11.0, EventKind.POPUP_APPEARS, "sam appears"),
+        Event(12.0, EventKind.SATURATION, "limit saturated: throttle"),
+    ]
     ends = [Event(40.0, EventKind.TERMINATION, "stall"), Event(40.0, EventKind.TERMINATION, "stall")]
     merged = recording_layout.merge_events(list(reversed(per_cycle + later + other + ends)))
     turn = [m for m in merged if m.message == "limit saturated: turn"]
@@ -686,8 +801,19 @@ def test_merge_events_turns_a_lasting_saturation_into_one_event():
 def test_recorded_events_are_merged_with_their_duration(tmp_path):
     base = make_result(duration_s=5.0)
     sat = tuple(Event(1.0 + 0.1 * k, EventKind.SATURATION, "limit saturated: turn") for k in range(20))
-    result = RunResult(base.scenario_name, base.model, base.seed, base.termination, "", base.metrics, (),
-                       base.vehicle, base.planner, base.obstacles, sat)
+    result = RunResult(
+        base.scenario_name,
+        base.model,
+        base.seed,
+        base.termination,
+        "",
+        base.metrics,
+        (),
+        base.vehicle,
+        base.planner,
+        base.obstacles,
+        sat,
+    )
     chunks = read_chunks(write(result, tmp_path / "run.rrd").path)
     t, texts = column_rows(chunks["/events"], "TextLog:text")
     assert len(texts) == 1 and t[0] == pytest.approx(1.0)
@@ -700,8 +826,17 @@ def test_no_view_is_empty_and_the_idle_turn_guard_has_no_tab(written):
     views = blueprint_views(path)
     names = {name for _, name, _, _ in views}
     assert "Turn guard" not in names
-    assert {"Follow UAV", "Whole run", "Standoff error (m)", "Height error (m)", "Clearance (m)", "Airspeed (m/s)",
-            "Bank (°)", "Course error (°)", "Events"} <= names
+    assert {
+        "Follow UAV",
+        "Whole run",
+        "Standoff error (m)",
+        "Height error (m)",
+        "Clearance (m)",
+        "Airspeed (m/s)",
+        "Bank (°)",
+        "Course error (°)",
+        "Events",
+    } <= names
     for kind, name, origin, queries in views:
         assert queries, name
         for q in queries:
@@ -712,10 +847,26 @@ def test_no_view_is_empty_and_the_idle_turn_guard_has_no_tab(written):
 def test_a_run_without_obstacles_has_no_clearance_or_ifds_views(tmp_path):
     base = make_result(duration_s=3.0)
     plan = base.planner
-    bare = PlannerHistory(**{**{f: getattr(plan, f) for f in plan.__slots__},
-                             "coefficients": np.zeros((plan.time_s.size, 0, 3)), "obstacle_names": ()})
-    result = RunResult(base.scenario_name, base.model, base.seed, base.termination, "", base.metrics, (),
-                       base.vehicle, bare, (), base.events)
+    bare = PlannerHistory(
+        **{
+            **{f: getattr(plan, f) for f in plan.__slots__},
+            "coefficients": np.zeros((plan.time_s.size, 0, 3)),
+            "obstacle_names": (),
+        }
+    )
+    result = RunResult(
+        base.scenario_name,
+        base.model,
+        base.seed,
+        base.termination,
+        "",
+        base.metrics,
+        (),
+        base.vehicle,
+        bare,
+        (),
+        base.events,
+    )
     path = write(result, tmp_path / "run.rrd").path
     names = {name for _, name, _, _ in blueprint_views(path)}
     assert "Clearance (m)" not in names and not any(n.startswith("IFDS") for n in names)

@@ -19,15 +19,22 @@ ALL = sorted(SCENARIOS.glob("*.toml"))
 
 def _collect(*args: str) -> list[str]:
     env = {k: v for k, v in os.environ.items() if not k.startswith(("PYTEST_", "PYTEST_XDIST"))}
-    out = subprocess.run([sys.executable, "-m", "pytest", "--collect-only", "-q", "-p", "no:cacheprovider", *args],
-                         cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
+    out = subprocess.run(
+        [sys.executable, "-m", "pytest", "--collect-only", "-q", "-p", "no:cacheprovider", *args],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert out.returncode == 0, out.stdout + out.stderr
     return [line for line in out.stdout.splitlines() if "::" in line]
 
 
 def test_the_plugin_is_active(request):
-    assert request.config.pluginmanager.has_plugin("flowtrack"), \
+    assert request.config.pluginmanager.has_plugin("flowtrack"), (
         "the flowtrack pytest plugin is not registered (reinstall: make install): scenarios/ would not be tested"
+    )
 
 
 def test_every_scenario_is_collected_once_by_the_plain_pytest_run():

@@ -51,4 +51,5 @@ def test_a_failing_dask_warm_up_is_logged_and_skipped_never_raised(monkeypatch, 
     with caplog.at_level(logging.WARNING, logger="flowtrack.dask_warmup"):
         dask_warmup._warm()  # returns: the worker stays in the batch
     assert [r.getMessage() for r in caplog.records] == [
-        "flowtrack warm-up skipped on this worker: RuntimeError: Cannot set NUMBA_NUM_THREADS | to a different value"]
+        "flowtrack warm-up skipped on this worker: RuntimeError: Cannot set NUMBA_NUM_THREADS | to a different value"
+    ]

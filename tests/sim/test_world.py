@@ -48,8 +48,9 @@ def leg_ode(p0, v0, omega, accel, duration):
         return np.concatenate([v, turn + accel * v / speed])
 
     t_end = min(duration, t_stop)
-    sol = solve_ivp(rhs, (0.0, t_end), np.concatenate([p0, v0]), method="DOP853", rtol=ODE_RTOL,
-                    atol=ODE_ATOL, dense_output=True)
+    sol = solve_ivp(
+        rhs, (0.0, t_end), np.concatenate([p0, v0]), method="DOP853", rtol=ODE_RTOL, atol=ODE_ATOL, dense_output=True
+    )
     assert sol.success
 
     def at(t):
@@ -58,6 +59,7 @@ def leg_ode(p0, v0, omega, accel, duration):
             return y[:3], (np.zeros(3) if t_stop <= duration else y[3:])
         y = sol.sol(t)
         return y[:3], y[3:]
+
     return at
 
 
@@ -74,8 +76,9 @@ def test_constant_velocity(t):
 
 
 def test_stationary_target_never_moves():
-    truth = legs_target((5.0, 6.0, 0.0), (0.0, 0.0, 0.0), TargetLeg(10.0, turn_rate_rad_s=0.1),
-                        TargetLeg(10.0, accel_mps2=-1.0))
+    truth = legs_target(
+        (5.0, 6.0, 0.0), (0.0, 0.0, 0.0), TargetLeg(10.0, turn_rate_rad_s=0.1), TargetLeg(10.0, accel_mps2=-1.0)
+    )
     for t in (0.0, 3.0, 10.0, 15.0, 500.0):
         p, v = truth.state(t)
         assert p.tolist() == [5.0, 6.0, 0.0] and v.tolist() == [0.0, 0.0, 0.0]
@@ -102,12 +105,15 @@ def test_turn_is_the_closed_form_circle(omega_deg_s):
     np.testing.assert_allclose(truth.state(period)[0], p0, atol=EXACT_TOL_M * radius)
 
 
-@pytest.mark.parametrize("omega_deg_s, accel, v0", [
-    (3.0, 0.0, (5.0, 0.0, 0.0)),
-    (3.0, 0.2, (5.0, 1.0, 0.0)),
-    (-7.0, 0.1, (0.0, -4.0, 0.3)),    # turning right while climbing and speeding up
-    (5.0, -0.05, (6.0, 2.0, -0.2)),   # decelerating turn that does not stop within the leg
-])
+@pytest.mark.parametrize(
+    "omega_deg_s, accel, v0",
+    [
+        (3.0, 0.0, (5.0, 0.0, 0.0)),
+        (3.0, 0.2, (5.0, 1.0, 0.0)),
+        (-7.0, 0.1, (0.0, -4.0, 0.3)),  # turning right while climbing and speeding up
+        (5.0, -0.05, (6.0, 2.0, -0.2)),  # decelerating turn that does not stop within the leg
+    ],
+)
 def test_leg_matches_a_fine_numerical_integration(omega_deg_s, accel, v0):
     omega, duration = math.radians(omega_deg_s), 60.0
     p0 = np.array([-30.0, 20.0, 2.0])
@@ -137,8 +143,9 @@ def test_acceleration_along_the_velocity():
 
 
 def test_velocity_set_at_a_leg_start():
-    truth = legs_target((0.0, 0.0, 0.0), (2.0, 0.0, 0.0), TargetLeg(10.0),
-                        TargetLeg(5.0, velocity_mps=(0.0, -3.0, 0.0)))
+    truth = legs_target(
+        (0.0, 0.0, 0.0), (2.0, 0.0, 0.0), TargetLeg(10.0), TargetLeg(5.0, velocity_mps=(0.0, -3.0, 0.0))
+    )
     p, v = truth.state(10.0)  # the leg's velocity applies from its start
     np.testing.assert_allclose(p, [20.0, 0.0, 0.0], atol=EXACT_TOL_M)
     np.testing.assert_allclose(v, [0.0, -3.0, 0.0], atol=EXACT_TOL_MPS)
@@ -165,8 +172,9 @@ def test_velocity_set_at_a_leg_start_with_a_turn_and_acceleration():
 
 def test_decelerating_leg_stops_and_stays_stopped():
     # 4 m/s braking at 1 m/s²: stops after 4 s and 8 m, half-way through a 10 s leg.
-    truth = legs_target((0.0, 0.0, 0.0), (0.0, 4.0, 0.0), TargetLeg(10.0, accel_mps2=-1.0),
-                        TargetLeg(5.0, turn_rate_rad_s=0.2))
+    truth = legs_target(
+        (0.0, 0.0, 0.0), (0.0, 4.0, 0.0), TargetLeg(10.0, accel_mps2=-1.0), TargetLeg(5.0, turn_rate_rad_s=0.2)
+    )
     p, v = truth.state(2.0)
     np.testing.assert_allclose(p, [0.0, 6.0, 0.0], atol=EXACT_TOL_M)
     np.testing.assert_allclose(v, [0.0, 2.0, 0.0], atol=EXACT_TOL_MPS)
@@ -202,8 +210,13 @@ def test_after_the_last_leg_the_velocity_is_kept():
 
 
 def test_state_is_continuous_across_leg_boundaries():
-    truth = legs_target((0.0, 0.0, 0.0), (5.0, 1.0, 0.0), TargetLeg(7.0, turn_rate_rad_s=0.05),
-                        TargetLeg(3.0, accel_mps2=0.4), TargetLeg(6.0, turn_rate_rad_s=-0.1, accel_mps2=-0.2))
+    truth = legs_target(
+        (0.0, 0.0, 0.0),
+        (5.0, 1.0, 0.0),
+        TargetLeg(7.0, turn_rate_rad_s=0.05),
+        TargetLeg(3.0, accel_mps2=0.4),
+        TargetLeg(6.0, turn_rate_rad_s=-0.1, accel_mps2=-0.2),
+    )
     eps = 1e-7
     for boundary in (7.0, 10.0, 16.0):
         p_before, v_before = truth.state(boundary - eps)
@@ -214,26 +227,34 @@ def test_state_is_continuous_across_leg_boundaries():
 
 
 def test_accelerating_a_stopped_target_names_the_leg():
-    spec = TargetSpec(TargetMotion.LEGS, (0.0, 0.0, 0.0), velocity_mps=(0.0, 0.0, 0.0),
-                      legs=(TargetLeg(5.0), TargetLeg(5.0, accel_mps2=1.0)))
+    spec = TargetSpec(
+        TargetMotion.LEGS,
+        (0.0, 0.0, 0.0),
+        velocity_mps=(0.0, 0.0, 0.0),
+        legs=(TargetLeg(5.0), TargetLeg(5.0, accel_mps2=1.0)),
+    )
     with pytest.raises(ScenarioError) as exc:
         TargetTruth(spec, FILE)
     assert exc.value.message == (
         f"{FILE}: target.legs[1].accel_mps2: the target is stopped at the start of this leg, so "
-        "acceleration along its velocity has no direction; set target.legs[1].velocity_mps")
+        "acceleration along its velocity has no direction; set target.legs[1].velocity_mps"
+    )
 
 
 def test_accelerating_after_braking_to_a_stop_names_the_leg():
-    spec = TargetSpec(TargetMotion.LEGS, (0.0, 0.0, 0.0), velocity_mps=(2.0, 0.0, 0.0),
-                      legs=(TargetLeg(5.0, accel_mps2=-1.0), TargetLeg(5.0), TargetLeg(5.0, accel_mps2=0.3)))
+    spec = TargetSpec(
+        TargetMotion.LEGS,
+        (0.0, 0.0, 0.0),
+        velocity_mps=(2.0, 0.0, 0.0),
+        legs=(TargetLeg(5.0, accel_mps2=-1.0), TargetLeg(5.0), TargetLeg(5.0, accel_mps2=0.3)),
+    )
     with pytest.raises(ScenarioError) as exc:
         TargetTruth(spec, FILE)
     assert exc.value.message.startswith(f"{FILE}: target.legs[2].accel_mps2: the target is stopped")
 
 
 def test_accelerating_a_stopped_target_is_fine_with_a_new_velocity():
-    truth = legs_target((0.0, 0.0, 0.0), (0.0, 0.0, 0.0),
-                        TargetLeg(4.0, accel_mps2=1.0, velocity_mps=(1.0, 0.0, 0.0)))
+    truth = legs_target((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), TargetLeg(4.0, accel_mps2=1.0, velocity_mps=(1.0, 0.0, 0.0)))
     p, v = truth.state(4.0)
     np.testing.assert_allclose(p, [12.0, 0.0, 0.0], atol=EXACT_TOL_M)
     np.testing.assert_allclose(v, [5.0, 0.0, 0.0], atol=EXACT_TOL_MPS)
@@ -327,8 +348,13 @@ def test_obstacle_at_constant_velocity():
 
 @pytest.mark.parametrize("loop", [False, True])
 def test_obstacle_on_waypoints(loop):
-    spec = ObstacleSpec("patrol", ObstacleGeometry(Shape.CYLINDER, (0.0, 0.0, 0.0), radius_m=10.0, height_m=50.0),
-                        waypoints_m=((0.0, 60.0, 0.0),), speed_mps=3.0, loop=loop)
+    spec = ObstacleSpec(
+        "patrol",
+        ObstacleGeometry(Shape.CYLINDER, (0.0, 0.0, 0.0), radius_m=10.0, height_m=50.0),
+        waypoints_m=((0.0, 60.0, 0.0),),
+        speed_mps=3.0,
+        loop=loop,
+    )
     truth = ObstacleTruth(spec)
     times = np.array([0.0, 10.0, 20.0, 30.0, 45.0])
     # Out for 20 s, then back (loop) or parked at the last waypoint.
@@ -339,12 +365,15 @@ def test_obstacle_on_waypoints(loop):
         np.testing.assert_allclose(truth.anchor(float(t)), e, atol=EXACT_TOL_M)
 
 
-@pytest.mark.parametrize("appear, disappear, present_at", [
-    (10.0, None, {0.0: False, 9.999: False, 10.0: True, 1e5: True}),
-    (None, 20.0, {0.0: True, 19.999: True, 20.0: False, 50.0: False}),
-    (10.0, 20.0, {0.0: False, 10.0: True, 15.0: True, 19.999: True, 20.0: False, 30.0: False}),
-    (None, None, {0.0: True, 1e5: True}),
-])
+@pytest.mark.parametrize(
+    "appear, disappear, present_at",
+    [
+        (10.0, None, {0.0: False, 9.999: False, 10.0: True, 1e5: True}),
+        (None, 20.0, {0.0: True, 19.999: True, 20.0: False, 50.0: False}),
+        (10.0, 20.0, {0.0: False, 10.0: True, 15.0: True, 19.999: True, 20.0: False, 30.0: False}),
+        (None, None, {0.0: True, 1e5: True}),
+    ],
+)
 def test_popup_presence_window(appear, disappear, present_at):
     truth = ObstacleTruth(sphere_spec(appear_s=appear, disappear_s=disappear))
     times = np.array(list(present_at))
@@ -365,8 +394,13 @@ def test_moving_popup_moves_from_time_zero():
 @pytest.mark.parametrize("loop", [True, False])
 def test_states_at_many_times_equal_state_one_by_one(loop):
     """The closed form for all ticks at once is :meth:`state` element by element (bit for bit)."""
-    spec = TargetSpec(TargetMotion.WAYPOINTS, (0.0, 0.0, 0.0), speed_mps=5.0,
-                      waypoints_m=((700.0, 0.0, 0.0), (700.0, 500.0, 0.0), (0.0, 500.0, 3.0)), loop=loop)
+    spec = TargetSpec(
+        TargetMotion.WAYPOINTS,
+        (0.0, 0.0, 0.0),
+        speed_mps=5.0,
+        waypoints_m=((700.0, 0.0, 0.0), (700.0, 500.0, 0.0), (0.0, 500.0, 3.0)),
+        loop=loop,
+    )
     truth = TargetTruth(spec)
     t = np.arange(0, 120 * 700) / 120.0
     pos, vel = truth.states(t)
@@ -379,12 +413,14 @@ def test_states_at_many_times_equal_state_one_by_one(loop):
 def test_many_times_at_once_equal_one_at_a_time():
     """states() (vectorised per leg) equals state() tick by tick: turns, a decelerating stop,
     a stationary leg and the open tail, to rounding."""
-    target = legs_target((0.0, 0.0, 0.0), (10.0, 2.0, 0.5),
-                         TargetLeg(20.0, turn_rate_rad_s=0.1),
-                         TargetLeg(15.0, accel_mps2=-2.0),
-                         TargetLeg(10.0, velocity_mps=(0.0, 0.0, 0.0)),
-                         TargetLeg(30.0, velocity_mps=(5.0, -3.0, 0.0), turn_rate_rad_s=-0.05,
-                                   accel_mps2=0.3))
+    target = legs_target(
+        (0.0, 0.0, 0.0),
+        (10.0, 2.0, 0.5),
+        TargetLeg(20.0, turn_rate_rad_s=0.1),
+        TargetLeg(15.0, accel_mps2=-2.0),
+        TargetLeg(10.0, velocity_mps=(0.0, 0.0, 0.0)),
+        TargetLeg(30.0, velocity_mps=(5.0, -3.0, 0.0), turn_rate_rad_s=-0.05, accel_mps2=0.3),
+    )
     t = np.concatenate([np.arange(0.0, 90.0, 1.0 / 12.0), [20.0, 35.0, 45.0, 75.0, 500.0]])
     pos, vel = target.states(t)
     for k, tk in enumerate(t):

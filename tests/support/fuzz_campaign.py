@@ -104,9 +104,11 @@ def main() -> int:
             slowest = max(slowest, seconds)
             if outcome.startswith("BROKEN") and len(examples[outcome]) < 5:
                 examples[outcome].append(label)
-    print(f"{len(cases)} cases ({a.files} files, {a.sets} --set cases), seed {a.seed}, {a.workers} workers, "
-          f"flights of at most {a.flight_s:g} s, "
-          f"{time.perf_counter() - t0:.0f} s wall, slowest case {slowest:.1f} s")
+    print(
+        f"{len(cases)} cases ({a.files} files, {a.sets} --set cases), seed {a.seed}, {a.workers} workers, "
+        f"flights of at most {a.flight_s:g} s, "
+        f"{time.perf_counter() - t0:.0f} s wall, slowest case {slowest:.1f} s"
+    )
     for outcome, n in sorted(counts.items()):
         print(f"  {outcome:28s} {n}")
     for (kind, outcome), n in sorted(by_kind.items()):

@@ -21,14 +21,76 @@ ROOT = Path(__file__).resolve().parents[2]
 SCENARIOS = sorted((ROOT / "scenarios").glob("*.toml"))
 
 #: Values that broke the loader, the planner or the result files when they were found.
-HOSTILE_NUMBERS = (0, -1, 1, 2, 0.5, -0.0, 1e-10, 1e-300, 1e-310, 1e6, 1e12, 1e308, -1e308, 123456789.123,
-                   2 ** 31 - 1, 2 ** 31, 2 ** 53 + 1, 2 ** 63 - 1, -(2 ** 63), 1000000007, 100000000003,
-                   math.inf, -math.inf, math.nan, 37, 0.001, 5000, 10, 80, 90)
-HOSTILE_STRINGS = ("", ".", "..", "../../escaped", "/abs/path", "a,b", "a\nb", "x" * 300, "point-mass",
-                   "aerosonde", "c172p", "bogus", "ccw", "none", "severe", "sphere", "cone", "\u00e9t\u00e9",
-                   "a\"b", "-rf", "tower")
-HOSTILE_OTHER = (True, False, [], [1, 2], [1e308, 0, 0], [0, 0, 0], [-1e308, 1e308, 0], [[1, 2, 3]], {},
-                 {"x": 1}, [math.nan, 0, 0], [1e20, 1e20, 1e20], [1e-300, 1, 1])
+HOSTILE_NUMBERS = (
+    0,
+    -1,
+    1,
+    2,
+    0.5,
+    -0.0,
+    1e-10,
+    1e-300,
+    1e-310,
+    1e6,
+    1e12,
+    1e308,
+    -1e308,
+    123456789.123,
+    2**31 - 1,
+    2**31,
+    2**53 + 1,
+    2**63 - 1,
+    -(2**63),
+    1000000007,
+    100000000003,
+    math.inf,
+    -math.inf,
+    math.nan,
+    37,
+    0.001,
+    5000,
+    10,
+    80,
+    90,
+)
+HOSTILE_STRINGS = (
+    "",
+    ".",
+    "..",
+    "../../escaped",
+    "/abs/path",
+    "a,b",
+    "a\nb",
+    "x" * 300,
+    "point-mass",
+    "aerosonde",
+    "c172p",
+    "bogus",
+    "ccw",
+    "none",
+    "severe",
+    "sphere",
+    "cone",
+    "\u00e9t\u00e9",
+    'a"b',
+    "-rf",
+    "tower",
+)
+HOSTILE_OTHER = (
+    True,
+    False,
+    [],
+    [1, 2],
+    [1e308, 0, 0],
+    [0, 0, 0],
+    [-1e308, 1e308, 0],
+    [[1, 2, 3]],
+    {},
+    {"x": 1},
+    [math.nan, 0, 0],
+    [1e20, 1e20, 1e20],
+    [1e-300, 1, 1],
+)
 
 
 def hostile_value(rng: random.Random, like: Any = None) -> Any:
@@ -130,7 +192,7 @@ def toml_value(v: Any) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, int):
-        return str(v) if -(2 ** 63) <= v < 2 ** 63 else repr(float(v))
+        return str(v) if -(2**63) <= v < 2**63 else repr(float(v))
     if isinstance(v, float):
         if math.isnan(v):
             return "nan"
@@ -177,9 +239,23 @@ def random_set(raw: dict, rng: random.Random) -> str:
     if r < 0.2:
         path += rng.choice(("[0].x", "[1].x.y", "[5]", ".x", "[0]", "[-1].z"))
     elif r < 0.3:
-        path = rng.choice(("uav.position_m[0].x", "target.waypoints_m[0].x", "obstacles[9].radius_m",
-                           "planner..rho0", "a.b.c", "expect.bogus", "sensor.rate_hz", "uav.rate_hz",
-                           "duration_s", "seed", "name", "obstacles[0].name", "environment.wind_mps"))
+        path = rng.choice(
+            (
+                "uav.position_m[0].x",
+                "target.waypoints_m[0].x",
+                "obstacles[9].radius_m",
+                "planner..rho0",
+                "a.b.c",
+                "expect.bogus",
+                "sensor.rate_hz",
+                "uav.rate_hz",
+                "duration_s",
+                "seed",
+                "name",
+                "obstacles[0].name",
+                "environment.wind_mps",
+            )
+        )
     value = hostile_value(rng, dict(leaves(raw)).get(path))
     return f"{path}={toml_value(value)}"
 
@@ -191,8 +267,17 @@ def load_raw(path: Path) -> dict:
 def flight_metrics_finite(payload: dict) -> bool:
     """Every flight metric of a metrics.json that has a value is finite (JSON null is 'none')."""
     m = payload["metrics"]
-    flight = ("collisions", "min_clearance_m", "standoff_error_rms_m", "standoff_error_max_m",
-              "height_error_rms_m", "settle_time_s", "path_length_m", "target_estimate_rmse_m", "sim_time_s")
+    flight = (
+        "collisions",
+        "min_clearance_m",
+        "standoff_error_rms_m",
+        "standoff_error_max_m",
+        "height_error_rms_m",
+        "settle_time_s",
+        "path_length_m",
+        "target_estimate_rmse_m",
+        "sim_time_s",
+    )
     values = [m[k] for k in flight] + list(m["min_clearance_by_obstacle_m"].values())
     return all(v is None or (isinstance(v, (int, float)) and math.isfinite(v)) for v in values)
 

@@ -46,9 +46,19 @@ def _gamma_normal(p, center, axes, exps, yaw):
     Returns (log_gamma, gamma_, nx, ny, nz).
     """
     d0, d1, d2 = _body_offset(p, center, yaw)
-    return _gamma_normal_body(d0, d1, d2, axes[0], axes[1], axes[2],
-                              2.0 * max(exps[0], EXP_MIN), 2.0 * max(exps[1], EXP_MIN),
-                              2.0 * max(exps[2], EXP_MIN), math.cos(yaw), math.sin(yaw))
+    return _gamma_normal_body(
+        d0,
+        d1,
+        d2,
+        axes[0],
+        axes[1],
+        axes[2],
+        2.0 * max(exps[0], EXP_MIN),
+        2.0 * max(exps[1], EXP_MIN),
+        2.0 * max(exps[2], EXP_MIN),
+        math.cos(yaw),
+        math.sin(yaw),
+    )
 
 
 @njit(cache=True)
@@ -118,8 +128,7 @@ def scheduled_coefficient(c0, d_i, d, R_i):
 
 
 @njit(cache=True)
-def _modulated_one(p, u, target_pos, center, axes, exps, yaw, vel, rho0, sigma0, theta,
-                   out):
+def _modulated_one(p, u, target_pos, center, axes, exps, yaw, vel, rho0, sigma0, theta, out):
     """ū_i (into ``out`` (3,)) for obstacle i; returns Γ_i."""
     log_g, g, nx, ny, nz = _gamma_normal(p, center, axes, exps, yaw)
     wx = u[0] - vel[0]
@@ -134,10 +143,8 @@ def _modulated_one(p, u, target_pos, center, axes, exps, yaw, vel, rho0, sigma0,
         out[1] = u[1]
         out[2] = u[2]
         return g
-    d_i = math.sqrt((p[0] - center[0]) ** 2 + (p[1] - center[1]) ** 2
-                    + (p[2] - center[2]) ** 2)
-    d = math.sqrt((p[0] - target_pos[0]) ** 2 + (p[1] - target_pos[1]) ** 2
-                  + (p[2] - target_pos[2]) ** 2)
+    d_i = math.sqrt((p[0] - center[0]) ** 2 + (p[1] - center[1]) ** 2 + (p[2] - center[2]) ** 2)
+    d = math.sqrt((p[0] - target_pos[0]) ** 2 + (p[1] - target_pos[1]) ** 2 + (p[2] - target_pos[2]) ** 2)
     R_i = (max(axes[0], AXES_MIN) * max(axes[1], AXES_MIN) * max(axes[2], AXES_MIN)) ** (1.0 / 3.0)
     rho = scheduled_coefficient(rho0, d_i, d, R_i)
     sigma = scheduled_coefficient(sigma0, d_i, d, R_i)
@@ -191,9 +198,20 @@ def modulated_velocity(p, u, target_pos, centers, axes, exps, yaw, velocities, c
     omega = np.empty(K)
     for i in range(K):
         if active[i]:
-            gammas[i] = _modulated_one(p, u, target_pos, centers[i], axes[i], exps[i], yaw[i],
-                                       velocities[i], coeffs[i, 0], coeffs[i, 1], coeffs[i, 2],
-                                       per[i])
+            gammas[i] = _modulated_one(
+                p,
+                u,
+                target_pos,
+                centers[i],
+                axes[i],
+                exps[i],
+                yaw[i],
+                velocities[i],
+                coeffs[i, 0],
+                coeffs[i, 1],
+                coeffs[i, 2],
+                per[i],
+            )
         else:
             gammas[i] = np.inf
     obstacle_weights(gammas, active, omega)

@@ -35,8 +35,9 @@ def _modulate_into(p, u, tp, obs, coeffs, active, scratch, out, influence, V0):
     K = centers.shape[0]
     for i in range(K):
         if active[i]:
-            gam[i] = _modulated_one(p, u, tp, centers[i], axes[i], exps[i], yaw[i], vel[i],
-                                    coeffs[i, 0], coeffs[i, 1], coeffs[i, 2], per[i])
+            gam[i] = _modulated_one(
+                p, u, tp, centers[i], axes[i], exps[i], yaw[i], vel[i], coeffs[i, 0], coeffs[i, 1], coeffs[i, 2], per[i]
+            )
         else:
             gam[i] = np.inf
     obstacle_weights(gam, active, omega)
@@ -67,7 +68,14 @@ def vehicle_step(pvec, psi, gmm, ubar, turn, lim, step):
     climb.  The climb is clipped to [−γ_dive, γ_climb] and to the altitude band; ``lim`` a
     StepLimits (its dt unused); ``step`` m.
     """
-    V0, dpsi_max, gam_climb, gam_dive, h_min, h_max = lim.V0, lim.dpsi_max, lim.gam_climb, lim.gam_dive, lim.h_min, lim.h_max
+    V0, dpsi_max, gam_climb, gam_dive, h_min, h_max = (
+        lim.V0,
+        lim.dpsi_max,
+        lim.gam_climb,
+        lim.gam_dive,
+        lim.h_min,
+        lim.h_max,
+    )
     nrm = math.sqrt(ubar[0] ** 2 + ubar[1] ** 2 + ubar[2] ** 2)
     if nrm >= STALL_SPEED_FRACTION * V0 and nrm == nrm:
         psi_d = math.atan2(ubar[1], ubar[0])
@@ -143,24 +151,27 @@ def rollout(state0, n_steps, lim, target, lgvf, obs, coeffs, active, out, scratc
         if j == n_steps:
             # Last point: only Γ is needed for the cost.
             for i in range(K):
-                gammas[j, i] = _gamma_of(pvec, centers[i], axes[i], exps[i], yaw[i]) if active[i] \
-                    else np.inf
+                gammas[j, i] = _gamma_of(pvec, centers[i], axes[i], exps[i], yaw[i]) if active[i] else np.inf
             break
-        ux, uy, uz = lgvf_kernel(pvec[0], pvec[1], pvec[2], (tpos[j, 0], tpos[j, 1], tpos[j, 2],
-                                 tvel[j, 0], tvel[j, 1], tvel[j, 2]),
-                                 LgvfField(r_d, h_star, H_s, tan_gc, V0, orbit_sign, MODE_3D))
+        ux, uy, uz = lgvf_kernel(
+            pvec[0],
+            pvec[1],
+            pvec[2],
+            (tpos[j, 0], tpos[j, 1], tpos[j, 2], tvel[j, 0], tvel[j, 1], tvel[j, 2]),
+            LgvfField(r_d, h_star, H_s, tan_gc, V0, orbit_sign, MODE_3D),
+        )
         uvec[0] = ux
         uvec[1] = uy
         uvec[2] = uz
-        _modulate_into(pvec, uvec, tpos[j], (centers, axes, exps, yaw, vel), coeffs, active,
-                       (per, gam, omega), ubar, influence, V0)
+        _modulate_into(
+            pvec, uvec, tpos[j], (centers, axes, exps, yaw, vel), coeffs, active, (per, gam, omega), ubar, influence, V0
+        )
         for i in range(K):
             gammas[j, i] = gam[i]
         psi, gmm = vehicle_step(pvec, psi, gmm, ubar, 0.0, lim, step)
 
 
-def _evaluate_batch_py(X, opt_idx, base_coeffs, state0, n_steps, lim, target, lgvf, obs, w,
-                       bufs, results):
+def _evaluate_batch_py(X, opt_idx, base_coeffs, state0, n_steps, lim, target, lgvf, obs, w, bufs, results):
     """Rollout + cost for each row of X (P, 3·len(opt_idx)); one candidate per particle.
 
     ``state0``, ``lim``, ``target``, ``lgvf`` as in :func:`rollout`; ``obs`` = (centers0, axes,
@@ -170,8 +181,7 @@ def _evaluate_batch_py(X, opt_idx, base_coeffs, state0, n_steps, lim, target, lg
     (costs, avoid_parts) (P,), written.
     """
     centers0, axes, exps, yaw, vel, active, gamma_safe = obs
-    (coeff_buf, path_buf, course_buf, climb_buf, gamma_buf, infl_buf, c_buf, per_buf, gam_buf,
-     omega_buf, v3_buf) = bufs
+    (coeff_buf, path_buf, course_buf, climb_buf, gamma_buf, infl_buf, c_buf, per_buf, gam_buf, omega_buf, v3_buf) = bufs
     costs, avoid_parts = results
     tpos = target[0]
     h_min, h_max, dpsi_max = lim.h_min, lim.h_max, lim.dpsi_max
@@ -191,18 +201,26 @@ def _evaluate_batch_py(X, opt_idx, base_coeffs, state0, n_steps, lim, target, lg
             cf[i, 0] = X[k, 3 * m]
             cf[i, 1] = X[k, 3 * m + 1]
             cf[i, 2] = X[k, 3 * m + 2]
-        rollout(state0, n_steps, lim, target, lgvf, (centers0, axes, exps, yaw, vel), cf, active,
-                (path_buf[k], course_buf[k], climb_buf[k], gamma_buf[k], infl_buf[k]),
-                (c_buf[k], per_buf[k], gam_buf[k], omega_buf[k], v3_buf[k, 0], v3_buf[k, 1],
-                 v3_buf[k, 2]))
+        rollout(
+            state0,
+            n_steps,
+            lim,
+            target,
+            lgvf,
+            (centers0, axes, exps, yaw, vel),
+            cf,
+            active,
+            (path_buf[k], course_buf[k], climb_buf[k], gamma_buf[k], infl_buf[k]),
+            (c_buf[k], per_buf[k], gam_buf[k], omega_buf[k], v3_buf[k, 0], v3_buf[k, 1], v3_buf[k, 2]),
+        )
         ja = avoidance_cost(gamma_buf[k], n_steps, K, gamma_safe, COLLISION_PENALTY)
         avoid_parts[k] = ja
-        costs[k] = (w_track * tracking_cost(path_buf[k], tpos, n_steps, r_d, h_star)
-                    + w_avoid * ja
-                    + w_alt * altitude_cost(path_buf[k], n_steps, h_min, h_max, H_s,
-                                            ALTITUDE_MARGIN_M)
-                    + w_smooth * smoothness_cost(course_buf[k], climb_buf[k], n_steps, dpsi_max,
-                                                 dgamma_max))
+        costs[k] = (
+            w_track * tracking_cost(path_buf[k], tpos, n_steps, r_d, h_star)
+            + w_avoid * ja
+            + w_alt * altitude_cost(path_buf[k], n_steps, h_min, h_max, H_s, ALTITUDE_MARGIN_M)
+            + w_smooth * smoothness_cost(course_buf[k], climb_buf[k], n_steps, dpsi_max, dgamma_max)
+        )
 
 
 _evaluate_batch_serial = njit(cache=True)(_evaluate_batch_py)

@@ -41,8 +41,9 @@ def screen_points(seeds, bounds, budget_rollouts, n_particles, rng, o):
     if o.screen_samples <= 0:
         return np.zeros((0, lower.size))
     full = fixed_points_fit(seeds.shape[1] // 3, budget_rollouts, n_particles, o)
-    return np.concatenate([fixed_points(seeds[0], lower, upper, full),
-                           latin_hypercube(rng, o.screen_samples, lower, upper)])
+    return np.concatenate(
+        [fixed_points(seeds[0], lower, upper, full), latin_hypercube(rng, o.screen_samples, lower, upper)]
+    )
 
 
 def minimize(run, bounds, n_particles, n_iterations, rng, seeds) -> PsoResult:
@@ -55,8 +56,17 @@ def minimize(run, bounds, n_particles, n_iterations, rng, seeds) -> PsoResult:
         avoid_best["v"] = float(avoid[int(np.argmin(costs))])
         return costs
 
-    return pso_minimize(batch, lower, upper, periodic, n_particles, n_iterations, rng,
-                        seeds=seeds, can_stop=lambda k: avoid_best["v"] == 0.0)
+    return pso_minimize(
+        batch,
+        lower,
+        upper,
+        periodic,
+        n_particles,
+        n_iterations,
+        rng,
+        seeds=seeds,
+        can_stop=lambda k: avoid_best["v"] == 0.0,
+    )
 
 
 def refine_starts(res: PsoResult) -> tuple[np.ndarray, np.ndarray]:
@@ -116,8 +126,9 @@ def refine(run, X0, f0, bounds, iterations, max_batch, step):
     return X[k].copy(), float(f[k]), evaluations
 
 
-def search(run, x_warm, x_def, bounds, n_steps, n_obstacles, work_budget, n_particles, o, rng,
-           max_batch) -> SearchOutcome:
+def search(
+    run, x_warm, x_def, bounds, n_steps, n_obstacles, work_budget, n_particles, o, rng, max_batch
+) -> SearchOutcome:
     """The screen, the swarm and the refinement of one full optimisation, step by step in
     Python, with the optimiser block ``o`` of the configuration (the search kernel's result,
     bit for bit)."""
@@ -133,7 +144,7 @@ def search(run, x_warm, x_def, bounds, n_steps, n_obstacles, work_budget, n_part
     per_start = compass_directions(X0.shape[1]).shape[0] * budget.per_rollout
     n_starts = int(min(X0.shape[0], max(1, left // per_start)))
     iterations = int(min(o.refine_iterations, max(1, left // (n_starts * per_start))))
-    x, cost, n_refine = refine(run, X0[:n_starts], f0[:n_starts], bounds, iterations, max_batch,
-                               o.refine_step)
-    return SearchOutcome(x, cost, n_screen, res.evaluations, res.iterations, n_refine,
-                         float(res.seed_costs[0]), float(res.seed_costs[1]))
+    x, cost, n_refine = refine(run, X0[:n_starts], f0[:n_starts], bounds, iterations, max_batch, o.refine_step)
+    return SearchOutcome(
+        x, cost, n_screen, res.evaluations, res.iterations, n_refine, float(res.seed_costs[0]), float(res.seed_costs[1])
+    )

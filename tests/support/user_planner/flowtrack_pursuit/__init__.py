@@ -12,8 +12,9 @@ class PursuitPlanner:
 
     @dataclass(frozen=True)
     class Options:
-        lead_m: float = key("pursuit_lead_m", 80.0, unit="m", ge=0.0, le=1e4,
-                            doc="how far ahead along the circle the aim point is")
+        lead_m: float = key(
+            "pursuit_lead_m", 80.0, unit="m", ge=0.0, le=1e4, doc="how far ahead along the circle the aim point is"
+        )
 
     def __init__(self, config, limits, obstacles, options):
         self.config, self.limits, self.options = config, limits, options
@@ -36,6 +37,5 @@ class PursuitPlanner:
             course = math.atan2(ay, ax)
             climb = max(-lim.max_dive_rad, min(lim.max_climb_rad, math.atan2(az, math.hypot(ax, ay))))
         v = lim.speed_mps
-        velocity = (v * math.cos(climb) * math.cos(course), v * math.cos(climb) * math.sin(course),
-                    v * math.sin(climb))
+        velocity = (v * math.cos(climb) * math.cos(course), v * math.cos(climb) * math.sin(course), v * math.sin(climb))
         return Guidance(time_s, velocity, course, climb, 0.0, v)
