@@ -6,6 +6,7 @@ TOML key, kind, unit, range, default and one-line doc, attached to the dataclass
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from enum import Enum
 from typing import Any, Callable
@@ -90,3 +91,20 @@ class KeyField:
         if self.default is dataclasses.MISSING:
             return None
         return self.key.from_field(self.default) if self.key.from_field else self.default
+
+
+# Ranges shared by several keys (the scenario loader's limits, docs/scenario-format.md "Limits":
+# beyond them the planner's arithmetic overflows, stalls or exhausts memory).
+MIN_LENGTH_M, MAX_LENGTH_M = 0.01, 1e6
+MIN_RATE_HZ, MAX_RATE_HZ = 1e-3, 10_000
+MIN_STEP_S, MAX_STEP_S = 1e-3, 10.0
+MAX_COEFFICIENT = 100.0
+MAX_WEIGHT = 1e6
+MAX_STEPS = 1000
+MAX_COUNT = 1000
+
+
+DEGREES = dict(unit="deg", to_field=math.radians, from_field=math.degrees)
+LENGTH = dict(unit="m", ge=MIN_LENGTH_M, le=MAX_LENGTH_M)
+WEIGHT = dict(ge=0.0, le=MAX_WEIGHT)
+OPTIMISER_DOC = "used by the receding-horizon optimiser: "

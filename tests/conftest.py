@@ -25,7 +25,7 @@ def flown_velocity(p, u, tp, centers, axes, exps, yaw, vel, coeffs, active=None)
     given as arrays: centres, semi-axes, exponents (K, 3), yaw (K,), velocities (K, 3),
     coefficients (K, 3) (ρ0, σ0, θ), the active mask (K,) (default all)."""
 
-    from flowtrack.planner.avoidance.ifds import modulated_velocity_py
     from flowtrack.planner.avoidance.obstacles import obstacle_set
+    from flowtrack.planner.avoidance.velocity import modulated_velocity_py
 
     return modulated_velocity_py(p, u, tp, obstacle_set(centers, axes, exps, yaw, vel), coeffs, active)

@@ -12,7 +12,8 @@ import numpy as np
 
 from flowtrack.planner.avoidance.surrogate import Surrogate, cached_surrogate
 from flowtrack.planner.config import PlannerConfig
-from flowtrack.planner.estimation.tracker import TargetEstimate, TargetTracker, warm_up_tracker
+from flowtrack.planner.estimation.estimate import TargetEstimate
+from flowtrack.planner.estimation.tracker import TargetTracker, warm_up_tracker
 from flowtrack.planner.types import Fix, Guidance, KnownObstacle, MotionModel, UavLimits, UavState
 
 #: Distance floor (m) of the repulsion and the look-ahead: inside the surrogate counts as this close.

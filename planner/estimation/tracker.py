@@ -54,12 +54,12 @@ NIS    yᵀ S⁻¹ y, χ²(3 dof) when the filter is consistent    --
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
 from flowtrack.planner.estimation import ekf_kernel
+from flowtrack.planner.estimation.estimate import TargetEstimate, UpdateDiagnostics
 from flowtrack.planner.estimation.models import (
     ct_jacobian,
     ct_transition,
@@ -67,7 +67,7 @@ from flowtrack.planner.estimation.models import (
     cv_transition,
     process_noise,
 )
-from flowtrack.planner.types import Fix, MotionModel, Vec3
+from flowtrack.planner.types import Fix, MotionModel
 
 __all__ = [
     "FIX_NOISE_FLOOR_M",
@@ -98,33 +98,6 @@ _STALE_FIX_TOLERANCE_S = 1e-9  # fixes this much older than the filter count as 
 
 _H6 = np.hstack([np.eye(3), np.zeros((3, 3))])
 _H7 = np.hstack([np.eye(3), np.zeros((3, 4))])
-
-
-@dataclass(frozen=True, slots=True, eq=False)
-class TargetEstimate:
-    """The tracker's belief about the body at ``time_s`` (ENU).
-
-    ``position_cov_m2`` (3, 3) m², ``velocity_cov_m2ps2`` (3, 3) (m/s)²; ``turn_rate_rad_s`` is
-    ω for the CT model and 0.0 for CV.
-    """
-
-    time_s: float
-    position_m: Vec3
-    velocity_mps: Vec3
-    position_cov_m2: np.ndarray
-    velocity_cov_m2ps2: np.ndarray
-    turn_rate_rad_s: float = 0.0
-
-
-@dataclass(frozen=True, slots=True, eq=False)
-class UpdateDiagnostics:
-    """Innovation statistics of one fix: ``innovation_m`` (3,) m, ``innovation_cov_m2`` (3, 3)."""
-
-    time_s: float
-    innovation_m: np.ndarray
-    innovation_cov_m2: np.ndarray
-    mahalanobis: float
-    nis: float
 
 
 class _ModelEkf(ExtendedKalmanFilter):

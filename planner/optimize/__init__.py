@@ -1,10 +1,11 @@
 """The receding-horizon optimiser of the IFDS reaction coefficients (docs/method.md §6, §7).
 
 Modules, by job: ``optimizer`` the optimiser and its cycle's steps (``choice`` the records
-between them; ``hold`` the held choice; ``situation`` the obstacles as the kernels take them);
+between them; ``hold`` the held choice; ``situation`` the obstacles as the kernels take them; ``rules`` its search box, thresholds
+and hysteresis);
 ``search`` the Python side of a full optimisation's search (``screen`` its fixed points and
 compass directions, ``pso`` the particle swarm); ``horizon`` the horizon rule; ``rollout``
-the rollouts and their cost; the kernels: ``chunks`` (a batch over the threads), ``pso_kernel``
+the rollouts, ``cost`` their cost terms; the kernels: ``chunks`` (a batch over the threads), ``pso_kernel``
 (the whole search in one call), ``beside`` (a rollout beside the turn guard), on the packed
 arguments of ``packed`` and the records of ``records``; ``backend`` the protocol the optimiser
 asks its kernels through, ``batched`` the planner's backend (``cores`` whether its batches

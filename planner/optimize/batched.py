@@ -167,7 +167,7 @@ def _warm_up_problem() -> Problem:
     """One tower ahead of the UAV, three steps, the target standing still."""
     axes = np.array([[40.0, 40.0, 150.0]])
     exps = np.ones((1, 3))
-    # Γ_safe as flowtrack.planner.optimize.optimizer.gamma_safe_of for a 25 m shell.
+    # Γ_safe as flowtrack.planner.optimize.situation.gamma_safe_of for a 25 m shell.
     sub = PackedObstacles.of(
         obstacle_set(
             np.array([[200.0, 0.0, 0.0]]),

@@ -26,76 +26,31 @@ flowtrack.planner.optimize.backend.RolloutBackend.
 
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np
 
 from flowtrack.planner.config import PlannerConfig
 from flowtrack.planner.estimation.prediction import target_path, target_rows
-from flowtrack.planner.guidance.lgvf import orbit_sign_of
 from flowtrack.planner.optimize.backend import Problem, RolloutBackend
 from flowtrack.planner.optimize.choice import Cycle, OptimizerChoice, Selection
 from flowtrack.planner.optimize.hold import Held
-from flowtrack.planner.optimize.horizon import AVOID_SHELL_M, encounter_horizon
+from flowtrack.planner.optimize.horizon import encounter_horizon
 from flowtrack.planner.optimize.packed import rollout_params
-from flowtrack.planner.optimize.pso import PsoResult, pso_minimize
 from flowtrack.planner.optimize.records import Bounds
-from flowtrack.planner.optimize.rollout import (
-    COLLISION_PENALTY,
-    altitude_cost,
-    avoidance_cost,
-    smoothness_cost,
-    tracking_cost,
+from flowtrack.planner.optimize.rules import (
+    DEFAULT_SEED,
+    HYSTERESIS_ABS,
+    hysteresis_choice,
+    optimised_and_relevant,
+    search_box,
+    with_rows,
 )
 from flowtrack.planner.optimize.search import SearchOutcome, search_budget, search_start
 from flowtrack.planner.optimize.seeding import ReseededGenerator
-from flowtrack.planner.optimize.situation import SituationObstacles, gamma_safe_of
+from flowtrack.planner.optimize.situation import SituationObstacles
 from flowtrack.planner.optimize.stats import KernelStats, TimedBackend
-from flowtrack.planner.types import CostWeights, HorizonMode, LgvfParams, StepLimits, UavLimits, UavState
-
-__all__ = [  # the optimiser, and its cost and horizon rule in one place
-    "COLLISION_PENALTY",
-    "AVOID_SHELL_M",
-    "RHO0_BOUNDS",
-    "SIGMA0_BOUNDS",
-    "THETA_BOUNDS",
-    "OptimizerChoice",
-    "PsoResult",
-    "RecedingHorizonOptimizer",
-    "altitude_cost",
-    "avoidance_cost",
-    "encounter_horizon",
-    "gamma_safe_of",
-    "pso_minimize",
-    "smoothness_cost",
-    "tracking_cost",
-]
-
-RHO0_BOUNDS = (0.1, 3.0)
-SIGMA0_BOUNDS = (0.05, 3.0)
-THETA_BOUNDS = (-math.pi, math.pi)
-
-INFLUENCE_EPS = PlannerConfig.key_default("optimizer_influence_min")  # the planner key's default
-"""An obstacle bending the default rollout's flow by less than 2 % of V0 is not optimised."""
-
-HYSTERESIS_SHARE = PlannerConfig.key_default("optimizer_hysteresis_share")  # the planner key's default
-"""Last cycle's optimum is kept unless the new best improves on it by more than this share of
-the whole improvement over the defaults (J_warm − J_best > 0.05 (J_default − J_best) + abs):
-a relative-to-J rule kept the warm start (often the defaults themselves) where the search had
-found most of the possible gain, which is a few per cent of J."""
-HYSTERESIS_ABS = 1e-5
-
-DEFAULT_SEED = 20150937
-
-RELEVANCE_EPS = PlannerConfig.key_default("optimizer_relevance_min")  # the planner key's default
-"""Obstacles bending the default/warm rollouts by less than 0.5 % of V0 are left out of the
-re-scoring of a held choice between full optimisations (the search carries them all)."""
-
-WORK_BUDGET = PlannerConfig.key_default("optimizer_work_budget")
-"""Default of the planner key ``optimizer_work_budget``: work units per optimisation, one unit = one rollout step of one obstacle or of the UAV
-itself (LGVF, limits, costs): bounds the PSO iterations so the slowest cycle stays inside the
-15 ms budget (measured ≈ 1–1.5 µs per unit on the 2-core machine)."""
+from flowtrack.planner.types import HorizonMode, UavLimits, UavState
 
 _NONE = np.zeros(0, np.int64)  # no decision variable
 _NO_X = np.zeros((1, 0))  # one candidate without decision variables: its base itself
@@ -128,38 +83,10 @@ class RecedingHorizonOptimizer:
         self.config = config
         self.limits = limits
         self.seed = int(seed)
-        self.V0 = float(limits.speed_mps)
-        self.dt = float(config.optimiser.horizon_step_s)
-        self.dpsi_max = limits.max_turn_rate_rad_s * self.dt
-        self.gam_climb = float(limits.max_climb_rad)
-        self.gam_dive = float(limits.max_dive_rad)
-        self.dgamma_max = self.gam_climb + self.gam_dive
-        self.tan_gc = math.tan(min(limits.max_climb_rad, limits.max_dive_rad))
-        self.orbit_sign = orbit_sign_of(config.tracking.orbit)
-        self.step_limits = StepLimits(
-            self.V0,
-            self.dt,
-            float(self.dpsi_max),
-            self.gam_climb,
-            self.gam_dive,
-            float(limits.min_altitude_m),
-            float(limits.max_altitude_m),
-        )
-        self.lgvf = LgvfParams(
-            float(config.tracking.standoff_radius_m),
-            float(config.tracking.standoff_height_m),
-            float(config.tracking.height_scale_m),
-            self.tan_gc,
-            self.orbit_sign,
-            config.tracking.lgvf_mode.code,
-        )
-        self.weights = CostWeights(
-            float(config.optimiser.weight_track),
-            float(config.optimiser.weight_avoid),
-            float(config.optimiser.weight_altitude),
-            float(config.optimiser.weight_smooth),
-            self.dgamma_max,
-        )
+        # The kernel records, derived once from the configuration (PlannerConfig.records).
+        records = config.records(limits)
+        self.step_limits, self.lgvf, self.weights = records.step, records.lgvf, records.weights
+        self.V0, self.dt = self.step_limits.V0, self.step_limits.dt
         self.n_particles = max(int(config.optimiser.pso_particles), 2)
         self._last = None  # (K, 3) last chosen coefficients, per obstacle index
         self._held: Held | None = None
@@ -283,18 +210,18 @@ class RecedingHorizonOptimizer:
             return cyc.choice(
                 sel.default_path, sel.prob.n_steps, None, sel.default_cost, sel.default_cost, sel.evaluations, 0
             )
-        bounds = _bounds(sel.opt_local.size)
+        bounds = search_box(sel.opt_local.size)
         prob = sel.prob.with_base(cyc.base_def, sel.opt_local.astype(np.int64))
         x_warm = sel.base_warm[sel.opt_local].ravel()
         found = self._search(x_warm, cyc.base_def[sel.opt_local].ravel(), bounds, prob, time_s)
-        x, _ = _hysteresis(found, x_warm, self.config.optimiser.hysteresis_share)
+        x, _ = hysteresis_choice(found, x_warm, self.config.optimiser.hysteresis_share)
         return self._accept(
             cyc,
             situation,
             sel,
             prob,
             bounds,
-            _with(cyc.base_def, sel.opt_local, x),
+            with_rows(cyc.base_def, sel.opt_local, x),
             sel.evaluations + found.evaluations,
             found.swarm_iterations,
         )
@@ -390,14 +317,8 @@ class RecedingHorizonOptimizer:
             self._calls.run(_NO_X, prob.with_base(base_warm, _NONE))
             evaluations += 1
             influence = np.maximum(influence, self._kernel.infl0())
-        order = np.argsort(-influence, kind="stable")
-        opt_local = np.sort(order[influence[order] >= o.influence_min][: o.max_active_obstacles])
-        # The search carries every active obstacle: a candidate that swings wide meets obstacles
-        # the default and warm rollouts never came near (a reduced set chose paths into them on
-        # demo, ``flowtrack optgap``).  The held choice is re-scored on the relevant ones only.
-        relevant = influence >= o.relevance_min
-        relevant[opt_local] = True
-        return Selection(prob, base_warm, default_cost, default_path, evaluations, opt_local, np.flatnonzero(relevant))
+        opt_local, relevant = optimised_and_relevant(influence, o)
+        return Selection(prob, base_warm, default_cost, default_path, evaluations, opt_local, relevant)
 
     def _search(self, x_warm, x_def, bounds: Bounds, prob: Problem, time_s: float) -> SearchOutcome:
         """The screen, the swarm and the refinement of one full optimisation within its budget
@@ -430,23 +351,16 @@ class RecedingHorizonOptimizer:
         cost = float(costs[0])
         self.stats.full.append((evaluations, iterations))
         idx = cyc.idx
-        if cost > sel.default_cost:
+        rejected = cost > sel.default_cost
+        if self.problem_log is not None:  # flowtrack optgap (flowtrack.planner.optimize.optgap.capture)
+            returned = (
+                (cyc.base_def, sel.default_cost, sel.default_cost) if rejected else (chosen, cost, sel.default_cost)
+            )
+            searched = (chosen, cost) if rejected else ()
+            self._log_problem(cyc.time_s, prob, idx, bounds, *returned, evaluations, iterations, *searched)
+        if rejected:
             self._last[idx] = cyc.base_def
             self._held = None
-            if self.problem_log is not None:  # flowtrack optgap (flowtrack.planner.optimize.optgap.capture)
-                self._log_problem(
-                    cyc.time_s,
-                    prob,
-                    idx,
-                    bounds,
-                    cyc.base_def,
-                    sel.default_cost,
-                    sel.default_cost,
-                    evaluations,
-                    iterations,
-                    chosen,
-                    cost,
-                )
             return cyc.choice(
                 sel.default_path, prob.n_steps, None, sel.default_cost, sel.default_cost, evaluations, iterations
             )
@@ -462,8 +376,6 @@ class RecedingHorizonOptimizer:
             cyc.base_def,
             self._obstacles.subset(situation, idx[sel.keep]),
         )
-        if self.problem_log is not None:  # flowtrack optgap (flowtrack.planner.optimize.optgap.capture)
-            self._log_problem(cyc.time_s, prob, idx, bounds, chosen, cost, sel.default_cost, evaluations, iterations)
         return cyc.choice(
             self._kernel.path0(prob.n_steps),
             prob.n_steps,
@@ -480,36 +392,3 @@ class RecedingHorizonOptimizer:
         from flowtrack.planner.optimize.optgap import capture
 
         self.problem_log.append(capture(self, *args))
-
-
-def _hysteresis(found: SearchOutcome, x_warm: np.ndarray, share: float) -> tuple[np.ndarray, float]:
-    """Last cycle's optimum ``x_warm`` unless clearly beaten by more than ``share`` of the gain
-    over the defaults (key ``optimizer_hysteresis_share``; and not worse than the defaults),
-    else the search's best; and its cost."""
-    warm, default, best = found.warm_cost, found.default_cost, found.cost
-    if warm <= default and warm - best <= share * (default - best) + HYSTERESIS_ABS:
-        return x_warm, warm
-    return found.x, best
-
-
-def _with(base: np.ndarray, opt_local: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """``base`` (K, 3) with the rows ``opt_local`` set to x (3M,), θ wrapped to [−π, π)."""
-    chosen = base.copy()
-    chosen[opt_local] = np.asarray(x, float).reshape(-1, 3)
-    chosen[:, 2] = (chosen[:, 2] + math.pi) % (2.0 * math.pi) - math.pi
-    return np.ascontiguousarray(chosen)
-
-
-_BOUNDS: dict[int, Bounds] = {}
-
-
-def _bounds(m: int) -> Bounds:
-    """The search box of m optimised obstacles (shared: never written)."""
-    b = _BOUNDS.get(m)
-    if b is None:
-        b = _BOUNDS[m] = Bounds(
-            np.tile([RHO0_BOUNDS[0], SIGMA0_BOUNDS[0], THETA_BOUNDS[0]], m),
-            np.tile([RHO0_BOUNDS[1], SIGMA0_BOUNDS[1], THETA_BOUNDS[1]], m),
-            np.tile([False, False, True], m),
-        )
-    return b

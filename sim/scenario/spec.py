@@ -13,7 +13,8 @@ from enum import Enum
 from pathlib import Path
 from typing import Any, Mapping
 
-from flowtrack.planner.config import MAX_LENGTH_M, MAX_RATE_HZ, MIN_LENGTH_M, MIN_RATE_HZ, PlannerConfig
+from flowtrack.planner.config import PlannerConfig
+from flowtrack.planner.config_keys import MAX_LENGTH_M, MAX_RATE_HZ, MIN_LENGTH_M, MIN_RATE_HZ
 from flowtrack.planner.types import KnownObstacle, ObstacleGeometry, Vec3, course_from_compass_deg
 from flowtrack.sim.vehicles.base import Environment, Turbulence
 

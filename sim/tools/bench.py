@@ -230,12 +230,8 @@ def bench_kernels(path: Path = CLUTTERED_SCENARIO) -> dict[str, float]:
     from flowtrack.planner.optimize.batched import MAX_BATCH
     from flowtrack.planner.optimize.chunks import evaluate_packed, kernel_threads
     from flowtrack.planner.optimize.packed import PackedBuffers, pack_problem
-    from flowtrack.planner.optimize.records import RolloutProblem
-    from flowtrack.planner.optimize.rollout import (
-        evaluate_batch_scalar,
-        evaluate_batch_staged,
-        rollout_buffers,
-    )
+    from flowtrack.planner.optimize.records import RolloutProblem, rollout_buffers
+    from flowtrack.planner.optimize.rollout import evaluate_batch_scalar, evaluate_batch_staged
     from flowtrack.sim.run.loop import run_scenario
     from flowtrack.sim.scenario.loader import load_scenario
 

@@ -67,7 +67,7 @@ def test_the_constants_table_lists_the_tuning_constants():
     names = {row[0].strip("`") for row in CONSTANTS}
     assert len(CONSTANTS) >= 30
     assert {
-        "flowtrack.planner.optimize.optimizer.WORK_BUDGET",
+        "flowtrack.planner.optimize.rules.WORK_BUDGET",
         "flowtrack.planner.avoidance.guard.GRAZE_FRACTION",
         "flowtrack.planner.optimize.pso.PSO_INERTIA",
     } <= names

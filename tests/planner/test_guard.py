@@ -332,8 +332,9 @@ def test_the_beside_kernel_decides_an_escape_as_the_guard_alone(split, monkeypat
     from flowtrack.planner.avoidance.guard import guard_choose_packed
     from flowtrack.planner.optimize import cores
     from flowtrack.planner.optimize.backend import Problem
-    from flowtrack.planner.optimize.optimizer import RecedingHorizonOptimizer, gamma_safe_of
+    from flowtrack.planner.optimize.optimizer import RecedingHorizonOptimizer
     from flowtrack.planner.optimize.packed import PackedObstacles
+    from flowtrack.planner.optimize.situation import gamma_safe_of
 
     pk, C, A = _field(FIELD_79)
     g = TurnGuard(LIMITS)

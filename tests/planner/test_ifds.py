@@ -17,7 +17,7 @@ from numba import njit
 from flowtrack.planner.avoidance import ifds
 from flowtrack.planner.avoidance.guard import TurnGuard
 from flowtrack.planner.avoidance.guard_kernel import FLUID_SINK, GuardCycle, guard_choose, guard_scratch
-from flowtrack.planner.avoidance.ifds import modulated_velocity, modulated_velocity_py
+from flowtrack.planner.avoidance.ifds import modulated_velocity
 from flowtrack.planner.avoidance.obstacles import PackedObstacles, gamma, gamma_normal, obstacle_set
 from flowtrack.planner.avoidance.surrogate import (
     Surrogate,
@@ -25,6 +25,7 @@ from flowtrack.planner.avoidance.surrogate import (
     superellipsoid_surface_points,
     surrogate_from_geometry,
 )
+from flowtrack.planner.avoidance.velocity import modulated_velocity_py
 from flowtrack.planner.types import LgvfParams, ObstacleGeometry, Shape, UavLimits
 from flowtrack.sim.world.clearance import signed_distance
 

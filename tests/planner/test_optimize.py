@@ -20,18 +20,19 @@ from flowtrack.planner.estimation.tracker import TargetTracker
 from flowtrack.planner.guidance.lgvf import MODE_3D, LgvfField, lgvf_kernel
 from flowtrack.planner.optimize.backend import RolloutBackend
 from flowtrack.planner.optimize.chunks import MAX_KERNEL_THREADS
-from flowtrack.planner.optimize.optimizer import RecedingHorizonOptimizer, encounter_horizon, gamma_safe_of
-from flowtrack.planner.optimize.pso import PsoResult, pso_minimize
-from flowtrack.planner.optimize.pso_kernel import REFINE_STARTS_MAX, _refine_starts_into
-from flowtrack.planner.optimize.records import Bounds
-from flowtrack.planner.optimize.rollout import (
+from flowtrack.planner.optimize.cost import (
     COLLISION_PENALTY,
     altitude_cost,
     avoidance_cost,
-    rollout_one,
     smoothness_cost,
     tracking_cost,
 )
+from flowtrack.planner.optimize.horizon import encounter_horizon
+from flowtrack.planner.optimize.optimizer import RecedingHorizonOptimizer
+from flowtrack.planner.optimize.pso import PsoResult, pso_minimize
+from flowtrack.planner.optimize.pso_kernel import REFINE_STARTS_MAX, _refine_starts_into
+from flowtrack.planner.optimize.records import Bounds
+from flowtrack.planner.optimize.rollout import rollout_one
 from flowtrack.planner.optimize.search import (
     FIXED_POINTS_FIT,
     MIN_PSO_ITERATIONS,
@@ -42,6 +43,7 @@ from flowtrack.planner.optimize.search import (
     Budget,
     search_start,
 )
+from flowtrack.planner.optimize.situation import gamma_safe_of
 from flowtrack.planner.types import (
     CostWeights,
     Fix,

@@ -13,7 +13,6 @@ from test_rollout_batch import _case
 
 from flowtrack.planner.avoidance.obstacles import obstacle_set
 from flowtrack.planner.optimize.chunks import MIN_CHUNK_PARTICLES, evaluate_chunk0, evaluate_packed
-from flowtrack.planner.optimize.optimizer import RHO0_BOUNDS, SIGMA0_BOUNDS, THETA_BOUNDS
 from flowtrack.planner.optimize.packed import (
     PARAMS,
     PackedBuffers,
@@ -27,8 +26,9 @@ from flowtrack.planner.optimize.packed import (
 )
 from flowtrack.planner.optimize.pso import pso_minimize, pso_start
 from flowtrack.planner.optimize.pso_kernel import pso_packed
-from flowtrack.planner.optimize.records import RolloutProblem
-from flowtrack.planner.optimize.rollout import evaluate_batch, rollout_buffers
+from flowtrack.planner.optimize.records import RolloutProblem, rollout_buffers
+from flowtrack.planner.optimize.rollout import evaluate_batch
+from flowtrack.planner.optimize.rules import RHO0_BOUNDS, SIGMA0_BOUNDS, THETA_BOUNDS
 from flowtrack.planner.types import CostWeights, LgvfParams, StepLimits
 
 

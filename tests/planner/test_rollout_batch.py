@@ -13,9 +13,9 @@ from reference import rollout_reference as _reference
 from flowtrack.planner.avoidance.gamma import gamma_normal_at
 from flowtrack.planner.avoidance.ifds import modulate_point
 from flowtrack.planner.avoidance.obstacles import obstacle_at, obstacle_set
-from flowtrack.planner.optimize.optimizer import gamma_safe_of
-from flowtrack.planner.optimize.records import RolloutProblem
-from flowtrack.planner.optimize.rollout import evaluate_batch, rollout_buffers
+from flowtrack.planner.optimize.records import RolloutProblem, rollout_buffers
+from flowtrack.planner.optimize.rollout import evaluate_batch
+from flowtrack.planner.optimize.situation import gamma_safe_of
 from flowtrack.planner.types import CostWeights, LgvfParams, StepLimits
 
 # Exponent sets of the surrogates flowtrack builds (sphere, cylinder, cone, box) and one

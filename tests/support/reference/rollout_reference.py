@@ -12,15 +12,15 @@ import numpy as np
 from numba import njit, prange
 
 from flowtrack.planner.guidance.lgvf import MODE_3D, LgvfField, lgvf_kernel
-from flowtrack.planner.optimize.rollout import (
+from flowtrack.planner.optimize.cost import (
     ALTITUDE_MARGIN_M,
     COLLISION_PENALTY,
-    STALL_SPEED_FRACTION,
     altitude_cost,
     avoidance_cost,
     smoothness_cost,
     tracking_cost,
 )
+from flowtrack.planner.optimize.rollout import STALL_SPEED_FRACTION
 from reference.ifds_log import _modulated_one, obstacle_weights
 from reference.ifds_log import gamma as _gamma_of
 
