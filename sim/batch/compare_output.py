@@ -22,8 +22,8 @@ def _g(x: float | None, digits: int = 4) -> str:
 
 
 def to_markdown(c: Comparison, plots: dict[str, str]) -> str:
-    from flowtrack.sim.batch.report import Heading, Image, Para, Table
-    from flowtrack.sim.batch.report import to_markdown as render
+    from flowtrack.sim.batch.document import Heading, Image, Para, Table
+    from flowtrack.sim.batch.document import to_markdown as render
 
     n_pairs = sum(s.pairs for s in c.scenarios)
     conf = f"{100 * (1 - c.alpha):g} %"
@@ -142,7 +142,7 @@ def verdict_rules(alpha: float) -> str:
 
 def plot_pairs(c: Comparison, metric: str, path: Path) -> None:
     """New against base for every pair of ``metric`` (one colour per scenario), with the diagonal."""
-    from flowtrack.sim.batch.report import pyplot
+    from flowtrack.sim.batch.report_plots import pyplot
 
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(5.2, 5.0), dpi=100)

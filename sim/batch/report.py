@@ -19,6 +19,17 @@ from typing import Any
 import numpy as np
 
 from flowtrack.sim.batch.document import Code, Heading, Image, Para, Table, to_html, to_markdown
+from flowtrack.sim.batch.report_numbers import (
+    PERCENTILES,
+    SUMMARY_METRICS,
+    badness,
+    family_table,
+    fmt_number,
+    groups_of,
+    percentile_row,
+    rerun_command,
+    worst_per_family,
+)
 
 # The plots live beside this module; their names are re-exported here (compare, tests).
 from flowtrack.sim.batch.report_plots import GRID_METRICS, plot_against_grid, plot_distribution, pyplot  # noqa: F401
@@ -26,65 +37,7 @@ from flowtrack.sim.batch.rows import MANIFEST_FILE, RESULTS_FILE, ResultRow, Res
 from flowtrack.sim.scenario.overrides import OverrideError, format_value
 from flowtrack.sim.scenario.spec import one_line
 
-#: Metrics summarised by percentiles, with the direction that is bad (for the worst-run ranking).
-SUMMARY_METRICS: tuple[str, ...] = (
-    "min_clearance_m",
-    "collisions",
-    "standoff_error_rms_m",
-    "standoff_error_max_m",
-    "height_error_rms_m",
-    "settle_time_s",
-    "target_estimate_rmse_m",
-    "path_length_m",
-    "real_time_factor",
-)
-PERCENTILES: tuple[int, ...] = (5, 50, 95)
 WORST_RUNS = 5
-
-
-# ----------------------------------------------------------------------------------------------
-# Numbers
-# ----------------------------------------------------------------------------------------------
-def _fmt(x: float) -> str:
-    return "-" if not np.isfinite(x) else f"{x:.4g}"
-
-
-def percentile_row(values: np.ndarray) -> tuple[str, ...]:
-    v = values[np.isfinite(values)]
-    if v.size == 0:
-        return ("0",) + ("-",) * (len(PERCENTILES) + 2)
-    return (str(v.size), _fmt(v.min())) + tuple(_fmt(np.percentile(v, p)) for p in PERCENTILES) + (_fmt(v.max()),)
-
-
-def groups_of(rows: list[ResultRow]) -> dict[tuple[str, str, str], list[ResultRow]]:
-    """The runs per (scenario, model, planner kind), sorted by that key."""
-    out: dict[tuple[str, str, str], list[ResultRow]] = {}
-    for r in rows:
-        out.setdefault((r.scenario, r.model, r.planner_label), []).append(r)
-    return dict(sorted(out.items()))
-
-
-def badness(row: ResultRow) -> tuple:
-    """Sort key, worst first: errors/aborts, then failed expectations, then least clearance, then largest standoff error."""
-    clear = row.value("min_clearance_m")
-    sto = row.value("standoff_error_rms_m")
-    return (
-        row.completed,
-        -len(row.expect_failed),
-        clear if np.isfinite(clear) else np.inf,
-        -sto if np.isfinite(sto) else np.inf,
-        row.index,
-    )
-
-
-def rerun_command(row: ResultRow, view_dir: str | None = None) -> str:
-    """``flowtrack run SCENARIO --seed N --model M --set K=V ...`` for one row of results.csv."""
-    args = ["flowtrack", "run", row.scenario_path, "--seed", str(row.seed), "--model", row.model]
-    for key, value in row.overrides.items():
-        args += ["--set", f"{key}={format_value(value)}"]
-    if view_dir:
-        args += ["--out", view_dir]
-    return " ".join(shlex.quote(a) for a in args)
 
 
 @dataclass(frozen=True, slots=True)
@@ -144,73 +97,10 @@ def failure_text(row: ResultRow, facts: ScenarioFacts | str | None) -> str:
         value = row.value(k)
         bound = facts.bounds.get(k) if isinstance(facts, ScenarioFacts) else None
         op = ">=" if k.startswith("min_") else "<="
-        parts.append(f"{k} {_fmt(value)}" + (f" (bound {op} {bound:g})" if bound is not None else " (bound unknown)"))
-    return "failed: " + "; ".join(parts)
-
-
-def _by_family(rows: list[ResultRow]) -> dict[tuple[str, str, str], list[ResultRow]]:
-    from flowtrack.sim.scenario.generate import family_of
-
-    out: dict[tuple[str, str, str], list[ResultRow]] = {}
-    for r in rows:
-        fam = family_of(r.scenario)
-        if fam is not None:
-            out.setdefault((fam, r.model, r.planner_label), []).append(r)
-    return dict(sorted(out.items()))
-
-
-def family_table(rows: list[ResultRow]) -> Table | None:
-    """Per family, model and planner: collisions, diverged runs, clearance and settled-standoff percentiles,
-    settle rate; None when no row is a generated encounter."""
-    fams = _by_family(rows)
-    if not fams:
-        return None
-    out = []
-    for (fam, model, planner), rs in fams.items():
-        coll = column(rs, "collisions")
-        clear = column(rs, "min_clearance_m")
-        settled = [r for r in rs if np.isfinite(r.value("settle_time_s"))]
-        sto = column(settled, "standoff_error_rms_m")
-        sto = sto[np.isfinite(sto)]
-        c = clear[np.isfinite(clear)]
-        out.append(
-            (
-                fam,
-                model,
-                planner,
-                str(len(rs)),
-                str(int(np.nansum(coll))),
-                str(int(np.sum(coll > 0))),
-                str(sum(not r.completed for r in rs)),
-                *(_fmt(np.percentile(c, q)) if c.size else "-" for q in (0, 5, 50)),
-                *(_fmt(np.percentile(sto, q)) if sto.size else "-" for q in (50, 90)),
-                str(len(rs) - len(settled)),
-                f"{100.0 * len(settled) / len(rs):.1f} %",
-            )
+        parts.append(
+            f"{k} {fmt_number(value)}" + (f" (bound {op} {bound:g})" if bound is not None else " (bound unknown)")
         )
-    return Table(
-        (
-            "family",
-            "model",
-            "planner",
-            "runs",
-            "collisions",
-            "runs with collision",
-            "diverged/aborted",
-            "min clearance min m",
-            "p5 m",
-            "p50 m",
-            "settled standoff RMS p50 m",
-            "p90 m",
-            "never settled",
-            "settle rate",
-        ),
-        tuple(out),
-    )
-
-
-def worst_per_family(rows: list[ResultRow]) -> list[tuple[str, ResultRow]]:
-    return [(fam, sorted(rs, key=badness)[0]) for (fam, _, _), rs in _by_family(rows).items()]
+    return "failed: " + "; ".join(parts)
 
 
 def build_report(batch_dir: str | Path, html_too: bool = True, oracle: bool = False) -> "Report":
@@ -287,7 +177,7 @@ def build_report(batch_dir: str | Path, html_too: bool = True, oracle: bool = Fa
             sto = column(rs, "standoff_error_rms_m")
             med = float(np.median(sto[np.isfinite(sto)])) if np.isfinite(sto).any() else float("nan")
             o = values.get(s, float("nan"))
-            score_rows.append((s, m, p, _fmt(med), _fmt(o), ratio_text(med / o if o > 0 else float("nan"))))
+            score_rows.append((s, m, p, fmt_number(med), fmt_number(o), ratio_text(med / o if o > 0 else float("nan"))))
         blocks.append(
             Table(
                 ("scenario", "model", "planner", "standoff RMS p50 m", "oracle m", "standoff RMS ÷ oracle"),
@@ -309,7 +199,7 @@ def build_report(batch_dir: str | Path, html_too: bool = True, oracle: bool = Fa
             blocks.append(
                 Para(
                     f"Worst {fam} run: #{r.index} {r.run_id} ({r.planner_label}): min clearance "
-                    f"{_fmt(r.value('min_clearance_m'))} m, termination {r.termination.value}."
+                    f"{fmt_number(r.value('min_clearance_m'))} m, termination {r.termination.value}."
                 )
             )
             blocks.append(Code(rerun_command(r)))
@@ -370,8 +260,8 @@ def build_report(batch_dir: str | Path, html_too: bool = True, oracle: bool = Fa
         blocks.append(Heading(3, f"#{r.index} {r.run_id} ({r.planner_label})"))
         blocks.append(
             Para(
-                f"termination {r.termination.value}; {why}; min clearance {_fmt(r.value('min_clearance_m'))} m; "
-                f"standoff error RMS {_fmt(r.value('standoff_error_rms_m'))} m."
+                f"termination {r.termination.value}; {why}; min clearance {fmt_number(r.value('min_clearance_m'))} m; "
+                f"standoff error RMS {fmt_number(r.value('standoff_error_rms_m'))} m."
             )
         )
         view_dir = str(d / "worst" / str(r.index))

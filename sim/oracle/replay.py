@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flowtrack.planner.types import GRAVITY_MPS2, UavLimits
-from flowtrack.sim.run.loop import obstacle_tracks
+from flowtrack.sim.run.histories import obstacle_tracks
 from flowtrack.sim.run.results import ObstacleTrack, PlannerHistory, VehicleHistory
 from flowtrack.sim.world.truth import ObstacleTruth, TargetTruth
 

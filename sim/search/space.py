@@ -7,7 +7,7 @@ coordinate of a point ``u`` of ``[0, 1]^D`` through the inverse of the requested
 (``uniform(a, b)`` -> ``a + (b - a) u``, ``integers(a, b)`` -> ``a + floor((b - a) u)``,
 ``choice(seq)`` -> ``seq[floor(len u)]``, ``normal(m, s)`` -> ``m + s Phi^-1(u)``).  So every
 point of the cube is an encounter of the family, within the family's own ranges, and a point
-whose encounter breaks a fairness rule (:func:`flowtrack.sim.scenario.generate.broken_rule`) is simply
+whose encounter breaks a fairness rule (:func:`flowtrack.sim.scenario.fairness.broken_rule`) is simply
 not fair; the optimiser samples again (resampling infeasible points, as ``cma``'s
 ``ask_and_eval`` does).
 
@@ -32,7 +32,8 @@ from typing import Any
 
 import numpy as np
 
-from flowtrack.sim.scenario.generate import FAMILIES, GenerateError, broken_rule, draw
+from flowtrack.sim.scenario.fairness import broken_rule
+from flowtrack.sim.scenario.generate import FAMILIES, GenerateError, draw
 from flowtrack.sim.scenario.overrides import apply_override
 
 #: A coordinate is kept this far inside (0, 1) before an inverse distribution is applied, so that a

@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from flowtrack.sim.batch.plan import BatchError, BatchPlan, RunSpec, describe_scenario, make_run_id, plan_batch
-from flowtrack.sim.batch.report import badness
+from flowtrack.sim.batch.report_numbers import badness
 from flowtrack.sim.batch.rows import MANIFEST_FILE, ResultRow, ResultsError
 from flowtrack.sim.run.results import OutputError, check_output_dir
 from flowtrack.sim.scenario.overrides import OverrideError, parse_grid, parse_override

@@ -226,9 +226,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_check_arguments(check)
 
-    from flowtrack.sim.batch import ablation, report
+    from flowtrack.sim.batch import ablation_cli as ablation
     from flowtrack.sim.batch import cli as batch_cli
     from flowtrack.sim.batch import compare_cli as compare
+    from flowtrack.sim.batch import report
     from flowtrack.sim.oracle import command as oracle
     from flowtrack.sim.recording import view
     from flowtrack.sim.scenario import generate

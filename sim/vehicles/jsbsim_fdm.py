@@ -21,12 +21,12 @@ import jsbsim
 import numpy as np
 
 from flowtrack.planner.types import Guidance, UavLimits, UavState, compass_deg_from_course, wrap_pi
-from flowtrack.sim.run.results import Termination
 from flowtrack.sim.scenario.paths import find_aircraft_file
 from flowtrack.sim.vehicles import base  # the divergence criteria
 from flowtrack.sim.vehicles.aircraft_data import AIRCRAFT_DIR, AircraftData, load_aircraft_data
 from flowtrack.sim.vehicles.autopilot import Autopilot
-from flowtrack.sim.vehicles.base import Environment, InitialCondition, Limit, Turbulence, VehicleDiverged
+from flowtrack.sim.vehicles.base import Environment, InitialCondition, Limit, Turbulence
+from flowtrack.sim.vehicles.divergence import DivergenceWatch
 
 M_PER_FT = 0.3048
 MPS_PER_KT = 0.514444
@@ -271,21 +271,12 @@ class JsbsimVehicle:
         put = lambda name: pm.get_node(name).set_double_value
         # bound getters/setters of cached nodes: the per-step path does no string lookups
         self._phi, self._theta, self._psi = get("attitude/phi-rad"), get("attitude/theta-rad"), get("attitude/psi-rad")
-        self._p, self._q, self._r = (
-            get("velocities/p-rad_sec"),
-            get("velocities/q-rad_sec"),
-            get("velocities/r-rad_sec"),
-        )
+        self._p, self._q, self._r = map(get, ("velocities/p-rad_sec", "velocities/q-rad_sec", "velocities/r-rad_sec"))
         self._beta, self._alpha = get("aero/beta-rad"), get("aero/alpha-rad")
-        self._vt = get("velocities/vtrue-fps")
-        self._vn, self._ve, self._vd = (
-            get("velocities/v-north-fps"),
-            get("velocities/v-east-fps"),
-            get("velocities/v-down-fps"),
-        )
+        self._vt, self._vn = get("velocities/vtrue-fps"), get("velocities/v-north-fps")
+        self._ve, self._vd = get("velocities/v-east-fps"), get("velocities/v-down-fps")
         self._pn, self._pe = get("position/from-start-neu-n-ft"), get("position/from-start-neu-e-ft")
-        self._h_sl = get("position/h-sl-meters")
-        self._h_agl = get("position/h-agl-ft")
+        self._h_sl, self._h_agl = get("position/h-sl-meters"), get("position/h-agl-ft")
         self._gear_fz = get("forces/fbz-gear-lbs")
         self._sim_time = get("simulation/sim-time-sec")
         self._set_elevator, self._set_aileron = put("fcs/elevator-cmd-norm"), put("fcs/aileron-cmd-norm")
@@ -294,13 +285,10 @@ class JsbsimVehicle:
         self._throttle_nodes = [
             put(f"fcs/throttle-cmd-norm[{i}]") for i in range(1, int(fdm.get_propulsion().get_num_engines()))
         ]
-        self._stall_alpha_rad = env.stall_alpha_rad
-        self._stall_speed_fps = base.STALL_SPEED_FRACTION * env.stall_speed_mps / M_PER_FT
         self._min_speed_mps, self._max_speed_mps = env.min_speed_mps, env.max_speed_mps
-        self._persist_ticks = max(1, round(base.DEPARTURE_PERSIST_S * self.rate_hz / self.data.gains.outer_divisor))
-        self._stall_ticks = max(1, round(base.STALL_ALPHA_PERSIST_S * self.rate_hz / self.data.gains.outer_divisor))
-        self._departure_count = 0
-        self._stall_count = 0
+        self._watch = DivergenceWatch(
+            model, env.stall_alpha_rad, env.stall_speed_mps, self.rate_hz, self.data.gains.outer_divisor
+        )
         trim_alpha = self._theta() - math.atan2(-self._vd(), math.hypot(self._vn(), self._ve()))
         self.autopilot = Autopilot(
             self.data.gains,
@@ -379,41 +367,12 @@ class JsbsimVehicle:
     # --- internals ---
 
     def _check_and_update_outer(self) -> None:
-        vt = self._vt()
-        phi, theta = self._phi(), self._theta()
-        h_agl = self._h_agl()
-        t = self._sim_time()
-        if vt != vt or phi != phi or theta != theta or h_agl != h_agl:
-            raise VehicleDiverged(Termination.DIVERGED_NAN, f"{self.model}: JSBSim state became NaN at t={t:.2f} s")
-        if h_agl <= 0.0 or self._gear_fz() != 0.0:
-            raise VehicleDiverged(
-                Termination.GROUND_IMPACT,
-                f"{self.model}: hit the ground at t={t:.2f} s ({self._h_sl():.1f} m above the origin)",
-            )
-        if vt < self._stall_speed_fps:
-            raise VehicleDiverged(
-                Termination.STALL,
-                f"{self.model}: airspeed {vt * M_PER_FT:.1f} m/s, far below the stall, at t={t:.2f} s",
-            )
-        alpha = self._alpha()
-        self._stall_count = self._stall_count + 1 if alpha > self._stall_alpha_rad else 0
-        if self._stall_count >= self._stall_ticks:
-            raise VehicleDiverged(
-                Termination.STALL,
-                f"{self.model}: angle of attack {math.degrees(alpha):.0f} deg beyond the stall "
-                f"for {base.STALL_ALPHA_PERSIST_S:g} s at t={t:.2f} s",
-            )
-        departed = abs(phi) > base.DEPARTURE_BANK_RAD or abs(theta) > base.DEPARTURE_PITCH_RAD
-        self._departure_count = self._departure_count + 1 if departed else 0
-        if self._departure_count >= self._persist_ticks:
-            raise VehicleDiverged(
-                Termination.DEPARTURE,
-                f"{self.model}: departed controlled flight at t={t:.2f} s "
-                f"(bank {math.degrees(phi):.0f} deg, pitch {math.degrees(theta):.0f} deg)",
-            )
+        phi, theta, vt = self._phi(), self._theta(), self._vt() * M_PER_FT
+        h_agl, gear_loaded = self._h_agl() * M_PER_FT, self._gear_fz() != 0.0
+        self._watch.check(self._sim_time(), vt, self._alpha(), phi, theta, h_agl, gear_loaded, self._h_sl())
         vn, ve, vd = self._vn(), self._ve(), self._vd()
         vg = math.hypot(vn, ve)
-        self.autopilot.update_outer(vt * M_PER_FT, vg * M_PER_FT, math.atan2(vn, ve), math.atan2(-vd, vg))
+        self.autopilot.update_outer(vt, vg * M_PER_FT, math.atan2(vn, ve), math.atan2(-vd, vg))
 
 
 def trim_level(model: str, initial: InitialCondition, alpha_guess_deg: float = 0.0) -> tuple[float, float] | None:

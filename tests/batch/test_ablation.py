@@ -16,21 +16,19 @@ from flowtrack.sim.batch.ablation import (
     COMPARISONS,
     DEFAULT_MODES,
     MODES,
-    POOLED,
     compare_modes,
-    estimate,
-    markdown_table,
-    obstacle_scenarios,
-    paired_test,
     plan_modes,
     select_modes,
     summarise,
 )
+from flowtrack.sim.batch.ablation_stats import POOLED, estimate, paired_test
+from flowtrack.sim.batch.ablation_tables import markdown_table
 from flowtrack.sim.batch.engines import run_from_file
 from flowtrack.sim.batch.plan import BatchError
 from flowtrack.sim.batch.rows import ResultRow, read_rows
 from flowtrack.sim.run.metrics import compute_metrics
 from flowtrack.sim.run.results import PlannerHistory, Termination, VehicleHistory
+from flowtrack.sim.scenario.loader import obstacle_scenarios
 from flowtrack.sim.tools.cli import main
 
 _index = itertools.count()

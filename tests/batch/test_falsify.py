@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from flowtrack.sim.run.results import Metrics, RunResult, Termination
-from flowtrack.sim.scenario.generate import broken_rule
+from flowtrack.sim.scenario.fairness import broken_rule
 from flowtrack.sim.scenario.loader import load_scenario
 from flowtrack.sim.search import falsify as F
 from flowtrack.sim.search.ledger import CANDIDATES_FILE

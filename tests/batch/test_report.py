@@ -155,7 +155,7 @@ def test_report_warns_when_the_run_ends_before_settle(tmp_path, capsys):
 
 
 def test_family_table_for_generated_encounters(tmp_path):
-    from flowtrack.sim.batch.report import family_table
+    from flowtrack.sim.batch.report_numbers import family_table
 
     scen = tmp_path / "scen"
     scen.mkdir()

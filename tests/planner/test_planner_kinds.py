@@ -172,7 +172,8 @@ def test_planners_list_names_every_kind(user_path, capsys):
 
 
 def test_ablate_accepts_planner_kinds(user_path):
-    from flowtrack.sim.batch.ablation import BatchError, mode_of, select_modes
+    from flowtrack.sim.batch.ablation import mode_of, select_modes
+    from flowtrack.sim.batch.plan import BatchError
 
     assert select_modes("optimised,pursuit") == ("optimised", "pursuit")
     assert mode_of("pursuit").sets == (("planner.kind", "pursuit"),)

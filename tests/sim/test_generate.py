@@ -6,14 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from flowtrack.sim.scenario.generate import (
-    FAMILIES,
-    SAFETY_MARGIN_M,
-    TURN_RADIUS_M,
-    broken_rule,
-    generate,
-    generate_one,
-)
+from flowtrack.sim.scenario.fairness import TURN_RADIUS_M, broken_rule
+from flowtrack.sim.scenario.generate import FAMILIES, SAFETY_MARGIN_M, generate, generate_one
 from flowtrack.sim.scenario.loader import load_scenario, parse_scenario
 from flowtrack.sim.scenario.toml_writer import to_toml
 from flowtrack.sim.tools.cli import main
