@@ -20,9 +20,11 @@ run: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pytest -q -n 2
 
-# ruff's linter with the rules of pyproject.toml ([tool.ruff]): pyflakes, pycodestyle, import order.
+# ruff's linter with the rules of pyproject.toml ([tool.ruff]): pyflakes, pycodestyle, import order;
+# then its formatter as a check (`ruff format .` fixes what it reports).
 lint: $(STAMP)
 	$(BIN)/ruff check --no-cache .
+	$(BIN)/ruff format --check --no-cache .
 
 bench: $(STAMP)
 	$(BIN)/flowtrack bench
