@@ -313,7 +313,9 @@ def generate(family: str, count: int, seed: int, out_dir: Path, model: str | Non
     if count < 1:
         raise GenerateError(f"--count must be >= 1, got {count}")
     out_dir.mkdir(parents=True, exist_ok=True)
-    files, drawn, rejected = [], 0, {}
+    files: list[Path] = []
+    drawn = 0
+    rejected: dict[str, int] = {}
     for index in range(count):
         raw, n, rej = generate_one(family, seed, index, out_dir)
         if model is not None:

@@ -55,6 +55,7 @@ def _planner_key(t: ScenarioTable, name: str, kf: KeyField) -> Any:
         return t.integer(name, required=k.required, default=default, ge=k.ge, le=k.le)
     if k.kind == "boolean":
         return t.boolean(name, default=default)
+    assert k.choices is not None, f"planner key {name}: a choice names its Enum"  # config_keys._kind_of sets it
     return t.choice(name, k.choices, default=default, required=k.required)
 
 

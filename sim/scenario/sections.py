@@ -29,7 +29,7 @@ from flowtrack.sim.scenario.spec import (
     TargetSpec,
     UavSpec,
 )
-from flowtrack.sim.scenario.tomltable import TomlTable
+from flowtrack.sim.scenario.tomltable import Bounds, TomlTable
 from flowtrack.sim.vehicles.aircraft_data import AircraftDataError, autopilot_file, load_aircraft_data
 
 
@@ -135,7 +135,7 @@ def read_uav(t: ScenarioTable) -> UavSpec:
     model = t.string("model", required=True)
     check_model(t, t.key("model"), model)
     _check_flyable(t, t.key("model"), model)
-    angle = dict(ge=L.MIN_ANGLE_LIMIT_DEG, le=L.MAX_ANGLE_LIMIT_DEG)
+    angle = Bounds(ge=L.MIN_ANGLE_LIMIT_DEG, le=L.MAX_ANGLE_LIMIT_DEG)
     spec = UavSpec(
         model=model,
         position_m=t.vec3("position_m", required=True, limit=L.MAX_COORDINATE_M),
@@ -172,7 +172,7 @@ def read_uav(t: ScenarioTable) -> UavSpec:
     return spec
 
 
-_SPEED = dict(gt=0.0, le=L.MAX_SPEED_MPS)
+_SPEED = Bounds(gt=0.0, le=L.MAX_SPEED_MPS)
 
 
 def _velocity(t: ScenarioTable, name: str, *, required: bool = False):
@@ -266,7 +266,7 @@ def read_obstacle(t: ScenarioTable) -> ObstacleSpec:
         anchor = t.vec3("center_m", required=True, limit=L.MAX_COORDINATE_M)
     else:
         anchor = t.vec3("base_m", required=True, limit=L.MAX_COORDINATE_M)
-    size = dict(ge=L.MIN_SIZE_M, le=L.MAX_SIZE_M)
+    size = Bounds(ge=L.MIN_SIZE_M, le=L.MAX_SIZE_M)
     geometry_args: dict[str, Any] = {}
     if shape in (Shape.SPHERE, Shape.CYLINDER, Shape.CONE):
         geometry_args["radius_m"] = t.number("radius_m", required=True, **size)

@@ -17,9 +17,20 @@ import math
 import re
 from enum import Enum
 from pathlib import Path
-from typing import Any, Callable, ClassVar
+from typing import Any, ClassVar, Literal, NoReturn, Self, TypedDict, TypeVar, Unpack, overload
 
 Vec3 = tuple[float, float, float]
+E = TypeVar("E", bound=Enum)
+
+
+class Bounds(TypedDict, total=False):
+    """The range keywords of :meth:`TomlTable.number` (each None: no bound)."""
+
+    gt: float | None
+    ge: float | None
+    lt: float | None
+    le: float | None
+
 
 #: How alike an unknown key and a known one must be (difflib ratio, case-folded) to be suggested.
 SUGGESTION_CUTOFF = 0.6
@@ -72,7 +83,7 @@ class TomlTable:
     the one-line message).  ``path`` is the dotted key path of this table ("" at the top level).
     """
 
-    error: ClassVar[Callable[[str], Exception]] = ValueError
+    error: ClassVar[type[Exception]] = ValueError
 
     def __init__(self, file: Path, path: str, raw: Any):
         self.file = file
@@ -88,13 +99,13 @@ class TomlTable:
         shown = name if BARE_KEY.fullmatch(name) else json.dumps(name)
         return f"{self.path}.{shown}" if self.path else shown
 
-    def fail(self, key_path: str, problem: str):
+    def fail(self, key_path: str, problem: str) -> NoReturn:
         raise type(self).error(f"{self.file}: {key_path or '(top level)'}: {problem}")
 
     def has(self, name: str) -> bool:
         return name in self.raw
 
-    def _get(self, name: str, required: bool):
+    def _get(self, name: str, required: bool) -> Any:
         self.used.add(name)
         if name not in self.raw:
             if required:
@@ -102,6 +113,16 @@ class TomlTable:
             return None
         return self.raw[name]
 
+    @overload
+    def number(
+        self, name: str, *, required: Literal[True], default: float | None = None, **bounds: Unpack[Bounds]
+    ) -> float: ...
+    @overload
+    def number(self, name: str, *, required: bool = False, default: float, **bounds: Unpack[Bounds]) -> float: ...
+    @overload
+    def number(
+        self, name: str, *, required: bool = False, default: None = None, **bounds: Unpack[Bounds]
+    ) -> float | None: ...
     def number(
         self,
         name: str,
@@ -118,7 +139,16 @@ class TomlTable:
             return default
         return self.check_number(self.key(name), value, gt=gt, ge=ge, lt=lt, le=le)
 
-    def check_number(self, key_path: str, value: Any, *, gt=None, ge=None, lt=None, le=None) -> float:
+    def check_number(
+        self,
+        key_path: str,
+        value: Any,
+        *,
+        gt: float | None = None,
+        ge: float | None = None,
+        lt: float | None = None,
+        le: float | None = None,
+    ) -> float:
         if not is_number(value):
             self.fail(key_path, f"must be a number, got {type_name(value)}")
         value = float(value)
@@ -134,15 +164,40 @@ class TomlTable:
             self.fail(key_path, f"must be <= {le:g}, got {value:g}")
         return value
 
+    @overload
+    def integer(
+        self,
+        name: str,
+        *,
+        required: Literal[True],
+        default: int | None = None,
+        ge: float | None = None,
+        le: float | None = None,
+    ) -> int: ...
+    @overload
+    def integer(
+        self, name: str, *, required: bool = False, default: int, ge: float | None = None, le: float | None = None
+    ) -> int: ...
+    @overload
+    def integer(
+        self,
+        name: str,
+        *,
+        required: bool = False,
+        default: None = None,
+        ge: float | None = None,
+        le: float | None = None,
+    ) -> int | None: ...
     def integer(
         self,
         name: str,
         *,
         required: bool = False,
         default: int | None = None,
-        ge: int | None = None,
-        le: int | None = None,
+        ge: float | None = None,
+        le: float | None = None,
     ) -> int | None:
+        """An integer (not a bool) in [ge, le]; the bounds may be floats (a planner key's range)."""
         value = self._get(name, required)
         if value is None:
             return default
@@ -154,6 +209,12 @@ class TomlTable:
             self.fail(self.key(name), f"must be <= {le}, got {value}")
         return value
 
+    @overload
+    def string(self, name: str, *, required: Literal[True], default: str | None = None) -> str: ...
+    @overload
+    def string(self, name: str, *, required: bool = False, default: str) -> str: ...
+    @overload
+    def string(self, name: str, *, required: bool = False, default: None = None) -> str | None: ...
     def string(self, name: str, *, required: bool = False, default: str | None = None) -> str | None:
         value = self._get(name, required)
         if value is None:
@@ -162,6 +223,14 @@ class TomlTable:
             self.fail(self.key(name), f"must be a string, got {type_name(value)}")
         return value
 
+    @overload
+    def identifier(
+        self, name: str, pattern: re.Pattern[str], rule: str, *, required: Literal[True], default: str | None = None
+    ) -> str: ...
+    @overload
+    def identifier(
+        self, name: str, pattern: re.Pattern[str], rule: str, *, required: bool = False, default: None = None
+    ) -> str | None: ...
     def identifier(
         self, name: str, pattern: "re.Pattern[str]", rule: str, *, required: bool = False, default: str | None = None
     ) -> str | None:
@@ -184,7 +253,13 @@ class TomlTable:
             self.fail(self.key(name), f"must be true or false, got {type_name(value)}")
         return value
 
-    def choice(self, name: str, enum: type[Enum], *, default: Enum | None = None, required: bool = False):
+    @overload
+    def choice(self, name: str, enum: type[E], *, default: E | None = None, required: Literal[True]) -> E: ...
+    @overload
+    def choice(self, name: str, enum: type[E], *, default: E, required: bool = False) -> E: ...
+    @overload
+    def choice(self, name: str, enum: type[E], *, default: None = None, required: bool = False) -> E | None: ...
+    def choice(self, name: str, enum: type[E], *, default: E | None = None, required: bool = False) -> E | None:
         value = self._get(name, required)
         if value is None:
             return default
@@ -194,6 +269,30 @@ class TomlTable:
             self.fail(self.key(name), f"must be one of {', '.join(repr(a) for a in allowed)}, got {shown}")
         return enum(value)
 
+    @overload
+    def vec3(
+        self,
+        name: str,
+        *,
+        required: Literal[True],
+        default: Vec3 | None = None,
+        positive: bool = False,
+        limit: float | None = None,
+    ) -> Vec3: ...
+    @overload
+    def vec3(
+        self, name: str, *, required: bool = False, default: Vec3, positive: bool = False, limit: float | None = None
+    ) -> Vec3: ...
+    @overload
+    def vec3(
+        self,
+        name: str,
+        *,
+        required: bool = False,
+        default: None = None,
+        positive: bool = False,
+        limit: float | None = None,
+    ) -> Vec3 | None: ...
     def vec3(
         self,
         name: str,
@@ -212,7 +311,7 @@ class TomlTable:
         """Three finite numbers; ``positive``: each > 0; ``limit``: each within [-limit, limit]."""
         if not isinstance(value, list) or len(value) != 3:
             self.fail(key_path, f"must be an array of 3 numbers [x, y, z], got {describe(value)}")
-        out = tuple(
+        x, y, z = (
             self.check_number(
                 f"{key_path}[{i}]",
                 v,
@@ -222,7 +321,7 @@ class TomlTable:
             )
             for i, v in enumerate(value)
         )
-        return out  # type: ignore[return-value]
+        return x, y, z
 
     def vec3_list(self, name: str, *, required: bool = False, limit: float | None = None) -> tuple[Vec3, ...]:
         value = self._get(name, required)
@@ -232,17 +331,21 @@ class TomlTable:
             self.fail(self.key(name), f"must be a non-empty array of [x, y, z] points, got {describe(value)}")
         return tuple(self.check_vec3(f"{self.key(name)}[{i}]", v, limit=limit) for i, v in enumerate(value))
 
-    def child(self, path: str, raw: Any) -> "TomlTable":
+    def child(self, path: str, raw: Any) -> Self:
         """A table below this one, validated by the same class (so it raises the same error)."""
         return type(self)(self.file, path, raw)
 
-    def table(self, name: str, *, required: bool = False) -> "TomlTable | None":
+    @overload
+    def table(self, name: str, *, required: Literal[True]) -> Self: ...
+    @overload
+    def table(self, name: str, *, required: bool = False) -> Self | None: ...
+    def table(self, name: str, *, required: bool = False) -> Self | None:
         value = self._get(name, required)
         if value is None:
             return None
         return self.child(self.key(name), value)
 
-    def tables(self, name: str) -> list["TomlTable"]:
+    def tables(self, name: str) -> list[Self]:
         value = self._get(name, False)
         if value is None:
             return []
