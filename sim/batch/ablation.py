@@ -320,9 +320,9 @@ def run_ablation(
     (out_dir / "ablation.md").write_text(markdown_table(rows, tests, command=command, commit=commit), encoding="utf-8")
     records = csv_records(rows, tests)
     with open(out_dir / "ablation.csv", "w", newline="", encoding="utf-8") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(records[0]) if records else ["kind"], lineterminator="\n")
-        w.writeheader()
-        w.writerows({k: (repr(v) if isinstance(v, float) else v) for k, v in rec.items()} for rec in records)
+        writer = csv.DictWriter(fh, fieldnames=list(records[0]) if records else ["kind"], lineterminator="\n")
+        writer.writeheader()
+        writer.writerows({k: (repr(v) if isinstance(v, float) else v) for k, v in rec.items()} for rec in records)
     doc = json_document(rows, tests, command=command, commit=commit, modes=modes, seeds=seeds)
     (out_dir / "ablation.json").write_text(json.dumps(doc, indent=2, allow_nan=False) + "\n", encoding="utf-8")
     return AblationOutcome(rows, tests, failed)

@@ -99,7 +99,7 @@ def _table(head: Sequence[str], body: Sequence[Sequence[str]]) -> list[str]:
 
 
 def markdown_table(
-    rows: list[AblationRow], tests: list[PairedTest] = (), *, command: str = "", commit: str = ""
+    rows: list[AblationRow], tests: Sequence[PairedTest] = (), *, command: str = "", commit: str = ""
 ) -> str:
     """The ablation in Markdown: a header line, the per-mode table, the paired tests and notes."""
     lines = []

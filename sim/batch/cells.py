@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any, Literal, overload
 
 from flowtrack.sim.run.results import Termination
 
@@ -37,7 +37,12 @@ class CellParser:
             raise self.fail(column, "missing (short row or a results file of another format)")
         return value
 
+    @overload
+    def integer(self, column: str, optional: Literal[False] = False) -> int: ...
+    @overload
+    def integer(self, column: str, optional: bool) -> int | None: ...
     def integer(self, column: str, optional: bool = False) -> int | None:
+        """An integer cell; an empty cell is None only when ``optional``."""
         text = self.text(column)
         if text == "" and optional:
             return None
@@ -94,6 +99,10 @@ class CellParser:
             shown = ", ".join(t.value for t in Termination)
             raise self.fail(column, f"{text!r} is not a termination ({shown})") from None
 
+    @overload
+    def json_object(self, column: str, required: Literal[True]) -> dict: ...
+    @overload
+    def json_object(self, column: str, required: bool) -> dict | None: ...
     def json_object(self, column: str, required: bool) -> dict | None:
         text = self.text(column)
         if text == "" and not required:

@@ -207,7 +207,7 @@ def compare_metric(rule: MetricRule, scenario: str, model: str, pairs: list[Pair
     missing_new = int(np.sum(np.isfinite(base) & ~np.isfinite(new)))
     n = int(both.sum())
     mean_base = float(base[both].mean()) if n else None
-    tol = max(rule.abs_tol, rule.rel_tol * abs(mean_base)) if n else rule.abs_tol
+    tol = max(rule.abs_tol, rule.rel_tol * abs(mean_base)) if mean_base is not None else rule.abs_tol
     why_none = (
         f"every pair has a collision ({excluded}); {rule.name} is compared on collision-free pairs"
         if excluded and not pairs

@@ -3,12 +3,17 @@ per scenario with its bound, and the metrics against each grid key."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from flowtrack.sim.batch.rows import column
 from flowtrack.sim.scenario.overrides import OverrideError, parse_value
+
+if TYPE_CHECKING:  # report imports this module
+    from flowtrack.sim.batch.report import ScenarioFacts
 
 #: Metrics plotted against every grid key.
 GRID_METRICS: tuple[str, ...] = ("min_clearance_m", "standoff_error_rms_m", "height_error_rms_m")
@@ -30,7 +35,12 @@ def group_label(groups, key: tuple[str, str, str]) -> str:
 
 
 def plot_distribution(
-    groups, key: str, xlabel: str, path: Path, title: str, facts: dict | None = None
+    groups,
+    key: str,
+    xlabel: str,
+    path: Path,
+    title: str,
+    facts: Mapping[tuple[str, str], ScenarioFacts | str] | None = None,
 ) -> tuple[bool, list[str]]:
     """Histogram of ``key`` per (scenario, model, planner), each scenario's bound as a dashed line.
 
@@ -53,7 +63,7 @@ def plot_distribution(
             continue
         data[name] = v
         f = (facts or {}).get((s, m))
-        if hasattr(f, "bounds") and key in f.bounds:
+        if f is not None and not isinstance(f, str) and key in f.bounds:  # a str: the scenario's load error
             bounds[name] = f.bounds[key]
     if not data:
         return False, notes

@@ -41,6 +41,13 @@ standoff_height_m = 100.0
 """
 
 
+def _measured(value: float | None, what: str) -> float:
+    """A run's measurement, which a run made by this process always has (None only in a file)."""
+    if value is None:
+        raise RuntimeError(f"bench_batch: a run has no {what}")
+    return value
+
+
 def bench_batch(runs: int = 16, duration_s: float = 120.0, runner: Runner = run_from_file) -> dict:
     """Throughput of the process pool with 1 and 2 workers on ``runs`` runs of a generated scenario.
 
@@ -60,13 +67,13 @@ def bench_batch(runs: int = 16, duration_s: float = 120.0, runner: Runner = run_
             outcome = run_batch(plan, Path(tmp) / f"w{n}", workers=n, runner=runner, progress=False)
             elapsed = time.perf_counter() - t0
             rates[n] = len(outcome.rows) / elapsed
-            rss += [r.worker_rss_mb for r in outcome.rows]
-            walls = [r.run_wall_s for r in outcome.rows]
-            run_s[n] = float(np.median(walls))
-            busy[n] = sum(walls) / (n * elapsed)
             errors = [r.error for r in outcome.rows if r.error]
             if errors:
                 raise RuntimeError(f"bench_batch: runs failed: {errors[0]}")
+            rss += [_measured(r.worker_rss_mb, "worker_rss_mb") for r in outcome.rows]
+            walls = [_measured(r.run_wall_s, "run_wall_s") for r in outcome.rows]
+            run_s[n] = float(np.median(walls))
+            busy[n] = sum(walls) / (n * elapsed)
     return {
         "batch_runs_per_s_1": rates[1],
         "batch_runs_per_s_2": rates[2],

@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import Enum
+from typing import TypedDict
 
 import numpy as np
 
@@ -54,6 +55,17 @@ class Judgement:
     p_value: float | None = None
     every_pair_worse: bool = False
     pairs_needed: int | None = None
+
+
+class _Evidence(TypedDict):
+    """The keyword arguments of :class:`Judgement` that every tested verdict shares."""
+
+    pairs: int
+    mean_diff: float
+    ci_low: float | None
+    ci_high: float | None
+    p_value: float
+    every_pair_worse: bool
 
 
 def _fmt(x: float) -> str:
@@ -98,7 +110,7 @@ def judge(
     every_worse = bool(np.all(worse > tolerance))
     every_better = bool(np.all(-worse > tolerance))
     interval = f"{100 * (1 - alpha):g} % t-interval [{_fmt(lo)}, {_fmt(hi)}]"
-    common = dict(
+    common = _Evidence(
         pairs=n,
         mean_diff=mean,
         ci_low=lo if n >= 2 else None,
