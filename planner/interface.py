@@ -88,10 +88,13 @@ def guidance_problem(guidance: Any) -> str | None:
         return f"Guidance.velocity_mps is {v!r}, not three numbers"
     if len(values) != 3:
         return f"Guidance.velocity_mps has {len(values)} components, not 3"
-    if not all(math.isfinite(x) for x in values):
+    if not (math.isfinite(values[0]) and math.isfinite(values[1]) and math.isfinite(values[2])):
         return f"Guidance.velocity_mps is not finite: {tuple(values)}"
     for name in _SCALARS:
         x = getattr(guidance, name)
-        if isinstance(x, bool) or not isinstance(x, numbers.Real) or not math.isfinite(x):
-            return f"Guidance.{name} is {x!r}, not a finite number"
+        # A float skips the abstract-class check (about 1 µs each; this runs every cycle).
+        if type(x) is float or (not isinstance(x, bool) and isinstance(x, numbers.Real)):
+            if math.isfinite(x):
+                continue
+        return f"Guidance.{name} is {x!r}, not a finite number"
     return None
