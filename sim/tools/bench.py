@@ -61,7 +61,11 @@ Speed targets are shown here, never asserted as wall-clock bounds inside tests. 
 - ``gym_steps_per_s_point_mass``, ``gym_steps_per_s_6dof``, ``gym_reset_ms_point_mass``,
   ``gym_reset_ms_6dof``: the Gymnasium environment's steps per second and mean reset, on the demo
   with actions from its seeded action space (:mod:`flowtrack.gym.step_cost`; needs the ``gym``
-  extra: left out of a full bench without it, an error with ``--only gym``).
+  extra: left out of a full bench without it, an error with ``--only gym``);
+- ``cold_start_s``, ``warm_start_s``, ``cold_over_warm_start``, ``cold_start_compiled``,
+  ``warm_start_compiled``: the demo's first seconds in a new process from an empty numba cache
+  folder, then from the folder that run filled (:mod:`flowtrack.sim.tools.coldstart`; the
+  ``start`` part, about 1.5 minutes).
 """
 
 from __future__ import annotations
@@ -234,6 +238,10 @@ def run_bench(parts: list[str], load: int = 0) -> dict[str, float]:
         from flowtrack.gym.step_cost import bench_gym
 
         results.update(bench_gym())
+    if "start" in parts:
+        from flowtrack.sim.tools.coldstart import bench_start
+
+        results.update(bench_start())
     results.update(_ratios(results))
     return results
 
@@ -250,7 +258,7 @@ def _ratios(r: dict[str, float]) -> dict[str, float]:
     }
 
 
-PARTS = ("planner", "kernels", "6dof", "batch", "gym")
+PARTS = ("planner", "kernels", "6dof", "batch", "gym", "start")
 
 
 def _has_gymnasium() -> bool:

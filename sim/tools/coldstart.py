@@ -71,5 +71,18 @@ def cold_warm_start(
     return StartTimes(round(cold, 2), round(warm, 2), c["compiled"], w["compiled"], w["loaded"])
 
 
+def bench_start() -> dict[str, float]:
+    """``flowtrack bench``'s start part: :func:`cold_warm_start` of the demo as bench keys, with
+    their ratio (``cold_over_warm_start``) and the kernel specialisations each child compiled."""
+    times = cold_warm_start()
+    return {
+        "cold_start_s": times.cold_start_s,
+        "warm_start_s": times.warm_start_s,
+        "cold_over_warm_start": times.cold_start_s / times.warm_start_s,
+        "cold_start_compiled": float(times.cold_compiled),
+        "warm_start_compiled": float(times.warm_compiled),
+    }
+
+
 if __name__ == "__main__":  # python -m flowtrack.sim.tools.coldstart: one measurement as JSON
     print(json.dumps(asdict(cold_warm_start())))

@@ -53,3 +53,14 @@ def test_a_failing_dask_warm_up_is_logged_and_skipped_never_raised(monkeypatch, 
     assert [r.getMessage() for r in caplog.records] == [
         "flowtrack warm-up skipped on this worker: RuntimeError: Cannot set NUMBA_NUM_THREADS | to a different value"
     ]
+
+
+def test_the_bench_start_part_reports_both_times_and_their_ratio(monkeypatch):
+    from flowtrack.sim.tools import bench, coldstart
+
+    monkeypatch.setattr(coldstart, "cold_warm_start", lambda: coldstart.StartTimes(60.0, 4.0, 95, 0, 95))
+    keys = bench.run_bench(["start"])
+    assert keys["cold_start_s"] == 60.0 and keys["warm_start_s"] == 4.0
+    assert keys["cold_over_warm_start"] == 15.0
+    assert (keys["cold_start_compiled"], keys["warm_start_compiled"]) == (95.0, 0.0)
+    assert "start" in bench.PARTS
