@@ -4,12 +4,25 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test lint bench install docs docs-build clean clean-jit
+.PHONY: run test lint typecheck bench install docs docs-build clean clean-jit
 
-$(STAMP): pyproject.toml
+# The editable install.  pip's -e maps flowtrack to this checkout through setuptools' import hook,
+# which mypy, pyright and IDEs cannot follow; so a .pth file also puts on sys.path a folder holding a
+# folder flowtrack/ of symlinks to the package's parts in the checkout: a plain path that Python and
+# the static tools both follow, and a new module or scenario file is there at once, without a
+# reinstall (docs/engineering.md).  The parts are the top level of pyproject's packages (a link to
+# the whole root would put .venv, and this very link, inside the package).
+SRC_LINK := _flowtrack_src
+PACKAGE_PARTS := __init__.py py.typed planner sim gym aircraft scenarios
+
+$(STAMP): pyproject.toml Makefile  # the recipe below is part of the install
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test,gym,docs,lint]'
+	site=$$($(BIN)/python -c 'import sysconfig; print(sysconfig.get_path("purelib"))') && \
+	  rm -rf "$$site/$(SRC_LINK)" && mkdir -p "$$site/$(SRC_LINK)/flowtrack" && \
+	  for part in $(PACKAGE_PARTS); do ln -s "$(CURDIR)/$$part" "$$site/$(SRC_LINK)/flowtrack/"; done && \
+	  echo "$$site/$(SRC_LINK)" > "$$site/$(SRC_LINK).pth"
 	touch $(STAMP)
 
 install: $(STAMP)
@@ -25,6 +38,11 @@ test: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check --no-cache .
 	$(BIN)/ruff format --check --no-cache .
+
+# mypy with the settings of pyproject.toml ([tool.mypy]) over flowtrack.planner and flowtrack.sim;
+# one sub-tree: `.venv/bin/mypy -p flowtrack.sim` (or a module: -m flowtrack.sim.run.loop).
+typecheck: $(STAMP)
+	$(BIN)/mypy
 
 bench: $(STAMP)
 	$(BIN)/flowtrack bench
