@@ -19,6 +19,7 @@ from __future__ import annotations
 import sys
 import uuid
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import rerun as rr
@@ -30,6 +31,9 @@ from flowtrack.sim.recording.stream import Writer, strips_column
 from flowtrack.sim.recording.writer import APP_ID, TIMELINE, decimation_indices, write_obstacles
 from flowtrack.sim.run.results import ObstacleTrack
 from flowtrack.sim.search.diff_flights import Flight, RecordError, fly, worst_pairs
+
+if TYPE_CHECKING:
+    from rerun.encodings import EntityPathLike
 
 BASE_COLOR = (70, 150, 255)  # blue
 NEW_COLOR = (235, 70, 235)  # magenta (obstacles are orange, red and yellow)
@@ -59,7 +63,7 @@ class _Obstacles:
     def __init__(self, scenario, time_s: np.ndarray, clearance: dict[str, np.ndarray]):
         from flowtrack.sim.world.truth import ObstacleTruth
 
-        self.obstacles = []
+        self.obstacles: list[ObstacleTrack] = []
         for spec in scenario.obstacles:
             truth = ObstacleTruth(spec)
             self.obstacles.append(
@@ -79,13 +83,13 @@ def _side(w: Writer, f: Flight, color, r_d: float, h: float) -> None:
     t, p = f.time_s[idx], f.uav_m[idx]
     base = f"world/{f.label}"
     w.columns(f"{base}/uav", t, rr.Points3D.columns(positions=p))
-    w.static(f"{base}/uav", rr.Points3D.from_fields(colors=[color], radii=[rr.Radius.ui_points(7.0)]))
+    w.static(f"{base}/uav", rr.Points3D.from_fields(colors=[color], radii=rr.Radius.ui_points([7.0])))
     if idx.size >= 2:
-        w.static(f"{base}/trace", rr.LineStrips3D([p], colors=[(*color, 90)], radii=[rr.Radius.ui_points(1.0)]))
+        w.static(f"{base}/trace", rr.LineStrips3D([p], colors=[(*color, 90)], radii=rr.Radius.ui_points([1.0])))
         segments = [np.zeros((0, 3))] + [p[i - 1 : i + 1] for i in range(1, len(p))]
         times, column = strips_column(segments, t)
         w.columns(f"{base}/trace/flown", times, column)
-        w.static(f"{base}/trace/flown", rr.LineStrips3D.from_fields(colors=[color], radii=[rr.Radius.ui_points(2.5)]))
+        w.static(f"{base}/trace/flown", rr.LineStrips3D.from_fields(colors=[color], radii=rr.Radius.ui_points([2.5])))
     near = f.nearest_m
     starts = idx
     with np.errstate(invalid="ignore"):
@@ -97,8 +101,8 @@ def _side(w: Writer, f: Flight, color, r_d: float, h: float) -> None:
     w.scalars(f"plots/height_error_m/{f.label}", t, p[:, 2] - tgt[:, 2] - h, f"{f.label} height error (m)", color, 2.0)
 
 
-def _events(f: Flight) -> list[tuple[float, str, object]]:
-    out = []
+def _events(f: Flight) -> list[tuple[float, str, rr.TextLogLevel]]:
+    out: list[tuple[float, str, rr.TextLogLevel]] = []
     inside = np.flatnonzero(f.nearest_m < 0.0)
     if inside.size:
         out.append((float(f.time_s[inside[0]]), f"[{f.label}] enters an obstacle (collision)", rr.TextLogLevel.ERROR))
@@ -126,7 +130,9 @@ def blueprint(written: set[str], points: np.ndarray, span_s: tuple[float, float]
         start=rrb.TimeRangeBoundary.infinite(),
         end=rrb.TimeRangeBoundary.cursor_relative(seconds=0.0),
     )
-    overrides = {f"world/{s}/trace/flown": grow for s in ("base", "new") if f"world/{s}/trace/flown" in written}
+    overrides: dict[EntityPathLike, rrb.VisibleTimeRanges] = {
+        f"world/{s}/trace/flown": grow for s in ("base", "new") if f"world/{s}/trace/flown" in written
+    }
     view = rrb.Spatial3DView(
         origin="world", name="Base (blue) and new (magenta)", overrides=overrides, eye_controls=overview_eye(points)
     )
@@ -168,7 +174,7 @@ def write_pair(base: Flight, new: Flight, path: Path, why: str = "") -> Path:
     scenarios = {f.label: _scenario(f.row) for f in (base, new)}
     write_obstacles(w, _Obstacles(scenarios["base"], longer.time_s, base.clearance_m), longer.time_s, idx)
     w.columns("world/target", longer.time_s[idx], rr.Points3D.columns(positions=longer.target_m[idx]))
-    w.static("world/target", rr.Points3D.from_fields(colors=[TARGET_COLOR], radii=[rr.Radius.ui_points(6.0)]))
+    w.static("world/target", rr.Points3D.from_fields(colors=[TARGET_COLOR], radii=rr.Radius.ui_points([6.0])))
     for f, color in ((base, BASE_COLOR), (new, NEW_COLOR)):
         sc = scenarios[f.label]
         _side(

@@ -10,11 +10,15 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import rerun.blueprint as rrb
 
 from flowtrack.sim.run.results import Event, EventKind
+
+if TYPE_CHECKING:
+    from rerun.encodings import EntityPathLike
 
 TIMELINE = "sim_time"
 
@@ -159,8 +163,8 @@ def _stack(name: str, views: Sequence[rrb.TimeSeriesView | None]):
 
 
 def _tabs(*tabs, **kw):
-    tabs = [t for t in tabs if t is not None]
-    return rrb.Tabs(*tabs, **kw) if tabs else None
+    shown = [t for t in tabs if t is not None]
+    return rrb.Tabs(*shown, **kw) if shown else None
 
 
 def follow_eye() -> rrb.EyeControls3D:
@@ -208,7 +212,9 @@ def build_blueprint(
     )
     # The flown traces are one segment per log tick; showing every segment up to the cursor
     # makes them grow as time is scrubbed.
-    overrides = {f"world/trace/{who}/flown": grow for who in ("uav", "target") if f"world/trace/{who}/flown" in w}
+    overrides: dict[EntityPathLike, rrb.VisibleTimeRanges] = {
+        f"world/trace/{who}/flown": grow for who in ("uav", "target") if f"world/trace/{who}/flown" in w
+    }
     # The follow view is expressed in world/follow, a frame that moves with the UAV but does not
     # turn with it: an eye fixed in that frame rides along without rolling with the airframe.
     follow = None

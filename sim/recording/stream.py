@@ -18,6 +18,12 @@ def durations(time_s) -> np.ndarray:
     return np.round(np.asarray(time_s, dtype=float) * 1e9).astype(np.int64).astype("timedelta64[ns]")
 
 
+def duration(time_s: float) -> np.timedelta64:
+    """One time as :func:`durations` gives it, a scalar (``RecordingStream.set_time`` takes one)."""
+    (d,) = durations([time_s])
+    return d
+
+
 class Writer:
     """Accumulates what goes into one recording, then sends it (counts rows per entity)."""
 

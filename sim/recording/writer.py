@@ -40,8 +40,10 @@ from __future__ import annotations
 
 import time
 import uuid
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 import rerun as rr
@@ -53,8 +55,8 @@ from flowtrack.sim.recording.series import initial_y_ranges, write_bounds, write
 
 # The drawings are part of this module's interface (tests and callers use recording.obstacle_archetype).
 from flowtrack.sim.recording.shapes import BODY_LENGTH_M, airframe_strips, obstacle_archetype, superellipsoid_strips  # noqa: F401
-from flowtrack.sim.recording.stream import Writer, durations, strips_column
-from flowtrack.sim.run.results import RunResult
+from flowtrack.sim.recording.stream import Writer, duration, strips_column
+from flowtrack.sim.run.results import ObstacleTrack, RunResult
 from flowtrack.sim.scenario.spec import Expectations
 
 APP_ID = "flowtrack"
@@ -214,7 +216,7 @@ def write_recording(
     uav_p = np.asarray(veh.uav_position_m, dtype=float)
     tgt_p = np.asarray(veh.target_position_m, dtype=float)
     w.static(
-        "world/uav/body", rr.LineStrips3D(airframe_strips(), colors=[_BODY_COLOR], radii=[rr.Radius.ui_points(2.5)])
+        "world/uav/body", rr.LineStrips3D(airframe_strips(), colors=[_BODY_COLOR], radii=rr.Radius.ui_points([2.5]))
     )
     w.columns(
         "world/uav",
@@ -229,26 +231,26 @@ def write_recording(
             # per log tick that the blueprint shows up to the time cursor.
             w.static(
                 f"world/trace/{who}",
-                rr.LineStrips3D([p], colors=[(*color, _FAINT_ALPHA)], radii=[rr.Radius.ui_points(1.0)]),
+                rr.LineStrips3D([p], colors=[(*color, _FAINT_ALPHA)], radii=rr.Radius.ui_points([1.0])),
             )
             segments = [np.zeros((0, 3))] + [p[i - 1 : i + 1] for i in range(1, len(p))]
             times, column = strips_column(segments, t)
             w.columns(f"world/trace/{who}/flown", times, column)
             w.static(
                 f"world/trace/{who}/flown",
-                rr.LineStrips3D.from_fields(colors=[color], radii=[rr.Radius.ui_points(2.0)]),
+                rr.LineStrips3D.from_fields(colors=[color], radii=rr.Radius.ui_points([2.0])),
             )
         for name, trace in (extra_traces or {}).items():
             trace = np.asarray(trace, dtype=float)
             w.static(
                 f"world/trace/{name}",
                 rr.LineStrips3D(
-                    [trace[idx[idx < len(trace)]]], colors=[_EXTRA_TRACE_COLOR], radii=[rr.Radius.ui_points(1.5)]
+                    [trace[idx[idx < len(trace)]]], colors=[_EXTRA_TRACE_COLOR], radii=rr.Radius.ui_points([1.5])
                 ),
             )
     w.columns("world/follow", t, rr.Transform3D.columns(translation=uav_p[idx]))
     w.columns("world/target/true", t, rr.Points3D.columns(positions=tgt_p[idx]))
-    w.static("world/target/true", rr.Points3D.from_fields(colors=[_TARGET_COLOR], radii=[rr.Radius.ui_points(6.0)]))
+    w.static("world/target/true", rr.Points3D.from_fields(colors=[_TARGET_COLOR], radii=rr.Radius.ui_points([6.0])))
 
     # Planner-rate entities.
     tp = np.asarray(plan.time_s, dtype=float)
@@ -256,7 +258,7 @@ def write_recording(
         est = np.asarray(plan.target_estimate_m, dtype=float)
         w.columns("world/target/estimate", tp, rr.Points3D.columns(positions=est))
         w.static(
-            "world/target/estimate", rr.Points3D.from_fields(colors=[_ESTIMATE_COLOR], radii=[rr.Radius.ui_points(5.0)])
+            "world/target/estimate", rr.Points3D.from_fields(colors=[_ESTIMATE_COLOR], radii=rr.Radius.ui_points([5.0]))
         )
         half, quat = covariance_ellipsoids(np.asarray(plan.target_cov_m2))
         # The ellipsoid is centred on the estimate it belongs to (an Ellipsoids3D without a
@@ -277,7 +279,7 @@ def write_recording(
             times, column = strips_column(paths, tp)
             if column is not None:
                 w.columns(entity, times, column)
-                w.static(entity, rr.LineStrips3D.from_fields(colors=[color], radii=[rr.Radius.ui_points(2.0)]))
+                w.static(entity, rr.LineStrips3D.from_fields(colors=[color], radii=rr.Radius.ui_points([2.0])))
         # Guidance arrows start where the UAV was at the cycle (the last tick at or before it).
         at = np.clip(np.searchsorted(t_all, tp, side="right") - 1, 0, max(t_all.size - 1, 0))
         if t_all.size:
@@ -310,7 +312,14 @@ def write_recording(
     return RecordingStats(path=path, rows_per_entity=dict(w.rows), seconds=time.perf_counter() - started)
 
 
-def write_obstacles(w: Writer, result: RunResult, t_all: np.ndarray, idx: np.ndarray) -> None:
+class HasObstacles(Protocol):
+    """What :func:`write_obstacles` reads: a :class:`RunResult`, or a diff's tracks of its scenario."""
+
+    @property
+    def obstacles(self) -> Sequence[ObstacleTrack]: ...
+
+
+def write_obstacles(w: Writer, result: HasObstacles, t_all: np.ndarray, idx: np.ndarray) -> None:
     for track in result.obstacles:
         base = f"world/obstacles/{track.name}"
         present = np.asarray(track.present, dtype=bool)
@@ -330,11 +339,11 @@ def write_obstacles(w: Writer, result: RunResult, t_all: np.ndarray, idx: np.nda
         # before the first appearance the entity has no data, so the viewer draws nothing.
         edges = np.diff(present.astype(np.int8), prepend=np.int8(0))
         for t_on in t_all[edges > 0]:
-            w.rec.set_time(TIMELINE, duration=durations(t_on)[()])
+            w.rec.set_time(TIMELINE, duration=duration(t_on))
             w.rec.log(f"{base}/shape", shape)
             w.rows[f"{base}/shape"] = w.rows.get(f"{base}/shape", 0) + 1
         for t_off in t_all[edges < 0]:
-            w.rec.set_time(TIMELINE, duration=durations(t_off)[()])
+            w.rec.set_time(TIMELINE, duration=duration(t_off))
             w.rec.log(f"{base}/shape", rr.Clear(recursive=False))
             w.rows[f"{base}/shape"] = w.rows.get(f"{base}/shape", 0) + 1
         w.rec.reset_time()
