@@ -5,15 +5,20 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 
 from flowtrack.sim.batch.rows import column
 from flowtrack.sim.scenario.overrides import OverrideError, parse_value
 
-if TYPE_CHECKING:  # report imports this module
-    from flowtrack.sim.batch.report import ScenarioFacts
+
+class _Bounded(Protocol):
+    """What a plot reads of a scenario's facts (report.ScenarioFacts): its bound per metric."""
+
+    @property
+    def bounds(self) -> Mapping[str, float]: ...
+
 
 #: Metrics plotted against every grid key.
 GRID_METRICS: tuple[str, ...] = ("min_clearance_m", "standoff_error_rms_m", "height_error_rms_m")
@@ -40,7 +45,7 @@ def plot_distribution(
     xlabel: str,
     path: Path,
     title: str,
-    facts: Mapping[tuple[str, str], ScenarioFacts | str] | None = None,
+    facts: Mapping[tuple[str, str], _Bounded | str] | None = None,
 ) -> tuple[bool, list[str]]:
     """Histogram of ``key`` per (scenario, model, planner), each scenario's bound as a dashed line.
 
