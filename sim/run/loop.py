@@ -214,7 +214,7 @@ def _fly(
     target_fix = None
     obstacle_fixes: dict = {}
     estimate = (math.nan, math.nan, math.nan)
-    saturated: tuple[str, ...] = ()
+    saturated: tuple[Limit, ...] = ()
     escaping = EscapeTurn.NONE
     last = n_ticks - 1
     times = np.arange(n_ticks) / rate

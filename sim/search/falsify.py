@@ -178,6 +178,7 @@ def falsify(req: Request, log=print) -> Outcome:
     req = check(req)
     _open(req)
     ledger = Ledger(req.out)
+    assert req.popsize is not None, "check() fills in the popsize"
     setup = Setup(req.family, req.seed, req.budget, int(req.popsize), req.overrides, req.out)
     search = make_search(req.search, setup, req.sigma0)
     cand_dir = req.out / "candidates"

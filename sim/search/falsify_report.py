@@ -11,9 +11,10 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+from typing import overload
 
 from flowtrack.sim.batch.rows import ResultRow
-from flowtrack.sim.search.ledger import atomic_write
+from flowtrack.sim.search.ledger import CandidateRow, atomic_write
 from flowtrack.sim.search.strategies import OBJECTIVES
 
 SUMMARY_FILE = "summary.json"
@@ -25,7 +26,11 @@ def _num(x) -> str:
     return "-" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.2f}"
 
 
-def _facts(row) -> dict | None:
+@overload
+def _facts(row: CandidateRow | ResultRow) -> dict: ...
+@overload
+def _facts(row: None) -> None: ...
+def _facts(row: CandidateRow | ResultRow | None) -> dict | None:
     """The values a report gives of one run (a candidates.csv row or a batch row)."""
     if row is None:
         return None

@@ -12,6 +12,7 @@ import csv
 import math
 import os
 import sys
+from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from pathlib import Path
 
@@ -43,23 +44,25 @@ class CandidateRow:
         return out
 
     @classmethod
-    def from_cells(cls, cells: dict[str, str | None]) -> "CandidateRow":
-        def opt_float(k):
-            return None if not cells[k] else float(cells[k])  # type: ignore[arg-type]
+    def from_cells(cls, cells: Mapping[str, str]) -> "CandidateRow":
+        """One ledger row (every cell present: the reader drops a short row before it gets here)."""
 
-        score = float(cells["score"])  # type: ignore[arg-type]
+        def opt_float(k: str) -> float | None:
+            return None if not cells[k] else float(cells[k])
+
+        score = float(cells["score"])
         if not math.isfinite(score):
             raise ValueError("score is not finite")
         return cls(
             int(cells["eval"]),
             str(cells["id"]),
-            int(cells["generation"]),  # type: ignore[arg-type]
+            int(cells["generation"]),
             str(cells["search"]),
             str(cells["file"]),
-            int(cells["draws"]),  # type: ignore[arg-type]
+            int(cells["draws"]),
             str(cells["model"]),
             str(cells["termination"]),
-            None if not cells["collisions"] else int(cells["collisions"]),  # type: ignore[arg-type]
+            None if not cells["collisions"] else int(cells["collisions"]),
             opt_float("min_clearance_m"),
             opt_float("standoff_error_rms_m"),
             score,

@@ -28,9 +28,11 @@ import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from statistics import NormalDist
+from types import FrameType
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from flowtrack.sim.scenario.fairness import broken_rule
 from flowtrack.sim.scenario.generate import FAMILIES, GenerateError, draw
@@ -59,7 +61,7 @@ class UnitDraws:
     :attr:`keys` (how :func:`layout` learns the places).
     """
 
-    def __init__(self, u: Sequence[float], slots: Mapping[Key, int] | None = None):
+    def __init__(self, u: ArrayLike, slots: Mapping[Key, int] | None = None):
         self.u = np.clip(np.asarray(u, dtype=float).reshape(-1), EDGE, 1.0 - EDGE)
         self.slots = slots
         self.keys: list[Key] = []
@@ -67,8 +69,8 @@ class UnitDraws:
         self._alive: list = []  # the frames of this draw, held so that their ids stay unique
 
     def _path(self) -> tuple:
-        chain = []
-        f = sys._getframe(3)  # the drawing code that called uniform/normal/integers/choice
+        chain: list[FrameType] = []
+        f: FrameType | None = sys._getframe(3)  # the drawing code that called uniform/normal/integers/choice
         while f is not None:
             chain.append(f)
             if f.f_code is _DRAW:
@@ -78,7 +80,8 @@ class UnitDraws:
             chain = chain[:1]  # not called from draw(): the calling place alone
         chain.reverse()
         self._alive.extend(chain)
-        parts, scope = [], ()
+        parts: list[tuple[str, int, int]] = []
+        scope: tuple[int, ...] = ()
         for level, fr in enumerate(chain):
             scope = (*scope, id(fr))
             seen = self._count.setdefault((scope, fr.f_lasti), [])
@@ -133,7 +136,7 @@ def layout(family: str) -> dict[Key, int]:
     keys: set[Key] = set()
     for p in [np.ones(big), np.zeros(big), *probe.uniform(size=(PROBES, big))]:
         rng = UnitDraws(p)
-        draw(fam, rng, "probe", 0)  # type: ignore[arg-type]
+        draw(fam, rng, "probe", 0)  # type: ignore[arg-type]  # UnitDraws duck-types the np.random.Generator methods draw() calls
         keys.update(rng.keys)
     return {k: i for i, k in enumerate(sorted(keys))}
 
@@ -143,11 +146,9 @@ def dimension(family: str) -> int:
     return len(layout(family))
 
 
-def encounter(
-    family: str, u: Sequence[float], name: str, seed: int, overrides: Mapping[str, Any] | None = None
-) -> dict:
+def encounter(family: str, u: ArrayLike, name: str, seed: int, overrides: Mapping[str, Any] | None = None) -> dict:
     """The raw scenario table of point ``u`` of ``family``, with ``overrides`` (dotted keys) set."""
-    raw = draw(_family(family), UnitDraws(u, layout(family)), name, seed)  # type: ignore[arg-type]
+    raw = draw(_family(family), UnitDraws(u, layout(family)), name, seed)  # type: ignore[arg-type]  # UnitDraws duck-types the np.random.Generator methods draw() calls
     return with_overrides(raw, overrides, Path(f"{name}.toml"))
 
 
