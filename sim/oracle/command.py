@@ -16,8 +16,12 @@ import math
 import sys
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from flowtrack.sim.scenario.spec import POINT_MASS
+
+if TYPE_CHECKING:
+    from flowtrack.sim.run.results import RunResult
 
 ORACLE_VERSION = 1  # bump when the oracle's result may change: invalidates the cache
 DEFAULT_CACHE = Path("runs") / "oracle-cache.json"
@@ -107,7 +111,15 @@ def oracle_standoff_rms(
     if res.run is None:
         raise OracleFailed(f"{path}: no oracle path passed the replay check")
     _write_cache(cache, _cache_key(path, seed), res)
-    return float(res.run.metrics.standoff_error_rms_m)
+    return float(_settled_rms(res.run, path, "oracle"))
+
+
+def _settled_rms(run: RunResult, path: Path, who: str) -> float:
+    """The run's settled standoff error RMS; a run with no settled sample has none to score."""
+    value = run.metrics.standoff_error_rms_m
+    if value is None:
+        raise OracleFailed(f"{path}: the {who} run has no settled samples (no standoff error RMS)")
+    return value
 
 
 def planner_score(
@@ -133,8 +145,8 @@ def planner_score(
         hit = {"oracle_m": res.run.metrics.standoff_error_rms_m, "solve_s": res.solve_s}
     return ScoreRow(
         scenario.name,
-        runs[False].metrics.standoff_error_rms_m,
-        runs[True].metrics.standoff_error_rms_m,
+        _settled_rms(runs[False], path, "fixed planner's"),
+        _settled_rms(runs[True], path, "optimised planner's"),
         float(hit["oracle_m"]),
         float(hit["solve_s"]),
     )

@@ -18,6 +18,7 @@ from flowtrack.sim.run.loop import make_vehicle, run_scenario, uav_limits
 from flowtrack.sim.run.metrics import compute_metrics, evaluate
 from flowtrack.sim.run.results import RunResult, Termination
 from flowtrack.sim.scenario.spec import POINT_MASS, Scenario
+from flowtrack.sim.vehicles.pointmass import PointMassVehicle
 from flowtrack.sim.world.truth import ObstacleTruth, TargetTruth
 
 NODE_DT_S = 0.5  # shooting interval (60 ticks at 120 Hz)
@@ -90,6 +91,7 @@ def build_problem(
     settle = scenario.expect.settle_s or 0.0
     weight = ((node_t >= settle) & (node_t <= scenario.duration_s + 1e-9)).astype(float)
     vehicle = make_vehicle(scenario, limits)
+    assert isinstance(vehicle, PointMassVehicle), "the oracle's problem is flown point-mass"
     st = vehicle.state()
     start = np.array([*st.position_m, vehicle.heading])
     nodes = []
@@ -101,7 +103,7 @@ def build_problem(
         dt,
         n,
         limits.speed_mps,
-        tuple(scenario.environment.wind_mps),
+        (*scenario.environment.wind_mps,),  # a tuple of three, whatever sequence the scenario holds
         limits.max_turn_rate_rad_s,
         limits.max_climb_rad,
         limits.max_dive_rad,

@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -220,7 +221,7 @@ def solve(
         [(np.asarray(guess_states, float) / STATE_SCALE).ravel(), np.asarray(guess_controls, float).ravel()]
     )
     x0 = np.clip(x0, lbx, ubx)
-    opts = {
+    opts: dict[str, Any] = {
         "print_time": False,
         "ipopt": {
             "print_level": print_level,
@@ -238,7 +239,8 @@ def solve(
             **(ipopt_options or {}),
         },
     }
-    solver = ca.nlpsol("oracle", "ipopt", {"x": z, "f": J, "g": ca.vertcat(*g)}, opts)
+    problem = {"x": z, "f": J, "g": ca.vertcat(*g)}
+    solver = ca.nlpsol("oracle", "ipopt", problem, opts)
     res = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=np.concatenate(lbg), ubg=np.concatenate(ubg))
     stats = solver.stats()
     sol = np.asarray(res["x"]).ravel()

@@ -38,6 +38,7 @@ def busy_processes(n: int):
                 )
             )
         for p in procs:
+            assert p.stdout is not None  # opened with stdout=PIPE
             if p.stdout.readline().strip() != b"spinning":
                 raise RuntimeError(f"busy_processes: spinner {p.pid} did not start")
         yield procs

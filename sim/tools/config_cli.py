@@ -19,10 +19,11 @@ EXIT_OK, EXIT_DIFFERS, EXIT_USAGE = 0, 1, 2
 
 
 def config_command(write: str | None = None, check: str | None = None) -> int:
-    if not (write or check):
+    target = write or check
+    if not target:
         print(table())
         return EXIT_OK
-    path = Path(write or check)
+    path = Path(target)
     try:
         text = path.read_text(encoding="utf-8")
         wanted = replace_table(text, table())

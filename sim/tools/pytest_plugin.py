@@ -283,7 +283,8 @@ class ScenarioItem(pytest.Item):
             ]
             raise ScenarioRunFailed("\n".join(lines))
 
-    def repr_failure(self, excinfo: pytest.ExceptionInfo[BaseException], style=None) -> str:
+    # Returns what pytest.Item.repr_failure does: a str, or a TerminalRepr (pytest's private _pytest module).
+    def repr_failure(self, excinfo: pytest.ExceptionInfo[BaseException], style=None):
         if isinstance(excinfo.value, ScenarioRunFailed):
             return str(excinfo.value)
         return super().repr_failure(excinfo, style=style)

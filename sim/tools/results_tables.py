@@ -214,7 +214,7 @@ def every_scenario_table(data: Path) -> list[str]:
     with open(data / "every-scenario.csv", newline="", encoding="utf-8") as f:
         rows = [r for r in csv.DictReader(f) if r["seed_index"] == "0"]
 
-    def f(key: str, digits: int) -> str:
+    def cell(key: str, digits: int) -> str:
         return fmt_number(float_cell(r[key]), digits)
 
     body = []
@@ -225,14 +225,14 @@ def every_scenario_table(data: Path) -> list[str]:
                 r["scenario"],
                 r["model"],
                 r["collisions"],
-                f("min_clearance_m", 1),
-                f("standoff_error_rms_m", 2),
-                f("standoff_error_max_m", 1),
-                f("height_error_rms_m", 2),
-                f("settle_time_s", 1),
-                f("target_estimate_rmse_m", 2),
-                f"{f('planner_ms_mean', 2)}/{f('planner_ms_max', 1)}",
-                f("wall_time_s", 1),
+                cell("min_clearance_m", 1),
+                cell("standoff_error_rms_m", 2),
+                cell("standoff_error_max_m", 1),
+                cell("height_error_rms_m", 2),
+                cell("settle_time_s", 1),
+                cell("target_estimate_rmse_m", 2),
+                f"{cell('planner_ms_mean', 2)}/{cell('planner_ms_max', 1)}",
+                cell("wall_time_s", 1),
                 verdict,
             ]
         )

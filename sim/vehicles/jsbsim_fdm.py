@@ -27,14 +27,13 @@ from flowtrack.sim.vehicles.aircraft_data import AIRCRAFT_DIR, AircraftData, loa
 from flowtrack.sim.vehicles.autopilot import Autopilot
 from flowtrack.sim.vehicles.base import Environment, InitialCondition, Limit, Turbulence
 from flowtrack.sim.vehicles.divergence import DivergenceWatch
+from flowtrack.sim.vehicles.geodesy import geodetic_of_enu
 
 M_PER_FT = 0.3048
 MPS_PER_KT = 0.514444
 STOCK_ROOT = Path(jsbsim.get_default_root_dir())
 DEFAULT_ORIGIN_LAT_DEG = 47.0
 DEFAULT_ORIGIN_LON_DEG = 8.0
-WGS84_A_M = 6378137.0
-WGS84_E2 = 6.69437999014e-3
 
 # MIL-F-8785C turbulence: JSBSim's severity index (exceedance 1e-2, 1e-3, 1e-5), wind at 20 ft (15, 30, 45 kt).
 _TURBULENCE = {
@@ -106,21 +105,6 @@ def known_model(model: str) -> bool:
     return _project_model_file(model).is_file() or _stock_model_file(model).is_file()
 
 
-def _geodetic_of_enu(
-    origin_lat_deg: float, origin_lon_deg: float, east_m: float, north_m: float
-) -> tuple[float, float]:
-    """Latitude and longitude (deg) of a point ``east_m``/``north_m`` from the origin (WGS-84
-    radii of curvature at the origin; the error is far below a metre over scenario sizes)."""
-    lat = math.radians(origin_lat_deg)
-    s2 = math.sin(lat) ** 2
-    r_meridian = WGS84_A_M * (1.0 - WGS84_E2) / (1.0 - WGS84_E2 * s2) ** 1.5
-    r_normal = WGS84_A_M / math.sqrt(1.0 - WGS84_E2 * s2)
-    return (
-        origin_lat_deg + math.degrees(north_m / r_meridian),
-        origin_lon_deg + math.degrees(east_m / (r_normal * math.cos(lat))),
-    )
-
-
 def _load_fdm(model: str, rate_hz: int) -> jsbsim.FGFDMExec:
     """A fresh FGFDMExec with ``model`` loaded (project aircraft first, then stock)."""
     logger = _quiet_logger()
@@ -172,6 +156,14 @@ def jsbsim_seed(seed: int) -> int:
     return int(state[0]) & ((1 << JSBSIM_SEED_BITS) - 1)
 
 
+def _node(pm: jsbsim.FGPropertyManager, name: str) -> jsbsim.FGPropertyNode:
+    """The property node ``name`` (JSBSim returns None for a property it does not have)."""
+    node = pm.get_node(name)
+    if node is None:
+        raise RuntimeError(f"JSBSim has no property {name!r}")
+    return node
+
+
 def _prepare(
     model: str,
     initial: InitialCondition,
@@ -185,7 +177,7 @@ def _prepare(
     """Load, place, start, wind, trim, then switch the turbulence on."""
     fdm = _load_fdm(model, rate_hz)
     x0, y0, z0 = (float(v) for v in initial.position_m)
-    lat, lon = _geodetic_of_enu(origin_lat_deg, origin_lon_deg, x0, y0)
+    lat, lon = geodetic_of_enu(origin_lat_deg, origin_lon_deg, x0, y0)
     fdm["ic/terrain-elevation-ft"] = 0.0
     fdm["ic/lat-geod-deg"] = lat
     fdm["ic/long-gc-deg"] = lon
@@ -267,8 +259,8 @@ class JsbsimVehicle:
         self._dt_s = 1.0 / self.rate_hz
         self._run = fdm.run
         pm = fdm.get_property_manager()
-        get = lambda name: pm.get_node(name).get_double_value
-        put = lambda name: pm.get_node(name).set_double_value
+        get = lambda name: _node(pm, name).get_double_value
+        put = lambda name: _node(pm, name).set_double_value
         # bound getters/setters of cached nodes: the per-step path does no string lookups
         self._phi, self._theta, self._psi = get("attitude/phi-rad"), get("attitude/theta-rad"), get("attitude/psi-rad")
         self._p, self._q, self._r = map(get, ("velocities/p-rad_sec", "velocities/q-rad_sec", "velocities/r-rad_sec"))

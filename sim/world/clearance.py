@@ -322,7 +322,7 @@ def signed_distance(geometry: ObstacleGeometry, points_m: np.ndarray) -> np.ndar
     shape = geometry.shape
     if shape in _CLOSED_FORM:
         if shape is Shape.SPHERE:
-            p = (geometry.radius_m, 0.0, 0.0)
+            p: tuple[float, ...] = (geometry.radius_m, 0.0, 0.0)
         elif shape is Shape.BOX:
             p = tuple(float(v) for v in geometry.size_m)
         else:
