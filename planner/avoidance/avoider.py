@@ -125,6 +125,8 @@ class Avoider:
             [o.moving or o.appear_s is not None or o.disappear_s is not None for o in self.obstacles], bool
         ).reshape(-1)
         self._local = LocalSet(base.centers, self._all_extent_m, dynamic, config.avoidance.sensing_range_m)
+        # The optimiser's last choice for every obstacle, kept here across local sets (its rebase).
+        self._last_all = np.tile(self.default_coeffs, (len(self.obstacles), 1))
         self.optimizer = None
         if config.optimiser.enabled:
             from flowtrack.planner.optimize.optimizer import RecedingHorizonOptimizer
@@ -168,8 +170,9 @@ class Avoider:
         if not self._local.update(position_m):
             return
         new = self._local.ids
+        assert new is not None
         if self.optimizer is not None:
-            self.optimizer.rebase(old, new, len(self.obstacles), self.default_coeffs)
+            self.optimizer.rebase(old, new, self._last_all, self.default_coeffs)
         self._use(new)
 
     def warm_up(self) -> None:
@@ -256,10 +259,10 @@ class Avoider:
         horizon = 0
         any_active = bool(active.any())
         job = None
-        if self.guard is not None and any_active:
+        g = self.guard
+        if g is not None and any_active:
             # The guard's problem is known before the coefficients: the optimiser may decide it
             # beside its last rollout (RecedingHorizonOptimizer.choose).
-            g = self.guard
             tpos, tvel = target_path(target_tracker.estimate_at(time_s), g.n_steps, g.dt)
             job = g.prepare(
                 uav.position_m, uav.course_rad, uav.climb_rad, Fluid.LGVF, tpos, tvel, self._lgvf, situation, active
@@ -279,8 +282,8 @@ class Avoider:
             coeffs,
         )
         escape = EscapeTurn.NONE
-        if job is not None:
-            escape = self.guard.decide(job, coeffs).turn
+        if g is not None and job is not None:
+            escape = g.decide(job, coeffs).turn
         # The coefficients in force, as immutable records; held cycles repeat the last ones.
         key = coeffs.tobytes() + active.tobytes()
         if key != self._chosen_key:

@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import functools
 import itertools
+from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -51,7 +52,7 @@ from flowtrack.planner.avoidance.superellipsoid import fibonacci_sphere as fibon
 from flowtrack.planner.avoidance.superellipsoid import superellipsoid_radial_points as superellipsoid_radial_points
 from flowtrack.planner.avoidance.superellipsoid import superellipsoid_surface_points as superellipsoid_surface_points
 from flowtrack.planner.avoidance.superellipsoid import superellipsoid_unit_normals as superellipsoid_unit_normals
-from flowtrack.planner.types import ObstacleGeometry, Shape, Vec3
+from flowtrack.planner.types import ObstacleGeometry, Shape, Vec3, as_vec3
 
 # Default cylinder z exponent r (docs/method.md §4.1) and box exponent (all three axes).
 CYLINDER_R = 4.0
@@ -82,8 +83,8 @@ class Surrogate:
 
     def moved_to(self, center_m: Vec3, velocity_mps: Vec3 | None = None) -> "Surrogate":
         """The same surrogate at another centre (the anchor of a moving obstacle)."""
-        vel = self.velocity_mps if velocity_mps is None else tuple(float(v) for v in velocity_mps)
-        return replace(self, center_m=tuple(float(v) for v in center_m), velocity_mps=vel)
+        vel = self.velocity_mps if velocity_mps is None else as_vec3(velocity_mps)
+        return replace(self, center_m=as_vec3(center_m), velocity_mps=vel)
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -112,7 +113,7 @@ class ObstaclePack:
         return int(self.centers.shape[0])
 
 
-_SHAPE_VERSIONS = itertools.count(1)
+_SHAPE_VERSIONS: Iterator[int] = itertools.count(1)
 
 
 def pack(surrogates) -> ObstaclePack:
@@ -168,7 +169,7 @@ def surrogate_from_geometry(
         yaw = geometry.yaw_rad
     elif shape is Shape.SUPERELLIPSOID:
         axes = np.asarray(geometry.semi_axes_m, float) + m
-        exps = tuple(float(v) for v in geometry.exponents)
+        exps = as_vec3(geometry.exponents)
         yaw = geometry.yaw_rad
     elif shape is Shape.CYLINDER:
         axes = np.array([geometry.radius_m + m, geometry.radius_m + m, geometry.height_m + m])
@@ -188,13 +189,13 @@ def surrogate_from_geometry(
     if m == 0.0 and shape is Shape.SPHERE:
         kappa = 1.0
     else:
-        kappa = enclosure_factor(shape_key(geometry), m, tuple(float(v) for v in axes), tuple(float(v) for v in exps))
+        kappa = enclosure_factor(shape_key(geometry), m, as_vec3(axes), as_vec3(exps))
     return Surrogate(
-        center_m=tuple(float(v) for v in geometry.anchor_m),
-        semi_axes_m=tuple(float(v) for v in axes * kappa),
-        exponents=tuple(float(v) for v in exps),
+        center_m=as_vec3(geometry.anchor_m),
+        semi_axes_m=as_vec3(axes * kappa),
+        exponents=as_vec3(exps),
         yaw_rad=float(yaw),
-        velocity_mps=tuple(float(v) for v in velocity_mps),
+        velocity_mps=as_vec3(velocity_mps),
         scale=float(kappa),
     )
 

@@ -108,19 +108,17 @@ class Held:
         return replace(self, active_key=active.tobytes(), coefficients=table, keep_idx=keep_idx)
 
 
-def rebase(last, last_all, held, old_ids, new_ids, n_obstacles: int, default):
+def rebase(last: np.ndarray, held: Held | None, old_ids: np.ndarray, new_ids: np.ndarray, store: np.ndarray, default):
     """The optimiser's memory when the situation's obstacles become the planner's obstacles
-    ``new_ids`` instead of ``old_ids`` (sorted indices into its ``n_obstacles``;
-    flowtrack.planner.avoidance.nearby): the last chosen coefficients ``last`` (K, 3) of each
-    obstacle (kept for all of them in ``last_all`` (N, 3)) and the held choice follow the
-    obstacles, so every choice is the one a situation of all obstacles would give.  ``default``
-    (3,) the default coefficients, those of every obstacle never chosen for.  Returns the new
-    (last, last_all, held)."""
-    if last is not None:
-        if last_all is None:
-            last_all = np.tile(np.asarray(default, float), (int(n_obstacles), 1))
-        last_all[old_ids] = last
-        last = last_all[new_ids].copy()
+    ``new_ids`` instead of ``old_ids`` (sorted indices; flowtrack.planner.avoidance.nearby): the
+    last chosen coefficients ``last`` (K, 3) go into ``store`` (N, 3), the caller's table of
+    every obstacle's (its rows start as ``default`` (3,), those of an obstacle never chosen
+    for), and come back for ``new_ids``; the held choice follows its obstacles.  So every choice is the
+    one a situation of all obstacles would give.  ``last`` of another length than ``old_ids``
+    is the optimiser's empty start: it stays.  Returns the new (last, held, new_ids as int64)."""
+    if last.shape[0] == old_ids.size:
+        store[old_ids] = last
+        last = store[new_ids].copy()
     if held is not None:
         held = held.rebased(old_ids, new_ids, default)
-    return last, last_all, held
+    return last, held, np.asarray(new_ids, np.int64)

@@ -21,20 +21,19 @@ import jsbsim
 import numpy as np
 
 from flowtrack.planner.types import Guidance, UavLimits, UavState, compass_deg_from_course, wrap_pi
-from flowtrack.sim.run.results import Termination
 from flowtrack.sim.scenario.paths import find_aircraft_file
 from flowtrack.sim.vehicles import base  # the divergence criteria
 from flowtrack.sim.vehicles.aircraft_data import AIRCRAFT_DIR, AircraftData, load_aircraft_data
 from flowtrack.sim.vehicles.autopilot import Autopilot
-from flowtrack.sim.vehicles.base import Environment, InitialCondition, Limit, Turbulence, VehicleDiverged
+from flowtrack.sim.vehicles.base import Environment, InitialCondition, Limit, Turbulence
+from flowtrack.sim.vehicles.divergence import DivergenceWatch
+from flowtrack.sim.vehicles.geodesy import geodetic_of_enu
 
 M_PER_FT = 0.3048
 MPS_PER_KT = 0.514444
 STOCK_ROOT = Path(jsbsim.get_default_root_dir())
 DEFAULT_ORIGIN_LAT_DEG = 47.0
 DEFAULT_ORIGIN_LON_DEG = 8.0
-WGS84_A_M = 6378137.0
-WGS84_E2 = 6.69437999014e-3
 
 # MIL-F-8785C turbulence: JSBSim's severity index (exceedance 1e-2, 1e-3, 1e-5), wind at 20 ft (15, 30, 45 kt).
 _TURBULENCE = {
@@ -106,21 +105,6 @@ def known_model(model: str) -> bool:
     return _project_model_file(model).is_file() or _stock_model_file(model).is_file()
 
 
-def _geodetic_of_enu(
-    origin_lat_deg: float, origin_lon_deg: float, east_m: float, north_m: float
-) -> tuple[float, float]:
-    """Latitude and longitude (deg) of a point ``east_m``/``north_m`` from the origin (WGS-84
-    radii of curvature at the origin; the error is far below a metre over scenario sizes)."""
-    lat = math.radians(origin_lat_deg)
-    s2 = math.sin(lat) ** 2
-    r_meridian = WGS84_A_M * (1.0 - WGS84_E2) / (1.0 - WGS84_E2 * s2) ** 1.5
-    r_normal = WGS84_A_M / math.sqrt(1.0 - WGS84_E2 * s2)
-    return (
-        origin_lat_deg + math.degrees(north_m / r_meridian),
-        origin_lon_deg + math.degrees(east_m / (r_normal * math.cos(lat))),
-    )
-
-
 def _load_fdm(model: str, rate_hz: int) -> jsbsim.FGFDMExec:
     """A fresh FGFDMExec with ``model`` loaded (project aircraft first, then stock)."""
     logger = _quiet_logger()
@@ -172,6 +156,14 @@ def jsbsim_seed(seed: int) -> int:
     return int(state[0]) & ((1 << JSBSIM_SEED_BITS) - 1)
 
 
+def _node(pm: jsbsim.FGPropertyManager, name: str) -> jsbsim.FGPropertyNode:
+    """The property node ``name`` (JSBSim returns None for a property it does not have)."""
+    node = pm.get_node(name)
+    if node is None:
+        raise RuntimeError(f"JSBSim has no property {name!r}")
+    return node
+
+
 def _prepare(
     model: str,
     initial: InitialCondition,
@@ -185,7 +177,7 @@ def _prepare(
     """Load, place, start, wind, trim, then switch the turbulence on."""
     fdm = _load_fdm(model, rate_hz)
     x0, y0, z0 = (float(v) for v in initial.position_m)
-    lat, lon = _geodetic_of_enu(origin_lat_deg, origin_lon_deg, x0, y0)
+    lat, lon = geodetic_of_enu(origin_lat_deg, origin_lon_deg, x0, y0)
     fdm["ic/terrain-elevation-ft"] = 0.0
     fdm["ic/lat-geod-deg"] = lat
     fdm["ic/long-gc-deg"] = lon
@@ -267,25 +259,16 @@ class JsbsimVehicle:
         self._dt_s = 1.0 / self.rate_hz
         self._run = fdm.run
         pm = fdm.get_property_manager()
-        get = lambda name: pm.get_node(name).get_double_value
-        put = lambda name: pm.get_node(name).set_double_value
+        get = lambda name: _node(pm, name).get_double_value
+        put = lambda name: _node(pm, name).set_double_value
         # bound getters/setters of cached nodes: the per-step path does no string lookups
         self._phi, self._theta, self._psi = get("attitude/phi-rad"), get("attitude/theta-rad"), get("attitude/psi-rad")
-        self._p, self._q, self._r = (
-            get("velocities/p-rad_sec"),
-            get("velocities/q-rad_sec"),
-            get("velocities/r-rad_sec"),
-        )
+        self._p, self._q, self._r = map(get, ("velocities/p-rad_sec", "velocities/q-rad_sec", "velocities/r-rad_sec"))
         self._beta, self._alpha = get("aero/beta-rad"), get("aero/alpha-rad")
-        self._vt = get("velocities/vtrue-fps")
-        self._vn, self._ve, self._vd = (
-            get("velocities/v-north-fps"),
-            get("velocities/v-east-fps"),
-            get("velocities/v-down-fps"),
-        )
+        self._vt, self._vn = get("velocities/vtrue-fps"), get("velocities/v-north-fps")
+        self._ve, self._vd = get("velocities/v-east-fps"), get("velocities/v-down-fps")
         self._pn, self._pe = get("position/from-start-neu-n-ft"), get("position/from-start-neu-e-ft")
-        self._h_sl = get("position/h-sl-meters")
-        self._h_agl = get("position/h-agl-ft")
+        self._h_sl, self._h_agl = get("position/h-sl-meters"), get("position/h-agl-ft")
         self._gear_fz = get("forces/fbz-gear-lbs")
         self._sim_time = get("simulation/sim-time-sec")
         self._set_elevator, self._set_aileron = put("fcs/elevator-cmd-norm"), put("fcs/aileron-cmd-norm")
@@ -294,13 +277,10 @@ class JsbsimVehicle:
         self._throttle_nodes = [
             put(f"fcs/throttle-cmd-norm[{i}]") for i in range(1, int(fdm.get_propulsion().get_num_engines()))
         ]
-        self._stall_alpha_rad = env.stall_alpha_rad
-        self._stall_speed_fps = base.STALL_SPEED_FRACTION * env.stall_speed_mps / M_PER_FT
         self._min_speed_mps, self._max_speed_mps = env.min_speed_mps, env.max_speed_mps
-        self._persist_ticks = max(1, round(base.DEPARTURE_PERSIST_S * self.rate_hz / self.data.gains.outer_divisor))
-        self._stall_ticks = max(1, round(base.STALL_ALPHA_PERSIST_S * self.rate_hz / self.data.gains.outer_divisor))
-        self._departure_count = 0
-        self._stall_count = 0
+        self._watch = DivergenceWatch(
+            model, env.stall_alpha_rad, env.stall_speed_mps, self.rate_hz, self.data.gains.outer_divisor
+        )
         trim_alpha = self._theta() - math.atan2(-self._vd(), math.hypot(self._vn(), self._ve()))
         self.autopilot = Autopilot(
             self.data.gains,
@@ -379,41 +359,12 @@ class JsbsimVehicle:
     # --- internals ---
 
     def _check_and_update_outer(self) -> None:
-        vt = self._vt()
-        phi, theta = self._phi(), self._theta()
-        h_agl = self._h_agl()
-        t = self._sim_time()
-        if vt != vt or phi != phi or theta != theta or h_agl != h_agl:
-            raise VehicleDiverged(Termination.DIVERGED_NAN, f"{self.model}: JSBSim state became NaN at t={t:.2f} s")
-        if h_agl <= 0.0 or self._gear_fz() != 0.0:
-            raise VehicleDiverged(
-                Termination.GROUND_IMPACT,
-                f"{self.model}: hit the ground at t={t:.2f} s ({self._h_sl():.1f} m above the origin)",
-            )
-        if vt < self._stall_speed_fps:
-            raise VehicleDiverged(
-                Termination.STALL,
-                f"{self.model}: airspeed {vt * M_PER_FT:.1f} m/s, far below the stall, at t={t:.2f} s",
-            )
-        alpha = self._alpha()
-        self._stall_count = self._stall_count + 1 if alpha > self._stall_alpha_rad else 0
-        if self._stall_count >= self._stall_ticks:
-            raise VehicleDiverged(
-                Termination.STALL,
-                f"{self.model}: angle of attack {math.degrees(alpha):.0f} deg beyond the stall "
-                f"for {base.STALL_ALPHA_PERSIST_S:g} s at t={t:.2f} s",
-            )
-        departed = abs(phi) > base.DEPARTURE_BANK_RAD or abs(theta) > base.DEPARTURE_PITCH_RAD
-        self._departure_count = self._departure_count + 1 if departed else 0
-        if self._departure_count >= self._persist_ticks:
-            raise VehicleDiverged(
-                Termination.DEPARTURE,
-                f"{self.model}: departed controlled flight at t={t:.2f} s "
-                f"(bank {math.degrees(phi):.0f} deg, pitch {math.degrees(theta):.0f} deg)",
-            )
+        phi, theta, vt = self._phi(), self._theta(), self._vt() * M_PER_FT
+        h_agl, gear_loaded = self._h_agl() * M_PER_FT, self._gear_fz() != 0.0
+        self._watch.check(self._sim_time(), vt, self._alpha(), phi, theta, h_agl, gear_loaded, self._h_sl())
         vn, ve, vd = self._vn(), self._ve(), self._vd()
         vg = math.hypot(vn, ve)
-        self.autopilot.update_outer(vt * M_PER_FT, vg * M_PER_FT, math.atan2(vn, ve), math.atan2(-vd, vg))
+        self.autopilot.update_outer(vt, vg * M_PER_FT, math.atan2(vn, ve), math.atan2(-vd, vg))
 
 
 def trim_level(model: str, initial: InitialCondition, alpha_guess_deg: float = 0.0) -> tuple[float, float] | None:

@@ -67,16 +67,19 @@ def test_the_local_set_holds_every_active_obstacle_on_a_random_walk():
 
 def test_the_last_choices_follow_the_obstacles_across_local_sets():
     default = np.array([2.0, 2.0, 0.0])
+    store = np.tile(default, (12, 1))
     old, new = np.array([1, 4, 7]), np.array([4, 7, 9])
     last = np.array([[1.0, 1.0, 0.1], [3.0, 3.0, 0.3], [4.0, 4.0, 0.4]])
-    last, store, held = rebase(last, None, None, old, new, 12, default)
+    last, held, ids = rebase(last, None, old, new, store, default)
+    assert ids.tolist() == [4, 7, 9]
     assert held is None
     assert np.array_equal(last, [[3.0, 3.0, 0.3], [4.0, 4.0, 0.4], default])
     assert np.array_equal(store[1], [1.0, 1.0, 0.1]) and np.array_equal(store[0], default)
-    back, store, _ = rebase(last, store, None, new, old, 12, default)
+    back, _, _ = rebase(last, None, new, old, store, default)
     assert np.array_equal(back, [[1.0, 1.0, 0.1], [3.0, 3.0, 0.3], [4.0, 4.0, 0.4]])
-    # Nothing chosen yet: nothing to carry.
-    assert rebase(None, None, None, old, new, 12, default) == (None, None, None)
+    # Nothing chosen yet (the optimiser's empty start): nothing to carry, the start stays.
+    empty = np.zeros((0, 3))
+    assert rebase(empty, None, old, new, np.tile(default, (12, 1)), default)[0] is empty
 
 
 def test_a_held_choice_follows_its_obstacles_or_is_dropped():
