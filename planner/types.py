@@ -16,13 +16,21 @@ never sees ground truth.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from enum import Enum, IntEnum
-from typing import NamedTuple
+from typing import NamedTuple, SupportsFloat
 
 import numpy as np
 
 Vec3 = tuple[float, float, float]
+
+
+def as_vec3(v: Iterable[SupportsFloat]) -> Vec3:
+    """The three components of ``v`` (a tuple, a list, an array) as a tuple of Python floats."""
+    x, y, z = v
+    return (float(x), float(y), float(z))
+
 
 GRAVITY_MPS2 = 9.80665
 
@@ -84,7 +92,7 @@ class ObstacleGeometry:
         """The same shape with its anchor at ``anchor_m``."""
         return ObstacleGeometry(
             self.shape,
-            tuple(float(v) for v in anchor_m),
+            as_vec3(anchor_m),
             self.radius_m,
             self.height_m,
             self.semi_axes_m,

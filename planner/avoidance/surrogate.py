@@ -40,11 +40,12 @@ from __future__ import annotations
 import functools
 import itertools
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from flowtrack.planner.types import ObstacleGeometry, Shape, Vec3
+from flowtrack.planner.types import ObstacleGeometry, Shape, Vec3, as_vec3
 
 # Relative pad on κ: covers the sampling error of D's boundary (chord sag between sample
 # directions, ≲ 1e-4 relative with the sample counts below) so that Γ ≤ 1 holds on all of D.
@@ -84,8 +85,8 @@ class Surrogate:
 
     def moved_to(self, center_m: Vec3, velocity_mps: Vec3 | None = None) -> "Surrogate":
         """The same surrogate at another centre (the anchor of a moving obstacle)."""
-        vel = self.velocity_mps if velocity_mps is None else tuple(float(v) for v in velocity_mps)
-        return replace(self, center_m=tuple(float(v) for v in center_m), velocity_mps=vel)
+        vel = self.velocity_mps if velocity_mps is None else as_vec3(velocity_mps)
+        return replace(self, center_m=as_vec3(center_m), velocity_mps=vel)
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -114,7 +115,7 @@ class ObstaclePack:
         return int(self.centers.shape[0])
 
 
-_SHAPE_VERSIONS = itertools.count(1)
+_SHAPE_VERSIONS: Iterator[int] = itertools.count(1)
 
 
 def pack(surrogates) -> ObstaclePack:
@@ -295,7 +296,7 @@ def surrogate_from_geometry(
         yaw = geometry.yaw_rad
     elif shape is Shape.SUPERELLIPSOID:
         axes = np.asarray(geometry.semi_axes_m, float) + m
-        exps = tuple(float(v) for v in geometry.exponents)
+        exps = as_vec3(geometry.exponents)
         yaw = geometry.yaw_rad
     elif shape is Shape.CYLINDER:
         axes = np.array([geometry.radius_m + m, geometry.radius_m + m, geometry.height_m + m])
@@ -318,11 +319,11 @@ def surrogate_from_geometry(
         pts = _dilated_boundary_points(geometry, m)
         kappa = enclosure_scale(pts, axes, exps) * (1.0 + SCALE_PAD)
     return Surrogate(
-        center_m=tuple(float(v) for v in geometry.anchor_m),
-        semi_axes_m=tuple(float(v) for v in axes * kappa),
-        exponents=tuple(float(v) for v in exps),
+        center_m=as_vec3(geometry.anchor_m),
+        semi_axes_m=as_vec3(axes * kappa),
+        exponents=as_vec3(exps),
         yaw_rad=float(yaw),
-        velocity_mps=tuple(float(v) for v in velocity_mps),
+        velocity_mps=as_vec3(velocity_mps),
         scale=float(kappa),
     )
 
