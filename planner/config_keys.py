@@ -9,7 +9,7 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 from enum import Enum
-from typing import Any, Callable
+from typing import Any, Callable, TypedDict
 
 
 @dataclass(frozen=True, slots=True)
@@ -104,7 +104,17 @@ MAX_STEPS = 1000
 MAX_COUNT = 1000
 
 
-DEGREES = dict(unit="deg", to_field=math.radians, from_field=math.degrees)
-LENGTH = dict(unit="m", ge=MIN_LENGTH_M, le=MAX_LENGTH_M)
-WEIGHT = dict(ge=0.0, le=MAX_WEIGHT)
+class Rules(TypedDict, total=False):
+    """Keywords of :func:`key` that several keys share (spread as ``**LENGTH``)."""
+
+    unit: str
+    ge: float
+    le: float
+    to_field: Callable[[Any], Any]
+    from_field: Callable[[Any], Any]
+
+
+DEGREES = Rules(unit="deg", to_field=math.radians, from_field=math.degrees)
+LENGTH = Rules(unit="m", ge=MIN_LENGTH_M, le=MAX_LENGTH_M)
+WEIGHT = Rules(ge=0.0, le=MAX_WEIGHT)
 OPTIMISER_DOC = "used by the receding-horizon optimiser: "

@@ -33,6 +33,8 @@ def number_text(x: float | int) -> str:
 def type_text(k: Key) -> str:
     if k.kind != "choice":
         return k.kind
+    if k.choices is None:
+        raise ValueError(f"key {k.name}: a choice without its Enum of choices")
     names = [f'`"{m.value}"`' for m in k.choices]
     return names[0] if len(names) == 1 else ", ".join(names[:-1]) + " or " + names[-1]
 
