@@ -97,7 +97,7 @@ def configure() -> str:
         _mark_used(folder)
         _configured = str(folder)
         os.environ["NUMBA_CACHE_DIR"] = _configured
-        numba_config.CACHE_DIR = _configured
+        numba_config.CACHE_DIR = _configured  # type: ignore[attr-defined]  # numba.core.config sets its names from the environment at run time
     return _configured
 
 

@@ -49,7 +49,9 @@ class RolloutBackend(Protocol):
     """
 
     threads: int
-    runs_beside: bool
+
+    @property
+    def runs_beside(self) -> bool: ...  # read-only: BatchedKernel's is a property
 
     def run(self, X: np.ndarray, prob: Problem) -> tuple[np.ndarray, np.ndarray]: ...
 

@@ -132,11 +132,16 @@ class BatchedKernel:
             float(seed_costs[1]),
         )
 
+    def _last_buffers(self) -> PackedBuffers:
+        if self._last is None:
+            raise RuntimeError("BatchedKernel: no batch run yet")
+        return self._last
+
     def path0(self, n_steps: int) -> np.ndarray:
-        return self._last.path0[: n_steps + 1].copy()
+        return self._last_buffers().path0[: n_steps + 1].copy()
 
     def infl0(self) -> np.ndarray:
-        return self._last.infl0.copy()
+        return self._last_buffers().infl0.copy()
 
     # -- warm-up: the kernels compiled (or loaded) before the flight --------------------------
     def warm_up(self) -> None:

@@ -41,7 +41,7 @@ def kernel_threads() -> int:
 @functools.cache
 def _fast_threading_layer() -> bool:
     """Whether numba will launch parallel regions on OpenMP or TBB (not its workqueue)."""
-    layer = str(numba.config.THREADING_LAYER).lower()
+    layer = str(numba.config.THREADING_LAYER).lower()  # type: ignore[attr-defined]  # set from the environment at run time
     if layer == "workqueue":
         return False
     wanted = {"omp": ("omppool",), "tbb": ("tbbpool",)}.get(layer, ("tbbpool", "omppool"))

@@ -168,7 +168,7 @@ class _Evaluator:
         self.limit = int(limit)
         self.count = 0
         self.best_cost = math.inf
-        self.best_x = None
+        self.best_x: np.ndarray | None = None
         self._buf = PackedBuffers(BATCH, p.n_steps + 1, p.obstacles.size, kernel_threads())
         self._problem = pack_problem(
             p.opt_local, np.ascontiguousarray(p.defaults), p.state, p.n_steps, p.tpos, p.tvel, p.params, p.obstacles
@@ -312,6 +312,8 @@ def solve_offline(
             pass
     if budget > ev.count:  # the last few rollouts, too few for a simplex: more samples
         ev(latin_hypercube(rng, budget - ev.count, p.lower, p.upper))
+    if ev.best_x is None:
+        raise ValueError("optgap: no candidate had a finite cost")
     x_best = _wrap(ev.best_x, p)
     cost_best = min(ev.best_cost, cost_default, cost_realtime)
     return CycleGap(

@@ -88,7 +88,7 @@ class RecedingHorizonOptimizer:
         self.step_limits, self.lgvf, self.weights = records.step, records.lgvf, records.weights
         self.V0, self.dt = self.step_limits.V0, self.step_limits.dt
         self.n_particles = max(int(config.optimiser.pso_particles), 2)
-        self._last = None  # (K, 3) last chosen coefficients, per obstacle index
+        self._last = np.zeros((0, 3))  # (K, 3) last chosen coefficients, per obstacle index
         self._held: Held | None = None
         self._obstacles = SituationObstacles(config.optimiser.avoid_shell_m)
         self.reoptimize_period_s = float(
@@ -230,7 +230,7 @@ class RecedingHorizonOptimizer:
         """The cycle's inputs, or None without an active obstacle (then nothing is held)."""
         active = np.asarray(active, bool)
         coeffs = np.asarray(coeffs, float)
-        if self._last is None or self._last.shape != coeffs.shape:
+        if self._last.shape != coeffs.shape:  # the first cycle, or a new obstacle count
             self._last = coeffs.copy()
             self._held = None
         idx = np.nonzero(active)[0]  # np.flatnonzero of the 1-D mask, without its Python layers
@@ -357,7 +357,9 @@ class RecedingHorizonOptimizer:
                 (cyc.base_def, sel.default_cost, sel.default_cost) if rejected else (chosen, cost, sel.default_cost)
             )
             searched = (chosen, cost) if rejected else ()
-            self._log_problem(cyc.time_s, prob, idx, bounds, *returned, evaluations, iterations, *searched)
+            self._log_problem(
+                self.problem_log, cyc.time_s, prob, idx, bounds, *returned, evaluations, iterations, *searched
+            )
         if rejected:
             self._last[idx] = cyc.base_def
             self._held = None
@@ -387,8 +389,8 @@ class RecedingHorizonOptimizer:
             sel.opt_local,
         )
 
-    def _log_problem(self, *args) -> None:
-        """Append this full optimisation to ``problem_log`` (flowtrack.planner.optimize.optgap.capture)."""
+    def _log_problem(self, log: list, *args) -> None:
+        """Append this full optimisation to ``log``, the ``problem_log`` (flowtrack.planner.optimize.optgap)."""
         from flowtrack.planner.optimize.optgap import capture
 
-        self.problem_log.append(capture(self, *args))
+        log.append(capture(self, *args))

@@ -22,7 +22,7 @@ constants).
 from __future__ import annotations
 
 from collections import namedtuple
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numba import njit
@@ -43,8 +43,9 @@ BUF_COLS = ("x", "y", "z", "psi", "gmm", "ux", "uy", "uz", "track", "alt", "smoo
 BUF_ANGLES = ("course", "climb")
 
 
-def _index_record(name: str, fields: tuple) -> tuple:
-    """A named tuple whose every field holds its own position (numba freezes it)."""
+def _index_record(name: str, fields: tuple[str, ...]) -> Any:
+    """A named tuple whose every field holds its own position (numba freezes it); Any: its
+    class is made at run time, so its fields are unknown to a type checker."""
     return namedtuple(name, fields)(*range(len(fields)))
 
 

@@ -76,25 +76,36 @@ class RolloutBuffers(NamedTuple):
 
 def rollout_buffers(P: int, N1: int, K: int) -> RolloutBuffers:
     """Zeroed :class:`RolloutBuffers` (allocate once, reuse for every batch of ≤ P particles)."""
-    kp = [np.zeros((K, P)) for _ in range(4)]
-    cols = [np.zeros(P) for _ in range(8)]
-    per = [np.zeros((K, P)) for _ in range(5)]
     return RolloutBuffers(
-        *kp,
-        *cols,
-        *per,
-        np.zeros((K, 3)),
-        np.zeros(P),
-        np.zeros(P),
-        np.zeros(P),
-        np.zeros((P, N1, 3)),
-        np.zeros((P, N1)),
-        np.zeros((P, N1)),
-        np.zeros((P, N1, K)),
-        np.zeros((P, K)),
-        np.zeros(P),
-        np.zeros(P),
-        np.zeros((N_WORK, P)),
+        rho0=np.zeros((K, P)),
+        sigma0=np.zeros((K, P)),
+        ct=np.zeros((K, P)),
+        st=np.zeros((K, P)),
+        x=np.zeros(P),
+        y=np.zeros(P),
+        z=np.zeros(P),
+        psi=np.zeros(P),
+        gmm=np.zeros(P),
+        ux=np.zeros(P),
+        uy=np.zeros(P),
+        uz=np.zeros(P),
+        perx=np.zeros((K, P)),
+        pery=np.zeros((K, P)),
+        perz=np.zeros((K, P)),
+        gam=np.zeros((K, P)),
+        omega=np.zeros((K, P)),
+        centers=np.zeros((K, 3)),
+        track=np.zeros(P),
+        alt=np.zeros(P),
+        smooth=np.zeros(P),
+        path=np.zeros((P, N1, 3)),
+        course=np.zeros((P, N1)),
+        climb=np.zeros((P, N1)),
+        gamma=np.zeros((P, N1, K)),
+        infl=np.zeros((P, K)),
+        costs=np.zeros(P),
+        avoid=np.zeros(P),
+        work=np.zeros((N_WORK, P)),
     )
 
 

@@ -100,9 +100,8 @@ class ReseededGenerator:
 
     def seeded(self, values) -> np.random.Generator:
         """The Generator, in the state ``np.random.default_rng(list(values))`` starts in."""
-        w = self._words
-        generate_state4(np.array(entropy_words(values), np.int64), w)
-        w = [int(x) for x in w]
+        generate_state4(np.array(entropy_words(values), np.int64), self._words)
+        w = [int(x) for x in self._words]
         seed = (((w[1] << 32) | w[0]) << 64) | ((w[3] << 32) | w[2])
         inc = (((w[5] << 32) | w[4]) << 64) | ((w[7] << 32) | w[6])
         # pcg_setseq_128_srandom_r: state 0, inc = 2·initseq + 1, one step, + initstate, one step.

@@ -38,6 +38,7 @@ class SituationObstacles:
                 obstacle_set(situation.centers, situation.axes, situation.exps, situation.yaw, situation.velocities, gs)
             )
             self._key = situation.shape_version
+        assert self._static is not None  # made above for this shape version
         sub = self._static.subset(idx)
         sub.vecs[0] = situation.centers[idx]
         sub.vecs[3] = situation.velocities[idx]
