@@ -61,10 +61,11 @@ def build_planner(
     all build their planners here); ``options`` its own keys' settings (its ``Options``; None: the
     defaults of a planner that declares some)."""
     cls = planner_class(kind)
-    if getattr(cls, "Options", None) is None:
+    options_class = getattr(cls, "Options", None)
+    if options_class is None:
         planner = cls(config, limits, tuple(obstacles))
     else:
-        planner = cls(config, limits, tuple(obstacles), options=options if options is not None else cls.Options())
+        planner = cls(config, limits, tuple(obstacles), options=options if options is not None else options_class())
     # The one place kernels are compiled (or loaded from numba's cache) before a flight: a
     # planner's optional ``warm_up()``, so its first cycle costs what the others do.
     warm_up = getattr(planner, "warm_up", None)

@@ -29,6 +29,7 @@ from flowtrack.planner.types import (
     Guidance,
     KnownObstacle,
     MotionModel,
+    ObstacleCoefficients,
     PlannerDiagnostics,
     UavLimits,
     UavState,
@@ -160,11 +161,12 @@ class LgvfIfdsPlanner:
         tp = np.asarray(est.position_m)
         tv = np.asarray(est.velocity_mps)
         u = self._field(position, tp, tv)
-        coefficients = ()
+        coefficients: tuple[ObstacleCoefficients, ...] = ()
         planned = np.zeros((0, 3))
         horizon = 0
         obstacle_estimates: tuple = ()
         escape = EscapeTurn.NONE
+        ahead: np.ndarray | Vec3
         if self.avoid is not None:
             plan = self.avoid.plan(time_s, uav, self.tracker, tp, self.obstacle_trackers, u)
             ubar = plan.velocity_mps
@@ -202,7 +204,7 @@ class LgvfIfdsPlanner:
         )
         return self._guidance(time_s, uav, ubar, course_rate, diagnostics, escape)
 
-    def _course_rate(self, now: np.ndarray, ahead: np.ndarray) -> float:
+    def _course_rate(self, now: np.ndarray, ahead: np.ndarray | Vec3) -> float:
         """Forward difference of the course along the flow, limited to the UAV's turn rate."""
         if math.hypot(now[0], now[1]) < 1e-9 or math.hypot(ahead[0], ahead[1]) < 1e-9:
             return 0.0

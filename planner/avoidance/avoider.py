@@ -217,10 +217,10 @@ class Avoider:
         horizon = 0
         any_active = bool(active.any())
         job = None
-        if self.guard is not None and any_active:
+        g = self.guard
+        if g is not None and any_active:
             # The guard's problem is known before the coefficients: the optimiser may decide it
             # beside its last rollout (RecedingHorizonOptimizer.choose).
-            g = self.guard
             tpos, tvel = target_path(target_tracker.estimate_at(time_s), g.n_steps, g.dt)
             job = g.prepare(
                 uav.position_m, uav.course_rad, uav.climb_rad, Fluid.LGVF, tpos, tvel, self._lgvf, situation, active
@@ -240,8 +240,8 @@ class Avoider:
             coeffs,
         )
         escape = EscapeTurn.NONE
-        if job is not None:
-            escape = self.guard.decide(job, coeffs).turn
+        if g is not None and job is not None:
+            escape = g.decide(job, coeffs).turn
         # The coefficients in force, as immutable records; held cycles repeat the last ones.
         key = coeffs.tobytes() + active.tobytes()
         if key != self._chosen_key:

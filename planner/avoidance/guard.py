@@ -68,6 +68,12 @@ GRAZE_FRACTION = 0.25
 _TURNS = {int(t): t for t in EscapeTurn}  # the kernel's sign → EscapeTurn, without Enum lookup
 
 
+# guard_choose_packed's arguments before the coefficients (cycle, tpos, tvel, params, ovecs, oipow,
+# oscal, oactive) and after them (s3, s1, escape_steps): arrays all.
+GuardHead = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+GuardTail = tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
 class GuardJob:
     """One cycle's guard problem but for the coefficients (:meth:`TurnGuard.prepare`): the
     arguments of :func:`guard_choose_packed` as ``head`` (before ``coeffs``) and ``tail``
@@ -77,7 +83,7 @@ class GuardJob:
 
     __slots__ = ("head", "tail", "result", "key")
 
-    def __init__(self, head: tuple, tail: tuple):
+    def __init__(self, head: GuardHead, tail: GuardTail):
         self.head = head
         self.tail = tail
         self.result = np.zeros(4)
@@ -187,20 +193,20 @@ class TurnGuard:
         """This cycle's problem, all but the coefficients (arguments as in :meth:`check`)."""
         t0 = time.perf_counter()
         if self._static_key != pack.shape_version:
-            st = PackedObstacles.of(obstacle_set(pack.centers, pack.axes, pack.exps, pack.yaw, pack.velocities))
-            K = st.size
+            made = PackedObstacles.of(obstacle_set(pack.centers, pack.axes, pack.exps, pack.yaw, pack.velocities))
+            K = made.size
             # The kernel's own copy of the arrays: the static rows once, the centres and
             # velocities written in place each cycle (no allocation per cycle).
-            self._static = st
-            self._vecs = st.vecs.copy()
+            self._static = made
+            self._vecs = made.vecs.copy()
             self._scratch = (np.zeros((2, K, 3)), np.zeros((6, K)))
             self._static_key = pack.shape_version
-        st = self._static
-        vecs = self._vecs
+        st, vecs, scratch = self._static, self._vecs, self._scratch
+        assert st is not None and vecs is not None and scratch is not None  # made above for this shape version
         vecs[0] = pack.centers
         vecs[3] = pack.velocities
         self._params[LGVF_SLICE] = lgvf
-        s3, s1 = self._scratch
+        s3, s1 = scratch
         p = position_m
         cycle = np.array(
             GuardCycle(

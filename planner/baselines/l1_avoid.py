@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flowtrack.planner.baselines.common import Surrogates, Trackers, beyond, gamma_of, guidance, level_guidance
+from flowtrack.planner.baselines.common import Placed, Surrogates, Trackers, beyond, gamma_of, guidance, level_guidance
 from flowtrack.planner.config import PlannerConfig
 from flowtrack.planner.config_keys import key
 from flowtrack.planner.types import Fix, Guidance, KnownObstacle, UavLimits, UavState, wrap_pi
@@ -86,7 +86,7 @@ class L1AvoidPlanner:
         """Compile (or load) the EKF's kernels (flowtrack.planner.interface.build_planner calls it)."""
         self.trackers.warm_up()
 
-    def conflict(self, time_s: float, uav: UavState) -> tuple[float, object] | None:
+    def conflict(self, time_s: float, uav: UavState) -> tuple[float, Placed] | None:
         """(t_c, placed obstacle) of the first sample of the straight path ahead inside a surrogate."""
         p = np.asarray(uav.position_m, float)
         v = np.asarray(uav.velocity_mps, float)

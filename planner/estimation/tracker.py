@@ -103,6 +103,8 @@ _H7 = np.hstack([np.eye(3), np.zeros((3, 4))])
 class _ModelEkf(ExtendedKalmanFilter):
     """filterpy EKF whose state prediction is the tracker's (possibly non-linear) model."""
 
+    x: np.ndarray  # the state, filterpy's attribute (filterpy has no annotations)
+
     def __init__(self, dim_x: int, transition):
         super().__init__(dim_x=dim_x, dim_z=3)
         self._transition = transition
@@ -315,24 +317,26 @@ class TargetTracker:
         if self._ct:
             lim = self._max_turn_rate_rad_s
             x[6] = min(max(x[6], -lim), lim)
-        self.diagnostics = UpdateDiagnostics(self.time_s, self._y.copy(), self._S.copy(), math.sqrt(nis), nis)
+        self.diagnostics = UpdateDiagnostics(self._fix_time(), self._y.copy(), self._S.copy(), math.sqrt(nis), nis)
         self.updates += 1
         return self.diagnostics
 
-    def _require_fix(self) -> None:
+    def _fix_time(self) -> float:
+        """``time_s``, the filter's time (s), once it has a fix."""
         if self.time_s is None:
             raise RuntimeError("TargetTracker has no fix yet: call update() first")
+        return self.time_s
 
     def estimate_at(self, time_s: float) -> TargetEstimate:
         """The estimate predicted to ``time_s`` (s); the filter itself is not changed."""
-        self._require_fix()
+        fix_time_s = self._fix_time()
         # The planner asks for the same time several times a cycle (guidance, optimiser, guard):
         # the prediction is a pure function of (time, filter state), so it is kept once made.
-        key = (float(time_s), self.time_s, self.updates)
+        key = (float(time_s), fix_time_s, self.updates)
         if self._memo is not None and self._memo[0] == key:
             return self._memo[1]
-        pair = (self._x, self._P) if self._ekf is None else (self._ekf.x, self._ekf.P)
-        x, P = self._propagate(*pair, float(time_s) - self.time_s)
+        x0, P0 = (self._x, self._P) if self._ekf is None else (self._ekf.x, self._ekf.P)
+        x, P = self._propagate(x0, P0, float(time_s) - fix_time_s)
         est = TargetEstimate(
             float(time_s),
             (float(x[0]), float(x[1]), float(x[2])),
@@ -358,8 +362,7 @@ class TargetTracker:
         positions : (N, 3) or (N + 1, 3), ENU, m.
         velocities : same shape, ENU, m/s.
         """
-        self._require_fix()
-        dt0 = float(time_s) - self.time_s
+        dt0 = float(time_s) - self._fix_time()
         first = 0 if include_start else 1
         if self._ekf is None:
             rows = np.empty((horizon_steps + 1 - first, 6))

@@ -34,7 +34,7 @@ def _kernel_args(
     speed_mps: float,
     orbit: Orbit,
     mode: LgvfMode,
-) -> tuple:
+) -> tuple[float, float, float, tuple[float, float, float, float, float, float], LgvfField]:
     """(px, py, pz, target, field) of the kernels for the wrappers' arguments."""
     target = (
         float(target_position_m[0]),
