@@ -45,7 +45,7 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from flowtrack.gym.flight import Flight
+from flowtrack.gym.flight import Cycle, Flight
 from flowtrack.gym.observation import TARGET_MODES, Observer, observation_space
 from flowtrack.planner.baselines.common import guidance as limited_guidance
 from flowtrack.planner.lgvf_ifds import PREDICTION_STEPS
@@ -145,18 +145,20 @@ class TrackEnv(gymnasium.Env):
         self._obstacles = [ObstacleTruth(o) for o in s.obstacles]
         self.known_obstacles = tuple(o.known() for o in s.obstacles)
         self._observer = Observer(s.planner, self.known_obstacles, self.k, self.target_mode)
-        self._flight = Flight(s)
+        self._flight = flight = Flight(s)
         self._last_tick_s = (n_ticks - 1) / rate
         self._episodes += 1
-        if not self._flight.running:
+        if not flight.running:
+            assert flight.result is not None, "a flight that ended without an error has its result"
             raise RuntimeError(
                 f"{s.path}: the run ended before its first planning cycle "
-                f"({self._flight.result.termination.value}: {self._flight.result.termination_message})"
+                f"({flight.result.termination.value}: {flight.result.termination_message})"
             )
         self._ended = False
         obs = self._observe()
         info = self._info()
-        info["clearance_m"] = self._reward(self._flight.cycle.time_s, np.asarray(self._flight.cycle.uav.position_m))[1]
+        cycle = self._cycle()
+        info["clearance_m"] = self._reward(cycle.time_s, np.asarray(cycle.uav.position_m))[1]
         return obs, info
 
     def step(self, action):
@@ -164,13 +166,15 @@ class TrackEnv(gymnasium.Env):
             raise RuntimeError("flowtrack.gym.TrackEnv: step() before reset() or after the episode ended; call reset()")
         flight = self._flight
         if flight.answer(self._guidance(action)):
-            cycle = flight.cycle
+            cycle = self._cycle()
             reward, clearance, inside = self._reward(cycle.time_s, np.asarray(cycle.uav.position_m))
             obs, info = self._observe(), self._info()
             info["clearance_m"] = clearance
             if inside is not None:
                 # A collision ends the episode: the run stops here and keeps its metrics.
-                info.update(self._finish(flight.stop(f"the UAV is inside {inside} (the episode terminated)")))
+                stopped = flight.stop(f"the UAV is inside {inside} (the episode terminated)")
+                assert stopped is not None, "stop() without quiet raises the loop's error instead of None"
+                info.update(self._finish(stopped))
                 return obs, reward - TERMINATION_PENALTY, True, False, info
             if cycle.time_s != self._last_tick_s:
                 return obs, reward, False, False, info
@@ -182,6 +186,7 @@ class TrackEnv(gymnasium.Env):
                 )
         # The run ended: the observation, reward and info of its last tick.
         result = flight.result
+        assert result is not None, "answer() was False: the run ended with this result"
         uav = _last_state(result)
         reward, clearance, _ = self._reward(uav.time_s, np.asarray(uav.position_m))
         obs = self._observer.observe(uav.time_s, uav, None, {})
@@ -222,7 +227,7 @@ class TrackEnv(gymnasium.Env):
 
     def _finish(self, result: RunResult) -> dict:
         self._ended = True
-        out = {
+        out: dict[str, Any] = {
             "metrics": result.metrics.as_dict(),
             "termination": result.termination.value,
             "termination_message": result.termination_message,
@@ -251,12 +256,17 @@ class TrackEnv(gymnasium.Env):
         )
         return path
 
+    def _cycle(self) -> Cycle:
+        """The planning cycle the episode's flight waits in."""
+        assert self._flight is not None and self._flight.cycle is not None, "asked only while the flight runs"
+        return self._flight.cycle
+
     def _observe(self) -> dict:
-        c = self._flight.cycle
+        c = self._cycle()
         return self._observer.observe(c.time_s, c.uav, c.target_fix, c.obstacle_fixes)
 
     def _info(self) -> dict:
-        c = self._flight.cycle
+        c = self._cycle()
         return {
             "time_s": c.time_s,
             "uav": c.uav,
@@ -271,7 +281,7 @@ class TrackEnv(gymnasium.Env):
             raise _bad("action", f"must have shape (3,), got {a.shape}")
         if not np.isfinite(a).all():
             raise _bad("action", f"must be finite, got {a.tolist()}")
-        c = self._flight.cycle
+        c = self._cycle()
         if self.action_kind == "guidance":
             course = float(a[0]) if -math.pi <= a[0] <= math.pi else wrap_pi(float(a[0]))
             climb, rate = float(a[1]), float(a[2])
@@ -347,10 +357,12 @@ def _last_state(result: RunResult) -> UavState:
     """The UAV's state at the run's last tick (the end of an episode: no planning cycle there)."""
     v = result.vehicle
     roll, pitch, yaw = (float(x) for x in v.attitude_rad[-1])
+    px, py, pz = (float(x) for x in v.uav_position_m[-1])
+    vx, vy, vz = (float(x) for x in v.uav_velocity_mps[-1])
     return UavState(
         float(v.time_s[-1]),
-        tuple(float(x) for x in v.uav_position_m[-1]),
-        tuple(float(x) for x in v.uav_velocity_mps[-1]),
+        (px, py, pz),
+        (vx, vy, vz),
         float(v.airspeed_mps[-1]),
         float(v.course_rad[-1]),
         float(v.climb_rad[-1]),

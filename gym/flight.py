@@ -117,18 +117,20 @@ class Flight:
         return self.result
 
     def _receive(self) -> bool:
+        thread = self._thread
+        assert thread is not None, "a message is awaited only while the loop's thread is there"
         while True:
             try:
                 kind, payload = self._to_env.get(timeout=POLL_S)
                 break
             except queue.Empty:
-                if not self._thread.is_alive() and self._to_env.empty():
+                if not thread.is_alive() and self._to_env.empty():
                     self._thread, self.cycle = None, None
                     raise RuntimeError("the flight's thread ended without a result") from None
         if kind == "cycle":
             self.cycle = payload
             return True
-        self._thread.join()
+        thread.join()
         self._thread, self.cycle = None, None
         if kind == "error":
             raise payload

@@ -60,6 +60,7 @@ class Observer:
         if self.last_fix is not None:
             if self.mode == "ekf":
                 est = self.trackers.target_at(time_s)
+                assert est is not None, "the tracker has had a fix (last_fix)"
                 t[:3], t[3:6] = np.asarray(est.position_m) - p, est.velocity_mps
                 t[6] = time_s - self.last_fix.time_s
             else:
