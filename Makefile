@@ -39,7 +39,7 @@ lint: $(STAMP)
 	$(BIN)/ruff check --no-cache .
 	$(BIN)/ruff format --check --no-cache .
 
-# mypy with the settings of pyproject.toml ([tool.mypy]) over flowtrack.planner and flowtrack.sim;
+# mypy with the settings of pyproject.toml ([tool.mypy]) over flowtrack.planner, .sim and .gym;
 # one sub-tree: `.venv/bin/mypy -p flowtrack.sim` (or a module: -m flowtrack.sim.run.loop).
 typecheck: $(STAMP)
 	$(BIN)/mypy
