@@ -127,7 +127,7 @@ class LocalSet:
         )
         self.ids: np.ndarray | None = None
         self.rebuilds = 0  # how often the set was built (flowtrack bench)
-        self._ref = None
+        self._ref: tuple[float, float, float] | None = None
 
     def update(self, p) -> bool:
         """Rebuild the set around ``p`` if the UAV has moved ``move_m`` from where it was built;

@@ -27,6 +27,7 @@ from __future__ import annotations
 import json
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -34,7 +35,9 @@ SETUP_OBSTACLES = 400
 SIZE_STEP_M = 5.0
 FIT_REPEATS = 5
 WITHIN_M = 1000.0
-SHAPE_SIZES = {  # the catalogue's ranges, m, by shape: each key's values on the SIZE_STEP_M grid
+SHAPE_SIZES: dict[
+    str, dict[str, Any]
+] = {  # the catalogue's ranges, m, by shape: each key's values on the SIZE_STEP_M grid
     "sphere": {"radius_m": (10.0, 60.0)},
     "ellipsoid": {"semi_axes_m": ((10.0, 60.0), (10.0, 60.0), (10.0, 40.0))},
     "cylinder": {"radius_m": (10.0, 40.0), "height_m": (20.0, 120.0)},
@@ -55,7 +58,7 @@ def shape_obstacles(shape: str, count: int, seed: int = 0) -> list[dict]:
     out = []
     side = int(np.ceil(np.sqrt(count)))
     for i in range(count):
-        o = {
+        o: dict[str, Any] = {
             "name": f"o{i:05d}",
             "shape": shape,
             ANCHOR_KEY.get(shape, "base_m"): [500.0 * (i % side), 500.0 * (i // side), 0.0],
