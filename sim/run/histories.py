@@ -70,12 +70,18 @@ def obstacle_tracks(
     for o in obstacles:
         anchors = o.anchors(t)
         present = o.presence(t)
-        # Distance is shape-relative: move the points into the obstacle's frame at t = 0.
-        rel = vehicle.uav_position_m - (anchors - np.asarray(o.spec.geometry.anchor_m))
-        clearance = np.full(t.shape, np.nan)
-        if present.any():
-            clearance[present] = signed_distance(o.spec.geometry, rel[present])
-        entries = count_entries(np.where(present, clearance, np.inf), present)
+        if o.fixed and present.all():
+            # Never moves, always there (a town's buildings): the frame at t = 0 is the world's
+            # (x − 0.0 is x) and no tick is masked, the same bits as below without its copies.
+            clearance = signed_distance(o.spec.geometry, vehicle.uav_position_m)
+            entries = count_entries(clearance, present)
+        else:
+            # Distance is shape-relative: move the points into the obstacle's frame at t = 0.
+            rel = vehicle.uav_position_m - (anchors - np.asarray(o.spec.geometry.anchor_m))
+            clearance = np.full(t.shape, np.nan)
+            if present.any():
+                clearance[present] = signed_distance(o.spec.geometry, rel[present])
+            entries = count_entries(np.where(present, clearance, np.inf), present)
         if entries:
             inside = np.flatnonzero(present & (clearance < 0))
             events.append(Event(float(t[inside[0]]), EventKind.COLLISION, f"entered {o.spec.name} ({entries}x)"))

@@ -225,6 +225,11 @@ class ObstacleTruth:
         )
         self._velocity = None if spec.velocity_mps is None else np.asarray(spec.velocity_mps, float)
 
+    @property
+    def fixed(self) -> bool:
+        """Whether the anchor never moves (no waypoints, no velocity)."""
+        return self._path is None and self._velocity is None
+
     def anchor(self, time_s: float) -> np.ndarray:
         if self._path is not None:
             return self._path.state(time_s)[0]

@@ -71,3 +71,20 @@ def test_the_bench_set_up_catalogue_gives_every_shape():
     for shape in SHAPE_SIZES:
         scn = _parse(_table(shape_obstacles(shape, 30)))
         assert {o.geometry.shape.value for o in scn.obstacles} == {shape}
+
+
+def test_the_truth_of_a_fixed_obstacle_is_the_general_form_bit_for_bit():
+    """histories.obstacle_tracks skips the frame shift and the presence masks for obstacles that
+    never move and are always there (a town's buildings): the same clearances as the general form."""
+    from flowtrack.sim.scenario.loader import load_scenario
+    from flowtrack.sim.scenario.paths import SCENARIOS_DIR
+    from flowtrack.sim.world.clearance import signed_distance
+
+    scn = load_scenario(SCENARIOS_DIR / "obstacle-shapes.toml", model="point-mass", overrides={"duration_s": 30.0})
+    result = run_scenario(scn)
+    pos = result.vehicle.uav_position_m
+    fixed = [t for t in result.obstacles if not t.moving and t.present.all()]
+    assert len(fixed) >= 4 and len({t.geometry.shape for t in fixed}) >= 4
+    for track in fixed:
+        rel = pos - (track.anchor_m - np.asarray(track.geometry.anchor_m))
+        assert np.array_equal(track.clearance_m, signed_distance(track.geometry, rel)), track.name
