@@ -25,6 +25,9 @@ SLACK_M = 1.0
 # The hysteresis: a share of the sensing range, at least MIN_HYSTERESIS_M.
 HYSTERESIS_SHARE = 0.5
 MIN_HYSTERESIS_M = 50.0
+# A sphere whose bounding square covers more cells than this is kept aside and offered to every
+# query (the exact test decides), so one vast obstacle cannot fill the grid.
+MAX_CELLS_PER_SPHERE = 4096
 
 
 def reach_test(centers: np.ndarray, extent: np.ndarray, p, reach_m: float) -> np.ndarray:
@@ -38,7 +41,8 @@ class ObstacleGrid:
     (N, 3), ``radii`` (N,)): each sphere is listed in every cell its bounding square touches.
 
     :meth:`near` returns, in increasing order, the indices i with ‖c_i − p‖ − r_i ≤ reach_m:
-    the same set as :func:`reach_test` over all N, from the cells within reach only.
+    the same set as :func:`reach_test` over all N, from the cells within reach only (and the
+    spheres too large for cells, MAX_CELLS_PER_SPHERE).
     """
 
     def __init__(self, centers: np.ndarray, radii: np.ndarray, cell_m: float):
@@ -47,15 +51,19 @@ class ObstacleGrid:
         self.centers = c
         self.radii = r
         self.cell_m = float(cell_m)
-        n = c.shape[0]
-        if n == 0:
-            self.origin = np.zeros(2)
-            self.shape = (0, 0)
-            self._keys = np.zeros(0, np.int64)
-            self._owners = np.zeros(0, np.int64)
-            return
+        self._keys = np.zeros(0, np.int64)
+        self._owners = np.zeros(0, np.int64)
+        self.origin = np.zeros(2, np.int64)
+        self.shape = (0, 0)
         lo = np.floor((c[:, :2] - r[:, None]) / self.cell_m).astype(np.int64)
         hi = np.floor((c[:, :2] + r[:, None]) / self.cell_m).astype(np.int64)
+        span = (hi - lo + 1).astype(float)
+        big = span[:, 0] * span[:, 1] > MAX_CELLS_PER_SPHERE
+        self._big = np.flatnonzero(big)
+        small = np.flatnonzero(~big)
+        if small.size == 0:
+            return
+        lo, hi = lo[small], hi[small]
         self.origin = lo.min(axis=0)
         lo -= self.origin
         hi -= self.origin
@@ -63,10 +71,11 @@ class ObstacleGrid:
         nx = hi[:, 0] - lo[:, 0] + 1
         ny = hi[:, 1] - lo[:, 1] + 1
         count = nx * ny
-        owners = np.repeat(np.arange(n, dtype=np.int64), count)
+        owners = np.repeat(small.astype(np.int64), count)
         offset = np.arange(owners.size, dtype=np.int64) - np.repeat(np.cumsum(count) - count, count)
-        ix = lo[owners, 0] + offset % nx[owners]
-        iy = lo[owners, 1] + offset // nx[owners]
+        row = np.repeat(np.arange(small.size, dtype=np.int64), count)
+        ix = lo[row, 0] + offset % nx[row]
+        iy = lo[row, 1] + offset // nx[row]
         keys = ix * self.shape[1] + iy
         order = np.argsort(keys, kind="stable")
         self._keys = keys[order]
@@ -75,23 +84,23 @@ class ObstacleGrid:
     def candidates(self, p, reach_m: float) -> np.ndarray:
         """Sorted indices of the spheres listed in the cells within ``reach_m`` of ``p`` in (x, y)
         (a superset of :meth:`near`)."""
-        if self._keys.size == 0:
-            return np.zeros(0, np.int64)
         x, y = float(p[0]), float(p[1])
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(reach_m)):
+            return np.arange(self.centers.shape[0], dtype=np.int64)  # the exact test decides
+        parts = [self._big]
+        if self._keys.size == 0:
+            return self._big
         cell = self.cell_m
         ox, oy = int(self.origin[0]), int(self.origin[1])
         x0 = max(math.floor((x - reach_m) / cell) - ox, 0)
         x1 = min(math.floor((x + reach_m) / cell) - ox, self.shape[0] - 1)
         y0 = max(math.floor((y - reach_m) / cell) - oy, 0)
         y1 = min(math.floor((y + reach_m) / cell) - oy, self.shape[1] - 1)
-        if x0 > x1 or y0 > y1:
-            return np.zeros(0, np.int64)
-        rows = np.arange(x0, x1 + 1, dtype=np.int64) * self.shape[1]
-        start = np.searchsorted(self._keys, rows + y0, side="left")
-        end = np.searchsorted(self._keys, rows + y1, side="right")
-        parts = [self._owners[a:b] for a, b in zip(start.tolist(), end.tolist()) if b > a]
-        if not parts:
-            return np.zeros(0, np.int64)
+        if x0 <= x1 and y0 <= y1:
+            rows = np.arange(x0, x1 + 1, dtype=np.int64) * self.shape[1]
+            start = np.searchsorted(self._keys, rows + y0, side="left")
+            end = np.searchsorted(self._keys, rows + y1, side="right")
+            parts += [self._owners[a:b] for a, b in zip(start.tolist(), end.tolist()) if b > a]
         return np.unique(np.concatenate(parts))
 
     def near(self, p, reach_m: float) -> np.ndarray:

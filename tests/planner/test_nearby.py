@@ -33,11 +33,19 @@ def test_the_grid_finds_what_a_scan_of_every_obstacle_finds(seed):
             assert np.all(np.diff(got) > 0)
 
 
-def test_an_empty_grid_and_a_point_off_the_grid():
+def test_an_empty_grid_a_point_off_the_grid_a_vast_obstacle_and_a_lost_uav():
     assert ObstacleGrid(np.zeros((0, 3)), np.zeros(0), 100.0).near((0.0, 0.0, 0.0), 1e6).size == 0
     grid = ObstacleGrid(np.array([[0.0, 0.0, 0.0]]), np.array([10.0]), 100.0)
     assert grid.near((5000.0, 0.0, 0.0), 100.0).size == 0
     assert grid.near((5000.0, 0.0, 0.0), 4990.0).tolist() == [0]
+    # A 1000 km obstacle is kept out of the cells (it would list it in 1e8 of them), found all the same.
+    vast = ObstacleGrid(np.array([[0.0, 0.0, 0.0], [3e5, 0.0, 0.0]]), np.array([1e6, 5.0]), 100.0)
+    assert vast._big.tolist() == [0] and set(vast._owners.tolist()) == {1}
+    assert vast.near((9e5, 0.0, 0.0), 0.0).tolist() == [0]
+    assert vast.near((3e5, 10.0, 0.0), 10.0).tolist() == [0, 1]
+    # A non-finite position finds what the scan finds (nothing), an infinite reach everything.
+    assert grid.near((np.nan, 0.0, 0.0), 100.0).size == 0
+    assert vast.near((0.0, 0.0, 0.0), np.inf).tolist() == [0, 1]
 
 
 def test_the_local_set_holds_every_active_obstacle_on_a_random_walk():
