@@ -49,6 +49,11 @@ BENCH_KEYS = {
     "planner_ms_mean_1_thread_loaded_1": "planner_ms_mean_1_thread again, one busy process sharing the machine",
     "planner_cycle_bare_steps": "the planner cycle in bare JSBSim steps (planner_ms_mean x jsbsim_bare_steps_per_s / 1000)",
     "point_mass_rtf_share_of_bare": "point_mass_rtf over bare JSBSim's real-time factor (jsbsim_bare_steps_per_s / 120)",
+    "cold_start_s": "a new process flying the demo's first 2 s (6-DOF) from an empty numba cache folder",
+    "warm_start_s": "the same again, from the cache the cold run filled",
+    "cold_over_warm_start": "cold_start_s over warm_start_s",
+    "cold_start_compiled": "kernel specialisations the cold run compiled",
+    "warm_start_compiled": "kernel specialisations the warm run compiled (0: all loaded)",
 }
 
 
