@@ -5,7 +5,7 @@ not worse."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -88,3 +88,37 @@ class Held:
             base_keep = np.ascontiguousarray(base_def[self.keep])
         n = self.n_steps
         return X, Problem(self.r_opt, base_keep, state, n, tpos_max[: n + 1], tvel_max[: n + 1], sub_keep)
+
+    def rebased(self, old_ids: np.ndarray, new_ids: np.ndarray, default: np.ndarray) -> "Held | None":
+        """This hold over the situation's obstacles ``new_ids`` instead of ``old_ids`` (sorted
+        indices in the planner's obstacle list; RecedingHorizonOptimizer.rebase), or None when
+        one of its active obstacles is not among them (it could not hold: the active set now
+        lies within ``new_ids``).  Rows of obstacles that were not active hold ``default``, as
+        every held table does there."""
+        was = np.frombuffer(self.active_key, dtype=np.bool_)
+        ids = old_ids[was]
+        pos = np.searchsorted(new_ids, ids)
+        if pos.size and (pos[-1] >= new_ids.size or not np.array_equal(new_ids[pos], ids)):
+            return None
+        active = np.zeros(new_ids.size, np.bool_)
+        active[pos] = True
+        table = np.tile(np.asarray(default, float), (new_ids.size, 1))
+        table[pos] = self.coefficients[was]
+        keep_idx = np.searchsorted(new_ids, old_ids[self.keep_idx]).astype(self.keep_idx.dtype)
+        return replace(self, active_key=active.tobytes(), coefficients=table, keep_idx=keep_idx)
+
+
+def rebase(last: np.ndarray, held: Held | None, old_ids: np.ndarray, new_ids: np.ndarray, store: np.ndarray, default):
+    """The optimiser's memory when the situation's obstacles become the planner's obstacles
+    ``new_ids`` instead of ``old_ids`` (sorted indices; flowtrack.planner.avoidance.nearby): the
+    last chosen coefficients ``last`` (K, 3) go into ``store`` (N, 3), the caller's table of
+    every obstacle's (its rows start as ``default`` (3,), those of an obstacle never chosen
+    for), and come back for ``new_ids``; the held choice follows its obstacles.  So every choice is the
+    one a situation of all obstacles would give.  ``last`` of another length than ``old_ids``
+    is the optimiser's empty start: it stays.  Returns the new (last, held, new_ids as int64)."""
+    if last.shape[0] == old_ids.size:
+        store[old_ids] = last
+        last = store[new_ids].copy()
+    if held is not None:
+        held = held.rebased(old_ids, new_ids, default)
+    return last, held, np.asarray(new_ids, np.int64)

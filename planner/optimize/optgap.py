@@ -140,7 +140,7 @@ def capture(
         np.array(tvel[: n_steps + 1], float),
         obstacles,
         int(n_steps),
-        np.array(idx, np.int64),
+        _planner_ids(opt, idx),
         opt_local,
         np.array(lower, float),
         np.array(upper, float),
@@ -156,6 +156,12 @@ def capture(
         float(searched_cost) if rejected else float(cost),
         rejected,
     )
+
+
+def _planner_ids(opt, idx) -> np.ndarray:
+    """The situation's obstacles ``idx`` as indices in the planner's obstacle list."""
+    idx = np.array(idx, np.int64)
+    return idx if opt.obstacle_ids is None else opt.obstacle_ids[idx]
 
 
 class _Evaluator:

@@ -34,7 +34,7 @@ from flowtrack.planner.config import PlannerConfig
 from flowtrack.planner.estimation.prediction import target_path, target_rows
 from flowtrack.planner.optimize.backend import Problem, RolloutBackend
 from flowtrack.planner.optimize.choice import Cycle, OptimizerChoice, Selection
-from flowtrack.planner.optimize.hold import Held
+from flowtrack.planner.optimize.hold import Held, rebase
 from flowtrack.planner.optimize.horizon import encounter_horizon
 from flowtrack.planner.optimize.packed import rollout_params
 from flowtrack.planner.optimize.records import Bounds
@@ -88,7 +88,8 @@ class RecedingHorizonOptimizer:
         self.step_limits, self.lgvf, self.weights = records.step, records.lgvf, records.weights
         self.V0, self.dt = self.step_limits.V0, self.step_limits.dt
         self.n_particles = max(int(config.optimiser.pso_particles), 2)
-        self._last = np.zeros((0, 3))  # (K, 3) last chosen coefficients, per obstacle index
+        self._last = np.zeros((0, 3))  # (K, 3) last chosen coefficients, per obstacle of the situation
+        self.obstacle_ids: np.ndarray | None = None  # the situation's among the planner's obstacles (rebase)
         self._held: Held | None = None
         self._obstacles = SituationObstacles(config.optimiser.avoid_shell_m)
         self.reoptimize_period_s = float(
@@ -142,6 +143,10 @@ class RecedingHorizonOptimizer:
         threads or a job."""
         if job is not None and self.guard_beside:
             self._kernel.warm_up_beside(job)
+
+    def rebase(self, old_ids: np.ndarray, new_ids: np.ndarray, store: np.ndarray, default: np.ndarray) -> None:
+        """What is kept per obstacle follows the situation's obstacles to ``new_ids`` (hold.rebase)."""
+        self._last, self._held, self.obstacle_ids = rebase(self._last, self._held, old_ids, new_ids, store, default)
 
     # -- one cycle -----------------------------------------------------------------------
     def choose(
