@@ -92,9 +92,8 @@ class RecedingHorizonOptimizer:
         self.obstacle_ids: np.ndarray | None = None  # the situation's among the planner's obstacles (rebase)
         self._held: Held | None = None
         self._obstacles = SituationObstacles(config.optimiser.avoid_shell_m)
-        self.reoptimize_period_s = float(
-            reoptimize_period_s if reoptimize_period_s is not None else config.optimiser.period_s
-        )
+        period = config.optimiser.period_s if reoptimize_period_s is None else reoptimize_period_s
+        self.reoptimize_period_s = float(period)
         self.work_budget = int(config.optimiser.work_budget if work_budget is None else work_budget)
         if backend is None:
             from flowtrack.planner.optimize.batched import BatchedKernel
