@@ -71,7 +71,7 @@ def _parse_overrides(items: list[str]) -> dict:
     return parse_set_items(items)
 
 
-def _fly(scenario: Scenario) -> RunResult:
+def fly_with_progress(scenario: Scenario) -> RunResult:
     """Run one scenario (with a progress bar on a terminal); an aircraft that cannot start from
     the file's [uav] is a user error."""
     from flowtrack.sim.run.loop import run_scenario
@@ -102,7 +102,7 @@ def cmd_run(args) -> int:
         if rrd.is_dir():
             raise OutputError(f"--rrd {rrd}: is a folder, not a file")
         check_output_dir(rrd.parent, "--rrd")
-    result = _fly(scenario)
+    result = fly_with_progress(scenario)
     try:
         write_outputs(result, out_dir)
     except OSError as exc:
@@ -141,7 +141,7 @@ def cmd_check(args) -> int:
         print(f"flowtrack check: warning: {warning}", file=sys.stderr)
     failed = 0
     for scenario in scenarios:
-        result = _fly(scenario)
+        result = fly_with_progress(scenario)
         status = "PASS" if result.passed else "FAIL"
         print(
             f"{status} {scenario.name} [{result.model}] termination {result.termination.value} "

@@ -9,8 +9,9 @@ import pytest
 from conftest import ROOT
 
 from flowtrack.sim.scenario.loader import load_scenario
+from flowtrack.sim.scenario.overrides import parse_set_items
 from flowtrack.sim.scenario.paths import DEFAULT_SCENARIO, resolve_scenario
-from flowtrack.sim.tools.cli import _parse_overrides, build_parser
+from flowtrack.sim.tools.cli import build_parser
 
 README = (ROOT / "README.md").read_text(encoding="utf-8")
 
@@ -51,4 +52,4 @@ def test_readme_command_parses_and_loads(line):
     args = build_parser().parse_args(shlex.split(line)[1:])
     if args.command == "run":
         path = resolve_scenario(args.scenario) if args.scenario else DEFAULT_SCENARIO
-        load_scenario(path, overrides=_parse_overrides(args.set), model=args.model, seed=args.seed)
+        load_scenario(path, overrides=parse_set_items(args.set), model=args.model, seed=args.seed)

@@ -89,6 +89,7 @@ def test_one_thread_one_cpu_or_nothing_to_read():
 
 @pytest.mark.skipif(not os.path.exists("/proc/stat"), reason="reads Linux's /proc/stat")
 def test_the_proc_stat_reading_of_this_machine():
+    # private on purpose: the /proc/stat reader the monitor is built on
     idle, total = cores._read_stat(frozenset(os.sched_getaffinity(0)))
     assert 0 <= idle <= total and total > 0
     assert cores._read_stat(frozenset({10**6})) is None  # no such CPU: nothing to measure with
@@ -155,6 +156,7 @@ def test_bench_ratios_and_the_load_option(capsys):
 
     from flowtrack.sim.tools import bench
 
+    # private on purpose: the ratio rule itself, without a bench run
     r = bench._ratios({"planner_ms_mean": 0.4, "point_mass_rtf": 250.0, "jsbsim_bare_steps_per_s": 120000.0})
     assert r == {
         "planner_cycle_bare_steps": 0.4 * 120000.0 / 1000.0,

@@ -290,6 +290,7 @@ def test_deflection_directions():
 
 def test_tangent_on_vertical_axis_is_horizontal_and_perpendicular_to_flow():
     n = np.array([0.0, 0.0, 1.0])
+    # private on purpose: the inlined tangent helper against its closed form
     t1 = np.array(ifds._tangent_cs(0.0, 0.0, 1.0, 3.0, 4.0, 1.0, 0.0))  # θ = 0: t̂1
     np.testing.assert_allclose(t1, [0.8, -0.6, 0.0], atol=1e-12)
     t2 = np.array(ifds._tangent_cs(0.0, 0.0, 1.0, 3.0, 4.0, 0.0, 1.0))  # θ = π/2: t̂2

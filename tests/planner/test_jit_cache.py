@@ -60,7 +60,7 @@ def test_every_module_with_jitted_code_is_hashed():
 
 
 def test_this_process_kernels_cache_in_the_keyed_folder():
-    from flowtrack.sim.world.clearance import _refine
+    from flowtrack.sim.world.clearance import _refine  # private on purpose: any cached kernel of this process
 
     folder = jit_cache.configure()
     assert numba_config.CACHE_DIR == folder == os.environ["NUMBA_CACHE_DIR"]

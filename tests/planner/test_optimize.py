@@ -30,6 +30,8 @@ from flowtrack.planner.optimize.cost import (
 from flowtrack.planner.optimize.horizon import encounter_horizon
 from flowtrack.planner.optimize.optimizer import RecedingHorizonOptimizer
 from flowtrack.planner.optimize.pso import PsoResult, pso_minimize
+
+# private on purpose: the refinement's start selection, tested alone
 from flowtrack.planner.optimize.pso_kernel import REFINE_STARTS_MAX, _refine_starts_into
 from flowtrack.planner.optimize.records import Bounds
 from flowtrack.planner.optimize.rollout import rollout_one

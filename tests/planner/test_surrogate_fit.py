@@ -9,6 +9,8 @@ import math
 import numpy as np
 import pytest
 
+# private on purpose: the fit's own steps (se._col, se._enclosure_rows, se._dilated_boundary_points) are
+# checked bit for bit against the old code they replaced
 from flowtrack.planner.avoidance import superellipsoid as se
 from flowtrack.planner.avoidance.surrogate import surrogate_from_geometry
 from flowtrack.planner.types import ObstacleGeometry, Shape

@@ -260,7 +260,9 @@ def test_closed_form_kernel_is_the_numpy_form_bit_for_bit(g):
 
 
 def test_ellipsoid_kernel_is_the_array_form_bit_for_bit():
-    from flowtrack.sim.world.clearance import _ellipsoid_distance
+    from flowtrack.sim.world.clearance import (
+        _ellipsoid_distance,  # private on purpose: the kernel against its array form
+    )
 
     axes = np.array([90.0, 35.0, 50.0])
     rng = np.random.default_rng(3)

@@ -66,6 +66,7 @@ def test_generate_clutter_writes_a_town_that_loads(tmp_path):
 
 
 def test_the_bench_set_up_catalogue_gives_every_shape():
+    # private on purpose: the bench's set-up catalogue, checked without a bench run
     from flowtrack.sim.tools.bench_clutter import SHAPE_SIZES, _table, shape_obstacles
 
     for shape in SHAPE_SIZES:

@@ -69,7 +69,7 @@ def test_broken_model_file_names_jsbsim_complaint(tmp_path, monkeypatch):
     (tmp_path / "broken" / "broken.xml").write_text('<?xml version="1.0"?>\n<fdm_config name="other"></fdm_config>\n')
     monkeypatch.setattr(fdm_module, "AIRCRAFT_DIR", tmp_path)
     with pytest.raises(JsbsimModelError, match=r"JSBSim could not load model 'broken' from .*broken/broken.xml"):
-        fdm_module._load_fdm("broken", 120)
+        fdm_module._load_fdm("broken", 120)  # private on purpose: the loader's message, without a trim
 
 
 def test_known_model():

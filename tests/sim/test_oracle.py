@@ -178,7 +178,7 @@ def test_cache_key_belongs_to_the_scenario_the_seed_and_the_code(tmp_path, monke
 
     path = tmp_path / "s.toml"
     path.write_text("a = 1\n")
-    key = command._cache_key(path, 3)
+    key = command._cache_key(path, 3)  # private on purpose: the cache key's inputs, one by one
     assert key == command._cache_key(path, 3)
     assert key != command._cache_key(path, 4)
     assert command.code_digest() in key and len(command.code_digest()) == 16

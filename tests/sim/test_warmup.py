@@ -16,7 +16,7 @@ from flowtrack.sim.tools.coldstart import cold_warm_start
 
 def test_a_longer_flight_after_the_warmup_compiles_nothing_new():
     warmup.warm_up(models=("point-mass",))
-    before = warmup._kernel_stats()
+    before = warmup._kernel_stats()  # private on purpose: numba's compile counts, read the same way
     # 40 s: the demo's first encounter, full optimisations, the turn guard and the metrics.
     run_scenario(replace(load_scenario(DEFAULT_SCENARIO, model="point-mass"), duration_s=40.0))
     assert warmup._kernel_stats() == before, "the flight compiled a kernel the warm-up did not"
@@ -49,7 +49,7 @@ def test_a_failing_dask_warm_up_is_logged_and_skipped_never_raised(monkeypatch, 
 
     monkeypatch.setattr(warmup, "warm_up", broken)
     with caplog.at_level(logging.WARNING, logger="flowtrack.dask_warmup"):
-        dask_warmup._warm()  # returns: the worker stays in the batch
+        dask_warmup._warm()  # private on purpose (the plugin's body, without a cluster); returns: the worker stays in the batch
     assert [r.getMessage() for r in caplog.records] == [
         "flowtrack warm-up skipped on this worker: RuntimeError: Cannot set NUMBA_NUM_THREADS | to a different value"
     ]

@@ -291,16 +291,17 @@ def check_case(path: Path, sets: list[str], out_dir: Path, max_flight_s: float =
     does; returns the outcome ("refused", "passed", "failed:<termination>") or raises
     :class:`ContractBroken` (any other exception is a traceback and propagates)."""
     from flowtrack.sim.scenario.loader import load_scenario
+    from flowtrack.sim.scenario.overrides import parse_set_items
     from flowtrack.sim.scenario.spec import ScenarioError
-    from flowtrack.sim.tools.cli import OutputError, _fly, _parse_overrides, metrics_table, write_outputs
+    from flowtrack.sim.tools.cli import OutputError, fly_with_progress, metrics_table, write_outputs
     from flowtrack.sim.vehicles.aircraft_data import AircraftDataError
 
     try:
-        overrides = _parse_overrides(sets)
+        overrides = parse_set_items(sets)
         scenario = load_scenario(path, overrides=overrides)
         if scenario.duration_s > max_flight_s:
             scenario = load_scenario(path, overrides={**overrides, "duration_s": max_flight_s})
-        result = _fly(scenario)
+        result = fly_with_progress(scenario)
     except (ScenarioError, AircraftDataError, OutputError) as exc:
         message = exc.message
         if "\n" in message or "\r" in message or not message.strip():
