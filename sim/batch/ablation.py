@@ -96,6 +96,11 @@ MODES: dict[str, Mode] = {
             (("planner.avoidance", "ifds"), ("planner.optimize", False), ("planner.turn_guard", False)),
             "fixed coefficients without the turn guard: the flow alone",
         ),
+        Mode(
+            "tight",
+            _OPT + (("planner.avoid_shell_m", 7.5), ("planner.weight_track", 30.0)),
+            "optimised, avoidance shell 7.5 m and tracking weight 30: the closest safe keys of issue 28's lever study",
+        ),
     )
 }
 
@@ -107,6 +112,7 @@ COMPARISONS: tuple[tuple[str, str], ...] = (
     ("optimised", "fixed"),
     ("optimised", "fixed-horizon"),
     ("optimised", "2d-lgvf"),
+    ("tight", "optimised"),
 )
 
 DEFAULT_SEEDS = 20
