@@ -8,7 +8,8 @@ core busy, the second thread waits for it and the batch takes longer than on one
 most once a :data:`WINDOW_S` of wall time: the cores of this process's CPU set that were
 neither idle nor running this process (``/proc/stat`` against :func:`time.process_time`),
 smoothed, with hysteresis: the kernels go serial once other work holds :data:`BUSY_HIGH` of
-a core beyond what the extra threads leave, and parallel again below :data:`BUSY_LOW`.
+a core beyond what the extra threads leave, and parallel again below :data:`BUSY_LOW`.  After
+:data:`STALE_S` without a batch the load is unknown: serial until a new window is measured.
 A serial call runs on one chunk, the very path of a one-thread run; the costs are the same
 bits either way (chunks.py), so flights do not depend on the choice.  Without ``/proc/stat``
 (not Linux) the kernels keep their threads, as before.
@@ -31,6 +32,14 @@ BUSY_LOW = 0.25
 
 SMOOTHING = 0.6
 """Weight of the newest window in the smoothed load."""
+
+STALE_S = 0.25
+"""Wall seconds without a batch after which the last reading no longer says anything (between two
+flights, or while no obstacle was active): the next batches run serial until a window has been
+measured again.  A wrong guess costs asymmetrically: a batch split over a core that another
+process has taken in the meantime waits for it on every parallel region (tens of ms), a serial
+one is only slower by its share of the split (bench: the first batches of a flight that starts
+just after a busy process did)."""
 
 
 def _read_stat(cpus: frozenset[int]) -> tuple[int, int] | None:
@@ -70,6 +79,7 @@ class CoreMonitor:
         self.other_cores = 0.0
         self.serial = False
         self.switches = 0  # times the choice changed (flowtrack bench)
+        self.pending = False  # a window started after a stale reading, not measured yet: serial
         self._last = self._sample()
 
     def _sample(self):
@@ -82,9 +92,14 @@ class CoreMonitor:
             return False
         if self._last is None:
             return True  # nothing to measure with: the threads as configured
-        if self._clock() - self._last[0] >= WINDOW_S:
+        elapsed = self._clock() - self._last[0]
+        if elapsed >= STALE_S:
+            self._last = self._sample()  # a new window starts now; serial until it is measured
+            self.pending = self._last is not None
+        elif elapsed >= WINDOW_S:
             self._update(threads)
-        return not self.serial
+            self.pending = False
+        return not (self.serial or self.pending)
 
     def _update(self, threads: int) -> None:
         new = self._sample()

@@ -10,7 +10,7 @@ import sys
 import pytest
 
 from flowtrack.planner.optimize import cores
-from flowtrack.planner.optimize.cores import BUSY_HIGH, BUSY_LOW, WINDOW_S, CoreMonitor
+from flowtrack.planner.optimize.cores import BUSY_HIGH, BUSY_LOW, STALE_S, WINDOW_S, CoreMonitor
 
 
 class _Machine:
@@ -203,3 +203,21 @@ def test_loaded_flights_pool_two_flights_of_each_and_restore_numbas_threads():
     from flowtrack.planner.optimize.chunks import kernel_threads
 
     assert out["kernel_threads"] == kernel_threads() and 0.0 <= out["kernel_serial_share"] <= 1.0
+
+
+def test_after_a_stale_gap_the_batches_run_serial_until_a_window_is_measured():
+    m = _Machine()
+    mon = m.monitor()
+    assert _windows(m, mon, 2) == [True, True]
+    m.advance(2.0 * STALE_S)  # no batch for a while (between two flights) ...
+    m.other = 1.0  # ... and a busy process started meanwhile
+    assert mon.allows(2) is False and mon.pending  # the load is unknown: serial
+    m.advance(0.5 * WINDOW_S)
+    assert mon.allows(2) is False  # still inside the new window
+    assert _windows(m, mon, 2) == [False, False] and not mon.pending  # the window saw the busy process
+    quiet = _Machine()
+    mon = quiet.monitor()
+    assert _windows(quiet, mon, 1) == [True]
+    quiet.advance(2.0 * STALE_S)
+    assert mon.allows(2) is False  # on a quiet machine the gap costs one window
+    assert _windows(quiet, mon, 1) == [True]
