@@ -211,7 +211,7 @@ def compare_metric(rule: MetricRule, scenario: str, model: str, pairs: list[Pair
     why_none = (
         f"every pair has a collision ({excluded}); {rule.name} is compared on collision-free pairs"
         if excluded and not pairs
-        else "neither batch has a value"
+        else f"not measured: {rule.name} has no value in any run of either batch"
     )
     j = judge(
         new[both] - base[both],

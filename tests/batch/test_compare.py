@@ -18,6 +18,7 @@ from flowtrack.sim.batch import compare
 from flowtrack.sim.batch.engines import run_batch
 from flowtrack.sim.batch.plan import plan_batch
 from flowtrack.sim.batch.rows import RESULTS_FILE, read_rows, result_columns, write_sorted
+from flowtrack.sim.batch.verdicts import Verdict
 from flowtrack.sim.run.results import Termination
 from flowtrack.sim.tools.cli import main as flowtrack
 
@@ -264,3 +265,22 @@ def test_the_documented_gate_snippet_works_as_written(tmp_path, change, gate):
     verdict = "regressed" if gate else "unchanged"  # rho0 = 1.0 is the default: the same flight
     assert re.search(rf"north-tower \(point-mass, lgvf-ifds\)\s+{verdict}\s+6 pairs", out.stdout), out.stdout
     assert (repo / "runs" / "gate" / "new" / "compare.md").exists()
+
+
+def test_a_metric_no_run_measured_says_not_measured():
+    """A metric NaN in every run of both batches (the settle time of runs that never settled)."""
+
+    class _Row:
+        collisions = 0
+
+        def __init__(self, **values):
+            self.values = values
+
+        def value(self, name):
+            return self.values.get(name, float("nan"))
+
+    rule = next(r for r in compare.METRICS if r.name == "settle_time_s")
+    pairs = [compare.Pair(_Row(collisions=0.0), _Row(collisions=0.0)) for _ in range(3)]
+    c = compare.compare_metric(rule, "s", "point-mass", pairs, alpha=0.05)
+    assert c.pairs == 0 and c.verdict is Verdict.INCONCLUSIVE
+    assert c.why == "0 pairs: not measured: settle_time_s has no value in any run of either batch"
