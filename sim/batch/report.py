@@ -163,8 +163,9 @@ def build_report(batch_dir: str | Path, html_too: bool = True, oracle: bool = Fa
     )
     if oracle:
         from flowtrack.sim.batch.ablation import oracle_values, ratio_text
+        from flowtrack.sim.scenario.generate import family_of
 
-        values = oracle_values(rows)
+        values = oracle_values([r for r in rows if family_of(r.scenario) is None])
         blocks.append(Heading(2, "The planner's score against the oracle"))
         blocks.append(
             Para(
@@ -174,6 +175,8 @@ def build_report(batch_dir: str | Path, html_too: bool = True, oracle: bool = Fa
         )
         score_rows = []
         for (s, m, p), rs in groups.items():
+            if family_of(s) is not None:
+                continue  # a generated encounter: its family's worst and median run below
             sto = column(rs, "standoff_error_rms_m")
             med = float(np.median(sto[np.isfinite(sto)])) if np.isfinite(sto).any() else float("nan")
             o = values.get(s, float("nan"))
@@ -195,6 +198,16 @@ def build_report(batch_dir: str | Path, html_too: bool = True, oracle: bool = Fa
             )
         )
         blocks.append(families)
+        if oracle:
+            from flowtrack.sim.batch.report_oracle import family_oracle_table
+
+            blocks.append(
+                Para(
+                    "Each family's worst and median run (standoff RMS after settle_s) against the clairvoyant "
+                    "point-mass oracle of that encounter (flowtrack oracle, the run's seed):"
+                )
+            )
+            blocks.append(family_oracle_table(rows))
         for fam, r in worst_per_family(rows):
             blocks.append(
                 Para(

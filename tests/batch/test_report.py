@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import shlex
 from argparse import Namespace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -214,3 +215,37 @@ def test_the_report_labels_rows_by_planner_kind(tmp_path):
     for kind in ("lgvf-ifds", "lgvf-apf"):
         assert f"| alpha | point-mass | {kind} | 2 |" in md
         assert f"### alpha (point-mass, {kind}): metric percentiles over 2 runs" in md
+
+
+def test_a_campaign_report_scores_each_familys_worst_and_median_run_against_the_oracle(tmp_path, monkeypatch):
+    """Only two oracle solves per family (its worst and its median run), none per encounter."""
+    from flowtrack.sim.batch.report_oracle import family_picks
+    from flowtrack.sim.oracle import command
+
+    scen = tmp_path / "scen"
+    scen.mkdir()
+    for name in ("turning-s0-0000", "turning-s0-0001", "turning-s0-0002", "alpha"):
+        write_scenario(scen, name, seed=3)
+    run_batch(plan_batch([scen], seeds=1), tmp_path / "out", workers=0, runner=fake_runner, progress=False)
+    solved = []
+
+    def oracle(path, seed=None, cache=None):
+        solved.append((Path(path).stem, seed))
+        return 2.0
+
+    monkeypatch.setattr(command, "oracle_standoff_rms", oracle)
+    md = report.build_report(tmp_path / "out", html_too=False, oracle=True).files[0].read_text()
+    rows = read_rows(tmp_path / "out" / "results.csv")
+    turning = [r for r in rows if r.scenario.startswith("turning")]
+    picks = dict(family_picks(turning))
+    rms = sorted(r.standoff_error_rms_m for r in turning)
+    assert picks["median"].standoff_error_rms_m == rms[1]
+    assert sorted(solved) == sorted(
+        [("alpha", None)] + [(picks[w].scenario, picks[w].seed) for w in ("worst", "median")]
+    )  # the bundled-style file once, the family twice
+    for which in ("worst", "median"):
+        r = picks[which]
+        line = (
+            f"| turning | point-mass | lgvf-ifds | {which} | #{r.index} {r.run_id} | {r.standoff_error_rms_m:.4g} | 2 |"
+        )
+        assert line in md
