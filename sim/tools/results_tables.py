@@ -19,6 +19,7 @@ PLANNERS = (("optimised", "lgvf-ifds"), ("lgvf-apf", "lgvf-apf"), ("l1-avoid", "
 
 #: What each ``flowtrack bench --json`` key measures (a key missing here is printed without).
 BENCH_KEYS = {
+    "setup_ms_per_obstacle_box": "building the planner over 400 boxes of a 5 m size catalogue, fit caches emptied, per box",
     "planner_ms_mean": "planner cycle, optimisation and turn guard on, obstacle-field (10 obstacles), point-mass",
     "planner_ms_p99": "99th percentile of that cycle",
     "planner_ms_max": "the slowest cycle",
@@ -54,6 +55,11 @@ BENCH_KEYS = {
     "cold_over_warm_start": "cold_start_s over warm_start_s",
     "cold_start_compiled": "kernel specialisations the cold run compiled",
     "warm_start_compiled": "kernel specialisations the warm run compiled (0: all loaded)",
+    "clutter_10k_setup_s": "the generated 10 000-building town (flowtrack generate clutter): from the table to the first tick",
+    "clutter_cycle_ratio": "its planner_ms_mean over the same flight with only the buildings within 1 km",
+    "clutter_planner_ms_mean": "planner_ms_mean over the whole town",
+    "clutter_1km_planner_ms_mean": "planner_ms_mean over the buildings within 1 km of the target's path",
+    "clutter_same_flight": "1 when both flights give the same trajectory",
 }
 
 
