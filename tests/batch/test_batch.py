@@ -672,3 +672,12 @@ def test_real_simulator_batch_is_identical_on_one_and_two_workers(tmp_path):
     for r in one.rows:
         groups.setdefault((r.scenario, r.grid_value("planner.rho0")), set()).add(r.target_estimate_rmse_m)
     assert [len(v) for v in groups.values()] == [5] * 4
+
+
+def test_the_throughput_bench_refuses_a_run_without_its_timing():
+    from flowtrack.sim.batch import throughput
+
+    # private on purpose: the check bench_batch applies to every run's wall time and RSS
+    assert throughput._measured(2.5, "run_wall_s") == 2.5
+    with pytest.raises(RuntimeError, match=r"^bench_batch: a run has no run_wall_s$"):
+        throughput._measured(None, "run_wall_s")

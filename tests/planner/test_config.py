@@ -384,3 +384,11 @@ def test_a_block_table_in_the_file_names_the_flat_key(tmp_path):
         f"{path}: planner.tracking.orbit: the [planner] keys are flat (tracking is a block "
         f"of the code, not of the file): write planner.orbit"
     )
+
+
+def test_a_choice_key_without_its_choices_cannot_be_tabled():
+    from flowtrack.planner.config_keys import Key
+    from flowtrack.planner.config_table import type_text
+
+    with pytest.raises(ValueError, match=r"^key orbit: a choice without its Enum of choices$"):
+        type_text(Key("orbit", "choice", "", "the loiter's direction"))

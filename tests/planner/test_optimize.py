@@ -756,3 +756,13 @@ def test_the_one_call_search_chooses_the_bits_of_the_python_search(name, extra, 
     np.testing.assert_array_equal(a.vehicle.uav_position_m, b.vehicle.uav_position_m)
     np.testing.assert_array_equal(a.planner.coefficients, b.planner.coefficients)
     np.testing.assert_array_equal(a.planner.horizon_steps, b.planner.horizon_steps)
+
+
+def test_the_backend_has_no_default_path_before_its_first_batch():
+    from flowtrack.planner.optimize.batched import BatchedKernel
+
+    kernel = BatchedKernel(np.zeros(8), 4, 11)
+    with pytest.raises(RuntimeError, match=r"^BatchedKernel: no batch run yet$"):
+        kernel.path0(10)
+    with pytest.raises(RuntimeError, match=r"^BatchedKernel: no batch run yet$"):
+        kernel.infl0()

@@ -89,3 +89,8 @@ def test_the_truth_of_a_fixed_obstacle_is_the_general_form_bit_for_bit():
     for track in fixed:
         rel = pos - (track.anchor_m - np.asarray(track.geometry.anchor_m))
         assert np.array_equal(track.clearance_m, signed_distance(track.geometry, rel)), track.name
+
+
+def test_a_town_needs_a_building():
+    with pytest.raises(ValueError, match=r"^a town needs at least one building, got 0$"):
+        buildings(seed=1, count=0)

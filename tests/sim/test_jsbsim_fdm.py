@@ -185,3 +185,12 @@ def test_c172p_loads_by_name_with_its_own_limits():
     vehicle, limits = _vehicle(model="c172p", height_m=500.0)
     assert limits.speed_mps == pytest.approx(50.0)
     assert vehicle.state().airspeed_mps == pytest.approx(50.0, abs=0.05)
+
+
+def test_a_property_jsbsim_does_not_have_is_named():
+    from flowtrack.sim.vehicles import jsbsim_fdm
+
+    # private on purpose: the node lookup the vehicle builds its getters with (JSBSim returns None)
+    fdm = jsbsim_fdm._load_fdm("aerosonde", 120)
+    with pytest.raises(RuntimeError, match=r"^JSBSim has no property 'no/such-property'$"):
+        jsbsim_fdm._node(fdm.get_property_manager(), "no/such-property")

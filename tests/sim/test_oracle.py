@@ -188,3 +188,16 @@ def test_cache_key_belongs_to_the_scenario_the_seed_and_the_code(tmp_path, monke
     assert command._cache_key(path, 3) == key
     monkeypatch.setattr(command, "code_digest", lambda: "0123456789abcdef")
     assert command._cache_key(path, 3) != key
+
+
+def test_a_run_without_settled_samples_is_no_score(tmp_path):
+    from types import SimpleNamespace
+
+    from flowtrack.sim.oracle import command
+
+    run = SimpleNamespace(metrics=SimpleNamespace(standoff_error_rms_m=None))
+    # private on purpose: the scoring step that refuses such a run
+    with pytest.raises(
+        command.OracleFailed, match=r"^x\.toml: the planner run has no settled samples \(no standoff error RMS\)$"
+    ):
+        command._settled_rms(run, "x.toml", "planner")
