@@ -83,6 +83,24 @@ def guidance_problem(guidance: Any) -> str | None:
     if not isinstance(guidance, Guidance):
         return f"returned {type(guidance).__name__}, not a Guidance"
     v = guidance.velocity_mps
+    # Three finite floats in a tuple (the planners' own form) pass without the general checks.
+    fast = type(v) is tuple and len(v) == 3 and type(v[0]) is float and type(v[1]) is float and type(v[2]) is float
+    if not (fast and math.isfinite(v[0]) and math.isfinite(v[1]) and math.isfinite(v[2])):
+        problem = _velocity_problem(v)
+        if problem is not None:
+            return problem
+    for name in _SCALARS:
+        x = getattr(guidance, name)
+        # A float skips the abstract-class check (about 1 µs each; this runs every cycle).
+        if type(x) is float or (not isinstance(x, bool) and isinstance(x, numbers.Real)):
+            if math.isfinite(x):
+                continue
+        return f"Guidance.{name} is {x!r}, not a finite number"
+    return None
+
+
+def _velocity_problem(v: Any) -> str | None:
+    """Why ``v`` is not a finite ENU velocity of three numbers, or None."""
     try:
         values = [float(x) for x in v]
     except (TypeError, ValueError):
@@ -91,11 +109,4 @@ def guidance_problem(guidance: Any) -> str | None:
         return f"Guidance.velocity_mps has {len(values)} components, not 3"
     if not (math.isfinite(values[0]) and math.isfinite(values[1]) and math.isfinite(values[2])):
         return f"Guidance.velocity_mps is not finite: {tuple(values)}"
-    for name in _SCALARS:
-        x = getattr(guidance, name)
-        # A float skips the abstract-class check (about 1 µs each; this runs every cycle).
-        if type(x) is float or (not isinstance(x, bool) and isinstance(x, numbers.Real)):
-            if math.isfinite(x):
-                continue
-        return f"Guidance.{name} is {x!r}, not a finite number"
     return None

@@ -21,7 +21,7 @@ import numpy as np
 
 from flowtrack.planner.config import PlannerConfig
 from flowtrack.planner.estimation.tracker import TargetTracker, warm_up_tracker
-from flowtrack.planner.guidance.lgvf import LgvfField, lgvf_kernel, orbit_sign_of
+from flowtrack.planner.guidance.lgvf import LgvfField, lgvf_at, orbit_sign_of
 from flowtrack.planner.types import (
     Avoidance,
     EscapeTurn,
@@ -88,7 +88,7 @@ class LgvfIfdsPlanner:
             from flowtrack.planner.avoidance.avoider import Avoider
 
             self.avoid = Avoider(config, limits, self.obstacles)
-        self._last_direction: np.ndarray | None = None
+        self._last_direction: np.ndarray | tuple[float, float, float] | None = None
         # lgvf_velocity's constant arguments, as it converts them (it is called twice a cycle).
         # The field's settings as its kernel takes them, converted once.
         self._lgvf_field = LgvfField(
@@ -100,6 +100,14 @@ class LgvfIfdsPlanner:
             orbit_sign_of(config.tracking.orbit),
             config.tracking.lgvf_mode.code,
         )
+        # The same values as a plain tuple, of the types the kernels are compiled for (a named
+        # tuple is typed field by field at every call), and the cycle's other constants.
+        f = self._lgvf_field
+        self._field_values = (*(float(x) for x in f[:6]), int(f.mode))
+        self._feedforward_s = float(config.tracking.feedforward_step_s)
+        self._max_turn_rate = limits.max_turn_rate_rad_s  # a property of the limits: computed once
+        self._escape_lead_rad = config.guard.escape_lead_rad
+        self._prediction_step_s = config.optimiser.horizon_step_s
 
     def warm_up(self) -> None:
         """Compile (or load from numba's cache) every kernel a flight calls, so no cycle pays for
@@ -123,22 +131,8 @@ class LgvfIfdsPlanner:
 
     def _field(self, position: np.ndarray, target_p: np.ndarray, target_v: np.ndarray) -> np.ndarray:
         """flowtrack.planner.guidance.lgvf.lgvf_velocity with this planner's settings (the same call of
-        its kernel, the settings converted once)."""
-        ux, uy, uz = lgvf_kernel(
-            float(position[0]),
-            float(position[1]),
-            float(position[2]),
-            (
-                float(target_p[0]),
-                float(target_p[1]),
-                float(target_p[2]),
-                float(target_v[0]),
-                float(target_v[1]),
-                float(target_v[2]),
-            ),
-            self._lgvf_field,
-        )
-        return np.array((ux, uy, uz))
+        its kernel, the settings converted once: flowtrack.planner.guidance.lgvf.lgvf_at)."""
+        return lgvf_at(position, target_p, target_v, self._field_values)
 
     def update(
         self, time_s: float, uav: UavState, target_fix: Fix | None, obstacle_fixes: Mapping[str, Fix]
@@ -166,22 +160,26 @@ class LgvfIfdsPlanner:
         horizon = 0
         obstacle_estimates: tuple = ()
         escape = EscapeTurn.NONE
-        ahead: np.ndarray | Vec3
+        ahead: np.ndarray | Vec3 | None
+        ubar: np.ndarray | list[float]
+        speed = None
         if self.avoid is not None:
-            plan = self.avoid.plan(time_s, uav, self.tracker, tp, self.obstacle_trackers, u)
-            ubar = plan.velocity_mps
+            # ū and ū a feed-forward step ahead in one kernel call (Avoider.plan's ``ahead``).
+            plan = self.avoid.plan(
+                time_s,
+                uav,
+                self.tracker,
+                tp,
+                self.obstacle_trackers,
+                u,
+                (tv, self._feedforward_s, self._field_values),
+            )
+            # ū's components as Python floats (the same values, cheaper to read than the array's)
+            ubar, ahead, speed = plan.velocity_mps.tolist(), plan.velocity_ahead_mps, plan.speed_mps
+            assert ahead is not None  # asked for above
             coefficients, planned, horizon = plan.coefficients, plan.planned_path_m, plan.horizon_steps
             obstacle_estimates = plan.obstacle_estimates_m
             escape = plan.escape_turn
-            ahead = self.avoid.velocity_ahead(
-                position,
-                ubar,
-                max(_norm(ubar), 1e-12),
-                tp,
-                tv,
-                self.config.tracking.feedforward_step_s,
-                self._lgvf_field,
-            )
         else:
             ubar = u
             unit = u / v0
@@ -189,7 +187,7 @@ class LgvfIfdsPlanner:
                 position + unit * v0 * c.tracking.feedforward_step_s, tp + tv * c.tracking.feedforward_step_s, tv
             )
         course_rate = self._course_rate(ubar, ahead)
-        predicted, _ = self.tracker.predict_path(time_s, PREDICTION_STEPS, c.optimiser.horizon_step_s)
+        predicted, _ = self.tracker.predict_path(time_s, PREDICTION_STEPS, self._prediction_step_s)
         diagnostics = PlannerDiagnostics(
             target_position_m=est.position_m,
             target_velocity_mps=est.velocity_mps,
@@ -202,33 +200,33 @@ class LgvfIfdsPlanner:
             obstacle_estimates_m=obstacle_estimates,
             escape_turn=escape,
         )
-        return self._guidance(time_s, uav, ubar, course_rate, diagnostics, escape)
+        return self._guidance(time_s, uav, ubar, course_rate, diagnostics, escape, speed)
 
-    def _course_rate(self, now: np.ndarray, ahead: np.ndarray | Vec3) -> float:
+    def _course_rate(self, now: np.ndarray | Sequence[float], ahead: np.ndarray | Sequence[float]) -> float:
         """Forward difference of the course along the flow, limited to the UAV's turn rate."""
         if math.hypot(now[0], now[1]) < 1e-9 or math.hypot(ahead[0], ahead[1]) < 1e-9:
             return 0.0
-        rate = (
-            wrap_pi(math.atan2(ahead[1], ahead[0]) - math.atan2(now[1], now[0]))
-            / self.config.tracking.feedforward_step_s
-        )
-        limit = self.limits.max_turn_rate_rad_s
+        rate = wrap_pi(math.atan2(ahead[1], ahead[0]) - math.atan2(now[1], now[0])) / self._feedforward_s
+        limit = self._max_turn_rate
         return max(-limit, min(limit, rate))
 
     def _guidance(
         self,
         time_s: float,
         uav: UavState,
-        velocity: np.ndarray,
+        velocity: np.ndarray | Sequence[float],
         course_rate: float,
         diagnostics: PlannerDiagnostics | None,
         escape: EscapeTurn = EscapeTurn.NONE,
+        norm: float | None = None,
     ) -> Guidance:
         """Guidance along ``velocity``; ``escape`` (the turn guard) other than NONE commands a full-rate
         turn to the left/right instead: the course ESCAPE_LEAD_RAD ahead of the UAV's own on
-        that side, fed forward at the full turn rate, with the climb of ``velocity``."""
+        that side, fed forward at the full turn rate, with the climb of ``velocity``; ``norm``
+        its norm when known (the same bits as ``_norm``)."""
         v0 = self.limits.speed_mps
-        norm = _norm(velocity)
+        if norm is None:
+            norm = _norm(np.asarray(velocity, float))
         if norm < STALL_SPEED_FRACTION * v0 or not math.isfinite(norm):
             direction = (
                 self._last_direction
@@ -236,14 +234,15 @@ class LgvfIfdsPlanner:
                 else np.array([math.cos(uav.course_rad), math.sin(uav.course_rad), 0.0])
             )
         else:
-            direction = velocity / norm
+            # velocity / norm, each component as numpy divides it (the same IEEE quotient)
+            direction = (float(velocity[0]) / norm, float(velocity[1]) / norm, float(velocity[2]) / norm)
         self._last_direction = direction
         course = math.atan2(direction[1], direction[0])
         climb = math.atan2(direction[2], math.hypot(direction[0], direction[1]))
         lim = self.limits
         if escape is not EscapeTurn.NONE:
-            course = wrap_pi(uav.course_rad + escape * self.config.guard.escape_lead_rad)
-            course_rate = escape * lim.max_turn_rate_rad_s
+            course = wrap_pi(uav.course_rad + escape * self._escape_lead_rad)
+            course_rate = escape * self._max_turn_rate
         climb = max(-lim.max_dive_rad, min(lim.max_climb_rad, climb))
         # Altitude band (docs/method.md §5): never command flight out of [min, max].
         if uav.position_m[2] <= lim.min_altitude_m:

@@ -32,7 +32,7 @@ from flowtrack.planner.avoidance.obstacles import PackedObstacles, obstacle_set
 from flowtrack.planner.avoidance.surrogate import ObstaclePack, cached_surrogate, pack
 from flowtrack.planner.config import PlannerConfig
 from flowtrack.planner.estimation.prediction import target_path
-from flowtrack.planner.guidance.lgvf import lgvf_kernel, orbit_sign_of
+from flowtrack.planner.guidance.lgvf import LgvfField, lgvf_kernel, orbit_sign_of
 from flowtrack.planner.types import (
     EscapeTurn,
     Fluid,
@@ -78,6 +78,23 @@ def flow_ahead(p, ubar, scale, tp, tv, dt, field, vecs, ipow, scal, active, coef
     return ub[0], ub[1], ub[2]
 
 
+@njit(cache=True)
+def flow_now_and_ahead(p, u, tp, tv, dt, field, vecs, ipow, scal, active, coeffs):
+    """A cycle's two IFDS evaluations in one call: ū at ``p`` (modulated_velocity of the LGVF
+    ``u`` there, the target at ``tp``) and ū ahead (:func:`flow_ahead` with ‖ū‖, at least
+    1e-12, as its scale).  ``field`` the LgvfField's values as a plain tuple (a named tuple
+    is typed field by field in Python at every call).  Returns (7,): ū, ū ahead, ‖ū‖ (the
+    squares summed left to right, the bits of numpy's dot of a (3,) array)."""
+    ubar = modulated_velocity(p, u, tp, vecs, ipow, scal, active, coeffs)
+    norm = math.sqrt(ubar[0] * ubar[0] + ubar[1] * ubar[1] + ubar[2] * ubar[2])
+    scale = 1e-12 if 1e-12 > norm else norm  # Python's max(norm, 1e-12), NaN included
+    f = LgvfField(field[0], field[1], field[2], field[3], field[4], field[5], field[6])
+    out = np.empty(7)
+    out[3], out[4], out[5] = flow_ahead(p, ubar, scale, tp, tv, dt, f, vecs, ipow, scal, active, coeffs)
+    out[0], out[1], out[2], out[6] = ubar[0], ubar[1], ubar[2], norm
+    return out
+
+
 @dataclass(frozen=True, slots=True, eq=False)
 class AvoidancePlan:
     """One cycle's avoidance decision.
@@ -85,7 +102,9 @@ class AvoidancePlan:
     ``velocity_mps`` (3,) ū; ``planned_path_m`` (M, 3) the rollout of the chosen coefficients
     (empty when nothing was optimised); ``active`` (L,) bool over the local set's obstacles
     ``obstacle_ids`` (their indices in the planner's obstacle list, in order);
-    ``escape_turn`` the turn-feasibility guard's decision (flowtrack.planner.avoidance.guard).
+    ``escape_turn`` the turn-feasibility guard's decision (flowtrack.planner.avoidance.guard);
+    with :meth:`Avoider.plan`'s ``ahead``, ``velocity_ahead_mps`` (3,) ū a step ahead and
+    ``speed_mps`` ‖ū‖ (:func:`flow_now_and_ahead`), else None.
     """
 
     velocity_mps: np.ndarray
@@ -96,7 +115,12 @@ class AvoidancePlan:
     active: np.ndarray
     escape_turn: EscapeTurn = EscapeTurn.NONE
     obstacle_ids: np.ndarray | None = None
+    velocity_ahead_mps: Vec3 | None = None
+    speed_mps: float | None = None
 
+
+_NO_PATH = np.zeros((0, 3))  # the planned path of a cycle that optimised nothing (empty: nothing to write)
+_NO_PATH.flags.writeable = False
 
 # The obstacles that stand for the local set before the first cycle (the kernels' warm-up).
 WARM_UP_OBSTACLES = 4
@@ -118,6 +142,7 @@ class Avoider:
         # Size of each surrogate, to measure range to its surface rather than to its centre.
         self._all_extent_m = np.max(base.axes, axis=1)
         self.default_coeffs = np.array([config.avoidance.rho0, config.avoidance.sigma0, config.avoidance.theta_rad])
+        self._range_m = float(config.avoidance.sensing_range_m)
         self._chosen_key: bytes | None = None
         self._chosen: tuple = ()
         # Obstacles whose knowledge changes in time (moving, pop-ups): the rest are always known.
@@ -184,6 +209,20 @@ class Avoider:
         modulated_velocity(
             np.zeros(3), np.array([1.0, 0.0, 0.0]), np.ones(3), sp.vecs, sp.ipow, sp.scal, self._active, self.coeffs
         )
+        field = (100.0, 50.0, 40.0, 0.2, 20.0, 1.0, 0)  # a plain LgvfField of the kernel's types
+        flow_now_and_ahead(
+            np.zeros(3),
+            np.array([1.0, 0.0, 0.0]),
+            np.ones(3),
+            np.zeros(3),
+            0.5,
+            field,
+            sp.vecs,
+            sp.ipow,
+            sp.scal,
+            self._active,
+            self.coeffs,
+        )
         if self.optimizer is not None:
             self.optimizer.warm_up()
         if self.guard is not None:
@@ -207,7 +246,7 @@ class Avoider:
                 float(p[1]),
                 float(p[2]),
                 self._extent_m,
-                float(self.config.avoidance.sensing_range_m),
+                self._range_m,
                 active,
             )
             return self._static_pack, self._static_packed, active, ()
@@ -237,7 +276,7 @@ class Avoider:
             float(p[1]),
             float(p[2]),
             self._extent_m,
-            float(self.config.avoidance.sensing_range_m),
+            self._range_m,
             active,
         )
         active &= known
@@ -252,12 +291,16 @@ class Avoider:
         target_position_m: np.ndarray,
         obstacle_trackers: Mapping,
         u: np.ndarray,
+        ahead: tuple | None = None,
     ) -> AvoidancePlan:
+        """This cycle's ū (and, with ``ahead`` = (target velocity (3,), dt s, the LgvfField's
+        values as a plain tuple), ū a step ahead as :meth:`velocity_ahead` gives it, in the
+        same kernel call: :func:`flow_now_and_ahead`)."""
         situation, packed, active, estimates = self._situation(time_s, uav, obstacle_trackers)
         coeffs = self._default_table.copy()
-        planned = np.zeros((0, 3))
+        planned = _NO_PATH
         horizon = 0
-        any_active = bool(active.any())
+        any_active = active.tobytes() != bytes(active.size)  # active.any(), without its Python layers
         job = None
         g = self.guard
         if g is not None and any_active:
@@ -271,16 +314,19 @@ class Avoider:
             choice = self.optimizer.choose(time_s, uav, target_tracker, situation, active, coeffs, beside=job)
             coeffs, planned, horizon = choice.coefficients, choice.planned_path_m, choice.horizon_steps
         self._packed, self._active, self.coeffs = packed, active, coeffs
-        ubar = modulated_velocity(
-            np.asarray(uav.position_m, float),
-            u,
-            target_position_m,
-            packed.vecs,
-            packed.ipow,
-            packed.scal,
-            active,
-            coeffs,
-        )
+        position = np.asarray(uav.position_m, float)
+        v_ahead = speed = None
+        if ahead is None:
+            ubar = modulated_velocity(
+                position, u, target_position_m, packed.vecs, packed.ipow, packed.scal, active, coeffs
+            )
+        else:
+            tv, dt_s, field = ahead
+            both = flow_now_and_ahead(
+                position, u, target_position_m, tv, dt_s, field, packed.vecs, packed.ipow, packed.scal, active, coeffs
+            )
+            values = both.tolist()
+            ubar, v_ahead, speed = both[:3], (values[3], values[4], values[5]), values[6]
         escape = EscapeTurn.NONE
         if g is not None and job is not None:
             escape = g.decide(job, coeffs).turn
@@ -294,7 +340,7 @@ class Avoider:
                 [ObstacleCoefficients(names[i], r[0], r[1], r[2]) for i, r in enumerate(rows) if on[i]]
             )
             self._chosen_key = key
-        return AvoidancePlan(ubar, self._chosen, planned, horizon, estimates, active, escape, self.ids)
+        return AvoidancePlan(ubar, self._chosen, planned, horizon, estimates, active, escape, self.ids, v_ahead, speed)
 
     def velocity_ahead(
         self,

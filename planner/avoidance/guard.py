@@ -47,7 +47,6 @@ from flowtrack.planner.avoidance.guard_kernel import (
     GUARD_PARAMS,
     LGVF_SLICE,
     LIMITS_SLICE,
-    GuardCycle,
     guard_choose_packed,
 )
 from flowtrack.planner.avoidance.obstacles import obstacle_set
@@ -137,6 +136,7 @@ class TurnGuard:
         self._static: PackedObstacles | None = None
         self._params = np.zeros(len(GUARD_PARAMS))
         self._params[LIMITS_SLICE] = self.step_limits
+        self._lgvf_in_params: tuple | None = None  # the lgvf tuple last written into _params
         self._vecs: np.ndarray | None = None
         self._scratch: tuple[np.ndarray, np.ndarray] | None = None
 
@@ -205,21 +205,15 @@ class TurnGuard:
         assert st is not None and vecs is not None and scratch is not None  # made above for this shape version
         vecs[0] = pack.centers
         vecs[3] = pack.velocities
-        self._params[LGVF_SLICE] = lgvf
+        if lgvf is not self._lgvf_in_params:  # the planner passes the same tuple every cycle
+            self._params[LGVF_SLICE] = lgvf
+            self._lgvf_in_params = lgvf
         s3, s1 = scratch
         p = position_m
+        # A GuardCycle's fields in their order (x, y, z, course, climb, prev_sign, n_steps, fluid,
+        # tolerance_m), from a plain tuple: the named tuple's own constructor costs more than the array.
         cycle = np.array(
-            GuardCycle(
-                x=p[0],
-                y=p[1],
-                z=p[2],
-                course=course_rad,
-                climb=climb_rad,
-                prev_sign=self.prev_sign,
-                n_steps=self.n_steps,
-                fluid=int(fluid),
-                tolerance_m=self.tolerance_m,
-            ),
+            (p[0], p[1], p[2], course_rad, climb_rad, self.prev_sign, self.n_steps, int(fluid), self.tolerance_m),
             float,
         )
         job = GuardJob(

@@ -291,6 +291,20 @@ def guard_choose_packed(cycle, tpos, tvel, params, ovecs, oipow, oscal, oactive,
     scalars in the order of GUARD_CYCLE; ``params`` (GUARD_PARAMS,) the StepLimits then the
     LgvfParams fields; the obstacles as PackedObstacles arrays; ``coeffs`` (K, 3) (ρ0, σ0, θ);
     scratch ``s3`` (2, K, 3) and ``s1`` (6, K)."""
+    cyc, lim, lgvf = _unpack_guard(cycle, params)
+    obs = unpack_obstacles(ovecs, oipow, oscal, oactive)
+    for i in range(coeffs.shape[0]):
+        s1[0, i] = coeffs[i, 0]
+        s1[1, i] = coeffs[i, 1]
+        s1[2, i] = math.cos(coeffs[i, 2])
+        s1[3, i] = math.sin(coeffs[i, 2])
+    s = GuardScratch(s3[0], s1[0], s1[1], s1[2], s1[3], s3[1], s1[4], s1[5])
+    return guard_choose(cyc, tpos, tvel, lim, lgvf, obs, s, escape_steps)
+
+
+@njit(cache=True, inline="always")
+def _unpack_guard(cycle, params):
+    """(GuardCycle, StepLimits, LgvfParams) of the packed ``cycle`` and ``params`` arrays."""
     p = params
     lim = StepLimits(
         p[_LIM.V0], p[_LIM.dt], p[_LIM.dpsi_max], p[_LIM.gam_climb], p[_LIM.gam_dive], p[_LIM.h_min], p[_LIM.h_max]
@@ -310,11 +324,13 @@ def guard_choose_packed(cycle, tpos, tvel, params, ovecs, oipow, oscal, oactive,
         int(c[_CYCLE.fluid]),
         c[_CYCLE.tolerance_m],
     )
-    obs = unpack_obstacles(ovecs, oipow, oscal, oactive)
-    for i in range(coeffs.shape[0]):
-        s1[0, i] = coeffs[i, 0]
-        s1[1, i] = coeffs[i, 1]
-        s1[2, i] = math.cos(coeffs[i, 2])
-        s1[3, i] = math.sin(coeffs[i, 2])
-    s = GuardScratch(s3[0], s1[0], s1[1], s1[2], s1[3], s3[1], s1[4], s1[5])
-    return guard_choose(cyc, tpos, tvel, lim, lgvf, obs, s, escape_steps)
+    return cyc, lim, lgvf
+
+
+@njit(cache=True)
+def guard_reaches_packed(cycle, params, ovecs, oipow, oscal, oactive):
+    """Whether :func:`guard_choose_packed` of these arguments flies a rollout at all: when no
+    active surrogate is within reach (:func:`_any_within_reach`) it follows the flow,
+    (0, 0, inf, inf), for any coefficients."""
+    cyc, lim, _ = _unpack_guard(cycle, params)
+    return _any_within_reach(cyc, lim, unpack_obstacles(ovecs, oipow, oscal, oactive))

@@ -113,6 +113,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+import numpy as np
 from numba import njit
 
 from flowtrack.planner.types import LgvfMode, Orbit
@@ -334,3 +335,14 @@ def course_rate_kernel(px, py, pz, target, field, step_s):
         return 0.0
     # atan2(cross, dot) is the wrapped course change from end a to end b.
     return math.atan2(cross, dot) / (2.0 * h)
+
+
+@njit(cache=True)
+def lgvf_at(p, tp, tv, field):
+    """:func:`lgvf_kernel` at the UAV ``p`` (3,) for the target at ``tp`` (3,) moving at ``tv``
+    (3,), as a (3,) array; ``field`` an LgvfField's values as a plain tuple (a named tuple is
+    typed field by field in Python at every call: this is the planner's per-cycle form)."""
+    f = LgvfField(field[0], field[1], field[2], field[3], field[4], field[5], field[6])
+    out = np.empty(3)
+    out[0], out[1], out[2] = lgvf_kernel(p[0], p[1], p[2], (tp[0], tp[1], tp[2], tv[0], tv[1], tv[2]), f)
+    return out

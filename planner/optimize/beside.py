@@ -3,9 +3,10 @@
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit, prange
 
-from flowtrack.planner.avoidance.guard_kernel import guard_choose_packed
+from flowtrack.planner.avoidance.guard_kernel import guard_choose_packed, guard_reaches_packed
 from flowtrack.planner.optimize.chunks import check_chunk0, chunk0_unchecked
 from flowtrack.planner.optimize.packed import unpack_problem, workspace_of
 
@@ -17,8 +18,18 @@ def evaluate_beside_guard(X, problem, data, g_head, g_coeffs, g_tail, g_result):
     guard_choose_packed of ``g_head`` (its arguments before the coefficients, a plain tuple:
     GuardJob.head), ``g_coeffs`` and ``g_tail`` (those after: GuardJob.tail)); the guard's
     (sign, turn steps, flow margin, chosen margin) go to ``g_result``.  Each is the
-    computation it is alone, so both give the same bits as when called one after the other."""
+    computation it is alone, so both give the same bits as when called one after the other.
+    When the guard's rollout cannot meet any surrogate (guard_reaches_packed: its decision is
+    to follow the flow without a rollout) the batch runs alone on this thread, without a
+    parallel launch."""
     check_chunk0(X, workspace_of(data))
+    if not guard_reaches_packed(g_head[0], g_head[3], g_head[4], g_head[5], g_head[6], g_head[7]):
+        chunk0_unchecked(X, unpack_problem(problem), workspace_of(data))
+        g_result[0] = 0.0
+        g_result[1] = 0.0
+        g_result[2] = np.inf
+        g_result[3] = np.inf
+        return
     for task in prange(2):
         if task == 0:
             chunk0_unchecked(X, unpack_problem(problem), workspace_of(data))

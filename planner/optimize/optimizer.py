@@ -88,6 +88,7 @@ class RecedingHorizonOptimizer:
         self.step_limits, self.lgvf, self.weights = records.step, records.lgvf, records.weights
         self.V0, self.dt = self.step_limits.V0, self.step_limits.dt
         self.n_particles = max(int(config.optimiser.pso_particles), 2)
+        self._n_max = int(config.optimiser.horizon_max_steps)
         self._last = np.zeros((0, 3))  # (K, 3) last chosen coefficients, per obstacle of the situation
         self.obstacle_ids: np.ndarray | None = None  # the situation's among the planner's obstacles (rebase)
         self._held: Held | None = None
@@ -241,11 +242,9 @@ class RecedingHorizonOptimizer:
         if idx.size == 0:
             self._held = None
             return None
-        p0 = np.asarray(uav.position_m, float)
-        tpos_max, tvel_max = target_path(
-            target_tracker.estimate_at(time_s), int(self.config.optimiser.horizon_max_steps), self.dt
-        )
-        state = np.array([p0[0], p0[1], p0[2], uav.course_rad, uav.climb_rad], float)
+        tpos_max, tvel_max = target_path(target_tracker.estimate_at(time_s), self._n_max, self.dt)
+        p0 = uav.position_m
+        state = np.array((p0[0], p0[1], p0[2], uav.course_rad, uav.climb_rad), float)
         return Cycle(time_s, active, idx, coeffs, np.ascontiguousarray(coeffs[idx]), state, tpos_max, tvel_max, beside)
 
     def _confirm(self, X, prob: Problem, beside, coeffs: np.ndarray):

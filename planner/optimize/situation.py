@@ -29,6 +29,7 @@ class SituationObstacles:
         self.shell_m = float(shell_m)
         self._key = None
         self._static: PackedObstacles | None = None
+        self._fresh: tuple | None = None  # (situation, sub) of the last refresh
 
     def subset(self, situation, idx: np.ndarray) -> PackedObstacles:
         """The obstacles ``idx`` now (a new pack)."""
@@ -46,9 +47,15 @@ class SituationObstacles:
 
     def refresh(self, sub: PackedObstacles, situation, idx: np.ndarray) -> PackedObstacles:
         """``sub``, the obstacles ``idx`` of an earlier cycle, now: its centres and velocities
-        rewritten in place while the pack is the same, else :meth:`subset`."""
+        rewritten in place while the pack is the same, else :meth:`subset`; nothing to rewrite
+        when ``situation`` is the very pack ``sub`` was last refreshed from (a situation is never
+        changed in place: ObstaclePack.moved makes a new one)."""
         if self._key != situation.shape_version:
             return self.subset(situation, idx)
+        fresh = self._fresh
+        if fresh is not None and fresh[0] is situation and fresh[1] is sub:
+            return sub  # the same pack as last cycle (nothing moves): its centres are already there
         sub.vecs[0] = situation.centers[idx]
         sub.vecs[3] = situation.velocities[idx]
+        self._fresh = (situation, sub)
         return sub
