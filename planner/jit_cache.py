@@ -19,17 +19,34 @@ function's cache folder when it decorates.  flowtrack/planner/__init__.py and
 flowtrack/sim/__init__.py call it first thing, so every importer of a kernel (the CLI, batch
 process-pool and Dask workers, pytest-xdist workers, the tests' reference kernels) gets it; it
 also exports NUMBA_CACHE_DIR, so numba keeps it when it re-reads its environment.
+
+The folder travels: a copy of it is valid on another checkout, install path or machine of the
+same architecture (flowtrack.sim.tools.kernel_pack packs and unpacks it; a Dask batch ships the
+client's to its workers).  Two settings make that so:
+
+- :class:`PackageCacheLocator` files each flowtrack kernel under its package's dotted name
+  (``<key>/flowtrack.planner.avoidance/``) instead of numba's hash of the absolute source folder;
+  numba's own freshness stamp is already a hash of the source file's bytes;
+- :func:`target_cpu`: kernels are compiled for a named CPU level (:data:`PORTABLE_X86`, or
+  ``generic`` on an x86-64 CPU below it) with no host-specific features, instead of this
+  machine's exact CPU model and feature list, which numba stores in every cache entry and must
+  match when it loads one.  ``FLOWTRACK_NUMBA_TARGET=host`` restores numba's default (the
+  cache then holds for this CPU model only); an explicit ``NUMBA_CPU_NAME`` is left alone.
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
+import platform
 import re
 import shutil
 import sys
 import time
 from pathlib import Path
+
+import numba.core.config as numba_config
+from numba.core.caching import UserProvidedCacheLocator
 
 CACHE_ENV = "FLOWTRACK_NUMBA_CACHE"
 """Environment variable: the folder the per-key cache folders go in (default ~/.cache/flowtrack/numba)."""
@@ -80,6 +97,58 @@ def cache_dir(root: Path = PACKAGE_ROOT) -> Path:
     return cache_root() / source_key(root)
 
 
+TARGET_ENV = "FLOWTRACK_NUMBA_TARGET"
+"""Environment variable: ``portable`` (the default: :func:`target_cpu`) or ``host`` (numba's
+default, code for this machine's CPU model and features)."""
+
+PORTABLE_X86 = "x86-64-v3"
+"""The CPU level of portable x86-64 code: AVX2, FMA, BMI1/2 (Intel since 2013, AMD since 2015)."""
+
+X86_64_V3_FEATURES = ("avx", "avx2", "bmi", "bmi2", "f16c", "fma", "lzcnt", "movbe", "xsave")
+"""What a host needs for :data:`PORTABLE_X86` code (LLVM's feature names)."""
+
+
+def target_cpu(choice: str | None = None, machine: str | None = None, features: str | None = None) -> str | None:
+    """The CPU name flowtrack's kernels compile for, or None for numba's own choice (the host).
+
+    ``choice`` defaults to $FLOWTRACK_NUMBA_TARGET (``portable``), ``machine`` to this one's
+    architecture and ``features`` to llvmlite's host feature string (``+avx2,-avx512f,...``).
+    """
+    choice = os.environ.get(TARGET_ENV, "portable") if choice is None else choice
+    if choice not in ("portable", "host"):
+        raise ValueError(f"{TARGET_ENV}={choice!r}: expected 'portable' or 'host'")
+    machine = platform.machine() if machine is None else machine
+    if choice == "host" or machine.lower() not in ("x86_64", "amd64"):
+        return None
+    if features is None:
+        import llvmlite.binding as ll
+
+        features = ll.get_host_cpu_features().flatten()
+    have = {f[1:] for f in features.split(",") if f.startswith("+")}
+    return PORTABLE_X86 if have.issuperset(X86_64_V3_FEATURES) else "generic"
+
+
+LOCATORS = "UserProvidedCacheLocator,InTreeCacheLocator,UserWideCacheLocator,IPythonCacheLocator,ZipCacheLocator"
+"""numba's own cache locators, in numba's order, tried after :class:`PackageCacheLocator`."""
+
+
+class PackageCacheLocator(UserProvidedCacheLocator):
+    """Files a flowtrack kernel's cache under ``$NUMBA_CACHE_DIR/<its package's dotted name>``,
+    the same on every checkout and machine (numba's own locator there hashes the absolute path
+    of the source folder).  Functions outside flowtrack go to numba's locators."""
+
+    def __init__(self, py_func, py_file):
+        super().__init__(py_func, py_file)
+        package = py_func.__module__.rpartition(".")[0]
+        self._cache_path = os.path.join(getattr(numba_config, "CACHE_DIR"), package)
+
+    @classmethod
+    def from_function(cls, py_func, py_file):
+        if not str(getattr(py_func, "__module__", "")).startswith("flowtrack."):
+            return None
+        return super().from_function(py_func, py_file)
+
+
 _configured: str | None = None
 
 
@@ -91,14 +160,40 @@ def configure() -> str:
     """
     global _configured
     if _configured is None:
-        import numba.core.config as numba_config
-
         folder = cache_dir()
         _mark_used(folder)
         _configured = str(folder)
-        os.environ["NUMBA_CACHE_DIR"] = _configured
-        numba_config.CACHE_DIR = _configured  # type: ignore[attr-defined]  # numba.core.config sets its names from the environment at run time
+        _export("CACHE_DIR", _configured)
+        _set_locators()
+        _set_target()
     return _configured
+
+
+def _export(name: str, value: str) -> None:
+    """Set numba's setting ``name`` in this process and export it as ``NUMBA_<name>`` (numba
+    re-reads its environment before each compile; child processes inherit it)."""
+    os.environ[f"NUMBA_{name}"] = value
+    setattr(numba_config, name, value)
+
+
+def _set_locators() -> None:
+    """Put :class:`PackageCacheLocator` first in numba's locators (kept in the environment too:
+    numba re-reads it, and child processes inherit it)."""
+    ours = f"{__name__}.PackageCacheLocator"
+    current = os.environ.get("NUMBA_CACHE_LOCATOR_CLASSES") or LOCATORS
+    if not current.startswith(ours):
+        current = f"{ours},{current}"
+    _export("CACHE_LOCATOR_CLASSES", current)
+
+
+def _set_target() -> None:
+    """Compile for :func:`target_cpu` (no host feature list) unless NUMBA_CPU_NAME is set."""
+    if os.environ.get("NUMBA_CPU_NAME"):
+        return
+    cpu = target_cpu()
+    if cpu is not None:
+        _export("CPU_NAME", cpu)
+        _export("CPU_FEATURES", "")
 
 
 def _mark_used(folder: Path) -> None:

@@ -185,9 +185,9 @@ def _iter_dask(todo: Sequence[RunSpec], runner: Runner, connection, state: dict)
     futures: list = []
     try:
         if runner is run_from_file:  # flowtrack's own runs: each worker's kernels warmed once, first
-            from flowtrack.sim.batch.dask_warmup import WarmupPlugin
+            from flowtrack.sim.batch.dask_warmup import WarmupPlugin, client_pack
 
-            client.register_plugin(WarmupPlugin())
+            client.register_plugin(WarmupPlugin(client_pack()))
         futures = [client.submit(worker.dask_execute, spec, runner, pure=False) for spec in todo]
         by_key = {f.key: spec for f, spec in zip(futures, todo)}
         for fut in dask_as_completed(futures):

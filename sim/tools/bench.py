@@ -64,10 +64,11 @@ Speed targets are shown here, never asserted as wall-clock bounds inside tests. 
   ``gym_reset_ms_6dof``: the Gymnasium environment's steps per second and mean reset, on the demo
   with actions from its seeded action space (:mod:`flowtrack.gym.step_cost`; needs the ``gym``
   extra: left out of a full bench without it, an error with ``--only gym``);
-- ``cold_start_s``, ``warm_start_s``, ``cold_over_warm_start``, ``cold_start_compiled``,
-  ``warm_start_compiled``: the demo's first seconds in a new process from an empty numba cache
-  folder, then from the folder that run filled (:mod:`flowtrack.sim.tools.coldstart`; the
-  ``start`` part, about 1.5 minutes).
+- ``compile_start_s``, ``cold_start_s``, ``warm_start_s`` (with ``*_compiled`` counts, the ratios
+  ``cold_over_warm_start`` and ``compile_over_warm_start``, and ``kernel_pack_mb``): the demo's
+  first seconds in a new process from an empty numba cache folder, from a new folder holding only
+  that one's pack (the cache travelled), and from that folder again
+  (:mod:`flowtrack.sim.tools.coldstart`; the ``start`` part, about 1.5 minutes).
 """
 
 from __future__ import annotations

@@ -2,6 +2,8 @@
 
     flowtrack warmup                     # the demo's first seconds, point-mass and 6-DOF
     flowtrack warmup --model point-mass  # one vehicle model only
+    flowtrack warmup --export k.zip      # then pack the cache for other machines (kernel_pack)
+    flowtrack warmup --import k.zip      # first unpack such a pack: load instead of compile
 
 It flies the bundled demo (the default planner, LGVF-IFDS with its optimiser and turn guard,
 and the threat EKF) for :data:`WARMUP_DURATION_S` simulated seconds on each model: the planner's
@@ -70,12 +72,28 @@ def warm_up(models=DEFAULT_MODELS, duration_s: float = WARMUP_DURATION_S) -> War
     return WarmupReport(folder, misses - misses0, hits - hits0, time.perf_counter() - t0)
 
 
-def warmup_command(models: list[str] | None) -> int:
+def warmup_command(models: list[str] | None, export: str | None = None, import_: str | None = None) -> int:
+    from pathlib import Path
+
+    from flowtrack.sim.tools.kernel_pack import export_pack, import_pack
+
+    if import_:
+        try:
+            unpacked = import_pack(Path(import_))
+        except ValueError as exc:
+            print(f"flowtrack warmup: {exc}", file=sys.stderr)
+            return 2
+        print(f"flowtrack warmup: {unpacked.files} cache files unpacked from {import_}")
     report = warm_up(tuple(models) if models else DEFAULT_MODELS)
     print(
         f"flowtrack warmup: {report.compiled} kernel specialisations compiled, {report.loaded} "
         f"loaded from the cache, in {report.seconds:.1f} s; cache: {report.cache_dir}"
     )
+    if export:
+        packed = export_pack(Path(export))
+        print(
+            f"flowtrack warmup: {packed.files} cache files packed into {export} (CPU target {packed.manifest['cpu']})"
+        )
     return 0
 
 
@@ -94,4 +112,15 @@ def register_cli(subparsers) -> None:
         metavar="NAME",
         help="warm this vehicle model only (repeatable; default: point-mass and the demo's own)",
     )
-    p.set_defaults(func=lambda args: warmup_command(args.model))
+    p.add_argument(
+        "--export",
+        metavar="FILE",
+        help="then pack the cache into FILE (a zip) for other checkouts or machines of this architecture",
+    )
+    p.add_argument(
+        "--import",
+        dest="import_",
+        metavar="FILE",
+        help="first unpack a pack made by --export (refused, with the reason, if made for other kernel sources)",
+    )
+    p.set_defaults(func=lambda args: warmup_command(args.model, args.export, args.import_))

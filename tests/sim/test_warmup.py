@@ -32,10 +32,12 @@ def test_the_command_reports_the_cache_folder(capsys):
 
 
 @pytest.mark.slow
-def test_cold_start_compiles_and_warm_start_loads():
+def test_an_empty_cache_compiles_and_a_travelled_one_loads():
     times = cold_warm_start(duration_s=1.0, model="point-mass")
-    assert times.cold_compiled > 0 and times.warm_compiled == 0 and times.warm_loaded > 0
-    assert times.cold_start_s > 0 and times.warm_start_s > 0
+    assert times.compile_compiled > 0, "the empty cache folder compiled nothing"
+    # The new folder holding the first one's pack compiles nothing, neither then nor warm.
+    assert times.cold_compiled == 0 and times.warm_compiled == 0 and times.warm_loaded > 0
+    assert times.compile_start_s > 0 and times.cold_start_s > 0 and times.warm_start_s > 0 and times.pack_mb > 0
 
 
 def test_a_failing_dask_warm_up_is_logged_and_skipped_never_raised(monkeypatch, caplog):
@@ -58,9 +60,15 @@ def test_a_failing_dask_warm_up_is_logged_and_skipped_never_raised(monkeypatch, 
 def test_the_bench_start_part_reports_both_times_and_their_ratio(monkeypatch):
     from flowtrack.sim.tools import bench, coldstart
 
-    monkeypatch.setattr(coldstart, "cold_warm_start", lambda: coldstart.StartTimes(60.0, 4.0, 95, 0, 95))
+    times = coldstart.StartTimes(6.0, 4.0, 0, 0, 95, compile_start_s=60.0, compile_compiled=95, pack_mb=12.5)
+    monkeypatch.setattr(coldstart, "cold_warm_start", lambda: times)
     keys = bench.run_bench(["start"])
-    assert keys["cold_start_s"] == 60.0 and keys["warm_start_s"] == 4.0
-    assert keys["cold_over_warm_start"] == 15.0
-    assert (keys["cold_start_compiled"], keys["warm_start_compiled"]) == (95.0, 0.0)
+    assert keys["cold_start_s"] == 6.0 and keys["warm_start_s"] == 4.0 and keys["compile_start_s"] == 60.0
+    assert keys["cold_over_warm_start"] == 1.5 and keys["compile_over_warm_start"] == 15.0
+    assert (keys["cold_start_compiled"], keys["warm_start_compiled"], keys["compile_start_compiled"]) == (
+        0.0,
+        0.0,
+        95.0,
+    )
+    assert keys["kernel_pack_mb"] == 12.5
     assert "start" in bench.PARTS
