@@ -15,14 +15,29 @@ STAMP := $(VENV)/.installed
 SRC_LINK := _flowtrack_src
 PACKAGE_PARTS := __init__.py py.typed planner sim gym aircraft scenarios
 
+#
+# The kernels compile while pip installs: the packages a flight imports (KERNEL_DEPS, with their
+# versions from pyproject.toml) go in first, then `flowtrack warmup` (numba filling its cache, about
+# a minute of one core) runs beside the install of everything else, and the install waits for it.
+# A warm-up that fails only costs the first run that compile; its output is in $(WARMUP_LOG).
+KERNEL_DEPS := numpy scipy filterpy numba jsbsim
+WARMUP_LOG := $(VENV)/warmup.log
+# Python (stdlib): the requirement strings of pyproject.toml's dependencies named in argv.
+export PYPROJECT_DEPS := import re, sys, tomllib; deps = tomllib.load(open("pyproject.toml", "rb"))["project"]["dependencies"]; print(" ".join(d for d in deps if re.match(r"[A-Za-z0-9_.-]+", d)[0].lower() in sys.argv[1:]))
+
 $(STAMP): pyproject.toml Makefile  # the recipe below is part of the install
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test,gym,docs,lint]'
+	$(BIN)/python -m pip install --quiet $$($(BIN)/python -c "$$PYPROJECT_DEPS" $(KERNEL_DEPS))
 	site=$$($(BIN)/python -c 'import sysconfig; print(sysconfig.get_path("purelib"))') && \
 	  rm -rf "$$site/$(SRC_LINK)" && mkdir -p "$$site/$(SRC_LINK)/flowtrack" && \
 	  for part in $(PACKAGE_PARTS); do ln -s "$(CURDIR)/$$part" "$$site/$(SRC_LINK)/flowtrack/"; done && \
 	  echo "$$site/$(SRC_LINK)" > "$$site/$(SRC_LINK).pth"
+	$(BIN)/python -m flowtrack.sim.tools.warmup > $(WARMUP_LOG) 2>&1 & warm=$$!; \
+	  $(BIN)/python -m pip install --quiet -e '.[test,gym,docs,lint]'; status=$$?; \
+	  if wait $$warm; then tail -n 1 $(WARMUP_LOG); \
+	  else echo "flowtrack warmup failed (the first run compiles instead): $(WARMUP_LOG)"; fi; \
+	  exit $$status
 	touch $(STAMP)
 
 install: $(STAMP)

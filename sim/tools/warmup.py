@@ -124,3 +124,7 @@ def register_cli(subparsers) -> None:
         help="first unpack a pack made by --export (refused, with the reason, if made for other kernel sources)",
     )
     p.set_defaults(func=lambda args: warmup_command(args.model, args.export, args.import_))
+
+
+if __name__ == "__main__":  # python -m flowtrack.sim.tools.warmup: what `make install` runs beside pip
+    sys.exit(warmup_command(sys.argv[1:] or None))
