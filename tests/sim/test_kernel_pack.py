@@ -134,3 +134,28 @@ def test_the_cpu_target(choice, machine, features, cpu):
 def test_an_unknown_target_is_refused_by_name():
     with pytest.raises(ValueError, match=r"FLOWTRACK_NUMBA_TARGET='native': expected 'portable' or 'host'"):
         jit_cache.target_cpu("native", "x86_64", "")
+
+
+def test_a_dask_worker_unpacks_the_clients_pack_before_its_warm_up(tmp_path, monkeypatch, caplog):
+    import logging
+
+    from flowtrack.sim.batch import dask_warmup
+    from flowtrack.sim.tools import warmup
+
+    folder = Path(jit_cache.configure())
+    name = "flowtrack.planner.avoidance/test_pack.probe-1.py311.nbi"
+    seen = []
+    monkeypatch.setattr(warmup, "warm_up", lambda models: seen.append((folder / name).read_bytes()))
+    try:
+        dask_warmup._warm(_pack_with(kernel_pack.manifest(), {name: b"probe"}))  # private on purpose: the plugin's body
+        assert seen == [b"probe"], "the warm-up ran before the pack was unpacked"
+        with caplog.at_level(logging.WARNING, logger="flowtrack.dask_warmup"):
+            dask_warmup._warm(_pack_with(dict(kernel_pack.manifest(), numba="0.1"), {name: b"other"}))
+        assert seen == [b"probe", b"probe"]  # refused, and the warm-up still ran
+        assert [r.getMessage() for r in caplog.records] == [
+            "flowtrack kernel pack not used on this worker: the client's kernel pack: packed for numba '0.1', "
+            f"this process has {kernel_pack.manifest()['numba']!r}; its kernels cannot be used here "
+            "(run `flowtrack warmup` to compile them)"
+        ]
+    finally:
+        (folder / name).unlink(missing_ok=True)
