@@ -211,10 +211,11 @@ def _apat_krk(A, P, K, R, AP):
 
 
 @njit(cache=True)
-def predict_rows(x, dt0, step, first, ct, xs, out):
-    """out[r, :6] = f(x) over dt0 + (first + r)·step, r = 0..len(out) − 1 (the mean only: both
-    models are exact for constant parameters)."""
-    for r in range(out.shape[0]):
+def predict_rows(x, dt0, step, first, ct, xs, pos, vel):
+    """(pos[r], vel[r]) = f(x)[:3], f(x)[3:6] over dt0 + (first + r)·step, r = 0..len(pos) − 1
+    (the mean only: both models are exact for constant parameters)."""
+    for r in range(pos.shape[0]):
         transition_into(x, dt0 + step * (first + r), ct, xs)
-        for i in range(6):
-            out[r, i] = xs[i]
+        for i in range(3):
+            pos[r, i] = xs[i]
+            vel[r, i] = xs[i + 3]

@@ -337,13 +337,14 @@ class TargetTracker:
             return self._memo[1]
         x0, P0 = (self._x, self._P) if self._ekf is None else (self._ekf.x, self._ekf.P)
         x, P = self._propagate(x0, P0, float(time_s) - fix_time_s)
+        v = x.tolist()  # the state's values as Python floats, in one call
         est = TargetEstimate(
             float(time_s),
-            (float(x[0]), float(x[1]), float(x[2])),
-            (float(x[3]), float(x[4]), float(x[5])),
+            (v[0], v[1], v[2]),
+            (v[3], v[4], v[5]),
             P[:3, :3].copy(),
             P[3:6, 3:6].copy(),
-            float(x[6]) if self._dim_x == 7 else 0.0,
+            v[6] if self._dim_x == 7 else 0.0,
         )
         self._memo = (key, est)
         return est
@@ -365,9 +366,10 @@ class TargetTracker:
         dt0 = float(time_s) - self._fix_time()
         first = 0 if include_start else 1
         if self._ekf is None:
-            rows = np.empty((horizon_steps + 1 - first, 6))
-            ekf_kernel.predict_rows(self._x, dt0, float(step_s), first, self._ct, self._xs, rows)
-            return rows[:, :3].copy(), rows[:, 3:6].copy()
+            pos = np.empty((horizon_steps + 1 - first, 3))
+            vel = np.empty((horizon_steps + 1 - first, 3))
+            ekf_kernel.predict_rows(self._x, dt0, float(step_s), first, self._ct, self._xs, pos, vel)
+            return pos, vel
         x0 = self._ekf.x
         offsets = dt0 + step_s * np.arange(first, horizon_steps + 1)
         # Both models are exact for constant parameters, so each row is one jump from the
