@@ -4,7 +4,9 @@ and the enclosure factor κ that scales a surrogate around them (the method is i
 flowtrack.planner.avoidance.surrogate's docstring).  κ depends on the shape in its own frame
 and the margin only, never on where the obstacle stands or how it is turned: it is computed
 once per (shape, size, margin) (:func:`enclosure_factor`), so a map of many buildings of a few
-sizes fits each size once.
+sizes fits each size once.  An ellipsoid's or superellipsoid's fit of a new size runs on the few
+sample directions that may give the largest κ (flowtrack.planner.avoidance.fit_screen finds them
+with products alone): the same bits as over all of them, in a fraction of the time.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import math
 
 import numpy as np
 
+from flowtrack.planner.avoidance.fit_screen import candidates
 from flowtrack.planner.types import ObstacleGeometry, Shape
 
 # Relative pad on κ: covers the sampling error of D's boundary (chord sag between sample
@@ -69,29 +72,39 @@ def _col(v) -> np.ndarray:
 
 def _newton(step, x: np.ndarray, lv: np.ndarray, iters: int) -> np.ndarray:
     """``iters`` steps x ← step(x, lv) of a Newton iteration per column (x (M,), lv (3, M)).  A
-    column that a step leaves unchanged (a fixed point: every later step gives it again) is set
-    aside, so the rest run on fewer columns: the same bits as every step on every column."""
+    column that a step leaves unchanged (a fixed point) or brings back to its value of two steps
+    before (a 2-cycle: it alternates between its last two values from then on) is set aside with
+    the value it has after all ``iters`` steps, so the rest run on fewer columns: the same bits as
+    every step on every column (a step is a function of the column's own x and lv only)."""
     out = x.copy()
-    idx = None  # the columns still moving (None: all)
-    for _ in range(iters):
+    idx = None  # the columns still running (None: all)
+    prev = None  # their values one step before x (None before the second step)
+    for i in range(iters):
         new = step(x, lv)
-        moved = new != x
-        if idx is None:
-            out = new
+        done = new == x
+        if prev is not None:
+            done |= new == prev
+        left = iters - 1 - i  # steps after this one
+        # A set-aside column ends on new after an even number of further steps, else on x
+        # (a fixed point has new == x; the first step can only find fixed points).
+        final = x if left % 2 and prev is not None else new
+        if left == 0 or done.all():
+            final = new if left == 0 else final
+            if idx is None:
+                return final
+            out[idx] = final
+            return out
+        if done.any():
+            keep = ~done
+            if idx is None:
+                out[done] = final[done]
+                idx = np.flatnonzero(keep)
+            else:
+                out[idx[done]] = final[done]
+                idx = idx[keep]
+            prev, x, lv = x[keep], new[keep], np.ascontiguousarray(lv[:, keep])
         else:
-            out[idx] = new
-        if moved.all():
-            x = new
-            continue
-        if idx is None:
-            out = new.copy()
-            idx = np.flatnonzero(moved)
-        else:
-            idx = idx[moved]
-        if idx.size == 0:
-            break
-        x = new[moved]
-        lv = np.ascontiguousarray(lv[:, moved])
+            prev, x = x, new
     return out
 
 
@@ -265,9 +278,32 @@ def enclosure_factor(shape_key: tuple, margin_m: float, axes: tuple, exps: tuple
     geometry = ObstacleGeometry(
         shape, (0.0, 0.0, 0.0), radius_m=radius, height_m=height, semi_axes_m=semi, size_m=size, exponents=expo
     )
+    if shape in (Shape.ELLIPSOID, Shape.SUPERELLIPSOID):
+        screened = _screened_fit(geometry, margin_m, _col(axes), 2.0 * _col(exps))
+        if screened is not None:
+            return screened * (1.0 + SCALE_PAD)
     pts = _dilated_rows(geometry, margin_m)
     # A sphere's points all give κ = 1 to rounding: nothing to leave out.
     return _enclosure_rows(pts, _col(axes), 2.0 * _col(exps), screen=shape is not Shape.SPHERE) * (1.0 + SCALE_PAD)
+
+
+def _screened_fit(geometry: ObstacleGeometry, margin_m: float, grown: np.ndarray, e: np.ndarray) -> float | None:
+    """κ (without the pad) of a smooth shape from the sample directions that may give the largest
+    one (flowtrack.planner.avoidance.fit_screen): the same bits as the fit over all of them, or
+    None when the screen does not apply or its bound is not reached."""
+    axes, exps = _smooth_axes_exps(geometry)
+    a, eg = _col(axes), 2.0 * _col(exps)
+    if not np.array_equal(eg, e):
+        return None
+    v = _fibonacci_rows(2 * N_DIRECTIONS)
+    found = candidates(v, a, e, margin_m, grown, NEWTON_ITERS)
+    if found is None:
+        return None
+    cols, floor = found
+    q = _radial_rows(a, e, np.ascontiguousarray(v[:, cols]))
+    # Leaving out points first pays only on many (the result is the same bits either way).
+    kappa = _enclosure_rows(q + margin_m * _normal_rows(q, a, e), grown, e, screen=cols.size > 64)
+    return kappa if kappa >= floor else None
 
 
 def shape_key(geometry: ObstacleGeometry) -> tuple:

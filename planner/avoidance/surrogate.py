@@ -204,5 +204,6 @@ def surrogate_from_geometry(
 def cached_surrogate(geometry: ObstacleGeometry, safety_margin_m: float) -> Surrogate:
     """:func:`surrogate_from_geometry` (default exponents, no velocity), computed once per
     process for each (geometry, margin): a batch worker or a benchmark flying the same
-    obstacles again gets the same (immutable) surrogate without the fit (≈ 25 ms each)."""
+    obstacles again gets the same (immutable) surrogate without the fit (what one costs by shape:
+    the fit_ms_<shape> keys of ``flowtrack bench --json --only clutter``)."""
     return surrogate_from_geometry(geometry, float(safety_margin_m))
