@@ -17,8 +17,9 @@ PACKAGE_PARTS := __init__.py py.typed planner sim gym aircraft scenarios
 
 #
 # The kernels compile while pip installs: the packages a flight imports (KERNEL_DEPS, with their
-# versions from pyproject.toml) go in first, then `flowtrack warmup` (numba filling its cache, about
-# a minute of one core) runs beside the install of everything else, and the install waits for it.
+# versions from pyproject.toml) go in first, then `flowtrack warmup` (numba filling its cache: about
+# a minute of one core, shared out over one process per core) runs beside the install of everything
+# else, and the install waits for it.
 # A warm-up that fails only costs the first run that compile; its output is in $(WARMUP_LOG).
 KERNEL_DEPS := numpy scipy filterpy numba jsbsim
 WARMUP_LOG := $(VENV)/warmup.log

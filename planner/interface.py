@@ -56,10 +56,12 @@ def build_planner(
     obstacles: Sequence[KnownObstacle],
     kind: str = DEFAULT_KIND,
     options: Any = None,
+    warm: bool = True,
 ) -> GuidancePlanner:
     """The planner ``kind`` built for one run (the closed loop, the oracle, optgap and the bench
     all build their planners here); ``options`` its own keys' settings (its ``Options``; None: the
-    defaults of a planner that declares some)."""
+    defaults of a planner that declares some); ``warm`` False leaves its kernels to the caller
+    (flowtrack.sim.tools.warmup_split runs its warm-up steps)."""
     cls = planner_class(kind)
     options_class = getattr(cls, "Options", None)
     if options_class is None:
@@ -69,7 +71,7 @@ def build_planner(
     # The one place kernels are compiled (or loaded from numba's cache) before a flight: a
     # planner's optional ``warm_up()``, so its first cycle costs what the others do.
     warm_up = getattr(planner, "warm_up", None)
-    if callable(warm_up):
+    if warm and callable(warm_up):
         warm_up()
     return planner
 

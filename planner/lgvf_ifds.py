@@ -15,7 +15,7 @@ The planner sees only fixes, the UAV's own state and the obstacles it was told a
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -114,20 +114,39 @@ class LgvfIfdsPlanner:
         it: the field, the EKF's (a throwaway tracker of the same model through every call), and
         avoidance's with the turn guard's and the optimiser's.  flowtrack.planner.interface.
         build_planner calls it once, after building the planner."""
-        self._field(np.array([1.0, 0.0, 0.0]), np.zeros(3), np.zeros(3))
+        for _, step in self.warm_up_steps():
+            step()
+
+    def warm_up_steps(self) -> list[tuple[str, Callable[[], None]]]:
+        """:meth:`warm_up` as named steps, in its order.  Each compiles its own kernels and keeps
+        the planner's state, so they may run in any order, or be shared out between processes
+        that fill one numba cache (flowtrack.sim.tools.warmup_split)."""
         e = self.config.estimation
-        warm_up_tracker(e.ekf_model, e.fix_noise_m, e.ekf_accel_noise_mps2)
-        if self.avoid is not None:
-            self.avoid.velocity_ahead(
-                np.zeros(3),
-                np.array([1.0, 0.0, 0.0]),
-                1.0,
-                np.ones(3),
-                np.zeros(3),
-                self.config.tracking.feedforward_step_s,
-                self._lgvf_field,
-            )
-            self.avoid.warm_up()
+
+        def field() -> None:
+            self._field(np.array([1.0, 0.0, 0.0]), np.zeros(3), np.zeros(3))
+
+        def tracker() -> None:
+            warm_up_tracker(e.ekf_model, e.fix_noise_m, e.ekf_accel_noise_mps2)
+
+        steps: list[tuple[str, Callable[[], None]]] = [("field", field), ("tracker", tracker)]
+        avoid = self.avoid
+        if avoid is not None:
+
+            def flow_ahead() -> None:
+                avoid.velocity_ahead(
+                    np.zeros(3),
+                    np.array([1.0, 0.0, 0.0]),
+                    1.0,
+                    np.ones(3),
+                    np.zeros(3),
+                    self.config.tracking.feedforward_step_s,
+                    self._lgvf_field,
+                )
+
+            steps.append(("flow-ahead", flow_ahead))
+            steps += avoid.warm_up_steps()
+        return steps
 
     def _field(self, position: np.ndarray, target_p: np.ndarray, target_v: np.ndarray) -> np.ndarray:
         """flowtrack.planner.guidance.lgvf.lgvf_velocity with this planner's settings (the same call of

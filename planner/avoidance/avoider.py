@@ -19,7 +19,7 @@ the default rollout (docs/method.md §6.2), are chosen by the receding-horizon o
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -203,32 +203,44 @@ class Avoider:
     def warm_up(self) -> None:
         """Compile (or load from numba's cache) the kernels of avoidance, the turn guard's and
         the optimiser's, so no cycle pays for them (LgvfIfdsPlanner.warm_up calls it)."""
+        for _, step in self.warm_up_steps():
+            step()
+
+    def warm_up_steps(self) -> list[tuple[str, Callable[[], None]]]:
+        """:meth:`warm_up` as named steps in its order (LgvfIfdsPlanner.warm_up_steps): each keeps
+        the state of what it warms."""
         base = self._static_pack
-        within_range(base.centers, 0.0, 0.0, 0.0, self._extent_m, 1.0, self._active.copy())
-        sp = self._static_packed
-        modulated_velocity(
-            np.zeros(3), np.array([1.0, 0.0, 0.0]), np.ones(3), sp.vecs, sp.ipow, sp.scal, self._active, self.coeffs
-        )
-        field = (100.0, 50.0, 40.0, 0.2, 20.0, 1.0, 0)  # a plain LgvfField of the kernel's types
-        flow_now_and_ahead(
-            np.zeros(3),
-            np.array([1.0, 0.0, 0.0]),
-            np.ones(3),
-            np.zeros(3),
-            0.5,
-            field,
-            sp.vecs,
-            sp.ipow,
-            sp.scal,
-            self._active,
-            self.coeffs,
-        )
-        if self.optimizer is not None:
-            self.optimizer.warm_up()
-        if self.guard is not None:
-            self.guard.warm_up(base, self.coeffs)
-            if self.optimizer is not None:
-                self.optimizer.warm_up_beside(self.guard.warm_up_job(base))
+
+        def surrogates() -> None:
+            within_range(base.centers, 0.0, 0.0, 0.0, self._extent_m, 1.0, self._active.copy())
+            sp = self._static_packed
+            modulated_velocity(
+                np.zeros(3), np.array([1.0, 0.0, 0.0]), np.ones(3), sp.vecs, sp.ipow, sp.scal, self._active, self.coeffs
+            )
+            field = (100.0, 50.0, 40.0, 0.2, 20.0, 1.0, 0)  # a plain LgvfField of the kernel's types
+            flow_now_and_ahead(
+                np.zeros(3),
+                np.array([1.0, 0.0, 0.0]),
+                np.ones(3),
+                np.zeros(3),
+                0.5,
+                field,
+                sp.vecs,
+                sp.ipow,
+                sp.scal,
+                self._active,
+                self.coeffs,
+            )
+
+        steps: list[tuple[str, Callable[[], None]]] = [("surrogates", surrogates)]
+        optimizer, guard = self.optimizer, self.guard
+        if optimizer is not None:
+            steps.append(("optimiser", optimizer.warm_up))
+        if guard is not None:
+            steps.append(("guard", lambda: guard.warm_up(base, self.coeffs)))
+            if optimizer is not None:
+                steps.append(("guard-beside", lambda: optimizer.warm_up_beside(guard.warm_up_job(base))))
+        return steps
 
     def _situation(
         self, time_s: float, uav: UavState, trackers: Mapping

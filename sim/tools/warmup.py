@@ -16,6 +16,7 @@ when it joins a batch (flowtrack.sim.batch.dask_warmup).
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from dataclasses import dataclass
@@ -53,8 +54,14 @@ def _kernel_stats() -> tuple[int, int]:
     return misses, hits
 
 
-def warm_up(models=DEFAULT_MODELS, duration_s: float = WARMUP_DURATION_S) -> WarmupReport:
-    """Fly the demo for ``duration_s`` on each of ``models`` (None: the file's own model)."""
+DEFAULT_JOBS = max(1, min(4, os.cpu_count() or 1))
+"""Compile processes of ``flowtrack warmup`` (flowtrack.sim.tools.warmup_split): one per core, at most 4."""
+
+
+def warm_up(models=DEFAULT_MODELS, duration_s: float = WARMUP_DURATION_S, jobs: int = 1) -> WarmupReport:
+    """Fly the demo for ``duration_s`` on each of ``models`` (None: the file's own model); with
+    ``jobs`` > 1 the planner's kernels are first compiled in that many processes at once
+    (flowtrack.sim.tools.warmup_split.split_compile), and the flights load them."""
     from dataclasses import replace
 
     from flowtrack.planner.jit_cache import configure
@@ -64,6 +71,10 @@ def warm_up(models=DEFAULT_MODELS, duration_s: float = WARMUP_DURATION_S) -> War
 
     folder = configure()
     t0 = time.perf_counter()
+    if jobs > 1:
+        from flowtrack.sim.tools.warmup_split import split_compile
+
+        split_compile(jobs, model=models[0] if models else None)
     misses0, hits0 = _kernel_stats()
     for model in models:
         # Shortened after validation (the demo's [expect] settle time exceeds a warm-up's flight).
@@ -72,7 +83,9 @@ def warm_up(models=DEFAULT_MODELS, duration_s: float = WARMUP_DURATION_S) -> War
     return WarmupReport(folder, misses - misses0, hits - hits0, time.perf_counter() - t0)
 
 
-def warmup_command(models: list[str] | None, export: str | None = None, import_: str | None = None) -> int:
+def warmup_command(
+    models: list[str] | None, export: str | None = None, import_: str | None = None, jobs: int = 1
+) -> int:
     from pathlib import Path
 
     from flowtrack.sim.tools.kernel_pack import export_pack, import_pack
@@ -84,10 +97,16 @@ def warmup_command(models: list[str] | None, export: str | None = None, import_:
             print(f"flowtrack warmup: {exc}", file=sys.stderr)
             return 2
         print(f"flowtrack warmup: {unpacked.files} cache files unpacked from {import_}")
-    report = warm_up(tuple(models) if models else DEFAULT_MODELS)
+    try:
+        report = warm_up(tuple(models) if models else DEFAULT_MODELS, jobs=jobs)
+    except RuntimeError as exc:  # a compile process failed (flowtrack.sim.tools.warmup_split)
+        print(exc, file=sys.stderr)
+        return 1
     print(
         f"flowtrack warmup: {report.compiled} kernel specialisations compiled, {report.loaded} "
-        f"loaded from the cache, in {report.seconds:.1f} s; cache: {report.cache_dir}"
+        f"loaded from the cache, in {report.seconds:.1f} s"
+        + (f" (the planner's kernels compiled first in {jobs} processes)" if jobs > 1 else "")
+        + f"; cache: {report.cache_dir}"
     )
     if export:
         packed = export_pack(Path(export))
@@ -123,8 +142,20 @@ def register_cli(subparsers) -> None:
         metavar="FILE",
         help="first unpack a pack made by --export (refused, with the reason, if made for other kernel sources)",
     )
-    p.set_defaults(func=lambda args: warmup_command(args.model, args.export, args.import_))
+    p.add_argument(
+        "--jobs",
+        type=int,
+        default=DEFAULT_JOBS,
+        metavar="N",
+        help=f"compile in N processes at once (default {DEFAULT_JOBS}: one per core, at most 4; 1: in this one)",
+    )
+    p.set_defaults(func=lambda args: warmup_command(args.model, args.export, args.import_, args.jobs))
 
 
-if __name__ == "__main__":  # python -m flowtrack.sim.tools.warmup: what `make install` runs beside pip
-    sys.exit(warmup_command(sys.argv[1:] or None))
+if __name__ == "__main__":  # python -m flowtrack.sim.tools.warmup [options]: what `make install` runs beside pip
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m flowtrack.sim.tools.warmup")
+    register_cli(parser.add_subparsers())
+    arguments = parser.parse_args(["warmup", *sys.argv[1:]])
+    sys.exit(arguments.func(arguments))

@@ -38,11 +38,14 @@ class NoWarmUp:
 
 def test_build_planner_warms_up_once_and_constructors_do_not(monkeypatch):
     calls = []
-    for cls in (LgvfIfdsPlanner, Avoider, RecedingHorizonOptimizer):
-        original = cls.warm_up
-        monkeypatch.setattr(cls, "warm_up", lambda self, _o=original, _c=cls: (calls.append(_c.__name__), _o(self))[1])
+    # The planner's warm-up runs its steps, avoidance's among them (Avoider.warm_up_steps).
+    for cls, name in ((LgvfIfdsPlanner, "warm_up"), (Avoider, "warm_up_steps"), (RecedingHorizonOptimizer, "warm_up")):
+        original = getattr(cls, name)
+        monkeypatch.setattr(cls, name, lambda self, _o=original, _c=cls: (calls.append(_c.__name__), _o(self))[1])
     LgvfIfdsPlanner(CONFIG, LIMITS, [TOWER])
     assert calls == []
+    build_planner(CONFIG, LIMITS, [TOWER], warm=False)
+    assert calls == [], "build_planner(warm=False) warmed up"
     planner = build_planner(CONFIG, LIMITS, [TOWER])
     assert isinstance(planner, GuidancePlanner)
     assert calls == ["LgvfIfdsPlanner", "Avoider", "RecedingHorizonOptimizer"]
