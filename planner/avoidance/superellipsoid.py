@@ -17,6 +17,7 @@ import math
 import numpy as np
 
 from flowtrack.planner.avoidance.fit_screen import candidates
+from flowtrack.planner.avoidance.rim_support import rim_support
 from flowtrack.planner.types import ObstacleGeometry, Shape
 
 # Relative pad on κ: covers the sampling error of D's boundary (chord sag between sample
@@ -214,7 +215,11 @@ def _dilated_rows(geometry: ObstacleGeometry, margin_m: float) -> np.ndarray:
     else:  # pragma: no cover - Shape is closed
         raise ValueError(f"unknown shape {shape}")
     u = _direction_rows()
-    best = np.argmax(u.T @ gens.T, axis=1)
+    best = None
+    if shape is not Shape.BOX:  # the same indices without the dot products (rim_support's doc)
+        best = rim_support(u, rim[:, 0], rim[:, 1], float(geometry.height_m), shape is Shape.CONE)
+    if best is None:
+        best = np.argmax(u.T @ gens.T, axis=1)
     return np.ascontiguousarray(gens[best].T) + margin_m * u
 
 
