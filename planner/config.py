@@ -39,6 +39,7 @@ from flowtrack.planner.config_keys import (
     key,
 )
 from flowtrack.planner.optimiser_config import OptimiserConfig
+from flowtrack.planner.profiles import PROFILE_KEYS, Profile, profile_doc, profile_of
 from flowtrack.planner.types import (
     Avoidance,
     CostWeights,
@@ -53,7 +54,8 @@ from flowtrack.planner.types import (
 
 @dataclass(frozen=True, slots=True)
 class TrackingConfig:
-    """The loiter around the target and the guidance field that flies it (docs/method.md §3, §7)."""
+    """The loiter around the target and the guidance field that flies it (docs/method.md §3, §7),
+    and the profile the other keys' defaults come from (:mod:`flowtrack.planner.profiles`)."""
 
     standoff_radius_m: float = key(
         "standoff_radius_m", kind="number", **LENGTH, doc="r_d: radius of the loiter circle around the target"
@@ -100,6 +102,7 @@ class TrackingConfig:
         doc="look-ahead of the course-rate feed-forward: the commanded turn rate is the change of the "
         "flow's course over this step down the flow, divided by it (docs/method.md §7)",
     )
+    profile: Profile = key("profile", Profile.PAPER, doc=profile_doc())
 
 
 @dataclass(frozen=True, slots=True)
@@ -203,6 +206,17 @@ class GuardConfig:
         doc="an escape turn commands the course this far ahead of the UAV's own on the turn's side "
         "(enough to hold the course loops at the full turn rate through a planner cycle; §6.7)",
     )
+    roll_s: float = key(
+        "turn_guard_roll_s",
+        0.0,
+        unit="s",
+        ge=0.0,
+        le=MAX_STEP_S,
+        doc="the time the guard's look-ahead takes to reach the full turn rate from the UAV's own "
+        "turn rate now (its bank): the look-ahead's turn rate ramps instead of jumping, so a late "
+        "sharp bend that a fixed-wing aircraft cannot bank into in time counts as unsafe "
+        "(docs/method.md §6.7). 0 turns at once, as a point mass",
+    )
 
 
 #: The blocks of :class:`PlannerConfig`, in the order of the key table.
@@ -262,7 +276,7 @@ class PlannerConfig:
         """A configuration from ``[planner]`` keys in their TOML units (``theta_deg`` in degrees),
         and ``fix_noise_m`` (the sensor's); the rest at their defaults.  The values are taken as
         given: the scenario loader is what checks them."""
-        values = {**(keys or {}), **more}
+        values = _with_profile({**(keys or {}), **more})
         blocks: dict[str, dict[str, Any]] = {name: {} for name in BLOCKS}
         for name, value in values.items():
             kf = _key_field(name)
@@ -270,9 +284,10 @@ class PlannerConfig:
         return cls(**{name: BLOCKS[name](**kw) for name, kw in blocks.items()})
 
     def with_keys(self, keys: Mapping[str, Any] | None = None, /, **more: Any) -> "PlannerConfig":
-        """This configuration with some ``[planner]`` keys changed (TOML units, as :meth:`from_keys`)."""
+        """This configuration with some ``[planner]`` keys changed (TOML units, as :meth:`from_keys`;
+        a ``profile`` among them also sets the keys of that profile that are not among them)."""
         changes: dict[str, dict[str, Any]] = {}
-        for name, value in {**(keys or {}), **more}.items():
+        for name, value in _with_profile({**(keys or {}), **more}).items():
             kf = _key_field(name)
             changes.setdefault(kf.block, {})[kf.field] = kf.field_value(value)
         return dataclasses.replace(
@@ -323,6 +338,21 @@ class PlannerConfig:
             float(limits.max_climb_rad) + float(limits.max_dive_rad),
         )
         return PlannerRecords(gamma_c, tan_gc, orbit_sign, lgvf, step, weights)
+
+
+def profile_defaults(profile: Profile | str) -> dict[str, Any]:
+    """The TOML values ``profile`` gives every key some profile sets: its own, else the key's
+    default (so ``"paper"`` resets what ``"tight"`` moved).  ValueError for an unknown name."""
+    chosen = PROFILE_KEYS[profile_of(profile)]
+    names = dict.fromkeys(k for keys in PROFILE_KEYS.values() for k in keys)
+    return {k: chosen[k] if k in chosen else PLANNER_KEYS[k].toml_default() for k in names}
+
+
+def _with_profile(values: dict[str, Any]) -> dict[str, Any]:
+    """``values`` with its profile's keys under it (the keys in ``values`` win)."""
+    if "profile" not in values:
+        return values
+    return {**profile_defaults(values["profile"]), **values}
 
 
 _FIELDS_WITHOUT_KEY: dict[str, KeyField] = {kf.field: kf for kf in key_fields() if kf.key.name is None}

@@ -26,6 +26,7 @@ import numpy as np
 from numba import njit
 
 from flowtrack.planner.avoidance.guard import TurnGuard
+from flowtrack.planner.avoidance.guard_lag import course_rate_of_roll
 from flowtrack.planner.avoidance.ifds import modulated_velocity
 from flowtrack.planner.avoidance.nearby import LocalSet
 from flowtrack.planner.avoidance.obstacles import PackedObstacles, obstacle_set
@@ -132,7 +133,9 @@ class Avoider:
             from flowtrack.planner.optimize.optimizer import RecedingHorizonOptimizer
 
             self.optimizer = RecedingHorizonOptimizer(config, limits)
-        self.guard = TurnGuard(limits, config.avoidance.safety_margin_m) if config.guard.enabled else None
+        self.guard = (
+            TurnGuard(limits, config.avoidance.safety_margin_m, config.guard.roll_s) if config.guard.enabled else None
+        )
         self._lgvf = (
             config.tracking.standoff_radius_m,
             config.tracking.standoff_height_m,
@@ -264,8 +267,18 @@ class Avoider:
             # The guard's problem is known before the coefficients: the optimiser may decide it
             # beside its last rollout (RecedingHorizonOptimizer.choose).
             tpos, tvel = target_path(target_tracker.estimate_at(time_s), g.n_steps, g.dt)
+            rate = course_rate_of_roll(uav.roll_rad, self.limits) if g.turn_accel < math.inf else 0.0
             job = g.prepare(
-                uav.position_m, uav.course_rad, uav.climb_rad, Fluid.LGVF, tpos, tvel, self._lgvf, situation, active
+                uav.position_m,
+                uav.course_rad,
+                uav.climb_rad,
+                Fluid.LGVF,
+                tpos,
+                tvel,
+                self._lgvf,
+                situation,
+                active,
+                rate,
             )
         if self.optimizer is not None and any_active:
             choice = self.optimizer.choose(time_s, uav, target_tracker, situation, active, coeffs, beside=job)

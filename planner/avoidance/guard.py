@@ -50,6 +50,7 @@ from flowtrack.planner.avoidance.guard_kernel import (
     GuardCycle,
     guard_choose_packed,
 )
+from flowtrack.planner.avoidance.guard_lag import turn_accel
 from flowtrack.planner.avoidance.obstacles import obstacle_set
 from flowtrack.planner.optimize.packed import PackedObstacles
 from flowtrack.planner.types import EscapeTurn, Fluid, StepLimits, UavLimits
@@ -110,11 +111,14 @@ class TurnGuard:
     limits : the UAV's envelope (speed, turn rate from the bank limit, climb, altitude band).
     safety_margin_m : the margin the surrogates were inflated by; rollouts that graze them by
         less than GRAZE_FRACTION of it count as clear.
+    roll_s : T_roll, s: the rollouts' course rate ramps to ω_max over this time
+        (:mod:`flowtrack.planner.avoidance.guard_lag`); 0 (default) turns at once, the point mass.
     """
 
-    def __init__(self, limits: UavLimits, safety_margin_m: float = 0.0):
+    def __init__(self, limits: UavLimits, safety_margin_m: float = 0.0, roll_s: float = 0.0):
         self.limits = limits
         self.tolerance_m = GRAZE_FRACTION * float(safety_margin_m)
+        self.turn_accel = turn_accel(limits.max_turn_rate_rad_s, roll_s)
         self.dt = STEP_S
         t90 = 0.5 * math.pi / limits.max_turn_rate_rad_s
         self.n_steps = max(1, int(round(HORIZON_T90 * t90 / STEP_S)))
@@ -189,8 +193,11 @@ class TurnGuard:
         lgvf: tuple[float, float, float, float, float, int],
         pack,
         active: np.ndarray,
+        turn_rate_rad_s: float = 0.0,
     ) -> GuardJob:
-        """This cycle's problem, all but the coefficients (arguments as in :meth:`check`)."""
+        """This cycle's problem, all but the coefficients (arguments as in :meth:`check`;
+        ``turn_rate_rad_s`` the UAV's course rate now, CCW +, where the rollouts' rate ramps
+        from when ``roll_s`` > 0)."""
         t0 = time.perf_counter()
         if self._static_key != pack.shape_version:
             made = PackedObstacles.of(obstacle_set(pack.centers, pack.axes, pack.exps, pack.yaw, pack.velocities))
@@ -219,6 +226,8 @@ class TurnGuard:
                 n_steps=self.n_steps,
                 fluid=int(fluid),
                 tolerance_m=self.tolerance_m,
+                turn_rate=turn_rate_rad_s,
+                turn_accel=self.turn_accel,
             ),
             float,
         )

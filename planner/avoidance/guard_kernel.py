@@ -20,6 +20,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from flowtrack.planner.avoidance.guard_lag import lagged_turn
 from flowtrack.planner.avoidance.ifds import modulate_point
 from flowtrack.planner.avoidance.margin import margin_of_arrays
 from flowtrack.planner.guidance.lgvf import lgvf_field, lgvf_kernel
@@ -36,7 +37,9 @@ class GuardCycle(NamedTuple):
     """One cycle's scalars of the guard: the UAV at (``x``, ``y``, ``z``) m ENU on ``course``,
     ``climb`` rad; ``prev_sign`` the side of the last escape (+1 left, -1 right, 0 none);
     ``n_steps`` the rollout's length; ``fluid`` FLUID_SINK or FLUID_LGVF; a rollout is clear
-    when its margin exceeds −``tolerance_m`` (m)."""
+    when its margin exceeds −``tolerance_m`` (m); ``turn_rate`` the UAV's course rate now
+    (rad/s, CCW +) and ``turn_accel`` the most the rollout's course rate changes per second
+    (rad/s², :mod:`flowtrack.planner.avoidance.guard_lag`; +inf: the point-mass rollout)."""
 
     x: float
     y: float
@@ -47,10 +50,24 @@ class GuardCycle(NamedTuple):
     n_steps: int
     fluid: int
     tolerance_m: float
+    turn_rate: float
+    turn_accel: float
 
     @classmethod
-    def of(cls, position_m, course_rad, climb_rad, prev_sign, n_steps, fluid, tolerance_m) -> GuardCycle:
-        """A cycle with each field of the type the kernels are compiled for."""
+    def of(
+        cls,
+        position_m,
+        course_rad,
+        climb_rad,
+        prev_sign,
+        n_steps,
+        fluid,
+        tolerance_m,
+        turn_rate=0.0,
+        turn_accel=math.inf,
+    ) -> GuardCycle:
+        """A cycle with each field of the type the kernels are compiled for (without a turn rate
+        and its ramp: the point-mass rollout)."""
         return cls(
             float(position_m[0]),
             float(position_m[1]),
@@ -61,6 +78,8 @@ class GuardCycle(NamedTuple):
             int(n_steps),
             int(fluid),
             float(tolerance_m),
+            float(turn_rate),
+            float(turn_accel),
         )
 
 
@@ -147,6 +166,9 @@ def rollout_margin(cycle, turn_sign, turn_steps, tpos, tvel, lim, lgvf, obs, s, 
     step = V0 * dt
     field = lgvf_field(lgvf, V0)
     worst = np.inf
+    rate = cycle.turn_rate
+    accel = cycle.turn_accel
+    lagged = accel < np.inf  # else the point-mass step of §6.4, untouched
     # Every array read once here: a named tuple handed to a call inside the loop costs a
     # reference count per array per step (docs/method.md §6.7).
     c0 = obs.centers
@@ -194,7 +216,10 @@ def rollout_margin(cycle, turn_sign, turn_steps, tpos, tvel, lim, lgvf, obs, s, 
             (rho0, sigma0, ct, st),
             (per, gam, omega),
         )
-        x, y, z, psi, gmm = vehicle_step(x, y, z, psi, gmm, bx, by, bz, turn_sign if j < turn_steps else 0.0, lim)
+        turn = turn_sign if j < turn_steps else 0.0
+        if lagged:
+            turn, rate = lagged_turn(psi, bx, by, bz, turn, rate, accel, lim)
+        x, y, z, psi, gmm = vehicle_step(x, y, z, psi, gmm, bx, by, bz, turn, lim)
         t1 = (j + 1) * dt
         for i in range(K):
             for k in range(3):
@@ -309,6 +334,8 @@ def guard_choose_packed(cycle, tpos, tvel, params, ovecs, oipow, oscal, oactive,
         int(c[_CYCLE.n_steps]),
         int(c[_CYCLE.fluid]),
         c[_CYCLE.tolerance_m],
+        c[_CYCLE.turn_rate],
+        c[_CYCLE.turn_accel],
     )
     obs = unpack_obstacles(ovecs, oipow, oscal, oactive)
     for i in range(coeffs.shape[0]):

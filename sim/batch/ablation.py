@@ -98,8 +98,9 @@ MODES: dict[str, Mode] = {
         ),
         Mode(
             "tight",
-            _OPT + (("planner.avoid_shell_m", 7.5), ("planner.weight_track", 30.0)),
-            "optimised, avoidance shell 7.5 m and tracking weight 30: the closest safe keys of issue 28's lever study",
+            _OPT + (("planner.profile", "tight"),),
+            "optimised with the planner profile tight (flowtrack.planner.profiles): a 5 m avoidance shell, "
+            "tracking weight 50, horizon 40 steps and a turn guard that models a 1 s roll",
         ),
     )
 }

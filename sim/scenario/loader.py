@@ -13,7 +13,7 @@ import tomllib
 from pathlib import Path
 from typing import Any, Mapping
 
-from flowtrack.planner.config import BLOCKS, PLANNER_KEYS, KeyField, PlannerConfig
+from flowtrack.planner.config import BLOCKS, PLANNER_KEYS, KeyField, PlannerConfig, profile_defaults
 from flowtrack.planner.interface import DEFAULT_KIND
 from flowtrack.planner.registry import PlannerKindError
 from flowtrack.planner.registry import resolve as resolve_planner
@@ -46,9 +46,10 @@ from flowtrack.sim.vehicles.base import Environment, Turbulence
 # Reading and validating
 
 
-def _planner_key(t: ScenarioTable, name: str, kf: KeyField) -> Any:
-    """One ``[planner]`` key, read and checked as its metadata says (its default if absent)."""
-    k, default = kf.key, kf.toml_default()
+def _planner_key(t: ScenarioTable, name: str, kf: KeyField, defaults: dict[str, Any]) -> Any:
+    """One ``[planner]`` key, read and checked as its metadata says (if absent, its value in
+    ``defaults``, the profile's, else its own default)."""
+    k, default = kf.key, defaults.get(name, kf.toml_default())
     if k.kind == "number":
         return t.number(name, required=k.required, default=default, gt=k.gt, ge=k.ge, lt=k.lt, le=k.le)
     if k.kind == "integer":
@@ -86,7 +87,9 @@ def _planner(t: ScenarioTable, sensor: SensorSpec) -> tuple[PlannerConfig, str, 
     except PlannerKindError as exc:
         t.fail(t.key("kind"), exc.message)
     own = resolved.keys
-    values = {name: _planner_key(t, name, kf) for name, kf in {**PLANNER_KEYS, **own}.items()}
+    profile = _planner_key(t, "profile", PLANNER_KEYS["profile"], {})
+    defaults = profile_defaults(profile)
+    values = {name: _planner_key(t, name, kf, defaults) for name, kf in {**PLANNER_KEYS, **own}.items()}
     for name, kf in {**PLANNER_KEYS, **own}.items():
         low = kf.key.at_least
         if low is not None and values[name] < values[low]:

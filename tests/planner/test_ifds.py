@@ -381,7 +381,7 @@ def _fly(start, goal, flow, n_steps, dt, speed, turn_rate, gamma_max, guard, gua
             break
         if guard_every > 0 and k % guard_every == 0:
             sign = guard_choose(
-                GuardCycle(p[0], p[1], p[2], psi, gam, prev, guard_steps, FLUID_SINK, tolerance_m),
+                GuardCycle(p[0], p[1], p[2], psi, gam, prev, guard_steps, FLUID_SINK, tolerance_m, 0.0, np.inf),
                 tpos,
                 tpos,
                 guard_lim,
