@@ -167,6 +167,7 @@ DISTRIBUTION_OF = {
     "rerun": "rerun-sdk",
     "pyarrow": "pyarrow",
     "numba": "numba",
+    "llvmlite": "llvmlite",
     "distributed": "dask",
     "dask": "dask",
     "tqdm": "tqdm",
