@@ -159,3 +159,13 @@ def test_a_dask_worker_unpacks_the_clients_pack_before_its_warm_up(tmp_path, mon
         ]
     finally:
         (folder / name).unlink(missing_ok=True)
+
+
+def test_a_zip_without_the_manifest_is_not_a_pack(tmp_path):
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w") as zf:
+        zf.writestr("flowtrack.planner.avoidance/ifds.f-1.py311.nbi", b"x")
+    with pytest.raises(ValueError) as caught:
+        kernel_pack.unpack_bytes(buffer.getvalue(), tmp_path, source="k.zip")
+    assert str(caught.value) == f"k.zip: not a flowtrack kernel pack (no {kernel_pack.MANIFEST})"
+    assert not any(tmp_path.iterdir())

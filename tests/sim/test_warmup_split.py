@@ -36,3 +36,14 @@ def test_a_failing_compile_process_raises_with_its_error():
         match=r"a compile process failed: .*ScenarioError: .*demo\.toml: uav\.model: unknown model \"no-such-model\"",
     ):
         warmup_split.split_compile(2, model="no-such-model", timeout_s=300)
+
+
+def test_the_command_reports_a_failed_compile_process_and_exits_1(monkeypatch, capsys):
+    from flowtrack.sim.tools.cli import main
+
+    def failing(jobs, model=None):
+        raise RuntimeError("flowtrack warmup: a compile process failed: MemoryError")
+
+    monkeypatch.setattr(warmup_split, "split_compile", failing)
+    assert main(["warmup", "--jobs", "2", "--model", "point-mass"]) == 1
+    assert capsys.readouterr().err == "flowtrack warmup: a compile process failed: MemoryError\n"
