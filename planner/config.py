@@ -102,7 +102,7 @@ class TrackingConfig:
         doc="look-ahead of the course-rate feed-forward: the commanded turn rate is the change of the "
         "flow's course over this step down the flow, divided by it (docs/method.md §7)",
     )
-    profile: Profile = key("profile", Profile.TIGHT, doc=profile_doc())
+    profile: Profile = key("profile", Profile.PAPER, doc=profile_doc())
 
 
 @dataclass(frozen=True, slots=True)
@@ -208,14 +208,14 @@ class GuardConfig:
     )
     roll_s: float = key(
         "turn_guard_roll_s",
-        1.5,
+        0.0,
         unit="s",
         ge=0.0,
         le=MAX_STEP_S,
         doc="the time the guard's look-ahead takes to reach the full turn rate from the UAV's own "
         "turn rate now (its bank): the look-ahead's turn rate ramps instead of jumping, so a late "
         "sharp bend that a fixed-wing aircraft cannot bank into in time counts as unsafe "
-        '(docs/method.md §6.7). 0 turns at once, as a point mass (the profile `"paper"`)',
+        "(docs/method.md §6.7). 0 turns at once, as a point mass",
     )
 
 

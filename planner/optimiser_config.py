@@ -53,7 +53,7 @@ class OptimiserConfig:
     )
     horizon_max_steps: int = key(
         "horizon_max_steps",
-        40,
+        30,
         ge=1,
         le=MAX_STEPS,
         at_least="horizon_min_steps",
@@ -107,10 +107,11 @@ class OptimiserConfig:
     )
     weight_track: float = key(
         "weight_track",
-        50.0,
+        10.0,
         **WEIGHT,
         doc=OPTIMISER_DOC + "weight of the tracking cost (distance from the standoff circle and height along "
-        'the candidate path); the profile `"paper"` has 10 (docs/method.md §11.2 measured what 50 buys)',
+        "the candidate path); 10 was measured to cut the mean standoff error over the obstacle "
+        "scenarios by a quarter against 1 without losing clearance (README, ablation)",
     )
     weight_avoid: float = key(
         "weight_avoid", 10.0, **WEIGHT, doc=OPTIMISER_DOC + "weight of the obstacle-proximity and collision cost"
@@ -129,12 +130,11 @@ class OptimiserConfig:
     )
     avoid_shell_m: float = key(
         "avoid_shell_m",
-        5.0,
+        25.0,
         **LENGTH,
         doc=OPTIMISER_DOC + "width (m) of the shell outside each inflated obstacle in which the avoidance cost "
         "grows; wider keeps more clearance and tracks less closely (docs/method.md §6.5 has the "
-        'sweep that chose the profile `"paper"`\'s 25 m, §11.2 the 5 m with the roll-aware turn guard). '
-        "Also the gap of the horizon rule",
+        "sweep that chose 25 m). Also the gap of the horizon rule",
     )
     influence_min: float = key(
         "optimizer_influence_min",

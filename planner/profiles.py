@@ -1,12 +1,10 @@
-"""Named planner profiles: ``[planner] profile = "tight"`` (the default) or ``"paper"`` (issue 28).
+"""Named planner profiles: ``[planner] profile = "paper"`` or ``"tight"`` (issue 28).
 
-A profile is a set of ``[planner]`` key values that change together.  ``"tight"`` is every key at
-its default: it tracks close to the standoff circle (a 5 m avoidance shell, tracking weight 50, a
-40-step horizon) and lets the roll-aware turn guard carry the safety the wider shell gave.
-``"paper"`` is the planner as it flew until the tight profile became the default (a 25 m shell,
-weight 10, 30 steps, a guard that turns at once): the ablation's reference.  docs/method.md §11.2
-has the measurements that chose the values.  A key written in the scenario (or with ``--set``)
-wins over its profile; the profile only moves the defaults
+A profile is a set of ``[planner]`` key values that change together: ``"paper"`` is the planner
+as it always flew (every key at its default), ``"tight"`` tracks closer to the standoff circle
+and lets a roll-aware turn guard carry the safety the wider avoidance shell gave (docs/method.md
+§11.1 has the measurements that chose its values).  A key written in the scenario (or with
+``--set``) wins over its profile; the profile only moves the defaults
 (:func:`flowtrack.planner.config.profile_defaults`).
 """
 
@@ -24,8 +22,8 @@ class Profile(Enum):
 
 #: The ``[planner]`` keys each profile sets, in their TOML units (a key not listed keeps its default).
 PROFILE_KEYS: dict[Profile, dict[str, float | int]] = {
-    Profile.PAPER: {"avoid_shell_m": 25.0, "weight_track": 10.0, "horizon_max_steps": 30, "turn_guard_roll_s": 0.0},
-    Profile.TIGHT: {},
+    Profile.PAPER: {},
+    Profile.TIGHT: {"avoid_shell_m": 5.0, "weight_track": 50.0, "horizon_max_steps": 40, "turn_guard_roll_s": 1.5},
 }
 
 

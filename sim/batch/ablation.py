@@ -5,8 +5,6 @@ Modes (each a set of ``--set`` overrides applied to every scenario, after the us
 - ``none``: pure LGVF, no avoidance (``planner.avoidance = "none"``);
 - ``fixed``: IFDS with the scenario's fixed coefficients (``planner.optimize = false``);
 - ``optimised``: IFDS with the receding-horizon optimisation (``planner.optimize = true``);
-- ``paper``: ``optimised`` with the planner profile ``"paper"`` (``planner.profile = "paper"``), the
-  planner as it flew before the profile ``"tight"`` became the default;
 - ``fixed-horizon``: ``optimised`` with a fixed horizon (``planner.horizon_mode = "fixed"``);
 - ``2d-lgvf``: ``optimised`` with the planar LGVF (``planner.lgvf_mode = "2d"``);
 - ``ifds-flow`` (not run by default): ``fixed`` without the turn guard (``planner.turn_guard = false``).
@@ -16,7 +14,7 @@ scenario's own seed and the seed index only), so the runs of two modes pair by (
 
 Each mode is one batch in ``DIR/<mode>/``, so an interrupted ablation resumes with ``--resume``
 and loses nothing.  Per scenario, mode and metric the ablation gives the mean with a 95 %
-percentile-bootstrap interval; for optimised against fixed (and against paper, fixed-horizon and
+percentile-bootstrap interval; for optimised against fixed (and against fixed-horizon and
 2d-lgvf when they were flown) the mean paired difference with its interval and a two-sided
 Wilcoxon signed-rank p-value, per scenario and pooled over (scenario, seed) pairs.  Tracking is
 ``standoff_error_rms_settled_m``: the standoff error RMS from the run's own settle time on, so a
@@ -99,24 +97,23 @@ MODES: dict[str, Mode] = {
             "fixed coefficients without the turn guard: the flow alone",
         ),
         Mode(
-            "paper",
-            _OPT + (("planner.profile", "paper"),),
-            "optimised with the planner profile paper (flowtrack.planner.profiles), the planner before the "
-            "default became tight: a 25 m avoidance shell, tracking weight 10, horizon 30 steps and a turn "
-            "guard that turns at once",
+            "tight",
+            _OPT + (("planner.profile", "tight"),),
+            "optimised with the planner profile tight (flowtrack.planner.profiles): a 5 m avoidance shell, "
+            "tracking weight 50, horizon 40 steps and a turn guard that models a 1 s roll",
         ),
     )
 }
 
 #: The modes flown without ``--modes``.
-DEFAULT_MODES: tuple[str, ...] = ("none", "fixed", "optimised", "paper", "fixed-horizon", "2d-lgvf")
+DEFAULT_MODES: tuple[str, ...] = ("none", "fixed", "optimised", "fixed-horizon", "2d-lgvf")
 
 #: The paired comparisons (first, second): Δ = first − second, run when both modes were flown.
 COMPARISONS: tuple[tuple[str, str], ...] = (
     ("optimised", "fixed"),
     ("optimised", "fixed-horizon"),
     ("optimised", "2d-lgvf"),
-    ("optimised", "paper"),
+    ("tight", "optimised"),
 )
 
 DEFAULT_SEEDS = 20

@@ -179,8 +179,8 @@ def test_types_are_checked(scenario, name):
 
 def test_a_key_below_the_key_it_must_reach(scenario):
     assert (
-        error_of(scenario, **{"planner.horizon_min_steps": 45})
-        == f"{scenario}: planner.horizon_max_steps: must be >= horizon_min_steps (45), got 40"
+        error_of(scenario, **{"planner.horizon_min_steps": 40})
+        == f"{scenario}: planner.horizon_max_steps: must be >= horizon_min_steps (40), got 30"
     )
 
 
@@ -285,7 +285,7 @@ def test_records_are_what_the_kernels_take():
         20.0,
         3000.0,
     )
-    assert r.weights == (50.0, 10.0, 10.0, 0.5, math.radians(15.0) + math.radians(12.0))
+    assert r.weights == (10.0, 10.0, 10.0, 0.5, math.radians(15.0) + math.radians(12.0))
 
 
 # ----------------------------------------------------------------------------------------------

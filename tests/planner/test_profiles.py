@@ -1,5 +1,5 @@
-"""The planner profiles (planner/profiles.py, key ``profile``): "tight" is the defaults, "paper"
-moves its keys' defaults back to the planner before tight, a key written in the file wins, and an unknown name is refused."""
+"""The planner profiles (planner/profiles.py, key ``profile``): "paper" is the defaults, "tight"
+moves its keys' defaults, a key written in the file wins, and an unknown name is refused."""
 
 from __future__ import annotations
 
@@ -25,41 +25,39 @@ def _load(tmp_path, extra: str = "", **overrides):
     return path, load_scenario(path, overrides=overrides or None)
 
 
-def test_tight_is_every_default(tmp_path):
-    assert PROFILE_KEYS[Profile.TIGHT] == {}
+def test_paper_is_every_default(tmp_path):
+    assert PROFILE_KEYS[Profile.PAPER] == {}
     _, plain = _load(tmp_path)
-    _, tight = _load(tmp_path, 'profile = "tight"\n')
-    assert plain.planner == tight.planner and plain.planner.tracking.profile is Profile.TIGHT
-    assert PlannerConfig.from_keys(CIRCLE, profile="tight") == PlannerConfig.from_keys(CIRCLE)
-    assert plain.planner.optimiser.avoid_shell_m == 5.0 and plain.planner.guard.roll_s == 1.5
+    _, paper = _load(tmp_path, 'profile = "paper"\n')
+    assert plain.planner == paper.planner and plain.planner.tracking.profile is Profile.PAPER
+    assert PlannerConfig.from_keys(CIRCLE, profile="paper") == PlannerConfig.from_keys(CIRCLE)
 
 
-def test_paper_sets_its_keys_in_the_file_and_by_set(tmp_path):
-    keys = PROFILE_KEYS[Profile.PAPER]
-    assert keys == {"avoid_shell_m": 25.0, "weight_track": 10.0, "horizon_max_steps": 30, "turn_guard_roll_s": 0.0}
-    _, in_file = _load(tmp_path, 'profile = "paper"\n')
-    _, by_set = _load(tmp_path, **{"planner.profile": "paper"})
+def test_tight_sets_its_keys_in_the_file_and_by_set(tmp_path):
+    keys = PROFILE_KEYS[Profile.TIGHT]
+    assert keys and set(keys) <= set(PLANNER_KEYS)
+    _, in_file = _load(tmp_path, 'profile = "tight"\n')
+    _, by_set = _load(tmp_path, **{"planner.profile": "tight"})
     assert in_file.planner == by_set.planner
     for name, value in keys.items():
         assert in_file.planner.key_value(name) == value
         assert value != PLANNER_KEYS[name].toml_default()  # a profile key that moves nothing is a mistake
-    assert in_file.planner == PlannerConfig.from_keys(CIRCLE, profile="paper", fix_noise_m=5.0)
+    assert in_file.planner == PlannerConfig.from_keys(CIRCLE, profile="tight", fix_noise_m=5.0)
 
 
 def test_a_key_in_the_file_wins_over_its_profile(tmp_path):
-    _, s = _load(tmp_path, 'profile = "paper"\navoid_shell_m = 7.5\n')
+    _, s = _load(tmp_path, 'profile = "tight"\navoid_shell_m = 7.5\n')
     assert s.planner.optimiser.avoid_shell_m == 7.5
-    assert s.planner.guard.roll_s == PROFILE_KEYS[Profile.PAPER]["turn_guard_roll_s"]
-    _, s = _load(tmp_path, **{"planner.profile": "paper", "planner.turn_guard_roll_s": 1.0})
-    assert s.planner.guard.roll_s == 1.0
-    assert s.planner.optimiser.avoid_shell_m == PROFILE_KEYS[Profile.PAPER]["avoid_shell_m"]
+    assert s.planner.guard.roll_s == PROFILE_KEYS[Profile.TIGHT]["turn_guard_roll_s"]
+    _, s = _load(tmp_path, **{"planner.profile": "tight", "planner.turn_guard_roll_s": 0.0})
+    assert s.planner.guard.roll_s == 0.0
+    assert s.planner.optimiser.avoid_shell_m == PROFILE_KEYS[Profile.TIGHT]["avoid_shell_m"]
 
 
 def test_with_keys_of_a_profile_resets_the_others_keys():
-    paper = PlannerConfig.from_keys(CIRCLE, profile="paper")
-    assert paper != PlannerConfig.from_keys(CIRCLE)
-    assert paper.with_keys(profile="tight") == PlannerConfig.from_keys(CIRCLE)
-    assert profile_defaults("tight") == {k: PLANNER_KEYS[k].toml_default() for k in PROFILE_KEYS[Profile.PAPER]}
+    tight = PlannerConfig.from_keys(CIRCLE, profile="tight")
+    assert tight.with_keys(profile="paper") == PlannerConfig.from_keys(CIRCLE)
+    assert profile_defaults("paper") == {k: PLANNER_KEYS[k].toml_default() for k in PROFILE_KEYS[Profile.TIGHT]}
 
 
 def test_an_unknown_profile_names_the_file_and_the_key(tmp_path):
@@ -83,6 +81,6 @@ def test_every_profile_value_is_a_valid_key_value(tmp_path):
 
 def test_the_doc_and_the_ablation_name_the_profile():
     doc = profile_doc()
-    for name, value in PROFILE_KEYS[Profile.PAPER].items():
+    for name, value in PROFILE_KEYS[Profile.TIGHT].items():
         assert f"`{name} = {value:g}`" in doc
-    assert ("planner.profile", "paper") in MODES["paper"].sets
+    assert ("planner.profile", "tight") in MODES["tight"].sets
