@@ -6,9 +6,9 @@ and hysteresis);
 ``search`` the Python side of a full optimisation's search (``screen`` its fixed points and
 compass directions, ``pso`` the particle swarm); ``horizon`` the horizon rule; ``rollout``
 the rollouts, ``cost`` their cost terms; the kernels: ``chunks`` (a batch over the threads), ``pso_kernel``
-(the whole search in one call; ``memo`` its candidates flown once each), ``beside`` (a rollout
-beside the turn guard), on the packed arguments of ``packed`` and the records of ``records``;
-``backend`` the protocol the optimiser asks its kernels through, ``batched`` the planner's backend (``cores`` whether its batches
+(the whole search in one call), ``beside`` (a rollout beside the turn guard), on the packed
+arguments of ``packed`` and the records of ``records``; ``backend`` the protocol the optimiser
+asks its kernels through, ``batched`` the planner's backend (``cores`` whether its batches
 may use their threads now, the machine's load); ``stats`` the timers;
 ``seeding`` the per-cycle generator; ``optgap`` the measure of its convergence.
 

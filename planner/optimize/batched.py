@@ -13,7 +13,6 @@ from flowtrack.planner.optimize.backend import Problem
 from flowtrack.planner.optimize.beside import evaluate_beside_guard
 from flowtrack.planner.optimize.chunks import evaluate_packed, kernel_threads
 from flowtrack.planner.optimize.cores import monitor
-from flowtrack.planner.optimize.memo import memo_table
 from flowtrack.planner.optimize.packed import PackedBuffers, PackedObstacles, pack_problem
 from flowtrack.planner.optimize.pso_kernel import search_packed
 from flowtrack.planner.optimize.records import Bounds
@@ -43,9 +42,6 @@ class BatchedKernel:
         # Buffers by (K, chunks): split over ``threads`` chunks, or one (serial).
         self._cache: dict[tuple[int, int], PackedBuffers] = {}
         self._last: PackedBuffers | None = None
-        # The search's table of flown candidates, one per count D of decision variables
-        # (flowtrack.planner.optimize.memo), kept between searches.
-        self._memos: dict[int, tuple] = {}
         # Chunks per batch, fixed for the backend's life (the costs do not depend on it).
         self.threads = kernel_threads()
         self.calls = 0  # calls of run, run_beside and search
@@ -112,12 +108,8 @@ class BatchedKernel:
     def search(self, start: SearchStart, prob: Problem) -> SearchOutcome:
         """flowtrack.planner.optimize.pso_kernel.search_packed on this backend's buffers."""
         b = self._buffers(prob.sub.size, self._split())
-        D = start.bounds.lower.shape[0]
-        out_x = np.empty(D)
+        out_x = np.empty(start.bounds.lower.shape[0])
         seed_costs = np.empty(2)
-        memo = self._memos.get(D)
-        if memo is None:
-            memo = self._memos[D] = memo_table(D, max(self.n_particles, self.max_batch))
         cost, n_screen, n_pso, iterations, n_refine = search_packed(
             start.screen,
             start.seeds,
@@ -128,7 +120,6 @@ class BatchedKernel:
             self._packed(prob),
             b.data,
             (out_x, seed_costs),
-            memo,
         )
         return SearchOutcome(
             out_x,

@@ -24,7 +24,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from flowtrack.planner.optimize.memo import evaluate_memo, memo_begin, memo_table
+from flowtrack.planner.optimize.chunks import evaluate_chunks
 from flowtrack.planner.optimize.packed import unpack_problem, workspace_of
 from flowtrack.planner.optimize.pso import (
     EARLY_STOP_PATIENCE,
@@ -63,14 +63,13 @@ def _argmin(a):
 
 
 @njit(cache=True, inline="always")
-def pso_swarm(sw, bn, n_iterations, n_seed, stop_when_clear, pp, ws, res, memo):
+def pso_swarm(sw, bn, n_iterations, n_seed, stop_when_clear, pp, ws, res):
     """PSO over the rollout cost (flowtrack.planner.optimize.pso.pso_minimize, same order of
     operations) of the Swarm ``sw`` (its ``x``, ``v`` updated in place) in the Bounds ``bn``;
     candidates as in :func:`~flowtrack.planner.optimize.chunks.evaluate_chunks` for the
     PackedProblem ``pp`` on the Workspace ``ws``.  The early stop needs J_avoid = 0 at the
     last batch's best when ``stop_when_clear``.  Writes the PsoOut ``res`` (the first
-    ``n_seed`` costs in its ``seed_costs``).  Candidates the search has already flown are
-    not flown again (``memo``, flowtrack.planner.optimize.memo: the same costs).
+    ``n_seed`` costs in its ``seed_costs``).
 
     Returns (best cost, evaluations, iterations).
     """
@@ -81,7 +80,7 @@ def pso_swarm(sw, bn, n_iterations, n_seed, stop_when_clear, pp, ws, res, memo):
     avoid = ws.out[1]
     span = upper - lower
     vmax = PSO_VMAX_FRACTION * span
-    evaluate_memo(x, pp, ws, memo)
+    evaluate_chunks(x, pp, ws)
     for k in range(n_seed):
         res.seed_costs[k] = costs[k]
     evaluations = P
@@ -111,7 +110,7 @@ def pso_swarm(sw, bn, n_iterations, n_seed, stop_when_clear, pp, ws, res, memo):
                     vk = 0.0
                 v[k, d] = vk
                 x[k, d] = min(max(xk, lower[d]), upper[d])
-        evaluate_memo(x, pp, ws, memo)
+        evaluate_chunks(x, pp, ws)
         evaluations += P
         it += 1
         for k in range(P):
@@ -145,9 +144,6 @@ def pso_packed(swarm, bounds, n_iterations, n_seed, stop_when_clear, problem, da
     order), ``bounds`` (lower, upper, periodic), ``problem`` a flowtrack.planner.optimize.packed.
     pack_problem tuple, ``data`` a PackedBuffers array, ``out`` the PsoOut arrays as a plain
     tuple.  Returns (best cost, evaluations, iterations)."""
-    ws = workspace_of(data)
-    memo = memo_table(swarm[0].shape[1], ws.out.shape[1])
-    memo_begin(memo)
     return pso_swarm(
         Swarm(swarm[0], swarm[1], swarm[2]),
         Bounds(bounds[0], bounds[1], bounds[2]),
@@ -155,9 +151,8 @@ def pso_packed(swarm, bounds, n_iterations, n_seed, stop_when_clear, problem, da
         n_seed,
         stop_when_clear,
         unpack_problem(problem),
-        ws,
+        workspace_of(data),
         PsoOut(out[0], out[1], out[2], out[3]),
-        memo,
     )
 
 
@@ -165,15 +160,15 @@ def pso_packed(swarm, bounds, n_iterations, n_seed, stop_when_clear, problem, da
 # The steps of the search
 # --------------------------------------------------------------------------------------
 @njit(cache=True, inline="always")
-def _screen_costs(X_screen, pp, ws, memo):
+def _screen_costs(X_screen, pp, ws):
     """Costs (n,) of the screen's points, in batches the buffers hold (the costs do not depend
-    on it), kept in ``memo``."""
+    on it)."""
     n = X_screen.shape[0]
     cap = ws.out.shape[1]  # the buffers' capacity
     costs = np.empty(n)
     for a in range(0, n, cap):
         b = min(a + cap, n)
-        evaluate_memo(X_screen[a:b], pp, ws, memo)
+        evaluate_chunks(X_screen[a:b], pp, ws)
         for k in range(b - a):
             costs[a + k] = ws.out[0, k]
     return costs
@@ -238,7 +233,7 @@ def _refine_plan(n_starts, spent, n_dirs, st):
 
 
 @njit(cache=True, inline="always")
-def _compass(X, f, iters, dirs, bn, refine_step, pp, ws, out_x, memo):
+def _compass(X, f, iters, dirs, bn, refine_step, pp, ws, out_x):
     """Compass search (tests/support/reference/search_reference.py refine) from the starts X (S, D) with
     costs f (S,), in place; writes the best point to ``out_x``.  Returns (its cost, rollouts)."""
     lower, upper, periodic = bn
@@ -266,7 +261,7 @@ def _compass(X, f, iters, dirs, bn, refine_step, pp, ws, out_x, memo):
                     cand[r, d] = c
         for a in range(0, S * M, cap):
             b = min(a + cap, S * M)
-            evaluate_memo(cand[a:b], pp, ws, memo)
+            evaluate_chunks(cand[a:b], pp, ws)
             for k in range(b - a):
                 rc[a + k] = ws.out[0, k]
         refined += S * M
@@ -286,7 +281,7 @@ def _compass(X, f, iters, dirs, bn, refine_step, pp, ws, out_x, memo):
 
 
 @njit(cache=True)
-def search_packed(X_screen, seeds0, swarm, bounds, settings, dirs, problem, data, out, memo):
+def search_packed(X_screen, seeds0, swarm, bounds, settings, dirs, problem, data, out):
     """The screen, the swarm and the compass refinement of one full optimisation.
 
     ``X_screen`` (n, D) the screen's points (fixed points, then the Latin hypercube);
@@ -296,9 +291,7 @@ def search_packed(X_screen, seeds0, swarm, bounds, settings, dirs, problem, data
     upper, periodic); ``settings`` a SearchSettings as a plain tuple; ``dirs`` the compass
     directions (flowtrack.planner.optimize.screen.compass_directions); ``problem`` and ``data``
     as in :func:`pso_packed`.  Writes the refined best point and the warm and default costs to
-    ``out`` = (x (D,), seed costs (2,)).  ``memo`` a flowtrack.planner.optimize.memo.memo_table
-    for these D decision variables and the buffers' capacity: a candidate met again is not
-    flown again (the same costs, for fewer rollouts).
+    ``out`` = (x (D,), seed costs (2,)).
 
     Returns (best cost, screened, swarm evaluations, swarm iterations, refinement rollouts).
     """
@@ -309,19 +302,18 @@ def search_packed(X_screen, seeds0, swarm, bounds, settings, dirs, problem, data
     st = SearchSettings(settings[0], settings[1], settings[2], settings[3], settings[4], settings[5], settings[6])
     out_x, seed_costs = out
     n = X_screen.shape[0]
-    memo_begin(memo)
-    costs = _screen_costs(X_screen, pp, ws, memo)
+    costs = _screen_costs(X_screen, pp, ws)
     order = np.argsort(costs, kind="mergesort")
     n_seed = min(2 + min(st.n_screen_seeds, n), sw.x.shape[0])
     _seed_swarm(sw.x, seeds0, X_screen, order, n_seed, bn)
     P, D = sw.x.shape
     res = PsoOut(np.empty(D), np.empty(n_seed), np.empty((P, D)), np.empty(P))
-    gcost, evaluations, iterations = pso_swarm(sw, bn, st.n_iterations, n_seed, True, pp, ws, res, memo)
+    gcost, evaluations, iterations = pso_swarm(sw, bn, st.n_iterations, n_seed, True, pp, ws, res)
     seed_costs[0] = res.seed_costs[0]
     seed_costs[1] = res.seed_costs[1]
     X0 = np.empty((REFINE_STARTS_MAX, D))
     f0 = np.empty(REFINE_STARTS_MAX)
     n_x0 = _refine_starts_into(res.x, gcost, res.pbest, res.pcost, st.refine_starts, X0, f0)
     S, iters = _refine_plan(n_x0, evaluations + n, dirs.shape[0], st)
-    cost, refined = _compass(X0[:S].copy(), f0[:S].copy(), iters, dirs, bn, st.refine_step, pp, ws, out_x, memo)
+    cost, refined = _compass(X0[:S].copy(), f0[:S].copy(), iters, dirs, bn, st.refine_step, pp, ws, out_x)
     return cost, n, evaluations, iterations, refined
