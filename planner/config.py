@@ -175,6 +175,16 @@ class AvoidanceConfig:
         doc="the planner inflates every obstacle by this much for itself; the true obstacle is not "
         "changed (clearance is still measured to the true surface)",
     )
+    moving_margin_m: float = key(
+        "moving_margin_m",
+        0.0,
+        unit="m",
+        ge=0.0,
+        le=MAX_LENGTH_M,
+        doc="a moving obstacle is inflated by this much more than `safety_margin_m`: room for the "
+        "error of its predicted position, which the planner only knows from noisy fixes "
+        "(docs/method.md §11.3)",
+    )
     sensing_range_m: float = key(
         "sensing_range_m",
         400.0,
@@ -216,6 +226,14 @@ class GuardConfig:
         "turn rate now (its bank): the look-ahead's turn rate ramps instead of jumping, so a late "
         "sharp bend that a fixed-wing aircraft cannot bank into in time counts as unsafe "
         "(docs/method.md §6.7). 0 turns at once, as a point mass",
+    )
+    holds_coefficients: bool = key(
+        "turn_guard_holds_coefficients",
+        False,
+        doc="while the guard flies an escape turn that clears its look-ahead, the IFDS coefficients "
+        "stay those the escape was chosen against (no optimisation until it ends): an escape is a "
+        "turn and then the flow of those coefficients, and a new optimum can send the flow round "
+        "the other side (docs/method.md §11.3)",
     )
 
 

@@ -134,7 +134,15 @@ class OptimiserConfig:
         **LENGTH,
         doc=OPTIMISER_DOC + "width (m) of the shell outside each inflated obstacle in which the avoidance cost "
         "grows; wider keeps more clearance and tracks less closely (docs/method.md §6.5 has the "
-        "sweep that chose 25 m). Also the gap of the horizon rule",
+        "sweep that chose 25 m)",
+    )
+    horizon_reach_m: float = key(
+        "horizon_reach_m",
+        25.0,
+        **LENGTH,
+        doc=OPTIMISER_DOC + "the horizon rule's reach (m): the horizon runs on past an obstacle the "
+        "default path passes within this distance of its inflated surface (docs/method.md §6.3). "
+        "Before this key the rule used `avoid_shell_m` (25 m) here",
     )
     influence_min: float = key(
         "optimizer_influence_min",

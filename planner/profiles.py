@@ -21,9 +21,16 @@ class Profile(Enum):
 
 
 #: The ``[planner]`` keys each profile sets, in their TOML units (a key not listed keeps its default).
-PROFILE_KEYS: dict[Profile, dict[str, float | int]] = {
+PROFILE_KEYS: dict[Profile, dict[str, float | int | bool]] = {
     Profile.PAPER: {},
-    Profile.TIGHT: {"avoid_shell_m": 5.0, "weight_track": 50.0, "horizon_max_steps": 40, "turn_guard_roll_s": 1.5},
+    Profile.TIGHT: {
+        "avoid_shell_m": 5.0,
+        "weight_track": 50.0,
+        "horizon_max_steps": 40,
+        "turn_guard_roll_s": 1.5,
+        "moving_margin_m": 10.0,
+        "turn_guard_holds_coefficients": True,
+    },
 }
 
 
@@ -38,11 +45,16 @@ def profile_of(value: Profile | str) -> Profile:
         raise ValueError(f"unknown planner profile {value!r} (known: {known})") from None
 
 
+def toml_text(value: float | int | bool) -> str:
+    """``value`` as TOML writes it."""
+    return str(value).lower() if isinstance(value, bool) else f"{value:g}"
+
+
 def profile_doc() -> str:
     """The key table's words for ``profile``: what each profile sets."""
     parts = []
     for p, keys in PROFILE_KEYS.items():
-        sets = ", ".join(f"`{k} = {v:g}`" for k, v in keys.items()) if keys else "every key at its default"
+        sets = ", ".join(f"`{k} = {toml_text(v)}`" for k, v in keys.items()) if keys else "every key at its default"
         parts.append(f'`"{p.value}"`: {sets}')
     return (
         "a named set of key values (planner/profiles.py): "

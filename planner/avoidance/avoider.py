@@ -4,7 +4,8 @@
   surrogate (flowtrack.planner.avoidance.surrogate), once.
 - Moving obstacles: the shape is known, the placement is not: each cycle the surrogate is put
   at the EKF estimate of the anchor, moving with the estimated velocity (docs/method.md §4.6).  Until the
-  first fix arrives the obstacle is unknown to the planner.
+  first fix arrives the obstacle is unknown to the planner.  Their surrogates are inflated by
+  ``moving_margin_m`` more, for the error of that estimate (docs/method.md §11.3).
 - Pop-ups: ignored before ``appear_s`` and from ``disappear_s`` on.
 
 An obstacle takes part in a cycle (is *active*) when it is known at that time and its
@@ -25,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from flowtrack.planner.avoidance.flow_step import flow_ahead, flow_now_and_ahead
 from flowtrack.planner.avoidance.guard import TurnGuard
 from flowtrack.planner.avoidance.guard_lag import course_rate_of_roll
 from flowtrack.planner.avoidance.ifds import modulated_velocity
@@ -33,7 +35,7 @@ from flowtrack.planner.avoidance.obstacles import PackedObstacles, obstacle_set
 from flowtrack.planner.avoidance.surrogate import ObstaclePack, cached_surrogate, pack
 from flowtrack.planner.config import PlannerConfig
 from flowtrack.planner.estimation.prediction import target_path
-from flowtrack.planner.guidance.lgvf import LgvfField, lgvf_kernel, orbit_sign_of
+from flowtrack.planner.guidance.lgvf import orbit_sign_of
 from flowtrack.planner.types import (
     EscapeTurn,
     Fluid,
@@ -55,45 +57,6 @@ def within_range(centers, x, y, z, extent, range_m, out):
         dy = centers[i, 1] - y
         dz = centers[i, 2] - z
         out[i] = math.sqrt(dx * dx + dy * dy + dz * dz) - extent[i] <= range_m
-
-
-@njit(cache=True)
-def flow_ahead(p, ubar, scale, tp, tv, dt, field, vecs, ipow, scal, active, coeffs):
-    """ū at p + ū/scale·V0·dt, the target at tp + tv·dt, the obstacles at c + v·dt: the LGVF
-    there (flowtrack.planner.guidance.lgvf.lgvf_kernel, ``field`` an LgvfField) deformed by the
-    flown IFDS (flowtrack.planner.avoidance.ifds.modulated_velocity) of the obstacles packed in
-    ``vecs``, ``ipow``, ``scal`` (PackedObstacles) with ``coeffs`` (K, 3).  Returns (ūx, ūy, ūz)."""
-    V0 = field.V0
-    pos = np.empty(3)
-    tgt = np.empty(3)
-    for k in range(3):
-        pos[k] = p[k] + ubar[k] / scale * V0 * dt
-        tgt[k] = tp[k] + tv[k] * dt
-    ahead = vecs.copy()
-    for i in range(vecs.shape[1]):
-        for k in range(3):
-            ahead[0, i, k] = vecs[0, i, k] + vecs[3, i, k] * dt
-    u = np.empty(3)
-    u[0], u[1], u[2] = lgvf_kernel(pos[0], pos[1], pos[2], (tgt[0], tgt[1], tgt[2], tv[0], tv[1], tv[2]), field)
-    ub = modulated_velocity(pos, u, tgt, ahead, ipow, scal, active, coeffs)
-    return ub[0], ub[1], ub[2]
-
-
-@njit(cache=True)
-def flow_now_and_ahead(p, u, tp, tv, dt, field, vecs, ipow, scal, active, coeffs):
-    """A cycle's two IFDS evaluations in one call: ū at ``p`` (modulated_velocity of the LGVF
-    ``u`` there, the target at ``tp``) and ū ahead (:func:`flow_ahead` with ‖ū‖, at least
-    1e-12, as its scale).  ``field`` the LgvfField's values as a plain tuple (a named tuple
-    is typed field by field in Python at every call).  Returns (7,): ū, ū ahead, ‖ū‖ (the
-    squares summed left to right, the bits of numpy's dot of a (3,) array)."""
-    ubar = modulated_velocity(p, u, tp, vecs, ipow, scal, active, coeffs)
-    norm = math.sqrt(ubar[0] * ubar[0] + ubar[1] * ubar[1] + ubar[2] * ubar[2])
-    scale = 1e-12 if 1e-12 > norm else norm  # Python's max(norm, 1e-12), NaN included
-    f = LgvfField(field[0], field[1], field[2], field[3], field[4], field[5], field[6])
-    out = np.empty(7)
-    out[3], out[4], out[5] = flow_ahead(p, ubar, scale, tp, tv, dt, f, vecs, ipow, scal, active, coeffs)
-    out[0], out[1], out[2], out[6] = ubar[0], ubar[1], ubar[2], norm
-    return out
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -132,7 +95,11 @@ class Avoider:
         self.config = config
         self.limits = limits
         self.obstacles = tuple(obstacles)
-        self.surrogates = [cached_surrogate(o.geometry, config.avoidance.safety_margin_m) for o in self.obstacles]
+        a = config.avoidance
+        self.surrogates = [
+            cached_surrogate(o.geometry, a.safety_margin_m + (a.moving_margin_m if o.moving else 0.0))
+            for o in self.obstacles
+        ]
         base = pack(self.surrogates)
         self._all_pack = base
         # The same surrogates as the flight's IFDS kernel takes them (the per-obstacle constants
@@ -161,6 +128,9 @@ class Avoider:
         self.guard = (
             TurnGuard(limits, config.avoidance.safety_margin_m, config.guard.roll_s) if config.guard.enabled else None
         )
+        self._hold_in_escape = config.guard.holds_coefficients
+        self._planned, self._horizon = _NO_PATH, 0  # the optimiser's last choice: path, horizon
+        self._planned_ids: np.ndarray | None = None  # ... and the local set it was for
         self._lgvf = (
             config.tracking.standoff_radius_m,
             config.tracking.standoff_height_m,
@@ -336,8 +306,13 @@ class Avoider:
                 rate,
             )
         if self.optimizer is not None and any_active:
-            choice = self.optimizer.choose(time_s, uav, target_tracker, situation, active, coeffs, beside=job)
-            coeffs, planned, horizon = choice.coefficients, choice.planned_path_m, choice.horizon_steps
+            if self._hold_in_escape and g is not None and g.escaping and self._planned_ids is self.ids:
+                # mid-escape: the coefficients the escape was chosen against (GuardConfig.holds_coefficients)
+                coeffs, planned, horizon = self.coeffs, self._planned, self._horizon
+            else:
+                choice = self.optimizer.choose(time_s, uav, target_tracker, situation, active, coeffs, beside=job)
+                coeffs, planned, horizon = choice.coefficients, choice.planned_path_m, choice.horizon_steps
+                self._planned, self._horizon, self._planned_ids = planned, horizon, self.ids
         self._packed, self._active, self.coeffs = packed, active, coeffs
         position = np.asarray(uav.position_m, float)
         v_ahead = speed = None

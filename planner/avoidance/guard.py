@@ -133,6 +133,7 @@ class TurnGuard:
             float(limits.max_altitude_m),
         )
         self.prev_sign = 0
+        self.escaping = False  # whether the last decision was an escape turn that clears
         self.seconds = 0.0  # wall time inside prepare() and decide() (flowtrack bench: guard_us_per_cycle)
         self.decisions = 0  # decide() calls
         self.beside = 0  # of them, taken from a kernel that ran the guard beside other work
@@ -256,6 +257,7 @@ class TurnGuard:
             sign, _, flow, best = guard_choose_packed(*job.head, coeffs, *job.tail)
         if sign != 0:
             self.prev_sign = int(sign)
+        self.escaping = sign != 0 and best > -self.tolerance_m
         self.decisions += 1
         self.seconds += time.perf_counter() - t0
         return GuardDecision(_TURNS[sign], float(flow), float(best))

@@ -10,7 +10,8 @@ from numba import njit
 AVOID_SHELL_M = 25.0
 """δ: depth of the penalised shell outside each surrogate (m).  The surrogate already carries
 the safety margin, so this is clearance wanted *beyond* it (Γ_safe in flowtrack.planner.optimize.optimizer,
-which re-exports it); also the gap of the horizon rule."""
+which re-exports it).  The horizon rule's reach is the key ``horizon_reach_m`` (25 m by default; until
+that key it was this shell)."""
 
 
 @njit(cache=True)

@@ -290,7 +290,7 @@ class RecedingHorizonOptimizer:
                 self.V0,
                 int(c.horizon_min_steps),
                 n_max,
-                float(c.avoid_shell_m),
+                float(c.horizon_reach_m),
             )
         )
         return n, (cost if n == n_max else None)

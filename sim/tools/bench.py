@@ -81,20 +81,23 @@ from pathlib import Path
 
 import numpy as np
 
+from flowtrack.sim.scenario.overrides import parse_set_items
 from flowtrack.sim.scenario.paths import DEFAULT_SCENARIO
+from flowtrack.sim.scenario.spec import ScenarioError
 from flowtrack.sim.tools.bench_kernels import CLUTTERED_SCENARIO, bench_kernels
 
 
-def bench_planner(path: Path = CLUTTERED_SCENARIO, load: int = 0) -> dict[str, float]:
+def bench_planner(path: Path = CLUTTERED_SCENARIO, load: int = 0, overrides: dict | None = None) -> dict[str, float]:
     """The planner's keys (module docstring); with ``load`` busy processes on the machine only
     those of flowtrack.sim.tools.busy_load.loaded_flights, under them; without, those also under one
-    busy process (``*_loaded_1``)."""
+    busy process (``*_loaded_1``).  ``overrides`` (``--set``) apply to the flown scenario."""
     from flowtrack.sim.run.loop import run_scenario
     from flowtrack.sim.scenario.loader import load_scenario
     from flowtrack.sim.tools.busy_load import busy_processes, loaded_flights
 
-    scenario = load_scenario(path, model="point-mass", overrides={"planner.optimize": True})
-    run_scenario(load_scenario(path, model="point-mass", overrides={"duration_s": 2.0}))  # JIT warm-up
+    sets = overrides or {}
+    scenario = load_scenario(path, model="point-mass", overrides={"planner.optimize": True, **sets})
+    run_scenario(load_scenario(path, model="point-mass", overrides={**sets, "duration_s": 2.0}))  # JIT warm-up
     if load:
         with busy_processes(load):
             return {**loaded_flights(scenario), "bench_load_processes": float(load)}
@@ -225,10 +228,10 @@ BARE_RATE_HZ = 120.0
 per second over it are bare JSBSim's real-time factor."""
 
 
-def run_bench(parts: list[str], load: int = 0) -> dict[str, float]:
+def run_bench(parts: list[str], load: int = 0, overrides: dict | None = None) -> dict[str, float]:
     results: dict[str, float] = {}
     if "planner" in parts:
-        results.update(bench_planner(load=load))
+        results.update(bench_planner(load=load, overrides=overrides))
     if "kernels" in parts:
         results.update(bench_kernels())
     if "6dof" in parts:
@@ -291,8 +294,16 @@ def cmd_bench(args) -> int:
     if args.load and parts != ["planner"]:
         print("flowtrack bench: --load measures the planner part only: use it with --only planner", file=sys.stderr)
         return 2
-    t0 = time.perf_counter()
-    results = run_bench(parts, load=args.load)
+    if args.set and parts != ["planner"]:
+        print("flowtrack bench: --set changes the planner part only: use it with --only planner", file=sys.stderr)
+        return 2
+    try:
+        overrides = parse_set_items(args.set)
+        t0 = time.perf_counter()
+        results = run_bench(parts, load=args.load, overrides=overrides)
+    except ScenarioError as exc:
+        print(f"flowtrack bench: {exc}", file=sys.stderr)
+        return 2
     if args.json:
         print(json.dumps(results, indent=2, sort_keys=True))
     else:
@@ -322,5 +333,12 @@ def register_cli(subparsers) -> None:
         metavar="N",
         help="with --only planner: measure the planner while N busy processes (pure CPU "
         "spinners the bench starts and stops) share the machine",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="with --only planner: override a key of the flown scenario (repeatable), e.g. planner.profile=tight",
     )
     p.set_defaults(func=cmd_bench)

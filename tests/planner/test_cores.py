@@ -173,6 +173,12 @@ def test_bench_ratios_and_the_load_option(capsys):
     args = parser.parse_args(["bench", "--load", "1"])
     assert args.func(args) == 2  # the planner part only
     assert "use it with --only planner" in capsys.readouterr().err
+    args = parser.parse_args(["bench", "--set", "planner.profile=tight"])
+    assert args.func(args) == 2  # --set too changes the planner part only
+    assert "--set changes the planner part only" in capsys.readouterr().err
+    args = parser.parse_args(["bench", "--only", "planner", "--set", "planner.bogus=1"])
+    assert args.func(args) == 2  # refused before any flight, naming the file and the key
+    assert "obstacle-field.toml: planner.bogus: not a key" in capsys.readouterr().err
 
 
 def test_loaded_flights_pool_two_flights_of_each_and_restore_numbas_threads():

@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from flowtrack.planner.config import PLANNER_KEYS, PlannerConfig, profile_defaults
-from flowtrack.planner.profiles import PROFILE_KEYS, Profile, profile_doc, profile_of
+from flowtrack.planner.profiles import PROFILE_KEYS, Profile, profile_doc, profile_of, toml_text
 from flowtrack.sim.batch.ablation import MODES
 from flowtrack.sim.scenario.loader import load_scenario
 from flowtrack.sim.scenario.spec import ScenarioError
@@ -75,12 +75,12 @@ def test_every_profile_value_is_a_valid_key_value(tmp_path):
     """Written into the file, each profile's values pass the loader's range rules (a profile's own
     values are defaults, which the loader does not check again)."""
     for keys in PROFILE_KEYS.values():
-        _, s = _load(tmp_path, "".join(f"{k} = {v}\n" for k, v in keys.items()))
+        _, s = _load(tmp_path, "".join(f"{k} = {toml_text(v)}\n" for k, v in keys.items()))
         assert all(s.planner.key_value(k) == v for k, v in keys.items())
 
 
 def test_the_doc_and_the_ablation_name_the_profile():
     doc = profile_doc()
     for name, value in PROFILE_KEYS[Profile.TIGHT].items():
-        assert f"`{name} = {value:g}`" in doc
+        assert f"`{name} = {toml_text(value)}`" in doc
     assert ("planner.profile", "tight") in MODES["tight"].sets
