@@ -30,6 +30,7 @@ PROFILE_KEYS: dict[Profile, dict[str, float | int | bool]] = {
         "turn_guard_roll_s": 1.5,
         "moving_margin_m": 10.0,
         "turn_guard_holds_coefficients": True,
+        "horizon_reach_m": 5.0,
     },
 }
 

@@ -100,8 +100,8 @@ MODES: dict[str, Mode] = {
             "tight",
             _OPT + (("planner.profile", "tight"),),
             "optimised with the planner profile tight (flowtrack.planner.profiles): a 5 m avoidance shell, "
-            "tracking weight 50, horizon 40 steps, a turn guard that models a 1.5 s roll and holds the "
-            "coefficients through its escapes, moving obstacles inflated 10 m more",
+            "tracking weight 50, horizon 40 steps reaching 5 m past an encounter, a turn guard that models a "
+            "1.5 s roll and holds the coefficients through its escapes, moving obstacles inflated 10 m more",
         ),
     )
 }
