@@ -330,6 +330,8 @@ class Avoider:
         escape = EscapeTurn.NONE
         if g is not None and job is not None:
             escape = g.decide(job, coeffs).turn
+        elif g is not None:
+            g.escaping = False  # nothing in reach: no escape is being flown
         # The coefficients in force, as immutable records; held cycles repeat the last ones.
         key = coeffs.tobytes() + active.tobytes()
         if key != self._chosen_key:
