@@ -179,6 +179,9 @@ def test_bench_ratios_and_the_load_option(capsys):
     args = parser.parse_args(["bench", "--only", "planner", "--set", "planner.bogus=1"])
     assert args.func(args) == 2  # refused before any flight, naming the file and the key
     assert "obstacle-field.toml: planner.bogus: not a key" in capsys.readouterr().err
+    args = parser.parse_args(["bench", "--only", "planner", "--set", "planner.profile"])
+    assert args.func(args) == 2  # an item without "=" is refused too
+    assert "flowtrack bench: --set: bad override 'planner.profile': expected KEY=VALUE" in capsys.readouterr().err
 
 
 def test_loaded_flights_pool_two_flights_of_each_and_restore_numbas_threads():
