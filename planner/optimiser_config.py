@@ -144,6 +144,13 @@ class OptimiserConfig:
         "default path passes within this distance of its inflated surface (docs/method.md §6.3). "
         "Before this key the rule used `avoid_shell_m` (25 m) here",
     )
+    defaults_after_loss: bool = key(
+        "optimizer_defaults_after_loss",
+        False,
+        doc=OPTIMISER_DOC + "when the held choice loses its re-score against the defaults, fly the "
+        "defaults until the hold's `optimizer_period_s` ends instead of optimising at once (a sharp "
+        "optimum that grazes a thin shell loses again a cycle after it is found; docs/method.md §11.3)",
+    )
     influence_min: float = key(
         "optimizer_influence_min",
         0.02,

@@ -4,7 +4,7 @@ symbols and design choices: flowtrack.planner.optimize).
 Once per planning cycle with at least one active obstacle the :class:`RecedingHorizonOptimizer`
 
 1. keeps its last optimised choice while it holds (flowtrack.planner.optimize.hold): re-scored
-   against the defaults, kept while not worse;
+   against the defaults, kept while not worse (after a loss, optionally the defaults until its period ends);
 2. else sets the horizon N_k from the encounter along the default rollout
    (:func:`encounter_horizon`), the target predicted by its EKF and the obstacles as c + v t;
 3. selects the obstacles to optimise: the ``max_active_obstacles`` whose influence on the
@@ -92,6 +92,7 @@ class RecedingHorizonOptimizer:
         self._last = np.zeros((0, 3))  # (K, 3) last chosen coefficients, per obstacle of the situation
         self.obstacle_ids: np.ndarray | None = None  # the situation's among the planner's obstacles (rebase)
         self._held: Held | None = None
+        self._cooling: Held | None = None  # a hold that lost, while its period runs (defaults_after_loss)
         self._obstacles = SituationObstacles(config.optimiser.avoid_shell_m)
         period = config.optimiser.period_s if reoptimize_period_s is None else reoptimize_period_s
         self.reoptimize_period_s = float(period)
@@ -147,6 +148,7 @@ class RecedingHorizonOptimizer:
     def rebase(self, old_ids: np.ndarray, new_ids: np.ndarray, store: np.ndarray, default: np.ndarray) -> None:
         """What is kept per obstacle follows the situation's obstacles to ``new_ids`` (hold.rebase)."""
         self._last, self._held, self.obstacle_ids = rebase(self._last, self._held, old_ids, new_ids, store, default)
+        self._cooling = None
 
     # -- one cycle -----------------------------------------------------------------------
     def choose(
@@ -179,18 +181,10 @@ class RecedingHorizonOptimizer:
             st.full_s += dt
         return out
 
-    def _choose(
-        self,
-        time_s: float,
-        uav: UavState,
-        target_tracker,
-        situation,
-        active: np.ndarray,
-        coeffs: np.ndarray,
-        beside=None,
-    ) -> OptimizerChoice:
+    def _choose(self, time_s: float, uav: UavState, target_tracker, situation, active, coeffs, beside=None):
         """Coefficients for this cycle (see the module docstring): the held choice while it
-        holds, else a full optimisation: horizon and selection, search, hysteresis, acceptance.
+        holds, else a full optimisation: horizon and selection, search, hysteresis, acceptance;
+        the defaults without a search while a lost hold's period runs (``defaults_after_loss``).
 
         Parameters
         ----------
@@ -208,9 +202,14 @@ class RecedingHorizonOptimizer:
             choice = self._hold(cyc, held, situation)
             if choice is not None:
                 return choice
+            if self.config.optimiser.defaults_after_loss:  # the defaults until the hold's period ends
+                self._cooling = held
+        cooling = self._cooling is not None and self._cooling.holds(time_s, self.reoptimize_period_s, cyc.active)
+        self._cooling = self._cooling if cooling else None
         sel = self._select(cyc, self._obstacles.subset(situation, cyc.idx))
-        if sel.opt_local.size == 0:  # nothing is worth optimising: the defaults, no search
-            self._last[cyc.idx] = cyc.coeffs[cyc.idx]
+        if sel.opt_local.size == 0 or cooling:  # nothing worth optimising (or cooling): the defaults
+            if not cooling:  # (a cooling optimiser keeps its last choice as the next warm start)
+                self._last[cyc.idx] = cyc.coeffs[cyc.idx]
             self._held = None
             return cyc.choice(
                 sel.default_path, sel.prob.n_steps, None, sel.default_cost, sel.default_cost, sel.evaluations, 0

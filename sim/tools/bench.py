@@ -19,6 +19,8 @@ Speed targets are shown here, never asserted as wall-clock bounds inside tests. 
 - ``planner_ms_median``, and ``planner_ms_mean_guard_alone`` / ``planner_ms_median_guard_alone``:
   the median cycle, and the same run again in the same process with the turn guard deciding
   on its own after the optimiser instead of beside its last rollout (the same flight);
+  ``guard_us_per_cycle_alone`` the guard's share of that run: its kernel's whole time, which
+  ``guard_us_per_cycle`` leaves in the optimiser's share when it runs beside;
 - ``kernel_threads``: the threads the optimiser's batches of rollouts are split over
   (flowtrack.planner.optimize.chunks.kernel_threads: numba's thread count, NUMBA_NUM_THREADS, at most
   4; the costs are the same bits on any count); ``kernel_serial_share`` the share of the kernel
@@ -144,10 +146,12 @@ def _planner_flights(scenario) -> dict[str, float]:
 
     # The same run with the guard deciding on its own, after the optimiser (the same flight).
     def alone(planner):
+        guards.append(planner.avoid.guard)
         if planner.avoid.optimizer is not None:
             planner.avoid.optimizer.guard_beside = False
 
     ms_alone = run_scenario(scenario, on_planner=alone).planner.planner_ms
+    out["guard_us_per_cycle_alone"] = (guards[-1].seconds / len(ms_alone) * 1e6) if guards[-1] is not None else 0.0
     out["planner_ms_mean_guard_alone"] = float(np.mean(ms_alone))
     out["planner_ms_median_guard_alone"] = float(np.median(ms_alone))
 

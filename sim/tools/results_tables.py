@@ -34,6 +34,7 @@ BENCH_KEYS = {
     "optimizer_us_per_cycle": "inside the optimiser per planner cycle",
     "optimizer_kernel_share": "the share of that inside its kernels",
     "guard_us_per_cycle": "the turn guard's own share of the cycle",
+    "guard_us_per_cycle_alone": "the turn guard's share when it decides alone: its kernel's whole time",
     "planner_other_us_per_cycle": "the rest: EKF, LGVF, the flow at the UAV and ahead, diagnostics (Python)",
     "jsbsim_bare_steps_per_s": "the aerosonde stepped with no autopilot or planner",
     "closed_loop_share_of_bare": "the aerosonde under its autopilot loops (120 Hz, guidance 10 Hz) over bare",

@@ -125,3 +125,57 @@ def test_a_clear_escape_holds_the_coefficients_it_was_chosen_against(holds):
                 np.testing.assert_array_equal(after, before)
     else:
         assert p.avoid.optimizer.calls == 4
+
+
+def _held_loses(inner):
+    """A rollout backend (test_optimize._Recording of ``inner``) whose held re-scores (two
+    candidates: the held choice, the defaults) always lose: the held choice's cost is put above
+    the defaults'; ``searches`` lists the ``t`` of each full optimisation's search."""
+    from test_optimize import _Recording
+
+    class HeldLoses(_Recording):
+        def run(self, X, prob):
+            costs, avoid = super().run(X, prob)
+            if X.shape[0] == 2:
+                costs = costs.copy()
+                costs[0] = costs[1] + 1.0
+            return costs, avoid
+
+        def run_beside(self, X, prob, job, coeffs):
+            return self.run(X, prob)
+
+        def search(self, start, prob):
+            self.searches.append(self.t)
+            return super().search(start, prob)
+
+    backend = HeldLoses(inner)
+    backend.searches = []
+    return backend
+
+
+@pytest.mark.parametrize("after_loss", [False, True])
+def test_after_a_lost_hold_the_defaults_fly_until_its_period_ends(after_loss):
+    from test_optimize import _encounter  # a tower on the way to the circle, optimised at 6 s
+
+    from flowtrack.planner.optimize.batched import BatchedKernel
+    from flowtrack.planner.optimize.packed import rollout_params
+
+    config = PlannerConfig.from_keys(**CIRCLE, optimizer_period_s=1.0, optimizer_defaults_after_loss=after_loss)
+    probe = RecedingHorizonOptimizer(config, LIMITS)
+    inner = BatchedKernel(rollout_params(probe.step_limits, probe.lgvf, probe.weights), probe.n_particles, 41)
+    backend = _held_loses(inner)
+    opt = RecedingHorizonOptimizer(config, LIMITS, backend=backend)
+    trk, pack, uav, coeffs = _encounter()
+    active = np.array([True, False, True])
+    chosen = {}
+    for t in (6.0, 6.1, 6.2, 6.9, 7.0):
+        backend.t = t
+        chosen[t] = opt.choose(t, uav, trk, pack, active, coeffs)
+    assert chosen[6.0].iterations > 0 and not np.array_equal(chosen[6.0].coefficients, coeffs)
+    if after_loss:  # the hold of 6.0 lost at 6.1: the defaults, no search, until 6.0 + 1 s
+        assert backend.searches == [6.0, 7.0]
+        for t in (6.1, 6.2, 6.9):
+            np.testing.assert_array_equal(chosen[t].coefficients, coeffs)
+            assert chosen[t].iterations == 0 and not chosen[t].optimised.any()
+    else:  # every lost hold is optimised at once
+        assert backend.searches == [6.0, 6.1, 6.2, 6.9, 7.0]
