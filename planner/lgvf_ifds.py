@@ -179,6 +179,7 @@ class LgvfIfdsPlanner:
         horizon = 0
         obstacle_estimates: tuple = ()
         escape = EscapeTurn.NONE
+        guard_margins = (math.nan, math.nan)
         ahead: np.ndarray | Vec3 | None
         ubar: np.ndarray | list[float]
         speed = None
@@ -199,6 +200,7 @@ class LgvfIfdsPlanner:
             coefficients, planned, horizon = plan.coefficients, plan.planned_path_m, plan.horizon_steps
             obstacle_estimates = plan.obstacle_estimates_m
             escape = plan.escape_turn
+            guard_margins = plan.guard_margins_m
         else:
             ubar = u
             unit = u / v0
@@ -218,6 +220,8 @@ class LgvfIfdsPlanner:
             horizon_steps=horizon,
             obstacle_estimates_m=obstacle_estimates,
             escape_turn=escape,
+            guard_flow_margin_m=guard_margins[0],
+            guard_margin_m=guard_margins[1],
         )
         return self._guidance(time_s, uav, ubar, course_rate, diagnostics, escape, speed)
 

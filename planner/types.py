@@ -249,6 +249,8 @@ class PlannerDiagnostics:
 
     Arrays: ``target_position_cov_m2`` (3, 3); ``predicted_target_m`` (N, 3) ENU;
     ``planned_path_m`` (M, 3) ENU, the rollout of the chosen coefficients (empty if none).
+    ``guard_flow_margin_m``, ``guard_margin_m``: the turn guard's look-ahead margins of the flow
+    and of the manoeuvre it chose (m; +inf with no obstacle in reach, NaN without a guard).
     """
 
     target_position_m: Vec3
@@ -261,6 +263,8 @@ class PlannerDiagnostics:
     horizon_steps: int = 0
     obstacle_estimates_m: tuple[tuple[str, Vec3], ...] = ()
     escape_turn: EscapeTurn = EscapeTurn.NONE
+    guard_flow_margin_m: float = math.nan
+    guard_margin_m: float = math.nan
 
 
 @dataclass(frozen=True, slots=True, eq=False)

@@ -66,7 +66,9 @@ class AvoidancePlan:
     ``velocity_mps`` (3,) ū; ``planned_path_m`` (M, 3) the rollout of the chosen coefficients
     (empty when nothing was optimised); ``active`` (L,) bool over the local set's obstacles
     ``obstacle_ids`` (their indices in the planner's obstacle list, in order);
-    ``escape_turn`` the turn-feasibility guard's decision (flowtrack.planner.avoidance.guard);
+    ``escape_turn`` the turn-feasibility guard's decision (flowtrack.planner.avoidance.guard)
+    and ``guard_margins_m`` its look-ahead margins (flow, chosen manoeuvre; m, +inf with nothing
+    in reach, NaN without a guard: :class:`~flowtrack.planner.avoidance.guard.GuardDecision`);
     with :meth:`Avoider.plan`'s ``ahead``, ``velocity_ahead_mps`` (3,) ū a step ahead and
     ``speed_mps`` ‖ū‖ (:func:`flow_now_and_ahead`), else None.
     """
@@ -81,6 +83,7 @@ class AvoidancePlan:
     obstacle_ids: np.ndarray | None = None
     velocity_ahead_mps: Vec3 | None = None
     speed_mps: float | None = None
+    guard_margins_m: tuple[float, float] = (math.nan, math.nan)
 
 
 _NO_PATH = np.zeros((0, 3))  # the planned path of a cycle that optimised nothing (empty: nothing to write)
@@ -328,10 +331,13 @@ class Avoider:
             values = both.tolist()
             ubar, v_ahead, speed = both[:3], (values[3], values[4], values[5]), values[6]
         escape = EscapeTurn.NONE
+        margins = (math.nan, math.nan)
         if g is not None and job is not None:
-            escape = g.decide(job, coeffs).turn
+            decision = g.decide(job, coeffs)
+            escape, margins = decision.turn, (decision.flow_margin, decision.margin)
         elif g is not None:
             g.escaping = False  # nothing in reach: no escape is being flown
+            margins = (math.inf, math.inf)
         # The coefficients in force, as immutable records; held cycles repeat the last ones.
         key = coeffs.tobytes() + active.tobytes()
         if key != self._chosen_key:
@@ -342,7 +348,9 @@ class Avoider:
                 [ObstacleCoefficients(names[i], r[0], r[1], r[2]) for i, r in enumerate(rows) if on[i]]
             )
             self._chosen_key = key
-        return AvoidancePlan(ubar, self._chosen, planned, horizon, estimates, active, escape, self.ids, v_ahead, speed)
+        return AvoidancePlan(
+            ubar, self._chosen, planned, horizon, estimates, active, escape, self.ids, v_ahead, speed, margins
+        )
 
     def velocity_ahead(
         self,

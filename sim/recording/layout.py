@@ -35,6 +35,7 @@ BANK_COLOR = (200, 150, 255)
 COURSE_COLOR = (255, 120, 200)
 PLANNER_MS_COLOR = (150, 210, 255)
 TURN_GUARD_COLOR = (255, 205, 60)
+GUARD_FLOW_COLOR = (150, 210, 255)
 # One colour per obstacle, the same in every plot (clearance, ρ0, σ0, θ).
 OBSTACLE_PALETTE = (
     (255, 150, 60),
@@ -256,6 +257,7 @@ def build_blueprint(
         series_view("IFDS θ (°)", ["plots/theta_deg"], w, span),
         series_view("Planner (ms)", ["plots/planner_ms"], w, span),
         series_view("Turn guard", ["plots/turn_guard"], w, span),
+        series_view("Guard margin (m)", ["plots/guard_margin_m"], w, span, y.get("plots/guard_margin_m")),
     )
     events = None
     if "events" in w:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import rerun as rr
 
+from flowtrack.planner.avoidance.guard import GRAZE_FRACTION
 from flowtrack.sim.recording import layout
 from flowtrack.sim.recording.layout import merge_events
 from flowtrack.sim.recording.stream import Writer
@@ -85,6 +86,13 @@ def write_series(w: Writer, result: RunResult, t_all, idx, standoff_radius_m, st
             "escape turn (+1 left, −1 right)",
             layout.TURN_GUARD_COLOR,
         )
+    if tp.size and plan.guard_flow_margin_m is not None and plan.guard_margin_m is not None:
+        # The guard's look-ahead margins to the inflated surrogates (finite only with an obstacle
+        # in reach): below the graze-tolerance line (write_bounds) the flow does not count as clear.
+        w.scalars("plots/guard_margin_m/flow", tp, plan.guard_flow_margin_m, "flow (m)", layout.GUARD_FLOW_COLOR)
+        w.scalars(
+            "plots/guard_margin_m/chosen", tp, plan.guard_margin_m, "flown manoeuvre (m)", layout.TURN_GUARD_COLOR
+        )
     if result.obstacles and idx.size and np.isfinite(nearest).any():
         return float(np.nanmin(nearest))
     return None
@@ -102,6 +110,8 @@ def initial_y_ranges(
     standoff = [b for b in (expect and expect.standoff_error_rms_m, expect and expect.standoff_error_max_m) if b]
     half = max([standoff_radius_m] + [2.0 * b for b in standoff])
     ranges["plots/standoff_error_m"] = (-half, half)
+    if safety_margin_m:
+        ranges["plots/guard_margin_m"] = (-2.0 * safety_margin_m, 4.0 * safety_margin_m)
     return ranges
 
 
@@ -131,6 +141,9 @@ def write_bounds(w: Writer, t: np.ndarray, safety_margin_m: float | None, expect
                 f"[expect] min {expect.min_clearance_m:g} m",
                 layout.BOUND_COLOR,
             )
+    if "plots/guard_margin_m/flow" in w.rows and safety_margin_m:
+        graze = GRAZE_FRACTION * safety_margin_m
+        line("plots/guard_margin_m/bounds/graze", -graze, f"graze tolerance −{graze:g} m", layout.MARGIN_COLOR)
     if expect is None:
         return
     scored_from = max(float(t[0]), expect.settle_s or 0.0)

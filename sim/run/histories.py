@@ -27,6 +27,7 @@ def planner_history(rows: list[tuple[float, Guidance, float]], names: tuple[str,
     cov = np.full((n, 3, 3), np.nan)
     horizon = np.zeros(n, int)
     escape = np.zeros(n, int)
+    guard = np.full((n, 2), np.nan)
     paths, predicted = [], []
     for r, (_, g, _) in enumerate(rows):
         d = g.diagnostics
@@ -38,6 +39,7 @@ def planner_history(rows: list[tuple[float, Guidance, float]], names: tuple[str,
         cov[r] = d.target_position_cov_m2
         horizon[r] = d.horizon_steps
         escape[r] = d.escape_turn
+        guard[r] = (d.guard_flow_margin_m, d.guard_margin_m)
         for c in d.coefficients:
             coeffs[r, index[c.name]] = (c.rho0, c.sigma0, c.theta_rad)
         paths.append(d.planned_path_m)
@@ -57,6 +59,8 @@ def planner_history(rows: list[tuple[float, Guidance, float]], names: tuple[str,
         planned_paths_m=paths,
         predicted_target_m=predicted,
         escape_turn=escape,
+        guard_flow_margin_m=guard[:, 0],
+        guard_margin_m=guard[:, 1],
     )
 
 

@@ -79,7 +79,9 @@ class PlannerHistory:
     ``coefficients`` has shape (N, K, 3): (ρ0, σ0, θ) per obstacle in ``obstacle_names`` order
     (NaN where an obstacle was not active).  ``planned_paths_m`` and ``predicted_target_m`` are
     lists of (M_i, 3) arrays, one per cycle.  ``escape_turn`` (N,) int: the turn guard's
-    decision (+1 left, -1 right, 0 none; flowtrack.planner.avoidance.guard).
+    decision (+1 left, -1 right, 0 none; flowtrack.planner.avoidance.guard);
+    ``guard_flow_margin_m``, ``guard_margin_m`` (N,) its look-ahead margins of the flow and of the
+    chosen manoeuvre (m; +inf with nothing in reach, NaN without a guard or a planner record).
     """
 
     time_s: np.ndarray
@@ -96,6 +98,8 @@ class PlannerHistory:
     planned_paths_m: list
     predicted_target_m: list
     escape_turn: np.ndarray | None = None
+    guard_flow_margin_m: np.ndarray | None = None
+    guard_margin_m: np.ndarray | None = None
 
 
 @dataclass(frozen=True, slots=True, eq=False)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from conftest import flown_velocity
 
-from flowtrack.planner.avoidance.guard import TurnGuard
+from flowtrack.planner.avoidance.guard import GRAZE_FRACTION, TurnGuard
 from flowtrack.planner.avoidance.guard_kernel import (
     FLUID_SINK,
     GuardCycle,
@@ -226,6 +226,16 @@ def test_turn_guard_tower_collides_without_the_guard_only():
     assert np.any(on.planner.escape_turn != 0) and not np.any(off.planner.escape_turn != 0)
     starts = [e for e in on.events if e.kind is EventKind.TURN_GUARD]
     assert starts and "escape turn to the" in starts[0].message
+    # The history keeps the guard's look-ahead margins (the recording's "Guard margin" plot): an
+    # escape only where the flow's look-ahead fails the graze tolerance and the escape's is
+    # better; following the flow, the margin flown is the flow's.  Without a guard: NaN.
+    esc, flow, flown = on.planner.escape_turn, on.planner.guard_flow_margin_m, on.planner.guard_margin_m
+    tolerance = GRAZE_FRACTION * 10.0
+    assert np.all(flow[esc != 0] <= -tolerance) and np.all(flown[esc != 0] > flow[esc != 0])
+    follow = (esc == 0) & np.isfinite(flow)
+    assert follow.sum() > 100 and np.array_equal(flown[follow], flow[follow])
+    assert np.any(flow[follow] < 0.0)  # a graze within the tolerance is followed, not escaped
+    assert np.isinf(flow).any() and np.isnan(off.planner.guard_flow_margin_m).all()
 
 
 def test_guard_counts_its_own_seconds_and_warm_up_does_not():

@@ -621,11 +621,20 @@ def test_turn_guard_escapes_are_plotted_and_logged(tmp_path):
 
     result = run_scenario(load_scenario(ROOT_SCENARIOS / "turn-guard-tower.toml", overrides={"duration_s": 60.0}))
     path = tmp_path / "run.rrd"
-    recording.write_recording(result, path, standoff_radius_m=150.0, standoff_height_m=100.0)
+    recording.write_recording(result, path, standoff_radius_m=150.0, standoff_height_m=100.0, safety_margin_m=10.0)
     chunks = read_chunks(path)
     _, v = scalar_values(chunks["/plots/turn_guard"])
     np.testing.assert_array_equal(v, result.planner.escape_turn.astype(float))
     assert set(np.unique(v)) <= {-1.0, 0.0, 1.0} and np.any(v != 0.0)
+    # The guard's look-ahead margins, where an obstacle was in reach (finite), and its graze line.
+    for entity, margins in (("flow", result.planner.guard_flow_margin_m), ("chosen", result.planner.guard_margin_m)):
+        t, m = scalar_values(chunks[f"/plots/guard_margin_m/{entity}"])
+        finite = np.isfinite(margins)
+        assert 0 < finite.sum() < margins.size
+        np.testing.assert_allclose(t, result.planner.time_s[finite], atol=TIME_TOL_S)
+        np.testing.assert_array_equal(m, margins[finite])
+    _, graze = scalar_values(chunks["/plots/guard_margin_m/bounds/graze"])
+    np.testing.assert_array_equal(graze, [-2.5, -2.5])
     rb = chunks["/events"][0].to_record_batch()
     texts = [t[0] for t in rb.column("TextLog:text").to_pylist()]
     levels = [lv[0] for lv in rb.column("TextLog:level").to_pylist()]
@@ -634,7 +643,7 @@ def test_turn_guard_escapes_are_plotted_and_logged(tmp_path):
     assert len(guard) == len(merged) >= 1
     assert sum(m.count for m in merged) == sum(e.kind is EventKind.TURN_GUARD for e in result.events)
     assert all(lv == "WARN" for _, lv in guard)
-    assert "Turn guard" in {name for _, name, _, _ in blueprint_views(path)}
+    assert {"Turn guard", "Guard margin (m)"} <= {name for _, name, _, _ in blueprint_views(path)}
 
 
 # --------------------------------------------------------------------------------------------
