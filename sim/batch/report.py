@@ -23,6 +23,7 @@ from flowtrack.sim.batch.report_numbers import (
     PERCENTILES,
     SUMMARY_METRICS,
     badness,
+    by_family,
     family_table,
     fmt_number,
     groups_of,
@@ -34,6 +35,7 @@ from flowtrack.sim.batch.report_numbers import (
 # The plots live beside this module; their names are re-exported here (compare, tests).
 from flowtrack.sim.batch.report_plots import GRID_METRICS, plot_against_grid, plot_distribution, pyplot  # noqa: F401
 from flowtrack.sim.batch.rows import MANIFEST_FILE, RESULTS_FILE, ResultRow, ResultsError, column, read_rows
+from flowtrack.sim.scenario.generate import family_of
 from flowtrack.sim.scenario.overrides import OverrideError, format_value
 from flowtrack.sim.scenario.spec import one_line
 
@@ -133,12 +135,17 @@ def build_report(batch_dir: str | Path, html_too: bool = True, oracle: bool = Fa
         )
     )
 
-    blocks.append(Heading(2, "Per scenario"))
+    # A campaign of generated encounters (each file its own scenario, flown once): the families
+    # summarise it, so the per-scenario table keeps only the encounters with a failed run.
+    campaign = all(family_of(s) is not None for s, _, _ in groups)
+    blocks.append(Heading(2, "Encounters with a failed run" if campaign else "Per scenario"))
     summary_rows = []
     for (s, m, p), rs in groups.items():
         n = len(rs)
         passed = sum(r.passed for r in rs)
         errors = sum(not r.completed for r in rs)
+        if campaign and passed == n:
+            continue
         failed_keys: dict[str, int] = {}
         for r in rs:
             for k in r.expect_failed:
@@ -155,15 +162,18 @@ def build_report(batch_dir: str | Path, html_too: bool = True, oracle: bool = Fa
                 ", ".join(f"{k} x{c}" for k, c in sorted(failed_keys.items())) or "-",
             )
         )
-    blocks.append(
-        Table(
-            ("scenario", "model", "planner", "runs", "passed", "pass rate", "errors/aborts", "failed bounds"),
-            tuple(summary_rows),
+    if campaign:
+        n_failed = f"{len(summary_rows)} with a failed run" if summary_rows else "none with a failed run"
+        blocks.append(Para(f"{len(groups)} generated encounters, {n_failed}; the families below summarise them all."))
+    if summary_rows or not campaign:
+        blocks.append(
+            Table(
+                ("scenario", "model", "planner", "runs", "passed", "pass rate", "errors/aborts", "failed bounds"),
+                tuple(summary_rows),
+            )
         )
-    )
     if oracle:
         from flowtrack.sim.batch.ablation import oracle_values, ratio_text
-        from flowtrack.sim.scenario.generate import family_of
 
         values = oracle_values([r for r in rows if family_of(r.scenario) is None])
         blocks.append(Heading(2, "The planner's score against the oracle"))
@@ -218,7 +228,7 @@ def build_report(batch_dir: str | Path, html_too: bool = True, oracle: bool = Fa
             blocks.append(Code(rerun_command(r)))
 
     pct_head = ("metric", "n", "min") + tuple(f"p{p}" for p in PERCENTILES) + ("max",)
-    for (s, m, p), rs in groups.items():
+    for (s, m, p), rs in (by_family(rows) if campaign else groups).items():
         blocks.append(Heading(3, f"{s} ({m}, {p}): metric percentiles over {len(rs)} runs"))
         blocks.append(Table(pct_head, tuple((k,) + percentile_row(column(rs, k)) for k in SUMMARY_METRICS)))
 

@@ -89,9 +89,22 @@ def by_family(rows: list[ResultRow]) -> dict[tuple[str, str, str], list[ResultRo
     return dict(sorted(out.items()))
 
 
+def safety_margin_of(row: ResultRow) -> float:
+    """The planner's ``safety_margin_m`` of a generated encounter's run: the generator's, unless the
+    run overrode it (``--set planner.safety_margin_m`` or a grid)."""
+    from flowtrack.sim.scenario.generate import SAFETY_MARGIN_M
+
+    return float(row.overrides.get("planner.safety_margin_m", SAFETY_MARGIN_M))
+
+
+def inside_margin(rs: list[ResultRow]) -> int:
+    """How many of the runs passed closer to an obstacle than their ``safety_margin_m``."""
+    return sum(bool(r.value("min_clearance_m") < safety_margin_of(r)) for r in rs)
+
+
 def family_table(rows: list[ResultRow]) -> Table | None:
-    """Per family, model and planner: collisions, diverged runs, clearance and settled-standoff percentiles,
-    settle rate; None when no row is a generated encounter."""
+    """Per family, model and planner: collisions, runs inside the safety margin, diverged runs,
+    clearance and settled-standoff percentiles, settle rate; None when no row is a generated encounter."""
     fams = by_family(rows)
     if not fams:
         return None
@@ -111,6 +124,7 @@ def family_table(rows: list[ResultRow]) -> Table | None:
                 str(len(rs)),
                 str(int(np.nansum(coll))),
                 str(int(np.sum(coll > 0))),
+                str(inside_margin(rs)),
                 str(sum(not r.completed for r in rs)),
                 *(fmt_number(np.percentile(c, q)) if c.size else "-" for q in (0, 5, 50)),
                 *(fmt_number(np.percentile(sto, q)) if sto.size else "-" for q in (50, 90)),
@@ -126,6 +140,7 @@ def family_table(rows: list[ResultRow]) -> Table | None:
             "runs",
             "collisions",
             "runs with collision",
+            "runs inside safety margin",
             "diverged/aborted",
             "min clearance min m",
             "p5 m",

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shlex
 from argparse import Namespace
@@ -156,7 +157,7 @@ def test_report_warns_when_the_run_ends_before_settle(tmp_path, capsys):
 
 
 def test_family_table_for_generated_encounters(tmp_path):
-    from flowtrack.sim.batch.report_numbers import family_table
+    from flowtrack.sim.batch.report_numbers import family_table, inside_margin, safety_margin_of
 
     scen = tmp_path / "scen"
     scen.mkdir()
@@ -172,8 +173,35 @@ def test_family_table_for_generated_encounters(tmp_path):
     assert row["collisions"] == str(sum(r.collisions for r in turning))
     settled = sum(r.settle_time_s is not None for r in turning)
     assert row["settle rate"] == f"{100.0 * settled / 4:.1f} %" and row["never settled"] == str(4 - settled)
+    # Runs inside the margin: below the generator's 10 m, or below a margin the run overrode.
+    inside = sum(r.min_clearance_m < 10.0 for r in turning)
+    assert row["runs inside safety margin"] == str(inside)
+    for margin, expected in ((1e6, 4), (-1e6, 0)):
+        moved = [dataclasses.replace(r, overrides={**r.overrides, "planner.safety_margin_m": margin}) for r in turning]
+        assert safety_margin_of(moved[0]) == margin and inside_margin(moved) == expected
+        assert dict(zip(table.header, family_table(moved).rows[0]))["runs inside safety margin"] == str(expected)
     md = (report.build_report(tmp_path / "out", html_too=False).files[0]).read_text()
     assert "## Per family (generated encounters)" in md and "Worst turning run" in md
+
+
+def test_a_campaign_report_summarises_by_family(tmp_path):
+    """Only generated encounters: no row per encounter (a 1000-file campaign would list 1000), but
+    the encounters with a failed run, and percentiles per family instead of per encounter."""
+    scen = tmp_path / "scen"
+    scen.mkdir()
+    names = ("turning-s0-0000", "turning-s0-0001", "turning-s0-0002", "popups-s0-0000")
+    for name in names:  # one with a clearance bound that its run misses
+        write_scenario(scen, name, seed=3, min_clearance_m=1e6 if name == "turning-s0-0001" else -1e6)
+    run_batch(plan_batch([scen], seeds=1), tmp_path / "out", workers=0, runner=fake_runner, progress=False)
+    rows = read_rows(tmp_path / "out" / "results.csv")
+    failed = {r.scenario for r in rows if not r.passed}
+    assert failed == {"turning-s0-0001"}
+    md = (report.build_report(tmp_path / "out", html_too=False).files[0]).read_text()
+    listed = md.split("## Encounters with a failed run")[1].split("## Per family")[0]
+    assert "4 generated encounters, 1 with a failed run" in listed and "## Per scenario" not in md
+    assert {n for n in names if f"| {n} |" in listed} == failed
+    assert "### turning (point-mass, lgvf-ifds): metric percentiles over 3 runs" in md
+    assert not any(f"### {n} (" in md for n in names)
 
 
 def test_report_scores_the_planner_against_the_oracle(batch_dir, monkeypatch):
