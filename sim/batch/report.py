@@ -137,7 +137,7 @@ def build_report(batch_dir: str | Path, html_too: bool = True, oracle: bool = Fa
 
     # A campaign of generated encounters (each file its own scenario, flown once): the families
     # summarise it, so the per-scenario table keeps only the encounters with a failed run.
-    campaign = all(family_of(s) is not None for s, _, _ in groups)
+    campaign = all(family_of(s) is not None and len(rs) == 1 for (s, _, _), rs in groups.items())
     blocks.append(Heading(2, "Encounters with a failed run" if campaign else "Per scenario"))
     summary_rows = []
     for (s, m, p), rs in groups.items():

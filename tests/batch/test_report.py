@@ -202,6 +202,10 @@ def test_a_campaign_report_summarises_by_family(tmp_path):
     assert {n for n in names if f"| {n} |" in listed} == failed
     assert "### turning (point-mass, lgvf-ifds): metric percentiles over 3 runs" in md
     assert not any(f"### {n} (" in md for n in names)
+    # The same encounters over several seeds are a study of each: the per-scenario report.
+    run_batch(plan_batch([scen], seeds=2), tmp_path / "seeds", workers=0, runner=fake_runner, progress=False)
+    md = (report.build_report(tmp_path / "seeds", html_too=False).files[0]).read_text()
+    assert "## Per scenario" in md and all(f"### {n} (" in md for n in names)
 
 
 def test_report_scores_the_planner_against_the_oracle(batch_dir, monkeypatch):
