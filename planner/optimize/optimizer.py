@@ -181,17 +181,16 @@ class RecedingHorizonOptimizer:
             st.full_s += dt
         return out
 
-    def _choose(self, time_s: float, uav: UavState, target_tracker, situation, active, coeffs, beside=None):
+    def _choose(
+        self, time_s: float, uav: UavState, target_tracker, situation, active: np.ndarray, coeffs, beside=None
+    ) -> OptimizerChoice:
         """Coefficients for this cycle (see the module docstring): the held choice while it
         holds, else a full optimisation: horizon and selection, search, hysteresis, acceptance;
         the defaults without a search while a lost hold's period runs (``defaults_after_loss``).
 
-        Parameters
-        ----------
-        time_s : s.  uav : the UAV's state.  target_tracker : flowtrack.planner.estimation.tracker.TargetTracker.
-        situation : flowtrack.planner.avoidance.surrogate.ObstaclePack (K obstacles at their current estimates).
-        active : (K,) bool.  coeffs : (K, 3) default (ρ0, σ0, θ).
-        """
+        ``target_tracker`` a flowtrack.planner.estimation.tracker.TargetTracker; ``situation`` the
+        flowtrack.planner.avoidance.surrogate.ObstaclePack of K obstacles at their current estimates;
+        ``active`` (K,) bool; ``coeffs`` (K, 3) the default (ρ0, σ0, θ)."""
         cyc = self._cycle(time_s, uav, target_tracker, active, coeffs, beside)
         if cyc is None:
             return OptimizerChoice(

@@ -10,6 +10,7 @@ import numpy as np
 
 from flowtrack.sim.batch.document import Table
 from flowtrack.sim.batch.rows import ResultRow, column
+from flowtrack.sim.scenario.generate import SAFETY_MARGIN_M, family_of
 from flowtrack.sim.scenario.overrides import format_value
 
 #: Metrics summarised by percentiles, with the direction that is bad (for the worst-run ranking).
@@ -79,8 +80,6 @@ def rerun_command(row: ResultRow, view_dir: str | None = None) -> str:
 
 
 def by_family(rows: list[ResultRow]) -> dict[tuple[str, str, str], list[ResultRow]]:
-    from flowtrack.sim.scenario.generate import family_of
-
     out: dict[tuple[str, str, str], list[ResultRow]] = {}
     for r in rows:
         fam = family_of(r.scenario)
@@ -92,8 +91,6 @@ def by_family(rows: list[ResultRow]) -> dict[tuple[str, str, str], list[ResultRo
 def safety_margin_of(row: ResultRow) -> float:
     """The planner's ``safety_margin_m`` of a generated encounter's run: the generator's, unless the
     run overrode it (``--set planner.safety_margin_m`` or a grid)."""
-    from flowtrack.sim.scenario.generate import SAFETY_MARGIN_M
-
     return float(row.overrides.get("planner.safety_margin_m", SAFETY_MARGIN_M))
 
 
