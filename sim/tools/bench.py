@@ -16,6 +16,10 @@ Speed targets are shown here, never asserted as wall-clock bounds inside tests. 
   a full optimisation, ``optimizer_kernel_share`` the share of the optimiser's time spent
   inside its kernels (those beside the guard included), and ``planner_other_us_per_cycle``
   the rest of the cycle (EKF, LGVF, the flow at the UAV, diagnostics: Python);
+  ``optimizer_kernel_us_per_cycle`` and ``optimizer_python_us_per_cycle`` the optimiser's
+  share split by ``optimizer_kernel_share``;
+- ``planner_ms_mean_lgvf_only`` and ``planner_ms_mean_without_optimizer``: the cycle budget's
+  lower layers, each flown on its own (flowtrack.sim.tools.bench_budget);
 - ``planner_ms_median``, and ``planner_ms_mean_guard_alone`` / ``planner_ms_median_guard_alone``:
   the median cycle, and the same run again in the same process with the turn guard deciding
   on its own after the optimiser instead of beside its last rollout (the same flight);
@@ -56,7 +60,9 @@ Speed targets are shown here, never asserted as wall-clock bounds inside tests. 
 - ratios of keys of the same run (planner and 6dof parts): ``planner_cycle_bare_steps`` the
   planner cycle in bare JSBSim steps (planner_ms_mean × jsbsim_bare_steps_per_s / 1000),
   ``point_mass_rtf_share_of_bare`` point_mass_rtf over bare JSBSim's real-time factor
-  (jsbsim_bare_steps_per_s / 120);
+  (jsbsim_bare_steps_per_s / 120); and the cycle budget's layers in bare steps,
+  ``planner_cycle_bare_steps_lgvf_only``, ``planner_cycle_bare_steps_without_optimizer``,
+  ``optimizer_kernel_bare_steps`` and ``optimizer_python_bare_steps``;
 - ``rrd_cost_share``: seconds to write the demo's recording over the seconds of its run;
 - ``batch_runs_per_s_1``, ``batch_runs_per_s_2``, ``batch_scaling_2_workers``,
   ``peak_rss_mb_per_worker``: the batch engine (see sim/batch/);
@@ -86,6 +92,7 @@ import numpy as np
 from flowtrack.sim.scenario.overrides import parse_set_items
 from flowtrack.sim.scenario.paths import DEFAULT_SCENARIO
 from flowtrack.sim.scenario.spec import ScenarioError
+from flowtrack.sim.tools.bench_budget import bench_budget, budget_ratios, optimizer_split
 from flowtrack.sim.tools.bench_kernels import CLUTTERED_SCENARIO, bench_kernels
 
 
@@ -104,6 +111,7 @@ def bench_planner(path: Path = CLUTTERED_SCENARIO, load: int = 0, overrides: dic
         with busy_processes(load):
             return {**loaded_flights(scenario), "bench_load_processes": float(load)}
     out = _planner_flights(scenario)
+    out.update(bench_budget(path, sets))
     with busy_processes(1):
         out.update({f"{key}_loaded_1": v for key, v in loaded_flights(scenario).items() if key != "kernel_threads"})
     return out
@@ -174,10 +182,13 @@ def _planner_flights(scenario) -> dict[str, float]:
 def _breakdown(stats, cycles: int) -> dict[str, float]:
     """Where the optimiser's part of the planner cycle goes (one run)."""
     n_full = len(stats.full)
+    us = stats.choose_s / max(cycles, 1) * 1e6
+    share = (stats.kernel_s + stats.beside_s) / stats.choose_s if stats.choose_s > 0 else 0.0
     return {
-        "optimizer_us_per_cycle": stats.choose_s / max(cycles, 1) * 1e6,
+        "optimizer_us_per_cycle": us,
         "full_opt_ms_mean": stats.full_s / n_full * 1e3 if n_full else 0.0,
-        "optimizer_kernel_share": ((stats.kernel_s + stats.beside_s) / stats.choose_s if stats.choose_s > 0 else 0.0),
+        "optimizer_kernel_share": share,
+        **optimizer_split(us, share),
     }
 
 
@@ -269,6 +280,7 @@ def _ratios(r: dict[str, float]) -> dict[str, float]:
     return {
         "planner_cycle_bare_steps": r["planner_ms_mean"] * bare / 1000.0,
         "point_mass_rtf_share_of_bare": r["point_mass_rtf"] / (bare / BARE_RATE_HZ),
+        **budget_ratios(r, bare),
     }
 
 
