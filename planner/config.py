@@ -185,6 +185,17 @@ class AvoidanceConfig:
         "error of its predicted position, which the planner only knows from noisy fixes "
         "(docs/method.md §11.3)",
     )
+    turn_radius_margin_m: float = key(
+        "turn_radius_margin_m",
+        0.0,
+        unit="m",
+        ge=0.0,
+        le=MAX_LENGTH_M,
+        doc="a static sphere, ellipsoid or superellipsoid whose horizontal half-width plus "
+        "`safety_margin_m` is less than the UAV's turn radius (speed over its largest turn rate) "
+        "is inflated by up to this much more, as far as that turn radius: a flow bent round so "
+        "narrow a body is tighter than the UAV can turn (docs/method.md §11.3)",
+    )
     sensing_range_m: float = key(
         "sensing_range_m",
         400.0,

@@ -32,7 +32,7 @@ from flowtrack.planner.avoidance.guard_lag import course_rate_of_roll
 from flowtrack.planner.avoidance.ifds import modulated_velocity
 from flowtrack.planner.avoidance.nearby import LocalSet
 from flowtrack.planner.avoidance.obstacles import PackedObstacles, obstacle_set
-from flowtrack.planner.avoidance.surrogate import ObstaclePack, cached_surrogate, pack
+from flowtrack.planner.avoidance.surrogate import ObstaclePack, cached_surrogate, pack, turn_radius_extra_m
 from flowtrack.planner.config import PlannerConfig
 from flowtrack.planner.estimation.prediction import target_path
 from flowtrack.planner.guidance.lgvf import orbit_sign_of
@@ -99,8 +99,15 @@ class Avoider:
         self.limits = limits
         self.obstacles = tuple(obstacles)
         a = config.avoidance
+        turn_radius = limits.speed_mps / limits.max_turn_rate_rad_s
         self.surrogates = [
-            cached_surrogate(o.geometry, a.safety_margin_m + (a.moving_margin_m if o.moving else 0.0))
+            cached_surrogate(o.geometry, a.safety_margin_m + a.moving_margin_m)
+            if o.moving
+            else cached_surrogate(
+                o.geometry,
+                a.safety_margin_m
+                + turn_radius_extra_m(o.geometry, a.safety_margin_m, turn_radius, a.turn_radius_margin_m),
+            )
             for o in self.obstacles
         ]
         base = pack(self.surrogates)

@@ -200,6 +200,23 @@ def surrogate_from_geometry(
     )
 
 
+#: The shapes :func:`turn_radius_extra_m` may inflate more (round bodies; docs/method.md §11.3).
+ROUND_SHAPES = (Shape.SPHERE, Shape.ELLIPSOID, Shape.SUPERELLIPSOID)
+
+
+def turn_radius_extra_m(geometry: ObstacleGeometry, margin_m: float, turn_radius_m: float, most_m: float) -> float:
+    """The extra inflation of ``turn_radius_margin_m`` (the key ``most_m``) for a static obstacle
+    inflated by ``margin_m``: min(most_m, turn_radius_m − (horizontal half-width + margin_m)) for
+    a round shape (ROUND_SHAPES) narrower than the turn radius, else 0."""
+    if most_m <= 0.0 or geometry.shape not in ROUND_SHAPES:
+        return 0.0
+    if geometry.shape is Shape.SPHERE:
+        half_width = geometry.radius_m
+    else:
+        half_width = min(geometry.semi_axes_m[0], geometry.semi_axes_m[1])
+    return min(most_m, max(0.0, turn_radius_m - half_width - margin_m))
+
+
 @functools.lru_cache(maxsize=1024)
 def cached_surrogate(geometry: ObstacleGeometry, safety_margin_m: float) -> Surrogate:
     """:func:`surrogate_from_geometry` (default exponents, no velocity), computed once per

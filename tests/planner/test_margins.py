@@ -1,5 +1,5 @@
 """The keys that set where the planner's caution sits (issue 28): ``moving_margin_m`` inflates
-only moving obstacles, and ``horizon_reach_m`` (not the cost's ``avoid_shell_m``) is the reach of
+only moving obstacles, ``turn_radius_margin_m`` only static round bodies narrower than the turn, and ``horizon_reach_m`` (not the cost's ``avoid_shell_m``) is the reach of
 the horizon rule."""
 
 from __future__ import annotations
@@ -41,6 +41,36 @@ def test_moving_margin_inflates_only_the_moving_obstacles(extra):
     assert threat.semi_axes_m == cached_surrogate(ball, 10.0 + extra).semi_axes_m
     # a sphere's surrogate grows by about the margin (its enclosure factor is near 1)
     assert threat.semi_axes_m[0] - still.semi_axes_m[0] == pytest.approx(extra, abs=0.1 * extra + 1e-12)
+
+
+def test_turn_radius_margin_inflates_only_static_round_bodies_narrower_than_the_turn():
+    # LIMITS: 20 m/s at 30° bank, a turn radius of 20 / (g tan 30° / 20) = 70.6 m
+    radius = LIMITS.speed_mps / LIMITS.max_turn_rate_rad_s
+    small = ObstacleGeometry(Shape.SPHERE, (300.0, 0.0, 100.0), radius_m=57.0)  # 57 + 10 < 70.6
+    big = ObstacleGeometry(Shape.SPHERE, (300.0, 400.0, 100.0), radius_m=80.0)  # wider than the turn
+    pole = ObstacleGeometry(Shape.ELLIPSOID, (0.0, 400.0, 100.0), semi_axes_m=(21.0, 25.0, 47.0))
+    tower = ObstacleGeometry(Shape.CYLINDER, (0.0, -400.0, 0.0), radius_m=20.0, height_m=150.0)
+    obstacles = [
+        KnownObstacle("small", small),
+        KnownObstacle("big", big),
+        KnownObstacle("pole", pole),
+        KnownObstacle("tower", tower),
+        KnownObstacle("threat", small, moving=True),
+    ]
+    cfg = PlannerConfig.from_keys(CIRCLE, optimize=False, turn_radius_margin_m=6.0)
+    got = [s.semi_axes_m for s in Avoider(cfg, LIMITS, obstacles).surrogates]
+    # the small sphere by the key's most, as far as the turn radius: min(6, 70.6 - 57 - 10) = 3.6 m
+    assert got[0] == cached_surrogate(small, 10.0 + (radius - 67.0)).semi_axes_m
+    assert radius - 67.0 < 6.0
+    assert got[1] == cached_surrogate(big, 10.0).semi_axes_m  # already wider than the turn
+    assert got[2] == cached_surrogate(pole, 16.0).semi_axes_m  # its narrower half-width, 21 m: the full 6 m
+    assert got[3] == cached_surrogate(tower, 10.0).semi_axes_m  # not a round shape
+    assert got[4] == cached_surrogate(small, 10.0).semi_axes_m  # moving: moving_margin_m's business
+    # the default, 0, inflates nothing more (the same surrogates as without the key)
+    plain = Avoider(PlannerConfig.from_keys(CIRCLE, optimize=False), LIMITS, obstacles).surrogates
+    assert [s.semi_axes_m for s in plain][:4] == [
+        cached_surrogate(g, 10.0).semi_axes_m for g in (small, big, pole, tower)
+    ]
 
 
 def _encounter_gap(monkeypatch, **keys) -> float:
