@@ -31,6 +31,7 @@ PROFILE_KEYS: dict[Profile, dict[str, float | int | bool]] = {
         "moving_margin_m": 10.0,
         "turn_guard_holds_coefficients": True,
         "horizon_reach_m": 5.0,
+        "turn_radius_margin_m": 6.0,
     },
 }
 
