@@ -194,7 +194,7 @@ class AvoidanceConfig:
         doc="a static sphere, ellipsoid or superellipsoid whose horizontal half-width plus "
         "`safety_margin_m` is less than the UAV's turn radius (speed over its largest turn rate) "
         "is inflated by up to this much more, as far as that turn radius: a flow bent round so "
-        "narrow a body is tighter than the UAV can turn (docs/method.md §11.3)",
+        "narrow a body is tighter than the UAV can turn (docs/method.md §11.4)",
     )
     sensing_range_m: float = key(
         "sensing_range_m",

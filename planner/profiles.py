@@ -3,7 +3,7 @@
 A profile is a set of ``[planner]`` key values that change together: ``"paper"`` is the planner
 as it always flew (every key at its default), ``"tight"`` tracks closer to the standoff circle
 and lets a roll-aware turn guard carry the safety the wider avoidance shell gave (docs/method.md
-§11.2–11.3 have the measurements that chose its values).  A key written in the scenario (or with
+§11.2–11.4 have the measurements that chose its values).  A key written in the scenario (or with
 ``--set``) wins over its profile; the profile only moves the defaults
 (:func:`flowtrack.planner.config.profile_defaults`).
 """

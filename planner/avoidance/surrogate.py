@@ -200,7 +200,7 @@ def surrogate_from_geometry(
     )
 
 
-#: The shapes :func:`turn_radius_extra_m` may inflate more (round bodies; docs/method.md §11.3).
+#: The shapes :func:`turn_radius_extra_m` may inflate more (round bodies; docs/method.md §11.4).
 ROUND_SHAPES = (Shape.SPHERE, Shape.ELLIPSOID, Shape.SUPERELLIPSOID)
 
 
