@@ -100,13 +100,17 @@ class Avoider:
         self.obstacles = tuple(obstacles)
         a = config.avoidance
         turn_radius = limits.speed_mps / limits.max_turn_rate_rad_s
+        # Beyond safety_margin_m: a moving obstacle's room for its estimate, a static round body's
+        # room for the turn (turn_radius_margin_m; 0.0 for every other static obstacle).
         self.surrogates = [
-            cached_surrogate(o.geometry, a.safety_margin_m + a.moving_margin_m)
-            if o.moving
-            else cached_surrogate(
+            cached_surrogate(
                 o.geometry,
                 a.safety_margin_m
-                + turn_radius_extra_m(o.geometry, a.safety_margin_m, turn_radius, a.turn_radius_margin_m),
+                + (
+                    a.moving_margin_m
+                    if o.moving
+                    else turn_radius_extra_m(o.geometry, a.safety_margin_m, turn_radius, a.turn_radius_margin_m)
+                ),
             )
             for o in self.obstacles
         ]
