@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flowtrack.planner.optimize.chunks import evaluate_packed, kernel_threads
+from flowtrack.planner.optimize.gap_summary import GapSummary, summarize
 from flowtrack.planner.optimize.packed import PackedBuffers, PackedObstacles, pack_problem, rollout_params
 from flowtrack.planner.optimize.pso import latin_hypercube
 
@@ -74,7 +75,8 @@ class OptProblem:
     ``evaluations``/``iterations`` the rollouts and PSO iterations of the cycle;
     ``guard_rejected`` whether the final check on the full set (docs/method.md §6.6) replaced
     the search's pick ``x_searched`` (cost ``cost_searched``) by the defaults (otherwise they
-    are the returned choice).
+    are the returned choice); ``x_warm`` (3M,) the search's warm start and ``search_seed`` the
+    optimiser's seed (flowtrack.planner.optimize.replay runs the search again from them).
     """
 
     time_s: float
@@ -98,6 +100,8 @@ class OptProblem:
     x_searched: np.ndarray
     cost_searched: float
     guard_rejected: bool
+    x_warm: np.ndarray
+    search_seed: int
 
     @property
     def x_default(self) -> np.ndarray:
@@ -133,6 +137,8 @@ def capture(
     x_returned = np.asarray(returned, float)[opt_local].ravel().copy()
     rejected = searched is not None
     obstacles = PackedObstacles(sub.vecs.copy(), sub.ipow.copy(), sub.scal.copy(), sub.active.copy())
+    # The warm start: the optimiser's last choice, which it updates only after this record.
+    x_warm = np.array(opt._last[np.asarray(idx)][opt_local], float).ravel()
     return OptProblem(
         float(time_s),
         np.array(state, float),
@@ -155,6 +161,8 @@ def capture(
         np.asarray(searched, float)[opt_local].ravel().copy() if rejected else x_returned,
         float(searched_cost) if rejected else float(cost),
         rejected,
+        x_warm,
+        int(opt.seed),
     )
 
 
@@ -338,59 +346,4 @@ def solve_offline(
         p.guard_rejected,
         tuple(float(v) for v in x_best),
         tuple(float(v) for v in p.x_realtime),
-    )
-
-
-@dataclass(frozen=True, slots=True)
-class GapSummary:
-    """Over the cycles: attained fraction (clipped to [0, 1]) median, 10th percentile and the
-    share ≥ 0.9; cycles whose raw fraction was below 0 (real-time worse than the defaults), and
-    whose search pick the final check replaced by the defaults; rollouts; mean costs; offline
-    solve seconds (wall, CPU)."""
-
-    cycles: int
-    attained_fraction_median: float | None
-    attained_fraction_p10: float | None
-    share_attained_ge_0_9: float | None
-    cycles_realtime_worse_than_default: int
-    cycles_guard_rejected: int
-    realtime_evaluations: int
-    offline_evaluations: int
-    offline_over_realtime_evaluations: float | None
-    mean_cost_default: float | None
-    mean_cost_realtime: float | None
-    mean_cost_best: float | None
-    offline_solve_wall_s: float
-    offline_solve_cpu_s: float
-
-    def as_dict(self) -> dict:
-        return {f: getattr(self, f) for f in self.__slots__}
-
-
-def summarize(gaps: list[CycleGap]) -> GapSummary:
-    """The summary of :func:`solve_offline` results; None for the statistics of 0 cycles."""
-    n = len(gaps)
-    rt = sum(g.evaluations_realtime for g in gaps)
-    off = sum(g.evaluations_offline for g in gaps)
-    wall = float(sum(g.solve_wall_s for g in gaps))
-    cpu = float(sum(g.solve_cpu_s for g in gaps))
-    if n == 0:
-        return GapSummary(0, None, None, None, 0, 0, 0, 0, None, None, None, None, wall, cpu)
-    raw = np.array([g.attained_fraction for g in gaps])
-    frac = np.clip(raw, 0.0, 1.0)
-    return GapSummary(
-        n,
-        float(np.median(frac)),
-        float(np.percentile(frac, 10)),
-        float(np.mean(frac >= 0.9)),
-        int(np.sum(raw < 0.0)),
-        sum(g.guard_rejected for g in gaps),
-        rt,
-        off,
-        off / rt if rt else None,
-        float(np.mean([g.cost_default for g in gaps])),
-        float(np.mean([g.cost_realtime for g in gaps])),
-        float(np.mean([g.cost_best for g in gaps])),
-        wall,
-        cpu,
     )

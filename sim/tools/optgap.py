@@ -1,7 +1,8 @@
 """``flowtrack optgap``: how close the real-time optimiser gets to the best it could, on one
 scenario (docs/method.md §6, "Measuring convergence: flowtrack optgap").
 
-    flowtrack optgap SCENARIO [--model M] [--seed N] [--set KEY=VALUE ...] [--json] [--out FILE]
+    flowtrack optgap SCENARIO [--model M] [--seed N] [--set KEY=VALUE ...] [--json] [--out FILE] [--save FILE]
+    flowtrack optgap --replay FILE [--set planner.KEY=VALUE ...] [--json] [--out FILE]
 
 The scenario is flown once (point-mass unless ``--model``) with ``planner.optimize`` on (a
 ``--set planner.optimize=false`` wins) and the optimiser recording every full optimisation
@@ -9,6 +10,8 @@ The scenario is flown once (point-mass unless ``--model``) with ``planner.optimi
 (flowtrack.planner.optimize.optgap.solve_offline, seeded by the run's seed) and the attained fractions
 summarised.  A scenario with no obstacles, or whose planner builds no optimiser, is not flown:
 the result is 0 cycles, said so in the table (the JSON has ``cycles`` 0 and a ``note``), exit 0.
+``--save`` keeps the recorded problems and ``--replay`` runs the search again on them
+(flowtrack.sim.tools.optgap_replay).
 """
 
 from __future__ import annotations
@@ -62,7 +65,7 @@ def optgap(scenario, *, progress=None) -> dict:
     elif not (scenario.planner.optimiser.enabled and scenario.planner.avoidance.law is Avoidance.IFDS):
         note = "the planner builds no optimiser (planner.optimize off or planner.avoidance not ifds)"
     if note is not None:
-        return {**head, **summarize([]).as_dict(), "run_wall_s": 0.0, "note": note, "per_cycle": []}
+        return {**head, **summarize([]).as_dict(), "run_wall_s": 0.0, "note": note, "per_cycle": [], "problems": []}
     optimizers = []
 
     def record(planner):
@@ -88,6 +91,7 @@ def optgap(scenario, *, progress=None) -> dict:
         "run_wall_s": run_wall,
         "note": None if gaps else "no full optimisation in this run",
         "per_cycle": gaps,
+        "problems": problems,
     }
     return out
 
@@ -127,13 +131,14 @@ def cmd_optgap(args) -> int:
     from flowtrack.sim.scenario.loader import load_scenario
     from flowtrack.sim.scenario.paths import resolve_scenario
 
+    out, save = _output(args.out, "--out"), _output(args.save, "--save")
+    if args.replay is not None:
+        return _cmd_replay(args, out)
+    if args.scenario is None:
+        raise ScenarioError("optgap: give a SCENARIO (or --replay FILE)")
     path = resolve_scenario(args.scenario)
-    scenario = load_scenario(path, overrides=_overrides(args.set), model=args.model or POINT_MASS, seed=args.seed)
-    out = Path(args.out) if args.out else None
-    if out is not None and (out.is_dir() or not out.parent.is_dir()):
-        raise OutputError(
-            f"--out {out}: " + ("is a folder, not a file" if out.is_dir() else f"folder {out.parent} does not exist")
-        )
+    overrides = _overrides(args.set)
+    scenario = load_scenario(path, overrides=overrides, model=args.model or POINT_MASS, seed=args.seed)
     show = None
     if not args.json and sys.stderr.isatty():
 
@@ -148,7 +153,39 @@ def cmd_optgap(args) -> int:
         if isinstance(exc, JsbsimModelError):
             raise ScenarioError(f"{scenario.path}: uav: {exc}") from None
         raise
-    gaps = res.pop("per_cycle")
+    gaps, problems = res.pop("per_cycle"), res.pop("problems")
+    if save is not None:
+        from flowtrack.sim.tools.optgap_replay import write_problems
+
+        write_problems(save, scenario, overrides, problems, gaps)
+    return _report(args, res, gaps, out)
+
+
+def _output(name: str | None, flag: str) -> Path | None:
+    """The output path of ``flag``, checked before anything is flown."""
+    out = Path(name) if name else None
+    if out is not None and (out.is_dir() or not out.parent.is_dir()):
+        raise OutputError(
+            f"{flag} {out}: " + ("is a folder, not a file" if out.is_dir() else f"folder {out.parent} does not exist")
+        )
+    return out
+
+
+def _cmd_replay(args, out: Path | None) -> int:
+    from flowtrack.sim.scenario.overrides import parse_set_items
+    from flowtrack.sim.tools.optgap_replay import read_problems, replay, replay_config
+
+    if args.scenario is not None or args.model or args.seed is not None or args.save:
+        raise ScenarioError(
+            "--replay FILE: the scenario, model, seed and problems are the file's (no SCENARIO, --model, --seed or --save)"
+        )
+    path = Path(args.replay)
+    data = read_problems(path)
+    res = replay(data, replay_config(data, path, parse_set_items(args.set)))
+    return _report(args, res, res.pop("per_cycle"), out)
+
+
+def _report(args, res: dict, gaps: list, out: Path | None) -> int:
     if out is not None:
         try:
             write_csv(gaps, out)
@@ -172,7 +209,7 @@ def register_cli(subparsers) -> None:
         "rollouts, and print the attained fraction (J_default - J_realtime) / "
         "(J_default - J_best): median, 10th percentile, share >= 0.9, costs and budgets.",
     )
-    p.add_argument("scenario", metavar="SCENARIO", help="scenario TOML file or the name of a bundled one")
+    p.add_argument("scenario", metavar="SCENARIO", nargs="?", help="scenario TOML file or the name of a bundled one")
     p.add_argument("--model", help=f'fly this model (default "{POINT_MASS}")')
     p.add_argument("--seed", type=int, help="override the scenario seed (also seeds the offline solve)")
     p.add_argument(
@@ -180,4 +217,11 @@ def register_cli(subparsers) -> None:
     )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--out", metavar="FILE", help="write the per-cycle CSV here")
+    p.add_argument("--save", metavar="FILE", help="also write the recorded problems here, for --replay")
+    p.add_argument(
+        "--replay",
+        metavar="FILE",
+        help="do not fly: run the search again on the problems a --save wrote, with the search keys "
+        "--set changes (planner.pso_min_iterations, planner.optimizer_work_budget, ...)",
+    )
     p.set_defaults(func=cmd_optgap)
