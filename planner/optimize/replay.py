@@ -89,8 +89,8 @@ def replayed_gap(p: OptProblem, solved: CycleGap, r: Replayed) -> CycleGap:
         best,
         r.evaluations,  # the search's own (the cycle adds its 2-3 default, warm and confirming rollouts)
         solved.evaluations_offline,
-        0.0,
-        0.0,
+        solved.solve_wall_s,  # the recorded offline solve, whose J_best this is
+        solved.solve_cpu_s,
         attained_fraction(solved.cost_default, r.cost, best),
         r.rejected,
         solved.x_best if best == solved.cost_best else tuple(float(v) for v in x),

@@ -114,7 +114,7 @@ def write_csv(gaps, path: Path) -> None:
 def _table(res: dict) -> str:
     lines = [f"optgap {res['scenario']}  model {res['model']}  seed {res['seed']}"]
     if res["note"]:
-        lines.append(f"  {res['note']}: 0 cycles")
+        lines.append(f"  {res['note']}" + (": 0 cycles" if not res["cycles"] else ""))
     keys = [k for k in res if k not in ("scenario", "model", "seed", "note", "per_cycle")]
     width = max(len(k) for k in keys)
     for k in keys:

@@ -18,6 +18,7 @@ Python pickle: replay only files you wrote.
 from __future__ import annotations
 
 import pickle
+import time
 from pathlib import Path
 
 from flowtrack.sim.run.results import OutputError
@@ -95,6 +96,7 @@ def replay(data: dict, planner, progress=None) -> dict:
     from flowtrack.planner.optimize.gap_summary import summarize
     from flowtrack.planner.optimize.replay import replay_search, replayed_gap
 
+    t0 = time.perf_counter()
     gaps = []
     for k, (p, solved) in enumerate(zip(data["problems"], data["gaps"], strict=True)):
         gaps.append(replayed_gap(p, solved, replay_search(p, planner.optimiser)))
@@ -108,6 +110,7 @@ def replay(data: dict, planner, progress=None) -> dict:
         "recorded_share_attained_ge_0_9": recorded.share_attained_ge_0_9,
         "recorded_realtime_evaluations": recorded.realtime_evaluations,
         "run_wall_s": 0.0,
+        "replay_wall_s": time.perf_counter() - t0,
         "note": "replay: the search run again on the recorded problems (not flown; realtime_evaluations "
         "counts the searches' rollouts only)",
         "per_cycle": gaps,

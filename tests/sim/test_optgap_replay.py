@@ -69,6 +69,11 @@ def test_cli_replay_reproduces_the_recorded_summary_and_a_search_key_moves_it(re
     assert res["mean_cost_realtime"] == pytest.approx(np.mean([g.cost_realtime for g in gaps]), rel=1e-12)
     assert res["realtime_evaluations"] < res["recorded_realtime_evaluations"]
     assert len(out.read_text().splitlines()) == len(problems) + 1
+    assert res["offline_solve_cpu_s"] == pytest.approx(sum(g.solve_cpu_s for g in gaps))  # the recorded solve's
+    assert main(["optgap", "--replay", str(path)]) == 0  # the table: the note, then the cycles
+    table = capsys.readouterr().out.splitlines()
+    assert table[1].startswith("  replay: the search run again") and not table[1].endswith("0 cycles")
+    assert table[2].split() == ["cycles", str(len(problems))]
     assert main(["optgap", "--replay", str(path), "--json", "--set", "planner.optimizer_screen_samples=64"]) == 0
     more = json.loads(capsys.readouterr().out)
     assert more["realtime_evaluations"] > res["realtime_evaluations"]
