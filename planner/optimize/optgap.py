@@ -216,7 +216,7 @@ def offline_budget(p: OptProblem) -> int:
     return max(OFFLINE_FACTOR * int(p.evaluations), MIN_OFFLINE_EVALUATIONS)
 
 
-def _wrap(x: np.ndarray, p: OptProblem) -> np.ndarray:
+def wrap_theta(x: np.ndarray, p: OptProblem) -> np.ndarray:
     """θ back into [lower, upper) (the cost sees only cos θ, sin θ)."""
     x = np.array(x, float)
     span = p.upper - p.lower
@@ -328,7 +328,7 @@ def solve_offline(
         ev(latin_hypercube(rng, budget - ev.count, p.lower, p.upper))
     if ev.best_x is None:
         raise ValueError("optgap: no candidate had a finite cost")
-    x_best = _wrap(ev.best_x, p)
+    x_best = wrap_theta(ev.best_x, p)
     cost_best = min(ev.best_cost, cost_default, cost_realtime)
     return CycleGap(
         p.time_s,

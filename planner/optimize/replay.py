@@ -13,7 +13,6 @@ that changes the cost, the horizon or which obstacles are optimised needs a new 
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 import numpy as np
@@ -21,7 +20,7 @@ import numpy as np
 from flowtrack.planner.config import OptimiserConfig
 from flowtrack.planner.optimize.backend import Problem
 from flowtrack.planner.optimize.batched import BatchedKernel
-from flowtrack.planner.optimize.optgap import CycleGap, OptProblem, attained_fraction
+from flowtrack.planner.optimize.optgap import CycleGap, OptProblem, attained_fraction, wrap_theta
 from flowtrack.planner.optimize.records import Bounds
 from flowtrack.planner.optimize.rules import hysteresis_choice
 from flowtrack.planner.optimize.search import search_budget, search_start
@@ -77,8 +76,7 @@ def replayed_gap(p: OptProblem, solved: CycleGap, r: Replayed) -> CycleGap:
     """The recorded cycle's offline result ``solved`` with the replayed choice in place of the
     real-time one: J_best lowered to the replay's cost if that is lower."""
     best = min(solved.cost_best, r.cost)
-    x = np.array(r.x, float)
-    x[p.periodic] = (x[p.periodic] + math.pi) % (2.0 * math.pi) - math.pi
+    x = wrap_theta(r.x, p)
     return CycleGap(
         solved.time_s,
         solved.n_steps,

@@ -90,7 +90,7 @@ def replay_config(data: dict, path: Path, new: dict):
     return scenario.planner
 
 
-def replay(data: dict, planner, progress=None) -> dict:
+def replay(data: dict, planner) -> dict:
     """The JSON object of a replay: the optgap summary of the replayed choices, the recorded
     run's share for comparison, and ``per_cycle`` the replayed CycleGap list."""
     from flowtrack.planner.optimize.gap_summary import summarize
@@ -98,10 +98,8 @@ def replay(data: dict, planner, progress=None) -> dict:
 
     t0 = time.perf_counter()
     gaps = []
-    for k, (p, solved) in enumerate(zip(data["problems"], data["gaps"], strict=True)):
+    for p, solved in zip(data["problems"], data["gaps"], strict=True):
         gaps.append(replayed_gap(p, solved, replay_search(p, planner.optimiser)))
-        if progress is not None:
-            progress(k + 1, len(data["problems"]))
     recorded = summarize(data["gaps"])
     head = {"scenario": Path(data["scenario_path"]).stem, "model": data["model"], "seed": data["seed"]}
     return {

@@ -1,6 +1,7 @@
 """The keys that set where the planner's caution sits (issue 28): ``moving_margin_m`` inflates
-only moving obstacles, ``turn_radius_margin_m`` only static round bodies narrower than the turn, and ``horizon_reach_m`` (not the cost's ``avoid_shell_m``) is the reach of
-the horizon rule."""
+only moving obstacles, ``turn_radius_margin_m`` only static round bodies narrower than the
+turn, and ``horizon_reach_m`` (not the cost's ``avoid_shell_m``) is the reach of the horizon
+rule."""
 
 from __future__ import annotations
 

@@ -4,6 +4,7 @@ a changed search key changes the search, and bad input is one clear line."""
 
 import dataclasses
 import json
+import pickle
 
 import numpy as np
 import pytest
@@ -87,14 +88,30 @@ def test_cli_replay_errors_are_one_line(recorded, capsys, tmp_path):
     assert err.startswith("flowtrack: error: --set planner.weight_track: a replay runs the search again")
     assert err.count("\n") == 1 and "planner.pso_min_iterations" in err
     assert main(["optgap", "--replay", str(path), "--set", "planner.pso_particles=0"]) == 2
-    assert "pso_particles" in capsys.readouterr().err  # the scenario loader checks the value
+    scenario = SCENARIOS_DIR / "tower-and-dome.toml"  # the scenario loader checks the value
+    assert capsys.readouterr().err == f"flowtrack: error: {scenario}: planner.pso_particles: must be >= 2, got 0\n"
     assert main(["optgap", "--replay", str(tmp_path / "none.pkl")]) == 2
     assert capsys.readouterr().err == f"flowtrack: error: --replay {tmp_path / 'none.pkl'}: no such file\n"
     junk = tmp_path / "junk.pkl"
     junk.write_text("not a pickle")
     assert main(["optgap", "--replay", str(junk)]) == 2
-    assert "not a file written by optgap --save" in capsys.readouterr().err
+    assert capsys.readouterr().err.startswith(
+        f"flowtrack: error: --replay {junk}: not a file written by optgap --save ("
+    )
     assert main(["optgap", "tower-and-dome", "--replay", str(path)]) == 2
-    assert "--replay FILE: the scenario, model, seed and problems are the file's" in capsys.readouterr().err
+    assert capsys.readouterr().err == (
+        "flowtrack: error: --replay FILE: the scenario, model, seed and problems are the file's "
+        "(no SCENARIO, --model, --seed or --save)\n"
+    )
+    data = pickle.loads(path.read_bytes())  # a save whose scenario file now gives another planner
+    data["planner"] = data["planner"].with_keys(weight_track=7.0)
+    moved = tmp_path / "moved.pkl"
+    moved.write_bytes(pickle.dumps(data))
+    assert main(["optgap", "--replay", str(moved)]) == 2
+    assert capsys.readouterr().err == (
+        f"flowtrack: error: --replay {moved}: {scenario} now gives planner.weight_track = 10.0, not the recorded 7.0\n"
+    )
+    assert main(["optgap", "tower-and-dome", "--save", str(tmp_path)]) == 2  # checked before flying
+    assert capsys.readouterr().err == f"flowtrack: error: --save {tmp_path}: is a folder, not a file\n"
     assert main(["optgap"]) == 2
     assert capsys.readouterr().err == "flowtrack: error: optgap: give a SCENARIO (or --replay FILE)\n"
